@@ -1,0 +1,11 @@
+"""The one exception type for user errors: the CLI prints it as one line and exits non-zero."""
+
+
+class UserError(Exception):
+    """A mistake in what the user gave (a file, a flag, a value), reported without a traceback.
+
+    The message must name what is wrong, e.g. ``"model file x.toml: [structure]
+    pitch_inertia_kg_m2 must be > 0, got -1"``.
+    """
+
+    exit_code = 2
