@@ -1,0 +1,60 @@
+"""Helpers shared by CLI verbs: common options, JSON output, output folders."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+from .errors import UserError
+from .paths import DEFAULT_MODEL
+
+
+def add_model_arg(parser) -> None:
+    """``--model FILE``: every verb that needs a rig model takes it, with the same default."""
+    parser.add_argument("--model", metavar="FILE", default=str(DEFAULT_MODEL),
+                        help="rig model file (default: gains/models/nata-1997.toml)")
+
+
+def add_json_arg(parser) -> None:
+    parser.add_argument("--json", action="store_true",
+                        help="print the result as JSON on stdout (stable keys)")
+
+
+def print_json(obj) -> None:
+    """Print JSON with NaN/inf written as null, so every consumer can parse it."""
+    def clean(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+    json.dump(clean(obj), sys.stdout, indent=2)
+    sys.stdout.write("\n")
+
+
+def output_dir(path: str) -> Path:
+    """Create (if needed) and return an output folder, or fail with a one-line error."""
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {path}: cannot create folder: {exc.strerror}") from None
+    if not p.is_dir():
+        raise UserError(f"--out {path}: not a folder")
+    return p
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite float (so 'nan' and 'inf' are usage errors)."""
+    import argparse
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be finite: {text!r}")
+    return v
