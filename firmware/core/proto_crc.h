@@ -1,0 +1,13 @@
+/* CRC-32C (Castagnoli) for frame integrity; see protocol/framing.md for why this CRC. */
+#ifndef AEROCTL_PROTO_CRC_H
+#define AEROCTL_PROTO_CRC_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+/* CRC-32C (reflected poly 0x82F63B78, init and xorout 0xFFFFFFFF; check value of "123456789"
+ * is 0xE3069283). Chainable like zlib's crc32: start with crc = 0 and pass the previous
+ * result to continue over more bytes. */
+uint32_t proto_crc32c(uint32_t crc, const uint8_t *data, size_t len);
+
+#endif
