@@ -1,0 +1,139 @@
+"""Scenario verdicts from a recorded run: decayed, lco, diverged, or tripped (with the reason).
+
+Definitions (issue "hostsim: the plant simulator ..."), on the plant's true h and alpha:
+
+- ``settling_time_s``: the time after which |h| and |alpha| both stay below 5 % of their
+  largest value in the run; ``None`` if they never do.
+- ``decayed``: settled before the end of the run.
+- ``diverged``: the envelope still growing at the end, or a hard stop / stall was reached.
+- ``lco``: neither: over the last quarter of the run the envelope is steady (within ±10 %)
+  and above encoder resolution.
+- ``tripped``: the firmware's safety machine latched a fault; the reason code is reported.
+- ``decaying``: none of the above yet (the motion is still shrinking when the run ends): a
+  longer run would say ``decayed``. Reported honestly rather than forced into one of the four.
+- ``dominant_freq_hz``: the spectral peak of alpha over the last half of the run.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .runfile import Run
+
+def settling_time(t: np.ndarray, h: np.ndarray, alpha: np.ndarray, frac: float = 0.05):
+    """First time after which |h| < frac max|h| and |alpha| < frac max|alpha| for good."""
+    ah, aa = np.abs(h), np.abs(alpha)
+    mh, ma = ah.max(initial=0.0), aa.max(initial=0.0)
+    outside = (ah >= frac * mh) & (mh > 0) | (aa >= frac * ma) & (ma > 0)
+    idx = np.flatnonzero(outside)
+    if len(idx) == 0:
+        return float(t[0]) if len(t) else None
+    last = idx[-1]
+    if last + 1 >= len(t):
+        return None
+    return float(t[last + 1])
+
+
+def window_peaks(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
+    """Peak |x - mean| in consecutive windows of ``window_s`` seconds (envelope samples)."""
+    if len(t) < 2:
+        return np.array([])
+    dt = float(np.median(np.diff(t)))
+    n = max(2, int(round(window_s / dt)))
+    k = len(x) // n
+    if k == 0:
+        return np.array([float(np.max(np.abs(x - np.mean(x))))])
+    seg = x[len(x) - k * n:].reshape(k, n)
+    return np.max(np.abs(seg - seg.mean(axis=1, keepdims=True)), axis=1)
+
+
+def dominant_frequency(t: np.ndarray, x: np.ndarray) -> float | None:
+    """Spectral peak of x over the last half of the run [Hz] (Hann window, zero-padded FFT)."""
+    half = x[len(x) // 2:]
+    if len(half) < 16:
+        return None
+    dt = float(np.median(np.diff(t)))
+    y = (half - half.mean()) * np.hanning(len(half))
+    if not np.any(y):
+        return None
+    nfft = 1 << int(math.ceil(math.log2(len(y) * 8)))
+    spec = np.abs(np.fft.rfft(y, nfft))
+    f = np.fft.rfftfreq(nfft, dt)
+    spec[0] = 0.0
+    k = int(np.argmax(spec))
+    if 0 < k < len(spec) - 1:  # parabolic interpolation of the peak bin
+        a, b, c = np.log(spec[k - 1:k + 2] + 1e-300)
+        denom = a - 2 * b + c
+        off = 0.5 * (a - c) / denom if denom != 0 else 0.0
+        return float((k + off) * (f[1] - f[0]))
+    return float(f[k])
+
+
+def classify(run: Run, h_res_m: float = 1e-5, alpha_res_rad: float = 2 * math.pi / 10000,
+             trip_names: dict | None = None) -> dict:
+    """Verdict and figures of a run, as the stable ``aeroctl sim --json`` keys."""
+    t = np.asarray(run["t_s"], dtype=float)
+    h = np.asarray(run["h_m"], dtype=float)
+    al = np.asarray(run["alpha_rad"], dtype=float)
+    flap = np.asarray(run["flap_applied_rad"], dtype=float) if run.has("flap_applied_rad") else None
+    out: dict = {
+        "duration_s": float(t[-1] - t[0]) if len(t) else 0.0,
+        "settling_time_s": settling_time(t, h, al),
+        "max_abs_h_m": float(np.max(np.abs(h))) if len(h) else 0.0,
+        "max_abs_alpha_deg": math.degrees(float(np.max(np.abs(al)))) if len(al) else 0.0,
+        "max_abs_flap_deg": math.degrees(float(np.max(np.abs(flap)))) if flap is not None and len(flap) else 0.0,
+        "dominant_freq_hz": dominant_frequency(t, al),
+    }
+    # Envelope over windows of about two periods of the dominant motion (at least 0.5 s).
+    f = out["dominant_freq_hz"] or 2.0
+    win = max(0.5, 2.0 / max(f, 0.1))
+    quarter = len(t) - len(t) // 4
+    env_a = window_peaks(t[quarter:], al[quarter:], win)
+    env_h = window_peaks(t[quarter:], h[quarter:], win)
+    out["final_amplitude_h_m"] = float(env_h[-1]) if len(env_h) else 0.0
+    out["final_amplitude_alpha_deg"] = math.degrees(float(env_a[-1])) if len(env_a) else 0.0
+
+    tripped = None
+    if run.has("safety_state") and run.has("trip_reason"):
+        faults = np.flatnonzero(run["safety_state"] == run.meta.get("fault_state_code", 2))
+        if len(faults):
+            code = int(run["trip_reason"][faults[0]])
+            names = trip_names or run.meta.get("trip_reasons") or {}
+            tripped = {"reason_code": code, "reason": names.get(str(code), names.get(code, f"code {code}")),
+                       "time_s": float(t[faults[0]])}
+    stop = bool(run.has("stop") and np.any(run["stop"]))
+    stall = bool(run.has("stall") and np.any(run["stall"]))
+
+    # Growth: compare the envelope of the last windows of the whole second half.
+    half = len(t) // 2
+    env_all = window_peaks(t[half:], al[half:] / alpha_res_rad, win)
+    env_allh = window_peaks(t[half:], h[half:] / h_res_m, win)
+    growing = False
+    for env in (env_all, env_allh):  # in encoder counts: growth above quantisation noise
+        if len(env) >= 3 and env[-1] > 1.1 * env[-3] and env[-1] > 3:
+            growing = True
+    steady = False
+    for env, res in ((env_a, alpha_res_rad), (env_h, h_res_m)):
+        if len(env) >= 2 and np.mean(env) > 2 * res:
+            m = float(np.mean(env))
+            if np.all(np.abs(env - m) <= 0.1 * m):
+                steady = True
+    settled = out["settling_time_s"] is not None and out["settling_time_s"] < t[-1]
+
+    if tripped:
+        verdict = "tripped"
+    elif stop or stall or growing:
+        verdict = "diverged"
+    elif settled:
+        verdict = "decayed"
+    elif steady:
+        verdict = "lco"
+    else:
+        verdict = "decaying"
+    out["verdict"] = verdict
+    out["tripped"] = tripped
+    out["stall_reached"] = stall
+    out["stop_reached"] = stop
+    return out

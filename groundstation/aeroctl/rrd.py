@@ -1,0 +1,120 @@
+"""Rerun recordings (``.rrd``) of runs and telemetry, written in batched columns.
+
+One :class:`RrdWriter` per recording. ``write_columns`` sends whole columns with
+``send_columns`` (one call per entity per batch, never one per sample), so it keeps up with a
+1 kHz telemetry stream. Entities::
+
+    plant/{h,alpha,beta}          true state of the simulated rig (when known)
+    estimate/{h,alpha}            the firmware's observer estimate
+    measured/{h,alpha}            what the encoders gave the firmware
+    flap/{command,applied}        controller output and shaped servo command [deg]
+    safety/{state,trip_reason}    safety state machine
+
+The blueprint puts plunge, pitch, flap and safety in four stacked time-series views.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+# entity -> (column, scale, unit label)
+ENTITIES = {
+    "plunge/true_mm": ("h_m", 1e3),
+    "plunge/estimated_mm": ("xhat_0", 1e3),
+    "plunge/measured_mm": ("y_h_m", 1e3),
+    "pitch/true_deg": ("alpha_rad", 180 / math.pi),
+    "pitch/estimated_deg": ("xhat_1", 180 / math.pi),
+    "pitch/measured_deg": ("y_alpha_rad", 180 / math.pi),
+    "flap/true_deg": ("beta_rad", 180 / math.pi),
+    "flap/command_deg": ("flap_cmd_rad", 180 / math.pi),
+    "flap/applied_deg": ("flap_applied_rad", 180 / math.pi),
+    "safety/state": ("safety_state", 1.0),
+    "safety/trip_reason": ("trip_reason", 1.0),
+    "airspeed/mps": ("U_mps", 1.0),
+}
+
+
+class RrdWriter:
+    """Write a rerun recording to a file in column batches."""
+
+    def __init__(self, path: str | Path, app_id: str = "aeroctl", recording_name: str = ""):
+        import rerun as rr
+        import rerun.blueprint as rrb
+
+        self._rr = rr
+        self.path = Path(path)
+        self.rec = rr.RecordingStream(app_id)
+        self.rec.save(str(self.path))
+        if recording_name:
+            self.rec.send_recording_name(recording_name)
+        self.rec.send_blueprint(rrb.Blueprint(
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="plunge", name="plunge h [mm]"),
+                rrb.TimeSeriesView(origin="pitch", name="pitch α [deg]"),
+                rrb.TimeSeriesView(origin="flap", name="flap β [deg]"),
+                rrb.Horizontal(
+                    rrb.TimeSeriesView(origin="safety", name="safety"),
+                    rrb.TimeSeriesView(origin="airspeed", name="airspeed [m/s]"),
+                ),
+            ),
+            collapse_panels=True,
+        ))
+        self.rows = 0
+
+    def write_columns(self, cols, time_col: str = "t_s", tick_col: str | None = "tick") -> None:
+        """Send one batch: ``cols`` maps names (as in :data:`ENTITIES`) to equal-length arrays."""
+        rr = self._rr
+        names = cols.dtype.names if hasattr(cols, "dtype") and cols.dtype.names else list(cols)
+        t = np.asarray(cols[time_col], dtype=float)
+        if len(t) == 0:
+            return
+        idx = [rr.TimeColumn("time", duration=t)]
+        if tick_col and tick_col in names:
+            idx.append(rr.TimeColumn("tick", sequence=np.asarray(cols[tick_col], dtype=np.int64)))
+        for entity, (col, k) in ENTITIES.items():
+            if col in names:
+                v = np.asarray(cols[col], dtype=float) * k
+                self.rec.send_columns(entity, indexes=idx, columns=rr.Scalars.columns(scalars=v))
+        self.rows += len(t)
+
+    def close(self) -> None:
+        self.rec.flush()
+        self.rec.disconnect()
+
+
+def write_run_rrd(run, path, name: str = "") -> Path:
+    """A whole recorded run as one ``.rrd``."""
+    w = RrdWriter(path, recording_name=name)
+    w.write_columns(run.records)
+    w.close()
+    return Path(path)
+
+
+def read_rrd_scalars(path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Read back every scalar entity of a ``.rrd``: entity -> (time [s], values), time-sorted."""
+    import rerun.chunk as rc
+
+    acc: dict[str, list] = {}
+    for ch in rc.RrdReader(str(path)).stream():
+        if "time" not in ch.timeline_names:
+            continue
+        rb = ch.to_record_batch()
+        names = rb.schema.names
+        scol = next((n for n in names if n.endswith("Scalars:scalars")), None)
+        if scol is None:
+            continue
+        tt = rb.column(names.index("time")).to_numpy()
+        tt = tt.astype("timedelta64[ns]").astype(np.int64) / 1e9 if tt.dtype.kind == "m" else tt / 1e9
+        vals = np.array([v[0] if v is not None and len(v) else np.nan
+                         for v in rb.column(names.index(scol)).to_pylist()], dtype=float)
+        acc.setdefault(str(ch.entity_path).lstrip("/"), []).append((tt, vals))
+    out = {}
+    for ent, parts in acc.items():
+        t = np.concatenate([p[0] for p in parts])
+        v = np.concatenate([p[1] for p in parts])
+        order = np.argsort(t, kind="stable")
+        out[ent] = (t[order], v[order])
+    return out
