@@ -86,9 +86,9 @@ def classify(run: Run, h_res_m: float = 1e-5, alpha_res_rad: float = 2 * math.pi
         "max_abs_flap_deg": math.degrees(float(np.max(np.abs(flap)))) if flap is not None and len(flap) else 0.0,
         "dominant_freq_hz": dominant_frequency(t, al),
     }
-    # Envelope over windows of about two periods of the dominant motion (at least 0.5 s).
+    # Envelope over windows of about one period of the dominant motion (at least 0.25 s).
     f = out["dominant_freq_hz"] or 2.0
-    win = max(0.5, 2.0 / max(f, 0.1))
+    win = max(0.25, 1.0 / max(f, 0.1))
     quarter = len(t) - len(t) // 4
     env_a = window_peaks(t[quarter:], al[quarter:], win)
     env_h = window_peaks(t[quarter:], h[quarter:], win)
