@@ -1,0 +1,542 @@
+// The rig simulator behind plant.h: RK4 integration of the aeroelastic section with servo,
+// friction, cam, stops, disturbances and encoders.
+//
+// Modelling choices (documented here once):
+// - Aerodynamics are always the linear Theodorsen/Jones model of aeroelastic.cpp, evaluated at
+//   the instantaneous airspeed U(t) (dU/dt terms neglected). Structural nonlinearities are
+//   added on top: the cam replaces k_a a by k0 sum_i poly_i a^i * a.
+// - Servo (unless servo_ideal): the pulse is latched only at PWM frame edges t = k/frame_hz
+//   (at the first RK4 sub-step boundary at or after the edge), converted to degrees, clamped to
+//   +-travel, quantised to the command resolution. beta'' = wn^2 (beta_c - beta) - 2 zeta wn beta'
+//   with beta' saturated at +-rate limit (acceleration outward is cut at the limit and beta' is
+//   clamped after each sub-step) and beta held inside +-travel.
+// - Coulomb friction with stiction (Karnopp-style, decided per sub-step so that the RK4 right-
+//   hand side is smooth inside a sub-step): a sliding axis feels -F_c sign(v) with the sign
+//   frozen over the sub-step; when v reaches or crosses zero the axis sticks (v = 0, a = 0) if
+//   the force needed to hold it is at most F_c (static = kinetic magnitude), otherwise it slides
+//   on. A stuck axis breaks away when its holding force exceeds F_c.
+// - Hard stops are inelastic: after each sub-step a coordinate beyond its stop is put back on
+//   the stop and its outward velocity is removed.
+// - Gust: vertical velocity w (positive up) added to the 3/4-chord downwash, passed through the
+//   Jones lag with two extra internal states. Impulse: rectangular generalised force.
+#include <plant.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <new>
+#include <string>
+#include <vector>
+
+#include "aeroelastic.hpp"
+#include "rig_model.hpp"
+
+namespace {
+
+using hostsim::Aeroelastic;
+using hostsim::RigParams;
+using hostsim::SecondOrder;
+using Vec = Eigen::Matrix<double, 14, 1>; // 12 contract states + 2 gust lag states
+
+constexpr int kMaxDisturbances = 16;
+constexpr int kMaxFaults = 8;
+constexpr double kDeg = M_PI / 180.0;
+
+struct Pulse {
+    double t0_s, duration_s, a, b;
+};
+struct Fault {
+    int channel;
+    uint64_t at_tick, duration_ticks;
+    int32_t jump_counts;
+};
+
+// Friction mode of one axis over a sub-step.
+struct Friction {
+    bool stuck[2];
+    double dir[2]; // sliding direction (sign of velocity), 0 if none
+};
+
+double sgn(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }
+
+bool active(uint64_t tick, uint64_t at, uint64_t dur) {
+    return tick >= at && (dur == 0 || tick - at < dur);
+}
+
+} // namespace
+
+struct plant {
+    RigParams rig;
+    Aeroelastic aero;
+    plant_config_t cfg;
+    double frame_hz = 0.0, h_sub = 0.0;
+    double fc[2] = {0.0, 0.0};      // Coulomb magnitudes in use [N, N m]
+    double res[2] = {0.0, 0.0};     // encoder resolutions [m, rad]
+    Vec x = Vec::Zero();
+    std::vector<double> prof_t{0.0}, prof_u{0.0};
+    plant_profile_t prof_mode = PLANT_PROFILE_LINEAR;
+    double pending_cmd_rad = 0.0, latched_cmd_rad = 0.0;
+    uint64_t tick = 0, next_frame = 0;
+    Friction fr{{false, false}, {0.0, 0.0}};
+    uint32_t flags = 0, latched_flags = 0;
+    Pulse gusts[kMaxDisturbances]{}, impulses[kMaxDisturbances]{};
+    int n_gusts = 0, n_impulses = 0;
+    Fault glitches[kMaxFaults]{}, dropouts[kMaxFaults]{};
+    int n_glitches = 0, n_dropouts = 0;
+    uint16_t enc[2] = {0, 0};
+    uint64_t rng = 1;
+
+    plant(const RigParams &r, const plant_config_t &c) : rig(r), aero(r), cfg(c) {}
+
+    double airspeed(double t) const {
+        const size_t n = prof_t.size();
+        if (t <= prof_t[0] || n == 1) return prof_u[0];
+        if (t >= prof_t[n - 1]) return prof_u[n - 1];
+        const size_t i = static_cast<size_t>(
+            std::upper_bound(prof_t.begin(), prof_t.end(), t) - prof_t.begin()) - 1;
+        if (prof_mode == PLANT_PROFILE_STEPS) return prof_u[i];
+        const double f = (t - prof_t[i]) / (prof_t[i + 1] - prof_t[i]);
+        return prof_u[i] + f * (prof_u[i + 1] - prof_u[i]);
+    }
+    double gust_mps(double t) const {
+        double w = 0.0;
+        for (int i = 0; i < n_gusts; ++i) {
+            const Pulse &g = gusts[i];
+            if (t >= g.t0_s && t <= g.t0_s + g.duration_s)
+                w += 0.5 * g.a * (1.0 - std::cos(2.0 * M_PI * (t - g.t0_s) / g.duration_s));
+        }
+        return w;
+    }
+    void impulse(double t, double &f, double &m) const {
+        f = m = 0.0;
+        for (int i = 0; i < n_impulses; ++i) {
+            const Pulse &p = impulses[i];
+            if (t >= p.t0_s && t < p.t0_s + p.duration_s) { f += p.a; m += p.b; }
+        }
+    }
+
+    // Right-hand side. `fhold` (optional) receives the friction force on each axis (the holding
+    // force for a stuck axis).
+    void deriv(double t, const Vec &s, double cmd, const Friction &mode, Vec &dx,
+               double *fhold) const {
+        const double U = airspeed(t);
+        const SecondOrder so = aero.at(U);
+        const Eigen::Vector3d q = s.segment<3>(0), qd = s.segment<3>(3);
+        const Eigen::Matrix<double, 6, 1> z = s.segment<6>(6);
+        const double w = gust_mps(t);
+        double g = 0.5 * w;
+        for (int i = 0; i < 2; ++i) g += so.A[i] * so.p[i] * s(12 + i);
+        Eigen::Vector3d rhs = so.F * cmd - so.C * qd - so.K * q - so.G * z - so.e_gust * g;
+        double f_imp, m_imp;
+        impulse(t, f_imp, m_imp);
+        rhs(0) += f_imp;
+        rhs(1) += m_imp;
+        if (cfg.nonlinear_cam) {
+            const double a = q(1);
+            double poly = 0.0, ap = 1.0;
+            for (double c : rig.cam_poly) { poly += c * ap; ap *= a; }
+            rhs(1) -= (rig.cam_k0_nm_per_rad * poly - rig.pitch_stiffness_nm_per_rad) * a;
+        }
+        // Servo row (M row 2 is the unit vector, so rhs(2) is beta'').
+        double bdd = rhs(2);
+        if (!cfg.servo_ideal) {
+            const double R = rig.servo_rate_limit_rad_s, lim = rig.servo_travel_deg * kDeg;
+            if ((qd(2) >= R && bdd > 0.0) || (qd(2) <= -R && bdd < 0.0)) bdd = 0.0;
+            if ((q(2) >= lim && qd(2) >= 0.0 && bdd > 0.0) ||
+                (q(2) <= -lim && qd(2) <= 0.0 && bdd < 0.0))
+                bdd = 0.0;
+        }
+        const Eigen::Matrix2d Ms = so.M.topLeftCorner<2, 2>();
+        const Eigen::Vector2d r = rhs.head<2>() - so.M.block<2, 1>(0, 2) * bdd;
+        double f[2] = {0.0, 0.0}, acc[2] = {0.0, 0.0};
+        for (int j = 0; j < 2; ++j)
+            if (!mode.stuck[j]) f[j] = -fc[j] * mode.dir[j];
+        if (mode.stuck[0] && mode.stuck[1]) {
+            f[0] = -r(0);
+            f[1] = -r(1);
+        } else if (mode.stuck[0]) {
+            acc[1] = (r(1) + f[1]) / Ms(1, 1);
+            f[0] = Ms(0, 1) * acc[1] - r(0);
+        } else if (mode.stuck[1]) {
+            acc[0] = (r(0) + f[0]) / Ms(0, 0);
+            f[1] = Ms(1, 0) * acc[0] - r(1);
+        } else {
+            const Eigen::Vector2d a2 = Ms.inverse() * (r + Eigen::Vector2d(f[0], f[1]));
+            acc[0] = a2(0);
+            acc[1] = a2(1);
+        }
+        if (fhold) { fhold[0] = f[0]; fhold[1] = f[1]; }
+        dx(0) = mode.stuck[0] ? 0.0 : qd(0);
+        dx(1) = mode.stuck[1] ? 0.0 : qd(1);
+        dx(2) = qd(2);
+        dx(3) = acc[0];
+        dx(4) = acc[1];
+        dx(5) = bdd;
+        for (int i = 0; i < 2; ++i) {
+            dx.segment<3>(6 + 3 * i) = -so.p[i] * z.segment<3>(3 * i) + q;
+            dx(12 + i) = -so.p[i] * s(12 + i) + w;
+        }
+    }
+
+    // Force needed to hold axis j still at state s (other axis in its current mode).
+    double holding_force(double t, const Vec &s, double cmd, int j) const {
+        Friction m = fr;
+        m.stuck[j] = true;
+        Vec probe = s, dx;
+        probe(3 + j) = 0.0;
+        double f[2];
+        deriv(t, probe, cmd, m, dx, f);
+        return f[j];
+    }
+
+    double gauss() {
+        auto next = [this]() {
+            uint64_t z = (rng += 0x9E3779B97F4A7C15ull);
+            z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+            z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+            z ^= z >> 31;
+            return (static_cast<double>(z >> 11) + 0.5) * (1.0 / 9007199254740992.0);
+        };
+        const double u1 = next(), u2 = next();
+        return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
+    }
+
+    void sample_encoders() {
+        for (int j = 0; j < 2; ++j) {
+            double v = x(j) / res[j];
+            if (cfg.encoder_noise_counts[j] > 0.0) v += cfg.encoder_noise_counts[j] * gauss();
+            if (!std::isfinite(v) || std::fabs(v) > 9.0e15) continue;
+            long long raw = std::llround(v);
+            for (int i = 0; i < n_glitches; ++i)
+                if (glitches[i].channel == j &&
+                    active(tick, glitches[i].at_tick, glitches[i].duration_ticks))
+                    raw += glitches[i].jump_counts;
+            bool frozen = false;
+            for (int i = 0; i < n_dropouts; ++i)
+                frozen = frozen || (dropouts[i].channel == j &&
+                                    active(tick, dropouts[i].at_tick, dropouts[i].duration_ticks));
+            if (!frozen) enc[j] = static_cast<uint16_t>(static_cast<unsigned long long>(raw));
+        }
+    }
+
+    void latch_frames(double t) {
+        // Edge k at k / frame_hz; tolerance of a millionth of a sub-step against rounding.
+        while (static_cast<double>(next_frame) / frame_hz <= t + 1e-6 * h_sub) {
+            double deg = pending_cmd_rad / kDeg;
+            const double lim = rig.servo_travel_deg;
+            if (deg > lim || deg < -lim) {
+                deg = std::clamp(deg, -lim, lim);
+                flags |= PLANT_FLAG_SERVO_TRAVEL;
+            }
+            if (rig.servo_resolution_deg > 0.0)
+                deg = std::round(deg / rig.servo_resolution_deg) * rig.servo_resolution_deg;
+            latched_cmd_rad = deg * kDeg;
+            ++next_frame;
+        }
+    }
+
+    void decide_friction(double t, double cmd) {
+        for (int j = 0; j < 2; ++j) {
+            if (fc[j] <= 0.0) { fr.stuck[j] = false; fr.dir[j] = sgn(x(3 + j)); continue; }
+            const double v = x(3 + j);
+            if (fr.stuck[j] || v == 0.0) {
+                const double fh = holding_force(t, x, cmd, j);
+                if (std::fabs(fh) <= fc[j]) {
+                    fr.stuck[j] = true;
+                    x(3 + j) = 0.0;
+                } else {
+                    fr.stuck[j] = false;
+                    fr.dir[j] = -sgn(fh);
+                }
+            } else {
+                fr.dir[j] = sgn(v);
+            }
+        }
+    }
+
+    void after_substep(double t, double cmd) {
+        // Stick when the sliding velocity reached or crossed zero and friction can hold.
+        for (int j = 0; j < 2; ++j) {
+            if (fc[j] <= 0.0 || fr.stuck[j]) continue;
+            const double v = x(3 + j);
+            if (sgn(v) != fr.dir[j]) {
+                const double fh = holding_force(t, x, cmd, j);
+                if (std::fabs(fh) <= fc[j]) {
+                    fr.stuck[j] = true;
+                    x(3 + j) = 0.0;
+                }
+            }
+        }
+        if (!cfg.servo_ideal) {
+            const double R = rig.servo_rate_limit_rad_s, lim = rig.servo_travel_deg * kDeg;
+            if (std::fabs(x(5)) >= R) {
+                x(5) = std::clamp(x(5), -R, R);
+                flags |= PLANT_FLAG_SERVO_RATE;
+            }
+            if (std::fabs(x(2)) >= lim) {
+                x(2) = std::clamp(x(2), -lim, lim);
+                if (x(2) * x(5) > 0.0) x(5) = 0.0;
+                flags |= PLANT_FLAG_SERVO_TRAVEL;
+            }
+        }
+        if (cfg.hard_stops) {
+            const double lim[2] = {rig.plunge_travel_m, rig.pitch_travel_deg * kDeg};
+            const uint32_t bit[2] = {PLANT_FLAG_STOP_PLUNGE, PLANT_FLAG_STOP_PITCH};
+            for (int j = 0; j < 2; ++j) {
+                if (std::fabs(x(j)) >= lim[j]) {
+                    x(j) = std::clamp(x(j), -lim[j], lim[j]);
+                    if (x(j) * x(3 + j) > 0.0) x(3 + j) = 0.0;
+                    flags |= bit[j];
+                }
+            }
+        }
+        if (x(1) > rig.stall_positive_deg * kDeg || x(1) < -rig.stall_negative_deg * kDeg)
+            flags |= PLANT_FLAG_STALL;
+        if (fr.stuck[0]) flags |= PLANT_FLAG_STICK_PLUNGE;
+        if (fr.stuck[1]) flags |= PLANT_FLAG_STICK_PITCH;
+    }
+
+    void step() {
+        flags = 0;
+        const uint64_t ns = static_cast<uint64_t>(cfg.substeps);
+        for (uint64_t n = 0; n < ns; ++n) {
+            const double t = static_cast<double>(tick * ns + n) * h_sub;
+            double cmd;
+            if (cfg.servo_ideal) {
+                cmd = latched_cmd_rad = pending_cmd_rad;
+            } else {
+                latch_frames(t);
+                cmd = latched_cmd_rad;
+            }
+            decide_friction(t, cmd);
+            const double hh = h_sub;
+            Vec k1, k2, k3, k4;
+            deriv(t, x, cmd, fr, k1, nullptr);
+            deriv(t + 0.5 * hh, x + 0.5 * hh * k1, cmd, fr, k2, nullptr);
+            deriv(t + 0.5 * hh, x + 0.5 * hh * k2, cmd, fr, k3, nullptr);
+            deriv(t + hh, x + hh * k3, cmd, fr, k4, nullptr);
+            x += (hh / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+            after_substep(t + hh, cmd);
+        }
+        ++tick;
+        latched_flags |= flags;
+        sample_encoders();
+    }
+};
+
+namespace {
+
+void set_err(char *errbuf, size_t errlen, const std::string &msg) {
+    if (errbuf != nullptr && errlen > 0) std::snprintf(errbuf, errlen, "%s", msg.c_str());
+}
+
+bool is_finite(double v) { return std::isfinite(v); }
+
+} // namespace
+
+extern "C" {
+
+plant_config_t plant_config_default(void) {
+    plant_config_t c;
+    std::memset(&c, 0, sizeof c);
+    c.tick_hz = 1000.0;
+    c.substeps = 4;
+    c.pwm_frame_hz = 0.0;
+    c.servo_ideal = 0;
+    c.nonlinear_cam = 0;
+    c.friction = 1;
+    c.hard_stops = 1;
+    c.encoder_noise_counts[0] = c.encoder_noise_counts[1] = 0.0;
+    c.noise_seed = 1;
+    return c;
+}
+
+int plant_create(const char *model_path, const plant_config_t *config, plant_t **out,
+                 char *errbuf, size_t errlen) {
+    if (out == nullptr) { set_err(errbuf, errlen, "plant_create: out is NULL"); return PLANT_ERR_ARG; }
+    *out = nullptr;
+    if (model_path == nullptr || config == nullptr) {
+        set_err(errbuf, errlen, "plant_create: model_path and config are required");
+        return PLANT_ERR_ARG;
+    }
+    const plant_config_t &c = *config;
+    if (!is_finite(c.tick_hz) || c.tick_hz <= 0.0) {
+        set_err(errbuf, errlen, "config tick_hz: must be a positive number");
+        return PLANT_ERR_CONFIG;
+    }
+    if (c.substeps < 1 || c.substeps > 1000) {
+        set_err(errbuf, errlen, "config substeps: must be 1..1000");
+        return PLANT_ERR_CONFIG;
+    }
+    for (int j = 0; j < PLANT_ENC_COUNT; ++j) {
+        if (!is_finite(c.encoder_noise_counts[j]) || c.encoder_noise_counts[j] < 0.0) {
+            set_err(errbuf, errlen, "config encoder_noise_counts: must be >= 0");
+            return PLANT_ERR_CONFIG;
+        }
+    }
+    try {
+        RigParams rig;
+        std::string err;
+        if (!hostsim::load_rig_model(model_path, rig, err)) {
+            set_err(errbuf, errlen, err);
+            return PLANT_ERR_MODEL;
+        }
+        const double frame_hz = c.pwm_frame_hz == 0.0 ? rig.servo_pwm_frame_hz : c.pwm_frame_hz;
+        if (!is_finite(frame_hz) || frame_hz < 50.0 || frame_hz > 333.0) {
+            set_err(errbuf, errlen,
+                    c.pwm_frame_hz == 0.0
+                        ? "model file '" + std::string(model_path) +
+                              "': key [servo] pwm_frame_hz: must be in 50..333"
+                        : std::string("config pwm_frame_hz: must be 0 (model file) or 50..333"));
+            return c.pwm_frame_hz == 0.0 ? PLANT_ERR_MODEL : PLANT_ERR_CONFIG;
+        }
+        plant *p = new plant(rig, c);
+        p->frame_hz = frame_hz;
+        p->h_sub = 1.0 / (c.tick_hz * c.substeps);
+        p->fc[0] = c.friction ? rig.plunge_coulomb_n : 0.0;
+        p->fc[1] = c.friction ? rig.pitch_coulomb_nm : 0.0;
+        p->res[0] = rig.plunge_m_per_count;
+        p->res[1] = 2.0 * M_PI / rig.pitch_counts_per_rev;
+        p->rng = c.noise_seed;
+        p->sample_encoders();
+        *out = p;
+        return PLANT_OK;
+    } catch (const std::bad_alloc &) {
+        set_err(errbuf, errlen, "plant_create: out of memory");
+        return PLANT_ERR_NOMEM;
+    } catch (const std::exception &e) {
+        set_err(errbuf, errlen, std::string("plant_create: ") + e.what());
+        return PLANT_ERR_MODEL;
+    }
+}
+
+void plant_destroy(plant_t *plant) { delete plant; }
+
+int plant_set_airspeed_profile(plant_t *p, const double *t_s, const double *u_mps, size_t n,
+                               plant_profile_t mode) {
+    if (p == nullptr || t_s == nullptr || u_mps == nullptr || n == 0 ||
+        (mode != PLANT_PROFILE_LINEAR && mode != PLANT_PROFILE_STEPS))
+        return PLANT_ERR_ARG;
+    for (size_t i = 0; i < n; ++i) {
+        if (!is_finite(t_s[i]) || !is_finite(u_mps[i]) || u_mps[i] < 0.0) return PLANT_ERR_ARG;
+        if (i > 0 && !(t_s[i] > t_s[i - 1])) return PLANT_ERR_ARG;
+    }
+    try {
+        p->prof_t.assign(t_s, t_s + n);
+        p->prof_u.assign(u_mps, u_mps + n);
+    } catch (const std::bad_alloc &) {
+        return PLANT_ERR_NOMEM;
+    }
+    p->prof_mode = mode;
+    return PLANT_OK;
+}
+
+int plant_set_initial_state(plant_t *p, const double x[PLANT_N_STATES]) {
+    if (p == nullptr || x == nullptr) return PLANT_ERR_ARG;
+    for (int i = 0; i < PLANT_N_STATES; ++i)
+        if (!is_finite(x[i])) return PLANT_ERR_ARG;
+    for (int i = 0; i < PLANT_N_STATES; ++i) p->x(i) = x[i];
+    p->x(12) = p->x(13) = 0.0;
+    p->fr = Friction{{false, false}, {0.0, 0.0}};
+    p->sample_encoders();
+    return PLANT_OK;
+}
+
+int plant_write_flap_command_rad(plant_t *p, double beta_com_rad) {
+    if (p == nullptr || !is_finite(beta_com_rad)) return PLANT_ERR_ARG;
+    p->pending_cmd_rad = beta_com_rad;
+    return PLANT_OK;
+}
+
+int plant_write_servo_pulse_us(plant_t *p, double pulse_us) {
+    if (p == nullptr || !is_finite(pulse_us)) return PLANT_ERR_ARG;
+    const double deg = (pulse_us - p->rig.pulse_neutral_us) / p->rig.pulse_us_per_deg;
+    p->pending_cmd_rad = deg * kDeg;
+    return PLANT_OK;
+}
+
+int plant_step(plant_t *p) {
+    if (p == nullptr) return PLANT_ERR_ARG;
+    p->step();
+    return PLANT_OK;
+}
+
+void plant_read_encoders(const plant_t *p, uint16_t counts[PLANT_ENC_COUNT]) {
+    if (p == nullptr || counts == nullptr) return;
+    counts[0] = p->enc[0];
+    counts[1] = p->enc[1];
+}
+
+void plant_get_state(const plant_t *p, double x[PLANT_N_STATES]) {
+    if (p == nullptr || x == nullptr) return;
+    for (int i = 0; i < PLANT_N_STATES; ++i) x[i] = p->x(i);
+}
+
+double plant_servo_command_rad(const plant_t *p) { return p ? p->latched_cmd_rad : 0.0; }
+double plant_airspeed_mps(const plant_t *p) {
+    return p ? p->airspeed(static_cast<double>(p->tick) / p->cfg.tick_hz) : 0.0;
+}
+double plant_time_s(const plant_t *p) {
+    return p ? static_cast<double>(p->tick) / p->cfg.tick_hz : 0.0;
+}
+uint64_t plant_tick(const plant_t *p) { return p ? p->tick : 0; }
+uint32_t plant_get_flags(const plant_t *p) { return p ? p->flags : 0; }
+uint32_t plant_get_latched_flags(const plant_t *p) { return p ? p->latched_flags : 0; }
+
+int plant_add_gust(plant_t *p, double t0_s, double duration_s, double peak_mps) {
+    if (p == nullptr || !is_finite(t0_s) || !is_finite(duration_s) || duration_s <= 0.0 ||
+        !is_finite(peak_mps))
+        return PLANT_ERR_ARG;
+    if (p->n_gusts >= kMaxDisturbances) return PLANT_ERR_FULL;
+    p->gusts[p->n_gusts++] = Pulse{t0_s, duration_s, peak_mps, 0.0};
+    return PLANT_OK;
+}
+
+int plant_add_impulse(plant_t *p, double t0_s, double duration_s, double force_n,
+                      double moment_nm) {
+    if (p == nullptr || !is_finite(t0_s) || !is_finite(duration_s) || duration_s <= 0.0 ||
+        !is_finite(force_n) || !is_finite(moment_nm))
+        return PLANT_ERR_ARG;
+    if (p->n_impulses >= kMaxDisturbances) return PLANT_ERR_FULL;
+    p->impulses[p->n_impulses++] = Pulse{t0_s, duration_s, force_n, moment_nm};
+    return PLANT_OK;
+}
+
+int plant_inject_encoder_glitch(plant_t *p, plant_enc_t channel, uint64_t at_tick,
+                                int32_t jump_counts, uint64_t duration_ticks) {
+    if (p == nullptr || channel < 0 || channel >= PLANT_ENC_COUNT) return PLANT_ERR_ARG;
+    if (p->n_glitches >= kMaxFaults) return PLANT_ERR_FULL;
+    p->glitches[p->n_glitches++] = Fault{channel, at_tick, duration_ticks, jump_counts};
+    return PLANT_OK;
+}
+
+int plant_inject_encoder_dropout(plant_t *p, plant_enc_t channel, uint64_t at_tick,
+                                 uint64_t duration_ticks) {
+    if (p == nullptr || channel < 0 || channel >= PLANT_ENC_COUNT) return PLANT_ERR_ARG;
+    if (p->n_dropouts >= kMaxFaults) return PLANT_ERR_FULL;
+    p->dropouts[p->n_dropouts++] = Fault{channel, at_tick, duration_ticks, 0};
+    return PLANT_OK;
+}
+
+int plant_linear_matrices(const plant_t *p, double u_mps,
+                          double A[PLANT_N_STATES * PLANT_N_STATES], double B[PLANT_N_STATES]) {
+    if (p == nullptr || A == nullptr || B == nullptr || !is_finite(u_mps) || u_mps < 0.0)
+        return PLANT_ERR_ARG;
+    Eigen::Matrix<double, 12, 12> Am;
+    Eigen::Matrix<double, 12, 1> Bm;
+    p->aero.state_space(u_mps, Am, Bm);
+    for (int i = 0; i < 12; ++i) {
+        for (int j = 0; j < 12; ++j) A[12 * i + j] = Am(i, j);
+        B[i] = Bm(i);
+    }
+    return PLANT_OK;
+}
+
+void plant_encoder_resolution(const plant_t *p, double res[PLANT_ENC_COUNT]) {
+    if (p == nullptr || res == nullptr) return;
+    res[0] = p->res[0];
+    res[1] = p->res[1];
+}
+
+} // extern "C"
