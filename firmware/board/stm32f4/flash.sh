@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# flash.sh: write an ELF to an STM32F4 through a debug probe (pyOCD or OpenOCD), one clear line on failure.
+# Uses the ELF (not the .bin) so only loaded sections are written and the gain sectors 1-2 survive.
+set -uo pipefail
+elf=${1:?usage: flash.sh firmware.elf}
+if [ ! -f "$elf" ]; then echo "flash: $elf not found (run make firmware)" >&2; exit 1; fi
+log=$(mktemp); trap 'rm -f "$log"' EXIT
+if command -v pyocd >/dev/null 2>&1; then
+  if ! pyocd list 2>/dev/null | grep -qE '^\s*[0-9]+\s'; then
+    echo "flash: no debug probe attached (pyocd list found none)" >&2; exit 1
+  fi
+  if pyocd flash -t stm32f405rg "$elf" >"$log" 2>&1; then echo "flash: wrote $elf (pyocd)"; exit 0; fi
+  echo "flash: pyocd failed: $(grep -iE 'error|fail' "$log" | head -n1)" >&2; exit 1
+elif command -v openocd >/dev/null 2>&1; then
+  if openocd -f interface/stlink.cfg -f target/stm32f4x.cfg \
+       -c "program $elf verify reset exit" >"$log" 2>&1; then
+    echo "flash: wrote $elf (openocd)"; exit 0
+  fi
+  if grep -qiE 'open failed|no device found|unable to find|LIBUSB_ERROR' "$log"; then
+    echo "flash: no debug probe attached (openocd found no ST-Link)" >&2
+  else
+    echo "flash: openocd failed: $(grep -iE 'error' "$log" | head -n1)" >&2
+  fi
+  exit 1
+else
+  echo "flash: no flashing tool: install openocd or pyocd (neither is on PATH)" >&2; exit 1
+fi

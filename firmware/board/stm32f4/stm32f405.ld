@@ -1,0 +1,62 @@
+/* stm32f405.ld: memory map of the STM32F405 (1 MiB flash, 128 KiB SRAM) for the aeroctl firmware. */
+/* Flash sectors 0-3 are 16 KiB, 4 is 64 KiB, 5-11 are 128 KiB (RM0090 table 5). Sector 0 holds
+ * only the vector table; sectors 1 and 2 are the A/B gain slots (never linked into, so
+ * flashing the ELF or HEX leaves stored gains alone; the raw .bin spans them and erases them);
+ * code starts at sector 3. */
+MEMORY
+{
+  FLASH_VEC (rx) : ORIGIN = 0x08000000, LENGTH = 16K
+  GAINS     (r)  : ORIGIN = 0x08004000, LENGTH = 32K
+  FLASH     (rx) : ORIGIN = 0x0800C000, LENGTH = 1024K - 48K
+  RAM       (rwx): ORIGIN = 0x20000000, LENGTH = 128K
+}
+
+ENTRY(Reset_Handler)
+
+_min_stack_bytes = 8K;
+_estack = ORIGIN(RAM) + LENGTH(RAM);
+_gain_slot_a = ORIGIN(GAINS);
+_gain_slot_b = ORIGIN(GAINS) + 16K;
+
+SECTIONS
+{
+  .isr_vector : { KEEP(*(.isr_vector)) } > FLASH_VEC
+
+  .text :
+  {
+    *(.text .text.*)
+    *(.rodata .rodata.*)
+    KEEP(*(.init)) KEEP(*(.fini))
+    . = ALIGN(4);
+  } > FLASH
+
+  .ARM.exidx : { *(.ARM.exidx* .gnu.linkonce.armexidx.*) } > FLASH
+
+  .data :
+  {
+    . = ALIGN(4);
+    _sdata = .;
+    *(.data .data.*)
+    . = ALIGN(4);
+    _edata = .;
+  } > RAM AT > FLASH
+  _sidata = LOADADDR(.data);
+
+  .bss (NOLOAD) :
+  {
+    . = ALIGN(4);
+    _sbss = .;
+    *(.bss .bss.* COMMON)
+    . = ALIGN(4);
+    _ebss = .;
+  } > RAM
+
+  /* Fails the link when static data leaves less than _min_stack_bytes for the stack. */
+  .stack_reserve (NOLOAD) :
+  {
+    . = ALIGN(8);
+    . = . + _min_stack_bytes;
+  } > RAM
+
+  /DISCARD/ : { *(.ARM.attributes.discard) }
+}
