@@ -1,0 +1,341 @@
+/* The control tick: encoders, commands, schedule, feedback, safety, servo, observer, telemetry. */
+#include "app.h"
+
+#include <assert.h>
+#include <math.h>
+#include <string.h>
+
+#define COUNT_OF(a) (sizeof(a) / sizeof((a)[0]))
+#define DEG (3.14159265358979f / 180.0f)
+
+const char *const app_cmd_names[APP_CMD_COUNT] = {
+    "none", "arm", "disarm", "set_airspeed", "exc_start", "exc_stop", "set_decimation",
+    "upload_entry", "commit_gains", "save_gains", "heartbeat",
+};
+static_assert(COUNT_OF(app_cmd_names) == APP_CMD_COUNT, "cmd names");
+
+const char *const app_nack_names[APP_NACK_COUNT] = {
+    "none", "unknown_cmd", "bad_arg", "arm_refused", "not_disarmed", "not_armed", "gains", "no_storage", "busy",
+};
+static_assert(COUNT_OF(app_nack_names) == APP_NACK_COUNT, "nack names");
+
+const char *const app_status_names[APP_STATUS_COUNT] = {
+    "enc_unhealthy", "no_gains", "airspeed_uncovered", "servo_clamped", "servo_rate_limited",
+    "servo_neutral", "exc_active", "blending",
+};
+static_assert(COUNT_OF(app_status_names) == APP_STATUS_COUNT, "status names");
+
+void app_params_default(app_params_t *p, float tick_hz, const gains_storage_t *storage)
+{
+    memset(p, 0, sizeof *p);
+    p->tick_hz = tick_hz;
+    p->enc.m_per_count = 1.0e-5f;
+    p->enc.rad_per_count = 6.28318530717959f / 10000.0f;
+    /* 1 m/s plunge and 50 rad/s pitch in one tick are beyond the rig's physics */
+    p->enc.glitch_counts[ENC_PLUNGE] = (int32_t)(1.0f / tick_hz / 1.0e-5f) + 1;
+    p->enc.glitch_counts[ENC_PITCH] = (int32_t)(50.0f / tick_hz / (6.28318530717959f / 10000.0f)) + 1;
+    p->enc.healthy_after_ticks = (uint32_t)(0.1f * tick_hz);
+    p->servo.travel_rad = 32.0f * DEG;
+    p->servo.rate_limit_rad_s = 4.75f;
+    p->servo.quantum_rad = 0.016f * DEG;
+    p->servo.tick_hz = tick_hz;
+    p->servo.pulse_neutral_us = 1500.0f;
+    p->servo.pulse_us_per_deg = 10.0f;
+    p->safety.stall_pos_rad = 13.0f * DEG;
+    p->safety.stall_neg_rad = 15.0f * DEG;
+    p->safety.plunge_travel_m = 0.04f;
+    p->safety.plunge_margin_m = 0.005f;
+    p->safety.pitch_travel_rad = 28.0f * DEG;
+    p->safety.pitch_margin_rad = 2.0f * DEG;
+    p->safety.overrun_limit = 10;
+    p->safety.heartbeat_timeout_ticks = (uint32_t)(0.5f * tick_hz);
+    p->exc.tick_hz = tick_hz;
+    p->exc.max_amplitude_rad = 10.0f * DEG;
+    p->ctl.blend_ticks = (uint16_t)(0.05f * tick_hz);
+    p->gains.tick_hz = tick_hz;
+    p->telemetry_decimation = 10;
+    p->airspeed_max_m_s = 40.0f;
+    p->storage = storage;
+}
+
+int app_init(app_state_t *s, const app_params_t *p, const gains_set_t *builtin)
+{
+    memset(s, 0, sizeof *s);
+    obs_init(&s->obs);
+    ctl_init(&s->ctl);
+    servo_init(&s->servo);
+    exc_init(&s->exc);
+    safety_init(&s->safety);
+    gains_init(&s->gains);
+    s->started = false;
+    s->airspeed_m_s = 0.0f;
+    s->decimation = p->telemetry_decimation ? p->telemetry_decimation : 1;
+    s->tlm_countdown = 0;
+    s->obs_entry = -1;
+    int rc = GAINS_ERR_NO_VALID_SLOT;
+    if (p->storage) rc = gains_load(&s->gains, &p->gains, p->storage);
+    if (rc != GAINS_OK && builtin) rc = gains_install(&s->gains, &p->gains, builtin);
+    return rc;
+}
+
+static bool gains_loaded(const app_state_t *s)
+{
+    return gains_active(&s->gains)->n_entries > 0;
+}
+
+typedef struct {
+    safety_event_t event;
+    int event_ack;        /* index into out->acks of the arm/disarm, -1 none */
+    bool invalid;
+    bool heartbeat;
+} cmd_summary_t;
+
+static void ack_fill(app_ack_t *a, const app_cmd_t *c, bool ok, app_nack_t reason, int32_t detail)
+{
+    memset(a, 0, sizeof *a);
+    a->seq = c->seq;
+    a->kind = c->kind;
+    a->ok = ok;
+    a->reason = reason;
+    a->detail = detail;
+}
+
+static void handle_cmd(app_state_t *s, const app_params_t *p, const app_cmd_t *c, app_ack_t *a,
+                       int ack_index, cmd_summary_t *sum)
+{
+    bool armed = s->safety.mode == SAFETY_ARMED;
+    ack_fill(a, c, true, APP_NACK_NONE, 0);
+    switch (c->kind) {
+    case APP_CMD_ARM:
+    case APP_CMD_DISARM:
+        if (sum->event != SAFETY_EV_NONE) {
+            ack_fill(a, c, false, APP_NACK_BUSY, 0);
+            break;
+        }
+        sum->event = c->kind == APP_CMD_ARM ? SAFETY_EV_ARM : SAFETY_EV_DISARM;
+        sum->event_ack = ack_index; /* completed after safety_step */
+        break;
+    case APP_CMD_SET_AIRSPEED: {
+        float v = c->arg.airspeed_m_s;
+        if (!isfinite(v) || v < 0.0f || v > p->airspeed_max_m_s) {
+            ack_fill(a, c, false, APP_NACK_BAD_ARG, 0);
+            sum->invalid = true;
+        } else if (armed && gains_set_find(gains_active(&s->gains), v) < 0) {
+            /* armed with no design for this airspeed: the loop would be wrong, so it trips */
+            ack_fill(a, c, false, APP_NACK_BAD_ARG, SAFETY_REFUSE_AIRSPEED_UNCOVERED);
+            sum->invalid = true;
+        } else {
+            s->airspeed_m_s = v;
+        }
+        break;
+    }
+    case APP_CMD_EXC_START:
+        if (!armed) {
+            ack_fill(a, c, false, APP_NACK_NOT_ARMED, 0);
+        } else if (exc_start(&s->exc, &p->exc, &c->arg.exc) != 0) {
+            ack_fill(a, c, false, APP_NACK_BAD_ARG, 0);
+            sum->invalid = true;
+        }
+        break;
+    case APP_CMD_EXC_STOP:
+        exc_stop(&s->exc);
+        break;
+    case APP_CMD_SET_DECIMATION:
+        if (c->arg.decimation < 1) {
+            ack_fill(a, c, false, APP_NACK_BAD_ARG, 0);
+            sum->invalid = true;
+        } else {
+            s->decimation = c->arg.decimation;
+            s->tlm_countdown = 0;
+        }
+        break;
+    case APP_CMD_UPLOAD_ENTRY: {
+        const app_upload_t *u = &c->arg.upload;
+        if (!u->entry) {
+            ack_fill(a, c, false, APP_NACK_BAD_ARG, 0);
+            sum->invalid = true;
+            break;
+        }
+        int rc = gains_stage_entry(&s->gains, &p->gains, u->index, u->n_entries, u->set_name, u->set_hash, u->entry);
+        if (rc) ack_fill(a, c, false, APP_NACK_GAINS, rc);
+        break;
+    }
+    case APP_CMD_COMMIT_GAINS: {
+        if (s->safety.mode != SAFETY_DISARMED) {
+            ack_fill(a, c, false, APP_NACK_NOT_DISARMED, 0);
+            break;
+        }
+        int rc = gains_commit(&s->gains, &p->gains, 0);
+        if (rc) {
+            ack_fill(a, c, false, APP_NACK_GAINS, rc);
+        } else {
+            /* new set, new state contract: start the estimate over */
+            obs_init(&s->obs);
+            ctl_init(&s->ctl);
+            s->obs_entry = -1;
+        }
+        break;
+    }
+    case APP_CMD_SAVE_GAINS: {
+        if (s->safety.mode != SAFETY_DISARMED) {
+            ack_fill(a, c, false, APP_NACK_NOT_DISARMED, 0);
+        } else if (!p->storage) {
+            ack_fill(a, c, false, APP_NACK_NO_STORAGE, 0);
+        } else {
+            int rc = gains_save(&s->gains, p->storage);
+            if (rc) ack_fill(a, c, false, APP_NACK_GAINS, rc);
+        }
+        break;
+    }
+    case APP_CMD_HEARTBEAT:
+        break;
+    case APP_CMD_NONE:
+    case APP_CMD_COUNT:
+    default:
+        ack_fill(a, c, false, APP_NACK_UNKNOWN_CMD, 0);
+        sum->invalid = true;
+        break;
+    }
+    if (!sum->invalid || a->ok) sum->heartbeat = true;
+}
+
+int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_t *out)
+{
+    int rc = 0;
+    enc_in_t ei = {{in->enc_raw_counts[ENC_PLUNGE], in->enc_raw_counts[ENC_PITCH]}};
+    if (!s->started) {
+        enc_init(&s->enc, &ei);
+        s->started = true;
+    }
+    enc_out_t eo;
+    enc_step(&s->enc, &p->enc, &ei, &eo);
+    const float y[GAINS_N_OUT] = {eo.h_m, eo.alpha_rad};
+
+    /* commands */
+    cmd_summary_t sum = {SAFETY_EV_NONE, -1, false, false};
+    uint16_t n = in->n_cmds;
+    if (n > APP_MAX_CMDS_PER_TICK) {
+        n = APP_MAX_CMDS_PER_TICK;
+        rc = -1;
+    }
+    if (!in->cmds) n = 0;
+    for (uint16_t i = 0; i < n; i++) handle_cmd(s, p, &in->cmds[i], &out->acks[i], (int)i, &sum);
+    out->n_acks = n;
+
+    /* schedule and feedback from x^[k|k-1] */
+    const gains_set_t *set = gains_active(&s->gains);
+    bool have_gains = gains_loaded(s);
+    int entry = have_gains ? ctl_select(&s->ctl, &p->ctl, set, s->airspeed_m_s) : -1;
+    if (entry < 0) ctl_init(&s->ctl);
+    ctl_out_t co = {0.0f, 1.0f, -1};
+    ctl_step(&s->ctl, &p->ctl, set, &s->obs, &co);
+
+    /* safety */
+    safety_in_t si = {
+        .h_m = eo.h_m,
+        .alpha_rad = eo.alpha_rad,
+        .enc_glitch = eo.glitch,
+        .enc_healthy = enc_healthy(&s->enc, &p->enc),
+        .overrun = in->overrun,
+        .heartbeat = sum.heartbeat,
+        .invalid_cmd = sum.invalid,
+        .event = sum.event,
+        .gains_valid = have_gains,
+        .airspeed_covered = entry >= 0,
+        .servo_neutral = servo_at_neutral(&s->servo),
+    };
+    safety_out_t so;
+    safety_step(&s->safety, &p->safety, &si, &so);
+    if (sum.event_ack >= 0 && !so.event_accepted) {
+        app_ack_t *a = &out->acks[sum.event_ack];
+        a->ok = false;
+        a->reason = APP_NACK_ARM_REFUSED;
+        a->detail = (int32_t)so.refusal;
+    }
+
+    /* servo: follows u only when armed; otherwise a rate-limited return to neutral, because the
+     * physical servo cannot move faster anyway and the observer then sees the true flap */
+    float exc = 0.0f;
+    float req = 0.0f;
+    if (so.mode == SAFETY_ARMED) {
+        exc = exc_step(&s->exc, &p->exc);
+        req = co.u_rad + exc;
+    } else {
+        exc_stop(&s->exc);
+    }
+    servo_in_t vi = {req};
+    servo_out_t vo;
+    servo_step(&s->servo, &p->servo, &vi, &vo);
+    out->pulse_us = vo.pulse_us;
+    out->beta_rad = vo.beta_rad;
+
+    /* observer x^[k+1|k] with the applied command */
+    if (entry >= 0) {
+        if (s->obs_entry < 0) obs_init(&s->obs); /* re-entering coverage: old x^ is stale */
+        obs_step(&s->obs, &set->entry[entry], y, vo.beta_rad);
+        s->obs_entry = (int16_t)entry;
+    } else {
+        s->obs_entry = -1;
+    }
+
+    /* acks echo the state after this tick */
+    for (uint16_t i = 0; i < out->n_acks; i++) {
+        app_ack_t *a = &out->acks[i];
+        a->mode = s->safety.mode;
+        a->trip = s->safety.trip;
+        a->staged_count = s->gains.staged_count;
+        memcpy(a->gains_hash, gains_active(&s->gains)->hash, GAINS_HASH_LEN);
+        if (a->ok) s->cmds_ok++;
+        else s->cmds_rejected++;
+    }
+
+    /* telemetry every `decimation` ticks */
+    out->telemetry_ready = false;
+    if (s->tlm_countdown == 0) {
+        s->tlm_countdown = s->decimation;
+        app_telemetry_t *t = &out->tlm;
+        memset(t, 0, sizeof *t);
+        set = gains_active(&s->gains);
+        t->tick = in->tick;
+        t->time_s = (float)in->tick / p->tick_hz;
+        t->raw_counts[0] = ei.raw_counts[0];
+        t->raw_counts[1] = ei.raw_counts[1];
+        t->counts[0] = eo.counts[0];
+        t->counts[1] = eo.counts[1];
+        t->y[0] = y[0];
+        t->y[1] = y[1];
+        t->u_fb_rad = co.u_rad;
+        t->exc_rad = exc;
+        t->beta_cmd_rad = req;
+        t->beta_applied_rad = vo.beta_rad;
+        t->pulse_us = vo.pulse_us;
+        t->n_states = entry >= 0 ? set->entry[entry].n_states : 0;
+        for (uint16_t i = 0; i < t->n_states; i++) t->xhat[i] = s->obs.xhat[i];
+        t->innov[0] = s->obs.innov[0];
+        t->innov[1] = s->obs.innov[1];
+        t->airspeed_m_s = s->airspeed_m_s;
+        t->entry = (int16_t)entry;
+        t->mode = s->safety.mode;
+        t->trip = s->safety.trip;
+        t->cond_mask = so.cond_mask;
+        uint32_t st = 0;
+        if (!si.enc_healthy) st |= 1u << APP_STATUS_ENC_UNHEALTHY;
+        if (!have_gains) st |= 1u << APP_STATUS_NO_GAINS;
+        if (entry < 0) st |= 1u << APP_STATUS_AIRSPEED_UNCOVERED;
+        if (vo.clamped) st |= 1u << APP_STATUS_SERVO_CLAMPED;
+        if (vo.rate_limited) st |= 1u << APP_STATUS_SERVO_RATE_LIMITED;
+        if (servo_at_neutral(&s->servo)) st |= 1u << APP_STATUS_SERVO_NEUTRAL;
+        if (s->exc.active) st |= 1u << APP_STATUS_EXC_ACTIVE;
+        if (co.blend_w < 1.0f) st |= 1u << APP_STATUS_BLENDING;
+        t->status_bits = st;
+        t->overruns_total = s->safety.overruns_total;
+        t->glitches_total = s->enc.glitch_total;
+        t->trips_total = s->safety.trips_total;
+        t->cmds_ok = s->cmds_ok;
+        t->cmds_rejected = s->cmds_rejected;
+        memcpy(t->gains_hash, set->hash, GAINS_HASH_LEN);
+        out->telemetry_ready = true;
+    }
+    s->tlm_countdown--;
+    return rc;
+}

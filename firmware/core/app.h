@@ -1,0 +1,177 @@
+/* The whole control tick: app_step() is called once per tick by every board's main. */
+#ifndef AEROCTL_APP_H
+#define AEROCTL_APP_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "ctl.h"
+#include "enc.h"
+#include "exc.h"
+#include "gains.h"
+#include "obs.h"
+#include "safety.h"
+#include "servo.h"
+
+#define APP_MAX_CMDS_PER_TICK 8
+
+typedef enum {
+    APP_CMD_NONE = 0,
+    APP_CMD_ARM,
+    APP_CMD_DISARM,          /* also clears a fault once its condition is gone */
+    APP_CMD_SET_AIRSPEED,    /* the tunnel airspeed, selects the schedule entry */
+    APP_CMD_EXC_START,       /* only while armed */
+    APP_CMD_EXC_STOP,
+    APP_CMD_SET_DECIMATION,  /* telemetry every N ticks, N >= 1 */
+    APP_CMD_UPLOAD_ENTRY,    /* stage one entry (index 0 restarts staging) */
+    APP_CMD_COMMIT_GAINS,    /* validate + swap the staged set; only while disarmed */
+    APP_CMD_SAVE_GAINS,      /* persist the active set to the A/B storage; only while disarmed */
+    APP_CMD_HEARTBEAT,
+    APP_CMD_COUNT
+} app_cmd_kind_t;
+extern const char *const app_cmd_names[APP_CMD_COUNT];
+
+typedef struct {
+    uint16_t index;                /* 0 .. n_entries-1, in order */
+    uint16_t n_entries;
+    char set_name[GAINS_NAME_LEN];
+    uint8_t set_hash[GAINS_HASH_LEN];
+    const gains_entry_t *entry;    /* owned by the caller; copied during app_step */
+} app_upload_t;
+
+/* A received, already authenticated command (the link layer decodes LCM into this). */
+typedef struct {
+    app_cmd_kind_t kind;
+    uint32_t seq;                  /* echoed in the ack */
+    union {
+        float airspeed_m_s;        /* SET_AIRSPEED */
+        exc_config_t exc;          /* EXC_START */
+        uint16_t decimation;       /* SET_DECIMATION */
+        app_upload_t upload;       /* UPLOAD_ENTRY */
+    } arg;
+} app_cmd_t;
+
+typedef enum {
+    APP_NACK_NONE = 0,
+    APP_NACK_UNKNOWN_CMD,
+    APP_NACK_BAD_ARG,        /* also trips INVALID_CMD when armed */
+    APP_NACK_ARM_REFUSED,    /* detail = safety_refusal_t */
+    APP_NACK_NOT_DISARMED,
+    APP_NACK_NOT_ARMED,
+    APP_NACK_GAINS,          /* detail = gains_err_t (negative) */
+    APP_NACK_NO_STORAGE,
+    APP_NACK_BUSY,           /* a second arm/disarm in the same tick, or too many commands */
+    APP_NACK_COUNT
+} app_nack_t;
+extern const char *const app_nack_names[APP_NACK_COUNT];
+
+typedef struct {
+    uint32_t seq;
+    app_cmd_kind_t kind;
+    bool ok;
+    app_nack_t reason;
+    int32_t detail;
+    safety_mode_t mode;             /* after this tick */
+    safety_trip_t trip;
+    uint16_t staged_count;          /* entries staged so far */
+    uint8_t gains_hash[GAINS_HASH_LEN]; /* active set */
+} app_ack_t;
+
+/* Status bits in telemetry (besides the safety cond_mask). */
+typedef enum {
+    APP_STATUS_ENC_UNHEALTHY = 0,
+    APP_STATUS_NO_GAINS,
+    APP_STATUS_AIRSPEED_UNCOVERED,
+    APP_STATUS_SERVO_CLAMPED,
+    APP_STATUS_SERVO_RATE_LIMITED,
+    APP_STATUS_SERVO_NEUTRAL,
+    APP_STATUS_EXC_ACTIVE,
+    APP_STATUS_BLENDING,
+    APP_STATUS_COUNT
+} app_status_bit_t;
+extern const char *const app_status_names[APP_STATUS_COUNT];
+
+typedef struct {
+    uint32_t tick;
+    float time_s;                       /* tick / tick_hz */
+    uint16_t raw_counts[ENC_COUNT];
+    int32_t counts[ENC_COUNT];
+    float y[GAINS_N_OUT];               /* h_m, alpha_rad */
+    float u_fb_rad;                     /* -K x^ */
+    float exc_rad;                      /* excitation added */
+    float beta_cmd_rad;                 /* requested: u_fb + exc when armed, 0 otherwise */
+    float beta_applied_rad;             /* after servo shaping (fed to the observer) */
+    float pulse_us;
+    uint16_t n_states;
+    float xhat[GAINS_MAX_STATES];       /* x^[k+1|k] after this tick's update */
+    float innov[GAINS_N_OUT];
+    float airspeed_m_s;
+    int16_t entry;                      /* schedule entry in use, -1 none */
+    safety_mode_t mode;
+    safety_trip_t trip;                 /* latched reason in FAULT */
+    uint32_t cond_mask;                 /* safety conditions present, bit per safety_trip_t */
+    uint32_t status_bits;               /* bit per app_status_bit_t */
+    uint32_t overruns_total;
+    uint32_t glitches_total;
+    uint32_t trips_total;
+    uint32_t cmds_ok;
+    uint32_t cmds_rejected;
+    uint8_t gains_hash[GAINS_HASH_LEN];
+} app_telemetry_t;
+
+typedef struct {
+    float tick_hz;
+    enc_params_t enc;
+    servo_params_t servo;
+    safety_params_t safety;
+    exc_params_t exc;
+    ctl_params_t ctl;
+    gains_params_t gains;
+    uint16_t telemetry_decimation;     /* initial N */
+    float airspeed_max_m_s;            /* SET_AIRSPEED accepts 0 .. this */
+    const gains_storage_t *storage;    /* NULL = no persistence */
+} app_params_t;
+
+typedef struct {
+    uint32_t tick;                     /* monotonic tick counter from the board */
+    uint16_t enc_raw_counts[ENC_COUNT];
+    bool overrun;                      /* the previous tick overran its period */
+    const app_cmd_t *cmds;
+    uint16_t n_cmds;                   /* <= APP_MAX_CMDS_PER_TICK */
+} app_in_t;
+
+typedef struct {
+    float pulse_us;                    /* servo pulse to latch */
+    float beta_rad;                    /* applied flap command */
+    bool telemetry_ready;              /* tlm holds a new frame */
+    app_telemetry_t tlm;
+    uint16_t n_acks;
+    app_ack_t acks[APP_MAX_CMDS_PER_TICK];
+} app_out_t;
+
+typedef struct {
+    enc_state_t enc;
+    obs_state_t obs;
+    ctl_state_t ctl;
+    servo_state_t servo;
+    exc_state_t exc;
+    safety_state_t safety;
+    gains_state_t gains;
+    bool started;                      /* encoders zeroed at the first tick */
+    float airspeed_m_s;
+    uint16_t decimation;
+    uint16_t tlm_countdown;
+    uint32_t cmds_ok, cmds_rejected;
+    int16_t obs_entry;                 /* entry the observer last ran, -1 none */
+} app_state_t;
+
+/* Fills p with the nata-1997 rig values (board config may override any field). */
+void app_params_default(app_params_t *p, float tick_hz, const gains_storage_t *storage);
+/* Boot: DISARMED; gains from the newest valid storage slot, else `builtin` (may be NULL), else
+ * none (arming refused). Returns 0 if a set is active, or a gains_err_t. */
+int app_init(app_state_t *s, const app_params_t *p, const gains_set_t *builtin);
+/* One tick. Returns 0, or -1 if more than APP_MAX_CMDS_PER_TICK commands were passed (only
+ * the first APP_MAX_CMDS_PER_TICK are handled and acked; the board must queue the rest). */
+int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_t *out);
+
+#endif

@@ -1,0 +1,59 @@
+/* Fixed-point helpers shared by the fixed-build kernels: rounding shifts and saturation. */
+#ifndef AEROCTL_CORE_Q_H
+#define AEROCTL_CORE_Q_H
+
+#include <math.h>
+#include <stdint.h>
+
+/* Saturating int64 add (no overflow UB). */
+static inline int64_t q_add_sat64(int64_t a, int64_t b)
+{
+    if (b > 0 && a > INT64_MAX - b) return INT64_MAX;
+    if (b < 0 && a < INT64_MIN - b) return INT64_MIN;
+    return a + b;
+}
+
+static inline int32_t q_sat32(int64_t v)
+{
+    if (v > INT32_MAX) return INT32_MAX;
+    if (v < INT32_MIN) return INT32_MIN;
+    return (int32_t)v;
+}
+
+/* v * 2^-s rounded to nearest, ties away from zero, for s >= 0. Scaling: exact but for the one
+ * rounding (<= 0.5 LSB of the result); computed on the magnitude so no implementation-defined
+ * right shift of negative numbers is involved; INT64_MIN is handled (magnitude 2^63 fits u64). */
+static inline int64_t q_rshift_round(int64_t v, int s)
+{
+    if (s <= 0) return v;
+    if (s > 62) return 0;
+    uint64_t m = v >= 0 ? (uint64_t)v : (uint64_t)(-(v + 1)) + 1u;
+    m = (m + ((uint64_t)1 << (s - 1))) >> s;
+    return v >= 0 ? (int64_t)m : -(int64_t)m;
+}
+
+/* Re-express v from Q(from) to Q(to). Scaling: to < from rounds (<= 0.5 LSB of Q(to));
+ * to > from shifts left and saturates to +/-2^62 instead of overflowing. */
+static inline int64_t q_rescale(int64_t v, int from, int to)
+{
+    if (to <= from) return q_rshift_round(v, from - to);
+    int s = to - from;
+    const int64_t lim = (int64_t)1 << 62;
+    if (s >= 62) return v > 0 ? lim : (v < 0 ? -lim : 0);
+    if (v > (lim >> s)) return lim;
+    if (v < -(lim >> s)) return -lim;
+    return v * ((int64_t)1 << s);
+}
+
+/* round(x * 2^frac) saturated to int32 (NaN -> 0). Scaling: ldexpf is exact; |x| 2^frac >= 2^31
+ * saturates. */
+static inline int32_t q_from_float(float x, int frac)
+{
+    if (!(x == x)) return 0;
+    float v = roundf(ldexpf(x, frac));
+    if (v >= 2147483648.0f) return INT32_MAX;
+    if (v <= -2147483648.0f) return INT32_MIN;
+    return (int32_t)v;
+}
+
+#endif

@@ -1,0 +1,45 @@
+/* Encoder decoding: 16-bit wrapping counters -> unwrapped counts relative to power-up -> SI units. */
+#ifndef AEROCTL_ENC_H
+#define AEROCTL_ENC_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+typedef enum { ENC_PLUNGE = 0, ENC_PITCH = 1, ENC_COUNT = 2 } enc_channel_t;
+extern const char *const enc_channel_names[ENC_COUNT];
+
+typedef struct {
+    float m_per_count;            /* plunge resolution, e.g. 1e-5 */
+    float rad_per_count;          /* pitch resolution, e.g. 2*pi/10000 */
+    int32_t glitch_counts[ENC_COUNT]; /* a per-tick |delta| above this is physically impossible */
+    uint32_t healthy_after_ticks; /* ticks without a glitch before the encoders count as healthy */
+} enc_params_t;
+
+typedef struct {
+    uint16_t last_raw_counts[ENC_COUNT]; /* last accepted raw reading */
+    int32_t counts[ENC_COUNT];           /* unwrapped, relative to the reading at init */
+    uint32_t glitch_total;               /* glitches since init */
+    uint32_t ticks_since_glitch;         /* saturating */
+    bool glitch_now;                     /* a glitch in the latest step */
+} enc_state_t;
+
+typedef struct {
+    uint16_t raw_counts[ENC_COUNT]; /* hardware counters, free-running, wrapping */
+} enc_in_t;
+
+typedef struct {
+    float h_m;        /* plunge, positive down */
+    float alpha_rad;  /* pitch, positive nose up */
+    int32_t counts[ENC_COUNT];
+    bool glitch;      /* a channel jumped more than its threshold this tick (sample rejected) */
+} enc_out_t;
+
+/* Zero both channels at the current readings (power-up). */
+void enc_init(enc_state_t *s, const enc_in_t *first);
+/* Unwrap one reading. A glitching channel keeps its last accepted value and reference, so a
+ * single bad read recovers next tick while a lasting jump keeps glitching. Returns 0, or 1 when
+ * this tick glitched. */
+int enc_step(enc_state_t *s, const enc_params_t *p, const enc_in_t *in, enc_out_t *out);
+bool enc_healthy(const enc_state_t *s, const enc_params_t *p);
+
+#endif

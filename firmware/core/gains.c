@@ -1,0 +1,437 @@
+/* Gain store: validation, staged upload, atomic swap at a tick boundary, A/B persistence. */
+#include "gains.h"
+
+#include <assert.h>
+#include <math.h>
+#include <string.h>
+
+#include "sha256.h"
+
+const char *const gains_err_names[GAINS_ERR_COUNT] = {
+    "ok", "size", "nonfinite", "padding", "qfmt", "digest", "set_hash", "airspeed",
+    "mismatch", "unstable", "incomplete", "armed", "storage", "no_valid_slot", "empty", "tick",
+};
+static_assert(GAINS_HASH_LEN == SHA256_DIGEST_BYTES, "digest size");
+static_assert(sizeof(gains_err_names) / sizeof(gains_err_names[0]) == GAINS_ERR_COUNT,
+              "gains_err_names must name every code");
+
+#define NS GAINS_MAX_STATES
+#define NO GAINS_N_OUT
+
+/* Canonical bytes go to a buffer, a running SHA-256, or both, so digesting needs no
+ * GAINS_ENTRY_WIRE_BYTES buffer on the stack. */
+typedef struct {
+    uint8_t *buf;
+    sha256_state_t *sh;
+    size_t n;
+} sink_t;
+
+static void put(sink_t *k, const uint8_t *b, size_t len)
+{
+    if (k->buf) memcpy(k->buf + k->n, b, len);
+    if (k->sh) sha256_update(k->sh, b, len);
+    k->n += len;
+}
+
+static void put_u32(sink_t *k, uint32_t v)
+{
+    const uint8_t b[4] = {(uint8_t)v, (uint8_t)(v >> 8), (uint8_t)(v >> 16), (uint8_t)(v >> 24)};
+    put(k, b, 4);
+}
+
+static void put_f32s(sink_t *k, const float *f, size_t n)
+{
+    for (size_t i = 0; i < n; i++) {
+        uint32_t v;
+        memcpy(&v, &f[i], sizeof v);
+        put_u32(k, v);
+    }
+}
+
+static void put_i32s(sink_t *k, const int32_t *v, size_t n)
+{
+    for (size_t i = 0; i < n; i++) put_u32(k, (uint32_t)v[i]);
+}
+
+static void serialize(const gains_entry_t *e, sink_t *k)
+{
+    const uint8_t ns[2] = {(uint8_t)e->n_states, (uint8_t)(e->n_states >> 8)};
+    put(k, ns, 2);
+    const float hdr[4] = {e->airspeed_lo_m_s, e->airspeed_hi_m_s, e->design_airspeed_m_s, e->tick_hz};
+    put_f32s(k, hdr, 4);
+    put_f32s(k, e->Phi, NS * NS);
+    put_f32s(k, e->Gamma, NS);
+    put_f32s(k, e->L, NS * NO);
+    put_f32s(k, e->C, NO * NS);
+    put_f32s(k, e->K, NS);
+    const int8_t q[8] = {e->q.phi, e->q.gamma, e->q.l, e->q.c, e->q.k, e->q.x, e->q.y, e->q.u};
+    uint8_t qb[8];
+    memcpy(qb, q, sizeof qb);
+    put(k, qb, 8);
+    put_i32s(k, e->Phi_q, NS * NS);
+    put_i32s(k, e->Gamma_q, NS);
+    put_i32s(k, e->L_q, NS * NO);
+    put_i32s(k, e->C_q, NO * NS);
+    put_i32s(k, e->K_q, NS);
+}
+
+size_t gains_entry_serialize(const gains_entry_t *e, uint8_t *buf)
+{
+    sink_t k = {buf, NULL, 0};
+    serialize(e, &k);
+    return k.n;
+}
+
+void gains_entry_digest(const gains_entry_t *e, uint8_t out[GAINS_HASH_LEN])
+{
+    sha256_state_t sh;
+    sha256_init(&sh);
+    sink_t k = {NULL, &sh, 0};
+    serialize(e, &k);
+    sha256_final(&sh, out);
+}
+
+/* Quantise x to Q(frac): round half away from zero of x * 2^frac, saturated to int32.
+ * Scaling: ldexpf is exact (power of two), so the only error is the final rounding (<= 0.5 LSB);
+ * |x| * 2^frac >= 2^31 saturates to INT32_MAX/INT32_MIN. */
+static int32_t quantize(float x, int frac)
+{
+    float v = roundf(ldexpf(x, frac));
+    if (v >= 2147483648.0f) return INT32_MAX;
+    if (v <= -2147483648.0f) return INT32_MIN;
+    return (int32_t)v;
+}
+
+/* The quantised copy may come from the double design value: accept one LSB plus one float ulp. */
+static int q_matches(float x, int32_t xq, int frac)
+{
+    float back = ldexpf((float)xq, -frac);
+    float tol = ldexpf(1.0f, -frac) + fabsf(x) * 2.4e-7f;
+    if (xq == INT32_MAX || xq == INT32_MIN) return 0; /* saturated: the format is too small */
+    return fabsf(back - x) <= tol;
+}
+
+static int qfmt_ok(const gains_qfmt_t *q)
+{
+    const int8_t f[8] = {q->phi, q->gamma, q->l, q->c, q->k, q->x, q->y, q->u};
+    for (size_t i = 0; i < 8; i++)
+        if (f[i] < 0 || f[i] > 31) return 0;
+    return 1;
+}
+
+int gains_entry_finalize(gains_entry_t *e)
+{
+    if (!qfmt_ok(&e->q)) return GAINS_ERR_QFMT;
+    for (size_t i = 0; i < NS * NS; i++) e->Phi_q[i] = quantize(e->Phi[i], e->q.phi);
+    for (size_t i = 0; i < NS; i++) e->Gamma_q[i] = quantize(e->Gamma[i], e->q.gamma);
+    for (size_t i = 0; i < NS * NO; i++) e->L_q[i] = quantize(e->L[i], e->q.l);
+    for (size_t i = 0; i < NO * NS; i++) e->C_q[i] = quantize(e->C[i], e->q.c);
+    for (size_t i = 0; i < NS; i++) e->K_q[i] = quantize(e->K[i], e->q.k);
+    gains_entry_digest(e, e->digest);
+    return GAINS_OK;
+}
+
+typedef struct {
+    const float *f;
+    const int32_t *q;
+    int frac;
+    uint16_t rows, cols;     /* used block */
+    uint16_t stride_rows, stride_cols;
+} mat_view_t;
+
+static int check_matrix(const mat_view_t *m)
+{
+    for (uint16_t r = 0; r < m->stride_rows; r++) {
+        for (uint16_t c = 0; c < m->stride_cols; c++) {
+            size_t i = (size_t)r * m->stride_cols + c;
+            if (!isfinite(m->f[i])) return GAINS_ERR_NONFINITE;
+            if (r >= m->rows || c >= m->cols) {
+                if (m->f[i] != 0.0f || m->q[i] != 0) return GAINS_ERR_PADDING;
+            } else if (!q_matches(m->f[i], m->q[i], m->frac)) {
+                return GAINS_ERR_QFMT;
+            }
+        }
+    }
+    return GAINS_OK;
+}
+
+int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p)
+{
+    uint16_t n = e->n_states;
+    if (n < 1 || n > NS) return GAINS_ERR_SIZE;
+    if (!isfinite(e->airspeed_lo_m_s) || !isfinite(e->airspeed_hi_m_s) ||
+        !isfinite(e->design_airspeed_m_s) || !isfinite(e->tick_hz))
+        return GAINS_ERR_NONFINITE;
+    if (!(e->airspeed_lo_m_s < e->airspeed_hi_m_s) || e->airspeed_lo_m_s < 0.0f)
+        return GAINS_ERR_AIRSPEED;
+    if (!(e->tick_hz > 0.0f)) return GAINS_ERR_TICK;
+    if (p->tick_hz > 0.0f && fabsf(e->tick_hz - p->tick_hz) > 1e-3f * p->tick_hz) return GAINS_ERR_TICK;
+    if (!qfmt_ok(&e->q)) return GAINS_ERR_QFMT;
+    const mat_view_t mats[5] = {
+        {e->Phi, e->Phi_q, e->q.phi, n, n, NS, NS},
+        {e->Gamma, e->Gamma_q, e->q.gamma, n, 1, NS, 1},
+        {e->L, e->L_q, e->q.l, n, NO, NS, NO},
+        {e->C, e->C_q, e->q.c, NO, n, NO, NS},
+        {e->K, e->K_q, e->q.k, 1, n, 1, NS},
+    };
+    for (size_t i = 0; i < 5; i++) {
+        int rc = check_matrix(&mats[i]);
+        if (rc) return rc;
+    }
+    uint8_t d[GAINS_HASH_LEN];
+    gains_entry_digest(e, d);
+    if (memcmp(d, e->digest, GAINS_HASH_LEN) != 0) return GAINS_ERR_DIGEST;
+    return GAINS_OK;
+}
+
+static float norm_inf(const float *M, uint16_t n)
+{
+    float worst = 0.0f;
+    for (uint16_t i = 0; i < n; i++) {
+        float s = 0.0f;
+        for (uint16_t j = 0; j < n; j++) s += fabsf(M[i * NS + j]);
+        if (!(s <= worst)) worst = s; /* also propagates NaN */
+    }
+    return worst;
+}
+
+/* Schur stability by repeated squaring: M^(2^j) -> 0 iff rho(M) < 1. Passes when
+ * ||M^(2^j)||_inf < 0.5 for some j <= 16 (a loop slower than 65536 ticks is not sane). */
+static int schur_stable(float *M, float *T, uint16_t n)
+{
+    for (int j = 0; j <= 16; j++) {
+        float nm = norm_inf(M, n);
+        if (nm < 0.5f) return 1;
+        if (!(nm < 1e12f)) return 0;
+        for (uint16_t r = 0; r < n; r++)
+            for (uint16_t c = 0; c < n; c++) {
+                float s = 0.0f;
+                for (uint16_t k = 0; k < n; k++) s += M[r * NS + k] * M[k * NS + c];
+                T[r * NS + c] = s;
+            }
+        memcpy(M, T, sizeof(float) * NS * NS);
+    }
+    return 0;
+}
+
+static int loops_stable(const gains_entry_t *e, float (*scratch)[NS * NS])
+{
+    uint16_t n = e->n_states;
+    float *M = scratch[0], *T = scratch[1];
+    memset(M, 0, sizeof(float) * NS * NS);
+    for (uint16_t i = 0; i < n; i++)
+        for (uint16_t j = 0; j < n; j++)
+            M[i * NS + j] = e->Phi[i * NS + j] - e->L[i * NO + 0] * e->C[0 * NS + j] - e->L[i * NO + 1] * e->C[1 * NS + j];
+    if (!schur_stable(M, T, n)) return 0;
+    memset(M, 0, sizeof(float) * NS * NS);
+    for (uint16_t i = 0; i < n; i++)
+        for (uint16_t j = 0; j < n; j++) M[i * NS + j] = e->Phi[i * NS + j] - e->Gamma[i] * e->K[j];
+    return schur_stable(M, T, n);
+}
+
+int gains_set_validate(const gains_set_t *s, const gains_params_t *p, float (*scratch)[NS * NS])
+{
+    if (s->n_entries < 1) return GAINS_ERR_EMPTY;
+    if (s->n_entries > GAINS_MAX_ENTRIES) return GAINS_ERR_SIZE;
+    for (uint16_t i = 0; i < s->n_entries; i++) {
+        const gains_entry_t *e = &s->entry[i];
+        int rc = gains_entry_validate(e, p);
+        if (rc) return rc;
+        if (i > 0) {
+            const gains_entry_t *prev = &s->entry[i - 1];
+            if (e->n_states != prev->n_states || e->q.x != prev->q.x || e->tick_hz != prev->tick_hz)
+                return GAINS_ERR_MISMATCH;
+            if (e->airspeed_lo_m_s < prev->airspeed_hi_m_s) return GAINS_ERR_AIRSPEED;
+        }
+        if (scratch && !loops_stable(e, scratch)) return GAINS_ERR_UNSTABLE;
+    }
+    return GAINS_OK;
+}
+
+int gains_set_find(const gains_set_t *s, float airspeed_m_s)
+{
+    if (!isfinite(airspeed_m_s)) return -1;
+    for (uint16_t i = 0; i < s->n_entries && i < GAINS_MAX_ENTRIES; i++)
+        if (airspeed_m_s >= s->entry[i].airspeed_lo_m_s && airspeed_m_s < s->entry[i].airspeed_hi_m_s)
+            return (int)i;
+    return -1;
+}
+
+void gains_init(gains_state_t *st)
+{
+    memset(st, 0, sizeof *st);
+}
+
+const gains_set_t *gains_active(const gains_state_t *st)
+{
+    return &st->set[st->active];
+}
+
+int gains_install(gains_state_t *st, const gains_params_t *p, const gains_set_t *s)
+{
+    int rc = gains_set_validate(s, p, st->scratch);
+    if (rc) return rc;
+    uint8_t other = (uint8_t)(1u - st->active);
+    st->set[other] = *s;
+    st->active = other;
+    st->staged_count = st->staged_total = 0;
+    return GAINS_OK;
+}
+
+int gains_stage_entry(gains_state_t *st, const gains_params_t *p, uint16_t index, uint16_t n_entries,
+                      const char name[GAINS_NAME_LEN], const uint8_t set_hash[GAINS_HASH_LEN],
+                      const gains_entry_t *e)
+{
+    gains_set_t *stg = &st->set[1u - st->active];
+    if (n_entries < 1 || n_entries > GAINS_MAX_ENTRIES || index >= n_entries) return GAINS_ERR_SIZE;
+    if (index == 0) {
+        memset(stg, 0, sizeof *stg);
+        memcpy(stg->name, name, GAINS_NAME_LEN);
+        memcpy(stg->hash, set_hash, GAINS_HASH_LEN);
+        stg->n_entries = 0;
+        st->staged_total = n_entries;
+        st->staged_count = 0;
+    } else if (index != st->staged_count || n_entries != st->staged_total ||
+               memcmp(stg->hash, set_hash, GAINS_HASH_LEN) != 0) {
+        return memcmp(stg->hash, set_hash, GAINS_HASH_LEN) != 0 ? GAINS_ERR_SET_HASH : GAINS_ERR_INCOMPLETE;
+    }
+    int rc = gains_entry_validate(e, p);
+    if (rc) return rc;
+    stg->entry[index] = *e;
+    st->staged_count = (uint16_t)(index + 1);
+    return GAINS_OK;
+}
+
+int gains_commit(gains_state_t *st, const gains_params_t *p, int armed)
+{
+    if (armed) return GAINS_ERR_ARMED;
+    if (st->staged_total == 0 || st->staged_count != st->staged_total) return GAINS_ERR_INCOMPLETE;
+    gains_set_t *stg = &st->set[1u - st->active];
+    stg->n_entries = st->staged_total;
+    int rc = gains_set_validate(stg, p, st->scratch);
+    if (rc) {
+        stg->n_entries = 0;
+        return rc;
+    }
+    st->active = (uint8_t)(1u - st->active); /* the swap: one store */
+    st->staged_count = st->staged_total = 0;
+    return GAINS_OK;
+}
+
+/* ---- A/B persistence ---- */
+
+uint32_t gains_crc32(uint32_t crc, const void *data, size_t len)
+{
+    /* CRC-32 (IEEE 802.3, reflected, poly 0xEDB88320); pass 0 to start. */
+    const uint8_t *b = data;
+    crc = ~crc;
+    for (size_t i = 0; i < len; i++) {
+        crc ^= b[i];
+        for (int k = 0; k < 8; k++) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+    }
+    return ~crc;
+}
+
+static void le32(uint8_t *b, uint32_t v)
+{
+    b[0] = (uint8_t)v;
+    b[1] = (uint8_t)(v >> 8);
+    b[2] = (uint8_t)(v >> 16);
+    b[3] = (uint8_t)(v >> 24);
+}
+
+static uint32_t get_u32(const uint8_t *b)
+{
+    return (uint32_t)b[0] | ((uint32_t)b[1] << 8) | ((uint32_t)b[2] << 16) | ((uint32_t)b[3] << 24);
+}
+
+/* Reads the slot header and checks length and CRC over the whole record; seq out. */
+static int slot_check(const gains_storage_t *io, unsigned slot, uint32_t *seq)
+{
+    uint8_t hdr[GAINS_RECORD_HEADER_BYTES];
+    if (io->read(io->ctx, slot, 0, hdr, sizeof hdr) != 0) return GAINS_ERR_STORAGE;
+    if (get_u32(hdr) != GAINS_RECORD_MAGIC || get_u32(hdr + 4) != GAINS_RECORD_VERSION ||
+        get_u32(hdr + 12) != (uint32_t)sizeof(gains_set_t))
+        return GAINS_ERR_NO_VALID_SLOT;
+    uint32_t crc = gains_crc32(0, hdr, sizeof hdr);
+    uint8_t chunk[64];
+    uint32_t off = GAINS_RECORD_HEADER_BYTES, end = GAINS_RECORD_HEADER_BYTES + (uint32_t)sizeof(gains_set_t);
+    while (off < end) {
+        uint32_t n = end - off < sizeof chunk ? end - off : (uint32_t)sizeof chunk;
+        if (io->read(io->ctx, slot, off, chunk, n) != 0) return GAINS_ERR_STORAGE;
+        crc = gains_crc32(crc, chunk, n);
+        off += n;
+    }
+    uint8_t tail[4];
+    if (io->read(io->ctx, slot, end, tail, 4) != 0) return GAINS_ERR_STORAGE;
+    if (get_u32(tail) != crc) return GAINS_ERR_NO_VALID_SLOT;
+    *seq = get_u32(hdr + 8);
+    return GAINS_OK;
+}
+
+/* Newest valid slot (by wrapping sequence number) or -1; seq of it out. */
+static int newest_slot(const gains_storage_t *io, uint32_t *seq_out)
+{
+    uint32_t seq[2];
+    int ok0 = slot_check(io, 0, &seq[0]) == GAINS_OK;
+    int ok1 = slot_check(io, 1, &seq[1]) == GAINS_OK;
+    int best = -1;
+    if (ok0 && ok1) best = (int32_t)(seq[1] - seq[0]) > 0 ? 1 : 0;
+    else if (ok0) best = 0;
+    else if (ok1) best = 1;
+    if (best >= 0) *seq_out = seq[best];
+    return best;
+}
+
+int gains_save(gains_state_t *st, const gains_storage_t *io)
+{
+    const gains_set_t *s = gains_active(st);
+    if (s->n_entries == 0) return GAINS_ERR_EMPTY;
+    if (io->slot_size < GAINS_RECORD_BYTES) return GAINS_ERR_STORAGE;
+    uint32_t seq = 0;
+    int newest = newest_slot(io, &seq);
+    unsigned target = newest == 0 ? 1u : 0u;
+    uint32_t next = newest >= 0 ? seq + 1u : 1u;
+    uint8_t hdr[GAINS_RECORD_HEADER_BYTES];
+    le32(hdr, GAINS_RECORD_MAGIC);
+    le32(hdr + 4, GAINS_RECORD_VERSION);
+    le32(hdr + 8, next);
+    le32(hdr + 12, (uint32_t)sizeof(gains_set_t));
+    uint32_t crc = gains_crc32(gains_crc32(0, hdr, sizeof hdr), s, sizeof *s);
+    uint8_t tail[4];
+    le32(tail, crc);
+    if (io->erase(io->ctx, target) != 0) return GAINS_ERR_STORAGE;
+    if (io->write(io->ctx, target, 0, hdr, sizeof hdr) != 0) return GAINS_ERR_STORAGE;
+    if (io->write(io->ctx, target, GAINS_RECORD_HEADER_BYTES, s, (uint32_t)sizeof *s) != 0) return GAINS_ERR_STORAGE;
+    if (io->write(io->ctx, target, GAINS_RECORD_HEADER_BYTES + (uint32_t)sizeof *s, tail, 4) != 0)
+        return GAINS_ERR_STORAGE;
+    st->save_seq = next;
+    return GAINS_OK;
+}
+
+int gains_load(gains_state_t *st, const gains_params_t *p, const gains_storage_t *io)
+{
+    if (io->slot_size < GAINS_RECORD_BYTES) return GAINS_ERR_STORAGE;
+    uint32_t seq[2];
+    int ok[2] = {slot_check(io, 0, &seq[0]) == GAINS_OK, slot_check(io, 1, &seq[1]) == GAINS_OK};
+    /* try the newest first, then the other one if the newest fails set validation */
+    int order[2] = {0, 1};
+    if (ok[0] && ok[1] && (int32_t)(seq[1] - seq[0]) > 0) { order[0] = 1; order[1] = 0; }
+    else if (!ok[0]) { order[0] = 1; order[1] = 0; }
+    uint8_t other = (uint8_t)(1u - st->active);
+    for (int k = 0; k < 2; k++) {
+        unsigned slot = (unsigned)order[k];
+        if (!ok[slot]) continue;
+        gains_set_t *dst = &st->set[other];
+        if (io->read(io->ctx, slot, GAINS_RECORD_HEADER_BYTES, dst, (uint32_t)sizeof *dst) != 0)
+            return GAINS_ERR_STORAGE;
+        if (gains_set_validate(dst, p, st->scratch) == GAINS_OK) {
+            st->active = other;
+            st->save_seq = seq[slot];
+            st->staged_count = st->staged_total = 0;
+            return GAINS_OK;
+        }
+        memset(dst, 0, sizeof *dst);
+    }
+    return GAINS_ERR_NO_VALID_SLOT;
+}

@@ -1,0 +1,23 @@
+/* Observer: discrete one-step predictor x^+ = Phi x^ + Gamma u + L (y - C x^) of one gain entry. */
+#ifndef AEROCTL_OBS_H
+#define AEROCTL_OBS_H
+
+#include "gains.h"
+
+/* x^ in both representations: the float build uses xhat, the fixed build keeps xhat_q in
+ * Q(q.x) and refreshes xhat from it after every step (for telemetry and the shared code). */
+typedef struct {
+    float xhat[GAINS_MAX_STATES];
+    int32_t xhat_q[GAINS_MAX_STATES];
+    float innov[GAINS_N_OUT];     /* y - C x^ of the latest step */
+} obs_state_t;
+
+/* x^ = 0. */
+void obs_init(obs_state_t *s);
+/* One predictor step with measurement y = [h_m, alpha_rad] and the flap command u_rad that was
+ * actually applied this tick (after servo shaping), so x^ tracks what the plant really got. */
+int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[GAINS_N_OUT], float u_rad);
+/* "float" or "fixed": which numeric build this library is. */
+const char *obs_numeric_build(void);
+
+#endif

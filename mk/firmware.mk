@@ -1,0 +1,89 @@
+# firmware/core: the portable control core (pure C11). Host static libs (float and fixed
+# numeric builds), shared libs for the Python equivalence tests, ASan/UBSan cmocka tests, and
+# the Cortex-M4F compile check with per-function stack usage.
+# sha256.c is the protocol engineer's; the core links it for entry digests.
+
+CORE_DIR := firmware/core
+CORE_B := $(BUILD)/host/core
+CORE_COMMON := app ctl enc exc gains obs safety servo sha256
+CORE_FLOAT := $(CORE_COMMON) obs_float ctl_float
+CORE_FIXED := $(CORE_COMMON) obs_fixed ctl_fixed
+CORE_HDRS := $(filter-out $(CORE_DIR)/proto_%,$(wildcard $(CORE_DIR)/*.h))
+CORE_CFLAGS := $(CSTD_FLAGS) -I$(CORE_DIR)
+
+# objects per flavour: $(1) = subdir, $(2) = module list
+core_objs = $(patsubst %,$(CORE_B)/$(1)/%.o,$(2))
+
+CORE_LIB_FLOAT := $(BUILD)/host/libcore_float.a
+CORE_LIB_FIXED := $(BUILD)/host/libcore_fixed.a
+CORE_SO_FLOAT := $(BUILD)/host/libcore_float.so
+CORE_SO_FIXED := $(BUILD)/host/libcore_fixed.so
+CORE_SAN_FLOAT := $(CORE_B)/san/libcore_float.a
+CORE_SAN_FIXED := $(CORE_B)/san/libcore_fixed.a
+
+.PHONY: core core-arm core-test
+core: $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED) $(CORE_SO_FLOAT) $(CORE_SO_FIXED) ## build the firmware core host libs (build/host/libcore_{float,fixed}.{a,so})
+
+$(CORE_B)/opt/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CORE_CFLAGS) -O2 -g -c $< -o $@
+
+$(CORE_B)/pic/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CORE_CFLAGS) -O2 -fPIC -c $< -o $@
+
+$(CORE_B)/san/obj/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CORE_CFLAGS) -O1 -g $(SAN_FLAGS) -c $< -o $@
+
+$(CORE_LIB_FLOAT): $(call core_objs,opt,$(CORE_FLOAT))
+	$(Q)rm -f $@ && ar rcs $@ $^
+$(CORE_LIB_FIXED): $(call core_objs,opt,$(CORE_FIXED))
+	$(Q)rm -f $@ && ar rcs $@ $^
+$(CORE_SAN_FLOAT): $(call core_objs,san/obj,$(CORE_FLOAT))
+	$(Q)rm -f $@ && ar rcs $@ $^
+$(CORE_SAN_FIXED): $(call core_objs,san/obj,$(CORE_FIXED))
+	$(Q)rm -f $@ && ar rcs $@ $^
+$(CORE_SO_FLOAT): $(call core_objs,pic,$(CORE_FLOAT))
+	$(Q)gcc -shared -o $@ $^ -lm
+$(CORE_SO_FIXED): $(call core_objs,pic,$(CORE_FIXED))
+	$(Q)gcc -shared -o $@ $^ -lm
+
+# cmocka unit tests, ASan/UBSan. test_<module> links the float build; the numeric modules
+# (obs, app) are also linked against the fixed build as test_<module>_fixed.
+CORE_TEST_DIR := tests/c/core
+CORE_TEST_B := $(BUILD)/tests/core
+CORE_TESTS := enc servo exc safety gains obs ctl app
+CORE_TEST_BINS := $(patsubst %,$(CORE_TEST_B)/test_%,$(CORE_TESTS)) \
+  $(CORE_TEST_B)/test_obs_fixed $(CORE_TEST_B)/test_app_fixed
+CORE_TEST_CFLAGS := $(CSTD_FLAGS) -I$(CORE_DIR) -I$(CORE_TEST_DIR) -O1 -g $(SAN_FLAGS)
+
+$(CORE_TEST_B)/test_%_fixed: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_SAN_FIXED) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CORE_TEST_CFLAGS) -DCORE_TEST_FIXED=1 $< $(CORE_SAN_FIXED) -lcmocka -lm -o $@
+
+$(CORE_TEST_B)/test_%: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_SAN_FLOAT) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CORE_TEST_CFLAGS) $< $(CORE_SAN_FLOAT) -lcmocka -lm -o $@
+
+CTESTS += $(CORE_TEST_BINS)
+TEST_DEPS += $(CORE_SO_FLOAT) $(CORE_SO_FIXED) $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED)
+
+core-test: $(CORE_TEST_BINS) $(CORE_SO_FLOAT) $(CORE_SO_FIXED) $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED) ## run the core's C unit tests and its pytest (tests/firmware)
+	$(Q)fail=0; for t in $(CORE_TEST_BINS); do echo "== $$t"; $$t || fail=1; done; \
+	  $(PY) -m pytest -q tests/firmware || fail=1; exit $$fail
+
+# Cortex-M4F compile check: every core source, both numeric builds, with stack usage.
+ARM_CC := arm-none-eabi-gcc
+ARM_CORE_FLAGS := $(CSTD_FLAGS) -I$(CORE_DIR) -mcpu=cortex-m4 -mthumb -mfloat-abi=hard \
+  -mfpu=fpv4-sp-d16 -O2 -fstack-usage
+ARM_B := $(BUILD)/arm/core
+ARM_MODS := $(sort $(CORE_FLOAT) $(CORE_FIXED))
+
+$(ARM_B)/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)$(ARM_CC) $(ARM_CORE_FLAGS) -c $< -o $@
+
+core-arm: $(patsubst %,$(ARM_B)/%.o,$(ARM_MODS)) ## compile the core for Cortex-M4F and list stack usage per function (build/arm/core/stack.txt)
+	$(Q)cat $(ARM_B)/*.su | awk -F'\t' '{printf "%6d  %-8s %s\n", $$2, $$3, $$1}' | sort -rn > $(ARM_B)/stack.txt
+	$(Q)echo "stack usage per function (bytes), largest first; full list: $(ARM_B)/stack.txt"; head -15 $(ARM_B)/stack.txt
