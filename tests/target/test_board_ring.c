@@ -1,0 +1,119 @@
+/* test_board_ring.c: host tests of the STM32F4 board's SPSC byte ring (wrap-around, full/empty, concurrent producer/consumer). */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <pthread.h>
+
+#include <cmocka.h>
+
+#include "board_ring.h"
+
+static void test_ring_init_rejects_sizes_that_are_not_powers_of_two(void **unused)
+{
+    (void)unused;
+    board_ring_t r;
+    uint8_t store[16];
+    assert_int_equal(board_ring_init(&r, store, 12), -1);
+    assert_int_equal(board_ring_init(&r, store, 1), -1);
+    assert_int_equal(board_ring_init(&r, NULL, 16), -1);
+    assert_int_equal(board_ring_init(&r, store, 16), 0);
+    assert_int_equal(board_ring_used(&r), 0);
+    assert_int_equal(board_ring_free(&r), 16);
+}
+
+static void test_ring_put_stops_when_full_and_get_when_empty(void **unused)
+{
+    (void)unused;
+    board_ring_t r;
+    uint8_t store[8];
+    uint8_t src[12];
+    uint8_t dst[12] = {0};
+    for (int i = 0; i < 12; i++) {
+        src[i] = (uint8_t)(0xA0 + i);
+    }
+    assert_int_equal(board_ring_init(&r, store, 8), 0);
+    assert_int_equal(board_ring_put(&r, src, 12), 8);
+    assert_false(board_ring_put_byte(&r, 0x55));
+    assert_int_equal(board_ring_free(&r), 0);
+    assert_int_equal(board_ring_get(&r, dst, 12), 8);
+    assert_memory_equal(dst, src, 8);
+    uint8_t b = 0;
+    assert_false(board_ring_get_byte(&r, &b));
+}
+
+static void test_ring_keeps_order_across_index_wrap(void **unused)
+{
+    (void)unused;
+    board_ring_t r;
+    uint8_t store[8];
+    assert_int_equal(board_ring_init(&r, store, 8), 0);
+    /* Start near the 2^32 index wrap so both the mask wrap and the integer wrap happen. */
+    atomic_store(&r.head, 0xFFFFFFFAu);
+    atomic_store(&r.tail, 0xFFFFFFFAu);
+    uint8_t next_in = 0;
+    uint8_t next_out = 0;
+    for (int round = 0; round < 100; round++) {
+        uint8_t chunk[5];
+        for (int i = 0; i < 5; i++) {
+            chunk[i] = (uint8_t)(next_in + i);
+        }
+        size_t n = board_ring_put(&r, chunk, 5);
+        next_in = (uint8_t)(next_in + n);
+        uint8_t out[3];
+        size_t m = board_ring_get(&r, out, 3);
+        for (size_t i = 0; i < m; i++) {
+            assert_int_equal(out[i], (uint8_t)(next_out + i));
+        }
+        next_out = (uint8_t)(next_out + m);
+        assert_true(board_ring_used(&r) <= 8);
+    }
+}
+
+#define STREAM_BYTES 200000u
+
+static void *producer(void *arg)
+{
+    board_ring_t *r = arg;
+    uint32_t i = 0;
+    while (i < STREAM_BYTES) {
+        uint8_t b = (uint8_t)(i * 7u + (i >> 8));
+        if (board_ring_put_byte(r, b)) {
+            i++;
+        }
+    }
+    return NULL;
+}
+
+static void test_ring_concurrent_stream_arrives_intact(void **unused)
+{
+    (void)unused;
+    board_ring_t r;
+    uint8_t store[64];
+    assert_int_equal(board_ring_init(&r, store, 64), 0);
+    pthread_t t;
+    assert_int_equal(pthread_create(&t, NULL, producer, &r), 0);
+    uint32_t i = 0;
+    uint32_t bad = 0;
+    while (i < STREAM_BYTES) {
+        uint8_t buf[17];
+        size_t n = board_ring_get(&r, buf, sizeof buf);
+        for (size_t k = 0; k < n; k++, i++) {
+            bad += buf[k] != (uint8_t)(i * 7u + (i >> 8));
+        }
+    }
+    pthread_join(t, NULL);
+    assert_int_equal(bad, 0);
+    assert_int_equal(board_ring_used(&r), 0);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_ring_init_rejects_sizes_that_are_not_powers_of_two),
+        cmocka_unit_test(test_ring_put_stops_when_full_and_get_when_empty),
+        cmocka_unit_test(test_ring_keeps_order_across_index_wrap),
+        cmocka_unit_test(test_ring_concurrent_stream_arrives_intact),
+    };
+    return cmocka_run_group_tests_name("board_ring", tests, NULL, NULL);
+}
