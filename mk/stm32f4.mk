@@ -10,17 +10,19 @@ ARM_SIZE := arm-none-eabi-size
 ARM_OBJCOPY := arm-none-eabi-objcopy
 F4_ARCH := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 F4_CFLAGS := $(F4_ARCH) $(CSTD_FLAGS) -O2 -g -fstack-usage -ffunction-sections -fdata-sections \
-  -fno-common -MMD -MP -I$(F4_DIR) -Ifirmware/board
+  -fno-common -MMD -MP -I$(F4_DIR) -Ifirmware/board -Ifirmware/core
 F4_LDFLAGS := $(F4_ARCH) --specs=nano.specs --specs=nosys.specs -nostartfiles -Wl,--gc-sections \
   -T $(F4_DIR)/stm32f405.ld
 
 # Board sources shared by every image; each image adds its main.
 F4_BOARD_SRC := $(F4_DIR)/startup.c $(F4_DIR)/board_stm32f4.c $(F4_DIR)/board_ring.c \
   $(F4_DIR)/semihost.c
-# Until firmware/core/app.h lands, the product image runs the board self-test.
-F4_FW_MAIN := $(F4_DIR)/main_selftest.c
-
-F4_FW_OBJ := $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_BOARD_SRC) $(F4_FW_MAIN))
+# The product image: board + main.c + the portable core, in the float and the fixed build
+# (module lists from mk/firmware.mk, so a new core module is picked up here too).
+F4_CORE_SRC = $(patsubst %,firmware/core/%.c,$(1))
+F4_FW_SRC := $(F4_BOARD_SRC) $(F4_DIR)/main.c
+F4_FW_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_FW_SRC) $(call F4_CORE_SRC,$(CORE_FLOAT)))
+F4_FX_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_FW_SRC) $(call F4_CORE_SRC,$(CORE_FIXED)))
 F4_ST_OBJ := $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_BOARD_SRC) $(F4_DIR)/main_selftest.c)
 
 $(F4_OUT)/obj/%.o: %.c | $(SETUP)
@@ -29,13 +31,16 @@ $(F4_OUT)/obj/%.o: %.c | $(SETUP)
 
 # Link, then refuse an image that pulled in the heap.
 define f4_link
-	$(Q)$(ARM_CC) $(F4_LDFLAGS) -Wl,-Map=$(basename $@).map $(1) -o $@
+	$(Q)$(ARM_CC) $(F4_LDFLAGS) -Wl,-Map=$(basename $@).map $(1) -lm -o $@
 	$(Q)if arm-none-eabi-nm $@ | grep -qwE '_?(malloc|free|_malloc_r|_free_r|_sbrk)$$'; then \
 	  echo "error: $@ links malloc/free"; rm -f $@; exit 1; fi
 endef
 
 $(F4_OUT)/firmware.elf: $(F4_FW_OBJ) $(F4_DIR)/stm32f405.ld
 	$(call f4_link,$(F4_FW_OBJ))
+
+$(F4_OUT)/firmware-fixed.elf: $(F4_FX_OBJ) $(F4_DIR)/stm32f405.ld
+	$(call f4_link,$(F4_FX_OBJ))
 
 $(F4_OUT)/selftest.elf: $(F4_ST_OBJ) $(F4_DIR)/stm32f405.ld
 	$(call f4_link,$(F4_ST_OBJ))
@@ -46,10 +51,10 @@ $(F4_OUT)/%.bin: $(F4_OUT)/%.elf
 $(F4_OUT)/%.hex: $(F4_OUT)/%.elf
 	$(Q)$(ARM_OBJCOPY) -O ihex $< $@
 
-firmware: $(F4_OUT)/firmware.elf $(F4_OUT)/firmware.bin $(F4_OUT)/firmware.hex ## build the STM32F4 firmware (ELF/BIN/HEX, map), print size and worst stack users
-	$(Q)$(ARM_SIZE) $(F4_OUT)/firmware.elf
+firmware: $(F4_OUT)/firmware.elf $(F4_OUT)/firmware.bin $(F4_OUT)/firmware.hex $(F4_OUT)/firmware-fixed.elf ## build the STM32F4 firmware, float and fixed (ELF/BIN/HEX, map), print size and worst stack users
+	$(Q)$(ARM_SIZE) $(F4_OUT)/firmware.elf $(F4_OUT)/firmware-fixed.elf
 	$(Q)echo "worst stack users (bytes, from -fstack-usage):"; \
-	  cat $$(find $(F4_OUT)/obj -name '*.su') | sort -t$$'\t' -k2,2nr | head -n 8 | \
+	  cat $(patsubst %.o,%.su,$(sort $(F4_FW_OBJ) $(F4_FX_OBJ))) | sort -t$$'\t' -k2,2nr | head -n 8 | \
 	  awk -F'\t' '{printf "  %6s  %-10s %s\n", $$2, $$3, $$1}'
 
 firmware-selftest: $(F4_OUT)/selftest.elf ## build the STM32F4 board self-test image (what tests/target boots in QEMU)
@@ -68,4 +73,4 @@ $(F4_RING_TEST): tests/target/test_board_ring.c $(F4_DIR)/board_ring.c $(F4_DIR)
 	  $(F4_DIR)/board_ring.c -lcmocka -lpthread -o $@
 
 CTESTS += $(F4_RING_TEST)
-TEST_DEPS += $(F4_OUT)/firmware.elf $(F4_OUT)/selftest.elf
+TEST_DEPS += $(F4_OUT)/firmware.elf $(F4_OUT)/firmware-fixed.elf $(F4_OUT)/selftest.elf

@@ -30,13 +30,13 @@ def ticks_of(pulse_ns):
 class Target:
     """One emulated board: QEMU with USART1 on a UNIX socket (server, waits for us)."""
 
-    def __init__(self, elf):
+    def __init__(self, elf, timeout_s=QEMU_TIMEOUT_S):
         assert elf.is_file(), f"{elf} missing: make test builds it"
         assert shutil.which("qemu-system-arm"), "qemu-system-arm not installed"
         self.dir = tempfile.mkdtemp(prefix="f4q")  # short path: UNIX socket names are limited
         path = os.path.join(self.dir, "u0.sock")
         self.proc = subprocess.Popen(
-            ["timeout", str(QEMU_TIMEOUT_S), "qemu-system-arm", "-M", "netduinoplus2",
+            ["timeout", str(timeout_s), "qemu-system-arm", "-M", "netduinoplus2",
              "-display", "none", "-monitor", "none",
              "-semihosting-config", "enable=on,target=native",
              "-icount", "shift=0,sleep=off",
@@ -210,7 +210,35 @@ def test_fatal_reports_reason_and_exits_with_fatal_code(target):
     assert rc == 2 and "FATAL selftest" in rest
 
 
-@pytest.mark.parametrize("elf", [FIRMWARE_ELF, SELFTEST_ELF], ids=["firmware", "selftest"])
+FIRMWARE_ELF_FIXED = F4_BUILD / "firmware-fixed.elf"
+
+
+@pytest.mark.parametrize("elf", [FIRMWARE_ELF, FIRMWARE_ELF_FIXED], ids=["float", "fixed"])
+def test_product_image_runs_app_ticks_without_fault_or_exit(elf):
+    # Until the core's link layer lands the product image is silent on the link, so all we
+    # can see is that it neither faults (exit 3, HARDFAULT line) nor exits: the outer
+    # timeout (124) must be what ends it. Emulated time runs far ahead of the wall clock.
+    t = Target(elf, timeout_s=2)
+    try:
+        t.sock.settimeout(5)
+        out = b""
+        while True:
+            try:
+                chunk = t.sock.recv(4096)
+            except OSError:
+                break
+            if not chunk:
+                break
+            out += chunk
+        rc = t.proc.wait(timeout=10)
+    finally:
+        t.close()
+    assert rc == 124, (rc, out)
+    assert b"HARDFAULT" not in out and b"FATAL" not in out
+
+
+@pytest.mark.parametrize("elf", [FIRMWARE_ELF, FIRMWARE_ELF_FIXED, SELFTEST_ELF],
+                         ids=["firmware", "firmware-fixed", "selftest"])
 def test_image_links_no_heap_and_keeps_gain_sectors_free(elf):
     assert elf.is_file(), f"{elf} missing"
     syms = subprocess.run(["arm-none-eabi-nm", str(elf)], check=True, capture_output=True,
