@@ -259,7 +259,7 @@ void USART1_IRQHandler(void)
 
 void USART2_IRQHandler(void)
 {
-    /* HIL port: not enabled until the HIL codec is wired (see board_init). Drain and ignore. */
+    /* Never enabled (HIL frames travel on the USART1 link); present so a stray IRQ is harmless. */
     (void)USART_SR(USART2_BASE);
     (void)USART_DR(USART2_BASE);
 }
@@ -535,7 +535,10 @@ int board_init(const board_config_t *cfg)
         return -BOARD_ERR_ARG;
     }
     if (cfg->input_mode == BOARD_INPUT_HIL) {
-        /* Pending: the HIL codec needs firmware/core/proto_* and the generated hil_sensor_t. */
+        /* Pending. HIL frames share the link and its channel table, so main's link glue will
+         * run proto_rx_step() on the link bytes, take counts from each hil_sensor_t as the
+         * tick (instead of board_wait_tick/board_read_encoder_counts) and answer with a
+         * hil_actuator_t. Refused until that glue exists. */
         return -BOARD_ERR_UNSUPPORTED;
     }
     b->cfg = *cfg;
