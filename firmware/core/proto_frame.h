@@ -1,0 +1,100 @@
+/* Serial frame codec of the firmware: streaming COBS deframer, dispatcher (CRC, channel,
+ * auth, replay, LCM decode) and frame encoder. Spec: protocol/framing.md. */
+#ifndef AEROCTL_PROTO_FRAME_H
+#define AEROCTL_PROTO_FRAME_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "proto_channels.h" /* generated: build/gen/proto/ */
+
+/* Why a received frame was dropped. Order is the wire-visible counter order; the Python
+ * twin is aeroctl.link.framing.ErrorKind. */
+typedef enum {
+    PROTO_ERR_COBS,            /* delimiter inside a COBS block */
+    PROTO_ERR_OVERSIZE,        /* more than PROTO_FRAME_MAX decoded bytes */
+    PROTO_ERR_RUNT,            /* shorter than id + CRC */
+    PROTO_ERR_CRC,             /* CRC-32C mismatch */
+    PROTO_ERR_UNKNOWN_CHANNEL, /* id not in the channel table */
+    PROTO_ERR_DIRECTION,       /* channel not meant for this receiver */
+    PROTO_ERR_FINGERPRINT,     /* LCM fingerprint is not the channel's type */
+    PROTO_ERR_DECODE,          /* LCM payload of the wrong length */
+    PROTO_ERR_AUTH,            /* signed channel: no auth block, no key, or bad tag */
+    PROTO_ERR_REPLAY,          /* signed channel: counter not above the last accepted */
+    PROTO_ERR_COUNT
+} proto_err_t;
+
+/* Name of an error kind ("crc", ...), "?" when out of range. */
+const char *proto_err_name(proto_err_t e);
+
+/* Return code of a function that failed with error kind e: -(1 + e). */
+#define PROTO_RC(e) (-1 - (int)(e))
+/* Encoder-side failures (not counted). */
+#define PROTO_RC_NOSPACE (-100) /* output buffer too small */
+#define PROTO_RC_NOKEY (-101)   /* signed channel but the params hold no key */
+#define PROTO_RC_BADARG (-102)  /* channel out of range */
+
+/* Per-kind counters; the caller owns them (telemetry reports them). Wrap at 2^32. */
+typedef struct {
+    uint32_t frames_ok;
+    uint32_t err[PROTO_ERR_COUNT];
+} proto_counters_t;
+
+/* Replay protection of signed channels: the last accepted counter. Zero after boot, so
+ * counter 0 is never accepted. Persist it with the key if reboot replays matter. */
+typedef struct {
+    uint64_t last_counter;
+} proto_replay_state_t;
+
+/* Link configuration (const, from the board config / key record). */
+typedef struct {
+    proto_direction_t rx_direction; /* channels accepted: PROTO_DIR_UP on the firmware */
+    uint8_t key_valid;              /* 0: every signed frame is refused (PROTO_ERR_AUTH) */
+    uint8_t key[PROTO_KEY_BYTES];   /* per-rig HMAC key */
+} proto_params_t;
+
+/* Receiver state: deframer buffer and position, replay state, counters. */
+typedef struct {
+    uint8_t buf[PROTO_FRAME_MAX]; /* decoded bytes of the frame being received */
+    uint16_t len;                 /* bytes in buf */
+    uint8_t block_left;           /* data bytes left in the current COBS block */
+    uint8_t block_code;           /* code byte of the current block, 0 = none yet */
+    uint8_t in_frame;             /* a byte other than a delimiter since the last one */
+    uint8_t discarding;           /* after an error: drop bytes up to the next delimiter */
+    proto_replay_state_t replay;
+    proto_counters_t counters;
+} proto_rx_state_t;
+
+void proto_rx_init(proto_rx_state_t *st);
+
+/* Feed one received byte to the deframer. Returns the length (> 0) of a complete de-COBSed
+ * frame now in st->buf (valid until the next byte is fed), 0 when no frame is complete, or
+ * PROTO_RC(kind) after a framing error, which is counted (COBS, OVERSIZE, or RUNT for an
+ * empty frame). */
+int proto_deframe_byte(proto_rx_state_t *st, uint8_t byte);
+
+/* Check and decode one complete de-COBSed frame: length, CRC, channel, direction, auth tag
+ * and replay counter (signed channels), LCM fingerprint and length. On success fills out
+ * and returns 0 (and advances replay->last_counter for signed channels); otherwise counts
+ * the error kind in counters and returns PROTO_RC(kind). out is unspecified on error. */
+int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay,
+                   proto_counters_t *counters, const uint8_t *frame, size_t len,
+                   proto_msg_t *out);
+
+/* Consume bytes in[0..n) until one message is accepted. Returns 1 with *out filled and
+ * *consumed = bytes used (call again with the rest), or 0 when all n bytes are used and no
+ * message completed. This is what the app calls each tick with the received bytes. */
+int proto_rx_step(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
+                  size_t *consumed, proto_msg_t *out);
+
+/* Build the wire frame of msg into out: COBS(id | LCM | [counter | tag] | CRC) + 0x00.
+ * `counter` is used only on signed channels and must be strictly increasing per key.
+ * Returns the byte count written (delimiter included), or PROTO_RC_NOSPACE / _NOKEY /
+ * _BADARG. cap >= PROTO_WIRE_MAX always suffices. */
+int proto_encode_frame(const proto_params_t *p, const proto_msg_t *msg, uint64_t counter,
+                       uint8_t *out, size_t cap);
+
+/* Worst-case wire bytes of one frame: COBS overhead and the delimiter included. */
+#define PROTO_WIRE_MAX (PROTO_FRAME_MAX + (PROTO_FRAME_MAX + 253u) / 254u + 1u)
+
+#endif

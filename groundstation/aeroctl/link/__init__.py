@@ -1,0 +1,25 @@
+"""The link to the firmware: LCM message types, serial framing, channel table, command auth.
+
+Public API::
+
+    from aeroctl.link import (load_channels, encode_frame, FrameDecoder, ErrorKind,
+                              Signer, load_key, new_message, make_command, make_gain_entry)
+
+See protocol/README.md and protocol/framing.md.
+"""
+
+from .auth import KEY_ENV, Signer, generate_key_file, load_key
+from .channels import Channel, ChannelTable, load_channels
+from .framing import (ErrorKind, FrameDecoder, Received, build_raw_frame, cobs_decode,
+                      cobs_encode, crc32c, encode_frame, frame_max)
+from .lcmgen import ensure_lcm_py, import_msgs
+from .messages import (gain_entry_digest, make_command, make_gain_entry, new_message,
+                       pack_name, unpack_name)
+
+__all__ = [
+    "KEY_ENV", "Signer", "generate_key_file", "load_key", "Channel", "ChannelTable",
+    "load_channels", "ErrorKind", "FrameDecoder", "Received", "build_raw_frame",
+    "cobs_decode", "cobs_encode", "crc32c", "encode_frame", "frame_max", "ensure_lcm_py",
+    "import_msgs", "gain_entry_digest", "make_command", "make_gain_entry", "new_message",
+    "pack_name", "unpack_name",
+]

@@ -1,0 +1,105 @@
+"""Command authentication: the per-rig key, the strictly increasing counter, the tag.
+
+A signed frame carries ``counter (u64 LE) | tag (8 bytes)`` after the LCM payload, where
+``tag = HMAC-SHA256(key, channel_id | lcm_bytes | counter)[:8]`` (protocol/framing.md).
+The ground-station key lives in a key file (``--key-file`` or ``AEROCTL_KEY_FILE``): one line
+of 64 hex digits, made by :func:`generate_key_file`. No key is ever committed.
+"""
+
+from __future__ import annotations
+
+import hmac
+import hashlib
+import os
+import secrets
+import time
+from pathlib import Path
+
+from ..errors import UserError
+
+KEY_BYTES = 32
+COUNTER_BYTES = 8
+TAG_BYTES = 8
+AUTH_BYTES = COUNTER_BYTES + TAG_BYTES
+KEY_ENV = "AEROCTL_KEY_FILE"
+
+
+def parse_key(text: str, where: str = "key") -> bytes:
+    """32 key bytes from 64 hex digits; blank lines and ``#`` comment lines are ignored."""
+    lines = [ln.strip() for ln in text.splitlines()]
+    digits = "".join(ln for ln in lines if ln and not ln.startswith("#"))
+    try:
+        key = bytes.fromhex(digits)
+    except ValueError:
+        raise UserError(f"{where}: not hex digits") from None
+    if len(key) != KEY_BYTES:
+        raise UserError(f"{where}: need {2 * KEY_BYTES} hex digits ({KEY_BYTES} bytes), got {len(digits)}")
+    return key
+
+
+def load_key(path: str | os.PathLike | None = None) -> bytes:
+    """The rig key from ``path``, else from the file named by ``$AEROCTL_KEY_FILE``."""
+    if path is None:
+        path = os.environ.get(KEY_ENV)
+        if not path:
+            raise UserError(f"no rig key: pass --key-file or set {KEY_ENV} "
+                            "(make one with aeroctl.link.auth.generate_key_file)")
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except FileNotFoundError:
+        raise UserError(f"key file {p} not found") from None
+    except OSError as exc:
+        raise UserError(f"key file {p}: {exc.strerror}") from None
+    return parse_key(text, f"key file {p}")
+
+
+def generate_key_file(path: str | os.PathLike) -> bytes:
+    """Write a fresh random key to ``path`` (mode 0600, never overwrites); return it."""
+    p = Path(path)
+    key = secrets.token_bytes(KEY_BYTES)
+    try:
+        fd = os.open(p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except FileExistsError:
+        raise UserError(f"key file {p} exists; refusing to overwrite") from None
+    with os.fdopen(fd, "w") as f:
+        f.write("# aeroctl rig key: keep secret, never commit\n" + key.hex() + "\n")
+    return key
+
+
+def compute_tag(key: bytes, signed_part: bytes) -> bytes:
+    """Truncated HMAC-SHA256 over ``channel_id | lcm | counter``."""
+    return hmac.new(key, signed_part, hashlib.sha256).digest()[:TAG_BYTES]
+
+
+def render_key_header(key: bytes) -> str:
+    """C header text with the key as an initialiser, for a firmware build input under build/."""
+    body = ", ".join(f"0x{b:02x}" for b in key)
+    return ("/* Generated rig key: a build input, never committed. */\n"
+            "#ifndef AEROCTL_RIG_KEY_H\n#define AEROCTL_RIG_KEY_H\n"
+            f"#define AEROCTL_RIG_KEY_INIT {{ {body} }}\n#endif\n")
+
+
+class Signer:
+    """Signs frames with a key and a strictly increasing counter.
+
+    The counter is the larger of (last + 1) and the wall-clock time in microseconds since the
+    Unix epoch, so it keeps increasing across ground-station restarts without a stored state
+    (the idea of MAVLink 2's signing timestamp). ``start`` fixes the first counter (tests).
+    """
+
+    def __init__(self, key: bytes, start: int | None = None):
+        if len(key) != KEY_BYTES:
+            raise UserError(f"rig key must be {KEY_BYTES} bytes")
+        self.key = bytes(key)
+        self._last = -1 if start is None else start - 1
+        self._clock = start is None
+
+    def next_counter(self) -> int:
+        c = self._last + 1
+        if self._clock:
+            c = max(c, time.time_ns() // 1000)
+        if c >= 1 << 64:
+            raise UserError("signing counter exhausted")
+        self._last = c
+        return c

@@ -1,0 +1,246 @@
+"""Serial framing (protocol/framing.md): ``COBS(channel id | LCM message | [auth] | CRC-32C)``
+followed by a zero byte. The C twin is firmware/core/proto_frame.c; both must agree byte for
+byte (tests/protocol/golden/).
+"""
+
+from __future__ import annotations
+
+import enum
+import struct
+from dataclasses import dataclass, field
+
+from ..errors import UserError
+from .auth import AUTH_BYTES, COUNTER_BYTES, TAG_BYTES, Signer, compute_tag
+from .channels import DIRECTIONS, Channel, ChannelTable, load_channels
+
+CRC_BYTES = 4
+DELIMITER = b"\x00"
+
+
+class ErrorKind(enum.IntEnum):
+    """Why a received frame was dropped; same order as C ``proto_err_t``."""
+
+    COBS = 0             # bad COBS block (delimiter inside a block)
+    OVERSIZE = 1         # more than frame_max decoded bytes before a delimiter
+    RUNT = 2             # shorter than channel id + CRC
+    CRC = 3              # CRC-32C mismatch
+    UNKNOWN_CHANNEL = 4  # id not in the channel table
+    DIRECTION = 5        # channel not meant for this receiver
+    FINGERPRINT = 6      # LCM type fingerprint does not match the channel's type
+    DECODE = 7           # LCM payload of the wrong length
+    AUTH = 8             # signed channel: missing auth block, no key, or bad tag
+    REPLAY = 9           # signed channel: counter not above the last accepted one
+
+
+def crc32c(data: bytes, crc: int = 0) -> int:
+    """CRC-32C (Castagnoli), chainable like zlib.crc32; check value of b"123456789" is 0xE3069283."""
+    crc ^= 0xFFFFFFFF
+    for b in data:
+        crc ^= b
+        for _ in range(8):
+            crc = (crc >> 1) ^ (0x82F63B78 if crc & 1 else 0)
+    return crc ^ 0xFFFFFFFF
+
+
+def cobs_encode(data: bytes) -> bytes:
+    """Minimal COBS (no empty block after a final run of 254 non-zero bytes); no delimiter."""
+    out = bytearray([0])
+    code_at, code = 0, 1
+    n = len(data)
+    for i, b in enumerate(data):
+        if b == 0:
+            out[code_at] = code
+            code_at, code = len(out), 1
+            out.append(0)
+        else:
+            out.append(b)
+            code += 1
+            if code == 0xFF and i + 1 < n:
+                out[code_at] = code
+                code_at, code = len(out), 1
+                out.append(0)
+    out[code_at] = code
+    return bytes(out)
+
+
+def cobs_decode(data: bytes) -> bytes:
+    """Decode one COBS frame (without its delimiter); ValueError on a malformed one."""
+    out = bytearray()
+    i, n = 0, len(data)
+    while i < n:
+        code = data[i]
+        if code == 0:
+            raise ValueError("zero byte inside COBS frame")
+        end = i + code
+        if end > n:
+            raise ValueError("COBS block runs past the end")
+        block = data[i + 1:end]
+        if 0 in block:
+            raise ValueError("zero byte inside COBS block")
+        out += block
+        i = end
+        if code != 0xFF and i < n:
+            out.append(0)
+    return bytes(out)
+
+
+def frame_max(table: ChannelTable) -> int:
+    """Largest decoded frame (before COBS): id + largest LCM message + auth + CRC."""
+    return 1 + table.max_lcm_size + AUTH_BYTES + CRC_BYTES
+
+
+def build_raw_frame(channel: Channel, lcm_bytes: bytes, signer: Signer | None = None,
+                    counter: int | None = None) -> bytes:
+    """The frame before COBS: ``id | lcm | [counter | tag] | crc32c LE``."""
+    raw = bytes([channel.id]) + lcm_bytes
+    if channel.signed:
+        if signer is None:
+            raise UserError(f"channel {channel.name} is signed: a rig key is needed")
+        c = signer.next_counter() if counter is None else counter
+        raw += struct.pack("<Q", c)
+        raw += compute_tag(signer.key, raw)
+    return raw + struct.pack("<I", crc32c(raw))
+
+
+def encode_frame(channel: Channel, msg, signer: Signer | None = None,
+                 counter: int | None = None) -> bytes:
+    """A complete wire frame for ``msg`` (an LCM object or its encoded bytes), delimiter included."""
+    lcm_bytes = msg if isinstance(msg, (bytes, bytearray)) else msg.encode()
+    return cobs_encode(build_raw_frame(channel, bytes(lcm_bytes), signer, counter)) + DELIMITER
+
+
+@dataclass
+class Received:
+    """One accepted frame."""
+
+    channel: Channel
+    message: object
+    lcm_bytes: bytes
+    counter: int | None = None
+
+
+@dataclass
+class FrameDecoder:
+    """Streaming decoder: feed it bytes, get accepted messages; counts every error by kind.
+
+    Parameters
+    ----------
+    rx_direction : "up" or "down"
+        Channels accepted ("down" on the ground station, "up" on the firmware side).
+    key : bytes, optional
+        Rig key; without it every signed frame is refused (``ErrorKind.AUTH``).
+    """
+
+    rx_direction: str = "down"
+    key: bytes | None = None
+    table: ChannelTable = field(default_factory=load_channels)
+    last_counter: int = -1
+    frames_ok: int = 0
+    errors: dict = field(default_factory=lambda: {k: 0 for k in ErrorKind})
+
+    def __post_init__(self):
+        if self.rx_direction not in DIRECTIONS:
+            raise UserError(f"rx_direction must be one of {DIRECTIONS}")
+        self.max_bytes = frame_max(self.table)
+        self._reset()
+        self._discard = False
+
+    def _reset(self):
+        self._buf = bytearray()
+        self._left = 0          # data bytes left in the current COBS block
+        self._code = 0          # code byte of the current block, 0 = none yet
+        self._in_frame = False
+
+    def feed(self, data: bytes) -> list[Received]:
+        """Process ``data``; return the messages completed in it, in order.
+
+        The state machine is the C one (``proto_deframe_byte``) step for step, so both count
+        the same errors for the same bytes.
+        """
+        out = []
+        for b in data:
+            if b == 0:
+                if self._discard:
+                    self._discard = False
+                elif not self._in_frame:
+                    pass  # idle delimiter
+                elif self._left:
+                    self._count(ErrorKind.COBS)
+                else:
+                    r = self.dispatch(bytes(self._buf))
+                    if r is not None:
+                        out.append(r)
+                self._reset()
+            elif self._discard:
+                continue
+            else:
+                self._in_frame = True
+                if self._left == 0:
+                    if self._code and self._code != 0xFF:
+                        self._append(0)
+                    if self._discard:
+                        continue
+                    self._code, self._left = b, b - 1
+                else:
+                    self._append(b)
+                    self._left -= 1
+        return out
+
+    def _append(self, b: int):
+        if len(self._buf) >= self.max_bytes:
+            self._count(ErrorKind.OVERSIZE)
+            self._reset()
+            self._discard = True
+        else:
+            self._buf.append(b)
+
+    def _count(self, kind: ErrorKind):
+        self.errors[kind] += 1
+        return None
+
+    def dispatch(self, raw: bytes) -> Received | None:
+        """Check and decode one de-COBSed frame (same order of checks as C ``proto_dispatch``)."""
+        if len(raw) > self.max_bytes:
+            return self._count(ErrorKind.OVERSIZE)
+        if len(raw) < 1 + CRC_BYTES:
+            return self._count(ErrorKind.RUNT)
+        if crc32c(raw[:-CRC_BYTES]) != struct.unpack("<I", raw[-CRC_BYTES:])[0]:
+            return self._count(ErrorKind.CRC)
+        ch = self.table.by_id.get(raw[0])
+        if ch is None:
+            return self._count(ErrorKind.UNKNOWN_CHANNEL)
+        if ch.direction != self.rx_direction:
+            return self._count(ErrorKind.DIRECTION)
+        body = raw[1:-CRC_BYTES]
+        counter = None
+        if ch.signed:
+            if len(body) < AUTH_BYTES or self.key is None:
+                return self._count(ErrorKind.AUTH)
+            signed_part = raw[:-CRC_BYTES - TAG_BYTES]
+            tag = raw[-CRC_BYTES - TAG_BYTES:-CRC_BYTES]
+            if not _ct_equal(compute_tag(self.key, signed_part), tag):
+                return self._count(ErrorKind.AUTH)
+            counter = struct.unpack("<Q", signed_part[-COUNTER_BYTES:])[0]
+            if counter <= self.last_counter:
+                return self._count(ErrorKind.REPLAY)
+            body = body[:-AUTH_BYTES]
+        cls = ch.msg_class
+        if len(body) < 8 or body[:8] != cls._get_packed_fingerprint():
+            return self._count(ErrorKind.FINGERPRINT)
+        if len(body) != ch.lcm_size:
+            return self._count(ErrorKind.DECODE)
+        msg = cls.decode(body)
+        if counter is not None:
+            self.last_counter = counter
+        self.frames_ok += 1
+        return Received(ch, msg, body, counter)
+
+    @property
+    def dropped(self) -> int:
+        return sum(self.errors.values())
+
+
+def _ct_equal(a: bytes, b: bytes) -> bool:
+    import hmac
+
+    return hmac.compare_digest(a, b)

@@ -1,0 +1,144 @@
+/* SHA-256 against FIPS 180-4 example vectors and HMAC-SHA256 against RFC 4231 test cases. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "hmac_sha256.h"
+#include "sha256.h"
+
+static void hex(const uint8_t *p, size_t n, char *out)
+{
+    for (size_t i = 0; i < n; ++i) sprintf(out + 2 * i, "%02x", p[i]);
+}
+
+static void check_sha(const void *msg, size_t len, const char *want)
+{
+    uint8_t d[32];
+    char s[65];
+    sha256(msg, len, d);
+    hex(d, 32, s);
+    assert_string_equal(s, want);
+}
+
+static void test_sha256_fips_180_4_vectors(void **state)
+{
+    (void)state;
+    check_sha("abc", 3, "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+    check_sha("", 0, "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+    const char *m448 = "abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq";
+    check_sha(m448, strlen(m448),
+              "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+    const char *m896 = "abcdefghbcdefghicdefghijdefghijkefghijklfghijklmghijklmnhijklmno"
+                       "ijklmnopjklmnopqklmnopqrlmnopqrsmnopqrstnopqrstu";
+    check_sha(m896, strlen(m896),
+              "cf5b16a778af8380036ce59e7b0492370b249b11e8f07a51afac45037afee9d1");
+}
+
+static void test_sha256_million_a_in_odd_chunks(void **state)
+{
+    (void)state;
+    uint8_t buf[997];
+    memset(buf, 'a', sizeof buf);
+    sha256_state_t st;
+    sha256_init(&st);
+    size_t left = 1000000;
+    while (left > 0) {
+        size_t k = left < sizeof buf ? left : sizeof buf;
+        sha256_update(&st, buf, k);
+        left -= k;
+    }
+    uint8_t d[32];
+    char s[65];
+    sha256_final(&st, d);
+    hex(d, 32, s);
+    assert_string_equal(s, "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+}
+
+static void test_sha256_split_anywhere_equals_one_shot(void **state)
+{
+    (void)state;
+    uint8_t msg[200];
+    for (unsigned i = 0; i < sizeof msg; ++i) msg[i] = (uint8_t)(i * 7u + 3u);
+    for (size_t len = 0; len <= sizeof msg; len += 13) {
+        uint8_t want[32];
+        sha256(msg, len, want);
+        for (size_t cut = 0; cut <= len; ++cut) {
+            sha256_state_t st;
+            uint8_t got[32];
+            sha256_init(&st);
+            sha256_update(&st, msg, cut);
+            sha256_update(&st, msg + cut, len - cut);
+            sha256_final(&st, got);
+            assert_memory_equal(got, want, 32);
+        }
+    }
+}
+
+static void check_hmac(const uint8_t *key, size_t klen, const void *msg, size_t mlen,
+                       const char *want)
+{
+    uint8_t d[32];
+    char s[65];
+    hmac_sha256(key, klen, msg, mlen, d);
+    hex(d, 32, s);
+    assert_memory_equal(s, want, strlen(want)); /* case 5 compares the truncated tag */
+}
+
+static void test_hmac_sha256_rfc4231_cases(void **state)
+{
+    (void)state;
+    uint8_t k[131], m[50];
+    memset(k, 0x0b, 20);
+    check_hmac(k, 20, "Hi There", 8,
+               "b0344c61d8db38535ca8afceaf0bf12b881dc200c9833da726e9376c2e32cff7");
+    check_hmac((const uint8_t *)"Jefe", 4, "what do ya want for nothing?", 28,
+               "5bdcc146bf60754e6a042426089575c75a003f089d2739839dec58b964ec3843");
+    memset(k, 0xaa, 20);
+    memset(m, 0xdd, 50);
+    check_hmac(k, 20, m, 50, "773ea91e36800e46854db8ebd09181a72959098b3ef8c122d9635514ced565fe");
+    for (unsigned i = 0; i < 25; ++i) k[i] = (uint8_t)(i + 1);
+    memset(m, 0xcd, 50);
+    check_hmac(k, 25, m, 50, "82558a389a443c0ea4cc819899f2083a85f0faa3e578f8077a2e3ff46729665b");
+    memset(k, 0x0c, 20);
+    check_hmac(k, 20, "Test With Truncation", 20, "a3b6167473100ee06e0c796c2955552b");
+    memset(k, 0xaa, 131);
+    const char *m6 = "Test Using Larger Than Block-Size Key - Hash Key First";
+    check_hmac(k, 131, m6, strlen(m6),
+               "60e431591ee0b67f0d8a26aacbf5b77f8e0bc6213728c5140546040f0ee37f54");
+    const char *m7 = "This is a test using a larger than block-size key and a larger than "
+                     "block-size data. The key needs to be hashed before being used by the "
+                     "HMAC algorithm.";
+    check_hmac(k, 131, m7, strlen(m7),
+               "9b09ffa71b942fcb27635fbcd5b0e944bfdc63644f0713938a7f51535c3a35e2");
+}
+
+static void test_hmac_incremental_equals_one_shot(void **state)
+{
+    (void)state;
+    const uint8_t key[32] = {1, 2, 3};
+    uint8_t msg[300], want[32], got[32];
+    for (unsigned i = 0; i < sizeof msg; ++i) msg[i] = (uint8_t)i;
+    hmac_sha256(key, sizeof key, msg, sizeof msg, want);
+    hmac_sha256_state_t st;
+    hmac_sha256_init(&st, key, sizeof key);
+    hmac_sha256_update(&st, msg, 100);
+    hmac_sha256_update(&st, msg + 100, 200);
+    hmac_sha256_final(&st, got);
+    assert_memory_equal(got, want, 32);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_sha256_fips_180_4_vectors),
+        cmocka_unit_test(test_sha256_million_a_in_odd_chunks),
+        cmocka_unit_test(test_sha256_split_anywhere_equals_one_shot),
+        cmocka_unit_test(test_hmac_sha256_rfc4231_cases),
+        cmocka_unit_test(test_hmac_incremental_equals_one_shot),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}

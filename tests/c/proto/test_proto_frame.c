@@ -1,0 +1,306 @@
+/* Frame codec unit tests: CRC-32C, COBS vectors and in-place encoding, deframer errors and
+ * resync, dispatcher auth/replay, encoder bounds. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+#include <string.h>
+
+#include "proto_cobs.h"
+#include "proto_crc.h"
+#include "proto_frame.h"
+#include "proto_gain.h"
+
+static proto_params_t params_with_key(proto_direction_t dir)
+{
+    proto_params_t p;
+    memset(&p, 0, sizeof p);
+    p.rx_direction = dir;
+    p.key_valid = 1;
+    for (unsigned i = 0; i < PROTO_KEY_BYTES; ++i) p.key[i] = (uint8_t)(0xa5u ^ i);
+    return p;
+}
+
+static void test_crc32c_check_value(void **state)
+{
+    (void)state;
+    assert_int_equal(proto_crc32c(0, (const uint8_t *)"123456789", 9), 0xE3069283u);
+    /* chaining equals one pass */
+    uint32_t c = proto_crc32c(0, (const uint8_t *)"1234", 4);
+    assert_int_equal(proto_crc32c(c, (const uint8_t *)"56789", 5), 0xE3069283u);
+}
+
+static void check_cobs(const uint8_t *in, size_t n, const uint8_t *want, size_t wn)
+{
+    uint8_t out[600];
+    int k = proto_cobs_encode(in, n, out, sizeof out);
+    assert_int_equal(k, (int)wn);
+    assert_memory_equal(out, want, wn);
+    assert_true(wn <= n + proto_cobs_overhead(n));
+}
+
+static void test_cobs_encode_known_vectors(void **state)
+{
+    (void)state;
+    check_cobs((const uint8_t *)"", 0, (const uint8_t *)"\x01", 1);
+    check_cobs((const uint8_t *)"\x00", 1, (const uint8_t *)"\x01\x01", 2);
+    check_cobs((const uint8_t *)"\x00\x00", 2, (const uint8_t *)"\x01\x01\x01", 3);
+    check_cobs((const uint8_t *)"\x11\x22\x00\x33", 4, (const uint8_t *)"\x03\x11\x22\x02\x33", 5);
+    check_cobs((const uint8_t *)"\x11\x00\x00\x00", 4, (const uint8_t *)"\x02\x11\x01\x01\x01", 5);
+    uint8_t in[300], want[310];
+    for (unsigned i = 0; i < 254; ++i) in[i] = (uint8_t)(i + 1);
+    want[0] = 0xff;
+    memcpy(want + 1, in, 254);
+    check_cobs(in, 254, want, 255); /* minimal: no empty block after a final full block */
+    in[254] = 0x42;
+    want[255] = 0x02;
+    want[256] = 0x42;
+    check_cobs(in, 255, want, 257);
+}
+
+static void test_cobs_in_place_equals_separate_buffers(void **state)
+{
+    (void)state;
+    static uint8_t src[1700], a[1800], b[1800];
+    uint32_t x = 12345;
+    const size_t lens[] = {0, 1, 253, 254, 255, 507, 508, 509, 1000, 1571, 1700};
+    for (unsigned t = 0; t < sizeof lens / sizeof lens[0]; ++t) {
+        size_t n = lens[t];
+        for (unsigned z = 0; z < 3; ++z) {
+            for (size_t i = 0; i < n; ++i) {
+                x = x * 1103515245u + 12345u;
+                src[i] = z == 0 ? (uint8_t)((x >> 16) | 1u) : z == 1 ? 0 : (uint8_t)(x >> 24);
+            }
+            int ka = proto_cobs_encode(src, n, a, sizeof a);
+            size_t off = proto_cobs_overhead(n);
+            memcpy(b + off, src, n);
+            int kb = proto_cobs_encode(b + off, n, b, sizeof b);
+            assert_true(ka > 0);
+            assert_int_equal(ka, kb);
+            assert_memory_equal(a, b, (size_t)ka);
+            assert_null(memchr(a, 0, (size_t)ka));
+        }
+    }
+}
+
+static proto_msg_t sample_msg(proto_channel_t ch)
+{
+    proto_msg_t m;
+    memset(&m, 0, sizeof m);
+    m.channel = ch;
+    switch (ch) {
+    case PROTO_CH_COMMAND:
+        m.u.command.seq = 7;
+        m.u.command.op = 1;
+        break;
+    case PROTO_CH_HIL_SENSOR:
+        m.u.hil_sensor.tick = 42;
+        m.u.hil_sensor.enc_raw_counts[1] = 65535;
+        break;
+    case PROTO_CH_TELEMETRY:
+        m.u.telemetry.tick = 9;
+        m.u.telemetry.xhat[3] = 1.5f;
+        break;
+    default:
+        break;
+    }
+    return m;
+}
+
+/* Encodes then feeds the wire bytes one at a time; returns 1 when exactly one message came. */
+static int roundtrip(const proto_params_t *tx, const proto_params_t *rx, proto_rx_state_t *st,
+                     const proto_msg_t *m, uint64_t counter, proto_msg_t *got)
+{
+    static uint8_t wire[PROTO_WIRE_MAX];
+    int n = proto_encode_frame(tx, m, counter, wire, sizeof wire);
+    assert_true(n > 0);
+    assert_int_equal(wire[n - 1], 0);
+    assert_null(memchr(wire, 0, (size_t)n - 1));
+    int delivered = 0;
+    for (int i = 0; i < n; ++i) {
+        size_t used;
+        delivered += proto_rx_step(st, rx, wire + i, 1, &used, got);
+        assert_int_equal(used, 1);
+    }
+    return delivered;
+}
+
+static void test_every_channel_roundtrips_both_directions(void **state)
+{
+    (void)state;
+    static proto_rx_state_t st;
+    proto_params_t up = params_with_key(PROTO_DIR_UP), down = params_with_key(PROTO_DIR_DOWN);
+    proto_msg_t got;
+    proto_rx_init(&st);
+    uint32_t ok = 0;
+    for (int ch = 0; ch < PROTO_CH_COUNT; ++ch) {
+        proto_msg_t m = sample_msg((proto_channel_t)ch);
+        const proto_params_t *rx = proto_channel_table[ch].direction == PROTO_DIR_UP ? &up : &down;
+        proto_rx_init(&st);
+        assert_int_equal(roundtrip(&up, rx, &st, &m, 100u + (uint64_t)ch, &got), 1);
+        assert_int_equal(got.channel, ch);
+        /* compare the LCM encodings: struct padding is not part of the message */
+        static uint8_t a[PROTO_LCM_MAX_BYTES], b[PROTO_LCM_MAX_BYTES];
+        int ka = proto_lcm_encode(&m, a, sizeof a), kb = proto_lcm_encode(&got, b, sizeof b);
+        assert_int_equal(ka, (int)proto_channel_table[ch].lcm_bytes);
+        assert_int_equal(ka, kb);
+        assert_memory_equal(a, b, (size_t)ka);
+        ok++;
+    }
+    assert_int_equal(ok, PROTO_CH_COUNT);
+}
+
+static void test_wrong_direction_is_counted(void **state)
+{
+    (void)state;
+    static proto_rx_state_t st;
+    proto_params_t up = params_with_key(PROTO_DIR_UP);
+    proto_msg_t m = sample_msg(PROTO_CH_TELEMETRY), got;
+    proto_rx_init(&st);
+    assert_int_equal(roundtrip(&up, &up, &st, &m, 0, &got), 0);
+    assert_int_equal(st.counters.err[PROTO_ERR_DIRECTION], 1);
+}
+
+static void test_forged_replayed_and_wrong_key_commands_are_refused(void **state)
+{
+    (void)state;
+    static proto_rx_state_t st;
+    proto_params_t fw = params_with_key(PROTO_DIR_UP);
+    proto_params_t other = fw;
+    other.key[0] ^= 1u;
+    proto_params_t nokey = fw;
+    nokey.key_valid = 0;
+    proto_msg_t m = sample_msg(PROTO_CH_COMMAND), got;
+    static uint8_t wire[PROTO_WIRE_MAX];
+    proto_rx_init(&st);
+    assert_int_equal(proto_encode_frame(&nokey, &m, 5, wire, sizeof wire), PROTO_RC_NOKEY);
+    assert_int_equal(roundtrip(&fw, &fw, &st, &m, 10, &got), 1);
+    assert_int_equal(st.replay.last_counter, 10);
+    assert_int_equal(roundtrip(&fw, &fw, &st, &m, 10, &got), 0); /* replay */
+    assert_int_equal(st.counters.err[PROTO_ERR_REPLAY], 1);
+    assert_int_equal(roundtrip(&fw, &fw, &st, &m, 9, &got), 0); /* older */
+    assert_int_equal(st.counters.err[PROTO_ERR_REPLAY], 2);
+    assert_int_equal(roundtrip(&other, &fw, &st, &m, 11, &got), 0); /* wrong key */
+    assert_int_equal(st.counters.err[PROTO_ERR_AUTH], 1);
+    assert_int_equal(roundtrip(&fw, &nokey, &st, &m, 12, &got), 0); /* receiver has no key */
+    assert_int_equal(st.counters.err[PROTO_ERR_AUTH], 2);
+    assert_int_equal(roundtrip(&fw, &fw, &st, &m, 11, &got), 1); /* fresh counter accepted */
+    assert_int_equal(st.counters.frames_ok, 2);
+}
+
+static void test_forged_tag_with_valid_crc_is_auth_error(void **state)
+{
+    (void)state;
+    proto_params_t fw = params_with_key(PROTO_DIR_UP);
+    proto_msg_t m = sample_msg(PROTO_CH_COMMAND), got;
+    static uint8_t wire[PROTO_WIRE_MAX];
+    uint8_t raw[PROTO_FRAME_MAX];
+    int n = proto_encode_frame(&fw, &m, 77, wire, sizeof wire);
+    /* de-COBS through the deframer, flip a payload bit, re-CRC: only the tag catches it */
+    static proto_rx_state_t st;
+    proto_rx_init(&st);
+    int len = 0;
+    for (int i = 0; i < n; ++i) len = proto_deframe_byte(&st, wire[i]);
+    assert_true(len > 0);
+    memcpy(raw, st.buf, (size_t)len);
+    raw[20] ^= 0x10u;
+    uint32_t crc = proto_crc32c(0, raw, (size_t)len - 4u);
+    for (unsigned i = 0; i < 4; ++i) raw[len - 4 + (int)i] = (uint8_t)(crc >> (8u * i));
+    proto_counters_t c;
+    proto_replay_state_t r = {0};
+    memset(&c, 0, sizeof c);
+    assert_int_equal(proto_dispatch(&fw, &r, &c, raw, (size_t)len, &got), PROTO_RC(PROTO_ERR_AUTH));
+    assert_int_equal(c.err[PROTO_ERR_AUTH], 1);
+    assert_int_equal(r.last_counter, 0);
+}
+
+static void test_deframer_counts_cobs_runt_oversize_and_resyncs(void **state)
+{
+    (void)state;
+    static proto_rx_state_t st;
+    static uint8_t junk[PROTO_FRAME_MAX + 600];
+    proto_params_t fw = params_with_key(PROTO_DIR_UP);
+    proto_msg_t m = sample_msg(PROTO_CH_HIL_SENSOR), got;
+    size_t used;
+    proto_rx_init(&st);
+    /* COBS: code says 5 data bytes, delimiter after 2 */
+    const uint8_t bad[] = {0x05, 0x11, 0x22, 0x00};
+    assert_int_equal(proto_rx_step(&st, &fw, bad, sizeof bad, &used, &got), 0);
+    assert_int_equal(st.counters.err[PROTO_ERR_COBS], 1);
+    /* runt: empty frame and a 3-byte frame; idle delimiters are not errors */
+    const uint8_t runt[] = {0x00, 0x00, 0x01, 0x00, 0x04, 0x01, 0x02, 0x03, 0x00};
+    assert_int_equal(proto_rx_step(&st, &fw, runt, sizeof runt, &used, &got), 0);
+    assert_int_equal(st.counters.err[PROTO_ERR_RUNT], 2);
+    /* oversize: a long run of non-zero bytes, counted once */
+    memset(junk, 0x55, sizeof junk);
+    assert_int_equal(proto_rx_step(&st, &fw, junk, sizeof junk, &used, &got), 0);
+    junk[0] = 0;
+    assert_int_equal(proto_rx_step(&st, &fw, junk, 1, &used, &got), 0);
+    assert_int_equal(st.counters.err[PROTO_ERR_OVERSIZE], 1);
+    /* CRC: valid COBS, garbage content */
+    const uint8_t crcbad[] = {0x08, 0x13, 1, 2, 3, 4, 5, 6, 0x00};
+    assert_int_equal(proto_rx_step(&st, &fw, crcbad, sizeof crcbad, &used, &got), 0);
+    assert_int_equal(st.counters.err[PROTO_ERR_CRC], 1);
+    /* a valid frame right after all that is delivered */
+    assert_int_equal(roundtrip(&fw, &fw, &st, &m, 0, &got), 1);
+    assert_int_equal(got.u.hil_sensor.tick, 42);
+    assert_int_equal(st.counters.frames_ok, 1);
+}
+
+static void test_encoder_never_writes_past_cap(void **state)
+{
+    (void)state;
+    proto_params_t fw = params_with_key(PROTO_DIR_UP);
+    proto_msg_t m = sample_msg(PROTO_CH_GAIN_ENTRY);
+    for (unsigned i = 0; i < 256; ++i) m.u.gain_entry.Phi[i] = (float)i + 0.5f;
+    static uint8_t wire[PROTO_WIRE_MAX + 8];
+    int need = proto_encode_frame(&fw, &m, 3, wire, PROTO_WIRE_MAX);
+    assert_true(need > 0 && need <= (int)PROTO_WIRE_MAX);
+    for (int cap = 0; cap < need + 2; ++cap) {
+        memset(wire, 0xee, sizeof wire);
+        int k = proto_encode_frame(&fw, &m, 3, wire, (size_t)cap);
+        for (size_t i = (size_t)cap; i < sizeof wire; ++i) assert_int_equal(wire[i], 0xee);
+        if (k < 0) assert_int_equal(k, PROTO_RC_NOSPACE);
+        else assert_int_equal(k, need);
+    }
+}
+
+static void test_gain_digest_detects_any_matrix_change(void **state)
+{
+    (void)state;
+    proto_msg_t m = sample_msg(PROTO_CH_GAIN_ENTRY);
+    aeroctl_msgs_gain_entry_t *e = &m.u.gain_entry;
+    e->n_states = 4;
+    e->K[2] = -3.25f;
+    proto_gain_entry_digest(e, e->digest);
+    assert_int_equal(proto_gain_entry_check_digest(e), 0);
+    e->L[31] = 1e-30f;
+    assert_int_equal(proto_gain_entry_check_digest(e), -1);
+}
+
+static void test_err_names_cover_every_kind(void **state)
+{
+    (void)state;
+    assert_string_equal(proto_err_name(PROTO_ERR_CRC), "crc");
+    assert_string_equal(proto_err_name(PROTO_ERR_REPLAY), "replay");
+    assert_string_equal(proto_err_name(PROTO_ERR_COUNT), "?");
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_crc32c_check_value),
+        cmocka_unit_test(test_cobs_encode_known_vectors),
+        cmocka_unit_test(test_cobs_in_place_equals_separate_buffers),
+        cmocka_unit_test(test_every_channel_roundtrips_both_directions),
+        cmocka_unit_test(test_wrong_direction_is_counted),
+        cmocka_unit_test(test_forged_replayed_and_wrong_key_commands_are_refused),
+        cmocka_unit_test(test_forged_tag_with_valid_crc_is_auth_error),
+        cmocka_unit_test(test_deframer_counts_cobs_runt_oversize_and_resyncs),
+        cmocka_unit_test(test_encoder_never_writes_past_cap),
+        cmocka_unit_test(test_gain_digest_detects_any_matrix_change),
+        cmocka_unit_test(test_err_names_cover_every_kind),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
