@@ -1,5 +1,6 @@
 # hostsim: the plant simulator (C API in hostsim/include/plant.h, C++17 + Eigen + toml++ inside).
-# Optimised shared/static libraries for the runner and Python, and an ASan/UBSan build for the
+# Binaries are linked to a temporary name and renamed, so a concurrent test run never loads a
+# half-written file. Optimised shared/static libraries for the runner and Python, and an ASan/UBSan build for the
 # C API test.
 
 HOSTSIM_DIR := $(BUILD)/host
@@ -32,7 +33,7 @@ $(HOSTSIM_DIR)/san/obj/%.o: hostsim/src/%.cpp | $(SETUP)
 	$(Q)g++ $(HOSTSIM_CXXFLAGS) -O1 -g $(SAN_FLAGS) -c $< -o $@
 
 $(HOSTSIM_SO): $(HOSTSIM_OBJS)
-	$(Q)g++ -shared -o $@ $^
+	$(Q)g++ -shared -o $@.tmp $^ && mv -f $@.tmp $@
 
 $(HOSTSIM_A): $(HOSTSIM_OBJS)
 	$(Q)rm -f $@ && ar rcs $@ $^
@@ -44,7 +45,7 @@ $(HOSTSIM_CTEST): tests/hostsim/test_plant_capi.c hostsim/include/plant.h $(HOST
 	@mkdir -p $(@D)
 	$(Q)gcc $(CSTD_FLAGS) -O1 -g $(SAN_FLAGS) -Ihostsim/include \
 	  -DHOSTSIM_MODEL_PATH='"$(HOSTSIM_MODEL)"' -c $< -o $@.o
-	$(Q)g++ $(SAN_FLAGS) -o $@ $@.o $(HOSTSIM_SAN_A) -lcmocka -lm
+	$(Q)g++ $(SAN_FLAGS) -o $@.tmp $@.o $(HOSTSIM_SAN_A) -lcmocka -lm && mv -f $@.tmp $@
 
 -include $(HOSTSIM_OBJS:.o=.d) $(HOSTSIM_SAN_OBJS:.o=.d)
 
