@@ -8,18 +8,18 @@
 #define COUNT_OF(a) (sizeof(a) / sizeof((a)[0]))
 #define DEG (3.14159265358979f / 180.0f)
 
-const char *const app_cmd_names[APP_CMD_COUNT] = {
+const char app_cmd_names[APP_CMD_COUNT][CORE_NAME_LEN] = {
     "none", "arm", "disarm", "set_airspeed", "exc_start", "exc_stop", "set_decimation",
     "upload_entry", "commit_gains", "save_gains", "heartbeat",
 };
 static_assert(COUNT_OF(app_cmd_names) == APP_CMD_COUNT, "cmd names");
 
-const char *const app_nack_names[APP_NACK_COUNT] = {
+const char app_nack_names[APP_NACK_COUNT][CORE_NAME_LEN] = {
     "none", "unknown_cmd", "bad_arg", "arm_refused", "not_disarmed", "not_armed", "gains", "no_storage", "busy",
 };
 static_assert(COUNT_OF(app_nack_names) == APP_NACK_COUNT, "nack names");
 
-const char *const app_status_names[APP_STATUS_COUNT] = {
+const char app_status_names[APP_STATUS_COUNT][CORE_NAME_LEN] = {
     "enc_unhealthy", "no_gains", "airspeed_uncovered", "servo_clamped", "servo_rate_limited",
     "servo_neutral", "exc_active", "blending",
 };

@@ -5,6 +5,8 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "core_names.h"
+
 #include "ctl.h"
 #include "enc.h"
 #include "exc.h"
@@ -29,7 +31,7 @@ typedef enum {
     APP_CMD_HEARTBEAT,
     APP_CMD_COUNT
 } app_cmd_kind_t;
-extern const char *const app_cmd_names[APP_CMD_COUNT];
+extern const char app_cmd_names[APP_CMD_COUNT][CORE_NAME_LEN];
 
 typedef struct {
     uint16_t index;                /* 0 .. n_entries-1, in order */
@@ -63,7 +65,7 @@ typedef enum {
     APP_NACK_BUSY,           /* a second arm/disarm in the same tick, or too many commands */
     APP_NACK_COUNT
 } app_nack_t;
-extern const char *const app_nack_names[APP_NACK_COUNT];
+extern const char app_nack_names[APP_NACK_COUNT][CORE_NAME_LEN];
 
 typedef struct {
     uint32_t seq;
@@ -89,7 +91,7 @@ typedef enum {
     APP_STATUS_BLENDING,
     APP_STATUS_COUNT
 } app_status_bit_t;
-extern const char *const app_status_names[APP_STATUS_COUNT];
+extern const char app_status_names[APP_STATUS_COUNT][CORE_NAME_LEN];
 
 typedef struct {
     uint32_t tick;

@@ -3,7 +3,7 @@
 
 #include <assert.h>
 
-const char *const enc_channel_names[ENC_COUNT] = {"plunge", "pitch"};
+const char enc_channel_names[ENC_COUNT][CORE_NAME_LEN] = {"plunge", "pitch"};
 static_assert(sizeof(enc_channel_names) / sizeof(enc_channel_names[0]) == ENC_COUNT, "names");
 
 void enc_init(enc_state_t *s, const enc_in_t *first)

@@ -5,8 +5,10 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "core_names.h"
+
 typedef enum { ENC_PLUNGE = 0, ENC_PITCH = 1, ENC_COUNT = 2 } enc_channel_t;
-extern const char *const enc_channel_names[ENC_COUNT];
+extern const char enc_channel_names[ENC_COUNT][CORE_NAME_LEN];
 
 typedef struct {
     float m_per_count;            /* plunge resolution, e.g. 1e-5 */

@@ -4,7 +4,7 @@
 #include <assert.h>
 #include <math.h>
 
-const char *const exc_kind_names[EXC_COUNT] = {"none", "step", "chirp", "prbs"};
+const char exc_kind_names[EXC_COUNT][CORE_NAME_LEN] = {"none", "step", "chirp", "prbs"};
 static_assert(sizeof(exc_kind_names) / sizeof(exc_kind_names[0]) == EXC_COUNT, "names");
 
 void exc_init(exc_state_t *s)

@@ -5,8 +5,10 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "core_names.h"
+
 typedef enum { EXC_NONE = 0, EXC_STEP, EXC_CHIRP, EXC_PRBS, EXC_COUNT } exc_kind_t;
-extern const char *const exc_kind_names[EXC_COUNT];
+extern const char exc_kind_names[EXC_COUNT][CORE_NAME_LEN];
 
 /* One excitation run; validated by exc_start. */
 typedef struct {

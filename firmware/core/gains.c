@@ -7,7 +7,7 @@
 
 #include "sha256.h"
 
-const char *const gains_err_names[GAINS_ERR_COUNT] = {
+const char gains_err_names[GAINS_ERR_COUNT][CORE_NAME_LEN] = {
     "ok", "size", "nonfinite", "padding", "qfmt", "digest", "set_hash", "airspeed",
     "mismatch", "unstable", "incomplete", "armed", "storage", "no_valid_slot", "empty", "tick",
 };

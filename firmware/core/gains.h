@@ -5,6 +5,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "core_names.h"
+
 /*
  * A gain set is a schedule of entries, each one discrete observer + feedback design valid on an
  * airspeed interval [airspeed_lo_m_s, airspeed_hi_m_s). Conventions (python-control):
@@ -124,7 +126,7 @@ typedef enum {
     GAINS_ERR_COUNT = 16        /* number of codes (error k is -k) */
 } gains_err_t;
 
-extern const char *const gains_err_names[GAINS_ERR_COUNT];
+extern const char gains_err_names[GAINS_ERR_COUNT][CORE_NAME_LEN];
 
 typedef struct {
     float tick_hz;          /* board tick; entries must match it (0 = do not check) */

@@ -5,18 +5,18 @@
 
 #define COUNT_OF(a) (sizeof(a) / sizeof((a)[0]))
 
-const char *const safety_mode_names[SAFETY_MODE_COUNT] = {"disarmed", "armed", "fault"};
+const char safety_mode_names[SAFETY_MODE_COUNT][CORE_NAME_LEN] = {"disarmed", "armed", "fault"};
 static_assert(COUNT_OF(safety_mode_names) == SAFETY_MODE_COUNT, "mode names");
 
-const char *const safety_trip_names[SAFETY_TRIP_COUNT] = {
+const char safety_trip_names[SAFETY_TRIP_COUNT][CORE_NAME_LEN] = {
     "none", "stall", "plunge_travel", "pitch_travel", "enc_glitch", "overrun", "heartbeat", "invalid_cmd",
 };
 static_assert(COUNT_OF(safety_trip_names) == SAFETY_TRIP_COUNT, "trip names");
 
-const char *const safety_event_names[SAFETY_EV_COUNT] = {"none", "arm", "disarm"};
+const char safety_event_names[SAFETY_EV_COUNT][CORE_NAME_LEN] = {"none", "arm", "disarm"};
 static_assert(COUNT_OF(safety_event_names) == SAFETY_EV_COUNT, "event names");
 
-const char *const safety_refusal_names[SAFETY_REFUSE_COUNT] = {
+const char safety_refusal_names[SAFETY_REFUSE_COUNT][CORE_NAME_LEN] = {
     "none", "enc_unhealthy", "no_gains", "airspeed_uncovered", "servo_not_neutral", "limit_exceeded", "in_fault",
 };
 static_assert(COUNT_OF(safety_refusal_names) == SAFETY_REFUSE_COUNT, "refusal names");

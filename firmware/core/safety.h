@@ -5,8 +5,10 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "core_names.h"
+
 typedef enum { SAFETY_DISARMED = 0, SAFETY_ARMED, SAFETY_FAULT, SAFETY_MODE_COUNT } safety_mode_t;
-extern const char *const safety_mode_names[SAFETY_MODE_COUNT];
+extern const char safety_mode_names[SAFETY_MODE_COUNT][CORE_NAME_LEN];
 
 /* Trip reasons; bit (1u << reason) is also the condition bit in safety_out_t.cond_mask. */
 typedef enum {
@@ -20,10 +22,10 @@ typedef enum {
     SAFETY_TRIP_INVALID_CMD,    /* a malformed command arrived while armed */
     SAFETY_TRIP_COUNT
 } safety_trip_t;
-extern const char *const safety_trip_names[SAFETY_TRIP_COUNT];
+extern const char safety_trip_names[SAFETY_TRIP_COUNT][CORE_NAME_LEN];
 
 typedef enum { SAFETY_EV_NONE = 0, SAFETY_EV_ARM, SAFETY_EV_DISARM, SAFETY_EV_COUNT } safety_event_t;
-extern const char *const safety_event_names[SAFETY_EV_COUNT];
+extern const char safety_event_names[SAFETY_EV_COUNT][CORE_NAME_LEN];
 
 /* Why an ARM (or a DISARM that clears a fault) was refused. */
 typedef enum {
@@ -36,7 +38,7 @@ typedef enum {
     SAFETY_REFUSE_IN_FAULT,         /* arm from FAULT: disarm first to clear */
     SAFETY_REFUSE_COUNT
 } safety_refusal_t;
-extern const char *const safety_refusal_names[SAFETY_REFUSE_COUNT];
+extern const char safety_refusal_names[SAFETY_REFUSE_COUNT][CORE_NAME_LEN];
 
 typedef struct {
     float stall_pos_rad;       /* +13 deg */
