@@ -1,0 +1,241 @@
+/* Whole-tick tests through app_step: boot, arming, trips, commands, gains upload, telemetry. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <math.h>
+#include <string.h>
+#include <cmocka.h>
+
+#include "app.h"
+#include "core_test_util.h"
+
+static app_state_t A;
+static app_params_t P;
+static app_out_t O;
+static gains_set_t S;
+static tu_flash_t F;
+static gains_storage_t IO;
+static uint32_t tick;
+static uint16_t last_h, last_a;
+
+static void boot(const gains_set_t *builtin)
+{
+    IO = tu_storage(&F);
+    app_params_default(&P, 1000.0f, &IO);
+    P.telemetry_decimation = 1;
+    tick = 0;
+    last_h = last_a = 0;
+    app_init(&A, &P, builtin);
+}
+
+static void step_cmds(const app_cmd_t *c, uint16_t n, uint16_t h, uint16_t a)
+{
+    last_h = h;
+    last_a = a;
+    app_in_t in = {tick++, {h, a}, false, c, n};
+    app_step(&A, &P, &in, &O);
+}
+
+static app_ack_t cmd(app_cmd_kind_t k)
+{
+    app_cmd_t c = {.kind = k, .seq = 42};
+    step_cmds(&c, 1, last_h, last_a);
+    assert_int_equal(O.n_acks, 1);
+    assert_int_equal(O.acks[0].seq, 42);
+    return O.acks[0];
+}
+
+static app_ack_t airspeed(float v)
+{
+    app_cmd_t c = {.kind = APP_CMD_SET_AIRSPEED, .seq = 7, .arg.airspeed_m_s = v};
+    step_cmds(&c, 1, last_h, last_a);
+    return O.acks[0];
+}
+
+static void idle(int n)
+{
+    for (int k = 0; k < n; k++) step_cmds(NULL, 0, last_h, last_a);
+}
+
+static void test_boots_disarmed_at_neutral_pulse_without_gains(void **st)
+{
+    (void)st;
+    boot(NULL);
+    idle(1);
+    assert_int_equal(O.tlm.mode, SAFETY_DISARMED);
+    assert_float_equal(O.pulse_us, 1500.0f, 1e-4f);
+    assert_true(O.tlm.status_bits & (1u << APP_STATUS_NO_GAINS));
+    app_ack_t a = cmd(APP_CMD_ARM);
+    assert_false(a.ok);
+    assert_int_equal(a.reason, APP_NACK_ARM_REFUSED);
+    assert_int_equal(a.detail, SAFETY_REFUSE_NO_GAINS);
+}
+
+static void test_arm_with_builtin_gains_and_covered_airspeed(void **st)
+{
+    (void)st;
+    tu_set(&S, 2);
+    boot(&S);
+    idle(200); /* encoders healthy */
+    app_ack_t a = cmd(APP_CMD_ARM);
+    assert_int_equal(a.detail, SAFETY_REFUSE_AIRSPEED_UNCOVERED);
+    assert_true(airspeed(12.0f).ok);
+    a = cmd(APP_CMD_ARM);
+    assert_true(a.ok);
+    assert_int_equal(a.mode, SAFETY_ARMED);
+    assert_memory_equal(a.gains_hash, S.hash, GAINS_HASH_LEN);
+    assert_int_equal(O.tlm.entry, 0);
+}
+
+static void test_link_timeout_from_armed_trips_to_fault_and_servo_returns_to_neutral(void **st)
+{
+    (void)st;
+    tu_set(&S, 1);
+    boot(&S);
+    idle(200);
+    airspeed(12.0f);
+    assert_true(cmd(APP_CMD_ARM).ok);
+    /* push the wing slowly (a one-tick jump would be a glitch): feedback moves the flap */
+    for (int k = 1; k <= 50; k++) {
+        app_cmd_t hb = {.kind = APP_CMD_HEARTBEAT};
+        step_cmds(&hb, 1, (uint16_t)(10 * k), (uint16_t)(4 * k));
+    }
+    assert_int_equal(O.tlm.mode, SAFETY_ARMED);
+    assert_true(fabsf(O.beta_rad) > 0.0f);
+    for (uint32_t k = 0; k <= P.safety.heartbeat_timeout_ticks; k++) step_cmds(NULL, 0, 500, 200);
+    assert_int_equal(O.tlm.mode, SAFETY_FAULT);
+    assert_int_equal(O.tlm.trip, SAFETY_TRIP_HEARTBEAT);
+    for (int k = 0; k < 2000 && fabsf(O.beta_rad) > 0.0f; k++) step_cmds(NULL, 0, 500, 200);
+    assert_float_equal(O.pulse_us, 1500.0f, 1e-4f);
+    app_ack_t a = cmd(APP_CMD_DISARM); /* clears: the condition (silence) is gone */
+    assert_true(a.ok);
+    assert_int_equal(a.mode, SAFETY_DISARMED);
+}
+
+static void test_invalid_command_while_armed_trips_but_only_nacks_when_disarmed(void **st)
+{
+    (void)st;
+    tu_set(&S, 1);
+    boot(&S);
+    idle(200);
+    app_ack_t a = airspeed(-3.0f);
+    assert_false(a.ok);
+    assert_int_equal(a.reason, APP_NACK_BAD_ARG);
+    assert_int_equal(a.mode, SAFETY_DISARMED);
+    airspeed(12.0f);
+    cmd(APP_CMD_ARM);
+    a = airspeed(30.0f); /* not covered while armed */
+    assert_int_equal(a.mode, SAFETY_FAULT);
+    assert_int_equal(a.trip, SAFETY_TRIP_INVALID_CMD);
+}
+
+static void test_upload_commit_swaps_only_while_disarmed(void **st)
+{
+    (void)st;
+    boot(NULL);
+    idle(200);
+    tu_set(&S, 2);
+    for (uint16_t i = 0; i < 2; i++) {
+        app_cmd_t c = {.kind = APP_CMD_UPLOAD_ENTRY, .seq = i};
+        c.arg.upload = (app_upload_t){i, 2, {0}, {0}, &S.entry[i]};
+        memcpy(c.arg.upload.set_name, S.name, GAINS_NAME_LEN);
+        memcpy(c.arg.upload.set_hash, S.hash, GAINS_HASH_LEN);
+        step_cmds(&c, 1, 0, 0);
+        assert_true(O.acks[0].ok);
+        assert_int_equal(O.acks[0].staged_count, i + 1);
+    }
+    app_ack_t a = cmd(APP_CMD_COMMIT_GAINS);
+    assert_true(a.ok);
+    assert_memory_equal(a.gains_hash, S.hash, GAINS_HASH_LEN);
+    airspeed(17.0f);
+    assert_true(cmd(APP_CMD_ARM).ok);
+    a = cmd(APP_CMD_COMMIT_GAINS);
+    assert_false(a.ok);
+    assert_int_equal(a.reason, APP_NACK_NOT_DISARMED);
+    a = cmd(APP_CMD_SAVE_GAINS);
+    assert_int_equal(a.reason, APP_NACK_NOT_DISARMED);
+    cmd(APP_CMD_DISARM);
+    assert_true(cmd(APP_CMD_SAVE_GAINS).ok);
+    /* reboot without builtin: the saved set comes back */
+    app_init(&A, &P, NULL);
+    idle(1);
+    assert_memory_equal(O.tlm.gains_hash, S.hash, GAINS_HASH_LEN);
+}
+
+static void test_telemetry_decimation_and_content(void **st)
+{
+    (void)st;
+    tu_set(&S, 1);
+    boot(&S);
+    app_cmd_t c = {.kind = APP_CMD_SET_DECIMATION, .arg.decimation = 5};
+    step_cmds(&c, 1, 0, 0);
+    int frames = 0;
+    for (int k = 0; k < 50; k++) {
+        step_cmds(NULL, 0, (uint16_t)(3 * k), 0);
+        if (O.telemetry_ready) {
+            frames++;
+            assert_int_equal(O.tlm.tick, tick - 1);
+            assert_int_equal(O.tlm.counts[ENC_PLUNGE], 3 * k);
+            assert_float_equal(O.tlm.y[0], 3e-5f * (float)k, 1e-8f);
+        }
+    }
+    assert_int_equal(frames, 10);
+    c.arg.decimation = 0;
+    step_cmds(&c, 1, 0, 0);
+    assert_int_equal(O.acks[0].reason, APP_NACK_BAD_ARG);
+}
+
+static void test_excitation_needs_armed_and_is_added_to_the_command(void **st)
+{
+    (void)st;
+    tu_set(&S, 1);
+    boot(&S);
+    idle(200);
+    app_cmd_t c = {.kind = APP_CMD_EXC_START};
+    c.arg.exc = (exc_config_t){.kind = EXC_STEP, .amplitude_rad = 0.01f, .duration_ticks = 100};
+    step_cmds(&c, 1, 0, 0);
+    assert_int_equal(O.acks[0].reason, APP_NACK_NOT_ARMED);
+    airspeed(12.0f);
+    cmd(APP_CMD_ARM);
+    step_cmds(&c, 1, 0, 0);
+    assert_true(O.acks[0].ok);
+    assert_float_equal(O.tlm.exc_rad, 0.01f, 0.0f);
+    assert_float_equal(O.tlm.beta_cmd_rad, O.tlm.u_fb_rad + 0.01f, 1e-7f);
+    cmd(APP_CMD_DISARM);
+    assert_false(A.exc.active);
+}
+
+static void test_glitch_while_disarmed_latches_fault_and_blocks_arming(void **st)
+{
+    (void)st;
+    tu_set(&S, 1);
+    boot(&S);
+    idle(200);
+    airspeed(12.0f);
+    step_cmds(NULL, 0, 30000, 0); /* one bad read, then the counter reads right again */
+    assert_int_equal(O.tlm.mode, SAFETY_FAULT);
+    step_cmds(NULL, 0, 0, 0);
+    assert_int_equal(O.tlm.trip, SAFETY_TRIP_ENC_GLITCH);
+    app_ack_t a = cmd(APP_CMD_ARM);
+    assert_int_equal(a.detail, SAFETY_REFUSE_IN_FAULT);
+    a = cmd(APP_CMD_DISARM); /* encoders not yet healthy again */
+    assert_false(a.ok);
+    idle(200);
+    assert_true(cmd(APP_CMD_DISARM).ok);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_boots_disarmed_at_neutral_pulse_without_gains),
+        cmocka_unit_test(test_arm_with_builtin_gains_and_covered_airspeed),
+        cmocka_unit_test(test_link_timeout_from_armed_trips_to_fault_and_servo_returns_to_neutral),
+        cmocka_unit_test(test_invalid_command_while_armed_trips_but_only_nacks_when_disarmed),
+        cmocka_unit_test(test_upload_commit_swaps_only_while_disarmed),
+        cmocka_unit_test(test_telemetry_decimation_and_content),
+        cmocka_unit_test(test_excitation_needs_armed_and_is_added_to_the_command),
+        cmocka_unit_test(test_glitch_while_disarmed_latches_fault_and_blocks_arming),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
