@@ -156,6 +156,7 @@ class GainSet:
     design: dict
     entries: tuple
     content_sha256: str
+    file_sha256: str = ""
     source: str = ""
 
     @property
@@ -181,9 +182,11 @@ class GainSet:
                 return e
         return None
 
-    def firmware_hash(self) -> bytes:
-        """``gains_set_t.hash``: SHA-256(name[32] | n_entries u16 LE | entry digests)."""
-        return firmware_set_hash(self)
+    def set_hash(self) -> bytes:
+        """``gains_set_t.hash`` / ``gain_entry_t.set_hash``: SHA-256 of the file's bytes, the
+        hash the firmware reports for the set it runs (``content_sha256`` is the canonical
+        hash *inside* the file, covering every value but not comments or layout)."""
+        return bytes.fromhex(self.file_sha256)
 
 
 def _map(obj, fn):
@@ -193,7 +196,7 @@ def _map(obj, fn):
 
 
 # ---------------------------------------------------------------------------------------------
-# Firmware wire form (gains.h: gains_entry_serialize, gains_set_compute_hash)
+# Firmware wire form (gains.h: gains_entry_serialize, gains_entry_digest)
 
 def entry_f32_arrays(entry: GainEntry) -> dict[str, list[float]]:
     """An entry's numeric content as float32 row-major arrays padded to 16 states.
@@ -258,12 +261,6 @@ def name_bytes(name: str) -> bytes:
     return raw + b"\0" * (FW_NAME_LEN - len(raw))
 
 
-def firmware_set_hash(gs: GainSet) -> bytes:
-    """``gains_set_t.hash`` = SHA-256(name[32] | n_entries u16 LE | digest 0 | digest 1 | ...)."""
-    h = hashlib.sha256(name_bytes(gs.name) + struct.pack("<H", len(gs.entries)))
-    for e in gs.entries:
-        h.update(entry_digest(e))
-    return h.digest()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -470,7 +467,8 @@ def parse_gainset(text: str, source: str = "<text>") -> GainSet:
                        f"before entry {k - 1} ends ({entries[k - 1].airspeed_hi_mps} m/s): "
                        "entries must be ordered and non-overlapping")
     return GainSet(name=name, meta=meta, design=design, entries=tuple(entries),
-                   content_sha256=got, source=source)
+                   content_sha256=got, file_sha256=hashlib.sha256(text.encode()).hexdigest(),
+                   source=source)
 
 
 def _parse_entry(src, where, e, n, tick) -> GainEntry:

@@ -127,7 +127,7 @@ def run(args) -> int:
     plot_closed_loop(cl, png, title=name)
     summary = {
         "gainset": str(out), "name": name, "content_sha256": gs.content_sha256,
-        "firmware_hash": gs.firmware_hash().hex(),
+        "file_sha256": gs.file_sha256,
         "design_speeds_mps": gs.design_speeds_mps,
         "entries": [{"design_airspeed_mps": e.design_airspeed_mps,
                      "valid_mps": [e.airspeed_lo_mps, e.airspeed_hi_mps],

@@ -1,0 +1,143 @@
+"""Render a gain-set file to a C header (``static const gains_set_t``), deterministically.
+
+Standard library only (plus the stdlib-only gain-set loader), so the firmware build never needs
+numpy or python-control. Same input, byte-identical output: no timestamp, fixed ordering;
+floats are float32 printed ``%.9g`` (exact round trip), plus the int32 Q-format copies, the
+entry digests exactly as ``firmware/core/gains.c`` computes them and the set hash (SHA-256 of
+the gain-set file's bytes).
+
+Usage: ``python -m aeroctl.codegen IN.toml OUT.h [SYMBOL]`` (SYMBOL default ``gains_default``).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from .errors import UserError
+from .gainset import (FW_MAX_ENTRIES, FW_MAX_STATES, QKEYS, entry_digest, entry_f32_arrays,
+                      entry_q_arrays, f32_text, load_gainset)
+
+SYMBOL = "gains_default"
+
+
+def _bytes_init(b: bytes) -> str:
+    return "{ " + ", ".join(f"0x{x:02x}" for x in b) + " }"
+
+
+def _array_init(values, fmt, per_line: int, indent: str) -> str:
+    """C initialiser of a flat array, trailing zeros left out (C zero-fills them)."""
+    vals = list(values)
+    while vals and vals[-1] == 0:
+        vals.pop()
+    if not vals:
+        return "{ 0 }"
+    lines = []
+    for i in range(0, len(vals), per_line):
+        lines.append(indent + "    " + ", ".join(fmt(v) for v in vals[i:i + per_line]) + ",")
+    return "{\n" + "\n".join(lines) + "\n" + indent + "}"
+
+
+def _int_text(v: int) -> str:
+    return "(-2147483647 - 1)" if v == -2147483648 else str(v)
+
+
+def source_label(path: str | Path) -> str:
+    """The source file as written in the banner: relative to the repository when inside it."""
+    p = Path(path).resolve()
+    root = Path(__file__).resolve().parents[2]
+    try:
+        return p.relative_to(root).as_posix()
+    except ValueError:
+        return p.name
+
+
+def render_header(path: str | Path, symbol: str = SYMBOL) -> str:
+    """C header text for a gain-set file. Refuses sets the firmware cannot hold."""
+    gs = load_gainset(path)
+    if len(gs.entries) > FW_MAX_ENTRIES:
+        raise UserError(f"gain set {path}: {len(gs.entries)} entries, the firmware holds at most "
+                        f"{FW_MAX_ENTRIES} (GAINS_MAX_ENTRIES); design a coarser schedule")
+    if gs.n_states > FW_MAX_STATES:
+        raise UserError(f"gain set {path}: {gs.n_states} states > GAINS_MAX_STATES")
+    if not symbol.isidentifier():
+        raise UserError(f"symbol {symbol!r} is not a C identifier")
+    guard = f"AEROCTL_GEN_{symbol.upper()}_H"
+    set_hash = gs.set_hash()
+    out = [
+        f"/* Gain set \"{gs.name}\" rendered for the firmware by aeroctl.codegen: do not edit. */",
+        "/*",
+        f" * source:          {source_label(path)}",
+        f" * content sha256:  {gs.content_sha256}",
+        f" * file sha256:     {set_hash.hex()}  (.hash, reported by the firmware)",
+        f" * rig model:       {gs.meta['model_name']} ({gs.meta['model_file']}, "
+        f"sha256 {gs.meta['model_sha256'][:16]}...)",
+        f" * tick:            {gs.tick_hz!r} Hz, {gs.n_states} states, {len(gs.entries)} entries",
+        " * Conventions: u = -K x^;  x^+ = Phi x^ + Gamma u + L (y - C x^)  (predictor form);",
+        " * y = [h_m, alpha_rad]. Floats are float32 (%.9g), X_q = round(X * 2^q.x) in int32.",
+        " */",
+        f"#ifndef {guard}",
+        f"#define {guard}",
+        "",
+        '#include "gains.h"',
+        "",
+        f"static const gains_set_t {symbol} = {{",
+        f"    .name = \"{gs.name}\",",
+        f"    .hash = {_bytes_init(set_hash)},",
+        f"    .n_entries = {len(gs.entries)},",
+        "    .entry = {",
+    ]
+    ind = "            "
+    for k, e in enumerate(gs.entries):
+        fa, qa = entry_f32_arrays(e), entry_q_arrays(e)
+        out += [
+            f"        [{k}] = {{",
+            f"{ind}.n_states = {e.n_states},",
+            f"{ind}.airspeed_lo_m_s = {f32_text(e.airspeed_lo_mps)},",
+            f"{ind}.airspeed_hi_m_s = {f32_text(e.airspeed_hi_mps)},",
+            f"{ind}.design_airspeed_m_s = {f32_text(e.design_airspeed_mps)},",
+            f"{ind}.tick_hz = {f32_text(e.tick_hz)},",
+        ]
+        for key in ("Phi", "Gamma", "L", "C", "K"):
+            out.append(f"{ind}.{key} = {_array_init(fa[key], f32_text, 4, ind)},")
+        out.append(f"{ind}.q = {{ " + ", ".join(f".{q} = {e.q[q]}" for q in QKEYS) + " },")
+        for key in ("Phi", "Gamma", "L", "C", "K"):
+            out.append(f"{ind}.{key}_q = {_array_init(qa[key], _int_text, 6, ind)},")
+        out.append(f"{ind}.digest = {_bytes_init(entry_digest(e))},")
+        out.append("        },")
+    out += ["    },", "};", "", f"#endif /* {guard} */", ""]
+    return "\n".join(out)
+
+
+def write_header(src: str | Path, dst: str | Path, symbol: str = SYMBOL) -> Path:
+    """Render and write atomically (temp file + rename); unchanged output keeps its mtime."""
+    text = render_header(src, symbol)
+    d = Path(dst)
+    if not d.parent.is_dir():
+        raise UserError(f"{d}: folder {d.parent} does not exist")
+    if d.exists() and d.read_text() == text:
+        return d
+    fd, tmp = tempfile.mkstemp(prefix=f".{d.name}.", dir=d.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, d)
+    return d
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) not in (2, 3) or argv[0].startswith("-"):
+        sys.stderr.write("usage: python -m aeroctl.codegen IN.toml OUT.h [SYMBOL]\n")
+        return 2
+    try:
+        write_header(argv[0], argv[1], *argv[2:])
+    except UserError as exc:
+        sys.stderr.write(f"aeroctl codegen: error: {exc}\n")
+        return exc.exit_code
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
