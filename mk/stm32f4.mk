@@ -9,7 +9,7 @@ ARM_CC := arm-none-eabi-gcc
 ARM_SIZE := arm-none-eabi-size
 ARM_OBJCOPY := arm-none-eabi-objcopy
 F4_ARCH := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
-F4_CFLAGS := $(F4_ARCH) $(CSTD_FLAGS) -O2 -g -fstack-usage -ffunction-sections -fdata-sections \
+F4_CFLAGS := $(F4_ARCH) $(CSTD_FLAGS) -O2 -g -fstack-usage -fcallgraph-info=su -ffunction-sections -fdata-sections \
   -fno-common -MMD -MP -I$(F4_DIR) -Ifirmware/board -Ifirmware/core
 F4_LDFLAGS := $(F4_ARCH) --specs=nano.specs --specs=nosys.specs -nostartfiles -Wl,--gc-sections \
   -T $(F4_DIR)/stm32f405.ld
@@ -24,8 +24,12 @@ F4_FW_SRC := $(F4_BOARD_SRC) $(F4_DIR)/main.c
 F4_FW_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_FW_SRC) $(call F4_CORE_SRC,$(CORE_FLOAT)))
 F4_FX_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_FW_SRC) $(call F4_CORE_SRC,$(CORE_FIXED)))
 F4_ST_OBJ := $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_BOARD_SRC) $(F4_DIR)/main_selftest.c)
+# Tick-cost measurement images (mk/qemu.mk runs them): board + core + main_tickcost.c.
+F4_TC_SRC := $(F4_BOARD_SRC) $(F4_DIR)/main_tickcost.c
+F4_TC_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_TC_SRC) $(call F4_CORE_SRC,$(CORE_FLOAT)))
+F4_TCX_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_TC_SRC) $(call F4_CORE_SRC,$(CORE_FIXED)))
 
-$(F4_OUT)/obj/%.o: %.c | $(SETUP)
+$(F4_OUT)/obj/%.o: %.c mk/stm32f4.mk | $(SETUP)
 	@mkdir -p $(dir $@)
 	$(Q)$(ARM_CC) $(F4_CFLAGS) -c $< -o $@
 
@@ -44,6 +48,12 @@ $(F4_OUT)/firmware-fixed.elf: $(F4_FX_OBJ) $(F4_DIR)/stm32f405.ld
 
 $(F4_OUT)/selftest.elf: $(F4_ST_OBJ) $(F4_DIR)/stm32f405.ld
 	$(call f4_link,$(F4_ST_OBJ))
+
+$(F4_OUT)/tickcost.elf: $(F4_TC_OBJ) $(F4_DIR)/stm32f405.ld
+	$(call f4_link,$(F4_TC_OBJ))
+
+$(F4_OUT)/tickcost-fixed.elf: $(F4_TCX_OBJ) $(F4_DIR)/stm32f405.ld
+	$(call f4_link,$(F4_TCX_OBJ))
 
 $(F4_OUT)/%.bin: $(F4_OUT)/%.elf
 	$(Q)$(ARM_OBJCOPY) -O binary $< $@

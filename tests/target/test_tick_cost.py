@@ -1,0 +1,59 @@
+"""Instructions per armed control tick on the real ARM build, against tests/target/tick_cost.json (fails on > 20 % growth)."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+RECORD = json.loads((ROOT / "tests" / "target" / "tick_cost.json").read_text())
+PLUGIN = ROOT / "build" / "qemu-plugin" / "insn_window.so"
+GROWTH_LIMIT = 1.20
+
+_spec = importlib.util.spec_from_file_location("tick_cost", ROOT / "tools" / "qemu-plugin" / "tick_cost.py")
+tick_cost = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(tick_cost)
+
+
+@pytest.fixture(scope="module", params=sorted(RECORD["builds"]))
+def build(request):
+    rec = RECORD["builds"][request.param]
+    run = tick_cost.measure(ROOT / rec["elf"], PLUGIN)
+    return request.param, rec, run
+
+
+def test_armed_tick_cost_within_limit(build):
+    name, rec, run = build
+    now = tick_cost.summarize(run)
+    for key in ("armed_mean", "armed_max"):
+        assert now[key] <= rec[key] * GROWTH_LIMIT, (
+            f"{name}: {key} {now[key]} insns grew > 20 % over the recorded {rec[key]}; "
+            "if intended, re-record with `make tick-cost-record` and say why in the commit")
+    # A large drop means the measured tick no longer does the work (e.g. observer skipped).
+    assert now["armed_median"] >= 0.5 * rec["armed_median"], (
+        f"{name}: armed tick {now['armed_median']} insns is under half the recorded "
+        f"{rec['armed_median']}: check the image still runs observer and feedback")
+
+
+def test_armed_tick_does_more_than_disarmed(build):
+    _, _, run = build
+    s = tick_cost.summarize(run)
+    assert s["armed_median"] > s["disarmed_median"], s
+
+
+def test_counts_repeat_exactly_under_icount(build):
+    _, rec, run = build
+    again = tick_cost.measure(ROOT / rec["elf"], PLUGIN)
+    assert again["counts"] == run["counts"]
+
+
+def test_fixed_build_is_a_different_numeric_path():
+    float_rec, fixed_rec = RECORD["builds"]["float"], RECORD["builds"]["fixed"]
+    assert float_rec["armed_median"] != fixed_rec["armed_median"]
+
+
+def test_window_addresses_cover_every_app_step_call():
+    entry, stops = tick_cost.window_addrs(ROOT / RECORD["builds"]["float"]["elf"])
+    assert entry % 2 == 0 and len(stops) >= 1
+    assert all(s > 0x0800_0000 for s in stops)
