@@ -1,0 +1,261 @@
+/* board_host.c: the host board: board.h on a PC, against hostsim (encoders, servo), a file (flash) and fds (link). */
+#define _POSIX_C_SOURCE 200809L
+#include "board_host.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#define SLOT_BYTES 16384u
+#define MAX_OVERRUNS 16
+
+/* The board is a singleton by nature (one machine); its state lives here, not in the core. */
+static struct {
+    board_host_setup_t setup;
+    board_config_t cfg;
+    uint32_t tick;
+    uint32_t last_pulse_ns;
+    uint32_t rx_dropped;
+    uint8_t flash[BOARD_GAIN_SLOT_COUNT][SLOT_BYTES];
+    int flash_fd;
+    int64_t power_budget;            /* < 0: no power loss */
+    struct timespec next;            /* realtime pacing deadline */
+    struct { uint32_t at, missed; } overrun[MAX_OVERRUNS];
+    int n_overrun;
+    int configured;
+} g = {.flash_fd = -1, .power_budget = -1};
+
+void board_host_configure(const board_host_setup_t *setup)
+{
+    g.setup = *setup;
+    g.configured = 1;
+}
+
+int board_host_inject_overrun(uint32_t at_tick, uint32_t missed)
+{
+    if (g.n_overrun >= MAX_OVERRUNS) return -BOARD_ERR_ARG;
+    g.overrun[g.n_overrun].at = at_tick;
+    g.overrun[g.n_overrun].missed = missed;
+    g.n_overrun++;
+    return 0;
+}
+
+void board_host_power_loss_after(int64_t bytes) { g.power_budget = bytes; }
+
+uint32_t board_host_last_pulse_ns(void) { return g.last_pulse_ns; }
+
+static void set_nonblocking(int fd)
+{
+    if (fd < 0) return;
+    int fl = fcntl(fd, F_GETFL);
+    if (fl >= 0) (void)fcntl(fd, F_SETFL, fl | O_NONBLOCK);
+}
+
+static int flash_open(const char *path)
+{
+    memset(g.flash, 0xFF, sizeof g.flash);
+    if (!path) return 0;
+    int fd = open(path, O_RDWR | O_CREAT, 0644);
+    if (fd < 0) return -BOARD_ERR_FLASH;
+    ssize_t n = pread(fd, g.flash, sizeof g.flash, 0);
+    if (n < 0) {
+        close(fd);
+        return -BOARD_ERR_FLASH;
+    }
+    if ((size_t)n < sizeof g.flash) {
+        /* a new or short file: the rest is erased flash */
+        if (pwrite(fd, (const uint8_t *)g.flash + n, sizeof g.flash - (size_t)n, n) !=
+            (ssize_t)(sizeof g.flash - (size_t)n)) {
+            close(fd);
+            return -BOARD_ERR_FLASH;
+        }
+    }
+    g.flash_fd = fd;
+    return 0;
+}
+
+int board_init(const board_config_t *cfg)
+{
+    if (!cfg || cfg->tick_hz == 0 || cfg->pwm_frame_hz < BOARD_PWM_FRAME_MIN_HZ ||
+        cfg->pwm_frame_hz > BOARD_PWM_FRAME_MAX_HZ || cfg->pulse_min_ns >= cfg->pulse_max_ns ||
+        cfg->pulse_neutral_ns < cfg->pulse_min_ns || cfg->pulse_neutral_ns > cfg->pulse_max_ns)
+        return -BOARD_ERR_ARG;
+    if (cfg->input_mode != BOARD_INPUT_ENCODER) return -BOARD_ERR_UNSUPPORTED;
+    if (!g.configured) return -BOARD_ERR_ARG;
+    g.cfg = *cfg;
+    g.tick = 0;
+    set_nonblocking(g.setup.link_rx_fd);
+    set_nonblocking(g.setup.link_tx_fd);
+    int rc = flash_open(g.setup.flash_path);
+    if (rc) return rc;
+    clock_gettime(CLOCK_MONOTONIC, &g.next);
+    (void)board_write_servo_pulse_ns(cfg->pulse_neutral_ns);
+    return 0;
+}
+
+void board_get_info(board_info_t *info)
+{
+    info->emulated = true;
+    info->gain_flash = g.flash_fd >= 0;
+    info->core_clock_hz = 0;
+    info->gain_slot_bytes = SLOT_BYTES;
+}
+
+void board_read_encoder_counts(uint16_t counts[BOARD_ENC_COUNT])
+{
+    if (g.setup.io.read_encoders) {
+        g.setup.io.read_encoders(g.setup.io.ctx, counts);
+    } else {
+        counts[0] = counts[1] = 0;
+    }
+}
+
+int board_write_servo_pulse_ns(uint32_t pulse_ns)
+{
+    int clamped = 0;
+    if (pulse_ns < g.cfg.pulse_min_ns) { pulse_ns = g.cfg.pulse_min_ns; clamped = 1; }
+    if (pulse_ns > g.cfg.pulse_max_ns) { pulse_ns = g.cfg.pulse_max_ns; clamped = 1; }
+    g.last_pulse_ns = pulse_ns;
+    if (g.setup.io.write_servo_pulse_ns) g.setup.io.write_servo_pulse_ns(g.setup.io.ctx, pulse_ns);
+    return clamped;
+}
+
+int board_set_pwm_frame_hz(uint32_t frame_hz)
+{
+    if (frame_hz < BOARD_PWM_FRAME_MIN_HZ || frame_hz > BOARD_PWM_FRAME_MAX_HZ) return -BOARD_ERR_ARG;
+    g.cfg.pwm_frame_hz = frame_hz;
+    return 0;
+}
+
+size_t board_read_link_bytes(uint8_t *buf, size_t cap)
+{
+    if (g.setup.link_rx_fd < 0 || cap == 0) return 0;
+    ssize_t n = read(g.setup.link_rx_fd, buf, cap);
+    return n > 0 ? (size_t)n : 0;
+}
+
+size_t board_write_link_bytes(const uint8_t *buf, size_t len)
+{
+    if (g.setup.link_tx_fd < 0 || len == 0) return len; /* no link: bytes go nowhere */
+    ssize_t n = write(g.setup.link_tx_fd, buf, len);
+    return n > 0 ? (size_t)n : 0;
+}
+
+uint32_t board_get_link_rx_dropped(void) { return g.rx_dropped; }
+
+static uint32_t take_injected_overrun(uint32_t tick)
+{
+    uint32_t missed = 0;
+    for (int i = 0; i < g.n_overrun; i++)
+        if (g.overrun[i].at == tick) missed += g.overrun[i].missed;
+    return missed;
+}
+
+uint32_t board_wait_tick(void)
+{
+    uint32_t missed = 0;
+    if (g.setup.pacing == BOARD_HOST_REALTIME) {
+        long period_ns = 1000000000L / (long)g.cfg.tick_hz;
+        g.next.tv_nsec += period_ns;
+        while (g.next.tv_nsec >= 1000000000L) { g.next.tv_nsec -= 1000000000L; g.next.tv_sec++; }
+        struct timespec now;
+        clock_gettime(CLOCK_MONOTONIC, &now);
+        int64_t late = (int64_t)(now.tv_sec - g.next.tv_sec) * 1000000000LL + (now.tv_nsec - g.next.tv_nsec);
+        if (late > 0) {
+            missed = (uint32_t)(late / period_ns);
+            if (missed > 0) {  /* re-anchor instead of bursting to catch up */
+                g.next = now;
+            }
+        } else {
+            while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &g.next, NULL) == EINTR) {}
+        }
+    }
+    g.tick++;
+    missed += take_injected_overrun(g.tick);
+    return missed;
+}
+
+uint32_t board_get_tick_count(void) { return g.tick; }
+
+uint64_t board_get_time_us(void)
+{
+    if (g.setup.pacing == BOARD_HOST_LOCKSTEP)
+        return (uint64_t)g.tick * 1000000u / g.cfg.tick_hz;
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    return (uint64_t)now.tv_sec * 1000000u + (uint64_t)now.tv_nsec / 1000u;
+}
+
+uint32_t board_get_gain_slot_bytes(void) { return SLOT_BYTES; }
+
+static int slot_range(board_gain_slot_t slot, uint32_t offset, uint32_t len)
+{
+    return (unsigned)slot < BOARD_GAIN_SLOT_COUNT && offset <= SLOT_BYTES && len <= SLOT_BYTES - offset;
+}
+
+int board_read_gain_slot(board_gain_slot_t slot, uint32_t offset, uint8_t *buf, uint32_t len)
+{
+    if (!slot_range(slot, offset, len)) return -BOARD_ERR_ARG;
+    memcpy(buf, &g.flash[slot][offset], len);
+    return 0;
+}
+
+static int flash_persist(board_gain_slot_t slot, uint32_t offset, uint32_t len)
+{
+    if (g.flash_fd < 0) return 0;
+    off_t at = (off_t)slot * SLOT_BYTES + offset;
+    if (pwrite(g.flash_fd, &g.flash[slot][offset], len, at) != (ssize_t)len) return -BOARD_ERR_FLASH;
+    return 0;
+}
+
+static void power_lost(void)
+{
+    if (g.flash_fd >= 0) fsync(g.flash_fd);
+    fprintf(stderr, "board_host: simulated power loss during a gain-slot write\n");
+    _exit(75);
+}
+
+int board_erase_gain_slot(board_gain_slot_t slot)
+{
+    if ((unsigned)slot >= BOARD_GAIN_SLOT_COUNT) return -BOARD_ERR_ARG;
+    if (g.power_budget == 0) power_lost();
+    memset(g.flash[slot], 0xFF, SLOT_BYTES);
+    int rc = flash_persist(slot, 0, SLOT_BYTES);
+    if (g.power_budget > 0) g.power_budget--;  /* an erase is one atomic step */
+    return rc;
+}
+
+int board_write_gain_slot(board_gain_slot_t slot, uint32_t offset, const uint8_t *buf, uint32_t len)
+{
+    if (!slot_range(slot, offset, len)) return -BOARD_ERR_ARG;
+    for (uint32_t i = 0; i < len; i++)
+        if (g.flash[slot][offset + i] != 0xFF) return -BOARD_ERR_NOT_ERASED;
+    uint32_t n = len;
+    int cut = 0;
+    if (g.power_budget >= 0 && (int64_t)n > g.power_budget) {
+        n = (uint32_t)g.power_budget;
+        cut = 1;
+    }
+    memcpy(&g.flash[slot][offset], buf, n);
+    int rc = flash_persist(slot, offset, n);
+    if (g.power_budget >= 0) g.power_budget -= n;
+    if (cut) power_lost();
+    return rc;
+}
+
+_Noreturn void board_exit(int code)
+{
+    (void)board_write_servo_pulse_ns(g.cfg.pulse_neutral_ns);
+    if (g.flash_fd >= 0) fsync(g.flash_fd);
+    exit(code);
+}
+
+_Noreturn void board_fatal(const char *reason)
+{
+    fprintf(stderr, "FATAL %s\n", reason ? reason : "(no reason)");
+    board_exit(BOARD_EXIT_FATAL);
+}

@@ -1,0 +1,45 @@
+/* board_host.h: the host board's extras beyond board.h: where encoder counts and servo pulses go, pacing, link fds, flash file. */
+#ifndef AEROCTL_BOARD_HOST_H
+#define AEROCTL_BOARD_HOST_H
+
+#include <stdint.h>
+
+#include "board.h"
+
+/* The plant side of the board: in the host-in-the-loop runner these call hostsim. */
+typedef struct {
+    void *ctx;
+    void (*read_encoders)(void *ctx, uint16_t counts[BOARD_ENC_COUNT]);
+    void (*write_servo_pulse_ns)(void *ctx, uint32_t pulse_ns);
+} board_host_io_t;
+
+typedef enum {
+    BOARD_HOST_LOCKSTEP = 0, /* board_wait_tick() returns at once: as fast as the CPU allows */
+    BOARD_HOST_REALTIME,     /* board_wait_tick() sleeps to the next wall-clock tick */
+    BOARD_HOST_PACING_COUNT
+} board_host_pacing_t;
+
+typedef struct {
+    board_host_io_t io;
+    board_host_pacing_t pacing;
+    int link_rx_fd;          /* -1: no link */
+    int link_tx_fd;
+    const char *flash_path;  /* file holding the two gain slots; NULL: RAM only */
+} board_host_setup_t;
+
+/* Call before board_init(). */
+void board_host_configure(const board_host_setup_t *setup);
+
+/* Fault hook: at board tick `at_tick`, board_wait_tick() reports `missed` overrun ticks, as if
+ * the previous step had been that slow. Up to 16 injections. */
+int board_host_inject_overrun(uint32_t at_tick, uint32_t missed);
+
+/* Power-loss hook: after `bytes` more bytes of gain-slot writes (erase counts as writing the
+ * whole slot of 0xFF at once, i.e. erase is atomic), the board "loses power": the write is cut
+ * at that byte and the process exits with status 75. -1 disables. */
+void board_host_power_loss_after(int64_t bytes);
+
+/* Last pulse written [ns] (after clamping). */
+uint32_t board_host_last_pulse_ns(void);
+
+#endif

@@ -1,0 +1,632 @@
+/* main_sim.c: the host-in-the-loop runner: the firmware's host build and hostsim in one process, in lockstep. */
+#define _POSIX_C_SOURCE 200809L
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "app.h"
+#include "board_host.h"
+#include "gainfile.h"
+#include "plant.h"
+
+/*
+ * One process, one tick loop, exactly the firmware's: board_wait_tick(), encoders from hostsim,
+ * app_step(), servo pulse to hostsim, plant_step(). The runner plays the operator: it uploads
+ * the gain set, commits it, commands the tunnel airspeed, arms at release and sends the ground
+ * station heartbeat, all as the typed, already-authenticated app_cmd_t the link layer would
+ * produce (the signed wire path is exercised end to end by the ground-station tests).
+ *
+ * Initial condition: the firmware zeroes its encoders at power-up, with the wing at rest. The
+ * operator then moves the wing by hand to the initial displacement during a "pre-roll" (a smooth
+ * half-cosine over 80 % of it, then held), and releases it at t = 0, arming the controller at
+ * the same tick. Everything is recorded from the release on (t_s >= 0).
+ *
+ * Output: <out>/run.bin, the fixed-record file read by aeroctl.runfile (one record per tick).
+ */
+
+#define MAX_FAULTS 16
+#define MAX_PROFILE 64
+#define SIM_PI 3.14159265358979323846
+
+static const char *prog = "aeroctl-sim";
+
+static void die(const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "%s: error: ", prog);
+    vfprintf(stderr, fmt, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+    exit(2);
+}
+
+typedef struct {
+    const char *model, *gains, *out, *flash;
+    double duration_s, tick_hz, servo_hz, preroll_s;
+    int substeps, open_loop, cam_nonlinear, friction, stops, decimation;
+    double ic_h, ic_alpha;
+    double prof_t[MAX_PROFILE], prof_u[MAX_PROFILE];
+    size_t n_prof;
+    int prof_steps;
+    double noise[2];
+    unsigned long long seed;
+    double gs_silent_at_s;
+    int n_glitch, n_dropout, n_gust, n_impulse, n_overrun;
+    struct { int ch; double t; int jump; long dur; } glitch[MAX_FAULTS];
+    struct { int ch; double t; long dur; } dropout[MAX_FAULTS];
+    struct { double t0, dur, peak; } gust[MAX_FAULTS];
+    struct { double t0, dur, f, m; } impulse[MAX_FAULTS];
+    struct { double t; int missed; } overrun[MAX_FAULTS];
+} opts_t;
+
+static double num(const char *flag, const char *s)
+{
+    char *end;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (errno || end == s || *end || !isfinite(v)) die("%s: not a finite number: '%s'", flag, s);
+    return v;
+}
+
+/* Split "a:b:c" into up to n numbers; returns how many. */
+static int fields(const char *flag, const char *s, double *v, int n)
+{
+    char buf[256];
+    if (strlen(s) >= sizeof buf) die("%s: too long", flag);
+    strcpy(buf, s);
+    int k = 0;
+    for (char *tok = strtok(buf, ":"); tok; tok = strtok(NULL, ":")) {
+        if (k == n) die("%s: too many fields in '%s'", flag, s);
+        v[k++] = num(flag, tok);
+    }
+    return k;
+}
+
+static int channel(const char *flag, const char *s, const char **rest)
+{
+    if (strncmp(s, "h:", 2) == 0 || strncmp(s, "plunge:", 7) == 0) {
+        *rest = strchr(s, ':') + 1;
+        return PLANT_ENC_PLUNGE;
+    }
+    if (strncmp(s, "alpha:", 6) == 0 || strncmp(s, "pitch:", 6) == 0) {
+        *rest = strchr(s, ':') + 1;
+        return PLANT_ENC_PITCH;
+    }
+    die("%s: channel must be h or alpha in '%s'", flag, s);
+    return -1;
+}
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: %s --model FILE --out DIR [options]\n"
+            "Runs the firmware (host build) against the simulated rig in lockstep.\n"
+            "  --gains FILE        gain set in the runner's binary form (aeroctl writes it); required\n"
+            "                      unless --open-loop\n"
+            "  --open-loop         never arm: the servo stays at neutral\n"
+            "  --duration S        simulated seconds after release (default 10)\n"
+            "  --speed U           constant airspeed [m/s]\n"
+            "  --profile T:U,...   airspeed breakpoints (linear; --profile-steps for steps)\n"
+            "  --ic H,ALPHA        initial plunge [m] and pitch [rad] at release (default 0,0)\n"
+            "  --preroll S         time before release: boot, upload, hand displacement (0.5)\n"
+            "  --tick-hz F         firmware tick and plant step rate (1000)\n"
+            "  --substeps N        RK4 sub-steps per tick (4)\n"
+            "  --servo-hz F        PWM frame rate 50..333 (model file)\n"
+            "  --cam linear|nonlinear, --friction none|coulomb, --no-stops\n"
+            "  --noise NH,NA       encoder noise std dev [counts]; --seed N\n"
+            "  --glitch CH:T:JUMP:TICKS, --dropout CH:T:TICKS   (CH = h or alpha, T in s)\n"
+            "  --gust T0:DUR:PEAK_MPS, --impulse T0:DUR:FORCE_N:MOMENT_NM\n"
+            "  --overrun T:MISSED  make the tick at time T report MISSED overrun ticks\n"
+            "  --gs-silent-at T    the ground station stops its heartbeat at time T\n"
+            "  --flash FILE        gain storage file (default: RAM)\n"
+            "  --decimation N      firmware telemetry decimation (1)\n",
+            prog);
+}
+
+static void parse(int argc, char **argv, opts_t *o)
+{
+    memset(o, 0, sizeof *o);
+    o->duration_s = 10.0;
+    o->tick_hz = 1000.0;
+    o->preroll_s = 0.5;
+    o->substeps = 4;
+    o->friction = 1;
+    o->stops = 1;
+    o->decimation = 1;
+    o->gs_silent_at_s = INFINITY;
+    o->seed = 1;
+    enum { O_MODEL = 256, O_GAINS, O_OUT, O_DUR, O_SPEED, O_PROFILE, O_PSTEPS, O_IC, O_PREROLL,
+           O_TICK, O_SUB, O_SERVO, O_CAM, O_FRIC, O_NOSTOP, O_NOISE, O_SEED, O_GLITCH, O_DROP,
+           O_GUST, O_IMP, O_OVR, O_SILENT, O_FLASH, O_DEC, O_OPEN, O_HELP };
+    static const struct option lo[] = {
+        {"model", 1, 0, O_MODEL}, {"gains", 1, 0, O_GAINS}, {"out", 1, 0, O_OUT},
+        {"duration", 1, 0, O_DUR}, {"speed", 1, 0, O_SPEED}, {"profile", 1, 0, O_PROFILE},
+        {"profile-steps", 0, 0, O_PSTEPS}, {"ic", 1, 0, O_IC}, {"preroll", 1, 0, O_PREROLL},
+        {"tick-hz", 1, 0, O_TICK}, {"substeps", 1, 0, O_SUB}, {"servo-hz", 1, 0, O_SERVO},
+        {"cam", 1, 0, O_CAM}, {"friction", 1, 0, O_FRIC}, {"no-stops", 0, 0, O_NOSTOP},
+        {"noise", 1, 0, O_NOISE}, {"seed", 1, 0, O_SEED}, {"glitch", 1, 0, O_GLITCH},
+        {"dropout", 1, 0, O_DROP}, {"gust", 1, 0, O_GUST}, {"impulse", 1, 0, O_IMP},
+        {"overrun", 1, 0, O_OVR}, {"gs-silent-at", 1, 0, O_SILENT}, {"flash", 1, 0, O_FLASH},
+        {"decimation", 1, 0, O_DEC}, {"open-loop", 0, 0, O_OPEN}, {"help", 0, 0, O_HELP},
+        {0, 0, 0, 0}};
+    int c;
+    double v[4];
+    const char *rest;
+    opterr = 0;
+    while ((c = getopt_long(argc, argv, "", lo, NULL)) != -1) {
+        switch (c) {
+        case O_MODEL: o->model = optarg; break;
+        case O_GAINS: o->gains = optarg; break;
+        case O_OUT: o->out = optarg; break;
+        case O_FLASH: o->flash = optarg; break;
+        case O_DUR: o->duration_s = num("--duration", optarg); break;
+        case O_SPEED:
+            o->prof_t[0] = 0.0;
+            o->prof_u[0] = num("--speed", optarg);
+            o->n_prof = 1;
+            break;
+        case O_PROFILE: {
+            char buf[2048];
+            if (strlen(optarg) >= sizeof buf) die("--profile: too long");
+            strcpy(buf, optarg);
+            o->n_prof = 0;
+            char *save = NULL;
+            for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+                if (o->n_prof == MAX_PROFILE) die("--profile: at most %d breakpoints", MAX_PROFILE);
+                if (fields("--profile", tok, v, 2) != 2) die("--profile: want T:U pairs, got '%s'", tok);
+                o->prof_t[o->n_prof] = v[0];
+                o->prof_u[o->n_prof] = v[1];
+                o->n_prof++;
+            }
+            break;
+        }
+        case O_PSTEPS: o->prof_steps = 1; break;
+        case O_IC: {
+            char buf[128];
+            if (strlen(optarg) >= sizeof buf) die("--ic: too long");
+            strcpy(buf, optarg);
+            char *comma = strchr(buf, ',');
+            if (!comma) die("--ic: want H,ALPHA (m, rad), got '%s'", optarg);
+            *comma = 0;
+            o->ic_h = num("--ic", buf);
+            o->ic_alpha = num("--ic", comma + 1);
+            break;
+        }
+        case O_PREROLL: o->preroll_s = num("--preroll", optarg); break;
+        case O_TICK: o->tick_hz = num("--tick-hz", optarg); break;
+        case O_SUB: o->substeps = (int)num("--substeps", optarg); break;
+        case O_SERVO: o->servo_hz = num("--servo-hz", optarg); break;
+        case O_CAM:
+            if (!strcmp(optarg, "linear")) o->cam_nonlinear = 0;
+            else if (!strcmp(optarg, "nonlinear")) o->cam_nonlinear = 1;
+            else die("--cam: want linear or nonlinear, got '%s'", optarg);
+            break;
+        case O_FRIC:
+            if (!strcmp(optarg, "none")) o->friction = 0;
+            else if (!strcmp(optarg, "coulomb")) o->friction = 1;
+            else die("--friction: want none or coulomb, got '%s'", optarg);
+            break;
+        case O_NOSTOP: o->stops = 0; break;
+        case O_NOISE: {
+            char buf[128];
+            if (strlen(optarg) >= sizeof buf) die("--noise: too long");
+            strcpy(buf, optarg);
+            char *comma = strchr(buf, ',');
+            if (!comma) die("--noise: want NH,NA, got '%s'", optarg);
+            *comma = 0;
+            o->noise[0] = num("--noise", buf);
+            o->noise[1] = num("--noise", comma + 1);
+            break;
+        }
+        case O_SEED: o->seed = (unsigned long long)num("--seed", optarg); break;
+        case O_GLITCH:
+            if (o->n_glitch == MAX_FAULTS) die("--glitch: at most %d", MAX_FAULTS);
+            o->glitch[o->n_glitch].ch = channel("--glitch", optarg, &rest);
+            if (fields("--glitch", rest, v, 3) != 3) die("--glitch: want CH:T:JUMP:TICKS");
+            o->glitch[o->n_glitch].t = v[0];
+            o->glitch[o->n_glitch].jump = (int)v[1];
+            o->glitch[o->n_glitch].dur = (long)v[2];
+            o->n_glitch++;
+            break;
+        case O_DROP:
+            if (o->n_dropout == MAX_FAULTS) die("--dropout: at most %d", MAX_FAULTS);
+            o->dropout[o->n_dropout].ch = channel("--dropout", optarg, &rest);
+            if (fields("--dropout", rest, v, 2) != 2) die("--dropout: want CH:T:TICKS");
+            o->dropout[o->n_dropout].t = v[0];
+            o->dropout[o->n_dropout].dur = (long)v[1];
+            o->n_dropout++;
+            break;
+        case O_GUST:
+            if (o->n_gust == MAX_FAULTS) die("--gust: at most %d", MAX_FAULTS);
+            if (fields("--gust", optarg, v, 3) != 3) die("--gust: want T0:DUR:PEAK_MPS");
+            o->gust[o->n_gust].t0 = v[0];
+            o->gust[o->n_gust].dur = v[1];
+            o->gust[o->n_gust].peak = v[2];
+            o->n_gust++;
+            break;
+        case O_IMP:
+            if (o->n_impulse == MAX_FAULTS) die("--impulse: at most %d", MAX_FAULTS);
+            if (fields("--impulse", optarg, v, 4) != 4) die("--impulse: want T0:DUR:FORCE_N:MOMENT_NM");
+            o->impulse[o->n_impulse].t0 = v[0];
+            o->impulse[o->n_impulse].dur = v[1];
+            o->impulse[o->n_impulse].f = v[2];
+            o->impulse[o->n_impulse].m = v[3];
+            o->n_impulse++;
+            break;
+        case O_OVR:
+            if (o->n_overrun == MAX_FAULTS) die("--overrun: at most %d", MAX_FAULTS);
+            if (fields("--overrun", optarg, v, 2) != 2) die("--overrun: want T:MISSED");
+            o->overrun[o->n_overrun].t = v[0];
+            o->overrun[o->n_overrun].missed = (int)v[1];
+            o->n_overrun++;
+            break;
+        case O_SILENT: o->gs_silent_at_s = num("--gs-silent-at", optarg); break;
+        case O_DEC: o->decimation = (int)num("--decimation", optarg); break;
+        case O_OPEN: o->open_loop = 1; break;
+        case O_HELP: usage(stdout); exit(0);
+        default: die("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
+        }
+    }
+    if (optind < argc) die("unexpected argument '%s' (see --help)", argv[optind]);
+    if (!o->model) die("--model FILE is required");
+    if (!o->out) die("--out DIR is required");
+    if (!o->gains && !o->open_loop) die("--gains FILE is required unless --open-loop");
+    if (!(o->duration_s > 0 && o->duration_s <= 86400)) die("--duration must be in (0, 86400] s");
+    if (!(o->tick_hz >= 50 && o->tick_hz <= 20000)) die("--tick-hz must be in [50, 20000]");
+    if (!(o->preroll_s >= 0.2 && o->preroll_s <= 60)) die("--preroll must be in [0.2, 60] s");
+    if (o->substeps < 1 || o->substeps > 1000) die("--substeps must be in [1, 1000]");
+    if (o->servo_hz != 0 && !(o->servo_hz >= 50 && o->servo_hz <= 333)) die("--servo-hz must be in [50, 333]");
+    if (o->decimation < 1 || o->decimation > 65535) die("--decimation must be in [1, 65535]");
+    if (fabs(o->ic_h) > 0.04) die("--ic: |h| must be within the 0.04 m travel");
+    if (fabs(o->ic_alpha) > 0.4) die("--ic: |alpha| must be below 0.4 rad");
+    if (o->n_prof == 0) {
+        o->n_prof = 1;
+        o->prof_t[0] = 0;
+        o->prof_u[0] = 0;
+    }
+    for (size_t i = 0; i < o->n_prof; i++) {
+        if (o->prof_u[i] < 0 || o->prof_u[i] > 60) die("airspeed must be in [0, 60] m/s, got %g", o->prof_u[i]);
+        if (i && o->prof_t[i] <= o->prof_t[i - 1]) die("--profile: times must increase");
+    }
+}
+
+/* ---- run file ---------------------------------------------------------------------------- */
+
+typedef struct {
+    FILE *f;
+    uint8_t rec[1024];
+    size_t len;
+} runfile_t;
+
+static void rf_put(runfile_t *r, const void *p, size_t n)
+{
+    memcpy(r->rec + r->len, p, n);
+    r->len += n;
+}
+static void rf_f8(runfile_t *r, double v) { rf_put(r, &v, 8); }
+static void rf_u4(runfile_t *r, uint32_t v) { rf_put(r, &v, 4); }
+static void rf_i4(runfile_t *r, int32_t v) { rf_put(r, &v, 4); }
+static void rf_u2(runfile_t *r, uint16_t v) { rf_put(r, &v, 2); }
+static void rf_u1(runfile_t *r, uint8_t v) { rf_put(r, &v, 1); }
+
+static const char *const XNAMES[PLANT_N_STATES] = {
+    "h_m", "alpha_rad", "beta_rad", "h_dot_m_s", "alpha_dot_rad_s", "beta_dot_rad_s",
+    "zeta_h1", "zeta_alpha1", "zeta_beta1", "zeta_h2", "zeta_alpha2", "zeta_beta2"};
+
+static void json_str(FILE *f, const char *s)
+{
+    fputc('"', f);
+    for (; s && *s; s++) {
+        if (*s == '"' || *s == '\\') fputc('\\', f);
+        if ((unsigned char)*s < 0x20) fprintf(f, "\\u%04x", *s);
+        else fputc(*s, f);
+    }
+    fputc('"', f);
+}
+
+static void write_header(FILE *f, const opts_t *o, int n_xhat, const char *gain_name)
+{
+    char *hdr = NULL;
+    size_t hlen = 0;
+    FILE *m = open_memstream(&hdr, &hlen);
+    fprintf(m, "{\"columns\": [[\"t_s\",\"f8\"],[\"tick\",\"u4\"],[\"U_mps\",\"f8\"]");
+    for (int i = 0; i < PLANT_N_STATES; i++) fprintf(m, ",[\"%s\",\"f8\"]", XNAMES[i]);
+    fprintf(m, ",[\"enc_h_counts\",\"u2\"],[\"enc_alpha_counts\",\"u2\"],[\"y_h_m\",\"f8\"],"
+               "[\"y_alpha_rad\",\"f8\"],[\"flap_fb_rad\",\"f8\"],[\"flap_exc_rad\",\"f8\"],"
+               "[\"flap_cmd_rad\",\"f8\"],[\"flap_applied_rad\",\"f8\"],[\"pulse_us\",\"f8\"],"
+               "[\"servo_latched_rad\",\"f8\"]");
+    for (int i = 0; i < n_xhat; i++) fprintf(m, ",[\"xhat_%d\",\"f8\"]", i);
+    fprintf(m, ",[\"safety_state\",\"u1\"],[\"trip_reason\",\"u1\"],[\"entry\",\"i4\"],"
+               "[\"status_bits\",\"u4\"],[\"cond_mask\",\"u4\"],[\"overruns_total\",\"u4\"],"
+               "[\"glitches_total\",\"u4\"],[\"plant_flags\",\"u4\"],[\"stall\",\"u1\"],[\"stop\",\"u1\"]]");
+    fprintf(m, ", \"meta\": {\"runner\": \"aeroctl-sim\", \"model\": ");
+    json_str(m, o->model);
+    fprintf(m, ", \"gains\": ");
+    json_str(m, o->gains ? o->gains : "");
+    fprintf(m, ", \"gain_set_name\": ");
+    json_str(m, gain_name);
+    fprintf(m, ", \"open_loop\": %s, \"tick_hz\": %.17g, \"substeps\": %d, \"servo_hz\": %.17g,"
+               " \"duration_s\": %.17g, \"preroll_s\": %.17g, \"ic\": [%.17g, %.17g],"
+               " \"cam\": \"%s\", \"friction\": \"%s\", \"hard_stops\": %s, \"n_xhat\": %d,"
+               " \"fault_state_code\": %d, \"trip_reasons\": {",
+            o->open_loop ? "true" : "false", o->tick_hz, o->substeps, o->servo_hz, o->duration_s,
+            o->preroll_s, o->ic_h, o->ic_alpha, o->cam_nonlinear ? "nonlinear" : "linear",
+            o->friction ? "coulomb" : "none", o->stops ? "true" : "false", n_xhat, (int)SAFETY_FAULT);
+    for (int i = 0; i < SAFETY_TRIP_COUNT; i++)
+        fprintf(m, "%s\"%d\": \"%s\"", i ? ", " : "", i, safety_trip_names[i]);
+    fprintf(m, "}, \"safety_modes\": {");
+    for (int i = 0; i < SAFETY_MODE_COUNT; i++)
+        fprintf(m, "%s\"%d\": \"%s\"", i ? ", " : "", i, safety_mode_names[i]);
+    fprintf(m, "}}}");
+    fclose(m);
+    uint32_t n = (uint32_t)hlen;
+    fwrite("AERORUN1", 1, 8, f);
+    fwrite(&n, 4, 1, f);
+    fwrite(hdr, 1, hlen, f);
+    free(hdr);
+}
+
+/* ---- plant callbacks for the host board ------------------------------------------------------ */
+
+static void io_read(void *ctx, uint16_t counts[BOARD_ENC_COUNT]) { plant_read_encoders(ctx, counts); }
+static void io_write(void *ctx, uint32_t ns) { (void)plant_write_servo_pulse_us(ctx, ns / 1000.0); }
+
+static int st_read(void *c, unsigned s, uint32_t off, void *buf, uint32_t len)
+{
+    (void)c;
+    return board_read_gain_slot((board_gain_slot_t)s, off, buf, len);
+}
+static int st_erase(void *c, unsigned s)
+{
+    (void)c;
+    return board_erase_gain_slot((board_gain_slot_t)s);
+}
+static int st_write(void *c, unsigned s, uint32_t off, const void *buf, uint32_t len)
+{
+    (void)c;
+    return board_write_gain_slot((board_gain_slot_t)s, off, buf, len);
+}
+
+static double profile_at(const opts_t *o, double t)
+{
+    if (o->n_prof == 1 || t <= o->prof_t[0]) return o->prof_u[0];
+    for (size_t i = 1; i < o->n_prof; i++) {
+        if (t < o->prof_t[i]) {
+            if (o->prof_steps) return o->prof_u[i - 1];
+            double w = (t - o->prof_t[i - 1]) / (o->prof_t[i] - o->prof_t[i - 1]);
+            return o->prof_u[i - 1] + w * (o->prof_u[i] - o->prof_u[i - 1]);
+        }
+    }
+    return o->prof_u[o->n_prof - 1];
+}
+
+int main(int argc, char **argv)
+{
+    opts_t o;
+    parse(argc, argv, &o);
+
+    static gains_set_t gset;
+    char gname[GAINS_NAME_LEN + 1] = "";
+    if (o.gains) {
+        char err[256];
+        if (gainfile_read(o.gains, &gset, err, sizeof err) != 0) die("%s", err);
+        memcpy(gname, gset.name, GAINS_NAME_LEN);
+    }
+
+    plant_config_t pc = plant_config_default();
+    pc.tick_hz = o.tick_hz;
+    pc.substeps = o.substeps;
+    pc.pwm_frame_hz = o.servo_hz;
+    pc.nonlinear_cam = o.cam_nonlinear;
+    pc.friction = o.friction;
+    pc.hard_stops = o.stops;
+    pc.encoder_noise_counts[0] = o.noise[0];
+    pc.encoder_noise_counts[1] = o.noise[1];
+    pc.noise_seed = o.seed;
+    plant_t *plant = NULL;
+    char perr[512];
+    if (plant_create(o.model, &pc, &plant, perr, sizeof perr) != 0) die("%s", perr);
+
+    /* Scenario times are relative to the release; the plant's clock starts at boot. */
+    const long pre_ticks = lround(o.preroll_s * o.tick_hz);
+    const double t_boot = -pre_ticks / o.tick_hz;
+    {
+        double pt[MAX_PROFILE], pu[MAX_PROFILE];
+        for (size_t i = 0; i < o.n_prof; i++) {
+            pt[i] = o.prof_t[i] - t_boot;
+            pu[i] = o.prof_u[i];
+        }
+        if (plant_set_airspeed_profile(plant, pt, pu, o.n_prof,
+                                       o.prof_steps ? PLANT_PROFILE_STEPS : PLANT_PROFILE_LINEAR))
+            die("bad airspeed profile");
+    }
+    for (int i = 0; i < o.n_gust; i++)
+        if (plant_add_gust(plant, o.gust[i].t0 - t_boot, o.gust[i].dur, o.gust[i].peak)) die("bad --gust");
+    for (int i = 0; i < o.n_impulse; i++)
+        if (plant_add_impulse(plant, o.impulse[i].t0 - t_boot, o.impulse[i].dur, o.impulse[i].f, o.impulse[i].m))
+            die("bad --impulse");
+    for (int i = 0; i < o.n_glitch; i++) {
+        long k = lround(o.glitch[i].t * o.tick_hz) + pre_ticks;
+        if (k < 0 || plant_inject_encoder_glitch(plant, o.glitch[i].ch, (uint64_t)k, o.glitch[i].jump,
+                                                 (uint64_t)o.glitch[i].dur))
+            die("bad --glitch");
+    }
+    for (int i = 0; i < o.n_dropout; i++) {
+        long k = lround(o.dropout[i].t * o.tick_hz) + pre_ticks;
+        if (k < 0 || plant_inject_encoder_dropout(plant, o.dropout[i].ch, (uint64_t)k, (uint64_t)o.dropout[i].dur))
+            die("bad --dropout");
+    }
+
+    board_host_setup_t setup = {
+        .io = {.ctx = plant, .read_encoders = io_read, .write_servo_pulse_ns = io_write},
+        .pacing = BOARD_HOST_LOCKSTEP, .link_rx_fd = -1, .link_tx_fd = -1, .flash_path = o.flash};
+    board_host_configure(&setup);
+    for (int i = 0; i < o.n_overrun; i++) {
+        long k = lround(o.overrun[i].t * o.tick_hz) + pre_ticks + 1;
+        if (k < 1 || board_host_inject_overrun((uint32_t)k, (uint32_t)o.overrun[i].missed)) die("bad --overrun");
+    }
+    board_config_t bc = BOARD_CONFIG_DEFAULT;
+    bc.tick_hz = (uint32_t)lround(o.tick_hz);
+    if (o.servo_hz) bc.pwm_frame_hz = (uint32_t)lround(o.servo_hz);
+    int rc = board_init(&bc);
+    if (rc) die("board_init: %s", board_err_name((board_err_t)-rc));
+
+    static app_params_t ap;
+    static app_state_t as;
+    static app_out_t out;
+    static const gains_storage_t storage = {
+        .ctx = NULL, .slot_size = 16384u, .read = st_read, .erase = st_erase, .write = st_write};
+    app_params_default(&ap, (float)o.tick_hz, &storage);
+    ap.telemetry_decimation = (uint16_t)o.decimation;
+    (void)app_init(&as, &ap, NULL);
+
+    if (mkdir(o.out, 0755) != 0 && errno != EEXIST) die("--out %s: %s", o.out, strerror(errno));
+    char path[4096], tmp[4096];
+    snprintf(path, sizeof path, "%s/run.bin", o.out);
+    snprintf(tmp, sizeof tmp, "%s/run.bin.part", o.out);
+    runfile_t rf = {.f = fopen(tmp, "wb")};
+    if (!rf.f) die("cannot write %s: %s", tmp, strerror(errno));
+    const int n_xhat = o.gains ? gset.entry[0].n_states : PLANT_N_STATES;
+    write_header(rf.f, &o, n_xhat, gname);
+
+    const long total = pre_ticks + lround(o.duration_s * o.tick_hz);
+    const long hb_every = lround(0.1 * o.tick_hz);
+    const long hold_ticks = lround(0.8 * pre_ticks);
+    int upload_next = 0, committed = 0, armed_sent = 0;
+    uint32_t seq = 0;
+    float cmd_airspeed = -1.0f;
+    int exit_code = 0;
+    for (long k = 0; k < total; k++) {
+        app_cmd_t cmds[APP_MAX_CMDS_PER_TICK];
+        static gains_entry_t upl;
+        uint16_t nc = 0;
+        const double t_rel = (k - pre_ticks) / o.tick_hz;
+        /* operator: upload, commit, airspeed, heartbeat, arm at release */
+        if (o.gains && upload_next < gset.n_entries) {
+            upl = gset.entry[upload_next];
+            app_cmd_t *c = &cmds[nc++];
+            memset(c, 0, sizeof *c);
+            c->kind = APP_CMD_UPLOAD_ENTRY;
+            c->seq = ++seq;
+            c->arg.upload.index = (uint16_t)upload_next;
+            c->arg.upload.n_entries = gset.n_entries;
+            memcpy(c->arg.upload.set_name, gset.name, GAINS_NAME_LEN);
+            memcpy(c->arg.upload.set_hash, gset.hash, GAINS_HASH_LEN);
+            c->arg.upload.entry = &upl;
+            upload_next++;
+        } else if (o.gains && !committed) {
+            app_cmd_t *c = &cmds[nc++];
+            memset(c, 0, sizeof *c);
+            c->kind = APP_CMD_COMMIT_GAINS;
+            c->seq = ++seq;
+            committed = 1;
+        }
+        float u_now = (float)profile_at(&o, t_rel);
+        if (fabsf(u_now - cmd_airspeed) >= 0.05f && (k % 10) == 0) {
+            app_cmd_t *c = &cmds[nc++];
+            memset(c, 0, sizeof *c);
+            c->kind = APP_CMD_SET_AIRSPEED;
+            c->seq = ++seq;
+            c->arg.airspeed_m_s = u_now;
+            cmd_airspeed = u_now;
+        }
+        if (k % hb_every == 0 && t_rel < o.gs_silent_at_s) {
+            app_cmd_t *c = &cmds[nc++];
+            memset(c, 0, sizeof *c);
+            c->kind = APP_CMD_HEARTBEAT;
+            c->seq = ++seq;
+        }
+        if (k == pre_ticks && !o.open_loop && !armed_sent) {
+            app_cmd_t *c = &cmds[nc++];
+            memset(c, 0, sizeof *c);
+            c->kind = APP_CMD_ARM;
+            c->seq = ++seq;
+            armed_sent = 1;
+        }
+
+        /* the hand: move the wing to the initial condition, hold it, release at k = pre_ticks */
+        if (k < pre_ticks && (o.ic_h != 0 || o.ic_alpha != 0)) {
+            double w = k >= hold_ticks ? 1.0 : 0.5 * (1.0 - cos(SIM_PI * (double)k / hold_ticks));
+            double wd = k >= hold_ticks ? 0.0 : 0.5 * SIM_PI / (hold_ticks / o.tick_hz) * sin(SIM_PI * (double)k / hold_ticks);
+            double x[PLANT_N_STATES] = {0};
+            x[0] = w * o.ic_h;
+            x[1] = w * o.ic_alpha;
+            x[3] = wd * o.ic_h;
+            x[4] = wd * o.ic_alpha;
+            double xp[PLANT_N_STATES];
+            plant_get_state(plant, xp);
+            x[2] = xp[2];
+            x[5] = xp[5];
+            (void)plant_set_initial_state(plant, x);
+        }
+
+        app_in_t in = {0};
+        uint32_t missed = board_wait_tick();
+        in.tick = board_get_tick_count();
+        in.overrun = missed != 0;
+        board_read_encoder_counts(in.enc_raw_counts);
+        in.cmds = cmds;
+        in.n_cmds = nc;
+        app_step(&as, &ap, &in, &out);
+        for (uint16_t i = 0; i < out.n_acks; i++) {
+            if (!out.acks[i].ok && out.acks[i].kind != APP_CMD_HEARTBEAT) {
+                fprintf(stderr, "%s: t=%.3f s: firmware refused %s: %s (detail %d)\n", prog, t_rel,
+                        app_cmd_names[out.acks[i].kind], app_nack_names[out.acks[i].reason],
+                        (int)out.acks[i].detail);
+                if (out.acks[i].kind == APP_CMD_UPLOAD_ENTRY || out.acks[i].kind == APP_CMD_COMMIT_GAINS ||
+                    out.acks[i].kind == APP_CMD_ARM)
+                    exit_code = 3;
+            }
+        }
+        uint32_t pulse_ns = (out.pulse_us > 0 && out.pulse_us < 4.0e6f) ? (uint32_t)(out.pulse_us * 1000.0f + 0.5f) : 0;
+        (void)board_write_servo_pulse_ns(pulse_ns);
+        if (plant_step(plant) != 0) die("plant_step failed");
+
+        if (k >= pre_ticks && out.telemetry_ready) {
+            const app_telemetry_t *t = &out.tlm;
+            double x[PLANT_N_STATES];
+            plant_get_state(plant, x);
+            uint32_t fl = plant_get_flags(plant);
+            uint16_t enc[2];
+            plant_read_encoders(plant, enc);
+            rf.len = 0;
+            rf_f8(&rf, t_rel);
+            rf_u4(&rf, t->tick);
+            rf_f8(&rf, plant_airspeed_mps(plant));
+            for (int i = 0; i < PLANT_N_STATES; i++) rf_f8(&rf, x[i]);
+            rf_u2(&rf, t->raw_counts[0]);
+            rf_u2(&rf, t->raw_counts[1]);
+            rf_f8(&rf, t->y[0]);
+            rf_f8(&rf, t->y[1]);
+            rf_f8(&rf, t->u_fb_rad);
+            rf_f8(&rf, t->exc_rad);
+            rf_f8(&rf, t->beta_cmd_rad);
+            rf_f8(&rf, t->beta_applied_rad);
+            rf_f8(&rf, t->pulse_us);
+            rf_f8(&rf, plant_servo_command_rad(plant));
+            for (int i = 0; i < n_xhat; i++) rf_f8(&rf, i < t->n_states ? t->xhat[i] : 0.0);
+            rf_u1(&rf, (uint8_t)t->mode);
+            rf_u1(&rf, (uint8_t)t->trip);
+            rf_i4(&rf, t->entry);
+            rf_u4(&rf, t->status_bits);
+            rf_u4(&rf, t->cond_mask);
+            rf_u4(&rf, t->overruns_total);
+            rf_u4(&rf, t->glitches_total);
+            rf_u4(&rf, fl);
+            rf_u1(&rf, (fl & PLANT_FLAG_STALL) ? 1 : 0);
+            rf_u1(&rf, (fl & (PLANT_FLAG_STOP_PLUNGE | PLANT_FLAG_STOP_PITCH)) ? 1 : 0);
+            if (fwrite(rf.rec, 1, rf.len, rf.f) != rf.len) die("write %s: %s", tmp, strerror(errno));
+        }
+    }
+    if (fclose(rf.f) != 0) die("write %s: %s", tmp, strerror(errno));
+    if (rename(tmp, path) != 0) die("rename %s: %s", tmp, strerror(errno));
+    plant_destroy(plant);
+    printf("%s\n", path);
+    return exit_code;
+}

@@ -1,0 +1,217 @@
+"""Scenarios on the host-in-the-loop runner: the firmware's host build against hostsim.
+
+A :class:`Scenario` says what the tunnel and the operator do (airspeed, initial condition,
+gains, arming, faults) and how the plant is simulated (nonlinear cam, friction, servo frame
+rate, sub-steps). :func:`run_scenario` writes the gain set in the runner's binary form, runs
+``build/host/aeroctl-sim`` (building it first if needed), reads the run file back and returns
+it with its verdict (:func:`aeroctl.analysis.classify`).
+
+Scenario files are TOML with the same keys as :class:`Scenario`'s fields, e.g.::
+
+    name = "paper-16"
+    speed_mps = 16.0
+    ic_h_m = 0.01
+    duration_s = 10.0
+    gains = "gains/sets/paper-19p06.toml"      # relative to the repository or the file
+    [faults]
+    glitch = [{channel = "alpha", t_s = 2.0, jump_counts = 400, ticks = 0}]
+    [expect]
+    verdict = "tripped"
+    trip_reason = "enc_glitch"
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import struct
+import subprocess
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .analysis import classify
+from .errors import UserError
+from .gainset import GainSet, entry_wire_bytes, load_gainset, name_bytes
+from .paths import BUILD_DIR, DEFAULT_MODEL, GAIN_SETS_DIR, REPO_ROOT
+from .runfile import Run, read_run
+
+RUNNERS = {"float": BUILD_DIR / "host" / "aeroctl-sim", "fixed": BUILD_DIR / "host" / "aeroctl-sim-fixed"}
+PAPER_GAINS = GAIN_SETS_DIR / "paper-19p06.toml"
+SCHEDULE_GAINS = GAIN_SETS_DIR / "schedule-1-37.toml"
+GAINFILE_MAGIC = b"AEROGNS1"
+
+
+def write_runner_gains(gs: GainSet, path: str | Path) -> Path:
+    """The gain set in the runner's binary form (``firmware/board/host/gainfile.h``)."""
+    p = Path(path)
+    body = [GAINFILE_MAGIC, name_bytes(gs.name), gs.set_hash(), struct.pack("<HH", len(gs.entries), 0)]
+    body += [entry_wire_bytes(e) for e in gs.entries]
+    p.write_bytes(b"".join(body))
+    return p
+
+
+@dataclass
+class Scenario:
+    """One run of the rig. Times in seconds from the release of the wing, speeds in m/s."""
+
+    name: str = "run"
+    model: str = str(DEFAULT_MODEL)
+    gains: str | None = str(PAPER_GAINS)
+    open_loop: bool = False
+    speed_mps: float | None = None
+    profile: list = field(default_factory=list)      # [[t_s, U_mps], ...]
+    profile_steps: bool = False
+    ic_h_m: float = 0.0
+    ic_alpha_rad: float = 0.0
+    duration_s: float = 10.0
+    tick_hz: float = 1000.0
+    substeps: int = 4
+    servo_hz: float | None = None
+    cam: str = "linear"
+    friction: str = "coulomb"
+    hard_stops: bool = True
+    numeric: str = "float"
+    noise_counts: tuple = (0.0, 0.0)
+    seed: int = 1
+    faults: dict = field(default_factory=dict)
+    expect: dict = field(default_factory=dict)
+
+    def validate(self) -> None:
+        """Refuse a scenario that cannot run, with a message naming the field."""
+        if self.speed_mps is None and not self.profile:
+            raise UserError(f"scenario {self.name}: give speed_mps or profile")
+        speeds = [self.speed_mps] if self.speed_mps is not None else [u for _, u in self.profile]
+        for u in speeds:
+            if not (isinstance(u, (int, float)) and math.isfinite(u) and 0 <= u <= 60):
+                raise UserError(f"scenario {self.name}: airspeed must be in [0, 60] m/s, got {u!r}")
+        if not (0 < self.duration_s <= 86400):
+            raise UserError(f"scenario {self.name}: duration_s must be in (0, 86400], got {self.duration_s}")
+        if self.cam not in ("linear", "nonlinear"):
+            raise UserError(f"scenario {self.name}: cam must be linear or nonlinear, got {self.cam!r}")
+        if self.friction not in ("none", "coulomb"):
+            raise UserError(f"scenario {self.name}: friction must be none or coulomb, got {self.friction!r}")
+        if self.numeric not in RUNNERS:
+            raise UserError(f"scenario {self.name}: numeric must be float or fixed, got {self.numeric!r}")
+        if self.servo_hz is not None and not (50 <= self.servo_hz <= 333):
+            raise UserError(f"scenario {self.name}: servo_hz must be in [50, 333], got {self.servo_hz}")
+        if abs(self.ic_h_m) > 0.04:
+            raise UserError(f"scenario {self.name}: |ic_h_m| must be within the 0.04 m travel")
+        if abs(self.ic_alpha_rad) > 0.4:
+            raise UserError(f"scenario {self.name}: |ic_alpha_rad| must be below 0.4 rad")
+        if not self.open_loop and not self.gains:
+            raise UserError(f"scenario {self.name}: closed loop needs gains")
+        if not (1 <= self.substeps <= 1000):
+            raise UserError(f"scenario {self.name}: substeps must be in [1, 1000]")
+        unknown = set(self.faults) - {"glitch", "dropout", "gust", "impulse", "overrun", "gs_silent_at_s"}
+        if unknown:
+            raise UserError(f"scenario {self.name}: unknown fault kind(s) {sorted(unknown)}")
+
+
+_FIELDS = {f.name for f in dataclasses.fields(Scenario)}
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario TOML file; paths inside it are relative to the file or the repository."""
+    p = Path(path)
+    try:
+        raw = tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise UserError(f"scenario file {p}: no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"scenario file {p}: not valid TOML: {exc}") from None
+    unknown = set(raw) - _FIELDS
+    if unknown:
+        raise UserError(f"scenario file {p}: unknown key(s) {sorted(unknown)}")
+    raw.setdefault("name", p.stem)
+    for key in ("model", "gains"):
+        if isinstance(raw.get(key), str):
+            cand = [p.parent / raw[key], REPO_ROOT / raw[key]]
+            raw[key] = str(next((c for c in cand if c.exists()), cand[-1]))
+    if "noise_counts" in raw:
+        raw["noise_counts"] = tuple(raw["noise_counts"])
+    try:
+        sc = Scenario(**raw)
+    except TypeError as exc:
+        raise UserError(f"scenario file {p}: {exc}") from None
+    sc.validate()
+    return sc
+
+
+def runner_args(sc: Scenario, gains_bin: Path | None, out: Path) -> list[str]:
+    """The runner's command line for a scenario."""
+    exe = RUNNERS[sc.numeric]
+    a = [str(exe), "--model", sc.model, "--out", str(out), "--duration", repr(sc.duration_s),
+         "--tick-hz", repr(sc.tick_hz), "--substeps", str(sc.substeps), "--cam", sc.cam,
+         "--friction", sc.friction, "--ic", f"{sc.ic_h_m!r},{sc.ic_alpha_rad!r}",
+         "--seed", str(sc.seed)]
+    if sc.speed_mps is not None:
+        a += ["--speed", repr(float(sc.speed_mps))]
+    else:
+        a += ["--profile", ",".join(f"{t!r}:{u!r}" for t, u in sc.profile)]
+        if sc.profile_steps:
+            a.append("--profile-steps")
+    if sc.servo_hz is not None:
+        a += ["--servo-hz", repr(float(sc.servo_hz))]
+    if not sc.hard_stops:
+        a.append("--no-stops")
+    if any(sc.noise_counts):
+        a += ["--noise", f"{sc.noise_counts[0]!r},{sc.noise_counts[1]!r}"]
+    if sc.open_loop:
+        a.append("--open-loop")
+    elif gains_bin is not None:
+        a += ["--gains", str(gains_bin)]
+    f = sc.faults
+    for g in f.get("glitch", []):
+        a += ["--glitch", f"{g['channel']}:{g['t_s']!r}:{int(g['jump_counts'])}:{int(g.get('ticks', 0))}"]
+    for d in f.get("dropout", []):
+        a += ["--dropout", f"{d['channel']}:{d['t_s']!r}:{int(d['ticks'])}"]
+    for g in f.get("gust", []):
+        a += ["--gust", f"{g['t_s']!r}:{g['duration_s']!r}:{g['peak_mps']!r}"]
+    for i in f.get("impulse", []):
+        a += ["--impulse", f"{i['t_s']!r}:{i['duration_s']!r}:{i.get('force_n', 0.0)!r}:{i.get('moment_nm', 0.0)!r}"]
+    for o in f.get("overrun", []):
+        a += ["--overrun", f"{o['t_s']!r}:{int(o['missed'])}"]
+    if "gs_silent_at_s" in f:
+        a += ["--gs-silent-at", repr(float(f["gs_silent_at_s"]))]
+    return a
+
+
+def ensure_runner(numeric: str = "float") -> Path:
+    """Build the runner with make if it is missing (a fresh clone), else return its path."""
+    exe = RUNNERS[numeric]
+    if not exe.exists():
+        r = subprocess.run(["make", "-s", "-C", str(REPO_ROOT), "sim-runner"], capture_output=True, text=True)
+        if r.returncode != 0 or not exe.exists():
+            tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["(no output)"]
+            raise UserError(f"could not build the sim runner: {tail[0]}")
+    return exe
+
+
+def run_scenario(sc: Scenario, out_dir: str | Path) -> tuple[Run, dict]:
+    """Run one scenario into ``out_dir`` (run.bin, gains.bin); return the run and its verdict."""
+    sc.validate()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ensure_runner(sc.numeric)
+    gains_bin = None
+    gs = None
+    if not sc.open_loop:
+        gs = load_gainset(sc.gains)
+        if abs(gs.tick_hz - sc.tick_hz) > 1e-9:
+            raise UserError(f"gain set {sc.gains} was designed for {gs.tick_hz} Hz, scenario ticks at {sc.tick_hz} Hz")
+        gains_bin = write_runner_gains(gs, out / "gains.bin")
+    args = runner_args(sc, gains_bin, out)
+    r = subprocess.run(args, capture_output=True, text=True)
+    if r.returncode == 2:
+        raise UserError((r.stderr.strip().splitlines() or ["runner failed"])[-1])
+    if r.returncode != 0 and not (out / "run.bin").exists():
+        raise UserError(f"sim runner exited {r.returncode}: {r.stderr.strip()[-300:]}")
+    run = read_run(out / "run.bin")
+    res = classify(run, trip_names=run.meta.get("trip_reasons"))
+    res["scenario"] = sc.name
+    res["runner_exit"] = r.returncode
+    res["runner_messages"] = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    res["gains"] = None if sc.open_loop else {"file": sc.gains, "name": gs.name, "hash": gs.file_sha256}
+    res["run_file"] = str(out / "run.bin")
+    return run, res

@@ -1,0 +1,165 @@
+"""``aeroctl sim``: run a scenario on the firmware host build against the simulated rig."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+from ..cliutil import add_json_arg, add_model_arg, finite_float, output_dir, print_json
+from ..errors import UserError
+from ..paths import BUILD_DIR
+from ..simrun import PAPER_GAINS, Scenario, load_scenario, run_scenario
+
+
+def _ic(text: str) -> tuple[float, float]:
+    h = alpha = 0.0
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        key, sep, val = part.partition("=")
+        if not sep:
+            raise UserError(f"--ic: want h=METRES,alpha=RADIANS, got {part!r}")
+        try:
+            v = float(val)
+        except ValueError:
+            raise UserError(f"--ic: {key}: not a number: {val!r}") from None
+        if not math.isfinite(v):
+            raise UserError(f"--ic: {key} must be finite")
+        if key.strip() == "h":
+            h = v
+        elif key.strip() == "alpha":
+            alpha = v
+        elif key.strip() == "alpha_deg":
+            alpha = math.radians(v)
+        else:
+            raise UserError(f"--ic: unknown coordinate {key!r} (h, alpha or alpha_deg)")
+    return h, alpha
+
+
+def _profile(text: str) -> list:
+    pts = []
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        t, sep, u = part.partition(":")
+        try:
+            pts.append([float(t), float(u)])
+        except ValueError:
+            raise UserError(f"--profile: want T:U pairs like 0:10,5:20, got {part!r}") from None
+    if not pts:
+        raise UserError("--profile: empty")
+    return pts
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "sim", help="run a scenario: firmware host build against the simulated rig",
+        description="Run the firmware (host build) against hostsim in lockstep, as fast as the "
+        "CPU allows, then write a rerun recording (.rrd), paper-style PNGs and a verdict. "
+        "Times are seconds after the wing is released from its initial condition.")
+    add_model_arg(p)
+    p.add_argument("--scenario", metavar="FILE", help="scenario TOML file (flags below override it)")
+    p.add_argument("--gains", metavar="FILE", help=f"gain-set file (default {PAPER_GAINS.relative_to(PAPER_GAINS.parents[2])})")
+    p.add_argument("--speed", type=finite_float, metavar="U", help="constant airspeed [m/s] (default 16)")
+    p.add_argument("--profile", metavar="T:U,...", help="airspeed profile, linear between breakpoints [s:m/s]")
+    p.add_argument("--ic", metavar="h=M,alpha=RAD", help="initial condition at release (default h=0.01)")
+    p.add_argument("--open-loop", action="store_true", help="never arm: the flap stays at neutral")
+    p.add_argument("--compare", action="store_true",
+                   help="also run the same scenario open loop and plot both (the paper's figures)")
+    p.add_argument("--cam", choices=("linear", "nonlinear"), help="pitch cam (default linear)")
+    p.add_argument("--friction", choices=("none", "coulomb"), help="friction model (default coulomb, "
+                   "with the model file's magnitudes)")
+    p.add_argument("--duration", type=finite_float, metavar="S", help="simulated seconds (default 10)")
+    p.add_argument("--servo-hz", type=finite_float, metavar="F", help="servo PWM frame rate 50..333 Hz")
+    p.add_argument("--numeric", choices=("float", "fixed"), help="firmware numeric build (default float)")
+    p.add_argument("--substeps", type=int, metavar="N", help="RK4 sub-steps per tick (default 4)")
+    p.add_argument("--target", choices=("host", "qemu"), default="host",
+                   help="host build (default) or the STM32F4 ELF in QEMU")
+    p.add_argument("--out", metavar="DIR", default=str(BUILD_DIR / "sim"),
+                   help="output folder (default build/sim)")
+    p.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
+    add_json_arg(p)
+    p.set_defaults(func=run)
+
+
+def scenario_from_args(args) -> Scenario:
+    sc = load_scenario(args.scenario) if args.scenario else Scenario(name="sim", speed_mps=16.0, ic_h_m=0.01)
+    sc.model = args.model if args.model else sc.model
+    if args.gains:
+        sc.gains = args.gains
+    if args.speed is not None:
+        sc.speed_mps, sc.profile = args.speed, []
+    if args.profile:
+        sc.speed_mps, sc.profile = None, _profile(args.profile)
+    if args.ic:
+        sc.ic_h_m, sc.ic_alpha_rad = _ic(args.ic)
+    if args.open_loop:
+        sc.open_loop = True
+    for attr, val in (("cam", args.cam), ("friction", args.friction), ("duration_s", args.duration),
+                      ("servo_hz", args.servo_hz), ("numeric", args.numeric), ("substeps", args.substeps)):
+        if val is not None:
+            setattr(sc, attr, val)
+    sc.validate()
+    return sc
+
+
+def simulate(sc: Scenario, out: Path, compare: bool = False, rrd: bool = True, target: str = "host") -> dict:
+    """Run a scenario (and optionally its open-loop twin); write .rrd and PNGs; return the result."""
+    from ..plots import plot_estimates, plot_responses
+    from ..rrd import write_run_rrd
+
+    if not Path(sc.model).exists():
+        raise UserError(f"model file {sc.model}: no such file")
+    if target == "qemu":
+        try:
+            from ..target import run_qemu_scenario
+        except ImportError:
+            raise UserError("--target qemu is not available yet in this build") from None
+        run, res = run_qemu_scenario(sc, out)
+    else:
+        run, res = run_scenario(sc, out)
+    runs = {("uncontrolled" if sc.open_loop else "controlled"): run}
+    files = {"run": str(out / "run.bin")}
+    if compare and not sc.open_loop:
+        import copy
+        twin = copy.copy(sc)
+        twin.open_loop = True
+        twin.name = sc.name + "-open-loop"
+        ol_run, ol_res = run_scenario(twin, out / "open-loop")
+        runs = {"uncontrolled": ol_run, "controlled": run}
+        res["open_loop"] = {k: ol_res[k] for k in ("verdict", "max_abs_h_m", "max_abs_alpha_deg", "tripped")}
+        files["open_loop_run"] = str(out / "open-loop" / "run.bin")
+    where = sc.speed_mps if sc.speed_mps is not None else "profile"
+    title = f"{sc.name}: U = {where} m/s, h0 = {sc.ic_h_m * 1e3:g} mm, α0 = {math.degrees(sc.ic_alpha_rad):g}°, cam {sc.cam}"
+    plot_responses(runs, out / "response.png", title=title)
+    files["response_png"] = str(out / "response.png")
+    if not sc.open_loop:
+        plot_estimates(run, out / "estimate.png", title=f"{sc.name}: Kalman observer, estimated vs true")
+        files["estimate_png"] = str(out / "estimate.png")
+    if rrd:
+        write_run_rrd(run, out / "run.rrd", name=sc.name)
+        files["rrd"] = str(out / "run.rrd")
+    res["files"] = files
+    return res
+
+
+def run(args) -> int:
+    sc = scenario_from_args(args)
+    out = output_dir(args.out)
+    res = simulate(sc, out, compare=args.compare, rrd=not args.no_rrd, target=args.target)
+    if args.json:
+        print_json(res)
+        return 0
+    t = res["tripped"]
+    verdict = res["verdict"] + (f" ({t['reason']} at {t['time_s']:.3f} s)" if t else "")
+    st = res["settling_time_s"]
+    print(f"scenario      {sc.name}")
+    print(f"verdict       {verdict}")
+    print(f"settling      {'-' if st is None else f'{st:.2f} s'}")
+    print(f"max |h|       {res['max_abs_h_m'] * 1e3:.2f} mm, max |alpha| {res['max_abs_alpha_deg']:.2f} deg, "
+          f"max |flap| {res['max_abs_flap_deg']:.2f} deg")
+    if res["dominant_freq_hz"]:
+        print(f"dominant      {res['dominant_freq_hz']:.3f} Hz")
+    for m in res["runner_messages"]:
+        print(f"firmware      {m}")
+    for k, v in res["files"].items():
+        print(f"{k:13} {v}")
+    sys.stdout.flush()
+    return 0
