@@ -2,7 +2,7 @@
 # measurement (make tick-cost / tick-cost-record) and the test prerequisites of tests/target.
 # The tick-cost images themselves are linked by mk/stm32f4.mk (build/stm32f4/tickcost*.elf).
 
-.PHONY: tick-cost tick-cost-record qemu-plugin
+.PHONY: tick-cost tick-cost-record qemu-plugin plant-server
 
 QEMU_PLUGIN_DIR := tools/qemu-plugin
 QEMU_PLUGIN_SO := $(BUILD)/qemu-plugin/insn_window.so
@@ -27,3 +27,14 @@ tick-cost-record: $(QEMU_PLUGIN_SO) $(TICK_COST_ELFS) $(BUILD)/stm32f4/firmware.
 	$(Q)$(PY) $(QEMU_PLUGIN_DIR)/tick_cost.py $(TICK_COST_ARGS) --record $(TICK_COST_JSON)
 
 TEST_DEPS += $(QEMU_PLUGIN_SO) $(TICK_COST_ELFS)
+
+# The plant server: hostsim + the protocol's C framing, talking HIL frames over a serial link.
+PLANT_SERVER := $(BUILD)/host/plant_server
+$(PLANT_SERVER): hostsim/server/plant_server.c $(HOSTSIM_A) $(PROTO_GEN_STAMP) $(PROTO_SRCS) $(PROTO_HDRS) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CSTD_FLAGS) -D_DEFAULT_SOURCE -O2 -g -Ihostsim/include $(PROTO_CFLAGS) $< $(PROTO_SRCS) \
+	  $(HOSTSIM_A) -lstdc++ -lm -o $@.tmp && mv -f $@.tmp $@
+
+plant-server: $(PLANT_SERVER) ## build the plant server (build/host/plant_server: hostsim over HIL frames on a serial link)
+
+TEST_DEPS += $(PLANT_SERVER)

@@ -1,0 +1,118 @@
+"""Plant server lockstep: a scripted fake firmware on a UNIX socket checks sensor frames, replies, mismatches and silence."""
+
+import os
+import socket
+import subprocess
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from aeroctl.link.channels import load_channels
+from aeroctl.link.framing import FrameDecoder, encode_frame
+from aeroctl.link.messages import new_message
+
+ROOT = Path(__file__).resolve().parents[2]
+SERVER = ROOT / "build" / "host" / "plant_server"
+MODEL = ROOT / "gains" / "models" / "nata-1997.toml"
+TABLE = load_channels()
+
+
+def actuator_frame(tick, pulse_us):
+    m = new_message("hil_actuator_t")
+    m.tick, m.servo_pulse_us = tick, pulse_us
+    return encode_frame(TABLE.get("hil_actuator_t"), m)
+
+
+def telemetry_frame():
+    return encode_frame(TABLE.get("telemetry_t"), new_message("telemetry_t"))
+
+
+def run_fake_firmware(reply, ticks, extra_args=(), timeout_ms=3000):
+    """Start the server against a fake firmware; reply(k, counts) returns the bytes to send
+    back for the sensor frame of tick k, or None to go silent. Returns (rc, stderr, sensors, log)."""
+    assert SERVER.is_file(), f"{SERVER} missing: make test builds it"
+    with tempfile.TemporaryDirectory(prefix="ps") as tmp:
+        path, log = os.path.join(tmp, "fw.sock"), os.path.join(tmp, "log.csv")
+        lsock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        lsock.bind(path)
+        lsock.listen(1)
+        proc = subprocess.Popen(
+            ["timeout", "30", str(SERVER), "--model", str(MODEL), "--connect", path,
+             "--ticks", str(ticks), "--reply-timeout-ms", str(timeout_ms), "--log", log,
+             *extra_args], stderr=subprocess.PIPE, text=True)
+        conn, _ = lsock.accept()
+        conn.settimeout(10)
+        dec = FrameDecoder(rx_direction="up", table=TABLE)
+        sensors, silent = [], False
+        while not silent and len(sensors) < ticks:
+            data = conn.recv(4096)
+            if not data:
+                break
+            for r in dec.feed(data):
+                assert r.channel.type_name == "hil_sensor_t"
+                k, counts = r.message.tick, list(r.message.enc_raw_counts)
+                sensors.append((k, counts))
+                out = reply(k, counts)
+                if out is None:
+                    silent = True
+                    break
+                conn.sendall(out)
+        _, err = proc.communicate(timeout=30)
+        conn.close()
+        lsock.close()
+        rows = Path(log).read_text().splitlines()[1:] if os.path.exists(log) else []
+        return proc.returncode, err.strip(), sensors, rows
+
+
+def test_lockstep_runs_every_tick_and_drives_the_plant():
+    # A pulse 10 us above neutral is +1 deg of flap: the plant must move off zero.
+    rc, err, sensors, rows = run_fake_firmware(lambda k, c: actuator_frame(k, 1510.0), 200,
+                                               ["--airspeed", "10"])
+    assert rc == 0, err
+    assert [k for k, _ in sensors] == list(range(200))
+    assert sensors[0][1] == [0, 0]  # at rest, zeroed encoders
+    assert len(rows) == 200 and rows[-1].split(",")[0] == "199"
+    beta = [float(r.split(",")[4]) for r in rows]
+    assert beta[-1] == pytest.approx(0.01745, rel=0.05)
+    assert "200 ticks in lockstep" in err
+
+
+def test_initial_plunge_shows_in_the_first_counts():
+    rc, err, sensors, _ = run_fake_firmware(lambda k, c: actuator_frame(k, 1500.0), 3,
+                                            ["--plunge0", "0.01"])
+    assert rc == 0, err
+    assert sensors[0][1][0] != 0
+
+
+def test_other_downlink_frames_are_skipped():
+    rc, err, sensors, _ = run_fake_firmware(
+        lambda k, c: telemetry_frame() + actuator_frame(k, 1500.0), 20)
+    assert rc == 0, err
+    assert "20 other frames" in err
+
+
+def test_tick_mismatch_is_detected():
+    rc, err, sensors, _ = run_fake_firmware(
+        lambda k, c: actuator_frame(k + 1 if k == 5 else k, 1500.0), 20)
+    assert rc == 4, err
+    assert "tick mismatch: sent tick 5, reply is for tick 6" in err
+
+
+def test_missing_reply_is_detected():
+    rc, err, sensors, _ = run_fake_firmware(
+        lambda k, c: None if k == 7 else actuator_frame(k, 1500.0), 20, timeout_ms=200)
+    assert rc == 3, err
+    assert "missing or late reply to tick 7" in err
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--ticks", "0"], "bad value for --ticks"),
+    (["--frobnicate"], "unknown option --frobnicate"),
+    (["--airspeed", "fast"], "bad value for --airspeed"),
+])
+def test_bad_arguments_give_one_line(args, msg):
+    p = subprocess.run([str(SERVER), "--model", str(MODEL), "--connect", "/nonexistent/x", *args],
+                       capture_output=True, text=True, timeout=30)
+    assert p.returncode == 1
+    assert msg in p.stderr and len(p.stderr.strip().splitlines()) == 1
