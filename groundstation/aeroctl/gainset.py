@@ -400,6 +400,24 @@ def _get(src, tbl, key, where):
     return tbl[key]
 
 
+def _first_nonfinite(obj, where=""):
+    """Where the first NaN/inf in a parsed document is ("" if none)."""
+    if isinstance(obj, float):
+        return "" if math.isfinite(obj) else (where or "a value")
+    if isinstance(obj, dict):
+        items = obj.items()
+    elif isinstance(obj, list):
+        items = ((f"[{i}]", v) for i, v in enumerate(obj))
+    else:
+        return ""
+    for k, v in items:
+        sub = f"{where}{k}" if str(k).startswith("[") else (f"{where}.{k}" if where else str(k))
+        hit = _first_nonfinite(v, sub)
+        if hit:
+            return hit
+    return ""
+
+
 def parse_gainset(text: str, source: str = "<text>") -> GainSet:
     """Parse and validate gain-set text; raise :class:`UserError` saying what is wrong."""
     src = source
@@ -416,6 +434,9 @@ def parse_gainset(text: str, source: str = "<text>") -> GainSet:
     fmt = _get(src, meta, "format", "[meta]")
     if fmt != FORMAT:
         _fail(src, f"[meta] format must be {FORMAT!r}, got {fmt!r}")
+    bad = _first_nonfinite(doc)
+    if bad:
+        _fail(src, f"{bad} must be finite, got a NaN or infinity")
     want = _get(src, htab, "content_sha256", "[hash]")
     got = content_hash(doc)
     if want != got:
