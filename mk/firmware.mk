@@ -9,7 +9,12 @@ CORE_COMMON := app ctl enc exc gains obs safety servo sha256
 CORE_FLOAT := $(CORE_COMMON) obs_float ctl_float
 CORE_FIXED := $(CORE_COMMON) obs_fixed ctl_fixed
 CORE_HDRS := $(filter-out $(CORE_DIR)/proto_%,$(wildcard $(CORE_DIR)/*.h))
-CORE_CFLAGS := $(CSTD_FLAGS) -I$(CORE_DIR)
+# The link layer and the rig-text parser are host-lib extras: link needs the protocol's
+# generated headers (paths spelled out: protocol.mk is read after this file), app_rig is only
+# for host programs. Static libs and the ARM check include them; the ctypes .so does not.
+CORE_GEN_STAMP := $(BUILD)/gen/lcm_c/.stamp $(BUILD)/gen/proto/proto_channels.h
+CORE_EXTRA := app_rig link
+CORE_CFLAGS = $(CSTD_FLAGS) -I$(CORE_DIR) -I$(BUILD)/gen/lcm_c -I$(BUILD)/gen/proto -I$(LCM_INC)
 
 # objects per flavour: $(1) = subdir, $(2) = module list
 core_objs = $(patsubst %,$(CORE_B)/$(1)/%.o,$(2))
@@ -24,25 +29,48 @@ CORE_SAN_FIXED := $(CORE_B)/san/libcore_fixed.a
 .PHONY: core core-arm core-test
 core: $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED) $(CORE_SO_FLOAT) $(CORE_SO_FIXED) ## build the firmware core host libs (build/host/libcore_{float,fixed}.{a,so})
 
-$(CORE_B)/opt/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) | $(SETUP)
+$(CORE_B)/opt/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_CFLAGS) -O2 -g -c $< -o $@
 
-$(CORE_B)/pic/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) | $(SETUP)
+$(CORE_B)/pic/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_CFLAGS) -O2 -fPIC -c $< -o $@
 
-$(CORE_B)/san/obj/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) | $(SETUP)
+$(CORE_B)/san/obj/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_CFLAGS) -O1 -g $(SAN_FLAGS) -c $< -o $@
 
-$(CORE_LIB_FLOAT): $(call core_objs,opt,$(CORE_FLOAT))
+$(CORE_LIB_FLOAT): $(call core_objs,opt,$(CORE_FLOAT) $(CORE_EXTRA))
+	$(Q)rm -f $@.tmp && ar rcs $@.tmp $^ && mv $@.tmp $@
+$(CORE_LIB_FIXED): $(call core_objs,opt,$(CORE_FIXED) $(CORE_EXTRA))
+	$(Q)rm -f $@.tmp && ar rcs $@.tmp $^ && mv $@.tmp $@
+$(CORE_SAN_FLOAT): $(call core_objs,san/obj,$(CORE_FLOAT) $(CORE_EXTRA))
 	$(Q)rm -f $@ && ar rcs $@ $^
-$(CORE_LIB_FIXED): $(call core_objs,opt,$(CORE_FIXED))
+$(CORE_SAN_FIXED): $(call core_objs,san/obj,$(CORE_FIXED) $(CORE_EXTRA))
 	$(Q)rm -f $@ && ar rcs $@ $^
-$(CORE_SAN_FLOAT): $(call core_objs,san/obj,$(CORE_FLOAT))
-	$(Q)rm -f $@ && ar rcs $@ $^
-$(CORE_SAN_FIXED): $(call core_objs,san/obj,$(CORE_FIXED))
+
+# The protocol codec (protocol engineer's sources + generated LCM C) as a host library for
+# programs that use the link layer: build/host/libproto.a, and an ASan/UBSan copy for tests.
+LINK_PROTO_SRCS := $(addprefix $(CORE_DIR)/,hmac_sha256.c proto_crc.c proto_cobs.c proto_frame.c proto_gain.c) \
+  $(BUILD)/gen/proto/proto_channels.c \
+  $(patsubst protocol/%.lcm,$(BUILD)/gen/lcm_c/aeroctl_msgs_%.c,$(sort $(wildcard protocol/*.lcm)))
+LINK_PROTO_HDRS := $(wildcard $(CORE_DIR)/proto_*.h $(CORE_DIR)/hmac_sha256.h)
+PROTO_LIB := $(BUILD)/host/libproto.a
+PROTO_SAN_LIB := $(CORE_B)/san/libproto.a
+proto_objs = $(patsubst %.c,$(CORE_B)/$(1)/p/%.o,$(notdir $(LINK_PROTO_SRCS)))
+define proto_obj_rules
+$(CORE_B)/opt/p/%.o: $(1)/%.c $(LINK_PROTO_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
+	@mkdir -p $$(@D)
+	$(Q)gcc $$(CORE_CFLAGS) -O2 -g -c $$< -o $$@
+$(CORE_B)/san/p/%.o: $(1)/%.c $(LINK_PROTO_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
+	@mkdir -p $$(@D)
+	$(Q)gcc $$(CORE_CFLAGS) -O1 -g $(SAN_FLAGS) -c $$< -o $$@
+endef
+$(foreach d,$(CORE_DIR) $(BUILD)/gen/proto $(BUILD)/gen/lcm_c,$(eval $(call proto_obj_rules,$(d))))
+$(PROTO_LIB): $(call proto_objs,opt)
+	$(Q)rm -f $@.tmp && ar rcs $@.tmp $^ && mv $@.tmp $@
+$(PROTO_SAN_LIB): $(call proto_objs,san)
 	$(Q)rm -f $@ && ar rcs $@ $^
 $(CORE_SO_FLOAT): $(call core_objs,pic,$(CORE_FLOAT))
 	$(Q)gcc -shared -o $@ $^ -lm
@@ -55,8 +83,13 @@ CORE_TEST_DIR := tests/c/core
 CORE_TEST_B := $(BUILD)/tests/core
 CORE_TESTS := enc servo exc safety gains obs ctl app
 CORE_TEST_BINS := $(patsubst %,$(CORE_TEST_B)/test_%,$(CORE_TESTS)) \
-  $(CORE_TEST_B)/test_obs_fixed $(CORE_TEST_B)/test_app_fixed
-CORE_TEST_CFLAGS := $(CSTD_FLAGS) -I$(CORE_DIR) -I$(CORE_TEST_DIR) -O1 -g $(SAN_FLAGS)
+  $(CORE_TEST_B)/test_obs_fixed $(CORE_TEST_B)/test_app_fixed $(CORE_TEST_B)/test_link
+CORE_TEST_CFLAGS = $(CORE_CFLAGS) -I$(CORE_TEST_DIR) -O1 -g $(SAN_FLAGS)
+
+# the link test also needs the codec (and the fixtures under tests/c/core)
+$(CORE_TEST_B)/test_link: $(CORE_TEST_DIR)/test_link.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CORE_TEST_CFLAGS) $< $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) -lcmocka -lm -o $@
 
 $(CORE_TEST_B)/test_%_fixed: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_SAN_FIXED) | $(SETUP)
 	@mkdir -p $(@D)
@@ -67,7 +100,7 @@ $(CORE_TEST_B)/test_%: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h
 	$(Q)gcc $(CORE_TEST_CFLAGS) $< $(CORE_SAN_FLOAT) -lcmocka -lm -o $@
 
 CTESTS += $(CORE_TEST_BINS)
-TEST_DEPS += $(CORE_SO_FLOAT) $(CORE_SO_FIXED) $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED)
+TEST_DEPS += $(CORE_SO_FLOAT) $(CORE_SO_FIXED) $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED) $(PROTO_LIB)
 
 core-test: $(CORE_TEST_BINS) $(CORE_SO_FLOAT) $(CORE_SO_FIXED) $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED) ## run the core's C unit tests and its pytest (tests/firmware)
 	$(Q)fail=0; for t in $(CORE_TEST_BINS); do echo "== $$t"; $$t || fail=1; done; \
@@ -75,12 +108,12 @@ core-test: $(CORE_TEST_BINS) $(CORE_SO_FLOAT) $(CORE_SO_FIXED) $(CORE_LIB_FLOAT)
 
 # Cortex-M4F compile check: every core source, both numeric builds, with stack usage.
 ARM_CC := arm-none-eabi-gcc
-ARM_CORE_FLAGS := $(CSTD_FLAGS) -I$(CORE_DIR) -mcpu=cortex-m4 -mthumb -mfloat-abi=hard \
+ARM_CORE_FLAGS = $(CORE_CFLAGS) -mcpu=cortex-m4 -mthumb -mfloat-abi=hard \
   -mfpu=fpv4-sp-d16 -O2 -fstack-usage
 ARM_B := $(BUILD)/arm/core
-ARM_MODS := $(sort $(CORE_FLOAT) $(CORE_FIXED))
+ARM_MODS := $(sort $(CORE_FLOAT) $(CORE_FIXED) link)
 
-$(ARM_B)/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) | $(SETUP)
+$(ARM_B)/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)$(ARM_CC) $(ARM_CORE_FLAGS) -c $< -o $@
 

@@ -25,28 +25,56 @@ const char app_status_names[APP_STATUS_COUNT][CORE_NAME_LEN] = {
 };
 static_assert(COUNT_OF(app_status_names) == APP_STATUS_COUNT, "status names");
 
-void app_params_default(app_params_t *p, float tick_hz, const gains_storage_t *storage)
+void app_rig_nata1997(app_rig_t *rig)
+{
+    static const app_rig_t nata = {
+        .model_name = "nata-1997",
+        .plunge_m_per_count = 1.0e-5f,
+        .pitch_counts_per_rev = 10000.0f,
+        .servo_travel_deg = 32.0f,
+        .servo_rate_limit_rad_per_s = 4.75f,
+        .servo_command_resolution_deg = 0.016f,
+        .servo_pwm_frame_hz = 50.0f,
+        .servo_pulse_neutral_us = 1500.0f,
+        .servo_pulse_us_per_deg = 10.0f,
+        .plunge_travel_m = 0.04f,
+        .pitch_travel_deg = 28.0f,
+        .stall_positive_deg = 13.0f,
+        .stall_negative_deg = 15.0f,
+    };
+    *rig = nata;
+}
+
+int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, const gains_storage_t *storage)
 {
     memset(p, 0, sizeof *p);
+    const float pos[] = {rig->plunge_m_per_count, rig->pitch_counts_per_rev, rig->servo_travel_deg,
+                         rig->servo_rate_limit_rad_per_s, rig->servo_command_resolution_deg,
+                         rig->servo_pwm_frame_hz, rig->servo_pulse_neutral_us, rig->servo_pulse_us_per_deg,
+                         rig->plunge_travel_m, rig->pitch_travel_deg, rig->stall_positive_deg,
+                         rig->stall_negative_deg, tick_hz};
+    for (size_t i = 0; i < COUNT_OF(pos); i++)
+        if (!(isfinite(pos[i]) && pos[i] > 0.0f)) return -1;
+    const float rad_per_count = 6.28318530717959f / rig->pitch_counts_per_rev;
     p->tick_hz = tick_hz;
-    p->enc.m_per_count = 1.0e-5f;
-    p->enc.rad_per_count = 6.28318530717959f / 10000.0f;
-    /* 1 m/s plunge and 50 rad/s pitch in one tick are beyond the rig's physics */
-    p->enc.glitch_counts[ENC_PLUNGE] = (int32_t)(1.0f / tick_hz / 1.0e-5f) + 1;
-    p->enc.glitch_counts[ENC_PITCH] = (int32_t)(50.0f / tick_hz / (6.28318530717959f / 10000.0f)) + 1;
+    p->enc.m_per_count = rig->plunge_m_per_count;
+    p->enc.rad_per_count = rad_per_count;
+    /* policy: 1 m/s plunge and 50 rad/s pitch in one tick are beyond any such rig's physics */
+    p->enc.glitch_counts[ENC_PLUNGE] = (int32_t)(1.0f / tick_hz / rig->plunge_m_per_count) + 1;
+    p->enc.glitch_counts[ENC_PITCH] = (int32_t)(50.0f / tick_hz / rad_per_count) + 1;
     p->enc.healthy_after_ticks = (uint32_t)(0.1f * tick_hz);
-    p->servo.travel_rad = 32.0f * DEG;
-    p->servo.rate_limit_rad_s = 4.75f;
-    p->servo.quantum_rad = 0.016f * DEG;
+    p->servo.travel_rad = rig->servo_travel_deg * DEG;
+    p->servo.rate_limit_rad_s = rig->servo_rate_limit_rad_per_s;
+    p->servo.quantum_rad = rig->servo_command_resolution_deg * DEG;
     p->servo.tick_hz = tick_hz;
-    p->servo.pulse_neutral_us = 1500.0f;
-    p->servo.pulse_us_per_deg = 10.0f;
-    p->safety.stall_pos_rad = 13.0f * DEG;
-    p->safety.stall_neg_rad = 15.0f * DEG;
-    p->safety.plunge_travel_m = 0.04f;
-    p->safety.plunge_margin_m = 0.005f;
-    p->safety.pitch_travel_rad = 28.0f * DEG;
-    p->safety.pitch_margin_rad = 2.0f * DEG;
+    p->servo.pulse_neutral_us = rig->servo_pulse_neutral_us;
+    p->servo.pulse_us_per_deg = rig->servo_pulse_us_per_deg;
+    p->safety.stall_pos_rad = rig->stall_positive_deg * DEG;
+    p->safety.stall_neg_rad = rig->stall_negative_deg * DEG;
+    p->safety.plunge_travel_m = rig->plunge_travel_m;
+    p->safety.plunge_margin_m = 0.125f * rig->plunge_travel_m; /* policy: trip 1/8 before the stop */
+    p->safety.pitch_travel_rad = rig->pitch_travel_deg * DEG;
+    p->safety.pitch_margin_rad = 2.0f * DEG;                   /* policy */
     p->safety.overrun_limit = 10;
     p->safety.heartbeat_timeout_ticks = (uint32_t)(0.5f * tick_hz);
     p->exc.tick_hz = tick_hz;
@@ -56,6 +84,14 @@ void app_params_default(app_params_t *p, float tick_hz, const gains_storage_t *s
     p->telemetry_decimation = 10;
     p->airspeed_max_m_s = 40.0f;
     p->storage = storage;
+    return 0;
+}
+
+void app_params_default(app_params_t *p, float tick_hz, const gains_storage_t *storage)
+{
+    app_rig_t rig;
+    app_rig_nata1997(&rig);
+    (void)app_params_from_rig(p, &rig, tick_hz, storage);
 }
 
 int app_init(app_state_t *s, const app_params_t *p, const gains_set_t *builtin)

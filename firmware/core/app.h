@@ -3,6 +3,7 @@
 #define AEROCTL_APP_H
 
 #include <stdbool.h>
+#include <stddef.h>
 #include <stdint.h>
 
 #include "core_names.h"
@@ -167,7 +168,37 @@ typedef struct {
     int16_t obs_entry;                 /* entry the observer last ran, -1 none */
 } app_state_t;
 
-/* Fills p with the nata-1997 rig values (board config may override any field). */
+/* The physical values of the rig the firmware needs, in the units of the rig model file
+ * (gains/models/NAME.toml, keys [encoders], [servo], [limits]; the field name is the key with
+ * its table as prefix where needed). Rendered from the model file by aeroctl.rigcodegen into
+ * build/gen/rig_config.h (`static const app_rig_t app_rig_config = {...}`) for the STM32
+ * build, and into a `key = value` text form that host programs parse with app_rig_parse(). */
+typedef struct {
+    char model_name[32];              /* [meta] name, NUL padded */
+    float plunge_m_per_count;         /* [encoders] */
+    float pitch_counts_per_rev;       /* [encoders] (after x4 decoding) */
+    float servo_travel_deg;           /* [servo] travel_deg, +- */
+    float servo_rate_limit_rad_per_s; /* [servo] rate_limit_rad_per_s */
+    float servo_command_resolution_deg; /* [servo] command_resolution_deg */
+    float servo_pwm_frame_hz;         /* [servo] pwm_frame_hz (board config) */
+    float servo_pulse_neutral_us;     /* [servo] pulse_neutral_us */
+    float servo_pulse_us_per_deg;     /* [servo] pulse_us_per_deg */
+    float plunge_travel_m;            /* [limits] hard stops, +- */
+    float pitch_travel_deg;           /* [limits] hard stops, +- */
+    float stall_positive_deg;         /* [limits] */
+    float stall_negative_deg;         /* [limits] magnitude */
+} app_rig_t;
+
+/* Fills p from the rig (physical values) and code defaults for policy values (margins,
+ * timeouts, glitch speeds, blend time, decimation). Returns 0, or -1 when a rig value is
+ * not finite/positive (p is then unusable). */
+int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, const gains_storage_t *storage);
+/* Parses the `key = value` text form (one per line, `#` comments, every field required,
+ * unknown keys refused). Returns 0, or -1 with a one-line message in err. */
+int app_rig_parse(app_rig_t *rig, const char *text, char *err, size_t errlen);
+/* The nata-1997 values as a fixture for unit tests; boards use app_params_from_rig(). */
+void app_rig_nata1997(app_rig_t *rig);
+/* Test fixture: app_params_from_rig() of app_rig_nata1997(). */
 void app_params_default(app_params_t *p, float tick_hz, const gains_storage_t *storage);
 /* Boot: DISARMED; gains from the newest valid storage slot, else `builtin` (may be NULL), else
  * none (arming refused). Returns 0 if a set is active, or a gains_err_t. */

@@ -1,0 +1,411 @@
+/* Link layer: decoded LCM requests to app_cmd_t, app_out_t to framed ack/status/telemetry frames. */
+#include "link.h"
+
+#include <assert.h>
+#include <math.h>
+#include <string.h>
+
+#include "proto_gain.h"
+
+#define COUNT_OF(a) (sizeof(a) / sizeof((a)[0]))
+
+/* The ack reserve must hold one tick's acks. */
+static_assert(LINK_ACK_RESERVE < LINK_TX_BUF / 2, "ack reserve leaves room for telemetry");
+static_assert(LINK_RX_BUF >= PROTO_WIRE_MAX, "inbox holds the largest frame");
+static_assert(SAFETY_TRIP_COUNT <= 14 && APP_STATUS_COUNT <= 16, "error_bits layout");
+
+void link_init(link_state_t *s)
+{
+    memset(s, 0, sizeof *s);
+    proto_rx_init(&s->rx);
+}
+
+size_t link_rx_space(const link_state_t *s) { return LINK_RX_BUF - s->inbox_len; }
+
+static bool rx_full(const link_state_t *s)
+{
+    return s->n_req >= APP_MAX_CMDS_PER_TICK || s->n_cmds >= APP_MAX_CMDS_PER_TICK || s->upload_queued ||
+           s->hil_pending || s->test_end;
+}
+
+static link_req_t *req_add(link_state_t *s, uint32_t seq, proto_channel_t ch, int8_t op)
+{
+    link_req_t *r = &s->req[s->n_req++];
+    memset(r, 0, sizeof *r);
+    r->seq = seq;
+    r->channel_id = proto_channel_table[ch].id;
+    r->op = op;
+    r->app_index = -1;
+    r->result = AEROCTL_MSGS_ACK_T_RESULT_OK;
+    r->acked = 1;
+    return r;
+}
+
+static app_cmd_t *cmd_add(link_state_t *s, link_req_t *r, app_cmd_kind_t kind, uint32_t seq)
+{
+    app_cmd_t *c = &s->cmds[s->n_cmds];
+    memset(c, 0, sizeof *c);
+    c->kind = kind;
+    c->seq = seq;
+    if (r) r->app_index = (int16_t)s->n_cmds;
+    s->n_cmds++;
+    return c;
+}
+
+static void link_refuse(link_state_t *s, link_req_t *r, int8_t result)
+{
+    r->result = result;
+    s->counters.refused_by_link++;
+}
+
+static void on_command(link_state_t *s, const app_state_t *app, float tick_hz, const aeroctl_msgs_command_t *m)
+{
+    uint32_t seq = (uint32_t)m->seq;
+    link_req_t *r = req_add(s, seq, PROTO_CH_COMMAND, m->op);
+    app_cmd_t *c;
+    switch (m->op) {
+    case AEROCTL_MSGS_COMMAND_T_OP_ARM:
+        if (memcmp(m->expect_gain_set_hash, gains_active(&app->gains)->hash, GAINS_HASH_LEN) != 0) {
+            link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH);
+            break;
+        }
+        cmd_add(s, r, APP_CMD_ARM, seq);
+        break;
+    case AEROCTL_MSGS_COMMAND_T_OP_DISARM: cmd_add(s, r, APP_CMD_DISARM, seq); break;
+    case AEROCTL_MSGS_COMMAND_T_OP_SELECT_AIRSPEED:
+        c = cmd_add(s, r, APP_CMD_SET_AIRSPEED, seq);
+        c->arg.airspeed_m_s = m->airspeed_m_s;
+        break;
+    case AEROCTL_MSGS_COMMAND_T_OP_EXCITE_START: {
+        exc_config_t e;
+        memset(&e, 0, sizeof e);
+        e.amplitude_rad = m->excite_amplitude_rad;
+        e.f0_hz = m->excite_f0_hz;
+        e.f1_hz = m->excite_f1_hz;
+        /* duration: rounded to ticks; negative, NaN or huge -> 0 ticks, which the app refuses */
+        float ticks = m->excite_duration_s * tick_hz + 0.5f;
+        e.duration_ticks = (ticks >= 1.0f && ticks < 4.0e9f) ? (uint32_t)ticks : 0u;
+        switch (m->excite_kind) {
+        case AEROCTL_MSGS_COMMAND_T_EXCITE_STEP: e.kind = EXC_STEP; break;
+        case AEROCTL_MSGS_COMMAND_T_EXCITE_CHIRP: e.kind = EXC_CHIRP; break;
+        case AEROCTL_MSGS_COMMAND_T_EXCITE_SINE: e.kind = EXC_CHIRP; e.f1_hz = e.f0_hz; break;
+        default: e.kind = EXC_NONE; break; /* the app refuses it (BAD_ARG) */
+        }
+        c = cmd_add(s, r, APP_CMD_EXC_START, seq);
+        c->arg.exc = e;
+        break;
+    }
+    case AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP: cmd_add(s, r, APP_CMD_EXC_STOP, seq); break;
+    case AEROCTL_MSGS_COMMAND_T_OP_SET_DECIMATION:
+        c = cmd_add(s, r, APP_CMD_SET_DECIMATION, seq);
+        /* 0 and anything beyond uint16 become 0, which the app refuses */
+        c->arg.decimation = (m->telemetry_decimation >= 1 && m->telemetry_decimation <= 65535)
+                                ? (uint16_t)m->telemetry_decimation : 0;
+        break;
+    case AEROCTL_MSGS_COMMAND_T_OP_SAVE_GAINS: cmd_add(s, r, APP_CMD_SAVE_GAINS, seq); break;
+    case AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS: cmd_add(s, r, APP_CMD_COMMIT_GAINS, seq); break;
+    case AEROCTL_MSGS_COMMAND_T_OP_STATUS: s->status_requested = true; break;
+    case AEROCTL_MSGS_COMMAND_T_OP_TEST_END:
+        s->test_end = true;
+        s->test_end_code = m->entry_index;
+        break;
+    default: /* OP_SELECT_ENTRY included: the entry follows the airspeed */
+        link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_UNKNOWN_OP);
+        break;
+    }
+}
+
+static int entry_from_wire(gains_entry_t *e, const aeroctl_msgs_gain_entry_t *m)
+{
+    if (m->n_states < 1 || m->n_states > GAINS_MAX_STATES || m->entry_count < 1 ||
+        m->entry_count > GAINS_MAX_ENTRIES || m->entry_index < 0 || m->entry_index >= m->entry_count)
+        return -1;
+    const int8_t q[] = {m->phi_frac_bits, m->gamma_frac_bits, m->l_frac_bits, m->c_frac_bits,
+                        m->k_frac_bits, m->x_frac_bits, m->y_frac_bits, m->u_frac_bits};
+    for (size_t i = 0; i < COUNT_OF(q); i++)
+        if (q[i] < 0 || q[i] > 31) return -1;
+    memset(e, 0, sizeof *e);
+    e->n_states = (uint16_t)m->n_states;
+    e->airspeed_lo_m_s = m->airspeed_lo_m_s;
+    e->airspeed_hi_m_s = m->airspeed_hi_m_s;
+    e->design_airspeed_m_s = m->design_airspeed_m_s;
+    e->tick_hz = m->tick_rate_hz;
+    static_assert(sizeof e->Phi == sizeof m->Phi && sizeof e->Gamma == sizeof m->Gamma &&
+                      sizeof e->L == sizeof m->L && sizeof e->C == sizeof m->C && sizeof e->K == sizeof m->K,
+                  "wire and store matrices have the same layout");
+    memcpy(e->Phi, m->Phi, sizeof e->Phi);
+    memcpy(e->Gamma, m->Gamma, sizeof e->Gamma);
+    memcpy(e->L, m->L, sizeof e->L);
+    memcpy(e->C, m->C, sizeof e->C);
+    memcpy(e->K, m->K, sizeof e->K);
+    e->q = (gains_qfmt_t){.phi = q[0], .gamma = q[1], .l = q[2], .c = q[3], .k = q[4], .x = q[5], .y = q[6], .u = q[7]};
+    return gains_entry_finalize(e) == 0 ? 0 : -1;
+}
+
+static void on_gain_entry(link_state_t *s, const aeroctl_msgs_gain_entry_t *m)
+{
+    uint32_t seq = (uint32_t)m->seq;
+    link_req_t *r = req_add(s, seq, PROTO_CH_GAIN_ENTRY, 0);
+    if (proto_gain_entry_check_digest(m) != 0) {
+        link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_DIGEST_MISMATCH);
+        return;
+    }
+    if (entry_from_wire(&s->upload, m) != 0) {
+        link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_INVALID_GAINS);
+        return;
+    }
+    app_cmd_t *c = cmd_add(s, r, APP_CMD_UPLOAD_ENTRY, seq);
+    c->arg.upload.index = (uint16_t)m->entry_index;
+    c->arg.upload.n_entries = (uint16_t)m->entry_count;
+    static_assert(sizeof c->arg.upload.set_name == sizeof m->set_name, "name sizes");
+    static_assert(sizeof c->arg.upload.set_hash == sizeof m->set_hash, "hash sizes");
+    memcpy(c->arg.upload.set_name, m->set_name, GAINS_NAME_LEN);
+    memcpy(c->arg.upload.set_hash, m->set_hash, GAINS_HASH_LEN);
+    c->arg.upload.entry = &s->upload;
+    s->upload_queued = true;
+}
+
+size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, const uint8_t *bytes, size_t n)
+{
+    size_t take = n < link_rx_space(s) ? n : link_rx_space(s);
+    if (take) memcpy(s->inbox + s->inbox_len, bytes, take);
+    s->inbox_len += take;
+    size_t pos = 0;
+    while (pos < s->inbox_len && !rx_full(s)) {
+        size_t used = 0;
+        proto_msg_t *m = &s->scratch;
+        int got = proto_rx_step(&s->rx, &p->proto, s->inbox + pos, s->inbox_len - pos, &used, m);
+        pos += used;
+        if (got != 1) break;
+        switch (m->channel) {
+        case PROTO_CH_COMMAND: on_command(s, app, p->tick_hz, &m->u.command); break;
+        case PROTO_CH_GAIN_ENTRY: on_gain_entry(s, &m->u.gain_entry); break;
+        case PROTO_CH_GS_HEARTBEAT: {
+            link_req_t *r = req_add(s, (uint32_t)m->u.gs_heartbeat.seq, PROTO_CH_GS_HEARTBEAT, 0);
+            r->acked = 0;
+            cmd_add(s, r, APP_CMD_HEARTBEAT, (uint32_t)m->u.gs_heartbeat.seq);
+            break;
+        }
+        case PROTO_CH_HIL_SENSOR:
+            s->hil = m->u.hil_sensor;
+            s->hil_pending = true;
+            break;
+        default: break; /* the dispatcher admits only up channels */
+        }
+    }
+    memmove(s->inbox, s->inbox + pos, s->inbox_len - pos);
+    s->inbox_len -= pos;
+    return take;
+}
+
+void link_fill_in(link_state_t *s, app_in_t *in)
+{
+    in->cmds = s->cmds;
+    in->n_cmds = s->n_cmds;
+}
+
+int8_t link_ack_result(const app_ack_t *a)
+{
+    if (a->ok) return AEROCTL_MSGS_ACK_T_RESULT_OK;
+    switch (a->reason) {
+    case APP_NACK_UNKNOWN_CMD: return AEROCTL_MSGS_ACK_T_NACK_UNKNOWN_OP;
+    case APP_NACK_BAD_ARG: return AEROCTL_MSGS_ACK_T_NACK_OUT_OF_RANGE;
+    case APP_NACK_ARM_REFUSED:
+        return a->detail == SAFETY_REFUSE_NO_GAINS ? AEROCTL_MSGS_ACK_T_NACK_NO_GAINS : AEROCTL_MSGS_ACK_T_NACK_BAD_STATE;
+    case APP_NACK_NOT_DISARMED:
+    case APP_NACK_NOT_ARMED:
+    case APP_NACK_BUSY: return AEROCTL_MSGS_ACK_T_NACK_BAD_STATE;
+    case APP_NACK_NO_STORAGE: return AEROCTL_MSGS_ACK_T_NACK_FLASH_ERROR;
+    case APP_NACK_GAINS:
+        switch (a->detail) {
+        case GAINS_ERR_DIGEST: return AEROCTL_MSGS_ACK_T_NACK_DIGEST_MISMATCH;
+        case GAINS_ERR_INCOMPLETE: return AEROCTL_MSGS_ACK_T_NACK_INCOMPLETE_SET;
+        case GAINS_ERR_STORAGE:
+        case GAINS_ERR_NO_VALID_SLOT: return AEROCTL_MSGS_ACK_T_NACK_FLASH_ERROR;
+        case GAINS_ERR_EMPTY: return AEROCTL_MSGS_ACK_T_NACK_NO_GAINS;
+        case GAINS_ERR_ARMED: return AEROCTL_MSGS_ACK_T_NACK_BAD_STATE;
+        default: return AEROCTL_MSGS_ACK_T_NACK_INVALID_GAINS;
+        }
+    case APP_NACK_NONE:
+    case APP_NACK_COUNT:
+    default: return AEROCTL_MSGS_ACK_T_NACK_UNKNOWN_OP;
+    }
+}
+
+/* Append one frame if it fits with `reserve` bytes to spare. Returns 0 or -1. */
+static int queue_frame(link_state_t *s, const link_params_t *p, size_t reserve)
+{
+    size_t free_bytes = LINK_TX_BUF - s->out_len;
+    if (free_bytes <= reserve) return -1;
+    int n = proto_encode_frame(&p->proto, &s->scratch, 0, s->outbox + s->out_len, free_bytes - reserve);
+    if (n <= 0) return -1;
+    s->out_len += (size_t)n;
+    return 0;
+}
+
+static int8_t state_code(safety_mode_t m)
+{
+    static_assert(SAFETY_DISARMED == AEROCTL_MSGS_STATUS_T_STATE_DISARMED && SAFETY_ARMED == AEROCTL_MSGS_STATUS_T_STATE_ARMED &&
+                      SAFETY_FAULT == AEROCTL_MSGS_STATUS_T_STATE_FAULT,
+                  "safety modes are the wire states");
+    return (int8_t)m;
+}
+
+static void queue_status(link_state_t *s, const link_params_t *p, const app_state_t *app, const app_params_t *ap,
+                         uint32_t tick, uint64_t time_us)
+{
+    proto_msg_t *m = &s->scratch;
+    memset(m, 0, sizeof *m);
+    m->channel = PROTO_CH_STATUS;
+    aeroctl_msgs_status_t *st = &m->u.status;
+    const gains_set_t *set = gains_active(&app->gains);
+    st->tick = tick;
+    st->uptime_us = (int64_t)time_us;
+    static_assert(sizeof st->fw_version == sizeof p->fw_version, "version size");
+    memcpy(st->fw_version, p->fw_version, sizeof st->fw_version);
+    st->protocol_version = PROTO_VERSION;
+    memcpy(st->gain_set_hash, set->hash, GAINS_HASH_LEN);
+    memcpy(st->gain_set_name, set->name, GAINS_NAME_LEN);
+    st->gain_entry_index = app->obs_entry;
+    st->gain_entry_count = (int16_t)set->n_entries;
+    st->tick_rate_hz = ap->tick_hz;
+    st->safety_state = state_code(app->safety.mode);
+    st->error_bits = (int32_t)s->last_error_bits;
+    st->trip_reason = (int8_t)app->safety.trip;
+    if (queue_frame(s, p, LINK_ACK_RESERVE) == 0) {
+        s->counters.status_sent++;
+    } else {
+        s->counters.status_dropped++;
+        s->tx_dropped_since_tlm = true;
+    }
+}
+
+static uint32_t sum_errors(const proto_counters_t *c)
+{
+    uint32_t n = 0;
+    for (int k = 0; k < PROTO_ERR_COUNT; k++) n += c->err[k];
+    return n;
+}
+
+void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, const app_params_t *ap,
+             const app_out_t *out, uint32_t tick, uint64_t time_us)
+{
+    if (out->telemetry_ready)
+        s->last_error_bits = (out->tlm.status_bits << LINK_STATUS_SHIFT) | (out->tlm.cond_mask << LINK_COND_SHIFT);
+    /* acks, in request order; only a full outbox drops one */
+    for (uint16_t i = 0; i < s->n_req; i++) {
+        const link_req_t *r = &s->req[i];
+        if (!r->acked) continue;
+        proto_msg_t *m = &s->scratch;
+        memset(m, 0, sizeof *m);
+        m->channel = PROTO_CH_ACK;
+        aeroctl_msgs_ack_t *a = &m->u.ack;
+        a->tick = tick;
+        a->seq = (int32_t)r->seq;
+        a->request_channel = (int8_t)r->channel_id;
+        a->request_op = r->op;
+        a->result = r->result;
+        if (r->app_index >= 0 && r->app_index < out->n_acks) a->result = link_ack_result(&out->acks[r->app_index]);
+        memcpy(a->active_gain_hash, gains_active(&app->gains)->hash, GAINS_HASH_LEN);
+        a->active_entry_index = app->obs_entry;
+        a->safety_state = state_code(app->safety.mode);
+        a->error_bits = (int32_t)s->last_error_bits;
+        if (queue_frame(s, p, 0) == 0) s->counters.acks_sent++;
+        else s->counters.acks_dropped++;
+    }
+    s->n_req = 0;
+    s->n_cmds = 0;
+    s->upload_queued = false;
+
+    /* status: on request, and every status_period_ticks */
+    bool due = false;
+    if (p->status_period_ticks) {
+        if (s->status_countdown == 0) {
+            due = true;
+            s->status_countdown = p->status_period_ticks;
+        }
+        s->status_countdown--;
+    }
+    if (due || s->status_requested) queue_status(s, p, app, ap, tick, time_us);
+    s->status_requested = false;
+
+    /* telemetry */
+    if (out->telemetry_ready) {
+        const app_telemetry_t *t = &out->tlm;
+        proto_msg_t *m = &s->scratch;
+        memset(m, 0, sizeof *m);
+        m->channel = PROTO_CH_TELEMETRY;
+        aeroctl_msgs_telemetry_t *w = &m->u.telemetry;
+        const proto_counters_t *c = &s->rx.counters;
+        w->tick = t->tick;
+        w->time_us = (int64_t)time_us;
+        w->enc_raw_counts[0] = t->raw_counts[0];
+        w->enc_raw_counts[1] = t->raw_counts[1];
+        w->y_plunge_m = t->y[0];
+        w->y_pitch_rad = t->y[1];
+        w->flap_cmd_rad = t->beta_cmd_rad;
+        w->flap_applied_rad = t->beta_applied_rad;
+        w->servo_pulse_us = t->pulse_us;
+        w->n_states = (int8_t)t->n_states;
+        for (uint16_t i = 0; i < t->n_states && i < GAINS_MAX_STATES; i++) w->xhat[i] = t->xhat[i];
+        w->safety_state = state_code(t->mode);
+        w->error_bits = (int32_t)(s->last_error_bits | (s->tx_dropped_since_tlm ? LINK_BIT_TX_DROPPED : 0u));
+        w->trip_reason = (int8_t)t->trip;
+        /* the wire counters are int32 and documented to wrap at 2^31 */
+        w->frames_dropped_count = (int32_t)(sum_errors(c) & 0x7FFFFFFFu);
+        w->crc_error_count = (int32_t)(c->err[PROTO_ERR_CRC] & 0x7FFFFFFFu);
+        w->tick_overrun_count = (int32_t)(t->overruns_total & 0x7FFFFFFFu);
+        w->auth_failure_count = (int32_t)((c->err[PROTO_ERR_AUTH] + c->err[PROTO_ERR_REPLAY]) & 0x7FFFFFFFu);
+        if (queue_frame(s, p, LINK_ACK_RESERVE) == 0) {
+            s->counters.tlm_sent++;
+            s->tx_dropped_since_tlm = false;
+        } else {
+            s->counters.tlm_dropped++;
+            s->tx_dropped_since_tlm = true;
+        }
+    }
+}
+
+int link_tx_hil_actuator(link_state_t *s, const link_params_t *p, int64_t tick, float pulse_us)
+{
+    proto_msg_t *m = &s->scratch;
+    memset(m, 0, sizeof *m);
+    m->channel = PROTO_CH_HIL_ACTUATOR;
+    m->u.hil_actuator.tick = tick;
+    m->u.hil_actuator.servo_pulse_us = pulse_us;
+    if (queue_frame(s, p, LINK_ACK_RESERVE) == 0) return 0;
+    s->counters.tlm_dropped++;
+    s->tx_dropped_since_tlm = true;
+    return -1;
+}
+
+size_t link_tx_peek(const link_state_t *s, const uint8_t **bytes)
+{
+    *bytes = s->outbox;
+    return s->out_len;
+}
+
+void link_tx_consume(link_state_t *s, size_t n)
+{
+    if (n > s->out_len) n = s->out_len;
+    memmove(s->outbox, s->outbox + n, s->out_len - n);
+    s->out_len -= n;
+}
+
+bool link_take_hil_sensor(link_state_t *s, aeroctl_msgs_hil_sensor_t *out)
+{
+    if (!s->hil_pending) return false;
+    *out = s->hil;
+    s->hil_pending = false;
+    return true;
+}
+
+bool link_test_end(const link_state_t *s, int *code)
+{
+    if (!s->test_end || s->n_req) return false;
+    *code = s->test_end_code;
+    return true;
+}
+
+const link_counters_t *link_counters(const link_state_t *s) { return &s->counters; }
+const proto_counters_t *link_rx_counters(const link_state_t *s) { return &s->rx.counters; }

@@ -1,0 +1,147 @@
+/* Link layer: received frames -> app_cmd_t for the next app_step(), app_out_t -> framed acks/status/telemetry. */
+#ifndef AEROCTL_LINK_H
+#define AEROCTL_LINK_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "app.h"
+#include "proto_frame.h"
+
+/*
+ * Tick protocol (board glue; the same on every board):
+ *
+ *     n = board_read_link_bytes(buf, link_rx_space(&ls));   // never more than the link can hold
+ *     link_rx(&ls, &lp, buf, n);                            // also call with n = 0 every tick
+ *     link_fill_in(&ls, &in);                               // in.cmds / in.n_cmds
+ *     app_step(&app, &ap, &in, &out);
+ *     link_tx(&ls, &lp, &app, &ap, &out, in.tick, time_us);         // acks, status, telemetry -> outbox
+ *     n = link_tx_peek(&ls, &bytes);
+ *     link_tx_consume(&ls, board_write_link_bytes(bytes, n));
+ *     if (link_test_end(&ls, &code)) board_exit(code);
+ *
+ * Received bytes land in an inbox (LINK_RX_BUF bytes). Decoding stops for the tick once
+ * APP_MAX_CMDS_PER_TICK requests are queued, a gain entry is queued (one per tick: the entry
+ * buffer is the link's) or a HIL sensor frame waits to be taken; the rest stays in the inbox
+ * for the next tick, so nothing is dropped by the link itself (the board ring may).
+ *
+ * Wire -> app mapping (protocol/command_t.lcm):
+ *   OP_ARM -> APP_CMD_ARM, but only if expect_gain_set_hash is the active set (else
+ *   NACK_HASH_MISMATCH without reaching the app); OP_DISARM -> APP_CMD_DISARM;
+ *   OP_SELECT_AIRSPEED -> APP_CMD_SET_AIRSPEED; OP_EXCITE_START -> APP_CMD_EXC_START
+ *   (EXCITE_STEP/CHIRP/SINE; SINE is a chirp with f1 = f0); OP_EXCITE_STOP; OP_SET_DECIMATION;
+ *   OP_SAVE_GAINS; OP_COMMIT_GAINS -> APP_CMD_COMMIT_GAINS; OP_STATUS: a status_t now (acked
+ *   by the link); OP_TEST_END: acked, then link_test_end() reports entry_index as the exit
+ *   code; OP_SELECT_ENTRY: NACK_UNKNOWN_OP (the schedule entry follows the airspeed only).
+ *   gain_entry_t: wire digest checked (NACK_DIGEST_MISMATCH), sizes/formats checked
+ *   (NACK_INVALID_GAINS), copied into a gains_entry_t, gains_entry_finalize(), then
+ *   APP_CMD_UPLOAD_ENTRY; staging completes with a separate OP_COMMIT_GAINS.
+ *   gs_heartbeat_t -> APP_CMD_HEARTBEAT (not acked). Every command_t / gain_entry_t gets
+ *   exactly one ack_t echoing seq, request channel id and op.
+ *
+ * Tx priorities: the outbox (LINK_TX_BUF bytes) takes acks first; status and telemetry are
+ * queued only if LINK_ACK_RESERVE bytes stay free after them, so acks of the next tick always
+ * fit while the board drains; a status or telemetry frame that does not fit is dropped and
+ * counted. An ack is dropped (and counted) only when the outbox is full of acks, i.e. the
+ * link has been dead for several ticks.
+ *
+ * telemetry_t.error_bits / status_t.error_bits: bits 0..7 app_status_bit_t, bits 16..23
+ * the safety conditions present (bit 16 + safety_trip_t), bit 30 LINK_BIT_TX_DROPPED
+ * (telemetry or status frames were dropped since the last telemetry frame was queued).
+ * Counters in telemetry: frames_dropped_count = every rx error kind; crc_error_count;
+ * auth_failure_count = auth + replay errors; tick_overrun_count from the app.
+ */
+
+#define LINK_RX_BUF 4096u
+#define LINK_TX_BUF 4096u
+#define LINK_ACK_WIRE_MAX 96u /* an ack_t frame is 69 bytes on the wire (test_link checks) */
+#define LINK_ACK_RESERVE (APP_MAX_CMDS_PER_TICK * LINK_ACK_WIRE_MAX)
+#define LINK_STATUS_SHIFT 0
+#define LINK_COND_SHIFT 16
+#define LINK_BIT_TX_DROPPED (1u << 30)
+
+typedef struct {
+    proto_params_t proto;            /* rx_direction PROTO_DIR_UP, the per-rig key */
+    float tick_hz;                   /* control tick (excitation duration s -> ticks) */
+    uint32_t status_period_ticks;    /* periodic status_t; 0 = only on OP_STATUS */
+    char fw_version[16];             /* status_t.fw_version, NUL padded */
+} link_params_t;
+
+/* Counters of the link (besides the proto_counters_t of the receiver). Wrap at 2^32. */
+typedef struct {
+    uint32_t tlm_sent, tlm_dropped;       /* telemetry frames queued / dropped (outbox full) */
+    uint32_t status_sent, status_dropped;
+    uint32_t acks_sent, acks_dropped;
+    uint32_t refused_by_link;             /* requests nacked before the app (hash, digest, op) */
+} link_counters_t;
+
+/* What one queued request came as on the wire, to answer it. */
+typedef struct {
+    uint32_t seq;
+    uint8_t channel_id;       /* request_channel of the ack */
+    int8_t op;                /* command_t.op, 0 for a gain entry */
+    int16_t app_index;        /* index into the tick's app_cmd_t / app_ack_t, -1 = link answers */
+    int8_t result;            /* link answers: ack_t result */
+    uint8_t acked;            /* 0 for heartbeats (never answered) */
+} link_req_t;
+
+typedef struct {
+    proto_rx_state_t rx;
+    uint8_t inbox[LINK_RX_BUF];
+    size_t inbox_len;
+    /* this tick's requests */
+    app_cmd_t cmds[APP_MAX_CMDS_PER_TICK];
+    uint16_t n_cmds;
+    link_req_t req[APP_MAX_CMDS_PER_TICK];
+    uint16_t n_req;
+    bool upload_queued;
+    gains_entry_t upload;     /* the entry an APP_CMD_UPLOAD_ENTRY points at */
+    bool status_requested;
+    /* HIL */
+    bool hil_pending;
+    aeroctl_msgs_hil_sensor_t hil;
+    /* test end */
+    bool test_end;
+    int test_end_code;
+    /* tx */
+    uint8_t outbox[LINK_TX_BUF];
+    size_t out_len;
+    uint32_t status_countdown;
+    uint32_t last_error_bits;
+    bool tx_dropped_since_tlm;
+    link_counters_t counters;
+    proto_msg_t scratch;      /* decode/encode buffer (too big for an MCU stack) */
+} link_state_t;
+
+void link_init(link_state_t *s);
+/* Free bytes in the inbox: read at most this many from the board. */
+size_t link_rx_space(const link_state_t *s);
+/* Append up to link_rx_space() bytes, decode queued bytes into this tick's requests. Returns
+ * the bytes taken (n unless n > link_rx_space()). `app` (const) gives the active gain hash
+ * for OP_ARM. Call every tick, with n = 0 when nothing arrived. */
+size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, const uint8_t *bytes, size_t n);
+/* Point in->cmds / in->n_cmds at this tick's commands. */
+void link_fill_in(link_state_t *s, app_in_t *in);
+/* After app_step: queue acks, status (periodic or requested) and telemetry; clears the
+ * tick's requests. time_us = board time since boot. */
+void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, const app_params_t *ap,
+             const app_out_t *out, uint32_t tick, uint64_t time_us);
+/* Queue a hil_actuator_t (HIL mode, after app_step). Returns 0, or -1 when the outbox is full
+ * (counted as a dropped telemetry frame: the plant server notices the missing reply). */
+int link_tx_hil_actuator(link_state_t *s, const link_params_t *p, int64_t tick, float pulse_us);
+/* Bytes waiting for the board: *bytes points into the outbox. */
+size_t link_tx_peek(const link_state_t *s, const uint8_t **bytes);
+/* The board took n bytes (what board_write_link_bytes() returned). */
+void link_tx_consume(link_state_t *s, size_t n);
+/* A HIL sensor frame arrived: copies it out and frees the slot (decoding resumes). */
+bool link_take_hil_sensor(link_state_t *s, aeroctl_msgs_hil_sensor_t *out);
+/* An OP_TEST_END was accepted: true with its exit code (after its ack was queued). */
+bool link_test_end(const link_state_t *s, int *code);
+const link_counters_t *link_counters(const link_state_t *s);
+const proto_counters_t *link_rx_counters(const link_state_t *s);
+
+/* The ack_t result for an app ack (RESULT_OK or NACK_*). */
+int8_t link_ack_result(const app_ack_t *a);
+
+#endif
