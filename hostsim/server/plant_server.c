@@ -18,7 +18,9 @@
 #include "proto_frame.h"
 
 /*
- * Each tick k = 0, 1, ...:
+ * First the firmware announces itself with hil_actuator_t{tick = -1} (a UART drops bytes until
+ * the firmware has enabled it, so nothing is sent before); --connect-timeout-ms bounds the wait.
+ * Then each tick k = 0, 1, ...:
  *   1. send hil_sensor_t{tick = k, encoder counts sampled at the end of plant step k-1}
  *   2. read frames until a hil_actuator_t arrives (other downlink frames, e.g. telemetry and
  *      acks when the ground-station traffic shares the link, are counted and skipped);
@@ -274,6 +276,16 @@ int main(int argc, char **argv)
 
     char a[64], b[64];
     uint8_t frame[PROTO_WIRE_MAX];
+    aeroctl_msgs_hil_actuator_t hello;
+    int hw = await_actuator(&link, o.connect_timeout_ms > 0 ? o.connect_timeout_ms : 1, &hello);
+    if (hw == EXIT_MISSING) {
+        rc = fail(hw, "no ready frame (hil_actuator_t tick -1) from the firmware%s%s", "", "");
+    } else if (hw != 0) {
+        rc = fail(hw, "link closed before the firmware was ready%s%s", "", "");
+    } else if (hello.tick != -1) {
+        snprintf(a, sizeof a, "%" PRId64, hello.tick);
+        rc = fail(EXIT_MISMATCH, "tick mismatch: expected the ready frame (tick -1), got tick %s%s", a, "");
+    }
     for (long k = 0; k < o.ticks && rc == 0; k++) {
         uint16_t counts[PLANT_ENC_COUNT];
         plant_read_encoders(plant, counts);

@@ -43,6 +43,7 @@ def run_fake_firmware(reply, ticks, extra_args=(), timeout_ms=3000):
              *extra_args], stderr=subprocess.PIPE, text=True)
         conn, _ = lsock.accept()
         conn.settimeout(10)
+        conn.sendall(actuator_frame(-1, 1500.0))  # ready
         dec = FrameDecoder(rx_direction="up", table=TABLE)
         sensors, silent = [], False
         while not silent and len(sensors) < ticks:
@@ -104,6 +105,27 @@ def test_missing_reply_is_detected():
         lambda k, c: None if k == 7 else actuator_frame(k, 1500.0), 20, timeout_ms=200)
     assert rc == 3, err
     assert "missing or late reply to tick 7" in err
+
+
+def test_server_waits_for_the_ready_frame():
+    # Replies arrive, but the opening ready frame is missing: the first reply (tick 0) comes
+    # where tick -1 was expected, so the server refuses before it steps the plant.
+    assert SERVER.is_file()
+    with tempfile.TemporaryDirectory(prefix="ps") as tmp:
+        path = os.path.join(tmp, "fw.sock")
+        lsock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        lsock.bind(path)
+        lsock.listen(1)
+        proc = subprocess.Popen(["timeout", "30", str(SERVER), "--model", str(MODEL), "--connect",
+                                 path, "--ticks", "5", "--connect-timeout-ms", "300"],
+                                stderr=subprocess.PIPE, text=True)
+        conn, _ = lsock.accept()
+        conn.sendall(actuator_frame(0, 1500.0))
+        _, err = proc.communicate(timeout=30)
+        conn.close()
+        lsock.close()
+    assert proc.returncode == 4, err
+    assert "expected the ready frame" in err
 
 
 @pytest.mark.parametrize("args,msg", [
