@@ -1,0 +1,21 @@
+# Benchmarks (issue 9), not part of `make test`: `make bench` prints one table and writes
+# build/bench/results.json (figures and how they were measured: bench/README.md).
+# This fragment is included before firmware.mk/hostsim.mk/runner.mk, whose variables are not
+# set yet when prerequisites are expanded, so prerequisites name the files literally.
+
+BENCH_DIR := $(BUILD)/bench
+BENCH_COST_HOST := $(BENCH_DIR)/cost_host
+BENCH_RUNNER := $(BUILD)/host/aeroctl-sim
+BENCH_LIBS := $(BUILD)/host/libcore_float.a $(BUILD)/host/libhostsim.a
+
+$(BENCH_COST_HOST): bench/cost_host.c $(BENCH_LIBS) $(wildcard firmware/core/*.h) hostsim/include/plant.h | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CSTD_FLAGS) -O2 -Ifirmware/core -Ihostsim/include -c $< -o $@.o
+	$(Q)g++ -o $@.tmp $@.o $(BENCH_LIBS) -lm && mv -f $@.tmp $@
+
+.PHONY: bench bench-quick
+bench: $(SETUP) $(BENCH_RUNNER) $(BENCH_COST_HOST) ## benchmarks: one table, build/bench/results.json (about 5 min)
+	$(Q)$(PY) bench/bench.py --out $(BENCH_DIR)/results.json
+
+bench-quick: $(SETUP) $(BENCH_RUNNER) $(BENCH_COST_HOST) ## the benchmarks with fewer repetitions and runs (smoke check)
+	$(Q)$(PY) bench/bench.py --quick --out $(BENCH_DIR)/quick.json
