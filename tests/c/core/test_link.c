@@ -1,0 +1,515 @@
+/* Link layer tests: signed frames -> app_cmd_t for every kind, acks/telemetry/status frames, forgery and replay, tx priorities. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "link.h"
+#include "proto_gain.h"
+
+static const uint8_t KEY[32] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16,
+                                17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32};
+
+typedef struct {
+    link_params_t lp;
+    link_state_t ls;
+    app_params_t ap;
+    app_state_t app;
+    app_out_t out;
+    proto_params_t gs;       /* the ground station's encoder params (same key) */
+    uint64_t counter;
+    uint32_t tick;
+} fx_t;
+
+static fx_t fx_storage; /* too big for the stack under ASan; reset by setup */
+
+static int setup(void **state)
+{
+    fx_t *f = &fx_storage;
+    memset(f, 0, sizeof *f);
+    f->lp.proto.rx_direction = PROTO_DIR_UP;
+    f->lp.proto.key_valid = 1;
+    memcpy(f->lp.proto.key, KEY, sizeof KEY);
+    f->lp.tick_hz = 1000.0f;
+    f->lp.status_period_ticks = 0;
+    memcpy(f->lp.fw_version, "test", 4);
+    f->gs = f->lp.proto;
+    f->gs.rx_direction = PROTO_DIR_DOWN;
+    f->counter = 100;
+    app_params_default(&f->ap, 1000.0f, NULL);
+    f->ap.telemetry_decimation = 1;
+    app_init(&f->app, &f->ap, NULL);
+    link_init(&f->ls);
+    *state = f;
+    return 0;
+}
+
+/* Encode msg as the ground station would; returns the wire length. */
+static size_t frame(fx_t *f, const proto_msg_t *msg, uint64_t counter, uint8_t *buf, size_t cap)
+{
+    int n = proto_encode_frame(&f->gs, msg, counter, buf, cap);
+    assert_true(n > 0);
+    return (size_t)n;
+}
+
+static void send_msg(fx_t *f, const proto_msg_t *msg)
+{
+    static uint8_t buf[PROTO_WIRE_MAX];
+    size_t n = frame(f, msg, ++f->counter, buf, sizeof buf);
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, buf, n), n);
+}
+
+static proto_msg_t cmd_msg(int8_t op, int32_t seq)
+{
+    proto_msg_t m;
+    memset(&m, 0, sizeof m);
+    m.channel = PROTO_CH_COMMAND;
+    m.u.command.op = op;
+    m.u.command.seq = seq;
+    return m;
+}
+
+/* One tick: app_step on the link's commands, then link_tx. */
+static void tick(fx_t *f)
+{
+    app_in_t in;
+    memset(&in, 0, sizeof in);
+    in.tick = ++f->tick;
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(app_step(&f->app, &f->ap, &in, &f->out), 0);
+    link_tx(&f->ls, &f->lp, &f->app, &f->ap, &f->out, in.tick, (uint64_t)in.tick * 1000u);
+}
+
+static int sum_rx_errors_zero(const proto_rx_state_t *rx)
+{
+    for (int k = 0; k < PROTO_ERR_COUNT; k++)
+        if (rx->counters.err[k]) return 0;
+    return 1;
+}
+
+/* Decode everything in the outbox as the ground station; returns the message count. */
+static int drain(fx_t *f, proto_msg_t *msgs, int max)
+{
+    static proto_rx_state_t rx;
+    proto_rx_init(&rx);
+    const uint8_t *b;
+    size_t n = link_tx_peek(&f->ls, &b);
+    int k = 0;
+    size_t used;
+    while (n && k < max && proto_rx_step(&rx, &f->gs, b, n, &used, &msgs[k]) == 1) {
+        b += used;
+        n -= used;
+        k++;
+    }
+    assert_int_equal(sum_rx_errors_zero(&rx), 1);
+    link_tx_consume(&f->ls, link_tx_peek(&f->ls, &b));
+    return k;
+}
+
+static void test_every_command_op_becomes_its_app_cmd(void **state)
+{
+    fx_t *f = *state;
+    struct { int8_t op; app_cmd_kind_t kind; } map[] = {
+        {AEROCTL_MSGS_COMMAND_T_OP_ARM, APP_CMD_ARM},
+        {AEROCTL_MSGS_COMMAND_T_OP_DISARM, APP_CMD_DISARM},
+        {AEROCTL_MSGS_COMMAND_T_OP_SELECT_AIRSPEED, APP_CMD_SET_AIRSPEED},
+        {AEROCTL_MSGS_COMMAND_T_OP_EXCITE_START, APP_CMD_EXC_START},
+        {AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, APP_CMD_EXC_STOP},
+        {AEROCTL_MSGS_COMMAND_T_OP_SET_DECIMATION, APP_CMD_SET_DECIMATION},
+        {AEROCTL_MSGS_COMMAND_T_OP_SAVE_GAINS, APP_CMD_SAVE_GAINS},
+        {AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS, APP_CMD_COMMIT_GAINS},
+    };
+    for (size_t i = 0; i < sizeof map / sizeof map[0]; i++) {
+        proto_msg_t m = cmd_msg(map[i].op, (int32_t)(10 + i));
+        m.u.command.airspeed_m_s = 17.5f;
+        m.u.command.telemetry_decimation = 25;
+        m.u.command.excite_kind = AEROCTL_MSGS_COMMAND_T_EXCITE_CHIRP;
+        m.u.command.excite_amplitude_rad = 0.05f;
+        m.u.command.excite_f0_hz = 1.0f;
+        m.u.command.excite_f1_hz = 9.0f;
+        m.u.command.excite_duration_s = 2.0f;
+        send_msg(f, &m);
+        app_in_t in = {0};
+        link_fill_in(&f->ls, &in);
+        assert_int_equal(in.n_cmds, 1);
+        assert_int_equal(in.cmds[0].kind, map[i].kind);
+        assert_int_equal(in.cmds[0].seq, 10 + i);
+        if (map[i].kind == APP_CMD_SET_AIRSPEED) assert_true(in.cmds[0].arg.airspeed_m_s == 17.5f);
+        if (map[i].kind == APP_CMD_SET_DECIMATION) assert_int_equal(in.cmds[0].arg.decimation, 25);
+        if (map[i].kind == APP_CMD_EXC_START) {
+            assert_int_equal(in.cmds[0].arg.exc.kind, EXC_CHIRP);
+            assert_int_equal(in.cmds[0].arg.exc.duration_ticks, 2000);
+            assert_true(in.cmds[0].arg.exc.f1_hz == 9.0f && in.cmds[0].arg.exc.amplitude_rad == 0.05f);
+        }
+        tick(f);
+        proto_msg_t got[4];
+        int k = drain(f, got, 4);
+        int acks = 0;
+        for (int j = 0; j < k; j++) {
+            if (got[j].channel != PROTO_CH_ACK) continue;
+            acks++;
+            assert_int_equal(got[j].u.ack.seq, 10 + i);
+            assert_int_equal(got[j].u.ack.request_op, map[i].op);
+            assert_int_equal(got[j].u.ack.request_channel, 16);
+            assert_int_equal(got[j].u.ack.result, link_ack_result(&f->out.acks[0]));
+        }
+        assert_int_equal(acks, 1);
+    }
+}
+
+static void test_heartbeat_becomes_app_heartbeat_and_is_not_acked(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m;
+    memset(&m, 0, sizeof m);
+    m.channel = PROTO_CH_GS_HEARTBEAT;
+    m.u.gs_heartbeat.seq = 7;
+    send_msg(f, &m);
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 1);
+    assert_int_equal(in.cmds[0].kind, APP_CMD_HEARTBEAT);
+    tick(f);
+    proto_msg_t got[4];
+    int k = drain(f, got, 4);
+    for (int j = 0; j < k; j++) assert_int_not_equal(got[j].channel, PROTO_CH_ACK);
+}
+
+static void test_arm_with_wrong_expected_hash_is_nacked_by_the_link(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_ARM, 5);
+    m.u.command.expect_gain_set_hash[0] = 0xAB; /* the app holds no set: hash is all zero */
+    send_msg(f, &m);
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 0);
+    tick(f);
+    proto_msg_t got[4];
+    assert_true(drain(f, got, 4) >= 1);
+    assert_int_equal(got[0].channel, PROTO_CH_ACK);
+    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH);
+    assert_int_equal(link_counters(&f->ls)->refused_by_link, 1);
+}
+
+static void test_status_request_test_end_and_select_entry(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 1);
+    send_msg(f, &m);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_SELECT_ENTRY, 2);
+    send_msg(f, &m);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_TEST_END, 3);
+    m.u.command.entry_index = 4;
+    send_msg(f, &m);
+    int code = -1;
+    assert_false(link_test_end(&f->ls, &code)); /* not before its ack is queued */
+    tick(f);
+    assert_true(link_test_end(&f->ls, &code));
+    assert_int_equal(code, 4);
+    proto_msg_t got[8];
+    int k = drain(f, got, 8);
+    int acks = 0, status = 0;
+    for (int j = 0; j < k; j++) {
+        if (got[j].channel == PROTO_CH_ACK) {
+            acks++;
+            if (got[j].u.ack.seq == 2) assert_int_equal(got[j].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_UNKNOWN_OP);
+            else assert_int_equal(got[j].u.ack.result, AEROCTL_MSGS_ACK_T_RESULT_OK);
+        }
+        if (got[j].channel == PROTO_CH_STATUS) {
+            status++;
+            assert_int_equal(got[j].u.status.protocol_version, PROTO_VERSION);
+            assert_memory_equal(got[j].u.status.fw_version, "test", 4);
+            assert_int_equal(got[j].u.status.safety_state, AEROCTL_MSGS_STATUS_T_STATE_DISARMED);
+        }
+    }
+    assert_int_equal(acks, 3);
+    assert_int_equal(status, 1);
+}
+
+/* A 2-state stable entry (Phi - L C and Phi - Gamma K Schur) on the wire. */
+static void wire_entry(aeroctl_msgs_gain_entry_t *e, int16_t index, int16_t count, float lo, float hi)
+{
+    memset(e, 0, sizeof *e);
+    e->seq = 40 + index;
+    memset(e->set_hash, 0x5A, sizeof e->set_hash);
+    memcpy(e->set_name, "unit", 4);
+    e->entry_index = index;
+    e->entry_count = count;
+    e->n_states = 2;
+    e->airspeed_lo_m_s = lo;
+    e->airspeed_hi_m_s = hi;
+    e->design_airspeed_m_s = 0.5f * (lo + hi);
+    e->tick_rate_hz = 1000.0f;
+    e->Phi[0] = 0.9f;
+    e->Phi[1] = 0.01f;
+    e->Phi[16] = 0.0f;
+    e->Phi[17] = 0.8f;
+    e->Gamma[0] = 0.01f;
+    e->Gamma[1] = 0.02f;
+    e->L[0] = 0.1f;
+    e->L[3] = 0.1f;
+    e->C[0] = 1.0f;
+    e->C[17] = 1.0f;
+    e->K[0] = 0.5f;
+    e->K[1] = 0.25f;
+    e->phi_frac_bits = 30;
+    e->gamma_frac_bits = 30;
+    e->l_frac_bits = 30;
+    e->c_frac_bits = 30;
+    e->k_frac_bits = 30;
+    e->x_frac_bits = 24;
+    e->y_frac_bits = 26;
+    e->u_frac_bits = 26;
+    proto_gain_entry_digest(e, e->digest);
+}
+
+static void test_gain_upload_and_commit_make_the_set_active(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m;
+    for (int16_t i = 0; i < 2; i++) {
+        memset(&m, 0, sizeof m);
+        m.channel = PROTO_CH_GAIN_ENTRY;
+        wire_entry(&m.u.gain_entry, i, 2, i ? 20.0f : 10.0f, i ? 30.0f : 20.0f);
+        send_msg(f, &m);
+        app_in_t in = {0};
+        link_fill_in(&f->ls, &in);
+        assert_int_equal(in.n_cmds, 1);
+        assert_int_equal(in.cmds[0].kind, APP_CMD_UPLOAD_ENTRY);
+        assert_int_equal(in.cmds[0].arg.upload.index, i);
+        assert_int_equal(in.cmds[0].arg.upload.n_entries, 2);
+        const gains_entry_t *e = in.cmds[0].arg.upload.entry;
+        assert_int_equal(e->n_states, 2);
+        assert_int_equal(e->q.x, 24);
+        assert_int_equal(e->q.u, 26);
+        assert_int_equal(e->Phi_q[17], (int32_t)(0.8f * 1073741824.0f + 0.5f));
+        tick(f);
+        proto_msg_t got[4];
+        assert_true(drain(f, got, 4) >= 1);
+        assert_int_equal(got[0].channel, PROTO_CH_ACK);
+        assert_int_equal(got[0].u.ack.request_channel, 17);
+        assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_RESULT_OK);
+    }
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS, 60);
+    send_msg(f, &m);
+    tick(f);
+    proto_msg_t got[4];
+    assert_true(drain(f, got, 4) >= 1);
+    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_RESULT_OK);
+    uint8_t h[32];
+    memset(h, 0x5A, sizeof h);
+    assert_memory_equal(got[0].u.ack.active_gain_hash, h, 32);
+    assert_int_equal(gains_active(&f->app.gains)->n_entries, 2);
+}
+
+static void test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m;
+    memset(&m, 0, sizeof m);
+    m.channel = PROTO_CH_GAIN_ENTRY;
+    wire_entry(&m.u.gain_entry, 0, 1, 10.0f, 20.0f);
+    m.u.gain_entry.K[0] = 0.75f; /* content changed after the digest */
+    send_msg(f, &m);
+    tick(f);
+    proto_msg_t got[4];
+    assert_true(drain(f, got, 4) >= 1);
+    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_DIGEST_MISMATCH);
+    wire_entry(&m.u.gain_entry, 0, 1, 10.0f, 20.0f);
+    m.u.gain_entry.x_frac_bits = 40;
+    proto_gain_entry_digest(&m.u.gain_entry, m.u.gain_entry.digest);
+    send_msg(f, &m);
+    tick(f);
+    assert_true(drain(f, got, 4) >= 1);
+    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_INVALID_GAINS);
+    assert_int_equal(link_counters(&f->ls)->refused_by_link, 2);
+}
+
+static void test_forged_and_replayed_frames_are_refused_and_counted(void **state)
+{
+    fx_t *f = *state;
+    uint8_t buf[PROTO_WIRE_MAX];
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, 1);
+    proto_params_t forger = f->gs;
+    forger.key[0] ^= 1;
+    size_t n = (size_t)proto_encode_frame(&forger, &m, 500, buf, sizeof buf);
+    link_rx(&f->ls, &f->lp, &f->app, buf, n);
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 0);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_AUTH], 1);
+    n = frame(f, &m, 600, buf, sizeof buf);
+    link_rx(&f->ls, &f->lp, &f->app, buf, n);
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 1);
+    tick(f);
+    link_rx(&f->ls, &f->lp, &f->app, buf, n); /* the same frame again */
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 0);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_REPLAY], 1);
+    /* the counters reach telemetry */
+    tick(f);
+    proto_msg_t got[8];
+    int k = drain(f, got, 8);
+    int last = -1; /* the newest telemetry frame (the first one is from before the replay) */
+    for (int j = 0; j < k; j++)
+        if (got[j].channel == PROTO_CH_TELEMETRY) last = j;
+    assert_true(last >= 0);
+    assert_int_equal(got[last].u.telemetry.auth_failure_count, 2);
+    assert_int_equal(got[last].u.telemetry.frames_dropped_count, 2);
+}
+
+static void test_full_outbox_drops_telemetry_never_acks(void **state)
+{
+    fx_t *f = *state;
+    /* the board takes nothing: telemetry fills the outbox down to the ack reserve */
+    for (int i = 0; i < 100; i++) tick(f);
+    const link_counters_t *c = link_counters(&f->ls);
+    assert_true(c->tlm_dropped > 0);
+    const uint8_t *b;
+    size_t before = link_tx_peek(&f->ls, &b);
+    assert_true(LINK_TX_BUF - before >= LINK_ACK_RESERVE);
+    /* a full tick of commands still gets every ack */
+    for (int i = 0; i < APP_MAX_CMDS_PER_TICK; i++) {
+        proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 200 + i);
+        send_msg(f, &m);
+    }
+    uint32_t tlm_dropped = c->tlm_dropped;
+    tick(f);
+    assert_int_equal(c->acks_dropped, 0);
+    assert_int_equal(c->acks_sent, APP_MAX_CMDS_PER_TICK);
+    assert_int_equal(c->tlm_dropped, tlm_dropped + 1);
+    static proto_msg_t got[64];
+    int k = drain(f, got, 64);
+    int acks = 0;
+    for (int j = 0; j < k; j++) acks += got[j].channel == PROTO_CH_ACK;
+    assert_int_equal(acks, APP_MAX_CMDS_PER_TICK);
+    /* after draining, telemetry flows again and reports the drops */
+    tick(f);
+    k = drain(f, got, 64);
+    assert_int_equal(k, 1);
+    assert_int_equal(got[0].channel, PROTO_CH_TELEMETRY);
+    assert_true((uint32_t)got[0].u.telemetry.error_bits & LINK_BIT_TX_DROPPED);
+}
+
+static void test_ack_frame_fits_the_reserve_per_ack(void **state)
+{
+    (void)state;
+    /* LINK_ACK_WIRE_MAX must cover one ack frame: id + LCM + CRC, COBS overhead, delimiter */
+    size_t raw = 1u + proto_channel_table[PROTO_CH_ACK].lcm_bytes + PROTO_CRC_BYTES;
+    assert_true(raw + (raw + 253u) / 254u + 1u <= LINK_ACK_WIRE_MAX);
+}
+
+static void test_more_requests_than_a_tick_takes_wait_in_the_inbox(void **state)
+{
+    fx_t *f = *state;
+    for (int i = 0; i < APP_MAX_CMDS_PER_TICK + 3; i++) {
+        proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 300 + i);
+        send_msg(f, &m);
+    }
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, APP_MAX_CMDS_PER_TICK);
+    tick(f);
+    link_rx(&f->ls, &f->lp, &f->app, NULL, 0);
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 3);
+    assert_int_equal(in.cmds[0].seq, 300 + APP_MAX_CMDS_PER_TICK);
+}
+
+static void test_hil_sensor_frames_are_handed_out_one_per_take(void **state)
+{
+    fx_t *f = *state;
+    for (int i = 0; i < 2; i++) {
+        proto_msg_t m;
+        memset(&m, 0, sizeof m);
+        m.channel = PROTO_CH_HIL_SENSOR;
+        m.u.hil_sensor.tick = 10 + i;
+        m.u.hil_sensor.enc_raw_counts[1] = 65535;
+        send_msg(f, &m);
+    }
+    aeroctl_msgs_hil_sensor_t h;
+    assert_true(link_take_hil_sensor(&f->ls, &h));
+    assert_int_equal(h.tick, 10);
+    assert_false(link_take_hil_sensor(&f->ls, &h));
+    link_rx(&f->ls, &f->lp, &f->app, NULL, 0);
+    assert_true(link_take_hil_sensor(&f->ls, &h));
+    assert_int_equal(h.tick, 11);
+    assert_int_equal(h.enc_raw_counts[1], 65535);
+    assert_int_equal(link_tx_hil_actuator(&f->ls, &f->lp, 11, 1512.5f), 0);
+    proto_msg_t got[2];
+    assert_int_equal(drain(f, got, 2), 1);
+    assert_int_equal(got[0].channel, PROTO_CH_HIL_ACTUATOR);
+    assert_true(got[0].u.hil_actuator.servo_pulse_us == 1512.5f);
+}
+
+static void test_periodic_status_every_period(void **state)
+{
+    fx_t *f = *state;
+    f->lp.status_period_ticks = 5;
+    int status = 0;
+    for (int i = 0; i < 20; i++) {
+        tick(f);
+        proto_msg_t got[4];
+        int k = drain(f, got, 4);
+        for (int j = 0; j < k; j++) status += got[j].channel == PROTO_CH_STATUS;
+    }
+    assert_int_equal(status, 4);
+}
+
+static void test_rig_text_parses_and_rejects_bad_input(void **state)
+{
+    (void)state;
+    const char *good =
+        "# rig\nmodel_name = nata-1997\nplunge_m_per_count = 1e-05\npitch_counts_per_rev = 10000\n"
+        "servo_travel_deg = 32\nservo_rate_limit_rad_per_s = 4.75\nservo_command_resolution_deg = 0.016\n"
+        "servo_pwm_frame_hz = 50\nservo_pulse_neutral_us = 1500\nservo_pulse_us_per_deg = 10\n"
+        "plunge_travel_m = 0.04\npitch_travel_deg = 28\nstall_positive_deg = 13\nstall_negative_deg = 15\n";
+    app_rig_t r, ref;
+    char err[128];
+    assert_int_equal(app_rig_parse(&r, good, err, sizeof err), 0);
+    app_rig_nata1997(&ref);
+    assert_memory_equal(&r, &ref, sizeof r);
+    app_params_t a, b;
+    assert_int_equal(app_params_from_rig(&a, &r, 1000.0f, NULL), 0);
+    app_params_default(&b, 1000.0f, NULL);
+    assert_memory_equal(&a, &b, sizeof a);
+    static char bad[2048];
+    snprintf(bad, sizeof bad, "%sextra_key = 1\n", good);
+    assert_int_equal(app_rig_parse(&r, bad, err, sizeof err), -1);
+    assert_non_null(strstr(err, "unknown key: extra_key"));
+    assert_int_equal(app_rig_parse(&r, "model_name = x\nplunge_m_per_count = 1e-5\n", err, sizeof err), -1);
+    assert_non_null(strstr(err, "missing key"));
+    snprintf(bad, sizeof bad, "%s", good);
+    char *p = strstr(bad, "= 32");
+    p[2] = '-';
+    assert_int_equal(app_rig_parse(&r, bad, err, sizeof err), -1);
+    assert_non_null(strstr(err, "servo_travel_deg"));
+    ref.servo_travel_deg = 0.0f;
+    assert_int_equal(app_params_from_rig(&a, &ref, 1000.0f, NULL), -1);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test_setup(test_every_command_op_becomes_its_app_cmd, setup),
+        cmocka_unit_test_setup(test_heartbeat_becomes_app_heartbeat_and_is_not_acked, setup),
+        cmocka_unit_test_setup(test_arm_with_wrong_expected_hash_is_nacked_by_the_link, setup),
+        cmocka_unit_test_setup(test_status_request_test_end_and_select_entry, setup),
+        cmocka_unit_test_setup(test_gain_upload_and_commit_make_the_set_active, setup),
+        cmocka_unit_test_setup(test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted, setup),
+        cmocka_unit_test_setup(test_forged_and_replayed_frames_are_refused_and_counted, setup),
+        cmocka_unit_test_setup(test_full_outbox_drops_telemetry_never_acks, setup),
+        cmocka_unit_test_setup(test_ack_frame_fits_the_reserve_per_ack, setup),
+        cmocka_unit_test_setup(test_more_requests_than_a_tick_takes_wait_in_the_inbox, setup),
+        cmocka_unit_test_setup(test_hil_sensor_frames_are_handed_out_one_per_take, setup),
+        cmocka_unit_test_setup(test_periodic_status_every_period, setup),
+        cmocka_unit_test(test_rig_text_parses_and_rejects_bad_input),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
