@@ -23,6 +23,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <cstdio>
 #include <cstring>
 #include <new>
@@ -69,6 +70,8 @@ bool active(uint64_t tick, uint64_t at, uint64_t dur) {
 struct plant {
     RigParams rig;
     Aeroelastic aero;
+    mutable SecondOrder so_cache{};                        // aero.at(so_cache_u)
+    mutable double so_cache_u = std::numeric_limits<double>::quiet_NaN();
     plant_config_t cfg;
     double frame_hz = 0.0, h_sub = 0.0;
     double fc[2] = {0.0, 0.0};      // Coulomb magnitudes in use [N, N m]
@@ -121,7 +124,13 @@ struct plant {
     void deriv(double t, const Vec &s, double cmd, const Friction &mode, Vec &dx,
                double *fhold) const {
         const double U = airspeed(t);
-        const SecondOrder so = aero.at(U);
+        // The loads depend on U only; the airspeed is constant over most steps, so keep the
+        // matrices of the last U (same values as recomputing: a cache, not an approximation).
+        if (!(U == so_cache_u)) {
+            so_cache = aero.at(U);
+            so_cache_u = U;
+        }
+        const SecondOrder &so = so_cache;
         const Eigen::Vector3d q = s.segment<3>(0), qd = s.segment<3>(3);
         const Eigen::Matrix<double, 6, 1> z = s.segment<6>(6);
         const double w = gust_mps(t);

@@ -9,7 +9,7 @@ import pytest
 from aeroctl.cli import main
 from aeroctl.model import load_model
 from aeroctl.runfile import write_run
-from conftest import DECOUPLED, MODEL, simulate_decay
+from identify_sim import DECOUPLED, MODEL, rig_file, simulate_decay  # noqa: F401 (fixture)
 
 
 def cli(capsys, *argv):

@@ -7,7 +7,7 @@ import pytest
 
 from aeroctl.identify import Record, identify
 from aeroctl.model import load_model
-from conftest import DECOUPLED, MODEL, simulate_decay
+from identify_sim import DECOUPLED, MODEL, rig_file, simulate_decay  # noqa: F401 (fixture)
 
 
 def run_identify(path, h0=0.0, alpha0=0.0, duration_s=20.0, damping_model="auto", **config):

@@ -1,4 +1,5 @@
-"""Fixtures for the identify tests: free decays simulated by hostsim (ctypes) on modified rigs."""
+"""Helpers for the identify tests (not a conftest: tests/hostsim has one, and two modules named
+conftest collide when imported by name): hostsim free decays on modified rigs."""
 
 import re
 import sys
