@@ -34,6 +34,10 @@ ENTITIES = {
     "safety/state": ("safety_state", 1.0),
     "safety/trip_reason": ("trip_reason", 1.0),
     "airspeed/mps": ("U_mps", 1.0),
+    # telemetry logged by `aeroctl log` (firmware counters, for gap and error checks)
+    "link/tick": ("tick", 1.0),
+    "link/frames_dropped": ("frames_dropped_count", 1.0),
+    "link/auth_failures": ("auth_failure_count", 1.0),
 }
 
 

@@ -11,7 +11,8 @@ See protocol/README.md and protocol/framing.md.
 from .auth import KEY_ENV, Signer, generate_key_file, load_key
 from .channels import Channel, ChannelTable, load_channels
 from .framing import (ErrorKind, FrameDecoder, Received, build_raw_frame, cobs_decode,
-                      cobs_encode, crc32c, encode_frame, frame_max)
+                      cobs_encode, crc32c, encode_frame, frame_max, body_counter,
+                      frame_from_body, signed_body)
 from .lcmgen import ensure_lcm_py, import_msgs
 from .messages import (gain_entry_digest, make_command, make_gain_entry, new_message,
                        pack_name, unpack_name)
@@ -19,7 +20,8 @@ from .messages import (gain_entry_digest, make_command, make_gain_entry, new_mes
 __all__ = [
     "KEY_ENV", "Signer", "generate_key_file", "load_key", "Channel", "ChannelTable",
     "load_channels", "ErrorKind", "FrameDecoder", "Received", "build_raw_frame",
-    "cobs_decode", "cobs_encode", "crc32c", "encode_frame", "frame_max", "ensure_lcm_py",
+    "cobs_decode", "cobs_encode", "crc32c", "encode_frame", "frame_max", "body_counter",
+    "frame_from_body", "signed_body", "ensure_lcm_py",
     "import_msgs", "gain_entry_digest", "make_command", "make_gain_entry", "new_message",
     "pack_name", "unpack_name",
 ]

@@ -32,13 +32,27 @@ class ErrorKind(enum.IntEnum):
     REPLAY = 9           # signed channel: counter not above the last accepted one
 
 
-def crc32c(data: bytes, crc: int = 0) -> int:
-    """CRC-32C (Castagnoli), chainable like zlib.crc32; check value of b"123456789" is 0xE3069283."""
-    crc ^= 0xFFFFFFFF
-    for b in data:
-        crc ^= b
+def _crc32c_table() -> list[int]:
+    table = []
+    for i in range(256):
+        c = i
         for _ in range(8):
-            crc = (crc >> 1) ^ (0x82F63B78 if crc & 1 else 0)
+            c = (c >> 1) ^ (0x82F63B78 if c & 1 else 0)
+        table.append(c)
+    return table
+
+
+_CRC_TABLE = _crc32c_table()
+
+
+def crc32c(data: bytes, crc: int = 0) -> int:
+    """CRC-32C (Castagnoli), chainable like zlib.crc32; check value of b"123456789" is 0xE3069283.
+
+    Byte-wise table (the C twin is bit-wise; both give the same value)."""
+    crc ^= 0xFFFFFFFF
+    t = _CRC_TABLE
+    for b in data:
+        crc = t[(crc ^ b) & 0xFF] ^ (crc >> 8)
     return crc ^ 0xFFFFFFFF
 
 
@@ -107,6 +121,31 @@ def encode_frame(channel: Channel, msg, signer: Signer | None = None,
     """A complete wire frame for ``msg`` (an LCM object or its encoded bytes), delimiter included."""
     lcm_bytes = msg if isinstance(msg, (bytes, bytearray)) else msg.encode()
     return cobs_encode(build_raw_frame(channel, bytes(lcm_bytes), signer, counter)) + DELIMITER
+
+
+def signed_body(channel: Channel, lcm_bytes: bytes, signer: Signer, counter: int | None = None) -> bytes:
+    """``lcm | counter | tag`` of a signed channel: what travels on LCM between the ground-station
+    tools and the bridge (protocol/framing.md, "Signed messages on the LCM bus"), so the
+    bridge forwards commands without holding the key. ``frame_from_body`` makes the wire frame."""
+    raw = build_raw_frame(channel, bytes(lcm_bytes), signer, counter)
+    return raw[1:-CRC_BYTES]
+
+
+def frame_from_body(channel: Channel, body: bytes) -> bytes:
+    """The wire frame ``COBS(id | body | crc) 0`` for an already signed (or unsigned) body."""
+    raw = bytes([channel.id]) + bytes(body)
+    return cobs_encode(raw + struct.pack("<I", crc32c(raw))) + DELIMITER
+
+
+def body_counter(channel: Channel, body: bytes, key: bytes | None = None) -> int | None:
+    """The counter of a signed body, or None when it has no auth block (or, given ``key``,
+    when its tag is wrong)."""
+    if not channel.signed or len(body) < channel.lcm_size + AUTH_BYTES:
+        return None
+    signed_part = bytes([channel.id]) + bytes(body[:-TAG_BYTES])
+    if key is not None and not _ct_equal(compute_tag(key, signed_part), bytes(body[-TAG_BYTES:])):
+        return None
+    return struct.unpack("<Q", signed_part[-COUNTER_BYTES:])[0]
 
 
 @dataclass
@@ -184,6 +223,41 @@ class FrameDecoder:
                 else:
                     self._append(b)
                     self._left -= 1
+        return out
+
+    def feed_bulk(self, data: bytes) -> list[Received]:
+        """Like :meth:`feed` for a high-rate stream: splits on delimiters and de-COBSes whole
+        frames at C speed. Counts the same error kinds; on garbage the counts can differ
+        from :meth:`feed` in corner cases (a run that is both oversize and malformed counts
+        once). Do not mix with :meth:`feed` on one decoder."""
+        out = []
+        pending = getattr(self, "_bulk", b"") + bytes(data)
+        parts = pending.split(DELIMITER)
+        tail = parts.pop()
+        limit = self.max_bytes + self.max_bytes // 254 + 2  # largest COBS encoding of a frame
+        for chunk in parts:
+            if self._discard:
+                self._discard = False
+                continue
+            if not chunk:
+                continue
+            if len(chunk) > limit:
+                self._count(ErrorKind.OVERSIZE)
+                continue
+            try:
+                raw = cobs_decode(chunk)
+            except ValueError:
+                self._count(ErrorKind.COBS)
+                continue
+            r = self.dispatch(raw)
+            if r is not None:
+                out.append(r)
+        if len(tail) > limit:
+            if not self._discard:
+                self._count(ErrorKind.OVERSIZE)
+            self._discard = True
+            tail = b""
+        self._bulk = tail
         return out
 
     def _append(self, b: int):

@@ -1,0 +1,205 @@
+"""The serial <-> LCM bridge: frames from the firmware are published on LCM under their channel
+names; up channels from LCM (already signed by the tools) are framed and written to the link.
+
+Threads: the reader owns the device (open, read, decode, publish, reconnect); the writer
+drains a bounded queue to the device and adds the ground-station heartbeat; the caller's
+thread handles LCM and only ever enqueues (never blocks on the link: a full queue drops the
+frame and counts it).
+
+Heartbeat counters: with ``key`` the bridge signs ``gs_heartbeat_t`` at 5 Hz. Its counter is
+``max(last + 1, now_us - HEARTBEAT_LAG_US, newest forwarded valid counter + 1)``: it lags
+the wall clock the tools sign with, so a command signed just before a heartbeat is not
+refused as a replay when it reaches the firmware just after it (the firmware keeps one replay
+counter for all signed channels). Forwarded frames whose tag the bridge cannot verify are
+forwarded unchanged (the firmware judges and counts them) but do not move this counter.
+"""
+
+from __future__ import annotations
+
+import queue
+import sys
+import threading
+import time
+
+from ..link import (ErrorKind, FrameDecoder, Signer, body_counter, frame_from_body,
+                    load_channels, new_message, signed_body)
+from .bus import lcm_url, open_lcm
+
+HEARTBEAT_PERIOD_S = 0.2
+HEARTBEAT_LAG_US = 100_000
+QUEUE_FRAMES = 64
+
+
+class Bridge:
+    def __init__(self, port: str, url: str | None = None, key: bytes | None = None,
+                 baudrate: int = 115200, reconnect_s: float = 0.5, log=None):
+        self.port = port
+        self.url = lcm_url(url)
+        self.key = key
+        self.signer = Signer(key, start=1) if key is not None else None
+        self.baudrate = baudrate
+        self.reconnect_s = reconnect_s
+        self.table = load_channels()
+        self.dec = FrameDecoder(rx_direction="down", table=self.table)
+        self.log = log or (lambda text: (sys.stderr.write(f"bridge: {text}\n"), sys.stderr.flush()))
+        self.q: queue.Queue = queue.Queue(maxsize=QUEUE_FRAMES)
+        self.stop = threading.Event()
+        self._ser = None
+        self._ser_lock = threading.Lock()
+        self._counter_lock = threading.Lock()
+        self._last_counter = 0
+        self.stats = {"published": 0, "forwarded": 0, "heartbeats": 0, "dropped_queue_full": 0,
+                      "dropped_disconnected": 0, "write_errors": 0, "connects": 0, "disconnects": 0}
+        self._pub_lc = open_lcm(self.url)
+        self._sub_lc = open_lcm(self.url)
+        for ch in self.table:
+            if ch.direction == "up":
+                self._sub_lc.subscribe(ch.name, self._on_up)
+
+    # -- LCM -> link ------------------------------------------------------------------------
+    def _on_up(self, channel: str, data: bytes) -> None:
+        ch = self.table.by_name[channel]
+        if ch.signed:
+            c = body_counter(ch, data, self.key) if self.key is not None else None
+            if c is not None:
+                with self._counter_lock:
+                    self._last_counter = max(self._last_counter, c)
+        self._enqueue(frame_from_body(ch, data))
+
+    def _enqueue(self, frame: bytes) -> None:
+        if self._ser is None:
+            self.stats["dropped_disconnected"] += 1
+            return
+        try:
+            self.q.put_nowait(frame)
+        except queue.Full:
+            self.stats["dropped_queue_full"] += 1
+
+    def heartbeat_frame(self, seq: int) -> bytes:
+        ch = self.table.get("AEROCTL_GS_HEARTBEAT")
+        msg = new_message("gs_heartbeat_t")
+        msg.utime, msg.seq = time.time_ns() // 1000, seq & 0x7FFFFFFF
+        with self._counter_lock:
+            c = max(self._last_counter + 1, time.time_ns() // 1000 - HEARTBEAT_LAG_US)
+            self._last_counter = c
+        return frame_from_body(ch, signed_body(ch, msg.encode(), self.signer, counter=c))
+
+    def _writer(self) -> None:
+        import serial
+
+        hb_next, hb_seq = time.monotonic(), 0
+        while not self.stop.is_set():
+            frame = None
+            try:
+                frame = self.q.get(timeout=0.02)
+            except queue.Empty:
+                pass
+            now = time.monotonic()
+            if self.signer is not None and now >= hb_next and self._ser is not None:
+                hb_next = now + HEARTBEAT_PERIOD_S
+                self._write(self.heartbeat_frame(hb_seq), serial)
+                hb_seq += 1
+                self.stats["heartbeats"] += 1
+            if frame is not None:
+                if self._write(frame, serial):
+                    self.stats["forwarded"] += 1
+
+    def _write(self, frame: bytes, serial) -> bool:
+        ser = self._ser
+        if ser is None:
+            self.stats["dropped_disconnected"] += 1
+            return False
+        try:
+            ser.write(frame)
+            return True
+        except (serial.SerialException, OSError):
+            self.stats["write_errors"] += 1  # the reader notices and reconnects
+            return False
+
+    # -- link -> LCM ------------------------------------------------------------------------
+    def _open(self):
+        import serial
+
+        try:
+            return serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.05,
+                                         write_timeout=0.5)
+        except (serial.SerialException, OSError, ValueError):
+            return None
+
+    def _reader(self) -> None:
+        import serial
+
+        waiting_said = False
+        while not self.stop.is_set():
+            ser = self._open()
+            if ser is None:
+                if not waiting_said:
+                    self.log(f"waiting for {self.port}")
+                    waiting_said = True
+                self.stop.wait(self.reconnect_s)
+                continue
+            waiting_said = False
+            self.stats["connects"] += 1
+            self.log(f"{'re' if self.stats['connects'] > 1 else ''}connected to {self.port}")
+            self.dec._bulk = b""
+            with self._ser_lock:
+                self._ser = ser
+            try:
+                while not self.stop.is_set():
+                    data = ser.read(max(1, ser.in_waiting))
+                    if data:
+                        for r in self.dec.feed_bulk(data):
+                            self._pub_lc.publish(r.channel.name, r.lcm_bytes)
+                            self.stats["published"] += 1
+            except (serial.SerialException, OSError) as exc:
+                self.stats["disconnects"] += 1
+                self.log(f"lost {self.port} ({exc}); reconnecting")
+            finally:
+                with self._ser_lock:
+                    self._ser = None
+                try:
+                    ser.close()
+                except (serial.SerialException, OSError):
+                    pass
+                while not self.q.empty():  # stale requests are not sent to a new firmware
+                    self.q.get_nowait()
+                    self.stats["dropped_disconnected"] += 1
+
+    # -- run ----------------------------------------------------------------------------------
+    def errors(self) -> dict:
+        return {k.name.lower(): v for k, v in self.dec.errors.items()}
+
+    def summary(self) -> str:
+        err = ", ".join(f"{k} {v}" for k, v in self.errors().items() if v) or "none"
+        s = self.stats
+        return (f"published {s['published']}, forwarded {s['forwarded']}, heartbeats "
+                f"{s['heartbeats']}, dropped (queue full {s['dropped_queue_full']}, disconnected "
+                f"{s['dropped_disconnected']}, write errors {s['write_errors']}), reconnects "
+                f"{max(0, s['connects'] - 1)}; link errors: {err}")
+
+    def run(self, duration_s: float | None = None, stats_period_s: float = 10.0) -> None:
+        threads = [threading.Thread(target=f, name=f"bridge-{f.__name__}", daemon=True)
+                   for f in (self._reader, self._writer)]
+        for t in threads:
+            t.start()
+        self.log(f"{self.port} <-> {self.url}" + ("" if self.signer else
+                 " (no key: not sending the ground-station heartbeat)"))
+        start = time.monotonic()
+        next_stats = start + stats_period_s
+        try:
+            while not self.stop.is_set():
+                self._sub_lc.handle_timeout(50)
+                now = time.monotonic()
+                if duration_s is not None and now - start >= duration_s:
+                    break
+                if now >= next_stats:
+                    next_stats = now + stats_period_s
+                    self.log(self.summary())
+        finally:
+            self.stop.set()
+            for t in threads:
+                t.join(timeout=2.0)
+            self.log("stopped: " + self.summary())
+
+
+__all__ = ["Bridge", "ErrorKind"]

@@ -1,0 +1,292 @@
+"""Signed requests to the firmware that wait for their ``ack_t``, either through the bridge
+(LCM) or directly on a serial port.
+
+A request is signed here (the tools hold the rig key, the bridge need not): on LCM the up
+channels carry ``lcm | counter | tag`` (:func:`aeroctl.link.signed_body`); on a port the
+client frames it itself. Each request gets one ack echoing ``seq``, the request channel and
+``op``; without one within ``timeout_s`` it is sent again (new counter, same seq) up to
+``retries`` times.
+"""
+
+from __future__ import annotations
+
+import secrets
+import sys
+import time
+from collections import deque
+
+from ..errors import UserError
+from ..link import (FrameDecoder, Signer, frame_from_body, load_channels, new_message,
+                    signed_body, unpack_name)
+
+ACK, STATUS, TELEMETRY = "AEROCTL_ACK", "AEROCTL_STATUS", "AEROCTL_TELEMETRY"
+COMMAND, GAIN_ENTRY, HEARTBEAT = "AEROCTL_COMMAND", "AEROCTL_GAIN_ENTRY", "AEROCTL_GS_HEARTBEAT"
+STATE_NAMES = {0: "disarmed", 1: "armed", 2: "fault"}
+HEARTBEAT_PERIOD_S = 0.2
+
+
+class Refused(UserError):
+    """The firmware answered with a NACK (exit status 3)."""
+
+    exit_code = 3
+
+
+class NoAnswer(UserError):
+    """No acknowledgement after every retry (exit status 4)."""
+
+    exit_code = 4
+
+
+def _consts(type_name: str, prefix: str) -> dict[int, str]:
+    cls = type(new_message(type_name))
+    return {getattr(cls, k): k[len(prefix):].lower() for k in dir(cls) if k.startswith(prefix)}
+
+
+def ack_reason(result: int) -> str:
+    """``ack_t.result`` as text: ``ok``, ``bad_state``, ``invalid_gains``..."""
+    names = _consts("ack_t", "NACK_")
+    names[0] = "ok"
+    return names.get(result, f"unknown result {result}")
+
+
+# What a refusal most likely means, for the operator.
+_HINTS = {
+    "bad_state": "not allowed in the firmware's current state (armed? fault?)",
+    "invalid_gains": "the firmware's validation refused the gains (sizes, non-finite values, "
+                     "tick rate or an airspeed range it does not cover)",
+    "digest_mismatch": "entry digest does not match its content (corrupted in transit?)",
+    "out_of_range": "argument out of range",
+    "unknown_op": "the firmware does not know this request",
+    "hash_mismatch": "the active gain set is not the one given",
+    "no_gains": "no valid gain set loaded",
+    "flash_error": "gain storage failed",
+    "incomplete_set": "schedule entries missing",
+}
+
+
+def refusal_text(what: str, ack) -> str:
+    r = ack_reason(ack.result)
+    return (f"{what} refused by the firmware: {r} ({_HINTS.get(r, '?')}); state "
+            f"{STATE_NAMES.get(ack.safety_state, ack.safety_state)}, active gains "
+            f"{bytes(ack.active_gain_hash).hex()[:16]}")
+
+
+class LcmEndpoint:
+    """Requests through ``aeroctl bridge`` on the LCM bus."""
+
+    def __init__(self, url: str | None = None):
+        from .bus import open_lcm
+
+        self.table = load_channels()
+        self.lc = open_lcm(url)
+        self._in: deque = deque()
+        for name in (ACK, STATUS, TELEMETRY):
+            self.lc.subscribe(name, self._on)
+        self.via = "bridge (LCM)"
+
+    def _on(self, channel: str, data: bytes) -> None:
+        ch = self.table.by_name[channel]
+        try:
+            self._in.append((ch, ch.msg_class.decode(data)))
+        except (ValueError, KeyError):
+            pass  # not ours
+
+    def send_body(self, channel_name: str, body: bytes) -> None:
+        self.lc.publish(channel_name, body)
+
+    def poll(self, timeout_s: float) -> list:
+        end = time.monotonic() + timeout_s
+        while not self._in:
+            left = end - time.monotonic()
+            if left <= 0:
+                break
+            self.lc.handle_timeout(max(1, int(left * 1000)))
+        out = list(self._in)
+        self._in.clear()
+        return out
+
+    def idle(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+class PortEndpoint:
+    """Requests straight on the firmware's serial port (no bridge). Sends the ground-station
+    heartbeat itself while open, when it has a signer."""
+
+    def __init__(self, port: str, signer: Signer | None = None, baudrate: int = 115200):
+        import serial
+
+        self.table = load_channels()
+        try:
+            self.ser = serial.serial_for_url(port, baudrate=baudrate, timeout=0.02, write_timeout=1.0)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise UserError(f"cannot open port {port}: {exc}") from None
+        self.port = port
+        self.dec = FrameDecoder(rx_direction="down", table=self.table)
+        self.signer = signer
+        self._hb_seq = 0
+        self._hb_next = 0.0
+        self.via = f"port {port}"
+
+    def send_body(self, channel_name: str, body: bytes) -> None:
+        import serial
+
+        try:
+            self.ser.write(frame_from_body(self.table.get(channel_name), body))
+        except (serial.SerialException, OSError) as exc:
+            raise UserError(f"port {self.port}: write failed: {exc}") from None
+
+    def idle(self) -> None:
+        now = time.monotonic()
+        if self.signer is None or now < self._hb_next:
+            return
+        self._hb_next = now + HEARTBEAT_PERIOD_S
+        ch = self.table.get(HEARTBEAT)
+        msg = new_message("gs_heartbeat_t")
+        msg.utime, msg.seq = time.time_ns() // 1000, self._hb_seq
+        self._hb_seq = (self._hb_seq + 1) & 0x7FFFFFFF
+        self.send_body(HEARTBEAT, signed_body(ch, msg.encode(), self.signer))
+
+    def poll(self, timeout_s: float) -> list:
+        import serial
+
+        end = time.monotonic() + timeout_s
+        out = []
+        while True:
+            self.idle()
+            try:
+                data = self.ser.read(max(1, self.ser.in_waiting))
+            except (serial.SerialException, OSError) as exc:
+                raise UserError(f"port {self.port}: read failed: {exc}") from None
+            out += [(r.channel, r.message) for r in self.dec.feed_bulk(data)]
+            if out or time.monotonic() >= end:
+                return out
+
+    def close(self) -> None:
+        self.ser.close()
+
+
+class Client:
+    """Signed requests with retries; ``endpoint`` is an :class:`LcmEndpoint` or :class:`PortEndpoint`."""
+
+    def __init__(self, endpoint, signer: Signer | None, timeout_s: float = 1.0, retries: int = 3,
+                 log=None):
+        if retries < 0 or not timeout_s > 0:
+            raise UserError("--retries must be >= 0 and --timeout > 0")
+        self.ep = endpoint
+        self.signer = signer
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self.table = endpoint.table
+        self._seq = secrets.randbelow(1 << 30)
+        self.log = log or (lambda text: sys.stderr.write(text + "\n"))
+        self.last_status = None
+        self.last_telemetry = None
+
+    def next_seq(self) -> int:
+        self._seq = (self._seq + 1) & 0x7FFFFFFF
+        return self._seq
+
+    def _note(self, ch, msg) -> None:
+        if ch.name == STATUS:
+            self.last_status = msg
+        elif ch.name == TELEMETRY:
+            self.last_telemetry = msg
+
+    def request(self, channel_name: str, msg, what: str, op: int = 0):
+        """Send ``msg`` (its ``seq`` is set here) signed, wait for its ack; return the ack.
+
+        Raises :class:`NoAnswer` when every try timed out (with the firmware's auth-failure
+        counter, when telemetry showed it rising: a wrong key or a replayed counter).
+        """
+        if self.signer is None:
+            raise UserError(f"{what}: a rig key is needed (--key-file or AEROCTL_KEY_FILE)")
+        ch = self.table.get(channel_name)
+        msg.seq = self.next_seq()
+        auth_before = self.last_telemetry.auth_failure_count if self.last_telemetry else None
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.log(f"{what}: no acknowledgement within {self.timeout_s:g} s, retry {attempt}/{self.retries}")
+            msg.utime = time.time_ns() // 1000
+            self.ep.send_body(ch.name, signed_body(ch, msg.encode(), self.signer))
+            end = time.monotonic() + self.timeout_s
+            while (left := end - time.monotonic()) > 0:
+                for rch, rmsg in self.ep.poll(min(left, 0.05)):
+                    self._note(rch, rmsg)
+                    if auth_before is None and rch.name == TELEMETRY:
+                        auth_before = rmsg.auth_failure_count
+                    if (rch.name == ACK and rmsg.seq == msg.seq and rmsg.request_channel == ch.id
+                            and rmsg.request_op == op):
+                        return rmsg
+        hint = "link down, bridge not running, or firmware not listening"
+        t = self.last_telemetry
+        if t is not None and auth_before is not None and t.auth_failure_count > auth_before:
+            hint = (f"the firmware refused the signature: auth failures {auth_before} -> "
+                    f"{t.auth_failure_count} (wrong rig key?)")
+        raise NoAnswer(f"{what}: no acknowledgement after {self.retries + 1} tries via "
+                       f"{self.ep.via} ({hint})")
+
+    def command(self, op: int, what: str, **fields):
+        """A ``command_t`` request; returns its ack (check ``result`` with :func:`check`)."""
+        msg = new_message("command_t")
+        msg.op = op
+        for k, v in fields.items():
+            setattr(msg, k, v)
+        return self.request(COMMAND, msg, what, op=op)
+
+    def check(self, ack, what: str):
+        """The ack, or :class:`Refused` with the firmware's typed reason."""
+        if ack.result != 0:
+            raise Refused(refusal_text(what, ack))
+        return ack
+
+    def wait_status(self, timeout_s: float, request: bool = True, want_telemetry: bool = True):
+        """The next ``status_t`` (requested with OP_STATUS when signing is possible, else the
+        periodic one) and, if one arrives meanwhile, the latest telemetry frame."""
+        cls = type(new_message("command_t"))
+        self.last_status = None
+        self.last_telemetry = None
+        if request and self.signer is not None:
+            self.check(self.command(cls.OP_STATUS, "status"), "status")
+        status = self.last_status
+        end = time.monotonic() + timeout_s
+        while (left := end - time.monotonic()) > 0:
+            for rch, rmsg in self.ep.poll(min(left, 0.05)):
+                self._note(rch, rmsg)
+                if rch.name == STATUS and status is None:
+                    status = rmsg
+            if status is not None and (self.last_telemetry is not None or not want_telemetry):
+                break
+        if status is None:
+            raise NoAnswer(f"status: no status_t within {timeout_s:g} s via {self.ep.via}")
+        return status, self.last_telemetry
+
+    def close(self) -> None:
+        self.ep.close()
+
+
+def status_dict(status, tlm=None) -> dict:
+    """A status_t (and optionally a telemetry_t for the counters) as plain JSON-able values."""
+    d = {
+        "state": STATE_NAMES.get(status.safety_state, str(status.safety_state)),
+        "tick": status.tick,
+        "uptime_s": status.uptime_us / 1e6,
+        "fw_version": unpack_name(status.fw_version),
+        "protocol_version": status.protocol_version,
+        "gain_set_name": unpack_name(status.gain_set_name),
+        "gain_set_hash": bytes(status.gain_set_hash).hex(),
+        "gain_entry_index": status.gain_entry_index,
+        "gain_entry_count": status.gain_entry_count,
+        "tick_rate_hz": status.tick_rate_hz,
+        "error_bits": status.error_bits & 0xFFFFFFFF,
+        "trip_reason": status.trip_reason,
+    }
+    if tlm is not None:
+        d["counters"] = {
+            "frames_dropped": tlm.frames_dropped_count, "crc_errors": tlm.crc_error_count,
+            "tick_overruns": tlm.tick_overrun_count, "auth_failures": tlm.auth_failure_count,
+        }
+    return d

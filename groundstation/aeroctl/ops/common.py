@@ -1,0 +1,63 @@
+"""Options shared by the verbs that talk to the firmware, and opening their client."""
+
+from __future__ import annotations
+
+import os
+
+from ..errors import UserError
+from ..link import KEY_ENV, Signer, load_key
+from .bus import add_lcm_arg
+from .client import Client, LcmEndpoint, PortEndpoint
+
+
+def add_key_arg(parser, required_text: str = "needed to sign") -> None:
+    parser.add_argument("--key-file", metavar="FILE", default=None,
+                        help=f"rig key file ({required_text}; default: ${KEY_ENV})")
+
+
+def add_link_args(parser, signs: bool = True) -> None:
+    """``--port DEV`` (direct) or ``--lcm-url`` (through the bridge), key, timeout, retries."""
+    parser.add_argument("--port", metavar="DEV", default=None,
+                        help="talk to the firmware directly on this serial device, pty or "
+                        "socket:// URL instead of through 'aeroctl bridge' on LCM")
+    add_lcm_arg(parser)
+    add_key_arg(parser, "needed to sign" if signs else "optional: without it the periodic "
+                "status is shown instead of requesting one")
+    parser.add_argument("--timeout", type=float, default=1.0, metavar="S",
+                        help="seconds to wait for each acknowledgement (default 1)")
+    parser.add_argument("--retries", type=int, default=3, metavar="N",
+                        help="send again this many times on timeout (default 3)")
+
+
+def signer_from_args(args, required: bool = True) -> Signer | None:
+    if args.key_file is None and not os.environ.get(KEY_ENV) and not required:
+        return None
+    return Signer(load_key(args.key_file))
+
+
+def open_client(args, required_key: bool = True) -> Client:
+    signer = signer_from_args(args, required_key)
+    if args.port and args.lcm_url:
+        raise UserError("give either --port or --lcm-url, not both")
+    ep = PortEndpoint(args.port, signer) if args.port else LcmEndpoint(args.lcm_url)
+    return Client(ep, signer, timeout_s=args.timeout, retries=args.retries)
+
+
+def command_t():
+    from ..link import new_message
+
+    return type(new_message("command_t"))
+
+
+def run_command(args, op_name: str, what: str, **fields):
+    """Send one command, wait for its ack, print a one-line result; return the ack."""
+    from .client import STATE_NAMES
+
+    client = open_client(args)
+    try:
+        ack = client.check(client.command(getattr(command_t(), op_name), what, **fields), what)
+    finally:
+        client.close()
+    print(f"{what}: ok; state {STATE_NAMES.get(ack.safety_state, ack.safety_state)}, entry "
+          f"{ack.active_entry_index}, gains {bytes(ack.active_gain_hash).hex()[:16]}")
+    return ack

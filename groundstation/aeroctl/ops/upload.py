@@ -1,0 +1,49 @@
+"""Gain upload: a validated gain-set file -> signed gain_entry_t per schedule entry -> commit,
+checked against the hash the firmware then reports active."""
+
+from __future__ import annotations
+
+from ..errors import UserError
+from ..gainset import GainSet, entry_f32_arrays
+from ..link import gain_entry_digest, new_message, pack_name
+from .client import GAIN_ENTRY, Client, Refused, refusal_text
+
+
+def gain_entry_messages(gs: GainSet) -> list:
+    """One ``gain_entry_t`` per schedule entry, digest set (seq/utime are set when sent)."""
+    msgs = []
+    for i, e in enumerate(gs.entries):
+        m = new_message("gain_entry_t")
+        m.set_hash = gs.set_hash()
+        m.set_name = pack_name(gs.name)
+        m.entry_index, m.entry_count, m.n_states = i, len(gs.entries), e.n_states
+        m.airspeed_lo_m_s, m.airspeed_hi_m_s = e.airspeed_lo_mps, e.airspeed_hi_mps
+        m.design_airspeed_m_s, m.tick_rate_hz = e.design_airspeed_mps, e.tick_hz
+        for k in ("phi", "gamma", "l", "c", "k", "x", "y", "u"):
+            setattr(m, f"{k}_frac_bits", int(e.q[k]))
+        for k, v in entry_f32_arrays(e).items():
+            setattr(m, k, v)
+        m.digest = gain_entry_digest(m)
+        msgs.append(m)
+    return msgs
+
+
+def upload_gainset(client: Client, gs: GainSet, log=None) -> object:
+    """Stage every entry, commit, and return the commit's ack once it echoes this set's hash."""
+    log = log or client.log
+    cmd = type(new_message("command_t"))
+    msgs = gain_entry_messages(gs)
+    for m in msgs:
+        what = f"gain entry {m.entry_index + 1}/{m.entry_count}"
+        ack = client.request(GAIN_ENTRY, m, what)
+        if ack.result != 0:
+            raise Refused(refusal_text(f"upload of {gs.name} ({what})", ack))
+        log(f"{what} staged")
+    ack = client.command(cmd.OP_COMMIT_GAINS, "commit")
+    if ack.result != 0:
+        raise Refused(refusal_text(f"commit of {gs.name}", ack))
+    if bytes(ack.active_gain_hash) != gs.set_hash():
+        raise UserError(f"commit acknowledged but the firmware reports gain set "
+                        f"{bytes(ack.active_gain_hash).hex()[:16]} active, not "
+                        f"{gs.set_hash().hex()[:16]}")
+    return ack

@@ -1,0 +1,29 @@
+"""``aeroctl airspeed V``: tell the firmware the tunnel airspeed (it picks the schedule entry)."""
+
+from __future__ import annotations
+
+from ..cliutil import finite_float
+from ..errors import UserError
+from ..ops.common import add_link_args
+
+
+def register(sub) -> None:
+    p = sub.add_parser("airspeed", help="set the tunnel airspeed [m/s] (signed)",
+                       description="Send the tunnel airspeed; the firmware selects the schedule "
+                       "entry covering it. Exit 3 if the firmware refuses it or no entry of the "
+                       "active set covers it.")
+    p.add_argument("speed", metavar="V", type=finite_float, help="airspeed [m/s]")
+    add_link_args(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..ops.client import Refused
+    from ..ops.common import run_command
+
+    if args.speed < 0:
+        raise UserError("airspeed must be >= 0")
+    ack = run_command(args, "OP_SELECT_AIRSPEED", f"airspeed {args.speed:g} m/s", airspeed_m_s=args.speed)
+    if ack.active_entry_index < 0 and ack.safety_state != 2:
+        raise Refused(f"airspeed {args.speed:g} m/s is not covered by the active gain set")
+    return 0

@@ -1,0 +1,44 @@
+"""``aeroctl bridge``: the firmware's serial link <-> the LCM bus."""
+
+from __future__ import annotations
+
+import signal
+
+from ..link import KEY_ENV, load_key
+from ..ops.bus import add_lcm_arg
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "bridge", help="serial link <-> LCM: publish firmware frames, forward signed commands",
+        description="Open the firmware's serial device (a /dev/tty*, a pty or a socket:// URL), "
+        "publish every received frame on LCM under its channel name and write the up channels "
+        "published on LCM (signed by the tools) to the link. Reconnects when the device "
+        "disappears; with a key it also sends the ground-station heartbeat (5 Hz) the "
+        "firmware needs while armed.")
+    p.add_argument("--port", metavar="DEV", required=True, help="serial device, pty or socket:// URL")
+    p.add_argument("--baud", type=int, default=115200, help="baud rate (real UARTs; default 115200)")
+    add_lcm_arg(p)
+    p.add_argument("--key-file", metavar="FILE", default=None,
+                   help=f"rig key for the heartbeat (default: ${KEY_ENV}; without one no "
+                   "heartbeat is sent and arming trips on link loss)")
+    p.add_argument("--no-heartbeat", action="store_true", help="never send the heartbeat")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import os
+
+    from ..ops.bridge import Bridge
+
+    key = None
+    if not args.no_heartbeat and (args.key_file or os.environ.get(KEY_ENV)):
+        key = load_key(args.key_file)
+    b = Bridge(args.port, args.lcm_url, key=key, baudrate=args.baud)
+    signal.signal(signal.SIGTERM, lambda *_: b.stop.set())
+    try:
+        b.run(duration_s=args.duration)
+    except KeyboardInterrupt:
+        b.stop.set()
+    return 0

@@ -1,0 +1,38 @@
+"""``aeroctl log``: record telemetry from the bus to a run folder (rrd, LCM log, summary)."""
+
+from __future__ import annotations
+
+import json
+
+from ..ops.bus import add_lcm_arg
+
+
+def register(sub) -> None:
+    p = sub.add_parser("log", help="record the bus: telemetry.rrd, lcm.log and summary.json",
+                       description="Subscribe to every AEROCTL_* channel; write an LCM event log "
+                       "(lcm-logplayer replays it), a rerun recording of the telemetry in "
+                       "batched columns, and at the end a summary (duration, messages, tick "
+                       "gaps, firmware restarts, dropped frames). Stops on Ctrl-C, SIGTERM or "
+                       "--duration without losing what was received.")
+    p.add_argument("--out", metavar="RUN", required=True, help="run folder to write")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--force", action="store_true", help="overwrite an existing recording in RUN")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    add_lcm_arg(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..ops.logger import TelemetryLogger
+
+    lg = TelemetryLogger(args.out, args.lcm_url, progress=not args.quiet, force=args.force)
+    s = lg.run(args.duration)
+    t = s["telemetry"]
+    print(f"log {args.out}: {s['duration_s']:.1f} s, {sum(s['messages'].values())} messages, "
+          f"{t['frames']} telemetry (every {t['decimation_ticks']} ticks), {t['gaps']} gaps "
+          f"({t['missing_frames']} frames missing), {t['restarts']} firmware restarts, "
+          f"{s['firmware_rx_frames_dropped']} frames dropped by the firmware")
+    if args.quiet:
+        return 0
+    print(json.dumps(s["messages"]))
+    return 0

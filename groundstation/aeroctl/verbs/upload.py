@@ -1,0 +1,32 @@
+"""``aeroctl upload``: send a gain set, signed, and check the hash the firmware reports active."""
+
+from __future__ import annotations
+
+from ..ops.common import add_link_args
+
+
+def register(sub) -> None:
+    p = sub.add_parser("upload", help="upload a gain-set file to the firmware (signed)",
+                       description="Validate FILE with the gain-set loader (a file whose content "
+                       "hash does not match never leaves the ground station), stage each "
+                       "schedule entry, commit, and wait for the acknowledgement that echoes "
+                       "the set's hash as active. Exit 3 with the firmware's reason on a refusal "
+                       "(armed, invalid, ...), 4 without an answer (link down or wrong key).")
+    p.add_argument("--gains", metavar="FILE", required=True, help="gain-set file (gains/sets/*.toml)")
+    add_link_args(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..gainset import load_gainset
+    from ..ops.common import open_client
+    from ..ops.upload import upload_gainset
+
+    gs = load_gainset(args.gains)
+    client = open_client(args)
+    try:
+        ack = upload_gainset(client, gs)
+    finally:
+        client.close()
+    print(f"active gain set {gs.name} {bytes(ack.active_gain_hash).hex()}")
+    return 0
