@@ -111,8 +111,10 @@ def classify(run: Run, h_res_m: float = 1e-5, alpha_res_rad: float = 2 * math.pi
     env_all = window_peaks(t[half:], al[half:] / alpha_res_rad, win)
     env_allh = window_peaks(t[half:], h[half:] / h_res_m, win)
     growing = False
-    for env in (env_all, env_allh):  # in encoder counts: growth above quantisation noise
-        if len(env) >= 3 and env[-1] > 1.1 * env[-3] and env[-1] > 3:
+    # In encoder counts: growth that matters is above quantisation noise and a sizeable part
+    # of the largest motion of the run (a diverging run ends near its largest amplitude).
+    for env, peak in ((env_all, np.max(np.abs(al)) / alpha_res_rad), (env_allh, np.max(np.abs(h)) / h_res_m)):
+        if len(env) >= 3 and env[-1] > 1.1 * env[-3] and env[-1] > max(3.0, 0.25 * peak):
             growing = True
     steady = False
     for env, res in ((env_a, alpha_res_rad), (env_h, h_res_m)):

@@ -57,7 +57,7 @@ CONVENTIONS = {
     "observer": "xhat+ = Phi xhat + Gamma u + L (y - C xhat)",
     "observer_gain": "predictor: L = Phi P C' (C P C' + R)^-1",
     "discretisation": "zoh",
-    "quantisation": "round half away from zero of x*2^f, int32, saturating",
+    "quantisation": "round half away from zero of float32(x)*2^f, int32, saturating",
 }
 QKEYS = ("phi", "gamma", "l", "c", "k", "x", "y", "u")
 # Firmware limits (firmware/core/gains.h): GAINS_MAX_STATES, GAINS_MAX_ENTRIES, GAINS_NAME_LEN.
@@ -74,12 +74,15 @@ INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
 # Quantisation and float32 (shared by design, loader, codegen, protocol)
 
 def quantize(x: float, frac_bits: int) -> int:
-    """round(x * 2^frac_bits), half away from zero, saturated to int32.
+    """round(float32(x) * 2^frac_bits), half away from zero, saturated to int32.
 
+    The value is rounded to float32 first because the firmware quantises the float32 matrices
+    it receives (``gains_entry_finalize``): the design tool, the gain file, the generated header
+    and the firmware must hold the very same integers, so one rule serves all of them.
     Scaling: ``math.ldexp`` is exact, so the only error is the final rounding (<= 0.5 LSB);
     |x| 2^f >= 2^31 saturates to INT32_MAX / INT32_MIN (as ``q_from_float`` in core_q.h).
     """
-    v = math.ldexp(x, frac_bits)
+    v = math.ldexp(f32(x), frac_bits)
     r = math.floor(abs(v) + 0.5)
     r = r if v >= 0 else -r
     return int(max(INT32_MIN, min(INT32_MAX, r)))
