@@ -120,3 +120,29 @@ $(ARM_B)/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 core-arm: $(patsubst %,$(ARM_B)/%.o,$(ARM_MODS)) ## compile the core for Cortex-M4F and list stack usage per function (build/arm/core/stack.txt)
 	$(Q)cat $(ARM_B)/*.su | awk -F'\t' '{printf "%6d  %-8s %s\n", $$2, $$3, $$1}' | sort -rn > $(ARM_B)/stack.txt
 	$(Q)echo "stack usage per function (bytes), largest first; full list: $(ARM_B)/stack.txt"; head -15 $(ARM_B)/stack.txt
+
+# Rig parameters from the model file (aeroctl.rigcodegen): build/gen/rig_config.{h,txt}.
+RIG_MODEL ?= gains/models/nata-1997.toml
+RIG_GEN := $(BUILD)/gen/rig_config.h $(BUILD)/gen/rig_config.txt
+.PHONY: rig-header
+rig-header: $(RIG_GEN) ## render build/gen/rig_config.h and rig_config.txt from RIG_MODEL (default nata-1997)
+$(BUILD)/gen/rig_config.h: $(RIG_MODEL) groundstation/aeroctl/rigcodegen.py | $(SETUP)
+	$(Q)$(PY) -m aeroctl.rigcodegen $(RIG_MODEL) $(BUILD)/gen
+$(BUILD)/gen/rig_config.txt: $(BUILD)/gen/rig_config.h ;
+
+# The firmware host build with the link on a pty: build/host/aeroctl-fw(-fixed). Objects of
+# the host board are runner.mk's (read later, hence the literal paths); hostsim is hostsim.mk's.
+FW_HOST := $(BUILD)/host/aeroctl-fw
+FW_HOST_FIXED := $(BUILD)/host/aeroctl-fw-fixed
+FW_HOST_OBJS := $(BUILD)/host/board/board_host.o $(CORE_B)/fw/main_fw.o
+FW_HOSTSIM_A := $(BUILD)/host/libhostsim.a
+$(CORE_B)/fw/main_fw.o: firmware/board/host/main_fw.c firmware/board/host/board_host.h $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CORE_CFLAGS) -O2 -g -Ifirmware/board -Ifirmware/board/host -Ihostsim/include -c $< -o $@
+$(FW_HOST): $(FW_HOST_OBJS) $(CORE_LIB_FLOAT) $(PROTO_LIB) $(FW_HOSTSIM_A)
+	$(Q)g++ -o $@.tmp $^ -lm && mv $@.tmp $@
+$(FW_HOST_FIXED): $(FW_HOST_OBJS) $(CORE_LIB_FIXED) $(PROTO_LIB) $(FW_HOSTSIM_A)
+	$(Q)g++ -o $@.tmp $^ -lm && mv $@.tmp $@
+.PHONY: fw-host
+fw-host: $(FW_HOST) $(FW_HOST_FIXED) ## build the firmware host build with the link on a pty (build/host/aeroctl-fw, -fixed)
+TEST_DEPS += $(FW_HOST) $(FW_HOST_FIXED) $(RIG_GEN)

@@ -1,0 +1,318 @@
+/* main_fw.c: the firmware's host build: core + link on a pty (or stdio) + host board + hostsim plant, lockstep or real time. */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <getopt.h>
+#include <math.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/ioctl.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include "app.h"
+#include "board_host.h"
+#include "link.h"
+#include "plant.h"
+
+/*
+ * The tick loop is the one of every board (board.h call order) with the link glue of link.h:
+ * bytes from the pty -> link_rx -> app_cmd_t -> app_step -> link_tx -> bytes to the pty.
+ * The ground station (aeroctl bridge) talks to the path printed on the first stdout line.
+ * Exit: --duration elapsed, a signed OP_TEST_END (exit status = its code), or SIGTERM/SIGINT
+ * (servo to neutral, exit 0).
+ */
+
+#define FW_PI 3.14159265358979323846
+
+static const char *prog = "aeroctl-fw";
+static volatile sig_atomic_t stop_requested;
+
+static void on_signal(int sig)
+{
+    (void)sig;
+    stop_requested = 1;
+}
+
+static void die(const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "%s: error: ", prog);
+    vfprintf(stderr, fmt, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+    exit(2);
+}
+
+static double num(const char *flag, const char *s)
+{
+    char *end;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (errno || end == s || *end || !isfinite(v)) die("%s: not a finite number: '%s'", flag, s);
+    return v;
+}
+
+static char *slurp(const char *what, const char *path, size_t max)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) die("%s %s: %s", what, path, strerror(errno));
+    char *buf = calloc(1, max + 1);
+    if (!buf) die("out of memory");
+    size_t n = fread(buf, 1, max + 1, f);
+    fclose(f);
+    if (n > max) die("%s %s: larger than %zu bytes", what, path, max);
+    return buf;
+}
+
+/* Key file: 64 hex digits, blank and '#' lines ignored (aeroctl.link.auth format). */
+static void read_key(const char *path, uint8_t key[PROTO_KEY_BYTES])
+{
+    char *text = slurp("--key-file", path, 4096);
+    char hex[2 * PROTO_KEY_BYTES + 1];
+    size_t n = 0;
+    for (char *line = strtok(text, "\n"); line; line = strtok(NULL, "\n")) {
+        while (*line == ' ' || *line == '\t') line++;
+        if (*line == '#' || !*line) continue;
+        for (char *c = line; *c; c++) {
+            if (*c == ' ' || *c == '\t' || *c == '\r') continue;
+            if (n == sizeof hex - 1 || !strchr("0123456789abcdefABCDEF", *c))
+                die("--key-file %s: need %u hex digits", path, 2 * PROTO_KEY_BYTES);
+            hex[n++] = *c;
+        }
+    }
+    if (n != 2 * PROTO_KEY_BYTES) die("--key-file %s: need %u hex digits, got %zu", path, 2 * PROTO_KEY_BYTES, n);
+    for (unsigned i = 0; i < PROTO_KEY_BYTES; i++) {
+        char b[3] = {hex[2 * i], hex[2 * i + 1], 0};
+        key[i] = (uint8_t)strtoul(b, NULL, 16);
+    }
+    free(text);
+}
+
+static void io_read(void *ctx, uint16_t counts[BOARD_ENC_COUNT]) { plant_read_encoders(ctx, counts); }
+static void io_write(void *ctx, uint32_t ns) { (void)plant_write_servo_pulse_us(ctx, ns / 1000.0); }
+static int st_read(void *c, unsigned s, uint32_t off, void *buf, uint32_t len)
+{
+    (void)c;
+    return board_read_gain_slot((board_gain_slot_t)s, off, buf, len);
+}
+static int st_erase(void *c, unsigned s)
+{
+    (void)c;
+    return board_erase_gain_slot((board_gain_slot_t)s);
+}
+static int st_write(void *c, unsigned s, uint32_t off, const void *buf, uint32_t len)
+{
+    (void)c;
+    return board_write_gain_slot((board_gain_slot_t)s, off, buf, len);
+}
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: %s --model FILE --rig FILE --key-file FILE [options]\n"
+            "The firmware (host build) against the simulated rig, link on a pseudo-terminal.\n"
+            "  --model FILE      rig model file (plant)\n"
+            "  --rig FILE        firmware rig parameters (python -m aeroctl.rigcodegen MODEL DIR)\n"
+            "  --key-file FILE   per-rig HMAC key (64 hex digits)\n"
+            "  --stdio           link on stdin/stdout instead of a pty (no path line)\n"
+            "  --realtime        pace ticks to the wall clock (default: lockstep, as fast as possible)\n"
+            "  --flash FILE      gain storage file (default: RAM)\n"
+            "  --tick-hz F       control tick (1000)\n"
+            "  --speed U         tunnel airspeed [m/s] (0)\n"
+            "  --ic H,ALPHA      hand displacement [m, rad], released at --release-at\n"
+            "  --release-at T    release time [s] (1)\n"
+            "  --cam linear|nonlinear, --servo-hz F (50..333)\n"
+            "  --duration S      stop after S simulated seconds (default: until SIGTERM)\n",
+            prog);
+}
+
+int main(int argc, char **argv)
+{
+    const char *model = NULL, *rig_path = NULL, *key_path = NULL, *flash = NULL;
+    int use_stdio = 0, realtime = 0, cam = 0;
+    double tick_hz = 1000, speed = 0, ic_h = 0, ic_a = 0, release_at = 1.0, servo_hz = 0, duration = 0;
+    enum { O_MODEL = 256, O_RIG, O_KEY, O_STDIO, O_RT, O_FLASH, O_TICK, O_SPEED, O_IC, O_REL, O_CAM, O_SERVO, O_DUR, O_HELP };
+    static const struct option lo[] = {
+        {"model", 1, 0, O_MODEL}, {"rig", 1, 0, O_RIG}, {"key-file", 1, 0, O_KEY}, {"stdio", 0, 0, O_STDIO},
+        {"realtime", 0, 0, O_RT}, {"flash", 1, 0, O_FLASH}, {"tick-hz", 1, 0, O_TICK}, {"speed", 1, 0, O_SPEED},
+        {"ic", 1, 0, O_IC}, {"release-at", 1, 0, O_REL}, {"cam", 1, 0, O_CAM}, {"servo-hz", 1, 0, O_SERVO},
+        {"duration", 1, 0, O_DUR}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0}};
+    int c;
+    opterr = 0;
+    while ((c = getopt_long(argc, argv, "", lo, NULL)) != -1) {
+        switch (c) {
+        case O_MODEL: model = optarg; break;
+        case O_RIG: rig_path = optarg; break;
+        case O_KEY: key_path = optarg; break;
+        case O_STDIO: use_stdio = 1; break;
+        case O_RT: realtime = 1; break;
+        case O_FLASH: flash = optarg; break;
+        case O_TICK: tick_hz = num("--tick-hz", optarg); break;
+        case O_SPEED: speed = num("--speed", optarg); break;
+        case O_IC: {
+            char buf[128];
+            if (strlen(optarg) >= sizeof buf || !strchr(optarg, ',')) die("--ic: want H,ALPHA (m, rad), got '%s'", optarg);
+            strcpy(buf, optarg);
+            char *comma = strchr(buf, ',');
+            *comma = 0;
+            ic_h = num("--ic", buf);
+            ic_a = num("--ic", comma + 1);
+            break;
+        }
+        case O_REL: release_at = num("--release-at", optarg); break;
+        case O_CAM:
+            if (!strcmp(optarg, "linear")) cam = 0;
+            else if (!strcmp(optarg, "nonlinear")) cam = 1;
+            else die("--cam: want linear or nonlinear, got '%s'", optarg);
+            break;
+        case O_SERVO: servo_hz = num("--servo-hz", optarg); break;
+        case O_DUR: duration = num("--duration", optarg); break;
+        case O_HELP: usage(stdout); return 0;
+        default: die("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
+        }
+    }
+    if (optind < argc) die("unexpected argument '%s' (see --help)", argv[optind]);
+    if (!model) die("--model FILE is required");
+    if (!rig_path) die("--rig FILE is required (make one: python -m aeroctl.rigcodegen MODEL DIR)");
+    if (!key_path) die("--key-file FILE is required");
+    if (!(tick_hz >= 50 && tick_hz <= 20000)) die("--tick-hz must be in [50, 20000]");
+    if (!(speed >= 0 && speed <= 60)) die("--speed must be in [0, 60] m/s");
+    if (!(release_at >= 0.2 && release_at <= 3600)) die("--release-at must be in [0.2, 3600] s");
+    if (servo_hz != 0 && !(servo_hz >= 50 && servo_hz <= 333)) die("--servo-hz must be in [50, 333]");
+    if (!(duration >= 0 && duration <= 86400)) die("--duration must be in [0, 86400] s (0: until killed)");
+    if (fabs(ic_h) > 0.04 || fabs(ic_a) > 0.4) die("--ic: |h| <= 0.04 m and |alpha| <= 0.4 rad");
+
+    static app_rig_t rig;
+    char err[256];
+    char *rig_text = slurp("--rig", rig_path, 65536);
+    if (app_rig_parse(&rig, rig_text, err, sizeof err) != 0) die("--rig %s: %s", rig_path, err);
+    free(rig_text);
+    static link_params_t lp;
+    memset(&lp, 0, sizeof lp);
+    lp.proto.rx_direction = PROTO_DIR_UP;
+    lp.proto.key_valid = 1;
+    read_key(key_path, lp.proto.key);
+    lp.tick_hz = (float)tick_hz;
+    lp.status_period_ticks = (uint32_t)lround(0.5 * tick_hz);
+    memcpy(lp.fw_version, "aeroctl-fw host", 15);
+
+    plant_config_t pc = plant_config_default();
+    pc.tick_hz = tick_hz;
+    pc.pwm_frame_hz = servo_hz;
+    pc.nonlinear_cam = cam;
+    plant_t *plant = NULL;
+    char perr[512];
+    if (plant_create(model, &pc, &plant, perr, sizeof perr) != 0) die("%s", perr);
+    double t0 = 0, u0 = speed;
+    if (plant_set_airspeed_profile(plant, &t0, &u0, 1, PLANT_PROFILE_STEPS)) die("bad --speed");
+
+    int rx_fd = 0, tx_fd = 1, slave_fd = -1;
+    if (!use_stdio) {
+        int m = posix_openpt(O_RDWR | O_NOCTTY);
+        if (m < 0 || grantpt(m) || unlockpt(m)) die("cannot open a pseudo-terminal: %s", strerror(errno));
+        const char *name = ptsname(m);
+        if (!name) die("ptsname: %s", strerror(errno));
+        /* keep the slave open in raw mode: 8-bit clean for whoever opens it, and the master
+         * does not see EIO between clients */
+        slave_fd = open(name, O_RDWR | O_NOCTTY);
+        struct termios tio;
+        if (slave_fd < 0 || tcgetattr(slave_fd, &tio)) die("pty %s: %s", name, strerror(errno));
+        cfmakeraw(&tio);
+        if (tcsetattr(slave_fd, TCSANOW, &tio)) die("pty %s: %s", name, strerror(errno));
+        rx_fd = tx_fd = m;
+        printf("link: %s\n", name);
+        fflush(stdout);
+    }
+
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGTERM, &sa, NULL);
+    sigaction(SIGINT, &sa, NULL);
+    signal(SIGPIPE, SIG_IGN);
+
+    board_host_setup_t setup = {
+        .io = {.ctx = plant, .read_encoders = io_read, .write_servo_pulse_ns = io_write},
+        .pacing = realtime ? BOARD_HOST_REALTIME : BOARD_HOST_LOCKSTEP,
+        .link_rx_fd = rx_fd, .link_tx_fd = tx_fd, .flash_path = flash};
+    board_host_configure(&setup);
+    board_config_t bc = BOARD_CONFIG_DEFAULT;
+    bc.tick_hz = (uint32_t)lround(tick_hz);
+    bc.pwm_frame_hz = (uint32_t)lround(servo_hz ? servo_hz : rig.servo_pwm_frame_hz);
+    bc.pulse_neutral_ns = (uint32_t)lround(rig.servo_pulse_neutral_us * 1000.0);
+    double span_us = (rig.servo_travel_deg + 1.0) * rig.servo_pulse_us_per_deg;
+    bc.pulse_min_ns = (uint32_t)lround((rig.servo_pulse_neutral_us - span_us) * 1000.0);
+    bc.pulse_max_ns = (uint32_t)lround((rig.servo_pulse_neutral_us + span_us) * 1000.0);
+    int rc = board_init(&bc);
+    if (rc) die("board_init: %s", board_err_name((board_err_t)-rc));
+
+    static app_params_t ap;
+    static app_state_t as;
+    static app_out_t out;
+    static link_state_t ls;
+    static const gains_storage_t storage = {
+        .ctx = NULL, .slot_size = 16384u, .read = st_read, .erase = st_erase, .write = st_write};
+    if (app_params_from_rig(&ap, &rig, (float)tick_hz, &storage) != 0) die("--rig %s: unusable values", rig_path);
+    (void)app_init(&as, &ap, NULL);
+    link_init(&ls);
+
+    const long rel_ticks = lround(release_at * tick_hz);
+    const long hold_ticks = lround(0.8 * rel_ticks);
+    const long total = duration > 0 ? lround(duration * tick_hz) : -1;
+    static uint8_t rxbuf[LINK_RX_BUF];
+    for (long k = 0; (total < 0 || k < total) && !stop_requested; k++) {
+        if (k < rel_ticks && (ic_h != 0 || ic_a != 0)) { /* the hand moves the wing, holds, releases */
+            double w = k >= hold_ticks ? 1.0 : 0.5 * (1.0 - cos(FW_PI * (double)k / hold_ticks));
+            double x[PLANT_N_STATES], xp[PLANT_N_STATES];
+            plant_get_state(plant, xp);
+            memset(x, 0, sizeof x);
+            x[0] = w * ic_h;
+            x[1] = w * ic_a;
+            x[2] = xp[2];
+            x[5] = xp[5];
+            (void)plant_set_initial_state(plant, x);
+        }
+        app_in_t in;
+        memset(&in, 0, sizeof in);
+        uint32_t missed = board_wait_tick();
+        in.tick = board_get_tick_count();
+        in.overrun = missed != 0;
+        board_read_encoder_counts(in.enc_raw_counts);
+        size_t n = board_read_link_bytes(rxbuf, link_rx_space(&ls));
+        link_rx(&ls, &lp, &as, rxbuf, n);
+        link_fill_in(&ls, &in);
+        app_step(&as, &ap, &in, &out);
+        uint32_t pulse_ns = (out.pulse_us > 0 && out.pulse_us < 4.0e6f) ? (uint32_t)(out.pulse_us * 1000.0f + 0.5f) : 0;
+        (void)board_write_servo_pulse_ns(pulse_ns);
+        link_tx(&ls, &lp, &as, &ap, &out, in.tick, board_get_time_us());
+        const uint8_t *tx;
+        size_t pending = link_tx_peek(&ls, &tx);
+        if (pending) link_tx_consume(&ls, board_write_link_bytes(tx, pending));
+        int code;
+        if (link_test_end(&ls, &code)) {
+            /* let the ack out before leaving: the outbox drained and, on a pty, the client has
+             * read everything (a hang-up would flush it). The kernel moves pty bytes to the
+             * reader's queue asynchronously, so the queue must stay empty for 300 ms; 3 s max. */
+            int quiet_ms = 0;
+            for (int i = 0; i < 3000 && quiet_ms < 300; i++) {
+                pending = link_tx_peek(&ls, &tx);
+                if (pending) link_tx_consume(&ls, board_write_link_bytes(tx, pending));
+                int queued = 0;
+                if (slave_fd >= 0 && ioctl(slave_fd, FIONREAD, &queued) != 0) queued = 0;
+                quiet_ms = (!pending && queued == 0) ? quiet_ms + 1 : 0;
+                if (slave_fd < 0 && !pending) break;
+                usleep(1000);
+            }
+            plant_destroy(plant);
+            board_exit(code);
+        }
+        if (plant_step(plant) != 0) die("plant_step failed");
+    }
+    plant_destroy(plant);
+    board_exit(BOARD_EXIT_OK);
+}
