@@ -23,10 +23,11 @@ import time
 
 from ..link import (ErrorKind, FrameDecoder, Signer, body_counter, frame_from_body,
                     load_channels, new_message, signed_body)
+from ..errors import UserError
 from .bus import lcm_url, open_lcm
 
 HEARTBEAT_PERIOD_S = 0.2
-HEARTBEAT_LAG_US = 100_000
+HEARTBEAT_LAG_US = 2_000_000
 QUEUE_FRAMES = 64
 
 
@@ -186,9 +187,17 @@ class Bridge:
                  " (no key: not sending the ground-station heartbeat)"))
         start = time.monotonic()
         next_stats = start + stats_period_s
+        lcm_errors = 0
         try:
             while not self.stop.is_set():
-                self._sub_lc.handle_timeout(50)
+                try:
+                    self._sub_lc.handle_timeout(50)
+                except OSError:  # EINTR: the signal handler runs right after this
+                    lcm_errors += 1
+                    if lcm_errors > 100:
+                        raise UserError("LCM bus: handle() keeps failing") from None
+                    continue
+                lcm_errors = 0
                 now = time.monotonic()
                 if duration_s is not None and now - start >= duration_s:
                     break

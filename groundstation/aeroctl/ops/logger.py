@@ -144,9 +144,17 @@ class TelemetryLogger:
         next_flush = start + FLUSH_S
         next_progress = start + 1.0
         tty = sys.stderr.isatty()
+        lcm_errors = 0
         try:
             while not self._stop:
-                self.lc.handle_timeout(50)
+                try:
+                    self.lc.handle_timeout(50)
+                except OSError:  # EINTR: the signal handler runs right after this
+                    lcm_errors += 1
+                    if lcm_errors > 100:
+                        raise UserError("LCM bus: handle() keeps failing") from None
+                    continue
+                lcm_errors = 0
                 now = time.monotonic()
                 if now >= next_flush:
                     self._flush()

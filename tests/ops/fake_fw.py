@@ -1,0 +1,197 @@
+"""A scripted stand-in for build/host/aeroctl-fw, for the ground-station tests: the link on a pty
+(prints ``link: /dev/pts/N``), the protocol's Python twin as receiver (auth + replay), and a
+small firmware-like state machine (disarmed/armed/fault, staged upload + commit refused while
+armed, arm only with the active hash and a live heartbeat, heartbeat trip) with a decaying
+plunge after arming. Ticks at 1 kHz in real time, telemetry every 10 ticks, status at 2 Hz.
+
+Usage: fake_fw.py --key-file KEY [--symlink PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import select
+import signal
+import sys
+import time
+import tty
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "groundstation"))
+
+from aeroctl.link import (ErrorKind, FrameDecoder, encode_frame, gain_entry_digest,  # noqa: E402
+                          load_channels, load_key, new_message, pack_name)
+
+TICK_HZ = 1000
+DECIMATION = 10
+HB_TIMEOUT_S = 0.5
+
+
+class FakeFw:
+    def __init__(self, key: bytes):
+        self.table = load_channels()
+        self.dec = FrameDecoder(rx_direction="up", key=key, table=self.table)
+        self.ack_cls = self.table.get("ack_t").msg_class
+        self.cmd_cls = self.table.get("command_t").msg_class
+        self.tick = 0
+        self.t0 = time.monotonic()
+        self.state = 0
+        self.trip = 0
+        self.active_hash, self.active_name, self.n_entries = bytes(32), "", 0
+        self.active_intervals: list = []
+        self.staged: dict = {}
+        self.entry = -1
+        self.airspeed = 0.0
+        self.last_hb = -10.0
+        self.armed_at = None
+        self.out = bytearray()
+
+    def send(self, type_name, msg):
+        self.out += encode_frame(self.table.get(type_name), msg)
+
+    def ack(self, seq, ch, op, result):
+        a = new_message("ack_t")
+        a.tick, a.seq, a.request_channel, a.request_op, a.result = self.tick, seq, ch, op, result
+        a.active_gain_hash = self.active_hash
+        a.active_entry_index, a.safety_state = self.entry, self.state
+        self.send("ack_t", a)
+
+    def status(self):
+        s = new_message("status_t")
+        s.tick, s.uptime_us = self.tick, int((time.monotonic() - self.t0) * 1e6)
+        s.fw_version = b"fake-fw".ljust(16, b"\0")
+        s.protocol_version = self.table.protocol_version
+        s.gain_set_hash, s.gain_set_name = self.active_hash, pack_name(self.active_name)
+        s.gain_entry_index, s.gain_entry_count = self.entry, self.n_entries
+        s.tick_rate_hz, s.safety_state, s.trip_reason = TICK_HZ, self.state, self.trip
+        self.send("status_t", s)
+
+    def pick_entry(self):
+        self.entry = next((i for i, (lo, hi) in enumerate(self.active_intervals)
+                           if lo <= self.airspeed < hi), -1)
+
+    def on_frame(self, r):
+        A, C = self.ack_cls, self.cmd_cls
+        m = r.message
+        if r.channel.name == "AEROCTL_GS_HEARTBEAT":
+            self.last_hb = time.monotonic()
+            return
+        if r.channel.name == "AEROCTL_GAIN_ENTRY":
+            if gain_entry_digest(m) != bytes(m.digest):
+                res = A.NACK_DIGEST_MISMATCH
+            elif self.state == 1:
+                res = A.NACK_BAD_STATE
+            else:
+                if m.entry_index == 0:
+                    self.staged = {}
+                self.staged[m.entry_index] = m
+                res = A.RESULT_OK
+            return self.ack(m.seq, r.channel.id, 0, res)
+        op, res = m.op, A.RESULT_OK
+        if op == C.OP_ARM:
+            if bytes(m.expect_gain_set_hash) != self.active_hash:
+                res = A.NACK_HASH_MISMATCH
+            elif not self.n_entries:
+                res = A.NACK_NO_GAINS
+            elif self.state != 0 or time.monotonic() - self.last_hb > HB_TIMEOUT_S:
+                res = A.NACK_BAD_STATE
+            else:
+                self.state, self.armed_at = 1, self.tick
+        elif op == C.OP_DISARM:
+            self.state, self.trip, self.armed_at = 0, 0, None
+        elif op == C.OP_SELECT_AIRSPEED:
+            self.airspeed = m.airspeed_m_s
+            self.pick_entry()
+        elif op == C.OP_COMMIT_GAINS:
+            if self.state == 1:
+                res = A.NACK_BAD_STATE
+            elif not self.staged or len(self.staged) != next(iter(self.staged.values())).entry_count:
+                res = A.NACK_INCOMPLETE_SET
+            else:
+                e0 = self.staged[0]
+                self.active_hash = bytes(e0.set_hash)
+                self.active_name = bytes(e0.set_name).split(b"\0")[0].decode()
+                self.n_entries = e0.entry_count
+                self.active_intervals = [(self.staged[i].airspeed_lo_m_s, self.staged[i].airspeed_hi_m_s)
+                                         for i in range(self.n_entries)]
+                self.pick_entry()
+        elif op == C.OP_STATUS:
+            self.status()
+        elif op in (C.OP_SAVE_GAINS, C.OP_EXCITE_START, C.OP_EXCITE_STOP, C.OP_SET_DECIMATION):
+            pass
+        else:
+            res = A.NACK_UNKNOWN_OP
+        self.ack(m.seq, r.channel.id, op, res)
+
+    def telemetry(self):
+        t = new_message("telemetry_t")
+        t.tick, t.time_us = self.tick, self.tick * (1_000_000 // TICK_HZ)
+        h = 0.0
+        if self.armed_at is not None:
+            s = (self.tick - self.armed_at) / TICK_HZ
+            h = 0.01 * math.exp(-s / 0.4) * math.cos(2 * math.pi * 3.0 * s)
+        t.y_plunge_m, t.n_states = h, 12
+        xh = [0.0] * 16
+        xh[0] = h
+        t.xhat = xh
+        t.safety_state, t.trip_reason = self.state, self.trip
+        e = self.dec.errors
+        t.frames_dropped_count = sum(e.values())
+        t.crc_error_count = e[ErrorKind.CRC]
+        t.auth_failure_count = e[ErrorKind.AUTH] + e[ErrorKind.REPLAY]
+        self.send("telemetry_t", t)
+
+    def advance_to(self, now: float):
+        target = int((now - self.t0) * TICK_HZ)
+        while self.tick < target:
+            self.tick += 1
+            if self.tick % DECIMATION == 0:
+                self.telemetry()
+            if self.tick % (TICK_HZ // 2) == 0:
+                self.status()
+            if self.state == 1 and time.monotonic() - self.last_hb > HB_TIMEOUT_S:
+                self.state, self.trip = 2, 6
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--key-file", required=True)
+    ap.add_argument("--symlink", default=None)
+    args = ap.parse_args()
+    fw = FakeFw(load_key(args.key_file))
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    name = os.ttyname(slave)
+    if args.symlink:
+        tmp = args.symlink + ".tmp"
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+        os.symlink(name, tmp)
+        os.replace(tmp, args.symlink)
+    print(f"link: {name}", flush=True)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    os.set_blocking(master, False)
+    while True:
+        r, w, _ = select.select([master], [master] if fw.out else [], [], 0.005)
+        if r:
+            try:
+                data = os.read(master, 4096)
+            except BlockingIOError:
+                data = b""
+            for rec in fw.dec.feed_bulk(data):
+                fw.on_frame(rec)
+        fw.advance_to(time.monotonic())
+        if len(fw.out) > 65536:  # nobody reads the pty: drop, as a UART would
+            fw.out.clear()
+        if fw.out:
+            try:
+                n = os.write(master, fw.out)
+                del fw.out[:n]
+            except BlockingIOError:
+                pass
+
+
+if __name__ == "__main__":
+    sys.exit(main())

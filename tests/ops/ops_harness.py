@@ -1,0 +1,144 @@
+"""Test harness for the ground-station ops tests: a private network namespace for LCM (else a
+local-only multicast URL on a random port), processes started inside it, a firmware (the real
+host build or the scripted fake) with its ``link: /dev/pts/N`` line, the bridge, and verbs.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import random
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+PY = str(REPO / ".venv" / "bin" / "python")
+FW_BIN = REPO / "build" / "host" / "aeroctl-fw"
+FAKE_FW = Path(__file__).with_name("fake_fw.py")
+CLONE_NEWNET = 0x40000000
+
+
+class Net:
+    """Where the test's LCM traffic lives. ``preexec`` joins the private namespace if any."""
+
+    def __init__(self):
+        self.port = random.randint(20000, 60000)
+        self.url = f"udpm://239.255.76.67:{self.port}?ttl=0"
+        self.holder = None
+        self.private = False
+        if os.geteuid() == 0 and shutil.which("unshare") and shutil.which("ip"):
+            h = subprocess.Popen(
+                ["unshare", "-n", "--", "sh", "-c",
+                 "ip link set lo up && ip route add 224.0.0.0/4 dev lo && echo ready && exec sleep 100000"],
+                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+            if h.stdout.readline().strip() == "ready":
+                self.holder, self.private = h, True
+            else:
+                h.kill()
+                h.wait()
+
+    def preexec(self):
+        if self.holder is None:
+            return None
+        path = f"/proc/{self.holder.pid}/ns/net"
+
+        def join():
+            fd = os.open(path, os.O_RDONLY)
+            if ctypes.CDLL(None, use_errno=True).setns(fd, CLONE_NEWNET) != 0:
+                os._exit(97)
+            os.close(fd)
+        return join
+
+    def env(self, key_file=None) -> dict:
+        e = dict(os.environ, LCM_DEFAULT_URL=self.url, PYTHONUNBUFFERED="1")
+        e.pop("AEROCTL_KEY_FILE", None)
+        if key_file:
+            e["AEROCTL_KEY_FILE"] = str(key_file)
+        return e
+
+    def close(self):
+        if self.holder is not None:
+            self.holder.kill()
+            self.holder.wait()
+
+
+class Proc:
+    """A background process with its output going to a file."""
+
+    def __init__(self, net: Net, argv, log: Path, key_file=None):
+        self.log = log
+        self.f = open(log, "w")
+        self.p = subprocess.Popen(argv, stdout=self.f, stderr=subprocess.STDOUT, env=net.env(key_file),
+                                  preexec_fn=net.preexec(), cwd=REPO, start_new_session=True)
+
+    def text(self) -> str:
+        return self.log.read_text()
+
+    def wait_for(self, pattern: str, timeout_s: float = 60.0) -> re.Match:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            m = re.search(pattern, self.text())
+            if m:
+                return m
+            if self.p.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f"{self.log.name}: no {pattern!r} within {timeout_s} s; output:\n{self.text()[-3000:]}")
+
+    def stop(self, sig=signal.SIGTERM, timeout_s: float = 10.0) -> int:
+        if self.p.poll() is None:
+            self.p.send_signal(sig)
+            try:
+                self.p.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+        self.f.close()
+        return self.p.returncode
+
+
+def aeroctl(net: Net, *args, key_file=None, timeout_s: float = 180.0) -> subprocess.CompletedProcess:
+    """Run one verb in the test's network; returns the completed process (never raises)."""
+    return subprocess.run([PY, "-m", "aeroctl.ops.cli", *map(str, args)], capture_output=True, text=True,
+                          env=net.env(key_file), preexec_fn=net.preexec(), cwd=REPO, timeout=timeout_s)
+
+
+def run_py(net: Net, code: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess:
+    return subprocess.run([PY, "-c", code], capture_output=True, text=True, env=net.env(),
+                          preexec_fn=net.preexec(), cwd=REPO, timeout=timeout_s)
+
+
+def start_fake_fw(net: Net, key_file: Path, log: Path, symlink: Path | None = None) -> tuple[Proc, str]:
+    argv = [PY, str(FAKE_FW), "--key-file", str(key_file)]
+    if symlink:
+        argv += ["--symlink", str(symlink)]
+    p = Proc(net, argv, log)
+    return p, p.wait_for(r"link: (\S+)").group(1)
+
+
+def require_fw() -> Path:
+    """The firmware host build; a clear failure (never a skip) when it is not built."""
+    if not FW_BIN.exists():
+        raise AssertionError(f"{FW_BIN.relative_to(REPO)} is missing: build the firmware host "
+                             "program (firmware/board/host/main_fw.c, 'make' target of the core "
+                             "engineer) before running the end-to-end ops tests")
+    return FW_BIN
+
+
+def start_real_fw(net: Net, key_file: Path, log: Path, extra=()) -> tuple[Proc, str]:
+    argv = [str(require_fw()), "--key-file", str(key_file), "--realtime", *map(str, extra)]
+    p = Proc(net, argv, log)
+    return p, p.wait_for(r"link: (\S+)").group(1)
+
+
+def make_key(path: Path) -> Path:
+    sys.path.insert(0, str(REPO / "groundstation"))
+    from aeroctl.link import generate_key_file
+
+    generate_key_file(path)
+    return path
