@@ -73,7 +73,7 @@ class Proc:
     def __init__(self, net: Net, argv, log: Path, key_file=None):
         self.log = log
         self.f = open(log, "w")
-        self.p = subprocess.Popen(argv, stdout=self.f, stderr=subprocess.STDOUT, env=net.env(key_file),
+        self.p = subprocess.Popen([str(a) for a in argv], stdout=self.f, stderr=subprocess.STDOUT, env=net.env(key_file),
                                   preexec_fn=net.preexec(), cwd=REPO, start_new_session=True)
 
     def text(self) -> str:

@@ -1,0 +1,126 @@
+"""End to end, no hardware: build/host/aeroctl-fw (plant linked in, link on a pty, real-time
+pacing), aeroctl bridge on that pty, LCM in a private network namespace. Upload the paper gain
+set, arm, set 16 m/s, release the wing from 0.01 m plunge, log; then judge from the recorded
+LCM log and .rrd alone. Then the bad paths against the real firmware: upload while armed,
+forged and replayed commands on the bus.
+
+Fails (never skips) when the firmware host build is missing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+
+from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key, require_fw, run_py
+
+PAPER = REPO / "gains" / "sets" / "paper-19p06.toml"
+SCHED = REPO / "gains" / "sets" / "schedule-1-37.toml"
+MODEL = REPO / "gains" / "models" / "nata-1997.toml"
+RIG = REPO / "build" / "gen" / "rig_config.txt"
+RELEASE_S = 6.0
+AFTER_S = 4.0
+
+
+def _forged(key_hex: str, copies: int) -> str:
+    return f"""
+import time
+from aeroctl.link import Signer, load_channels, new_message, signed_body
+from aeroctl.ops.bus import open_lcm
+ch = load_channels().get("AEROCTL_COMMAND")
+m = new_message("command_t"); m.op = type(m).OP_STATUS; m.seq = 777; m.utime = 1
+body = signed_body(ch, m.encode(), Signer(bytes.fromhex("{key_hex}")))
+lc = open_lcm(None)
+for _ in range({copies}):
+    lc.publish(ch.name, body); time.sleep(0.3)
+"""
+
+
+def _status(net, key) -> dict:
+    r = aeroctl(net, "status", "--json", key_file=key)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def test_e2e_upload_arm_log_decay(tmp_path):
+    fw_bin = require_fw()
+    assert RIG.exists(), f"{RIG.relative_to(REPO)} missing (make rig-header)"
+    net = Net()
+    key = make_key(tmp_path / "rig.key")
+    procs = []
+    try:
+        fw = Proc(net, [fw_bin, "--model", MODEL, "--rig", RIG, "--key-file", key, "--realtime",
+                        "--speed", "16", "--ic", "0.01,0", "--release-at", str(RELEASE_S)], tmp_path / "fw.log")
+        procs.append(fw)
+        pty = fw.wait_for(r"link: (\S+)").group(1)
+        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], tmp_path / "bridge.log",
+                  key_file=key)
+        procs.append(br)
+        br.wait_for("connected to")
+        run = tmp_path / "run"
+        lg = Proc(net, [PY, "-m", "aeroctl.ops.cli", "log", "--out", run], tmp_path / "log.log")
+        procs.append(lg)
+        lg.wait_for(r"log: +\d", 180)
+
+        r = aeroctl(net, "upload", "--gains", PAPER, key_file=key)
+        assert r.returncode == 0, r.stderr
+        r = aeroctl(net, "arm", "--gains", PAPER, key_file=key)
+        assert r.returncode == 0, r.stderr
+        r = aeroctl(net, "airspeed", "16", key_file=key)
+        assert r.returncode == 0, r.stderr
+        # the host build may run slower than the wall clock on a loaded machine: go by its ticks
+        armed_at = _status(net, key)["uptime_s"]
+        assert armed_at < RELEASE_S - 0.5, f"armed only at firmware time {armed_at:.1f} s"
+
+        # bad path: upload while armed is refused, the paper set stays active
+        r = aeroctl(net, "upload", "--gains", SCHED, key_file=key)
+        assert r.returncode == 3 and "bad_state" in r.stderr, r.stderr
+
+        # forged (wrong key) and replayed commands on the bus: refused and counted
+        r = run_py(net, _forged(os.urandom(32).hex(), 2))
+        assert r.returncode == 0, r.stderr
+        from aeroctl.link import load_key
+
+        r = run_py(net, _forged(load_key(key).hex(), 3))
+        assert r.returncode == 0, r.stderr
+
+        end = time.monotonic() + 300
+        while (st := _status(net, key))["uptime_s"] < RELEASE_S + AFTER_S:
+            assert time.monotonic() < end, f"firmware too slow: {st['uptime_s']:.1f} s simulated"
+            time.sleep(0.5)
+        assert lg.stop() == 0, lg.text()
+    finally:
+        for p in reversed(procs):
+            p.stop()
+        net.close()
+
+    from aeroctl.gainset import load_gainset
+    from aeroctl.ops.logger import tick_gaps
+    from aeroctl.ops.runlog import load_recorded_run
+    from aeroctl.rrd import read_rrd_scalars
+
+    paper = load_gainset(PAPER).set_hash().hex()
+    assert st["gain_set_hash"] == paper and st["state"] == "armed"
+    assert st["counters"]["auth_failures"] >= 4  # 2 forged + 2 replayed copies
+
+    # from the recording alone
+    s = json.loads((run / "summary.json").read_text())
+    assert s["gain_set_hash"] == paper, s
+    rec = load_recorded_run(run, "lcm")
+    g = tick_gaps(rec["tick"])
+    assert g["gaps"] == 0 and g["restarts"] == 0 and g["irregular_steps"] == 0, g
+    assert g["frames"] >= 0.9 * (RELEASE_S + AFTER_S - armed_at) * st["tick_rate_hz"] / g["decimation_ticks"]
+    sc = read_rrd_scalars(run / "telemetry.rrd")
+    tick_rrd = np.sort(sc["link/tick"][1])
+    assert np.array_equal(tick_rrd, np.sort(rec["tick"]).astype(float))
+    assert tick_gaps(tick_rrd.astype(np.int64))["gaps"] == 0
+
+    t, h = rec["t_s"], rec["h_m"]
+    held = (t > RELEASE_S - 1.0) & (t < RELEASE_S - 0.1)
+    assert held.any() and abs(np.median(h[held]) - 0.01) < 2e-3, "wing not held at 0.01 m before release"
+    late = t > RELEASE_S + AFTER_S - 1.0
+    assert late.any() and np.max(np.abs(h[late])) < 0.3 * 0.01, "motion did not decay"
+    assert np.all(rec["safety_state"][t > RELEASE_S] == 1), "controller left the armed state"
