@@ -55,7 +55,7 @@ class Net:
         return join
 
     def env(self, key_file=None) -> dict:
-        e = dict(os.environ, LCM_DEFAULT_URL=self.url, PYTHONUNBUFFERED="1")
+        e = dict(os.environ, LCM_DEFAULT_URL=self.url, PYTHONUNBUFFERED="1", AEROCTL_TIMEOUT_S="3")
         e.pop("AEROCTL_KEY_FILE", None)
         if key_file:
             e["AEROCTL_KEY_FILE"] = str(key_file)

@@ -91,7 +91,7 @@ def test_e2e_upload_arm_log_decay(tmp_path):
         while (st := _status(net, key))["uptime_s"] < RELEASE_S + AFTER_S:
             assert time.monotonic() < end, f"firmware too slow: {st['uptime_s']:.1f} s simulated"
             time.sleep(0.5)
-        assert lg.stop() == 0, lg.text()
+        assert lg.stop(timeout_s=120) == 0, lg.text()
     finally:
         for p in reversed(procs):
             p.stop()

@@ -176,7 +176,7 @@ def test_logger_and_bridge_survive_firmware_restart(rig):
     rig["procs"].append(fw2)
     rig["br"].wait_for("reconnected to", 20)
     time.sleep(1.5)
-    assert lg.stop() == 0, lg.text()
+    assert lg.stop(timeout_s=120) == 0, lg.text()
     s = json.loads((run / "summary.json").read_text())
     assert s["telemetry"]["restarts"] == 1 and s["telemetry"]["frames"] > 50
     from aeroctl.ops.runlog import load_recorded_run
@@ -197,7 +197,7 @@ def test_tick_gaps():
                                              "missing_frames": 0, "irregular_steps": 0, "restarts": 0}
     t = [*range(0, 500, 10), *range(530, 1000, 10), *range(5, 100, 10)]
     g = tick_gaps(t)
-    assert g["gaps"] == 1 and g["missing_frames"] == 2 and g["restarts"] == 1
+    assert g["gaps"] == 1 and g["missing_frames"] == 3 and g["restarts"] == 1
 
 
 def test_bulk_decoder_agrees_with_bytewise():

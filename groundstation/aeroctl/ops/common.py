@@ -23,8 +23,9 @@ def add_link_args(parser, signs: bool = True) -> None:
     add_lcm_arg(parser)
     add_key_arg(parser, "needed to sign" if signs else "optional: without it the periodic "
                 "status is shown instead of requesting one")
-    parser.add_argument("--timeout", type=float, default=1.0, metavar="S",
-                        help="seconds to wait for each acknowledgement (default 1)")
+    parser.add_argument("--timeout", type=float, default=float(os.environ.get("AEROCTL_TIMEOUT_S", 1.0)),
+                        metavar="S", help="seconds to wait for each acknowledgement (default "
+                        "$AEROCTL_TIMEOUT_S, else 1)")
     parser.add_argument("--retries", type=int, default=3, metavar="N",
                         help="send again this many times on timeout (default 3)")
 
