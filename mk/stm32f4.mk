@@ -9,8 +9,8 @@ ARM_CC := arm-none-eabi-gcc
 ARM_SIZE := arm-none-eabi-size
 ARM_OBJCOPY := arm-none-eabi-objcopy
 F4_ARCH := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
-F4_CFLAGS := $(F4_ARCH) $(CSTD_FLAGS) -O2 -g -fstack-usage -fcallgraph-info=su -ffunction-sections -fdata-sections \
-  -fno-common -MMD -MP -I$(F4_DIR) -Ifirmware/board -Ifirmware/core
+F4_CFLAGS = $(F4_ARCH) $(CSTD_FLAGS) -O2 -g -fstack-usage -fcallgraph-info=su -ffunction-sections -fdata-sections \
+  -fno-common -MMD -MP -I$(F4_DIR) -Ifirmware/board -Ifirmware/core $(PROTO_CFLAGS)
 F4_LDFLAGS := $(F4_ARCH) --specs=nano.specs --specs=nosys.specs -nostartfiles -Wl,--gc-sections \
   -T $(F4_DIR)/stm32f405.ld
 
@@ -20,7 +20,10 @@ F4_BOARD_SRC := $(F4_DIR)/startup.c $(F4_DIR)/board_stm32f4.c $(F4_DIR)/board_ri
 # The product image: board + main.c + the portable core, in the float and the fixed build
 # (module lists from mk/firmware.mk, so a new core module is picked up here too).
 F4_CORE_SRC = $(patsubst %,firmware/core/%.c,$(1))
-F4_FW_SRC := $(F4_BOARD_SRC) $(F4_DIR)/main.c
+# main.c runs the core's link layer (firmware/core/link.c) over the protocol's C framing
+# (mk/protocol.mk: PROTO_SRCS incl. generated LCM C; sha256.c is already a core module).
+F4_FW_SRC = $(F4_BOARD_SRC) $(F4_DIR)/main.c firmware/core/link.c \
+  $(filter-out firmware/core/sha256.c,$(PROTO_SRCS))
 F4_FW_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_FW_SRC) $(call F4_CORE_SRC,$(CORE_FLOAT)))
 F4_FX_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_FW_SRC) $(call F4_CORE_SRC,$(CORE_FIXED)))
 F4_ST_OBJ := $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_BOARD_SRC) $(F4_DIR)/main_selftest.c)
@@ -29,7 +32,7 @@ F4_TC_SRC := $(F4_BOARD_SRC) $(F4_DIR)/main_tickcost.c
 F4_TC_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_TC_SRC) $(call F4_CORE_SRC,$(CORE_FLOAT)))
 F4_TCX_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_TC_SRC) $(call F4_CORE_SRC,$(CORE_FIXED)))
 
-$(F4_OUT)/obj/%.o: %.c mk/stm32f4.mk | $(SETUP)
+$(F4_OUT)/obj/%.o: %.c mk/stm32f4.mk | $(SETUP) $(PROTO_GEN_STAMP)
 	@mkdir -p $(dir $@)
 	$(Q)$(ARM_CC) $(F4_CFLAGS) -c $< -o $@
 

@@ -1,5 +1,6 @@
 /* plant_server.c: the rig plant in its own process, in lockstep with a firmware over a serial link (HIL sensor frames out, HIL actuator frames back). */
 #include <errno.h>
+#include <math.h>
 #include <fcntl.h>
 #include <inttypes.h>
 #include <poll.h>
@@ -31,8 +32,20 @@
  * (the firmware under QEMU -icount waits for each sensor frame, so runs are deterministic).
  * Exit codes: 0 done, 1 usage, 2 model/plant/link setup, 3 missing reply, 4 tick mismatch,
  * 5 link closed or I/O error. Errors are one line on stderr.
- * Log (--log FILE): CSV, one row per tick: tick,t_s,h_m,alpha_rad,beta_rad,pulse_us,enc_plunge,enc_pitch
- * with the plant state after the step and the pulse that drove it.
+ * Log (--log FILE): CSV, one row per tick: tick,t_s,h_m,alpha_rad,beta_rad,pulse_us,enc_plunge,
+ * enc_pitch, then h_dot_m_s,alpha_dot_rad_s,beta_dot_rad_s, the six aero lag states zeta_*,
+ * U_mps, servo_latched_rad, plant_flags: the plant after the step and the pulse that drove it
+ * (%.17g: doubles round-trip exactly).
+ *
+ * Operator traffic (HIL on one link, multiplexed by channel; main.c of the STM32 board):
+ *   --inject FILE    records {u32 tick, u32 len, len bytes} (little-endian, ticks ascending):
+ *                    the bytes (already framed and signed by the ground-station side) go out
+ *                    just before the sensor frame of that tick, so a command lands on an exact
+ *                    tick and runs are repeatable.
+ *   --downlink FILE  every byte received from the firmware, raw (telemetry, acks, HIL replies).
+ * The hand (the host runner's pre-roll, firmware/board/host/main_sim.c): with --ic H,ALPHA and
+ * --preroll-ticks P the wing is moved from rest to (H, ALPHA) along a half cosine over the first
+ * 80 % of P ticks, held, and released at tick P; the plant starts at rest.
  */
 
 enum { EXIT_OK = 0, EXIT_USAGE, EXIT_SETUP, EXIT_MISSING, EXIT_MISMATCH, EXIT_IO };
@@ -49,6 +62,13 @@ typedef struct {
     long reply_timeout_ms;
     long connect_timeout_ms;
     int ideal_servo;
+    const char *inject;
+    const char *downlink;
+    double ic_h_m, ic_alpha_rad;
+    long preroll_ticks;
+    double tick_hz, servo_hz;
+    long substeps;
+    int cam_nonlinear, no_friction, no_stops;
 } server_opts_t;
 
 static int fail(int code, const char *fmt, const char *a, const char *b)
@@ -85,7 +105,9 @@ static int parse_long(const char *s, long *out)
 static const char usage[] =
     "usage: plant_server --model FILE (--connect SOCK | --device TTY) [--airspeed M_S]\n"
     "       [--plunge0 M] [--pitch0 RAD] [--ticks N] [--reply-timeout-ms MS]\n"
-    "       [--connect-timeout-ms MS] [--ideal-servo] [--log CSV]";
+    "       [--connect-timeout-ms MS] [--ideal-servo] [--log CSV] [--inject FILE]\n"
+    "       [--downlink FILE] [--ic H,ALPHA --preroll-ticks N] [--tick-hz F] [--substeps N]\n"
+    "       [--servo-hz F] [--cam linear|nonlinear] [--friction none|coulomb] [--no-stops]";
 
 static int parse_args(int argc, char **argv, server_opts_t *o)
 {
@@ -99,13 +121,20 @@ static int parse_args(int argc, char **argv, server_opts_t *o)
             o->ideal_servo = 1;
             continue;
         }
+        if (strcmp(a, "--no-stops") == 0) {
+            o->no_stops = 1;
+            continue;
+        }
         if (strcmp(a, "--help") == 0) {
             puts(usage);
             exit(0);
         }
         static const char *const valued[] = {"--model", "--connect", "--device", "--log",
                                              "--airspeed", "--plunge0", "--pitch0", "--ticks",
-                                             "--reply-timeout-ms", "--connect-timeout-ms"};
+                                             "--reply-timeout-ms", "--connect-timeout-ms",
+                                             "--inject", "--downlink", "--ic", "--preroll-ticks",
+                                             "--tick-hz", "--substeps", "--servo-hz", "--cam",
+                                             "--friction"};
         bool known = false;
         for (size_t j = 0; j < sizeof valued / sizeof valued[0]; j++) known |= strcmp(a, valued[j]) == 0;
         if (!known) {
@@ -124,11 +153,43 @@ static int parse_args(int argc, char **argv, server_opts_t *o)
         else if (strcmp(a, "--ticks") == 0) bad = parse_long(v, &o->ticks) || o->ticks < 1;
         else if (strcmp(a, "--reply-timeout-ms") == 0) bad = parse_long(v, &o->reply_timeout_ms) || o->reply_timeout_ms < 1;
         else if (strcmp(a, "--connect-timeout-ms") == 0) bad = parse_long(v, &o->connect_timeout_ms) || o->connect_timeout_ms < 0;
+        else if (strcmp(a, "--inject") == 0) o->inject = v;
+        else if (strcmp(a, "--downlink") == 0) o->downlink = v;
+        else if (strcmp(a, "--ic") == 0) {
+            char buf[128];
+            char *comma = NULL;
+            bad = strlen(v) >= sizeof buf;
+            if (!bad) {
+                strcpy(buf, v);
+                comma = strchr(buf, ',');
+            }
+            bad = bad || comma == NULL;
+            if (!bad) {
+                *comma = '\0';
+                bad = parse_double(buf, &o->ic_h_m) || parse_double(comma + 1, &o->ic_alpha_rad) ||
+                      fabs(o->ic_h_m) > 0.04 || fabs(o->ic_alpha_rad) > 0.4;
+            }
+        }
+        else if (strcmp(a, "--preroll-ticks") == 0) bad = parse_long(v, &o->preroll_ticks) || o->preroll_ticks < 0;
+        else if (strcmp(a, "--tick-hz") == 0) bad = parse_double(v, &o->tick_hz) || !(o->tick_hz >= 50.0 && o->tick_hz <= 20000.0);
+        else if (strcmp(a, "--substeps") == 0) bad = parse_long(v, &o->substeps) || o->substeps < 1 || o->substeps > 1000;
+        else if (strcmp(a, "--servo-hz") == 0) bad = parse_double(v, &o->servo_hz) || !(o->servo_hz >= 50.0 && o->servo_hz <= 333.0);
+        else if (strcmp(a, "--cam") == 0) {
+            bad = strcmp(v, "linear") != 0 && strcmp(v, "nonlinear") != 0;
+            o->cam_nonlinear = strcmp(v, "nonlinear") == 0;
+        }
+        else if (strcmp(a, "--friction") == 0) {
+            bad = strcmp(v, "none") != 0 && strcmp(v, "coulomb") != 0;
+            o->no_friction = strcmp(v, "none") == 0;
+        }
         else return fail(EXIT_USAGE, "unknown option %s (see --help)%s", a, "");
         if (bad) {
             return fail(EXIT_USAGE, "bad value for %s: %s", a, v);
         }
         i++;
+    }
+    if ((o->ic_h_m != 0.0 || o->ic_alpha_rad != 0.0) && o->preroll_ticks < 1) {
+        return fail(EXIT_USAGE, "--ic needs --preroll-ticks N >= 1 (the hand moves the wing there)%s%s", "", "");
     }
     if (o->model == NULL || (o->connect == NULL) == (o->device == NULL)) {
         return fail(EXIT_USAGE, "need --model and exactly one of --connect/--device (see --help)%s%s", "", "");
@@ -196,7 +257,55 @@ typedef struct {
     uint8_t in[4096];
     size_t in_len, in_pos;
     uint64_t other_frames;
+    FILE *downlink; /* raw copy of every received byte, or NULL */
+    int downlink_err;
 } link_t;
+
+/* The operator's frames: {u32 tick, u32 len, bytes}, loaded whole (a few KiB per gain set). */
+typedef struct {
+    uint8_t *data;
+    size_t len, pos;
+} inject_t;
+
+static int read_u32le(const inject_t *in, size_t at, uint32_t *v)
+{
+    if (at + 4u > in->len) return -1;
+    const uint8_t *p = in->data + at;
+    *v = (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+    return 0;
+}
+
+/* Check every record once, so a bad file fails before the run starts. */
+static int inject_load(const char *path, inject_t *in)
+{
+    FILE *f = fopen(path, "rb");
+    if (f == NULL) return fail(EXIT_SETUP, "cannot read %s: %s", path, strerror(errno));
+    size_t cap = 0;
+    for (;;) {
+        if (in->len == cap) {
+            cap = cap ? 2u * cap : 65536u;
+            uint8_t *d = realloc(in->data, cap);
+            if (d == NULL) {
+                fclose(f);
+                return fail(EXIT_SETUP, "%s: out of memory%s", path, "");
+            }
+            in->data = d;
+        }
+        size_t n = fread(in->data + in->len, 1, cap - in->len, f);
+        in->len += n;
+        if (n == 0) break;
+    }
+    fclose(f);
+    uint32_t prev = 0, tick, len;
+    for (size_t at = 0; at < in->len; at += 8u + len) {
+        if (read_u32le(in, at, &tick) || read_u32le(in, at + 4u, &len) || at + 8u + len > in->len ||
+            tick < prev) {
+            return fail(EXIT_USAGE, "%s: not an inject file (truncated record or ticks not ascending)%s", path, "");
+        }
+        prev = tick;
+    }
+    return 0;
+}
 
 /* Next hil_actuator_t within timeout_ms: 0 and *out filled, or an exit code. */
 static int await_actuator(link_t *l, long timeout_ms, aeroctl_msgs_hil_actuator_t *out)
@@ -231,6 +340,9 @@ static int await_actuator(link_t *l, long timeout_ms, aeroctl_msgs_hil_actuator_
         if (n < 0 && errno == EINTR) continue;
         if (n <= 0) return EXIT_IO;
         l->in_len = (size_t)n;
+        if (l->downlink != NULL && fwrite(l->in, 1, (size_t)n, l->downlink) != (size_t)n) {
+            l->downlink_err = 1;
+        }
     }
 }
 
@@ -243,6 +355,14 @@ int main(int argc, char **argv)
     char err[256] = "";
     plant_config_t cfg = plant_config_default();
     cfg.servo_ideal = o.ideal_servo;
+    if (o.tick_hz > 0.0) cfg.tick_hz = o.tick_hz;
+    if (o.substeps > 0) cfg.substeps = (int32_t)o.substeps;
+    if (o.servo_hz > 0.0) cfg.pwm_frame_hz = o.servo_hz;
+    if (o.cam_nonlinear) cfg.nonlinear_cam = 1;
+    if (o.no_friction) cfg.friction = 0;
+    if (o.no_stops) cfg.hard_stops = 0;
+    static inject_t inject;
+    if (o.inject != NULL && (rc = inject_load(o.inject, &inject)) != 0) return rc;
     plant_t *plant = NULL;
     if (plant_create(o.model, &cfg, &plant, err, sizeof err) != 0) {
         return fail(EXIT_SETUP, "%s%s", err, "");
@@ -261,12 +381,21 @@ int main(int argc, char **argv)
         plant_destroy(plant);
         return fail(EXIT_SETUP, "cannot write %s: %s", o.log, strerror(errno));
     }
-    if (log) fputs("tick,t_s,h_m,alpha_rad,beta_rad,pulse_us,enc_plunge,enc_pitch\n", log);
+    if (log) {
+        fputs("tick,t_s,h_m,alpha_rad,beta_rad,pulse_us,enc_plunge,enc_pitch,h_dot_m_s,"
+              "alpha_dot_rad_s,beta_dot_rad_s,zeta_h1,zeta_alpha1,zeta_beta1,zeta_h2,zeta_alpha2,"
+              "zeta_beta2,U_mps,servo_latched_rad,plant_flags\n", log);
+    }
 
     static link_t link; /* the rx buffer is larger than a comfortable stack frame */
     memset(&link, 0, sizeof link);
     proto_rx_init(&link.rx);
     link.params.rx_direction = PROTO_DIR_DOWN;
+    if (o.downlink != NULL && (link.downlink = fopen(o.downlink, "wb")) == NULL) {
+        if (log) fclose(log);
+        plant_destroy(plant);
+        return fail(EXIT_SETUP, "cannot write %s: %s", o.downlink, strerror(errno));
+    }
     rc = open_link(&o, &link.fd);
     if (rc != 0) {
         if (log) fclose(log);
@@ -286,7 +415,36 @@ int main(int argc, char **argv)
         snprintf(a, sizeof a, "%" PRId64, hello.tick);
         rc = fail(EXIT_MISMATCH, "tick mismatch: expected the ready frame (tick -1), got tick %s%s", a, "");
     }
+    const long hold_ticks = lround(0.8 * (double)o.preroll_ticks);
     for (long k = 0; k < o.ticks && rc == 0; k++) {
+        if (k < o.preroll_ticks && (o.ic_h_m != 0.0 || o.ic_alpha_rad != 0.0)) {
+            /* the hand, as the host runner moves it (same expressions, same doubles) */
+            const double pi = 3.14159265358979323846;
+            double w = k >= hold_ticks ? 1.0 : 0.5 * (1.0 - cos(pi * (double)k / hold_ticks));
+            double wd = k >= hold_ticks ? 0.0 : 0.5 * pi / (hold_ticks / cfg.tick_hz) * sin(pi * (double)k / hold_ticks);
+            double x[PLANT_N_STATES] = {0}, xp[PLANT_N_STATES];
+            x[0] = w * o.ic_h_m;
+            x[1] = w * o.ic_alpha_rad;
+            x[3] = wd * o.ic_h_m;
+            x[4] = wd * o.ic_alpha_rad;
+            plant_get_state(plant, xp);
+            x[2] = xp[2];
+            x[5] = xp[5];
+            (void)plant_set_initial_state(plant, x);
+        }
+        while (inject.pos < inject.len) {
+            uint32_t itick = 0, ilen = 0;
+            (void)read_u32le(&inject, inject.pos, &itick);
+            (void)read_u32le(&inject, inject.pos + 4u, &ilen);
+            if ((long)itick > k) break;
+            if ((long)itick == k && write_all(link.fd, inject.data + inject.pos + 8u, ilen) != 0) {
+                snprintf(a, sizeof a, "%ld", k);
+                rc = fail(EXIT_IO, "link closed while sending the operator's frames of tick %s%s", a, "");
+                break;
+            }
+            inject.pos += 8u + ilen;
+        }
+        if (rc != 0) break;
         uint16_t counts[PLANT_ENC_COUNT];
         plant_read_encoders(plant, counts);
         proto_msg_t m = {.channel = PROTO_CH_HIL_SENSOR};
@@ -318,8 +476,11 @@ int main(int argc, char **argv)
             double x[PLANT_N_STATES];
             plant_get_state(plant, x);
             plant_read_encoders(plant, counts);
-            fprintf(log, "%ld,%.9g,%.9g,%.9g,%.9g,%.9g,%u,%u\n", k, plant_time_s(plant), x[0], x[1],
+            fprintf(log, "%ld,%.17g,%.17g,%.17g,%.17g,%.17g,%u,%u", k, plant_time_s(plant), x[0], x[1],
                     x[2], (double)act.servo_pulse_us, counts[0], counts[1]);
+            for (int i = 3; i < PLANT_N_STATES; i++) fprintf(log, ",%.17g", x[i]);
+            fprintf(log, ",%.17g,%.17g,%u\n", plant_airspeed_mps(plant), plant_servo_command_rad(plant),
+                    (unsigned)plant_get_flags(plant));
         }
     }
     if (rc == 0) {
@@ -329,6 +490,10 @@ int main(int argc, char **argv)
                 " frames dropped\n", o.ticks, link.other_frames, dropped);
     }
     close(link.fd);
+    if (link.downlink != NULL && (fclose(link.downlink) != 0 || link.downlink_err) && rc == 0) {
+        rc = fail(EXIT_IO, "write error on %s%s", o.downlink, "");
+    }
+    free(inject.data);
     if (log) fclose(log);
     plant_destroy(plant);
     return rc;

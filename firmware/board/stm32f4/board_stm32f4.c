@@ -289,6 +289,18 @@ size_t board_write_link_bytes(const uint8_t *buf, size_t len)
     return n;
 }
 
+void board_stm32f4_wait_link_rx(void)
+{
+    /* Masked check-then-sleep, as in board_wait_tick: a byte that lands between the check and
+     * the WFI leaves its interrupt pending, and WFI wakes on a pending interrupt. */
+    board_stm32f4_state_t *b = &board_state;
+    uint32_t primask = irq_save();
+    if (board_ring_used(&b->link_rx) == 0u) {
+        __asm__ volatile("wfi");
+    }
+    irq_restore(primask);
+}
+
 uint32_t board_get_link_rx_dropped(void)
 {
     return board_state.link_rx_dropped;
@@ -534,13 +546,9 @@ int board_init(const board_config_t *cfg)
     if (cfg == NULL || config_check(cfg) != 0) {
         return -BOARD_ERR_ARG;
     }
-    if (cfg->input_mode == BOARD_INPUT_HIL) {
-        /* Pending. HIL frames share the link and its channel table, so main's link glue will
-         * run proto_rx_step() on the link bytes, take counts from each hil_sensor_t as the
-         * tick (instead of board_wait_tick/board_read_encoder_counts) and answer with a
-         * hil_actuator_t. Refused until that glue exists. */
-        return -BOARD_ERR_UNSUPPORTED;
-    }
+    /* BOARD_INPUT_HIL: the board runs as in encoder mode (SysTick keeps board time); main's
+     * link glue takes the counts of each hil_sensor_t on the USART1 link as one tick and
+     * answers it with a hil_actuator_t (main.c, README "HIL"). */
     b->cfg = *cfg;
     b->info.emulated = detect_emulator();
     b->info.gain_flash = !b->info.emulated;
@@ -593,6 +601,11 @@ void board_get_info(board_info_t *info)
 static void servo_neutral_now(const board_stm32f4_state_t *b)
 {
     TIM_CCR1(TIM2_BASE) = b->neutral_compare;
+}
+
+bool board_stm32f4_detect_emulator(void)
+{
+    return detect_emulator();
 }
 
 static bool board_emulated_now(void)

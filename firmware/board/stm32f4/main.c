@@ -1,10 +1,45 @@
-/* main.c: the STM32F4 firmware: init the board, then one app_step() per tick; board glue only, no control decisions here. */
+/* main.c: the STM32F4 firmware: init the board, then one app_step() per tick with the link glue of link.h; board glue only, no control decisions here. */
 #include <stddef.h>
 #include <stdint.h>
 #include <string.h>
 
 #include "app.h"
 #include "board_stm32f4.h"
+#include "link.h"
+#include "proto_crc.h"
+
+/*
+ * Two tick sources, one link (USART1; USART2 stays off):
+ * - encoder mode (hardware): SysTick paces the tick; commands, acks, status and telemetry
+ *   share the link.
+ * - HIL mode (chosen when running in an emulator, where no quadrature decoder or PWM pin
+ *   exists): each hil_sensor_t from the plant server (hostsim/server) is one tick; it is
+ *   answered with a hil_actuator_t carrying the servo pulse, then the tick's acks and
+ *   telemetry follow on the same link, multiplexed by channel. The plant server is then the
+ *   only peer: it also carries the operator's signed frames (injected before the sensor frame
+ *   of the tick they belong to) and hands every downlink frame to the ground-station side.
+ *   Telemetry decimation is HIL_TELEMETRY_DECIMATION (bytes on the link are host time).
+ *   Per tick at most one gain_entry_t and APP_MAX_CMDS_PER_TICK requests may precede the
+ *   sensor frame: the link stops decoding there until the next tick, so a sensor frame behind
+ *   more than that waits for a tick that never comes (the plant server reports a missing reply).
+ *
+ * Link key: a record in flash sector 11 (key_record_t below, linker symbol _key_record). An
+ * erased or corrupt record leaves the key invalid: every signed frame is refused.
+ */
+
+#define HIL_TELEMETRY_DECIMATION 10u
+#define KEY_RECORD_MAGIC 0x3159454Bu /* "KEY1" little-endian */
+
+/* The flash key record; little-endian, 44 bytes; crc32c = proto_crc32c(0, bytes 0..39). */
+typedef struct {
+    uint32_t magic;
+    uint32_t key_bytes; /* PROTO_KEY_BYTES */
+    uint8_t key[PROTO_KEY_BYTES];
+    uint32_t crc32c;
+} key_record_t;
+static_assert(sizeof(key_record_t) == 8u + PROTO_KEY_BYTES + 4u, "key record has no padding");
+
+extern const key_record_t _key_record; /* stm32f405.ld: start of flash sector 11 */
 
 static_assert((int)ENC_PLUNGE == (int)BOARD_ENC_PLUNGE && (int)ENC_PITCH == (int)BOARD_ENC_PITCH &&
                   (int)ENC_COUNT == (int)BOARD_ENC_COUNT,
@@ -40,9 +75,91 @@ static uint32_t pulse_us_to_ns(float pulse_us)
     return (uint32_t)(pulse_us * 1000.0f + 0.5f);
 }
 
+/* 1 and the key copied out when the record is intact, else 0 (key left zero). */
+static uint8_t load_key(uint8_t key[PROTO_KEY_BYTES])
+{
+    key_record_t rec;
+    memcpy(&rec, &_key_record, sizeof rec);
+    uint32_t crc = proto_crc32c(0u, (const uint8_t *)&rec, offsetof(key_record_t, crc32c));
+    if (rec.magic != KEY_RECORD_MAGIC || rec.key_bytes != PROTO_KEY_BYTES || crc != rec.crc32c) {
+        memset(key, 0, PROTO_KEY_BYTES);
+        return 0u;
+    }
+    memcpy(key, rec.key, PROTO_KEY_BYTES);
+    return 1u;
+}
+
+/* Hand queued bytes to the tx ring (never blocks: what does not fit stays in the outbox). */
+static void link_drain(link_state_t *ls)
+{
+    const uint8_t *tx;
+    size_t pending = link_tx_peek(ls, &tx);
+    if (pending != 0u) {
+        link_tx_consume(ls, board_write_link_bytes(tx, pending));
+    }
+}
+
+/* After link_tx: an accepted OP_TEST_END ends the run once its ack has left (board_exit also
+ * flushes the tx ring, polled). */
+static void maybe_test_end(link_state_t *ls)
+{
+    int code = 0;
+    if (!link_test_end(ls, &code)) {
+        return;
+    }
+    while (link_tx_peek(ls, &(const uint8_t *){NULL}) != 0u) {
+        link_drain(ls);
+    }
+    board_exit(code);
+}
+
+/* HIL lockstep: one app_step per hil_sensor_t, answered first with the hil_actuator_t of the
+ * same tick, then the tick's acks and telemetry. */
+_Noreturn static void run_hil(app_state_t *app, const app_params_t *ap, const link_params_t *lp,
+                              link_state_t *ls, app_out_t *out, uint8_t rxbuf[LINK_RX_BUF])
+{
+    /* Ready: the USART drops bytes until board_init enabled it, so the plant server waits for
+     * this hil_actuator_t{tick = -1, neutral} before it sends tick 0. */
+    if (link_tx_hil_actuator(ls, lp, -1, ap->servo.pulse_neutral_us) != 0) {
+        board_fatal("hil ready frame");
+    }
+    link_drain(ls);
+    app_in_t in;
+    memset(&in, 0, sizeof in);
+    for (;;) {
+        link_drain(ls); /* a full tx ring (hardware link) keeps the rest in the outbox */
+        size_t n = board_read_link_bytes(rxbuf, link_rx_space(ls));
+        (void)link_rx(ls, lp, app, rxbuf, n);
+        aeroctl_msgs_hil_sensor_t hs;
+        if (!link_take_hil_sensor(ls, &hs)) {
+            if (n == 0u) {
+                board_stm32f4_wait_link_rx();
+            }
+            continue;
+        }
+        /* Tick numbering as on every board: the first tick after init is 1. */
+        in.tick = (uint32_t)hs.tick + 1u;
+        in.overrun = false;
+        in.enc_raw_counts[ENC_PLUNGE] = (uint16_t)hs.enc_raw_counts[0];
+        in.enc_raw_counts[ENC_PITCH] = (uint16_t)hs.enc_raw_counts[1];
+        link_fill_in(ls, &in);
+        (void)app_step(app, ap, &in, out);
+        (void)board_write_servo_pulse_ns(pulse_us_to_ns(out->pulse_us));
+        if (link_tx_hil_actuator(ls, lp, hs.tick, out->pulse_us) != 0) {
+            board_fatal("hil reply: outbox full");
+        }
+        link_tx(ls, lp, app, ap, out, in.tick, board_get_time_us());
+        link_drain(ls);
+        maybe_test_end(ls);
+    }
+}
+
 int main(void)
 {
-    const board_config_t cfg = BOARD_CONFIG_DEFAULT;
+    board_config_t cfg = BOARD_CONFIG_DEFAULT;
+    if (board_stm32f4_detect_emulator()) {
+        cfg.input_mode = BOARD_INPUT_HIL;
+    }
     int rc = board_init(&cfg);
     if (rc != 0) {
         board_fatal(board_err_name((board_err_t)-rc));
@@ -51,6 +168,8 @@ int main(void)
     static app_params_t params;
     static app_state_t state;
     static app_out_t out;
+    static link_state_t ls;
+    static link_params_t lp;
     static const gains_storage_t storage = {
         .ctx = NULL,
         .slot_size = 16384u,
@@ -63,9 +182,24 @@ int main(void)
         board_fatal("gain slot size");
     }
     app_params_default(&params, (float)cfg.tick_hz, &storage);
-    /* No built-in gain set yet (build/gen/gains_default.h): arming is refused until a set is
-     * uploaded or found in storage. */
+    if (cfg.input_mode == BOARD_INPUT_HIL) {
+        params.telemetry_decimation = HIL_TELEMETRY_DECIMATION;
+    }
+    /* No built-in gain set (build/gen/gains_default.h is for test images): arming is refused
+     * until a set is uploaded and committed over the link, or found in storage. */
     (void)app_init(&state, &params, NULL);
+
+    memset(&lp, 0, sizeof lp);
+    lp.proto.rx_direction = PROTO_DIR_UP;
+    lp.proto.key_valid = load_key(lp.proto.key);
+    lp.tick_hz = (float)cfg.tick_hz;
+    lp.status_period_ticks = cfg.input_mode == BOARD_INPUT_HIL ? 0u : cfg.tick_hz / 2u;
+    memcpy(lp.fw_version, "aeroctl-f4", 10);
+    link_init(&ls);
+    static uint8_t rxbuf[LINK_RX_BUF];
+    if (cfg.input_mode == BOARD_INPUT_HIL) {
+        run_hil(&state, &params, &lp, &ls, &out, rxbuf);
+    }
 
     app_in_t in;
     memset(&in, 0, sizeof in);
@@ -74,11 +208,13 @@ int main(void)
         in.tick = board_get_tick_count();
         in.overrun = missed != 0u;
         board_read_encoder_counts(in.enc_raw_counts);
-        /* Link layer pending: bytes -> app_cmd_t and app_out -> frames belong to the core's
-         * link layer (proto_rx_step + command/telemetry mapping), which has not landed. */
-        in.cmds = NULL;
-        in.n_cmds = 0u;
+        size_t n = board_read_link_bytes(rxbuf, link_rx_space(&ls));
+        (void)link_rx(&ls, &lp, &state, rxbuf, n);
+        link_fill_in(&ls, &in);
         (void)app_step(&state, &params, &in, &out);
         (void)board_write_servo_pulse_ns(pulse_us_to_ns(out.pulse_us));
+        link_tx(&ls, &lp, &state, &params, &out, in.tick, board_get_time_us());
+        link_drain(&ls);
+        maybe_test_end(&ls);
     }
 }

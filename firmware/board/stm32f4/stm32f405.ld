@@ -2,12 +2,15 @@
 /* Flash sectors 0-3 are 16 KiB, 4 is 64 KiB, 5-11 are 128 KiB (RM0090 table 5). Sector 0 holds
  * only the vector table; sectors 1 and 2 are the A/B gain slots (never linked into, so
  * flashing the ELF or HEX leaves stored gains alone; the raw .bin spans them and erases them);
- * code starts at sector 3. */
+ * code starts at sector 3. Sector 11 (the last 128 KiB) holds the link key record (README, "Link
+ * key"): never linked into either, written once per rig by provisioning (or, in emulation,
+ * by QEMU's generic loader from a throwaway key file). */
 MEMORY
 {
   FLASH_VEC (rx) : ORIGIN = 0x08000000, LENGTH = 16K
   GAINS     (r)  : ORIGIN = 0x08004000, LENGTH = 32K
-  FLASH     (rx) : ORIGIN = 0x0800C000, LENGTH = 1024K - 48K
+  FLASH     (rx) : ORIGIN = 0x0800C000, LENGTH = 1024K - 48K - 128K
+  KEYREC    (r)  : ORIGIN = 0x080E0000, LENGTH = 128K
   RAM       (rwx): ORIGIN = 0x20000000, LENGTH = 128K
 }
 
@@ -17,6 +20,7 @@ _min_stack_bytes = 8K;
 _estack = ORIGIN(RAM) + LENGTH(RAM);
 _gain_slot_a = ORIGIN(GAINS);
 _gain_slot_b = ORIGIN(GAINS) + 16K;
+_key_record = ORIGIN(KEYREC);
 
 SECTIONS
 {
