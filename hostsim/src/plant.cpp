@@ -59,6 +59,17 @@ struct Friction {
     double dir[2]; // sliding direction (sign of velocity), 0 if none
 };
 
+// The loads at one airspeed in the form deriv() consumes: rows 0 (plunge) and 1 (pitch) of
+// K, C, G and e_gust, the lag poles, and the servo row. Built from aero.at(U) when U changes
+// (the airspeed is constant over most steps): a cache of the same values, not an
+// approximation. Row 2 of K, C, G and e_gust is the servo's alone (the aerodynamic loads act
+// on rows 0 and 1 only), so the servo row is its three coefficients.
+struct Loads {
+    double U;
+    double K[2][3], C[2][3], G[2][6], e[2], F[2];
+    double p[2], Ap[2];    // lag poles, Jones amplitude times pole
+    double F2, C22, K22;   // servo row: beta'' = F2 cmd - C22 beta' - K22 beta
+};
 double sgn(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }
 
 bool active(uint64_t tick, uint64_t at, uint64_t dur) {
@@ -70,8 +81,10 @@ bool active(uint64_t tick, uint64_t at, uint64_t dur) {
 struct plant {
     RigParams rig;
     Aeroelastic aero;
-    mutable SecondOrder so_cache{};                        // aero.at(so_cache_u)
-    mutable double so_cache_u = std::numeric_limits<double>::quiet_NaN();
+    mutable Loads loads{};          // load_matrices(loads.U); U = NaN: not built yet
+    double ms[2][2], ms_inv[2][2];  // plunge/pitch block of M (U-free) and its inverse
+    double m_flap[2];               // how beta'' enters the plunge and pitch rows (M column 2)
+    double servo_rate, servo_lim;   // rate limit [rad/s], travel [rad]
     plant_config_t cfg;
     double frame_hz = 0.0, h_sub = 0.0;
     double fc[2] = {0.0, 0.0};      // Coulomb magnitudes in use [N, N m]
@@ -90,7 +103,17 @@ struct plant {
     uint16_t enc[2] = {0, 0};
     uint64_t rng = 1;
 
-    plant(const RigParams &r, const plant_config_t &c) : rig(r), aero(r), cfg(c) {}
+    plant(const RigParams &r, const plant_config_t &c) : rig(r), aero(r), cfg(c) {
+        loads.U = std::numeric_limits<double>::quiet_NaN();
+        const Eigen::Matrix3d &M = aero.mass();
+        const Eigen::Matrix2d Ms = M.topLeftCorner<2, 2>(), Mi = Ms.inverse();
+        for (int i = 0; i < 2; ++i) {
+            for (int j = 0; j < 2; ++j) { ms[i][j] = Ms(i, j); ms_inv[i][j] = Mi(i, j); }
+            m_flap[i] = M(i, 2);
+        }
+        servo_rate = rig.servo_rate_limit_rad_s;
+        servo_lim = rig.servo_travel_deg * kDeg;
+    }
 
     double airspeed(double t) const {
         const size_t n = prof_t.size();
@@ -119,72 +142,92 @@ struct plant {
         }
     }
 
+    void load_matrices(double U) const {
+        const SecondOrder so = aero.at(U);
+        Loads &L = loads;
+        for (int i = 0; i < 2; ++i) {
+            for (int j = 0; j < 3; ++j) { L.K[i][j] = so.K(i, j); L.C[i][j] = so.C(i, j); }
+            for (int j = 0; j < 6; ++j) L.G[i][j] = so.G(i, j);
+            L.e[i] = so.e_gust(i);
+            L.F[i] = so.F(i);
+            L.p[i] = so.p[i];
+            L.Ap[i] = so.A[i] * so.p[i];
+        }
+        L.F2 = so.F(2);
+        L.C22 = so.C(2, 2);
+        L.K22 = so.K(2, 2);
+        L.U = U;
+    }
+
     // Right-hand side. `fhold` (optional) receives the friction force on each axis (the holding
-    // force for a stuck axis).
-    void deriv(double t, const Vec &s, double cmd, const Friction &mode, Vec &dx,
+    // force for a stuck axis). Plain scalar code over the 14 states: the Eigen 3x3/3x6 products
+    // it replaces dominated the runner's profile (same sums, same order of terms).
+    void deriv(double t, const double *s, double cmd, const Friction &mode, double *dx,
                double *fhold) const {
         const double U = airspeed(t);
-        // The loads depend on U only; the airspeed is constant over most steps, so keep the
-        // matrices of the last U (same values as recomputing: a cache, not an approximation).
-        if (!(U == so_cache_u)) {
-            so_cache = aero.at(U);
-            so_cache_u = U;
-        }
-        const SecondOrder &so = so_cache;
-        const Eigen::Vector3d q = s.segment<3>(0), qd = s.segment<3>(3);
-        const Eigen::Matrix<double, 6, 1> z = s.segment<6>(6);
-        const double w = gust_mps(t);
+        if (!(U == loads.U)) load_matrices(U);
+        const Loads &L = loads;
+        const double *q = s, *qd = s + 3, *z = s + 6;
+        const double w = n_gusts ? gust_mps(t) : 0.0;
         double g = 0.5 * w;
-        for (int i = 0; i < 2; ++i) g += so.A[i] * so.p[i] * s(12 + i);
-        Eigen::Vector3d rhs = so.F * cmd - so.C * qd - so.K * q - so.G * z - so.e_gust * g;
-        double f_imp, m_imp;
-        impulse(t, f_imp, m_imp);
-        rhs(0) += f_imp;
-        rhs(1) += m_imp;
+        for (int i = 0; i < 2; ++i) g += L.Ap[i] * s[12 + i];
+        double r[2];
+        for (int i = 0; i < 2; ++i) {
+            const double cq = (L.C[i][0] * qd[0] + L.C[i][1] * qd[1]) + L.C[i][2] * qd[2];
+            const double kq = (L.K[i][0] * q[0] + L.K[i][1] * q[1]) + L.K[i][2] * q[2];
+            double gz = L.G[i][0] * z[0];
+            for (int j = 1; j < 6; ++j) gz += L.G[i][j] * z[j];
+            r[i] = (((L.F[i] * cmd - cq) - kq) - gz) - L.e[i] * g;
+        }
+        if (n_impulses) {
+            double f_imp, m_imp;
+            impulse(t, f_imp, m_imp);
+            r[0] += f_imp;
+            r[1] += m_imp;
+        }
         if (cfg.nonlinear_cam) {
-            const double a = q(1);
+            const double a = q[1];
             double poly = 0.0, ap = 1.0;
             for (double c : rig.cam_poly) { poly += c * ap; ap *= a; }
-            rhs(1) -= (rig.cam_k0_nm_per_rad * poly - rig.pitch_stiffness_nm_per_rad) * a;
+            r[1] -= (rig.cam_k0_nm_per_rad * poly - rig.pitch_stiffness_nm_per_rad) * a;
         }
-        // Servo row (M row 2 is the unit vector, so rhs(2) is beta'').
-        double bdd = rhs(2);
+        // Servo row (M row 2 is the unit vector, so it is beta'').
+        double bdd = ((L.F2 * cmd - L.C22 * qd[2]) - L.K22 * q[2]);
         if (!cfg.servo_ideal) {
-            const double R = rig.servo_rate_limit_rad_s, lim = rig.servo_travel_deg * kDeg;
-            if ((qd(2) >= R && bdd > 0.0) || (qd(2) <= -R && bdd < 0.0)) bdd = 0.0;
-            if ((q(2) >= lim && qd(2) >= 0.0 && bdd > 0.0) ||
-                (q(2) <= -lim && qd(2) <= 0.0 && bdd < 0.0))
+            if ((qd[2] >= servo_rate && bdd > 0.0) || (qd[2] <= -servo_rate && bdd < 0.0)) bdd = 0.0;
+            if ((q[2] >= servo_lim && qd[2] >= 0.0 && bdd > 0.0) ||
+                (q[2] <= -servo_lim && qd[2] <= 0.0 && bdd < 0.0))
                 bdd = 0.0;
         }
-        const Eigen::Matrix2d Ms = so.M.topLeftCorner<2, 2>();
-        const Eigen::Vector2d r = rhs.head<2>() - so.M.block<2, 1>(0, 2) * bdd;
+        r[0] -= m_flap[0] * bdd;
+        r[1] -= m_flap[1] * bdd;
         double f[2] = {0.0, 0.0}, acc[2] = {0.0, 0.0};
         for (int j = 0; j < 2; ++j)
             if (!mode.stuck[j]) f[j] = -fc[j] * mode.dir[j];
         if (mode.stuck[0] && mode.stuck[1]) {
-            f[0] = -r(0);
-            f[1] = -r(1);
+            f[0] = -r[0];
+            f[1] = -r[1];
         } else if (mode.stuck[0]) {
-            acc[1] = (r(1) + f[1]) / Ms(1, 1);
-            f[0] = Ms(0, 1) * acc[1] - r(0);
+            acc[1] = (r[1] + f[1]) / ms[1][1];
+            f[0] = ms[0][1] * acc[1] - r[0];
         } else if (mode.stuck[1]) {
-            acc[0] = (r(0) + f[0]) / Ms(0, 0);
-            f[1] = Ms(1, 0) * acc[0] - r(1);
+            acc[0] = (r[0] + f[0]) / ms[0][0];
+            f[1] = ms[1][0] * acc[0] - r[1];
         } else {
-            const Eigen::Vector2d a2 = Ms.inverse() * (r + Eigen::Vector2d(f[0], f[1]));
-            acc[0] = a2(0);
-            acc[1] = a2(1);
+            const double v0 = r[0] + f[0], v1 = r[1] + f[1];
+            acc[0] = ms_inv[0][0] * v0 + ms_inv[0][1] * v1;
+            acc[1] = ms_inv[1][0] * v0 + ms_inv[1][1] * v1;
         }
         if (fhold) { fhold[0] = f[0]; fhold[1] = f[1]; }
-        dx(0) = mode.stuck[0] ? 0.0 : qd(0);
-        dx(1) = mode.stuck[1] ? 0.0 : qd(1);
-        dx(2) = qd(2);
-        dx(3) = acc[0];
-        dx(4) = acc[1];
-        dx(5) = bdd;
+        dx[0] = mode.stuck[0] ? 0.0 : qd[0];
+        dx[1] = mode.stuck[1] ? 0.0 : qd[1];
+        dx[2] = qd[2];
+        dx[3] = acc[0];
+        dx[4] = acc[1];
+        dx[5] = bdd;
         for (int i = 0; i < 2; ++i) {
-            dx.segment<3>(6 + 3 * i) = -so.p[i] * z.segment<3>(3 * i) + q;
-            dx(12 + i) = -so.p[i] * s(12 + i) + w;
+            for (int j = 0; j < 3; ++j) dx[6 + 3 * i + j] = -L.p[i] * z[3 * i + j] + q[j];
+            dx[12 + i] = -L.p[i] * s[12 + i] + w;
         }
     }
 
@@ -195,7 +238,7 @@ struct plant {
         Vec probe = s, dx;
         probe(3 + j) = 0.0;
         double f[2];
-        deriv(t, probe, cmd, m, dx, f);
+        deriv(t, probe.data(), cmd, m, dx.data(), f);
         return f[j];
     }
 
@@ -320,12 +363,20 @@ struct plant {
             }
             decide_friction(t, cmd);
             const double hh = h_sub;
-            Vec k1, k2, k3, k4;
-            deriv(t, x, cmd, fr, k1, nullptr);
-            deriv(t + 0.5 * hh, x + 0.5 * hh * k1, cmd, fr, k2, nullptr);
-            deriv(t + 0.5 * hh, x + 0.5 * hh * k2, cmd, fr, k3, nullptr);
-            deriv(t + hh, x + hh * k3, cmd, fr, k4, nullptr);
-            x += (hh / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+            // RK4 over the 14 states (same arithmetic as the Eigen expressions it replaces:
+            // x + (h/2) k1, ..., x + h/6 (((k1 + 2 k2) + 2 k3) + k4)).
+            double *xs = x.data();
+            double k1[14], k2[14], k3[14], k4[14], xt[14];
+            const double h2 = 0.5 * hh, h6 = hh / 6.0;
+            deriv(t, xs, cmd, fr, k1, nullptr);
+            for (int i = 0; i < 14; ++i) xt[i] = xs[i] + h2 * k1[i];
+            deriv(t + 0.5 * hh, xt, cmd, fr, k2, nullptr);
+            for (int i = 0; i < 14; ++i) xt[i] = xs[i] + h2 * k2[i];
+            deriv(t + 0.5 * hh, xt, cmd, fr, k3, nullptr);
+            for (int i = 0; i < 14; ++i) xt[i] = xs[i] + hh * k3[i];
+            deriv(t + hh, xt, cmd, fr, k4, nullptr);
+            for (int i = 0; i < 14; ++i)
+                xs[i] = xs[i] + h6 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i]);
             after_substep(t + hh, cmd);
         }
         ++tick;
