@@ -1,3 +1,4 @@
-# `make sim`: the README's main command. Until hostsim lands it runs the flutter analysis.
+# `make sim`: the README's main command: the paper's showcase on the firmware host build.
 .PHONY: sim
-sim: flutter ## the main job: run the showcase and print where its files are
+sim: $(SETUP) $(SIM_RUNNER) ## the main job: run the paper's showcase scenarios, print the table and where the files are
+	$(Q)$(AEROCTL) showcase --out $(BUILD)/showcase

@@ -138,10 +138,10 @@ def load_scenario(path: str | Path) -> Scenario:
     return sc
 
 
-def runner_args(sc: Scenario, gains_bin: Path | None, out: Path) -> list[str]:
+def runner_args(sc: Scenario, gains_bin: Path | None, out: Path, rig_txt: Path) -> list[str]:
     """The runner's command line for a scenario."""
     exe = RUNNERS[sc.numeric]
-    a = [str(exe), "--model", sc.model, "--out", str(out), "--duration", repr(sc.duration_s),
+    a = [str(exe), "--model", sc.model, "--rig", str(rig_txt), "--out", str(out), "--duration", repr(sc.duration_s),
          "--tick-hz", repr(sc.tick_hz), "--substeps", str(sc.substeps), "--cam", sc.cam,
          "--friction", sc.friction, "--ic", f"{sc.ic_h_m!r},{sc.ic_alpha_rad!r}",
          "--seed", str(sc.seed)]
@@ -201,7 +201,13 @@ def run_scenario(sc: Scenario, out_dir: str | Path) -> tuple[Run, dict]:
         if abs(gs.tick_hz - sc.tick_hz) > 1e-9:
             raise UserError(f"gain set {sc.gains} was designed for {gs.tick_hz} Hz, scenario ticks at {sc.tick_hz} Hz")
         gains_bin = write_runner_gains(gs, out / "gains.bin")
-    args = runner_args(sc, gains_bin, out)
+    # The firmware's rig parameters come from the same model file as the plant's physics.
+    from .model import load_model
+    from .rigcodegen import write_rig_files
+
+    load_model(sc.model)  # one-line error for a bad model file before anything runs
+    _, rig_txt = write_rig_files(sc.model, out)
+    args = runner_args(sc, gains_bin, out, rig_txt)
     r = subprocess.run(args, capture_output=True, text=True)
     if r.returncode == 2:
         raise UserError((r.stderr.strip().splitlines() or ["runner failed"])[-1])

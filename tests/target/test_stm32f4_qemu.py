@@ -3,6 +3,7 @@
 import os
 import re
 import shutil
+import signal
 import socket
 import subprocess
 import tempfile
@@ -42,7 +43,7 @@ class Target:
              "-icount", "shift=0,sleep=off",
              "-chardev", f"socket,id=u0,path={path},server=on,wait=on",
              "-serial", "chardev:u0", "-kernel", str(elf)],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         deadline = time.monotonic() + 20
         while True:
@@ -101,7 +102,12 @@ class Target:
     def close(self):
         self.sock.close()
         if self.proc.poll() is None:
-            self.proc.kill()
+            # Kill the whole session: killing only `timeout` would orphan QEMU, which then
+            # spins with nobody on its socket.
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
             self.proc.wait()
         self.proc.stderr.close()
         shutil.rmtree(self.dir, ignore_errors=True)

@@ -47,7 +47,7 @@ static void die(const char *fmt, ...)
 }
 
 typedef struct {
-    const char *model, *gains, *out, *flash;
+    const char *model, *rig, *gains, *out, *flash;
     double duration_s, tick_hz, servo_hz, preroll_s;
     int substeps, open_loop, cam_nonlinear, friction, stops, decimation;
     double ic_h, ic_alpha;
@@ -57,6 +57,9 @@ typedef struct {
     double noise[2];
     unsigned long long seed;
     double gs_silent_at_s;
+    double save_at_s;         /* --save-at: SAVE_GAINS at this time (INFINITY: never) */
+    long long power_loss_bytes; /* --power-loss-after: armed at the save tick (-1: never) */
+    int boot_from_flash;      /* --boot-from-flash: no upload; report the gain set app_init loaded */
     int n_glitch, n_dropout, n_gust, n_impulse, n_overrun;
     struct { int ch; double t; int jump; long dur; } glitch[MAX_FAULTS];
     struct { int ch; double t; long dur; } dropout[MAX_FAULTS];
@@ -105,8 +108,11 @@ static int channel(const char *flag, const char *s, const char **rest)
 static void usage(FILE *f)
 {
     fprintf(f,
-            "usage: %s --model FILE --out DIR [options]\n"
+            "usage: %s --model FILE --rig FILE --out DIR [options]\n"
             "Runs the firmware (host build) against the simulated rig in lockstep.\n"
+            "  --model FILE        rig model file (the plant reads it)\n"
+            "  --rig FILE          the firmware's rig parameters from the same model file\n"
+            "                      (python -m aeroctl.rigcodegen MODEL DIR writes rig_config.txt)\n"
             "  --gains FILE        gain set in the runner's binary form (aeroctl writes it); required\n"
             "                      unless --open-loop\n"
             "  --open-loop         never arm: the servo stays at neutral\n"
@@ -125,7 +131,13 @@ static void usage(FILE *f)
             "  --overrun T:MISSED  make the tick at time T report MISSED overrun ticks\n"
             "  --gs-silent-at T    the ground station stops its heartbeat at time T\n"
             "  --flash FILE        gain storage file (default: RAM)\n"
-            "  --decimation N      firmware telemetry decimation (1)\n",
+            "  --decimation N      firmware telemetry decimation (1)\n"
+            "  --save-at T         command SAVE_GAINS at time T (while disarmed: use with --open-loop);\n"
+            "                      prints 'save: ok' on stdout when acked\n"
+            "  --power-loss-after BYTES  from the save tick on (from boot without --save-at), cut power\n"
+            "                      after BYTES bytes of gain-slot writes (erase = 1): exit status 75\n"
+            "  --boot-from-flash   upload nothing; print 'boot: rc=N NAME set=S entries=N hash=H crc32=C'\n"
+            "                      for the set app_init loaded from --flash (--gains not needed)\n",
             prog);
 }
 
@@ -141,11 +153,14 @@ static void parse(int argc, char **argv, opts_t *o)
     o->decimation = 1;
     o->gs_silent_at_s = INFINITY;
     o->seed = 1;
-    enum { O_MODEL = 256, O_GAINS, O_OUT, O_DUR, O_SPEED, O_PROFILE, O_PSTEPS, O_IC, O_PREROLL,
+    o->save_at_s = INFINITY;
+    o->power_loss_bytes = -1;
+    enum { O_MODEL = 256, O_RIG, O_GAINS, O_OUT, O_DUR, O_SPEED, O_PROFILE, O_PSTEPS, O_IC, O_PREROLL,
            O_TICK, O_SUB, O_SERVO, O_CAM, O_FRIC, O_NOSTOP, O_NOISE, O_SEED, O_GLITCH, O_DROP,
-           O_GUST, O_IMP, O_OVR, O_SILENT, O_FLASH, O_DEC, O_OPEN, O_HELP };
+           O_GUST, O_IMP, O_OVR, O_SILENT, O_FLASH, O_DEC, O_OPEN, O_HELP,
+           O_SAVE, O_PLOSS, O_BOOTFLASH };
     static const struct option lo[] = {
-        {"model", 1, 0, O_MODEL}, {"gains", 1, 0, O_GAINS}, {"out", 1, 0, O_OUT},
+        {"model", 1, 0, O_MODEL}, {"rig", 1, 0, O_RIG}, {"gains", 1, 0, O_GAINS}, {"out", 1, 0, O_OUT},
         {"duration", 1, 0, O_DUR}, {"speed", 1, 0, O_SPEED}, {"profile", 1, 0, O_PROFILE},
         {"profile-steps", 0, 0, O_PSTEPS}, {"ic", 1, 0, O_IC}, {"preroll", 1, 0, O_PREROLL},
         {"tick-hz", 1, 0, O_TICK}, {"substeps", 1, 0, O_SUB}, {"servo-hz", 1, 0, O_SERVO},
@@ -154,6 +169,8 @@ static void parse(int argc, char **argv, opts_t *o)
         {"dropout", 1, 0, O_DROP}, {"gust", 1, 0, O_GUST}, {"impulse", 1, 0, O_IMP},
         {"overrun", 1, 0, O_OVR}, {"gs-silent-at", 1, 0, O_SILENT}, {"flash", 1, 0, O_FLASH},
         {"decimation", 1, 0, O_DEC}, {"open-loop", 0, 0, O_OPEN}, {"help", 0, 0, O_HELP},
+        {"save-at", 1, 0, O_SAVE}, {"power-loss-after", 1, 0, O_PLOSS},
+        {"boot-from-flash", 0, 0, O_BOOTFLASH},
         {0, 0, 0, 0}};
     int c;
     double v[4];
@@ -162,6 +179,7 @@ static void parse(int argc, char **argv, opts_t *o)
     while ((c = getopt_long(argc, argv, "", lo, NULL)) != -1) {
         switch (c) {
         case O_MODEL: o->model = optarg; break;
+        case O_RIG: o->rig = optarg; break;
         case O_GAINS: o->gains = optarg; break;
         case O_OUT: o->out = optarg; break;
         case O_FLASH: o->flash = optarg; break;
@@ -269,14 +287,26 @@ static void parse(int argc, char **argv, opts_t *o)
         case O_SILENT: o->gs_silent_at_s = num("--gs-silent-at", optarg); break;
         case O_DEC: o->decimation = (int)num("--decimation", optarg); break;
         case O_OPEN: o->open_loop = 1; break;
+        case O_SAVE: o->save_at_s = num("--save-at", optarg); break;
+        case O_PLOSS: {
+            double b = num("--power-loss-after", optarg);
+            if (b < 0 || b > 1e9 || b != floor(b)) die("--power-loss-after: want a byte count >= 0, got '%s'", optarg);
+            o->power_loss_bytes = (long long)b;
+            break;
+        }
+        case O_BOOTFLASH: o->boot_from_flash = 1; break;
         case O_HELP: usage(stdout); exit(0);
         default: die("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
         }
     }
     if (optind < argc) die("unexpected argument '%s' (see --help)", argv[optind]);
     if (!o->model) die("--model FILE is required");
+    if (!o->rig) die("--rig FILE is required (python -m aeroctl.rigcodegen MODEL DIR)");
     if (!o->out) die("--out DIR is required");
-    if (!o->gains && !o->open_loop) die("--gains FILE is required unless --open-loop");
+    if (!o->gains && !o->open_loop && !o->boot_from_flash)
+        die("--gains FILE is required unless --open-loop or --boot-from-flash");
+    if (o->boot_from_flash && o->gains) die("--boot-from-flash: no --gains (nothing is uploaded)");
+    if (o->boot_from_flash && !o->flash) die("--boot-from-flash needs --flash FILE");
     if (!(o->duration_s > 0 && o->duration_s <= 86400)) die("--duration must be in (0, 86400] s");
     if (!(o->tick_hz >= 50 && o->tick_hz <= 20000)) die("--tick-hz must be in [50, 20000]");
     if (!(o->preroll_s >= 0.2 && o->preroll_s <= 60)) die("--preroll must be in [0.2, 60] s");
@@ -471,9 +501,26 @@ int main(int argc, char **argv)
         long k = lround(o.overrun[i].t * o.tick_hz) + pre_ticks + 1;
         if (k < 1 || board_host_inject_overrun((uint32_t)k, (uint32_t)o.overrun[i].missed)) die("bad --overrun");
     }
+    static app_rig_t rig;
+    {
+        static char text[65536];
+        FILE *rf_in = fopen(o.rig, "rb");
+        if (!rf_in) die("--rig %s: %s", o.rig, strerror(errno));
+        size_t n = fread(text, 1, sizeof text - 1, rf_in);
+        fclose(rf_in);
+        text[n] = 0;
+        char err[256];
+        if (app_rig_parse(&rig, text, err, sizeof err) != 0) die("--rig %s: %s", o.rig, err);
+    }
     board_config_t bc = BOARD_CONFIG_DEFAULT;
     bc.tick_hz = (uint32_t)lround(o.tick_hz);
-    if (o.servo_hz) bc.pwm_frame_hz = (uint32_t)lround(o.servo_hz);
+    bc.pwm_frame_hz = (uint32_t)lround(o.servo_hz ? o.servo_hz : rig.servo_pwm_frame_hz);
+    bc.pulse_neutral_ns = (uint32_t)lround(rig.servo_pulse_neutral_us * 1000.0);
+    {   /* hard output limits one degree beyond the flap travel */
+        double span_us = fabs((rig.servo_travel_deg + 1.0) * rig.servo_pulse_us_per_deg);
+        bc.pulse_min_ns = (uint32_t)lround((rig.servo_pulse_neutral_us - span_us) * 1000.0);
+        bc.pulse_max_ns = (uint32_t)lround((rig.servo_pulse_neutral_us + span_us) * 1000.0);
+    }
     int rc = board_init(&bc);
     if (rc) die("board_init: %s", board_err_name((board_err_t)-rc));
 
@@ -482,9 +529,23 @@ int main(int argc, char **argv)
     static app_out_t out;
     static const gains_storage_t storage = {
         .ctx = NULL, .slot_size = 16384u, .read = st_read, .erase = st_erase, .write = st_write};
-    app_params_default(&ap, (float)o.tick_hz, &storage);
+    if (app_params_from_rig(&ap, &rig, (float)o.tick_hz, &storage) != 0) die("--rig %s: unusable values", o.rig);
     ap.telemetry_decimation = (uint16_t)o.decimation;
-    (void)app_init(&as, &ap, NULL);
+    const int boot_rc = app_init(&as, &ap, NULL);
+    if (o.boot_from_flash) {
+        /* which set the boot loaded: crc32 over the whole active gains_set_t tells sets apart */
+        const gains_set_t *act = gains_active(&as.gains);
+        char nm[GAINS_NAME_LEN + 1] = "";
+        memcpy(nm, act->name, GAINS_NAME_LEN);
+        memcpy(gname, act->name, GAINS_NAME_LEN);
+        printf("boot: rc=%d %s set=%s entries=%u hash=", boot_rc,
+               boot_rc <= 0 && -boot_rc < GAINS_ERR_COUNT ? gains_err_names[-boot_rc] : "?", nm[0] ? nm : "-",
+               (unsigned)act->n_entries);
+        for (int i = 0; i < GAINS_HASH_LEN; i++) printf("%02x", act->hash[i]);
+        printf(" crc32=%08x\n", (unsigned)gains_crc32(0, act, sizeof *act));
+        fflush(stdout);
+    }
+    if (o.power_loss_bytes >= 0 && !isfinite(o.save_at_s)) board_host_power_loss_after(o.power_loss_bytes);
 
     if (mkdir(o.out, 0755) != 0 && errno != EEXIST) die("--out %s: %s", o.out, strerror(errno));
     char path[4096], tmp[4096];
@@ -492,13 +553,15 @@ int main(int argc, char **argv)
     snprintf(tmp, sizeof tmp, "%s/run.bin.part", o.out);
     runfile_t rf = {.f = fopen(tmp, "wb")};
     if (!rf.f) die("cannot write %s: %s", tmp, strerror(errno));
-    const int n_xhat = o.gains ? gset.entry[0].n_states : PLANT_N_STATES;
+    const int n_xhat = o.gains ? gset.entry[0].n_states
+                       : gains_active(&as.gains)->n_entries ? gains_active(&as.gains)->entry[0].n_states
+                                                            : PLANT_N_STATES;
     write_header(rf.f, &o, n_xhat, gname);
 
     const long total = pre_ticks + lround(o.duration_s * o.tick_hz);
     const long hb_every = lround(0.1 * o.tick_hz);
     const long hold_ticks = lround(0.8 * pre_ticks);
-    int upload_next = 0, committed = 0, armed_sent = 0;
+    int upload_next = 0, committed = 0, armed_sent = 0, save_sent = 0;
     uint32_t seq = 0;
     float cmd_airspeed = -1.0f;
     int exit_code = 0;
@@ -542,7 +605,15 @@ int main(int argc, char **argv)
             c->kind = APP_CMD_HEARTBEAT;
             c->seq = ++seq;
         }
-        if (k == pre_ticks && !o.open_loop && !armed_sent) {
+        if (!save_sent && t_rel >= o.save_at_s && nc < APP_MAX_CMDS_PER_TICK) {
+            app_cmd_t *c = &cmds[nc++];
+            memset(c, 0, sizeof *c);
+            c->kind = APP_CMD_SAVE_GAINS;
+            c->seq = ++seq;
+            save_sent = 1;
+            if (o.power_loss_bytes >= 0) board_host_power_loss_after(o.power_loss_bytes);
+        }
+        if (k == pre_ticks && !o.open_loop && !o.boot_from_flash && !armed_sent) {
             app_cmd_t *c = &cmds[nc++];
             memset(c, 0, sizeof *c);
             c->kind = APP_CMD_ARM;
@@ -580,10 +651,15 @@ int main(int argc, char **argv)
                         app_cmd_names[out.acks[i].kind], app_nack_names[out.acks[i].reason],
                         (int)out.acks[i].detail);
                 if (out.acks[i].kind == APP_CMD_UPLOAD_ENTRY || out.acks[i].kind == APP_CMD_COMMIT_GAINS ||
-                    out.acks[i].kind == APP_CMD_ARM)
+                    out.acks[i].kind == APP_CMD_ARM || out.acks[i].kind == APP_CMD_SAVE_GAINS)
                     exit_code = 3;
             }
         }
+        for (uint16_t i = 0; i < out.n_acks; i++)
+            if (out.acks[i].ok && out.acks[i].kind == APP_CMD_SAVE_GAINS) {
+                printf("save: ok\n");
+                fflush(stdout);
+            }
         uint32_t pulse_ns = (out.pulse_us > 0 && out.pulse_us < 4.0e6f) ? (uint32_t)(out.pulse_us * 1000.0f + 0.5f) : 0;
         (void)board_write_servo_pulse_ns(pulse_ns);
         if (plant_step(plant) != 0) die("plant_step failed");
