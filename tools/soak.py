@@ -1,0 +1,163 @@
+#!/usr/bin/env python3
+"""Soak: a long closed-loop run on the lockstep runner (firmware host build + hostsim).
+
+Default: one simulated hour at 20 m/s, schedule-1-37 gains, 0.5-count encoder noise and 16
+gusts (the runner's maximum) spread over the run. Checks, from the run file and the process:
+  * no lost telemetry: the telemetry tick counter advances by exactly the decimation each record
+    and the record count is what the duration says
+  * the run stays armed (no trip) and does not diverge
+  * bounded memory: the runner's resident set at the end is within --rss-growth-kib of the one
+    seen after the first tenth of the run (sampled from /proc every 0.2 s)
+  * the estimator tracks the truth: the estimated outputs C x^ (x^[k+1|k], the entry in use)
+    stay within --h-bound-m / --alpha-bound-rad of the true plant h, alpha after the release
+    transient (--settle-s)
+Writes DIR/soak.json and prints one summary line; exit 1 (with one line per failed check) or 0.
+Usage: tools/soak.py [--duration S] [--out DIR] [--decimation N] ...
+The bridge/logger path (aeroctl-fw on a pty -> aeroctl bridge -> LCM/rerun logs) is not part
+of this soak yet (see RELIABILITY.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "groundstation"))
+
+import numpy as np  # noqa: E402
+
+from aeroctl.analysis import classify  # noqa: E402
+from aeroctl.errors import UserError  # noqa: E402
+from aeroctl.gainset import load_gainset  # noqa: E402
+from aeroctl.rigcodegen import write_rig_files  # noqa: E402
+from aeroctl.runfile import read_run  # noqa: E402
+from aeroctl.simrun import SCHEDULE_GAINS, Scenario, ensure_runner, runner_args, write_runner_gains  # noqa: E402
+
+
+def rss_kib(pid: int) -> int | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except (FileNotFoundError, ProcessLookupError, ValueError):
+        return None
+    return None
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="soak", description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=3600.0, help="simulated seconds (3600)")
+    ap.add_argument("--out", default=str(REPO / "build" / "reliability" / "soak"))
+    ap.add_argument("--speed", type=float, default=20.0)
+    ap.add_argument("--gains", default=str(SCHEDULE_GAINS))
+    ap.add_argument("--decimation", type=int, default=100, help="telemetry every N ticks (100)")
+    ap.add_argument("--gusts", type=int, default=16, help="gusts over the run (at most 16)")
+    ap.add_argument("--gust-peak", type=float, default=2.0, help="gust peak [m/s]")
+    ap.add_argument("--h-bound-m", type=float, default=1.0e-3)
+    ap.add_argument("--alpha-bound-rad", type=float, default=math.radians(0.5))
+    ap.add_argument("--settle-s", type=float, default=2.0)
+    ap.add_argument("--rss-growth-kib", type=int, default=1024)
+    a = ap.parse_args(argv)
+    try:
+        if not (1.0 <= a.duration <= 86400):
+            raise UserError("--duration must be in [1, 86400] s")
+        if not (1 <= a.decimation <= 65535):
+            raise UserError("--decimation must be in [1, 65535]")
+        if not (0 <= a.gusts <= 16):
+            raise UserError("--gusts must be in [0, 16]")
+        return soak(a)
+    except UserError as exc:
+        print(f"soak: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def soak(a) -> int:
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    every = a.duration / (a.gusts + 1)
+    gusts = [{"t_s": every * (i + 1), "duration_s": 2.0, "peak_mps": a.gust_peak * (1 if i % 2 == 0 else -1)}
+             for i in range(a.gusts)]
+    sc = Scenario(name="soak", gains=a.gains, speed_mps=a.speed, ic_h_m=0.005, duration_s=a.duration,
+                  noise_counts=(0.5, 0.5), seed=7, faults={"gust": gusts})
+    sc.validate()
+    ensure_runner(sc.numeric)
+    gs = load_gainset(sc.gains)
+    gains_bin = write_runner_gains(gs, out / "gains.bin")
+    _, rig_txt = write_rig_files(sc.model, out)
+    args = runner_args(sc, gains_bin, out, rig_txt) + ["--decimation", str(a.decimation)]
+    t0 = time.monotonic()
+    p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    samples = []
+    while p.poll() is None:
+        r = rss_kib(p.pid)
+        if r is not None:
+            samples.append(r)
+        time.sleep(0.2)
+    err = p.stderr.read()
+    wall = time.monotonic() - t0
+    if p.returncode != 0:
+        raise UserError(f"runner exited {p.returncode}: {err.strip()[-300:]}")
+    run = read_run(out / "run.bin")
+    res = classify(run, trip_names=run.meta.get("trip_reasons"))
+    fails = []
+
+    ticks = np.asarray(run["tick"], dtype=np.int64)
+    want_records = int(round(a.duration * sc.tick_hz / a.decimation))
+    gaps = int(np.count_nonzero(np.diff(ticks) != a.decimation))
+    if gaps or abs(len(ticks) - want_records) > 1:
+        fails.append(f"telemetry: {gaps} tick gaps, {len(ticks)} records for {want_records} expected")
+    if res["verdict"] in ("tripped", "diverged"):
+        fails.append(f"verdict {res['verdict']} {res.get('tripped')}")
+
+    # estimator: C x^ vs the true outputs, entry by entry
+    t = np.asarray(run["t_s"])
+    ent = np.asarray(run["entry"])
+    n = run.meta["n_xhat"]
+    xhat = np.stack([np.asarray(run[f"xhat_{i}"]) for i in range(n)], axis=1)
+    yhat = np.full((len(t), 2), np.nan)
+    for e in np.unique(ent):
+        if e < 0:
+            continue
+        C = np.asarray(gs.entries[int(e)].C, dtype=float).reshape(2, -1)[:, :n]
+        sel = ent == e
+        yhat[sel] = xhat[sel] @ C.T
+    late = t >= a.settle_s
+    err_h = np.abs(yhat[late, 0] - np.asarray(run["h_m"])[late])
+    err_a = np.abs(yhat[late, 1] - np.asarray(run["alpha_rad"])[late])
+    max_h = float(np.nanmax(err_h)) if len(err_h) else 0.0
+    max_a = float(np.nanmax(err_a)) if len(err_a) else 0.0
+    if np.any(np.isnan(yhat[late])) or max_h > a.h_bound_m or max_a > a.alpha_bound_rad:
+        fails.append(f"estimator: max |h^-h| {max_h:.3g} m (bound {a.h_bound_m}), "
+                     f"max |a^-a| {max_a:.3g} rad (bound {a.alpha_bound_rad:.3g})")
+
+    rss_growth = None
+    if len(samples) >= 10:
+        base = max(samples[: max(1, len(samples) // 10)])
+        rss_growth = max(samples) - base
+        if rss_growth > a.rss_growth_kib:
+            fails.append(f"memory: runner RSS grew {rss_growth} KiB after the first tenth (bound {a.rss_growth_kib})")
+
+    fig = {"duration_s": a.duration, "speed_mps": a.speed, "gains": gs.name, "decimation": a.decimation,
+           "gusts": len(gusts), "records": int(len(ticks)), "tick_gaps": gaps, "verdict": res["verdict"],
+           "max_abs_alpha_deg": res["max_abs_alpha_deg"], "max_abs_h_m": res["max_abs_h_m"],
+           "estimator_max_err_h_m": max_h, "estimator_max_err_alpha_rad": max_a,
+           "rss_samples": len(samples), "rss_max_kib": max(samples) if samples else None,
+           "rss_growth_kib": rss_growth, "overruns_total": int(run["overruns_total"][-1]),
+           "glitches_total": int(run["glitches_total"][-1]), "wall_s": round(wall, 1), "failures": fails}
+    (out / "soak.json").write_text(json.dumps(fig, indent=1) + "\n")
+    print(f"soak: {a.duration:g} s simulated in {wall:.1f} s wall, {len(ticks)} records, {gaps} gaps, "
+          f"verdict {res['verdict']}, estimator max err h {max_h * 1e3:.3f} mm alpha {math.degrees(max_a):.3f} deg, "
+          f"RSS growth {rss_growth} KiB; {'FAIL' if fails else 'ok'} ({out / 'soak.json'})")
+    for f in fails:
+        print(f"soak: FAIL: {f}")
+    return 1 if fails else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
