@@ -399,6 +399,13 @@ static void tick_setup(board_stm32f4_state_t *b)
     SCB_SHPR3 = (SCB_SHPR3 & 0x00FFFFFFu) | (IRQ_PRIORITY << 24);
     b->ticks = 0u;
     b->ticks_seen = 0u;
+    if (b->cfg.input_mode == BOARD_INPUT_HIL) {
+        /* HIL: the sensor frames are the tick, so SysTick stays off (board time and the tick
+         * count stay 0; board_wait_tick must not be called). Under QEMU -icount sleep=off an
+         * idle guest with a live SysTick spins through virtual milliseconds while it waits for
+         * the next frame; without a timer the guest sleeps until the USART interrupt. */
+        return;
+    }
     SYST_CSR = SYST_CSR_ENABLE | SYST_CSR_TICKINT | SYST_CSR_CLKSOURCE;
 }
 
@@ -546,7 +553,7 @@ int board_init(const board_config_t *cfg)
     if (cfg == NULL || config_check(cfg) != 0) {
         return -BOARD_ERR_ARG;
     }
-    /* BOARD_INPUT_HIL: the board runs as in encoder mode (SysTick keeps board time); main's
+    /* BOARD_INPUT_HIL: the board runs as in encoder mode but without SysTick (tick_setup); main's
      * link glue takes the counts of each hil_sensor_t on the USART1 link as one tick and
      * answers it with a hil_actuator_t (main.c, README "HIL"). */
     b->cfg = *cfg;

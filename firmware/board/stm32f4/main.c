@@ -19,9 +19,8 @@
  *   only peer: it also carries the operator's signed frames (injected before the sensor frame
  *   of the tick they belong to) and hands every downlink frame to the ground-station side.
  *   Telemetry decimation is HIL_TELEMETRY_DECIMATION (bytes on the link are host time).
- *   Per tick at most one gain_entry_t and APP_MAX_CMDS_PER_TICK requests may precede the
- *   sensor frame: the link stops decoding there until the next tick, so a sensor frame behind
- *   more than that waits for a tick that never comes (the plant server reports a missing reply).
+ *   The glue routes whole frames: sensor frames pace the tick, all others go to the link in
+ *   stream order (run_hil below says why).
  *
  * Link key: a record in flash sector 11 (key_record_t below, linker symbol _key_record). An
  * erased or corrupt record leaves the key invalid: every signed frame is refused.
@@ -107,50 +106,114 @@ static void maybe_test_end(link_state_t *ls)
     if (!link_test_end(ls, &code)) {
         return;
     }
-    while (link_tx_peek(ls, &(const uint8_t *){NULL}) != 0u) {
+    const uint8_t *tx = NULL;
+    while (link_tx_peek(ls, &tx) != 0u) {
         link_drain(ls);
     }
     board_exit(code);
 }
 
-/* HIL lockstep: one app_step per hil_sensor_t, answered first with the hil_actuator_t of the
- * same tick, then the tick's acks and telemetry. */
-_Noreturn static void run_hil(app_state_t *app, const app_params_t *ap, const link_params_t *lp,
-                              link_state_t *ls, app_out_t *out, uint8_t rxbuf[LINK_RX_BUF])
+/* HIL router state: the byte stream is cut into frames at the delimiter here, so sensor frames
+ * never wait behind requests in the link's inbox (see "Why the glue routes frames" below). */
+typedef struct {
+    uint8_t frame[PROTO_WIRE_MAX]; /* wire bytes of the frame being received, delimiter last */
+    size_t len;
+    bool discarding;               /* an oversize frame: drop up to the next delimiter */
+    uint32_t oversize, inbox_full; /* frames dropped by the router */
+    proto_rx_state_t rx;           /* decodes hil_sensor_t frames only */
+    proto_msg_t msg;
+} hil_router_t;
+
+/* True when a complete wire frame carries channel `id` (first COBS code byte > 1: the next
+ * byte is the first decoded byte, the channel id; a code of 1 means a zero id). */
+static bool frame_is_channel(const uint8_t *wire, size_t len, uint8_t id)
 {
+    return len >= 3u && wire[0] > 1u && wire[1] == id;
+}
+
+/* One tick: the sensor frame's counts, this tick's requests, app_step, the reply, then acks and
+ * telemetry. */
+static void hil_tick(app_state_t *app, const app_params_t *ap, const link_params_t *lp,
+                     link_state_t *ls, app_out_t *out, const aeroctl_msgs_hil_sensor_t *hs)
+{
+    app_in_t in;
+    memset(&in, 0, sizeof in);
+    in.tick = (uint32_t)hs->tick + 1u; /* as on every board: the first tick after init is 1 */
+    in.overrun = false;
+    in.enc_raw_counts[ENC_PLUNGE] = (uint16_t)hs->enc_raw_counts[0];
+    in.enc_raw_counts[ENC_PITCH] = (uint16_t)hs->enc_raw_counts[1];
+    (void)link_rx(ls, lp, app, NULL, 0u);
+    link_fill_in(ls, &in);
+    (void)app_step(app, ap, &in, out);
+    (void)board_write_servo_pulse_ns(pulse_us_to_ns(out->pulse_us));
+    if (link_tx_hil_actuator(ls, lp, hs->tick, out->pulse_us) != 0) {
+        board_fatal("hil reply: outbox full");
+    }
+    /* board time is the tick count here (SysTick is off in HIL mode), as on the host's lockstep */
+    link_tx(ls, lp, app, ap, out, in.tick, (uint64_t)in.tick * 1000000u / (uint64_t)lp->tick_hz);
+    link_drain(ls);
+    maybe_test_end(ls);
+}
+
+/*
+ * HIL lockstep: one app_step per hil_sensor_t, answered first with the hil_actuator_t of the
+ * same tick. Why the glue routes frames: the link stops decoding its inbox for the tick once
+ * a gain entry (or APP_MAX_CMDS_PER_TICK requests) is queued, and a sensor frame behind them
+ * would then never be decoded: no tick, no link_tx to free the slots, a dead lock (a gain
+ * upload in HIL mode stalled at tick 0 this way). So every complete frame is looked at here:
+ * sensor frames are decoded by the router's own receiver and run the tick at once; every other
+ * frame goes to link_rx in stream order, so the requests sent before a sensor frame belong to
+ * its tick, as far as the link's per-tick limits allow (the rest follow in the next ticks).
+ */
+_Noreturn static void run_hil(app_state_t *app, const app_params_t *ap, const link_params_t *lp,
+                              link_state_t *ls, app_out_t *out, uint8_t chunk[LINK_RX_BUF])
+{
+    static hil_router_t r;
+    memset(&r, 0, sizeof r);
+    proto_rx_init(&r.rx);
+    const uint8_t sensor_id = proto_channel_table[PROTO_CH_HIL_SENSOR].id;
     /* Ready: the USART drops bytes until board_init enabled it, so the plant server waits for
      * this hil_actuator_t{tick = -1, neutral} before it sends tick 0. */
     if (link_tx_hil_actuator(ls, lp, -1, ap->servo.pulse_neutral_us) != 0) {
         board_fatal("hil ready frame");
     }
     link_drain(ls);
-    app_in_t in;
-    memset(&in, 0, sizeof in);
     for (;;) {
         link_drain(ls); /* a full tx ring (hardware link) keeps the rest in the outbox */
-        size_t n = board_read_link_bytes(rxbuf, link_rx_space(ls));
-        (void)link_rx(ls, lp, app, rxbuf, n);
-        aeroctl_msgs_hil_sensor_t hs;
-        if (!link_take_hil_sensor(ls, &hs)) {
-            if (n == 0u) {
-                board_stm32f4_wait_link_rx();
-            }
+        size_t n = board_read_link_bytes(chunk, 256u);
+        if (n == 0u) {
+            board_stm32f4_wait_link_rx();
             continue;
         }
-        /* Tick numbering as on every board: the first tick after init is 1. */
-        in.tick = (uint32_t)hs.tick + 1u;
-        in.overrun = false;
-        in.enc_raw_counts[ENC_PLUNGE] = (uint16_t)hs.enc_raw_counts[0];
-        in.enc_raw_counts[ENC_PITCH] = (uint16_t)hs.enc_raw_counts[1];
-        link_fill_in(ls, &in);
-        (void)app_step(app, ap, &in, out);
-        (void)board_write_servo_pulse_ns(pulse_us_to_ns(out->pulse_us));
-        if (link_tx_hil_actuator(ls, lp, hs.tick, out->pulse_us) != 0) {
-            board_fatal("hil reply: outbox full");
+        for (size_t i = 0; i < n; i++) {
+            uint8_t byte = chunk[i];
+            if (r.discarding) {
+                r.discarding = byte != 0u;
+                continue;
+            }
+            if (r.len == sizeof r.frame) {
+                r.oversize++;
+                r.len = 0u;
+                r.discarding = byte != 0u;
+                continue;
+            }
+            r.frame[r.len++] = byte;
+            if (byte != 0u) {
+                continue;
+            }
+            size_t len = r.len;
+            r.len = 0u;
+            if (frame_is_channel(r.frame, len, sensor_id)) {
+                size_t used = 0u;
+                if (proto_rx_step(&r.rx, &lp->proto, r.frame, len, &used, &r.msg) == 1 &&
+                    r.msg.channel == PROTO_CH_HIL_SENSOR) {
+                    const aeroctl_msgs_hil_sensor_t hs = r.msg.u.hil_sensor;
+                    hil_tick(app, ap, lp, ls, out, &hs);
+                }
+            } else if (link_rx(ls, lp, app, r.frame, len) != len) {
+                r.inbox_full++; /* the operator sent far more than the link takes per tick */
+            }
         }
-        link_tx(ls, lp, app, ap, out, in.tick, board_get_time_us());
-        link_drain(ls);
-        maybe_test_end(ls);
     }
 }
 

@@ -1,0 +1,330 @@
+"""Scenarios on the real ARM binary: the STM32F4 ELF in QEMU, the plant in the plant server.
+
+:func:`run_qemu_scenario` is the ``--target qemu`` twin of :func:`aeroctl.simrun.run_scenario`:
+
+* builds what is missing (``make firmware plant-server``);
+* generates a throwaway link key for the run and writes it as the firmware's flash key record
+  (sector 11, ``firmware/board/stm32f4/README.md`` "Link key"), which QEMU's generic loader
+  places into the emulated flash; the key never leaves the run's temporary folder;
+* boots the ELF in ``qemu-system-arm -M netduinoplus2 -icount shift=0,sleep=off`` under
+  ``timeout`` (and kills the process group on every exit path), USART1 on a UNIX socket;
+* runs ``build/host/plant_server`` on that socket in lockstep. The link is multiplexed by
+  channel: the plant server also carries the operator's frames, signed here and injected
+  before the sensor frame of the tick they belong to, so every command lands on an exact
+  tick. The schedule is the host runner's (``firmware/board/host/main_sim.c``): gain entries
+  one per tick from tick 0, commit, airspeed, a heartbeat every 0.1 s, the hand pre-roll of
+  0.5 s, ARM at the release; then ``OP_TEST_END`` on the last tick (semihosting exit 0);
+* writes ``run.bin`` with the host runner's columns: the plant's true state from the plant
+  server's log, the rest from the firmware's telemetry frames (decimation 10 in HIL mode).
+  ``flap_fb_rad``/``flap_exc_rad`` are not in ``telemetry_t`` (NaN), ``entry`` is -1 and
+  ``glitches_total`` 0 (meta ``not_on_wire`` lists them).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import shutil
+import signal
+import struct
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .analysis import classify
+from .errors import UserError
+from .gainset import load_gainset
+from .paths import BUILD_DIR, REPO_ROOT
+from .runfile import Run, read_run, write_run
+from .simrun import Scenario
+
+ELFS = {"float": BUILD_DIR / "stm32f4" / "firmware.elf", "fixed": BUILD_DIR / "stm32f4" / "firmware-fixed.elf"}
+PLANT_SERVER = BUILD_DIR / "host" / "plant_server"
+KEY_RECORD_ADDR = 0x080E0000          # stm32f405.ld: _key_record, flash sector 11
+KEY_RECORD_MAGIC = 0x3159454B         # "KEY1"
+HIL_DECIMATION = 10                   # main.c HIL_TELEMETRY_DECIMATION
+PREROLL_S = 0.5                       # the host runner's default pre-roll
+QEMU_EXIT = {0: "ok", 1: "self-test or test command failed", 2: "firmware fatal error",
+             3: "HardFault", 124: "timed out"}
+SERVER_EXIT = {1: "usage", 2: "setup", 3: "missing or late reply", 4: "tick mismatch", 5: "link I/O"}
+NOT_ON_WIRE = ["flap_fb_rad", "flap_exc_rad", "entry", "glitches_total"]
+OP = {"ARM": 1, "DISARM": 2, "SELECT_AIRSPEED": 4, "TEST_END": 11}
+
+_XNAMES = ["h_m", "alpha_rad", "beta_rad", "h_dot_m_s", "alpha_dot_rad_s", "beta_dot_rad_s",
+           "zeta_h1", "zeta_alpha1", "zeta_beta1", "zeta_h2", "zeta_alpha2", "zeta_beta2"]
+
+
+def _names(table: str) -> dict:
+    """``{"0": name, ...}`` of a core name table (firmware/core/safety.c), as the runner's meta."""
+    src = (REPO_ROOT / "firmware" / "core" / "safety.c").read_text()
+    m = re.search(table + r"\[[^]]*\]\[[^]]*\]\s*=\s*\{([^}]*)\}", src)
+    if not m:
+        raise UserError(f"firmware/core/safety.c: name table {table} not found")
+    return {str(i): n for i, n in enumerate(re.findall(r'"([^"]*)"', m.group(1)))}
+
+
+def key_record(key: bytes) -> bytes:
+    """The firmware's flash key record: magic, length, key, CRC-32C of the first 40 bytes."""
+    from .link import crc32c
+    body = struct.pack("<II", KEY_RECORD_MAGIC, len(key)) + key
+    return body + struct.pack("<I", crc32c(body))
+
+
+def ensure_built(numeric: str) -> tuple[Path, Path]:
+    elf = ELFS[numeric]
+    if not (elf.exists() and PLANT_SERVER.exists()):
+        r = subprocess.run(["make", "-s", "-C", str(REPO_ROOT), "firmware", "plant-server"],
+                           capture_output=True, text=True)
+        if r.returncode != 0 or not elf.exists() or not PLANT_SERVER.exists():
+            tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["(no output)"]
+            raise UserError(f"could not build the firmware or the plant server: {tail[0]}")
+    return elf, PLANT_SERVER
+
+
+class _Operator:
+    """Signed frames for the inject file, keyed by tick (the host runner's order in a tick)."""
+
+    def __init__(self, key: bytes):
+        from .link import Signer, load_channels
+        self.table = load_channels()
+        self.signer = Signer(key, start=1)
+        self.frames: dict[int, list[bytes]] = {}
+        self.seq = 0
+
+    def add(self, tick: int, channel: str, msg, signer=None) -> int:
+        self.seq += 1
+        msg.seq = self.seq
+        msg.utime = tick * 1000
+        self.frames.setdefault(tick, []).append((channel, msg, signer or self.signer))
+        return self.seq
+
+    def command(self, tick: int, op: int, signer=None, **fields) -> int:
+        from .link import make_command
+        return self.add(tick, "AEROCTL_COMMAND", make_command(op, 0, utime=0, **fields), signer)
+
+    def write(self, path: Path) -> None:
+        """Sign in sending order (the firmware refuses a counter that does not increase). A gain
+        entry goes last in its tick: the link decodes nothing after it until the next tick."""
+        from .link import encode_frame
+        with open(path, "wb") as f:
+            for tick in sorted(self.frames):
+                frames = sorted(self.frames[tick], key=lambda f: f[0] == "AEROCTL_GAIN_ENTRY")
+                data = b"".join(encode_frame(self.table.get(ch), m, sg) for ch, m, sg in frames)
+                f.write(struct.pack("<II", tick, len(data)) + data)
+
+
+def _refuse_unsupported(sc: Scenario) -> None:
+    if sc.speed_mps is None:
+        raise UserError(f"scenario {sc.name}: --target qemu needs a constant speed_mps (no profile)")
+    if sc.faults:
+        raise UserError(f"scenario {sc.name}: --target qemu runs no fault injection ({sorted(sc.faults)})")
+    if any(sc.noise_counts):
+        raise UserError(f"scenario {sc.name}: --target qemu has no encoder noise")
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        pass
+
+
+def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None = None,
+                      timeout_s: float | None = None) -> tuple[Run, dict]:
+    """Run ``sc`` on the emulated STM32F4 into ``out_dir`` (run.bin, plant.csv, downlink.bin).
+
+    ``forged``: ``[(t_s, op_name), ...]`` commands signed with a wrong key, injected at those
+    times after the release; the firmware must refuse them (counted as auth failures). Returns
+    the run and a result dict: :func:`classify`'s keys, the keys ``run_scenario`` adds, and
+    ``target`` details (exit codes, counters, acks, host seconds)."""
+    sc.validate()
+    _refuse_unsupported(sc)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    elf, server = ensure_built(sc.numeric)
+    if shutil.which("qemu-system-arm") is None:
+        raise UserError("qemu-system-arm is not installed (tools/setup.sh)")
+    tick_hz = sc.tick_hz
+    if abs(tick_hz - 1000.0) > 1e-9:
+        raise UserError(f"scenario {sc.name}: the F4 firmware ticks at 1000 Hz, scenario asks {tick_hz} Hz")
+    pre = int(round(PREROLL_S * tick_hz))
+    total = pre + int(round(sc.duration_s * tick_hz))
+    gs = None
+    if not sc.open_loop:
+        gs = load_gainset(sc.gains)
+        if abs(gs.tick_hz - tick_hz) > 1e-9:
+            raise UserError(f"gain set {sc.gains} was designed for {gs.tick_hz} Hz, scenario ticks at {tick_hz} Hz")
+
+    from .link import FrameDecoder, Signer, new_message
+    tmp = Path(tempfile.mkdtemp(prefix="aq"))  # short: UNIX socket paths are limited
+    qemu = srv = None
+    try:
+        key = os.urandom(32)
+        (tmp / "keyrec.bin").write_bytes(key_record(key))
+        op = _Operator(key)
+        # the host runner's schedule (main_sim.c), tick k = its loop index k
+        if gs is not None:
+            from .ops.upload import gain_entry_messages
+            entries = gain_entry_messages(gs)
+            for i, m in enumerate(entries):
+                op.add(i, "AEROCTL_GAIN_ENTRY", m)
+            op.command(len(entries), 10)  # OP_COMMIT_GAINS
+        op.command(0, OP["SELECT_AIRSPEED"], airspeed_m_s=float(sc.speed_mps))
+        hb_every = int(round(0.1 * tick_hz))
+        for k in range(0, total, hb_every):
+            hb = new_message("gs_heartbeat_t")
+            op.add(k, "AEROCTL_GS_HEARTBEAT", hb)
+        if gs is not None:
+            op.command(pre, OP["ARM"], expect_gain_set_hash=gs.set_hash())
+        forged_seqs = []
+        if forged:
+            bad = Signer(os.urandom(32), start=1 << 40)
+            for t_s, name in forged:
+                k = pre + int(round(t_s * tick_hz))
+                if not 0 <= k < total - 1:
+                    raise UserError(f"forged command at {t_s} s is outside the run")
+                forged_seqs.append(op.command(k, OP[name], signer=bad))
+        end_seq = op.command(total - 1, OP["TEST_END"], entry_index=0)
+        op.write(tmp / "inject.bin")
+
+        sock = tmp / "u0.sock"
+        budget = timeout_s if timeout_s is not None else 30.0 + 0.02 * total
+        qcmd = ["timeout", "-k", "2", f"{budget:.0f}", "qemu-system-arm", "-M", "netduinoplus2",
+                "-display", "none", "-monitor", "none", "-nodefaults",
+                "-semihosting-config", "enable=on,target=native", "-icount", "shift=0,sleep=off",
+                "-chardev", f"socket,id=u0,path={sock},server=on,wait=on", "-serial", "chardev:u0",
+                "-device", f"loader,file={tmp / 'keyrec.bin'},addr={KEY_RECORD_ADDR:#x},force-raw=on",
+                "-kernel", str(elf)]
+        scmd = [str(server), "--model", sc.model, "--connect", str(sock),
+                "--airspeed", repr(float(sc.speed_mps)), "--ticks", str(total),
+                "--ic", f"{sc.ic_h_m!r},{sc.ic_alpha_rad!r}", "--preroll-ticks", str(pre),
+                "--tick-hz", repr(tick_hz), "--substeps", str(sc.substeps), "--cam", sc.cam,
+                "--friction", sc.friction, "--log", str(out / "plant.csv"),
+                "--downlink", str(out / "downlink.bin"), "--inject", str(tmp / "inject.bin"),
+                "--reply-timeout-ms", "10000", "--connect-timeout-ms", "20000"]
+        if sc.servo_hz is not None:
+            scmd += ["--servo-hz", repr(float(sc.servo_hz))]
+        if not sc.hard_stops:
+            scmd.append("--no-stops")
+        t0 = time.monotonic()
+        qemu = subprocess.Popen(qcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                start_new_session=True)
+        srv = subprocess.Popen(scmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                               start_new_session=True, text=True)
+        try:
+            _, srv_err = srv.communicate(timeout=budget + 5)
+        except subprocess.TimeoutExpired:
+            _kill_group(srv)
+            srv_err = "plant server timed out"
+        try:
+            q_out, q_err = qemu.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            _kill_group(qemu)
+            q_out, q_err = b"", b"qemu did not exit after the run"
+        host_s = time.monotonic() - t0
+        q_rc, s_rc = qemu.returncode, srv.returncode
+    finally:
+        for p in (srv, qemu):
+            if p is not None:
+                _kill_group(p)
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    srv_lines = [ln for ln in (srv_err or "").splitlines() if ln.strip()]
+    raw = (out / "downlink.bin").read_bytes() if (out / "downlink.bin").exists() else b""
+    if q_rc != 0:
+        text = raw.decode("latin-1")
+        why = next((ln.strip() for ln in re.findall(r"(?:HARDFAULT|FATAL)[^\x00\n]*", text)), "")
+        raise UserError(f"emulated firmware exited {q_rc} ({QEMU_EXIT.get(q_rc, 'unknown')})"
+                        + (f": {why}" if why else "")
+                        + (f"; plant server: {srv_lines[-1]}" if s_rc else ""))
+    if s_rc != 0:
+        raise UserError(f"plant server exited {s_rc} ({SERVER_EXIT.get(s_rc, 'unknown')}): "
+                        + (srv_lines[-1] if srv_lines else "no message"))
+
+    dec = FrameDecoder(rx_direction="down")
+    tlm, acks = [], []
+    for r in dec.feed_bulk(raw):
+        if r.channel.name == "AEROCTL_TELEMETRY":
+            tlm.append(r.message)
+        elif r.channel.name == "AEROCTL_ACK":
+            acks.append(r.message)
+    plant = np.genfromtxt(out / "plant.csv", delimiter=",", names=True)
+    if plant.shape[0] != total:
+        raise UserError(f"plant server log has {plant.shape[0]} ticks, expected {total}")
+
+    n_xhat = gs.entries[0].n_states if gs is not None else 12
+    cols = [("t_s", "f8"), ("tick", "u4"), ("U_mps", "f8")] + [(n, "f8") for n in _XNAMES] + [
+        ("enc_h_counts", "u2"), ("enc_alpha_counts", "u2"), ("y_h_m", "f8"), ("y_alpha_rad", "f8"),
+        ("flap_fb_rad", "f8"), ("flap_exc_rad", "f8"), ("flap_cmd_rad", "f8"),
+        ("flap_applied_rad", "f8"), ("pulse_us", "f8"), ("servo_latched_rad", "f8")] + [
+        (f"xhat_{i}", "f8") for i in range(n_xhat)] + [
+        ("safety_state", "u1"), ("trip_reason", "u1"), ("entry", "i4"), ("status_bits", "u4"),
+        ("cond_mask", "u4"), ("overruns_total", "u4"), ("glitches_total", "u4"),
+        ("plant_flags", "u4"), ("stall", "u1"), ("stop", "u1")]
+    rows = [m for m in tlm if m.tick - 1 >= pre]
+    data = {n: [] for n, _ in cols}
+    for m in rows:
+        k = m.tick - 1
+        p = plant[k]
+        fl = int(p["plant_flags"])
+        eb = m.error_bits & 0xFFFFFFFF
+        vals = {"t_s": (k - pre) / tick_hz, "tick": m.tick, "U_mps": p["U_mps"],
+                "enc_h_counts": m.enc_raw_counts[0], "enc_alpha_counts": m.enc_raw_counts[1],
+                "y_h_m": m.y_plunge_m, "y_alpha_rad": m.y_pitch_rad, "flap_fb_rad": math.nan,
+                "flap_exc_rad": math.nan, "flap_cmd_rad": m.flap_cmd_rad,
+                "flap_applied_rad": m.flap_applied_rad, "pulse_us": m.servo_pulse_us,
+                "servo_latched_rad": p["servo_latched_rad"], "safety_state": m.safety_state,
+                "trip_reason": m.trip_reason, "entry": -1, "status_bits": eb & 0xFFFF,
+                "cond_mask": (eb >> 16) & 0x3FFF, "overruns_total": m.tick_overrun_count,
+                "glitches_total": 0, "plant_flags": fl, "stall": 1 if fl & 1 else 0,
+                "stop": 1 if fl & 6 else 0}
+        for n in _XNAMES:
+            vals[n] = p[n]
+        for i in range(n_xhat):
+            vals[f"xhat_{i}"] = m.xhat[i] if i < m.n_states else 0.0
+        for n, _ in cols:
+            data[n].append(vals[n])
+    columns = {n: np.asarray(data[n], dtype=t) for n, t in cols}
+    trip_names = _names("safety_trip_names")
+    last = tlm[-1] if tlm else None
+    meta = {"runner": "qemu", "elf": str(elf), "model": sc.model, "gains": sc.gains or "",
+            "gain_set_name": gs.name if gs else "", "open_loop": sc.open_loop, "tick_hz": tick_hz,
+            "substeps": sc.substeps, "servo_hz": sc.servo_hz or 0.0, "duration_s": sc.duration_s,
+            "preroll_s": PREROLL_S, "ic": [sc.ic_h_m, sc.ic_alpha_rad], "cam": sc.cam,
+            "friction": sc.friction, "hard_stops": sc.hard_stops, "n_xhat": n_xhat,
+            "fault_state_code": 2, "trip_reasons": trip_names,
+            "safety_modes": _names("safety_mode_names"), "telemetry_decimation": HIL_DECIMATION,
+            "not_on_wire": NOT_ON_WIRE}
+    write_run(out / "run.bin", columns, meta)
+    run = read_run(out / "run.bin")
+    if len(run) == 0:
+        raise UserError("the emulated firmware sent no telemetry after the release")
+    res = classify(run, trip_names=trip_names)
+    ack_by_seq = {a.seq: a for a in acks}
+    refused = [{"seq": a.seq, "op": a.request_op, "result": a.result} for a in acks if a.result != 0]
+    res["scenario"] = sc.name
+    res["runner_exit"] = 0
+    res["runner_messages"] = srv_lines
+    res["gains"] = None if gs is None else {"file": sc.gains, "name": gs.name, "hash": gs.file_sha256}
+    res["run_file"] = str(out / "run.bin")
+    res["target"] = {
+        "qemu_exit": q_rc, "elf": str(elf), "ticks": total, "host_seconds": host_s,
+        "host_ms_per_tick": 1e3 * host_s / total, "telemetry_frames": len(tlm),
+        "acks": len(acks), "refused": refused,
+        "test_end_acked": end_seq in ack_by_seq,
+        "forged_seqs": forged_seqs, "forged_acked": [s for s in forged_seqs if s in ack_by_seq],
+        "auth_failure_count": last.auth_failure_count if last else None,
+        "frames_dropped_count": last.frames_dropped_count if last else None,
+        "crc_error_count": last.crc_error_count if last else None,
+        "downlink_errors": {k.name: v for k, v in dec.errors.items() if v},
+    }
+    return run, res
