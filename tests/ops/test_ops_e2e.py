@@ -67,9 +67,9 @@ def test_e2e_upload_arm_log_decay(tmp_path):
 
         r = aeroctl(net, "upload", "--gains", PAPER, key_file=key)
         assert r.returncode == 0, r.stderr
-        r = aeroctl(net, "arm", "--gains", PAPER, key_file=key)
+        r = aeroctl(net, "airspeed", "16", key_file=key)  # first: arming needs a covered airspeed
         assert r.returncode == 0, r.stderr
-        r = aeroctl(net, "airspeed", "16", key_file=key)
+        r = aeroctl(net, "arm", "--gains", PAPER, key_file=key)
         assert r.returncode == 0, r.stderr
         # the host build may run slower than the wall clock on a loaded machine: go by its ticks
         armed_at = _status(net, key)["uptime_s"]
