@@ -32,7 +32,10 @@ BUILD = REPO / "build"
 RUNNER = BUILD / "host" / "aeroctl-sim"
 COST_HOST = BUILD / "bench" / "cost_host"
 MODEL = REPO / "gains" / "models" / "nata-1997.toml"
-GAINS = REPO / "gains" / "sets" / "paper-19p06.toml"
+# The paper's weights saturate the servo rate from a 10 mm release (the closed loop trips): the
+# benchmark closed loop is the same single point at 19.06 m/s with plunge normalised by 0.02 m,
+# which holds it (gains/sets/u19p06-h20.toml, written by aeroctl design).
+GAINS = REPO / "gains" / "sets" / "u19p06-h20.toml"
 TICK_COST = REPO / "tests" / "target" / "tick_cost.json"
 PAPER = dict(speed=19.06, ic="0.01,0", cam="nonlinear", duration=10.0)
 
@@ -55,9 +58,28 @@ def run_child(argv):
     return wall, ru.ru_utime + ru.ru_stime
 
 
+_RIG = {}
+
+
+def rig_file(tmp):
+    """The firmware's rig parameters from the model file (the runner's --rig), when the runner
+    takes one; None for a runner without the flag."""
+    if "txt" not in _RIG:
+        helptext = subprocess.run([str(RUNNER), "--help"], capture_output=True, text=True).stdout
+        _RIG["txt"] = None
+        if "--rig" in helptext:
+            from aeroctl.rigcodegen import write_rig_files
+            _RIG["txt"] = str(write_rig_files(str(MODEL), Path(tmp) / "rig")[1])
+    return _RIG["txt"]
+
+
 def runner_argv(out, gains_bin, duration, speed=PAPER["speed"], substeps=4, model=MODEL,
                 ic=PAPER["ic"], cam=PAPER["cam"], extra=()):
-    a = [str(RUNNER), "--model", str(model), "--out", str(out), "--duration", repr(duration),
+    # The rig text carries only firmware-side constants (servo calibration, encoder scales),
+    # which the Monte-Carlo model edits leave alone, so one file serves every run.
+    rig = _RIG.get("txt")
+    a = [str(RUNNER), "--model", str(model)] + (["--rig", rig] if rig else [])
+    a += ["--out", str(out), "--duration", repr(duration),
          "--speed", repr(speed), "--ic", ic, "--cam", cam, "--substeps", str(substeps)]
     a += ["--gains", str(gains_bin)] if gains_bin else ["--open-loop"]
     return a + list(extra)
@@ -68,22 +90,9 @@ _GAINSET = {}
 
 
 def paper_gainset(tmp):
-    """The paper's single-point design at 19.06 m/s, designed now with aeroctl.design (the
-    committed gains/sets/paper-19p06.toml when the current design code matches it)."""
-    from aeroctl.design import design_gainset, load_weights, default_weights
-    from aeroctl.gainset import load_gainset, write_gainset
-    from aeroctl.errors import UserError
-    from aeroctl.model import load_model
-    try:
-        gs = load_gainset(GAINS)
-    except UserError:
-        rig = load_model(MODEL)
-        w = default_weights(rig)
-        wf = REPO / "gains" / "weights" / "paper.toml"
-        if wf.exists():
-            w = load_weights(wf, w)
-        doc = design_gainset(rig, [PAPER["speed"]], "bench-paper", str(MODEL), weights=w).doc
-        gs = load_gainset(write_gainset(doc, Path(tmp) / "bench-paper.toml", force=True))
+    """The benchmark's closed loop: the committed single-point gain set at 19.06 m/s."""
+    from aeroctl.gainset import load_gainset
+    gs = load_gainset(GAINS)
     _GAINSET["gs"] = gs
     return gs
 
@@ -180,6 +189,10 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
     for ns in (1, 2, 4, 8, 16):
         sub[ns] = med([run_child(runner_argv(tmp / f"ss{ns}", gains_bin, d, substeps=ns))[1]
                        for _ in range(max(3, reps // 2))]) / d
+    # Fixed cost of one runner process: exec, dynamic linking, model/gain/rig parsing, gain
+    # upload and the shortest pre-roll (200 ticks) with a 1-tick run.
+    startup = med([run_child(runner_argv(tmp / "start", gains_bin, 0.001,
+                                         extra=["--preroll", "0.2"]))[1] for _ in range(reps)])
     micro = json.loads(subprocess.run([str(COST_HOST), str(MODEL), str(reps)], check=True,
                                       capture_output=True, text=True).stdout)
     # Where a runner tick goes: plant (4 sub-steps), observer+feedback, the rest (firmware
@@ -191,7 +204,7 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
     return {
         "scenario": "paper: 19.06 m/s, 0.01 m plunge release, nonlinear cam, Coulomb friction "
                     "on, servo limits and 50 Hz frames, quantised encoders, 1 kHz tick, 4 RK4 "
-                    "sub-steps, 10 s, closed loop with gains/sets/paper-19p06.toml",
+                    "sub-steps, 10 s, closed loop with " + str(GAINS.relative_to(REPO)),
         "runner_cpu_s": runner_cpu, "runner_wall_s": runner_wall,
         "runner_rtf_cpu": d / runner_cpu, "runner_rtf_wall": d / runner_wall,
         "numpy_loop_rtf": 1.0 / numpy_cpu_per_s,
@@ -202,6 +215,9 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
         "runner_cpu_per_tick_ns_vs_substeps": {str(k): v * 1e6 for k, v in sub.items()},
         "runner_cost_per_substep_ns": float(slope[0]),
         "runner_cost_fixed_per_tick_ns": float(slope[1]),
+        "runner_startup_cpu_s": startup,
+        "runner_startup_share_of_10s_run": startup / runner_cpu,
+        "runner_rtf_cpu_without_startup": d / max(runner_cpu - startup, 1e-9),
         "plant_step_ns_vs_substeps": micro["plant_step_ns"],
         "obs_feedback_ns_vs_states": micro["obs_feedback_ns"],
         "obs_cost_ratio_16_over_8": micro["obs_feedback_ns"]["16"] / micro["obs_feedback_ns"]["8"],
@@ -322,11 +338,16 @@ def bench_tick_cost():
             d["status"] = f"pending: {TICK_COST.relative_to(REPO)} is not JSON"
             return d
         d["source"] = str(TICK_COST.relative_to(REPO))
-        d["measured"] = tc
-        for k, v in (tc.items() if isinstance(tc, dict) else []):
-            if isinstance(v, (int, float)) and "instr" in k:
-                d.setdefault("ratio_over_floor", {})[k] = v / floor
-        d["status"] = "measured" if "ratio_over_floor" in d else "measured (no instruction key found)"
+        d["how_measured"] = tc.get("how", "")
+        # {"builds": {"float": {"armed_median": N, "disarmed_median": N, ...}, "fixed": ...}}
+        for build, b in (tc.get("builds") or {}).items():
+            if not isinstance(b, dict) or not isinstance(b.get("armed_median"), (int, float)):
+                continue
+            d.setdefault("instructions_per_tick", {})[build] = {
+                k: b[k] for k in ("armed_median", "armed_min", "armed_max", "disarmed_median")
+                if isinstance(b.get(k), (int, float))}
+            d.setdefault("ratio_over_floor", {})[build] = b["armed_median"] / floor
+        d["status"] = "measured" if "ratio_over_floor" in d else "measured (no builds.*.armed_median)"
     else:
         d["status"] = "pending: tests/target/tick_cost.json not there (make tick-cost)"
     return d
@@ -362,8 +383,7 @@ def bench_link(reps):
            "max_telemetry_hz_921600": max_rate,
            "encode_frames_per_s": med(enc), "decode_frames_per_s": med(dec),
            "decoded_ok": len(got) == n,
-           "ratio_decode_over_link_rate": med(dec) / max_rate,
-           "bridge_logger": "pending: aeroctl bridge / aeroctl log do not exist yet"}
+           "ratio_decode_over_link_rate": med(dec) / max_rate}
     # rerun: batched columns vs one log call per sample.
     try:
         import rerun as rr
@@ -438,6 +458,10 @@ def table(res):
         ("1 runner / numpy loop", f"{s['ratio_runner_over_numpy']:.0f}x", "target >= 300x"),
         ("1 runner / python-control", f"{s['ratio_runner_over_control']:.1f}x", ""),
         ("1 runner ns per RK4 sub-step", f"{s['runner_cost_per_substep_ns']:.0f}", "slope 1..16"),
+        ("1 runner ns per tick, fixed part", f"{s['runner_cost_fixed_per_tick_ns']:.0f}", "intercept"),
+        ("1 runner process start (CPU)", f"{s['runner_startup_cpu_s'] * 1e3:.2f} ms",
+         f"{s['runner_startup_share_of_10s_run']:.0%} of the 10 s run"),
+        ("1 runner RTF without the start", f"{s['runner_rtf_cpu_without_startup']:.0f}x", ""),
         ("1 observer+fb 12/8, 16/8 states", f"{s['obs_cost_ratio_12_over_8']:.2f}, "
          f"{s['obs_cost_ratio_16_over_8']:.2f}", "n^2: 2.25, 4.0"),
         ("1 tick share: plant / obs / rest", "{:.0%} / {:.0%} / {:.0%}".format(
@@ -455,7 +479,7 @@ def table(res):
         ]
     t = res["tick_cost"]
     rows.append(("3 ARM instructions per tick / floor",
-                 ", ".join(f"{v:.1f}" for v in t.get("ratio_over_floor", {}).values()) or "pending",
+                 ", ".join(f"{k} {v:.1f}x" for k, v in t.get("ratio_over_floor", {}).items()) or "pending",
                  f"floor {t['floor_instructions']}"))
     ln = res["link"]
     rows += [
@@ -467,7 +491,12 @@ def table(res):
     if "rrd_ratio_batched_over_per_sample" in ln:
         rows += [("4 rerun batched / per-sample log", f"{ln['rrd_ratio_batched_over_per_sample']:.0f}x", ""),
                  ("4 rerun per-sample rate / 1 kHz", f"{ln['rrd_ratio_per_sample_over_1khz']:.1f}x", "")]
-    rows.append(("4 bridge + logger", "pending", ""))
+    bl = ln.get("bridge_logger", {})
+    if "sustained_lossless_hz" in bl:
+        rows.append(("4 bridge + logger lossless msgs/s", f"{bl['sustained_lossless_hz']:.0f} Hz",
+                     f"{bl['ratio_over_full_tick_rate']:.1f}x the 1 kHz tick (pty flood)"))
+    else:
+        rows.append(("4 bridge + logger", str(bl.get("status", "pending")), ""))
     d = res["design"]
     rows += [("5 flutter sweep (CPU)", f"{d['flutter_sweep_cpu_s']:.2f} s",
               f"{d['flutter_sweep_over_bare_eig_grid']:.2f}x bare eig grid"),
@@ -484,6 +513,7 @@ def main():
     ap.add_argument("--quick", action="store_true", help="fewer repetitions and runs")
     ap.add_argument("--out", default=str(BUILD / "bench" / "results.json"))
     ap.add_argument("--skip-sweeps", action="store_true")
+    ap.add_argument("--skip-bridge", action="store_true", help="no bridge + logger flood")
     a = ap.parse_args()
     reps = 3 if a.quick else 7
     from aeroctl.simrun import write_runner_gains
@@ -492,6 +522,7 @@ def main():
     with tempfile.TemporaryDirectory(prefix="aeroctl-bench-") as td:
         tmp = Path(td)
         gains_bin = write_runner_gains(paper_gainset(tmp), tmp / "gains.bin")
+        rig_file(tmp)
         t0 = time.perf_counter()
         res = {"machine": {"host": platform.node(), "cpu": _cpu_name(), "cores": os.cpu_count(),
                            "python": platform.python_version(), "load_avg_at_start": os.getloadavg()},
@@ -502,6 +533,11 @@ def main():
             res["sweeps"] = bench_sweeps(tmp, gains_bin, a.quick)
         res["tick_cost"] = bench_tick_cost()
         res["link"] = bench_link(reps)
+        if not a.skip_bridge:
+            from bridge_flood import sustained_rate
+            res["link"]["bridge_logger"] = sustained_rate(
+                tmp, rates=(500, 1000) if a.quick else (500, 1000, 2000, 4000),
+                seconds=2.0 if a.quick else 4.0)
         res["design"] = bench_design(max(3, reps // 2))
         res["machine"]["load_avg_at_end"] = os.getloadavg()
         res["bench_wall_s"] = time.perf_counter() - t0
