@@ -25,9 +25,10 @@ from aeroctl.simrun import RUNNERS, write_runner_gains
 OLD = GAIN_SETS_DIR / "paper-19p06.toml"
 NEW = GAIN_SETS_DIR / "schedule-1-37.toml"
 BOOT_RE = re.compile(r"^boot: rc=(-?\d+) (\S+) set=(\S+) entries=(\d+) hash=([0-9a-f]{64}) crc32=([0-9a-f]{8})$", re.M)
-F1 = ("F1: a gain record (23096 B) does not fit the 16 KiB slot of the host and STM32 boards: "
+F1 = ("F1 (fixed on the host board: 32 KiB slots; STM32 sectors still 16 KiB): a gain record (23096 B) did not fit the slot: "
       "gains_save/gains_load return GAINS_ERR_STORAGE, so nothing is ever persisted")
 STATUS_NO_GAINS = 1
+HOST_SLOT_BYTES = 32768  # firmware/board/host/board_host.c SLOT_BYTES: slot B starts here in the flash file
 
 
 class Rig:
@@ -80,7 +81,6 @@ def test_blank_flash_boots_without_gains(rig, tmp_path):
     assert b["rc"] < 0 and b["entries"] == 0
 
 
-@pytest.mark.xfail(strict=True, reason=F1)
 def test_power_loss_at_every_step_of_a_save_leaves_old_or_new(rig, tmp_path):
     base = tmp_path / "base.bin"
     r = rig.save(base, OLD)
@@ -106,13 +106,12 @@ def test_power_loss_at_every_step_of_a_save_leaves_old_or_new(rig, tmp_path):
             assert b["crc"] == old["crc"], f"cut at {cut}: an interrupted save was loaded"
 
 
-@pytest.mark.xfail(strict=True, reason=F1)
 def test_corrupted_newest_slot_falls_back_to_the_other(rig, tmp_path):
     f = tmp_path / "two.bin"
     assert "save: ok" in rig.save(f, OLD).stdout
     assert "save: ok" in rig.save(f, NEW).stdout
     data = bytearray(f.read_bytes())
-    data[16384 + 100] ^= 0x40          # slot B holds the newer record
+    data[HOST_SLOT_BYTES + 100] ^= 0x40  # slot B holds the newer record
     f.write_bytes(bytes(data))
     b = rig.boot(f)
     assert b["rc"] == 0 and b["set"].startswith(load_gainset(OLD).name[:8]), b

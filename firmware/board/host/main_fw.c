@@ -256,7 +256,7 @@ int main(int argc, char **argv)
     static app_out_t out;
     static link_state_t ls;
     static const gains_storage_t storage = {
-        .ctx = NULL, .slot_size = 16384u, .read = st_read, .erase = st_erase, .write = st_write};
+        .ctx = NULL, .slot_size = 32768u, .read = st_read, .erase = st_erase, .write = st_write};
     if (app_params_from_rig(&ap, &rig, (float)tick_hz, &storage) != 0) die("--rig %s: unusable values", rig_path);
     (void)app_init(&as, &ap, NULL);
     link_init(&ls);

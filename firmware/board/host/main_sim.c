@@ -35,6 +35,8 @@
 
 static const char *prog = "aeroctl-sim";
 
+_Static_assert(GAINS_RECORD_BYTES <= 32768u, "a gains record must fit one host gain slot (board_host.c SLOT_BYTES)");
+
 static void die(const char *fmt, ...)
 {
     va_list ap;
@@ -528,7 +530,7 @@ int main(int argc, char **argv)
     static app_state_t as;
     static app_out_t out;
     static const gains_storage_t storage = {
-        .ctx = NULL, .slot_size = 16384u, .read = st_read, .erase = st_erase, .write = st_write};
+        .ctx = NULL, .slot_size = 32768u, .read = st_read, .erase = st_erase, .write = st_write};
     if (app_params_from_rig(&ap, &rig, (float)o.tick_hz, &storage) != 0) die("--rig %s: unusable values", o.rig);
     ap.telemetry_decimation = (uint16_t)o.decimation;
     const int boot_rc = app_init(&as, &ap, NULL);
