@@ -363,9 +363,14 @@ def slowest_oscillatory_decay(M: np.ndarray, tick_hz: float) -> float:
     The stability margin the quantised check compares: the spectral radius itself is set by the
     real lag poles of the plant (about -0.0455 U/b), which no controller number can move, so it
     would hide what quantisation does to the flutter modes.
+
+    "Oscillatory" means |Im s| above 2 pi x 0.5 Hz: the aeroelastic modes all lie above 1 Hz,
+    while the 12-state model's repeated (triple) real lag poles, perturbed by the quantisation
+    of Phi, split into pairs whose imaginary part grows like eps^(1/3); counting those would
+    report the lag pole's decay rate as a lost margin.
     """
     s = np.log(np.linalg.eigvals(M).astype(complex)) * tick_hz
-    s = s[np.abs(s.imag) > 1e-6]
+    s = s[np.abs(s.imag) > 2 * np.pi * 0.5]
     return float(np.min(-s.real))
 
 
