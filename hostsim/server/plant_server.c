@@ -483,6 +483,17 @@ int main(int argc, char **argv)
                     (unsigned)plant_get_flags(plant));
         }
     }
+    if (rc == 0 && link.downlink != NULL) {
+        /* the firmware's last frames (e.g. the ack of a test-end command) follow the last
+         * reply: keep capturing until it closes the link or stays silent for 2 s */
+        for (;;) {
+            struct pollfd pf = {.fd = link.fd, .events = POLLIN};
+            if (poll(&pf, 1, 2000) <= 0) break;
+            ssize_t n = read(link.fd, link.in, sizeof link.in);
+            if (n <= 0) break;
+            if (fwrite(link.in, 1, (size_t)n, link.downlink) != (size_t)n) link.downlink_err = 1;
+        }
+    }
     if (rc == 0) {
         uint64_t dropped = 0;
         for (int e = 0; e < PROTO_ERR_COUNT; e++) dropped += link.rx.counters.err[e];
