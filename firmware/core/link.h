@@ -66,6 +66,8 @@ typedef struct {
     float tick_hz;                   /* control tick (excitation duration s -> ticks) */
     uint32_t status_period_ticks;    /* periodic status_t; 0 = only on OP_STATUS */
     char fw_version[16];             /* status_t.fw_version, NUL padded */
+    bool hil_input;                  /* hand hil_sensor_t frames out (link_take_hil_sensor);
+                                        false: ignore and count them (hil_ignored) */
 } link_params_t;
 
 /* Counters of the link (besides the proto_counters_t of the receiver). Wrap at 2^32. */
@@ -74,6 +76,7 @@ typedef struct {
     uint32_t status_sent, status_dropped;
     uint32_t acks_sent, acks_dropped;
     uint32_t refused_by_link;             /* requests nacked before the app (hash, digest, op) */
+    uint32_t hil_ignored;                 /* hil_sensor_t frames on a board without HIL input */
 } link_counters_t;
 
 /* What one queued request came as on the wire, to answer it. */

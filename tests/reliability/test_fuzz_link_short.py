@@ -34,7 +34,6 @@ def test_bad_arguments_are_one_line_errors():
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "INPUTS" in r.stderr
 
 
-@pytest.mark.xfail(strict=True, reason="F3: an unsigned hil_sensor frame blocks the link for good on a non-HIL board")
 def test_unsigned_hil_frame_does_not_block_the_link():
     r = run("--hil-probe")
     assert r.returncode == 0, r.stdout

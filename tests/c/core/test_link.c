@@ -425,6 +425,7 @@ static void test_more_requests_than_a_tick_takes_wait_in_the_inbox(void **state)
 static void test_hil_sensor_frames_are_handed_out_one_per_take(void **state)
 {
     fx_t *f = *state;
+    f->lp.hil_input = true;
     for (int i = 0; i < 2; i++) {
         proto_msg_t m;
         memset(&m, 0, sizeof m);
@@ -446,6 +447,26 @@ static void test_hil_sensor_frames_are_handed_out_one_per_take(void **state)
     assert_int_equal(drain(f, got, 2), 1);
     assert_int_equal(got[0].channel, PROTO_CH_HIL_ACTUATOR);
     assert_true(got[0].u.hil_actuator.servo_pulse_us == 1512.5f);
+}
+
+static void test_hil_sensor_frames_without_hil_input_are_ignored_and_never_block(void **state)
+{
+    fx_t *f = *state; /* hil_input false: every board but a HIL one */
+    proto_msg_t m;
+    memset(&m, 0, sizeof m);
+    m.channel = PROTO_CH_HIL_SENSOR;
+    m.u.hil_sensor.tick = 3;
+    send_msg(f, &m);
+    send_msg(f, &m);
+    proto_msg_t c = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_ARM, 9);
+    send_msg(f, &c);
+    aeroctl_msgs_hil_sensor_t h;
+    assert_false(link_take_hil_sensor(&f->ls, &h));
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 1); /* the command behind the unsigned frames got through */
+    assert_int_equal(in.cmds[0].kind, APP_CMD_ARM);
+    assert_int_equal(link_counters(&f->ls)->hil_ignored, 2);
 }
 
 static void test_periodic_status_every_period(void **state)
@@ -508,6 +529,7 @@ int main(void)
         cmocka_unit_test_setup(test_ack_frame_fits_the_reserve_per_ack, setup),
         cmocka_unit_test_setup(test_more_requests_than_a_tick_takes_wait_in_the_inbox, setup),
         cmocka_unit_test_setup(test_hil_sensor_frames_are_handed_out_one_per_take, setup),
+        cmocka_unit_test_setup(test_hil_sensor_frames_without_hil_input_are_ignored_and_never_block, setup),
         cmocka_unit_test_setup(test_periodic_status_every_period, setup),
         cmocka_unit_test(test_rig_text_parses_and_rejects_bad_input),
     };
