@@ -20,7 +20,7 @@ fuzz: $(FUZZ_LINK) ## link bad-input campaign: FUZZ_INPUTS (100000) per seed in 
 	$(Q)fail=0; for s in $(FUZZ_SEEDS); do \
 	  echo "== fuzz_link $(FUZZ_INPUTS) inputs, seed $$s"; \
 	  $(FUZZ_LINK) $(FUZZ_INPUTS) $$s $(REL_B)/fuzz-$$s.json | grep -v '^rx_err' || fail=1; done; \
-	  echo "== hil_sensor probe (finding F3)"; $(FUZZ_LINK) --hil-probe || echo "F3 still open"; exit $$fail
+	  echo "== hil_sensor probe (F3)"; $(FUZZ_LINK) --hil-probe || fail=1; exit $$fail
 
 soak: $(SETUP) $(BUILD)/host/aeroctl-sim ## one simulated hour (SOAK_S) at 20 m/s with gusts and noise on the lockstep runner: tick continuity, memory, estimator bound
 	$(Q)$(PY) tools/soak.py --duration $(SOAK_S) --out $(REL_B)/soak

@@ -31,8 +31,8 @@
  *   live:    a valid signed status request is still acked OK afterwards
  *
  * Usage: fuzz_link [INPUTS [SEED [JSON]]]  (default 3000 inputs, seed 1). Exit 0 when no
- * invariant was violated, 1 otherwise. Known finding F3 (an unsigned hil_sensor frame blocks
- * the link for good on a non-HIL board) is measured by --hil-probe only: exit 0 if the link
+ * invariant was violated, 1 otherwise. Finding F3 (an unsigned hil_sensor frame blocked
+ * the link for good on a non-HIL board, fixed in the link) is probed by --hil-probe: exit 0 if the link
  * survives it, 1 if it goes deaf.
  */
 
