@@ -5,7 +5,7 @@
 
 CORE_DIR := firmware/core
 CORE_B := $(BUILD)/host/core
-CORE_COMMON := app ctl enc exc gains obs safety servo sha256
+CORE_COMMON := app ctl enc exc gains innov obs safety servo sha256
 CORE_FLOAT := $(CORE_COMMON) obs_float ctl_float
 CORE_FIXED := $(CORE_COMMON) obs_fixed ctl_fixed
 CORE_HDRS := $(filter-out $(CORE_DIR)/proto_%,$(wildcard $(CORE_DIR)/*.h))
@@ -81,7 +81,7 @@ $(CORE_SO_FIXED): $(call core_objs,pic,$(CORE_FIXED))
 # (obs, app) are also linked against the fixed build as test_<module>_fixed.
 CORE_TEST_DIR := tests/c/core
 CORE_TEST_B := $(BUILD)/tests/core
-CORE_TESTS := enc servo exc safety gains obs ctl app
+CORE_TESTS := enc servo exc safety gains innov obs ctl app
 CORE_TEST_BINS := $(patsubst %,$(CORE_TEST_B)/test_%,$(CORE_TESTS)) \
   $(CORE_TEST_B)/test_obs_fixed $(CORE_TEST_B)/test_app_fixed $(CORE_TEST_B)/test_link
 CORE_TEST_CFLAGS = $(CORE_CFLAGS) -I$(CORE_TEST_DIR) -O1 -g $(SAN_FLAGS)

@@ -77,6 +77,15 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
     p->safety.pitch_margin_rad = 2.0f * DEG;                   /* policy */
     p->safety.overrun_limit = 10;
     p->safety.heartbeat_timeout_ticks = (uint32_t)(0.5f * tick_hz);
+    /* policy, from the host-runner scenarios (innov.h): filtered |innovation| over 8 plunge /
+     * 4 pitch counts for 0.1 s while a counter has not changed for 0.1 s. Worst healthy run
+     * reached 21 % of the persistence (the release transient), none came near both halves. */
+    p->innov.thresh_counts[ENC_PLUNGE] = 8.0f;
+    p->innov.thresh_counts[ENC_PITCH] = 4.0f;
+    p->innov.filter_gain = 1.0f / (0.064f * tick_hz);
+    if (p->innov.filter_gain > 1.0f) p->innov.filter_gain = 1.0f;
+    p->innov.persist_ticks = (uint32_t)(0.1f * tick_hz);
+    if (p->innov.persist_ticks < 1) p->innov.persist_ticks = 1;
     p->exc.tick_hz = tick_hz;
     p->exc.max_amplitude_rad = 10.0f * DEG;
     p->ctl.blend_ticks = (uint16_t)(0.05f * tick_hz);
@@ -102,6 +111,7 @@ int app_init(app_state_t *s, const app_params_t *p, const gains_set_t *builtin)
     servo_init(&s->servo);
     exc_init(&s->exc);
     safety_init(&s->safety);
+    innov_init(&s->innov);
     gains_init(&s->gains);
     s->started = false;
     s->airspeed_m_s = 0.0f;
@@ -266,6 +276,22 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     ctl_out_t co = {0.0f, 1.0f, -1};
     ctl_step(&s->ctl, &p->ctl, set, &s->obs, &co);
 
+    /* innovation monitor, only while armed (disarmed, the hand holding the wing before a release
+     * is a real force the model lacks, and nothing moves the flap anyway). It sees the
+     * innovation of the previous tick's observer step (one tick late) with this tick's counts.
+     * Both numeric builds: obs.innov is float; in the fixed build it is the Q(q.y) innovation
+     * dequantised exactly (ldexpf of an int32: 24-bit mantissa, relative error <= 2^-24, far
+     * below a count), divided by the encoder scale here, so the check itself is float. */
+    bool sensor_bad = false;
+    if (s->safety.mode == SAFETY_ARMED && s->obs_entry >= 0) {
+        innov_in_t ii = {{s->obs.innov[0] / p->enc.m_per_count, s->obs.innov[1] / p->enc.rad_per_count},
+                         {eo.counts[ENC_PLUNGE], eo.counts[ENC_PITCH]}};
+        innov_out_t io;
+        if (innov_step(&s->innov, &p->innov, &ii, &io) == 0) sensor_bad = io.inconsistent;
+    } else {
+        innov_init(&s->innov);
+    }
+
     /* safety */
     safety_in_t si = {
         .h_m = eo.h_m,
@@ -275,6 +301,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
         .overrun = in->overrun,
         .heartbeat = sum.heartbeat,
         .invalid_cmd = sum.invalid,
+        .sensor_inconsistent = sensor_bad,
         .event = sum.event,
         .gains_valid = have_gains,
         .airspeed_covered = entry >= 0,

@@ -12,6 +12,7 @@
 #include "enc.h"
 #include "exc.h"
 #include "gains.h"
+#include "innov.h"
 #include "obs.h"
 #include "safety.h"
 #include "servo.h"
@@ -127,6 +128,7 @@ typedef struct {
     enc_params_t enc;
     servo_params_t servo;
     safety_params_t safety;
+    innov_params_t innov;
     exc_params_t exc;
     ctl_params_t ctl;
     gains_params_t gains;
@@ -159,6 +161,7 @@ typedef struct {
     servo_state_t servo;
     exc_state_t exc;
     safety_state_t safety;
+    innov_state_t innov;
     gains_state_t gains;
     bool started;                      /* encoders zeroed at the first tick */
     float airspeed_m_s;

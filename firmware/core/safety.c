@@ -10,6 +10,7 @@ static_assert(COUNT_OF(safety_mode_names) == SAFETY_MODE_COUNT, "mode names");
 
 const char safety_trip_names[SAFETY_TRIP_COUNT][CORE_NAME_LEN] = {
     "none", "stall", "plunge_travel", "pitch_travel", "enc_glitch", "overrun", "heartbeat", "invalid_cmd",
+    "sensor_inconsistent",
 };
 static_assert(COUNT_OF(safety_trip_names) == SAFETY_TRIP_COUNT, "trip names");
 
@@ -34,6 +35,7 @@ static const uint8_t trip_modes[SAFETY_TRIP_COUNT] = {
     [SAFETY_TRIP_OVERRUN] = M(SAFETY_ARMED),
     [SAFETY_TRIP_HEARTBEAT] = M(SAFETY_ARMED),
     [SAFETY_TRIP_INVALID_CMD] = M(SAFETY_ARMED),
+    [SAFETY_TRIP_SENSOR_INCONSISTENT] = M(SAFETY_ARMED),
 };
 static_assert(COUNT_OF(trip_modes) == SAFETY_TRIP_COUNT, "trip table");
 
@@ -90,6 +92,7 @@ static uint32_t conditions(const safety_state_t *s, const safety_params_t *p, co
     if (s->overruns_since_arm > p->overrun_limit) c |= B(SAFETY_TRIP_OVERRUN);
     if (s->ticks_since_heartbeat > p->heartbeat_timeout_ticks) c |= B(SAFETY_TRIP_HEARTBEAT);
     if (in->invalid_cmd) c |= B(SAFETY_TRIP_INVALID_CMD);
+    if (in->sensor_inconsistent) c |= B(SAFETY_TRIP_SENSOR_INCONSISTENT);
     return c;
 }
 

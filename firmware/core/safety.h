@@ -20,6 +20,7 @@ typedef enum {
     SAFETY_TRIP_OVERRUN,        /* tick overruns since arming > limit */
     SAFETY_TRIP_HEARTBEAT,      /* ground station silent > timeout while armed */
     SAFETY_TRIP_INVALID_CMD,    /* a malformed command arrived while armed */
+    SAFETY_TRIP_SENSOR_INCONSISTENT, /* innovation monitor: a counter stopped while the wing moves */
     SAFETY_TRIP_COUNT
 } safety_trip_t;
 extern const char safety_trip_names[SAFETY_TRIP_COUNT][CORE_NAME_LEN];
@@ -68,6 +69,7 @@ typedef struct {
     bool overrun;           /* the previous tick overran */
     bool heartbeat;         /* a valid command from the ground station arrived this tick */
     bool invalid_cmd;       /* a malformed command arrived this tick */
+    bool sensor_inconsistent; /* innov_step() flagged a stopped counter (app: only while armed) */
     safety_event_t event;   /* arm/disarm request this tick */
     bool gains_valid;       /* a validated set is active */
     bool airspeed_covered;  /* ... and has an entry for the commanded airspeed */

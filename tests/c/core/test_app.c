@@ -103,7 +103,9 @@ static void test_link_timeout_from_armed_trips_to_fault_and_servo_returns_to_neu
     }
     assert_int_equal(O.tlm.mode, SAFETY_ARMED);
     assert_true(fabsf(O.beta_rad) > 0.0f);
-    for (uint32_t k = 0; k <= P.safety.heartbeat_timeout_ticks; k++) step_cmds(NULL, 0, 500, 200);
+    /* the counts dither by one (encoder noise): a wing held still with both counts frozen
+     * against the model would trip sensor_inconsistent first (see the next test) */
+    for (uint32_t k = 0; k <= P.safety.heartbeat_timeout_ticks; k++) step_cmds(NULL, 0, (uint16_t)(500 + (k & 1)), (uint16_t)(200 + (k & 1)));
     assert_int_equal(O.tlm.mode, SAFETY_FAULT);
     assert_int_equal(O.tlm.trip, SAFETY_TRIP_HEARTBEAT);
     for (int k = 0; k < 2000 && fabsf(O.beta_rad) > 0.0f; k++) step_cmds(NULL, 0, 500, 200);
@@ -111,6 +113,37 @@ static void test_link_timeout_from_armed_trips_to_fault_and_servo_returns_to_neu
     app_ack_t a = cmd(APP_CMD_DISARM); /* clears: the condition (silence) is gone */
     assert_true(a.ok);
     assert_int_equal(a.mode, SAFETY_DISARMED);
+}
+
+static void test_counts_frozen_against_the_model_trip_sensor_inconsistent_only_when_armed(void **st)
+{
+    (void)st;
+    tu_set(&S, 1);
+    boot(&S);
+    idle(200);
+    airspeed(12.0f);
+    app_cmd_t hb = {.kind = APP_CMD_HEARTBEAT};
+    /* disarmed: the same held, frozen wing never trips (the monitor only runs armed) */
+    for (int k = 1; k <= 50; k++) step_cmds(&hb, 1, (uint16_t)(10 * k), (uint16_t)(4 * k));
+    for (int k = 0; k < 1000; k++) step_cmds(&hb, 1, 500, 200);
+    assert_int_equal(O.tlm.mode, SAFETY_DISARMED);
+    for (int k = 49; k >= 0; k--) step_cmds(&hb, 1, (uint16_t)(10 * k), (uint16_t)(4 * k));
+    idle(200);
+    assert_true(cmd(APP_CMD_ARM).ok);
+    for (int k = 1; k <= 50; k++) step_cmds(&hb, 1, (uint16_t)(10 * k), (uint16_t)(4 * k));
+    assert_int_equal(O.tlm.mode, SAFETY_ARMED);
+    /* both counters now stop (a dead cable freezes the last value) while x^ still moves: after
+     * the filter and P.innov.persist_ticks ticks the monitor trips, well before the heartbeat */
+    uint32_t k = 0;
+    while (O.tlm.mode == SAFETY_ARMED && k < 2000) {
+        step_cmds(&hb, 1, 500, 200);
+        k++;
+    }
+    assert_int_equal(O.tlm.mode, SAFETY_FAULT);
+    assert_int_equal(O.tlm.trip, SAFETY_TRIP_SENSOR_INCONSISTENT);
+    assert_true(k >= P.innov.persist_ticks);
+    assert_true(k < 4 * P.innov.persist_ticks);
+    assert_true(O.tlm.cond_mask & (1u << SAFETY_TRIP_SENSOR_INCONSISTENT));
 }
 
 static void test_invalid_command_while_armed_trips_but_only_nacks_when_disarmed(void **st)
@@ -231,6 +264,7 @@ int main(void)
         cmocka_unit_test(test_boots_disarmed_at_neutral_pulse_without_gains),
         cmocka_unit_test(test_arm_with_builtin_gains_and_covered_airspeed),
         cmocka_unit_test(test_link_timeout_from_armed_trips_to_fault_and_servo_returns_to_neutral),
+        cmocka_unit_test(test_counts_frozen_against_the_model_trip_sensor_inconsistent_only_when_armed),
         cmocka_unit_test(test_invalid_command_while_armed_trips_but_only_nacks_when_disarmed),
         cmocka_unit_test(test_upload_commit_swaps_only_while_disarmed),
         cmocka_unit_test(test_telemetry_decimation_and_content),

@@ -33,6 +33,8 @@ static uint32_t make_condition(int reason, safety_state_t *s, safety_in_t *in)
     case SAFETY_TRIP_HEARTBEAT: s->ticks_since_heartbeat = P.heartbeat_timeout_ticks; in->heartbeat = false;
         return 1u << SAFETY_TRIP_HEARTBEAT;
     case SAFETY_TRIP_INVALID_CMD: in->invalid_cmd = true; return 1u << SAFETY_TRIP_INVALID_CMD;
+    case SAFETY_TRIP_SENSOR_INCONSISTENT: in->sensor_inconsistent = true;
+        return 1u << SAFETY_TRIP_SENSOR_INCONSISTENT;
     default: return 0;
     }
 }
@@ -83,6 +85,7 @@ static void test_every_mode_condition_event_and_guard_gives_the_specified_transi
                     if (m == SAFETY_FAULT) s.trip = SAFETY_TRIP_OVERRUN;
                     safety_in_t in = quiet_in();
                     uint32_t cond = make_condition(r, &s, &in);
+                    if (r != SAFETY_TRIP_NONE) assert_true(cond & (1u << r)); /* every reason is made */
                     make_guard(g, &in);
                     in.event = (safety_event_t)ev;
                     safety_mode_t want;

@@ -1,0 +1,52 @@
+/* Innovation monitor: sustained innovation plus a stopped counter = an inconsistent sensor. */
+#include "innov.h"
+
+#include <math.h>
+
+void innov_init(innov_state_t *s)
+{
+    for (int i = 0; i < GAINS_N_OUT; i++) {
+        s->mean_abs_counts[i] = 0.0f;
+        s->idle_ticks[i] = 0;
+        s->last_counts[i] = 0;
+    }
+    s->run_ticks = 0;
+    s->primed = false;
+}
+
+static uint32_t sat_inc(uint32_t v)
+{
+    return v == UINT32_MAX ? v : v + 1u;
+}
+
+int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, innov_out_t *out)
+{
+    out->inconsistent = false;
+    for (int i = 0; i < GAINS_N_OUT; i++) out->ratio[i] = 0.0f;
+    if (!(p->filter_gain > 0.0f && p->filter_gain <= 1.0f) || p->persist_ticks < 1) return -1;
+    for (int i = 0; i < GAINS_N_OUT; i++)
+        if (!(p->thresh_counts[i] > 0.0f)) return -1;
+
+    bool over = false;
+    for (int i = 0; i < GAINS_N_OUT; i++) {
+        float e = in->innov_counts[i];
+        float a = isnan(e) ? INFINITY : fabsf(e);
+        float m = s->mean_abs_counts[i];
+        m = isinf(a) ? INFINITY : m + p->filter_gain * (a - m);
+        s->mean_abs_counts[i] = m;
+        out->ratio[i] = m / p->thresh_counts[i];
+        if (!(m < p->thresh_counts[i])) over = true;
+    }
+    s->run_ticks = over ? sat_inc(s->run_ticks) : 0u;
+
+    bool stopped = false;
+    for (int i = 0; i < GAINS_N_OUT; i++) {
+        bool same = s->primed && in->counts[i] == s->last_counts[i];
+        s->idle_ticks[i] = same ? sat_inc(s->idle_ticks[i]) : 0u;
+        s->last_counts[i] = in->counts[i];
+        if (s->idle_ticks[i] >= p->persist_ticks) stopped = true;
+    }
+    s->primed = true;
+    out->inconsistent = s->run_ticks >= p->persist_ticks && stopped;
+    return 0;
+}

@@ -1,0 +1,148 @@
+/* Innovation monitor tests: both halves of the rule, persistence, reset, bad input. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <math.h>
+#include <cmocka.h>
+
+#include "innov.h"
+
+static const innov_params_t P = {{8.0f, 4.0f}, 1.0f / 64.0f, 100};
+
+/* Steps n ticks; counts advance by dc per tick; returns the first tick (1-based) flagged, 0 none. */
+static uint32_t run(innov_state_t *s, uint32_t n, float eh, float ea, int32_t dch, int32_t dca)
+{
+    innov_in_t in = {{eh, ea}, {1000, -50}};
+    for (uint32_t k = 1; k <= n; k++) {
+        innov_out_t o;
+        in.counts[0] += dch;
+        in.counts[1] += dca;
+        assert_int_equal(innov_step(s, &P, &in, &o), 0);
+        if (o.inconsistent) return k;
+    }
+    return 0;
+}
+
+static void test_large_innovation_with_a_stopped_counter_flags_after_filter_and_persistence(void **st)
+{
+    (void)st;
+    innov_state_t s;
+    innov_init(&s);
+    /* |e_h| = 16 counts: the filter crosses 8 after ln(2)*64 ~ 44.4 ticks -> tick 45; then
+     * 100 ticks of persistence: first flag at tick 144 (run_ticks counts from 45) */
+    uint32_t k = run(&s, 1000, 16.0f, 0.0f, 1, 0);
+    assert_int_equal(k, 144);
+}
+
+static void test_large_innovation_with_moving_counters_never_flags(void **st)
+{
+    (void)st;
+    innov_state_t s;
+    innov_init(&s);
+    assert_int_equal(run(&s, 5000, 50.0f, 20.0f, 3, -1), 0); /* model mismatch, sensors alive */
+}
+
+static void test_stopped_counters_with_small_innovation_never_flag(void **st)
+{
+    (void)st;
+    innov_state_t s;
+    innov_init(&s);
+    /* wing at rest: both counters still, innovation just below the thresholds */
+    assert_int_equal(run(&s, 5000, 7.9f, -3.9f, 0, 0), 0);
+}
+
+static void test_pitch_channel_threshold_alone_is_enough(void **st)
+{
+    (void)st;
+    innov_state_t s;
+    innov_init(&s);
+    uint32_t k = run(&s, 1000, 0.0f, -40.0f, 0, 1); /* pitch innovation, plunge counter stopped */
+    assert_true(k > 100 && k < 120);
+}
+
+static void test_an_innovation_dip_restarts_the_persistence(void **st)
+{
+    (void)st;
+    innov_state_t s;
+    innov_init(&s);
+    /* over from tick ~45: 56 ticks at the end, filter ~12.6; the dip takes ~29 ticks to bring
+     * it under 8 (85 < 100), then the run resets */
+    assert_int_equal(run(&s, 100, 16.0f, 0.0f, 0, 0), 0);
+    assert_int_equal(run(&s, 200, 0.0f, 0.0f, 0, 0), 0);
+    uint32_t k = run(&s, 1000, 16.0f, 0.0f, 0, 0);
+    assert_true(k >= 100);
+}
+
+static void test_a_counter_that_moves_once_restarts_its_idle_count(void **st)
+{
+    (void)st;
+    innov_state_t s;
+    innov_init(&s);
+    assert_int_equal(run(&s, 143, 16.0f, 0.0f, 0, 0), 0);
+    assert_int_equal(run(&s, 1, 16.0f, 0.0f, 0, 0), 1); /* both idle >= 100 and run >= 100 */
+    innov_init(&s);
+    assert_int_equal(run(&s, 143, 16.0f, 0.0f, 0, 0), 0);
+    /* a new count value (a counter moved) on both channels: idle restarts from 0 */
+    innov_in_t in = {{16.0f, 0.0f}, {7, 7}};
+    innov_out_t o;
+    assert_int_equal(innov_step(&s, &P, &in, &o), 0);
+    assert_false(o.inconsistent);
+    for (int k = 0; k < 99; k++) {
+        assert_int_equal(innov_step(&s, &P, &in, &o), 0);
+        assert_false(o.inconsistent);
+    }
+    assert_int_equal(innov_step(&s, &P, &in, &o), 0);
+    assert_true(o.inconsistent);
+    assert_true(o.ratio[0] > 1.0f);
+}
+
+static void test_non_finite_innovation_counts_as_over(void **st)
+{
+    (void)st;
+    innov_state_t s;
+    innov_init(&s);
+    /* over from the first tick; the counters' idle count starts at the second (the first only
+     * primes last_counts), so 100 idle ticks at tick 101 */
+    assert_int_equal(run(&s, 1000, NAN, 0.0f, 0, 0), 101);
+    innov_init(&s);
+    assert_int_equal(run(&s, 1000, 0.0f, INFINITY, 0, 0), 101);
+}
+
+static void test_bad_params_are_refused(void **st)
+{
+    (void)st;
+    innov_state_t s;
+    innov_init(&s);
+    innov_in_t in = {{100.0f, 100.0f}, {0, 0}};
+    innov_out_t o;
+    innov_params_t p = P;
+    p.filter_gain = 0.0f;
+    assert_int_equal(innov_step(&s, &p, &in, &o), -1);
+    p = P;
+    p.filter_gain = NAN;
+    assert_int_equal(innov_step(&s, &p, &in, &o), -1);
+    p = P;
+    p.persist_ticks = 0;
+    assert_int_equal(innov_step(&s, &p, &in, &o), -1);
+    p = P;
+    p.thresh_counts[1] = -1.0f;
+    assert_int_equal(innov_step(&s, &p, &in, &o), -1);
+    assert_false(o.inconsistent);
+    assert_int_equal(s.run_ticks, 0);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_large_innovation_with_a_stopped_counter_flags_after_filter_and_persistence),
+        cmocka_unit_test(test_large_innovation_with_moving_counters_never_flags),
+        cmocka_unit_test(test_stopped_counters_with_small_innovation_never_flag),
+        cmocka_unit_test(test_pitch_channel_threshold_alone_is_enough),
+        cmocka_unit_test(test_an_innovation_dip_restarts_the_persistence),
+        cmocka_unit_test(test_a_counter_that_moves_once_restarts_its_idle_count),
+        cmocka_unit_test(test_non_finite_innovation_counts_as_over),
+        cmocka_unit_test(test_bad_params_are_refused),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
