@@ -14,7 +14,7 @@ $(BENCH_COST_HOST): bench/cost_host.c $(BENCH_LIBS) $(wildcard firmware/core/*.h
 	$(Q)g++ -o $@.tmp $@.o $(BENCH_LIBS) -lm && mv -f $@.tmp $@
 
 .PHONY: bench bench-quick
-bench: $(SETUP) $(BENCH_RUNNER) $(BENCH_COST_HOST) ## benchmarks: one table, build/bench/results.json (about 5 min)
+bench: $(SETUP) $(BENCH_RUNNER) $(BENCH_COST_HOST) ## benchmarks: one table, build/bench/results.json (1-2 min idle, must stay < 10)
 	$(Q)$(PY) bench/bench.py --out $(BENCH_DIR)/results.json
 
 bench-quick: $(SETUP) $(BENCH_RUNNER) $(BENCH_COST_HOST) ## the benchmarks with fewer repetitions and runs (smoke check)
