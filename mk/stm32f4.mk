@@ -10,7 +10,7 @@ ARM_SIZE := arm-none-eabi-size
 ARM_OBJCOPY := arm-none-eabi-objcopy
 F4_ARCH := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 F4_CFLAGS = $(F4_ARCH) $(CSTD_FLAGS) -O2 -g -fstack-usage -fcallgraph-info=su -ffunction-sections -fdata-sections \
-  -fno-common -MMD -MP -I$(F4_DIR) -Ifirmware/board -Ifirmware/core $(PROTO_CFLAGS)
+  -fno-common -MMD -MP -I$(F4_DIR) -Ifirmware/board -Ifirmware/core -I$(BUILD)/gen $(PROTO_CFLAGS)
 F4_LDFLAGS := $(F4_ARCH) --specs=nano.specs --specs=nosys.specs -nostartfiles -Wl,--gc-sections \
   -T $(F4_DIR)/stm32f405.ld
 
@@ -33,6 +33,11 @@ F4_TC_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_TC_SRC) $(call F4_CORE_SRC,$(C
 F4_TCX_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_TC_SRC) $(call F4_CORE_SRC,$(CORE_FIXED)))
 
 $(F4_OUT)/obj/%.o: %.c mk/stm32f4.mk | $(SETUP) $(PROTO_GEN_STAMP)
+
+# main.c takes the rig parameters from the generated header (mk/firmware.mk: RIG_GEN).
+$(F4_OUT)/obj/$(F4_DIR)/main.o: $(F4_DIR)/main.c $(BUILD)/gen/rig_config.h mk/stm32f4.mk | $(SETUP) $(PROTO_GEN_STAMP)
+	@mkdir -p $(dir $@)
+	$(Q)$(ARM_CC) $(F4_CFLAGS) -c $< -o $@
 	@mkdir -p $(dir $@)
 	$(Q)$(ARM_CC) $(F4_CFLAGS) -c $< -o $@
 

@@ -67,6 +67,14 @@ def _c_string(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
+def _c_float(v: float) -> str:
+    """A C float literal, "%.9g" (round-trips float32) with a point or exponent before the f."""
+    t = f"{v:.9g}"
+    if not any(c in t for c in ".en"):
+        t += ".0"
+    return t + "f"
+
+
 def render_header(path: str | Path) -> str:
     name, vals, sha = read_rig(path)
     lines = [
@@ -82,7 +90,7 @@ def render_header(path: str | Path) -> str:
         "static const app_rig_t app_rig_config = {",
         f"    .model_name = {_c_string(name)},",
     ]
-    lines += [f"    .{f} = {vals[f]:.9g}f," for f, _, _ in FIELDS]
+    lines += [f"    .{f} = {_c_float(vals[f])}," for f, _, _ in FIELDS]
     lines += ["};", "", "#endif", ""]
     return "\n".join(lines)
 

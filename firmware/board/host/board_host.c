@@ -24,6 +24,7 @@ static struct {
     int flash_fd;
     int64_t power_budget;            /* < 0: no power loss */
     struct timespec next;            /* realtime pacing deadline */
+    struct timespec boot;            /* board_init time: board_get_time_us() counts from it */
     struct { uint32_t at, missed; } overrun[MAX_OVERRUNS];
     int n_overrun;
     int configured;
@@ -93,6 +94,7 @@ int board_init(const board_config_t *cfg)
     int rc = flash_open(g.setup.flash_path);
     if (rc) return rc;
     clock_gettime(CLOCK_MONOTONIC, &g.next);
+    g.boot = g.next;
     (void)board_write_servo_pulse_ns(cfg->pulse_neutral_ns);
     return 0;
 }
@@ -187,7 +189,8 @@ uint64_t board_get_time_us(void)
         return (uint64_t)g.tick * 1000000u / g.cfg.tick_hz;
     struct timespec now;
     clock_gettime(CLOCK_MONOTONIC, &now);
-    return (uint64_t)now.tv_sec * 1000000u + (uint64_t)now.tv_nsec / 1000u;
+    int64_t ns = (int64_t)(now.tv_sec - g.boot.tv_sec) * 1000000000LL + (now.tv_nsec - g.boot.tv_nsec);
+    return ns > 0 ? (uint64_t)ns / 1000u : 0u; /* since board_init, like a board's uptime */
 }
 
 uint32_t board_get_gain_slot_bytes(void) { return SLOT_BYTES; }

@@ -7,6 +7,7 @@
 #include "board_stm32f4.h"
 #include "link.h"
 #include "proto_crc.h"
+#include "rig_config.h" /* build/gen: app_rig_config from the rig model file (aeroctl.rigcodegen) */
 
 /*
  * Two tick sources, one link (USART1; USART2 stays off):
@@ -244,7 +245,10 @@ int main(void)
     if (board_get_gain_slot_bytes() != storage.slot_size) {
         board_fatal("gain slot size");
     }
-    app_params_default(&params, (float)cfg.tick_hz, &storage);
+    /* Every physical value (encoders, servo, limits) comes from the rig model file. */
+    if (app_params_from_rig(&params, &app_rig_config, (float)cfg.tick_hz, &storage) != 0) {
+        board_fatal("rig parameters");
+    }
     if (cfg.input_mode == BOARD_INPUT_HIL) {
         params.telemetry_decimation = HIL_TELEMETRY_DECIMATION;
     }
