@@ -131,7 +131,7 @@ def test_bad_rig_file_is_a_one_line_error(tmp_path):
 def test_rig_render_is_deterministic_and_complete(tmp_path):
     h = render_header(MODEL)
     assert h == render_header(MODEL) and "static const app_rig_t app_rig_config" in h
-    assert ".servo_pulse_neutral_us = 1500f," in h and ".plunge_m_per_count = 9.99999975e-06f," not in h
+    assert ".servo_pulse_neutral_us = 1500.0f," in h and ".plunge_m_per_count = 9.99999975e-06f," not in h
     t = render_text(MODEL)
     assert "pitch_counts_per_rev = 10000" in t and "model_name = nata-1997" in t
     broken = tmp_path / "m.toml"
