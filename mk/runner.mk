@@ -15,9 +15,9 @@ $(HOSTB_B)/%.o: $(HOSTB_DIR)/%.c $(HOSTB_HDRS) | $(SETUP)
 	$(Q)gcc $(HOSTB_CFLAGS) -c $< -o $@
 
 $(SIM_RUNNER): $(HOSTB_B)/main_sim.o $(patsubst %,$(HOSTB_B)/%.o,$(HOSTB_SRCS)) $(CORE_LIB_FLOAT) $(HOSTSIM_A)
-	$(Q)g++ -o $@.tmp $^ -lm && mv $@.tmp $@
+	$(Q)g++ -static-libstdc++ -static-libgcc -o $@.tmp $^ -lm && mv $@.tmp $@
 $(SIM_RUNNER_FIXED): $(HOSTB_B)/main_sim.o $(patsubst %,$(HOSTB_B)/%.o,$(HOSTB_SRCS)) $(CORE_LIB_FIXED) $(HOSTSIM_A)
-	$(Q)g++ -o $@.tmp $^ -lm && mv $@.tmp $@
+	$(Q)g++ -static-libstdc++ -static-libgcc -o $@.tmp $^ -lm && mv $@.tmp $@
 
 .PHONY: sim-runner
 sim-runner: $(SIM_RUNNER) $(SIM_RUNNER_FIXED) ## build the host-in-the-loop runner (firmware host build + hostsim)

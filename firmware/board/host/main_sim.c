@@ -555,6 +555,9 @@ int main(int argc, char **argv)
     snprintf(tmp, sizeof tmp, "%s/run.bin.part", o.out);
     runfile_t rf = {.f = fopen(tmp, "wb")};
     if (!rf.f) die("cannot write %s: %s", tmp, strerror(errno));
+    /* One record is ~300 B per tick: a 1 MiB buffer turns 750 write calls per 10 s into 3. */
+    static char rf_buf[1 << 20];
+    setvbuf(rf.f, rf_buf, _IOFBF, sizeof rf_buf);
     const int n_xhat = o.gains ? gset.entry[0].n_states
                        : gains_active(&as.gains)->n_entries ? gains_active(&as.gains)->entry[0].n_states
                                                             : PLANT_N_STATES;
