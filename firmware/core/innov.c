@@ -9,6 +9,7 @@ void innov_init(innov_state_t *s)
         s->mean_abs_counts[i] = 0.0f;
         s->idle_ticks[i] = 0;
         s->last_counts[i] = 0;
+        s->moved[i] = false;
     }
     s->run_ticks = 0;
     s->primed = false;
@@ -39,14 +40,24 @@ int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, 
     }
     s->run_ticks = over ? sat_inc(s->run_ticks) : 0u;
 
-    bool stopped = false;
+    int n_idle = 0;
+    bool candidate = false;
     for (int i = 0; i < GAINS_N_OUT; i++) {
         bool same = s->primed && in->counts[i] == s->last_counts[i];
+        if (s->primed && !same) s->moved[i] = true;
         s->idle_ticks[i] = same ? sat_inc(s->idle_ticks[i]) : 0u;
         s->last_counts[i] = in->counts[i];
-        if (s->idle_ticks[i] >= p->persist_ticks) stopped = true;
+        if (s->idle_ticks[i] >= p->persist_ticks) {
+            n_idle++;
+            if (s->moved[i]) candidate = true; /* it was alive since arming, then stopped */
+        }
     }
     s->primed = true;
+    /* exactly one stopped counter: all still is a wing at rest or held (innov.h), which also
+     * restarts the innovation persistence, so that after a release from the hand (plunge moves
+     * at once, the pitch count only some ticks later) the hold's innovation is not counted */
+    bool stopped = candidate && n_idle < GAINS_N_OUT;
+    if (n_idle == GAINS_N_OUT) s->run_ticks = 0;
     out->inconsistent = s->run_ticks >= p->persist_ticks && stopped;
     return 0;
 }

@@ -10,9 +10,11 @@
 /*
  * The rule (all per tick, only while ARMED; the app re-inits the monitor otherwise):
  *   m_i   <- m_i + filter_gain * (|e_i| - m_i)      e_i = innovation of channel i in counts
- *   run   <- run + 1 if m_i >= thresh_counts[i] on some channel, else 0
+ *   run   <- run + 1 if m_i >= thresh_counts[i] on some channel, else 0; also 0 while every
+ *            idle_i >= persist_ticks (a held wing: see below)
  *   idle_i<- idle_i + 1 if counts_i did not change since the previous tick, else 0
- *   inconsistent = run >= persist_ticks && idle_i >= persist_ticks on some channel
+ *   inconsistent = run >= persist_ticks && idle_i >= persist_ticks on one channel that did
+ *                  change at least once since arming, while the other's idle < persist_ticks
  *
  * Why both halves. The innovation alone cannot tell a frozen pitch counter from honest model
  * mismatch: with alpha frozen at 19 m/s the observer follows the frozen alpha (|e_alpha| < 2
@@ -21,7 +23,14 @@
  * +-33 counts with every sensor healthy. Neither can a stopped counter alone: a wing at rest
  * stops both counters. A moving wing changes its counts every few ticks; a dead cable or a
  * stuck decoder does not. So the trip needs a sustained large innovation (the model says the
- * wing moves) and a counter that has not changed for the same time.
+ * wing moves) and a counter that has not changed for the same time, while the other counter
+ * did change: both counters still is a wing at rest or held by hand (operators arm before they
+ * let go of the wing: the hand is a force the model lacks, |e_h| ~70 counts, both counts
+ * frozen), so it never trips. Nor does a count that has not changed once since arming: the
+ * hand that moves the wing to its release point while armed clamps the pitch exactly (host
+ * build: plunge moves, pitch count constant for seconds, large innovation), which no check can
+ * tell from a dead pitch encoder. Not detected therefore: both encoders dropping out at once,
+ * and an encoder dead before arming (enc_healthy sees only glitches).
  *
  * A counter frozen while the wing is truly at rest gives a small innovation and is not
  * detected: no sensor check can see it, and it is harmless, since the reading is right until
@@ -44,6 +53,7 @@ typedef struct {
     uint32_t idle_ticks[GAINS_N_OUT];   /* consecutive ticks with an unchanged count */
     int32_t last_counts[GAINS_N_OUT];
     bool primed;                        /* last_counts valid */
+    bool moved[GAINS_N_OUT];            /* the count changed at least once since innov_init */
 } innov_state_t;
 
 typedef struct {

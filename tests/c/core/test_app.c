@@ -103,8 +103,8 @@ static void test_link_timeout_from_armed_trips_to_fault_and_servo_returns_to_neu
     }
     assert_int_equal(O.tlm.mode, SAFETY_ARMED);
     assert_true(fabsf(O.beta_rad) > 0.0f);
-    /* the counts dither by one (encoder noise): a wing held still with both counts frozen
-     * against the model would trip sensor_inconsistent first (see the next test) */
+    /* the counts dither by one (encoder noise), like a live wing held still; one frozen count
+     * against the model's motion would trip sensor_inconsistent first (see the next test) */
     for (uint32_t k = 0; k <= P.safety.heartbeat_timeout_ticks; k++) step_cmds(NULL, 0, (uint16_t)(500 + (k & 1)), (uint16_t)(200 + (k & 1)));
     assert_int_equal(O.tlm.mode, SAFETY_FAULT);
     assert_int_equal(O.tlm.trip, SAFETY_TRIP_HEARTBEAT);
@@ -132,17 +132,20 @@ static void test_counts_frozen_against_the_model_trip_sensor_inconsistent_only_w
     assert_true(cmd(APP_CMD_ARM).ok);
     for (int k = 1; k <= 50; k++) step_cmds(&hb, 1, (uint16_t)(10 * k), (uint16_t)(4 * k));
     assert_int_equal(O.tlm.mode, SAFETY_ARMED);
-    /* both counters now stop (a dead cable freezes the last value) while x^ still moves: after
-     * the filter and P.innov.persist_ticks ticks the monitor trips, well before the heartbeat */
+    /* held there by hand, both counts frozen: armed, but not a sensor fault */
+    for (int j = 0; j < 400; j++) step_cmds(&hb, 1, 500, 200);
+    assert_int_equal(O.tlm.mode, SAFETY_ARMED);
+    /* the pitch counter stays frozen (a dead cable keeps the last value) while the plunge count
+     * still changes: after P.innov.persist_ticks ticks the monitor trips */
     uint32_t k = 0;
     while (O.tlm.mode == SAFETY_ARMED && k < 2000) {
-        step_cmds(&hb, 1, 500, 200);
+        step_cmds(&hb, 1, (uint16_t)(500 + (k & 1)), 200);
         k++;
     }
     assert_int_equal(O.tlm.mode, SAFETY_FAULT);
     assert_int_equal(O.tlm.trip, SAFETY_TRIP_SENSOR_INCONSISTENT);
-    assert_true(k >= P.innov.persist_ticks);
-    assert_true(k < 4 * P.innov.persist_ticks);
+    assert_true(k >= P.innov.persist_ticks); /* the hold restarted the persistence */
+    assert_true(k < 2 * P.innov.persist_ticks);
     assert_true(O.tlm.cond_mask & (1u << SAFETY_TRIP_SENSOR_INCONSISTENT));
 }
 
