@@ -25,6 +25,8 @@ static struct {
     int64_t power_budget;            /* < 0: no power loss */
     struct timespec next;            /* realtime pacing deadline */
     struct timespec boot;            /* board_init time: board_get_time_us() counts from it */
+    struct timespec wake;            /* thread CPU time when the current step started (realtime) */
+    uint32_t late_wakeups;           /* wake-ups later than a period (OS scheduling) */
     struct { uint32_t at, missed; } overrun[MAX_OVERRUNS];
     int n_overrun;
     int configured;
@@ -157,29 +159,40 @@ static uint32_t take_injected_overrun(uint32_t tick)
     return missed;
 }
 
+/* Overrun on the host means what it means on the MCU: the previous step's own work (its thread
+ * CPU time) took longer than a tick period. The wake-up itself may be late because the OS ran something else
+ * (a shared machine): that is re-anchored and counted apart (late_wakeups), not reported as an
+ * overrun, or a busy PC would trip an armed firmware that computes in a few microseconds. */
 uint32_t board_wait_tick(void)
 {
     uint32_t missed = 0;
     if (g.setup.pacing == BOARD_HOST_REALTIME) {
         long period_ns = 1000000000L / (long)g.cfg.tick_hz;
-        g.next.tv_nsec += period_ns;
-        while (g.next.tv_nsec >= 1000000000L) { g.next.tv_nsec -= 1000000000L; g.next.tv_sec++; }
         struct timespec now;
         clock_gettime(CLOCK_MONOTONIC, &now);
+        struct timespec cpu;
+        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cpu);
+        if (g.tick > 0) { /* CPU time of the step, so a preemption in the middle does not count */
+            int64_t busy = (int64_t)(cpu.tv_sec - g.wake.tv_sec) * 1000000000LL + (cpu.tv_nsec - g.wake.tv_nsec);
+            if (busy > period_ns) missed = (uint32_t)(busy / period_ns);
+        }
+        g.next.tv_nsec += period_ns;
+        while (g.next.tv_nsec >= 1000000000L) { g.next.tv_nsec -= 1000000000L; g.next.tv_sec++; }
         int64_t late = (int64_t)(now.tv_sec - g.next.tv_sec) * 1000000000LL + (now.tv_nsec - g.next.tv_nsec);
-        if (late > 0) {
-            missed = (uint32_t)(late / period_ns);
-            if (missed > 0) {  /* re-anchor instead of bursting to catch up */
-                g.next = now;
-            }
-        } else {
+        if (late > period_ns) {
+            g.late_wakeups++;
+            g.next = now; /* re-anchor instead of bursting to catch up */
+        } else if (late < 0) {
             while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &g.next, NULL) == EINTR) {}
         }
+        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &g.wake);
     }
     g.tick++;
     missed += take_injected_overrun(g.tick);
     return missed;
 }
+
+uint32_t board_host_late_wakeups(void) { return g.late_wakeups; }
 
 uint32_t board_get_tick_count(void) { return g.tick; }
 

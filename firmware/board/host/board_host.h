@@ -39,6 +39,10 @@ int board_host_inject_overrun(uint32_t at_tick, uint32_t missed);
  * at that byte and the process exits with status 75. -1 disables. */
 void board_host_power_loss_after(int64_t bytes);
 
+/* Realtime pacing: wake-ups more than a tick late because the OS ran something else; they are
+ * not overruns (the step's own work was on time) and are not reported to the core. */
+uint32_t board_host_late_wakeups(void);
+
 /* Last pulse written [ns] (after clamping). */
 uint32_t board_host_last_pulse_ns(void);
 
