@@ -33,11 +33,11 @@ F4_TC_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_TC_SRC) $(call F4_CORE_SRC,$(C
 F4_TCX_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_TC_SRC) $(call F4_CORE_SRC,$(CORE_FIXED)))
 
 $(F4_OUT)/obj/%.o: %.c mk/stm32f4.mk | $(SETUP) $(PROTO_GEN_STAMP)
+	@mkdir -p $(dir $@)
+	$(Q)$(ARM_CC) $(F4_CFLAGS) -c $< -o $@
 
 # main.c takes the rig parameters from the generated header (mk/firmware.mk: RIG_GEN).
 $(F4_OUT)/obj/$(F4_DIR)/main.o: $(F4_DIR)/main.c $(BUILD)/gen/rig_config.h mk/stm32f4.mk | $(SETUP) $(PROTO_GEN_STAMP)
-	@mkdir -p $(dir $@)
-	$(Q)$(ARM_CC) $(F4_CFLAGS) -c $< -o $@
 	@mkdir -p $(dir $@)
 	$(Q)$(ARM_CC) $(F4_CFLAGS) -c $< -o $@
 
