@@ -211,6 +211,14 @@ int main(int argc, char **argv)
     double t0 = 0, u0 = speed;
     if (plant_set_airspeed_profile(plant, &t0, &u0, 1, PLANT_PROFILE_STEPS)) die("bad --speed");
 
+    /* Handlers first: whoever reads the "link:" line may signal at once. */
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGTERM, &sa, NULL);
+    sigaction(SIGINT, &sa, NULL);
+    signal(SIGPIPE, SIG_IGN);
+
     int rx_fd = 0, tx_fd = 1, slave_fd = -1;
     if (!use_stdio) {
         int m = posix_openpt(O_RDWR | O_NOCTTY);
@@ -228,13 +236,6 @@ int main(int argc, char **argv)
         printf("link: %s\n", name);
         fflush(stdout);
     }
-
-    struct sigaction sa;
-    memset(&sa, 0, sizeof sa);
-    sa.sa_handler = on_signal;
-    sigaction(SIGTERM, &sa, NULL);
-    sigaction(SIGINT, &sa, NULL);
-    signal(SIGPIPE, SIG_IGN);
 
     board_host_setup_t setup = {
         .io = {.ctx = plant, .read_encoders = io_read, .write_servo_pulse_ns = io_write},
