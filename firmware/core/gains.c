@@ -2,6 +2,7 @@
 #include "gains.h"
 
 #include <assert.h>
+#include <stddef.h>
 #include <math.h>
 #include <string.h>
 
@@ -346,16 +347,24 @@ static uint32_t get_u32(const uint8_t *b)
 }
 
 /* Reads the slot header and checks length and CRC over the whole record; seq out. */
+static uint32_t record_body_bytes(uint16_t n_entries)
+{
+    return GAINS_RECORD_SET_BYTES + (uint32_t)n_entries * GAINS_RECORD_ENTRY_BYTES;
+}
+
 static int slot_check(const gains_storage_t *io, unsigned slot, uint32_t *seq)
 {
     uint8_t hdr[GAINS_RECORD_HEADER_BYTES];
     if (io->read(io->ctx, slot, 0, hdr, sizeof hdr) != 0) return GAINS_ERR_STORAGE;
+    uint32_t body = get_u32(hdr + 12);
     if (get_u32(hdr) != GAINS_RECORD_MAGIC || get_u32(hdr + 4) != GAINS_RECORD_VERSION ||
-        get_u32(hdr + 12) != (uint32_t)sizeof(gains_set_t))
+        body < record_body_bytes(1) || body > record_body_bytes(GAINS_MAX_ENTRIES) ||
+        (body - GAINS_RECORD_SET_BYTES) % GAINS_RECORD_ENTRY_BYTES != 0 ||
+        GAINS_RECORD_HEADER_BYTES + body + 4u > io->slot_size)
         return GAINS_ERR_NO_VALID_SLOT;
     uint32_t crc = gains_crc32(0, hdr, sizeof hdr);
     uint8_t chunk[64];
-    uint32_t off = GAINS_RECORD_HEADER_BYTES, end = GAINS_RECORD_HEADER_BYTES + (uint32_t)sizeof(gains_set_t);
+    uint32_t off = GAINS_RECORD_HEADER_BYTES, end = GAINS_RECORD_HEADER_BYTES + body;
     while (off < end) {
         uint32_t n = end - off < sizeof chunk ? end - off : (uint32_t)sizeof chunk;
         if (io->read(io->ctx, slot, off, chunk, n) != 0) return GAINS_ERR_STORAGE;
@@ -387,7 +396,8 @@ int gains_save(gains_state_t *st, const gains_storage_t *io)
 {
     const gains_set_t *s = gains_active(st);
     if (s->n_entries == 0) return GAINS_ERR_EMPTY;
-    if (io->slot_size < GAINS_RECORD_BYTES) return GAINS_ERR_STORAGE;
+    const uint32_t body = record_body_bytes(s->n_entries);
+    if (io->slot_size < GAINS_RECORD_HEADER_BYTES + body + 4u) return GAINS_ERR_STORAGE;
     uint32_t seq = 0;
     int newest = newest_slot(io, &seq);
     unsigned target = newest == 0 ? 1u : 0u;
@@ -396,22 +406,27 @@ int gains_save(gains_state_t *st, const gains_storage_t *io)
     le32(hdr, GAINS_RECORD_MAGIC);
     le32(hdr + 4, GAINS_RECORD_VERSION);
     le32(hdr + 8, next);
-    le32(hdr + 12, (uint32_t)sizeof(gains_set_t));
-    uint32_t crc = gains_crc32(gains_crc32(0, hdr, sizeof hdr), s, sizeof *s);
+    le32(hdr + 12, body);
+    uint32_t crc = gains_crc32(gains_crc32(0, hdr, sizeof hdr), s, GAINS_RECORD_SET_BYTES);
+    for (uint16_t i = 0; i < s->n_entries; i++) crc = gains_crc32(crc, &s->entry[i], GAINS_RECORD_ENTRY_BYTES);
     uint8_t tail[4];
     le32(tail, crc);
     if (io->erase(io->ctx, target) != 0) return GAINS_ERR_STORAGE;
     if (io->write(io->ctx, target, 0, hdr, sizeof hdr) != 0) return GAINS_ERR_STORAGE;
-    if (io->write(io->ctx, target, GAINS_RECORD_HEADER_BYTES, s, (uint32_t)sizeof *s) != 0) return GAINS_ERR_STORAGE;
-    if (io->write(io->ctx, target, GAINS_RECORD_HEADER_BYTES + (uint32_t)sizeof *s, tail, 4) != 0)
-        return GAINS_ERR_STORAGE;
+    uint32_t off = GAINS_RECORD_HEADER_BYTES;
+    if (io->write(io->ctx, target, off, s, GAINS_RECORD_SET_BYTES) != 0) return GAINS_ERR_STORAGE;
+    off += GAINS_RECORD_SET_BYTES;
+    for (uint16_t i = 0; i < s->n_entries; i++) {
+        if (io->write(io->ctx, target, off, &s->entry[i], GAINS_RECORD_ENTRY_BYTES) != 0) return GAINS_ERR_STORAGE;
+        off += GAINS_RECORD_ENTRY_BYTES;
+    }
+    if (io->write(io->ctx, target, off, tail, 4) != 0) return GAINS_ERR_STORAGE;
     st->save_seq = next;
     return GAINS_OK;
 }
 
 int gains_load(gains_state_t *st, const gains_params_t *p, const gains_storage_t *io)
 {
-    if (io->slot_size < GAINS_RECORD_BYTES) return GAINS_ERR_STORAGE;
     uint32_t seq[2];
     int ok[2] = {slot_check(io, 0, &seq[0]) == GAINS_OK, slot_check(io, 1, &seq[1]) == GAINS_OK};
     /* try the newest first, then the other one if the newest fails set validation */
@@ -423,9 +438,21 @@ int gains_load(gains_state_t *st, const gains_params_t *p, const gains_storage_t
         unsigned slot = (unsigned)order[k];
         if (!ok[slot]) continue;
         gains_set_t *dst = &st->set[other];
-        if (io->read(io->ctx, slot, GAINS_RECORD_HEADER_BYTES, dst, (uint32_t)sizeof *dst) != 0)
-            return GAINS_ERR_STORAGE;
-        if (gains_set_validate(dst, p, st->scratch) == GAINS_OK) {
+        memset(dst, 0, sizeof *dst);
+        uint8_t hdr[GAINS_RECORD_HEADER_BYTES];
+        if (io->read(io->ctx, slot, 0, hdr, sizeof hdr) != 0) return GAINS_ERR_STORAGE;
+        uint32_t body = get_u32(hdr + 12);
+        uint32_t off = GAINS_RECORD_HEADER_BYTES;
+        if (io->read(io->ctx, slot, off, dst, GAINS_RECORD_SET_BYTES) != 0) return GAINS_ERR_STORAGE;
+        off += GAINS_RECORD_SET_BYTES;
+        int rc = dst->n_entries >= 1 && dst->n_entries <= GAINS_MAX_ENTRIES &&
+                         record_body_bytes(dst->n_entries) == body ? GAINS_OK : GAINS_ERR_SIZE;
+        for (uint16_t i = 0; rc == GAINS_OK && i < dst->n_entries; i++) {
+            if (io->read(io->ctx, slot, off, &dst->entry[i], GAINS_RECORD_ENTRY_BYTES) != 0) return GAINS_ERR_STORAGE;
+            off += GAINS_RECORD_ENTRY_BYTES;
+            rc = gains_entry_finalize(&dst->entry[i]); /* quantised copies and digest */
+        }
+        if (rc == GAINS_OK && gains_set_validate(dst, p, st->scratch) == GAINS_OK) {
             st->active = other;
             st->save_seq = seq[slot];
             st->staged_count = st->staged_total = 0;

@@ -170,13 +170,23 @@ int gains_stage_entry(gains_state_t *st, const gains_params_t *p, uint16_t index
 /* Validate the staged set and swap it in (only when !armed; call at a tick boundary). */
 int gains_commit(gains_state_t *st, const gains_params_t *p, int armed);
 
-/* A/B persistence. Record = header{magic, version, seq, length} | gains_set_t bytes | CRC-32.
- * Save writes the slot not holding the newest valid record: erase, body, then CRC last, so an
- * interrupted save leaves the previous record intact. Load picks the newest valid slot. */
+/* A/B persistence. Record = header{magic, version, seq, body length} | body | CRC-32 over header
+ * and body. The body is compact so a whole schedule fits a 16 KiB flash sector: the set's
+ * name, hash and n_entries (the bytes of gains_set_t before .entry), then for each entry the
+ * bytes of gains_entry_t before .Phi_q (sizes, airspeeds, tick, the float matrices and the Q
+ * formats). The quantised copies and the digest are not stored: gains_load recomputes them
+ * with gains_entry_finalize (the one quantisation rule, round(float32 * 2^f)), then validates
+ * the set. Save writes the slot not holding the newest valid record: erase, header, body, then
+ * the CRC last, so an interrupted save leaves the previous record intact. Load picks the newest
+ * valid slot. Host-endian struct bytes: a record is read back by the same build that wrote it. */
 #define GAINS_RECORD_MAGIC 0x41475331u /* "AGS1" */
-#define GAINS_RECORD_VERSION 1u
+#define GAINS_RECORD_VERSION 2u
 #define GAINS_RECORD_HEADER_BYTES 16u
-#define GAINS_RECORD_BYTES (GAINS_RECORD_HEADER_BYTES + (uint32_t)sizeof(gains_set_t) + 4u)
+#define GAINS_RECORD_SET_BYTES ((uint32_t)offsetof(gains_set_t, entry))
+#define GAINS_RECORD_ENTRY_BYTES ((uint32_t)offsetof(gains_entry_t, Phi_q))
+/* The largest record (GAINS_MAX_ENTRIES entries): what a storage slot must hold. */
+#define GAINS_RECORD_BYTES \
+    (GAINS_RECORD_HEADER_BYTES + GAINS_RECORD_SET_BYTES + GAINS_MAX_ENTRIES * GAINS_RECORD_ENTRY_BYTES + 4u)
 int gains_save(gains_state_t *st, const gains_storage_t *io);
 int gains_load(gains_state_t *st, const gains_params_t *p, const gains_storage_t *io);
 

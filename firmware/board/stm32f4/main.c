@@ -242,6 +242,7 @@ int main(void)
         .write = storage_write,
     };
     static_assert(sizeof(app_state_t) > 0, "app state");
+    static_assert(GAINS_RECORD_BYTES <= 16384u, "a whole gains record fits one 16 KiB gain sector");
     if (board_get_gain_slot_bytes() != storage.slot_size) {
         board_fatal("gain slot size");
     }
