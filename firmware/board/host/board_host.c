@@ -10,7 +10,7 @@
 #include <time.h>
 #include <unistd.h>
 
-#define SLOT_BYTES 32768u /* holds one gains record (header + gains_set_t + CRC, about 23 KB) */
+#define SLOT_BYTES BOARD_HOST_GAIN_SLOT_BYTES
 #define MAX_OVERRUNS 16
 
 /* The board is a singleton by nature (one machine); its state lives here, not in the core. */

@@ -6,6 +6,9 @@
 
 #include "board.h"
 
+/* Each of the two gain slots (a file or RAM): room for one gains record. */
+#define BOARD_HOST_GAIN_SLOT_BYTES 32768u
+
 /* The plant side of the board: in the host-in-the-loop runner these call hostsim. */
 typedef struct {
     void *ctx;

@@ -15,6 +15,7 @@
 
 #include "app.h"
 #include "board_host.h"
+#include "host_glue.h"
 #include "link.h"
 #include "plant.h"
 
@@ -26,7 +27,6 @@
  * (servo to neutral, exit 0).
  */
 
-#define FW_PI 3.14159265358979323846
 
 static const char *prog = "aeroctl-fw";
 static volatile sig_atomic_t stop_requested;
@@ -93,23 +93,6 @@ static void read_key(const char *path, uint8_t key[PROTO_KEY_BYTES])
     free(text);
 }
 
-static void io_read(void *ctx, uint16_t counts[BOARD_ENC_COUNT]) { plant_read_encoders(ctx, counts); }
-static void io_write(void *ctx, uint32_t ns) { (void)plant_write_servo_pulse_us(ctx, ns / 1000.0); }
-static int st_read(void *c, unsigned s, uint32_t off, void *buf, uint32_t len)
-{
-    (void)c;
-    return board_read_gain_slot((board_gain_slot_t)s, off, buf, len);
-}
-static int st_erase(void *c, unsigned s)
-{
-    (void)c;
-    return board_erase_gain_slot((board_gain_slot_t)s);
-}
-static int st_write(void *c, unsigned s, uint32_t off, const void *buf, uint32_t len)
-{
-    (void)c;
-    return board_write_gain_slot((board_gain_slot_t)s, off, buf, len);
-}
 
 static void usage(FILE *f)
 {
@@ -238,17 +221,12 @@ int main(int argc, char **argv)
     }
 
     board_host_setup_t setup = {
-        .io = {.ctx = plant, .read_encoders = io_read, .write_servo_pulse_ns = io_write},
+        .io = host_plant_io(plant),
         .pacing = realtime ? BOARD_HOST_REALTIME : BOARD_HOST_LOCKSTEP,
         .link_rx_fd = rx_fd, .link_tx_fd = tx_fd, .flash_path = flash};
     board_host_configure(&setup);
-    board_config_t bc = BOARD_CONFIG_DEFAULT;
-    bc.tick_hz = (uint32_t)lround(tick_hz);
-    bc.pwm_frame_hz = (uint32_t)lround(servo_hz ? servo_hz : rig.servo_pwm_frame_hz);
-    bc.pulse_neutral_ns = (uint32_t)lround(rig.servo_pulse_neutral_us * 1000.0);
-    double span_us = (rig.servo_travel_deg + 1.0) * rig.servo_pulse_us_per_deg;
-    bc.pulse_min_ns = (uint32_t)lround((rig.servo_pulse_neutral_us - span_us) * 1000.0);
-    bc.pulse_max_ns = (uint32_t)lround((rig.servo_pulse_neutral_us + span_us) * 1000.0);
+    board_config_t bc;
+    host_board_config_from_rig(&bc, &rig, tick_hz, servo_hz);
     int rc = board_init(&bc);
     if (rc) die("board_init: %s", board_err_name((board_err_t)-rc));
 
@@ -256,9 +234,8 @@ int main(int argc, char **argv)
     static app_state_t as;
     static app_out_t out;
     static link_state_t ls;
-    static const gains_storage_t storage = {
-        .ctx = NULL, .slot_size = 32768u, .read = st_read, .erase = st_erase, .write = st_write};
-    if (app_params_from_rig(&ap, &rig, (float)tick_hz, &storage) != 0) die("--rig %s: unusable values", rig_path);
+    const gains_storage_t *storage = host_gain_storage();
+    if (app_params_from_rig(&ap, &rig, (float)tick_hz, storage) != 0) die("--rig %s: unusable values", rig_path);
     (void)app_init(&as, &ap, NULL);
     link_init(&ls);
 
@@ -267,17 +244,7 @@ int main(int argc, char **argv)
     const long total = duration > 0 ? lround(duration * tick_hz) : -1;
     static uint8_t rxbuf[LINK_RX_BUF];
     for (long k = 0; (total < 0 || k < total) && !stop_requested; k++) {
-        if (k < rel_ticks && (ic_h != 0 || ic_a != 0)) { /* the hand moves the wing, holds, releases */
-            double w = k >= hold_ticks ? 1.0 : 0.5 * (1.0 - cos(FW_PI * (double)k / hold_ticks));
-            double x[PLANT_N_STATES], xp[PLANT_N_STATES];
-            plant_get_state(plant, xp);
-            memset(x, 0, sizeof x);
-            x[0] = w * ic_h;
-            x[1] = w * ic_a;
-            x[2] = xp[2];
-            x[5] = xp[5];
-            (void)plant_set_initial_state(plant, x);
-        }
+        if (k < rel_ticks) host_hand_preroll(plant, k, hold_ticks, tick_hz, ic_h, ic_a); /* hold, then release */
         app_in_t in;
         memset(&in, 0, sizeof in);
         uint32_t missed = board_wait_tick();

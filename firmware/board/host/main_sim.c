@@ -11,6 +11,7 @@
 
 #include "app.h"
 #include "board_host.h"
+#include "host_glue.h"
 #include "gainfile.h"
 #include "plant.h"
 
@@ -31,11 +32,9 @@
 
 #define MAX_FAULTS 16
 #define MAX_PROFILE 64
-#define SIM_PI 3.14159265358979323846
 
 static const char *prog = "aeroctl-sim";
 
-_Static_assert(GAINS_RECORD_BYTES <= 32768u, "a gains record must fit one host gain slot (board_host.c SLOT_BYTES)");
 
 static void die(const char *fmt, ...)
 {
@@ -406,24 +405,6 @@ static void write_header(FILE *f, const opts_t *o, int n_xhat, const char *gain_
 
 /* ---- plant callbacks for the host board ------------------------------------------------------ */
 
-static void io_read(void *ctx, uint16_t counts[BOARD_ENC_COUNT]) { plant_read_encoders(ctx, counts); }
-static void io_write(void *ctx, uint32_t ns) { (void)plant_write_servo_pulse_us(ctx, ns / 1000.0); }
-
-static int st_read(void *c, unsigned s, uint32_t off, void *buf, uint32_t len)
-{
-    (void)c;
-    return board_read_gain_slot((board_gain_slot_t)s, off, buf, len);
-}
-static int st_erase(void *c, unsigned s)
-{
-    (void)c;
-    return board_erase_gain_slot((board_gain_slot_t)s);
-}
-static int st_write(void *c, unsigned s, uint32_t off, const void *buf, uint32_t len)
-{
-    (void)c;
-    return board_write_gain_slot((board_gain_slot_t)s, off, buf, len);
-}
 
 static double profile_at(const opts_t *o, double t)
 {
@@ -496,7 +477,7 @@ int main(int argc, char **argv)
     }
 
     board_host_setup_t setup = {
-        .io = {.ctx = plant, .read_encoders = io_read, .write_servo_pulse_ns = io_write},
+        .io = host_plant_io(plant),
         .pacing = BOARD_HOST_LOCKSTEP, .link_rx_fd = -1, .link_tx_fd = -1, .flash_path = o.flash};
     board_host_configure(&setup);
     for (int i = 0; i < o.n_overrun; i++) {
@@ -514,24 +495,16 @@ int main(int argc, char **argv)
         char err[256];
         if (app_rig_parse(&rig, text, err, sizeof err) != 0) die("--rig %s: %s", o.rig, err);
     }
-    board_config_t bc = BOARD_CONFIG_DEFAULT;
-    bc.tick_hz = (uint32_t)lround(o.tick_hz);
-    bc.pwm_frame_hz = (uint32_t)lround(o.servo_hz ? o.servo_hz : rig.servo_pwm_frame_hz);
-    bc.pulse_neutral_ns = (uint32_t)lround(rig.servo_pulse_neutral_us * 1000.0);
-    {   /* hard output limits one degree beyond the flap travel */
-        double span_us = fabs((rig.servo_travel_deg + 1.0) * rig.servo_pulse_us_per_deg);
-        bc.pulse_min_ns = (uint32_t)lround((rig.servo_pulse_neutral_us - span_us) * 1000.0);
-        bc.pulse_max_ns = (uint32_t)lround((rig.servo_pulse_neutral_us + span_us) * 1000.0);
-    }
+    board_config_t bc;
+    host_board_config_from_rig(&bc, &rig, o.tick_hz, o.servo_hz);
     int rc = board_init(&bc);
     if (rc) die("board_init: %s", board_err_name((board_err_t)-rc));
 
     static app_params_t ap;
     static app_state_t as;
     static app_out_t out;
-    static const gains_storage_t storage = {
-        .ctx = NULL, .slot_size = 32768u, .read = st_read, .erase = st_erase, .write = st_write};
-    if (app_params_from_rig(&ap, &rig, (float)o.tick_hz, &storage) != 0) die("--rig %s: unusable values", o.rig);
+    const gains_storage_t *storage = host_gain_storage();
+    if (app_params_from_rig(&ap, &rig, (float)o.tick_hz, storage) != 0) die("--rig %s: unusable values", o.rig);
     ap.telemetry_decimation = (uint16_t)o.decimation;
     const int boot_rc = app_init(&as, &ap, NULL);
     if (o.boot_from_flash) {
@@ -627,20 +600,7 @@ int main(int argc, char **argv)
         }
 
         /* the hand: move the wing to the initial condition, hold it, release at k = pre_ticks */
-        if (k < pre_ticks && (o.ic_h != 0 || o.ic_alpha != 0)) {
-            double w = k >= hold_ticks ? 1.0 : 0.5 * (1.0 - cos(SIM_PI * (double)k / hold_ticks));
-            double wd = k >= hold_ticks ? 0.0 : 0.5 * SIM_PI / (hold_ticks / o.tick_hz) * sin(SIM_PI * (double)k / hold_ticks);
-            double x[PLANT_N_STATES] = {0};
-            x[0] = w * o.ic_h;
-            x[1] = w * o.ic_alpha;
-            x[3] = wd * o.ic_h;
-            x[4] = wd * o.ic_alpha;
-            double xp[PLANT_N_STATES];
-            plant_get_state(plant, xp);
-            x[2] = xp[2];
-            x[5] = xp[5];
-            (void)plant_set_initial_state(plant, x);
-        }
+        if (k < pre_ticks) host_hand_preroll(plant, k, hold_ticks, o.tick_hz, o.ic_h, o.ic_alpha);
 
         app_in_t in = {0};
         uint32_t missed = board_wait_tick();

@@ -1,0 +1,73 @@
+/* host_glue.c: plant I/O, gain storage, board config and the hand pre-roll shared by the host programs. */
+#include "host_glue.h"
+
+#include <math.h>
+#include <string.h>
+
+#define HOST_PI 3.14159265358979323846
+
+static void io_read(void *ctx, uint16_t counts[BOARD_ENC_COUNT]) { plant_read_encoders(ctx, counts); }
+static void io_write(void *ctx, uint32_t ns) { (void)plant_write_servo_pulse_us(ctx, ns / 1000.0); }
+
+board_host_io_t host_plant_io(plant_t *plant)
+{
+    board_host_io_t io = {.ctx = plant, .read_encoders = io_read, .write_servo_pulse_ns = io_write};
+    return io;
+}
+
+static int st_read(void *c, unsigned s, uint32_t off, void *buf, uint32_t len)
+{
+    (void)c;
+    return board_read_gain_slot((board_gain_slot_t)s, off, buf, len);
+}
+static int st_erase(void *c, unsigned s)
+{
+    (void)c;
+    return board_erase_gain_slot((board_gain_slot_t)s);
+}
+static int st_write(void *c, unsigned s, uint32_t off, const void *buf, uint32_t len)
+{
+    (void)c;
+    return board_write_gain_slot((board_gain_slot_t)s, off, buf, len);
+}
+
+_Static_assert(GAINS_RECORD_BYTES <= BOARD_HOST_GAIN_SLOT_BYTES, "a gains record fits one host gain slot");
+
+const gains_storage_t *host_gain_storage(void)
+{
+    static const gains_storage_t storage = {
+        .ctx = NULL, .slot_size = BOARD_HOST_GAIN_SLOT_BYTES, .read = st_read, .erase = st_erase, .write = st_write};
+    return &storage;
+}
+
+void host_board_config_from_rig(board_config_t *bc, const app_rig_t *rig, double tick_hz, double servo_hz)
+{
+    board_config_t d = BOARD_CONFIG_DEFAULT;
+    *bc = d;
+    bc->tick_hz = (uint32_t)lround(tick_hz);
+    bc->pwm_frame_hz = (uint32_t)lround(servo_hz ? servo_hz : rig->servo_pwm_frame_hz);
+    bc->pulse_neutral_ns = (uint32_t)lround(rig->servo_pulse_neutral_us * 1000.0);
+    double span_us = fabs((rig->servo_travel_deg + 1.0) * rig->servo_pulse_us_per_deg);
+    bc->pulse_min_ns = (uint32_t)lround((rig->servo_pulse_neutral_us - span_us) * 1000.0);
+    bc->pulse_max_ns = (uint32_t)lround((rig->servo_pulse_neutral_us + span_us) * 1000.0);
+}
+
+void host_hand_preroll(plant_t *plant, long k, long hold_ticks, double tick_hz, double ic_h, double ic_alpha)
+{
+    if (ic_h == 0 && ic_alpha == 0) return;
+    double w = 1.0, wd = 0.0;
+    if (hold_ticks > 0 && k < hold_ticks) {
+        w = 0.5 * (1.0 - cos(HOST_PI * (double)k / (double)hold_ticks));
+        wd = 0.5 * HOST_PI / ((double)hold_ticks / tick_hz) * sin(HOST_PI * (double)k / (double)hold_ticks);
+    }
+    double x[PLANT_N_STATES], xp[PLANT_N_STATES];
+    memset(x, 0, sizeof x);
+    plant_get_state(plant, xp);
+    x[0] = w * ic_h;
+    x[1] = w * ic_alpha;
+    x[2] = xp[2]; /* the servo is not the hand's */
+    x[3] = wd * ic_h;
+    x[4] = wd * ic_alpha;
+    x[5] = xp[5];
+    (void)plant_set_initial_state(plant, x);
+}

@@ -1,0 +1,25 @@
+/* host_glue.h: what the host programs (sim runner, pty firmware) share around the core: plant I/O, gain storage, board config, the hand pre-roll. */
+#ifndef AEROCTL_HOST_GLUE_H
+#define AEROCTL_HOST_GLUE_H
+
+#include "app.h"
+#include "board_host.h"
+#include "plant.h"
+
+/* The host board's plant callbacks: encoders from hostsim, servo pulse to it. */
+board_host_io_t host_plant_io(plant_t *plant);
+
+/* gains_storage_t onto the board's two raw gain slots (the core owns the record format). */
+const gains_storage_t *host_gain_storage(void);
+
+/* Board config from the firmware's rig parameters: tick, PWM frame rate (servo_hz, or the
+ * model's when 0), neutral pulse, and hard pulse limits one degree beyond the flap travel. */
+void host_board_config_from_rig(board_config_t *bc, const app_rig_t *rig, double tick_hz, double servo_hz);
+
+/* The operator's hand, tick k of the pre-roll: the firmware has zeroed its encoders with the
+ * wing at rest; the hand moves the wing to (ic_h, ic_alpha) along a half cosine over hold_ticks
+ * (with the matching velocities, so the encoders see a physical motion), then holds it until
+ * the caller stops calling (the release). Servo states are left alone. */
+void host_hand_preroll(plant_t *plant, long k, long hold_ticks, double tick_hz, double ic_h, double ic_alpha);
+
+#endif
