@@ -19,28 +19,30 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Collect every verb module's sub-parser into one parser."""
+def build_parser(verb_names: tuple[str, ...] | None = None,
+                 description: str | None = None) -> argparse.ArgumentParser:
+    """Collect the verb modules' sub-parsers (every module in :mod:`aeroctl.verbs`, or only
+    ``verb_names``) into one parser."""
     parser = _Parser(
         prog="aeroctl",
-        description="Ground station of the aeroctl flutter-suppression rig: analyse flutter, "
-        "design gains, simulate, and talk to the firmware.",
+        description=description or "Ground station of the aeroctl flutter-suppression rig: "
+        "analyse flutter, design gains, simulate, and talk to the firmware.",
     )
     parser.add_argument("--version", action="version", version=f"aeroctl {__version__}")
     sub = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
     sub.required = True
-    for info in sorted(pkgutil.iter_modules(verbs.__path__), key=lambda m: m.name):
-        if info.name.startswith("_"):
-            continue
-        module = importlib.import_module(f"{verbs.__name__}.{info.name}")
-        module.register(sub)
+    if verb_names is None:
+        verb_names = tuple(m.name for m in sorted(pkgutil.iter_modules(verbs.__path__), key=lambda m: m.name)
+                           if not m.name.startswith("_"))
+    for name in verb_names:
+        importlib.import_module(f"{verbs.__name__}.{name}").register(sub)
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, verb_names: tuple[str, ...] | None = None,
+         description: str | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = build_parser(verb_names, description).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except UserError as exc:

@@ -23,8 +23,7 @@ import time
 
 from ..link import (ErrorKind, FrameDecoder, Signer, body_counter, frame_from_body,
                     load_channels, new_message, signed_body)
-from ..errors import UserError
-from .bus import lcm_url, open_lcm
+from .bus import LcmPump, lcm_url, open_lcm
 
 HEARTBEAT_PERIOD_S = 0.2
 HEARTBEAT_LAG_US = 2_000_000
@@ -187,17 +186,11 @@ class Bridge:
                  " (no key: not sending the ground-station heartbeat)"))
         start = time.monotonic()
         next_stats = start + stats_period_s
-        lcm_errors = 0
+        pump = LcmPump(self._sub_lc)
         try:
             while not self.stop.is_set():
-                try:
-                    self._sub_lc.handle_timeout(50)
-                except OSError:  # EINTR: the signal handler runs right after this
-                    lcm_errors += 1
-                    if lcm_errors > 100:
-                        raise UserError("LCM bus: handle() keeps failing") from None
+                if not pump.handle(50):  # EINTR: the signal handler runs right after this
                     continue
-                lcm_errors = 0
                 now = time.monotonic()
                 if duration_s is not None and now - start >= duration_s:
                     break

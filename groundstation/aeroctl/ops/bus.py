@@ -31,3 +31,23 @@ def open_lcm(url: str | None = None):
 def add_lcm_arg(parser) -> None:
     parser.add_argument("--lcm-url", metavar="URL", default=None,
                         help=f"LCM bus (default: ${URL_ENV}, else {DEFAULT_LCM_URL})")
+
+
+class LcmPump:
+    """``handle_timeout`` that survives EINTR (a signal handler runs right after it returns) but
+    gives up with a one-line error when the bus keeps failing (100 errors in a row)."""
+
+    def __init__(self, lc, max_errors: int = 100):
+        self.lc, self.max_errors, self.errors = lc, max_errors, 0
+
+    def handle(self, timeout_ms: int = 50) -> bool:
+        """Handle what arrives within ``timeout_ms``; False when the call was interrupted."""
+        try:
+            self.lc.handle_timeout(timeout_ms)
+        except OSError:
+            self.errors += 1
+            if self.errors > self.max_errors:
+                raise UserError("LCM bus: handle() keeps failing") from None
+            return False
+        self.errors = 0
+        return True

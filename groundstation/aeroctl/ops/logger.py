@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..link import load_channels, unpack_name
-from .bus import lcm_url, open_lcm
+from .bus import LcmPump, lcm_url, open_lcm
 
 FLUSH_S = 0.25
 TLM_FIELDS = ("tick", "time_us", "y_plunge_m", "y_pitch_rad", "flap_cmd_rad", "flap_applied_rad",
@@ -144,17 +144,11 @@ class TelemetryLogger:
         next_flush = start + FLUSH_S
         next_progress = start + 1.0
         tty = sys.stderr.isatty()
-        lcm_errors = 0
+        pump = LcmPump(self.lc)
         try:
             while not self._stop:
-                try:
-                    self.lc.handle_timeout(50)
-                except OSError:  # EINTR: the signal handler runs right after this
-                    lcm_errors += 1
-                    if lcm_errors > 100:
-                        raise UserError("LCM bus: handle() keeps failing") from None
+                if not pump.handle(50):  # EINTR: the signal handler runs right after this
                     continue
-                lcm_errors = 0
                 now = time.monotonic()
                 if now >= next_flush:
                     self._flush()
