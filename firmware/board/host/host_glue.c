@@ -1,10 +1,38 @@
 /* host_glue.c: plant I/O, gain storage, board config and the hand pre-roll shared by the host programs. */
 #include "host_glue.h"
 
+#include <errno.h>
 #include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #define HOST_PI 3.14159265358979323846
+
+static const char *prog_name = "aeroctl";
+
+void host_set_prog(const char *name) { prog_name = name; }
+
+_Noreturn void host_die(const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "%s: error: ", prog_name);
+    vfprintf(stderr, fmt, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+    exit(2);
+}
+
+double host_num(const char *flag, const char *text)
+{
+    char *end;
+    errno = 0;
+    double v = strtod(text, &end);
+    if (errno || end == text || *end || !isfinite(v)) host_die("%s: not a finite number: '%s'", flag, text);
+    return v;
+}
 
 static void io_read(void *ctx, uint16_t counts[BOARD_ENC_COUNT]) { plant_read_encoders(ctx, counts); }
 static void io_write(void *ctx, uint32_t ns) { (void)plant_write_servo_pulse_us(ctx, ns / 1000.0); }

@@ -6,6 +6,12 @@
 #include "board_host.h"
 #include "plant.h"
 
+/* One-line user errors of the host programs: "<prog>: error: ...", exit status 2. */
+void host_set_prog(const char *name);
+_Noreturn void host_die(const char *fmt, ...);
+/* A finite number from an option's text, or host_die naming the flag. */
+double host_num(const char *flag, const char *text);
+
 /* The host board's plant callbacks: encoders from hostsim, servo pulse to it. */
 board_host_io_t host_plant_io(plant_t *plant);
 

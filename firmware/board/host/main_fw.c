@@ -37,35 +37,17 @@ static void on_signal(int sig)
     stop_requested = 1;
 }
 
-static void die(const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    fprintf(stderr, "%s: error: ", prog);
-    vfprintf(stderr, fmt, ap);
-    fputc('\n', stderr);
-    va_end(ap);
-    exit(2);
-}
 
-static double num(const char *flag, const char *s)
-{
-    char *end;
-    errno = 0;
-    double v = strtod(s, &end);
-    if (errno || end == s || *end || !isfinite(v)) die("%s: not a finite number: '%s'", flag, s);
-    return v;
-}
 
 static char *slurp(const char *what, const char *path, size_t max)
 {
     FILE *f = fopen(path, "rb");
-    if (!f) die("%s %s: %s", what, path, strerror(errno));
+    if (!f) host_die("%s %s: %s", what, path, strerror(errno));
     char *buf = calloc(1, max + 1);
-    if (!buf) die("out of memory");
+    if (!buf) host_die("out of memory");
     size_t n = fread(buf, 1, max + 1, f);
     fclose(f);
-    if (n > max) die("%s %s: larger than %zu bytes", what, path, max);
+    if (n > max) host_die("%s %s: larger than %zu bytes", what, path, max);
     return buf;
 }
 
@@ -81,11 +63,11 @@ static void read_key(const char *path, uint8_t key[PROTO_KEY_BYTES])
         for (char *c = line; *c; c++) {
             if (*c == ' ' || *c == '\t' || *c == '\r') continue;
             if (n == sizeof hex - 1 || !strchr("0123456789abcdefABCDEF", *c))
-                die("--key-file %s: need %u hex digits", path, 2 * PROTO_KEY_BYTES);
+                host_die("--key-file %s: need %u hex digits", path, 2 * PROTO_KEY_BYTES);
             hex[n++] = *c;
         }
     }
-    if (n != 2 * PROTO_KEY_BYTES) die("--key-file %s: need %u hex digits, got %zu", path, 2 * PROTO_KEY_BYTES, n);
+    if (n != 2 * PROTO_KEY_BYTES) host_die("--key-file %s: need %u hex digits, got %zu", path, 2 * PROTO_KEY_BYTES, n);
     for (unsigned i = 0; i < PROTO_KEY_BYTES; i++) {
         char b[3] = {hex[2 * i], hex[2 * i + 1], 0};
         key[i] = (uint8_t)strtoul(b, NULL, 16);
@@ -116,6 +98,7 @@ static void usage(FILE *f)
 
 int main(int argc, char **argv)
 {
+    host_set_prog(prog);
     const char *model = NULL, *rig_path = NULL, *key_path = NULL, *flash = NULL;
     int use_stdio = 0, realtime = 0, cam = 0;
     double tick_hz = 1000, speed = 0, ic_h = 0, ic_a = 0, release_at = 1.0, servo_hz = 0, duration = 0;
@@ -135,45 +118,45 @@ int main(int argc, char **argv)
         case O_STDIO: use_stdio = 1; break;
         case O_RT: realtime = 1; break;
         case O_FLASH: flash = optarg; break;
-        case O_TICK: tick_hz = num("--tick-hz", optarg); break;
-        case O_SPEED: speed = num("--speed", optarg); break;
+        case O_TICK: tick_hz = host_num("--tick-hz", optarg); break;
+        case O_SPEED: speed = host_num("--speed", optarg); break;
         case O_IC: {
             char buf[128];
-            if (strlen(optarg) >= sizeof buf || !strchr(optarg, ',')) die("--ic: want H,ALPHA (m, rad), got '%s'", optarg);
+            if (strlen(optarg) >= sizeof buf || !strchr(optarg, ',')) host_die("--ic: want H,ALPHA (m, rad), got '%s'", optarg);
             strcpy(buf, optarg);
             char *comma = strchr(buf, ',');
             *comma = 0;
-            ic_h = num("--ic", buf);
-            ic_a = num("--ic", comma + 1);
+            ic_h = host_num("--ic", buf);
+            ic_a = host_num("--ic", comma + 1);
             break;
         }
-        case O_REL: release_at = num("--release-at", optarg); break;
+        case O_REL: release_at = host_num("--release-at", optarg); break;
         case O_CAM:
             if (!strcmp(optarg, "linear")) cam = 0;
             else if (!strcmp(optarg, "nonlinear")) cam = 1;
-            else die("--cam: want linear or nonlinear, got '%s'", optarg);
+            else host_die("--cam: want linear or nonlinear, got '%s'", optarg);
             break;
-        case O_SERVO: servo_hz = num("--servo-hz", optarg); break;
-        case O_DUR: duration = num("--duration", optarg); break;
+        case O_SERVO: servo_hz = host_num("--servo-hz", optarg); break;
+        case O_DUR: duration = host_num("--duration", optarg); break;
         case O_HELP: usage(stdout); return 0;
-        default: die("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
+        default: host_die("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
         }
     }
-    if (optind < argc) die("unexpected argument '%s' (see --help)", argv[optind]);
-    if (!model) die("--model FILE is required");
-    if (!rig_path) die("--rig FILE is required (make one: python -m aeroctl.rigcodegen MODEL DIR)");
-    if (!key_path) die("--key-file FILE is required");
-    if (!(tick_hz >= 50 && tick_hz <= 20000)) die("--tick-hz must be in [50, 20000]");
-    if (!(speed >= 0 && speed <= 60)) die("--speed must be in [0, 60] m/s");
-    if (!(release_at >= 0.2 && release_at <= 3600)) die("--release-at must be in [0.2, 3600] s");
-    if (servo_hz != 0 && !(servo_hz >= 50 && servo_hz <= 333)) die("--servo-hz must be in [50, 333]");
-    if (!(duration >= 0 && duration <= 86400)) die("--duration must be in [0, 86400] s (0: until killed)");
-    if (fabs(ic_h) > 0.04 || fabs(ic_a) > 0.4) die("--ic: |h| <= 0.04 m and |alpha| <= 0.4 rad");
+    if (optind < argc) host_die("unexpected argument '%s' (see --help)", argv[optind]);
+    if (!model) host_die("--model FILE is required");
+    if (!rig_path) host_die("--rig FILE is required (make one: python -m aeroctl.rigcodegen MODEL DIR)");
+    if (!key_path) host_die("--key-file FILE is required");
+    if (!(tick_hz >= 50 && tick_hz <= 20000)) host_die("--tick-hz must be in [50, 20000]");
+    if (!(speed >= 0 && speed <= 60)) host_die("--speed must be in [0, 60] m/s");
+    if (!(release_at >= 0.2 && release_at <= 3600)) host_die("--release-at must be in [0.2, 3600] s");
+    if (servo_hz != 0 && !(servo_hz >= 50 && servo_hz <= 333)) host_die("--servo-hz must be in [50, 333]");
+    if (!(duration >= 0 && duration <= 86400)) host_die("--duration must be in [0, 86400] s (0: until killed)");
+    if (fabs(ic_h) > 0.04 || fabs(ic_a) > 0.4) host_die("--ic: |h| <= 0.04 m and |alpha| <= 0.4 rad");
 
     static app_rig_t rig;
     char err[256];
     char *rig_text = slurp("--rig", rig_path, 65536);
-    if (app_rig_parse(&rig, rig_text, err, sizeof err) != 0) die("--rig %s: %s", rig_path, err);
+    if (app_rig_parse(&rig, rig_text, err, sizeof err) != 0) host_die("--rig %s: %s", rig_path, err);
     free(rig_text);
     static link_params_t lp;
     memset(&lp, 0, sizeof lp);
@@ -190,9 +173,9 @@ int main(int argc, char **argv)
     pc.nonlinear_cam = cam;
     plant_t *plant = NULL;
     char perr[512];
-    if (plant_create(model, &pc, &plant, perr, sizeof perr) != 0) die("%s", perr);
+    if (plant_create(model, &pc, &plant, perr, sizeof perr) != 0) host_die("%s", perr);
     double t0 = 0, u0 = speed;
-    if (plant_set_airspeed_profile(plant, &t0, &u0, 1, PLANT_PROFILE_STEPS)) die("bad --speed");
+    if (plant_set_airspeed_profile(plant, &t0, &u0, 1, PLANT_PROFILE_STEPS)) host_die("bad --speed");
 
     /* Handlers first: whoever reads the "link:" line may signal at once. */
     struct sigaction sa;
@@ -205,16 +188,16 @@ int main(int argc, char **argv)
     int rx_fd = 0, tx_fd = 1, slave_fd = -1;
     if (!use_stdio) {
         int m = posix_openpt(O_RDWR | O_NOCTTY);
-        if (m < 0 || grantpt(m) || unlockpt(m)) die("cannot open a pseudo-terminal: %s", strerror(errno));
+        if (m < 0 || grantpt(m) || unlockpt(m)) host_die("cannot open a pseudo-terminal: %s", strerror(errno));
         const char *name = ptsname(m);
-        if (!name) die("ptsname: %s", strerror(errno));
+        if (!name) host_die("ptsname: %s", strerror(errno));
         /* keep the slave open in raw mode: 8-bit clean for whoever opens it, and the master
          * does not see EIO between clients */
         slave_fd = open(name, O_RDWR | O_NOCTTY);
         struct termios tio;
-        if (slave_fd < 0 || tcgetattr(slave_fd, &tio)) die("pty %s: %s", name, strerror(errno));
+        if (slave_fd < 0 || tcgetattr(slave_fd, &tio)) host_die("pty %s: %s", name, strerror(errno));
         cfmakeraw(&tio);
-        if (tcsetattr(slave_fd, TCSANOW, &tio)) die("pty %s: %s", name, strerror(errno));
+        if (tcsetattr(slave_fd, TCSANOW, &tio)) host_die("pty %s: %s", name, strerror(errno));
         rx_fd = tx_fd = m;
         printf("link: %s\n", name);
         fflush(stdout);
@@ -228,14 +211,14 @@ int main(int argc, char **argv)
     board_config_t bc;
     host_board_config_from_rig(&bc, &rig, tick_hz, servo_hz);
     int rc = board_init(&bc);
-    if (rc) die("board_init: %s", board_err_name((board_err_t)-rc));
+    if (rc) host_die("board_init: %s", board_err_name((board_err_t)-rc));
 
     static app_params_t ap;
     static app_state_t as;
     static app_out_t out;
     static link_state_t ls;
     const gains_storage_t *storage = host_gain_storage();
-    if (app_params_from_rig(&ap, &rig, (float)tick_hz, storage) != 0) die("--rig %s: unusable values", rig_path);
+    if (app_params_from_rig(&ap, &rig, (float)tick_hz, storage) != 0) host_die("--rig %s: unusable values", rig_path);
     (void)app_init(&as, &ap, NULL);
     link_init(&ls);
 
@@ -279,7 +262,7 @@ int main(int argc, char **argv)
             plant_destroy(plant);
             board_exit(code);
         }
-        if (plant_step(plant) != 0) die("plant_step failed");
+        if (plant_step(plant) != 0) host_die("plant_step failed");
     }
     plant_destroy(plant);
     board_exit(BOARD_EXIT_OK);

@@ -36,16 +36,6 @@
 static const char *prog = "aeroctl-sim";
 
 
-static void die(const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    fprintf(stderr, "%s: error: ", prog);
-    vfprintf(stderr, fmt, ap);
-    fputc('\n', stderr);
-    va_end(ap);
-    exit(2);
-}
 
 typedef struct {
     const char *model, *rig, *gains, *out, *flash;
@@ -69,25 +59,17 @@ typedef struct {
     struct { double t; int missed; } overrun[MAX_FAULTS];
 } opts_t;
 
-static double num(const char *flag, const char *s)
-{
-    char *end;
-    errno = 0;
-    double v = strtod(s, &end);
-    if (errno || end == s || *end || !isfinite(v)) die("%s: not a finite number: '%s'", flag, s);
-    return v;
-}
 
 /* Split "a:b:c" into up to n numbers; returns how many. */
 static int fields(const char *flag, const char *s, double *v, int n)
 {
     char buf[256];
-    if (strlen(s) >= sizeof buf) die("%s: too long", flag);
+    if (strlen(s) >= sizeof buf) host_die("%s: too long", flag);
     strcpy(buf, s);
     int k = 0;
     for (char *tok = strtok(buf, ":"); tok; tok = strtok(NULL, ":")) {
-        if (k == n) die("%s: too many fields in '%s'", flag, s);
-        v[k++] = num(flag, tok);
+        if (k == n) host_die("%s: too many fields in '%s'", flag, s);
+        v[k++] = host_num(flag, tok);
     }
     return k;
 }
@@ -102,7 +84,7 @@ static int channel(const char *flag, const char *s, const char **rest)
         *rest = strchr(s, ':') + 1;
         return PLANT_ENC_PITCH;
     }
-    die("%s: channel must be h or alpha in '%s'", flag, s);
+    host_die("%s: channel must be h or alpha in '%s'", flag, s);
     return -1;
 }
 
@@ -184,21 +166,21 @@ static void parse(int argc, char **argv, opts_t *o)
         case O_GAINS: o->gains = optarg; break;
         case O_OUT: o->out = optarg; break;
         case O_FLASH: o->flash = optarg; break;
-        case O_DUR: o->duration_s = num("--duration", optarg); break;
+        case O_DUR: o->duration_s = host_num("--duration", optarg); break;
         case O_SPEED:
             o->prof_t[0] = 0.0;
-            o->prof_u[0] = num("--speed", optarg);
+            o->prof_u[0] = host_num("--speed", optarg);
             o->n_prof = 1;
             break;
         case O_PROFILE: {
             char buf[2048];
-            if (strlen(optarg) >= sizeof buf) die("--profile: too long");
+            if (strlen(optarg) >= sizeof buf) host_die("--profile: too long");
             strcpy(buf, optarg);
             o->n_prof = 0;
             char *save = NULL;
             for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
-                if (o->n_prof == MAX_PROFILE) die("--profile: at most %d breakpoints", MAX_PROFILE);
-                if (fields("--profile", tok, v, 2) != 2) die("--profile: want T:U pairs, got '%s'", tok);
+                if (o->n_prof == MAX_PROFILE) host_die("--profile: at most %d breakpoints", MAX_PROFILE);
+                if (fields("--profile", tok, v, 2) != 2) host_die("--profile: want T:U pairs, got '%s'", tok);
                 o->prof_t[o->n_prof] = v[0];
                 o->prof_u[o->n_prof] = v[1];
                 o->n_prof++;
@@ -208,70 +190,70 @@ static void parse(int argc, char **argv, opts_t *o)
         case O_PSTEPS: o->prof_steps = 1; break;
         case O_IC: {
             char buf[128];
-            if (strlen(optarg) >= sizeof buf) die("--ic: too long");
+            if (strlen(optarg) >= sizeof buf) host_die("--ic: too long");
             strcpy(buf, optarg);
             char *comma = strchr(buf, ',');
-            if (!comma) die("--ic: want H,ALPHA (m, rad), got '%s'", optarg);
+            if (!comma) host_die("--ic: want H,ALPHA (m, rad), got '%s'", optarg);
             *comma = 0;
-            o->ic_h = num("--ic", buf);
-            o->ic_alpha = num("--ic", comma + 1);
+            o->ic_h = host_num("--ic", buf);
+            o->ic_alpha = host_num("--ic", comma + 1);
             break;
         }
-        case O_PREROLL: o->preroll_s = num("--preroll", optarg); break;
-        case O_TICK: o->tick_hz = num("--tick-hz", optarg); break;
-        case O_SUB: o->substeps = (int)num("--substeps", optarg); break;
-        case O_SERVO: o->servo_hz = num("--servo-hz", optarg); break;
+        case O_PREROLL: o->preroll_s = host_num("--preroll", optarg); break;
+        case O_TICK: o->tick_hz = host_num("--tick-hz", optarg); break;
+        case O_SUB: o->substeps = (int)host_num("--substeps", optarg); break;
+        case O_SERVO: o->servo_hz = host_num("--servo-hz", optarg); break;
         case O_CAM:
             if (!strcmp(optarg, "linear")) o->cam_nonlinear = 0;
             else if (!strcmp(optarg, "nonlinear")) o->cam_nonlinear = 1;
-            else die("--cam: want linear or nonlinear, got '%s'", optarg);
+            else host_die("--cam: want linear or nonlinear, got '%s'", optarg);
             break;
         case O_FRIC:
             if (!strcmp(optarg, "none")) o->friction = 0;
             else if (!strcmp(optarg, "coulomb")) o->friction = 1;
-            else die("--friction: want none or coulomb, got '%s'", optarg);
+            else host_die("--friction: want none or coulomb, got '%s'", optarg);
             break;
         case O_NOSTOP: o->stops = 0; break;
         case O_NOISE: {
             char buf[128];
-            if (strlen(optarg) >= sizeof buf) die("--noise: too long");
+            if (strlen(optarg) >= sizeof buf) host_die("--noise: too long");
             strcpy(buf, optarg);
             char *comma = strchr(buf, ',');
-            if (!comma) die("--noise: want NH,NA, got '%s'", optarg);
+            if (!comma) host_die("--noise: want NH,NA, got '%s'", optarg);
             *comma = 0;
-            o->noise[0] = num("--noise", buf);
-            o->noise[1] = num("--noise", comma + 1);
+            o->noise[0] = host_num("--noise", buf);
+            o->noise[1] = host_num("--noise", comma + 1);
             break;
         }
-        case O_SEED: o->seed = (unsigned long long)num("--seed", optarg); break;
+        case O_SEED: o->seed = (unsigned long long)host_num("--seed", optarg); break;
         case O_GLITCH:
-            if (o->n_glitch == MAX_FAULTS) die("--glitch: at most %d", MAX_FAULTS);
+            if (o->n_glitch == MAX_FAULTS) host_die("--glitch: at most %d", MAX_FAULTS);
             o->glitch[o->n_glitch].ch = channel("--glitch", optarg, &rest);
-            if (fields("--glitch", rest, v, 3) != 3) die("--glitch: want CH:T:JUMP:TICKS");
+            if (fields("--glitch", rest, v, 3) != 3) host_die("--glitch: want CH:T:JUMP:TICKS");
             o->glitch[o->n_glitch].t = v[0];
             o->glitch[o->n_glitch].jump = (int)v[1];
             o->glitch[o->n_glitch].dur = (long)v[2];
             o->n_glitch++;
             break;
         case O_DROP:
-            if (o->n_dropout == MAX_FAULTS) die("--dropout: at most %d", MAX_FAULTS);
+            if (o->n_dropout == MAX_FAULTS) host_die("--dropout: at most %d", MAX_FAULTS);
             o->dropout[o->n_dropout].ch = channel("--dropout", optarg, &rest);
-            if (fields("--dropout", rest, v, 2) != 2) die("--dropout: want CH:T:TICKS");
+            if (fields("--dropout", rest, v, 2) != 2) host_die("--dropout: want CH:T:TICKS");
             o->dropout[o->n_dropout].t = v[0];
             o->dropout[o->n_dropout].dur = (long)v[1];
             o->n_dropout++;
             break;
         case O_GUST:
-            if (o->n_gust == MAX_FAULTS) die("--gust: at most %d", MAX_FAULTS);
-            if (fields("--gust", optarg, v, 3) != 3) die("--gust: want T0:DUR:PEAK_MPS");
+            if (o->n_gust == MAX_FAULTS) host_die("--gust: at most %d", MAX_FAULTS);
+            if (fields("--gust", optarg, v, 3) != 3) host_die("--gust: want T0:DUR:PEAK_MPS");
             o->gust[o->n_gust].t0 = v[0];
             o->gust[o->n_gust].dur = v[1];
             o->gust[o->n_gust].peak = v[2];
             o->n_gust++;
             break;
         case O_IMP:
-            if (o->n_impulse == MAX_FAULTS) die("--impulse: at most %d", MAX_FAULTS);
-            if (fields("--impulse", optarg, v, 4) != 4) die("--impulse: want T0:DUR:FORCE_N:MOMENT_NM");
+            if (o->n_impulse == MAX_FAULTS) host_die("--impulse: at most %d", MAX_FAULTS);
+            if (fields("--impulse", optarg, v, 4) != 4) host_die("--impulse: want T0:DUR:FORCE_N:MOMENT_NM");
             o->impulse[o->n_impulse].t0 = v[0];
             o->impulse[o->n_impulse].dur = v[1];
             o->impulse[o->n_impulse].f = v[2];
@@ -279,51 +261,51 @@ static void parse(int argc, char **argv, opts_t *o)
             o->n_impulse++;
             break;
         case O_OVR:
-            if (o->n_overrun == MAX_FAULTS) die("--overrun: at most %d", MAX_FAULTS);
-            if (fields("--overrun", optarg, v, 2) != 2) die("--overrun: want T:MISSED");
+            if (o->n_overrun == MAX_FAULTS) host_die("--overrun: at most %d", MAX_FAULTS);
+            if (fields("--overrun", optarg, v, 2) != 2) host_die("--overrun: want T:MISSED");
             o->overrun[o->n_overrun].t = v[0];
             o->overrun[o->n_overrun].missed = (int)v[1];
             o->n_overrun++;
             break;
-        case O_SILENT: o->gs_silent_at_s = num("--gs-silent-at", optarg); break;
-        case O_DEC: o->decimation = (int)num("--decimation", optarg); break;
+        case O_SILENT: o->gs_silent_at_s = host_num("--gs-silent-at", optarg); break;
+        case O_DEC: o->decimation = (int)host_num("--decimation", optarg); break;
         case O_OPEN: o->open_loop = 1; break;
-        case O_SAVE: o->save_at_s = num("--save-at", optarg); break;
+        case O_SAVE: o->save_at_s = host_num("--save-at", optarg); break;
         case O_PLOSS: {
-            double b = num("--power-loss-after", optarg);
-            if (b < 0 || b > 1e9 || b != floor(b)) die("--power-loss-after: want a byte count >= 0, got '%s'", optarg);
+            double b = host_num("--power-loss-after", optarg);
+            if (b < 0 || b > 1e9 || b != floor(b)) host_die("--power-loss-after: want a byte count >= 0, got '%s'", optarg);
             o->power_loss_bytes = (long long)b;
             break;
         }
         case O_BOOTFLASH: o->boot_from_flash = 1; break;
         case O_HELP: usage(stdout); exit(0);
-        default: die("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
+        default: host_die("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
         }
     }
-    if (optind < argc) die("unexpected argument '%s' (see --help)", argv[optind]);
-    if (!o->model) die("--model FILE is required");
-    if (!o->rig) die("--rig FILE is required (python -m aeroctl.rigcodegen MODEL DIR)");
-    if (!o->out) die("--out DIR is required");
+    if (optind < argc) host_die("unexpected argument '%s' (see --help)", argv[optind]);
+    if (!o->model) host_die("--model FILE is required");
+    if (!o->rig) host_die("--rig FILE is required (python -m aeroctl.rigcodegen MODEL DIR)");
+    if (!o->out) host_die("--out DIR is required");
     if (!o->gains && !o->open_loop && !o->boot_from_flash)
-        die("--gains FILE is required unless --open-loop or --boot-from-flash");
-    if (o->boot_from_flash && o->gains) die("--boot-from-flash: no --gains (nothing is uploaded)");
-    if (o->boot_from_flash && !o->flash) die("--boot-from-flash needs --flash FILE");
-    if (!(o->duration_s > 0 && o->duration_s <= 86400)) die("--duration must be in (0, 86400] s");
-    if (!(o->tick_hz >= 50 && o->tick_hz <= 20000)) die("--tick-hz must be in [50, 20000]");
-    if (!(o->preroll_s >= 0.2 && o->preroll_s <= 60)) die("--preroll must be in [0.2, 60] s");
-    if (o->substeps < 1 || o->substeps > 1000) die("--substeps must be in [1, 1000]");
-    if (o->servo_hz != 0 && !(o->servo_hz >= 50 && o->servo_hz <= 333)) die("--servo-hz must be in [50, 333]");
-    if (o->decimation < 1 || o->decimation > 65535) die("--decimation must be in [1, 65535]");
-    if (fabs(o->ic_h) > 0.04) die("--ic: |h| must be within the 0.04 m travel");
-    if (fabs(o->ic_alpha) > 0.4) die("--ic: |alpha| must be below 0.4 rad");
+        host_die("--gains FILE is required unless --open-loop or --boot-from-flash");
+    if (o->boot_from_flash && o->gains) host_die("--boot-from-flash: no --gains (nothing is uploaded)");
+    if (o->boot_from_flash && !o->flash) host_die("--boot-from-flash needs --flash FILE");
+    if (!(o->duration_s > 0 && o->duration_s <= 86400)) host_die("--duration must be in (0, 86400] s");
+    if (!(o->tick_hz >= 50 && o->tick_hz <= 20000)) host_die("--tick-hz must be in [50, 20000]");
+    if (!(o->preroll_s >= 0.2 && o->preroll_s <= 60)) host_die("--preroll must be in [0.2, 60] s");
+    if (o->substeps < 1 || o->substeps > 1000) host_die("--substeps must be in [1, 1000]");
+    if (o->servo_hz != 0 && !(o->servo_hz >= 50 && o->servo_hz <= 333)) host_die("--servo-hz must be in [50, 333]");
+    if (o->decimation < 1 || o->decimation > 65535) host_die("--decimation must be in [1, 65535]");
+    if (fabs(o->ic_h) > 0.04) host_die("--ic: |h| must be within the 0.04 m travel");
+    if (fabs(o->ic_alpha) > 0.4) host_die("--ic: |alpha| must be below 0.4 rad");
     if (o->n_prof == 0) {
         o->n_prof = 1;
         o->prof_t[0] = 0;
         o->prof_u[0] = 0;
     }
     for (size_t i = 0; i < o->n_prof; i++) {
-        if (o->prof_u[i] < 0 || o->prof_u[i] > 60) die("airspeed must be in [0, 60] m/s, got %g", o->prof_u[i]);
-        if (i && o->prof_t[i] <= o->prof_t[i - 1]) die("--profile: times must increase");
+        if (o->prof_u[i] < 0 || o->prof_u[i] > 60) host_die("airspeed must be in [0, 60] m/s, got %g", o->prof_u[i]);
+        if (i && o->prof_t[i] <= o->prof_t[i - 1]) host_die("--profile: times must increase");
     }
 }
 
@@ -421,6 +403,7 @@ static double profile_at(const opts_t *o, double t)
 
 int main(int argc, char **argv)
 {
+    host_set_prog(prog);
     opts_t o;
     parse(argc, argv, &o);
 
@@ -428,7 +411,7 @@ int main(int argc, char **argv)
     char gname[GAINS_NAME_LEN + 1] = "";
     if (o.gains) {
         char err[256];
-        if (gainfile_read(o.gains, &gset, err, sizeof err) != 0) die("%s", err);
+        if (gainfile_read(o.gains, &gset, err, sizeof err) != 0) host_die("%s", err);
         memcpy(gname, gset.name, GAINS_NAME_LEN);
     }
 
@@ -444,7 +427,7 @@ int main(int argc, char **argv)
     pc.noise_seed = o.seed;
     plant_t *plant = NULL;
     char perr[512];
-    if (plant_create(o.model, &pc, &plant, perr, sizeof perr) != 0) die("%s", perr);
+    if (plant_create(o.model, &pc, &plant, perr, sizeof perr) != 0) host_die("%s", perr);
 
     /* Scenario times are relative to the release; the plant's clock starts at boot. */
     const long pre_ticks = lround(o.preroll_s * o.tick_hz);
@@ -457,23 +440,23 @@ int main(int argc, char **argv)
         }
         if (plant_set_airspeed_profile(plant, pt, pu, o.n_prof,
                                        o.prof_steps ? PLANT_PROFILE_STEPS : PLANT_PROFILE_LINEAR))
-            die("bad airspeed profile");
+            host_die("bad airspeed profile");
     }
     for (int i = 0; i < o.n_gust; i++)
-        if (plant_add_gust(plant, o.gust[i].t0 - t_boot, o.gust[i].dur, o.gust[i].peak)) die("bad --gust");
+        if (plant_add_gust(plant, o.gust[i].t0 - t_boot, o.gust[i].dur, o.gust[i].peak)) host_die("bad --gust");
     for (int i = 0; i < o.n_impulse; i++)
         if (plant_add_impulse(plant, o.impulse[i].t0 - t_boot, o.impulse[i].dur, o.impulse[i].f, o.impulse[i].m))
-            die("bad --impulse");
+            host_die("bad --impulse");
     for (int i = 0; i < o.n_glitch; i++) {
         long k = lround(o.glitch[i].t * o.tick_hz) + pre_ticks;
         if (k < 0 || plant_inject_encoder_glitch(plant, o.glitch[i].ch, (uint64_t)k, o.glitch[i].jump,
                                                  (uint64_t)o.glitch[i].dur))
-            die("bad --glitch");
+            host_die("bad --glitch");
     }
     for (int i = 0; i < o.n_dropout; i++) {
         long k = lround(o.dropout[i].t * o.tick_hz) + pre_ticks;
         if (k < 0 || plant_inject_encoder_dropout(plant, o.dropout[i].ch, (uint64_t)k, (uint64_t)o.dropout[i].dur))
-            die("bad --dropout");
+            host_die("bad --dropout");
     }
 
     board_host_setup_t setup = {
@@ -482,29 +465,29 @@ int main(int argc, char **argv)
     board_host_configure(&setup);
     for (int i = 0; i < o.n_overrun; i++) {
         long k = lround(o.overrun[i].t * o.tick_hz) + pre_ticks + 1;
-        if (k < 1 || board_host_inject_overrun((uint32_t)k, (uint32_t)o.overrun[i].missed)) die("bad --overrun");
+        if (k < 1 || board_host_inject_overrun((uint32_t)k, (uint32_t)o.overrun[i].missed)) host_die("bad --overrun");
     }
     static app_rig_t rig;
     {
         static char text[65536];
         FILE *rf_in = fopen(o.rig, "rb");
-        if (!rf_in) die("--rig %s: %s", o.rig, strerror(errno));
+        if (!rf_in) host_die("--rig %s: %s", o.rig, strerror(errno));
         size_t n = fread(text, 1, sizeof text - 1, rf_in);
         fclose(rf_in);
         text[n] = 0;
         char err[256];
-        if (app_rig_parse(&rig, text, err, sizeof err) != 0) die("--rig %s: %s", o.rig, err);
+        if (app_rig_parse(&rig, text, err, sizeof err) != 0) host_die("--rig %s: %s", o.rig, err);
     }
     board_config_t bc;
     host_board_config_from_rig(&bc, &rig, o.tick_hz, o.servo_hz);
     int rc = board_init(&bc);
-    if (rc) die("board_init: %s", board_err_name((board_err_t)-rc));
+    if (rc) host_die("board_init: %s", board_err_name((board_err_t)-rc));
 
     static app_params_t ap;
     static app_state_t as;
     static app_out_t out;
     const gains_storage_t *storage = host_gain_storage();
-    if (app_params_from_rig(&ap, &rig, (float)o.tick_hz, storage) != 0) die("--rig %s: unusable values", o.rig);
+    if (app_params_from_rig(&ap, &rig, (float)o.tick_hz, storage) != 0) host_die("--rig %s: unusable values", o.rig);
     ap.telemetry_decimation = (uint16_t)o.decimation;
     const int boot_rc = app_init(&as, &ap, NULL);
     if (o.boot_from_flash) {
@@ -522,12 +505,12 @@ int main(int argc, char **argv)
     }
     if (o.power_loss_bytes >= 0 && !isfinite(o.save_at_s)) board_host_power_loss_after(o.power_loss_bytes);
 
-    if (mkdir(o.out, 0755) != 0 && errno != EEXIST) die("--out %s: %s", o.out, strerror(errno));
+    if (mkdir(o.out, 0755) != 0 && errno != EEXIST) host_die("--out %s: %s", o.out, strerror(errno));
     char path[4096], tmp[4096];
     snprintf(path, sizeof path, "%s/run.bin", o.out);
     snprintf(tmp, sizeof tmp, "%s/run.bin.part", o.out);
     runfile_t rf = {.f = fopen(tmp, "wb")};
-    if (!rf.f) die("cannot write %s: %s", tmp, strerror(errno));
+    if (!rf.f) host_die("cannot write %s: %s", tmp, strerror(errno));
     /* One record is ~300 B per tick: a 1 MiB buffer turns 750 write calls per 10 s into 3. */
     static char rf_buf[1 << 20];
     setvbuf(rf.f, rf_buf, _IOFBF, sizeof rf_buf);
@@ -627,7 +610,7 @@ int main(int argc, char **argv)
             }
         uint32_t pulse_ns = (out.pulse_us > 0 && out.pulse_us < 4.0e6f) ? (uint32_t)(out.pulse_us * 1000.0f + 0.5f) : 0;
         (void)board_write_servo_pulse_ns(pulse_ns);
-        if (plant_step(plant) != 0) die("plant_step failed");
+        if (plant_step(plant) != 0) host_die("plant_step failed");
 
         if (k >= pre_ticks && out.telemetry_ready) {
             const app_telemetry_t *t = &out.tlm;
@@ -662,11 +645,11 @@ int main(int argc, char **argv)
             rf_u4(&rf, fl);
             rf_u1(&rf, (fl & PLANT_FLAG_STALL) ? 1 : 0);
             rf_u1(&rf, (fl & (PLANT_FLAG_STOP_PLUNGE | PLANT_FLAG_STOP_PITCH)) ? 1 : 0);
-            if (fwrite(rf.rec, 1, rf.len, rf.f) != rf.len) die("write %s: %s", tmp, strerror(errno));
+            if (fwrite(rf.rec, 1, rf.len, rf.f) != rf.len) host_die("write %s: %s", tmp, strerror(errno));
         }
     }
-    if (fclose(rf.f) != 0) die("write %s: %s", tmp, strerror(errno));
-    if (rename(tmp, path) != 0) die("rename %s: %s", tmp, strerror(errno));
+    if (fclose(rf.f) != 0) host_die("write %s: %s", tmp, strerror(errno));
+    if (rename(tmp, path) != 0) host_die("rename %s: %s", tmp, strerror(errno));
     plant_destroy(plant);
     printf("%s\n", path);
     return exit_code;
