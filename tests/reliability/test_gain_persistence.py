@@ -25,10 +25,8 @@ from aeroctl.simrun import RUNNERS, write_runner_gains
 OLD = GAIN_SETS_DIR / "paper-19p06.toml"
 NEW = GAIN_SETS_DIR / "schedule-1-37.toml"
 BOOT_RE = re.compile(r"^boot: rc=(-?\d+) (\S+) set=(\S+) entries=(\d+) hash=([0-9a-f]{64}) crc32=([0-9a-f]{8})$", re.M)
-F1 = ("F1 (fixed on the host board: 32 KiB slots; STM32 sectors still 16 KiB): a gain record (23096 B) did not fit the slot: "
-      "gains_save/gains_load return GAINS_ERR_STORAGE, so nothing is ever persisted")
 STATUS_NO_GAINS = 1
-HOST_SLOT_BYTES = 32768  # firmware/board/host/board_host.c SLOT_BYTES: slot B starts here in the flash file
+HOST_SLOT_BYTES = 32768  # board_host.h BOARD_HOST_GAIN_SLOT_BYTES: slot B starts here in the flash file
 
 
 class Rig:
