@@ -41,6 +41,38 @@ static link_req_t *req_add(link_state_t *s, uint32_t seq, proto_channel_t ch, in
     return r;
 }
 
+/* The retry slot of a request channel id, or -1 (heartbeats and down channels have none). */
+static int retry_slot(uint8_t channel_id)
+{
+    if (channel_id == proto_channel_table[PROTO_CH_COMMAND].id) return LINK_RETRY_COMMAND;
+    if (channel_id == proto_channel_table[PROTO_CH_GAIN_ENTRY].id) return LINK_RETRY_GAIN_ENTRY;
+    return -1;
+}
+
+/* True when (seq, op) on this channel is the last request executed there: the last one queued
+ * this tick if any, else the one remembered from earlier ticks. OP_STATUS is never a retry. */
+static bool is_retry(const link_state_t *s, proto_channel_t ch, uint32_t seq, int8_t op)
+{
+    if (ch == PROTO_CH_COMMAND && op == AEROCTL_MSGS_COMMAND_T_OP_STATUS) return false;
+    uint8_t id = proto_channel_table[ch].id;
+    for (uint16_t i = s->n_req; i-- > 0;) {
+        const link_req_t *r = &s->req[i];
+        bool status = ch == PROTO_CH_COMMAND && r->op == AEROCTL_MSGS_COMMAND_T_OP_STATUS;
+        if (r->acked && r->channel_id == id && !status) return r->seq == seq && r->op == op;
+    }
+    int slot = retry_slot(id);
+    if (slot < 0 || !s->last[slot].valid) return false;
+    const aeroctl_msgs_ack_t *a = &s->last[slot].ack;
+    return (uint32_t)a->seq == seq && a->request_op == op;
+}
+
+/* Queue a retry: its ack is the remembered one (link_tx), nothing reaches the app. */
+static void retry_add(link_state_t *s, proto_channel_t ch, uint32_t seq, int8_t op)
+{
+    link_req_t *r = req_add(s, seq, ch, op);
+    r->retry = 1;
+}
+
 static app_cmd_t *cmd_add(link_state_t *s, link_req_t *r, app_cmd_kind_t kind, uint32_t seq)
 {
     app_cmd_t *c = &s->cmds[s->n_cmds];
@@ -178,8 +210,18 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
         pos += used;
         if (got != 1) break;
         switch (m->channel) {
-        case PROTO_CH_COMMAND: on_command(s, app, p->tick_hz, &m->u.command); break;
-        case PROTO_CH_GAIN_ENTRY: on_gain_entry(s, &m->u.gain_entry); break;
+        case PROTO_CH_COMMAND:
+            if (is_retry(s, PROTO_CH_COMMAND, (uint32_t)m->u.command.seq, m->u.command.op))
+                retry_add(s, PROTO_CH_COMMAND, (uint32_t)m->u.command.seq, m->u.command.op);
+            else
+                on_command(s, app, p->tick_hz, &m->u.command);
+            break;
+        case PROTO_CH_GAIN_ENTRY:
+            if (is_retry(s, PROTO_CH_GAIN_ENTRY, (uint32_t)m->u.gain_entry.seq, 0))
+                retry_add(s, PROTO_CH_GAIN_ENTRY, (uint32_t)m->u.gain_entry.seq, 0);
+            else
+                on_gain_entry(s, &m->u.gain_entry);
+            break;
         case PROTO_CH_GS_HEARTBEAT: {
             link_req_t *r = req_add(s, (uint32_t)m->u.gs_heartbeat.seq, PROTO_CH_GS_HEARTBEAT, 0);
             r->acked = 0;
@@ -306,6 +348,23 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
         memset(m, 0, sizeof *m);
         m->channel = PROTO_CH_ACK;
         aeroctl_msgs_ack_t *a = &m->u.ack;
+        int slot = retry_slot(r->channel_id);
+        if (r->retry) {
+            /* is_retry() matched the last request of this channel: its ack was queued
+             * before this one (this tick or earlier), so the slot holds it */
+            if (slot >= 0 && s->last[slot].valid) {
+                *a = s->last[slot].ack;
+                s->counters.retries_answered++;
+            } else { /* unreachable; never answer OK for something not executed */
+                a->seq = (int32_t)r->seq;
+                a->request_channel = (int8_t)r->channel_id;
+                a->request_op = r->op;
+                a->result = AEROCTL_MSGS_ACK_T_NACK_UNKNOWN_OP;
+            }
+            if (queue_frame(s, p, 0) == 0) s->counters.acks_sent++;
+            else s->counters.acks_dropped++;
+            continue;
+        }
         a->tick = tick;
         a->seq = (int32_t)r->seq;
         a->request_channel = (int8_t)r->channel_id;
@@ -316,6 +375,12 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
         a->active_entry_index = app->obs_entry;
         a->safety_state = state_code(app->safety.mode);
         a->error_bits = (int32_t)s->last_error_bits;
+        /* remembered even if the outbox drops it: a lost ack is what a retry is for */
+        if (slot >= 0 && !(r->channel_id == proto_channel_table[PROTO_CH_COMMAND].id &&
+                           r->op == AEROCTL_MSGS_COMMAND_T_OP_STATUS)) {
+            s->last[slot].valid = true;
+            s->last[slot].ack = *a;
+        }
         if (queue_frame(s, p, 0) == 0) s->counters.acks_sent++;
         else s->counters.acks_dropped++;
     }

@@ -40,6 +40,17 @@
  *   gs_heartbeat_t -> APP_CMD_HEARTBEAT (not acked). Every command_t / gain_entry_t gets
  *   exactly one ack_t echoing seq, request channel id and op.
  *
+ * Retries (the ground station resends a request it got no ack for with a fresh counter and
+ * the SAME seq): per request channel (command, gain entry) the link remembers the last
+ * request it executed (seq, op) and the ack it sent for it. A valid signed frame (auth and
+ * replay checks unchanged) whose seq and op are those of the last request on its channel is
+ * not executed again: the remembered ack is queued again, byte for byte (same tick, result,
+ * active hash and state as the first time), and counted in retries_answered. So an executed
+ * COMMIT_GAINS or ARM whose ack was late or lost is answered OK on retry, not NACKed for
+ * "nothing staged" / "already armed". Exception: OP_STATUS has no effect and is executed
+ * again (a fresh status_t with a fresh ack). Only the last request per channel is kept: an
+ * older seq, or the same seq with another op, is a new request.
+ *
  * Tx priorities: the outbox (LINK_TX_BUF bytes) takes acks first; status and telemetry are
  * queued only if LINK_ACK_RESERVE bytes stay free after them, so acks of the next tick always
  * fit while the board drains; a status or telemetry frame that does not fit is dropped and
@@ -77,7 +88,17 @@ typedef struct {
     uint32_t acks_sent, acks_dropped;
     uint32_t refused_by_link;             /* requests nacked before the app (hash, digest, op) */
     uint32_t hil_ignored;                 /* hil_sensor_t frames on a board without HIL input */
+    uint32_t retries_answered;            /* retried requests answered with the remembered ack */
 } link_counters_t;
+
+/* Request channels whose last executed request is remembered (retries). */
+typedef enum { LINK_RETRY_COMMAND, LINK_RETRY_GAIN_ENTRY, LINK_RETRY_COUNT } link_retry_ch_t;
+
+/* The last executed request of one channel and the ack it got. */
+typedef struct {
+    bool valid;               /* an ack has been sent on this channel since link_init */
+    aeroctl_msgs_ack_t ack;   /* as queued: seq, request_channel, request_op, result, ... */
+} link_last_req_t;
 
 /* What one queued request came as on the wire, to answer it. */
 typedef struct {
@@ -87,6 +108,7 @@ typedef struct {
     int16_t app_index;        /* index into the tick's app_cmd_t / app_ack_t, -1 = link answers */
     int8_t result;            /* link answers: ack_t result */
     uint8_t acked;            /* 0 for heartbeats (never answered) */
+    uint8_t retry;            /* 1: a retry of the last request: re-send its remembered ack */
 } link_req_t;
 
 typedef struct {
@@ -114,6 +136,7 @@ typedef struct {
     uint32_t last_error_bits;
     bool tx_dropped_since_tlm;
     link_counters_t counters;
+    link_last_req_t last[LINK_RETRY_COUNT]; /* per request channel, for retries */
     proto_msg_t scratch;      /* decode/encode buffer (too big for an MCU stack) */
 } link_state_t;
 

@@ -27,7 +27,8 @@
  *   state:   safety mode, trip, active set hash, decimation and airspeed change only on a
  *            valid signed command that was acked OK
  *   account: every delimited non-empty byte run is counted once, as frames_ok or one error kind;
- *            every signed request with bad fields gets exactly one NACK ack
+ *            every signed request with bad fields gets exactly one NACK ack; a retry of one
+ *            (fresh counter, same seq: link.h "Retries") gets the same NACK again, once
  *   live:    a valid signed status request is still acked OK afterwards
  *
  * Usage: fuzz_link [INPUTS [SEED [JSON]]]  (default 3000 inputs, seed 1). Exit 0 when no
@@ -68,7 +69,7 @@ typedef struct {
     int64_t last_tlm_tick;
     /* results */
     uint64_t inputs, bytes, ticks, frames_sent, violations, tick_faults, state_faults, count_faults,
-        live_faults, nacks, acks_ok, valid_pushed;
+        live_faults, nacks, acks_ok, valid_pushed, retries;
     int last_case;
     int32_t seq;
     uint8_t set_hash[GAINS_HASH_LEN];
@@ -391,6 +392,18 @@ static void bad_request(h_t *h, const proto_msg_t *m, int32_t seq)
         violation(h, &h->state_faults, msg);
     }
     else h->nacks++;
+    /* one in four: the ground station retries it (fresh counter, same seq), as after a late
+     * ack; the link answers with the remembered NACK, exactly once, without judging it again */
+    if (count == 1 && rn(h, 4) == 0) {
+        h->n_acks = 0;
+        push(h, buf, enc(h, m, buf));
+        h->frames_sent++;
+        settle(h);
+        int count2;
+        int8_t r2 = ack_of(h, seq, &count2);
+        if (count2 != 1 || r2 != r) violation(h, &h->count_faults, "retried bad request not answered once with its NACK");
+        else h->retries++;
+    }
     snap_t after = snap(h);
     if (memcmp(&before, &after, sizeof before) != 0) violation(h, &h->state_faults, "state changed on a refused request");
     h->inputs++;
@@ -698,11 +711,11 @@ int main(int argc, char **argv)
     const proto_counters_t *pc = link_rx_counters(&h->ls);
     uint64_t errs = errors(h);
     printf("inputs=%llu bytes=%llu ticks=%llu frames_sent=%llu rx_errors=%llu rx_ok=%u nacks=%llu acks_ok=%llu "
-           "refused_by_link=%u violations=%llu tick_faults=%llu state_faults=%llu count_faults=%llu live_faults=%llu\n",
+           "refused_by_link=%u retries=%llu retries_answered=%u violations=%llu tick_faults=%llu state_faults=%llu count_faults=%llu live_faults=%llu\n",
            (unsigned long long)h->inputs, (unsigned long long)h->bytes, (unsigned long long)h->ticks,
            (unsigned long long)h->frames_sent, (unsigned long long)errs, pc->frames_ok,
            (unsigned long long)h->nacks, (unsigned long long)h->acks_ok, lc->refused_by_link,
-           (unsigned long long)h->violations, (unsigned long long)h->tick_faults,
+           (unsigned long long)h->retries, lc->retries_answered, (unsigned long long)h->violations, (unsigned long long)h->tick_faults,
            (unsigned long long)h->state_faults, (unsigned long long)h->count_faults,
            (unsigned long long)h->live_faults);
     for (int k = 0; k < PROTO_ERR_COUNT; k++) printf("rx_err_%s=%u\n", proto_err_name((proto_err_t)k), pc->err[k]);
@@ -713,11 +726,11 @@ int main(int argc, char **argv)
             return 2;
         }
         fprintf(f, "{\"seed\": %llu, \"inputs\": %llu, \"bytes\": %llu, \"ticks\": %llu, \"frames_sent\": %llu, "
-                   "\"rx_errors\": %llu, \"nacks\": %llu, \"violations\": %llu, \"tick_faults\": %llu, "
+                   "\"rx_errors\": %llu, \"nacks\": %llu, \"retries\": %llu, \"violations\": %llu, \"tick_faults\": %llu, "
                    "\"state_faults\": %llu, \"count_faults\": %llu, \"live_faults\": %llu}\n",
                 (unsigned long long)seed, (unsigned long long)h->inputs, (unsigned long long)h->bytes,
                 (unsigned long long)h->ticks, (unsigned long long)h->frames_sent, (unsigned long long)errs,
-                (unsigned long long)h->nacks, (unsigned long long)h->violations,
+                (unsigned long long)h->nacks, (unsigned long long)h->retries, (unsigned long long)h->violations,
                 (unsigned long long)h->tick_faults, (unsigned long long)h->state_faults,
                 (unsigned long long)h->count_faults, (unsigned long long)h->live_faults);
         fclose(f);

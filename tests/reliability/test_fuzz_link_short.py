@@ -27,6 +27,8 @@ def test_short_campaign_has_no_violation(tmp_path):
     assert fig["violations"] == 0 and fig["state_faults"] == 0 and fig["count_faults"] == 0
     # the campaign really sent bad frames and signed bad requests, and they were all refused
     assert fig["rx_errors"] > 1000 and fig["nacks"] > 100
+    # and retried some (fresh counter, same seq) and got the same NACK back, once each
+    assert fig["retries"] > 20
 
 
 def test_bad_arguments_are_one_line_errors():

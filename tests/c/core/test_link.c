@@ -321,6 +321,7 @@ static void test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted(void 
     assert_true(drain(f, got, 4) >= 1);
     assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_DIGEST_MISMATCH);
     wire_entry(&m.u.gain_entry, 0, 1, 10.0f, 20.0f);
+    m.u.gain_entry.seq = 41; /* a new request (seq 40 again would be a retry of the first) */
     m.u.gain_entry.x_frac_bits = 40;
     proto_gain_entry_digest(&m.u.gain_entry, m.u.gain_entry.digest);
     send_msg(f, &m);
@@ -395,6 +396,166 @@ static void test_full_outbox_drops_telemetry_never_acks(void **state)
     assert_int_equal(k, 1);
     assert_int_equal(got[0].channel, PROTO_CH_TELEMETRY);
     assert_true((uint32_t)got[0].u.telemetry.error_bits & LINK_BIT_TX_DROPPED);
+}
+
+/* Acks of seq among the drained messages: count, and the last one in *out. */
+static int acks_of(const proto_msg_t *got, int k, int32_t seq, aeroctl_msgs_ack_t *out)
+{
+    int c = 0;
+    for (int j = 0; j < k; j++)
+        if (got[j].channel == PROTO_CH_ACK && got[j].u.ack.seq == seq) {
+            c++;
+            if (out) *out = got[j].u.ack;
+        }
+    return c;
+}
+
+/* Send, tick, drain: the ack of seq (exactly one expected) and the app commands seen. */
+static aeroctl_msgs_ack_t exchange(fx_t *f, const proto_msg_t *m, int32_t seq, uint16_t *n_cmds)
+{
+    send_msg(f, m);
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    *n_cmds = in.n_cmds;
+    tick(f);
+    static proto_msg_t got[16];
+    int k = drain(f, got, 16);
+    aeroctl_msgs_ack_t a;
+    memset(&a, 0, sizeof a);
+    assert_int_equal(acks_of(got, k, seq, &a), 1);
+    return a;
+}
+
+static void install_unit_set(fx_t *f)
+{
+    proto_msg_t m;
+    memset(&m, 0, sizeof m);
+    m.channel = PROTO_CH_GAIN_ENTRY;
+    wire_entry(&m.u.gain_entry, 0, 1, 10.0f, 30.0f);
+    uint16_t n;
+    assert_int_equal(exchange(f, &m, 40, &n).result, AEROCTL_MSGS_ACK_T_RESULT_OK);
+    assert_int_equal(n, 1);
+}
+
+/* A late ack: the ground station retries with a fresh counter and the same seq. The commit is
+ * not executed again (it would be NACKed: nothing staged) and the first ack comes back. */
+static void test_retried_commit_gets_the_remembered_ack_and_is_not_executed_again(void **state)
+{
+    fx_t *f = *state;
+    install_unit_set(f);
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS, 60);
+    uint16_t n;
+    aeroctl_msgs_ack_t first = exchange(f, &m, 60, &n);
+    assert_int_equal(n, 1);
+    assert_int_equal(first.result, AEROCTL_MSGS_ACK_T_RESULT_OK);
+    tick(f);
+    tick(f);
+    proto_msg_t scratch[8];
+    drain(f, scratch, 8);
+    m.u.command.utime = 12345; /* the client re-stamps a retry */
+    aeroctl_msgs_ack_t again = exchange(f, &m, 60, &n);
+    assert_int_equal(n, 0); /* nothing reached the app */
+    assert_memory_equal(&again, &first, sizeof first);
+    assert_int_equal(link_counters(&f->ls)->retries_answered, 1);
+    uint8_t h[32];
+    memset(h, 0x5A, sizeof h);
+    assert_memory_equal(gains_active(&f->app.gains)->hash, h, 32);
+    /* a retry of the staged entry (seq 40, gain-entry channel) is remembered on its own */
+    memset(&m, 0, sizeof m);
+    m.channel = PROTO_CH_GAIN_ENTRY;
+    wire_entry(&m.u.gain_entry, 0, 1, 10.0f, 30.0f);
+    assert_int_equal(exchange(f, &m, 40, &n).result, AEROCTL_MSGS_ACK_T_RESULT_OK);
+    assert_int_equal(n, 0);
+    assert_int_equal(link_counters(&f->ls)->retries_answered, 2);
+}
+
+/* A retried NACK stays the same NACK; replays (same counter) are still refused, unanswered. */
+static void test_retried_refusal_gets_the_same_nack_and_replays_stay_refused(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_ARM, 70);
+    memset(m.u.command.expect_gain_set_hash, 0x33, 32);
+    uint16_t n;
+    assert_int_equal(exchange(f, &m, 70, &n).result, AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH);
+    uint32_t refused = link_counters(&f->ls)->refused_by_link;
+    assert_int_equal(exchange(f, &m, 70, &n).result, AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH);
+    assert_int_equal(link_counters(&f->ls)->refused_by_link, refused); /* not judged again */
+    assert_int_equal(link_counters(&f->ls)->retries_answered, 1);
+    /* the very same frame (same counter): a replay, no ack */
+    static uint8_t buf[PROTO_WIRE_MAX];
+    size_t len = frame(f, &m, f->counter, buf, sizeof buf);
+    link_rx(&f->ls, &f->lp, &f->app, buf, len);
+    tick(f);
+    proto_msg_t got[8];
+    int k = drain(f, got, 8);
+    assert_int_equal(acks_of(got, k, 70, NULL), 0);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_REPLAY], 1);
+    /* a forged retry (wrong key) gets nothing either */
+    proto_params_t forger = f->gs;
+    forger.key[3] ^= 0x10;
+    len = (size_t)proto_encode_frame(&forger, &m, ++f->counter, buf, sizeof buf);
+    link_rx(&f->ls, &f->lp, &f->app, buf, len);
+    tick(f);
+    k = drain(f, got, 8);
+    assert_int_equal(acks_of(got, k, 70, NULL), 0);
+    assert_int_equal(link_counters(&f->ls)->retries_answered, 1);
+}
+
+/* Only the last request per channel counts; another op with that seq, an older seq and
+ * OP_STATUS are executed. */
+static void test_only_the_last_request_per_channel_is_a_retry(void **state)
+{
+    fx_t *f = *state;
+    uint16_t n;
+    proto_msg_t a = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_SELECT_AIRSPEED, 80);
+    a.u.command.airspeed_m_s = 12.0f;
+    exchange(f, &a, 80, &n);
+    assert_int_equal(n, 1);
+    proto_msg_t b = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_SELECT_AIRSPEED, 81);
+    b.u.command.airspeed_m_s = 14.0f;
+    exchange(f, &b, 81, &n);
+    assert_int_equal(n, 1);
+    /* a status request in between does not displace seq 81 and is itself executed */
+    proto_msg_t st = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 81);
+    send_msg(f, &st);
+    tick(f);
+    proto_msg_t got[8];
+    int k = drain(f, got, 8), status = 0;
+    for (int j = 0; j < k; j++) status += got[j].channel == PROTO_CH_STATUS;
+    assert_int_equal(status, 1);
+    assert_int_equal(acks_of(got, k, 81, NULL), 1);
+    exchange(f, &b, 81, &n);
+    assert_int_equal(n, 0); /* retry of 81 */
+    exchange(f, &a, 80, &n);
+    assert_int_equal(n, 1); /* 80 is older: a new request */
+    proto_msg_t c = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 80);
+    exchange(f, &c, 80, &n);
+    assert_int_equal(n, 1); /* same seq, other op: a new request */
+    assert_int_equal(link_counters(&f->ls)->retries_answered, 1);
+}
+
+/* The request and its retry in the same tick: one command, two identical acks. */
+static void test_request_and_its_retry_in_one_tick(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_SELECT_AIRSPEED, 90);
+    m.u.command.airspeed_m_s = 15.0f;
+    send_msg(f, &m);
+    send_msg(f, &m);
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 1);
+    tick(f);
+    proto_msg_t got[8];
+    int k = drain(f, got, 8);
+    aeroctl_msgs_ack_t acks[2];
+    int c = 0;
+    for (int j = 0; j < k; j++)
+        if (got[j].channel == PROTO_CH_ACK && c < 2) acks[c++] = got[j].u.ack;
+    assert_int_equal(c, 2);
+    assert_memory_equal(&acks[0], &acks[1], sizeof acks[0]);
+    assert_int_equal(acks[0].result, AEROCTL_MSGS_ACK_T_RESULT_OK);
+    assert_int_equal(link_counters(&f->ls)->retries_answered, 1);
 }
 
 static void test_ack_frame_fits_the_reserve_per_ack(void **state)
@@ -526,6 +687,10 @@ int main(void)
         cmocka_unit_test_setup(test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted, setup),
         cmocka_unit_test_setup(test_forged_and_replayed_frames_are_refused_and_counted, setup),
         cmocka_unit_test_setup(test_full_outbox_drops_telemetry_never_acks, setup),
+        cmocka_unit_test_setup(test_retried_commit_gets_the_remembered_ack_and_is_not_executed_again, setup),
+        cmocka_unit_test_setup(test_retried_refusal_gets_the_same_nack_and_replays_stay_refused, setup),
+        cmocka_unit_test_setup(test_only_the_last_request_per_channel_is_a_retry, setup),
+        cmocka_unit_test_setup(test_request_and_its_retry_in_one_tick, setup),
         cmocka_unit_test_setup(test_ack_frame_fits_the_reserve_per_ack, setup),
         cmocka_unit_test_setup(test_more_requests_than_a_tick_takes_wait_in_the_inbox, setup),
         cmocka_unit_test_setup(test_hil_sensor_frames_are_handed_out_one_per_take, setup),
