@@ -53,6 +53,21 @@ def telemetry_columns(rows: list[tuple]) -> dict[str, np.ndarray]:
     return cols
 
 
+def _gaps_from_steps(steps: Counter, n_frames: int, restarts: int, decimation: int | None) -> dict:
+    pos = {d: n for d, n in steps.items() if d > 0}
+    if decimation is None:
+        # the most common step; ties go to the smaller one (as np.bincount(...).argmax())
+        decimation = min(pos, key=lambda d: (-pos[d], d)) if pos else 0
+    gaps = {d: n for d, n in pos.items() if decimation and d > decimation}
+    return {
+        "frames": int(n_frames), "decimation_ticks": int(decimation),
+        "gaps": int(sum(gaps.values())),
+        "missing_frames": int(sum((d // decimation - 1) * n for d, n in gaps.items())) if decimation else 0,
+        "irregular_steps": int(sum(n for d, n in pos.items() if d % decimation)) if decimation else 0,
+        "restarts": int(restarts),
+    }
+
+
 def tick_gaps(ticks, decimation: int | None = None) -> dict:
     """Continuity of a telemetry tick sequence.
 
@@ -62,17 +77,36 @@ def tick_gaps(ticks, decimation: int | None = None) -> dict:
     """
     t = np.asarray(ticks, dtype=np.int64)
     d = np.diff(t)
-    pos = d[d > 0]
-    if decimation is None:
-        decimation = int(np.bincount(pos).argmax()) if len(pos) else 0
-    gaps = pos[pos > decimation] if decimation else pos[:0]
-    return {
-        "frames": int(len(t)), "decimation_ticks": int(decimation),
-        "gaps": int(len(gaps)),
-        "missing_frames": int(sum(int(g) // decimation - 1 for g in gaps)) if decimation else 0,
-        "irregular_steps": int(np.count_nonzero(pos % decimation)) if decimation else 0,
-        "restarts": int(np.count_nonzero(d <= 0)),
-    }
+    vals, counts = np.unique(d[d > 0], return_counts=True)
+    return _gaps_from_steps(Counter(dict(zip(vals.tolist(), counts.tolist()))), len(t),
+                            int(np.count_nonzero(d <= 0)), decimation)
+
+
+class TickTracker:
+    """:func:`tick_gaps` of a sequence fed one tick at a time, in memory that does not grow with
+    its length (a histogram of the steps between frames, which has a handful of entries)."""
+
+    def __init__(self):
+        self.steps: Counter = Counter()
+        self.frames = 0
+        self.restarts = 0
+        self.first = self.last = None
+
+    def add(self, tick: int) -> bool:
+        """Count ``tick``; True when it restarts the sequence (not after the previous one)."""
+        restart = self.last is not None and tick <= self.last
+        if restart:
+            self.restarts += 1
+        elif self.last is not None:
+            self.steps[tick - self.last] += 1
+        if self.first is None:
+            self.first = tick
+        self.last = tick
+        self.frames += 1
+        return restart
+
+    def summary(self, decimation: int | None = None) -> dict:
+        return _gaps_from_steps(self.steps, self.frames, self.restarts, decimation)
 
 
 class TelemetryLogger:
@@ -100,7 +134,7 @@ class TelemetryLogger:
         self.progress = progress
         self.counts: Counter = Counter()
         self.rows: list[tuple] = []
-        self.ticks: list[int] = []
+        self.ticks = TickTracker()
         self.dropped_first = self.dropped_last = None
         self.dropped_total = 0
         self.auth_first = self.auth_last = None
@@ -115,11 +149,10 @@ class TelemetryLogger:
         try:
             if channel == "AEROCTL_TELEMETRY":
                 m = self.tlm_cls.decode(data)
-                if self.ticks and m.tick <= self.ticks[-1]:  # firmware restarted: counters too
+                if self.ticks.add(m.tick):  # firmware restarted: counters too
                     self.dropped_total += self.dropped_last - self.dropped_first
                     self.dropped_first = 0
                 self.rows.append(telemetry_row(m))
-                self.ticks.append(m.tick)
                 if self.dropped_first is None:
                     self.dropped_first = m.frames_dropped_count
                     self.auth_first = m.auth_failure_count
@@ -156,7 +189,7 @@ class TelemetryLogger:
                 if self.progress and now >= next_progress:
                     next_progress = now + (1.0 if tty else 5.0)
                     line = (f"log: {now - start:6.1f} s, {sum(self.counts.values())} messages, "
-                            f"{len(self.ticks)} telemetry, tick {self.ticks[-1] if self.ticks else '-'}")
+                            f"{self.ticks.frames} telemetry, tick {'-' if self.ticks.last is None else self.ticks.last}")
                     sys.stderr.write(("\r" + line) if tty else line + "\n")
                     sys.stderr.flush()
                 if duration_s is not None and now - start >= duration_s:
@@ -172,15 +205,15 @@ class TelemetryLogger:
         return self.write_summary(time.monotonic() - start)
 
     def write_summary(self, duration_s: float) -> dict:
-        gaps = tick_gaps(self.ticks)
+        gaps = self.ticks.summary()
         dropped = self.dropped_total + ((self.dropped_last - self.dropped_first)
                                         if self.dropped_first is not None else 0)
         s = {
             "duration_s": round(duration_s, 3),
             "messages": dict(sorted(self.counts.items())),
             "telemetry": gaps,
-            "first_tick": self.ticks[0] if self.ticks else None,
-            "last_tick": self.ticks[-1] if self.ticks else None,
+            "first_tick": self.ticks.first,
+            "last_tick": self.ticks.last,
             "firmware_rx_frames_dropped": dropped,
             "firmware_auth_failures": (self.auth_last - self.auth_first) if self.auth_first is not None else 0,
             "decode_errors": self.decode_errors,
