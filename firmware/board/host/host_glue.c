@@ -1,4 +1,5 @@
 /* host_glue.c: plant I/O, gain storage, board config and the hand pre-roll shared by the host programs. */
+#define _POSIX_C_SOURCE 200809L
 #include "host_glue.h"
 
 #include <errno.h>
@@ -32,6 +33,20 @@ double host_num(const char *flag, const char *text)
     double v = strtod(text, &end);
     if (errno || end == text || *end || !isfinite(v)) host_die("%s: not a finite number: '%s'", flag, text);
     return v;
+}
+
+int host_fields(const char *flag, const char *text, double *v, int n)
+{
+    char buf[256];
+    if (strlen(text) >= sizeof buf) host_die("%s: too long", flag);
+    strcpy(buf, text);
+    int k = 0;
+    char *save = NULL;
+    for (char *tok = strtok_r(buf, ":", &save); tok; tok = strtok_r(NULL, ":", &save)) {
+        if (k == n) host_die("%s: too many fields in '%s'", flag, text);
+        v[k++] = host_num(flag, tok);
+    }
+    return k;
 }
 
 static void io_read(void *ctx, uint16_t counts[BOARD_ENC_COUNT]) { plant_read_encoders(ctx, counts); }

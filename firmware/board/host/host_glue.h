@@ -11,6 +11,9 @@ void host_set_prog(const char *name);
 _Noreturn void host_die(const char *fmt, ...);
 /* A finite number from an option's text, or host_die naming the flag. */
 double host_num(const char *flag, const char *text);
+/* Up to n colon-separated finite numbers ("1.5:2:-3") into v; returns how many (host_die on
+ * more than n or a non-number). */
+int host_fields(const char *flag, const char *text, double *v, int n);
 
 /* The host board's plant callbacks: encoders from hostsim, servo pulse to it. */
 board_host_io_t host_plant_io(plant_t *plant);

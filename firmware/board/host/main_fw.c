@@ -29,6 +29,7 @@
 
 
 static const char *prog = "aeroctl-fw";
+enum { MAX_GUSTS = 16 };
 static volatile sig_atomic_t stop_requested;
 
 static void on_signal(int sig)
@@ -76,6 +77,12 @@ static void read_key(const char *path, uint8_t key[PROTO_KEY_BYTES])
 }
 
 
+static void close_truth(FILE *f, const char *path)
+{
+    if (f && fclose(f) != 0) host_die("--truth %s: %s", path, strerror(errno));
+}
+
+
 static void usage(FILE *f)
 {
     fprintf(f,
@@ -92,22 +99,28 @@ static void usage(FILE *f)
             "  --ic H,ALPHA      hand displacement [m, rad], released at --release-at\n"
             "  --release-at T    release time [s] (1)\n"
             "  --cam linear|nonlinear, --servo-hz F (50..333)\n"
-            "  --duration S      stop after S simulated seconds (default: until SIGTERM)\n",
-            prog);
+            "  --duration S      stop after S simulated seconds (default: until SIGTERM)\n"
+            "  --noise NH,NA     encoder noise std dev [counts] (0,0); --seed N (1)\n"
+            "  --gust T0:DUR:PEAK_MPS  a 1-cosine gust from T0 s (firmware time) for DUR s, up to %d\n"
+            "  --truth FILE      write the true plant h, alpha (CSV) with every telemetry frame's tick\n",
+            prog, MAX_GUSTS);
 }
 
 int main(int argc, char **argv)
 {
     host_set_prog(prog);
-    const char *model = NULL, *rig_path = NULL, *key_path = NULL, *flash = NULL;
+    const char *model = NULL, *rig_path = NULL, *key_path = NULL, *flash = NULL, *truth_path = NULL;
+    double noise[2] = {0, 0}, seed = 1, gust[MAX_GUSTS][3];
+    int n_gust = 0;
     int use_stdio = 0, realtime = 0, cam = 0;
     double tick_hz = 1000, speed = 0, ic_h = 0, ic_a = 0, release_at = 1.0, servo_hz = 0, duration = 0;
-    enum { O_MODEL = 256, O_RIG, O_KEY, O_STDIO, O_RT, O_FLASH, O_TICK, O_SPEED, O_IC, O_REL, O_CAM, O_SERVO, O_DUR, O_HELP };
+    enum { O_MODEL = 256, O_RIG, O_KEY, O_STDIO, O_RT, O_FLASH, O_TICK, O_SPEED, O_IC, O_REL, O_CAM, O_SERVO, O_DUR, O_NOISE, O_SEED, O_GUST, O_TRUTH, O_HELP };
     static const struct option lo[] = {
         {"model", 1, 0, O_MODEL}, {"rig", 1, 0, O_RIG}, {"key-file", 1, 0, O_KEY}, {"stdio", 0, 0, O_STDIO},
         {"realtime", 0, 0, O_RT}, {"flash", 1, 0, O_FLASH}, {"tick-hz", 1, 0, O_TICK}, {"speed", 1, 0, O_SPEED},
         {"ic", 1, 0, O_IC}, {"release-at", 1, 0, O_REL}, {"cam", 1, 0, O_CAM}, {"servo-hz", 1, 0, O_SERVO},
-        {"duration", 1, 0, O_DUR}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0}};
+        {"duration", 1, 0, O_DUR}, {"noise", 1, 0, O_NOISE}, {"seed", 1, 0, O_SEED}, {"gust", 1, 0, O_GUST},
+        {"truth", 1, 0, O_TRUTH}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0}};
     int c;
     opterr = 0;
     while ((c = getopt_long(argc, argv, "", lo, NULL)) != -1) {
@@ -138,6 +151,30 @@ int main(int argc, char **argv)
             break;
         case O_SERVO: servo_hz = host_num("--servo-hz", optarg); break;
         case O_DUR: duration = host_num("--duration", optarg); break;
+        case O_NOISE: {
+            char buf[128];
+            if (strlen(optarg) >= sizeof buf || !strchr(optarg, ',')) host_die("--noise: want NH,NA (counts), got '%s'", optarg);
+            strcpy(buf, optarg);
+            char *comma = strchr(buf, ',');
+            *comma = 0;
+            noise[0] = host_num("--noise", buf);
+            noise[1] = host_num("--noise", comma + 1);
+            if (!(noise[0] >= 0 && noise[0] <= 100 && noise[1] >= 0 && noise[1] <= 100))
+                host_die("--noise: each in [0, 100] counts");
+            break;
+        }
+        case O_SEED:
+            seed = host_num("--seed", optarg);
+            if (!(seed >= 0 && seed <= 4294967295.0) || seed != floor(seed)) host_die("--seed: want an integer in [0, 2^32)");
+            break;
+        case O_GUST:
+            if (n_gust == MAX_GUSTS) host_die("--gust: at most %d", MAX_GUSTS);
+            if (host_fields("--gust", optarg, gust[n_gust], 3) != 3) host_die("--gust: want T0:DUR:PEAK_MPS, got '%s'", optarg);
+            if (!(gust[n_gust][0] >= 0 && gust[n_gust][1] > 0 && fabs(gust[n_gust][2]) <= 20))
+                host_die("--gust: want T0 >= 0 s, DUR > 0 s, |PEAK| <= 20 m/s, got '%s'", optarg);
+            n_gust++;
+            break;
+        case O_TRUTH: truth_path = optarg; break;
         case O_HELP: usage(stdout); return 0;
         default: host_die("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
         }
@@ -171,11 +208,24 @@ int main(int argc, char **argv)
     pc.tick_hz = tick_hz;
     pc.pwm_frame_hz = servo_hz;
     pc.nonlinear_cam = cam;
+    pc.encoder_noise_counts[0] = noise[0];
+    pc.encoder_noise_counts[1] = noise[1];
+    pc.noise_seed = (uint64_t)seed;
     plant_t *plant = NULL;
     char perr[512];
     if (plant_create(model, &pc, &plant, perr, sizeof perr) != 0) host_die("%s", perr);
     double t0 = 0, u0 = speed;
     if (plant_set_airspeed_profile(plant, &t0, &u0, 1, PLANT_PROFILE_STEPS)) host_die("bad --speed");
+    for (int i = 0; i < n_gust; i++)
+        if (plant_add_gust(plant, gust[i][0], gust[i][1], gust[i][2])) host_die("--gust: refused by the plant");
+    /* The truth file: one line per telemetry frame, the plant state after the tick's step (the
+     * state the frame's x^[k+1|k] estimates), flushed every second so a killed run keeps it. */
+    FILE *truth = NULL;
+    if (truth_path) {
+        truth = fopen(truth_path, "w");
+        if (!truth) host_die("--truth %s: %s", truth_path, strerror(errno));
+        fprintf(truth, "tick,t_s,h_m,alpha_rad,airspeed_mps\n");
+    }
 
     /* Handlers first: whoever reads the "link:" line may signal at once. */
     struct sigaction sa;
@@ -259,11 +309,21 @@ int main(int argc, char **argv)
                 if (slave_fd < 0 && !pending) break;
                 usleep(1000);
             }
+            close_truth(truth, truth_path);
             plant_destroy(plant);
             board_exit(code);
         }
         if (plant_step(plant) != 0) host_die("plant_step failed");
+        if (truth && out.telemetry_ready) {
+            double x[PLANT_N_STATES];
+            plant_get_state(plant, x);
+            if (fprintf(truth, "%lu,%.6f,%.9e,%.9e,%.6f\n", (unsigned long)out.tlm.tick, plant_time_s(plant), x[0], x[1],
+                        plant_airspeed_mps(plant)) < 0)
+                host_die("--truth %s: %s", truth_path, strerror(errno));
+            if (k % (long)tick_hz == 0 && fflush(truth) != 0) host_die("--truth %s: %s", truth_path, strerror(errno));
+        }
     }
+    close_truth(truth, truth_path);
     plant_destroy(plant);
     board_exit(BOARD_EXIT_OK);
 }

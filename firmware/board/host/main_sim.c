@@ -61,19 +61,6 @@ typedef struct {
 
 
 /* Split "a:b:c" into up to n numbers; returns how many. */
-static int fields(const char *flag, const char *s, double *v, int n)
-{
-    char buf[256];
-    if (strlen(s) >= sizeof buf) host_die("%s: too long", flag);
-    strcpy(buf, s);
-    int k = 0;
-    for (char *tok = strtok(buf, ":"); tok; tok = strtok(NULL, ":")) {
-        if (k == n) host_die("%s: too many fields in '%s'", flag, s);
-        v[k++] = host_num(flag, tok);
-    }
-    return k;
-}
-
 static int channel(const char *flag, const char *s, const char **rest)
 {
     if (strncmp(s, "h:", 2) == 0 || strncmp(s, "plunge:", 7) == 0) {
@@ -180,7 +167,7 @@ static void parse(int argc, char **argv, opts_t *o)
             char *save = NULL;
             for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
                 if (o->n_prof == MAX_PROFILE) host_die("--profile: at most %d breakpoints", MAX_PROFILE);
-                if (fields("--profile", tok, v, 2) != 2) host_die("--profile: want T:U pairs, got '%s'", tok);
+                if (host_fields("--profile", tok, v, 2) != 2) host_die("--profile: want T:U pairs, got '%s'", tok);
                 o->prof_t[o->n_prof] = v[0];
                 o->prof_u[o->n_prof] = v[1];
                 o->n_prof++;
@@ -229,7 +216,7 @@ static void parse(int argc, char **argv, opts_t *o)
         case O_GLITCH:
             if (o->n_glitch == MAX_FAULTS) host_die("--glitch: at most %d", MAX_FAULTS);
             o->glitch[o->n_glitch].ch = channel("--glitch", optarg, &rest);
-            if (fields("--glitch", rest, v, 3) != 3) host_die("--glitch: want CH:T:JUMP:TICKS");
+            if (host_fields("--glitch", rest, v, 3) != 3) host_die("--glitch: want CH:T:JUMP:TICKS");
             o->glitch[o->n_glitch].t = v[0];
             o->glitch[o->n_glitch].jump = (int)v[1];
             o->glitch[o->n_glitch].dur = (long)v[2];
@@ -238,14 +225,14 @@ static void parse(int argc, char **argv, opts_t *o)
         case O_DROP:
             if (o->n_dropout == MAX_FAULTS) host_die("--dropout: at most %d", MAX_FAULTS);
             o->dropout[o->n_dropout].ch = channel("--dropout", optarg, &rest);
-            if (fields("--dropout", rest, v, 2) != 2) host_die("--dropout: want CH:T:TICKS");
+            if (host_fields("--dropout", rest, v, 2) != 2) host_die("--dropout: want CH:T:TICKS");
             o->dropout[o->n_dropout].t = v[0];
             o->dropout[o->n_dropout].dur = (long)v[1];
             o->n_dropout++;
             break;
         case O_GUST:
             if (o->n_gust == MAX_FAULTS) host_die("--gust: at most %d", MAX_FAULTS);
-            if (fields("--gust", optarg, v, 3) != 3) host_die("--gust: want T0:DUR:PEAK_MPS");
+            if (host_fields("--gust", optarg, v, 3) != 3) host_die("--gust: want T0:DUR:PEAK_MPS");
             o->gust[o->n_gust].t0 = v[0];
             o->gust[o->n_gust].dur = v[1];
             o->gust[o->n_gust].peak = v[2];
@@ -253,7 +240,7 @@ static void parse(int argc, char **argv, opts_t *o)
             break;
         case O_IMP:
             if (o->n_impulse == MAX_FAULTS) host_die("--impulse: at most %d", MAX_FAULTS);
-            if (fields("--impulse", optarg, v, 4) != 4) host_die("--impulse: want T0:DUR:FORCE_N:MOMENT_NM");
+            if (host_fields("--impulse", optarg, v, 4) != 4) host_die("--impulse: want T0:DUR:FORCE_N:MOMENT_NM");
             o->impulse[o->n_impulse].t0 = v[0];
             o->impulse[o->n_impulse].dur = v[1];
             o->impulse[o->n_impulse].f = v[2];
@@ -262,7 +249,7 @@ static void parse(int argc, char **argv, opts_t *o)
             break;
         case O_OVR:
             if (o->n_overrun == MAX_FAULTS) host_die("--overrun: at most %d", MAX_FAULTS);
-            if (fields("--overrun", optarg, v, 2) != 2) host_die("--overrun: want T:MISSED");
+            if (host_fields("--overrun", optarg, v, 2) != 2) host_die("--overrun: want T:MISSED");
             o->overrun[o->n_overrun].t = v[0];
             o->overrun[o->n_overrun].missed = (int)v[1];
             o->n_overrun++;
