@@ -4,12 +4,30 @@ small firmware-like state machine (disarmed/armed/fault, staged upload + commit 
 armed, arm only with the active hash and a live heartbeat, heartbeat trip) with a decaying
 plunge after arming. Ticks at 1 kHz in real time, telemetry every 10 ticks, status at 2 Hz.
 
-Usage: fake_fw.py --key-file KEY [--symlink PATH]
+Fault modes (issue 10 item 4):
+  --ack-delay S [--ack-delay-count N]  hold every ack (only the first N, if given) back S seconds
+                                       (late answers: the client's timeout fires first)
+  --late-first-only                    with --ack-delay: hold back only the ack of a request's
+                                       first copy; a retry is answered at once (so the client
+                                       takes the retry's answer: a re-executed COMMIT or ARM
+                                       would show as a NACK)
+  --wrong-hash                         after a commit, report another active set hash (in
+                                       ack_t.active_gain_hash and status_t.gain_set_hash)
+  --arm-wrong-hash                     ack ARM OK but name another active set in that ack
+
+Retries: like firmware/core/link.c, the last executed request per channel (command, gain
+entry; OP_STATUS excepted) is remembered with its ack; a request with the same seq and op is
+answered with that ack again, not executed. Effects are printed, one line each
+(``fake_fw: commit <hash16>``, ``fake_fw: armed``, ``fake_fw: disarmed``,
+``fake_fw: retry seq N answered``), so tests can count them.
+
+Usage: fake_fw.py --key-file KEY [--symlink PATH] [fault modes]
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import math
 import os
 import select
@@ -29,8 +47,18 @@ DECIMATION = 10
 HB_TIMEOUT_S = 0.5
 
 
+def other_hash(h: bytes) -> bytes:
+    """A set hash that is not ``h`` (what a confused firmware might report)."""
+    return hashlib.sha256(b"not " + h).digest()
+
+
+def say(text: str) -> None:
+    print(f"fake_fw: {text}", flush=True)
+
+
 class FakeFw:
-    def __init__(self, key: bytes):
+    def __init__(self, key: bytes, ack_delay_s: float = 0.0, ack_delay_count: int | None = None,
+                 wrong_hash: bool = False, arm_wrong_hash: bool = False, late_first_only: bool = False):
         self.table = load_channels()
         self.dec = FrameDecoder(rx_direction="up", key=key, table=self.table)
         self.ack_cls = self.table.get("ack_t").msg_class
@@ -47,23 +75,47 @@ class FakeFw:
         self.last_hb = -10.0
         self.armed_at = None
         self.out = bytearray()
+        self.ack_delay_s, self.ack_delay_left = ack_delay_s, ack_delay_count
+        self.held: list = []  # (due monotonic time, ack frame) of late acks
+        self.wrong_hash, self.arm_wrong_hash = wrong_hash, arm_wrong_hash
+        self.last: dict = {}  # request channel id -> (seq, op, ack frame): retries
+        self.late_first_only = late_first_only
+
+    def reported_hash(self) -> bytes:
+        return other_hash(self.active_hash) if self.wrong_hash and self.n_entries else self.active_hash
+
+    def queue_ack(self, frame: bytes, retry: bool = False) -> None:
+        if (self.ack_delay_s > 0 and (self.ack_delay_left is None or self.ack_delay_left > 0)
+                and not (retry and self.late_first_only)):
+            if self.ack_delay_left is not None:
+                self.ack_delay_left -= 1
+            self.held.append((time.monotonic() + self.ack_delay_s, frame))
+        else:
+            self.out += frame
+
+    def release_acks(self, now: float) -> None:
+        while self.held and self.held[0][0] <= now:
+            self.out += self.held.pop(0)[1]
 
     def send(self, type_name, msg):
         self.out += encode_frame(self.table.get(type_name), msg)
 
-    def ack(self, seq, ch, op, result):
+    def ack(self, seq, ch, op, result, hash_override=None):
         a = new_message("ack_t")
         a.tick, a.seq, a.request_channel, a.request_op, a.result = self.tick, seq, ch, op, result
-        a.active_gain_hash = self.active_hash
+        a.active_gain_hash = hash_override if hash_override is not None else self.reported_hash()
         a.active_entry_index, a.safety_state = self.entry, self.state
-        self.send("ack_t", a)
+        frame = encode_frame(self.table.get("ack_t"), a)
+        if not (ch == self.table.get("AEROCTL_COMMAND").id and op == self.cmd_cls.OP_STATUS):
+            self.last[ch] = (seq, op, frame)
+        self.queue_ack(frame)
 
     def status(self):
         s = new_message("status_t")
         s.tick, s.uptime_us = self.tick, int((time.monotonic() - self.t0) * 1e6)
         s.fw_version = b"fake-fw".ljust(16, b"\0")
         s.protocol_version = self.table.protocol_version
-        s.gain_set_hash, s.gain_set_name = self.active_hash, pack_name(self.active_name)
+        s.gain_set_hash, s.gain_set_name = self.reported_hash(), pack_name(self.active_name)
         s.gain_entry_index, s.gain_entry_count = self.entry, self.n_entries
         s.tick_rate_hz, s.safety_state, s.trip_reason = TICK_HZ, self.state, self.trip
         self.send("status_t", s)
@@ -78,6 +130,12 @@ class FakeFw:
         if r.channel.name == "AEROCTL_GS_HEARTBEAT":
             self.last_hb = time.monotonic()
             return
+        op = 0 if r.channel.name == "AEROCTL_GAIN_ENTRY" else m.op
+        last = self.last.get(r.channel.id)
+        if (last and last[:2] == (m.seq, op)
+                and not (r.channel.name == "AEROCTL_COMMAND" and op == C.OP_STATUS)):
+            say(f"retry seq {m.seq} answered")
+            return self.queue_ack(last[2], retry=True)
         if r.channel.name == "AEROCTL_GAIN_ENTRY":
             if gain_entry_digest(m) != bytes(m.digest):
                 res = A.NACK_DIGEST_MISMATCH
@@ -99,8 +157,12 @@ class FakeFw:
                 res = A.NACK_BAD_STATE
             else:
                 self.state, self.armed_at = 1, self.tick
+                say("armed")
+                if self.arm_wrong_hash:
+                    return self.ack(m.seq, r.channel.id, op, res, hash_override=other_hash(self.active_hash))
         elif op == C.OP_DISARM:
             self.state, self.trip, self.armed_at = 0, 0, None
+            say("disarmed")
         elif op == C.OP_SELECT_AIRSPEED:
             self.airspeed = m.airspeed_m_s
             self.pick_entry()
@@ -117,6 +179,7 @@ class FakeFw:
                 self.active_intervals = [(self.staged[i].airspeed_lo_m_s, self.staged[i].airspeed_hi_m_s)
                                          for i in range(self.n_entries)]
                 self.pick_entry()
+                say(f"commit {self.active_hash.hex()[:16]}")
         elif op == C.OP_STATUS:
             self.status()
         elif op in (C.OP_SAVE_GAINS, C.OP_EXCITE_START, C.OP_EXCITE_STOP, C.OP_SET_DECIMATION):
@@ -159,8 +222,16 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--key-file", required=True)
     ap.add_argument("--symlink", default=None)
+    ap.add_argument("--ack-delay", type=float, default=0.0, metavar="S")
+    ap.add_argument("--ack-delay-count", type=int, default=None, metavar="N")
+    ap.add_argument("--late-first-only", action="store_true")
+    ap.add_argument("--wrong-hash", action="store_true")
+    ap.add_argument("--arm-wrong-hash", action="store_true")
     args = ap.parse_args()
-    fw = FakeFw(load_key(args.key_file))
+    if args.ack_delay < 0 or (args.ack_delay_count is not None and args.ack_delay_count < 0):
+        ap.error("--ack-delay and --ack-delay-count must be >= 0")
+    fw = FakeFw(load_key(args.key_file), args.ack_delay, args.ack_delay_count, args.wrong_hash,
+                args.arm_wrong_hash, args.late_first_only)
     master, slave = os.openpty()
     tty.setraw(slave)
     name = os.ttyname(slave)
@@ -183,6 +254,7 @@ def main() -> int:
             for rec in fw.dec.feed_bulk(data):
                 fw.on_frame(rec)
         fw.advance_to(time.monotonic())
+        fw.release_acks(time.monotonic())
         if len(fw.out) > 65536:  # nobody reads the pty: drop, as a UART would
             fw.out.clear()
         if fw.out:

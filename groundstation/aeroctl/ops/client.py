@@ -5,7 +5,14 @@ A request is signed here (the tools hold the rig key, the bridge need not): on L
 channels carry ``lcm | counter | tag`` (:func:`aeroctl.link.signed_body`); on a port the
 client frames it itself. Each request gets one ack echoing ``seq``, the request channel and
 ``op``; without one within ``timeout_s`` it is sent again (new counter, same seq) up to
-``retries`` times.
+``retries`` times. The firmware answers such a retry of the request it last executed on that
+channel with the ack it remembered, without executing it again (firmware/core/link.h,
+"Retries"), so a late ack never turns an executed COMMIT or ARM into a NACK. Acks whose seq,
+channel or op is not the request's (late answers to earlier tries or requests) are ignored.
+
+Exit statuses of the errors raised here: 3 refused (:class:`Refused`), 4 no answer
+(:class:`NoAnswer`), 5 acknowledged but the firmware names another gain set than the one
+meant (:class:`WrongGainSet`).
 """
 
 from __future__ import annotations
@@ -35,6 +42,12 @@ class NoAnswer(UserError):
     """No acknowledgement after every retry (exit status 4)."""
 
     exit_code = 4
+
+
+class WrongGainSet(UserError):
+    """The firmware said OK but reports another active gain set than expected (exit status 5)."""
+
+    exit_code = 5
 
 
 def _consts(type_name: str, prefix: str) -> dict[int, str]:
@@ -207,6 +220,7 @@ class Client:
         ch = self.table.get(channel_name)
         msg.seq = self.next_seq()
         auth_before = self.last_telemetry.auth_failure_count if self.last_telemetry else None
+        heard = 0  # frames from the firmware meanwhile (telemetry, status, other acks)
         for attempt in range(self.retries + 1):
             if attempt:
                 self.log(f"{what}: no acknowledgement within {self.timeout_s:g} s, retry {attempt}/{self.retries}")
@@ -216,6 +230,7 @@ class Client:
             while (left := end - time.monotonic()) > 0:
                 for rch, rmsg in self.ep.poll(min(left, 0.05)):
                     self._note(rch, rmsg)
+                    heard += 1
                     if auth_before is None and rch.name == TELEMETRY:
                         auth_before = rmsg.auth_failure_count
                     if (rch.name == ACK and rmsg.seq == msg.seq and rmsg.request_channel == ch.id
@@ -226,6 +241,9 @@ class Client:
         if t is not None and auth_before is not None and t.auth_failure_count > auth_before:
             hint = (f"the firmware refused the signature: auth failures {auth_before} -> "
                     f"{t.auth_failure_count} (wrong rig key?)")
+        elif heard:
+            hint = ("the firmware is sending but did not acknowledge in time: it may have "
+                    "executed the request, check 'aeroctl status'")
         raise NoAnswer(f"{what}: no acknowledgement after {self.retries + 1} tries via "
                        f"{self.ep.via} ({hint})")
 

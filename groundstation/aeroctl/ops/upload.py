@@ -3,10 +3,9 @@ checked against the hash the firmware then reports active."""
 
 from __future__ import annotations
 
-from ..errors import UserError
 from ..gainset import GainSet, entry_f32_arrays
 from ..link import gain_entry_digest, new_message, pack_name
-from .client import GAIN_ENTRY, Client, Refused, refusal_text
+from .client import GAIN_ENTRY, Client, Refused, WrongGainSet, refusal_text
 
 
 def gain_entry_messages(gs: GainSet) -> list:
@@ -28,8 +27,14 @@ def gain_entry_messages(gs: GainSet) -> list:
     return msgs
 
 
-def upload_gainset(client: Client, gs: GainSet, log=None) -> object:
-    """Stage every entry, commit, and return the commit's ack once it echoes this set's hash."""
+def _wrong_set(gs: GainSet, got: bytes, where: str) -> WrongGainSet:
+    return WrongGainSet(f"upload of {gs.name}: the firmware reports gain set {got.hex()[:16]} "
+                        f"active ({where}), not the uploaded {gs.set_hash().hex()[:16]}")
+
+
+def upload_gainset(client: Client, gs: GainSet, log=None, verify_status: bool = True) -> object:
+    """Stage every entry, commit, and return the commit's ack once it echoes this set's hash
+    and (``verify_status``) a fresh ``status_t`` names it too; else :class:`WrongGainSet`."""
     log = log or client.log
     cmd = type(new_message("command_t"))
     msgs = gain_entry_messages(gs)
@@ -43,7 +48,9 @@ def upload_gainset(client: Client, gs: GainSet, log=None) -> object:
     if ack.result != 0:
         raise Refused(refusal_text(f"commit of {gs.name}", ack))
     if bytes(ack.active_gain_hash) != gs.set_hash():
-        raise UserError(f"commit acknowledged but the firmware reports gain set "
-                        f"{bytes(ack.active_gain_hash).hex()[:16]} active, not "
-                        f"{gs.set_hash().hex()[:16]}")
+        raise _wrong_set(gs, bytes(ack.active_gain_hash), "commit ack")
+    if verify_status:
+        status, _ = client.wait_status(client.timeout_s, want_telemetry=False)
+        if bytes(status.gain_set_hash) != gs.set_hash():
+            raise _wrong_set(gs, bytes(status.gain_set_hash), "status after the commit")
     return ack
