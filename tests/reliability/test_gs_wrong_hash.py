@@ -1,0 +1,84 @@
+"""Ground-station verbs against a firmware that answers with a wrong gain-set hash (issue 10 item 4).
+
+fake_fw.py --wrong-hash reports, after a commit, another set as active (ack and status);
+--arm-wrong-hash acks ARM OK but names another set in that ack. upload must fail (exit 5,
+one line with both hashes' first 16 hex digits); arm must send DISARM and fail the same way.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ops"))
+from ops_harness import FAKE_FW, PY, REPO, Net, Proc, aeroctl, make_key  # noqa: E402
+
+PAPER = REPO / "gains" / "sets" / "paper-19p06.toml"
+FAST = ["--timeout", "1", "--retries", "2"]
+
+
+@pytest.fixture
+def fake(tmp_path, request):
+    net = Net()
+    key = make_key(tmp_path / "rig.key")
+    procs = []
+    try:
+        fw = Proc(net, [PY, FAKE_FW, "--key-file", key, "--symlink", tmp_path / "link", *request.param],
+                  tmp_path / "fw.log")
+        procs.append(fw)
+        fw.wait_for(r"link: (\S+)")
+        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tmp_path / "link"],
+                  tmp_path / "bridge.log", key_file=key)
+        procs.append(br)
+        br.wait_for("connected to")
+        yield dict(net=net, key=key, fw=fw)
+    finally:
+        for p in reversed(procs):
+            p.stop()
+        net.close()
+
+
+def _error_line(r) -> str:
+    err = r.stderr.strip()
+    assert "Traceback" not in err, err
+    lines = err.splitlines()
+    assert len(lines) >= 1 and "error:" in lines[-1] and sum("error:" in ln for ln in lines) == 1, err
+    return lines[-1]
+
+
+def _hashes():
+    from aeroctl.gainset import load_gainset
+    from fake_fw import other_hash
+
+    want = load_gainset(PAPER).set_hash()
+    return want.hex()[:16], other_hash(want).hex()[:16]
+
+
+@pytest.mark.parametrize("fake", [["--wrong-hash"]], indirect=True)
+def test_upload_fails_when_the_firmware_names_another_set(fake):
+    want, other = _hashes()
+    r = aeroctl(fake["net"], "upload", "--gains", PAPER, *FAST, key_file=fake["key"], timeout_s=60)
+    assert r.returncode == 5, r.stderr
+    line = _error_line(r)
+    assert want in line and other in line and "reports gain set" in line, line
+    assert r.stdout == ""
+
+
+@pytest.mark.parametrize("fake", [["--arm-wrong-hash"]], indirect=True)
+def test_arm_acked_with_another_set_is_disarmed_and_fails(fake):
+    net, key = fake["net"], fake["key"]
+    want, other = _hashes()
+    r = aeroctl(net, "upload", "--gains", PAPER, *FAST, key_file=key, timeout_s=60)
+    assert r.returncode == 0, r.stderr  # the commit itself reports the right set
+    r = aeroctl(net, "arm", "--gains", PAPER, *FAST, key_file=key, timeout_s=60)
+    assert r.returncode == 5, r.stderr
+    line = _error_line(r)
+    assert want in line and other in line and "sent DISARM: disarmed" in line, line
+    log = fake["fw"].text()
+    assert log.count("fake_fw: armed") == 1 and log.index("fake_fw: armed") < log.index("fake_fw: disarmed"), log
+    r = aeroctl(net, "status", "--json", key_file=key, timeout_s=60)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["state"] == "disarmed"
