@@ -6,12 +6,26 @@ drains a bounded queue to the device and adds the ground-station heartbeat; the 
 thread handles LCM and only ever enqueues (never blocks on the link: a full queue drops the
 frame and counts it).
 
+Device gone (USB adapter pulled, reads fail with EIO/hang-up, the path disappears): the bridge
+stays up and keeps serving LCM, says once that the device is gone and once that it is back
+(with how long it was gone and how many commands it dropped meanwhile), and retries opening
+the same path every ``reconnect_s``. Up frames are never kept for later: what is queued when
+the device goes, and whatever arrives on LCM while it is gone, is dropped and counted
+(``dropped_disconnected``), so a stale command (a DISARM or ARM meant for a moment long past)
+never reaches the firmware after a replug; the tools see no ack and retry or fail (exit 4).
+No heartbeat is sent while the device is gone, so an armed firmware trips (heartbeat), as it
+must.
+
 Heartbeat counters: with ``key`` the bridge signs ``gs_heartbeat_t`` at 5 Hz. Its counter is
 ``max(last + 1, now_us - HEARTBEAT_LAG_US, newest forwarded valid counter + 1)``: it lags
 the wall clock the tools sign with, so a command signed just before a heartbeat is not
 refused as a replay when it reaches the firmware just after it (the firmware keeps one replay
 counter for all signed channels). Forwarded frames whose tag the bridge cannot verify are
 forwarded unchanged (the firmware judges and counts them) but do not move this counter.
+The counter moves when the writer has written a frame, in the writer's thread, and a frame
+taken from the queue is written before a heartbeat that is due: a heartbeat never overtakes
+a command whose counter it was computed from (it did: the firmware refused the command as a
+replay and the verb had to retry, about one status request in five in quick succession).
 """
 
 from __future__ import annotations
@@ -59,14 +73,10 @@ class Bridge:
     # -- LCM -> link ------------------------------------------------------------------------
     def _on_up(self, channel: str, data: bytes) -> None:
         ch = self.table.by_name[channel]
-        if ch.signed:
-            c = body_counter(ch, data, self.key) if self.key is not None else None
-            if c is not None:
-                with self._counter_lock:
-                    self._last_counter = max(self._last_counter, c)
-        self._enqueue(frame_from_body(ch, data))
+        c = body_counter(ch, data, self.key) if ch.signed and self.key is not None else None
+        self._enqueue((frame_from_body(ch, data), c))
 
-    def _enqueue(self, frame: bytes) -> None:
+    def _enqueue(self, frame: tuple[bytes, int | None]) -> None:
         if self._ser is None:
             self.stats["dropped_disconnected"] += 1
             return
@@ -94,15 +104,19 @@ class Bridge:
                 frame = self.q.get(timeout=0.02)
             except queue.Empty:
                 pass
+            if frame is not None:
+                data, counter = frame
+                if self._write(data, serial):
+                    self.stats["forwarded"] += 1
+                if counter is not None:
+                    with self._counter_lock:
+                        self._last_counter = max(self._last_counter, counter)
             now = time.monotonic()
             if self.signer is not None and now >= hb_next and self._ser is not None:
                 hb_next = now + HEARTBEAT_PERIOD_S
                 self._write(self.heartbeat_frame(hb_seq), serial)
                 hb_seq += 1
                 self.stats["heartbeats"] += 1
-            if frame is not None:
-                if self._write(frame, serial):
-                    self.stats["forwarded"] += 1
 
     def _write(self, frame: bytes, serial) -> bool:
         ser = self._ser
@@ -130,17 +144,25 @@ class Bridge:
         import serial
 
         waiting_said = False
+        lost_at = None  # monotonic time the device went, while it is gone
+        dropped_before = 0
         while not self.stop.is_set():
             ser = self._open()
             if ser is None:
-                if not waiting_said:
+                if not waiting_said and lost_at is None:  # after a loss, the loss line said it
                     self.log(f"waiting for {self.port}")
-                    waiting_said = True
+                waiting_said = True
                 self.stop.wait(self.reconnect_s)
                 continue
             waiting_said = False
             self.stats["connects"] += 1
-            self.log(f"{'re' if self.stats['connects'] > 1 else ''}connected to {self.port}")
+            if lost_at is None:
+                self.log(f"connected to {self.port}")
+            else:
+                n = self.stats["dropped_disconnected"] - dropped_before
+                self.log(f"reconnected to {self.port}: back after {time.monotonic() - lost_at:.1f} s; "
+                         f"{n} command frame{'s' if n != 1 else ''} dropped while it was gone")
+                lost_at = None
             self.dec._bulk = b""
             with self._ser_lock:
                 self._ser = ser
@@ -153,7 +175,10 @@ class Bridge:
                             self.stats["published"] += 1
             except (serial.SerialException, OSError) as exc:
                 self.stats["disconnects"] += 1
-                self.log(f"lost {self.port} ({exc}); reconnecting")
+                lost_at = time.monotonic()
+                dropped_before = self.stats["dropped_disconnected"]
+                self.log(f"lost {self.port} ({exc}): device gone; dropping commands until it is "
+                         "back, retrying to open it")
             finally:
                 with self._ser_lock:
                     self._ser = None

@@ -1,0 +1,51 @@
+"""The bridge's heartbeat must never overtake a forwarded command on the link: the firmware
+keeps one replay counter for every signed channel, so a heartbeat signed after a command but
+written before it makes the firmware refuse the command as a replay (the verb then only gets
+through on a retry). 60 status requests back to back through the bridge to the real firmware
+host build, no retries allowed: every one answered, and the firmware counts no auth failure.
+"""
+
+from __future__ import annotations
+
+import json
+
+from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key, require_fw, run_py
+
+MODEL = REPO / "gains" / "models" / "nata-1997.toml"
+RIG = REPO / "build" / "gen" / "rig_config.txt"
+
+_REQUESTS = """
+from aeroctl.link import Signer, load_key
+from aeroctl.ops.client import Client, LcmEndpoint
+c = Client(LcmEndpoint(None), Signer(load_key({key!r})), timeout_s=2.0, retries=0)
+T = type(__import__("aeroctl.link", fromlist=["new_message"]).new_message("command_t"))
+for i in range(60):
+    c.check(c.command(T.OP_STATUS, "status"), "status")
+c.close()
+print("answered 60")
+"""
+
+
+def test_heartbeats_never_overtake_forwarded_commands(tmp_path):
+    fw_bin = require_fw()
+    net = Net()
+    key = make_key(tmp_path / "rig.key")
+    procs = []
+    try:
+        fw = Proc(net, [fw_bin, "--model", MODEL, "--rig", RIG, "--key-file", key, "--realtime"], tmp_path / "fw.log")
+        procs.append(fw)
+        pty = fw.wait_for(r"link: (\S+)").group(1)
+        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], tmp_path / "bridge.log", key_file=key)
+        procs.append(br)
+        br.wait_for("connected to")
+        r = run_py(net, _REQUESTS.format(key=str(key)), timeout_s=240)
+        assert r.returncode == 0 and "answered 60" in r.stdout, r.stdout + r.stderr
+        r = aeroctl(net, "status", "--json", key_file=key)
+        assert r.returncode == 0, r.stderr
+        st = json.loads(r.stdout)
+        assert st["counters"]["auth_failures"] == 0, st["counters"]
+        assert "status: no acknowledgement" not in r.stderr
+    finally:
+        for p in reversed(procs):
+            p.stop()
+        net.close()
