@@ -59,6 +59,7 @@ class Bridge:
         self.q: queue.Queue = queue.Queue(maxsize=QUEUE_FRAMES)
         self.stop = threading.Event()
         self._ser = None
+        self._gen = 0  # connection number: a frame queued for an earlier one is never written
         self._ser_lock = threading.Lock()
         self._counter_lock = threading.Lock()
         self._last_counter = 0
@@ -81,7 +82,7 @@ class Bridge:
             self.stats["dropped_disconnected"] += 1
             return
         try:
-            self.q.put_nowait(frame)
+            self.q.put_nowait((self._gen, frame))
         except queue.Full:
             self.stats["dropped_queue_full"] += 1
 
@@ -101,7 +102,10 @@ class Bridge:
         while not self.stop.is_set():
             frame = None
             try:
-                frame = self.q.get(timeout=0.02)
+                gen, frame = self.q.get(timeout=0.02)
+                if gen != self._gen:  # queued before the device went (a race with the drain)
+                    frame = None
+                    self.stats["dropped_disconnected"] += 1
             except queue.Empty:
                 pass
             if frame is not None:
@@ -165,6 +169,7 @@ class Bridge:
                 lost_at = None
             self.dec._bulk = b""
             with self._ser_lock:
+                self._gen += 1
                 self._ser = ser
             try:
                 while not self.stop.is_set():
@@ -186,8 +191,11 @@ class Bridge:
                     ser.close()
                 except (serial.SerialException, OSError):
                     pass
-                while not self.q.empty():  # stale requests are not sent to a new firmware
-                    self.q.get_nowait()
+                while True:  # stale requests are not sent to a new firmware
+                    try:
+                        self.q.get_nowait()  # (the writer may take the last one first)
+                    except queue.Empty:
+                        break
                     self.stats["dropped_disconnected"] += 1
 
     # -- run ----------------------------------------------------------------------------------
