@@ -1,6 +1,7 @@
 # Reliability (issue 10): the link bad-input harness (short run in `make test`, long campaign in
-# `make fuzz`) and the one-hour soak on the lockstep runner (`make soak`). Fault scenarios live
-# in tests/scenarios/ and run with pytest. Figures: RELIABILITY.md.
+# `make fuzz`) and the one-hour soak, through aeroctl-fw + bridge + logger in real time
+# (`make soak`) or on the lockstep runner (`make soak-runner`). Fault scenarios live in
+# tests/scenarios/ and run with pytest. Figures: RELIABILITY.md.
 
 REL_B := $(BUILD)/reliability
 FUZZ_LINK := $(REL_B)/fuzz_link
@@ -15,12 +16,15 @@ $(FUZZ_LINK): tests/reliability/fuzz_link.c $(CORE_HDRS) $(CORE_SAN_FLOAT) $(PRO
 
 TEST_DEPS += $(FUZZ_LINK)
 
-.PHONY: fuzz soak
+.PHONY: fuzz soak soak-runner
 fuzz: $(FUZZ_LINK) ## link bad-input campaign: FUZZ_INPUTS (100000) per seed in FUZZ_SEEDS, figures in build/reliability/fuzz-*.json
 	$(Q)fail=0; for s in $(FUZZ_SEEDS); do \
 	  echo "== fuzz_link $(FUZZ_INPUTS) inputs, seed $$s"; \
 	  $(FUZZ_LINK) $(FUZZ_INPUTS) $$s $(REL_B)/fuzz-$$s.json | grep -v '^rx_err' || fail=1; done; \
 	  echo "== hil_sensor probe (F3)"; $(FUZZ_LINK) --hil-probe || fail=1; exit $$fail
 
-soak: $(SETUP) $(BUILD)/host/aeroctl-sim ## one simulated hour (SOAK_S) at 20 m/s with gusts and noise on the lockstep runner: tick continuity, memory, estimator bound
-	$(Q)$(PY) tools/soak.py --duration $(SOAK_S) --out $(REL_B)/soak
+soak: $(SETUP) $(BUILD)/host/aeroctl-fw ## one hour (SOAK_S, wall clock) at 20 m/s with gusts: aeroctl-fw + bridge + logger, no lost frame, bounded memory, estimator bound
+	$(Q)$(PY) tools/soak.py --via link --duration $(SOAK_S) --out $(REL_B)/soak-link
+
+soak-runner: $(SETUP) $(BUILD)/host/aeroctl-sim ## the same simulated hour (SOAK_S) on the lockstep runner (about 20 s): tick continuity, memory, estimator bound
+	$(Q)$(PY) tools/soak.py --via runner --duration $(SOAK_S) --out $(REL_B)/soak

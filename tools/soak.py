@@ -1,20 +1,26 @@
 #!/usr/bin/env python3
-"""Soak: a long closed-loop run on the lockstep runner (firmware host build + hostsim).
+"""Soak: a long closed-loop run at 20 m/s with gusts and encoder noise, judged from what was logged.
 
-Default: one simulated hour at 20 m/s, schedule-1-37 gains, 0.5-count encoder noise and 16
-gusts (the runner's maximum) spread over the run. Checks, from the run file and the process:
-  * no lost telemetry: the telemetry tick counter advances by exactly the decimation each record
-    and the record count is what the duration says
+Two ways to run it (``--via``):
+  link    (``make soak``) the firmware host build ``aeroctl-fw`` paced to the wall clock on a
+          pty, ``aeroctl bridge`` on it, ``aeroctl log`` recording the bus into an LCM log and
+          a rerun recording, ``aeroctl upload/airspeed/arm`` as an operator would; LCM in a
+          private network namespace when root (else a local-only multicast URL). One simulated
+          hour takes one hour.
+  runner  (``make soak-runner``) the lockstep runner (firmware core + hostsim in one process),
+          about 20 s for the hour on a quiet machine.
+Default: one simulated hour, schedule-1-37 gains, 5 mm release, 0.5-count encoder noise and 16
+gusts spread over the run. Checks:
+  * no lost telemetry: the tick counter advances by exactly the decimation every record; on the
+    link every frame the firmware produced (its --truth file has one line per frame) between
+    the first and the last logged one is in the LCM log, and the rrd holds the same ticks
   * the run stays armed (no trip) and does not diverge
-  * bounded memory: the runner's resident set at the end is within --rss-growth-kib of the one
-    seen after the first tenth of the run (sampled from /proc every 0.2 s)
+  * bounded memory: each process's resident set (runner; firmware, bridge, logger) at the end
+    is within --rss-growth-kib of the largest seen in the first tenth of the run (sampled
+    from /proc)
   * the estimator tracks the truth: the estimated outputs C x^ (x^[k+1|k], the entry in use)
-    stay within --h-bound-m / --alpha-bound-rad of the true plant h, alpha after the release
-    transient (--settle-s)
+    stay within --h-bound-m / --alpha-bound-rad of the true plant h, alpha after --settle-s
 Writes DIR/soak.json and prints one summary line; exit 1 (with one line per failed check) or 0.
-Usage: tools/soak.py [--duration S] [--out DIR] [--decimation N] ...
-The bridge/logger path (aeroctl-fw on a pty -> aeroctl bridge -> LCM/rerun logs) is not part
-of this soak yet (see RELIABILITY.md).
 """
 
 from __future__ import annotations
@@ -51,38 +57,89 @@ def rss_kib(pid: int) -> int | None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="soak", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="soak", description=__doc__.splitlines()[1],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog="\n".join(__doc__.splitlines()[2:]))
+    ap.add_argument("--via", choices=("link", "runner"), default="runner",
+                    help="link: aeroctl-fw + bridge + logger in real time; runner: lockstep (default)")
     ap.add_argument("--duration", type=float, default=3600.0, help="simulated seconds (3600)")
     ap.add_argument("--out", default=str(REPO / "build" / "reliability" / "soak"))
     ap.add_argument("--speed", type=float, default=20.0)
     ap.add_argument("--gains", default=str(SCHEDULE_GAINS))
-    ap.add_argument("--decimation", type=int, default=100, help="telemetry every N ticks (100)")
+    ap.add_argument("--decimation", type=int, default=None,
+                    help="telemetry every N ticks (runner: 100; link: the firmware's default, 10)")
     ap.add_argument("--gusts", type=int, default=16, help="gusts over the run (at most 16)")
     ap.add_argument("--gust-peak", type=float, default=2.0, help="gust peak [m/s]")
     ap.add_argument("--h-bound-m", type=float, default=1.0e-3)
     ap.add_argument("--alpha-bound-rad", type=float, default=math.radians(0.5))
     ap.add_argument("--settle-s", type=float, default=2.0)
-    ap.add_argument("--rss-growth-kib", type=int, default=1024)
+    ap.add_argument("--rss-growth-kib", type=int, default=None,
+                    help="allowed growth of each process's RSS after the first tenth (runner 1024, link 8192)")
+    ap.add_argument("--release-at", type=float, default=20.0,
+                    help="link: firmware time of the release [s]; upload and airspeed must be done by then (20)")
     a = ap.parse_args(argv)
     try:
         if not (1.0 <= a.duration <= 86400):
             raise UserError("--duration must be in [1, 86400] s")
-        if not (1 <= a.decimation <= 65535):
+        if a.decimation is not None and not (1 <= a.decimation <= 65535):
             raise UserError("--decimation must be in [1, 65535]")
         if not (0 <= a.gusts <= 16):
             raise UserError("--gusts must be in [0, 16]")
+        if not (5.0 <= a.release_at <= 600):
+            raise UserError("--release-at must be in [5, 600] s")
+        if a.via == "link":
+            from soak_link import soak_link
+
+            return soak_link(a)
+        a.decimation = a.decimation or 100
+        a.rss_growth_kib = 1024 if a.rss_growth_kib is None else a.rss_growth_kib
         return soak(a)
     except UserError as exc:
         print(f"soak: error: {exc}", file=sys.stderr)
         return 2
 
 
+def gust_plan(a) -> list[dict]:
+    """a.gusts gusts of 2 s, alternating +-a.gust_peak, evenly spread over the run (release = 0)."""
+    every = a.duration / (a.gusts + 1)
+    return [{"t_s": every * (i + 1), "duration_s": 2.0, "peak_mps": a.gust_peak * (1 if i % 2 == 0 else -1)}
+            for i in range(a.gusts)]
+
+
+def output_error(gs, entry, xhat, h, alpha) -> tuple[np.ndarray, np.ndarray]:
+    """|C x^ - y| for plunge and pitch, row by row with the C of each row's gain entry (-1: NaN)."""
+    entry = np.asarray(entry)
+    yhat = np.full((len(entry), 2), np.nan)
+    for e in np.unique(entry):
+        if e < 0:
+            continue
+        C = np.asarray(gs.entries[int(e)].C, dtype=float).reshape(2, -1)
+        n = min(C.shape[1], xhat.shape[1])
+        sel = entry == e
+        yhat[sel] = xhat[sel][:, :n] @ C[:, :n].T
+    return np.abs(yhat[:, 0] - np.asarray(h)), np.abs(yhat[:, 1] - np.asarray(alpha))
+
+
+def estimator_check(a, err_h, err_a, fails) -> tuple[float, float]:
+    max_h = float(np.max(err_h)) if len(err_h) else 0.0
+    max_a = float(np.max(err_a)) if len(err_a) else 0.0
+    if np.any(np.isnan(err_h)) or np.any(np.isnan(err_a)) or max_h > a.h_bound_m or max_a > a.alpha_bound_rad:
+        fails.append(f"estimator: max |h^-h| {max_h:.3g} m (bound {a.h_bound_m}), "
+                     f"max |a^-a| {max_a:.3g} rad (bound {a.alpha_bound_rad:.3g})")
+    return max_h, max_a
+
+
+def rss_growth(samples: list[int]) -> int | None:
+    """Largest RSS minus the largest of the first tenth of the samples (None: too few samples)."""
+    if len(samples) < 10:
+        return None
+    return max(samples) - max(samples[: max(1, len(samples) // 10)])
+
+
 def soak(a) -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    every = a.duration / (a.gusts + 1)
-    gusts = [{"t_s": every * (i + 1), "duration_s": 2.0, "peak_mps": a.gust_peak * (1 if i % 2 == 0 else -1)}
-             for i in range(a.gusts)]
+    gusts = gust_plan(a)
     sc = Scenario(name="soak", gains=a.gains, speed_mps=a.speed, ic_h_m=0.005, duration_s=a.duration,
                   noise_counts=(0.5, 0.5), seed=7, faults={"gust": gusts})
     sc.validate()
@@ -117,43 +174,28 @@ def soak(a) -> int:
 
     # estimator: C x^ vs the true outputs, entry by entry
     t = np.asarray(run["t_s"])
-    ent = np.asarray(run["entry"])
     n = run.meta["n_xhat"]
     xhat = np.stack([np.asarray(run[f"xhat_{i}"]) for i in range(n)], axis=1)
-    yhat = np.full((len(t), 2), np.nan)
-    for e in np.unique(ent):
-        if e < 0:
-            continue
-        C = np.asarray(gs.entries[int(e)].C, dtype=float).reshape(2, -1)[:, :n]
-        sel = ent == e
-        yhat[sel] = xhat[sel] @ C.T
     late = t >= a.settle_s
-    err_h = np.abs(yhat[late, 0] - np.asarray(run["h_m"])[late])
-    err_a = np.abs(yhat[late, 1] - np.asarray(run["alpha_rad"])[late])
-    max_h = float(np.nanmax(err_h)) if len(err_h) else 0.0
-    max_a = float(np.nanmax(err_a)) if len(err_a) else 0.0
-    if np.any(np.isnan(yhat[late])) or max_h > a.h_bound_m or max_a > a.alpha_bound_rad:
-        fails.append(f"estimator: max |h^-h| {max_h:.3g} m (bound {a.h_bound_m}), "
-                     f"max |a^-a| {max_a:.3g} rad (bound {a.alpha_bound_rad:.3g})")
+    err_h, err_a = output_error(gs, np.asarray(run["entry"])[late], xhat[late], np.asarray(run["h_m"])[late],
+                                np.asarray(run["alpha_rad"])[late])
+    max_h, max_a = estimator_check(a, err_h, err_a, fails)
 
-    rss_growth = None
-    if len(samples) >= 10:
-        base = max(samples[: max(1, len(samples) // 10)])
-        rss_growth = max(samples) - base
-        if rss_growth > a.rss_growth_kib:
-            fails.append(f"memory: runner RSS grew {rss_growth} KiB after the first tenth (bound {a.rss_growth_kib})")
+    growth = rss_growth(samples)
+    if growth is not None and growth > a.rss_growth_kib:
+        fails.append(f"memory: runner RSS grew {growth} KiB after the first tenth (bound {a.rss_growth_kib})")
 
     fig = {"duration_s": a.duration, "speed_mps": a.speed, "gains": gs.name, "decimation": a.decimation,
            "gusts": len(gusts), "records": int(len(ticks)), "tick_gaps": gaps, "verdict": res["verdict"],
            "max_abs_alpha_deg": res["max_abs_alpha_deg"], "max_abs_h_m": res["max_abs_h_m"],
            "estimator_max_err_h_m": max_h, "estimator_max_err_alpha_rad": max_a,
            "rss_samples": len(samples), "rss_max_kib": max(samples) if samples else None,
-           "rss_growth_kib": rss_growth, "overruns_total": int(run["overruns_total"][-1]),
+           "rss_growth_kib": growth, "overruns_total": int(run["overruns_total"][-1]),
            "glitches_total": int(run["glitches_total"][-1]), "wall_s": round(wall, 1), "failures": fails}
     (out / "soak.json").write_text(json.dumps(fig, indent=1) + "\n")
     print(f"soak: {a.duration:g} s simulated in {wall:.1f} s wall, {len(ticks)} records, {gaps} gaps, "
           f"verdict {res['verdict']}, estimator max err h {max_h * 1e3:.3f} mm alpha {math.degrees(max_a):.3f} deg, "
-          f"RSS growth {rss_growth} KiB; {'FAIL' if fails else 'ok'} ({out / 'soak.json'})")
+          f"RSS growth {growth} KiB; {'FAIL' if fails else 'ok'} ({out / 'soak.json'})")
     for f in fails:
         print(f"soak: FAIL: {f}")
     return 1 if fails else 0

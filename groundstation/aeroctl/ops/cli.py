@@ -9,7 +9,7 @@ import sys
 from .. import cli
 
 VERBS = ("airspeed", "arm", "bridge", "disarm", "excite", "keygen", "log", "plot", "save",
-         "status", "upload")
+         "status", "telemetry", "upload")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,37 @@
+"""``aeroctl telemetry --every N``: set how often the firmware sends a telemetry frame."""
+
+from __future__ import annotations
+
+from ..errors import UserError
+from ..ops.common import add_link_args
+
+
+def _ticks(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise UserError(f"--every: want a whole number of ticks, got '{text}'") from None
+    if not 1 <= n <= 65535:
+        raise UserError(f"--every must be in [1, 65535] ticks, got {n}")
+    return n
+
+
+def register(sub) -> None:
+    p = sub.add_parser("telemetry", help="set the telemetry rate (one frame every N ticks; signed)",
+                       description="Ask the firmware for one telemetry frame every N control ticks "
+                       "(1 = every tick; the firmware starts with 10, i.e. 100 Hz at a 1 kHz tick). "
+                       "A frame is 146 bytes on the serial line, about 1460 bits with start and "
+                       "stop bits: frames per second times 1460 must stay well below the baud "
+                       "rate, or the firmware drops frames (the next one carries the tx_dropped "
+                       "error bit, the logger counts a gap). Exit 3 if the firmware refuses.")
+    p.add_argument("--every", metavar="N", required=True, type=str, help="ticks between frames (1..65535)")
+    add_link_args(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..ops.common import run_command
+
+    n = _ticks(args.every)
+    run_command(args, "OP_SET_DECIMATION", f"telemetry every {n} ticks", telemetry_decimation=n)
+    return 0

@@ -1,0 +1,29 @@
+"""A 15-second version of the soak through the link (tools/soak.py --via link): aeroctl-fw in
+real time on a pty, the bridge, the logger, upload/airspeed/telemetry/arm as subprocesses; then
+judged from the LCM log and rrd against the firmware's truth file. `make soak` runs the hour."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from aeroctl.paths import REPO_ROOT
+
+
+def test_short_link_soak_loses_nothing_and_tracks(tmp_path):
+    r = subprocess.run([sys.executable, str(REPO_ROOT / "tools" / "soak.py"), "--via", "link", "--out", str(tmp_path),
+                        "--duration", "15", "--gusts", "2", "--release-at", "8", "--decimation", "5"],
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout + r.stderr
+    fig = json.loads((tmp_path / "soak.json").read_text())
+    assert not fig["failures"] and fig["final_state"] == "armed"
+    assert fig["telemetry"]["decimation_ticks"] == 5  # the telemetry verb took effect
+    assert fig["telemetry"]["gaps"] == 0 and fig["frames_missing"] == 0
+    # every frame the firmware produced while the logger ran is in the LCM log and the rrd
+    assert fig["records"] == fig["truth_frames_in_span"] == fig["rrd_frames"] >= 15 * 1000 / 5
+    assert fig["final_fw_s"] >= fig["armed_at_fw_s"] + 15 - 1
+    assert 0 < fig["estimator_max_err_h_m"] <= 1e-3 and fig["estimator_frames"] > 2000
+    assert all(v == 0 for v in fig["firmware_counters_last"].values()), fig["firmware_counters_last"]
+    # the gusts moved the wing after the 5 mm release had decayed: the truth file carries them
+    assert fig["max_abs_h_m"] > 0.004

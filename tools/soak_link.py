@@ -1,0 +1,211 @@
+"""The soak through the link (``tools/soak.py --via link``, ``make soak``): aeroctl-fw on a pty,
+paced to the wall clock, ``aeroctl bridge`` on it, ``aeroctl log`` recording the bus, and the
+operator's verbs (upload, airspeed, arm) as subprocesses, all in the LCM network of
+``tests/ops/ops_harness.py`` (a private namespace when root). Judged from the recording (LCM
+log and rrd) against the firmware's --truth file; see tools/soak.py for the checks.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "tests" / "ops"))
+
+from ops_harness import PY, Net, Proc, aeroctl, make_key  # noqa: E402
+
+from aeroctl.errors import UserError  # noqa: E402
+from aeroctl.gainset import load_gainset  # noqa: E402
+from aeroctl.ops.logger import tick_gaps  # noqa: E402
+from aeroctl.ops.runlog import load_recorded_run  # noqa: E402
+from aeroctl.paths import DEFAULT_MODEL  # noqa: E402
+from aeroctl.rigcodegen import write_rig_files  # noqa: E402
+from aeroctl.rrd import read_rrd_scalars  # noqa: E402
+from soak import estimator_check, gust_plan, output_error, rss_growth, rss_kib  # noqa: E402
+
+FW_BIN = REPO / "build" / "host" / "aeroctl-fw"
+N_XHAT = 16
+LINK_BIT_TX_DROPPED = 1 << 30  # firmware/core/link.h
+
+
+def _status(net, key) -> dict:
+    r = aeroctl(net, "status", "--json", key_file=key, timeout_s=120)
+    if r.returncode != 0:
+        raise UserError(f"status failed: {r.stderr.strip().splitlines()[-1] if r.stderr.strip() else r.returncode}")
+    return json.loads(r.stdout)
+
+
+def _verb(net, key, *args):
+    r = aeroctl(net, *args, key_file=key, timeout_s=300)
+    if r.returncode != 0:
+        last = r.stderr.strip().splitlines()[-1] if r.stderr.strip() else f"exit {r.returncode}"
+        raise UserError(f"aeroctl {args[0]} failed: {last}")
+    return r
+
+
+def _fw_time(st: dict) -> float:
+    return st["tick"] / st["tick_rate_hz"]
+
+
+def read_truth(path: Path) -> np.ndarray:
+    try:
+        t = np.genfromtxt(path, delimiter=",", names=True, dtype=None, invalid_raise=False)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: cannot read the truth file: {exc}") from None
+    return np.atleast_1d(t)
+
+
+def soak_link(a) -> int:
+    if not FW_BIN.exists():
+        raise UserError(f"{FW_BIN.relative_to(REPO)} missing: make fw-host")
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    run_dir = out / "log"
+    for f in ("lcm.log", "telemetry.rrd", "summary.json"):
+        (run_dir / f).unlink(missing_ok=True)
+    growth_bound = 8192 if a.rss_growth_kib is None else a.rss_growth_kib
+    gs = load_gainset(a.gains)
+    key = make_key(out / "rig.key")
+    _, rig_txt = write_rig_files(DEFAULT_MODEL, out)
+    rel = a.release_at
+    gusts = gust_plan(a)
+    argv = [FW_BIN, "--model", DEFAULT_MODEL, "--rig", rig_txt, "--key-file", key, "--realtime",
+            "--speed", a.speed, "--ic", "0.005,0", "--release-at", rel, "--noise", "0.5,0.5", "--seed", 7,
+            "--truth", out / "truth.csv"]
+    for g in gusts:
+        argv += ["--gust", f"{rel + g['t_s']:.3f}:{g['duration_s']}:{g['peak_mps']}"]
+    net = Net()
+    procs: dict[str, Proc] = {}
+    rss: dict[str, list[int]] = {"firmware": [], "bridge": [], "logger": []}
+    fails: list[str] = []
+    t_wall0 = time.monotonic()
+    try:
+        procs["firmware"] = fw = Proc(net, argv, out / "fw.log")
+        pty = fw.wait_for(r"link: (\S+)").group(1)
+        procs["bridge"] = br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], out / "bridge.log",
+                                    key_file=key)
+        br.wait_for("connected to")
+        procs["logger"] = lg = Proc(net, [PY, "-m", "aeroctl.ops.cli", "log", "--out", run_dir], out / "logger.log")
+        lg.wait_for(r"log: +\d", 180)
+        _verb(net, key, "upload", "--gains", a.gains)
+        _verb(net, key, "airspeed", a.speed)
+        if a.decimation:
+            _verb(net, key, "telemetry", "--every", a.decimation)
+        st = _status(net, key)
+        if _fw_time(st) >= rel:
+            raise UserError(f"upload took until firmware time {_fw_time(st):.1f} s, after the release at {rel} s: "
+                            "raise --release-at")
+        while _fw_time(st := _status(net, key)) < rel + 0.05:
+            time.sleep(0.05)
+        _verb(net, key, "arm", "--gains", a.gains)
+        armed_at = _fw_time(_status(net, key))
+        end_at = rel + a.duration
+        print(f"soak: armed at firmware time {armed_at:.2f} s; running to {end_at:.0f} s", flush=True)
+        next_print = time.monotonic() + 60
+        while True:
+            for name, p in procs.items():
+                if p.p.poll() is not None:
+                    raise UserError(f"{name} exited {p.p.returncode} at wall {time.monotonic() - t_wall0:.0f} s: "
+                                    f"{p.text().strip()[-300:]}")
+                r_k = rss_kib(p.p.pid)
+                if r_k is not None:
+                    rss[name].append(r_k)
+            now_fw = (time.monotonic() - t_wall0)  # coarse; the status below is exact
+            if time.monotonic() >= next_print or now_fw > end_at - 5:
+                st = _status(net, key)
+                if time.monotonic() >= next_print:
+                    next_print = time.monotonic() + 60
+                    print(f"soak: firmware time {_fw_time(st):7.1f} s, state {st['state']}, "
+                          f"RSS bridge {rss['bridge'][-1]} KiB logger {rss['logger'][-1]} KiB", flush=True)
+                if st["state"] != "armed" or _fw_time(st) >= end_at:
+                    break
+            time.sleep(1.0)
+        final = _status(net, key)
+        if lg.stop(timeout_s=300) != 0:
+            fails.append(f"logger exited {lg.p.returncode}: {lg.text().strip()[-200:]}")
+    finally:
+        for name in ("logger", "bridge", "firmware"):
+            if name in procs:
+                procs[name].stop(timeout_s=60)
+        net.close()
+    wall = time.monotonic() - t_wall0
+
+    # --- judge from the recording ---------------------------------------------------------
+    rec = load_recorded_run(run_dir, "lcm")
+    ticks = np.asarray(rec["tick"], dtype=np.int64)
+    t_fw = ticks / final["tick_rate_hz"]
+    armed = t_fw >= armed_at + 0.05
+    # continuity at one decimation from the arming on (the telemetry verb came before it);
+    # the truth comparison below covers the whole logged span whatever the decimation
+    g = tick_gaps(ticks[armed])
+    if g["gaps"] or g["restarts"] or g["irregular_steps"] or not g["frames"]:
+        fails.append(f"telemetry: LCM log after arming {g}")
+    truth = read_truth(out / "truth.csv")
+    in_span = truth[(truth["tick"] >= ticks[0]) & (truth["tick"] <= ticks[-1])]
+    missing = np.setdiff1d(in_span["tick"], ticks)
+    if len(missing):
+        fails.append(f"telemetry: {len(missing)} frames the firmware produced are not in the LCM log "
+                     f"(first at tick {missing[0]})")
+    sc = read_rrd_scalars(run_dir / "telemetry.rrd")
+    rrd_ticks = np.sort(np.rint(sc["link/tick"][1]).astype(np.int64)) if "link/tick" in sc else np.zeros(0, np.int64)
+    if not np.array_equal(rrd_ticks, np.sort(ticks)):
+        fails.append(f"telemetry: rrd has {len(rrd_ticks)} frames, LCM log {len(ticks)}")
+    summary = json.loads((run_dir / "summary.json").read_text())
+
+    ss = np.asarray(rec["safety_state"])
+    if final["state"] != "armed" or np.any(ss[armed] != 1):
+        first = int(np.argmax(ss[armed] != 1)) if np.any(ss[armed] != 1) else None
+        fails.append(f"left the armed state (final {final['state']}, trip reason {final['trip_reason']}"
+                     + (f", first at tick {ticks[armed][first]}" if first is not None else "") + ")")
+    # estimator: x^ from the log, truth by tick, C of the active entry
+    late = t_fw >= armed_at + a.settle_s
+    idx = np.searchsorted(truth["tick"], ticks[late])
+    ok = (idx < len(truth)) & (truth["tick"][np.minimum(idx, len(truth) - 1)] == ticks[late])
+    tr = truth[idx[ok]]
+    xhat = np.stack([np.asarray(rec[f"xhat_{i}"])[late][ok] for i in range(N_XHAT)], axis=1)
+    entry = np.full(len(tr), final["gain_entry_index"])
+    err_h, err_a = output_error(gs, entry, xhat, tr["h_m"], tr["alpha_rad"])
+    max_h, max_a = estimator_check(a, err_h, err_a, fails)
+    h_true = np.asarray(truth["h_m"])
+    max_abs_h = float(np.max(np.abs(h_true))) if len(h_true) else math.nan
+    max_abs_a = float(np.max(np.abs(truth["alpha_rad"]))) if len(h_true) else math.nan
+
+    growth = {k: rss_growth(v) for k, v in rss.items()}
+    for k, v in growth.items():
+        if v is not None and v > growth_bound:
+            fails.append(f"memory: {k} RSS grew {v} KiB after the first tenth (bound {growth_bound})")
+    last = {k: (int(np.asarray(rec[k])[-1]) if len(ticks) else None)
+            for k in ("frames_dropped_count", "crc_error_count", "tick_overrun_count", "auth_failure_count")}
+    # nothing but the operator's valid commands went up: any rx error or auth failure is a fault
+    if any(v for v in last.values()):
+        fails.append(f"link: firmware counters not all zero at the end: {last}")
+    tx_dropped = int(np.count_nonzero(np.asarray(rec["error_bits"]).astype(np.int64) & LINK_BIT_TX_DROPPED))
+    if tx_dropped:
+        fails.append(f"link: {tx_dropped} frames carry the tx_dropped bit (the firmware's outbox overflowed)")
+    fig = {"via": "link", "duration_s": a.duration, "speed_mps": a.speed, "gains": gs.name, "gusts": len(gusts),
+           "armed_at_fw_s": round(armed_at, 3), "final_fw_s": round(_fw_time(final), 3), "final_state": final["state"],
+           "records": int(len(ticks)), "telemetry": g, "truth_frames_in_span": int(len(in_span)),
+           "frames_missing": int(len(missing)), "rrd_frames": int(len(rrd_ticks)),
+           "logger_summary": {k: summary.get(k) for k in ("duration_s", "telemetry", "decode_errors",
+                                                          "firmware_rx_frames_dropped", "firmware_auth_failures")},
+           "firmware_counters_last": last, "frames_tx_dropped_bit": tx_dropped, "max_abs_h_m": max_abs_h, "max_abs_alpha_deg": math.degrees(max_abs_a),
+           "estimator_max_err_h_m": max_h, "estimator_max_err_alpha_rad": max_a, "estimator_frames": int(len(tr)),
+           "rss_max_kib": {k: (max(v) if v else None) for k, v in rss.items()}, "rss_samples": len(rss["bridge"]),
+           "rss_growth_kib": growth, "rss_growth_bound_kib": growth_bound,
+           "lcm_log_bytes": (run_dir / "lcm.log").stat().st_size,
+           "rrd_bytes": (run_dir / "telemetry.rrd").stat().st_size, "wall_s": round(wall, 1), "failures": fails}
+    (out / "soak.json").write_text(json.dumps(fig, indent=1) + "\n")
+    print(f"soak (link): {a.duration:g} s simulated in {wall:.0f} s wall, {len(ticks)} frames logged, "
+          f"{g['gaps']} gaps, {len(missing)} missing, final {final['state']}, estimator max err h "
+          f"{max_h * 1e3:.3f} mm alpha {math.degrees(max_a):.3f} deg, RSS growth bridge {growth['bridge']} KiB "
+          f"logger {growth['logger']} KiB firmware {growth['firmware']} KiB; {'FAIL' if fails else 'ok'} "
+          f"({out / 'soak.json'})")
+    for f in fails:
+        print(f"soak: FAIL: {f}")
+    return 1 if fails else 0
