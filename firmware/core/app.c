@@ -298,7 +298,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
         .alpha_rad = eo.alpha_rad,
         .enc_glitch = eo.glitch,
         .enc_healthy = enc_healthy(&s->enc, &p->enc),
-        .overrun = in->overrun,
+        .missed_ticks = in->missed_ticks,
         .heartbeat = sum.heartbeat,
         .invalid_cmd = sum.invalid,
         .sensor_inconsistent = sensor_bad,

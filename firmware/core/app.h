@@ -140,7 +140,8 @@ typedef struct {
 typedef struct {
     uint32_t tick;                     /* monotonic tick counter from the board */
     uint16_t enc_raw_counts[ENC_COUNT];
-    bool overrun;                      /* the previous tick overran its period */
+    uint32_t missed_ticks;             /* periods the previous tick overran by (0: on time;
+                                        * board_wait_tick()'s return) */
     const app_cmd_t *cmds;
     uint16_t n_cmds;                   /* <= APP_MAX_CMDS_PER_TICK */
 } app_in_t;

@@ -118,12 +118,12 @@ static safety_refusal_t guard_check(guard_t g, uint32_t cond, const safety_in_t 
     }
 }
 
+static uint32_t sat_add_u32(uint32_t a, uint32_t b) { return (b > UINT32_MAX - a) ? UINT32_MAX : a + b; }
+
 int safety_step(safety_state_t *s, const safety_params_t *p, const safety_in_t *in, safety_out_t *out)
 {
-    if (in->overrun) {
-        s->overruns_total++;
-        if (s->overruns_since_arm != UINT32_MAX) s->overruns_since_arm++;
-    }
+    s->overruns_total = sat_add_u32(s->overruns_total, in->missed_ticks);
+    s->overruns_since_arm = sat_add_u32(s->overruns_since_arm, in->missed_ticks);
     if (in->heartbeat) s->ticks_since_heartbeat = 0;
     else if (s->ticks_since_heartbeat != UINT32_MAX) s->ticks_since_heartbeat++;
 

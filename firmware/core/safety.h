@@ -48,7 +48,7 @@ typedef struct {
     float plunge_margin_m;     /* trip at |h| >= travel - margin */
     float pitch_travel_rad;    /* 28 deg */
     float pitch_margin_rad;
-    uint32_t overrun_limit;    /* trip when overruns since arming exceed this */
+    uint32_t overrun_limit;    /* trip when periods lost to overruns since arming exceed this */
     uint32_t heartbeat_timeout_ticks;
 } safety_params_t;
 
@@ -56,6 +56,9 @@ typedef struct {
     safety_mode_t mode;
     safety_trip_t trip;              /* first reason of the latched fault, NONE otherwise */
     uint32_t trip_cond_mask;         /* conditions present at the trip */
+    /* Overruns are counted in control periods lost, not in late ticks: a tick 50 periods late
+     * left the loop blind for 50 periods and counts 50 (it counted 1, like a tick one period
+     * late: RELIABILITY.md F4). Both saturate. */
     uint32_t overruns_since_arm;
     uint32_t overruns_total;
     uint32_t ticks_since_heartbeat;  /* saturating */
@@ -66,7 +69,7 @@ typedef struct {
     float h_m, alpha_rad;
     bool enc_glitch;        /* this tick */
     bool enc_healthy;       /* no glitch for a while */
-    bool overrun;           /* the previous tick overran */
+    uint32_t missed_ticks;  /* periods the previous tick overran by (0: on time) */
     bool heartbeat;         /* a valid command from the ground station arrived this tick */
     bool invalid_cmd;       /* a malformed command arrived this tick */
     bool sensor_inconsistent; /* innov_step() flagged a stopped counter (app: only while armed) */

@@ -282,7 +282,7 @@ int main(int argc, char **argv)
         memset(&in, 0, sizeof in);
         uint32_t missed = board_wait_tick();
         in.tick = board_get_tick_count();
-        in.overrun = missed != 0;
+        in.missed_ticks = missed;
         board_read_encoder_counts(in.enc_raw_counts);
         size_t n = board_read_link_bytes(rxbuf, link_rx_space(&ls));
         link_rx(&ls, &lp, &as, rxbuf, n);

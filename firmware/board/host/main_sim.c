@@ -575,7 +575,7 @@ int main(int argc, char **argv)
         app_in_t in = {0};
         uint32_t missed = board_wait_tick();
         in.tick = board_get_tick_count();
-        in.overrun = missed != 0;
+        in.missed_ticks = missed;
         board_read_encoder_counts(in.enc_raw_counts);
         in.cmds = cmds;
         in.n_cmds = nc;

@@ -140,7 +140,7 @@ static void hil_tick(app_state_t *app, const app_params_t *ap, const link_params
     app_in_t in;
     memset(&in, 0, sizeof in);
     in.tick = (uint32_t)hs->tick + 1u; /* as on every board: the first tick after init is 1 */
-    in.overrun = false;
+    in.missed_ticks = 0u;
     in.enc_raw_counts[ENC_PLUNGE] = (uint16_t)hs->enc_raw_counts[0];
     in.enc_raw_counts[ENC_PITCH] = (uint16_t)hs->enc_raw_counts[1];
     (void)link_rx(ls, lp, app, NULL, 0u);
@@ -274,7 +274,7 @@ int main(void)
     for (;;) {
         uint32_t missed = board_wait_tick();
         in.tick = board_get_tick_count();
-        in.overrun = missed != 0u;
+        in.missed_ticks = missed;
         board_read_encoder_counts(in.enc_raw_counts);
         size_t n = board_read_link_bytes(rxbuf, link_rx_space(&ls));
         (void)link_rx(&ls, &lp, &state, rxbuf, n);

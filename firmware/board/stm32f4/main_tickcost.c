@@ -115,7 +115,7 @@ int main(void)
     for (uint32_t k = 0; k < WINDOW_END; k++) {
         uint32_t missed = board_wait_tick();
         in.tick = k;
-        in.overrun = missed != 0u;
+        in.missed_ticks = missed;
         float c = osc_c * 0.99950656f - osc_s * 0.03141076f;
         osc_s = osc_s * 0.99950656f + osc_c * 0.03141076f;
         osc_c = c;

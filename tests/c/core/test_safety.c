@@ -29,7 +29,7 @@ static uint32_t make_condition(int reason, safety_state_t *s, safety_in_t *in)
     case SAFETY_TRIP_PITCH_TRAVEL: in->alpha_rad = 26.5f * DEG; /* also beyond stall */
         return (1u << SAFETY_TRIP_PITCH_TRAVEL) | (1u << SAFETY_TRIP_STALL);
     case SAFETY_TRIP_ENC_GLITCH: in->enc_glitch = true; in->enc_healthy = false; return 1u << SAFETY_TRIP_ENC_GLITCH;
-    case SAFETY_TRIP_OVERRUN: s->overruns_since_arm = P.overrun_limit; in->overrun = true; return 1u << SAFETY_TRIP_OVERRUN;
+    case SAFETY_TRIP_OVERRUN: s->overruns_since_arm = P.overrun_limit; in->missed_ticks = 1; return 1u << SAFETY_TRIP_OVERRUN;
     case SAFETY_TRIP_HEARTBEAT: s->ticks_since_heartbeat = P.heartbeat_timeout_ticks; in->heartbeat = false;
         return 1u << SAFETY_TRIP_HEARTBEAT;
     case SAFETY_TRIP_INVALID_CMD: in->invalid_cmd = true; return 1u << SAFETY_TRIP_INVALID_CMD;
@@ -164,7 +164,7 @@ static void test_overruns_trip_only_past_the_limit_and_count_from_arming(void **
     safety_state_t s;
     safety_init(&s);
     safety_in_t in = quiet_in();
-    in.overrun = true;
+    in.missed_ticks = 1;
     safety_out_t o;
     for (int k = 0; k < 10; k++) safety_step(&s, &P, &in, &o); /* disarmed: counted only */
     assert_int_equal(o.mode, SAFETY_DISARMED);
@@ -177,6 +177,43 @@ static void test_overruns_trip_only_past_the_limit_and_count_from_arming(void **
     safety_step(&s, &P, &in, &o);
     assert_int_equal(o.mode, SAFETY_FAULT);
     assert_int_equal(s.trip, SAFETY_TRIP_OVERRUN);
+}
+
+/* F4: an overrun counts the periods it lost. One tick limit periods late is still within the
+ * limit; one more lost period trips; a tick 50 periods late trips at once; counts saturate. */
+static void test_overruns_count_lost_periods(void **st)
+{
+    (void)st;
+    safety_state_t s;
+    safety_init(&s);
+    arm(&s);
+    safety_in_t in = quiet_in();
+    safety_out_t o;
+    in.missed_ticks = P.overrun_limit;
+    safety_step(&s, &P, &in, &o);
+    assert_int_equal(o.mode, SAFETY_ARMED);
+    assert_int_equal(s.overruns_since_arm, P.overrun_limit);
+    in.missed_ticks = 0;
+    safety_step(&s, &P, &in, &o);
+    assert_int_equal(o.mode, SAFETY_ARMED);
+    in.missed_ticks = 1;
+    safety_step(&s, &P, &in, &o);
+    assert_int_equal(o.mode, SAFETY_FAULT);
+    assert_int_equal(s.trip, SAFETY_TRIP_OVERRUN);
+
+    safety_init(&s);
+    arm(&s);
+    in.missed_ticks = 50;
+    safety_step(&s, &P, &in, &o);
+    assert_int_equal(o.mode, SAFETY_FAULT);
+    assert_int_equal(s.trip, SAFETY_TRIP_OVERRUN);
+    assert_int_equal(s.overruns_total, 50);
+
+    in.missed_ticks = UINT32_MAX - 10;
+    safety_step(&s, &P, &in, &o);
+    safety_step(&s, &P, &in, &o);
+    assert_int_equal(s.overruns_total, UINT32_MAX);
+    assert_int_equal(s.overruns_since_arm, UINT32_MAX);
 }
 
 static void test_fault_is_latched_until_disarm_after_condition_is_gone(void **st)
@@ -251,6 +288,7 @@ int main(void)
         cmocka_unit_test(test_link_timeout_from_armed_trips_to_fault),
         cmocka_unit_test(test_link_silence_while_disarmed_does_not_trip),
         cmocka_unit_test(test_overruns_trip_only_past_the_limit_and_count_from_arming),
+        cmocka_unit_test(test_overruns_count_lost_periods),
         cmocka_unit_test(test_fault_is_latched_until_disarm_after_condition_is_gone),
         cmocka_unit_test(test_arm_refusals_name_the_reason),
         cmocka_unit_test(test_nan_attitude_counts_as_limit_exceeded),
