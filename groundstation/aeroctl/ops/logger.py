@@ -4,9 +4,15 @@
 ``RUN/telemetry.rrd`` telemetry in batched rerun columns (entities of :data:`aeroctl.rrd.ENTITIES`)
 ``RUN/summary.json``  duration, messages per channel, tick gaps, firmware restarts, dropped frames
 
-Rows are buffered for at most ``FLUSH_S`` and then sent as one column batch, so the logger
-keeps up with the full tick rate; the event log is written as events arrive. Stopping (Ctrl-C,
-SIGTERM, ``duration``) flushes both, so nothing received is lost.
+Rows are buffered for at most ``FLUSH_S`` (or ``FLUSH_ROWS`` rows) and then sent as one column
+batch, so the logger keeps up with the full tick rate; the event log is written as events
+arrive. Stopping (Ctrl-C, SIGTERM, ``duration``) flushes both, so nothing received is lost; a
+SIGKILL loses at most the last ``FLUSH_S`` of the rrd (the event log has them).
+
+Memory: rerun keeps a few hundred bytes per chunk written (one chunk per entity per batch)
+until the recording is closed, so the logger's memory grows with the number of batches, not
+with the rows: 2 s batches keep it to a few MB per hour of logging (measured by ``make soak``,
+RELIABILITY.md); 0.25 s batches grew it by ~60 MB per hour.
 """
 
 from __future__ import annotations
@@ -24,7 +30,8 @@ from ..errors import UserError
 from ..link import load_channels, unpack_name
 from .bus import LcmPump, lcm_url, open_lcm
 
-FLUSH_S = 0.25
+FLUSH_S = 2.0
+FLUSH_ROWS = 4000
 TLM_FIELDS = ("tick", "time_us", "y_plunge_m", "y_pitch_rad", "flap_cmd_rad", "flap_applied_rad",
               "servo_pulse_us", "safety_state", "error_bits", "trip_reason", "frames_dropped_count",
               "crc_error_count", "tick_overrun_count", "auth_failure_count")
@@ -183,7 +190,7 @@ class TelemetryLogger:
                 if not pump.handle(50):  # EINTR: the signal handler runs right after this
                     continue
                 now = time.monotonic()
-                if now >= next_flush:
+                if now >= next_flush or len(self.rows) >= FLUSH_ROWS:
                     self._flush()
                     next_flush = now + FLUSH_S
                 if self.progress and now >= next_progress:
