@@ -66,8 +66,9 @@ def test_unplug_replug_under_bridge_and_logger(tmp_path):
         for verb in (["upload", "--gains", HOLDS], ["airspeed", "16"], ["arm", "--gains", HOLDS]):
             r = aeroctl(net, *verb, key_file=key, timeout_s=60)
             assert r.returncode == 0, (verb, r.stderr)
-        assert _status(net, key)["state"] == "armed"
-        time.sleep(1.0)
+        time.sleep(0.3)
+        st = _status(net, key)
+        assert st["state"] == "armed", f"not armed before the unplug: {json.dumps(st)}"
 
         px.p.send_signal(signal.SIGUSR1)
         px.wait_for("proxy: unplugged")
