@@ -174,7 +174,10 @@ uint32_t board_wait_tick(void)
         clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cpu);
         if (g.tick > 0) { /* CPU time of the step, so a preemption in the middle does not count */
             int64_t busy = (int64_t)(cpu.tv_sec - g.wake.tv_sec) * 1000000000LL + (cpu.tv_nsec - g.wake.tv_nsec);
-            if (busy > period_ns) missed = (uint32_t)(busy / period_ns);
+            /* One lost period however long: in a VM the guest's thread CPU clock also runs while
+             * the hypervisor has the vCPU (steal time), so the length is not the firmware's. The
+             * MCU boards and the injected overruns (lockstep) report the true count (F4). */
+            if (busy > period_ns) missed = 1;
         }
         g.next.tv_nsec += period_ns;
         while (g.next.tv_nsec >= 1000000000L) { g.next.tv_nsec -= 1000000000L; g.next.tv_sec++; }
