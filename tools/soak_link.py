@@ -183,8 +183,11 @@ def soak_link(a) -> int:
     last = {k: (int(np.asarray(rec[k])[-1]) if len(ticks) else None)
             for k in ("frames_dropped_count", "crc_error_count", "tick_overrun_count", "auth_failure_count")}
     # nothing but the operator's valid commands went up: any rx error or auth failure is a fault
-    if any(v for v in last.values()):
-        fails.append(f"link: firmware counters not all zero at the end: {last}")
+    # (tick overruns are reported, not judged here: on the host build they are the machine's,
+    # RELIABILITY F9, and an overrun trip fails the armed-state check anyway)
+    link_errors = {k: v for k, v in last.items() if k != "tick_overrun_count" and v}
+    if link_errors:
+        fails.append(f"link: firmware error counters not zero at the end: {link_errors}")
     tx_dropped = int(np.count_nonzero(np.asarray(rec["error_bits"]).astype(np.int64) & LINK_BIT_TX_DROPPED))
     if tx_dropped:
         fails.append(f"link: {tx_dropped} frames carry the tx_dropped bit (the firmware's outbox overflowed)")
