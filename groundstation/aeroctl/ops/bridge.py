@@ -38,6 +38,7 @@ import time
 from ..link import (ErrorKind, FrameDecoder, Signer, body_counter, frame_from_body,
                     load_channels, new_message, signed_body)
 from .bus import LcmPump, lcm_url, open_lcm
+from .client import DEFAULT_BAUD
 
 HEARTBEAT_PERIOD_S = 0.2
 HEARTBEAT_LAG_US = 2_000_000
@@ -46,7 +47,7 @@ QUEUE_FRAMES = 64
 
 class Bridge:
     def __init__(self, port: str, url: str | None = None, key: bytes | None = None,
-                 baudrate: int = 115200, reconnect_s: float = 0.5, log=None):
+                 baudrate: int = DEFAULT_BAUD, reconnect_s: float = 0.5, log=None):
         self.port = port
         self.url = lcm_url(url)
         self.key = key

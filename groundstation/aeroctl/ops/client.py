@@ -30,6 +30,9 @@ ACK, STATUS, TELEMETRY = "AEROCTL_ACK", "AEROCTL_STATUS", "AEROCTL_TELEMETRY"
 COMMAND, GAIN_ENTRY, HEARTBEAT = "AEROCTL_COMMAND", "AEROCTL_GAIN_ENTRY", "AEROCTL_GS_HEARTBEAT"
 STATE_NAMES = {0: "disarmed", 1: "armed", 2: "fault"}
 HEARTBEAT_PERIOD_S = 0.2
+# The board's default link rate (firmware/board/board.h BOARD_CONFIG_DEFAULT.link_baud; the
+# default telemetry needs ~146 kBd, tests/firmware/test_link_budget.py).
+DEFAULT_BAUD = 921600
 
 
 class Refused(UserError):
@@ -129,7 +132,7 @@ class PortEndpoint:
     """Requests straight on the firmware's serial port (no bridge). Sends the ground-station
     heartbeat itself while open, when it has a signer."""
 
-    def __init__(self, port: str, signer: Signer | None = None, baudrate: int = 115200):
+    def __init__(self, port: str, signer: Signer | None = None, baudrate: int = DEFAULT_BAUD):
         import serial
 
         self.table = load_channels()

@@ -7,7 +7,20 @@ import os
 from ..errors import UserError
 from ..link import KEY_ENV, Signer, load_key
 from .bus import add_lcm_arg
-from .client import Client, LcmEndpoint, PortEndpoint
+from .client import DEFAULT_BAUD, Client, LcmEndpoint, PortEndpoint
+
+
+def baud_rate(text: str) -> int:
+    """argparse type for --baud: a whole number of bits per second, 1200..12000000."""
+    import argparse
+
+    try:
+        b = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"want a whole number, got {text!r}") from None
+    if not 1200 <= b <= 12_000_000:
+        raise argparse.ArgumentTypeError(f"must be in [1200, 12000000], got {b}")
+    return b
 
 
 def add_key_arg(parser, required_text: str = "needed to sign") -> None:
@@ -28,6 +41,8 @@ def add_link_args(parser, signs: bool = True) -> None:
                         "$AEROCTL_TIMEOUT_S, else 1)")
     parser.add_argument("--retries", type=int, default=3, metavar="N",
                         help="send again this many times on timeout (default 3)")
+    parser.add_argument("--baud", type=baud_rate, default=DEFAULT_BAUD,
+                        help=f"with --port on a real UART: its baud rate (default {DEFAULT_BAUD}, the board's)")
 
 
 def signer_from_args(args, required: bool = True) -> Signer | None:
@@ -40,7 +55,7 @@ def open_client(args, required_key: bool = True) -> Client:
     signer = signer_from_args(args, required_key)
     if args.port and args.lcm_url:
         raise UserError("give either --port or --lcm-url, not both")
-    ep = PortEndpoint(args.port, signer) if args.port else LcmEndpoint(args.lcm_url)
+    ep = PortEndpoint(args.port, signer, baudrate=args.baud) if args.port else LcmEndpoint(args.lcm_url)
     return Client(ep, signer, timeout_s=args.timeout, retries=args.retries)
 
 

@@ -6,6 +6,8 @@ import signal
 
 from ..link import KEY_ENV, load_key
 from ..ops.bus import add_lcm_arg
+from ..ops.client import DEFAULT_BAUD
+from ..ops.common import baud_rate
 
 
 def register(sub) -> None:
@@ -17,7 +19,8 @@ def register(sub) -> None:
         "disappears; with a key it also sends the ground-station heartbeat (5 Hz) the "
         "firmware needs while armed.")
     p.add_argument("--port", metavar="DEV", required=True, help="serial device, pty or socket:// URL")
-    p.add_argument("--baud", type=int, default=115200, help="baud rate (real UARTs; default 115200)")
+    p.add_argument("--baud", type=baud_rate, default=DEFAULT_BAUD,
+                   help=f"baud rate of a real UART (default {DEFAULT_BAUD}, the board's; ignored by ptys)")
     add_lcm_arg(p)
     p.add_argument("--key-file", metavar="FILE", default=None,
                    help=f"rig key for the heartbeat (default: ${KEY_ENV}; without one no "
