@@ -35,7 +35,9 @@ $(PROTO_GEN_C)/.stamp: $(PROTO_LCM) $(SETUP)
 	$(Q)$(LCM_GEN) -c --c-no-pubsub --c-cpath $(PROTO_GEN_C).tmp --c-hpath $(PROTO_GEN_C).tmp $(PROTO_LCM)
 	$(Q)touch $(PROTO_GEN_C).tmp/.stamp && rm -rf $(PROTO_GEN_C) && mv $(PROTO_GEN_C).tmp $(PROTO_GEN_C)
 
-$(PROTO_GEN_C)/%.c: $(PROTO_GEN_C)/.stamp ;
+# Only the files lcm-gen writes (a catch-all %.c rule let make "build" X.d.c when it tried to
+# remake the F4 build's included X.d dependency files after a .lcm change, and the compile failed).
+$(patsubst %,$(PROTO_GEN_C)/aeroctl_msgs_%.c,$(PROTO_TYPES)): $(PROTO_GEN_C)/.stamp ;
 
 $(PROTO_GEN_PY)/.sources.sha256: $(PROTO_LCM) $(SETUP)
 	$(Q)$(PY) -c 'from aeroctl.link.lcmgen import ensure_lcm_py; ensure_lcm_py()'

@@ -121,6 +121,17 @@ static void on_command(link_state_t *s, const app_state_t *app, float tick_hz, c
         case AEROCTL_MSGS_COMMAND_T_EXCITE_STEP: e.kind = EXC_STEP; break;
         case AEROCTL_MSGS_COMMAND_T_EXCITE_CHIRP: e.kind = EXC_CHIRP; break;
         case AEROCTL_MSGS_COMMAND_T_EXCITE_SINE: e.kind = EXC_CHIRP; e.f1_hz = e.f0_hz; break;
+        case AEROCTL_MSGS_COMMAND_T_EXCITE_PRBS: {
+            /* bit rate f0 -> whole ticks per bit; <= 0, NaN or above the tick rate -> 0 ticks,
+             * which exc_start refuses (BAD_ARG) */
+            float bit = (m->excite_f0_hz > 0.0f && m->excite_f0_hz <= tick_hz) ? tick_hz / m->excite_f0_hz + 0.5f : 0.0f;
+            e.kind = EXC_PRBS;
+            e.prbs_bit_ticks = (bit >= 1.0f && bit < 65536.0f) ? (uint16_t)bit : 0u;
+            e.prbs_seed = LINK_PRBS_SEED;
+            e.f0_hz = 0.0f;
+            e.f1_hz = 0.0f;
+            break;
+        }
         default: e.kind = EXC_NONE; break; /* the app refuses it (BAD_ARG) */
         }
         c = cmd_add(s, r, APP_CMD_EXC_START, seq);

@@ -71,6 +71,7 @@
 #define LINK_STATUS_SHIFT 0
 #define LINK_COND_SHIFT 16
 #define LINK_BIT_TX_DROPPED (1u << 30)
+#define LINK_PRBS_SEED 0xACE1u /* EXCITE_PRBS: the LFSR seed (fixed: the input is repeatable) */
 
 typedef struct {
     proto_params_t proto;            /* rx_direction PROTO_DIR_UP, the per-rig key */

@@ -66,8 +66,8 @@ def test_default_telemetry_fits_the_default_baud_rate():
     tlm = _worst_frame(table, "telemetry_t", _fill_telemetry)
     status = _worst_frame(table, "status_t", _fill_status)
     ack = _worst_frame(table, "ack_t", _fill_ack)
-    # telemetry, the periodic status (2 Hz), an ack for each 5 Hz heartbeat and 10 acks per
-    # second for the operator's commands
+    # telemetry, the periodic status (2 Hz) and, generously, 15 acks per second for the
+    # operator's commands (heartbeats are not acked)
     bytes_per_s = tlm * tick_hz / decimation + status * 2 + ack * 15
     utilisation = bytes_per_s * BITS_PER_BYTE / baud
     assert 140 <= tlm <= 160, tlm  # the frame this budget was written for

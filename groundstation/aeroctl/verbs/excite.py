@@ -1,4 +1,4 @@
-"""``aeroctl excite``: start or stop a flap excitation (step, chirp, sine) while armed."""
+"""``aeroctl excite``: start or stop a flap excitation (step, chirp, sine, PRBS) while armed."""
 
 from __future__ import annotations
 
@@ -11,27 +11,63 @@ from ..ops.common import add_link_args
 
 def register(sub) -> None:
     p = sub.add_parser("excite", help="start/stop a flap excitation (signed; armed only)",
-                       description="Add a flap excitation to the feedback: a step, a linear "
-                       "chirp f0 -> f1, or a sine at f0, for a duration. --stop ends it.")
-    p.add_argument("kind", choices=("step", "chirp", "sine", "stop"))
+                       description="Add a flap excitation to the feedback while armed: a step, a "
+                       "linear chirp f0 -> f1, a sine at f0, or a PRBS (+-amplitude, a new "
+                       "pseudo-random bit every 1/--bit-hz s, the same sequence every time), "
+                       "for a duration; 'stop' ends it. Arguments the firmware would refuse "
+                       "(amplitude above 10 deg, a frequency at or above half its tick rate, a bit "
+                       "rate above it) are refused here, before sending: a refused excitation "
+                       "while armed trips the rig. Exit 3 if the firmware refuses (not armed).")
+    p.add_argument("kind", choices=("step", "chirp", "sine", "prbs", "stop"))
     p.add_argument("--amplitude-deg", type=finite_float, default=1.0, help="flap amplitude [deg] (1)")
     p.add_argument("--f0", type=finite_float, default=1.0, metavar="HZ", help="start frequency [Hz] (1)")
     p.add_argument("--f1", type=finite_float, default=10.0, metavar="HZ", help="chirp end frequency [Hz] (10)")
+    p.add_argument("--bit-hz", type=finite_float, default=20.0, metavar="HZ",
+                   help="PRBS bit rate [Hz], rounded to whole ticks per bit (20)")
     p.add_argument("--duration", type=finite_float, default=5.0, metavar="S", help="duration [s] (5)")
     add_link_args(p)
     p.set_defaults(func=run)
 
 
+# The firmware's excitation limit (firmware/core/app.c, exc.max_amplitude_rad).
+MAX_AMPLITUDE_DEG = 10.0
+
+
+def check_excitation(kind: str, amplitude_deg: float, f0: float, f1: float, bit_hz: float, duration_s: float,
+                     tick_hz: float) -> None:
+    """Refuse here what the firmware would refuse: a refused excitation while armed counts as an
+    invalid command and trips the rig (servo to neutral), so a typo must never reach it."""
+    if not 0 < duration_s <= 600:
+        raise UserError("--duration must be in (0, 600] s")
+    if abs(amplitude_deg) > MAX_AMPLITUDE_DEG:
+        raise UserError(f"--amplitude-deg must be within +-{MAX_AMPLITUDE_DEG:g} deg (the firmware's limit)")
+    nyq = tick_hz / 2
+    if kind in ("chirp", "sine") and not (0 <= f0 < nyq and (kind == "sine" or 0 <= f1 < nyq)):
+        raise UserError(f"frequencies must be in [0, {nyq:g}) Hz (half the firmware's {tick_hz:g} Hz tick)")
+    if kind == "prbs" and not 0 < bit_hz <= tick_hz:
+        raise UserError(f"--bit-hz must be in (0, {tick_hz:g}] Hz (the firmware's tick rate)")
+
+
 def run(args) -> int:
-    from ..ops.common import command_t, run_command
+    from ..ops.client import STATE_NAMES
+    from ..ops.common import command_t, open_client, run_command
 
     if args.kind == "stop":
         run_command(args, "OP_EXCITE_STOP", "excitation stop")
         return 0
-    if args.duration <= 0 or args.f0 < 0 or args.f1 < 0:
-        raise UserError("--duration must be > 0 and frequencies >= 0")
-    kind = getattr(command_t(), f"EXCITE_{args.kind.upper()}")
-    run_command(args, "OP_EXCITE_START", f"excitation {args.kind}", excite_kind=kind,
-                excite_amplitude_rad=math.radians(args.amplitude_deg), excite_f0_hz=args.f0,
-                excite_f1_hz=args.f1, excite_duration_s=args.duration)
+    cmd = command_t()
+    what = f"excitation {args.kind}"
+    client = open_client(args)
+    try:
+        status, _ = client.wait_status(client.timeout_s * (client.retries + 1), want_telemetry=False)
+        check_excitation(args.kind, args.amplitude_deg, args.f0, args.f1, args.bit_hz, args.duration,
+                         float(status.tick_rate_hz))
+        f0 = args.bit_hz if args.kind == "prbs" else args.f0  # EXCITE_PRBS: f0 is the bit rate
+        ack = client.check(client.command(cmd.OP_EXCITE_START, what, excite_kind=getattr(cmd, f"EXCITE_{args.kind.upper()}"),
+                                          excite_amplitude_rad=math.radians(args.amplitude_deg), excite_f0_hz=f0,
+                                          excite_f1_hz=args.f1, excite_duration_s=args.duration), what)
+    finally:
+        client.close()
+    print(f"{what}: ok; state {STATE_NAMES.get(ack.safety_state, ack.safety_state)}, entry "
+          f"{ack.active_entry_index}, gains {bytes(ack.active_gain_hash).hex()[:16]}")
     return 0

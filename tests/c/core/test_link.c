@@ -4,6 +4,7 @@
 #include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
+#include <math.h>
 #include <string.h>
 
 #include <cmocka.h>
@@ -158,6 +159,36 @@ static void test_every_command_op_becomes_its_app_cmd(void **state)
             assert_int_equal(got[j].u.ack.result, link_ack_result(&f->out.acks[0]));
         }
         assert_int_equal(acks, 1);
+    }
+}
+
+/* EXCITE_PRBS: the bit rate f0 becomes whole ticks per bit with the link's fixed seed; a rate
+ * that is not positive and finite, or above the tick rate, becomes 0 ticks (exc_start refuses). */
+static void test_prbs_excitation_from_the_wire(void **state)
+{
+    fx_t *f = *state;
+    const float rates[] = {20.0f, 1000.0f, 3.0f, 0.0f, -5.0f, NAN, INFINITY, 1500.0f};
+    const uint16_t want[] = {50, 1, 333, 0, 0, 0, 0, 0};
+    for (size_t i = 0; i < sizeof rates / sizeof rates[0]; i++) {
+        proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_START, (int32_t)(900 + i));
+        m.u.command.excite_kind = AEROCTL_MSGS_COMMAND_T_EXCITE_PRBS;
+        m.u.command.excite_amplitude_rad = 0.02f;
+        m.u.command.excite_f0_hz = rates[i];
+        m.u.command.excite_f1_hz = 7.0f;
+        m.u.command.excite_duration_s = 1.0f;
+        send_msg(f, &m);
+        app_in_t in = {0};
+        link_fill_in(&f->ls, &in);
+        assert_int_equal(in.n_cmds, 1);
+        const exc_config_t *e = &in.cmds[0].arg.exc;
+        assert_int_equal(e->kind, EXC_PRBS);
+        assert_int_equal(e->prbs_bit_ticks, want[i]);
+        assert_int_equal(e->prbs_seed, LINK_PRBS_SEED);
+        assert_int_equal(e->duration_ticks, 1000);
+        assert_true(e->amplitude_rad == 0.02f && e->f0_hz == 0.0f && e->f1_hz == 0.0f);
+        tick(f);
+        proto_msg_t got[4];
+        (void)drain(f, got, 4);
     }
 }
 
@@ -680,6 +711,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test_setup(test_every_command_op_becomes_its_app_cmd, setup),
+        cmocka_unit_test_setup(test_prbs_excitation_from_the_wire, setup),
         cmocka_unit_test_setup(test_heartbeat_becomes_app_heartbeat_and_is_not_acked, setup),
         cmocka_unit_test_setup(test_arm_with_wrong_expected_hash_is_nacked_by_the_link, setup),
         cmocka_unit_test_setup(test_status_request_test_end_and_select_entry, setup),
