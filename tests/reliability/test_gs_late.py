@@ -235,10 +235,10 @@ def test_real_firmware_behind_a_slow_link_uploads_and_arms_once(tmp_path):
         r = aeroctl(net, "status", "--json", *SLOW_LINK, key_file=key, timeout_s=60)
         assert r.returncode == 0, r.stderr
         st = json.loads(r.stdout)
-        # armed once; on a loaded machine the host build may trip on tick overruns afterwards
-        # (safety_trip_t OVERRUN = 5), which is no link fault; anything else is
+        # armed once and still armed (the host build's real-time pacing never reports
+        # overruns: RELIABILITY F9)
         assert st["gain_set_hash"] == want, json.dumps(st)
-        assert st["state"] == "armed" or (st["state"] == "fault" and st["trip_reason"] == 5), json.dumps(st)
+        assert st["state"] == "armed", json.dumps(st)
         px.stop()
         assert re.search(r"acks lost [1-9]", px.text()), px.text()
     finally:

@@ -27,6 +27,7 @@ static struct {
     struct timespec boot;            /* board_init time: board_get_time_us() counts from it */
     struct timespec wake;            /* thread CPU time when the current step started (realtime) */
     uint32_t late_wakeups;           /* wake-ups later than a period (OS scheduling) */
+    uint32_t slow_steps;             /* steps whose thread CPU time exceeded the period */
     struct { uint32_t at, missed; } overrun[MAX_OVERRUNS];
     int n_overrun;
     int configured;
@@ -159,10 +160,14 @@ static uint32_t take_injected_overrun(uint32_t tick)
     return missed;
 }
 
-/* Overrun on the host means what it means on the MCU: the previous step's own work (its thread
- * CPU time) took longer than a tick period. The wake-up itself may be late because the OS ran something else
- * (a shared machine): that is re-anchored and counted apart (late_wakeups), not reported as an
- * overrun, or a busy PC would trip an armed firmware that computes in a few microseconds. */
+/* Real-time pacing never reports an overrun to the firmware: a PC cannot judge the MCU's tick
+ * budget. A late wake-up (the OS ran something else) is re-anchored and counted in
+ * late_wakeups; a step whose thread CPU time exceeded the period is counted in slow_steps. Both
+ * are host diagnostics (printed at exit), not firmware overruns: on a VM the thread CPU clock
+ * also runs while the hypervisor holds the vCPU, and one hour of a real-time soak met 11 such
+ * "slow" steps of a firmware that computes in microseconds, enough to trip it (RELIABILITY F9).
+ * The firmware's own tick cost is measured on the target (make tick-cost); overrun handling is
+ * tested with injected overruns (board_host_inject_overrun), which report their true count. */
 uint32_t board_wait_tick(void)
 {
     uint32_t missed = 0;
@@ -174,10 +179,7 @@ uint32_t board_wait_tick(void)
         clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cpu);
         if (g.tick > 0) { /* CPU time of the step, so a preemption in the middle does not count */
             int64_t busy = (int64_t)(cpu.tv_sec - g.wake.tv_sec) * 1000000000LL + (cpu.tv_nsec - g.wake.tv_nsec);
-            /* One lost period however long: in a VM the guest's thread CPU clock also runs while
-             * the hypervisor has the vCPU (steal time), so the length is not the firmware's. The
-             * MCU boards and the injected overruns (lockstep) report the true count (F4). */
-            if (busy > period_ns) missed = 1;
+            if (busy > period_ns) g.slow_steps++;
         }
         g.next.tv_nsec += period_ns;
         while (g.next.tv_nsec >= 1000000000L) { g.next.tv_nsec -= 1000000000L; g.next.tv_sec++; }
@@ -196,6 +198,7 @@ uint32_t board_wait_tick(void)
 }
 
 uint32_t board_host_late_wakeups(void) { return g.late_wakeups; }
+uint32_t board_host_slow_steps(void) { return g.slow_steps; }
 
 uint32_t board_get_tick_count(void) { return g.tick; }
 

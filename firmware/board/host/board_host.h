@@ -45,6 +45,8 @@ void board_host_power_loss_after(int64_t bytes);
 /* Realtime pacing: wake-ups more than a tick late because the OS ran something else; they are
  * not overruns (the step's own work was on time) and are not reported to the core. */
 uint32_t board_host_late_wakeups(void);
+/* Real-time pacing: steps whose thread CPU time exceeded a period (host diagnostic only). */
+uint32_t board_host_slow_steps(void);
 
 /* Last pulse written [ns] (after clamping). */
 uint32_t board_host_last_pulse_ns(void);

@@ -83,6 +83,15 @@ static void close_truth(FILE *f, const char *path)
 }
 
 
+/* Real-time pacing diagnostics of the PC (never firmware overruns: board_host.c). */
+static void report_host_timing(int realtime)
+{
+    if (realtime)
+        fprintf(stderr, "%s: host timing: %u late wake-ups, %u steps over a period of CPU time (not firmware overruns)\n",
+                prog, (unsigned)board_host_late_wakeups(), (unsigned)board_host_slow_steps());
+}
+
+
 static void usage(FILE *f)
 {
     fprintf(f,
@@ -311,6 +320,7 @@ int main(int argc, char **argv)
             }
             close_truth(truth, truth_path);
             plant_destroy(plant);
+            report_host_timing(realtime);
             board_exit(code);
         }
         if (plant_step(plant) != 0) host_die("plant_step failed");
@@ -325,5 +335,6 @@ int main(int argc, char **argv)
     }
     close_truth(truth, truth_path);
     plant_destroy(plant);
+    report_host_timing(realtime);
     board_exit(BOARD_EXIT_OK);
 }
