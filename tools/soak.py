@@ -75,6 +75,8 @@ def main(argv=None) -> int:
     ap.add_argument("--settle-s", type=float, default=2.0)
     ap.add_argument("--rss-growth-kib", type=int, default=None,
                     help="allowed growth of each process's RSS after the first tenth (runner 1024, link 8192)")
+    ap.add_argument("--replot", action="store_true",
+                    help="link: only draw DIR/soak.png again from a finished soak in --out")
     ap.add_argument("--release-at", type=float, default=20.0,
                     help="link: firmware time of the release [s]; upload and airspeed must be done by then (20)")
     a = ap.parse_args(argv)
@@ -88,8 +90,11 @@ def main(argv=None) -> int:
         if not (5.0 <= a.release_at <= 600):
             raise UserError("--release-at must be in [5, 600] s")
         if a.via == "link":
-            from soak_link import soak_link
+            from soak_link import replot, soak_link
 
+            if a.replot:
+                print(replot(Path(a.out), a.gains))
+                return 0
             return soak_link(a)
         a.decimation = a.decimation or 100
         a.rss_growth_kib = 1024 if a.rss_growth_kib is None else a.rss_growth_kib

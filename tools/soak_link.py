@@ -61,6 +61,36 @@ def read_truth(path: Path) -> np.ndarray:
     return np.atleast_1d(t)
 
 
+def estimator_errors(rec, truth, gs, entry: int, from_fw_s: float, tick_hz: float):
+    """(firmware time, |C x^ - h|, |C x^ - alpha|) of every logged frame from ``from_fw_s`` on
+    that has its truth line; x^ from the log, C of gain entry ``entry``."""
+    ticks = np.asarray(rec["tick"], dtype=np.int64)
+    late = ticks / tick_hz >= from_fw_s
+    idx = np.searchsorted(truth["tick"], ticks[late])
+    ok = (idx < len(truth)) & (truth["tick"][np.minimum(idx, len(truth) - 1)] == ticks[late])
+    tr = truth[idx[ok]]
+    xhat = np.stack([np.asarray(rec[f"xhat_{i}"])[late][ok] for i in range(N_XHAT)], axis=1)
+    err_h, err_a = output_error(gs, np.full(len(tr), entry), xhat, tr["h_m"], tr["alpha_rad"])
+    return ticks[late][ok] / tick_hz, err_h, err_a
+
+
+def replot(out: Path, gains) -> Path:
+    """Draw out/soak.png again from a finished link soak's files (soak.json, LCM log, truth)."""
+    for f in ("soak.json", "truth.csv", "log/lcm.log"):
+        if not (out / f).exists():
+            raise UserError(f"{out / f} missing: not a finished link soak folder")
+    fig = json.loads((out / "soak.json").read_text())
+    truth = read_truth(out / "truth.csv")
+    rec = load_recorded_run(out / "log", "lcm")
+    entry = fig.get("gain_entry_index", 0)
+    tick_hz = fig.get("tick_rate_hz", 1000)
+    frm = fig.get("settle_from_fw_s", fig["armed_at_fw_s"] + 2.0)
+    t_err, err_h, err_a = estimator_errors(rec, truth, load_gainset(gains), entry, frm, tick_hz)
+    fig.setdefault("h_bound_mm", 1.0)
+    fig.setdefault("alpha_bound_deg", 0.5)
+    return plot_soak(out, fig, t_err, err_h, err_a, truth)
+
+
 def soak_link(a) -> int:
     if not FW_BIN.exists():
         raise UserError(f"{FW_BIN.relative_to(REPO)} missing: make fw-host")
@@ -83,6 +113,7 @@ def soak_link(a) -> int:
     net = Net()
     procs: dict[str, Proc] = {}
     rss: dict[str, list[int]] = {"firmware": [], "bridge": [], "logger": []}
+    rss_t: list[float] = []  # wall seconds since the start, one per sampling round
     fails: list[str] = []
     t_wall0 = time.monotonic()
     try:
@@ -109,6 +140,7 @@ def soak_link(a) -> int:
         print(f"soak: armed at firmware time {armed_at:.2f} s; running to {end_at:.0f} s", flush=True)
         next_print = time.monotonic() + 60
         while True:
+            rss_t.append(round(time.monotonic() - t_wall0, 1))
             for name, p in procs.items():
                 if p.p.poll() is not None:
                     raise UserError(f"{name} exited {p.p.returncode} at wall {time.monotonic() - t_wall0:.0f} s: "
@@ -163,14 +195,8 @@ def soak_link(a) -> int:
         first = int(np.argmax(ss[armed] != 1)) if np.any(ss[armed] != 1) else None
         fails.append(f"left the armed state (final {final['state']}, trip reason {final['trip_reason']}"
                      + (f", first at tick {ticks[armed][first]}" if first is not None else "") + ")")
-    # estimator: x^ from the log, truth by tick, C of the active entry
-    late = t_fw >= armed_at + a.settle_s
-    idx = np.searchsorted(truth["tick"], ticks[late])
-    ok = (idx < len(truth)) & (truth["tick"][np.minimum(idx, len(truth) - 1)] == ticks[late])
-    tr = truth[idx[ok]]
-    xhat = np.stack([np.asarray(rec[f"xhat_{i}"])[late][ok] for i in range(N_XHAT)], axis=1)
-    entry = np.full(len(tr), final["gain_entry_index"])
-    err_h, err_a = output_error(gs, entry, xhat, tr["h_m"], tr["alpha_rad"])
+    t_err, err_h, err_a = estimator_errors(rec, truth, gs, final["gain_entry_index"],
+                                           armed_at + a.settle_s, final["tick_rate_hz"])
     max_h, max_a = estimator_check(a, err_h, err_a, fails)
     h_true = np.asarray(truth["h_m"])
     max_abs_h = float(np.max(np.abs(h_true))) if len(h_true) else math.nan
@@ -191,19 +217,23 @@ def soak_link(a) -> int:
     tx_dropped = int(np.count_nonzero(np.asarray(rec["error_bits"]).astype(np.int64) & LINK_BIT_TX_DROPPED))
     if tx_dropped:
         fails.append(f"link: {tx_dropped} frames carry the tx_dropped bit (the firmware's outbox overflowed)")
-    fig = {"via": "link", "duration_s": a.duration, "speed_mps": a.speed, "gains": gs.name, "gusts": len(gusts),
+    fig = {"via": "link", "duration_s": a.duration, "h_bound_mm": a.h_bound_m * 1e3,
+           "alpha_bound_deg": math.degrees(a.alpha_bound_rad), "speed_mps": a.speed, "gains": gs.name, "gusts": len(gusts),
            "armed_at_fw_s": round(armed_at, 3), "final_fw_s": round(_fw_time(final), 3), "final_state": final["state"],
            "records": int(len(ticks)), "telemetry": g, "truth_frames_in_span": int(len(in_span)),
            "frames_missing": int(len(missing)), "rrd_frames": int(len(rrd_ticks)),
            "logger_summary": {k: summary.get(k) for k in ("duration_s", "telemetry", "decode_errors",
                                                           "firmware_rx_frames_dropped", "firmware_auth_failures")},
            "firmware_counters_last": last, "frames_tx_dropped_bit": tx_dropped, "max_abs_h_m": max_abs_h, "max_abs_alpha_deg": math.degrees(max_abs_a),
-           "estimator_max_err_h_m": max_h, "estimator_max_err_alpha_rad": max_a, "estimator_frames": int(len(tr)),
+           "estimator_max_err_h_m": max_h, "estimator_max_err_alpha_rad": max_a, "estimator_frames": int(len(t_err)), "gain_entry_index": final["gain_entry_index"],
+           "settle_from_fw_s": armed_at + a.settle_s, "tick_rate_hz": final["tick_rate_hz"],
            "rss_max_kib": {k: (max(v) if v else None) for k, v in rss.items()}, "rss_samples": len(rss["bridge"]),
            "rss_growth_kib": growth, "rss_growth_bound_kib": growth_bound,
+           "rss_series": {"t_s": rss_t[:len(rss["bridge"])], **rss},
            "lcm_log_bytes": (run_dir / "lcm.log").stat().st_size,
            "rrd_bytes": (run_dir / "telemetry.rrd").stat().st_size, "wall_s": round(wall, 1), "failures": fails}
     (out / "soak.json").write_text(json.dumps(fig, indent=1) + "\n")
+    plot_soak(out, fig, t_err, err_h, err_a, truth)
     print(f"soak (link): {a.duration:g} s simulated in {wall:.0f} s wall, {len(ticks)} frames logged, "
           f"{g['gaps']} gaps, {len(missing)} missing, final {final['state']}, estimator max err h "
           f"{max_h * 1e3:.3f} mm alpha {math.degrees(max_a):.3f} deg, RSS growth bridge {growth['bridge']} KiB "
@@ -212,3 +242,43 @@ def soak_link(a) -> int:
     for f in fails:
         print(f"soak: FAIL: {f}")
     return 1 if fails else 0
+
+
+def plot_soak(out: Path, fig: dict, t_err, err_h, err_a, truth) -> Path:
+    """out/soak.png: the true motion over the run, the estimator's output error against its
+    bounds, and each process's resident set (what the checks judged, to look at)."""
+    from aeroctl.plots import _plt
+
+    plt = _plt()
+    f, ax = plt.subplots(3, 1, figsize=(10, 8), sharex=False)
+    step = max(1, len(truth) // 20000)
+    tt = np.asarray(truth["t_s"])[::step]
+    ax[0].plot(tt, np.asarray(truth["h_m"])[::step] * 1e3, lw=0.5, label="h [mm]")
+    ax[0].plot(tt, np.degrees(np.asarray(truth["alpha_rad"]))[::step], lw=0.5, label="alpha [deg]")
+    ax[0].set_ylabel("true motion")
+    ax[0].set_xlabel("firmware time [s]")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[0].set_title(f"soak through the link: {fig['duration_s']:g} s at {fig['speed_mps']:g} m/s, {fig['gusts']} gusts, "
+                    f"{fig['records']} frames, {fig['frames_missing']} missing, final {fig['final_state']}", fontsize=9)
+    s2 = max(1, len(t_err) // 20000)
+    ax[1].plot(t_err[::s2], np.asarray(err_h)[::s2] * 1e3, lw=0.5, label="|C x^ - h| [mm]")
+    ax[1].plot(t_err[::s2], np.degrees(np.asarray(err_a))[::s2], lw=0.5, label="|C x^ - alpha| [deg]")
+    ax[1].axhline(fig.get("h_bound_mm", 1.0), color="C0", ls="--", lw=0.8)
+    ax[1].axhline(fig.get("alpha_bound_deg", 0.5), color="C1", ls="--", lw=0.8)
+    ax[1].set_ylabel("estimator error")
+    ax[1].set_xlabel("firmware time [s]")
+    ax[1].legend(loc="upper right", fontsize=8)
+    ser = fig.get("rss_series") or {}
+    for name in ("bridge", "logger", "firmware"):
+        v = ser.get(name) or []
+        if v:
+            ax[2].plot(np.asarray(ser["t_s"][:len(v)]) / 60, (np.asarray(v) - v[0]) / 1024, label=f"{name} (from {v[0] / 1024:.0f} MiB)")
+    ax[2].axhline(fig["rss_growth_bound_kib"] / 1024, color="k", ls="--", lw=0.8, label="growth bound")
+    ax[2].set_ylabel("RSS growth [MiB]")
+    ax[2].set_xlabel("wall time [min]")
+    ax[2].legend(loc="upper left", fontsize=8)
+    f.tight_layout()
+    path = out / "soak.png"
+    f.savefig(path, dpi=110)
+    plt.close(f)
+    return path
