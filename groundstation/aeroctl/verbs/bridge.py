@@ -2,12 +2,25 @@
 
 from __future__ import annotations
 
+import argparse
+import math
 import signal
 
 from ..link import KEY_ENV, load_key
 from ..ops.bus import add_lcm_arg
 from ..ops.client import DEFAULT_BAUD
 from ..ops.common import baud_rate
+
+
+def positive_seconds(text: str) -> float:
+    """argparse type for --duration: a finite number of seconds > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0, got {text!r}")
+    return v
 
 
 def register(sub) -> None:
@@ -26,7 +39,8 @@ def register(sub) -> None:
                    help=f"rig key for the heartbeat (default: ${KEY_ENV}; without one no "
                    "heartbeat is sent and arming trips on link loss)")
     p.add_argument("--no-heartbeat", action="store_true", help="never send the heartbeat")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--duration", type=positive_seconds, default=None, metavar="S",
+                   help="stop after S seconds (default: until Ctrl-C or SIGTERM)")
     p.set_defaults(func=run)
 
 

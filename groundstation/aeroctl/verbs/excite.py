@@ -19,12 +19,13 @@ def register(sub) -> None:
                        "rate above it) are refused here, before sending: a refused excitation "
                        "while armed trips the rig. Exit 3 if the firmware refuses (not armed).")
     p.add_argument("kind", choices=("step", "chirp", "sine", "prbs", "stop"))
-    p.add_argument("--amplitude-deg", type=finite_float, default=1.0, help="flap amplitude [deg] (1)")
+    p.add_argument("--amplitude-deg", type=finite_float, default=1.0, metavar="DEG",
+                   help="flap amplitude [deg], at most 10 (1)")
     p.add_argument("--f0", type=finite_float, default=1.0, metavar="HZ", help="start frequency [Hz] (1)")
     p.add_argument("--f1", type=finite_float, default=10.0, metavar="HZ", help="chirp end frequency [Hz] (10)")
     p.add_argument("--bit-hz", type=finite_float, default=20.0, metavar="HZ",
                    help="PRBS bit rate [Hz], rounded to whole ticks per bit (20)")
-    p.add_argument("--duration", type=finite_float, default=5.0, metavar="S", help="duration [s] (5)")
+    p.add_argument("--duration", type=finite_float, default=5.0, metavar="S", help="duration [s], up to 600 (5)")
     add_link_args(p)
     p.set_defaults(func=run)
 
@@ -36,15 +37,20 @@ MAX_AMPLITUDE_DEG = 10.0
 def check_excitation(kind: str, amplitude_deg: float, f0: float, f1: float, bit_hz: float, duration_s: float,
                      tick_hz: float) -> None:
     """Refuse here what the firmware would refuse: a refused excitation while armed counts as an
-    invalid command and trips the rig (servo to neutral), so a typo must never reach it."""
+    invalid command and trips the rig (servo to neutral), so a typo must never reach it.
+    ``tick_hz`` = inf checks only what does not depend on the firmware's tick rate."""
     if not 0 < duration_s <= 600:
         raise UserError("--duration must be in (0, 600] s")
     if abs(amplitude_deg) > MAX_AMPLITUDE_DEG:
         raise UserError(f"--amplitude-deg must be within +-{MAX_AMPLITUDE_DEG:g} deg (the firmware's limit)")
     nyq = tick_hz / 2
     if kind in ("chirp", "sine") and not (0 <= f0 < nyq and (kind == "sine" or 0 <= f1 < nyq)):
+        if math.isinf(tick_hz):  # tick rate not known yet: only the sign can be checked
+            raise UserError("--f0 and --f1 must be >= 0 Hz")
         raise UserError(f"frequencies must be in [0, {nyq:g}) Hz (half the firmware's {tick_hz:g} Hz tick)")
     if kind == "prbs" and not 0 < bit_hz <= tick_hz:
+        if math.isinf(tick_hz):
+            raise UserError("--bit-hz must be > 0 Hz")
         raise UserError(f"--bit-hz must be in (0, {tick_hz:g}] Hz (the firmware's tick rate)")
 
 
@@ -55,6 +61,10 @@ def run(args) -> int:
     if args.kind == "stop":
         run_command(args, "OP_EXCITE_STOP", "excitation stop")
         return 0
+    # What does not depend on the firmware's tick rate is refused before any key or link is
+    # needed, so a typo gets its own message, not "no rig key" or "no answer".
+    check_excitation(args.kind, args.amplitude_deg, args.f0, args.f1, args.bit_hz, args.duration,
+                     math.inf)
     cmd = command_t()
     what = f"excitation {args.kind}"
     client = open_client(args)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from ..ops.bus import add_lcm_arg
+from .bridge import positive_seconds
 
 
 def register(sub) -> None:
@@ -15,7 +16,8 @@ def register(sub) -> None:
                        "gaps, firmware restarts, dropped frames). Stops on Ctrl-C, SIGTERM or "
                        "--duration without losing what was received.")
     p.add_argument("--out", metavar="RUN", required=True, help="run folder to write")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--duration", type=positive_seconds, default=None, metavar="S",
+                   help="stop after S seconds (default: until Ctrl-C or SIGTERM)")
     p.add_argument("--force", action="store_true", help="overwrite an existing recording in RUN")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     add_lcm_arg(p)
