@@ -11,7 +11,7 @@ def register(sub) -> None:
     p = sub.add_parser("airspeed", help="set the tunnel airspeed [m/s] (signed)",
                        description="Send the tunnel airspeed; the firmware selects the schedule "
                        "entry covering it. Exit 3 if the firmware refuses it or no entry of the "
-                       "active set covers it.")
+                       "active set covers it, 4 without an answer.")
     p.add_argument("speed", metavar="V", type=finite_float, help="airspeed [m/s]")
     add_link_args(p)
     p.set_defaults(func=run)

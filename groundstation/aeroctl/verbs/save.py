@@ -6,7 +6,11 @@ from ..ops.common import add_link_args
 
 
 def register(sub) -> None:
-    p = sub.add_parser("save", help="save the active gain set to flash (signed; disarmed only)")
+    p = sub.add_parser("save", help="save the active gain set to flash (signed; disarmed only)",
+                       description="Ask the firmware to write its active gain set to its gain "
+                       "storage (A/B slots: a power loss during the save keeps the old set), so it "
+                       "boots with it. Exit 3 if the firmware refuses (armed, no storage, or the "
+                       "save failed), 4 without an answer.")
     add_link_args(p)
     p.set_defaults(func=run)
 

@@ -37,8 +37,8 @@ def register(sub) -> None:
     p = sub.add_parser(
         "showcase", help="run the paper's showcase scenarios (what `make sim` runs)",
         description="Run the paper's scenarios on the firmware host build against hostsim: "
-        "16 m/s from a 10 mm plunge release uncontrolled and controlled, the paper's own gain "
-        "set, and the nonlinear pitch cam's limit cycle with and without control. Prints a "
+        "16 m/s from a 10 mm plunge release uncontrolled and controlled (u19p06-h20 gains), the "
+        "paper's own gain set from 5 mm and from 10 mm, and the nonlinear pitch cam's limit cycle with and without control. Prints a "
         "summary table and where the rerun recordings and PNGs are.")
     p.add_argument("--out", metavar="DIR", default=str(BUILD_DIR / "showcase"),
                    help="output folder (default build/showcase)")

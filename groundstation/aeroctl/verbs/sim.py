@@ -53,13 +53,15 @@ def register(sub) -> None:
         "sim", help="run a scenario: firmware host build against the simulated rig",
         description="Run the firmware (host build) against hostsim in lockstep, as fast as the "
         "CPU allows, then write a rerun recording (.rrd), paper-style PNGs and a verdict. "
-        "Times are seconds after the wing is released from its initial condition.")
+        "Times are seconds after the wing is released from its initial condition. With "
+        "--scenario, the file's values replace the defaults named below.")
     add_model_arg(p)
     p.add_argument("--scenario", metavar="FILE", help="scenario TOML file (flags below override it)")
     p.add_argument("--gains", metavar="FILE", help=f"gain-set file (default {PAPER_GAINS.relative_to(PAPER_GAINS.parents[2])})")
     p.add_argument("--speed", type=finite_float, metavar="U", help="constant airspeed [m/s] (default 16)")
     p.add_argument("--profile", metavar="T:U,...", help="airspeed profile, linear between breakpoints [s:m/s]")
-    p.add_argument("--ic", metavar="h=M,alpha=RAD", help="initial condition at release (default h=0.01)")
+    p.add_argument("--ic", metavar="h=M,alpha=RAD", help="initial condition at release, h [m] and alpha [rad] (or alpha_deg) "
+                   "(default h=0.01)")
     p.add_argument("--open-loop", action="store_true", help="never arm: the flap stays at neutral")
     p.add_argument("--compare", action="store_true",
                    help="also run the same scenario open loop and plot both (the paper's figures)")
@@ -67,7 +69,8 @@ def register(sub) -> None:
     p.add_argument("--friction", choices=("none", "coulomb"), help="friction model (default coulomb, "
                    "with the model file's magnitudes)")
     p.add_argument("--duration", type=finite_float, metavar="S", help="simulated seconds (default 10)")
-    p.add_argument("--servo-hz", type=finite_float, metavar="F", help="servo PWM frame rate 50..333 Hz")
+    p.add_argument("--servo-hz", type=finite_float, metavar="F", help="servo PWM frame rate 50..333 Hz (default: the model file's "
+                   "[servo] pwm_frame_hz)")
     p.add_argument("--numeric", choices=("float", "fixed"), help="firmware numeric build (default float)")
     p.add_argument("--substeps", type=int, metavar="N", help="RK4 sub-steps per tick (default 4)")
     p.add_argument("--target", choices=("host", "qemu"), default="host",

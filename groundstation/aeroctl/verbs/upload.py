@@ -11,7 +11,8 @@ def register(sub) -> None:
                        "hash does not match never leaves the ground station), stage each "
                        "schedule entry, commit, and wait for the acknowledgement that echoes "
                        "the set's hash as active. Exit 3 with the firmware's reason on a refusal "
-                       "(armed, invalid, ...), 4 without an answer (link down or wrong key).")
+                       "(armed, invalid, ...), 4 without an answer (link down or wrong key), 5 if the commit's "
+                       "ack or the status after it names another gain set as active.")
     p.add_argument("--gains", metavar="FILE", required=True, help="gain-set file (gains/sets/*.toml)")
     add_link_args(p)
     p.set_defaults(func=run)
