@@ -43,17 +43,23 @@ from .client import DEFAULT_BAUD
 HEARTBEAT_PERIOD_S = 0.2
 HEARTBEAT_LAG_US = 2_000_000
 QUEUE_FRAMES = 64
+MAX_AGE_S = 5.0          # a verified signed frame signed longer ago than this is not forwarded
+MAX_AHEAD_US = 60_000_000  # nor one signed more than 60 s in the future (it would lock the
+                           # firmware's replay counter ahead of every tool's clock)
 
 
 class Bridge:
     def __init__(self, port: str, url: str | None = None, key: bytes | None = None,
-                 baudrate: int = DEFAULT_BAUD, reconnect_s: float = 0.5, log=None):
+                 baudrate: int = DEFAULT_BAUD, reconnect_s: float = 0.5, log=None,
+                 max_age_s: float = MAX_AGE_S):
         self.port = port
         self.url = lcm_url(url)
         self.key = key
         self.signer = Signer(key, start=1) if key is not None else None
         self.baudrate = baudrate
         self.reconnect_s = reconnect_s
+        self.max_age_us = int(max_age_s * 1e6)
+        self._stale_note_at = 0.0
         self.table = load_channels()
         self.dec = FrameDecoder(rx_direction="down", table=self.table)
         self.log = log or (lambda text: (sys.stderr.write(f"bridge: {text}\n"), sys.stderr.flush()))
@@ -65,7 +71,8 @@ class Bridge:
         self._counter_lock = threading.Lock()
         self._last_counter = 0
         self.stats = {"published": 0, "forwarded": 0, "heartbeats": 0, "dropped_queue_full": 0,
-                      "dropped_disconnected": 0, "write_errors": 0, "connects": 0, "disconnects": 0}
+                      "dropped_disconnected": 0, "dropped_stale": 0, "dropped_future": 0, "write_errors": 0,
+                      "connects": 0, "disconnects": 0}
         self._pub_lc = open_lcm(self.url)
         self._sub_lc = open_lcm(self.url)
         for ch in self.table:
@@ -76,7 +83,27 @@ class Bridge:
     def _on_up(self, channel: str, data: bytes) -> None:
         ch = self.table.by_name[channel]
         c = body_counter(ch, data, self.key) if ch.signed and self.key is not None else None
+        if c is not None and not self._fresh(channel, c):
+            return
         self._enqueue((frame_from_body(ch, data), c))
+
+    def _fresh(self, channel: str, counter: int) -> bool:
+        """A verified signed frame's counter is its signing time [us]: one signed long ago is a
+        replay (an ``lcm-logplayer`` of a recorded log, which the firmware would accept after a
+        reboot: its replay counter is RAM-only), one from the future would lock the firmware's
+        replay counter ahead of every tool's clock. Neither is forwarded; both are counted."""
+        now = time.time_ns() // 1000
+        if counter < now - self.max_age_us:
+            kind, what = "dropped_stale", f"signed {(now - counter) / 1e6:.1f} s ago (a replayed log?)"
+        elif counter > now + MAX_AHEAD_US:
+            kind, what = "dropped_future", f"signed {(counter - now) / 1e6:.0f} s in the future (a wrong clock?)"
+        else:
+            return True
+        self.stats[kind] += 1
+        if time.monotonic() >= self._stale_note_at:  # one line per 5 s at most
+            self._stale_note_at = time.monotonic() + 5.0
+            self.log(f"not forwarding {channel}: {what}; counted in {kind}")
+        return False
 
     def _enqueue(self, frame: tuple[bytes, int | None]) -> None:
         if self._ser is None:
@@ -207,7 +234,8 @@ class Bridge:
         err = ", ".join(f"{k} {v}" for k, v in self.errors().items() if v) or "none"
         s = self.stats
         return (f"published {s['published']}, forwarded {s['forwarded']}, heartbeats "
-                f"{s['heartbeats']}, dropped (queue full {s['dropped_queue_full']}, disconnected "
+                f"{s['heartbeats']}, dropped (stale {s['dropped_stale']}, future {s['dropped_future']}, "
+                f"queue full {s['dropped_queue_full']}, disconnected "
                 f"{s['dropped_disconnected']}, write errors {s['write_errors']}), reconnects "
                 f"{max(0, s['connects'] - 1)}; link errors: {err}")
 

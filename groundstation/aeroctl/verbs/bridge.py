@@ -39,6 +39,9 @@ def register(sub) -> None:
                    help=f"rig key for the heartbeat (default: ${KEY_ENV}; without one no "
                    "heartbeat is sent and arming trips on link loss)")
     p.add_argument("--no-heartbeat", action="store_true", help="never send the heartbeat")
+    p.add_argument("--max-age", type=positive_seconds, default=5.0, metavar="S",
+                   help="with a key: do not forward a signed frame signed more than S s ago, e.g. "
+                   "from a replayed LCM log (default 5)")
     p.add_argument("--duration", type=positive_seconds, default=None, metavar="S",
                    help="stop after S seconds (default: until Ctrl-C or SIGTERM)")
     p.set_defaults(func=run)
@@ -52,7 +55,7 @@ def run(args) -> int:
     key = None
     if not args.no_heartbeat and (args.key_file or os.environ.get(KEY_ENV)):
         key = load_key(args.key_file)
-    b = Bridge(args.port, args.lcm_url, key=key, baudrate=args.baud)
+    b = Bridge(args.port, args.lcm_url, key=key, baudrate=args.baud, max_age_s=args.max_age)
     signal.signal(signal.SIGTERM, lambda *_: b.stop.set())
     try:
         b.run(duration_s=args.duration)
