@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     ap.add_argument("--via", choices=("link", "runner"), default="runner",
                     help="link: aeroctl-fw + bridge + logger in real time; runner: lockstep (default)")
     ap.add_argument("--duration", type=float, default=3600.0, help="simulated seconds (3600)")
-    ap.add_argument("--out", default=str(REPO / "build" / "reliability" / "soak"))
+    ap.add_argument("--out", default=None, help="output folder (build/reliability/soak-link or soak)")
     ap.add_argument("--speed", type=float, default=20.0)
     ap.add_argument("--gains", default=str(SCHEDULE_GAINS))
     ap.add_argument("--decimation", type=int, default=None,
@@ -80,6 +80,8 @@ def main(argv=None) -> int:
     ap.add_argument("--release-at", type=float, default=20.0,
                     help="link: firmware time of the release [s]; upload and airspeed must be done by then (20)")
     a = ap.parse_args(argv)
+    if a.out is None:
+        a.out = str(REPO / "build" / "reliability" / ("soak-link" if a.via == "link" else "soak"))
     try:
         if not (1.0 <= a.duration <= 86400):
             raise UserError("--duration must be in [1, 86400] s")
