@@ -57,27 +57,32 @@ def rss_kib(pid: int) -> int | None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="soak", description=__doc__.splitlines()[1],
+    ap = argparse.ArgumentParser(prog="soak", description=__doc__.splitlines()[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog="\n".join(__doc__.splitlines()[2:]))
     ap.add_argument("--via", choices=("link", "runner"), default="runner",
                     help="link: aeroctl-fw + bridge + logger in real time; runner: lockstep (default)")
-    ap.add_argument("--duration", type=float, default=3600.0, help="simulated seconds (3600)")
+    ap.add_argument("--duration", type=float, default=3600.0, metavar="S",
+                    help="simulated seconds after the release (3600; on the link also wall seconds)")
     ap.add_argument("--out", default=None, help="output folder (build/reliability/soak-link or soak)")
-    ap.add_argument("--speed", type=float, default=20.0)
-    ap.add_argument("--gains", default=str(SCHEDULE_GAINS))
-    ap.add_argument("--decimation", type=int, default=None,
+    ap.add_argument("--speed", type=float, default=20.0, metavar="U", help="tunnel airspeed [m/s] (20)")
+    ap.add_argument("--gains", default=str(SCHEDULE_GAINS), metavar="FILE",
+                    help="gain set (gains/sets/schedule-1-37.toml)")
+    ap.add_argument("--decimation", type=int, default=None, metavar="N",
                     help="telemetry every N ticks (runner: 100; link: the firmware's default, 10)")
-    ap.add_argument("--gusts", type=int, default=16, help="gusts over the run (at most 16)")
-    ap.add_argument("--gust-peak", type=float, default=2.0, help="gust peak [m/s]")
-    ap.add_argument("--h-bound-m", type=float, default=1.0e-3)
-    ap.add_argument("--alpha-bound-rad", type=float, default=math.radians(0.5))
-    ap.add_argument("--settle-s", type=float, default=2.0)
-    ap.add_argument("--rss-growth-kib", type=int, default=None,
+    ap.add_argument("--gusts", type=int, default=16, metavar="N", help="gusts over the run (16, at most 16)")
+    ap.add_argument("--gust-peak", type=float, default=2.0, metavar="MPS", help="gust peak [m/s] (2)")
+    ap.add_argument("--h-bound-m", type=float, default=1.0e-3, metavar="M",
+                    help="estimator bound on |C x^ - h| [m] (0.001)")
+    ap.add_argument("--alpha-bound-rad", type=float, default=math.radians(0.5), metavar="RAD",
+                    help="estimator bound on |C x^ - alpha| [rad] (0.5 deg)")
+    ap.add_argument("--settle-s", type=float, default=2.0, metavar="S",
+                    help="the estimator is judged from this long after the release/arming (2)")
+    ap.add_argument("--rss-growth-kib", type=int, default=None, metavar="KIB",
                     help="allowed growth of each process's RSS after the first tenth (runner 1024, link 8192)")
     ap.add_argument("--replot", action="store_true",
                     help="link: only draw DIR/soak.png again from a finished soak in --out")
-    ap.add_argument("--release-at", type=float, default=20.0,
+    ap.add_argument("--release-at", type=float, default=20.0, metavar="S",
                     help="link: firmware time of the release [s]; upload and airspeed must be done by then (20)")
     a = ap.parse_args(argv)
     if a.out is None:
