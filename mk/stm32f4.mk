@@ -1,7 +1,7 @@
 # STM32F4 board: `make firmware` (ELF/BIN/HEX + map, size and worst stack users), `make flash`,
 # the board self-test image used by tests/target, and the host unit test of the byte ring.
 
-.PHONY: firmware flash firmware-selftest
+.PHONY: firmware flash flash-key firmware-selftest
 
 F4_DIR := firmware/board/stm32f4
 F4_OUT := $(BUILD)/stm32f4
@@ -80,6 +80,13 @@ firmware-selftest: $(F4_OUT)/selftest.elf ## build the STM32F4 board self-test i
 
 flash: $(F4_OUT)/firmware.elf ## write the firmware to a board through a debug probe (OpenOCD or pyOCD)
 	$(Q)$(F4_DIR)/flash.sh $<
+
+# The board refuses every signed command until its key record (flash sector 11) holds the rig key.
+flash-key: $(SETUP) ## write the rig key (KEY_FILE=FILE, else $AEROCTL_KEY_FILE) into the board's key record (sector 11)
+	$(Q)k="$${KEY_FILE:-$${AEROCTL_KEY_FILE:-}}"; if [ -z "$$k" ]; then \
+	  echo "flash-key: give the rig key: make flash-key KEY_FILE=~/.aeroctl/rig.key" >&2; exit 2; fi; \
+	  $(PY) -m aeroctl.keyrecord "$$k" $(F4_OUT)/key_record.bin >/dev/null && \
+	  $(F4_DIR)/flash.sh --at 0x080E0000 $(F4_OUT)/key_record.bin
 
 -include $(shell find $(F4_OUT)/obj -name '*.d' 2>/dev/null)
 

@@ -74,6 +74,19 @@ def key_record(key: bytes) -> bytes:
     return body + struct.pack("<I", crc32c(body))
 
 
+def write_key_record_file(key_file: str | Path, out: str | Path) -> Path:
+    """The key record of ``key_file`` as a raw image for flash sector 11 (``make flash-key``)."""
+    from .link import load_key
+
+    rec = key_record(load_key(key_file))
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(out.suffix + ".tmp")
+    tmp.write_bytes(rec)
+    tmp.replace(out)
+    return out
+
+
 def ensure_built(numeric: str) -> tuple[Path, Path]:
     elf = ELFS[numeric]
     if not (elf.exists() and PLANT_SERVER.exists()):
