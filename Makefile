@@ -31,7 +31,7 @@ TEST_DEPS :=
 .PHONY: help setup test sim clean flutter
 help: ## list the targets
 	@grep -hE '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | sort -u | \
-	  awk 'BEGIN{FS=":.*## "}{printf "  %-14s %s\n", $$1, $$2}'
+	  awk 'BEGIN{FS=":.*## "}{printf "  %-18s %s\n", $$1, $$2}'
 
 setup: ## install Debian packages and the Python venv (.venv); idempotent and fast
 	$(Q)tools/setup.sh

@@ -43,7 +43,7 @@ def load_key(path: str | os.PathLike | None = None) -> bytes:
         path = os.environ.get(KEY_ENV)
         if not path:
             raise UserError(f"no rig key: pass --key-file or set {KEY_ENV} "
-                            "(make one with aeroctl.link.auth.generate_key_file)")
+                            "(make one with: aeroctl keygen --out FILE)")
     p = Path(path)
     try:
         text = p.read_text()

@@ -10,6 +10,33 @@ from .bus import add_lcm_arg
 from .client import DEFAULT_BAUD, Client, LcmEndpoint, PortEndpoint
 
 
+def timeout_seconds(text: str) -> float:
+    """argparse type for --timeout (and $AEROCTL_TIMEOUT_S): a finite number of seconds > 0."""
+    import argparse
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"want seconds, got {text!r} (also check $AEROCTL_TIMEOUT_S)") from None
+    if not (math.isfinite(v) and 0 < v <= 3600):
+        raise argparse.ArgumentTypeError(f"must be in (0, 3600] s, got {text!r}")
+    return v
+
+
+def retry_count(text: str) -> int:
+    """argparse type for --retries: a whole number 0..100."""
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"want a whole number, got {text!r}") from None
+    if not 0 <= n <= 100:
+        raise argparse.ArgumentTypeError(f"must be in [0, 100], got {n}")
+    return n
+
+
 def baud_rate(text: str) -> int:
     """argparse type for --baud: a whole number of bits per second, 1200..12000000."""
     import argparse
@@ -36,10 +63,12 @@ def add_link_args(parser, signs: bool = True) -> None:
     add_lcm_arg(parser)
     add_key_arg(parser, "needed to sign" if signs else "optional: without it the periodic "
                 "status is shown instead of requesting one")
-    parser.add_argument("--timeout", type=float, default=float(os.environ.get("AEROCTL_TIMEOUT_S", 1.0)),
+    # the default stays text so a bad $AEROCTL_TIMEOUT_S is a one-line usage error of the verb
+    # that uses it (argparse converts string defaults with `type`), not a traceback of all
+    parser.add_argument("--timeout", type=timeout_seconds, default=os.environ.get("AEROCTL_TIMEOUT_S", "1"),
                         metavar="S", help="seconds to wait for each acknowledgement (default "
                         "$AEROCTL_TIMEOUT_S, else 1)")
-    parser.add_argument("--retries", type=int, default=3, metavar="N",
+    parser.add_argument("--retries", type=retry_count, default=3, metavar="N",
                         help="send again this many times on timeout (default 3)")
     parser.add_argument("--baud", type=baud_rate, default=DEFAULT_BAUD,
                         help=f"with --port on a real UART: its baud rate (default {DEFAULT_BAUD}, the board's)")

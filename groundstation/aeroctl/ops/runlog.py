@@ -72,7 +72,7 @@ def load_recorded_run(run_dir: str | Path, source: str = "auto") -> Run:
     """The telemetry of ``run_dir`` (``lcm.log`` preferred, ``telemetry.rrd`` otherwise)."""
     d = Path(run_dir)
     if not d.is_dir():
-        raise UserError(f"run folder {d} not found")
+        raise UserError(f"run folder {d} {'is not a folder' if d.exists() else 'not found'}")
     log, rrd = d / "lcm.log", d / "telemetry.rrd"
     meta = {"source": ""}
     if source in ("auto", "lcm") and log.exists():

@@ -1,0 +1,7 @@
+"""``python -m aeroctl``: the same command line as the ``aeroctl`` console script."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())
