@@ -12,7 +12,7 @@ if command -v pyocd >/dev/null 2>&1; then
   if ! pyocd list 2>/dev/null | grep -qE '^\s*[0-9]+\s'; then
     echo "flash: no debug probe attached (pyocd list found none)" >&2; exit 1
   fi
-  if pyocd flash -t stm32f405rg "$elf" >"$log" 2>&1; then echo "flash: wrote $elf (pyocd)"; exit 0; fi
+  if pyocd flash -t stm32f405rg ${addr:+--base-address "$addr"} "$elf" >"$log" 2>&1; then echo "flash: wrote $elf (pyocd)"; exit 0; fi
   echo "flash: pyocd failed: $(grep -iE 'error|fail' "$log" | head -n1)" >&2; exit 1
 elif command -v openocd >/dev/null 2>&1; then
   if openocd -f interface/stlink.cfg -f target/stm32f4x.cfg \

@@ -1,0 +1,64 @@
+"""``aeroctl flash``: write the STM32F4 firmware (and optionally the rig key) through a probe."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+from ..errors import UserError
+from ..paths import REPO_ROOT
+
+FLASH_SH = REPO_ROOT / "firmware" / "board" / "stm32f4" / "flash.sh"
+KEY_RECORD_ADDR = "0x080E0000"  # flash sector 11 (firmware/board/stm32f4/stm32f405.ld, KEYREC)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("flash", help="write the firmware (and the rig key) to a board through a debug probe",
+                       description="Write the STM32F4 firmware ELF to a board through a debug probe "
+                       "(pyOCD or OpenOCD; the ELF, so the gain sectors keep their sets) and, with "
+                       "--key-file, the rig key into the board's key record (flash sector 11): "
+                       "without it the board refuses every signed command. Builds the firmware "
+                       "first if it is missing. Exit 2 on bad input, 1 when no tool or probe is "
+                       "found or the write fails (one line from the flashing tool).")
+    p.add_argument("--fixed", action="store_true", help="the fixed-point build (default: float)")
+    p.add_argument("--elf", metavar="FILE", help="another ELF to write instead")
+    p.add_argument("--key-file", metavar="FILE", help="also write this rig key's record")
+    p.add_argument("--no-firmware", action="store_true", help="only write the key record (needs --key-file)")
+    p.set_defaults(func=run)
+
+
+class FlashFailed(UserError):
+    """No flashing tool or probe, or the write failed (exit status 1)."""
+
+    exit_code = 1
+
+
+def _flash(*args: str) -> None:
+    r = subprocess.run(["bash", str(FLASH_SH), *args], capture_output=True, text=True)
+    out = (r.stdout + r.stderr).strip().splitlines()
+    if r.returncode != 0:
+        msg = out[-1] if out else f"flash.sh exited {r.returncode}"
+        raise FlashFailed(msg.removeprefix("flash: "))
+    if out:
+        print(out[-1])
+
+
+def run(args) -> int:
+    from ..target import ELFS, ensure_built, write_key_record_file
+
+    if args.no_firmware and not args.key_file:
+        raise UserError("--no-firmware needs --key-file (nothing to write)")
+    rec = None
+    if args.key_file:  # check the key before touching the board
+        rec = write_key_record_file(args.key_file, ELFS["float"].parent / "key_record.bin")
+    if not args.no_firmware:
+        if args.elf:
+            elf = Path(args.elf)
+            if not elf.is_file():
+                raise UserError(f"--elf {elf}: no such file")
+        else:
+            elf, _ = ensure_built("fixed" if args.fixed else "float")
+        _flash(str(elf))
+    if rec is not None:
+        _flash("--at", KEY_RECORD_ADDR, str(rec))
+    return 0
