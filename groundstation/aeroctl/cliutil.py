@@ -11,10 +11,11 @@ from .errors import UserError
 from .paths import DEFAULT_MODEL
 
 
-def add_model_arg(parser) -> None:
-    """``--model FILE``: every verb that needs a rig model takes it, with the same default."""
-    parser.add_argument("--model", metavar="FILE", default=str(DEFAULT_MODEL),
-                        help="rig model file (default: gains/models/nata-1997.toml)")
+def add_model_arg(parser, default: str | None = str(DEFAULT_MODEL), help_default: str = "") -> None:
+    """``--model FILE``: every verb that needs a rig model takes it, with the same default
+    (``default=None``: the caller picks one, e.g. a scenario file's)."""
+    parser.add_argument("--model", metavar="FILE", default=default,
+                        help=f"rig model file (default: {help_default or 'gains/models/nata-1997.toml'})")
 
 
 def add_json_arg(parser) -> None:

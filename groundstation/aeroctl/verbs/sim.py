@@ -55,7 +55,7 @@ def register(sub) -> None:
         "CPU allows, then write a rerun recording (.rrd), paper-style PNGs and a verdict. "
         "Times are seconds after the wing is released from its initial condition. With "
         "--scenario, the file's values replace the defaults named below.")
-    add_model_arg(p)
+    add_model_arg(p, default=None, help_default="the scenario file's, else gains/models/nata-1997.toml")
     p.add_argument("--scenario", metavar="FILE", help="scenario TOML file (flags below override it)")
     p.add_argument("--gains", metavar="FILE", help=f"gain-set file (default {PAPER_GAINS.relative_to(PAPER_GAINS.parents[2])})")
     p.add_argument("--speed", type=finite_float, metavar="U", help="constant airspeed [m/s] (default 16)")
