@@ -101,6 +101,7 @@ def soak_link(a) -> int:
         (run_dir / f).unlink(missing_ok=True)
     growth_bound = 8192 if a.rss_growth_kib is None else a.rss_growth_kib
     gs = load_gainset(a.gains)
+    (out / "rig.key").unlink(missing_ok=True)  # a throwaway key per run (keygen never overwrites)
     key = make_key(out / "rig.key")
     _, rig_txt = write_rig_files(DEFAULT_MODEL, out)
     rel = a.release_at
