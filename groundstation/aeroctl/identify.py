@@ -81,7 +81,8 @@ def _check_record(rec: Record) -> Record:
 
 
 def load_record(path: str | Path, use_truth: bool = False) -> Record:
-    """Read a run file (as written by the runner) or a CSV with ``t_s,h_m,alpha_rad`` columns.
+    """Read a run file (as written by the runner), a run folder recorded by ``aeroctl log``
+    (its LCM log, else its rrd) or a CSV with ``t_s,h_m,alpha_rad`` columns.
 
     From a run file the encoder-derived measurements ``y_h_m``, ``y_alpha_rad`` are used (what
     the rig gives), or the simulator's true ``h_m``, ``alpha_rad`` with ``use_truth``.
@@ -89,6 +90,15 @@ def load_record(path: str | Path, use_truth: bool = False) -> Record:
     p = Path(path)
     if not p.exists():
         raise UserError(f"{p}: no such file")
+    if p.is_dir() and not (p / "run.bin").exists() and ((p / "lcm.log").exists() or (p / "telemetry.rrd").exists()):
+        # a run folder recorded on the rig by `aeroctl log`: the firmware's encoder values
+        from .ops.runlog import load_recorded_run
+        if use_truth:
+            raise UserError(f"{p}: a recorded run has no true state (--truth is for simulated runs)")
+        run = load_recorded_run(p)
+        rec = Record(np.asarray(run["t_s"], float), np.asarray(run["h_m"], float),
+                     np.asarray(run["alpha_rad"], float), str(run.meta.get("source") or p), "y_h_m,y_alpha_rad")
+        return _check_record(rec)
     if p.is_dir() or p.suffix != ".csv":
         from .runfile import read_run
         run = read_run(p)

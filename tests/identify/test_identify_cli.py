@@ -116,3 +116,33 @@ def test_coulomb_model_on_a_coupled_record_is_refused(capsys, tmp_path):
     run = write_run(tmp_path / "run.bin", {"t_s": t, "h_m": h, "alpha_rad": al})
     rc, _, err = cli(capsys, "identify", str(run), "--damping-model", "coulomb")
     assert rc != 0 and "single-axis record" in err
+
+
+def test_a_run_folder_recorded_by_aeroctl_log_is_identified_like_the_run_file(capsys, coulomb_run, tmp_path):
+    # the same decay as the firmware's telemetry in an `aeroctl log` folder (lcm.log)
+    import lcm
+
+    from aeroctl.link import load_channels
+
+    model, run = coulomb_run
+    from aeroctl.runfile import read_run
+
+    r = read_run(run)
+    tlm = load_channels().get("AEROCTL_TELEMETRY").msg_class
+    folder = tmp_path / "rig-run"
+    folder.mkdir()
+    log = lcm.EventLog(str(folder / "lcm.log"), "w", overwrite=True)
+    for k, (t, h, a) in enumerate(zip(r["t_s"], r["y_h_m"], r["y_alpha_rad"])):
+        m = tlm()
+        m.tick, m.time_us, m.y_plunge_m, m.y_pitch_rad, m.safety_state = k + 1, int(round(t * 1e6)), h, a, 0
+        log.write_event(int(t * 1e6), "AEROCTL_TELEMETRY", m.encode())
+    log.close()
+    rc, out, err = cli(capsys, "identify", str(folder), "--model", str(model), "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    rc2, out2, _ = cli(capsys, "identify", str(run), "--model", str(model), "--json")
+    d2 = json.loads(out2)
+    # float32 on the wire: the same estimate to a fraction of a percent
+    assert abs(d["estimates"]["friction.plunge_coulomb_n"] - d2["estimates"]["friction.plunge_coulomb_n"]) < 0.01
+    rc, _, err = cli(capsys, "identify", str(folder), "--model", str(model), "--truth")
+    assert rc == 2 and "no true state" in err

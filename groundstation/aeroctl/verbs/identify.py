@@ -10,12 +10,13 @@ from ..model import load_model
 def register(sub) -> None:
     p = sub.add_parser(
         "identify", help="natural frequencies, viscous damping and Coulomb friction of a free decay",
-        description="Estimate from a free vibration (a run file of the runner, or a CSV with "
-        "t_s,h_m,alpha_rad columns; one axis restrained or both free) the natural frequencies, "
+        description="Estimate from a free vibration (a run file of the runner, a run folder "
+        "recorded on the rig by 'aeroctl log', or a CSV with t_s,h_m,alpha_rad columns; one "
+        "axis restrained or both free) the natural frequencies, "
         "the viscous damping ratio by log decrement and the Coulomb friction from the linear "
         "amplitude decay (4F/k per cycle, k from --model), say which damping model fits better, "
         "and write the estimates as a model-file TOML fragment.")
-    p.add_argument("run", metavar="RUN", help="run file (or its folder) or CSV file")
+    p.add_argument("run", metavar="RUN", help="run file (or its folder), 'aeroctl log' run folder, or CSV file")
     add_model_arg(p)
     p.add_argument("--damping-model", choices=DAMPING_MODELS, default="auto",
                    help="what to write: the better fit (auto, default), viscous only, Coulomb "
