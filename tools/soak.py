@@ -15,9 +15,10 @@ gusts spread over the run. Checks:
     link every frame the firmware produced (its --truth file has one line per frame) between
     the first and the last logged one is in the LCM log, and the rrd holds the same ticks
   * the run stays armed (no trip) and does not diverge
-  * bounded memory: each process's resident set (runner; firmware, bridge, logger) at the end
-    is within --rss-growth-kib of the largest seen in the first tenth of the run (sampled
-    from /proc)
+  * bounded memory: each process's memory at the end is within --rss-growth-kib of the
+    largest seen in the first tenth of the run (sampled from /proc): the runner's resident
+    set; on the link the heap (RssAnon) of firmware, bridge and logger, their resident set
+    reported beside it (shared-library pages enter it the first time a code path runs)
   * the estimator tracks the truth: the estimated outputs C x^ (x^[k+1|k], the entry in use)
     stay within --h-bound-m / --alpha-bound-rad of the true plant h, alpha after --settle-s
 Writes DIR/soak.json and prints one summary line; exit 1 (with one line per failed check) or 0.
@@ -46,10 +47,13 @@ from aeroctl.runfile import read_run  # noqa: E402
 from aeroctl.simrun import SCHEDULE_GAINS, Scenario, ensure_runner, runner_args, write_runner_gains  # noqa: E402
 
 
-def rss_kib(pid: int) -> int | None:
+def rss_kib(pid: int, field: str = "VmRSS") -> int | None:
+    """A memory figure of /proc/PID/status in KiB: VmRSS (resident set) or RssAnon (its private
+    anonymous part: the heap, what a leak grows; file-backed pages of shared libraries enter the
+    resident set when a code path first runs, which is no leak)."""
     try:
         for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
+            if line.startswith(field + ":"):
                 return int(line.split()[1])
     except (FileNotFoundError, ProcessLookupError, ValueError):
         return None

@@ -114,6 +114,7 @@ def soak_link(a) -> int:
     net = Net()
     procs: dict[str, Proc] = {}
     rss: dict[str, list[int]] = {"firmware": [], "bridge": [], "logger": []}
+    anon: dict[str, list[int]] = {"firmware": [], "bridge": [], "logger": []}
     rss_t: list[float] = []  # wall seconds since the start, one per sampling round
     fails: list[str] = []
     t_wall0 = time.monotonic()
@@ -146,9 +147,10 @@ def soak_link(a) -> int:
                 if p.p.poll() is not None:
                     raise UserError(f"{name} exited {p.p.returncode} at wall {time.monotonic() - t_wall0:.0f} s: "
                                     f"{p.text().strip()[-300:]}")
-                r_k = rss_kib(p.p.pid)
-                if r_k is not None:
+                r_k, a_k = rss_kib(p.p.pid), rss_kib(p.p.pid, "RssAnon")
+                if r_k is not None and a_k is not None:
                     rss[name].append(r_k)
+                    anon[name].append(a_k)
             now_fw = (time.monotonic() - t_wall0)  # coarse; the status below is exact
             if time.monotonic() >= next_print or now_fw > end_at - 5:
                 st = _status(net, key)
@@ -204,9 +206,10 @@ def soak_link(a) -> int:
     max_abs_a = float(np.max(np.abs(truth["alpha_rad"]))) if len(h_true) else math.nan
 
     growth = {k: rss_growth(v) for k, v in rss.items()}
-    for k, v in growth.items():
+    anon_growth = {k: rss_growth(v) for k, v in anon.items()}
+    for k, v in anon_growth.items():  # the bound is on the heap; the resident set is reported
         if v is not None and v > growth_bound:
-            fails.append(f"memory: {k} RSS grew {v} KiB after the first tenth (bound {growth_bound})")
+            fails.append(f"memory: {k} heap (RssAnon) grew {v} KiB after the first tenth (bound {growth_bound})")
     last = {k: (int(np.asarray(rec[k])[-1]) if len(ticks) else None)
             for k in ("frames_dropped_count", "crc_error_count", "tick_overrun_count", "auth_failure_count")}
     # nothing but the operator's valid commands went up: any rx error or auth failure is a fault
@@ -229,16 +232,18 @@ def soak_link(a) -> int:
            "estimator_max_err_h_m": max_h, "estimator_max_err_alpha_rad": max_a, "estimator_frames": int(len(t_err)), "gain_entry_index": final["gain_entry_index"],
            "settle_from_fw_s": armed_at + a.settle_s, "tick_rate_hz": final["tick_rate_hz"],
            "rss_max_kib": {k: (max(v) if v else None) for k, v in rss.items()}, "rss_samples": len(rss["bridge"]),
-           "rss_growth_kib": growth, "rss_growth_bound_kib": growth_bound,
+           "rss_growth_kib": growth, "anon_growth_kib": anon_growth, "rss_growth_bound_kib": growth_bound,
+           "anon_max_kib": {k: (max(v) if v else None) for k, v in anon.items()},
            "rss_series": {"t_s": rss_t[:len(rss["bridge"])], **rss},
+           "anon_series": {"t_s": rss_t[:len(anon["bridge"])], **anon},
            "lcm_log_bytes": (run_dir / "lcm.log").stat().st_size,
            "rrd_bytes": (run_dir / "telemetry.rrd").stat().st_size, "wall_s": round(wall, 1), "failures": fails}
     (out / "soak.json").write_text(json.dumps(fig, indent=1) + "\n")
     plot_soak(out, fig, t_err, err_h, err_a, truth)
     print(f"soak (link): {a.duration:g} s simulated in {wall:.0f} s wall, {len(ticks)} frames logged, "
           f"{g['gaps']} gaps, {len(missing)} missing, final {final['state']}, estimator max err h "
-          f"{max_h * 1e3:.3f} mm alpha {math.degrees(max_a):.3f} deg, RSS growth bridge {growth['bridge']} KiB "
-          f"logger {growth['logger']} KiB firmware {growth['firmware']} KiB; {'FAIL' if fails else 'ok'} "
+          f"{max_h * 1e3:.3f} mm alpha {math.degrees(max_a):.3f} deg, heap growth bridge {anon_growth['bridge']} KiB "
+          f"logger {anon_growth['logger']} KiB firmware {anon_growth['firmware']} KiB (RSS {growth['logger']} KiB logger); {'FAIL' if fails else 'ok'} "
           f"({out / 'soak.json'})")
     for f in fails:
         print(f"soak: FAIL: {f}")
@@ -259,7 +264,7 @@ def plot_soak(out: Path, fig: dict, t_err, err_h, err_a, truth) -> Path:
     ax[0].set_ylabel("true motion")
     ax[0].set_xlabel("firmware time [s]")
     ax[0].legend(loc="upper right", fontsize=8)
-    ax[0].set_title(f"soak through the link: {fig['duration_s']:g} s at {fig['speed_mps']:g} m/s, {fig['gusts']} gusts, "
+    ax[0].set_title(f"soak through the link: {fig['duration_s']:g} s at {fig['speed_mps']:g} m/s, {fig['gusts']} gust(s), "
                     f"{fig['records']} frames, {fig['frames_missing']} missing, final {fig['final_state']}", fontsize=9)
     s2 = max(1, len(t_err) // 20000)
     ax[1].plot(t_err[::s2], np.asarray(err_h)[::s2] * 1e3, lw=0.5, label="|C x^ - h| [mm]")
@@ -269,13 +274,17 @@ def plot_soak(out: Path, fig: dict, t_err, err_h, err_a, truth) -> Path:
     ax[1].set_ylabel("estimator error")
     ax[1].set_xlabel("firmware time [s]")
     ax[1].legend(loc="upper right", fontsize=8)
-    ser = fig.get("rss_series") or {}
-    for name in ("bridge", "logger", "firmware"):
-        v = ser.get(name) or []
+    ser, aser = fig.get("rss_series") or {}, fig.get("anon_series") or {}
+    for i, name in enumerate(("bridge", "logger", "firmware")):
+        v, a = ser.get(name) or [], aser.get(name) or []
+        if a:
+            ax[2].plot(np.asarray(aser["t_s"][:len(a)]) / 60, (np.asarray(a) - a[0]) / 1024, color=f"C{i}",
+                       label=f"{name} heap (from {a[0] / 1024:.0f} MiB)")
         if v:
-            ax[2].plot(np.asarray(ser["t_s"][:len(v)]) / 60, (np.asarray(v) - v[0]) / 1024, label=f"{name} (from {v[0] / 1024:.0f} MiB)")
-    ax[2].axhline(fig["rss_growth_bound_kib"] / 1024, color="k", ls="--", lw=0.8, label="growth bound")
-    ax[2].set_ylabel("RSS growth [MiB]")
+            ax[2].plot(np.asarray(ser["t_s"][:len(v)]) / 60, (np.asarray(v) - v[0]) / 1024, color=f"C{i}", ls=":",
+                       label=f"{name} RSS (from {v[0] / 1024:.0f} MiB)")
+    ax[2].axhline(fig["rss_growth_bound_kib"] / 1024, color="k", ls="--", lw=0.8, label="heap growth bound")
+    ax[2].set_ylabel("memory growth [MiB]")
     ax[2].set_xlabel("wall time [min]")
     ax[2].legend(loc="upper left", fontsize=8)
     f.tight_layout()
