@@ -283,6 +283,11 @@ def plot_soak(out: Path, fig: dict, t_err, err_h, err_a, truth) -> Path:
         if v:
             ax[2].plot(np.asarray(ser["t_s"][:len(v)]) / 60, (np.asarray(v) - v[0]) / 1024, color=f"C{i}", ls=":",
                        label=f"{name} RSS (from {v[0] / 1024:.0f} MiB)")
+    if not ser and not aser:
+        g = fig.get("rss_growth_kib") or {}
+        ax[2].text(0.5, 0.5, "no memory series in this soak.json (a run before they were saved); RSS growth "
+                   + ", ".join(f"{k} {v} KiB" for k, v in g.items()), ha="center", va="center",
+                   transform=ax[2].transAxes, fontsize=8)
     ax[2].axhline(fig["rss_growth_bound_kib"] / 1024, color="k", ls="--", lw=0.8, label="heap growth bound")
     ax[2].set_ylabel("memory growth [MiB]")
     ax[2].set_xlabel("wall time [min]")
