@@ -11,9 +11,10 @@ CORE_FIXED := $(CORE_COMMON) obs_fixed ctl_fixed
 CORE_HDRS := $(filter-out $(CORE_DIR)/proto_%,$(wildcard $(CORE_DIR)/*.h))
 # The link layer and the rig-text parser are host-lib extras: link needs the protocol's
 # generated headers (paths spelled out: protocol.mk is read after this file), app_rig is only
-# for host programs. Static libs and the ARM check include them; the ctypes .so does not.
+# for host programs; replay_store uses the codec's CRC-32C. Static libs and the ARM check
+# include them; the ctypes .so does not.
 CORE_GEN_STAMP := $(BUILD)/gen/lcm_c/.stamp $(BUILD)/gen/proto/proto_channels.h
-CORE_EXTRA := app_rig link
+CORE_EXTRA := app_rig link replay_store
 CORE_CFLAGS = $(CSTD_FLAGS) -I$(CORE_DIR) -I$(BUILD)/gen/lcm_c -I$(BUILD)/gen/proto -I$(LCM_INC)
 
 # objects per flavour: $(1) = subdir, $(2) = module list
@@ -83,11 +84,12 @@ CORE_TEST_DIR := tests/c/core
 CORE_TEST_B := $(BUILD)/tests/core
 CORE_TESTS := enc servo exc safety gains innov obs ctl app
 CORE_TEST_BINS := $(patsubst %,$(CORE_TEST_B)/test_%,$(CORE_TESTS)) \
-  $(CORE_TEST_B)/test_obs_fixed $(CORE_TEST_B)/test_app_fixed $(CORE_TEST_B)/test_link
+  $(CORE_TEST_B)/test_obs_fixed $(CORE_TEST_B)/test_app_fixed $(CORE_TEST_B)/test_link \
+  $(CORE_TEST_B)/test_replay_store
 CORE_TEST_CFLAGS = $(CORE_CFLAGS) -I$(CORE_TEST_DIR) -O1 -g $(SAN_FLAGS)
 
-# the link test also needs the codec (and the fixtures under tests/c/core)
-$(CORE_TEST_B)/test_link: $(CORE_TEST_DIR)/test_link.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) | $(SETUP)
+# the link and replay-store tests also need the codec (and the fixtures under tests/c/core)
+$(CORE_TEST_B)/test_link $(CORE_TEST_B)/test_replay_store: $(CORE_TEST_B)/test_%: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_TEST_CFLAGS) $< $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) -lcmocka -lm -o $@
 
@@ -111,7 +113,7 @@ ARM_CC := arm-none-eabi-gcc
 ARM_CORE_FLAGS = $(CORE_CFLAGS) -mcpu=cortex-m4 -mthumb -mfloat-abi=hard \
   -mfpu=fpv4-sp-d16 -O2 -fstack-usage
 ARM_B := $(BUILD)/arm/core
-ARM_MODS := $(sort $(CORE_FLOAT) $(CORE_FIXED) link)
+ARM_MODS := $(sort $(CORE_FLOAT) $(CORE_FIXED) link replay_store)
 
 $(ARM_B)/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)

@@ -10,7 +10,8 @@
  * - The board converts units only (ns to timer compare, hardware counter to uint16_t). Encoder
  *   unwrapping, scaling, servo shaping and every control decision live in firmware/core.
  * - Functions that can fail return 0 or a negative board_err_t. None of them blocks except
- *   board_wait_tick() and board_erase_gain_slot() (flash sector erase, only while disarmed).
+ *   board_wait_tick(), board_erase_gain_slot() and board_erase_replay_region() (flash sector
+ *   erases, only while disarmed).
  * - Call order: board_init() once, then the tick loop:
  *       board_wait_tick(); board_read_encoder_counts(); board_read_link_bytes();
  *       <app_step>; board_write_servo_pulse_ns(); board_write_link_bytes();
@@ -25,7 +26,7 @@
 typedef enum {
     BOARD_OK = 0,
     BOARD_ERR_ARG,          /* argument out of range (slot, offset, length, rate) */
-    BOARD_ERR_NOT_ERASED,   /* gain write over bytes that are not erased (0xFF) */
+    BOARD_ERR_NOT_ERASED,   /* flash write (gain slot, replay region) over bytes not erased (0xFF) */
     BOARD_ERR_FLASH,        /* flash controller reported an error, or verify failed */
     BOARD_ERR_UNSUPPORTED,  /* feature not available on this board or in this mode */
     BOARD_ERR_COUNT
@@ -131,6 +132,16 @@ int board_read_gain_slot(board_gain_slot_t slot, uint32_t offset, uint8_t *buf, 
 int board_erase_gain_slot(board_gain_slot_t slot);
 int board_write_gain_slot(board_gain_slot_t slot, uint32_t offset, const uint8_t *buf,
                           uint32_t len);
+
+/* Raw replay-floor region: one region of board_get_replay_region_bytes() (firmware/core/
+ * replay_store.h owns the record format and the policy). Erased bytes read 0xFF; a write may
+ * only go to erased bytes. The erase blocks like a gain-slot erase: only while disarmed. On
+ * hardware the region is real flash and survives a reboot; in emulation (or on the host
+ * without a flash file) it is RAM, so the floor is lost with the power, as before. */
+uint32_t board_get_replay_region_bytes(void);
+int board_read_replay_region(uint32_t offset, uint8_t *buf, uint32_t len);
+int board_erase_replay_region(void);
+int board_write_replay_region(uint32_t offset, const uint8_t *buf, uint32_t len);
 
 /* Servo to neutral, then end: in emulation the emulator exits with `code`; on hardware the
  * board stays parked with the servo at neutral. board_fatal() is board_exit(BOARD_EXIT_FATAL)

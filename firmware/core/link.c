@@ -20,6 +20,13 @@ void link_init(link_state_t *s)
     proto_rx_init(&s->rx);
 }
 
+void link_set_replay_floor(link_state_t *s, uint64_t floor)
+{
+    if (floor > s->rx.replay.last_counter) s->rx.replay.last_counter = floor;
+}
+
+uint64_t link_replay_counter(const link_state_t *s) { return s->rx.replay.last_counter; }
+
 size_t link_rx_space(const link_state_t *s) { return LINK_RX_BUF - s->inbox_len; }
 
 static bool rx_full(const link_state_t *s)

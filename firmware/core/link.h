@@ -142,6 +142,12 @@ typedef struct {
 } link_state_t;
 
 void link_init(link_state_t *s);
+/* Boot: raise the replay floor (the receiver's last accepted signed counter) to `floor`, the
+ * value replay_store_init() found in storage; call after link_init() and before the first
+ * link_rx(), so a frame recorded before the reboot is refused as a replay. Never lowers it. */
+void link_set_replay_floor(link_state_t *s, uint64_t floor);
+/* The last accepted signed counter (0 until one is accepted): what replay_store_note() persists. */
+uint64_t link_replay_counter(const link_state_t *s);
 /* Free bytes in the inbox: read at most this many from the board. */
 size_t link_rx_space(const link_state_t *s);
 /* Append up to link_rx_space() bytes, decode queued bytes into this tick's requests. Returns

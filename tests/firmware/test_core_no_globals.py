@@ -33,5 +33,5 @@ def test_object_has_no_data_or_bss_and_no_allocator(obj):
 def test_all_core_modules_were_checked():
     names = {p.stem for p in _objects()}
     for m in ("app", "ctl", "ctl_fixed", "ctl_float", "enc", "exc", "gains", "obs", "obs_fixed",
-              "obs_float", "safety", "servo", "link", "app_rig"):
+              "obs_float", "safety", "servo", "link", "app_rig", "replay_store"):
         assert m in names

@@ -1,4 +1,4 @@
-/* board_host.c: the host board: board.h on a PC, against hostsim (encoders, servo), a file (flash) and fds (link). */
+/* board_host.c: the host board: board.h on a PC, against hostsim (encoders, servo), a file (gain slots, replay region) and fds (link). */
 #define _POSIX_C_SOURCE 200809L
 #include "board_host.h"
 
@@ -21,6 +21,7 @@ static struct {
     uint32_t last_pulse_ns;
     uint32_t rx_dropped;
     uint8_t flash[BOARD_GAIN_SLOT_COUNT][SLOT_BYTES];
+    uint8_t replay[BOARD_HOST_REPLAY_BYTES]; /* at BOARD_HOST_REPLAY_OFFSET in the file */
     int flash_fd;
     int64_t power_budget;            /* < 0: no power loss */
     struct timespec next;            /* realtime pacing deadline */
@@ -59,24 +60,28 @@ static void set_nonblocking(int fd)
     if (fl >= 0) (void)fcntl(fd, F_SETFL, fl | O_NONBLOCK);
 }
 
+/* Read len bytes at `at` into buf (pre-filled with 0xFF); a new or short file gets the rest
+ * written as erased flash. */
+static int flash_load(int fd, uint8_t *buf, size_t len, off_t at)
+{
+    ssize_t n = pread(fd, buf, len, at);
+    if (n < 0) return -BOARD_ERR_FLASH;
+    if ((size_t)n < len && pwrite(fd, buf + n, len - (size_t)n, at + n) != (ssize_t)(len - (size_t)n))
+        return -BOARD_ERR_FLASH;
+    return 0;
+}
+
 static int flash_open(const char *path)
 {
     memset(g.flash, 0xFF, sizeof g.flash);
+    memset(g.replay, 0xFF, sizeof g.replay);
     if (!path) return 0;
     int fd = open(path, O_RDWR | O_CREAT, 0644);
     if (fd < 0) return -BOARD_ERR_FLASH;
-    ssize_t n = pread(fd, g.flash, sizeof g.flash, 0);
-    if (n < 0) {
+    if (flash_load(fd, &g.flash[0][0], sizeof g.flash, 0) != 0 ||
+        flash_load(fd, g.replay, sizeof g.replay, (off_t)BOARD_HOST_REPLAY_OFFSET) != 0) {
         close(fd);
         return -BOARD_ERR_FLASH;
-    }
-    if ((size_t)n < sizeof g.flash) {
-        /* a new or short file: the rest is erased flash */
-        if (pwrite(fd, (const uint8_t *)g.flash + n, sizeof g.flash - (size_t)n, n) !=
-            (ssize_t)(sizeof g.flash - (size_t)n)) {
-            close(fd);
-            return -BOARD_ERR_FLASH;
-        }
     }
     g.flash_fd = fd;
     return 0;
@@ -267,6 +272,44 @@ int board_write_gain_slot(board_gain_slot_t slot, uint32_t offset, const uint8_t
     if (g.power_budget >= 0) g.power_budget -= n;
     if (cut) power_lost();
     return rc;
+}
+
+/* ---- replay region: plain bytes in RAM, mirrored to the file (no power-loss hook) */
+
+uint32_t board_get_replay_region_bytes(void) { return BOARD_HOST_REPLAY_BYTES; }
+
+static int replay_range(uint32_t offset, uint32_t len)
+{
+    return offset <= BOARD_HOST_REPLAY_BYTES && len <= BOARD_HOST_REPLAY_BYTES - offset;
+}
+
+static int replay_persist(uint32_t offset, uint32_t len)
+{
+    if (g.flash_fd < 0) return 0;
+    off_t at = (off_t)BOARD_HOST_REPLAY_OFFSET + offset;
+    return pwrite(g.flash_fd, &g.replay[offset], len, at) == (ssize_t)len ? 0 : -BOARD_ERR_FLASH;
+}
+
+int board_read_replay_region(uint32_t offset, uint8_t *buf, uint32_t len)
+{
+    if (!replay_range(offset, len) || (!buf && len)) return -BOARD_ERR_ARG;
+    if (len) memcpy(buf, &g.replay[offset], len);
+    return 0;
+}
+
+int board_erase_replay_region(void)
+{
+    memset(g.replay, 0xFF, sizeof g.replay);
+    return replay_persist(0, BOARD_HOST_REPLAY_BYTES);
+}
+
+int board_write_replay_region(uint32_t offset, const uint8_t *buf, uint32_t len)
+{
+    if (!replay_range(offset, len) || (!buf && len)) return -BOARD_ERR_ARG;
+    for (uint32_t i = 0; i < len; i++)
+        if (g.replay[offset + i] != 0xFF) return -BOARD_ERR_NOT_ERASED;
+    if (len) memcpy(&g.replay[offset], buf, len);
+    return replay_persist(offset, len);
 }
 
 _Noreturn void board_exit(int code)

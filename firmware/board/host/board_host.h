@@ -8,6 +8,11 @@
 
 /* Each of the two gain slots (a file or RAM): room for one gains record. */
 #define BOARD_HOST_GAIN_SLOT_BYTES 32768u
+/* The replay-floor region (firmware/core/replay_store.h): 256 records, after the gain slots.
+ * Flash file layout: slot A at 0, slot B at 32768, replay region at 65536 (69632 bytes in all;
+ * an older 64 KiB file gets an erased region appended). */
+#define BOARD_HOST_REPLAY_BYTES 4096u
+#define BOARD_HOST_REPLAY_OFFSET (BOARD_GAIN_SLOT_COUNT * BOARD_HOST_GAIN_SLOT_BYTES)
 
 /* The plant side of the board: in the host-in-the-loop runner these call hostsim. */
 typedef struct {
@@ -27,7 +32,7 @@ typedef struct {
     board_host_pacing_t pacing;
     int link_rx_fd;          /* -1: no link */
     int link_tx_fd;
-    const char *flash_path;  /* file holding the two gain slots; NULL: RAM only */
+    const char *flash_path;  /* file holding the two gain slots and the replay region; NULL: RAM only */
 } board_host_setup_t;
 
 /* Call before board_init(). */
@@ -37,7 +42,8 @@ void board_host_configure(const board_host_setup_t *setup);
  * the previous step had been that slow. Up to 16 injections. */
 int board_host_inject_overrun(uint32_t at_tick, uint32_t missed);
 
-/* Power-loss hook: after `bytes` more bytes of gain-slot writes (erase counts as writing the
+/* Power-loss hook (gain slots only; replay-region writes do not count and are not cut: the
+ * core's tests cut those): after `bytes` more bytes of gain-slot writes (erase counts as writing the
  * whole slot of 0xFF at once, i.e. erase is atomic), the board "loses power": the write is cut
  * at that byte and the process exits with status 75. -1 disables. */
 void board_host_power_loss_after(int64_t bytes);

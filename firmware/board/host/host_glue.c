@@ -1,4 +1,4 @@
-/* host_glue.c: plant I/O, gain storage, board config and the hand pre-roll shared by the host programs. */
+/* host_glue.c: plant I/O, gain and replay-region storage, board config and the hand pre-roll shared by the host programs. */
 #define _POSIX_C_SOURCE 200809L
 #include "host_glue.h"
 
@@ -80,6 +80,29 @@ const gains_storage_t *host_gain_storage(void)
 {
     static const gains_storage_t storage = {
         .ctx = NULL, .slot_size = BOARD_HOST_GAIN_SLOT_BYTES, .read = st_read, .erase = st_erase, .write = st_write};
+    return &storage;
+}
+
+static int rp_read(void *c, uint32_t off, void *buf, uint32_t len)
+{
+    (void)c;
+    return board_read_replay_region(off, buf, len);
+}
+static int rp_erase(void *c)
+{
+    (void)c;
+    return board_erase_replay_region();
+}
+static int rp_write(void *c, uint32_t off, const void *buf, uint32_t len)
+{
+    (void)c;
+    return board_write_replay_region(off, buf, len);
+}
+
+const replay_storage_t *host_replay_storage(void)
+{
+    static const replay_storage_t storage = {
+        .ctx = NULL, .region_bytes = BOARD_HOST_REPLAY_BYTES, .read = rp_read, .erase = rp_erase, .write = rp_write};
     return &storage;
 }
 

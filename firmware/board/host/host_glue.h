@@ -1,10 +1,11 @@
-/* host_glue.h: what the host programs (sim runner, pty firmware) share around the core: plant I/O, gain storage, board config, the hand pre-roll. */
+/* host_glue.h: what the host programs (sim runner, pty firmware) share around the core: plant I/O, gain and replay storage, board config, the hand pre-roll. */
 #ifndef AEROCTL_HOST_GLUE_H
 #define AEROCTL_HOST_GLUE_H
 
 #include "app.h"
 #include "board_host.h"
 #include "plant.h"
+#include "replay_store.h"
 
 /* One-line user errors of the host programs: "<prog>: error: ...", exit status 2. */
 void host_set_prog(const char *name);
@@ -20,6 +21,8 @@ board_host_io_t host_plant_io(plant_t *plant);
 
 /* gains_storage_t onto the board's two raw gain slots (the core owns the record format). */
 const gains_storage_t *host_gain_storage(void);
+/* replay_storage_t onto the board's raw replay region (replay_store.h owns the record format). */
+const replay_storage_t *host_replay_storage(void);
 
 /* Board config from the firmware's rig parameters: tick, PWM frame rate (servo_hz, or the
  * model's when 0), neutral pulse, and hard pulse limits one degree beyond the flap travel. */

@@ -18,6 +18,7 @@
 #include "host_glue.h"
 #include "link.h"
 #include "plant.h"
+#include "replay_store.h"
 
 /*
  * The tick loop is the one of every board (board.h call order) with the link glue of link.h:
@@ -25,6 +26,9 @@
  * The ground station (aeroctl bridge) talks to the path printed on the first stdout line.
  * Exit: --duration elapsed, a signed OP_TEST_END (exit status = its code), or SIGTERM/SIGINT
  * (servo to neutral, exit 0).
+ * Replay floor: with --flash the link's last accepted counter is persisted in the file's replay
+ * region (firmware/core/replay_store.h, every 5 s of signed counter) and loaded before the
+ * first frame is decoded, so a frame recorded before a restart is refused after it.
  */
 
 
@@ -92,6 +96,15 @@ static void report_host_timing(int realtime)
 }
 
 
+/* Boot and exit lines of the replay store (stderr). */
+static void report_replay(const char *when, const replay_store_state_t *rs)
+{
+    fprintf(stderr, "%s: replay store %s: floor %llu, %u valid / %u skipped records at boot, %u writes, %u erases, "
+                    "%u deferrals, %u errors (last %d)\n",
+            prog, when, (unsigned long long)rs->floor, (unsigned)rs->valid_records, (unsigned)rs->skipped_records,
+            (unsigned)rs->writes, (unsigned)rs->erases, (unsigned)rs->deferrals, (unsigned)rs->errors, rs->last_error);
+}
+
 static void usage(FILE *f)
 {
     fprintf(f,
@@ -102,7 +115,7 @@ static void usage(FILE *f)
             "  --key-file FILE   per-rig HMAC key (64 hex digits)\n"
             "  --stdio           link on stdin/stdout instead of a pty (no path line)\n"
             "  --realtime        pace ticks to the wall clock (default: lockstep, as fast as possible)\n"
-            "  --flash FILE      gain storage file (default: RAM)\n"
+            "  --flash FILE      gain slots and replay-floor storage file (default: RAM, lost at exit)\n"
             "  --tick-hz F       control tick (1000)\n"
             "  --speed U         tunnel airspeed [m/s] (0)\n"
             "  --ic H,ALPHA      hand displacement [m, rad], released at --release-at\n"
@@ -280,6 +293,14 @@ int main(int argc, char **argv)
     if (app_params_from_rig(&ap, &rig, (float)tick_hz, storage) != 0) host_die("--rig %s: unusable values", rig_path);
     (void)app_init(&as, &ap, NULL);
     link_init(&ls);
+    /* The stored replay floor becomes the link's last accepted counter before any frame. */
+    static const replay_store_params_t rp = {.persist_step = REPLAY_STORE_STEP_DEFAULT};
+    static replay_store_state_t rs;
+    const replay_storage_t *rio = host_replay_storage();
+    uint64_t floor = 0;
+    (void)replay_store_init(&rs, &rp, rio, &floor); /* an error is counted and reported, never fatal */
+    link_set_replay_floor(&ls, floor);
+    report_replay("boot", &rs);
 
     const long rel_ticks = lround(release_at * tick_hz);
     const long hold_ticks = lround(0.8 * rel_ticks);
@@ -303,6 +324,8 @@ int main(int argc, char **argv)
         const uint8_t *tx;
         size_t pending = link_tx_peek(&ls, &tx);
         if (pending) link_tx_consume(&ls, board_write_link_bytes(tx, pending));
+        /* after the tick's commands: `armed` is the mode they left (no erase unless disarmed) */
+        (void)replay_store_note(&rs, &rp, rio, link_replay_counter(&ls), as.safety.mode != SAFETY_DISARMED);
         int code;
         if (link_test_end(&ls, &code)) {
             /* let the ack out before leaving: the outbox drained and, on a pty, the client has
@@ -321,6 +344,7 @@ int main(int argc, char **argv)
             close_truth(truth, truth_path);
             plant_destroy(plant);
             report_host_timing(realtime);
+            report_replay("exit", &rs);
             board_exit(code);
         }
         if (plant_step(plant) != 0) host_die("plant_step failed");
@@ -336,5 +360,6 @@ int main(int argc, char **argv)
     close_truth(truth, truth_path);
     plant_destroy(plant);
     report_host_timing(realtime);
+    report_replay("exit", &rs);
     board_exit(BOARD_EXIT_OK);
 }

@@ -1,4 +1,4 @@
-/* board_stm32f4.c: board.h on an STM32F405 at register level: clocks, encoder timers, servo PWM, USART link, SysTick tick, flash gain slots, fault exit. */
+/* board_stm32f4.c: board.h on an STM32F405 at register level: clocks, encoder timers, servo PWM, USART link, SysTick tick, flash gain slots and replay region, fault exit. */
 #include "board_stm32f4.h"
 
 #include <string.h>
@@ -15,6 +15,8 @@
  *   link            USART1 TX/RX on PA9/PA10 (AF7), RXNE/TXE interrupts into ring buffers
  *   tick            SysTick from the core clock
  *   gain slots      flash sectors 1 and 2 (16 KiB each); RAM in emulation
+ *   replay region   flash sector 3 (16 KiB, 1024 floor records); 512 B of RAM in emulation (the
+ *                   RAM left beside the gain slots' copies; lost at reset like any RAM)
  * The board state is one file-scope struct: interrupt handlers have no other way to reach
  * it. It is private to this file; the portable core never sees it.
  */
@@ -22,6 +24,9 @@
 #define LINK_RX_BYTES 1024u
 #define LINK_TX_BYTES 2048u
 #define GAIN_SLOT_BYTES FLASH_SECTOR_16K_BYTES
+#define REPLAY_FLASH_BYTES FLASH_SECTOR_16K_BYTES
+#define REPLAY_RAM_BYTES 512u
+#define REPLAY_SECTOR 3u
 #define NOMINAL_CORE_HZ 168000000u
 #define IRQ_PRIORITY 0x80u /* SysTick and USART1 share it, so neither preempts the other */
 #define SPIN_LIMIT 2000000u   /* bounded waits on hardware flags (clock start, TXE) */
@@ -43,6 +48,7 @@ typedef struct {
     uint8_t link_rx_store[LINK_RX_BYTES];
     uint8_t link_tx_store[LINK_TX_BYTES];
     uint8_t gain_ram[BOARD_GAIN_SLOT_COUNT][GAIN_SLOT_BYTES]; /* emulation fallback */
+    uint8_t replay_ram[REPLAY_RAM_BYTES];                       /* emulation fallback */
     bool ready;
 } board_stm32f4_state_t;
 
@@ -468,19 +474,11 @@ static void flash_flush_caches(void)
     FLASH_ACR = acr;
 }
 
-int board_erase_gain_slot(board_gain_slot_t slot)
+/* Erase one 16 KiB sector (1, 2 or 3) at `base` and check it reads erased. The CPU stalls on
+ * flash fetches while the sector erases (about 0.25 s typical for 16 KiB); the PWM keeps
+ * running from its registers meanwhile. */
+static int flash_erase_sector16(uint32_t sector, const uint8_t *base)
 {
-    board_stm32f4_state_t *b = &board_state;
-    if ((unsigned)slot >= BOARD_GAIN_SLOT_COUNT) {
-        return -BOARD_ERR_ARG;
-    }
-    if (!b->info.gain_flash) {
-        memset(b->gain_ram[slot], 0xFF, GAIN_SLOT_BYTES);
-        return 0;
-    }
-    /* Sector 1 or 2. The CPU stalls on flash fetches while the sector erases (about 0.25 s
-     * typical for 16 KiB); the PWM keeps running from its registers meanwhile. */
-    uint32_t sector = slot == BOARD_GAIN_SLOT_A ? 1u : 2u;
     flash_unlock();
     int rc = flash_wait();
     FLASH_CR = FLASH_CR_SER | (sector << FLASH_CR_SNB_SHIFT) | FLASH_CR_PSIZE_X32;
@@ -492,13 +490,25 @@ int board_erase_gain_slot(board_gain_slot_t slot)
     }
     FLASH_CR = FLASH_CR_LOCK;
     flash_flush_caches();
-    const uint8_t *p = gain_slot_base(b, slot);
-    for (uint32_t i = 0; rc == 0 && i < GAIN_SLOT_BYTES; i++) {
-        if (p[i] != 0xFFu) {
+    for (uint32_t i = 0; rc == 0 && i < FLASH_SECTOR_16K_BYTES; i++) {
+        if (base[i] != 0xFFu) {
             rc = -BOARD_ERR_FLASH;
         }
     }
     return rc;
+}
+
+int board_erase_gain_slot(board_gain_slot_t slot)
+{
+    board_stm32f4_state_t *b = &board_state;
+    if ((unsigned)slot >= BOARD_GAIN_SLOT_COUNT) {
+        return -BOARD_ERR_ARG;
+    }
+    if (!b->info.gain_flash) {
+        memset(b->gain_ram[slot], 0xFF, GAIN_SLOT_BYTES);
+        return 0;
+    }
+    return flash_erase_sector16(slot == BOARD_GAIN_SLOT_A ? 1u : 2u, gain_slot_base(b, slot));
 }
 
 int board_write_gain_slot(board_gain_slot_t slot, uint32_t offset, const uint8_t *buf, uint32_t len)
@@ -524,6 +534,90 @@ int board_write_gain_slot(board_gain_slot_t slot, uint32_t offset, const uint8_t
     for (uint32_t i = 0; rc == 0 && i < len; i++) {
         *(volatile uint8_t *)&dst[i] = buf[i];
         rc = flash_wait();
+    }
+    FLASH_CR = FLASH_CR_LOCK;
+    flash_flush_caches();
+    if (rc == 0 && memcmp(dst, buf, len) != 0) {
+        rc = -BOARD_ERR_FLASH;
+    }
+    return rc;
+}
+
+/* ---------------------------------------------------------------- replay region */
+
+static uint8_t *replay_base(board_stm32f4_state_t *b)
+{
+    return b->info.gain_flash ? (uint8_t *)(uintptr_t)FLASH_SECTOR3_ADDR : b->replay_ram;
+}
+
+uint32_t board_get_replay_region_bytes(void)
+{
+    return board_state.info.gain_flash ? REPLAY_FLASH_BYTES : REPLAY_RAM_BYTES;
+}
+
+static bool replay_range_ok(uint32_t offset, uint32_t len)
+{
+    uint32_t size = board_get_replay_region_bytes();
+    return offset <= size && len <= size - offset;
+}
+
+int board_read_replay_region(uint32_t offset, uint8_t *buf, uint32_t len)
+{
+    if (!replay_range_ok(offset, len) || (buf == NULL && len != 0u)) {
+        return -BOARD_ERR_ARG;
+    }
+    if (len != 0u) {
+        memcpy(buf, replay_base(&board_state) + offset, len);
+    }
+    return 0;
+}
+
+int board_erase_replay_region(void)
+{
+    board_stm32f4_state_t *b = &board_state;
+    if (!b->info.gain_flash) {
+        memset(b->replay_ram, 0xFF, sizeof b->replay_ram);
+        return 0;
+    }
+    return flash_erase_sector16(REPLAY_SECTOR, replay_base(b));
+}
+
+/* Word programming (PSIZE x32) when offset and length are multiples of 4, as every 16-byte
+ * floor record is: 4 words of ~16 us each (100 us max, RM0090) stall the flash while armed,
+ * against 16 bytes x 16 us with byte programming. x32 needs VDD 2.7..3.6 V, which the clock
+ * setup's 5 wait states at 168 MHz assume already; anything unaligned falls back to bytes. */
+int board_write_replay_region(uint32_t offset, const uint8_t *buf, uint32_t len)
+{
+    board_stm32f4_state_t *b = &board_state;
+    if (!replay_range_ok(offset, len) || (buf == NULL && len != 0u)) {
+        return -BOARD_ERR_ARG;
+    }
+    uint8_t *dst = replay_base(b) + offset;
+    for (uint32_t i = 0; i < len; i++) {
+        if (dst[i] != 0xFFu) {
+            return -BOARD_ERR_NOT_ERASED;
+        }
+    }
+    if (!b->info.gain_flash) {
+        memcpy(dst, buf, len);
+        return 0;
+    }
+    bool words = (offset % 4u) == 0u && (len % 4u) == 0u;
+    flash_unlock();
+    int rc = flash_wait();
+    FLASH_CR = FLASH_CR_PG | (words ? FLASH_CR_PSIZE_X32 : FLASH_CR_PSIZE_X8);
+    if (words) {
+        for (uint32_t i = 0; rc == 0 && i < len; i += 4u) {
+            uint32_t w = (uint32_t)buf[i] | (uint32_t)buf[i + 1u] << 8 | (uint32_t)buf[i + 2u] << 16 |
+                         (uint32_t)buf[i + 3u] << 24;
+            *(volatile uint32_t *)(uintptr_t)&dst[i] = w;
+            rc = flash_wait();
+        }
+    } else {
+        for (uint32_t i = 0; rc == 0 && i < len; i++) {
+            *(volatile uint8_t *)&dst[i] = buf[i];
+            rc = flash_wait();
+        }
     }
     FLASH_CR = FLASH_CR_LOCK;
     flash_flush_caches();
@@ -567,6 +661,7 @@ int board_init(const board_config_t *cfg)
         b->apb1_timer_hz = NOMINAL_CORE_HZ / 2u;
         b->apb2_hz = NOMINAL_CORE_HZ / 2u;
         memset(b->gain_ram, 0xFF, sizeof b->gain_ram);
+        memset(b->replay_ram, 0xFF, sizeof b->replay_ram);
     } else {
         clock_setup(b);
     }

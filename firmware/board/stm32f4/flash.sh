@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # flash.sh: write an ELF to an STM32F4 through a debug probe (pyOCD or OpenOCD), one clear line on failure.
-# Uses the ELF (not the .bin) so only loaded sections are written and the gain sectors 1-2 survive.
+# Uses the ELF (not the .bin) so only loaded sections are written and sectors 1-3 (gain slots, replay floor) survive.
 # flash.sh --at ADDR FILE.bin writes a raw image at ADDR instead (the link key record, sector 11).
 set -uo pipefail
 addr=""

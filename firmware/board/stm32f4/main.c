@@ -7,6 +7,7 @@
 #include "board_stm32f4.h"
 #include "link.h"
 #include "proto_crc.h"
+#include "replay_store.h"
 #include "rig_config.h" /* build/gen: app_rig_config from the rig model file (aeroctl.rigcodegen) */
 
 /*
@@ -25,6 +26,11 @@
  *
  * Link key: a record in flash sector 11 (key_record_t below, linker symbol _key_record). An
  * erased or corrupt record leaves the key invalid: every signed frame is refused.
+ *
+ * Replay floor: flash sector 3 holds an append-only log of the link's last accepted counter
+ * (firmware/core/replay_store.h, a record every 5 s of signing counter; the sector is erased
+ * only while disarmed). It is loaded into the link before the first frame is decoded, so a
+ * signed frame recorded before a reset is refused after it. In emulation the region is RAM.
  */
 
 #define HIL_TELEMETRY_DECIMATION 10u
@@ -62,6 +68,41 @@ static int storage_write(void *ctx, unsigned slot, uint32_t offset, const void *
 {
     (void)ctx;
     return board_write_gain_slot((board_gain_slot_t)slot, offset, buf, len);
+}
+
+/* replay_storage_t callbacks onto the board's raw replay region (sector 3). */
+static int replay_read(void *ctx, uint32_t offset, void *buf, uint32_t len)
+{
+    (void)ctx;
+    return board_read_replay_region(offset, buf, len);
+}
+
+static int replay_erase(void *ctx)
+{
+    (void)ctx;
+    return board_erase_replay_region();
+}
+
+static int replay_write(void *ctx, uint32_t offset, const void *buf, uint32_t len)
+{
+    (void)ctx;
+    return board_write_replay_region(offset, buf, len);
+}
+
+/* The replay store's parts, one per board (main's statics). */
+typedef struct {
+    replay_store_params_t params;
+    replay_storage_t io;
+    replay_store_state_t state;
+} replay_glue_t;
+
+/* End of a tick: persist the link's counter floor when due. `armed` is the mode the tick's
+ * commands left, so an erase never starts while armed (or in fault). Errors are counted in the
+ * store's state, never fatal. */
+static void replay_note(replay_glue_t *rg, const link_state_t *ls, const app_state_t *app)
+{
+    (void)replay_store_note(&rg->state, &rg->params, &rg->io, link_replay_counter(ls),
+                            app->safety.mode != SAFETY_DISARMED);
 }
 
 /* The core's float pulse width to the board's integer ns, rounded; anything not a plausible
@@ -135,7 +176,7 @@ static bool frame_is_channel(const uint8_t *wire, size_t len, uint8_t id)
 /* One tick: the sensor frame's counts, this tick's requests, app_step, the reply, then acks and
  * telemetry. */
 static void hil_tick(app_state_t *app, const app_params_t *ap, const link_params_t *lp,
-                     link_state_t *ls, app_out_t *out, const aeroctl_msgs_hil_sensor_t *hs)
+                     link_state_t *ls, app_out_t *out, replay_glue_t *rg, const aeroctl_msgs_hil_sensor_t *hs)
 {
     app_in_t in;
     memset(&in, 0, sizeof in);
@@ -153,6 +194,7 @@ static void hil_tick(app_state_t *app, const app_params_t *ap, const link_params
     /* board time is the tick count here (SysTick is off in HIL mode), as on the host's lockstep */
     link_tx(ls, lp, app, ap, out, in.tick, (uint64_t)in.tick * 1000000u / (uint64_t)lp->tick_hz);
     link_drain(ls);
+    replay_note(rg, ls, app);
     maybe_test_end(ls);
 }
 
@@ -167,7 +209,7 @@ static void hil_tick(app_state_t *app, const app_params_t *ap, const link_params
  * its tick, as far as the link's per-tick limits allow (the rest follow in the next ticks).
  */
 _Noreturn static void run_hil(app_state_t *app, const app_params_t *ap, const link_params_t *lp,
-                              link_state_t *ls, app_out_t *out, uint8_t chunk[LINK_RX_BUF])
+                              link_state_t *ls, app_out_t *out, replay_glue_t *rg, uint8_t chunk[LINK_RX_BUF])
 {
     static hil_router_t r;
     memset(&r, 0, sizeof r);
@@ -209,7 +251,7 @@ _Noreturn static void run_hil(app_state_t *app, const app_params_t *ap, const li
                 if (proto_rx_step(&r.rx, &lp->proto, r.frame, len, &used, &r.msg) == 1 &&
                     r.msg.channel == PROTO_CH_HIL_SENSOR) {
                     const aeroctl_msgs_hil_sensor_t hs = r.msg.u.hil_sensor;
-                    hil_tick(app, ap, lp, ls, out, &hs);
+                    hil_tick(app, ap, lp, ls, out, rg, &hs);
                 }
             } else if (link_rx(ls, lp, app, r.frame, len) != len) {
                 r.inbox_full++; /* the operator sent far more than the link takes per tick */
@@ -264,9 +306,18 @@ int main(void)
     lp.status_period_ticks = cfg.input_mode == BOARD_INPUT_HIL ? 0u : cfg.tick_hz / 2u;
     memcpy(lp.fw_version, "aeroctl-f4", 10);
     link_init(&ls);
+    /* The stored floor becomes the link's last accepted counter before the first frame. */
+    static replay_glue_t rg = {
+        .params = {.persist_step = REPLAY_STORE_STEP_DEFAULT},
+        .io = {.ctx = NULL, .read = replay_read, .erase = replay_erase, .write = replay_write},
+    };
+    rg.io.region_bytes = board_get_replay_region_bytes();
+    uint64_t floor = 0u;
+    (void)replay_store_init(&rg.state, &rg.params, &rg.io, &floor); /* an error leaves what was read */
+    link_set_replay_floor(&ls, floor);
     static uint8_t rxbuf[LINK_RX_BUF];
     if (cfg.input_mode == BOARD_INPUT_HIL) {
-        run_hil(&state, &params, &lp, &ls, &out, rxbuf);
+        run_hil(&state, &params, &lp, &ls, &out, &rg, rxbuf);
     }
 
     app_in_t in;
@@ -283,6 +334,7 @@ int main(void)
         (void)board_write_servo_pulse_ns(pulse_us_to_ns(out.pulse_us));
         link_tx(&ls, &lp, &state, &params, &out, in.tick, board_get_time_us());
         link_drain(&ls);
+        replay_note(&rg, &ls, &state);
         maybe_test_end(&ls);
     }
 }

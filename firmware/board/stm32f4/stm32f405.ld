@@ -1,15 +1,18 @@
 /* stm32f405.ld: memory map of the STM32F405 (1 MiB flash, 128 KiB SRAM) for the aeroctl firmware. */
 /* Flash sectors 0-3 are 16 KiB, 4 is 64 KiB, 5-11 are 128 KiB (RM0090 table 5). Sector 0 holds
- * only the vector table; sectors 1 and 2 are the A/B gain slots (never linked into, so
- * flashing the ELF or HEX leaves stored gains alone; the raw .bin spans them and erases them);
- * code starts at sector 3. Sector 11 (the last 128 KiB) holds the link key record (README, "Link
- * key"): never linked into either, written once per rig by provisioning (or, in emulation,
- * by QEMU's generic loader from a throwaway key file). */
+ * only the vector table (the reset vector and VTOR point at it; its entries are absolute
+ * addresses into the code, wherever that starts); sectors 1 and 2 are the A/B gain slots and
+ * sector 3 is the replay-floor region (firmware/core/replay_store.h). None of them is linked
+ * into, so flashing the ELF or HEX leaves stored gains and the floor alone (the raw .bin spans
+ * them and overwrites them). Code starts at sector 4 (0x08010000). Sector 11 (the last 128 KiB)
+ * holds the link key record (README, "Link key"): never linked into either, written once per
+ * rig by provisioning (or, in emulation, by QEMU's generic loader from a throwaway key file). */
 MEMORY
 {
   FLASH_VEC (rx) : ORIGIN = 0x08000000, LENGTH = 16K
   GAINS     (r)  : ORIGIN = 0x08004000, LENGTH = 32K
-  FLASH     (rx) : ORIGIN = 0x0800C000, LENGTH = 1024K - 48K - 128K
+  REPLAY    (r)  : ORIGIN = 0x0800C000, LENGTH = 16K
+  FLASH     (rx) : ORIGIN = 0x08010000, LENGTH = 1024K - 64K - 128K
   KEYREC    (r)  : ORIGIN = 0x080E0000, LENGTH = 128K
   RAM       (rwx): ORIGIN = 0x20000000, LENGTH = 128K
 }
@@ -20,6 +23,7 @@ _min_stack_bytes = 8K;
 _estack = ORIGIN(RAM) + LENGTH(RAM);
 _gain_slot_a = ORIGIN(GAINS);
 _gain_slot_b = ORIGIN(GAINS) + 16K;
+_replay_region = ORIGIN(REPLAY);
 _key_record = ORIGIN(KEYREC);
 
 SECTIONS

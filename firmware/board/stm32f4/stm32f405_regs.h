@@ -153,6 +153,7 @@
 /* ---- Memory ---- */
 #define FLASH_SECTOR1_ADDR 0x08004000u /* 16 KiB: gain slot A */
 #define FLASH_SECTOR2_ADDR 0x08008000u /* 16 KiB: gain slot B */
+#define FLASH_SECTOR3_ADDR 0x0800C000u /* 16 KiB: replay-floor region */
 #define FLASH_SECTOR_16K_BYTES 0x4000u
 
 #endif /* AEROCTL_STM32F405_REGS_H */

@@ -1,0 +1,136 @@
+/* Replay store: counter-floor records appended to one raw storage region, scanned at boot (format and policy: replay_store.h). */
+#include "replay_store.h"
+
+#include <string.h>
+
+#include "proto_crc.h"
+
+#define REC REPLAY_STORE_RECORD_BYTES
+
+static void put_u32(uint8_t *b, uint32_t v)
+{
+    for (unsigned i = 0; i < 4u; i++) b[i] = (uint8_t)(v >> (8u * i));
+}
+
+static uint32_t get_u32(const uint8_t *b)
+{
+    uint32_t v = 0;
+    for (unsigned i = 0; i < 4u; i++) v |= (uint32_t)b[i] << (8u * i);
+    return v;
+}
+
+static uint64_t get_u64(const uint8_t *b)
+{
+    uint64_t v = 0;
+    for (unsigned i = 0; i < 8u; i++) v |= (uint64_t)b[i] << (8u * i);
+    return v;
+}
+
+void replay_store_encode(uint64_t counter, uint8_t rec[REPLAY_STORE_RECORD_BYTES])
+{
+    put_u32(rec, REPLAY_STORE_MAGIC);
+    for (unsigned i = 0; i < 8u; i++) rec[4u + i] = (uint8_t)(counter >> (8u * i));
+    put_u32(rec + 12, proto_crc32c(0u, rec, 12u));
+}
+
+static bool rec_erased(const uint8_t *rec)
+{
+    for (unsigned i = 0; i < REC; i++)
+        if (rec[i] != 0xFFu) return false;
+    return true;
+}
+
+static bool rec_valid(const uint8_t *rec)
+{
+    return get_u32(rec) == REPLAY_STORE_MAGIC && get_u32(rec + 12) == proto_crc32c(0u, rec, 12u);
+}
+
+static uint32_t region_end(const replay_storage_t *io) { return (io->region_bytes / REC) * REC; }
+
+static uint64_t sat_add(uint64_t a, uint64_t b) { return a > UINT64_MAX - b ? UINT64_MAX : a + b; }
+
+static int fail(replay_store_state_t *st, int err)
+{
+    st->errors++;
+    st->last_error = err;
+    return err;
+}
+
+int replay_store_init(replay_store_state_t *st, const replay_store_params_t *p, const replay_storage_t *io,
+                      uint64_t *floor_out)
+{
+    if (floor_out) *floor_out = 0;
+    if (!st) return REPLAY_STORE_ERR_ARG;
+    memset(st, 0, sizeof *st);
+    if (!p || !io || !io->read || !io->write || !io->erase || io->region_bytes < REC || !floor_out) {
+        st->last_error = REPLAY_STORE_ERR_ARG;
+        st->next_offset = UINT32_MAX; /* nothing usable: note() never writes */
+        return REPLAY_STORE_ERR_ARG;
+    }
+    uint32_t end = region_end(io);
+    int rc = 0;
+    for (uint32_t off = 0; off < end; off += REC) {
+        uint8_t rec[REC];
+        if (io->read(io->ctx, off, rec, REC) != 0) {
+            /* unknown from here on: treat the rest as used, so a write never lands on it */
+            rc = fail(st, REPLAY_STORE_ERR_READ);
+            st->next_offset = end;
+            break;
+        }
+        if (rec_erased(rec)) continue;
+        st->next_offset = off + REC; /* append after the last slot that is not erased */
+        if (rec_valid(rec)) {
+            st->valid_records++;
+            uint64_t c = get_u64(rec + 4);
+            if (c > st->floor) st->floor = c;
+        } else {
+            st->skipped_records++;
+        }
+    }
+    *floor_out = st->floor;
+    return rc;
+}
+
+/* Erase the full region; the caller writes the newest counter into slot 0 next. */
+static int wrap(replay_store_state_t *st, const replay_storage_t *io)
+{
+    if (io->erase(io->ctx) != 0) return fail(st, REPLAY_STORE_ERR_ERASE);
+    st->erases++;
+    st->next_offset = 0;
+    return 0;
+}
+
+int replay_store_note(replay_store_state_t *st, const replay_store_params_t *p, const replay_storage_t *io,
+                      uint64_t accepted_counter, bool armed)
+{
+    if (!st || !p || !io || io->region_bytes < REC || st->next_offset == UINT32_MAX) return REPLAY_STORE_ERR_ARG;
+    if (accepted_counter <= st->floor || accepted_counter - st->floor < p->persist_step) return 0;
+    if (accepted_counter < st->retry_after) return 0;
+    if (st->next_offset + REC > region_end(io)) {
+        if (armed) {
+            if (!st->deferring) st->deferrals++;
+            st->deferring = true;
+            return 0;
+        }
+        st->deferring = false;
+        int rc = wrap(st, io);
+        if (rc != 0) {
+            st->retry_after = sat_add(accepted_counter, p->persist_step);
+            return rc;
+        }
+    }
+    st->deferring = false;
+    uint8_t rec[REC];
+    replay_store_encode(accepted_counter, rec);
+    uint32_t off = st->next_offset;
+    st->next_offset = off + REC; /* a failed write may have left bytes: never write there again */
+    uint8_t back[REC];
+    if (io->write(io->ctx, off, rec, REC) != 0 || io->read(io->ctx, off, back, REC) != 0 ||
+        memcmp(back, rec, REC) != 0) {
+        st->retry_after = sat_add(accepted_counter, p->persist_step);
+        return fail(st, REPLAY_STORE_ERR_WRITE);
+    }
+    st->writes++;
+    st->floor = accepted_counter;
+    return 0;
+}

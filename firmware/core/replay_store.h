@@ -1,0 +1,110 @@
+/* Replay store: an append-only log of signed-frame counter floors in one raw storage region, so a reboot does not reopen the replay window. */
+#ifndef AEROCTL_REPLAY_STORE_H
+#define AEROCTL_REPLAY_STORE_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+/*
+ * Why: the link's replay state (proto_replay_state_t.last_counter) is RAM. After a reboot it
+ * would start at 0 and accept any correctly signed frame recorded earlier and written straight
+ * onto the serial line. The tools sign with counter = wall-clock microseconds (strictly
+ * increasing across their restarts), so a floor kept in storage costs them nothing: at boot the
+ * board loads the floor (replay_store_init) into the link (link_set_replay_floor) before the
+ * first frame is decoded, and every tick hands the link's last accepted counter to
+ * replay_store_note(), which appends a record now and then.
+ *
+ * Record (16 bytes, little-endian, at offsets 0, 16, 32, ... of the region):
+ *     u32 magic REPLAY_STORE_MAGIC | u64 counter | u32 crc32c(first 12 bytes)   (proto_crc.h)
+ * A slot of sixteen 0xFF bytes is erased (free). A slot that is neither erased nor a valid
+ * record (a write cut by a power loss, a flipped bit) is skipped and counted in
+ * `skipped_records`, never trusted; the log continues after it. The floor is the largest
+ * counter of any valid record (records are written in increasing order, but the scan does not
+ * rely on it).
+ *
+ * Policy (replay_store_note, once per tick, cheap when nothing is due):
+ * - A record is due when the accepted counter is at least persist_step above the floor last
+ *   written (or loaded). The first accepted frame after boot is always due (counters are
+ *   microseconds since 1970, far above any floor step). Every write failure is counted, kept
+ *   in last_error and retried only after the counter moved another persist_step: never fatal,
+ *   and a broken flash is not hammered every tick.
+ * - The region is append-only. When it is full: while DISARMED the region is erased and the
+ *   newest counter written first into slot 0 (a sector erase stalls the STM32F4's flash, hence
+ *   the CPU, for ~0.25 s, so never while armed); while ARMED (or in fault: `armed` means "not
+ *   disarmed") a full region stops persisting, each such spell counted once in `deferrals`,
+ *   until the rig is disarmed; then the erase and the rewrite happen at the next note.
+ *   A record write itself (16 bytes) is allowed while armed.
+ *
+ * Residual window (what this does NOT close):
+ * - Frames accepted in the last persist_step of counter (5 s of the tools' signing clock on
+ *   the boards) before a power cut or reset can be replayed, each once, after the reboot: the
+ *   floor on storage is up to persist_step behind the counter the link had reached.
+ * - While armed with a full region nothing is persisted: the window grows to everything
+ *   accepted since the region filled, until the next disarm.
+ * - A power cut between the erase of a full region and the rewrite of slot 0 loses the floor
+ *   (the board boots with 0, as before this store). That happens only at a wrap, once per
+ *   (region bytes / 16) records (1024 records, >= 85 min of continuous signed traffic at 5 s
+ *   per record, on the STM32F4's 16 KiB sector).
+ * - A frame signed far in the future by a key holder raises the floor for good (the bridge
+ *   drops frames signed more than 60 s ahead: RELIABILITY F12).
+ */
+
+#define REPLAY_STORE_MAGIC 0x31504C52u /* "RLP1" little-endian; no byte is 0xFF */
+#define REPLAY_STORE_RECORD_BYTES 16u
+#define REPLAY_STORE_STEP_DEFAULT 5000000u /* 5 s of the tools' microsecond counter */
+
+/* Error codes (returned negative; last_error holds the latest). */
+typedef enum {
+    REPLAY_STORE_OK = 0,
+    REPLAY_STORE_ERR_ARG = -1,     /* NULL pointers, or a region smaller than one record */
+    REPLAY_STORE_ERR_READ = -2,    /* storage read callback failed */
+    REPLAY_STORE_ERR_WRITE = -3,   /* storage write failed, or the record read back differs */
+    REPLAY_STORE_ERR_ERASE = -4,   /* storage erase callback failed */
+    REPLAY_STORE_ERR_COUNT = 5     /* number of codes (error k is -k) */
+} replay_store_err_t;
+
+/* Raw storage: one region of region_bytes; erased bytes read 0xFF; a write may only go to
+ * erased bytes. Callbacks return 0 or < 0 (the same shape as gains_storage_t, one region). */
+typedef struct {
+    void *ctx;
+    uint32_t region_bytes;
+    int (*read)(void *ctx, uint32_t offset, void *buf, uint32_t len);
+    int (*erase)(void *ctx);
+    int (*write)(void *ctx, uint32_t offset, const void *buf, uint32_t len);
+} replay_storage_t;
+
+typedef struct {
+    uint64_t persist_step; /* counter units between records; REPLAY_STORE_STEP_DEFAULT on boards */
+} replay_store_params_t;
+
+typedef struct {
+    uint64_t floor;          /* largest counter known to be on storage (loaded or written) */
+    uint64_t retry_after;    /* after a failure: no new attempt below this counter */
+    uint32_t next_offset;    /* first free record slot; >= slots * 16 when the region is full */
+    uint32_t valid_records;  /* valid records found by replay_store_init */
+    uint32_t skipped_records;/* torn or corrupt records found by replay_store_init */
+    uint32_t writes;         /* records written */
+    uint32_t erases;         /* region erases (wraps) */
+    uint32_t deferrals;      /* spells of "full while armed, not persisting" */
+    uint32_t errors;         /* failed storage calls (read, write, erase) */
+    int last_error;          /* the latest replay_store_err_t, 0 = none */
+    bool deferring;          /* inside a deferral spell */
+} replay_store_state_t;
+
+/* Scan the region: *floor_out = the largest counter of a valid record, 0 when none. Returns 0,
+ * or REPLAY_STORE_ERR_ARG / _READ (then *floor_out holds the largest counter read before the
+ * failure, st is usable and note() appends after the last slot read). Not fatal either way: a
+ * board boots with whatever floor came back. */
+int replay_store_init(replay_store_state_t *st, const replay_store_params_t *p, const replay_storage_t *io,
+                      uint64_t *floor_out);
+
+/* Once per tick with the link's last accepted counter and whether the rig is not disarmed.
+ * Returns 0 (nothing due, written, or deferred) or the negative error of a failed storage call
+ * (counted; the tick goes on). */
+int replay_store_note(replay_store_state_t *st, const replay_store_params_t *p, const replay_storage_t *io,
+                      uint64_t accepted_counter, bool armed);
+
+/* Encode one record (for tests and tools): 16 bytes into rec. */
+void replay_store_encode(uint64_t counter, uint8_t rec[REPLAY_STORE_RECORD_BYTES]);
+
+#endif
