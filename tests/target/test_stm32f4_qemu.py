@@ -256,5 +256,6 @@ def test_image_links_no_heap_and_keeps_gain_sectors_free(elf):
     for m in re.finditer(r"^\s*\d+\s+(\S+)\s+([0-9a-f]+)\s+[0-9a-f]+\s+([0-9a-f]+)", heads, re.M):
         name, size, lma = m.group(1), int(m.group(2), 16), int(m.group(3), 16)
         if size and 0x08000000 <= lma < 0x08100000:
-            # nothing may be loaded into flash sectors 1-2 (0x08004000-0x0800BFFF)
-            assert lma + size <= 0x08004000 or lma >= 0x0800C000, name
+            # nothing may be loaded into flash sectors 1-3 (gain slots, replay region:
+            # 0x08004000-0x0800FFFF)
+            assert lma + size <= 0x08004000 or lma >= 0x08010000, name
