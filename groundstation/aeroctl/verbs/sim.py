@@ -125,7 +125,9 @@ def simulate(sc: Scenario, out: Path, compare: bool = False, rrd: bool = True, t
         twin = copy.copy(sc)
         twin.open_loop = True
         twin.name = sc.name + "-open-loop"
-        ol_run, ol_res = run_scenario(twin, out / "open-loop")
+        # the twin on the same target as the controlled run (the ARM build in QEMU, or the host)
+        ol_run, ol_res = (run_qemu_scenario(twin, out / "open-loop") if target == "qemu"
+                          else run_scenario(twin, out / "open-loop"))
         runs = {"uncontrolled": ol_run, "controlled": run}
         res["open_loop"] = {k: ol_res[k] for k in ("verdict", "max_abs_h_m", "max_abs_alpha_deg", "tripped")}
         files["open_loop_run"] = str(out / "open-loop" / "run.bin")
