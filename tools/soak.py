@@ -66,6 +66,8 @@ def main(argv=None) -> int:
                                  epilog="\n".join(__doc__.splitlines()[2:]))
     ap.add_argument("--via", choices=("link", "runner"), default="runner",
                     help="link: aeroctl-fw + bridge + logger in real time; runner: lockstep (default)")
+    ap.add_argument("--numeric", choices=("float", "fixed"), default="float",
+                    help="firmware build: float or fixed-point (float)")
     ap.add_argument("--duration", type=float, default=3600.0, metavar="S",
                     help="simulated seconds after the release (3600; on the link also wall seconds)")
     ap.add_argument("--out", default=None, help="output folder (build/reliability/soak-link or soak)")
@@ -156,7 +158,7 @@ def soak(a) -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     gusts = gust_plan(a)
-    sc = Scenario(name="soak", gains=a.gains, speed_mps=a.speed, ic_h_m=0.005, duration_s=a.duration,
+    sc = Scenario(name="soak", gains=a.gains, speed_mps=a.speed, ic_h_m=0.005, duration_s=a.duration, numeric=a.numeric,
                   noise_counts=(0.5, 0.5), seed=7, faults={"gust": gusts})
     sc.validate()
     ensure_runner(sc.numeric)
@@ -201,7 +203,7 @@ def soak(a) -> int:
     if growth is not None and growth > a.rss_growth_kib:
         fails.append(f"memory: runner RSS grew {growth} KiB after the first tenth (bound {a.rss_growth_kib})")
 
-    fig = {"duration_s": a.duration, "speed_mps": a.speed, "gains": gs.name, "decimation": a.decimation,
+    fig = {"duration_s": a.duration, "speed_mps": a.speed, "numeric": a.numeric, "gains": gs.name, "decimation": a.decimation,
            "gusts": len(gusts), "records": int(len(ticks)), "tick_gaps": gaps, "verdict": res["verdict"],
            "max_abs_alpha_deg": res["max_abs_alpha_deg"], "max_abs_h_m": res["max_abs_h_m"],
            "estimator_max_err_h_m": max_h, "estimator_max_err_alpha_rad": max_a,

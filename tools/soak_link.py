@@ -29,7 +29,7 @@ from aeroctl.rigcodegen import write_rig_files  # noqa: E402
 from aeroctl.rrd import read_rrd_scalars  # noqa: E402
 from soak import estimator_check, gust_plan, output_error, rss_growth, rss_kib  # noqa: E402
 
-FW_BIN = REPO / "build" / "host" / "aeroctl-fw"
+FW_BINS = {"float": REPO / "build" / "host" / "aeroctl-fw", "fixed": REPO / "build" / "host" / "aeroctl-fw-fixed"}
 N_XHAT = 16
 LINK_BIT_TX_DROPPED = 1 << 30  # firmware/core/link.h
 
@@ -92,8 +92,9 @@ def replot(out: Path, gains) -> Path:
 
 
 def soak_link(a) -> int:
-    if not FW_BIN.exists():
-        raise UserError(f"{FW_BIN.relative_to(REPO)} missing: make fw-host")
+    fw_bin = FW_BINS[a.numeric]
+    if not fw_bin.exists():
+        raise UserError(f"{fw_bin.relative_to(REPO)} missing: make fw-host")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     run_dir = out / "log"
@@ -106,7 +107,7 @@ def soak_link(a) -> int:
     _, rig_txt = write_rig_files(DEFAULT_MODEL, out)
     rel = a.release_at
     gusts = gust_plan(a)
-    argv = [FW_BIN, "--model", DEFAULT_MODEL, "--rig", rig_txt, "--key-file", key, "--realtime",
+    argv = [fw_bin, "--model", DEFAULT_MODEL, "--rig", rig_txt, "--key-file", key, "--realtime",
             "--speed", a.speed, "--ic", "0.005,0", "--release-at", rel, "--noise", "0.5,0.5", "--seed", 7,
             "--truth", out / "truth.csv"]
     for g in gusts:
@@ -221,7 +222,7 @@ def soak_link(a) -> int:
     tx_dropped = int(np.count_nonzero(np.asarray(rec["error_bits"]).astype(np.int64) & LINK_BIT_TX_DROPPED))
     if tx_dropped:
         fails.append(f"link: {tx_dropped} frames carry the tx_dropped bit (the firmware's outbox overflowed)")
-    fig = {"via": "link", "duration_s": a.duration, "h_bound_mm": a.h_bound_m * 1e3,
+    fig = {"via": "link", "numeric": a.numeric, "duration_s": a.duration, "h_bound_mm": a.h_bound_m * 1e3,
            "alpha_bound_deg": math.degrees(a.alpha_bound_rad), "speed_mps": a.speed, "gains": gs.name, "gusts": len(gusts),
            "armed_at_fw_s": round(armed_at, 3), "final_fw_s": round(_fw_time(final), 3), "final_state": final["state"],
            "records": int(len(ticks)), "telemetry": g, "truth_frames_in_span": int(len(in_span)),
