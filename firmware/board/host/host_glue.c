@@ -49,6 +49,17 @@ int host_fields(const char *flag, const char *text, double *v, int n)
     return k;
 }
 
+void host_pair(const char *flag, const char *text, const char *what, double *a, double *b)
+{
+    char buf[128];
+    const char *comma = strchr(text, ',');
+    if (strlen(text) >= sizeof buf || !comma) host_die("%s: want %s, got '%s'", flag, what, text);
+    memcpy(buf, text, (size_t)(comma - text));
+    buf[comma - text] = 0;
+    *a = host_num(flag, buf);
+    *b = host_num(flag, comma + 1);
+}
+
 static void io_read(void *ctx, uint16_t counts[BOARD_ENC_COUNT]) { plant_read_encoders(ctx, counts); }
 static void io_write(void *ctx, uint32_t ns) { (void)plant_write_servo_pulse_us(ctx, ns / 1000.0); }
 
@@ -58,53 +69,7 @@ board_host_io_t host_plant_io(plant_t *plant)
     return io;
 }
 
-static int st_read(void *c, unsigned s, uint32_t off, void *buf, uint32_t len)
-{
-    (void)c;
-    return board_read_gain_slot((board_gain_slot_t)s, off, buf, len);
-}
-static int st_erase(void *c, unsigned s)
-{
-    (void)c;
-    return board_erase_gain_slot((board_gain_slot_t)s);
-}
-static int st_write(void *c, unsigned s, uint32_t off, const void *buf, uint32_t len)
-{
-    (void)c;
-    return board_write_gain_slot((board_gain_slot_t)s, off, buf, len);
-}
-
 _Static_assert(GAINS_RECORD_BYTES <= BOARD_HOST_GAIN_SLOT_BYTES, "a gains record fits one host gain slot");
-
-const gains_storage_t *host_gain_storage(void)
-{
-    static const gains_storage_t storage = {
-        .ctx = NULL, .slot_size = BOARD_HOST_GAIN_SLOT_BYTES, .read = st_read, .erase = st_erase, .write = st_write};
-    return &storage;
-}
-
-static int rp_read(void *c, uint32_t off, void *buf, uint32_t len)
-{
-    (void)c;
-    return board_read_replay_region(off, buf, len);
-}
-static int rp_erase(void *c)
-{
-    (void)c;
-    return board_erase_replay_region();
-}
-static int rp_write(void *c, uint32_t off, const void *buf, uint32_t len)
-{
-    (void)c;
-    return board_write_replay_region(off, buf, len);
-}
-
-const replay_storage_t *host_replay_storage(void)
-{
-    static const replay_storage_t storage = {
-        .ctx = NULL, .region_bytes = BOARD_HOST_REPLAY_BYTES, .read = rp_read, .erase = rp_erase, .write = rp_write};
-    return &storage;
-}
 
 void host_board_config_from_rig(board_config_t *bc, const app_rig_t *rig, double tick_hz, double servo_hz)
 {

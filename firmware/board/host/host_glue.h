@@ -5,7 +5,6 @@
 #include "app.h"
 #include "board_host.h"
 #include "plant.h"
-#include "replay_store.h"
 
 /* One-line user errors of the host programs: "<prog>: error: ...", exit status 2. */
 void host_set_prog(const char *name);
@@ -15,14 +14,13 @@ double host_num(const char *flag, const char *text);
 /* Up to n colon-separated finite numbers ("1.5:2:-3") into v; returns how many (host_die on
  * more than n or a non-number). */
 int host_fields(const char *flag, const char *text, double *v, int n);
+/* Two finite numbers "A,B" into *a, *b, or host_die("<flag>: want <what>, got '<text>'"). */
+void host_pair(const char *flag, const char *text, const char *what, double *a, double *b);
 
 /* The host board's plant callbacks: encoders from hostsim, servo pulse to it. */
 board_host_io_t host_plant_io(plant_t *plant);
 
-/* gains_storage_t onto the board's two raw gain slots (the core owns the record format). */
-const gains_storage_t *host_gain_storage(void);
-/* replay_storage_t onto the board's raw replay region (replay_store.h owns the record format). */
-const replay_storage_t *host_replay_storage(void);
+/* The storage tables of the core: firmware/board/board_storage.h (every board). */
 
 /* Board config from the firmware's rig parameters: tick, PWM frame rate (servo_hz, or the
  * model's when 0), neutral pulse, and hard pulse limits one degree beyond the flap travel. */

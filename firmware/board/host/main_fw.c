@@ -15,6 +15,7 @@
 
 #include "app.h"
 #include "board_host.h"
+#include "board_storage.h"
 #include "host_glue.h"
 #include "link.h"
 #include "plant.h"
@@ -155,16 +156,7 @@ int main(int argc, char **argv)
         case O_FLASH: flash = optarg; break;
         case O_TICK: tick_hz = host_num("--tick-hz", optarg); break;
         case O_SPEED: speed = host_num("--speed", optarg); break;
-        case O_IC: {
-            char buf[128];
-            if (strlen(optarg) >= sizeof buf || !strchr(optarg, ',')) host_die("--ic: want H,ALPHA (m, rad), got '%s'", optarg);
-            strcpy(buf, optarg);
-            char *comma = strchr(buf, ',');
-            *comma = 0;
-            ic_h = host_num("--ic", buf);
-            ic_a = host_num("--ic", comma + 1);
-            break;
-        }
+        case O_IC: host_pair("--ic", optarg, "H,ALPHA (m, rad)", &ic_h, &ic_a); break;
         case O_REL: release_at = host_num("--release-at", optarg); break;
         case O_CAM:
             if (!strcmp(optarg, "linear")) cam = 0;
@@ -173,18 +165,11 @@ int main(int argc, char **argv)
             break;
         case O_SERVO: servo_hz = host_num("--servo-hz", optarg); break;
         case O_DUR: duration = host_num("--duration", optarg); break;
-        case O_NOISE: {
-            char buf[128];
-            if (strlen(optarg) >= sizeof buf || !strchr(optarg, ',')) host_die("--noise: want NH,NA (counts), got '%s'", optarg);
-            strcpy(buf, optarg);
-            char *comma = strchr(buf, ',');
-            *comma = 0;
-            noise[0] = host_num("--noise", buf);
-            noise[1] = host_num("--noise", comma + 1);
+        case O_NOISE:
+            host_pair("--noise", optarg, "NH,NA (counts)", &noise[0], &noise[1]);
             if (!(noise[0] >= 0 && noise[0] <= 100 && noise[1] >= 0 && noise[1] <= 100))
                 host_die("--noise: each in [0, 100] counts");
             break;
-        }
         case O_SEED:
             seed = host_num("--seed", optarg);
             if (!(seed >= 0 && seed <= 4294967295.0) || seed != floor(seed)) host_die("--seed: want an integer in [0, 2^32)");
@@ -289,14 +274,17 @@ int main(int argc, char **argv)
     static app_state_t as;
     static app_out_t out;
     static link_state_t ls;
-    const gains_storage_t *storage = host_gain_storage();
-    if (app_params_from_rig(&ap, &rig, (float)tick_hz, storage) != 0) host_die("--rig %s: unusable values", rig_path);
+    static gains_storage_t storage;
+    storage = board_gain_storage();
+    if (app_params_from_rig(&ap, &rig, (float)tick_hz, &storage) != 0) host_die("--rig %s: unusable values", rig_path);
     (void)app_init(&as, &ap, NULL);
     link_init(&ls);
     /* The stored replay floor becomes the link's last accepted counter before any frame. */
     static const replay_store_params_t rp = {.persist_step = REPLAY_STORE_STEP_DEFAULT};
     static replay_store_state_t rs;
-    const replay_storage_t *rio = host_replay_storage();
+    static replay_storage_t rio_store;
+    rio_store = board_replay_storage();
+    const replay_storage_t *rio = &rio_store;
     uint64_t floor = 0;
     (void)replay_store_init(&rs, &rp, rio, &floor); /* an error is counted and reported, never fatal */
     link_set_replay_floor(&ls, floor);

@@ -11,6 +11,7 @@
 
 #include "app.h"
 #include "board_host.h"
+#include "board_storage.h"
 #include "host_glue.h"
 #include "gainfile.h"
 #include "plant.h"
@@ -175,17 +176,7 @@ static void parse(int argc, char **argv, opts_t *o)
             break;
         }
         case O_PSTEPS: o->prof_steps = 1; break;
-        case O_IC: {
-            char buf[128];
-            if (strlen(optarg) >= sizeof buf) host_die("--ic: too long");
-            strcpy(buf, optarg);
-            char *comma = strchr(buf, ',');
-            if (!comma) host_die("--ic: want H,ALPHA (m, rad), got '%s'", optarg);
-            *comma = 0;
-            o->ic_h = host_num("--ic", buf);
-            o->ic_alpha = host_num("--ic", comma + 1);
-            break;
-        }
+        case O_IC: host_pair("--ic", optarg, "H,ALPHA (m, rad)", &o->ic_h, &o->ic_alpha); break;
         case O_PREROLL: o->preroll_s = host_num("--preroll", optarg); break;
         case O_TICK: o->tick_hz = host_num("--tick-hz", optarg); break;
         case O_SUB: o->substeps = (int)host_num("--substeps", optarg); break;
@@ -201,17 +192,7 @@ static void parse(int argc, char **argv, opts_t *o)
             else host_die("--friction: want none or coulomb, got '%s'", optarg);
             break;
         case O_NOSTOP: o->stops = 0; break;
-        case O_NOISE: {
-            char buf[128];
-            if (strlen(optarg) >= sizeof buf) host_die("--noise: too long");
-            strcpy(buf, optarg);
-            char *comma = strchr(buf, ',');
-            if (!comma) host_die("--noise: want NH,NA, got '%s'", optarg);
-            *comma = 0;
-            o->noise[0] = host_num("--noise", buf);
-            o->noise[1] = host_num("--noise", comma + 1);
-            break;
-        }
+        case O_NOISE: host_pair("--noise", optarg, "NH,NA (counts)", &o->noise[0], &o->noise[1]); break;
         case O_SEED: o->seed = (unsigned long long)host_num("--seed", optarg); break;
         case O_GLITCH:
             if (o->n_glitch == MAX_FAULTS) host_die("--glitch: at most %d", MAX_FAULTS);
@@ -473,7 +454,9 @@ int main(int argc, char **argv)
     static app_params_t ap;
     static app_state_t as;
     static app_out_t out;
-    const gains_storage_t *storage = host_gain_storage();
+    static gains_storage_t storage_table;
+    storage_table = board_gain_storage();
+    const gains_storage_t *storage = &storage_table;
     if (app_params_from_rig(&ap, &rig, (float)o.tick_hz, storage) != 0) host_die("--rig %s: unusable values", o.rig);
     ap.telemetry_decimation = (uint16_t)o.decimation;
     const int boot_rc = app_init(&as, &ap, NULL);

@@ -511,13 +511,13 @@ int board_erase_gain_slot(board_gain_slot_t slot)
     return flash_erase_sector16(slot == BOARD_GAIN_SLOT_A ? 1u : 2u, gain_slot_base(b, slot));
 }
 
-int board_write_gain_slot(board_gain_slot_t slot, uint32_t offset, const uint8_t *buf, uint32_t len)
+/* Program len bytes at dst, which must all be erased (0xFF): flash when the board has it, else
+ * the RAM copy (emulation). Byte programming (PSIZE x8) works at any supply voltage and any
+ * alignment; with `words` and dst, len multiples of 4, word programming (PSIZE x32: a quarter
+ * of the flash stall, needs VDD 2.7..3.6 V, which the clock setup's 5 wait states at 168 MHz
+ * assume already). Read back and compared after programming. */
+static int program_erased(board_stm32f4_state_t *b, uint8_t *dst, const uint8_t *buf, uint32_t len, bool words)
 {
-    board_stm32f4_state_t *b = &board_state;
-    if (!gain_range_ok(slot, offset, len) || (buf == NULL && len != 0u)) {
-        return -BOARD_ERR_ARG;
-    }
-    uint8_t *dst = gain_slot_base(b, slot) + offset;
     for (uint32_t i = 0; i < len; i++) {
         if (dst[i] != 0xFFu) {
             return -BOARD_ERR_NOT_ERASED;
@@ -527,12 +527,17 @@ int board_write_gain_slot(board_gain_slot_t slot, uint32_t offset, const uint8_t
         memcpy(dst, buf, len);
         return 0;
     }
-    /* Byte programming (PSIZE x8) works at any supply voltage and any alignment. */
+    words = words && ((uintptr_t)dst % 4u) == 0u && (len % 4u) == 0u;
     flash_unlock();
     int rc = flash_wait();
-    FLASH_CR = FLASH_CR_PG | FLASH_CR_PSIZE_X8;
-    for (uint32_t i = 0; rc == 0 && i < len; i++) {
-        *(volatile uint8_t *)&dst[i] = buf[i];
+    FLASH_CR = FLASH_CR_PG | (words ? FLASH_CR_PSIZE_X32 : FLASH_CR_PSIZE_X8);
+    for (uint32_t i = 0; rc == 0 && i < len; i += words ? 4u : 1u) {
+        if (words) {
+            *(volatile uint32_t *)(uintptr_t)&dst[i] = (uint32_t)buf[i] | (uint32_t)buf[i + 1u] << 8 |
+                                                       (uint32_t)buf[i + 2u] << 16 | (uint32_t)buf[i + 3u] << 24;
+        } else {
+            *(volatile uint8_t *)&dst[i] = buf[i];
+        }
         rc = flash_wait();
     }
     FLASH_CR = FLASH_CR_LOCK;
@@ -541,6 +546,15 @@ int board_write_gain_slot(board_gain_slot_t slot, uint32_t offset, const uint8_t
         rc = -BOARD_ERR_FLASH;
     }
     return rc;
+}
+
+int board_write_gain_slot(board_gain_slot_t slot, uint32_t offset, const uint8_t *buf, uint32_t len)
+{
+    board_stm32f4_state_t *b = &board_state;
+    if (!gain_range_ok(slot, offset, len) || (buf == NULL && len != 0u)) {
+        return -BOARD_ERR_ARG;
+    }
+    return program_erased(b, gain_slot_base(b, slot) + offset, buf, len, false);
 }
 
 /* ---------------------------------------------------------------- replay region */
@@ -582,49 +596,15 @@ int board_erase_replay_region(void)
     return flash_erase_sector16(REPLAY_SECTOR, replay_base(b));
 }
 
-/* Word programming (PSIZE x32) when offset and length are multiples of 4, as every 16-byte
- * floor record is: 4 words of ~16 us each (100 us max, RM0090) stall the flash while armed,
- * against 16 bytes x 16 us with byte programming. x32 needs VDD 2.7..3.6 V, which the clock
- * setup's 5 wait states at 168 MHz assume already; anything unaligned falls back to bytes. */
+/* Word programming for the 16-byte floor records: 4 words of ~16 us each (100 us max, RM0090)
+ * stall the flash while armed, against 16 bytes x 16 us with byte programming. */
 int board_write_replay_region(uint32_t offset, const uint8_t *buf, uint32_t len)
 {
     board_stm32f4_state_t *b = &board_state;
     if (!replay_range_ok(offset, len) || (buf == NULL && len != 0u)) {
         return -BOARD_ERR_ARG;
     }
-    uint8_t *dst = replay_base(b) + offset;
-    for (uint32_t i = 0; i < len; i++) {
-        if (dst[i] != 0xFFu) {
-            return -BOARD_ERR_NOT_ERASED;
-        }
-    }
-    if (!b->info.gain_flash) {
-        memcpy(dst, buf, len);
-        return 0;
-    }
-    bool words = (offset % 4u) == 0u && (len % 4u) == 0u;
-    flash_unlock();
-    int rc = flash_wait();
-    FLASH_CR = FLASH_CR_PG | (words ? FLASH_CR_PSIZE_X32 : FLASH_CR_PSIZE_X8);
-    if (words) {
-        for (uint32_t i = 0; rc == 0 && i < len; i += 4u) {
-            uint32_t w = (uint32_t)buf[i] | (uint32_t)buf[i + 1u] << 8 | (uint32_t)buf[i + 2u] << 16 |
-                         (uint32_t)buf[i + 3u] << 24;
-            *(volatile uint32_t *)(uintptr_t)&dst[i] = w;
-            rc = flash_wait();
-        }
-    } else {
-        for (uint32_t i = 0; rc == 0 && i < len; i++) {
-            *(volatile uint8_t *)&dst[i] = buf[i];
-            rc = flash_wait();
-        }
-    }
-    FLASH_CR = FLASH_CR_LOCK;
-    flash_flush_caches();
-    if (rc == 0 && memcmp(dst, buf, len) != 0) {
-        rc = -BOARD_ERR_FLASH;
-    }
-    return rc;
+    return program_erased(b, replay_base(b) + offset, buf, len, true);
 }
 
 /* ---------------------------------------------------------------- init, info, exit */

@@ -5,6 +5,7 @@
 
 #include "app.h"
 #include "board_stm32f4.h"
+#include "board_storage.h"
 #include "link.h"
 #include "proto_crc.h"
 #include "replay_store.h"
@@ -50,44 +51,6 @@ extern const key_record_t _key_record; /* stm32f405.ld: start of flash sector 11
 static_assert((int)ENC_PLUNGE == (int)BOARD_ENC_PLUNGE && (int)ENC_PITCH == (int)BOARD_ENC_PITCH &&
                   (int)ENC_COUNT == (int)BOARD_ENC_COUNT,
               "core and board encoder orders agree");
-
-/* gains_storage_t callbacks onto the board's raw A/B slots (the core owns the record format). */
-static int storage_read(void *ctx, unsigned slot, uint32_t offset, void *buf, uint32_t len)
-{
-    (void)ctx;
-    return board_read_gain_slot((board_gain_slot_t)slot, offset, buf, len);
-}
-
-static int storage_erase(void *ctx, unsigned slot)
-{
-    (void)ctx;
-    return board_erase_gain_slot((board_gain_slot_t)slot);
-}
-
-static int storage_write(void *ctx, unsigned slot, uint32_t offset, const void *buf, uint32_t len)
-{
-    (void)ctx;
-    return board_write_gain_slot((board_gain_slot_t)slot, offset, buf, len);
-}
-
-/* replay_storage_t callbacks onto the board's raw replay region (sector 3). */
-static int replay_read(void *ctx, uint32_t offset, void *buf, uint32_t len)
-{
-    (void)ctx;
-    return board_read_replay_region(offset, buf, len);
-}
-
-static int replay_erase(void *ctx)
-{
-    (void)ctx;
-    return board_erase_replay_region();
-}
-
-static int replay_write(void *ctx, uint32_t offset, const void *buf, uint32_t len)
-{
-    (void)ctx;
-    return board_write_replay_region(offset, buf, len);
-}
 
 /* The replay store's parts, one per board (main's statics). */
 typedef struct {
@@ -276,16 +239,11 @@ int main(void)
     static app_out_t out;
     static link_state_t ls;
     static link_params_t lp;
-    static const gains_storage_t storage = {
-        .ctx = NULL,
-        .slot_size = 16384u,
-        .read = storage_read,
-        .erase = storage_erase,
-        .write = storage_write,
-    };
+    static gains_storage_t storage;
+    storage = board_gain_storage();
     static_assert(sizeof(app_state_t) > 0, "app state");
     static_assert(GAINS_RECORD_BYTES <= 16384u, "a whole gains record fits one 16 KiB gain sector");
-    if (board_get_gain_slot_bytes() != storage.slot_size) {
+    if (storage.slot_size != 16384u) {
         board_fatal("gain slot size");
     }
     /* Every physical value (encoders, servo, limits) comes from the rig model file. */
@@ -307,11 +265,8 @@ int main(void)
     memcpy(lp.fw_version, "aeroctl-f4", 10);
     link_init(&ls);
     /* The stored floor becomes the link's last accepted counter before the first frame. */
-    static replay_glue_t rg = {
-        .params = {.persist_step = REPLAY_STORE_STEP_DEFAULT},
-        .io = {.ctx = NULL, .read = replay_read, .erase = replay_erase, .write = replay_write},
-    };
-    rg.io.region_bytes = board_get_replay_region_bytes();
+    static replay_glue_t rg = {.params = {.persist_step = REPLAY_STORE_STEP_DEFAULT}};
+    rg.io = board_replay_storage();
     uint64_t floor = 0u;
     (void)replay_store_init(&rg.state, &rg.params, &rg.io, &floor); /* an error leaves what was read */
     link_set_replay_floor(&ls, floor);
