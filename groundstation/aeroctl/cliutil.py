@@ -49,6 +49,29 @@ def output_dir(path: str) -> Path:
     return p
 
 
+def number_type(cast=float, lo=None, hi=None, lo_open: bool = False, unit: str = "", hint: str = ""):
+    """An argparse type: ``cast(text)`` (int or float), finite, in [lo, hi] (lo excluded with
+    ``lo_open``); otherwise a usage error naming the range (``hint`` added when it cannot be
+    read at all, e.g. where a default comes from)."""
+    import argparse
+
+    word = "a whole number" if cast is int else "a number"
+    fmt = (lambda x: f"{x}") if cast is int else (lambda x: f"{x:g}")
+    rng = f"{'(' if lo_open else '['}{fmt(lo)}, {fmt(hi)}]" if lo is not None and hi is not None else None
+
+    def parse(text: str):
+        try:
+            v = cast(text)
+        except (TypeError, ValueError):
+            raise argparse.ArgumentTypeError(f"want {word}{' [' + unit + ']' if unit else ''}, got {text!r}{hint}") from None
+        low_bad = lo is not None and (v <= lo if lo_open else v < lo)
+        if not math.isfinite(v) or low_bad or (hi is not None and v > hi):
+            where = f"in {rng}" if rng else (f"> {fmt(lo)}" if lo_open else f">= {fmt(lo)}") if lo is not None else "finite"
+            raise argparse.ArgumentTypeError(f"must be {where}{' ' + unit if unit else ''}, got {text!r}")
+        return v
+    return parse
+
+
 def finite_float(text: str) -> float:
     """argparse type: a finite float (so 'nan' and 'inf' are usage errors)."""
     import argparse

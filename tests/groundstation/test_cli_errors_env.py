@@ -39,3 +39,9 @@ def test_link_option_out_of_range_is_one_line(opt):
 def test_plot_of_a_file_says_it_is_not_a_folder():
     r = _run("plot", "README.md")
     assert r.returncode != 0 and "is not a folder" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("every", ["0", "65536", "x", "2.5"])
+def test_telemetry_every_out_of_range_is_one_line(every):
+    r = _run("telemetry", "--every", every)
+    assert r.returncode == 2 and "--every" in r.stderr and r.stderr.count("\n") == 1, r.stderr

@@ -4,50 +4,17 @@ from __future__ import annotations
 
 import os
 
+from ..cliutil import number_type
 from ..errors import UserError
 from ..link import KEY_ENV, Signer, load_key
 from .bus import add_lcm_arg
 from .client import DEFAULT_BAUD, Client, LcmEndpoint, PortEndpoint
 
 
-def timeout_seconds(text: str) -> float:
-    """argparse type for --timeout (and $AEROCTL_TIMEOUT_S): a finite number of seconds > 0."""
-    import argparse
-    import math
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"want seconds, got {text!r} (also check $AEROCTL_TIMEOUT_S)") from None
-    if not (math.isfinite(v) and 0 < v <= 3600):
-        raise argparse.ArgumentTypeError(f"must be in (0, 3600] s, got {text!r}")
-    return v
-
-
-def retry_count(text: str) -> int:
-    """argparse type for --retries: a whole number 0..100."""
-    import argparse
-
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"want a whole number, got {text!r}") from None
-    if not 0 <= n <= 100:
-        raise argparse.ArgumentTypeError(f"must be in [0, 100], got {n}")
-    return n
-
-
-def baud_rate(text: str) -> int:
-    """argparse type for --baud: a whole number of bits per second, 1200..12000000."""
-    import argparse
-
-    try:
-        b = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"want a whole number, got {text!r}") from None
-    if not 1200 <= b <= 12_000_000:
-        raise argparse.ArgumentTypeError(f"must be in [1200, 12000000], got {b}")
-    return b
+# argparse types of the link options (a bad $AEROCTL_TIMEOUT_S is reported like a bad --timeout)
+timeout_seconds = number_type(float, 0, 3600, lo_open=True, unit="s", hint=" (also check $AEROCTL_TIMEOUT_S)")
+retry_count = number_type(int, 0, 100)
+baud_rate = number_type(int, 1200, 12_000_000, unit="Bd")
 
 
 def add_key_arg(parser, required_text: str = "needed to sign") -> None:

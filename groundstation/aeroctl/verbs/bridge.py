@@ -2,25 +2,17 @@
 
 from __future__ import annotations
 
-import argparse
-import math
 import signal
 
+from ..cliutil import number_type
 from ..link import KEY_ENV, load_key
 from ..ops.bus import add_lcm_arg
 from ..ops.client import DEFAULT_BAUD
 from ..ops.common import baud_rate
 
 
-def positive_seconds(text: str) -> float:
-    """argparse type for --duration: a finite number of seconds > 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0, got {text!r}")
-    return v
+# --duration, --max-age (also aeroctl log's --duration)
+positive_seconds = number_type(float, 0, None, lo_open=True, unit="s")
 
 
 def register(sub) -> None:

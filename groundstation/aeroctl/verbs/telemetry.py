@@ -2,18 +2,11 @@
 
 from __future__ import annotations
 
-from ..errors import UserError
+from ..cliutil import number_type
 from ..ops.common import add_link_args
 
 
-def _ticks(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise UserError(f"--every: want a whole number of ticks, got '{text}'") from None
-    if not 1 <= n <= 65535:
-        raise UserError(f"--every must be in [1, 65535] ticks, got {n}")
-    return n
+ticks_between_frames = number_type(int, 1, 65535)
 
 
 def register(sub) -> None:
@@ -24,7 +17,7 @@ def register(sub) -> None:
                        "stop bits: frames per second times 1460 must stay well below the baud "
                        "rate, or the firmware drops frames (the next one carries the tx_dropped "
                        "error bit, the logger counts a gap). Exit 3 if the firmware refuses.")
-    p.add_argument("--every", metavar="N", required=True, type=str, help="ticks between frames (1..65535)")
+    p.add_argument("--every", metavar="N", required=True, type=ticks_between_frames, help="ticks between frames (1..65535)")
     add_link_args(p)
     p.set_defaults(func=run)
 
@@ -32,6 +25,6 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..ops.common import run_command
 
-    n = _ticks(args.every)
+    n = args.every
     run_command(args, "OP_SET_DECIMATION", f"telemetry every {n} ticks", telemetry_decimation=n)
     return 0
