@@ -136,6 +136,18 @@ def start_real_fw(net: Net, key_file: Path, log: Path, extra=()) -> tuple[Proc, 
     return p, p.wait_for(r"link: (\S+)").group(1)
 
 
+# The rig the host firmware simulates in these tests (model file and its generated rig file).
+HOST_RIG_ARGS = ("--model", REPO / "gains" / "models" / "nata-1997.toml",
+                 "--rig", REPO / "build" / "gen" / "rig_config.txt")
+
+
+def start_bridge(net: Net, pty: str, key_file: Path, log: Path) -> Proc:
+    """``aeroctl bridge`` on ``pty`` with the rig key (so it sends heartbeats), once connected."""
+    br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], log, key_file=key_file)
+    br.wait_for("connected to")
+    return br
+
+
 def make_key(path: Path) -> Path:
     sys.path.insert(0, str(REPO / "groundstation"))
     from aeroctl.link import generate_key_file

@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import json
 
-from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key, require_fw, run_py
+from ops_harness import HOST_RIG_ARGS, Net, aeroctl, make_key, run_py, start_bridge, start_real_fw
 
-MODEL = REPO / "gains" / "models" / "nata-1997.toml"
-RIG = REPO / "build" / "gen" / "rig_config.txt"
 
 _REQUESTS = """
 from aeroctl.link import Signer, load_key
@@ -27,17 +25,14 @@ print("answered 60")
 
 
 def test_heartbeats_never_overtake_forwarded_commands(tmp_path):
-    fw_bin = require_fw()
     net = Net()
     key = make_key(tmp_path / "rig.key")
     procs = []
     try:
-        fw = Proc(net, [fw_bin, "--model", MODEL, "--rig", RIG, "--key-file", key, "--realtime"], tmp_path / "fw.log")
+        fw, pty = start_real_fw(net, key, tmp_path / "fw.log", HOST_RIG_ARGS)
         procs.append(fw)
-        pty = fw.wait_for(r"link: (\S+)").group(1)
-        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], tmp_path / "bridge.log", key_file=key)
+        br = start_bridge(net, pty, key, tmp_path / "bridge.log")
         procs.append(br)
-        br.wait_for("connected to")
         r = run_py(net, _REQUESTS.format(key=str(key)), timeout_s=240)
         assert r.returncode == 0 and "answered 60" in r.stdout, r.stdout + r.stderr
         r = aeroctl(net, "status", "--json", key_file=key)

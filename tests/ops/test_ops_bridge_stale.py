@@ -11,10 +11,8 @@ import json
 import re
 import time
 
-from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key, require_fw, run_py
+from ops_harness import HOST_RIG_ARGS, Net, aeroctl, make_key, run_py, start_bridge, start_real_fw
 
-MODEL = REPO / "gains" / "models" / "nata-1997.toml"
-RIG = REPO / "build" / "gen" / "rig_config.txt"
 
 _SEND = """
 import time
@@ -42,17 +40,14 @@ print("acked", got["old"], got["ahead"], "fresh ok")
 
 
 def test_bridge_drops_stale_and_future_signed_frames(tmp_path):
-    fw_bin = require_fw()
     net = Net()
     key = make_key(tmp_path / "rig.key")
     procs = []
     try:
-        fw = Proc(net, [fw_bin, "--model", MODEL, "--rig", RIG, "--key-file", key, "--realtime"], tmp_path / "fw.log")
+        fw, pty = start_real_fw(net, key, tmp_path / "fw.log", HOST_RIG_ARGS)
         procs.append(fw)
-        pty = fw.wait_for(r"link: (\S+)").group(1)
-        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], tmp_path / "bridge.log", key_file=key)
+        br = start_bridge(net, pty, key, tmp_path / "bridge.log")
         procs.append(br)
-        br.wait_for("connected to")
         r = run_py(net, _SEND.format(key=str(key)), timeout_s=60)
         assert r.returncode == 0 and "acked False False fresh ok" in r.stdout, r.stdout + r.stderr
         r = aeroctl(net, "status", "--json", key_file=key)

@@ -13,26 +13,21 @@ import time
 
 import numpy as np
 
-from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key, require_fw
+from ops_harness import HOST_RIG_ARGS, PY, REPO, Net, Proc, aeroctl, make_key, start_bridge, start_real_fw
 
 SET = REPO / "gains" / "sets" / "u19p06-h20.toml"
-MODEL = REPO / "gains" / "models" / "nata-1997.toml"
-RIG = REPO / "build" / "gen" / "rig_config.txt"
 AMP_DEG, BIT_HZ, DUR_S = 2.0, 20.0, 1.5
 
 
 def test_prbs_excitation_through_the_link(tmp_path):
-    fw_bin = require_fw()
     net = Net()
     key = make_key(tmp_path / "rig.key")
     procs = []
     try:
-        fw = Proc(net, [fw_bin, "--model", MODEL, "--rig", RIG, "--key-file", key, "--realtime"], tmp_path / "fw.log")
+        fw, pty = start_real_fw(net, key, tmp_path / "fw.log", HOST_RIG_ARGS)
         procs.append(fw)
-        pty = fw.wait_for(r"link: (\S+)").group(1)
-        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], tmp_path / "bridge.log", key_file=key)
+        br = start_bridge(net, pty, key, tmp_path / "bridge.log")
         procs.append(br)
-        br.wait_for("connected to")
         for verb in (["upload", "--gains", SET], ["airspeed", "16"], ["telemetry", "--every", "1"],
                      ["arm", "--gains", SET]):
             r = aeroctl(net, *verb, key_file=key)
