@@ -152,8 +152,9 @@ def soak_link(a) -> int:
                 if r_k is not None and a_k is not None:
                     rss[name].append(r_k)
                     anon[name].append(a_k)
-            now_fw = (time.monotonic() - t_wall0)  # coarse; the status below is exact
-            if time.monotonic() >= next_print or now_fw > end_at - 5:
+            # the firmware runs at the wall clock: near the end ask its status every second
+            near_end = time.monotonic() - t_wall0 > end_at - 5
+            if time.monotonic() >= next_print or near_end:
                 st = _status(net, key)
                 if time.monotonic() >= next_print:
                     next_print = time.monotonic() + 60

@@ -26,5 +26,5 @@ def test_short_link_soak_loses_nothing_and_tracks(tmp_path):
     assert 0 < fig["estimator_max_err_h_m"] <= 1e-3 and fig["estimator_frames"] > 2000
     link = {k: v for k, v in fig["firmware_counters_last"].items() if k != "tick_overrun_count"}
     assert all(v == 0 for v in link.values()), fig["firmware_counters_last"]
-    # the gusts moved the wing after the 5 mm release had decayed: the truth file carries them
+    # the truth file carries the plant's motion (the 5 mm release: the hand pre-roll reached it)
     assert fig["max_abs_h_m"] > 0.004
