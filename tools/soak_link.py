@@ -214,10 +214,9 @@ def soak_link(a) -> int:
             fails.append(f"memory: {k} heap (RssAnon) grew {v} KiB after the first tenth (bound {growth_bound})")
     last = {k: (int(np.asarray(rec[k])[-1]) if len(ticks) else None)
             for k in ("frames_dropped_count", "crc_error_count", "tick_overrun_count", "auth_failure_count")}
-    # nothing but the operator's valid commands went up: any rx error or auth failure is a fault
-    # (tick overruns are reported, not judged here: on the host build they are the machine's,
-    # RELIABILITY F9, and an overrun trip fails the armed-state check anyway)
-    link_errors = {k: v for k, v in last.items() if k != "tick_overrun_count" and v}
+    # nothing but the operator's valid commands went up: any rx error or auth failure is a fault,
+    # and the host build reports no overruns in real time (F9), so any count is one too
+    link_errors = {k: v for k, v in last.items() if v}
     if link_errors:
         fails.append(f"link: firmware error counters not zero at the end: {link_errors}")
     tx_dropped = int(np.count_nonzero(np.asarray(rec["error_bits"]).astype(np.int64) & LINK_BIT_TX_DROPPED))

@@ -24,7 +24,6 @@ def test_short_link_soak_loses_nothing_and_tracks(tmp_path):
     assert fig["records"] == fig["truth_frames_in_span"] == fig["rrd_frames"] >= 15 * 1000 / 5
     assert fig["final_fw_s"] >= fig["armed_at_fw_s"] + 15 - 1
     assert 0 < fig["estimator_max_err_h_m"] <= 1e-3 and fig["estimator_frames"] > 2000
-    link = {k: v for k, v in fig["firmware_counters_last"].items() if k != "tick_overrun_count"}
-    assert all(v == 0 for v in link.values()), fig["firmware_counters_last"]
+    assert all(v == 0 for v in fig["firmware_counters_last"].values()), fig["firmware_counters_last"]
     # the truth file carries the plant's motion (the 5 mm release: the hand pre-roll reached it)
     assert fig["max_abs_h_m"] > 0.004
