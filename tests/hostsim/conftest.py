@@ -9,7 +9,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "hostsim" / "python"))
 MODEL = REPO / "gains" / "models" / "nata-1997.toml"
-REFERENCE = Path("/work/shared/reference/ss_nata1997_u19p06.json")
+REFERENCE = REPO / "tests" / "data" / "ss_nata1997_u19p06.json"
 
 
 def write_model(tmp_path, name="rig.toml", drop=(), **values):

@@ -13,7 +13,7 @@ from aeroctl.model import (STATE_NAMES_12, lag_poles, load_model, parse_model, s
                            t_functions, zero_wind_frequencies_hz)
 from aeroctl.paths import DEFAULT_MODEL, REPO_ROOT
 
-REFERENCE = REPO_ROOT.parent / "shared" / "reference" / "ss_nata1997_u19p06.json"
+REFERENCE = REPO_ROOT / "tests" / "data" / "ss_nata1997_u19p06.json"
 MODEL_TEXT = DEFAULT_MODEL.read_text()
 
 # plant-model.md §3, c = 0.6, a = -0.8424.
