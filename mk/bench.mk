@@ -10,7 +10,7 @@ BENCH_LIBS := $(BUILD)/host/libcore_float.a $(BUILD)/host/libhostsim.a
 
 $(BENCH_COST_HOST): bench/cost_host.c $(BENCH_LIBS) $(wildcard firmware/core/*.h) hostsim/include/plant.h | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CSTD_FLAGS) -O2 -Ifirmware/core -Ihostsim/include -c $< -o $@.o
+	$(Q)gcc $(CSTD_FLAGS) -O2 -Ifirmware/core -Iprotocol/c -Ihostsim/include -c $< -o $@.o
 	$(Q)g++ -o $@.tmp $@.o $(BENCH_LIBS) -lm && mv -f $@.tmp $@
 
 .PHONY: bench bench-quick

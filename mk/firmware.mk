@@ -1,21 +1,23 @@
 # firmware/core: the portable control core (pure C11). Host static libs (float and fixed
 # numeric builds), shared libs for the Python equivalence tests, ASan/UBSan cmocka tests, and
 # the Cortex-M4F compile check with per-function stack usage.
-# sha256.c is the protocol engineer's; the core links it for entry digests.
+# The core uses the protocol's SHA-256 (protocol/c/sha256.c) for entry digests: its object
+# goes into the core libraries (CORE_PROTO), so programs link one archive for the core.
 
 CORE_DIR := firmware/core
 CORE_B := $(BUILD)/host/core
-CORE_COMMON := app ctl enc exc gains innov obs safety servo sha256
+CORE_COMMON := app ctl enc exc gains innov obs safety servo
+CORE_PROTO := sha256
 CORE_FLOAT := $(CORE_COMMON) obs_float ctl_float
 CORE_FIXED := $(CORE_COMMON) obs_fixed ctl_fixed
-CORE_HDRS := $(filter-out $(CORE_DIR)/proto_%,$(wildcard $(CORE_DIR)/*.h))
+CORE_HDRS := $(wildcard $(CORE_DIR)/*.h protocol/c/*.h)
 # The link layer and the rig-text parser are host-lib extras: link needs the protocol's
 # generated headers (paths spelled out: protocol.mk is read after this file), app_rig is only
 # for host programs; replay_store uses the codec's CRC-32C. Static libs and the ARM check
 # include them; the ctypes .so does not.
 CORE_GEN_STAMP := $(BUILD)/gen/lcm_c/.stamp $(BUILD)/gen/proto/proto_channels.h
 CORE_EXTRA := app_rig link replay_store
-CORE_CFLAGS = $(CSTD_FLAGS) -I$(CORE_DIR) -I$(BUILD)/gen/lcm_c -I$(BUILD)/gen/proto -I$(LCM_INC)
+CORE_CFLAGS = $(CSTD_FLAGS) -I$(CORE_DIR) -Iprotocol/c -I$(BUILD)/gen/lcm_c -I$(BUILD)/gen/proto -I$(LCM_INC)
 
 # objects per flavour: $(1) = subdir, $(2) = module list
 core_objs = $(patsubst %,$(CORE_B)/$(1)/%.o,$(2))
@@ -33,30 +35,39 @@ core: $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED) $(CORE_SO_FLOAT) $(CORE_SO_FIXED) ## b
 $(CORE_B)/opt/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_CFLAGS) -O2 -g -c $< -o $@
+$(CORE_B)/opt/%.o: protocol/c/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CORE_CFLAGS) -O2 -g -c $< -o $@
 
 $(CORE_B)/pic/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CORE_CFLAGS) -O2 -fPIC -c $< -o $@
+$(CORE_B)/pic/%.o: protocol/c/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_CFLAGS) -O2 -fPIC -c $< -o $@
 
 $(CORE_B)/san/obj/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_CFLAGS) -O1 -g $(SAN_FLAGS) -c $< -o $@
+$(CORE_B)/san/obj/%.o: protocol/c/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CORE_CFLAGS) -O1 -g $(SAN_FLAGS) -c $< -o $@
 
-$(CORE_LIB_FLOAT): $(call core_objs,opt,$(CORE_FLOAT) $(CORE_EXTRA))
+$(CORE_LIB_FLOAT): $(call core_objs,opt,$(CORE_FLOAT) $(CORE_EXTRA) $(CORE_PROTO))
 	$(Q)rm -f $@.tmp && ar rcs $@.tmp $^ && mv $@.tmp $@
-$(CORE_LIB_FIXED): $(call core_objs,opt,$(CORE_FIXED) $(CORE_EXTRA))
+$(CORE_LIB_FIXED): $(call core_objs,opt,$(CORE_FIXED) $(CORE_EXTRA) $(CORE_PROTO))
 	$(Q)rm -f $@.tmp && ar rcs $@.tmp $^ && mv $@.tmp $@
-$(CORE_SAN_FLOAT): $(call core_objs,san/obj,$(CORE_FLOAT) $(CORE_EXTRA))
+$(CORE_SAN_FLOAT): $(call core_objs,san/obj,$(CORE_FLOAT) $(CORE_EXTRA) $(CORE_PROTO))
 	$(Q)rm -f $@ && ar rcs $@ $^
-$(CORE_SAN_FIXED): $(call core_objs,san/obj,$(CORE_FIXED) $(CORE_EXTRA))
+$(CORE_SAN_FIXED): $(call core_objs,san/obj,$(CORE_FIXED) $(CORE_EXTRA) $(CORE_PROTO))
 	$(Q)rm -f $@ && ar rcs $@ $^
 
-# The protocol codec (protocol engineer's sources + generated LCM C) as a host library for
-# programs that use the link layer: build/host/libproto.a, and an ASan/UBSan copy for tests.
-LINK_PROTO_SRCS := $(addprefix $(CORE_DIR)/,hmac_sha256.c proto_crc.c proto_cobs.c proto_frame.c proto_gain.c) \
+# The protocol codec (protocol/c + generated LCM C; SHA-256 is in the core libs) as a host
+# library for programs that use the link layer: build/host/libproto.a, and an ASan/UBSan copy.
+LINK_PROTO_SRCS := $(addprefix protocol/c/,hmac_sha256.c proto_crc.c proto_cobs.c proto_frame.c proto_gain.c) \
   $(BUILD)/gen/proto/proto_channels.c \
   $(patsubst protocol/%.lcm,$(BUILD)/gen/lcm_c/aeroctl_msgs_%.c,$(sort $(wildcard protocol/*.lcm)))
-LINK_PROTO_HDRS := $(wildcard $(CORE_DIR)/proto_*.h $(CORE_DIR)/hmac_sha256.h)
+LINK_PROTO_HDRS := $(wildcard protocol/c/*.h)
 PROTO_LIB := $(BUILD)/host/libproto.a
 PROTO_SAN_LIB := $(CORE_B)/san/libproto.a
 proto_objs = $(patsubst %.c,$(CORE_B)/$(1)/p/%.o,$(notdir $(LINK_PROTO_SRCS)))
@@ -68,14 +79,14 @@ $(CORE_B)/san/p/%.o: $(1)/%.c $(LINK_PROTO_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $$(@D)
 	$(Q)gcc $$(CORE_CFLAGS) -O1 -g $(SAN_FLAGS) -c $$< -o $$@
 endef
-$(foreach d,$(CORE_DIR) $(BUILD)/gen/proto $(BUILD)/gen/lcm_c,$(eval $(call proto_obj_rules,$(d))))
+$(foreach d,protocol/c $(BUILD)/gen/proto $(BUILD)/gen/lcm_c,$(eval $(call proto_obj_rules,$(d))))
 $(PROTO_LIB): $(call proto_objs,opt)
 	$(Q)rm -f $@.tmp && ar rcs $@.tmp $^ && mv $@.tmp $@
 $(PROTO_SAN_LIB): $(call proto_objs,san)
 	$(Q)rm -f $@ && ar rcs $@ $^
-$(CORE_SO_FLOAT): $(call core_objs,pic,$(CORE_FLOAT))
+$(CORE_SO_FLOAT): $(call core_objs,pic,$(CORE_FLOAT) $(CORE_PROTO))
 	$(Q)gcc -shared -o $@ $^ -lm
-$(CORE_SO_FIXED): $(call core_objs,pic,$(CORE_FIXED))
+$(CORE_SO_FIXED): $(call core_objs,pic,$(CORE_FIXED) $(CORE_PROTO))
 	$(Q)gcc -shared -o $@ $^ -lm
 
 # cmocka unit tests, ASan/UBSan. test_<module> links the float build; the numeric modules
@@ -113,9 +124,12 @@ ARM_CC := arm-none-eabi-gcc
 ARM_CORE_FLAGS = $(CORE_CFLAGS) -mcpu=cortex-m4 -mthumb -mfloat-abi=hard \
   -mfpu=fpv4-sp-d16 -O2 -fstack-usage
 ARM_B := $(BUILD)/arm/core
-ARM_MODS := $(sort $(CORE_FLOAT) $(CORE_FIXED) link replay_store)
+ARM_MODS := $(sort $(CORE_FLOAT) $(CORE_FIXED) $(CORE_PROTO) link replay_store)
 
 $(ARM_B)/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)$(ARM_CC) $(ARM_CORE_FLAGS) -c $< -o $@
+$(ARM_B)/%.o: protocol/c/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)$(ARM_CC) $(ARM_CORE_FLAGS) -c $< -o $@
 

@@ -20,9 +20,9 @@ $(GAINS_GEN)/gains_paper.h: $(GAINS_PAPER_SET) $(GAINS_CODEGEN_SRC) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)$(PY) -m aeroctl.codegen $< $@ gains_paper
 
-$(GAINS_TEST_BIN): tests/design/c/test_gains_header.c $(GAINS_GEN)/gains_default.h $(GAINS_GEN)/gains_paper.h firmware/core/gains.c firmware/core/gains.h firmware/core/sha256.c | $(SETUP)
+$(GAINS_TEST_BIN): tests/design/c/test_gains_header.c $(GAINS_GEN)/gains_default.h $(GAINS_GEN)/gains_paper.h firmware/core/gains.c firmware/core/gains.h protocol/c/sha256.c | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CSTD_FLAGS) -O1 -g $(SAN_FLAGS) -Ifirmware/core -I$(GAINS_GEN) $< firmware/core/gains.c firmware/core/sha256.c -lcmocka -lm -o $@
+	$(Q)gcc $(CSTD_FLAGS) -O1 -g $(SAN_FLAGS) -Ifirmware/core -Iprotocol/c -I$(GAINS_GEN) $< firmware/core/gains.c protocol/c/sha256.c -lcmocka -lm -o $@
 
 CTESTS += $(GAINS_TEST_BIN)
 

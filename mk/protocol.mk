@@ -1,10 +1,12 @@
-# Wire protocol (issue 4): LCM code generation, the C frame codec, its tests, the
-# arm-none-eabi no-malloc link probe and the libFuzzer harness. Output under build/.
+# Wire protocol: LCM code generation, the C frame codec (protocol/c/: COBS, CRC-32C, framing,
+# HMAC, SHA-256), its tests, the arm-none-eabi no-malloc link probe and the libFuzzer harness.
+# Output under build/. The protocol depends on nothing else of the repository: the channel
+# table is rendered by protocol/gen_channels.py (standard library only).
 #
 # For other parts that compile the codec into firmware or host programs:
 #   $(PROTO_GEN_STAMP)  prerequisite: generated LCM C and channel table are up to date
-#   $(PROTO_CFLAGS)     include paths (core, generated LCM C, channel table, lcm_coretypes.h)
-#   $(PROTO_SRCS)       every C source of the codec (core + generated)
+#   $(PROTO_CFLAGS)     include paths (protocol/c, generated LCM C, channel table, lcm_coretypes.h)
+#   $(PROTO_SRCS)       every C source of the codec (protocol/c + generated)
 
 PROTO_GEN_C := $(BUILD)/gen/lcm_c
 PROTO_GEN_PY := $(BUILD)/gen/lcm_py
@@ -13,14 +15,14 @@ PROTO_LCM := $(sort $(wildcard protocol/*.lcm))
 PROTO_TYPES := $(basename $(notdir $(PROTO_LCM)))
 PROTO_GEN_STAMP := $(PROTO_GEN_C)/.stamp $(PROTO_GEN_CH)/proto_channels.h
 LCM_GEN := .venv/bin/lcm-gen
-PROTO_CORE_SRCS := $(addprefix firmware/core/,sha256.c hmac_sha256.c proto_crc.c proto_cobs.c \
+PROTO_C := protocol/c
+PROTO_CORE_SRCS := $(addprefix $(PROTO_C)/,sha256.c hmac_sha256.c proto_crc.c proto_cobs.c \
                    proto_frame.c proto_gain.c)
 PROTO_SRCS := $(PROTO_CORE_SRCS) $(PROTO_GEN_CH)/proto_channels.c \
               $(patsubst %,$(PROTO_GEN_C)/aeroctl_msgs_%.c,$(PROTO_TYPES))
-PROTO_CFLAGS = -Ifirmware/core -I$(PROTO_GEN_C) -I$(PROTO_GEN_CH) -I$(LCM_INC)
-PROTO_HDRS := $(wildcard firmware/core/proto_*.h firmware/core/sha256.h firmware/core/hmac_sha256.h)
+PROTO_CFLAGS = -I$(PROTO_C) -I$(PROTO_GEN_C) -I$(PROTO_GEN_CH) -I$(LCM_INC)
+PROTO_HDRS := $(wildcard $(PROTO_C)/*.h)
 PROTO_OUT := $(BUILD)/protocol
-PROTO_LINK_PY := $(wildcard groundstation/aeroctl/link/*.py)
 
 ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 FUZZ_SECONDS ?= 60
@@ -42,8 +44,8 @@ $(patsubst %,$(PROTO_GEN_C)/aeroctl_msgs_%.c,$(PROTO_TYPES)): $(PROTO_GEN_C)/.st
 $(PROTO_GEN_PY)/.sources.sha256: $(PROTO_LCM) $(SETUP)
 	$(Q)$(PY) -c 'from aeroctl.link.lcmgen import ensure_lcm_py; ensure_lcm_py()'
 
-$(PROTO_GEN_CH)/proto_channels.h: protocol/channels.toml $(PROTO_LCM) $(PROTO_LINK_PY) $(SETUP)
-	$(Q)$(PY) -m aeroctl.link.gen_c $(PROTO_GEN_CH)
+$(PROTO_GEN_CH)/proto_channels.h: protocol/channels.toml $(PROTO_LCM) protocol/gen_channels.py $(SETUP)
+	$(Q)$(PY) protocol/gen_channels.py $(PROTO_GEN_CH)
 	$(Q)touch $@
 $(PROTO_GEN_CH)/proto_channels.c: $(PROTO_GEN_CH)/proto_channels.h ;
 
@@ -54,7 +56,7 @@ PROTO_DEPS := $(PROTO_GEN_STAMP) $(PROTO_CORE_SRCS) $(PROTO_HDRS)
 
 $(PROTO_OUT)/test_proto_crypto: tests/c/proto/test_proto_crypto.c $(PROTO_DEPS)
 	$(Q)mkdir -p $(@D)
-	$(Q)$(PROTO_HOST_CC) $(PROTO_CFLAGS) -o $@ $< firmware/core/sha256.c firmware/core/hmac_sha256.c -lcmocka
+	$(Q)$(PROTO_HOST_CC) $(PROTO_CFLAGS) -o $@ $< $(PROTO_C)/sha256.c $(PROTO_C)/hmac_sha256.c -lcmocka
 
 $(PROTO_OUT)/test_proto_frame: tests/c/proto/test_proto_frame.c $(PROTO_DEPS)
 	$(Q)mkdir -p $(@D)

@@ -20,15 +20,15 @@ F4_BOARD_SRC := $(F4_DIR)/startup.c $(F4_DIR)/board_stm32f4.c $(F4_DIR)/board_ri
 # The product image: board + main.c + the portable core, in the float and the fixed build
 # (module lists from mk/firmware.mk, so a new core module is picked up here too).
 F4_CORE_SRC = $(patsubst %,firmware/core/%.c,$(1))
-# main.c runs the core's link layer (firmware/core/link.c) over the protocol's C framing
-# (mk/protocol.mk: PROTO_SRCS incl. generated LCM C; sha256.c is already a core module).
+# main.c runs the core's link layer (firmware/core/link.c) over the protocol's C codec
+# (mk/protocol.mk: PROTO_SRCS, protocol/c incl. SHA-256, and the generated LCM C).
 F4_FW_SRC = $(F4_BOARD_SRC) $(F4_DIR)/main.c firmware/board/board_storage.c firmware/core/link.c firmware/core/replay_store.c \
-  $(filter-out firmware/core/sha256.c,$(PROTO_SRCS))
+  $(PROTO_SRCS)
 F4_FW_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_FW_SRC) $(call F4_CORE_SRC,$(CORE_FLOAT)))
 F4_FX_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_FW_SRC) $(call F4_CORE_SRC,$(CORE_FIXED)))
 F4_ST_OBJ := $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_BOARD_SRC) $(F4_DIR)/main_selftest.c)
 # Tick-cost measurement images (mk/qemu.mk runs them): board + core + main_tickcost.c.
-F4_TC_SRC := $(F4_BOARD_SRC) $(F4_DIR)/main_tickcost.c
+F4_TC_SRC := $(F4_BOARD_SRC) $(F4_DIR)/main_tickcost.c protocol/c/sha256.c
 F4_TC_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_TC_SRC) $(call F4_CORE_SRC,$(CORE_FLOAT)))
 F4_TCX_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_TC_SRC) $(call F4_CORE_SRC,$(CORE_FIXED)))
 
@@ -79,14 +79,14 @@ firmware-selftest: $(F4_OUT)/selftest.elf ## build the STM32F4 board self-test i
 	$(Q)$(ARM_SIZE) $<
 
 flash: $(F4_OUT)/firmware.elf ## write the firmware to a board through a debug probe (OpenOCD or pyOCD)
-	$(Q)$(F4_DIR)/flash.sh $<
+	$(Q)tools/flash.sh $<
 
 # The board refuses every signed command until its key record (flash sector 11) holds the rig key.
 flash-key: $(SETUP) ## write the rig key (KEY_FILE=FILE, else $AEROCTL_KEY_FILE) into the board's key record (sector 11)
 	$(Q)k="$${KEY_FILE:-$${AEROCTL_KEY_FILE:-}}"; if [ -z "$$k" ]; then \
 	  echo "flash-key: give the rig key: make flash-key KEY_FILE=~/.aeroctl/rig.key" >&2; exit 2; fi; \
 	  $(PY) -m aeroctl.keyrecord "$$k" $(F4_OUT)/key_record.bin >/dev/null && \
-	  $(F4_DIR)/flash.sh --at 0x080E0000 $(F4_OUT)/key_record.bin
+	  tools/flash.sh --at 0x080E0000 $(F4_OUT)/key_record.bin
 
 -include $(shell find $(F4_OUT)/obj -name '*.d' 2>/dev/null)
 

@@ -22,6 +22,7 @@ from ops_harness import PY, Net, Proc, aeroctl, make_key  # noqa: E402
 
 from aeroctl.errors import UserError  # noqa: E402
 from aeroctl.gainset import load_gainset  # noqa: E402
+from aeroctl.link import wire_const  # noqa: E402
 from aeroctl.ops.logger import tick_gaps  # noqa: E402
 from aeroctl.ops.runlog import load_recorded_run  # noqa: E402
 from aeroctl.paths import DEFAULT_MODEL  # noqa: E402
@@ -31,7 +32,7 @@ from soak import estimator_check, gust_plan, output_error, rss_growth, rss_kib  
 
 FW_BINS = {"float": REPO / "build" / "host" / "aeroctl-fw", "fixed": REPO / "build" / "host" / "aeroctl-fw-fixed"}
 N_XHAT = 16
-LINK_BIT_TX_DROPPED = 1 << 30  # firmware/core/link.h
+LINK_BIT_TX_DROPPED = 1 << wire_const("status_t", "ERRBIT_TX_DROPPED")  # protocol/status_t.lcm
 
 
 def _status(net, key) -> dict:

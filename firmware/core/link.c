@@ -12,7 +12,35 @@
 /* The ack reserve must hold one tick's acks. */
 static_assert(LINK_ACK_RESERVE < LINK_TX_BUF / 2, "ack reserve leaves room for telemetry");
 static_assert(LINK_RX_BUF >= PROTO_WIRE_MAX, "inbox holds the largest frame");
-static_assert(SAFETY_TRIP_COUNT <= 14 && APP_STATUS_COUNT <= 16, "error_bits layout");
+
+/* Every wire enum is an LCM constant (protocol/status_t.lcm, command_t.lcm, ack_t.lcm): the
+ * core's enums that travel are checked against them here, where they are put on the wire. */
+#define WIRE(name) AEROCTL_MSGS_STATUS_T_##name
+static_assert(SAFETY_DISARMED == WIRE(STATE_DISARMED) && SAFETY_ARMED == WIRE(STATE_ARMED) &&
+                  SAFETY_FAULT == WIRE(STATE_FAULT) && SAFETY_MODE_COUNT == 3,
+              "safety modes are the wire states");
+static_assert(SAFETY_TRIP_NONE == WIRE(TRIP_NONE) && SAFETY_TRIP_STALL == WIRE(TRIP_STALL) &&
+                  SAFETY_TRIP_PLUNGE_TRAVEL == WIRE(TRIP_PLUNGE_TRAVEL) &&
+                  SAFETY_TRIP_PITCH_TRAVEL == WIRE(TRIP_PITCH_TRAVEL) &&
+                  SAFETY_TRIP_ENC_GLITCH == WIRE(TRIP_ENC_GLITCH) && SAFETY_TRIP_OVERRUN == WIRE(TRIP_OVERRUN) &&
+                  SAFETY_TRIP_HEARTBEAT == WIRE(TRIP_HEARTBEAT) &&
+                  SAFETY_TRIP_INVALID_CMD == WIRE(TRIP_INVALID_CMD) &&
+                  SAFETY_TRIP_SENSOR_INCONSISTENT == WIRE(TRIP_SENSOR_INCONSISTENT) &&
+                  SAFETY_TRIP_COUNT == WIRE(TRIP_COUNT),
+              "trip reasons are the wire's");
+static_assert(APP_STATUS_ENC_UNHEALTHY == WIRE(ERRBIT_ENC_UNHEALTHY) && APP_STATUS_NO_GAINS == WIRE(ERRBIT_NO_GAINS) &&
+                  APP_STATUS_AIRSPEED_UNCOVERED == WIRE(ERRBIT_AIRSPEED_UNCOVERED) &&
+                  APP_STATUS_SERVO_CLAMPED == WIRE(ERRBIT_SERVO_CLAMPED) &&
+                  APP_STATUS_SERVO_RATE_LIMITED == WIRE(ERRBIT_SERVO_RATE_LIMITED) &&
+                  APP_STATUS_SERVO_NEUTRAL == WIRE(ERRBIT_SERVO_NEUTRAL) && APP_STATUS_EXC_ACTIVE == WIRE(ERRBIT_EXC_ACTIVE) &&
+                  APP_STATUS_BLENDING == WIRE(ERRBIT_BLENDING) && APP_STATUS_COUNT == WIRE(ERRBIT_STATUS_COUNT),
+              "status bits are the wire's error bits");
+static_assert(LINK_STATUS_SHIFT == 0 && LINK_COND_SHIFT == WIRE(ERRBIT_COND_FIRST) &&
+                  LINK_BIT_TX_DROPPED == (1u << WIRE(ERRBIT_TX_DROPPED)),
+              "error_bits layout is the wire's");
+static_assert(APP_STATUS_COUNT <= LINK_COND_SHIFT && LINK_COND_SHIFT + SAFETY_TRIP_COUNT <= WIRE(ERRBIT_TX_DROPPED),
+              "error_bits fields do not overlap");
+#undef WIRE
 
 void link_init(link_state_t *s)
 {
@@ -311,10 +339,7 @@ static int queue_frame(link_state_t *s, const link_params_t *p, size_t reserve)
 
 static int8_t state_code(safety_mode_t m)
 {
-    static_assert(SAFETY_DISARMED == AEROCTL_MSGS_STATUS_T_STATE_DISARMED && SAFETY_ARMED == AEROCTL_MSGS_STATUS_T_STATE_ARMED &&
-                      SAFETY_FAULT == AEROCTL_MSGS_STATUS_T_STATE_FAULT,
-                  "safety modes are the wire states");
-    return (int8_t)m;
+    return (int8_t)m; /* static-asserted above: safety modes are the wire states */
 }
 
 static void queue_status(link_state_t *s, const link_params_t *p, const app_state_t *app, const app_params_t *ap,

@@ -52,19 +52,21 @@ QEMU_EXIT = {0: "ok", 1: "self-test or test command failed", 2: "firmware fatal 
              3: "HardFault", 124: "timed out"}
 SERVER_EXIT = {1: "usage", 2: "setup", 3: "missing or late reply", 4: "tick mismatch", 5: "link I/O"}
 NOT_ON_WIRE = ["flap_fb_rad", "flap_exc_rad", "entry", "glitches_total"]
-OP = {"ARM": 1, "DISARM": 2, "SELECT_AIRSPEED": 4, "TEST_END": 11}
 
 _XNAMES = ["h_m", "alpha_rad", "beta_rad", "h_dot_m_s", "alpha_dot_rad_s", "beta_dot_rad_s",
            "zeta_h1", "zeta_alpha1", "zeta_beta1", "zeta_h2", "zeta_alpha2", "zeta_beta2"]
 
 
-def _names(table: str) -> dict:
-    """``{"0": name, ...}`` of a core name table (firmware/core/safety.c), as the runner's meta."""
-    src = (REPO_ROOT / "firmware" / "core" / "safety.c").read_text()
-    m = re.search(table + r"\[[^]]*\]\[[^]]*\]\s*=\s*\{([^}]*)\}", src)
-    if not m:
-        raise UserError(f"firmware/core/safety.c: name table {table} not found")
-    return {str(i): n for i, n in enumerate(re.findall(r'"([^"]*)"', m.group(1)))}
+def _names(prefix: str) -> dict:
+    """``{"0": name, ...}`` of a wire enum of status_t (protocol/status_t.lcm), as the runner's meta."""
+    from .link import wire_names
+    return {str(k): v for k, v in sorted(wire_names("status_t", prefix).items())}
+
+
+def _op(name: str) -> int:
+    """``command_t.OP_<name>`` (protocol/command_t.lcm)."""
+    from .link import wire_const
+    return wire_const("command_t", f"OP_{name}")
 
 
 def key_record(key: bytes) -> bytes:
@@ -190,14 +192,14 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
             entries = gain_entry_messages(gs)
             for i, m in enumerate(entries):
                 op.add(i, "AEROCTL_GAIN_ENTRY", m)
-            op.command(len(entries), 10)  # OP_COMMIT_GAINS
-        op.command(0, OP["SELECT_AIRSPEED"], airspeed_m_s=float(sc.speed_mps))
+            op.command(len(entries), _op("COMMIT_GAINS"))
+        op.command(0, _op("SELECT_AIRSPEED"), airspeed_m_s=float(sc.speed_mps))
         hb_every = int(round(0.1 * tick_hz))
         for k in range(0, total, hb_every):
             hb = new_message("gs_heartbeat_t")
             op.add(k, "AEROCTL_GS_HEARTBEAT", hb)
         if gs is not None:
-            op.command(pre, OP["ARM"], expect_gain_set_hash=gs.set_hash())
+            op.command(pre, _op("ARM"), expect_gain_set_hash=gs.set_hash())
         forged_seqs = []
         if forged:
             bad = Signer(os.urandom(32), start=1 << 40)
@@ -205,8 +207,8 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
                 k = pre + int(round(t_s * tick_hz))
                 if not 0 <= k < total - 1:
                     raise UserError(f"forged command at {t_s} s is outside the run")
-                forged_seqs.append(op.command(k, OP[name], signer=bad))
-        end_seq = op.command(total - 1, OP["TEST_END"], entry_index=0)
+                forged_seqs.append(op.command(k, _op(name), signer=bad))
+        end_seq = op.command(total - 1, _op("TEST_END"), entry_index=0)
         op.write(tmp / "inject.bin")
 
         sock = tmp / "u0.sock"
@@ -283,6 +285,10 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
         ("safety_state", "u1"), ("trip_reason", "u1"), ("entry", "i4"), ("status_bits", "u4"),
         ("cond_mask", "u4"), ("overruns_total", "u4"), ("glitches_total", "u4"),
         ("plant_flags", "u4"), ("stall", "u1"), ("stop", "u1")]
+    from .link import wire_const
+    cond_first = wire_const("status_t", "ERRBIT_COND_FIRST")
+    status_mask = (1 << cond_first) - 1
+    cond_mask = (1 << (wire_const("status_t", "ERRBIT_TX_DROPPED") - cond_first)) - 1
     rows = [m for m in tlm if m.tick - 1 >= pre]
     data = {n: [] for n, _ in cols}
     for m in rows:
@@ -296,8 +302,8 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
                 "flap_exc_rad": math.nan, "flap_cmd_rad": m.flap_cmd_rad,
                 "flap_applied_rad": m.flap_applied_rad, "pulse_us": m.servo_pulse_us,
                 "servo_latched_rad": p["servo_latched_rad"], "safety_state": m.safety_state,
-                "trip_reason": m.trip_reason, "entry": -1, "status_bits": eb & 0xFFFF,
-                "cond_mask": (eb >> 16) & 0x3FFF, "overruns_total": m.tick_overrun_count,
+                "trip_reason": m.trip_reason, "entry": -1, "status_bits": eb & status_mask,
+                "cond_mask": (eb >> cond_first) & cond_mask, "overruns_total": m.tick_overrun_count,
                 "glitches_total": 0, "plant_flags": fl, "stall": 1 if fl & 1 else 0,
                 "stop": 1 if fl & 6 else 0}
         for n in _XNAMES:
@@ -307,15 +313,15 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
         for n, _ in cols:
             data[n].append(vals[n])
     columns = {n: np.asarray(data[n], dtype=t) for n, t in cols}
-    trip_names = _names("safety_trip_names")
+    trip_names = _names("TRIP_")
     last = tlm[-1] if tlm else None
     meta = {"runner": "qemu", "elf": str(elf), "model": sc.model, "gains": sc.gains or "",
             "gain_set_name": gs.name if gs else "", "open_loop": sc.open_loop, "tick_hz": tick_hz,
             "substeps": sc.substeps, "servo_hz": sc.servo_hz or 0.0, "duration_s": sc.duration_s,
             "preroll_s": PREROLL_S, "ic": [sc.ic_h_m, sc.ic_alpha_rad], "cam": sc.cam,
             "friction": sc.friction, "hard_stops": sc.hard_stops, "n_xhat": n_xhat,
-            "fault_state_code": 2, "trip_reasons": trip_names,
-            "safety_modes": _names("safety_mode_names"), "telemetry_decimation": HIL_DECIMATION,
+            "fault_state_code": wire_const("status_t", "STATE_FAULT"), "trip_reasons": trip_names,
+            "safety_modes": _names("STATE_"), "telemetry_decimation": HIL_DECIMATION,
             "not_on_wire": NOT_ON_WIRE}
     write_run(out / "run.bin", columns, meta)
     run = read_run(out / "run.bin")

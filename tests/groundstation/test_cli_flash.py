@@ -1,4 +1,4 @@
-"""`aeroctl flash` (spec: the ground station's flash verb) over firmware/board/stm32f4/flash.sh:
+"""`aeroctl flash` (spec: the ground station's flash verb) over tools/flash.sh:
 without a tool it fails with one line (exit 1); with a probe (a stand-in `pyocd` on PATH that
 records its arguments) it writes the ELF, then the key record at sector 11."""
 

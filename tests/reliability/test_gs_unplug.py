@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ops"))
+from aeroctl.link import wire_const  # noqa: E402
 from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key, require_fw, start_real_fw  # noqa: E402
 
 HOLDS = REPO / "gains" / "sets" / "u19p06-h20.toml"
@@ -28,7 +29,7 @@ MODEL = REPO / "gains" / "models" / "nata-1997.toml"
 RIG = REPO / "build" / "gen" / "rig_config.txt"
 PROXY = REPO / "tests" / "ops" / "pty_proxy.py"
 UNPLUGGED_S = 3.0
-TRIP_HEARTBEAT = 6  # safety_trip_t SAFETY_TRIP_HEARTBEAT (firmware/core/safety.h)
+TRIP_HEARTBEAT = wire_const("status_t", "TRIP_HEARTBEAT")  # protocol/status_t.lcm
 
 
 def _status(net, key) -> dict:

@@ -15,7 +15,7 @@ from .framing import (ErrorKind, FrameDecoder, Received, build_raw_frame, cobs_d
                       frame_from_body, signed_body)
 from .lcmgen import ensure_lcm_py, import_msgs
 from .messages import (gain_entry_digest, make_command, make_gain_entry, new_message,
-                       pack_name, unpack_name)
+                       pack_name, unpack_name, wire_const, wire_names)
 
 __all__ = [
     "KEY_ENV", "Signer", "generate_key_file", "load_key", "Channel", "ChannelTable",
@@ -23,5 +23,5 @@ __all__ = [
     "cobs_decode", "cobs_encode", "crc32c", "encode_frame", "frame_max", "body_counter",
     "frame_from_body", "signed_body", "ensure_lcm_py",
     "import_msgs", "gain_entry_digest", "make_command", "make_gain_entry", "new_message",
-    "pack_name", "unpack_name",
+    "pack_name", "unpack_name", "wire_const", "wire_names",
 ]

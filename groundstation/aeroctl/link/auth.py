@@ -16,10 +16,11 @@ import time
 from pathlib import Path
 
 from ..errors import UserError
+from .channels import FRAME
 
-KEY_BYTES = 32
-COUNTER_BYTES = 8
-TAG_BYTES = 8
+KEY_BYTES = FRAME["key_bytes"]
+COUNTER_BYTES = FRAME["counter_bytes"]
+TAG_BYTES = FRAME["tag_bytes"]
 AUTH_BYTES = COUNTER_BYTES + TAG_BYTES
 KEY_ENV = "AEROCTL_KEY_FILE"
 

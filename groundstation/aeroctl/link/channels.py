@@ -1,6 +1,6 @@
 """The channel table (``protocol/channels.toml``): frame channel id -> LCM channel, type,
-direction and whether the channel is signed. The one source of truth, also rendered to C by
-:mod:`aeroctl.link.gen_c`."""
+direction and whether the channel is signed, and the ``[frame]`` sizes (key, counter, tag,
+CRC). The one source of truth, also rendered to C by ``protocol/gen_channels.py``."""
 
 from __future__ import annotations
 
@@ -14,6 +14,21 @@ from .lcmgen import PROTOCOL_DIR, import_msgs
 
 CHANNELS_FILE = PROTOCOL_DIR / "channels.toml"
 DIRECTIONS = ("down", "up")  # index = C proto_direction_t value
+
+
+def _frame_sizes(path: Path = CHANNELS_FILE) -> dict:
+    """The ``[frame]`` table of the channel table: ``key_bytes``, ``counter_bytes``, ...."""
+    try:
+        frame = tomllib.loads(Path(path).read_text()).get("frame", {})
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise UserError(f"channel table {path}: {exc}") from None
+    for k in ("key_bytes", "counter_bytes", "tag_bytes", "crc_bytes"):
+        if not isinstance(frame.get(k), int) or not 0 < frame[k] < 256:
+            raise UserError(f"channel table {path}: [frame] {k} must be an int in 1..255")
+    return frame
+
+
+FRAME = _frame_sizes()
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,5 @@
 """Serial framing (protocol/framing.md): ``COBS(channel id | LCM message | [auth] | CRC-32C)``
-followed by a zero byte. The C twin is firmware/core/proto_frame.c; both must agree byte for
+followed by a zero byte. The C twin is protocol/c/proto_frame.c; both must agree byte for
 byte (tests/protocol/golden/).
 """
 
@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 
 from ..errors import UserError
 from .auth import AUTH_BYTES, COUNTER_BYTES, TAG_BYTES, Signer, compute_tag
-from .channels import DIRECTIONS, Channel, ChannelTable, load_channels
+from .channels import DIRECTIONS, FRAME, Channel, ChannelTable, load_channels
 
-CRC_BYTES = 4
+CRC_BYTES = FRAME["crc_bytes"]
 DELIMITER = b"\x00"
 
 

@@ -22,6 +22,31 @@ MAX_STATES = 16
 _DIGEST_HEAD = struct.Struct("<32shhb4f5b")
 
 
+def wire_names(type_name: str, prefix: str) -> dict[int, str]:
+    """The wire enum ``prefix*`` of an LCM type as ``{value: name}``, names in lower case
+    without the prefix (``wire_names("status_t", "TRIP_")[1] == "stall"``).
+
+    Every wire enum (ops, states, trip reasons, refusals, error bit positions) is an LCM
+    constant in ``protocol/*.lcm``; the firmware static-asserts its C enums against the same
+    constants, so this is the one place the ground station learns them. A ``*_COUNT``
+    sentinel is not a member.
+    """
+    cls = getattr(import_msgs(), type_name, None)
+    if cls is None:
+        raise UserError(f"unknown LCM type {type_name!r}")
+    return {getattr(cls, k): k[len(prefix):].lower() for k in dir(cls)
+            if k.startswith(prefix) and not k.endswith("_COUNT") and isinstance(getattr(cls, k), int)}
+
+
+def wire_const(type_name: str, name: str) -> int:
+    """One LCM constant of a type (``wire_const("command_t", "OP_ARM") == 1``)."""
+    cls = getattr(import_msgs(), type_name, None)
+    value = getattr(cls, name, None)
+    if not isinstance(value, int):
+        raise UserError(f"LCM type {type_name!r} has no constant {name!r}")
+    return value
+
+
 def new_message(type_name: str):
     """A message of ``aeroctl_msgs.<type_name>`` with every fixed array at its full size."""
     cls = getattr(import_msgs(), type_name, None)

@@ -24,11 +24,11 @@ from collections import deque
 
 from ..errors import UserError
 from ..link import (FrameDecoder, Signer, frame_from_body, load_channels, new_message,
-                    signed_body, unpack_name)
+                    signed_body, unpack_name, wire_names)
 
 ACK, STATUS, TELEMETRY = "AEROCTL_ACK", "AEROCTL_STATUS", "AEROCTL_TELEMETRY"
 COMMAND, GAIN_ENTRY, HEARTBEAT = "AEROCTL_COMMAND", "AEROCTL_GAIN_ENTRY", "AEROCTL_GS_HEARTBEAT"
-STATE_NAMES = {0: "disarmed", 1: "armed", 2: "fault"}
+STATE_NAMES = wire_names("status_t", "STATE_")  # {0: "disarmed", 1: "armed", 2: "fault"}
 HEARTBEAT_PERIOD_S = 0.2
 # The board's default link rate (firmware/board/board.h BOARD_CONFIG_DEFAULT.link_baud; the
 # default telemetry needs ~146 kBd, tests/firmware/test_link_budget.py).
@@ -53,14 +53,9 @@ class WrongGainSet(UserError):
     exit_code = 5
 
 
-def _consts(type_name: str, prefix: str) -> dict[int, str]:
-    cls = type(new_message(type_name))
-    return {getattr(cls, k): k[len(prefix):].lower() for k in dir(cls) if k.startswith(prefix)}
-
-
 def ack_reason(result: int) -> str:
     """``ack_t.result`` as text: ``ok``, ``bad_state``, ``invalid_gains``..."""
-    names = _consts("ack_t", "NACK_")
+    names = wire_names("ack_t", "NACK_")
     names[0] = "ok"
     return names.get(result, f"unknown result {result}")
 

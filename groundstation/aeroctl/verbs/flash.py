@@ -8,7 +8,7 @@ from pathlib import Path
 from ..errors import UserError
 from ..paths import REPO_ROOT
 
-FLASH_SH = REPO_ROOT / "firmware" / "board" / "stm32f4" / "flash.sh"
+FLASH_SH = REPO_ROOT / "tools" / "flash.sh"
 KEY_RECORD_ADDR = "0x080E0000"  # flash sector 11 (firmware/board/stm32f4/stm32f405.ld, KEYREC)
 
 
