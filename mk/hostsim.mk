@@ -11,7 +11,8 @@ HOSTSIM_SO := $(HOSTSIM_DIR)/libhostsim.so
 HOSTSIM_A := $(HOSTSIM_DIR)/libhostsim.a
 HOSTSIM_SAN_A := $(HOSTSIM_DIR)/san/libhostsim.a
 HOSTSIM_CTEST := $(HOSTSIM_DIR)/san/test_plant_capi
-HOSTSIM_MODEL := $(CURDIR)/gains/models/nata-1997.toml
+# relative to the repository root, where make runs the test (no absolute path in the binary)
+HOSTSIM_MODEL := gains/models/nata-1997.toml
 
 # -ffp-contract=off as everywhere on the host, so results do not depend on FMA contraction.
 HOSTSIM_CXXFLAGS := -std=c++17 -Wall -Wextra -Werror -ffp-contract=off -fPIC \

@@ -34,7 +34,7 @@ def test_key_record_bad_key_is_one_line(tmp_path):
     assert not (tmp_path / "o.bin").exists()
 
 
-def test_make_flash_key_needs_a_key():
-    env = {"PATH": "/usr/bin:/bin", "HOME": "/tmp"}
+def test_make_flash_key_needs_a_key(tmp_path):
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
     r = subprocess.run(["make", "-s", "-C", str(REPO_ROOT), "flash-key"], capture_output=True, text=True, env=env)
     assert r.returncode != 0 and "KEY_FILE=" in r.stderr, r.stderr
