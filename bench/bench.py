@@ -36,7 +36,7 @@ MODEL = REPO / "gains" / "models" / "nata-1997.toml"
 # benchmark closed loop is the same single point at 19.06 m/s with plunge normalised by 0.02 m,
 # which holds it (gains/sets/u19p06-h20.toml, written by aeroctl design).
 GAINS = REPO / "gains" / "sets" / "u19p06-h20.toml"
-TICK_COST = REPO / "tests" / "target" / "tick_cost.json"
+TICK_COST = REPO / "tests" / "firmware" / "board" / "stm32f4" / "tick_cost.json"
 PAPER = dict(speed=19.06, ic="0.01,0", cam="nonlinear", duration=10.0)
 
 
@@ -349,7 +349,7 @@ def bench_tick_cost():
             d.setdefault("ratio_over_floor", {})[build] = b["armed_median"] / floor
         d["status"] = "measured" if "ratio_over_floor" in d else "measured (no builds.*.armed_median)"
     else:
-        d["status"] = "pending: tests/target/tick_cost.json not there (make tick-cost)"
+        d["status"] = "pending: tests/firmware/board/stm32f4/tick_cost.json not there (make tick-cost)"
     return d
 
 

@@ -91,15 +91,15 @@ $(CORE_SO_FIXED): $(call core_objs,pic,$(CORE_FIXED) $(CORE_PROTO))
 
 # cmocka unit tests, ASan/UBSan. test_<module> links the float build; the numeric modules
 # (obs, app) are also linked against the fixed build as test_<module>_fixed.
-CORE_TEST_DIR := tests/c/core
-CORE_TEST_B := $(BUILD)/tests/core
+CORE_TEST_DIR := tests/firmware/core
+CORE_TEST_B := $(BUILD)/tests/firmware/core
 CORE_TESTS := enc servo exc safety gains innov obs ctl app
 CORE_TEST_BINS := $(patsubst %,$(CORE_TEST_B)/test_%,$(CORE_TESTS)) \
   $(CORE_TEST_B)/test_obs_fixed $(CORE_TEST_B)/test_app_fixed $(CORE_TEST_B)/test_link \
   $(CORE_TEST_B)/test_replay_store
 CORE_TEST_CFLAGS = $(CORE_CFLAGS) -I$(CORE_TEST_DIR) -O1 -g $(SAN_FLAGS)
 
-# the link and replay-store tests also need the codec (and the fixtures under tests/c/core)
+# the link and replay-store tests also need the codec (and the fixtures under tests/firmware/core)
 $(CORE_TEST_B)/test_link $(CORE_TEST_B)/test_replay_store: $(CORE_TEST_B)/test_%: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_TEST_CFLAGS) $< $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) -lcmocka -lm -o $@
@@ -115,9 +115,9 @@ $(CORE_TEST_B)/test_%: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h
 CTESTS += $(CORE_TEST_BINS)
 TEST_DEPS += $(CORE_SO_FLOAT) $(CORE_SO_FIXED) $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED) $(PROTO_LIB)
 
-core-test: $(CORE_TEST_BINS) $(CORE_SO_FLOAT) $(CORE_SO_FIXED) $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED) ## run the core's C unit tests and its pytest (tests/firmware)
+core-test: $(CORE_TEST_BINS) $(CORE_SO_FLOAT) $(CORE_SO_FIXED) $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED) ## run the core's C unit tests and its pytest (tests/firmware/core)
 	$(Q)fail=0; for t in $(CORE_TEST_BINS); do echo "== $$t"; $$t || fail=1; done; \
-	  $(PY) -m pytest -q tests/firmware || fail=1; exit $$fail
+	  $(PY) -m pytest -q tests/firmware/core || fail=1; exit $$fail
 
 # Cortex-M4F compile check: every core source, both numeric builds, with stack usage.
 ARM_CC := arm-none-eabi-gcc

@@ -6,7 +6,7 @@ GAINS_DEFAULT_SET := gains/sets/schedule-1-37.toml
 GAINS_PAPER_SET := gains/sets/paper-19p06.toml
 GAINS_GEN := $(BUILD)/gen
 GAINS_CODEGEN_SRC := groundstation/aeroctl/codegen.py groundstation/aeroctl/gainset.py
-GAINS_TEST_B := $(BUILD)/tests/design
+GAINS_TEST_B := $(BUILD)/tests/gains
 GAINS_TEST_BIN := $(GAINS_TEST_B)/test_gains_header
 
 .PHONY: gains-header gains-test
@@ -20,11 +20,11 @@ $(GAINS_GEN)/gains_paper.h: $(GAINS_PAPER_SET) $(GAINS_CODEGEN_SRC) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)$(PY) -m aeroctl.codegen $< $@ gains_paper
 
-$(GAINS_TEST_BIN): tests/design/c/test_gains_header.c $(GAINS_GEN)/gains_default.h $(GAINS_GEN)/gains_paper.h firmware/core/gains.c firmware/core/gains.h protocol/c/sha256.c | $(SETUP)
+$(GAINS_TEST_BIN): tests/gains/test_gains_header.c $(GAINS_GEN)/gains_default.h $(GAINS_GEN)/gains_paper.h firmware/core/gains.c firmware/core/gains.h protocol/c/sha256.c | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CSTD_FLAGS) -O1 -g $(SAN_FLAGS) -Ifirmware/core -Iprotocol/c -I$(GAINS_GEN) $< firmware/core/gains.c protocol/c/sha256.c -lcmocka -lm -o $@
 
 CTESTS += $(GAINS_TEST_BIN)
 
-gains-test: $(GAINS_TEST_BIN) $(SETUP) ## run the design/gain-set tests (C header check, then tests/design)
-	$(Q)$(GAINS_TEST_BIN) && $(PY) -m pytest -q tests/design
+gains-test: $(GAINS_TEST_BIN) $(SETUP) ## run the design/gain-set tests (C header check, then tests/gains and the design tool's tests)
+	$(Q)$(GAINS_TEST_BIN) && $(PY) -m pytest -q tests/gains tests/groundstation/test_design_lqr_kalman.py tests/groundstation/test_gainset_file.py tests/groundstation/test_codegen_header.py

@@ -54,15 +54,15 @@ PROTO_HOST_CC := gcc $(CSTD_FLAGS) $(SAN_FLAGS) -g -O1
 PROTO_CTESTS := $(PROTO_OUT)/test_proto_crypto $(PROTO_OUT)/test_proto_frame
 PROTO_DEPS := $(PROTO_GEN_STAMP) $(PROTO_CORE_SRCS) $(PROTO_HDRS)
 
-$(PROTO_OUT)/test_proto_crypto: tests/c/proto/test_proto_crypto.c $(PROTO_DEPS)
+$(PROTO_OUT)/test_proto_crypto: tests/protocol/test_proto_crypto.c $(PROTO_DEPS)
 	$(Q)mkdir -p $(@D)
 	$(Q)$(PROTO_HOST_CC) $(PROTO_CFLAGS) -o $@ $< $(PROTO_C)/sha256.c $(PROTO_C)/hmac_sha256.c -lcmocka
 
-$(PROTO_OUT)/test_proto_frame: tests/c/proto/test_proto_frame.c $(PROTO_DEPS)
+$(PROTO_OUT)/test_proto_frame: tests/protocol/test_proto_frame.c $(PROTO_DEPS)
 	$(Q)mkdir -p $(@D)
 	$(Q)$(PROTO_HOST_CC) $(PROTO_CFLAGS) -o $@ $< $(PROTO_SRCS) -lcmocka
 
-$(PROTO_OUT)/proto_tool: tests/c/proto/proto_tool.c $(PROTO_DEPS)
+$(PROTO_OUT)/proto_tool: tests/protocol/proto_tool.c $(PROTO_DEPS)
 	$(Q)mkdir -p $(@D)
 	$(Q)$(PROTO_HOST_CC) $(PROTO_CFLAGS) -o $@ $< $(PROTO_SRCS)
 
@@ -72,18 +72,18 @@ proto-tests: $(PROTO_CTESTS) $(PROTO_OUT)/proto_tool ## build the protocol's C t
 PROTO_ARM_CC := arm-none-eabi-gcc $(ARM_FLAGS) $(CSTD_FLAGS) -Os -ffunction-sections -fdata-sections
 PROTO_ARM_LD := --specs=nano.specs --specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,proto_arm_entry
 
-$(PROTO_OUT)/arm/proto_nomalloc.elf: tests/c/proto/arm_nomalloc.c $(PROTO_DEPS)
+$(PROTO_OUT)/arm/proto_nomalloc.elf: tests/protocol/arm_nomalloc.c $(PROTO_DEPS)
 	$(Q)mkdir -p $(@D)
 	$(Q)$(PROTO_ARM_CC) $(PROTO_CFLAGS) -o $@ $< $(PROTO_SRCS) $(PROTO_ARM_LD) -Wl,-Map,$(@:.elf=.map)
 
-$(PROTO_OUT)/arm/proto_withcopy.elf: tests/c/proto/arm_nomalloc.c $(PROTO_DEPS)
+$(PROTO_OUT)/arm/proto_withcopy.elf: tests/protocol/arm_nomalloc.c $(PROTO_DEPS)
 	$(Q)mkdir -p $(@D)
 	$(Q)$(PROTO_ARM_CC) -DPROBE_COPY $(PROTO_CFLAGS) -o $@ $< $(PROTO_SRCS) $(PROTO_ARM_LD) -Wl,-Map,$(@:.elf=.map)
 
 proto-arm: $(PROTO_OUT)/arm/proto_nomalloc.elf $(PROTO_OUT)/arm/proto_withcopy.elf ## link the codec for Cortex-M4 (no-malloc probe + negative control)
 
 # libFuzzer (clang): decoder + dispatcher. FUZZ_SECONDS=600 make fuzz-proto for a long run.
-$(PROTO_OUT)/fuzz_proto: tests/fuzz/fuzz_proto.c $(PROTO_DEPS)
+$(PROTO_OUT)/fuzz_proto: tests/protocol/fuzz/fuzz_proto.c $(PROTO_DEPS)
 	$(Q)mkdir -p $(@D)
 	$(Q)clang $(CSTD_FLAGS) -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
 	  $(PROTO_CFLAGS) -o $@ $< $(PROTO_SRCS)
@@ -91,7 +91,7 @@ $(PROTO_OUT)/fuzz_proto: tests/fuzz/fuzz_proto.c $(PROTO_DEPS)
 fuzz-proto: $(PROTO_OUT)/fuzz_proto ## fuzz the frame decoder+dispatcher for FUZZ_SECONDS (default 60) with libFuzzer
 	$(Q)mkdir -p $(PROTO_OUT)/fuzz_corpus
 	$(Q)cd $(PROTO_OUT) && ./fuzz_proto -max_total_time=$(FUZZ_SECONDS) -max_len=4096 \
-	  -print_final_stats=1 fuzz_corpus $(CURDIR)/tests/fuzz/corpus
+	  -print_final_stats=1 fuzz_corpus $(CURDIR)/tests/protocol/fuzz/corpus
 
 CTESTS += $(PROTO_CTESTS)
 TEST_DEPS += $(PROTO_OUT)/proto_tool $(PROTO_OUT)/arm/proto_nomalloc.elf \

@@ -1,12 +1,12 @@
 # The ARM binary in QEMU (issue 8): the instruction-counting TCG plugin, the tick-cost
-# measurement (make tick-cost / tick-cost-record) and the test prerequisites of tests/target.
+# measurement (make tick-cost / tick-cost-record) and the test prerequisites of tests/firmware/board/stm32f4.
 # The tick-cost images themselves are linked by mk/stm32f4.mk (build/stm32f4/tickcost*.elf).
 
 .PHONY: tick-cost tick-cost-record qemu-plugin plant-server
 
 QEMU_PLUGIN_DIR := tools/qemu-plugin
 QEMU_PLUGIN_SO := $(BUILD)/qemu-plugin/insn_window.so
-TICK_COST_JSON := tests/target/tick_cost.json
+TICK_COST_JSON := tests/firmware/board/stm32f4/tick_cost.json
 TICK_COST_ELFS := $(BUILD)/stm32f4/tickcost.elf $(BUILD)/stm32f4/tickcost-fixed.elf
 TICK_COST_ARGS = --plugin $(QEMU_PLUGIN_SO) --build float=$(BUILD)/stm32f4/tickcost.elf \
   --build fixed=$(BUILD)/stm32f4/tickcost-fixed.elf \
@@ -23,7 +23,7 @@ qemu-plugin: $(QEMU_PLUGIN_SO) ## build the QEMU instruction-window counting plu
 tick-cost: $(QEMU_PLUGIN_SO) $(TICK_COST_ELFS) $(BUILD)/stm32f4/firmware.elf $(BUILD)/stm32f4/firmware-fixed.elf ## ARM instructions per armed control tick (float and fixed) in QEMU, flash/RAM size, largest stack frames
 	$(Q)$(PY) $(QEMU_PLUGIN_DIR)/tick_cost.py $(TICK_COST_ARGS)
 
-tick-cost-record: $(QEMU_PLUGIN_SO) $(TICK_COST_ELFS) $(BUILD)/stm32f4/firmware.elf $(BUILD)/stm32f4/firmware-fixed.elf ## measure like tick-cost and rewrite tests/target/tick_cost.json (the test's reference)
+tick-cost-record: $(QEMU_PLUGIN_SO) $(TICK_COST_ELFS) $(BUILD)/stm32f4/firmware.elf $(BUILD)/stm32f4/firmware-fixed.elf ## measure like tick-cost and rewrite tests/firmware/board/stm32f4/tick_cost.json (the test's reference)
 	$(Q)$(PY) $(QEMU_PLUGIN_DIR)/tick_cost.py $(TICK_COST_ARGS) --record $(TICK_COST_JSON)
 
 TEST_DEPS += $(QEMU_PLUGIN_SO) $(TICK_COST_ELFS)

@@ -1,7 +1,7 @@
 # Reliability (issue 10): the link bad-input harness (short run in `make test`, long campaign in
 # `make fuzz`) and the one-hour soak, through aeroctl-fw + bridge + logger in real time
 # (`make soak`) or on the lockstep runner (`make soak-runner`). Fault scenarios live in
-# tests/scenarios/ and run with pytest. Figures: RELIABILITY.md.
+# tests/firmware/scenarios/ and run with pytest. Figures: RELIABILITY.md.
 
 REL_B := $(BUILD)/reliability
 FUZZ_LINK := $(REL_B)/fuzz_link
@@ -10,7 +10,7 @@ FUZZ_SEEDS ?= 1 2 3 4 5
 SOAK_S ?= 3600
 
 # ASan/UBSan build against the core's and the codec's sanitizer libs (firmware.mk).
-$(FUZZ_LINK): tests/reliability/fuzz_link.c $(CORE_HDRS) $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) | $(SETUP)
+$(FUZZ_LINK): tests/firmware/core/fuzz_link.c $(CORE_HDRS) $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_CFLAGS) -O1 -g $(SAN_FLAGS) $< $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) -lm -o $@.tmp && mv $@.tmp $@
 

@@ -1,5 +1,5 @@
 # STM32F4 board: `make firmware` (ELF/BIN/HEX + map, size and worst stack users), `make flash`,
-# the board self-test image used by tests/target, and the host unit test of the byte ring.
+# the board self-test image used by tests/firmware/board/stm32f4, and the host unit test of the byte ring.
 
 .PHONY: firmware flash flash-key firmware-selftest
 
@@ -75,7 +75,7 @@ firmware: $(F4_OUT)/firmware.elf $(F4_OUT)/firmware.bin $(F4_OUT)/firmware.hex $
 	  cat $(patsubst %.o,%.su,$(sort $(F4_FW_OBJ) $(F4_FX_OBJ))) | sort -t$$'\t' -k2,2nr | head -n 8 | \
 	  awk -F'\t' '{printf "  %6s  %-10s %s\n", $$2, $$3, $$1}'
 
-firmware-selftest: $(F4_OUT)/selftest.elf ## build the STM32F4 board self-test image (what tests/target boots in QEMU)
+firmware-selftest: $(F4_OUT)/selftest.elf ## build the STM32F4 board self-test image (what tests/firmware/board/stm32f4 boots in QEMU)
 	$(Q)$(ARM_SIZE) $<
 
 flash: $(F4_OUT)/firmware.elf ## write the firmware to a board through a debug probe (OpenOCD or pyOCD)
@@ -88,13 +88,15 @@ flash-key: $(SETUP) ## write the rig key (KEY_FILE=FILE, else $AEROCTL_KEY_FILE)
 	  $(PY) -m aeroctl.keyrecord "$$k" $(F4_OUT)/key_record.bin >/dev/null && \
 	  tools/flash.sh --at 0x080E0000 $(F4_OUT)/key_record.bin
 
--include $(shell find $(F4_OUT)/obj -name '*.d' 2>/dev/null)
+# dependency files of today's objects only: a stale .d of a source that moved away (left in an
+# old build/) would name that source as a prerequisite and stop every build that needs its object
+-include $(patsubst %.o,%.d,$(sort $(F4_FW_OBJ) $(F4_FX_OBJ) $(F4_ST_OBJ) $(F4_TC_OBJ) $(F4_TCX_OBJ)))
 
 # Host unit test of the ring buffer (plain C, sanitizers).
-F4_RING_TEST := $(BUILD)/tests/target/test_board_ring
-$(F4_RING_TEST): tests/target/test_board_ring.c $(F4_DIR)/board_ring.c $(F4_DIR)/board_ring.h | $(SETUP)
+F4_RING_TEST := $(BUILD)/tests/firmware/board/stm32f4/test_board_ring
+$(F4_RING_TEST): tests/firmware/board/stm32f4/test_board_ring.c $(F4_DIR)/board_ring.c $(F4_DIR)/board_ring.h | $(SETUP)
 	@mkdir -p $(dir $@)
-	$(Q)$(CC) $(CSTD_FLAGS) $(SAN_FLAGS) -g -I$(F4_DIR) tests/target/test_board_ring.c \
+	$(Q)$(CC) $(CSTD_FLAGS) $(SAN_FLAGS) -g -I$(F4_DIR) tests/firmware/board/stm32f4/test_board_ring.c \
 	  $(F4_DIR)/board_ring.c -lcmocka -lpthread -o $@
 
 CTESTS += $(F4_RING_TEST)

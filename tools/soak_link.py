@@ -1,7 +1,7 @@
 """The soak through the link (``tools/soak.py --via link``, ``make soak``): aeroctl-fw on a pty,
 paced to the wall clock, ``aeroctl bridge`` on it, ``aeroctl log`` recording the bus, and the
 operator's verbs (upload, airspeed, arm) as subprocesses, all in the LCM network of
-``tests/ops/ops_harness.py`` (a private namespace when root). Judged from the recording (LCM
+``tests/groundstation/ops/ops_harness.py`` (a private namespace when root). Judged from the recording (LCM
 log and rrd) against the firmware's --truth file; see tools/soak.py for the checks.
 """
 
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "tests" / "ops"))
+sys.path.insert(0, str(REPO / "tests" / "groundstation" / "ops"))
 
 from ops_harness import PY, Net, Proc, aeroctl, make_key  # noqa: E402
 

@@ -79,7 +79,7 @@ typedef struct {
 
 /* Defaults: 1 kHz tick, 50 Hz analog servo, 1500 us neutral, 1180..1820 us (+-32 deg at
  * 10 us/deg), 921600 Bd (the default telemetry, 146 B frames at 100 Hz, needs ~146 kBd:
- * 115200 Bd overflows the outbox; tests/firmware/test_link_budget.py), 8 MHz crystal. */
+ * 115200 Bd overflows the outbox; tests/firmware/board/test_link_budget.py), 8 MHz crystal. */
 #define BOARD_CONFIG_DEFAULT                                                          \
     {                                                                                 \
         .input_mode = BOARD_INPUT_ENCODER, .tick_hz = 1000u, .pwm_frame_hz = 50u,     \

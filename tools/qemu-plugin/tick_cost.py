@@ -4,7 +4,7 @@
 Usage (make tick-cost / make tick-cost-record run this):
   tick_cost.py --plugin build/qemu-plugin/insn_window.so \
       --build float=build/stm32f4/tickcost.elf --build fixed=build/stm32f4/tickcost-fixed.elf \
-      [--size build/stm32f4/firmware.elf ...] [--record tests/target/tick_cost.json]
+      [--size build/stm32f4/firmware.elf ...] [--record tests/firmware/board/stm32f4/tick_cost.json]
 The window [start, stop) is app_step's first instruction up to the instruction after each
 `bl app_step` in the image, so a count is one whole app_step call (observer, feedback, servo
 shaping, safety, telemetry assembly, and any interrupt taken meanwhile). The image prints

@@ -1,4 +1,4 @@
-/* main_selftest.c: board self-test image: a line-command interpreter on the link that exercises every board.h call (used by tests/target). */
+/* main_selftest.c: board self-test image: a line-command interpreter on the link that exercises every board.h call (used by tests/firmware/board/stm32f4). */
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>

@@ -31,7 +31,7 @@ COMMAND, GAIN_ENTRY, HEARTBEAT = "AEROCTL_COMMAND", "AEROCTL_GAIN_ENTRY", "AEROC
 STATE_NAMES = wire_names("status_t", "STATE_")  # {0: "disarmed", 1: "armed", 2: "fault"}
 HEARTBEAT_PERIOD_S = 0.2
 # The board's default link rate (firmware/board/board.h BOARD_CONFIG_DEFAULT.link_baud; the
-# default telemetry needs ~146 kBd, tests/firmware/test_link_budget.py).
+# default telemetry needs ~146 kBd, tests/firmware/board/test_link_budget.py).
 DEFAULT_BAUD = 921600
 
 

@@ -1,4 +1,4 @@
-"""Instructions per armed control tick on the real ARM build, against tests/target/tick_cost.json (fails on > 20 % growth)."""
+"""Instructions per armed control tick on the real ARM build, against tests/firmware/board/stm32f4/tick_cost.json (fails on > 20 % growth)."""
 
 import importlib.util
 import json
@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-RECORD = json.loads((ROOT / "tests" / "target" / "tick_cost.json").read_text())
+ROOT = Path(__file__).resolve().parents[4]
+RECORD = json.loads(Path(__file__).with_name("tick_cost.json").read_text())
 PLUGIN = ROOT / "build" / "qemu-plugin" / "insn_window.so"
 GROWTH_LIMIT = 1.20
 

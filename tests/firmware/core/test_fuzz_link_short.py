@@ -1,4 +1,4 @@
-"""Short run of the link bad-input harness (tests/reliability/fuzz_link.c); `make fuzz` runs the long one."""
+"""Short run of the link bad-input harness (tests/firmware/core/fuzz_link.c); `make fuzz` runs the long one."""
 
 from __future__ import annotations
 

@@ -37,7 +37,7 @@ import time
 import tty
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "groundstation"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "groundstation"))
 
 from aeroctl.link import (ErrorKind, FrameDecoder, encode_frame, gain_entry_digest,  # noqa: E402
                           load_channels, load_key, new_message, pack_name)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ops"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ops_harness import FAKE_FW, PY, REPO, Net, Proc, aeroctl, make_key  # noqa: E402
 
 PAPER = REPO / "gains" / "sets" / "paper-19p06.toml"

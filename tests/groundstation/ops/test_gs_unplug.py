@@ -1,6 +1,6 @@
 """The serial device unplugged and replugged under a running bridge and logger (issue 10 item 4).
 
-The real firmware host build, ARMED, behind tests/ops/pty_proxy.py, which gives the bridge a
+The real firmware host build, ARMED, behind tests/groundstation/ops/pty_proxy.py, which gives the bridge a
 stable symlink (as a udev rule would) and on SIGUSR1 removes it and hangs up the bridge's pty
 (reads fail with EIO), on SIGUSR2 makes a new pty behind the same symlink. The firmware keeps
 running; without the bridge's heartbeat it trips (heartbeat) within 0.5 s, which is correct.
@@ -20,14 +20,14 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ops"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 from aeroctl.link import wire_const  # noqa: E402
 from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key, require_fw, start_real_fw  # noqa: E402
 
 HOLDS = REPO / "gains" / "sets" / "u19p06-h20.toml"
 MODEL = REPO / "gains" / "models" / "nata-1997.toml"
 RIG = REPO / "build" / "gen" / "rig_config.txt"
-PROXY = REPO / "tests" / "ops" / "pty_proxy.py"
+PROXY = Path(__file__).with_name("pty_proxy.py")
 UNPLUGGED_S = 3.0
 TRIP_HEARTBEAT = wire_const("status_t", "TRIP_HEARTBEAT")  # protocol/status_t.lcm
 

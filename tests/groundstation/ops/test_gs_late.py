@@ -2,13 +2,13 @@
 
 The client (aeroctl.ops.client) waits ``--timeout`` per try and retries with a fresh counter and
 the same seq; the firmware answers a retry of the request it executed last with the ack it
-remembered (firmware/core/link.h "Retries"; mirrored in tests/ops/fake_fw.py). So an ack later
+remembered (firmware/core/link.h "Retries"; mirrored in tests/groundstation/ops/fake_fw.py). So an ack later
 than the timeout but within the whole retry budget still succeeds with exactly one effect,
 and one later than the budget fails with one error line (exit 4). Stale acks (of earlier
 tries or requests) are ignored.
 
 Three levels: the client alone against a scripted endpoint; the verbs through the bridge to
-fake_fw.py --ack-delay; the verbs through the bridge and tests/ops/pty_proxy.py (firmware ->
+fake_fw.py --ack-delay; the verbs through the bridge and tests/groundstation/ops/pty_proxy.py (firmware ->
 ground bytes held back) to the real firmware host build.
 """
 
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ops"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ops_harness import (FAKE_FW, PY, REPO, Net, Proc, aeroctl, make_key,  # noqa: E402
                          require_fw, start_real_fw)
 
@@ -29,7 +29,7 @@ PAPER = REPO / "gains" / "sets" / "paper-19p06.toml"
 HOLDS = REPO / "gains" / "sets" / "u19p06-h20.toml"
 MODEL = REPO / "gains" / "models" / "nata-1997.toml"
 RIG = REPO / "build" / "gen" / "rig_config.txt"
-PROXY = REPO / "tests" / "ops" / "pty_proxy.py"
+PROXY = Path(__file__).with_name("pty_proxy.py")
 # per-try timeout and retries the late tests pass: a budget of 4 x 0.5 = 2 s per request
 FAST = ["--timeout", "0.5", "--retries", "3"]
 # the real firmware behind the proxy: a request is answered 1.5 s after its first try (retry at

@@ -31,7 +31,7 @@ import time
 import tty
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "groundstation"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "groundstation"))
 
 
 def say(text: str) -> None:

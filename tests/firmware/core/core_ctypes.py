@@ -2,7 +2,7 @@
 import ctypes as C
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 NS, NO = 16, 2
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[4]
 F4_BUILD = ROOT / "build" / "stm32f4"
 SELFTEST_ELF = F4_BUILD / "selftest.elf"
 FIRMWARE_ELF = F4_BUILD / "firmware.elf"

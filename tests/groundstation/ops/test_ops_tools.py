@@ -1,4 +1,4 @@
-"""Ground-station ops against the scripted fake firmware (tests/ops/fake_fw.py): bridge, signed
+"""Ground-station ops against the scripted fake firmware (tests/groundstation/ops/fake_fw.py): bridge, signed
 requests, refusals, forged/replayed commands on the bus, logger across a firmware restart.
 The same paths against the real firmware host build are in test_ops_e2e.py."""
 

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 PY = str(REPO / ".venv" / "bin" / "python")
 FW_BIN = REPO / "build" / "host" / "aeroctl-fw"
 FAKE_FW = Path(__file__).with_name("fake_fw.py")

@@ -1,8 +1,8 @@
-"""Write the libFuzzer seed corpus (tests/fuzz/corpus/) from the golden frames.
+"""Write the libFuzzer seed corpus (tests/protocol/fuzz/corpus/) from the golden frames.
 
 Mode byte 0x00 (even): the rest is a wire stream. Mode byte 0x03: the rest is a frame body
 (id | LCM) to which the harness adds a valid tag and CRC. Run from the repo root:
-``.venv/bin/python tests/fuzz/make_corpus.py``.
+``.venv/bin/python tests/protocol/fuzz/make_corpus.py``.
 """
 
 import json

@@ -1,4 +1,4 @@
-"""Fault-injection scenarios (tests/scenarios/*.toml) on the lockstep runner, checked from telemetry.
+"""Fault-injection scenarios (tests/firmware/scenarios/*.toml) on the lockstep runner, checked from telemetry.
 
 Each file is an aeroctl scenario (aeroctl.simrun.load_scenario) whose [expect] table says what
 the run's telemetry must show. Keys understood here:
