@@ -86,6 +86,10 @@ def main(argv=None) -> int:
                     help="the estimator is judged from this long after the release/arming (2)")
     ap.add_argument("--rss-growth-kib", type=int, default=None, metavar="KIB",
                     help="allowed growth of each process's RSS after the first tenth (runner 1024, link 8192)")
+    ap.add_argument("--flow-control", action="store_true",
+                    help="link: the firmware waits for the bridge instead of dropping frames when it falls "
+                         "behind (aeroctl-fw --flow-control): the run then judges the ground station's chain "
+                         "alone, and firmware time may run slower than the wall clock")
     ap.add_argument("--replot", action="store_true",
                     help="link: only draw DIR/soak.png again from a finished soak in --out")
     ap.add_argument("--release-at", type=float, default=20.0, metavar="S",

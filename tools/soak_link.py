@@ -18,7 +18,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "tests" / "groundstation" / "ops"))
 
-from ops_harness import PY, Net, Proc, aeroctl, make_key  # noqa: E402
+from ops_harness import PY, Net, Operator, Proc, make_key, plug, start_bridge_waiting  # noqa: E402
 
 from aeroctl.errors import UserError  # noqa: E402
 from aeroctl.gainset import load_gainset  # noqa: E402
@@ -35,15 +35,15 @@ N_XHAT = 16
 LINK_BIT_TX_DROPPED = 1 << wire_const("status_t", "ERRBIT_TX_DROPPED")  # protocol/status_t.lcm
 
 
-def _status(net, key) -> dict:
-    r = aeroctl(net, "status", "--json", key_file=key, timeout_s=120)
+def _status(op: Operator) -> dict:
+    r = op.run("status", "--json", timeout_s=120)
     if r.returncode != 0:
         raise UserError(f"status failed: {r.stderr.strip().splitlines()[-1] if r.stderr.strip() else r.returncode}")
     return json.loads(r.stdout)
 
 
-def _verb(net, key, *args):
-    r = aeroctl(net, *args, key_file=key, timeout_s=300)
+def _verb(op: Operator, *args):
+    r = op.run(*args, timeout_s=300)
     if r.returncode != 0:
         last = r.stderr.strip().splitlines()[-1] if r.stderr.strip() else f"exit {r.returncode}"
         raise UserError(f"aeroctl {args[0]} failed: {last}")
@@ -110,7 +110,7 @@ def soak_link(a) -> int:
     gusts = gust_plan(a)
     argv = [fw_bin, "--model", DEFAULT_MODEL, "--rig", rig_txt, "--key-file", key, "--realtime",
             "--speed", a.speed, "--ic", "0.005,0", "--release-at", rel, "--noise", "0.5,0.5", "--seed", 7,
-            "--truth", out / "truth.csv"]
+            "--truth", out / "truth.csv"] + (["--flow-control"] if a.flow_control else [])
     for g in gusts:
         argv += ["--gust", f"{rel + g['t_s']:.3f}:{g['duration_s']}:{g['peak_mps']}"]
     net = Net()
@@ -120,26 +120,30 @@ def soak_link(a) -> int:
     rss_t: list[float] = []  # wall seconds since the start, one per sampling round
     fails: list[str] = []
     t_wall0 = time.monotonic()
+    op = None
     try:
-        procs["firmware"] = fw = Proc(net, argv, out / "fw.log")
-        pty = fw.wait_for(r"link: (\S+)").group(1)
-        procs["bridge"] = br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], out / "bridge.log",
-                                    key_file=key)
-        br.wait_for("connected to")
+        # Everything in Python starts before the firmware, whose clock runs from its start:
+        # the release comes at a fixed firmware time, and the imports of a bridge, a logger and
+        # a verb each take seconds on a loaded machine. The verbs run in one operator process.
         procs["logger"] = lg = Proc(net, [PY, "-m", "aeroctl.ops.cli", "log", "--out", run_dir], out / "logger.log")
         lg.wait_for(r"log: +\d", 180)
-        _verb(net, key, "upload", "--gains", a.gains)
-        _verb(net, key, "airspeed", a.speed)
+        link = out / "link"
+        procs["bridge"] = br = start_bridge_waiting(net, link, key, out / "bridge.log")
+        op = Operator(net, key)
+        procs["firmware"] = fw = Proc(net, argv, out / "fw.log")
+        plug(link, fw.wait_for(r"link: (\S+)").group(1), br)
+        _verb(op, "upload", "--gains", a.gains)
+        _verb(op, "airspeed", a.speed)
         if a.decimation:
-            _verb(net, key, "telemetry", "--every", a.decimation)
-        st = _status(net, key)
+            _verb(op, "telemetry", "--every", a.decimation)
+        st = _status(op)
         if _fw_time(st) >= rel:
             raise UserError(f"upload took until firmware time {_fw_time(st):.1f} s, after the release at {rel} s: "
                             "raise --release-at")
-        while _fw_time(st := _status(net, key)) < rel + 0.05:
+        while _fw_time(st := _status(op)) < rel + 0.05:
             time.sleep(0.05)
-        _verb(net, key, "arm", "--gains", a.gains)
-        armed_at = _fw_time(_status(net, key))
+        _verb(op, "arm", "--gains", a.gains)
+        armed_at = _fw_time(_status(op))
         end_at = rel + a.duration
         print(f"soak: armed at firmware time {armed_at:.2f} s; running to {end_at:.0f} s", flush=True)
         next_print = time.monotonic() + 60
@@ -156,7 +160,7 @@ def soak_link(a) -> int:
             # the firmware runs at the wall clock: near the end ask its status every second
             near_end = time.monotonic() - t_wall0 > end_at - 5
             if time.monotonic() >= next_print or near_end:
-                st = _status(net, key)
+                st = _status(op)
                 if time.monotonic() >= next_print:
                     next_print = time.monotonic() + 60
                     print(f"soak: firmware time {_fw_time(st):7.1f} s, state {st['state']}, "
@@ -164,10 +168,12 @@ def soak_link(a) -> int:
                 if st["state"] != "armed" or _fw_time(st) >= end_at:
                     break
             time.sleep(1.0)
-        final = _status(net, key)
+        final = _status(op)
         if lg.stop(timeout_s=300) != 0:
             fails.append(f"logger exited {lg.p.returncode}: {lg.text().strip()[-200:]}")
     finally:
+        if op is not None:
+            op.close()
         for name in ("logger", "bridge", "firmware"):
             if name in procs:
                 procs[name].stop(timeout_s=60)

@@ -1,6 +1,10 @@
 """A 15-second version of the soak through the link (tools/soak.py --via link): aeroctl-fw in
 real time on a pty, the bridge, the logger, upload/airspeed/telemetry/arm as subprocesses; then
-judged from the LCM log and rrd against the firmware's truth file. `make soak` runs the hour."""
+judged from the LCM log and rrd against the firmware's truth file. `make soak` runs the hour.
+
+The firmware runs with --flow-control: on a loaded machine the bridge falls behind 200 frames/s
+and the firmware's outbox would overflow (frames flagged tx_dropped); waiting for it, the run
+judges what the ground station's chain (bridge, LCM, logger) does with every frame."""
 
 from __future__ import annotations
 
@@ -13,7 +17,8 @@ from aeroctl.paths import REPO_ROOT
 
 def test_short_link_soak_loses_nothing_and_tracks(tmp_path):
     r = subprocess.run([sys.executable, str(REPO_ROOT / "tools" / "soak.py"), "--via", "link", "--out", str(tmp_path),
-                        "--duration", "15", "--gusts", "2", "--release-at", "8", "--decimation", "5"],
+                        "--duration", "15", "--gusts", "2", "--release-at", "8", "--decimation", "5",
+                        "--flow-control"],
                        capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stdout + r.stderr
     fig = json.loads((tmp_path / "soak.json").read_text())

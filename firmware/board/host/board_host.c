@@ -4,6 +4,7 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <poll.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -29,6 +30,8 @@ static struct {
     struct timespec wake;            /* thread CPU time when the current step started (realtime) */
     uint32_t late_wakeups;           /* wake-ups later than a period (OS scheduling) */
     uint32_t slow_steps;             /* steps whose thread CPU time exceeded the period */
+    uint32_t flow_waits;             /* link writes that waited for the reader (flow control) */
+    uint32_t flow_timeouts;          /* ... and gave up after link_flow_control_ms */
     struct { uint32_t at, missed; } overrun[MAX_OVERRUNS];
     int n_overrun;
     int configured;
@@ -148,12 +151,37 @@ size_t board_read_link_bytes(uint8_t *buf, size_t cap)
     return n > 0 ? (size_t)n : 0;
 }
 
+static int64_t mono_ms(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (int64_t)t.tv_sec * 1000 + t.tv_nsec / 1000000;
+}
+
 size_t board_write_link_bytes(const uint8_t *buf, size_t len)
 {
     if (g.setup.link_tx_fd < 0 || len == 0) return len; /* no link: bytes go nowhere */
     ssize_t n = write(g.setup.link_tx_fd, buf, len);
-    return n > 0 ? (size_t)n : 0;
+    size_t done = n > 0 ? (size_t)n : 0;
+    if (done == len || g.setup.link_flow_control_ms <= 0) return done;
+    /* Flow control: wait for the reader. A signal (SIGTERM) ends the wait so the loop can stop. */
+    g.flow_waits++;
+    const int64_t end = mono_ms() + g.setup.link_flow_control_ms;
+    for (int64_t left = g.setup.link_flow_control_ms; done < len && left > 0; left = end - mono_ms()) {
+        struct pollfd p = {.fd = g.setup.link_tx_fd, .events = POLLOUT};
+        int r = poll(&p, 1, (int)left);
+        if (r < 0 || (r > 0 && (p.revents & (POLLERR | POLLNVAL)))) return done;
+        if (r == 0) break;
+        n = write(g.setup.link_tx_fd, buf + done, len - done);
+        if (n > 0) done += (size_t)n;
+        else if (n < 0 && errno != EAGAIN && errno != EINTR) return done;
+    }
+    if (done < len) g.flow_timeouts++;
+    return done;
 }
+
+uint32_t board_host_flow_waits(void) { return g.flow_waits; }
+uint32_t board_host_flow_timeouts(void) { return g.flow_timeouts; }
 
 uint32_t board_get_link_rx_dropped(void) { return g.rx_dropped; }
 

@@ -33,6 +33,11 @@ typedef struct {
     int link_rx_fd;          /* -1: no link */
     int link_tx_fd;
     const char *flash_path;  /* file holding the two gain slots and the replay region; NULL: RAM only */
+    /* Link flow control (as RTS/CTS on a serial line): > 0, board_write_link_bytes() waits up to
+     * this long for the reader to take the bytes, so the tick stops instead of the outbox
+     * overflowing while the reader is behind; then it gives up (the core drops and flags it as
+     * without flow control). 0: never waits (a UART without flow control). */
+    int link_flow_control_ms;
 } board_host_setup_t;
 
 /* Call before board_init(). */
@@ -53,6 +58,10 @@ void board_host_power_loss_after(int64_t bytes);
 uint32_t board_host_late_wakeups(void);
 /* Real-time pacing: steps whose thread CPU time exceeded a period (host diagnostic only). */
 uint32_t board_host_slow_steps(void);
+
+/* Link flow control: writes that had to wait for the reader, and those that gave up. */
+uint32_t board_host_flow_waits(void);
+uint32_t board_host_flow_timeouts(void);
 
 /* Last pulse written [ns] (after clamping). */
 uint32_t board_host_last_pulse_ns(void);

@@ -35,6 +35,8 @@
 
 static const char *prog = "aeroctl-fw";
 enum { MAX_GUSTS = 16 };
+/* --flow-control: how long one link write waits for the reader before the core drops frames. */
+enum { FLOW_CONTROL_MS = 2000 };
 static volatile sig_atomic_t stop_requested;
 
 static void on_signal(int sig)
@@ -92,8 +94,10 @@ static void close_truth(FILE *f, const char *path)
 static void report_host_timing(int realtime)
 {
     if (realtime)
-        fprintf(stderr, "%s: host timing: %u late wake-ups, %u steps over a period of CPU time (not firmware overruns)\n",
-                prog, (unsigned)board_host_late_wakeups(), (unsigned)board_host_slow_steps());
+        fprintf(stderr, "%s: host timing: %u late wake-ups, %u steps over a period of CPU time (not firmware overruns); "
+                        "link flow control: %u waits for the reader, %u gave up\n",
+                prog, (unsigned)board_host_late_wakeups(), (unsigned)board_host_slow_steps(),
+                (unsigned)board_host_flow_waits(), (unsigned)board_host_flow_timeouts());
 }
 
 
@@ -116,6 +120,8 @@ static void usage(FILE *f)
             "  --key-file FILE   per-rig HMAC key (64 hex digits)\n"
             "  --stdio           link on stdin/stdout instead of a pty (no path line)\n"
             "  --realtime        pace ticks to the wall clock (default: lockstep, as fast as possible)\n"
+            "  --flow-control    wait (up to %d ms a write) for the link's reader instead of dropping\n"
+            "                    frames when it falls behind, as RTS/CTS would; the tick waits with it\n"
             "  --flash FILE      gain slots and replay-floor storage file (default: RAM, lost at exit)\n"
             "  --tick-hz F       control tick (1000)\n"
             "  --speed U         tunnel airspeed [m/s] (0)\n"
@@ -126,7 +132,7 @@ static void usage(FILE *f)
             "  --noise NH,NA     encoder noise std dev [counts] (0,0); --seed N (1)\n"
             "  --gust T0:DUR:PEAK_MPS  a 1-cosine gust from T0 s (firmware time) for DUR s, up to %d\n"
             "  --truth FILE      write the true plant h, alpha (CSV) with every telemetry frame's tick\n",
-            prog, MAX_GUSTS);
+            prog, FLOW_CONTROL_MS, MAX_GUSTS);
 }
 
 int main(int argc, char **argv)
@@ -135,15 +141,15 @@ int main(int argc, char **argv)
     const char *model = NULL, *rig_path = NULL, *key_path = NULL, *flash = NULL, *truth_path = NULL;
     double noise[2] = {0, 0}, seed = 1, gust[MAX_GUSTS][3];
     int n_gust = 0;
-    int use_stdio = 0, realtime = 0, cam = 0;
+    int use_stdio = 0, realtime = 0, cam = 0, flow_control = 0;
     double tick_hz = 1000, speed = 0, ic_h = 0, ic_a = 0, release_at = 1.0, servo_hz = 0, duration = 0;
-    enum { O_MODEL = 256, O_RIG, O_KEY, O_STDIO, O_RT, O_FLASH, O_TICK, O_SPEED, O_IC, O_REL, O_CAM, O_SERVO, O_DUR, O_NOISE, O_SEED, O_GUST, O_TRUTH, O_HELP };
+    enum { O_MODEL = 256, O_RIG, O_KEY, O_STDIO, O_RT, O_FLASH, O_TICK, O_SPEED, O_IC, O_REL, O_CAM, O_SERVO, O_DUR, O_NOISE, O_SEED, O_GUST, O_TRUTH, O_FLOW, O_HELP };
     static const struct option lo[] = {
         {"model", 1, 0, O_MODEL}, {"rig", 1, 0, O_RIG}, {"key-file", 1, 0, O_KEY}, {"stdio", 0, 0, O_STDIO},
         {"realtime", 0, 0, O_RT}, {"flash", 1, 0, O_FLASH}, {"tick-hz", 1, 0, O_TICK}, {"speed", 1, 0, O_SPEED},
         {"ic", 1, 0, O_IC}, {"release-at", 1, 0, O_REL}, {"cam", 1, 0, O_CAM}, {"servo-hz", 1, 0, O_SERVO},
         {"duration", 1, 0, O_DUR}, {"noise", 1, 0, O_NOISE}, {"seed", 1, 0, O_SEED}, {"gust", 1, 0, O_GUST},
-        {"truth", 1, 0, O_TRUTH}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0}};
+        {"truth", 1, 0, O_TRUTH}, {"flow-control", 0, 0, O_FLOW}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0}};
     int c;
     opterr = 0;
     while ((c = getopt_long(argc, argv, "", lo, NULL)) != -1) {
@@ -182,6 +188,7 @@ int main(int argc, char **argv)
             n_gust++;
             break;
         case O_TRUTH: truth_path = optarg; break;
+        case O_FLOW: flow_control = 1; break;
         case O_HELP: usage(stdout); return 0;
         default: host_die("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
         }
@@ -263,7 +270,8 @@ int main(int argc, char **argv)
     board_host_setup_t setup = {
         .io = host_plant_io(plant),
         .pacing = realtime ? BOARD_HOST_REALTIME : BOARD_HOST_LOCKSTEP,
-        .link_rx_fd = rx_fd, .link_tx_fd = tx_fd, .flash_path = flash};
+        .link_rx_fd = rx_fd, .link_tx_fd = tx_fd, .flash_path = flash,
+        .link_flow_control_ms = flow_control ? FLOW_CONTROL_MS : 0};
     board_host_configure(&setup);
     board_config_t bc;
     host_board_config_from_rig(&bc, &rig, tick_hz, servo_hz);

@@ -61,6 +61,16 @@ class Net:
             e["AEROCTL_KEY_FILE"] = str(key_file)
         return e
 
+    def udp_rcvbuf_errors(self) -> int | None:
+        """UDP datagrams the kernel dropped in this network because a socket's receive buffer
+        was full (a reader that did not run in time); None without a private namespace, where
+        the host's counter mixes in every other program."""
+        if self.holder is None:
+            return None
+        lines = [ln.split() for ln in Path(f"/proc/{self.holder.pid}/net/snmp").read_text().splitlines()
+                 if ln.startswith("Udp:")]
+        return int(lines[1][lines[0].index("RcvbufErrors")])
+
     def close(self):
         if self.holder is not None:
             self.holder.kill()
@@ -108,6 +118,67 @@ def aeroctl(net: Net, *args, key_file=None, timeout_s: float = 180.0) -> subproc
                           env=net.env(key_file), preexec_fn=net.preexec(), cwd=REPO, timeout=timeout_s)
 
 
+_OPERATOR = r"""
+import contextlib, io, json, sys
+from aeroctl.ops import cli
+print("ready", flush=True)
+for line in sys.stdin:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = cli.main(json.loads(line))
+        except SystemExit as exc:
+            rc = exc.code if isinstance(exc.code, int) else 1
+    sys.__stdout__.write(json.dumps({"rc": rc, "out": out.getvalue(), "err": err.getvalue()}) + "\n")
+    sys.__stdout__.flush()
+"""
+
+
+class Operator:
+    """One Python process in the test's network that runs ops verbs in process
+    (``aeroctl.ops.cli.main(argv)``, the code of ``aeroctl VERB``) one after another: the imports
+    are paid once, so a verb takes milliseconds where starting a Python takes seconds on a
+    loaded machine (what an operator's sequence with a deadline, such as arming right after a
+    release, needs)."""
+
+    def __init__(self, net: Net, key_file=None, timeout_s: float = 180.0):
+        self.p = subprocess.Popen([PY, "-c", _OPERATOR], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                  stderr=subprocess.DEVNULL, text=True, env=net.env(key_file),
+                                  preexec_fn=net.preexec(), cwd=REPO)
+        if self._line(timeout_s) != "ready":
+            self.close()
+            raise AssertionError("the operator process did not start")
+
+    def _line(self, timeout_s: float) -> str:
+        import select
+
+        ready, _, _ = select.select([self.p.stdout], [], [], timeout_s)
+        return self.p.stdout.readline().strip() if ready else ""
+
+    def run(self, *args, timeout_s: float = 180.0) -> subprocess.CompletedProcess:
+        """One verb; a completed process as :func:`aeroctl` returns (never raises but on a hang)."""
+        import json
+
+        argv = [str(a) for a in args]
+        self.p.stdin.write(json.dumps(argv) + "\n")
+        self.p.stdin.flush()
+        line = self._line(timeout_s)
+        if not line:
+            self.close()
+            raise AssertionError(f"aeroctl {argv[0]} did not return within {timeout_s} s")
+        r = json.loads(line)
+        return subprocess.CompletedProcess(argv, r["rc"], r["out"], r["err"])
+
+    def close(self):
+        if self.p.poll() is None:
+            self.p.stdin.close()
+            try:
+                self.p.wait(10)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+
+
 def run_py(net: Net, code: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess:
     return subprocess.run([PY, "-c", code], capture_output=True, text=True, env=net.env(),
                           preexec_fn=net.preexec(), cwd=REPO, timeout=timeout_s)
@@ -146,6 +217,22 @@ def start_bridge(net: Net, pty: str, key_file: Path, log: Path) -> Proc:
     br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], log, key_file=key_file)
     br.wait_for("connected to")
     return br
+
+
+def start_bridge_waiting(net: Net, link: Path, key_file: Path, log: Path) -> Proc:
+    """``aeroctl bridge`` on ``link``, a path that does not exist yet (the bridge retries
+    opening it every 0.5 s): started before the firmware, it pays its imports while nothing
+    runs; :func:`plug` then points ``link`` at the firmware's pty."""
+    br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", link], log, key_file=key_file)
+    br.wait_for("waiting for")
+    return br
+
+
+def plug(link: Path, pty: str, bridge: Proc) -> None:
+    """Point ``link`` at ``pty`` (as a udev rule would) and wait until the bridge opened it."""
+    link.unlink(missing_ok=True)
+    link.symlink_to(pty)
+    bridge.wait_for("connected to")
 
 
 def make_key(path: Path) -> Path:
