@@ -46,12 +46,12 @@ class Channel:
         """Type name without ``_t``: the C union member and enum suffix (``gain_entry``)."""
         return self.type_name[:-2]
 
-    @property
+    @cached_property
     def msg_class(self):
         """The generated LCM Python class of this channel."""
         return getattr(import_msgs(), self.type_name)
 
-    @property
+    @cached_property
     def lcm_size(self) -> int:
         """Encoded LCM size in bytes (fingerprint included); every type is fixed-size."""
         from .messages import new_message

@@ -168,6 +168,9 @@ class FrameDecoder:
         Channels accepted ("down" on the ground station, "up" on the firmware side).
     key : bytes, optional
         Rig key; without it every signed frame is refused (``ErrorKind.AUTH``).
+    decode_messages : bool
+        False: accepted frames carry ``message=None`` and only their checked LCM bytes (the
+        bridge publishes the bytes; decoding them was ~8 us of its ~15 us per frame).
     """
 
     rx_direction: str = "down"
@@ -176,6 +179,7 @@ class FrameDecoder:
     last_counter: int = -1
     frames_ok: int = 0
     errors: dict = field(default_factory=lambda: {k: 0 for k in ErrorKind})
+    decode_messages: bool = True
 
     def __post_init__(self):
         if self.rx_direction not in DIRECTIONS:
@@ -303,7 +307,7 @@ class FrameDecoder:
             return self._count(ErrorKind.FINGERPRINT)
         if len(body) != ch.lcm_size:
             return self._count(ErrorKind.DECODE)
-        msg = cls.decode(body)
+        msg = cls.decode(body) if self.decode_messages else None
         if counter is not None:
             self.last_counter = counter
         self.frames_ok += 1

@@ -89,9 +89,20 @@ def ensure_lcm_py(out_dir: Path = LCM_PY_DIR) -> Path:
     return out_dir
 
 
-def import_msgs():
-    """Return the generated ``aeroctl_msgs`` module (generating it first if needed)."""
-    ensure_lcm_py()
-    import importlib
+_MSGS = None
 
-    return importlib.import_module(LCM_PACKAGE)
+
+def import_msgs():
+    """Return the generated ``aeroctl_msgs`` module (generating it first if needed).
+
+    The staleness check hashes every ``.lcm`` file, so it runs once per process: the bridge
+    and logger ask for message classes on every frame (issue 18: the per-frame re-hash was
+    820 of 895 us per frame).
+    """
+    global _MSGS
+    if _MSGS is None:
+        ensure_lcm_py()
+        import importlib
+
+        _MSGS = importlib.import_module(LCM_PACKAGE)
+    return _MSGS

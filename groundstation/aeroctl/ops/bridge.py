@@ -61,7 +61,7 @@ class Bridge:
         self.max_age_us = int(max_age_s * 1e6)
         self._stale_note_at = 0.0
         self.table = load_channels()
-        self.dec = FrameDecoder(rx_direction="down", table=self.table)
+        self.dec = FrameDecoder(rx_direction="down", table=self.table, decode_messages=False)
         self.log = log or (lambda text: (sys.stderr.write(f"bridge: {text}\n"), sys.stderr.flush()))
         self.q: queue.Queue = queue.Queue(maxsize=QUEUE_FRAMES)
         self.stop = threading.Event()

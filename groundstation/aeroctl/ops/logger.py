@@ -31,21 +31,72 @@ from ..link import load_channels, unpack_name
 from .bus import LcmPump, lcm_url, open_lcm
 
 FLUSH_S = 2.0
-FLUSH_ROWS = 4000
+# A batch is at most this many rows (2 s at 50k msg/s): the rrd gets few chunks (rerun keeps a
+# few hundred bytes per chunk) and the raw batch stays bounded (~15 MB).
+FLUSH_ROWS = 100_000
+# Messages LCM may queue for the logger between two handle() calls (its default is 30, which
+# lost frames at 2 kHz). At ~200 B a telemetry message this bounds the queue to ~13 MB.
+QUEUE_CAPACITY = 65536
 TLM_FIELDS = ("tick", "time_us", "y_plunge_m", "y_pitch_rad", "flap_cmd_rad", "flap_applied_rad",
               "servo_pulse_us", "safety_state", "error_bits", "trip_reason", "frames_dropped_count",
               "crc_error_count", "tick_overrun_count", "auth_failure_count")
 N_XHAT = 16
+
+# LCM primitive -> numpy type of its encoding (LCM is big-endian, packed).
+_LCM_NUMPY = {"int8_t": "i1", "int16_t": ">i2", "int32_t": ">i4", "int64_t": ">i8",
+              "float": ">f4", "double": ">f8", "byte": "u1", "boolean": "i1"}
+
+
+def lcm_dtype(cls) -> np.dtype:
+    """The numpy dtype of an LCM type's encoded bytes: the 8-byte fingerprint, then the fields
+    in order (from the generated class's ``__slots__``, ``__typenames__``, ``__dimensions__``).
+
+    Only fixed-size types of primitives have one (every type of this protocol); anything else
+    raises ``ValueError``.
+    """
+    fields = [("_fingerprint", "V8")]
+    for name, tname, dims in zip(cls.__slots__, cls.__typenames__, cls.__dimensions__):
+        base = _LCM_NUMPY.get(tname)
+        if base is None or (dims and not all(isinstance(d, int) for d in dims)):
+            raise ValueError(f"{cls.__name__}.{name}: {tname} is not a fixed-size primitive")
+        fields.append((name, base, tuple(dims)) if dims else (name, base))
+    return np.dtype(fields)
+
+
+class BatchDecoder:
+    """Decode many encoded messages of one LCM type with one ``np.frombuffer`` (0.3 us per
+    message against ~8 us for the generated ``decode``, issue 18).
+
+    ``accept(data)`` is the per-message check (size and fingerprint, what ``decode`` checks);
+    ``decode(list_of_bytes)`` returns a structured array with one record per message.
+    """
+
+    def __init__(self, cls):
+        self.dtype = lcm_dtype(cls)
+        self.size = self.dtype.itemsize
+        self.fingerprint = cls._get_packed_fingerprint()
+
+    def accept(self, data: bytes) -> bool:
+        return len(data) == self.size and data[:8] == self.fingerprint
+
+    def decode(self, blobs: list[bytes]) -> np.ndarray:
+        return np.frombuffer(b"".join(blobs), dtype=self.dtype)
 
 
 def telemetry_row(m) -> tuple:
     return tuple(getattr(m, f) for f in TLM_FIELDS) + tuple(m.xhat) + (m.n_states,)
 
 
-def telemetry_columns(rows: list[tuple]) -> dict[str, np.ndarray]:
-    """Rows of :func:`telemetry_row` -> named columns in the run-file/rrd vocabulary."""
-    a = np.array(rows, dtype=float).reshape(len(rows), len(TLM_FIELDS) + N_XHAT + 1)
-    c = {f: a[:, i] for i, f in enumerate(TLM_FIELDS)}
+def telemetry_columns(rows) -> dict[str, np.ndarray]:
+    """Telemetry -> named columns in the run-file/rrd vocabulary. ``rows`` is a list of
+    :func:`telemetry_row` tuples or a structured array from :class:`BatchDecoder`."""
+    if isinstance(rows, np.ndarray) and rows.dtype.names:
+        c = {f: rows[f].astype(float) for f in TLM_FIELDS}
+        xh = rows["xhat"].astype(float).reshape(len(rows), -1)
+    else:
+        a = np.array(rows, dtype=float).reshape(len(rows), len(TLM_FIELDS) + N_XHAT + 1)
+        c = {f: a[:, i] for i, f in enumerate(TLM_FIELDS)}
+        xh = a[:, len(TLM_FIELDS):len(TLM_FIELDS) + N_XHAT]
     cols = {
         "tick": c["tick"].astype(np.int64), "t_s": c["time_us"] / 1e6,
         "y_h_m": c["y_plunge_m"], "y_alpha_rad": c["y_pitch_rad"],
@@ -56,7 +107,7 @@ def telemetry_columns(rows: list[tuple]) -> dict[str, np.ndarray]:
         "tick_overrun_count": c["tick_overrun_count"], "auth_failure_count": c["auth_failure_count"],
     }
     for i in range(N_XHAT):
-        cols[f"xhat_{i}"] = a[:, len(TLM_FIELDS) + i]
+        cols[f"xhat_{i}"] = xh[:, i]
     return cols
 
 
@@ -112,6 +163,29 @@ class TickTracker:
         self.frames += 1
         return restart
 
+    def add_many(self, ticks: np.ndarray) -> np.ndarray:
+        """Count a batch of ticks in order (as many :meth:`add` calls, vectorised); returns
+        the indices in ``ticks`` where the sequence restarts."""
+        t = np.asarray(ticks, dtype=np.int64)
+        if len(t) == 0:
+            return np.zeros(0, dtype=np.int64)
+        prev = np.concatenate(([t[0] if self.last is None else self.last], t[:-1]))
+        d = t - prev
+        restart = d <= 0
+        if self.last is None:
+            restart[0] = False
+        steps = d[~restart & (d > 0)]
+        vals, counts = np.unique(steps, return_counts=True)
+        for v, n in zip(vals.tolist(), counts.tolist()):
+            self.steps[v] += n
+        idx = np.flatnonzero(restart)
+        self.restarts += len(idx)
+        if self.first is None:
+            self.first = int(t[0])
+        self.last = int(t[-1])
+        self.frames += len(t)
+        return idx
+
     def summary(self, decimation: int | None = None) -> dict:
         return _gaps_from_steps(self.steps, self.frames, self.restarts, decimation)
 
@@ -131,7 +205,7 @@ class TelemetryLogger:
                 raise UserError(f"{self.out / name} exists; pass --force to overwrite")
         self.url = lcm_url(url)
         self.table = load_channels()
-        self.tlm_cls = self.table.get("AEROCTL_TELEMETRY").msg_class
+        self.tlm = BatchDecoder(self.table.get("AEROCTL_TELEMETRY").msg_class)
         self.status_cls = self.table.get("AEROCTL_STATUS").msg_class
         self.lc = open_lcm(self.url)
         self.events = lcm.EventLog(str(self.out / "lcm.log"), "w", overwrite=True)
@@ -140,7 +214,7 @@ class TelemetryLogger:
         self.rrd = RrdWriter(self.out / "telemetry.rrd", recording_name=self.out.name)
         self.progress = progress
         self.counts: Counter = Counter()
-        self.rows: list[tuple] = []
+        self.raw: list[bytes] = []      # telemetry not yet decoded (decoded per batch)
         self.ticks = TickTracker()
         self.dropped_first = self.dropped_last = None
         self.dropped_total = 0
@@ -148,32 +222,45 @@ class TelemetryLogger:
         self.last_status = None
         self.decode_errors = 0
         self._stop = False
-        self.lc.subscribe("AEROCTL_.*", self._on)
+        sub = self.lc.subscribe("AEROCTL_.*", self._on)
+        sub.set_queue_capacity(QUEUE_CAPACITY)
 
     def _on(self, channel: str, data: bytes) -> None:
+        # Per message only what must be: the event log, a count and the size/fingerprint check;
+        # telemetry is decoded a batch at a time in _flush (issue 18: 50k msg/s).
         self.events.write_event(time.time_ns() // 1000, channel, data)
         self.counts[channel] += 1
-        try:
-            if channel == "AEROCTL_TELEMETRY":
-                m = self.tlm_cls.decode(data)
-                if self.ticks.add(m.tick):  # firmware restarted: counters too
-                    self.dropped_total += self.dropped_last - self.dropped_first
-                    self.dropped_first = 0
-                self.rows.append(telemetry_row(m))
-                if self.dropped_first is None:
-                    self.dropped_first = m.frames_dropped_count
-                    self.auth_first = m.auth_failure_count
-                self.dropped_last = m.frames_dropped_count
-                self.auth_last = m.auth_failure_count
-            elif channel == "AEROCTL_STATUS":
+        if channel == "AEROCTL_TELEMETRY":
+            if self.tlm.accept(data):
+                self.raw.append(data)
+            else:
+                self.decode_errors += 1
+        elif channel == "AEROCTL_STATUS":
+            try:
                 self.last_status = self.status_cls.decode(data)
-        except (ValueError, KeyError):
-            self.decode_errors += 1
+            except (ValueError, KeyError):
+                self.decode_errors += 1
 
     def _flush(self) -> None:
-        if self.rows:
-            self.rrd.write_columns(telemetry_columns(self.rows))
-            self.rows = []
+        if not self.raw:
+            return
+        rec = self.tlm.decode(self.raw)
+        self.raw = []
+        restarts = self.ticks.add_many(rec["tick"])
+        dropped = rec["frames_dropped_count"].astype(np.int64)
+        auth = rec["auth_failure_count"].astype(np.int64)
+        # Dropped-frame counters are cumulative since boot: a firmware restart starts them again.
+        start = 0
+        for r in list(restarts) + [len(rec)]:
+            if r > start:
+                if self.dropped_first is None:
+                    self.dropped_first, self.auth_first = int(dropped[start]), int(auth[start])
+                self.dropped_last, self.auth_last = int(dropped[r - 1]), int(auth[r - 1])
+            if r < len(rec):  # the restart at r: bank what the previous boot dropped
+                self.dropped_total += self.dropped_last - self.dropped_first
+                self.dropped_first = 0
+            start = r
+        self.rrd.write_columns(telemetry_columns(rec))
 
     def request_stop(self, *_):
         self._stop = True
@@ -190,13 +277,13 @@ class TelemetryLogger:
                 if not pump.handle(50):  # EINTR: the signal handler runs right after this
                     continue
                 now = time.monotonic()
-                if now >= next_flush or len(self.rows) >= FLUSH_ROWS:
+                if now >= next_flush or len(self.raw) >= FLUSH_ROWS:
                     self._flush()
                     next_flush = now + FLUSH_S
                 if self.progress and now >= next_progress:
                     next_progress = now + (1.0 if tty else 5.0)
                     line = (f"log: {now - start:6.1f} s, {sum(self.counts.values())} messages, "
-                            f"{self.ticks.frames} telemetry, tick {'-' if self.ticks.last is None else self.ticks.last}")
+                            f"{self.ticks.frames + len(self.raw)} telemetry, tick {'-' if self.ticks.last is None else self.ticks.last}")
                     sys.stderr.write(("\r" + line) if tty else line + "\n")
                     sys.stderr.flush()
                 if duration_s is not None and now - start >= duration_s:

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..runfile import Run
-from .logger import N_XHAT, telemetry_columns, telemetry_row
+from .logger import N_XHAT, BatchDecoder, telemetry_columns
 
 
 def _records(cols: dict) -> np.ndarray:
@@ -31,7 +31,7 @@ def _from_lcm_log(path: Path) -> tuple[dict, dict]:
     from ..link import load_channels, unpack_name
 
     table = load_channels()
-    tlm = table.get("AEROCTL_TELEMETRY").msg_class
+    tlm = BatchDecoder(table.get("AEROCTL_TELEMETRY").msg_class)
     st = table.get("AEROCTL_STATUS").msg_class
     rows, meta = [], {}
     try:
@@ -41,7 +41,8 @@ def _from_lcm_log(path: Path) -> tuple[dict, dict]:
     try:
         for ev in log:
             if ev.channel == "AEROCTL_TELEMETRY":
-                rows.append(telemetry_row(tlm.decode(ev.data)))
+                if tlm.accept(ev.data):
+                    rows.append(ev.data)
             elif ev.channel == "AEROCTL_STATUS":
                 s = st.decode(ev.data)
                 meta["gain_set_name"] = unpack_name(s.gain_set_name)
@@ -50,7 +51,7 @@ def _from_lcm_log(path: Path) -> tuple[dict, dict]:
         pass  # a log cut short: keep what was read
     if not rows:
         raise UserError(f"{path}: no telemetry in the LCM log")
-    return telemetry_columns(rows), meta
+    return telemetry_columns(tlm.decode(rows)), meta
 
 
 def _from_rrd(path: Path) -> dict:

@@ -40,3 +40,22 @@ def test_tracker_state_does_not_grow_with_the_run():
     for t in range(0, 10_000_000, 10):
         tr.add(t)
     assert tr.frames == 1_000_000 and len(tr.steps) == 1 and tr.summary()["gaps"] == 0
+
+
+def test_add_many_in_batches_equals_adding_one_tick_at_a_time():
+    """The logger counts ticks a decoded batch at a time (issue 18): same summary, same
+    restarts, whatever the batch boundaries."""
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        n = int(rng.integers(1, 300))
+        steps = rng.choice([1, 1, 1, 2, 5, 0, -400], size=n - 1, p=[.3, .3, .2, .08, .05, .04, .03])
+        ticks = np.concatenate([[int(rng.integers(0, 50))], steps]).cumsum()
+        one, restarts = _track(ticks)
+        many = TickTracker()
+        cuts = sorted(set(rng.integers(0, n, size=int(rng.integers(0, 5))).tolist()) | {0, n})
+        got = []
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            got += (a + many.add_many(ticks[a:b])).tolist()
+        assert many.summary() == one.summary()
+        assert got == [i for i, r in enumerate(restarts) if r]
+        assert (many.first, many.last, many.frames) == (one.first, one.last, one.frames)
