@@ -34,17 +34,17 @@ core: $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED) $(CORE_SO_FLOAT) $(CORE_SO_FIXED) ## b
 
 $(CORE_B)/opt/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CORE_CFLAGS) -O2 -g -c $< -o $@
+	$(Q)gcc $(CORE_CFLAGS) -O3 -g -c $< -o $@
 $(CORE_B)/opt/%.o: protocol/c/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CORE_CFLAGS) -O2 -g -c $< -o $@
+	$(Q)gcc $(CORE_CFLAGS) -O3 -g -c $< -o $@
 
 $(CORE_B)/pic/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CORE_CFLAGS) -O2 -fPIC -c $< -o $@
+	$(Q)gcc $(CORE_CFLAGS) -O3 -fPIC -c $< -o $@
 $(CORE_B)/pic/%.o: protocol/c/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CORE_CFLAGS) -O2 -fPIC -c $< -o $@
+	$(Q)gcc $(CORE_CFLAGS) -O3 -fPIC -c $< -o $@
 
 $(CORE_B)/san/obj/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)

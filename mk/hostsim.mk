@@ -27,7 +27,7 @@ hostsim-test: $(HOSTSIM_CTEST) $(HOSTSIM_SO) ## run the hostsim C API test (ASan
 
 $(HOSTSIM_DIR)/obj/%.o: hostsim/src/%.cpp | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)g++ $(HOSTSIM_CXXFLAGS) -O2 -c $< -o $@
+	$(Q)g++ $(HOSTSIM_CXXFLAGS) -O3 -c $< -o $@
 
 $(HOSTSIM_DIR)/san/obj/%.o: hostsim/src/%.cpp | $(SETUP)
 	@mkdir -p $(@D)

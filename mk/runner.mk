@@ -4,8 +4,8 @@
 
 HOSTB_DIR := firmware/board/host
 HOSTB_B := $(BUILD)/host/board
-HOSTB_SRCS := board_host gainfile host_glue
-HOSTB_CFLAGS := $(CSTD_FLAGS) -O2 -g -I$(CORE_DIR) -Iprotocol/c -Ifirmware/board -I$(HOSTB_DIR) -Ihostsim/include
+HOSTB_SRCS := board_host gainfile host_glue sim_metrics
+HOSTB_CFLAGS := $(CSTD_FLAGS) -O3 -g -I$(CORE_DIR) -Iprotocol/c -Ifirmware/board -I$(HOSTB_DIR) -Ihostsim/include
 HOSTB_HDRS := $(wildcard $(HOSTB_DIR)/*.h) firmware/board/board.h hostsim/include/plant.h $(CORE_HDRS)
 SIM_RUNNER := $(BUILD)/host/aeroctl-sim
 SIM_RUNNER_FIXED := $(BUILD)/host/aeroctl-sim-fixed

@@ -9,25 +9,47 @@ const char *obs_numeric_build(void)
     return "float";
 }
 
-int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[NO], float u_rad)
+/*
+ * The step for n states. Called with a compile-time n (the 12-state fast path below) the
+ * compiler unrolls every loop and keeps x^ and the accumulators in registers: on the
+ * Cortex-M4F that is ~3 instructions per multiply-accumulate instead of ~6 with the run-time
+ * trip counts. The arithmetic is the same expression in the same order for every n, so the
+ * fast path is bit-identical to the general one (-ffp-contract=off: no fused multiply-adds
+ * on any build).
+ */
+static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, const gains_entry_t *e,
+                                                            const float y[NO], float u_rad, uint16_t n)
 {
-    const uint16_t n = e->n_states;
-    if (n < 1 || n > NS) return -1;
+    /* x^ in a local copy: the compiler cannot know s->xhat is not one of e's floats, so it
+     * would reload it for every row. */
+    float x[NS];
+    for (uint16_t j = 0; j < n; j++) x[j] = s->xhat[j];
     float innov[NO];
     for (int m = 0; m < NO; m++) {
         float cx = 0.0f;
-        for (uint16_t j = 0; j < n; j++) cx += e->C[m * NS + j] * s->xhat[j];
+        for (uint16_t j = 0; j < n; j++) cx += e->C[m * NS + j] * x[j];
         innov[m] = y[m] - cx;
     }
     float xn[NS];
     for (uint16_t i = 0; i < n; i++) {
         float acc = 0.0f;
-        for (uint16_t j = 0; j < n; j++) acc += e->Phi[i * NS + j] * s->xhat[j];
+        for (uint16_t j = 0; j < n; j++) acc += e->Phi[i * NS + j] * x[j];
         acc += e->Gamma[i] * u_rad;
         for (int m = 0; m < NO; m++) acc += e->L[i * NO + m] * innov[m];
         xn[i] = acc;
     }
     for (uint16_t i = 0; i < n; i++) s->xhat[i] = xn[i];
     for (int m = 0; m < NO; m++) s->innov[m] = innov[m];
+}
+
+/* The rig's designs: 6 structural + 6 aerodynamic lag states. */
+#define OBS_FAST_N 12
+
+int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[NO], float u_rad)
+{
+    const uint16_t n = e->n_states;
+    if (n < 1 || n > NS) return -1;
+    if (n == OBS_FAST_N) obs_step_n(s, e, y, u_rad, OBS_FAST_N);
+    else obs_step_n(s, e, y, u_rad, n);
     return 0;
 }

@@ -66,7 +66,7 @@ class Scenario:
     ic_alpha_rad: float = 0.0
     duration_s: float = 10.0
     tick_hz: float = 1000.0
-    substeps: int = 4
+    substeps: int = 1
     servo_hz: float | None = None
     cam: str = "linear"
     friction: str = "coulomb"
@@ -140,8 +140,12 @@ def load_scenario(path: str | Path) -> Scenario:
 
 def runner_args(sc: Scenario, gains_bin: Path | None, out: Path, rig_txt: Path) -> list[str]:
     """The runner's command line for a scenario."""
-    exe = RUNNERS[sc.numeric]
-    a = [str(exe), "--model", sc.model, "--rig", str(rig_txt), "--out", str(out), "--duration", repr(sc.duration_s),
+    return [str(RUNNERS[sc.numeric]), "--out", str(out)] + scenario_options(sc, gains_bin, rig_txt)
+
+
+def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path) -> list[str]:
+    """The runner options of a scenario, without the executable and --out (a --batch line)."""
+    a = ["--model", sc.model, "--rig", str(rig_txt), "--duration", repr(sc.duration_s),
          "--tick-hz", repr(sc.tick_hz), "--substeps", str(sc.substeps), "--cam", sc.cam,
          "--friction", sc.friction, "--ic", f"{sc.ic_h_m!r},{sc.ic_alpha_rad!r}",
          "--seed", str(sc.seed)]
@@ -221,3 +225,105 @@ def run_scenario(sc: Scenario, out_dir: str | Path) -> tuple[Run, dict]:
     res["gains"] = None if sc.open_loop else {"file": sc.gains, "name": gs.name, "hash": gs.file_sha256}
     res["run_file"] = str(out / "run.bin")
     return run, res
+
+
+def run_batch(scenarios: list[Scenario], work_dir: str | Path | None = None,
+              on_result=None) -> list[dict]:
+    """Run many scenarios in one runner process per numeric build, without run files.
+
+    Each scenario becomes one line of the runner's ``--batch`` file; the runner keeps the
+    ticks in memory and prints, per scenario, the verdict and figures that
+    :func:`aeroctl.analysis.classify` gives for a recorded run (same keys; ``dominant_freq_hz``
+    is the mean-crossing rate of alpha), plus ``rms_h_m_last_half``,
+    ``rms_alpha_deg_last_half`` and ``ticks``. No per-tick file is written, and the process
+    start, model and gain parsing are paid once per line instead of once per run.
+
+    Parameters
+    ----------
+    scenarios : list of Scenario
+        Validated here; any mix of models, gain sets, float and fixed builds.
+    work_dir : path, optional
+        Where the gain and rig files and the batch file go (a temporary folder by default).
+    on_result : callable, optional
+        ``on_result(index, result)`` as each scenario finishes (progress bars).
+
+    Returns
+    -------
+    list of dict
+        One per scenario, in order, with ``scenario`` (its name) and ``runner_exit``.
+
+    Examples
+    --------
+    >>> res = run_batch([Scenario(speed_mps=u, ic_h_m=0.01, gains=PAPER_GAINS) for u in (12, 16)])
+    >>> [r["verdict"] for r in res]                                  # doctest: +SKIP
+    ['decayed', 'tripped']
+    """
+    import json
+    import tempfile
+
+    from .model import load_model
+    from .rigcodegen import write_rig_files
+
+    scenarios = list(scenarios)
+    if not scenarios:
+        return []
+    for sc in scenarios:
+        sc.validate()
+    tmp_ctx = tempfile.TemporaryDirectory(prefix="aeroctl-batch-") if work_dir is None else None
+    wd = Path(tmp_ctx.name if tmp_ctx else work_dir)
+    wd.mkdir(parents=True, exist_ok=True)
+    try:
+        rigs: dict[str, Path] = {}
+        gains: dict[str, Path] = {}
+        lines: dict[str, list[tuple[int, str]]] = {}
+        for i, sc in enumerate(scenarios):
+            if sc.model not in rigs:
+                load_model(sc.model)  # one-line error for a bad model file before anything runs
+                d = wd / f"rig{len(rigs)}"
+                d.mkdir(exist_ok=True)
+                rigs[sc.model] = write_rig_files(sc.model, d)[1]
+            gbin = None
+            if not sc.open_loop:
+                if sc.gains not in gains:
+                    gs = load_gainset(sc.gains)
+                    if abs(gs.tick_hz - sc.tick_hz) > 1e-9:
+                        raise UserError(f"gain set {sc.gains} was designed for {gs.tick_hz} Hz, "
+                                        f"scenario {sc.name} ticks at {sc.tick_hz} Hz")
+                    gains[sc.gains] = write_runner_gains(gs, wd / f"gains{len(gains)}.bin")
+                gbin = gains[sc.gains]
+            opts = scenario_options(sc, gbin, rigs[sc.model])
+            bad = [o for o in opts if not o or any(c.isspace() for c in o)]
+            if bad:
+                raise UserError(f"scenario {sc.name}: {bad[0]!r}: batch lines take no whitespace in "
+                                "paths or values")
+            lines.setdefault(sc.numeric, []).append((i, " ".join(opts)))
+        results: list[dict | None] = [None] * len(scenarios)
+        for numeric, rows in lines.items():
+            exe = ensure_runner(numeric)
+            bfile = wd / f"batch-{numeric}.txt"
+            bfile.write_text("".join(line + "\n" for _, line in rows))
+            proc = subprocess.Popen([str(exe), "--batch", str(bfile)], stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
+            k = 0
+            for out_line in proc.stdout:
+                if not out_line.strip():
+                    continue
+                rec = json.loads(out_line)
+                i = rows[k][0]
+                rec["scenario"] = scenarios[i].name
+                rec["runner_exit"] = rec.pop("exit_code")
+                rec.pop("name", None)
+                rec.pop("line", None)
+                results[i] = rec
+                k += 1
+                if on_result is not None:
+                    on_result(i, rec)
+            err = proc.stderr.read()
+            rc = proc.wait()
+            if rc == 2 or k != len(rows):
+                msg = (err.strip().splitlines() or [f"sim runner exited {rc}"])[-1]
+                raise UserError(msg)
+        return results  # type: ignore[return-value]
+    finally:
+        if tmp_ctx is not None:
+            tmp_ctx.cleanup()

@@ -39,6 +39,10 @@ using hostsim::Aeroelastic;
 using hostsim::RigParams;
 using hostsim::SecondOrder;
 using Vec = Eigen::Matrix<double, 14, 1>; // 12 contract states + 2 gust lag states
+// Two doubles in one SSE2/NEON register (GCC/Clang vector extension): the plunge and pitch
+// rows of the right-hand side are the same operations in the same order, so computing them
+// side by side gives the scalar code's results bit for bit at about half the instructions.
+typedef double v2d __attribute__((vector_size(16)));
 
 constexpr int kMaxDisturbances = 16;
 constexpr int kMaxFaults = 8;
@@ -69,6 +73,9 @@ struct Loads {
     double K[2][3], C[2][3], G[2][6], e[2], F[2];
     double p[2], Ap[2];    // lag poles, Jones amplitude times pole
     double F2, C22, K22;   // servo row: beta'' = F2 cmd - C22 beta' - K22 beta
+    // The same rows as columns of pairs {row 0, row 1} for deriv(), and the lag poles
+    // negated in the order of the lag states: {-p0,-p0}, {-p0,-p1}, {-p1,-p1}, {-p0,-p1}.
+    v2d Kc[3], Cc[3], Gc[6], ev, Fv, np[4];
 };
 double sgn(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }
 
@@ -85,8 +92,10 @@ struct plant {
     double ms[2][2], ms_inv[2][2];  // plunge/pitch block of M (U-free) and its inverse
     double m_flap[2];               // how beta'' enters the plunge and pitch rows (M column 2)
     double servo_rate, servo_lim;   // rate limit [rad/s], travel [rad]
+    double cam[16];                 // rig.cam_poly in a fixed array (deriv's inner loop)
+    int n_cam = 0;
     plant_config_t cfg;
-    double frame_hz = 0.0, h_sub = 0.0;
+    double frame_hz = 0.0, h_sub = 0.0;  // h_sub: the sub-step in use (integrate())
     double fc[2] = {0.0, 0.0};      // Coulomb magnitudes in use [N, N m]
     double res[2] = {0.0, 0.0};     // encoder resolutions [m, rad]
     Vec x = Vec::Zero();
@@ -111,6 +120,8 @@ struct plant {
             for (int j = 0; j < 2; ++j) { ms[i][j] = Ms(i, j); ms_inv[i][j] = Mi(i, j); }
             m_flap[i] = M(i, 2);
         }
+        n_cam = static_cast<int>(std::min<size_t>(rig.cam_poly.size(), 16));
+        for (int i = 0; i < n_cam; ++i) cam[i] = rig.cam_poly[i];
         servo_rate = rig.servo_rate_limit_rad_s;
         servo_lim = rig.servo_travel_deg * kDeg;
     }
@@ -153,6 +164,17 @@ struct plant {
             L.p[i] = so.p[i];
             L.Ap[i] = so.A[i] * so.p[i];
         }
+        for (int j = 0; j < 3; ++j) {
+            L.Kc[j] = v2d{L.K[0][j], L.K[1][j]};
+            L.Cc[j] = v2d{L.C[0][j], L.C[1][j]};
+        }
+        for (int j = 0; j < 6; ++j) L.Gc[j] = v2d{L.G[0][j], L.G[1][j]};
+        L.ev = v2d{L.e[0], L.e[1]};
+        L.Fv = v2d{L.F[0], L.F[1]};
+        L.np[0] = v2d{-L.p[0], -L.p[0]};
+        L.np[1] = v2d{-L.p[0], -L.p[1]};
+        L.np[2] = v2d{-L.p[1], -L.p[1]};
+        L.np[3] = v2d{-L.p[0], -L.p[1]};
         L.F2 = so.F(2);
         L.C22 = so.C(2, 2);
         L.K22 = so.K(2, 2);
@@ -172,12 +194,14 @@ struct plant {
         double g = 0.5 * w;
         for (int i = 0; i < 2; ++i) g += L.Ap[i] * s[12 + i];
         double r[2];
-        for (int i = 0; i < 2; ++i) {
-            const double cq = (L.C[i][0] * qd[0] + L.C[i][1] * qd[1]) + L.C[i][2] * qd[2];
-            const double kq = (L.K[i][0] * q[0] + L.K[i][1] * q[1]) + L.K[i][2] * q[2];
-            double gz = L.G[i][0] * z[0];
-            for (int j = 1; j < 6; ++j) gz += L.G[i][j] * z[j];
-            r[i] = (((L.F[i] * cmd - cq) - kq) - gz) - L.e[i] * g;
+        {   // both rows at once: r_i = (((F_i cmd - C_i qd) - K_i q) - G_i z) - e_i g
+            const v2d cq = (L.Cc[0] * qd[0] + L.Cc[1] * qd[1]) + L.Cc[2] * qd[2];
+            const v2d kq = (L.Kc[0] * q[0] + L.Kc[1] * q[1]) + L.Kc[2] * q[2];
+            v2d gz = L.Gc[0] * z[0];
+            for (int j = 1; j < 6; ++j) gz += L.Gc[j] * z[j];
+            const v2d rv = (((L.Fv * cmd - cq) - kq) - gz) - L.ev * g;
+            r[0] = rv[0];
+            r[1] = rv[1];
         }
         if (n_impulses) {
             double f_imp, m_imp;
@@ -188,7 +212,7 @@ struct plant {
         if (cfg.nonlinear_cam) {
             const double a = q[1];
             double poly = 0.0, ap = 1.0;
-            for (double c : rig.cam_poly) { poly += c * ap; ap *= a; }
+            for (int i = 0; i < n_cam; ++i) { poly += cam[i] * ap; ap *= a; }
             r[1] -= (rig.cam_k0_nm_per_rad * poly - rig.pitch_stiffness_nm_per_rad) * a;
         }
         // Servo row (M row 2 is the unit vector, so it is beta'').
@@ -225,10 +249,13 @@ struct plant {
         dx[3] = acc[0];
         dx[4] = acc[1];
         dx[5] = bdd;
-        for (int i = 0; i < 2; ++i) {
-            for (int j = 0; j < 3; ++j) dx[6 + 3 * i + j] = -L.p[i] * z[3 * i + j] + q[j];
-            dx[12 + i] = -L.p[i] * s[12 + i] + w;
-        }
+        // dx[6 + 3 i + j] = -p_i z[3 i + j] + q_j, dx[12 + i] = -p_i s[12 + i] + w, in pairs
+        const v2d l0 = L.np[0] * v2d{z[0], z[1]} + v2d{q[0], q[1]};
+        const v2d l1 = L.np[1] * v2d{z[2], z[3]} + v2d{q[2], q[0]};
+        const v2d l2 = L.np[2] * v2d{z[4], z[5]} + v2d{q[1], q[2]};
+        const v2d l3 = L.np[3] * v2d{s[12], s[13]} + w;
+        dx[6] = l0[0]; dx[7] = l0[1]; dx[8] = l1[0]; dx[9] = l1[1];
+        dx[10] = l2[0]; dx[11] = l2[1]; dx[12] = l3[0]; dx[13] = l3[1];
     }
 
     // Force needed to hold axis j still at state s (other axis in its current mode).
@@ -349,11 +376,12 @@ struct plant {
         if (fr.stuck[1]) flags |= PLANT_FLAG_STICK_PITCH;
     }
 
-    void step() {
-        flags = 0;
-        const uint64_t ns = static_cast<uint64_t>(cfg.substeps);
+    // One tick in `ns` RK4 sub-steps of h = 1 / (tick_hz ns).
+    void integrate(uint64_t ns) {
+        const double hh = 1.0 / (cfg.tick_hz * static_cast<double>(ns));
+        h_sub = hh;
         for (uint64_t n = 0; n < ns; ++n) {
-            const double t = static_cast<double>(tick * ns + n) * h_sub;
+            const double t = static_cast<double>(tick * ns + n) * hh;
             double cmd;
             if (cfg.servo_ideal) {
                 cmd = latched_cmd_rad = pending_cmd_rad;
@@ -362,7 +390,6 @@ struct plant {
                 cmd = latched_cmd_rad;
             }
             decide_friction(t, cmd);
-            const double hh = h_sub;
             // RK4 over the 14 states (same arithmetic as the Eigen expressions it replaces:
             // x + (h/2) k1, ..., x + h/6 (((k1 + 2 k2) + 2 k3) + k4)).
             double *xs = x.data();
@@ -378,6 +405,44 @@ struct plant {
             for (int i = 0; i < 14; ++i)
                 xs[i] = xs[i] + h6 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i]);
             after_substep(t + hh, cmd);
+        }
+    }
+
+    // A friction event in this tick: an axis with Coulomb friction reversed, stuck or broke
+    // away (its sliding direction or stuck state differs from the tick's start).
+    bool friction_event(const Vec &x0, const Friction &f0) const {
+        for (int j = 0; j < 2; ++j)
+            if (fc[j] > 0.0 && (fr.stuck[j] != f0.stuck[j] || sgn(x(3 + j)) != sgn(x0(3 + j))))
+                return true;
+        return false;
+    }
+
+    // Sub-steps of a tick that holds a friction event (issue 18): the default is one RK4 step
+    // per tick (4 before), accurate to ~1e-9 m on smooth motion, but the Coulomb force's sign
+    // is frozen over a sub-step, so a reversal is only resolved to a sub-step. Such a tick is
+    // redone from its start with `substeps * kFrictionRefine` sub-steps, the resolution the
+    // friction tests were written for, at the cost of a few ticks per reversal.
+    static constexpr uint64_t kFrictionRefine = 4;
+
+    void step() {
+        flags = 0;
+        const uint64_t ns = static_cast<uint64_t>(cfg.substeps);
+        if (fc[0] > 0.0 || fc[1] > 0.0) {
+            const Vec x0 = x;
+            const Friction f0 = fr;
+            const double latched0 = latched_cmd_rad;
+            const uint64_t frame0 = next_frame;
+            integrate(ns);
+            if (friction_event(x0, f0)) {
+                x = x0;
+                fr = f0;
+                latched_cmd_rad = latched0;
+                next_frame = frame0;
+                flags = 0;
+                integrate(ns * kFrictionRefine);
+            }
+        } else {
+            integrate(ns);
         }
         ++tick;
         latched_flags |= flags;
@@ -401,7 +466,7 @@ plant_config_t plant_config_default(void) {
     plant_config_t c;
     std::memset(&c, 0, sizeof c);
     c.tick_hz = 1000.0;
-    c.substeps = 4;
+    c.substeps = 1;
     c.pwm_frame_hz = 0.0;
     c.servo_ideal = 0;
     c.nonlinear_cam = 0;

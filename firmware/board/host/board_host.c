@@ -81,7 +81,7 @@ static int flash_open(const char *path)
     if (!path) return 0;
     int fd = open(path, O_RDWR | O_CREAT, 0644);
     if (fd < 0) return -BOARD_ERR_FLASH;
-    if (flash_load(fd, &g.flash[0][0], sizeof g.flash, 0) != 0 ||
+    if (flash_load(fd, (uint8_t *)g.flash, sizeof g.flash, 0) != 0 ||
         flash_load(fd, g.replay, sizeof g.replay, (off_t)BOARD_HOST_REPLAY_OFFSET) != 0) {
         close(fd);
         return -BOARD_ERR_FLASH;

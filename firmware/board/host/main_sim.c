@@ -15,6 +15,7 @@
 #include "host_glue.h"
 #include "gainfile.h"
 #include "plant.h"
+#include "sim_metrics.h"
 
 /*
  * One process, one tick loop, exactly the firmware's: board_wait_tick(), encoders from hostsim,
@@ -29,6 +30,11 @@
  * the same tick. Everything is recorded from the release on (t_s >= 0).
  *
  * Output: <out>/run.bin, the fixed-record file read by aeroctl.runfile (one record per tick).
+ *
+ * Batch mode (--batch FILE, issue 18): many scenarios in one process, one line of FILE each
+ * (the same options, after those on the command line), no run file: each scenario's verdict
+ * and figures (sim_metrics.h, the keys of aeroctl.analysis.classify) as one JSON line on
+ * stdout, in order. aeroctl.simrun.run_batch() is the Python side.
  */
 
 #define MAX_FAULTS 16
@@ -39,7 +45,8 @@ static const char *prog = "aeroctl-sim";
 
 
 typedef struct {
-    const char *model, *rig, *gains, *out, *flash;
+    const char *model, *rig, *gains, *out, *flash, *name;
+    int batch;                /* a line of --batch: no --out, no run file, metrics on stdout */
     double duration_s, tick_hz, servo_hz, preroll_s;
     int substeps, open_loop, cam_nonlinear, friction, stops, decimation;
     double ic_h, ic_alpha;
@@ -93,7 +100,7 @@ static void usage(FILE *f)
             "  --ic H,ALPHA        initial plunge [m] and pitch [rad] at release (default 0,0)\n"
             "  --preroll S         time before release: boot, upload, hand displacement (0.5)\n"
             "  --tick-hz F         firmware tick and plant step rate (1000)\n"
-            "  --substeps N        RK4 sub-steps per tick (4)\n"
+            "  --substeps N        RK4 sub-steps per tick (1; 4 reproduces runs before issue 18)\n"
             "  --servo-hz F        PWM frame rate 50..333 (model file)\n"
             "  --cam linear|nonlinear, --friction none|coulomb, --no-stops\n"
             "  --noise NH,NA       encoder noise std dev [counts]; --seed N\n"
@@ -108,17 +115,25 @@ static void usage(FILE *f)
             "  --power-loss-after BYTES  from the save tick on (from boot without --save-at), cut power\n"
             "                      after BYTES bytes of gain-slot writes (erase = 1): exit status 75\n"
             "  --boot-from-flash   upload nothing; print 'boot: rc=N NAME set=S entries=N hash=H crc32=C'\n"
-            "                      for the set app_init loaded from --flash (--gains not needed)\n",
+            "                      for the set app_init loaded from --flash (--gains not needed)\n"
+            "  --batch FILE        run every line of FILE ('-': stdin) as one scenario: the line's options\n"
+            "                      follow those of the command line (whitespace-separated, no quoting);\n"
+            "                      '#' lines and empty lines are skipped. No run file: one JSON line per\n"
+            "                      scenario on stdout (verdict, settling time, peaks, trip) in order.\n"
+            "                      Not with --out, --flash, --save-at, --power-loss-after, --boot-from-flash\n"
+            "  --name TEXT         the scenario's name in its batch JSON line\n",
             prog);
 }
 
-static void parse(int argc, char **argv, opts_t *o)
+static void parse(int argc, char **argv, opts_t *o, int batch)
 {
     memset(o, 0, sizeof *o);
+    o->batch = batch;
+    optind = 0; /* glibc: start a fresh scan (batch mode parses once per line) */
     o->duration_s = 10.0;
     o->tick_hz = 1000.0;
     o->preroll_s = 0.5;
-    o->substeps = 4;
+    o->substeps = 1;
     o->friction = 1;
     o->stops = 1;
     o->decimation = 1;
@@ -129,7 +144,7 @@ static void parse(int argc, char **argv, opts_t *o)
     enum { O_MODEL = 256, O_RIG, O_GAINS, O_OUT, O_DUR, O_SPEED, O_PROFILE, O_PSTEPS, O_IC, O_PREROLL,
            O_TICK, O_SUB, O_SERVO, O_CAM, O_FRIC, O_NOSTOP, O_NOISE, O_SEED, O_GLITCH, O_DROP,
            O_GUST, O_IMP, O_OVR, O_SILENT, O_FLASH, O_DEC, O_OPEN, O_HELP,
-           O_SAVE, O_PLOSS, O_BOOTFLASH };
+           O_SAVE, O_PLOSS, O_BOOTFLASH, O_BATCH, O_NAME };
     static const struct option lo[] = {
         {"model", 1, 0, O_MODEL}, {"rig", 1, 0, O_RIG}, {"gains", 1, 0, O_GAINS}, {"out", 1, 0, O_OUT},
         {"duration", 1, 0, O_DUR}, {"speed", 1, 0, O_SPEED}, {"profile", 1, 0, O_PROFILE},
@@ -141,7 +156,7 @@ static void parse(int argc, char **argv, opts_t *o)
         {"overrun", 1, 0, O_OVR}, {"gs-silent-at", 1, 0, O_SILENT}, {"flash", 1, 0, O_FLASH},
         {"decimation", 1, 0, O_DEC}, {"open-loop", 0, 0, O_OPEN}, {"help", 0, 0, O_HELP},
         {"save-at", 1, 0, O_SAVE}, {"power-loss-after", 1, 0, O_PLOSS},
-        {"boot-from-flash", 0, 0, O_BOOTFLASH},
+        {"boot-from-flash", 0, 0, O_BOOTFLASH}, {"batch", 1, 0, O_BATCH}, {"name", 1, 0, O_NAME},
         {0, 0, 0, 0}};
     int c;
     double v[4];
@@ -246,6 +261,8 @@ static void parse(int argc, char **argv, opts_t *o)
             break;
         }
         case O_BOOTFLASH: o->boot_from_flash = 1; break;
+        case O_BATCH: host_die("--batch: give it once, on the command line"); break;
+        case O_NAME: o->name = optarg; break;
         case O_HELP: usage(stdout); exit(0);
         default: host_die("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
         }
@@ -253,7 +270,12 @@ static void parse(int argc, char **argv, opts_t *o)
     if (optind < argc) host_die("unexpected argument '%s' (see --help)", argv[optind]);
     if (!o->model) host_die("--model FILE is required");
     if (!o->rig) host_die("--rig FILE is required (python -m aeroctl.rigcodegen MODEL DIR)");
-    if (!o->out) host_die("--out DIR is required");
+    if (batch) {
+        if (o->out || o->flash || isfinite(o->save_at_s) || o->power_loss_bytes >= 0 || o->boot_from_flash)
+            host_die("--batch: no --out, --flash, --save-at, --power-loss-after or --boot-from-flash");
+    } else if (!o->out) {
+        host_die("--out DIR is required");
+    }
     if (!o->gains && !o->open_loop && !o->boot_from_flash)
         host_die("--gains FILE is required unless --open-loop or --boot-from-flash");
     if (o->boot_from_flash && o->gains) host_die("--boot-from-flash: no --gains (nothing is uploaded)");
@@ -369,12 +391,10 @@ static double profile_at(const opts_t *o, double t)
     return o->prof_u[o->n_prof - 1];
 }
 
-int main(int argc, char **argv)
+/* One scenario: the run file under o->out, or (batch) its figures into *mt. Returns the exit code. */
+static int run(const opts_t *op, sim_metrics_t *mt)
 {
-    host_set_prog(prog);
-    opts_t o;
-    parse(argc, argv, &o);
-
+    opts_t o = *op;
     static gains_set_t gset;
     char gname[GAINS_NAME_LEN + 1] = "";
     if (o.gains) {
@@ -475,26 +495,32 @@ int main(int argc, char **argv)
     }
     if (o.power_loss_bytes >= 0 && !isfinite(o.save_at_s)) board_host_power_loss_after(o.power_loss_bytes);
 
-    if (mkdir(o.out, 0755) != 0 && errno != EEXIST) host_die("--out %s: %s", o.out, strerror(errno));
-    char path[4096], tmp[4096];
-    snprintf(path, sizeof path, "%s/run.bin", o.out);
-    snprintf(tmp, sizeof tmp, "%s/run.bin.part", o.out);
-    runfile_t rf = {.f = fopen(tmp, "wb")};
-    if (!rf.f) host_die("cannot write %s: %s", tmp, strerror(errno));
-    /* One record is ~300 B per tick: a 1 MiB buffer turns 750 write calls per 10 s into 3. */
-    static char rf_buf[1 << 20];
-    setvbuf(rf.f, rf_buf, _IOFBF, sizeof rf_buf);
+    char path[4096] = "", tmp[4096] = "";
+    runfile_t rf = {.f = NULL};
     const int n_xhat = o.gains ? gset.entry[0].n_states
                        : gains_active(&as.gains)->n_entries ? gains_active(&as.gains)->entry[0].n_states
                                                             : PLANT_N_STATES;
-    write_header(rf.f, &o, n_xhat, gname);
-
     const long total = pre_ticks + lround(o.duration_s * o.tick_hz);
+    if (mt) {
+        if (sim_metrics_init(mt, 1.0 / o.tick_hz, (size_t)(total - pre_ticks)) != 0) host_die("out of memory");
+    } else {
+        if (mkdir(o.out, 0755) != 0 && errno != EEXIST) host_die("--out %s: %s", o.out, strerror(errno));
+        snprintf(path, sizeof path, "%s/run.bin", o.out);
+        snprintf(tmp, sizeof tmp, "%s/run.bin.part", o.out);
+        rf.f = fopen(tmp, "wb");
+        if (!rf.f) host_die("cannot write %s: %s", tmp, strerror(errno));
+        /* One record is ~300 B per tick: a 1 MiB buffer turns 750 write calls per 10 s into 3. */
+        static char rf_buf[1 << 20];
+        setvbuf(rf.f, rf_buf, _IOFBF, sizeof rf_buf);
+        write_header(rf.f, &o, n_xhat, gname);
+    }
+
     const long hb_every = lround(0.1 * o.tick_hz);
     const long hold_ticks = lround(0.8 * pre_ticks);
     int upload_next = 0, committed = 0, armed_sent = 0, save_sent = 0;
     uint32_t seq = 0;
     float cmd_airspeed = -1.0f;
+    double flap_applied = 0.0; /* batch: the latest telemetry's beta after servo shaping */
     int exit_code = 0;
     for (long k = 0; k < total; k++) {
         app_cmd_t cmds[APP_MAX_CMDS_PER_TICK];
@@ -582,7 +608,16 @@ int main(int argc, char **argv)
         (void)board_write_servo_pulse_ns(pulse_ns);
         if (plant_step(plant) != 0) host_die("plant_step failed");
 
-        if (k >= pre_ticks && out.telemetry_ready) {
+        if (mt && k >= pre_ticks) {
+            double x[PLANT_N_STATES];
+            plant_get_state(plant, x);
+            const uint32_t fl = plant_get_flags(plant);
+            if (out.telemetry_ready) flap_applied = out.tlm.beta_applied_rad;
+            if (sim_metrics_add(mt, t_rel, x[0], x[1], flap_applied, as.safety.mode == SAFETY_FAULT,
+                                (int)as.safety.trip, (fl & PLANT_FLAG_STALL) != 0,
+                                (fl & (PLANT_FLAG_STOP_PLUNGE | PLANT_FLAG_STOP_PITCH)) != 0))
+                host_die("out of memory");
+        } else if (k >= pre_ticks && out.telemetry_ready) {
             const app_telemetry_t *t = &out.tlm;
             double x[PLANT_N_STATES];
             plant_get_state(plant, x);
@@ -618,9 +653,115 @@ int main(int argc, char **argv)
             if (fwrite(rf.rec, 1, rf.len, rf.f) != rf.len) host_die("write %s: %s", tmp, strerror(errno));
         }
     }
-    if (fclose(rf.f) != 0) host_die("write %s: %s", tmp, strerror(errno));
-    if (rename(tmp, path) != 0) host_die("rename %s: %s", tmp, strerror(errno));
     plant_destroy(plant);
-    printf("%s\n", path);
+    if (rf.f) {
+        if (fclose(rf.f) != 0) host_die("write %s: %s", tmp, strerror(errno));
+        if (rename(tmp, path) != 0) host_die("rename %s: %s", tmp, strerror(errno));
+        printf("%s\n", path);
+    }
     return exit_code;
+}
+
+/* ---- batch mode -------------------------------------------------------------------------- */
+
+#define BATCH_MAX_ARGS 512
+
+/* argv of one batch line: the command line's options (without --batch FILE), then the line's
+ * whitespace-separated words (written into `line`). Returns argc. */
+static int batch_argv(int argc, char **argv, char *line, char **out)
+{
+    int n = 0;
+    out[n++] = argv[0];
+    for (int i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--batch")) { i++; continue; }
+        if (!strncmp(argv[i], "--batch=", 8)) continue;
+        if (n == BATCH_MAX_ARGS - 1) host_die("too many options");
+        out[n++] = argv[i];
+    }
+    for (char *save = NULL, *w = strtok_r(line, " \t\r\n", &save); w; w = strtok_r(NULL, " \t\r\n", &save)) {
+        if (n == BATCH_MAX_ARGS - 1) host_die("too many options");
+        out[n++] = w;
+    }
+    out[n] = NULL;
+    return n;
+}
+
+static int batch_main(int argc, char **argv, const char *file)
+{
+    FILE *in = strcmp(file, "-") ? fopen(file, "r") : stdin;
+    if (!in) host_die("--batch %s: %s", file, strerror(errno));
+    /* Read every line first and check each one's options, so a bad line 50 stops the batch
+     * before line 1 runs; then run them in order. */
+    size_t n_lines = 0, cap = 0;
+    char **lines = NULL, *buf = NULL;
+    size_t blen = 0;
+    ssize_t got;
+    int *line_no = NULL, no = 0;
+    while ((got = getline(&buf, &blen, in)) >= 0) {
+        no++;
+        const char *p = buf + strspn(buf, " \t\r\n");
+        if (!*p || *p == '#') continue;
+        if (n_lines == cap) {
+            cap = cap ? 2 * cap : 64;
+            char **nl = realloc(lines, cap * sizeof *nl);
+            int *nn = realloc(line_no, cap * sizeof *nn);
+            if (!nl || !nn) host_die("out of memory");
+            lines = nl;
+            line_no = nn;
+        }
+        lines[n_lines] = strdup(buf);
+        if (!lines[n_lines]) host_die("out of memory");
+        line_no[n_lines++] = no;
+    }
+    free(buf);
+    if (in != stdin) fclose(in);
+    if (n_lines == 0) host_die("--batch %s: no scenario lines", file);
+    static char *av[BATCH_MAX_ARGS];
+    char label[128];
+    opts_t o;
+    for (size_t i = 0; i < n_lines; i++) {
+        char *copy = strdup(lines[i]);
+        if (!copy) host_die("out of memory");
+        snprintf(label, sizeof label, "%s: --batch %s line %d", prog, file, line_no[i]);
+        host_set_prog(label);
+        parse(batch_argv(argc, argv, copy, av), av, &o, 1);
+        free(copy);
+    }
+    int worst = 0;
+    sim_metrics_t mt;
+    const char *trip_names[SAFETY_TRIP_COUNT];
+    for (int i = 0; i < SAFETY_TRIP_COUNT; i++) trip_names[i] = safety_trip_names[i];
+    for (size_t i = 0; i < n_lines; i++) {
+        snprintf(label, sizeof label, "%s: --batch %s line %d", prog, file, line_no[i]);
+        host_set_prog(label);
+        parse(batch_argv(argc, argv, lines[i], av), av, &o, 1);
+        int rc = run(&o, &mt);
+        if (rc > worst) worst = rc;
+        printf("{\"line\": %d, \"name\": ", line_no[i]);
+        json_str(stdout, o.name ? o.name : "");
+        printf(", \"exit_code\": %d, ", rc);
+        sim_metrics_print_json(stdout, &mt, trip_names, SAFETY_TRIP_COUNT);
+        printf("}\n");
+        fflush(stdout);
+        sim_metrics_free(&mt);
+        free(lines[i]);
+    }
+    free(lines);
+    free(line_no);
+    return worst;
+}
+
+int main(int argc, char **argv)
+{
+    host_set_prog(prog);
+    for (int i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--help")) break;
+        if (!strcmp(argv[i], "--batch")) {
+            if (i + 1 >= argc) host_die("--batch needs a FILE (or '-')");
+            return batch_main(argc, argv, argv[i + 1]);
+        }
+    }
+    opts_t o;
+    parse(argc, argv, &o, 0);
+    return run(&o, NULL);
 }

@@ -1,0 +1,223 @@
+/* sim_metrics.c: aeroctl.analysis.classify() over ticks kept in memory (the runner's batch mode). */
+#include "sim_metrics.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define SIM_PI 3.14159265358979323846
+#define H_RES_M 1e-5                    /* classify()'s defaults: one count of each encoder */
+#define ALPHA_RES_RAD (2.0 * SIM_PI / 10000.0)
+#define MAX_WINDOWS 4096
+
+int sim_metrics_init(sim_metrics_t *m, double tick_s, size_t n_hint)
+{
+    memset(m, 0, sizeof *m);
+    m->tick_s = tick_s;
+    m->cap = n_hint ? n_hint : 1024;
+    m->h_m = malloc(m->cap * sizeof *m->h_m);
+    m->alpha_rad = malloc(m->cap * sizeof *m->alpha_rad);
+    m->flap_rad = malloc(m->cap * sizeof *m->flap_rad);
+    if (!m->h_m || !m->alpha_rad || !m->flap_rad) {
+        sim_metrics_free(m);
+        return -1;
+    }
+    return 0;
+}
+
+void sim_metrics_free(sim_metrics_t *m)
+{
+    free(m->h_m);
+    free(m->alpha_rad);
+    free(m->flap_rad);
+    m->h_m = m->alpha_rad = m->flap_rad = NULL;
+    m->n = m->cap = 0;
+}
+
+static int grow(double **p, size_t cap)
+{
+    double *q = realloc(*p, cap * sizeof *q);
+    if (!q) return -1;
+    *p = q;
+    return 0;
+}
+
+int sim_metrics_add(sim_metrics_t *m, double t_s, double h_m, double alpha_rad, double flap_rad,
+                    int fault, int trip_code, int stall, int stop)
+{
+    if (m->n == m->cap) {
+        size_t cap = 2 * m->cap;
+        if (grow(&m->h_m, cap) || grow(&m->alpha_rad, cap) || grow(&m->flap_rad, cap)) return -1;
+        m->cap = cap;
+    }
+    m->h_m[m->n] = h_m;
+    m->alpha_rad[m->n] = alpha_rad;
+    m->flap_rad[m->n] = flap_rad;
+    m->n++;
+    if (fault && !m->tripped) {
+        m->tripped = 1;
+        m->trip_code = trip_code;
+        m->trip_time_s = t_s;
+    }
+    m->stall |= stall;
+    m->stop |= stop;
+    return 0;
+}
+
+static double max_abs(const double *x, size_t n)
+{
+    double v = 0.0;
+    for (size_t i = 0; i < n; i++) v = fmax(v, fabs(x[i]));
+    return v;
+}
+
+static double mean(const double *x, size_t n)
+{
+    double s = 0.0;
+    for (size_t i = 0; i < n; i++) s += x[i];
+    return n ? s / (double)n : 0.0;
+}
+
+/* analysis.window_peaks: peak |x - mean| (times scale) in consecutive windows ending at the last
+ * sample; returns how many were written to env. */
+static size_t window_peaks(const double *x, size_t n, double dt, double window_s, double scale, double *env)
+{
+    if (n < 2) return 0;
+    long w = lrint(nearbyint(window_s / dt));
+    size_t len = (size_t)(w < 2 ? 2 : w);
+    size_t k = n / len;
+    if (k == 0) {
+        double mu = mean(x, n), v = 0.0;
+        for (size_t i = 0; i < n; i++) v = fmax(v, fabs(x[i] - mu));
+        env[0] = v * scale;
+        return 1;
+    }
+    if (k > MAX_WINDOWS) k = MAX_WINDOWS; /* the newest windows: every use looks at the end */
+    const double *seg = x + (n - k * len);
+    for (size_t i = 0; i < k; i++) {
+        const double *s = seg + i * len;
+        double mu = mean(s, len), v = 0.0;
+        for (size_t j = 0; j < len; j++) v = fmax(v, fabs(s[j] - mu));
+        env[i] = v * scale;
+    }
+    return k;
+}
+
+/* Mean-crossing rate of x over its last half [Hz]; < 0 when undefined (as classify's None). */
+static double crossing_freq(const double *x, size_t n, double dt)
+{
+    const double *half = x + n / 2;
+    size_t m = n - n / 2;
+    if (m < 16) return -1.0;
+    double mu = mean(half, m);
+    int prev = 0;
+    size_t crossings = 0;
+    for (size_t i = 0; i < m; i++) {
+        double y = half[i] - mu;
+        int s = y > 0.0 ? 1 : (y < 0.0 ? -1 : 0);
+        if (s && prev && s != prev) crossings++;
+        if (s) prev = s;
+    }
+    if (crossings == 0) return -1.0;
+    return 0.5 * (double)crossings / ((double)m * dt);
+}
+
+static void json_num(FILE *f, const char *key, double v, int first)
+{
+    fprintf(f, "%s\"%s\": ", first ? "" : ", ", key);
+    if (isfinite(v)) fprintf(f, "%.17g", v);
+    else fputs("null", f);
+}
+
+void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *trip_names, int n_trip_names)
+{
+    static double env_a[MAX_WINDOWS], env_h[MAX_WINDOWS], env_all[MAX_WINDOWS], env_allh[MAX_WINDOWS];
+    const size_t n = m->n;
+    const double dt = m->tick_s, deg = 180.0 / SIM_PI;
+    const double mh = max_abs(m->h_m, n), ma = max_abs(m->alpha_rad, n);
+
+    /* settling: first time after which |h| < 5 % max|h| and |alpha| < 5 % max|alpha| for good */
+    double settling = NAN;
+    {
+        size_t last = n;
+        for (size_t i = n; i-- > 0;) {
+            if ((mh > 0 && fabs(m->h_m[i]) >= 0.05 * mh) || (ma > 0 && fabs(m->alpha_rad[i]) >= 0.05 * ma)) {
+                last = i;
+                break;
+            }
+        }
+        if (last == n) settling = n ? 0.0 : NAN;
+        else if (last + 1 < n) settling = (double)(last + 1) * dt;
+    }
+    const double t_end = n ? (double)(n - 1) * dt : 0.0;
+    double fdom = crossing_freq(m->alpha_rad, n, dt);
+    const double f_env = fdom > 0 ? fdom : 2.0;
+    const double win = fmax(0.25, 1.0 / fmax(f_env, 0.1));
+    size_t quarter = n - n / 4, half = n / 2;
+    size_t na = window_peaks(m->alpha_rad + quarter, n - quarter, dt, win, 1.0, env_a);
+    size_t nh = window_peaks(m->h_m + quarter, n - quarter, dt, win, 1.0, env_h);
+    size_t nall = window_peaks(m->alpha_rad + half, n - half, dt, win, 1.0 / ALPHA_RES_RAD, env_all);
+    size_t nallh = window_peaks(m->h_m + half, n - half, dt, win, 1.0 / H_RES_M, env_allh);
+
+    int growing = 0;
+    {
+        const double *envs[2] = {env_all, env_allh};
+        const size_t ns[2] = {nall, nallh};
+        const double peaks[2] = {ma / ALPHA_RES_RAD, mh / H_RES_M};
+        for (int i = 0; i < 2; i++) {
+            const double *e = envs[i];
+            size_t k = ns[i];
+            if (k >= 3 && e[k - 1] > 1.1 * e[k - 3] && e[k - 1] > fmax(3.0, 0.25 * peaks[i])) growing = 1;
+        }
+    }
+    int steady = 0;
+    {
+        const double *envs[2] = {env_a, env_h};
+        const size_t ns[2] = {na, nh};
+        const double res[2] = {ALPHA_RES_RAD, H_RES_M};
+        for (int i = 0; i < 2; i++) {
+            size_t k = ns[i];
+            if (k < 2) continue;
+            double mu = mean(envs[i], k);
+            if (!(mu > 2 * res[i])) continue;
+            int all = 1;
+            for (size_t j = 0; j < k; j++) all &= fabs(envs[i][j] - mu) <= 0.1 * mu;
+            if (all) steady = 1;
+        }
+    }
+    int settled = isfinite(settling) && settling < t_end;
+    const char *verdict = m->tripped ? "tripped"
+                          : (m->stop || m->stall || growing) ? "diverged"
+                          : settled ? "decayed"
+                          : steady ? "lco" : "decaying";
+
+    fprintf(f, "\"verdict\": \"%s\"", verdict);
+    json_num(f, "duration_s", t_end, 0);
+    json_num(f, "ticks", (double)n, 0);
+    json_num(f, "settling_time_s", settling, 0);
+    json_num(f, "max_abs_h_m", mh, 0);
+    json_num(f, "max_abs_alpha_deg", ma * deg, 0);
+    json_num(f, "max_abs_flap_deg", max_abs(m->flap_rad, n) * deg, 0);
+    json_num(f, "dominant_freq_hz", fdom > 0 ? fdom : NAN, 0);
+    json_num(f, "final_amplitude_h_m", nh ? env_h[nh - 1] : 0.0, 0);
+    json_num(f, "final_amplitude_alpha_deg", na ? env_a[na - 1] * deg : 0.0, 0);
+    {   /* RMS over the last half: the size of what is left (sub-count hunting included) */
+        double sh = 0.0, sa = 0.0;
+        for (size_t i = half; i < n; i++) {
+            sh += m->h_m[i] * m->h_m[i];
+            sa += m->alpha_rad[i] * m->alpha_rad[i];
+        }
+        size_t k = n - half;
+        json_num(f, "rms_h_m_last_half", k ? sqrt(sh / (double)k) : 0.0, 0);
+        json_num(f, "rms_alpha_deg_last_half", k ? sqrt(sa / (double)k) * deg : 0.0, 0);
+    }
+    if (m->tripped) {
+        const char *name = m->trip_code >= 0 && m->trip_code < n_trip_names ? trip_names[m->trip_code] : "?";
+        fprintf(f, ", \"tripped\": {\"reason_code\": %d, \"reason\": \"%s\", \"time_s\": %.17g}",
+                m->trip_code, name, m->trip_time_s);
+    } else {
+        fputs(", \"tripped\": null", f);
+    }
+    fprintf(f, ", \"stall_reached\": %s, \"stop_reached\": %s", m->stall ? "true" : "false",
+            m->stop ? "true" : "false");
+}

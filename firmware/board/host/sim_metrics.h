@@ -1,0 +1,35 @@
+/* sim_metrics.h: a run's verdict and figures from its ticks, in memory (the runner's batch mode). */
+#ifndef AEROCTL_SIM_METRICS_H
+#define AEROCTL_SIM_METRICS_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+
+/*
+ * The runner's --batch mode reports, per scenario, what aeroctl.analysis.classify() reports for
+ * a recorded run (the same keys and the same rules: groundstation/aeroctl/analysis.py), computed
+ * from the ticks kept in memory instead of a run file. One difference: dominant_freq_hz is the
+ * mean-crossing rate of alpha over the last half of the run (classify takes the FFT peak), which
+ * agrees for the single-mode motions the verdicts are about; it only sets the envelope window.
+ */
+typedef struct {
+    double tick_s;
+    size_t n, cap;
+    double *h_m, *alpha_rad, *flap_rad;
+    int tripped;            /* the safety machine latched a fault */
+    int trip_code;
+    double trip_time_s;
+    int stall, stop;
+} sim_metrics_t;
+
+/* Start a run of ticks `tick_s` apart; n_hint ticks are expected (0 = unknown). 0 or -1 (memory). */
+int sim_metrics_init(sim_metrics_t *m, double tick_s, size_t n_hint);
+/* One recorded tick. fault: the safety state is the fault state (trip_code its reason). */
+int sim_metrics_add(sim_metrics_t *m, double t_s, double h_m, double alpha_rad, double flap_rad,
+                    int fault, int trip_code, int stall, int stop);
+/* Print the figures as one JSON object's members (no braces), trip names indexed by code. */
+void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *trip_names, int n_trip_names);
+void sim_metrics_free(sim_metrics_t *m);
+
+#endif
