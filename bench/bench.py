@@ -36,8 +36,15 @@ MODEL = REPO / "gains" / "models" / "nata-1997.toml"
 # benchmark closed loop is the same single point at 19.06 m/s with plunge normalised by 0.02 m,
 # which holds it (gains/sets/u19p06-h20.toml, written by aeroctl design).
 GAINS = REPO / "gains" / "sets" / "u19p06-h20.toml"
-TICK_COST = REPO / "tests" / "firmware" / "board" / "stm32f4" / "tick_cost.json"
+TICK_ELFS = (BUILD / "stm32f4" / "tickcost.elf", BUILD / "stm32f4" / "tickcost-fixed.elf")
+PLUGIN = BUILD / "qemu-plugin" / "insn_window.so"
 PAPER = dict(speed=19.06, ic="0.01,0", cam="nonlinear", duration=10.0)
+# Issue 18's runner scenario: 60 s closed loop at 20 m/s, nonlinear cam, float build.
+TARGET = dict(speed=20.0, ic="0.01,0", cam="nonlinear", duration=60.0)
+TARGETS = {"runner_rtf": 3000, "ratio_runner_over_numpy": 500, "arm_float_armed": 1500,
+           "arm_fixed_armed": 2000, "arm_float_worst_with_link": 3000, "telemetry_hz": 1000,
+           "log_ingest_hz": 50000}
+H_COUNT_M = 1e-5
 
 
 def med(xs):
@@ -73,14 +80,16 @@ def rig_file(tmp):
     return _RIG["txt"]
 
 
-def runner_argv(out, gains_bin, duration, speed=PAPER["speed"], substeps=4, model=MODEL,
+def runner_argv(out, gains_bin, duration, speed=PAPER["speed"], substeps=None, model=MODEL,
                 ic=PAPER["ic"], cam=PAPER["cam"], extra=()):
     # The rig text carries only firmware-side constants (servo calibration, encoder scales),
     # which the Monte-Carlo model edits leave alone, so one file serves every run.
     rig = _RIG.get("txt")
     a = [str(RUNNER), "--model", str(model)] + (["--rig", rig] if rig else [])
-    a += ["--out", str(out), "--duration", repr(duration),
-         "--speed", repr(speed), "--ic", ic, "--cam", cam, "--substeps", str(substeps)]
+    a += ["--duration", repr(duration), "--speed", repr(speed), "--ic", ic, "--cam", cam]
+    a += ["--batch", str(out)] if str(out).endswith(".batch") else ["--out", str(out)]
+    if substeps is not None:
+        a += ["--substeps", str(substeps)]
     a += ["--gains", str(gains_bin)] if gains_bin else ["--open-loop"]
     return a + list(extra)
 
@@ -146,85 +155,105 @@ def numpy_loop(seconds, ctl, rig):
     return x
 
 
-def control_linear(seconds, ctl, rig):
-    """python-control forced_response of the linearised discrete closed loop (plant ZOH at
-    1 kHz + observer + u = -K x^), 24 states, from the same initial plunge."""
-    import control
-    from aeroctl.closedloop import discretize_zoh
-    from aeroctl.model import state_space
-    A, B, C, _ = state_space(rig, PAPER["speed"])
-    Pp, Gp = discretize_zoh(A, B, 1e-3)
-    Phi, Gam, L, Cc, K = ctl["Phi"], ctl["Gamma"], ctl["L"], ctl["C"], ctl["K"]
-    n = A.shape[0]
-    top = np.hstack([Pp, -Gp @ K])
-    bot = np.hstack([L @ C, Phi - Gam @ K - L @ Cc])
-    sys_cl = control.ss(np.vstack([top, bot]), np.zeros((2 * n, 1)), np.eye(2 * n)[:2], 0, 1e-3)
-    T = np.arange(int(round(seconds / 1e-3)) + 1) * 1e-3
-    x0 = np.zeros(2 * n)
-    x0[0] = 0.01
-    return control.forced_response(sys_cl, T, 0.0, X0=x0).outputs
+def _target_argv(out, gains_bin, substeps=None, ic=TARGET["ic"], duration=TARGET["duration"]):
+    return runner_argv(out, gains_bin, duration, speed=TARGET["speed"], ic=ic, cam=TARGET["cam"],
+                       substeps=substeps)
+
+
+def _callgrind_instructions_per_tick(argv, ticks):
+    """x86 instructions per runner tick under callgrind (load-independent), or None."""
+    import shutil
+    if not shutil.which("valgrind"):
+        return None
+    with tempfile.TemporaryDirectory() as td:
+        r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={td}/cg"] + argv,
+                           capture_output=True, text=True)
+        m = re.search(r"Collected\s*:\s*(\d+)", r.stderr)
+        return int(m.group(1)) / ticks if m else None
+
+
+def _agreement(tmp, gains_bin):
+    """The runner's default (1 RK4 sub-step) against the runner as it was (4 sub-steps, which
+    --substeps 4 reproduces bit for bit), and the chaos floor: the old runner against itself
+    with the release moved by 1e-13 m. Max |dh| in encoder counts, over the transient (first
+    3 s, the wing above a few counts) and over the whole 60 s."""
+    from aeroctl.runfile import read_run
+    runs = {}
+    for name, sub, ic in (("new", None, TARGET["ic"]), ("old", 4, TARGET["ic"]),
+                          ("old_perturbed", 4, "0.0100000000001,0")):
+        run_child(_target_argv(tmp / f"agree_{name}", gains_bin, substeps=sub, ic=ic))
+        r = read_run(tmp / f"agree_{name}" / "run.bin")
+        runs[name] = (np.asarray(r["t_s"]), np.asarray(r["h_m"]), np.asarray(r["alpha_rad"]))
+    t = runs["old"][0]
+    early = t < 3.0
+    a_count = 2 * math.pi / 10000
+
+    def diff(a, b):
+        dh = np.abs(runs[a][1] - runs[b][1])
+        da = np.abs(runs[a][2] - runs[b][2])
+        return {"transient_max_dh_counts": float(dh[early].max() / H_COUNT_M),
+                "transient_max_dalpha_counts": float(da[early].max() / a_count),
+                "run_max_dh_counts": float(dh.max() / H_COUNT_M),
+                "run_max_dalpha_counts": float(da.max() / a_count)}
+    hunting = t > 10.0
+    return {"new_vs_old": diff("new", "old"), "chaos_floor_old_vs_old_perturbed_1e-13m": diff("old", "old_perturbed"),
+            "rms_h_counts_after_10s": {k: float(np.sqrt(np.mean(v[1][hunting] ** 2)) / H_COUNT_M)
+                                       for k, v in runs.items()},
+            "note": "after ~5 s the closed loop hunts inside one count and its trajectory is chaotic: "
+                    "a 1e-13 m change of the release moves it as much as the integrator change"}
 
 
 def bench_sim_speed(tmp, gains_bin, reps, quick):
     from aeroctl.model import load_model
     rig = load_model(MODEL)
     ctl = closed_loop_arrays()
-    d = PAPER["duration"]
-    r = [run_child(runner_argv(tmp / "paper", gains_bin, d)) for _ in range(reps)]
-    runner_wall, runner_cpu = med([w for w, _ in r]), med([c for _, c in r])
+    d = TARGET["duration"]
+    one = tmp / "one.batch"
+    one.write_text("--name target\n")
+    ten = tmp / "ten.batch"
+    ten.write_text("--name target\n" * 10)
+    # the runner as it is: run file, batch (one scenario), batch of 10 (start paid once);
+    # and as it was (4 RK4 sub-steps per tick, the same binary), in the same run
+    rf = [run_child(_target_argv(tmp / "target", gains_bin)) for _ in range(reps)]
+    b1 = [run_child(_target_argv(one, gains_bin))[1] for _ in range(reps)]
+    b10 = [run_child(_target_argv(ten, gains_bin))[1] / 10 for _ in range(max(3, reps // 2))]
+    old = [run_child(_target_argv(tmp / "target_old", gains_bin, substeps=4))[1] for _ in range(max(3, reps // 2))]
+    runner_wall, runner_cpu = med([w for w, _ in rf]), med([c for _, c in rf])
+    batch_cpu, batch10_cpu, old_cpu = med(b1), med(b10), med(old)
     np_s = 0.2 if quick else 1.0
     tn = []
     for _ in range(max(3, reps // 2)):
         t0 = time.process_time()
         numpy_loop(np_s, ctl, rig)
         tn.append((time.process_time() - t0) / np_s)
-    tc = []
-    for _ in range(reps):
-        t0 = time.process_time()
-        control_linear(d, ctl, rig)
-        tc.append((time.process_time() - t0) / d)
-    numpy_cpu_per_s, ctl_cpu_per_s = med(tn), med(tc)
-    # Sub-step scaling on the runner itself (closed loop), and the plant/observer micro costs.
-    sub = {}
-    for ns in (1, 2, 4, 8, 16):
-        sub[ns] = med([run_child(runner_argv(tmp / f"ss{ns}", gains_bin, d, substeps=ns))[1]
-                       for _ in range(max(3, reps // 2))]) / d
-    # Fixed cost of one runner process: exec, dynamic linking, model/gain/rig parsing, gain
-    # upload and the shortest pre-roll (200 ticks) with a 1-tick run.
+    numpy_cpu_per_s = med(tn)
     startup = med([run_child(runner_argv(tmp / "start", gains_bin, 0.001,
                                          extra=["--preroll", "0.2"]))[1] for _ in range(reps)])
     micro = json.loads(subprocess.run([str(COST_HOST), str(MODEL), str(reps)], check=True,
                                       capture_output=True, text=True).stdout)
-    # Where a runner tick goes: plant (4 sub-steps), observer+feedback, the rest (firmware
-    # tick bookkeeping, run-file record, process start).
-    plant_ns = micro["plant_step_ns"]["4"]
-    obs_ns = micro["obs_feedback_ns"]["12"]
-    tick_ns = runner_cpu / (d * 1000) * 1e9
-    slope = np.polyfit(list(sub), [v * 1e9 / 1000 for v in sub.values()], 1)
+    ticks = int(round((10.0 + 0.5) * 1000))
+    ipt_new = _callgrind_instructions_per_tick(
+        _target_argv(one, gains_bin, duration=10.0), ticks)
+    ipt_old = _callgrind_instructions_per_tick(
+        _target_argv(tmp / "cg_old", gains_bin, substeps=4, duration=10.0), ticks)
     return {
-        "scenario": "paper: 19.06 m/s, 0.01 m plunge release, nonlinear cam, Coulomb friction "
-                    "on, servo limits and 50 Hz frames, quantised encoders, 1 kHz tick, 4 RK4 "
-                    "sub-steps, 10 s, closed loop with " + str(GAINS.relative_to(REPO)),
+        "scenario": "issue 18: 20 m/s, 0.01 m plunge release, nonlinear cam, Coulomb friction "
+                    "(model magnitudes), servo limits and 50 Hz frames, quantised encoders, 1 kHz "
+                    "tick, 60 s, closed loop with " + str(GAINS.relative_to(REPO)) + ", float build",
         "runner_cpu_s": runner_cpu, "runner_wall_s": runner_wall,
         "runner_rtf_cpu": d / runner_cpu, "runner_rtf_wall": d / runner_wall,
+        "batch_rtf_cpu": d / batch_cpu, "batch10_rtf_cpu_per_scenario": d / batch10_cpu,
+        "before_rtf_cpu_4_substeps_run_file": d / old_cpu,
+        "speedup_batch_over_before": old_cpu / batch_cpu,
         "numpy_loop_rtf": 1.0 / numpy_cpu_per_s,
-        "control_forced_response_rtf": 1.0 / ctl_cpu_per_s,
-        "ratio_runner_over_numpy": numpy_cpu_per_s * d / runner_cpu,
-        "ratio_runner_over_control": ctl_cpu_per_s * d / runner_cpu,
-        "targets": {"runner_rtf": 2000, "ratio_runner_over_numpy": 300},
-        "runner_cpu_per_tick_ns_vs_substeps": {str(k): v * 1e6 for k, v in sub.items()},
-        "runner_cost_per_substep_ns": float(slope[0]),
-        "runner_cost_fixed_per_tick_ns": float(slope[1]),
+        "ratio_runner_over_numpy": numpy_cpu_per_s * d / batch_cpu,
+        "ratio_run_file_runner_over_numpy": numpy_cpu_per_s * d / runner_cpu,
+        "targets": {"runner_rtf": TARGETS["runner_rtf"], "ratio_runner_over_numpy": TARGETS["ratio_runner_over_numpy"]},
         "runner_startup_cpu_s": startup,
-        "runner_startup_share_of_10s_run": startup / runner_cpu,
-        "runner_rtf_cpu_without_startup": d / max(runner_cpu - startup, 1e-9),
+        "x86_instructions_per_tick_callgrind": {"now_batch": ipt_new, "before_4_substeps_run_file": ipt_old},
         "plant_step_ns_vs_substeps": micro["plant_step_ns"],
         "obs_feedback_ns_vs_states": micro["obs_feedback_ns"],
-        "obs_cost_ratio_16_over_8": micro["obs_feedback_ns"]["16"] / micro["obs_feedback_ns"]["8"],
-        "obs_cost_ratio_12_over_8": micro["obs_feedback_ns"]["12"] / micro["obs_feedback_ns"]["8"],
-        "tick_breakdown_fraction": {"plant_4_substeps": plant_ns / tick_ns,
-                                    "observer_feedback": obs_ns / tick_ns,
-                                    "rest": 1 - (plant_ns + obs_ns) / tick_ns},
+        "agreement": _agreement(tmp, gains_bin),
     }
 
 
@@ -263,40 +292,24 @@ def flutter_search(tmp, workers, tol=0.02):
     return 0.5 * (lo + hi), runs
 
 
-def _mc_eval(args):
-    i, out, gains_bin, params = args
-    text = MODEL.read_text()
-    for key, v in params.items():
-        if key.startswith("_"):
-            continue
-        text = re.sub(rf"^{key}\s*=.*$", f"{key} = {v!r}", text, count=1, flags=re.M)
-    model = Path(out).with_suffix(".toml")
-    Path(out).mkdir(parents=True, exist_ok=True)
-    model.write_text(text)
-    n = params["_noise"]
-    run_child(runner_argv(out, gains_bin, 5.0, model=model,
-                          extra=["--noise", f"{n!r},{n!r}", "--seed", str(i + 1)]))
-    from aeroctl.analysis import classify
-    from aeroctl.runfile import read_run
-    return classify(read_run(Path(out) / "run.bin")).get("verdict", "?")
-
-
-def monte_carlo(tmp, gains_bin, n_runs, workers, seed=9):
-    from aeroctl.model import load_model
-    rig = load_model(MODEL)
-    rng = np.random.default_rng(seed)
-    base = {"pitch_inertia_kg_m2": rig.I_alpha, "pitch_stiffness_nm_per_rad": rig.k_alpha,
-            "plunge_damping_kg_per_s": rig.c_h, "pitch_damping_kg_m2_per_s": rig.c_alpha}
-    jobs = []
-    for i in range(n_runs):
-        p = {k: float(v * rng.uniform(0.9, 1.1)) for k, v in base.items()}
-        p["_noise"] = float(rng.uniform(0.0, 1.0))  # encoder noise std [counts]
-        jobs.append((i, str(tmp / f"mc{workers}_{i}"), str(gains_bin), p))
+def monte_carlo(tmp, n_runs, workers, seed=9):
+    """`aeroctl montecarlo`'s engine: n_runs at 19.06 m/s from 10 mm, +-10 % on I_alpha,
+    k_alpha, c_h, c_alpha, encoder noise 0..1 count, 5 s each, on `workers` runner processes.
+    Returns (wall s, CPU s of the runner processes, verdicts)."""
+    from aeroctl.campaign import Spread, montecarlo_scenarios, run_campaign
+    from aeroctl.simrun import Scenario
+    base = Scenario(model=str(MODEL), gains=str(GAINS), cam="nonlinear", duration_s=5.0, speed_mps=0.0)
+    spreads = [Spread(k, 0.1) for k in ("pitch_inertia_kg_m2", "pitch_stiffness_nm_per_rad",
+                                        "plunge_damping_kg_per_s", "pitch_damping_kg_m2_per_s")]
+    draws = montecarlo_scenarios(base, n_runs, (19.06, 19.06), (0.01, 0.01), spreads, (0.0, 1.0), seed,
+                                 tmp / f"mc{workers}")
+    c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(workers) as ex:
-        verdicts = list(ex.map(_mc_eval, jobs))
+    res = run_campaign([sc for sc, _ in draws], workers=workers, progress=False)
     wall = time.perf_counter() - t0
-    return wall, verdicts
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (c1.ru_utime + c1.ru_stime) - (c0.ru_utime + c0.ru_stime)
+    return wall, cpu, [r["verdict"] for r in res]
 
 
 def bench_sweeps(tmp, gains_bin, quick):
@@ -311,45 +324,45 @@ def bench_sweeps(tmp, gains_bin, quick):
                              "runs": runs, "wall_s": w2, "runs_per_s_wall": runs / w2,
                              "run": "6 s open loop, linear cam, no friction/stops"}
     n = 40 if quick else 200
-    w1, _ = monte_carlo(tmp, gains_bin, max(10, n // 10), 1)
-    w2, verdicts = monte_carlo(tmp, gains_bin, n, 2)
-    rps1, rps2 = max(10, n // 10) / w1, n / w2
+    w1, c1, _ = monte_carlo(tmp, n, 1)
+    w2, c2, verdicts = monte_carlo(tmp, n, 2)
+    rps1, rps2 = n / w1, n / w2
     counts = {v: verdicts.count(v) for v in sorted(set(verdicts))}
     out["monte_carlo"] = {"runs": n, "wall_s": w2, "runs_per_s_wall_2_workers": rps2,
                           "runs_per_s_wall_1_worker": rps1, "speedup_2_over_1": rps2 / rps1,
-                          "verdicts": counts,
+                          "runner_cpu_s_per_run": c2 / n, "simulated_s_per_cpu_s": 5.0 * n / c2,
+                          "verdicts": counts, "engine": "aeroctl.campaign.run_campaign (aeroctl montecarlo)",
                           "run": "5 s closed loop at 19.06 m/s, ±10 % on I_alpha, k_alpha, "
-                                 "c_h, c_alpha, encoder noise 0..1 count"}
+                                 "c_h, c_alpha, encoder noise 0..1 count; the same runs on 1 and 2 workers"}
     return out
 
 
 # ------------------------------------------------------------------------- 3. tick cost
 def bench_tick_cost():
+    """ARM instructions per armed control tick, measured now: the tick-cost images in QEMU with
+    the counting plugin (tools/qemu-plugin/tick_cost.py, what `make tick-cost` runs)."""
     n, m = 12, 2
     macs = {"Phi_xhat": n * n, "Gamma_u": n, "C_xhat": m * n, "L_e": n * m, "K_xhat": n}
     total = sum(macs.values())
     floor = 2 * total  # one MAC and one coefficient load each (x^ and e stay in registers)
     d = {"mac_count": macs, "mac_total": total, "floor_instructions": floor,
-         "floor_rule": "1 instruction per multiply-accumulate + 1 load per matrix coefficient"}
-    if TICK_COST.exists():
-        try:
-            tc = json.loads(TICK_COST.read_text())
-        except ValueError:
-            d["status"] = f"pending: {TICK_COST.relative_to(REPO)} is not JSON"
-            return d
-        d["source"] = str(TICK_COST.relative_to(REPO))
-        d["how_measured"] = tc.get("how", "")
-        # {"builds": {"float": {"armed_median": N, "disarmed_median": N, ...}, "fixed": ...}}
-        for build, b in (tc.get("builds") or {}).items():
-            if not isinstance(b, dict) or not isinstance(b.get("armed_median"), (int, float)):
-                continue
-            d.setdefault("instructions_per_tick", {})[build] = {
-                k: b[k] for k in ("armed_median", "armed_min", "armed_max", "disarmed_median")
-                if isinstance(b.get(k), (int, float))}
-            d.setdefault("ratio_over_floor", {})[build] = b["armed_median"] / floor
-        d["status"] = "measured" if "ratio_over_floor" in d else "measured (no builds.*.armed_median)"
-    else:
-        d["status"] = "pending: tests/firmware/board/stm32f4/tick_cost.json not there (make tick-cost)"
+         "floor_rule": "1 instruction per multiply-accumulate + 1 load per matrix coefficient",
+         "targets": {"float_armed": TARGETS["arm_float_armed"], "fixed_armed": TARGETS["arm_fixed_armed"],
+                     "float_worst_with_telemetry_and_link": TARGETS["arm_float_worst_with_link"]}}
+    sys.path.insert(0, str(REPO / "tools" / "qemu-plugin"))
+    try:
+        import tick_cost as tc
+        for build, elf in (("float", TICK_ELFS[0]), ("fixed", TICK_ELFS[1])):
+            if not elf.exists() or not PLUGIN.exists():
+                raise tc.TickCostError(f"{elf.relative_to(REPO)} or the plugin not built (make tick-cost)")
+            sm = tc.summarize(tc.measure(elf, PLUGIN))
+            d.setdefault("instructions_per_tick", {})[build] = sm
+            d.setdefault("ratio_over_floor", {})[build] = sm["armed_median"] / floor
+        d["status"] = "measured in this run (QEMU netduinoplus2, insn_window plugin)"
+    except Exception as exc:  # report, do not hide: the bench still prints the rest
+        d["status"] = f"not measured: {type(exc).__name__}: {exc}"
+    d["worst_with_telemetry_and_link"] = ("not measured: the tick-cost window is app_step; the "
+                                          "telemetry frame encode and the link layer run outside it")
     return d
 
 
@@ -381,6 +394,8 @@ def bench_link(reps):
     out = {"telemetry_payload_bytes": payload, "telemetry_wire_bytes": wire,
            "overhead_ratio_wire_over_payload": wire / payload,
            "max_telemetry_hz_921600": max_rate,
+           "baud_needed_for_1khz_8n1": wire * 10 * 1000,
+           "max_telemetry_hz_by_baud": {str(b): b / 10 / wire for b in (921600, 2000000, 3000000)},
            "encode_frames_per_s": med(enc), "decode_frames_per_s": med(dec),
            "decoded_ok": len(got) == n,
            "ratio_decode_over_link_rate": med(dec) / max_rate}
@@ -448,63 +463,85 @@ def bench_design(reps):
 
 
 # ------------------------------------------------------------------------------- report
+def _met(value, target, higher_is_better=True):
+    if value is None:
+        return "not measured"
+    ok = value >= target if higher_is_better else value <= target
+    return "met" if ok else f"MISSED ({value / target:.2f}x the target)"
+
+
 def table(res):
     s = res["sim_speed"]
+    ag = s["agreement"]
+    ipt = s["x86_instructions_per_tick_callgrind"]
     rows = [
-        ("1 runner real-time factor (CPU)", f"{s['runner_rtf_cpu']:.0f}x", "target >= 2000x"),
-        ("1 runner real-time factor (wall)", f"{s['runner_rtf_wall']:.0f}x", ""),
-        ("1 numpy RK4 loop real-time factor", f"{s['numpy_loop_rtf']:.2f}x", ""),
-        ("1 python-control forced_response RTF", f"{s['control_forced_response_rtf']:.0f}x", "linear, 24 st."),
-        ("1 runner / numpy loop", f"{s['ratio_runner_over_numpy']:.0f}x", "target >= 300x"),
-        ("1 runner / python-control", f"{s['ratio_runner_over_control']:.1f}x", ""),
-        ("1 runner ns per RK4 sub-step", f"{s['runner_cost_per_substep_ns']:.0f}", "slope 1..16"),
-        ("1 runner ns per tick, fixed part", f"{s['runner_cost_fixed_per_tick_ns']:.0f}", "intercept"),
-        ("1 runner process start (CPU)", f"{s['runner_startup_cpu_s'] * 1e3:.2f} ms",
-         f"{s['runner_startup_share_of_10s_run']:.0%} of the 10 s run"),
-        ("1 runner RTF without the start", f"{s['runner_rtf_cpu_without_startup']:.0f}x", ""),
-        ("1 observer+fb 12/8, 16/8 states", f"{s['obs_cost_ratio_12_over_8']:.2f}, "
-         f"{s['obs_cost_ratio_16_over_8']:.2f}", "n^2: 2.25, 4.0"),
-        ("1 tick share: plant / obs / rest", "{:.0%} / {:.0%} / {:.0%}".format(
-            *s["tick_breakdown_fraction"].values()), ""),
+        ("1 runner RTF, batch (CPU)", f"{s['batch_rtf_cpu']:.0f}x", ">= 3000x", _met(s["batch_rtf_cpu"], 3000)),
+        ("1 runner RTF, batch of 10, per run", f"{s['batch10_rtf_cpu_per_scenario']:.0f}x", "", ""),
+        ("1 runner RTF, run file (CPU, wall)", f"{s['runner_rtf_cpu']:.0f}x ({s['runner_rtf_wall']:.0f}x)",
+         "", "18 MB run file"),
+        ("1 runner RTF before (4 sub-steps, file)", f"{s['before_rtf_cpu_4_substeps_run_file']:.0f}x", "",
+         f"batch is {s['speedup_batch_over_before']:.1f}x it"),
+        ("1 x86 instructions per tick (callgrind)",
+         f"{ipt['now_batch']:.0f}" if ipt["now_batch"] else "-",
+         f"before {ipt['before_4_substeps_run_file']:.0f}" if ipt["before_4_substeps_run_file"] else "", "load-independent"),
+        ("1 runner / numpy loop", f"{s['ratio_runner_over_numpy']:.0f}x", ">= 500x", _met(s["ratio_runner_over_numpy"], 500)),
+        ("1 new vs old, transient max |dh|", f"{ag['new_vs_old']['transient_max_dh_counts']:.2g} counts",
+         "<< 1 count", _met(ag["new_vs_old"]["transient_max_dh_counts"], 0.01, False)),
+        ("1 new vs old, 60 s max |dh|", f"{ag['new_vs_old']['run_max_dh_counts']:.2g} counts", "",
+         f"chaos floor {ag['chaos_floor_old_vs_old_perturbed_1e-13m']['run_max_dh_counts']:.2g} (1e-13 m)"),
+        ("1 runner process start (CPU)", f"{s['runner_startup_cpu_s'] * 1e3:.2f} ms", "", ""),
     ]
     sw = res.get("sweeps")
     if sw:
         f, m = sw["flutter_search"], sw["monte_carlo"]
         rows += [
             ("2 flutter search: speed (linear model)", f"{f['speed_mps']:.2f} ({f['linear_model_speed_mps']:.2f}) m/s",
-             f"{f['runs']} runs"),
-            ("2 flutter search runs/s (2 workers)", f"{f['runs_per_s_wall']:.1f}", "wall"),
-            ("2 Monte Carlo runs/s (2 workers)", f"{m['runs_per_s_wall_2_workers']:.1f}", f"{m['runs']} runs"),
-            ("2 Monte Carlo speed-up 2 vs 1 worker", f"{m['speedup_2_over_1']:.2f}x", "bound 2.0"),
+             "", f"{f['runs']} runs"),
+            ("2 Monte Carlo runs/s (2 workers, wall)", f"{m['runs_per_s_wall_2_workers']:.1f}", "",
+             f"{m['runs']} runs: " + ", ".join(f"{k} {v}" for k, v in m["verdicts"].items())),
+            ("2 Monte Carlo speed-up 2 vs 1 worker", f"{m['speedup_2_over_1']:.2f}x", "bound 2.0", "same runs"),
+            ("2 Monte Carlo simulated s per CPU s", f"{m['simulated_s_per_cpu_s']:.0f}", "", "incl. process starts"),
         ]
     t = res["tick_cost"]
-    rows.append(("3 ARM instructions per tick / floor",
-                 ", ".join(f"{k} {v:.1f}x" for k, v in t.get("ratio_over_floor", {}).items()) or "pending",
-                 f"floor {t['floor_instructions']}"))
+    ipt_arm = t.get("instructions_per_tick", {})
+    for build, target in (("float", 1500), ("fixed", 2000)):
+        v = ipt_arm.get(build, {}).get("armed_median")
+        rows.append((f"3 ARM armed tick, {build} (median)", f"{v}" if v else "-", f"<= {target}",
+                     _met(v, target, False) if v else t["status"][:40]))
+    rows.append(("3 ARM worst tick + telemetry + link", "-", "<= 3000", "not measured"))
     ln = res["link"]
     rows += [
-        ("4 telemetry wire / payload bytes", f"{ln['telemetry_wire_bytes']} / {ln['telemetry_payload_bytes']}"
-         f" = {ln['overhead_ratio_wire_over_payload']:.3f}", ""),
-        ("4 max telemetry rate at 921600 baud", f"{ln['max_telemetry_hz_921600']:.0f} Hz", "8N1"),
-        ("4 Python decode / link frame rate", f"{ln['ratio_decode_over_link_rate']:.1f}x", ""),
+        ("4 telemetry frame wire / payload B", f"{ln['telemetry_wire_bytes']} / {ln['telemetry_payload_bytes']}", "", ""),
+        ("4 telemetry rate at 921600 Bd", f"{ln['max_telemetry_hz_921600']:.0f} Hz", ">= 1000 Hz",
+         _met(ln["max_telemetry_hz_921600"], 1000)),
+        ("4 telemetry rate at 2 Mbaud", f"{ln['max_telemetry_hz_by_baud']['2000000']:.0f} Hz", ">= 1000 Hz",
+         _met(ln["max_telemetry_hz_by_baud"]["2000000"], 1000)),
+        ("4 Python decode / link frame rate", f"{ln['ratio_decode_over_link_rate']:.1f}x", "", ""),
     ]
-    if "rrd_ratio_batched_over_per_sample" in ln:
-        rows += [("4 rerun batched / per-sample log", f"{ln['rrd_ratio_batched_over_per_sample']:.0f}x", ""),
-                 ("4 rerun per-sample rate / 1 kHz", f"{ln['rrd_ratio_per_sample_over_1khz']:.1f}x", "")]
     bl = ln.get("bridge_logger", {})
     if "sustained_lossless_hz" in bl:
-        rows.append(("4 bridge + logger lossless msgs/s", f"{bl['sustained_lossless_hz']:.0f} Hz",
-                     f"{bl['ratio_over_full_tick_rate']:.1f}x the 1 kHz tick (pty flood)"))
-    else:
-        rows.append(("4 bridge + logger", str(bl.get("status", "pending")), ""))
+        rows.append(("4 bridge + logger lossless msgs/s", f"{bl['sustained_lossless_hz']:.0f} Hz", ">= 1000",
+                     _met(bl["sustained_lossless_hz"], 1000)))
+    li = ln.get("log_ingest", {})
+    if "sustained_lossless_hz" in li:
+        growth = max((r.get("rss_anon_growth_kib", 0) for r in li["runs"]), default=0)
+        rows.append(("5 aeroctl log lossless msgs/s (offered)", f"{li['sustained_lossless_hz']:.0f}", ">= 50000",
+                     _met(li["sustained_lossless_hz"], 50000)))
+        cap = li.get("logger_capacity_msgs_per_cpu_s")
+        rows.append(("5 aeroctl log msgs per CPU second", f"{cap:.0f}" if cap else "-", ">= 50000",
+                     _met(cap, 50000) + " (lossless floods; load-independent)" if cap else "not measured"))
+        last = li["runs"][-1] if li["runs"] else {}
+        rows.append(("5 last flood: got / sent", f"{last.get('received', 0)} / {last.get('sent', 0)}",
+                     "", f"offered {last.get('offered_hz', 0):.0f}/s, publisher kept {last.get('achieved_hz', 0):.0f}/s"))
+        rows.append(("5 logger RssAnon growth (max)", f"{growth / 1024:.1f} MiB", "flat", ""))
     d = res["design"]
-    rows += [("5 flutter sweep (CPU)", f"{d['flutter_sweep_cpu_s']:.2f} s",
+    rows += [("6 flutter sweep (CPU)", f"{d['flutter_sweep_cpu_s']:.2f} s", "",
               f"{d['flutter_sweep_over_bare_eig_grid']:.2f}x bare eig grid"),
-             ("5 20-point schedule design (CPU)", f"{d['schedule_20_points_cpu_s']:.2f} s",
+             ("6 20-point schedule design (CPU)", f"{d['schedule_20_points_cpu_s']:.2f} s", "",
               f"{d['schedule_per_point_over_flutter_sweep']:.2f}x sweep per point")]
     w = max(len(r[0]) for r in rows)
-    lines = [f"{'figure'.ljust(w)}  {'value':<24} note", "-" * (w + 40)]
-    lines += [f"{a.ljust(w)}  {b:<24} {c}" for a, b, c in rows]
+    lines = [f"{'figure'.ljust(w)}  {'value':<22} {'target':<11} status / note", "-" * (w + 60)]
+    lines += [f"{a.ljust(w)}  {b:<22} {c:<11} {e}" for a, b, c, e in rows]
     return "\n".join(lines)
 
 
@@ -536,8 +573,13 @@ def main():
         if not a.skip_bridge:
             from bridge_flood import sustained_rate
             res["link"]["bridge_logger"] = sustained_rate(
-                tmp, rates=(500, 1000) if a.quick else (500, 1000, 2000, 4000),
+                tmp, rates=(500, 1000) if a.quick else (1000, 2000, 4000, 8000),
                 seconds=2.0 if a.quick else 4.0)
+        if not a.skip_bridge:
+            from log_flood import ingest_rate
+            res["link"]["log_ingest"] = ingest_rate(
+                tmp, rates=(10_000, 50_000) if a.quick else (10_000, 25_000, 50_000, 75_000, 100_000),
+                seconds=2.0 if a.quick else 3.0, target_hz=TARGETS["log_ingest_hz"])
         res["design"] = bench_design(max(3, reps // 2))
         res["machine"]["load_avg_at_end"] = os.getloadavg()
         res["bench_wall_s"] = time.perf_counter() - t0

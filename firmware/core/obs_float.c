@@ -17,28 +17,35 @@ const char *obs_numeric_build(void)
  * fast path is bit-identical to the general one (-ffp-contract=off: no fused multiply-adds
  * on any build).
  */
+/* GCC and Clang both read this pragma; it unrolls the compile-time (fast-path) loops whole
+ * even at -O2, which the firmware builds use. */
+#define OBS_UNROLL _Pragma("GCC unroll 16")
+
 static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, const gains_entry_t *e,
                                                             const float y[NO], float u_rad, uint16_t n)
 {
     /* x^ in a local copy: the compiler cannot know s->xhat is not one of e's floats, so it
-     * would reload it for every row. */
+     * would reload it for every row; and x^ can then be updated in place. */
     float x[NS];
-    for (uint16_t j = 0; j < n; j++) x[j] = s->xhat[j];
+    OBS_UNROLL
+    for (uint16_t j = 0; j < NS; j++) x[j] = s->xhat[j];
     float innov[NO];
     for (int m = 0; m < NO; m++) {
         float cx = 0.0f;
+        OBS_UNROLL
         for (uint16_t j = 0; j < n; j++) cx += e->C[m * NS + j] * x[j];
         innov[m] = y[m] - cx;
     }
-    float xn[NS];
+    /* x^ is written in place: the rows read the copy x */
+    OBS_UNROLL
     for (uint16_t i = 0; i < n; i++) {
         float acc = 0.0f;
+        OBS_UNROLL
         for (uint16_t j = 0; j < n; j++) acc += e->Phi[i * NS + j] * x[j];
         acc += e->Gamma[i] * u_rad;
         for (int m = 0; m < NO; m++) acc += e->L[i * NO + m] * innov[m];
-        xn[i] = acc;
+        s->xhat[i] = acc;
     }
-    for (uint16_t i = 0; i < n; i++) s->xhat[i] = xn[i];
     for (int m = 0; m < NO; m++) s->innov[m] = innov[m];
 }
 

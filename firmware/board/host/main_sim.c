@@ -478,7 +478,9 @@ static int run(const opts_t *op, sim_metrics_t *mt)
     storage_table = board_gain_storage();
     const gains_storage_t *storage = &storage_table;
     if (app_params_from_rig(&ap, &rig, (float)o.tick_hz, storage) != 0) host_die("--rig %s: unusable values", o.rig);
-    ap.telemetry_decimation = (uint16_t)o.decimation;
+    /* batch: no telemetry frames are needed (the figures come from the plant and the servo
+     * output), so the firmware assembles one every 65535 ticks only */
+    ap.telemetry_decimation = mt ? (uint16_t)65535 : (uint16_t)o.decimation;
     const int boot_rc = app_init(&as, &ap, NULL);
     if (o.boot_from_flash) {
         /* which set the boot loaded: crc32 over the whole active gains_set_t tells sets apart */
@@ -520,7 +522,6 @@ static int run(const opts_t *op, sim_metrics_t *mt)
     int upload_next = 0, committed = 0, armed_sent = 0, save_sent = 0;
     uint32_t seq = 0;
     float cmd_airspeed = -1.0f;
-    double flap_applied = 0.0; /* batch: the latest telemetry's beta after servo shaping */
     int exit_code = 0;
     for (long k = 0; k < total; k++) {
         app_cmd_t cmds[APP_MAX_CMDS_PER_TICK];
@@ -612,8 +613,7 @@ static int run(const opts_t *op, sim_metrics_t *mt)
             double x[PLANT_N_STATES];
             plant_get_state(plant, x);
             const uint32_t fl = plant_get_flags(plant);
-            if (out.telemetry_ready) flap_applied = out.tlm.beta_applied_rad;
-            if (sim_metrics_add(mt, t_rel, x[0], x[1], flap_applied, as.safety.mode == SAFETY_FAULT,
+            if (sim_metrics_add(mt, t_rel, x[0], x[1], out.beta_rad, as.safety.mode == SAFETY_FAULT,
                                 (int)as.safety.trip, (fl & PLANT_FLAG_STALL) != 0,
                                 (fl & (PLANT_FLAG_STOP_PLUNGE | PLANT_FLAG_STOP_PITCH)) != 0))
                 host_die("out of memory");

@@ -16,6 +16,15 @@ def lcm_url(arg: str | None = None) -> str:
     return arg or os.environ.get(URL_ENV) or DEFAULT_LCM_URL
 
 
+def with_recv_buffer(url: str, nbytes: int) -> str:
+    """``url`` asking LCM for an ``nbytes`` socket receive buffer (``recv_buf_size``; the
+    kernel caps it at net.core.rmem_max) when it is a udpm URL that names none: a receiver
+    that is descheduled for a moment then finds its messages still there, not dropped."""
+    if not url.startswith("udpm://") or "recv_buf_size=" in url:
+        return url
+    return url + ("&" if "?" in url else "?") + f"recv_buf_size={int(nbytes)}"
+
+
 def open_lcm(url: str | None = None):
     """An ``lcm.LCM`` on ``url`` (see :func:`lcm_url`)."""
     import lcm

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..link import load_channels, unpack_name
-from .bus import LcmPump, lcm_url, open_lcm
+from .bus import LcmPump, lcm_url, open_lcm, with_recv_buffer
 
 FLUSH_S = 2.0
 # A batch is at most this many rows (2 s at 50k msg/s): the rrd gets few chunks (rerun keeps a
@@ -37,6 +37,10 @@ FLUSH_ROWS = 100_000
 # Messages LCM may queue for the logger between two handle() calls (its default is 30, which
 # lost frames at 2 kHz). At ~200 B a telemetry message this bounds the queue to ~13 MB.
 QUEUE_CAPACITY = 65536
+DRAIN_S = 5.0  # at most this long to handle what is queued when told to stop
+# Socket receive buffer the logger asks for (udpm): 8 MiB, ~0.2 s of a 50k msg/s flood while
+# the logger is not scheduled (the kernel grants at most net.core.rmem_max).
+RECV_BUFFER_BYTES = 8 << 20
 TLM_FIELDS = ("tick", "time_us", "y_plunge_m", "y_pitch_rad", "flap_cmd_rad", "flap_applied_rad",
               "servo_pulse_us", "safety_state", "error_bits", "trip_reason", "frames_dropped_count",
               "crc_error_count", "tick_overrun_count", "auth_failure_count")
@@ -207,7 +211,7 @@ class TelemetryLogger:
         self.table = load_channels()
         self.tlm = BatchDecoder(self.table.get("AEROCTL_TELEMETRY").msg_class)
         self.status_cls = self.table.get("AEROCTL_STATUS").msg_class
-        self.lc = open_lcm(self.url)
+        self.lc = open_lcm(with_recv_buffer(self.url, RECV_BUFFER_BYTES))
         self.events = lcm.EventLog(str(self.out / "lcm.log"), "w", overwrite=True)
         from ..rrd import RrdWriter
 
@@ -265,6 +269,17 @@ class TelemetryLogger:
     def request_stop(self, *_):
         self._stop = True
 
+    def _drain(self, max_s: float = DRAIN_S) -> None:
+        """On stop, handle what already reached this machine (LCM's queue, the socket buffer)
+        before closing, for at most ``max_s``: a flood's tail is logged, not dropped."""
+        t_end = time.monotonic() + max_s
+        while time.monotonic() < t_end:
+            try:
+                if self.lc.handle_timeout(20) <= 0:
+                    break
+            except OSError:
+                continue
+
     def run(self, duration_s: float | None = None) -> dict:
         old = {s: signal.signal(s, self.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
         start = time.monotonic()
@@ -288,6 +303,7 @@ class TelemetryLogger:
                     sys.stderr.flush()
                 if duration_s is not None and now - start >= duration_s:
                     break
+            self._drain()
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
