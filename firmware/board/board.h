@@ -78,13 +78,16 @@ typedef struct {
 #define BOARD_PWM_FRAME_MAX_HZ 333u
 
 /* Defaults: 1 kHz tick, 50 Hz analog servo, 1500 us neutral, 1180..1820 us (+-32 deg at
- * 10 us/deg), 921600 Bd (the default telemetry, 146 B frames at 100 Hz, needs ~146 kBd:
- * 115200 Bd overflows the outbox; tests/firmware/board/test_link_budget.py), 8 MHz crystal. */
+ * 10 us/deg), 2 000 000 Bd, 8 MHz crystal. Link budget (8N1, 10 bits a byte): the 146 B
+ * telemetry frame at the full 1 kHz tick is 1.46 Mbit/s, 73 % of 2 Mbaud (921600 Bd carried
+ * 631 frames/s at most); at the default 100 Hz it is 7 %. USART1 on the 84 MHz APB2 divides
+ * to 2 Mbaud exactly (BRR 42); 115200 Bd overflowed the outbox even at 100 Hz
+ * (tests/firmware/board/test_link_budget.py). */
 #define BOARD_CONFIG_DEFAULT                                                          \
     {                                                                                 \
         .input_mode = BOARD_INPUT_ENCODER, .tick_hz = 1000u, .pwm_frame_hz = 50u,     \
         .pulse_neutral_ns = 1500000u, .pulse_min_ns = 1180000u,                       \
-        .pulse_max_ns = 1820000u, .link_baud = 921600u, .hse_hz = 8000000u            \
+        .pulse_max_ns = 1820000u, .link_baud = 2000000u, .hse_hz = 8000000u            \
     }
 
 /* What board_init() found out; also readable later through board_get_info(). */

@@ -1,9 +1,20 @@
 /* Feedback, float build: u = -K x^ in single precision. */
 #include "ctl.h"
 
-float ctl_feedback_rad(const gains_entry_t *e, const obs_state_t *obs)
+/* The same sum for n states; called with the rig's 12 (a compile-time n, loop unrolled whole:
+ * ~3 instead of ~7 Cortex-M4F instructions per term) or any other n, in the same order, so
+ * both give the same bits (obs_float.c has the same fast path). */
+static inline __attribute__((always_inline)) float feedback_n(const gains_entry_t *e, const obs_state_t *obs,
+                                                             uint16_t n)
 {
     float acc = 0.0f;
-    for (uint16_t j = 0; j < e->n_states && j < GAINS_MAX_STATES; j++) acc += e->K[j] * obs->xhat[j];
+    _Pragma("GCC unroll 16")
+    for (uint16_t j = 0; j < n; j++) acc += e->K[j] * obs->xhat[j];
     return -acc;
+}
+
+float ctl_feedback_rad(const gains_entry_t *e, const obs_state_t *obs)
+{
+    const uint16_t n = e->n_states < GAINS_MAX_STATES ? e->n_states : GAINS_MAX_STATES;
+    return n == 12 ? feedback_n(e, obs, 12) : feedback_n(e, obs, n);
 }

@@ -32,7 +32,7 @@ STATE_NAMES = wire_names("status_t", "STATE_")  # {0: "disarmed", 1: "armed", 2:
 HEARTBEAT_PERIOD_S = 0.2
 # The board's default link rate (firmware/board/board.h BOARD_CONFIG_DEFAULT.link_baud; the
 # default telemetry needs ~146 kBd, tests/firmware/board/test_link_budget.py).
-DEFAULT_BAUD = 921600
+DEFAULT_BAUD = 2_000_000  # the board's default link rate (firmware/board/board.h): 1 kHz telemetry fits
 
 
 class Refused(UserError):

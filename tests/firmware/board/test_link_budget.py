@@ -76,6 +76,20 @@ def test_default_telemetry_fits_the_default_baud_rate():
         f"default link_baud or the default telemetry decimation")
 
 
+def test_full_rate_telemetry_fits_the_default_baud_rate():
+    """Issue 18: every tick's telemetry (decimation 1, 1 kHz) with the status and acks fits the
+    board's default link with a quarter of it to spare; 921600 Bd (the previous default) did not."""
+    baud = _c_default("firmware/board/board.h", r"\.link_baud\s*=\s*(\d+)u")
+    tick_hz = _c_default("firmware/board/board.h", r"\.tick_hz\s*=\s*(\d+)u")
+    table = load_channels()
+    tlm = _worst_frame(table, "telemetry_t", _fill_telemetry)
+    status = _worst_frame(table, "status_t", _fill_status)
+    ack = _worst_frame(table, "ack_t", _fill_ack)
+    bits_per_s = (tlm * tick_hz + status * 2 + ack * 15) * BITS_PER_BYTE
+    assert bits_per_s <= 0.75 * baud, f"{bits_per_s / baud:.0%} of {baud} Bd"
+    assert bits_per_s > 921600, "the previous default could not carry it"
+
+
 def test_the_old_default_did_not_fit():
     # the same arithmetic at 115200 Bd: the check can fail
     table = load_channels()
