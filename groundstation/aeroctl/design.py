@@ -217,15 +217,19 @@ def observer_speed_ratio(reg: np.ndarray, obs: np.ndarray, z_open: np.ndarray,
     flutter-mode speed of the regulator nor that of the observer.
     """
     def slowest(z):
-        s = np.log(_moved_poles(z, z_open).astype(complex)) * tick_hz
+        moved = _moved_poles(z, z_open)
+        # a zero-feedback design moves no pole: compare the observer with the plant itself
+        s = np.log((moved if moved.size else z).astype(complex)) * tick_hz
         s = s[np.abs(s.imag) > 1e-6]
         return float(np.min(-s.real)) if s.size else math.nan
     return slowest(obs) / slowest(reg)
 
 
 def design_point(rig: RigModel, airspeed_mps: float, tick_hz: float = DEFAULT_TICK_HZ,
-                 weights: DesignWeights | None = None, n_states: int = 12) -> PointDesign:
-    """Discrete LQR and Kalman predictor for the rig at one airspeed.
+                 weights: DesignWeights | None = None, n_states: int = 12,
+                 feedback: bool = True) -> PointDesign:
+    """Discrete LQR and Kalman predictor for the rig at one airspeed (``feedback=False``:
+    K = 0, the observer alone, for arming without control to excite the open-loop rig).
 
     Parameters
     ----------
@@ -267,6 +271,8 @@ def design_point(rig: RigModel, airspeed_mps: float, tick_hz: float = DEFAULT_TI
     QN = process_noise_discrete(A, weights.W(names), dt)
     L, P, obs = control.dlqe(Phi, np.eye(len(names)), C, QN, RN)
     K, L = np.asarray(K), np.asarray(L)
+    if not feedback:
+        K = np.zeros_like(K)
     z_open = np.linalg.eigvals(Phi)
     reg = np.linalg.eigvals(Phi - Gamma @ K)
     obs = np.linalg.eigvals(Phi - L @ C)
@@ -515,7 +521,7 @@ def design_gainset(rig: RigModel, speeds: list[float], name: str, model_file: st
                    tick_hz: float = DEFAULT_TICK_HZ, weights: DesignWeights | None = None,
                    n_states: int = 12, max_margin_loss: float = DEFAULT_MAX_MARGIN_LOSS,
                    q_override: dict | None = None, description: str = "",
-                   command: str = "") -> DesignResult:
+                   command: str = "", feedback: bool = True) -> DesignResult:
     """Design every schedule point, assign intervals, quantise and check; build the document.
 
     ``q_override`` replaces chosen fractional bits (e.g. ``{"phi": 8}``) — for studying how
@@ -528,7 +534,7 @@ def design_gainset(rig: RigModel, speeds: list[float], name: str, model_file: st
         raise UserError(f"--max-margin-loss must be in [0, 1), got {max_margin_loss}")
     weights = weights or default_weights(rig, n_states)
     names = STATE_NAMES[n_states]
-    points = [design_point(rig, u, tick_hz, weights, n_states) for u in speeds]
+    points = [design_point(rig, u, tick_hz, weights, n_states, feedback) for u in speeds]
     stable = [entry_stable_interval(rig, d, n_states) for d in points]
     intervals = schedule_intervals(speeds, stable)
     # One x^ format for the whole set (x^ carries over an entry switch): the widest bound.
@@ -580,7 +586,8 @@ def design_gainset(rig: RigModel, speeds: list[float], name: str, model_file: st
         "command": command, "tools": _tool_versions(), "conventions": dict(CONVENTIONS),
     }
     design = {
-        "method": "dlqr + dlqe (predictor) on the ZOH model at the tick",
+        "method": ("dlqr + dlqe (predictor) on the ZOH model at the tick" if feedback else
+                   "zero feedback (K = 0) + dlqe (predictor) on the ZOH model at the tick"),
         "largest_allowed": {k: (v if math.isfinite(v) else 0.0) for k, v in weights.largest.items()},
         "largest_allowed_note": "Bryson: Q_ii = 1/largest^2; 0 here means not weighted",
         "input_largest_rad": weights.input_largest_rad,

@@ -75,6 +75,7 @@ class Scenario:
     noise_counts: tuple = (0.0, 0.0)
     seed: int = 1
     faults: dict = field(default_factory=dict)
+    excite: list = field(default_factory=list)       # [{kind, t_s, duration_s, amplitude_rad, ...}]
     expect: dict = field(default_factory=dict)
 
     def validate(self) -> None:
@@ -103,9 +104,33 @@ class Scenario:
             raise UserError(f"scenario {self.name}: closed loop needs gains")
         if not (1 <= self.substeps <= 1000):
             raise UserError(f"scenario {self.name}: substeps must be in [1, 1000]")
+        for e in self.excite:
+            _check_excite(self.name, e)
+        if self.excite and self.open_loop:
+            raise UserError(f"scenario {self.name}: excitation needs an armed run (the firmware "
+                            "excites only while armed): give gains, e.g. a zero-feedback set")
         unknown = set(self.faults) - {"glitch", "dropout", "gust", "impulse", "overrun", "gs_silent_at_s"}
         if unknown:
             raise UserError(f"scenario {self.name}: unknown fault kind(s) {sorted(unknown)}")
+
+
+EXCITE_KINDS = ("step", "chirp", "prbs")
+
+
+def _check_excite(name: str, e) -> None:
+    """One ``excite`` item: kind, t_s, duration_s, amplitude_rad, and f0_hz/f1_hz (chirp) or
+    bit_ticks/seed (prbs); the firmware checks the rest (amplitude limit, Nyquist)."""
+    if not isinstance(e, dict) or e.get("kind") not in EXCITE_KINDS:
+        raise UserError(f"scenario {name}: excite items need kind = step, chirp or prbs")
+    need = {"step": (), "chirp": ("f0_hz", "f1_hz"), "prbs": ("bit_ticks", "seed")}[e["kind"]]
+    for k in ("t_s", "duration_s", "amplitude_rad") + need:
+        v = e.get(k)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise UserError(f"scenario {name}: excite {e['kind']}: {k} must be a number")
+    if e["t_s"] < 0 or not 0 < e["duration_s"] <= 86400:
+        raise UserError(f"scenario {name}: excite: need t_s >= 0 and 0 < duration_s <= 86400")
+    if e["kind"] == "prbs" and not all(1 <= e[k] <= 65535 and e[k] == int(e[k]) for k in need):
+        raise UserError(f"scenario {name}: excite prbs: bit_ticks and seed must be integers 1..65535")
 
 
 _FIELDS = {f.name for f in dataclasses.fields(Scenario)}
@@ -176,6 +201,11 @@ def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path) -> lis
         a += ["--impulse", f"{i['t_s']!r}:{i['duration_s']!r}:{i.get('force_n', 0.0)!r}:{i.get('moment_nm', 0.0)!r}"]
     for o in f.get("overrun", []):
         a += ["--overrun", f"{o['t_s']!r}:{int(o['missed'])}"]
+    for e in sc.excite:
+        extra = {"step": [], "chirp": [e.get("f0_hz"), e.get("f1_hz")],
+                 "prbs": [int(e.get("bit_ticks", 0)), int(e.get("seed", 0))]}[e["kind"]]
+        a += ["--excite", ":".join([e["kind"]] + [repr(float(e[k])) for k in ("t_s", "duration_s", "amplitude_rad")]
+                                   + [repr(x) for x in extra])]
     if "gs_silent_at_s" in f:
         a += ["--gs-silent-at", repr(float(f["gs_silent_at_s"]))]
     return a

@@ -65,6 +65,9 @@ typedef struct {
     struct { double t0, dur, peak; } gust[MAX_FAULTS];
     struct { double t0, dur, f, m; } impulse[MAX_FAULTS];
     struct { double t; int missed; } overrun[MAX_FAULTS];
+    int n_excite;             /* --excite: EXC_START commands (armed runs only) */
+    struct { double t; exc_config_t cfg; } excite[MAX_FAULTS];
+    double excite_dur_s[MAX_FAULTS];
 } opts_t;
 
 
@@ -81,6 +84,39 @@ static int channel(const char *flag, const char *s, const char **rest)
     }
     host_die("%s: channel must be h or alpha in '%s'", flag, s);
     return -1;
+}
+
+/* --excite KIND:T:DUR:AMP[:A:B]; the firmware validates the config itself (exc_start). */
+static void parse_excite(opts_t *o, const char *s)
+{
+    static const char *const kinds[] = {"step", "chirp", "prbs"};
+    static const exc_kind_t codes[] = {EXC_STEP, EXC_CHIRP, EXC_PRBS};
+    if (o->n_excite == MAX_FAULTS) host_die("--excite: at most %d", MAX_FAULTS);
+    const char *colon = strchr(s, ':');
+    int kind = -1;
+    for (int i = 0; i < 3 && colon; i++)
+        if ((size_t)(colon - s) == strlen(kinds[i]) && !strncmp(s, kinds[i], strlen(kinds[i]))) kind = i;
+    if (kind < 0) host_die("--excite: want step|chirp|prbs:T:DUR:AMP[:A:B], got '%s'", s);
+    double v[5] = {0, 0, 0, 0, 0};
+    int n = host_fields("--excite", colon + 1, v, 5);
+    if (n != (codes[kind] == EXC_STEP ? 3 : 5)) host_die("--excite %s: wrong number of fields in '%s'", kinds[kind], s);
+    if (!(v[0] >= 0) || !(v[1] > 0 && v[1] <= 86400)) host_die("--excite: want T >= 0 and 0 < DUR <= 86400 in '%s'", s);
+    exc_config_t *c = &o->excite[o->n_excite].cfg;
+    memset(c, 0, sizeof *c);
+    c->kind = codes[kind];
+    c->amplitude_rad = (float)v[2];
+    o->excite[o->n_excite].t = v[0];
+    if (c->kind == EXC_CHIRP) {
+        c->f0_hz = (float)v[3];
+        c->f1_hz = (float)v[4];
+    } else if (c->kind == EXC_PRBS) {
+        if (!(v[3] >= 1 && v[3] <= 65535) || !(v[4] >= 1 && v[4] <= 65535))
+            host_die("--excite prbs: ticks per bit and seed must be in [1, 65535] in '%s'", s);
+        c->prbs_bit_ticks = (uint16_t)v[3];
+        c->prbs_seed = (uint16_t)v[4];
+    }
+    o->excite_dur_s[o->n_excite] = v[1];
+    o->n_excite++;
 }
 
 static void usage(FILE *f)
@@ -108,6 +144,9 @@ static void usage(FILE *f)
             "  --gust T0:DUR:PEAK_MPS, --impulse T0:DUR:FORCE_N:MOMENT_NM\n"
             "  --overrun T:MISSED  make the tick at time T report MISSED overrun ticks\n"
             "  --gs-silent-at T    the ground station stops its heartbeat at time T\n"
+            "  --excite KIND:T:DUR:AMP[:A:B]  command EXC_START at time T for DUR s, amplitude AMP [rad]:\n"
+            "                      step, chirp (A:B = f0:f1 Hz) or prbs (A:B = ticks per bit:seed);\n"
+            "                      the firmware excites only while armed\n"
             "  --flash FILE        gain storage file (default: RAM)\n"
             "  --decimation N      firmware telemetry decimation (1)\n"
             "  --save-at T         command SAVE_GAINS at time T (while disarmed: use with --open-loop);\n"
@@ -144,7 +183,7 @@ static void parse(int argc, char **argv, opts_t *o, int batch)
     enum { O_MODEL = 256, O_RIG, O_GAINS, O_OUT, O_DUR, O_SPEED, O_PROFILE, O_PSTEPS, O_IC, O_PREROLL,
            O_TICK, O_SUB, O_SERVO, O_CAM, O_FRIC, O_NOSTOP, O_NOISE, O_SEED, O_GLITCH, O_DROP,
            O_GUST, O_IMP, O_OVR, O_SILENT, O_FLASH, O_DEC, O_OPEN, O_HELP,
-           O_SAVE, O_PLOSS, O_BOOTFLASH, O_BATCH, O_NAME };
+           O_SAVE, O_PLOSS, O_BOOTFLASH, O_BATCH, O_NAME, O_EXCITE };
     static const struct option lo[] = {
         {"model", 1, 0, O_MODEL}, {"rig", 1, 0, O_RIG}, {"gains", 1, 0, O_GAINS}, {"out", 1, 0, O_OUT},
         {"duration", 1, 0, O_DUR}, {"speed", 1, 0, O_SPEED}, {"profile", 1, 0, O_PROFILE},
@@ -157,6 +196,7 @@ static void parse(int argc, char **argv, opts_t *o, int batch)
         {"decimation", 1, 0, O_DEC}, {"open-loop", 0, 0, O_OPEN}, {"help", 0, 0, O_HELP},
         {"save-at", 1, 0, O_SAVE}, {"power-loss-after", 1, 0, O_PLOSS},
         {"boot-from-flash", 0, 0, O_BOOTFLASH}, {"batch", 1, 0, O_BATCH}, {"name", 1, 0, O_NAME},
+        {"excite", 1, 0, O_EXCITE},
         {0, 0, 0, 0}};
     int c;
     double v[4];
@@ -250,6 +290,7 @@ static void parse(int argc, char **argv, opts_t *o, int batch)
             o->overrun[o->n_overrun].missed = (int)v[1];
             o->n_overrun++;
             break;
+        case O_EXCITE: parse_excite(o, optarg); break;
         case O_SILENT: o->gs_silent_at_s = host_num("--gs-silent-at", optarg); break;
         case O_DEC: o->decimation = (int)host_num("--decimation", optarg); break;
         case O_OPEN: o->open_loop = 1; break;
@@ -519,7 +560,7 @@ static int run(const opts_t *op, sim_metrics_t *mt)
 
     const long hb_every = lround(0.1 * o.tick_hz);
     const long hold_ticks = lround(0.8 * pre_ticks);
-    int upload_next = 0, committed = 0, armed_sent = 0, save_sent = 0;
+    int upload_next = 0, committed = 0, armed_sent = 0, save_sent = 0, exc_sent = 0;
     uint32_t seq = 0;
     float cmd_airspeed = -1.0f;
     int exit_code = 0;
@@ -571,6 +612,15 @@ static int run(const opts_t *op, sim_metrics_t *mt)
             save_sent = 1;
             if (o.power_loss_bytes >= 0) board_host_power_loss_after(o.power_loss_bytes);
         }
+        if (exc_sent < o.n_excite && k > pre_ticks && t_rel >= o.excite[exc_sent].t && nc < APP_MAX_CMDS_PER_TICK) {
+            app_cmd_t *c = &cmds[nc++];
+            memset(c, 0, sizeof *c);
+            c->kind = APP_CMD_EXC_START;
+            c->seq = ++seq;
+            c->arg.exc = o.excite[exc_sent].cfg;
+            c->arg.exc.duration_ticks = (uint32_t)lround(o.excite_dur_s[exc_sent] * o.tick_hz);
+            exc_sent++;
+        }
         if (k == pre_ticks && !o.open_loop && !o.boot_from_flash && !armed_sent) {
             app_cmd_t *c = &cmds[nc++];
             memset(c, 0, sizeof *c);
@@ -596,7 +646,8 @@ static int run(const opts_t *op, sim_metrics_t *mt)
                         app_cmd_names[out.acks[i].kind], app_nack_names[out.acks[i].reason],
                         (int)out.acks[i].detail);
                 if (out.acks[i].kind == APP_CMD_UPLOAD_ENTRY || out.acks[i].kind == APP_CMD_COMMIT_GAINS ||
-                    out.acks[i].kind == APP_CMD_ARM || out.acks[i].kind == APP_CMD_SAVE_GAINS)
+                    out.acks[i].kind == APP_CMD_ARM || out.acks[i].kind == APP_CMD_SAVE_GAINS ||
+                    out.acks[i].kind == APP_CMD_EXC_START)
                     exit_code = 3;
             }
         }

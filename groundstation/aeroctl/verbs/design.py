@@ -70,6 +70,9 @@ def register(sub) -> None:
                    "more than this fraction (default 0.05)")
     p.add_argument("--frac-bits", type=_frac_bits, metavar="K=B,...",
                    help="override chosen fractional bits (phi,gamma,l,c,k,x,y,u), for study")
+    p.add_argument("--zero-feedback", action="store_true",
+                   help="K = 0 (observer only): a set to arm without control, so the firmware "
+                   "excites the open-loop rig (identification below the flutter speed)")
     p.add_argument("--force", action="store_true", help="replace an existing gain-set file")
     p.add_argument("--png-dir", metavar="DIR",
                    help="folder for closedloop.png (default build/design/<name>)")
@@ -118,7 +121,8 @@ def run(args) -> int:
     res = design_gainset(rig, speeds, name=name, model_file=_rel(args.model),
                          tick_hz=args.tick_hz, weights=w, n_states=args.states,
                          max_margin_loss=args.max_margin_loss, q_override=args.frac_bits,
-                         description=args.description, command=command)
+                         description=args.description, command=command,
+                         feedback=not args.zero_feedback)
     png_dir = output_dir(str(png_dir))
     write_gainset(res.doc, out, force=args.force)
     gs = load_gainset(out)

@@ -48,6 +48,25 @@ def _profile(text: str) -> list:
     return pts
 
 
+def _excite(text: str, sc: Scenario) -> dict:
+    """--excite prbs:AMP_DEG[:BIT_HZ] | chirp:AMP_DEG:F0:F1, over the whole run."""
+    from ..flutter_campaign import Excitation
+    kind, *vals = text.split(":")
+    try:
+        nums = [float(v) for v in vals]
+    except ValueError:
+        raise UserError(f"--excite: not a number in {text!r}") from None
+    if kind == "prbs" and len(nums) in (1, 2):
+        e = Excitation("prbs", nums[0], sc.duration_s, nums[1] if len(nums) == 2 else 20.0)
+    elif kind == "chirp" and len(nums) == 3:
+        e = Excitation("chirp", nums[0], sc.duration_s, f0_hz=nums[1], f1_hz=nums[2])
+    else:
+        raise UserError(f"--excite: want prbs:AMP_DEG[:BIT_HZ] or chirp:AMP_DEG:F0:F1, got {text!r}")
+    e.duration_s = max(0.01, min(600.0, sc.duration_s - 0.1))
+    e.validate(sc.tick_hz)
+    return e.scenario_item(sc.tick_hz)
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "sim", help="run a scenario: firmware host build against the simulated rig",
@@ -63,6 +82,11 @@ def register(sub) -> None:
     p.add_argument("--ic", metavar="h=M,alpha=RAD", help="initial condition at release, h [m] and alpha [rad] (or alpha_deg) "
                    "(default h=0.01)")
     p.add_argument("--open-loop", action="store_true", help="never arm: the flap stays at neutral")
+    p.add_argument("--excite", metavar="SPEC",
+                   help="excite the flap from the release to the end: prbs:AMP_DEG[:BIT_HZ] or "
+                   "chirp:AMP_DEG:F0:F1 (armed runs only; for the uncontrolled wing arm the "
+                   "zero-feedback set, --gains gains/sets/openloop-1-13.toml)")
+    p.add_argument("--noise", metavar="NH,NA", help="encoder noise std dev [counts] (default 0,0)")
     p.add_argument("--compare", action="store_true",
                    help="also run the same scenario open loop and plot both (the paper's figures)")
     p.add_argument("--cam", choices=("linear", "nonlinear"), help="pitch cam (default linear)")
@@ -95,6 +119,11 @@ def scenario_from_args(args) -> Scenario:
         sc.ic_h_m, sc.ic_alpha_rad = _ic(args.ic)
     if args.open_loop:
         sc.open_loop = True
+    if args.noise:
+        from .campaign import _noise
+        sc.noise_counts = _noise(args.noise)
+    if args.excite:
+        sc.excite = [_excite(args.excite, sc)]
     for attr, val in (("cam", args.cam), ("friction", args.friction), ("duration_s", args.duration),
                       ("servo_hz", args.servo_hz), ("numeric", args.numeric), ("substeps", args.substeps)):
         if val is not None:
