@@ -27,6 +27,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "groundstation"))
 PY = REPO / ".venv" / "bin" / "python"
 OPS = [str(PY), "-m", "aeroctl.ops.cli"]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bridge_flood import _wait_for as _wait_line  # noqa: E402  (one stderr wait for both floods)
 URL = "udpm://239.255.76.67:7692?ttl=0"
 
 
@@ -47,24 +49,6 @@ def _cpu_s(pid: int) -> float | None:
         return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
     except (OSError, IndexError, ValueError):
         return None
-
-
-def _wait_line(proc, text: str, timeout_s: float) -> bool:
-    os.set_blocking(proc.stderr.fileno(), False)
-    buf, t_end = b"", time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        try:
-            chunk = proc.stderr.read()
-        except BlockingIOError:
-            chunk = None
-        if chunk:
-            buf += chunk
-            if text.encode() in buf:
-                return True
-        if proc.poll() is not None:
-            return False
-        time.sleep(0.02)
-    return False
 
 
 FLOOD = REPO / "build" / "bench" / "lcm_flood"

@@ -206,15 +206,18 @@ def run_campaign(scenarios: list[Scenario], workers: int | None = None, dask: st
             with ThreadPoolExecutor(workers) as ex:
                 futs = [ex.submit(_run_chunk, c) for c in chunks]
                 for f in as_completed(futs):
-                    done = f.result()
-                    for i, r in done:
-                        results[i] = r
-                    bar.update(len(done))
+                    _collect(f.result(), results, bar)
         else:
             _run_on_dask(chunks, results, bar, dask, workers)
     finally:
         bar.close()
     return results  # type: ignore[return-value]
+
+
+def _collect(done: list[tuple[int, dict]], results: list, bar: _Progress) -> None:
+    for i, r in done:
+        results[i] = r
+    bar.update(len(done))
 
 
 def _run_on_dask(chunks, results, bar, address: str, workers: int) -> None:
@@ -234,10 +237,7 @@ def _run_on_dask(chunks, results, bar, address: str, workers: int) -> None:
         with client:
             futs = client.map(_run_chunk, chunks, pure=False)
             for f in dask_completed(futs):
-                done = f.result()
-                for i, r in done:
-                    results[i] = r
-                bar.update(len(done))
+                _collect(f.result(), results, bar)
     finally:
         if cluster is not None:
             cluster.close()

@@ -58,14 +58,18 @@ def _fill_ack(m, rng):
     m.active_gain_hash = bytes(rng.integers(0, 256, 32).astype(np.uint8))
 
 
+def _frames():
+    """Worst-case wire bytes of a telemetry, a status and an ack frame."""
+    table = load_channels()
+    return (_worst_frame(table, "telemetry_t", _fill_telemetry), _worst_frame(table, "status_t", _fill_status),
+            _worst_frame(table, "ack_t", _fill_ack))
+
+
 def test_default_telemetry_fits_the_default_baud_rate():
     baud = _c_default("firmware/board/board.h", r"\.link_baud\s*=\s*(\d+)u")
     tick_hz = _c_default("firmware/board/board.h", r"\.tick_hz\s*=\s*(\d+)u")
     decimation = _c_default("firmware/core/app.c", r"telemetry_decimation\s*=\s*(\d+)\s*;")
-    table = load_channels()
-    tlm = _worst_frame(table, "telemetry_t", _fill_telemetry)
-    status = _worst_frame(table, "status_t", _fill_status)
-    ack = _worst_frame(table, "ack_t", _fill_ack)
+    tlm, status, ack = _frames()
     # telemetry, the periodic status (2 Hz) and, generously, 15 acks per second for the
     # operator's commands (heartbeats are not acked)
     bytes_per_s = tlm * tick_hz / decimation + status * 2 + ack * 15
@@ -81,10 +85,7 @@ def test_full_rate_telemetry_fits_the_default_baud_rate():
     board's default link with a quarter of it to spare; 921600 Bd (the previous default) did not."""
     baud = _c_default("firmware/board/board.h", r"\.link_baud\s*=\s*(\d+)u")
     tick_hz = _c_default("firmware/board/board.h", r"\.tick_hz\s*=\s*(\d+)u")
-    table = load_channels()
-    tlm = _worst_frame(table, "telemetry_t", _fill_telemetry)
-    status = _worst_frame(table, "status_t", _fill_status)
-    ack = _worst_frame(table, "ack_t", _fill_ack)
+    tlm, status, ack = _frames()
     bits_per_s = (tlm * tick_hz + status * 2 + ack * 15) * BITS_PER_BYTE
     assert bits_per_s <= 0.75 * baud, f"{bits_per_s / baud:.0%} of {baud} Bd"
     assert bits_per_s > 921600, "the previous default could not carry it"
