@@ -9,6 +9,13 @@ batch, so the logger keeps up with the full tick rate; the event log is written 
 arrive. Stopping (Ctrl-C, SIGTERM, ``duration``) flushes both, so nothing received is lost; a
 SIGKILL loses at most the last ``FLUSH_S`` of the rrd (the event log has them).
 
+Rate (issue 18): per message only the event log, a count and a size/fingerprint check run;
+telemetry is decoded a batch at a time (:class:`BatchDecoder`, one ``np.frombuffer``). The LCM
+queue holds 65,536 messages and the socket asks for an 8 MiB receive buffer, so a logger that
+is not scheduled for a moment finds its messages still there; on stop it handles what is
+already queued (at most ``DRAIN_S``). About 12 us of CPU per message: ~80,000 msg/s on a free
+core (``make bench``).
+
 Memory: rerun keeps a few hundred bytes per chunk written (one chunk per entity per batch)
 until the recording is closed, so the logger's memory grows with the number of batches, not
 with the rows: 2 s batches keep it to a few MB per hour of logging (measured by ``make soak``,
