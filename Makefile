@@ -14,7 +14,7 @@ else
 Q := @
 endif
 
-# Flags shared by every build of the firmware core and by host C code (issue: identical
+# Flags shared by every build of the firmware core and by host C code (identical
 # arithmetic on every build: GCC fuses a*x+y on Cortex-M4F but not on x86-64).
 CSTD_FLAGS := -std=c11 -Wall -Wextra -Werror -ffp-contract=off
 SAN_FLAGS := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
@@ -28,7 +28,7 @@ LCM_LIB = $(VENV_SITE)/lib
 CTESTS :=
 TEST_DEPS :=
 
-.PHONY: help setup test sim clean flutter
+.PHONY: help setup test test-unit test-c sim clean flutter
 help: ## list the targets
 	@grep -hE '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | sort -u | \
 	  awk 'BEGIN{FS=":.*## "}{printf "  %-18s %s\n", $$1, $$2}'
@@ -46,9 +46,25 @@ flutter: $(SETUP) ## open-loop flutter analysis of the default rig model (PNG un
 
 include $(sort $(wildcard mk/*.mk))
 
-test: $(SETUP) $(CTESTS) $(TEST_DEPS) ## run every test: C unit tests, then pytest
-	$(Q)fail=0; for t in $(CTESTS); do echo "== $$t"; $$t || fail=1; done; \
-	  $(PY) -m pytest -q tests || fail=1; exit $$fail
+# Tiers (pytest markers in pytest.ini): `test` runs everything; `test-unit` the C unit tests and
+# the Python tests marked neither realtime, qemu nor slow (under a minute once built).
+UNIT_MARKERS := not realtime and not qemu and not slow
+run_ctests = fail=0; for t in $(1); do echo "== $$t"; $$t || fail=1; done
+
+test: $(SETUP) $(CTESTS) $(TEST_DEPS) ## run every test: C unit tests, then pytest (all tiers)
+	$(Q)$(call run_ctests,$(CTESTS)); $(PY) -m pytest -q tests || fail=1; exit $$fail
+
+test-unit: $(SETUP) $(CTESTS) $(TEST_DEPS) ## the fast tier: C unit tests, then pytest -m "not realtime and not qemu and not slow"
+	$(Q)$(call run_ctests,$(CTESTS)); $(PY) -m pytest -q -m "$(UNIT_MARKERS)" tests || fail=1; exit $$fail
+
+# make test-c FILES=...: the C tests built from the named sources (test_x.c builds test_x and,
+# for the numeric modules, test_x_fixed) or from every test_*.c under a named folder.
+TEST_C_SRCS = $(foreach f,$(FILES),$(if $(filter %.c,$(f)),$(f),$(shell find $(f) -name 'test_*.c' 2>/dev/null)))
+TEST_C_BINS = $(strip $(foreach s,$(TEST_C_SRCS),$(filter %/$(basename $(notdir $(s))) %/$(basename $(notdir $(s)))_fixed,$(CTESTS))))
+test-c: $(SETUP) $(TEST_C_BINS) ## build and run the C tests of FILES (sources or folders): make test-c FILES=tests/firmware/core/test_enc.c
+	$(Q)if [ -z "$(FILES)" ]; then echo "test-c: name the tests: make test-c FILES='tests/firmware/core/test_enc.c ...' (test sources or folders)" >&2; exit 2; fi
+	$(Q)if [ -z "$(TEST_C_BINS)" ]; then echo "test-c: no C test is built from '$(FILES)' (C tests: $(notdir $(CTESTS)))" >&2; exit 2; fi
+	$(Q)$(call run_ctests,$(TEST_C_BINS)); exit $$fail
 
 clean: ## remove build/ (keeps .venv)
 	$(Q)rm -rf $(BUILD)

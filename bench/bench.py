@@ -1,4 +1,4 @@
-"""Benchmarks of issue 9: prints one table and writes build/bench/results.json.
+"""Benchmarks: prints one table and writes build/bench/results.json.
 
 The machine is shared and noisy, so every figure is a ratio measured in this run against a
 peer or a physical bound, and every timing is the median of several repetitions. Times of
@@ -15,7 +15,6 @@ import math
 import os
 import platform
 import re
-import resource
 import statistics
 import subprocess
 import sys

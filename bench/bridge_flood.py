@@ -1,4 +1,4 @@
-"""Bridge + logger sustained telemetry rate (issue 9 item 4): flood `aeroctl bridge` through a
+"""Bridge + logger sustained telemetry rate: flood `aeroctl bridge` through a
 pty with telemetry frames at a set rate while `aeroctl log` records the LCM bus, then count
 what the logger's summary says it received.
 

@@ -1,4 +1,4 @@
-# Benchmarks (issue 9), not part of `make test`: `make bench` prints one table and writes
+# Benchmarks, not part of `make test`: `make bench` prints one table and writes
 # build/bench/results.json (figures and how they were measured: bench/README.md).
 # This fragment is included before firmware.mk/hostsim.mk/runner.mk, whose variables are not
 # set yet when prerequisites are expanded, so prerequisites name the files literally.

@@ -1,4 +1,4 @@
-# The ARM binary in QEMU (issue 8): the instruction-counting TCG plugin, the tick-cost
+# The ARM binary in QEMU: the instruction-counting TCG plugin, the tick-cost
 # measurement (make tick-cost / tick-cost-record) and the test prerequisites of tests/firmware/board/stm32f4.
 # The tick-cost images themselves are linked by mk/stm32f4.mk (build/stm32f4/tickcost*.elf).
 

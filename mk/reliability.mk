@@ -1,4 +1,4 @@
-# Reliability (issue 10): the link bad-input harness (short run in `make test`, long campaign in
+# Reliability: the link bad-input harness (short run in `make test`, long campaign in
 # `make fuzz`) and the one-hour soak, through aeroctl-fw + bridge + logger in real time
 # (`make soak`) or on the lockstep runner (`make soak-runner`). Fault scenarios live in
 # tests/firmware/scenarios/ and run with pytest. Figures: RELIABILITY.md.

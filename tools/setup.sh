@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # One-step, idempotent set-up: Debian packages the build needs, then the Python virtual
-# environment .venv/ with the ground station installed (editable) and its pinned deps.
+# environment .venv/ with the ground station installed (editable), its pinned deps and its
+# test and dev extras (pytest, ruff).
 # Fast when everything is already there: dpkg is queried, apt only runs for what is missing,
 # pip only runs when groundstation/pyproject.toml changed since the last install.
 set -euo pipefail
@@ -9,7 +10,7 @@ cd "$(dirname "$0")/.."
 APT_PACKAGES=(
   gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
   libeigen3-dev libtomlplusplus-dev libcmocka-dev
-  clang libclang-rt-14-dev llvm
+  clang libclang-rt-14-dev llvm clang-format
   python3-venv
 )
 
@@ -35,6 +36,6 @@ want=$(sha256sum groundstation/pyproject.toml | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "setup: installing Python dependencies into .venv"
   .venv/bin/python -m pip install -q --disable-pip-version-check --upgrade pip
-  .venv/bin/python -m pip install -q --disable-pip-version-check -e groundstation
+  .venv/bin/python -m pip install -q --disable-pip-version-check -e "groundstation[test,dev]"
   echo "$want" > "$stamp"
 fi

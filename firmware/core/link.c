@@ -276,7 +276,7 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
         }
         case PROTO_CH_HIL_SENSOR:
             /* Unsigned by design. Only a board that takes them (hil_input) gets them; anywhere
-             * else a pending one would stop decoding for good (reliability finding F3). */
+             * else a pending one would stop decoding for good (RELIABILITY.md F3). */
             if (p->hil_input) {
                 s->hil = m->u.hil_sensor;
                 s->hil_pending = true;

@@ -1,6 +1,6 @@
 """Scenario verdicts from a recorded run: decayed, lco, diverged, or tripped (with the reason).
 
-Definitions (issue "hostsim: the plant simulator ..."), on the plant's true h and alpha:
+Definitions, on the plant's true h and alpha:
 
 - ``settling_time_s``: the time after which |h| and |alpha| both stay below 5 % of their
   largest value in the run; ``None`` if they never do.

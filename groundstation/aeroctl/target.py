@@ -241,10 +241,9 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
             _kill_group(srv)
             srv_err = "plant server timed out"
         try:
-            q_out, q_err = qemu.communicate(timeout=10)
+            qemu.communicate(timeout=10)
         except subprocess.TimeoutExpired:
             _kill_group(qemu)
-            q_out, q_err = b"", b"qemu did not exit after the run"
         host_s = time.monotonic() - t0
         q_rc, s_rc = qemu.returncode, srv.returncode
     finally:

@@ -47,6 +47,7 @@ def test_paper_set_stable_inside_its_interval_and_unstable_just_outside(rig):
         assert ev.radius_observer(e.airspeed_lo_mps - 0.01) > 1.0
 
 
+@pytest.mark.slow
 def test_schedule_is_stable_with_observer_from_1_to_35_mps(rig):
     gs = load_gainset(SCHED)
     assert len(gs.entries) > 1
@@ -57,6 +58,7 @@ def test_schedule_is_stable_with_observer_from_1_to_35_mps(rig):
         assert ev.radius_full_state(float(U)) < 1.0, U
 
 
+@pytest.mark.slow
 def test_closedloop_sweep_brackets_the_interval_ends(rig):
     gs = load_gainset(PAPER)
     coarse = sweep_gainset(rig, gs, 0.5, 40.0, 21)
@@ -65,6 +67,7 @@ def test_closedloop_sweep_brackets_the_interval_ends(rig):
     assert coarse.stable_range_mps[1] == pytest.approx(gs.entries[0].checks["stable_interval_mps"][1], abs=1e-6)
 
 
+@pytest.mark.slow
 def test_quantised_check_refuses_a_too_coarse_format(rig):
     with pytest.raises(UserError, match="refusing to write the gain set"):
         design_gainset(rig, [19.06], "coarse", "m.toml", q_override={"k": 4})
@@ -87,6 +90,7 @@ def run(*args):
     return subprocess.run([*AEROCTL, *args], capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_closedloop_cli_json_for_the_paper_set(tmp_path):
     r = run("closedloop", "--gains", str(PAPER), "--json", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
@@ -98,10 +102,21 @@ def test_closedloop_cli_json_for_the_paper_set(tmp_path):
     assert (tmp_path / "closedloop.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_design_cli_writes_a_loadable_set_and_refuses_to_overwrite(tmp_path):
     out = tmp_path / "s.toml"
-    r = run("design", "--schedule", "19.06,25", "--out", str(out), "--json",
-            "--png-dir", str(tmp_path / "png"), "--tick-hz", "500")
+    r = run(
+        "design",
+        "--schedule",
+        "19.06,25",
+        "--out",
+        str(out),
+        "--json",
+        "--png-dir",
+        str(tmp_path / "png"),
+        "--tick-hz",
+        "500",
+    )
     assert r.returncode == 0, r.stderr
     gs = load_gainset(out)
     assert gs.tick_hz == 500.0 and len(gs.entries) == 2
@@ -113,18 +128,21 @@ def test_design_cli_writes_a_loadable_set_and_refuses_to_overwrite(tmp_path):
     assert out.read_bytes() == before
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["--speed", "nan"], "must be finite"),
-    (["--speed", "100"], "--speed must be in"),
-    (["--schedule", "5:1:1"], "need start < stop"),
-    (["--speed", "19", "--tick-hz", "1"], "--tick-hz must be in"),
-    (["--speed", "19", "--weight", "foo=1"], "unknown weight name"),
-    (["--speed", "19", "--weights", "/nonexistent.toml"], "no such file"),
-    (["--speed", "19", "--frac-bits", "k=3"], "refusing to write"),
-])
-def test_design_bad_arguments_give_one_line_error_and_write_nothing(tmp_path, args, needle):
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--speed", "nan"], "must be finite"),
+        (["--speed", "100"], "--speed must be in"),
+        (["--schedule", "5:1:1"], "need start < stop"),
+        (["--speed", "19", "--tick-hz", "1"], "--tick-hz must be in"),
+        (["--speed", "19", "--weight", "foo=1"], "unknown weight name"),
+        (["--speed", "19", "--weights", "/nonexistent.toml"], "no such file"),
+        (["--speed", "19", "--frac-bits", "k=3"], "refusing to write"),
+    ],
+)
+def test_design_bad_arguments_give_one_line_error_and_write_nothing(cli, tmp_path, args, needle):
     out = tmp_path / "x.toml"
-    r = run("design", "--out", str(out), "--png-dir", str(tmp_path / "png"), *args)
+    r = cli("design", "--out", str(out), "--png-dir", str(tmp_path / "png"), *args)
     assert r.returncode == 2, r.stderr
     assert needle in r.stderr
     assert "Traceback" not in r.stderr
@@ -133,9 +151,9 @@ def test_design_bad_arguments_give_one_line_error_and_write_nothing(tmp_path, ar
     assert not list(tmp_path.glob("*.toml")) and not list(tmp_path.glob(".*tmp"))
 
 
-def test_closedloop_bad_gain_file_is_one_line_error(tmp_path):
+def test_closedloop_bad_gain_file_is_one_line_error(cli, tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(PAPER.read_text()[:5000])
-    r = run("closedloop", "--gains", str(bad), "--out", str(tmp_path))
+    r = cli("closedloop", "--gains", str(bad), "--out", str(tmp_path))
     assert r.returncode == 2
     assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1

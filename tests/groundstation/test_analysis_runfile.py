@@ -1,6 +1,5 @@
 """Run files, verdicts and rerun recordings on synthetic runs with known answers."""
 
-import math
 
 import numpy as np
 import pytest
@@ -83,6 +82,7 @@ def test_foreign_run_file_is_refused(tmp_path, content, needle):
         read_run(p)
 
 
+@pytest.mark.slow
 def test_rrd_roundtrip_preserves_every_sample(tmp_path):
     r = roundtrip(tmp_path, synth("decay", T=3.0))
     write_run_rrd(r, tmp_path / "run.rrd")

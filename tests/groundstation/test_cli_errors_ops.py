@@ -4,25 +4,17 @@ finite number, an excitation argument refused before any key or link is needed).
 
 from __future__ import annotations
 
-import os
 import random
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[2]
 
-
-def ops(*args, timeout=60):
-    """Run ``python -m aeroctl.ops.cli ARGS`` with no key in the environment and a private LCM
+@pytest.fixture
+def ops(cli):
+    """``aeroctl.ops.cli ARGS`` in process, with no key in the environment and a private LCM
     port, so a verb that wrongly goes ahead cannot reach anybody's bus."""
-    env = dict(os.environ)
-    env.pop("AEROCTL_KEY_FILE", None)
-    env["LCM_DEFAULT_URL"] = f"udpm://239.255.76.67:{random.randint(20000, 60000)}?ttl=0"
-    return subprocess.run([sys.executable, "-m", "aeroctl.ops.cli", *map(str, args)], cwd=REPO,
-                          env=env, capture_output=True, text=True, timeout=timeout)
+    url = f"udpm://239.255.76.67:{random.randint(20000, 60000)}?ttl=0"
+    return lambda *args: cli(*args, ops=True, unset=("AEROCTL_KEY_FILE",), env={"LCM_DEFAULT_URL": url})
 
 
 def assert_one_line_error(r, verb: str, *words: str) -> None:
@@ -35,21 +27,21 @@ def assert_one_line_error(r, verb: str, *words: str) -> None:
         assert w in lines[0], (w, lines[0])
 
 
-def test_keygen_into_a_missing_folder_names_the_file_and_writes_nothing(tmp_path):
+def test_keygen_into_a_missing_folder_names_the_file_and_writes_nothing(ops, tmp_path):
     out = tmp_path / "no-such-dir" / "rig.key"
     r = ops("keygen", "--out", out)
     assert_one_line_error(r, "keygen", str(out), "No such file or directory")
     assert not out.parent.exists()
 
 
-def test_keygen_onto_a_directory_is_refused_without_traceback(tmp_path):
+def test_keygen_onto_a_directory_is_refused_without_traceback(ops, tmp_path):
     r = ops("keygen", "--out", tmp_path)
     assert_one_line_error(r, "keygen", str(tmp_path))
 
 
 @pytest.mark.parametrize("verb,extra", [("log", ["--out", "RUN"]), ("bridge", ["--port", "/dev/null"])])
 @pytest.mark.parametrize("duration", ["nan", "inf", "-1", "0", "abc"])
-def test_duration_must_be_positive_and_finite(tmp_path, verb, extra, duration):
+def test_duration_must_be_positive_and_finite(ops, tmp_path, verb, extra, duration):
     extra = [str(tmp_path / "run") if a == "RUN" else a for a in extra]
     r = ops(verb, *extra, "--duration", duration)
     assert_one_line_error(r, verb, "--duration", duration)
@@ -64,13 +56,13 @@ def test_duration_must_be_positive_and_finite(tmp_path, verb, extra, duration):
     (["chirp", "--f1", "-2"], ["--f1"]),
     (["prbs", "--bit-hz", "0"], ["--bit-hz"]),
 ])
-def test_excite_refuses_bad_arguments_before_needing_a_key(args, words):
+def test_excite_refuses_bad_arguments_before_needing_a_key(ops, args, words):
     r = ops("excite", *args)
     assert_one_line_error(r, "excite", *words)
     assert "rig key" not in r.stderr
 
 
-def test_excite_good_arguments_still_reach_the_key_check():
+def test_excite_good_arguments_still_reach_the_key_check(ops):
     """The early check refuses only what is wrong: valid arguments go on to need a key."""
     r = ops("excite", "chirp", "--f0", "1", "--f1", "10", "--duration", "5")
     assert_one_line_error(r, "excite", "key")

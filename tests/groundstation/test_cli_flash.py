@@ -4,6 +4,7 @@ records its arguments) it writes the ELF, then the key record at sector 11."""
 
 from __future__ import annotations
 
+import pytest
 import os
 import subprocess
 import sys
@@ -12,6 +13,9 @@ from aeroctl.link import generate_key_file
 from aeroctl.paths import REPO_ROOT
 from aeroctl.target import key_record
 from aeroctl.link import load_key
+
+pytestmark = pytest.mark.slow
+
 
 FAKE_PYOCD = """#!/bin/sh
 echo "$@" >> "$FAKE_PYOCD_LOG"

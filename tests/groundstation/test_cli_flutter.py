@@ -15,6 +15,7 @@ def run(*args):
     return subprocess.run([*AEROCTL, *args], capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.slow
 def test_flutter_json_reports_the_flutter_point(tmp_path):
     r = run("flutter", "--json", "--out", str(tmp_path), "--step", "0.25")
     assert r.returncode == 0, r.stderr
@@ -35,8 +36,8 @@ def test_flutter_json_reports_the_flutter_point(tmp_path):
     (["--umax", "nan"], "must be finite"),
     (["--model", "/nonexistent/rig.toml"], "no such file"),
 ])
-def test_flutter_bad_arguments_give_one_line_error(tmp_path, args, needle):
-    r = run("flutter", "--out", str(tmp_path), *args)
+def test_flutter_bad_arguments_give_one_line_error(cli, tmp_path, args, needle):
+    r = cli("flutter", "--out", str(tmp_path), *args)
     assert r.returncode != 0
     assert needle in r.stderr
     assert "Traceback" not in r.stderr
@@ -44,10 +45,10 @@ def test_flutter_bad_arguments_give_one_line_error(tmp_path, args, needle):
     assert not (tmp_path / "root_locus.png").exists()
 
 
-def test_flutter_bad_model_file_names_the_key(tmp_path):
+def test_flutter_bad_model_file_names_the_key(cli, tmp_path):
     bad = tmp_path / "rig.toml"
     bad.write_text(DEFAULT_MODEL.read_text().replace("span_m = 0.6", "span_m = -0.6"))
-    r = run("flutter", "--model", str(bad), "--out", str(tmp_path))
+    r = cli("flutter", "--model", str(bad), "--out", str(tmp_path))
     assert r.returncode == 2
     assert "[geometry] span_m must be > 0" in r.stderr
     assert "Traceback" not in r.stderr

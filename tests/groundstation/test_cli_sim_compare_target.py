@@ -3,9 +3,14 @@ controlled run (it used to run the twin on the host runner)."""
 
 from __future__ import annotations
 
+import pytest
+
 from aeroctl import target
 from aeroctl.simrun import Scenario, run_scenario
 from aeroctl.verbs.sim import simulate
+
+
+pytestmark = pytest.mark.slow
 
 
 def test_compare_twin_runs_on_the_same_target(tmp_path, monkeypatch):

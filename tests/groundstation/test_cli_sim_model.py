@@ -3,10 +3,14 @@ option's default used to override every scenario's model)."""
 
 from __future__ import annotations
 
+import pytest
 import subprocess
 import sys
 
 from aeroctl.paths import REPO_ROOT
+
+
+pytestmark = pytest.mark.slow
 
 
 def _sim(tmp_path, *args):

@@ -11,6 +11,9 @@ from aeroctl.codegen import render_header
 from aeroctl.gainset import load_gainset
 from aeroctl.paths import REPO_ROOT
 
+pytestmark = pytest.mark.slow
+
+
 SCHED = REPO_ROOT / "gains" / "sets" / "schedule-1-37.toml"
 PAPER = REPO_ROOT / "gains" / "sets" / "paper-19p06.toml"
 GAINS_H = REPO_ROOT / "firmware" / "core" / "gains.h"

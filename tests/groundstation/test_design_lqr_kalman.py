@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from aeroctl.design import (DesignWeights, apply_weight_overrides, default_weights, design_point,
+from aeroctl.design import (apply_weight_overrides, default_weights, design_point,
                             load_weights, process_noise_discrete)
 from aeroctl.errors import UserError
 from aeroctl.gainset import STATE_NAMES

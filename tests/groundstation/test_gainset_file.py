@@ -1,7 +1,5 @@
 """Gain-set files: exact round trip, refusal of tampered/truncated/wrong files, float32 arrays."""
 
-import hashlib
-import math
 import re
 import struct
 import subprocess

@@ -72,6 +72,7 @@ def test_fragment_is_model_file_toml_and_is_not_overwritten_without_force(capsys
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".id.toml")]
 
 
+@pytest.mark.slow
 def test_csv_input_of_a_coupled_decay(capsys, tmp_path):
     t, h, al = simulate_decay(MODEL, 0.01, 0.05, 12.0)
     csv = tmp_path / "decay.csv"
@@ -118,6 +119,7 @@ def test_coulomb_model_on_a_coupled_record_is_refused(capsys, tmp_path):
     assert rc != 0 and "single-axis record" in err
 
 
+@pytest.mark.slow
 def test_a_run_folder_recorded_by_aeroctl_log_is_identified_like_the_run_file(capsys, coulomb_run, tmp_path):
     # the same decay as the firmware's telemetry in an `aeroctl log` folder (lcm.log)
     import lcm

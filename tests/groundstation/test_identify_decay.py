@@ -10,6 +10,9 @@ from aeroctl.model import load_model
 from identify_sim import DECOUPLED, MODEL, rig_file, simulate_decay  # noqa: F401 (fixture)
 
 
+pytestmark = pytest.mark.slow
+
+
 def run_identify(path, h0=0.0, alpha0=0.0, duration_s=20.0, damping_model="auto", **config):
     t, h, al = simulate_decay(path, h0, alpha0, duration_s, **config)
     return identify(Record(t, h, al, str(path)), load_model(path), damping_model=damping_model)

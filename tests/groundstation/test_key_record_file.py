@@ -3,6 +3,7 @@ with -device loader, from the same function), and its bad-input paths (one line,
 
 from __future__ import annotations
 
+import pytest
 import struct
 import subprocess
 import sys
@@ -10,6 +11,9 @@ import sys
 from aeroctl.link import crc32c, generate_key_file, load_key
 from aeroctl.paths import REPO_ROOT
 from aeroctl.target import KEY_RECORD_MAGIC
+
+
+pytestmark = pytest.mark.slow
 
 
 def test_key_record_image_layout(tmp_path):

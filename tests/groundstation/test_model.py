@@ -1,8 +1,6 @@
 """The design model against the spec's numbers and the reference matrices."""
 
 import json
-import math
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Closed-loop scenarios on the firmware host build against hostsim (issue: hostsim, make sim)."""
+"""Closed-loop scenarios on the firmware host build against hostsim (what make sim shows)."""
 
 import json
 from pathlib import Path
@@ -122,6 +122,7 @@ def test_bad_scenario_is_refused():
         Scenario(speed_mps=10.0, cam="wobbly").validate()
 
 
+@pytest.mark.slow
 def test_aeroctl_sim_json_and_files(tmp_path):
     out = tmp_path / "sim"
     r = subprocess.run([sys.executable, "-m", "aeroctl.cli", "sim", "--gains", H20, "--speed", "16",
@@ -149,9 +150,8 @@ def test_aeroctl_sim_json_and_files(tmp_path):
     (["--model", "/nonexistent.toml"], "no such file"),
     (["--profile", "0:a"], "T:U pairs"),
 ])
-def test_aeroctl_sim_bad_arguments(tmp_path, args, needle):
-    r = subprocess.run([sys.executable, "-m", "aeroctl.cli", "sim", "--out", str(tmp_path / "o"), *args],
-                       capture_output=True, text=True, timeout=120)
+def test_aeroctl_sim_bad_arguments(cli, tmp_path, args, needle):
+    r = cli("sim", "--out", str(tmp_path / "o"), *args)
     assert r.returncode == 2
     assert needle in r.stderr
     assert "Traceback" not in r.stderr

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from conftest import REFERENCE, write_model
+from hostsim_util import REFERENCE, write_model
 from hostsim import Plant
 
 from aeroctl.model import load_model, state_space
@@ -34,14 +34,30 @@ def test_linear_matrices_match_reference_json_at_19p06(model_path):
 def test_linear_matrices_match_python_model(model_path, tmp_path, u_mps, variant):
     # The modified rig moves every parameter the matrices use, so a key read into the wrong
     # place in either implementation shows up.
-    path = model_path if variant == "default" else write_model(
-        tmp_path, semichord_m=0.15, span_m=0.55, elastic_axis_a=-0.6, flap_hinge_c=0.5,
-        density_kg_m3=1.1, plunge_mass_kg=11.0, wing_mass_kg=2.5,
-        cg_aft_of_leading_edge_m=0.1, pitch_inertia_kg_m2=0.07,
-        plunge_stiffness_n_per_m=2500.0, plunge_damping_kg_per_s=20.0,
-        pitch_stiffness_nm_per_rad=3.9, pitch_damping_kg_m2_per_s=0.05,
-        jones_amplitudes="[0.16, 0.34]", jones_poles="[0.05, 0.31]",
-        natural_freq_rad_per_s=60.0, damping_ratio=0.6)
+    path = (
+        model_path
+        if variant == "default"
+        else write_model(
+            tmp_path,
+            semichord_m=0.15,
+            span_m=0.55,
+            elastic_axis_a=-0.6,
+            flap_hinge_c=0.5,
+            density_kg_m3=1.1,
+            plunge_mass_kg=11.0,
+            wing_mass_kg=2.5,
+            cg_aft_of_leading_edge_m=0.1,
+            pitch_inertia_kg_m2=0.07,
+            plunge_stiffness_n_per_m=2500.0,
+            plunge_damping_kg_per_s=20.0,
+            pitch_stiffness_nm_per_rad=3.9,
+            pitch_damping_kg_m2_per_s=0.05,
+            jones_amplitudes="[0.16, 0.34]",
+            jones_poles="[0.05, 0.31]",
+            natural_freq_rad_per_s=60.0,
+            damping_ratio=0.6,
+        )
+    )
     A_py, B_py, _, _ = state_space(load_model(path), u_mps)
     A, B = Plant(path).linear_matrices(u_mps)
     scale_A = np.abs(A_py).max()
@@ -87,7 +103,7 @@ def test_linear_response_matches_exact_zoh_discretisation(model_path, u_mps):
 
 def poles_from_trace(y, dt, order):
     """Continuous poles of a noise-free free response by least-squares linear prediction."""
-    rows = np.array([y[k - order:k][::-1] for k in range(order, len(y))])
+    rows = np.array([y[k - order : k][::-1] for k in range(order, len(y))])
     coef, *_ = np.linalg.lstsq(rows, y[order:], rcond=None)
     z = np.roots(np.concatenate([[1.0], -coef]))
     return np.log(z.astype(complex)) / dt

@@ -4,9 +4,17 @@ gust and impulse disturbances, airspeed profiles, model-file errors."""
 import numpy as np
 import pytest
 
-from conftest import write_model
-from hostsim import (FLAG_STALL, FLAG_STICK_PITCH, FLAG_STICK_PLUNGE, FLAG_STOP_PITCH,
-                     FLAG_STOP_PLUNGE, PROFILE_STEPS, HostsimError, Plant)
+from hostsim_util import write_model
+from hostsim import (
+    FLAG_STALL,
+    FLAG_STICK_PITCH,
+    FLAG_STICK_PLUNGE,
+    FLAG_STOP_PITCH,
+    FLAG_STOP_PLUNGE,
+    PROFILE_STEPS,
+    HostsimError,
+    Plant,
+)
 
 
 def peaks(y):
@@ -15,12 +23,14 @@ def peaks(y):
     return y[i + 1]
 
 
-@pytest.mark.parametrize("axis, fc_key, fc, k, x0", [
-    (0, "plunge_coulomb_n", 2.0, 2844.4, 0.02),
-    (1, "pitch_coulomb_nm", 0.02, 3.43, 0.15),
-])
-def test_coulomb_friction_decays_linearly_and_sticks_off_zero(decoupled_model, axis, fc_key,
-                                                               fc, k, x0):
+@pytest.mark.parametrize(
+    "axis, fc_key, fc, k, x0",
+    [
+        (0, "plunge_coulomb_n", 2.0, 2844.4, 0.02),
+        (1, "pitch_coulomb_nm", 0.02, 3.43, 0.15),
+    ],
+)
+def test_coulomb_friction_decays_linearly_and_sticks_off_zero(decoupled_model, axis, fc_key, fc, k, x0):
     other = "pitch_coulomb_nm" if axis == 0 else "plunge_coulomb_n"
     p = Plant(decoupled_model(**{fc_key: fc, other: 0.0}), servo_ideal=1)
     x = np.zeros(12)
@@ -51,8 +61,8 @@ def test_friction_off_option_ignores_the_magnitudes(decoupled_model):
 
 def test_stuck_axis_breaks_away_when_force_exceeds_friction(decoupled_model):
     p = Plant(decoupled_model(plunge_coulomb_n=2.0), servo_ideal=1)
-    p.add_impulse(0.1, 1.0, 1.5)   # below F_c: stays put
-    p.add_impulse(0.5, 0.6, 1.0)   # together 2.5 N > F_c: slides
+    p.add_impulse(0.1, 1.0, 1.5)  # below F_c: stays put
+    p.add_impulse(0.5, 0.6, 1.0)  # together 2.5 N > F_c: slides
     X = p.run(1000)
     assert np.all(X[:490, 0] == 0.0)
     assert X[700, 0] > 0.0
@@ -87,8 +97,7 @@ def test_hard_stops_hold_plunge_and_pitch_and_raise_flags(decoupled_model):
     assert q.run(600)[:, 0].max() > 0.1
 
 
-@pytest.mark.parametrize("alpha_deg, stalled", [(12.9, False), (13.1, True), (-14.9, False),
-                                                (-15.1, True)])
+@pytest.mark.parametrize("alpha_deg, stalled", [(12.9, False), (13.1, True), (-14.9, False), (-15.1, True)])
 def test_stall_flag_at_plus13_minus15_deg(decoupled_model, alpha_deg, stalled):
     p = Plant(decoupled_model(), servo_ideal=1)
     x = np.zeros(12)
@@ -117,8 +126,8 @@ def test_upward_gust_lifts_the_wing_and_pitches_nose_down_linearly(model_path):
     X1, X2 = run(0.5), run(1.0)
     assert np.all(X1[:50] == 0.0)
     k = 50 + np.argmax(np.abs(X1[50:, 0]) > 1e-6)
-    assert X1[k, 0] < 0.0            # h positive down: lift up moves it up
-    assert X1[60, 1] < 0.0            # lift aft of the elastic axis: nose down
+    assert X1[k, 0] < 0.0  # h positive down: lift up moves it up
+    assert X1[60, 1] < 0.0  # lift aft of the elastic axis: nose down
     np.testing.assert_allclose(X2, 2.0 * X1, rtol=1e-9, atol=1e-15)
 
 
@@ -156,21 +165,25 @@ def test_airspeed_changes_the_dynamics(model_path):
     assert growth(14.8) < 1.0 < growth(15.9)
 
 
-@pytest.mark.parametrize("drop", ["semichord_m", "pulse_neutral_us", "jones_poles",
-                                  "plunge_m_per_count", "stall_negative_deg"])
+@pytest.mark.parametrize(
+    "drop", ["semichord_m", "pulse_neutral_us", "jones_poles", "plunge_m_per_count", "stall_negative_deg"]
+)
 def test_missing_key_is_an_error_naming_the_key(tmp_path, drop):
     path = write_model(tmp_path, drop=[drop])
     with pytest.raises(HostsimError, match=rf"missing key \[\w+\] {drop}$"):
         Plant(path)
 
 
-@pytest.mark.parametrize("key, value, msg", [
-    ("span_m", '"wide"', "must be a number"),
-    ("plunge_mass_kg", -1.0, "must be > 0"),
-    ("jones_poles", "[0.3]", "must have 2 entries"),
-    ("elastic_axis_a", 1.5, r"must be in \(-1, 1\)"),
-    ("pwm_frame_hz", 400.0, "must be in 50..333"),
-])
+@pytest.mark.parametrize(
+    "key, value, msg",
+    [
+        ("span_m", '"wide"', "must be a number"),
+        ("plunge_mass_kg", -1.0, "must be > 0"),
+        ("jones_poles", "[0.3]", "must have 2 entries"),
+        ("elastic_axis_a", 1.5, r"must be in \(-1, 1\)"),
+        ("pwm_frame_hz", 400.0, "must be in 50..333"),
+    ],
+)
 def test_wrong_key_is_an_error_naming_the_key(tmp_path, key, value, msg):
     path = write_model(tmp_path, **{key: value})
     with pytest.raises(HostsimError, match=rf"{key}: {msg}"):

@@ -23,7 +23,7 @@ def test_step_command_is_rate_limited_to_4p75_rad_s(model_path):
     beta, _ = flap_trace(Plant(model_path), step)
     slope = np.abs(np.diff(beta)) * 1000.0
     assert slope.max() <= 4.75 * (1 + 1e-12)
-    assert slope.max() > 4.74          # the limit is reached, not just respected
+    assert slope.max() > 4.74  # the limit is reached, not just respected
     assert beta[-1] == pytest.approx(np.deg2rad(20.0), abs=1e-4)
     # Without the servo limits the same step moves faster than the limit.
     beta_ideal, _ = flap_trace(Plant(model_path, servo_ideal=1), step)
@@ -75,7 +75,7 @@ def test_travel_limit_and_quantisation_and_pulse_calibration(model_path):
     q.write_pulse_us(1500.0 - 10.0 * 1.00999)  # -1.00999 deg -> -63 steps of 0.016 deg
     q.step(1)
     assert q.servo_command_rad() == pytest.approx(np.deg2rad(-63 * 0.016), abs=1e-15)
-    q.write_flap_rad(np.deg2rad(0.007))       # below half a step: rounds to zero
+    q.write_flap_rad(np.deg2rad(0.007))  # below half a step: rounds to zero
     q.step(20)
     assert q.servo_command_rad() == 0.0
 
@@ -108,7 +108,7 @@ def test_encoder_noise_is_seeded_gaussian(model_path):
     a, b, c = counts(1), counts(1), counts(2)
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
-    assert np.std(a[:, 0]) == pytest.approx(np.sqrt(2.0 ** 2 + 1 / 12), rel=0.05)
+    assert np.std(a[:, 0]) == pytest.approx(np.sqrt(2.0**2 + 1 / 12), rel=0.05)
     assert abs(np.mean(a[:, 0])) < 0.15
     assert 0.3 < np.std(a[:, 1]) < 0.8
 

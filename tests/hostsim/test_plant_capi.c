@@ -12,7 +12,8 @@
 
 static const double kPi = 3.14159265358979323846;
 
-static plant_t *make(const plant_config_t *cfg) {
+static plant_t *make(const plant_config_t *cfg)
+{
     plant_t *p = NULL;
     char err[256] = "";
     int rc = plant_create(HOSTSIM_MODEL_PATH, cfg, &p, err, sizeof err);
@@ -20,7 +21,8 @@ static plant_t *make(const plant_config_t *cfg) {
     return p;
 }
 
-static void test_create_at_rest_reads_zero_counts(void **st) {
+static void test_create_at_rest_reads_zero_counts(void **st)
+{
     (void)st;
     plant_config_t cfg = plant_config_default();
     plant_t *p = make(&cfg);
@@ -38,23 +40,23 @@ static void test_create_at_rest_reads_zero_counts(void **st) {
     plant_destroy(p);
 }
 
-static void test_missing_model_file_is_an_error_with_message(void **st) {
+static void test_missing_model_file_is_an_error_with_message(void **st)
+{
     (void)st;
     plant_config_t cfg = plant_config_default();
     plant_t *p = (plant_t *)&cfg; /* must be overwritten with NULL */
     char err[256] = "";
-    assert_int_equal(plant_create("/nonexistent/rig.toml", &cfg, &p, err, sizeof err),
-                     PLANT_ERR_MODEL);
+    assert_int_equal(plant_create("/nonexistent/rig.toml", &cfg, &p, err, sizeof err), PLANT_ERR_MODEL);
     assert_null(p);
     assert_non_null(strstr(err, "/nonexistent/rig.toml"));
     /* A short buffer is truncated, not overrun. */
     char tiny[8];
-    assert_int_equal(plant_create("/nonexistent/rig.toml", &cfg, &p, tiny, sizeof tiny),
-                     PLANT_ERR_MODEL);
+    assert_int_equal(plant_create("/nonexistent/rig.toml", &cfg, &p, tiny, sizeof tiny), PLANT_ERR_MODEL);
     assert_int_equal(strlen(tiny), sizeof tiny - 1);
 }
 
-static void test_bad_arguments_are_rejected(void **st) {
+static void test_bad_arguments_are_rejected(void **st)
+{
     (void)st;
     plant_config_t cfg = plant_config_default();
     plant_t *p = NULL;
@@ -74,8 +76,7 @@ static void test_bad_arguments_are_rejected(void **st) {
     assert_int_equal(plant_set_airspeed_profile(p, t, u, 1, PLANT_PROFILE_COUNT), PLANT_ERR_ARG);
     assert_int_equal(plant_inject_encoder_glitch(p, PLANT_ENC_COUNT, 0, 1, 1), PLANT_ERR_ARG);
     assert_int_equal(plant_add_gust(p, 0.0, 0.0, 1.0), PLANT_ERR_ARG);
-    for (int i = 0; i < 8; ++i)
-        assert_int_equal(plant_inject_encoder_dropout(p, PLANT_ENC_PITCH, 5, 1), PLANT_OK);
+    for (int i = 0; i < 8; ++i) assert_int_equal(plant_inject_encoder_dropout(p, PLANT_ENC_PITCH, 5, 1), PLANT_OK);
     assert_int_equal(plant_inject_encoder_dropout(p, PLANT_ENC_PITCH, 5, 1), PLANT_ERR_FULL);
     double A[PLANT_N_STATES * PLANT_N_STATES], B[PLANT_N_STATES];
     assert_int_equal(plant_linear_matrices(p, -1.0, A, B), PLANT_ERR_ARG);
@@ -89,7 +90,8 @@ static void test_bad_arguments_are_rejected(void **st) {
 
 /* Every option at once, through the flutter speed, with a pulse-width controller-like input:
  * the sanitizers watch for memory and UB errors; the state must stay finite and bounded. */
-static void test_full_feature_run_stays_finite_and_inside_stops(void **st) {
+static void test_full_feature_run_stays_finite_and_inside_stops(void **st)
+{
     (void)st;
     plant_config_t cfg = plant_config_default();
     cfg.nonlinear_cam = 1;
@@ -119,7 +121,8 @@ static void test_full_feature_run_stays_finite_and_inside_stops(void **st) {
     plant_destroy(p);
 }
 
-int main(void) {
+int main(void)
+{
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_create_at_rest_reads_zero_counts),
         cmocka_unit_test(test_missing_model_file_is_an_error_with_message),

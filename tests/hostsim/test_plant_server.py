@@ -38,9 +38,25 @@ def run_fake_firmware(reply, ticks, extra_args=(), timeout_ms=3000):
         lsock.bind(path)
         lsock.listen(1)
         proc = subprocess.Popen(
-            ["timeout", "30", str(SERVER), "--model", str(MODEL), "--connect", path,
-             "--ticks", str(ticks), "--reply-timeout-ms", str(timeout_ms), "--log", log,
-             *extra_args], stderr=subprocess.PIPE, text=True)
+            [
+                "timeout",
+                "30",
+                str(SERVER),
+                "--model",
+                str(MODEL),
+                "--connect",
+                path,
+                "--ticks",
+                str(ticks),
+                "--reply-timeout-ms",
+                str(timeout_ms),
+                "--log",
+                log,
+                *extra_args,
+            ],
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         conn, _ = lsock.accept()
         conn.settimeout(10)
         conn.sendall(actuator_frame(-1, 1500.0))  # ready
@@ -68,8 +84,7 @@ def run_fake_firmware(reply, ticks, extra_args=(), timeout_ms=3000):
 
 def test_lockstep_runs_every_tick_and_drives_the_plant():
     # A pulse 10 us above neutral is +1 deg of flap: the plant must move off zero.
-    rc, err, sensors, rows = run_fake_firmware(lambda k, c: actuator_frame(k, 1510.0), 200,
-                                               ["--airspeed", "10"])
+    rc, err, sensors, rows = run_fake_firmware(lambda k, c: actuator_frame(k, 1510.0), 200, ["--airspeed", "10"])
     assert rc == 0, err
     assert [k for k, _ in sensors] == list(range(200))
     assert sensors[0][1] == [0, 0]  # at rest, zeroed encoders
@@ -80,29 +95,27 @@ def test_lockstep_runs_every_tick_and_drives_the_plant():
 
 
 def test_initial_plunge_shows_in_the_first_counts():
-    rc, err, sensors, _ = run_fake_firmware(lambda k, c: actuator_frame(k, 1500.0), 3,
-                                            ["--plunge0", "0.01"])
+    rc, err, sensors, _ = run_fake_firmware(lambda k, c: actuator_frame(k, 1500.0), 3, ["--plunge0", "0.01"])
     assert rc == 0, err
     assert sensors[0][1][0] != 0
 
 
 def test_other_downlink_frames_are_skipped():
-    rc, err, sensors, _ = run_fake_firmware(
-        lambda k, c: telemetry_frame() + actuator_frame(k, 1500.0), 20)
+    rc, err, sensors, _ = run_fake_firmware(lambda k, c: telemetry_frame() + actuator_frame(k, 1500.0), 20)
     assert rc == 0, err
     assert "20 other frames" in err
 
 
 def test_tick_mismatch_is_detected():
-    rc, err, sensors, _ = run_fake_firmware(
-        lambda k, c: actuator_frame(k + 1 if k == 5 else k, 1500.0), 20)
+    rc, err, sensors, _ = run_fake_firmware(lambda k, c: actuator_frame(k + 1 if k == 5 else k, 1500.0), 20)
     assert rc == 4, err
     assert "tick mismatch: sent tick 5, reply is for tick 6" in err
 
 
 def test_missing_reply_is_detected():
     rc, err, sensors, _ = run_fake_firmware(
-        lambda k, c: None if k == 7 else actuator_frame(k, 1500.0), 20, timeout_ms=200)
+        lambda k, c: None if k == 7 else actuator_frame(k, 1500.0), 20, timeout_ms=200
+    )
     assert rc == 3, err
     assert "missing or late reply to tick 7" in err
 
@@ -116,9 +129,23 @@ def test_server_waits_for_the_ready_frame():
         lsock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         lsock.bind(path)
         lsock.listen(1)
-        proc = subprocess.Popen(["timeout", "30", str(SERVER), "--model", str(MODEL), "--connect",
-                                 path, "--ticks", "5", "--connect-timeout-ms", "300"],
-                                stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [
+                "timeout",
+                "30",
+                str(SERVER),
+                "--model",
+                str(MODEL),
+                "--connect",
+                path,
+                "--ticks",
+                "5",
+                "--connect-timeout-ms",
+                "300",
+            ],
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         conn, _ = lsock.accept()
         conn.sendall(actuator_frame(0, 1500.0))
         _, err = proc.communicate(timeout=30)
@@ -128,13 +155,20 @@ def test_server_waits_for_the_ready_frame():
     assert "expected the ready frame" in err
 
 
-@pytest.mark.parametrize("args,msg", [
-    (["--ticks", "0"], "bad value for --ticks"),
-    (["--frobnicate"], "unknown option --frobnicate"),
-    (["--airspeed", "fast"], "bad value for --airspeed"),
-])
+@pytest.mark.parametrize(
+    "args,msg",
+    [
+        (["--ticks", "0"], "bad value for --ticks"),
+        (["--frobnicate"], "unknown option --frobnicate"),
+        (["--airspeed", "fast"], "bad value for --airspeed"),
+    ],
+)
 def test_bad_arguments_give_one_line(args, msg):
-    p = subprocess.run([str(SERVER), "--model", str(MODEL), "--connect", "/nonexistent/x", *args],
-                       capture_output=True, text=True, timeout=30)
+    p = subprocess.run(
+        [str(SERVER), "--model", str(MODEL), "--connect", "/nonexistent/x", *args],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert p.returncode == 1
     assert msg in p.stderr and len(p.stderr.strip().splitlines()) == 1

@@ -13,6 +13,9 @@ from aeroctl.link import (ErrorKind, FrameDecoder, Signer, cobs_encode, crc32c, 
                           load_channels, new_message)
 from aeroctl.link.auth import compute_tag
 
+pytestmark = pytest.mark.slow
+
+
 KEY = bytes(random.Random(99).randrange(256) for _ in range(32))  # throwaway test key
 TABLE = load_channels()
 UP = [c for c in TABLE if c.direction == "up"]

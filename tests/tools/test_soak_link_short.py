@@ -12,14 +12,35 @@ import json
 import subprocess
 import sys
 
+import pytest
 from aeroctl.paths import REPO_ROOT
+
+pytestmark = pytest.mark.realtime
 
 
 def test_short_link_soak_loses_nothing_and_tracks(tmp_path):
-    r = subprocess.run([sys.executable, str(REPO_ROOT / "tools" / "soak.py"), "--via", "link", "--out", str(tmp_path),
-                        "--duration", "15", "--gusts", "2", "--release-at", "8", "--decimation", "5",
-                        "--flow-control"],
-                       capture_output=True, text=True, timeout=900)
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(REPO_ROOT / "tools" / "soak.py"),
+            "--via",
+            "link",
+            "--out",
+            str(tmp_path),
+            "--duration",
+            "15",
+            "--gusts",
+            "2",
+            "--release-at",
+            "8",
+            "--decimation",
+            "5",
+            "--flow-control",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     fig = json.loads((tmp_path / "soak.json").read_text())
     assert not fig["failures"] and fig["final_state"] == "armed"

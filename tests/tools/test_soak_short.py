@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import json
 import subprocess
 import sys
@@ -9,9 +10,16 @@ import sys
 from aeroctl.paths import REPO_ROOT
 
 
+pytestmark = pytest.mark.slow
+
+
 def soak(tmp_path, *args):
-    return subprocess.run([sys.executable, str(REPO_ROOT / "tools" / "soak.py"), "--out", str(tmp_path), *args],
-                          capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, str(REPO_ROOT / "tools" / "soak.py"), "--out", str(tmp_path), *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
 def test_short_soak_keeps_telemetry_and_estimator(tmp_path):

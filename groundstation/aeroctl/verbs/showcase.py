@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 from ..cliutil import add_json_arg, output_dir, print_json
 from ..paths import BUILD_DIR, GAIN_SETS_DIR

@@ -4,7 +4,7 @@ small firmware-like state machine (disarmed/armed/fault, staged upload + commit 
 armed, arm only with the active hash and a live heartbeat, heartbeat trip) with a decaying
 plunge after arming. Ticks at 1 kHz in real time, telemetry every 10 ticks, status at 2 Hz.
 
-Fault modes (issue 10 item 4):
+Fault modes:
   --ack-delay S [--ack-delay-count N]  hold every ack (only the first N, if given) back S seconds
                                        (late answers: the client's timeout fires first)
   --late-first-only                    with --ack-delay: hold back only the ack of a request's

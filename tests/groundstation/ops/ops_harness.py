@@ -196,8 +196,7 @@ def require_fw() -> Path:
     """The firmware host build; a clear failure (never a skip) when it is not built."""
     if not FW_BIN.exists():
         raise AssertionError(f"{FW_BIN.relative_to(REPO)} is missing: build the firmware host "
-                             "program (firmware/board/host/main_fw.c, 'make' target of the core "
-                             "engineer) before running the end-to-end ops tests")
+                             "program (make fw-host) before running the end-to-end ops tests")
     return FW_BIN
 
 

@@ -1,4 +1,4 @@
-"""Ground-station verbs against a firmware that answers late (issue 10 item 4).
+"""Ground-station verbs against a firmware that answers late.
 
 The client (aeroctl.ops.client) waits ``--timeout`` per try and retries with a fresh counter and
 the same seq; the firmware answers a retry of the request it executed last with the ack it
@@ -22,8 +22,10 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ops_harness import (FAKE_FW, PY, REPO, Net, Proc, aeroctl, make_key,  # noqa: E402
-                         require_fw, start_real_fw)
+from ops_harness import FAKE_FW, PY, REPO, Net, Proc, aeroctl, make_key, require_fw, start_real_fw  # noqa: E402
+
+pytestmark = pytest.mark.realtime
+
 
 PAPER = REPO / "gains" / "sets" / "paper-19p06.toml"
 HOLDS = REPO / "gains" / "sets" / "u19p06-h20.toml"

@@ -1,7 +1,7 @@
 """Ground-station verbs against a firmware that never answers: a pty nobody serves.
 
 upload, arm and status must give up with a one-line error and a non-zero exit (no traceback,
-no hang); the bridge must stay up. Uses the ops engineer's harness (tests/groundstation/ops/ops_harness.py).
+no hang); the bridge must stay up. Uses the ops harness (tests/groundstation/ops/ops_harness.py).
 """
 
 from __future__ import annotations
@@ -15,6 +15,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key  # noqa: E402
+
+pytestmark = pytest.mark.realtime
+
 
 PAPER = REPO / "gains" / "sets" / "paper-19p06.toml"
 

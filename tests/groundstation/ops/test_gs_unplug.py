@@ -1,4 +1,4 @@
-"""The serial device unplugged and replugged under a running bridge and logger (issue 10 item 4).
+"""The serial device unplugged and replugged under a running bridge and logger.
 
 The real firmware host build, ARMED, behind tests/groundstation/ops/pty_proxy.py, which gives the bridge a
 stable symlink (as a udev rule would) and on SIGUSR1 removes it and hangs up the bridge's pty
@@ -20,9 +20,14 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from aeroctl.link import wire_const  # noqa: E402
 from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key, require_fw, start_real_fw  # noqa: E402
+
+pytestmark = pytest.mark.realtime
+
 
 HOLDS = REPO / "gains" / "sets" / "u19p06-h20.toml"
 MODEL = REPO / "gains" / "models" / "nata-1997.toml"

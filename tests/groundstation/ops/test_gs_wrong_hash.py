@@ -1,4 +1,4 @@
-"""Ground-station verbs against a firmware that answers with a wrong gain-set hash (issue 10 item 4).
+"""Ground-station verbs against a firmware that answers with a wrong gain-set hash.
 
 fake_fw.py --wrong-hash reports, after a commit, another set as active (ack and status);
 --arm-wrong-hash acks ARM OK but names another set in that ack. upload must fail (exit 5,
@@ -15,6 +15,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ops_harness import FAKE_FW, PY, REPO, Net, Proc, aeroctl, make_key  # noqa: E402
+
+pytestmark = pytest.mark.realtime
+
 
 PAPER = REPO / "gains" / "sets" / "paper-19p06.toml"
 FAST = ["--timeout", "1", "--retries", "2"]

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import os
 import re
-import subprocess
-import sys
 import tty
 from argparse import Namespace
 
@@ -37,7 +35,6 @@ def test_baud_reaches_the_port(tmp_path):
         os.close(slave)
 
 
-def test_bad_baud_is_one_line():
-    r = subprocess.run([sys.executable, "-m", "aeroctl.ops.cli", "bridge", "--port", "/dev/null", "--baud", "12"],
-                       capture_output=True, text=True, cwd=REPO_ROOT)
+def test_bad_baud_is_one_line(cli):
+    r = cli("bridge", "--port", "/dev/null", "--baud", "12", ops=True)
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "--baud" in r.stderr, r.stderr

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from ops_harness import HOST_RIG_ARGS, Net, aeroctl, make_key, run_py, start_bridge, start_real_fw
+
+pytestmark = pytest.mark.realtime
 
 
 _REQUESTS = """

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import json
 import re
-import time
 
+import pytest
 from ops_harness import HOST_RIG_ARGS, Net, aeroctl, make_key, run_py, start_bridge, start_real_fw
+
+pytestmark = pytest.mark.realtime
 
 
 _SEND = """

@@ -14,11 +14,14 @@ import os
 import time
 
 import numpy as np
-
-from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key, require_fw, run_py
+import pytest
+from ops_harness import PY, REPO, Net, Operator, Proc, make_key, plug, require_fw, run_py, start_bridge_waiting
 
 # The 19.06 m/s design with plunge normalised by 0.02 m: the paper's own weights saturate the
 # servo from a 10 mm release and trip at stall (README, Findings), so the e2e run uses this set.
+pytestmark = pytest.mark.realtime
+
+
 PAPER = REPO / "gains" / "sets" / "u19p06-h20.toml"
 SCHED = REPO / "gains" / "sets" / "schedule-1-37.toml"
 MODEL = REPO / "gains" / "models" / "nata-1997.toml"
@@ -41,8 +44,8 @@ for _ in range({copies}):
 """
 
 
-def _status(net, key) -> dict:
-    r = aeroctl(net, "status", "--json", key_file=key)
+def _status(op) -> dict:
+    r = op.run("status", "--json")
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout)
 
@@ -53,39 +56,43 @@ def test_e2e_upload_arm_log_decay(tmp_path):
     net = Net()
     key = make_key(tmp_path / "rig.key")
     procs = []
+    op = None
     try:
-        fw = Proc(net, [fw_bin, "--model", MODEL, "--rig", RIG, "--key-file", key, "--realtime",
-                        "--speed", "16", "--ic", "0.01,0", "--release-at", str(RELEASE_S)], tmp_path / "fw.log")
-        procs.append(fw)
-        pty = fw.wait_for(r"link: (\S+)").group(1)
-        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], tmp_path / "bridge.log",
-                  key_file=key)
-        procs.append(br)
-        br.wait_for("connected to")
+        # The logger, the bridge (waiting for the link) and the operator's verbs (one process,
+        # verbs in process) pay their imports before the firmware starts: its clock runs from
+        # its start towards the release, and each import takes seconds on a loaded machine.
         run = tmp_path / "run"
         lg = Proc(net, [PY, "-m", "aeroctl.ops.cli", "log", "--out", run], tmp_path / "log.log")
         procs.append(lg)
         lg.wait_for(r"log: +\d", 180)
+        link = tmp_path / "link"
+        br = start_bridge_waiting(net, link, key, tmp_path / "bridge.log")
+        procs.append(br)
+        op = Operator(net, key)
+        fw = Proc(net, [fw_bin, "--model", MODEL, "--rig", RIG, "--key-file", key, "--realtime",
+                        "--speed", "16", "--ic", "0.01,0", "--release-at", str(RELEASE_S), "--flow-control"], tmp_path / "fw.log")
+        procs.append(fw)
+        plug(link, fw.wait_for(r"link: (\S+)").group(1), br)
 
-        r = aeroctl(net, "upload", "--gains", PAPER, key_file=key)
+        r = op.run("upload", "--gains", PAPER)
         assert r.returncode == 0, r.stderr
-        r = aeroctl(net, "airspeed", "16", key_file=key)  # first: arming needs a covered airspeed
+        r = op.run("airspeed", "16")  # first: arming needs a covered airspeed
         assert r.returncode == 0, r.stderr
         # Arm once the wing is released: armed while the hand still holds it, the encoders stand
         # still against a model that says the wing must move, and the innovation monitor trips
         # (sensor_inconsistent) as it should. The host build may run slower than the wall clock
         # on a loaded machine: go by its ticks.
         end = time.monotonic() + 300
-        while _status(net, key)["uptime_s"] < RELEASE_S + 0.05:
+        while _status(op)["uptime_s"] < RELEASE_S + 0.05:
             assert time.monotonic() < end, "firmware too slow to reach the release"
             time.sleep(0.05)
-        r = aeroctl(net, "arm", "--gains", PAPER, key_file=key)
+        r = op.run("arm", "--gains", PAPER)
         assert r.returncode == 0, r.stderr
-        armed_at = _status(net, key)["uptime_s"]
+        armed_at = _status(op)["uptime_s"]
         assert armed_at < RELEASE_S + 4.0, f"armed only at firmware time {armed_at:.1f} s"
 
         # bad path: upload while armed is refused, the paper set stays active
-        r = aeroctl(net, "upload", "--gains", SCHED, key_file=key)
+        r = op.run("upload", "--gains", SCHED)
         assert r.returncode == 3 and "bad_state" in r.stderr, r.stderr
 
         # forged (wrong key) and replayed commands on the bus: refused and counted
@@ -97,11 +104,13 @@ def test_e2e_upload_arm_log_decay(tmp_path):
         assert r.returncode == 0, r.stderr
 
         end = time.monotonic() + 300
-        while (st := _status(net, key))["uptime_s"] < RELEASE_S + AFTER_S:
+        while (st := _status(op))["uptime_s"] < RELEASE_S + AFTER_S:
             assert time.monotonic() < end, f"firmware too slow: {st['uptime_s']:.1f} s simulated"
             time.sleep(0.5)
         assert lg.stop(timeout_s=120) == 0, lg.text()
     finally:
+        if op is not None:
+            op.close()
         for p in reversed(procs):
             p.stop()
         net.close()

@@ -19,10 +19,12 @@ import math
 import time
 
 import numpy as np
-
+import pytest
 from aeroctl.link import wire_const
-
 from ops_harness import HOST_RIG_ARGS, PY, REPO, Net, Proc, aeroctl, make_key, start_bridge, start_real_fw
+
+pytestmark = pytest.mark.realtime
+
 
 SET = REPO / "gains" / "sets" / "u19p06-h20.toml"
 AMP_DEG, BIT_HZ, DUR_S = 2.0, 20.0, 1.5

@@ -1,10 +1,13 @@
-"""The logger killed with SIGKILL mid-run: what it already wrote stays readable (issue 10, item 4)."""
+"""The logger killed with SIGKILL mid-run: what it already wrote stays readable."""
 
 import signal
 import time
 
+import pytest
 from ops_harness import PY, Proc
 from test_ops_tools import rig  # noqa: F401  (fixture: fake firmware + bridge in a private LCM net)
+
+pytestmark = pytest.mark.realtime
 
 
 def test_logger_killed_with_sigkill_leaves_readable_recordings(rig):  # noqa: F811

@@ -13,10 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key, run_py, start_fake_fw
 
 sys.path.insert(0, str(REPO / "groundstation"))
+
+pytestmark = pytest.mark.realtime
+
 
 PAPER = REPO / "gains" / "sets" / "paper-19p06.toml"
 SCHED = REPO / "gains" / "sets" / "schedule-1-37.toml"

@@ -79,6 +79,7 @@ def test_blank_flash_boots_without_gains(rig, tmp_path):
     assert b["rc"] < 0 and b["entries"] == 0
 
 
+@pytest.mark.slow
 def test_power_loss_at_every_step_of_a_save_leaves_old_or_new(rig, tmp_path):
     base = tmp_path / "base.bin"
     r = rig.save(base, OLD)

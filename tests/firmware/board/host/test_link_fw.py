@@ -9,12 +9,15 @@ import time
 import tty
 
 import pytest
-
 from aeroctl.errors import UserError
 from aeroctl.link import FrameDecoder, Signer, encode_frame, generate_key_file, load_channels, make_command
 from aeroctl.link.lcmgen import import_msgs
-from aeroctl.paths import BUILD_DIR, REPO_ROOT as ROOT
+from aeroctl.paths import BUILD_DIR
+from aeroctl.paths import REPO_ROOT as ROOT
 from aeroctl.rigcodegen import render_header, render_text, write_rig_files
+
+pytestmark = pytest.mark.realtime
+
 
 MODEL = ROOT / "gains" / "models" / "nata-1997.toml"
 FW = {"float": BUILD_DIR / "host" / "aeroctl-fw", "fixed": BUILD_DIR / "host" / "aeroctl-fw-fixed"}

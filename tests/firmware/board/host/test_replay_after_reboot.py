@@ -18,11 +18,13 @@ import tty
 from pathlib import Path
 
 import pytest
-
 from aeroctl.link import FrameDecoder, Signer, encode_frame, generate_key_file, load_channels, make_command
 from aeroctl.link.lcmgen import import_msgs
 from aeroctl.paths import BUILD_DIR, REPO_ROOT
 from aeroctl.rigcodegen import write_rig_files
+
+pytestmark = pytest.mark.realtime
+
 
 MODEL = REPO_ROOT / "gains" / "models" / "nata-1997.toml"
 FW = BUILD_DIR / "host" / "aeroctl-fw"

@@ -5,12 +5,14 @@ import subprocess
 
 import numpy as np
 import pytest
-
 from aeroctl.errors import UserError
+from aeroctl.gainset import load_gainset
 from aeroctl.runfile import read_run
 from aeroctl.simrun import PAPER_GAINS, Scenario, ensure_runner, runner_args, write_runner_gains
-from aeroctl.gainset import load_gainset
 from aeroctl.target import HIL_DECIMATION, run_qemu_scenario
+
+pytestmark = pytest.mark.qemu
+
 
 DURATION_S = 3.0
 TLM = ["enc_h_counts", "enc_alpha_counts", "y_h_m", "y_alpha_rad", "flap_cmd_rad",

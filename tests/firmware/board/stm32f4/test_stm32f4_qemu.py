@@ -12,6 +12,9 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.qemu
+
+
 ROOT = Path(__file__).resolve().parents[4]
 F4_BUILD = ROOT / "build" / "stm32f4"
 SELFTEST_ELF = F4_BUILD / "selftest.elf"

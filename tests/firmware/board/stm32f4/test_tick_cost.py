@@ -6,6 +6,9 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.qemu
+
+
 ROOT = Path(__file__).resolve().parents[4]
 RECORD = json.loads(Path(__file__).with_name("tick_cost.json").read_text())
 PLUGIN = ROOT / "build" / "qemu-plugin" / "insn_window.so"

@@ -1,0 +1,23 @@
+# Lint and format: one .clang-format style for C/C++, ruff (ruff.toml) for Python.
+# `make lint` runs `ruff check` on every Python file of the tree (pyflakes, pycodestyle) and the
+# formatters' checks on FORMATTED: the paths already in the formatters' style. The rest of the
+# tree predates them; formatting it is one commit on a quiet moment: add its paths here and
+# run `make format`.
+
+RUFF := .venv/bin/ruff
+CLANG_FORMAT := clang-format
+FORMATTED := tests/conftest.py tests/hostsim tests/gains tests/tools
+FORMATTED_PY = $(filter %.py,$(shell git ls-files -- $(FORMATTED)))
+FORMATTED_C = $(filter %.c %.h %.cpp %.hpp,$(shell git ls-files -- $(FORMATTED)))
+
+.PHONY: lint format
+lint: $(SETUP) ## ruff check on every Python file, clang-format and ruff format checks on the formatted paths (mk/lint.mk)
+	$(Q)$(RUFF) check --quiet .
+	$(Q)$(RUFF) format --quiet --check $(FORMATTED_PY)
+	$(Q)$(if $(FORMATTED_C),$(CLANG_FORMAT) --dry-run -Werror $(FORMATTED_C))
+	$(Q)echo "lint: ok (ruff check: whole tree; formatters: $(FORMATTED))"
+
+format: $(SETUP) ## format the formatted paths in place (clang-format, ruff format) and apply ruff's safe fixes
+	$(Q)$(RUFF) check --quiet --fix .
+	$(Q)$(RUFF) format --quiet $(FORMATTED_PY)
+	$(Q)$(if $(FORMATTED_C),$(CLANG_FORMAT) -i $(FORMATTED_C))
