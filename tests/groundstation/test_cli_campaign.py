@@ -21,6 +21,7 @@ def aeroctl(*args):
     return subprocess.run([sys.executable, "-m", "aeroctl", *args], capture_output=True, text=True)
 
 
+@pytest.mark.slow
 def test_sweep_json_maps_each_grid_point_to_its_verdict(tmp_path):
     r = aeroctl("sweep", "--speeds", "12,27", "--amplitudes", "0.002,0.015", "--duration", "3",
                 "--out", str(tmp_path), "--json", "--no-progress")
@@ -36,6 +37,7 @@ def test_sweep_json_maps_each_grid_point_to_its_verdict(tmp_path):
     assert json.loads((tmp_path / "results.json").read_text())["summary"] == doc["summary"]
 
 
+@pytest.mark.slow
 def test_sweep_table_names_every_verdict_letter(tmp_path):
     r = aeroctl("sweep", "--speeds", "12:16:4", "--amplitudes", "0.004", "--duration", "2", "--open-loop",
                 "--out", str(tmp_path), "--no-progress")
@@ -43,6 +45,7 @@ def test_sweep_table_names_every_verdict_letter(tmp_path):
     assert "h [mm] \\ U [m/s]" in r.stdout and "decayed" in r.stdout and "runs/s" in r.stdout
 
 
+@pytest.mark.slow
 def test_montecarlo_spreads_the_model_keys_it_is_given(tmp_path):
     r = aeroctl("montecarlo", "--runs", "6", "--speed", "14:18", "--amplitude", "0.005:0.01",
                 "--spread", "pitch_stiffness_nm_per_rad=20%", "--duration", "2", "--out", str(tmp_path),
@@ -65,8 +68,8 @@ def test_montecarlo_spreads_the_model_keys_it_is_given(tmp_path):
     (["montecarlo", "--spread", "pitch_stiffness_nm_per_rad=150%"], "spread must be in [0, 100)"),
     (["montecarlo", "--speed", "20:10"], "--speed: want 0 <= A <= B <= 60"),
 ])
-def test_campaign_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
-    r = aeroctl(*args, "--out", str(tmp_path), "--no-progress")
+def test_campaign_bad_input_is_one_line_and_exit_2(cli, tmp_path, args, message):
+    r = cli(*args, "--out", str(tmp_path), "--no-progress")
     assert r.returncode == 2
     assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert r.stdout == ""
@@ -83,6 +86,7 @@ def test_parse_range_and_model_perturbation():
     assert out.replace("3.5    # k_alpha", "3.43    # k_alpha") == text
 
 
+@pytest.mark.slow
 def test_the_same_campaign_on_a_local_dask_cluster_gives_the_same_results():
     pytest.importorskip("distributed")
     base = Scenario(gains=H20, cam="nonlinear", duration_s=2.0, speed_mps=0.0)

@@ -8,12 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from aeroctl.flutter_campaign import Excitation, SimStepper, run_campaign
 from aeroctl.flutter import sweep
+from aeroctl.flutter_campaign import Excitation, SimStepper, run_campaign
 from aeroctl.model import load_model
 from aeroctl.paths import DEFAULT_MODEL
 from aeroctl.simrun import SCHEDULE_GAINS, Scenario, run_scenario
+
+pytestmark = pytest.mark.slow
 
 
 def aeroctl(*args):

@@ -6,7 +6,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from aeroctl.errors import UserError
 from aeroctl.flutter import sweep
 from aeroctl.ident_aero import IORecord, identify_aero, load_io_record, po_moesp
@@ -14,6 +13,9 @@ from aeroctl.margin import zw_margin
 from aeroctl.model import load_model, state_space
 from aeroctl.paths import DEFAULT_MODEL, REPO_ROOT
 from aeroctl.simrun import Scenario, run_scenario
+
+pytestmark = pytest.mark.slow
+
 
 OPEN_LOOP = str(REPO_ROOT / "gains" / "sets" / "openloop-1-13.toml")
 

@@ -9,7 +9,6 @@ import pytest
 
 from aeroctl.errors import UserError
 from aeroctl.paths import DEFAULT_MODEL, GAIN_SETS_DIR
-from aeroctl.runfile import read_run
 from aeroctl.simrun import RUNNERS, Scenario, run_batch, run_scenario
 
 H20 = str(GAIN_SETS_DIR / "u19p06-h20.toml")

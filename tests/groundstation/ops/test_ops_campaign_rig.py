@@ -8,7 +8,11 @@ import json
 import math
 import subprocess
 
+import pytest
 from ops_harness import HOST_RIG_ARGS, PY, REPO, Net, aeroctl, make_key, start_bridge, start_real_fw
+
+pytestmark = pytest.mark.realtime
+
 
 SET = REPO / "gains" / "sets" / "openloop-1-13.toml"
 
