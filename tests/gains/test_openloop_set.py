@@ -13,7 +13,7 @@ def test_the_openloop_set_has_no_feedback_and_ends_at_the_models_flutter_speed()
     gs = load_gainset(OPEN)
     assert gs.meta["model_sha256"] == rig.content_sha256
     assert all(not any(e.K) and not any(e.quantised["K"]) for e in gs.entries)
-    assert any(any(v for row in e.L for v in row) for e in gs.entries)   # the observer runs
+    assert any(any(v for row in e.L for v in row) for e in gs.entries)  # the observer runs
     uf = sweep(rig).flutter_speed_mps
     assert uf - 0.002 <= gs.valid_range_mps[1] <= uf
-    assert gs.entry_for(uf + 0.01) is None     # the firmware refuses to arm above flutter
+    assert gs.entry_for(uf + 0.01) is None  # the firmware refuses to arm above flutter

@@ -19,8 +19,7 @@ def write_model(tmp_path, name="rig.toml", drop=(), **values):
     for key, value in values.items():
         pat = re.compile(rf"^{re.escape(key)}\s*=.*$", re.M)
         assert pat.search(text), f"no key {key} in the model file"
-        text = pat.sub(f"{key} = {value!r}" if not isinstance(value, str) else f"{key} = {value}",
-                       text, count=1)
+        text = pat.sub(f"{key} = {value!r}" if not isinstance(value, str) else f"{key} = {value}", text, count=1)
     for key in drop:
         pat = re.compile(rf"^{re.escape(key)}\s*=.*\n", re.M)
         assert pat.search(text), f"no key {key} in the model file"
