@@ -23,7 +23,22 @@ import numpy as np
 from .runfile import Run
 
 def settling_time(t: np.ndarray, h: np.ndarray, alpha: np.ndarray, frac: float = 0.05):
-    """First time after which |h| < frac max|h| and |alpha| < frac max|alpha| for good."""
+    """First time after which |h| < frac max|h| and |alpha| < frac max|alpha| for good.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Time [s].
+    h, alpha : numpy.ndarray
+        Plunge [m] and pitch [rad] at ``t``.
+    frac : float
+        Fraction of each signal's peak that counts as settled.
+
+    Returns
+    -------
+    float or None
+        The settling time [s]; None when the run never settles.
+    """
     ah, aa = np.abs(h), np.abs(alpha)
     mh, ma = ah.max(initial=0.0), aa.max(initial=0.0)
     outside = (ah >= frac * mh) & (mh > 0) | (aa >= frac * ma) & (ma > 0)
@@ -37,7 +52,22 @@ def settling_time(t: np.ndarray, h: np.ndarray, alpha: np.ndarray, frac: float =
 
 
 def window_peaks(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
-    """Peak |x - mean| in consecutive windows of ``window_s`` seconds (envelope samples)."""
+    """Peak |x - mean| in consecutive windows of ``window_s`` seconds (envelope samples).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Time [s], evenly spaced.
+    x : numpy.ndarray
+        The signal at ``t``.
+    window_s : float
+        Window length [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        One peak per whole window (one for the whole run if it is shorter than a window).
+    """
     if len(t) < 2:
         return np.array([])
     dt = float(np.median(np.diff(t)))
@@ -50,7 +80,21 @@ def window_peaks(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
 
 
 def dominant_frequency(t: np.ndarray, x: np.ndarray) -> float | None:
-    """Spectral peak of x over the last half of the run [Hz] (Hann window, zero-padded FFT)."""
+    """Spectral peak of x over the last half of the run [Hz] (Hann window, zero-padded FFT).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Time [s], evenly spaced.
+    x : numpy.ndarray
+        The signal at ``t``.
+
+    Returns
+    -------
+    float or None
+        The frequency of the peak [Hz], interpolated between bins; None for a run too short
+        or a signal without motion.
+    """
     half = x[len(x) // 2:]
     if len(half) < 16:
         return None
@@ -73,7 +117,23 @@ def dominant_frequency(t: np.ndarray, x: np.ndarray) -> float | None:
 
 def classify(run: Run, h_res_m: float = 1e-5, alpha_res_rad: float = 2 * math.pi / 10000,
              trip_names: dict | None = None) -> dict:
-    """Verdict and figures of a run, as the stable ``aeroctl sim --json`` keys."""
+    """Verdict and figures of a run, as the stable ``aeroctl sim --json`` keys.
+
+    Parameters
+    ----------
+    run : Run
+        A run file's columns (``t_s``, ``h_m``, ``alpha_rad``, safety state and trip reason).
+    h_res_m, alpha_res_rad : float
+        Encoder resolution in plunge [m] and pitch [rad]: motion below it counts as none.
+    trip_names : dict or None
+        Trip reason code to name, for the ``tripped`` entry.
+
+    Returns
+    -------
+    dict
+        ``verdict`` (decayed, diverged, limit cycle, tripped, ...), settling time, peaks,
+        frequency and the other keys of ``aeroctl sim --json``.
+    """
     t = np.asarray(run["t_s"], dtype=float)
     h = np.asarray(run["h_m"], dtype=float)
     al = np.asarray(run["alpha_rad"], dtype=float)

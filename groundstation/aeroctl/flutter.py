@@ -52,7 +52,22 @@ class FlutterResult:
 
 
 def max_real_part(rig: RigModel, U: float, n_states: int = 12) -> float:
-    """Largest real part of the open-loop eigenvalues at airspeed U [1/s]."""
+    """Largest real part of the open-loop eigenvalues at airspeed U [1/s].
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig.
+    U : float
+        Airspeed [m/s].
+    n_states : {12, 8}
+        Realisation of :func:`aeroctl.model.state_space`.
+
+    Returns
+    -------
+    float
+        max Re(lambda) [1/s]: positive above the flutter speed.
+    """
     A, *_ = state_space(rig, U, n_states)
     return float(np.max(np.linalg.eigvals(A).real))
 
@@ -76,7 +91,14 @@ def _name_modes(rig: RigModel, U: float, n_states: int):
 
 
 def validate_sweep(umin: float, umax: float, step: float) -> None:
-    """Refuse a sweep range that makes no sense, with a message naming the bad value."""
+    """Refuse a sweep range that makes no sense, with a message naming the bad value.
+
+    Parameters
+    ----------
+    umin, umax, step : float
+        Airspeed range and step [m/s]: finite, ``0 <= umin < umax``, ``step > 0`` and at
+        most 200000 points; anything else is a :class:`UserError`.
+    """
     for label, v in (("--umin", umin), ("--umax", umax), ("--step", step)):
         if not math.isfinite(v):
             raise UserError(f"{label} must be a finite number, got {v}")
@@ -103,6 +125,12 @@ def sweep(rig: RigModel, umin: float = 0.5, umax: float = 40.0, step: float = 0.
     n_states : {12, 8}
     progress : callable(i, n, U) or None
         Called every few points, for a progress line.
+
+    Returns
+    -------
+    FlutterResult
+        The branches over the grid, the first crossing (flutter speed and frequency, or None
+        when there is none in the range) and the zero-wind frequencies.
     """
     validate_sweep(umin, umax, step)
     n = int(math.floor((umax - umin) / step + 1e-9)) + 1
@@ -162,7 +190,18 @@ def sweep(rig: RigModel, umin: float = 0.5, umax: float = 40.0, step: float = 0.
 
 
 def progress_printer(label: str):
-    """A progress callback that redraws one line on a terminal's stderr (silent otherwise)."""
+    """A progress callback that redraws one line on a terminal's stderr (silent otherwise).
+
+    Parameters
+    ----------
+    label : str
+        Printed before the count.
+
+    Returns
+    -------
+    callable(i, n, U) or None
+        The callback for :func:`sweep`'s ``progress``; None when stderr is no terminal.
+    """
     if not sys.stderr.isatty():
         return None
     t0 = time.monotonic()
@@ -182,6 +221,15 @@ def plot_root_locus(res: FlutterResult, path, title: str = "") -> None:
     Like Fig. 3 of Block & Gilliatt: the pitch branch crossing into the right half-plane marks
     flutter. The servo branch (near -25 +/- 43j 1/s) lies far off the aeroelastic roots and is
     drawn only in the right-hand panels.
+
+    Parameters
+    ----------
+    res : FlutterResult
+        What :func:`sweep` found.
+    path : str or Path
+        The PNG to write.
+    title : str
+        Figure title.
     """
     import matplotlib
     matplotlib.use("Agg")

@@ -9,6 +9,18 @@ from .errors import UserError
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m aeroctl.keyrecord KEY_FILE OUT.bin``: the rig key as the board's key record.
+
+    Parameters
+    ----------
+    argv : list of str or None
+        The two arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit code: 0, or 2 with one line on stderr for bad input.
+    """
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 2:
         print("usage: python -m aeroctl.keyrecord KEY_FILE OUT.bin", file=sys.stderr)

@@ -173,7 +173,20 @@ def _check_value(path: str, section: str, key: str, value, typ, check):
 
 
 def parse_model(text: str, source: str = "<text>") -> RigModel:
-    """Parse and validate the text of a model file; raise :class:`UserError` naming the key."""
+    """Parse and validate the text of a model file; raise :class:`UserError` naming the key.
+
+    Parameters
+    ----------
+    text : str
+        The TOML text of a rig model file (every key required, units in the key names).
+    source : str
+        What the text came from, used in error messages and kept in the result.
+
+    Returns
+    -------
+    RigModel
+        The validated parameters, with ``content_sha256`` of ``text``.
+    """
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -253,7 +266,18 @@ def parse_model(text: str, source: str = "<text>") -> RigModel:
 
 
 def load_model(path: str | Path) -> RigModel:
-    """Read and validate a rig model file; raise :class:`UserError` on any problem."""
+    """Read and validate a rig model file; raise :class:`UserError` on any problem.
+
+    Parameters
+    ----------
+    path : str or Path
+        The model file (for example ``gains/models/nata-1997.toml``).
+
+    Returns
+    -------
+    RigModel
+        As :func:`parse_model` returns it, with ``source`` the path.
+    """
     p = Path(path)
     try:
         text = p.read_text()
@@ -267,7 +291,20 @@ def load_model(path: str | Path) -> RigModel:
 def t_functions(c: float, a: float) -> dict[str, float]:
     """Theodorsen's flap T-functions (NACA Report 496) for hinge c and elastic axis a.
 
-    With mu = arccos c and r = sqrt(1 - c^2); returns T1, T3, T4, T5, T7, T8, T9, T10, T11, T12.
+    With mu = arccos c and r = sqrt(1 - c^2).
+
+    Parameters
+    ----------
+    c : float
+        Flap hinge position in semichords aft of mid-chord.
+    a : float
+        Elastic axis position in semichords aft of mid-chord.
+
+    Returns
+    -------
+    dict of str to float
+        ``"T1"``, ``"T3"``, ``"T4"``, ``"T5"``, ``"T7"``, ``"T8"``, ``"T9"``, ``"T10"``,
+        ``"T11"``, ``"T12"``.
     """
     mu = math.acos(c)
     r = math.sqrt(1.0 - c * c)
@@ -321,7 +358,20 @@ def _second_order_terms(rig: RigModel, U: float):
 
 
 def lag_poles(rig: RigModel, U: float) -> np.ndarray:
-    """Dimensional Jones lag poles p_i = b_i U / b [1/s]."""
+    """Dimensional Jones lag poles p_i = b_i U / b [1/s].
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig (semichord b and Jones coefficients b_i).
+    U : float
+        Airspeed [m/s].
+
+    Returns
+    -------
+    numpy.ndarray
+        The poles p_i [1/s], one per Jones term.
+    """
     return np.array(rig.jones_b) * U / rig.b
 
 
@@ -333,6 +383,21 @@ def state_space(rig: RigModel, airspeed_mps: float, n_states: int = 12):
     pole acting on the downwash Q itself, which has identical aeroelastic eigenvalues.
 
     The circulatory load uses Jones' C(s) = 0.5 + sum_i A_i p_i / (s + p_i) applied to Q.
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig.
+    airspeed_mps : float
+        Airspeed U [m/s].
+    n_states : {12, 8}
+        The realisation (see above).
+
+    Returns
+    -------
+    A, B, C, D : numpy.ndarray
+        dx/dt = A x + B beta_com, y = C x + D beta_com with y = (h [m], alpha [rad]) and the
+        flap command beta_com [rad]; shapes (n, n), (n, 1), (2, n), (2, 1).
     """
     U = float(airspeed_mps)
     if not math.isfinite(U) or U < 0:
@@ -390,6 +455,16 @@ def zero_wind_frequencies_hz(rig: RigModel) -> list[float]:
     Includes the aerodynamic added mass (the non-circulatory terms survive at U = 0). These are
     the undamped coupled frequencies sqrt(eig(M^-1 K))/2pi of the 2-DOF (h, alpha) system, which
     equal |lambda|/2pi of the damped eigenvalues.
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig.
+
+    Returns
+    -------
+    list of float
+        The two frequencies [Hz], ascending.
     """
     M, _, K, *_ = _second_order_terms(rig, 0.0)
     w2 = np.linalg.eigvals(np.linalg.solve(M[:2, :2], K[:2, :2]))

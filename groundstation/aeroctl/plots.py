@@ -25,7 +25,17 @@ def _plt():
 
 
 def plot_responses(runs: dict[str, Run], path, title: str = "") -> None:
-    """Plunge [mm], pitch [deg] and flap [deg] histories of each run, one colour per run."""
+    """Plunge [mm], pitch [deg] and flap [deg] histories of each run, one colour per run.
+
+    Parameters
+    ----------
+    runs : dict of str to Run
+        Legend label to run.
+    path : str or Path
+        The PNG to write.
+    title : str
+        Figure title.
+    """
     plt = _plt()
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True, layout="constrained")
     for label, run in runs.items():
@@ -49,7 +59,17 @@ def plot_responses(runs: dict[str, Run], path, title: str = "") -> None:
 
 
 def plot_estimates(run: Run, path, title: str = "") -> None:
-    """Observer estimate vs the plant's true state for h, alpha, h', alpha'."""
+    """Observer estimate vs the plant's true state for h, alpha, h', alpha'.
+
+    Parameters
+    ----------
+    run : Run
+        A controlled run with the estimate columns.
+    path : str or Path
+        The PNG to write.
+    title : str
+        Figure title.
+    """
     plt = _plt()
     rows = [("h_m", "xhat_0", 1e3, "h [mm]"), ("alpha_rad", "xhat_1", 180 / math.pi, "α [deg]"),
             ("h_dot_m_s", "xhat_3", 1e3, "h' [mm/s]"), ("alpha_dot_rad_s", "xhat_4", 180 / math.pi, "α' [deg/s]")]

@@ -90,7 +90,22 @@ class RrdWriter:
 
 
 def write_run_rrd(run, path, name: str = "") -> Path:
-    """A whole recorded run as one ``.rrd``."""
+    """A whole recorded run as one ``.rrd``.
+
+    Parameters
+    ----------
+    run : Run
+        The run's columns (:func:`aeroctl.runfile.read_run`).
+    path : str or Path
+        The ``.rrd`` to write.
+    name : str
+        Recording name shown by the viewer.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     w = RrdWriter(path, recording_name=name)
     w.write_columns(run.records)
     w.close()
@@ -98,7 +113,18 @@ def write_run_rrd(run, path, name: str = "") -> Path:
 
 
 def read_rrd_scalars(path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Read back every scalar entity of a ``.rrd``: entity -> (time [s], values), time-sorted."""
+    """Read back every scalar entity of a ``.rrd``: entity -> (time [s], values), time-sorted.
+
+    Parameters
+    ----------
+    path : str or Path
+        The recording.
+
+    Returns
+    -------
+    dict of str to (numpy.ndarray, numpy.ndarray)
+        Entity path to its times [s] and values.
+    """
     import rerun.chunk as rc
 
     acc: dict[str, list] = {}

@@ -53,7 +53,18 @@ class Run:
 
 
 def read_run(path: str | Path) -> Run:
-    """Read a run file; a missing, foreign or damaged file gives a :class:`UserError`."""
+    """Read a run file; a missing, foreign or damaged file gives a :class:`UserError`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (``run.bin`` as the runner writes it).
+
+    Returns
+    -------
+    Run
+        Its columns (by name) and its metadata (``meta``).
+    """
     p = Path(path)
     if p.is_dir():
         p = p / "run.bin"
@@ -84,7 +95,22 @@ def read_run(path: str | Path) -> Run:
 
 
 def write_run(path: str | Path, columns: dict[str, np.ndarray], meta: dict | None = None) -> Path:
-    """Write columns as a run file (used by Python-side tools and tests), atomically."""
+    """Write columns as a run file (used by Python-side tools and tests), atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Where to write.
+    columns : dict of str to numpy.ndarray
+        Equal-length columns; ``t_s`` is the time [s].
+    meta : dict or None
+        JSON-serialisable metadata kept in the file.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     p = Path(path)
     names = list(columns)
     arrays = [np.asarray(columns[n]) for n in names]
