@@ -45,7 +45,18 @@ def _int_text(v: int) -> str:
 
 
 def source_label(path: str | Path) -> str:
-    """The source file as written in the banner: relative to the repository when inside it."""
+    """The source file as written in the banner: relative to the repository when inside it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The gain-set file.
+
+    Returns
+    -------
+    str
+        ``gains/sets/NAME.toml`` for a file in the repository, else the file name alone.
+    """
     p = Path(path).resolve()
     root = Path(__file__).resolve().parents[2]
     try:
@@ -55,7 +66,21 @@ def source_label(path: str | Path) -> str:
 
 
 def render_header(path: str | Path, symbol: str = SYMBOL) -> str:
-    """C header text for a gain-set file. Refuses sets the firmware cannot hold."""
+    """C header text for a gain-set file. Refuses sets the firmware cannot hold.
+
+    Parameters
+    ----------
+    path : str or Path
+        The gain-set file (loaded and validated by :func:`aeroctl.gainset.load_gainset`).
+    symbol : str
+        Name of the C object the header defines.
+
+    Returns
+    -------
+    str
+        The header: a banner with the source and its content hash (no timestamp), then the
+        set as a ``gains_set_t`` initialiser.
+    """
     gs = load_gainset(path)
     if len(gs.entries) > FW_MAX_ENTRIES:
         raise UserError(f"gain set {path}: {len(gs.entries)} entries, the firmware holds at most "
@@ -112,7 +137,22 @@ def render_header(path: str | Path, symbol: str = SYMBOL) -> str:
 
 
 def write_header(src: str | Path, dst: str | Path, symbol: str = SYMBOL) -> Path:
-    """Render and write atomically (temp file + rename); unchanged output keeps its mtime."""
+    """Render and write atomically (temp file + rename); unchanged output keeps its mtime.
+
+    Parameters
+    ----------
+    src : str or Path
+        The gain-set file.
+    dst : str or Path
+        The header to write.
+    symbol : str
+        Name of the C object, as in :func:`render_header`.
+
+    Returns
+    -------
+    Path
+        ``dst``.
+    """
     text = render_header(src, symbol)
     d = Path(dst)
     if not d.parent.is_dir():
@@ -127,6 +167,18 @@ def write_header(src: str | Path, dst: str | Path, symbol: str = SYMBOL) -> Path
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m aeroctl.codegen IN.toml OUT.h [SYMBOL]``: one gain set as a C header.
+
+    Parameters
+    ----------
+    argv : list of str or None
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit code: 0, or 2 with one line on stderr for bad input.
+    """
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) not in (2, 3) or argv[0].startswith("-"):
         sys.stderr.write("usage: python -m aeroctl.codegen IN.toml OUT.h [SYMBOL]\n")

@@ -13,7 +13,7 @@ import textwrap
 
 import pytest
 
-PUBLIC_API = ["aeroctl.model", "aeroctl.flutter", "aeroctl.analysis", "aeroctl.runfile", "aeroctl.rrd",
+PUBLIC_API = ["aeroctl.model", "aeroctl.flutter", "aeroctl.analysis", "aeroctl.runfile", "aeroctl.rrd", "aeroctl.codegen",
               "aeroctl.plots", "aeroctl.keyrecord", "aeroctl.paths", "aeroctl.errors"]
 SECTION = re.compile(r"^(\w[\w ]*)\n-{3,}\n", re.M)
 
