@@ -63,11 +63,14 @@ def test_header_compiles_against_gains_h(tmp_path):
     assert subprocess.run([str(tmp_path / "t")]).returncode == 0
 
 
-def test_codegen_refuses_a_bad_file_with_one_line(tmp_path):
+def test_codegen_refuses_a_bad_file_with_one_line(tmp_path, capsys):
+    from aeroctl import codegen as cg
+
     bad = tmp_path / "bad.toml"
     bad.write_text(PAPER.read_text().replace("design_airspeed_mps = 19.06", "design_airspeed_mps = 19.07"))
     out = tmp_path / "o.h"
-    r = codegen(bad, out)
-    assert r.returncode == 2 and "content hash mismatch" in r.stderr
-    assert "Traceback" not in r.stderr and not out.exists()
-    assert codegen().returncode == 2
+    rc = cg.main([str(bad), str(out)])  # in process: the module's own entry point
+    err = capsys.readouterr().err
+    assert rc == 2 and "content hash mismatch" in err and err.count("\n") == 1
+    assert "Traceback" not in err and not out.exists()
+    assert cg.main([]) == 2

@@ -72,17 +72,17 @@ def test_margin_cli_predicts_from_runs_and_writes_the_plot(open_campaign, tmp_pa
     assert txt.returncode == 0 and "Zimmerman-Weissenburger" in txt.stdout
 
 
-def test_margin_refuses_bad_input_in_one_line(open_campaign, tmp_path):
+def test_margin_refuses_bad_input_in_one_line(cli, open_campaign, tmp_path):
     out, d = open_campaign
     for args, what in ((["/nonexistent/run"], "no such file"),
                        ([d["steps"][0]["run"], "--png", tmp_path / "x.jpg"], "must end in .png")):
-        r = aeroctl("margin", *args)
+        r = cli("margin", *args)
         assert r.returncode == 2 and what in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
 
 
-def test_campaign_refuses_speeds_the_set_does_not_cover_before_flying(tmp_path):
-    r = aeroctl("campaign", "--speeds", "12:16:2", "--out", tmp_path)
+def test_campaign_refuses_speeds_the_set_does_not_cover_before_flying(cli, tmp_path):
+    r = cli("campaign", "--speeds", "12:16:2", "--out", tmp_path)
     assert r.returncode == 2 and "covers" in r.stderr and "16" in r.stderr
     assert not any(tmp_path.iterdir())
 

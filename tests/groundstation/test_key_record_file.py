@@ -30,11 +30,13 @@ def test_key_record_image_layout(tmp_path):
     assert struct.unpack("<I", rec[40:])[0] == crc32c(rec[:40])
 
 
-def test_key_record_bad_key_is_one_line(tmp_path):
+def test_key_record_bad_key_is_one_line(tmp_path, capsys):
+    from aeroctl import keyrecord
+
     (tmp_path / "bad.key").write_text("not hex\n")
-    r = subprocess.run([sys.executable, "-m", "aeroctl.keyrecord", str(tmp_path / "bad.key"), str(tmp_path / "o.bin")],
-                       capture_output=True, text=True)
-    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "keyrecord: error:" in r.stderr, r.stderr
+    rc = keyrecord.main([str(tmp_path / "bad.key"), str(tmp_path / "o.bin")])  # in process
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "keyrecord: error:" in err, err
     assert not (tmp_path / "o.bin").exists()
 
 
