@@ -81,10 +81,17 @@ def test_margin_refuses_bad_input_in_one_line(cli, open_campaign, tmp_path):
         assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
 
 
-def test_campaign_refuses_speeds_the_set_does_not_cover_before_flying(cli, tmp_path):
-    r = cli("campaign", "--speeds", "12:16:2", "--out", tmp_path)
-    assert r.returncode == 2 and "covers" in r.stderr and "16" in r.stderr
-    assert not any(tmp_path.iterdir())
+@pytest.mark.parametrize("args,what", [
+    (["--speeds", "12:16:2"], "covers"),                       # 16 m/s is above flutter
+    (["--speeds", "8,6"], "strictly increasing"),
+    (["--speeds", "6,8", "--amplitude-deg", "20"], "amplitude"),
+    (["--speeds", "6,8", "--target", "rig", "--port", "/dev/null"], "bridge"),
+])
+def test_campaign_refuses_bad_input_before_flying(cli, tmp_path, args, what):
+    r = cli("campaign", *args, "--out", tmp_path / "c")
+    assert r.returncode == 2 and what in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert not (tmp_path / "c").exists() or not any((tmp_path / "c").iterdir())
 
 
 def held(gains, U, out) -> bool:

@@ -77,6 +77,9 @@ def run(args) -> int:
     from ..gainset import load_gainset
     from ..model import load_model
 
+    if args.target == "rig" and args.port:
+        raise UserError("--target rig talks through 'aeroctl bridge' (each step is recorded "
+                        "from the bus by 'aeroctl log'): drop --port and start the bridge")
     speeds = parse_speed_list(args.speeds)
     gains = args.gains or str(OPEN_LOOP_GAINS)
     gs = load_gainset(gains)
