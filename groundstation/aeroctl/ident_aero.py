@@ -16,9 +16,10 @@ package (nfoursid 1.0.2) takes a pandas data frame and computes full SVDs of N x
 Confidence intervals are batch means: the record is cut into ``segments`` equal parts, each is
 identified with the same order, its modes are matched to those of the whole record (within
 15 % in s), and the 95 % interval is ``t(0.975, M-1) s / sqrt(M)`` over the M segment
-estimates, around the whole-record estimate. A mode that more than one segment does not show
-is dropped (noted): with the controller armed the fit otherwise reports spurious modes, some
-with negative damping.
+estimates, around the whole-record estimate. In an excited record a mode that more than one
+segment does not show is dropped (noted): with the controller armed the fit otherwise reports
+spurious modes, some with negative damping. A free decay fades, so its later segments may miss
+a mode: it is kept, without an interval when fewer than 3 segments show it.
 """
 
 from __future__ import annotations
@@ -417,12 +418,15 @@ def identify_aero(rec: IORecord, rho_kg_m3: float, order: int | None = None,
             m.zeta_ci, _ = _batch_ci(-v.real / np.abs(v), m.zeta)
             _, m.sigma_se = _batch_ci(-v.real, m.sigma_1_s)
             _, m.omega_d_se = _batch_ci(v.imag, m.omega_d_rad_s)
-        if segments >= 3 and len(vals) < segments - 1:
+        if segments >= 3 and len(vals) < segments - 1 and rec.excited:
             # not a mode of the rig: a mode that half the data does not show (noise, the
             # friction's nonlinearity) is dropped, as a stabilisation diagram would
             notes.append(f"dropped a mode at {m.freq_hz:.3f} Hz, zeta {m.zeta:.3f}: found in "
                          f"only {len(vals)} of {segments} segments")
             continue
+        if segments >= 3 and len(vals) < 3:
+            notes.append(f"mode at {m.freq_hz:.3f} Hz found in only {len(vals)} of {segments} "
+                         "segments (a free decay fades): no interval")
         modes.append(m)
     if not modes:
         raise UserError(f"{rec.source}: no mode between {band_hz[0]:g} and {band_hz[1]:g} Hz is "

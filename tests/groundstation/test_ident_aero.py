@@ -136,3 +136,16 @@ def test_a_record_without_motion_is_refused():
                    zero_feedback=True)
     with pytest.raises(UserError, match="nothing to identify"):
         identify_aero(rec, 1.225)
+
+
+def test_a_free_decay_at_airspeed_gives_both_modes_output_only(tmp_path):
+    rig = load_model(DEFAULT_MODEL)
+    sc = Scenario(name="decay", open_loop=True, speed_mps=10.0, ic_alpha_rad=math.radians(5),
+                  duration_s=12.0, noise_counts=(1.0, 1.0))
+    run_scenario(sc, tmp_path)
+    rec = load_io_record(tmp_path)
+    assert not rec.excited and not rec.armed
+    res = identify_aero(rec, rig.rho)
+    assert "output only" in res.method and not res.closed_loop
+    for m, (f, z) in zip(sorted(res.modes, key=lambda m: m.freq_hz), model_modes(rig, 10.0)):
+        assert abs(m.freq_hz - f) / f < 0.02 and abs(m.zeta - z) / z < 0.10, (m, f, z)
