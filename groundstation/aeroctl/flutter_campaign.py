@@ -117,7 +117,7 @@ class RigStepper:
         return open_client(self.link)
 
     def fly(self, U: float, exc: Excitation, out: Path) -> dict:
-        from .ops.client import STATE_NAMES
+        from .ops.client import STATE_NAMES, NoAnswer
         from .ops.common import command_t
         from .verbs.arm import arm_checked
 
@@ -148,12 +148,19 @@ class RigStepper:
                                         excite_amplitude_rad=math.radians(exc.amplitude_deg),
                                         excite_f0_hz=f0, excite_f1_hz=exc.f1_hz,
                                         excite_duration_s=exc.duration_s), "excitation")
-            end = time.monotonic() + exc.duration_s
-            while time.monotonic() < end:
-                status, _ = client.wait_status(min(1.0, max(0.05, end - time.monotonic())),
-                                               want_telemetry=False)
-                if status is not None and STATE_NAMES.get(status.safety_state) not in (None, "armed"):
-                    tripped = STATE_NAMES.get(status.safety_state)
+            # wait by the firmware's clock (a host build on a loaded PC runs behind the wall)
+            status, _ = client.wait_status(client.timeout_s * (client.retries + 1), want_telemetry=False)
+            t_end = status.uptime_us / 1e6 + exc.duration_s + 0.2
+            wall_end = time.monotonic() + 10 * exc.duration_s + 30
+            while time.monotonic() < wall_end:
+                try:   # the periodic status (2 Hz): nothing sent while the wing is excited
+                    status, _ = client.wait_status(1.5, request=False, want_telemetry=False)
+                except NoAnswer:
+                    continue
+                if STATE_NAMES.get(status.safety_state) != "armed":
+                    tripped = STATE_NAMES.get(status.safety_state, str(status.safety_state))
+                    break
+                if status.uptime_us / 1e6 >= t_end:
                     break
         finally:
             try:

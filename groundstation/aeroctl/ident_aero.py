@@ -121,8 +121,10 @@ def _recorded_rig_run(p: Path, airspeed_mps: float | None, gains: str | None) ->
     xh = np.column_stack([c[f"xhat_{i}"] for i in range(len(K))])
     u = c["flap_cmd_rad"] + xh @ K
     y = np.column_stack([c["y_h_m"], c["y_alpha_rad"]])
-    return IORecord(c["t_s"], u, y, float(U), True, gs.name, str(p),
-                    zero_feedback=not np.any(K))
+    # time from the tick count: the firmware's clock (a host build on a loaded PC runs behind
+    # the wall clock that time_us may follow; the dynamics follow the ticks)
+    t = (c["tick"] - c["tick"][0]) / gs.tick_hz
+    return IORecord(t, u, y, float(U), True, gs.name, str(p), zero_feedback=not np.any(K))
 
 
 def record_airspeed(path: str | Path) -> float | None:

@@ -45,6 +45,7 @@ def test_one_campaign_step_on_the_host_rig_through_the_bridge(tmp_path):
     note = json.loads((run / "campaign_run.json").read_text())
     assert note["airspeed_mps"] == 10 and note["excitation"]["kind"] == "prbs"
     # the two aeroelastic modes of the model at 10 m/s (1.53 Hz, 2.39 Hz), from the rig's telemetry
+    assert "modes" in step, step
     freqs = sorted(m["freq_hz"] for m in step["modes"])
     assert len(freqs) == 2 and math.isclose(freqs[0], 1.531, rel_tol=0.03) and \
         math.isclose(freqs[1], 2.392, rel_tol=0.03), freqs
