@@ -97,18 +97,20 @@ CORE_TESTS := enc servo exc safety gains innov obs ctl app
 CORE_TEST_BINS := $(patsubst %,$(CORE_TEST_B)/test_%,$(CORE_TESTS)) \
   $(CORE_TEST_B)/test_obs_fixed $(CORE_TEST_B)/test_app_fixed $(CORE_TEST_B)/test_link \
   $(CORE_TEST_B)/test_replay_store
-CORE_TEST_CFLAGS = $(CORE_CFLAGS) -I$(CORE_TEST_DIR) -O1 -g $(SAN_FLAGS)
+CORE_TEST_CFLAGS = $(CORE_CFLAGS) -I$(CORE_TEST_DIR) -I$(BUILD)/gen -O1 -g $(SAN_FLAGS)
+# the tests' rig (rig_fixture.h) is the rendered one
+CORE_TEST_RIG := $(BUILD)/gen/rig_config.h
 
 # the link and replay-store tests also need the codec (and the fixtures under tests/firmware/core)
-$(CORE_TEST_B)/test_link $(CORE_TEST_B)/test_replay_store: $(CORE_TEST_B)/test_%: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) | $(SETUP)
+$(CORE_TEST_B)/test_link $(CORE_TEST_B)/test_replay_store: $(CORE_TEST_B)/test_%: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_TEST_RIG) $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_TEST_CFLAGS) $< $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) -lcmocka -lm -o $@
 
-$(CORE_TEST_B)/test_%_fixed: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_SAN_FIXED) | $(SETUP)
+$(CORE_TEST_B)/test_%_fixed: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_TEST_RIG) $(CORE_SAN_FIXED) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_TEST_CFLAGS) -DCORE_TEST_FIXED=1 $< $(CORE_SAN_FIXED) -lcmocka -lm -o $@
 
-$(CORE_TEST_B)/test_%: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_SAN_FLOAT) | $(SETUP)
+$(CORE_TEST_B)/test_%: $(CORE_TEST_DIR)/test_%.c $(wildcard $(CORE_TEST_DIR)/*.h) $(CORE_TEST_RIG) $(CORE_SAN_FLOAT) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_TEST_CFLAGS) $< $(CORE_SAN_FLOAT) -lcmocka -lm -o $@
 
@@ -137,23 +139,25 @@ core-arm: $(patsubst %,$(ARM_B)/%.o,$(ARM_MODS)) ## compile the core for Cortex-
 	$(Q)cat $(ARM_B)/*.su | awk -F'\t' '{printf "%6d  %-8s %s\n", $$2, $$3, $$1}' | sort -rn > $(ARM_B)/stack.txt
 	$(Q)echo "stack usage per function (bytes), largest first; full list: $(ARM_B)/stack.txt"; head -15 $(ARM_B)/stack.txt
 
-# Rig parameters from the model file (aeroctl.rigcodegen): build/gen/rig_config.{h,txt}.
+# Rig and policy parameters from the model file and the policy table (aeroctl.rigcodegen):
+# build/gen/rig_config.{h,txt}, the same for every board.
 RIG_MODEL ?= gains/models/nata-1997.toml
 RIG_GEN := $(BUILD)/gen/rig_config.h $(BUILD)/gen/rig_config.txt
 .PHONY: rig-header
-rig-header: $(RIG_GEN) ## render build/gen/rig_config.h and rig_config.txt from RIG_MODEL (default nata-1997)
-$(BUILD)/gen/rig_config.h: $(RIG_MODEL) groundstation/aeroctl/rigcodegen.py | $(SETUP)
-	$(Q)$(PY) -m aeroctl.rigcodegen $(RIG_MODEL) $(BUILD)/gen
+rig-header: $(RIG_GEN) ## render build/gen/rig_config.h and rig_config.txt from RIG_MODEL (default nata-1997) and RIG_POLICY
+RIG_POLICY ?= gains/policy.toml
+$(BUILD)/gen/rig_config.h: $(RIG_MODEL) $(RIG_POLICY) groundstation/aeroctl/rigcodegen.py groundstation/aeroctl/policy.py | $(SETUP)
+	$(Q)$(PY) -m aeroctl.rigcodegen $(RIG_MODEL) $(BUILD)/gen $(RIG_POLICY)
 $(BUILD)/gen/rig_config.txt: $(BUILD)/gen/rig_config.h ;
 
 # The firmware host build with the link on a pty: build/host/aeroctl-fw(-fixed). Objects of
 # the host board are runner.mk's (read later, hence the literal paths); hostsim is hostsim.mk's.
 FW_HOST := $(BUILD)/host/aeroctl-fw
 FW_HOST_FIXED := $(BUILD)/host/aeroctl-fw-fixed
-FW_HOST_OBJS := $(BUILD)/host/board/board_host.o $(BUILD)/host/board/host_glue.o $(BUILD)/host/board/board_storage.o \
+FW_HOST_OBJS := $(BUILD)/host/board/board_host.o $(BUILD)/host/board/host_glue.o $(BUILD)/host/board/board_storage.o $(BUILD)/host/board/board_rig.o \
   $(CORE_B)/fw/main_fw.o
 FW_HOSTSIM_A := $(BUILD)/host/libhostsim.a
-$(CORE_B)/fw/main_fw.o: firmware/board/host/main_fw.c firmware/board/host/board_host.h firmware/board/host/host_glue.h firmware/board/board_storage.h $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
+$(CORE_B)/fw/main_fw.o: firmware/board/host/main_fw.c firmware/board/host/board_host.h firmware/board/host/host_glue.h firmware/board/board_storage.h firmware/board/board_rig.h $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_CFLAGS) -O2 -g -Ifirmware/board -Ifirmware/board/host -Ihostsim/include -c $< -o $@
 $(FW_HOST): $(FW_HOST_OBJS) $(CORE_LIB_FLOAT) $(PROTO_LIB) $(FW_HOSTSIM_A)

@@ -14,14 +14,14 @@ $(HOSTB_B)/%.o: $(HOSTB_DIR)/%.c $(HOSTB_HDRS) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(HOSTB_CFLAGS) -c $< -o $@
 
-# the boards' shared storage adapters (firmware/board/board_storage.c)
-$(HOSTB_B)/board_storage.o: firmware/board/board_storage.c firmware/board/board_storage.h $(HOSTB_HDRS) | $(SETUP)
+# what every board shares: the storage adapters and the rig side of the board config
+$(HOSTB_B)/board_storage.o $(HOSTB_B)/board_rig.o: $(HOSTB_B)/%.o: firmware/board/%.c firmware/board/%.h $(HOSTB_HDRS) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(HOSTB_CFLAGS) -c $< -o $@
 
-$(SIM_RUNNER): $(HOSTB_B)/main_sim.o $(patsubst %,$(HOSTB_B)/%.o,$(HOSTB_SRCS)) $(HOSTB_B)/board_storage.o $(CORE_LIB_FLOAT) $(HOSTSIM_A)
+$(SIM_RUNNER): $(HOSTB_B)/main_sim.o $(patsubst %,$(HOSTB_B)/%.o,$(HOSTB_SRCS)) $(HOSTB_B)/board_storage.o $(HOSTB_B)/board_rig.o $(CORE_LIB_FLOAT) $(HOSTSIM_A)
 	$(Q)g++ -static-libstdc++ -static-libgcc -o $@.tmp $^ -lm && mv $@.tmp $@
-$(SIM_RUNNER_FIXED): $(HOSTB_B)/main_sim.o $(patsubst %,$(HOSTB_B)/%.o,$(HOSTB_SRCS)) $(HOSTB_B)/board_storage.o $(CORE_LIB_FIXED) $(HOSTSIM_A)
+$(SIM_RUNNER_FIXED): $(HOSTB_B)/main_sim.o $(patsubst %,$(HOSTB_B)/%.o,$(HOSTB_SRCS)) $(HOSTB_B)/board_storage.o $(HOSTB_B)/board_rig.o $(CORE_LIB_FIXED) $(HOSTSIM_A)
 	$(Q)g++ -static-libstdc++ -static-libgcc -o $@.tmp $^ -lm && mv $@.tmp $@
 
 .PHONY: sim-runner

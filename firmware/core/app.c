@@ -25,26 +25,6 @@ const char app_status_names[APP_STATUS_COUNT][CORE_NAME_LEN] = {
 };
 static_assert(COUNT_OF(app_status_names) == APP_STATUS_COUNT, "status names");
 
-void app_rig_nata1997(app_rig_t *rig)
-{
-    static const app_rig_t nata = {
-        .model_name = "nata-1997",
-        .plunge_m_per_count = 1.0e-5f,
-        .pitch_counts_per_rev = 10000.0f,
-        .servo_travel_deg = 32.0f,
-        .servo_rate_limit_rad_per_s = 4.75f,
-        .servo_command_resolution_deg = 0.016f,
-        .servo_pwm_frame_hz = 50.0f,
-        .servo_pulse_neutral_us = 1500.0f,
-        .servo_pulse_us_per_deg = 10.0f,
-        .plunge_travel_m = 0.04f,
-        .pitch_travel_deg = 28.0f,
-        .stall_positive_deg = 13.0f,
-        .stall_negative_deg = 15.0f,
-    };
-    *rig = nata;
-}
-
 int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, const gains_storage_t *storage)
 {
     memset(p, 0, sizeof *p);
@@ -52,17 +32,23 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
                          rig->servo_rate_limit_rad_per_s, rig->servo_command_resolution_deg,
                          rig->servo_pwm_frame_hz, rig->servo_pulse_neutral_us, rig->servo_pulse_us_per_deg,
                          rig->plunge_travel_m, rig->pitch_travel_deg, rig->stall_positive_deg,
-                         rig->stall_negative_deg, tick_hz};
+                         rig->stall_negative_deg, tick_hz, rig->airspeed_max_m_s, rig->plunge_margin_fraction,
+                         rig->pitch_margin_deg, rig->overrun_limit_periods, rig->heartbeat_timeout_s,
+                         rig->glitch_plunge_speed_m_s, rig->glitch_pitch_rate_rad_s, rig->enc_healthy_after_s,
+                         rig->innov_plunge_counts, rig->innov_pitch_counts, rig->innov_filter_s,
+                         rig->innov_persist_s, rig->excite_max_amplitude_deg, rig->gain_blend_s,
+                         rig->telemetry_decimation_ticks};
     for (size_t i = 0; i < COUNT_OF(pos); i++)
         if (!(isfinite(pos[i]) && pos[i] > 0.0f)) return -1;
     const float rad_per_count = 6.28318530717959f / rig->pitch_counts_per_rev;
     p->tick_hz = tick_hz;
     p->enc.m_per_count = rig->plunge_m_per_count;
     p->enc.rad_per_count = rad_per_count;
-    /* policy: 1 m/s plunge and 50 rad/s pitch in one tick are beyond any such rig's physics */
-    p->enc.glitch_counts[ENC_PLUNGE] = (int32_t)(1.0f / tick_hz / rig->plunge_m_per_count) + 1;
-    p->enc.glitch_counts[ENC_PITCH] = (int32_t)(50.0f / tick_hz / rad_per_count) + 1;
-    p->enc.healthy_after_ticks = (uint32_t)(0.1f * tick_hz);
+    memcpy(p->rig_model_hash, rig->model_sha256, sizeof p->rig_model_hash);
+    /* policy values: gains/policy.toml (what each means, its unit and range) */
+    p->enc.glitch_counts[ENC_PLUNGE] = (int32_t)(rig->glitch_plunge_speed_m_s / tick_hz / rig->plunge_m_per_count) + 1;
+    p->enc.glitch_counts[ENC_PITCH] = (int32_t)(rig->glitch_pitch_rate_rad_s / tick_hz / rad_per_count) + 1;
+    p->enc.healthy_after_ticks = (uint32_t)(rig->enc_healthy_after_s * tick_hz);
     p->servo.travel_rad = rig->servo_travel_deg * DEG;
     p->servo.rate_limit_rad_s = rig->servo_rate_limit_rad_per_s;
     p->servo.quantum_rad = rig->servo_command_resolution_deg * DEG;
@@ -72,35 +58,28 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
     p->safety.stall_pos_rad = rig->stall_positive_deg * DEG;
     p->safety.stall_neg_rad = rig->stall_negative_deg * DEG;
     p->safety.plunge_travel_m = rig->plunge_travel_m;
-    p->safety.plunge_margin_m = 0.125f * rig->plunge_travel_m; /* policy: trip 1/8 before the stop */
+    p->safety.plunge_margin_m = rig->plunge_margin_fraction * rig->plunge_travel_m;
     p->safety.pitch_travel_rad = rig->pitch_travel_deg * DEG;
-    p->safety.pitch_margin_rad = 2.0f * DEG;                   /* policy */
-    p->safety.overrun_limit = 10;
-    p->safety.heartbeat_timeout_ticks = (uint32_t)(0.5f * tick_hz);
-    /* policy, from the host-runner scenarios (innov.h): filtered |innovation| over 8 plunge /
-     * 4 pitch counts for 0.1 s while a counter has not changed for 0.1 s. Worst healthy run
-     * reached 21 % of the persistence (the release transient), none came near both halves. */
-    p->innov.thresh_counts[ENC_PLUNGE] = 8.0f;
-    p->innov.thresh_counts[ENC_PITCH] = 4.0f;
-    p->innov.filter_gain = 1.0f / (0.064f * tick_hz);
+    p->safety.pitch_margin_rad = rig->pitch_margin_deg * DEG;
+    p->safety.overrun_limit = (uint32_t)rig->overrun_limit_periods;
+    p->safety.heartbeat_timeout_ticks = (uint32_t)(rig->heartbeat_timeout_s * tick_hz);
+    /* innovation monitor (innov.h): the defaults in the table came from the host-runner
+     * scenarios, filtered |innovation| over 8 plunge / 4 pitch counts for 0.1 s while a counter
+     * has not changed for 0.1 s; the worst healthy run reached 21 % of the persistence. */
+    p->innov.thresh_counts[ENC_PLUNGE] = rig->innov_plunge_counts;
+    p->innov.thresh_counts[ENC_PITCH] = rig->innov_pitch_counts;
+    p->innov.filter_gain = 1.0f / (rig->innov_filter_s * tick_hz);
     if (p->innov.filter_gain > 1.0f) p->innov.filter_gain = 1.0f;
-    p->innov.persist_ticks = (uint32_t)(0.1f * tick_hz);
+    p->innov.persist_ticks = (uint32_t)(rig->innov_persist_s * tick_hz);
     if (p->innov.persist_ticks < 1) p->innov.persist_ticks = 1;
     p->exc.tick_hz = tick_hz;
-    p->exc.max_amplitude_rad = 10.0f * DEG;
-    p->ctl.blend_ticks = (uint16_t)(0.05f * tick_hz);
+    p->exc.max_amplitude_rad = rig->excite_max_amplitude_deg * DEG;
+    p->ctl.blend_ticks = (uint16_t)(rig->gain_blend_s * tick_hz);
     p->gains.tick_hz = tick_hz;
-    p->telemetry_decimation = 10;
-    p->airspeed_max_m_s = 40.0f;
+    p->telemetry_decimation = (uint16_t)rig->telemetry_decimation_ticks;
+    p->airspeed_max_m_s = rig->airspeed_max_m_s;
     p->storage = storage;
     return 0;
-}
-
-void app_params_default(app_params_t *p, float tick_hz, const gains_storage_t *storage)
-{
-    app_rig_t rig;
-    app_rig_nata1997(&rig);
-    (void)app_params_from_rig(p, &rig, tick_hz, storage);
 }
 
 int app_init(app_state_t *s, const app_params_t *p, const gains_set_t *builtin)

@@ -135,6 +135,7 @@ typedef struct {
     uint16_t telemetry_decimation;     /* initial N */
     float airspeed_max_m_s;            /* SET_AIRSPEED accepts 0 .. this */
     const gains_storage_t *storage;    /* NULL = no persistence */
+    uint8_t rig_model_hash[GAINS_HASH_LEN]; /* app_rig_t.model_sha256: reported in status_t */
 } app_params_t;
 
 typedef struct {
@@ -174,11 +175,14 @@ typedef struct {
 
 /* The physical values of the rig the firmware needs, in the units of the rig model file
  * (gains/models/NAME.toml, keys [encoders], [servo], [limits]; the field name is the key with
- * its table as prefix where needed). Rendered from the model file by aeroctl.rigcodegen into
- * build/gen/rig_config.h (`static const app_rig_t app_rig_config = {...}`) for the STM32
- * build, and into a `key = value` text form that host programs parse with app_rig_parse(). */
+ * its table as prefix where needed), then the policy values (gains/policy.toml, one field per
+ * [param.NAME], unit in the name; ranges checked when rendered). Rendered by aeroctl.rigcodegen
+ * into build/gen/rig_config.h (`static const app_rig_t app_rig_config = {...}`) for builds
+ * that compile it in (STM32, tick-cost images, unit tests), and into a `key = value` text
+ * form that host programs parse with app_rig_parse(). The core holds no rig or policy value. */
 typedef struct {
     char model_name[32];              /* [meta] name, NUL padded */
+    uint8_t model_sha256[32];         /* the rig-model hash (aeroctl.rigcodegen.rig_model_hash) */
     float plunge_m_per_count;         /* [encoders] */
     float pitch_counts_per_rev;       /* [encoders] (after x4 decoding) */
     float servo_travel_deg;           /* [servo] travel_deg, +- */
@@ -191,19 +195,30 @@ typedef struct {
     float pitch_travel_deg;           /* [limits] hard stops, +- */
     float stall_positive_deg;         /* [limits] */
     float stall_negative_deg;         /* [limits] magnitude */
+    /* policy (gains/policy.toml) */
+    float airspeed_max_m_s;           /* SET_AIRSPEED accepts 0 .. this */
+    float plunge_margin_fraction;     /* trip this fraction of the travel before the stop */
+    float pitch_margin_deg;           /* trip this far before the pitch stop */
+    float overrun_limit_periods;      /* whole number */
+    float heartbeat_timeout_s;
+    float glitch_plunge_speed_m_s;    /* one-tick encoder step beyond this is a glitch */
+    float glitch_pitch_rate_rad_s;
+    float enc_healthy_after_s;
+    float innov_plunge_counts;        /* innovation monitor thresholds, filter, persistence */
+    float innov_pitch_counts;
+    float innov_filter_s;
+    float innov_persist_s;
+    float excite_max_amplitude_deg;
+    float gain_blend_s;
+    float telemetry_decimation_ticks; /* whole number */
 } app_rig_t;
 
-/* Fills p from the rig (physical values) and code defaults for policy values (margins,
- * timeouts, glitch speeds, blend time, decimation). Returns 0, or -1 when a rig value is
- * not finite/positive (p is then unusable). */
+/* Fills p from the rig's physical and policy values. Returns 0, or -1 when a value is not
+ * finite/positive (p is then unusable). */
 int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, const gains_storage_t *storage);
 /* Parses the `key = value` text form (one per line, `#` comments, every field required,
  * unknown keys refused). Returns 0, or -1 with a one-line message in err. */
 int app_rig_parse(app_rig_t *rig, const char *text, char *err, size_t errlen);
-/* The nata-1997 values as a fixture for unit tests; boards use app_params_from_rig(). */
-void app_rig_nata1997(app_rig_t *rig);
-/* Test fixture: app_params_from_rig() of app_rig_nata1997(). */
-void app_params_default(app_params_t *p, float tick_hz, const gains_storage_t *storage);
 /* Boot: DISARMED; gains from the newest valid storage slot, else `builtin` (may be NULL), else
  * none (arming refused). Returns 0 if a set is active, or a gains_err_t. */
 int app_init(app_state_t *s, const app_params_t *p, const gains_set_t *builtin);

@@ -363,6 +363,8 @@ static void queue_status(link_state_t *s, const link_params_t *p, const app_stat
     st->safety_state = state_code(app->safety.mode);
     st->error_bits = (int32_t)s->last_error_bits;
     st->trip_reason = (int8_t)app->safety.trip;
+    static_assert(sizeof st->rig_model_hash == sizeof ap->rig_model_hash, "rig hash size");
+    memcpy(st->rig_model_hash, ap->rig_model_hash, sizeof st->rig_model_hash);
     if (queue_frame(s, p, LINK_ACK_RESERVE) == 0) {
         s->counters.status_sent++;
     } else {

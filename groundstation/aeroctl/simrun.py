@@ -83,9 +83,11 @@ class Scenario:
         if self.speed_mps is None and not self.profile:
             raise UserError(f"scenario {self.name}: give speed_mps or profile")
         speeds = [self.speed_mps] if self.speed_mps is not None else [u for _, u in self.profile]
+        from .policy import load_policy
+        cap = load_policy()["airspeed_max_m_s"]
         for u in speeds:
-            if not (isinstance(u, (int, float)) and math.isfinite(u) and 0 <= u <= 60):
-                raise UserError(f"scenario {self.name}: airspeed must be in [0, 60] m/s, got {u!r}")
+            if not (isinstance(u, (int, float)) and math.isfinite(u) and 0 <= u <= cap):
+                raise UserError(f"scenario {self.name}: airspeed must be in [0, {cap:g}] m/s, got {u!r}")
         if not (0 < self.duration_s <= 86400):
             raise UserError(f"scenario {self.name}: duration_s must be in (0, 86400], got {self.duration_s}")
         if self.cam not in ("linear", "nonlinear"):

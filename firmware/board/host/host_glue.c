@@ -71,18 +71,6 @@ board_host_io_t host_plant_io(plant_t *plant)
 
 _Static_assert(GAINS_RECORD_BYTES <= BOARD_HOST_GAIN_SLOT_BYTES, "a gains record fits one host gain slot");
 
-void host_board_config_from_rig(board_config_t *bc, const app_rig_t *rig, double tick_hz, double servo_hz)
-{
-    board_config_t d = BOARD_CONFIG_DEFAULT;
-    *bc = d;
-    bc->tick_hz = (uint32_t)lround(tick_hz);
-    bc->pwm_frame_hz = (uint32_t)lround(servo_hz ? servo_hz : rig->servo_pwm_frame_hz);
-    bc->pulse_neutral_ns = (uint32_t)lround(rig->servo_pulse_neutral_us * 1000.0);
-    double span_us = fabs((rig->servo_travel_deg + 1.0) * rig->servo_pulse_us_per_deg);
-    bc->pulse_min_ns = (uint32_t)lround((rig->servo_pulse_neutral_us - span_us) * 1000.0);
-    bc->pulse_max_ns = (uint32_t)lround((rig->servo_pulse_neutral_us + span_us) * 1000.0);
-}
-
 void host_hand_preroll(plant_t *plant, long k, long hold_ticks, double tick_hz, double ic_h, double ic_alpha)
 {
     if (ic_h == 0 && ic_alpha == 0) return;

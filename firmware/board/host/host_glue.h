@@ -20,11 +20,8 @@ void host_pair(const char *flag, const char *text, const char *what, double *a, 
 /* The host board's plant callbacks: encoders from hostsim, servo pulse to it. */
 board_host_io_t host_plant_io(plant_t *plant);
 
-/* The storage tables of the core: firmware/board/board_storage.h (every board). */
-
-/* Board config from the firmware's rig parameters: tick, PWM frame rate (servo_hz, or the
- * model's when 0), neutral pulse, and hard pulse limits one degree beyond the flap travel. */
-void host_board_config_from_rig(board_config_t *bc, const app_rig_t *rig, double tick_hz, double servo_hz);
+/* The storage tables of the core: firmware/board/board_storage.h; the servo side of the
+ * board configuration from the rig: firmware/board/board_rig.h (every board). */
 
 /* The operator's hand, tick k of the pre-roll: the firmware has zeroed its encoders with the
  * wing at rest; the hand moves the wing to (ic_h, ic_alpha) along a half cosine over hold_ticks

@@ -15,6 +15,7 @@
 
 #include "app.h"
 #include "board_host.h"
+#include "board_rig.h"
 #include "board_storage.h"
 #include "host_glue.h"
 #include "link.h"
@@ -198,7 +199,6 @@ int main(int argc, char **argv)
     if (!rig_path) host_die("--rig FILE is required (make one: python -m aeroctl.rigcodegen MODEL DIR)");
     if (!key_path) host_die("--key-file FILE is required");
     if (!(tick_hz >= 50 && tick_hz <= 20000)) host_die("--tick-hz must be in [50, 20000]");
-    if (!(speed >= 0 && speed <= 60)) host_die("--speed must be in [0, 60] m/s");
     if (!(release_at >= 0.2 && release_at <= 3600)) host_die("--release-at must be in [0.2, 3600] s");
     if (servo_hz != 0 && !(servo_hz >= 50 && servo_hz <= 333)) host_die("--servo-hz must be in [50, 333]");
     if (!(duration >= 0 && duration <= 86400)) host_die("--duration must be in [0, 86400] s (0: until killed)");
@@ -209,6 +209,8 @@ int main(int argc, char **argv)
     char *rig_text = slurp("--rig", rig_path, 65536);
     if (app_rig_parse(&rig, rig_text, err, sizeof err) != 0) host_die("--rig %s: %s", rig_path, err);
     free(rig_text);
+    if (!(speed >= 0 && speed <= rig.airspeed_max_m_s))
+        host_die("--speed must be in [0, %g] m/s (the rig's airspeed_max_m_s)", (double)rig.airspeed_max_m_s);
     static link_params_t lp;
     memset(&lp, 0, sizeof lp);
     lp.proto.rx_direction = PROTO_DIR_UP;
@@ -274,7 +276,8 @@ int main(int argc, char **argv)
         .link_flow_control_ms = flow_control ? FLOW_CONTROL_MS : 0};
     board_host_configure(&setup);
     board_config_t bc;
-    host_board_config_from_rig(&bc, &rig, tick_hz, servo_hz);
+    const board_config_t base = BOARD_CONFIG_DEFAULT;
+    board_config_from_rig(&bc, &base, &rig, (uint32_t)lround(tick_hz), (float)servo_hz);
     int rc = board_init(&bc);
     if (rc) host_die("board_init: %s", board_err_name((board_err_t)-rc));
 

@@ -11,6 +11,7 @@
 
 #include "app.h"
 #include "board_host.h"
+#include "board_rig.h"
 #include "board_storage.h"
 #include "host_glue.h"
 #include "gainfile.h"
@@ -335,7 +336,7 @@ static void parse(int argc, char **argv, opts_t *o, int batch)
         o->prof_u[0] = 0;
     }
     for (size_t i = 0; i < o->n_prof; i++) {
-        if (o->prof_u[i] < 0 || o->prof_u[i] > 60) host_die("airspeed must be in [0, 60] m/s, got %g", o->prof_u[i]);
+        if (o->prof_u[i] < 0) host_die("airspeed must be >= 0 m/s, got %g", o->prof_u[i]);
         if (i && o->prof_t[i] <= o->prof_t[i - 1]) host_die("--profile: times must increase");
     }
 }
@@ -507,8 +508,12 @@ static int run(const opts_t *op, sim_metrics_t *mt)
         char err[256];
         if (app_rig_parse(&rig, text, err, sizeof err) != 0) host_die("--rig %s: %s", o.rig, err);
     }
+    for (size_t i = 0; i < o.n_prof; i++)
+        if (o.prof_u[i] > rig.airspeed_max_m_s)
+            host_die("airspeed must be in [0, %g] m/s (the rig's airspeed_max_m_s), got %g", (double)rig.airspeed_max_m_s, o.prof_u[i]);
     board_config_t bc;
-    host_board_config_from_rig(&bc, &rig, o.tick_hz, o.servo_hz);
+    const board_config_t base = BOARD_CONFIG_DEFAULT;
+    board_config_from_rig(&bc, &base, &rig, (uint32_t)lround(o.tick_hz), (float)o.servo_hz);
     int rc = board_init(&bc);
     if (rc) host_die("board_init: %s", board_err_name((board_err_t)-rc));
 

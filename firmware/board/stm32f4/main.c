@@ -4,6 +4,7 @@
 #include <string.h>
 
 #include "app.h"
+#include "board_rig.h"
 #include "board_stm32f4.h"
 #include "board_storage.h"
 #include "link.h"
@@ -225,7 +226,11 @@ _Noreturn static void run_hil(app_state_t *app, const app_params_t *ap, const li
 
 int main(void)
 {
-    board_config_t cfg = BOARD_CONFIG_DEFAULT;
+    /* The servo side (PWM frame, neutral, output limits) comes from the rig model file, as on
+     * the host boards: the rest of BOARD_CONFIG_DEFAULT is the board's own. */
+    const board_config_t base = BOARD_CONFIG_DEFAULT;
+    board_config_t cfg;
+    board_config_from_rig(&cfg, &base, &app_rig_config, base.tick_hz, 0.0f);
     if (board_stm32f4_detect_emulator()) {
         cfg.input_mode = BOARD_INPUT_HIL;
     }

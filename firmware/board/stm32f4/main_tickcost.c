@@ -6,6 +6,7 @@
 
 #include "app.h"
 #include "board_stm32f4.h"
+#include "rig_config.h" /* build/gen: the rig and policy values (aeroctl.rigcodegen) */
 
 /*
  * What runs: board_init (default config: encoder mode, SysTick 1 kHz), app_init with a
@@ -94,7 +95,9 @@ int main(void)
     static app_state_t state;
     static app_out_t out;
     static gains_set_t set;
-    app_params_default(&params, (float)cfg.tick_hz, NULL);
+    if (app_params_from_rig(&params, &app_rig_config, (float)cfg.tick_hz, NULL) != 0) {
+        board_fatal("rig parameters");
+    }
     memset(&set, 0, sizeof set);
     strcpy(set.name, "tickcost-synthetic-12");
     for (unsigned i = 0; i < GAINS_HASH_LEN; i++) {

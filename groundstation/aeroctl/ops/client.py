@@ -47,6 +47,13 @@ class NoAnswer(UserError):
     exit_code = 4
 
 
+class WrongRig(UserError):
+    """A gain set designed for another rig model than the firmware runs (exit status 2: the
+    input is wrong for this rig; nothing was sent that changes state)."""
+
+    exit_code = 2
+
+
 class WrongGainSet(UserError):
     """The firmware said OK but reports another active gain set than expected (exit status 5)."""
 
@@ -299,6 +306,7 @@ def status_dict(status, tlm=None) -> dict:
         "tick_rate_hz": status.tick_rate_hz,
         "error_bits": status.error_bits & 0xFFFFFFFF,
         "trip_reason": status.trip_reason,
+        "rig_model_hash": bytes(status.rig_model_hash).hex(),
     }
     if tlm is not None:
         d["counters"] = {

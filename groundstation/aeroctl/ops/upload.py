@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from ..gainset import GainSet, entry_f32_arrays
 from ..link import gain_entry_digest, new_message, pack_name
-from .client import GAIN_ENTRY, Client, Refused, WrongGainSet, refusal_text
+from .client import GAIN_ENTRY, Client, Refused, WrongGainSet, WrongRig, refusal_text
 
 
 def gain_entry_messages(gs: GainSet) -> list:
@@ -32,10 +32,29 @@ def _wrong_set(gs: GainSet, got: bytes, where: str) -> WrongGainSet:
                         f"active ({where}), not the uploaded {gs.set_hash().hex()[:16]}")
 
 
+def check_rig(client: Client, gs: GainSet, status=None) -> None:
+    """Refuse (:class:`WrongRig`, exit 2) a gain set whose ``[meta] model_sha256`` is not the
+    rig-model hash the firmware reports in ``status_t`` (asked for when not given): a set
+    designed for another rig must never be flown on this one."""
+    if status is None:
+        status, _ = client.wait_status(client.timeout_s, want_telemetry=False)
+    fw = bytes(status.rig_model_hash)
+    want = gs.meta["model_sha256"]
+    if fw == bytes(len(fw)):
+        raise WrongRig(f"gain set {gs.name}: the firmware reports no rig-model hash (built before "
+                       f"status_t carried one?); refusing a set designed for rig {want[:16]}")
+    if fw.hex() != want:
+        raise WrongRig(f"gain set {gs.name} was designed for rig model {gs.meta['model_name']} "
+                       f"({want[:16]}), the firmware runs rig model {fw.hex()[:16]}: refusing "
+                       f"(design a set from the firmware's model file)")
+
+
 def upload_gainset(client: Client, gs: GainSet, log=None, verify_status: bool = True) -> object:
-    """Stage every entry, commit, and return the commit's ack once it echoes this set's hash
-    and (``verify_status``) a fresh ``status_t`` names it too; else :class:`WrongGainSet`."""
+    """Check the rig (:func:`check_rig`), stage every entry, commit, and return the commit's
+    ack once it echoes this set's hash and (``verify_status``) a fresh ``status_t`` names it
+    too; else :class:`WrongGainSet`."""
     log = log or client.log
+    check_rig(client, gs)
     cmd = type(new_message("command_t"))
     msgs = gain_entry_messages(gs)
     for m in msgs:

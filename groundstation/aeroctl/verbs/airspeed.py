@@ -18,12 +18,16 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from ..link import wire_const
     from ..ops.client import Refused
     from ..ops.common import run_command
 
-    if args.speed < 0:
-        raise UserError("airspeed must be >= 0")
+    from ..policy import load_policy
+
+    cap = load_policy()["airspeed_max_m_s"]
+    if not 0 <= args.speed <= cap:
+        raise UserError(f"airspeed must be in [0, {cap:g}] m/s (gains/policy.toml airspeed_max_m_s)")
     ack = run_command(args, "OP_SELECT_AIRSPEED", f"airspeed {args.speed:g} m/s", airspeed_m_s=args.speed)
-    if ack.active_entry_index < 0 and ack.safety_state != 2:
+    if ack.active_entry_index < 0 and ack.safety_state != wire_const("status_t", "STATE_FAULT"):
         raise Refused(f"airspeed {args.speed:g} m/s is not covered by the active gain set")
     return 0

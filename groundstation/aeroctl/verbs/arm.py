@@ -10,6 +10,8 @@ def register(sub) -> None:
     p = sub.add_parser("arm", help="arm the controller (signed; the active gain set must match)",
                        description="Arm. The firmware refuses unless its active gain set is the "
                        "one given (--gains FILE or --hash HEX), so nobody flies a set by mistake. "
+                       "With --gains, a set designed for another rig model than the firmware "
+                       "reports is refused before arming (exit 2). "
                        "If it acknowledges the arm but names another active set, this sends "
                        "DISARM and exits 5. Exit 3 on a refusal, 4 without an answer.")
     g = p.add_mutually_exclusive_group(required=True)
@@ -43,10 +45,12 @@ def run(args) -> int:
     from ..ops.client import STATE_NAMES
     from ..ops.common import open_client
 
+    gs = None
     if args.gains:
         from ..gainset import load_gainset
 
-        h = load_gainset(args.gains).set_hash()
+        gs = load_gainset(args.gains)
+        h = gs.set_hash()
     else:
         try:
             h = bytes.fromhex(args.hash)
@@ -56,6 +60,9 @@ def run(args) -> int:
             raise UserError("--hash must be 64 hex digits")
     client = open_client(args)
     try:
+        if gs is not None:
+            from ..ops.upload import check_rig
+            check_rig(client, gs)
         ack = arm_checked(client, h)
     finally:
         client.close()

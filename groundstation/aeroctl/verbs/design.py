@@ -105,8 +105,10 @@ def run(args) -> int:
         raise UserError(f"--out {args.out}: folder {out.parent} does not exist")
     name = args.name or out.stem
     speeds = [args.speed] if args.speed is not None else parse_speeds(args.schedule)
-    if args.speed is not None and not 0.5 <= args.speed <= 60:
-        raise UserError(f"--speed must be in [0.5, 60] m/s, got {args.speed}")
+    from ..policy import load_policy
+    cap = load_policy()["airspeed_max_m_s"]
+    if args.speed is not None and not 0.5 <= args.speed <= cap:
+        raise UserError(f"--speed must be in [0.5, {cap:g}] m/s, got {args.speed}")
     if not 10 <= args.tick_hz <= 100_000:
         raise UserError(f"--tick-hz must be in [10, 100000] Hz, got {args.tick_hz}")
     rig = load_model(args.model)

@@ -7,6 +7,7 @@ import math
 from ..cliutil import finite_float
 from ..errors import UserError
 from ..ops.common import add_link_args
+from ..policy import load_policy
 
 
 def register(sub) -> None:
@@ -15,12 +16,12 @@ def register(sub) -> None:
                        "linear chirp f0 -> f1, a sine at f0, or a PRBS (+-amplitude, a new "
                        "pseudo-random bit every 1/--bit-hz s, the same sequence every time), "
                        "for a duration; 'stop' ends it. Arguments the firmware would refuse "
-                       "(amplitude above 10 deg, a frequency at or above half its tick rate, a bit "
+                       f"(amplitude above {load_policy()['excite_max_amplitude_deg']:g} deg, a frequency at or above half its tick rate, a bit "
                        "rate above it) are refused here, before sending: a refused excitation "
                        "while armed trips the rig. Exit 3 if the firmware refuses (not armed).")
     p.add_argument("kind", choices=("step", "chirp", "sine", "prbs", "stop"))
     p.add_argument("--amplitude-deg", type=finite_float, default=1.0, metavar="DEG",
-                   help="flap amplitude [deg], at most 10 (1)")
+                   help=f"flap amplitude [deg], at most {load_policy()['excite_max_amplitude_deg']:g} (1)")
     p.add_argument("--f0", type=finite_float, default=1.0, metavar="HZ", help="start frequency [Hz] (1)")
     p.add_argument("--f1", type=finite_float, default=10.0, metavar="HZ", help="chirp end frequency [Hz] (10)")
     p.add_argument("--bit-hz", type=finite_float, default=20.0, metavar="HZ",
@@ -30,8 +31,8 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-# The firmware's excitation limit (firmware/core/app.c, exc.max_amplitude_rad).
-MAX_AMPLITUDE_DEG = 10.0
+# The firmware's excitation limit: the policy table's, which the firmware is rendered from.
+MAX_AMPLITUDE_DEG = load_policy()["excite_max_amplitude_deg"]
 
 
 def check_excitation(kind: str, amplitude_deg: float, f0: float, f1: float, bit_hz: float, duration_s: float,

@@ -32,6 +32,7 @@ def run(args) -> int:
     print(f"state        {d['state']}" + (f" (trip reason {d['trip_reason']})" if d["trip_reason"] else ""))
     print(f"gains        {d['gain_set_name'] or '-'} {d['gain_set_hash']}")
     print(f"entry        {d['gain_entry_index']} of {d['gain_entry_count']}")
+    print(f"rig model    {d['rig_model_hash']}")
     print(f"firmware     {d['fw_version']} protocol {d['protocol_version']}, "
           f"tick {d['tick']} at {d['tick_rate_hz']:g} Hz, up {d['uptime_s']:.1f} s")
     print(f"error bits   0x{d['error_bits']:08x}")

@@ -10,7 +10,9 @@ def register(sub) -> None:
                        description="Validate FILE with the gain-set loader (a file whose content "
                        "hash does not match never leaves the ground station), stage each "
                        "schedule entry, commit, and wait for the acknowledgement that echoes "
-                       "the set's hash as active. Exit 3 with the firmware's reason on a refusal "
+                       "the set's hash as active. A set designed for another rig model than the "
+                       "firmware reports (status_t.rig_model_hash) is refused before anything is "
+                       "sent (exit 2). Exit 3 with the firmware's reason on a refusal "
                        "(armed, invalid, ...), 4 without an answer (link down or wrong key), 5 if the commit's "
                        "ack or the status after it names another gain set as active.")
     p.add_argument("--gains", metavar="FILE", required=True, help="gain-set file (gains/sets/*.toml)")

@@ -7,6 +7,7 @@
 
 #include "link.h"
 #include "proto_gain.h"
+#include "rig_fixture.h"
 
 /*
  * The "firmware" here is link_rx -> link_fill_in -> app_step -> link_tx, once per tick, with

@@ -9,6 +9,7 @@
 
 #include "app.h"
 #include "core_test_util.h"
+#include "rig_fixture.h"
 
 static app_state_t A;
 static app_params_t P;

@@ -11,6 +11,7 @@
 
 #include "link.h"
 #include "proto_gain.h"
+#include "rig_fixture.h"
 
 static const uint8_t KEY[32] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16,
                                 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32};
@@ -678,21 +679,35 @@ static void test_periodic_status_every_period(void **state)
 static void test_rig_text_parses_and_rejects_bad_input(void **state)
 {
     (void)state;
-    const char *good =
+    static const char physical[] =
         "# rig\nmodel_name = nata-1997\nplunge_m_per_count = 1e-05\npitch_counts_per_rev = 10000\n"
         "servo_travel_deg = 32\nservo_rate_limit_rad_per_s = 4.75\nservo_command_resolution_deg = 0.016\n"
         "servo_pwm_frame_hz = 50\nservo_pulse_neutral_us = 1500\nservo_pulse_us_per_deg = 10\n"
         "plunge_travel_m = 0.04\npitch_travel_deg = 28\nstall_positive_deg = 13\nstall_negative_deg = 15\n";
-    app_rig_t r, ref;
+    /* the policy part and the hash as the rendered header has them */
+    const app_rig_t *c = &app_rig_config;
+    static char good[2048], hex[65];
+    for (int i = 0; i < 32; i++) snprintf(hex + 2 * i, 3, "%02x", c->model_sha256[i]);
+    snprintf(good, sizeof good,
+             "%smodel_sha256 = %s\nairspeed_max_m_s = %.9g\nplunge_margin_fraction = %.9g\npitch_margin_deg = %.9g\n"
+             "overrun_limit_periods = %.9g\nheartbeat_timeout_s = %.9g\nglitch_plunge_speed_m_s = %.9g\n"
+             "glitch_pitch_rate_rad_s = %.9g\nenc_healthy_after_s = %.9g\ninnov_plunge_counts = %.9g\n"
+             "innov_pitch_counts = %.9g\ninnov_filter_s = %.9g\ninnov_persist_s = %.9g\n"
+             "excite_max_amplitude_deg = %.9g\ngain_blend_s = %.9g\ntelemetry_decimation_ticks = %.9g\n",
+             physical, hex, (double)c->airspeed_max_m_s, (double)c->plunge_margin_fraction, (double)c->pitch_margin_deg,
+             (double)c->overrun_limit_periods, (double)c->heartbeat_timeout_s, (double)c->glitch_plunge_speed_m_s,
+             (double)c->glitch_pitch_rate_rad_s, (double)c->enc_healthy_after_s, (double)c->innov_plunge_counts,
+             (double)c->innov_pitch_counts, (double)c->innov_filter_s, (double)c->innov_persist_s,
+             (double)c->excite_max_amplitude_deg, (double)c->gain_blend_s, (double)c->telemetry_decimation_ticks);
+    app_rig_t r, ref = app_rig_config;
     char err[128];
     assert_int_equal(app_rig_parse(&r, good, err, sizeof err), 0);
-    app_rig_nata1997(&ref);
     assert_memory_equal(&r, &ref, sizeof r);
     app_params_t a, b;
     assert_int_equal(app_params_from_rig(&a, &r, 1000.0f, NULL), 0);
     app_params_default(&b, 1000.0f, NULL);
     assert_memory_equal(&a, &b, sizeof a);
-    static char bad[2048];
+    static char bad[sizeof good + 64];
     snprintf(bad, sizeof bad, "%sextra_key = 1\n", good);
     assert_int_equal(app_rig_parse(&r, bad, err, sizeof err), -1);
     assert_non_null(strstr(err, "unknown key: extra_key"));

@@ -14,6 +14,8 @@ Fault modes:
   --wrong-hash                         after a commit, report another active set hash (in
                                        ack_t.active_gain_hash and status_t.gain_set_hash)
   --arm-wrong-hash                     ack ARM OK but name another active set in that ack
+  --rig-hash HEX                       report this rig-model hash in status_t (default: the
+                                       SHA-256 of gains/models/nata-1997.toml, as the host build)
 
 Retries: like firmware/core/link.c, the last executed request per channel (command, gain
 entry; OP_STATUS excepted) is remembered with its ack; a request with the same seq and op is
@@ -39,6 +41,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "groundstation"))
 
+from aeroctl.paths import DEFAULT_MODEL  # noqa: E402
 from aeroctl.link import (ErrorKind, FrameDecoder, encode_frame, gain_entry_digest,  # noqa: E402
                           load_channels, load_key, new_message, pack_name)
 
@@ -64,6 +67,7 @@ class FakeFw:
         self.ack_cls = self.table.get("ack_t").msg_class
         self.cmd_cls = self.table.get("command_t").msg_class
         self.tick = 0
+        self.rig_hash = hashlib.sha256(DEFAULT_MODEL.read_bytes()).digest()
         self.t0 = time.monotonic()
         self.state = 0
         self.trip = 0
@@ -118,6 +122,7 @@ class FakeFw:
         s.gain_set_hash, s.gain_set_name = self.reported_hash(), pack_name(self.active_name)
         s.gain_entry_index, s.gain_entry_count = self.entry, self.n_entries
         s.tick_rate_hz, s.safety_state, s.trip_reason = TICK_HZ, self.state, self.trip
+        s.rig_model_hash = self.rig_hash
         self.send("status_t", s)
 
     def pick_entry(self):
@@ -227,11 +232,14 @@ def main() -> int:
     ap.add_argument("--late-first-only", action="store_true")
     ap.add_argument("--wrong-hash", action="store_true")
     ap.add_argument("--arm-wrong-hash", action="store_true")
+    ap.add_argument("--rig-hash", default=None, metavar="HEX")
     args = ap.parse_args()
     if args.ack_delay < 0 or (args.ack_delay_count is not None and args.ack_delay_count < 0):
         ap.error("--ack-delay and --ack-delay-count must be >= 0")
     fw = FakeFw(load_key(args.key_file), args.ack_delay, args.ack_delay_count, args.wrong_hash,
                 args.arm_wrong_hash, args.late_first_only)
+    if args.rig_hash is not None:
+        fw.rig_hash = bytes.fromhex(args.rig_hash)
     master, slave = os.openpty()
     tty.setraw(slave)
     name = os.ttyname(slave)

@@ -184,8 +184,9 @@ def run_py(net: Net, code: str, timeout_s: float = 30.0) -> subprocess.Completed
                           preexec_fn=net.preexec(), cwd=REPO, timeout=timeout_s)
 
 
-def start_fake_fw(net: Net, key_file: Path, log: Path, symlink: Path | None = None) -> tuple[Proc, str]:
-    argv = [PY, str(FAKE_FW), "--key-file", str(key_file)]
+def start_fake_fw(net: Net, key_file: Path, log: Path, symlink: Path | None = None,
+                  extra: tuple[str, ...] = ()) -> tuple[Proc, str]:
+    argv = [PY, str(FAKE_FW), "--key-file", str(key_file), *extra]
     if symlink:
         argv += ["--symlink", str(symlink)]
     p = Proc(net, argv, log)

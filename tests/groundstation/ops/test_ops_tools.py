@@ -128,6 +128,37 @@ def test_upload_arm_refusals_and_status(rig):
     assert r.returncode == 0, r.stderr
 
 
+def test_upload_and_arm_refuse_a_set_designed_for_another_rig(tmp_path):
+    """The firmware reports the rig-model hash it was rendered from (status_t.rig_model_hash);
+    a gain set recording another model hash is refused before anything is staged or armed."""
+    from aeroctl.gainset import load_gainset
+
+    other = "ab" * 32
+    net = Net()
+    key = make_key(tmp_path / "rig.key")
+    procs = []
+    try:
+        fw, _ = start_fake_fw(net, key, tmp_path / "fw.log", symlink=tmp_path / "link",
+                              extra=("--rig-hash", other))
+        procs.append(fw)
+        procs.append(bridge(net, tmp_path / "link", tmp_path, key))
+        r = aeroctl(net, "status", "--json", key_file=key)
+        assert r.returncode == 0 and json.loads(r.stdout)["rig_model_hash"] == other, r.stderr
+        want = load_gainset(PAPER).meta["model_sha256"]
+        for verb in ("upload", "arm"):
+            r = aeroctl(net, verb, "--gains", PAPER, key_file=key)
+            assert r.returncode == 2, (verb, r.stderr)
+            assert "designed for rig model" in r.stderr and want[:16] in r.stderr and other[:16] in r.stderr
+            assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+        assert "fake_fw: commit" not in fw.text() and "fake_fw: armed" not in fw.text()
+        r = aeroctl(net, "status", "--json", key_file=key)
+        assert json.loads(r.stdout)["gain_set_hash"] == "00" * 32
+    finally:
+        for p in reversed(procs):
+            p.stop()
+        net.close()
+
+
 def _publish_code(key_hex: str, counter: int | None, copies: int, op_name="OP_DISARM") -> str:
     return f"""
 import sys, time
