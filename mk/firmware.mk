@@ -154,10 +154,10 @@ $(BUILD)/gen/rig_config.txt: $(BUILD)/gen/rig_config.h ;
 # the host board are runner.mk's (read later, hence the literal paths); hostsim is hostsim.mk's.
 FW_HOST := $(BUILD)/host/aeroctl-fw
 FW_HOST_FIXED := $(BUILD)/host/aeroctl-fw-fixed
-FW_HOST_OBJS := $(BUILD)/host/board/board_host.o $(BUILD)/host/board/host_glue.o $(BUILD)/host/board/board_storage.o $(BUILD)/host/board/board_rig.o \
+FW_HOST_OBJS := $(BUILD)/host/board/board_host.o $(BUILD)/host/board/host_glue.o $(BUILD)/host/board/board_storage.o $(BUILD)/host/board/board_rig.o $(BUILD)/host/board/board_tick.o \
   $(CORE_B)/fw/main_fw.o
 FW_HOSTSIM_A := $(BUILD)/host/libhostsim.a
-$(CORE_B)/fw/main_fw.o: firmware/board/host/main_fw.c firmware/board/host/board_host.h firmware/board/host/host_glue.h firmware/board/board_storage.h firmware/board/board_rig.h $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
+$(CORE_B)/fw/main_fw.o: firmware/board/host/main_fw.c firmware/board/host/board_host.h firmware/board/host/host_glue.h firmware/board/board_storage.h firmware/board/board_rig.h firmware/board/board_tick.h $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_CFLAGS) -O2 -g -Ifirmware/board -Ifirmware/board/host -Ihostsim/include -c $< -o $@
 $(FW_HOST): $(FW_HOST_OBJS) $(CORE_LIB_FLOAT) $(PROTO_LIB) $(FW_HOSTSIM_A)

@@ -22,7 +22,7 @@ F4_BOARD_SRC := $(F4_DIR)/startup.c $(F4_DIR)/board_stm32f4.c $(F4_DIR)/board_ri
 F4_CORE_SRC = $(patsubst %,firmware/core/%.c,$(1))
 # main.c runs the core's link layer (firmware/core/link.c) over the protocol's C codec
 # (mk/protocol.mk: PROTO_SRCS, protocol/c incl. SHA-256, and the generated LCM C).
-F4_FW_SRC = $(F4_BOARD_SRC) $(F4_DIR)/main.c firmware/board/board_storage.c firmware/board/board_rig.c firmware/core/link.c firmware/core/replay_store.c \
+F4_FW_SRC = $(F4_BOARD_SRC) $(F4_DIR)/main.c firmware/board/board_storage.c firmware/board/board_rig.c firmware/board/board_tick.c firmware/core/link.c firmware/core/replay_store.c \
   $(PROTO_SRCS)
 F4_FW_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_FW_SRC) $(call F4_CORE_SRC,$(CORE_FLOAT)))
 F4_FX_OBJ = $(patsubst %.c,$(F4_OUT)/obj/%.o,$(F4_FW_SRC) $(call F4_CORE_SRC,$(CORE_FIXED)))

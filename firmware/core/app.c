@@ -44,7 +44,6 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
     p->tick_hz = tick_hz;
     p->enc.m_per_count = rig->plunge_m_per_count;
     p->enc.rad_per_count = rad_per_count;
-    memcpy(p->rig_model_hash, rig->model_sha256, sizeof p->rig_model_hash);
     /* policy values: gains/policy.toml (what each means, its unit and range) */
     p->enc.glitch_counts[ENC_PLUNGE] = (int32_t)(rig->glitch_plunge_speed_m_s / tick_hz / rig->plunge_m_per_count) + 1;
     p->enc.glitch_counts[ENC_PITCH] = (int32_t)(rig->glitch_pitch_rate_rad_s / tick_hz / rad_per_count) + 1;

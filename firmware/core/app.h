@@ -135,7 +135,6 @@ typedef struct {
     uint16_t telemetry_decimation;     /* initial N */
     float airspeed_max_m_s;            /* SET_AIRSPEED accepts 0 .. this */
     const gains_storage_t *storage;    /* NULL = no persistence */
-    uint8_t rig_model_hash[GAINS_HASH_LEN]; /* app_rig_t.model_sha256: reported in status_t */
 } app_params_t;
 
 typedef struct {

@@ -125,8 +125,17 @@ static void link_refuse(link_state_t *s, link_req_t *r, int8_t result)
     s->counters.refused_by_link++;
 }
 
-static void on_command(link_state_t *s, const app_state_t *app, float tick_hz, const aeroctl_msgs_command_t *m)
+static bool all_zero(const uint8_t *b, size_t n)
 {
+    uint8_t acc = 0;
+    for (size_t i = 0; i < n; i++) acc |= b[i];
+    return acc == 0;
+}
+
+static void on_command(link_state_t *s, const link_params_t *p, const app_state_t *app,
+                       const aeroctl_msgs_command_t *m)
+{
+    const float tick_hz = p->tick_hz;
     uint32_t seq = (uint32_t)m->seq;
     link_req_t *r = req_add(s, seq, PROTO_CH_COMMAND, m->op);
     app_cmd_t *c;
@@ -134,6 +143,11 @@ static void on_command(link_state_t *s, const app_state_t *app, float tick_hz, c
     case AEROCTL_MSGS_COMMAND_T_OP_ARM:
         if (memcmp(m->expect_gain_set_hash, gains_active(&app->gains)->hash, GAINS_HASH_LEN) != 0) {
             link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH);
+            break;
+        }
+        if (!all_zero(m->expect_rig_model_hash, sizeof m->expect_rig_model_hash) &&
+            memcmp(m->expect_rig_model_hash, p->rig_model_hash, sizeof p->rig_model_hash) != 0) {
+            link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_RIG_MISMATCH);
             break;
         }
         cmd_add(s, r, APP_CMD_ARM, seq);
@@ -260,7 +274,7 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
             if (is_retry(s, PROTO_CH_COMMAND, (uint32_t)m->u.command.seq, m->u.command.op))
                 retry_add(s, PROTO_CH_COMMAND, (uint32_t)m->u.command.seq, m->u.command.op);
             else
-                on_command(s, app, p->tick_hz, &m->u.command);
+                on_command(s, p, app, &m->u.command);
             break;
         case PROTO_CH_GAIN_ENTRY:
             if (is_retry(s, PROTO_CH_GAIN_ENTRY, (uint32_t)m->u.gain_entry.seq, 0))
@@ -363,8 +377,8 @@ static void queue_status(link_state_t *s, const link_params_t *p, const app_stat
     st->safety_state = state_code(app->safety.mode);
     st->error_bits = (int32_t)s->last_error_bits;
     st->trip_reason = (int8_t)app->safety.trip;
-    static_assert(sizeof st->rig_model_hash == sizeof ap->rig_model_hash, "rig hash size");
-    memcpy(st->rig_model_hash, ap->rig_model_hash, sizeof st->rig_model_hash);
+    static_assert(sizeof st->rig_model_hash == sizeof p->rig_model_hash, "rig hash size");
+    memcpy(st->rig_model_hash, p->rig_model_hash, sizeof st->rig_model_hash);
     if (queue_frame(s, p, LINK_ACK_RESERVE) == 0) {
         s->counters.status_sent++;
     } else {

@@ -28,7 +28,8 @@
  *
  * Wire -> app mapping (protocol/command_t.lcm):
  *   OP_ARM -> APP_CMD_ARM, but only if expect_gain_set_hash is the active set (else
- *   NACK_HASH_MISMATCH without reaching the app); OP_DISARM -> APP_CMD_DISARM;
+ *   NACK_HASH_MISMATCH without reaching the app) and expect_rig_model_hash is all zero or the
+ *   board's rig model (else NACK_RIG_MISMATCH); OP_DISARM -> APP_CMD_DISARM;
  *   OP_SELECT_AIRSPEED -> APP_CMD_SET_AIRSPEED; OP_EXCITE_START -> APP_CMD_EXC_START
  *   (EXCITE_STEP/CHIRP/SINE; SINE is a chirp with f1 = f0); OP_EXCITE_STOP; OP_SET_DECIMATION;
  *   OP_SAVE_GAINS; OP_COMMIT_GAINS -> APP_CMD_COMMIT_GAINS; OP_STATUS: a status_t now (acked
@@ -80,6 +81,8 @@ typedef struct {
     char fw_version[16];             /* status_t.fw_version, NUL padded */
     bool hil_input;                  /* hand hil_sensor_t frames out (link_take_hil_sensor);
                                         false: ignore and count them (hil_ignored) */
+    uint8_t rig_model_hash[32];      /* app_rig_t.model_sha256: reported in status_t, and an
+                                        OP_ARM naming another rig model is refused */
 } link_params_t;
 
 /* Counters of the link (besides the proto_counters_t of the receiver). Wrap at 2^32. */

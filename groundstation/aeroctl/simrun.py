@@ -23,8 +23,8 @@ Scenario files are TOML with the same keys as :class:`Scenario`'s fields, e.g.::
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
-import struct
 import subprocess
 import tomllib
 from dataclasses import dataclass, field
@@ -32,22 +32,27 @@ from pathlib import Path
 
 from .analysis import classify
 from .errors import UserError
-from .gainset import GainSet, entry_wire_bytes, load_gainset, name_bytes
+from .gainset import GainSet, load_gainset
 from .paths import BUILD_DIR, DEFAULT_MODEL, GAIN_SETS_DIR, REPO_ROOT
 from .runfile import Run, read_run
 
 RUNNERS = {"float": BUILD_DIR / "host" / "aeroctl-sim", "fixed": BUILD_DIR / "host" / "aeroctl-sim-fixed"}
 PAPER_GAINS = GAIN_SETS_DIR / "paper-19p06.toml"
 SCHEDULE_GAINS = GAIN_SETS_DIR / "schedule-1-37.toml"
-GAINFILE_MAGIC = b"AEROGNS1"
 
 
 def write_runner_gains(gs: GainSet, path: str | Path) -> Path:
-    """The gain set in the runner's binary form (``firmware/board/host/gainfile.h``)."""
+    """The gain set for the runner, which reads the ordinary gain-set file: a copy of ``gs``'s
+    file in the run folder, byte for byte what was hashed (its SHA-256 is the set hash the
+    runner's firmware reports, as after an upload)."""
+    try:
+        data = Path(gs.source).read_text().encode()
+    except OSError as exc:
+        raise UserError(f"gain set {gs.source}: {exc.strerror}") from None
+    if hashlib.sha256(data).hexdigest() != gs.file_sha256:
+        raise UserError(f"gain set {gs.source} changed since it was loaded")
     p = Path(path)
-    body = [GAINFILE_MAGIC, name_bytes(gs.name), gs.set_hash(), struct.pack("<HH", len(gs.entries), 0)]
-    body += [entry_wire_bytes(e) for e in gs.entries]
-    p.write_bytes(b"".join(body))
+    p.write_bytes(data)
     return p
 
 
@@ -236,7 +241,7 @@ def run_scenario(sc: Scenario, out_dir: str | Path) -> tuple[Run, dict]:
         gs = load_gainset(sc.gains)
         if abs(gs.tick_hz - sc.tick_hz) > 1e-9:
             raise UserError(f"gain set {sc.gains} was designed for {gs.tick_hz} Hz, scenario ticks at {sc.tick_hz} Hz")
-        gains_bin = write_runner_gains(gs, out / "gains.bin")
+        gains_bin = write_runner_gains(gs, out / "gains.toml")
     # The firmware's rig parameters come from the same model file as the plant's physics.
     from .model import load_model
     from .rigcodegen import write_rig_files

@@ -415,23 +415,9 @@ int main(int argc, char **argv)
         snprintf(a, sizeof a, "%" PRId64, hello.tick);
         rc = fail(EXIT_MISMATCH, "tick mismatch: expected the ready frame (tick -1), got tick %s%s", a, "");
     }
-    const long hold_ticks = lround(0.8 * (double)o.preroll_ticks);
     for (long k = 0; k < o.ticks && rc == 0; k++) {
-        if (k < o.preroll_ticks && (o.ic_h_m != 0.0 || o.ic_alpha_rad != 0.0)) {
-            /* the hand, as the host runner moves it (same expressions, same doubles) */
-            const double pi = 3.14159265358979323846;
-            double w = k >= hold_ticks ? 1.0 : 0.5 * (1.0 - cos(pi * (double)k / hold_ticks));
-            double wd = k >= hold_ticks ? 0.0 : 0.5 * pi / (hold_ticks / cfg.tick_hz) * sin(pi * (double)k / hold_ticks);
-            double x[PLANT_N_STATES] = {0}, xp[PLANT_N_STATES];
-            x[0] = w * o.ic_h_m;
-            x[1] = w * o.ic_alpha_rad;
-            x[3] = wd * o.ic_h_m;
-            x[4] = wd * o.ic_alpha_rad;
-            plant_get_state(plant, xp);
-            x[2] = xp[2];
-            x[5] = xp[5];
-            (void)plant_set_initial_state(plant, x);
-        }
+        /* the hand, as every program that releases the wing moves it (hostsim's one copy) */
+        (void)plant_hand_preroll(plant, k, o.preroll_ticks, cfg.tick_hz, o.ic_h_m, o.ic_alpha_rad);
         while (inject.pos < inject.len) {
             uint32_t itick = 0, ilen = 0;
             (void)read_u32le(&inject, inject.pos, &itick);

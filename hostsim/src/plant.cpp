@@ -568,6 +568,28 @@ int plant_set_initial_state(plant_t *p, const double x[PLANT_N_STATES]) {
     return PLANT_OK;
 }
 
+int plant_hand_preroll(plant_t *p, long k, long preroll_ticks, double tick_hz, double ic_h_m,
+                       double ic_alpha_rad) {
+    if (p == nullptr || !(tick_hz > 0.0)) return PLANT_ERR_ARG;
+    if (k >= preroll_ticks || (ic_h_m == 0.0 && ic_alpha_rad == 0.0)) return PLANT_OK;
+    const double pi = 3.14159265358979323846;
+    const long hold_ticks = std::lround(0.8 * static_cast<double>(preroll_ticks));
+    double w = 1.0, wd = 0.0;
+    if (hold_ticks > 0 && k < hold_ticks) {
+        w = 0.5 * (1.0 - std::cos(pi * static_cast<double>(k) / static_cast<double>(hold_ticks)));
+        wd = 0.5 * pi / (static_cast<double>(hold_ticks) / tick_hz) *
+             std::sin(pi * static_cast<double>(k) / static_cast<double>(hold_ticks));
+    }
+    double x[PLANT_N_STATES] = {0};
+    x[0] = w * ic_h_m;
+    x[1] = w * ic_alpha_rad;
+    x[2] = p->x(2); /* the servo is not the hand's */
+    x[3] = wd * ic_h_m;
+    x[4] = wd * ic_alpha_rad;
+    x[5] = p->x(5);
+    return plant_set_initial_state(p, x);
+}
+
 int plant_write_flap_command_rad(plant_t *p, double beta_com_rad) {
     if (p == nullptr || !is_finite(beta_com_rad)) return PLANT_ERR_ARG;
     p->pending_cmd_rad = beta_com_rad;

@@ -3,7 +3,7 @@
 import json
 from pathlib import Path
 import math
-import struct
+import re
 import subprocess
 import sys
 
@@ -100,13 +100,13 @@ def test_float_and_fixed_builds_agree(tmp_path):
 
 def test_runner_refuses_gains_the_firmware_would_quantise_differently(tmp_path):
     gs = load_gainset(PAPER_GAINS)
-    p = write_runner_gains(gs, tmp_path / "g.bin")
-    data = bytearray(p.read_bytes())
-    # the first Phi_q int32 of entry 0: header 76 B, then 2 + 16 + 4*(256+16+32+32+16) + 8 bytes
-    off = 76 + 2 + 16 + 4 * 352 + 8
-    (v,) = struct.unpack_from("<i", data, off)
-    struct.pack_into("<i", data, off, v + 1)
-    p.write_bytes(bytes(data))
+    p = write_runner_gains(gs, tmp_path / "g.toml")
+    text = p.read_text()
+    # the first Phi_q int32 of entry 0: the first number after [entry.quantised] Phi = [ [
+    at = text.index("[entry.quantised]")
+    m = re.compile(r"Phi = \[\s*\[(-?\d+)").search(text, at)
+    v = int(m.group(1))
+    p.write_text(text[:m.start(1)] + str(v + 1) + text[m.end(1):])
     _, rig = write_rig_files(DEFAULT_MODEL, tmp_path)
     r = subprocess.run([str(RUNNERS["float"]), "--model", str(DEFAULT_MODEL), "--rig", str(rig),
                         "--gains", str(p), "--out", str(tmp_path / "o"), "--speed", "16"],

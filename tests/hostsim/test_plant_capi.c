@@ -40,6 +40,33 @@ static void test_create_at_rest_reads_zero_counts(void **st)
     plant_destroy(p);
 }
 
+static void test_hand_preroll_moves_holds_then_lets_go(void **st)
+{
+    (void)st;
+    plant_config_t cfg = plant_config_default();
+    plant_t *p = make(&cfg);
+    const long pre = 500, hold = 400; /* the hand moves over 80 % of the pre-roll */
+    double x[PLANT_N_STATES];
+    assert_int_equal(plant_hand_preroll(p, 0, pre, 1000.0, 0.01, 0.02), PLANT_OK);
+    plant_get_state(p, x);
+    assert_true(x[0] == 0.0 && x[1] == 0.0); /* starts at rest */
+    assert_int_equal(plant_hand_preroll(p, hold / 2, pre, 1000.0, 0.01, 0.02), PLANT_OK);
+    plant_get_state(p, x);
+    assert_true(fabs(x[0] - 0.005) < 1e-15 && fabs(x[1] - 0.01) < 1e-15);
+    assert_true(fabs(x[3] - 0.5 * kPi / 0.4 * 0.01) < 1e-12); /* the half cosine's peak speed */
+    assert_int_equal(plant_hand_preroll(p, hold + 10, pre, 1000.0, 0.01, 0.02), PLANT_OK);
+    plant_get_state(p, x);
+    assert_true(x[0] == 0.01 && x[1] == 0.02 && x[3] == 0.0 && x[4] == 0.0); /* held */
+    for (int i = 0; i < 5; ++i) assert_int_equal(plant_step(p), PLANT_OK);
+    plant_get_state(p, x);
+    const double h_free = x[0];
+    assert_int_equal(plant_hand_preroll(p, pre, pre, 1000.0, 0.01, 0.02), PLANT_OK); /* let go */
+    plant_get_state(p, x);
+    assert_true(x[0] == h_free);
+    assert_int_equal(plant_hand_preroll(p, 0, pre, 0.0, 0.01, 0.02), PLANT_ERR_ARG);
+    plant_destroy(p);
+}
+
 static void test_missing_model_file_is_an_error_with_message(void **st)
 {
     (void)st;
@@ -126,6 +153,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_create_at_rest_reads_zero_counts),
         cmocka_unit_test(test_missing_model_file_is_an_error_with_message),
+        cmocka_unit_test(test_hand_preroll_moves_holds_then_lets_go),
         cmocka_unit_test(test_bad_arguments_are_rejected),
         cmocka_unit_test(test_full_feature_run_stays_finite_and_inside_stops),
     };

@@ -9,7 +9,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define HOST_PI 3.14159265358979323846
 
 static const char *prog_name = "aeroctl";
 
@@ -71,22 +70,3 @@ board_host_io_t host_plant_io(plant_t *plant)
 
 _Static_assert(GAINS_RECORD_BYTES <= BOARD_HOST_GAIN_SLOT_BYTES, "a gains record fits one host gain slot");
 
-void host_hand_preroll(plant_t *plant, long k, long hold_ticks, double tick_hz, double ic_h, double ic_alpha)
-{
-    if (ic_h == 0 && ic_alpha == 0) return;
-    double w = 1.0, wd = 0.0;
-    if (hold_ticks > 0 && k < hold_ticks) {
-        w = 0.5 * (1.0 - cos(HOST_PI * (double)k / (double)hold_ticks));
-        wd = 0.5 * HOST_PI / ((double)hold_ticks / tick_hz) * sin(HOST_PI * (double)k / (double)hold_ticks);
-    }
-    double x[PLANT_N_STATES], xp[PLANT_N_STATES];
-    memset(x, 0, sizeof x);
-    plant_get_state(plant, xp);
-    x[0] = w * ic_h;
-    x[1] = w * ic_alpha;
-    x[2] = xp[2]; /* the servo is not the hand's */
-    x[3] = wd * ic_h;
-    x[4] = wd * ic_alpha;
-    x[5] = xp[5];
-    (void)plant_set_initial_state(plant, x);
-}

@@ -23,10 +23,5 @@ board_host_io_t host_plant_io(plant_t *plant);
 /* The storage tables of the core: firmware/board/board_storage.h; the servo side of the
  * board configuration from the rig: firmware/board/board_rig.h (every board). */
 
-/* The operator's hand, tick k of the pre-roll: the firmware has zeroed its encoders with the
- * wing at rest; the hand moves the wing to (ic_h, ic_alpha) along a half cosine over hold_ticks
- * (with the matching velocities, so the encoders see a physical motion), then holds it until
- * the caller stops calling (the release). Servo states are left alone. */
-void host_hand_preroll(plant_t *plant, long k, long hold_ticks, double tick_hz, double ic_h, double ic_alpha);
 
 #endif

@@ -16,6 +16,7 @@
 #include "app.h"
 #include "board_host.h"
 #include "board_rig.h"
+#include "board_tick.h"
 #include "board_storage.h"
 #include "host_glue.h"
 #include "link.h"
@@ -219,6 +220,7 @@ int main(int argc, char **argv)
     lp.tick_hz = (float)tick_hz;
     lp.status_period_ticks = (uint32_t)lround(0.5 * tick_hz);
     memcpy(lp.fw_version, "aeroctl-fw host", 15);
+    memcpy(lp.rig_model_hash, rig.model_sha256, sizeof lp.rig_model_hash);
 
     plant_config_t pc = plant_config_default();
     pc.tick_hz = tick_hz;
@@ -283,57 +285,35 @@ int main(int argc, char **argv)
 
     static app_params_t ap;
     static app_state_t as;
-    static app_out_t out;
     static link_state_t ls;
     static gains_storage_t storage;
     storage = board_gain_storage();
     if (app_params_from_rig(&ap, &rig, (float)tick_hz, &storage) != 0) host_die("--rig %s: unusable values", rig_path);
     (void)app_init(&as, &ap, NULL);
-    link_init(&ls);
     /* The stored replay floor becomes the link's last accepted counter before any frame. */
-    static const replay_store_params_t rp = {.persist_step = REPLAY_STORE_STEP_DEFAULT};
-    static replay_store_state_t rs;
-    static replay_storage_t rio_store;
-    rio_store = board_replay_storage();
-    const replay_storage_t *rio = &rio_store;
-    uint64_t floor = 0;
-    (void)replay_store_init(&rs, &rp, rio, &floor); /* an error is counted and reported, never fatal */
-    link_set_replay_floor(&ls, floor);
-    report_replay("boot", &rs);
+    static board_loop_t loop;
+    const replay_storage_t rio = board_replay_storage();
+    (void)board_loop_init(&loop, &as, &ap, &ls, &lp, &rio); /* an error is counted and reported, never fatal */
+    const replay_store_state_t *rs = &loop.replay;
+    const app_out_t *out = &loop.out;
+    report_replay("boot", rs);
 
     const long rel_ticks = lround(release_at * tick_hz);
-    const long hold_ticks = lround(0.8 * rel_ticks);
     const long total = duration > 0 ? lround(duration * tick_hz) : -1;
-    static uint8_t rxbuf[LINK_RX_BUF];
     for (long k = 0; (total < 0 || k < total) && !stop_requested; k++) {
-        if (k < rel_ticks) host_hand_preroll(plant, k, hold_ticks, tick_hz, ic_h, ic_a); /* hold, then release */
-        app_in_t in;
-        memset(&in, 0, sizeof in);
-        uint32_t missed = board_wait_tick();
-        in.tick = board_get_tick_count();
-        in.missed_ticks = missed;
-        board_read_encoder_counts(in.enc_raw_counts);
-        size_t n = board_read_link_bytes(rxbuf, link_rx_space(&ls));
-        link_rx(&ls, &lp, &as, rxbuf, n);
-        link_fill_in(&ls, &in);
-        app_step(&as, &ap, &in, &out);
-        uint32_t pulse_ns = (out.pulse_us > 0 && out.pulse_us < 4.0e6f) ? (uint32_t)(out.pulse_us * 1000.0f + 0.5f) : 0;
-        (void)board_write_servo_pulse_ns(pulse_ns);
-        link_tx(&ls, &lp, &as, &ap, &out, in.tick, board_get_time_us());
-        const uint8_t *tx;
-        size_t pending = link_tx_peek(&ls, &tx);
-        if (pending) link_tx_consume(&ls, board_write_link_bytes(tx, pending));
-        /* after the tick's commands: `armed` is the mode they left (no erase unless disarmed) */
-        (void)replay_store_note(&rs, &rp, rio, link_replay_counter(&ls), as.safety.mode != SAFETY_DISARMED);
+        (void)plant_hand_preroll(plant, k, rel_ticks, tick_hz, ic_h, ic_a); /* hold, then release */
+        board_tick_in_t in;
+        board_tick_sample(&in);
         int code;
-        if (link_test_end(&ls, &code)) {
+        if (board_loop_tick(&loop, &in, &code)) {
             /* let the ack out before leaving: the outbox drained and, on a pty, the client has
              * read everything (a hang-up would flush it). The kernel moves pty bytes to the
              * reader's queue asynchronously, so the queue must stay empty for 300 ms; 3 s max. */
             int quiet_ms = 0;
             for (int i = 0; i < 3000 && quiet_ms < 300; i++) {
-                pending = link_tx_peek(&ls, &tx);
-                if (pending) link_tx_consume(&ls, board_write_link_bytes(tx, pending));
+                const uint8_t *tx;
+                size_t pending = link_tx_peek(&ls, &tx);
+                if (pending) (void)board_loop_drain(&loop);
                 int queued = 0;
                 if (slave_fd >= 0 && ioctl(slave_fd, FIONREAD, &queued) != 0) queued = 0;
                 quiet_ms = (!pending && queued == 0) ? quiet_ms + 1 : 0;
@@ -343,14 +323,14 @@ int main(int argc, char **argv)
             close_truth(truth, truth_path);
             plant_destroy(plant);
             report_host_timing(realtime);
-            report_replay("exit", &rs);
+            report_replay("exit", rs);
             board_exit(code);
         }
         if (plant_step(plant) != 0) host_die("plant_step failed");
-        if (truth && out.telemetry_ready) {
+        if (truth && out->telemetry_ready) {
             double x[PLANT_N_STATES];
             plant_get_state(plant, x);
-            if (fprintf(truth, "%lu,%.6f,%.9e,%.9e,%.6f\n", (unsigned long)out.tlm.tick, plant_time_s(plant), x[0], x[1],
+            if (fprintf(truth, "%lu,%.6f,%.9e,%.9e,%.6f\n", (unsigned long)out->tlm.tick, plant_time_s(plant), x[0], x[1],
                         plant_airspeed_mps(plant)) < 0)
                 host_die("--truth %s: %s", truth_path, strerror(errno));
             if (k % (long)tick_hz == 0 && fflush(truth) != 0) host_die("--truth %s: %s", truth_path, strerror(errno));
@@ -359,6 +339,6 @@ int main(int argc, char **argv)
     close_truth(truth, truth_path);
     plant_destroy(plant);
     report_host_timing(realtime);
-    report_replay("exit", &rs);
+    report_replay("exit", rs);
     board_exit(BOARD_EXIT_OK);
 }

@@ -12,11 +12,15 @@
 #include "app.h"
 #include "board_host.h"
 #include "board_rig.h"
+#include "board_tick.h"
 #include "board_storage.h"
 #include "host_glue.h"
 #include "gainfile.h"
 #include "plant.h"
 #include "sim_metrics.h"
+#include "sim_operator.h"
+#include "sim_opts.h"
+#include "sim_runfile.h"
 
 /*
  * One process, one tick loop, exactly the firmware's: board_wait_tick(), encoders from hostsim,
@@ -32,411 +36,25 @@
  *
  * Output: <out>/run.bin, the fixed-record file read by aeroctl.runfile (one record per tick).
  *
+ * Parts: sim_opts (the command line), sim_operator (the operator script), sim_runfile (the run
+ * file, one column table), sim_metrics (batch figures), gainfile (the gain-set file); the tick
+ * is every board's (firmware/board/board_tick.h), the hand's pre-roll is hostsim's.
+ *
  * Batch mode (--batch FILE, issue 18): many scenarios in one process, one line of FILE each
  * (the same options, after those on the command line), no run file: each scenario's verdict
  * and figures (sim_metrics.h, the keys of aeroctl.analysis.classify) as one JSON line on
  * stdout, in order. aeroctl.simrun.run_batch() is the Python side.
  */
 
-#define MAX_FAULTS 16
-#define MAX_PROFILE 64
 
 static const char *prog = "aeroctl-sim";
 
 
 
-typedef struct {
-    const char *model, *rig, *gains, *out, *flash, *name;
-    int batch;                /* a line of --batch: no --out, no run file, metrics on stdout */
-    double duration_s, tick_hz, servo_hz, preroll_s;
-    int substeps, open_loop, cam_nonlinear, friction, stops, decimation;
-    double ic_h, ic_alpha;
-    double prof_t[MAX_PROFILE], prof_u[MAX_PROFILE];
-    size_t n_prof;
-    int prof_steps;
-    double noise[2];
-    unsigned long long seed;
-    double gs_silent_at_s;
-    double save_at_s;         /* --save-at: SAVE_GAINS at this time (INFINITY: never) */
-    long long power_loss_bytes; /* --power-loss-after: armed at the save tick (-1: never) */
-    int boot_from_flash;      /* --boot-from-flash: no upload; report the gain set app_init loaded */
-    int n_glitch, n_dropout, n_gust, n_impulse, n_overrun;
-    struct { int ch; double t; int jump; long dur; } glitch[MAX_FAULTS];
-    struct { int ch; double t; long dur; } dropout[MAX_FAULTS];
-    struct { double t0, dur, peak; } gust[MAX_FAULTS];
-    struct { double t0, dur, f, m; } impulse[MAX_FAULTS];
-    struct { double t; int missed; } overrun[MAX_FAULTS];
-    int n_excite;             /* --excite: EXC_START commands (armed runs only) */
-    struct { double t; exc_config_t cfg; } excite[MAX_FAULTS];
-    double excite_dur_s[MAX_FAULTS];
-} opts_t;
-
-
-/* Split "a:b:c" into up to n numbers; returns how many. */
-static int channel(const char *flag, const char *s, const char **rest)
-{
-    if (strncmp(s, "h:", 2) == 0 || strncmp(s, "plunge:", 7) == 0) {
-        *rest = strchr(s, ':') + 1;
-        return PLANT_ENC_PLUNGE;
-    }
-    if (strncmp(s, "alpha:", 6) == 0 || strncmp(s, "pitch:", 6) == 0) {
-        *rest = strchr(s, ':') + 1;
-        return PLANT_ENC_PITCH;
-    }
-    host_die("%s: channel must be h or alpha in '%s'", flag, s);
-    return -1;
-}
-
-/* --excite KIND:T:DUR:AMP[:A:B]; the firmware validates the config itself (exc_start). */
-static void parse_excite(opts_t *o, const char *s)
-{
-    static const char *const kinds[] = {"step", "chirp", "prbs"};
-    static const exc_kind_t codes[] = {EXC_STEP, EXC_CHIRP, EXC_PRBS};
-    if (o->n_excite == MAX_FAULTS) host_die("--excite: at most %d", MAX_FAULTS);
-    const char *colon = strchr(s, ':');
-    int kind = -1;
-    for (int i = 0; i < 3 && colon; i++)
-        if ((size_t)(colon - s) == strlen(kinds[i]) && !strncmp(s, kinds[i], strlen(kinds[i]))) kind = i;
-    if (kind < 0) host_die("--excite: want step|chirp|prbs:T:DUR:AMP[:A:B], got '%s'", s);
-    double v[5] = {0, 0, 0, 0, 0};
-    int n = host_fields("--excite", colon + 1, v, 5);
-    if (n != (codes[kind] == EXC_STEP ? 3 : 5)) host_die("--excite %s: wrong number of fields in '%s'", kinds[kind], s);
-    if (!(v[0] >= 0) || !(v[1] > 0 && v[1] <= 86400)) host_die("--excite: want T >= 0 and 0 < DUR <= 86400 in '%s'", s);
-    exc_config_t *c = &o->excite[o->n_excite].cfg;
-    memset(c, 0, sizeof *c);
-    c->kind = codes[kind];
-    c->amplitude_rad = (float)v[2];
-    o->excite[o->n_excite].t = v[0];
-    if (c->kind == EXC_CHIRP) {
-        c->f0_hz = (float)v[3];
-        c->f1_hz = (float)v[4];
-    } else if (c->kind == EXC_PRBS) {
-        if (!(v[3] >= 1 && v[3] <= 65535) || !(v[4] >= 1 && v[4] <= 65535))
-            host_die("--excite prbs: ticks per bit and seed must be in [1, 65535] in '%s'", s);
-        c->prbs_bit_ticks = (uint16_t)v[3];
-        c->prbs_seed = (uint16_t)v[4];
-    }
-    o->excite_dur_s[o->n_excite] = v[1];
-    o->n_excite++;
-}
-
-static void usage(FILE *f)
-{
-    fprintf(f,
-            "usage: %s --model FILE --rig FILE --out DIR [options]\n"
-            "Runs the firmware (host build) against the simulated rig in lockstep.\n"
-            "  --model FILE        rig model file (the plant reads it)\n"
-            "  --rig FILE          the firmware's rig parameters from the same model file\n"
-            "                      (python -m aeroctl.rigcodegen MODEL DIR writes rig_config.txt)\n"
-            "  --gains FILE        gain set in the runner's binary form (aeroctl writes it); required\n"
-            "                      unless --open-loop\n"
-            "  --open-loop         never arm: the servo stays at neutral\n"
-            "  --duration S        simulated seconds after release (default 10)\n"
-            "  --speed U           constant airspeed [m/s]\n"
-            "  --profile T:U,...   airspeed breakpoints (linear; --profile-steps for steps)\n"
-            "  --ic H,ALPHA        initial plunge [m] and pitch [rad] at release (default 0,0)\n"
-            "  --preroll S         time before release: boot, upload, hand displacement (0.5)\n"
-            "  --tick-hz F         firmware tick and plant step rate (1000)\n"
-            "  --substeps N        RK4 sub-steps per tick (1; 4 reproduces runs before issue 18)\n"
-            "  --servo-hz F        PWM frame rate 50..333 (model file)\n"
-            "  --cam linear|nonlinear, --friction none|coulomb, --no-stops\n"
-            "  --noise NH,NA       encoder noise std dev [counts]; --seed N\n"
-            "  --glitch CH:T:JUMP:TICKS, --dropout CH:T:TICKS   (CH = h or alpha, T in s)\n"
-            "  --gust T0:DUR:PEAK_MPS, --impulse T0:DUR:FORCE_N:MOMENT_NM\n"
-            "  --overrun T:MISSED  make the tick at time T report MISSED overrun ticks\n"
-            "  --gs-silent-at T    the ground station stops its heartbeat at time T\n"
-            "  --excite KIND:T:DUR:AMP[:A:B]  command EXC_START at time T for DUR s, amplitude AMP [rad]:\n"
-            "                      step, chirp (A:B = f0:f1 Hz) or prbs (A:B = ticks per bit:seed);\n"
-            "                      the firmware excites only while armed\n"
-            "  --flash FILE        gain storage file (default: RAM)\n"
-            "  --decimation N      firmware telemetry decimation (1)\n"
-            "  --save-at T         command SAVE_GAINS at time T (while disarmed: use with --open-loop);\n"
-            "                      prints 'save: ok' on stdout when acked\n"
-            "  --power-loss-after BYTES  from the save tick on (from boot without --save-at), cut power\n"
-            "                      after BYTES bytes of gain-slot writes (erase = 1): exit status 75\n"
-            "  --boot-from-flash   upload nothing; print 'boot: rc=N NAME set=S entries=N hash=H crc32=C'\n"
-            "                      for the set app_init loaded from --flash (--gains not needed)\n"
-            "  --batch FILE        run every line of FILE ('-': stdin) as one scenario: the line's options\n"
-            "                      follow those of the command line (whitespace-separated, no quoting);\n"
-            "                      '#' lines and empty lines are skipped. No run file: one JSON line per\n"
-            "                      scenario on stdout (verdict, settling time, peaks, trip) in order.\n"
-            "                      Not with --out, --flash, --save-at, --power-loss-after, --boot-from-flash\n"
-            "  --name TEXT         the scenario's name in its batch JSON line\n",
-            prog);
-}
-
-static void parse(int argc, char **argv, opts_t *o, int batch)
-{
-    memset(o, 0, sizeof *o);
-    o->batch = batch;
-    optind = 0; /* glibc: start a fresh scan (batch mode parses once per line) */
-    o->duration_s = 10.0;
-    o->tick_hz = 1000.0;
-    o->preroll_s = 0.5;
-    o->substeps = 1;
-    o->friction = 1;
-    o->stops = 1;
-    o->decimation = 1;
-    o->gs_silent_at_s = INFINITY;
-    o->seed = 1;
-    o->save_at_s = INFINITY;
-    o->power_loss_bytes = -1;
-    enum { O_MODEL = 256, O_RIG, O_GAINS, O_OUT, O_DUR, O_SPEED, O_PROFILE, O_PSTEPS, O_IC, O_PREROLL,
-           O_TICK, O_SUB, O_SERVO, O_CAM, O_FRIC, O_NOSTOP, O_NOISE, O_SEED, O_GLITCH, O_DROP,
-           O_GUST, O_IMP, O_OVR, O_SILENT, O_FLASH, O_DEC, O_OPEN, O_HELP,
-           O_SAVE, O_PLOSS, O_BOOTFLASH, O_BATCH, O_NAME, O_EXCITE };
-    static const struct option lo[] = {
-        {"model", 1, 0, O_MODEL}, {"rig", 1, 0, O_RIG}, {"gains", 1, 0, O_GAINS}, {"out", 1, 0, O_OUT},
-        {"duration", 1, 0, O_DUR}, {"speed", 1, 0, O_SPEED}, {"profile", 1, 0, O_PROFILE},
-        {"profile-steps", 0, 0, O_PSTEPS}, {"ic", 1, 0, O_IC}, {"preroll", 1, 0, O_PREROLL},
-        {"tick-hz", 1, 0, O_TICK}, {"substeps", 1, 0, O_SUB}, {"servo-hz", 1, 0, O_SERVO},
-        {"cam", 1, 0, O_CAM}, {"friction", 1, 0, O_FRIC}, {"no-stops", 0, 0, O_NOSTOP},
-        {"noise", 1, 0, O_NOISE}, {"seed", 1, 0, O_SEED}, {"glitch", 1, 0, O_GLITCH},
-        {"dropout", 1, 0, O_DROP}, {"gust", 1, 0, O_GUST}, {"impulse", 1, 0, O_IMP},
-        {"overrun", 1, 0, O_OVR}, {"gs-silent-at", 1, 0, O_SILENT}, {"flash", 1, 0, O_FLASH},
-        {"decimation", 1, 0, O_DEC}, {"open-loop", 0, 0, O_OPEN}, {"help", 0, 0, O_HELP},
-        {"save-at", 1, 0, O_SAVE}, {"power-loss-after", 1, 0, O_PLOSS},
-        {"boot-from-flash", 0, 0, O_BOOTFLASH}, {"batch", 1, 0, O_BATCH}, {"name", 1, 0, O_NAME},
-        {"excite", 1, 0, O_EXCITE},
-        {0, 0, 0, 0}};
-    int c;
-    double v[4];
-    const char *rest;
-    opterr = 0;
-    while ((c = getopt_long(argc, argv, "", lo, NULL)) != -1) {
-        switch (c) {
-        case O_MODEL: o->model = optarg; break;
-        case O_RIG: o->rig = optarg; break;
-        case O_GAINS: o->gains = optarg; break;
-        case O_OUT: o->out = optarg; break;
-        case O_FLASH: o->flash = optarg; break;
-        case O_DUR: o->duration_s = host_num("--duration", optarg); break;
-        case O_SPEED:
-            o->prof_t[0] = 0.0;
-            o->prof_u[0] = host_num("--speed", optarg);
-            o->n_prof = 1;
-            break;
-        case O_PROFILE: {
-            char buf[2048];
-            if (strlen(optarg) >= sizeof buf) host_die("--profile: too long");
-            strcpy(buf, optarg);
-            o->n_prof = 0;
-            char *save = NULL;
-            for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
-                if (o->n_prof == MAX_PROFILE) host_die("--profile: at most %d breakpoints", MAX_PROFILE);
-                if (host_fields("--profile", tok, v, 2) != 2) host_die("--profile: want T:U pairs, got '%s'", tok);
-                o->prof_t[o->n_prof] = v[0];
-                o->prof_u[o->n_prof] = v[1];
-                o->n_prof++;
-            }
-            break;
-        }
-        case O_PSTEPS: o->prof_steps = 1; break;
-        case O_IC: host_pair("--ic", optarg, "H,ALPHA (m, rad)", &o->ic_h, &o->ic_alpha); break;
-        case O_PREROLL: o->preroll_s = host_num("--preroll", optarg); break;
-        case O_TICK: o->tick_hz = host_num("--tick-hz", optarg); break;
-        case O_SUB: o->substeps = (int)host_num("--substeps", optarg); break;
-        case O_SERVO: o->servo_hz = host_num("--servo-hz", optarg); break;
-        case O_CAM:
-            if (!strcmp(optarg, "linear")) o->cam_nonlinear = 0;
-            else if (!strcmp(optarg, "nonlinear")) o->cam_nonlinear = 1;
-            else host_die("--cam: want linear or nonlinear, got '%s'", optarg);
-            break;
-        case O_FRIC:
-            if (!strcmp(optarg, "none")) o->friction = 0;
-            else if (!strcmp(optarg, "coulomb")) o->friction = 1;
-            else host_die("--friction: want none or coulomb, got '%s'", optarg);
-            break;
-        case O_NOSTOP: o->stops = 0; break;
-        case O_NOISE: host_pair("--noise", optarg, "NH,NA (counts)", &o->noise[0], &o->noise[1]); break;
-        case O_SEED: o->seed = (unsigned long long)host_num("--seed", optarg); break;
-        case O_GLITCH:
-            if (o->n_glitch == MAX_FAULTS) host_die("--glitch: at most %d", MAX_FAULTS);
-            o->glitch[o->n_glitch].ch = channel("--glitch", optarg, &rest);
-            if (host_fields("--glitch", rest, v, 3) != 3) host_die("--glitch: want CH:T:JUMP:TICKS");
-            o->glitch[o->n_glitch].t = v[0];
-            o->glitch[o->n_glitch].jump = (int)v[1];
-            o->glitch[o->n_glitch].dur = (long)v[2];
-            o->n_glitch++;
-            break;
-        case O_DROP:
-            if (o->n_dropout == MAX_FAULTS) host_die("--dropout: at most %d", MAX_FAULTS);
-            o->dropout[o->n_dropout].ch = channel("--dropout", optarg, &rest);
-            if (host_fields("--dropout", rest, v, 2) != 2) host_die("--dropout: want CH:T:TICKS");
-            o->dropout[o->n_dropout].t = v[0];
-            o->dropout[o->n_dropout].dur = (long)v[1];
-            o->n_dropout++;
-            break;
-        case O_GUST:
-            if (o->n_gust == MAX_FAULTS) host_die("--gust: at most %d", MAX_FAULTS);
-            if (host_fields("--gust", optarg, v, 3) != 3) host_die("--gust: want T0:DUR:PEAK_MPS");
-            o->gust[o->n_gust].t0 = v[0];
-            o->gust[o->n_gust].dur = v[1];
-            o->gust[o->n_gust].peak = v[2];
-            o->n_gust++;
-            break;
-        case O_IMP:
-            if (o->n_impulse == MAX_FAULTS) host_die("--impulse: at most %d", MAX_FAULTS);
-            if (host_fields("--impulse", optarg, v, 4) != 4) host_die("--impulse: want T0:DUR:FORCE_N:MOMENT_NM");
-            o->impulse[o->n_impulse].t0 = v[0];
-            o->impulse[o->n_impulse].dur = v[1];
-            o->impulse[o->n_impulse].f = v[2];
-            o->impulse[o->n_impulse].m = v[3];
-            o->n_impulse++;
-            break;
-        case O_OVR:
-            if (o->n_overrun == MAX_FAULTS) host_die("--overrun: at most %d", MAX_FAULTS);
-            if (host_fields("--overrun", optarg, v, 2) != 2) host_die("--overrun: want T:MISSED");
-            o->overrun[o->n_overrun].t = v[0];
-            o->overrun[o->n_overrun].missed = (int)v[1];
-            o->n_overrun++;
-            break;
-        case O_EXCITE: parse_excite(o, optarg); break;
-        case O_SILENT: o->gs_silent_at_s = host_num("--gs-silent-at", optarg); break;
-        case O_DEC: o->decimation = (int)host_num("--decimation", optarg); break;
-        case O_OPEN: o->open_loop = 1; break;
-        case O_SAVE: o->save_at_s = host_num("--save-at", optarg); break;
-        case O_PLOSS: {
-            double b = host_num("--power-loss-after", optarg);
-            if (b < 0 || b > 1e9 || b != floor(b)) host_die("--power-loss-after: want a byte count >= 0, got '%s'", optarg);
-            o->power_loss_bytes = (long long)b;
-            break;
-        }
-        case O_BOOTFLASH: o->boot_from_flash = 1; break;
-        case O_BATCH: host_die("--batch: give it once, on the command line"); break;
-        case O_NAME: o->name = optarg; break;
-        case O_HELP: usage(stdout); exit(0);
-        default: host_die("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
-        }
-    }
-    if (optind < argc) host_die("unexpected argument '%s' (see --help)", argv[optind]);
-    if (!o->model) host_die("--model FILE is required");
-    if (!o->rig) host_die("--rig FILE is required (python -m aeroctl.rigcodegen MODEL DIR)");
-    if (batch) {
-        if (o->out || o->flash || isfinite(o->save_at_s) || o->power_loss_bytes >= 0 || o->boot_from_flash)
-            host_die("--batch: no --out, --flash, --save-at, --power-loss-after or --boot-from-flash");
-    } else if (!o->out) {
-        host_die("--out DIR is required");
-    }
-    if (!o->gains && !o->open_loop && !o->boot_from_flash)
-        host_die("--gains FILE is required unless --open-loop or --boot-from-flash");
-    if (o->boot_from_flash && o->gains) host_die("--boot-from-flash: no --gains (nothing is uploaded)");
-    if (o->boot_from_flash && !o->flash) host_die("--boot-from-flash needs --flash FILE");
-    if (!(o->duration_s > 0 && o->duration_s <= 86400)) host_die("--duration must be in (0, 86400] s");
-    if (!(o->tick_hz >= 50 && o->tick_hz <= 20000)) host_die("--tick-hz must be in [50, 20000]");
-    if (!(o->preroll_s >= 0.2 && o->preroll_s <= 60)) host_die("--preroll must be in [0.2, 60] s");
-    if (o->substeps < 1 || o->substeps > 1000) host_die("--substeps must be in [1, 1000]");
-    if (o->servo_hz != 0 && !(o->servo_hz >= 50 && o->servo_hz <= 333)) host_die("--servo-hz must be in [50, 333]");
-    if (o->decimation < 1 || o->decimation > 65535) host_die("--decimation must be in [1, 65535]");
-    if (fabs(o->ic_h) > 0.04) host_die("--ic: |h| must be within the 0.04 m travel");
-    if (fabs(o->ic_alpha) > 0.4) host_die("--ic: |alpha| must be below 0.4 rad");
-    if (o->n_prof == 0) {
-        o->n_prof = 1;
-        o->prof_t[0] = 0;
-        o->prof_u[0] = 0;
-    }
-    for (size_t i = 0; i < o->n_prof; i++) {
-        if (o->prof_u[i] < 0) host_die("airspeed must be >= 0 m/s, got %g", o->prof_u[i]);
-        if (i && o->prof_t[i] <= o->prof_t[i - 1]) host_die("--profile: times must increase");
-    }
-}
-
-/* ---- run file ---------------------------------------------------------------------------- */
-
-typedef struct {
-    FILE *f;
-    uint8_t rec[1024];
-    size_t len;
-} runfile_t;
-
-static void rf_put(runfile_t *r, const void *p, size_t n)
-{
-    memcpy(r->rec + r->len, p, n);
-    r->len += n;
-}
-static void rf_f8(runfile_t *r, double v) { rf_put(r, &v, 8); }
-static void rf_u4(runfile_t *r, uint32_t v) { rf_put(r, &v, 4); }
-static void rf_i4(runfile_t *r, int32_t v) { rf_put(r, &v, 4); }
-static void rf_u2(runfile_t *r, uint16_t v) { rf_put(r, &v, 2); }
-static void rf_u1(runfile_t *r, uint8_t v) { rf_put(r, &v, 1); }
-
-static const char *const XNAMES[PLANT_N_STATES] = {
-    "h_m", "alpha_rad", "beta_rad", "h_dot_m_s", "alpha_dot_rad_s", "beta_dot_rad_s",
-    "zeta_h1", "zeta_alpha1", "zeta_beta1", "zeta_h2", "zeta_alpha2", "zeta_beta2"};
-
-static void json_str(FILE *f, const char *s)
-{
-    fputc('"', f);
-    for (; s && *s; s++) {
-        if (*s == '"' || *s == '\\') fputc('\\', f);
-        if ((unsigned char)*s < 0x20) fprintf(f, "\\u%04x", *s);
-        else fputc(*s, f);
-    }
-    fputc('"', f);
-}
-
-static void write_header(FILE *f, const opts_t *o, int n_xhat, const char *gain_name)
-{
-    char *hdr = NULL;
-    size_t hlen = 0;
-    FILE *m = open_memstream(&hdr, &hlen);
-    fprintf(m, "{\"columns\": [[\"t_s\",\"f8\"],[\"tick\",\"u4\"],[\"U_mps\",\"f8\"]");
-    for (int i = 0; i < PLANT_N_STATES; i++) fprintf(m, ",[\"%s\",\"f8\"]", XNAMES[i]);
-    fprintf(m, ",[\"enc_h_counts\",\"u2\"],[\"enc_alpha_counts\",\"u2\"],[\"y_h_m\",\"f8\"],"
-               "[\"y_alpha_rad\",\"f8\"],[\"flap_fb_rad\",\"f8\"],[\"flap_exc_rad\",\"f8\"],"
-               "[\"flap_cmd_rad\",\"f8\"],[\"flap_applied_rad\",\"f8\"],[\"pulse_us\",\"f8\"],"
-               "[\"servo_latched_rad\",\"f8\"]");
-    for (int i = 0; i < n_xhat; i++) fprintf(m, ",[\"xhat_%d\",\"f8\"]", i);
-    fprintf(m, ",[\"safety_state\",\"u1\"],[\"trip_reason\",\"u1\"],[\"entry\",\"i4\"],"
-               "[\"status_bits\",\"u4\"],[\"cond_mask\",\"u4\"],[\"overruns_total\",\"u4\"],"
-               "[\"glitches_total\",\"u4\"],[\"plant_flags\",\"u4\"],[\"stall\",\"u1\"],[\"stop\",\"u1\"]]");
-    fprintf(m, ", \"meta\": {\"runner\": \"aeroctl-sim\", \"model\": ");
-    json_str(m, o->model);
-    fprintf(m, ", \"gains\": ");
-    json_str(m, o->gains ? o->gains : "");
-    fprintf(m, ", \"gain_set_name\": ");
-    json_str(m, gain_name);
-    fprintf(m, ", \"open_loop\": %s, \"tick_hz\": %.17g, \"substeps\": %d, \"servo_hz\": %.17g,"
-               " \"duration_s\": %.17g, \"preroll_s\": %.17g, \"ic\": [%.17g, %.17g],"
-               " \"cam\": \"%s\", \"friction\": \"%s\", \"hard_stops\": %s, \"n_xhat\": %d,"
-               " \"fault_state_code\": %d, \"trip_reasons\": {",
-            o->open_loop ? "true" : "false", o->tick_hz, o->substeps, o->servo_hz, o->duration_s,
-            o->preroll_s, o->ic_h, o->ic_alpha, o->cam_nonlinear ? "nonlinear" : "linear",
-            o->friction ? "coulomb" : "none", o->stops ? "true" : "false", n_xhat, (int)SAFETY_FAULT);
-    for (int i = 0; i < SAFETY_TRIP_COUNT; i++)
-        fprintf(m, "%s\"%d\": \"%s\"", i ? ", " : "", i, safety_trip_names[i]);
-    fprintf(m, "}, \"safety_modes\": {");
-    for (int i = 0; i < SAFETY_MODE_COUNT; i++)
-        fprintf(m, "%s\"%d\": \"%s\"", i ? ", " : "", i, safety_mode_names[i]);
-    fprintf(m, "}}}");
-    fclose(m);
-    uint32_t n = (uint32_t)hlen;
-    fwrite("AERORUN1", 1, 8, f);
-    fwrite(&n, 4, 1, f);
-    fwrite(hdr, 1, hlen, f);
-    free(hdr);
-}
-
-/* ---- plant callbacks for the host board ------------------------------------------------------ */
-
-
-static double profile_at(const opts_t *o, double t)
-{
-    if (o->n_prof == 1 || t <= o->prof_t[0]) return o->prof_u[0];
-    for (size_t i = 1; i < o->n_prof; i++) {
-        if (t < o->prof_t[i]) {
-            if (o->prof_steps) return o->prof_u[i - 1];
-            double w = (t - o->prof_t[i - 1]) / (o->prof_t[i] - o->prof_t[i - 1]);
-            return o->prof_u[i - 1] + w * (o->prof_u[i] - o->prof_u[i - 1]);
-        }
-    }
-    return o->prof_u[o->n_prof - 1];
-}
-
 /* One scenario: the run file under o->out, or (batch) its figures into *mt. Returns the exit code. */
-static int run(const opts_t *op, sim_metrics_t *mt)
+static int run(const sim_opts_t *op, sim_metrics_t *mt)
 {
-    opts_t o = *op;
+    sim_opts_t o = *op;
     static gains_set_t gset;
     char gname[GAINS_NAME_LEN + 1] = "";
     if (o.gains) {
@@ -463,7 +81,7 @@ static int run(const opts_t *op, sim_metrics_t *mt)
     const long pre_ticks = lround(o.preroll_s * o.tick_hz);
     const double t_boot = -pre_ticks / o.tick_hz;
     {
-        double pt[MAX_PROFILE], pu[MAX_PROFILE];
+        double pt[SIM_MAX_PROFILE], pu[SIM_MAX_PROFILE];
         for (size_t i = 0; i < o.n_prof; i++) {
             pt[i] = o.prof_t[i] - t_boot;
             pu[i] = o.prof_u[i];
@@ -510,7 +128,8 @@ static int run(const opts_t *op, sim_metrics_t *mt)
     }
     for (size_t i = 0; i < o.n_prof; i++)
         if (o.prof_u[i] > rig.airspeed_max_m_s)
-            host_die("airspeed must be in [0, %g] m/s (the rig's airspeed_max_m_s), got %g", (double)rig.airspeed_max_m_s, o.prof_u[i]);
+            host_die("airspeed must be in [0, %g] m/s (the rig's airspeed_max_m_s), got %g", (double)rig.airspeed_max_m_s,
+                     o.prof_u[i]);
     board_config_t bc;
     const board_config_t base = BOARD_CONFIG_DEFAULT;
     board_config_from_rig(&bc, &base, &rig, (uint32_t)lround(o.tick_hz), (float)o.servo_hz);
@@ -519,7 +138,6 @@ static int run(const opts_t *op, sim_metrics_t *mt)
 
     static app_params_t ap;
     static app_state_t as;
-    static app_out_t out;
     static gains_storage_t storage_table;
     storage_table = board_gain_storage();
     const gains_storage_t *storage = &storage_table;
@@ -528,6 +146,11 @@ static int run(const opts_t *op, sim_metrics_t *mt)
      * output), so the firmware assembles one every 65535 ticks only */
     ap.telemetry_decimation = mt ? (uint16_t)65535 : (uint16_t)o.decimation;
     const int boot_rc = app_init(&as, &ap, NULL);
+    /* The runner's firmware has no link peer: the operator script hands its commands to the
+     * tick loop directly (board_tick.h); the rest of the tick is every board's. */
+    static board_loop_t loop;
+    (void)board_loop_init(&loop, &as, &ap, NULL, NULL, NULL);
+    const app_out_t *out = &loop.out;
     if (o.boot_from_flash) {
         /* which set the boot loaded: crc32 over the whole active gains_set_t tells sets apart */
         const gains_set_t *act = gains_active(&as.gains);
@@ -543,8 +166,7 @@ static int run(const opts_t *op, sim_metrics_t *mt)
     }
     if (o.power_loss_bytes >= 0 && !isfinite(o.save_at_s)) board_host_power_loss_after(o.power_loss_bytes);
 
-    char path[4096] = "", tmp[4096] = "";
-    runfile_t rf = {.f = NULL};
+    static sim_runfile_t rf;
     const int n_xhat = o.gains ? gset.entry[0].n_states
                        : gains_active(&as.gains)->n_entries ? gains_active(&as.gains)->entry[0].n_states
                                                             : PLANT_N_STATES;
@@ -552,169 +174,69 @@ static int run(const opts_t *op, sim_metrics_t *mt)
     if (mt) {
         if (sim_metrics_init(mt, 1.0 / o.tick_hz, (size_t)(total - pre_ticks)) != 0) host_die("out of memory");
     } else {
-        if (mkdir(o.out, 0755) != 0 && errno != EEXIST) host_die("--out %s: %s", o.out, strerror(errno));
-        snprintf(path, sizeof path, "%s/run.bin", o.out);
-        snprintf(tmp, sizeof tmp, "%s/run.bin.part", o.out);
-        rf.f = fopen(tmp, "wb");
-        if (!rf.f) host_die("cannot write %s: %s", tmp, strerror(errno));
-        /* One record is ~300 B per tick: a 1 MiB buffer turns 750 write calls per 10 s into 3. */
-        static char rf_buf[1 << 20];
-        setvbuf(rf.f, rf_buf, _IOFBF, sizeof rf_buf);
-        write_header(rf.f, &o, n_xhat, gname);
+        sim_runfile_open(&rf, o.out, &o, n_xhat, gname);
     }
 
-    const long hb_every = lround(0.1 * o.tick_hz);
-    const long hold_ticks = lround(0.8 * pre_ticks);
-    int upload_next = 0, committed = 0, armed_sent = 0, save_sent = 0, exc_sent = 0;
-    uint32_t seq = 0;
-    float cmd_airspeed = -1.0f;
+    static sim_operator_t oper;
+    sim_operator_init(&oper, &o, o.gains ? &gset : NULL, pre_ticks);
     int exit_code = 0;
     for (long k = 0; k < total; k++) {
         app_cmd_t cmds[APP_MAX_CMDS_PER_TICK];
-        static gains_entry_t upl;
-        uint16_t nc = 0;
         const double t_rel = (k - pre_ticks) / o.tick_hz;
-        /* operator: upload, commit, airspeed, heartbeat, arm at release */
-        if (o.gains && upload_next < gset.n_entries) {
-            upl = gset.entry[upload_next];
-            app_cmd_t *c = &cmds[nc++];
-            memset(c, 0, sizeof *c);
-            c->kind = APP_CMD_UPLOAD_ENTRY;
-            c->seq = ++seq;
-            c->arg.upload.index = (uint16_t)upload_next;
-            c->arg.upload.n_entries = gset.n_entries;
-            memcpy(c->arg.upload.set_name, gset.name, GAINS_NAME_LEN);
-            memcpy(c->arg.upload.set_hash, gset.hash, GAINS_HASH_LEN);
-            c->arg.upload.entry = &upl;
-            upload_next++;
-        } else if (o.gains && !committed) {
-            app_cmd_t *c = &cmds[nc++];
-            memset(c, 0, sizeof *c);
-            c->kind = APP_CMD_COMMIT_GAINS;
-            c->seq = ++seq;
-            committed = 1;
-        }
-        float u_now = (float)profile_at(&o, t_rel);
-        if (fabsf(u_now - cmd_airspeed) >= 0.05f && (k % 10) == 0) {
-            app_cmd_t *c = &cmds[nc++];
-            memset(c, 0, sizeof *c);
-            c->kind = APP_CMD_SET_AIRSPEED;
-            c->seq = ++seq;
-            c->arg.airspeed_m_s = u_now;
-            cmd_airspeed = u_now;
-        }
-        if (k % hb_every == 0 && t_rel < o.gs_silent_at_s) {
-            app_cmd_t *c = &cmds[nc++];
-            memset(c, 0, sizeof *c);
-            c->kind = APP_CMD_HEARTBEAT;
-            c->seq = ++seq;
-        }
-        if (!save_sent && t_rel >= o.save_at_s && nc < APP_MAX_CMDS_PER_TICK) {
-            app_cmd_t *c = &cmds[nc++];
-            memset(c, 0, sizeof *c);
-            c->kind = APP_CMD_SAVE_GAINS;
-            c->seq = ++seq;
-            save_sent = 1;
-            if (o.power_loss_bytes >= 0) board_host_power_loss_after(o.power_loss_bytes);
-        }
-        if (exc_sent < o.n_excite && k > pre_ticks && t_rel >= o.excite[exc_sent].t && nc < APP_MAX_CMDS_PER_TICK) {
-            app_cmd_t *c = &cmds[nc++];
-            memset(c, 0, sizeof *c);
-            c->kind = APP_CMD_EXC_START;
-            c->seq = ++seq;
-            c->arg.exc = o.excite[exc_sent].cfg;
-            c->arg.exc.duration_ticks = (uint32_t)lround(o.excite_dur_s[exc_sent] * o.tick_hz);
-            exc_sent++;
-        }
-        if (k == pre_ticks && !o.open_loop && !o.boot_from_flash && !armed_sent) {
-            app_cmd_t *c = &cmds[nc++];
-            memset(c, 0, sizeof *c);
-            c->kind = APP_CMD_ARM;
-            c->seq = ++seq;
-            armed_sent = 1;
-        }
-
+        const uint16_t nc = sim_operator_tick(&oper, k, cmds);
         /* the hand: move the wing to the initial condition, hold it, release at k = pre_ticks */
-        if (k < pre_ticks) host_hand_preroll(plant, k, hold_ticks, o.tick_hz, o.ic_h, o.ic_alpha);
+        (void)plant_hand_preroll(plant, k, pre_ticks, o.tick_hz, o.ic_h, o.ic_alpha);
 
-        app_in_t in = {0};
-        uint32_t missed = board_wait_tick();
-        in.tick = board_get_tick_count();
-        in.missed_ticks = missed;
-        board_read_encoder_counts(in.enc_raw_counts);
+        board_tick_in_t in;
+        board_tick_sample(&in);
         in.cmds = cmds;
         in.n_cmds = nc;
-        app_step(&as, &ap, &in, &out);
-        for (uint16_t i = 0; i < out.n_acks; i++) {
-            if (!out.acks[i].ok && out.acks[i].kind != APP_CMD_HEARTBEAT) {
-                fprintf(stderr, "%s: t=%.3f s: firmware refused %s: %s (detail %d)\n", prog, t_rel,
-                        app_cmd_names[out.acks[i].kind], app_nack_names[out.acks[i].reason],
-                        (int)out.acks[i].detail);
-                if (out.acks[i].kind == APP_CMD_UPLOAD_ENTRY || out.acks[i].kind == APP_CMD_COMMIT_GAINS ||
-                    out.acks[i].kind == APP_CMD_ARM || out.acks[i].kind == APP_CMD_SAVE_GAINS ||
-                    out.acks[i].kind == APP_CMD_EXC_START)
-                    exit_code = 3;
-            }
-        }
-        for (uint16_t i = 0; i < out.n_acks; i++)
-            if (out.acks[i].ok && out.acks[i].kind == APP_CMD_SAVE_GAINS) {
-                printf("save: ok\n");
-                fflush(stdout);
-            }
-        uint32_t pulse_ns = (out.pulse_us > 0 && out.pulse_us < 4.0e6f) ? (uint32_t)(out.pulse_us * 1000.0f + 0.5f) : 0;
-        (void)board_write_servo_pulse_ns(pulse_ns);
+        int end_code;
+        (void)board_loop_tick(&loop, &in, &end_code); /* no link: no OP_TEST_END */
+        if (sim_operator_read_acks(out, t_rel)) exit_code = 3;
         if (plant_step(plant) != 0) host_die("plant_step failed");
 
         if (mt && k >= pre_ticks) {
             double x[PLANT_N_STATES];
             plant_get_state(plant, x);
             const uint32_t fl = plant_get_flags(plant);
-            if (sim_metrics_add(mt, t_rel, x[0], x[1], out.beta_rad, as.safety.mode == SAFETY_FAULT,
+            if (sim_metrics_add(mt, t_rel, x[0], x[1], out->beta_rad, as.safety.mode == SAFETY_FAULT,
                                 (int)as.safety.trip, (fl & PLANT_FLAG_STALL) != 0,
                                 (fl & (PLANT_FLAG_STOP_PLUNGE | PLANT_FLAG_STOP_PITCH)) != 0))
                 host_die("out of memory");
-        } else if (k >= pre_ticks && out.telemetry_ready) {
-            const app_telemetry_t *t = &out.tlm;
-            double x[PLANT_N_STATES];
-            plant_get_state(plant, x);
-            uint32_t fl = plant_get_flags(plant);
-            uint16_t enc[2];
-            plant_read_encoders(plant, enc);
-            rf.len = 0;
-            rf_f8(&rf, t_rel);
-            rf_u4(&rf, t->tick);
-            rf_f8(&rf, plant_airspeed_mps(plant));
-            for (int i = 0; i < PLANT_N_STATES; i++) rf_f8(&rf, x[i]);
-            rf_u2(&rf, t->raw_counts[0]);
-            rf_u2(&rf, t->raw_counts[1]);
-            rf_f8(&rf, t->y[0]);
-            rf_f8(&rf, t->y[1]);
-            rf_f8(&rf, t->u_fb_rad);
-            rf_f8(&rf, t->exc_rad);
-            rf_f8(&rf, t->beta_cmd_rad);
-            rf_f8(&rf, t->beta_applied_rad);
-            rf_f8(&rf, t->pulse_us);
-            rf_f8(&rf, plant_servo_command_rad(plant));
-            for (int i = 0; i < n_xhat; i++) rf_f8(&rf, i < t->n_states ? t->xhat[i] : 0.0);
-            rf_u1(&rf, (uint8_t)t->mode);
-            rf_u1(&rf, (uint8_t)t->trip);
-            rf_i4(&rf, t->entry);
-            rf_u4(&rf, t->status_bits);
-            rf_u4(&rf, t->cond_mask);
-            rf_u4(&rf, t->overruns_total);
-            rf_u4(&rf, t->glitches_total);
-            rf_u4(&rf, fl);
-            rf_u1(&rf, (fl & PLANT_FLAG_STALL) ? 1 : 0);
-            rf_u1(&rf, (fl & (PLANT_FLAG_STOP_PLUNGE | PLANT_FLAG_STOP_PITCH)) ? 1 : 0);
-            if (fwrite(rf.rec, 1, rf.len, rf.f) != rf.len) host_die("write %s: %s", tmp, strerror(errno));
+        } else if (k >= pre_ticks && out->telemetry_ready) {
+            const app_telemetry_t *t = &out->tlm;
+            static sim_row_t row;
+            row.t_s = t_rel;
+            row.tick = t->tick;
+            row.U_mps = plant_airspeed_mps(plant);
+            plant_get_state(plant, row.x);
+            row.enc_counts[0] = t->raw_counts[0];
+            row.enc_counts[1] = t->raw_counts[1];
+            row.y[0] = t->y[0];
+            row.y[1] = t->y[1];
+            row.flap_fb_rad = t->u_fb_rad;
+            row.flap_exc_rad = t->exc_rad;
+            row.flap_cmd_rad = t->beta_cmd_rad;
+            row.flap_applied_rad = t->beta_applied_rad;
+            row.pulse_us = t->pulse_us;
+            row.servo_latched_rad = plant_servo_command_rad(plant);
+            for (int i = 0; i < n_xhat; i++) row.xhat[i] = i < t->n_states ? t->xhat[i] : 0.0;
+            row.safety_state = (uint8_t)t->mode;
+            row.trip_reason = (uint8_t)t->trip;
+            row.entry = t->entry;
+            row.status_bits = t->status_bits;
+            row.cond_mask = t->cond_mask;
+            row.overruns_total = t->overruns_total;
+            row.glitches_total = t->glitches_total;
+            row.plant_flags = plant_get_flags(plant);
+            row.stall = (row.plant_flags & PLANT_FLAG_STALL) ? 1 : 0;
+            row.stop = (row.plant_flags & (PLANT_FLAG_STOP_PLUNGE | PLANT_FLAG_STOP_PITCH)) ? 1 : 0;
+            sim_runfile_write(&rf, &row);
         }
     }
     plant_destroy(plant);
-    if (rf.f) {
-        if (fclose(rf.f) != 0) host_die("write %s: %s", tmp, strerror(errno));
-        if (rename(tmp, path) != 0) host_die("rename %s: %s", tmp, strerror(errno));
-        printf("%s\n", path);
-    }
+    if (!mt) printf("%s\n", sim_runfile_close(&rf));
     return exit_code;
 }
 
@@ -774,13 +296,13 @@ static int batch_main(int argc, char **argv, const char *file)
     if (n_lines == 0) host_die("--batch %s: no scenario lines", file);
     static char *av[BATCH_MAX_ARGS];
     char label[128];
-    opts_t o;
+    sim_opts_t o;
     for (size_t i = 0; i < n_lines; i++) {
         char *copy = strdup(lines[i]);
         if (!copy) host_die("out of memory");
         snprintf(label, sizeof label, "%s: --batch %s line %d", prog, file, line_no[i]);
         host_set_prog(label);
-        parse(batch_argv(argc, argv, copy, av), av, &o, 1);
+        sim_opts_parse(batch_argv(argc, argv, copy, av), av, &o, 1);
         free(copy);
     }
     int worst = 0;
@@ -790,11 +312,11 @@ static int batch_main(int argc, char **argv, const char *file)
     for (size_t i = 0; i < n_lines; i++) {
         snprintf(label, sizeof label, "%s: --batch %s line %d", prog, file, line_no[i]);
         host_set_prog(label);
-        parse(batch_argv(argc, argv, lines[i], av), av, &o, 1);
+        sim_opts_parse(batch_argv(argc, argv, lines[i], av), av, &o, 1);
         int rc = run(&o, &mt);
         if (rc > worst) worst = rc;
         printf("{\"line\": %d, \"name\": ", line_no[i]);
-        json_str(stdout, o.name ? o.name : "");
+        sim_json_str(stdout, o.name ? o.name : "");
         printf(", \"exit_code\": %d, ", rc);
         sim_metrics_print_json(stdout, &mt, trip_names, SAFETY_TRIP_COUNT);
         printf("}\n");
@@ -817,7 +339,7 @@ int main(int argc, char **argv)
             return batch_main(argc, argv, argv[i + 1]);
         }
     }
-    opts_t o;
-    parse(argc, argv, &o, 0);
+    sim_opts_t o;
+    sim_opts_parse(argc, argv, &o, 0);
     return run(&o, NULL);
 }

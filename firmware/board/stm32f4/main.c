@@ -6,6 +6,7 @@
 #include "app.h"
 #include "board_rig.h"
 #include "board_stm32f4.h"
+#include "board_tick.h"
 #include "board_storage.h"
 #include "link.h"
 #include "proto_crc.h"
@@ -49,37 +50,6 @@ static_assert(sizeof(key_record_t) == 8u + PROTO_KEY_BYTES + 4u, "key record has
 
 extern const key_record_t _key_record; /* stm32f405.ld: start of flash sector 11 */
 
-static_assert((int)ENC_PLUNGE == (int)BOARD_ENC_PLUNGE && (int)ENC_PITCH == (int)BOARD_ENC_PITCH &&
-                  (int)ENC_COUNT == (int)BOARD_ENC_COUNT,
-              "core and board encoder orders agree");
-
-/* The replay store's parts, one per board (main's statics). */
-typedef struct {
-    replay_store_params_t params;
-    replay_storage_t io;
-    replay_store_state_t state;
-} replay_glue_t;
-
-/* End of a tick: persist the link's counter floor when due. `armed` is the mode the tick's
- * commands left, so an erase never starts while armed (or in fault). Errors are counted in the
- * store's state, never fatal. */
-static void replay_note(replay_glue_t *rg, const link_state_t *ls, const app_state_t *app)
-{
-    (void)replay_store_note(&rg->state, &rg->params, &rg->io, link_replay_counter(ls),
-                            app->safety.mode != SAFETY_DISARMED);
-}
-
-/* The core's float pulse width to the board's integer ns, rounded; anything not a plausible
- * pulse (NaN included: every comparison fails) becomes 0, which the board clamps to its
- * minimum. The core's safety machine, not this glue, decides when the servo goes neutral. */
-static uint32_t pulse_us_to_ns(float pulse_us)
-{
-    if (!(pulse_us > 0.0f && pulse_us < 4.0e6f)) {
-        return 0u;
-    }
-    return (uint32_t)(pulse_us * 1000.0f + 0.5f);
-}
-
 /* 1 and the key copied out when the record is intact, else 0 (key left zero). */
 static uint8_t load_key(uint8_t key[PROTO_KEY_BYTES])
 {
@@ -94,27 +64,11 @@ static uint8_t load_key(uint8_t key[PROTO_KEY_BYTES])
     return 1u;
 }
 
-/* Hand queued bytes to the tx ring (never blocks: what does not fit stays in the outbox). */
-static void link_drain(link_state_t *ls)
+/* An accepted OP_TEST_END ends the run once its ack has left (board_exit also flushes the tx
+ * ring, polled). */
+_Noreturn static void test_end(board_loop_t *loop, int code)
 {
-    const uint8_t *tx;
-    size_t pending = link_tx_peek(ls, &tx);
-    if (pending != 0u) {
-        link_tx_consume(ls, board_write_link_bytes(tx, pending));
-    }
-}
-
-/* After link_tx: an accepted OP_TEST_END ends the run once its ack has left (board_exit also
- * flushes the tx ring, polled). */
-static void maybe_test_end(link_state_t *ls)
-{
-    int code = 0;
-    if (!link_test_end(ls, &code)) {
-        return;
-    }
-    const uint8_t *tx = NULL;
-    while (link_tx_peek(ls, &tx) != 0u) {
-        link_drain(ls);
+    while (board_loop_drain(loop) != 0u) {
     }
     board_exit(code);
 }
@@ -139,27 +93,25 @@ static bool frame_is_channel(const uint8_t *wire, size_t len, uint8_t id)
 
 /* One tick: the sensor frame's counts, this tick's requests, app_step, the reply, then acks and
  * telemetry. */
-static void hil_tick(app_state_t *app, const app_params_t *ap, const link_params_t *lp,
-                     link_state_t *ls, app_out_t *out, replay_glue_t *rg, const aeroctl_msgs_hil_sensor_t *hs)
+static void hil_tick(board_loop_t *loop, const aeroctl_msgs_hil_sensor_t *hs)
 {
-    app_in_t in;
+    board_tick_in_t in;
     memset(&in, 0, sizeof in);
     in.tick = (uint32_t)hs->tick + 1u; /* as on every board: the first tick after init is 1 */
     in.missed_ticks = 0u;
-    in.enc_raw_counts[ENC_PLUNGE] = (uint16_t)hs->enc_raw_counts[0];
-    in.enc_raw_counts[ENC_PITCH] = (uint16_t)hs->enc_raw_counts[1];
-    (void)link_rx(ls, lp, app, NULL, 0u);
-    link_fill_in(ls, &in);
-    (void)app_step(app, ap, &in, out);
-    (void)board_write_servo_pulse_ns(pulse_us_to_ns(out->pulse_us));
-    if (link_tx_hil_actuator(ls, lp, hs->tick, out->pulse_us) != 0) {
-        board_fatal("hil reply: outbox full");
-    }
+    in.enc_raw_counts[BOARD_ENC_PLUNGE] = (uint16_t)hs->enc_raw_counts[0];
+    in.enc_raw_counts[BOARD_ENC_PITCH] = (uint16_t)hs->enc_raw_counts[1];
+    (void)link_rx(loop->ls, loop->lp, loop->app, NULL, 0u);
+    in.link_fed = true; /* the router gave the link its frames */
+    in.hil_reply = true;
+    in.hil_tick = hs->tick;
     /* board time is the tick count here (SysTick is off in HIL mode), as on the host's lockstep */
-    link_tx(ls, lp, app, ap, out, in.tick, (uint64_t)in.tick * 1000000u / (uint64_t)lp->tick_hz);
-    link_drain(ls);
-    replay_note(rg, ls, app);
-    maybe_test_end(ls);
+    in.time_given = true;
+    in.time_us = (uint64_t)in.tick * 1000000u / (uint64_t)loop->lp->tick_hz;
+    int code = 0;
+    if (board_loop_tick(loop, &in, &code)) {
+        test_end(loop, code);
+    }
 }
 
 /*
@@ -172,21 +124,23 @@ static void hil_tick(app_state_t *app, const app_params_t *ap, const link_params
  * frame goes to link_rx in stream order, so the requests sent before a sensor frame belong to
  * its tick, as far as the link's per-tick limits allow (the rest follow in the next ticks).
  */
-_Noreturn static void run_hil(app_state_t *app, const app_params_t *ap, const link_params_t *lp,
-                              link_state_t *ls, app_out_t *out, replay_glue_t *rg, uint8_t chunk[LINK_RX_BUF])
+_Noreturn static void run_hil(board_loop_t *loop)
 {
+    link_state_t *ls = loop->ls;
+    const link_params_t *lp = loop->lp;
+    uint8_t *chunk = loop->rxbuf;
     static hil_router_t r;
     memset(&r, 0, sizeof r);
     proto_rx_init(&r.rx);
     const uint8_t sensor_id = proto_channel_table[PROTO_CH_HIL_SENSOR].id;
     /* Ready: the USART drops bytes until board_init enabled it, so the plant server waits for
      * this hil_actuator_t{tick = -1, neutral} before it sends tick 0. */
-    if (link_tx_hil_actuator(ls, lp, -1, ap->servo.pulse_neutral_us) != 0) {
+    if (link_tx_hil_actuator(ls, lp, -1, loop->ap->servo.pulse_neutral_us) != 0) {
         board_fatal("hil ready frame");
     }
-    link_drain(ls);
+    (void)board_loop_drain(loop);
     for (;;) {
-        link_drain(ls); /* a full tx ring (hardware link) keeps the rest in the outbox */
+        (void)board_loop_drain(loop); /* a full tx ring (hardware link) keeps the rest in the outbox */
         size_t n = board_read_link_bytes(chunk, 256u);
         if (n == 0u) {
             board_stm32f4_wait_link_rx();
@@ -215,9 +169,9 @@ _Noreturn static void run_hil(app_state_t *app, const app_params_t *ap, const li
                 if (proto_rx_step(&r.rx, &lp->proto, r.frame, len, &used, &r.msg) == 1 &&
                     r.msg.channel == PROTO_CH_HIL_SENSOR) {
                     const aeroctl_msgs_hil_sensor_t hs = r.msg.u.hil_sensor;
-                    hil_tick(app, ap, lp, ls, out, rg, &hs);
+                    hil_tick(loop, &hs);
                 }
-            } else if (link_rx(ls, lp, app, r.frame, len) != len) {
+            } else if (link_rx(ls, lp, loop->app, r.frame, len) != len) {
                 r.inbox_full++; /* the operator sent far more than the link takes per tick */
             }
         }
@@ -241,7 +195,6 @@ int main(void)
     /* Static storage: the app state holds matrices and scratch space too large for the stack. */
     static app_params_t params;
     static app_state_t state;
-    static app_out_t out;
     static link_state_t ls;
     static link_params_t lp;
     static gains_storage_t storage;
@@ -268,33 +221,20 @@ int main(void)
     lp.tick_hz = (float)cfg.tick_hz;
     lp.status_period_ticks = cfg.input_mode == BOARD_INPUT_HIL ? 0u : cfg.tick_hz / 2u;
     memcpy(lp.fw_version, "aeroctl-f4", 10);
-    link_init(&ls);
+    memcpy(lp.rig_model_hash, app_rig_config.model_sha256, sizeof lp.rig_model_hash);
     /* The stored floor becomes the link's last accepted counter before the first frame. */
-    static replay_glue_t rg = {.params = {.persist_step = REPLAY_STORE_STEP_DEFAULT}};
-    rg.io = board_replay_storage();
-    uint64_t floor = 0u;
-    (void)replay_store_init(&rg.state, &rg.params, &rg.io, &floor); /* an error leaves what was read */
-    link_set_replay_floor(&ls, floor);
-    static uint8_t rxbuf[LINK_RX_BUF];
+    static board_loop_t loop;
+    const replay_storage_t rio = board_replay_storage();
+    (void)board_loop_init(&loop, &state, &params, &ls, &lp, &rio); /* an error leaves what was read */
     if (cfg.input_mode == BOARD_INPUT_HIL) {
-        run_hil(&state, &params, &lp, &ls, &out, &rg, rxbuf);
+        run_hil(&loop);
     }
-
-    app_in_t in;
-    memset(&in, 0, sizeof in);
     for (;;) {
-        uint32_t missed = board_wait_tick();
-        in.tick = board_get_tick_count();
-        in.missed_ticks = missed;
-        board_read_encoder_counts(in.enc_raw_counts);
-        size_t n = board_read_link_bytes(rxbuf, link_rx_space(&ls));
-        (void)link_rx(&ls, &lp, &state, rxbuf, n);
-        link_fill_in(&ls, &in);
-        (void)app_step(&state, &params, &in, &out);
-        (void)board_write_servo_pulse_ns(pulse_us_to_ns(out.pulse_us));
-        link_tx(&ls, &lp, &state, &params, &out, in.tick, board_get_time_us());
-        link_drain(&ls);
-        replay_note(&rg, &ls, &state);
-        maybe_test_end(&ls);
+        board_tick_in_t in;
+        board_tick_sample(&in);
+        int code = 0;
+        if (board_loop_tick(&loop, &in, &code)) {
+            test_end(&loop, code);
+        }
     }
 }

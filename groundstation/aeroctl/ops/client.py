@@ -79,6 +79,8 @@ _HINTS = {
     "no_gains": "no valid gain set loaded",
     "flash_error": "gain storage failed",
     "incomplete_set": "schedule entries missing",
+    "rig_mismatch": "the gain set was designed for another rig model than the firmware runs "
+                    "(its [meta] model_sha256 is not status_t.rig_model_hash)",
 }
 
 

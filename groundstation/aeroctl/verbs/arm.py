@@ -10,8 +10,8 @@ def register(sub) -> None:
     p = sub.add_parser("arm", help="arm the controller (signed; the active gain set must match)",
                        description="Arm. The firmware refuses unless its active gain set is the "
                        "one given (--gains FILE or --hash HEX), so nobody flies a set by mistake. "
-                       "With --gains, a set designed for another rig model than the firmware "
-                       "reports is refused before arming (exit 2). "
+                       "With --gains, the firmware also refuses a set designed for another rig "
+                       "model than its own (rig_mismatch, exit 3). "
                        "If it acknowledges the arm but names another active set, this sends "
                        "DISARM and exits 5. Exit 3 on a refusal, 4 without an answer.")
     g = p.add_mutually_exclusive_group(required=True)
@@ -21,14 +21,16 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def arm_checked(client, h: bytes):
-    """ARM expecting set ``h``; the ack, once it is OK and names ``h`` as active. An OK that
+def arm_checked(client, h: bytes, rig: bytes = bytes(32)):
+    """ARM expecting set ``h`` (and, unless all zero, rig model ``rig``: the set's
+    ``[meta] model_sha256``); the ack, once it is OK and names ``h`` as active. An OK that
     names another set is disarmed at once and raised as WrongGainSet (exit 5)."""
     from ..ops.client import NoAnswer, Refused, WrongGainSet
     from ..ops.common import command_t
 
     cmd = command_t()
-    ack = client.check(client.command(cmd.OP_ARM, "arm", expect_gain_set_hash=h), "arm")
+    ack = client.check(client.command(cmd.OP_ARM, "arm", expect_gain_set_hash=h,
+                                      expect_rig_model_hash=rig), "arm")
     got = bytes(ack.active_gain_hash)
     if got == h:
         return ack
@@ -45,12 +47,12 @@ def run(args) -> int:
     from ..ops.client import STATE_NAMES
     from ..ops.common import open_client
 
-    gs = None
+    rig = bytes(32)
     if args.gains:
         from ..gainset import load_gainset
 
         gs = load_gainset(args.gains)
-        h = gs.set_hash()
+        h, rig = gs.set_hash(), bytes.fromhex(gs.meta["model_sha256"])
     else:
         try:
             h = bytes.fromhex(args.hash)
@@ -60,10 +62,7 @@ def run(args) -> int:
             raise UserError("--hash must be 64 hex digits")
     client = open_client(args)
     try:
-        if gs is not None:
-            from ..ops.upload import check_rig
-            check_rig(client, gs)
-        ack = arm_checked(client, h)
+        ack = arm_checked(client, h, rig)
     finally:
         client.close()
     print(f"arm: ok; state {STATE_NAMES.get(ack.safety_state, ack.safety_state)}, entry "

@@ -51,6 +51,7 @@ def _fill_status(m, rng):
     m.fw_version = bytes(rng.integers(1, 256, 16).astype(np.uint8))
     m.gain_set_hash = bytes(rng.integers(0, 256, 32).astype(np.uint8))
     m.gain_set_name = bytes(rng.integers(1, 256, len(m.gain_set_name)).astype(np.uint8))
+    m.rig_model_hash = bytes(rng.integers(0, 256, 32).astype(np.uint8))
 
 
 def _fill_ack(m, rng):
@@ -68,7 +69,8 @@ def _frames():
 def test_default_telemetry_fits_the_default_baud_rate():
     baud = _c_default("firmware/board/board.h", r"\.link_baud\s*=\s*(\d+)u")
     tick_hz = _c_default("firmware/board/board.h", r"\.tick_hz\s*=\s*(\d+)u")
-    decimation = _c_default("firmware/core/app.c", r"telemetry_decimation\s*=\s*(\d+)\s*;")
+    from aeroctl.policy import load_policy
+    decimation = int(load_policy()["telemetry_decimation_ticks"])  # gains/policy.toml
     tlm, status, ack = _frames()
     # telemetry, the periodic status (2 Hz) and, generously, 15 acks per second for the
     # operator's commands (heartbeats are not acked)

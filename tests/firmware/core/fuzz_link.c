@@ -579,7 +579,7 @@ static void floods(h_t *h)
     for (size_t i = 1500; i < n; i += 1500 + rn(h, 3000)) b[i] = 0;
     bad_bytes(h, b, n);
     /* 2000 valid status requests at once: each acked OK exactly once, tick kept */
-    static uint8_t fb[2000 * 128];
+    static uint8_t fb[2000 * 192]; /* a signed command_t frame is under 150 bytes on the wire */
     size_t len = 0;
     int32_t first = h->seq + 1;
     static proto_msg_t m;

@@ -38,6 +38,7 @@ static int setup(void **state)
     memcpy(f->lp.proto.key, KEY, sizeof KEY);
     f->lp.tick_hz = 1000.0f;
     f->lp.status_period_ticks = 0;
+    memcpy(f->lp.rig_model_hash, app_rig_config.model_sha256, sizeof f->lp.rig_model_hash);
     memcpy(f->lp.fw_version, "test", 4);
     f->gs = f->lp.proto;
     f->gs.rx_direction = PROTO_DIR_DOWN;
@@ -226,6 +227,37 @@ static void test_arm_with_wrong_expected_hash_is_nacked_by_the_link(void **state
     assert_int_equal(got[0].channel, PROTO_CH_ACK);
     assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH);
     assert_int_equal(link_counters(&f->ls)->refused_by_link, 1);
+}
+
+static void test_arm_for_another_rig_model_is_nacked_and_status_names_the_rig(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_ARM, 6);
+    memcpy(m.u.command.expect_rig_model_hash, app_rig_config.model_sha256, 32);
+    m.u.command.expect_rig_model_hash[31] ^= 1u; /* one bit off the board's rig model */
+    send_msg(f, &m);
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 0); /* never reaches the app */
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 7);
+    send_msg(f, &m);
+    tick(f);
+    proto_msg_t got[6];
+    int k = drain(f, got, 6);
+    int acks = 0, status = 0;
+    for (int j = 0; j < k; j++) {
+        if (got[j].channel == PROTO_CH_ACK && got[j].u.ack.seq == 6) {
+            assert_int_equal(got[j].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_RIG_MISMATCH);
+            acks++;
+        }
+        if (got[j].channel == PROTO_CH_STATUS) {
+            assert_memory_equal(got[j].u.status.rig_model_hash, app_rig_config.model_sha256, 32);
+            status++;
+        }
+    }
+    assert_int_equal(acks, 1);
+    assert_int_equal(status, 1);
+    assert_true(app_rig_config.model_sha256[0] | app_rig_config.model_sha256[1]); /* a real hash */
 }
 
 static void test_status_request_test_end_and_select_entry(void **state)
@@ -729,6 +761,7 @@ int main(void)
         cmocka_unit_test_setup(test_prbs_excitation_from_the_wire, setup),
         cmocka_unit_test_setup(test_heartbeat_becomes_app_heartbeat_and_is_not_acked, setup),
         cmocka_unit_test_setup(test_arm_with_wrong_expected_hash_is_nacked_by_the_link, setup),
+        cmocka_unit_test_setup(test_arm_for_another_rig_model_is_nacked_and_status_names_the_rig, setup),
         cmocka_unit_test_setup(test_status_request_test_end_and_select_entry, setup),
         cmocka_unit_test_setup(test_gain_upload_and_commit_make_the_set_active, setup),
         cmocka_unit_test_setup(test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted, setup),

@@ -156,6 +156,8 @@ class FakeFw:
         if op == C.OP_ARM:
             if bytes(m.expect_gain_set_hash) != self.active_hash:
                 res = A.NACK_HASH_MISMATCH
+            elif any(m.expect_rig_model_hash) and bytes(m.expect_rig_model_hash) != self.rig_hash:
+                res = A.NACK_RIG_MISMATCH
             elif not self.n_entries:
                 res = A.NACK_NO_GAINS
             elif self.state != 0 or time.monotonic() - self.last_hb > HB_TIMEOUT_S:

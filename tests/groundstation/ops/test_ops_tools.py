@@ -128,9 +128,25 @@ def test_upload_arm_refusals_and_status(rig):
     assert r.returncode == 0, r.stderr
 
 
+def _stage_without_rig_check(key: Path, gains: Path) -> str:
+    return f"""
+from aeroctl.gainset import load_gainset
+from aeroctl.link import Signer, load_key
+from aeroctl.ops.client import GAIN_ENTRY, Client, LcmEndpoint
+from aeroctl.ops.common import command_t
+from aeroctl.ops.upload import gain_entry_messages
+c = Client(LcmEndpoint(None), Signer(load_key({str(key)!r})), timeout_s=5, retries=3)
+for m in gain_entry_messages(load_gainset({str(gains)!r})):
+    assert c.request(GAIN_ENTRY, m, "entry").result == 0
+assert c.command(command_t().OP_COMMIT_GAINS, "commit").result == 0
+c.close()
+"""
+
+
 def test_upload_and_arm_refuse_a_set_designed_for_another_rig(tmp_path):
     """The firmware reports the rig-model hash it was rendered from (status_t.rig_model_hash);
-    a gain set recording another model hash is refused before anything is staged or armed."""
+    upload refuses a gain set recording another model hash before staging anything (exit 2),
+    and an ARM naming it is refused by the firmware (rig_mismatch, exit 3)."""
     from aeroctl.gainset import load_gainset
 
     other = "ab" * 32
@@ -145,14 +161,19 @@ def test_upload_and_arm_refuse_a_set_designed_for_another_rig(tmp_path):
         r = aeroctl(net, "status", "--json", key_file=key)
         assert r.returncode == 0 and json.loads(r.stdout)["rig_model_hash"] == other, r.stderr
         want = load_gainset(PAPER).meta["model_sha256"]
-        for verb in ("upload", "arm"):
-            r = aeroctl(net, verb, "--gains", PAPER, key_file=key)
-            assert r.returncode == 2, (verb, r.stderr)
-            assert "designed for rig model" in r.stderr and want[:16] in r.stderr and other[:16] in r.stderr
-            assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
-        assert "fake_fw: commit" not in fw.text() and "fake_fw: armed" not in fw.text()
-        r = aeroctl(net, "status", "--json", key_file=key)
-        assert json.loads(r.stdout)["gain_set_hash"] == "00" * 32
+        r = aeroctl(net, "upload", "--gains", PAPER, key_file=key)
+        assert r.returncode == 2, r.stderr
+        assert "designed for rig model" in r.stderr and want[:16] in r.stderr and other[:16] in r.stderr
+        assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+        assert "fake_fw: commit" not in fw.text()
+        assert json.loads(aeroctl(net, "status", "--json", key_file=key).stdout)["gain_set_hash"] == "00" * 32
+        # a set staged past the ground station's check (the library, not the verb): the
+        # firmware itself refuses to arm it for this rig
+        r = run_py(net, _stage_without_rig_check(key, PAPER))
+        assert r.returncode == 0, r.stderr
+        r = aeroctl(net, "arm", "--gains", PAPER, key_file=key)
+        assert r.returncode == 3 and "rig_mismatch" in r.stderr, r.stderr
+        assert "fake_fw: armed" not in fw.text()
     finally:
         for p in reversed(procs):
             p.stop()

@@ -1,0 +1,91 @@
+/* sim_operator.c: the runner's operator script (sim_operator.h). */
+#include "sim_operator.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "board_host.h"
+
+static app_cmd_t *cmd_add(sim_operator_t *op, app_cmd_t *cmds, uint16_t *nc, app_cmd_kind_t kind)
+{
+    app_cmd_t *c = &cmds[(*nc)++];
+    memset(c, 0, sizeof *c);
+    c->kind = kind;
+    c->seq = ++op->seq;
+    return c;
+}
+
+void sim_operator_init(sim_operator_t *op, const sim_opts_t *o, const gains_set_t *gset, long pre_ticks)
+{
+    memset(op, 0, sizeof *op);
+    op->o = o;
+    op->gset = gset;
+    op->pre_ticks = pre_ticks;
+    op->hb_every = lround(0.1 * o->tick_hz);
+    op->cmd_airspeed = -1.0f;
+}
+
+uint16_t sim_operator_tick(sim_operator_t *op, long k, app_cmd_t cmds[APP_MAX_CMDS_PER_TICK])
+{
+    const sim_opts_t *o = op->o;
+    uint16_t nc = 0;
+    const double t_rel = (k - op->pre_ticks) / o->tick_hz;
+    if (op->gset && op->upload_next < op->gset->n_entries) {
+        op->upl = op->gset->entry[op->upload_next];
+        app_cmd_t *c = cmd_add(op, cmds, &nc, APP_CMD_UPLOAD_ENTRY);
+        c->arg.upload.index = (uint16_t)op->upload_next;
+        c->arg.upload.n_entries = op->gset->n_entries;
+        memcpy(c->arg.upload.set_name, op->gset->name, GAINS_NAME_LEN);
+        memcpy(c->arg.upload.set_hash, op->gset->hash, GAINS_HASH_LEN);
+        c->arg.upload.entry = &op->upl;
+        op->upload_next++;
+    } else if (op->gset && !op->committed) {
+        (void)cmd_add(op, cmds, &nc, APP_CMD_COMMIT_GAINS);
+        op->committed = 1;
+    }
+    float u_now = (float)sim_opts_airspeed_at(o, t_rel);
+    if (fabsf(u_now - op->cmd_airspeed) >= 0.05f && (k % 10) == 0) {
+        cmd_add(op, cmds, &nc, APP_CMD_SET_AIRSPEED)->arg.airspeed_m_s = u_now;
+        op->cmd_airspeed = u_now;
+    }
+    if (k % op->hb_every == 0 && t_rel < o->gs_silent_at_s) (void)cmd_add(op, cmds, &nc, APP_CMD_HEARTBEAT);
+    if (!op->save_sent && t_rel >= o->save_at_s && nc < APP_MAX_CMDS_PER_TICK) {
+        (void)cmd_add(op, cmds, &nc, APP_CMD_SAVE_GAINS);
+        op->save_sent = 1;
+        if (o->power_loss_bytes >= 0) board_host_power_loss_after(o->power_loss_bytes);
+    }
+    if (op->exc_sent < o->n_excite && k > op->pre_ticks && t_rel >= o->excite[op->exc_sent].t &&
+        nc < APP_MAX_CMDS_PER_TICK) {
+        app_cmd_t *c = cmd_add(op, cmds, &nc, APP_CMD_EXC_START);
+        c->arg.exc = o->excite[op->exc_sent].cfg;
+        c->arg.exc.duration_ticks = (uint32_t)lround(o->excite_dur_s[op->exc_sent] * o->tick_hz);
+        op->exc_sent++;
+    }
+    if (k == op->pre_ticks && !o->open_loop && !o->boot_from_flash && !op->armed_sent) {
+        (void)cmd_add(op, cmds, &nc, APP_CMD_ARM);
+        op->armed_sent = 1;
+    }
+    return nc;
+}
+
+int sim_operator_read_acks(const app_out_t *out, double t_rel)
+{
+    int code = 0;
+    for (uint16_t i = 0; i < out->n_acks; i++) {
+        const app_ack_t *a = &out->acks[i];
+        if (!a->ok && a->kind != APP_CMD_HEARTBEAT) {
+            fprintf(stderr, "aeroctl-sim: t=%.3f s: firmware refused %s: %s (detail %d)\n", t_rel,
+                    app_cmd_names[a->kind], app_nack_names[a->reason], (int)a->detail);
+            if (a->kind == APP_CMD_UPLOAD_ENTRY || a->kind == APP_CMD_COMMIT_GAINS || a->kind == APP_CMD_ARM ||
+                a->kind == APP_CMD_SAVE_GAINS || a->kind == APP_CMD_EXC_START)
+                code = 3;
+        }
+    }
+    for (uint16_t i = 0; i < out->n_acks; i++)
+        if (out->acks[i].ok && out->acks[i].kind == APP_CMD_SAVE_GAINS) {
+            printf("save: ok\n");
+            fflush(stdout);
+        }
+    return code;
+}

@@ -1,0 +1,48 @@
+/* sim_runfile.h: the runner's run file (<out>/run.bin, read by aeroctl.runfile): one column
+ * table gives both the header's column list and every record's bytes. */
+#ifndef AEROCTL_SIM_RUNFILE_H
+#define AEROCTL_SIM_RUNFILE_H
+
+#include <stdint.h>
+#include <stdio.h>
+
+#include "gains.h"
+#include "plant.h"
+#include "sim_opts.h"
+
+/* One record: a tick after the release (true plant state and the firmware's telemetry). The
+ * column table in sim_runfile.c names every field once, with its file type. */
+typedef struct {
+    double t_s;
+    uint32_t tick;
+    double U_mps;
+    double x[PLANT_N_STATES];            /* the plant's true state, h_m .. zeta_beta2 */
+    uint16_t enc_counts[PLANT_ENC_COUNT];
+    double y[2];                         /* y_h_m, y_alpha_rad */
+    double flap_fb_rad, flap_exc_rad, flap_cmd_rad, flap_applied_rad, pulse_us, servo_latched_rad;
+    double xhat[GAINS_MAX_STATES];       /* the first n_xhat are written */
+    uint8_t safety_state, trip_reason;
+    int32_t entry;
+    uint32_t status_bits, cond_mask, overruns_total, glitches_total, plant_flags;
+    uint8_t stall, stop;
+} sim_row_t;
+
+typedef struct {
+    FILE *f;
+    char path[4096], tmp[4096];   /* run.bin, written as run.bin.part and renamed on close */
+    int n_xhat;
+    uint8_t rec[1024];
+} sim_runfile_t;
+
+/* Creates <out_dir>/run.bin.part and writes the header: magic "AERORUN1", u32 length, JSON
+ * {"columns": [[name, type], ...], "meta": {...}}. host_die on an I/O error. */
+void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *o, int n_xhat,
+                      const char *gain_name);
+/* Appends one record (the columns in table order, little-endian, no padding). */
+void sim_runfile_write(sim_runfile_t *rf, const sim_row_t *row);
+/* s as a JSON string literal (quotes and escapes), for the header and batch lines. */
+void sim_json_str(FILE *f, const char *s);
+/* Flushes, closes and renames the file to run.bin; returns its path. */
+const char *sim_runfile_close(sim_runfile_t *rf);
+
+#endif
