@@ -182,31 +182,22 @@ def load_io_record(path: str | Path, airspeed_mps: float | None = None,
         c = {k: v[sl] for k, v in c.items()}
     y = np.column_stack([c["y_h_m"], c["y_alpha_rad"]])
     name = str(run.meta.get("gain_set_name") or "")
-    zero = bool(armed and gains_bin_zero_feedback(Path(run.path).parent / "gains.bin"))
+    zero = bool(armed and gains_zero_feedback(Path(run.path).parent / "gains.toml"))
     return IORecord(t, u, y, float(airspeed_mps), armed, name, str(run.path), zero_feedback=zero)
 
 
-def gains_bin_zero_feedback(path: Path) -> bool:
-    """Whether the runner's gain file (``firmware/board/host/gainfile.h``: magic, name, hash,
-    entry count, then :func:`aeroctl.gainset.entry_wire_bytes` per entry) has K = 0 in every
-    entry: the wing flew open loop, armed only to be excited."""
-    import struct
-    from .gainset import FW_MAX_STATES, FW_N_OUT
+def gains_zero_feedback(path: Path) -> bool:
+    """Whether the gain-set file the runner flew (``gains.toml`` in the run folder, a copy of
+    the ordinary file) has K = 0 in every entry: the wing flew open loop, armed only to be
+    excited. False when there is no such file or it does not load."""
+    from .gainset import load_gainset
+    if not path.is_file():
+        return False
     try:
-        raw = path.read_bytes()
-    except OSError:
+        gs = load_gainset(path)
+    except UserError:
         return False
-    head = 8 + 32 + 32 + 4
-    if len(raw) < head:
-        return False
-    n = struct.unpack_from("<H", raw, 8 + 64)[0]
-    nf = FW_MAX_STATES * FW_MAX_STATES + FW_MAX_STATES + 2 * FW_MAX_STATES * FW_N_OUT + FW_MAX_STATES
-    size = 2 + 16 + 4 * nf + 8 + 4 * nf
-    k_off = 2 + 16 + 4 * (nf - FW_MAX_STATES)
-    if n < 1 or len(raw) < head + n * size:
-        return False
-    return all(not any(struct.unpack_from(f"<{FW_MAX_STATES}f", raw, head + e * size + k_off))
-               for e in range(n))
+    return all(not np.any(np.asarray(e.K, dtype=float)) for e in gs.entries)
 
 
 # ------------------------------------------------------------------------------------ PO-MOESP

@@ -230,7 +230,7 @@ def ensure_runner(numeric: str = "float") -> Path:
 
 
 def run_scenario(sc: Scenario, out_dir: str | Path) -> tuple[Run, dict]:
-    """Run one scenario into ``out_dir`` (run.bin, gains.bin); return the run and its verdict."""
+    """Run one scenario into ``out_dir`` (run.bin, gains.toml); return the run and its verdict."""
     sc.validate()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
