@@ -9,3 +9,29 @@ class UserError(Exception):
     """
 
     exit_code = 2
+
+
+def read_user_text(path, what: str) -> str:
+    """The text of a file the user named, or a one-line :class:`UserError` naming it.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    what : str
+        What the file is, the start of the message (``"model file"``, ``"gain set"``).
+
+    Returns
+    -------
+    str
+        The file's text.
+    """
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        return p.read_text()
+    except FileNotFoundError:
+        raise UserError(f"{what} {p}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"{what} {p}: cannot read: {exc}") from None

@@ -40,7 +40,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import UserError
+from .errors import UserError, read_user_text
 
 FORMAT = "aeroctl-gainset-1"
 # The state contract (must equal aeroctl.model.STATE_NAMES_12/_8; a test holds them together,
@@ -560,11 +560,4 @@ def load_gainset(path: str | Path) -> GainSet:
     dimensions, finite numbers, the C matrix and the stated conventions, quantised copies equal
     to ``round(X * 2^f)`` without saturation, and ordered non-overlapping intervals.
     """
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise UserError(f"gain set {p}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"gain set {p}: cannot read: {exc}") from None
-    return parse_gainset(text, str(p))
+    return parse_gainset(read_user_text(path, "gain set"), str(Path(path)))

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UserError
+from .errors import UserError, read_user_text
 
 STATE_NAMES_12 = (
     "h", "alpha", "beta", "h_dot", "alpha_dot", "beta_dot",
@@ -278,14 +278,7 @@ def load_model(path: str | Path) -> RigModel:
     RigModel
         As :func:`parse_model` returns it, with ``source`` the path.
     """
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise UserError(f"model file {p}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"model file {p}: cannot read: {exc}") from None
-    return parse_model(text, str(p))
+    return parse_model(read_user_text(path, "model file"), str(Path(path)))
 
 
 def t_functions(c: float, a: float) -> dict[str, float]:

@@ -18,7 +18,7 @@ import tomllib
 from functools import lru_cache
 from pathlib import Path
 
-from .errors import UserError
+from .errors import UserError, read_user_text
 from .paths import REPO_ROOT
 
 POLICY_FILE = REPO_ROOT / "gains" / "policy.toml"
@@ -92,12 +92,7 @@ def parse_policy(text: str, source: str = "<policy>") -> dict[str, float]:
 
 def read_policy(path: str | Path = POLICY_FILE) -> dict[str, float]:
     """Read and check a policy table file."""
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise UserError(f"policy {p}: {exc.strerror}") from None
-    return parse_policy(text, str(p))
+    return parse_policy(read_user_text(path, "policy"), str(Path(path)))
 
 
 @lru_cache(maxsize=1)
