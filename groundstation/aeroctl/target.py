@@ -44,7 +44,6 @@ from .simrun import Scenario
 
 ELFS = {"float": BUILD_DIR / "stm32f4" / "firmware.elf", "fixed": BUILD_DIR / "stm32f4" / "firmware-fixed.elf"}
 PLANT_SERVER = BUILD_DIR / "host" / "plant_server"
-KEY_RECORD_ADDR = 0x080E0000          # stm32f405.ld: _key_record, flash sector 11
 KEY_RECORD_MAGIC = 0x3159454B         # "KEY1"
 HIL_DECIMATION = 10                   # main.c HIL_TELEMETRY_DECIMATION
 PREROLL_S = 0.5                       # the host runner's default pre-roll
@@ -67,6 +66,21 @@ def _op(name: str) -> int:
     """``command_t.OP_<name>`` (protocol/command_t.lcm)."""
     from .link import wire_const
     return wire_const("command_t", f"OP_{name}")
+
+
+def key_record_address(elf: str | Path) -> int:
+    """Where the firmware ``elf`` looks for its key record: its ``_key_record`` symbol (the
+    board's linker script places it, flash sector 11 on the F405), so the address lives in one
+    place and every tool takes it from the image it writes or boots."""
+    try:
+        r = subprocess.run(["arm-none-eabi-nm", str(elf)], capture_output=True, text=True)
+    except FileNotFoundError:
+        raise UserError("arm-none-eabi-nm is not installed (tools/setup.sh)") from None
+    for line in r.stdout.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[2] == "_key_record":
+            return int(parts[0], 16)
+    raise UserError(f"{elf}: no _key_record symbol (not an aeroctl STM32 firmware image?)")
 
 
 def key_record(key: bytes) -> bytes:
@@ -217,7 +231,7 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
                 "-display", "none", "-monitor", "none", "-nodefaults",
                 "-semihosting-config", "enable=on,target=native", "-icount", "shift=0,sleep=off",
                 "-chardev", f"socket,id=u0,path={sock},server=on,wait=on", "-serial", "chardev:u0",
-                "-device", f"loader,file={tmp / 'keyrec.bin'},addr={KEY_RECORD_ADDR:#x},force-raw=on",
+                "-device", f"loader,file={tmp / 'keyrec.bin'},addr={key_record_address(elf):#x},force-raw=on",
                 "-kernel", str(elf)]
         scmd = [str(server), "--model", sc.model, "--connect", str(sock),
                 "--airspeed", repr(float(sc.speed_mps)), "--ticks", str(total),

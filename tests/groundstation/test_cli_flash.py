@@ -47,10 +47,21 @@ def test_flash_without_a_tool_is_one_line(tmp_path):
     assert r.returncode == 1 and r.stderr.count("\n") == 1 and "no flashing tool" in r.stderr, r.stderr
 
 
-def test_flash_writes_the_elf_then_the_key_record(tmp_path):
+def test_flash_refuses_a_key_record_for_an_image_without_one(tmp_path):
     key = tmp_path / "rig.key"
     generate_key_file(key)
     r = _run(tmp_path, "--elf", _elf(tmp_path), "--key-file", key, fake=True)
+    assert r.returncode == 2 and "no _key_record symbol" in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    assert not (tmp_path / "pyocd.log").exists() or "flash" not in (tmp_path / "pyocd.log").read_text()
+
+
+def test_flash_writes_the_elf_then_the_key_record(tmp_path):
+    key = tmp_path / "rig.key"
+    generate_key_file(key)
+    # a real image: the key record's address is its _key_record symbol (make test builds it)
+    elf = tmp_path / "fw.elf"
+    elf.write_bytes((REPO_ROOT / "build" / "stm32f4" / "firmware.elf").read_bytes())
+    r = _run(tmp_path, "--elf", elf, "--key-file", key, fake=True)
     assert r.returncode == 0, r.stderr
     calls = [ln.split() for ln in (tmp_path / "pyocd.log").read_text().splitlines() if ln.startswith("flash")]
     assert len(calls) == 2, calls

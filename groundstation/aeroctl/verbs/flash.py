@@ -9,7 +9,6 @@ from ..errors import UserError
 from ..paths import REPO_ROOT
 
 FLASH_SH = REPO_ROOT / "tools" / "flash.sh"
-KEY_RECORD_ADDR = "0x080E0000"  # flash sector 11 (firmware/board/stm32f4/stm32f405.ld, KEYREC)
 
 
 def register(sub) -> None:
@@ -44,21 +43,22 @@ def _flash(*args: str) -> None:
 
 
 def run(args) -> int:
-    from ..target import ELFS, ensure_built, write_key_record_file
+    from ..target import ELFS, ensure_built, key_record_address, write_key_record_file
 
     if args.no_firmware and not args.key_file:
         raise UserError("--no-firmware needs --key-file (nothing to write)")
     rec = None
     if args.key_file:  # check the key before touching the board
         rec = write_key_record_file(args.key_file, ELFS["float"].parent / "key_record.bin")
+    if args.elf:
+        elf = Path(args.elf)
+        if not elf.is_file():
+            raise UserError(f"--elf {elf}: no such file")
+    else:
+        elf, _ = ensure_built("fixed" if args.fixed else "float")
+    addr = key_record_address(elf) if rec is not None else None  # the image's own key record
     if not args.no_firmware:
-        if args.elf:
-            elf = Path(args.elf)
-            if not elf.is_file():
-                raise UserError(f"--elf {elf}: no such file")
-        else:
-            elf, _ = ensure_built("fixed" if args.fixed else "float")
         _flash(str(elf))
     if rec is not None:
-        _flash("--at", KEY_RECORD_ADDR, str(rec))
+        _flash("--at", f"{addr:#010X}".replace("0X", "0x"), str(rec))
     return 0
