@@ -4,6 +4,7 @@
 
 #include <math.h>
 #include <stdint.h>
+#include <string.h>
 
 /* Saturating int64 add (no overflow UB). */
 static inline int64_t q_add_sat64(int64_t a, int64_t b)
@@ -45,15 +46,32 @@ static inline int64_t q_rescale(int64_t v, int from, int to)
     return v * ((int64_t)1 << s);
 }
 
-/* round(x * 2^frac) saturated to int32 (NaN -> 0). Scaling: ldexpf is exact; |x| 2^frac >= 2^31
- * saturates. */
+/* 2^e as a float. Scaling: exact; for -126 <= e <= 127 it is built from its bit pattern (no
+ * libm call), outside that range it is ldexpf's value. */
+static inline float q_pow2f(int e)
+{
+    if (e < -126 || e > 127) return ldexpf(1.0f, e);
+    uint32_t bits = (uint32_t)(e + 127) << 23;
+    float f;
+    memcpy(&f, &bits, sizeof f);
+    return f;
+}
+
+/* round(x * 2^frac), ties away from zero, saturated to int32 (NaN -> 0). Scaling: the multiply
+ * by 2^frac is exact (or +/-inf on overflow, as ldexpf) and |x| 2^frac >= 2^31 saturates. The
+ * rounding is roundf's without the libm call: below 2^31 the truncation t = (int32_t)v is exact,
+ * v - t is the exact fractional part, and t moves one away from zero when that is >= 1/2. */
 static inline int32_t q_from_float(float x, int frac)
 {
     if (!(x == x)) return 0;
-    float v = roundf(ldexpf(x, frac));
+    float v = x * q_pow2f(frac);
     if (v >= 2147483648.0f) return INT32_MAX;
     if (v <= -2147483648.0f) return INT32_MIN;
-    return (int32_t)v;
+    int32_t t = (int32_t)v;
+    float r = v - (float)t;
+    if (r >= 0.5f) t++;
+    else if (r <= -0.5f) t--;
+    return t;
 }
 
 #endif

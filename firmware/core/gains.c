@@ -120,6 +120,29 @@ static int qfmt_ok(const gains_qfmt_t *q)
     return 1;
 }
 
+/* sum_j |v[j]| <= 2^32 - 1 (in uint64: at most 16 terms of 2^31, no overflow). */
+static int row_bounded(const int32_t *v, size_t cols)
+{
+    uint64_t sum = 0;
+    for (size_t j = 0; j < cols; j++) {
+        int64_t x = v[j];
+        sum += (uint64_t)(x < 0 ? -x : x);
+    }
+    return sum <= UINT32_MAX;
+}
+
+void gains_entry_bound(gains_entry_t *e)
+{
+    uint32_t rows = 0;
+    /* every column, not only the leading n_states: padding is conservative, validation not assumed */
+    for (size_t i = 0; i < NS; i++)
+        if (row_bounded(&e->Phi_q[i * NS], NS) && row_bounded(&e->L_q[i * NO], NO)) rows |= GAINS_NOSAT_X(i);
+    for (size_t m = 0; m < NO; m++)
+        if (row_bounded(&e->C_q[m * NS], NS)) rows |= GAINS_NOSAT_C(m);
+    if (row_bounded(e->K_q, NS)) rows |= GAINS_NOSAT_K;
+    e->q_nosat_rows = rows;
+}
+
 int gains_entry_finalize(gains_entry_t *e)
 {
     if (!qfmt_ok(&e->q)) return GAINS_ERR_QFMT;
@@ -129,6 +152,7 @@ int gains_entry_finalize(gains_entry_t *e)
     for (size_t i = 0; i < NO * NS; i++) e->C_q[i] = quantize(e->C[i], e->q.c);
     for (size_t i = 0; i < NS; i++) e->K_q[i] = quantize(e->K[i], e->q.k);
     gains_entry_digest(e, e->digest);
+    gains_entry_bound(e);
     return GAINS_OK;
 }
 
@@ -274,6 +298,7 @@ int gains_install(gains_state_t *st, const gains_params_t *p, const gains_set_t 
     if (rc) return rc;
     uint8_t other = (uint8_t)(1u - st->active);
     st->set[other] = *s;
+    for (uint16_t i = 0; i < GAINS_MAX_ENTRIES; i++) gains_entry_bound(&st->set[other].entry[i]);
     st->active = other;
     st->staged_count = st->staged_total = 0;
     return GAINS_OK;
@@ -299,6 +324,7 @@ int gains_stage_entry(gains_state_t *st, const gains_params_t *p, uint16_t index
     int rc = gains_entry_validate(e, p);
     if (rc) return rc;
     stg->entry[index] = *e;
+    gains_entry_bound(&stg->entry[index]);
     st->staged_count = (uint16_t)(index + 1);
     return GAINS_OK;
 }

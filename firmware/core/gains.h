@@ -88,7 +88,18 @@ typedef struct {
     int32_t C_q[GAINS_N_OUT * GAINS_MAX_STATES];
     int32_t K_q[GAINS_MAX_STATES];
     uint8_t digest[GAINS_HASH_LEN]; /* SHA-256 of the canonical bytes */
+    /* Derived from the quantised copies by gains_entry_bound (not digested, not stored, not on
+     * the wire): which int64 sums of products cannot overflow, so the fixed build may skip the
+     * per-term saturation there (bit-identical: a saturating add that cannot fire is a plain
+     * add). A row is marked when sum_j |X_q[j]| <= 2^32 - 1: with |x| <= 2^31 for any int32
+     * operand, every partial sum stays within 2^63 - 2^31. 0 (zero-initialised) = saturate all. */
+    uint32_t q_nosat_rows;
 } gains_entry_t;
+
+/* Bits of gains_entry_t.q_nosat_rows: row i of Phi and row i of L (both bounded), row m of C, K. */
+#define GAINS_NOSAT_X(i) (1u << (i))
+#define GAINS_NOSAT_C(m) (1u << (GAINS_MAX_STATES + (m)))
+#define GAINS_NOSAT_K (1u << (GAINS_MAX_STATES + GAINS_N_OUT))
 
 typedef struct {
     char name[GAINS_NAME_LEN];      /* NUL padded; not necessarily NUL terminated when full */
@@ -146,8 +157,11 @@ typedef struct {
 size_t gains_entry_serialize(const gains_entry_t *e, uint8_t *buf);
 /* SHA-256 of the canonical bytes (the entry digest; streamed, no big buffer). */
 void gains_entry_digest(const gains_entry_t *e, uint8_t out[GAINS_HASH_LEN]);
-/* Fill the *_q copies from the floats and formats, then the digest. Returns 0 or < 0. */
+/* Fill the *_q copies from the floats and formats, then the digest and q_nosat_rows. Returns 0 or < 0. */
 int gains_entry_finalize(gains_entry_t *e);
+/* Recompute e->q_nosat_rows from the quantised copies (gains_install, gains_stage_entry and
+ * gains_entry_finalize call it, so every entry the store holds carries a true bound). */
+void gains_entry_bound(gains_entry_t *e);
 
 int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p);
 /* Checks every entry and the schedule order; `scratch` may be NULL (skips the

@@ -21,6 +21,7 @@ class GainsEntry(C.Structure):
         ("Phi_q", C.c_int32 * (NS * NS)), ("Gamma_q", C.c_int32 * NS), ("L_q", C.c_int32 * (NS * NO)),
         ("C_q", C.c_int32 * (NO * NS)), ("K_q", C.c_int32 * NS),
         ("digest", C.c_uint8 * 32),
+        ("q_nosat_rows", C.c_uint32),
     ]
 
 

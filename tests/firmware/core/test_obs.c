@@ -91,6 +91,128 @@ static void test_bad_size_is_refused(void **st)
     assert_int_equal(obs_step(&s, &e, y, 0.0f), -1);
 }
 
+/* Load-time bound (gains_entry_bound): a row is marked exactly when sum_j |X_q[j]| <= 2^32 - 1. */
+static void test_bound_marks_rows_whose_sum_cannot_overflow(void **st)
+{
+    (void)st;
+    gains_entry_t e;
+    memset(&e, 0, sizeof e);
+    e.n_states = 4;
+    e.Phi_q[3 * GAINS_MAX_STATES + 0] = INT32_MAX;
+    e.Phi_q[3 * GAINS_MAX_STATES + 1] = INT32_MAX;     /* 2^32 - 2: bounded */
+    e.Phi_q[2 * GAINS_MAX_STATES + 0] = INT32_MAX;
+    e.Phi_q[2 * GAINS_MAX_STATES + 1] = INT32_MAX;
+    e.Phi_q[2 * GAINS_MAX_STATES + 15] = 2;          /* 2^32: not, even in a padding column */
+    e.L_q[1 * GAINS_N_OUT + 0] = INT32_MIN;
+    e.L_q[1 * GAINS_N_OUT + 1] = INT32_MIN;          /* 2^32: row 1 not bounded through L */
+    e.C_q[1 * GAINS_MAX_STATES + 0] = INT32_MIN;
+    e.C_q[1 * GAINS_MAX_STATES + 1] = INT32_MIN;
+    e.K_q[0] = INT32_MIN;
+    e.K_q[5] = INT32_MAX;                            /* 2^32 - 1: bounded */
+    e.q_nosat_rows = 0xFFFFFFFFu;                    /* stale bits are overwritten */
+    gains_entry_bound(&e);
+    uint32_t want = 0;
+    for (int i = 0; i < GAINS_MAX_STATES; i++)
+        if (i != 1 && i != 2) want |= GAINS_NOSAT_X(i);
+    want |= GAINS_NOSAT_C(0) | GAINS_NOSAT_K;
+    assert_int_equal(e.q_nosat_rows, want);
+}
+
+#ifdef CORE_TEST_FIXED
+/* One run of `steps` observer + feedback steps from a fixed start; the log is every state and u. */
+static void run_log(const gains_entry_t *e, int steps, obs_state_t *log_s, float *log_u)
+{
+    obs_state_t s;
+    obs_init(&s);
+    for (uint16_t j = 0; j < e->n_states; j++) s.xhat_q[j] = (int32_t)(0x01234567u * (j + 1u)) >> 3;
+    uint32_t r = 12345u;
+    for (int k = 0; k < steps; k++) {
+        r = r * 1664525u + 1013904223u;
+        float y[GAINS_N_OUT] = {(float)(int32_t)r * 1e-9f, (float)(int32_t)(r * 7u) * 1e-9f};
+        float u = (float)(int32_t)(r * 13u) * 1e-9f;
+        if (k % 50 == 7) y[0] = 1e30f; /* saturates the measurement */
+        assert_int_equal(obs_step(&s, e, y, u), 0);
+        log_s[k] = s;
+        log_u[k] = ctl_feedback_rad(e, &s);
+    }
+}
+
+/* The plain sums the bound allows give the same bits as the saturating ones, for the 12-state
+ * fast path and another n, and a row the bound refuses still saturates. */
+static void test_bounded_rows_are_bit_identical_to_saturating_sums(void **st)
+{
+    (void)st;
+    enum { STEPS = 600 };
+    static obs_state_t fast_s[STEPS], sat_s[STEPS];
+    static float fast_u[STEPS], sat_u[STEPS];
+    const uint16_t ns[] = {12, 7};
+    for (int c = 0; c < 3; c++) {
+        gains_entry_t e;
+        memset(&e, 0, sizeof e);
+        uint16_t n = ns[c % 2];
+        e.n_states = n;
+        e.q = (gains_qfmt_t){.phi = 30, .gamma = 28, .l = 24, .c = 30, .k = 24, .x = 24, .y = 26, .u = 26};
+        uint32_t r = 777u + (uint32_t)c;
+        for (uint16_t i = 0; i < n; i++) {
+            for (uint16_t j = 0; j < n; j++) {
+                r = r * 1664525u + 1013904223u;
+                e.Phi_q[i * GAINS_MAX_STATES + j] = (int32_t)r >> 6;
+            }
+            e.Phi_q[i * GAINS_MAX_STATES + i] = 1063004405; /* 0.99 in Q30 */
+            e.Gamma_q[i] = (int32_t)(r * 3u);
+            e.L_q[i * 2] = (int32_t)(r * 5u) >> 4;
+            e.L_q[i * 2 + 1] = (int32_t)(r * 9u) >> 4;
+            e.K_q[i] = (int32_t)(r * 11u) >> 5;
+            e.C_q[i] = (int32_t)(r * 17u) >> 2;
+            e.C_q[GAINS_MAX_STATES + i] = (int32_t)(r * 19u) >> 2;
+        }
+        if (c == 2) { /* row 0 and K out of the bound: their sums can saturate */
+            for (uint16_t j = 0; j < n; j++) e.Phi_q[j] = INT32_MAX;
+            for (uint16_t j = 0; j < n; j++) e.K_q[j] = INT32_MIN;
+        }
+        gains_entry_bound(&e);
+        assert_true(e.q_nosat_rows & GAINS_NOSAT_X(1)); /* the fast path is exercised */
+        if (c == 2) {
+            assert_false(e.q_nosat_rows & GAINS_NOSAT_X(0));
+            assert_false(e.q_nosat_rows & GAINS_NOSAT_K);
+        }
+        run_log(&e, STEPS, fast_s, fast_u);
+        e.q_nosat_rows = 0; /* every sum saturating: the reference */
+        run_log(&e, STEPS, sat_s, sat_u);
+        assert_memory_equal(fast_s, sat_s, sizeof fast_s);
+        assert_memory_equal(fast_u, sat_u, sizeof fast_u);
+        if (c == 2) {
+            int saturated = 0;
+            for (int k = 0; k < STEPS; k++) saturated |= sat_s[k].xhat_q[0] == INT32_MAX || sat_s[k].xhat_q[0] == INT32_MIN;
+            assert_true(saturated);
+        }
+    }
+    /* exact ties of the rounding, both signs: Phi x^ = (2k + 1) 2^29 in Q54 (shift 30 to Q24) and
+     * C x^ = (2k + 1) 2^27 in Q54 (shift 28 to Q26) are each half an LSB away from two results */
+    gains_entry_t e;
+    memset(&e, 0, sizeof e);
+    e.n_states = 2;
+    e.q = (gains_qfmt_t){.phi = 30, .gamma = 28, .l = 24, .c = 30, .k = 24, .x = 24, .y = 26, .u = 26};
+    e.Phi_q[0] = 1;
+    e.C_q[1] = 1;
+    gains_entry_bound(&e);
+    assert_int_equal(e.q_nosat_rows & (GAINS_NOSAT_X(0) | GAINS_NOSAT_C(0)), GAINS_NOSAT_X(0) | GAINS_NOSAT_C(0));
+    const float y0[GAINS_N_OUT] = {0.0f, 0.0f};
+    for (int32_t k = -2; k <= 1; k++) {
+        obs_state_t a, b;
+        obs_init(&a);
+        a.xhat_q[0] = (2 * k + 1) * (1 << 29);
+        a.xhat_q[1] = (2 * k + 1) * (1 << 27);
+        b = a;
+        assert_int_equal(obs_step(&a, &e, y0, 0.0f), 0);
+        gains_entry_t ref = e;
+        ref.q_nosat_rows = 0;
+        assert_int_equal(obs_step(&b, &ref, y0, 0.0f), 0);
+        assert_memory_equal(&a, &b, sizeof a);
+    }
+}
+#endif
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -99,6 +221,10 @@ int main(void)
         cmocka_unit_test(test_one_step_matches_hand_computed_predictor),
         cmocka_unit_test(test_estimate_converges_to_constant_measurement_fixed_point),
         cmocka_unit_test(test_bad_size_is_refused),
+        cmocka_unit_test(test_bound_marks_rows_whose_sum_cannot_overflow),
+#ifdef CORE_TEST_FIXED
+        cmocka_unit_test(test_bounded_rows_are_bit_identical_to_saturating_sums),
+#endif
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
