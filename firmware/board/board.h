@@ -71,23 +71,24 @@ typedef struct {
     uint32_t pulse_min_ns;     /* hard output limits: every pulse is clamped to them */
     uint32_t pulse_max_ns;
     uint32_t link_baud;        /* USART baud rate of the link (ignored by emulators) */
-    uint32_t hse_hz;           /* external crystal; 0 = run the PLL from the 16 MHz HSI */
 } board_config_t;
 
 #define BOARD_PWM_FRAME_MIN_HZ 50u
 #define BOARD_PWM_FRAME_MAX_HZ 333u
 
 /* Defaults: 1 kHz tick, 50 Hz analog servo, 1500 us neutral, 1180..1820 us (+-32 deg at
- * 10 us/deg), 2 000 000 Bd, 8 MHz crystal. Link budget (8N1, 10 bits a byte): the 146 B
+ * 10 us/deg), 2 000 000 Bd. Link budget (8N1, 10 bits a byte): the 146 B
  * telemetry frame at the full 1 kHz tick is 1.46 Mbit/s, 73 % of 2 Mbaud (921600 Bd carried
  * 631 frames/s at most); at the default 100 Hz it is 7 %. USART1 on the 84 MHz APB2 divides
  * to 2 Mbaud exactly (BRR 42); 115200 Bd overflowed the outbox even at 100 Hz
- * (tests/firmware/board/test_link_budget.py). */
+ * (tests/firmware/board/test_link_budget.py). USART2/3 on the 42 MHz APB1 divide to it exactly
+ * too (BRR 21). The crystal, pins and flash layout of the STM32F4 are its board profile's
+ * (firmware/board/stm32f4/boards). */
 #define BOARD_CONFIG_DEFAULT                                                          \
     {                                                                                 \
         .input_mode = BOARD_INPUT_ENCODER, .tick_hz = 1000u, .pwm_frame_hz = 50u,     \
         .pulse_neutral_ns = 1500000u, .pulse_min_ns = 1180000u,                       \
-        .pulse_max_ns = 1820000u, .link_baud = 2000000u, .hse_hz = 8000000u            \
+        .pulse_max_ns = 1820000u, .link_baud = 2000000u                               \
     }
 
 /* What board_init() found out; also readable later through board_get_info(). */
@@ -96,6 +97,10 @@ typedef struct {
     bool gain_flash;          /* gain slots are real flash (false: RAM-backed fallback) */
     uint32_t core_clock_hz;   /* CPU / SysTick clock */
     uint32_t gain_slot_bytes; /* size of each gain slot */
+    uint32_t reset_flags;     /* STM32F4: RCC_CSR reset flags at boot (bit 29 watchdog, 25 brown-out,
+                                 26 pin, 27 power-on, 28 software); 0 elsewhere */
+    bool clock_from_crystal;  /* STM32F4: the PLL runs from the crystal (false: HSI fallback) */
+    bool bor_level3;          /* STM32F4: brown-out reset at level 3 (~2.8 V) in the option bytes */
 } board_info_t;
 
 /* Bring up clocks, encoders, PWM (at neutral), link, gain storage and the tick.

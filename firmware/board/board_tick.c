@@ -66,6 +66,13 @@ int board_loop_tick(board_loop_t *l, const board_tick_in_t *in, int *exit_code)
             (void)link_rx(l->ls, l->lp, l->app, l->rxbuf, n);
         }
         link_fill_in(l->ls, &ain);
+        /* after the link took the tick's frames, before app_step runs them: `armed` is the mode
+         * the tick started in, so the frame that arms is persisted while still disarmed, and
+         * nothing is erased or programmed while armed (replay_store.h) */
+        if (l->has_replay) {
+            (void)replay_store_note(&l->replay, &l->replay_params, &l->replay_io, link_replay_counter(l->ls),
+                                    l->app->safety.mode != SAFETY_DISARMED);
+        }
     }
     if (in->cmds != NULL) {
         ain.cmds = in->cmds;
@@ -79,10 +86,5 @@ int board_loop_tick(board_loop_t *l, const board_tick_in_t *in, int *exit_code)
     }
     link_tx(l->ls, l->lp, l->app, l->ap, &l->out, in->tick, in->time_given ? in->time_us : board_get_time_us());
     (void)board_loop_drain(l);
-    /* after the tick's commands: `armed` is the mode they left (no erase unless disarmed) */
-    if (l->has_replay) {
-        (void)replay_store_note(&l->replay, &l->replay_params, &l->replay_io, link_replay_counter(l->ls),
-                                l->app->safety.mode != SAFETY_DISARMED);
-    }
     return link_test_end(l->ls, exit_code) ? 1 : 0;
 }

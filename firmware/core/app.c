@@ -175,6 +175,11 @@ static void handle_cmd(app_state_t *s, const app_params_t *p, const app_cmd_t *c
         break;
     case APP_CMD_UPLOAD_ENTRY: {
         const app_upload_t *u = &c->arg.upload;
+        if (s->safety.mode != SAFETY_DISARMED) {
+            /* validating an entry is milliseconds of work on the target: never in a flying tick */
+            ack_fill(a, c, false, APP_NACK_NOT_DISARMED, 0);
+            break;
+        }
         if (!u->entry) {
             ack_fill(a, c, false, APP_NACK_BAD_ARG, 0);
             sum->invalid = true;

@@ -234,10 +234,17 @@ static int entry_from_wire(gains_entry_t *e, const aeroctl_msgs_gain_entry_t *m)
     return gains_entry_finalize(e) == 0 ? 0 : -1;
 }
 
-static void on_gain_entry(link_state_t *s, const aeroctl_msgs_gain_entry_t *m)
+/* Nothing heavy in an armed tick: the digest check and the validation of one entry cost
+ * ~0.7 M instructions on the M4F (several ms, several ticks' budget), so an entry that arrives
+ * while the rig is not disarmed is refused before either runs (ack NACK_BAD_STATE). */
+static void on_gain_entry(link_state_t *s, const app_state_t *app, const aeroctl_msgs_gain_entry_t *m)
 {
     uint32_t seq = (uint32_t)m->seq;
     link_req_t *r = req_add(s, seq, PROTO_CH_GAIN_ENTRY, 0);
+    if (app == NULL || app->safety.mode != SAFETY_DISARMED) {
+        link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
+        return;
+    }
     if (proto_gain_entry_check_digest(m) != 0) {
         link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_DIGEST_MISMATCH);
         return;
@@ -280,7 +287,7 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
             if (is_retry(s, PROTO_CH_GAIN_ENTRY, (uint32_t)m->u.gain_entry.seq, 0))
                 retry_add(s, PROTO_CH_GAIN_ENTRY, (uint32_t)m->u.gain_entry.seq, 0);
             else
-                on_gain_entry(s, &m->u.gain_entry);
+                on_gain_entry(s, app, &m->u.gain_entry);
             break;
         case PROTO_CH_GS_HEARTBEAT: {
             link_req_t *r = req_add(s, (uint32_t)m->u.gs_heartbeat.seq, PROTO_CH_GS_HEARTBEAT, 0);

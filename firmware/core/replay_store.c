@@ -106,13 +106,12 @@ int replay_store_note(replay_store_state_t *st, const replay_store_params_t *p, 
     if (!st || !p || !io || io->region_bytes < REC || st->next_offset == UINT32_MAX) return REPLAY_STORE_ERR_ARG;
     if (accepted_counter <= st->floor || accepted_counter - st->floor < p->persist_step) return 0;
     if (accepted_counter < st->retry_after) return 0;
+    if (armed) { /* no flash erase or program while armed: the record waits for the disarm */
+        if (!st->deferring) st->deferrals++;
+        st->deferring = true;
+        return 0;
+    }
     if (st->next_offset + REC > region_end(io)) {
-        if (armed) {
-            if (!st->deferring) st->deferrals++;
-            st->deferring = true;
-            return 0;
-        }
-        st->deferring = false;
         int rc = wrap(st, io);
         if (rc != 0) {
             st->retry_after = sat_add(accepted_counter, p->persist_step);

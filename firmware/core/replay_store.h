@@ -28,19 +28,23 @@
  *   microseconds since 1970, far above any floor step). Every write failure is counted, kept
  *   in last_error and retried only after the counter moved another persist_step: never fatal,
  *   and a broken flash is not hammered every tick.
- * - The region is append-only. When it is full: while DISARMED the region is erased and the
- *   newest counter written first into slot 0 (a sector erase stalls the STM32F4's flash, hence
- *   the CPU, for ~0.25 s, so never while armed); while ARMED (or in fault: `armed` means "not
- *   disarmed") a full region stops persisting, each such spell counted once in `deferrals`,
- *   until the rig is disarmed; then the erase and the rewrite happen at the next note.
- *   A record write itself (16 bytes) is allowed while armed.
+ * - Nothing is written while ARMED (or in fault: `armed` means "not disarmed"): on the STM32F4
+ *   a record program stalls the flash, hence the CPU and the link's receive interrupt, for
+ *   64-400 us, and a sector erase for ~0.25 s (issue 19). Each such spell is counted once in
+ *   `deferrals`; the due record is written at the first note after the disarm. The boards call
+ *   note() once after the link has decoded a tick's frames and before app_step runs them, with
+ *   the mode the tick started in, so the frame that arms the rig is persisted in the tick that
+ *   carries it, while still disarmed.
+ * - The region is append-only. When it is full (disarmed) the region is erased and the newest
+ *   counter written first into slot 0.
  *
  * Residual window (what this does NOT close):
  * - Frames accepted in the last persist_step of counter (5 s of the tools' signing clock on
  *   the boards) before a power cut or reset can be replayed, each once, after the reboot: the
  *   floor on storage is up to persist_step behind the counter the link had reached.
- * - While armed with a full region nothing is persisted: the window grows to everything
- *   accepted since the region filled, until the next disarm.
+ * - While armed nothing is persisted: the frames accepted during an armed run (heartbeats,
+ *   airspeed, disarm; not the ARM frame, see above) can be replayed, each once, after a reset
+ *   during that run. The board boots disarmed, so none of them moves the flap.
  * - A power cut between the erase of a full region and the rewrite of slot 0 loses the floor
  *   (the board boots with 0, as before this store). That happens only at a wrap, once per
  *   (region bytes / 16) records (1024 records, >= 85 min of continuous signed traffic at 5 s

@@ -112,6 +112,7 @@ int board_init(const board_config_t *cfg)
 
 void board_get_info(board_info_t *info)
 {
+    *info = (board_info_t){0};
     info->emulated = true;
     info->gain_flash = g.flash_fd >= 0;
     info->core_clock_hz = 0;

@@ -9,9 +9,11 @@ int main(void);
 
 void Reset_Handler(void);
 void HardFault_Handler(void);
+void NMI_Handler(void);
 void SysTick_Handler(void);
 void USART1_IRQHandler(void);
 void USART2_IRQHandler(void);
+void USART3_IRQHandler(void);
 
 /* Any exception or IRQ without its own handler is a bug: treat it like a HardFault (servo to
  * neutral, report, stop) rather than spin silently. */
@@ -25,10 +27,12 @@ __attribute__((section(".isr_vector"), used)) static const uintptr_t vector_tabl
     [2 ... 16u + IRQ_COUNT_F405 - 1u] = (uintptr_t)UNEXPECTED,
     [0] = (uintptr_t)&_estack,
     [1] = (uintptr_t)Reset_Handler,
+    [2] = (uintptr_t)NMI_Handler,
     [3] = (uintptr_t)HardFault_Handler,
     [15] = (uintptr_t)SysTick_Handler,
     [16u + IRQ_USART1] = (uintptr_t)USART1_IRQHandler,
     [16u + IRQ_USART2] = (uintptr_t)USART2_IRQHandler,
+    [16u + IRQ_USART3] = (uintptr_t)USART3_IRQHandler,
 };
 #pragma GCC diagnostic pop
 

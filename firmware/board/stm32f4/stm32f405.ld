@@ -7,23 +7,14 @@
  * them and overwrites them). Code starts at sector 4 (0x08010000). Sector 11 (the last 128 KiB)
  * holds the link key record (README, "Link key"): never linked into either, written once per
  * rig by provisioning (or, in emulation, by QEMU's generic loader from a throwaway key file). */
-MEMORY
-{
-  FLASH_VEC (rx) : ORIGIN = 0x08000000, LENGTH = 16K
-  GAINS     (r)  : ORIGIN = 0x08004000, LENGTH = 32K
-  REPLAY    (r)  : ORIGIN = 0x0800C000, LENGTH = 16K
-  FLASH     (rx) : ORIGIN = 0x08010000, LENGTH = 1024K - 64K - 128K
-  KEYREC    (r)  : ORIGIN = 0x080E0000, LENGTH = 128K
-  RAM       (rwx): ORIGIN = 0x20000000, LENGTH = 128K
-}
+/* MEMORY (FLASH_VEC, FLASH, KEYREC, RAM) and the gain-slot / replay symbols come from the board
+ * profile (aeroctl.boardcodegen: build/gen/board/<BOARD>/board_memory.ld, found through -L). */
+INCLUDE board_memory.ld
 
 ENTRY(Reset_Handler)
 
 _min_stack_bytes = 8K;
 _estack = ORIGIN(RAM) + LENGTH(RAM);
-_gain_slot_a = ORIGIN(GAINS);
-_gain_slot_b = ORIGIN(GAINS) + 16K;
-_replay_region = ORIGIN(REPLAY);
 _key_record = ORIGIN(KEYREC);
 
 SECTIONS

@@ -187,6 +187,11 @@ static void test_upload_commit_swaps_only_while_disarmed(void **st)
     assert_memory_equal(a.gains_hash, S.hash, GAINS_HASH_LEN);
     airspeed(17.0f);
     assert_true(cmd(APP_CMD_ARM).ok);
+    app_cmd_t up = {.kind = APP_CMD_UPLOAD_ENTRY, .seq = 9};
+    up.arg.upload = (app_upload_t){0, 2, {0}, {0}, &S.entry[0]};
+    step_cmds(&up, 1, 0, 0);
+    assert_false(O.acks[0].ok); /* an entry is never validated in an armed tick */
+    assert_int_equal(O.acks[0].reason, APP_NACK_NOT_DISARMED);
     a = cmd(APP_CMD_COMMIT_GAINS);
     assert_false(a.ok);
     assert_int_equal(a.reason, APP_NACK_NOT_DISARMED);

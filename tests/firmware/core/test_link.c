@@ -332,6 +332,27 @@ static void wire_entry(aeroctl_msgs_gain_entry_t *e, int16_t index, int16_t coun
     proto_gain_entry_digest(e, e->digest);
 }
 
+static void test_gain_entry_while_not_disarmed_is_refused_before_any_validation(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m;
+    memset(&m, 0, sizeof m);
+    m.channel = PROTO_CH_GAIN_ENTRY;
+    wire_entry(&m.u.gain_entry, 0, 2, 10.0f, 20.0f);
+    m.u.gain_entry.K[0] = 99.0f; /* digest no longer matches: a validating path would say so */
+    f->app.safety.mode = SAFETY_ARMED; /* the link reads only the mode */
+    send_msg(f, &m);
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 0);
+    f->app.safety.mode = SAFETY_DISARMED;
+    tick(f);
+    proto_msg_t got[4];
+    assert_true(drain(f, got, 4) >= 1);
+    assert_int_equal(got[0].channel, PROTO_CH_ACK);
+    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
+}
+
 static void test_gain_upload_and_commit_make_the_set_active(void **state)
 {
     fx_t *f = *state;
@@ -776,6 +797,7 @@ int main(void)
         cmocka_unit_test_setup(test_hil_sensor_frames_are_handed_out_one_per_take, setup),
         cmocka_unit_test_setup(test_hil_sensor_frames_without_hil_input_are_ignored_and_never_block, setup),
         cmocka_unit_test_setup(test_periodic_status_every_period, setup),
+        cmocka_unit_test_setup(test_gain_entry_while_not_disarmed_is_refused_before_any_validation, setup),
         cmocka_unit_test(test_rig_text_parses_and_rejects_bad_input),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -102,12 +102,16 @@ static void test_first_accepted_counter_is_written_at_once_and_floors_increase(v
     assert_int_equal(replay_store_note(&st, &P, &IO, T0, false), 0);
     assert_int_equal(st.writes, 1);
     assert_int_equal(boot(&st), T0);
-    assert_int_equal(replay_store_note(&st, &P, &IO, T0 + STEP, true), 0); /* writes are fine while armed */
+    /* armed: no flash program at all (a 64-400 us stall loses link bytes), the record waits */
+    assert_int_equal(replay_store_note(&st, &P, &IO, T0 + STEP, true), 0);
+    assert_int_equal(st.writes, 0);
+    assert_int_equal(st.deferrals, 1);
+    assert_int_equal(boot(&st), T0);
     assert_int_equal(replay_store_note(&st, &P, &IO, T0 + 3 * STEP, false), 0);
-    assert_int_equal(st.writes, 2);
+    assert_int_equal(st.writes, 1);
     assert_int_equal(boot(&st), T0 + 3 * STEP);
-    assert_int_equal(st.valid_records, 3);
-    assert_int_equal(st.next_offset, 48);
+    assert_int_equal(st.valid_records, 2);
+    assert_int_equal(st.next_offset, 32);
     assert_int_equal(F.not_erased, 0);
 }
 
