@@ -7,8 +7,12 @@ Usage (make tick-cost / make tick-cost-record run this):
       [--size build/stm32f4/firmware.elf ...] [--record tests/firmware/board/stm32f4/tick_cost.json]
 The window [start, stop) is app_step's first instruction up to the instruction after each
 `bl app_step` in the image, so a count is one whole app_step call (observer, feedback, servo
-shaping, safety, telemetry assembly, and any interrupt taken meanwhile). The image prints
-"tickcost armed window=A..B" when its loop stayed armed from call A to call B.
+shaping, safety, telemetry assembly, and any interrupt taken meanwhile). A second run counts
+each whole tickcost_tick call the same way: the tick as main.c runs it, with the link layer's
+decoding and HMAC checks of the tick's signed frames, acks, status and telemetry framing, the
+USART ring and its interrupts, and the gain entries the image sends while armed (refused by
+the link without validation). The image prints "tickcost armed window=A..B" when its loop stayed
+armed from call A to call B and no gain entry reached the core.
 """
 
 import argparse
@@ -22,6 +26,9 @@ from pathlib import Path
 
 QEMU_TIMEOUT_S = 60
 SYMBOL = "app_step"
+TICK_SYMBOL = "tickcost_tick"
+GAIN_CALLS = (500, 503)  # main_tickcost.c GAIN_TICK .. + N_GAIN_TICKS: gain entries while armed
+CORE_HZ = 168e6
 
 
 class TickCostError(Exception):
@@ -61,13 +68,13 @@ def window_addrs(elf, symbol=SYMBOL):
     return entry, stops
 
 
-def measure(elf, plugin, timeout_s=QEMU_TIMEOUT_S):
-    """Run the image once; returns {"counts": [...per call], "window": (a, b), "armed": bool}."""
+def measure(elf, plugin, timeout_s=QEMU_TIMEOUT_S, symbol=SYMBOL):
+    """Run the image once counting `symbol`'s calls; returns {"counts": [...per call], "window": (a, b), "armed": bool}."""
     elf, plugin = Path(elf), Path(plugin)
     for f in (elf, plugin):
         if not f.is_file():
             raise TickCostError(f"{f} missing (make tick-cost builds it)")
-    entry, stops = window_addrs(elf)
+    entry, stops = window_addrs(elf, symbol)
     with tempfile.TemporaryDirectory(prefix="tickcost") as tmp:
         out, serial = Path(tmp) / "counts.txt", Path(tmp) / "usart1.txt"
         args = ",".join([f"{plugin.resolve()}", f"start={entry:#x}"] +
@@ -93,7 +100,7 @@ def measure(elf, plugin, timeout_s=QEMU_TIMEOUT_S):
     counts = [int(x) for x in lines if x.isdigit()]
     a, b = int(m.group(2)), int(m.group(3))
     if len(counts) < b:
-        raise TickCostError(f"{elf.name}: {len(counts)} app_step calls counted, need {b}")
+        raise TickCostError(f"{elf.name}: {len(counts)} {symbol} calls counted, need {b}")
     return {"counts": counts, "window": (a, b), "armed": True}
 
 
@@ -172,7 +179,8 @@ def worst_stack_path(ci_files, root="main"):
 
 
 EXC_FRAME_BYTES = 104  # Cortex-M4F exception entry with FP context: 8 + 18 words
-HANDLERS = ("SysTick_Handler", "USART1_IRQHandler", "USART2_IRQHandler", "HardFault_Handler")
+HANDLERS = ("SysTick_Handler", "USART1_IRQHandler", "USART2_IRQHandler", "USART3_IRQHandler",
+            "HardFault_Handler", "NMI_Handler")
 
 
 def stack_bound(ci_files):
@@ -198,7 +206,8 @@ def main(argv=None):
     ap.add_argument("--record", metavar="JSON", help="write the figures to this file")
     args = ap.parse_args(argv)
     result = {"how": "make tick-cost (prints) / make tick-cost-record (rewrites this file)",
-              "unit": "executed ARM instructions per app_step call (QEMU TCG plugin, -icount)",
+              "unit": "executed ARM instructions per app_step call, and per whole tick with the link "
+                      "(tick_with_link: tickcost_tick) (QEMU TCG plugin, -icount)",
               "qemu": qemu_version(), "builds": {}, "size": {}}
     try:
         for spec in args.build:
@@ -207,11 +216,19 @@ def main(argv=None):
                 raise TickCostError(f"--build wants NAME=ELF, got {spec!r}")
             s = summarize(measure(elf, args.plugin))
             s["elf"] = elf
+            tick_run = measure(elf, args.plugin, symbol=TICK_SYMBOL)
+            t = summarize(tick_run)
+            t["gain_upload_max"] = max(tick_run["counts"][GAIN_CALLS[0]:GAIN_CALLS[1]])
+            s["tick_with_link"] = t
             result["builds"][name] = s
-            print(f"{name:6s} {Path(elf).name}: armed tick mean {s['armed_mean']} insns "
+            print(f"{name:6s} {Path(elf).name}: armed app_step mean {s['armed_mean']} insns "
                   f"(median {s['armed_median']}, min {s['armed_min']}, max {s['armed_max']}; "
                   f"disarmed {s['disarmed_median']}) over calls {s['window_calls'][0]}.."
                   f"{s['window_calls'][1]}")
+            print(f"{name:6s} whole armed tick with link traffic: mean {t['armed_mean']}, median "
+                  f"{t['armed_median']}, worst {t['armed_max']} insns (~{t['armed_max'] / CORE_HZ * 1e6:.0f} us "
+                  f"at 168 MHz, 1 insn/cycle, of the 1000 us tick); a gain upload attempt "
+                  f"(refused while armed): {t['gain_upload_max']} insns")
         for elf in args.size:
             sz = image_size(elf)
             result["size"][Path(elf).name] = sz

@@ -1,4 +1,4 @@
-/* main_tickcost.c: measurement image for `make tick-cost`: the real board and core with a synthetic 12-state gain set, armed through app_step commands, fed synthetic encoder counts. */
+/* main_tickcost.c: measurement image for `make tick-cost`: the real board, link layer and core with a synthetic 12-state gain set, armed through signed link frames, fed synthetic encoder counts, with a gain upload attempted while armed. */
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -6,24 +6,45 @@
 
 #include "app.h"
 #include "board_stm32f4.h"
+#include "link.h"
+#include "proto_gain.h"
 #include "rig_config.h" /* build/gen: the rig and policy values (aeroctl.rigcodegen) */
 
 /*
  * What runs: board_init (default config: encoder mode, SysTick 1 kHz), app_init with a
- * synthetic 12-state set (six damped rotations with weak coupling; C picks states 0 and 1),
- * SET_AIRSPEED at tick 1, ARM at tick ARM_TICK, a heartbeat every 50 ticks, so from the arm
- * on every app_step runs encoder, observer, feedback, servo shaping, safety and telemetry
- * assembly (every `telemetry_decimation` ticks). The counts are a 5 Hz oscillation that
- * does not respond to the flap: this image measures cost, not control.
- * tools/qemu-plugin/tick_cost.py counts the instructions of every app_step call; the
- * window line printed on USART1 at the end tells it which calls were armed and settled.
- * Exit: BOARD_EXIT_OK when the loop stayed armed over the whole window, else BOARD_EXIT_FAIL.
+ * synthetic 12-state set (six damped rotations with weak coupling; C picks states 0 and 1).
+ * Every tick is tickcost_tick(): link_rx of the tick's signed frames, link_fill_in, app_step,
+ * the servo write, link_tx (acks, the status frame every 500 ticks, telemetry every
+ * `telemetry_decimation` ticks, LCM + COBS + HMAC) and the hand-over to the USART ring. The
+ * "ground station" (this file, outside the measured function) signs SELECT_AIRSPEED 20 m/s at
+ * tick 1, ARM at tick ARM_TICK, a gs_heartbeat every 50 ticks, and one gain entry in each of
+ * the ticks GAIN_TICK..GAIN_TICK+2 while armed (three entries cost ~2 M instructions when
+ * validated in the tick: issue 19), which the link must refuse without validating. The counts
+ * are a 5 Hz oscillation that does not respond to the flap: this image measures cost, not
+ * control. tools/qemu-plugin/tick_cost.py counts the instructions of every app_step call and of
+ * every tickcost_tick call (one run each); the window line printed on the link at the end says
+ * which calls were armed and settled.
+ * Exit: BOARD_EXIT_OK when the loop stayed armed over the whole window and no gain entry
+ * reached the core, else BOARD_EXIT_FAIL.
  */
 
 #define ARM_TICK 200u      /* encoders are healthy after 100 ticks */
 #define WINDOW_BEGIN 300u  /* after the 50-tick gain blend */
 #define WINDOW_END 800u    /* 500 ticks, a multiple of the telemetry decimation */
 #define N_STATES 12u
+#define GAIN_TICK 500u     /* armed: three gain entries, ticks 500..502 */
+#define N_GAIN_TICKS 3u
+
+/* The link and the ground station's side of it (its encoder params, counter, frame buffer). */
+typedef struct {
+    link_state_t ls;
+    link_params_t lp;
+    proto_params_t gs;
+    uint64_t counter;
+    uint8_t wire[PROTO_WIRE_MAX];
+    proto_msg_t msg;
+    uint32_t gain_cmds; /* UPLOAD_ENTRY commands the link handed to the core (must stay 0) */
+} tc_link_t;
 
 static void synth_entry(gains_entry_t *e)
 {
@@ -85,6 +106,74 @@ static char *put_u32(char *p, uint32_t v)
     return p;
 }
 
+/* The measured unit: one whole tick as main.c runs it, link in and out included. */
+__attribute__((noinline)) void tickcost_tick(app_state_t *state, const app_params_t *params, app_in_t *in,
+                                             app_out_t *out, tc_link_t *t, size_t rx_len)
+{
+    (void)link_rx(&t->ls, &t->lp, state, t->wire, rx_len);
+    link_fill_in(&t->ls, in);
+    for (uint32_t i = 0; i < in->n_cmds; i++) {
+        t->gain_cmds += in->cmds[i].kind == APP_CMD_UPLOAD_ENTRY ? 1u : 0u;
+    }
+    (void)app_step(state, params, in, out);
+    (void)board_write_servo_pulse_ns((uint32_t)(out->pulse_us * 1000.0f + 0.5f));
+    link_tx(&t->ls, &t->lp, state, params, out, in->tick, board_get_time_us());
+    const uint8_t *tx;
+    size_t pending = link_tx_peek(&t->ls, &tx);
+    if (pending != 0u) {
+        link_tx_consume(&t->ls, board_write_link_bytes(tx, pending));
+    }
+}
+
+/* The ground station's frame for tick k (signed like the tools sign), or 0 bytes. */
+static size_t gs_frame(tc_link_t *t, const gains_set_t *set, uint32_t k)
+{
+    proto_msg_t *m = &t->msg;
+    memset(m, 0, sizeof *m);
+    if (k == 1u || k == ARM_TICK) {
+        m->channel = PROTO_CH_COMMAND;
+        m->u.command.seq = (int32_t)k;
+        m->u.command.op = k == 1u ? AEROCTL_MSGS_COMMAND_T_OP_SELECT_AIRSPEED : AEROCTL_MSGS_COMMAND_T_OP_ARM;
+        m->u.command.airspeed_m_s = 20.0f;
+        memcpy(m->u.command.expect_gain_set_hash, set->hash, GAINS_HASH_LEN);
+    } else if (k >= GAIN_TICK && k < GAIN_TICK + N_GAIN_TICKS) {
+        aeroctl_msgs_gain_entry_t *g = &m->u.gain_entry;
+        const gains_entry_t *e = &set->entry[0];
+        m->channel = PROTO_CH_GAIN_ENTRY;
+        g->seq = (int32_t)k;
+        memcpy(g->set_name, "tickcost-upload", 15);
+        memset(g->set_hash, 0x33, sizeof g->set_hash);
+        g->entry_index = (int16_t)(k - GAIN_TICK);
+        g->entry_count = (int16_t)N_GAIN_TICKS;
+        g->n_states = (int16_t)e->n_states;
+        g->airspeed_lo_m_s = e->airspeed_lo_m_s;
+        g->airspeed_hi_m_s = e->airspeed_hi_m_s;
+        g->design_airspeed_m_s = e->design_airspeed_m_s;
+        g->tick_rate_hz = e->tick_hz;
+        memcpy(g->Phi, e->Phi, sizeof g->Phi);
+        memcpy(g->Gamma, e->Gamma, sizeof g->Gamma);
+        memcpy(g->L, e->L, sizeof g->L);
+        memcpy(g->C, e->C, sizeof g->C);
+        memcpy(g->K, e->K, sizeof g->K);
+        g->phi_frac_bits = e->q.phi;
+        g->gamma_frac_bits = e->q.gamma;
+        g->l_frac_bits = e->q.l;
+        g->c_frac_bits = e->q.c;
+        g->k_frac_bits = e->q.k;
+        g->x_frac_bits = e->q.x;
+        g->y_frac_bits = e->q.y;
+        g->u_frac_bits = e->q.u;
+        proto_gain_entry_digest(g, g->digest); /* a valid entry: refused for the state only */
+    } else if (k % 50u == 0u) {
+        m->channel = PROTO_CH_GS_HEARTBEAT;
+        m->u.gs_heartbeat.seq = (int32_t)k;
+    } else {
+        return 0u;
+    }
+    int n = proto_encode_frame(&t->gs, m, ++t->counter, t->wire, sizeof t->wire);
+    return n > 0 ? (size_t)n : 0u;
+}
+
 int main(void)
 {
     const board_config_t cfg = BOARD_CONFIG_DEFAULT;
@@ -94,29 +183,51 @@ int main(void)
     static app_params_t params;
     static app_state_t state;
     static app_out_t out;
-    static gains_set_t set;
+    /* The built-in set is needed only until app_init has copied it; the link's state then
+     * reuses its memory (both together do not fit beside the emulated gain slots). */
+    static union {
+        gains_set_t set;
+        tc_link_t t;
+    } mem;
+    gains_set_t *set = &mem.set;
     if (app_params_from_rig(&params, &app_rig_config, (float)cfg.tick_hz, NULL) != 0) {
         board_fatal("rig parameters");
     }
-    memset(&set, 0, sizeof set);
-    strcpy(set.name, "tickcost-synthetic-12");
+    memset(set, 0, sizeof *set);
+    strcpy(set->name, "tickcost-synthetic-12");
     for (unsigned i = 0; i < GAINS_HASH_LEN; i++) {
-        set.hash[i] = (uint8_t)(0x5A ^ i);
+        set->hash[i] = (uint8_t)(0x5A ^ i);
     }
-    set.n_entries = 1;
-    synth_entry(&set.entry[0]);
-    if (gains_entry_finalize(&set.entry[0]) != 0 || app_init(&state, &params, &set) != 0) {
+    set->n_entries = 1;
+    synth_entry(&set->entry[0]);
+    if (gains_entry_finalize(&set->entry[0]) != 0 || app_init(&state, &params, set) != 0) {
         link_print("tickcost gains refused\n");
         board_exit(BOARD_EXIT_FAIL);
     }
 
+    const gains_set_t *active = gains_active(&state.gains); /* app_init's copy */
+    tc_link_t *t = &mem.t;
+    static const uint8_t key[PROTO_KEY_BYTES] = {0x61, 0x65, 0x72, 0x6f, 0x63, 0x74, 0x6c, 0x2d, 0x74, 0x69, 0x63,
+                                                 0x6b, 0x63, 0x6f, 0x73, 0x74, 0x2d, 0x6b, 0x65, 0x79, 0x2d, 0x6e,
+                                                 0x6f, 0x74, 0x2d, 0x73, 0x65, 0x63, 0x72, 0x65, 0x74, 0x21};
+    memset(t, 0, sizeof *t);
+    t->lp.proto.rx_direction = PROTO_DIR_UP;
+    t->lp.proto.key_valid = 1u;
+    memcpy(t->lp.proto.key, key, sizeof key);
+    t->lp.tick_hz = (float)cfg.tick_hz;
+    t->lp.status_period_ticks = cfg.tick_hz / 2u; /* as main.c */
+    memcpy(t->lp.fw_version, "tickcost", 8);
+    t->gs = t->lp.proto;
+    t->gs.rx_direction = PROTO_DIR_DOWN;
+    t->counter = 1700000000000000ull; /* microseconds since 1970, as the tools sign */
+    link_init(&t->ls);
+
     app_in_t in;
-    memset(&in, 0, sizeof in);
-    app_cmd_t cmd;
     float osc_c = 1.0f, osc_s = 0.0f; /* 5 Hz rotation: cos/sin(2 pi 5 / 1000) */
     bool ok = true;
     for (uint32_t k = 0; k < WINDOW_END; k++) {
         uint32_t missed = board_wait_tick();
+        memset(&in, 0, sizeof in);
         in.tick = k;
         in.missed_ticks = missed;
         float c = osc_c * 0.99950656f - osc_s * 0.03141076f;
@@ -124,24 +235,13 @@ int main(void)
         osc_c = c;
         in.enc_raw_counts[ENC_PLUNGE] = (uint16_t)(int16_t)(300.0f * osc_c);
         in.enc_raw_counts[ENC_PITCH] = (uint16_t)(int16_t)(150.0f * osc_s);
-        memset(&cmd, 0, sizeof cmd);
-        cmd.seq = k;
-        if (k == 1u) {
-            cmd.kind = APP_CMD_SET_AIRSPEED;
-            cmd.arg.airspeed_m_s = 20.0f;
-        } else if (k == ARM_TICK) {
-            cmd.kind = APP_CMD_ARM;
-        } else if (k % 50u == 0u) {
-            cmd.kind = APP_CMD_HEARTBEAT;
-        }
-        in.cmds = &cmd;
-        in.n_cmds = cmd.kind == APP_CMD_NONE ? 0u : 1u;
-        (void)app_step(&state, &params, &in, &out);
-        (void)board_write_servo_pulse_ns((uint32_t)(out.pulse_us * 1000.0f + 0.5f));
+        size_t n = gs_frame(t, active, k);
+        tickcost_tick(&state, &params, &in, &out, t, n);
         if (k >= ARM_TICK + 1u && state.safety.mode != SAFETY_ARMED) {
             ok = false;
         }
     }
+    ok = ok && t->gain_cmds == 0u;
     char line[96];
     char *p = line;
     const char *head = ok ? "tickcost armed window=" : "tickcost NOT-ARMED window=";

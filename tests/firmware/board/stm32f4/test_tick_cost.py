@@ -39,6 +39,26 @@ def test_armed_tick_cost_within_limit(build):
         f"{rec['armed_median']}: check the image still runs observer and feedback")
 
 
+@pytest.fixture(scope="module", params=sorted(RECORD["builds"]))
+def tick_with_link(request):
+    rec = RECORD["builds"][request.param]
+    run = tick_cost.measure(ROOT / rec["elf"], PLUGIN, symbol=tick_cost.TICK_SYMBOL)
+    return request.param, rec["tick_with_link"], run
+
+
+def test_whole_armed_tick_with_link_and_gain_upload_attempt_within_limit(tick_with_link):
+    # measure() already required the image to stay armed and no gain entry to reach the core
+    name, rec, run = tick_with_link
+    now = tick_cost.summarize(run)
+    upload = max(run["counts"][tick_cost.GAIN_CALLS[0]:tick_cost.GAIN_CALLS[1]])
+    for key, value in (("armed_mean", now["armed_mean"]), ("armed_max", now["armed_max"]), ("gain_upload_max", upload)):
+        assert value <= rec[key] * GROWTH_LIMIT, (
+            f"{name}: whole tick {key} {value} insns grew > 20 % over the recorded {rec[key]}; "
+            "if intended, re-record with `make tick-cost-record` and say why in the commit")
+    # the link's work is inside the window: the whole tick costs more than app_step alone
+    assert now["armed_median"] > RECORD["builds"][name]["armed_median"]
+
+
 def test_armed_tick_does_more_than_disarmed(build):
     _, _, run = build
     s = tick_cost.summarize(run)
