@@ -33,6 +33,8 @@ import tomllib
 from pathlib import Path
 
 from .errors import UserError
+from .errors import read_user_text
+from .rigcodegen import _write
 
 MHZ = 1_000_000
 
@@ -165,13 +167,11 @@ def check_clock(path: Path, doc: dict) -> dict:
 def read_board(path: str | Path) -> tuple[dict, str]:
     """(profile values, sha256 hex of the file) from a board file; UserError on any bad value."""
     p = Path(path)
+    text = read_user_text(p, "board file")
+    raw = text.encode("utf-8")
     try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise UserError(f"board file {p}: {exc.strerror}") from None
-    try:
-        doc = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
         raise UserError(f"board file {p}: not valid TOML: {exc}") from None
     name = _str(p, doc, "board", "name")
     if not re.fullmatch(r"[a-z0-9][a-z0-9-]{0,31}", name):
@@ -306,12 +306,6 @@ def render_memory(path: str | Path) -> str:
         f"_replay_region = 0x{addr(fl['replay_sector']):08X};",
         "",
     ])
-
-
-def _write(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 def write_board_files(board: str | Path, out_dir: str | Path) -> tuple[Path, Path]:

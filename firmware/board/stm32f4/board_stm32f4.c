@@ -169,13 +169,17 @@ static void clock_setup(board_stm32f4_state_t *b)
     uint32_t pll_m = BOARD_PLL_M_HSI;
     uint32_t src_sel = 0u;
     bool hse = false;
-    RCC_CR |= (BOARD_HSE_BYPASS ? RCC_CR_HSEBYP : 0u) | RCC_CR_HSEON;
+    if (BOARD_HSE_BYPASS) {
+        RCC_CR |= RCC_CR_HSEBYP; /* writable only while HSE is off (RM0090 7.3.1) */
+    }
+    RCC_CR |= RCC_CR_HSEON;
     if (wait_set(&RCC_CR, RCC_CR_HSERDY)) {
         pll_m = BOARD_PLL_M;
         src_sel = RCC_PLLCFGR_SRC_HSE;
         hse = true;
     } else {
-        RCC_CR &= ~(RCC_CR_HSEON | RCC_CR_HSEBYP);
+        RCC_CR &= ~RCC_CR_HSEON;
+        RCC_CR &= ~RCC_CR_HSEBYP;
     }
     b->info.clock_from_crystal = hse;
     RCC_PLLCFGR = pll_m | (BOARD_PLL_N << 6) | (((BOARD_PLL_P / 2u) - 1u) << 16) | src_sel | (BOARD_PLL_Q << 24);

@@ -332,13 +332,20 @@ static void wire_entry(aeroctl_msgs_gain_entry_t *e, int16_t index, int16_t coun
     proto_gain_entry_digest(e, e->digest);
 }
 
-static void test_gain_entry_while_not_disarmed_is_refused_before_any_validation(void **state)
+/* A gain-entry message holding wire_entry(index, count) for 10..20 m/s. */
+static proto_msg_t entry_msg(int16_t index, int16_t count)
 {
-    fx_t *f = *state;
     proto_msg_t m;
     memset(&m, 0, sizeof m);
     m.channel = PROTO_CH_GAIN_ENTRY;
-    wire_entry(&m.u.gain_entry, 0, 2, 10.0f, 20.0f);
+    wire_entry(&m.u.gain_entry, index, count, 10.0f, 20.0f);
+    return m;
+}
+
+static void test_gain_entry_while_not_disarmed_is_refused_before_any_validation(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m = entry_msg(0, 2);
     m.u.gain_entry.K[0] = 99.0f; /* digest no longer matches: a validating path would say so */
     f->app.safety.mode = SAFETY_ARMED; /* the link reads only the mode */
     send_msg(f, &m);
@@ -395,10 +402,7 @@ static void test_gain_upload_and_commit_make_the_set_active(void **state)
 static void test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted(void **state)
 {
     fx_t *f = *state;
-    proto_msg_t m;
-    memset(&m, 0, sizeof m);
-    m.channel = PROTO_CH_GAIN_ENTRY;
-    wire_entry(&m.u.gain_entry, 0, 1, 10.0f, 20.0f);
+    proto_msg_t m = entry_msg(0, 1);
     m.u.gain_entry.K[0] = 0.75f; /* content changed after the digest */
     send_msg(f, &m);
     tick(f);
