@@ -793,7 +793,7 @@ class F4Sim:
         return bytes(self.uc.mem_read(addr, n))
 
     def board_init(self, *, tick_hz=1000, frame_hz=50, neutral_ns=1_500_000, min_ns=1_180_000, max_ns=1_820_000,
-                   baud=921_600, mode=0) -> int:
+                   baud=2_000_000, mode=0) -> int:
         cfg = struct.pack("<7I", mode, tick_hz, frame_hz, neutral_ns, min_ns, max_ns, baud)
         rc = self.call("board_init", self.scratch(0, cfg))
         return rc - (1 << 32) if rc & 0x80000000 else rc

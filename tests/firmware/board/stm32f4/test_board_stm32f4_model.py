@@ -7,6 +7,7 @@ the ones main.c does not call). tests/firmware/board/stm32f4/f4sim.py says what 
 
 from __future__ import annotations
 
+import re
 import struct
 import sys
 from pathlib import Path
@@ -115,11 +116,14 @@ def test_every_pin_gets_the_alternate_function_of_the_profile(board):
         assert sim.periph[GPIO + 0x400 * port + 0x18] == 1 << pin, "LED on after init"
 
 
+DEFAULT_BAUD = int(re.search(r"\.link_baud = (\d+)u", (ROOT / "firmware/board/board.h").read_text()).group(1))
+
+
 @pytest.mark.parametrize("board", BOARDS)
-def test_link_runs_on_the_profiles_usart_within_2_percent_of_921600_baud(board):
+def test_link_runs_on_the_profiles_usart_at_the_default_baud_within_2_percent(board):
     sim = boot(board)
     n = profile(board)["usart"]
-    assert abs(sim.uart_baud(n) - 921600) / 921600 < 0.02
+    assert abs(sim.uart_baud(n) - DEFAULT_BAUD) / DEFAULT_BAUD < 0.02
     assert sim.uarts[n].regs[0x0C] & 0x202C == 0x202C  # UE TE RE RXNEIE
     assert {37 + n - 1} <= sim.nvic_enabled
     others = [m for m in USART if m != n]
