@@ -19,6 +19,8 @@ from f4sim import CELLS_BASE, SECTOR_16K, USART, F4Sim, Halted, PowerCut, Watchd
 
 from aeroctl import boardcodegen  # noqa: E402
 
+pytestmark = pytest.mark.slow  # minutes of CPU: every test boots the board layer in an emulator
+
 ROOT = Path(__file__).resolve().parents[4]
 BOARDS_DIR = ROOT / "firmware/board/stm32f4/boards"
 BOARDS = sorted(p.stem for p in BOARDS_DIR.glob("*.toml"))
