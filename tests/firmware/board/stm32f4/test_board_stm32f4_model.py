@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from f4sim import CELLS_BASE, SECTOR_16K, USART, F4Sim, Halted, PowerCut, WatchdogReset  # noqa: E402
+from f4sim import SECTOR_16K, USART, F4Sim, Halted, PowerCut, WatchdogReset  # noqa: E402
 
 from aeroctl import boardcodegen  # noqa: E402
 
