@@ -32,8 +32,7 @@ import sys
 import tomllib
 from pathlib import Path
 
-from .errors import UserError
-from .errors import read_user_text
+from .errors import UserError, read_user_text
 from .rigcodegen import _write
 
 MHZ = 1_000_000
