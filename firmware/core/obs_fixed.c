@@ -69,8 +69,9 @@ static inline __attribute__((always_inline)) int64_t rshift_round_bounded(int64_
  * quantisation of y (2^-(q.y+1)) and u (2^-(q.u+1)); the equivalence test propagates these
  * through the loop to its tolerance. The float copies x^ = x^_q * 2^-q.x are a multiply by an
  * exact power of two (normal for q.x <= 31), the same bits as ldexpf.
- * Called with a compile-time n (the 12-state fast path) the compiler unrolls the bounded rows
- * whole and keeps x^ in registers; the arithmetic is the same for every n.
+ * Called with a compile-time n (the 12-state fast path) the compiler unrolls each bounded row's
+ * sum whole; when every row is bounded (the rig's designs) one loop runs without the per-row
+ * choice. The arithmetic is the same on every path and for every n.
  */
 static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, const gains_entry_t *e,
                                                             const float y[NO], float u_rad, uint16_t n)
@@ -98,21 +99,34 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
     }
     const int64_t uq = q_from_float(u_rad, e->q.u);
     const float x_scale = q_pow2f(-qx);
-    for (uint16_t i = 0; i < n; i++) {
-        int64_t sum;
-        if (shifts_ok && (nosat & GAINS_NOSAT_X(i))) {
-            sum = rshift_round_bounded(dot_plain(&e->Phi_q[i * NS], x, n), s_phi) +
-                  rshift_round_bounded((int64_t)e->Gamma_q[i] * uq, s_g) +
-                  rshift_round_bounded(dot_plain(&e->L_q[i * NO], innov_q, NO), s_l);
-        } else {
-            sum = q_rescale(dot_sat(&e->Phi_q[i * NS], x, n), from_phi, qx);
-            sum = q_add_sat64(sum, q_rescale((int64_t)e->Gamma_q[i] * uq, from_g, qx));
-            sum = q_add_sat64(sum, q_rescale(dot_sat(&e->L_q[i * NO], innov_q, NO), from_l, qx));
+    const uint32_t rows = n >= NS ? 0xFFFFu : (1u << n) - 1u;
+    if (shifts_ok && (nosat & rows) == rows) {
+        /* every row bounded (the rig's designs): one loop without the per-row choice */
+        for (uint16_t i = 0; i < n; i++) {
+            int64_t sum = rshift_round_bounded(dot_plain(&e->Phi_q[i * NS], x, n), s_phi) +
+                          rshift_round_bounded((int64_t)e->Gamma_q[i] * uq, s_g) +
+                          rshift_round_bounded(dot_plain(&e->L_q[i * NO], innov_q, NO), s_l);
+            int32_t xn = q_sat32(sum);
+            s->xhat_q[i] = xn;
+            s->xhat[i] = (float)xn * x_scale;
         }
-        int32_t xn = q_sat32(sum);
-        /* x^ is written in place: the rows read the copy x */
-        s->xhat_q[i] = xn;
-        s->xhat[i] = (float)xn * x_scale;
+    } else {
+        for (uint16_t i = 0; i < n; i++) {
+            int64_t sum;
+            if (shifts_ok && (nosat & GAINS_NOSAT_X(i))) {
+                sum = rshift_round_bounded(dot_plain(&e->Phi_q[i * NS], x, n), s_phi) +
+                      rshift_round_bounded((int64_t)e->Gamma_q[i] * uq, s_g) +
+                      rshift_round_bounded(dot_plain(&e->L_q[i * NO], innov_q, NO), s_l);
+            } else {
+                sum = q_rescale(dot_sat(&e->Phi_q[i * NS], x, n), from_phi, qx);
+                sum = q_add_sat64(sum, q_rescale((int64_t)e->Gamma_q[i] * uq, from_g, qx));
+                sum = q_add_sat64(sum, q_rescale(dot_sat(&e->L_q[i * NO], innov_q, NO), from_l, qx));
+            }
+            int32_t xn = q_sat32(sum);
+            /* x^ is written in place: the rows read the copy x */
+            s->xhat_q[i] = xn;
+            s->xhat[i] = (float)xn * x_scale;
+        }
     }
     const float y_scale = q_pow2f(-qy);
     for (int m = 0; m < NO; m++) s->innov[m] = (float)innov_q[m] * y_scale;
