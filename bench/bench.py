@@ -462,6 +462,23 @@ def bench_design(reps):
             "schedule_per_point_over_flutter_sweep": med(tdz) / 20 / med(tf)}
 
 
+def bench_cli_start(reps):
+    """Start-up of a verb as a person meets it (issue 16: every verb under 0.3 s): wall and CPU
+    of `aeroctl status --help` and `aeroctl arm --help` against the bare interpreter start
+    (`python -c pass`, the floor no verb can beat) and `aeroctl --help` (every verb loaded)."""
+    exe = str(REPO / ".venv" / "bin" / "aeroctl")
+    py = str(REPO / ".venv" / "bin" / "python")
+    cases = {"status_help": [exe, "status", "--help"], "arm_help": [exe, "arm", "--help"],
+             "all_verbs_help": [exe, "--help"], "python_bare": [py, "-c", "pass"]}
+    out = {}
+    for name, argv in cases.items():
+        walls, cpus = zip(*(run_child(argv) for _ in range(reps)))
+        out[f"{name}_wall_s"], out[f"{name}_cpu_s"] = med(walls), med(cpus)
+    out["status_help_over_bare_python_wall"] = out["status_help_wall_s"] / out["python_bare_wall_s"]
+    out["bound_s"] = 0.3
+    return out
+
+
 # ------------------------------------------------------------------------------- report
 def _met(value, target, higher_is_better=True):
     if value is None:
@@ -539,6 +556,13 @@ def table(res):
               f"{d['flutter_sweep_over_bare_eig_grid']:.2f}x bare eig grid"),
              ("6 20-point schedule design (CPU)", f"{d['schedule_20_points_cpu_s']:.2f} s", "",
               f"{d['schedule_per_point_over_flutter_sweep']:.2f}x sweep per point")]
+    c = res.get("cli_start")
+    if c:
+        rows += [("6 `aeroctl status --help` start (wall, CPU)",
+                  f"{c['status_help_wall_s']:.3f} s, {c['status_help_cpu_s']:.3f} s",
+                  f"bound {c['bound_s']} s; {c['status_help_over_bare_python_wall']:.1f}x bare python"),
+                 ("6 `aeroctl arm --help` / `aeroctl --help` (wall)",
+                  f"{c['arm_help_wall_s']:.3f} / {c['all_verbs_help_wall_s']:.3f} s", "all verbs loaded: the second")]
     w = max(len(r[0]) for r in rows)
     lines = [f"{'figure'.ljust(w)}  {'value':<22} {'target':<11} status / note", "-" * (w + 60)]
     lines += [f"{a.ljust(w)}  {b:<22} {c:<11} {e}" for a, b, c, e in rows]
@@ -581,6 +605,7 @@ def main():
                 tmp, rates=(10_000, 50_000) if a.quick else (10_000, 25_000, 50_000, 75_000, 100_000),
                 seconds=2.0 if a.quick else 3.0, target_hz=TARGETS["log_ingest_hz"])
         res["design"] = bench_design(max(3, reps // 2))
+        res["cli_start"] = bench_cli_start(reps)
         res["machine"]["load_avg_at_end"] = os.getloadavg()
         res["bench_wall_s"] = time.perf_counter() - t0
     out.write_text(json.dumps(res, indent=2, default=float) + "\n")

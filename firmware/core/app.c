@@ -10,7 +10,7 @@
 
 const char app_cmd_names[APP_CMD_COUNT][CORE_NAME_LEN] = {
     "none", "arm", "disarm", "set_airspeed", "exc_start", "exc_stop", "set_decimation",
-    "upload_entry", "commit_gains", "save_gains", "heartbeat",
+    "upload_entry", "commit_gains", "save_gains", "heartbeat", "arm_on_release", "reset",
 };
 static_assert(COUNT_OF(app_cmd_names) == APP_CMD_COUNT, "cmd names");
 
@@ -21,9 +21,15 @@ static_assert(COUNT_OF(app_nack_names) == APP_NACK_COUNT, "nack names");
 
 const char app_status_names[APP_STATUS_COUNT][CORE_NAME_LEN] = {
     "enc_unhealthy", "no_gains", "airspeed_uncovered", "servo_clamped", "servo_rate_limited",
-    "servo_neutral", "exc_active", "blending",
+    "servo_neutral", "exc_active", "blending", "wing_held", "arm_on_release",
 };
 static_assert(COUNT_OF(app_status_names) == APP_STATUS_COUNT, "status names");
+
+const char app_release_names[APP_RELEASE_COUNT][CORE_NAME_LEN] = {
+    "none", "waiting", "held", "armed", "cancelled_hold_timeout", "cancelled_refused",
+    "cancelled_disarm", "cancelled_heartbeat", "cancelled_fault",
+};
+static_assert(COUNT_OF(app_release_names) == APP_RELEASE_COUNT, "release names");
 
 int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, const gains_storage_t *storage)
 {
@@ -71,12 +77,31 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
     if (p->innov.filter_gain > 1.0f) p->innov.filter_gain = 1.0f;
     p->innov.persist_ticks = (uint32_t)(rig->innov_persist_s * tick_hz);
     if (p->innov.persist_ticks < 1) p->innov.persist_ticks = 1;
+    /* policy (issue 16): "moving" = 8 plunge / 4 pitch counts within 25 ms; a hand bringing
+     * the wing to rest creeps a few counts after the pitch stopped, and must not trip */
+    p->innov.move_ticks = (uint32_t)(0.025f * tick_hz);
+    if (p->innov.move_ticks < 1) p->innov.move_ticks = 1;
     p->exc.tick_hz = tick_hz;
     p->exc.max_amplitude_rad = rig->excite_max_amplitude_deg * DEG;
     p->ctl.blend_ticks = (uint16_t)(rig->gain_blend_s * tick_hz);
     p->gains.tick_hz = tick_hz;
     p->telemetry_decimation = (uint16_t)rig->telemetry_decimation_ticks;
     p->airspeed_max_m_s = rig->airspeed_max_m_s;
+    /* policy: a hold is both counts within +-5 counts of the hold's mean (50 um, 0.18 deg on
+     * nata-1997) for 0.2 s: a free wing at its slowest turning point stays in that band for a
+     * few ticks only; a hand, or a wing at rest, for as long as it lasts; encoder noise of one
+     * count rms leaves it once in ~10^6 samples. A released wing leaves it within ~3 ms of the
+     * release from 10 mm. A hold over 60 s cancels an arm on release (the operator walked away). */
+    p->hold_band_counts = 5;
+    p->hold_ticks = (uint32_t)(0.2f * tick_hz);
+    if (p->hold_ticks < 1) p->hold_ticks = 1;
+    p->release_timeout_ticks = (uint32_t)(60.0f * tick_hz);
+    /* policy: a release moves a count 4 or more over 8 ticks (0.5 counts/ms: 5 mm/s plunge,
+     * 0.018 deg/ms pitch at 1 kHz); a wing released from 2 mm at 16 m/s does so ~12 ms after
+     * the release, a hand easing the wing into place (0.35 mm/s at the end of the host build's
+     * pre-roll ramp) 15 times slower: that only restarts the hold */
+    p->release_counts = (int32_t)(4.0f * 1000.0f / tick_hz + 0.5f);
+    if (p->release_counts < 1) p->release_counts = 1;
     p->storage = storage;
     return 0;
 }
@@ -96,6 +121,8 @@ int app_init(app_state_t *s, const app_params_t *p, const gains_set_t *builtin)
     s->decimation = p->telemetry_decimation ? p->telemetry_decimation : 1;
     s->tlm_countdown = 0;
     s->obs_entry = -1;
+    s->release = APP_RELEASE_NONE;
+    s->release_refusal = SAFETY_REFUSE_NONE;
     int rc = GAINS_ERR_NO_VALID_SLOT;
     if (p->storage) rc = gains_load(&s->gains, &p->gains, p->storage);
     if (rc != GAINS_OK && builtin) rc = gains_install(&s->gains, &p->gains, builtin);
@@ -109,9 +136,10 @@ static bool gains_loaded(const app_state_t *s)
 
 typedef struct {
     safety_event_t event;
-    int event_ack;        /* index into out->acks of the arm/disarm, -1 none */
+    int event_ack;        /* index into out->acks of the arm/disarm/reset, -1 none */
     bool invalid;
     bool heartbeat;
+    bool release_request; /* an accepted ARM_ON_RELEASE */
 } cmd_summary_t;
 
 static void ack_fill(app_ack_t *a, const app_cmd_t *c, bool ok, app_nack_t reason, int32_t detail)
@@ -132,13 +160,30 @@ static void handle_cmd(app_state_t *s, const app_params_t *p, const app_cmd_t *c
     switch (c->kind) {
     case APP_CMD_ARM:
     case APP_CMD_DISARM:
+    case APP_CMD_RESET:
         if (sum->event != SAFETY_EV_NONE) {
             ack_fill(a, c, false, APP_NACK_BUSY, 0);
             break;
         }
-        sum->event = c->kind == APP_CMD_ARM ? SAFETY_EV_ARM : SAFETY_EV_DISARM;
+        sum->event = c->kind == APP_CMD_ARM ? SAFETY_EV_ARM : c->kind == APP_CMD_DISARM ? SAFETY_EV_DISARM : SAFETY_EV_RESET;
         sum->event_ack = ack_index; /* completed after safety_step */
         break;
+    case APP_CMD_ARM_ON_RELEASE: {
+        /* the guards that cannot change by a release are checked now, the rest at the release */
+        const gains_set_t *set = gains_active(&s->gains);
+        if (s->safety.mode != SAFETY_DISARMED) {
+            ack_fill(a, c, false, APP_NACK_NOT_DISARMED, 0);
+        } else if (!enc_healthy(&s->enc, &p->enc)) {
+            ack_fill(a, c, false, APP_NACK_ARM_REFUSED, SAFETY_REFUSE_ENC_UNHEALTHY);
+        } else if (!gains_loaded(s)) {
+            ack_fill(a, c, false, APP_NACK_ARM_REFUSED, SAFETY_REFUSE_NO_GAINS);
+        } else if (gains_set_find(set, s->airspeed_m_s) < 0) {
+            ack_fill(a, c, false, APP_NACK_ARM_REFUSED, SAFETY_REFUSE_AIRSPEED_UNCOVERED);
+        } else {
+            sum->release_request = true;
+        }
+        break;
+    }
     case APP_CMD_SET_AIRSPEED: {
         float v = c->arg.airspeed_m_s;
         if (!isfinite(v) || v < 0.0f || v > p->airspeed_max_m_s) {
@@ -228,6 +273,131 @@ static void handle_cmd(app_state_t *s, const app_params_t *p, const app_cmd_t *c
     if (!sum->invalid || a->ok) sum->heartbeat = true;
 }
 
+static uint32_t sat_inc_u32(uint32_t v) { return v == UINT32_MAX ? v : v + 1u; }
+
+/* The hold detector. Returns true when a count left the band around the hold's mean this tick
+ * fast, as a released wing does (it moved release_counts or more over the last
+ * APP_HOLD_HISTORY ticks); leaving it slowly is a hand moving the wing, and leaving it either
+ * way restarts the hold there. The reference is the running mean of the hold (capped at 256
+ * samples), not its first count, so encoder noise of a count or so does not end a hold. */
+static bool hold_step(app_state_t *s, const app_params_t *p, const int32_t counts[ENC_COUNT])
+{
+    bool in_band = s->hold_n > 0;
+    for (int i = 0; i < ENC_COUNT && in_band; i++) {
+        float d = (float)counts[i] - s->hold_mean[i];
+        if (!(fabsf(d) <= (float)p->hold_band_counts)) in_band = false;
+    }
+    bool fast = false;
+    const int32_t *old = s->hold_hist[s->hold_hist_i]; /* APP_HOLD_HISTORY ticks ago */
+    for (int i = 0; i < ENC_COUNT; i++) {
+        int32_t d = counts[i] - old[i];
+        if (d >= p->release_counts || -d >= p->release_counts) fast = true;
+    }
+    for (int i = 0; i < ENC_COUNT; i++) s->hold_hist[s->hold_hist_i][i] = counts[i];
+    s->hold_hist_i = (uint16_t)((s->hold_hist_i + 1u) % APP_HOLD_HISTORY);
+    if (in_band) {
+        s->hold_still = sat_inc_u32(s->hold_still);
+        if (s->hold_n < 256u) s->hold_n++;
+        for (int i = 0; i < ENC_COUNT; i++) s->hold_mean[i] += ((float)counts[i] - s->hold_mean[i]) / (float)s->hold_n;
+    } else {
+        for (int i = 0; i < ENC_COUNT; i++) s->hold_mean[i] = (float)counts[i];
+        s->hold_n = 1;
+        s->hold_still = 0;
+    }
+    return !in_band && fast;
+}
+
+static bool release_pending(const app_state_t *s)
+{
+    return s->release == APP_RELEASE_WAITING || s->release == APP_RELEASE_HELD;
+}
+
+static void release_cancel(app_state_t *s, app_release_t why)
+{
+    if (release_pending(s)) s->release = why;
+}
+
+/* Arm on release, before the safety step: a new request, the hold, the timeouts, and at the
+ * first motion after a hold an ARM event for this tick. Returns true when it raised the event. */
+static bool release_before_safety(app_state_t *s, const app_params_t *p, cmd_summary_t *sum, bool held,
+                                  bool released)
+{
+    if (sum->release_request) {
+        s->release = held ? APP_RELEASE_HELD : APP_RELEASE_WAITING;
+        s->release_refusal = SAFETY_REFUSE_NONE;
+        s->release_held_ticks = 0;
+        return false;
+    }
+    if (!release_pending(s)) return false;
+    if (s->safety.mode == SAFETY_ARMED) { /* armed by hand meanwhile */
+        s->release = APP_RELEASE_NONE;
+        return false;
+    }
+    if (sum->event == SAFETY_EV_DISARM || s->safety.mode != SAFETY_DISARMED) {
+        release_cancel(s, s->safety.mode == SAFETY_FAULT ? APP_RELEASE_CANCEL_FAULT : APP_RELEASE_CANCEL_DISARM);
+        return false;
+    }
+    if (s->safety.ticks_since_heartbeat > p->safety.heartbeat_timeout_ticks) {
+        release_cancel(s, APP_RELEASE_CANCEL_HEARTBEAT);
+        return false;
+    }
+    if (held) {
+        s->release = APP_RELEASE_HELD;
+        s->release_held_ticks = sat_inc_u32(s->release_held_ticks);
+        if (s->release_held_ticks > p->release_timeout_ticks) release_cancel(s, APP_RELEASE_CANCEL_TIMEOUT);
+        return false;
+    }
+    if (s->release == APP_RELEASE_HELD && released && sum->event == SAFETY_EV_NONE) {
+        sum->event = SAFETY_EV_ARM;
+        return true;
+    }
+    return false;
+}
+
+static void release_after_safety(app_state_t *s, bool auto_arm, const safety_out_t *so)
+{
+    if (auto_arm) {
+        if (so->event_accepted) {
+            s->release = APP_RELEASE_ARMED;
+        } else {
+            s->release = APP_RELEASE_CANCEL_REFUSED;
+            s->release_refusal = so->refusal;
+        }
+    } else if (so->mode == SAFETY_FAULT) {
+        release_cancel(s, APP_RELEASE_CANCEL_FAULT);
+    }
+}
+
+/* The observer's start (obs.h obs_start: measured positions, zero rates and lags) when it starts
+ * running (entering the schedule's coverage) and on every tick the wing is held while disarmed,
+ * so that at a release (arm on release) or an arm while held the predictor starts from the
+ * true held state instead of an estimate the hand corrupted; a free wing keeps its running
+ * estimate across an arm (it has tracked the motion with the flap the servo really applied).
+ * Armed, it is never re-seeded: a decayed wing still oscillating by a few counts looks
+ * "held" to the detector, and zeroing its rates there left it undamped (an LCO the size of
+ * the hold band, in the 16 m/s scenarios); a hand on an armed wing is left to the observer. */
+static void observer_update(app_state_t *s, const gains_set_t *set, int entry, const float y[GAINS_N_OUT],
+                            float beta_applied_rad, bool held)
+{
+    if (entry < 0) {
+        s->obs_entry = -1;
+        return;
+    }
+    const gains_entry_t *e = &set->entry[entry];
+    if (s->obs_entry < 0 || (held && s->safety.mode != SAFETY_ARMED)) (void)obs_start(&s->obs, e, y);
+    obs_step(&s->obs, e, y, beta_applied_rad);
+    s->obs_entry = (int16_t)entry;
+}
+
+/* The threshold of the first limit condition present (for a refusal's text), 0 none. */
+static float first_limit(const safety_params_t *p, uint32_t cond, float alpha_rad)
+{
+    if (cond & (1u << SAFETY_TRIP_STALL)) return alpha_rad < 0.0f ? -p->stall_neg_rad : p->stall_pos_rad;
+    if (cond & (1u << SAFETY_TRIP_PLUNGE_TRAVEL)) return p->plunge_travel_m - p->plunge_margin_m;
+    if (cond & (1u << SAFETY_TRIP_PITCH_TRAVEL)) return p->pitch_travel_rad - p->pitch_margin_rad;
+    return 0.0f;
+}
+
 int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_t *out)
 {
     int rc = 0;
@@ -239,9 +409,12 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     enc_out_t eo;
     enc_step(&s->enc, &p->enc, &ei, &eo);
     const float y[GAINS_N_OUT] = {eo.h_m, eo.alpha_rad};
+    const bool was_held = s->hold_still >= p->hold_ticks;
+    const bool moved = hold_step(s, p, eo.counts);
+    const bool held = s->hold_still >= p->hold_ticks;
 
     /* commands */
-    cmd_summary_t sum = {SAFETY_EV_NONE, -1, false, false};
+    cmd_summary_t sum = {SAFETY_EV_NONE, -1, false, false, false};
     uint16_t n = in->n_cmds;
     if (n > APP_MAX_CMDS_PER_TICK) {
         n = APP_MAX_CMDS_PER_TICK;
@@ -250,6 +423,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     if (!in->cmds) n = 0;
     for (uint16_t i = 0; i < n; i++) handle_cmd(s, p, &in->cmds[i], &out->acks[i], (int)i, &sum);
     out->n_acks = n;
+    const bool auto_arm = release_before_safety(s, p, &sum, held, was_held && moved);
 
     /* schedule and feedback from x^[k|k-1] */
     const gains_set_t *set = gains_active(&s->gains);
@@ -292,6 +466,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     };
     safety_out_t so;
     safety_step(&s->safety, &p->safety, &si, &so);
+    release_after_safety(s, auto_arm, &so);
     if (sum.event_ack >= 0 && !so.event_accepted) {
         app_ack_t *a = &out->acks[sum.event_ack];
         a->ok = false;
@@ -316,24 +491,36 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     out->beta_rad = vo.beta_rad;
 
     /* observer x^[k+1|k] with the applied command */
-    if (entry >= 0) {
-        if (s->obs_entry < 0) obs_init(&s->obs); /* re-entering coverage: old x^ is stale */
-        obs_step(&s->obs, &set->entry[entry], y, vo.beta_rad);
-        s->obs_entry = (int16_t)entry;
-    } else {
-        s->obs_entry = -1;
-    }
+    observer_update(s, set, entry, y, vo.beta_rad, held);
 
     /* acks echo the state after this tick */
     for (uint16_t i = 0; i < out->n_acks; i++) {
         app_ack_t *a = &out->acks[i];
         a->mode = s->safety.mode;
         a->trip = s->safety.trip;
+        a->cond_mask = so.cond_mask;
+        a->h_m = eo.h_m;
+        a->alpha_rad = eo.alpha_rad;
+        a->limit = first_limit(&p->safety, so.cond_mask, eo.alpha_rad);
         a->staged_count = s->gains.staged_count;
         memcpy(a->gains_hash, gains_active(&s->gains)->hash, GAINS_HASH_LEN);
         if (a->ok) s->cmds_ok++;
         else s->cmds_rejected++;
     }
+
+    uint32_t st = 0;
+    if (!si.enc_healthy) st |= 1u << APP_STATUS_ENC_UNHEALTHY;
+    if (!have_gains) st |= 1u << APP_STATUS_NO_GAINS;
+    if (entry < 0) st |= 1u << APP_STATUS_AIRSPEED_UNCOVERED;
+    if (vo.clamped) st |= 1u << APP_STATUS_SERVO_CLAMPED;
+    if (vo.rate_limited) st |= 1u << APP_STATUS_SERVO_RATE_LIMITED;
+    if (servo_at_neutral(&s->servo)) st |= 1u << APP_STATUS_SERVO_NEUTRAL;
+    if (s->exc.active) st |= 1u << APP_STATUS_EXC_ACTIVE;
+    if (co.blend_w < 1.0f) st |= 1u << APP_STATUS_BLENDING;
+    if (held) st |= 1u << APP_STATUS_WING_HELD;
+    if (release_pending(s)) st |= 1u << APP_STATUS_ARM_ON_RELEASE;
+    out->status_bits = st;
+    out->cond_mask = so.cond_mask;
 
     /* telemetry every `decimation` ticks */
     out->telemetry_ready = false;
@@ -363,16 +550,9 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
         t->entry = (int16_t)entry;
         t->mode = s->safety.mode;
         t->trip = s->safety.trip;
+        t->release = s->release;
+        t->release_refusal = s->release_refusal;
         t->cond_mask = so.cond_mask;
-        uint32_t st = 0;
-        if (!si.enc_healthy) st |= 1u << APP_STATUS_ENC_UNHEALTHY;
-        if (!have_gains) st |= 1u << APP_STATUS_NO_GAINS;
-        if (entry < 0) st |= 1u << APP_STATUS_AIRSPEED_UNCOVERED;
-        if (vo.clamped) st |= 1u << APP_STATUS_SERVO_CLAMPED;
-        if (vo.rate_limited) st |= 1u << APP_STATUS_SERVO_RATE_LIMITED;
-        if (servo_at_neutral(&s->servo)) st |= 1u << APP_STATUS_SERVO_NEUTRAL;
-        if (s->exc.active) st |= 1u << APP_STATUS_EXC_ACTIVE;
-        if (co.blend_w < 1.0f) st |= 1u << APP_STATUS_BLENDING;
         t->status_bits = st;
         t->overruns_total = s->safety.overruns_total;
         t->glitches_total = s->enc.glitch_total;

@@ -18,6 +18,7 @@
 #include "servo.h"
 
 #define APP_MAX_CMDS_PER_TICK 8
+#define APP_HOLD_HISTORY 8 /* ticks over which a release's speed is judged */
 
 typedef enum {
     APP_CMD_NONE = 0,
@@ -31,6 +32,8 @@ typedef enum {
     APP_CMD_COMMIT_GAINS,    /* validate + swap the staged set; only while disarmed */
     APP_CMD_SAVE_GAINS,      /* persist the active set to the A/B storage; only while disarmed */
     APP_CMD_HEARTBEAT,
+    APP_CMD_ARM_ON_RELEASE,  /* wait disarmed-but-ready; arm on the first tick the wing moves after a hold */
+    APP_CMD_RESET,           /* clear a latched fault once its condition is gone (no effect otherwise) */
     APP_CMD_COUNT
 } app_cmd_kind_t;
 extern const char app_cmd_names[APP_CMD_COUNT][CORE_NAME_LEN];
@@ -77,6 +80,9 @@ typedef struct {
     int32_t detail;
     safety_mode_t mode;             /* after this tick */
     safety_trip_t trip;
+    uint32_t cond_mask;             /* safety conditions present this tick (bit per safety_trip_t) */
+    float h_m, alpha_rad;           /* measured this tick: the values a refusal is about */
+    float limit;                    /* the threshold of the first limit condition present [m or rad], 0 none */
     uint16_t staged_count;          /* entries staged so far */
     uint8_t gains_hash[GAINS_HASH_LEN]; /* active set */
 } app_ack_t;
@@ -91,9 +97,30 @@ typedef enum {
     APP_STATUS_SERVO_NEUTRAL,
     APP_STATUS_EXC_ACTIVE,
     APP_STATUS_BLENDING,
+    APP_STATUS_WING_HELD,        /* both counters still for the hold time (a hand, or at rest) */
+    APP_STATUS_ARM_ON_RELEASE,   /* an arm-on-release is pending */
     APP_STATUS_COUNT
 } app_status_bit_t;
 extern const char app_status_names[APP_STATUS_COUNT][CORE_NAME_LEN];
+
+/* Arm on release (APP_CMD_ARM_ON_RELEASE): what the pending request is doing, or how the last
+ * one ended. The firmware arms itself on the first tick a count leaves the hold band after
+ * the wing was held (both counts within hold_band_counts for hold_ticks); a hold longer than
+ * release_timeout_ticks, a refused arm guard at the release, a lost heartbeat or a DISARM
+ * cancels it. */
+typedef enum {
+    APP_RELEASE_NONE = 0,        /* never requested */
+    APP_RELEASE_WAITING,         /* requested, the wing not held yet */
+    APP_RELEASE_HELD,            /* the wing is held: arms on its first motion */
+    APP_RELEASE_ARMED,           /* armed at the release (done) */
+    APP_RELEASE_CANCEL_TIMEOUT,  /* held longer than release_timeout_ticks */
+    APP_RELEASE_CANCEL_REFUSED,  /* the arm guard refused at the release (ack-less: see telemetry cond bits) */
+    APP_RELEASE_CANCEL_DISARM,   /* a DISARM arrived while waiting */
+    APP_RELEASE_CANCEL_HEARTBEAT,/* the ground station fell silent while waiting */
+    APP_RELEASE_CANCEL_FAULT,    /* a fault latched while waiting */
+    APP_RELEASE_COUNT
+} app_release_t;
+extern const char app_release_names[APP_RELEASE_COUNT][CORE_NAME_LEN];
 
 typedef struct {
     uint32_t tick;
@@ -113,6 +140,8 @@ typedef struct {
     int16_t entry;                      /* schedule entry in use, -1 none */
     safety_mode_t mode;
     safety_trip_t trip;                 /* latched reason in FAULT */
+    app_release_t release;              /* arm on release: pending state or how the last ended */
+    safety_refusal_t release_refusal;   /* APP_RELEASE_CANCEL_REFUSED: why */
     uint32_t cond_mask;                 /* safety conditions present, bit per safety_trip_t */
     uint32_t status_bits;               /* bit per app_status_bit_t */
     uint32_t overruns_total;
@@ -134,6 +163,11 @@ typedef struct {
     gains_params_t gains;
     uint16_t telemetry_decimation;     /* initial N */
     float airspeed_max_m_s;            /* SET_AIRSPEED accepts 0 .. this */
+    int32_t hold_band_counts;          /* a hold: both counts within +- this of the hold's mean */
+    uint32_t hold_ticks;               /* ... for this many ticks */
+    uint32_t release_timeout_ticks;    /* arm on release: a longer hold cancels it */
+    int32_t release_counts;            /* a release leaves the band fast: a count moved this many
+                                        * over the last APP_HOLD_HISTORY ticks (slower: a hand) */
     const gains_storage_t *storage;    /* NULL = no persistence */
 } app_params_t;
 
@@ -149,6 +183,8 @@ typedef struct {
 typedef struct {
     float pulse_us;                    /* servo pulse to latch */
     float beta_rad;                    /* applied flap command */
+    uint32_t status_bits;              /* this tick's app_status_bit_t bits (telemetry: every N) */
+    uint32_t cond_mask;                /* this tick's safety conditions */
     bool telemetry_ready;              /* tlm holds a new frame */
     app_telemetry_t tlm;
     uint16_t n_acks;
@@ -170,6 +206,15 @@ typedef struct {
     uint16_t tlm_countdown;
     uint32_t cmds_ok, cmds_rejected;
     int16_t obs_entry;                 /* entry the observer last ran, -1 none */
+    /* hold detector: both counts within hold_band_counts of the hold's mean for hold_still ticks */
+    float hold_mean[ENC_COUNT];
+    uint32_t hold_n;                   /* samples in the mean (capped) */
+    int32_t hold_hist[APP_HOLD_HISTORY][ENC_COUNT]; /* the last counts, ring */
+    uint16_t hold_hist_i;
+    uint32_t hold_still;               /* saturating */
+    app_release_t release;
+    safety_refusal_t release_refusal;
+    uint32_t release_held_ticks;       /* ticks of the current hold while a release is pending */
 } app_state_t;
 
 /* The physical values of the rig the firmware needs, in the units of the rig model file

@@ -9,7 +9,8 @@ void innov_init(innov_state_t *s)
         s->mean_abs_counts[i] = 0.0f;
         s->idle_ticks[i] = 0;
         s->last_counts[i] = 0;
-        s->moved[i] = false;
+        s->move_ref[i] = 0;
+        s->move_age[i] = 0;
     }
     s->run_ticks = 0;
     s->primed = false;
@@ -24,7 +25,7 @@ int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, 
 {
     out->inconsistent = false;
     for (int i = 0; i < GAINS_N_OUT; i++) out->ratio[i] = 0.0f;
-    if (!(p->filter_gain > 0.0f && p->filter_gain <= 1.0f) || p->persist_ticks < 1) return -1;
+    if (!(p->filter_gain > 0.0f && p->filter_gain <= 1.0f) || p->persist_ticks < 1 || p->move_ticks < 1) return -1;
     for (int i = 0; i < GAINS_N_OUT; i++)
         if (!(p->thresh_counts[i] > 0.0f)) return -1;
 
@@ -40,24 +41,32 @@ int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, 
     }
     s->run_ticks = over ? sat_inc(s->run_ticks) : 0u;
 
-    int n_idle = 0;
-    bool candidate = false;
+    bool idle[GAINS_N_OUT], moving[GAINS_N_OUT];
     for (int i = 0; i < GAINS_N_OUT; i++) {
         bool same = s->primed && in->counts[i] == s->last_counts[i];
-        if (s->primed && !same) s->moved[i] = true;
         s->idle_ticks[i] = same ? sat_inc(s->idle_ticks[i]) : 0u;
         s->last_counts[i] = in->counts[i];
-        if (s->idle_ticks[i] >= p->persist_ticks) {
-            n_idle++;
-            if (s->moved[i]) candidate = true; /* it was alive since arming, then stopped */
+        idle[i] = s->idle_ticks[i] >= p->persist_ticks;
+        /* moving: the count went thresh_counts or more away from a reference within the last
+         * move_ticks (a creep of a few counts, as the wing settles in a hand, is not) */
+        float d = (float)(in->counts[i] - s->move_ref[i]);
+        if (!s->primed || fabsf(d) >= p->thresh_counts[i]) {
+            s->move_ref[i] = in->counts[i];
+            s->move_age[i] = s->primed ? 0u : p->move_ticks;
+        } else {
+            s->move_age[i] = sat_inc(s->move_age[i]);
         }
+        moving[i] = s->move_age[i] < p->move_ticks;
     }
     s->primed = true;
-    /* exactly one stopped counter: all still is a wing at rest or held (innov.h), which also
-     * restarts the innovation persistence, so that after a release from the hand (plunge moves
-     * at once, the pitch count only some ticks later) the hold's innovation is not counted */
-    bool stopped = candidate && n_idle < GAINS_N_OUT;
-    if (n_idle == GAINS_N_OUT) s->run_ticks = 0;
+    /* a stopped counter while the other moves; nothing moving is a wing at rest or held
+     * (innov.h), which also restarts the innovation persistence, so that after a release from
+     * the hand (plunge moves at once, the pitch count only some ticks later) the hold's
+     * innovation is not counted */
+    bool stopped = (idle[ENC_PLUNGE] && moving[ENC_PITCH]) || (idle[ENC_PITCH] && moving[ENC_PLUNGE]);
+    bool any_recent = false; /* some channel moved thresh_counts within persist_ticks */
+    for (int i = 0; i < GAINS_N_OUT; i++) any_recent = any_recent || s->move_age[i] < p->persist_ticks;
+    if (!any_recent) s->run_ticks = 0;
     out->inconsistent = s->run_ticks >= p->persist_ticks && stopped;
     return 0;
 }

@@ -5,6 +5,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "enc.h"
 #include "gains.h"
 
 /*
@@ -13,8 +14,14 @@
  *   run   <- run + 1 if m_i >= thresh_counts[i] on some channel, else 0; also 0 while every
  *            idle_i >= persist_ticks (a held wing: see below)
  *   idle_i<- idle_i + 1 if counts_i did not change since the previous tick, else 0
- *   inconsistent = run >= persist_ticks && idle_i >= persist_ticks on one channel that did
- *                  change at least once since arming, while the other's idle < persist_ticks
+ *   moving_i <- counts_i went thresh_counts[i] or more away from a reference count within the
+ *            last move_ticks (the reference moves on each time it does); run <- 0 while
+ *            no channel did so within persist_ticks (at rest, held, or settling in a hand)
+ *   inconsistent = run >= persist_ticks && idle_i >= persist_ticks on one channel, while the
+ *                  other is moving (still moving at the end of the window: a hand that stops
+ *                  the wing stops the pitch a little before the plunge's last counts, and
+ *                  that is not a dead encoder; a wing oscillating in plunge with its pitch
+ *                  counter dead keeps moving)
  *
  * Why both halves. The innovation alone cannot tell a frozen pitch counter from honest model
  * mismatch: with alpha frozen at 19 m/s the observer follows the frozen alpha (|e_alpha| < 2
@@ -24,13 +31,16 @@
  * stops both counters. A moving wing changes its counts every few ticks; a dead cable or a
  * stuck decoder does not. So the trip needs a sustained large innovation (the model says the
  * wing moves) and a counter that has not changed for the same time, while the other counter
- * did change: both counters still is a wing at rest or held by hand (operators arm before they
- * let go of the wing: the hand is a force the model lacks, |e_h| ~70 counts, both counts
- * frozen), so it never trips. Nor does a count that has not changed once since arming: the
- * hand that moves the wing to its release point while armed clamps the pitch exactly (host
- * build: plunge moves, pitch count constant for seconds, large innovation), which no check can
- * tell from a dead pitch encoder. Not detected therefore: both encoders dropping out at once,
- * and an encoder dead before arming (enc_healthy sees only glitches).
+ * did change: both counters still is a wing at rest or held by hand (the hand is a force the
+ * model lacks, |e_h| ~70 counts, both counts frozen), so it never trips; nor does a hand that
+ * pushes the wing (both counters move, however large the innovation). A counter dead before
+ * arming trips as soon as the other moves (a hand, a release, a gust) with the innovation the
+ * dead one causes. (Until issue 16 a count that had not changed once since arming never
+ * tripped, because the host build's kinematic hand clamped the pitch exactly while moving the
+ * plunge; the hand of experiment C in the host build is a force, so the pitch moves with it,
+ * as it does under a real hand.) Not detected: both encoders dropping out at once. The app
+ * also re-seeds the observer while the wing is held (app.c observer_update), so the
+ * innovation of a hold stays small.
  *
  * A counter frozen while the wing is truly at rest gives a small innovation and is not
  * detected: no sensor check can see it, and it is harmless, since the reading is right until
@@ -45,6 +55,7 @@ typedef struct {
     float thresh_counts[GAINS_N_OUT]; /* per channel, on the filtered |innovation| [counts] */
     float filter_gain;                /* 0 < g <= 1: 1 / (time constant in ticks) */
     uint32_t persist_ticks;           /* N, >= 1 */
+    uint32_t move_ticks;              /* "moving": thresh_counts covered within this many ticks, >= 1 */
 } innov_params_t;
 
 typedef struct {
@@ -52,8 +63,9 @@ typedef struct {
     uint32_t run_ticks;                 /* consecutive ticks with some filtered |e| over threshold */
     uint32_t idle_ticks[GAINS_N_OUT];   /* consecutive ticks with an unchanged count */
     int32_t last_counts[GAINS_N_OUT];
+    int32_t move_ref[GAINS_N_OUT];      /* reference count of the moving test */
+    uint32_t move_age[GAINS_N_OUT];     /* ticks since the count last went thresh away from it */
     bool primed;                        /* last_counts valid */
-    bool moved[GAINS_N_OUT];            /* the count changed at least once since innov_init */
 } innov_state_t;
 
 typedef struct {

@@ -33,13 +33,31 @@ static_assert(APP_STATUS_ENC_UNHEALTHY == WIRE(ERRBIT_ENC_UNHEALTHY) && APP_STAT
                   APP_STATUS_SERVO_CLAMPED == WIRE(ERRBIT_SERVO_CLAMPED) &&
                   APP_STATUS_SERVO_RATE_LIMITED == WIRE(ERRBIT_SERVO_RATE_LIMITED) &&
                   APP_STATUS_SERVO_NEUTRAL == WIRE(ERRBIT_SERVO_NEUTRAL) && APP_STATUS_EXC_ACTIVE == WIRE(ERRBIT_EXC_ACTIVE) &&
-                  APP_STATUS_BLENDING == WIRE(ERRBIT_BLENDING) && APP_STATUS_COUNT == WIRE(ERRBIT_STATUS_COUNT),
+                  APP_STATUS_BLENDING == WIRE(ERRBIT_BLENDING) && APP_STATUS_WING_HELD == WIRE(ERRBIT_WING_HELD) &&
+                  APP_STATUS_ARM_ON_RELEASE == WIRE(ERRBIT_ARM_ON_RELEASE) && APP_STATUS_COUNT == WIRE(ERRBIT_STATUS_COUNT),
               "status bits are the wire's error bits");
 static_assert(LINK_STATUS_SHIFT == 0 && LINK_COND_SHIFT == WIRE(ERRBIT_COND_FIRST) &&
                   LINK_BIT_TX_DROPPED == (1u << WIRE(ERRBIT_TX_DROPPED)),
               "error_bits layout is the wire's");
 static_assert(APP_STATUS_COUNT <= LINK_COND_SHIFT && LINK_COND_SHIFT + SAFETY_TRIP_COUNT <= WIRE(ERRBIT_TX_DROPPED),
               "error_bits fields do not overlap");
+static_assert(APP_RELEASE_NONE == WIRE(RELEASE_NONE) && APP_RELEASE_WAITING == WIRE(RELEASE_WAITING) &&
+                  APP_RELEASE_HELD == WIRE(RELEASE_HELD) && APP_RELEASE_ARMED == WIRE(RELEASE_ARMED) &&
+                  APP_RELEASE_CANCEL_TIMEOUT == WIRE(RELEASE_CANCELLED_HOLD_TIMEOUT) &&
+                  APP_RELEASE_CANCEL_REFUSED == WIRE(RELEASE_CANCELLED_REFUSED) &&
+                  APP_RELEASE_CANCEL_DISARM == WIRE(RELEASE_CANCELLED_DISARM) &&
+                  APP_RELEASE_CANCEL_HEARTBEAT == WIRE(RELEASE_CANCELLED_HEARTBEAT) &&
+                  APP_RELEASE_CANCEL_FAULT == WIRE(RELEASE_CANCELLED_FAULT) && APP_RELEASE_COUNT == 9,
+              "arm-on-release states are the wire's");
+#undef WIRE
+#define WIRE(name) AEROCTL_MSGS_ACK_T_##name
+static_assert(SAFETY_REFUSE_NONE == WIRE(REFUSE_NONE) && SAFETY_REFUSE_ENC_UNHEALTHY == WIRE(REFUSE_ENC_UNHEALTHY) &&
+                  SAFETY_REFUSE_NO_GAINS == WIRE(REFUSE_NO_GAINS) &&
+                  SAFETY_REFUSE_AIRSPEED_UNCOVERED == WIRE(REFUSE_AIRSPEED_UNCOVERED) &&
+                  SAFETY_REFUSE_SERVO_NOT_NEUTRAL == WIRE(REFUSE_SERVO_NOT_NEUTRAL) &&
+                  SAFETY_REFUSE_LIMIT_EXCEEDED == WIRE(REFUSE_LIMIT_EXCEEDED) &&
+                  SAFETY_REFUSE_IN_FAULT == WIRE(REFUSE_IN_FAULT) && SAFETY_REFUSE_COUNT == 7,
+              "safety refusals are the wire's");
 #undef WIRE
 
 void link_init(link_state_t *s)
@@ -141,6 +159,7 @@ static void on_command(link_state_t *s, const link_params_t *p, const app_state_
     app_cmd_t *c;
     switch (m->op) {
     case AEROCTL_MSGS_COMMAND_T_OP_ARM:
+    case AEROCTL_MSGS_COMMAND_T_OP_ARM_ON_RELEASE:
         if (memcmp(m->expect_gain_set_hash, gains_active(&app->gains)->hash, GAINS_HASH_LEN) != 0) {
             link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH);
             break;
@@ -150,8 +169,9 @@ static void on_command(link_state_t *s, const link_params_t *p, const app_state_
             link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_RIG_MISMATCH);
             break;
         }
-        cmd_add(s, r, APP_CMD_ARM, seq);
+        cmd_add(s, r, m->op == AEROCTL_MSGS_COMMAND_T_OP_ARM ? APP_CMD_ARM : APP_CMD_ARM_ON_RELEASE, seq);
         break;
+    case AEROCTL_MSGS_COMMAND_T_OP_RESET: cmd_add(s, r, APP_CMD_RESET, seq); break;
     case AEROCTL_MSGS_COMMAND_T_OP_DISARM: cmd_add(s, r, APP_CMD_DISARM, seq); break;
     case AEROCTL_MSGS_COMMAND_T_OP_SELECT_AIRSPEED:
         c = cmd_add(s, r, APP_CMD_SET_AIRSPEED, seq);
@@ -386,6 +406,8 @@ static void queue_status(link_state_t *s, const link_params_t *p, const app_stat
     st->trip_reason = (int8_t)app->safety.trip;
     static_assert(sizeof st->rig_model_hash == sizeof p->rig_model_hash, "rig hash size");
     memcpy(st->rig_model_hash, p->rig_model_hash, sizeof st->rig_model_hash);
+    st->arm_on_release = (int8_t)app->release;
+    st->release_refusal = (int8_t)app->release_refusal;
     if (queue_frame(s, p, LINK_ACK_RESERVE) == 0) {
         s->counters.status_sent++;
     } else {
@@ -404,8 +426,7 @@ static uint32_t sum_errors(const proto_counters_t *c)
 void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, const app_params_t *ap,
              const app_out_t *out, uint32_t tick, uint64_t time_us)
 {
-    if (out->telemetry_ready)
-        s->last_error_bits = (out->tlm.status_bits << LINK_STATUS_SHIFT) | (out->tlm.cond_mask << LINK_COND_SHIFT);
+    s->last_error_bits = (out->status_bits << LINK_STATUS_SHIFT) | (out->cond_mask << LINK_COND_SHIFT);
     /* acks, in request order; only a full outbox drops one */
     for (uint16_t i = 0; i < s->n_req; i++) {
         const link_req_t *r = &s->req[i];
@@ -436,7 +457,14 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
         a->request_channel = (int8_t)r->channel_id;
         a->request_op = r->op;
         a->result = r->result;
-        if (r->app_index >= 0 && r->app_index < out->n_acks) a->result = link_ack_result(&out->acks[r->app_index]);
+        if (r->app_index >= 0 && r->app_index < out->n_acks) {
+            const app_ack_t *aa = &out->acks[r->app_index];
+            a->result = link_ack_result(aa);
+            if (aa->reason == APP_NACK_ARM_REFUSED) a->refusal = (int8_t)aa->detail;
+            a->y_plunge_m = aa->h_m;
+            a->y_pitch_rad = aa->alpha_rad;
+            a->limit_value = aa->limit;
+        }
         memcpy(a->active_gain_hash, gains_active(&app->gains)->hash, GAINS_HASH_LEN);
         a->active_entry_index = app->obs_entry;
         a->safety_state = state_code(app->safety.mode);

@@ -14,6 +14,13 @@ typedef struct {
 
 /* x^ = 0. */
 void obs_init(obs_state_t *s);
+/* The observer's start when control starts (arm, arm on release) and while the wing is held:
+ * x^ = the measured positions (the states C reads, each y_m / C[m][j] of the state j with
+ * the largest |C[m][j]|), every rate and aerodynamic lag zero, in both representations; the
+ * innovation is set to 0. A held wing is exactly this state (the hand stops it); at a
+ * release the predictor then starts from it instead of from an estimate the hand corrupted.
+ * Returns 0, or -1 for an unusable entry (s unchanged). */
+int obs_start(obs_state_t *s, const gains_entry_t *e, const float y[GAINS_N_OUT]);
 /* One predictor step with measurement y = [h_m, alpha_rad] and the flap command u_rad that was
  * actually applied this tick (after servo shaping), so x^ tracks what the plant really got. */
 int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[GAINS_N_OUT], float u_rad);

@@ -14,7 +14,7 @@ const char safety_trip_names[SAFETY_TRIP_COUNT][CORE_NAME_LEN] = {
 };
 static_assert(COUNT_OF(safety_trip_names) == SAFETY_TRIP_COUNT, "trip names");
 
-const char safety_event_names[SAFETY_EV_COUNT][CORE_NAME_LEN] = {"none", "arm", "disarm"};
+const char safety_event_names[SAFETY_EV_COUNT][CORE_NAME_LEN] = {"none", "arm", "disarm", "reset"};
 static_assert(COUNT_OF(safety_event_names) == SAFETY_EV_COUNT, "event names");
 
 const char safety_refusal_names[SAFETY_REFUSE_COUNT][CORE_NAME_LEN] = {
@@ -50,16 +50,19 @@ static const transition_t transitions[SAFETY_MODE_COUNT][SAFETY_EV_COUNT] = {
         [SAFETY_EV_NONE] = {SAFETY_DISARMED, GUARD_NONE},
         [SAFETY_EV_ARM] = {SAFETY_ARMED, GUARD_ARM},
         [SAFETY_EV_DISARM] = {SAFETY_DISARMED, GUARD_NONE},
+        [SAFETY_EV_RESET] = {SAFETY_DISARMED, GUARD_NONE},
     },
     [SAFETY_ARMED] = {
         [SAFETY_EV_NONE] = {SAFETY_ARMED, GUARD_NONE},
         [SAFETY_EV_ARM] = {SAFETY_ARMED, GUARD_NONE},
         [SAFETY_EV_DISARM] = {SAFETY_DISARMED, GUARD_NONE},
+        [SAFETY_EV_RESET] = {SAFETY_ARMED, GUARD_NONE},
     },
     [SAFETY_FAULT] = {
         [SAFETY_EV_NONE] = {SAFETY_FAULT, GUARD_NONE},
         [SAFETY_EV_ARM] = {SAFETY_FAULT, GUARD_REFUSE_FAULT},
         [SAFETY_EV_DISARM] = {SAFETY_DISARMED, GUARD_CLEAR},
+        [SAFETY_EV_RESET] = {SAFETY_DISARMED, GUARD_CLEAR},
     },
 };
 static_assert(COUNT_OF(transitions) == SAFETY_MODE_COUNT, "transition rows");

@@ -25,7 +25,9 @@ typedef enum {
 } safety_trip_t;
 extern const char safety_trip_names[SAFETY_TRIP_COUNT][CORE_NAME_LEN];
 
-typedef enum { SAFETY_EV_NONE = 0, SAFETY_EV_ARM, SAFETY_EV_DISARM, SAFETY_EV_COUNT } safety_event_t;
+/* RESET clears a latched fault (FAULT -> DISARMED once no stall/travel condition is present and
+ * the encoders are healthy, like DISARM); in DISARMED and ARMED it changes nothing. */
+typedef enum { SAFETY_EV_NONE = 0, SAFETY_EV_ARM, SAFETY_EV_DISARM, SAFETY_EV_RESET, SAFETY_EV_COUNT } safety_event_t;
 extern const char safety_event_names[SAFETY_EV_COUNT][CORE_NAME_LEN];
 
 /* Why an ARM (or a DISARM that clears a fault) was refused. */

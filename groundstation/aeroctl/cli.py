@@ -1,9 +1,15 @@
-"""The ``aeroctl`` command line: one sub-command per module in :mod:`aeroctl.verbs`."""
+"""The ``aeroctl`` command line: one sub-command per module in :mod:`aeroctl.verbs`.
+
+Start-up: ``aeroctl VERB ...`` imports only that verb's module (and every verb module imports
+numerical libraries only inside the function that computes), so a verb, its ``--help``
+included, starts in well under 0.3 s (``make bench`` measures ``aeroctl status --help``).
+``aeroctl``, ``aeroctl --help`` or an unknown verb load every verb to list them."""
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 
@@ -32,25 +38,61 @@ def build_parser(verb_names: tuple[str, ...] | None = None,
     sub = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
     sub.required = True
     if verb_names is None:
-        verb_names = tuple(m.name for m in sorted(pkgutil.iter_modules(verbs.__path__), key=lambda m: m.name)
-                           if not m.name.startswith("_"))
+        verb_names = all_verbs()
     for name in verb_names:
         importlib.import_module(f"{verbs.__name__}.{name}").register(sub)
     return parser
 
 
+def all_verbs() -> tuple[str, ...]:
+    """Every verb module's name (without importing any)."""
+    return tuple(m.name for m in sorted(pkgutil.iter_modules(verbs.__path__), key=lambda m: m.name)
+                 if not m.name.startswith("_"))
+
+
+def _requested_verb(argv: list[str], names: tuple[str, ...]) -> str | None:
+    """The verb of a command line (its first word, when it names one), else None."""
+    first = argv[0] if argv else None
+    return first if first in names else None
+
+
+def _quiet_broken_pipe() -> int:
+    """stdout's reader went away (``aeroctl status | head -1``): no traceback, and none at the
+    interpreter's final flush either; exit like a tool killed by SIGPIPE."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    return 141
+
+
 def main(argv: list[str] | None = None, verb_names: tuple[str, ...] | None = None,
          description: str | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
-    args = build_parser(verb_names, description).parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    names = all_verbs() if verb_names is None else verb_names
+    verb = _requested_verb(argv, names)
     try:
-        return int(args.func(args) or 0)
-    except UserError as exc:
-        sys.stderr.write(f"aeroctl {args.verb}: error: {exc}\n")
-        return exc.exit_code
-    except KeyboardInterrupt:
-        sys.stderr.write(f"aeroctl {args.verb}: interrupted\n")
-        return 130
+        args = build_parser((verb,) if verb else names, description).parse_args(argv)
+        try:
+            rc = int(args.func(args) or 0)
+            sys.stdout.flush()
+            return rc
+        except UserError as exc:
+            sys.stderr.write(f"aeroctl {args.verb}: error: {exc}\n")
+            return exc.exit_code
+        except KeyboardInterrupt:
+            sys.stderr.write(f"aeroctl {args.verb}: interrupted\n")
+            return 130
+    except BrokenPipeError:
+        return _quiet_broken_pipe()
+    except SystemExit:  # --help, --version, usage errors: their text is still in the buffer
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:
+            return _quiet_broken_pipe()
+        raise
 
 
 if __name__ == "__main__":

@@ -82,6 +82,12 @@ class Scenario:
     faults: dict = field(default_factory=dict)
     excite: list = field(default_factory=list)       # [{kind, t_s, duration_s, amplitude_rad, ...}]
     expect: dict = field(default_factory=dict)
+    # arming (the paper's experiments): None = arm on release (B: the firmware arms itself on
+    # the first tick the wing moves after the hold); a time [s] = a plain ARM then (A: > 0,
+    # into the free motion; C: <= 0, armed before a push or impulse)
+    arm_at_s: float | None = None
+    # hands pushing the wing (C): [{h_m, alpha_rad, at_s, for_s, ramp_s (0.3)}, ...]
+    push: list = field(default_factory=list)
 
     def validate(self) -> None:
         """Refuse a scenario that cannot run, with a message naming the field."""
@@ -116,6 +122,19 @@ class Scenario:
         if self.excite and self.open_loop:
             raise UserError(f"scenario {self.name}: excitation needs an armed run (the firmware "
                             "excites only while armed): give gains, e.g. a zero-feedback set")
+        if self.arm_at_s is not None:
+            if self.open_loop:
+                raise UserError(f"scenario {self.name}: arm_at_s and open_loop exclude each other")
+            if not (isinstance(self.arm_at_s, (int, float)) and -1.3 <= self.arm_at_s <= self.duration_s):
+                raise UserError(f"scenario {self.name}: arm_at_s must be in [-1.3, duration_s] s, got {self.arm_at_s!r}")
+        for p in self.push:
+            bad = set(p) - {"h_m", "alpha_rad", "at_s", "for_s", "ramp_s"}
+            if bad or "at_s" not in p or "for_s" not in p:
+                raise UserError(f"scenario {self.name}: push wants h_m, alpha_rad, at_s, for_s (ramp_s), got {sorted(p)}")
+            vals = [float(p.get(k, 0.0)) for k in ("h_m", "alpha_rad", "at_s", "for_s", "ramp_s")]
+            if not all(math.isfinite(v) for v in vals) or abs(vals[0]) > 0.04 or abs(vals[1]) > 0.4 \
+                    or vals[2] < -1.5 or vals[3] < 0 or not 0 <= float(p.get("ramp_s", 0.3)) <= 60:
+                raise UserError(f"scenario {self.name}: push out of range: {p}")
         unknown = set(self.faults) - {"glitch", "dropout", "gust", "impulse", "overrun", "gs_silent_at_s"}
         if unknown:
             raise UserError(f"scenario {self.name}: unknown fault kind(s) {sorted(unknown)}")
@@ -213,6 +232,11 @@ def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path) -> lis
                  "prbs": [int(e.get("bit_ticks", 0)), int(e.get("seed", 0))]}[e["kind"]]
         a += ["--excite", ":".join([e["kind"]] + [repr(float(e[k])) for k in ("t_s", "duration_s", "amplitude_rad")]
                                    + [repr(x) for x in extra])]
+    if sc.arm_at_s is not None:
+        a += ["--arm-at", repr(float(sc.arm_at_s))]
+    for p in sc.push:
+        a += ["--push", f"h={float(p.get('h_m', 0.0))!r},alpha={float(p.get('alpha_rad', 0.0))!r},"
+              f"at={float(p['at_s'])!r},for={float(p['for_s'])!r},ramp={float(p.get('ramp_s', 0.3))!r}"]
     if "gs_silent_at_s" in f:
         a += ["--gs-silent-at", repr(float(f["gs_silent_at_s"]))]
     return a

@@ -46,7 +46,7 @@ ELFS = {"float": BUILD_DIR / "stm32f4" / "firmware.elf", "fixed": BUILD_DIR / "s
 PLANT_SERVER = BUILD_DIR / "host" / "plant_server"
 KEY_RECORD_MAGIC = 0x3159454B         # "KEY1"
 HIL_DECIMATION = 10                   # main.c HIL_TELEMETRY_DECIMATION
-PREROLL_S = 0.5                       # the host runner's default pre-roll
+PREROLL_S = 1.5                       # the host runner's default pre-roll (main_sim.c)
 QEMU_EXIT = {0: "ok", 1: "self-test or test command failed", 2: "firmware fatal error",
              3: "HardFault", 124: "timed out"}
 SERVER_EXIT = {1: "usage", 2: "setup", 3: "missing or late reply", 4: "tick mismatch", 5: "link I/O"}
@@ -153,6 +153,8 @@ def _refuse_unsupported(sc: Scenario) -> None:
         raise UserError(f"scenario {sc.name}: --target qemu runs no fault injection ({sorted(sc.faults)})")
     if any(sc.noise_counts):
         raise UserError(f"scenario {sc.name}: --target qemu has no encoder noise")
+    if sc.push:
+        raise UserError(f"scenario {sc.name}: --target qemu has no hand (--push): use the host target")
 
 
 def _kill_group(proc: subprocess.Popen) -> None:
@@ -213,7 +215,13 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
             hb = new_message("gs_heartbeat_t")
             op.add(k, "AEROCTL_GS_HEARTBEAT", hb)
         if gs is not None:
-            op.command(pre, _op("ARM"), expect_gain_set_hash=gs.set_hash())
+            # as the host runner (main_sim.c): ARM_ON_RELEASE a quarter into the pre-roll (the
+            # firmware arms itself at the release), or a plain ARM at --arm-at
+            if sc.arm_at_s is None and (sc.ic_h_m or sc.ic_alpha_rad):
+                op.command(pre // 4, _op("ARM_ON_RELEASE"), expect_gain_set_hash=gs.set_hash())
+            else:
+                t_arm = sc.arm_at_s if sc.arm_at_s is not None else 0.0
+                op.command(pre + int(round(t_arm * tick_hz)), _op("ARM"), expect_gain_set_hash=gs.set_hash())
         forged_seqs = []
         if forged:
             bad = Signer(os.urandom(32), start=1 << 40)

@@ -136,6 +136,11 @@ uint32_t plant_get_latched_flags(const plant_t *plant); /* OR of all flags since
 int plant_add_gust(plant_t *plant, double t0_s, double duration_s, double peak_mps);
 int plant_add_impulse(plant_t *plant, double t0_s, double duration_s, double force_n,
                       double moment_nm);
+/* Hand (experiment C, a person pushing the wing): from t0 a spring-damper hand (20x the rig's
+ * plunge and pitch springs, critically damped per axis) grips the wing where it is, pulls its
+ * target to (h_m, alpha_rad) along a half cosine over ramp_s, holds it there for hold_s, then
+ * lets go. A force, not a clamp: both axes keep answering the coupling, so both encoders move. */
+int plant_add_hand(plant_t *plant, double t0_s, double ramp_s, double hold_s, double h_m, double alpha_rad);
 
 /* Encoder faults (at most 8 per kind), by tick index k (counts sampled after step k):
  * glitch: jump_counts added to the channel for ticks [at_tick, at_tick + duration_ticks)

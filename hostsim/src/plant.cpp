@@ -51,6 +51,13 @@ constexpr double kDeg = M_PI / 180.0;
 struct Pulse {
     double t0_s, duration_s, a, b;
 };
+// A hand (plant_add_hand): grips at t0, pulls its spring target from the grip position to the
+// goal along a half cosine over ramp_s, holds it there until t0 + ramp_s + hold_s, lets go.
+struct Hand {
+    double t0_s, ramp_s, hold_s, goal[2];
+    bool gripped;
+    double grip[2];
+};
 struct Fault {
     int channel;
     uint64_t at_tick, duration_ticks;
@@ -107,6 +114,9 @@ struct plant {
     uint32_t flags = 0, latched_flags = 0;
     Pulse gusts[kMaxDisturbances]{}, impulses[kMaxDisturbances]{};
     int n_gusts = 0, n_impulses = 0;
+    Hand hands[kMaxDisturbances]{};
+    int n_hands = 0;
+    double hand_k[2] = {0.0, 0.0}, hand_c[2] = {0.0, 0.0};
     Fault glitches[kMaxFaults]{}, dropouts[kMaxFaults]{};
     int n_glitches = 0, n_dropouts = 0;
     uint16_t enc[2] = {0, 0};
@@ -122,6 +132,12 @@ struct plant {
         }
         n_cam = static_cast<int>(std::min<size_t>(rig.cam_poly.size(), 16));
         for (int i = 0; i < n_cam; ++i) cam[i] = rig.cam_poly[i];
+        // The hand: 20x the rig's own springs, critically damped on each axis alone (a firm
+        // grip, not a kinematic clamp: both axes still answer the aerodynamic and inertial
+        // coupling, as under a real hand).
+        hand_k[0] = 20.0 * rig.plunge_stiffness_n_per_m;
+        hand_k[1] = 20.0 * rig.pitch_stiffness_nm_per_rad;
+        for (int i = 0; i < 2; ++i) hand_c[i] = 2.0 * std::sqrt(hand_k[i] * ms[i][i]);
         servo_rate = rig.servo_rate_limit_rad_s;
         servo_lim = rig.servo_travel_deg * kDeg;
     }
@@ -208,6 +224,16 @@ struct plant {
             impulse(t, f_imp, m_imp);
             r[0] += f_imp;
             r[1] += m_imp;
+        }
+        for (int i = 0; i < n_hands; ++i) {
+            const Hand &hd = hands[i];
+            if (!hd.gripped || t >= hd.t0_s + hd.ramp_s + hd.hold_s) continue;
+            const double ph = hd.ramp_s > 0.0 ? std::min(1.0, (t - hd.t0_s) / hd.ramp_s) : 1.0;
+            const double w = 0.5 * (1.0 - std::cos(M_PI * std::max(0.0, ph)));
+            for (int j = 0; j < 2; ++j) {
+                const double target = hd.grip[j] + w * (hd.goal[j] - hd.grip[j]);
+                r[j] += hand_k[j] * (target - q[j]) - hand_c[j] * qd[j];
+            }
         }
         if (cfg.nonlinear_cam) {
             const double a = q[1];
@@ -427,6 +453,14 @@ struct plant {
     void step() {
         flags = 0;
         const uint64_t ns = static_cast<uint64_t>(cfg.substeps);
+        const double t_tick = static_cast<double>(tick) / cfg.tick_hz;
+        for (int i = 0; i < n_hands; ++i) {
+            if (!hands[i].gripped && t_tick >= hands[i].t0_s) {
+                hands[i].gripped = true;
+                hands[i].grip[0] = x(0);
+                hands[i].grip[1] = x(1);
+            }
+        }
         if (fc[0] > 0.0 || fc[1] > 0.0) {
             const Vec x0 = x;
             const Friction f0 = fr;
@@ -647,6 +681,15 @@ int plant_add_impulse(plant_t *p, double t0_s, double duration_s, double force_n
         return PLANT_ERR_ARG;
     if (p->n_impulses >= kMaxDisturbances) return PLANT_ERR_FULL;
     p->impulses[p->n_impulses++] = Pulse{t0_s, duration_s, force_n, moment_nm};
+    return PLANT_OK;
+}
+
+int plant_add_hand(plant_t *p, double t0_s, double ramp_s, double hold_s, double h_m, double alpha_rad) {
+    if (p == nullptr || !is_finite(t0_s) || !is_finite(ramp_s) || !is_finite(hold_s) || ramp_s < 0.0 ||
+        hold_s < 0.0 || !is_finite(h_m) || !is_finite(alpha_rad))
+        return PLANT_ERR_ARG;
+    if (p->n_hands >= kMaxDisturbances) return PLANT_ERR_FULL;
+    p->hands[p->n_hands++] = Hand{t0_s, ramp_s, hold_s, {h_m, alpha_rad}, false, {0.0, 0.0}};
     return PLANT_OK;
 }
 

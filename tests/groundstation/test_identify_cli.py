@@ -148,3 +148,34 @@ def test_a_run_folder_recorded_by_aeroctl_log_is_identified_like_the_run_file(ca
     assert abs(d["estimates"]["friction.plunge_coulomb_n"] - d2["estimates"]["friction.plunge_coulomb_n"]) < 0.01
     rc, _, err = cli(capsys, "identify", str(folder), "--model", str(model), "--truth")
     assert rc == 2 and "no true state" in err
+
+
+def test_a_host_build_log_with_a_jittery_firmware_clock_is_timed_by_the_tick(capsys, coulomb_run, tmp_path):
+    """The host build paced to the wall clock stamps telemetry with a PC clock that jitters
+    (time_us steps of 0.6-1.6 ms under load); the loop's samples are its ticks, so identify
+    must take the time from the tick and give the run file's estimate."""
+    import lcm
+    import numpy as np
+
+    from aeroctl.link import load_channels
+    from aeroctl.runfile import read_run
+
+    model, run = coulomb_run
+    r = read_run(run)
+    tlm = load_channels().get("AEROCTL_TELEMETRY").msg_class
+    folder = tmp_path / "host-run"
+    folder.mkdir()
+    log = lcm.EventLog(str(folder / "lcm.log"), "w", overwrite=True)
+    rng = np.random.default_rng(1)
+    t_fw = 0.0
+    for k, (h, a) in enumerate(zip(r["y_h_m"], r["y_alpha_rad"])):
+        t_fw += 1e-3 * float(rng.uniform(0.6, 1.6))
+        m = tlm()
+        m.tick, m.time_us, m.y_plunge_m, m.y_pitch_rad = k + 1, int(t_fw * 1e6), h, a
+        log.write_event(int(t_fw * 1e6), "AEROCTL_TELEMETRY", m.encode())
+    log.close()
+    rc, out, err = cli(capsys, "identify", str(folder), "--model", str(model), "--json")
+    assert rc == 0, err
+    rc2, out2, _ = cli(capsys, "identify", str(run), "--model", str(model), "--json")
+    d, d2 = json.loads(out), json.loads(out2)
+    assert abs(d["estimates"]["friction.plunge_coulomb_n"] - d2["estimates"]["friction.plunge_coulomb_n"]) < 0.01

@@ -57,6 +57,7 @@ def run_fake_firmware(reply, ticks, extra_args=(), timeout_ms=3000):
             stderr=subprocess.PIPE,
             text=True,
         )
+        lsock.settimeout(60)  # a server that died before connecting must not hang the run
         conn, _ = lsock.accept()
         conn.settimeout(10)
         conn.sendall(actuator_frame(-1, 1500.0))  # ready
@@ -146,6 +147,7 @@ def test_server_waits_for_the_ready_frame():
             stderr=subprocess.PIPE,
             text=True,
         )
+        lsock.settimeout(60)  # a server that died before connecting must not hang the run
         conn, _ = lsock.accept()
         conn.sendall(actuator_frame(0, 1500.0))
         _, err = proc.communicate(timeout=30)

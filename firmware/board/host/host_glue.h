@@ -24,4 +24,13 @@ board_host_io_t host_plant_io(plant_t *plant);
  * board configuration from the rig: firmware/board/board_rig.h (every board). */
 
 
+/* A hand push (experiment C): --push h=M,alpha=RAD|alpha_deg=DEG,at=S,for=S[,ramp=S]: from time
+ * `at` the hand pulls the wing to (h, alpha) over `ramp` (default 0.3 s), holds it for `for`
+ * seconds, lets go (plant_add_hand). Unknown keys, a missing at/for, non-finite values,
+ * |h| > 0.04 m or |alpha| > 0.4 rad are host_die'd naming the flag. */
+typedef struct {
+    double h_m, alpha_rad, at_s, for_s, ramp_s;
+} host_push_t;
+void host_push_parse(const char *flag, const char *text, host_push_t *push);
+
 #endif

@@ -36,7 +36,7 @@
 
 
 static const char *prog = "aeroctl-fw";
-enum { MAX_GUSTS = 16 };
+enum { MAX_GUSTS = 16, MAX_PUSHES = 16 };
 /* --flow-control: how long one link write waits for the reader before the core drops frames. */
 enum { FLOW_CONTROL_MS = 2000 };
 static volatile sig_atomic_t stop_requested;
@@ -133,6 +133,10 @@ static void usage(FILE *f)
             "  --duration S      stop after S simulated seconds (default: until SIGTERM)\n"
             "  --noise NH,NA     encoder noise std dev [counts] (0,0); --seed N (1)\n"
             "  --gust T0:DUR:PEAK_MPS  a 1-cosine gust from T0 s (firmware time) for DUR s, up to %d\n"
+            "  --push h=M,alpha=RAD,at=S,for=S[,ramp=S]  a hand pulls the wing to (h, alpha) from\n"
+            "                    firmware time S over ramp (0.3 s), holds it for `for` s, lets go (a force,\n"
+            "                    not a clamp; alpha_deg=DEG also works); repeatable\n"
+            "  --impulse T0:DUR:FORCE_N:MOMENT_NM  a rectangular force/moment pulse (firmware time)\n"
             "  --truth FILE      write the true plant h, alpha (CSV) with every telemetry frame's tick\n",
             prog, FLOW_CONTROL_MS, MAX_GUSTS);
 }
@@ -141,17 +145,19 @@ int main(int argc, char **argv)
 {
     host_set_prog(prog);
     const char *model = NULL, *rig_path = NULL, *key_path = NULL, *flash = NULL, *truth_path = NULL;
-    double noise[2] = {0, 0}, seed = 1, gust[MAX_GUSTS][3];
-    int n_gust = 0;
+    double noise[2] = {0, 0}, seed = 1, gust[MAX_GUSTS][3], impulse[MAX_PUSHES][4];
+    int n_gust = 0, n_push = 0, n_impulse = 0;
+    host_push_t push[MAX_PUSHES];
     int use_stdio = 0, realtime = 0, cam = 0, flow_control = 0;
     double tick_hz = 1000, speed = 0, ic_h = 0, ic_a = 0, release_at = 1.0, servo_hz = 0, duration = 0;
-    enum { O_MODEL = 256, O_RIG, O_KEY, O_STDIO, O_RT, O_FLASH, O_TICK, O_SPEED, O_IC, O_REL, O_CAM, O_SERVO, O_DUR, O_NOISE, O_SEED, O_GUST, O_TRUTH, O_FLOW, O_HELP };
+    enum { O_MODEL = 256, O_RIG, O_KEY, O_STDIO, O_RT, O_FLASH, O_TICK, O_SPEED, O_IC, O_REL, O_CAM, O_SERVO, O_DUR, O_NOISE, O_SEED, O_GUST, O_TRUTH, O_FLOW, O_HELP, O_PUSH, O_IMPULSE };
     static const struct option lo[] = {
         {"model", 1, 0, O_MODEL}, {"rig", 1, 0, O_RIG}, {"key-file", 1, 0, O_KEY}, {"stdio", 0, 0, O_STDIO},
         {"realtime", 0, 0, O_RT}, {"flash", 1, 0, O_FLASH}, {"tick-hz", 1, 0, O_TICK}, {"speed", 1, 0, O_SPEED},
         {"ic", 1, 0, O_IC}, {"release-at", 1, 0, O_REL}, {"cam", 1, 0, O_CAM}, {"servo-hz", 1, 0, O_SERVO},
         {"duration", 1, 0, O_DUR}, {"noise", 1, 0, O_NOISE}, {"seed", 1, 0, O_SEED}, {"gust", 1, 0, O_GUST},
-        {"truth", 1, 0, O_TRUTH}, {"flow-control", 0, 0, O_FLOW}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0}};
+        {"truth", 1, 0, O_TRUTH}, {"flow-control", 0, 0, O_FLOW}, {"help", 0, 0, O_HELP}, {"push", 1, 0, O_PUSH},
+        {"impulse", 1, 0, O_IMPULSE}, {0, 0, 0, 0}};
     int c;
     opterr = 0;
     while ((c = getopt_long(argc, argv, "", lo, NULL)) != -1) {
@@ -191,6 +197,18 @@ int main(int argc, char **argv)
             break;
         case O_TRUTH: truth_path = optarg; break;
         case O_FLOW: flow_control = 1; break;
+        case O_PUSH:
+            if (n_push == MAX_PUSHES) host_die("--push: at most %d", MAX_PUSHES);
+            host_push_parse("--push", optarg, &push[n_push++]);
+            break;
+        case O_IMPULSE:
+            if (n_impulse == MAX_PUSHES) host_die("--impulse: at most %d", MAX_PUSHES);
+            if (host_fields("--impulse", optarg, impulse[n_impulse], 4) != 4)
+                host_die("--impulse: want T0:DUR:FORCE_N:MOMENT_NM, got '%s'", optarg);
+            if (!(impulse[n_impulse][0] >= 0 && impulse[n_impulse][1] > 0))
+                host_die("--impulse: want T0 >= 0 s and DUR > 0 s, got '%s'", optarg);
+            n_impulse++;
+            break;
         case O_HELP: usage(stdout); return 0;
         default: host_die("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
         }
@@ -236,6 +254,12 @@ int main(int argc, char **argv)
     if (plant_set_airspeed_profile(plant, &t0, &u0, 1, PLANT_PROFILE_STEPS)) host_die("bad --speed");
     for (int i = 0; i < n_gust; i++)
         if (plant_add_gust(plant, gust[i][0], gust[i][1], gust[i][2])) host_die("--gust: refused by the plant");
+    for (int i = 0; i < n_push; i++)
+        if (plant_add_hand(plant, push[i].at_s, push[i].ramp_s, push[i].for_s, push[i].h_m, push[i].alpha_rad))
+            host_die("--push: refused by the plant");
+    for (int i = 0; i < n_impulse; i++)
+        if (plant_add_impulse(plant, impulse[i][0], impulse[i][1], impulse[i][2], impulse[i][3]))
+            host_die("--impulse: refused by the plant");
     /* The truth file: one line per telemetry frame, the plant state after the tick's step (the
      * state the frame's x^[k+1|k] estimates), flushed every second so a killed run keeps it. */
     FILE *truth = NULL;

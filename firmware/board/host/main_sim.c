@@ -95,6 +95,10 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
     for (int i = 0; i < o.n_impulse; i++)
         if (plant_add_impulse(plant, o.impulse[i].t0 - t_boot, o.impulse[i].dur, o.impulse[i].f, o.impulse[i].m))
             host_die("bad --impulse");
+    for (int i = 0; i < o.n_push; i++)
+        if (plant_add_hand(plant, o.push[i].at_s - t_boot, o.push[i].ramp_s, o.push[i].for_s, o.push[i].h_m,
+                           o.push[i].alpha_rad))
+            host_die("bad --push");
     for (int i = 0; i < o.n_glitch; i++) {
         long k = lround(o.glitch[i].t * o.tick_hz) + pre_ticks;
         if (k < 0 || plant_inject_encoder_glitch(plant, o.glitch[i].ch, (uint64_t)k, o.glitch[i].jump,

@@ -94,6 +94,10 @@ static void usage(FILE *f)
             "                      prints 'save: ok' on stdout when acked\n"
             "  --power-loss-after BYTES  from the save tick on (from boot without --save-at), cut power\n"
             "                      after BYTES bytes of gain-slot writes (erase = 1): exit status 75\n"
+            "  --push h=M,alpha=RAD,at=S,for=S[,ramp=S]  a hand pulls the wing to (h, alpha) from time S\n"
+            "                      over ramp (0.3 s), holds it `for` s, lets go (a force, not a clamp)\n"
+            "  --arm-at T          a plain ARM at time T (T <= 0: while the wing is held); default: with an\n"
+            "                      --ic, ARM_ON_RELEASE in the pre-roll (armed at the release), else ARM at 0\n"
             "  --boot-from-flash   upload nothing; print 'boot: rc=N NAME set=S entries=N hash=H crc32=C'\n"
             "                      for the set app_init loaded from --flash (--gains not needed)\n"
             "  --batch FILE        run every line of FILE ('-': stdin) as one scenario: the line's options\n"
@@ -111,7 +115,8 @@ void sim_opts_parse(int argc, char **argv, sim_opts_t *o, int batch)
     optind = 0; /* glibc: start a fresh scan (batch mode parses once per line) */
     o->duration_s = 10.0;
     o->tick_hz = 1000.0;
-    o->preroll_s = 0.5;
+    o->preroll_s = 1.5; /* the last 20 %, 0.3 s, is the hold an arm on release needs (0.2 s) */
+    o->arm_at_s = NAN;
     o->substeps = 1;
     o->friction = 1;
     o->stops = 1;
@@ -123,7 +128,7 @@ void sim_opts_parse(int argc, char **argv, sim_opts_t *o, int batch)
     enum { O_MODEL = 256, O_RIG, O_GAINS, O_OUT, O_DUR, O_SPEED, O_PROFILE, O_PSTEPS, O_IC, O_PREROLL,
            O_TICK, O_SUB, O_SERVO, O_CAM, O_FRIC, O_NOSTOP, O_NOISE, O_SEED, O_GLITCH, O_DROP,
            O_GUST, O_IMP, O_OVR, O_SILENT, O_FLASH, O_DEC, O_OPEN, O_HELP,
-           O_SAVE, O_PLOSS, O_BOOTFLASH, O_BATCH, O_NAME, O_EXCITE };
+           O_SAVE, O_PLOSS, O_BOOTFLASH, O_BATCH, O_NAME, O_EXCITE, O_PUSH, O_ARMAT };
     static const struct option lo[] = {
         {"model", 1, 0, O_MODEL}, {"rig", 1, 0, O_RIG}, {"gains", 1, 0, O_GAINS}, {"out", 1, 0, O_OUT},
         {"duration", 1, 0, O_DUR}, {"speed", 1, 0, O_SPEED}, {"profile", 1, 0, O_PROFILE},
@@ -136,6 +141,7 @@ void sim_opts_parse(int argc, char **argv, sim_opts_t *o, int batch)
         {"decimation", 1, 0, O_DEC}, {"open-loop", 0, 0, O_OPEN}, {"help", 0, 0, O_HELP},
         {"save-at", 1, 0, O_SAVE}, {"power-loss-after", 1, 0, O_PLOSS},
         {"boot-from-flash", 0, 0, O_BOOTFLASH}, {"batch", 1, 0, O_BATCH}, {"name", 1, 0, O_NAME},
+        {"push", 1, 0, O_PUSH}, {"arm-at", 1, 0, O_ARMAT},
         {"excite", 1, 0, O_EXCITE},
         {0, 0, 0, 0}};
     int c;
@@ -242,6 +248,11 @@ void sim_opts_parse(int argc, char **argv, sim_opts_t *o, int batch)
             break;
         }
         case O_BOOTFLASH: o->boot_from_flash = 1; break;
+        case O_PUSH:
+            if (o->n_push == 16) host_die("--push: at most 16");
+            host_push_parse("--push", optarg, &o->push[o->n_push++]);
+            break;
+        case O_ARMAT: o->arm_at_s = host_num("--arm-at", optarg); break;
         case O_BATCH: host_die("--batch: give it once, on the command line"); break;
         case O_NAME: o->name = optarg; break;
         case O_HELP: usage(stdout); exit(0);

@@ -5,6 +5,7 @@
 #include <stddef.h>
 
 #include "exc.h"
+#include "host_glue.h"
 
 #define SIM_MAX_FAULTS 16
 #define SIM_MAX_PROFILE 64
@@ -24,6 +25,9 @@ typedef struct {
     double save_at_s;         /* --save-at: SAVE_GAINS at this time (INFINITY: never) */
     long long power_loss_bytes; /* --power-loss-after: armed at the save tick (-1: never) */
     int boot_from_flash;      /* --boot-from-flash: no upload; report the gain set app_init loaded */
+    double arm_at_s;          /* --arm-at: plain ARM at this time (NAN: arm on release, or at 0 without an --ic) */
+    int n_push;
+    host_push_t push[16];
     int n_glitch, n_dropout, n_gust, n_impulse, n_overrun;
     struct { int ch; double t; int jump; long dur; } glitch[SIM_MAX_FAULTS];
     struct { int ch; double t; long dur; } dropout[SIM_MAX_FAULTS];

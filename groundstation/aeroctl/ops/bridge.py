@@ -26,6 +26,15 @@ The counter moves when the writer has written a frame, in the writer's thread, a
 taken from the queue is written before a heartbeat that is due: a heartbeat never overtakes
 a command whose counter it was computed from (it did: the firmware refused the command as a
 replay and the verb had to retry, about one status request in five in quick succession).
+
+A wrong key is reported loudly, once each, and counted: signed frames from the tools that the
+bridge's key does not verify (``unverified``: forwarded, the firmware judges them), and the
+firmware's own auth-failure counter rising while the bridge sends heartbeats
+(``firmware_auth_failures``: the firmware refuses what the bridge signs, so an armed firmware
+will trip on heartbeat). Bytes the device buffered before the bridge opened it (frames of a
+past moment: the firmware's outbox and the pty or UART queue fill while nobody reads) are
+discarded for the first 0.2 s after opening, not published as new (``discarded_stale_bytes``);
+commands are not forwarded before the drain ends either (the device is not "connected" yet).
 """
 
 from __future__ import annotations
@@ -43,6 +52,7 @@ from .client import DEFAULT_BAUD
 HEARTBEAT_PERIOD_S = 0.2
 HEARTBEAT_LAG_US = 2_000_000
 QUEUE_FRAMES = 64
+STALE_DRAIN_S = 0.2      # after opening the device, what arrives this long is a past moment
 MAX_AGE_S = 5.0          # a verified signed frame signed longer ago than this is not forwarded
 MAX_AHEAD_US = 60_000_000  # nor one signed more than 60 s in the future (it would lock the
                            # firmware's replay counter ahead of every tool's clock)
@@ -72,7 +82,12 @@ class Bridge:
         self._last_counter = 0
         self.stats = {"published": 0, "forwarded": 0, "heartbeats": 0, "dropped_queue_full": 0,
                       "dropped_disconnected": 0, "dropped_stale": 0, "dropped_future": 0, "write_errors": 0,
-                      "connects": 0, "disconnects": 0}
+                      "connects": 0, "disconnects": 0, "unverified": 0, "firmware_auth_failures": 0,
+                      "discarded_stale_bytes": 0}
+        self._said: set[str] = set()      # the wrong-key lines, said once each
+        self._auth_seen = None            # the firmware's auth-failure count last looked at
+        self._auth_check_at = 0.0
+        self._tlm_cls = self.table.get("AEROCTL_TELEMETRY").msg_class
         self._pub_lc = open_lcm(self.url)
         self._sub_lc = open_lcm(self.url)
         for ch in self.table:
@@ -85,6 +100,11 @@ class Bridge:
         c = body_counter(ch, data, self.key) if ch.signed and self.key is not None else None
         if c is not None and not self._fresh(channel, c):
             return
+        if ch.signed and self.key is not None and c is None:
+            self.stats["unverified"] += 1
+            self._say_once("unverified", f"forwarding {channel} frames whose signature this bridge's key "
+                           "does not verify (signed with another key than --key-file/$AEROCTL_KEY_FILE?): "
+                           "the firmware refuses them if the bridge has the rig's key; counted in unverified")
         self._enqueue((frame_from_body(ch, data), c))
 
     def _fresh(self, channel: str, counter: int) -> bool:
@@ -104,6 +124,31 @@ class Bridge:
             self._stale_note_at = time.monotonic() + 5.0
             self.log(f"not forwarding {channel}: {what}; counted in {kind}")
         return False
+
+    def _say_once(self, what: str, text: str) -> None:
+        if what not in self._said:
+            self._said.add(what)
+            self.log(text)
+
+    def _watch_auth(self, lcm_bytes: bytes) -> None:
+        """Twice a second: the firmware's auth-failure counter; a rise while this bridge sends
+        heartbeats means the firmware refuses what it signs."""
+        now = time.monotonic()
+        if now < self._auth_check_at:
+            return
+        self._auth_check_at = now + 0.5
+        try:
+            n = self._tlm_cls.decode(lcm_bytes).auth_failure_count
+        except (ValueError, KeyError):
+            return
+        before, self._auth_seen = self._auth_seen, n
+        if before is None or n <= before or self.signer is None:
+            return
+        self.stats["firmware_auth_failures"] += n - before
+        self._say_once("auth", f"the firmware refuses signed frames: its auth-failure count rose {before} -> {n} "
+                       "while this bridge sends heartbeats; the rig key differs from --key-file/"
+                       "$AEROCTL_KEY_FILE (an armed firmware trips on heartbeat); counted in "
+                       "firmware auth failures")
 
     def _enqueue(self, frame: tuple[bytes, int | None]) -> None:
         if self._ser is None:
@@ -172,6 +217,22 @@ class Bridge:
         except (serial.SerialException, OSError, ValueError):
             return None
 
+    def _drain_stale(self, ser, serial) -> int:
+        """Read and drop what arrives in the first STALE_DRAIN_S after opening: frames the
+        device (the kernel's pty queue, the firmware's 4 KiB outbox, a board's UART ring)
+        queued while nobody read them, telemetry of a past moment that must not be published
+        as new. Returns the bytes dropped."""
+        n = 0
+        end = time.monotonic() + STALE_DRAIN_S
+        try:
+            ser.reset_input_buffer()
+            while time.monotonic() < end and not self.stop.is_set():
+                n += len(ser.read(max(1, ser.in_waiting)))
+        except (serial.SerialException, OSError, ValueError):
+            pass  # the reader loop notices a dead device
+        self.dec._bulk = b""
+        return n
+
     def _reader(self) -> None:
         import serial
 
@@ -187,7 +248,14 @@ class Bridge:
                 self.stop.wait(self.reconnect_s)
                 continue
             waiting_said = False
+            stale = self._drain_stale(ser, serial)
+            if stale:
+                self.stats["discarded_stale_bytes"] += stale
+                self.log(f"discarded {stale} bytes {self.port} had buffered before the bridge opened it")
             self.stats["connects"] += 1
+            with self._ser_lock:
+                self._gen += 1
+                self._ser = ser
             if lost_at is None:
                 self.log(f"connected to {self.port}")
             else:
@@ -195,10 +263,6 @@ class Bridge:
                 self.log(f"reconnected to {self.port}: back after {time.monotonic() - lost_at:.1f} s; "
                          f"{n} command frame{'s' if n != 1 else ''} dropped while it was gone")
                 lost_at = None
-            self.dec._bulk = b""
-            with self._ser_lock:
-                self._gen += 1
-                self._ser = ser
             try:
                 while not self.stop.is_set():
                     data = ser.read(max(1, ser.in_waiting))
@@ -206,6 +270,8 @@ class Bridge:
                         for r in self.dec.feed_bulk(data):
                             self._pub_lc.publish(r.channel.name, r.lcm_bytes)
                             self.stats["published"] += 1
+                            if r.channel.name == "AEROCTL_TELEMETRY":
+                                self._watch_auth(r.lcm_bytes)
             except (serial.SerialException, OSError) as exc:
                 self.stats["disconnects"] += 1
                 lost_at = time.monotonic()
@@ -237,7 +303,8 @@ class Bridge:
                 f"{s['heartbeats']}, dropped (stale {s['dropped_stale']}, future {s['dropped_future']}, "
                 f"queue full {s['dropped_queue_full']}, disconnected "
                 f"{s['dropped_disconnected']}, write errors {s['write_errors']}), reconnects "
-                f"{max(0, s['connects'] - 1)}; link errors: {err}")
+                f"{max(0, s['connects'] - 1)}; unverified {s['unverified']}, firmware auth failures "
+                f"{s['firmware_auth_failures']}, discarded stale bytes {s['discarded_stale_bytes']}; link errors: {err}")
 
     def run(self, duration_s: float | None = None, stats_period_s: float = 10.0) -> None:
         threads = [threading.Thread(target=f, name=f"bridge-{f.__name__}", daemon=True)

@@ -8,7 +8,7 @@ import sys
 
 from .. import cli
 
-VERBS = ("airspeed", "arm", "bridge", "disarm", "excite", "keygen", "log", "plot", "save",
+VERBS = ("airspeed", "arm", "bridge", "disarm", "excite", "keygen", "log", "plot", "reset", "save",
          "status", "telemetry", "upload")
 
 

@@ -85,9 +85,19 @@ _HINTS = {
 
 
 def refusal_text(what: str, ack) -> str:
+    """One line: the real cause when the ack carries one (a refused arm, arm on release or
+    reset: ``stall condition present: pitch 14.1° > 13°``), else the result's meaning."""
+    from .names import refusal_cause, state_name
+
     r = ack_reason(ack.result)
-    return (f"{what} refused by the firmware: {r} ({_HINTS.get(r, '?')}); state "
-            f"{STATE_NAMES.get(ack.safety_state, ack.safety_state)}, active gains "
+    state = state_name(ack.safety_state)
+    cause = refusal_cause(ack)
+    if cause is None:
+        hint = _HINTS.get(r, "?")
+        if r == "bad_state":
+            hint = f"not allowed while {state}" + (" ('aeroctl reset' clears a fault)" if state == "fault" else "")
+        cause = f"{r} ({hint})"
+    return (f"{what} refused by the firmware: {cause}; state {state}, active gains "
             f"{bytes(ack.active_gain_hash).hex()[:16]}")
 
 
@@ -294,9 +304,13 @@ class Client:
 
 
 def status_dict(status, tlm=None) -> dict:
-    """A status_t (and optionally a telemetry_t for the counters) as plain JSON-able values."""
+    """A status_t (and optionally a telemetry_t for the counters) as plain JSON-able values,
+    every code by its name (aeroctl.ops.names)."""
+    from .names import error_bit_names, refusal_name, release_name, state_name, trip_name
+
+    flags, conds = error_bit_names(status.error_bits)
     d = {
-        "state": STATE_NAMES.get(status.safety_state, str(status.safety_state)),
+        "state": state_name(status.safety_state),
         "tick": status.tick,
         "uptime_s": status.uptime_us / 1e6,
         "fw_version": unpack_name(status.fw_version),
@@ -307,9 +321,16 @@ def status_dict(status, tlm=None) -> dict:
         "gain_entry_count": status.gain_entry_count,
         "tick_rate_hz": status.tick_rate_hz,
         "error_bits": status.error_bits & 0xFFFFFFFF,
-        "trip_reason": status.trip_reason,
+        "flags": flags,
+        "conditions": conds,
+        "trip_reason": trip_name(status.trip_reason),
+        "arm_on_release": release_name(getattr(status, "arm_on_release", 0)),
+        "release_refusal": (refusal_name(status.release_refusal) if getattr(status, "release_refusal", 0)
+                            else None),
         "rig_model_hash": bytes(status.rig_model_hash).hex(),
     }
+    if tlm is not None:
+        d["measured"] = {"h_m": tlm.y_plunge_m, "alpha_rad": tlm.y_pitch_rad}
     if tlm is not None:
         d["counters"] = {
             "frames_dropped": tlm.frames_dropped_count, "crc_errors": tlm.crc_error_count,

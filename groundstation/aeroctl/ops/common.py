@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from ..cliutil import number_type
+from ..cliutil import add_json_arg, number_type, print_json
 from ..errors import UserError
 from ..link import KEY_ENV, Signer, load_key
 from .bus import add_lcm_arg
@@ -39,6 +39,7 @@ def add_link_args(parser, signs: bool = True) -> None:
                         help="send again this many times on timeout (default 3)")
     parser.add_argument("--baud", type=baud_rate, default=DEFAULT_BAUD,
                         help=f"with --port on a real UART: its baud rate (default {DEFAULT_BAUD}, the board's)")
+    add_json_arg(parser)
 
 
 def signer_from_args(args, required: bool = True) -> Signer | None:
@@ -61,15 +62,36 @@ def command_t():
     return type(new_message("command_t"))
 
 
-def run_command(args, op_name: str, what: str, **fields):
-    """Send one command, wait for its ack, print a one-line result; return the ack."""
-    from .client import STATE_NAMES
+def ack_dict(what: str, ack, **extra) -> dict:
+    """An OK ack as JSON-able values, every code by its name."""
+    from .names import error_bit_names, state_name
 
+    flags, conds = error_bit_names(ack.error_bits)
+    d = {"request": what, "ok": True, "tick": ack.tick, "state": state_name(ack.safety_state),
+         "entry": ack.active_entry_index, "active_gain_hash": bytes(ack.active_gain_hash).hex(),
+         "flags": flags, "conditions": conds}
+    d.update(extra)
+    return d
+
+
+def report_ack(args, what: str, ack, note: str = "", **extra) -> None:
+    """Print an OK ack: one line, or the JSON of :func:`ack_dict` with --json."""
+    from .names import state_name
+
+    if getattr(args, "json", False):
+        print_json(ack_dict(what, ack, **extra))
+        return
+    print(f"{what}: ok; state {state_name(ack.safety_state)}, entry "
+          f"{ack.active_entry_index}, gains {bytes(ack.active_gain_hash).hex()[:16]}{note}")
+
+
+def run_command(args, op_name: str, what: str, report: bool = True, **fields):
+    """Send one command, wait for its ack, report it (:func:`report_ack`); return the ack."""
     client = open_client(args)
     try:
         ack = client.check(client.command(getattr(command_t(), op_name), what, **fields), what)
     finally:
         client.close()
-    print(f"{what}: ok; state {STATE_NAMES.get(ack.safety_state, ack.safety_state)}, entry "
-          f"{ack.active_entry_index}, gains {bytes(ack.active_gain_hash).hex()[:16]}")
+    if report:
+        report_ack(args, what, ack)
     return ack

@@ -98,9 +98,14 @@ def telemetry_row(m) -> tuple:
     return tuple(getattr(m, f) for f in TLM_FIELDS) + tuple(m.xhat) + (m.n_states,)
 
 
-def telemetry_columns(rows) -> dict[str, np.ndarray]:
+def telemetry_columns(rows, tick_hz: float | None = None) -> dict[str, np.ndarray]:
     """Telemetry -> named columns in the run-file/rrd vocabulary. ``rows`` is a list of
-    :func:`telemetry_row` tuples or a structured array from :class:`BatchDecoder`."""
+    :func:`telemetry_row` tuples or a structured array from :class:`BatchDecoder`.
+
+    ``t_s`` is the control tick over the tick rate (``status_t.tick_rate_hz``; 1000 Hz until a
+    status says otherwise): the samples of the loop, uniformly spaced. The firmware's own
+    clock (``time_us``, wall time on the host build, which a loaded PC makes jitter) is kept
+    as ``fw_time_s``."""
     if isinstance(rows, np.ndarray) and rows.dtype.names:
         c = {f: rows[f].astype(float) for f in TLM_FIELDS}
         xh = rows["xhat"].astype(float).reshape(len(rows), -1)
@@ -109,7 +114,8 @@ def telemetry_columns(rows) -> dict[str, np.ndarray]:
         c = {f: a[:, i] for i, f in enumerate(TLM_FIELDS)}
         xh = a[:, len(TLM_FIELDS):len(TLM_FIELDS) + N_XHAT]
     cols = {
-        "tick": c["tick"].astype(np.int64), "t_s": c["time_us"] / 1e6,
+        "tick": c["tick"].astype(np.int64), "t_s": c["tick"] / float(tick_hz or 1000.0),
+        "fw_time_s": c["time_us"] / 1e6,
         "y_h_m": c["y_plunge_m"], "y_alpha_rad": c["y_pitch_rad"],
         "flap_cmd_rad": c["flap_cmd_rad"], "flap_applied_rad": c["flap_applied_rad"],
         "servo_pulse_us": c["servo_pulse_us"], "safety_state": c["safety_state"],
@@ -271,7 +277,8 @@ class TelemetryLogger:
                 self.dropped_total += self.dropped_last - self.dropped_first
                 self.dropped_first = 0
             start = r
-        self.rrd.write_columns(telemetry_columns(rec))
+        hz = self.last_status.tick_rate_hz if self.last_status is not None else None
+        self.rrd.write_columns(telemetry_columns(rec, hz if hz and hz > 0 else None))
 
     def request_stop(self, *_):
         self._stop = True

@@ -47,11 +47,13 @@ def _from_lcm_log(path: Path) -> tuple[dict, dict]:
                 s = st.decode(ev.data)
                 meta["gain_set_name"] = unpack_name(s.gain_set_name)
                 meta["gain_set_hash"] = bytes(s.gain_set_hash).hex()
+                if s.tick_rate_hz > 0:
+                    meta["tick_rate_hz"] = float(s.tick_rate_hz)
     except (OSError, ValueError):
         pass  # a log cut short: keep what was read
     if not rows:
         raise UserError(f"{path}: no telemetry in the LCM log")
-    return telemetry_columns(tlm.decode(rows)), meta
+    return telemetry_columns(tlm.decode(rows), meta.get("tick_rate_hz")), meta
 
 
 def _from_rrd(path: Path) -> dict:

@@ -22,12 +22,15 @@ def run(args) -> int:
     from ..ops.client import Refused
     from ..ops.common import run_command
 
+    from ..ops.common import report_ack
     from ..policy import load_policy
 
     cap = load_policy()["airspeed_max_m_s"]
     if not 0 <= args.speed <= cap:
         raise UserError(f"airspeed must be in [0, {cap:g}] m/s (gains/policy.toml airspeed_max_m_s)")
-    ack = run_command(args, "OP_SELECT_AIRSPEED", f"airspeed {args.speed:g} m/s", airspeed_m_s=args.speed)
+    what = f"airspeed {args.speed:g} m/s"
+    ack = run_command(args, "OP_SELECT_AIRSPEED", what, report=False, airspeed_m_s=args.speed)
     if ack.active_entry_index < 0 and ack.safety_state != wire_const("status_t", "STATE_FAULT"):
         raise Refused(f"airspeed {args.speed:g} m/s is not covered by the active gain set")
+    report_ack(args, what, ack, airspeed_m_s=args.speed)
     return 0

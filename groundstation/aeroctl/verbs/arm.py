@@ -8,29 +8,45 @@ from ..ops.common import add_link_args
 
 def register(sub) -> None:
     p = sub.add_parser("arm", help="arm the controller (signed; the active gain set must match)",
-                       description="Arm. The firmware refuses unless its active gain set is the "
+                       description="Arm now (experiment A: at any time, also into a growing "
+                       "oscillation; C: before the wing is disturbed), or with --on-release "
+                       "(experiment B) let the firmware arm itself on the first tick the wing "
+                       "moves after a hold (both encoders still for 0.2 s; a hold over 60 s, a "
+                       "DISARM or a silent ground station cancels it, 'aeroctl status' says how). "
+                       "The firmware refuses unless its active gain set is the "
                        "one given (--gains FILE or --hash HEX), so nobody flies a set by mistake. "
                        "With --gains, the firmware also refuses a set designed for another rig "
                        "model than its own (rig_mismatch, exit 3). "
                        "If it acknowledges the arm but names another active set, this sends "
-                       "DISARM and exits 5. Exit 3 on a refusal, 4 without an answer.")
+                       "DISARM and exits 5. After the ack it watches the firmware for "
+                       f"{HEARTBEAT_CHECK_S:g} s: when the firmware refuses the bridge's heartbeats "
+                       "(a wrong key) it trips, and this exits 3 saying so. Exit 3 on a refusal "
+                       "(with its cause, e.g. 'stall condition present: pitch 14.1° > 13°'), 4 "
+                       "without an answer.")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--gains", metavar="FILE", help="gain-set file the firmware must be running")
     g.add_argument("--hash", metavar="HEX", help="its set hash (64 hex digits, as 'aeroctl status' shows)")
+    p.add_argument("--on-release", action="store_true",
+                   help="wait disarmed but ready; the firmware arms on the first motion after a hold")
     add_link_args(p)
     p.set_defaults(func=run)
 
 
-def arm_checked(client, h: bytes, rig: bytes = bytes(32)):
-    """ARM expecting set ``h`` (and, unless all zero, rig model ``rig``: the set's
-    ``[meta] model_sha256``); the ack, once it is OK and names ``h`` as active. An OK that
+# the firmware trips on heartbeat after 0.5 s of silence; watch a little longer
+HEARTBEAT_CHECK_S = 0.8
+
+
+def arm_checked(client, h: bytes, rig: bytes = bytes(32), on_release: bool = False):
+    """ARM (or ARM_ON_RELEASE) expecting set ``h`` (and, unless all zero, rig model ``rig``: the
+    set's ``[meta] model_sha256``); the ack, once it is OK and names ``h`` as active. An OK that
     names another set is disarmed at once and raised as WrongGainSet (exit 5)."""
     from ..ops.client import NoAnswer, Refused, WrongGainSet
     from ..ops.common import command_t
 
     cmd = command_t()
-    ack = client.check(client.command(cmd.OP_ARM, "arm", expect_gain_set_hash=h,
-                                      expect_rig_model_hash=rig), "arm")
+    what = "arm on release" if on_release else "arm"
+    op = cmd.OP_ARM_ON_RELEASE if on_release else cmd.OP_ARM
+    ack = client.check(client.command(op, what, expect_gain_set_hash=h, expect_rig_model_hash=rig), what)
     got = bytes(ack.active_gain_hash)
     if got == h:
         return ack
@@ -39,12 +55,32 @@ def arm_checked(client, h: bytes, rig: bytes = bytes(32)):
         disarm = "sent DISARM: disarmed"
     except (Refused, NoAnswer) as exc:
         disarm = f"sent DISARM, which failed ({exc}): disarm by hand"
-    raise WrongGainSet(f"arm: the firmware acknowledged the arm but reports gain set "
+    raise WrongGainSet(f"{what}: the firmware acknowledged the arm but reports gain set "
                        f"{got.hex()[:16]} active, not the expected {h.hex()[:16]}; {disarm}")
 
 
+def check_heartbeats_accepted(client, what: str, on_release: bool) -> None:
+    """After an accepted arm: the firmware must still be armed (or waiting for the release)
+    once its heartbeat timeout has passed; a heartbeat trip or cancel means it refuses the
+    heartbeats it gets (the bridge signs them with another key) and is raised as Refused."""
+    import time
+
+    from ..ops.client import Refused
+    from ..ops.names import release_name, state_name, trip_name
+
+    end = time.monotonic() + HEARTBEAT_CHECK_S
+    while (left := end - time.monotonic()) > 0:
+        client.ep.poll(min(left, 0.05))
+    st, _ = client.wait_status(client.timeout_s * (client.retries + 1), want_telemetry=False)
+    trip, rel = trip_name(st.trip_reason), release_name(getattr(st, "arm_on_release", 0))
+    if trip == "heartbeat" or rel == "cancelled_heartbeat":
+        raise Refused(f"{what}: accepted, then the firmware heard no valid heartbeat for 0.5 s and "
+                      f"{'cancelled the arm on release' if on_release else 'tripped'} (state "
+                      f"{state_name(st.safety_state)}): it refuses the heartbeats it gets; is "
+                      "'aeroctl bridge' running with this rig's key? (its log names refused frames)")
+
+
 def run(args) -> int:
-    from ..ops.client import STATE_NAMES
     from ..ops.common import open_client
 
     rig = bytes(32)
@@ -60,11 +96,16 @@ def run(args) -> int:
             h = b""
         if len(h) != 32:
             raise UserError("--hash must be 64 hex digits")
+    what = "arm on release" if args.on_release else "arm"
     client = open_client(args)
     try:
-        ack = arm_checked(client, h, rig)
+        ack = arm_checked(client, h, rig, args.on_release)
+        check_heartbeats_accepted(client, what, args.on_release)
     finally:
         client.close()
-    print(f"arm: ok; state {STATE_NAMES.get(ack.safety_state, ack.safety_state)}, entry "
-          f"{ack.active_entry_index}, gains {bytes(ack.active_gain_hash).hex()[:16]}")
+    from ..ops.common import report_ack
+
+    note = ("; waiting for the release: the firmware arms on the first motion after a hold"
+            if args.on_release else "")
+    report_ack(args, what, ack, note)
     return 0

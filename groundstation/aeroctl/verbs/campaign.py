@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..cliutil import add_json_arg, add_model_arg, finite_float, number_type, output_dir, print_json
+from ..cliutil import add_model_arg, finite_float, number_type, output_dir, print_json
 from ..errors import UserError
 from ..paths import BUILD_DIR, REPO_ROOT
 from .margin import add_ident_args
@@ -67,8 +67,7 @@ def register(sub) -> None:
     add_model_arg(p)
     add_ident_args(p)
     from ..ops.common import add_link_args
-    add_link_args(p)
-    add_json_arg(p)
+    add_link_args(p)  # with --json
     p.set_defaults(func=run)
 
 

@@ -56,8 +56,7 @@ def check_excitation(kind: str, amplitude_deg: float, f0: float, f1: float, bit_
 
 
 def run(args) -> int:
-    from ..ops.client import STATE_NAMES
-    from ..ops.common import command_t, open_client, run_command
+    from ..ops.common import command_t, open_client, report_ack, run_command
 
     if args.kind == "stop":
         run_command(args, "OP_EXCITE_STOP", "excitation stop")
@@ -79,6 +78,5 @@ def run(args) -> int:
                                           excite_f1_hz=args.f1, excite_duration_s=args.duration), what)
     finally:
         client.close()
-    print(f"{what}: ok; state {STATE_NAMES.get(ack.safety_state, ack.safety_state)}, entry "
-          f"{ack.active_entry_index}, gains {bytes(ack.active_gain_hash).hex()[:16]}")
+    report_ack(args, what, ack)
     return 0

@@ -5,8 +5,6 @@ from __future__ import annotations
 import sys
 
 from ..cliutil import add_json_arg, add_model_arg, finite_float, output_dir, print_json
-from ..flutter import plot_root_locus, progress_printer, sweep, validate_sweep
-from ..model import load_model
 from ..paths import BUILD_DIR
 
 
@@ -33,6 +31,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from ..flutter import plot_root_locus, progress_printer, sweep, validate_sweep
+    from ..model import load_model
+
     validate_sweep(args.umin, args.umax, args.step)
     rig = load_model(args.model)
     out = output_dir(args.out)

@@ -6,9 +6,11 @@ from ..cliutil import add_json_arg, add_model_arg, finite_float, print_json
 import sys
 
 from ..errors import UserError
-from ..ident_aero import MIN_AIRSPEED_MPS, identify_aero, load_io_record, record_airspeed
-from ..identify import DAMPING_MODELS, identify, load_record, write_fragment
-from ..model import load_model
+
+# aeroctl.identify.DAMPING_MODELS and aeroctl.ident_aero.MIN_AIRSPEED_MPS (those modules import
+# scipy: only run() loads them, so `aeroctl identify --help` starts fast; a test holds them equal)
+DAMPING_MODELS = ("auto", "viscous", "coulomb", "mixed")
+MIN_AIRSPEED_MPS = 0.5
 
 
 def register(sub) -> None:
@@ -51,6 +53,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from ..ident_aero import record_airspeed
+    from ..identify import identify, load_record, write_fragment
+    from ..model import load_model
+
     rig = load_model(args.model)
     U = args.airspeed if args.airspeed is not None else record_airspeed(args.run)
     if U is not None and not 0 <= U <= 60:
@@ -112,6 +118,8 @@ def run(args) -> int:
 def _run_aero(args, rig, U) -> int:
     """The aeroelastic modes of one record at airspeed (no model-file fragment: the aerodynamic
     damping is not a parameter of the structure)."""
+    from ..ident_aero import identify_aero, load_io_record
+
     if args.out:
         raise UserError("--out writes structural estimates; at airspeed there are none "
                         "(the modes are aeroelastic): drop --out, or give a zero-wind record")

@@ -7,7 +7,7 @@ import time
 
 from ..cliutil import add_json_arg, output_dir, print_json
 from ..paths import BUILD_DIR, GAIN_SETS_DIR
-from ..plots import plot_estimates, plot_responses
+from ..plots import plot_estimates, plot_experiment, plot_responses
 from ..rrd import write_run_rrd
 from ..simrun import PAPER_GAINS, Scenario, run_scenario
 
@@ -29,6 +29,14 @@ def showcase_scenarios() -> list[Scenario]:
                  ic_h_m=0.01, duration_s=20.0),
         Scenario(name="15mps-cam-controlled", gains=str(H20_GAINS), cam="nonlinear", speed_mps=15.0,
                  ic_h_m=0.01, duration_s=20.0),
+        # the paper's three experiments (groundstation/README.md): A, control switched on into
+        # the limit cycle; B is 16mps-controlled (armed by the release); C, armed at rest, then
+        # a hand pushes and holds the wing, lets go, and a kick
+        Scenario(name="15mps-cam-arm-into-lco", gains=str(H20_GAINS), cam="nonlinear", speed_mps=15.0,
+                 ic_h_m=0.01, duration_s=16.0, arm_at_s=8.0),
+        Scenario(name="16mps-armed-push-and-kick", gains=str(H20_GAINS), **dict(base, ic_h_m=0.0), arm_at_s=-0.5,
+                 push=[{"h_m": 0.01, "alpha_rad": 0.0175, "at_s": 1.0, "for_s": 2.0}],
+                 faults={"impulse": [{"t_s": 6.5, "duration_s": 0.02, "force_n": 20.0, "moment_nm": 0.0}]}),
     ]
 
 
@@ -37,8 +45,9 @@ def register(sub) -> None:
         "showcase", help="run the paper's showcase scenarios (what `make sim` runs)",
         description="Run the paper's scenarios on the firmware host build against hostsim: "
         "16 m/s from a 10 mm plunge release uncontrolled and controlled (u19p06-h20 gains), the "
-        "paper's own gain set from 5 mm and from 10 mm, and the nonlinear pitch cam's limit cycle with and without control. Prints a "
-        "summary table and where the rerun recordings and PNGs are.")
+        "paper's own gain set from 5 mm and from 10 mm, the nonlinear pitch cam's limit cycle with and without control, "
+        "and the paper's three experiments (A: control on into the limit cycle, B: armed by the release, C: armed "
+        "before a push and a kick), one figure each. Prints a summary table and where the rerun recordings and PNGs are.")
     p.add_argument("--out", metavar="DIR", default=str(BUILD_DIR / "showcase"),
                    help="output folder (default build/showcase)")
     add_json_arg(p)
@@ -70,6 +79,18 @@ def run(args) -> int:
     }
     for name, (rs, title) in figs.items():
         plot_responses(rs, out / name, title=title)
+    exps = {
+        "fig_exp_a_lco.png": (runs["15mps-cam-arm-into-lco"], (),
+                              "A: 15 m/s, nonlinear cam: control switched on at 8 s into the limit cycle"),
+        "fig_exp_b_release.png": (runs["16mps-controlled"], (),
+                                  "B: 16 m/s, 10 mm release: armed by the release (arm on release)"),
+        "fig_exp_c_push.png": (runs["16mps-armed-push-and-kick"],
+                               (("hand: push to 10 mm, 1°, hold", 1.0, 3.3), ("kick 20 N, 20 ms", 6.5, 6.52)),
+                               "C: 16 m/s, armed at rest; a hand pushes, holds, lets go; then a kick"),
+    }
+    for name, (r, dist, title) in exps.items():
+        plot_experiment(r, out / name, title=title, disturbances=dist)
+    figs.update({k: (None, v[2]) for k, v in exps.items()})
     wall = time.monotonic() - t0
     if args.json:
         print_json({"scenarios": results, "figures": [str(out / n) for n in figs], "wall_s": wall})

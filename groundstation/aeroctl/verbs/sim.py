@@ -35,6 +35,40 @@ def _ic(text: str) -> tuple[float, float]:
     return h, alpha
 
 
+def _keyvals(flag: str, text: str, keys: dict[str, str], required: tuple[str, ...]) -> dict:
+    """``k=v,k=v`` into ``{field: float}`` by ``keys`` (option key -> field); one-line errors."""
+    out: dict = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        key, sep, val = part.partition("=")
+        key = key.strip()
+        if not sep or key not in keys:
+            raise UserError(f"{flag}: want {','.join(k + '=...' for k in keys)}, got {part!r}")
+        try:
+            v = float(val)
+        except ValueError:
+            raise UserError(f"{flag}: {key}: not a number: {val!r}") from None
+        if not math.isfinite(v):
+            raise UserError(f"{flag}: {key} must be finite")
+        out[keys[key]] = math.radians(v) if key == "alpha_deg" else v
+    missing = [k for k in required if keys[k] not in out]
+    if missing:
+        raise UserError(f"{flag}: {', '.join(k + '=' for k in missing)} required")
+    return out
+
+
+def _push(text: str) -> dict:
+    return _keyvals("--push", text, {"h": "h_m", "alpha": "alpha_rad", "alpha_deg": "alpha_rad", "at": "at_s",
+                                     "for": "for_s", "ramp": "ramp_s"}, ("at", "for"))
+
+
+def _impulse(text: str) -> dict:
+    d = _keyvals("--impulse", text, {"at": "t_s", "for": "duration_s", "force": "force_n", "moment": "moment_nm"},
+                 ("at", "for"))
+    if d["duration_s"] <= 0:
+        raise UserError("--impulse: for= must be > 0 s")
+    return d
+
+
 def _profile(text: str) -> list:
     pts = []
     for part in filter(None, (p.strip() for p in text.split(","))):
@@ -87,6 +121,17 @@ def register(sub) -> None:
                    "chirp:AMP_DEG:F0:F1 (armed runs only; for the uncontrolled wing arm the "
                    "zero-feedback set, --gains gains/sets/openloop-1-13.toml)")
     p.add_argument("--noise", metavar="NH,NA", help="encoder noise std dev [counts] (default 0,0)")
+    p.add_argument("--arm-at", type=finite_float, metavar="T",
+                   help="experiment A/C: a plain ARM at time T [s] (T > 0: into the growing motion; T <= 0, "
+                   "down to -1.3: armed while the wing is still held, before a --push/--impulse). Default "
+                   "(experiment B): arm on release, the firmware arms itself on the first tick the wing "
+                   "moves after the hold")
+    p.add_argument("--push", action="append", default=[], metavar="h=M,alpha=RAD,at=S,for=S",
+                   help="experiment C: a hand pulls the wing to (h, alpha) from time at= over ramp= (0.3 s), "
+                   "holds it for= seconds, lets go (alpha_deg= also works; repeatable)")
+    p.add_argument("--impulse", action="append", default=[], metavar="at=S,for=S,force=N,moment=NM",
+                   help="experiment C: a rectangular force [N, plunge, + down] and moment [N m, + nose up] "
+                   "pulse (repeatable)")
     p.add_argument("--compare", action="store_true",
                    help="also run the same scenario open loop and plot both (the paper's figures)")
     p.add_argument("--cam", choices=("linear", "nonlinear"), help="pitch cam (default linear)")
@@ -124,6 +169,13 @@ def scenario_from_args(args) -> Scenario:
         sc.noise_counts = _noise(args.noise)
     if args.excite:
         sc.excite = [_excite(args.excite, sc)]
+    if args.arm_at is not None:
+        sc.arm_at_s = args.arm_at
+    if args.push:
+        sc.push = [_push(t) for t in args.push]
+    if args.impulse:
+        sc.faults = dict(sc.faults)
+        sc.faults["impulse"] = list(sc.faults.get("impulse", [])) + [_impulse(t) for t in args.impulse]
     for attr, val in (("cam", args.cam), ("friction", args.friction), ("duration_s", args.duration),
                       ("servo_hz", args.servo_hz), ("numeric", args.numeric), ("substeps", args.substeps)):
         if val is not None:
@@ -153,6 +205,7 @@ def simulate(sc: Scenario, out: Path, compare: bool = False, rrd: bool = True, t
         import copy
         twin = copy.copy(sc)
         twin.open_loop = True
+        twin.arm_at_s = None
         twin.name = sc.name + "-open-loop"
         # the twin on the same target as the controlled run (the ARM build in QEMU, or the host)
         ol_run, ol_res = (run_qemu_scenario(twin, out / "open-loop") if target == "qemu"

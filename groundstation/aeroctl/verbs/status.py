@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..cliutil import add_json_arg, print_json
+from ..cliutil import print_json
 from ..ops.common import add_link_args
 
 
@@ -12,7 +12,6 @@ def register(sub) -> None:
                        "wait for the periodic one) and show it with the error counters of the "
                        "latest telemetry frame.")
     add_link_args(p, signs=False)
-    add_json_arg(p)
     p.set_defaults(func=run)
 
 
@@ -29,14 +28,32 @@ def run(args) -> int:
     if args.json:
         print_json(d)
         return 0
-    print(f"state        {d['state']}" + (f" (trip reason {d['trip_reason']})" if d["trip_reason"] else ""))
-    print(f"gains        {d['gain_set_name'] or '-'} {d['gain_set_hash']}")
-    print(f"entry        {d['gain_entry_index']} of {d['gain_entry_count']}")
-    print(f"rig model    {d['rig_model_hash']}")
-    print(f"firmware     {d['fw_version']} protocol {d['protocol_version']}, "
-          f"tick {d['tick']} at {d['tick_rate_hz']:g} Hz, up {d['uptime_s']:.1f} s")
-    print(f"error bits   0x{d['error_bits']:08x}")
+    print_status(d)
+    return 0
+
+
+def print_status(d: dict) -> None:
+    """The status as a person reads it: names, never codes."""
+    import math
+
+    trip = d["trip_reason"]
+    print(f"state          {d['state']}" + (f" (trip: {trip})" if trip != "none" else ""))
+    print(f"trip reason    {trip}")
+    rel = d["arm_on_release"]
+    if rel != "none":
+        why = f" ({d['release_refusal'].replace('_', ' ')})" if d.get("release_refusal") else ""
+        print(f"arm on release {rel.replace('_', ' ')}{why}")
+    print(f"conditions     {', '.join(d['conditions']) or 'none'}")
+    print(f"flags          {', '.join(d['flags']) or 'none'}")
+    m = d.get("measured")
+    if m:
+        print(f"measured       plunge {m['h_m'] * 1e3:.2f} mm, pitch {math.degrees(m['alpha_rad']):.2f}°")
+    print(f"gains          {d['gain_set_name'] or '-'} {d['gain_set_hash']}")
+    print(f"entry          {d['gain_entry_index']} of {d['gain_entry_count']}")
+    print(f"rig model      {d['rig_model_hash']}")
+    t = d["tick"] / d["tick_rate_hz"] if d["tick_rate_hz"] else float("nan")
+    print(f"time           t = {t:.2f} s (tick {d['tick']} at {d['tick_rate_hz']:g} Hz), up {d['uptime_s']:.1f} s")
+    print(f"firmware       {d['fw_version']} protocol {d['protocol_version']}")
     c = d.get("counters")
     if c:
-        print("counters     " + ", ".join(f"{k} {v}" for k, v in c.items()))
-    return 0
+        print("counters       " + ", ".join(f"{k} {v}" for k, v in c.items()))

@@ -31,5 +31,11 @@ def run(args) -> int:
         ack = upload_gainset(client, gs)
     finally:
         client.close()
+    if args.json:
+        from ..ops.common import ack_dict
+        from ..cliutil import print_json
+
+        print_json(ack_dict("upload", ack, gain_set_name=gs.name, entries=len(gs.entries)))
+        return 0
     print(f"active gain set {gs.name} {bytes(ack.active_gain_hash).hex()}")
     return 0

@@ -4,6 +4,7 @@
 #include <stddef.h>
 #include <stdint.h>
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 #include <cmocka.h>
 
@@ -136,11 +137,13 @@ static void test_counts_frozen_against_the_model_trip_sensor_inconsistent_only_w
     /* held there by hand, both counts frozen: armed, but not a sensor fault */
     for (int j = 0; j < 400; j++) step_cmds(&hb, 1, 500, 200);
     assert_int_equal(O.tlm.mode, SAFETY_ARMED);
-    /* the pitch counter stays frozen (a dead cable keeps the last value) while the plunge count
-     * still changes: after P.innov.persist_ticks ticks the monitor trips */
+    /* the pitch counter stays frozen (a dead cable keeps the last value) while the plunge
+     * moves: after P.innov.persist_ticks ticks the monitor trips */
     uint32_t k = 0;
     while (O.tlm.mode == SAFETY_ARMED && k < 2000) {
-        step_cmds(&hb, 1, (uint16_t)(500 + (k & 1)), 200);
+        /* plunge moving (a triangle of +-20 counts), beyond the hold band */
+        int32_t tri = (int32_t)(k % 80);
+        step_cmds(&hb, 1, (uint16_t)(500 + (tri < 40 ? tri : 80 - tri)), 200);
         k++;
     }
     assert_int_equal(O.tlm.mode, SAFETY_FAULT);
@@ -267,6 +270,177 @@ static void test_glitch_while_disarmed_latches_fault_and_blocks_arming(void **st
     assert_true(cmd(APP_CMD_DISARM).ok);
 }
 
+
+static app_cmd_t hb_cmd(void)
+{
+    app_cmd_t c = {.kind = APP_CMD_HEARTBEAT};
+    return c;
+}
+
+/* Ticks with a heartbeat at counts (h, a). */
+static void hold_at(int n, uint16_t h, uint16_t a)
+{
+    app_cmd_t hb = hb_cmd();
+    for (int k = 0; k < n; k++) step_cmds(&hb, 1, h, a);
+}
+
+/* Moves the wing slowly (by hand) from the last counts to (h, a) along a straight line, at
+ * most 1 count per tick on either axis, so both counters change throughout the move. */
+static void move_to(uint16_t h, uint16_t a)
+{
+    app_cmd_t hb = hb_cmd();
+    const int h0 = last_h, a0 = last_a;
+    const int dh = (int)h - h0, da = (int)a - a0;
+    const int n = abs(dh) > abs(da) ? abs(dh) : abs(da);
+    for (int k = 1; k <= n; k++)
+        step_cmds(&hb, 1, (uint16_t)(h0 + dh * k / n), (uint16_t)(a0 + da * k / n));
+}
+
+static void ready_to_fly(void)
+{
+    tu_set(&S, 1);
+    boot(&S);
+    idle(200);
+    assert_true(airspeed(12.0f).ok);
+}
+
+static void test_arm_on_release_arms_on_the_first_tick_the_wing_moves_after_a_hold(void **st)
+{
+    (void)st;
+    ready_to_fly();
+    move_to(300, 0); /* the hand moves the wing: not a hold */
+    app_ack_t a = cmd(APP_CMD_ARM_ON_RELEASE);
+    assert_true(a.ok);
+    assert_int_equal(a.mode, SAFETY_DISARMED);
+    move_to(600, 20);
+    assert_int_equal(O.tlm.release, APP_RELEASE_WAITING);
+    assert_true(O.tlm.status_bits & (1u << APP_STATUS_ARM_ON_RELEASE));
+    hold_at((int)P.hold_ticks + 500, 600, 20); /* held: ready, still disarmed */
+    assert_int_equal(O.tlm.mode, SAFETY_DISARMED);
+    assert_int_equal(O.tlm.release, APP_RELEASE_HELD);
+    assert_true(O.tlm.status_bits & (1u << APP_STATUS_WING_HELD));
+    /* counts inside the band (noise) are still the hold */
+    for (int k = 0; k < 400; k++)
+        hold_at(1, (uint16_t)(600 + (k % 3 == 0 ? P.hold_band_counts - 1 : -1)), (uint16_t)(20 + (k & 1)));
+    assert_int_equal(O.tlm.mode, SAFETY_DISARMED);
+    assert_int_equal(O.tlm.release, APP_RELEASE_HELD);
+    /* released: the first tick a count leaves the band is the tick it arms */
+    app_cmd_t hb = hb_cmd();
+    step_cmds(&hb, 1, (uint16_t)(600 + P.hold_band_counts + 2), 20);
+    assert_int_equal(O.tlm.mode, SAFETY_ARMED);
+    assert_int_equal(O.tlm.release, APP_RELEASE_ARMED);
+    assert_false(O.tlm.status_bits & (1u << APP_STATUS_ARM_ON_RELEASE));
+    /* the observer started from the held wing: measured positions, zero rates */
+    assert_float_equal(O.tlm.xhat[0], 600.0f * P.enc.m_per_count, 2e-4f);
+}
+
+static void test_arm_on_release_a_hand_easing_the_wing_slowly_only_restarts_the_hold(void **st)
+{
+    (void)st;
+    ready_to_fly();
+    assert_true(cmd(APP_CMD_ARM_ON_RELEASE).ok);
+    hold_at((int)P.hold_ticks + 10, 0, 0);
+    assert_int_equal(O.tlm.release, APP_RELEASE_HELD);
+    /* 1 count every 10 ticks (0.1 counts/ms): out of the band after a while, never fast */
+    app_cmd_t hb = hb_cmd();
+    for (int k = 1; k <= 3000; k++) step_cmds(&hb, 1, (uint16_t)(k / 10), 0);
+    assert_int_equal(O.tlm.mode, SAFETY_DISARMED);
+    /* the wing comes to rest there, held again; then the real release */
+    hold_at((int)P.hold_ticks + 10, 300, 0);
+    assert_int_equal(O.tlm.release, APP_RELEASE_HELD);
+    step_cmds(&hb, 1, 303, 0);
+    step_cmds(&hb, 1, 308, 0);
+    assert_int_equal(O.tlm.mode, SAFETY_ARMED);
+}
+
+static void test_arm_on_release_a_hold_past_the_timeout_cancels_it(void **st)
+{
+    (void)st;
+    ready_to_fly();
+    P.release_timeout_ticks = 1000;
+    move_to(200, 0);
+    assert_true(cmd(APP_CMD_ARM_ON_RELEASE).ok);
+    hold_at((int)(P.hold_ticks + P.release_timeout_ticks) + 2, 200, 0);
+    assert_int_equal(O.tlm.release, APP_RELEASE_CANCEL_TIMEOUT);
+    move_to(400, 0);
+    assert_int_equal(O.tlm.mode, SAFETY_DISARMED);
+}
+
+static void test_arm_on_release_is_cancelled_by_silence_disarm_and_refused_guards(void **st)
+{
+    (void)st;
+    ready_to_fly();
+    assert_true(cmd(APP_CMD_ARM_ON_RELEASE).ok);
+    idle((int)P.safety.heartbeat_timeout_ticks + 2); /* no heartbeat */
+    assert_int_equal(O.tlm.release, APP_RELEASE_CANCEL_HEARTBEAT);
+    hold_at(10, 0, 0);
+    assert_true(cmd(APP_CMD_ARM_ON_RELEASE).ok);
+    assert_true(cmd(APP_CMD_DISARM).ok);
+    assert_int_equal(O.tlm.release, APP_RELEASE_CANCEL_DISARM);
+    /* an airspeed the set does not cover: refused at once, with the reason */
+    assert_true(airspeed(30.0f).ok);
+    app_ack_t a = cmd(APP_CMD_ARM_ON_RELEASE);
+    assert_false(a.ok);
+    assert_int_equal(a.reason, APP_NACK_ARM_REFUSED);
+    assert_int_equal(a.detail, SAFETY_REFUSE_AIRSPEED_UNCOVERED);
+}
+
+static void test_reset_clears_a_fault_only_once_its_condition_is_gone_and_names_it(void **st)
+{
+    (void)st;
+    ready_to_fly();
+    assert_true(cmd(APP_CMD_ARM).ok);
+    /* pitch past the +13 deg stall: 10000 counts/rev, 13 deg = 361 counts */
+    move_to(30, 400);
+    assert_int_equal(O.tlm.mode, SAFETY_FAULT);
+    assert_int_equal(O.tlm.trip, SAFETY_TRIP_STALL);
+    app_ack_t a = cmd(APP_CMD_RESET);
+    assert_false(a.ok);
+    assert_int_equal(a.detail, SAFETY_REFUSE_LIMIT_EXCEEDED);
+    assert_true(a.cond_mask & (1u << SAFETY_TRIP_STALL));
+    assert_float_equal(a.alpha_rad, 400.0f * P.enc.rad_per_count, 1e-5f);
+    assert_float_equal(a.limit, P.safety.stall_pos_rad, 1e-6f);
+    assert_int_equal(a.mode, SAFETY_FAULT);
+    /* the arm verb on a fault is refused as such, and so is an arm on release */
+    assert_int_equal(cmd(APP_CMD_ARM).detail, SAFETY_REFUSE_IN_FAULT);
+    assert_int_equal(cmd(APP_CMD_ARM_ON_RELEASE).reason, APP_NACK_NOT_DISARMED);
+    move_to(0, 0);
+    a = cmd(APP_CMD_RESET);
+    assert_true(a.ok);
+    assert_int_equal(a.mode, SAFETY_DISARMED);
+    assert_int_equal(a.trip, SAFETY_TRIP_NONE);
+    /* reset while disarmed or armed changes nothing */
+    assert_true(cmd(APP_CMD_RESET).ok);
+    assert_true(cmd(APP_CMD_ARM).ok);
+    a = cmd(APP_CMD_RESET);
+    assert_true(a.ok);
+    assert_int_equal(a.mode, SAFETY_ARMED);
+}
+
+static void test_a_hand_pushing_and_holding_an_armed_wing_never_trips_a_dead_encoder_does(void **st)
+{
+    (void)st;
+    ready_to_fly();
+    assert_true(cmd(APP_CMD_ARM).ok);
+    /* a hand pushes the armed wing (both counters move), holds it, lets it go back */
+    move_to(800, 60);
+    hold_at(3000, 800, 60);
+    move_to(0, 0);
+    hold_at(500, 0, 0);
+    assert_int_equal(O.tlm.mode, SAFETY_ARMED);
+    /* the pitch encoder dies (frozen at 100 counts) while the plunge moves */
+    move_to(40, 100);
+    uint32_t k = 0;
+    app_cmd_t hb = hb_cmd();
+    while (O.tlm.mode == SAFETY_ARMED && k < 4000) {
+        int32_t tri = (int32_t)(k % 80);
+        step_cmds(&hb, 1, (uint16_t)(40 + (tri < 40 ? tri : 80 - tri)), 100);
+        k++;
+    }
+    assert_int_equal(O.tlm.mode, SAFETY_FAULT);
+    assert_int_equal(O.tlm.trip, SAFETY_TRIP_SENSOR_INCONSISTENT);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -279,6 +453,12 @@ int main(void)
         cmocka_unit_test(test_telemetry_decimation_and_content),
         cmocka_unit_test(test_excitation_needs_armed_and_is_added_to_the_command),
         cmocka_unit_test(test_glitch_while_disarmed_latches_fault_and_blocks_arming),
+        cmocka_unit_test(test_arm_on_release_arms_on_the_first_tick_the_wing_moves_after_a_hold),
+        cmocka_unit_test(test_arm_on_release_a_hand_easing_the_wing_slowly_only_restarts_the_hold),
+        cmocka_unit_test(test_arm_on_release_a_hold_past_the_timeout_cancels_it),
+        cmocka_unit_test(test_arm_on_release_is_cancelled_by_silence_disarm_and_refused_guards),
+        cmocka_unit_test(test_reset_clears_a_fault_only_once_its_condition_is_gone_and_names_it),
+        cmocka_unit_test(test_a_hand_pushing_and_holding_an_armed_wing_never_trips_a_dead_encoder_does),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

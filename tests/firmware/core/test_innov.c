@@ -8,7 +8,7 @@
 
 #include "innov.h"
 
-static const innov_params_t P = {{8.0f, 4.0f}, 1.0f / 64.0f, 100};
+static const innov_params_t P = {{8.0f, 4.0f}, 1.0f / 64.0f, 100, 25};
 
 /* One quiet tick at counts next to run()'s start: both counters then count as alive. */
 static void prime(innov_state_t *s)
@@ -72,16 +72,16 @@ static void test_release_from_the_hand_restarts_the_persistence(void **st)
     /* released: plunge moves at once, the pitch count stays for a while */
     assert_int_equal(run(&s, 1, 70.0f, 0.0f, 5, 0), 0);
     assert_int_equal(run(&s, 98, 70.0f, 0.0f, 5, 0), 0);
-    assert_int_equal(run(&s, 1, 70.0f, 0.0f, 5, 0), 1); /* 100 ticks of run since the release */
+    /* 100 ticks of run since the plunge moved thresh_counts (8) from where the hand held it:
+     * the second tick of the second run (1000 + 2 * 5 against the held 1000) */
+    assert_int_equal(run(&s, 10, 70.0f, 0.0f, 5, 0), 3);
 }
 
-static void test_a_counter_that_never_moved_since_arming_never_flags(void **st)
+static void test_a_counter_dead_since_arming_flags_once_the_other_moves(void **st)
 {
     (void)st;
     innov_state_t s;
-    innov_init(&s); /* no prime: the pitch count stays at its first value (clamped by a hand) */
-    assert_int_equal(run(&s, 5000, 70.0f, 0.0f, 1, 0), 0);
-    prime(&s); /* ... until it moves once */
+    innov_init(&s); /* no prime: the pitch count stays at its first value (a dead encoder) */
     assert_true(run(&s, 5000, 70.0f, 0.0f, 1, 0) > 0);
 }
 
@@ -147,7 +147,8 @@ static void test_non_finite_innovation_counts_as_over(void **st)
     innov_init(&s);
     prime(&s);
     /* over from the first tick; the counters' idle count starts at the second (the first only
-     * primes last_counts), so 100 idle ticks at tick 101 */
+     * primes last_counts), so 100 idle ticks at tick 101 (the other counter moves 1 count a
+     * tick: it covers its threshold within the 25-tick window every few ticks) */
     assert_int_equal(run(&s, 1000, NAN, 0.0f, 1, 0), 101);
     innov_init(&s);
     prime(&s);
@@ -185,7 +186,7 @@ int main(void)
         cmocka_unit_test(test_large_innovation_with_moving_counters_never_flags),
         cmocka_unit_test(test_both_counters_stopped_is_a_held_wing_and_never_flags),
         cmocka_unit_test(test_release_from_the_hand_restarts_the_persistence),
-        cmocka_unit_test(test_a_counter_that_never_moved_since_arming_never_flags),
+        cmocka_unit_test(test_a_counter_dead_since_arming_flags_once_the_other_moves),
         cmocka_unit_test(test_stopped_counters_with_small_innovation_never_flag),
         cmocka_unit_test(test_pitch_channel_threshold_alone_is_enough),
         cmocka_unit_test(test_an_innovation_dip_restarts_the_persistence),

@@ -125,6 +125,8 @@ static void test_every_command_op_becomes_its_app_cmd(void **state)
         {AEROCTL_MSGS_COMMAND_T_OP_SET_DECIMATION, APP_CMD_SET_DECIMATION},
         {AEROCTL_MSGS_COMMAND_T_OP_SAVE_GAINS, APP_CMD_SAVE_GAINS},
         {AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS, APP_CMD_COMMIT_GAINS},
+        {AEROCTL_MSGS_COMMAND_T_OP_ARM_ON_RELEASE, APP_CMD_ARM_ON_RELEASE},
+        {AEROCTL_MSGS_COMMAND_T_OP_RESET, APP_CMD_RESET},
     };
     for (size_t i = 0; i < sizeof map / sizeof map[0]; i++) {
         proto_msg_t m = cmd_msg(map[i].op, (int32_t)(10 + i));
@@ -215,18 +217,43 @@ static void test_heartbeat_becomes_app_heartbeat_and_is_not_acked(void **state)
 static void test_arm_with_wrong_expected_hash_is_nacked_by_the_link(void **state)
 {
     fx_t *f = *state;
-    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_ARM, 5);
-    m.u.command.expect_gain_set_hash[0] = 0xAB; /* the app holds no set: hash is all zero */
+    const int8_t ops[] = {AEROCTL_MSGS_COMMAND_T_OP_ARM, AEROCTL_MSGS_COMMAND_T_OP_ARM_ON_RELEASE};
+    for (unsigned i = 0; i < 2; i++) {
+        proto_msg_t m = cmd_msg(ops[i], (int32_t)(5 + i));
+        m.u.command.expect_gain_set_hash[0] = 0xAB; /* the app holds no set: hash is all zero */
+        send_msg(f, &m);
+        app_in_t in = {0};
+        link_fill_in(&f->ls, &in);
+        assert_int_equal(in.n_cmds, 0);
+        tick(f);
+        proto_msg_t got[4];
+        assert_true(drain(f, got, 4) >= 1);
+        assert_int_equal(got[0].channel, PROTO_CH_ACK);
+        assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH);
+        assert_int_equal(link_counters(&f->ls)->refused_by_link, i + 1);
+    }
+}
+
+/* A refused arm's ack carries the refusal and, for a limit, the measured values and threshold. */
+static void test_refused_arm_ack_carries_the_refusal_and_the_measured_values(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_ARM, 8); /* no gains: hash all zero matches */
     send_msg(f, &m);
-    app_in_t in = {0};
-    link_fill_in(&f->ls, &in);
-    assert_int_equal(in.n_cmds, 0);
     tick(f);
     proto_msg_t got[4];
-    assert_true(drain(f, got, 4) >= 1);
-    assert_int_equal(got[0].channel, PROTO_CH_ACK);
-    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH);
-    assert_int_equal(link_counters(&f->ls)->refused_by_link, 1);
+    int k = drain(f, got, 4);
+    int acks = 0;
+    for (int j = 0; j < k; j++) {
+        if (got[j].channel != PROTO_CH_ACK) continue;
+        acks++;
+        assert_int_equal(got[j].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_NO_GAINS);
+        assert_int_equal(got[j].u.ack.refusal, AEROCTL_MSGS_ACK_T_REFUSE_NO_GAINS);
+        assert_true(got[j].u.ack.limit_value == 0.0f);
+        /* the error bits of this very tick (not of the last telemetry frame) */
+        assert_true(got[j].u.ack.error_bits & (1 << AEROCTL_MSGS_STATUS_T_ERRBIT_NO_GAINS));
+    }
+    assert_int_equal(acks, 1);
 }
 
 static void test_arm_for_another_rig_model_is_nacked_and_status_names_the_rig(void **state)
@@ -787,6 +814,7 @@ int main(void)
         cmocka_unit_test_setup(test_heartbeat_becomes_app_heartbeat_and_is_not_acked, setup),
         cmocka_unit_test_setup(test_arm_with_wrong_expected_hash_is_nacked_by_the_link, setup),
         cmocka_unit_test_setup(test_arm_for_another_rig_model_is_nacked_and_status_names_the_rig, setup),
+        cmocka_unit_test_setup(test_refused_arm_ack_carries_the_refusal_and_the_measured_values, setup),
         cmocka_unit_test_setup(test_status_request_test_end_and_select_entry, setup),
         cmocka_unit_test_setup(test_gain_upload_and_commit_make_the_set_active, setup),
         cmocka_unit_test_setup(test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted, setup),

@@ -69,6 +69,8 @@ static void expected(safety_mode_t mode, uint32_t cond, bool enc_healthy, int gu
     if (ev == SAFETY_EV_ARM && mode == SAFETY_DISARMED && guard == G_OK && clear_ok) *next = SAFETY_ARMED;
     if (ev == SAFETY_EV_DISARM && mode == SAFETY_ARMED) *next = SAFETY_DISARMED;
     if (ev == SAFETY_EV_DISARM && mode == SAFETY_FAULT && clear_ok) *next = SAFETY_DISARMED;
+    /* RESET: only clears a fault (like DISARM from FAULT); armed or disarmed it changes nothing */
+    if (ev == SAFETY_EV_RESET && mode == SAFETY_FAULT && clear_ok) *next = SAFETY_DISARMED;
 }
 
 static void test_every_mode_condition_event_and_guard_gives_the_specified_transition(void **st)

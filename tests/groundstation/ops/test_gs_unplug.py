@@ -91,7 +91,7 @@ def test_unplug_replug_under_bridge_and_logger(tmp_path):
         assert float(m.group(1)) >= UNPLUGGED_S and int(m.group(2)) >= 2, m.group(0)  # 2 tries of DISARM
 
         st = _status(net, key)  # answered again through the same bridge
-        assert st["state"] == "fault" and st["trip_reason"] == TRIP_HEARTBEAT, st
+        assert st["state"] == "fault" and st["trip_reason"] == "heartbeat", st
         assert st["gain_set_hash"] == load_gainset(HOLDS).set_hash().hex()
         time.sleep(1.0)
         assert lg.stop(timeout_s=60) == 0, lg.text()

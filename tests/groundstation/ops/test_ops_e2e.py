@@ -26,7 +26,7 @@ PAPER = REPO / "gains" / "sets" / "u19p06-h20.toml"
 SCHED = REPO / "gains" / "sets" / "schedule-1-37.toml"
 MODEL = REPO / "gains" / "models" / "nata-1997.toml"
 RIG = REPO / "build" / "gen" / "rig_config.txt"
-RELEASE_S = 6.0
+RELEASE_S = 12.0  # upload, airspeed and arm --on-release before it, on a loaded machine too
 AFTER_S = 8.0
 
 
@@ -42,6 +42,12 @@ lc = open_lcm(None)
 for _ in range({copies}):
     lc.publish(ch.name, body); time.sleep(0.3)
 """
+
+
+def _t(st: dict) -> float:
+    """Firmware time: its tick over its tick rate (the host build paced to a loaded PC's wall
+    clock falls behind it: uptime is wall time, the loop's time is the tick)."""
+    return st["tick"] / st["tick_rate_hz"]
 
 
 def _status(op) -> dict:
@@ -78,18 +84,21 @@ def test_e2e_upload_arm_log_decay(tmp_path):
         assert r.returncode == 0, r.stderr
         r = op.run("airspeed", "16")  # first: arming needs a covered airspeed
         assert r.returncode == 0, r.stderr
-        # Arm once the wing is released: armed while the hand still holds it, the encoders stand
-        # still against a model that says the wing must move, and the innovation monitor trips
-        # (sensor_inconsistent) as it should. The host build may run slower than the wall clock
-        # on a loaded machine: go by its ticks.
-        end = time.monotonic() + 300
-        while _status(op)["uptime_s"] < RELEASE_S + 0.05:
-            assert time.monotonic() < end, "firmware too slow to reach the release"
-            time.sleep(0.05)
-        r = op.run("arm", "--gains", PAPER)
+        # Experiment B (groundstation/README.md): arm on release, sent while the hand holds the
+        # wing; the firmware arms itself on the first tick the wing moves, however late or
+        # loaded this machine is. The host build may run slower than the wall clock: go by
+        # its ticks.
+        r = op.run("arm", "--on-release", "--gains", PAPER)
         assert r.returncode == 0, r.stderr
-        armed_at = _status(op)["uptime_s"]
-        assert armed_at < RELEASE_S + 4.0, f"armed only at firmware time {armed_at:.1f} s"
+        st = _status(op)
+        assert _t(st) < RELEASE_S, f"arm on release sent only at {_t(st):.1f} s"
+        assert st["state"] == "disarmed" and st["arm_on_release"] in ("waiting", "held"), st
+        end = time.monotonic() + 300
+        while (st := _status(op))["state"] != "armed":
+            assert time.monotonic() < end and st["state"] == "disarmed", st
+            time.sleep(0.1)
+        assert st["arm_on_release"] == "armed", st
+        armed_at = RELEASE_S
 
         # bad path: upload while armed is refused, the paper set stays active
         r = op.run("upload", "--gains", SCHED)
@@ -104,8 +113,8 @@ def test_e2e_upload_arm_log_decay(tmp_path):
         assert r.returncode == 0, r.stderr
 
         end = time.monotonic() + 300
-        while (st := _status(op))["uptime_s"] < RELEASE_S + AFTER_S:
-            assert time.monotonic() < end, f"firmware too slow: {st['uptime_s']:.1f} s simulated"
+        while _t(st := _status(op)) < RELEASE_S + AFTER_S:
+            assert time.monotonic() < end, f"firmware too slow: {_t(st):.1f} s simulated"
             time.sleep(0.5)
         assert lg.stop(timeout_s=120) == 0, lg.text()
     finally:
@@ -142,3 +151,5 @@ def test_e2e_upload_arm_log_decay(tmp_path):
     late = t > RELEASE_S + AFTER_S - 1.0
     assert late.any() and np.max(np.abs(h[late])) < 0.3 * 0.01, "motion did not decay"
     assert np.all(rec["safety_state"][t > armed_at + 0.1] == 1), "controller left the armed state"
+    first = t[rec["safety_state"] == 1].min()
+    assert RELEASE_S <= first < RELEASE_S + 0.05, f"armed at {first:.3f} s, released at {RELEASE_S} s"

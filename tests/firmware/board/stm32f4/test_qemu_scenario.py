@@ -37,7 +37,10 @@ def test_closed_loop_on_the_arm_elf_decays_and_ends_cleanly(closed):
     assert res["target"]["qemu_exit"] == 0 and res["target"]["test_end_acked"]
     assert res["verdict"] == "decayed" or res["verdict"] == "decaying", res
     assert res["tripped"] is None
-    assert np.all(run["safety_state"] == 1)  # armed from the release to the end
+    # armed by the release (arm on release: the first ticks the wing moves) to the end
+    armed = np.asarray(run["safety_state"]) == 1
+    first = int(np.argmax(armed))
+    assert armed[first:].all() and run["t_s"][first] < 0.02, run["t_s"][first]
     h = np.abs(run["h_m"])
     n = len(h)
     assert h[-n // 5:].max() < 0.3 * h[: n // 5].max()

@@ -1,0 +1,105 @@
+"""Names of the firmware's wire codes, from the LCM types' constants (protocol/*.lcm), and the
+operator's text for a refusal.
+
+Every code the firmware reports (safety state, trip reason, error bit, arm-on-release state,
+refusal) is a named constant of an LCM type, checked against the firmware's enums by
+``static_assert`` in ``firmware/core/link.c``; the names here are those constants, lower-cased
+without their prefix, so the ground station never shows a raw number.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+from ..link import wire_const, wire_names
+
+
+@lru_cache(maxsize=None)
+def consts(type_name: str, prefix: str) -> dict[int, str]:
+    """``{value: name}`` of the constants ``PREFIX*`` of an LCM type (aeroctl.link.wire_names)."""
+    return wire_names(type_name, prefix)
+
+
+def _name(table: dict[int, str], code: int, what: str) -> str:
+    return table.get(code, f"unknown {what} {code}")
+
+
+def state_name(code: int) -> str:
+    return _name(consts("status_t", "STATE_"), code, "state")
+
+
+def trip_name(code: int) -> str:
+    return _name(consts("status_t", "TRIP_"), code, "trip reason")
+
+
+def release_name(code: int) -> str:
+    return _name(consts("status_t", "RELEASE_"), code, "arm-on-release state")
+
+
+def refusal_name(code: int) -> str:
+    return _name(consts("ack_t", "REFUSE_"), code, "refusal")
+
+
+def error_bit_names(bits: int) -> tuple[list[str], list[str]]:
+    """``error_bits`` as (flags, conditions): the app status flags and the safety conditions
+    present, each by name (a bit with no name is shown as ``bit N``)."""
+    bits &= 0xFFFFFFFF
+    first = wire_const("status_t", "ERRBIT_COND_FIRST")
+    n_trips = wire_const("status_t", "TRIP_COUNT")
+    flag_names = {b: n for b, n in consts("status_t", "ERRBIT_").items() if n != "cond_first"}
+    trips = consts("status_t", "TRIP_")
+    flags, conds = [], []
+    for b in range(32):
+        if not bits & (1 << b):
+            continue
+        if first <= b < first + n_trips:
+            conds.append(trips.get(b - first, f"bit {b}"))
+        else:
+            flags.append(flag_names.get(b, f"bit {b}"))
+    return flags, conds
+
+
+def _deg(rad: float) -> str:
+    return f"{math.degrees(rad):.1f}°"
+
+
+def condition_text(cond: str, h_m: float, alpha_rad: float, limit: float) -> str:
+    """One present condition with the measured value against its threshold."""
+    if cond == "stall" and limit:
+        op = "<" if limit < 0 else ">"
+        return f"stall condition present: pitch {_deg(alpha_rad)} {op} {math.degrees(limit):g}°"
+    if cond == "plunge_travel" and limit:
+        return f"plunge travel condition present: plunge {h_m * 1e3:.1f} mm beyond ±{limit * 1e3:g} mm"
+    if cond == "pitch_travel" and limit:
+        return f"pitch travel condition present: pitch {_deg(alpha_rad)} beyond ±{math.degrees(limit):g}°"
+    return f"{cond.replace('_', ' ')} condition present"
+
+
+_REFUSAL_TEXT = {
+    "enc_unhealthy": "encoders unhealthy (a count jump in the last 0.1 s)",
+    "no_gains": "no gain set loaded (aeroctl upload)",
+    "airspeed_uncovered": "the commanded airspeed is outside every entry of the active gain set "
+                          "(aeroctl airspeed U)",
+    "servo_not_neutral": "the flap has not returned to neutral yet",
+    "in_fault": "the firmware is in fault: clear it with 'aeroctl reset' once its condition is gone "
+                "(aeroctl status names the trip)",
+}
+
+
+def refusal_cause(ack) -> str | None:
+    """The real cause of a refused arm, arm on release or reset (ack_t.refusal with the
+    conditions and values it carries), or None when the ack names none."""
+    r = refusal_name(ack.refusal) if getattr(ack, "refusal", 0) else None
+    if r is None:
+        return None
+    if r == "limit_exceeded":
+        _, conds = error_bit_names(ack.error_bits)
+        limits = [c for c in conds if c in ("stall", "plunge_travel", "pitch_travel")]
+        if limits:
+            # limit_value is the threshold of the first one (firmware: stall, plunge, pitch)
+            first = condition_text(limits[0], ack.y_plunge_m, ack.y_pitch_rad, ack.limit_value)
+            rest = [condition_text(c, 0.0, 0.0, 0.0) for c in limits[1:]]
+            return "; ".join([first] + rest)
+        return "a stall or travel condition is present"
+    return _REFUSAL_TEXT.get(r, r.replace("_", " "))
