@@ -2,7 +2,7 @@
 # C test that compiles generated headers against firmware/core/gains.h and runs the firmware's
 # own validation (digests, set hash, Q copies, stability) on them.
 
-GAINS_DEFAULT_SET := gains/sets/schedule-1-37.toml
+GAINS_DEFAULT_SET := gains/sets/schedule-servo-1-37.toml
 GAINS_PAPER_SET := gains/sets/paper-19p06.toml
 GAINS_GEN := $(BUILD)/gen
 GAINS_CODEGEN_SRC := groundstation/aeroctl/codegen.py groundstation/aeroctl/gainset.py

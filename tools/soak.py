@@ -9,7 +9,7 @@ Two ways to run it (``--via``):
           hour takes one hour.
   runner  (``make soak-runner``) the lockstep runner (firmware core + hostsim in one process),
           about 20 s for the hour on a quiet machine.
-Default: one simulated hour, schedule-1-37 gains, 5 mm release, 0.5-count encoder noise and 16
+Default: one simulated hour, schedule-servo-1-37 gains, 5 mm release, 0.5-count encoder noise and 16
 gusts spread over the run. Checks:
   * no lost telemetry: the tick counter advances by exactly the decimation every record; on the
     link every frame the firmware produced (its --truth file has one line per frame) between
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="output folder (build/reliability/soak-link or soak)")
     ap.add_argument("--speed", type=float, default=20.0, metavar="U", help="tunnel airspeed [m/s] (20)")
     ap.add_argument("--gains", default=str(SCHEDULE_GAINS), metavar="FILE",
-                    help="gain set (gains/sets/schedule-1-37.toml)")
+                    help="gain set (gains/sets/schedule-servo-1-37.toml)")
     ap.add_argument("--decimation", type=int, default=None, metavar="N",
                     help="telemetry every N ticks (runner: 100; link: the firmware's default, 10)")
     ap.add_argument("--gusts", type=int, default=16, metavar="N", help="gusts over the run (16, at most 16)")

@@ -1,16 +1,24 @@
-"""Scenario verdicts from a recorded run: decayed, lco, diverged, or tripped (with the reason).
+"""Scenario verdicts from a recorded run: decayed, decaying, lco, diverged, stuck or tripped.
 
-Definitions, on the plant's true h and alpha:
+Definitions (issue 15 for the verdicts near flutter), on the plant's true h and alpha:
 
 - ``settling_time_s``: the time after which |h| and |alpha| both stay below 5 % of their
   largest value in the run; ``None`` if they never do.
-- ``decayed``: settled before the end of the run.
-- ``diverged``: the envelope still growing at the end, or a hard stop / stall was reached.
-- ``lco``: neither: over the last quarter of the run the envelope is steady (within ±10 %)
-  and above encoder resolution.
+- ``growth_per_s``: the exponential rate of the motion's envelope over the second half of the
+  run (least-squares slope of log envelope peaks, windows of about one period); > 0 grows.
 - ``tripped``: the firmware's safety machine latched a fault; the reason code is reported.
-- ``decaying``: none of the above yet (the motion is still shrinking when the run ends): a
-  longer run would say ``decayed``. Reported honestly rather than forced into one of the four.
+- ``diverged``: a hard stop or stall was reached, or the envelope grows: by more than 5 % over
+  the second half, or at all where no nonlinearity can hold a steady amplitude (a linear loop
+  near flutter grows slowly; it is not a limit cycle).
+- ``decayed``: settled before the end of the run.
+- ``stuck``: the wing stopped moving (the last quarter's peak-to-peak motion within two encoder
+  counts on both axes) away from centre (not settled): held off centre by friction.
+- ``lco``: a steady envelope (within ±5 % over the second half, ±10 % over the last quarter)
+  above encoder resolution, **only** where a nonlinearity can hold one: the nonlinear cam, hard
+  stops, or the servo at its rate or travel limit during the last quarter. The same envelope in
+  a linear run is ``diverged`` or ``decaying`` by the sign of its growth.
+- ``decaying``: the envelope is shrinking when the run ends, not yet settled: a longer run
+  would say ``decayed``.
 - ``dominant_freq_hz``: the spectral peak of alpha over the last half of the run.
 """
 
@@ -163,26 +171,50 @@ def classify(run: Run, h_res_m: float = 1e-5, alpha_res_rad: float = 2 * math.pi
             names = trip_names or run.meta.get("trip_reasons") or {}
             tripped = {"reason_code": code, "reason": names.get(str(code), names.get(code, f"code {code}")),
                        "time_s": float(t[faults[0]])}
+    # armed at some point of the run (safety.h: SAFETY_ARMED = 1, the fault state's code - 1)
+    armed_code = run.meta.get("fault_state_code", 2) - 1
+    out["armed"] = bool(run.has("safety_state") and np.any(run["safety_state"] == armed_code))
     stop = bool(run.has("stop") and np.any(run["stop"]))
     stall = bool(run.has("stall") and np.any(run["stall"]))
 
-    # Growth: compare the envelope of the last windows of the whole second half.
+    # Growth: the exponential rate of the envelope over the second half (in counts, windows
+    # whose peak is above two counts; the larger motion of the two axes decides). An axis whose
+    # motion at the end is below 5 counts or 5 % of its largest (settled: the few counts of
+    # encoder and servo quantisation that wander on, 3-7 counts peak to peak at 38-40 m/s with
+    # the servo-aware schedule, without growing over 15 s) is not judged.
     half = len(t) // 2
-    env_all = window_peaks(t[half:], al[half:] / alpha_res_rad, win)
-    env_allh = window_peaks(t[half:], h[half:] / h_res_m, win)
-    growing = False
-    # In encoder counts: growth that matters is above quantisation noise and a sizeable part
-    # of the largest motion of the run (a diverging run ends near its largest amplitude).
-    for env, peak in ((env_all, np.max(np.abs(al)) / alpha_res_rad), (env_allh, np.max(np.abs(h)) / h_res_m)):
-        if len(env) >= 3 and env[-1] > 1.1 * env[-3] and env[-1] > max(3.0, 0.25 * peak):
-            growing = True
+    rates = []
+    for x, res in ((al, alpha_res_rad), (h, h_res_m)):
+        env = window_peaks(t[half:], x[half:] / res, win)
+        keep = env > 2.0
+        peak = float(np.max(np.abs(x))) / res if len(x) else 0.0
+        if len(env) and env[-1] < max(5.0, 0.05 * peak):
+            continue
+        if np.count_nonzero(keep) >= 3:
+            k = np.flatnonzero(keep)
+            slope = float(np.polyfit(k * win, np.log(env[k]), 1)[0])
+            rates.append((float(np.max(env)), slope))
+    rate = max(rates)[1] if rates else 0.0
+    span = 0.5 * out["duration_s"]
+    ratio = math.exp(rate * span)
+    out["growth_per_s"] = rate
+    fl = np.asarray(run["plant_flags"], dtype=np.int64) if run.has("plant_flags") else None
+    q4 = slice(quarter, None)
+    servo_limited = bool(fl is not None and np.any(fl[q4] & ((1 << 3) | (1 << 4))))
+    cam_nl = run.meta.get("cam") == "nonlinear"
+    can_hold_lco = cam_nl or servo_limited or (run.meta.get("hard_stops", True) and stop)
+    out["lco_possible"] = bool(can_hold_lco)
     steady = False
     for env, res in ((env_a, alpha_res_rad), (env_h, h_res_m)):
         if len(env) >= 2 and np.mean(env) > 2 * res:
             m = float(np.mean(env))
             if np.all(np.abs(env - m) <= 0.1 * m):
                 steady = True
+    steady = steady and abs(ratio - 1.0) <= 0.05
+    # any growth is divergence, except a steady envelope a nonlinearity can hold (an lco)
+    growing = bool(rates) and (ratio > 1.05 or (ratio > 1.0 and not (steady and can_hold_lco)))
     settled = out["settling_time_s"] is not None and out["settling_time_s"] < t[-1]
+    motionless = (len(t) > 8 and np.ptp(h[q4]) <= 2 * h_res_m and np.ptp(al[q4]) <= 2 * alpha_res_rad)
 
     if tripped:
         verdict = "tripped"
@@ -190,7 +222,9 @@ def classify(run: Run, h_res_m: float = 1e-5, alpha_res_rad: float = 2 * math.pi
         verdict = "diverged"
     elif settled:
         verdict = "decayed"
-    elif steady:
+    elif motionless:
+        verdict = "stuck"
+    elif steady and can_hold_lco:
         verdict = "lco"
     else:
         verdict = "decaying"

@@ -63,6 +63,61 @@ def full_state_matrix(Phi_p, Gamma_p, K) -> np.ndarray:
     return Phi_p - Gamma_p @ np.asarray(K).reshape(1, n)
 
 
+def frame_ratio(rig: RigModel, tick_hz: float) -> int:
+    """Controller ticks per servo PWM frame (20 for a 1 kHz tick and 50 Hz frames).
+
+    The plant latches the pulse at each frame edge, so the servo sees every ``ratio``-th command
+    of the firmware and holds it for a frame. A rate that is not a whole number of ticks per
+    frame is refused (the edges would drift through the ticks; the lifted model below needs a
+    period).
+    """
+    r = tick_hz / rig.pwm_frame_hz
+    k = int(round(r))
+    if k < 1 or abs(r - k) > 1e-9 * max(1.0, r):
+        raise UserError(f"tick {tick_hz} Hz is not a whole multiple of the servo frame rate "
+                        f"{rig.pwm_frame_hz} Hz ([servo] pwm_frame_hz): the frame-hold analysis "
+                        "needs whole ticks per frame")
+    return k
+
+
+def frame_hold_loop_matrix(Phi_p, Gamma_p, C_p, ctrl: dict, ratio: int) -> np.ndarray:
+    """Monodromy (one servo frame) of the loop with observer and the PWM frame hold.
+
+    State z = [x, x^, u_held]. At a frame edge the servo latches the firmware's command of that
+    tick, u_held = -K x^; over the frame's ``ratio`` ticks the plant gets u_held while the
+    observer, as in the firmware, is fed the command it computed each tick (-K x^)::
+
+        x+ = Phi x + Gamma u_held,   x^+ = L C x + (Phi_c - Gamma_c K - L C_c) x^
+
+    Stability is the spectral radius of the returned matrix (per frame) below 1.
+    """
+    n = Phi_p.shape[0]
+    K = ctrl["K"].reshape(1, n)
+    T = np.zeros((2 * n + 1, 2 * n + 1))
+    T[:n, :n] = Phi_p
+    T[:n, 2 * n:] = Gamma_p
+    T[n:2 * n, :n] = ctrl["L"] @ C_p
+    T[n:2 * n, n:2 * n] = ctrl["Phi"] - ctrl["Gamma"].reshape(n, 1) @ K - ctrl["L"] @ ctrl["C"]
+    T[2 * n, 2 * n] = 1.0
+    J = np.eye(2 * n + 1)
+    J[2 * n, :] = 0.0
+    J[2 * n, n:2 * n] = -K
+    return np.linalg.matrix_power(T, ratio) @ J
+
+
+def frame_hold_full_state_matrix(Phi_p, Gamma_p, K, ratio: int) -> np.ndarray:
+    """Monodromy of full-state feedback with the frame hold: z = [x, u_held]."""
+    n = Phi_p.shape[0]
+    T = np.zeros((n + 1, n + 1))
+    T[:n, :n] = Phi_p
+    T[:n, n:] = Gamma_p
+    T[n, n] = 1.0
+    J = np.eye(n + 1)
+    J[n, :] = 0.0
+    J[n, :n] = -np.asarray(K).reshape(n)
+    return np.linalg.matrix_power(T, ratio) @ J
+
+
 def spectral_radius(M: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
@@ -150,11 +205,18 @@ class ClosedLoopResult:
 
 
 class LoopEvaluator:
-    """Closed-loop radius of a gain set at any plant airspeed (controller fixed or scheduled)."""
+    """Closed-loop radius of a gain set at any plant airspeed (controller fixed or scheduled).
 
-    def __init__(self, rig: RigModel, gs, quantised: bool = False):
+    ``frame_hold=True`` analyses the servo command path as flown: the PWM frame hold
+    (:func:`frame_hold_loop_matrix`); the radius is then per tick, the frame monodromy's radius
+    to the power 1/ratio, so it compares with the plain loop's. ``quantised=True`` uses the
+    controller numbers the fixed-point firmware runs.
+    """
+
+    def __init__(self, rig: RigModel, gs, quantised: bool = False, frame_hold: bool = False):
         self.rig, self.gs = rig, gs
         self.ctrl = [entry_arrays(e, quantised) for e in gs.entries]
+        self.ratio = frame_ratio(rig, gs.tick_hz) if frame_hold else 0
 
     def controller_index(self, U: float) -> int:
         """Entry covering U; outside the set's range the nearest entry (a what-if: the firmware
@@ -172,16 +234,27 @@ class LoopEvaluator:
                    key=lambda k: min(abs(U - entries[k].airspeed_lo_mps),
                                      abs(U - entries[k].airspeed_hi_mps)))
 
+    @property
+    def steps_per_matrix(self) -> int:
+        """Ticks one loop matrix advances (the frame ratio with the frame hold, else 1)."""
+        return self.ratio or 1
+
     def matrices(self, U: float):
         Phi, Gamma, C = plant_discrete(self.rig, U, self.gs.tick_hz, self.gs.n_states)
         c = self.ctrl[self.controller_index(U)]
+        if self.ratio:
+            return (frame_hold_loop_matrix(Phi, Gamma, C, c, self.ratio),
+                    frame_hold_full_state_matrix(Phi, Gamma, c["K"], self.ratio))
         return observer_loop_matrix(Phi, Gamma, C, c), full_state_matrix(Phi, Gamma, c["K"])
 
+    def _per_tick(self, rho: float) -> float:
+        return rho ** (1.0 / self.steps_per_matrix)
+
     def radius_observer(self, U: float) -> float:
-        return spectral_radius(self.matrices(U)[0])
+        return self._per_tick(spectral_radius(self.matrices(U)[0]))
 
     def radius_full_state(self, U: float) -> float:
-        return spectral_radius(self.matrices(U)[1])
+        return self._per_tick(spectral_radius(self.matrices(U)[1]))
 
 
 def _intervals(speeds, radius, fn):
@@ -215,7 +288,7 @@ def _containing(ranges, speeds_design):
 
 
 def sweep_gainset(rig: RigModel, gs, umin: float = 0.5, umax: float = 40.0, n: int = 157,
-                  progress=None) -> ClosedLoopResult:
+                  progress=None, frame_hold: bool = True, quantised: bool = True) -> ClosedLoopResult:
     """Closed-loop eigenvalues of a gain set on n airspeeds in [umin, umax].
 
     Parameters
@@ -227,22 +300,32 @@ def sweep_gainset(rig: RigModel, gs, umin: float = 0.5, umax: float = 40.0, n: i
         Sweep range [m/s]; interval ends are refined by root bracketing.
     n : int
         Grid points (the grid only brackets; it does not set the precision of the ends).
+    frame_hold, quantised : bool
+        Analyse the loop as flown (default): the servo's PWM frame hold on the tick-rate
+        controller, and the quantised controller numbers. ``False`` gives the plain
+        single-rate loop of the design model (the paper's analysis).
     """
     if not (math.isfinite(umin) and math.isfinite(umax)) or umin <= 0 or umin >= umax:
         raise UserError(f"sweep range must satisfy 0 < umin < umax, got [{umin}, {umax}]")
     if not 3 <= n <= 20000:
         raise UserError(f"number of sweep points must be in 3..20000, got {n}")
-    ev = LoopEvaluator(rig, gs)
+    ev = LoopEvaluator(rig, gs, quantised=quantised, frame_hold=frame_hold)
+    rate = gs.tick_hz / ev.steps_per_matrix   # how often one loop matrix is applied [Hz]
     speeds = np.linspace(umin, umax, n)
     r_obs, r_fs, e_obs, e_fs, damp = [], [], [], [], []
+
+    def poles(z):
+        z = z[np.abs(z) > 1e-12]    # the frame latch's exact zeros have no continuous pole
+        return z, np.log(z.astype(complex)) * rate
     for i, U in enumerate(speeds):
         Mo, Mf = ev.matrices(float(U))
-        zo, zf = np.linalg.eigvals(Mo), np.linalg.eigvals(Mf)
-        r_obs.append(float(np.max(np.abs(zo))))
-        r_fs.append(float(np.max(np.abs(zf))))
-        e_obs.append(np.log(zo.astype(complex)) * gs.tick_hz)
-        e_fs.append(np.log(zf.astype(complex)) * gs.tick_hz)
-        d = damping_ratios(zo, gs.tick_hz)
+        zo, so_ = poles(np.linalg.eigvals(Mo))
+        zf, sf_ = poles(np.linalg.eigvals(Mf))
+        r_obs.append(ev._per_tick(float(np.max(np.abs(zo)))))
+        r_fs.append(ev._per_tick(float(np.max(np.abs(zf)))))
+        e_obs.append(so_)
+        e_fs.append(sf_)
+        d = damping_ratios(zo, rate)
         damp.append(float(np.min(d)) if d.size else math.nan)
         if progress and (i % 20 == 0 or i == n - 1):
             progress(i + 1, n, float(U))
@@ -263,6 +346,10 @@ def sweep_gainset(rig: RigModel, gs, umin: float = 0.5, umax: float = 40.0, n: i
         notes.append(f"stable down to the sweep start {umin} m/s (lower end not reached)")
     if rng is not None and rng[1] >= umax:
         notes.append(f"stable up to the sweep end {umax} m/s (upper end not reached)")
+    if frame_hold:
+        notes.append(f"servo PWM frame hold: the command is latched every {ev.ratio} ticks "
+                     f"({rig.pwm_frame_hz:g} Hz frames); poles are per frame, aliased above "
+                     f"{rig.pwm_frame_hz / 2:g} Hz")
     lo, hi = gs.valid_range_mps
     return ClosedLoopResult(
         speeds_mps=speeds, radius_observer=r_obs, radius_full_state=r_fs,
@@ -272,7 +359,8 @@ def sweep_gainset(rig: RigModel, gs, umin: float = 0.5, umax: float = 40.0, n: i
         valid_range_mps=[lo, hi], gainset=gs.source, tick_hz=gs.tick_hz, notes=notes)
 
 
-def plot_closed_loop(res: ClosedLoopResult, path, title: str = "") -> None:
+def plot_closed_loop(res: ClosedLoopResult, path, title: str = "",
+                     held_range_mps=None) -> None:
     """Closed-loop root locus over airspeed (like Fig. 4 of Block & Gilliatt) and radius/damping.
 
     Left: continuous-equivalent poles s = ln(z) * tick of the loop with observer, coloured by
@@ -307,22 +395,33 @@ def plot_closed_loop(res: ClosedLoopResult, path, title: str = "") -> None:
     fig.colorbar(sc, ax=ax, label="airspeed U [m/s]")
     decay_o = -np.log(res.radius_observer) * res.tick_hz
     decay_f = -np.log(res.radius_full_state) * res.tick_hz
+    bottom = min(-5.0, float(np.min(decay_o)) - 1)
+    fs_label = "full-state"
+    if float(np.max(decay_f)) < bottom:
+        fs_label += f" (off scale, {float(np.max(decay_f)):.0f} 1/s at best: unstable everywhere)"
     axr.plot(U, decay_o, label="with observer")
-    axr.plot(U, decay_f, "--", label="full-state")
+    axr.plot(U, decay_f, "--", label=fs_label)
     axr.axhline(0, color="k", lw=0.8)
     axr.set_ylabel("slowest decay rate -ln(rho)·tick [1/s]")
-    axr.set_ylim(min(-5.0, float(np.min(decay_o)) - 1), max(float(np.max(decay_f)), 1.0) * 1.1)
-    axr.legend(fontsize=8)
+    axr.set_ylim(bottom, max(float(np.max(decay_o)), float(np.max(decay_f)), 1.0) * 1.1)
     axr.grid(alpha=0.3)
     axd.plot(U, res.damping_observer)
     axd.axhline(0, color="k", lw=0.8)
     axd.set_ylabel("least damping ratio")
     axd.set_xlabel("airspeed U [m/s]")
     axd.grid(alpha=0.3)
-    for a in (axr, axd):
+    for k, a in enumerate((axr, axd)):
         if res.stable_range_mps:
-            a.axvspan(*res.stable_range_mps, color="g", alpha=0.08)
-        for u in res.design_speeds_mps:
-            a.axvline(u, color="r", ls=":", lw=0.8)
+            lo, hi = res.stable_range_mps
+            a.axvspan(lo, hi, color="g", alpha=0.08,
+                      label=f"stable (linear) {lo:.1f}-{hi:.1f} m/s" if k == 0 else None)
+        if held_range_mps:
+            lo, hi = held_range_mps
+            a.axvspan(lo, hi, ymin=0.0, ymax=0.06, color="tab:orange", alpha=0.6,
+                      label=f"held (nonlinear SIL) {lo:.1f}-{hi:.1f} m/s" if k == 0 else None)
+        for j, u in enumerate(res.design_speeds_mps):
+            a.axvline(u, color="r", ls=":", lw=0.8,
+                      label="design airspeeds" if k == 0 and j == 0 else None)
+    axr.legend(fontsize=8)
     fig.savefig(path, dpi=110)
     plt.close(fig)

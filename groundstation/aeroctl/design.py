@@ -451,12 +451,16 @@ def parse_speeds(text: str) -> list[float]:
 
 
 def entry_stable_interval(rig: RigModel, d: PointDesign, n_states: int = 12):
-    """Airspeed interval on which this design's loop with observer is stable (plant at U)."""
+    """Airspeed interval on which this design's loop with observer and the servo's PWM frame
+    hold is stable (plant at U)."""
+    from .closedloop import frame_hold_loop_matrix, frame_ratio
     ctrl = d.controller()
+    ratio = frame_ratio(rig, d.tick_hz)
 
     def radius(U):
+        # the loop as flown: the servo latches the command at its PWM frame rate
         Phi, Gamma, C = plant_discrete(rig, U, d.tick_hz, n_states)
-        return spectral_radius(observer_loop_matrix(Phi, Gamma, C, ctrl))
+        return spectral_radius(frame_hold_loop_matrix(Phi, Gamma, C, ctrl, ratio)) ** (1.0 / ratio)
     iv = stable_interval(radius, d.airspeed_mps)
     if iv is None:
         raise UserError(f"design at {d.airspeed_mps} m/s: the loop with observer is not stable "
@@ -601,3 +605,71 @@ def design_gainset(rig: RigModel, speeds: list[float], name: str, model_file: st
     }
     doc = {"meta": meta, "design": design, "entry": entries}
     return DesignResult(doc=doc, points=points, stable_intervals=stable)
+
+
+# ---------------------------------------------------------------------------------------------
+# The analysis of the loop as flown, written into the document
+
+ANALYSIS_SWEEP_MPS = (0.5, 50.0, 199)
+
+
+def apply_analysis(rig: RigModel, doc: dict, model_file, held: bool = True, progress=None):
+    """Analyse a designed document as flown and write the figures into it (in place).
+
+    ``stable_range_mps``: the linear loop with the servo's PWM frame hold and the quantised
+    controller (:func:`aeroctl.closedloop.sweep_gainset`). ``held_range_mps``: the nonlinear
+    SIL figure (:func:`aeroctl.heldrange.held_range`, firmware float and fixed builds against
+    the plant, the documented releases). The set's valid interval is their intersection: the
+    outer entries' intervals are clipped to it, and an entry whose interval lies outside it
+    (it holds nowhere) is refused. Returns (closed-loop result, held range or None).
+    """
+    import tempfile
+
+    from .closedloop import sweep_gainset
+    from .gainset import load_gainset, write_gainset
+    from .heldrange import HOLD_DURATION_S, RANGE_CEIL_MPS, held_range, releases_doc, valid_interval
+
+    with tempfile.TemporaryDirectory(prefix="aeroctl-design-") as d:
+        tmp = Path(d) / f"{doc['meta']['name']}.toml"
+        write_gainset(dict(doc), tmp, force=True)
+        doc.pop("hash", None)
+        gs = load_gainset(tmp)
+        cl = sweep_gainset(rig, gs, *ANALYSIS_SWEEP_MPS)
+        hr = None
+        if held:
+            hr = held_range(tmp, gs.design_speeds_mps, lo=0.5, hi=RANGE_CEIL_MPS,
+                            model=model_file, progress=progress)
+    des = doc["design"]
+    des["stable_range_mps"] = cl.stable_range_mps
+    des["stable_range_note"] = ("linear loop with observer, the servo's PWM frame hold and "
+                                "the quantised controller (aeroctl closedloop)")
+    if cl.stable_range_mps is None:
+        raise UserError("the loop as flown (frame hold, quantised) is stable nowhere around the "
+                        "design airspeeds; refusing to write the gain set")
+    valid = list(cl.stable_range_mps)
+    if hr is not None:
+        des["held_range_mps"] = hr.held_range_mps
+        rel = releases_doc()
+        des["held_release_names"] = [r["name"] for r in rel]
+        des["held_release_h_m"] = [r["h_m"] for r in rel]
+        des["held_release_alpha_rad"] = [r["alpha_rad"] for r in rel]
+        des["held_duration_s"] = HOLD_DURATION_S
+        des["held_note"] = ("nonlinear SIL: firmware float and fixed builds against hostsim, "
+                            "every release decays without a trip (aeroctl.heldrange)")
+        valid = valid_interval(cl.stable_range_mps, hr.held_range_mps)
+        if valid is None:
+            raise UserError(f"the set holds the releases nowhere inside its linear stable range "
+                            f"(held {hr.held_range_mps}, stable {cl.stable_range_mps}); refusing "
+                            "to write the gain set")
+    des["valid_range_mps"] = valid
+    entries = doc["entry"]
+    lo_v, hi_v = math.ceil(valid[0] * 1000) / 1000, math.floor(valid[1] * 1000) / 1000
+    for e in entries:
+        if e["airspeed_hi_mps"] <= lo_v or e["airspeed_lo_mps"] >= hi_v:
+            raise UserError(f"the {e['design_airspeed_mps']} m/s entry (used on "
+                            f"[{e['airspeed_lo_mps']}, {e['airspeed_hi_mps']}) m/s) holds nowhere: "
+                            f"the set's valid interval is [{lo_v}, {hi_v}] m/s; drop that design "
+                            "point or change the weights")
+    entries[0]["airspeed_lo_mps"] = max(entries[0]["airspeed_lo_mps"], lo_v)
+    entries[-1]["airspeed_hi_mps"] = min(entries[-1]["airspeed_hi_mps"], hi_v)
+    return cl, (hr.held_range_mps if hr is not None else None)

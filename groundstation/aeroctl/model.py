@@ -321,7 +321,7 @@ def _second_order_terms(rig: RigModel, U: float):
     """Mass, damping, stiffness matrices of q = [h, alpha, beta], and the circulatory pieces.
 
     Returns (M, Cd, K, Lc, Mc, qpos, qvel, F): the structural+non-circulatory matrices (with the
-    quasi-steady 0.5*C{Q} part folded in), the circulatory force coefficients of C{Q} in the
+    quasi-steady c0*C{Q} part folded in), the circulatory force coefficients of C{Q} in the
     plunge and pitch rows (already moved to the left-hand side), the downwash weights, and
     the input vector.
     """
@@ -350,6 +350,22 @@ def _second_order_terms(rig: RigModel, U: float):
     return M, Cd, K, circ, qpos, qvel, F
 
 
+def jones_constant(rig: RigModel) -> float:
+    """Constant term of Jones' C(s) = 1 - sum A_i s/(s + p_i): C(infinity) = 1 - sum A_i.
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig (its Jones amplitudes A_i).
+
+    Returns
+    -------
+    float
+        c0 = 1 - sum A_i, so that C(0) = c0 + sum A_i = 1 for any amplitudes.
+    """
+    return 1.0 - float(sum(rig.jones_A))
+
+
 def lag_poles(rig: RigModel, U: float) -> np.ndarray:
     """Dimensional Jones lag poles p_i = b_i U / b [1/s].
 
@@ -375,7 +391,9 @@ def state_space(rig: RigModel, airspeed_mps: float, n_states: int = 12):
     state-order contract); ``n_states=8`` is the minimal realisation with one lag filter per
     pole acting on the downwash Q itself, which has identical aeroelastic eigenvalues.
 
-    The circulatory load uses Jones' C(s) = 0.5 + sum_i A_i p_i / (s + p_i) applied to Q.
+    The circulatory load uses Jones' C(s) = c0 + sum_i A_i p_i / (s + p_i) applied to Q, with
+    the constant term c0 = 1 - sum_i A_i (:func:`jones_constant`; 0.5 for the committed
+    amplitudes 0.165 + 0.335).
 
     Parameters
     ----------
@@ -400,9 +418,10 @@ def state_space(rig: RigModel, airspeed_mps: float, n_states: int = 12):
     M, Cd, K, circ, qpos, qvel, F = _second_order_terms(rig, U)
     p = lag_poles(rig, U)
     Aj = np.array(rig.jones_A)
-    # Quasi-steady part of C{Q}: 0.5 Q, and the constant part of each lag: A_i p_i qvel.q.
-    Cd = Cd + np.outer(circ, 0.5 * qvel)
-    K = K + np.outer(circ, 0.5 * qpos + np.sum(Aj * p) * qvel)
+    c0 = jones_constant(rig)
+    # Quasi-steady part of C{Q}: c0 Q, and the constant part of each lag: A_i p_i qvel.q.
+    Cd = Cd + np.outer(circ, c0 * qvel)
+    K = K + np.outer(circ, c0 * qpos + np.sum(Aj * p) * qvel)
     Minv = np.linalg.inv(M)
     nlag = 6 if n_states == 12 else 2
     G = np.zeros((3, nlag))
@@ -412,7 +431,7 @@ def state_space(rig: RigModel, airspeed_mps: float, n_states: int = 12):
             for j in range(3):
                 G[:, 3 * i + j] = circ * Aj[i] * p[i] * (qpos[j] - p[i] * qvel[j])
     else:
-        # w_i' = -p_i w_i + Q with C{Q} = 0.5 Q + sum_i A_i p_i w_i; no q-proportional part,
+        # w_i' = -p_i w_i + Q with C{Q} = c0 Q + sum_i A_i p_i w_i; no q-proportional part,
         # so undo the A_i p_i qvel.q stiffness term added above for the 12-state form.
         K = K - np.outer(circ, np.sum(Aj * p) * qvel)
         for i in range(2):

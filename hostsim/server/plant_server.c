@@ -433,6 +433,11 @@ int main(int argc, char **argv)
         if (rc != 0) break;
         uint16_t counts[PLANT_ENC_COUNT];
         plant_read_encoders(plant, counts);
+        /* the log pairs the state of tick k (what these counts read) with the firmware's
+         * telemetry of tick k, as the host runner's records do; the flags are the step's */
+        double x[PLANT_N_STATES];
+        plant_get_state(plant, x);
+        const double t_k = plant_time_s(plant);
         proto_msg_t m = {.channel = PROTO_CH_HIL_SENSOR};
         m.u.hil_sensor.tick = k;
         m.u.hil_sensor.enc_raw_counts[0] = counts[0];
@@ -459,10 +464,7 @@ int main(int argc, char **argv)
             snprintf(b, sizeof b, "%g", (double)act.servo_pulse_us);
             rc = fail(EXIT_MISMATCH, "plant refused the pulse of tick %s: %s us", a, b);
         } else if (log) {
-            double x[PLANT_N_STATES];
-            plant_get_state(plant, x);
-            plant_read_encoders(plant, counts);
-            fprintf(log, "%ld,%.17g,%.17g,%.17g,%.17g,%.17g,%u,%u", k, plant_time_s(plant), x[0], x[1],
+            fprintf(log, "%ld,%.17g,%.17g,%.17g,%.17g,%.17g,%u,%u", k, t_k, x[0], x[1],
                     x[2], (double)act.servo_pulse_us, counts[0], counts[1]);
             for (int i = 3; i < PLANT_N_STATES; i++) fprintf(log, ",%.17g", x[i]);
             fprintf(log, ",%.17g,%.17g,%u\n", plant_airspeed_mps(plant), plant_servo_command_rad(plant),

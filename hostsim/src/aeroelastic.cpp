@@ -70,6 +70,7 @@ SecondOrder Aeroelastic::at(double U) const {
     s.M = M_;
     s.A[0] = g.jones_amplitudes[0];
     s.A[1] = g.jones_amplitudes[1];
+    s.c0 = 1.0 - s.A[0] - s.A[1];
     s.p[0] = g.jones_poles[0] * U / b;
     s.p[1] = g.jones_poles[1] * U / b;
 
@@ -98,9 +99,11 @@ SecondOrder Aeroelastic::at(double U) const {
     const double f_lift = 2.0 * pi * rho * U * b;
     const double f_mom = 2.0 * pi * rho * U * b * b * (a + 0.5);
     const Eigen::Vector3d row(span * f_lift, -span * f_mom, 0.0);
-    // C{Q} = cq_k . q + cq_c . q' + cq_z . zeta
-    Eigen::Vector3d cq_k = 0.5 * qpos;
-    const Eigen::Vector3d cq_c = 0.5 * qvel;
+    // C{Q} = cq_k . q + cq_c . q' + cq_z . zeta, with Jones' constant term c0 = 1 - sum A_i
+    // (C(s) = c0 + sum A_i p_i / (s + p_i); 0.5 only for amplitudes summing to 0.5).
+    const double c0 = s.c0;
+    Eigen::Vector3d cq_k = c0 * qpos;
+    const Eigen::Vector3d cq_c = c0 * qvel;
     Eigen::Matrix<double, 1, 6> cq_z;
     for (int i = 0; i < 2; ++i) {
         const double w = s.A[i] * s.p[i];

@@ -24,6 +24,7 @@ struct SecondOrder {
     Eigen::Vector3d F, e_gust;
     double p[2];  // dimensional lag poles [1/s]
     double A[2];  // Jones amplitudes
+    double c0;    // Jones constant term 1 - A[0] - A[1]
 };
 
 class Aeroelastic {

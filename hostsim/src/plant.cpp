@@ -79,6 +79,7 @@ struct Loads {
     double U;
     double K[2][3], C[2][3], G[2][6], e[2], F[2];
     double p[2], Ap[2];    // lag poles, Jones amplitude times pole
+    double c0;             // Jones constant term 1 - sum A_i
     double F2, C22, K22;   // servo row: beta'' = F2 cmd - C22 beta' - K22 beta
     // The same rows as columns of pairs {row 0, row 1} for deriv(), and the lag poles
     // negated in the order of the lag states: {-p0,-p0}, {-p0,-p1}, {-p1,-p1}, {-p0,-p1}.
@@ -191,6 +192,7 @@ struct plant {
         L.np[1] = v2d{-L.p[0], -L.p[1]};
         L.np[2] = v2d{-L.p[1], -L.p[1]};
         L.np[3] = v2d{-L.p[0], -L.p[1]};
+        L.c0 = so.c0;
         L.F2 = so.F(2);
         L.C22 = so.C(2, 2);
         L.K22 = so.K(2, 2);
@@ -207,7 +209,7 @@ struct plant {
         const Loads &L = loads;
         const double *q = s, *qd = s + 3, *z = s + 6;
         const double w = n_gusts ? gust_mps(t) : 0.0;
-        double g = 0.5 * w;
+        double g = L.c0 * w;   // the gust downwash through C(s) = c0 + sum A_i p_i/(s+p_i)
         for (int i = 0; i < 2; ++i) g += L.Ap[i] * s[12 + i];
         double r[2];
         {   // both rows at once: r_i = (((F_i cmd - C_i qd) - K_i q) - G_i z) - e_i g
@@ -605,7 +607,8 @@ int plant_set_initial_state(plant_t *p, const double x[PLANT_N_STATES]) {
 int plant_hand_preroll(plant_t *p, long k, long preroll_ticks, double tick_hz, double ic_h_m,
                        double ic_alpha_rad) {
     if (p == nullptr || !(tick_hz > 0.0)) return PLANT_ERR_ARG;
-    if (k >= preroll_ticks || (ic_h_m == 0.0 && ic_alpha_rad == 0.0)) return PLANT_OK;
+    // the hand holds through the release tick k = preroll_ticks (the wing is at rest there: t = 0)
+    if (k > preroll_ticks || (ic_h_m == 0.0 && ic_alpha_rad == 0.0)) return PLANT_OK;
     const double pi = 3.14159265358979323846;
     const long hold_ticks = std::lround(0.8 * static_cast<double>(preroll_ticks));
     double w = 1.0, wd = 0.0;
@@ -621,6 +624,11 @@ int plant_hand_preroll(plant_t *p, long k, long preroll_ticks, double tick_hz, d
     x[3] = wd * ic_h_m;
     x[4] = wd * ic_alpha_rad;
     x[5] = p->x(5);
+    // steady flow around the held wing: each lag state at its equilibrium q_j / p_i (they were
+    // zeroed every tick), at the plant's airspeed now
+    const hostsim::SecondOrder so = p->aero.at(p->airspeed(static_cast<double>(p->tick) / p->cfg.tick_hz));
+    for (int i = 0; i < 2; ++i)
+        for (int j = 0; j < 3; ++j) x[6 + 3 * i + j] = so.p[i] > 0.0 ? x[j] / so.p[i] : 0.0;
     return plant_set_initial_state(p, x);
 }
 

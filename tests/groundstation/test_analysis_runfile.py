@@ -25,12 +25,44 @@ def roundtrip(tmp_path, cols, meta=None):
     return read_run(write_run(tmp_path / "run.bin", cols, meta or {}))
 
 
-@pytest.mark.parametrize("kind,verdict", [("decay", "decayed"), ("lco", "lco"), ("grow", "diverged"),
+@pytest.mark.parametrize("kind,verdict", [("decay", "decayed"), ("grow", "diverged"),
                                           ("slow", "decaying")])
 def test_verdict_of_known_envelopes(tmp_path, kind, verdict):
     res = classify(roundtrip(tmp_path, synth(kind)))
     assert res["verdict"] == verdict
     assert res["dominant_freq_hz"] == pytest.approx(2.0, abs=0.02)
+
+
+def test_steady_amplitude_is_an_lco_only_with_a_nonlinearity(tmp_path):
+    cols = synth("lco")
+    assert classify(roundtrip(tmp_path, cols, {"cam": "nonlinear"}))["verdict"] == "lco"
+    # the same motion from a linear run: no nonlinearity can hold it, so it is not an lco
+    assert classify(roundtrip(tmp_path, cols, {"cam": "linear"}))["verdict"] != "lco"
+    # a linear run whose servo sits at its rate limit in the last quarter can hold one
+    cols["plant_flags"] = np.where(cols["t_s"] > 8.0, 1 << 3, 0).astype(np.uint32)
+    assert classify(roundtrip(tmp_path, cols, {"cam": "linear"}))["verdict"] == "lco"
+
+
+@pytest.mark.parametrize("rate", [0.004, 0.02])
+def test_slow_growth_near_flutter_is_diverged_not_lco(tmp_path, rate):
+    """0.4 %/s: within the +-10 % "steady" band of the last quarter, still growth."""
+    t = np.arange(10000) / 1000.0
+    cols = synth("lco")
+    cols["h_m"] = cols["h_m"] * np.exp(rate * t)
+    cols["alpha_rad"] = cols["alpha_rad"] * np.exp(rate * t)
+    res = classify(roundtrip(tmp_path, cols, {"cam": "linear"}))
+    assert res["verdict"] == "diverged"
+    assert res["growth_per_s"] == pytest.approx(rate, abs=0.002)
+
+
+def test_wing_held_off_centre_by_friction_is_stuck(tmp_path):
+    cols = synth("decay")
+    t = cols["t_s"]
+    off_h, off_a = 0.002, 0.01          # 20 % of the release, frozen from t = 3 s on
+    k = t >= 3.0
+    cols["h_m"] = np.where(k, off_h, cols["h_m"] + off_h * (1 - np.exp(-t)))
+    cols["alpha_rad"] = np.where(k, off_a, cols["alpha_rad"] + off_a * (1 - np.exp(-t)))
+    assert classify(roundtrip(tmp_path, cols))["verdict"] == "stuck"
 
 
 def test_settling_time_definition():

@@ -11,8 +11,8 @@ import pytest
 from aeroctl.flutter import sweep
 from aeroctl.flutter_campaign import Excitation, SimStepper, run_campaign
 from aeroctl.model import load_model
-from aeroctl.paths import DEFAULT_MODEL
-from aeroctl.simrun import SCHEDULE_GAINS, Scenario, run_scenario
+from aeroctl.paths import DEFAULT_MODEL, GAIN_SETS_DIR
+from aeroctl.simrun import Scenario, run_scenario
 
 pytestmark = pytest.mark.slow
 
@@ -106,7 +106,10 @@ def held(gains, U, out) -> bool:
 
 
 def test_closed_loop_runs_predict_the_top_of_the_held_range_within_5_percent(tmp_path):
-    # the reference: bisection in the simulator on the committed schedule
+    # the reference: bisection in the simulator on schedule-1-37, a set whose held range ends
+    # where its loop loses stability (the servo-aware schedule the firmware flies now holds up
+    # to the firmware's 40 m/s airspeed ceiling, so it has no flutter-limited top to predict)
+    SCHEDULE_GAINS = GAIN_SETS_DIR / "schedule-1-37.toml"  # noqa: N806
     lo, hi = 15.0, 39.0
     assert held(SCHEDULE_GAINS, lo, tmp_path / "b") and not held(SCHEDULE_GAINS, hi, tmp_path / "b")
     while hi - lo > 0.1:

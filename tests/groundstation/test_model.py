@@ -1,6 +1,7 @@
 """The design model against the spec's numbers and the reference matrices."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -141,3 +142,18 @@ def test_default_model_parses_with_content_hash(rig):
 def test_negative_airspeed_refused(rig):
     with pytest.raises(UserError, match="airspeed"):
         state_space(rig, -1.0)
+
+
+def test_coulomb_model_is_energy_equivalent_to_the_viscous_damping_at_the_release_amplitude():
+    """gains/models/nata-1997-coulomb.toml: F_c = pi c w X / 4 per axis (X = 0.01 m, 0.0875 rad,
+    w the zero-wind coupled frequency), viscous damping removed, everything else nata-1997's."""
+    from aeroctl.model import zero_wind_frequencies_hz
+    vis = load_model(DEFAULT_MODEL)
+    cou = load_model(REPO_ROOT / "gains" / "models" / "nata-1997-coulomb.toml")
+    f_h, f_a = zero_wind_frequencies_hz(vis)
+    assert cou.plunge_coulomb_n == pytest.approx(math.pi * vis.c_h * 2 * math.pi * f_h * 0.01 / 4, rel=1e-3)
+    assert cou.pitch_coulomb_nm == pytest.approx(math.pi * vis.c_alpha * 2 * math.pi * f_a * 0.0875 / 4, rel=1e-3)
+    assert cou.c_h == 0.0 and cou.c_alpha == 0.0
+    assert (cou.k_h, cou.k_alpha, cou.I_alpha, cou.jones_A) == (vis.k_h, vis.k_alpha, vis.I_alpha, vis.jones_A)
+    # without viscous damping the friction-free flutter speed drops from 15.33 to 14.57 m/s
+    assert sweep(cou, 10.0, 20.0, 0.1).flutter_speed_mps == pytest.approx(14.565, abs=0.01)

@@ -122,3 +122,26 @@ def test_free_decay_at_zero_wind_shows_coupled_modes(model_path):
         assert len(f_hz) == 2
         assert f_hz[0] == pytest.approx(1.146, abs=0.01)
         assert f_hz[1] == pytest.approx(2.446, abs=0.01)
+
+
+def _static_aero_loads(A, B, alpha):
+    """Plunge and pitch accelerations of a wing held at (0, alpha) in steady flow (every lag
+    state at its equilibrium zeta = q / p), minus the structural part: the static aero loads."""
+    x = np.zeros(12)
+    x[1] = alpha
+    for i in range(2):
+        p = -A[6 + 3 * i, 6 + 3 * i]
+        x[6 + 3 * i : 9 + 3 * i] = x[0:3] / p
+    return (A @ x)[3:5]
+
+
+@pytest.mark.parametrize("amplitudes", ["[0.165, 0.335]", "[0.2, 0.4]", "[0.1, 0.3]"])
+def test_steady_lift_does_not_depend_on_the_jones_amplitudes(model_path, tmp_path, amplitudes):
+    """C(0) = 1 for any amplitudes only with the constant term 1 - sum A_i (it was 0.5, right
+    only when the amplitudes sum to 0.5). Both implementations, and they agree."""
+    path = write_model(tmp_path, jones_amplitudes=amplitudes)
+    ref = _static_aero_loads(*Plant(model_path).linear_matrices(20.0), 0.05)
+    A, B = Plant(path).linear_matrices(20.0)
+    np.testing.assert_allclose(_static_aero_loads(A, B, 0.05), ref, rtol=1e-9)
+    A_py, B_py, _, _ = state_space(load_model(path), 20.0)
+    np.testing.assert_allclose(A, A_py, rtol=1e-6, atol=1e-12 * np.abs(A_py).max())

@@ -198,11 +198,13 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
         int end_code;
         (void)board_loop_tick(&loop, &in, &end_code); /* no link: no OP_TEST_END */
         if (sim_operator_read_acks(out, t_rel)) exit_code = 3;
+        /* records pair the plant state of tick k (what the encoders read) with the firmware's
+         * telemetry of tick k, so t_s is exact for both; the flags are the step's */
+        double x[PLANT_N_STATES];
+        plant_get_state(plant, x);
         if (plant_step(plant) != 0) host_die("plant_step failed");
 
         if (mt && k >= pre_ticks) {
-            double x[PLANT_N_STATES];
-            plant_get_state(plant, x);
             const uint32_t fl = plant_get_flags(plant);
             if (sim_metrics_add(mt, t_rel, x[0], x[1], out->beta_rad, as.safety.mode == SAFETY_FAULT,
                                 (int)as.safety.trip, (fl & PLANT_FLAG_STALL) != 0,
@@ -214,7 +216,7 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
             row.t_s = t_rel;
             row.tick = t->tick;
             row.U_mps = plant_airspeed_mps(plant);
-            plant_get_state(plant, row.x);
+            memcpy(row.x, x, sizeof row.x);
             row.enc_counts[0] = t->raw_counts[0];
             row.enc_counts[1] = t->raw_counts[1];
             row.y[0] = t->y[0];

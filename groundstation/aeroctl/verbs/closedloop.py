@@ -13,23 +13,37 @@ from ..paths import BUILD_DIR, REPO_ROOT
 def register(sub) -> None:
     p = sub.add_parser(
         "closedloop", help="closed-loop eigenvalues of a gain set over airspeed",
-        description="Sweep the closed-loop eigenvalues of a gain set over airspeed, with "
-        "full-state feedback and with the observer in the loop (plant at the sweep airspeed, "
-        "discretised at the tick; the entry covering that airspeed as controller), find the "
-        "stable interval by root bracketing, the least damping ratio, and write a root-locus PNG.")
+        description="Analyse a gain set as it flies. Linear: the closed-loop eigenvalues over "
+        "airspeed with full-state feedback and with the observer in the loop (plant at the sweep "
+        "airspeed, discretised at the tick, the servo's PWM frame hold on the tick-rate "
+        "controller, the quantised controller numbers; the entry covering that airspeed as "
+        "controller), the stable interval by root bracketing (stable_range_mps) and the least "
+        "damping ratio. Nonlinear: held_range_mps, the airspeeds at which the firmware (float and "
+        "fixed builds) against the simulated rig holds every release of a fixed set "
+        "(gains/README.md). Writes a root-locus PNG with both.")
     p.add_argument("--gains", required=True, metavar="FILE", help="gain-set file")
     p.add_argument("--model", metavar="FILE",
                    help="plant model (default: the gain set's own model file)")
     p.add_argument("--umin", type=finite_float, default=0.5, metavar="U",
                    help="lowest sweep airspeed [m/s] (default 0.5)")
-    p.add_argument("--umax", type=finite_float, default=40.0, metavar="U",
-                   help="highest sweep airspeed [m/s] (default 40)")
+    p.add_argument("--umax", type=finite_float, default=50.0, metavar="U",
+                   help="highest sweep airspeed [m/s] (default 50)")
     p.add_argument("--points", type=int, default=157, metavar="N",
                    help="grid points (default 157); interval ends are refined by bracketing")
+    p.add_argument("--no-held", action="store_true",
+                   help="skip the nonlinear held range (the firmware float and fixed builds "
+                   "against the plant for the documented releases, about a minute)")
     p.add_argument("--out", metavar="DIR", help="folder for closedloop.png "
                    "(default build/closedloop/<name>)")
     add_json_arg(p)
     p.set_defaults(func=run)
+
+
+def _progress(i, n, u):
+    import sys
+    if sys.stderr.isatty():
+        print(f"\rheld range: {i}/{n} airspeeds ({u:g} m/s)", end="" if i < n else "\n",
+              file=sys.stderr, flush=True)
 
 
 def run(args) -> int:
@@ -56,10 +70,21 @@ def run(args) -> int:
                             "(sha256 differs); pass --model to analyse against it anyway")
     out = output_dir(args.out or str(BUILD_DIR / "closedloop" / gs.name))
     res = sweep_gainset(rig, gs, args.umin, args.umax, args.points)
+    held = None
+    if not args.no_held:
+        from ..heldrange import held_range
+        mp = args.model or str(REPO_ROOT / gs.meta["model_file"])
+        held = held_range(args.gains, gs.design_speeds_mps, lo=max(0.5, args.umin),
+                          hi=min(50.0, args.umax), model=mp,
+                          progress=None if args.json else _progress)
     png = out / "closedloop.png"
-    plot_closed_loop(res, png, title=gs.name)
+    plot_closed_loop(res, png, title=gs.name, held_range_mps=held.held_range_mps if held else None)
     if args.json:
         d = res.to_json()
+        if held is not None:
+            d.update(held.to_json())
+        d["file_stable_range_mps"] = gs.design.get("stable_range_mps")
+        d["file_held_range_mps"] = gs.design.get("held_range_mps")
         d["png"] = str(png)
         print_json(d)
         return 0
@@ -68,9 +93,21 @@ def run(args) -> int:
     print(f"valid range      {lo:.3f} .. {hi:.3f} m/s (from the file)")
     if res.stable_range_mps:
         a, b = res.stable_range_mps
-        print(f"stable (observer)   {a:.3f} .. {b:.3f} m/s")
+        print(f"stable (observer)   {a:.3f} .. {b:.3f} m/s (linear, frame hold, quantised)")
     else:
         print("stable (observer)   nowhere around the design airspeed")
+    if held is not None:
+        if held.held_range_mps:
+            a, b = held.held_range_mps
+            print(f"held (nonlinear SIL) {a:.3f} .. {b:.3f} m/s ({held.runs} runs)")
+        else:
+            print("held (nonlinear SIL) nowhere")
+        for k, f in (("above", held.first_failure_above), ("below", held.first_failure_below)):
+            if f:
+                print(f"  first failure {k}: {f['release']} at {f['airspeed_mps']:g} m/s, {f['numeric']} "
+                      f"build: {f['verdict']}{' (' + f['trip'] + ')' if f['trip'] else ''}")
+        for n in held.notes:
+            print(f"note             {n}")
     if res.stable_range_full_state_mps:
         a, b = res.stable_range_full_state_mps
         print(f"stable (full state) {a:.3f} .. {b:.3f} m/s")

@@ -61,6 +61,13 @@ def register(sub) -> None:
     p.add_argument("--weight", type=_name_value, action="append", default=[], metavar="NAME=MAX",
                    help="largest allowed value of a state or beta_com (Bryson), 'inf' = no "
                    "weight; repeatable, applied after --weights")
+    p.add_argument("--max-flap-rate", type=finite_float, metavar="RAD_S",
+                   help="bound the flap rate: Bryson weight on the servo model's flap-rate state "
+                   "beta_dot with this largest allowed value (the committed schedule uses the "
+                   "servo's 4.75 rad/s limit; see gains/README.md); same as --weight beta_dot=RAD_S")
+    p.add_argument("--no-held", action="store_true",
+                   help="skip the nonlinear held-range runs (a study: the file then has no "
+                   "held_range_mps and its intervals are the linear ones)")
     p.add_argument("--process-noise", type=_name_value, action="append", default=[],
                    metavar="NAME=PSD", help="process-noise PSD on a state's derivative; repeatable")
     p.add_argument("--states", type=int, choices=(12, 8), default=12,
@@ -88,8 +95,14 @@ def _rel(path: str) -> str:
         return str(p)
 
 
+def _progress(i, n, u):
+    if sys.stderr.isatty():
+        print(f"\rheld range: {i}/{n} airspeeds ({u:g} m/s)", end="" if i < n else "\n",
+              file=sys.stderr, flush=True)
+
+
 def run(args) -> int:
-    from ..closedloop import plot_closed_loop, sweep_gainset
+    from ..closedloop import plot_closed_loop
     from ..design import apply_weight_overrides, default_weights, design_gainset, load_weights
     from ..design import parse_speeds
     from ..gainset import load_gainset, write_gainset
@@ -115,7 +128,12 @@ def run(args) -> int:
     w = default_weights(rig, args.states)
     if args.weights:
         w = load_weights(args.weights, w)
-    w = apply_weight_overrides(w, dict(args.weight), dict(args.process_noise), where="--weight/"
+    over = dict(args.weight)
+    if args.max_flap_rate is not None:
+        if not args.max_flap_rate > 0:
+            raise UserError(f"--max-flap-rate must be > 0 rad/s, got {args.max_flap_rate}")
+        over["beta_dot"] = args.max_flap_rate
+    w = apply_weight_overrides(w, over, dict(args.process_noise), where="--weight/"
                                "--process-noise: ")
     png_dir = Path(args.png_dir) if args.png_dir else BUILD_DIR / "design" / name
     command = "aeroctl design " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \
@@ -126,11 +144,13 @@ def run(args) -> int:
                          description=args.description, command=command,
                          feedback=not args.zero_feedback)
     png_dir = output_dir(str(png_dir))
+    from ..design import apply_analysis
+    cl, held = apply_analysis(rig, res.doc, args.model, held=not args.no_held,
+                              progress=None if args.json else _progress)
     write_gainset(res.doc, out, force=args.force)
     gs = load_gainset(out)
-    cl = sweep_gainset(rig, gs, 0.5, 40.0, 157)
     png = png_dir / "closedloop.png"
-    plot_closed_loop(cl, png, title=name)
+    plot_closed_loop(cl, png, title=name, held_range_mps=held)
     summary = {
         "gainset": str(out), "name": name, "content_sha256": gs.content_sha256,
         "file_sha256": gs.file_sha256,
@@ -139,7 +159,8 @@ def run(args) -> int:
                      "valid_mps": [e.airspeed_lo_mps, e.airspeed_hi_mps],
                      "observer_speed_ratio": e.checks["observer_speed_ratio"],
                      "q": e.q, "margin_loss": e.checks["margin_loss"]} for e in gs.entries],
-        "stable_range_mps": cl.stable_range_mps, "min_damping_ratio": cl.min_damping_ratio,
+        "stable_range_mps": cl.stable_range_mps, "held_range_mps": held,
+        "valid_range_mps": list(gs.valid_range_mps), "min_damping_ratio": cl.min_damping_ratio,
         "png": str(png),
     }
     if args.json:
@@ -154,7 +175,11 @@ def run(args) -> int:
               f"{100 * e['margin_loss']:.2g} %")
     if cl.stable_range_mps:
         lo, hi = cl.stable_range_mps
-        print(f"stable with observer  {lo:.3f} .. {hi:.3f} m/s (sweep 0.5..40)")
+        print(f"stable (linear, frame hold)  {lo:.3f} .. {hi:.3f} m/s")
+    if held:
+        print(f"held (nonlinear SIL)         {held[0]:.3f} .. {held[1]:.3f} m/s")
+    lo, hi = gs.valid_range_mps
+    print(f"valid (intersection)         {lo:.3f} .. {hi:.3f} m/s")
     if cl.min_damping_ratio is not None and not math.isnan(cl.min_damping_ratio):
         print(f"least damping    {cl.min_damping_ratio:.4f} at {cl.critical_speed_mps:.2f} m/s")
     print(f"content sha256   {gs.content_sha256}")

@@ -38,6 +38,30 @@ static void test_zero_input_keeps_zero_estimate(void **st)
     assert_float_equal(s.xhat[1], 0.0f, 0.0f);
 }
 
+static void test_start_state_is_the_measured_positions_with_zero_rates(void **st)
+{
+    (void)st;
+    gains_entry_t e;
+    tu_entry(&e, 0.0f, 40.0f, 1.0f);
+    e.n_states = 12; /* the state contract: h, alpha, beta first */
+    obs_state_t s;
+    memset(&s, 0x55, sizeof s);
+    const float y[2] = {-0.007f, -0.0875f};
+    obs_start(&s, &e, y, 0.01f);
+    assert_float_equal(s.xhat[0], -0.007f, 0.0f);
+    assert_float_equal(s.xhat[1], -0.0875f, 0.0f);
+    assert_float_equal(s.xhat[2], 0.01f, 0.0f);
+    for (int i = 3; i < GAINS_MAX_STATES; i++) {
+        assert_float_equal(s.xhat[i], 0.0f, 0.0f);
+        assert_int_equal(s.xhat_q[i], 0);
+    }
+    assert_int_equal(s.xhat_q[0], (int32_t)lroundf(ldexpf(-0.007f, e.q.x)));
+    assert_int_equal(s.xhat_q[1], (int32_t)lroundf(ldexpf(-0.0875f, e.q.x)));
+    assert_float_equal(s.innov[0], 0.0f, 0.0f);
+    /* the first command after the start: -K [h, alpha, ...] */
+    assert_float_equal(ctl_feedback_rad(&e, &s), -(0.5f * -0.007f + 0.2f * -0.0875f), 1e-6f);
+}
+
 static void test_one_step_matches_hand_computed_predictor(void **st)
 {
     (void)st;
@@ -219,6 +243,7 @@ int main(void)
         cmocka_unit_test(test_library_is_the_expected_numeric_build),
         cmocka_unit_test(test_zero_input_keeps_zero_estimate),
         cmocka_unit_test(test_one_step_matches_hand_computed_predictor),
+        cmocka_unit_test(test_start_state_is_the_measured_positions_with_zero_rates),
         cmocka_unit_test(test_estimate_converges_to_constant_measurement_fixed_point),
         cmocka_unit_test(test_bad_size_is_refused),
         cmocka_unit_test(test_bound_marks_rows_whose_sum_cannot_overflow),
