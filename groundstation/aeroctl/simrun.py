@@ -64,7 +64,6 @@ class Scenario:
     model: str = str(DEFAULT_MODEL)
     gains: str | None = str(PAPER_GAINS)
     open_loop: bool = False
-    arm_at_s: float = 0.0                             # arm this long after the release
     speed_mps: float | None = None
     profile: list = field(default_factory=list)      # [[t_s, U_mps], ...]
     profile_steps: bool = False
@@ -116,8 +115,6 @@ class Scenario:
             raise UserError(f"scenario {self.name}: |ic_alpha_rad| must be below 0.4 rad")
         if not self.open_loop and not self.gains:
             raise UserError(f"scenario {self.name}: closed loop needs gains")
-        if not (isinstance(self.arm_at_s, (int, float)) and 0 <= self.arm_at_s < self.duration_s):
-            raise UserError(f"scenario {self.name}: arm_at_s must be in [0, duration_s), got {self.arm_at_s!r}")
         if not (1 <= self.substeps <= 1000):
             raise UserError(f"scenario {self.name}: substeps must be in [1, 1000]")
         for e in self.excite:
@@ -219,8 +216,6 @@ def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path) -> lis
         a.append("--open-loop")
     elif gains_bin is not None:
         a += ["--gains", str(gains_bin)]
-        if sc.arm_at_s:
-            a += ["--arm-at", repr(float(sc.arm_at_s))]
     f = sc.faults
     for g in f.get("glitch", []):
         a += ["--glitch", f"{g['channel']}:{g['t_s']!r}:{int(g['jump_counts'])}:{int(g.get('ticks', 0))}"]

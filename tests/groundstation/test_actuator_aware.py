@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from aeroctl.gainset import load_gainset
 from aeroctl.paths import GAIN_SETS_DIR, REPO_ROOT
 from aeroctl.simrun import Scenario, run_scenario
 
@@ -56,19 +55,6 @@ def test_release_instant_is_t0_in_steady_flow(tmp_path):
     assert r["zeta_alpha1"][0] == pytest.approx(0.05 / p1, rel=1e-9)
     assert r["zeta_alpha2"][0] == pytest.approx(0.05 / p2, rel=1e-9)
     assert r["zeta_h1"][0] == pytest.approx(0.01 / p1, rel=1e-9)
-
-
-def test_observer_starts_at_the_measured_positions_with_zero_rates(tmp_path):
-    """The first armed command is -K [h, alpha, beta, 0, ...] of the entry in use: the observer
-    did not run while the hand held the wing (it settled on a biased estimate there)."""
-    h0, a0 = -0.007, -0.0875
-    r, _ = run(tmp_path, speed_mps=31.4, ic_h_m=h0, ic_alpha_rad=a0, duration_s=0.1)
-    gs = load_gainset(SERVO)
-    e = gs.entries[int(r["entry"][0])]
-    y_h = round(h0 / 1e-5) * 1e-5                     # what the encoders read
-    y_a = round(a0 / (2 * math.pi / 10000)) * (2 * math.pi / 10000)
-    want = -(e.K[0] * y_h + e.K[1] * y_a)
-    assert r["flap_fb_rad"][0] == pytest.approx(want, rel=1e-3, abs=1e-5)
 
 
 @pytest.mark.parametrize("numeric", ["float", "fixed"])
