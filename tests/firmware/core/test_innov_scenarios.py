@@ -59,9 +59,10 @@ def test_dropout_while_moving_trips_sensor_inconsistent(name, numeric, tmp_path)
 
 
 def test_dropout_of_a_wing_at_rest_is_not_detected_and_harmless(tmp_path):
-    """16 m/s: the wing has settled by 1 s; a frozen counter then reads the truth and stays so."""
-    sc = Scenario(name="rest", gains=U19, speed_mps=16.0, ic_h_m=0.01, duration_s=4.0,
-                  faults={"dropout": [{"channel": "h", "t_s": 1.0, "ticks": 5000}]})
+    """16 m/s: the wing has settled by 1.3 s (the observer starts at the measured positions since
+    issue 15); a frozen counter then reads the truth and stays so."""
+    sc = Scenario(name="rest", gains=U19, speed_mps=16.0, ic_h_m=0.01, duration_s=5.0,
+                  faults={"dropout": [{"channel": "h", "t_s": 2.0, "ticks": 5000}]})
     run, res = run_scenario(sc, tmp_path / "rest")
     assert res.get("tripped") is None
     assert res["verdict"] == "decayed"
