@@ -65,12 +65,12 @@ $(3)/board_memory.ld: $(3)/board_profile.h ;
 
 $(2)/obj/%.o: %.c mk/stm32f4.mk $(3)/board_profile.h | $(SETUP) $(PROTO_GEN_STAMP)
 	@mkdir -p $$(dir $$@)
-	$(Q)$(ARM_CC) $(F4_CFLAGS) -I$(3) -c $$< -o $$@
+	$(Q)$(ARM_CC) $$(F4_CFLAGS) -I$(3) -c $$< -o $$@
 
 # main.c and main_tickcost.c take the rig parameters from the generated header (mk/firmware.mk: RIG_GEN).
 $(2)/obj/$(F4_DIR)/main.o $(2)/obj/$(F4_DIR)/main_tickcost.o: $(2)/obj/%.o: %.c $(BUILD)/gen/rig_config.h $(3)/board_profile.h mk/stm32f4.mk | $(SETUP) $(PROTO_GEN_STAMP)
 	@mkdir -p $$(dir $$@)
-	$(Q)$(ARM_CC) $(F4_CFLAGS) -I$(3) -c $$< -o $$@
+	$(Q)$(ARM_CC) $$(F4_CFLAGS) -I$(3) -c $$< -o $$@
 
 $(2)/firmware.elf: $(call f4_fw_obj,$(2)) $(F4_DIR)/stm32f405.ld $(3)/board_memory.ld
 	$$(call f4_link,$(call f4_fw_obj,$(2)),$(3))
