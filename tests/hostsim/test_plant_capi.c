@@ -57,10 +57,16 @@ static void test_hand_preroll_moves_holds_then_lets_go(void **st)
     assert_int_equal(plant_hand_preroll(p, hold + 10, pre, 1000.0, 0.01, 0.02), PLANT_OK);
     plant_get_state(p, x);
     assert_true(x[0] == 0.01 && x[1] == 0.02 && x[3] == 0.0 && x[4] == 0.0); /* held */
+    /* the release tick k = pre still holds (t = 0: the wing at rest in steady flow) */
+    for (int i = 0; i < 5; ++i) assert_int_equal(plant_step(p), PLANT_OK);
+    assert_int_equal(plant_hand_preroll(p, pre, pre, 1000.0, 0.01, 0.02), PLANT_OK);
+    plant_get_state(p, x);
+    assert_true(x[0] == 0.01 && x[1] == 0.02 && x[3] == 0.0 && x[4] == 0.0);
     for (int i = 0; i < 5; ++i) assert_int_equal(plant_step(p), PLANT_OK);
     plant_get_state(p, x);
     const double h_free = x[0];
-    assert_int_equal(plant_hand_preroll(p, pre, pre, 1000.0, 0.01, 0.02), PLANT_OK); /* let go */
+    assert_true(h_free != 0.01);
+    assert_int_equal(plant_hand_preroll(p, pre + 1, pre, 1000.0, 0.01, 0.02), PLANT_OK); /* let go */
     plant_get_state(p, x);
     assert_true(x[0] == h_free);
     assert_int_equal(plant_hand_preroll(p, 0, pre, 0.0, 0.01, 0.02), PLANT_ERR_ARG);

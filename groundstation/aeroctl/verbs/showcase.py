@@ -6,35 +6,43 @@ import sys
 import time
 
 from ..cliutil import add_json_arg, output_dir, print_json
-from ..paths import BUILD_DIR, GAIN_SETS_DIR
+from ..paths import BUILD_DIR
 from ..plots import plot_estimates, plot_experiment, plot_responses
 from ..rrd import write_run_rrd
-from ..simrun import PAPER_GAINS, Scenario, run_scenario
-
-H20_GAINS = GAIN_SETS_DIR / "u19p06-h20.toml"
+from ..simrun import PAPER_GAINS, SCHEDULE_GAINS, Scenario, run_scenario
 
 
 def showcase_scenarios() -> list[Scenario]:
-    """16 m/s (just above flutter) from a 10 mm plunge release, uncontrolled and controlled;
-    the paper's own gains from 5 mm; and the nonlinear cam's limit cycle, with and without
-    control."""
+    """The showcase scenarios.
+
+    16 m/s (just above flutter) from a 10 mm plunge release, uncontrolled and controlled (the
+    committed schedule, the set the firmware flies); the paper's own gains from 5 and 10 mm; the
+    paper's 31.4 m/s release (twice the flutter speed, h = -7 mm, alpha = -0.0875 rad); the
+    nonlinear cam's limit cycle with and without control; and the paper's three experiments.
+
+    Returns
+    -------
+    list of Scenario
+    """
     base = dict(speed_mps=16.0, ic_h_m=0.01, duration_s=10.0)
     return [
         Scenario(name="16mps-uncontrolled", open_loop=True, **base),
-        Scenario(name="16mps-controlled", gains=str(H20_GAINS), **base),
+        Scenario(name="16mps-controlled", gains=str(SCHEDULE_GAINS), **base),
         Scenario(name="16mps-paper-gains-5mm", gains=str(PAPER_GAINS), speed_mps=16.0, ic_h_m=0.005,
                  duration_s=10.0),
         Scenario(name="16mps-paper-gains-10mm", gains=str(PAPER_GAINS), **base),
+        Scenario(name="31mps-paper-release", gains=str(SCHEDULE_GAINS), speed_mps=31.4, ic_h_m=-0.007,
+                 ic_alpha_rad=-0.0875, duration_s=5.0),
         Scenario(name="15mps-cam-uncontrolled", open_loop=True, cam="nonlinear", speed_mps=15.0,
                  ic_h_m=0.01, duration_s=20.0),
-        Scenario(name="15mps-cam-controlled", gains=str(H20_GAINS), cam="nonlinear", speed_mps=15.0,
+        Scenario(name="15mps-cam-controlled", gains=str(SCHEDULE_GAINS), cam="nonlinear", speed_mps=15.0,
                  ic_h_m=0.01, duration_s=20.0),
         # the paper's three experiments (groundstation/README.md): A, control switched on into
         # the limit cycle; B is 16mps-controlled (armed by the release); C, armed at rest, then
         # a hand pushes and holds the wing, lets go, and a kick
-        Scenario(name="15mps-cam-arm-into-lco", gains=str(H20_GAINS), cam="nonlinear", speed_mps=15.0,
+        Scenario(name="15mps-cam-arm-into-lco", gains=str(SCHEDULE_GAINS), cam="nonlinear", speed_mps=15.0,
                  ic_h_m=0.01, duration_s=16.0, arm_at_s=8.0),
-        Scenario(name="16mps-armed-push-and-kick", gains=str(H20_GAINS), **dict(base, ic_h_m=0.0), arm_at_s=-0.5,
+        Scenario(name="16mps-armed-push-and-kick", gains=str(SCHEDULE_GAINS), **dict(base, ic_h_m=0.0), arm_at_s=-0.5,
                  push=[{"h_m": 0.01, "alpha_rad": 0.0175, "at_s": 1.0, "for_s": 2.0}],
                  faults={"impulse": [{"t_s": 6.5, "duration_s": 0.02, "force_n": 20.0, "moment_nm": 0.0}]}),
     ]
@@ -44,8 +52,9 @@ def register(sub) -> None:
     p = sub.add_parser(
         "showcase", help="run the paper's showcase scenarios (what `make sim` runs)",
         description="Run the paper's scenarios on the firmware host build against hostsim: "
-        "16 m/s from a 10 mm plunge release uncontrolled and controlled (u19p06-h20 gains), the "
-        "paper's own gain set from 5 mm and from 10 mm, the nonlinear pitch cam's limit cycle with and without control, "
+        "16 m/s from a 10 mm plunge release uncontrolled and controlled (the committed schedule, "
+        "schedule-servo-1-37), the paper's own gain set from 5 mm and from 10 mm, the paper's 31.4 m/s release "
+        "(h -7 mm, alpha -0.0875 rad) under the schedule, the nonlinear pitch cam's limit cycle with and without control, "
         "and the paper's three experiments (A: control on into the limit cycle, B: armed by the release, C: armed "
         "before a push and a kick), one figure each. Prints a summary table and where the rerun recordings and PNGs are.")
     p.add_argument("--out", metavar="DIR", default=str(BUILD_DIR / "showcase"),
@@ -70,7 +79,9 @@ def run(args) -> int:
         results.append(res)
     figs = {
         "fig_16mps.png": ({"uncontrolled": runs["16mps-uncontrolled"], "controlled": runs["16mps-controlled"]},
-                          "16 m/s, 10 mm plunge release: uncontrolled vs controlled (u19p06-h20 gains)"),
+                          "16 m/s, 10 mm plunge release: uncontrolled vs controlled (schedule-servo-1-37)"),
+        "fig_31mps.png": ({"controlled (schedule-servo-1-37)": runs["31mps-paper-release"]},
+                          "31.4 m/s (2x flutter speed), release from h = -7 mm, alpha = -5 deg"),
         "fig_paper_gains.png": ({"controlled 5 mm": runs["16mps-paper-gains-5mm"],
                                  "controlled 10 mm": runs["16mps-paper-gains-10mm"]},
                                 "16 m/s with the paper's gain set: 5 mm decays, 10 mm saturates the servo and trips"),

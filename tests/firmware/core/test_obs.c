@@ -47,11 +47,12 @@ static void test_start_state_is_the_measured_positions_with_zero_rates(void **st
     obs_state_t s;
     memset(&s, 0x55, sizeof s);
     const float y[2] = {-0.007f, -0.0875f};
-    obs_start(&s, &e, y, 0.01f);
-    assert_float_equal(s.xhat[0], -0.007f, 0.0f);
-    assert_float_equal(s.xhat[1], -0.0875f, 0.0f);
-    assert_float_equal(s.xhat[2], 0.01f, 0.0f);
-    for (int i = 3; i < GAINS_MAX_STATES; i++) {
+    assert_int_equal(obs_start(&s, &e, y), 0);
+    /* the positions as the Q-format estimate holds them (one LSB of the x format); the flap, rates and lags zero */
+    const float lsb = ldexpf(1.0f, -e.q.x);
+    assert_float_equal(s.xhat[0], -0.007f, lsb);
+    assert_float_equal(s.xhat[1], -0.0875f, lsb);
+    for (int i = 2; i < GAINS_MAX_STATES; i++) {
         assert_float_equal(s.xhat[i], 0.0f, 0.0f);
         assert_int_equal(s.xhat_q[i], 0);
     }
@@ -59,7 +60,7 @@ static void test_start_state_is_the_measured_positions_with_zero_rates(void **st
     assert_int_equal(s.xhat_q[1], (int32_t)lroundf(ldexpf(-0.0875f, e.q.x)));
     assert_float_equal(s.innov[0], 0.0f, 0.0f);
     /* the first command after the start: -K [h, alpha, ...] */
-    assert_float_equal(ctl_feedback_rad(&e, &s), -(0.5f * -0.007f + 0.2f * -0.0875f), 1e-6f);
+    assert_float_equal(ctl_feedback_rad(&e, &s), -(0.5f * s.xhat[0] + 0.2f * s.xhat[1]), 1e-6f);
 }
 
 static void test_one_step_matches_hand_computed_predictor(void **st)
