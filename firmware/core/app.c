@@ -102,6 +102,11 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
      * pre-roll ramp) 15 times slower: that only restarts the hold */
     p->release_counts = (int32_t)(4.0f * 1000.0f / tick_hz + 0.5f);
     if (p->release_counts < 1) p->release_counts = 1;
+    /* policy: the release's speed may come after the band is left, for 0.1 s: a wing released
+     * from a small pitch angle at low airspeed accelerates at ~4.6 rad/s^2 (the pitch spring
+     * alone), leaves the band 37 ms after the release and reaches release_counts' speed 31 ms
+     * later; a hand easing the wing (0.1 counts/ms in the unit test) never reaches it */
+    p->release_watch_ticks = (uint32_t)(0.1f * tick_hz);
     p->storage = storage;
     return 0;
 }
@@ -277,11 +282,14 @@ static uint32_t sat_inc_u32(uint32_t v) { return v == UINT32_MAX ? v : v + 1u; }
 
 /* The hold detector. Returns true when a count left the band around the hold's mean this tick
  * fast, as a released wing does (it moved release_counts or more over the last
- * APP_HOLD_HISTORY ticks); leaving it slowly is a hand moving the wing, and leaving it either
- * way restarts the hold there. The reference is the running mean of the hold (capped at 256
- * samples), not its first count, so encoder noise of a count or so does not end a hold. */
+ * APP_HOLD_HISTORY ticks), or moves that fast within release_watch_ticks of leaving a hold's
+ * band (a release from a small angle at low airspeed accelerates slowly); leaving it slowly
+ * and staying slow is a hand moving the wing, and leaving it either way restarts the hold there.
+ * The reference is the running mean of the hold (capped at 256 samples), not its first count,
+ * so encoder noise of a count or so does not end a hold. */
 static bool hold_step(app_state_t *s, const app_params_t *p, const int32_t counts[ENC_COUNT])
 {
+    const bool was_held = s->hold_still >= p->hold_ticks;
     bool in_band = s->hold_n > 0;
     for (int i = 0; i < ENC_COUNT && in_band; i++) {
         float d = (float)counts[i] - s->hold_mean[i];
@@ -304,7 +312,19 @@ static bool hold_step(app_state_t *s, const app_params_t *p, const int32_t count
         s->hold_n = 1;
         s->hold_still = 0;
     }
-    return !in_band && fast;
+    if (was_held && !in_band) {
+        if (fast) return true;
+        s->release_watch = p->release_watch_ticks;
+        return false;
+    }
+    if (s->release_watch > 0) {
+        s->release_watch--;
+        if (fast) {
+            s->release_watch = 0;
+            return true;
+        }
+    }
+    return false;
 }
 
 static bool release_pending(const app_state_t *s)
@@ -409,8 +429,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     enc_out_t eo;
     enc_step(&s->enc, &p->enc, &ei, &eo);
     const float y[GAINS_N_OUT] = {eo.h_m, eo.alpha_rad};
-    const bool was_held = s->hold_still >= p->hold_ticks;
-    const bool moved = hold_step(s, p, eo.counts);
+    const bool released = hold_step(s, p, eo.counts);
     const bool held = s->hold_still >= p->hold_ticks;
 
     /* commands */
@@ -423,7 +442,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     if (!in->cmds) n = 0;
     for (uint16_t i = 0; i < n; i++) handle_cmd(s, p, &in->cmds[i], &out->acks[i], (int)i, &sum);
     out->n_acks = n;
-    const bool auto_arm = release_before_safety(s, p, &sum, held, was_held && moved);
+    const bool auto_arm = release_before_safety(s, p, &sum, held, released);
 
     /* schedule and feedback from x^[k|k-1] */
     const gains_set_t *set = gains_active(&s->gains);

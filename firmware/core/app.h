@@ -168,6 +168,7 @@ typedef struct {
     uint32_t release_timeout_ticks;    /* arm on release: a longer hold cancels it */
     int32_t release_counts;            /* a release leaves the band fast: a count moved this many
                                         * over the last APP_HOLD_HISTORY ticks (slower: a hand) */
+    uint32_t release_watch_ticks;      /* ... within this many ticks of leaving a hold's band */
     const gains_storage_t *storage;    /* NULL = no persistence */
 } app_params_t;
 
@@ -212,6 +213,7 @@ typedef struct {
     int32_t hold_hist[APP_HOLD_HISTORY][ENC_COUNT]; /* the last counts, ring */
     uint16_t hold_hist_i;
     uint32_t hold_still;               /* saturating */
+    uint32_t release_watch;            /* ticks left to see a release's speed after a hold ended */
     app_release_t release;
     safety_refusal_t release_refusal;
     uint32_t release_held_ticks;       /* ticks of the current hold while a release is pending */

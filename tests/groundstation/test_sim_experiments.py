@@ -72,3 +72,16 @@ def test_bad_experiment_options_are_one_line_errors(tmp_path):
         r, _ = _sim(tmp_path, "--speed", 16, *args)
         assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+@pytest.mark.parametrize("speed", [1.0, 6.0])
+def test_b_arms_on_a_slow_pitch_release_at_low_airspeed(tmp_path, speed):
+    # A 5 deg pitch release at low airspeed accelerates slowly (the pitch spring alone): it leaves
+    # the hold band ~37 ms after the release, before it moves release_counts in 8 ticks. The
+    # detector keeps watching for that speed for 0.1 s after the band is left; before, it took the
+    # release for a hand easing the wing and never armed (held range from 8.16 m/s, not 0.5).
+    r, res = _sim(tmp_path, "--speed", speed, "--ic", "alpha=0.0875", "--duration", 2)
+    assert r.returncode == 0, r.stderr
+    assert res["tripped"] is None, res
+    assert 0.03 < _armed_at(tmp_path / "o") < 0.15
+    assert res["max_abs_flap_deg"] > 0.05  # the loop flew
