@@ -100,7 +100,8 @@ def held(gains, U, out) -> bool:
                   noise_counts=(1.0, 1.0), ic_h_m=0.01)
     run, res = run_scenario(sc, out)
     t, a = np.asarray(run["t_s"]), np.abs(np.asarray(run["y_alpha_rad"]))
-    armed = res["runner_exit"] == 0 and np.asarray(run["safety_state"])[0] == 1
+    # armed by the release (aeroctl sim's default: the firmware arms itself a few ms after it)
+    armed = res["runner_exit"] == 0 and bool((np.asarray(run["safety_state"])[t < 0.1] == 1).any())
     assert armed or U > 39, res["runner_messages"]   # refused only above the firmware's range
     return bool(armed and not res["tripped"] and a[t > 9].max() < math.radians(3))
 
