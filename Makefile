@@ -17,7 +17,7 @@ endif
 # Flags shared by every build of the firmware core and by host C code (identical
 # arithmetic on every build: GCC fuses a*x+y on Cortex-M4F but not on x86-64).
 CSTD_FLAGS := -std=c11 -Wall -Wextra -Werror -ffp-contract=off
-SAN_FLAGS := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+SAN_FLAGS := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -fno-omit-frame-pointer
 # Site-packages of the venv: the lcm wheel ships lcm-gen, liblcm and its headers there.
 VENV_SITE = $(shell $(PY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])' 2>/dev/null)
 LCM_INC = $(VENV_SITE)/include

@@ -16,6 +16,7 @@ static_assert(COUNT_OF(app_cmd_names) == APP_CMD_COUNT, "cmd names");
 
 const char app_nack_names[APP_NACK_COUNT][CORE_NAME_LEN] = {
     "none", "unknown_cmd", "bad_arg", "arm_refused", "not_disarmed", "not_armed", "gains", "no_storage", "busy",
+    "hash_mismatch",
 };
 static_assert(COUNT_OF(app_nack_names) == APP_NACK_COUNT, "nack names");
 
@@ -62,6 +63,10 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
     p->safety.pitch_margin_rad = rig->pitch_margin_deg * DEG;
     p->safety.overrun_limit = (uint32_t)rig->overrun_limit_periods;
     p->safety.heartbeat_timeout_ticks = (uint32_t)(rig->heartbeat_timeout_s * tick_hz);
+    /* an innovation of twice the travel means C x^ lies a whole travel beyond the hard stops,
+     * which no healthy observer reaches (a release from the stop is one travel) */
+    p->safety.innov_max_m = 2.0f * rig->plunge_travel_m;
+    p->safety.innov_max_rad = 2.0f * rig->pitch_travel_deg * DEG;
     /* innovation monitor (innov.h): the defaults in the table came from the host-runner
      * scenarios, filtered |innovation| over 8 plunge / 4 pitch counts for 0.1 s while a counter
      * has not changed for 0.1 s; the worst healthy run reached 21 % of the persistence. */
@@ -110,6 +115,7 @@ static bool gains_loaded(const app_state_t *s)
 typedef struct {
     safety_event_t event;
     int event_ack;        /* index into out->acks of the arm/disarm, -1 none */
+    const uint8_t *arm_hash; /* the set an ARM named */
     bool invalid;
     bool heartbeat;
 } cmd_summary_t;
@@ -138,6 +144,7 @@ static void handle_cmd(app_state_t *s, const app_params_t *p, const app_cmd_t *c
         }
         sum->event = c->kind == APP_CMD_ARM ? SAFETY_EV_ARM : SAFETY_EV_DISARM;
         sum->event_ack = ack_index; /* completed after safety_step */
+        sum->arm_hash = c->kind == APP_CMD_ARM ? c->arg.arm_hash : NULL;
         break;
     case APP_CMD_SET_AIRSPEED: {
         float v = c->arg.airspeed_m_s;
@@ -241,7 +248,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     const float y[GAINS_N_OUT] = {eo.h_m, eo.alpha_rad};
 
     /* commands */
-    cmd_summary_t sum = {SAFETY_EV_NONE, -1, false, false};
+    cmd_summary_t sum = {SAFETY_EV_NONE, -1, NULL, false, false};
     uint16_t n = in->n_cmds;
     if (n > APP_MAX_CMDS_PER_TICK) {
         n = APP_MAX_CMDS_PER_TICK;
@@ -275,6 +282,36 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
         innov_init(&s->innov);
     }
 
+    /* The point of arming: an ARM flies only the set it named. Checked here, after every command
+     * of the tick (a COMMIT in the same tick, before or after the ARM, has swapped the set by
+     * now), not when the ARM was decoded (issue 17 item 4: ARM(A) + COMMIT(B) armed on B). */
+    bool arm_hash_refused = false;
+    if (sum.event == SAFETY_EV_ARM &&
+        (!sum.arm_hash || memcmp(sum.arm_hash, gains_active(&s->gains)->hash, GAINS_HASH_LEN) != 0)) {
+        arm_hash_refused = true;
+        sum.event = SAFETY_EV_NONE;
+    }
+
+    /* The estimate that flies this tick (x^[k|k-1]) and the feedback from it: a NaN or a
+     * saturated estimate, or an innovation beyond the bound (a diverging observer), trips with
+     * its own reason while armed (it became a neutral flap, or +32 deg in the fixed build:
+     * issue 17 item 6); disarmed, the estimate is restarted so it never stays broken. */
+    bool est_bad = false;
+    float innov_m = 0.0f, innov_rad = 0.0f;
+    if (s->obs_entry >= 0 && s->obs_entry < (int16_t)set->n_entries) {
+        est_bad = !obs_estimate_valid(&s->obs, &set->entry[s->obs_entry]) || !isfinite(co.u_rad);
+        innov_m = s->obs.innov[0];
+        innov_rad = s->obs.innov[1];
+    }
+    if (s->safety.mode != SAFETY_ARMED && (est_bad || !(fabsf(innov_m) < p->safety.innov_max_m) ||
+                                           !(fabsf(innov_rad) < p->safety.innov_max_rad))) {
+        obs_init(&s->obs);
+        s->obs_entry = -1;
+        est_bad = false;
+        innov_m = innov_rad = 0.0f;
+        if (!isfinite(co.u_rad)) co.u_rad = 0.0f;
+    }
+
     /* safety */
     safety_in_t si = {
         .h_m = eo.h_m,
@@ -285,6 +322,9 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
         .heartbeat = sum.heartbeat,
         .invalid_cmd = sum.invalid,
         .sensor_inconsistent = sensor_bad,
+        .estimate_invalid = est_bad,
+        .innov_m = innov_m,
+        .innov_rad = innov_rad,
         .event = sum.event,
         .gains_valid = have_gains,
         .airspeed_covered = entry >= 0,
@@ -292,7 +332,12 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     };
     safety_out_t so;
     safety_step(&s->safety, &p->safety, &si, &so);
-    if (sum.event_ack >= 0 && !so.event_accepted) {
+    if (arm_hash_refused) {
+        app_ack_t *a = &out->acks[sum.event_ack];
+        a->ok = false;
+        a->reason = APP_NACK_HASH_MISMATCH;
+        a->detail = 0;
+    } else if (sum.event_ack >= 0 && !so.event_accepted) {
         app_ack_t *a = &out->acks[sum.event_ack];
         a->ok = false;
         a->reason = APP_NACK_ARM_REFUSED;

@@ -21,7 +21,7 @@
 
 typedef enum {
     APP_CMD_NONE = 0,
-    APP_CMD_ARM,
+    APP_CMD_ARM,             /* arg.arm_hash: arms only if that set is active at the point of arming */
     APP_CMD_DISARM,          /* also clears a fault once its condition is gone */
     APP_CMD_SET_AIRSPEED,    /* the tunnel airspeed, selects the schedule entry */
     APP_CMD_EXC_START,       /* only while armed */
@@ -52,6 +52,7 @@ typedef struct {
         exc_config_t exc;          /* EXC_START */
         uint16_t decimation;       /* SET_DECIMATION */
         app_upload_t upload;       /* UPLOAD_ENTRY */
+        uint8_t arm_hash[GAINS_HASH_LEN]; /* ARM: the set the operator named */
     } arg;
 } app_cmd_t;
 
@@ -65,6 +66,7 @@ typedef enum {
     APP_NACK_GAINS,          /* detail = gains_err_t (negative) */
     APP_NACK_NO_STORAGE,
     APP_NACK_BUSY,           /* a second arm/disarm in the same tick, or too many commands */
+    APP_NACK_HASH_MISMATCH,  /* ARM named another set than the one active when arming */
     APP_NACK_COUNT
 } app_nack_t;
 extern const char app_nack_names[APP_NACK_COUNT][CORE_NAME_LEN];

@@ -97,6 +97,7 @@ void gains_entry_digest(const gains_entry_t *e, uint8_t out[GAINS_HASH_LEN])
  * |x| * 2^frac >= 2^31 saturates to INT32_MAX/INT32_MIN. */
 static int32_t quantize(float x, int frac)
 {
+    if (!isfinite(x)) return 0; /* never converted: float-to-int of NaN/Inf is undefined */
     float v = roundf(ldexpf(x, frac));
     if (v >= 2147483648.0f) return INT32_MAX;
     if (v <= -2147483648.0f) return INT32_MIN;
@@ -141,10 +142,23 @@ void gains_entry_bound(gains_entry_t *e)
         if (row_bounded(&e->C_q[m * NS], NS)) rows |= GAINS_NOSAT_C(m);
     if (row_bounded(e->K_q, NS)) rows |= GAINS_NOSAT_K;
     e->q_nosat_rows = rows;
+/* Every float of the entry (header and matrices, padding included) is finite. */
+static int entry_finite(const gains_entry_t *e)
+{
+    const float hdr[4] = {e->airspeed_lo_m_s, e->airspeed_hi_m_s, e->design_airspeed_m_s, e->tick_hz};
+    const struct { const float *f; size_t n; } m[6] = {
+        {hdr, 4}, {e->Phi, NS * NS}, {e->Gamma, NS}, {e->L, NS * NO}, {e->C, NO * NS}, {e->K, NS}};
+    for (size_t k = 0; k < 6; k++)
+        for (size_t i = 0; i < m[k].n; i++)
+            if (!isfinite(m[k].f[i])) return 0;
+    return 1;
 }
 
 int gains_entry_finalize(gains_entry_t *e)
 {
+    /* finiteness before any float-to-int conversion (a NaN reached quantize() from a signed
+     * gain entry and from flash: undefined behaviour, issue 17 item 8) */
+    if (!entry_finite(e)) return GAINS_ERR_NONFINITE;
     if (!qfmt_ok(&e->q)) return GAINS_ERR_QFMT;
     for (size_t i = 0; i < NS * NS; i++) e->Phi_q[i] = quantize(e->Phi[i], e->q.phi);
     for (size_t i = 0; i < NS; i++) e->Gamma_q[i] = quantize(e->Gamma[i], e->q.gamma);
@@ -209,52 +223,91 @@ int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p)
     return GAINS_OK;
 }
 
-static float norm_inf(const float *M, uint16_t n)
+/* Certified Schur test (issue 17 item 6). The float test it replaces formed Phi - L C in
+ * float and squared in float: an entry whose L C products cancel Phi only after rounding
+ * (true spectral radius 2047) passed as stable. Here M is formed in double (a product of two
+ * floats is exact in double), and e bounds ||M_true^(2^j) - M_j||_inf rigorously: the rounding
+ * of forming M, the Q-format error of the fixed build's matrices (one LSB each, as
+ * gains_entry_validate allows), and per squaring e' = 2 a e + e^2 + gamma_n a^2 with
+ * a = ||M_j||_inf and gamma_n = n u / (1 - n u) (Higham, matrix product error), u = 2^-53.
+ * Passes when a + e < 0.5 for some j <= 16: then ||M_true^(2^j)|| < 0.5, so rho < 1. */
+#define U_DBL 1.1102230246251565e-16 /* 2^-53 */
+
+static double norm_inf(const double *M, uint16_t n)
 {
-    float worst = 0.0f;
+    double worst = 0.0;
     for (uint16_t i = 0; i < n; i++) {
-        float s = 0.0f;
-        for (uint16_t j = 0; j < n; j++) s += fabsf(M[i * NS + j]);
+        double s = 0.0;
+        for (uint16_t j = 0; j < n; j++) s += fabs(M[i * NS + j]);
         if (!(s <= worst)) worst = s; /* also propagates NaN */
     }
-    return worst;
+    /* the row sums' own rounding: relative n u */
+    return worst * (1.0 + (double)(n + 1) * U_DBL);
 }
 
-/* Schur stability by repeated squaring: M^(2^j) -> 0 iff rho(M) < 1. Passes when
- * ||M^(2^j)||_inf < 0.5 for some j <= 16 (a loop slower than 65536 ticks is not sane). */
-static int schur_stable(float *M, float *T, uint16_t n)
+static int schur_stable(double *M, double *T, uint16_t n, double e)
 {
+    const double g = (double)(n + 1) * U_DBL / (1.0 - (double)(n + 1) * U_DBL);
     for (int j = 0; j <= 16; j++) {
-        float nm = norm_inf(M, n);
-        if (nm < 0.5f) return 1;
-        if (!(nm < 1e12f)) return 0;
+        double a = norm_inf(M, n);
+        if (!(a < 1e150) || !(e < 1e150)) return 0; /* NaN, Inf or diverging */
+        if (a + e < 0.5) return 1;
         for (uint16_t r = 0; r < n; r++)
             for (uint16_t c = 0; c < n; c++) {
-                float s = 0.0f;
+                double s = 0.0;
                 for (uint16_t k = 0; k < n; k++) s += M[r * NS + k] * M[k * NS + c];
                 T[r * NS + c] = s;
             }
-        memcpy(M, T, sizeof(float) * NS * NS);
+        memcpy(M, T, sizeof(double) * NS * NS);
+        e = (2.0 * a * e + e * e + g * a * a) * (1.0 + 8.0 * U_DBL); /* rounded up */
     }
     return 0;
 }
 
-static int loops_stable(const gains_entry_t *e, float (*scratch)[NS * NS])
+/* M = Phi - L C (observer) or Phi - Gamma K (regulator) in double, and the bound on its error
+ * against the exact matrix of either numeric build: returned, row sums of the elementwise
+ * bounds. */
+static double form_loop(const gains_entry_t *e, int observer, double *M)
 {
     uint16_t n = e->n_states;
-    float *M = scratch[0], *T = scratch[1];
-    memset(M, 0, sizeof(float) * NS * NS);
-    for (uint16_t i = 0; i < n; i++)
-        for (uint16_t j = 0; j < n; j++)
-            M[i * NS + j] = e->Phi[i * NS + j] - e->L[i * NO + 0] * e->C[0 * NS + j] - e->L[i * NO + 1] * e->C[1 * NS + j];
-    if (!schur_stable(M, T, n)) return 0;
-    memset(M, 0, sizeof(float) * NS * NS);
-    for (uint16_t i = 0; i < n; i++)
-        for (uint16_t j = 0; j < n; j++) M[i * NS + j] = e->Phi[i * NS + j] - e->Gamma[i] * e->K[j];
-    return schur_stable(M, T, n);
+    const double lsb_phi = ldexp(1.0, -e->q.phi), lsb_l = ldexp(1.0, -e->q.l), lsb_c = ldexp(1.0, -e->q.c);
+    const double lsb_g = ldexp(1.0, -e->q.gamma), lsb_k = ldexp(1.0, -e->q.k);
+    double worst = 0.0;
+    memset(M, 0, sizeof(double) * NS * NS);
+    for (uint16_t i = 0; i < n; i++) {
+        double row = 0.0;
+        for (uint16_t j = 0; j < n; j++) {
+            double phi = e->Phi[i * NS + j], mag, q;
+            if (observer) {
+                double p0 = (double)e->L[i * NO + 0] * (double)e->C[0 * NS + j]; /* exact */
+                double p1 = (double)e->L[i * NO + 1] * (double)e->C[1 * NS + j];
+                M[i * NS + j] = phi - p0 - p1;
+                mag = fabs(phi) + fabs(p0) + fabs(p1);
+                q = lsb_phi + (fabs((double)e->L[i * NO + 0]) + fabs((double)e->L[i * NO + 1])) * lsb_c +
+                    (fabs((double)e->C[0 * NS + j]) + fabs((double)e->C[1 * NS + j])) * lsb_l + 2.0 * lsb_l * lsb_c;
+            } else {
+                double p = (double)e->Gamma[i] * (double)e->K[j]; /* exact */
+                M[i * NS + j] = phi - p;
+                mag = fabs(phi) + fabs(p);
+                q = lsb_phi + fabs((double)e->Gamma[i]) * lsb_k + fabs((double)e->K[j]) * lsb_g + lsb_g * lsb_k;
+            }
+            row += 3.0 * U_DBL * mag + q;
+        }
+        if (!(row <= worst)) worst = row;
+    }
+    return worst * (1.0 + 4.0 * (double)NS * U_DBL);
 }
 
-int gains_set_validate(const gains_set_t *s, const gains_params_t *p, float (*scratch)[NS * NS])
+static int loops_stable(const gains_entry_t *e, double (*scratch)[NS * NS])
+{
+    double *M = scratch[0], *T = scratch[1];
+    double err = form_loop(e, 1, M);
+    if (!schur_stable(M, T, e->n_states, err)) return 0;
+    err = form_loop(e, 0, M);
+    return schur_stable(M, T, e->n_states, err);
+}
+
+int gains_set_validate(const gains_set_t *s, const gains_params_t *p, double (*scratch)[NS * NS])
 {
     if (s->n_entries < 1) return GAINS_ERR_EMPTY;
     if (s->n_entries > GAINS_MAX_ENTRIES) return GAINS_ERR_SIZE;

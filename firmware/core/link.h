@@ -33,8 +33,9 @@
  *   OP_SELECT_AIRSPEED -> APP_CMD_SET_AIRSPEED; OP_EXCITE_START -> APP_CMD_EXC_START
  *   (EXCITE_STEP/CHIRP/SINE; SINE is a chirp with f1 = f0); OP_EXCITE_STOP; OP_SET_DECIMATION;
  *   OP_SAVE_GAINS; OP_COMMIT_GAINS -> APP_CMD_COMMIT_GAINS; OP_STATUS: a status_t now (acked
- *   by the link); OP_TEST_END: acked, then link_test_end() reports entry_index as the exit
- *   code; OP_SELECT_ENTRY: NACK_UNKNOWN_OP (the schedule entry follows the airspeed only).
+ *   by the link); OP_TEST_END: only with emulator_ops (else NACK_UNKNOWN_OP) and never
+ *   while armed (NACK_BAD_STATE, also when an ARM of the same tick armed), acked, then
+ *   link_test_end() reports entry_index as the exit code; OP_SELECT_ENTRY: NACK_UNKNOWN_OP (the schedule entry follows the airspeed only).
  *   gain_entry_t: wire digest checked (NACK_DIGEST_MISMATCH), sizes/formats checked
  *   (NACK_INVALID_GAINS), copied into a gains_entry_t, gains_entry_finalize(), then
  *   APP_CMD_UPLOAD_ENTRY; staging completes with a separate OP_COMMIT_GAINS.
@@ -83,6 +84,8 @@ typedef struct {
                                         false: ignore and count them (hil_ignored) */
     uint8_t rig_model_hash[32];      /* app_rig_t.model_sha256: reported in status_t, and an
                                         OP_ARM naming another rig model is refused */
+    bool emulator_ops;               /* accept emulator-only ops (OP_TEST_END): host build and
+                                        the STM32 image in QEMU only; false: NACK_UNKNOWN_OP */
 } link_params_t;
 
 /* Counters of the link (besides the proto_counters_t of the receiver). Wrap at 2^32. */

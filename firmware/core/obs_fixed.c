@@ -93,7 +93,7 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
             innov_q[m] = q_sat32(yq - rshift_round_bounded(dot_plain(&e->C_q[m * NS], x, n), s_c));
         } else {
             int64_t cx = q_rescale(dot_sat(&e->C_q[m * NS], x, n), from_c, qy);
-            innov_q[m] = q_sat32(q_add_sat64(yq, -cx));
+            innov_q[m] = q_sat32(q_sub_sat64(yq, cx) /* cx may be INT64_MIN: never negated */);
         }
     }
     const int64_t uq = q_from_float(u_rad, e->q.u);
@@ -120,6 +120,17 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
 
 /* The rig's designs: 6 structural + 6 aerodynamic lag states. */
 #define OBS_FAST_N 12
+
+bool obs_estimate_valid(const obs_state_t *s, const gains_entry_t *e)
+{
+    for (uint16_t i = 0; i < e->n_states && i < NS; i++)
+        if (s->xhat_q[i] == INT32_MAX || s->xhat_q[i] == INT32_MIN) return false;
+    /* the innovation is kept as float: saturated means exactly +-2^31 LSB of Q(q.y) */
+    const float hi = ldexpf(2147483647.0f, -e->q.y), lo = ldexpf(-2147483648.0f, -e->q.y);
+    for (int m = 0; m < NO; m++)
+        if (!(s->innov[m] < hi && s->innov[m] > lo)) return false;
+    return true;
+}
 
 int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[NO], float u_rad)
 {

@@ -1,12 +1,23 @@
 /* Observer, float build: single-precision predictor step (Cortex-M4F class). */
 #include "obs.h"
 
+#include <math.h>
+
 #define NS GAINS_MAX_STATES
 #define NO GAINS_N_OUT
 
 const char *obs_numeric_build(void)
 {
     return "float";
+}
+
+bool obs_estimate_valid(const obs_state_t *s, const gains_entry_t *e)
+{
+    for (uint16_t i = 0; i < e->n_states && i < NS; i++)
+        if (!isfinite(s->xhat[i])) return false;
+    for (int m = 0; m < NO; m++)
+        if (!isfinite(s->innov[m])) return false;
+    return true;
 }
 
 /*

@@ -222,6 +222,9 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
                 if not 0 <= k < total - 1:
                     raise UserError(f"forged command at {t_s} s is outside the run")
                 forged_seqs.append(op.command(k, _op(name), signer=bad))
+        # the firmware ends only disarmed (OP_TEST_END while armed is refused): DISARM first,
+        # in the same last tick
+        op.command(total - 1, _op("DISARM"))
         end_seq = op.command(total - 1, _op("TEST_END"), entry_index=0)
         op.write(tmp / "inject.bin")
 

@@ -219,6 +219,7 @@ int main(int argc, char **argv)
     read_key(key_path, lp.proto.key);
     lp.tick_hz = (float)tick_hz;
     lp.status_period_ticks = (uint32_t)lround(0.5 * tick_hz);
+    lp.emulator_ops = true; /* the host build is an emulator: OP_TEST_END ends it (disarmed) */
     memcpy(lp.fw_version, "aeroctl-fw host", 15);
     memcpy(lp.rig_model_hash, rig.model_sha256, sizeof lp.rig_model_hash);
 
