@@ -495,9 +495,16 @@ def parse_gainset(text: str, source: str = "<text>") -> GainSet:
                    source=source)
 
 
+ENTRY_KEYS = ("design_airspeed_mps", "airspeed_lo_mps", "airspeed_hi_mps", "Phi", "Gamma", "L", "C", "K",
+              "q", "quantised", "checks")
+
+
 def _parse_entry(src, where, e, n, tick) -> GainEntry:
     if not isinstance(e, dict):
         _fail(src, f"{where} must be a table")
+    unknown = sorted(set(e) - set(ENTRY_KEYS))
+    if unknown:
+        _fail(src, f"{where}: unknown key {unknown[0]!r} (an [[entry]] has only {', '.join(ENTRY_KEYS)})")
     U = _num(src, f"{where} design_airspeed_mps", _get(src, e, "design_airspeed_mps", where))
     lo = _num(src, f"{where} airspeed_lo_mps", _get(src, e, "airspeed_lo_mps", where))
     hi = _num(src, f"{where} airspeed_hi_mps", _get(src, e, "airspeed_hi_mps", where))
@@ -553,11 +560,22 @@ def _parse_entry(src, where, e, n, tick) -> GainEntry:
                      tick_hz=tick)
 
 
-def load_gainset(path: str | Path) -> GainSet:
+MAX_FILE_BYTES = 4 << 20
+
+
+def load_gainset(path: str | Path, verify: bool = True) -> GainSet:
     """Read and validate a gain-set file; raise :class:`UserError` saying what is wrong.
 
-    Checks: TOML well-formed, every key present, the content hash, the state contract and
-    dimensions, finite numbers, the C matrix and the stated conventions, quantised copies equal
-    to ``round(X * 2^f)`` without saturation, and ordered non-overlapping intervals.
+    Checks: TOML well-formed, every key present and no unknown key, the content hash, the state
+    contract and dimensions, finite numbers, the C matrix and the stated conventions, quantised
+    copies equal to ``round(X * 2^f)`` without saturation, and ordered non-overlapping
+    intervals. With ``verify`` (the default) it also recomputes stability from the matrices and
+    the rig model over every stated interval (:func:`aeroctl.setcheck.verify_gainset`: the
+    file's ``checks`` numbers are not trusted); that needs numpy, so ``aeroctl.codegen`` passes
+    ``verify=False``.
     """
-    return parse_gainset(read_user_text(path, "gain set"), str(Path(path)))
+    gs = parse_gainset(read_user_text(path, "gain set"), str(Path(path)))
+    if verify:
+        from .setcheck import verify_gainset
+        verify_gainset(gs)
+    return gs
