@@ -35,3 +35,8 @@ def read_user_text(path, what: str) -> str:
         raise UserError(f"{what} {p}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise UserError(f"{what} {p}: cannot read: {exc}") from None
+class StorageError(UserError):
+    """The recording could not be written (disk full, write error): exit code 6. What was written
+    before the error stays readable; the message says where and why."""
+
+    exit_code = 6
