@@ -21,7 +21,7 @@ from aeroctl.link import generate_key_file
 REPO = Path(__file__).resolve().parents[2]
 MODEL = REPO / "gains" / "models" / "nata-1997.toml"
 PAPER = REPO / "gains" / "sets" / "paper-19p06.toml"
-SCEN = REPO / "tests" / "scenarios" / "paper_2mm.toml"
+SCEN = REPO / "tests" / "firmware" / "scenarios" / "paper_2mm.toml"
 
 
 def _nested(depth: int) -> str:

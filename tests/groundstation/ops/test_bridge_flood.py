@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key, require_fw, run_py, start_real_fw
 
-PROXY = REPO / "tests" / "ops" / "pty_proxy.py"
+PROXY = Path(__file__).with_name("pty_proxy.py")
 MODEL = REPO / "gains" / "models" / "nata-1997.toml"
 RIG = REPO / "build" / "gen" / "rig_config.txt"
 HOLDS = REPO / "gains" / "sets" / "schedule-1-37.toml"
