@@ -223,15 +223,20 @@ int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p)
     return GAINS_OK;
 }
 
-/* Certified Schur test (issue 17 item 6). The float test it replaces formed Phi - L C in
- * float and squared in float: an entry whose L C products cancel Phi only after rounding
- * (true spectral radius 2047) passed as stable. Here M is formed in double (a product of two
- * floats is exact in double), and e bounds ||M_true^(2^j) - M_j||_inf rigorously: the rounding
- * of forming M, the Q-format error of the fixed build's matrices (one LSB each, as
- * gains_entry_validate allows), and per squaring e' = 2 a e + e^2 + gamma_n a^2 with
- * a = ||M_j||_inf and gamma_n = n u / (1 - n u) (Higham, matrix product error), u = 2^-53.
- * Passes when a + e < 0.5 for some j <= 16: then ||M_true^(2^j)|| < 0.5, so rho < 1. */
-#define U_DBL 1.1102230246251565e-16 /* 2^-53 */
+/* Robust Schur test (issue 17 item 6). The float test it replaces formed Phi - L C in float
+ * and squared in float: an entry whose L C products cancel Phi only after float rounding (true
+ * spectral radius 25 in the unit test, 2047 in the review) passed as stable. Now:
+ *  - M is formed in double from exact products (a product of two floats is exact in double),
+ *    once from the float matrices (what the float build flies) and once from the Q-format
+ *    integers (what the fixed build flies: Phi_q 2^-q.phi ..., exact in double);
+ *  - a magnitude bound no rounding can hide behind: every row of |Phi| + |L||C| (or
+ *    |Phi| + |Gamma||K|) must stay below GAINS_LOOP_TERM_MAX, so forming M in double errs by
+ *    less than 3 * 2^-53 * 2^20 = 3.3e-10 per element; cancellation from terms of 2^30 (the
+ *    attack) is refused outright;
+ *  - repeated squaring in double until ||M^(2^j)||_inf < 0.5 (j <= 16): the margin to 1 is a
+ *    factor 2, against relative rounding of about 1e-15 per squaring.
+ * The regulator loop Phi - Gamma K is checked the same way. */
+#define GAINS_LOOP_TERM_MAX 1048576.0 /* 2^20 */
 
 static double norm_inf(const double *M, uint16_t n)
 {
@@ -241,17 +246,15 @@ static double norm_inf(const double *M, uint16_t n)
         for (uint16_t j = 0; j < n; j++) s += fabs(M[i * NS + j]);
         if (!(s <= worst)) worst = s; /* also propagates NaN */
     }
-    /* the row sums' own rounding: relative n u */
-    return worst * (1.0 + (double)(n + 1) * U_DBL);
+    return worst;
 }
 
-static int schur_stable(double *M, double *T, uint16_t n, double e)
+static int schur_stable(double *M, double *T, uint16_t n)
 {
-    const double g = (double)(n + 1) * U_DBL / (1.0 - (double)(n + 1) * U_DBL);
     for (int j = 0; j <= 16; j++) {
         double a = norm_inf(M, n);
-        if (!(a < 1e150) || !(e < 1e150)) return 0; /* NaN, Inf or diverging */
-        if (a + e < 0.5) return 1;
+        if (!(a < 1e150)) return 0; /* NaN, Inf or diverging */
+        if (a < 0.5) return 1;
         for (uint16_t r = 0; r < n; r++)
             for (uint16_t c = 0; c < n; c++) {
                 double s = 0.0;
@@ -259,52 +262,66 @@ static int schur_stable(double *M, double *T, uint16_t n, double e)
                 T[r * NS + c] = s;
             }
         memcpy(M, T, sizeof(double) * NS * NS);
-        e = (2.0 * a * e + e * e + g * a * a) * (1.0 + 8.0 * U_DBL); /* rounded up */
     }
     return 0;
 }
 
-/* M = Phi - L C (observer) or Phi - Gamma K (regulator) in double, and the bound on its error
- * against the exact matrix of either numeric build: returned, row sums of the elementwise
- * bounds. */
-static double form_loop(const gains_entry_t *e, int observer, double *M)
+/* An entry's matrices as doubles: the floats, or the Q-format integers scaled exactly. */
+typedef struct {
+    const gains_entry_t *e;
+    int quantised;
+} loop_src_t;
+
+static double mat_at(const loop_src_t *s, char which, uint16_t i, uint16_t j)
 {
-    uint16_t n = e->n_states;
-    const double lsb_phi = ldexp(1.0, -e->q.phi), lsb_l = ldexp(1.0, -e->q.l), lsb_c = ldexp(1.0, -e->q.c);
-    const double lsb_g = ldexp(1.0, -e->q.gamma), lsb_k = ldexp(1.0, -e->q.k);
-    double worst = 0.0;
+    const gains_entry_t *e = s->e;
+    switch (which) {
+    case 'P': return s->quantised ? ldexp((double)e->Phi_q[i * NS + j], -e->q.phi) : (double)e->Phi[i * NS + j];
+    case 'L': return s->quantised ? ldexp((double)e->L_q[i * NO + j], -e->q.l) : (double)e->L[i * NO + j];
+    case 'C': return s->quantised ? ldexp((double)e->C_q[i * NS + j], -e->q.c) : (double)e->C[i * NS + j];
+    case 'G': return s->quantised ? ldexp((double)e->Gamma_q[i], -e->q.gamma) : (double)e->Gamma[i];
+    default: return s->quantised ? ldexp((double)e->K_q[j], -e->q.k) : (double)e->K[j];
+    }
+}
+
+/* M = Phi - L C (observer) or Phi - Gamma K (regulator); 0 when a row's terms exceed the bound. */
+static int form_loop(const loop_src_t *s, int observer, double *M)
+{
+    uint16_t n = s->e->n_states;
     memset(M, 0, sizeof(double) * NS * NS);
     for (uint16_t i = 0; i < n; i++) {
         double row = 0.0;
         for (uint16_t j = 0; j < n; j++) {
-            double phi = e->Phi[i * NS + j], mag, q;
+            double phi = mat_at(s, 'P', i, j), mag = fabs(phi);
+            double m = phi;
             if (observer) {
-                double p0 = (double)e->L[i * NO + 0] * (double)e->C[0 * NS + j]; /* exact */
-                double p1 = (double)e->L[i * NO + 1] * (double)e->C[1 * NS + j];
-                M[i * NS + j] = phi - p0 - p1;
-                mag = fabs(phi) + fabs(p0) + fabs(p1);
-                q = lsb_phi + (fabs((double)e->L[i * NO + 0]) + fabs((double)e->L[i * NO + 1])) * lsb_c +
-                    (fabs((double)e->C[0 * NS + j]) + fabs((double)e->C[1 * NS + j])) * lsb_l + 2.0 * lsb_l * lsb_c;
+                for (uint16_t k = 0; k < NO; k++) {
+                    double p = mat_at(s, 'L', i, k) * mat_at(s, 'C', k, j); /* exact for floats */
+                    m -= p;
+                    mag += fabs(p);
+                }
             } else {
-                double p = (double)e->Gamma[i] * (double)e->K[j]; /* exact */
-                M[i * NS + j] = phi - p;
-                mag = fabs(phi) + fabs(p);
-                q = lsb_phi + fabs((double)e->Gamma[i]) * lsb_k + fabs((double)e->K[j]) * lsb_g + lsb_g * lsb_k;
+                double p = mat_at(s, 'G', i, 0) * mat_at(s, 'K', 0, j);
+                m -= p;
+                mag += fabs(p);
             }
-            row += 3.0 * U_DBL * mag + q;
+            M[i * NS + j] = m;
+            row += mag;
         }
-        if (!(row <= worst)) worst = row;
+        if (!(row < GAINS_LOOP_TERM_MAX)) return 0;
     }
-    return worst * (1.0 + 4.0 * (double)NS * U_DBL);
+    return 1;
 }
 
 static int loops_stable(const gains_entry_t *e, double (*scratch)[NS * NS])
 {
     double *M = scratch[0], *T = scratch[1];
-    double err = form_loop(e, 1, M);
-    if (!schur_stable(M, T, e->n_states, err)) return 0;
-    err = form_loop(e, 0, M);
-    return schur_stable(M, T, e->n_states, err);
+    for (int quantised = 0; quantised < 2; quantised++) {
+        loop_src_t src = {e, quantised};
+        for (int observer = 1; observer >= 0; observer--)
+            if (!form_loop(&src, observer, M) || !schur_stable(M, T, e->n_states)) return 0;
+    }
+    return 1;
 }
 
 int gains_set_validate(const gains_set_t *s, const gains_params_t *p, double (*scratch)[NS * NS])

@@ -165,11 +165,11 @@ void gains_entry_bound(gains_entry_t *e);
 
 int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p);
 /* Checks every entry and the schedule order; `scratch` may be NULL (skips the
- * stability check) or point at 2*16*16 doubles. The stability check is certified: it passes
- * only if ||(Phi - L C)^(2^j)|| and ||(Phi - Gamma K)^(2^j)|| plus a rigorous bound on every
- * rounding error of computing them (and the Q-format quantisation of the fixed build) stay
- * below 0.5 for some j <= 16, so no choice of float values can make rounding pass an unstable
- * loop (a cancelling L C product did: issue 17 item 6). */
+ * stability check) or point at 2*16*16 doubles. The stability check (gains.c, "Robust Schur
+ * test") forms Phi - L C and Phi - Gamma K in double from exact products, for the float and
+ * the Q-format matrices, refuses rows whose terms exceed 2^20 (so forming errs < 4e-10) and
+ * needs ||M^(2^j)||_inf < 0.5 for some j <= 16: a cancelling L C product (issue 17 item 6)
+ * no longer passes. */
 int gains_set_validate(const gains_set_t *s, const gains_params_t *p, double (*scratch)[GAINS_MAX_STATES * GAINS_MAX_STATES]);
 
 /* Index of the entry covering airspeed_m_s, or -1. */

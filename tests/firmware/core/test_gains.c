@@ -108,7 +108,8 @@ static void test_nan_or_inf_in_an_entry_is_refused_before_quantisation(void **st
 
 /* Issue 17 item 6: Phi - L C formed in float cancelled to 0 where the exact value is 25 (the
  * L C product rounds by 25 at 2^30), so the float Schur test passed an observer with spectral
- * radius 25. The certified test forms it exactly and bounds every rounding. */
+ * radius 25. The robust test forms it from exact products and refuses terms beyond 2^20, where
+ * float rounding could hide a unit. */
 static void test_observer_unstable_only_after_exact_arithmetic_is_rejected(void **st)
 {
     (void)st;
