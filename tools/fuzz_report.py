@@ -58,12 +58,17 @@ def run_fuzzer(binary: Path, corpus: Path, seeds: Path, seconds: int, work: Path
 
 
 def line_coverage(cov_bin: Path, corpus: Path, seeds: Path, work: Path) -> dict:
-    prof = (work / "cov.profraw").resolve()
-    env = dict(os.environ, LLVM_PROFILE_FILE=str(prof))
-    subprocess.run(["nice", "-n", "19", str(cov_bin.resolve()), "-runs=0", str(corpus.resolve()), str(seeds.resolve())],
-                   cwd=work, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+    for old in work.glob("cov-*.profraw"):
+        old.unlink()
+    env = dict(os.environ, LLVM_PROFILE_FILE=str(work.resolve() / "cov-%p.profraw"))
+    r = subprocess.run(["nice", "-n", "19", str(cov_bin.resolve()), "-runs=0", str(corpus.resolve()), str(seeds.resolve())],
+                       cwd=work, env=env, capture_output=True, text=True, check=False)
+    raws = sorted(str(p) for p in work.glob("cov-*.profraw"))
+    if r.returncode != 0 or not raws:
+        raise SystemExit(f"fuzz: the coverage replay of {corpus} failed (exit {r.returncode}): "
+                         f"{(r.stderr.strip().splitlines() or ['no output'])[-1]}")
     data = work / "cov.profdata"
-    subprocess.run([_tool("llvm-profdata"), "merge", "-sparse", str(prof), "-o", str(data)], check=True)
+    subprocess.run([_tool("llvm-profdata"), "merge", "-sparse", *raws, "-o", str(data)], check=True)
     out = subprocess.run([_tool("llvm-cov"), "report", str(cov_bin), f"-instr-profile={data}"],
                          capture_output=True, text=True, check=True).stdout
     files = {}

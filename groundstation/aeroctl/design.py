@@ -135,16 +135,10 @@ def load_weights(path: str | Path, base: DesignWeights) -> DesignWeights:
     Format: ``[largest]`` state-name (or ``beta_com``) = largest allowed value, SI units,
     ``inf`` for no weight; ``[process_psd]`` state-name = PSD. Keys not given keep ``base``.
     """
-    import tomllib
     p = Path(path)
-    try:
-        raw = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise UserError(f"weights file {p}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"weights file {p}: cannot read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"weights file {p}: not valid TOML: {exc}") from None
+    from .fileio import load_toml_file
+
+    raw = load_toml_file(p, "weights file")
     for k in raw:
         if k not in ("largest", "process_psd", "meta"):
             raise UserError(f"weights file {p}: unknown table [{k}] (use [largest], [process_psd])")

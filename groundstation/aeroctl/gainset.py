@@ -428,6 +428,8 @@ def parse_gainset(text: str, source: str = "<text>") -> GainSet:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         _fail(src, f"not valid TOML (truncated or damaged?): {exc}")
+    except RecursionError:
+        _fail(src, "not valid TOML: nested too deeply")
     for key in doc:
         if key not in ("meta", "design", "entry", "hash"):
             _fail(src, f"unknown table [{key}]")

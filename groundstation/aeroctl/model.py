@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -187,10 +186,9 @@ def parse_model(text: str, source: str = "<text>") -> RigModel:
     RigModel
         The validated parameters, with ``content_sha256`` of ``text``.
     """
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"model file {source}: not valid TOML: {exc}") from None
+    from .fileio import parse_toml
+
+    raw = parse_toml(text, f"model file {source}")
     for section in raw:
         if section not in _SCHEMA:
             raise UserError(f"model file {source}: unknown section [{section}]")

@@ -26,7 +26,6 @@ import dataclasses
 import hashlib
 import math
 import subprocess
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -146,12 +145,9 @@ _FIELDS = {f.name for f in dataclasses.fields(Scenario)}
 def load_scenario(path: str | Path) -> Scenario:
     """Read a scenario TOML file; paths inside it are relative to the file or the repository."""
     p = Path(path)
-    try:
-        raw = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise UserError(f"scenario file {p}: no such file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"scenario file {p}: not valid TOML: {exc}") from None
+    from .fileio import load_toml_file
+
+    raw = load_toml_file(p, "scenario file")
     unknown = set(raw) - _FIELDS
     if unknown:
         raise UserError(f"scenario file {p}: unknown key(s) {sorted(unknown)}")

@@ -67,6 +67,7 @@ typedef struct {
     size_t last_frame_len;
     uint8_t wire[PROTO_WIRE_MAX];
     uint8_t config;     /* first input byte: bit 0 HIL input, bit 1 emulator ops */
+    unsigned tick_budget; /* ticks left for this input (keeps an input under ~50 ms) */
     unsigned stall;     /* ticks the board does not drain the outbox (a stalled UART) */
 } rig_t;
 
@@ -228,6 +229,8 @@ static bool was_named(const rig_t *r, const uint8_t *h)
 static void run_ticks(rig_t *r, in_t *in, unsigned n)
 {
     uint8_t motion = u8(in);
+    if (n > r->tick_budget) n = r->tick_budget;
+    r->tick_budget -= n;
     for (unsigned k = 0; k < n; k++) {
         /* moving encoders: a slow sweep, fuzzer deltas, now and then a jump or a wrap */
         int d0 = 0, d1 = 0;
@@ -388,8 +391,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     rig_t *r = &R;
     in_t in = {data, size};
     reset(r, u8(&in));
+    r->tick_budget = 4000;
     int steps = 0;
-    while (more(&in) && steps++ < 256) {
+    while (more(&in) && steps++ < 128) {
         switch (u8(&in) % OP_COUNT) {
         case OP_RAW: {
             uint8_t n = u8(&in);
@@ -458,6 +462,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     }
     /* always end with some ticks so the queued requests run */
     in_t tail = {NULL, 0};
+    r->tick_budget += 3;
     run_ticks(r, &tail, 3);
     return 0;
 }
