@@ -429,9 +429,13 @@ def parse_speeds(text: str) -> list[float]:
         if s <= 0 or b <= a:
             raise UserError(f"--schedule {text!r}: need start < stop and step > 0")
         k = int(math.floor((b - a) / s + 1e-9))
+        if k + 1 > 64:  # the firmware holds 8 entries; a file at most 64
+            raise UserError(f"--schedule {text!r}: {k + 1} airspeeds, more than 64")
         speeds = [round(a + i * s, 9) for i in range(k + 1)]
     else:
         speeds = [num(x) for x in text.split(",") if x.strip()]
+        if len(speeds) > 64:
+            raise UserError(f"--schedule: {len(speeds)} airspeeds, more than 64")
     if not speeds:
         raise UserError("--schedule: no airspeeds given")
     if any(b <= a for a, b in zip(speeds, speeds[1:])):

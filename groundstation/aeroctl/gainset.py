@@ -403,8 +403,16 @@ def _get(src, tbl, key, where):
     return tbl[key]
 
 
-def _first_nonfinite(obj, where=""):
-    """Where the first NaN/inf in a parsed document is ("" if none)."""
+F32_MAX = 3.4028234663852886e38
+
+
+def _first_nonfinite(obj, where="", limit=None):
+    """Where the first NaN/inf (or, with ``limit``, number beyond it) in a parsed document is ("" if none)."""
+    if isinstance(obj, (int, float)) and not isinstance(obj, bool) and limit is not None:
+        try:
+            return "" if abs(float(obj)) <= limit else (where or "a value")
+        except OverflowError:
+            return where or "a value"
     if isinstance(obj, float):
         return "" if math.isfinite(obj) else (where or "a value")
     if isinstance(obj, dict):
@@ -415,7 +423,7 @@ def _first_nonfinite(obj, where=""):
         return ""
     for k, v in items:
         sub = f"{where}{k}" if str(k).startswith("[") else (f"{where}.{k}" if where else str(k))
-        hit = _first_nonfinite(v, sub)
+        hit = _first_nonfinite(v, sub, limit)
         if hit:
             return hit
     return ""
@@ -442,6 +450,9 @@ def parse_gainset(text: str, source: str = "<text>") -> GainSet:
     bad = _first_nonfinite(doc)
     if bad:
         _fail(src, f"{bad} must be finite, got a NaN or infinity")
+    big = _first_nonfinite(doc, limit=F32_MAX)
+    if big:
+        _fail(src, f"{big} does not fit a float32 (|x| > {F32_MAX:.3g})")
     want = _get(src, htab, "content_sha256", "[hash]")
     got = content_hash(doc)
     if want != got:

@@ -51,7 +51,13 @@ def read_rig(path: str | Path) -> tuple[str, dict, str]:
     p = Path(path)
     from .fileio import parse_toml, read_bytes_file
 
+    from .model import parse_model  # the whole model file is validated, not just the rig keys
+
     raw = read_bytes_file(p, "rig model", 4 << 20)
+    try:
+        parse_model(raw.decode("utf-8"), str(p))
+    except UnicodeDecodeError:
+        raise UserError(f"rig model {p}: not UTF-8 text (a binary file?)") from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:

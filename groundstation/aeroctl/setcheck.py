@@ -10,7 +10,9 @@ excluded as the interval is half-open). A set is refused when that loop is not S
 anywhere in an interval, when the observer or the regulator alone is not, or when the file's
 ``loop_spectral_radius_quantised`` is not what its matrices give. The rig model is the file
 ``[meta] model_file`` names, as it is now. Results are cached per (content hash, model hash)
-within a process.
+within a process and on disk (``build/cache/setcheck/<content>-<model>.ok``, written only after
+a set passed), so the ops verbs pay the recomputation (numpy, scipy, a few seconds) once per set;
+``make test`` fills it for the committed sets (``python -m aeroctl.setcheck FILE...``).
 """
 from __future__ import annotations
 
@@ -22,6 +24,21 @@ from .errors import UserError
 STEP_MPS = 1.0          # sample spacing inside an interval (at least 4 points per entry)
 END_INSET_MPS = 1e-3    # the last point is hi - this (the interval is half-open)
 CHECK_TOL = 1e-7        # |stated - recomputed| spectral radius allowed
+
+
+def main(argv=None) -> int:
+    """``python -m aeroctl.setcheck FILE...``: verify gain sets (and fill the cache)."""
+    import sys
+
+    from .gainset import load_gainset
+
+    for f in (sys.argv[1:] if argv is None else argv):
+        try:
+            load_gainset(f)
+        except UserError as exc:
+            print(f"setcheck: error: {exc}", file=sys.stderr)
+            return 2
+    return 0
 
 
 def _rig_for(gs, rig=None):
@@ -49,8 +66,27 @@ def verify_gainset(gs, rig=None) -> None:
     key = (gs.content_sha256, rig.content_sha256)
     if key in _VERIFIED:
         return
+    mark = _cache_file(key)
+    if mark is not None and mark.is_file():
+        _VERIFIED.add(key)
+        return
     _verify(gs, rig)
     _VERIFIED.add(key)
+    if mark is not None:
+        try:
+            mark.parent.mkdir(parents=True, exist_ok=True)
+            mark.write_text(f"{gs.source}: stable over every stated interval (setcheck {CHECK_VERSION})\n")
+        except OSError:
+            pass  # a read-only checkout: verify again next time
+
+
+CHECK_VERSION = 1
+
+
+def _cache_file(key):
+    from .paths import BUILD_DIR
+
+    return BUILD_DIR / "cache" / "setcheck" / f"v{CHECK_VERSION}-{key[0][:32]}-{key[1][:32]}.ok"
 
 
 _VERIFIED: set[tuple[str, str]] = set()
@@ -83,3 +119,7 @@ def _verify(gs, rig) -> None:
                 raise UserError(f"{where}: the closed loop is unstable at {u:.3f} m/s (spectral radius "
                                 f"{r:.6f}) inside the stated interval [{e.airspeed_lo_mps}, "
                                 f"{e.airspeed_hi_mps}) m/s")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -92,11 +92,26 @@ def run_forked(argv: list[str], timeout_s: int) -> dict:
 
 
 def main() -> None:
-    import aeroctl.cli  # noqa: F401  (warm: the children fork from here)
-    import numpy  # noqa: F401
+    import importlib
+    import os
+
+    # warm: the children fork from here, so the heavy imports are paid once
+    for mod in ("numpy", "scipy.linalg", "scipy.optimize", "matplotlib", "matplotlib.pyplot", "control",
+                "lcm", "rerun", "aeroctl.cli", "aeroctl.closedloop", "aeroctl.design", "aeroctl.simrun",
+                "aeroctl.identify", "aeroctl.plots", "aeroctl.ops.logger", "aeroctl.ops.bridge"):
+        try:
+            importlib.import_module(mod)
+        except Exception:  # noqa: BLE001  (a missing optional module is imported by the case)
+            pass
+    progress = os.environ.get("BAD_INPUT_PROGRESS")
 
     cases = json.loads(sys.stdin.read())
-    results = [run_forked(c["argv"], c.get("timeout_s", 60)) for c in cases]
+    results = []
+    for k, c in enumerate(cases):
+        if progress:
+            with open(progress, "a") as f:
+                f.write(f"{k} {' '.join(c['argv'])}\n")
+        results.append(run_forked(c["argv"], c.get("timeout_s", 60)))
     print(json.dumps(results))
 
 

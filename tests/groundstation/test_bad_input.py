@@ -144,7 +144,7 @@ def corpus(tmp: Path) -> list[dict]:
 
     C = []
 
-    def add(*argv, timeout_s=120):
+    def add(*argv, timeout_s=45):
         C.append({"argv": [str(a) for a in argv], "timeout_s": timeout_s})
 
     for name in generic:
@@ -156,7 +156,8 @@ def corpus(tmp: Path) -> list[dict]:
         add("aeroctl", "sim", "--gains", f, "--duration", "0.1")
         add("aeroctl", "sim", "--model", f, "--duration", "0.1")
         add("aeroctl", "design", "--model", f, "--speed", "19", "--out", tmp / "o.toml")
-        add("aeroctl", "design", "--weights", f, "--speed", "19", "--out", tmp / "o.toml")
+        if name != "empty":  # an empty weights file keeps the defaults: valid
+            add("aeroctl", "design", "--weights", f, "--speed", "19", "--out", tmp / "o.toml")
         add("aeroctl", "identify", f)
         add("aeroctl", "plot", f)
         add("aeroctl.keyrecord", f, tmp / "rec.bin")
@@ -183,17 +184,18 @@ def corpus(tmp: Path) -> list[dict]:
     for f in runs.values():
         add("aeroctl", "identify", f)
         add("aeroctl", "plot", f)
-    # numbers
+    # numbers (each out of its verb's range)
     for v in ("1e-9", "0", "-1", "nan", "inf", "1e300"):
         add("aeroctl", "sim", "--duration", v)
-        add("aeroctl", "sim", "--speed", v, "--duration", "0.1")
         add("aeroctl", "sim", "--servo-hz", v, "--duration", "0.1")
+        add("aeroctl", "design", "--tick-hz", v, "--speed", "19", "--out", tmp / "o.toml")
+    for v in ("-1", "nan", "inf", "1e300"):
+        add("aeroctl", "sim", "--speed", v, "--duration", "0.1")
         add("aeroctl", "flutter", "--step", v)
         add("aeroctl", "design", "--speed", v, "--out", tmp / "o.toml")
-        add("aeroctl", "design", "--tick-hz", v, "--speed", "19", "--out", tmp / "o.toml")
     add("aeroctl", "sim", "--ic", "h=1e300", "--duration", "0.1")
     add("aeroctl", "sim", "--ic", "h=nan,alpha=x", "--duration", "0.1")
-    add("aeroctl", "sim", "--profile", "0:16,1e-9:17", "--duration", "0.1")
+    add("aeroctl", "sim", "--profile", "0:16,-1:17", "--duration", "0.1")
     add("aeroctl", "sim", "--profile", "garbage", "--duration", "0.1")
     add("aeroctl", "sim", "--substeps", "0", "--duration", "0.1")
     add("aeroctl", "sim", "--substeps", "100000000", "--duration", "0.1")
@@ -206,7 +208,7 @@ def corpus(tmp: Path) -> list[dict]:
     add("aeroctl", "closedloop", "--gains", PAPER, "--umin", "30", "--umax", "1")
     add("aeroctl", "keygen", "--out", "/dev/null/x")
     add("aeroctl", "log", "--out", "/dev/null/run", "--duration", "1")
-    add("aeroctl", "log", "--out", tmp / "lg", "--duration", "1e-9")
+    add("aeroctl", "log", "--out", tmp / "lg", "--duration", "-1")
     add("aeroctl", "arm", "--hash", "zz")
     add("aeroctl", "excite", "chirp", "--duration", "1e-9")
     return C
@@ -219,8 +221,10 @@ def results(tmp_path_factory):
     env = dict(os.environ)
     env.pop("AEROCTL_KEY_FILE", None)
     env["AEROCTL_TIMEOUT_S"] = "1"
+    env["MPLBACKEND"] = "Agg"
     env["AEROCTL_RETRIES"] = "0"
     env["LCM_DEFAULT_URL"] = "udpm://239.255.76.67:7699?ttl=0"
+    env["BAD_INPUT_PROGRESS"] = str(tmp / "progress.txt")
     r = subprocess.run([sys.executable, str(Path(__file__).with_name("bad_input_driver.py"))],
                        input=json.dumps(cases), capture_output=True, text=True, cwd=REPO, env=env,
                        timeout=3600)

@@ -31,7 +31,9 @@ def test_a_key_file_others_can_read_is_refused_by_the_tools_and_the_host_firmwar
     _one_line_refusal(r)
     assert "mode 0644" in r.stderr and "chmod 600" in r.stderr, r.stderr
     assert not (tmp_path / "rec.bin").exists()
-    r = subprocess.run([str(FW), "--key-file", str(key), "--duration", "0.01"], capture_output=True, text=True)
+    rig = ["--model", str(REPO_ROOT / "gains" / "models" / "nata-1997.toml"),
+           "--rig", str(REPO_ROOT / "build" / "gen" / "rig_config.txt")]
+    r = subprocess.run([str(FW), *rig, "--key-file", str(key), "--duration", "0.01"], capture_output=True, text=True)
     assert r.returncode != 0 and "chmod 600" in r.stderr and "Traceback" not in r.stderr, r.stderr
     key.chmod(0o600)
     r = subprocess.run([sys.executable, "-m", "aeroctl.keyrecord", str(key), str(tmp_path / "rec.bin")],
