@@ -430,7 +430,7 @@ def parse_speeds(text: str) -> list[float]:
             raise UserError(f"--schedule {text!r}: need start < stop and step > 0")
         k = int(math.floor((b - a) / s + 1e-9))
         if k + 1 > 64:  # the firmware holds 8 entries; a file at most 64
-            raise UserError(f"--schedule {text!r}: {k + 1} airspeeds, more than 64")
+            raise UserError(f"--schedule {text!r}: {k + 1 if k < 10**6 else 'millions of'} airspeeds, more than 64")
         speeds = [round(a + i * s, 9) for i in range(k + 1)]
     else:
         speeds = [num(x) for x in text.split(",") if x.strip()]
