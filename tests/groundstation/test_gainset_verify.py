@@ -4,7 +4,6 @@
 inside [[entry]] are refused with one line naming the entry; the committed sets load."""
 from __future__ import annotations
 
-import copy
 import subprocess
 import sys
 import tomllib
