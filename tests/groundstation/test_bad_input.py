@@ -18,6 +18,8 @@ import pytest
 from aeroctl.gainset import content_hash, dumps_gainset
 from aeroctl.link import generate_key_file
 
+pytestmark = pytest.mark.slow
+
 REPO = Path(__file__).resolve().parents[2]
 MODEL = REPO / "gains" / "models" / "nata-1997.toml"
 PAPER = REPO / "gains" / "sets" / "paper-19p06.toml"

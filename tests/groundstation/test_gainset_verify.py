@@ -15,6 +15,8 @@ from aeroctl.errors import UserError
 from aeroctl.gainset import content_hash, dumps_gainset, load_gainset, quantize
 from aeroctl.paths import REPO_ROOT
 
+pytestmark = pytest.mark.slow
+
 PAPER = REPO_ROOT / "gains" / "sets" / "paper-19p06.toml"
 
 

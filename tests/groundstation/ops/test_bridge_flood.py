@@ -11,7 +11,10 @@ import re
 import time
 from pathlib import Path
 
+import pytest
 from ops_harness import PY, REPO, Net, Proc, aeroctl, make_key, require_fw, run_py, start_real_fw
+
+pytestmark = pytest.mark.realtime
 
 PROXY = Path(__file__).with_name("pty_proxy.py")
 MODEL = REPO / "gains" / "models" / "nata-1997.toml"

@@ -16,7 +16,7 @@ import pytest
 
 from ops_harness import PY, REPO, Net, Proc
 
-pytestmark = pytest.mark.skipif(shutil.which("unshare") is None, reason="needs unshare")
+pytestmark = [pytest.mark.realtime, pytest.mark.skipif(shutil.which("unshare") is None, reason="needs unshare")]
 
 PUBLISHER = textwrap.dedent("""
     import lcm, os, sys, time
