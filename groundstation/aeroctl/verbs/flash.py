@@ -44,7 +44,7 @@ def _flash(*args: str) -> None:
 
 
 def run(args) -> int:
-    from ..target import ELFS, ensure_built, key_record_address, write_key_record_file
+    from ..target import ensure_built, key_record_address, write_key_record_file
 
     if args.no_firmware and not args.key_file:
         raise UserError("--no-firmware needs --key-file (nothing to write)")
