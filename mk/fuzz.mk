@@ -11,10 +11,10 @@ FUZZ_B := $(BUILD)/fuzz
 FUZZ_MIN_LINES ?= 90
 FUZZ_CORE_MODS := app ctl enc exc gains innov obs safety servo link replay_store
 FUZZ_CORE_SRCS = $(patsubst %,firmware/core/%.c,$(FUZZ_CORE_MODS))
-FUZZ_CFLAGS = $(CSTD_FLAGS) -g -O1 -Ifirmware/core $(PROTO_CFLAGS)
+FUZZ_CFLAGS = $(CSTD_FLAGS) -g -O1 -Ifirmware/core -Itests/firmware/core -I$(BUILD)/gen $(PROTO_CFLAGS)
 FUZZ_SAN := -fsanitize=fuzzer,address,undefined,float-cast-overflow -fno-sanitize-recover=all
 FUZZ_COV := -fsanitize=fuzzer -fprofile-instr-generate -fcoverage-mapping
-FUZZ_DEPS = tests/firmware/fuzz/fuzz_rig.c $(FUZZ_CORE_SRCS) $(wildcard firmware/core/*.h) $(PROTO_SRCS) $(PROTO_GEN_STAMP)
+FUZZ_DEPS = tests/firmware/fuzz/fuzz_rig.c $(FUZZ_CORE_SRCS) $(wildcard firmware/core/*.h) $(PROTO_SRCS) $(PROTO_GEN_STAMP) $(BUILD)/gen/rig_config.h
 
 $(FUZZ_B)/fuzz_rig_float $(FUZZ_B)/cov_rig_float: NUM_SRCS = firmware/core/obs_float.c firmware/core/ctl_float.c
 $(FUZZ_B)/fuzz_rig_fixed $(FUZZ_B)/cov_rig_fixed: NUM_SRCS = firmware/core/obs_fixed.c firmware/core/ctl_fixed.c

@@ -29,6 +29,7 @@
 #include "link.h"
 #include "proto_gain.h"
 #include "replay_store.h"
+#include "rig_fixture.h" /* app_params_default(): the repository's rig model and policy */
 
 #define KEYB 0x3Bu
 #define TICK_HZ 1000.0f
