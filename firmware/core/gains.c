@@ -142,6 +142,8 @@ void gains_entry_bound(gains_entry_t *e)
         if (row_bounded(&e->C_q[m * NS], NS)) rows |= GAINS_NOSAT_C(m);
     if (row_bounded(e->K_q, NS)) rows |= GAINS_NOSAT_K;
     e->q_nosat_rows = rows;
+}
+
 /* Every float of the entry (header and matrices, padding included) is finite. */
 static int entry_finite(const gains_entry_t *e)
 {
