@@ -210,6 +210,9 @@ static void test_bounded_rows_are_bit_identical_to_saturating_sums(void **st)
         assert_int_equal(obs_step(&b, &ref, y0, 0.0f), 0);
         assert_memory_equal(&a, &b, sizeof a);
     }
+}
+#endif
+
 #ifdef CORE_TEST_FIXED
 /* Issue 17 item 8: with q.c + q.x == q.y a saturated C x^ sum is INT64_MIN, which the
  * innovation y - C x^ negated (undefined); it now saturates. */
