@@ -12,7 +12,7 @@ import sys
 from aeroctl.link import generate_key_file
 from aeroctl.paths import REPO_ROOT
 
-from test_cli_flash import _elf, _run
+from test_cli_flash import _run
 
 FW = REPO_ROOT / "build" / "host" / "aeroctl-fw"
 
@@ -59,12 +59,15 @@ def test_flash_leaves_no_key_record_behind_after_success_or_failure(tmp_path, mo
     tmproot = tmp_path / "tmp"
     tmproot.mkdir()
     monkeypatch.setenv("TMPDIR", str(tmproot))
-    # success (a stand-in probe tool records what it was given)
-    r = _run(tmp_path, "--elf", _elf(tmp_path), "--key-file", key, fake=True)
+    # success (a stand-in probe tool records what it was given; a real image: the key record's
+    # address is its _key_record symbol, make test builds it)
+    real = tmp_path / "real.elf"
+    real.write_bytes((REPO_ROOT / "build" / "stm32f4" / "firmware.elf").read_bytes())
+    r = _run(tmp_path, "--elf", real, "--key-file", key, fake=True)
     assert r.returncode == 0, r.stderr
     # failures: no flashing tool on PATH (exit 1), a missing ELF after the record was made (exit 2)
     (tmp_path / "f").mkdir()
-    r = _run(tmp_path / "f", "--elf", _elf(tmp_path), "--key-file", key, fake=False)
+    r = _run(tmp_path / "f", "--elf", real, "--key-file", key, fake=False)
     assert r.returncode == 1, r.stderr
     r = _run(tmp_path, "--elf", tmp_path / "missing.elf", "--key-file", key, fake=True)
     assert r.returncode == 2, r.stderr
