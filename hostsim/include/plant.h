@@ -98,8 +98,9 @@ int plant_set_initial_state(plant_t *plant, const double x[PLANT_N_STATES]);
 /* The operator's hand before a release, for tick k of a pre-roll of preroll_ticks ticks (the
  * firmware has zeroed its encoders with the wing at rest): over the first 80 % the hand moves
  * the wing from rest to (ic_h_m, ic_alpha_rad) along a half cosine, with the matching
- * velocities so the encoders see a physical motion, then holds it there; from k = preroll_ticks
- * on it has let go and this does nothing (nor for a zero initial condition). The servo's states
+ * velocities so the encoders see a physical motion, then holds it there in steady flow (every
+ * aerodynamic lag state at its equilibrium q_j / p_i) through k = preroll_ticks, the release
+ * instant (t = 0: the wing is at rest there); after that it has let go and this does nothing (nor for a zero initial condition). The servo's states
  * are not the hand's and are kept. Call once per tick before plant_step(): every program that
  * releases the wing (host firmware, runner, plant server) moves it the same way. */
 int plant_hand_preroll(plant_t *plant, long k, long preroll_ticks, double tick_hz, double ic_h_m,
@@ -136,6 +137,11 @@ uint32_t plant_get_latched_flags(const plant_t *plant); /* OR of all flags since
 int plant_add_gust(plant_t *plant, double t0_s, double duration_s, double peak_mps);
 int plant_add_impulse(plant_t *plant, double t0_s, double duration_s, double force_n,
                       double moment_nm);
+/* Hand (experiment C, a person pushing the wing): from t0 a spring-damper hand (20x the rig's
+ * plunge and pitch springs, critically damped per axis) grips the wing where it is, pulls its
+ * target to (h_m, alpha_rad) along a half cosine over ramp_s, holds it there for hold_s, then
+ * lets go. A force, not a clamp: both axes keep answering the coupling, so both encoders move. */
+int plant_add_hand(plant_t *plant, double t0_s, double ramp_s, double hold_s, double h_m, double alpha_rad);
 
 /* Encoder faults (at most 8 per kind), by tick index k (counts sampled after step k):
  * glitch: jump_counts added to the channel for ticks [at_tick, at_tick + duration_ticks)

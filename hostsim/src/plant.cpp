@@ -51,6 +51,13 @@ constexpr double kDeg = M_PI / 180.0;
 struct Pulse {
     double t0_s, duration_s, a, b;
 };
+// A hand (plant_add_hand): grips at t0, pulls its spring target from the grip position to the
+// goal along a half cosine over ramp_s, holds it there until t0 + ramp_s + hold_s, lets go.
+struct Hand {
+    double t0_s, ramp_s, hold_s, goal[2];
+    bool gripped;
+    double grip[2];
+};
 struct Fault {
     int channel;
     uint64_t at_tick, duration_ticks;
@@ -72,6 +79,7 @@ struct Loads {
     double U;
     double K[2][3], C[2][3], G[2][6], e[2], F[2];
     double p[2], Ap[2];    // lag poles, Jones amplitude times pole
+    double c0;             // Jones constant term 1 - sum A_i
     double F2, C22, K22;   // servo row: beta'' = F2 cmd - C22 beta' - K22 beta
     // The same rows as columns of pairs {row 0, row 1} for deriv(), and the lag poles
     // negated in the order of the lag states: {-p0,-p0}, {-p0,-p1}, {-p1,-p1}, {-p0,-p1}.
@@ -107,6 +115,9 @@ struct plant {
     uint32_t flags = 0, latched_flags = 0;
     Pulse gusts[kMaxDisturbances]{}, impulses[kMaxDisturbances]{};
     int n_gusts = 0, n_impulses = 0;
+    Hand hands[kMaxDisturbances]{};
+    int n_hands = 0;
+    double hand_k[2] = {0.0, 0.0}, hand_c[2] = {0.0, 0.0};
     Fault glitches[kMaxFaults]{}, dropouts[kMaxFaults]{};
     int n_glitches = 0, n_dropouts = 0;
     uint16_t enc[2] = {0, 0};
@@ -122,6 +133,12 @@ struct plant {
         }
         n_cam = static_cast<int>(std::min<size_t>(rig.cam_poly.size(), 16));
         for (int i = 0; i < n_cam; ++i) cam[i] = rig.cam_poly[i];
+        // The hand: 20x the rig's own springs, critically damped on each axis alone (a firm
+        // grip, not a kinematic clamp: both axes still answer the aerodynamic and inertial
+        // coupling, as under a real hand).
+        hand_k[0] = 20.0 * rig.plunge_stiffness_n_per_m;
+        hand_k[1] = 20.0 * rig.pitch_stiffness_nm_per_rad;
+        for (int i = 0; i < 2; ++i) hand_c[i] = 2.0 * std::sqrt(hand_k[i] * ms[i][i]);
         servo_rate = rig.servo_rate_limit_rad_s;
         servo_lim = rig.servo_travel_deg * kDeg;
     }
@@ -175,6 +192,7 @@ struct plant {
         L.np[1] = v2d{-L.p[0], -L.p[1]};
         L.np[2] = v2d{-L.p[1], -L.p[1]};
         L.np[3] = v2d{-L.p[0], -L.p[1]};
+        L.c0 = so.c0;
         L.F2 = so.F(2);
         L.C22 = so.C(2, 2);
         L.K22 = so.K(2, 2);
@@ -191,7 +209,7 @@ struct plant {
         const Loads &L = loads;
         const double *q = s, *qd = s + 3, *z = s + 6;
         const double w = n_gusts ? gust_mps(t) : 0.0;
-        double g = 0.5 * w;
+        double g = L.c0 * w;   // the gust downwash through C(s) = c0 + sum A_i p_i/(s+p_i)
         for (int i = 0; i < 2; ++i) g += L.Ap[i] * s[12 + i];
         double r[2];
         {   // both rows at once: r_i = (((F_i cmd - C_i qd) - K_i q) - G_i z) - e_i g
@@ -208,6 +226,16 @@ struct plant {
             impulse(t, f_imp, m_imp);
             r[0] += f_imp;
             r[1] += m_imp;
+        }
+        for (int i = 0; i < n_hands; ++i) {
+            const Hand &hd = hands[i];
+            if (!hd.gripped || t >= hd.t0_s + hd.ramp_s + hd.hold_s) continue;
+            const double ph = hd.ramp_s > 0.0 ? std::min(1.0, (t - hd.t0_s) / hd.ramp_s) : 1.0;
+            const double w = 0.5 * (1.0 - std::cos(M_PI * std::max(0.0, ph)));
+            for (int j = 0; j < 2; ++j) {
+                const double target = hd.grip[j] + w * (hd.goal[j] - hd.grip[j]);
+                r[j] += hand_k[j] * (target - q[j]) - hand_c[j] * qd[j];
+            }
         }
         if (cfg.nonlinear_cam) {
             const double a = q[1];
@@ -427,6 +455,14 @@ struct plant {
     void step() {
         flags = 0;
         const uint64_t ns = static_cast<uint64_t>(cfg.substeps);
+        const double t_tick = static_cast<double>(tick) / cfg.tick_hz;
+        for (int i = 0; i < n_hands; ++i) {
+            if (!hands[i].gripped && t_tick >= hands[i].t0_s) {
+                hands[i].gripped = true;
+                hands[i].grip[0] = x(0);
+                hands[i].grip[1] = x(1);
+            }
+        }
         if (fc[0] > 0.0 || fc[1] > 0.0) {
             const Vec x0 = x;
             const Friction f0 = fr;
@@ -571,7 +607,8 @@ int plant_set_initial_state(plant_t *p, const double x[PLANT_N_STATES]) {
 int plant_hand_preroll(plant_t *p, long k, long preroll_ticks, double tick_hz, double ic_h_m,
                        double ic_alpha_rad) {
     if (p == nullptr || !(tick_hz > 0.0)) return PLANT_ERR_ARG;
-    if (k >= preroll_ticks || (ic_h_m == 0.0 && ic_alpha_rad == 0.0)) return PLANT_OK;
+    // the hand holds through the release tick k = preroll_ticks (the wing is at rest there: t = 0)
+    if (k > preroll_ticks || (ic_h_m == 0.0 && ic_alpha_rad == 0.0)) return PLANT_OK;
     const double pi = 3.14159265358979323846;
     const long hold_ticks = std::lround(0.8 * static_cast<double>(preroll_ticks));
     double w = 1.0, wd = 0.0;
@@ -587,6 +624,11 @@ int plant_hand_preroll(plant_t *p, long k, long preroll_ticks, double tick_hz, d
     x[3] = wd * ic_h_m;
     x[4] = wd * ic_alpha_rad;
     x[5] = p->x(5);
+    // steady flow around the held wing: each lag state at its equilibrium q_j / p_i (they were
+    // zeroed every tick), at the plant's airspeed now
+    const hostsim::SecondOrder so = p->aero.at(p->airspeed(static_cast<double>(p->tick) / p->cfg.tick_hz));
+    for (int i = 0; i < 2; ++i)
+        for (int j = 0; j < 3; ++j) x[6 + 3 * i + j] = so.p[i] > 0.0 ? x[j] / so.p[i] : 0.0;
     return plant_set_initial_state(p, x);
 }
 
@@ -647,6 +689,15 @@ int plant_add_impulse(plant_t *p, double t0_s, double duration_s, double force_n
         return PLANT_ERR_ARG;
     if (p->n_impulses >= kMaxDisturbances) return PLANT_ERR_FULL;
     p->impulses[p->n_impulses++] = Pulse{t0_s, duration_s, force_n, moment_nm};
+    return PLANT_OK;
+}
+
+int plant_add_hand(plant_t *p, double t0_s, double ramp_s, double hold_s, double h_m, double alpha_rad) {
+    if (p == nullptr || !is_finite(t0_s) || !is_finite(ramp_s) || !is_finite(hold_s) || ramp_s < 0.0 ||
+        hold_s < 0.0 || !is_finite(h_m) || !is_finite(alpha_rad))
+        return PLANT_ERR_ARG;
+    if (p->n_hands >= kMaxDisturbances) return PLANT_ERR_FULL;
+    p->hands[p->n_hands++] = Hand{t0_s, ramp_s, hold_s, {h_m, alpha_rad}, false, {0.0, 0.0}};
     return PLANT_OK;
 }
 

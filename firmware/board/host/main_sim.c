@@ -95,6 +95,10 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
     for (int i = 0; i < o.n_impulse; i++)
         if (plant_add_impulse(plant, o.impulse[i].t0 - t_boot, o.impulse[i].dur, o.impulse[i].f, o.impulse[i].m))
             host_die("bad --impulse");
+    for (int i = 0; i < o.n_push; i++)
+        if (plant_add_hand(plant, o.push[i].at_s - t_boot, o.push[i].ramp_s, o.push[i].for_s, o.push[i].h_m,
+                           o.push[i].alpha_rad))
+            host_die("bad --push");
     for (int i = 0; i < o.n_glitch; i++) {
         long k = lround(o.glitch[i].t * o.tick_hz) + pre_ticks;
         if (k < 0 || plant_inject_encoder_glitch(plant, o.glitch[i].ch, (uint64_t)k, o.glitch[i].jump,
@@ -185,7 +189,7 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
         const double t_rel = (k - pre_ticks) / o.tick_hz;
         const uint16_t nc = sim_operator_tick(&oper, k, cmds);
         for (uint16_t i = 0; i < nc; i++) /* the operator arms the set it finds active */
-            if (cmds[i].kind == APP_CMD_ARM)
+            if (cmds[i].kind == APP_CMD_ARM || cmds[i].kind == APP_CMD_ARM_ON_RELEASE)
                 memcpy(cmds[i].arg.arm_hash, gains_active(&loop.app->gains)->hash, GAINS_HASH_LEN);
         /* the hand: move the wing to the initial condition, hold it, release at k = pre_ticks */
         (void)plant_hand_preroll(plant, k, pre_ticks, o.tick_hz, o.ic_h, o.ic_alpha);
@@ -197,11 +201,13 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
         int end_code;
         (void)board_loop_tick(&loop, &in, &end_code); /* no link: no OP_TEST_END */
         if (sim_operator_read_acks(out, t_rel)) exit_code = 3;
+        /* records pair the plant state of tick k (what the encoders read) with the firmware's
+         * telemetry of tick k, so t_s is exact for both; the flags are the step's */
+        double x[PLANT_N_STATES];
+        plant_get_state(plant, x);
         if (plant_step(plant) != 0) host_die("plant_step failed");
 
         if (mt && k >= pre_ticks) {
-            double x[PLANT_N_STATES];
-            plant_get_state(plant, x);
             const uint32_t fl = plant_get_flags(plant);
             if (sim_metrics_add(mt, t_rel, x[0], x[1], out->beta_rad, as.safety.mode == SAFETY_FAULT,
                                 (int)as.safety.trip, (fl & PLANT_FLAG_STALL) != 0,
@@ -213,7 +219,7 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
             row.t_s = t_rel;
             row.tick = t->tick;
             row.U_mps = plant_airspeed_mps(plant);
-            plant_get_state(plant, row.x);
+            memcpy(row.x, x, sizeof row.x);
             row.enc_counts[0] = t->raw_counts[0];
             row.enc_counts[1] = t->raw_counts[1];
             row.y[0] = t->y[0];

@@ -16,8 +16,8 @@
  *   outbox is not drained for some ticks, so frames are dropped and counted).
  *
  * Invariants (abort, so libFuzzer reports a crash): the rig arms only on a validated set that an
- * ARM of the same tick named and a signed ARM frame carried, and that set stays active while
- * armed; the servo pulse is finite and within the travel; OP_TEST_END never ends
+ * ARM of the same tick named (or, at a release, the pending ARM_ON_RELEASE named) and a signed
+ * ARM or ARM_ON_RELEASE frame carried, and that set stays active while armed; the servo pulse is finite and within the travel; OP_TEST_END never ends
  * the program armed; every downlink frame decodes; an ack's result is a known code.
  * Build: FUZZ_FIXED=1 selects the fixed-point core (make fuzz builds both). */
 #include <math.h>
@@ -256,6 +256,8 @@ static void run_ticks(rig_t *r, in_t *in, unsigned n)
         unsigned n_arms = 0;
         for (uint16_t i = 0; i < ai.n_cmds; i++)
             if (ai.cmds[i].kind == APP_CMD_ARM) arms[n_arms++] = ai.cmds[i].arg.arm_hash;
+        uint8_t release_named[GAINS_HASH_LEN]; /* the set a pending arm on release named */
+        memcpy(release_named, r->app.release_hash, GAINS_HASH_LEN);
         const safety_mode_t before = r->app.safety.mode;
         (void)app_step(&r->app, &r->ap, &ai, &r->out);
         link_tx(&r->ls, &r->lp, &r->app, &r->ap, &r->out, ai.tick, (uint64_t)ai.tick * 1000u);
@@ -283,6 +285,9 @@ static void run_ticks(rig_t *r, in_t *in, unsigned n)
                 bool ok = false;
                 for (unsigned i = 0; i < n_arms; i++)
                     if (memcmp(arms[i], g->hash, GAINS_HASH_LEN) == 0) ok = true;
+                if (n_arms == 0 && r->app.release == APP_RELEASE_ARMED &&
+                    memcmp(release_named, g->hash, GAINS_HASH_LEN) == 0)
+                    ok = true;
                 if (!ok || !was_named(r, g->hash)) abort();
                 memcpy(r->armed_on, g->hash, GAINS_HASH_LEN);
             } else if (memcmp(r->armed_on, g->hash, GAINS_HASH_LEN) != 0) {
@@ -378,7 +383,8 @@ static void op_command(rig_t *r, in_t *in)
     const uint8_t *active = gains_active(&r->app.gains)->hash;
     if (u8(in) < 200) memcpy(c->expect_gain_set_hash, active, GAINS_HASH_LEN);
     else memset(c->expect_gain_set_hash, 0x50 + (u8(in) & 3), GAINS_HASH_LEN);
-    if (c->op == AEROCTL_MSGS_COMMAND_T_OP_ARM) memcpy(r->named[r->n_named++ % 32], c->expect_gain_set_hash, GAINS_HASH_LEN);
+    if (c->op == AEROCTL_MSGS_COMMAND_T_OP_ARM || c->op == AEROCTL_MSGS_COMMAND_T_OP_ARM_ON_RELEASE)
+        memcpy(r->named[r->n_named++ % 32], c->expect_gain_set_hash, GAINS_HASH_LEN);
     send_signed(r, m);
 }
 

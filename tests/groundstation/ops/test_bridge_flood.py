@@ -66,7 +66,7 @@ def test_junk_floods_on_a_throttled_line_do_not_trip_an_armed_rig(tmp_path):
         assert r.returncode == 0, r.stderr
         time.sleep(2.5)  # what was queued has long reached the firmware at 92 kB/s
         st = _status(net, key)
-        assert st["state"] == "armed" and not st["trip_reason"], f"the flood tripped the rig: {json.dumps(st)}"
+        assert st["state"] == "armed" and st["trip_reason"] == "none", f"the flood tripped the rig: {json.dumps(st)}"
         br.stop()
         log = br.text()
         assert "AEROCTL_GAIN_ENTRY oversize 3" in log, log[-2000:]
