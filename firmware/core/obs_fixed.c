@@ -63,7 +63,7 @@ static inline __attribute__((always_inline)) int64_t rshift_round_bounded(int64_
  *   Gamma u   : Q(q.gamma + q.u) -> Q(q.x)
  *   L e       : Q(q.l + q.y) -> Q(q.x)
  * and x^+ = sat32(sum). In a bounded row whose shifts are all 2..32 the groups are rounded
- * branch-free (rshift_round_bounded) and added plainly (each below 2^61 + 1, so their sum is
+ * without branches by rshift_round_bounded and added plainly (each below 2^61 + 1, so their sum is
  * below 2^63); elsewhere the rounding is q_rescale and the two adds saturate. Per step the rounding
  * error per state is <= 3 * 2^-(q.x+1) plus |L| * 2^-(q.y+1) from the innovation, plus the input
  * quantisation of y (2^-(q.y+1)) and u (2^-(q.u+1)); the equivalence test propagates these
