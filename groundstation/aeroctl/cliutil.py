@@ -82,3 +82,52 @@ def finite_float(text: str) -> float:
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"must be finite: {text!r}")
     return v
+
+
+def parse_number(text: str, where: str) -> float:
+    """A finite number from a piece of an option's text, or a one-line :class:`UserError`.
+
+    Parameters
+    ----------
+    text : str
+        The piece to read, e.g. ``"0.01"`` of ``--ic h=0.01``.
+    where : str
+        What the error names first, e.g. ``"--ic: h"``.
+
+    Returns
+    -------
+    float
+        The value.
+    """
+    try:
+        v = float(text)
+    except ValueError:
+        raise UserError(f"{where}: not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise UserError(f"{where}: must be finite: {text!r}")
+    return v
+
+
+def parse_numbers(text: str, where: str, sep: str, want: str) -> tuple[float, ...]:
+    """The numbers of an option's text split at ``sep``, or a one-line :class:`UserError`.
+
+    Parameters
+    ----------
+    text : str
+        The option's text, e.g. ``"1,1"`` or ``"0:1"``.
+    where : str
+        The option, as the error names it (``"--noise"``).
+    sep : str
+        The separator between numbers.
+    want : str
+        What the option takes, for the error (``"NH,NA counts"``).
+
+    Returns
+    -------
+    tuple of float
+        The numbers in order (not checked for range; ``nan`` and ``inf`` pass).
+    """
+    try:
+        return tuple(float(p) for p in text.split(sep))
+    except ValueError:
+        raise UserError(f"{where}: want {want}, got {text!r}") from None

@@ -367,15 +367,9 @@ def plot_closed_loop(res: ClosedLoopResult, path, title: str = "",
     airspeed, zoomed on the aeroelastic region; full-state poles as small grey dots. Right:
     spectral radius margin and least damping ratio against airspeed, stable interval shaded.
     """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import locus_figure
 
-    fig = plt.figure(figsize=(12, 5.5), layout="constrained")
-    gs_ = fig.add_gridspec(2, 2, width_ratios=[1.3, 1])
-    ax = fig.add_subplot(gs_[:, 0])
-    axr = fig.add_subplot(gs_[0, 1])
-    axd = fig.add_subplot(gs_[1, 1], sharex=axr)
+    plt, fig, ax, axr, axd = locus_figure()
     U = res.speeds_mps
     uu = np.concatenate([np.full(len(s), u) for s, u in zip(res.eig_observer, U)])
     ss = np.concatenate(res.eig_observer)

@@ -418,14 +418,10 @@ def quantised_check(d: PointDesign, q: dict, max_margin_loss: float) -> dict:
 
 def parse_speeds(text: str) -> list[float]:
     """``start:stop:step`` (stop included when on the grid) or a comma list, in m/s."""
+    from .cliutil import parse_number
+
     def num(s):
-        try:
-            v = float(s)
-        except ValueError:
-            raise UserError(f"--schedule: not a number: {s!r}") from None
-        if not math.isfinite(v):
-            raise UserError(f"--schedule: must be finite: {s!r}")
-        return v
+        return parse_number(s, "--schedule")
     text = text.strip()
     if ":" in text:
         parts = text.split(":")

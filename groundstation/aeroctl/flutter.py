@@ -231,15 +231,9 @@ def plot_root_locus(res: FlutterResult, path, title: str = "") -> None:
     title : str
         Figure title.
     """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import locus_figure
 
-    fig = plt.figure(figsize=(12, 5.5), layout="constrained")
-    gs = fig.add_gridspec(2, 2, width_ratios=[1.3, 1])
-    ax = fig.add_subplot(gs[:, 0])
-    axf = fig.add_subplot(gs[0, 1])
-    axg = fig.add_subplot(gs[1, 1], sharex=axf)
+    plt, fig, ax, axf, axg = locus_figure()
     U = res.speeds_mps
     sc = None
     for name, lam in res.branches.items():

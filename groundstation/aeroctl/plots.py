@@ -27,6 +27,29 @@ def _plt():
     return plt
 
 
+def locus_figure():
+    """An empty root-locus figure: the locus on the left, two panels on the right that share
+    their airspeed axis (the layout of Block & Gilliatt's Figs. 3 and 4).
+
+    Returns
+    -------
+    plt : module
+        ``matplotlib.pyplot`` on the Agg backend (to close the figure once it is saved).
+    fig : matplotlib.figure.Figure
+        The figure, 12 x 5.5 in, constrained layout.
+    ax : matplotlib.axes.Axes
+        The locus panel (left, full height).
+    ax_top, ax_bottom : matplotlib.axes.Axes
+        The right-hand panels, top and bottom; the bottom one shares the top one's x axis.
+    """
+    plt = _plt()
+    fig = plt.figure(figsize=(12, 5.5), layout="constrained")
+    grid = fig.add_gridspec(2, 2, width_ratios=[1.3, 1])
+    ax = fig.add_subplot(grid[:, 0])
+    ax_top = fig.add_subplot(grid[0, 1])
+    return plt, fig, ax, ax_top, fig.add_subplot(grid[1, 1], sharex=ax_top)
+
+
 def plot_responses(runs: dict[str, Run], path, title: str = "") -> None:
     """Plunge [mm], pitch [deg] and flap [deg] histories of each run, one colour per run.
 

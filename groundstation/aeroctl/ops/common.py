@@ -95,3 +95,30 @@ def run_command(args, op_name: str, what: str, report: bool = True, **fields):
     if report:
         report_ack(args, what, ack)
     return ack
+
+
+def add_command_verb(sub, verb: str, op_name: str, help: str, description: str) -> None:
+    """Register a verb that sends one signed command without fields and reports its ack
+    (``aeroctl disarm``, ``reset``, ``save``).
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The ``aeroctl`` sub-parsers (what a verb module's ``register`` gets).
+    verb : str
+        The verb's name, also the request's name in the report.
+    op_name : str
+        The ``command_t`` op constant to send, e.g. ``"OP_RESET"``.
+    help : str
+        One line for ``aeroctl --help``.
+    description : str
+        The verb's ``--help`` text: what it does and its exit codes.
+    """
+    p = sub.add_parser(verb, help=help, description=description)
+    add_link_args(p)
+
+    def run(args) -> int:
+        run_command(args, op_name, verb)
+        return 0
+
+    p.set_defaults(func=run)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..campaign import montecarlo_scenarios, parse_spread, run_campaign
-from ..cliutil import number_type
+from ..cliutil import number_type, parse_numbers
 from ..errors import UserError
 from ._campaign_args import Timer, add_common, base_scenario, report
 
@@ -14,12 +14,9 @@ DEFAULT_SPREADS = ("pitch_inertia_kg_m2=10%", "pitch_stiffness_nm_per_rad=10%",
 
 
 def _pair(text: str, what: str, lo: float, hi: float) -> tuple[float, float]:
-    a, sep, b = text.partition(":")
-    try:
-        v = (float(a), float(b if sep else a))
-    except ValueError:
-        raise UserError(f"{what}: want A:B (or one value), got {text!r}") from None
-    if not (lo <= v[0] <= v[1] <= hi):
+    v = parse_numbers(text, what, ":", "A:B (or one value)")
+    v = v * 2 if len(v) == 1 else v
+    if len(v) != 2 or not (lo <= v[0] <= v[1] <= hi):
         raise UserError(f"{what}: want {lo:g} <= A <= B <= {hi:g}, got {text!r}")
     return v
 

@@ -6,49 +6,29 @@ import math
 import sys
 from pathlib import Path
 
-from ..cliutil import add_json_arg, add_model_arg, finite_float, output_dir, print_json
+from ..cliutil import add_json_arg, add_model_arg, finite_float, output_dir, parse_number, print_json
 from ..errors import UserError
 from ..paths import BUILD_DIR
 from ..simrun import PAPER_GAINS, Scenario, load_scenario, run_scenario
 
 
 def _ic(text: str) -> tuple[float, float]:
-    h = alpha = 0.0
-    for part in filter(None, (p.strip() for p in text.split(","))):
-        key, sep, val = part.partition("=")
-        if not sep:
-            raise UserError(f"--ic: want h=METRES,alpha=RADIANS, got {part!r}")
-        try:
-            v = float(val)
-        except ValueError:
-            raise UserError(f"--ic: {key}: not a number: {val!r}") from None
-        if not math.isfinite(v):
-            raise UserError(f"--ic: {key} must be finite")
-        if key.strip() == "h":
-            h = v
-        elif key.strip() == "alpha":
-            alpha = v
-        elif key.strip() == "alpha_deg":
-            alpha = math.radians(v)
-        else:
-            raise UserError(f"--ic: unknown coordinate {key!r} (h, alpha or alpha_deg)")
-    return h, alpha
+    d = _keyvals("--ic", text, {"h": "h_m", "alpha": "alpha_rad", "alpha_deg": "alpha_rad"}, (), "coordinate")
+    return d.get("h_m", 0.0), d.get("alpha_rad", 0.0)
 
 
-def _keyvals(flag: str, text: str, keys: dict[str, str], required: tuple[str, ...]) -> dict:
-    """``k=v,k=v`` into ``{field: float}`` by ``keys`` (option key -> field); one-line errors."""
+def _keyvals(flag: str, text: str, keys: dict[str, str], required: tuple[str, ...], noun: str = "key") -> dict:
+    """``k=v,k=v`` into ``{field: float}`` by ``keys`` (option key -> field); one-line errors
+    (an unknown key is an unknown ``noun``)."""
     out: dict = {}
     for part in filter(None, (p.strip() for p in text.split(","))):
         key, sep, val = part.partition("=")
         key = key.strip()
-        if not sep or key not in keys:
+        if sep and key not in keys:
+            raise UserError(f"{flag}: unknown {noun} {key!r} ({', '.join(keys)})")
+        if not sep:
             raise UserError(f"{flag}: want {','.join(k + '=...' for k in keys)}, got {part!r}")
-        try:
-            v = float(val)
-        except ValueError:
-            raise UserError(f"{flag}: {key}: not a number: {val!r}") from None
-        if not math.isfinite(v):
-            raise UserError(f"{flag}: {key} must be finite")
+        v = parse_number(val, f"{flag}: {key}")
         out[keys[key]] = math.radians(v) if key == "alpha_deg" else v
     missing = [k for k in required if keys[k] not in out]
     if missing:
