@@ -253,6 +253,34 @@ def ensure_runner(numeric: str = "float") -> Path:
     return exe
 
 
+def runner_columns(n_xhat: int, numeric: str = "float") -> list[tuple[str, str]]:
+    """The run file's columns as the host runner writes them (``aeroctl-sim --columns N``).
+
+    The runner's column table is the one definition of a run file's columns; a writer of run
+    files of another target (:func:`aeroctl.target.run_qemu_scenario`) takes them from here.
+
+    Parameters
+    ----------
+    n_xhat : int
+        Observer states recorded (``xhat_0`` .. ``xhat_{n_xhat-1}``), 1 to 16.
+    numeric : str
+        Which runner to ask, ``"float"`` or ``"fixed"`` (both write the same columns).
+
+    Returns
+    -------
+    list of (str, str)
+        Column name and numpy type code (``"f8"``, ``"u4"``, ...) in record order.
+    """
+    import json
+
+    exe = ensure_runner(numeric)
+    r = subprocess.run([str(exe), "--columns", str(int(n_xhat))], capture_output=True, text=True)
+    if r.returncode != 0:
+        tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["(no output)"]
+        raise UserError(f"{exe} --columns {n_xhat}: {tail[0]} (an old build? make sim-runner)")
+    return [(str(n), str(t)) for n, t in json.loads(r.stdout)]
+
+
 def run_scenario(sc: Scenario, out_dir: str | Path) -> tuple[Run, dict]:
     """Run one scenario into ``out_dir`` (run.bin, gains.toml); return the run and its verdict."""
     sc.validate()

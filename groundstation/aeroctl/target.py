@@ -40,7 +40,7 @@ from .errors import UserError
 from .gainset import load_gainset
 from .paths import BUILD_DIR, REPO_ROOT
 from .runfile import Run, read_run, write_run
-from .simrun import Scenario
+from .simrun import Scenario, runner_columns
 
 ELFS = {"float": BUILD_DIR / "stm32f4" / "firmware.elf", "fixed": BUILD_DIR / "stm32f4" / "firmware-fixed.elf"}
 PLANT_SERVER = BUILD_DIR / "host" / "plant_server"
@@ -51,10 +51,6 @@ QEMU_EXIT = {0: "ok", 1: "self-test or test command failed", 2: "firmware fatal 
              3: "HardFault", 124: "timed out"}
 SERVER_EXIT = {1: "usage", 2: "setup", 3: "missing or late reply", 4: "tick mismatch", 5: "link I/O"}
 NOT_ON_WIRE = ["flap_fb_rad", "flap_exc_rad", "entry", "glitches_total"]
-
-_XNAMES = ["h_m", "alpha_rad", "beta_rad", "h_dot_m_s", "alpha_dot_rad_s", "beta_dot_rad_s",
-           "zeta_h1", "zeta_alpha1", "zeta_beta1", "zeta_h2", "zeta_alpha2", "zeta_beta2"]
-
 
 def _names(prefix: str) -> dict:
     """``{"0": name, ...}`` of a wire enum of status_t (protocol/status_t.lcm), as the runner's meta."""
@@ -298,14 +294,7 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
         raise UserError(f"plant server log has {plant.shape[0]} ticks, expected {total}")
 
     n_xhat = gs.entries[0].n_states if gs is not None else 12
-    cols = [("t_s", "f8"), ("tick", "u4"), ("U_mps", "f8")] + [(n, "f8") for n in _XNAMES] + [
-        ("enc_h_counts", "u2"), ("enc_alpha_counts", "u2"), ("y_h_m", "f8"), ("y_alpha_rad", "f8"),
-        ("flap_fb_rad", "f8"), ("flap_exc_rad", "f8"), ("flap_cmd_rad", "f8"),
-        ("flap_applied_rad", "f8"), ("pulse_us", "f8"), ("servo_latched_rad", "f8")] + [
-        (f"xhat_{i}", "f8") for i in range(n_xhat)] + [
-        ("safety_state", "u1"), ("trip_reason", "u1"), ("entry", "i4"), ("status_bits", "u4"),
-        ("cond_mask", "u4"), ("overruns_total", "u4"), ("glitches_total", "u4"),
-        ("plant_flags", "u4"), ("stall", "u1"), ("stop", "u1")]
+    cols = runner_columns(n_xhat, sc.numeric)
     from .link import wire_const
     cond_first = wire_const("status_t", "ERRBIT_COND_FIRST")
     status_mask = (1 << cond_first) - 1
@@ -327,12 +316,15 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
                 "cond_mask": (eb >> cond_first) & cond_mask, "overruns_total": m.tick_overrun_count,
                 "glitches_total": 0, "plant_flags": fl, "stall": 1 if fl & 1 else 0,
                 "stop": 1 if fl & 6 else 0}
-        for n in _XNAMES:
-            vals[n] = p[n]
         for i in range(n_xhat):
             vals[f"xhat_{i}"] = m.xhat[i] if i < m.n_states else 0.0
-        for n, _ in cols:
-            data[n].append(vals[n])
+        if m is rows[0]:
+            unknown = [n for n, _ in cols if n not in vals and n not in plant.dtype.names]
+            if unknown:
+                raise UserError(f"run-file column {unknown[0]!r} (the host runner's) has no source "
+                                "in the QEMU path (aeroctl.target)")
+        for n, _ in cols:  # the rest is the plant's true state (h_m .. zeta_beta2) from its log
+            data[n].append(vals[n] if n in vals else p[n])
     columns = {n: np.asarray(data[n], dtype=t) for n, t in cols}
     trip_names = _names("TRIP_")
     last = tlm[-1] if tlm else None

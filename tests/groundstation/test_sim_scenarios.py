@@ -14,7 +14,7 @@ from aeroctl.errors import UserError
 from aeroctl.gainset import load_gainset
 from aeroctl.paths import DEFAULT_MODEL, GAIN_SETS_DIR
 from aeroctl.rigcodegen import write_rig_files
-from aeroctl.simrun import (PAPER_GAINS, RUNNERS, SCHEDULE_GAINS, Scenario, run_scenario,
+from aeroctl.simrun import (PAPER_GAINS, RUNNERS, SCHEDULE_GAINS, Scenario, run_scenario, runner_columns,
                             write_runner_gains)
 
 H20 = str(GAIN_SETS_DIR / "u19p06-h20.toml")
@@ -113,6 +113,18 @@ def test_runner_refuses_gains_the_firmware_would_quantise_differently(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert "quantised matrices differ" in r.stderr
+
+
+@pytest.mark.parametrize("numeric", ["float", "fixed"])
+def test_runner_columns_are_the_columns_of_its_run_files(tmp_path, numeric):
+    # the one column list that the QEMU path (aeroctl.target) writes its run files with
+    r, _ = run(tmp_path, speed_mps=12.0, ic_h_m=0.01, gains=H20, numeric=numeric, duration_s=0.2)
+    cols = runner_columns(r.meta["n_xhat"], numeric)
+    assert cols == [(n, r.records.dtype[n].str[1:]) for n in r.records.dtype.names]
+    assert [n for n, _ in runner_columns(3)][-13:-10] == ["xhat_0", "xhat_1", "xhat_2"]
+    for bad in (["--columns", "0"], ["--columns", "17"], ["--columns", "x"], ["--columns", "4", "--speed", "1"]):
+        p = subprocess.run([str(RUNNERS[numeric]), *bad], capture_output=True, text=True)
+        assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "--columns" in p.stderr, bad
 
 
 def test_bad_scenario_is_refused():

@@ -340,6 +340,15 @@ int main(int argc, char **argv)
     host_set_prog(prog);
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--help")) break;
+        if (!strcmp(argv[i], "--columns")) {
+            /* --columns N: the run file's column list for N observer states, then exit */
+            double n = i + 1 < argc ? host_num("--columns", argv[i + 1]) : -1;
+            if (argc != 3 || !(n >= 1 && n <= GAINS_MAX_STATES && n == floor(n)))
+                host_die("--columns N: alone, with N the observer states (1..%d)", GAINS_MAX_STATES);
+            sim_runfile_columns(stdout, (int)n);
+            putchar('\n');
+            return 0;
+        }
         if (!strcmp(argv[i], "--batch")) {
             if (i + 1 >= argc) host_die("--batch needs a FILE (or '-')");
             return batch_main(argc, argv, argv[i + 1]);

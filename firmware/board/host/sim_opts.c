@@ -105,7 +105,8 @@ static void usage(FILE *f)
             "                      '#' lines and empty lines are skipped. No run file: one JSON line per\n"
             "                      scenario on stdout (verdict, settling time, peaks, trip) in order.\n"
             "                      Not with --out, --flash, --save-at, --power-loss-after, --boot-from-flash\n"
-            "  --name TEXT         the scenario's name in its batch JSON line\n",
+            "  --name TEXT         the scenario's name in its batch JSON line\n"
+            "  --columns N         print the run file's column list for N observer states (JSON) and exit\n",
             prog);
 }
 void sim_opts_parse(int argc, char **argv, sim_opts_t *o, int batch)

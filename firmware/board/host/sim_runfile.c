@@ -74,9 +74,9 @@ void sim_json_str(FILE *f, const char *s)
     fputc('"', f);
 }
 
-static void write_columns(FILE *m, int n_xhat)
+void sim_runfile_columns(FILE *m, int n_xhat)
 {
-    fprintf(m, "{\"columns\": [");
+    fprintf(m, "[");
     const char *sep = "";
     for (size_t i = 0; i < N_COLUMNS; i++) {
         const col_t *c = &COLUMNS[i];
@@ -88,6 +88,12 @@ static void write_columns(FILE *m, int n_xhat)
         }
     }
     fprintf(m, "]");
+}
+
+static void write_columns(FILE *m, int n_xhat)
+{
+    fprintf(m, "{\"columns\": ");
+    sim_runfile_columns(m, n_xhat);
 }
 
 static void write_meta(FILE *m, const sim_opts_t *o, int n_xhat, const char *gain_name)

@@ -40,6 +40,9 @@ void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *
                       const char *gain_name);
 /* Appends one record (the columns in table order, little-endian, no padding). */
 void sim_runfile_write(sim_runfile_t *rf, const sim_row_t *row);
+/* The header's column list for n_xhat observer states: the JSON array [[name, type], ...]
+ * (aeroctl-sim --columns N prints it, so other writers of run files take it from here). */
+void sim_runfile_columns(FILE *f, int n_xhat);
 /* s as a JSON string literal (quotes and escapes), for the header and batch lines. */
 void sim_json_str(FILE *f, const char *s);
 /* Flushes, closes and renames the file to run.bin; returns its path. */
