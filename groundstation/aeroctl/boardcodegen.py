@@ -93,7 +93,18 @@ def _str(path: Path, doc: dict, table: str, key: str) -> str:
 
 
 def sectors(size_kib: int) -> list[tuple[int, int]]:
-    """(offset KiB, size KiB) of every sector of a 512 KiB or 1 MiB part."""
+    """(offset KiB, size KiB) of every sector of a 512 KiB or 1 MiB part.
+
+    Parameters
+    ----------
+    size_kib : int
+        Flash size [KiB] (512 or 1024).
+
+    Returns
+    -------
+    list of (int, int)
+        Four 16 KiB sectors, one of 64 KiB, then 128 KiB sectors to the end (RM0090).
+    """
     out, off = [], 0
     while off < size_kib:
         kib = SECTOR_KIB_HEAD[len(out)] if len(out) < len(SECTOR_KIB_HEAD) else 128
@@ -103,6 +114,24 @@ def sectors(size_kib: int) -> list[tuple[int, int]]:
 
 
 def parse_pin(path: Path, key: str, text: str, ports: str) -> tuple[int, int]:
+    """A pin name like ``PA5`` as (port index, pin number), checked against the package.
+
+    Parameters
+    ----------
+    path : Path
+        The board file, for the errors.
+    key : str
+        The ``[pins]`` key being read, for the errors.
+    text : str
+        The pin name.
+    ports : str
+        The ports the package bonds out, e.g. ``"ABCDE"`` (``"ABC"`` also has PD2).
+
+    Returns
+    -------
+    (int, int)
+        Port (0 for A) and pin (0..15); a :class:`UserError` naming the key otherwise.
+    """
     m = re.fullmatch(r"P([A-K])(\d{1,2})", text)
     if not m or int(m.group(2)) > 15:
         raise _err(path, f"[pins] {key} = {text!r} is not a pin name like PA5")
@@ -113,7 +142,25 @@ def parse_pin(path: Path, key: str, text: str, ports: str) -> tuple[int, int]:
 
 
 def check_clock(path: Path, doc: dict) -> dict:
-    """Clock tree values, or a UserError naming the first limit broken."""
+    """Clock tree values, or a UserError naming the first limit broken.
+
+    Checks the crystal (or bypass) frequency, the PLL's input, VCO and output ranges, the
+    48 MHz USB clock limit, the bus dividers and bus limits (DS8626, RM0090), and that HCLK,
+    the APB1 timer clock and the HSI fallback divide to whole MHz.
+
+    Parameters
+    ----------
+    path : Path
+        The board file, for the errors.
+    doc : dict
+        The parsed board file (its ``[clock]`` table is read).
+
+    Returns
+    -------
+    dict
+        The ``[clock]`` integers plus the derived ``bypass``, ``sysclk``, ``hclk``, ``apb1``,
+        ``apb2``, ``apb1_tim``, ``hsi_m`` and ``vco_in``.
+    """
     c = {k: _int(path, doc, "clock", k) for k in ("hse_hz", "pll_m", "pll_n", "pll_p", "pll_q", "ahb_div", "apb1_div", "apb2_div")}
     bypass = doc.get("clock", {}).get("hse_bypass", False)
     if not isinstance(bypass, bool):
@@ -164,7 +211,22 @@ def check_clock(path: Path, doc: dict) -> dict:
 
 
 def read_board(path: str | Path) -> tuple[dict, str]:
-    """(profile values, sha256 hex of the file) from a board file; UserError on any bad value."""
+    """(profile values, sha256 hex of the file) from a board file; UserError on any bad value.
+
+    Parameters
+    ----------
+    path : str or Path
+        The board file (``firmware/board/stm32f4/boards/NAME.toml``); its name must be the
+        file's stem.
+
+    Returns
+    -------
+    profile : dict
+        Name, title, MCU, supply, clock tree (:func:`check_clock`), flash wait states, USART,
+        pins, LED, flash layout and sectors.
+    sha256 : str
+        Hex digest of the file's bytes (written into the generated files).
+    """
     p = Path(path)
     text = read_user_text(p, "board file")
     raw = text.encode("utf-8")
@@ -225,6 +287,19 @@ def read_board(path: str | Path) -> tuple[dict, str]:
 
 
 def render_header(path: str | Path) -> str:
+    """The text of ``board_profile.h``: the board's clock tree, pins, USART and flash layout as
+    C macros.
+
+    Parameters
+    ----------
+    path : str or Path
+        The board file (:func:`read_board`).
+
+    Returns
+    -------
+    str
+        The header, with the board file's name and sha256 in its first comment.
+    """
     b, sha = read_board(path)
     c = b["clock"]
     lines = [
@@ -287,6 +362,19 @@ def render_header(path: str | Path) -> str:
 
 
 def render_memory(path: str | Path) -> str:
+    """The text of ``board_memory.ld``: the linker's MEMORY regions and the gain, replay and key
+    sector addresses of the board.
+
+    Parameters
+    ----------
+    path : str or Path
+        The board file (:func:`read_board`).
+
+    Returns
+    -------
+    str
+        The linker script fragment.
+    """
     b, sha = read_board(path)
     fl, secs = b["flash"], b["sectors"]
     addr = lambda s: 0x08000000 + secs[s][0] * 1024  # noqa: E731
@@ -308,7 +396,20 @@ def render_memory(path: str | Path) -> str:
 
 
 def write_board_files(board: str | Path, out_dir: str | Path) -> tuple[Path, Path]:
-    """Write board_profile.h and board_memory.ld into out_dir; returns their paths."""
+    """Write board_profile.h and board_memory.ld into out_dir.
+
+    Parameters
+    ----------
+    board : str or Path
+        The board file.
+    out_dir : str or Path
+        Folder for the two files (created; each file is replaced atomically).
+
+    Returns
+    -------
+    (Path, Path)
+        The header's and the linker fragment's paths.
+    """
     h_text, ld_text = render_header(board), render_memory(board)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -319,6 +420,18 @@ def write_board_files(board: str | Path, out_dir: str | Path) -> tuple[Path, Pat
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m aeroctl.boardcodegen BOARD.toml OUT_DIR`` (the firmware build calls it).
+
+    Parameters
+    ----------
+    argv : list of str or None
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit code: 0 written, 1 a bad board file (one line on stderr), 2 usage.
+    """
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 2:
         print("usage: python -m aeroctl.boardcodegen BOARD.toml OUT_DIR", file=sys.stderr)

@@ -39,7 +39,20 @@ VERDICT_MARKERS = {"decayed": "o", "decaying": "s", "lco": "D", "diverged": "X",
 
 
 def parse_range(text: str, what: str) -> list[float]:
-    """``A:B:STEP`` (inclusive) or ``A,B,C`` -> sorted values; a one-line error otherwise."""
+    """``A:B:STEP`` (inclusive) or ``A,B,C`` -> sorted values; a one-line error otherwise.
+
+    Parameters
+    ----------
+    text : str
+        The option's text, e.g. ``10:20:2`` or ``0.005,0.01``.
+    what : str
+        The option, as the errors name it (``"--speeds"``).
+
+    Returns
+    -------
+    list of float
+        The distinct values, increasing (at most 100000).
+    """
     try:
         if ":" in text:
             parts = [float(p) for p in text.split(":")]
@@ -70,6 +83,18 @@ class Spread:
 
 
 def parse_spread(text: str) -> Spread:
+    """One ``--spread KEY=PCT%`` (or ``KEY=FRACTION``) of ``aeroctl montecarlo``.
+
+    Parameters
+    ----------
+    text : str
+        ``KEY=PCT%`` or ``KEY=FRACTION``, e.g. ``pitch_inertia_kg_m2=10%``.
+
+    Returns
+    -------
+    Spread
+        The model-file key and its half-width as a fraction in [0, 1).
+    """
     key, sep, val = text.partition("=")
     key, val = key.strip(), val.strip()
     if not sep or not key or not val:
@@ -87,7 +112,22 @@ _NUM_LINE = r"^(?P<key>{key})(?P<eq>\s*=\s*)(?P<val>[-+0-9.eE]+)(?P<rest>.*)$"
 
 
 def model_value(text: str, key: str, model_path: str) -> float:
-    """The numeric value of ``key = NUMBER`` in a model file's text (exactly one such line)."""
+    """The numeric value of ``key = NUMBER`` in a model file's text (exactly one such line).
+
+    Parameters
+    ----------
+    text : str
+        The model file's text.
+    key : str
+        The key, e.g. ``pitch_inertia_kg_m2``.
+    model_path : str
+        The file, for the errors.
+
+    Returns
+    -------
+    float
+        The value; a :class:`UserError` when the key has no numeric line or more than one.
+    """
     ms = list(re.finditer(_NUM_LINE.format(key=re.escape(key)), text, flags=re.M))
     if len(ms) != 1:
         raise UserError(f"--spread {key}: the model file {model_path} has "
@@ -99,6 +139,20 @@ def model_value(text: str, key: str, model_path: str) -> float:
 
 
 def perturbed_model(text: str, values: dict[str, float]) -> str:
+    """A model file's text with some keys' values replaced, everything else as it was.
+
+    Parameters
+    ----------
+    text : str
+        The model file's text.
+    values : dict of str to float
+        New value per key (each key's first ``key = NUMBER`` line is rewritten).
+
+    Returns
+    -------
+    str
+        The new text (comments and layout kept, so the file still reads like the original).
+    """
     for key, v in values.items():
         text = re.sub(_NUM_LINE.format(key=re.escape(key)), lambda m: f"{m['key']}{m['eq']}{v!r}{m['rest']}",
                       text, count=1, flags=re.M)
@@ -107,7 +161,24 @@ def perturbed_model(text: str, values: dict[str, float]) -> str:
 
 def sweep_scenarios(base: Scenario, speeds: list[float], amplitudes_m: list[float],
                     alphas_rad: list[float] = (0.0,)) -> list[Scenario]:
-    """The grid speed x plunge release (x pitch release), named ``U=.. h=.. a=..``."""
+    """The grid speed x plunge release (x pitch release), named ``U=.. h=.. a=..``.
+
+    Parameters
+    ----------
+    base : Scenario
+        What every run shares (model, gains, duration, cam, ...).
+    speeds : list of float
+        Airspeeds [m/s].
+    amplitudes_m : list of float
+        Plunge releases [m].
+    alphas_rad : list of float
+        Pitch releases [rad].
+
+    Returns
+    -------
+    list of Scenario
+        One per grid point, speeds outermost.
+    """
     out = []
     for u in speeds:
         for h in amplitudes_m:
@@ -119,10 +190,33 @@ def sweep_scenarios(base: Scenario, speeds: list[float], amplitudes_m: list[floa
 
 def montecarlo_scenarios(base: Scenario, n: int, speed_range: tuple[float, float],
                          h_range: tuple[float, float], spreads: list[Spread],
-                         noise_range: tuple[float, float], seed: int, work_dir: Path) -> list[Scenario]:
-    """``n`` random runs: speed and plunge release uniform in their ranges, every spread key
-    uniform within its band (one perturbed model file per run under ``work_dir``), encoder
-    noise uniform in ``noise_range`` counts, seed per run."""
+                         noise_range: tuple[float, float], seed: int, work_dir: Path) -> list[tuple[Scenario, dict]]:
+    """``n`` random runs drawn around a base scenario.
+
+    Speed and plunge release uniform in their ranges, every spread key uniform within its band
+    (one perturbed model file per run under ``work_dir``), encoder noise uniform in
+    ``noise_range`` counts, a seed per run; the same ``seed`` gives the same draws.
+
+    Parameters
+    ----------
+    base : Scenario
+        What every run shares.
+    n : int
+        Number of draws.
+    speed_range, h_range, noise_range : (float, float)
+        Uniform ranges of the airspeed [m/s], plunge release [m] and encoder noise [counts].
+    spreads : list of Spread
+        Model-file keys to draw.
+    seed : int
+        Seed of the draws.
+    work_dir : Path
+        Folder for the perturbed model files.
+
+    Returns
+    -------
+    list of (Scenario, dict)
+        Each run and the model values drawn for it (key -> value).
+    """
     rng = np.random.default_rng(seed)
     text = Path(base.model).read_text()
     nominal = {s.key: model_value(text, s.key, base.model) for s in spreads}
@@ -181,13 +275,24 @@ def run_campaign(scenarios: list[Scenario], workers: int | None = None, dask: st
 
     Parameters
     ----------
+    scenarios : list of Scenario
+        The runs.
     workers : int, optional
         Runner processes at once (default: every core, ``os.cpu_count()``).
     dask : str, optional
         ``"local"`` (a ``LocalCluster`` of ``workers`` processes) or a scheduler address
         (``tcp://host:8786``); None runs on this machine's threads.
+    progress : bool
+        Show a progress bar on stderr.
+    desc : str
+        The bar's label.
     chunk_runs : int
         Scenarios per runner process (a chunk); smaller chunks update the bar more often.
+
+    Returns
+    -------
+    list of dict
+        The runner's batch result of each scenario (verdict, settling time, maxima, trip).
     """
     import os
 
@@ -244,7 +349,19 @@ def _run_on_dask(chunks, results, bar, address: str, workers: int) -> None:
 
 
 def summary(results: list[dict]) -> dict:
-    """Verdict counts and, per plunge release, the airspeeds that decayed (a stable range)."""
+    """Verdict counts, trip reasons and settling times of a campaign's results.
+
+    Parameters
+    ----------
+    results : list of dict
+        What :func:`run_campaign` returned.
+
+    Returns
+    -------
+    dict
+        ``runs``; ``verdicts`` (verdict -> count, those that occur); ``trip_reasons``
+        (reason -> count); ``settling_time_s`` (median and max over the decayed runs, or None).
+    """
     counts = {v: 0 for v in VERDICTS}
     for r in results:
         counts[r["verdict"]] = counts.get(r["verdict"], 0) + 1
@@ -259,7 +376,18 @@ def summary(results: list[dict]) -> dict:
 
 
 def verdict_table(rows: list[tuple[float, float, str]]) -> str:
-    """Text map: one line per plunge release, one column per airspeed, a letter per verdict."""
+    """Text map: one line per plunge release, one column per airspeed, a letter per verdict.
+
+    Parameters
+    ----------
+    rows : list of (float, float, str)
+        Airspeed [m/s], plunge release [m] and verdict of each run.
+
+    Returns
+    -------
+    str
+        The table, highest release first, with a legend line; ``?`` where no run was made.
+    """
     letters = {"decayed": ".", "decaying": "d", "lco": "L", "diverged": "X", "tripped": "T"}
     speeds = sorted({u for u, _, _ in rows})
     amps = sorted({h for _, h, _ in rows})
@@ -273,8 +401,27 @@ def verdict_table(rows: list[tuple[float, float, str]]) -> str:
 
 
 def plot_verdict_map(points: list[tuple[float, float, str]], path: Path, title: str, grid: bool) -> Path:
-    """Verdicts over airspeed (x) and plunge release (y): filled cells for a grid, markers for
-    random draws; every verdict in its own colour and marker, named in the legend."""
+    """Verdicts over airspeed (x) and plunge release (y).
+
+    Filled cells for a grid, markers for random draws; every verdict in its own colour and
+    marker, named in the legend with its count.
+
+    Parameters
+    ----------
+    points : list of (float, float, str)
+        Airspeed [m/s], plunge release [m] and verdict of each run.
+    path : Path
+        The PNG to write (its folder is created).
+    title : str
+        Figure title.
+    grid : bool
+        The points are a grid (:func:`sweep_scenarios`): draw cells; else markers.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -315,4 +462,11 @@ def plot_verdict_map(points: list[tuple[float, float, str]], path: Path, title: 
 
 
 def default_work_dir() -> tempfile.TemporaryDirectory:
+    """A temporary folder for a campaign's perturbed model files (removed when it is cleaned up).
+
+    Returns
+    -------
+    tempfile.TemporaryDirectory
+        The folder; use it as a context manager.
+    """
     return tempfile.TemporaryDirectory(prefix="aeroctl-campaign-")

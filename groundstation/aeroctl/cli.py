@@ -27,8 +27,20 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser(verb_names: tuple[str, ...] | None = None,
                  description: str | None = None) -> argparse.ArgumentParser:
-    """Collect the verb modules' sub-parsers (every module in :mod:`aeroctl.verbs`, or only
-    ``verb_names``) into one parser."""
+    """Collect the verb modules' sub-parsers into one parser.
+
+    Parameters
+    ----------
+    verb_names : tuple of str or None
+        The verb modules to register (default: every module in :mod:`aeroctl.verbs`).
+    description : str or None
+        The top-level ``--help`` text (default: the ground station's).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The ``aeroctl`` parser; its one-line usage errors exit 2.
+    """
     parser = _Parser(
         prog="aeroctl",
         description=description or "Ground station of the aeroctl flutter-suppression rig: "
@@ -45,7 +57,13 @@ def build_parser(verb_names: tuple[str, ...] | None = None,
 
 
 def all_verbs() -> tuple[str, ...]:
-    """Every verb module's name (without importing any)."""
+    """Every verb module's name (without importing any).
+
+    Returns
+    -------
+    tuple of str
+        The module names of :mod:`aeroctl.verbs`, sorted, private ones left out.
+    """
     return tuple(m.name for m in sorted(pkgutil.iter_modules(verbs.__path__), key=lambda m: m.name)
                  if not m.name.startswith("_"))
 
@@ -69,7 +87,25 @@ def _quiet_broken_pipe() -> int:
 
 def main(argv: list[str] | None = None, verb_names: tuple[str, ...] | None = None,
          description: str | None = None) -> int:
-    """Entry point of the console script; returns the process exit code."""
+    """Entry point of the console script.
+
+    Imports only the verb asked for (all of them for ``--help`` or an unknown verb), runs it
+    and turns a :class:`UserError` into one line on stderr and its exit code.
+
+    Parameters
+    ----------
+    argv : list of str or None
+        The arguments (default ``sys.argv[1:]``).
+    verb_names : tuple of str or None
+        The verbs offered (default: all; ``aeroctl.ops.cli`` offers the ops verbs alone).
+    description : str or None
+        The top-level ``--help`` text.
+
+    Returns
+    -------
+    int
+        The process exit code (130 on Ctrl-C, 141 when stdout's reader went away).
+    """
     argv = sys.argv[1:] if argv is None else list(argv)
     names = all_verbs() if verb_names is None else verb_names
     verb = _requested_verb(argv, names)

@@ -12,19 +12,41 @@ from .paths import DEFAULT_MODEL
 
 
 def add_model_arg(parser, default: str | None = str(DEFAULT_MODEL), help_default: str = "") -> None:
-    """``--model FILE``: every verb that needs a rig model takes it, with the same default
-    (``default=None``: the caller picks one, e.g. a scenario file's)."""
+    """``--model FILE``: every verb that needs a rig model takes it, with the same default.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The verb's parser.
+    default : str or None
+        The default file (``None``: the caller picks one, e.g. a scenario file's).
+    help_default : str
+        How ``--help`` names the default, when it is not the committed model.
+    """
     parser.add_argument("--model", metavar="FILE", default=default,
                         help=f"rig model file (default: {help_default or 'gains/models/nata-1997.toml'})")
 
 
 def add_json_arg(parser) -> None:
+    """``--json``: print the verb's result as JSON on stdout instead of text.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The verb's parser.
+    """
     parser.add_argument("--json", action="store_true",
                         help="print the result as JSON on stdout (stable keys)")
 
 
 def print_json(obj) -> None:
-    """Print JSON with NaN/inf written as null, so every consumer can parse it."""
+    """Print JSON with NaN/inf written as null, so every consumer can parse it.
+
+    Parameters
+    ----------
+    obj : dict or list
+        JSON-able values (floats, ints, strings, lists, tuples, dicts).
+    """
     def clean(v):
         if isinstance(v, float) and not math.isfinite(v):
             return None
@@ -38,7 +60,18 @@ def print_json(obj) -> None:
 
 
 def output_dir(path: str) -> Path:
-    """Create (if needed) and return an output folder, or fail with a one-line error."""
+    """Create (if needed) and return an output folder, or fail with a one-line error.
+
+    Parameters
+    ----------
+    path : str
+        The folder, as the user gave it with ``--out``.
+
+    Returns
+    -------
+    Path
+        The folder, existing.
+    """
     p = Path(path)
     try:
         p.mkdir(parents=True, exist_ok=True)
@@ -50,9 +83,29 @@ def output_dir(path: str) -> Path:
 
 
 def number_type(cast=float, lo=None, hi=None, lo_open: bool = False, unit: str = "", hint: str = ""):
-    """An argparse type: ``cast(text)`` (int or float), finite, in [lo, hi] (lo excluded with
-    ``lo_open``); otherwise a usage error naming the range (``hint`` added when it cannot be
-    read at all, e.g. where a default comes from)."""
+    """An argparse type: ``cast(text)`` (int or float), finite, in [lo, hi].
+
+    Otherwise a usage error naming the range (``hint`` added when it cannot be read at all,
+    e.g. where a default comes from).
+
+    Parameters
+    ----------
+    cast : type
+        ``int`` or ``float``.
+    lo, hi : number or None
+        Bounds (None: unbounded on that side).
+    lo_open : bool
+        Exclude ``lo`` itself.
+    unit : str
+        Unit named in the errors, e.g. ``"s"``.
+    hint : str
+        Appended to the error when the text is not a number at all.
+
+    Returns
+    -------
+    callable(str)
+        The parser for ``add_argument(type=...)``.
+    """
     import argparse
 
     word = "a whole number" if cast is int else "a number"
@@ -73,7 +126,18 @@ def number_type(cast=float, lo=None, hi=None, lo_open: bool = False, unit: str =
 
 
 def finite_float(text: str) -> float:
-    """argparse type: a finite float (so 'nan' and 'inf' are usage errors)."""
+    """argparse type: a finite float (so 'nan' and 'inf' are usage errors).
+
+    Parameters
+    ----------
+    text : str
+        The argument's text.
+
+    Returns
+    -------
+    float
+        The value.
+    """
     import argparse
     try:
         v = float(text)

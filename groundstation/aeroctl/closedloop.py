@@ -29,7 +29,24 @@ SEARCH_CEIL_MPS = 60.0
 
 
 def discretize_zoh(A: np.ndarray, B: np.ndarray, dt: float):
-    """Zero-order-hold discretisation: exp([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, I]]."""
+    """Zero-order-hold discretisation: exp([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, I]].
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        Continuous state matrix, n x n.
+    B : numpy.ndarray
+        Continuous input matrix, n x m.
+    dt : float
+        Sample period [s] (the firmware tick, 1 / tick_hz).
+
+    Returns
+    -------
+    Phi : numpy.ndarray
+        Discrete state matrix, n x n.
+    Gamma : numpy.ndarray
+        Discrete input matrix, n x m (the input held constant over the period).
+    """
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A
@@ -39,7 +56,26 @@ def discretize_zoh(A: np.ndarray, B: np.ndarray, dt: float):
 
 
 def plant_discrete(rig: RigModel, U: float, tick_hz: float, n_states: int = 12):
-    """(Phi, Gamma, C) of the rig at airspeed U, ZOH at the tick."""
+    """(Phi, Gamma, C) of the rig at airspeed U, ZOH at the tick.
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig model.
+    U : float
+        Airspeed [m/s].
+    tick_hz : float
+        Controller tick the plant is sampled at [Hz].
+    n_states : int
+        12 (Jones aerodynamic lags, the state contract) or 8 (quasi-steady).
+
+    Returns
+    -------
+    Phi, Gamma : numpy.ndarray
+        Discrete state (n x n) and flap-command input (n x 1) matrices.
+    C : numpy.ndarray
+        Measurement matrix (2 x n: plunge and pitch, the encoders).
+    """
     A, B, C, _ = state_space(rig, U, n_states)
     Phi, Gamma = discretize_zoh(A, B, 1.0 / tick_hz)
     return Phi, Gamma, C
@@ -48,7 +84,21 @@ def plant_discrete(rig: RigModel, U: float, tick_hz: float, n_states: int = 12):
 def observer_loop_matrix(Phi_p, Gamma_p, C_p, ctrl: dict) -> np.ndarray:
     """2n x 2n closed loop of plant (Phi_p, Gamma_p, C_p) with an observer-based controller.
 
-    ``ctrl`` holds numpy arrays Phi (n x n), Gamma (n x 1), L (n x 2), C (2 x n), K (1 x n).
+    The plant state and the observer's estimate advance together, z = [x, x^], with the command
+    u = -K x^ applied every tick (no frame hold: :func:`frame_hold_loop_matrix` has it).
+
+    Parameters
+    ----------
+    Phi_p, Gamma_p, C_p : numpy.ndarray
+        The discrete plant (:func:`plant_discrete`), n states.
+    ctrl : dict
+        The controller's numpy arrays Phi (n x n), Gamma (n x 1), L (n x 2), C (2 x n), K (1 x n)
+        (:func:`entry_arrays`).
+
+    Returns
+    -------
+    numpy.ndarray
+        The 2n x 2n one-tick matrix; the loop is stable when its spectral radius is below 1.
     """
     n = Phi_p.shape[0]
     K = ctrl["K"].reshape(1, n)
@@ -59,6 +109,23 @@ def observer_loop_matrix(Phi_p, Gamma_p, C_p, ctrl: dict) -> np.ndarray:
 
 
 def full_state_matrix(Phi_p, Gamma_p, K) -> np.ndarray:
+    """One tick of the plant under full-state feedback u = -K x: Phi - Gamma K.
+
+    The reference the observer loop is compared with (what the regulator alone would do if
+    every state were measured).
+
+    Parameters
+    ----------
+    Phi_p, Gamma_p : numpy.ndarray
+        The discrete plant, n states (:func:`plant_discrete`).
+    K : array_like
+        The regulator gain, n numbers (any shape that reshapes to 1 x n).
+
+    Returns
+    -------
+    numpy.ndarray
+        The n x n closed-loop matrix.
+    """
     n = Phi_p.shape[0]
     return Phi_p - Gamma_p @ np.asarray(K).reshape(1, n)
 
@@ -70,6 +137,19 @@ def frame_ratio(rig: RigModel, tick_hz: float) -> int:
     of the firmware and holds it for a frame. A rate that is not a whole number of ticks per
     frame is refused (the edges would drift through the ticks; the lifted model below needs a
     period).
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig model (its ``pwm_frame_hz``).
+    tick_hz : float
+        Controller tick [Hz].
+
+    Returns
+    -------
+    int
+        Ticks per frame, at least 1; :class:`UserError` when the tick is not a whole multiple
+        of the frame rate.
     """
     r = tick_hz / rig.pwm_frame_hz
     k = int(round(r))
@@ -90,6 +170,20 @@ def frame_hold_loop_matrix(Phi_p, Gamma_p, C_p, ctrl: dict, ratio: int) -> np.nd
         x+ = Phi x + Gamma u_held,   x^+ = L C x + (Phi_c - Gamma_c K - L C_c) x^
 
     Stability is the spectral radius of the returned matrix (per frame) below 1.
+
+    Parameters
+    ----------
+    Phi_p, Gamma_p, C_p : numpy.ndarray
+        The discrete plant at the tick (:func:`plant_discrete`), n states.
+    ctrl : dict
+        The controller's arrays (:func:`entry_arrays`).
+    ratio : int
+        Ticks per servo frame (:func:`frame_ratio`).
+
+    Returns
+    -------
+    numpy.ndarray
+        The (2n + 1) x (2n + 1) matrix that advances z by one frame.
     """
     n = Phi_p.shape[0]
     K = ctrl["K"].reshape(1, n)
@@ -106,7 +200,22 @@ def frame_hold_loop_matrix(Phi_p, Gamma_p, C_p, ctrl: dict, ratio: int) -> np.nd
 
 
 def frame_hold_full_state_matrix(Phi_p, Gamma_p, K, ratio: int) -> np.ndarray:
-    """Monodromy of full-state feedback with the frame hold: z = [x, u_held]."""
+    """Monodromy of full-state feedback with the frame hold: z = [x, u_held].
+
+    Parameters
+    ----------
+    Phi_p, Gamma_p : numpy.ndarray
+        The discrete plant at the tick, n states.
+    K : array_like
+        The regulator gain, n numbers.
+    ratio : int
+        Ticks per servo frame (:func:`frame_ratio`).
+
+    Returns
+    -------
+    numpy.ndarray
+        The (n + 1) x (n + 1) matrix that advances z by one frame.
+    """
     n = Phi_p.shape[0]
     T = np.zeros((n + 1, n + 1))
     T[:n, :n] = Phi_p
@@ -119,11 +228,37 @@ def frame_hold_full_state_matrix(Phi_p, Gamma_p, K, ratio: int) -> np.ndarray:
 
 
 def spectral_radius(M: np.ndarray) -> float:
+    """Largest eigenvalue magnitude of a square matrix (below 1: the discrete loop is stable).
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        A square matrix, e.g. :func:`observer_loop_matrix`.
+
+    Returns
+    -------
+    float
+        max |eig(M)|.
+    """
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
 def entry_arrays(entry, quantised: bool = False) -> dict:
-    """numpy arrays of a :class:`aeroctl.gainset.GainEntry` (float or dequantised)."""
+    """numpy arrays of a :class:`aeroctl.gainset.GainEntry` (float or dequantised).
+
+    Parameters
+    ----------
+    entry : aeroctl.gainset.GainEntry
+        One schedule entry.
+    quantised : bool
+        Take the fixed-point numbers the firmware flies, dequantised (``True``), instead of the
+        design's float matrices.
+
+    Returns
+    -------
+    dict
+        ``Phi`` (n x n), ``Gamma`` (n x 1), ``L`` (n x 2), ``C`` (2 x n) and ``K`` (1 x n).
+    """
     src = entry.dequantised() if quantised else {
         "Phi": entry.Phi, "Gamma": entry.Gamma, "L": entry.L, "C": entry.C, "K": entry.K}
     n = entry.n_states
@@ -137,8 +272,23 @@ def stable_interval(radius, U0: float, lo: float = SEARCH_FLOOR_MPS, hi: float =
     """The interval around U0 on which ``radius(U) < 1``, ends by Brent's method.
 
     Walks outward from U0 in ``step`` increments to bracket each end, then refines. An end
-    that reaches the search limit is returned as that limit. Returns (a, b), or None when the
-    loop is not stable at U0.
+    that reaches the search limit is returned as that limit.
+
+    Parameters
+    ----------
+    radius : callable(float) -> float
+        Spectral radius of the loop at an airspeed [m/s].
+    U0 : float
+        Airspeed to start from [m/s] (normally the design airspeed).
+    lo, hi : float
+        Search limits [m/s].
+    step : float
+        Bracketing step [m/s]; an unstable notch narrower than this may be stepped over.
+
+    Returns
+    -------
+    (float, float) or None
+        The interval's ends [m/s], or None when the loop is not stable at U0.
     """
     f = lambda u: radius(u) - 1.0  # noqa: E731
     if not f(U0) < 0:
@@ -160,7 +310,20 @@ def stable_interval(radius, U0: float, lo: float = SEARCH_FLOOR_MPS, hi: float =
 
 
 def damping_ratios(z: np.ndarray, tick_hz: float) -> np.ndarray:
-    """Damping ratio of each oscillatory discrete pole through s = ln(z) * tick (Im s > 0)."""
+    """Damping ratio of each oscillatory discrete pole through s = ln(z) * tick (Im s > 0).
+
+    Parameters
+    ----------
+    z : numpy.ndarray
+        Discrete poles (eigenvalues of a loop matrix).
+    tick_hz : float
+        How often that matrix is applied [Hz] (the tick, or the frame rate for a monodromy).
+
+    Returns
+    -------
+    numpy.ndarray
+        -Re s / |s| of each pole in the upper half-plane (real poles are left out).
+    """
     s = np.log(z.astype(complex)) * tick_hz
     s = s[s.imag > 1e-6]
     return -s.real / np.abs(s)
@@ -296,14 +459,23 @@ def sweep_gainset(rig: RigModel, gs, umin: float = 0.5, umax: float = 40.0, n: i
     rig : RigModel
         The plant model (normally the gain set's own model file).
     gs : aeroctl.gainset.GainSet
+        The gain set; at each airspeed the entry covering it is the controller.
     umin, umax : float
         Sweep range [m/s]; interval ends are refined by root bracketing.
     n : int
         Grid points (the grid only brackets; it does not set the precision of the ends).
+    progress : callable(i, n, U) or None
+        Called after each grid point (e.g. :func:`aeroctl.flutter.progress_printer`).
     frame_hold, quantised : bool
         Analyse the loop as flown (default): the servo's PWM frame hold on the tick-rate
         controller, and the quantised controller numbers. ``False`` gives the plain
         single-rate loop of the design model (the paper's analysis).
+
+    Returns
+    -------
+    ClosedLoopResult
+        Radii, poles and damping on the grid, the stable interval(s) around the design airspeeds
+        and the least damping ratio in the stable range.
     """
     if not (math.isfinite(umin) and math.isfinite(umax)) or umin <= 0 or umin >= umax:
         raise UserError(f"sweep range must satisfy 0 < umin < umax, got [{umin}, {umax}]")
@@ -366,6 +538,17 @@ def plot_closed_loop(res: ClosedLoopResult, path, title: str = "",
     Left: continuous-equivalent poles s = ln(z) * tick of the loop with observer, coloured by
     airspeed, zoomed on the aeroelastic region; full-state poles as small grey dots. Right:
     spectral radius margin and least damping ratio against airspeed, stable interval shaded.
+
+    Parameters
+    ----------
+    res : ClosedLoopResult
+        What :func:`sweep_gainset` found.
+    path : str or Path
+        The PNG to write.
+    title : str
+        Added to the locus panel's title (e.g. the gain set's name).
+    held_range_mps : (float, float) or None
+        The nonlinear held range to mark beside the linear stable range.
     """
     from .plots import locus_figure
 

@@ -66,7 +66,19 @@ class Excitation:
 
 
 def parse_speed_list(text: str) -> list[float]:
-    """``start:stop:step`` (stop included when on the grid) or a comma list, increasing, m/s."""
+    """The airspeeds of ``campaign --speeds``, as :func:`aeroctl.design.parse_speeds` reads them.
+
+    Parameters
+    ----------
+    text : str
+        ``start:stop:step`` (stop included when on the grid) or a comma list, increasing, m/s.
+
+    Returns
+    -------
+    list of float
+        The airspeeds [m/s], each at least 0.5 (identification needs some flow); errors name
+        ``--speeds``.
+    """
     from .design import parse_speeds
     try:
         speeds = parse_speeds(text)
@@ -218,9 +230,41 @@ class CampaignResult:
 def run_campaign(stepper, speeds: list[float], exc: Excitation, out: Path, rho: float,
                  min_margin: float | None = 0.1, order=None, segments: int = 4, say=print,
                  gains_file: str | None = None) -> CampaignResult:
-    """Fly the speeds in order; after each step identify, predict and print; stop early when
-    the next speed's predicted margin is below ``min_margin`` (None: never), a run trips, or a
-    mode is identified with negative damping. Writes ``out/campaign.json`` after every step."""
+    """Fly the speeds in order; after each step identify, predict and print.
+
+    It stops early when the next speed's predicted margin is below ``min_margin``, a run trips,
+    or a mode is identified with negative damping. Writes ``out/campaign.json`` after every
+    step and redraws ``out/campaign.png`` after every identified one.
+
+    Parameters
+    ----------
+    stepper : SimStepper or RigStepper
+        Flies one step: ``fly(U, exc, run_dir)`` returns the run file and whether it tripped.
+    speeds : list of float
+        Airspeeds [m/s], increasing (:func:`parse_speed_list`).
+    exc : Excitation
+        The flap excitation of every step.
+    out : Path
+        Campaign folder: one ``U<speed>`` run folder per step.
+    rho : float
+        Air density [kg/m^3], for the dynamic pressure the predictors extrapolate in.
+    min_margin : float or None
+        Stop before a speed whose predicted margin 1 - U / U_low is below this, in [0, 1)
+        (None: never stop on the prediction).
+    order : int or None
+        Identification model order (None: the default for open or closed loop).
+    segments : int
+        Batch-means segments for the confidence intervals.
+    say : callable(str)
+        Where the progress lines go (``print``, or a list's ``append`` for ``--json``).
+    gains_file : str or None
+        The gain set flown, recorded in the campaign file.
+
+    Returns
+    -------
+    CampaignResult
+        The steps flown, why the campaign stopped, the last prediction and the plot's path.
+    """
     from .ident_aero import identify_aero, load_io_record
     from .margin import plot_margin, predict
     from .verbs.margin import report_lines

@@ -55,7 +55,13 @@ RANGE_CEIL_MPS = 50.0
 
 
 def releases_doc() -> list:
-    """The release set as it is written into a gain-set file and ``--json``."""
+    """The release set as it is written into a gain-set file and ``--json``.
+
+    Returns
+    -------
+    list of dict
+        One ``{"name", "h_m", "alpha_rad"}`` per release of :data:`RELEASES`, in order.
+    """
     return [{"name": n, "h_m": h, "alpha_rad": a} for n, h, a in RELEASES]
 
 
@@ -135,11 +141,27 @@ def held_range(gains: str | Path, design_speeds_mps, lo: float = RANGE_FLOOR_MPS
 
     Parameters
     ----------
-    gains : path of the gain-set file (the runner flies the file as the firmware would).
-    design_speeds_mps : the set's design speeds; the interval containing most of them is
-        reported (ties: the first).
-    lo, hi : search limits [m/s]; an end that reaches a limit is reported as that limit.
-    model : plant model file (default: the scenario default, the committed model).
+    gains : str or Path
+        The gain-set file (the runner flies the file as the firmware would).
+    design_speeds_mps : list of float
+        The set's design speeds; the interval containing most of them is reported (ties: the
+        first).
+    lo, hi : float
+        Search limits [m/s]; an end that reaches a limit is reported as that limit.
+    model : str or Path or None
+        Plant model file (default: the scenario default, the committed model).
+    numerics : tuple of str
+        The firmware builds that must each hold every release (``"float"``, ``"fixed"``).
+    workers : int
+        Runner processes at once for the releases of one airspeed.
+    progress : callable(i, n, U) or None
+        Called after each grid airspeed (not during the bisection of the ends).
+
+    Returns
+    -------
+    HeldRange
+        The chosen interval (None when no airspeed holds), every holding interval of the grid,
+        the first failing release just outside each end, notes and the number of runs.
     """
     if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi <= 60):
         raise UserError(f"held range search limits must satisfy 0 < lo < hi <= 60, got [{lo}, {hi}]")
@@ -205,8 +227,21 @@ def _bisect(ck: _Checker, bad: float, good: float):
 
 
 def valid_interval(stable_mps, held_mps):
-    """A set's valid interval: the intersection of its linear and nonlinear figures (None if
-    they do not overlap or either is missing)."""
+    """A set's valid interval: the intersection of its linear and nonlinear figures.
+
+    Parameters
+    ----------
+    stable_mps : list of float or None
+        The linear stable range [lo, hi] (:func:`aeroctl.closedloop.sweep_gainset`).
+    held_mps : list of float or None
+        The nonlinear held range [lo, hi] (:func:`held_range`).
+
+    Returns
+    -------
+    list of float or None
+        [max of the lower ends, min of the upper ends], or None if they do not overlap or
+        either is missing.
+    """
     if not stable_mps or not held_mps:
         return None
     a, b = max(stable_mps[0], held_mps[0]), min(stable_mps[1], held_mps[1])

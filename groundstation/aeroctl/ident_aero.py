@@ -76,7 +76,19 @@ RUN_INFO = "campaign_run.json"   # written by `aeroctl campaign` beside a record
 
 
 def run_info(path: Path) -> dict:
-    """The campaign's note on a run folder (airspeed, gain set, excitation), or {}."""
+    """The campaign's note on a run folder (airspeed, gain set, excitation), or {}.
+
+    Parameters
+    ----------
+    path : Path
+        A run folder, or a file in one.
+
+    Returns
+    -------
+    dict
+        The folder's ``campaign_run.json`` as written by ``aeroctl campaign``; empty when there is
+        none, a :class:`UserError` when it is not a JSON object.
+    """
     import json
     f = path / RUN_INFO if path.is_dir() else path.parent / RUN_INFO
     if not f.exists():
@@ -128,8 +140,19 @@ def _recorded_rig_run(p: Path, airspeed_mps: float | None, gains: str | None) ->
 
 
 def record_airspeed(path: str | Path) -> float | None:
-    """The airspeed a record was taken at, when it says so: a runner run's median ``U_mps``,
-    a rig run's campaign note; None for a CSV or an unannotated rig run."""
+    """The airspeed a record was taken at, when it says so.
+
+    Parameters
+    ----------
+    path : str or Path
+        A runner run file or folder, a rig run folder, or a CSV.
+
+    Returns
+    -------
+    float or None
+        A runner run's median ``U_mps``, a rig run's campaign note; None for a CSV or an
+        unannotated rig run.
+    """
     from .runfile import read_run
 
     p = Path(path)
@@ -150,6 +173,22 @@ def load_io_record(path: str | Path, airspeed_mps: float | None = None,
     The airspeed is the run's ``U_mps`` (its median; a run whose airspeed moves more than
     0.2 m/s is refused: one identification is one operating point) unless given; a rig run
     needs it given, or noted by ``aeroctl campaign``.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``run.bin`` or its folder, or a folder with ``lcm.log`` / ``telemetry.rrd``.
+    airspeed_mps : float or None
+        The airspeed [m/s], overriding what the record says.
+    gains : str or None
+        A rig run: the gain-set file flown (default: the campaign note's), whose K separates
+        the excitation from the feedback in the recorded flap command.
+
+    Returns
+    -------
+    IORecord
+        Time, measured plunge and pitch, the flap excitation, the airspeed and whether the
+        controller was armed.
     """
     from .runfile import read_run
 
@@ -187,9 +226,21 @@ def load_io_record(path: str | Path, airspeed_mps: float | None = None,
 
 
 def gains_zero_feedback(path: Path) -> bool:
-    """Whether the gain-set file the runner flew (``gains.toml`` in the run folder, a copy of
-    the ordinary file) has K = 0 in every entry: the wing flew open loop, armed only to be
-    excited. False when there is no such file or it does not load."""
+    """Whether a gain-set file has K = 0 in every entry.
+
+    Such a set is the one the runner flew armed only to excite the wing: it flew open loop.
+
+    Parameters
+    ----------
+    path : Path
+        The file (``gains.toml`` in a run folder, a copy of the ordinary file).
+
+    Returns
+    -------
+    bool
+        True when every entry's K is zero; False when there is no such file, it does not load,
+        or any gain is non-zero.
+    """
     from .gainset import load_gainset
     if not path.is_file():
         return False
@@ -228,9 +279,28 @@ def _rq_lower(M: np.ndarray) -> np.ndarray:
 def po_moesp(u: np.ndarray | None, y: np.ndarray, order: int, block_rows: int):
     """State matrix A (order x order), C and the singular values, by PO-MOESP.
 
-    ``u`` is N x m (None or m = 0: output only), ``y`` N x l. The instrument is the past
-    inputs and outputs; the future outputs projected on it (orthogonally to the future
-    inputs) span the extended observability matrix.
+    The instrument is the past inputs and outputs; the future outputs projected on it
+    (orthogonally to the future inputs) span the extended observability matrix.
+
+    Parameters
+    ----------
+    u : numpy.ndarray or None
+        Inputs, N x m (None or m = 0: output only, e.g. a free decay).
+    y : numpy.ndarray
+        Outputs, N x l.
+    order : int
+        Model order (states), at most l * block_rows.
+    block_rows : int
+        Block rows s of the Hankel matrices; N must be well above 2 s + 4 s (l + 1).
+
+    Returns
+    -------
+    A : numpy.ndarray
+        State matrix, order x order (discrete, at the samples' rate).
+    C : numpy.ndarray
+        Output matrix, l x order.
+    sv : numpy.ndarray
+        The singular values (their drop suggests the order).
     """
     y = np.atleast_2d(y.T).T
     N, l = y.shape
@@ -293,7 +363,24 @@ def _modes_of(A: np.ndarray, dt: float, band_hz) -> list[tuple[complex, float]]:
 
 def prepare(rec: IORecord, rate_hz: float = DEFAULT_RATE_HZ):
     """Decimate to ``rate_hz`` (FIR anti-alias), remove the means, scale y to mm and degrees
-    (both channels of comparable size); returns (u or None, y, dt)."""
+    (both channels of comparable size).
+
+    Parameters
+    ----------
+    rec : IORecord
+        The record.
+    rate_hz : float
+        Analysis rate [Hz].
+
+    Returns
+    -------
+    u : numpy.ndarray or None
+        The flap excitation in degrees, N x 1; None for an unexcited record.
+    y : numpy.ndarray
+        Plunge [mm] and pitch [deg], N x 2.
+    dt : float
+        Sample period after decimation [s].
+    """
     dt0 = float(np.median(np.diff(rec.t)))
     q = max(1, int(round(1.0 / (dt0 * rate_hz))))
     y = rec.y / np.array([1e-3, math.radians(1.0)])
@@ -351,6 +438,7 @@ def identify_aero(rec: IORecord, rho_kg_m3: float, order: int | None = None,
     Parameters
     ----------
     rec : IORecord
+        The record (:func:`load_io_record`).
     rho_kg_m3 : float
         Air density (for the dynamic pressure q = rho U^2 / 2).
     order, block_rows : int
@@ -361,8 +449,16 @@ def identify_aero(rec: IORecord, rho_kg_m3: float, order: int | None = None,
         critical mode moves up to ~6 Hz near the top of its held range).
     segments : int
         Batch-means segments for the intervals (>= 3; 0 or 1: no intervals).
+    rate_hz : float
+        Analysis rate [Hz] the record is decimated to (10 to 1000).
     n_modes : int, optional
         Keep at most this many modes (the least damped); default all in the band.
+
+    Returns
+    -------
+    AeroIdentification
+        The modes (frequency, damping, intervals), the airspeed, q and whether the loop was
+        closed.
     """
     closed = bool(rec.armed and not rec.zero_feedback)
     order = order if order is not None else (CLOSED_LOOP_ORDER if closed else DEFAULT_ORDER)

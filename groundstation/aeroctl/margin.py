@@ -46,7 +46,23 @@ Q_SEARCH_FACTOR = 6.0        # look for the crossing up to this many times the h
 
 
 def zw_margin(b1: float, w1: float, b2: float, w2: float) -> float:
-    """Zimmerman–Weissenburger flutter margin F of two modes (decay rates b, damped freqs w)."""
+    """Zimmerman–Weissenburger flutter margin F of two modes (decay rates b, damped freqs w).
+
+    F is positive while the pair is stable and falls to zero at flutter; against dynamic
+    pressure it is close to a straight line, which is what :func:`extrapolate` fits.
+
+    Parameters
+    ----------
+    b1, b2 : float
+        Decay rates of the two modes, zeta * omega_n [1/s] (positive: damped).
+    w1, w2 : float
+        Their damped frequencies [rad/s].
+
+    Returns
+    -------
+    float
+        F [1/s^4]; 0 when the decay rates sum to zero, -inf when their sum is negative.
+    """
     bs = b1 + b2
     if bs <= 0:
         return -math.inf if bs < 0 else 0.0
@@ -110,7 +126,31 @@ def _crossing(coef, q_hi: float, q_max: float) -> float | None:
 
 def extrapolate(points: list[Point], rho: float, predictor: str, quantity: str,
                 seed: int = 1) -> Prediction:
-    """Fit the points against q and predict the airspeed of the zero crossing, with a band."""
+    """Fit the points against q and predict the airspeed of the zero crossing, with a band.
+
+    A weighted straight line in q (weights 1 / se) gives the crossing; 2000 redraws of the
+    values within their standard errors give the 95 % band, widened to a quadratic fit and
+    the leave-one-out fits when there are three points or more.
+
+    Parameters
+    ----------
+    points : list of Point
+        One value of the predictor per run.
+    rho : float
+        Air density [kg/m^3], to turn a dynamic pressure into an airspeed.
+    predictor : str
+        ``"zimmerman-weissenburger"`` or ``"damping-trend"``, recorded in the result.
+    quantity : str
+        What the values are, for the report.
+    seed : int
+        Seed of the redraws (the band is reproducible).
+
+    Returns
+    -------
+    Prediction
+        The fit, the crossing (dynamic pressure and airspeed) and its band, or a note saying why
+        there is none (fewer than two points, no crossing below six times the highest q flown).
+    """
     pts = sorted(points, key=lambda p: p.q_pa)
     pred = Prediction(predictor, quantity, [asdict(p) for p in pts])
     if len(pts) < 2:
@@ -239,7 +279,25 @@ class MarginResult:
 
 
 def predict(idents: list, rho: float) -> MarginResult:
-    """Flutter (open loop) or loss-of-control (closed loop) speed from identified runs."""
+    """Flutter (open loop) or loss-of-control (closed loop) speed from identified runs.
+
+    Open loop the Zimmerman-Weissenburger margin of the two modes is the prediction when its
+    fit crosses zero, else the damping trend of the critical mode (the least damped mode of
+    the fastest run, followed down the speeds by frequency) over the three fastest runs.
+
+    Parameters
+    ----------
+    idents : list of aeroctl.ident_aero.AeroIdentification
+        The runs' identified modes, all open loop or all closed loop.
+    rho : float
+        Air density [kg/m^3].
+
+    Returns
+    -------
+    MarginResult
+        Both predictors, which one is the prediction, its speed and band, the critical mode
+        of each run and notes.
+    """
     if not idents:
         raise UserError("margin: no runs")
     loops = {i.closed_loop for i in idents}
@@ -276,9 +334,27 @@ def predict(idents: list, rho: float) -> MarginResult:
 # ------------------------------------------------------------------------------------- plot
 def plot_margin(idents: list, res: MarginResult, rho: float, path, title: str = "",
                 refused_mps: float | None = None) -> None:
-    """Flutter-test plot: damping and frequency against airspeed (each mode with its 95 %
-    interval), the predictor against dynamic pressure with its fit, the prediction marked (and
-    the campaign's next step when it was refused)."""
+    """Flutter-test plot of a campaign's runs and prediction.
+
+    Damping and frequency against airspeed (each mode with its 95 % interval), the predictor
+    against dynamic pressure with its fit, the prediction marked (and the campaign's next step
+    when it was refused).
+
+    Parameters
+    ----------
+    idents : list of aeroctl.ident_aero.AeroIdentification
+        The runs' identified modes.
+    res : MarginResult
+        What :func:`predict` made of them.
+    rho : float
+        Air density [kg/m^3] (the fit is in dynamic pressure, the axes in airspeed).
+    path : str or Path
+        The PNG to write.
+    title : str
+        Figure title.
+    refused_mps : float or None
+        The airspeed the campaign refused to fly next, marked when given.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -52,8 +52,24 @@ def _number(where: str, v) -> float:
 
 
 def parse_policy(text: str, source: str = "<policy>") -> dict[str, float]:
-    """``{parameter: value}`` from the text of a policy table; one-line :class:`UserError`
-    naming the parameter on any mistake."""
+    """``{parameter: value}`` from the text of a policy table.
+
+    Every parameter of :data:`UNITS` must be there with its unit, a ``doc`` line, ``min`` and
+    ``max`` (0 < min <= max) and a value within them (whole for counts and ticks).
+
+    Parameters
+    ----------
+    text : str
+        The table's TOML text (``gains/policy.toml``).
+    source : str
+        The file's name, for the errors.
+
+    Returns
+    -------
+    dict of str to float
+        Each parameter's value; a one-line :class:`UserError` naming the parameter on any
+        mistake.
+    """
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -91,7 +107,18 @@ def parse_policy(text: str, source: str = "<policy>") -> dict[str, float]:
 
 
 def read_policy(path: str | Path = POLICY_FILE) -> dict[str, float]:
-    """Read and check a policy table file."""
+    """Read and check a policy table file (:func:`parse_policy`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The table (default ``gains/policy.toml``, the one the firmware is rendered from).
+
+    Returns
+    -------
+    dict of str to float
+        Each parameter's value.
+    """
     return parse_policy(read_user_text(path, "policy"), str(Path(path)))
 
 

@@ -14,7 +14,9 @@ import textwrap
 import pytest
 
 PUBLIC_API = ["aeroctl.model", "aeroctl.flutter", "aeroctl.analysis", "aeroctl.runfile", "aeroctl.rrd", "aeroctl.codegen",
-              "aeroctl.plots", "aeroctl.keyrecord", "aeroctl.paths", "aeroctl.errors"]
+              "aeroctl.plots", "aeroctl.keyrecord", "aeroctl.paths", "aeroctl.errors", "aeroctl.closedloop",
+              "aeroctl.heldrange", "aeroctl.flutter_campaign", "aeroctl.policy", "aeroctl.margin", "aeroctl.campaign",
+              "aeroctl.ident_aero", "aeroctl.boardcodegen", "aeroctl.cliutil", "aeroctl.cli"]
 SECTION = re.compile(r"^(\w[\w ]*)\n-{3,}\n", re.M)
 
 
