@@ -16,7 +16,9 @@ import pytest
 PUBLIC_API = ["aeroctl.model", "aeroctl.flutter", "aeroctl.analysis", "aeroctl.runfile", "aeroctl.rrd", "aeroctl.codegen",
               "aeroctl.plots", "aeroctl.keyrecord", "aeroctl.paths", "aeroctl.errors", "aeroctl.closedloop",
               "aeroctl.heldrange", "aeroctl.flutter_campaign", "aeroctl.policy", "aeroctl.margin", "aeroctl.campaign",
-              "aeroctl.ident_aero", "aeroctl.boardcodegen", "aeroctl.cliutil", "aeroctl.cli"]
+              "aeroctl.ident_aero", "aeroctl.boardcodegen", "aeroctl.cliutil", "aeroctl.cli", "aeroctl.link",
+              "aeroctl.link.auth", "aeroctl.link.channels", "aeroctl.link.framing", "aeroctl.link.lcmgen",
+              "aeroctl.link.messages"]
 SECTION = re.compile(r"^(\w[\w ]*)\n-{3,}\n", re.M)
 
 

@@ -26,7 +26,20 @@ KEY_ENV = "AEROCTL_KEY_FILE"
 
 
 def parse_key(text: str, where: str = "key") -> bytes:
-    """32 key bytes from 64 hex digits; blank lines and ``#`` comment lines are ignored."""
+    """32 key bytes from 64 hex digits; blank lines and ``#`` comment lines are ignored.
+
+    Parameters
+    ----------
+    text : str
+        A key file's text.
+    where : str
+        What the errors name (``"key file PATH"``).
+
+    Returns
+    -------
+    bytes
+        The key; a :class:`UserError` when it is not 64 hex digits.
+    """
     lines = [ln.strip() for ln in text.splitlines()]
     digits = "".join(ln for ln in lines if ln and not ln.startswith("#"))
     try:
@@ -39,7 +52,18 @@ def parse_key(text: str, where: str = "key") -> bytes:
 
 
 def load_key(path: str | os.PathLike | None = None) -> bytes:
-    """The rig key from ``path``, else from the file named by ``$AEROCTL_KEY_FILE``."""
+    """The rig key from ``path``, else from the file named by ``$AEROCTL_KEY_FILE``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike or None
+        The key file (``--key-file``); None: ``$AEROCTL_KEY_FILE``.
+
+    Returns
+    -------
+    bytes
+        The 32-byte key; a one-line :class:`UserError` when there is none or it cannot be read.
+    """
     if path is None:
         path = os.environ.get(KEY_ENV)
         if not path:
@@ -56,7 +80,18 @@ def load_key(path: str | os.PathLike | None = None) -> bytes:
 
 
 def generate_key_file(path: str | os.PathLike) -> bytes:
-    """Write a fresh random key to ``path`` (mode 0600, never overwrites); return it."""
+    """Write a fresh random key to ``path`` (mode 0600, never overwrites).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The new key file.
+
+    Returns
+    -------
+    bytes
+        The key written.
+    """
     p = Path(path)
     key = secrets.token_bytes(KEY_BYTES)
     try:
@@ -69,12 +104,36 @@ def generate_key_file(path: str | os.PathLike) -> bytes:
 
 
 def compute_tag(key: bytes, signed_part: bytes) -> bytes:
-    """Truncated HMAC-SHA256 over ``channel_id | lcm | counter``."""
+    """Truncated HMAC-SHA256 over ``channel_id | lcm | counter``.
+
+    Parameters
+    ----------
+    key : bytes
+        The rig key.
+    signed_part : bytes
+        The frame's id, message and counter.
+
+    Returns
+    -------
+    bytes
+        The first :data:`TAG_BYTES` bytes of the HMAC.
+    """
     return hmac.new(key, signed_part, hashlib.sha256).digest()[:TAG_BYTES]
 
 
 def render_key_header(key: bytes) -> str:
-    """C header text with the key as an initialiser, for a firmware build input under build/."""
+    """C header text with the key as an initialiser, for a firmware build input under build/.
+
+    Parameters
+    ----------
+    key : bytes
+        The rig key.
+
+    Returns
+    -------
+    str
+        The header (``AEROCTL_RIG_KEY_INIT``); it holds the key, so it is never committed.
+    """
     body = ", ".join(f"0x{b:02x}" for b in key)
     return ("/* Generated rig key: a build input, never committed. */\n"
             "#ifndef AEROCTL_RIG_KEY_H\n#define AEROCTL_RIG_KEY_H\n"

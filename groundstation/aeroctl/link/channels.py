@@ -88,7 +88,18 @@ class ChannelTable:
 
 
 def load_channels(path: Path = CHANNELS_FILE) -> ChannelTable:
-    """Read and check the channel table; a mistake gives a one-line :class:`UserError`."""
+    """Read and check the channel table; a mistake gives a one-line :class:`UserError`.
+
+    Parameters
+    ----------
+    path : Path
+        The table (default ``protocol/channels.toml``).
+
+    Returns
+    -------
+    ChannelTable
+        The protocol version and every channel: id, name, LCM type, direction, signed or not.
+    """
     try:
         data = tomllib.loads(Path(path).read_text())
     except FileNotFoundError:

@@ -48,7 +48,20 @@ _CRC_TABLE = _crc32c_table()
 def crc32c(data: bytes, crc: int = 0) -> int:
     """CRC-32C (Castagnoli), chainable like zlib.crc32; check value of b"123456789" is 0xE3069283.
 
-    Byte-wise table (the C twin is bit-wise; both give the same value)."""
+    Byte-wise table (the C twin is bit-wise; both give the same value).
+
+    Parameters
+    ----------
+    data : bytes
+        The bytes to add.
+    crc : int
+        The CRC of what came before (0 to start).
+
+    Returns
+    -------
+    int
+        The CRC, 32 bits.
+    """
     crc ^= 0xFFFFFFFF
     t = _CRC_TABLE
     for b in data:
@@ -57,7 +70,18 @@ def crc32c(data: bytes, crc: int = 0) -> int:
 
 
 def cobs_encode(data: bytes) -> bytes:
-    """Minimal COBS (no empty block after a final run of 254 non-zero bytes); no delimiter."""
+    """Minimal COBS (no empty block after a final run of 254 non-zero bytes); no delimiter.
+
+    Parameters
+    ----------
+    data : bytes
+        A raw frame (:func:`build_raw_frame`).
+
+    Returns
+    -------
+    bytes
+        The encoding, without a zero byte; the caller appends :data:`DELIMITER`.
+    """
     out = bytearray([0])
     code_at, code = 0, 1
     n = len(data)
@@ -78,7 +102,18 @@ def cobs_encode(data: bytes) -> bytes:
 
 
 def cobs_decode(data: bytes) -> bytes:
-    """Decode one COBS frame (without its delimiter); ValueError on a malformed one."""
+    """Decode one COBS frame (without its delimiter); ValueError on a malformed one.
+
+    Parameters
+    ----------
+    data : bytes
+        The bytes between two delimiters.
+
+    Returns
+    -------
+    bytes
+        The raw frame.
+    """
     out = bytearray()
     i, n = 0, len(data)
     while i < n:
@@ -99,13 +134,41 @@ def cobs_decode(data: bytes) -> bytes:
 
 
 def frame_max(table: ChannelTable) -> int:
-    """Largest decoded frame (before COBS): id + largest LCM message + auth + CRC."""
+    """Largest decoded frame (before COBS): id + largest LCM message + auth + CRC.
+
+    Parameters
+    ----------
+    table : ChannelTable
+        The channel table (its largest message).
+
+    Returns
+    -------
+    int
+        Bytes; a decoder drops a longer frame as oversized.
+    """
     return 1 + table.max_lcm_size + AUTH_BYTES + CRC_BYTES
 
 
 def build_raw_frame(channel: Channel, lcm_bytes: bytes, signer: Signer | None = None,
                     counter: int | None = None) -> bytes:
-    """The frame before COBS: ``id | lcm | [counter | tag] | crc32c LE``."""
+    """The frame before COBS: ``id | lcm | [counter | tag] | crc32c LE``.
+
+    Parameters
+    ----------
+    channel : Channel
+        The channel the message travels on (its id; signed or not).
+    lcm_bytes : bytes
+        The encoded LCM message.
+    signer : Signer or None
+        The rig key and counter, needed on a signed channel.
+    counter : int or None
+        The counter to sign with (default: the signer's next one).
+
+    Returns
+    -------
+    bytes
+        The raw frame; a :class:`UserError` when a signed channel has no signer.
+    """
     raw = bytes([channel.id]) + lcm_bytes
     if channel.signed:
         if signer is None:
@@ -118,28 +181,92 @@ def build_raw_frame(channel: Channel, lcm_bytes: bytes, signer: Signer | None = 
 
 def encode_frame(channel: Channel, msg, signer: Signer | None = None,
                  counter: int | None = None) -> bytes:
-    """A complete wire frame for ``msg`` (an LCM object or its encoded bytes), delimiter included."""
+    """A complete wire frame for ``msg``, delimiter included.
+
+    Parameters
+    ----------
+    channel : Channel
+        The channel.
+    msg : LCM message or bytes
+        The message, or its encoded bytes.
+    signer : Signer or None
+        The rig key and counter (signed channels).
+    counter : int or None
+        The counter to sign with (default: the signer's next one).
+
+    Returns
+    -------
+    bytes
+        ``COBS(raw frame) 0``, ready to write to the link.
+    """
     lcm_bytes = msg if isinstance(msg, (bytes, bytearray)) else msg.encode()
     return cobs_encode(build_raw_frame(channel, bytes(lcm_bytes), signer, counter)) + DELIMITER
 
 
 def signed_body(channel: Channel, lcm_bytes: bytes, signer: Signer, counter: int | None = None) -> bytes:
-    """``lcm | counter | tag`` of a signed channel: what travels on LCM between the ground-station
-    tools and the bridge (protocol/framing.md, "Signed messages on the LCM bus"), so the
-    bridge forwards commands without holding the key. ``frame_from_body`` makes the wire frame."""
+    """``lcm | counter | tag`` of a signed channel.
+
+    What travels on LCM between the ground-station tools and the bridge (protocol/framing.md,
+    "Signed messages on the LCM bus"), so the bridge forwards commands without holding the
+    key. :func:`frame_from_body` makes the wire frame.
+
+    Parameters
+    ----------
+    channel : Channel
+        A signed channel.
+    lcm_bytes : bytes
+        The encoded LCM message.
+    signer : Signer
+        The rig key and counter.
+    counter : int or None
+        The counter to sign with (default: the signer's next one).
+
+    Returns
+    -------
+    bytes
+        The body: the message, its 8-byte counter and its tag.
+    """
     raw = build_raw_frame(channel, bytes(lcm_bytes), signer, counter)
     return raw[1:-CRC_BYTES]
 
 
 def frame_from_body(channel: Channel, body: bytes) -> bytes:
-    """The wire frame ``COBS(id | body | crc) 0`` for an already signed (or unsigned) body."""
+    """The wire frame ``COBS(id | body | crc) 0`` for an already signed (or unsigned) body.
+
+    Parameters
+    ----------
+    channel : Channel
+        The channel (its id).
+    body : bytes
+        The message with its auth block (:func:`signed_body`), or a bare message.
+
+    Returns
+    -------
+    bytes
+        The wire frame, delimiter included.
+    """
     raw = bytes([channel.id]) + bytes(body)
     return cobs_encode(raw + struct.pack("<I", crc32c(raw))) + DELIMITER
 
 
 def body_counter(channel: Channel, body: bytes, key: bytes | None = None) -> int | None:
     """The counter of a signed body, or None when it has no auth block (or, given ``key``,
-    when its tag is wrong)."""
+    when its tag is wrong).
+
+    Parameters
+    ----------
+    channel : Channel
+        The channel the body was published on.
+    body : bytes
+        The body (:func:`signed_body`).
+    key : bytes or None
+        The rig key, to check the tag as well.
+
+    Returns
+    -------
+    int or None
+        The 64-bit counter.
+    """
     if not channel.signed or len(body) < channel.lcm_size + AUTH_BYTES:
         return None
     signed_part = bytes([channel.id]) + bytes(body[:-TAG_BYTES])

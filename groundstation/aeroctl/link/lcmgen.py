@@ -26,7 +26,13 @@ _STAMP = ".sources.sha256"
 
 
 def lcm_sources() -> list[Path]:
-    """The ``.lcm`` type files, sorted by name."""
+    """The ``.lcm`` type files, sorted by name.
+
+    Returns
+    -------
+    list of Path
+        The files under ``protocol/``; a :class:`UserError` when there are none.
+    """
     files = sorted(PROTOCOL_DIR.glob("*.lcm"))
     if not files:
         raise UserError(f"no LCM types found under {PROTOCOL_DIR}")
@@ -34,7 +40,13 @@ def lcm_sources() -> list[Path]:
 
 
 def sources_digest() -> str:
-    """SHA-256 over the names and contents of the ``.lcm`` files (staleness check)."""
+    """SHA-256 over the names and contents of the ``.lcm`` files (staleness check).
+
+    Returns
+    -------
+    str
+        Hex digest.
+    """
     h = hashlib.sha256()
     for f in lcm_sources():
         h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
@@ -42,7 +54,13 @@ def sources_digest() -> str:
 
 
 def lcm_gen_executable() -> str:
-    """Path of ``lcm-gen``: the one beside the running interpreter (the venv), else PATH."""
+    """Path of ``lcm-gen``: the one beside the running interpreter (the venv), else PATH.
+
+    Returns
+    -------
+    str
+        The executable; a :class:`UserError` when there is none.
+    """
     beside = Path(sys.executable).parent / "lcm-gen"
     if beside.exists():
         return str(beside)
@@ -54,6 +72,11 @@ def lcm_gen_executable() -> str:
 
 def ensure_lcm_py(out_dir: Path = LCM_PY_DIR) -> Path:
     """Make sure ``aeroctl_msgs`` is generated and current under ``out_dir``; add it to sys.path.
+
+    Parameters
+    ----------
+    out_dir : Path
+        Where the generated package lives (default ``build/gen/lcm_py``).
 
     Returns
     -------
@@ -96,8 +119,13 @@ def import_msgs():
     """Return the generated ``aeroctl_msgs`` module (generating it first if needed).
 
     The staleness check hashes every ``.lcm`` file, so it runs once per process: the bridge
-    and logger ask for message classes on every frame (issue 18: the per-frame re-hash was
-    820 of 895 us per frame).
+    and logger ask for message classes on every frame (a re-hash per frame cost 820 of its
+    895 us).
+
+    Returns
+    -------
+    module
+        ``aeroctl_msgs``.
     """
     global _MSGS
     if _MSGS is None:

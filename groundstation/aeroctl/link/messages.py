@@ -23,13 +23,25 @@ _DIGEST_HEAD = struct.Struct("<32shhb4f5b")
 
 
 def wire_names(type_name: str, prefix: str) -> dict[int, str]:
-    """The wire enum ``prefix*`` of an LCM type as ``{value: name}``, names in lower case
-    without the prefix (``wire_names("status_t", "TRIP_")[1] == "stall"``).
+    """The wire enum ``prefix*`` of an LCM type as ``{value: name}``.
 
     Every wire enum (ops, states, trip reasons, refusals, error bit positions) is an LCM
     constant in ``protocol/*.lcm``; the firmware static-asserts its C enums against the same
     constants, so this is the one place the ground station learns them. A ``*_COUNT``
     sentinel is not a member.
+
+    Parameters
+    ----------
+    type_name : str
+        The LCM type, e.g. ``"status_t"``.
+    prefix : str
+        The enum's constant prefix, e.g. ``"TRIP_"``.
+
+    Returns
+    -------
+    dict of int to str
+        Value to name, names in lower case without the prefix
+        (``wire_names("status_t", "TRIP_")[1] == "stall"``).
     """
     cls = getattr(import_msgs(), type_name, None)
     if cls is None:
@@ -39,7 +51,20 @@ def wire_names(type_name: str, prefix: str) -> dict[int, str]:
 
 
 def wire_const(type_name: str, name: str) -> int:
-    """One LCM constant of a type (``wire_const("command_t", "OP_ARM") == 1``)."""
+    """One LCM constant of a type (``wire_const("command_t", "OP_ARM") == 1``).
+
+    Parameters
+    ----------
+    type_name : str
+        The LCM type.
+    name : str
+        The constant's name.
+
+    Returns
+    -------
+    int
+        Its value; a :class:`UserError` when the type has no such constant.
+    """
     cls = getattr(import_msgs(), type_name, None)
     value = getattr(cls, name, None)
     if not isinstance(value, int):
@@ -48,7 +73,18 @@ def wire_const(type_name: str, name: str) -> int:
 
 
 def new_message(type_name: str):
-    """A message of ``aeroctl_msgs.<type_name>`` with every fixed array at its full size."""
+    """A message of ``aeroctl_msgs.<type_name>`` with every fixed array at its full size.
+
+    Parameters
+    ----------
+    type_name : str
+        The LCM type, e.g. ``"command_t"``.
+
+    Returns
+    -------
+    LCM message
+        A new message, numbers 0, byte arrays zero-filled.
+    """
     cls = getattr(import_msgs(), type_name, None)
     if cls is None:
         raise UserError(f"unknown LCM type {type_name!r}")
@@ -64,7 +100,20 @@ def new_message(type_name: str):
 
 
 def pack_name(text: str, size: int = NAME_BYTES) -> bytes:
-    """UTF-8 text NUL-padded to ``size`` bytes (at least one NUL kept at the end)."""
+    """UTF-8 text NUL-padded to ``size`` bytes (at least one NUL kept at the end).
+
+    Parameters
+    ----------
+    text : str
+        The name (e.g. a gain set's).
+    size : int
+        The field's size in bytes.
+
+    Returns
+    -------
+    bytes
+        ``size`` bytes; a :class:`UserError` when the text does not fit.
+    """
     raw = text.encode("utf-8")
     if len(raw) >= size:
         raise UserError(f"name {text!r} is {len(raw)} bytes; at most {size - 1} fit")
@@ -72,7 +121,18 @@ def pack_name(text: str, size: int = NAME_BYTES) -> bytes:
 
 
 def unpack_name(raw: bytes) -> str:
-    """Inverse of :func:`pack_name`: the text up to the first NUL."""
+    """Inverse of :func:`pack_name`: the text up to the first NUL.
+
+    Parameters
+    ----------
+    raw : bytes
+        The field.
+
+    Returns
+    -------
+    str
+        The name (undecodable bytes replaced).
+    """
     return bytes(raw).split(b"\0", 1)[0].decode("utf-8", errors="replace")
 
 
@@ -83,6 +143,16 @@ def gain_entry_digest(msg) -> bytes:
     n_states i8 | airspeed_lo_m_s, airspeed_hi_m_s, design_airspeed_m_s, tick_rate_hz f32 |
     phi, gamma, l, c, k frac_bits i8 | Phi[256] | Gamma[16] | L[32] | C[32] | K[16]`` (f32).
     ``utime``, ``seq``, ``set_name`` and ``digest`` itself are not covered.
+
+    Parameters
+    ----------
+    msg : gain_entry_t
+        The entry.
+
+    Returns
+    -------
+    bytes
+        The 32-byte digest the firmware recomputes before it stages the entry.
     """
     if len(msg.set_hash) != HASH_BYTES:
         raise UserError("gain entry: set_hash must be 32 bytes")
@@ -107,6 +177,36 @@ def make_gain_entry(*, set_hash: bytes, set_name: str, entry_index: int, entry_c
     """A ``gain_entry_t`` from matrices of the used size (n x n, n, n x 2, 2 x n, n).
 
     The matrices are zero-padded into the 16-state arrays row-major and the digest is set.
+
+    Parameters
+    ----------
+    set_hash : bytes
+        The set's 32-byte hash (every entry of a set carries it).
+    set_name : str
+        The set's name (at most 31 bytes of UTF-8).
+    entry_index, entry_count : int
+        This entry's index and the set's number of entries.
+    n_states : int
+        States of the observer, 1..16.
+    airspeed_lo_m_s, airspeed_hi_m_s : float
+        The airspeed interval the entry covers [m/s], lower end included.
+    design_airspeed_m_s : float
+        The airspeed it was designed at [m/s].
+    tick_rate_hz : float
+        The controller tick it was discretised at [Hz].
+    Phi, Gamma, L, C, K : array_like
+        The observer and regulator matrices, n x n, n, n x 2, 2 x n and n.
+    frac_bits : tuple of int
+        Fractional bits of Phi, Gamma, L, C and K in the fixed-point build.
+    seq : int
+        The message's sequence number.
+    utime : int or None
+        Its time stamp [us] (default: now).
+
+    Returns
+    -------
+    gain_entry_t
+        The message, digest set; a :class:`UserError` on a wrong size.
     """
     if not 1 <= n_states <= MAX_STATES:
         raise UserError(f"gain entry: n_states must be 1..{MAX_STATES}, got {n_states}")
@@ -146,7 +246,24 @@ def _embed(M, rows: int, cols: int, R: int, Cn: int, name: str) -> list[float]:
 
 
 def make_command(op: int, seq: int, utime: int | None = None, **fields):
-    """A ``command_t`` with ``op`` and the given fields (others 0)."""
+    """A ``command_t`` with ``op`` and the given fields (others 0).
+
+    Parameters
+    ----------
+    op : int
+        The op code (``wire_const("command_t", "OP_...")``).
+    seq : int
+        The command's sequence number (its ack echoes it).
+    utime : int or None
+        Its time stamp [us] (default: now).
+    **fields
+        Other ``command_t`` fields by name (e.g. ``airspeed_m_s``).
+
+    Returns
+    -------
+    command_t
+        The message; a :class:`UserError` for a field the type does not have.
+    """
     msg = new_message("command_t")
     msg.utime = int(time.time() * 1e6) if utime is None else int(utime)
     msg.seq, msg.op = seq, op
