@@ -18,7 +18,8 @@ PUBLIC_API = ["aeroctl.model", "aeroctl.flutter", "aeroctl.analysis", "aeroctl.r
               "aeroctl.heldrange", "aeroctl.flutter_campaign", "aeroctl.policy", "aeroctl.margin", "aeroctl.campaign",
               "aeroctl.ident_aero", "aeroctl.boardcodegen", "aeroctl.cliutil", "aeroctl.cli", "aeroctl.link",
               "aeroctl.link.auth", "aeroctl.link.channels", "aeroctl.link.framing", "aeroctl.link.lcmgen",
-              "aeroctl.link.messages"]
+              "aeroctl.link.messages", "aeroctl.ops.bus", "aeroctl.ops.cli", "aeroctl.ops.common", "aeroctl.ops.names",
+              "aeroctl.ops.runlog", "aeroctl.ops.upload"]
 SECTION = re.compile(r"^(\w[\w ]*)\n-{3,}\n", re.M)
 
 

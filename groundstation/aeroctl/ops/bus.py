@@ -12,21 +12,58 @@ URL_ENV = "LCM_DEFAULT_URL"
 
 
 def lcm_url(arg: str | None = None) -> str:
-    """``--lcm-url``, else ``$LCM_DEFAULT_URL``, else the local-only multicast default."""
+    """``--lcm-url``, else ``$LCM_DEFAULT_URL``, else the local-only multicast default.
+
+    Parameters
+    ----------
+    arg : str or None
+        The ``--lcm-url`` value.
+
+    Returns
+    -------
+    str
+        The LCM URL to open.
+    """
     return arg or os.environ.get(URL_ENV) or DEFAULT_LCM_URL
 
 
 def with_recv_buffer(url: str, nbytes: int) -> str:
-    """``url`` asking LCM for an ``nbytes`` socket receive buffer (``recv_buf_size``; the
-    kernel caps it at net.core.rmem_max) when it is a udpm URL that names none: a receiver
-    that is descheduled for a moment then finds its messages still there, not dropped."""
+    """``url`` asking LCM for an ``nbytes`` socket receive buffer when it is a udpm URL that
+    names none.
+
+    A receiver that is descheduled for a moment then finds its messages still there, not
+    dropped (the kernel caps the buffer at net.core.rmem_max).
+
+    Parameters
+    ----------
+    url : str
+        An LCM URL.
+    nbytes : int
+        The receive buffer to ask for [bytes].
+
+    Returns
+    -------
+    str
+        The URL with ``recv_buf_size`` added, or ``url`` unchanged (not udpm, or it names one).
+    """
     if not url.startswith("udpm://") or "recv_buf_size=" in url:
         return url
     return url + ("&" if "?" in url else "?") + f"recv_buf_size={int(nbytes)}"
 
 
 def open_lcm(url: str | None = None):
-    """An ``lcm.LCM`` on ``url`` (see :func:`lcm_url`)."""
+    """An ``lcm.LCM`` on ``url`` (see :func:`lcm_url`).
+
+    Parameters
+    ----------
+    url : str or None
+        The ``--lcm-url`` value (None: the environment's or the default).
+
+    Returns
+    -------
+    lcm.LCM
+        The bus; a one-line :class:`UserError` when it cannot be opened (no multicast route).
+    """
     import lcm
 
     url = lcm_url(url)
@@ -38,6 +75,14 @@ def open_lcm(url: str | None = None):
 
 
 def add_lcm_arg(parser) -> None:
+    """``--lcm-url URL``: the bus a verb talks on (default ``$LCM_DEFAULT_URL``, else the
+    local-only multicast default).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The verb's parser.
+    """
     parser.add_argument("--lcm-url", metavar="URL", default=None,
                         help=f"LCM bus (default: ${URL_ENV}, else {DEFAULT_LCM_URL})")
 

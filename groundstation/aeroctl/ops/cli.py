@@ -13,6 +13,18 @@ VERBS = ("airspeed", "arm", "bridge", "disarm", "excite", "keygen", "log", "plot
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m aeroctl.ops.cli VERB ...``: :func:`aeroctl.cli.main` with the ops verbs only.
+
+    Parameters
+    ----------
+    argv : list of str or None
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The process exit code.
+    """
     return cli.main(argv, VERBS, "aeroctl ground-station operations")
 
 

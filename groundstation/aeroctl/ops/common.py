@@ -18,12 +18,30 @@ baud_rate = number_type(int, 1200, 12_000_000, unit="Bd")
 
 
 def add_key_arg(parser, required_text: str = "needed to sign") -> None:
+    """``--key-file FILE``: the rig key (default ``$AEROCTL_KEY_FILE``).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The verb's parser.
+    required_text : str
+        What ``--help`` says the key is for.
+    """
     parser.add_argument("--key-file", metavar="FILE", default=None,
                         help=f"rig key file ({required_text}; default: ${KEY_ENV})")
 
 
 def add_link_args(parser, signs: bool = True) -> None:
-    """``--port DEV`` (direct) or ``--lcm-url`` (through the bridge), key, timeout, retries."""
+    """``--port DEV`` (direct) or ``--lcm-url`` (through the bridge), key, timeout, retries,
+    baud and ``--json``: the options of every verb that talks to the firmware.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The verb's parser.
+    signs : bool
+        The verb sends signed commands (so the key is needed), rather than only reading status.
+    """
     parser.add_argument("--port", metavar="DEV", default=None,
                         help="talk to the firmware directly on this serial device, pty or "
                         "socket:// URL instead of through 'aeroctl bridge' on LCM")
@@ -43,12 +61,41 @@ def add_link_args(parser, signs: bool = True) -> None:
 
 
 def signer_from_args(args, required: bool = True) -> Signer | None:
+    """The signer of the rig key the verb's options name.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The verb's arguments (``--key-file``).
+    required : bool
+        Fail without a key (``False``: None when no key is given at all).
+
+    Returns
+    -------
+    Signer or None
+        The key with a fresh counter.
+    """
     if args.key_file is None and not os.environ.get(KEY_ENV) and not required:
         return None
     return Signer(load_key(args.key_file))
 
 
 def open_client(args, required_key: bool = True) -> Client:
+    """A :class:`Client` on the link the verb's options name: the serial device of ``--port``,
+    else the bridge on LCM.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The verb's arguments (:func:`add_link_args`).
+    required_key : bool
+        The verb signs, so a key must be given.
+
+    Returns
+    -------
+    Client
+        The client; close it when done.
+    """
     signer = signer_from_args(args, required_key)
     if args.port and args.lcm_url:
         raise UserError("give either --port or --lcm-url, not both")
@@ -57,13 +104,35 @@ def open_client(args, required_key: bool = True) -> Client:
 
 
 def command_t():
+    """The LCM ``command_t`` class (its ``OP_*`` constants name the ops).
+
+    Returns
+    -------
+    type
+        ``aeroctl_msgs.command_t``.
+    """
     from ..link import new_message
 
     return type(new_message("command_t"))
 
 
 def ack_dict(what: str, ack, **extra) -> dict:
-    """An OK ack as JSON-able values, every code by its name."""
+    """An OK ack as JSON-able values, every code by its name.
+
+    Parameters
+    ----------
+    what : str
+        The request, e.g. ``"arm"``.
+    ack : ack_t
+        The firmware's acknowledgement.
+    **extra
+        More keys for the JSON (e.g. ``airspeed_m_s``).
+
+    Returns
+    -------
+    dict
+        Request, tick, state, active entry, active gain-set hash, flags and conditions.
+    """
     from .names import error_bit_names, state_name
 
     flags, conds = error_bit_names(ack.error_bits)
@@ -75,7 +144,21 @@ def ack_dict(what: str, ack, **extra) -> dict:
 
 
 def report_ack(args, what: str, ack, note: str = "", **extra) -> None:
-    """Print an OK ack: one line, or the JSON of :func:`ack_dict` with --json."""
+    """Print an OK ack: one line, or the JSON of :func:`ack_dict` with --json.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The verb's arguments (``--json``).
+    what : str
+        The request, e.g. ``"arm"``.
+    ack : ack_t
+        The firmware's acknowledgement.
+    note : str
+        Added to the end of the text line.
+    **extra
+        More keys for the JSON.
+    """
     from .names import state_name
 
     if getattr(args, "json", False):
@@ -86,7 +169,27 @@ def report_ack(args, what: str, ack, note: str = "", **extra) -> None:
 
 
 def run_command(args, op_name: str, what: str, report: bool = True, **fields):
-    """Send one command, wait for its ack, report it (:func:`report_ack`); return the ack."""
+    """Send one command, wait for its ack, report it (:func:`report_ack`).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The verb's arguments (:func:`add_link_args`).
+    op_name : str
+        The ``command_t`` op constant, e.g. ``"OP_RESET"``.
+    what : str
+        The request's name in messages and the report.
+    report : bool
+        Print the ack (``False``: the caller reports it).
+    **fields
+        Other ``command_t`` fields, e.g. ``airspeed_m_s``.
+
+    Returns
+    -------
+    ack_t
+        The OK ack; a refusal is raised as :class:`Refused` (exit 3), no answer as
+        :class:`NoAnswer` (exit 4).
+    """
     client = open_client(args)
     try:
         ack = client.check(client.command(getattr(command_t(), op_name), what, **fields), what)

@@ -26,24 +26,84 @@ def _name(table: dict[int, str], code: int, what: str) -> str:
 
 
 def state_name(code: int) -> str:
+    """The safety state's name (``status_t.STATE_*``, e.g. ``"armed"``).
+
+    Parameters
+    ----------
+    code : int
+        ``safety_state`` as the firmware reports it.
+
+    Returns
+    -------
+    str
+        Its name, or ``"unknown state N"``.
+    """
     return _name(consts("status_t", "STATE_"), code, "state")
 
 
 def trip_name(code: int) -> str:
+    """The trip reason's name (``status_t.TRIP_*``, e.g. ``"stall"``).
+
+    Parameters
+    ----------
+    code : int
+        ``trip_reason`` as the firmware reports it.
+
+    Returns
+    -------
+    str
+        Its name, or ``"unknown trip reason N"``.
+    """
     return _name(consts("status_t", "TRIP_"), code, "trip reason")
 
 
 def release_name(code: int) -> str:
+    """The arm-on-release state's name (``status_t.RELEASE_*``, e.g. ``"waiting"``).
+
+    Parameters
+    ----------
+    code : int
+        ``arm_on_release`` as the firmware reports it.
+
+    Returns
+    -------
+    str
+        Its name, or ``"unknown arm-on-release state N"``.
+    """
     return _name(consts("status_t", "RELEASE_"), code, "arm-on-release state")
 
 
 def refusal_name(code: int) -> str:
+    """The refusal's name (``ack_t.REFUSE_*``, e.g. ``"limit_exceeded"``).
+
+    Parameters
+    ----------
+    code : int
+        ``ack_t.refusal``.
+
+    Returns
+    -------
+    str
+        Its name, or ``"unknown refusal N"``.
+    """
     return _name(consts("ack_t", "REFUSE_"), code, "refusal")
 
 
 def error_bit_names(bits: int) -> tuple[list[str], list[str]]:
-    """``error_bits`` as (flags, conditions): the app status flags and the safety conditions
-    present, each by name (a bit with no name is shown as ``bit N``)."""
+    """``error_bits`` as (flags, conditions), each by name.
+
+    Parameters
+    ----------
+    bits : int
+        ``error_bits`` of a status, telemetry frame or ack.
+
+    Returns
+    -------
+    flags : list of str
+        The app status flags set (e.g. ``tx_dropped``); a bit with no name is ``bit N``.
+    conditions : list of str
+        The safety conditions present, by trip reason name (e.g. ``stall``).
+    """
     bits &= 0xFFFFFFFF
     first = wire_const("status_t", "ERRBIT_COND_FIRST")
     n_trips = wire_const("status_t", "TRIP_COUNT")
@@ -65,7 +125,23 @@ def _deg(rad: float) -> str:
 
 
 def condition_text(cond: str, h_m: float, alpha_rad: float, limit: float) -> str:
-    """One present condition with the measured value against its threshold."""
+    """One present condition with the measured value against its threshold.
+
+    Parameters
+    ----------
+    cond : str
+        The condition (a trip reason name, :func:`error_bit_names`).
+    h_m, alpha_rad : float
+        Measured plunge [m] and pitch [rad].
+    limit : float
+        The condition's threshold (rad for stall and pitch, m for plunge; 0: not known).
+
+    Returns
+    -------
+    str
+        E.g. ``"stall condition present: pitch 14.1° > 13°"``; without a threshold only the
+        condition's name.
+    """
     if cond == "stall" and limit:
         op = "<" if limit < 0 else ">"
         return f"stall condition present: pitch {_deg(alpha_rad)} {op} {math.degrees(limit):g}°"
@@ -88,8 +164,19 @@ _REFUSAL_TEXT = {
 
 
 def refusal_cause(ack) -> str | None:
-    """The real cause of a refused arm, arm on release or reset (ack_t.refusal with the
-    conditions and values it carries), or None when the ack names none."""
+    """The real cause of a refused arm, arm on release or reset.
+
+    Parameters
+    ----------
+    ack : ack_t
+        The refusal (``ack_t.refusal`` with the conditions and values it carries).
+
+    Returns
+    -------
+    str or None
+        The cause in words (the conditions with their values for ``limit_exceeded``), or None
+        when the ack names none.
+    """
     r = refusal_name(ack.refusal) if getattr(ack, "refusal", 0) else None
     if r is None:
         return None

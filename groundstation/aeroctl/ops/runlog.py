@@ -72,7 +72,23 @@ def _from_rrd(path: Path) -> dict:
 
 
 def load_recorded_run(run_dir: str | Path, source: str = "auto") -> Run:
-    """The telemetry of ``run_dir`` (``lcm.log`` preferred, ``telemetry.rrd`` otherwise)."""
+    """The telemetry of a run folder recorded by ``aeroctl log``, as a :class:`Run`.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run folder.
+    source : str
+        ``"auto"`` (``lcm.log`` preferred, ``telemetry.rrd`` otherwise), ``"lcm"`` or
+        ``"rrd"``.
+
+    Returns
+    -------
+    Run
+        One row per telemetry frame, columns by telemetry field, ``h_m``/``alpha_rad`` the
+        measured values (the rig's true state is not known) and every ``xhat_i`` (NaN where
+        not sent); ``meta["source"]`` names the file read.
+    """
     d = Path(run_dir)
     if not d.is_dir():
         raise UserError(f"run folder {d} {'is not a folder' if d.exists() else 'not found'}")

@@ -9,7 +9,19 @@ from .client import GAIN_ENTRY, Client, Refused, WrongGainSet, WrongRig, refusal
 
 
 def gain_entry_messages(gs: GainSet) -> list:
-    """One ``gain_entry_t`` per schedule entry, digest set (seq/utime are set when sent)."""
+    """One ``gain_entry_t`` per schedule entry, digest set (seq/utime are set when sent).
+
+    Parameters
+    ----------
+    gs : GainSet
+        The validated gain set.
+
+    Returns
+    -------
+    list of gain_entry_t
+        The entries in schedule order, with the set's hash and name, the float matrices and
+        the fractional bits the firmware quantises them with.
+    """
     msgs = []
     for i, e in enumerate(gs.entries):
         m = new_message("gain_entry_t")
@@ -33,9 +45,20 @@ def _wrong_set(gs: GainSet, got: bytes, where: str) -> WrongGainSet:
 
 
 def check_rig(client: Client, gs: GainSet, status=None) -> None:
-    """Refuse (:class:`WrongRig`, exit 2) a gain set whose ``[meta] model_sha256`` is not the
-    rig-model hash the firmware reports in ``status_t`` (asked for when not given): a set
-    designed for another rig must never be flown on this one."""
+    """Refuse (:class:`WrongRig`, exit 2) a gain set designed for another rig.
+
+    The set's ``[meta] model_sha256`` must be the rig-model hash the firmware reports in
+    ``status_t``: a set designed for another rig must never be flown on this one.
+
+    Parameters
+    ----------
+    client : Client
+        The link to the firmware.
+    gs : GainSet
+        The set to upload.
+    status : status_t or None
+        A status already received (None: ask the firmware for one).
+    """
     if status is None:
         status, _ = client.wait_status(client.timeout_s, want_telemetry=False)
     fw = bytes(status.rig_model_hash)
@@ -50,9 +73,25 @@ def check_rig(client: Client, gs: GainSet, status=None) -> None:
 
 
 def upload_gainset(client: Client, gs: GainSet, log=None, verify_status: bool = True) -> object:
-    """Check the rig (:func:`check_rig`), stage every entry, commit, and return the commit's
-    ack once it echoes this set's hash and (``verify_status``) a fresh ``status_t`` names it
-    too; else :class:`WrongGainSet`."""
+    """Check the rig (:func:`check_rig`), stage every entry, commit, and check what is active.
+
+    Parameters
+    ----------
+    client : Client
+        The link to the firmware.
+    gs : GainSet
+        The set to upload.
+    log : callable(str) or None
+        Progress lines (default: the client's log).
+    verify_status : bool
+        Also ask for a fresh ``status_t`` after the commit and check that it names the set.
+
+    Returns
+    -------
+    ack_t
+        The commit's ack, once it echoes this set's hash (else :class:`WrongGainSet`; a
+        refused entry or commit is :class:`Refused` with the firmware's reason).
+    """
     log = log or client.log
     check_rig(client, gs)
     cmd = type(new_message("command_t"))
