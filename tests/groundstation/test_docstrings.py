@@ -1,31 +1,42 @@
 """numpydoc on the ground station's public API, checked as python-control checks its own: every
-public function and class of the listed modules has a docstring; a function that takes
-arguments has a ``Parameters`` section naming each of them, one that returns a value a
-``Returns`` section. Add a module to PUBLIC_API once its docstrings follow."""
+public function and class of every public module of ``aeroctl`` has a docstring; a function
+that takes arguments has a ``Parameters`` section naming each of them, one that returns a value
+a ``Returns`` section."""
 
 from __future__ import annotations
 
 import ast
 import importlib
 import inspect
+import pkgutil
 import re
 import textwrap
 
 import pytest
 
-PUBLIC_API = ["aeroctl.model", "aeroctl.flutter", "aeroctl.analysis", "aeroctl.runfile", "aeroctl.rrd", "aeroctl.codegen",
-              "aeroctl.plots", "aeroctl.keyrecord", "aeroctl.paths", "aeroctl.errors", "aeroctl.closedloop",
-              "aeroctl.heldrange", "aeroctl.flutter_campaign", "aeroctl.policy", "aeroctl.margin", "aeroctl.campaign",
-              "aeroctl.ident_aero", "aeroctl.boardcodegen", "aeroctl.cliutil", "aeroctl.cli", "aeroctl.link",
-              "aeroctl.link.auth", "aeroctl.link.channels", "aeroctl.link.framing", "aeroctl.link.lcmgen",
-              "aeroctl.link.messages", "aeroctl.ops.bus", "aeroctl.ops.cli", "aeroctl.ops.common", "aeroctl.ops.names",
-              "aeroctl.ops.runlog", "aeroctl.ops.upload"]
+def _public_modules() -> list[str]:
+    """Every module of the package whose name has no part starting with ``_``."""
+    import aeroctl
+
+    return sorted(m.name for m in pkgutil.walk_packages(aeroctl.__path__, "aeroctl.")
+                  if not any(part.startswith("_") for part in m.name.split(".")))
+
+
+# the verb modules' register(sub) and run(args) are the command line's plumbing, documented once
+# in aeroctl.verbs (their behaviour is each verb's --help)
+VERB_ENTRY_POINTS = ("register", "run")
+# modules whose docstrings do not follow yet (each one leaves this list once they do)
+NOT_YET = {"aeroctl.design", "aeroctl.gainset", "aeroctl.identify", "aeroctl.ops.bridge", "aeroctl.ops.client",
+           "aeroctl.ops.logger", "aeroctl.rigcodegen", "aeroctl.simrun", "aeroctl.target"}
+PUBLIC_API = [m for m in _public_modules() if m not in NOT_YET]
 SECTION = re.compile(r"^(\w[\w ]*)\n-{3,}\n", re.M)
 
 
 def _public(mod):
     names = getattr(mod, "__all__", None) or [n for n in vars(mod) if not n.startswith("_")]
     for name in names:
+        if mod.__name__.startswith("aeroctl.verbs.") and name in VERB_ENTRY_POINTS:
+            continue
         obj = getattr(mod, name)
         if inspect.isfunction(obj) or inspect.isclass(obj):
             if obj.__module__ == mod.__name__ or name in getattr(mod, "__all__", ()):
@@ -91,6 +102,19 @@ def _problems(modname: str) -> list[str]:
 def test_public_api_has_numpydoc(modname):
     problems = _problems(modname)
     assert not problems, "\n".join(problems)
+
+
+def test_every_public_module_is_checked():
+    assert {"aeroctl.closedloop", "aeroctl.link.framing", "aeroctl.ops.common", "aeroctl.verbs.sim"} <= set(PUBLIC_API)
+    assert NOT_YET <= set(_public_modules())
+    assert not any(m.startswith("aeroctl._") or ".__" in m for m in PUBLIC_API)
+
+
+def test_the_verb_entry_points_are_documented_once():
+    import aeroctl.verbs
+
+    doc = inspect.getdoc(aeroctl.verbs)
+    assert all(f"``{name}(" in doc for name in VERB_ENTRY_POINTS)
 
 
 def test_the_check_catches_a_missing_section():

@@ -37,9 +37,26 @@ HEARTBEAT_CHECK_S = 0.8
 
 
 def arm_checked(client, h: bytes, rig: bytes = bytes(32), on_release: bool = False):
-    """ARM (or ARM_ON_RELEASE) expecting set ``h`` (and, unless all zero, rig model ``rig``: the
-    set's ``[meta] model_sha256``); the ack, once it is OK and names ``h`` as active. An OK that
-    names another set is disarmed at once and raised as WrongGainSet (exit 5)."""
+    """ARM (or ARM_ON_RELEASE) expecting set ``h``, checked against what the firmware then reports.
+
+    An OK that names another set is disarmed at once and raised as WrongGainSet (exit 5).
+
+    Parameters
+    ----------
+    client : Client
+        The link to the firmware.
+    h : bytes
+        The 32-byte hash of the gain set the operator means to fly.
+    rig : bytes
+        The set's ``[meta] model_sha256`` (all zero: the rig model is not checked).
+    on_release : bool
+        Send ARM_ON_RELEASE: the firmware arms itself on the first motion after a hold.
+
+    Returns
+    -------
+    ack_t
+        The ack, once it is OK and names ``h`` as active.
+    """
     from ..ops.client import NoAnswer, Refused, WrongGainSet
     from ..ops.common import command_t
 
@@ -61,8 +78,20 @@ def arm_checked(client, h: bytes, rig: bytes = bytes(32), on_release: bool = Fal
 
 def check_heartbeats_accepted(client, what: str, on_release: bool) -> None:
     """After an accepted arm: the firmware must still be armed (or waiting for the release)
-    once its heartbeat timeout has passed; a heartbeat trip or cancel means it refuses the
-    heartbeats it gets (the bridge signs them with another key) and is raised as Refused."""
+    once its heartbeat timeout has passed.
+
+    A heartbeat trip or cancel means it refuses the heartbeats it gets (the bridge signs them
+    with another key) and is raised as Refused.
+
+    Parameters
+    ----------
+    client : Client
+        The link to the firmware.
+    what : str
+        The request, for the message (``"arm"``).
+    on_release : bool
+        The arm was an arm on release (a heartbeat cancel, not a trip, then says so).
+    """
     import time
 
     from ..ops.client import Refused

@@ -37,9 +37,26 @@ MAX_AMPLITUDE_DEG = load_policy()["excite_max_amplitude_deg"]
 
 def check_excitation(kind: str, amplitude_deg: float, f0: float, f1: float, bit_hz: float, duration_s: float,
                      tick_hz: float) -> None:
-    """Refuse here what the firmware would refuse: a refused excitation while armed counts as an
-    invalid command and trips the rig (servo to neutral), so a typo must never reach it.
-    ``tick_hz`` = inf checks only what does not depend on the firmware's tick rate."""
+    """Refuse here what the firmware would refuse.
+
+    A refused excitation while armed counts as an invalid command and trips the rig (servo to
+    neutral), so a typo must never reach it.
+
+    Parameters
+    ----------
+    kind : str
+        ``"step"``, ``"chirp"``, ``"sine"``, ``"prbs"`` or ``"stop"``.
+    amplitude_deg : float
+        Flap amplitude [deg], within the policy's ``excite_max_amplitude_deg``.
+    f0, f1 : float
+        Start and end frequency [Hz] (chirp; sine uses f0), below half the tick rate.
+    bit_hz : float
+        PRBS bit rate [Hz], at most the tick rate.
+    duration_s : float
+        Duration [s], in (0, 600].
+    tick_hz : float
+        The firmware's tick rate [Hz]; ``inf`` checks only what does not depend on it.
+    """
     if not 0 < duration_s <= 600:
         raise UserError("--duration must be in (0, 600] s")
     if abs(amplitude_deg) > MAX_AMPLITUDE_DEG:

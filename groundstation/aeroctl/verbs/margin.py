@@ -10,7 +10,14 @@ from ..paths import BUILD_DIR
 
 
 def add_ident_args(p) -> None:
-    """Options of the modal identification, shared with ``aeroctl campaign``."""
+    """Options of the modal identification, shared with ``aeroctl campaign``: ``--order`` and
+    ``--segments``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The verb's parser.
+    """
     p.add_argument("--order", type=number_type(int, 2, 40), default=None, metavar="N",
                    help="PO-MOESP model order (default 8 open loop, 12 closed loop)")
     p.add_argument("--segments", type=number_type(int, 3, 20), default=4, metavar="M",
@@ -40,6 +47,26 @@ def register(sub) -> None:
 
 
 def identify_runs(paths, rho: float, order=None, segments: int = 4, gains=None) -> list:
+    """Identify the aeroelastic modes of each run for a margin prediction.
+
+    Parameters
+    ----------
+    paths : list of str
+        Run files or folders.
+    rho : float
+        Air density [kg/m^3].
+    order : int or None
+        PO-MOESP model order (None: the default for open or closed loop).
+    segments : int
+        Batch-means segments for the intervals.
+    gains : str or None
+        Rig runs: the gain set flown.
+
+    Returns
+    -------
+    list of aeroctl.ident_aero.AeroIdentification
+        One per run; a :class:`UserError` for a run armed but never excited, or at zero wind.
+    """
     from ..ident_aero import identify_aero, load_io_record
 
     out = []
@@ -55,7 +82,18 @@ def identify_runs(paths, rho: float, order=None, segments: int = 4, gains=None) 
 
 
 def report_lines(res) -> list[str]:
-    """The prediction as text: per predictor its speed and band."""
+    """The prediction as text: per predictor its speed and band, then the prediction.
+
+    Parameters
+    ----------
+    res : aeroctl.margin.MarginResult
+        What :func:`aeroctl.margin.predict` found.
+
+    Returns
+    -------
+    list of str
+        One line per predictor and a last line with the predicted speed (or ``none yet``).
+    """
     what = "top of held range" if res.closed_loop else "flutter speed"
     lines = []
     for p in (res.zw, res.damping):

@@ -132,6 +132,19 @@ def register(sub) -> None:
 
 
 def scenario_from_args(args) -> Scenario:
+    """The scenario ``aeroctl sim`` runs: the ``--scenario`` file (else 16 m/s from a 10 mm
+    plunge release), each option given replacing its value.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The verb's arguments.
+
+    Returns
+    -------
+    Scenario
+        The scenario, validated.
+    """
     sc = load_scenario(args.scenario) if args.scenario else Scenario(name="sim", speed_mps=16.0, ic_h_m=0.01)
     sc.model = args.model if args.model else sc.model
     if args.gains:
@@ -165,7 +178,27 @@ def scenario_from_args(args) -> Scenario:
 
 
 def simulate(sc: Scenario, out: Path, compare: bool = False, rrd: bool = True, target: str = "host") -> dict:
-    """Run a scenario (and optionally its open-loop twin); write .rrd and PNGs; return the result."""
+    """Run a scenario (and optionally its open-loop twin); write .rrd and PNGs.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+    out : Path
+        The run folder (``run.bin``, ``response.png``, ``estimate.png``, ``run.rrd``).
+    compare : bool
+        Also run the scenario open loop (``out/open-loop``) and draw both.
+    rrd : bool
+        Write the rerun recording.
+    target : str
+        ``"host"`` (the firmware's host build) or ``"qemu"`` (the STM32 image in QEMU).
+
+    Returns
+    -------
+    dict
+        The classification of the run (verdict, settling time, maxima, trip), the open-loop
+        twin's verdict with ``compare``, and ``files``: the paths written.
+    """
     from ..plots import plot_estimates, plot_responses
     from ..rrd import write_run_rrd
 

@@ -33,7 +33,13 @@ def run(args) -> int:
 
 
 def print_status(d: dict) -> None:
-    """The status as a person reads it: names, never codes."""
+    """The status as a person reads it: names, never codes.
+
+    Parameters
+    ----------
+    d : dict
+        The status as :func:`aeroctl.ops.client.status_dict` gives it.
+    """
     import math
 
     trip = d["trip_reason"]
