@@ -95,7 +95,7 @@ def dominant_frequency(t: np.ndarray, x: np.ndarray) -> float | None:
     t : numpy.ndarray
         Time [s], evenly spaced.
     x : numpy.ndarray
-        The signal at ``t``.
+        The signal at ``t`` (e.g. pitch [rad]); only its last half is analysed.
 
     Returns
     -------

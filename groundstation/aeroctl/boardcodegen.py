@@ -293,7 +293,7 @@ def render_header(path: str | Path) -> str:
     Parameters
     ----------
     path : str or Path
-        The board file (:func:`read_board`).
+        The board file whose clock tree, pins and USART are rendered (:func:`read_board`).
 
     Returns
     -------
@@ -368,7 +368,7 @@ def render_memory(path: str | Path) -> str:
     Parameters
     ----------
     path : str or Path
-        The board file (:func:`read_board`).
+        The board file whose flash layout is rendered.
 
     Returns
     -------
@@ -425,12 +425,13 @@ def main(argv: list[str] | None = None) -> int:
     Parameters
     ----------
     argv : list of str or None
-        The arguments (default ``sys.argv[1:]``).
+        ``BOARD.toml OUT_DIR`` (default ``sys.argv[1:]``).
 
     Returns
     -------
     int
-        Exit code: 0 written, 1 a bad board file (one line on stderr), 2 usage.
+        0 when both files are written, 1 for a bad board file (one line on stderr), 2 on a
+        usage error.
     """
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 2:

@@ -27,6 +27,22 @@ def add_model_arg(parser, default: str | None = str(DEFAULT_MODEL), help_default
                         help=f"rig model file (default: {help_default or 'gains/models/nata-1997.toml'})")
 
 
+def add_sweep_range_args(parser, umax_default: float) -> None:
+    """``--umin U`` and ``--umax U``: the airspeed range of an eigenvalue sweep [m/s].
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The verb's parser (``aeroctl flutter``, ``aeroctl closedloop``).
+    umax_default : float
+        The default upper end [m/s]; the lower end defaults to 0.5.
+    """
+    parser.add_argument("--umin", type=finite_float, default=0.5, metavar="U",
+                        help="lowest airspeed of the sweep [m/s] (default 0.5)")
+    parser.add_argument("--umax", type=finite_float, default=umax_default, metavar="U",
+                        help=f"highest airspeed of the sweep [m/s] (default {umax_default:g})")
+
+
 def add_json_arg(parser) -> None:
     """``--json``: print the verb's result as JSON on stdout instead of text.
 
@@ -136,7 +152,7 @@ def finite_float(text: str) -> float:
     Returns
     -------
     float
-        The value.
+        The value, finite.
     """
     import argparse
     try:
@@ -161,7 +177,7 @@ def parse_number(text: str, where: str) -> float:
     Returns
     -------
     float
-        The value.
+        The number read.
     """
     try:
         v = float(text)
@@ -172,8 +188,9 @@ def parse_number(text: str, where: str) -> float:
     return v
 
 
-def parse_numbers(text: str, where: str, sep: str, want: str) -> tuple[float, ...]:
-    """The numbers of an option's text split at ``sep``, or a one-line :class:`UserError`.
+def parse_pair(text: str, where: str, sep: str, want: str, lo: float, hi: float,
+               ordered: bool = False) -> tuple[float, float]:
+    """Two numbers in [lo, hi] from an option's ``A<sep>B``, or a one-line :class:`UserError`.
 
     Parameters
     ----------
@@ -182,16 +199,27 @@ def parse_numbers(text: str, where: str, sep: str, want: str) -> tuple[float, ..
     where : str
         The option, as the error names it (``"--noise"``).
     sep : str
-        The separator between numbers.
+        The separator between the two numbers.
     want : str
-        What the option takes, for the error (``"NH,NA counts"``).
+        What the option takes, for the error when it is not numbers (``"NH,NA counts"``).
+    lo, hi : float
+        The range both numbers must lie in.
+    ordered : bool
+        A range: A <= B, and one number A stands for A<sep>A.
 
     Returns
     -------
-    tuple of float
-        The numbers in order (not checked for range; ``nan`` and ``inf`` pass).
+    (float, float)
+        A and B.
     """
     try:
-        return tuple(float(p) for p in text.split(sep))
+        v = tuple(float(p) for p in text.split(sep))
     except ValueError:
         raise UserError(f"{where}: want {want}, got {text!r}") from None
+    if ordered and len(v) == 1:
+        v = v * 2
+    if ordered and not (len(v) == 2 and lo <= v[0] <= v[1] <= hi):
+        raise UserError(f"{where}: want {lo:g} <= A <= B <= {hi:g}, got {text!r}")
+    if len(v) != 2 or not all(lo <= x <= hi for x in v):
+        raise UserError(f"{where}: want two numbers in [{lo:g}, {hi:g}], got {text!r}")
+    return v

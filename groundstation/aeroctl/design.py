@@ -86,6 +86,18 @@ def default_weights(rig: RigModel, n_states: int = 12) -> DesignWeights:
       the observer's slowest oscillatory pole about 4x faster than the regulator's (the paper
       aims for 3-4x) and keeps the loop with observer stable to about 24.7 m/s (a 10x smaller
       alpha_dot PSD gives 3x but loses the loop at 23.6 m/s).
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig model (its travels).
+    n_states : int
+        12 or 8: which model's state names the weights are for.
+
+    Returns
+    -------
+    DesignWeights
+        The weights, every state named.
     """
     names = STATE_NAMES[n_states]
     largest = {k: math.inf for k in names}
@@ -106,8 +118,25 @@ def _positive_or_inf(where: str, v) -> float:
 
 def apply_weight_overrides(w: DesignWeights, largest: dict | None = None,
                            psd: dict | None = None, where: str = "") -> DesignWeights:
-    """A copy of ``w`` with some largest-allowed values (state names or ``beta_com``) and
-    process-noise PSDs replaced; unknown names are refused."""
+    """A copy of ``w`` with some largest-allowed values and process-noise PSDs replaced.
+
+    Parameters
+    ----------
+    w : DesignWeights
+        The weights to start from.
+    largest : dict of str to float or None
+        State name (or ``beta_com``) -> largest allowed value, SI units, ``inf`` for no weight
+        (not for ``beta_com``: R must be > 0).
+    psd : dict of str to float or None
+        State name -> process-noise PSD (>= 0).
+    where : str
+        Prefix of the errors (e.g. the options or file the values came from).
+
+    Returns
+    -------
+    DesignWeights
+        The new weights; an unknown name or a bad value is a :class:`UserError`.
+    """
     out = DesignWeights(dict(w.largest), w.input_largest_rad, dict(w.process_psd))
     for k, v in (largest or {}).items():
         if k == INPUT_NAMES[0]:
@@ -156,13 +185,39 @@ def load_weights(path: str | Path, base: DesignWeights) -> DesignWeights:
 
 
 def measurement_noise(rig: RigModel) -> np.ndarray:
-    """RN = diag((one plunge count)^2, (one pitch count)^2), as the paper."""
+    """RN = diag((one plunge count)^2, (one pitch count)^2), as the paper.
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig model (its encoder resolutions).
+
+    Returns
+    -------
+    numpy.ndarray
+        The 2 x 2 measurement noise covariance [m^2, rad^2].
+    """
     return np.diag([rig.plunge_m_per_count ** 2, rig.pitch_rad_per_count ** 2])
 
 
 def process_noise_discrete(A: np.ndarray, W: np.ndarray, dt: float) -> np.ndarray:
     """Exact discrete covariance of continuous white noise of PSD W over one tick (Van Loan):
-    QN = integral_0^dt exp(A t) W exp(A' t) dt."""
+    QN = integral_0^dt exp(A t) W exp(A' t) dt.
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        Continuous state matrix, n x n.
+    W : numpy.ndarray
+        PSD of the noise on each state's derivative, n x n (diagonal in practice).
+    dt : float
+        The tick [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        QN, n x n, symmetric.
+    """
     n = A.shape[0]
     M = np.zeros((2 * n, 2 * n))
     M[:n, :n] = -A
@@ -215,6 +270,22 @@ def observer_speed_ratio(reg: np.ndarray, obs: np.ndarray, z_open: np.ndarray,
     Ratio of the slowest decay rate -Re(s), s = ln(z) tick, among the *oscillatory* poles each
     design moved: the real poles left are the aerodynamic lag modes, which set neither the
     flutter-mode speed of the regulator nor that of the observer.
+
+    Parameters
+    ----------
+    reg : numpy.ndarray
+        Poles of the regulator loop, eig(Phi - Gamma K).
+    obs : numpy.ndarray
+        Poles of the observer, eig(Phi - L C).
+    z_open : numpy.ndarray
+        Poles of the open-loop plant, eig(Phi) (a pole neither design moved is left out).
+    tick_hz : float
+        The tick [Hz].
+
+    Returns
+    -------
+    float
+        slowest(observer) / slowest(regulator); NaN when either has no oscillatory pole.
     """
     def slowest(z):
         moved = _moved_poles(z, z_open)
@@ -228,12 +299,12 @@ def observer_speed_ratio(reg: np.ndarray, obs: np.ndarray, z_open: np.ndarray,
 def design_point(rig: RigModel, airspeed_mps: float, tick_hz: float = DEFAULT_TICK_HZ,
                  weights: DesignWeights | None = None, n_states: int = 12,
                  feedback: bool = True) -> PointDesign:
-    """Discrete LQR and Kalman predictor for the rig at one airspeed (``feedback=False``:
-    K = 0, the observer alone, for arming without control to excite the open-loop rig).
+    """Discrete LQR and Kalman predictor for the rig at one airspeed.
 
     Parameters
     ----------
     rig : RigModel
+        The rig model.
     airspeed_mps : float
         Design airspeed U [m/s].
     tick_hz : float
@@ -241,6 +312,10 @@ def design_point(rig: RigModel, airspeed_mps: float, tick_hz: float = DEFAULT_TI
     weights : DesignWeights, optional
         Default :func:`default_weights`.
     n_states : {12, 8}
+        The design model: Jones aerodynamic lags (12, the state contract) or 8 states.
+    feedback : bool
+        ``False``: K = 0, the observer alone, for arming without control to excite the
+        open-loop rig.
 
     Returns
     -------
@@ -295,6 +370,20 @@ def state_bounds(rig: RigModel, u_low_mps: float, n_states: int = 12) -> np.ndar
     not the rate-limited servo. Lag states: zeta' = -p zeta + q gives |zeta| <= |q|max / p,
     with p at the lowest airspeed the entry is used at; for the 8-state w_i the downwash bound
     |Q| <= U alpha + |h'| + b(1/2-a)|alpha'| + ... is bounded the same way.
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig model.
+    u_low_mps : float
+        The lowest airspeed the entry is used at [m/s].
+    n_states : int
+        12 or 8.
+
+    Returns
+    -------
+    numpy.ndarray
+        One bound per state, in the state contract's order and units.
     """
     w5 = 2 * math.pi * 5.0
     qmax = np.array([rig.plunge_travel_m, rig.pitch_travel_rad, rig.flap_travel_rad])
@@ -329,7 +418,23 @@ def choose_qformats(d: PointDesign, x_bound: np.ndarray, rig: RigModel) -> tuple
     headroom factor of 2 (the int32 value saturates, never wraps). Matrices: as many bits as
     their largest entry allows without saturating, then reduced until each int64 accumulator
     (the sum of |M_ij| |v_j| 2^(f_M + f_v) over a row, as in obs_fixed.c / ctl_fixed.c) stays
-    below 2^62. Returns (q, analysis) where analysis holds the accumulator bits used.
+    below 2^62.
+
+    Parameters
+    ----------
+    d : PointDesign
+        The design to quantise.
+    x_bound : numpy.ndarray
+        Largest magnitude of each state estimate (:func:`state_bounds`).
+    rig : RigModel
+        The rig model (the travels bound y and u).
+
+    Returns
+    -------
+    q : dict
+        Fractional bits by key (``phi``, ``gamma``, ``l``, ``c``, ``k``, ``x``, ``y``, ``u``).
+    analysis : dict
+        The accumulator bits each matrix product uses.
     """
     y_bound = SIGNAL_HEADROOM * max(rig.plunge_travel_m, rig.pitch_travel_rad)
     u_bound = SIGNAL_HEADROOM * rig.flap_travel_rad
@@ -356,7 +461,20 @@ def choose_qformats(d: PointDesign, x_bound: np.ndarray, rig: RigModel) -> tuple
 
 
 def quantised_controller(d: PointDesign, q: dict) -> dict:
-    """The controller matrices after quantisation to the Q formats (as floats again)."""
+    """The controller matrices after quantisation to the Q formats (as floats again).
+
+    Parameters
+    ----------
+    d : PointDesign
+        The float design to quantise.
+    q : dict
+        The fractional bits to quantise it with (:func:`choose_qformats`).
+
+    Returns
+    -------
+    dict
+        ``Phi``, ``Gamma``, ``L``, ``C``, ``K`` as the fixed-point firmware sees them.
+    """
     def qm(M, f):
         return np.vectorize(lambda v: dequantize(quantize(float(v), f), f))(M)
     return {"Phi": qm(d.Phi, q["phi"]), "Gamma": qm(d.Gamma, q["gamma"]), "L": qm(d.L, q["l"]),
@@ -374,6 +492,18 @@ def slowest_oscillatory_decay(M: np.ndarray, tick_hz: float) -> float:
     while the 12-state model's repeated (triple) real lag poles, perturbed by the quantisation
     of Phi, split into pairs whose imaginary part grows like eps^(1/3); counting those would
     report the lag pole's decay rate as a lost margin.
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        The loop's one-tick matrix (:func:`aeroctl.closedloop.observer_loop_matrix`).
+    tick_hz : float
+        The tick [Hz].
+
+    Returns
+    -------
+    float
+        The slowest decay rate [1/s].
     """
     s = np.log(np.linalg.eigvals(M).astype(complex)) * tick_hz
     s = s[np.abs(s.imag) > 2 * np.pi * 0.5]
@@ -387,6 +517,21 @@ def quantised_check(d: PointDesign, q: dict, max_margin_loss: float) -> dict:
     Raises :class:`UserError` if the quantised loop (or its observer or regulator alone) is not
     Schur stable, or if the slowest oscillatory decay rate (:func:`slowest_oscillatory_decay`)
     shrank by more than ``max_margin_loss`` (a fraction) against the float design.
+
+    Parameters
+    ----------
+    d : PointDesign
+        The float design, whose loop is the reference.
+    q : dict
+        The Q formats to check.
+    max_margin_loss : float
+        The largest relative loss of the slowest oscillatory decay rate allowed, in [0, 1).
+
+    Returns
+    -------
+    dict
+        The spectral radii (loop float and quantised, observer and regulator quantised), the
+        decay rates and the margin loss, as stored in the entry's ``checks``.
     """
     Mf = observer_loop_matrix(d.Phi, d.Gamma, d.C, d.controller())
     cq = quantised_controller(d, q)
@@ -417,7 +562,18 @@ def quantised_check(d: PointDesign, q: dict, max_margin_loss: float) -> dict:
 # Schedule and the gain-set document
 
 def parse_speeds(text: str) -> list[float]:
-    """``start:stop:step`` (stop included when on the grid) or a comma list, in m/s."""
+    """``start:stop:step`` (stop included when on the grid) or a comma list, in m/s.
+
+    Parameters
+    ----------
+    text : str
+        The ``--schedule`` value, e.g. ``1:37:6`` or ``10,19.06,28``.
+
+    Returns
+    -------
+    list of float
+        The design airspeeds, strictly increasing, at most 64, each in [0.5, the search ceiling].
+    """
     from .cliutil import parse_number
 
     def num(s):
@@ -448,7 +604,23 @@ def parse_speeds(text: str) -> list[float]:
 
 def entry_stable_interval(rig: RigModel, d: PointDesign, n_states: int = 12):
     """Airspeed interval on which this design's loop with observer and the servo's PWM frame
-    hold is stable (plant at U)."""
+    hold is stable (plant at U).
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig model.
+    d : PointDesign
+        The design.
+    n_states : int
+        12 or 8 (the plant model the loop is closed around).
+
+    Returns
+    -------
+    (float, float)
+        The interval's ends [m/s]; a :class:`UserError` when the loop is not stable at its own
+        design airspeed.
+    """
     from .closedloop import frame_hold_loop_matrix, frame_ratio
     ctrl = d.controller()
     ratio = frame_ratio(rig, d.tick_hz)
@@ -470,6 +642,18 @@ def schedule_intervals(speeds: list[float], stable: list[tuple]) -> list[tuple]:
     Single entry: its stable interval rounded inward to 1 mm/s. Schedule: neighbours switch at
     the midpoint of their design speeds, moved into the overlap of their stable intervals if
     needed; the ends are the outer entries' stable interval ends. A gap (no overlap) is an error.
+
+    Parameters
+    ----------
+    speeds : list of float
+        The design airspeeds, increasing [m/s].
+    stable : list of (float, float)
+        Each design's stable interval (:func:`entry_stable_interval`).
+
+    Returns
+    -------
+    list of (float, float)
+        Each entry's [lo, hi) [m/s], adjacent entries sharing their boundary.
     """
     def inward(a, b):
         return math.ceil(a * 1000) / 1000, math.floor(b * 1000) / 1000
@@ -524,8 +708,39 @@ def design_gainset(rig: RigModel, speeds: list[float], name: str, model_file: st
                    command: str = "", feedback: bool = True) -> DesignResult:
     """Design every schedule point, assign intervals, quantise and check; build the document.
 
-    ``q_override`` replaces chosen fractional bits (e.g. ``{"phi": 8}``) — for studying how
-    coarse a format may be; the quantised check still applies and refuses a bad one.
+    Parameters
+    ----------
+    rig : RigModel
+        The rig model.
+    speeds : list of float
+        Design airspeeds [m/s] (:func:`parse_speeds`).
+    name : str
+        The gain set's name (1-31 of ``[A-Za-z0-9._-]``).
+    model_file : str
+        The model file as recorded in ``[meta]`` (relative to the repository).
+    tick_hz : float
+        The firmware tick [Hz].
+    weights : DesignWeights or None
+        Default :func:`default_weights`.
+    n_states : int
+        12 or 8.
+    max_margin_loss : float
+        The quantised check's limit (:func:`quantised_check`).
+    q_override : dict or None
+        Replaces chosen fractional bits (e.g. ``{"phi": 8}``), for studying how coarse a
+        format may be; the quantised check still applies and refuses a bad one.
+    description : str
+        Free text for ``[meta]``.
+    command : str
+        The command line that made the set, for ``[meta]``.
+    feedback : bool
+        ``False``: a zero-feedback set (K = 0, :func:`design_point`).
+
+    Returns
+    -------
+    DesignResult
+        The document (without the analysis figures: :func:`apply_analysis`) and the point
+        designs behind it.
     """
     from .gainset import NAME_RE
     if not NAME_RE.match(name):
@@ -617,7 +832,27 @@ def apply_analysis(rig: RigModel, doc: dict, model_file, held: bool = True, prog
     SIL figure (:func:`aeroctl.heldrange.held_range`, firmware float and fixed builds against
     the plant, the documented releases). The set's valid interval is their intersection: the
     outer entries' intervals are clipped to it, and an entry whose interval lies outside it
-    (it holds nowhere) is refused. Returns (closed-loop result, held range or None).
+    (it holds nowhere) is refused.
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig model.
+    doc : dict
+        The document of :func:`design_gainset`; changed in place.
+    model_file : str or Path
+        The model file the held-range runs fly.
+    held : bool
+        Run the nonlinear held range (``False``: the linear figures only, a study).
+    progress : callable(i, n, U) or None
+        Progress of the held-range search.
+
+    Returns
+    -------
+    cl : aeroctl.closedloop.ClosedLoopResult
+        The linear sweep.
+    held : list of float or None
+        The held range [m/s], or None without ``held``.
     """
     import tempfile
 

@@ -81,6 +81,18 @@ def quantize(x: float, frac_bits: int) -> int:
     and the firmware must hold the very same integers, so one rule serves all of them.
     Scaling: ``math.ldexp`` is exact, so the only error is the final rounding (<= 0.5 LSB);
     |x| 2^f >= 2^31 saturates to INT32_MAX / INT32_MIN (as ``q_from_float`` in core_q.h).
+
+    Parameters
+    ----------
+    x : float
+        The value.
+    frac_bits : int
+        Fractional bits of the Q format.
+
+    Returns
+    -------
+    int
+        The int32 fixed-point value.
     """
     v = math.ldexp(f32(x), frac_bits)
     r = math.floor(abs(v) + 0.5)
@@ -89,17 +101,52 @@ def quantize(x: float, frac_bits: int) -> int:
 
 
 def dequantize(q: int, frac_bits: int) -> float:
-    """q * 2^-frac_bits (exact in double for int32 q)."""
+    """q * 2^-frac_bits (exact in double for int32 q).
+
+    Parameters
+    ----------
+    q : int
+        A fixed-point value.
+    frac_bits : int
+        Its fractional bits.
+
+    Returns
+    -------
+    float
+        The value it stands for.
+    """
     return math.ldexp(float(q), -frac_bits)
 
 
 def f32(x: float) -> float:
-    """x rounded to the nearest float32 (returned as a Python float, exactly representable)."""
+    """x rounded to the nearest float32 (returned as a Python float, exactly representable).
+
+    Parameters
+    ----------
+    x : float
+        A double.
+
+    Returns
+    -------
+    float
+        float32(x).
+    """
     return struct.unpack("<f", struct.pack("<f", x))[0]
 
 
 def f32_text(x: float) -> str:
-    """A C float literal for float32(x), "%.9g" so it round-trips exactly, e.g. ``1.0f``."""
+    """A C float literal for float32(x), "%.9g" so it round-trips exactly, e.g. ``1.0f``.
+
+    Parameters
+    ----------
+    x : float
+        The value; it must be finite as a float32 (a :class:`UserError` otherwise).
+
+    Returns
+    -------
+    str
+        The literal.
+    """
     v = f32(x)
     if not math.isfinite(v):
         raise UserError(f"value {x!r} is not a finite float32")
@@ -164,18 +211,22 @@ class GainSet:
 
     @property
     def tick_hz(self) -> float:
+        """The firmware tick the set was discretised at [Hz]."""
         return self.meta["tick_hz"]
 
     @property
     def n_states(self) -> int:
+        """States of every entry's observer (12 or 8)."""
         return self.meta["n_states"]
 
     @property
     def design_speeds_mps(self) -> list[float]:
+        """Each entry's design airspeed [m/s], in schedule order."""
         return [e.design_airspeed_mps for e in self.entries]
 
     @property
     def valid_range_mps(self) -> tuple[float, float]:
+        """The airspeeds the set covers [m/s]: the first entry's lower end, the last one's upper end."""
         return self.entries[0].airspeed_lo_mps, self.entries[-1].airspeed_hi_mps
 
     def entry_for(self, airspeed_mps: float) -> GainEntry | None:
@@ -204,15 +255,35 @@ def _map(obj, fn):
 def entry_f32_arrays(entry: GainEntry) -> dict[str, list[float]]:
     """An entry's numeric content as float32 row-major arrays padded to 16 states.
 
-    Returns ``{"Phi": 256, "Gamma": 16, "L": 32 (16 x 2), "C": 32 (2 x 16), "K": 16}`` lists of
-    Python floats, each exactly a float32 value; padding is 0.0. This is what the protocol's
-    ``gain_entry_t`` and the firmware's ``gains_entry_t`` carry.
+    This is what the protocol's ``gain_entry_t`` and the firmware's ``gains_entry_t`` carry.
+
+    Parameters
+    ----------
+    entry : GainEntry
+        The entry whose float matrices are copied.
+
+    Returns
+    -------
+    dict of str to list of float
+        ``{"Phi": 256, "Gamma": 16, "L": 32 (16 x 2), "C": 32 (2 x 16), "K": 16}`` values,
+        each exactly a float32; padding is 0.0.
     """
     return _padded(entry, "float")
 
 
 def entry_q_arrays(entry: GainEntry) -> dict[str, list[int]]:
-    """The int32 copies, padded like :func:`entry_f32_arrays`."""
+    """The int32 copies, padded like :func:`entry_f32_arrays`.
+
+    Parameters
+    ----------
+    entry : GainEntry
+        The entry whose quantised matrices are copied.
+
+    Returns
+    -------
+    dict of str to list of int
+        The quantised Phi, Gamma, L, C and K, row-major, padding 0.
+    """
     return _padded(entry, "int")
 
 
@@ -239,7 +310,19 @@ def _padded(entry: GainEntry, kind: str) -> dict:
 
 
 def entry_wire_bytes(entry: GainEntry) -> bytes:
-    """The canonical bytes of ``gains_entry_serialize`` (GAINS_ENTRY_WIRE_BYTES long)."""
+    """The canonical bytes of ``gains_entry_serialize`` (GAINS_ENTRY_WIRE_BYTES long).
+
+    Parameters
+    ----------
+    entry : GainEntry
+        The entry to serialise.
+
+    Returns
+    -------
+    bytes
+        n_states, the interval, design airspeed and tick, the float32 matrices, the fractional
+        bits and the int32 matrices, little-endian, as the firmware serialises them.
+    """
     f = entry_f32_arrays(entry)
     qv = entry_q_arrays(entry)
     out = [struct.pack("<H", entry.n_states),
@@ -254,12 +337,34 @@ def entry_wire_bytes(entry: GainEntry) -> bytes:
 
 
 def entry_digest(entry: GainEntry) -> bytes:
-    """``gains_entry_t.digest``: SHA-256 of :func:`entry_wire_bytes`."""
+    """``gains_entry_t.digest``: SHA-256 of :func:`entry_wire_bytes`.
+
+    Parameters
+    ----------
+    entry : GainEntry
+        The entry whose digest the firmware checks when it stages it.
+
+    Returns
+    -------
+    bytes
+        The 32-byte digest.
+    """
     return hashlib.sha256(entry_wire_bytes(entry)).digest()
 
 
 def name_bytes(name: str) -> bytes:
-    """The set name as ``char name[32]``, NUL padded."""
+    """The set name as ``char name[32]``, NUL padded.
+
+    Parameters
+    ----------
+    name : str
+        The set's name (ASCII, at most 31 characters).
+
+    Returns
+    -------
+    bytes
+        32 bytes.
+    """
     raw = name.encode("ascii")
     return raw + b"\0" * (FW_NAME_LEN - len(raw))
 
@@ -270,14 +375,38 @@ def name_bytes(name: str) -> bytes:
 # Canonical form, writing
 
 def canonical_bytes(doc: dict) -> bytes:
-    """Canonical form of a gain-set document without its ``[hash]`` table: sorted-key compact
-    JSON; floats are written by ``repr`` (exact round trip), ints stay ints."""
+    """Canonical form of a gain-set document without its ``[hash]`` table.
+
+    Sorted-key compact JSON; floats are written by ``repr`` (exact round trip), ints stay ints.
+
+    Parameters
+    ----------
+    doc : dict
+        The document (as parsed from TOML, or as :func:`aeroctl.design.design_gainset` builds it).
+
+    Returns
+    -------
+    bytes
+        The bytes the content hash is taken over.
+    """
     body = {k: v for k, v in doc.items() if k != "hash"}
     return json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True,
                       allow_nan=False).encode()
 
 
 def content_hash(doc: dict) -> str:
+    """The content hash of a gain-set document: SHA-256 of :func:`canonical_bytes`.
+
+    Parameters
+    ----------
+    doc : dict
+        The document.
+
+    Returns
+    -------
+    str
+        Hex digest, as stored in ``[hash] content_sha256``.
+    """
     return hashlib.sha256(canonical_bytes(doc)).hexdigest()
 
 
@@ -313,7 +442,18 @@ def _toml_table(prefix: str, tbl: dict, lines: list[str], array: bool = False) -
 
 
 def dumps_gainset(doc: dict) -> str:
-    """TOML text of a gain-set document (``meta``, ``design``, ``entry`` list, ``hash``)."""
+    """TOML text of a gain-set document (``meta``, ``design``, ``entry`` list, ``hash``).
+
+    Parameters
+    ----------
+    doc : dict
+        The document, ``hash`` included.
+
+    Returns
+    -------
+    str
+        The file's text, with the header comment saying it is never edited.
+    """
     lines = [f"# Gain set {doc['meta']['name']!s}: written by `aeroctl design`; never edit it "
              "(the content hash",
              "# below covers every value): a change is a new file. See gains/README.md.", ""]
@@ -422,7 +562,20 @@ def _first_nonfinite(obj, where=""):
 
 
 def parse_gainset(text: str, source: str = "<text>") -> GainSet:
-    """Parse and validate gain-set text; raise :class:`UserError` saying what is wrong."""
+    """Parse and validate gain-set text; raise :class:`UserError` saying what is wrong.
+
+    Parameters
+    ----------
+    text : str
+        The file's text.
+    source : str
+        The file's name, for the errors and :attr:`GainSet.source`.
+
+    Returns
+    -------
+    GainSet
+        The validated set (the checks of :func:`load_gainset`).
+    """
     src = source
     try:
         doc = tomllib.loads(text)

@@ -86,6 +86,18 @@ def load_record(path: str | Path, use_truth: bool = False) -> Record:
 
     From a run file the encoder-derived measurements ``y_h_m``, ``y_alpha_rad`` are used (what
     the rig gives), or the simulator's true ``h_m``, ``alpha_rad`` with ``use_truth``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The run file or folder, or the CSV.
+    use_truth : bool
+        Take the simulator's true state instead of the measurements (run files only).
+
+    Returns
+    -------
+    Record
+        Time [s], plunge [m] and pitch [rad], and where they came from.
     """
     p = Path(path)
     if not p.exists():
@@ -162,7 +174,20 @@ def _envelope_mixed(t, a0, sigma, r):
 
 
 def fit_envelopes(t: np.ndarray, a: np.ndarray) -> dict[str, EnvelopeFit]:
-    """Least-squares fits of the exponential, linear and mixed envelopes (t from the first)."""
+    """Least-squares fits of the exponential, linear and mixed envelopes (t from the first).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Times of the half-cycle amplitudes [s].
+    a : numpy.ndarray
+        The amplitudes [m or rad].
+
+    Returns
+    -------
+    dict of str to EnvelopeFit
+        ``"exponential"`` (viscous), ``"linear"`` (Coulomb) and ``"mixed"`` (both) fits.
+    """
     t = np.asarray(t, float) - t[0]
     a = np.asarray(a, float)
     out = {}
@@ -192,7 +217,20 @@ def fit_envelopes(t: np.ndarray, a: np.ndarray) -> dict[str, EnvelopeFit]:
 
 
 def dominant_frequency_hz(t: np.ndarray, x: np.ndarray) -> float:
-    """Frequency of the largest spectral peak (Hann window, zero padding, parabolic peak)."""
+    """Frequency of the largest spectral peak (Hann window, zero padding, parabolic peak).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Time [s], evenly spaced.
+    x : numpy.ndarray
+        The signal.
+
+    Returns
+    -------
+    float
+        The peak's frequency [Hz], interpolated between bins.
+    """
     dt = float(np.median(np.diff(t)))
     y = (x - np.mean(x)) * np.hanning(len(x))
     nfft = 1 << int(math.ceil(math.log2(len(x) * 8)))
@@ -209,9 +247,24 @@ def dominant_frequency_hz(t: np.ndarray, x: np.ndarray) -> float:
 def half_cycle_amplitudes(t, x, res, min_amp_counts):
     """Alternating extrema of a free decay and the half-cycle amplitudes between them.
 
-    Returns (t_ext, x_ext, t_amp, amp): extrema above the threshold and the amplitudes
-    a_j = |x_{j+1} - x_j| / 2 at the midpoint times, cut at the first one below
-    ``min_amp_counts * res`` (after that the record is noise, quantisation or stuck).
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Time [s].
+    x : numpy.ndarray
+        One axis's displacement [m or rad].
+    res : float
+        Its encoder resolution [m or rad per count].
+    min_amp_counts : float
+        The amplitude sequence is cut at the first amplitude below this many counts (after that
+        the record is noise, quantisation or stuck).
+
+    Returns
+    -------
+    t_ext, x_ext : numpy.ndarray
+        Times and values of the extrema above the threshold.
+    t_amp, amp : numpy.ndarray
+        The amplitudes a_j = |x_{j+1} - x_j| / 2 and their midpoint times.
     """
     dt = float(np.median(np.diff(t)))
     # Only the part still moving: drop the tail once the signal stays within the threshold
@@ -283,7 +336,29 @@ class AxisResult:
 
 
 def identify_axis(axis: str, t, x, k: float, res: float, min_amp_counts: float = 10.0) -> AxisResult:
-    """Frequency, log-decrement damping and Coulomb friction of one free single-axis decay."""
+    """Frequency, log-decrement damping and Coulomb friction of one free single-axis decay.
+
+    Parameters
+    ----------
+    axis : str
+        ``"plunge"`` or ``"pitch"`` (named in the result and errors).
+    t : numpy.ndarray
+        Time [s] from the release.
+    x : numpy.ndarray
+        The axis's displacement [m or rad].
+    k : float
+        The axis's stiffness from the model file [N/m or N m/rad].
+    res : float
+        Its encoder resolution [m or rad].
+    min_amp_counts : float
+        Amplitudes below this many counts are not used.
+
+    Returns
+    -------
+    AxisResult
+        Frequency, log decrement and damping ratio, viscous coefficient, Coulomb friction, the
+        mixed fit and which model fits better; a :class:`UserError` with too few half cycles.
+    """
     te, xe, tm, amp = half_cycle_amplitudes(t, x, res, min_amp_counts)
     if len(amp) < MIN_HALF_CYCLES:
         raise UserError(f"{axis}: only {len(amp)} half cycles above {min_amp_counts:g} encoder "
@@ -319,7 +394,22 @@ def _structural_subsystem(rig: RigModel, c_h: float, c_alpha: float) -> np.ndarr
 
 
 def modal_parameters(rig: RigModel, c_h: float, c_alpha: float):
-    """(frequencies [Hz], damping ratios) of the two zero-wind modes, ascending frequency."""
+    """(frequencies [Hz], damping ratios) of the two zero-wind modes, ascending frequency.
+
+    Parameters
+    ----------
+    rig : RigModel
+        The rig model (mass, stiffness).
+    c_h, c_alpha : float
+        Plunge and pitch viscous damping [kg/s, kg m^2/s].
+
+    Returns
+    -------
+    freqs : numpy.ndarray
+        The two modal frequencies [Hz].
+    zetas : numpy.ndarray
+        Their damping ratios.
+    """
     lam = np.linalg.eigvals(_structural_subsystem(rig, c_h, c_alpha))
     lam = lam[lam.imag > 0]
     lam = lam[np.argsort(np.abs(lam))]
@@ -357,7 +447,25 @@ class CoupledResult:
 
 
 def identify_coupled(t, h, alpha, rig: RigModel, min_amp_counts: float = 10.0) -> CoupledResult:
-    """Two-mode fit of a free decay with both axes moving; modal ζ mapped to c_h, c_α."""
+    """Two-mode fit of a free decay with both axes moving; modal ζ mapped to c_h, c_α.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Time [s] from the release.
+    h, alpha : numpy.ndarray
+        Plunge [m] and pitch [rad].
+    rig : RigModel
+        The rig model (mass, stiffness, encoder resolutions).
+    min_amp_counts : float
+        The record is cut once its envelope stays below this many counts.
+
+    Returns
+    -------
+    CoupledResult
+        The modal frequencies and damping ratios, the damping coefficients that give them, and
+        the residuals of the exponential and linear fits.
+    """
     res = np.array([rig.plunge_m_per_count, rig.pitch_rad_per_count])
     Y = np.column_stack([h / res[0], alpha / res[1]])  # in counts: both channels comparable
     # Keep the part of the record that is still moving (envelope above the threshold).
@@ -482,6 +590,14 @@ def identify(rec: Record, rig: RigModel, damping_model: str = "auto",
         What to write: "auto" takes the better of the exponential and linear envelope fits.
     min_amp_counts : float
         Half-cycle amplitudes below this many encoder counts are not used.
+    start_s : float or None
+        The release time [s] (None: the sample of largest potential energy).
+
+    Returns
+    -------
+    Identification
+        Whether one axis or both moved, each axis's (or the coupled) result, and the model
+        file values they give (:meth:`Identification.estimates`).
     """
     if damping_model not in DAMPING_MODELS:
         raise UserError(f"damping model must be one of {', '.join(DAMPING_MODELS)}")
@@ -520,7 +636,22 @@ def identify(rec: Record, rig: RigModel, damping_model: str = "auto",
 
 
 def write_fragment(text: str, path: str | Path, force: bool = False) -> Path:
-    """Write ``text`` to ``path`` atomically (temporary file + rename); refuse to overwrite."""
+    """Write ``text`` to ``path`` atomically (temporary file + rename); refuse to overwrite.
+
+    Parameters
+    ----------
+    text : str
+        The model-file fragment.
+    path : str or Path
+        Where to write it (its folder must exist).
+    force : bool
+        Replace an existing file.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     p = Path(path)
     if p.exists() and not force:
         raise UserError(f"{p} exists (use --force to overwrite)")

@@ -85,6 +85,21 @@ def _c_float(v: float) -> str:
 
 
 def render_header(path: str | Path, policy: str | Path = POLICY_FILE) -> str:
+    """The text of ``rig_config.h``: the rig's parameters and the policy table as the
+    firmware's ``app_rig_t`` initialiser, with the rig-model hash.
+
+    Parameters
+    ----------
+    path : str or Path
+        The rig model file (:func:`read_rig`).
+    policy : str or Path
+        The policy table (default ``gains/policy.toml``).
+
+    Returns
+    -------
+    str
+        The header, naming the model file, its hash and the policy file in its first comment.
+    """
     name, vals, sha = read_rig(path)
     pol = read_policy(policy)
     hash_init = ", ".join(f"0x{b:02x}" for b in bytes.fromhex(sha))
@@ -109,6 +124,21 @@ def render_header(path: str | Path, policy: str | Path = POLICY_FILE) -> str:
 
 
 def render_text(path: str | Path, policy: str | Path = POLICY_FILE) -> str:
+    """The text of ``rig_config.txt``: the same parameters as ``key = value`` lines, for the host
+    runner (``--rig``).
+
+    Parameters
+    ----------
+    path : str or Path
+        The rig model file.
+    policy : str or Path
+        The policy table.
+
+    Returns
+    -------
+    str
+        The file's text: model name and hash, then every field, ``%.9g``.
+    """
     name, vals, sha = read_rig(path)
     pol = read_policy(policy)
     lines = [f"# aeroctl rig parameters from {Path(path).name} and {Path(policy).name}",
@@ -126,7 +156,22 @@ def _write(path: Path, text: str) -> None:
 
 def write_rig_files(model: str | Path, out_dir: str | Path,
                     policy: str | Path = POLICY_FILE) -> tuple[Path, Path]:
-    """Write rig_config.h and rig_config.txt into out_dir; returns their paths."""
+    """Write rig_config.h and rig_config.txt into out_dir.
+
+    Parameters
+    ----------
+    model : str or Path
+        The rig model file.
+    out_dir : str or Path
+        Folder for the two files (created; each file is replaced atomically).
+    policy : str or Path
+        The policy table.
+
+    Returns
+    -------
+    (Path, Path)
+        The header's and the text file's paths.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     h, t = out / "rig_config.h", out / "rig_config.txt"
@@ -136,6 +181,18 @@ def write_rig_files(model: str | Path, out_dir: str | Path,
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m aeroctl.rigcodegen MODEL.toml OUT_DIR [POLICY.toml]`` (the firmware build calls it).
+
+    Parameters
+    ----------
+    argv : list of str or None
+        ``MODEL.toml OUT_DIR [POLICY.toml]``, as on the command line (the default).
+
+    Returns
+    -------
+    int
+        Exit code: 0 written, 1 a bad model or policy file (one line on stderr), 2 usage.
+    """
     args = sys.argv[1:] if argv is None else argv
     if len(args) not in (2, 3):
         print("usage: python -m aeroctl.rigcodegen MODEL.toml OUT_DIR [POLICY.toml]", file=sys.stderr)

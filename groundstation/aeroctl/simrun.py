@@ -42,9 +42,23 @@ SCHEDULE_GAINS = GAIN_SETS_DIR / "schedule-servo-1-37.toml"   # the set the firm
 
 
 def write_runner_gains(gs: GainSet, path: str | Path) -> Path:
-    """The gain set for the runner, which reads the ordinary gain-set file: a copy of ``gs``'s
-    file in the run folder, byte for byte what was hashed (its SHA-256 is the set hash the
-    runner's firmware reports, as after an upload)."""
+    """The gain set for the runner, which reads the ordinary gain-set file.
+
+    A copy of ``gs``'s file in the run folder, byte for byte what was hashed (its SHA-256 is
+    the set hash the runner's firmware reports, as after an upload).
+
+    Parameters
+    ----------
+    gs : GainSet
+        The loaded set (its ``source`` file is copied).
+    path : str or Path
+        Where to write the copy.
+
+    Returns
+    -------
+    Path
+        ``path``; a :class:`UserError` when the file changed since it was loaded.
+    """
     try:
         data = Path(gs.source).read_text().encode()
     except OSError as exc:
@@ -190,12 +204,44 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 def runner_args(sc: Scenario, gains_bin: Path | None, out: Path, rig_txt: Path) -> list[str]:
-    """The runner's command line for a scenario."""
+    """The runner's command line for a scenario.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+    gains_bin : Path or None
+        The runner's copy of the gain set (:func:`write_runner_gains`); None open loop.
+    out : Path
+        The run folder.
+    rig_txt : Path
+        The firmware's rig parameters (``rig_config.txt`` of :mod:`aeroctl.rigcodegen`).
+
+    Returns
+    -------
+    list of str
+        The executable, ``--out`` and :func:`scenario_options`.
+    """
     return [str(RUNNERS[sc.numeric]), "--out", str(out)] + scenario_options(sc, gains_bin, rig_txt)
 
 
 def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path) -> list[str]:
-    """The runner options of a scenario, without the executable and --out (a --batch line)."""
+    """The runner options of a scenario, without the executable and --out (a --batch line).
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+    gains_bin : Path or None
+        The runner's copy of the gain set; None open loop.
+    rig_txt : Path
+        The firmware's rig parameters file.
+
+    Returns
+    -------
+    list of str
+        The options, numbers written by ``repr`` (exact).
+    """
     a = ["--model", sc.model, "--rig", str(rig_txt), "--duration", repr(sc.duration_s),
          "--tick-hz", repr(sc.tick_hz), "--substeps", str(sc.substeps), "--cam", sc.cam,
          "--friction", sc.friction, "--ic", f"{sc.ic_h_m!r},{sc.ic_alpha_rad!r}",
@@ -243,7 +289,18 @@ def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path) -> lis
 
 
 def ensure_runner(numeric: str = "float") -> Path:
-    """Build the runner with make if it is missing (a fresh clone), else return its path."""
+    """Build the runner with make if it is missing (a fresh clone), else return its path.
+
+    Parameters
+    ----------
+    numeric : str
+        ``"float"`` or ``"fixed"``.
+
+    Returns
+    -------
+    Path
+        The runner executable; a :class:`UserError` when it cannot be built.
+    """
     exe = RUNNERS[numeric]
     if not exe.exists():
         r = subprocess.run(["make", "-s", "-C", str(REPO_ROOT), "sim-runner"], capture_output=True, text=True)
@@ -282,7 +339,23 @@ def runner_columns(n_xhat: int, numeric: str = "float") -> list[tuple[str, str]]
 
 
 def run_scenario(sc: Scenario, out_dir: str | Path) -> tuple[Run, dict]:
-    """Run one scenario into ``out_dir`` (run.bin, gains.toml); return the run and its verdict."""
+    """Run one scenario into ``out_dir`` (run.bin, gains.toml); return the run and its verdict.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario (validated here).
+    out_dir : str or Path
+        The run folder (created).
+
+    Returns
+    -------
+    run : Run
+        The recorded run (:func:`aeroctl.runfile.read_run`).
+    result : dict
+        :func:`aeroctl.analysis.classify` of it, plus the scenario's name, the runner's exit
+        code and messages, the gain set flown and the run file's path.
+    """
     sc.validate()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

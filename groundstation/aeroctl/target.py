@@ -65,9 +65,22 @@ def _op(name: str) -> int:
 
 
 def key_record_address(elf: str | Path) -> int:
-    """Where the firmware ``elf`` looks for its key record: its ``_key_record`` symbol (the
-    board's linker script places it, flash sector 11 on the F405), so the address lives in one
-    place and every tool takes it from the image it writes or boots."""
+    """Where the firmware ``elf`` looks for its key record.
+
+    Its ``_key_record`` symbol (the board's linker script places it, flash sector 11 on the
+    F405), so the address lives in one place and every tool takes it from the image it writes
+    or boots.
+
+    Parameters
+    ----------
+    elf : str or Path
+        An aeroctl STM32 firmware image.
+
+    Returns
+    -------
+    int
+        The record's flash address; a :class:`UserError` when the image has no such symbol.
+    """
     try:
         r = subprocess.run(["arm-none-eabi-nm", str(elf)], capture_output=True, text=True)
     except FileNotFoundError:
@@ -80,14 +93,38 @@ def key_record_address(elf: str | Path) -> int:
 
 
 def key_record(key: bytes) -> bytes:
-    """The firmware's flash key record: magic, length, key, CRC-32C of the first 40 bytes."""
+    """The firmware's flash key record: magic, length, key, CRC-32C of the first 40 bytes.
+
+    Parameters
+    ----------
+    key : bytes
+        The 32-byte rig key.
+
+    Returns
+    -------
+    bytes
+        The 44-byte record.
+    """
     from .link import crc32c
     body = struct.pack("<II", KEY_RECORD_MAGIC, len(key)) + key
     return body + struct.pack("<I", crc32c(body))
 
 
 def write_key_record_file(key_file: str | Path, out: str | Path) -> Path:
-    """The key record of ``key_file`` as a raw image for flash sector 11 (``make flash-key``)."""
+    """The key record of ``key_file`` as a raw image for flash sector 11 (``make flash-key``).
+
+    Parameters
+    ----------
+    key_file : str or Path
+        The rig key file.
+    out : str or Path
+        The image to write (its folder is created).
+
+    Returns
+    -------
+    Path
+        ``out``.
+    """
     from .link import load_key
 
     rec = key_record(load_key(key_file))
@@ -100,6 +137,20 @@ def write_key_record_file(key_file: str | Path, out: str | Path) -> Path:
 
 
 def ensure_built(numeric: str) -> tuple[Path, Path]:
+    """Build the STM32 firmware and the plant server with make if either is missing.
+
+    Parameters
+    ----------
+    numeric : str
+        ``"float"`` or ``"fixed"``: which firmware image.
+
+    Returns
+    -------
+    elf : Path
+        The firmware image.
+    plant_server : Path
+        The plant server executable.
+    """
     elf = ELFS[numeric]
     if not (elf.exists() and PLANT_SERVER.exists()):
         r = subprocess.run(["make", "-s", "-C", str(REPO_ROOT), "firmware", "plant-server"],
@@ -169,10 +220,26 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
                       timeout_s: float | None = None) -> tuple[Run, dict]:
     """Run ``sc`` on the emulated STM32F4 into ``out_dir`` (run.bin, plant.csv, downlink.bin).
 
-    ``forged``: ``[(t_s, op_name), ...]`` commands signed with a wrong key, injected at those
-    times after the release; the firmware must refuse them (counted as auth failures). Returns
-    the run and a result dict: :func:`classify`'s keys, the keys ``run_scenario`` adds, and
-    ``target`` details (exit codes, counters, acks, host seconds)."""
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario (no fault injection: the plant server has none).
+    out_dir : str or Path
+        The run folder (created).
+    forged : list of (float, str) or None
+        ``[(t_s, op_name), ...]`` commands signed with a wrong key, injected at those times
+        after the release; the firmware must refuse them (counted as auth failures).
+    timeout_s : float or None
+        Host seconds the emulation may take (default 30 s plus 20 ms per tick).
+
+    Returns
+    -------
+    run : Run
+        The run file, with the host runner's columns (:func:`aeroctl.simrun.runner_columns`).
+    result : dict
+        :func:`classify`'s keys, the keys ``run_scenario`` adds, and ``target`` details (exit
+        codes, counters, acks, host seconds).
+    """
     sc.validate()
     _refuse_unsupported(sc)
     out = Path(out_dir)

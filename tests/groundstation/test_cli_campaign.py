@@ -7,6 +7,8 @@ import json
 import subprocess
 import sys
 
+import re
+
 import pytest
 
 from aeroctl.campaign import parse_range, perturbed_model, run_campaign, sweep_scenarios
@@ -67,6 +69,9 @@ def test_montecarlo_spreads_the_model_keys_it_is_given(tmp_path):
     (["montecarlo", "--spread", "no_such_key=10%"], "no numeric line 'no_such_key = ...'"),
     (["montecarlo", "--spread", "pitch_stiffness_nm_per_rad=150%"], "spread must be in [0, 100)"),
     (["montecarlo", "--speed", "20:10"], "--speed: want 0 <= A <= B <= 60"),
+    (["montecarlo", "--speed", "10:20:30"], "--speed: want 0 <= A <= B <= 60"),
+    (["montecarlo", "--amplitude", "a:b"], "--amplitude: want A:B (or one value)"),
+    (["montecarlo", "--noise", "nan"], "--noise: want 0 <= A <= B <= 1000"),
 ])
 def test_campaign_bad_input_is_one_line_and_exit_2(cli, tmp_path, args, message):
     r = cli(*args, "--out", str(tmp_path), "--no-progress")
@@ -98,3 +103,13 @@ def test_the_same_campaign_on_a_local_dask_cluster_gives_the_same_results():
     assert [r["scenario"] for r in dask] == [sc.name for sc in scs]
     # and the campaign is the batch: one scenario's figures equal its own batch call
     assert run_batch([scs[3]])[0]["max_abs_alpha_deg"] == local[3]["max_abs_alpha_deg"]
+
+
+def test_campaign_noise_is_two_counts_in_range():
+    from aeroctl.verbs.campaign import _noise
+
+    assert _noise("1,0.5") == (1.0, 0.5)
+    for bad, message in (("1", "two numbers in [0, 100]"), ("1,200", "two numbers in [0, 100]"),
+                         ("1,nan", "two numbers in [0, 100]"), ("1;1", "want NH,NA counts")):
+        with pytest.raises(UserError, match=re.escape(message)):
+            _noise(bad)

@@ -18,12 +18,12 @@ def main(argv: list[str] | None = None) -> int:
     Parameters
     ----------
     argv : list of str or None
-        The arguments (default ``sys.argv[1:]``).
+        The verb and its options (default: the command line).
 
     Returns
     -------
     int
-        The process exit code.
+        The verb's exit code.
     """
     return cli.main(argv, VERBS, "aeroctl ground-station operations")
 

@@ -25,68 +25,33 @@ def _name(table: dict[int, str], code: int, what: str) -> str:
     return table.get(code, f"unknown {what} {code}")
 
 
-def state_name(code: int) -> str:
-    """The safety state's name (``status_t.STATE_*``, e.g. ``"armed"``).
+def _namer(type_name: str, prefix: str, what: str, field: str, example: str):
+    """One of the code -> name functions below: the ``prefix*`` constants of ``type_name``."""
+    def name(code: int) -> str:
+        return _name(consts(type_name, prefix), code, what)
+
+    name.__doc__ = f"""The {what}'s name (``{type_name}.{prefix}*``, e.g. ``"{example}"``).
 
     Parameters
     ----------
     code : int
-        ``safety_state`` as the firmware reports it.
+        ``{field}`` as the firmware reports it.
 
     Returns
     -------
     str
-        Its name, or ``"unknown state N"``.
+        Its name, or ``"unknown {what} N"``.
     """
-    return _name(consts("status_t", "STATE_"), code, "state")
+    return name
 
 
-def trip_name(code: int) -> str:
-    """The trip reason's name (``status_t.TRIP_*``, e.g. ``"stall"``).
-
-    Parameters
-    ----------
-    code : int
-        ``trip_reason`` as the firmware reports it.
-
-    Returns
-    -------
-    str
-        Its name, or ``"unknown trip reason N"``.
-    """
-    return _name(consts("status_t", "TRIP_"), code, "trip reason")
-
-
-def release_name(code: int) -> str:
-    """The arm-on-release state's name (``status_t.RELEASE_*``, e.g. ``"waiting"``).
-
-    Parameters
-    ----------
-    code : int
-        ``arm_on_release`` as the firmware reports it.
-
-    Returns
-    -------
-    str
-        Its name, or ``"unknown arm-on-release state N"``.
-    """
-    return _name(consts("status_t", "RELEASE_"), code, "arm-on-release state")
-
-
-def refusal_name(code: int) -> str:
-    """The refusal's name (``ack_t.REFUSE_*``, e.g. ``"limit_exceeded"``).
-
-    Parameters
-    ----------
-    code : int
-        ``ack_t.refusal``.
-
-    Returns
-    -------
-    str
-        Its name, or ``"unknown refusal N"``.
-    """
-    return _name(consts("ack_t", "REFUSE_"), code, "refusal")
+state_name = _namer("status_t", "STATE_", "state", "status_t.safety_state", "armed")
+trip_name = _namer("status_t", "TRIP_", "trip reason", "status_t.trip_reason", "stall")
+release_name = _namer("status_t", "RELEASE_", "arm-on-release state", "status_t.arm_on_release", "waiting")
+refusal_name = _namer("ack_t", "REFUSE_", "refusal", "ack_t.refusal", "limit_exceeded")
+for _f, _n in ((state_name, "state_name"), (trip_name, "trip_name"), (release_name, "release_name"),
+               (refusal_name, "refusal_name")):
+    _f.__name__ = _f.__qualname__ = _n
 
 
 def error_bit_names(bits: int) -> tuple[list[str], list[str]]:

@@ -53,9 +53,9 @@ def check_rig(client: Client, gs: GainSet, status=None) -> None:
     Parameters
     ----------
     client : Client
-        The link to the firmware.
+        The link (a status is asked for on it when none is given).
     gs : GainSet
-        The set to upload.
+        The set whose ``model_sha256`` is compared.
     status : status_t or None
         A status already received (None: ask the firmware for one).
     """

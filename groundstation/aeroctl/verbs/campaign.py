@@ -2,20 +2,16 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
-from ..cliutil import add_model_arg, finite_float, number_type, output_dir, parse_numbers, print_json
+from ..cliutil import add_model_arg, finite_float, number_type, output_dir, parse_pair, print_json
 from ..errors import UserError
 from ..paths import BUILD_DIR, REPO_ROOT
 from .margin import add_ident_args
 
 
 def _noise(text: str) -> tuple[float, float]:
-    v = parse_numbers(text, "--noise", ",", "NH,NA counts")
-    if len(v) != 2 or not all(math.isfinite(x) and 0 <= x <= 100 for x in v):
-        raise UserError(f"--noise: want two counts in [0, 100], got {text!r}")
-    return v
+    return parse_pair(text, "--noise", ",", "NH,NA counts", 0.0, 100.0)
 
 
 def register(sub) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..cliutil import add_json_arg, finite_float, output_dir, print_json
+from ..cliutil import add_json_arg, add_sweep_range_args, output_dir, print_json
 from ..errors import UserError
 from ..paths import BUILD_DIR, REPO_ROOT
 
@@ -24,10 +24,7 @@ def register(sub) -> None:
     p.add_argument("--gains", required=True, metavar="FILE", help="gain-set file")
     p.add_argument("--model", metavar="FILE",
                    help="plant model (default: the gain set's own model file)")
-    p.add_argument("--umin", type=finite_float, default=0.5, metavar="U",
-                   help="lowest sweep airspeed [m/s] (default 0.5)")
-    p.add_argument("--umax", type=finite_float, default=50.0, metavar="U",
-                   help="highest sweep airspeed [m/s] (default 50)")
+    add_sweep_range_args(p, 50.0)
     p.add_argument("--points", type=int, default=157, metavar="N",
                    help="grid points (default 157); interval ends are refined by bracketing")
     p.add_argument("--no-held", action="store_true",

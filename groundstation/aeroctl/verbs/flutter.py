@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from ..cliutil import add_json_arg, add_model_arg, finite_float, output_dir, print_json
+from ..cliutil import add_json_arg, add_model_arg, add_sweep_range_args, finite_float, output_dir, print_json
 from ..paths import BUILD_DIR
 
 
@@ -16,10 +16,7 @@ def register(sub) -> None:
         "the zero-wind coupled frequencies and the branch that goes unstable, and write a "
         "root-locus PNG.")
     add_model_arg(p)
-    p.add_argument("--umin", type=finite_float, default=0.5, metavar="U",
-                   help="lowest airspeed of the sweep [m/s] (default 0.5)")
-    p.add_argument("--umax", type=finite_float, default=40.0, metavar="U",
-                   help="highest airspeed of the sweep [m/s] (default 40)")
+    add_sweep_range_args(p, 40.0)
     p.add_argument("--step", type=finite_float, default=0.1, metavar="DU",
                    help="grid step [m/s] (default 0.1); the flutter speed is refined by root finding")
     p.add_argument("--states", type=int, choices=(12, 8), default=12,

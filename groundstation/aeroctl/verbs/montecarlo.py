@@ -5,20 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..campaign import montecarlo_scenarios, parse_spread, run_campaign
-from ..cliutil import number_type, parse_numbers
+from ..cliutil import number_type, parse_pair
 from ..errors import UserError
 from ._campaign_args import Timer, add_common, base_scenario, report
 
 DEFAULT_SPREADS = ("pitch_inertia_kg_m2=10%", "pitch_stiffness_nm_per_rad=10%",
                    "plunge_damping_kg_per_s=10%", "pitch_damping_kg_m2_per_s=10%")
-
-
-def _pair(text: str, what: str, lo: float, hi: float) -> tuple[float, float]:
-    v = parse_numbers(text, what, ":", "A:B (or one value)")
-    v = v * 2 if len(v) == 1 else v
-    if len(v) != 2 or not (lo <= v[0] <= v[1] <= hi):
-        raise UserError(f"{what}: want {lo:g} <= A <= B <= {hi:g}, got {text!r}")
-    return v
 
 
 def register(sub) -> None:
@@ -43,9 +35,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    speed = _pair(args.speed, "--speed", 0.0, 60.0)
-    amp = _pair(args.amplitude, "--amplitude", -0.04, 0.04)
-    noise = _pair(args.noise, "--noise", 0.0, 1000.0)
+    speed, amp, noise = (parse_pair(text, what, ":", "A:B (or one value)", lo, hi, ordered=True)
+                         for text, what, lo, hi in ((args.speed, "--speed", 0.0, 60.0),
+                                                    (args.amplitude, "--amplitude", -0.04, 0.04),
+                                                    (args.noise, "--noise", 0.0, 1000.0)))
     texts = args.spread if args.spread is not None else list(DEFAULT_SPREADS)
     spreads = [] if texts == ["none"] else [parse_spread(t) for t in texts]
     base = base_scenario(args)
