@@ -358,11 +358,15 @@ def bench_tick_cost():
             sm = tc.summarize(tc.measure(elf, PLUGIN))
             d.setdefault("instructions_per_tick", {})[build] = sm
             d.setdefault("ratio_over_floor", {})[build] = sm["armed_median"] / floor
+            if build == "float":  # the whole tick as main.c runs it: link in and out, telemetry, ISRs
+                run = tc.measure(elf, PLUGIN, symbol=tc.TICK_SYMBOL)
+                w = tc.summarize(run)
+                u0, u1 = run["upload"]
+                w["gain_upload_max"] = max(run["counts"][u0:u1])
+                d["worst_with_telemetry_and_link"] = w
         d["status"] = "measured in this run (QEMU netduinoplus2, insn_window plugin)"
     except Exception as exc:  # report, do not hide: the bench still prints the rest
         d["status"] = f"not measured: {type(exc).__name__}: {exc}"
-    d["worst_with_telemetry_and_link"] = ("not measured: the tick-cost window is app_step; the "
-                                          "telemetry frame encode and the link layer run outside it")
     return d
 
 
@@ -525,7 +529,9 @@ def table(res):
         v = ipt_arm.get(build, {}).get("armed_median")
         rows.append((f"3 ARM armed tick, {build} (median)", f"{v}" if v else "-", f"<= {target}",
                      _met(v, target, False) if v else t["status"][:40]))
-    rows.append(("3 ARM worst tick + telemetry + link", "-", "<= 3000", "not measured"))
+    w = t.get("worst_with_telemetry_and_link", {}).get("armed_max")
+    rows.append(("3 ARM worst tick + telemetry + link", f"{w}" if w else "-", "<= 3000",
+                 _met(w, 3000, False) if w else t["status"][:40]))
     ln = res["link"]
     rows += [
         ("4 telemetry frame wire / payload B", f"{ln['telemetry_wire_bytes']} / {ln['telemetry_payload_bytes']}", "", ""),

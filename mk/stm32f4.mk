@@ -42,8 +42,9 @@ F4_FW_SRC = $(F4_BOARD_SRC) $(F4_DIR)/main.c firmware/board/board_storage.c firm
 f4_fw_obj = $(patsubst %.c,$(1)/obj/%.o,$(F4_FW_SRC) $(call F4_CORE_SRC,$(CORE_FLOAT)))
 f4_fx_obj = $(patsubst %.c,$(1)/obj/%.o,$(F4_FW_SRC) $(call F4_CORE_SRC,$(CORE_FIXED)))
 f4_st_obj = $(patsubst %.c,$(1)/obj/%.o,$(F4_BOARD_SRC) $(F4_DIR)/main_selftest.c)
-# Tick-cost measurement images (mk/qemu.mk runs them): board + core + main_tickcost.c.
-F4_TC_SRC = $(F4_BOARD_SRC) $(F4_DIR)/main_tickcost.c firmware/core/link.c $(PROTO_SRCS)
+# Tick-cost measurement images (mk/qemu.mk runs them): the product image's objects (board,
+# tick loop, link, replay store, codec, core) with main_tickcost.c in place of main.c.
+F4_TC_SRC = $(filter-out $(F4_DIR)/main.c,$(F4_FW_SRC)) $(F4_DIR)/main_tickcost.c
 f4_tc_obj = $(patsubst %.c,$(1)/obj/%.o,$(F4_TC_SRC) $(call F4_CORE_SRC,$(CORE_FLOAT)))
 f4_tcx_obj = $(patsubst %.c,$(1)/obj/%.o,$(F4_TC_SRC) $(call F4_CORE_SRC,$(CORE_FIXED)))
 # The QEMU board's product objects (mk/qemu.mk reads their stack usage).

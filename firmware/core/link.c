@@ -256,7 +256,9 @@ static int entry_from_wire(gains_entry_t *e, const aeroctl_msgs_gain_entry_t *m)
 
 /* Nothing heavy in an armed tick: the digest check and the validation of one entry cost
  * ~0.7 M instructions on the M4F (several ms, several ticks' budget), so an entry that arrives
- * while the rig is not disarmed is refused before either runs (ack NACK_BAD_STATE). */
+ * while the rig is not disarmed is refused before either runs (ack NACK_BAD_STATE). The link
+ * does not even authenticate it (its HMAC over the ~1.6 KB frame is ~0.2 M instructions): the
+ * receiver cuts the frame after its head (link_rx, entries_cut) and on_gain_entry_head answers. */
 static void on_gain_entry(link_state_t *s, const app_state_t *app, const aeroctl_msgs_gain_entry_t *m)
 {
     uint32_t seq = (uint32_t)m->seq;
@@ -284,6 +286,40 @@ static void on_gain_entry(link_state_t *s, const app_state_t *app, const aeroctl
     s->upload_queued = true;
 }
 
+/* Gain entries are cut unverified while the rig is not disarmed, and after an ARM queued this
+ * tick (it takes effect in this tick's app_step). */
+static bool entries_cut(const link_state_t *s, const app_state_t *app)
+{
+    if (app == NULL || app->safety.mode != SAFETY_DISARMED) return true;
+    for (uint16_t i = 0; i < s->n_cmds; i++)
+        if (s->cmds[i].kind == APP_CMD_ARM || s->cmds[i].kind == APP_CMD_ARM_ON_RELEASE) return true;
+    return false;
+}
+
+static uint32_t load_be32(const uint8_t *b)
+{
+    return ((uint32_t)b[0] << 24) | ((uint32_t)b[1] << 16) | ((uint32_t)b[2] << 8) | (uint32_t)b[3];
+}
+
+/* A gain-entry frame cut after its head (LINK_ENTRY_HEAD decoded bytes: id, LCM fingerprint,
+ * utime, seq), neither CRC-checked nor authenticated. A head of the right type is answered
+ * NACK_BAD_STATE with its seq, which is the true answer to any entry while not disarmed
+ * whoever sent it; nothing else changes: the ack is not remembered for retries (its seq is
+ * unauthenticated) and no replay counter moves. Anything else is dropped and counted. */
+static void on_gain_entry_head(link_state_t *s, const uint8_t *head, size_t len)
+{
+    uint64_t fp = 0;
+    for (unsigned i = 0; i < 8u && len >= LINK_ENTRY_HEAD; i++) fp = (fp << 8) | head[1u + i];
+    if (len < LINK_ENTRY_HEAD || fp != proto_channel_fingerprint(PROTO_CH_GAIN_ENTRY)) {
+        s->counters.entries_cut_dropped++;
+        return;
+    }
+    link_req_t *r = req_add(s, load_be32(head + 17), PROTO_CH_GAIN_ENTRY, 0);
+    r->unverified = 1;
+    link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
+    s->counters.entries_cut_refused++;
+}
+
 size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, const uint8_t *bytes, size_t n)
 {
     size_t take = n < link_rx_space(s) ? n : link_rx_space(s);
@@ -293,8 +329,14 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
     while (pos < s->inbox_len && !rx_full(s)) {
         size_t used = 0;
         proto_msg_t *m = &s->scratch;
+        s->rx.skip_id = entries_cut(s, app) ? proto_channel_table[PROTO_CH_GAIN_ENTRY].id : 0u;
+        s->rx.skip_head = LINK_ENTRY_HEAD;
         int got = proto_rx_step(&s->rx, &p->proto, s->inbox + pos, s->inbox_len - pos, &used, m);
         pos += used;
+        if (got == PROTO_RX_CUT) {
+            on_gain_entry_head(s, s->rx.buf, s->rx.len);
+            continue;
+        }
         if (got != 1) break;
         switch (m->channel) {
         case PROTO_CH_COMMAND:
@@ -470,7 +512,7 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
         a->safety_state = state_code(app->safety.mode);
         a->error_bits = (int32_t)s->last_error_bits;
         /* remembered even if the outbox drops it: a lost ack is what a retry is for */
-        if (slot >= 0 && !(r->channel_id == proto_channel_table[PROTO_CH_COMMAND].id &&
+        if (slot >= 0 && !r->unverified && !(r->channel_id == proto_channel_table[PROTO_CH_COMMAND].id &&
                            r->op == AEROCTL_MSGS_COMMAND_T_OP_STATUS)) {
             s->last[slot].valid = true;
             s->last[slot].ack = *a;

@@ -35,7 +35,10 @@
  *   OP_SAVE_GAINS; OP_COMMIT_GAINS -> APP_CMD_COMMIT_GAINS; OP_STATUS: a status_t now (acked
  *   by the link); OP_TEST_END: acked, then link_test_end() reports entry_index as the exit
  *   code; OP_SELECT_ENTRY: NACK_UNKNOWN_OP (the schedule entry follows the airspeed only).
- *   gain_entry_t: wire digest checked (NACK_DIGEST_MISMATCH), sizes/formats checked
+ *   gain_entry_t while not disarmed (or after an ARM queued in the same tick): cut after its
+ *   head, before CRC, HMAC or decoding, and answered NACK_BAD_STATE with the head's seq (a
+ *   head that is not a gain_entry_t is dropped; entries_cut_*); the ack is not remembered.
+ *   gain_entry_t while disarmed: wire digest checked (NACK_DIGEST_MISMATCH), sizes/formats checked
  *   (NACK_INVALID_GAINS), copied into a gains_entry_t, gains_entry_finalize(), then
  *   APP_CMD_UPLOAD_ENTRY; staging completes with a separate OP_COMMIT_GAINS.
  *   gs_heartbeat_t -> APP_CMD_HEARTBEAT (not acked). Every command_t / gain_entry_t gets
@@ -72,6 +75,9 @@
 #define LINK_STATUS_SHIFT 0
 #define LINK_COND_SHIFT 16
 #define LINK_BIT_TX_DROPPED (1u << 30)
+/* Decoded bytes of a gain-entry frame the link reads when it refuses the entry unverified
+ * (not disarmed): channel id, LCM fingerprint, utime, seq (gain_entry_t.lcm field order). */
+#define LINK_ENTRY_HEAD (1u + 8u + 8u + 4u)
 #define LINK_PRBS_SEED 0xACE1u /* EXCITE_PRBS: the LFSR seed (fixed: the input is repeatable) */
 
 typedef struct {
@@ -93,6 +99,8 @@ typedef struct {
     uint32_t refused_by_link;             /* requests nacked before the app (hash, digest, op) */
     uint32_t hil_ignored;                 /* hil_sensor_t frames on a board without HIL input */
     uint32_t retries_answered;            /* retried requests answered with the remembered ack */
+    uint32_t entries_cut_refused;         /* gain entries cut unverified while not disarmed, NACKed */
+    uint32_t entries_cut_dropped;         /* cut frames of the gain-entry channel with no valid head */
 } link_counters_t;
 
 /* Request channels whose last executed request is remembered (retries). */
@@ -113,6 +121,7 @@ typedef struct {
     int8_t result;            /* link answers: ack_t result */
     uint8_t acked;            /* 0 for heartbeats (never answered) */
     uint8_t retry;            /* 1: a retry of the last request: re-send its remembered ack */
+    uint8_t unverified;       /* 1: answered from an unauthenticated head: never remembered */
 } link_req_t;
 
 typedef struct {

@@ -159,7 +159,25 @@ int proto_rx_step(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *
                   size_t *consumed, proto_msg_t *out)
 {
     for (size_t i = 0; i < n; ++i) {
+        if (st->discarding) {
+            /* nothing to decode up to the delimiter, which ends the discard */
+            const uint8_t *z = memchr(in + i, 0, n - i);
+            if (z == NULL) break;
+            i = (size_t)(z - in);
+        }
         int len = proto_deframe_byte(st, in[i]);
+        if (st->skip_id != 0u && st->len > 0u && st->buf[0] == st->skip_id) {
+            if (len > 0) { /* the frame ended before its head was complete */
+                *consumed = i + 1;
+                return PROTO_RX_CUT;
+            }
+            if (st->in_frame && !st->discarding && st->len >= st->skip_head) {
+                st->discarding = 1;
+                *consumed = i + 1;
+                return PROTO_RX_CUT;
+            }
+            continue;
+        }
         if (len > 0 &&
             proto_dispatch(p, &st->replay, &st->counters, st->buf, (size_t)len, out) == 0) {
             *consumed = i + 1;

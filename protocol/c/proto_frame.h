@@ -61,6 +61,8 @@ typedef struct {
     uint8_t block_code;           /* code byte of the current block, 0 = none yet */
     uint8_t in_frame;             /* a byte other than a delimiter since the last one */
     uint8_t discarding;           /* after an error: drop bytes up to the next delimiter */
+    uint8_t skip_id;              /* frames of this channel id are cut short unverified (0: none) */
+    uint16_t skip_head;           /* decoded bytes kept of such a frame, id included (1..PROTO_FRAME_MAX) */
     proto_replay_state_t replay;
     proto_counters_t counters;
 } proto_rx_state_t;
@@ -83,7 +85,16 @@ int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay,
 
 /* Consume bytes in[0..n) until one message is accepted. Returns 1 with *out filled and
  * *consumed = bytes used (call again with the rest), or 0 when all n bytes are used and no
- * message completed. This is what the app calls each tick with the received bytes. */
+ * message completed. This is what the app calls each tick with the received bytes.
+ *
+ * Early cut (st->skip_id != 0): a frame whose channel id is skip_id is neither checked (CRC)
+ * nor authenticated nor decoded. Once its first skip_head decoded bytes are in (or the frame
+ * ends before that), proto_rx_step returns PROTO_RX_CUT with *consumed set; st->buf[0..
+ * st->len) then holds those unverified bytes (until the next call), and the rest of the frame
+ * up to its delimiter is dropped as it arrives. Bytes dropped after an error or a cut are
+ * skipped with memchr, not decoded one by one. Nothing of the receiver's state but the
+ * deframer position changes (no counter, no replay state). */
+#define PROTO_RX_CUT 2
 int proto_rx_step(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
                   size_t *consumed, proto_msg_t *out);
 

@@ -248,6 +248,88 @@ static void test_deframer_counts_cobs_runt_oversize_and_resyncs(void **state)
     assert_int_equal(st.counters.frames_ok, 1);
 }
 
+/* Early cut: a frame of skip_id is handed out after skip_head decoded bytes, unverified (a
+ * wrong-key tag and a broken CRC make no difference), its rest is dropped, no counter or
+ * replay state moves, and the next frame is decoded as usual; bytes fed in any chunking. */
+static void test_cut_frame_is_handed_out_after_its_head_unverified(void **state)
+{
+    (void)state;
+    proto_params_t fw = params_with_key(PROTO_DIR_UP);
+    proto_params_t forger = fw;
+    forger.key[0] ^= 1u;
+    static uint8_t wire[3 * PROTO_WIRE_MAX];
+    proto_msg_t e, c = sample_msg(PROTO_CH_COMMAND), got;
+    memset(&e, 0, sizeof e);
+    e.channel = PROTO_CH_GAIN_ENTRY;
+    e.u.gain_entry.seq = 0x01020304;
+    int n1 = proto_encode_frame(&forger, &e, 500, wire, PROTO_WIRE_MAX);
+    assert_true(n1 > 100);
+    wire[n1 - 3] ^= 0x40u; /* and a broken CRC (a COBS-safe change: no byte becomes 0) */
+    assert_int_not_equal(wire[n1 - 3], 0);
+    int n2 = proto_encode_frame(&fw, &c, 501, wire + n1, PROTO_WIRE_MAX);
+    assert_true(n2 > 0);
+    const size_t total = (size_t)(n1 + n2);
+    const uint8_t entry_id = proto_channel_table[PROTO_CH_GAIN_ENTRY].id;
+    static const size_t chunks[] = {1, 7, 200, 3 * PROTO_WIRE_MAX};
+    for (size_t k = 0; k < sizeof chunks / sizeof chunks[0]; ++k) {
+        static proto_rx_state_t st;
+        proto_rx_init(&st);
+        st.skip_id = entry_id;
+        st.skip_head = 21;
+        int cuts = 0, msgs = 0;
+        size_t pos = 0;
+        while (pos < total) {
+            size_t take = total - pos < chunks[k] ? total - pos : chunks[k];
+            size_t off = 0;
+            while (off < take) {
+                size_t used = 0;
+                int rc = proto_rx_step(&st, &fw, wire + pos + off, take - off, &used, &got);
+                off += used;
+                if (rc == PROTO_RX_CUT) {
+                    cuts++;
+                    assert_int_equal(st.len, 21);
+                    assert_int_equal(st.buf[0], entry_id);
+                    /* seq: big-endian after the fingerprint and utime */
+                    assert_memory_equal(st.buf + 17, "\x01\x02\x03\x04", 4);
+                } else if (rc == 1) {
+                    msgs++;
+                    assert_int_equal(got.channel, PROTO_CH_COMMAND);
+                } else {
+                    assert_int_equal(rc, 0);
+                    assert_int_equal(off, take); /* 0: every byte used */
+                }
+            }
+            pos += take;
+        }
+        assert_int_equal(cuts, 1);
+        assert_int_equal(msgs, 1);
+        for (int kind = 0; kind < PROTO_ERR_COUNT; ++kind) assert_int_equal(st.counters.err[kind], 0);
+        assert_int_equal(st.counters.frames_ok, 1);
+        assert_int_equal(st.replay.last_counter, 501); /* the command's, not the cut frame's 500 */
+    }
+    /* a frame of skip_id shorter than its head is handed out at its delimiter, once */
+    static proto_rx_state_t st;
+    proto_rx_init(&st);
+    st.skip_id = entry_id;
+    st.skip_head = 21;
+    const uint8_t runt[] = {0x05, entry_id, 1, 2, 3, 0x00, 0x00};
+    size_t used = 0;
+    assert_int_equal(proto_rx_step(&st, &fw, runt, sizeof runt, &used, &got), PROTO_RX_CUT);
+    assert_int_equal(used, 6);
+    assert_int_equal(st.len, 4);
+    assert_int_equal(proto_rx_step(&st, &fw, runt + used, sizeof runt - used, &used, &got), 0);
+    /* without skip_id the same stream is verified: the forged entry is an error */
+    proto_rx_init(&st);
+    size_t off = 0;
+    int delivered = 0;
+    while (off < total) {
+        delivered += proto_rx_step(&st, &fw, wire + off, total - off, &used, &got);
+        off += used;
+    }
+    assert_int_equal(delivered, 1);
+    assert_int_equal(st.counters.err[PROTO_ERR_CRC], 1);
+}
+
 static void test_encoder_never_writes_past_cap(void **state)
 {
     (void)state;
@@ -298,6 +380,7 @@ int main(void)
         cmocka_unit_test(test_forged_replayed_and_wrong_key_commands_are_refused),
         cmocka_unit_test(test_forged_tag_with_valid_crc_is_auth_error),
         cmocka_unit_test(test_deframer_counts_cobs_runt_oversize_and_resyncs),
+        cmocka_unit_test(test_cut_frame_is_handed_out_after_its_head_unverified),
         cmocka_unit_test(test_encoder_never_writes_past_cap),
         cmocka_unit_test(test_gain_digest_detects_any_matrix_change),
         cmocka_unit_test(test_err_names_cover_every_kind),

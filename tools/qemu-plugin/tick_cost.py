@@ -11,8 +11,9 @@ shaping, safety, telemetry assembly, and any interrupt taken meanwhile). A secon
 each whole tickcost_tick call the same way: the tick as main.c runs it, with the link layer's
 decoding and HMAC checks of the tick's signed frames, acks, status and telemetry framing, the
 USART ring and its interrupts, and the gain entries the image sends while armed (refused by
-the link without validation). The image prints "tickcost armed window=A..B" when its loop stayed
-armed from call A to call B and no gain entry reached the core.
+the link before authentication), its bytes delivered at the link's line rate. The image prints
+"tickcost armed window=A..B upload=C..D" when its loop stayed armed from call A to call B, the
+link refused every gain entry and none reached the core; calls C..D carried the entries' bytes.
 """
 
 import argparse
@@ -27,7 +28,6 @@ from pathlib import Path
 QEMU_TIMEOUT_S = 60
 SYMBOL = "app_step"
 TICK_SYMBOL = "tickcost_tick"
-GAIN_CALLS = (500, 503)  # main_tickcost.c GAIN_TICK .. + N_GAIN_TICKS: gain entries while armed
 CORE_HZ = 168e6
 
 
@@ -93,7 +93,7 @@ def measure(elf, plugin, timeout_s=QEMU_TIMEOUT_S, symbol=SYMBOL):
         lines = out.read_text().splitlines() if out.exists() else []
     if p.returncode == 124:
         raise TickCostError(f"{elf.name}: QEMU timed out after {timeout_s} s")
-    m = re.search(r"tickcost (armed|NOT-ARMED) window=(\d+)\.\.(\d+)", text)
+    m = re.search(r"tickcost (armed|NOT-ARMED) window=(\d+)\.\.(\d+) upload=(\d+)\.\.(\d+)", text)
     if p.returncode != 0 or not m or m.group(1) != "armed":
         raise TickCostError(f"{elf.name}: exit {p.returncode}, link said {text.strip()!r}, "
                             f"qemu said {p.stderr.strip()!r}")
@@ -101,7 +101,7 @@ def measure(elf, plugin, timeout_s=QEMU_TIMEOUT_S, symbol=SYMBOL):
     a, b = int(m.group(2)), int(m.group(3))
     if len(counts) < b:
         raise TickCostError(f"{elf.name}: {len(counts)} {symbol} calls counted, need {b}")
-    return {"counts": counts, "window": (a, b), "armed": True}
+    return {"counts": counts, "window": (a, b), "upload": (int(m.group(4)), int(m.group(5))), "armed": True}
 
 
 def summarize(run):
@@ -218,7 +218,9 @@ def main(argv=None):
             s["elf"] = elf
             tick_run = measure(elf, args.plugin, symbol=TICK_SYMBOL)
             t = summarize(tick_run)
-            t["gain_upload_max"] = max(tick_run["counts"][GAIN_CALLS[0]:GAIN_CALLS[1]])
+            u0, u1 = tick_run["upload"]
+            t["gain_upload_calls"] = [u0, u1]
+            t["gain_upload_max"] = max(tick_run["counts"][u0:u1])
             s["tick_with_link"] = t
             result["builds"][name] = s
             print(f"{name:6s} {Path(elf).name}: armed app_step mean {s['armed_mean']} insns "
@@ -227,8 +229,8 @@ def main(argv=None):
                   f"{s['window_calls'][1]}")
             print(f"{name:6s} whole armed tick with link traffic: mean {t['armed_mean']}, median "
                   f"{t['armed_median']}, worst {t['armed_max']} insns (~{t['armed_max'] / CORE_HZ * 1e6:.0f} us "
-                  f"at 168 MHz, 1 insn/cycle, of the 1000 us tick); a gain upload attempt "
-                  f"(refused while armed): {t['gain_upload_max']} insns")
+                  f"at 168 MHz, 1 insn/cycle, of the 1000 us tick); worst tick of a gain upload attempt "
+                  f"(refused while armed, calls {u0}..{u1}): {t['gain_upload_max']} insns")
         for elf in args.size:
             sz = image_size(elf)
             result["size"][Path(elf).name] = sz

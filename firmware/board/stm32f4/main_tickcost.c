@@ -6,6 +6,8 @@
 
 #include "app.h"
 #include "board_stm32f4.h"
+#include "board_storage.h"
+#include "board_tick.h"
 #include "link.h"
 #include "proto_gain.h"
 #include "rig_config.h" /* build/gen: the rig and policy values (aeroctl.rigcodegen) */
@@ -13,19 +15,23 @@
 /*
  * What runs: board_init (default config: encoder mode, SysTick 1 kHz), app_init with a
  * synthetic 12-state set (six damped rotations with weak coupling; C picks states 0 and 1).
- * Every tick is tickcost_tick(): link_rx of the tick's signed frames, link_fill_in, app_step,
- * the servo write, link_tx (acks, the status frame every 500 ticks, telemetry every
- * `telemetry_decimation` ticks, LCM + COBS + HMAC) and the hand-over to the USART ring. The
- * "ground station" (this file, outside the measured function) signs SELECT_AIRSPEED 20 m/s at
- * tick 1, ARM at tick ARM_TICK, a gs_heartbeat every 50 ticks, and one gain entry in each of
- * the ticks GAIN_TICK..GAIN_TICK+2 while armed (three entries cost ~2 M instructions when
- * validated in the tick: issue 19), which the link must refuse without validating. The counts
- * are a 5 Hz oscillation that does not respond to the flap: this image measures cost, not
- * control. tools/qemu-plugin/tick_cost.py counts the instructions of every app_step call and of
- * every tickcost_tick call (one run each); the window line printed on the link at the end says
- * which calls were armed and settled.
- * Exit: BOARD_EXIT_OK when the loop stayed armed over the whole window and no gain entry
- * reached the core, else BOARD_EXIT_FAIL.
+ * Every tick is tickcost_tick(): link_rx of the bytes the link delivered in this tick, then
+ * board_loop_tick() as main.c runs it (link_fill_in, the replay floor, app_step, the servo
+ * write, link_tx: acks, the status frame every 500 ticks, telemetry every
+ * `telemetry_decimation` ticks, LCM + COBS + HMAC, and the hand-over to the USART ring).
+ * The "ground station" (this file, outside the measured function) signs SELECT_AIRSPEED
+ * 20 m/s at tick 1, ARM at tick ARM_TICK, a gs_heartbeat every 50 ticks, and one valid gain
+ * entry in each of the ticks GAIN_TICK..GAIN_TICK+2 while armed (issue 19: validated in the
+ * tick, three entries cost ~2 M instructions; authenticated, ~0.2 M each), which the link must
+ * refuse without authenticating them. Its frames go out through a queue at the link's line
+ * rate, LINE_BYTES_PER_TICK bytes per tick (2 Mbaud, 8N1), as a USART delivers them: a gain
+ * entry spans ~8 ticks. The counts are a 5 Hz oscillation that does not respond to the flap:
+ * this image measures cost, not control. tools/qemu-plugin/tick_cost.py counts the
+ * instructions of every app_step call and of every tickcost_tick call (one run each); the
+ * line printed on the link at the end says which calls were armed and settled and which ticks
+ * carried the gain entries' bytes.
+ * Exit: BOARD_EXIT_OK when the loop stayed armed over the whole window, every gain entry was
+ * refused by the link unverified and none reached the core, else BOARD_EXIT_FAIL.
  */
 
 #define ARM_TICK 200u      /* encoders are healthy after 100 ticks */
@@ -34,14 +40,20 @@
 #define N_STATES 12u
 #define GAIN_TICK 500u     /* armed: three gain entries, ticks 500..502 */
 #define N_GAIN_TICKS 3u
+#define LINE_BYTES_PER_TICK 200u /* 2 Mbaud 8N1: 200 000 bytes/s */
+#define GS_QUEUE (N_GAIN_TICKS * PROTO_WIRE_MAX + 256u)
 
-/* The link and the ground station's side of it (its encoder params, counter, frame buffer). */
+/* The link, the tick loop and the ground station's side of the link (its encoder params,
+ * counter, the queue of bytes not yet on the line). */
 typedef struct {
     link_state_t ls;
     link_params_t lp;
+    board_loop_t loop;
     proto_params_t gs;
     uint64_t counter;
     uint8_t wire[PROTO_WIRE_MAX];
+    uint8_t queue[GS_QUEUE];
+    size_t queued;
     proto_msg_t msg;
     uint32_t gain_cmds; /* UPLOAD_ENTRY commands the link handed to the core (must stay 0) */
 } tc_link_t;
@@ -106,23 +118,20 @@ static char *put_u32(char *p, uint32_t v)
     return p;
 }
 
-/* The measured unit: one whole tick as main.c runs it, link in and out included. */
-__attribute__((noinline)) void tickcost_tick(app_state_t *state, const app_params_t *params, app_in_t *in,
-                                             app_out_t *out, tc_link_t *t, size_t rx_len)
+/* The measured unit: one whole tick as main.c runs it (board_loop_tick), with the bytes the
+ * link delivered in this tick given to link_rx first (what board_loop_tick does itself when
+ * it reads the USART ring). */
+__attribute__((noinline)) void tickcost_tick(tc_link_t *t, const board_tick_in_t *in, const uint8_t *bytes,
+                                             size_t n)
 {
-    (void)link_rx(&t->ls, &t->lp, state, t->wire, rx_len);
-    link_fill_in(&t->ls, in);
-    for (uint32_t i = 0; i < in->n_cmds; i++) {
-        t->gain_cmds += in->cmds[i].kind == APP_CMD_UPLOAD_ENTRY ? 1u : 0u;
+    (void)link_rx(&t->ls, &t->lp, t->loop.app, bytes, n);
+    for (uint32_t i = 0; i < t->ls.n_cmds; i++) {
+        t->gain_cmds += t->ls.cmds[i].kind == APP_CMD_UPLOAD_ENTRY ? 1u : 0u;
     }
-    (void)app_step(state, params, in, out);
-    (void)board_write_servo_pulse_ns((uint32_t)(out->pulse_us * 1000.0f + 0.5f));
-    link_tx(&t->ls, &t->lp, state, params, out, in->tick, board_get_time_us());
-    const uint8_t *tx;
-    size_t pending = link_tx_peek(&t->ls, &tx);
-    if (pending != 0u) {
-        link_tx_consume(&t->ls, board_write_link_bytes(tx, pending));
-    }
+    board_tick_in_t fed = *in;
+    fed.link_fed = true;
+    int code = 0;
+    (void)board_loop_tick(&t->loop, &fed, &code);
 }
 
 /* The ground station's frame for tick k (signed like the tools sign), or 0 bytes. */
@@ -182,7 +191,6 @@ int main(void)
     }
     static app_params_t params;
     static app_state_t state;
-    static app_out_t out;
     /* The built-in set is needed only until app_init has copied it; the link's state then
      * reuses its memory (both together do not fit beside the emulated gain slots). */
     static union {
@@ -220,29 +228,49 @@ int main(void)
     t->gs = t->lp.proto;
     t->gs.rx_direction = PROTO_DIR_DOWN;
     t->counter = 1700000000000000ull; /* microseconds since 1970, as the tools sign */
-    link_init(&t->ls);
+    const replay_storage_t rio = board_replay_storage();
+    (void)board_loop_init(&t->loop, &state, &params, &t->ls, &t->lp, &rio);
 
-    app_in_t in;
     float osc_c = 1.0f, osc_s = 0.0f; /* 5 Hz rotation: cos/sin(2 pi 5 / 1000) */
     bool ok = true;
+    uint32_t upload_first = 0u, upload_last = 0u; /* ticks that carried gain-entry bytes */
+    size_t upload_left = 0u;                      /* gain-entry bytes still in the queue */
     for (uint32_t k = 0; k < WINDOW_END; k++) {
-        uint32_t missed = board_wait_tick();
+        board_tick_in_t in;
         memset(&in, 0, sizeof in);
+        in.missed_ticks = board_wait_tick();
         in.tick = k;
-        in.missed_ticks = missed;
         float c = osc_c * 0.99950656f - osc_s * 0.03141076f;
         osc_s = osc_s * 0.99950656f + osc_c * 0.03141076f;
         osc_c = c;
-        in.enc_raw_counts[ENC_PLUNGE] = (uint16_t)(int16_t)(300.0f * osc_c);
-        in.enc_raw_counts[ENC_PITCH] = (uint16_t)(int16_t)(150.0f * osc_s);
+        in.enc_raw_counts[BOARD_ENC_PLUNGE] = (uint16_t)(int16_t)(300.0f * osc_c);
+        in.enc_raw_counts[BOARD_ENC_PITCH] = (uint16_t)(int16_t)(150.0f * osc_s);
         size_t n = gs_frame(t, active, k);
-        tickcost_tick(&state, &params, &in, &out, t, n);
+        if (n > sizeof t->queue - t->queued) {
+            ok = false; /* the queue is sized for the script: never */
+            n = 0u;
+        }
+        memcpy(t->queue + t->queued, t->wire, n);
+        t->queued += n;
+        if (k >= GAIN_TICK && k < GAIN_TICK + N_GAIN_TICKS) {
+            upload_left = t->queued; /* everything queued so far goes out before the entry ends */
+        }
+        size_t line = t->queued < LINE_BYTES_PER_TICK ? t->queued : LINE_BYTES_PER_TICK;
+        if (upload_left != 0u) {
+            upload_first = upload_first != 0u ? upload_first : k;
+            upload_last = k;
+            upload_left -= line < upload_left ? line : upload_left;
+        }
+        tickcost_tick(t, &in, t->queue, line);
+        memmove(t->queue, t->queue + line, t->queued - line);
+        t->queued -= line;
         if (k >= ARM_TICK + 1u && state.safety.mode != SAFETY_ARMED) {
             ok = false;
         }
     }
+    ok = ok && upload_last < WINDOW_END - 1u && link_counters(&t->ls)->entries_cut_refused == N_GAIN_TICKS;
     ok = ok && t->gain_cmds == 0u;
-    char line[96];
+    char line[128];
     char *p = line;
     const char *head = ok ? "tickcost armed window=" : "tickcost NOT-ARMED window=";
     memcpy(p, head, strlen(head));
@@ -251,6 +279,12 @@ int main(void)
     *p++ = '.';
     *p++ = '.';
     p = put_u32(p, WINDOW_END);
+    memcpy(p, " upload=", 8);
+    p += 8;
+    p = put_u32(p, upload_first);
+    *p++ = '.';
+    *p++ = '.';
+    p = put_u32(p, upload_last + 1u);
     *p++ = '\n';
     *p = '\0';
     link_print(line);

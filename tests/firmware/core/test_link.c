@@ -387,6 +387,111 @@ static void test_gain_entry_while_not_disarmed_is_refused_before_any_validation(
     assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
 }
 
+/* Armed: an entry signed with the wrong key, in 200-byte pieces as the 2 Mbaud link delivers
+ * it per tick, is answered NACK_BAD_STATE with its seq and never authenticated (no auth error,
+ * the replay counter stays); the command after it in the stream is decoded as usual. The NACK
+ * is not remembered: once disarmed, a valid entry with that seq is executed, not answered
+ * from memory. */
+static void test_gain_entry_while_armed_is_cut_before_authentication(void **state)
+{
+    fx_t *f = *state;
+    static uint8_t wire[2 * PROTO_WIRE_MAX];
+    proto_msg_t m = entry_msg(0, 1);
+    m.u.gain_entry.seq = 4242;
+    proto_params_t forger = f->gs;
+    forger.key[0] ^= 0xffu;
+    int n1 = proto_encode_frame(&forger, &m, ++f->counter, wire, PROTO_WIRE_MAX);
+    assert_true(n1 > 1000);
+    proto_msg_t c = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 77);
+    size_t n = (size_t)n1 + frame(f, &c, ++f->counter, wire + n1, PROTO_WIRE_MAX);
+    f->app.safety.mode = SAFETY_ARMED; /* the link reads only the mode */
+    int nacks = 0, others = 0;
+    for (size_t pos = 0; pos < n; pos += 200) {
+        size_t take = n - pos < 200 ? n - pos : 200;
+        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, wire + pos, take), take);
+        app_in_t in = {0};
+        link_fill_in(&f->ls, &in);
+        for (uint16_t i = 0; i < in.n_cmds; i++) assert_int_not_equal(in.cmds[i].kind, APP_CMD_UPLOAD_ENTRY);
+        tick(f);
+        proto_msg_t got[4];
+        int k = drain(f, got, 4);
+        for (int i = 0; i < k; i++) {
+            if (got[i].channel != PROTO_CH_ACK) continue;
+            if (got[i].u.ack.request_channel == proto_channel_table[PROTO_CH_GAIN_ENTRY].id) {
+                assert_int_equal(got[i].u.ack.seq, 4242);
+                assert_int_equal(got[i].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
+                nacks++;
+            } else {
+                assert_int_equal(got[i].u.ack.seq, 77);
+                others++;
+            }
+        }
+    }
+    assert_int_equal(nacks, 1);
+    assert_int_equal(others, 1);
+    assert_int_equal(sum_rx_errors_zero(&f->ls.rx), 1);
+    assert_int_equal(link_counters(&f->ls)->entries_cut_refused, 1);
+    assert_int_equal(link_replay_counter(&f->ls), f->counter); /* the command's counter */
+
+    f->app.safety.mode = SAFETY_DISARMED;
+    m = entry_msg(0, 1);
+    m.u.gain_entry.seq = 4242;
+    send_msg(f, &m);
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 1);
+    assert_int_equal(in.cmds[0].kind, APP_CMD_UPLOAD_ENTRY);
+    assert_int_equal(link_counters(&f->ls)->retries_answered, 0);
+}
+
+/* An entry whose head came while disarmed and whose rest comes once armed is cut too (never
+ * verified in an armed tick), and so is an entry right behind an ARM of the same tick. A cut
+ * frame that is not a gain_entry_t (wrong fingerprint) is dropped without an answer. */
+static void test_gain_entry_cut_when_armed_mid_frame_or_behind_an_arm(void **state)
+{
+    fx_t *f = *state;
+    static uint8_t wire[PROTO_WIRE_MAX];
+    proto_msg_t m = entry_msg(0, 1);
+    size_t n = frame(f, &m, ++f->counter, wire, sizeof wire);
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, wire, 40), 40);
+    f->app.safety.mode = SAFETY_ARMED;
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, wire + 40, n - 40), n - 40);
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 0);
+    assert_int_equal(link_counters(&f->ls)->entries_cut_refused, 1);
+    f->app.safety.mode = SAFETY_DISARMED;
+    tick(f);
+    proto_msg_t got[4];
+    assert_true(drain(f, got, 4) >= 1); /* the ack, then telemetry */
+    assert_int_equal(got[0].channel, PROTO_CH_ACK);
+    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
+
+    /* ARM then an entry in one tick's bytes: the entry is cut (the ARM is refused by the app
+     * here, no gain set: what matters is that the entry was never validated) */
+    static uint8_t two[2 * PROTO_WIRE_MAX];
+    proto_msg_t arm = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_ARM, 5);
+    size_t k = frame(f, &arm, ++f->counter, two, PROTO_WIRE_MAX);
+    k += frame(f, &m, ++f->counter, two + k, PROTO_WIRE_MAX);
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, two, k), k);
+    memset(&in, 0, sizeof in);
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 1);
+    assert_int_equal(in.cmds[0].kind, APP_CMD_ARM);
+    assert_int_equal(link_counters(&f->ls)->entries_cut_refused, 2);
+    tick(f);
+    (void)drain(f, got, 4);
+
+    /* a gain-entry id with another type's bytes behind it: dropped, no ack */
+    f->app.safety.mode = SAFETY_ARMED;
+    const uint8_t junk[] = {0x17, 0x11, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 0x00};
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, junk, sizeof junk), sizeof junk);
+    assert_int_equal(link_counters(&f->ls)->entries_cut_dropped, 1);
+    tick(f);
+    int left = drain(f, got, 4);
+    for (int i = 0; i < left; i++) assert_int_not_equal(got[i].channel, PROTO_CH_ACK);
+}
+
 static void test_gain_upload_and_commit_make_the_set_active(void **state)
 {
     fx_t *f = *state;
@@ -816,6 +921,8 @@ int main(void)
         cmocka_unit_test_setup(test_arm_for_another_rig_model_is_nacked_and_status_names_the_rig, setup),
         cmocka_unit_test_setup(test_refused_arm_ack_carries_the_refusal_and_the_measured_values, setup),
         cmocka_unit_test_setup(test_status_request_test_end_and_select_entry, setup),
+        cmocka_unit_test_setup(test_gain_entry_while_armed_is_cut_before_authentication, setup),
+        cmocka_unit_test_setup(test_gain_entry_cut_when_armed_mid_frame_or_behind_an_arm, setup),
         cmocka_unit_test_setup(test_gain_upload_and_commit_make_the_set_active, setup),
         cmocka_unit_test_setup(test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted, setup),
         cmocka_unit_test_setup(test_forged_and_replayed_frames_are_refused_and_counted, setup),

@@ -50,11 +50,17 @@ def test_whole_armed_tick_with_link_and_gain_upload_attempt_within_limit(tick_wi
     # measure() already required the image to stay armed and no gain entry to reach the core
     name, rec, run = tick_with_link
     now = tick_cost.summarize(run)
-    upload = max(run["counts"][tick_cost.GAIN_CALLS[0]:tick_cost.GAIN_CALLS[1]])
+    u0, u1 = run["upload"]
+    assert run["window"][0] <= u0 < u1 <= run["window"][1]
+    upload = max(run["counts"][u0:u1])
     for key, value in (("armed_mean", now["armed_mean"]), ("armed_max", now["armed_max"]), ("gain_upload_max", upload)):
         assert value <= rec[key] * GROWTH_LIMIT, (
             f"{name}: whole tick {key} {value} insns grew > 20 % over the recorded {rec[key]}; "
             "if intended, re-record with `make tick-cost-record` and say why in the commit")
+    # F16: an entry sent while armed is refused before any MAC work. Authenticating its 1.6 KB
+    # frame alone is >= 25 SHA-256 compressions (~0.2 M instructions on the M4F); the worst
+    # tick carrying its bytes stays below a quarter of that.
+    assert upload < 50_000, f"{name}: a gain-entry tick costs {upload} insns: was it authenticated?"
     # the link's work is inside the window: the whole tick costs more than app_step alone
     assert now["armed_median"] > RECORD["builds"][name]["armed_median"]
 
