@@ -106,12 +106,32 @@ static void store_le32(uint8_t *p, uint32_t v)
     for (unsigned i = 0; i < 4; ++i) p[i] = (uint8_t)(v >> (8u * i));
 }
 
+void proto_params_set_key(proto_params_t *p, const uint8_t key[PROTO_KEY_BYTES])
+{
+    memcpy(p->key, key, PROTO_KEY_BYTES);
+    p->key_valid = 1u;
+    hmac_sha256_precompute(&p->mac, key, PROTO_KEY_BYTES);
+    memcpy(p->mac_key, key, PROTO_KEY_BYTES);
+    p->mac_ready = 1u;
+}
+
+/* HMAC of a frame's signed part, from the precomputed blocks when they are the key's. */
+static void frame_mac(const proto_params_t *p, const uint8_t *data, size_t n,
+                      uint8_t full[HMAC_SHA256_TAG_BYTES])
+{
+    if (p->mac_ready && memcmp(p->mac_key, p->key, PROTO_KEY_BYTES) == 0) {
+        hmac_sha256_pre(&p->mac, data, n, full);
+    } else {
+        hmac_sha256(p->key, PROTO_KEY_BYTES, data, n, full);
+    }
+}
+
 /* Truncated tag over signed_part; equal-time comparison so timing leaks no tag bytes. */
 static int tag_matches(const proto_params_t *p, const uint8_t *signed_part, size_t n,
                        const uint8_t *tag)
 {
     uint8_t full[HMAC_SHA256_TAG_BYTES];
-    hmac_sha256(p->key, PROTO_KEY_BYTES, signed_part, n, full);
+    frame_mac(p, signed_part, n, full);
     uint8_t diff = 0;
     for (unsigned i = 0; i < PROTO_TAG_BYTES; ++i) diff |= (uint8_t)(full[i] ^ tag[i]);
     return diff == 0;
@@ -207,7 +227,7 @@ int proto_encode_frame(const proto_params_t *p, const proto_msg_t *msg, uint64_t
     if (info->is_signed) {
         for (unsigned i = 0; i < PROTO_COUNTER_BYTES; ++i) raw[at++] = (uint8_t)(counter >> (8u * i));
         uint8_t full[HMAC_SHA256_TAG_BYTES];
-        hmac_sha256(p->key, PROTO_KEY_BYTES, raw, at, full);
+        frame_mac(p, raw, at, full);
         memcpy(raw + at, full, PROTO_TAG_BYTES);
         at += PROTO_TAG_BYTES;
     }

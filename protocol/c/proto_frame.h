@@ -6,6 +6,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "hmac_sha256.h"
 #include "proto_channels.h" /* generated: build/gen/proto/ */
 
 /* Why a received frame was dropped. Order is the wire-visible counter order; the Python
@@ -51,7 +52,15 @@ typedef struct {
     proto_direction_t rx_direction; /* channels accepted: PROTO_DIR_UP on the firmware */
     uint8_t key_valid;              /* 0: every signed frame is refused (PROTO_ERR_AUTH) */
     uint8_t key[PROTO_KEY_BYTES];   /* per-rig HMAC key */
+    /* proto_params_set_key: the key's HMAC blocks precomputed (half the cost of a short
+     * frame's tag), used only while `key` still equals mac_key; else the plain HMAC */
+    uint8_t mac_ready;
+    uint8_t mac_key[PROTO_KEY_BYTES];
+    hmac_sha256_pre_t mac;
 } proto_params_t;
+
+/* Sets the key (key_valid = 1) and precomputes its HMAC blocks (two SHA-256 compressions). */
+void proto_params_set_key(proto_params_t *p, const uint8_t key[PROTO_KEY_BYTES]);
 
 /* Receiver state: deframer buffer and position, replay state, counters. */
 typedef struct {

@@ -21,36 +21,60 @@ static const uint32_t k_round[64] = {
 
 static uint32_t rotr32(uint32_t x, unsigned n) { return (x >> n) | (x << (32u - n)); }
 
-/* One compression of a 64-byte block into st->h (FIPS 180-4 6.2.2). */
+/* FIPS 180-4 4.1.2 functions; the rotations fold into the M4's shifted operands. */
+#define BSIG0(x) (rotr32((x), 2) ^ rotr32((x), 13) ^ rotr32((x), 22))
+#define BSIG1(x) (rotr32((x), 6) ^ rotr32((x), 11) ^ rotr32((x), 25))
+#define SSIG0(x) (rotr32((x), 7) ^ rotr32((x), 18) ^ ((x) >> 3))
+#define SSIG1(x) (rotr32((x), 17) ^ rotr32((x), 19) ^ ((x) >> 10))
+#define CH(x, y, z) ((z) ^ ((x) & ((y) ^ (z))))
+#define MAJ(x, y, z) (((x) & (y)) | ((z) & ((x) | (y))))
+
+/* One round t with the working variables named in rotated order: instead of shifting
+ * a..h each round, the next round names them one place on. */
+#define ROUND(a, b, c, d, e, f, g, h, t)                                   \
+    do {                                                                   \
+        uint32_t t1_ = (h) + BSIG1(e) + CH((e), (f), (g)) + K(t) + W(t);      \
+        (d) += t1_;                                                        \
+        (h) = t1_ + BSIG0(a) + MAJ((a), (b), (c));                         \
+    } while (0)
+
+/* One compression of a 64-byte block into h (FIPS 180-4 6.2.2), the message schedule kept
+ * as a 16-word ring: w[t mod 16] becomes W_t when round t needs it. */
 static void sha256_compress(uint32_t h[8], const uint8_t *p)
 {
-    uint32_t w[64];
+    uint32_t w[16];
     for (unsigned t = 0; t < 16; ++t) {
         w[t] = ((uint32_t)p[4 * t] << 24) | ((uint32_t)p[4 * t + 1] << 16) |
                ((uint32_t)p[4 * t + 2] << 8) | (uint32_t)p[4 * t + 3];
     }
-    for (unsigned t = 16; t < 64; ++t) {
-        uint32_t s0 = rotr32(w[t - 15], 7) ^ rotr32(w[t - 15], 18) ^ (w[t - 15] >> 3);
-        uint32_t s1 = rotr32(w[t - 2], 17) ^ rotr32(w[t - 2], 19) ^ (w[t - 2] >> 10);
-        w[t] = w[t - 16] + s0 + w[t - 7] + s1;
-    }
     uint32_t a = h[0], b = h[1], c = h[2], d = h[3], e = h[4], f = h[5], g = h[6], hh = h[7];
-    for (unsigned t = 0; t < 64; ++t) {
-        uint32_t S1 = rotr32(e, 6) ^ rotr32(e, 11) ^ rotr32(e, 25);
-        uint32_t ch = (e & f) ^ (~e & g);
-        uint32_t t1 = hh + S1 + ch + k_round[t] + w[t];
-        uint32_t S0 = rotr32(a, 2) ^ rotr32(a, 13) ^ rotr32(a, 22);
-        uint32_t maj = (a & b) ^ (a & c) ^ (b & c);
-        uint32_t t2 = S0 + maj;
-        hh = g;
-        g = f;
-        f = e;
-        e = d + t1;
-        d = c;
-        c = b;
-        b = a;
-        a = t1 + t2;
+    /* 16 rounds per pass, so every ring index is a constant. Rounds 16..63 first turn
+     * w[t mod 16] into W_t = s1(W_t-2) + W_t-7 + s0(W_t-15) + W_t-16, in place. */
+#define W(t) (s_ == 0u ? w[(t) & 15u]                                                         \
+                       : (w[(t) & 15u] += SSIG1(w[((t) - 2u) & 15u]) + w[((t) - 7u) & 15u] + \
+                                          SSIG0(w[((t) - 15u) & 15u])))
+    for (unsigned s_ = 0; s_ < 4u; ++s_) {
+        const uint32_t *k_ = k_round + 16u * s_;
+#define K(t) k_[(t)]
+        ROUND(a, b, c, d, e, f, g, hh, 0u);
+        ROUND(hh, a, b, c, d, e, f, g, 1u);
+        ROUND(g, hh, a, b, c, d, e, f, 2u);
+        ROUND(f, g, hh, a, b, c, d, e, 3u);
+        ROUND(e, f, g, hh, a, b, c, d, 4u);
+        ROUND(d, e, f, g, hh, a, b, c, 5u);
+        ROUND(c, d, e, f, g, hh, a, b, 6u);
+        ROUND(b, c, d, e, f, g, hh, a, 7u);
+        ROUND(a, b, c, d, e, f, g, hh, 8u);
+        ROUND(hh, a, b, c, d, e, f, g, 9u);
+        ROUND(g, hh, a, b, c, d, e, f, 10u);
+        ROUND(f, g, hh, a, b, c, d, e, 11u);
+        ROUND(e, f, g, hh, a, b, c, d, 12u);
+        ROUND(d, e, f, g, hh, a, b, c, 13u);
+        ROUND(c, d, e, f, g, hh, a, b, 14u);
+        ROUND(b, c, d, e, f, g, hh, a, 15u);
+#undef K
     }
+#undef W
     h[0] += a;
     h[1] += b;
     h[2] += c;

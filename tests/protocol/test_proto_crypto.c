@@ -86,6 +86,29 @@ static void check_hmac(const uint8_t *key, size_t klen, const void *msg, size_t 
     hmac_sha256(key, klen, msg, mlen, d);
     hex(d, 32, s);
     assert_memory_equal(s, want, strlen(want)); /* case 5 compares the truncated tag */
+    /* the same from the key's precomputed blocks */
+    hmac_sha256_pre_t pre;
+    hmac_sha256_precompute(&pre, key, klen);
+    memset(d, 0, sizeof d);
+    hmac_sha256_pre(&pre, msg, mlen, d);
+    hex(d, 32, s);
+    assert_memory_equal(s, want, strlen(want));
+}
+
+/* Precomputed blocks equal the plain HMAC for every message length across block edges. */
+static void test_hmac_precomputed_equals_plain_for_every_length(void **state)
+{
+    (void)state;
+    const uint8_t key[32] = {9, 8, 7, 6, 5};
+    uint8_t msg[200], want[32], got[32];
+    for (unsigned i = 0; i < sizeof msg; ++i) msg[i] = (uint8_t)(i * 7u + 1u);
+    hmac_sha256_pre_t pre;
+    hmac_sha256_precompute(&pre, key, sizeof key);
+    for (size_t n = 0; n <= sizeof msg; ++n) {
+        hmac_sha256(key, sizeof key, msg, n, want);
+        hmac_sha256_pre(&pre, msg, n, got);
+        assert_memory_equal(got, want, 32);
+    }
 }
 
 static void test_hmac_sha256_rfc4231_cases(void **state)
@@ -139,6 +162,7 @@ int main(void)
         cmocka_unit_test(test_sha256_split_anywhere_equals_one_shot),
         cmocka_unit_test(test_hmac_sha256_rfc4231_cases),
         cmocka_unit_test(test_hmac_incremental_equals_one_shot),
+        cmocka_unit_test(test_hmac_precomputed_equals_plain_for_every_length),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

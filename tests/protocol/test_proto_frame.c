@@ -215,6 +215,31 @@ static void test_forged_tag_with_valid_crc_is_auth_error(void **state)
     assert_int_equal(r.last_counter, 0);
 }
 
+/* proto_params_set_key: frames signed with the precomputed key blocks verify with the plain
+ * HMAC and back; blocks left from an earlier key are never used (a params copy whose key was
+ * changed signs with its own key, which the receiver refuses). */
+static void test_precomputed_key_blocks_match_and_follow_the_key(void **state)
+{
+    (void)state;
+    proto_params_t plain = params_with_key(PROTO_DIR_UP);
+    proto_params_t pre;
+    memset(&pre, 0, sizeof pre);
+    pre.rx_direction = PROTO_DIR_UP;
+    proto_params_set_key(&pre, plain.key);
+    assert_int_equal(pre.key_valid, 1);
+    proto_msg_t m = sample_msg(PROTO_CH_COMMAND), got;
+    static proto_rx_state_t st;
+    proto_rx_init(&st);
+    assert_int_equal(roundtrip(&pre, &plain, &st, &m, 10, &got), 1);
+    assert_int_equal(roundtrip(&plain, &pre, &st, &m, 11, &got), 1);
+    assert_int_equal(roundtrip(&pre, &pre, &st, &m, 12, &got), 1);
+    proto_params_t changed = pre;
+    changed.key[3] ^= 0x20u; /* mac_ready and the old blocks copied along */
+    assert_int_equal(roundtrip(&changed, &pre, &st, &m, 13, &got), 0);
+    assert_int_equal(st.counters.err[PROTO_ERR_AUTH], 1);
+    assert_int_equal(roundtrip(&changed, &changed, &st, &m, 14, &got), 1);
+}
+
 static void test_deframer_counts_cobs_runt_oversize_and_resyncs(void **state)
 {
     (void)state;
@@ -379,6 +404,7 @@ int main(void)
         cmocka_unit_test(test_wrong_direction_is_counted),
         cmocka_unit_test(test_forged_replayed_and_wrong_key_commands_are_refused),
         cmocka_unit_test(test_forged_tag_with_valid_crc_is_auth_error),
+        cmocka_unit_test(test_precomputed_key_blocks_match_and_follow_the_key),
         cmocka_unit_test(test_deframer_counts_cobs_runt_oversize_and_resyncs),
         cmocka_unit_test(test_cut_frame_is_handed_out_after_its_head_unverified),
         cmocka_unit_test(test_encoder_never_writes_past_cap),

@@ -233,8 +233,10 @@ int main(int argc, char **argv)
     static link_params_t lp;
     memset(&lp, 0, sizeof lp);
     lp.proto.rx_direction = PROTO_DIR_UP;
-    lp.proto.key_valid = 1;
-    read_key(key_path, lp.proto.key);
+    uint8_t key[PROTO_KEY_BYTES];
+    read_key(key_path, key);
+    proto_params_set_key(&lp.proto, key); /* the HMAC key blocks precomputed, as on the target */
+    memset(key, 0, sizeof key);
     lp.tick_hz = (float)tick_hz;
     lp.status_period_ticks = (uint32_t)lround(0.5 * tick_hz);
     memcpy(lp.fw_version, "aeroctl-fw host", 15);

@@ -217,7 +217,11 @@ int main(void)
 
     memset(&lp, 0, sizeof lp);
     lp.proto.rx_direction = PROTO_DIR_UP;
-    lp.proto.key_valid = load_key(lp.proto.key);
+    uint8_t key[PROTO_KEY_BYTES];
+    if (load_key(key)) {
+        proto_params_set_key(&lp.proto, key); /* key_valid, and the HMAC key blocks precomputed */
+    }
+    memset(key, 0, sizeof key);
     lp.tick_hz = (float)cfg.tick_hz;
     lp.status_period_ticks = cfg.input_mode == BOARD_INPUT_HIL ? 0u : cfg.tick_hz / 2u;
     memcpy(lp.fw_version, "aeroctl-f4", 10);

@@ -220,8 +220,7 @@ int main(void)
                                                  0x6f, 0x74, 0x2d, 0x73, 0x65, 0x63, 0x72, 0x65, 0x74, 0x21};
     memset(t, 0, sizeof *t);
     t->lp.proto.rx_direction = PROTO_DIR_UP;
-    t->lp.proto.key_valid = 1u;
-    memcpy(t->lp.proto.key, key, sizeof key);
+    proto_params_set_key(&t->lp.proto, key); /* as main.c */
     t->lp.tick_hz = (float)cfg.tick_hz;
     t->lp.status_period_ticks = cfg.tick_hz / 2u; /* as main.c */
     memcpy(t->lp.fw_version, "tickcost", 8);
