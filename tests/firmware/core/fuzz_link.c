@@ -203,6 +203,12 @@ static uint64_t errors(const h_t *h)
     return t;
 }
 static uint64_t oks(const h_t *h) { return link_rx_counters(&h->ls)->frames_ok; }
+/* Gain-entry frames the link cut unverified (not disarmed): counted by the link, not as rx errors. */
+static uint64_t cuts(const h_t *h)
+{
+    const link_counters_t *c = link_counters(&h->ls);
+    return (uint64_t)c->entries_cut_refused + c->entries_cut_dropped;
+}
 
 /* Non-empty runs between delimiters in b, which is sent between two delimiters. */
 static uint64_t runs(const uint8_t *b, size_t n)
@@ -349,12 +355,13 @@ static void check_live(h_t *h)
         violation(h, &h->live_faults, "link no longer answers a valid status request");
 }
 
-/* Feed raw bytes (a bad input): nothing may change, every delimited run is one counted error,
- * and only the harness's own heartbeats count as good frames meanwhile. */
+/* Feed raw bytes (a bad input): nothing may change, every delimited run is one counted error
+ * (or, while not disarmed, one cut gain-entry frame), and only the harness's own heartbeats
+ * count as good frames meanwhile. */
 static void bad_bytes(h_t *h, const uint8_t *b, size_t n)
 {
     snap_t before = snap(h);
-    uint64_t e0 = errors(h), ok0 = oks(h), v0 = h->valid_pushed;
+    uint64_t e0 = errors(h) + cuts(h), ok0 = oks(h), v0 = h->valid_pushed;
     static const uint8_t z = 0;
     push(h, &z, 1);
     push(h, b, n);
@@ -363,10 +370,10 @@ static void bad_bytes(h_t *h, const uint8_t *b, size_t n)
     settle(h);
     uint64_t want = runs(b, n);
     h->frames_sent += want;
-    if (errors(h) - e0 != want) {
+    if (errors(h) + cuts(h) - e0 != want) {
         char msg[96];
         snprintf(msg, sizeof msg, "bad frames not counted exactly once each (%llu counted, %llu sent)",
-                 (unsigned long long)(errors(h) - e0), (unsigned long long)want);
+                 (unsigned long long)(errors(h) + cuts(h) - e0), (unsigned long long)want);
         violation(h, &h->count_faults, msg);
     }
     if (oks(h) - ok0 != h->valid_pushed - v0) violation(h, &h->state_faults, "a bad input was accepted as a frame");
@@ -720,6 +727,7 @@ int main(int argc, char **argv)
            (unsigned long long)h->state_faults, (unsigned long long)h->count_faults,
            (unsigned long long)h->live_faults);
     for (int k = 0; k < PROTO_ERR_COUNT; k++) printf("rx_err_%s=%u\n", proto_err_name((proto_err_t)k), pc->err[k]);
+    printf("entries_cut_refused=%u\nentries_cut_dropped=%u\n", lc->entries_cut_refused, lc->entries_cut_dropped);
     if (argc > 3) {
         FILE *f = fopen(argv[3], "w");
         if (!f) {
