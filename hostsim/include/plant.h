@@ -78,6 +78,10 @@ typedef struct plant_config {
     int32_t hard_stops;             /* 1: inelastic plunge/pitch stops; default 1 */
     double encoder_noise_counts[PLANT_ENC_COUNT]; /* Gaussian noise std dev [counts]; 0 */
     uint64_t noise_seed;            /* seed of the encoder noise generator; default 1 */
+    int32_t rk4_stages;             /* 1: every sub-step through the four right-hand-side stages
+                                       of RK4; 0 (default): the same RK4 step as precomputed
+                                       transition matrices wherever the right-hand side is
+                                       affine over it (plant.cpp Transition), rounding apart */
 } plant_config_t;
 
 /* Defaults: 1 kHz tick, 4 RK4 sub-steps, frame rate from the model file, full servo, linear
@@ -123,7 +127,9 @@ void plant_get_state(const plant_t *plant, double x[PLANT_N_STATES]);
 double plant_servo_command_rad(const plant_t *plant);
 double plant_airspeed_mps(const plant_t *plant);
 double plant_time_s(const plant_t *plant);
-uint64_t plant_tick(const plant_t *plant);          /* completed steps */
+uint64_t plant_tick(const plant_t *plant);
+/* Sub-steps taken so far by the transition matrices (not the four RK4 stages; rk4_stages). */
+uint64_t plant_transition_steps(const plant_t *plant);          /* completed steps */
 uint32_t plant_get_flags(const plant_t *plant);     /* flags seen during the last tick */
 uint32_t plant_get_latched_flags(const plant_t *plant); /* OR of all flags since creation */
 

@@ -46,6 +46,7 @@ class PlantConfig(ctypes.Structure):
         ("hard_stops", ctypes.c_int32),
         ("encoder_noise_counts", ctypes.c_double * 2),
         ("noise_seed", ctypes.c_uint64),
+        ("rk4_stages", ctypes.c_int32),
     ]
 
 
@@ -81,11 +82,14 @@ def library():
         "plant_airspeed_mps": (ctypes.c_double, [P]),
         "plant_time_s": (ctypes.c_double, [P]),
         "plant_tick": (ctypes.c_uint64, [P]),
+        "plant_transition_steps": (ctypes.c_uint64, [P]),
         "plant_get_flags": (ctypes.c_uint32, [P]),
         "plant_get_latched_flags": (ctypes.c_uint32, [P]),
         "plant_add_gust": (ctypes.c_int, [P, ctypes.c_double, ctypes.c_double, ctypes.c_double]),
         "plant_add_impulse": (ctypes.c_int, [P, ctypes.c_double, ctypes.c_double,
                                              ctypes.c_double, ctypes.c_double]),
+        "plant_add_hand": (ctypes.c_int, [P, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                          ctypes.c_double, ctypes.c_double]),
         "plant_inject_encoder_glitch": (ctypes.c_int, [P, ctypes.c_int, ctypes.c_uint64,
                                                        ctypes.c_int32, ctypes.c_uint64]),
         "plant_inject_encoder_dropout": (ctypes.c_int, [P, ctypes.c_int, ctypes.c_uint64,
@@ -189,6 +193,10 @@ class Plant:
     def tick(self):
         return self._lib.plant_tick(self._p)
 
+    def transition_steps(self):
+        """Sub-steps taken by the transition matrices rather than the four RK4 stages."""
+        return self._lib.plant_transition_steps(self._p)
+
     def flags(self):
         return self._lib.plant_get_flags(self._p)
 
@@ -201,6 +209,10 @@ class Plant:
     def add_impulse(self, t0_s, duration_s, force_n, moment_nm=0.0):
         _check(self._lib.plant_add_impulse(self._p, t0_s, duration_s, force_n, moment_nm),
                "plant_add_impulse")
+
+    def add_hand(self, t0_s, ramp_s, hold_s, h_m, alpha_rad):
+        """A hand pulls the wing to (h, alpha) from t0 over ramp_s, holds hold_s, lets go."""
+        _check(self._lib.plant_add_hand(self._p, t0_s, ramp_s, hold_s, h_m, alpha_rad), "plant_add_hand")
 
     def inject_glitch(self, channel, at_tick, jump_counts, duration_ticks=1):
         _check(self._lib.plant_inject_encoder_glitch(self._p, channel, at_tick, jump_counts,

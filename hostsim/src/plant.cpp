@@ -85,6 +85,24 @@ struct Loads {
     // negated in the order of the lag states: {-p0,-p0}, {-p0,-p1}, {-p1,-p1}, {-p0,-p1}.
     v2d Kc[3], Cc[3], Gc[6], ev, Fv, np[4];
 };
+// One RK4 step of the plant's 12 contract states, written as matrices (issue 18): where the
+// right-hand side is affine in the state over a step (airspeed constant over the step, no gust,
+// impulse or hand, both axes sliding, the servo inside its rate and travel limits at every
+// stage), the four stages of classic RK4 with step h reduce to
+//   x+ = x + D x + Gc cmd + G0 f0 + G1 f1 + sum_i W_i n_i,
+// D = P(hA) - I with P the RK4 polynomial I + hA + (hA)^2/2 + (hA)^3/6 + (hA)^4/24, Gc, G0, G1
+// its input columns (the flap command and the two Coulomb forces, constant over the step), and
+// W_i the columns through which the cam's nonlinear moment n_i = n(alpha_i) of stage i enters.
+// The stage pitch angles alpha_i follow from row 4 of A and A^2 (the pitch acceleration), as
+// RK4 forms them. It is the same step as deriv() x 4, not an approximation: only the rounding
+// differs (~1e-16 relative per step). Built once per (airspeed, h); states in pairs of rows.
+struct Transition {
+    double U = std::numeric_limits<double>::quiet_NaN(), h = 0.0;
+    v2d D[12][6], Gc[6], G0[6], G1[6], W[4][6];
+    double a4[12], aa4[12];      // rows 4 of A and A^2
+    double c4[3], ac4[3], aw4;   // row 4 of the input columns {cmd, f0, f1}, A row 4 times them, and times E
+    double e4;                   // row 4 of E (how n enters the pitch acceleration)
+};
 double sgn(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }
 
 bool active(uint64_t tick, uint64_t at, uint64_t dur) {
@@ -97,6 +115,8 @@ struct plant {
     RigParams rig;
     Aeroelastic aero;
     mutable Loads loads{};          // load_matrices(loads.U); U = NaN: not built yet
+    Transition tr{};                // transition(); U = NaN: not built yet
+    uint64_t n_transition = 0;      // sub-steps taken by transition_step() (plant_transition_steps)
     double ms[2][2], ms_inv[2][2];  // plunge/pitch block of M (U-free) and its inverse
     double m_flap[2];               // how beta'' enters the plunge and pitch rows (M column 2)
     double servo_rate, servo_lim;   // rate limit [rad/s], travel [rad]
@@ -404,6 +424,146 @@ struct plant {
         if (fr.stuck[1]) flags |= PLANT_FLAG_STICK_PITCH;
     }
 
+    // The cam's moment beyond the linear spring, as deriv() adds it to the pitch row.
+    double cam_moment(double a) const {
+        double poly = 0.0, ap = 1.0;
+        for (int i = 0; i < n_cam; ++i) { poly += cam[i] * ap; ap *= a; }
+        return -((rig.cam_k0_nm_per_rad * poly - rig.pitch_stiffness_nm_per_rad) * a);
+    }
+
+    // The servo's limits as deriv() applies them: true where beta'' would be cut at this stage.
+    bool servo_cut(double b, double bd, double bdd) const {
+        return (bd >= servo_rate && bdd > 0.0) || (bd <= -servo_rate && bdd < 0.0) ||
+               (b >= servo_lim && bd >= 0.0 && bdd > 0.0) || (b <= -servo_lim && bd <= 0.0 && bdd < 0.0);
+    }
+
+    // Transition for airspeed U and step hh (see Transition): A of the affine right-hand side of
+    // deriv() with both axes sliding and the servo inside its limits, from the same load rows.
+    void build_transition(double U, double hh) {
+        using M12 = Eigen::Matrix<double, 12, 12>;
+        using V12 = Eigen::Matrix<double, 12, 1>;
+        if (!(U == loads.U)) load_matrices(U);
+        const Loads &L = loads;
+        M12 A = M12::Zero();
+        V12 bc = V12::Zero(), e0 = V12::Zero(), e1 = V12::Zero();
+        for (int j = 0; j < 3; ++j) A(j, 3 + j) = 1.0;
+        // servo row: beta'' = F2 cmd - C22 beta' - K22 beta
+        A(5, 2) = -L.K22;
+        A(5, 5) = -L.C22;
+        bc(5) = L.F2;
+        // rows 0, 1 of the loads, with beta'' substituted (r_j -= m_flap_j beta''), through M_s^-1
+        double rq[2][12] = {}, rc[2];
+        for (int j = 0; j < 2; ++j) {
+            for (int k = 0; k < 3; ++k) { rq[j][k] = -L.K[j][k]; rq[j][3 + k] = -L.C[j][k]; }
+            for (int k = 0; k < 6; ++k) rq[j][6 + k] = -L.G[j][k];
+            rq[j][2] += m_flap[j] * L.K22;
+            rq[j][5] += m_flap[j] * L.C22;
+            rc[j] = L.F[j] - m_flap[j] * L.F2;
+        }
+        for (int i = 0; i < 2; ++i) {
+            for (int k = 0; k < 12; ++k) A(3 + i, k) = ms_inv[i][0] * rq[0][k] + ms_inv[i][1] * rq[1][k];
+            bc(3 + i) = ms_inv[i][0] * rc[0] + ms_inv[i][1] * rc[1];
+            e0(3 + i) = ms_inv[i][0];
+            e1(3 + i) = ms_inv[i][1];
+        }
+        // lag states: z_{3i+j}' = -p_i z_{3i+j} + q_j
+        for (int i = 0; i < 2; ++i)
+            for (int j = 0; j < 3; ++j) {
+                A(6 + 3 * i + j, 6 + 3 * i + j) = -L.p[i];
+                A(6 + 3 * i + j, j) = 1.0;
+            }
+        const M12 I = M12::Identity(), Ah = hh * A, Ah2 = Ah * Ah, Ah3 = Ah2 * Ah, Ah4 = Ah3 * Ah;
+        const M12 D = Ah + Ah2 / 2.0 + Ah3 / 6.0 + Ah4 / 24.0;
+        const M12 G = hh * (I + Ah / 2.0 + Ah2 / 6.0 + Ah3 / 24.0);
+        const M12 W[4] = {hh / 6.0 * (I + Ah + Ah2 / 2.0 + Ah3 / 4.0), hh / 6.0 * (2.0 * I + Ah + Ah2 / 2.0),
+                          hh / 6.0 * (2.0 * I + Ah), hh / 6.0 * I};
+        // n enters like the pitch Coulomb force (column e1)
+        const V12 gc = G * bc, g0 = G * e0, g1 = G * e1;
+        for (int p = 0; p < 6; ++p) {
+            for (int j = 0; j < 12; ++j) tr.D[j][p] = v2d{D(2 * p, j), D(2 * p + 1, j)};
+            tr.Gc[p] = v2d{gc(2 * p), gc(2 * p + 1)};
+            tr.G0[p] = v2d{g0(2 * p), g0(2 * p + 1)};
+            tr.G1[p] = v2d{g1(2 * p), g1(2 * p + 1)};
+            for (int i = 0; i < 4; ++i) {
+                const V12 w = W[i] * e1;
+                tr.W[i][p] = v2d{w(2 * p), w(2 * p + 1)};
+            }
+        }
+        const M12 A2 = A * A;
+        for (int k = 0; k < 12; ++k) { tr.a4[k] = A(4, k); tr.aa4[k] = A2(4, k); }
+        tr.c4[0] = bc(4); tr.c4[1] = e0(4); tr.c4[2] = e1(4);
+        tr.ac4[0] = A.row(4).dot(bc); tr.ac4[1] = A.row(4).dot(e0); tr.ac4[2] = A.row(4).dot(e1);
+        tr.aw4 = tr.ac4[2];
+        tr.e4 = e1(4);
+        tr.U = U;
+        tr.h = hh;
+    }
+
+    // One RK4 sub-step [t, t + hh] by the transition when it applies (see Transition); false
+    // (nothing changed) where it does not, and the caller takes deriv()'s four stages.
+    bool transition_step(double t, double hh, double cmd) {
+        if (cfg.rk4_stages || n_gusts || fr.stuck[0] || fr.stuck[1]) return false;
+        const double tm = t + 0.5 * hh, te = t + hh;
+        const double U = airspeed(t);
+        if (!(airspeed(tm) == U && airspeed(te) == U)) return false;
+        for (int i = 0; i < n_impulses; ++i)
+            if (!(te < impulses[i].t0_s || t >= impulses[i].t0_s + impulses[i].duration_s)) return false;
+        for (int i = 0; i < n_hands; ++i)
+            if (hands[i].gripped && t < hands[i].t0_s + hands[i].ramp_s + hands[i].hold_s) return false;
+        double *xs = x.data();
+        const double h2 = 0.5 * hh;
+        if (!cfg.servo_ideal) {  // the servo's four stages exactly as RK4 forms them
+            if (!(U == loads.U)) load_matrices(U);
+            const Loads &L = loads;
+            const double b = xs[2], bd = xs[5];
+            const double d1 = (L.F2 * cmd - L.C22 * bd) - L.K22 * b;
+            if (servo_cut(b, bd, d1)) return false;
+            const double b2 = b + h2 * bd, bd2 = bd + h2 * d1;
+            const double d2 = (L.F2 * cmd - L.C22 * bd2) - L.K22 * b2;
+            if (servo_cut(b2, bd2, d2)) return false;
+            const double b3 = b + h2 * bd2, bd3 = bd + h2 * d2;
+            const double d3 = (L.F2 * cmd - L.C22 * bd3) - L.K22 * b3;
+            if (servo_cut(b3, bd3, d3)) return false;
+            const double b4 = b + hh * bd3, bd4 = bd + hh * d3;
+            const double d4 = (L.F2 * cmd - L.C22 * bd4) - L.K22 * b4;
+            if (servo_cut(b4, bd4, d4)) return false;
+        }
+        if (!(U == tr.U && hh == tr.h)) build_transition(U, hh);
+        const Transition &T = tr;
+        const double f0 = -fc[0] * fr.dir[0], f1 = -fc[1] * fr.dir[1];
+        double n[4] = {0.0, 0.0, 0.0, 0.0};
+        if (cfg.nonlinear_cam) {
+            // stage pitch angles: alpha_1 = x1, alpha_2 = x1 + h/2 x4,
+            // alpha_3 = x1 + h/2 (x4 + h/2 k1_4), alpha_4 = x1 + h (x4 + h/2 k2_4)
+            double ay = 0.0, aay = 0.0;
+            for (int k = 0; k < 12; ++k) { ay += T.a4[k] * xs[k]; aay += T.aa4[k] * xs[k]; }
+            const double c4 = T.c4[0] * cmd + T.c4[1] * f0 + T.c4[2] * f1;
+            const double ac4 = T.ac4[0] * cmd + T.ac4[1] * f0 + T.ac4[2] * f1;
+            n[0] = cam_moment(xs[1]);
+            const double k1 = ay + c4 + T.e4 * n[0];
+            n[1] = cam_moment(xs[1] + h2 * xs[4]);
+            const double k2 = (ay + h2 * (aay + ac4 + T.aw4 * n[0])) + c4 + T.e4 * n[1];
+            n[2] = cam_moment(xs[1] + h2 * (xs[4] + h2 * k1));
+            n[3] = cam_moment(xs[1] + hh * (xs[4] + h2 * k2));
+        }
+        v2d acc[6];
+        for (int p = 0; p < 6; ++p)
+            acc[p] = (T.Gc[p] * cmd + T.G0[p] * f0) + T.G1[p] * f1;
+        for (int j = 0; j < 12; ++j) {
+            const double y = xs[j];
+            for (int p = 0; p < 6; ++p) acc[p] += T.D[j][p] * y;
+        }
+        if (cfg.nonlinear_cam)
+            for (int p = 0; p < 6; ++p)
+                acc[p] += ((T.W[0][p] * n[0] + T.W[1][p] * n[1]) + T.W[2][p] * n[2]) + T.W[3][p] * n[3];
+        for (int p = 0; p < 6; ++p) {
+            xs[2 * p] += acc[p][0];
+            xs[2 * p + 1] += acc[p][1];
+        }
+        ++n_transition;
+        return true;
+    }
+
     // One tick in `ns` RK4 sub-steps of h = 1 / (tick_hz ns).
     void integrate(uint64_t ns) {
         const double hh = 1.0 / (cfg.tick_hz * static_cast<double>(ns));
@@ -418,6 +578,10 @@ struct plant {
                 cmd = latched_cmd_rad;
             }
             decide_friction(t, cmd);
+            if (transition_step(t, hh, cmd)) {
+                after_substep(t + hh, cmd);
+                continue;
+            }
             // RK4 over the 14 states (same arithmetic as the Eigen expressions it replaces:
             // x + (h/2) k1, ..., x + h/6 (((k1 + 2 k2) + 2 k3) + k4)).
             double *xs = x.data();
@@ -510,6 +674,7 @@ plant_config_t plant_config_default(void) {
     c.hard_stops = 1;
     c.encoder_noise_counts[0] = c.encoder_noise_counts[1] = 0.0;
     c.noise_seed = 1;
+    c.rk4_stages = 0;
     return c;
 }
 
@@ -670,6 +835,7 @@ double plant_time_s(const plant_t *p) {
     return p ? static_cast<double>(p->tick) / p->cfg.tick_hz : 0.0;
 }
 uint64_t plant_tick(const plant_t *p) { return p ? p->tick : 0; }
+uint64_t plant_transition_steps(const plant_t *p) { return p ? p->n_transition : 0; }
 uint32_t plant_get_flags(const plant_t *p) { return p ? p->flags : 0; }
 uint32_t plant_get_latched_flags(const plant_t *p) { return p ? p->latched_flags : 0; }
 

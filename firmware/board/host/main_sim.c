@@ -66,6 +66,7 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
     plant_config_t pc = plant_config_default();
     pc.tick_hz = o.tick_hz;
     pc.substeps = o.substeps;
+    pc.rk4_stages = o.rk4_stages;
     pc.pwm_frame_hz = o.servo_hz;
     pc.nonlinear_cam = o.cam_nonlinear;
     pc.friction = o.friction;

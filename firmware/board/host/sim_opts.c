@@ -78,6 +78,8 @@ static void usage(FILE *f)
             "  --preroll S         time before release: boot, upload, hand displacement (0.5)\n"
             "  --tick-hz F         firmware tick and plant step rate (1000)\n"
             "  --substeps N        RK4 sub-steps per tick (1; 4 reproduces runs before issue 18)\n"
+            "  --rk4-stages        every sub-step through the plant's four right-hand-side stages, not\n"
+            "                      the same RK4 step as cached transition matrices (rounding apart)\n"
             "  --servo-hz F        PWM frame rate 50..333 (model file)\n"
             "  --cam linear|nonlinear, --friction none|coulomb, --no-stops\n"
             "  --noise NH,NA       encoder noise std dev [counts]; --seed N\n"
@@ -129,12 +131,12 @@ void sim_opts_parse(int argc, char **argv, sim_opts_t *o, int batch)
     enum { O_MODEL = 256, O_RIG, O_GAINS, O_OUT, O_DUR, O_SPEED, O_PROFILE, O_PSTEPS, O_IC, O_PREROLL,
            O_TICK, O_SUB, O_SERVO, O_CAM, O_FRIC, O_NOSTOP, O_NOISE, O_SEED, O_GLITCH, O_DROP,
            O_GUST, O_IMP, O_OVR, O_SILENT, O_FLASH, O_DEC, O_OPEN, O_HELP,
-           O_SAVE, O_PLOSS, O_BOOTFLASH, O_BATCH, O_NAME, O_EXCITE, O_PUSH, O_ARMAT };
+           O_SAVE, O_PLOSS, O_BOOTFLASH, O_BATCH, O_NAME, O_EXCITE, O_PUSH, O_ARMAT, O_RK4 };
     static const struct option lo[] = {
         {"model", 1, 0, O_MODEL}, {"rig", 1, 0, O_RIG}, {"gains", 1, 0, O_GAINS}, {"out", 1, 0, O_OUT},
         {"duration", 1, 0, O_DUR}, {"speed", 1, 0, O_SPEED}, {"profile", 1, 0, O_PROFILE},
         {"profile-steps", 0, 0, O_PSTEPS}, {"ic", 1, 0, O_IC}, {"preroll", 1, 0, O_PREROLL},
-        {"tick-hz", 1, 0, O_TICK}, {"substeps", 1, 0, O_SUB}, {"servo-hz", 1, 0, O_SERVO},
+        {"tick-hz", 1, 0, O_TICK}, {"substeps", 1, 0, O_SUB}, {"rk4-stages", 0, 0, O_RK4}, {"servo-hz", 1, 0, O_SERVO},
         {"cam", 1, 0, O_CAM}, {"friction", 1, 0, O_FRIC}, {"no-stops", 0, 0, O_NOSTOP},
         {"noise", 1, 0, O_NOISE}, {"seed", 1, 0, O_SEED}, {"glitch", 1, 0, O_GLITCH},
         {"dropout", 1, 0, O_DROP}, {"gust", 1, 0, O_GUST}, {"impulse", 1, 0, O_IMP},
@@ -182,6 +184,7 @@ void sim_opts_parse(int argc, char **argv, sim_opts_t *o, int batch)
         case O_PREROLL: o->preroll_s = host_num("--preroll", optarg); break;
         case O_TICK: o->tick_hz = host_num("--tick-hz", optarg); break;
         case O_SUB: o->substeps = (int)host_num("--substeps", optarg); break;
+        case O_RK4: o->rk4_stages = 1; break;
         case O_SERVO: o->servo_hz = host_num("--servo-hz", optarg); break;
         case O_CAM:
             if (!strcmp(optarg, "linear")) o->cam_nonlinear = 0;

@@ -14,7 +14,7 @@ typedef struct {
     const char *model, *rig, *gains, *out, *flash, *name;
     int batch;                /* a line of --batch: no --out, no run file, metrics on stdout */
     double duration_s, tick_hz, servo_hz, preroll_s;
-    int substeps, open_loop, cam_nonlinear, friction, stops, decimation;
+    int substeps, rk4_stages, open_loop, cam_nonlinear, friction, stops, decimation;
     double ic_h, ic_alpha;
     double prof_t[SIM_MAX_PROFILE], prof_u[SIM_MAX_PROFILE];
     size_t n_prof;

@@ -104,11 +104,11 @@ static void write_meta(FILE *m, const sim_opts_t *o, int n_xhat, const char *gai
     sim_json_str(m, o->gains ? o->gains : "");
     fprintf(m, ", \"gain_set_name\": ");
     sim_json_str(m, gain_name);
-    fprintf(m, ", \"open_loop\": %s, \"tick_hz\": %.17g, \"substeps\": %d, \"servo_hz\": %.17g,"
+    fprintf(m, ", \"open_loop\": %s, \"tick_hz\": %.17g, \"substeps\": %d, \"rk4_stages\": %s, \"servo_hz\": %.17g,"
                " \"duration_s\": %.17g, \"preroll_s\": %.17g, \"ic\": [%.17g, %.17g],"
                " \"cam\": \"%s\", \"friction\": \"%s\", \"hard_stops\": %s, \"n_xhat\": %d,"
                " \"fault_state_code\": %d, \"trip_reasons\": {",
-            o->open_loop ? "true" : "false", o->tick_hz, o->substeps, o->servo_hz, o->duration_s,
+            o->open_loop ? "true" : "false", o->tick_hz, o->substeps, o->rk4_stages ? "true" : "false", o->servo_hz, o->duration_s,
             o->preroll_s, o->ic_h, o->ic_alpha, o->cam_nonlinear ? "nonlinear" : "linear",
             o->friction ? "coulomb" : "none", o->stops ? "true" : "false", n_xhat, (int)SAFETY_FAULT);
     for (int i = 0; i < SAFETY_TRIP_COUNT; i++)

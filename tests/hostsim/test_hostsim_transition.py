@@ -1,0 +1,86 @@
+"""The plant's RK4 step as cached transition matrices (the default) against the same step
+through the right-hand side's four stages (rk4_stages=1): the same trajectory to rounding, on
+the steps where the transition applies and across the steps where it does not (servo limits,
+friction sticks, gusts, airspeed ramps, impulses, hands)."""
+
+import numpy as np
+import pytest
+
+from hostsim_util import write_model
+from hostsim import FLAG_STICK_PITCH, FLAG_STICK_PLUNGE, Plant
+
+
+def fly(model, n, setup=None, pulse=None, **config):
+    """n ticks from a 10 mm release at 20 m/s; the servo pulse of tick k is pulse(k)."""
+    p = Plant(model, nonlinear_cam=1, **config)
+    p.set_airspeed(20.0)
+    x = np.zeros(12)
+    x[0] = 0.01
+    p.set_state(x)
+    if setup:
+        setup(p)
+    X = np.zeros((n, 12))
+    for k in range(n):
+        if pulse:
+            p.write_pulse_us(pulse(k))
+        p.step()
+        X[k] = p.state()
+    return X, p.transition_steps(), p.latched_flags()
+
+
+def square(amp_us, period):
+    return lambda k: 1500.0 + (amp_us if (k // period) % 2 else -amp_us)
+
+
+CASES = {
+    # servo inside its limits: every step by the transition
+    "free": dict(pulse=square(20.0, 70)),
+    # full-travel steps: the servo hits its rate limit, those steps take the four stages
+    "servo-limits": dict(pulse=square(400.0, 300)),
+    # Coulomb friction that sticks the wing near rest: stuck steps and refined ticks
+    "friction": dict(pulse=square(5.0, 90), model=dict(plunge_coulomb_n=4.0, pitch_coulomb_nm=0.04)),
+    # an airspeed ramp, then constant: the transition only once the airspeed holds
+    "ramp": dict(setup=lambda p: p.set_airspeed_profile([0.0, 0.8, 10.0], [15.0, 20.0, 20.0])),
+    # an impulse and a hand: off the transition while they act
+    "impulse-hand": dict(setup=lambda p: (p.add_impulse(0.5, 0.01, 3.0, 0.05),
+                                          p.add_hand(1.0, 0.1, 0.2, 0.005, 0.0))),
+    # a gust: its lag states are outside the transition, so none of it
+    "gust": dict(setup=lambda p: p.add_gust(0.3, 0.2, 1.0)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_transition_is_the_rk4_step_to_rounding(tmp_path, model_path, case):
+    c = dict(CASES[case])
+    model = write_model(tmp_path, **c.pop("model")) if "model" in c else model_path
+    n = 2500
+    fast, n_fast, flags = fly(model, n, rk4_stages=0, **c)
+    ref, n_ref, _ = fly(model, n, rk4_stages=1, **c)
+    assert n_ref == 0
+    d = np.abs(fast - ref)
+    # far below one encoder count (1e-5 m, 6.3e-4 rad)
+    assert d[:, :2].max() < 1e-12, d[:, :2].max()  # 1e-7 of a plunge count
+    assert d.max() < 1e-9, d.max()
+    assert np.abs(ref).max() > 1e-3  # the wing moved
+    assert np.all(np.isfinite(fast))
+    if case == "gust":
+        assert n_fast == 0
+        assert np.array_equal(fast, ref)
+    else:
+        # the transition ran (the rounding differs somewhere) on many sub-steps (a friction
+        # event redoes its tick in 4)
+        assert n_fast > 0.2 * n, n_fast
+        assert not np.array_equal(fast, ref)
+        if case == "friction":
+            assert flags & (FLAG_STICK_PLUNGE | FLAG_STICK_PITCH)
+        elif case != "free":
+            assert n_fast < n
+
+
+def test_transition_off_in_steps_that_need_the_stages(model_path):
+    """A full-travel flap command rate-limits the servo: those steps are not transition steps,
+    a small one never does."""
+    _, small, _ = fly(model_path, 600, pulse=square(20.0, 70))
+    _, big, _ = fly(model_path, 600, pulse=square(400.0, 300))
+    assert small == 600
+    assert big < 600 - 20
