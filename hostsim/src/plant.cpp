@@ -43,6 +43,8 @@ using Vec = Eigen::Matrix<double, 14, 1>; // 12 contract states + 2 gust lag sta
 // rows of the right-hand side are the same operations in the same order, so computing them
 // side by side gives the scalar code's results bit for bit at about half the instructions.
 typedef double v2d __attribute__((vector_size(16)));
+// Four at a time where the CPU has AVX (transition_apply() is built for both).
+typedef double v4d __attribute__((vector_size(32)));
 
 constexpr int kMaxDisturbances = 16;
 constexpr int kMaxFaults = 8;
@@ -95,14 +97,62 @@ struct Loads {
 // W_i the columns through which the cam's nonlinear moment n_i = n(alpha_i) of stage i enters.
 // The stage pitch angles alpha_i follow from row 4 of A and A^2 (the pitch acceleration), as
 // RK4 forms them. It is the same step as deriv() x 4, not an approximation: only the rounding
-// differs (~1e-16 relative per step). Built once per (airspeed, h); states in pairs of rows.
+// differs (~1e-16 relative per step). Built once per (airspeed, h).
 struct Transition {
     double U = std::numeric_limits<double>::quiet_NaN(), h = 0.0;
-    v2d D[12][6], Gc[6], G0[6], G1[6], W[4][6];
-    double a4[12], aa4[12];      // rows 4 of A and A^2
-    double c4[3], ac4[3], aw4;   // row 4 of the input columns {cmd, f0, f1}, A row 4 times them, and times E
-    double e4;                   // row 4 of E (how n enters the pitch acceleration)
+    // Columns of 16 rows in four 4-wide vectors: rows 0-11 the states, row 12 the pitch
+    // acceleration's part without n ((A x + c)_4), row 13 A row 4 applied to it
+    // ((A (A x + c))_4 without n), rows 14, 15 zero. D: the 12 state columns; Gc, G0, G1: the
+    // flap command and the two Coulomb forces; W: the four cam stages (rows 0-11 only).
+    v4d D[12][4], Gc[4], G0[4], G1[4], W[4][3];
+    double e4, aw4;  // how n enters rows 12 and 13
 };
+// The cam's moment beyond the linear spring, as deriv() adds it to the pitch row.
+struct Cam {
+    const double *c;
+    int n;
+    double k0, k;
+};
+inline double cam_moment(const Cam &cm, double a) {
+    double poly = 0.0, ap = 1.0;
+    for (int i = 0; i < cm.n; ++i) { poly += cm.c[i] * ap; ap *= a; }
+    return -((cm.k0 * poly - cm.k) * a);
+}
+
+// x += the transition's step (Transition) from x, the inputs and, with a cam, its four stage
+// moments. Built for AVX2 and for the baseline; both do the same operations in the same order
+// (no FMA: -ffp-contract=off), so their results are identical bit for bit.
+__attribute__((target_clones("avx2", "default"))) void transition_apply(const Transition &T, double *xs,
+                                                                          double cmd, double f0, double f1,
+                                                                          const Cam *cam, double hh) {
+    v4d a0[4], a1[4];
+    for (int p = 0; p < 4; ++p) {
+        a0[p] = (T.Gc[p] * cmd + T.G0[p] * f0) + T.G1[p] * f1;
+        a1[p] = T.D[1][p] * xs[1];
+    }
+    for (int j = 0; j < 12; j += 2) {
+        for (int p = 0; p < 4; ++p) a0[p] += T.D[j][p] * xs[j];
+        if (j > 0)
+            for (int p = 0; p < 4; ++p) a1[p] += T.D[j + 1][p] * xs[j + 1];
+    }
+    v4d acc[4];
+    for (int p = 0; p < 4; ++p) acc[p] = a0[p] + a1[p];
+    if (cam) {
+        // stage pitch angles as RK4 forms them: alpha_1 = x1, alpha_2 = x1 + h/2 x4,
+        // alpha_3 = x1 + h/2 (x4 + h/2 k1_4), alpha_4 = x1 + h (x4 + h/2 k2_4)
+        const double h2 = 0.5 * hh, l12 = acc[3][0], l13 = acc[3][1];
+        const double n0 = cam_moment(*cam, xs[1]);
+        const double n1 = cam_moment(*cam, xs[1] + h2 * xs[4]);
+        const double k1 = l12 + T.e4 * n0;
+        const double k2 = (l12 + h2 * (l13 + T.aw4 * n0)) + T.e4 * n1;
+        const double n2 = cam_moment(*cam, xs[1] + h2 * (xs[4] + h2 * k1));
+        const double n3 = cam_moment(*cam, xs[1] + hh * (xs[4] + h2 * k2));
+        for (int p = 0; p < 3; ++p)
+            acc[p] += ((T.W[0][p] * n0 + T.W[1][p] * n1) + T.W[2][p] * n2) + T.W[3][p] * n3;
+    }
+    for (int i = 0; i < 12; ++i) xs[i] += acc[i / 4][i % 4];
+}
+
 double sgn(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }
 
 bool active(uint64_t tick, uint64_t at, uint64_t dur) {
@@ -424,13 +474,6 @@ struct plant {
         if (fr.stuck[1]) flags |= PLANT_FLAG_STICK_PITCH;
     }
 
-    // The cam's moment beyond the linear spring, as deriv() adds it to the pitch row.
-    double cam_moment(double a) const {
-        double poly = 0.0, ap = 1.0;
-        for (int i = 0; i < n_cam; ++i) { poly += cam[i] * ap; ap *= a; }
-        return -((rig.cam_k0_nm_per_rad * poly - rig.pitch_stiffness_nm_per_rad) * a);
-    }
-
     // The servo's limits as deriv() applies them: true where beta'' would be cut at this stage.
     bool servo_cut(double b, double bd, double bdd) const {
         return (bd >= servo_rate && bdd > 0.0) || (bd <= -servo_rate && bdd < 0.0) ||
@@ -477,24 +520,26 @@ struct plant {
         const M12 G = hh * (I + Ah / 2.0 + Ah2 / 6.0 + Ah3 / 24.0);
         const M12 W[4] = {hh / 6.0 * (I + Ah + Ah2 / 2.0 + Ah3 / 4.0), hh / 6.0 * (2.0 * I + Ah + Ah2 / 2.0),
                           hh / 6.0 * (2.0 * I + Ah), hh / 6.0 * I};
-        // n enters like the pitch Coulomb force (column e1)
-        const V12 gc = G * bc, g0 = G * e0, g1 = G * e1;
-        for (int p = 0; p < 6; ++p) {
-            for (int j = 0; j < 12; ++j) tr.D[j][p] = v2d{D(2 * p, j), D(2 * p + 1, j)};
-            tr.Gc[p] = v2d{gc(2 * p), gc(2 * p + 1)};
-            tr.G0[p] = v2d{g0(2 * p), g0(2 * p + 1)};
-            tr.G1[p] = v2d{g1(2 * p), g1(2 * p + 1)};
-            for (int i = 0; i < 4; ++i) {
-                const V12 w = W[i] * e1;
-                tr.W[i][p] = v2d{w(2 * p), w(2 * p + 1)};
-            }
-        }
+        // n enters like the pitch Coulomb force (column e1); rows 12, 13: A and A^2 row 4
         const M12 A2 = A * A;
-        for (int k = 0; k < 12; ++k) { tr.a4[k] = A(4, k); tr.aa4[k] = A2(4, k); }
-        tr.c4[0] = bc(4); tr.c4[1] = e0(4); tr.c4[2] = e1(4);
-        tr.ac4[0] = A.row(4).dot(bc); tr.ac4[1] = A.row(4).dot(e0); tr.ac4[2] = A.row(4).dot(e1);
-        tr.aw4 = tr.ac4[2];
+        auto col = [&](const V12 &top, double r12, double r13, v4d out[4]) {
+            double v[16] = {};
+            for (int i = 0; i < 12; ++i) v[i] = top(i);
+            v[12] = r12;
+            v[13] = r13;
+            for (int p = 0; p < 4; ++p) out[p] = v4d{v[4 * p], v[4 * p + 1], v[4 * p + 2], v[4 * p + 3]};
+        };
+        for (int j = 0; j < 12; ++j) col(D.col(j), A(4, j), A2(4, j), tr.D[j]);
+        col(G * bc, bc(4), A.row(4).dot(bc), tr.Gc);
+        col(G * e0, e0(4), A.row(4).dot(e0), tr.G0);
+        col(G * e1, e1(4), A.row(4).dot(e1), tr.G1);
+        for (int i = 0; i < 4; ++i) {
+            v4d w[4];
+            col(W[i] * e1, 0.0, 0.0, w);
+            for (int p = 0; p < 3; ++p) tr.W[i][p] = w[p];
+        }
         tr.e4 = e1(4);
+        tr.aw4 = A.row(4).dot(e1);
         tr.U = U;
         tr.h = hh;
     }
@@ -529,37 +574,8 @@ struct plant {
             if (servo_cut(b4, bd4, d4)) return false;
         }
         if (!(U == tr.U && hh == tr.h)) build_transition(U, hh);
-        const Transition &T = tr;
-        const double f0 = -fc[0] * fr.dir[0], f1 = -fc[1] * fr.dir[1];
-        double n[4] = {0.0, 0.0, 0.0, 0.0};
-        if (cfg.nonlinear_cam) {
-            // stage pitch angles: alpha_1 = x1, alpha_2 = x1 + h/2 x4,
-            // alpha_3 = x1 + h/2 (x4 + h/2 k1_4), alpha_4 = x1 + h (x4 + h/2 k2_4)
-            double ay = 0.0, aay = 0.0;
-            for (int k = 0; k < 12; ++k) { ay += T.a4[k] * xs[k]; aay += T.aa4[k] * xs[k]; }
-            const double c4 = T.c4[0] * cmd + T.c4[1] * f0 + T.c4[2] * f1;
-            const double ac4 = T.ac4[0] * cmd + T.ac4[1] * f0 + T.ac4[2] * f1;
-            n[0] = cam_moment(xs[1]);
-            const double k1 = ay + c4 + T.e4 * n[0];
-            n[1] = cam_moment(xs[1] + h2 * xs[4]);
-            const double k2 = (ay + h2 * (aay + ac4 + T.aw4 * n[0])) + c4 + T.e4 * n[1];
-            n[2] = cam_moment(xs[1] + h2 * (xs[4] + h2 * k1));
-            n[3] = cam_moment(xs[1] + hh * (xs[4] + h2 * k2));
-        }
-        v2d acc[6];
-        for (int p = 0; p < 6; ++p)
-            acc[p] = (T.Gc[p] * cmd + T.G0[p] * f0) + T.G1[p] * f1;
-        for (int j = 0; j < 12; ++j) {
-            const double y = xs[j];
-            for (int p = 0; p < 6; ++p) acc[p] += T.D[j][p] * y;
-        }
-        if (cfg.nonlinear_cam)
-            for (int p = 0; p < 6; ++p)
-                acc[p] += ((T.W[0][p] * n[0] + T.W[1][p] * n[1]) + T.W[2][p] * n[2]) + T.W[3][p] * n[3];
-        for (int p = 0; p < 6; ++p) {
-            xs[2 * p] += acc[p][0];
-            xs[2 * p + 1] += acc[p][1];
-        }
+        const Cam cm{cam, n_cam, rig.cam_k0_nm_per_rad, rig.pitch_stiffness_nm_per_rad};
+        transition_apply(tr, xs, cmd, -fc[0] * fr.dir[0], -fc[1] * fr.dir[1], cfg.nonlinear_cam ? &cm : nullptr, hh);
         ++n_transition;
         return true;
     }

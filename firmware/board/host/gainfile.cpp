@@ -6,6 +6,10 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+// Floats through std::from_chars, not an istringstream per value (the same correctly rounded
+// doubles; the stream's locale set-up was most of a runner's start-up). Every file that
+// includes toml++ sets it, so the parser's inline functions agree across the program.
+#define TOML_FLOAT_CHARCONV 1
 #include <toml++/toml.h>
 #include <vector>
 
