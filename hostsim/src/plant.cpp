@@ -107,16 +107,16 @@ struct Transition {
     v4d D[12][4], Gc[4], G0[4], G1[4], W[4][3];
     double e4, aw4;  // how n enters rows 12 and 13
 };
-// The cam's moment beyond the linear spring, as deriv() adds it to the pitch row.
+// The cam's moment beyond the linear spring, -(k0 sum_i c_i a^i - k) a as deriv() adds it to
+// the pitch row, by Horner's rule over q_i = k0 c_i (q_0 - k).
 struct Cam {
-    const double *c;
-    int n;
-    double k0, k;
+    double q[16];
+    int n = 0;
 };
 inline double cam_moment(const Cam &cm, double a) {
-    double poly = 0.0, ap = 1.0;
-    for (int i = 0; i < cm.n; ++i) { poly += cm.c[i] * ap; ap *= a; }
-    return -((cm.k0 * poly - cm.k) * a);
+    double v = cm.q[cm.n - 1];
+    for (int i = cm.n - 2; i >= 0; --i) v = v * a + cm.q[i];
+    return -(v * a);
 }
 
 // x += the transition's step (Transition) from x, the inputs and, with a cam, its four stage
@@ -171,6 +171,7 @@ struct plant {
     double m_flap[2];               // how beta'' enters the plunge and pitch rows (M column 2)
     double servo_rate, servo_lim;   // rate limit [rad/s], travel [rad]
     double cam[16];                 // rig.cam_poly in a fixed array (deriv's inner loop)
+    Cam cam_h;                      // the same for the transition (Cam)
     int n_cam = 0;
     plant_config_t cfg;
     double frame_hz = 0.0, h_sub = 0.0;  // h_sub: the sub-step in use (integrate())
@@ -203,6 +204,10 @@ struct plant {
         }
         n_cam = static_cast<int>(std::min<size_t>(rig.cam_poly.size(), 16));
         for (int i = 0; i < n_cam; ++i) cam[i] = rig.cam_poly[i];
+        for (int i = 0; i < n_cam; ++i) cam_h.q[i] = rig.cam_k0_nm_per_rad * cam[i];
+        if (n_cam == 0) cam_h.q[0] = 0.0;
+        cam_h.q[0] -= rig.pitch_stiffness_nm_per_rad;
+        cam_h.n = n_cam > 0 ? n_cam : 1;
         // The hand: 20x the rig's own springs, critically damped on each axis alone (a firm
         // grip, not a kinematic clamp: both axes still answer the aerodynamic and inertial
         // coupling, as under a real hand).
@@ -548,34 +553,37 @@ struct plant {
     // (nothing changed) where it does not, and the caller takes deriv()'s four stages.
     bool transition_step(double t, double hh, double cmd) {
         if (cfg.rk4_stages || n_gusts || fr.stuck[0] || fr.stuck[1]) return false;
-        const double tm = t + 0.5 * hh, te = t + hh;
+        const double te = t + hh;
         const double U = airspeed(t);
-        if (!(airspeed(tm) == U && airspeed(te) == U)) return false;
+        if (prof_t.size() > 1 && !(airspeed(t + 0.5 * hh) == U && airspeed(te) == U)) return false;
         for (int i = 0; i < n_impulses; ++i)
             if (!(te < impulses[i].t0_s || t >= impulses[i].t0_s + impulses[i].duration_s)) return false;
         for (int i = 0; i < n_hands; ++i)
             if (hands[i].gripped && t < hands[i].t0_s + hands[i].ramp_s + hands[i].hold_s) return false;
         double *xs = x.data();
-        const double h2 = 0.5 * hh;
-        if (!cfg.servo_ideal) {  // the servo's four stages exactly as RK4 forms them
+        if (!cfg.servo_ideal) {
+            // the servo's four stages as RK4 forms them; deriv() cuts beta'' only at or beyond
+            // the rate or travel limit, so inside both at every stage nothing is cut
             if (!(U == loads.U)) load_matrices(U);
             const Loads &L = loads;
+            const double h2 = 0.5 * hh, fc2 = L.F2 * cmd;
             const double b = xs[2], bd = xs[5];
-            const double d1 = (L.F2 * cmd - L.C22 * bd) - L.K22 * b;
-            if (servo_cut(b, bd, d1)) return false;
+            const double d1 = (fc2 - L.C22 * bd) - L.K22 * b;
             const double b2 = b + h2 * bd, bd2 = bd + h2 * d1;
-            const double d2 = (L.F2 * cmd - L.C22 * bd2) - L.K22 * b2;
-            if (servo_cut(b2, bd2, d2)) return false;
+            const double d2 = (fc2 - L.C22 * bd2) - L.K22 * b2;
             const double b3 = b + h2 * bd2, bd3 = bd + h2 * d2;
-            const double d3 = (L.F2 * cmd - L.C22 * bd3) - L.K22 * b3;
-            if (servo_cut(b3, bd3, d3)) return false;
+            const double d3 = (fc2 - L.C22 * bd3) - L.K22 * b3;
             const double b4 = b + hh * bd3, bd4 = bd + hh * d3;
-            const double d4 = (L.F2 * cmd - L.C22 * bd4) - L.K22 * b4;
-            if (servo_cut(b4, bd4, d4)) return false;
+            const double mb = std::max(std::max(std::fabs(b), std::fabs(b2)), std::max(std::fabs(b3), std::fabs(b4)));
+            const double mv = std::max(std::max(std::fabs(bd), std::fabs(bd2)), std::max(std::fabs(bd3), std::fabs(bd4)));
+            if (!(mb < servo_lim && mv < servo_rate)) {
+                const double d4 = (fc2 - L.C22 * bd4) - L.K22 * b4;
+                if (servo_cut(b, bd, d1) || servo_cut(b2, bd2, d2) || servo_cut(b3, bd3, d3) || servo_cut(b4, bd4, d4))
+                    return false;
+            }
         }
         if (!(U == tr.U && hh == tr.h)) build_transition(U, hh);
-        const Cam cm{cam, n_cam, rig.cam_k0_nm_per_rad, rig.pitch_stiffness_nm_per_rad};
-        transition_apply(tr, xs, cmd, -fc[0] * fr.dir[0], -fc[1] * fr.dir[1], cfg.nonlinear_cam ? &cm : nullptr, hh);
+        transition_apply(tr, xs, cmd, -fc[0] * fr.dir[0], -fc[1] * fr.dir[1], cfg.nonlinear_cam ? &cam_h : nullptr, hh);
         ++n_transition;
         return true;
     }

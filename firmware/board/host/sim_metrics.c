@@ -64,10 +64,18 @@ int sim_metrics_add(sim_metrics_t *m, double t_s, double h_m, double alpha_rad, 
     return 0;
 }
 
+/* max(v, |a|) as fmax(v, fabs(a)) for v not NaN (a NaN a leaves v), without the libm call
+ * fmax is at -O3: the figures' loops over every tick were 5 % of a batch run's CPU time */
+static inline double max_abs_acc(double v, double a)
+{
+    a = fabs(a);
+    return a > v ? a : v;
+}
+
 static double max_abs(const double *x, size_t n)
 {
     double v = 0.0;
-    for (size_t i = 0; i < n; i++) v = fmax(v, fabs(x[i]));
+    for (size_t i = 0; i < n; i++) v = max_abs_acc(v, x[i]);
     return v;
 }
 
@@ -88,7 +96,7 @@ static size_t window_peaks(const double *x, size_t n, double dt, double window_s
     size_t k = n / len;
     if (k == 0) {
         double mu = mean(x, n), v = 0.0;
-        for (size_t i = 0; i < n; i++) v = fmax(v, fabs(x[i] - mu));
+        for (size_t i = 0; i < n; i++) v = max_abs_acc(v, x[i] - mu);
         env[0] = v * scale;
         return 1;
     }
@@ -97,7 +105,7 @@ static size_t window_peaks(const double *x, size_t n, double dt, double window_s
     for (size_t i = 0; i < k; i++) {
         const double *s = seg + i * len;
         double mu = mean(s, len), v = 0.0;
-        for (size_t j = 0; j < len; j++) v = fmax(v, fabs(s[j] - mu));
+        for (size_t j = 0; j < len; j++) v = max_abs_acc(v, s[j] - mu);
         env[i] = v * scale;
     }
     return k;

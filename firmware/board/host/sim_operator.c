@@ -44,10 +44,12 @@ uint16_t sim_operator_tick(sim_operator_t *op, long k, app_cmd_t cmds[APP_MAX_CM
         (void)cmd_add(op, cmds, &nc, APP_CMD_COMMIT_GAINS);
         op->committed = 1;
     }
-    float u_now = (float)sim_opts_airspeed_at(o, t_rel);
-    if (fabsf(u_now - op->cmd_airspeed) >= 0.05f && (k % 10) == 0) {
-        cmd_add(op, cmds, &nc, APP_CMD_SET_AIRSPEED)->arg.airspeed_m_s = u_now;
-        op->cmd_airspeed = u_now;
+    if ((k % 10) == 0) {
+        float u_now = (float)sim_opts_airspeed_at(o, t_rel);
+        if (fabsf(u_now - op->cmd_airspeed) >= 0.05f) {
+            cmd_add(op, cmds, &nc, APP_CMD_SET_AIRSPEED)->arg.airspeed_m_s = u_now;
+            op->cmd_airspeed = u_now;
+        }
     }
     if (k % op->hb_every == 0 && t_rel < o->gs_silent_at_s) (void)cmd_add(op, cmds, &nc, APP_CMD_HEARTBEAT);
     if (!op->save_sent && t_rel >= o->save_at_s && nc < APP_MAX_CMDS_PER_TICK) {
@@ -65,12 +67,14 @@ uint16_t sim_operator_tick(sim_operator_t *op, long k, app_cmd_t cmds[APP_MAX_CM
     /* arming: a plain ARM at --arm-at, else ARM_ON_RELEASE a quarter into the pre-roll (the
      * firmware arms itself at the release); without an initial displacement nothing is
      * released: a plain ARM at t = 0 */
-    const int on_release = isnan(o->arm_at_s) && (o->ic_h != 0.0 || o->ic_alpha != 0.0);
-    const long arm_tick = on_release ? op->pre_ticks / 4
-                          : op->pre_ticks + (isnan(o->arm_at_s) ? 0 : lround(o->arm_at_s * o->tick_hz));
-    if (k >= arm_tick && !o->open_loop && !o->boot_from_flash && !op->armed_sent && nc < APP_MAX_CMDS_PER_TICK) {
-        (void)cmd_add(op, cmds, &nc, on_release ? APP_CMD_ARM_ON_RELEASE : APP_CMD_ARM);
-        op->armed_sent = 1;
+    if (!op->armed_sent && !o->open_loop && !o->boot_from_flash && nc < APP_MAX_CMDS_PER_TICK) {
+        const int on_release = isnan(o->arm_at_s) && (o->ic_h != 0.0 || o->ic_alpha != 0.0);
+        const long arm_tick = on_release ? op->pre_ticks / 4
+                              : op->pre_ticks + (isnan(o->arm_at_s) ? 0 : lround(o->arm_at_s * o->tick_hz));
+        if (k >= arm_tick) {
+            (void)cmd_add(op, cmds, &nc, on_release ? APP_CMD_ARM_ON_RELEASE : APP_CMD_ARM);
+            op->armed_sent = 1;
+        }
     }
     return nc;
 }
