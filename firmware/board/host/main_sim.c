@@ -190,7 +190,7 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
         const double t_rel = (k - pre_ticks) / o.tick_hz;
         const uint16_t nc = sim_operator_tick(&oper, k, cmds);
         /* the hand: move the wing to the initial condition, hold it, release at k = pre_ticks */
-        (void)plant_hand_preroll(plant, k, pre_ticks, o.tick_hz, o.ic_h, o.ic_alpha);
+        if (k <= pre_ticks) (void)plant_hand_preroll(plant, k, pre_ticks, o.tick_hz, o.ic_h, o.ic_alpha);
 
         board_tick_in_t in;
         board_tick_sample(&in);

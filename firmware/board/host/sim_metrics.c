@@ -42,25 +42,11 @@ static int grow(double **p, size_t cap)
     return 0;
 }
 
-int sim_metrics_add(sim_metrics_t *m, double t_s, double h_m, double alpha_rad, double flap_rad,
-                    int fault, int trip_code, int stall, int stop)
+int sim_metrics_grow(sim_metrics_t *m)
 {
-    if (m->n == m->cap) {
-        size_t cap = 2 * m->cap;
-        if (grow(&m->h_m, cap) || grow(&m->alpha_rad, cap) || grow(&m->flap_rad, cap)) return -1;
-        m->cap = cap;
-    }
-    m->h_m[m->n] = h_m;
-    m->alpha_rad[m->n] = alpha_rad;
-    m->flap_rad[m->n] = flap_rad;
-    m->n++;
-    if (fault && !m->tripped) {
-        m->tripped = 1;
-        m->trip_code = trip_code;
-        m->trip_time_s = t_s;
-    }
-    m->stall |= stall;
-    m->stop |= stop;
+    size_t cap = 2 * m->cap;
+    if (grow(&m->h_m, cap) || grow(&m->alpha_rad, cap) || grow(&m->flap_rad, cap)) return -1;
+    m->cap = cap;
     return 0;
 }
 

@@ -25,9 +25,27 @@ typedef struct {
 
 /* Start a run of ticks `tick_s` apart; n_hint ticks are expected (0 = unknown). 0 or -1 (memory). */
 int sim_metrics_init(sim_metrics_t *m, double tick_s, size_t n_hint);
-/* One recorded tick. fault: the safety state is the fault state (trip_code its reason). */
-int sim_metrics_add(sim_metrics_t *m, double t_s, double h_m, double alpha_rad, double flap_rad,
-                    int fault, int trip_code, int stall, int stop);
+/* Room for twice as many ticks (sim_metrics_add when full). 0 or -1 (memory). */
+int sim_metrics_grow(sim_metrics_t *m);
+/* One recorded tick. fault: the safety state is the fault state (trip_code its reason). Inline:
+ * it runs every tick of a batch scenario. 0 or -1 (memory). */
+static inline int sim_metrics_add(sim_metrics_t *m, double t_s, double h_m, double alpha_rad, double flap_rad,
+                                  int fault, int trip_code, int stall, int stop)
+{
+    if (m->n == m->cap && sim_metrics_grow(m) != 0) return -1;
+    m->h_m[m->n] = h_m;
+    m->alpha_rad[m->n] = alpha_rad;
+    m->flap_rad[m->n] = flap_rad;
+    m->n++;
+    if (fault && !m->tripped) {
+        m->tripped = 1;
+        m->trip_code = trip_code;
+        m->trip_time_s = t_s;
+    }
+    m->stall |= stall;
+    m->stop |= stop;
+    return 0;
+}
 /* Print the figures as one JSON object's members (no braces), trip names indexed by code. */
 void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *trip_names, int n_trip_names);
 void sim_metrics_free(sim_metrics_t *m);
