@@ -155,13 +155,20 @@ def numpy_loop(seconds, ctl, rig):
     return x
 
 
-def _target_argv(out, gains_bin, substeps=None, ic=TARGET["ic"], duration=TARGET["duration"]):
+# the runner's default pre-roll (sim_opts.c): ticks before the release that every run pays
+PREROLL_S = 1.5
+
+
+def _target_argv(out, gains_bin, substeps=None, ic=TARGET["ic"], duration=TARGET["duration"], stages=False):
+    """The target scenario; stages: every sub-step through the four RK4 stages (--rk4-stages,
+    the runner before the transition matrices, bit for bit); with substeps=4 the runner before
+    issue 18."""
     return runner_argv(out, gains_bin, duration, speed=TARGET["speed"], ic=ic, cam=TARGET["cam"],
-                       substeps=substeps)
+                       substeps=substeps, extra=["--rk4-stages"] if stages else [])
 
 
-def _callgrind_instructions_per_tick(argv, ticks):
-    """x86 instructions per runner tick under callgrind (load-independent), or None."""
+def _callgrind_instructions(argv):
+    """x86 instructions of one runner process under callgrind (load-independent), or None."""
     import shutil
     if not shutil.which("valgrind"):
         return None
@@ -169,22 +176,32 @@ def _callgrind_instructions_per_tick(argv, ticks):
         r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={td}/cg"] + argv,
                            capture_output=True, text=True)
         m = re.search(r"Collected\s*:\s*(\d+)", r.stderr)
-        return int(m.group(1)) / ticks if m else None
+        return int(m.group(1)) if m else None
+
+
+def _instructions_per_tick(make_argv):
+    """x86 instructions per tick: of a whole 60 s run (start-up and pre-roll included), and per
+    steady tick (the 60 s run less a 10 s one, over the 50,000 ticks between them)."""
+    i60, i10 = _callgrind_instructions(make_argv(60.0)), _callgrind_instructions(make_argv(10.0))
+    if i60 is None or i10 is None:
+        return {"whole_run": None, "steady": None}
+    return {"whole_run": i60 / ((60.0 + PREROLL_S) * 1000), "steady": (i60 - i10) / 50000}
 
 
 def _agreement(tmp, gains_bin):
-    """The runner's default (1 RK4 sub-step) against the runner as it was (4 sub-steps, which
-    --substeps 4 reproduces bit for bit), and the chaos floor: the old runner against itself
-    with the release moved by 1e-13 m. Max |dh| in encoder counts, over the transient (first
-    3 s, the wing above a few counts) and over the whole 60 s."""
+    """The runner (transition matrices) against the runner before them (--rk4-stages, the four
+    stages of the same RK4 step) and before issue 18 (--rk4-stages --substeps 4), and the chaos
+    floor: the four-stage runner against itself with the release moved by 1e-13 m. Max |dh| in
+    encoder counts, over the transient (first 3 s, the wing above a few counts) and the 60 s."""
     from aeroctl.runfile import read_run
     runs = {}
-    for name, sub, ic in (("new", None, TARGET["ic"]), ("old", 4, TARGET["ic"]),
-                          ("old_perturbed", 4, "0.0100000000001,0")):
-        run_child(_target_argv(tmp / f"agree_{name}", gains_bin, substeps=sub, ic=ic))
+    for name, sub, stages, ic in (("new", None, False, TARGET["ic"]), ("stages", None, True, TARGET["ic"]),
+                                  ("old", 4, True, TARGET["ic"]),
+                                  ("stages_perturbed", None, True, "0.0100000000001,0")):
+        run_child(_target_argv(tmp / f"agree_{name}", gains_bin, substeps=sub, ic=ic, stages=stages))
         r = read_run(tmp / f"agree_{name}" / "run.bin")
         runs[name] = (np.asarray(r["t_s"]), np.asarray(r["h_m"]), np.asarray(r["alpha_rad"]))
-    t = runs["old"][0]
+    t = runs["stages"][0]
     early = t < 3.0
     a_count = 2 * math.pi / 10000
 
@@ -196,11 +213,12 @@ def _agreement(tmp, gains_bin):
                 "run_max_dh_counts": float(dh.max() / H_COUNT_M),
                 "run_max_dalpha_counts": float(da.max() / a_count)}
     hunting = t > 10.0
-    return {"new_vs_old": diff("new", "old"), "chaos_floor_old_vs_old_perturbed_1e-13m": diff("old", "old_perturbed"),
+    return {"new_vs_stages": diff("new", "stages"), "new_vs_old": diff("new", "old"),
+            "chaos_floor_stages_vs_perturbed_1e-13m": diff("stages", "stages_perturbed"),
             "rms_h_counts_after_10s": {k: float(np.sqrt(np.mean(v[1][hunting] ** 2)) / H_COUNT_M)
                                        for k, v in runs.items()},
             "note": "after ~5 s the closed loop hunts inside one count and its trajectory is chaotic: "
-                    "a 1e-13 m change of the release moves it as much as the integrator change"}
+                    "a 1e-13 m change of the release moves it as much as the change of rounding"}
 
 
 def bench_sim_speed(tmp, gains_bin, reps, quick):
@@ -217,9 +235,17 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
     rf = [run_child(_target_argv(tmp / "target", gains_bin)) for _ in range(reps)]
     b1 = [run_child(_target_argv(one, gains_bin))[1] for _ in range(reps)]
     b10 = [run_child(_target_argv(ten, gains_bin))[1] / 10 for _ in range(max(3, reps // 2))]
-    old = [run_child(_target_argv(tmp / "target_old", gains_bin, substeps=4))[1] for _ in range(max(3, reps // 2))]
+    # before: the four RK4 stages per tick (the runner before the transition matrices), batch;
+    # and 4 sub-steps of them with a run file (the runner before issue 18); interleaved with
+    # the batch runs above so that all see the same load
+    stg, old = [], []
+    for _ in range(reps):
+        stg.append(run_child(_target_argv(one, gains_bin, stages=True))[1])
+        b1.append(run_child(_target_argv(one, gains_bin))[1])
+    for _ in range(max(3, reps // 2)):
+        old.append(run_child(_target_argv(tmp / "target_old", gains_bin, substeps=4, stages=True))[1])
     runner_wall, runner_cpu = med([w for w, _ in rf]), med([c for _, c in rf])
-    batch_cpu, batch10_cpu, old_cpu = med(b1), med(b10), med(old)
+    batch_cpu, batch10_cpu, old_cpu, stages_cpu = med(b1), med(b10), med(old), med(stg)
     np_s = 0.2 if quick else 1.0
     tn = []
     for _ in range(max(3, reps // 2)):
@@ -231,11 +257,10 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
                                          extra=["--preroll", "0.2"]))[1] for _ in range(reps)])
     micro = json.loads(subprocess.run([str(COST_HOST), str(MODEL), str(reps)], check=True,
                                       capture_output=True, text=True).stdout)
-    ticks = int(round((10.0 + 0.5) * 1000))
-    ipt_new = _callgrind_instructions_per_tick(
-        _target_argv(one, gains_bin, duration=10.0), ticks)
-    ipt_old = _callgrind_instructions_per_tick(
-        _target_argv(tmp / "cg_old", gains_bin, substeps=4, duration=10.0), ticks)
+    ipt_new = _instructions_per_tick(lambda dur: _target_argv(one, gains_bin, duration=dur))
+    ipt_stages = _instructions_per_tick(lambda dur: _target_argv(one, gains_bin, duration=dur, stages=True))
+    i_old = _callgrind_instructions(_target_argv(tmp / "cg_old", gains_bin, substeps=4, duration=10.0, stages=True))
+    ipt_old = i_old / ((10.0 + PREROLL_S) * 1000) if i_old else None
     return {
         "scenario": "issue 18: 20 m/s, 0.01 m plunge release, nonlinear cam, Coulomb friction "
                     "(model magnitudes), servo limits and 50 Hz frames, quantised encoders, 1 kHz "
@@ -245,12 +270,15 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
         "batch_rtf_cpu": d / batch_cpu, "batch10_rtf_cpu_per_scenario": d / batch10_cpu,
         "before_rtf_cpu_4_substeps_run_file": d / old_cpu,
         "speedup_batch_over_before": old_cpu / batch_cpu,
+        "rk4_stages_batch_rtf_cpu": d / stages_cpu,
+        "speedup_batch_over_rk4_stages": stages_cpu / batch_cpu,
         "numpy_loop_rtf": 1.0 / numpy_cpu_per_s,
         "ratio_runner_over_numpy": numpy_cpu_per_s * d / batch_cpu,
         "ratio_run_file_runner_over_numpy": numpy_cpu_per_s * d / runner_cpu,
         "targets": {"runner_rtf": TARGETS["runner_rtf"], "ratio_runner_over_numpy": TARGETS["ratio_runner_over_numpy"]},
         "runner_startup_cpu_s": startup,
-        "x86_instructions_per_tick_callgrind": {"now_batch": ipt_new, "before_4_substeps_run_file": ipt_old},
+        "x86_instructions_per_tick_callgrind": {"now_batch": ipt_new, "rk4_stages_batch": ipt_stages,
+                                                "before_4_substeps_run_file_whole_10s_run": ipt_old},
         "plant_step_ns_vs_substeps": micro["plant_step_ns"],
         "obs_feedback_ns_vs_states": micro["obs_feedback_ns"],
         "agreement": _agreement(tmp, gains_bin),
@@ -500,16 +528,25 @@ def table(res):
         ("1 runner RTF, batch of 10, per run", f"{s['batch10_rtf_cpu_per_scenario']:.0f}x", "", ""),
         ("1 runner RTF, run file (CPU, wall)", f"{s['runner_rtf_cpu']:.0f}x ({s['runner_rtf_wall']:.0f}x)",
          "", "18 MB run file"),
+        ("1 runner RTF, four RK4 stages (batch)", f"{s['rk4_stages_batch_rtf_cpu']:.0f}x", "",
+         f"before the transition; batch is {s['speedup_batch_over_rk4_stages']:.2f}x it"),
         ("1 runner RTF before (4 sub-steps, file)", f"{s['before_rtf_cpu_4_substeps_run_file']:.0f}x", "",
          f"batch is {s['speedup_batch_over_before']:.1f}x it"),
-        ("1 x86 instructions per tick (callgrind)",
-         f"{ipt['now_batch']:.0f}" if ipt["now_batch"] else "-",
-         f"before {ipt['before_4_substeps_run_file']:.0f}" if ipt["before_4_substeps_run_file"] else "", "load-independent"),
+        ("1 x86 instructions per steady tick",
+         f"{ipt['now_batch']['steady']:.0f}" if ipt["now_batch"]["steady"] else "-",
+         f"stages {ipt['rk4_stages_batch']['steady']:.0f}" if ipt["rk4_stages_batch"]["steady"] else "",
+         "callgrind, load-independent"),
+        ("1 x86 instructions per tick, whole run",
+         f"{ipt['now_batch']['whole_run']:.0f}" if ipt["now_batch"]["whole_run"] else "-",
+         f"stages {ipt['rk4_stages_batch']['whole_run']:.0f}" if ipt["rk4_stages_batch"]["whole_run"] else "",
+         "start-up and pre-roll included"),
         ("1 runner / numpy loop", f"{s['ratio_runner_over_numpy']:.0f}x", ">= 500x", _met(s["ratio_runner_over_numpy"], 500)),
-        ("1 new vs old, transient max |dh|", f"{ag['new_vs_old']['transient_max_dh_counts']:.2g} counts",
-         "<< 1 count", _met(ag["new_vs_old"]["transient_max_dh_counts"], 0.01, False)),
-        ("1 new vs old, 60 s max |dh|", f"{ag['new_vs_old']['run_max_dh_counts']:.2g} counts", "",
-         f"chaos floor {ag['chaos_floor_old_vs_old_perturbed_1e-13m']['run_max_dh_counts']:.2g} (1e-13 m)"),
+        ("1 vs four stages, transient max |dh|", f"{ag['new_vs_stages']['transient_max_dh_counts']:.2g} counts",
+         "<< 1 count", _met(ag["new_vs_stages"]["transient_max_dh_counts"], 0.01, False)),
+        ("1 vs four stages, 60 s max |dh|", f"{ag['new_vs_stages']['run_max_dh_counts']:.2g} counts", "",
+         f"chaos floor {ag['chaos_floor_stages_vs_perturbed_1e-13m']['run_max_dh_counts']:.2g} (1e-13 m)"),
+        ("1 vs before issue 18, transient |dh|", f"{ag['new_vs_old']['transient_max_dh_counts']:.2g} counts",
+         "", "4 sub-steps"),
         ("1 runner process start (CPU)", f"{s['runner_startup_cpu_s'] * 1e3:.2f} ms", "", ""),
     ]
     sw = res.get("sweeps")

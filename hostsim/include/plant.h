@@ -84,8 +84,9 @@ typedef struct plant_config {
                                        affine over it (plant.cpp Transition), rounding apart */
 } plant_config_t;
 
-/* Defaults: 1 kHz tick, 4 RK4 sub-steps, frame rate from the model file, full servo, linear
- * cam, friction and hard stops on, no encoder noise. */
+/* Defaults: 1 kHz tick, 1 RK4 sub-step (by the transition matrices where they apply), frame
+ * rate from the model file, full servo, linear cam, friction and hard stops on, no encoder
+ * noise. */
 plant_config_t plant_config_default(void);
 
 /* Loads the rig model file (TOML; every key required), builds a plant at rest (x = 0) with

@@ -1,5 +1,6 @@
 // The rig simulator behind plant.h: RK4 integration of the aeroelastic section with servo,
-// friction, cam, stops, disturbances and encoders.
+// friction, cam, stops, disturbances and encoders. Where the right-hand side is affine over a
+// sub-step the RK4 step is taken as cached matrices (Transition), elsewhere by its four stages.
 //
 // Modelling choices (documented here once):
 // - Aerodynamics are always the linear Theodorsen/Jones model of aeroelastic.cpp, evaluated at
