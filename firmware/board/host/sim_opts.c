@@ -75,7 +75,7 @@ static void usage(FILE *f)
             "  --speed U           constant airspeed [m/s]\n"
             "  --profile T:U,...   airspeed breakpoints (linear; --profile-steps for steps)\n"
             "  --ic H,ALPHA        initial plunge [m] and pitch [rad] at release (default 0,0)\n"
-            "  --preroll S         time before release: boot, upload, hand displacement (0.5)\n"
+            "  --preroll S         time before release: boot, upload, hand displacement (1.5)\n"
             "  --tick-hz F         firmware tick and plant step rate (1000)\n"
             "  --substeps N        RK4 sub-steps per tick (1; 4 with --rk4-stages reproduces runs before issue 18)\n"
             "  --rk4-stages        every sub-step through the plant's four right-hand-side stages, not\n"
