@@ -11,6 +11,40 @@ from .errors import UserError
 from .paths import DEFAULT_MODEL
 
 
+def add_verb(sub, doc: str, **fields):
+    """Add a verb's parser, its texts taken from the verb module's docstring.
+
+    The docstring's first line is the verb's command in double backquotes, a colon and its
+    line in ``aeroctl --help`` (e.g. ``aeroctl save``: save the active gain set to flash); the
+    paragraphs after it are the verb's ``--help`` description, so what a verb does is written
+    once, where a reader of the code looks.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The ``aeroctl`` sub-parsers (what a verb module's ``register`` gets).
+    doc : str
+        The verb module's ``__doc__``.
+    **fields
+        Values for ``{name}`` fields of the description (e.g. a limit read from the policy
+        table), filled in with ``str.format``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The verb's parser, to add its options to.
+    """
+    import re
+
+    first, _, rest = doc.strip().partition("\n")
+    m = re.fullmatch(r"``aeroctl (\S+)[^`]*``: (.+)", first.strip())
+    if m is None:
+        raise ValueError(f"a verb module's docstring starts with ``aeroctl NAME``: HELP, got {first!r}")
+    description = " ".join(rest.split())
+    return sub.add_parser(m.group(1), help=m.group(2),
+                          description=description.format(**fields) if fields else description)
+
+
 def add_model_arg(parser, default: str | None = str(DEFAULT_MODEL), help_default: str = "") -> None:
     """``--model FILE``: every verb that needs a rig model takes it, with the same default.
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 
 from ..cliutil import add_json_arg, number_type, print_json
 from ..errors import UserError
@@ -200,7 +201,40 @@ def run_command(args, op_name: str, what: str, report: bool = True, **fields):
     return ack
 
 
-def add_command_verb(sub, verb: str, op_name: str, help: str, description: str) -> None:
+@contextmanager
+def link_verb(sub, doc: str, run, signs: bool = True, **fields):
+    """Register a verb that talks to the firmware: ``with link_verb(...) as p:`` gives its
+    parser (texts from the verb module's docstring, :func:`aeroctl.cliutil.add_verb`) to add
+    the verb's own options to; the link options (:func:`add_link_args`) follow them, and
+    ``run`` is set as the verb's function.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The ``aeroctl`` sub-parsers.
+    doc : str
+        The verb module's ``__doc__``.
+    run : callable(argparse.Namespace) -> int
+        What the verb does.
+    signs : bool
+        The verb sends signed commands (see :func:`add_link_args`).
+    **fields
+        Values for ``{name}`` fields of the description.
+
+    Yields
+    ------
+    argparse.ArgumentParser
+        The verb's parser.
+    """
+    from ..cliutil import add_verb
+
+    p = add_verb(sub, doc, **fields)
+    yield p
+    add_link_args(p, signs)
+    p.set_defaults(func=run)
+
+
+def add_command_verb(sub, doc: str, op_name: str) -> None:
     """Register a verb that sends one signed command without fields and reports its ack
     (``aeroctl disarm``, ``reset``, ``save``).
 
@@ -208,20 +242,17 @@ def add_command_verb(sub, verb: str, op_name: str, help: str, description: str) 
     ----------
     sub : argparse._SubParsersAction
         The ``aeroctl`` sub-parsers (what a verb module's ``register`` gets).
-    verb : str
-        The verb's name, also the request's name in the report.
+    doc : str
+        The verb module's ``__doc__`` (:func:`aeroctl.cliutil.add_verb`); the verb's name is
+        also the request's name in the report.
     op_name : str
         The ``command_t`` op constant to send, e.g. ``"OP_RESET"``.
-    help : str
-        One line for ``aeroctl --help``.
-    description : str
-        The verb's ``--help`` text: what it does and its exit codes.
     """
-    p = sub.add_parser(verb, help=help, description=description)
-    add_link_args(p)
+    verb = doc.split("``")[1].split()[1]
 
     def run(args) -> int:
         run_command(args, op_name, verb)
         return 0
 
-    p.set_defaults(func=run)
+    with link_verb(sub, doc, run):
+        pass

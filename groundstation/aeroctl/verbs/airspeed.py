@@ -1,20 +1,19 @@
-"""``aeroctl airspeed V``: tell the firmware the tunnel airspeed (it picks the schedule entry)."""
+"""``aeroctl airspeed V``: set the tunnel airspeed [m/s] (signed)
+
+Send the tunnel airspeed; the firmware selects the schedule entry covering it. Exit 3 if the
+firmware refuses it or no entry of the active set covers it, 4 without an answer.
+"""
 
 from __future__ import annotations
 
 from ..cliutil import finite_float
 from ..errors import UserError
-from ..ops.common import add_link_args
+from ..ops.common import link_verb
 
 
 def register(sub) -> None:
-    p = sub.add_parser("airspeed", help="set the tunnel airspeed [m/s] (signed)",
-                       description="Send the tunnel airspeed; the firmware selects the schedule "
-                       "entry covering it. Exit 3 if the firmware refuses it or no entry of the "
-                       "active set covers it, 4 without an answer.")
-    p.add_argument("speed", metavar="V", type=finite_float, help="airspeed [m/s]")
-    add_link_args(p)
-    p.set_defaults(func=run)
+    with link_verb(sub, __doc__, run) as p:
+        p.add_argument("speed", metavar="V", type=finite_float, help="airspeed [m/s]")
 
 
 def run(args) -> int:

@@ -1,35 +1,31 @@
-"""``aeroctl arm``: arm the controller, naming the gain set the operator means to fly."""
+"""``aeroctl arm``: arm the controller (signed; the active gain set must match)
+
+Arm now (experiment A: at any time, also into a growing oscillation; C: before the wing is
+disturbed), or with --on-release (experiment B) let the firmware arm itself on the first tick
+the wing moves after a hold (both encoders still for 0.2 s; a hold over 60 s, a DISARM or a
+silent ground station cancels it, 'aeroctl status' says how). The firmware refuses unless its
+active gain set is the one given (--gains FILE or --hash HEX), so nobody flies a set by mistake.
+With --gains, the firmware also refuses a set designed for another rig model than its own
+(rig_mismatch, exit 3). If it acknowledges the arm but names another active set, this sends
+DISARM and exits 5. After the ack it watches the firmware for {heartbeat_check_s:g} s: when the
+firmware refuses the bridge's heartbeats (a wrong key) it trips, and this exits 3 saying so.
+Exit 3 on a refusal (with its cause, e.g. 'stall condition present: pitch 14.1° > 13°'), 4
+without an answer.
+"""
 
 from __future__ import annotations
 
 from ..errors import UserError
-from ..ops.common import add_link_args
+from ..ops.common import link_verb
 
 
 def register(sub) -> None:
-    p = sub.add_parser("arm", help="arm the controller (signed; the active gain set must match)",
-                       description="Arm now (experiment A: at any time, also into a growing "
-                       "oscillation; C: before the wing is disturbed), or with --on-release "
-                       "(experiment B) let the firmware arm itself on the first tick the wing "
-                       "moves after a hold (both encoders still for 0.2 s; a hold over 60 s, a "
-                       "DISARM or a silent ground station cancels it, 'aeroctl status' says how). "
-                       "The firmware refuses unless its active gain set is the "
-                       "one given (--gains FILE or --hash HEX), so nobody flies a set by mistake. "
-                       "With --gains, the firmware also refuses a set designed for another rig "
-                       "model than its own (rig_mismatch, exit 3). "
-                       "If it acknowledges the arm but names another active set, this sends "
-                       "DISARM and exits 5. After the ack it watches the firmware for "
-                       f"{HEARTBEAT_CHECK_S:g} s: when the firmware refuses the bridge's heartbeats "
-                       "(a wrong key) it trips, and this exits 3 saying so. Exit 3 on a refusal "
-                       "(with its cause, e.g. 'stall condition present: pitch 14.1° > 13°'), 4 "
-                       "without an answer.")
-    g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--gains", metavar="FILE", help="gain-set file the firmware must be running")
-    g.add_argument("--hash", metavar="HEX", help="its set hash (64 hex digits, as 'aeroctl status' shows)")
-    p.add_argument("--on-release", action="store_true",
-                   help="wait disarmed but ready; the firmware arms on the first motion after a hold")
-    add_link_args(p)
-    p.set_defaults(func=run)
+    with link_verb(sub, __doc__, run, heartbeat_check_s=HEARTBEAT_CHECK_S) as p:
+        g = p.add_mutually_exclusive_group(required=True)
+        g.add_argument("--gains", metavar="FILE", help="gain-set file the firmware must be running")
+        g.add_argument("--hash", metavar="HEX", help="its set hash (64 hex digits, as 'aeroctl status' shows)")
+        p.add_argument("--on-release", action="store_true",
+                       help="wait disarmed but ready; the firmware arms on the first motion after a hold")
 
 
 # the firmware trips on heartbeat after 0.5 s of silence; watch a little longer

@@ -1,10 +1,16 @@
-"""``aeroctl bridge``: the firmware's serial link <-> the LCM bus."""
+"""``aeroctl bridge``: serial link <-> LCM: publish firmware frames, forward signed commands
+
+Open the firmware's serial device (a /dev/tty*, a pty or a socket:// URL), publish every
+received frame on LCM under its channel name and write the up channels published on LCM (signed
+by the tools) to the link. Reconnects when the device disappears; with a key it also sends the
+ground-station heartbeat (5 Hz) the firmware needs while armed.
+"""
 
 from __future__ import annotations
 
 import signal
 
-from ..cliutil import number_type
+from ..cliutil import add_verb, number_type
 from ..link import KEY_ENV, load_key
 from ..ops.bus import add_lcm_arg
 from ..ops.client import DEFAULT_BAUD
@@ -16,13 +22,7 @@ positive_seconds = number_type(float, 0, None, lo_open=True, unit="s")
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
-        "bridge", help="serial link <-> LCM: publish firmware frames, forward signed commands",
-        description="Open the firmware's serial device (a /dev/tty*, a pty or a socket:// URL), "
-        "publish every received frame on LCM under its channel name and write the up channels "
-        "published on LCM (signed by the tools) to the link. Reconnects when the device "
-        "disappears; with a key it also sends the ground-station heartbeat (5 Hz) the "
-        "firmware needs while armed.")
+    p = add_verb(sub, __doc__)
     p.add_argument("--port", metavar="DEV", required=True, help="serial device, pty or socket:// URL")
     p.add_argument("--baud", type=baud_rate, default=DEFAULT_BAUD,
                    help=f"baud rate of a real UART (default {DEFAULT_BAUD}, the board's; ignored by ptys)")

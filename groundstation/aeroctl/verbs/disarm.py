@@ -1,4 +1,7 @@
-"""``aeroctl disarm``: disarm (also clears a fault once its condition is gone)."""
+"""``aeroctl disarm``: disarm the controller (signed)
+
+Disarm; from fault, this also clears the fault once its condition is gone.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +9,4 @@ from ..ops.common import add_command_verb
 
 
 def register(sub) -> None:
-    add_command_verb(sub, "disarm", "OP_DISARM", help="disarm the controller (signed)",
-                     description="Disarm; from fault, this also clears the fault once its "
-                     "condition is gone.")
+    add_command_verb(sub, __doc__, "OP_DISARM")

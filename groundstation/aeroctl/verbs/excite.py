@@ -1,4 +1,12 @@
-"""``aeroctl excite``: start or stop a flap excitation (step, chirp, sine, PRBS) while armed."""
+"""``aeroctl excite``: start/stop a flap excitation (signed; armed only)
+
+Add a flap excitation to the feedback while armed: a step, a linear chirp f0 -> f1, a sine at
+f0, or a PRBS (+-amplitude, a new pseudo-random bit every 1/--bit-hz s, the same sequence every
+time), for a duration; 'stop' ends it. Arguments the firmware would refuse (amplitude above
+{max_amplitude_deg:g} deg, a frequency at or above half its tick rate, a bit rate above it) are
+refused here, before sending: a refused excitation while armed trips the rig. Exit 3 if the
+firmware refuses (not armed).
+"""
 
 from __future__ import annotations
 
@@ -6,29 +14,20 @@ import math
 
 from ..cliutil import finite_float
 from ..errors import UserError
-from ..ops.common import add_link_args
+from ..ops.common import link_verb
 from ..policy import load_policy
 
 
 def register(sub) -> None:
-    p = sub.add_parser("excite", help="start/stop a flap excitation (signed; armed only)",
-                       description="Add a flap excitation to the feedback while armed: a step, a "
-                       "linear chirp f0 -> f1, a sine at f0, or a PRBS (+-amplitude, a new "
-                       "pseudo-random bit every 1/--bit-hz s, the same sequence every time), "
-                       "for a duration; 'stop' ends it. Arguments the firmware would refuse "
-                       f"(amplitude above {load_policy()['excite_max_amplitude_deg']:g} deg, a frequency at or above half its tick rate, a bit "
-                       "rate above it) are refused here, before sending: a refused excitation "
-                       "while armed trips the rig. Exit 3 if the firmware refuses (not armed).")
-    p.add_argument("kind", choices=("step", "chirp", "sine", "prbs", "stop"))
-    p.add_argument("--amplitude-deg", type=finite_float, default=1.0, metavar="DEG",
-                   help=f"flap amplitude [deg], at most {load_policy()['excite_max_amplitude_deg']:g} (1)")
-    p.add_argument("--f0", type=finite_float, default=1.0, metavar="HZ", help="start frequency [Hz] (1)")
-    p.add_argument("--f1", type=finite_float, default=10.0, metavar="HZ", help="chirp end frequency [Hz] (10)")
-    p.add_argument("--bit-hz", type=finite_float, default=20.0, metavar="HZ",
-                   help="PRBS bit rate [Hz], rounded to whole ticks per bit (20)")
-    p.add_argument("--duration", type=finite_float, default=5.0, metavar="S", help="duration [s], up to 600 (5)")
-    add_link_args(p)
-    p.set_defaults(func=run)
+    with link_verb(sub, __doc__, run, max_amplitude_deg=MAX_AMPLITUDE_DEG) as p:
+        p.add_argument("kind", choices=("step", "chirp", "sine", "prbs", "stop"))
+        p.add_argument("--amplitude-deg", type=finite_float, default=1.0, metavar="DEG",
+                       help=f"flap amplitude [deg], at most {MAX_AMPLITUDE_DEG:g} (1)")
+        p.add_argument("--f0", type=finite_float, default=1.0, metavar="HZ", help="start frequency [Hz] (1)")
+        p.add_argument("--f1", type=finite_float, default=10.0, metavar="HZ", help="chirp end frequency [Hz] (10)")
+        p.add_argument("--bit-hz", type=finite_float, default=20.0, metavar="HZ",
+                       help="PRBS bit rate [Hz], rounded to whole ticks per bit (20)")
+        p.add_argument("--duration", type=finite_float, default=5.0, metavar="S", help="duration [s], up to 600 (5)")
 
 
 # The firmware's excitation limit: the policy table's, which the firmware is rendered from.

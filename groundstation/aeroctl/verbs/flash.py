@@ -1,10 +1,18 @@
-"""``aeroctl flash``: write the STM32F4 firmware (and optionally the rig key) through a probe."""
+"""``aeroctl flash``: write the firmware (and the rig key) to a board through a debug probe
+
+Write the STM32F4 firmware ELF to a board through a debug probe (pyOCD or OpenOCD; the ELF, so
+the gain sectors keep their sets) and, with --key-file, the rig key into the board's key record
+(flash sector 11): without it the board refuses every signed command. Builds the firmware first
+if it is missing. Exit 2 on bad input, 1 when no tool or probe is found or the write fails (one
+line from the flashing tool).
+"""
 
 from __future__ import annotations
 
 import subprocess
 from pathlib import Path
 
+from ..cliutil import add_verb
 from ..errors import UserError
 from ..paths import REPO_ROOT
 
@@ -12,13 +20,7 @@ FLASH_SH = REPO_ROOT / "tools" / "flash.sh"
 
 
 def register(sub) -> None:
-    p = sub.add_parser("flash", help="write the firmware (and the rig key) to a board through a debug probe",
-                       description="Write the STM32F4 firmware ELF to a board through a debug probe "
-                       "(pyOCD or OpenOCD; the ELF, so the gain sectors keep their sets) and, with "
-                       "--key-file, the rig key into the board's key record (flash sector 11): "
-                       "without it the board refuses every signed command. Builds the firmware "
-                       "first if it is missing. Exit 2 on bad input, 1 when no tool or probe is "
-                       "found or the write fails (one line from the flashing tool).")
+    p = add_verb(sub, __doc__)
     p.add_argument("--fixed", action="store_true", help="the fixed-point build (default: float)")
     p.add_argument("--elf", metavar="FILE", help="another ELF to write instead")
     p.add_argument("--key-file", metavar="FILE", help="also write this rig key's record")

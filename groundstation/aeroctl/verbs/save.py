@@ -1,4 +1,9 @@
-"""``aeroctl save``: persist the active gain set to the firmware's flash."""
+"""``aeroctl save``: save the active gain set to flash (signed; disarmed only)
+
+Ask the firmware to write its active gain set to its gain storage (A/B slots: a power loss
+during the save keeps the old set), so it boots with it. Exit 3 if the firmware refuses (armed,
+no storage, or the save failed), 4 without an answer.
+"""
 
 from __future__ import annotations
 
@@ -6,8 +11,4 @@ from ..ops.common import add_command_verb
 
 
 def register(sub) -> None:
-    add_command_verb(sub, "save", "OP_SAVE_GAINS", help="save the active gain set to flash (signed; disarmed only)",
-                     description="Ask the firmware to write its active gain set to its gain "
-                     "storage (A/B slots: a power loss during the save keeps the old set), so it "
-                     "boots with it. Exit 3 if the firmware refuses (armed, no storage, or the "
-                     "save failed), 4 without an answer.")
+    add_command_verb(sub, __doc__, "OP_SAVE_GAINS")

@@ -1,23 +1,21 @@
-"""``aeroctl upload``: send a gain set, signed, and check the hash the firmware reports active."""
+"""``aeroctl upload``: upload a gain-set file to the firmware (signed)
+
+Validate FILE with the gain-set loader (a file whose content hash does not match never leaves
+the ground station), stage each schedule entry, commit, and wait for the acknowledgement that
+echoes the set's hash as active. A set designed for another rig model than the firmware reports
+(status_t.rig_model_hash) is refused before anything is sent (exit 2). Exit 3 with the
+firmware's reason on a refusal (armed, invalid, ...), 4 without an answer (link down or wrong
+key), 5 if the commit's ack or the status after it names another gain set as active.
+"""
 
 from __future__ import annotations
 
-from ..ops.common import add_link_args
+from ..ops.common import link_verb
 
 
 def register(sub) -> None:
-    p = sub.add_parser("upload", help="upload a gain-set file to the firmware (signed)",
-                       description="Validate FILE with the gain-set loader (a file whose content "
-                       "hash does not match never leaves the ground station), stage each "
-                       "schedule entry, commit, and wait for the acknowledgement that echoes "
-                       "the set's hash as active. A set designed for another rig model than the "
-                       "firmware reports (status_t.rig_model_hash) is refused before anything is "
-                       "sent (exit 2). Exit 3 with the firmware's reason on a refusal "
-                       "(armed, invalid, ...), 4 without an answer (link down or wrong key), 5 if the commit's "
-                       "ack or the status after it names another gain set as active.")
-    p.add_argument("--gains", metavar="FILE", required=True, help="gain-set file (gains/sets/*.toml)")
-    add_link_args(p)
-    p.set_defaults(func=run)
+    with link_verb(sub, __doc__, run) as p:
+        p.add_argument("--gains", metavar="FILE", required=True, help="gain-set file (gains/sets/*.toml)")
 
 
 def run(args) -> int:
