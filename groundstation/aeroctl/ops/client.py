@@ -61,7 +61,18 @@ class WrongGainSet(UserError):
 
 
 def ack_reason(result: int) -> str:
-    """``ack_t.result`` as text: ``ok``, ``bad_state``, ``invalid_gains``..."""
+    """``ack_t.result`` as text: ``ok``, ``bad_state``, ``invalid_gains``...
+
+    Parameters
+    ----------
+    result : int
+        ``ack_t.result`` (0 OK, else an ``ack_t.NACK_*`` code).
+
+    Returns
+    -------
+    str
+        The code's name, or ``"unknown result N"``.
+    """
     names = wire_names("ack_t", "NACK_")
     names[0] = "ok"
     return names.get(result, f"unknown result {result}")
@@ -85,8 +96,22 @@ _HINTS = {
 
 
 def refusal_text(what: str, ack) -> str:
-    """One line: the real cause when the ack carries one (a refused arm, arm on release or
-    reset: ``stall condition present: pitch 14.1° > 13°``), else the result's meaning."""
+    """One line for a refused request: the real cause when the ack carries one, else the result's
+    meaning.
+
+    Parameters
+    ----------
+    what : str
+        The request, e.g. ``"arm"``.
+    ack : ack_t
+        The refusal; a refused arm, arm on release or reset carries its cause (``stall
+        condition present: pitch 14.1° > 13°``).
+
+    Returns
+    -------
+    str
+        The cause, the firmware's state and the active gain set's hash prefix.
+    """
     from .names import refusal_cause, state_name
 
     r = ack_reason(ack.result)
