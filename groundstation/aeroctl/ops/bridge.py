@@ -59,6 +59,13 @@ MAX_AHEAD_US = 60_000_000  # nor one signed more than 60 s in the future (it wou
 
 
 class Bridge:
+    """The bridge of one serial device (``aeroctl bridge``): the module docstring says what it
+    forwards, how it signs the heartbeat and what it does when the device goes.
+
+    ``port`` is the device (a /dev/tty*, a pty or a socket:// URL), ``url`` the LCM bus, ``key``
+    the rig key for the heartbeat (None: no heartbeat), ``max_age_s`` how old a signed frame may
+    be to be forwarded. :meth:`run` serves until the duration is over or it is stopped.
+    """
     def __init__(self, port: str, url: str | None = None, key: bytes | None = None,
                  baudrate: int = DEFAULT_BAUD, reconnect_s: float = 0.5, log=None,
                  max_age_s: float = MAX_AGE_S):

@@ -64,6 +64,16 @@ def lcm_dtype(cls) -> np.dtype:
 
     Only fixed-size types of primitives have one (every type of this protocol); anything else
     raises ``ValueError``.
+
+    Parameters
+    ----------
+    cls : type
+        A generated LCM message class, e.g. ``telemetry_t``.
+
+    Returns
+    -------
+    numpy.dtype
+        A packed, big-endian structured dtype, one record per encoded message.
     """
     fields = [("_fingerprint", "V8")]
     for name, tname, dims in zip(cls.__slots__, cls.__typenames__, cls.__dimensions__):
@@ -76,7 +86,7 @@ def lcm_dtype(cls) -> np.dtype:
 
 class BatchDecoder:
     """Decode many encoded messages of one LCM type with one ``np.frombuffer`` (0.3 us per
-    message against ~8 us for the generated ``decode``, issue 18).
+    message against ~8 us for the generated ``decode``).
 
     ``accept(data)`` is the per-message check (size and fingerprint, what ``decode`` checks);
     ``decode(list_of_bytes)`` returns a structured array with one record per message.
@@ -95,17 +105,42 @@ class BatchDecoder:
 
 
 def telemetry_row(m) -> tuple:
+    """One decoded ``telemetry_t`` as the tuple :func:`telemetry_columns` reads.
+
+    Parameters
+    ----------
+    m : telemetry_t
+        The message.
+
+    Returns
+    -------
+    tuple
+        The :data:`TLM_FIELDS` values, the observer states ``xhat`` and ``n_states``.
+    """
     return tuple(getattr(m, f) for f in TLM_FIELDS) + tuple(m.xhat) + (m.n_states,)
 
 
 def telemetry_columns(rows, tick_hz: float | None = None) -> dict[str, np.ndarray]:
-    """Telemetry -> named columns in the run-file/rrd vocabulary. ``rows`` is a list of
-    :func:`telemetry_row` tuples or a structured array from :class:`BatchDecoder`.
+    """Telemetry -> named columns in the run-file/rrd vocabulary.
 
     ``t_s`` is the control tick over the tick rate (``status_t.tick_rate_hz``; 1000 Hz until a
     status says otherwise): the samples of the loop, uniformly spaced. The firmware's own
     clock (``time_us``, wall time on the host build, which a loaded PC makes jitter) is kept
-    as ``fw_time_s``."""
+    as ``fw_time_s``.
+
+    Parameters
+    ----------
+    rows : list of tuple or numpy.ndarray
+        :func:`telemetry_row` tuples, or a structured array from :class:`BatchDecoder`.
+    tick_hz : float or None
+        The firmware's tick rate [Hz] (None: 1000).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``tick``, ``t_s``, ``fw_time_s``, the measurements, flap and pulse, state, trip reason,
+        error bits, the link counters and ``xhat_0`` .. ``xhat_15``.
+    """
     if isinstance(rows, np.ndarray) and rows.dtype.names:
         c = {f: rows[f].astype(float) for f in TLM_FIELDS}
         xh = rows["xhat"].astype(float).reshape(len(rows), -1)
@@ -146,9 +181,20 @@ def _gaps_from_steps(steps: Counter, n_frames: int, restarts: int, decimation: i
 def tick_gaps(ticks, decimation: int | None = None) -> dict:
     """Continuity of a telemetry tick sequence.
 
-    ``decimation`` (ticks between frames) defaults to the most common step. A step larger
-    than it is a gap (``missing`` frames = step/decimation - 1 summed); a step <= 0 is a
-    firmware restart (the tick counter starts again).
+    Parameters
+    ----------
+    ticks : array_like of int
+        The frames' ticks, in arrival order.
+    decimation : int or None
+        Ticks between frames (default: the most common step). A step larger than it is a gap
+        (``missing`` frames = step/decimation - 1 summed); a step <= 0 is a firmware restart
+        (the tick counter starts again).
+
+    Returns
+    -------
+    dict
+        ``frames``, ``decimation_ticks``, ``gaps``, ``missing_frames``, ``irregular_steps``
+        (steps that are not a multiple of the decimation) and ``restarts``.
     """
     t = np.asarray(ticks, dtype=np.int64)
     d = np.diff(t)
