@@ -469,7 +469,7 @@ def bench_link(reps):
 
 # ---------------------------------------------------------------------------- 5. design
 def bench_design(reps):
-    from aeroctl.design import design_gainset
+    from aeroctl.design import apply_weight_overrides, default_weights, design_gainset
     from aeroctl.flutter import sweep
     from aeroctl.model import load_model, state_space
     rig = load_model(MODEL)
@@ -484,9 +484,13 @@ def bench_design(reps):
             np.linalg.eigvals(state_space(rig, U)[0])
         teig.append(time.process_time() - t0)
     speeds = list(np.linspace(1.0, 37.0, 20))
+    # the committed schedule's weights (gains/sets/schedule-servo-1-37.toml: h normalised by
+    # 0.02 m, the flap rate by the servo's 4.75 rad/s); with the default weights the loop with
+    # observer is not stable at 23.7 m/s and design_gainset refuses the schedule
+    w = apply_weight_overrides(default_weights(rig), {"h": 0.02, "beta_dot": 4.75})
     for _ in range(max(1, reps // 3)):
         t0 = time.process_time()
-        design_gainset(rig, speeds, "bench-20", str(MODEL))
+        design_gainset(rig, speeds, "bench-20", str(MODEL), weights=w)
         tdz.append(time.process_time() - t0)
     return {"flutter_sweep_cpu_s": med(tf), "flutter_speed_mps": res.flutter_speed_mps,
             "flutter_sweep_over_bare_eig_grid": med(tf) / med(teig),
