@@ -606,10 +606,10 @@ def table(res):
     c = res.get("cli_start")
     if c:
         rows += [("6 `aeroctl status --help` start (wall, CPU)",
-                  f"{c['status_help_wall_s']:.3f} s, {c['status_help_cpu_s']:.3f} s",
-                  f"bound {c['bound_s']} s; {c['status_help_over_bare_python_wall']:.1f}x bare python"),
+                  f"{c['status_help_wall_s']:.3f} s, {c['status_help_cpu_s']:.3f} s", f"<= {c['bound_s']} s",
+                  f"{c['status_help_over_bare_python_wall']:.1f}x bare python"),
                  ("6 `aeroctl arm --help` / `aeroctl --help` (wall)",
-                  f"{c['arm_help_wall_s']:.3f} / {c['all_verbs_help_wall_s']:.3f} s", "all verbs loaded: the second")]
+                  f"{c['arm_help_wall_s']:.3f} / {c['all_verbs_help_wall_s']:.3f} s", "", "all verbs loaded: the second")]
     w = max(len(r[0]) for r in rows)
     lines = [f"{'figure'.ljust(w)}  {'value':<22} {'target':<11} status / note", "-" * (w + 60)]
     lines += [f"{a.ljust(w)}  {b:<22} {c:<11} {e}" for a, b, c, e in rows]

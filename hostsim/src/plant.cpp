@@ -107,6 +107,7 @@ struct Transition {
     // flap command and the two Coulomb forces; W: the four cam stages (rows 0-11 only).
     v4d D[12][4], Gc[4], G0[4], G1[4], W[4][3];
     double e4, aw4;  // how n enters rows 12 and 13
+    double servo_inv;  // 1 / (1 - h C22 - h^2 K22) (transition_step's servo bound), inf if not > 0
 };
 // The cam's moment beyond the linear spring, -(k0 sum_i c_i a^i - k) a as deriv() adds it to
 // the pitch row, by Horner's rule over q_i = k0 c_i (q_0 - k).
@@ -390,7 +391,9 @@ struct plant {
             double v = x(j) / res[j];
             if (cfg.encoder_noise_counts[j] > 0.0) v += cfg.encoder_noise_counts[j] * gauss();
             if (!std::isfinite(v) || std::fabs(v) > 9.0e15) continue;
-            long long raw = std::llround(v);
+            // llround(v) (half away from zero) without the libm call: exact for |v| < 2^53 (the
+            // sum rounds to the integer llround gives or to one below a .5 that truncates right)
+            long long raw = static_cast<long long>(v + std::copysign(0.49999999999999994, v));
             for (int i = 0; i < n_glitches; ++i)
                 if (glitches[i].channel == j &&
                     active(tick, glitches[i].at_tick, glitches[i].duration_ticks))
@@ -480,6 +483,18 @@ struct plant {
         if (fr.stuck[1]) flags |= PLANT_FLAG_STICK_PITCH;
     }
 
+    // True when no RK4 stage of the servo over [t, t + hh] can reach its rate or travel limit:
+    // each stage's beta' is beta' + c h beta''_prev (c <= 1) and beta'' is bounded by
+    // |F2 cmd| + C22 |beta'| + K22 |beta|, so every stage's |beta'| is at most the fixed point
+    // V = (|beta'| + h (|F2 cmd| + K22 |beta|)) / (1 - h C22 - h^2 K22) and its |beta| at most
+    // |beta| + h V (a margin of 1e-9 covers the rounding of the stage values). Then deriv() cuts
+    // nothing, without forming the four stages.
+    bool servo_inside(double b, double bd, double cmd, double hh) const {
+        const Loads &L = loads;
+        const double v = (std::fabs(bd) + hh * (std::fabs(L.F2 * cmd) + L.K22 * std::fabs(b))) * tr.servo_inv;
+        return v * (1.0 + 1e-9) < servo_rate && (std::fabs(b) + hh * v) * (1.0 + 1e-9) < servo_lim;
+    }
+
     // The servo's limits as deriv() applies them: true where beta'' would be cut at this stage.
     bool servo_cut(double b, double bd, double bdd) const {
         return (bd >= servo_rate && bdd > 0.0) || (bd <= -servo_rate && bdd < 0.0) ||
@@ -546,6 +561,8 @@ struct plant {
         }
         tr.e4 = e1(4);
         tr.aw4 = A.row(4).dot(e1);
+        const double den = 1.0 - hh * L.C22 - hh * hh * L.K22;
+        tr.servo_inv = den > 0.0 ? 1.0 / den : std::numeric_limits<double>::infinity();
         tr.U = U;
         tr.h = hh;
     }
@@ -562,10 +579,11 @@ struct plant {
         for (int i = 0; i < n_hands; ++i)
             if (hands[i].gripped && t < hands[i].t0_s + hands[i].ramp_s + hands[i].hold_s) return false;
         double *xs = x.data();
-        if (!cfg.servo_ideal) {
+        if (!(U == tr.U && hh == tr.h)) build_transition(U, hh);
+        if (!(U == loads.U)) load_matrices(U);
+        if (!cfg.servo_ideal && !servo_inside(xs[2], xs[5], cmd, hh)) {
             // the servo's four stages as RK4 forms them; deriv() cuts beta'' only at or beyond
             // the rate or travel limit, so inside both at every stage nothing is cut
-            if (!(U == loads.U)) load_matrices(U);
             const Loads &L = loads;
             const double h2 = 0.5 * hh, fc2 = L.F2 * cmd;
             const double b = xs[2], bd = xs[5];
@@ -575,15 +593,10 @@ struct plant {
             const double b3 = b + h2 * bd2, bd3 = bd + h2 * d2;
             const double d3 = (fc2 - L.C22 * bd3) - L.K22 * b3;
             const double b4 = b + hh * bd3, bd4 = bd + hh * d3;
-            const double mb = std::max(std::max(std::fabs(b), std::fabs(b2)), std::max(std::fabs(b3), std::fabs(b4)));
-            const double mv = std::max(std::max(std::fabs(bd), std::fabs(bd2)), std::max(std::fabs(bd3), std::fabs(bd4)));
-            if (!(mb < servo_lim && mv < servo_rate)) {
-                const double d4 = (fc2 - L.C22 * bd4) - L.K22 * b4;
-                if (servo_cut(b, bd, d1) || servo_cut(b2, bd2, d2) || servo_cut(b3, bd3, d3) || servo_cut(b4, bd4, d4))
-                    return false;
-            }
+            const double d4 = (fc2 - L.C22 * bd4) - L.K22 * b4;
+            if (servo_cut(b, bd, d1) || servo_cut(b2, bd2, d2) || servo_cut(b3, bd3, d3) || servo_cut(b4, bd4, d4))
+                return false;
         }
-        if (!(U == tr.U && hh == tr.h)) build_transition(U, hh);
         transition_apply(tr, xs, cmd, -fc[0] * fr.dir[0], -fc[1] * fr.dir[1], cfg.nonlinear_cam ? &cam_h : nullptr, hh);
         ++n_transition;
         return true;
