@@ -18,6 +18,12 @@ endif
 # arithmetic on every build: GCC fuses a*x+y on Cortex-M4F but not on x86-64).
 CSTD_FLAGS := -std=c11 -Wall -Wextra -Werror -ffp-contract=off
 SAN_FLAGS := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+# The float build's multiply-accumulates are explicit fmaf() calls (obs_float.c): one instruction
+# on the Cortex-M4F and, with -mfma, on an x86-64 host that has FMA (every x86-64 CPU since 2013
+# and the CI machine); without it GCC calls libm's fmaf per term (the same bits, several times
+# slower). Host builds of the core add HOST_FMA_FLAGS; it is empty on a CPU without FMA and on
+# other architectures (AArch64 has the instruction without a flag).
+HOST_FMA_FLAGS := $(if $(and $(filter x86_64,$(shell uname -m)),$(shell grep -qw fma /proc/cpuinfo 2>/dev/null && echo y)),-mfma)
 # Site-packages of the venv: the lcm wheel ships lcm-gen, liblcm and its headers there.
 VENV_SITE = $(shell $(PY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])' 2>/dev/null)
 LCM_INC = $(VENV_SITE)/include

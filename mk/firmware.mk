@@ -18,6 +18,8 @@ CORE_HDRS := $(wildcard $(CORE_DIR)/*.h protocol/c/*.h)
 CORE_GEN_STAMP := $(BUILD)/gen/lcm_c/.stamp $(BUILD)/gen/proto/proto_channels.h
 CORE_EXTRA := app_rig link replay_store
 CORE_CFLAGS = $(CSTD_FLAGS) -I$(CORE_DIR) -Iprotocol/c -I$(BUILD)/gen/lcm_c -I$(BUILD)/gen/proto -I$(LCM_INC)
+# host objects of the core (libs, ctypes .so, sanitizer builds): the fused multiply-add inline
+CORE_HOST_CFLAGS = $(CORE_CFLAGS) $(HOST_FMA_FLAGS)
 
 # objects per flavour: $(1) = subdir, $(2) = module list
 core_objs = $(patsubst %,$(CORE_B)/$(1)/%.o,$(2))
@@ -34,24 +36,24 @@ core: $(CORE_LIB_FLOAT) $(CORE_LIB_FIXED) $(CORE_SO_FLOAT) $(CORE_SO_FIXED) ## b
 
 $(CORE_B)/opt/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CORE_CFLAGS) -O3 -g -c $< -o $@
+	$(Q)gcc $(CORE_HOST_CFLAGS) -O3 -g -c $< -o $@
 $(CORE_B)/opt/%.o: protocol/c/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CORE_CFLAGS) -O3 -g -c $< -o $@
+	$(Q)gcc $(CORE_HOST_CFLAGS) -O3 -g -c $< -o $@
 
 $(CORE_B)/pic/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CORE_CFLAGS) -O3 -fPIC -c $< -o $@
+	$(Q)gcc $(CORE_HOST_CFLAGS) -O3 -fPIC -c $< -o $@
 $(CORE_B)/pic/%.o: protocol/c/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CORE_CFLAGS) -O3 -fPIC -c $< -o $@
+	$(Q)gcc $(CORE_HOST_CFLAGS) -O3 -fPIC -c $< -o $@
 
 $(CORE_B)/san/obj/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CORE_CFLAGS) -O1 -g $(SAN_FLAGS) -c $< -o $@
+	$(Q)gcc $(CORE_HOST_CFLAGS) -O1 -g $(SAN_FLAGS) -c $< -o $@
 $(CORE_B)/san/obj/%.o: protocol/c/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CORE_CFLAGS) -O1 -g $(SAN_FLAGS) -c $< -o $@
+	$(Q)gcc $(CORE_HOST_CFLAGS) -O1 -g $(SAN_FLAGS) -c $< -o $@
 
 $(CORE_LIB_FLOAT): $(call core_objs,opt,$(CORE_FLOAT) $(CORE_EXTRA) $(CORE_PROTO))
 	$(Q)rm -f $@.tmp && ar rcs $@.tmp $^ && mv $@.tmp $@

@@ -25,6 +25,12 @@ ARM_OBJCOPY := arm-none-eabi-objcopy
 F4_ARCH := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 F4_CFLAGS = $(F4_ARCH) $(CSTD_FLAGS) -O2 -g -fstack-usage -fcallgraph-info=su -ffunction-sections -fdata-sections \
   -fno-common -MMD -MP -I$(F4_DIR) -Ifirmware/board -Ifirmware/core -I$(BUILD)/gen $(PROTO_CFLAGS)
+# Per-source extras, F4_CFLAGS_<source name>. obs_fixed.c: GCC 12's partial redundancy
+# elimination keeps each x^_j the row pairs share as a 64-bit value (a 64 x 64 multiply instead of
+# one SMLAL) and its first scheduling pass loads x^_j again for the second row; without the two
+# the fixed observer step is ~1,230 instead of ~1,490 Cortex-M4 instructions (the same code,
+# moved: the results do not change).
+F4_CFLAGS_obs_fixed := -fno-tree-pre -fno-schedule-insns
 F4_LDFLAGS := $(F4_ARCH) --specs=nano.specs --specs=nosys.specs -nostartfiles -Wl,--gc-sections \
   -T $(F4_DIR)/stm32f405.ld
 
@@ -66,7 +72,7 @@ $(3)/board_memory.ld: $(3)/board_profile.h ;
 
 $(2)/obj/%.o: %.c mk/stm32f4.mk $(3)/board_profile.h | $(SETUP) $(PROTO_GEN_STAMP)
 	@mkdir -p $$(dir $$@)
-	$(Q)$(ARM_CC) $$(F4_CFLAGS) -I$(3) -c $$< -o $$@
+	$(Q)$(ARM_CC) $$(F4_CFLAGS) $$(F4_CFLAGS_$$(basename $$(notdir $$<))) -I$(3) -c $$< -o $$@
 
 # main.c and main_tickcost.c take the rig parameters from the generated header (mk/firmware.mk: RIG_GEN).
 $(2)/obj/$(F4_DIR)/main.o $(2)/obj/$(F4_DIR)/main_tickcost.o: $(2)/obj/%.o: %.c $(BUILD)/gen/rig_config.h $(3)/board_profile.h mk/stm32f4.mk | $(SETUP) $(PROTO_GEN_STAMP)

@@ -1,15 +1,17 @@
 /* Feedback, float build: u = -K x^ in single precision. */
 #include "ctl.h"
 
-/* The same sum for n states; called with the rig's 12 (a compile-time n, loop unrolled whole:
- * ~3 instead of ~7 Cortex-M4F instructions per term) or any other n, in the same order, so
- * both give the same bits (obs_float.c has the same fast path). */
+#include <math.h>
+
+/* The same sum for n states, each term an explicit fused multiply-add as in obs_float.c; called
+ * with the rig's 12 (a compile-time n, loop unrolled whole: ~2 instead of ~7 Cortex-M4F
+ * instructions per term) or any other n, in the same order, so both give the same bits. */
 static inline __attribute__((always_inline)) float feedback_n(const gains_entry_t *e, const obs_state_t *obs,
                                                              uint16_t n)
 {
     float acc = 0.0f;
     _Pragma("GCC unroll 16")
-    for (uint16_t j = 0; j < n; j++) acc += e->K[j] * obs->xhat[j];
+    for (uint16_t j = 0; j < n; j++) acc = fmaf(e->K[j], obs->xhat[j], acc);
     return -acc;
 }
 

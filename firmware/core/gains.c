@@ -120,7 +120,7 @@ static int qfmt_ok(const gains_qfmt_t *q)
     return 1;
 }
 
-/* sum_j |v[j]| <= 2^32 - 1 (in uint64: at most 16 terms of 2^31, no overflow). */
+/* sum_j |v[j]| <= 2^32 - 1 (in uint64: at most 19 terms of 2^31, no overflow). */
 static int row_bounded(const int32_t *v, size_t cols)
 {
     uint64_t sum = 0;
@@ -135,8 +135,14 @@ void gains_entry_bound(gains_entry_t *e)
 {
     uint32_t rows = 0;
     /* every column, not only the leading n_states: padding is conservative, validation not assumed */
-    for (size_t i = 0; i < NS; i++)
-        if (row_bounded(&e->Phi_q[i * NS], NS) && row_bounded(&e->L_q[i * NO], NO)) rows |= GAINS_NOSAT_X(i);
+    /* a predictor row is one accumulator (obs_fixed.c): Phi row, Gamma_i and L row together */
+    for (size_t i = 0; i < NS; i++) {
+        int32_t row[NS + 1 + NO];
+        memcpy(row, &e->Phi_q[i * NS], NS * sizeof row[0]);
+        row[NS] = e->Gamma_q[i];
+        memcpy(&row[NS + 1], &e->L_q[i * NO], NO * sizeof row[0]);
+        if (row_bounded(row, NS + 1 + NO)) rows |= GAINS_NOSAT_X(i);
+    }
     for (size_t m = 0; m < NO; m++)
         if (row_bounded(&e->C_q[m * NS], NS)) rows |= GAINS_NOSAT_C(m);
     if (row_bounded(e->K_q, NS)) rows |= GAINS_NOSAT_K;

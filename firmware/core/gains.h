@@ -96,7 +96,8 @@ typedef struct {
     uint32_t q_nosat_rows;
 } gains_entry_t;
 
-/* Bits of gains_entry_t.q_nosat_rows: row i of Phi and row i of L (both bounded), row m of C, K. */
+/* Bits of gains_entry_t.q_nosat_rows: predictor row i (row i of Phi, Gamma_i and row i of L, one
+ * sum: bounded together), row m of C, K. */
 #define GAINS_NOSAT_X(i) (1u << (i))
 #define GAINS_NOSAT_C(m) (1u << (GAINS_MAX_STATES + (m)))
 #define GAINS_NOSAT_K (1u << (GAINS_MAX_STATES + GAINS_N_OUT))

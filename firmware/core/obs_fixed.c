@@ -50,79 +50,135 @@ static inline __attribute__((always_inline)) int64_t rshift_round_bounded(int64_
     return (int64_t)(((uint64_t)v + bias) >> s) - (int64_t)((uint64_t)1 << (63 - s));
 }
 
+/* sat32(v * 2^-s rounded as above) for 1 <= s <= 31 and |v| <= 2^63 - 2^31, in 32-bit operations.
+ * t = v + 2^(s-1) - [v < 0] (no overflow, computed in uint64, whose bits are t's two's
+ * complement); the rounded value is floor(t / 2^s), which fits int32 exactly when
+ * -2^(31+s) <= t < 2^(31+s), i.e. when the signed high word H of t has -2^(s-1) <= H < 2^(s-1):
+ * (H + 2^(s-1)) mod 2^32 < 2^s. Then its bits are bits s..s+31 of t (floor division of a two's
+ * complement number is its arithmetic shift, and for s <= 31 those bits lie inside the 64), taken
+ * from the two words of t. Otherwise it saturates towards the sign of v (that of t). */
+static inline __attribute__((always_inline)) int32_t round_sat32(int64_t v, int s)
+{
+    const uint32_t half = (uint32_t)1 << (s - 1);
+    const uint64_t t = (uint64_t)v + (half - (uint32_t)(v < 0));
+    const uint32_t th = (uint32_t)(t >> 32);
+    if ((th + half) >> s) return v < 0 ? INT32_MIN : INT32_MAX;
+    const uint32_t bits = ((uint32_t)t >> s) | (th << (32 - s));
+    return bits <= (uint32_t)INT32_MAX ? (int32_t)bits : -(int32_t)(~bits) - 1;
+}
+
+/* Two rows' sums over the same x^ (each x^_j loaded once for both): a = a0 + sum_j ra[j] x[j],
+ * b likewise, with plain adds (both rows bounded, see dot_plain). */
+static inline __attribute__((always_inline)) void dot2_plain(const int32_t *ra, const int32_t *rb, const int32_t *x,
+                                                            uint16_t n, int64_t *a, int64_t *b)
+{
+    int64_t sa = *a, sb = *b;
+    OBS_UNROLL
+    for (uint16_t j = 0; j < n; j++) {
+        const int32_t xj = x[j];
+        sa += (int64_t)ra[j] * xj;
+        sb += (int64_t)rb[j] * xj;
+    }
+    *a = sa;
+    *b = sb;
+}
+
 /*
- * Scaling and overflow. Formats come from the entry: x^ in Q(q.x), y in Q(q.y), u in Q(q.u),
- * matrices in Q(q.phi), Q(q.gamma), Q(q.l), Q(q.c). Each product of two int32 is exact in int64
- * (|p| <= 2^62); the sums of up to 16 products are plain adds in the rows the load-time bound
- * proves cannot overflow (gains_entry_t.q_nosat_rows, see dot_plain) and saturating adds in the
- * others, so an out-of-range design saturates instead of wrapping; both give the same bits
- * wherever the bound holds. Three groups are rounded separately to Q(q.x), with the shifts
- * computed once per step:
+ * Scaling and overflow. Formats come from the entry: x^ in Q(q.x), y in Q(q.y), matrices in
+ * Q(q.phi), Q(q.gamma), Q(q.l), Q(q.c). Each row of the predictor is one int64 accumulator in
+ * the format of Phi x^, Q(q.phi + q.x) =: Q(A), rounded once to Q(q.x):
  *   C x^      : Q(q.c + q.x) -> Q(q.y), then innovation e = sat32(y - C x^) in Q(q.y)
- *   Phi x^    : Q(q.phi + q.x) -> Q(q.x)
- *   Gamma u   : Q(q.gamma + q.u) -> Q(q.x)
- *   L e       : Q(q.l + q.y) -> Q(q.x)
- * and x^+ = sat32(sum). In a bounded row whose shifts are all 2..32 the groups are rounded
- * without branches by rshift_round_bounded and added plainly (each below 2^61 + 1, so their sum is
- * below 2^63); elsewhere the rounding is q_rescale and the two adds saturate. Per step the rounding
- * error per state is <= 3 * 2^-(q.x+1) plus |L| * 2^-(q.y+1) from the innovation, plus the input
- * quantisation of y (2^-(q.y+1)) and u (2^-(q.u+1)); the equivalence test propagates these
- * through the loop to its tolerance. The float copies x^ = x^_q * 2^-q.x are a multiply by an
- * exact power of two (normal for q.x <= 31), the same bits as ldexpf.
- * Called with a compile-time n (the 12-state fast path) the compiler unrolls each bounded row's
- * sum whole; when every row is bounded (the rig's designs) one loop runs without the per-row
- * choice. The arithmetic is the same on every path and for every n.
+ *   x^+_i     = sat32(round(sum_j Phi_ij x^_j + Gamma_i u_a + sum_m L_im e_a,m  to Q(q.x)))
+ * where the two inputs are brought, once per step, to the formats that put their products in
+ * Q(A): u_a = round(u * 2^(A - q.gamma)) and e_a = e re-expressed from Q(q.y) to Q(A - q.l)
+ * (a rounding when that is coarser, exact when finer), each saturated to int32. Each product
+ * of two int32 is exact in int64 (|p| <= 2^62); the 15 terms are plain adds in the rows the
+ * load-time bound proves cannot overflow (gains_entry_t.q_nosat_rows: sum of |Phi row|, |Gamma_i|
+ * and |L row| <= 2^32 - 1, see dot_plain) and saturating adds in the others, so an out-of-range
+ * design saturates instead of wrapping; both give the same bits wherever the bound holds. In a
+ * bounded row the one rounding is round_sat32 (1 <= q.phi <= 31), elsewhere q_rescale.
+ * Per step the rounding error per state is <= 2^-(q.x+1) (the one rounding), plus
+ * |Gamma_i| 2^-(A-q.gamma+1) from u_a, plus sum_m |L_im| (2^-(q.y+1) + 2^-(A-q.l+1)) from the
+ * innovation (the second term only when Q(A - q.l) is coarser than Q(q.y)), plus the input
+ * quantisation of y (2^-(q.y+1)); test_core_equivalence.py propagates these through the loop to
+ * its tolerance. The float copies x^ = x^_q * 2^-q.x are a multiply by an exact power of two
+ * (normal for q.x <= 31), the same bits as ldexpf.
+ * Called with a compile-time n (the 12-state fast path) the compiler unrolls the bounded sums
+ * whole, two rows at a time; when every row is bounded (the rig's designs) one loop runs without
+ * the per-row choice. The arithmetic is the same on every path and for every n.
  */
+static inline __attribute__((always_inline)) int32_t row_sat(const gains_entry_t *e, const int32_t *x, int32_t u_a,
+                                                            const int32_t *e_a, uint16_t i, uint16_t n)
+{
+    int64_t acc = dot_sat(&e->Phi_q[i * NS], x, n);
+    acc = q_add_sat64(acc, (int64_t)e->Gamma_q[i] * u_a);
+    acc = q_add_sat64(acc, dot_sat(&e->L_q[i * NO], e_a, NO));
+    return q_sat32(q_rescale(acc, e->q.phi + e->q.x, e->q.x));
+}
+
 static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, const gains_entry_t *e,
                                                             const float y[NO], float u_rad, uint16_t n)
 {
     const int qx = e->q.x, qy = e->q.y;
     const uint32_t nosat = e->q_nosat_rows;
-    const int from_c = e->q.c + qx, from_phi = e->q.phi + qx, from_g = e->q.gamma + e->q.u, from_l = e->q.l + qy;
+    const int acc_q = e->q.phi + qx, from_c = e->q.c + qx;
     int32_t x[NS];
     OBS_UNROLL
     for (uint16_t j = 0; j < NS; j++) x[j] = s->xhat_q[j];
-    /* the branch-free rounding needs every shift in 2..32: then each rounded group of a bounded
-     * row is below 2^61 + 1 in magnitude and their sum of three cannot overflow either */
-    const int s_c = from_c - qy, s_phi = from_phi - qx, s_g = from_g - qx, s_l = from_l - qx;
-    const int shifts_ok = s_c >= 2 && s_c <= 32 && s_phi >= 2 && s_phi <= 32 && s_g >= 2 && s_g <= 32 &&
-                          s_l >= 2 && s_l <= 32;
-    int32_t innov_q[NO];
+    /* the roundings without branches need their shifts in 1..32 (C x^) and 1..31 (the rows) */
+    const int s_c = from_c - qy;
+    const int c_ok = s_c >= 1 && s_c <= 32, x_ok = e->q.phi >= 1 && e->q.phi <= 31;
+    int64_t cx[NO] = {0, 0};
+    const int c_fast = c_ok && (nosat & (GAINS_NOSAT_C(0) | GAINS_NOSAT_C(1))) == (GAINS_NOSAT_C(0) | GAINS_NOSAT_C(1));
+    if (c_fast) dot2_plain(&e->C_q[0], &e->C_q[NS], x, n, &cx[0], &cx[1]);
+    int32_t innov_q[NO], e_a[NO];
     for (int m = 0; m < NO; m++) {
         int64_t yq = q_from_float(y[m], qy);
-        if (shifts_ok && (nosat & GAINS_NOSAT_C(m))) {
+        if (c_fast) {
+            innov_q[m] = q_sat32(yq - rshift_round_bounded(cx[m], s_c));
+        } else if (c_ok && (nosat & GAINS_NOSAT_C(m))) {
             innov_q[m] = q_sat32(yq - rshift_round_bounded(dot_plain(&e->C_q[m * NS], x, n), s_c));
         } else {
-            int64_t cx = q_rescale(dot_sat(&e->C_q[m * NS], x, n), from_c, qy);
-            innov_q[m] = q_sat32(q_add_sat64(yq, -cx));
+            int64_t c = q_rescale(dot_sat(&e->C_q[m * NS], x, n), from_c, qy);
+            innov_q[m] = q_sat32(q_add_sat64(yq, -c));
         }
+        e_a[m] = q_sat32(q_rescale(innov_q[m], qy, acc_q - e->q.l));
     }
-    const int64_t uq = q_from_float(u_rad, e->q.u);
+    const int32_t u_a = q_from_float(u_rad, acc_q - e->q.gamma);
     const float x_scale = q_pow2f(-qx);
     const uint32_t rows = n >= NS ? 0xFFFFu : (1u << n) - 1u;
-    if (shifts_ok && (nosat & rows) == rows) {
-        /* every row bounded (the rig's designs): one loop without the per-row choice */
-        for (uint16_t i = 0; i < n; i++) {
-            int64_t sum = rshift_round_bounded(dot_plain(&e->Phi_q[i * NS], x, n), s_phi) +
-                          rshift_round_bounded((int64_t)e->Gamma_q[i] * uq, s_g) +
-                          rshift_round_bounded(dot_plain(&e->L_q[i * NO], innov_q, NO), s_l);
-            int32_t xn = q_sat32(sum);
-            s->xhat_q[i] = xn;
-            s->xhat[i] = (float)xn * x_scale;
+    if (x_ok && (nosat & rows) == rows) {
+        /* every row bounded (the rig's designs): one loop without the per-row choice, two rows
+         * at a time (each x^_j loaded once for both) */
+        const int sx = e->q.phi;
+        int32_t xn[NS];
+        uint16_t i = 0;
+        for (; i + 1u < n; i += 2u) {
+            int64_t a = (int64_t)e->Gamma_q[i] * u_a, b = (int64_t)e->Gamma_q[i + 1u] * u_a;
+            dot2_plain(&e->L_q[i * NO], &e->L_q[(i + 1u) * NO], e_a, NO, &a, &b);
+            dot2_plain(&e->Phi_q[i * NS], &e->Phi_q[(i + 1u) * NS], x, n, &a, &b);
+            xn[i] = round_sat32(a, sx);
+            xn[i + 1u] = round_sat32(b, sx);
+        }
+        if (i < n) {
+            int64_t a = (int64_t)e->Gamma_q[i] * u_a + dot_plain(&e->L_q[i * NO], e_a, NO) + dot_plain(&e->Phi_q[i * NS], x, n);
+            xn[i] = round_sat32(a, sx);
+        }
+        OBS_UNROLL
+        for (i = 0; i < n; i++) {
+            s->xhat_q[i] = xn[i];
+            s->xhat[i] = (float)xn[i] * x_scale;
         }
     } else {
         for (uint16_t i = 0; i < n; i++) {
-            int64_t sum;
-            if (shifts_ok && (nosat & GAINS_NOSAT_X(i))) {
-                sum = rshift_round_bounded(dot_plain(&e->Phi_q[i * NS], x, n), s_phi) +
-                      rshift_round_bounded((int64_t)e->Gamma_q[i] * uq, s_g) +
-                      rshift_round_bounded(dot_plain(&e->L_q[i * NO], innov_q, NO), s_l);
+            int32_t xn;
+            if (x_ok && (nosat & GAINS_NOSAT_X(i))) {
+                const int sx = e->q.phi;
+                int64_t a = (int64_t)e->Gamma_q[i] * u_a + dot_plain(&e->L_q[i * NO], e_a, NO) + dot_plain(&e->Phi_q[i * NS], x, n);
+                xn = round_sat32(a, sx);
             } else {
-                sum = q_rescale(dot_sat(&e->Phi_q[i * NS], x, n), from_phi, qx);
-                sum = q_add_sat64(sum, q_rescale((int64_t)e->Gamma_q[i] * uq, from_g, qx));
-                sum = q_add_sat64(sum, q_rescale(dot_sat(&e->L_q[i * NO], innov_q, NO), from_l, qx));
+                xn = row_sat(e, x, u_a, e_a, i, n);
             }
-            int32_t xn = q_sat32(sum);
             /* x^ is written in place: the rows read the copy x */
             s->xhat_q[i] = xn;
             s->xhat[i] = (float)xn * x_scale;
@@ -132,14 +188,4 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
     for (int m = 0; m < NO; m++) s->innov[m] = (float)innov_q[m] * y_scale;
 }
 
-/* The rig's designs: 6 structural + 6 aerodynamic lag states. */
-#define OBS_FAST_N 12
-
-int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[NO], float u_rad)
-{
-    const uint16_t n = e->n_states;
-    if (n < 1 || n > NS) return -1;
-    if (n == OBS_FAST_N) obs_step_n(s, e, y, u_rad, OBS_FAST_N);
-    else obs_step_n(s, e, y, u_rad, n);
-    return 0;
-}
+#include "obs_dispatch.h"

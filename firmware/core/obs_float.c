@@ -1,6 +1,8 @@
 /* Observer, float build: single-precision predictor step (Cortex-M4F class). */
 #include "obs.h"
 
+#include <math.h>
+
 #define NS GAINS_MAX_STATES
 #define NO GAINS_N_OUT
 
@@ -10,12 +12,16 @@ const char *obs_numeric_build(void)
 }
 
 /*
- * The step for n states. Called with a compile-time n (the 12-state fast path below) the
- * compiler unrolls every loop and keeps x^ and the accumulators in registers: on the
- * Cortex-M4F that is ~3 instructions per multiply-accumulate instead of ~6 with the run-time
- * trip counts. The arithmetic is the same expression in the same order for every n, so the
- * fast path is bit-identical to the general one (-ffp-contract=off: no fused multiply-adds
- * on any build).
+ * The step for n states. Every multiply-accumulate is an explicit fused one, fmaf(a, b, acc):
+ * one rounding per term, the same on every build (a Cortex-M4F VFMA, an x86-64 FMA instruction
+ * where the host build enables it, else libm's correctly rounded fmaf), while -ffp-contract=off
+ * keeps the compiler from fusing anything else. Called with a compile-time n (the 12-state fast
+ * path below) the compiler unrolls every loop and keeps x^ in registers: on the Cortex-M4F that
+ * is 2 instructions per multiply-accumulate (load, VFMA) instead of ~6 with the run-time trip
+ * counts. The arithmetic is the same expression in the same order for every n, so the fast path
+ * is bit-identical to the general one. Against a separate multiply and add the result differs
+ * by float rounding only (one rounding per term fewer); test_core_equivalence.py bounds the
+ * float build against a float64 reference.
  */
 /* GCC and Clang both read this pragma; it unrolls the compile-time (fast-path) loops whole
  * even at -O2, which the firmware builds use. */
@@ -33,7 +39,7 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
     for (int m = 0; m < NO; m++) {
         float cx = 0.0f;
         OBS_UNROLL
-        for (uint16_t j = 0; j < n; j++) cx += e->C[m * NS + j] * x[j];
+        for (uint16_t j = 0; j < n; j++) cx = fmaf(e->C[m * NS + j], x[j], cx);
         innov[m] = y[m] - cx;
     }
     /* x^ is written in place: the rows read the copy x */
@@ -41,22 +47,12 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
     for (uint16_t i = 0; i < n; i++) {
         float acc = 0.0f;
         OBS_UNROLL
-        for (uint16_t j = 0; j < n; j++) acc += e->Phi[i * NS + j] * x[j];
-        acc += e->Gamma[i] * u_rad;
-        for (int m = 0; m < NO; m++) acc += e->L[i * NO + m] * innov[m];
+        for (uint16_t j = 0; j < n; j++) acc = fmaf(e->Phi[i * NS + j], x[j], acc);
+        acc = fmaf(e->Gamma[i], u_rad, acc);
+        for (int m = 0; m < NO; m++) acc = fmaf(e->L[i * NO + m], innov[m], acc);
         s->xhat[i] = acc;
     }
     for (int m = 0; m < NO; m++) s->innov[m] = innov[m];
 }
 
-/* The rig's designs: 6 structural + 6 aerodynamic lag states. */
-#define OBS_FAST_N 12
-
-int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[NO], float u_rad)
-{
-    const uint16_t n = e->n_states;
-    if (n < 1 || n > NS) return -1;
-    if (n == OBS_FAST_N) obs_step_n(s, e, y, u_rad, OBS_FAST_N);
-    else obs_step_n(s, e, y, u_rad, n);
-    return 0;
-}
+#include "obs_dispatch.h"

@@ -12,7 +12,7 @@ N_STATES = 12
 N_TICKS = 3000
 
 
-def _design(seed):
+def _design(seed, n_ticks=N_TICKS):
     """Random stable discrete plant (Phi, Gamma, C) with DLQR K and predictor DLQE L."""
     rng = np.random.default_rng(seed)
     n = N_STATES
@@ -26,10 +26,10 @@ def _design(seed):
     L = A @ Q @ Cm.T @ np.linalg.inv(Cm @ Q @ Cm.T + np.eye(NO) * 0.1)  # predictor gain
     # a recorded measurement sequence: the true plant under the same feedback, with noise
     x = rng.normal(size=n)
-    Y = np.empty((N_TICKS, NO))
+    Y = np.empty((n_ticks, NO))
     xt = x.copy()
     xh = np.zeros(n)
-    for k in range(N_TICKS):
+    for k in range(n_ticks):
         Y[k] = Cm @ xt + rng.normal(scale=1e-3, size=NO)
         u = float(-(K @ xh)[0])
         xh = A @ xh + B[:, 0] * u + L @ (Y[k] - Cm @ xh)
@@ -133,13 +133,55 @@ def test_float_build_matches_float64_reference(case):
 
 
 def _loop_gain_sum(Acl, n):
-    """sum_k ||Acl^k||_inf for k < n: bounds how per-step errors accumulate in the loop."""
+    """sum_k ||Acl^k||_inf for k < n: bounds how per-step errors accumulate in the loop. Past
+    the point where a term is below 1e-15 of the sum the rest is left out, with the tail bounded
+    by that factor (the terms decay geometrically: Acl is Schur stable)."""
     M = np.eye(len(Acl))
     total = 0.0
     for _ in range(n):
-        total += np.linalg.norm(M, np.inf)
+        term = np.linalg.norm(M, np.inf)
+        total += term
+        if term < 1e-15 * total:
+            return total * (1.0 + 1e-9)
         M = M @ Acl
     return total
+
+
+def _fixed_bound(e, A, B, Cm, K, L, Y, Xr, Ur, n_ticks):
+    """The fixed build's documented error bound (obs_fixed.c, ctl_fixed.c) against the float64
+    reference: (bound on |x^|, bound on |u|)."""
+    q = e.q
+    qx, qy, qu = q.x, q.y, q.u
+    # Error bound. e_k = x^fixed - x^ref obeys e_{k+1} = Acl e_k + d_k, Acl = Phi - Gamma K - L C,
+    # so |e|_inf <= S * max|d|, S = sum_k ||Acl^k||_inf. Per step |d| (inf-norm) is at most:
+    #  the one rounding of each row's sum to Q(x): 2^-(qx+1)
+    #  the innovation rounded to Q(y) and y quantised to Q(y): ||L||_inf * 2 * 2^-(qy+1), and the
+    #  innovation re-expressed in Q(q.phi + qx - q.l) when that is coarser: ||L||_inf * 2^-(qe+1)
+    #  u rounded to Q(u) inside ctl: ||Gamma||_inf * 2^-(qu+1), and u brought to
+    #  Q(q.phi + qx - q.gamma) in the observer when that is coarser: ||Gamma||_inf * 2^-(qg+1)
+    #  matrix quantisation, each entry within half an LSB of its format, acting on the
+    #  largest |x^| and |y| seen: n 2^-(q.phi+1) |x| + (n ||Gamma|| 2^-(q.k+1) + 2^-(q.gamma+1) |u|)
+    #  + 2 2^-(q.l+1) |innovation| + ||L|| n 2^-(q.c+1) |x|.
+    # The matrices reach the fixed build through float32, which rounds them by 2^-24 relative
+    # before quantisation; that adds n * 2^-24 * (||Phi|| |x| + ...), included via `rel`.
+    n = N_STATES
+    Acl = A - np.outer(B, K) - L @ Cm
+    S = _loop_gain_sum(Acl, 4 * n_ticks)
+    xmax, umax = np.max(np.abs(Xr)), np.max(np.abs(Ur))
+    innov = np.max(np.abs(Y - (Cm @ np.vstack([np.zeros(n), Xr[:-1]]).T).T))
+    nL, nG, nC, nK, nA = (np.max(np.sum(np.abs(M), axis=1)) for M in (L, B[:, None], Cm, K[None, :], A))
+    lsb = lambda b: 2.0 ** -(b + 1)  # noqa: E731
+    rel = 2.0 ** -24
+    qe, qg = q.phi + qx - q.l, q.phi + qx - q.gamma
+    d = (lsb(qx) + nL * (2 * lsb(qy) + (lsb(qe) if qe < qy else 0.0))
+         + nG * (lsb(qu) + (lsb(qg) if qg < qu else 0.0))
+         + n * (lsb(q.phi) + rel * np.max(np.abs(A))) * xmax
+         + nG * n * (lsb(q.k) + rel * np.max(np.abs(K))) * xmax
+         + n * (lsb(q.gamma) + rel * np.max(np.abs(B))) * umax
+         + NO * (lsb(q.l) + rel * np.max(np.abs(L))) * innov
+         + nL * n * (lsb(q.c) + rel * np.max(np.abs(Cm))) * xmax)
+    bound = S * d
+    return bound, nK * bound + 2 * lsb(qu) + n * lsb(q.k) * xmax
 
 
 def test_fixed_build_matches_reference_within_q_format_bound(case):
@@ -148,37 +190,39 @@ def test_fixed_build_matches_reference_within_q_format_bound(case):
     assert lib.obs_numeric_build() == b"fixed"
     e = _entry(A, B, Cm, K, L, qx, qy, qu)
     lib.gains_entry_finalize(C.byref(e))
-    q = e.q
     Xr, Ur = _run_ref(A, B, Cm, K, L, Y)
     Xc, Uc = _run_core(lib, e, Y)
-    # Error bound. e_k = x^fixed - x^ref obeys e_{k+1} = Acl e_k + d_k, Acl = Phi - Gamma K - L C,
-    # so |e|_inf <= S * max|d|, S = sum_k ||Acl^k||_inf. Per step |d| (inf-norm) is at most:
-    #  rounding to Q(x) of the three sums Phi x^, Gamma u, L e: 3 * 2^-(qx+1)
-    #  the innovation rounded to Q(y) and y quantised to Q(y): ||L||_inf * 2 * 2^-(qy+1)
-    #  u rounded to Q(u) (and K x^ to Q(u) inside ctl): 2 * ||Gamma||_inf * 2^-(qu+1)
-    #  matrix quantisation, each entry within half an LSB of its format, acting on the
-    #  largest |x^| and |y| seen: n 2^-(q.phi+1) |x| + (n ||Gamma|| 2^-(q.k+1) + 2^-(q.gamma+1) |u|)
-    #  + 2 2^-(q.l+1) |innovation| + ||L|| n 2^-(q.c+1) |x|.
-    # The matrices reach the fixed build through float32, which rounds them by 2^-24 relative
-    # before quantisation; that adds n * 2^-24 * (||Phi|| |x| + ...), included via `rel`.
-    n = N_STATES
-    Acl = A - np.outer(B, K) - L @ Cm
-    S = _loop_gain_sum(Acl, 4 * N_TICKS)
-    xmax, umax = np.max(np.abs(Xr)), np.max(np.abs(Ur))
-    innov = np.max(np.abs(Y - (Cm @ np.vstack([np.zeros(n), Xr[:-1]]).T).T))
-    nL, nG, nC, nK, nA = (np.max(np.sum(np.abs(M), axis=1)) for M in (L, B[:, None], Cm, K[None, :], A))
-    lsb = lambda b: 2.0 ** -(b + 1)  # noqa: E731
-    rel = 2.0 ** -24
-    d = (3 * lsb(qx) + nL * 2 * lsb(qy) + 2 * nG * lsb(qu)
-         + n * (lsb(q.phi) + rel * np.max(np.abs(A))) * xmax
-         + nG * n * (lsb(q.k) + rel * np.max(np.abs(K))) * xmax
-         + n * (lsb(q.gamma) + rel * np.max(np.abs(B))) * umax
-         + NO * (lsb(q.l) + rel * np.max(np.abs(L))) * innov
-         + nL * n * (lsb(q.c) + rel * np.max(np.abs(Cm))) * xmax)
-    bound = S * d
+    bound, ubound = _fixed_bound(e, A, B, Cm, K, L, Y, Xr, Ur, N_TICKS)
     err = np.max(np.abs(Xc - Xr))
     assert err <= bound, (err, bound)
     # the bound is meaningful: well below the signal, and the build is not trivially exact
-    assert bound < 1e-3 * xmax
+    assert bound < 1e-3 * np.max(np.abs(Xr))
     assert err > 0
-    assert np.max(np.abs(Uc - Ur)) <= nK * bound + 2 * lsb(qu) + n * lsb(q.k) * xmax
+    assert np.max(np.abs(Uc - Ur)) <= ubound
+
+
+@pytest.mark.parametrize("coarse_phi", [False, True])
+def test_fixed_build_stays_within_its_bound_over_a_long_run(coarse_phi):
+    """100,000 steps (100 s at 1 kHz) of another design: the per-step bound holds over the whole
+    run, with the matrix formats chosen as for the design, and with Phi in a coarser format so
+    that u and the innovation are rounded into the accumulator's format (q.phi + q.x below
+    q.gamma + q.u and q.l + q.y, as in the rig's designs)."""
+    n_ticks = 100_000
+    A, B, Cm, K, L, Y = _design(11, n_ticks)
+    amp = float(np.max(np.abs(_run_ref(A, B, Cm, K, L, Y)[0])))
+    qx = 30 - int(np.ceil(np.log2(amp * 2)))
+    qy = 30 - int(np.ceil(np.log2(np.max(np.abs(Y)) * 2)))
+    lib = load("fixed")
+    e = _entry(A, B, Cm, K, L, qx, qy, 30)
+    if coarse_phi:
+        e.q.phi = min(e.q.gamma + e.q.u, e.q.l + qy) - qx - 3
+    assert lib.gains_entry_finalize(C.byref(e)) == 0
+    if coarse_phi:
+        assert e.q.phi + qx - e.q.gamma < e.q.u and e.q.phi + qx - e.q.l < qy
+    Xr, Ur = _run_ref(A, B, Cm, K, L, Y)
+    Xc, Uc = _run_core(lib, e, Y)
+    bound, ubound = _fixed_bound(e, A, B, Cm, K, L, Y, Xr, Ur, n_ticks)
+    err = np.max(np.abs(Xc - Xr))
+    assert 0 < err <= bound, (err, bound)
+    assert bound < 1e-3 * np.max(np.abs(Xr))
+    assert np.max(np.abs(Uc - Ur)) <= ubound

@@ -116,7 +116,8 @@ static void test_bad_size_is_refused(void **st)
     assert_int_equal(obs_step(&s, &e, y, 0.0f), -1);
 }
 
-/* Load-time bound (gains_entry_bound): a row is marked exactly when sum_j |X_q[j]| <= 2^32 - 1. */
+/* Load-time bound (gains_entry_bound): a row is marked exactly when sum_j |X_q[j]| <= 2^32 - 1,
+ * where a predictor row's sum is one accumulator over Phi row i, Gamma_i and L row i together. */
 static void test_bound_marks_rows_whose_sum_cannot_overflow(void **st)
 {
     (void)st;
@@ -132,18 +133,55 @@ static void test_bound_marks_rows_whose_sum_cannot_overflow(void **st)
     e.L_q[1 * GAINS_N_OUT + 1] = INT32_MIN;          /* 2^32: row 1 not bounded through L */
     e.C_q[1 * GAINS_MAX_STATES + 0] = INT32_MIN;
     e.C_q[1 * GAINS_MAX_STATES + 1] = INT32_MIN;
+    e.Phi_q[4 * GAINS_MAX_STATES + 0] = INT32_MIN;
+    e.L_q[4 * GAINS_N_OUT + 0] = INT32_MIN;          /* 2^31 + 2^31: row 4 bounded only in parts */
+    e.Phi_q[5 * GAINS_MAX_STATES + 0] = INT32_MAX;
+    e.Phi_q[5 * GAINS_MAX_STATES + 1] = INT32_MAX;
+    e.Gamma_q[5] = 2;                                /* 2^32: Gamma_i is in the row's one sum */
+    e.Gamma_q[6] = INT32_MAX;
+    e.L_q[6 * GAINS_N_OUT + 1] = INT32_MAX;
+    e.Phi_q[6 * GAINS_MAX_STATES + 2] = 1;           /* 2^32 - 1: bounded */
     e.K_q[0] = INT32_MIN;
     e.K_q[5] = INT32_MAX;                            /* 2^32 - 1: bounded */
     e.q_nosat_rows = 0xFFFFFFFFu;                    /* stale bits are overwritten */
     gains_entry_bound(&e);
     uint32_t want = 0;
     for (int i = 0; i < GAINS_MAX_STATES; i++)
-        if (i != 1 && i != 2) want |= GAINS_NOSAT_X(i);
+        if (i != 1 && i != 2 && i != 4 && i != 5) want |= GAINS_NOSAT_X(i);
     want |= GAINS_NOSAT_C(0) | GAINS_NOSAT_K;
     assert_int_equal(e.q_nosat_rows, want);
 }
 
 #ifdef CORE_TEST_FIXED
+/* A predictor row is one accumulator, rounded once: Phi x^, Gamma u and L e each 0.4 LSB of
+ * Q(q.x) sum to 1.2 LSB and round to 1 (three separately rounded groups would give 0). */
+static void test_row_sum_is_rounded_once(void **st)
+{
+    (void)st;
+    gains_entry_t e;
+    memset(&e, 0, sizeof e);
+    e.n_states = 2;
+    /* Q(q.phi + q.x) = Q54; u enters in Q(54 - 30) = Q24, the innovation in Q(54 - 30) = Q24 */
+    e.q = (gains_qfmt_t){.phi = 30, .gamma = 30, .l = 30, .c = 30, .k = 24, .x = 24, .y = 26, .u = 26};
+    e.Phi_q[0] = 1;
+    e.Gamma_q[0] = 1;
+    e.L_q[0] = 1;
+    gains_entry_bound(&e);
+    obs_state_t s;
+    obs_init(&s);
+    const int32_t tenths4 = 429496730; /* 0.4 * 2^30: 0.4 LSB of Q24 once multiplied by 2^-30 */
+    s.xhat_q[0] = tenths4;
+    const float v = ldexpf((float)tenths4, -24); /* 25.6, exact in float */
+    const float y[GAINS_N_OUT] = {v, 0.0f};      /* C = 0: the innovation is y */
+    assert_int_equal(obs_step(&s, &e, y, v), 0);
+    assert_int_equal(s.xhat_q[0], 1);
+    e.q_nosat_rows = 0; /* the saturating path rounds once too */
+    obs_init(&s);
+    s.xhat_q[0] = tenths4;
+    assert_int_equal(obs_step(&s, &e, y, v), 0);
+    assert_int_equal(s.xhat_q[0], 1);
+}
+
 /* One run of `steps` observer + feedback steps from a fixed start; the log is every state and u. */
 static void run_log(const gains_entry_t *e, int steps, obs_state_t *log_s, float *log_u)
 {
@@ -235,6 +273,30 @@ static void test_bounded_rows_are_bit_identical_to_saturating_sums(void **st)
         assert_int_equal(obs_step(&b, &ref, y0, 0.0f), 0);
         assert_memory_equal(&a, &b, sizeof a);
     }
+    /* bounded rows whose rounded sum leaves int32 (both signs, and just inside): the rounding
+     * without branches saturates exactly where q_sat32(q_rescale(...)) does; n = 3 also runs the
+     * odd row after the pairs */
+    e.n_states = 3;
+    e.Phi_q[0] = INT32_MAX; /* ~2.0 in Q30 */
+    e.Phi_q[GAINS_MAX_STATES + 1] = INT32_MIN;
+    e.Phi_q[2 * GAINS_MAX_STATES + 2] = 1 << 30;
+    gains_entry_bound(&e);
+    assert_int_equal(e.q_nosat_rows & 7u, 7u);
+    const int32_t xs[] = {INT32_MAX, INT32_MIN, 1 << 29, -(1 << 29), (1 << 29) + 1, -(1 << 29) - 1, 1073741823, -1073741824, 7};
+    int saturated = 0;
+    for (size_t k = 0; k < sizeof xs / sizeof xs[0]; k++) {
+        obs_state_t a, b;
+        obs_init(&a);
+        for (int j = 0; j < 3; j++) a.xhat_q[j] = xs[(k + (size_t)j) % (sizeof xs / sizeof xs[0])];
+        b = a;
+        assert_int_equal(obs_step(&a, &e, y0, 0.0f), 0);
+        gains_entry_t ref = e;
+        ref.q_nosat_rows = 0;
+        assert_int_equal(obs_step(&b, &ref, y0, 0.0f), 0);
+        assert_memory_equal(&a, &b, sizeof a);
+        for (int j = 0; j < 3; j++) saturated |= a.xhat_q[j] == INT32_MAX || a.xhat_q[j] == INT32_MIN;
+    }
+    assert_true(saturated);
 }
 #endif
 
@@ -249,6 +311,7 @@ int main(void)
         cmocka_unit_test(test_bad_size_is_refused),
         cmocka_unit_test(test_bound_marks_rows_whose_sum_cannot_overflow),
 #ifdef CORE_TEST_FIXED
+        cmocka_unit_test(test_row_sum_is_rounded_once),
         cmocka_unit_test(test_bounded_rows_are_bit_identical_to_saturating_sums),
 #endif
     };
