@@ -136,7 +136,9 @@ int safety_step(safety_state_t *s, const safety_params_t *p, const safety_in_t *
     out->event_accepted = false;
     out->refusal = SAFETY_REFUSE_NONE;
 
-    for (int r = 1; r < SAFETY_TRIP_COUNT; r++) {
+    /* the usual tick has no condition and nothing to look up (bit 0 is SAFETY_TRIP_NONE's) */
+    const int first_r = (cond & ~B(SAFETY_TRIP_NONE)) ? 1 : SAFETY_TRIP_COUNT;
+    for (int r = first_r; r < SAFETY_TRIP_COUNT; r++) {
         if ((cond & B(r)) && (trip_modes[r] & M(s->mode))) {
             s->mode = SAFETY_FAULT;
             s->trip = (safety_trip_t)r;

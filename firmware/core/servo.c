@@ -3,6 +3,30 @@
 
 #include <math.h>
 
+/* (int32_t)floorf(v) without the libm call where |v| < 2^31: the truncation t is exact and one
+ * too high only for a negative v with a fraction ((float)t is exact there: a float of 2^24 or
+ * more is an integer, so then t == v). Elsewhere floorf itself. */
+static int32_t floor_i32(float v)
+{
+    if (!(v >= -2147483648.0f && v < 2147483648.0f)) return (int32_t)floorf(v);
+    const int32_t t = (int32_t)v;
+    return (float)t > v ? t - 1 : t;
+}
+
+/* roundf(v) (half away from zero) without the libm call where |v| < 2^23: t = trunc(v) and the
+ * fraction v - t are exact, and the result is an integer of a few bits; the only difference
+ * from roundf is the sign of a zero result, which no caller can see (compared, then converted to
+ * int32). A larger v is already an integer; NaN and infinities go to roundf. */
+static float round_half_away(float v)
+{
+    if (!(fabsf(v) < 8388608.0f)) return roundf(v);
+    int32_t t = (int32_t)v;
+    const float r = v - (float)t;
+    if (r >= 0.5f) t++;
+    else if (r <= -0.5f) t--;
+    return (float)t;
+}
+
 void servo_init(servo_state_t *s)
 {
     s->beta_quanta = 0;
@@ -16,10 +40,10 @@ int servo_step(servo_state_t *s, const servo_params_t *p, const servo_in_t *in, 
         req = 0.0f;
         rc = -1;
     }
-    int32_t max_q = (int32_t)floorf(p->travel_rad / p->quantum_rad + 1e-4f);
-    int32_t step_q = (int32_t)floorf(p->rate_limit_rad_s / p->tick_hz / p->quantum_rad + 1e-4f);
+    int32_t max_q = floor_i32(p->travel_rad / p->quantum_rad + 1e-4f);
+    int32_t step_q = floor_i32(p->rate_limit_rad_s / p->tick_hz / p->quantum_rad + 1e-4f);
     if (step_q < 1) step_q = 1;
-    float tq = roundf(req / p->quantum_rad);
+    float tq = round_half_away(req / p->quantum_rad);
     bool clamped = false;
     int32_t target;
     if (tq > (float)max_q) {
