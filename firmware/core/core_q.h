@@ -33,6 +33,24 @@ static inline int64_t q_rshift_round(int64_t v, int s)
     return v >= 0 ? (int64_t)m : -(int64_t)m;
 }
 
+/* q_sat32(q_rshift_round(v, s)) for 1 <= s <= 31 and |v| <= 2^63 - 2^31, in 32-bit operations
+ * without a 64-bit shift (a bounded sum of products, see obs_fixed.c).
+ * t = v + 2^(s-1) - [v < 0] (no overflow, computed in uint64, whose bits are t's two's
+ * complement); the rounded value is floor(t / 2^s), which fits int32 exactly when
+ * -2^(31+s) <= t < 2^(31+s), i.e. when the signed high word H of t has -2^(s-1) <= H < 2^(s-1):
+ * (H + 2^(s-1)) mod 2^32 < 2^s. Then its bits are bits s..s+31 of t (floor division of a two's
+ * complement number is its arithmetic shift, and for s <= 31 those bits lie inside the 64), taken
+ * from the two words of t. Otherwise it saturates towards the sign of v (that of t). */
+static inline int32_t q_round_sat32(int64_t v, int s)
+{
+    const uint32_t half = (uint32_t)1 << (s - 1);
+    const uint64_t t = (uint64_t)v + (half - (uint32_t)(v < 0));
+    const uint32_t th = (uint32_t)(t >> 32);
+    if ((th + half) >> s) return v < 0 ? INT32_MIN : INT32_MAX;
+    const uint32_t bits = ((uint32_t)t >> s) | (th << (32 - s));
+    return bits <= (uint32_t)INT32_MAX ? (int32_t)bits : -(int32_t)(~bits) - 1;
+}
+
 /* Re-express v from Q(from) to Q(to). Scaling: to < from rounds (<= 0.5 LSB of Q(to));
  * to > from shifts left and saturates to +/-2^62 instead of overflowing. */
 static inline int64_t q_rescale(int64_t v, int from, int to)

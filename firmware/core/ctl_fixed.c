@@ -18,13 +18,17 @@ static inline __attribute__((always_inline)) float feedback_n(const gains_entry_
                                                              uint16_t n)
 {
     int64_t acc = 0;
+    int32_t kx;
+    const int from = e->q.k + e->q.x, s = from - e->q.u;
     if (e->q_nosat_rows & GAINS_NOSAT_K) {
         _Pragma("GCC unroll 16")
         for (uint16_t j = 0; j < n; j++) acc += (int64_t)e->K_q[j] * obs->xhat_q[j];
+        /* a bounded sum (|acc| <= 2^63 - 2^31): the same rounding in 32-bit operations */
+        kx = s >= 1 && s <= 31 ? q_round_sat32(acc, s) : q_sat32(q_rescale(acc, from, e->q.u));
     } else {
         for (uint16_t j = 0; j < n; j++) acc = q_add_sat64(acc, (int64_t)e->K_q[j] * obs->xhat_q[j]);
+        kx = q_sat32(q_rescale(acc, from, e->q.u));
     }
-    int32_t kx = q_sat32(q_rescale(acc, e->q.k + e->q.x, e->q.u));
     int32_t u_q = q_sat32(-(int64_t)kx);
     return (float)u_q * q_pow2f(-e->q.u);
 }

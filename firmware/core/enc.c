@@ -20,6 +20,7 @@ void enc_init(enc_state_t *s, const enc_in_t *first)
 int enc_step(enc_state_t *s, const enc_params_t *p, const enc_in_t *in, enc_out_t *out)
 {
     bool glitch = false;
+    _Pragma("GCC unroll 2") /* both channels: no loop or index arithmetic */
     for (int c = 0; c < ENC_COUNT; c++) {
         /* modular difference, mapped to -32768..32767: the shortest way round the wrap */
         uint16_t d16 = (uint16_t)(in->raw_counts[c] - s->last_raw_counts[c]);

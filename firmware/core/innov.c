@@ -3,6 +3,9 @@
 
 #include <math.h>
 
+/* the per-channel loops run twice: unrolled, they cost no loop or index arithmetic */
+#define INNOV_UNROLL _Pragma("GCC unroll 2")
+
 void innov_init(innov_state_t *s)
 {
     for (int i = 0; i < GAINS_N_OUT; i++) {
@@ -24,12 +27,15 @@ static uint32_t sat_inc(uint32_t v)
 int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, innov_out_t *out)
 {
     out->inconsistent = false;
+    INNOV_UNROLL
     for (int i = 0; i < GAINS_N_OUT; i++) out->ratio[i] = 0.0f;
     if (!(p->filter_gain > 0.0f && p->filter_gain <= 1.0f) || p->persist_ticks < 1 || p->move_ticks < 1) return -1;
+    INNOV_UNROLL
     for (int i = 0; i < GAINS_N_OUT; i++)
         if (!(p->thresh_counts[i] > 0.0f)) return -1;
 
     bool over = false;
+    INNOV_UNROLL
     for (int i = 0; i < GAINS_N_OUT; i++) {
         float e = in->innov_counts[i];
         float a = isnan(e) ? INFINITY : fabsf(e);
@@ -42,6 +48,7 @@ int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, 
     s->run_ticks = over ? sat_inc(s->run_ticks) : 0u;
 
     bool idle[GAINS_N_OUT], moving[GAINS_N_OUT];
+    INNOV_UNROLL
     for (int i = 0; i < GAINS_N_OUT; i++) {
         bool same = s->primed && in->counts[i] == s->last_counts[i];
         s->idle_ticks[i] = same ? sat_inc(s->idle_ticks[i]) : 0u;
@@ -65,6 +72,7 @@ int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, 
      * innovation is not counted */
     bool stopped = (idle[ENC_PLUNGE] && moving[ENC_PITCH]) || (idle[ENC_PITCH] && moving[ENC_PLUNGE]);
     bool any_recent = false; /* some channel moved thresh_counts within persist_ticks */
+    INNOV_UNROLL
     for (int i = 0; i < GAINS_N_OUT; i++) any_recent = any_recent || s->move_age[i] < p->persist_ticks;
     if (!any_recent) s->run_ticks = 0;
     out->inconsistent = s->run_ticks >= p->persist_ticks && stopped;

@@ -50,23 +50,6 @@ static inline __attribute__((always_inline)) int64_t rshift_round_bounded(int64_
     return (int64_t)(((uint64_t)v + bias) >> s) - (int64_t)((uint64_t)1 << (63 - s));
 }
 
-/* sat32(v * 2^-s rounded as above) for 1 <= s <= 31 and |v| <= 2^63 - 2^31, in 32-bit operations.
- * t = v + 2^(s-1) - [v < 0] (no overflow, computed in uint64, whose bits are t's two's
- * complement); the rounded value is floor(t / 2^s), which fits int32 exactly when
- * -2^(31+s) <= t < 2^(31+s), i.e. when the signed high word H of t has -2^(s-1) <= H < 2^(s-1):
- * (H + 2^(s-1)) mod 2^32 < 2^s. Then its bits are bits s..s+31 of t (floor division of a two's
- * complement number is its arithmetic shift, and for s <= 31 those bits lie inside the 64), taken
- * from the two words of t. Otherwise it saturates towards the sign of v (that of t). */
-static inline __attribute__((always_inline)) int32_t round_sat32(int64_t v, int s)
-{
-    const uint32_t half = (uint32_t)1 << (s - 1);
-    const uint64_t t = (uint64_t)v + (half - (uint32_t)(v < 0));
-    const uint32_t th = (uint32_t)(t >> 32);
-    if ((th + half) >> s) return v < 0 ? INT32_MIN : INT32_MAX;
-    const uint32_t bits = ((uint32_t)t >> s) | (th << (32 - s));
-    return bits <= (uint32_t)INT32_MAX ? (int32_t)bits : -(int32_t)(~bits) - 1;
-}
-
 /* Two rows' sums over the same x^ (each x^_j loaded once for both): a = a0 + sum_j ra[j] x[j],
  * b likewise, with plain adds (both rows bounded, see dot_plain). */
 static inline __attribute__((always_inline)) void dot2_plain(const int32_t *ra, const int32_t *rb, const int32_t *x,
@@ -96,7 +79,7 @@ static inline __attribute__((always_inline)) void dot2_plain(const int32_t *ra, 
  * load-time bound proves cannot overflow (gains_entry_t.q_nosat_rows: sum of |Phi row|, |Gamma_i|
  * and |L row| <= 2^32 - 1, see dot_plain) and saturating adds in the others, so an out-of-range
  * design saturates instead of wrapping; both give the same bits wherever the bound holds. In a
- * bounded row the one rounding is round_sat32 (1 <= q.phi <= 31), elsewhere q_rescale.
+ * bounded row the one rounding is q_round_sat32 (1 <= q.phi <= 31), elsewhere q_rescale.
  * Per step the rounding error per state is <= 2^-(q.x+1) (the one rounding), plus
  * |Gamma_i| 2^-(A-q.gamma+1) from u_a, plus sum_m |L_im| (2^-(q.y+1) + 2^-(A-q.l+1)) from the
  * innovation (the second term only when Q(A - q.l) is coarser than Q(q.y)), plus the input
@@ -116,18 +99,24 @@ static inline __attribute__((always_inline)) int32_t row_sat(const gains_entry_t
     return q_sat32(q_rescale(acc, e->q.phi + e->q.x, e->q.x));
 }
 
+/* e re-expressed from Q(from) to Q(to), saturated to int32: one rounding shift when coarser. */
+static inline __attribute__((always_inline)) int32_t rescale32(int32_t v, int from, int to)
+{
+    const int d = from - to;
+    return d >= 1 && d <= 31 ? q_round_sat32(v, d) : q_sat32(q_rescale(v, from, to));
+}
+
 static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, const gains_entry_t *e,
                                                             const float y[NO], float u_rad, uint16_t n)
 {
     const int qx = e->q.x, qy = e->q.y;
     const uint32_t nosat = e->q_nosat_rows;
     const int acc_q = e->q.phi + qx, from_c = e->q.c + qx;
-    int32_t x[NS];
-    OBS_UNROLL
-    for (uint16_t j = 0; j < NS; j++) x[j] = s->xhat_q[j];
+    /* every row reads x^ in place and the new x^ is stored after the last row */
+    const int32_t *x = s->xhat_q;
     /* the roundings without branches need their shifts in 1..32 (C x^) and 1..31 (the rows) */
-    const int s_c = from_c - qy;
-    const int c_ok = s_c >= 1 && s_c <= 32, x_ok = e->q.phi >= 1 && e->q.phi <= 31;
+    const int s_c = from_c - qy, sx = e->q.phi;
+    const int c_ok = s_c >= 1 && s_c <= 32, x_ok = sx >= 1 && sx <= 31;
     int64_t cx[NO] = {0, 0};
     const int c_fast = c_ok && (nosat & (GAINS_NOSAT_C(0) | GAINS_NOSAT_C(1))) == (GAINS_NOSAT_C(0) | GAINS_NOSAT_C(1));
     if (c_fast) dot2_plain(&e->C_q[0], &e->C_q[NS], x, n, &cx[0], &cx[1]);
@@ -142,47 +131,42 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
             int64_t c = q_rescale(dot_sat(&e->C_q[m * NS], x, n), from_c, qy);
             innov_q[m] = q_sat32(q_add_sat64(yq, -c));
         }
-        e_a[m] = q_sat32(q_rescale(innov_q[m], qy, acc_q - e->q.l));
+        e_a[m] = rescale32(innov_q[m], qy, acc_q - e->q.l);
     }
     const int32_t u_a = q_from_float(u_rad, acc_q - e->q.gamma);
-    const float x_scale = q_pow2f(-qx);
     const uint32_t rows = n >= NS ? 0xFFFFu : (1u << n) - 1u;
+    int32_t xn[NS];
     if (x_ok && (nosat & rows) == rows) {
         /* every row bounded (the rig's designs): one loop without the per-row choice, two rows
          * at a time (each x^_j loaded once for both) */
-        const int sx = e->q.phi;
-        int32_t xn[NS];
         uint16_t i = 0;
+        OBS_UNROLL
         for (; i + 1u < n; i += 2u) {
             int64_t a = (int64_t)e->Gamma_q[i] * u_a, b = (int64_t)e->Gamma_q[i + 1u] * u_a;
             dot2_plain(&e->L_q[i * NO], &e->L_q[(i + 1u) * NO], e_a, NO, &a, &b);
             dot2_plain(&e->Phi_q[i * NS], &e->Phi_q[(i + 1u) * NS], x, n, &a, &b);
-            xn[i] = round_sat32(a, sx);
-            xn[i + 1u] = round_sat32(b, sx);
+            xn[i] = q_round_sat32(a, sx);
+            xn[i + 1u] = q_round_sat32(b, sx);
         }
         if (i < n) {
             int64_t a = (int64_t)e->Gamma_q[i] * u_a + dot_plain(&e->L_q[i * NO], e_a, NO) + dot_plain(&e->Phi_q[i * NS], x, n);
-            xn[i] = round_sat32(a, sx);
-        }
-        OBS_UNROLL
-        for (i = 0; i < n; i++) {
-            s->xhat_q[i] = xn[i];
-            s->xhat[i] = (float)xn[i] * x_scale;
+            xn[i] = q_round_sat32(a, sx);
         }
     } else {
         for (uint16_t i = 0; i < n; i++) {
-            int32_t xn;
             if (x_ok && (nosat & GAINS_NOSAT_X(i))) {
-                const int sx = e->q.phi;
                 int64_t a = (int64_t)e->Gamma_q[i] * u_a + dot_plain(&e->L_q[i * NO], e_a, NO) + dot_plain(&e->Phi_q[i * NS], x, n);
-                xn = round_sat32(a, sx);
+                xn[i] = q_round_sat32(a, sx);
             } else {
-                xn = row_sat(e, x, u_a, e_a, i, n);
+                xn[i] = row_sat(e, x, u_a, e_a, i, n);
             }
-            /* x^ is written in place: the rows read the copy x */
-            s->xhat_q[i] = xn;
-            s->xhat[i] = (float)xn * x_scale;
         }
+    }
+    const float x_scale = q_pow2f(-qx);
+    OBS_UNROLL
+    for (uint16_t i = 0; i < n; i++) {
+        s->xhat_q[i] = xn[i];
+        s->xhat[i] = (float)xn[i] * x_scale;
     }
     const float y_scale = q_pow2f(-qy);
     for (int m = 0; m < NO; m++) s->innov[m] = (float)innov_q[m] * y_scale;
