@@ -148,7 +148,7 @@ RIG_GEN := $(BUILD)/gen/rig_config.h $(BUILD)/gen/rig_config.txt
 .PHONY: rig-header
 rig-header: $(RIG_GEN) ## render build/gen/rig_config.h and rig_config.txt from RIG_MODEL (default nata-1997) and RIG_POLICY
 RIG_POLICY ?= gains/policy.toml
-$(BUILD)/gen/rig_config.h: $(RIG_MODEL) $(RIG_POLICY) groundstation/aeroctl/rigcodegen.py groundstation/aeroctl/policy.py | $(SETUP)
+$(BUILD)/gen/rig_config.h: $(RIG_MODEL) $(RIG_POLICY) groundstation/aeroctl/rigcodegen.py groundstation/aeroctl/modelhash.py groundstation/aeroctl/policy.py | $(SETUP)
 	$(Q)$(PY) -m aeroctl.rigcodegen $(RIG_MODEL) $(BUILD)/gen $(RIG_POLICY)
 $(BUILD)/gen/rig_config.txt: $(BUILD)/gen/rig_config.h ;
 

@@ -1,6 +1,6 @@
 """Rig model: load a model file, Theodorsen T-functions, and the Jones state-space model A(U), B(U).
 
-This is the *design model* of the rig (``shared/spec/plant-model.md`` §2–4). The truth model
+This is the *design model* of the rig (the model file documents its sources). The truth model
 (hostsim, C++) and the firmware's observer are separate implementations of the same physics;
 tests hold them against each other.
 
@@ -21,7 +21,6 @@ Example
 
 from __future__ import annotations
 
-import hashlib
 import math
 import tomllib
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UserError, read_user_text
+from .modelhash import model_doc_sha256
 
 STATE_NAMES_12 = (
     "h", "alpha", "beta", "h_dot", "alpha_dot", "beta_dot",
@@ -185,7 +185,8 @@ def parse_model(text: str, source: str = "<text>") -> RigModel:
     Returns
     -------
     RigModel
-        The validated parameters, with ``content_sha256`` of ``text``.
+        The validated parameters, with ``content_sha256`` the rig-model hash of ``text``'s
+        values (:mod:`aeroctl.modelhash`: comments and layout are not part of it).
     """
     try:
         raw = tomllib.loads(text)
@@ -255,7 +256,7 @@ def parse_model(text: str, source: str = "<text>") -> RigModel:
         pitch_rad_per_count=2 * math.pi / v["encoders"]["pitch_counts_per_rev"],
         plunge_m_per_count=v["encoders"]["plunge_m_per_count"],
         source=source,
-        content_sha256=hashlib.sha256(text.encode()).hexdigest(),
+        content_sha256=model_doc_sha256(raw, source),
     )
     if rig.I_alpha < rig.m_W * (rig.x_alpha * rig.b) ** 2:
         raise UserError(

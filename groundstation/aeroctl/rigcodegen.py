@@ -9,23 +9,24 @@ same for every board (board-specific facts, crystal, pins, flash layout, are the
 * ``rig_config.txt``: the ``key = value`` form host programs parse at run time with
   ``app_rig_parse()`` (``aeroctl-fw --rig FILE``, ``aeroctl-sim --rig FILE``).
 
-Both carry the **rig-model hash**, the SHA-256 of the model file (what a gain set records as
-``[meta] model_sha256`` and :attr:`aeroctl.model.RigModel.content_sha256` computes), which the
-firmware reports in ``status_t``, so ``aeroctl upload``/``arm`` refuse a set designed for
-another rig.
+Both carry the **rig-model hash**, the SHA-256 of the model's canonical values
+(:mod:`aeroctl.modelhash`; what a gain set records as ``[meta] model_sha256`` and
+:attr:`aeroctl.model.RigModel.content_sha256` computes), which the firmware reports in
+``status_t``, so ``aeroctl upload``/``arm`` and the firmware's commit refuse a set designed for
+another rig. A comment edit in the model file leaves it unchanged.
 
 Usage: ``python -m aeroctl.rigcodegen MODEL.toml OUT_DIR [POLICY.toml]`` (writes both files).
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 import sys
 import tomllib
 from pathlib import Path
 
 from .errors import UserError
+from .modelhash import model_doc_sha256
 from .policy import POLICY_FILE, UNITS as POLICY_UNITS, read_policy
 
 # app_rig_t field -> (model-file table, key); the order is the struct's.
@@ -69,7 +70,7 @@ def read_rig(path: str | Path) -> tuple[str, dict, str]:
         if not (math.isfinite(v) and v > 0):
             raise UserError(f"rig model {p}: [{table}] {key} must be positive and finite, got {v}")
         vals[field] = float(v)
-    return name, vals, hashlib.sha256(raw).hexdigest()
+    return name, vals, model_doc_sha256(doc, str(p))
 
 
 def _c_string(s: str) -> str:

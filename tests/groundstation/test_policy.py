@@ -50,13 +50,13 @@ def test_unknown_and_missing_parameters_are_refused():
 
 
 def test_rendered_rig_parameters_carry_the_policy_and_the_model_hash(tmp_path):
-    import hashlib
+    from aeroctl.modelhash import model_sha256
 
     pol = tmp_path / "policy.toml"
     pol.write_text(_edit("airspeed_max_m_s", "value", "42.5"))
     text = render_text(DEFAULT_MODEL, pol)
     assert "airspeed_max_m_s = 42.5\n" in text
-    assert f"model_sha256 = {hashlib.sha256(DEFAULT_MODEL.read_bytes()).hexdigest()}\n" in text
+    assert f"model_sha256 = {model_sha256(DEFAULT_MODEL.read_text())}\n" in text
     assert ".airspeed_max_m_s = 42.5f," in render_header(DEFAULT_MODEL, pol)
 
 

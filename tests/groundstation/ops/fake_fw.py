@@ -15,7 +15,8 @@ Fault modes:
                                        ack_t.active_gain_hash and status_t.gain_set_hash)
   --arm-wrong-hash                     ack ARM OK but name another active set in that ack
   --rig-hash HEX                       report this rig-model hash in status_t (default: the
-                                       SHA-256 of gains/models/nata-1997.toml, as the host build)
+                                       rig-model hash of gains/models/nata-1997.toml, as the
+                                       host build)
 
 Retries: like firmware/core/link.c, the last executed request per channel (command, gain
 entry; OP_STATUS excepted) is remembered with its ack; a request with the same seq and op is
@@ -41,6 +42,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "groundstation"))
 
+from aeroctl.modelhash import model_sha256  # noqa: E402
 from aeroctl.paths import DEFAULT_MODEL  # noqa: E402
 from aeroctl.link import (ErrorKind, FrameDecoder, encode_frame, gain_entry_digest,  # noqa: E402
                           load_channels, load_key, new_message, pack_name)
@@ -67,7 +69,7 @@ class FakeFw:
         self.ack_cls = self.table.get("ack_t").msg_class
         self.cmd_cls = self.table.get("command_t").msg_class
         self.tick = 0
-        self.rig_hash = hashlib.sha256(DEFAULT_MODEL.read_bytes()).digest()
+        self.rig_hash = bytes.fromhex(model_sha256(DEFAULT_MODEL.read_text()))
         self.t0 = time.monotonic()
         self.state = 0
         self.trip = 0
