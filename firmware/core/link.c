@@ -215,7 +215,15 @@ static void on_command(link_state_t *s, const link_params_t *p, const app_state_
                                 ? (uint16_t)m->telemetry_decimation : 0;
         break;
     case AEROCTL_MSGS_COMMAND_T_OP_SAVE_GAINS: cmd_add(s, r, APP_CMD_SAVE_GAINS, seq); break;
-    case AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS: cmd_add(s, r, APP_CMD_COMMIT_GAINS, seq); break;
+    case AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS:
+        /* the staged set flies only on the rig it was designed for: the commit names that rig
+         * (the set's model hash) and must name this board's; all zero names none and is refused */
+        if (memcmp(m->expect_rig_model_hash, p->rig_model_hash, sizeof p->rig_model_hash) != 0) {
+            link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_RIG_MISMATCH);
+            break;
+        }
+        cmd_add(s, r, APP_CMD_COMMIT_GAINS, seq);
+        break;
     case AEROCTL_MSGS_COMMAND_T_OP_STATUS: s->status_requested = true; break;
     case AEROCTL_MSGS_COMMAND_T_OP_TEST_END:
         s->test_end = true;

@@ -32,7 +32,9 @@
  *   board's rig model (else NACK_RIG_MISMATCH); OP_DISARM -> APP_CMD_DISARM;
  *   OP_SELECT_AIRSPEED -> APP_CMD_SET_AIRSPEED; OP_EXCITE_START -> APP_CMD_EXC_START
  *   (EXCITE_STEP/CHIRP/SINE; SINE is a chirp with f1 = f0); OP_EXCITE_STOP; OP_SET_DECIMATION;
- *   OP_SAVE_GAINS; OP_COMMIT_GAINS -> APP_CMD_COMMIT_GAINS; OP_STATUS: a status_t now (acked
+ *   OP_SAVE_GAINS; OP_COMMIT_GAINS -> APP_CMD_COMMIT_GAINS, but only if expect_rig_model_hash
+ *   is the board's rig model (else NACK_RIG_MISMATCH, all zero included: the staged set stays
+ *   staged and inactive); OP_STATUS: a status_t now (acked
  *   by the link); OP_TEST_END: acked, then link_test_end() reports entry_index as the exit
  *   code; OP_SELECT_ENTRY: NACK_UNKNOWN_OP (the schedule entry follows the airspeed only).
  *   gain_entry_t while not disarmed (or after an ARM queued in the same tick): cut after its
@@ -87,8 +89,9 @@ typedef struct {
     char fw_version[16];             /* status_t.fw_version, NUL padded */
     bool hil_input;                  /* hand hil_sensor_t frames out (link_take_hil_sensor);
                                         false: ignore and count them (hil_ignored) */
-    uint8_t rig_model_hash[32];      /* app_rig_t.model_sha256: reported in status_t, and an
-                                        OP_ARM naming another rig model is refused */
+    uint8_t rig_model_hash[32];      /* app_rig_t.model_sha256: reported in status_t; an
+                                        OP_ARM naming another rig model is refused, and so is an
+                                        OP_COMMIT_GAINS not naming this one */
 } link_params_t;
 
 /* Counters of the link (besides the proto_counters_t of the receiver). Wrap at 2^32. */

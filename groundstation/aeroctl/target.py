@@ -267,11 +267,11 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
         op = _Operator(key)
         # the host runner's schedule (main_sim.c), tick k = its loop index k
         if gs is not None:
-            from .ops.upload import gain_entry_messages
+            from .ops.upload import gain_entry_messages, set_rig_hash
             entries = gain_entry_messages(gs)
             for i, m in enumerate(entries):
                 op.add(i, "AEROCTL_GAIN_ENTRY", m)
-            op.command(len(entries), _op("COMMIT_GAINS"))
+            op.command(len(entries), _op("COMMIT_GAINS"), expect_rig_model_hash=set_rig_hash(gs))
         op.command(0, _op("SELECT_AIRSPEED"), airspeed_m_s=float(sc.speed_mps))
         hb_every = int(round(0.1 * tick_hz))
         for k in range(0, total, hb_every):

@@ -39,6 +39,12 @@ def gain_entry_messages(gs: GainSet) -> list:
     return msgs
 
 
+def set_rig_hash(gs: GainSet) -> bytes:
+    """The rig-model hash a set was designed for (its ``[meta] model_sha256``), as the 32 bytes
+    ``command_t.expect_rig_model_hash`` carries in an OP_COMMIT_GAINS or OP_ARM."""
+    return bytes.fromhex(gs.meta["model_sha256"])
+
+
 def _wrong_set(gs: GainSet, got: bytes, where: str) -> WrongGainSet:
     return WrongGainSet(f"upload of {gs.name}: the firmware reports gain set {got.hex()[:16]} "
                         f"active ({where}), not the uploaded {gs.set_hash().hex()[:16]}")
@@ -102,7 +108,8 @@ def upload_gainset(client: Client, gs: GainSet, log=None, verify_status: bool = 
         if ack.result != 0:
             raise Refused(refusal_text(f"upload of {gs.name} ({what})", ack))
         log(f"{what} staged")
-    ack = client.command(cmd.OP_COMMIT_GAINS, "commit")
+    # the commit names the rig the set was designed for: the firmware refuses it for another
+    ack = client.command(cmd.OP_COMMIT_GAINS, "commit", expect_rig_model_hash=set_rig_hash(gs))
     if ack.result != 0:
         raise Refused(refusal_text(f"commit of {gs.name}", ack))
     if bytes(ack.active_gain_hash) != gs.set_hash():

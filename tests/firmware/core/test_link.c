@@ -73,6 +73,8 @@ static proto_msg_t cmd_msg(int8_t op, int32_t seq)
     m.channel = PROTO_CH_COMMAND;
     m.u.command.op = op;
     m.u.command.seq = seq;
+    /* as the ground station sends them: naming the rig the set was designed for, this board's */
+    memcpy(m.u.command.expect_rig_model_hash, app_rig_config.model_sha256, sizeof m.u.command.expect_rig_model_hash);
     return m;
 }
 
@@ -658,6 +660,36 @@ static void install_unit_set(fx_t *f)
     assert_int_equal(n, 1);
 }
 
+/* A staged set is committed only by a commit naming this board's rig model: one naming another
+ * rig (one bit off) or none (all zero) is refused by the link, the staged set stays inactive, and
+ * a commit naming the board's rig then activates it. */
+static void test_commit_for_another_rig_model_or_none_is_nacked_and_leaves_the_set_staged(void **state)
+{
+    fx_t *f = *state;
+    install_unit_set(f);
+    uint8_t active_before[32];
+    memcpy(active_before, gains_active(&f->app.gains)->hash, sizeof active_before);
+    for (int32_t seq = 61; seq <= 62; seq++) {
+        proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS, seq);
+        if (seq == 61) m.u.command.expect_rig_model_hash[0] ^= 0x80u;
+        else memset(m.u.command.expect_rig_model_hash, 0, sizeof m.u.command.expect_rig_model_hash);
+        uint16_t n;
+        aeroctl_msgs_ack_t a = exchange(f, &m, seq, &n);
+        assert_int_equal(n, 0); /* never reaches the app */
+        assert_int_equal(a.result, AEROCTL_MSGS_ACK_T_NACK_RIG_MISMATCH);
+        assert_memory_equal(gains_active(&f->app.gains)->hash, active_before, 32);
+        assert_memory_equal(a.active_gain_hash, active_before, 32);
+    }
+    assert_int_equal(link_counters(&f->ls)->refused_by_link, 2);
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS, 63);
+    uint16_t n;
+    assert_int_equal(exchange(f, &m, 63, &n).result, AEROCTL_MSGS_ACK_T_RESULT_OK);
+    assert_int_equal(n, 1);
+    uint8_t h[32];
+    memset(h, 0x5A, sizeof h);
+    assert_memory_equal(gains_active(&f->app.gains)->hash, h, 32);
+}
+
 /* A late ack: the ground station retries with a fresh counter and the same seq. The commit is
  * not executed again (it would be NACKed: nothing staged) and the first ack comes back. */
 static void test_retried_commit_gets_the_remembered_ack_and_is_not_executed_again(void **state)
@@ -927,6 +959,7 @@ int main(void)
         cmocka_unit_test_setup(test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted, setup),
         cmocka_unit_test_setup(test_forged_and_replayed_frames_are_refused_and_counted, setup),
         cmocka_unit_test_setup(test_full_outbox_drops_telemetry_never_acks, setup),
+        cmocka_unit_test_setup(test_commit_for_another_rig_model_or_none_is_nacked_and_leaves_the_set_staged, setup),
         cmocka_unit_test_setup(test_retried_commit_gets_the_remembered_ack_and_is_not_executed_again, setup),
         cmocka_unit_test_setup(test_retried_refusal_gets_the_same_nack_and_replays_stay_refused, setup),
         cmocka_unit_test_setup(test_only_the_last_request_per_channel_is_a_retry, setup),

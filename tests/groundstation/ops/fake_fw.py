@@ -16,7 +16,7 @@ Fault modes:
   --arm-wrong-hash                     ack ARM OK but name another active set in that ack
   --rig-hash HEX                       report this rig-model hash in status_t (default: the
                                        rig-model hash of gains/models/nata-1997.toml, as the
-                                       host build)
+                                       host build); a COMMIT must name it, as on the firmware
 
 Retries: like firmware/core/link.c, the last executed request per channel (command, gain
 entry; OP_STATUS excepted) is remembered with its ack; a request with the same seq and op is
@@ -176,7 +176,9 @@ class FakeFw:
             self.airspeed = m.airspeed_m_s
             self.pick_entry()
         elif op == C.OP_COMMIT_GAINS:
-            if self.state == 1:
+            if bytes(m.expect_rig_model_hash) != self.rig_hash:
+                res = A.NACK_RIG_MISMATCH
+            elif self.state == 1:
                 res = A.NACK_BAD_STATE
             elif not self.staged or len(self.staged) != next(iter(self.staged.values())).entry_count:
                 res = A.NACK_INCOMPLETE_SET

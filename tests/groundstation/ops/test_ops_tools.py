@@ -134,19 +134,23 @@ from aeroctl.gainset import load_gainset
 from aeroctl.link import Signer, load_key
 from aeroctl.ops.client import GAIN_ENTRY, Client, LcmEndpoint
 from aeroctl.ops.common import command_t
-from aeroctl.ops.upload import gain_entry_messages
+from aeroctl.ops.upload import gain_entry_messages, set_rig_hash
 c = Client(LcmEndpoint(None), Signer(load_key({str(key)!r})), timeout_s=5, retries=3)
-for m in gain_entry_messages(load_gainset({str(gains)!r})):
+gs = load_gainset({str(gains)!r})
+for m in gain_entry_messages(gs):
     assert c.request(GAIN_ENTRY, m, "entry").result == 0
-assert c.command(command_t().OP_COMMIT_GAINS, "commit").result == 0
+for name, rig in (("the set's rig", set_rig_hash(gs)), ("no rig", bytes(32))):
+    ack = c.command(command_t().OP_COMMIT_GAINS, "commit", expect_rig_model_hash=rig)
+    print(name, ack.result)
 c.close()
 """
 
 
 def test_upload_and_arm_refuse_a_set_designed_for_another_rig(tmp_path):
     """The firmware reports the rig-model hash it was rendered from (status_t.rig_model_hash);
-    upload refuses a gain set recording another model hash before staging anything (exit 2),
-    and an ARM naming it is refused by the firmware (rig_mismatch, exit 3)."""
+    upload refuses a gain set recording another model hash before staging anything (exit 2);
+    staged past that check, the firmware refuses to commit it (rig_mismatch, naming the set's
+    rig or none), so it never becomes active and an ARM naming it is refused (exit 3)."""
     from aeroctl.gainset import load_gainset
 
     other = "ab" * 32
@@ -168,11 +172,16 @@ def test_upload_and_arm_refuse_a_set_designed_for_another_rig(tmp_path):
         assert "fake_fw: commit" not in fw.text()
         assert json.loads(aeroctl(net, "status", "--json", key_file=key).stdout)["gain_set_hash"] == "00" * 32
         # a set staged past the ground station's check (the library, not the verb): the
-        # firmware itself refuses to arm it for this rig
+        # firmware itself refuses to commit it for this rig
         r = run_py(net, _stage_without_rig_check(key, PAPER))
         assert r.returncode == 0, r.stderr
+        from aeroctl.link import new_message
+        rig_mismatch = type(new_message("ack_t")).NACK_RIG_MISMATCH
+        assert r.stdout.split("\n")[:2] == [f"the set's rig {rig_mismatch}", f"no rig {rig_mismatch}"], r.stdout
+        assert "fake_fw: commit" not in fw.text()
+        assert json.loads(aeroctl(net, "status", "--json", key_file=key).stdout)["gain_set_hash"] == "00" * 32
         r = aeroctl(net, "arm", "--gains", PAPER, key_file=key)
-        assert r.returncode == 3 and "rig_mismatch" in r.stderr, r.stderr
+        assert r.returncode == 3, r.stderr
         assert "fake_fw: armed" not in fw.text()
     finally:
         for p in reversed(procs):
