@@ -215,31 +215,14 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
             const app_telemetry_t *t = &out->tlm;
             static sim_row_t row;
             row.t_s = t_rel;
-            row.tick = t->tick;
             row.U_mps = plant_airspeed_mps(plant);
             memcpy(row.x, x, sizeof row.x);
-            row.enc_counts[0] = t->raw_counts[0];
-            row.enc_counts[1] = t->raw_counts[1];
-            row.y[0] = t->y[0];
-            row.y[1] = t->y[1];
-            row.flap_fb_rad = t->u_fb_rad;
-            row.flap_exc_rad = t->exc_rad;
-            row.flap_cmd_rad = t->beta_cmd_rad;
-            row.flap_applied_rad = t->beta_applied_rad;
-            row.pulse_us = t->pulse_us;
             row.servo_latched_rad = plant_servo_command_rad(plant);
             for (int i = 0; i < n_xhat; i++) row.xhat[i] = i < t->n_states ? t->xhat[i] : 0.0;
-            row.safety_state = (uint8_t)t->mode;
-            row.trip_reason = (uint8_t)t->trip;
-            row.entry = t->entry;
-            row.status_bits = t->status_bits;
-            row.cond_mask = t->cond_mask;
-            row.overruns_total = t->overruns_total;
-            row.glitches_total = t->glitches_total;
             row.plant_flags = plant_get_flags(plant);
             row.stall = (row.plant_flags & PLANT_FLAG_STALL) ? 1 : 0;
             row.stop = (row.plant_flags & (PLANT_FLAG_STOP_PLUNGE | PLANT_FLAG_STOP_PITCH)) ? 1 : 0;
-            sim_runfile_write(&rf, &row);
+            sim_runfile_write(&rf, &row, t);
         }
     }
     plant_destroy(plant);

@@ -3,6 +3,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include "sim_runfile.h"
 
+#include <assert.h>
 #include <errno.h>
 #include <stddef.h>
 #include <stdlib.h>
@@ -22,43 +23,54 @@ static const char *const XNAMES[PLANT_N_STATES] = {
 static const char *const ENC_NAMES[PLANT_ENC_COUNT] = {"enc_h_counts", "enc_alpha_counts"};
 static const char *const Y_NAMES[2] = {"y_h_m", "y_alpha_rad"};
 
+/* Where a column's value is: a field of the record (sim_row_t, already of the file type) or of
+ * the telemetry (app_telemetry_t), converted to the file type: float -> f8, int16 -> i4, an enum
+ * (an int) -> u1; uint16/uint32 as they are. */
+typedef enum { FROM_ROW, FROM_F4, FROM_U2, FROM_I2, FROM_U4, FROM_ENUM } col_from_t;
+static const size_t col_from_bytes[] = {0, 4, 2, 2, 4, sizeof(int)};
+static_assert(sizeof(safety_mode_t) == sizeof(int) && sizeof(safety_trip_t) == sizeof(int),
+              "telemetry enums are read as int");
+
 /* A column, or a run of `count` columns over an array field (names from `names`, or
  * "<name><i>" when names is NULL; count 0 = the run's n_xhat). */
 typedef struct {
     const char *name;
     col_type_t type;
-    size_t offset;
+    col_from_t from;
+    size_t offset;             /* in sim_row_t (FROM_ROW) or app_telemetry_t */
     int count;
     const char *const *names;
 } col_t;
 
-#define COL(field, type) {#field, type, offsetof(sim_row_t, field), 1, NULL}
+#define ROW(field, type) {#field, type, FROM_ROW, offsetof(sim_row_t, field), 1, NULL}
+#define TLM(name, field, type, from) {name, type, from, offsetof(app_telemetry_t, field), 1, NULL}
 static const col_t COLUMNS[] = {
-    COL(t_s, COL_F8),
-    COL(tick, COL_U4),
-    COL(U_mps, COL_F8),
-    {"x", COL_F8, offsetof(sim_row_t, x), PLANT_N_STATES, XNAMES},
-    {"enc", COL_U2, offsetof(sim_row_t, enc_counts), PLANT_ENC_COUNT, ENC_NAMES},
-    {"y", COL_F8, offsetof(sim_row_t, y), 2, Y_NAMES},
-    COL(flap_fb_rad, COL_F8),
-    COL(flap_exc_rad, COL_F8),
-    COL(flap_cmd_rad, COL_F8),
-    COL(flap_applied_rad, COL_F8),
-    COL(pulse_us, COL_F8),
-    COL(servo_latched_rad, COL_F8),
-    {"xhat_", COL_F8, offsetof(sim_row_t, xhat), 0, NULL},
-    COL(safety_state, COL_U1),
-    COL(trip_reason, COL_U1),
-    COL(entry, COL_I4),
-    COL(status_bits, COL_U4),
-    COL(cond_mask, COL_U4),
-    COL(overruns_total, COL_U4),
-    COL(glitches_total, COL_U4),
-    COL(plant_flags, COL_U4),
-    COL(stall, COL_U1),
-    COL(stop, COL_U1),
+    ROW(t_s, COL_F8),
+    TLM("tick", tick, COL_U4, FROM_U4),
+    ROW(U_mps, COL_F8),
+    {"x", COL_F8, FROM_ROW, offsetof(sim_row_t, x), PLANT_N_STATES, XNAMES},
+    {"enc", COL_U2, FROM_U2, offsetof(app_telemetry_t, raw_counts), PLANT_ENC_COUNT, ENC_NAMES},
+    {"y", COL_F8, FROM_F4, offsetof(app_telemetry_t, y), 2, Y_NAMES},
+    TLM("flap_fb_rad", u_fb_rad, COL_F8, FROM_F4),
+    TLM("flap_exc_rad", exc_rad, COL_F8, FROM_F4),
+    TLM("flap_cmd_rad", beta_cmd_rad, COL_F8, FROM_F4),
+    TLM("flap_applied_rad", beta_applied_rad, COL_F8, FROM_F4),
+    TLM("pulse_us", pulse_us, COL_F8, FROM_F4),
+    ROW(servo_latched_rad, COL_F8),
+    {"xhat_", COL_F8, FROM_ROW, offsetof(sim_row_t, xhat), 0, NULL},
+    TLM("safety_state", mode, COL_U1, FROM_ENUM),
+    TLM("trip_reason", trip, COL_U1, FROM_ENUM),
+    TLM("entry", entry, COL_I4, FROM_I2),
+    TLM("status_bits", status_bits, COL_U4, FROM_U4),
+    TLM("cond_mask", cond_mask, COL_U4, FROM_U4),
+    TLM("overruns_total", overruns_total, COL_U4, FROM_U4),
+    TLM("glitches_total", glitches_total, COL_U4, FROM_U4),
+    ROW(plant_flags, COL_U4),
+    ROW(stall, COL_U1),
+    ROW(stop, COL_U1),
 };
-#undef COL
+#undef ROW
+#undef TLM
 #define N_COLUMNS (sizeof COLUMNS / sizeof COLUMNS[0])
 
 static int col_count(const col_t *c, int n_xhat) { return c->count ? c->count : n_xhat; }
@@ -145,15 +157,49 @@ void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *
     free(hdr);
 }
 
-void sim_runfile_write(sim_runfile_t *rf, const sim_row_t *row)
+/* Element k of column c, converted to the file type, at dst (col_type_bytes[c->type] bytes). */
+static void put_value(uint8_t *dst, const col_t *c, int k, const sim_row_t *row, const app_telemetry_t *tlm)
+{
+    if (c->from == FROM_ROW) {
+        memcpy(dst, (const char *)row + c->offset + col_type_bytes[c->type] * (size_t)k, col_type_bytes[c->type]);
+        return;
+    }
+    const char *src = (const char *)tlm + c->offset + col_from_bytes[c->from] * (size_t)k;
+    float f;
+    int16_t i2;
+    int e;
+    double d;
+    int32_t i4;
+    uint8_t u1;
+    switch (c->from) {
+    case FROM_F4:
+        memcpy(&f, src, sizeof f);
+        d = f;
+        memcpy(dst, &d, sizeof d);
+        break;
+    case FROM_I2:
+        memcpy(&i2, src, sizeof i2);
+        i4 = i2;
+        memcpy(dst, &i4, sizeof i4);
+        break;
+    case FROM_ENUM:
+        memcpy(&e, src, sizeof e);
+        u1 = (uint8_t)e;
+        memcpy(dst, &u1, sizeof u1);
+        break;
+    default: memcpy(dst, src, col_from_bytes[c->from]); break; /* U2, U4: the file type */
+    }
+}
+
+void sim_runfile_write(sim_runfile_t *rf, const sim_row_t *row, const app_telemetry_t *tlm)
 {
     size_t len = 0;
     for (size_t i = 0; i < N_COLUMNS; i++) {
         const col_t *c = &COLUMNS[i];
-        const size_t b = col_type_bytes[c->type];
-        const int n = col_count(c, rf->n_xhat);
-        memcpy(rf->rec + len, (const char *)row + c->offset, b * (size_t)n);
-        len += b * (size_t)n;
+        for (int k = 0; k < col_count(c, rf->n_xhat); k++) {
+            put_value(rf->rec + len, c, k, row, tlm);
+            len += col_type_bytes[c->type];
+        }
     }
     if (fwrite(rf->rec, 1, len, rf->f) != len) host_die("write %s: %s", rf->tmp, strerror(errno));
 }

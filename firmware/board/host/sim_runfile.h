@@ -6,24 +6,22 @@
 #include <stdint.h>
 #include <stdio.h>
 
+#include "app.h"
 #include "gains.h"
 #include "plant.h"
 #include "sim_opts.h"
 
-/* One record: a tick after the release (true plant state and the firmware's telemetry). The
- * column table in sim_runfile.c names every field once, with its file type. */
+/* One record: a tick after the release, the true plant state (this struct) and the firmware's
+ * telemetry of the same tick (app_telemetry_t). The column table in sim_runfile.c names every
+ * column once, with its file type and where it comes from. */
 typedef struct {
-    double t_s;
-    uint32_t tick;
+    double t_s;                          /* since the release */
     double U_mps;
     double x[PLANT_N_STATES];            /* the plant's true state, h_m .. zeta_beta2 */
-    uint16_t enc_counts[PLANT_ENC_COUNT];
-    double y[2];                         /* y_h_m, y_alpha_rad */
-    double flap_fb_rad, flap_exc_rad, flap_cmd_rad, flap_applied_rad, pulse_us, servo_latched_rad;
-    double xhat[GAINS_MAX_STATES];       /* the first n_xhat are written */
-    uint8_t safety_state, trip_reason;
-    int32_t entry;
-    uint32_t status_bits, cond_mask, overruns_total, glitches_total, plant_flags;
+    double servo_latched_rad;
+    double xhat[GAINS_MAX_STATES];       /* the telemetry's x^, 0 past its n_states; the first
+                                          * n_xhat are written */
+    uint32_t plant_flags;
     uint8_t stall, stop;
 } sim_row_t;
 
@@ -39,7 +37,7 @@ typedef struct {
 void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *o, int n_xhat,
                       const char *gain_name);
 /* Appends one record (the columns in table order, little-endian, no padding). */
-void sim_runfile_write(sim_runfile_t *rf, const sim_row_t *row);
+void sim_runfile_write(sim_runfile_t *rf, const sim_row_t *row, const app_telemetry_t *tlm);
 /* The header's column list for n_xhat observer states: the JSON array [[name, type], ...]
  * (aeroctl-sim --columns N prints it, so other writers of run files take it from here). */
 void sim_runfile_columns(FILE *f, int n_xhat);
