@@ -8,6 +8,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/ioctl.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/un.h>
@@ -25,11 +26,17 @@
  *   1. send hil_sensor_t{tick = k, encoder counts sampled at the end of plant step k-1}
  *   2. read frames until a hil_actuator_t arrives (other downlink frames, e.g. telemetry and
  *      acks when the ground-station traffic shares the link, are counted and skipped);
- *      none within --reply-timeout-ms        -> "missing or late reply", exit 3
+ *      none in time (below)                  -> "missing or late reply", exit 3
  *      its tick is not k                     -> "tick mismatch", exit 4
  *   3. write its pulse into the plant, advance the plant one tick.
- * The reply timeout is host time: it only bounds a dead or stuck peer, never the result
- * (the firmware under QEMU -icount waits for each sensor frame, so runs are deterministic).
+ * Timeouts are host time: they only bound a dead or stuck peer, never the result (the firmware
+ * under QEMU -icount waits for each sensor frame, so runs are deterministic). The reply clock
+ * (--reply-timeout-ms) runs from the moment the firmware has taken the last byte of the tick
+ * (the link's send queue, TIOCOUTQ, is empty), and before that from its last progress through
+ * them: QEMU's USART takes one byte per main-loop turn and a wakeup of the emulated CPU, so on a
+ * loaded host a tick that carries a gain entry (about 1.7 KB) took over 10 s just to be
+ * delivered, and a clock started at the write declared a live firmware dead. Where the kernel
+ * does not report the queue, the clock runs from the write.
  * Exit codes: 0 done, 1 usage, 2 model/plant/link setup, 3 missing reply, 4 tick mismatch,
  * 5 link closed or I/O error. Errors are one line on stderr.
  * Log (--log FILE): CSV, one row per tick: tick,t_s,h_m,alpha_rad,beta_rad,pulse_us,enc_plunge,
@@ -238,16 +245,30 @@ static int open_link(const server_opts_t *o, int *fd_out)
     }
 }
 
+/* Bytes go out SEND_CHUNK at a time: each write is its own socket buffer, freed when the peer
+ * has read all of it, so the unsent count (TIOCOUTQ) shrinks as the firmware takes a tick's
+ * bytes and await_actuator sees its progress (see "Timeouts" above). */
+#define SEND_CHUNK 64u
+#define PROGRESS_POLL_MS 20
+
 static int write_all(int fd, const uint8_t *buf, size_t len)
 {
     while (len > 0) {
-        ssize_t n = write(fd, buf, len);
+        ssize_t n = write(fd, buf, len < SEND_CHUNK ? len : SEND_CHUNK);
         if (n < 0 && errno == EINTR) continue;
         if (n <= 0) return -1;
         buf += n;
         len -= (size_t)n;
     }
     return 0;
+}
+
+/* What the link still holds of our bytes, not yet taken by the peer (a socket's send queue in
+ * bytes of buffer, a tty's output queue), or -1 where the kernel does not say. */
+static long unsent(int fd)
+{
+    int q = 0;
+    return ioctl(fd, TIOCOUTQ, &q) == 0 ? (long)q : -1L;
 }
 
 typedef struct {
@@ -257,6 +278,8 @@ typedef struct {
     uint8_t in[4096];
     size_t in_len, in_pos;
     uint64_t other_frames;
+    uint64_t bytes_in;  /* every byte received from the firmware */
+    long unsent;        /* unsent() at the last look, -1 unknown */
     FILE *downlink; /* raw copy of every received byte, or NULL */
     int downlink_err;
 } link_t;
@@ -307,10 +330,13 @@ static int inject_load(const char *path, inject_t *in)
     return 0;
 }
 
-/* Next hil_actuator_t within timeout_ms: 0 and *out filled, or an exit code. */
+/* Next hil_actuator_t: 0 and *out filled, or an exit code. It is missing (EXIT_MISSING) once
+ * timeout_ms pass with the firmware taking none of the bytes still unsent, or timeout_ms after
+ * it took the last of them: the wait is for the reply, never for the host to deliver a burst. */
 static int await_actuator(link_t *l, long timeout_ms, aeroctl_msgs_hil_actuator_t *out)
 {
-    long deadline = now_ms() + timeout_ms;
+    long last = now_ms(); /* the firmware's last progress through our bytes */
+    long queued = unsent(l->fd);
     proto_msg_t msg;
     for (;;) {
         while (l->in_pos < l->in_len) {
@@ -327,19 +353,27 @@ static int await_actuator(link_t *l, long timeout_ms, aeroctl_msgs_hil_actuator_
             }
         }
         l->in_pos = l->in_len = 0;
-        long left = deadline - now_ms();
+        const long now = now_ms();
+        const long q = unsent(l->fd);
+        if (q >= 0 && queued >= 0 && q < queued) last = now;
+        queued = q;
+        l->unsent = q;
+        long left = last + timeout_ms - now;
         if (left <= 0) {
             return EXIT_MISSING;
         }
+        /* while bytes wait, look again soon: their being taken moves the deadline */
+        if (q > 0 && left > PROGRESS_POLL_MS) left = PROGRESS_POLL_MS;
         struct pollfd p = {.fd = l->fd, .events = POLLIN};
         int pr = poll(&p, 1, (int)left);
         if (pr < 0 && errno == EINTR) continue;
         if (pr < 0) return EXIT_IO;
-        if (pr == 0) return EXIT_MISSING;
+        if (pr == 0) continue;
         ssize_t n = read(l->fd, l->in, sizeof l->in);
         if (n < 0 && errno == EINTR) continue;
         if (n <= 0) return EXIT_IO;
         l->in_len = (size_t)n;
+        l->bytes_in += (uint64_t)n;
         if (l->downlink != NULL && fwrite(l->in, 1, (size_t)n, l->downlink) != (size_t)n) {
             l->downlink_err = 1;
         }
@@ -396,7 +430,9 @@ int main(int argc, char **argv)
         plant_destroy(plant);
         return fail(EXIT_SETUP, "cannot write %s: %s", o.downlink, strerror(errno));
     }
+    const long t_start = now_ms();
     rc = open_link(&o, &link.fd);
+    const long t_connected = now_ms();
     if (rc != 0) {
         if (log) fclose(log);
         plant_destroy(plant);
@@ -415,6 +451,8 @@ int main(int argc, char **argv)
         snprintf(a, sizeof a, "%" PRId64, hello.tick);
         rc = fail(EXIT_MISMATCH, "tick mismatch: expected the ready frame (tick -1), got tick %s%s", a, "");
     }
+    const long t_ready = now_ms();
+    long slowest_ms = 0, slowest_tick = -1; /* host time from a sensor frame to its reply */
     for (long k = 0; k < o.ticks && rc == 0; k++) {
         /* the hand, as every program that releases the wing moves it (hostsim's one copy) */
         (void)plant_hand_preroll(plant, k, o.preroll_ticks, cfg.tick_hz, o.ic_h_m, o.ic_alpha_rad);
@@ -443,6 +481,8 @@ int main(int argc, char **argv)
         m.u.hil_sensor.enc_raw_counts[0] = counts[0];
         m.u.hil_sensor.enc_raw_counts[1] = counts[1];
         int n = proto_encode_frame(&link.params, &m, 0, frame, sizeof frame);
+        const long t_sent = now_ms();
+        const uint64_t bytes_before = link.bytes_in;
         if (n < 0 || write_all(link.fd, frame, (size_t)n) != 0) {
             snprintf(a, sizeof a, "%ld", k);
             rc = fail(EXIT_IO, "link closed while sending tick %s%s", a, "");
@@ -451,9 +491,18 @@ int main(int argc, char **argv)
         aeroctl_msgs_hil_actuator_t act;
         int w = await_actuator(&link, o.reply_timeout_ms, &act);
         snprintf(a, sizeof a, "%ld", k);
+        if (w == 0 && now_ms() - t_sent > slowest_ms) {
+            slowest_ms = now_ms() - t_sent;
+            slowest_tick = k;
+        }
         if (w == EXIT_MISSING) {
-            rc = fail(w, "missing or late reply to tick %s (no hil_actuator_t within %s ms)", a,
-                      (snprintf(b, sizeof b, "%ld", o.reply_timeout_ms), b));
+            char why[200];
+            snprintf(why, sizeof why, "%s %ld ms; %" PRIu64 " bytes from the firmware since it was "
+                     "sent; ready frame %ld ms after connecting, %ld ms after start",
+                     link.unsent > 0 ? "the firmware took none of its last bytes for" :
+                     "no hil_actuator_t within", o.reply_timeout_ms, link.bytes_in - bytes_before,
+                     t_ready - t_connected, t_ready - t_start);
+            rc = fail(w, "missing or late reply to tick %s (%s)", a, why);
         } else if (w != 0) {
             rc = fail(w, "link closed while waiting for the reply to tick %s%s", a, "");
         } else if (act.tick != (int64_t)k) {
@@ -486,7 +535,9 @@ int main(int argc, char **argv)
         uint64_t dropped = 0;
         for (int e = 0; e < PROTO_ERR_COUNT; e++) dropped += link.rx.counters.err[e];
         fprintf(stderr, "plant_server: %ld ticks in lockstep, %" PRIu64 " other frames, %" PRIu64
-                " frames dropped\n", o.ticks, link.other_frames, dropped);
+                " frames dropped; ready frame %ld ms after connecting (%ld ms after start), slowest "
+                "reply %ld ms (tick %ld)\n", o.ticks, link.other_frames, dropped, t_ready - t_connected,
+                t_ready - t_start, slowest_ms, slowest_tick);
     }
     close(link.fd);
     if (link.downlink != NULL && (fclose(link.downlink) != 0 || link.downlink_err) && rc == 0) {

@@ -157,6 +157,79 @@ def test_server_waits_for_the_ready_frame():
     assert "expected the ready frame" in err
 
 
+def slow_firmware(tmp, read_bytes, timeout_ms, burst=4096, ticks=3):
+    """A fake firmware that takes the bytes of tick 0 (a burst of ``burst`` operator bytes, then
+    the sensor frame) ``read_bytes(conn)`` at a time, as QEMU's USART delivers a gain upload,
+    then answers every tick. Returns (rc, stderr)."""
+    import struct
+    import time
+
+    path, inject = os.path.join(tmp, "fw.sock"), os.path.join(tmp, "inject.bin")
+    # operator bytes the firmware skips: empty frames (lone delimiters) are no frame at all
+    Path(inject).write_bytes(struct.pack("<II", 0, burst) + bytes(burst))
+    lsock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    lsock.bind(path)
+    lsock.listen(1)
+    proc = subprocess.Popen(
+        ["timeout", "60", str(SERVER), "--model", str(MODEL), "--connect", path, "--ticks", str(ticks),
+         "--reply-timeout-ms", str(timeout_ms), "--inject", inject],
+        stderr=subprocess.PIPE, text=True)
+    lsock.settimeout(60)
+    conn, _ = lsock.accept()
+    conn.settimeout(30)
+    conn.sendall(actuator_frame(-1, 1500.0))
+    dec = FrameDecoder(rx_direction="up", table=TABLE)
+    k = 0
+    while k < ticks:
+        data = read_bytes(conn) if k == 0 else conn.recv(4096)
+        if data is None:  # stuck: take nothing more, wait for the server to give up
+            break
+        if not data:
+            break
+        for r in dec.feed(data):
+            if r.channel.type_name == "hil_sensor_t":
+                assert r.message.tick == k
+                try:
+                    conn.sendall(actuator_frame(k, 1500.0))
+                except OSError:  # the server gave up: its exit says why
+                    k = ticks
+                    break
+                k += 1
+    _, err = proc.communicate(timeout=60)
+    conn.close()
+    lsock.close()
+    return proc.returncode, err.strip()
+
+
+def test_a_slowly_delivered_tick_is_waited_for_while_the_firmware_takes_its_bytes(tmp_path):
+    # 4 KB taken 16 bytes every 10 ms: 2.6 s or more to deliver, far past the 1 s reply clock,
+    # but the firmware keeps taking bytes (as QEMU's USART on a loaded host), so it is not dead
+    import time
+
+    def trickle(conn):
+        time.sleep(0.01)
+        return conn.recv(16)
+
+    rc, err = slow_firmware(str(tmp_path), trickle, timeout_ms=1000)
+    assert rc == 0, err
+    assert "3 ticks in lockstep" in err
+
+
+def test_a_firmware_that_stops_taking_bytes_is_declared_missing(tmp_path):
+    taken = []
+
+    def stuck(conn):
+        if taken:
+            return None
+        taken.append(1)
+        return conn.recv(16)
+
+    rc, err = slow_firmware(str(tmp_path), stuck, timeout_ms=300)
+    assert rc == 3, err
+    assert "missing or late reply to tick 0 (the firmware took none of its last bytes for 300 ms" in err
+    assert len(err.splitlines()) == 1
+
+
 @pytest.mark.parametrize(
     "args,msg",
     [
