@@ -114,6 +114,14 @@ def _check(rc, what):
         raise HostsimError(f"{what} failed with code {rc}")
 
 
+def _getter(name, doc=None):
+    """A method returning ``name(plant)`` of the C API (one scalar of the plant)."""
+    def get(self):
+        return getattr(self._lib, name)(self._p)
+    get.__doc__ = doc or f"``{name}()`` of the plant."
+    return get
+
+
 class Plant:
     """One simulated rig. Keyword arguments override fields of ``plant_config_default()``."""
 
@@ -141,30 +149,32 @@ class Plant:
             self._lib.plant_destroy(self._p)
             self._p = ctypes.c_void_p()
 
+    def _call(self, name, *args):
+        """``name(plant, *args)`` of the C API, a negative return raised as :class:`HostsimError`."""
+        _check(getattr(self._lib, name)(self._p, *args), name)
+
     def set_airspeed(self, u_mps):
         self.set_airspeed_profile([0.0], [u_mps])
 
     def set_airspeed_profile(self, t_s, u_mps, mode=PROFILE_LINEAR):
         t = np.ascontiguousarray(t_s, dtype=float)
         u = np.ascontiguousarray(u_mps, dtype=float)
-        _check(self._lib.plant_set_airspeed_profile(self._p, _ptr(t), _ptr(u), len(t), mode),
-               "plant_set_airspeed_profile")
+        self._call("plant_set_airspeed_profile", _ptr(t), _ptr(u), len(t), mode)
 
     def set_state(self, x):
         x = np.ascontiguousarray(x, dtype=float)
         assert x.shape == (N_STATES,)
-        _check(self._lib.plant_set_initial_state(self._p, _ptr(x)), "plant_set_initial_state")
+        self._call("plant_set_initial_state", _ptr(x))
 
     def write_pulse_us(self, us):
-        _check(self._lib.plant_write_servo_pulse_us(self._p, us), "plant_write_servo_pulse_us")
+        self._call("plant_write_servo_pulse_us", us)
 
     def write_flap_rad(self, rad):
-        _check(self._lib.plant_write_flap_command_rad(self._p, rad),
-               "plant_write_flap_command_rad")
+        self._call("plant_write_flap_command_rad", rad)
 
     def step(self, n=1):
         for _ in range(n):
-            _check(self._lib.plant_step(self._p), "plant_step")
+            self._call("plant_step")
 
     def state(self):
         x = np.zeros(N_STATES)
@@ -181,53 +191,37 @@ class Plant:
         self._lib.plant_encoder_resolution(self._p, _ptr(r))
         return r
 
-    def servo_command_rad(self):
-        return self._lib.plant_servo_command_rad(self._p)
-
-    def airspeed(self):
-        return self._lib.plant_airspeed_mps(self._p)
-
-    def time_s(self):
-        return self._lib.plant_time_s(self._p)
-
-    def tick(self):
-        return self._lib.plant_tick(self._p)
-
-    def transition_steps(self):
-        """Sub-steps taken by the transition matrices rather than the four RK4 stages."""
-        return self._lib.plant_transition_steps(self._p)
-
-    def flags(self):
-        return self._lib.plant_get_flags(self._p)
-
-    def latched_flags(self):
-        return self._lib.plant_get_latched_flags(self._p)
+    # one value of the plant, read by one C call each
+    servo_command_rad = _getter("plant_servo_command_rad")
+    airspeed = _getter("plant_airspeed_mps")
+    time_s = _getter("plant_time_s")
+    tick = _getter("plant_tick")
+    transition_steps = _getter("plant_transition_steps",
+                               "Sub-steps taken by the transition matrices rather than the four RK4 stages.")
+    flags = _getter("plant_get_flags")
+    latched_flags = _getter("plant_get_latched_flags")
 
     def add_gust(self, t0_s, duration_s, peak_mps):
-        _check(self._lib.plant_add_gust(self._p, t0_s, duration_s, peak_mps), "plant_add_gust")
+        self._call("plant_add_gust", t0_s, duration_s, peak_mps)
 
     def add_impulse(self, t0_s, duration_s, force_n, moment_nm=0.0):
-        _check(self._lib.plant_add_impulse(self._p, t0_s, duration_s, force_n, moment_nm),
-               "plant_add_impulse")
+        self._call("plant_add_impulse", t0_s, duration_s, force_n, moment_nm)
 
     def add_hand(self, t0_s, ramp_s, hold_s, h_m, alpha_rad):
         """A hand pulls the wing to (h, alpha) from t0 over ramp_s, holds hold_s, lets go."""
-        _check(self._lib.plant_add_hand(self._p, t0_s, ramp_s, hold_s, h_m, alpha_rad), "plant_add_hand")
+        self._call("plant_add_hand", t0_s, ramp_s, hold_s, h_m, alpha_rad)
 
     def inject_glitch(self, channel, at_tick, jump_counts, duration_ticks=1):
-        _check(self._lib.plant_inject_encoder_glitch(self._p, channel, at_tick, jump_counts,
-                                                     duration_ticks), "plant_inject_encoder_glitch")
+        self._call("plant_inject_encoder_glitch", channel, at_tick, jump_counts, duration_ticks)
 
     def inject_dropout(self, channel, at_tick, duration_ticks):
-        _check(self._lib.plant_inject_encoder_dropout(self._p, channel, at_tick, duration_ticks),
-               "plant_inject_encoder_dropout")
+        self._call("plant_inject_encoder_dropout", channel, at_tick, duration_ticks)
 
     def linear_matrices(self, u_mps):
         """A (12x12) and B (12x1) of the linear model at ``u_mps``."""
         A = np.zeros((N_STATES, N_STATES))
         B = np.zeros((N_STATES, 1))
-        _check(self._lib.plant_linear_matrices(self._p, u_mps, _ptr(A), _ptr(B)),
-               "plant_linear_matrices")
+        self._call("plant_linear_matrices", u_mps, _ptr(A), _ptr(B))
         return A, B
 
     def run(self, n_ticks, record=None):
@@ -235,7 +229,7 @@ class Plant:
         X = np.zeros((n_ticks, N_STATES))
         row = np.zeros(N_STATES)
         for k in range(n_ticks):
-            _check(self._lib.plant_step(self._p), "plant_step")
+            self._call("plant_step")
             self._lib.plant_get_state(self._p, _ptr(row))
             X[k] = row
             if record is not None:
