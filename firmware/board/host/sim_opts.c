@@ -14,6 +14,15 @@
 static const char *prog = "aeroctl-sim";
 
 /* Split "a:b:c" into up to n numbers; returns how many. */
+/* One more fault for a list holding *n: refuses a full list and another count of fields than
+ * `want` (`form`: what the option takes); the fields land in v. Returns the new fault's index. */
+static int fault_fields(const char *opt, int *n, const char *arg, double *v, int want, const char *form)
+{
+    if (*n == SIM_MAX_FAULTS) host_die("%s: at most %d", opt, SIM_MAX_FAULTS);
+    if (host_fields(opt, arg, v, want) != want) host_die("%s: want %s", opt, form);
+    return (*n)++;
+}
+
 static int channel(const char *flag, const char *s, const char **rest)
 {
     if (strncmp(s, "h:", 2) == 0 || strncmp(s, "plunge:", 7) == 0) {
@@ -199,47 +208,33 @@ void sim_opts_parse(int argc, char **argv, sim_opts_t *o, int batch)
         case O_NOSTOP: o->stops = 0; break;
         case O_NOISE: host_pair("--noise", optarg, "NH,NA (counts)", &o->noise[0], &o->noise[1]); break;
         case O_SEED: o->seed = (unsigned long long)host_num("--seed", optarg); break;
-        case O_GLITCH:
-            if (o->n_glitch == SIM_MAX_FAULTS) host_die("--glitch: at most %d", SIM_MAX_FAULTS);
-            o->glitch[o->n_glitch].ch = channel("--glitch", optarg, &rest);
-            if (host_fields("--glitch", rest, v, 3) != 3) host_die("--glitch: want CH:T:JUMP:TICKS");
-            o->glitch[o->n_glitch].t = v[0];
-            o->glitch[o->n_glitch].jump = (int)v[1];
-            o->glitch[o->n_glitch].dur = (long)v[2];
-            o->n_glitch++;
+        case O_GLITCH: {
+            const int ch = channel("--glitch", optarg, &rest);
+            const int i = fault_fields("--glitch", &o->n_glitch, rest, v, 3, "CH:T:JUMP:TICKS");
+            o->glitch[i].ch = ch, o->glitch[i].t = v[0], o->glitch[i].jump = (int)v[1], o->glitch[i].dur = (long)v[2];
             break;
-        case O_DROP:
-            if (o->n_dropout == SIM_MAX_FAULTS) host_die("--dropout: at most %d", SIM_MAX_FAULTS);
-            o->dropout[o->n_dropout].ch = channel("--dropout", optarg, &rest);
-            if (host_fields("--dropout", rest, v, 2) != 2) host_die("--dropout: want CH:T:TICKS");
-            o->dropout[o->n_dropout].t = v[0];
-            o->dropout[o->n_dropout].dur = (long)v[1];
-            o->n_dropout++;
+        }
+        case O_DROP: {
+            const int ch = channel("--dropout", optarg, &rest);
+            const int i = fault_fields("--dropout", &o->n_dropout, rest, v, 2, "CH:T:TICKS");
+            o->dropout[i].ch = ch, o->dropout[i].t = v[0], o->dropout[i].dur = (long)v[1];
             break;
-        case O_GUST:
-            if (o->n_gust == SIM_MAX_FAULTS) host_die("--gust: at most %d", SIM_MAX_FAULTS);
-            if (host_fields("--gust", optarg, v, 3) != 3) host_die("--gust: want T0:DUR:PEAK_MPS");
-            o->gust[o->n_gust].t0 = v[0];
-            o->gust[o->n_gust].dur = v[1];
-            o->gust[o->n_gust].peak = v[2];
-            o->n_gust++;
+        }
+        case O_GUST: {
+            const int i = fault_fields("--gust", &o->n_gust, optarg, v, 3, "T0:DUR:PEAK_MPS");
+            o->gust[i].t0 = v[0], o->gust[i].dur = v[1], o->gust[i].peak = v[2];
             break;
-        case O_IMP:
-            if (o->n_impulse == SIM_MAX_FAULTS) host_die("--impulse: at most %d", SIM_MAX_FAULTS);
-            if (host_fields("--impulse", optarg, v, 4) != 4) host_die("--impulse: want T0:DUR:FORCE_N:MOMENT_NM");
-            o->impulse[o->n_impulse].t0 = v[0];
-            o->impulse[o->n_impulse].dur = v[1];
-            o->impulse[o->n_impulse].f = v[2];
-            o->impulse[o->n_impulse].m = v[3];
-            o->n_impulse++;
+        }
+        case O_IMP: {
+            const int i = fault_fields("--impulse", &o->n_impulse, optarg, v, 4, "T0:DUR:FORCE_N:MOMENT_NM");
+            o->impulse[i].t0 = v[0], o->impulse[i].dur = v[1], o->impulse[i].f = v[2], o->impulse[i].m = v[3];
             break;
-        case O_OVR:
-            if (o->n_overrun == SIM_MAX_FAULTS) host_die("--overrun: at most %d", SIM_MAX_FAULTS);
-            if (host_fields("--overrun", optarg, v, 2) != 2) host_die("--overrun: want T:MISSED");
-            o->overrun[o->n_overrun].t = v[0];
-            o->overrun[o->n_overrun].missed = (int)v[1];
-            o->n_overrun++;
+        }
+        case O_OVR: {
+            const int i = fault_fields("--overrun", &o->n_overrun, optarg, v, 2, "T:MISSED");
+            o->overrun[i].t = v[0], o->overrun[i].missed = (int)v[1];
             break;
+        }
         case O_EXCITE: parse_excite(o, optarg); break;
         case O_SILENT: o->gs_silent_at_s = host_num("--gs-silent-at", optarg); break;
         case O_DEC: o->decimation = (int)host_num("--decimation", optarg); break;
