@@ -11,7 +11,7 @@ what :attr:`aeroctl.model.RigModel.content_sha256` holds, what ``rig_config.h`` 
 carry and what the firmware reports in ``status_t.rig_model_hash``.
 
 Gain sets written when the hash was the SHA-256 of the file's bytes are brought to this form by
-``aeroctl rehash`` (:mod:`aeroctl.verbs.rehash`), which first checks that the model's values
+``aeroctl rehash`` (:mod:`aeroctl.rehash`), which first checks that the model's values
 are the ones the set was designed with.
 """
 
@@ -38,7 +38,20 @@ def _check(obj, where: str):
 
 
 def canonical_model_bytes(doc: dict, source: str = "<model>") -> bytes:
-    """The canonical form of a parsed rig model document (what the hash covers)."""
+    """The canonical form of a parsed rig model document (what the hash covers).
+
+    Parameters
+    ----------
+    doc : dict
+        The parsed TOML document of a rig model file.
+    source : str
+        What it came from, for error messages.
+
+    Returns
+    -------
+    bytes
+        The domain line, then the document as sorted-key compact ASCII JSON.
+    """
     try:
         body = json.dumps(_check(doc, ""), sort_keys=True, separators=(",", ":"),
                           ensure_ascii=True, allow_nan=False)
@@ -50,7 +63,20 @@ def canonical_model_bytes(doc: dict, source: str = "<model>") -> bytes:
 
 
 def parse_model_doc(text: str, source: str = "<model>") -> dict:
-    """The parsed TOML document of a rig model file's text (one-line error if it is not TOML)."""
+    """The parsed TOML document of a rig model file's text.
+
+    Parameters
+    ----------
+    text : str
+        The file's text.
+    source : str
+        What it came from, for error messages.
+
+    Returns
+    -------
+    dict
+        The document (:class:`UserError` with one line when the text is not TOML).
+    """
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -58,16 +84,54 @@ def parse_model_doc(text: str, source: str = "<model>") -> dict:
 
 
 def model_sha256(text: str, source: str = "<model>") -> str:
-    """The rig-model hash (64 hex digits) of a model file's text."""
+    """The rig-model hash of a model file's text.
+
+    Parameters
+    ----------
+    text : str
+        A rig model file, whole (comments and layout do not change the result).
+    source : str
+        Its name, shown in errors.
+
+    Returns
+    -------
+    str
+        64 hex digits: the SHA-256 of :func:`canonical_model_bytes`.
+    """
     return model_doc_sha256(parse_model_doc(text, source), source)
 
 
 def model_doc_sha256(doc: dict, source: str = "<model>") -> str:
-    """The rig-model hash of an already parsed model document."""
+    """:func:`model_sha256` for a document the caller has parsed already (model.py, rigcodegen).
+
+    Parameters
+    ----------
+    doc : dict
+        The document as ``tomllib`` returns it.
+    source : str
+        The file's name in an error.
+
+    Returns
+    -------
+    str
+        The hash as 64 lower-case hex digits.
+    """
     return hashlib.sha256(canonical_model_bytes(doc, source)).hexdigest()
 
 
 def legacy_bytes_sha256(raw: bytes) -> str:
-    """The hash gain sets recorded before the canonical form: the SHA-256 of the file's bytes
-    (only :mod:`aeroctl.verbs.rehash` still computes it, to recognise such a set)."""
+    """The hash gain sets recorded before the canonical form: the SHA-256 of the file's bytes.
+
+    Only :mod:`aeroctl.rehash` still computes it, to recognise such a set.
+
+    Parameters
+    ----------
+    raw : bytes
+        The model file's bytes.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+    """
     return hashlib.sha256(raw).hexdigest()

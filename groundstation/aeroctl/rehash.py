@@ -39,9 +39,25 @@ def _replace_once(text: str, old: str, new: str, where: str) -> str:
 
 def rehash_gainset(path: str | Path, previous: str | Path | None = None,
                    dry_run: bool = False) -> tuple[str, str]:
-    """(recorded hash, canonical hash) of the set at ``path``, rewritten in place when they
-    differ and the model's values are unchanged (else :class:`UserError`); ``dry_run`` checks
-    only."""
+    """Rewrite a set's recorded rig-model hash as the canonical one, after checking its values.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The gain-set file; rewritten in place (atomically, only ``model_sha256`` and the
+        content hash change) when its recorded hash is not the canonical one.
+    previous : str or os.PathLike or None
+        The model file as the set was designed with it, when the file it names has been edited
+        since (its comments, say).
+    dry_run : bool
+        Check only; write nothing.
+
+    Returns
+    -------
+    tuple of str
+        (recorded hash, canonical hash); equal when the set was current. A set whose model
+        values changed, or whose recorded hash is of no file given, is :class:`UserError`.
+    """
     from .gainset import content_hash, parse_gainset
 
     src = str(path)

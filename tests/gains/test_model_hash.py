@@ -28,8 +28,11 @@ def _comment_edit(text: str) -> str:
 
 
 def _value_edit(text: str) -> str:
-    new, n = re.subn(r"(?m)^(plunge_damping_kg_per_s\s*=\s*)([0-9.eE+-]+)",
-                     lambda m: f"{m.group(1)}{float(m.group(2)) * 1.01!r}", text)
+    new, n = re.subn(
+        r"(?m)^(plunge_damping_kg_per_s\s*=\s*)([0-9.eE+-]+)",
+        lambda m: f"{m.group(1)}{float(m.group(2)) * 1.01!r}",
+        text,
+    )
     assert n == 1
     return new
 

@@ -28,35 +28,23 @@ def telemetry_frame():
     return encode_frame(TABLE.get("telemetry_t"), new_message("telemetry_t"))
 
 
+def start_server(path, *args):
+    """A listening UNIX socket at ``path`` (the fake firmware's side, as QEMU's) and the server
+    started against it with ``args``: (socket, process)."""
+    lsock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    lsock.bind(path)
+    lsock.listen(1)
+    argv = ["timeout", "60", str(SERVER), "--model", str(MODEL), "--connect", path, *map(str, args)]
+    return lsock, subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
+
+
 def run_fake_firmware(reply, ticks, extra_args=(), timeout_ms=3000):
     """Start the server against a fake firmware; reply(k, counts) returns the bytes to send
     back for the sensor frame of tick k, or None to go silent. Returns (rc, stderr, sensors, log)."""
     assert SERVER.is_file(), f"{SERVER} missing: make test builds it"
     with tempfile.TemporaryDirectory(prefix="ps") as tmp:
         path, log = os.path.join(tmp, "fw.sock"), os.path.join(tmp, "log.csv")
-        lsock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        lsock.bind(path)
-        lsock.listen(1)
-        proc = subprocess.Popen(
-            [
-                "timeout",
-                "30",
-                str(SERVER),
-                "--model",
-                str(MODEL),
-                "--connect",
-                path,
-                "--ticks",
-                str(ticks),
-                "--reply-timeout-ms",
-                str(timeout_ms),
-                "--log",
-                log,
-                *extra_args,
-            ],
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+        lsock, proc = start_server(path, "--ticks", ticks, "--reply-timeout-ms", timeout_ms, "--log", log, *extra_args)
         lsock.settimeout(60)  # a server that died before connecting must not hang the run
         conn, _ = lsock.accept()
         conn.settimeout(10)
@@ -127,26 +115,7 @@ def test_server_waits_for_the_ready_frame():
     assert SERVER.is_file()
     with tempfile.TemporaryDirectory(prefix="ps") as tmp:
         path = os.path.join(tmp, "fw.sock")
-        lsock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        lsock.bind(path)
-        lsock.listen(1)
-        proc = subprocess.Popen(
-            [
-                "timeout",
-                "30",
-                str(SERVER),
-                "--model",
-                str(MODEL),
-                "--connect",
-                path,
-                "--ticks",
-                "5",
-                "--connect-timeout-ms",
-                "300",
-            ],
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+        lsock, proc = start_server(path, "--ticks", 5, "--connect-timeout-ms", 300)
         lsock.settimeout(60)  # a server that died before connecting must not hang the run
         conn, _ = lsock.accept()
         conn.sendall(actuator_frame(0, 1500.0))
@@ -162,19 +131,12 @@ def slow_firmware(tmp, read_bytes, timeout_ms, burst=4096, ticks=3):
     the sensor frame) ``read_bytes(conn)`` at a time, as QEMU's USART delivers a gain upload,
     then answers every tick. Returns (rc, stderr)."""
     import struct
-    import time
 
     path, inject = os.path.join(tmp, "fw.sock"), os.path.join(tmp, "inject.bin")
     # operator bytes the firmware skips: empty frames (lone delimiters) are no frame at all
     Path(inject).write_bytes(struct.pack("<II", 0, burst) + bytes(burst))
-    lsock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    lsock.bind(path)
-    lsock.listen(1)
-    proc = subprocess.Popen(
-        ["timeout", "60", str(SERVER), "--model", str(MODEL), "--connect", path, "--ticks", str(ticks),
-         "--reply-timeout-ms", str(timeout_ms), "--inject", inject],
-        stderr=subprocess.PIPE, text=True)
-    lsock.settimeout(60)
+    lsock, proc = start_server(path, "--ticks", ticks, "--reply-timeout-ms", timeout_ms, "--inject", inject)
+    lsock.settimeout(60)  # a server that died before connecting must not hang the run
     conn, _ = lsock.accept()
     conn.settimeout(30)
     conn.sendall(actuator_frame(-1, 1500.0))

@@ -40,8 +40,18 @@ def gain_entry_messages(gs: GainSet) -> list:
 
 
 def set_rig_hash(gs: GainSet) -> bytes:
-    """The rig-model hash a set was designed for (its ``[meta] model_sha256``), as the 32 bytes
-    ``command_t.expect_rig_model_hash`` carries in an OP_COMMIT_GAINS or OP_ARM."""
+    """The rig-model hash a set was designed for, as ``command_t.expect_rig_model_hash``.
+
+    Parameters
+    ----------
+    gs : GainSet
+        The gain set.
+
+    Returns
+    -------
+    bytes
+        Its ``[meta] model_sha256`` as 32 bytes, what an OP_COMMIT_GAINS (and an OP_ARM) names.
+    """
     return bytes.fromhex(gs.meta["model_sha256"])
 
 
