@@ -433,16 +433,10 @@ def main(argv: list[str] | None = None) -> int:
         0 when both files are written, 1 for a bad board file (one line on stderr), 2 on a
         usage error.
     """
-    args = sys.argv[1:] if argv is None else argv
-    if len(args) != 2:
-        print("usage: python -m aeroctl.boardcodegen BOARD.toml OUT_DIR", file=sys.stderr)
-        return 2
-    try:
-        write_board_files(args[0], args[1])
-    except UserError as exc:
-        print(f"boardcodegen: error: {exc}", file=sys.stderr)
-        return 1
-    return 0
+    from .cliutil import tool_main
+
+    return tool_main(argv, "python -m aeroctl.boardcodegen BOARD.toml OUT_DIR", (2,), write_board_files,
+                     "boardcodegen", error_exit=1)
 
 
 if __name__ == "__main__":

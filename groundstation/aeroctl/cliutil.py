@@ -257,3 +257,44 @@ def parse_pair(text: str, where: str, sep: str, want: str, lo: float, hi: float,
     if len(v) != 2 or not all(lo <= x <= hi for x in v):
         raise UserError(f"{where}: want two numbers in [{lo:g}, {hi:g}], got {text!r}")
     return v
+
+
+def tool_main(argv: list[str] | None, usage: str, counts: tuple[int, ...], run, prog: str,
+              error_exit: int | None = None, no_options: bool = False) -> int:
+    """The ``main`` of a ``python -m aeroctl.X`` build tool: check the argument count, run,
+    and turn a :class:`UserError` into one line on stderr.
+
+    Parameters
+    ----------
+    argv : list of str or None
+        The arguments (None: ``sys.argv[1:]``).
+    usage : str
+        The usage line printed for a wrong argument count, e.g.
+        ``"python -m aeroctl.boardcodegen BOARD.toml OUT_DIR"``.
+    counts : tuple of int
+        The argument counts the tool takes.
+    run : callable
+        Called with the arguments; what it prints goes to stdout.
+    prog : str
+        The name the error line starts with (``"boardcodegen"`` gives
+        ``boardcodegen: error: ...``).
+    error_exit : int or None
+        The exit code for a :class:`UserError` (None: the error's own ``exit_code``).
+    no_options : bool
+        Also refuse a first argument that starts with ``-`` (as a usage error).
+
+    Returns
+    -------
+    int
+        0 when ``run`` succeeds, 2 on a usage error, else ``error_exit``.
+    """
+    args = sys.argv[1:] if argv is None else list(argv)
+    if len(args) not in counts or (no_options and args[0].startswith("-")):
+        print(f"usage: {usage}", file=sys.stderr)
+        return 2
+    try:
+        run(*args)
+    except UserError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return exc.exit_code if error_exit is None else error_exit
+    return 0

@@ -351,20 +351,13 @@ class ClosedLoopResult:
     notes: list = field(default_factory=list)
 
     def to_json(self) -> dict:
-        return {
-            "gainset": self.gainset,
-            "design_speeds_mps": self.design_speeds_mps,
-            "valid_range_mps": self.valid_range_mps,
-            "stable_range_mps": self.stable_range_mps,
-            "stable_ranges_mps": self.stable_ranges_mps,
-            "stable_range_full_state_mps": self.stable_range_full_state_mps,
-            "min_damping_ratio": self.min_damping_ratio,
-            "critical_speed_mps": self.critical_speed_mps,
-            "tick_hz": self.tick_hz,
-            "sweep_mps": [float(self.speeds_mps[0]), float(self.speeds_mps[-1]),
-                          len(self.speeds_mps)],
-            "notes": self.notes,
-        }
+        """The stable ``--json`` keys: the figures by their field names, the sweep and notes."""
+        d = {k: getattr(self, k) for k in ("gainset", "design_speeds_mps", "valid_range_mps", "stable_range_mps",
+                                           "stable_ranges_mps", "stable_range_full_state_mps",
+                                           "min_damping_ratio", "critical_speed_mps", "tick_hz")}
+        d["sweep_mps"] = [float(self.speeds_mps[0]), float(self.speeds_mps[-1]), len(self.speeds_mps)]
+        d["notes"] = self.notes
+        return d
 
 
 class LoopEvaluator:
@@ -544,7 +537,7 @@ def plot_closed_loop(res: ClosedLoopResult, path, title: str = "",
     res : ClosedLoopResult
         What :func:`sweep_gainset` found.
     path : str or Path
-        The PNG to write.
+        The PNG file to write (its folder must exist).
     title : str
         Added to the locus panel's title (e.g. the gain set's name).
     held_range_mps : (float, float) or None

@@ -179,16 +179,10 @@ def main(argv: list[str] | None = None) -> int:
     int
         The exit code: 0, or 2 with one line on stderr for bad input.
     """
-    argv = sys.argv[1:] if argv is None else argv
-    if len(argv) not in (2, 3) or argv[0].startswith("-"):
-        sys.stderr.write("usage: python -m aeroctl.codegen IN.toml OUT.h [SYMBOL]\n")
-        return 2
-    try:
-        write_header(argv[0], argv[1], *argv[2:])
-    except UserError as exc:
-        sys.stderr.write(f"aeroctl codegen: error: {exc}\n")
-        return exc.exit_code
-    return 0
+    from .cliutil import tool_main
+
+    return tool_main(argv, "python -m aeroctl.codegen IN.toml OUT.h [SYMBOL]", (2, 3), write_header,
+                     "aeroctl codegen", no_options=True)
 
 
 if __name__ == "__main__":

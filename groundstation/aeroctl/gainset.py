@@ -277,7 +277,7 @@ def entry_q_arrays(entry: GainEntry) -> dict[str, list[int]]:
     Parameters
     ----------
     entry : GainEntry
-        The entry whose quantised matrices are copied.
+        The entry (its ``quantised`` tables).
 
     Returns
     -------
@@ -400,7 +400,7 @@ def content_hash(doc: dict) -> str:
     Parameters
     ----------
     doc : dict
-        The document.
+        The document, with or without its ``[hash]`` table (which is left out).
 
     Returns
     -------
@@ -567,9 +567,10 @@ def parse_gainset(text: str, source: str = "<text>") -> GainSet:
     Parameters
     ----------
     text : str
-        The file's text.
+        A gain-set file's TOML text.
     source : str
-        The file's name, for the errors and :attr:`GainSet.source`.
+        Where the text came from; every error names it, and it is kept as
+        :attr:`GainSet.source`.
 
     Returns
     -------

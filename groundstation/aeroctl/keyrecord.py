@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import sys
 
-from .errors import UserError
-
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m aeroctl.keyrecord KEY_FILE OUT.bin``: the rig key as the board's key record.
@@ -21,18 +19,11 @@ def main(argv: list[str] | None = None) -> int:
     int
         The exit code: 0, or 2 with one line on stderr for bad input.
     """
-    args = sys.argv[1:] if argv is None else argv
-    if len(args) != 2:
-        print("usage: python -m aeroctl.keyrecord KEY_FILE OUT.bin", file=sys.stderr)
-        return 2
+    from .cliutil import tool_main
     from .target import write_key_record_file
 
-    try:
-        print(write_key_record_file(args[0], args[1]))
-    except UserError as exc:
-        print(f"keyrecord: error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    return tool_main(argv, "python -m aeroctl.keyrecord KEY_FILE OUT.bin", (2,),
+                     lambda key_file, out: print(write_key_record_file(key_file, out)), "keyrecord")
 
 
 if __name__ == "__main__":

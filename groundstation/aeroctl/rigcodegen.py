@@ -194,16 +194,10 @@ def main(argv: list[str] | None = None) -> int:
     int
         Exit code: 0 written, 1 a bad model or policy file (one line on stderr), 2 usage.
     """
-    args = sys.argv[1:] if argv is None else argv
-    if len(args) not in (2, 3):
-        print("usage: python -m aeroctl.rigcodegen MODEL.toml OUT_DIR [POLICY.toml]", file=sys.stderr)
-        return 2
-    try:
-        write_rig_files(*args)
-    except UserError as exc:
-        print(f"rigcodegen: error: {exc}", file=sys.stderr)
-        return 1
-    return 0
+    from .cliutil import tool_main
+
+    return tool_main(argv, "python -m aeroctl.rigcodegen MODEL.toml OUT_DIR [POLICY.toml]", (2, 3), write_rig_files,
+                     "rigcodegen", error_exit=1)
 
 
 if __name__ == "__main__":

@@ -61,3 +61,22 @@ def test_a_verbs_help_is_its_module_docstring(verb):
         assert sub.choices[verb].description == words
     else:  # a field filled in from a constant or the policy table
         assert "{" not in sub.choices[verb].description
+
+
+def test_tool_main_checks_the_count_and_turns_a_user_error_into_one_line(capsys):
+    from aeroctl.cliutil import tool_main
+    from aeroctl.errors import UserError
+
+    seen = []
+    assert tool_main(["a", "b"], "python -m aeroctl.x A B", (2,), lambda a, b: seen.append((a, b)), "x") == 0
+    assert seen == [("a", "b")]
+    assert tool_main(["a"], "python -m aeroctl.x A B", (2,), seen.append, "x") == 2
+    assert capsys.readouterr().err == "usage: python -m aeroctl.x A B\n"
+    assert tool_main(["-h", "b"], "python -m aeroctl.x A B", (2,), seen.append, "x", no_options=True) == 2
+    assert capsys.readouterr().err.startswith("usage: ") and seen == [("a", "b")]
+
+    def fail(a, b):
+        raise UserError("no such file")
+    assert tool_main(["a", "b"], "u", (2,), fail, "x") == 2
+    assert tool_main(["a", "b"], "u", (2,), fail, "x", error_exit=1) == 1
+    assert capsys.readouterr().err == "x: error: no such file\nx: error: no such file\n"

@@ -127,7 +127,7 @@ def render_key_header(key: bytes) -> str:
     Parameters
     ----------
     key : bytes
-        The rig key.
+        The 32-byte rig key to embed.
 
     Returns
     -------

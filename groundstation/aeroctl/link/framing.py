@@ -139,7 +139,7 @@ def frame_max(table: ChannelTable) -> int:
     Parameters
     ----------
     table : ChannelTable
-        The channel table (its largest message).
+        The channel table, whose largest message sets the bound.
 
     Returns
     -------

@@ -56,7 +56,7 @@ def wire_const(type_name: str, name: str) -> int:
     Parameters
     ----------
     type_name : str
-        The LCM type.
+        The LCM type, e.g. ``"command_t"``.
     name : str
         The constant's name.
 
@@ -126,7 +126,7 @@ def unpack_name(raw: bytes) -> str:
     Parameters
     ----------
     raw : bytes
-        The field.
+        The NUL-padded field from a message.
 
     Returns
     -------

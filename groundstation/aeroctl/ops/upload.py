@@ -14,7 +14,7 @@ def gain_entry_messages(gs: GainSet) -> list:
     Parameters
     ----------
     gs : GainSet
-        The validated gain set.
+        The validated gain set to send.
 
     Returns
     -------
