@@ -26,7 +26,7 @@ def _public_modules() -> list[str]:
 # in aeroctl.verbs (their behaviour is each verb's --help)
 VERB_ENTRY_POINTS = ("register", "run")
 # modules whose docstrings do not follow yet (each one leaves this list once they do)
-NOT_YET = {"aeroctl.design", "aeroctl.gainset", "aeroctl.ops.client", "aeroctl.ops.logger",
+NOT_YET = {"aeroctl.design", "aeroctl.gainset", "aeroctl.ops.logger",
            "aeroctl.rigcodegen", "aeroctl.simrun"}
 PUBLIC_API = [m for m in _public_modules() if m not in NOT_YET]
 SECTION = re.compile(r"^(\w[\w ]*)\n-{3,}\n", re.M)

@@ -330,7 +330,22 @@ class Client:
 
 def status_dict(status, tlm=None) -> dict:
     """A status_t (and optionally a telemetry_t for the counters) as plain JSON-able values,
-    every code by its name (aeroctl.ops.names)."""
+    every code by its name (:mod:`aeroctl.ops.names`).
+
+    Parameters
+    ----------
+    status : status_t
+        The firmware's status.
+    tlm : telemetry_t or None
+        The latest telemetry frame: adds the measured position and the link and tick counters.
+
+    Returns
+    -------
+    dict
+        State, trip reason, arm on release, conditions and flags, gain set (name, hash, entry),
+        rig-model hash, tick and tick rate, uptime, versions; ``measured`` and ``counters``
+        with ``tlm``.
+    """
     from .names import error_bit_names, refusal_name, release_name, state_name, trip_name
 
     flags, conds = error_bit_names(status.error_bits)
