@@ -334,12 +334,15 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
     if (take) memcpy(s->inbox + s->inbox_len, bytes, take);
     s->inbox_len += take;
     size_t pos = 0;
-    while (pos < s->inbox_len && !rx_full(s)) {
+    /* bounded work per call while not disarmed: a frame's checks go on in the next call */
+    bool armed = app == NULL || app->safety.mode != SAFETY_DISARMED;
+    uint32_t units = armed && p->rx_units != 0u ? p->rx_units : UINT32_MAX;
+    while ((pos < s->inbox_len || s->rx.job.active) && !rx_full(s)) {
         size_t used = 0;
         proto_msg_t *m = &s->scratch;
         s->rx.skip_id = entries_cut(s, app) ? proto_channel_table[PROTO_CH_GAIN_ENTRY].id : 0u;
         s->rx.skip_head = LINK_ENTRY_HEAD;
-        int got = proto_rx_step(&s->rx, &p->proto, s->inbox + pos, s->inbox_len - pos, &used, m);
+        int got = proto_rx_run(&s->rx, &p->proto, s->inbox + pos, s->inbox_len - pos, &used, m, &units);
         pos += used;
         if (got == PROTO_RX_CUT) {
             on_gain_entry_head(s, s->rx.buf, s->rx.len);

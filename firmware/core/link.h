@@ -21,7 +21,10 @@
  *     link_tx_consume(&ls, board_write_link_bytes(bytes, n));
  *     if (link_test_end(&ls, &code)) board_exit(code);
  *
- * Received bytes land in an inbox (LINK_RX_BUF bytes). Decoding stops for the tick once
+ * Received bytes land in an inbox (LINK_RX_BUF bytes). While the rig is not disarmed and
+ * rx_units is set, link_rx does at most that much work per call (proto_rx_run: bytes through
+ * the deframer, CRC, HMAC rounds); the rest waits in the inbox and a frame's checks go on in
+ * the next call, so no armed tick pays for a whole frame's HMAC. Decoding stops for the tick once
  * APP_MAX_CMDS_PER_TICK requests are queued, a gain entry is queued (one per tick: the entry
  * buffer is the link's) or a HIL sensor frame waits to be taken; the rest stays in the inbox
  * for the next tick, so nothing is dropped by the link itself (the board ring may).
@@ -80,6 +83,11 @@
 /* Decoded bytes of a gain-entry frame the link reads when it refuses the entry unverified
  * (not disarmed): channel id, LCM fingerprint, utime, seq (gain_entry_t.lcm field order). */
 #define LINK_ENTRY_HEAD (1u + 8u + 8u + 4u)
+/* The STM32 firmware's rx_units: at most ~1,300 Cortex-M4 instructions of receiving per armed
+ * tick (make tick-cost). A heartbeat is then checked in ~10 ticks, a 133-byte command in ~28,
+ * and receiving keeps up with ~16 KB/s of frames (the bytes of a gain entry cut while armed
+ * cost no units). */
+#define LINK_RX_UNITS_ARMED 16u
 #define LINK_PRBS_SEED 0xACE1u /* EXCITE_PRBS: the LFSR seed (fixed: the input is repeatable) */
 
 typedef struct {
@@ -92,6 +100,9 @@ typedef struct {
     uint8_t rig_model_hash[32];      /* app_rig_t.model_sha256: reported in status_t; an
                                         OP_ARM naming another rig model is refused, and so is an
                                         OP_COMMIT_GAINS not naming this one */
+    uint32_t rx_units;               /* while not disarmed: link_rx's work per call, in
+                                        proto_rx_run units (~one SHA-256 round each); a frame's
+                                        checks continue in the next calls. 0: unbounded */
 } link_params_t;
 
 /* Counters of the link (besides the proto_counters_t of the receiver). Wrap at 2^32. */

@@ -4,6 +4,7 @@
 #include "proto_frame.h"
 
 #include <assert.h>
+#include <stdbool.h>
 #include <string.h>
 
 #include "hmac_sha256.h"
@@ -106,6 +107,11 @@ static void store_le32(uint8_t *p, uint32_t v)
     for (unsigned i = 0; i < 4; ++i) p[i] = (uint8_t)(v >> (8u * i));
 }
 
+static void store_be32(uint8_t *p, uint32_t v)
+{
+    for (unsigned i = 0; i < 4; ++i) p[i] = (uint8_t)(v >> (24u - 8u * i));
+}
+
 void proto_params_set_key(proto_params_t *p, const uint8_t key[PROTO_KEY_BYTES])
 {
     memcpy(p->key, key, PROTO_KEY_BYTES);
@@ -137,32 +143,32 @@ static int tag_matches(const proto_params_t *p, const uint8_t *signed_part, size
     return diff == 0;
 }
 
-int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay,
-                   proto_counters_t *counters, const uint8_t *frame, size_t len,
-                   proto_msg_t *out)
+/* The checks after the CRC and before the tag: channel, direction, room for an auth block.
+ * Returns the channel (>= 0) or PROTO_RC(kind), counted. */
+static int head_checks(const proto_params_t *p, proto_counters_t *counters, const uint8_t *frame,
+                       size_t len)
 {
-    if (len > PROTO_FRAME_MAX) return count_err(counters, PROTO_ERR_OVERSIZE);
-    if (len < 1u + PROTO_CRC_BYTES) return count_err(counters, PROTO_ERR_RUNT);
-    size_t crc_at = len - PROTO_CRC_BYTES;
-    if (proto_crc32c(0, frame, crc_at) != load_le32(frame + crc_at)) {
-        return count_err(counters, PROTO_ERR_CRC);
-    }
     int ch = proto_channel_from_id(frame[0]);
     if (ch < 0) return count_err(counters, PROTO_ERR_UNKNOWN_CHANNEL);
     const proto_channel_info_t *info = &proto_channel_table[ch];
     if (info->direction != (uint8_t)p->rx_direction) {
         return count_err(counters, PROTO_ERR_DIRECTION);
     }
-    size_t body_len = crc_at - 1u;
+    if (info->is_signed && (!p->key_valid || len - PROTO_CRC_BYTES - 1u < PROTO_AUTH_BYTES)) {
+        return count_err(counters, PROTO_ERR_AUTH);
+    }
+    return ch;
+}
+
+/* After a good tag (signed channels): the replay check, then the LCM decode. */
+static int finish_frame(proto_replay_state_t *replay, proto_counters_t *counters, const uint8_t *frame,
+                        size_t len, int ch, proto_msg_t *out)
+{
+    const proto_channel_info_t *info = &proto_channel_table[ch];
+    size_t body_len = len - PROTO_CRC_BYTES - 1u;
     uint64_t counter = 0;
     if (info->is_signed) {
-        if (!p->key_valid || body_len < PROTO_AUTH_BYTES) {
-            return count_err(counters, PROTO_ERR_AUTH);
-        }
-        size_t tag_at = crc_at - PROTO_TAG_BYTES;
-        if (!tag_matches(p, frame, tag_at, frame + tag_at)) {
-            return count_err(counters, PROTO_ERR_AUTH);
-        }
+        size_t tag_at = len - PROTO_CRC_BYTES - PROTO_TAG_BYTES;
         counter = load_le64(frame + tag_at - PROTO_COUNTER_BYTES);
         if (counter <= replay->last_counter) return count_err(counters, PROTO_ERR_REPLAY);
         body_len -= PROTO_AUTH_BYTES;
@@ -175,37 +181,191 @@ int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay,
     return 0;
 }
 
-int proto_rx_step(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
-                  size_t *consumed, proto_msg_t *out)
+int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay,
+                   proto_counters_t *counters, const uint8_t *frame, size_t len,
+                   proto_msg_t *out)
 {
-    for (size_t i = 0; i < n; ++i) {
+    if (len > PROTO_FRAME_MAX) return count_err(counters, PROTO_ERR_OVERSIZE);
+    if (len < 1u + PROTO_CRC_BYTES) return count_err(counters, PROTO_ERR_RUNT);
+    size_t crc_at = len - PROTO_CRC_BYTES;
+    if (proto_crc32c(0, frame, crc_at) != load_le32(frame + crc_at)) {
+        return count_err(counters, PROTO_ERR_CRC);
+    }
+    int ch = head_checks(p, counters, frame, len);
+    if (ch < 0) return ch;
+    if (proto_channel_table[ch].is_signed) {
+        size_t tag_at = crc_at - PROTO_TAG_BYTES;
+        if (!tag_matches(p, frame, tag_at, frame + tag_at)) {
+            return count_err(counters, PROTO_ERR_AUTH);
+        }
+    }
+    return finish_frame(replay, counters, frame, len, ch, out);
+}
+
+/* The sliced checks of the frame in st->buf (proto_rx_run). */
+enum { JOB_CRC = 1, JOB_INNER, JOB_OUTER };
+#define JOB_BLOCK_UNITS 8u /* building and loading a block: ~8 rounds' worth */
+
+static bool mac_precomputed(const proto_params_t *p)
+{
+    return p->mac_ready && memcmp(p->mac_key, p->key, PROTO_KEY_BYTES) == 0;
+}
+
+/* Block j of the inner hash's padded message (the message is frame[0..mlen), after the key's
+ * ipad block: the length field counts 64 + mlen bytes). */
+static void inner_block(const uint8_t *m, size_t mlen, size_t j, uint8_t blk[SHA256_BLOCK_BYTES])
+{
+    size_t base = SHA256_BLOCK_BYTES * j;
+    size_t have = base < mlen ? mlen - base : 0u;
+    if (have > SHA256_BLOCK_BYTES) have = SHA256_BLOCK_BYTES;
+    memcpy(blk, m + base, have);
+    memset(blk + have, 0, SHA256_BLOCK_BYTES - have);
+    if (base + have == mlen && have < SHA256_BLOCK_BYTES && mlen >= base) blk[have] = 0x80u;
+    size_t nb = (mlen + 9u + SHA256_BLOCK_BYTES - 1u) / SHA256_BLOCK_BYTES;
+    if (j == nb - 1u) {
+        uint64_t bits = (uint64_t)(SHA256_BLOCK_BYTES + mlen) * 8u;
+        for (unsigned i = 0; i < 8; ++i) blk[SHA256_BLOCK_BYTES - 1u - i] = (uint8_t)(bits >> (8u * i));
+    }
+}
+
+static int finished(int rc) { return rc == 0 ? 1 : rc; }
+
+/* Runs the job as far as *units allow. Returns 1 (out filled), PROTO_RC(kind) (counted), or
+ * 0 when the budget ran out first. */
+static int job_run(proto_rx_state_t *st, const proto_params_t *p, proto_msg_t *out, uint32_t *units)
+{
+    proto_job_t *j = &st->job;
+    const uint8_t *frame = st->buf;
+    const size_t len = j->len;
+    const size_t crc_at = len - PROTO_CRC_BYTES;
+    const size_t tag_at = crc_at - PROTO_TAG_BYTES;
+    if (j->stage == JOB_CRC) {
+        while (j->pos < crc_at) {
+            if (*units == 0u) return 0;
+            size_t k = crc_at - j->pos;
+            if (*units < (k + 3u) / 4u) k = 4u * (size_t)*units; /* no overflow: *units < 400 here */
+            j->crc = proto_crc32c(j->crc, frame + j->pos, k);
+            j->pos = (uint16_t)(j->pos + k);
+            *units -= (uint32_t)((k + 3u) / 4u);
+        }
+        if (j->crc != load_le32(frame + crc_at)) return count_err(&st->counters, PROTO_ERR_CRC);
+        int ch = head_checks(p, &st->counters, frame, len);
+        if (ch < 0) return ch;
+        j->ch = (uint8_t)ch;
+        if (!proto_channel_table[ch].is_signed) {
+            return finished(finish_frame(&st->replay, &st->counters, frame, len, ch, out));
+        }
+        if (!mac_precomputed(p)) { /* no precomputed key blocks: the tag check runs whole */
+            if (!tag_matches(p, frame, tag_at, frame + tag_at)) return count_err(&st->counters, PROTO_ERR_AUTH);
+            return finished(finish_frame(&st->replay, &st->counters, frame, len, ch, out));
+        }
+        j->stage = JOB_INNER;
+        j->pos = 0;
+        j->in_block = 0;
+        memcpy(j->h, p->mac.inner, sizeof j->h);
+    }
+    uint8_t blk[SHA256_BLOCK_BYTES];
+    const size_t nb = (tag_at + 9u + SHA256_BLOCK_BYTES - 1u) / SHA256_BLOCK_BYTES;
+    while (j->stage == JOB_INNER || j->stage == JOB_OUTER) {
+        if (*units == 0u) return 0;
+        if (!j->in_block) {
+            if (j->stage == JOB_INNER) {
+                inner_block(frame, tag_at, j->pos, blk);
+            } else { /* outer: the inner digest, padded; 64 + 32 bytes = 768 bits */
+                memset(blk, 0, sizeof blk);
+                for (unsigned i = 0; i < 8; ++i) store_be32(blk + 4u * i, j->inner_digest[i]);
+                blk[SHA256_DIGEST_BYTES] = 0x80u;
+                blk[62] = 0x03u;
+            }
+            sha256_rounds_begin(&j->r, j->h, blk);
+            j->in_block = 1;
+            *units -= *units < JOB_BLOCK_UNITS ? *units : JOB_BLOCK_UNITS;
+            continue;
+        }
+        unsigned ran = sha256_rounds_run(&j->r, *units); /* in steps of 8: up to 7 over */
+        *units -= ran < *units ? ran : *units;
+        if (j->r.t < 64u) return 0;
+        sha256_rounds_end(&j->r, j->h);
+        j->in_block = 0;
+        if (j->stage == JOB_INNER) {
+            if (++j->pos < nb) continue;
+            memcpy(j->inner_digest, j->h, sizeof j->inner_digest);
+            memcpy(j->h, p->mac.outer, sizeof j->h);
+            j->stage = JOB_OUTER;
+            continue;
+        }
+        uint8_t tag[8];
+        store_be32(tag, j->h[0]);
+        store_be32(tag + 4, j->h[1]);
+        uint8_t diff = 0;
+        for (unsigned i = 0; i < PROTO_TAG_BYTES; ++i) diff |= (uint8_t)(tag[i] ^ frame[tag_at + i]);
+        j->stage = 0;
+        if (diff != 0) return count_err(&st->counters, PROTO_ERR_AUTH);
+        return finished(finish_frame(&st->replay, &st->counters, frame, len, j->ch, out));
+    }
+    return -1; /* unreachable: every stage returns above */
+}
+
+/* A complete frame of len bytes is in st->buf: the cheap size checks, then its job. */
+static int job_start(proto_rx_state_t *st, size_t len)
+{
+    if (len > PROTO_FRAME_MAX) return count_err(&st->counters, PROTO_ERR_OVERSIZE);
+    if (len < 1u + PROTO_CRC_BYTES) return count_err(&st->counters, PROTO_ERR_RUNT);
+    memset(&st->job, 0, sizeof st->job);
+    st->job.active = 1;
+    st->job.stage = JOB_CRC;
+    st->job.len = (uint16_t)len;
+    return 0;
+}
+
+int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
+                 size_t *consumed, proto_msg_t *out, uint32_t *units)
+{
+    size_t i = 0;
+    for (;;) {
+        if (st->job.active) {
+            int rc = job_run(st, p, out, units);
+            if (rc == 0) break; /* the budget is spent; the frame stays in buf */
+            st->job.active = 0;
+            if (rc == 1) {
+                *consumed = i;
+                return 1;
+            }
+        }
+        if (i >= n) break;
         if (st->discarding) {
             /* nothing to decode up to the delimiter, which ends the discard */
             const uint8_t *z = memchr(in + i, 0, n - i);
-            if (z == NULL) break;
-            i = (size_t)(z - in);
-        }
-        int len = proto_deframe_byte(st, in[i]);
-        if (st->skip_id != 0u && st->len > 0u && st->buf[0] == st->skip_id) {
-            if (len > 0) { /* the frame ended before its head was complete */
-                *consumed = i + 1;
-                return PROTO_RX_CUT;
+            if (z == NULL) {
+                i = n;
+                break;
             }
-            if (st->in_frame && !st->discarding && st->len >= st->skip_head) {
-                st->discarding = 1;
-                *consumed = i + 1;
+            i = (size_t)(z - in);
+        } else if (*units == 0u) {
+            break;
+        } else {
+            (*units)--; /* one byte through the deframer */
+        }
+        int len = proto_deframe_byte(st, in[i++]);
+        if (st->skip_id != 0u && st->len > 0u && st->buf[0] == st->skip_id) {
+            if (len > 0 || (st->in_frame && !st->discarding && st->len >= st->skip_head)) {
+                if (len <= 0) st->discarding = 1; /* else the frame ended before its head did */
+                *consumed = i;
                 return PROTO_RX_CUT;
             }
             continue;
         }
-        if (len > 0 &&
-            proto_dispatch(p, &st->replay, &st->counters, st->buf, (size_t)len, out) == 0) {
-            *consumed = i + 1;
-            return 1;
-        }
+        if (len > 0) (void)job_start(st, (size_t)len);
     }
-    *consumed = n;
+    *consumed = i;
     return 0;
+}
+
+int proto_rx_step(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
+                  size_t *consumed, proto_msg_t *out)
+{
+    uint32_t units = UINT32_MAX;
+    return proto_rx_run(st, p, in, n, consumed, out, &units);
 }
 
 int proto_encode_frame(const proto_params_t *p, const proto_msg_t *msg, uint64_t counter,

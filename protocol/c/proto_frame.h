@@ -62,6 +62,21 @@ typedef struct {
 /* Sets the key (key_valid = 1) and precomputes its HMAC blocks (two SHA-256 compressions). */
 void proto_params_set_key(proto_params_t *p, const uint8_t key[PROTO_KEY_BYTES]);
 
+/* The checks of one complete frame in slices (proto_rx_run): CRC, then (signed channels,
+ * precomputed key blocks) the HMAC's inner blocks and its outer block, round by round. */
+typedef struct {
+    uint8_t active;            /* buf holds a complete frame whose checks are under way */
+    uint8_t stage;             /* CRC, inner blocks, outer block */
+    uint8_t ch;                /* the channel, once the head checks passed */
+    uint8_t in_block;          /* r holds a block whose rounds are under way */
+    uint16_t len;              /* frame length */
+    uint16_t pos;              /* CRC: bytes summed; inner: next block */
+    uint32_t crc;              /* running CRC-32C */
+    uint32_t h[8];             /* chaining value of the hash under way */
+    uint32_t inner_digest[8];
+    sha256_rounds_t r;
+} proto_job_t;
+
 /* Receiver state: deframer buffer and position, replay state, counters. */
 typedef struct {
     uint8_t buf[PROTO_FRAME_MAX]; /* decoded bytes of the frame being received */
@@ -74,6 +89,7 @@ typedef struct {
     uint16_t skip_head;           /* decoded bytes kept of such a frame, id included (1..PROTO_FRAME_MAX) */
     proto_replay_state_t replay;
     proto_counters_t counters;
+    proto_job_t job;
 } proto_rx_state_t;
 
 void proto_rx_init(proto_rx_state_t *st);
@@ -104,6 +120,18 @@ int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay,
  * skipped with memchr, not decoded one by one. Nothing of the receiver's state but the
  * deframer position changes (no counter, no replay state). */
 #define PROTO_RX_CUT 2
+
+/* proto_rx_step with a work budget: *units is what this call may spend, decremented by what
+ * it spent. A unit is about one SHA-256 round (~40 Cortex-M4 instructions): one byte through
+ * the deframer, 4 bytes of CRC, one round (rounds run 8 at a time, so a call may overspend by
+ * up to 7), or 8 to set up a block; bytes skipped after an error or a cut cost none (memchr). A complete frame's checks (CRC, then for a signed
+ * channel the HMAC from the key's precomputed blocks, proto_params_set_key) run in slices
+ * across calls: when the budget runs out, it returns 0 with *consumed = the bytes used so far
+ * (< n, or n with a frame still being checked); call again with the rest, e.g. next tick. The
+ * results are those of proto_rx_step for any budget. Without precomputed blocks a tag is
+ * checked whole once its CRC passed. */
+int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
+                 size_t *consumed, proto_msg_t *out, uint32_t *units);
 int proto_rx_step(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
                   size_t *consumed, proto_msg_t *out);
 

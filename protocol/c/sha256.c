@@ -85,6 +85,90 @@ static void sha256_compress(uint32_t h[8], const uint8_t *p)
     h[7] += hh;
 }
 
+void sha256_rounds_begin(sha256_rounds_t *r, const uint32_t h[8], const uint8_t block[SHA256_BLOCK_BYTES])
+{
+    for (unsigned t = 0; t < 16; ++t) {
+        r->w[t] = ((uint32_t)block[4 * t] << 24) | ((uint32_t)block[4 * t + 1] << 16) |
+                  ((uint32_t)block[4 * t + 2] << 8) | (uint32_t)block[4 * t + 3];
+    }
+    memcpy(r->v, h, sizeof r->v);
+    r->t = 0;
+}
+
+/* Eight rounds t0..t0+7 on v, t0 a multiple of 8; one function per (t0 & 8, t0 >= 16), so
+ * every ring index is a constant in each. */
+#define EIGHT_ROUNDS(name)                                                                         \
+    static void name(uint32_t v[8], uint32_t w[16], const uint32_t *k)                             \
+    {                                                                                              \
+        uint32_t a = v[0], b = v[1], c = v[2], d = v[3], e = v[4], f = v[5], g = v[6], hh = v[7];  \
+        ROUND(a, b, c, d, e, f, g, hh, 0u);                                                        \
+        ROUND(hh, a, b, c, d, e, f, g, 1u);                                                        \
+        ROUND(g, hh, a, b, c, d, e, f, 2u);                                                        \
+        ROUND(f, g, hh, a, b, c, d, e, 3u);                                                        \
+        ROUND(e, f, g, hh, a, b, c, d, 4u);                                                        \
+        ROUND(d, e, f, g, hh, a, b, c, 5u);                                                        \
+        ROUND(c, d, e, f, g, hh, a, b, 6u);                                                        \
+        ROUND(b, c, d, e, f, g, hh, a, 7u);                                                        \
+        v[0] = a;                                                                                  \
+        v[1] = b;                                                                                  \
+        v[2] = c;                                                                                  \
+        v[3] = d;                                                                                  \
+        v[4] = e;                                                                                  \
+        v[5] = f;                                                                                  \
+        v[6] = g;                                                                                  \
+        v[7] = hh;                                                                                 \
+    }
+#define K(t) k[(t)]
+#define W(t) (!SCHED ? w[(HALF + (t)) & 15u]                                                        \
+                     : (w[(HALF + (t)) & 15u] += SSIG1(w[(HALF + (t) - 2u) & 15u]) +                  \
+                                                 w[(HALF + (t) - 7u) & 15u] +                           \
+                                                 SSIG0(w[(HALF + (t) - 15u) & 15u])))
+#define HALF 0u
+#define SCHED 0
+EIGHT_ROUNDS(rounds_0_7)
+#undef HALF
+#undef SCHED
+#define HALF 8u
+#define SCHED 0
+EIGHT_ROUNDS(rounds_8_15)
+#undef HALF
+#undef SCHED
+#define HALF 0u
+#define SCHED 1
+EIGHT_ROUNDS(rounds_even_sched)
+#undef HALF
+#undef SCHED
+#define HALF 8u
+#define SCHED 1
+EIGHT_ROUNDS(rounds_odd_sched)
+#undef HALF
+#undef SCHED
+#undef W
+#undef K
+
+unsigned sha256_rounds_run(sha256_rounds_t *r, unsigned n)
+{
+    unsigned done = 0;
+    /* in steps of 8 rounds; a budget that is not a multiple of 8 still gets its last step */
+    while (r->t < 64u && done < n) {
+        const uint32_t *k = k_round + r->t;
+        switch (r->t) {
+        case 0: rounds_0_7(r->v, r->w, k); break;
+        case 8: rounds_8_15(r->v, r->w, k); break;
+        case 16: case 32: case 48: rounds_even_sched(r->v, r->w, k); break;
+        default: rounds_odd_sched(r->v, r->w, k); break;
+        }
+        r->t = (uint8_t)(r->t + 8u);
+        done += 8u;
+    }
+    return done;
+}
+
+void sha256_rounds_end(const sha256_rounds_t *r, uint32_t h[8])
+{
+    for (unsigned i = 0; i < 8; ++i) h[i] += r->v[i];
+}
+
 void sha256_init(sha256_state_t *st)
 {
     /* FIPS 180-4 5.3.3 initial hash value. */

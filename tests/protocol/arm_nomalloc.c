@@ -1,4 +1,4 @@
-/* Cortex-M4 link probe: pulls the whole frame codec (rx, dispatch, every LCM decoder and
+/* Cortex-M4 link probe: pulls the whole frame codec (rx with its sliced checks, dispatch, every LCM decoder and
  * encoder, gain digest) into an ELF so tests can prove no allocator is linked. Built twice:
  * plain, and with PROBE_COPY, which also calls a generated _copy() (uses malloc) as the
  * negative control showing the check can fail. */
@@ -24,6 +24,7 @@ int proto_arm_probe(proto_rx_state_t *st, const proto_params_t *p, const uint8_t
         in += used;
         n -= used;
         if (msg.channel == PROTO_CH_GAIN_ENTRY) total += proto_gain_entry_check_digest(&msg.u.gain_entry);
+        total += proto_dispatch(p, &st->replay, &st->counters, in, n, &msg); /* the whole-frame check */
         for (int ch = 0; ch < PROTO_CH_COUNT; ++ch) { /* every encoder reachable */
             msg.channel = (proto_channel_t)ch;
             total += proto_encode_frame(p, &msg, 1, out, cap);

@@ -78,6 +78,35 @@ static void test_sha256_split_anywhere_equals_one_shot(void **state)
     }
 }
 
+/* sha256_rounds_*: "abc" (one padded block) in slices of any size is FIPS 180-4's digest. */
+static void test_sha256_rounds_in_slices_equal_the_compression(void **state)
+{
+    (void)state;
+    uint8_t blk[64] = {'a', 'b', 'c', 0x80};
+    blk[63] = 24; /* bit length */
+    const unsigned slices[] = {1, 3, 8, 13, 64, 1000};
+    for (size_t k = 0; k < sizeof slices / sizeof slices[0]; ++k) {
+        sha256_state_t st;
+        sha256_init(&st);
+        sha256_rounds_t r;
+        sha256_rounds_begin(&r, st.h, blk);
+        unsigned total = 0, ran;
+        while ((ran = sha256_rounds_run(&r, slices[k])) != 0) {
+            assert_true(ran >= slices[k] || r.t == 64);
+            assert_true(ran < slices[k] + 8u);
+            total += ran;
+        }
+        assert_int_equal(total, 64);
+        sha256_rounds_end(&r, st.h);
+        uint8_t d[32];
+        char hx[65];
+        for (unsigned i = 0; i < 8; ++i)
+            for (unsigned b = 0; b < 4; ++b) d[4 * i + b] = (uint8_t)(st.h[i] >> (24u - 8u * b));
+        hex(d, 32, hx);
+        assert_string_equal(hx, "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+    }
+}
+
 static void check_hmac(const uint8_t *key, size_t klen, const void *msg, size_t mlen,
                        const char *want)
 {
@@ -160,6 +189,7 @@ int main(void)
         cmocka_unit_test(test_sha256_fips_180_4_vectors),
         cmocka_unit_test(test_sha256_million_a_in_odd_chunks),
         cmocka_unit_test(test_sha256_split_anywhere_equals_one_shot),
+        cmocka_unit_test(test_sha256_rounds_in_slices_equal_the_compression),
         cmocka_unit_test(test_hmac_sha256_rfc4231_cases),
         cmocka_unit_test(test_hmac_incremental_equals_one_shot),
         cmocka_unit_test(test_hmac_precomputed_equals_plain_for_every_length),

@@ -240,6 +240,104 @@ static void test_precomputed_key_blocks_match_and_follow_the_key(void **state)
     assert_int_equal(roundtrip(&changed, &changed, &st, &m, 14, &got), 1);
 }
 
+/* Feeds wire[0..n) through proto_rx_run with `budget` units per call (as a link does per
+ * tick); collects the messages; returns the number of calls. */
+static int run_sliced(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *wire, size_t n,
+                      uint32_t budget, proto_msg_t *msgs, int max, int *got)
+{
+    size_t pos = 0;
+    int calls = 0;
+    *got = 0;
+    int idle = 0;
+    while (pos < n || st->job.active) {
+        uint32_t units = budget;
+        size_t used = 0;
+        assert_true(*got < max);
+        int rc = proto_rx_run(st, p, wire + pos, n - pos, &used, &msgs[*got], &units);
+        assert_true(units <= budget);
+        assert_true(used <= n - pos);
+        pos += used;
+        if (rc == 1) (*got)++;
+        /* every call with a budget makes progress: bytes, or units spent on a frame */
+        idle = (used == 0 && units == budget && rc == 0) ? idle + 1 : 0;
+        assert_true(idle < 2);
+        calls++;
+        assert_true(calls < 1000000);
+    }
+    return calls;
+}
+
+/* proto_rx_run gives the results of proto_rx_step for every budget: the same messages, the
+ * same counters and replay state, over signed and unsigned frames, a forged tag, a replay, a
+ * bad CRC and garbage; with and without precomputed key blocks. */
+static void test_sliced_checks_equal_whole_checks_for_any_budget(void **state)
+{
+    (void)state;
+    proto_params_t plain = params_with_key(PROTO_DIR_UP);
+    proto_params_t pre = plain;
+    proto_params_set_key(&pre, plain.key);
+    proto_params_t forger = plain;
+    forger.key[5] ^= 1u;
+    static uint8_t wire[8 * PROTO_WIRE_MAX];
+    size_t n = 0;
+    proto_msg_t m = sample_msg(PROTO_CH_COMMAND);
+    n += (size_t)proto_encode_frame(&plain, &m, 100, wire + n, PROTO_WIRE_MAX);
+    proto_msg_t hb;
+    memset(&hb, 0, sizeof hb);
+    hb.channel = PROTO_CH_GS_HEARTBEAT;
+    hb.u.gs_heartbeat.seq = 3;
+    n += (size_t)proto_encode_frame(&plain, &hb, 101, wire + n, PROTO_WIRE_MAX);
+    n += (size_t)proto_encode_frame(&forger, &m, 102, wire + n, PROTO_WIRE_MAX);   /* auth */
+    n += (size_t)proto_encode_frame(&plain, &hb, 90, wire + n, PROTO_WIRE_MAX);    /* replay */
+    size_t bad = n;
+    n += (size_t)proto_encode_frame(&plain, &m, 103, wire + n, PROTO_WIRE_MAX);
+    wire[bad + 5] ^= 0x01u; /* crc (a COBS-safe change of a non-zero data byte) */
+    if (wire[bad + 5] == 0) wire[bad + 5] = 0x02u;
+    const uint8_t junk[] = {0x03, 0x10, 0x20, 0x00, 0x00, 0x09, 1, 2, 3, 4, 5, 6, 7, 8, 0x00};
+    memcpy(wire + n, junk, sizeof junk);
+    n += sizeof junk;
+    proto_msg_t sensor = sample_msg(PROTO_CH_HIL_SENSOR);
+    n += (size_t)proto_encode_frame(&plain, &sensor, 0, wire + n, PROTO_WIRE_MAX);
+    proto_msg_t e;
+    memset(&e, 0, sizeof e);
+    e.channel = PROTO_CH_GAIN_ENTRY; /* 1.6 KB: 25 inner blocks */
+    e.u.gain_entry.seq = 9;
+    e.u.gain_entry.Phi[100] = 1.5f;
+    n += (size_t)proto_encode_frame(&plain, &e, 104, wire + n, PROTO_WIRE_MAX);
+    n += (size_t)proto_encode_frame(&plain, &hb, 105, wire + n, PROTO_WIRE_MAX);
+
+    static proto_rx_state_t ref;
+    proto_rx_init(&ref);
+    static proto_msg_t want[16], got[16];
+    int nwant = 0;
+    run_sliced(&ref, &plain, wire, n, UINT32_MAX, want, 16, &nwant);
+    assert_int_equal(nwant, 5); /* command, heartbeat, sensor, entry, heartbeat */
+    assert_int_equal(ref.counters.err[PROTO_ERR_AUTH], 1);
+    assert_int_equal(ref.counters.err[PROTO_ERR_REPLAY], 1);
+    assert_true(ref.counters.err[PROTO_ERR_CRC] >= 1);
+    const uint32_t budgets[] = {1, 2, 7, 8, 9, 37, 64, 300, 5000};
+    const proto_params_t *ps[] = {&pre, &plain};
+    for (size_t b = 0; b < sizeof budgets / sizeof budgets[0]; ++b) {
+        for (size_t k = 0; k < 2; ++k) {
+            static proto_rx_state_t st;
+            proto_rx_init(&st);
+            int ngot = 0;
+            int calls = run_sliced(&st, ps[k], wire, n, budgets[b], got, 16, &ngot);
+            assert_int_equal(ngot, nwant);
+            for (int i = 0; i < ngot; ++i) {
+                assert_int_equal(got[i].channel, want[i].channel);
+                assert_memory_equal(&got[i].u, &want[i].u, sizeof got[i].u);
+            }
+            assert_memory_equal(&st.counters, &ref.counters, sizeof st.counters);
+            assert_int_equal(st.replay.last_counter, ref.replay.last_counter);
+            if (k == 0 && budgets[b] <= 9) {
+                /* sliced: the entry's 25 + 1 blocks alone are > 26 * 64 units */
+                assert_true((uint64_t)calls * budgets[b] >= 26u * 64u);
+            }
+        }
+    }
+}
+
 static void test_deframer_counts_cobs_runt_oversize_and_resyncs(void **state)
 {
     (void)state;
@@ -405,6 +503,7 @@ int main(void)
         cmocka_unit_test(test_forged_replayed_and_wrong_key_commands_are_refused),
         cmocka_unit_test(test_forged_tag_with_valid_crc_is_auth_error),
         cmocka_unit_test(test_precomputed_key_blocks_match_and_follow_the_key),
+        cmocka_unit_test(test_sliced_checks_equal_whole_checks_for_any_budget),
         cmocka_unit_test(test_deframer_counts_cobs_runt_oversize_and_resyncs),
         cmocka_unit_test(test_cut_frame_is_handed_out_after_its_head_unverified),
         cmocka_unit_test(test_encoder_never_writes_past_cap),

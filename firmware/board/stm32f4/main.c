@@ -223,6 +223,10 @@ int main(void)
     }
     memset(key, 0, sizeof key);
     lp.tick_hz = (float)cfg.tick_hz;
+    /* encoder mode: no armed tick pays for a whole frame's checks. HIL mode (emulation) is paced
+     * by the plant server, not a clock, and its lockstep gives a tick the requests sent before
+     * its sensor frame: frames are checked whole there. */
+    lp.rx_units = cfg.input_mode == BOARD_INPUT_HIL ? 0u : LINK_RX_UNITS_ARMED;
     lp.status_period_ticks = cfg.input_mode == BOARD_INPUT_HIL ? 0u : cfg.tick_hz / 2u;
     memcpy(lp.fw_version, "aeroctl-f4", 10);
     memcpy(lp.rig_model_hash, app_rig_config.model_sha256, sizeof lp.rig_model_hash);

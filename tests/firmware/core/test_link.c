@@ -494,6 +494,39 @@ static void test_gain_entry_cut_when_armed_mid_frame_or_behind_an_arm(void **sta
     for (int i = 0; i < left; i++) assert_int_not_equal(got[i].channel, PROTO_CH_ACK);
 }
 
+/* rx_units bounds link_rx's work per call while armed: a command arriving whole in one call
+ * is decoded over several calls (its CRC and HMAC in slices), then exactly as unbounded; the
+ * same command while disarmed is decoded in the call it arrives in. */
+static void test_armed_rx_work_per_call_is_bounded_and_the_command_still_arrives(void **state)
+{
+    fx_t *f = *state;
+    f->lp.rx_units = LINK_RX_UNITS_ARMED;
+    proto_params_set_key(&f->lp.proto, KEY);
+    proto_msg_t c = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 31);
+    send_msg(f, &c); /* disarmed: at once */
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(in.n_cmds, 1);
+    tick(f);
+    f->app.safety.mode = SAFETY_ARMED;
+    c = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 32);
+    send_msg(f, &c);
+    int calls = 1;
+    for (;;) {
+        memset(&in, 0, sizeof in);
+        link_fill_in(&f->ls, &in);
+        if (in.n_cmds != 0) break;
+        assert_true(calls < 100);
+        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
+        calls++;
+    }
+    assert_int_equal(in.cmds[0].kind, APP_CMD_EXC_STOP);
+    assert_int_equal(in.cmds[0].seq, 32);
+    /* 133 bytes, 3 + 1 blocks of 64 rounds: > 300 units, so > 300 / LINK_RX_UNITS_ARMED calls */
+    assert_true(calls > 300 / (int)LINK_RX_UNITS_ARMED);
+    assert_int_equal(sum_rx_errors_zero(&f->ls.rx), 1);
+}
+
 static void test_gain_upload_and_commit_make_the_set_active(void **state)
 {
     fx_t *f = *state;
@@ -955,6 +988,7 @@ int main(void)
         cmocka_unit_test_setup(test_status_request_test_end_and_select_entry, setup),
         cmocka_unit_test_setup(test_gain_entry_while_armed_is_cut_before_authentication, setup),
         cmocka_unit_test_setup(test_gain_entry_cut_when_armed_mid_frame_or_behind_an_arm, setup),
+        cmocka_unit_test_setup(test_armed_rx_work_per_call_is_bounded_and_the_command_still_arrives, setup),
         cmocka_unit_test_setup(test_gain_upload_and_commit_make_the_set_active, setup),
         cmocka_unit_test_setup(test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted, setup),
         cmocka_unit_test_setup(test_forged_and_replayed_frames_are_refused_and_counted, setup),
