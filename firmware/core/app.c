@@ -81,6 +81,14 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
      * the wing to rest creeps a few counts after the pitch stopped, and must not trip */
     p->innov.move_ticks = (uint32_t)(0.025f * tick_hz);
     if (p->innov.move_ticks < 1) p->innov.move_ticks = 1;
+    /* policy: "swinging" = a reversal of thresh counts within 0.2 s (innov.h): a free wing's
+     * modes (2-6 Hz on nata-1997) reverse both counts every 0.08-0.25 s; a hand pushing the
+     * wing moves an axis one way for the whole ramp (0.05-1 s) and creeps after it */
+    p->innov.reverse_ticks = (uint32_t)(0.2f * tick_hz);
+    if (p->innov.reverse_ticks < 1) p->innov.reverse_ticks = 1;
+    /* ... for 50 ms at least: a wing let go while a hand moved it swings back at once, and the
+     * count the hand held still takes some ms to start (innov.h) */
+    p->innov.swing_min_ticks = (uint32_t)(0.05f * tick_hz);
     p->exc.tick_hz = tick_hz;
     p->exc.max_amplitude_rad = rig->excite_max_amplitude_deg * DEG;
     p->ctl.blend_ticks = (uint16_t)(rig->gain_blend_s * tick_hz);

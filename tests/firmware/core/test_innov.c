@@ -8,7 +8,7 @@
 
 #include "innov.h"
 
-static const innov_params_t P = {{8.0f, 4.0f}, 1.0f / 64.0f, 100, 25};
+static const innov_params_t P = {{8.0f, 4.0f}, 1.0f / 64.0f, 100, 25, 200, 50};
 
 /* One quiet tick at counts next to run()'s start: both counters then count as alive. */
 static void prime(innov_state_t *s)
@@ -18,18 +18,27 @@ static void prime(innov_state_t *s)
     assert_int_equal(innov_step(s, &P, &in, &o), 0);
 }
 
-/* Steps n ticks; counts advance by dc per tick; returns the first tick (1-based) flagged, 0 none. */
-static uint32_t run(innov_state_t *s, uint32_t n, float eh, float ea, int32_t dch, int32_t dca)
+/* Steps n ticks; counts advance by dc per tick, turning back every `half` ticks (0: one way,
+ * as a hand takes the wing somewhere); returns the first tick (1-based) flagged, 0 none. */
+static uint32_t run_swing(innov_state_t *s, uint32_t n, float eh, float ea, int32_t dch, int32_t dca, uint32_t half)
 {
     innov_in_t in = {{eh, ea}, {1000, -50}};
     for (uint32_t k = 1; k <= n; k++) {
         innov_out_t o;
-        in.counts[0] += dch;
-        in.counts[1] += dca;
+        int32_t sign = (half && ((k - 1) / half) % 2) ? -1 : 1;
+        in.counts[0] += sign * dch;
+        in.counts[1] += sign * dca;
         assert_int_equal(innov_step(s, &P, &in, &o), 0);
         if (o.inconsistent) return k;
     }
     return 0;
+}
+
+/* The moving counters swing as a free wing does: back and forth every 20 ticks (a 25 Hz
+ * triangle of 20 counts at 1 count a tick: it reverses by its threshold within 8 ticks). */
+static uint32_t run(innov_state_t *s, uint32_t n, float eh, float ea, int32_t dch, int32_t dca)
+{
+    return run_swing(s, n, eh, ea, dch, dca, 20);
 }
 
 static void test_large_innovation_with_a_stopped_counter_flags_after_filter_and_persistence(void **st)
@@ -155,6 +164,68 @@ static void test_non_finite_innovation_counts_as_over(void **st)
     assert_int_equal(run(&s, 1000, 0.0f, INFINITY, 0, 1), 101);
 }
 
+static void test_a_hand_sliding_one_axis_while_the_other_stays_still_never_flags(void **st)
+{
+    (void)st;
+    innov_state_t s;
+    innov_init(&s);
+    prime(&s);
+    /* plunge pulled one way for 1 s (a hand's ramp) with the pitch count still and a large
+     * innovation: the counts and innovation of a dead pitch encoder, but no swing */
+    assert_int_equal(run_swing(&s, 1000, 70.0f, 2.0f, 1, 0, 0), 0);
+    /* the pitch creeping one way under a still plunge count (a hand holding the pitch target) */
+    innov_init(&s);
+    prime(&s);
+    assert_int_equal(run_swing(&s, 1000, 20.0f, 1.0f, 0, 1, 0), 0);
+}
+
+/* Steps the plunge count from h by dh per tick for n ticks (pitch count still, |e_h| 70):
+ * returns the first tick flagged, 0 none; h is left at the last count. */
+static uint32_t slide(innov_state_t *s, int32_t *h, int32_t dh, uint32_t n)
+{
+    for (uint32_t k = 1; k <= n; k++) {
+        *h += dh;
+        innov_in_t in = {{70.0f, 2.0f}, {*h, -50}};
+        innov_out_t o;
+        assert_int_equal(innov_step(s, &P, &in, &o), 0);
+        if (o.inconsistent) return k;
+    }
+    return 0;
+}
+
+static void test_the_same_slide_flags_once_the_moving_count_swings_back(void **st)
+{
+    (void)st;
+    innov_state_t s;
+    innov_init(&s);
+    prime(&s);
+    int32_t h = 1000;
+    assert_int_equal(slide(&s, &h, 1, 500), 0);
+    /* the plunge turns back (a free wing's swing): the reversal is thresh_counts (8) back from
+     * the furthest count, on the 8th tick, and the swing counts once its episode is
+     * swing_min_ticks (50) old; every other condition has held since long before */
+    assert_int_equal(slide(&s, &h, -1, 100), 8 + 50);
+    /* a reversal counts for reverse_ticks (200): a swing, then one way for good */
+    innov_init(&s);
+    prime(&s);
+    h = 1000;
+    assert_int_equal(slide(&s, &h, 1, 20), 0);
+    assert_int_equal(slide(&s, &h, -1, 10), 0); /* reversed on its 8th tick, before the filter */
+    /* from the reversal the rule could fire once persistence is reached (tick ~145 from the
+     * start); it does while the swing is fresh, and would not 200 ticks after it */
+    uint32_t k = slide(&s, &h, -1, 1000);
+    assert_true(k > 0 && k <= 200 - 2);
+    innov_init(&s);
+    prime(&s);
+    h = 1000;
+    assert_int_equal(slide(&s, &h, 1, 20), 0);
+    assert_int_equal(slide(&s, &h, -1, 10), 0);
+    innov_in_t in = {{0.0f, 0.0f}, {h, -50}};
+    innov_out_t o;
+    for (int j = 0; j < 300; j++) assert_int_equal(innov_step(&s, &P, &in, &o), 0); /* at rest */
+    assert_int_equal(slide(&s, &h, -1, 1000), 0); /* one way since: no swing in the last 0.2 s */
+}
+
 static void test_bad_params_are_refused(void **st)
 {
     (void)st;
@@ -171,6 +242,9 @@ static void test_bad_params_are_refused(void **st)
     assert_int_equal(innov_step(&s, &p, &in, &o), -1);
     p = P;
     p.persist_ticks = 0;
+    assert_int_equal(innov_step(&s, &p, &in, &o), -1);
+    p = P;
+    p.reverse_ticks = 0;
     assert_int_equal(innov_step(&s, &p, &in, &o), -1);
     p = P;
     p.thresh_counts[1] = -1.0f;
@@ -192,6 +266,8 @@ int main(void)
         cmocka_unit_test(test_an_innovation_dip_restarts_the_persistence),
         cmocka_unit_test(test_a_counter_that_moves_once_restarts_its_idle_count),
         cmocka_unit_test(test_non_finite_innovation_counts_as_over),
+        cmocka_unit_test(test_a_hand_sliding_one_axis_while_the_other_stays_still_never_flags),
+        cmocka_unit_test(test_the_same_slide_flags_once_the_moving_count_swings_back),
         cmocka_unit_test(test_bad_params_are_refused),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -1,5 +1,5 @@
 """The paper's three experiments (A: control into a growing oscillation, B: armed at the
-release, C: armed before a push and a kick) run exactly as groundstation/README.md writes them:
+release, C: armed before a kick and a hand's push) run exactly as groundstation/README.md writes them:
 its recipe block is read from the README and executed command after command (the firmware,
 bridge and logger in their own "terminals", the rest at the firmware times the README gives),
 at 16 m/s and at 25 m/s, on the host firmware through the bridge with the logger recording.
@@ -183,15 +183,20 @@ def test_readme_experiments_recipe_runs_as_written(speed, tmp_path):
     on = t_s[(t_s > 10.0) & (state == ARMED)].min()
     assert on < 16.0, f"A: armed only at {on:.2f} s"
     # each experiment ends decayed (the second before the next one starts), armed
-    for name, (t0, t1) in {"A": (17.0, 18.0), "C kick 1": (27.0, 28.0), "C kick 2": (32.0, 33.0),
+    for name, (t0, t1) in {"A": (17.0, 18.0), "C kick": (25.0, 26.0), "C push": (32.0, 33.0),
                            "B": (49.0, 50.0)}.items():
         w = _window(run, t0, t1)
         assert w.sum() > 50, f"{name}: no telemetry in {t0}-{t1} s"
         assert (state[w] == ARMED).all(), f"{name}: not armed at {t0}-{t1} s"
         assert h[w].max() < 3e-4 and a[w].max() < 0.15, \
             f"{name}: not decayed at {t0}-{t1} s: |h| {h[w].max() * 1e3:.2f} mm, |alpha| {a[w].max():.2f} deg"
-    # C: the kicks really moved the armed wing
-    assert h[_window(run, 20.0, 21.0)].max() > 5e-4 and h[_window(run, 28.0, 29.0)].max() > 5e-4
+    # C: the kick really moved the armed wing, and the hand pushed and held it armed (10 mm,
+    # -2 deg from 26.3 s to its release at 28.3 s)
+    assert h[_window(run, 20.0, 21.0)].max() > 5e-4
+    hand = _window(run, 26.5, 28.2)
+    assert (state[hand] == ARMED).all(), "C: not armed while the hand held the wing"
+    assert h[hand].min() > 8e-3 and a[hand].min() > 1.5, \
+        f"C: the hand did not hold the wing: |h| {h[hand].min() * 1e3:.2f} mm, |alpha| {a[hand].min():.2f} deg"
     # B: disarmed while held, armed by the release (42.3 s), not before
     t = np.asarray(run["tick"], dtype=float) / 1000.0
     off = t[(t > 33.0) & (state == 0)].min()  # the disarm (the verb's own latency after 33 s)
