@@ -178,6 +178,65 @@ def _gaps_from_steps(steps: Counter, n_frames: int, restarts: int, decimation: i
     }
 
 
+class _Rate:
+    """The decimation in force along a tick sequence, and the gaps measured against it.
+
+    ``aeroctl telemetry --every N`` changes the decimation during a run: the firmware sends a
+    frame on the tick the command arrives (its countdown restarts there, a step no longer than
+    the old decimation) and every N ticks from then on. A step that repeats is the rate from
+    there on, not a gap; a step longer than the rate in force that does not repeat is a gap
+    (step // rate - 1 frames missing); a short step followed by a new rate is the change, one
+    followed by the old rate is irregular, as is a gap that is not a multiple of the rate. One
+    step of look-ahead (``pend``): a run that ends on its first step at a new, longer rate
+    counts that step as a gap.
+    """
+
+    def __init__(self):
+        self.rate = None            # the decimation in force [ticks]
+        self.pend = None            # a step unlike the rate, classified by the next one
+        self.gaps = self.missing = self.irregular = 0
+
+    def _resolve(self, p: int, nxt: int | None, acc: list) -> None:
+        if p > self.rate:
+            acc[0] += 1
+            acc[1] += p // self.rate - 1
+            acc[2] += 1 if p % self.rate else 0
+        elif nxt is None or nxt == self.rate:
+            acc[2] += 1             # an odd short step inside a steady rate
+
+    def step(self, d: int) -> None:
+        if self.rate is None:
+            self.rate = d
+            return
+        if self.pend is not None:
+            p, self.pend = self.pend, None
+            if d == p:
+                self.rate = d       # the new rate (a short transition step came before it)
+                return
+            acc = [0, 0, 0]
+            self._resolve(p, d, acc)
+            self.gaps, self.missing, self.irregular = (self.gaps + acc[0], self.missing + acc[1],
+                                                       self.irregular + acc[2])
+        if d != self.rate:
+            self.pend = d
+
+    def restart(self) -> None:
+        """A firmware restart: the step before it is judged without a next one."""
+        if self.pend is not None:
+            acc = [0, 0, 0]
+            self._resolve(self.pend, None, acc)
+            self.gaps, self.missing, self.irregular = (self.gaps + acc[0], self.missing + acc[1],
+                                                       self.irregular + acc[2])
+            self.pend = None
+
+    def figures(self) -> tuple[int, int, int, int]:
+        """(rate, gaps, missing, irregular) as if the sequence ended here (nothing changes)."""
+        acc = [self.gaps, self.missing, self.irregular]
+        if self.pend is not None:
+            self._resolve(self.pend, None, acc)
+        return (self.rate or 0, *acc)
+
+
 def tick_gaps(ticks, decimation: int | None = None) -> dict:
     """Continuity of a telemetry tick sequence.
 
@@ -186,29 +245,32 @@ def tick_gaps(ticks, decimation: int | None = None) -> dict:
     ticks : array_like of int
         The frames' ticks, in arrival order.
     decimation : int or None
-        Ticks between frames (default: the most common step). A step larger than it is a gap
-        (``missing`` frames = step/decimation - 1 summed); a step <= 0 is a firmware restart
-        (the tick counter starts again).
+        Ticks between frames. Given, every step longer than it is a gap (``missing`` frames =
+        step/decimation - 1 summed). By default it is the decimation in force along the
+        sequence, which ``aeroctl telemetry --every N`` changes during a run (see
+        :class:`_Rate`: a new rate is not a gap). A step <= 0 is a firmware restart (the tick
+        counter starts again).
 
     Returns
     -------
     dict
-        ``frames``, ``decimation_ticks``, ``gaps``, ``missing_frames``, ``irregular_steps``
-        (steps that are not a multiple of the decimation) and ``restarts``.
+        ``frames``, ``decimation_ticks`` (the decimation in force at the end, or the one
+        given), ``gaps``, ``missing_frames``, ``irregular_steps`` (steps that are not a
+        multiple of the decimation, or short steps within a steady rate) and ``restarts``.
     """
-    t = np.asarray(ticks, dtype=np.int64)
-    d = np.diff(t)
-    vals, counts = np.unique(d[d > 0], return_counts=True)
-    return _gaps_from_steps(Counter(dict(zip(vals.tolist(), counts.tolist()))), len(t),
-                            int(np.count_nonzero(d <= 0)), decimation)
+    tr = TickTracker()
+    tr.add_many(np.asarray(ticks, dtype=np.int64))
+    return tr.summary(decimation)
 
 
 class TickTracker:
     """:func:`tick_gaps` of a sequence fed one tick at a time, in memory that does not grow with
-    its length (a histogram of the steps between frames, which has a handful of entries)."""
+    its length (a histogram of the steps between frames, which has a handful of entries, and
+    the rate in force)."""
 
     def __init__(self):
         self.steps: Counter = Counter()
+        self.rate = _Rate()
         self.frames = 0
         self.restarts = 0
         self.first = self.last = None
@@ -218,8 +280,10 @@ class TickTracker:
         restart = self.last is not None and tick <= self.last
         if restart:
             self.restarts += 1
+            self.rate.restart()
         elif self.last is not None:
             self.steps[tick - self.last] += 1
+            self.rate.step(tick - self.last)
         if self.first is None:
             self.first = tick
         self.last = tick
@@ -227,8 +291,8 @@ class TickTracker:
         return restart
 
     def add_many(self, ticks: np.ndarray) -> np.ndarray:
-        """Count a batch of ticks in order (as many :meth:`add` calls, vectorised); returns
-        the indices in ``ticks`` where the sequence restarts."""
+        """Count a batch of ticks in order (as many :meth:`add` calls, vectorised over the steps
+        at the rate in force); returns the indices in ``ticks`` where the sequence restarts."""
         t = np.asarray(ticks, dtype=np.int64)
         if len(t) == 0:
             return np.zeros(0, dtype=np.int64)
@@ -241,6 +305,21 @@ class TickTracker:
         vals, counts = np.unique(steps, return_counts=True)
         for v, n in zip(vals.tolist(), counts.tolist()):
             self.steps[v] += n
+        # the rate: in Python only where a step differs from the rate in force, or restarts
+        first = 0 if self.last is not None else 1
+        i = first
+        r = self.rate
+        while i < len(d):
+            if r.rate is not None and r.pend is None:
+                odd = np.flatnonzero(restart[i:] | (d[i:] != r.rate))
+                if len(odd) == 0:
+                    break
+                i += int(odd[0])
+            if restart[i]:
+                r.restart()
+            else:
+                r.step(int(d[i]))
+            i += 1
         idx = np.flatnonzero(restart)
         self.restarts += len(idx)
         if self.first is None:
@@ -250,7 +329,12 @@ class TickTracker:
         return idx
 
     def summary(self, decimation: int | None = None) -> dict:
-        return _gaps_from_steps(self.steps, self.frames, self.restarts, decimation)
+        if decimation is not None:
+            return _gaps_from_steps(self.steps, self.frames, self.restarts, decimation)
+        rate, gaps, missing, irregular = self.rate.figures()
+        return {"frames": int(self.frames), "decimation_ticks": int(rate), "gaps": int(gaps),
+                "missing_frames": int(missing), "irregular_steps": int(irregular),
+                "restarts": int(self.restarts)}
 
 
 class TelemetryLogger:

@@ -59,3 +59,44 @@ def test_add_many_in_batches_equals_adding_one_tick_at_a_time():
         assert many.summary() == one.summary()
         assert got == [i for i, r in enumerate(restarts) if r]
         assert (many.first, many.last, many.frames) == (one.first, one.last, one.frames)
+
+
+def _firmware_frames(n_ticks, every, lost=()):
+    """The ticks the firmware sends telemetry on (app.c): every `decimation` ticks, and on the
+    tick a SET_DECIMATION arrives (its countdown restarts there). ``every`` maps a command's
+    tick to its N; ``lost`` are frames the link dropped."""
+    out, dec, countdown = [], 10, 0
+    for k in range(n_ticks):
+        if k in every:
+            dec, countdown = every[k], 0
+        if countdown == 0:
+            countdown = dec
+            if k not in lost:
+                out.append(k)
+        countdown -= 1
+    return np.asarray(out, dtype=np.int64)
+
+
+def test_telemetry_every_n_is_not_counted_as_gaps():
+    # 10 (the default) for 5 s, --every 20 for 4 s: the steps of 20 are the new rate; the old
+    # summary took the most common step (10) as the rate and counted each as a lost frame
+    ticks = _firmware_frames(9000, {5003: 20})
+    g = tick_gaps(ticks)
+    assert g == {"frames": len(ticks), "decimation_ticks": 20, "gaps": 0, "missing_frames": 0,
+                 "irregular_steps": 0, "restarts": 0}, g
+    # and back and forth, faster and slower, at ticks on and off the rate's grid
+    ticks = _firmware_frames(20000, {1000: 20, 4007: 1, 6000: 5, 9001: 37, 15000: 2})
+    assert tick_gaps(ticks)["gaps"] == 0 and tick_gaps(ticks)["irregular_steps"] == 0
+    assert tick_gaps(ticks)["decimation_ticks"] == 2
+
+
+def test_lost_frames_are_counted_at_the_rate_in_force():
+    ticks = _firmware_frames(20000, {1000: 20, 4007: 1, 6000: 5, 9001: 37},
+                             lost={500, 2020, 2040, 5000, 7000, 7005, 7010, 9001 + 37 * 80})
+    g = tick_gaps(ticks)
+    # at 10: one; at 20: two in a row; at 1: one; at 5: three in a row; at 37: one
+    assert (g["gaps"], g["missing_frames"], g["irregular_steps"]) == (5, 8, 0), g
+    tr = TickTracker()
+    for a in range(0, len(ticks), 333):
+        tr.add_many(ticks[a:a + 333])
+    assert tr.summary() == g
