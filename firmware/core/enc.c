@@ -48,7 +48,3 @@ int enc_step(enc_state_t *s, const enc_params_t *p, const enc_in_t *in, enc_out_
     return glitch ? 1 : 0;
 }
 
-bool enc_healthy(const enc_state_t *s, const enc_params_t *p)
-{
-    return s->ticks_since_glitch >= p->healthy_after_ticks;
-}

@@ -42,6 +42,10 @@ void enc_init(enc_state_t *s, const enc_in_t *first);
  * single bad read recovers next tick while a lasting jump keeps glitching. Returns 0, or 1 when
  * this tick glitched. */
 int enc_step(enc_state_t *s, const enc_params_t *p, const enc_in_t *in, enc_out_t *out);
-bool enc_healthy(const enc_state_t *s, const enc_params_t *p);
+/* Inline: the tick reads it once or twice and a call would cost more than the comparison. */
+static inline bool enc_healthy(const enc_state_t *s, const enc_params_t *p)
+{
+    return s->ticks_since_glitch >= p->healthy_after_ticks;
+}
 
 #endif

@@ -293,10 +293,6 @@ void gains_init(gains_state_t *st)
     memset(st, 0, sizeof *st);
 }
 
-const gains_set_t *gains_active(const gains_state_t *st)
-{
-    return &st->set[st->active];
-}
 
 int gains_install(gains_state_t *st, const gains_params_t *p, const gains_set_t *s)
 {

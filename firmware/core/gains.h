@@ -174,7 +174,11 @@ int gains_set_find(const gains_set_t *s, float airspeed_m_s);
 
 /* The active set starts empty; call gains_load() and/or gains_install() afterwards. */
 void gains_init(gains_state_t *st);
-const gains_set_t *gains_active(const gains_state_t *st);
+/* Inline: app_step asks for it several times a tick. */
+static inline const gains_set_t *gains_active(const gains_state_t *st)
+{
+    return &st->set[st->active];
+}
 /* Validate a complete set (e.g. the built-in default) and make it active. */
 int gains_install(gains_state_t *st, const gains_params_t *p, const gains_set_t *s);
 /* Stage entry `index` of a set of n_entries called name/set_hash. index 0 restarts staging;

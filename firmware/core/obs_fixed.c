@@ -50,6 +50,21 @@ static inline __attribute__((always_inline)) int64_t rshift_round_bounded(int64_
     return (int64_t)(((uint64_t)v + bias) >> s) - (int64_t)((uint64_t)1 << (63 - s));
 }
 
+/* rshift_round_bounded in 32-bit operations for 1 <= s <= 31: t = v + 2^(s-1) - [v < 0] as in
+ * q_round_sat32; floor(t / 2^s) has the low word bits s..s+31 of t and the high word floor(H / 2^s)
+ * of t's signed high word H, taken as ((H + 2^31) mod 2^32) / 2^s - 2^(31-s) in uint32 (a floor
+ * of a non-negative number, no shift of a negative one). */
+static inline __attribute__((always_inline)) int64_t round64(int64_t v, int s)
+{
+    const uint32_t half = (uint32_t)1 << (s - 1);
+    const uint64_t t = (uint64_t)v + (half - (uint32_t)(v < 0));
+    const uint32_t th = (uint32_t)(t >> 32);
+    const uint32_t lo = ((uint32_t)t >> s) | (th << (32 - s));
+    const uint32_t hi = ((th + 0x80000000u) >> s) - (0x80000000u >> s);
+    const int32_t hs = hi <= (uint32_t)INT32_MAX ? (int32_t)hi : -(int32_t)(~hi) - 1;
+    return (int64_t)hs * 4294967296 + lo;
+}
+
 /* Two rows' sums over the same x^ (each x^_j loaded once for both): a = a0 + sum_j ra[j] x[j],
  * b likewise, with plain adds (both rows bounded, see dot_plain). */
 static inline __attribute__((always_inline)) void dot2_plain(const int32_t *ra, const int32_t *rb, const int32_t *x,
@@ -124,7 +139,7 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
     for (int m = 0; m < NO; m++) {
         int64_t yq = q_from_float(y[m], qy);
         if (c_fast) {
-            innov_q[m] = q_sat32(yq - rshift_round_bounded(cx[m], s_c));
+            innov_q[m] = q_sat32(yq - (s_c <= 31 ? round64(cx[m], s_c) : rshift_round_bounded(cx[m], s_c)));
         } else if (c_ok && (nosat & GAINS_NOSAT_C(m))) {
             innov_q[m] = q_sat32(yq - rshift_round_bounded(dot_plain(&e->C_q[m * NS], x, n), s_c));
         } else {

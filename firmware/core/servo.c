@@ -72,12 +72,3 @@ int servo_step(servo_state_t *s, const servo_params_t *p, const servo_in_t *in, 
     return rc;
 }
 
-bool servo_at_neutral(const servo_state_t *s)
-{
-    return s->beta_quanta == 0;
-}
-
-float servo_beta_rad(const servo_state_t *s, const servo_params_t *p)
-{
-    return (float)s->beta_quanta * p->quantum_rad;
-}

@@ -34,7 +34,14 @@ void servo_init(servo_state_t *s);
  * (at least 1) toward it, so the applied value never exceeds the rate limit. Returns 0, or
  * -1 if the request is not finite (treated as neutral). */
 int servo_step(servo_state_t *s, const servo_params_t *p, const servo_in_t *in, servo_out_t *out);
-bool servo_at_neutral(const servo_state_t *s);
-float servo_beta_rad(const servo_state_t *s, const servo_params_t *p);
+/* Inline, as they are read several times a tick. */
+static inline bool servo_at_neutral(const servo_state_t *s)
+{
+    return s->beta_quanta == 0;
+}
+static inline float servo_beta_rad(const servo_state_t *s, const servo_params_t *p)
+{
+    return (float)s->beta_quanta * p->quantum_rad;
+}
 
 #endif
