@@ -136,6 +136,7 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
     const int c_fast = c_ok && (nosat & (GAINS_NOSAT_C(0) | GAINS_NOSAT_C(1))) == (GAINS_NOSAT_C(0) | GAINS_NOSAT_C(1));
     if (c_fast) dot2_plain(&e->C_q[0], &e->C_q[NS], x, n, &cx[0], &cx[1]);
     int32_t innov_q[NO], e_a[NO];
+    OBS_UNROLL
     for (int m = 0; m < NO; m++) {
         int64_t yq = q_from_float(y[m], qy);
         if (c_fast) {
@@ -184,6 +185,7 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
         s->xhat[i] = (float)xn[i] * x_scale;
     }
     const float y_scale = q_pow2f(-qy);
+    OBS_UNROLL
     for (int m = 0; m < NO; m++) s->innov[m] = (float)innov_q[m] * y_scale;
 }
 
