@@ -153,16 +153,35 @@ static void test_bound_marks_rows_whose_sum_cannot_overflow(void **st)
 }
 
 #ifdef CORE_TEST_FIXED
+/* An all-zero entry of n states in the formats q (the tests below set single coefficients). */
+static void zero_entry(gains_entry_t *e, uint16_t n, gains_qfmt_t q)
+{
+    memset(e, 0, sizeof *e);
+    e->n_states = n;
+    e->q = q;
+}
+
+/* One step from `start` with e's bound and with every sum saturating: the same bits. */
+static void assert_step_same_bits_as_saturating(const gains_entry_t *e, const obs_state_t *start,
+                                                const float y[GAINS_N_OUT], obs_state_t *out)
+{
+    obs_state_t b = *start;
+    *out = *start;
+    assert_int_equal(obs_step(out, e, y, 0.0f), 0);
+    gains_entry_t ref = *e;
+    ref.q_nosat_rows = 0;
+    assert_int_equal(obs_step(&b, &ref, y, 0.0f), 0);
+    assert_memory_equal(out, &b, sizeof b);
+}
+
 /* A predictor row is one accumulator, rounded once: Phi x^, Gamma u and L e each 0.4 LSB of
  * Q(q.x) sum to 1.2 LSB and round to 1 (three separately rounded groups would give 0). */
 static void test_row_sum_is_rounded_once(void **st)
 {
     (void)st;
     gains_entry_t e;
-    memset(&e, 0, sizeof e);
-    e.n_states = 2;
     /* Q(q.phi + q.x) = Q54; u enters in Q(54 - 30) = Q24, the innovation in Q(54 - 30) = Q24 */
-    e.q = (gains_qfmt_t){.phi = 30, .gamma = 30, .l = 30, .c = 30, .k = 24, .x = 24, .y = 26, .u = 26};
+    zero_entry(&e, 2, (gains_qfmt_t){.phi = 30, .gamma = 30, .l = 30, .c = 30, .k = 24, .x = 24, .y = 26, .u = 26});
     e.Phi_q[0] = 1;
     e.Gamma_q[0] = 1;
     e.L_q[0] = 1;
@@ -253,25 +272,18 @@ static void test_bounded_rows_are_bit_identical_to_saturating_sums(void **st)
     /* exact ties of the rounding, both signs: Phi x^ = (2k + 1) 2^29 in Q54 (shift 30 to Q24) and
      * C x^ = (2k + 1) 2^27 in Q54 (shift 28 to Q26) are each half an LSB away from two results */
     gains_entry_t e;
-    memset(&e, 0, sizeof e);
-    e.n_states = 2;
-    e.q = (gains_qfmt_t){.phi = 30, .gamma = 28, .l = 24, .c = 30, .k = 24, .x = 24, .y = 26, .u = 26};
+    zero_entry(&e, 2, (gains_qfmt_t){.phi = 30, .gamma = 28, .l = 24, .c = 30, .k = 24, .x = 24, .y = 26, .u = 26});
     e.Phi_q[0] = 1;
     e.C_q[1] = 1;
     gains_entry_bound(&e);
     assert_int_equal(e.q_nosat_rows & (GAINS_NOSAT_X(0) | GAINS_NOSAT_C(0)), GAINS_NOSAT_X(0) | GAINS_NOSAT_C(0));
     const float y0[GAINS_N_OUT] = {0.0f, 0.0f};
     for (int32_t k = -2; k <= 1; k++) {
-        obs_state_t a, b;
+        obs_state_t a, after;
         obs_init(&a);
         a.xhat_q[0] = (2 * k + 1) * (1 << 29);
         a.xhat_q[1] = (2 * k + 1) * (1 << 27);
-        b = a;
-        assert_int_equal(obs_step(&a, &e, y0, 0.0f), 0);
-        gains_entry_t ref = e;
-        ref.q_nosat_rows = 0;
-        assert_int_equal(obs_step(&b, &ref, y0, 0.0f), 0);
-        assert_memory_equal(&a, &b, sizeof a);
+        assert_step_same_bits_as_saturating(&e, &a, y0, &after);
     }
     /* bounded rows whose rounded sum leaves int32 (both signs, and just inside): the rounding
      * without branches saturates exactly where q_sat32(q_rescale(...)) does; n = 3 also runs the
@@ -285,16 +297,11 @@ static void test_bounded_rows_are_bit_identical_to_saturating_sums(void **st)
     const int32_t xs[] = {INT32_MAX, INT32_MIN, 1 << 29, -(1 << 29), (1 << 29) + 1, -(1 << 29) - 1, 1073741823, -1073741824, 7};
     int saturated = 0;
     for (size_t k = 0; k < sizeof xs / sizeof xs[0]; k++) {
-        obs_state_t a, b;
+        obs_state_t a, after;
         obs_init(&a);
         for (int j = 0; j < 3; j++) a.xhat_q[j] = xs[(k + (size_t)j) % (sizeof xs / sizeof xs[0])];
-        b = a;
-        assert_int_equal(obs_step(&a, &e, y0, 0.0f), 0);
-        gains_entry_t ref = e;
-        ref.q_nosat_rows = 0;
-        assert_int_equal(obs_step(&b, &ref, y0, 0.0f), 0);
-        assert_memory_equal(&a, &b, sizeof a);
-        for (int j = 0; j < 3; j++) saturated |= a.xhat_q[j] == INT32_MAX || a.xhat_q[j] == INT32_MIN;
+        assert_step_same_bits_as_saturating(&e, &a, y0, &after);
+        for (int j = 0; j < 3; j++) saturated |= after.xhat_q[j] == INT32_MAX || after.xhat_q[j] == INT32_MIN;
     }
     assert_true(saturated);
 }
