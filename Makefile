@@ -17,7 +17,7 @@ endif
 # Flags shared by every build of the firmware core and by host C code (identical
 # arithmetic on every build: GCC fuses a*x+y on Cortex-M4F but not on x86-64).
 CSTD_FLAGS := -std=c11 -Wall -Wextra -Werror -ffp-contract=off
-SAN_FLAGS := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+SAN_FLAGS := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -fno-omit-frame-pointer
 # The float build's multiply-accumulates are explicit fmaf() calls (obs_float.c): one instruction
 # on the Cortex-M4F and, with -mfma, on an x86-64 host that has FMA (every x86-64 CPU since 2013
 # and the CI machine); without it GCC calls libm's fmaf per term (the same bits, several times

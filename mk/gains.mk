@@ -28,3 +28,12 @@ CTESTS += $(GAINS_TEST_BIN)
 
 gains-test: $(GAINS_TEST_BIN) $(SETUP) ## run the design/gain-set tests (C header check, then tests/gains and the design tool's tests)
 	$(Q)$(GAINS_TEST_BIN) && $(PY) -m pytest -q tests/gains tests/groundstation/test_design_lqr_kalman.py tests/groundstation/test_gainset_file.py tests/groundstation/test_codegen_header.py
+
+# The committed gain sets, verified once (aeroctl.setcheck: stability recomputed over every
+# stated interval); the result is cached under build/cache/setcheck so the ops verbs and the
+# tests that upload these sets do not pay the recomputation each time.
+SETCHECK_STAMP := $(BUILD)/cache/setcheck/.committed.stamp
+$(SETCHECK_STAMP): $(wildcard gains/sets/*.toml) $(wildcard gains/models/*.toml) groundstation/aeroctl/setcheck.py | $(SETUP)
+	$(Q)$(PY) -m aeroctl.setcheck $(wildcard gains/sets/*.toml)
+	$(Q)mkdir -p $(@D) && touch $@
+TEST_DEPS += $(SETCHECK_STAMP)

@@ -114,13 +114,15 @@ flash: $(F4_OUT)/firmware.elf ## write the BOARD's firmware to a board through a
 
 # The board refuses every signed command until its key record (flash sector 11) holds the rig key.
 # The address is the image's _key_record symbol (the linker script's KEYREC): one place.
+# The record (the raw key) lives in a mktemp -d folder (0700) removed on any exit.
 flash-key: $(SETUP) ## write the rig key (KEY_FILE=FILE, else $AEROCTL_KEY_FILE) into the board's key record (sector 11)
 	$(Q)k="$${KEY_FILE:-$${AEROCTL_KEY_FILE:-}}"; if [ -z "$$k" ]; then \
 	  echo "flash-key: give the rig key: make flash-key KEY_FILE=~/.aeroctl/rig.key" >&2; exit 2; fi; \
 	  a=$$(arm-none-eabi-nm $(F4_OUT)/firmware.elf 2>/dev/null | awk '$$3 == "_key_record" {print "0x" $$1}'); \
 	  if [ -z "$$a" ]; then echo "flash-key: no _key_record in $(F4_OUT)/firmware.elf (make firmware first)" >&2; exit 2; fi; \
-	  $(PY) -m aeroctl.keyrecord "$$k" $(F4_OUT)/key_record.bin >/dev/null && \
-	  tools/flash.sh --at "$$a" $(F4_OUT)/key_record.bin
+	  d=$$(mktemp -d) && trap 'rm -rf "$$d"' EXIT && \
+	  $(PY) -m aeroctl.keyrecord "$$k" "$$d/key_record.bin" >/dev/null && \
+	  tools/flash.sh --at "$$a" "$$d/key_record.bin"
 
 # dependency files of today's objects only: a stale .d of a source that moved away (left in an
 # old build/) would name that source as a prerequisite and stop every build that needs its object

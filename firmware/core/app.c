@@ -16,6 +16,7 @@ static_assert(COUNT_OF(app_cmd_names) == APP_CMD_COUNT, "cmd names");
 
 const char app_nack_names[APP_NACK_COUNT][CORE_NAME_LEN] = {
     "none", "unknown_cmd", "bad_arg", "arm_refused", "not_disarmed", "not_armed", "gains", "no_storage", "busy",
+    "hash_mismatch",
 };
 static_assert(COUNT_OF(app_nack_names) == APP_NACK_COUNT, "nack names");
 
@@ -27,7 +28,7 @@ static_assert(COUNT_OF(app_status_names) == APP_STATUS_COUNT, "status names");
 
 const char app_release_names[APP_RELEASE_COUNT][CORE_NAME_LEN] = {
     "none", "waiting", "held", "armed", "cancelled_hold_timeout", "cancelled_refused",
-    "cancelled_disarm", "cancelled_heartbeat", "cancelled_fault",
+    "cancelled_disarm", "cancelled_heartbeat", "cancelled_fault", "cancelled_gains_changed",
 };
 static_assert(COUNT_OF(app_release_names) == APP_RELEASE_COUNT, "release names");
 
@@ -68,6 +69,10 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
     p->safety.pitch_margin_rad = rig->pitch_margin_deg * DEG;
     p->safety.overrun_limit = (uint32_t)rig->overrun_limit_periods;
     p->safety.heartbeat_timeout_ticks = (uint32_t)(rig->heartbeat_timeout_s * tick_hz);
+    /* an innovation of twice the travel means C x^ lies a whole travel beyond the hard stops,
+     * which no healthy observer reaches (a release from the stop is one travel) */
+    p->safety.innov_max_m = 2.0f * rig->plunge_travel_m;
+    p->safety.innov_max_rad = 2.0f * rig->pitch_travel_deg * DEG;
     /* innovation monitor (innov.h): the defaults in the table came from the host-runner
      * scenarios, filtered |innovation| over 8 plunge / 4 pitch counts for 0.1 s while a counter
      * has not changed for 0.1 s; the worst healthy run reached 21 % of the persistence. */
@@ -150,9 +155,12 @@ static bool gains_loaded(const app_state_t *s)
 typedef struct {
     safety_event_t event;
     int event_ack;        /* index into out->acks of the arm/disarm/reset, -1 none */
+    const uint8_t *arm_hash; /* the set an ARM (or the arm at a release) named */
     bool invalid;
     bool heartbeat;
     bool release_request; /* an accepted ARM_ON_RELEASE */
+    int release_ack;      /* its index into out->acks */
+    const uint8_t *release_hash; /* the set it named */
 } cmd_summary_t;
 
 static void ack_fill(app_ack_t *a, const app_cmd_t *c, bool ok, app_nack_t reason, int32_t detail)
@@ -180,6 +188,7 @@ static void handle_cmd(app_state_t *s, const app_params_t *p, const app_cmd_t *c
         }
         sum->event = c->kind == APP_CMD_ARM ? SAFETY_EV_ARM : c->kind == APP_CMD_DISARM ? SAFETY_EV_DISARM : SAFETY_EV_RESET;
         sum->event_ack = ack_index; /* completed after safety_step */
+        sum->arm_hash = c->kind == APP_CMD_ARM ? c->arg.arm_hash : NULL;
         break;
     case APP_CMD_ARM_ON_RELEASE: {
         /* the guards that cannot change by a release are checked now, the rest at the release */
@@ -194,6 +203,8 @@ static void handle_cmd(app_state_t *s, const app_params_t *p, const app_cmd_t *c
             ack_fill(a, c, false, APP_NACK_ARM_REFUSED, SAFETY_REFUSE_AIRSPEED_UNCOVERED);
         } else {
             sum->release_request = true;
+            sum->release_ack = ack_index;
+            sum->release_hash = c->arg.arm_hash;
         }
         break;
     }
@@ -347,10 +358,20 @@ static void release_cancel(app_state_t *s, app_release_t why)
 
 /* Arm on release, before the safety step: a new request, the hold, the timeouts, and at the
  * first motion after a hold an ARM event for this tick. Returns true when it raised the event. */
-static bool release_before_safety(app_state_t *s, const app_params_t *p, cmd_summary_t *sum, bool held,
-                                  bool released)
+static bool release_before_safety(app_state_t *s, const app_params_t *p, cmd_summary_t *sum, app_out_t *out,
+                                  bool held, bool released)
 {
     if (sum->release_request) {
+        /* the set it names must be the active one after this tick's commits (as for an ARM);
+         * the release checks it again, so a COMMIT while waiting does not fly another set */
+        if (!sum->release_hash || memcmp(sum->release_hash, gains_active(&s->gains)->hash, GAINS_HASH_LEN) != 0) {
+            app_ack_t *a = &out->acks[sum->release_ack];
+            a->ok = false;
+            a->reason = APP_NACK_HASH_MISMATCH;
+            a->detail = 0;
+            return false;
+        }
+        memcpy(s->release_hash, sum->release_hash, GAINS_HASH_LEN);
         s->release = held ? APP_RELEASE_HELD : APP_RELEASE_WAITING;
         s->release_refusal = SAFETY_REFUSE_NONE;
         s->release_held_ticks = 0;
@@ -377,6 +398,7 @@ static bool release_before_safety(app_state_t *s, const app_params_t *p, cmd_sum
     }
     if (s->release == APP_RELEASE_HELD && released && sum->event == SAFETY_EV_NONE) {
         sum->event = SAFETY_EV_ARM;
+        sum->arm_hash = s->release_hash; /* checked at the point of arming like an ARM's */
         return true;
     }
     return false;
@@ -441,7 +463,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     const bool held = s->hold_still >= p->hold_ticks;
 
     /* commands */
-    cmd_summary_t sum = {SAFETY_EV_NONE, -1, false, false, false};
+    cmd_summary_t sum = {SAFETY_EV_NONE, -1, NULL, false, false, false, -1, NULL};
     uint16_t n = in->n_cmds;
     if (n > APP_MAX_CMDS_PER_TICK) {
         n = APP_MAX_CMDS_PER_TICK;
@@ -450,7 +472,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     if (!in->cmds) n = 0;
     for (uint16_t i = 0; i < n; i++) handle_cmd(s, p, &in->cmds[i], &out->acks[i], (int)i, &sum);
     out->n_acks = n;
-    const bool auto_arm = release_before_safety(s, p, &sum, held, released);
+    const bool auto_arm = release_before_safety(s, p, &sum, out, held, released);
 
     /* schedule and feedback from x^[k|k-1] */
     const gains_set_t *set = gains_active(&s->gains);
@@ -476,6 +498,36 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
         innov_init(&s->innov);
     }
 
+    /* The point of arming: an ARM flies only the set it named. Checked here, after every command
+     * of the tick (a COMMIT in the same tick, before or after the ARM, has swapped the set by
+     * now), not when the ARM was decoded (issue 17 item 4: ARM(A) + COMMIT(B) armed on B). */
+    bool arm_hash_refused = false;
+    if (sum.event == SAFETY_EV_ARM &&
+        (!sum.arm_hash || memcmp(sum.arm_hash, gains_active(&s->gains)->hash, GAINS_HASH_LEN) != 0)) {
+        arm_hash_refused = true;
+        sum.event = SAFETY_EV_NONE;
+    }
+
+    /* The estimate that flies this tick (x^[k|k-1]) and the feedback from it: a NaN or a
+     * saturated estimate, or an innovation beyond the bound (a diverging observer), trips with
+     * its own reason while armed (it became a neutral flap, or +32 deg in the fixed build:
+     * issue 17 item 6); disarmed, the estimate is restarted so it never stays broken. */
+    bool est_bad = false;
+    float innov_m = 0.0f, innov_rad = 0.0f;
+    if (s->obs_entry >= 0 && s->obs_entry < (int16_t)set->n_entries) {
+        est_bad = !obs_estimate_valid(&s->obs, &set->entry[s->obs_entry]) || !isfinite(co.u_rad);
+        innov_m = s->obs.innov[0];
+        innov_rad = s->obs.innov[1];
+    }
+    if (s->safety.mode != SAFETY_ARMED && (est_bad || !(fabsf(innov_m) < p->safety.innov_max_m) ||
+                                           !(fabsf(innov_rad) < p->safety.innov_max_rad))) {
+        obs_init(&s->obs);
+        s->obs_entry = -1;
+        est_bad = false;
+        innov_m = innov_rad = 0.0f;
+        if (!isfinite(co.u_rad)) co.u_rad = 0.0f;
+    }
+
     /* safety */
     safety_in_t si = {
         .h_m = eo.h_m,
@@ -486,6 +538,9 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
         .heartbeat = sum.heartbeat,
         .invalid_cmd = sum.invalid,
         .sensor_inconsistent = sensor_bad,
+        .estimate_invalid = est_bad,
+        .innov_m = innov_m,
+        .innov_rad = innov_rad,
         .event = sum.event,
         .gains_valid = have_gains,
         .airspeed_covered = entry >= 0,
@@ -493,8 +548,17 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     };
     safety_out_t so;
     safety_step(&s->safety, &p->safety, &si, &so);
-    release_after_safety(s, auto_arm, &so);
-    if (sum.event_ack >= 0 && !so.event_accepted) {
+    if (auto_arm && arm_hash_refused) {
+        release_cancel(s, APP_RELEASE_CANCEL_GAINS);
+    } else {
+        release_after_safety(s, auto_arm, &so);
+    }
+    if (arm_hash_refused && sum.event_ack >= 0) {
+        app_ack_t *a = &out->acks[sum.event_ack];
+        a->ok = false;
+        a->reason = APP_NACK_HASH_MISMATCH;
+        a->detail = 0;
+    } else if (sum.event_ack >= 0 && !so.event_accepted) {
         app_ack_t *a = &out->acks[sum.event_ack];
         a->ok = false;
         a->reason = APP_NACK_ARM_REFUSED;

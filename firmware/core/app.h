@@ -22,7 +22,7 @@
 
 typedef enum {
     APP_CMD_NONE = 0,
-    APP_CMD_ARM,
+    APP_CMD_ARM,             /* arg.arm_hash: arms only if that set is active at the point of arming */
     APP_CMD_DISARM,          /* also clears a fault once its condition is gone */
     APP_CMD_SET_AIRSPEED,    /* the tunnel airspeed, selects the schedule entry */
     APP_CMD_EXC_START,       /* only while armed */
@@ -32,7 +32,7 @@ typedef enum {
     APP_CMD_COMMIT_GAINS,    /* validate + swap the staged set; only while disarmed */
     APP_CMD_SAVE_GAINS,      /* persist the active set to the A/B storage; only while disarmed */
     APP_CMD_HEARTBEAT,
-    APP_CMD_ARM_ON_RELEASE,  /* wait disarmed-but-ready; arm on the first tick the wing moves after a hold */
+    APP_CMD_ARM_ON_RELEASE,  /* arg.arm_hash; wait disarmed-but-ready; arm on the first tick the wing moves after a hold, only on that set */
     APP_CMD_RESET,           /* clear a latched fault once its condition is gone (no effect otherwise) */
     APP_CMD_COUNT
 } app_cmd_kind_t;
@@ -55,6 +55,7 @@ typedef struct {
         exc_config_t exc;          /* EXC_START */
         uint16_t decimation;       /* SET_DECIMATION */
         app_upload_t upload;       /* UPLOAD_ENTRY */
+        uint8_t arm_hash[GAINS_HASH_LEN]; /* ARM, ARM_ON_RELEASE: the set the operator named */
     } arg;
 } app_cmd_t;
 
@@ -68,6 +69,7 @@ typedef enum {
     APP_NACK_GAINS,          /* detail = gains_err_t (negative) */
     APP_NACK_NO_STORAGE,
     APP_NACK_BUSY,           /* a second arm/disarm in the same tick, or too many commands */
+    APP_NACK_HASH_MISMATCH,  /* ARM named another set than the one active when arming */
     APP_NACK_COUNT
 } app_nack_t;
 extern const char app_nack_names[APP_NACK_COUNT][CORE_NAME_LEN];
@@ -118,6 +120,7 @@ typedef enum {
     APP_RELEASE_CANCEL_DISARM,   /* a DISARM arrived while waiting */
     APP_RELEASE_CANCEL_HEARTBEAT,/* the ground station fell silent while waiting */
     APP_RELEASE_CANCEL_FAULT,    /* a fault latched while waiting */
+    APP_RELEASE_CANCEL_GAINS,    /* the active set at the release is not the one the request named */
     APP_RELEASE_COUNT
 } app_release_t;
 extern const char app_release_names[APP_RELEASE_COUNT][CORE_NAME_LEN];
@@ -217,6 +220,7 @@ typedef struct {
     app_release_t release;
     safety_refusal_t release_refusal;
     uint32_t release_held_ticks;       /* ticks of the current hold while a release is pending */
+    uint8_t release_hash[GAINS_HASH_LEN]; /* the set the pending ARM_ON_RELEASE named: the release flies only it */
 } app_state_t;
 
 /* The physical values of the rig the firmware needs, in the units of the rig model file

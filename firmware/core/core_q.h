@@ -14,6 +14,14 @@ static inline int64_t q_add_sat64(int64_t a, int64_t b)
     return a + b;
 }
 
+/* Saturating int64 subtract: a - b without negating b (-INT64_MIN is undefined). */
+static inline int64_t q_sub_sat64(int64_t a, int64_t b)
+{
+    if (b < 0 && a > INT64_MAX + b) return INT64_MAX;
+    if (b > 0 && a < INT64_MIN + b) return INT64_MIN;
+    return a - b;
+}
+
 static inline int32_t q_sat32(int64_t v)
 {
     if (v > INT32_MAX) return INT32_MAX;

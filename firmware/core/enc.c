@@ -31,7 +31,10 @@ int enc_step(enc_state_t *s, const enc_params_t *p, const enc_in_t *in, enc_out_
             continue;
         }
         s->last_raw_counts[c] = in->raw_counts[c];
-        s->counts[c] += d;
+        /* saturating: 2^31 counts is beyond any travel (the travel limits trip long before),
+         * but the int32 accumulator must not overflow on an encoder that keeps turning */
+        int64_t sum = (int64_t)s->counts[c] + d;
+        s->counts[c] = sum > INT32_MAX ? INT32_MAX : (sum < INT32_MIN ? INT32_MIN : (int32_t)sum);
     }
     s->glitch_now = glitch;
     if (glitch) {

@@ -97,6 +97,7 @@ void gains_entry_digest(const gains_entry_t *e, uint8_t out[GAINS_HASH_LEN])
  * |x| * 2^frac >= 2^31 saturates to INT32_MAX/INT32_MIN. */
 static int32_t quantize(float x, int frac)
 {
+    if (!isfinite(x)) return 0; /* never converted: float-to-int of NaN/Inf is undefined */
     float v = roundf(ldexpf(x, frac));
     if (v >= 2147483648.0f) return INT32_MAX;
     if (v <= -2147483648.0f) return INT32_MIN;
@@ -149,8 +150,23 @@ void gains_entry_bound(gains_entry_t *e)
     e->q_nosat_rows = rows;
 }
 
+/* Every float of the entry (header and matrices, padding included) is finite. */
+static int entry_finite(const gains_entry_t *e)
+{
+    const float hdr[4] = {e->airspeed_lo_m_s, e->airspeed_hi_m_s, e->design_airspeed_m_s, e->tick_hz};
+    const struct { const float *f; size_t n; } m[6] = {
+        {hdr, 4}, {e->Phi, NS * NS}, {e->Gamma, NS}, {e->L, NS * NO}, {e->C, NO * NS}, {e->K, NS}};
+    for (size_t k = 0; k < 6; k++)
+        for (size_t i = 0; i < m[k].n; i++)
+            if (!isfinite(m[k].f[i])) return 0;
+    return 1;
+}
+
 int gains_entry_finalize(gains_entry_t *e)
 {
+    /* finiteness before any float-to-int conversion (a NaN reached quantize() from a signed
+     * gain entry and from flash: undefined behaviour, issue 17 item 8) */
+    if (!entry_finite(e)) return GAINS_ERR_NONFINITE;
     if (!qfmt_ok(&e->q)) return GAINS_ERR_QFMT;
     for (size_t i = 0; i < NS * NS; i++) e->Phi_q[i] = quantize(e->Phi[i], e->q.phi);
     for (size_t i = 0; i < NS; i++) e->Gamma_q[i] = quantize(e->Gamma[i], e->q.gamma);
@@ -215,52 +231,108 @@ int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p)
     return GAINS_OK;
 }
 
-static float norm_inf(const float *M, uint16_t n)
+/* Robust Schur test (issue 17 item 6). The float test it replaces formed Phi - L C in float
+ * and squared in float: an entry whose L C products cancel Phi only after float rounding (true
+ * spectral radius 25 in the unit test, 2047 in the review) passed as stable. Now:
+ *  - M is formed in double from exact products (a product of two floats is exact in double),
+ *    once from the float matrices (what the float build flies) and once from the Q-format
+ *    integers (what the fixed build flies: Phi_q 2^-q.phi ..., exact in double);
+ *  - a magnitude bound no rounding can hide behind: every row of |Phi| + |L||C| (or
+ *    |Phi| + |Gamma||K|) must stay below GAINS_LOOP_TERM_MAX, so forming M in double errs by
+ *    less than 3 * 2^-53 * 2^20 = 3.3e-10 per element; cancellation from terms of 2^30 (the
+ *    attack) is refused outright;
+ *  - repeated squaring in double until ||M^(2^j)||_inf < 0.5 (j <= 16): the margin to 1 is a
+ *    factor 2, against relative rounding of about 1e-15 per squaring.
+ * The regulator loop Phi - Gamma K is checked the same way. */
+#define GAINS_LOOP_TERM_MAX 1048576.0 /* 2^20 */
+
+static double norm_inf(const double *M, uint16_t n)
 {
-    float worst = 0.0f;
+    double worst = 0.0;
     for (uint16_t i = 0; i < n; i++) {
-        float s = 0.0f;
-        for (uint16_t j = 0; j < n; j++) s += fabsf(M[i * NS + j]);
+        double s = 0.0;
+        for (uint16_t j = 0; j < n; j++) s += fabs(M[i * NS + j]);
         if (!(s <= worst)) worst = s; /* also propagates NaN */
     }
     return worst;
 }
 
-/* Schur stability by repeated squaring: M^(2^j) -> 0 iff rho(M) < 1. Passes when
- * ||M^(2^j)||_inf < 0.5 for some j <= 16 (a loop slower than 65536 ticks is not sane). */
-static int schur_stable(float *M, float *T, uint16_t n)
+static int schur_stable(double *M, double *T, uint16_t n)
 {
     for (int j = 0; j <= 16; j++) {
-        float nm = norm_inf(M, n);
-        if (nm < 0.5f) return 1;
-        if (!(nm < 1e12f)) return 0;
+        double a = norm_inf(M, n);
+        if (!(a < 1e150)) return 0; /* NaN, Inf or diverging */
+        if (a < 0.5) return 1;
         for (uint16_t r = 0; r < n; r++)
             for (uint16_t c = 0; c < n; c++) {
-                float s = 0.0f;
+                double s = 0.0;
                 for (uint16_t k = 0; k < n; k++) s += M[r * NS + k] * M[k * NS + c];
                 T[r * NS + c] = s;
             }
-        memcpy(M, T, sizeof(float) * NS * NS);
+        memcpy(M, T, sizeof(double) * NS * NS);
     }
     return 0;
 }
 
-static int loops_stable(const gains_entry_t *e, float (*scratch)[NS * NS])
+/* An entry's matrices as doubles: the floats, or the Q-format integers scaled exactly. */
+typedef struct {
+    const gains_entry_t *e;
+    int quantised;
+} loop_src_t;
+
+static double mat_at(const loop_src_t *s, char which, uint16_t i, uint16_t j)
 {
-    uint16_t n = e->n_states;
-    float *M = scratch[0], *T = scratch[1];
-    memset(M, 0, sizeof(float) * NS * NS);
-    for (uint16_t i = 0; i < n; i++)
-        for (uint16_t j = 0; j < n; j++)
-            M[i * NS + j] = e->Phi[i * NS + j] - e->L[i * NO + 0] * e->C[0 * NS + j] - e->L[i * NO + 1] * e->C[1 * NS + j];
-    if (!schur_stable(M, T, n)) return 0;
-    memset(M, 0, sizeof(float) * NS * NS);
-    for (uint16_t i = 0; i < n; i++)
-        for (uint16_t j = 0; j < n; j++) M[i * NS + j] = e->Phi[i * NS + j] - e->Gamma[i] * e->K[j];
-    return schur_stable(M, T, n);
+    const gains_entry_t *e = s->e;
+    switch (which) {
+    case 'P': return s->quantised ? ldexp((double)e->Phi_q[i * NS + j], -e->q.phi) : (double)e->Phi[i * NS + j];
+    case 'L': return s->quantised ? ldexp((double)e->L_q[i * NO + j], -e->q.l) : (double)e->L[i * NO + j];
+    case 'C': return s->quantised ? ldexp((double)e->C_q[i * NS + j], -e->q.c) : (double)e->C[i * NS + j];
+    case 'G': return s->quantised ? ldexp((double)e->Gamma_q[i], -e->q.gamma) : (double)e->Gamma[i];
+    default: return s->quantised ? ldexp((double)e->K_q[j], -e->q.k) : (double)e->K[j];
+    }
 }
 
-int gains_set_validate(const gains_set_t *s, const gains_params_t *p, float (*scratch)[NS * NS])
+/* M = Phi - L C (observer) or Phi - Gamma K (regulator); 0 when a row's terms exceed the bound. */
+static int form_loop(const loop_src_t *s, int observer, double *M)
+{
+    uint16_t n = s->e->n_states;
+    memset(M, 0, sizeof(double) * NS * NS);
+    for (uint16_t i = 0; i < n; i++) {
+        double row = 0.0;
+        for (uint16_t j = 0; j < n; j++) {
+            double phi = mat_at(s, 'P', i, j), mag = fabs(phi);
+            double m = phi;
+            if (observer) {
+                for (uint16_t k = 0; k < NO; k++) {
+                    double p = mat_at(s, 'L', i, k) * mat_at(s, 'C', k, j); /* exact for floats */
+                    m -= p;
+                    mag += fabs(p);
+                }
+            } else {
+                double p = mat_at(s, 'G', i, 0) * mat_at(s, 'K', 0, j);
+                m -= p;
+                mag += fabs(p);
+            }
+            M[i * NS + j] = m;
+            row += mag;
+        }
+        if (!(row < GAINS_LOOP_TERM_MAX)) return 0;
+    }
+    return 1;
+}
+
+static int loops_stable(const gains_entry_t *e, double (*scratch)[NS * NS])
+{
+    double *M = scratch[0], *T = scratch[1];
+    for (int quantised = 0; quantised < 2; quantised++) {
+        loop_src_t src = {e, quantised};
+        for (int observer = 1; observer >= 0; observer--)
+            if (!form_loop(&src, observer, M) || !schur_stable(M, T, e->n_states)) return 0;
+    }
+    return 1;
+}
+
+int gains_set_validate(const gains_set_t *s, const gains_params_t *p, double (*scratch)[NS * NS])
 {
     if (s->n_entries < 1) return GAINS_ERR_EMPTY;
     if (s->n_entries > GAINS_MAX_ENTRIES) return GAINS_ERR_SIZE;

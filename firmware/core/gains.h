@@ -151,7 +151,7 @@ typedef struct {
     uint16_t staged_count;      /* entries staged so far (must arrive in order 0, 1, ...) */
     uint16_t staged_total;      /* n_entries announced by the first upload */
     uint32_t save_seq;          /* sequence number of the newest record in storage */
-    float scratch[3][GAINS_MAX_STATES * GAINS_MAX_STATES]; /* stability check */
+    double scratch[2][GAINS_MAX_STATES * GAINS_MAX_STATES]; /* stability check (double: gains.c) */
 } gains_state_t;
 
 /* Canonical byte form of an entry (digest input); buf must hold GAINS_ENTRY_WIRE_BYTES. */
@@ -166,8 +166,12 @@ void gains_entry_bound(gains_entry_t *e);
 
 int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p);
 /* Checks every entry and the schedule order; `scratch` may be NULL (skips the
- * stability check) or point at 3*16*16 floats. */
-int gains_set_validate(const gains_set_t *s, const gains_params_t *p, float (*scratch)[GAINS_MAX_STATES * GAINS_MAX_STATES]);
+ * stability check) or point at 2*16*16 doubles. The stability check (gains.c, "Robust Schur
+ * test") forms Phi - L C and Phi - Gamma K in double from exact products, for the float and
+ * the Q-format matrices, refuses rows whose terms exceed 2^20 (so forming errs < 4e-10) and
+ * needs ||M^(2^j)||_inf < 0.5 for some j <= 16: a cancelling L C product (issue 17 item 6)
+ * no longer passes. */
+int gains_set_validate(const gains_set_t *s, const gains_params_t *p, double (*scratch)[GAINS_MAX_STATES * GAINS_MAX_STATES]);
 
 /* Index of the entry covering airspeed_m_s, or -1. */
 int gains_set_find(const gains_set_t *s, float airspeed_m_s);

@@ -26,6 +26,8 @@ static_assert(SAFETY_TRIP_NONE == WIRE(TRIP_NONE) && SAFETY_TRIP_STALL == WIRE(T
                   SAFETY_TRIP_HEARTBEAT == WIRE(TRIP_HEARTBEAT) &&
                   SAFETY_TRIP_INVALID_CMD == WIRE(TRIP_INVALID_CMD) &&
                   SAFETY_TRIP_SENSOR_INCONSISTENT == WIRE(TRIP_SENSOR_INCONSISTENT) &&
+                  SAFETY_TRIP_ESTIMATE_INVALID == WIRE(TRIP_ESTIMATE_INVALID) &&
+                  SAFETY_TRIP_OBSERVER_DIVERGED == WIRE(TRIP_OBSERVER_DIVERGED) &&
                   SAFETY_TRIP_COUNT == WIRE(TRIP_COUNT),
               "trip reasons are the wire's");
 static_assert(APP_STATUS_ENC_UNHEALTHY == WIRE(ERRBIT_ENC_UNHEALTHY) && APP_STATUS_NO_GAINS == WIRE(ERRBIT_NO_GAINS) &&
@@ -47,7 +49,8 @@ static_assert(APP_RELEASE_NONE == WIRE(RELEASE_NONE) && APP_RELEASE_WAITING == W
                   APP_RELEASE_CANCEL_REFUSED == WIRE(RELEASE_CANCELLED_REFUSED) &&
                   APP_RELEASE_CANCEL_DISARM == WIRE(RELEASE_CANCELLED_DISARM) &&
                   APP_RELEASE_CANCEL_HEARTBEAT == WIRE(RELEASE_CANCELLED_HEARTBEAT) &&
-                  APP_RELEASE_CANCEL_FAULT == WIRE(RELEASE_CANCELLED_FAULT) && APP_RELEASE_COUNT == 9,
+                  APP_RELEASE_CANCEL_FAULT == WIRE(RELEASE_CANCELLED_FAULT) &&
+                  APP_RELEASE_CANCEL_GAINS == WIRE(RELEASE_CANCELLED_GAINS_CHANGED) && APP_RELEASE_COUNT == 10,
               "arm-on-release states are the wire's");
 #undef WIRE
 #define WIRE(name) AEROCTL_MSGS_ACK_T_##name
@@ -153,7 +156,6 @@ static bool all_zero(const uint8_t *b, size_t n)
 static void on_command(link_state_t *s, const link_params_t *p, const app_state_t *app,
                        const aeroctl_msgs_command_t *m)
 {
-    const float tick_hz = p->tick_hz;
     uint32_t seq = (uint32_t)m->seq;
     link_req_t *r = req_add(s, seq, PROTO_CH_COMMAND, m->op);
     app_cmd_t *c;
@@ -169,7 +171,10 @@ static void on_command(link_state_t *s, const link_params_t *p, const app_state_
             link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_RIG_MISMATCH);
             break;
         }
-        cmd_add(s, r, m->op == AEROCTL_MSGS_COMMAND_T_OP_ARM ? APP_CMD_ARM : APP_CMD_ARM_ON_RELEASE, seq);
+        c = cmd_add(s, r, m->op == AEROCTL_MSGS_COMMAND_T_OP_ARM ? APP_CMD_ARM : APP_CMD_ARM_ON_RELEASE, seq);
+        /* checked again by the app at the point of arming (also the arm at a release), after the tick's commits */
+        static_assert(sizeof c->arg.arm_hash == sizeof m->expect_gain_set_hash, "hash sizes");
+        memcpy(c->arg.arm_hash, m->expect_gain_set_hash, GAINS_HASH_LEN);
         break;
     case AEROCTL_MSGS_COMMAND_T_OP_RESET: cmd_add(s, r, APP_CMD_RESET, seq); break;
     case AEROCTL_MSGS_COMMAND_T_OP_DISARM: cmd_add(s, r, APP_CMD_DISARM, seq); break;
@@ -184,7 +189,7 @@ static void on_command(link_state_t *s, const link_params_t *p, const app_state_
         e.f0_hz = m->excite_f0_hz;
         e.f1_hz = m->excite_f1_hz;
         /* duration: rounded to ticks; negative, NaN or huge -> 0 ticks, which the app refuses */
-        float ticks = m->excite_duration_s * tick_hz + 0.5f;
+        float ticks = m->excite_duration_s * p->tick_hz + 0.5f;
         e.duration_ticks = (ticks >= 1.0f && ticks < 4.0e9f) ? (uint32_t)ticks : 0u;
         switch (m->excite_kind) {
         case AEROCTL_MSGS_COMMAND_T_EXCITE_STEP: e.kind = EXC_STEP; break;
@@ -193,7 +198,7 @@ static void on_command(link_state_t *s, const link_params_t *p, const app_state_
         case AEROCTL_MSGS_COMMAND_T_EXCITE_PRBS: {
             /* bit rate f0 -> whole ticks per bit; <= 0, NaN or above the tick rate -> 0 ticks,
              * which exc_start refuses (BAD_ARG) */
-            float bit = (m->excite_f0_hz > 0.0f && m->excite_f0_hz <= tick_hz) ? tick_hz / m->excite_f0_hz + 0.5f : 0.0f;
+            float bit = (m->excite_f0_hz > 0.0f && m->excite_f0_hz <= p->tick_hz) ? p->tick_hz / m->excite_f0_hz + 0.5f : 0.0f;
             e.kind = EXC_PRBS;
             e.prbs_bit_ticks = (bit >= 1.0f && bit < 65536.0f) ? (uint16_t)bit : 0u;
             e.prbs_seed = LINK_PRBS_SEED;
@@ -226,8 +231,15 @@ static void on_command(link_state_t *s, const link_params_t *p, const app_state_
         break;
     case AEROCTL_MSGS_COMMAND_T_OP_STATUS: s->status_requested = true; break;
     case AEROCTL_MSGS_COMMAND_T_OP_TEST_END:
-        s->test_end = true;
-        s->test_end_code = m->entry_index;
+        /* emulator-only: a rig board never ends its program on a command (issue 17 item 5);
+         * and no board ends it armed: link_tx refuses it when the tick left the rig armed
+         * (a DISARM in the same tick comes first) */
+        if (!p->emulator_ops) {
+            link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_UNKNOWN_OP);
+        } else {
+            s->test_end = true;
+            s->test_end_code = m->entry_index;
+        }
         break;
     default: /* OP_SELECT_ENTRY included: the entry follows the airspeed */
         link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_UNKNOWN_OP);
@@ -403,6 +415,7 @@ int8_t link_ack_result(const app_ack_t *a)
     case APP_NACK_NOT_DISARMED:
     case APP_NACK_NOT_ARMED:
     case APP_NACK_BUSY: return AEROCTL_MSGS_ACK_T_NACK_BAD_STATE;
+    case APP_NACK_HASH_MISMATCH: return AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH;
     case APP_NACK_NO_STORAGE: return AEROCTL_MSGS_ACK_T_NACK_FLASH_ERROR;
     case APP_NACK_GAINS:
         switch (a->detail) {
@@ -480,6 +493,16 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
              const app_out_t *out, uint32_t tick, uint64_t time_us)
 {
     s->last_error_bits = (out->status_bits << LINK_STATUS_SHIFT) | (out->cond_mask << LINK_COND_SHIFT);
+    /* never end the program armed: the mode this tick's commands left decides */
+    if (s->test_end && app->safety.mode == SAFETY_ARMED) {
+        s->test_end = false;
+        for (uint16_t i = 0; i < s->n_req; i++) {
+            link_req_t *r = &s->req[i];
+            if (r->channel_id == proto_channel_table[PROTO_CH_COMMAND].id && r->op == AEROCTL_MSGS_COMMAND_T_OP_TEST_END &&
+                r->app_index < 0 && r->result == AEROCTL_MSGS_ACK_T_RESULT_OK)
+                link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
+        }
+    }
     /* acks, in request order; only a full outbox drops one */
     for (uint16_t i = 0; i < s->n_req; i++) {
         const link_req_t *r = &s->req[i];

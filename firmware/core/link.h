@@ -37,9 +37,10 @@
  *   (EXCITE_STEP/CHIRP/SINE; SINE is a chirp with f1 = f0); OP_EXCITE_STOP; OP_SET_DECIMATION;
  *   OP_SAVE_GAINS; OP_COMMIT_GAINS -> APP_CMD_COMMIT_GAINS, but only if expect_rig_model_hash
  *   is the board's rig model (else NACK_RIG_MISMATCH, all zero included: the staged set stays
- *   staged and inactive); OP_STATUS: a status_t now (acked
- *   by the link); OP_TEST_END: acked, then link_test_end() reports entry_index as the exit
- *   code; OP_SELECT_ENTRY: NACK_UNKNOWN_OP (the schedule entry follows the airspeed only).
+ *   staged and inactive); OP_STATUS: a status_t now (acked by the link); OP_TEST_END: only
+ *   with emulator_ops (else NACK_UNKNOWN_OP) and never while armed (NACK_BAD_STATE, also when
+ *   an ARM of the same tick armed), acked, then link_test_end() reports entry_index as the
+ *   exit code; OP_SELECT_ENTRY: NACK_UNKNOWN_OP (the schedule entry follows the airspeed only).
  *   gain_entry_t while not disarmed (or after an ARM queued in the same tick): cut after its
  *   head, before CRC, HMAC or decoding, and answered NACK_BAD_STATE with the head's seq (a
  *   head that is not a gain_entry_t is dropped; entries_cut_*); the ack is not remembered.
@@ -103,6 +104,8 @@ typedef struct {
     uint32_t rx_units;               /* while not disarmed: link_rx's work per call, in
                                         proto_rx_run units (~one SHA-256 round each); a frame's
                                         checks continue in the next calls. 0: unbounded */
+    bool emulator_ops;               /* accept emulator-only ops (OP_TEST_END): host build and
+                                        the STM32 image in QEMU only; false: NACK_UNKNOWN_OP */
 } link_params_t;
 
 /* Counters of the link (besides the proto_counters_t of the receiver). Wrap at 2^32. */

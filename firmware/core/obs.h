@@ -2,6 +2,8 @@
 #ifndef AEROCTL_OBS_H
 #define AEROCTL_OBS_H
 
+#include <stdbool.h>
+
 #include "gains.h"
 
 /* x^ in both representations: the float build uses xhat, the fixed build keeps xhat_q in
@@ -24,6 +26,10 @@ int obs_start(obs_state_t *s, const gains_entry_t *e, const float y[GAINS_N_OUT]
 /* One predictor step with measurement y = [h_m, alpha_rad] and the flap command u_rad that was
  * actually applied this tick (after servo shaping), so x^ tracks what the plant really got. */
 int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[GAINS_N_OUT], float u_rad);
+/* False when the estimate cannot be trusted: a non-finite x^ or innovation (float build), or a
+ * saturated x^ or innovation (fixed build: the Q-format range is exhausted). The app trips
+ * `estimate_invalid` on it while armed and restarts the estimate while disarmed. */
+bool obs_estimate_valid(const obs_state_t *s, const gains_entry_t *e);
 /* "float" or "fixed": which numeric build this library is. */
 const char *obs_numeric_build(void);
 

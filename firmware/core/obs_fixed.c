@@ -145,7 +145,7 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
             innov_q[m] = q_sat32(yq - rshift_round_bounded(dot_plain(&e->C_q[m * NS], x, n), s_c));
         } else {
             int64_t c = q_rescale(dot_sat(&e->C_q[m * NS], x, n), from_c, qy);
-            innov_q[m] = q_sat32(q_add_sat64(yq, -c));
+            innov_q[m] = q_sat32(q_sub_sat64(yq, c) /* c may be INT64_MIN: never negated */);
         }
         e_a[m] = rescale32(innov_q[m], qy, acc_q - e->q.l);
     }
@@ -187,6 +187,17 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
     const float y_scale = q_pow2f(-qy);
     OBS_UNROLL
     for (int m = 0; m < NO; m++) s->innov[m] = (float)innov_q[m] * y_scale;
+}
+
+bool obs_estimate_valid(const obs_state_t *s, const gains_entry_t *e)
+{
+    for (uint16_t i = 0; i < e->n_states && i < NS; i++)
+        if (s->xhat_q[i] == INT32_MAX || s->xhat_q[i] == INT32_MIN) return false;
+    /* the innovation is kept as float: saturated means exactly +-2^31 LSB of Q(q.y) */
+    const float hi = ldexpf(2147483647.0f, -e->q.y), lo = ldexpf(-2147483648.0f, -e->q.y);
+    for (int m = 0; m < NO; m++)
+        if (!(s->innov[m] < hi && s->innov[m] > lo)) return false;
+    return true;
 }
 
 #include "obs_dispatch.h"

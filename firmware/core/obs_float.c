@@ -11,6 +11,15 @@ const char *obs_numeric_build(void)
     return "float";
 }
 
+bool obs_estimate_valid(const obs_state_t *s, const gains_entry_t *e)
+{
+    for (uint16_t i = 0; i < e->n_states && i < NS; i++)
+        if (!isfinite(s->xhat[i])) return false;
+    for (int m = 0; m < NO; m++)
+        if (!isfinite(s->innov[m])) return false;
+    return true;
+}
+
 /*
  * The step for n states. Every multiply-accumulate is an explicit fused one, fmaf(a, b, acc):
  * one rounding per term, the same on every build (a Cortex-M4F VFMA, an x86-64 FMA instruction

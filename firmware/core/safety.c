@@ -10,7 +10,7 @@ static_assert(COUNT_OF(safety_mode_names) == SAFETY_MODE_COUNT, "mode names");
 
 const char safety_trip_names[SAFETY_TRIP_COUNT][CORE_NAME_LEN] = {
     "none", "stall", "plunge_travel", "pitch_travel", "enc_glitch", "overrun", "heartbeat", "invalid_cmd",
-    "sensor_inconsistent",
+    "sensor_inconsistent", "estimate_invalid", "observer_diverged",
 };
 static_assert(COUNT_OF(safety_trip_names) == SAFETY_TRIP_COUNT, "trip names");
 
@@ -36,6 +36,8 @@ static const uint8_t trip_modes[SAFETY_TRIP_COUNT] = {
     [SAFETY_TRIP_HEARTBEAT] = M(SAFETY_ARMED),
     [SAFETY_TRIP_INVALID_CMD] = M(SAFETY_ARMED),
     [SAFETY_TRIP_SENSOR_INCONSISTENT] = M(SAFETY_ARMED),
+    [SAFETY_TRIP_ESTIMATE_INVALID] = M(SAFETY_ARMED),
+    [SAFETY_TRIP_OBSERVER_DIVERGED] = M(SAFETY_ARMED),
 };
 static_assert(COUNT_OF(trip_modes) == SAFETY_TRIP_COUNT, "trip table");
 
@@ -96,6 +98,10 @@ static uint32_t conditions(const safety_state_t *s, const safety_params_t *p, co
     if (s->ticks_since_heartbeat > p->heartbeat_timeout_ticks) c |= B(SAFETY_TRIP_HEARTBEAT);
     if (in->invalid_cmd) c |= B(SAFETY_TRIP_INVALID_CMD);
     if (in->sensor_inconsistent) c |= B(SAFETY_TRIP_SENSOR_INCONSISTENT);
+    if (in->estimate_invalid) c |= B(SAFETY_TRIP_ESTIMATE_INVALID);
+    float im = in->innov_m < 0.0f ? -in->innov_m : in->innov_m;
+    float ia = in->innov_rad < 0.0f ? -in->innov_rad : in->innov_rad;
+    if (!(im < p->innov_max_m) || !(ia < p->innov_max_rad)) c |= B(SAFETY_TRIP_OBSERVER_DIVERGED);
     return c;
 }
 

@@ -21,6 +21,8 @@ typedef enum {
     SAFETY_TRIP_HEARTBEAT,      /* ground station silent > timeout while armed */
     SAFETY_TRIP_INVALID_CMD,    /* a malformed command arrived while armed */
     SAFETY_TRIP_SENSOR_INCONSISTENT, /* innovation monitor: a counter stopped while the wing moves */
+    SAFETY_TRIP_ESTIMATE_INVALID,    /* the estimate or the feedback is not finite, or saturated (fixed) */
+    SAFETY_TRIP_OBSERVER_DIVERGED,   /* |innovation| beyond the bound: C x^ far outside the travel */
     SAFETY_TRIP_COUNT
 } safety_trip_t;
 extern const char safety_trip_names[SAFETY_TRIP_COUNT][CORE_NAME_LEN];
@@ -52,6 +54,8 @@ typedef struct {
     float pitch_margin_rad;
     uint32_t overrun_limit;    /* trip when periods lost to overruns since arming exceed this */
     uint32_t heartbeat_timeout_ticks;
+    float innov_max_m;         /* observer_diverged when |y_h - C x^| >= this ... */
+    float innov_max_rad;       /* ... or |y_alpha - C x^| >= this (NaN too) */
 } safety_params_t;
 
 typedef struct {
@@ -75,6 +79,8 @@ typedef struct {
     bool heartbeat;         /* a valid command from the ground station arrived this tick */
     bool invalid_cmd;       /* a malformed command arrived this tick */
     bool sensor_inconsistent; /* innov_step() flagged a stopped counter (app: only while armed) */
+    bool estimate_invalid;  /* obs_estimate_valid() failed or the feedback is not finite */
+    float innov_m, innov_rad; /* the observer's latest innovation (0 when it does not run) */
     safety_event_t event;   /* arm/disarm request this tick */
     bool gains_valid;       /* a validated set is active */
     bool airspeed_covered;  /* ... and has an entry for the commanded airspeed */

@@ -81,7 +81,7 @@ def render_header(path: str | Path, symbol: str = SYMBOL) -> str:
         The header: a banner with the source and its content hash (no timestamp), then the
         set as a ``gains_set_t`` initialiser.
     """
-    gs = load_gainset(path)
+    gs = load_gainset(path, verify=False)  # stdlib only (the firmware build); verbs verify
     if len(gs.entries) > FW_MAX_ENTRIES:
         raise UserError(f"gain set {path}: {len(gs.entries)} entries, the firmware holds at most "
                         f"{FW_MAX_ENTRIES} (GAINS_MAX_ENTRIES); design a coarser schedule")

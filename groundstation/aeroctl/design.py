@@ -164,16 +164,10 @@ def load_weights(path: str | Path, base: DesignWeights) -> DesignWeights:
     Format: ``[largest]`` state-name (or ``beta_com``) = largest allowed value, SI units,
     ``inf`` for no weight; ``[process_psd]`` state-name = PSD. Keys not given keep ``base``.
     """
-    import tomllib
     p = Path(path)
-    try:
-        raw = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise UserError(f"weights file {p}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"weights file {p}: cannot read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"weights file {p}: not valid TOML: {exc}") from None
+    from .fileio import load_toml_file
+
+    raw = load_toml_file(p, "weights file")
     for k in raw:
         if k not in ("largest", "process_psd", "meta"):
             raise UserError(f"weights file {p}: unknown table [{k}] (use [largest], [process_psd])")
@@ -587,9 +581,13 @@ def parse_speeds(text: str) -> list[float]:
         if s <= 0 or b <= a:
             raise UserError(f"--schedule {text!r}: need start < stop and step > 0")
         k = int(math.floor((b - a) / s + 1e-9))
+        if k + 1 > 64:  # the firmware holds 8 entries; a file at most 64
+            raise UserError(f"--schedule {text!r}: {k + 1 if k < 10**6 else 'millions of'} airspeeds, more than 64")
         speeds = [round(a + i * s, 9) for i in range(k + 1)]
     else:
         speeds = [num(x) for x in text.split(",") if x.strip()]
+        if len(speeds) > 64:
+            raise UserError(f"--schedule: {len(speeds)} airspeeds, more than 64")
     if not speeds:
         raise UserError("--schedule: no airspeeds given")
     if any(b <= a for a, b in zip(speeds, speeds[1:])):

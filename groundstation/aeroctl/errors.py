@@ -26,12 +26,11 @@ def read_user_text(path, what: str) -> str:
     str
         The file's text.
     """
-    from pathlib import Path
+    from .fileio import read_text_file  # folders, devices, huge or binary files: one line
 
-    p = Path(path)
-    try:
-        return p.read_text()
-    except FileNotFoundError:
-        raise UserError(f"{what} {p}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{what} {p}: cannot read: {exc}") from None
+    return read_text_file(path, what)
+class StorageError(UserError):
+    """The recording could not be written (disk full, write error): exit code 6. What was written
+    before the error stays readable; the message says where and why."""
+
+    exit_code = 6

@@ -108,6 +108,8 @@ def validate_sweep(umin: float, umax: float, step: float) -> None:
         raise UserError(f"--umin ({umin}) must be below --umax ({umax})")
     if step <= 0:
         raise UserError(f"--step must be > 0 m/s, got {step}")
+    if step > umax - umin:
+        raise UserError(f"--step ({step} m/s) must not exceed the sweep range --umax - --umin ({umax - umin} m/s)")
     if (umax - umin) / step > 200_000:
         raise UserError(f"--step {step} gives more than 200000 sweep points; use a larger step")
 

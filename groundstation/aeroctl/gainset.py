@@ -543,8 +543,16 @@ def _get(src, tbl, key, where):
     return tbl[key]
 
 
-def _first_nonfinite(obj, where=""):
-    """Where the first NaN/inf in a parsed document is ("" if none)."""
+F32_MAX = 3.4028234663852886e38
+
+
+def _first_nonfinite(obj, where="", limit=None):
+    """Where the first NaN/inf (or, with ``limit``, number beyond it) in a parsed document is ("" if none)."""
+    if isinstance(obj, (int, float)) and not isinstance(obj, bool) and limit is not None:
+        try:
+            return "" if abs(float(obj)) <= limit else (where or "a value")
+        except OverflowError:
+            return where or "a value"
     if isinstance(obj, float):
         return "" if math.isfinite(obj) else (where or "a value")
     if isinstance(obj, dict):
@@ -555,7 +563,7 @@ def _first_nonfinite(obj, where=""):
         return ""
     for k, v in items:
         sub = f"{where}{k}" if str(k).startswith("[") else (f"{where}.{k}" if where else str(k))
-        hit = _first_nonfinite(v, sub)
+        hit = _first_nonfinite(v, sub, limit)
         if hit:
             return hit
     return ""
@@ -582,6 +590,8 @@ def parse_gainset(text: str, source: str = "<text>") -> GainSet:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         _fail(src, f"not valid TOML (truncated or damaged?): {exc}")
+    except RecursionError:
+        _fail(src, "not valid TOML: nested too deeply")
     for key in doc:
         if key not in ("meta", "design", "entry", "hash"):
             _fail(src, f"unknown table [{key}]")
@@ -594,6 +604,9 @@ def parse_gainset(text: str, source: str = "<text>") -> GainSet:
     bad = _first_nonfinite(doc)
     if bad:
         _fail(src, f"{bad} must be finite, got a NaN or infinity")
+    big = _first_nonfinite(doc, limit=F32_MAX)
+    if big:
+        _fail(src, f"{big} does not fit a float32 (|x| > {F32_MAX:.3g})")
     want = _get(src, htab, "content_sha256", "[hash]")
     got = content_hash(doc)
     if want != got:
@@ -649,9 +662,16 @@ def parse_gainset(text: str, source: str = "<text>") -> GainSet:
                    source=source)
 
 
+ENTRY_KEYS = ("design_airspeed_mps", "airspeed_lo_mps", "airspeed_hi_mps", "Phi", "Gamma", "L", "C", "K",
+              "q", "quantised", "checks")
+
+
 def _parse_entry(src, where, e, n, tick) -> GainEntry:
     if not isinstance(e, dict):
         _fail(src, f"{where} must be a table")
+    unknown = sorted(set(e) - set(ENTRY_KEYS))
+    if unknown:
+        _fail(src, f"{where}: unknown key {unknown[0]!r} (an [[entry]] has only {', '.join(ENTRY_KEYS)})")
     U = _num(src, f"{where} design_airspeed_mps", _get(src, e, "design_airspeed_mps", where))
     lo = _num(src, f"{where} airspeed_lo_mps", _get(src, e, "airspeed_lo_mps", where))
     hi = _num(src, f"{where} airspeed_hi_mps", _get(src, e, "airspeed_hi_mps", where))
@@ -707,11 +727,22 @@ def _parse_entry(src, where, e, n, tick) -> GainEntry:
                      tick_hz=tick)
 
 
-def load_gainset(path: str | Path) -> GainSet:
+MAX_FILE_BYTES = 4 << 20
+
+
+def load_gainset(path: str | Path, verify: bool = True) -> GainSet:
     """Read and validate a gain-set file; raise :class:`UserError` saying what is wrong.
 
-    Checks: TOML well-formed, every key present, the content hash, the state contract and
-    dimensions, finite numbers, the C matrix and the stated conventions, quantised copies equal
-    to ``round(X * 2^f)`` without saturation, and ordered non-overlapping intervals.
+    Checks: TOML well-formed, every key present and no unknown key, the content hash, the state
+    contract and dimensions, finite numbers, the C matrix and the stated conventions, quantised
+    copies equal to ``round(X * 2^f)`` without saturation, and ordered non-overlapping
+    intervals. With ``verify`` (the default) it also recomputes stability from the matrices and
+    the rig model over every stated interval (:func:`aeroctl.setcheck.verify_gainset`: the
+    file's ``checks`` numbers are not trusted); that needs numpy, so ``aeroctl.codegen`` passes
+    ``verify=False``.
     """
-    return parse_gainset(read_user_text(path, "gain set"), str(Path(path)))
+    gs = parse_gainset(read_user_text(path, "gain set"), str(Path(path)))
+    if verify:
+        from .setcheck import verify_gainset
+        verify_gainset(gs)
+    return gs

@@ -123,11 +123,12 @@ def load_record(path: str | Path, use_truth: bool = False) -> Record:
         rec = Record(np.asarray(run["t_s"], float), np.asarray(run[names[0]], float),
                      np.asarray(run[names[1]], float), str(run.path), ",".join(names))
         return _check_record(rec)
+    from .fileio import read_text_file
+
     try:
-        with open(p, newline="") as f:
-            rows = list(csv.reader(f))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{p}: cannot read: {exc}") from None
+        rows = list(csv.reader(read_text_file(p, "CSV file", 256 << 20).splitlines()))
+    except csv.Error as exc:
+        raise UserError(f"{p}: not a CSV file: {exc}") from None
     if not rows:
         raise UserError(f"{p}: empty CSV")
     header = [c.strip() for c in rows[0]]

@@ -22,7 +22,6 @@ Example
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,6 +40,8 @@ INPUT_NAMES = ("beta_com",)
 
 # The model file schema: section -> key -> (type, check, description of the check).
 # Every key is required; unknown keys are refused so a typo never silently falls back.
+MAX_MAGNITUDE = 1e6
+MIN_MAGNITUDE = 1e-9
 _POS = (lambda v: v > 0, "must be > 0")
 _NONNEG = (lambda v: v >= 0, "must be >= 0")
 _ANY = (lambda v: True, "")
@@ -150,18 +151,28 @@ def _check_value(path: str, section: str, key: str, value, typ, check):
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise UserError(f"{where} must be a number, got {type(value).__name__} {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise UserError(f"{where} is too large a number") from None
         if not math.isfinite(value):
             raise UserError(f"{where} must be finite, got {value!r}")
+        # no rig quantity in SI units comes near 1e6 or below 1e-9 (other than 0): anything
+        # else is a typo or an attack on the analysis (1e300 overflowed it)
+        if abs(value) > MAX_MAGNITUDE or (value != 0.0 and abs(value) < MIN_MAGNITUDE):
+            raise UserError(f"{where} must be 0 or of magnitude in [{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}], got {value!r}")
     elif typ is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise UserError(f"{where} must be an integer, got {type(value).__name__} {value!r}")
     elif typ is list:
         if not isinstance(value, list) or not value:
             raise UserError(f"{where} must be a non-empty list of numbers, got {value!r}")
+        if len(value) > 64:
+            raise UserError(f"{where} must have at most 64 numbers, got {len(value)}")
         for v in value:
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise UserError(f"{where} must be a list of finite numbers, got element {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or abs(v) > MAX_MAGNITUDE:
+                raise UserError(f"{where} must be a list of finite numbers below {MAX_MAGNITUDE:g}, got element {v!r}")
         value = tuple(float(v) for v in value)
     elif typ is str:
         if not isinstance(value, str):
@@ -188,10 +199,9 @@ def parse_model(text: str, source: str = "<text>") -> RigModel:
         The validated parameters, with ``content_sha256`` the rig-model hash of ``text``'s
         values (:mod:`aeroctl.modelhash`: comments and layout are not part of it).
     """
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"model file {source}: not valid TOML: {exc}") from None
+    from .fileio import parse_toml
+
+    raw = parse_toml(text, f"model file {source}")
     for section in raw:
         if section not in _SCHEMA:
             raise UserError(f"model file {source}: unknown section [{section}]")

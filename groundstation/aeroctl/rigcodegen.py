@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 import sys
-import tomllib
 from pathlib import Path
 
 from .errors import UserError
@@ -51,14 +50,20 @@ HASH_BYTES = 32
 def read_rig(path: str | Path) -> tuple[str, dict, str]:
     """(model name, {field: float}, rig-model hash) from a rig model file."""
     p = Path(path)
+    from .fileio import parse_toml, read_bytes_file
+
+    from .model import parse_model  # the whole model file is validated, not just the rig keys
+
+    raw = read_bytes_file(p, "rig model", 4 << 20)
     try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise UserError(f"rig model {p}: {exc.strerror}") from None
+        parse_model(raw.decode("utf-8"), str(p))
+    except UnicodeDecodeError:
+        raise UserError(f"rig model {p}: not UTF-8 text (a binary file?)") from None
     try:
-        doc = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise UserError(f"rig model {p}: not valid TOML: {exc}") from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise UserError(f"rig model {p}: not UTF-8 text (a binary file?)") from None
+    doc = parse_toml(text, f"rig model {p}")
     name = doc.get("meta", {}).get("name")
     if not isinstance(name, str) or not name or len(name.encode()) >= NAME_BYTES or "\n" in name:
         raise UserError(f"rig model {p}: [meta] name must be a non-empty string of < {NAME_BYTES} bytes")

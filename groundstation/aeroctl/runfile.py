@@ -68,12 +68,9 @@ def read_run(path: str | Path) -> Run:
     p = Path(path)
     if p.is_dir():
         p = p / "run.bin"
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise UserError(f"run file {p}: no such file") from None
-    except OSError as exc:
-        raise UserError(f"run file {p}: cannot read: {exc.strerror}") from None
+    from .fileio import read_bytes_file
+
+    data = read_bytes_file(p, "run file")
     if len(data) < 12 or data[:8] != MAGIC:
         raise UserError(f"run file {p}: not an aeroctl run file (bad magic)")
     (hlen,) = struct.unpack_from("<I", data, 8)

@@ -26,7 +26,6 @@ import dataclasses
 import hashlib
 import math
 import subprocess
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -113,8 +112,23 @@ class Scenario:
         for u in speeds:
             if not (isinstance(u, (int, float)) and math.isfinite(u) and 0 <= u <= cap):
                 raise UserError(f"scenario {self.name}: airspeed must be in [0, {cap:g}] m/s, got {u!r}")
+        for key in ("speed_mps", "duration_s", "ic_h_m", "ic_alpha_rad", "tick_hz", "servo_hz"):
+            v = getattr(self, key, None)
+            if v is None and key in ("speed_mps", "servo_hz"):
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise UserError(f"scenario {self.name}: {key} must be a finite number, got {v!r}")
+        for key in ("model", "gains"):
+            v = getattr(self, key, None)
+            if v is not None and not isinstance(v, str):
+                raise UserError(f"scenario {self.name}: {key} must be a file name (a string), got {v!r}")
+        if not (1.0 <= self.tick_hz <= 100_000.0):
+            raise UserError(f"scenario {self.name}: tick_hz must be in [1, 100000], got {self.tick_hz}")
         if not (0 < self.duration_s <= 86400):
             raise UserError(f"scenario {self.name}: duration_s must be in (0, 86400], got {self.duration_s}")
+        if self.duration_s * self.tick_hz < 10:
+            raise UserError(f"scenario {self.name}: duration_s {self.duration_s} s is shorter than 10 ticks "
+                            f"({10 / self.tick_hz:g} s at {self.tick_hz:g} Hz)")
         if self.cam not in ("linear", "nonlinear"):
             raise UserError(f"scenario {self.name}: cam must be linear or nonlinear, got {self.cam!r}")
         if self.friction not in ("none", "coulomb"):
@@ -179,12 +193,9 @@ _FIELDS = {f.name for f in dataclasses.fields(Scenario)}
 def load_scenario(path: str | Path) -> Scenario:
     """Read a scenario TOML file; paths inside it are relative to the file or the repository."""
     p = Path(path)
-    try:
-        raw = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise UserError(f"scenario file {p}: no such file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"scenario file {p}: not valid TOML: {exc}") from None
+    from .fileio import load_toml_file
+
+    raw = load_toml_file(p, "scenario file")
     unknown = set(raw) - _FIELDS
     if unknown:
         raise UserError(f"scenario file {p}: unknown key(s) {sorted(unknown)}")

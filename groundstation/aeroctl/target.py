@@ -131,8 +131,19 @@ def write_key_record_file(key_file: str | Path, out: str | Path) -> Path:
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(out.suffix + ".tmp")
-    tmp.write_bytes(rec)
-    tmp.replace(out)
+    # the record holds the raw key: owner-only from its creation, and no temporary left behind
+    try:
+        tmp.unlink(missing_ok=True)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "wb") as f:
+            f.write(rec)
+        tmp.replace(out)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise UserError(f"{out}: cannot write the key record: {exc.strerror}") from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return out
 
 
@@ -293,6 +304,9 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
                 if not 0 <= k < total - 1:
                     raise UserError(f"forged command at {t_s} s is outside the run")
                 forged_seqs.append(op.command(k, _op(name), signer=bad))
+        # the firmware ends only disarmed (OP_TEST_END while armed is refused): DISARM first,
+        # in the same last tick
+        op.command(total - 1, _op("DISARM"))
         end_seq = op.command(total - 1, _op("TEST_END"), entry_index=0)
         op.write(tmp / "inject.bin")
 

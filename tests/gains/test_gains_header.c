@@ -11,7 +11,7 @@
 #include "gains_default.h"
 #include "gains_paper.h"
 
-static float scratch[3][GAINS_MAX_STATES * GAINS_MAX_STATES];
+static double scratch[2][GAINS_MAX_STATES * GAINS_MAX_STATES];
 
 static void test_default_schedule_passes_firmware_validation(void **unused)
 {

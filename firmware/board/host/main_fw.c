@@ -10,6 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/ioctl.h>
+#include <sys/stat.h>
 #include <termios.h>
 #include <unistd.h>
 
@@ -78,6 +79,11 @@ static void read_key(const char *path, uint8_t key[PROTO_KEY_BYTES])
         }
     }
     if (n != 2 * PROTO_KEY_BYTES) host_die("--key-file %s: need %u hex digits, got %zu", path, 2 * PROTO_KEY_BYTES, n);
+    /* a key others can read is a leaked key: refuse it, as the tools do (issue 17 item 10) */
+    struct stat st;
+    if (stat(path, &st) == 0 && (st.st_mode & 077))
+        host_die("--key-file %s is readable or writable by others (mode %04o): run chmod 600 %s", path,
+                 (unsigned)(st.st_mode & 0777), path);
     for (unsigned i = 0; i < PROTO_KEY_BYTES; i++) {
         char b[3] = {hex[2 * i], hex[2 * i + 1], 0};
         key[i] = (uint8_t)strtoul(b, NULL, 16);
@@ -239,6 +245,7 @@ int main(int argc, char **argv)
     memset(key, 0, sizeof key);
     lp.tick_hz = (float)tick_hz;
     lp.status_period_ticks = (uint32_t)lround(0.5 * tick_hz);
+    lp.emulator_ops = true; /* the host build is an emulator: OP_TEST_END ends it (disarmed) */
     memcpy(lp.fw_version, "aeroctl-fw host", 15);
     memcpy(lp.rig_model_hash, rig.model_sha256, sizeof lp.rig_model_hash);
 

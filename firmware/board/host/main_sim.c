@@ -189,6 +189,9 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
         app_cmd_t cmds[APP_MAX_CMDS_PER_TICK];
         const double t_rel = (k - pre_ticks) / o.tick_hz;
         const uint16_t nc = sim_operator_tick(&oper, k, cmds);
+        for (uint16_t i = 0; i < nc; i++) /* the operator arms the set it finds active */
+            if (cmds[i].kind == APP_CMD_ARM || cmds[i].kind == APP_CMD_ARM_ON_RELEASE)
+                memcpy(cmds[i].arg.arm_hash, gains_active(&loop.app->gains)->hash, GAINS_HASH_LEN);
         /* the hand: move the wing to the initial condition, hold it, release at k = pre_ticks */
         if (k <= pre_ticks) (void)plant_hand_preroll(plant, k, pre_ticks, o.tick_hz, o.ic_h, o.ic_alpha);
 

@@ -228,6 +228,8 @@ int main(void)
      * its sensor frame: frames are checked whole there. */
     lp.rx_units = cfg.input_mode == BOARD_INPUT_HIL ? 0u : LINK_RX_UNITS_ARMED;
     lp.status_period_ticks = cfg.input_mode == BOARD_INPUT_HIL ? 0u : cfg.tick_hz / 2u;
+    /* OP_TEST_END only in the emulator (HIL mode is chosen only there), never on a rig */
+    lp.emulator_ops = cfg.input_mode == BOARD_INPUT_HIL;
     memcpy(lp.fw_version, "aeroctl-f4", 10);
     memcpy(lp.rig_model_hash, app_rig_config.model_sha256, sizeof lp.rig_model_hash);
     /* The stored floor becomes the link's last accepted counter before the first frame. */

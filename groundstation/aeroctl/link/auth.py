@@ -71,12 +71,23 @@ def load_key(path: str | os.PathLike | None = None) -> bytes:
                             "(make one with: aeroctl keygen --out FILE)")
     p = Path(path)
     try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise UserError(f"key file {p} not found") from None
+        if not p.is_file():  # a folder, /dev/zero, a fifo: never read it
+            raise UserError(f"key file {p} not found" if not p.exists() else f"key file {p}: not a regular file")
+        if p.stat().st_size > 4096:
+            raise UserError(f"key file {p}: {p.stat().st_size} bytes, not a key file (a key is 64 hex digits)")
+        raw = p.read_bytes()
+        mode = p.stat().st_mode
     except OSError as exc:
         raise UserError(f"key file {p}: {exc.strerror}") from None
-    return parse_key(text, f"key file {p}")
+    try:
+        text = raw.decode("ascii")
+    except UnicodeDecodeError:
+        raise UserError(f"key file {p}: binary data, not hex digits") from None
+    key = parse_key(text, f"key file {p}")
+    if mode & 0o077:
+        raise UserError(f"key file {p} is readable or writable by others (mode {mode & 0o777:04o}): "
+                        f"run chmod 600 {p}")
+    return key
 
 
 def generate_key_file(path: str | os.PathLike) -> bytes:

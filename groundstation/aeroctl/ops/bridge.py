@@ -27,6 +27,16 @@ taken from the queue is written before a heartbeat that is due: a heartbeat neve
 a command whose counter it was computed from (it did: the firmware refused the command as a
 replay and the verb had to retry, about one status request in five in quick succession).
 
+A bridge that cannot be used against the rig (issue 17 item 2): any local process can publish
+on the bus, and three 60 kB messages on a 921,600 Bd line kept the heartbeat off the wire long
+enough to trip an armed rig. So, per up channel: a message whose size is not its type's (the
+LCM types are fixed-size, signed ones plus the auth block) is never framed (``oversize``); a
+token bucket limits each channel's rate (:data:`RATE_LIMITS`, ``rate``); the queue to the line
+is bounded in frames and in bytes (:data:`QUEUE_BYTES`, ``queue_full``), so everything queued
+leaves within a fraction of the heartbeat timeout at the board's baud; and the writer sends a
+due heartbeat before it takes the next queued frame. Every drop is counted per channel and
+reason (``drops``) and named in the summary and a log line (at most one per 5 s).
+
 A wrong key is reported loudly, once each, and counted: signed frames from the tools that the
 bridge's key does not verify (``unverified``: forwarded, the firmware judges them), and the
 firmware's own auth-failure counter rising while the bridge sends heartbeats
@@ -46,12 +56,24 @@ import time
 
 from ..link import (ErrorKind, FrameDecoder, Signer, body_counter, frame_from_body,
                     load_channels, new_message, signed_body)
+from ..link.auth import AUTH_BYTES
 from .bus import LcmPump, lcm_url, open_lcm
 from .client import DEFAULT_BAUD
 
 HEARTBEAT_PERIOD_S = 0.2
 HEARTBEAT_LAG_US = 2_000_000
 QUEUE_FRAMES = 64
+QUEUE_BYTES = 16384      # ~0.18 s of the line at 921,600 Bd: a heartbeat behind it stays in time
+# per up channel: (frames per second, burst); the default for an unlisted up channel is DEFAULT_RATE
+RATE_LIMITS = {
+    # a tool's back-to-back requests (each answered within a few ticks: 60 status requests in
+    # a row, no retries) must pass; 200 signed commands/s are ~a quarter of the line at 921,600 Bd
+    "AEROCTL_COMMAND": (200.0, 50),
+    "AEROCTL_GAIN_ENTRY": (25.0, 16),       # a whole 8-entry upload and its retries at once
+    "AEROCTL_GS_HEARTBEAT": (20.0, 10),     # another ground station's heartbeat
+    "AEROCTL_HIL_SENSOR": (2000.0, 200),    # one per control tick in HIL mode
+}
+DEFAULT_RATE = (20.0, 10)
 STALE_DRAIN_S = 0.2      # after opening the device, what arrives this long is a past moment
 MAX_AGE_S = 5.0          # a verified signed frame signed longer ago than this is not forwarded
 MAX_AHEAD_US = 60_000_000  # nor one signed more than 60 s in the future (it would lock the
@@ -87,7 +109,12 @@ class Bridge:
         self._ser_lock = threading.Lock()
         self._counter_lock = threading.Lock()
         self._last_counter = 0
+        self.drops: dict[str, int] = {}   # "CHANNEL reason" -> frames not forwarded
+        self._bucket: dict[str, list[float]] = {}
+        self._queued_bytes = 0
+        self._drop_note_at = 0.0
         self.stats = {"published": 0, "forwarded": 0, "heartbeats": 0, "dropped_queue_full": 0,
+                      "dropped_oversize": 0, "dropped_rate": 0,
                       "dropped_disconnected": 0, "dropped_stale": 0, "dropped_future": 0, "write_errors": 0,
                       "connects": 0, "disconnects": 0, "unverified": 0, "firmware_auth_failures": 0,
                       "discarded_stale_bytes": 0}
@@ -104,6 +131,13 @@ class Bridge:
     # -- LCM -> link ------------------------------------------------------------------------
     def _on_up(self, channel: str, data: bytes) -> None:
         ch = self.table.by_name[channel]
+        want = ch.lcm_size + (AUTH_BYTES if ch.signed else 0)
+        if len(data) != want:  # the types are fixed-size: anything else is not a request
+            self._drop(channel, "oversize" if len(data) > want else "undersize", "dropped_oversize")
+            return
+        if not self._take_token(channel):
+            self._drop(channel, "rate", "dropped_rate")
+            return
         c = body_counter(ch, data, self.key) if ch.signed and self.key is not None else None
         if c is not None and not self._fresh(channel, c):
             return
@@ -112,7 +146,30 @@ class Bridge:
             self._say_once("unverified", f"forwarding {channel} frames whose signature this bridge's key "
                            "does not verify (signed with another key than --key-file/$AEROCTL_KEY_FILE?): "
                            "the firmware refuses them if the bridge has the rig's key; counted in unverified")
-        self._enqueue((frame_from_body(ch, data), c))
+        self._enqueue((frame_from_body(ch, data), c), channel)
+
+    def _take_token(self, channel: str) -> bool:
+        rate, burst = RATE_LIMITS.get(channel, DEFAULT_RATE)
+        now = time.monotonic()
+        b = self._bucket.setdefault(channel, [float(burst), now])
+        b[0] = min(float(burst), b[0] + (now - b[1]) * rate)
+        b[1] = now
+        if b[0] < 1.0:
+            return False
+        b[0] -= 1.0
+        return True
+
+    def _drop(self, channel: str, reason: str, stat: str | None = None) -> None:
+        key = f"{channel} {reason}"
+        self.drops[key] = self.drops.get(key, 0) + 1
+        if stat:
+            self.stats[stat] += 1
+        if time.monotonic() >= self._drop_note_at:  # one line per 5 s at most
+            self._drop_note_at = time.monotonic() + 5.0
+            self.log(f"not forwarding {channel}: {reason} (counted; drops so far: {self.drops_text()})")
+
+    def drops_text(self) -> str:
+        return ", ".join(f"{k} {v}" for k, v in sorted(self.drops.items())) or "none"
 
     def _fresh(self, channel: str, counter: int) -> bool:
         """A verified signed frame's counter is its signing time [us]: one signed long ago is a
@@ -127,6 +184,8 @@ class Bridge:
         else:
             return True
         self.stats[kind] += 1
+        key = f"{channel} {kind.removeprefix('dropped_')}"
+        self.drops[key] = self.drops.get(key, 0) + 1
         if time.monotonic() >= self._stale_note_at:  # one line per 5 s at most
             self._stale_note_at = time.monotonic() + 5.0
             self.log(f"not forwarding {channel}: {what}; counted in {kind}")
@@ -157,14 +216,21 @@ class Bridge:
                        "$AEROCTL_KEY_FILE (an armed firmware trips on heartbeat); counted in "
                        "firmware auth failures")
 
-    def _enqueue(self, frame: tuple[bytes, int | None]) -> None:
+    def _enqueue(self, frame: tuple[bytes, int | None], channel: str = "?") -> None:
         if self._ser is None:
             self.stats["dropped_disconnected"] += 1
+            key = f"{channel} disconnected"
+            self.drops[key] = self.drops.get(key, 0) + 1
+            return
+        if self._queued_bytes + len(frame[0]) > QUEUE_BYTES:
+            self._drop(channel, "queue_full", "dropped_queue_full")
             return
         try:
             self.q.put_nowait((self._gen, frame))
+            with self._counter_lock:
+                self._queued_bytes += len(frame[0])
         except queue.Full:
-            self.stats["dropped_queue_full"] += 1
+            self._drop(channel, "queue_full", "dropped_queue_full")
 
     def heartbeat_frame(self, seq: int) -> bytes:
         ch = self.table.get("AEROCTL_GS_HEARTBEAT")
@@ -180,9 +246,19 @@ class Bridge:
 
         hb_next, hb_seq = time.monotonic(), 0
         while not self.stop.is_set():
+            # a due heartbeat goes first, ahead of any queued frame (its counter lags the tools'
+            # clock by HEARTBEAT_LAG_US, more than anything queued can be old: QUEUE_BYTES)
+            now = time.monotonic()
+            if self.signer is not None and now >= hb_next and self._ser is not None:
+                hb_next = now + HEARTBEAT_PERIOD_S
+                self._write(self.heartbeat_frame(hb_seq), serial)
+                hb_seq += 1
+                self.stats["heartbeats"] += 1
             frame = None
             try:
                 gen, frame = self.q.get(timeout=0.02)
+                with self._counter_lock:
+                    self._queued_bytes -= len(frame[0])
                 if gen != self._gen:  # queued before the device went (a race with the drain)
                     frame = None
                     self.stats["dropped_disconnected"] += 1
@@ -195,12 +271,6 @@ class Bridge:
                 if counter is not None:
                     with self._counter_lock:
                         self._last_counter = max(self._last_counter, counter)
-            now = time.monotonic()
-            if self.signer is not None and now >= hb_next and self._ser is not None:
-                hb_next = now + HEARTBEAT_PERIOD_S
-                self._write(self.heartbeat_frame(hb_seq), serial)
-                hb_seq += 1
-                self.stats["heartbeats"] += 1
 
     def _write(self, frame: bytes, serial) -> bool:
         ser = self._ser
@@ -294,9 +364,11 @@ class Bridge:
                     pass
                 while True:  # stale requests are not sent to a new firmware
                     try:
-                        self.q.get_nowait()  # (the writer may take the last one first)
+                        _, fr = self.q.get_nowait()  # (the writer may take the last one first)
                     except queue.Empty:
                         break
+                    with self._counter_lock:
+                        self._queued_bytes -= len(fr[0])
                     self.stats["dropped_disconnected"] += 1
 
     # -- run ----------------------------------------------------------------------------------
@@ -309,9 +381,11 @@ class Bridge:
         return (f"published {s['published']}, forwarded {s['forwarded']}, heartbeats "
                 f"{s['heartbeats']}, dropped (stale {s['dropped_stale']}, future {s['dropped_future']}, "
                 f"queue full {s['dropped_queue_full']}, disconnected "
-                f"{s['dropped_disconnected']}, write errors {s['write_errors']}), reconnects "
-                f"{max(0, s['connects'] - 1)}; unverified {s['unverified']}, firmware auth failures "
-                f"{s['firmware_auth_failures']}, discarded stale bytes {s['discarded_stale_bytes']}; link errors: {err}")
+                f"{s['dropped_disconnected']}, oversize {s['dropped_oversize']}, rate {s['dropped_rate']}, "
+                f"write errors {s['write_errors']}), reconnects "
+                f"{max(0, s['connects'] - 1)}; drops by channel: {self.drops_text()}; unverified {s['unverified']}, "
+                f"firmware auth failures {s['firmware_auth_failures']}, discarded stale bytes "
+                f"{s['discarded_stale_bytes']}; link errors: {err}")
 
     def run(self, duration_s: float | None = None, stats_period_s: float = 10.0) -> None:
         threads = [threading.Thread(target=f, name=f"bridge-{f.__name__}", daemon=True)

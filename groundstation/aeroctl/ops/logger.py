@@ -16,6 +16,15 @@ is not scheduled for a moment finds its messages still there; on stop it handles
 already queued (at most ``DRAIN_S``). About 12 us of CPU per message: ~80,000 msg/s on a free
 core (``make bench``).
 
+Storage fails loud (issue 17 item 9): the event log is written by :class:`EventLogWriter` (the
+LCM log format, Python file I/O flushed with every batch, so a write error is seen within a
+batch, not at close); the logger refuses to start with less than twice ``reserve_mb`` free on
+the run folder's file system, looks at the free space every quarter reserve written, and stops,
+after closing both files, when it falls below ``reserve_mb`` or a write fails: one line
+(``StorageError``, exit code 6) naming the file system or the file and the error, and
+everything recorded until then readable (the rrd is closed while there is still room for it;
+the event log is cut back to its last whole event).
+
 Memory: rerun keeps a few hundred bytes per chunk written (one chunk per entity per batch)
 until the recording is closed, so the logger's memory grows with the number of batches, not
 with the rows: 2 s batches keep it to a few MB per hour of logging (measured by ``make soak``,
@@ -25,6 +34,9 @@ RELIABILITY.md); 0.25 s batches grew it by ~60 MB per hour.
 from __future__ import annotations
 
 import json
+import struct
+import shutil
+import os
 import signal
 import sys
 import time
@@ -33,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import UserError
+from ..errors import StorageError, UserError
 from ..link import load_channels, unpack_name
 from .bus import LcmPump, lcm_url, open_lcm, with_recv_buffer
 
@@ -52,6 +64,51 @@ TLM_FIELDS = ("tick", "time_us", "y_plunge_m", "y_pitch_rad", "flap_cmd_rad", "f
               "servo_pulse_us", "safety_state", "error_bits", "trip_reason", "frames_dropped_count",
               "crc_error_count", "tick_overrun_count", "auth_failure_count")
 N_XHAT = 16
+RESERVE_MB = 32          # stop below this much free space; refuse to start below twice it
+LCM_SYNC = 0xEDA1DA01
+
+
+class EventLogWriter:
+    """The LCM event log format (what ``lcm.EventLog`` and ``lcm-logplayer`` read), written with
+    Python file I/O, so every error surfaces as an ``OSError`` (lcm.EventLog's buffered writes
+    hid a full disk until close).
+
+    Each event: sync word, event number, timestamp (us), channel length, data length (big
+    endian), channel, data. ``flush`` (every batch) records the size of the whole events on
+    the file; after a failed write the file is cut back to it, so a reader never meets a torn
+    event.
+    """
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.f = open(path, "wb", buffering=1 << 16)
+        self.n = 0
+        self.good = 0       # bytes of whole events known to be on the file
+
+    def write_event(self, utime: int, channel: str, data: bytes) -> None:
+        ch = channel.encode()
+        self.f.write(struct.pack(">IqqII", LCM_SYNC, self.n, utime, len(ch), len(data)) + ch + data)
+        self.n += 1
+
+    def flush(self) -> None:
+        self.f.flush()
+        self.good = self.f.tell()
+
+    def close(self, failed: bool = False) -> None:
+        try:
+            if not failed:
+                self.flush()
+        except OSError:
+            failed = True
+        try:
+            self.f.close()
+        except OSError:
+            failed = True
+        if failed:
+            try:
+                os.truncate(self.path, self.good)
+            except OSError:
+                pass
 
 # LCM primitive -> numpy type of its encoding (LCM is big-endian, packed).
 _LCM_NUMPY = {"int8_t": "i1", "int16_t": ">i2", "int32_t": ">i4", "int64_t": ">i8",
@@ -339,9 +396,7 @@ class TickTracker:
 
 class TelemetryLogger:
     def __init__(self, out_dir: str | Path, url: str | None = None, progress: bool = True,
-                 force: bool = False):
-        import lcm
-
+                 force: bool = False, reserve_mb: float = RESERVE_MB):
         self.out = Path(out_dir)
         try:
             self.out.mkdir(parents=True, exist_ok=True)
@@ -350,12 +405,22 @@ class TelemetryLogger:
         for name in ("lcm.log", "telemetry.rrd", "summary.json"):
             if (self.out / name).exists() and not force:
                 raise UserError(f"{self.out / name} exists; pass --force to overwrite")
+        self.reserve = int(reserve_mb * (1 << 20))
+        free = self.free_bytes()
+        if free < 2 * self.reserve:
+            raise StorageError(f"--out {self.out}: only {free / (1 << 20):.1f} MiB free, need at least "
+                               f"{2 * self.reserve / (1 << 20):.0f} MiB (twice --reserve-mb) to start recording")
+        self.storage_error: str | None = None
+        self._since_check = 0
         self.url = lcm_url(url)
         self.table = load_channels()
         self.tlm = BatchDecoder(self.table.get("AEROCTL_TELEMETRY").msg_class)
         self.status_cls = self.table.get("AEROCTL_STATUS").msg_class
         self.lc = open_lcm(with_recv_buffer(self.url, RECV_BUFFER_BYTES))
-        self.events = lcm.EventLog(str(self.out / "lcm.log"), "w", overwrite=True)
+        try:
+            self.events = EventLogWriter(self.out / "lcm.log")
+        except OSError as exc:
+            raise StorageError(f"{self.out / 'lcm.log'}: cannot create: {exc.strerror}") from None
         from ..rrd import RrdWriter
 
         self.rrd = RrdWriter(self.out / "telemetry.rrd", recording_name=self.out.name)
@@ -372,10 +437,40 @@ class TelemetryLogger:
         sub = self.lc.subscribe("AEROCTL_.*", self._on)
         sub.set_queue_capacity(QUEUE_CAPACITY)
 
+    def free_bytes(self) -> int:
+        try:
+            return shutil.disk_usage(self.out).free
+        except OSError:
+            return 0
+
+    def _storage_failed(self, what: str) -> None:
+        if self.storage_error is None:
+            self.storage_error = what
+        self._stop = True
+
+    def _check_space(self) -> None:
+        free = self.free_bytes()
+        if free < self.reserve:
+            self._storage_failed(f"{self.out}: only {free / (1 << 20):.1f} MiB free (reserve "
+                                 f"{self.reserve / (1 << 20):.0f} MiB)")
+
     def _on(self, channel: str, data: bytes) -> None:
         # Per message only what must be: the event log, a count and the size/fingerprint check;
         # telemetry is decoded a batch at a time in _flush (issue 18: 50k msg/s).
-        self.events.write_event(time.time_ns() // 1000, channel, data)
+        if self.storage_error is not None:
+            return
+        try:
+            self.events.write_event(time.time_ns() // 1000, channel, data)
+        except OSError as exc:
+            self._storage_failed(f"{self.events.path}: write failed: {exc.strerror or exc}")
+            return
+        # a flood can fill the disk between two batches: look every quarter reserve written
+        self._since_check += len(data) + len(channel) + 24
+        if self._since_check > self.reserve // 4:
+            self._since_check = 0
+            self._check_space()
+            if self.storage_error is not None:
+                return
         self.counts[channel] += 1
         if channel == "AEROCTL_TELEMETRY":
             if self.tlm.accept(data):
@@ -389,6 +484,13 @@ class TelemetryLogger:
                 self.decode_errors += 1
 
     def _flush(self) -> None:
+        if self.storage_error is None:
+            try:
+                self.events.flush()
+            except OSError as exc:
+                self._storage_failed(f"{self.events.path}: write failed: {exc.strerror or exc}")
+        if self.storage_error is None:
+            self._check_space()
         if not self.raw:
             return
         rec = self.tlm.decode(self.raw)
@@ -407,8 +509,12 @@ class TelemetryLogger:
                 self.dropped_total += self.dropped_last - self.dropped_first
                 self.dropped_first = 0
             start = r
+        # the batch goes to the rrd even when stopping for the reserve: that room is for it
         hz = self.last_status.tick_rate_hz if self.last_status is not None else None
-        self.rrd.write_columns(telemetry_columns(rec, hz if hz and hz > 0 else None))
+        try:
+            self.rrd.write_columns(telemetry_columns(rec, hz if hz and hz > 0 else None))
+        except Exception as exc:  # rerun's errors are not OSError  # noqa: BLE001
+            self._storage_failed(f"{self.rrd.path}: write failed: {exc}")
 
     def request_stop(self, *_):
         self._stop = True
@@ -447,16 +553,29 @@ class TelemetryLogger:
                     sys.stderr.flush()
                 if duration_s is not None and now - start >= duration_s:
                     break
-            self._drain()
+            if self.storage_error is None:
+                self._drain()
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
             self._flush()
-            self.rrd.close()
-            self.events.close()
+            try:
+                self.rrd.close()
+            except Exception as exc:  # noqa: BLE001
+                self._storage_failed(f"{self.rrd.path}: close failed: {exc}")
+            self.events.close(failed=self.storage_error is not None)
             if self.progress and tty:
                 sys.stderr.write("\n")
-        return self.write_summary(time.monotonic() - start)
+        try:
+            summary = self.write_summary(time.monotonic() - start)
+        except OSError as exc:
+            self._storage_failed(f"{self.out / 'summary.json'}: write failed: {exc.strerror}")
+            summary = None
+        if self.storage_error is not None:
+            last = "-" if self.ticks.last is None else self.ticks.last
+            raise StorageError(f"stopped recording: {self.storage_error}; {self.ticks.frames} telemetry "
+                               f"frames up to tick {last} are in {self.out} (lcm.log and telemetry.rrd readable)")
+        return summary
 
     def write_summary(self, duration_s: float) -> dict:
         gaps = self.ticks.summary()
@@ -471,6 +590,7 @@ class TelemetryLogger:
             "firmware_rx_frames_dropped": dropped,
             "firmware_auth_failures": (self.auth_last - self.auth_first) if self.auth_first is not None else 0,
             "decode_errors": self.decode_errors,
+            "storage_error": self.storage_error,
             "files": {"lcm_log": "lcm.log", "rrd": "telemetry.rrd"},
         }
         if self.last_status is not None:

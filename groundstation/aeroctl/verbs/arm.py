@@ -112,7 +112,7 @@ def run(args) -> int:
     if args.gains:
         from ..gainset import load_gainset
 
-        gs = load_gainset(args.gains)
+        gs = load_gainset(args.gains, verify=False)  # its hashes only: upload verified it
         h, rig = gs.set_hash(), bytes.fromhex(gs.meta["model_sha256"])
     else:
         try:

@@ -10,6 +10,7 @@ line from the flashing tool).
 from __future__ import annotations
 
 import subprocess
+import tempfile
 from pathlib import Path
 
 from ..cliutil import add_verb
@@ -45,22 +46,23 @@ def _flash(*args: str) -> None:
 
 
 def run(args) -> int:
-    from ..target import ELFS, ensure_built, key_record_address, write_key_record_file
+    from ..target import ensure_built, key_record_address, write_key_record_file
 
     if args.no_firmware and not args.key_file:
         raise UserError("--no-firmware needs --key-file (nothing to write)")
-    rec = None
-    if args.key_file:  # check the key before touching the board
-        rec = write_key_record_file(args.key_file, ELFS["float"].parent / "key_record.bin")
-    if args.elf:
-        elf = Path(args.elf)
-        if not elf.is_file():
-            raise UserError(f"--elf {elf}: no such file")
-    else:
-        elf, _ = ensure_built("fixed" if args.fixed else "float")
-    addr = key_record_address(elf) if rec is not None else None  # the image's own key record
-    if not args.no_firmware:
-        _flash(str(elf))
-    if rec is not None:
-        _flash("--at", f"{addr:#010X}".replace("0X", "0x"), str(rec))
+    with tempfile.TemporaryDirectory(prefix="aeroctl-key-") as tmp:  # 0700, removed on any exit
+        rec = None
+        if args.key_file:  # check the key before touching the board
+            rec = write_key_record_file(args.key_file, Path(tmp) / "key_record.bin")
+        if args.elf:
+            elf = Path(args.elf)
+            if not elf.is_file():
+                raise UserError(f"--elf {elf}: no such file")
+        else:
+            elf, _ = ensure_built("fixed" if args.fixed else "float")
+        addr = key_record_address(elf) if rec is not None else None  # the image's own key record
+        if not args.no_firmware:
+            _flash(str(elf))
+        if rec is not None:
+            _flash("--at", f"{addr:#010X}".replace("0X", "0x"), str(rec))
     return 0

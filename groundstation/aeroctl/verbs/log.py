@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from ..ops.bus import add_lcm_arg
+from ..cliutil import number_type
 from .bridge import positive_seconds
 
 
@@ -14,12 +15,17 @@ def register(sub) -> None:
                        "(lcm-logplayer replays it), a rerun recording of the telemetry in "
                        "batched columns, and at the end a summary (duration, messages, tick "
                        "gaps, firmware restarts, dropped frames). Stops on Ctrl-C, SIGTERM or "
-                       "--duration without losing what was received.")
+                       "--duration without losing what was received. A write error or a disk "
+                       "running full stops it with one line and exit code 6, the files written so "
+                       "far readable.")
     p.add_argument("--out", metavar="RUN", required=True, help="run folder to write")
     p.add_argument("--duration", type=positive_seconds, default=None, metavar="S",
                    help="stop after S seconds (default: until Ctrl-C or SIGTERM)")
     p.add_argument("--force", action="store_true", help="overwrite an existing recording in RUN")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--reserve-mb", type=number_type(float, 0.0, 1e6, lo_open=True, unit="MiB"), default=None, metavar="MB",
+                   help="stop (exit 6, files readable) when less than MB MiB are free on RUN's file system; "
+                        "refuse to start below twice that (default 32)")
     add_lcm_arg(p)
     p.set_defaults(func=run)
 
@@ -27,7 +33,10 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..ops.logger import TelemetryLogger
 
-    lg = TelemetryLogger(args.out, args.lcm_url, progress=not args.quiet, force=args.force)
+    from ..ops.logger import RESERVE_MB
+
+    lg = TelemetryLogger(args.out, args.lcm_url, progress=not args.quiet, force=args.force,
+                         reserve_mb=RESERVE_MB if args.reserve_mb is None else args.reserve_mb)
     s = lg.run(args.duration)
     t = s["telemetry"]
     print(f"log {args.out}: {s['duration_s']:.1f} s, {sum(s['messages'].values())} messages, "

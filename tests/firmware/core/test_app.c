@@ -42,6 +42,7 @@ static void step_cmds(const app_cmd_t *c, uint16_t n, uint16_t h, uint16_t a)
 static app_ack_t cmd(app_cmd_kind_t k)
 {
     app_cmd_t c = {.kind = k, .seq = 42};
+    if (k == APP_CMD_ARM || k == APP_CMD_ARM_ON_RELEASE) memcpy(c.arg.arm_hash, gains_active(&A.gains)->hash, GAINS_HASH_LEN);
     step_cmds(&c, 1, last_h, last_a);
     assert_int_equal(O.n_acks, 1);
     assert_int_equal(O.acks[0].seq, 42);
@@ -304,6 +305,63 @@ static void ready_to_fly(void)
     assert_true(airspeed(12.0f).ok);
 }
 
+/* Armed on a 1-entry set at 12 m/s with heartbeats: the state for the estimate tests. */
+static void arm_fixture(void)
+{
+    tu_set(&S, 1);
+    boot(&S);
+    idle(200);
+    airspeed(12.0f);
+    assert_true(cmd(APP_CMD_ARM).ok);
+    app_cmd_t hb = {.kind = APP_CMD_HEARTBEAT};
+    for (int k = 0; k < 20; k++) step_cmds(&hb, 1, (uint16_t)(k & 1), 0);
+    assert_int_equal(O.tlm.mode, SAFETY_ARMED);
+}
+
+/* Issue 17 item 6: a NaN estimate became a neutral flap while the rig stayed armed. In the
+ * fixed build the same test saturates the Q-format estimate (the +32 deg case). */
+static void test_nan_or_saturated_estimate_trips_estimate_invalid(void **st)
+{
+    (void)st;
+    arm_fixture();
+    A.obs.xhat[0] = NAN;
+    A.obs.xhat_q[0] = INT32_MAX;
+    app_cmd_t hb = {.kind = APP_CMD_HEARTBEAT};
+    step_cmds(&hb, 1, 0, 0);
+    assert_int_equal(O.tlm.mode, SAFETY_FAULT);
+    assert_int_equal(O.tlm.trip, SAFETY_TRIP_ESTIMATE_INVALID);
+    assert_string_equal(safety_trip_names[O.tlm.trip], "estimate_invalid");
+    for (int k = 0; k < 2000 && O.beta_rad != 0.0f; k++) step_cmds(&hb, 1, 0, 0);
+    assert_float_equal(O.pulse_us, 1500.0f, 1e-4f);
+    /* disarmed, a broken estimate is restarted, so the rig can be armed again */
+    assert_true(cmd(APP_CMD_DISARM).ok);
+    idle(5);
+    assert_true(obs_estimate_valid(&A.obs, &gains_active(&A.gains)->entry[0]));
+}
+
+/* Issue 17 item 6: an observer whose innovation grows without bound flew open loop (float) or
+ * drove the flap to the stop (fixed); an innovation of twice the travel trips it. */
+static void test_innovation_beyond_twice_the_travel_trips_observer_diverged(void **st)
+{
+    (void)st;
+    arm_fixture();
+    app_cmd_t hb = {.kind = APP_CMD_HEARTBEAT};
+    /* an estimate 0.1 m above a wing at 0 (plunge travel 0.04 m): the innovation is -0.1 m */
+    gains_entry_t *e = &A.gains.set[A.gains.active].entry[0];
+    A.obs.xhat[0] = 0.1f;
+    A.obs.xhat_q[0] = (int32_t)ldexpf(0.1f, e->q.x);
+    A.obs.innov[0] = -0.1f;
+    step_cmds(&hb, 1, 0, 0);
+    assert_int_equal(O.tlm.mode, SAFETY_FAULT);
+    assert_int_equal(O.tlm.trip, SAFETY_TRIP_OBSERVER_DIVERGED);
+    assert_string_equal(safety_trip_names[O.tlm.trip], "observer_diverged");
+    /* within the bound: no trip (a release from 10 mm has a 10 mm innovation) */
+    arm_fixture();
+    A.obs.innov[0] = 0.05f;
+    step_cmds(&hb, 1, 0, 0);
+    assert_int_equal(O.tlm.mode, SAFETY_ARMED);
+}
+
 static void test_arm_on_release_arms_on_the_first_tick_the_wing_moves_after_a_hold(void **st)
 {
     (void)st;
@@ -441,6 +499,42 @@ static void test_a_hand_pushing_and_holding_an_armed_wing_never_trips_a_dead_enc
     assert_int_equal(O.tlm.trip, SAFETY_TRIP_SENSOR_INCONSISTENT);
 }
 
+/* Issue 17 item 4 for the arm at a release: it flies only the set the ARM_ON_RELEASE named. A
+ * request naming another set is refused with hash_mismatch; a COMMIT while waiting swaps the set,
+ * and the release then does not arm (cancelled_gains_changed). */
+static void test_arm_on_release_flies_only_the_set_it_named(void **st)
+{
+    (void)st;
+    ready_to_fly();
+    app_cmd_t c = {.kind = APP_CMD_ARM_ON_RELEASE, .seq = 5};
+    memset(c.arg.arm_hash, 0x5A, GAINS_HASH_LEN);
+    step_cmds(&c, 1, 0, 0);
+    assert_false(O.acks[0].ok);
+    assert_int_equal(O.acks[0].reason, APP_NACK_HASH_MISMATCH);
+    assert_int_equal(O.tlm.release, APP_RELEASE_NONE);
+    assert_true(cmd(APP_CMD_ARM_ON_RELEASE).ok);
+    hold_at((int)P.hold_ticks + 10, 0, 0);
+    assert_int_equal(O.tlm.release, APP_RELEASE_HELD);
+    /* while held (disarmed), another set B is uploaded and committed */
+    gains_set_t B = S;
+    B.hash[0] ^= 0xFFu;
+    app_cmd_t up = {.kind = APP_CMD_UPLOAD_ENTRY, .seq = 6};
+    up.arg.upload = (app_upload_t){0, 1, {0}, {0}, &B.entry[0]};
+    memcpy(up.arg.upload.set_name, B.name, GAINS_NAME_LEN);
+    memcpy(up.arg.upload.set_hash, B.hash, GAINS_HASH_LEN);
+    step_cmds(&up, 1, 0, 0);
+    assert_true(O.acks[0].ok);
+    assert_true(cmd(APP_CMD_COMMIT_GAINS).ok);
+    assert_memory_equal(gains_active(&A.gains)->hash, B.hash, GAINS_HASH_LEN);
+    hold_at(10, 0, 0);
+    assert_int_equal(O.tlm.release, APP_RELEASE_HELD);
+    app_cmd_t hb = hb_cmd();
+    step_cmds(&hb, 1, (uint16_t)(P.hold_band_counts + 2), 0); /* the release */
+    assert_int_equal(O.tlm.mode, SAFETY_DISARMED);
+    assert_int_equal(O.tlm.release, APP_RELEASE_CANCEL_GAINS);
+    assert_string_equal(app_release_names[O.tlm.release], "cancelled_gains_changed");
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -453,12 +547,15 @@ int main(void)
         cmocka_unit_test(test_telemetry_decimation_and_content),
         cmocka_unit_test(test_excitation_needs_armed_and_is_added_to_the_command),
         cmocka_unit_test(test_glitch_while_disarmed_latches_fault_and_blocks_arming),
+        cmocka_unit_test(test_nan_or_saturated_estimate_trips_estimate_invalid),
+        cmocka_unit_test(test_innovation_beyond_twice_the_travel_trips_observer_diverged),
         cmocka_unit_test(test_arm_on_release_arms_on_the_first_tick_the_wing_moves_after_a_hold),
         cmocka_unit_test(test_arm_on_release_a_hand_easing_the_wing_slowly_only_restarts_the_hold),
         cmocka_unit_test(test_arm_on_release_a_hold_past_the_timeout_cancels_it),
         cmocka_unit_test(test_arm_on_release_is_cancelled_by_silence_disarm_and_refused_guards),
         cmocka_unit_test(test_reset_clears_a_fault_only_once_its_condition_is_gone_and_names_it),
         cmocka_unit_test(test_a_hand_pushing_and_holding_an_armed_wing_never_trips_a_dead_encoder_does),
+        cmocka_unit_test(test_arm_on_release_flies_only_the_set_it_named),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

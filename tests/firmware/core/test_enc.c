@@ -104,6 +104,27 @@ static void test_lasting_offset_keeps_glitching(void **st)
     assert_false(enc_healthy(&s, &P));
 }
 
+/* Issue 17 item 8: the int32 count accumulator saturated instead of overflowing (UB) after 2^31
+ * counts of an encoder that keeps turning one way. */
+static void test_count_accumulator_saturates_instead_of_overflowing(void **st)
+{
+    (void)st;
+    enc_state_t s;
+    enc_in_t first = {{0, 0}};
+    enc_init(&s, &first);
+    s.counts[ENC_PLUNGE] = INT32_MAX - 500;
+    s.counts[ENC_PITCH] = INT32_MIN + 50;
+    uint16_t raw_h = 0, raw_a = 0;
+    for (int k = 0; k < 4; k++) {
+        raw_h = (uint16_t)(raw_h + 900u); /* below the 1000-count glitch threshold */
+        raw_a = (uint16_t)(raw_a - 90u);
+        enc_out_t o = step(&s, raw_h, raw_a);
+        assert_false(o.glitch);
+    }
+    assert_int_equal(s.counts[ENC_PLUNGE], INT32_MAX);
+    assert_int_equal(s.counts[ENC_PITCH], INT32_MIN);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -114,6 +135,7 @@ int main(void)
         cmocka_unit_test(test_pitch_jump_above_threshold_glitches_and_below_does_not),
         cmocka_unit_test(test_health_needs_glitch_free_ticks),
         cmocka_unit_test(test_lasting_offset_keeps_glitching),
+        cmocka_unit_test(test_count_accumulator_saturates_instead_of_overflowing),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -87,6 +87,57 @@ static void test_unstable_observer_loop_is_rejected(void **st)
     assert_int_equal(gains_set_validate(&S, &P, G.scratch), GAINS_ERR_UNSTABLE);
 }
 
+/* Issue 17 item 8: a NaN reached the float-to-int quantisation before any finiteness check
+ * (undefined behaviour; -fsanitize=float-cast-overflow aborts on it). */
+static void test_nan_or_inf_in_an_entry_is_refused_before_quantisation(void **st)
+{
+    (void)st;
+    const float bad[] = {NAN, INFINITY, -INFINITY};
+    for (size_t i = 0; i < 3; i++) {
+        tu_set(&S, 1);
+        S.entry[0].Phi[1] = bad[i];
+        assert_int_equal(gains_entry_finalize(&S.entry[0]), GAINS_ERR_NONFINITE);
+        tu_set(&S, 1);
+        S.entry[0].K[15] = bad[i]; /* padding too */
+        assert_int_equal(gains_entry_finalize(&S.entry[0]), GAINS_ERR_NONFINITE);
+        tu_set(&S, 1);
+        S.entry[0].airspeed_hi_m_s = bad[i];
+        assert_int_equal(gains_entry_finalize(&S.entry[0]), GAINS_ERR_NONFINITE);
+    }
+}
+
+/* Issue 17 item 6: Phi - L C formed in float cancelled to 0 where the exact value is 25 (the
+ * L C product rounds by 25 at 2^30), so the float Schur test passed an observer with spectral
+ * radius 25. The robust test forms it from exact products and refuses terms beyond 2^20, where
+ * float rounding could hide a unit. */
+static void test_observer_unstable_only_after_exact_arithmetic_is_rejected(void **st)
+{
+    (void)st;
+    tu_set(&S, 1);
+    gains_entry_t *e = &S.entry[0];
+    memset(e->Phi, 0, sizeof e->Phi);
+    memset(e->L, 0, sizeof e->L);
+    memset(e->C, 0, sizeof e->C);
+    e->Phi[0] = 1073741824.0f;  /* 2^30 */
+    e->Phi[17] = 0.25f;
+    e->L[0] = 32773.0f;         /* L C = 2^30 - 25, which rounds to 2^30 in float */
+    e->C[0] = 32763.0f;
+    e->C[17] = 1.0f;
+    e->Gamma[0] = 32768.0f;     /* Gamma K = 2^30 exactly: the regulator loop is 0.25 I */
+    e->Gamma[1] = 0.0f;
+    e->K[0] = 32768.0f;
+    e->K[1] = 0.0f;
+    e->q = (gains_qfmt_t){.phi = 0, .gamma = 15, .l = 15, .c = 15, .k = 15, .x = 4, .y = 10, .u = 10};
+    assert_int_equal(gains_entry_finalize(e), GAINS_OK);
+    assert_int_equal(gains_entry_validate(e, &P), GAINS_OK); /* per-entry checks pass */
+    float lc = e->L[0] * e->C[0];
+    assert_true(e->Phi[0] - lc == 0.0f); /* what float arithmetic sees */
+    assert_int_equal(gains_set_validate(&S, &P, G.scratch), GAINS_ERR_UNSTABLE);
+    /* the designed sets of the fixture still pass the certified test */
+    tu_set(&S, 3);
+    assert_int_equal(gains_set_validate(&S, &P, G.scratch), GAINS_OK);
+}
+
 static void test_find_uses_half_open_intervals(void **st)
 {
     (void)st;
@@ -253,6 +304,8 @@ int main(void)
         cmocka_unit_test(test_entry_faults_are_each_detected),
         cmocka_unit_test(test_schedule_must_be_ordered_and_non_overlapping),
         cmocka_unit_test(test_unstable_observer_loop_is_rejected),
+        cmocka_unit_test(test_nan_or_inf_in_an_entry_is_refused_before_quantisation),
+        cmocka_unit_test(test_observer_unstable_only_after_exact_arithmetic_is_rejected),
         cmocka_unit_test(test_find_uses_half_open_intervals),
         cmocka_unit_test(test_staged_set_swaps_only_on_commit_and_only_disarmed),
         cmocka_unit_test(test_incomplete_or_mixed_uploads_do_not_commit),

@@ -298,6 +298,7 @@ static void test_status_request_test_end_and_select_entry(void **state)
     send_msg(f, &m);
     m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_TEST_END, 3);
     m.u.command.entry_index = 4;
+    f->lp.emulator_ops = true; /* the host build's and the emulated STM32's setting */
     send_msg(f, &m);
     int code = -1;
     assert_false(link_test_end(&f->ls, &code)); /* not before its ack is queued */
@@ -525,6 +526,123 @@ static void test_armed_rx_work_per_call_is_bounded_and_the_command_still_arrives
     /* 133 bytes, 3 + 1 blocks of 64 rounds: > 300 units, so > 300 / LINK_RX_UNITS_ARMED calls */
     assert_true(calls > 300 / (int)LINK_RX_UNITS_ARMED);
     assert_int_equal(sum_rx_errors_zero(&f->ls.rx), 1);
+}
+
+/* Upload a 1-entry set with the given hash byte (entry 10..30 m/s), not committed. */
+static void stage_set(fx_t *f, uint8_t hash_byte, int32_t seq)
+{
+    proto_msg_t m;
+    memset(&m, 0, sizeof m);
+    m.channel = PROTO_CH_GAIN_ENTRY;
+    wire_entry(&m.u.gain_entry, 0, 1, 10.0f, 30.0f);
+    memset(m.u.gain_entry.set_hash, hash_byte, sizeof m.u.gain_entry.set_hash);
+    m.u.gain_entry.seq = seq;
+    proto_gain_entry_digest(&m.u.gain_entry, m.u.gain_entry.digest);
+    send_msg(f, &m);
+    tick(f);
+    proto_msg_t got[4];
+    assert_true(drain(f, got, 4) >= 1);
+    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_RESULT_OK);
+}
+
+static int8_t ack_result_of(const proto_msg_t *got, int k, int32_t seq)
+{
+    for (int j = 0; j < k; j++)
+        if (got[j].channel == PROTO_CH_ACK && got[j].u.ack.seq == seq) return got[j].u.ack.result;
+    fail_msg("no ack for seq %d", (int)seq);
+    return 0;
+}
+
+/* Issue 17 item 4: ARM(set A) and COMMIT(staged set B) in one tick were both acked and the rig
+ * armed on B (the link checked ARM's hash at decode, the app ran the COMMIT first). */
+static void test_arm_and_a_commit_of_another_set_in_one_tick_never_arm_on_the_other_set(void **state)
+{
+    fx_t *f = *state;
+    for (int order = 0; order < 2; order++) {
+        setup(state);
+        stage_set(f, 0x5A, 70);
+        proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS, 71);
+        send_msg(f, &m);
+        m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_SELECT_AIRSPEED, 72);
+        m.u.command.airspeed_m_s = 15.0f;
+        send_msg(f, &m);
+        tick(f);
+        proto_msg_t got[8];
+        drain(f, got, 8);
+        for (int k = 0; k < 200; k++) tick(f); /* encoders healthy */
+        drain(f, got, 8);
+        stage_set(f, 0x5B, 73);                 /* set B staged, A active */
+        proto_msg_t arm = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_ARM, 74);
+        memset(arm.u.command.expect_gain_set_hash, 0x5A, 32);
+        proto_msg_t commit = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS, 75);
+        send_msg(f, order ? &commit : &arm);
+        send_msg(f, order ? &arm : &commit);
+        tick(f);
+        int k = drain(f, got, 8);
+        assert_int_equal(ack_result_of(got, k, 75), AEROCTL_MSGS_ACK_T_RESULT_OK);
+        /* either order: the link saw A active at decode, the app refuses at the point of arming */
+        assert_int_equal(ack_result_of(got, k, 74), AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH);
+        assert_int_equal(f->app.safety.mode, SAFETY_DISARMED);
+        assert_int_equal(gains_active(&f->app.gains)->hash[0], 0x5B);
+        /* ARM naming B now arms */
+        memset(arm.u.command.expect_gain_set_hash, 0x5B, 32);
+        arm.u.command.seq = 76;
+        send_msg(f, &arm);
+        tick(f);
+        k = drain(f, got, 8);
+        assert_int_equal(ack_result_of(got, k, 76), AEROCTL_MSGS_ACK_T_RESULT_OK);
+        assert_int_equal(f->app.safety.mode, SAFETY_ARMED);
+    }
+}
+
+/* Issue 17 item 5: OP_TEST_END ended the program while armed, and on a rig build. */
+static void test_test_end_is_refused_on_a_rig_build_and_while_armed(void **state)
+{
+    fx_t *f = *state;
+    int code = -1;
+    proto_msg_t got[8];
+    /* a rig build (emulator_ops false): unknown op */
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_TEST_END, 80);
+    send_msg(f, &m);
+    tick(f);
+    assert_false(link_test_end(&f->ls, &code));
+    int k = drain(f, got, 8);
+    assert_int_equal(ack_result_of(got, k, 80), AEROCTL_MSGS_ACK_T_NACK_UNKNOWN_OP);
+    /* emulator, armed: bad state, the program goes on */
+    f->lp.emulator_ops = true;
+    stage_set(f, 0x5A, 81);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS, 82);
+    send_msg(f, &m);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_SELECT_AIRSPEED, 83);
+    m.u.command.airspeed_m_s = 15.0f;
+    send_msg(f, &m);
+    for (int j = 0; j < 200; j++) tick(f);
+    drain(f, got, 8);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_ARM, 84);
+    memset(m.u.command.expect_gain_set_hash, 0x5A, 32);
+    send_msg(f, &m);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_TEST_END, 85); /* same tick as the ARM */
+    send_msg(f, &m);
+    tick(f);
+    k = drain(f, got, 8);
+    assert_int_equal(ack_result_of(got, k, 84), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    assert_int_equal(ack_result_of(got, k, 85), AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
+    assert_false(link_test_end(&f->ls, &code));
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_TEST_END, 86); /* armed */
+    send_msg(f, &m);
+    tick(f);
+    k = drain(f, got, 8);
+    assert_int_equal(ack_result_of(got, k, 86), AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
+    assert_false(link_test_end(&f->ls, &code));
+    /* DISARM and TEST_END in one tick: disarmed first, then the program ends */
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, 87);
+    send_msg(f, &m);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_TEST_END, 88);
+    m.u.command.entry_index = 3;
+    send_msg(f, &m);
+    tick(f);
+    assert_true(link_test_end(&f->ls, &code));
+    assert_int_equal(code, 3);
 }
 
 static void test_gain_upload_and_commit_make_the_set_active(void **state)
@@ -989,6 +1107,8 @@ int main(void)
         cmocka_unit_test_setup(test_gain_entry_while_armed_is_cut_before_authentication, setup),
         cmocka_unit_test_setup(test_gain_entry_cut_when_armed_mid_frame_or_behind_an_arm, setup),
         cmocka_unit_test_setup(test_armed_rx_work_per_call_is_bounded_and_the_command_still_arrives, setup),
+        cmocka_unit_test_setup(test_arm_and_a_commit_of_another_set_in_one_tick_never_arm_on_the_other_set, setup),
+        cmocka_unit_test_setup(test_test_end_is_refused_on_a_rig_build_and_while_armed, setup),
         cmocka_unit_test_setup(test_gain_upload_and_commit_make_the_set_active, setup),
         cmocka_unit_test_setup(test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted, setup),
         cmocka_unit_test_setup(test_forged_and_replayed_frames_are_refused_and_counted, setup),

@@ -307,9 +307,38 @@ static void test_bounded_rows_are_bit_identical_to_saturating_sums(void **st)
 }
 #endif
 
+#ifdef CORE_TEST_FIXED
+/* Issue 17 item 8: with q.c + q.x == q.y a saturated C x^ sum is INT64_MIN, which the
+ * innovation y - C x^ negated (undefined); it now saturates. */
+static void test_saturated_output_estimate_is_never_negated(void **st)
+{
+    (void)st;
+    gains_entry_t e;
+    tu_entry(&e, 10.0f, 20.0f, 1.0f);
+    e.n_states = 4;
+    e.q.c = 0;
+    e.q.x = 20;
+    e.q.y = 20;
+    obs_state_t s;
+    obs_init(&s);
+    for (int j = 0; j < 4; j++) {
+        e.C_q[0 * 16 + j] = INT32_MIN;
+        s.xhat_q[j] = INT32_MAX;
+    }
+    gains_entry_bound(&e); /* the saturating path for these rows, as finalize would choose */
+    const float y[2] = {0.0f, 0.0f};
+    assert_int_equal(obs_step(&s, &e, y, 0.0f), 0);
+    assert_true(s.innov[0] >= ldexpf(2147483647.0f, -20)); /* saturated at +2^31 LSB */
+    assert_false(obs_estimate_valid(&s, &e));
+}
+#endif
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+#ifdef CORE_TEST_FIXED
+        cmocka_unit_test(test_saturated_output_estimate_is_never_negated),
+#endif
         cmocka_unit_test(test_library_is_the_expected_numeric_build),
         cmocka_unit_test(test_zero_input_keeps_zero_estimate),
         cmocka_unit_test(test_one_step_matches_hand_computed_predictor),

@@ -10,7 +10,7 @@
 #include "safety.h"
 
 #define DEG (3.14159265358979f / 180.0f)
-static const safety_params_t P = {13.0f * DEG, 15.0f * DEG, 0.04f, 0.005f, 28.0f * DEG, 2.0f * DEG, 3, 100};
+static const safety_params_t P = {13.0f * DEG, 15.0f * DEG, 0.04f, 0.005f, 28.0f * DEG, 2.0f * DEG, 3, 100, 0.08f, 56.0f * DEG};
 
 enum { G_OK, G_NO_GAINS, G_UNCOVERED, G_SERVO, G_ENC, G_COUNT };
 
@@ -35,6 +35,8 @@ static uint32_t make_condition(int reason, safety_state_t *s, safety_in_t *in)
     case SAFETY_TRIP_INVALID_CMD: in->invalid_cmd = true; return 1u << SAFETY_TRIP_INVALID_CMD;
     case SAFETY_TRIP_SENSOR_INCONSISTENT: in->sensor_inconsistent = true;
         return 1u << SAFETY_TRIP_SENSOR_INCONSISTENT;
+    case SAFETY_TRIP_ESTIMATE_INVALID: in->estimate_invalid = true; return 1u << SAFETY_TRIP_ESTIMATE_INVALID;
+    case SAFETY_TRIP_OBSERVER_DIVERGED: in->innov_rad = -60.0f * DEG; return 1u << SAFETY_TRIP_OBSERVER_DIVERGED;
     default: return 0;
     }
 }

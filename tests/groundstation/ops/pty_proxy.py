@@ -13,6 +13,9 @@ Unplug and replug, as a USB serial adapter pulled and put back:
            fail with EIO / hang-up); firmware output meanwhile is read and thrown away (the
            firmware keeps running), bytes held back are lost
   SIGUSR2  replug: a new pty, the symlink points at it again
+With ``--baud B`` the ground -> firmware direction runs at most B/10 bytes a second (8N1), as a
+UART at the board's rate does: bytes the bridge writes faster wait in the cable, in order (a
+pty without it has no rate and hides a bridge that floods the line).
 Prints ``link: PATH`` once the symlink is there, ``proxy: unplugged`` and
 ``proxy: replugged PTY``; on exit (SIGTERM) one ``proxy: ...`` line with byte counts.
 
@@ -39,8 +42,11 @@ def say(text: str) -> None:
 
 
 class Proxy:
-    def __init__(self, fw_pty: str, symlink: str, delay_s: float, lose_first_ack: bool = False):
+    def __init__(self, fw_pty: str, symlink: str, delay_s: float, lose_first_ack: bool = False,
+                 baud: int = 0):
         self.symlink, self.delay_s = symlink, delay_s
+        self.up_rate = baud / 10.0          # bytes per second, 0 = no limit
+        self.up_tokens, self.up_t = 0.0, time.monotonic()
         self.lose_first_ack = lose_first_ack
         self.partial = b""      # firmware bytes after the last delimiter (--lose-first-ack)
         self.acks_seen: set = set()
@@ -92,7 +98,12 @@ class Proxy:
 
     def step(self) -> None:
         rd = [self.fw] + ([self.gs] if self.gs is not None else [])
-        wr = ([self.fw] if self.to_fw else []) + ([self.gs] if self.gs is not None and self.to_gs else [])
+        if self.up_rate:  # refill; wait for the line instead of spinning on a writable pty
+            t = time.monotonic()
+            self.up_tokens = min(self.up_rate * 0.01, self.up_tokens + (t - self.up_t) * self.up_rate)
+            self.up_t = t
+        fw_ready = self.to_fw and (not self.up_rate or self.up_tokens >= 1.0)
+        wr = ([self.fw] if fw_ready else []) + ([self.gs] if self.gs is not None and self.to_gs else [])
         try:
             r, w, _ = select.select(rd, wr, [], 0.005)
         except InterruptedError:
@@ -117,7 +128,9 @@ class Proxy:
         while self.held and self.held[0][0] <= now:
             self.to_gs += self.held.pop(0)[1]
         if self.fw in w and self.to_fw:
-            n = self._write(self.fw, self.to_fw)
+            budget = min(len(self.to_fw), int(self.up_tokens)) if self.up_rate else len(self.to_fw)
+            n = self._write(self.fw, self.to_fw[:budget]) if budget else 0
+            self.up_tokens -= n
             del self.to_fw[:n]
         if self.gs is not None and self.to_gs:
             n = self._write(self.gs, self.to_gs)
@@ -170,12 +183,14 @@ def main() -> int:
     ap.add_argument("--symlink", required=True, help="stable path the bridge opens")
     ap.add_argument("--delay", type=float, default=0.0, metavar="S",
                     help="hold firmware -> ground bytes back S seconds (default 0)")
+    ap.add_argument("--baud", type=int, default=0, metavar="B",
+                    help="ground -> firmware at most B/10 bytes per second (default: no limit)")
     ap.add_argument("--lose-first-ack", action="store_true",
                     help="drop the first ack_t of every request (only retries get answered)")
     args = ap.parse_args()
     if args.delay < 0:
         ap.error("--delay must be >= 0")
-    px = Proxy(args.fw_pty, args.symlink, args.delay, args.lose_first_ack)
+    px = Proxy(args.fw_pty, args.symlink, args.delay, args.lose_first_ack, args.baud)
     px.plug()
     say(f"link: {args.symlink}")
 

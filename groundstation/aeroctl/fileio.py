@@ -1,0 +1,56 @@
+"""Reading the files users give (issue 17 item 11): one place that refuses what is not a
+regular file of sane size (a folder, /dev/zero, a fifo: read_text() on /dev/zero never ends),
+is not UTF-8, or is TOML nested so deeply that the parser recurses out, each with one
+:class:`UserError` line naming the file. Standard library only (codegen imports it)."""
+from __future__ import annotations
+
+import stat
+import tomllib
+from pathlib import Path
+
+from .errors import UserError
+
+MAX_TEXT_BYTES = 4 << 20      # every text input of the tools is far smaller
+MAX_BINARY_BYTES = 1 << 30    # run files
+
+
+def read_bytes_file(path, what: str, max_bytes: int = MAX_BINARY_BYTES) -> bytes:
+    p = Path(path)
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise UserError(f"{what} {p}: no such file") from None
+    except OSError as exc:
+        raise UserError(f"{what} {p}: {exc.strerror}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise UserError(f"{what} {p}: is a folder, not a file")
+    if not stat.S_ISREG(st.st_mode):
+        raise UserError(f"{what} {p}: not a regular file (a device or a pipe?)")
+    if st.st_size > max_bytes:
+        raise UserError(f"{what} {p}: {st.st_size} bytes, more than any {what} ({max_bytes} bytes)")
+    try:
+        return p.read_bytes()
+    except OSError as exc:
+        raise UserError(f"{what} {p}: cannot read: {exc.strerror}") from None
+
+
+def read_text_file(path, what: str, max_bytes: int = MAX_TEXT_BYTES) -> str:
+    data = read_bytes_file(path, what, max_bytes)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise UserError(f"{what} {Path(path)}: not UTF-8 text (a binary file?)") from None
+
+
+def parse_toml(text: str, where: str) -> dict:
+    """``tomllib.loads`` with its errors as one line: ``where`` names the file."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{where}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise UserError(f"{where}: not valid TOML: nested too deeply") from None
+
+
+def load_toml_file(path, what: str) -> dict:
+    return parse_toml(read_text_file(path, what), f"{what} {Path(path)}")
