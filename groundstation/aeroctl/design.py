@@ -860,9 +860,12 @@ def apply_analysis(rig: RigModel, doc: dict, model_file, held: bool = True, prog
 
     with tempfile.TemporaryDirectory(prefix="aeroctl-design-") as d:
         tmp = Path(d) / f"{doc['meta']['name']}.toml"
-        write_gainset(dict(doc), tmp, force=True)
+        # not verified over its stated intervals: they are what this analysis clips (an entry
+        # that holds nowhere is refused below with that reason); the clipped document is
+        # verified when it is written (write_gainset)
+        write_gainset(dict(doc), tmp, force=True, verify=False)
         doc.pop("hash", None)
-        gs = load_gainset(tmp)
+        gs = load_gainset(tmp, verify=False)
         cl = sweep_gainset(rig, gs, *ANALYSIS_SWEEP_MPS)
         hr = None
         if held:

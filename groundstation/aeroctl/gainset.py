@@ -465,11 +465,14 @@ def dumps_gainset(doc: dict) -> str:
     return "\n".join(lines)
 
 
-def write_gainset(doc: dict, path: str | Path, force: bool = False) -> Path:
+def write_gainset(doc: dict, path: str | Path, force: bool = False, verify: bool = True) -> Path:
     """Hash, render and write a gain-set document atomically (temp file + rename).
 
     Refuses to replace an existing file unless ``force``: a gain set is never edited in place.
-    The written file is read back through :func:`load_gainset` before it is moved into place.
+    The text is parsed back, and with ``verify`` checked like :func:`load_gainset` does
+    (:func:`aeroctl.setcheck.verify_gainset`), before anything is written: a file the loader
+    would refuse is never written. ``verify=False`` is for a document still being analysed
+    (its intervals not yet clipped to where it holds).
     """
     p = Path(path)
     if p.exists() and not force:
@@ -480,7 +483,10 @@ def write_gainset(doc: dict, path: str | Path, force: bool = False) -> Path:
     doc = dict(doc)
     doc["hash"] = {"content_sha256": content_hash(doc)}
     text = dumps_gainset(doc)
-    parse_gainset(text, str(p))        # never write a file the loader would refuse
+    gs = parse_gainset(text, str(p))   # never write a file the loader would refuse
+    if verify:
+        from .setcheck import verify_gainset
+        verify_gainset(gs)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
     try:
         with os.fdopen(fd, "w") as fh:
