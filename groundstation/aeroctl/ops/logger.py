@@ -17,8 +17,8 @@ already queued (at most ``DRAIN_S``). About 12 us of CPU per message: ~80,000 ms
 core (``make bench``).
 
 Storage fails loud (issue 17 item 9): the event log is written by :class:`EventLogWriter` (the
-LCM log format, Python file I/O flushed with every batch, so a write error is seen within a
-batch, not at close); the logger refuses to start with less than twice ``reserve_mb`` free on
+LCM log format, whole events written with ``os.write`` every 64 KiB and with every batch, so a
+write error is seen at once, not at close); the logger refuses to start with less than twice ``reserve_mb`` free on
 the run folder's file system, looks at the free space every quarter reserve written, and stops,
 after closing both files, when it falls below ``reserve_mb`` or a write fails: one line
 (``StorageError``, exit code 6) naming the file system or the file and the error, and
@@ -70,45 +70,68 @@ LCM_SYNC = 0xEDA1DA01
 
 class EventLogWriter:
     """The LCM event log format (what ``lcm.EventLog`` and ``lcm-logplayer`` read), written with
-    Python file I/O, so every error surfaces as an ``OSError`` (lcm.EventLog's buffered writes
-    hid a full disk until close).
+    ``os.write`` of whole events, so every error surfaces as an ``OSError`` at the write that
+    failed (lcm.EventLog's buffered writes hid a full disk until close).
 
     Each event: sync word, event number, timestamp (us), channel length, data length (big
-    endian), channel, data. ``flush`` (every batch) records the size of the whole events on
-    the file; after a failed write the file is cut back to it, so a reader never meets a torn
-    event.
+    endian), channel, data. Events are collected in memory up to ``BUFFER_BYTES`` and then
+    written in one call; ``good`` is the size of the whole events on the file, advanced only
+    when a write completed. A write that fails (or stays short) cuts the file back to
+    ``good``, so a reader never meets a torn event, and everything written before the error
+    stays readable; after it the writer takes no more events.
     """
+
+    BUFFER_BYTES = 1 << 16
 
     def __init__(self, path: Path):
         self.path = path
-        self.f = open(path, "wb", buffering=1 << 16)
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o644)
+        self.buf = bytearray()
         self.n = 0
         self.good = 0       # bytes of whole events known to be on the file
+        self.failed = False
 
     def write_event(self, utime: int, channel: str, data: bytes) -> None:
+        if self.failed:
+            raise OSError(f"{self.path}: an earlier write failed")
         ch = channel.encode()
-        self.f.write(struct.pack(">IqqII", LCM_SYNC, self.n, utime, len(ch), len(data)) + ch + data)
+        self.buf += struct.pack(">IqqII", LCM_SYNC, self.n, utime, len(ch), len(data))
+        self.buf += ch
+        self.buf += data
         self.n += 1
+        if len(self.buf) >= self.BUFFER_BYTES:
+            self.flush()
 
     def flush(self) -> None:
-        self.f.flush()
-        self.good = self.f.tell()
-
-    def close(self, failed: bool = False) -> None:
+        if self.failed or not self.buf:
+            return
+        view = memoryview(self.buf)
+        off = 0
         try:
-            if not failed:
-                self.flush()
+            while off < len(view):
+                k = os.write(self.fd, view[off:])
+                if k <= 0:
+                    raise OSError(f"{self.path}: write wrote nothing")
+                off += k
         except OSError:
-            failed = True
-        try:
-            self.f.close()
-        except OSError:
-            failed = True
-        if failed:
+            self.failed = True
             try:
-                os.truncate(self.path, self.good)
+                os.ftruncate(self.fd, self.good)
             except OSError:
                 pass
+            raise
+        finally:
+            view.release()
+        self.good += off
+        self.buf.clear()
+
+    def close(self) -> None:
+        """Write what is collected (unless a write failed) and close; a failure here cuts the
+        file back to its whole events too (and is raised)."""
+        try:
+            self.flush()
+        finally:
+            os.close(self.fd)
 
 # LCM primitive -> numpy type of its encoding (LCM is big-endian, packed).
 _LCM_NUMPY = {"int8_t": "i1", "int16_t": ">i2", "int32_t": ">i4", "int64_t": ">i8",
@@ -411,6 +434,7 @@ class TelemetryLogger:
             raise StorageError(f"--out {self.out}: only {free / (1 << 20):.1f} MiB free, need at least "
                                f"{2 * self.reserve / (1 << 20):.0f} MiB (twice --reserve-mb) to start recording")
         self.storage_error: str | None = None
+        self._tlm_pending = 0  # telemetry frames in self.raw whose events are not yet on the file
         self._since_check = 0
         self.url = lcm_url(url)
         self.table = load_channels()
@@ -462,8 +486,10 @@ class TelemetryLogger:
         try:
             self.events.write_event(time.time_ns() // 1000, channel, data)
         except OSError as exc:
-            self._storage_failed(f"{self.events.path}: write failed: {exc.strerror or exc}")
+            self._events_failed(exc)
             return
+        if not self.events.buf:  # written through: every telemetry frame so far is on the file
+            self._tlm_pending = 0
         # a flood can fill the disk between two batches: look every quarter reserve written
         self._since_check += len(data) + len(channel) + 24
         if self._since_check > self.reserve // 4:
@@ -475,6 +501,8 @@ class TelemetryLogger:
         if channel == "AEROCTL_TELEMETRY":
             if self.tlm.accept(data):
                 self.raw.append(data)
+                if self.events.buf:
+                    self._tlm_pending += 1
             else:
                 self.decode_errors += 1
         elif channel == "AEROCTL_STATUS":
@@ -483,12 +511,23 @@ class TelemetryLogger:
             except (ValueError, KeyError):
                 self.decode_errors += 1
 
+    def _events_failed(self, exc: OSError) -> None:
+        """A write of the event log failed: it was cut back to its whole events; the telemetry
+        whose events were lost with it does not go to the rrd either (the rrd holds a subset of
+        the event log)."""
+        self._storage_failed(f"{self.events.path}: write failed: {exc.strerror or exc}")
+        if self._tlm_pending:
+            del self.raw[len(self.raw) - self._tlm_pending:]
+        self._tlm_pending = 0
+
     def _flush(self) -> None:
-        if self.storage_error is None:
+        # also after a reserve stop: the reserve is the room for these last events
+        if not self.events.failed:
             try:
                 self.events.flush()
+                self._tlm_pending = 0
             except OSError as exc:
-                self._storage_failed(f"{self.events.path}: write failed: {exc.strerror or exc}")
+                self._events_failed(exc)
         if self.storage_error is None:
             self._check_space()
         if not self.raw:
@@ -563,7 +602,10 @@ class TelemetryLogger:
                 self.rrd.close()
             except Exception as exc:  # noqa: BLE001
                 self._storage_failed(f"{self.rrd.path}: close failed: {exc}")
-            self.events.close(failed=self.storage_error is not None)
+            try:
+                self.events.close()  # after a reserve stop this writes the last events: the reserve is room for them
+            except OSError as exc:
+                self._storage_failed(f"{self.events.path}: write failed: {exc.strerror or exc}")
             if self.progress and tty:
                 sys.stderr.write("\n")
         try:
