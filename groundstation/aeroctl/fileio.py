@@ -15,6 +15,22 @@ MAX_BINARY_BYTES = 1 << 30    # run files
 
 
 def read_bytes_file(path, what: str, max_bytes: int = MAX_BINARY_BYTES) -> bytes:
+    """The bytes of a regular file, or one :class:`UserError` line saying why not.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    what : str
+        What the file is, for the message (``"gain set"``, ``"key file"``).
+    max_bytes : int
+        Larger files are refused without being read.
+
+    Returns
+    -------
+    bytes
+        The file's content.
+    """
     p = Path(path)
     try:
         st = p.stat()
@@ -35,6 +51,22 @@ def read_bytes_file(path, what: str, max_bytes: int = MAX_BINARY_BYTES) -> bytes
 
 
 def read_text_file(path, what: str, max_bytes: int = MAX_TEXT_BYTES) -> str:
+    """The UTF-8 text of a regular file (:func:`read_bytes_file`, then decoded).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    what : str
+        What the file is, for the message.
+    max_bytes : int
+        Larger files are refused without being read.
+
+    Returns
+    -------
+    str
+        The file's text.
+    """
     data = read_bytes_file(path, what, max_bytes)
     try:
         return data.decode("utf-8")
@@ -43,7 +75,20 @@ def read_text_file(path, what: str, max_bytes: int = MAX_TEXT_BYTES) -> str:
 
 
 def parse_toml(text: str, where: str) -> dict:
-    """``tomllib.loads`` with its errors as one line: ``where`` names the file."""
+    """``tomllib.loads`` with its errors as one line.
+
+    Parameters
+    ----------
+    text : str
+        The TOML text.
+    where : str
+        Names the file in the message.
+
+    Returns
+    -------
+    dict
+        The parsed document.
+    """
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -53,4 +98,18 @@ def parse_toml(text: str, where: str) -> dict:
 
 
 def load_toml_file(path, what: str) -> dict:
+    """A TOML file read with :func:`read_text_file` and parsed with :func:`parse_toml`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    what : str
+        What the file is, for the message.
+
+    Returns
+    -------
+    dict
+        The parsed document.
+    """
     return parse_toml(read_text_file(path, what), f"{what} {Path(path)}")

@@ -27,7 +27,18 @@ CHECK_TOL = 1e-7        # |stated - recomputed| spectral radius allowed
 
 
 def main(argv=None) -> int:
-    """``python -m aeroctl.setcheck FILE...``: verify gain sets (and fill the cache)."""
+    """``python -m aeroctl.setcheck FILE...``: verify gain sets (and fill the cache).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The files (default: the command line's).
+
+    Returns
+    -------
+    int
+        0 when every set passed, 2 after the first one refused (one line on stderr).
+    """
     import sys
 
     from .gainset import load_gainset
@@ -54,14 +65,33 @@ def _rig_for(gs, rig=None):
 
 
 def sample_speeds(lo: float, hi: float) -> list[float]:
-    """Points of [lo, hi) where the loop is evaluated: lo, every STEP_MPS or finer, hi - inset."""
+    """Points of [lo, hi) where the loop is evaluated: lo, every STEP_MPS or finer, hi - inset.
+
+    Parameters
+    ----------
+    lo, hi : float
+        The interval [m/s].
+
+    Returns
+    -------
+    list of float
+        At least four airspeeds, increasing.
+    """
     last = max(lo, hi - END_INSET_MPS)
     n = max(4, math.ceil((last - lo) / STEP_MPS) + 1)
     return [lo + (last - lo) * k / (n - 1) for k in range(n)]
 
 
 def verify_gainset(gs, rig=None) -> None:
-    """Raise :class:`UserError` naming the entry and airspeed where the set is not what it says."""
+    """Raise :class:`UserError` naming the entry and airspeed where the set is not what it says.
+
+    Parameters
+    ----------
+    gs : aeroctl.gainset.GainSet
+        The parsed set.
+    rig : aeroctl.model.RigModel, optional
+        The rig to check against (default: the model file the set names, as it is now).
+    """
     rig = _rig_for(gs, rig)
     key = (gs.content_sha256, rig.content_sha256)
     if key in _VERIFIED:
