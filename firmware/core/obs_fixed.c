@@ -194,7 +194,7 @@ bool obs_estimate_valid(const obs_state_t *s, const gains_entry_t *e)
     for (uint16_t i = 0; i < e->n_states && i < NS; i++)
         if (s->xhat_q[i] == INT32_MAX || s->xhat_q[i] == INT32_MIN) return false;
     /* the innovation is kept as float: saturated means exactly +-2^31 LSB of Q(q.y) */
-    const float hi = ldexpf(2147483647.0f, -e->q.y), lo = ldexpf(-2147483648.0f, -e->q.y);
+    const float sc = q_pow2f(-e->q.y), hi = 2147483648.0f * sc, lo = -2147483648.0f * sc;
     for (int m = 0; m < NO; m++)
         if (!(s->innov[m] < hi && s->innov[m] > lo)) return false;
     return true;

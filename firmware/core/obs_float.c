@@ -11,13 +11,14 @@ const char *obs_numeric_build(void)
     return "float";
 }
 
+/* x - x is +0 for every finite x and NaN for an infinity or a NaN (IEEE 754; never folded
+ * without -ffinite-math-only), so one sum and one comparison tell whether all are finite. */
 bool obs_estimate_valid(const obs_state_t *s, const gains_entry_t *e)
 {
-    for (uint16_t i = 0; i < e->n_states && i < NS; i++)
-        if (!isfinite(s->xhat[i])) return false;
-    for (int m = 0; m < NO; m++)
-        if (!isfinite(s->innov[m])) return false;
-    return true;
+    float z = (s->innov[0] - s->innov[0]) + (s->innov[1] - s->innov[1]);
+    const uint16_t n = e->n_states < NS ? e->n_states : NS;
+    for (uint16_t i = 0; i < n; i++) z += s->xhat[i] - s->xhat[i];
+    return z == 0.0f;
 }
 
 /*
