@@ -54,26 +54,46 @@ static void put_i32s(sink_t *k, const int32_t *v, size_t n)
     for (size_t i = 0; i < n; i++) put_u32(k, (uint32_t)v[i]);
 }
 
+/* The five matrices of an entry, in the order of the canonical bytes: the floats, the quantised
+ * copy, the format, the used block (n_states) and the storage shape. */
+typedef struct {
+    const float *f;
+    const int32_t *q;
+    int frac;
+    uint16_t rows, cols;     /* used block */
+    uint16_t stride_rows, stride_cols;
+} mat_view_t;
+#define N_MATS 5
+
+static void entry_mats(const gains_entry_t *e, mat_view_t m[N_MATS])
+{
+    const uint16_t n = e->n_states;
+    m[0] = (mat_view_t){e->Phi, e->Phi_q, e->q.phi, n, n, NS, NS};
+    m[1] = (mat_view_t){e->Gamma, e->Gamma_q, e->q.gamma, n, 1, NS, 1};
+    m[2] = (mat_view_t){e->L, e->L_q, e->q.l, n, NO, NS, NO};
+    m[3] = (mat_view_t){e->C, e->C_q, e->q.c, NO, n, NO, NS};
+    m[4] = (mat_view_t){e->K, e->K_q, e->q.k, 1, n, 1, NS};
+}
+
+static size_t mat_len(const mat_view_t *m)
+{
+    return (size_t)m->stride_rows * m->stride_cols;
+}
+
 static void serialize(const gains_entry_t *e, sink_t *k)
 {
     const uint8_t ns[2] = {(uint8_t)e->n_states, (uint8_t)(e->n_states >> 8)};
     put(k, ns, 2);
     const float hdr[4] = {e->airspeed_lo_m_s, e->airspeed_hi_m_s, e->design_airspeed_m_s, e->tick_hz};
     put_f32s(k, hdr, 4);
-    put_f32s(k, e->Phi, NS * NS);
-    put_f32s(k, e->Gamma, NS);
-    put_f32s(k, e->L, NS * NO);
-    put_f32s(k, e->C, NO * NS);
-    put_f32s(k, e->K, NS);
+    mat_view_t m[N_MATS];
+    entry_mats(e, m);
+    for (size_t i = 0; i < N_MATS; i++) put_f32s(k, m[i].f, mat_len(&m[i]));
     const int8_t q[8] = {e->q.phi, e->q.gamma, e->q.l, e->q.c, e->q.k, e->q.x, e->q.y, e->q.u};
     uint8_t qb[8];
     memcpy(qb, q, sizeof qb);
     put(k, qb, 8);
-    put_i32s(k, e->Phi_q, NS * NS);
-    put_i32s(k, e->Gamma_q, NS);
-    put_i32s(k, e->L_q, NS * NO);
-    put_i32s(k, e->C_q, NO * NS);
-    put_i32s(k, e->K_q, NS);
+    for (size_t i = 0; i < N_MATS; i++) put_i32s(k, m[i].q, mat_len(&m[i]));
 }
 
 size_t gains_entry_serialize(const gains_entry_t *e, uint8_t *buf)
@@ -154,10 +174,12 @@ void gains_entry_bound(gains_entry_t *e)
 static int entry_finite(const gains_entry_t *e)
 {
     const float hdr[4] = {e->airspeed_lo_m_s, e->airspeed_hi_m_s, e->design_airspeed_m_s, e->tick_hz};
-    const struct { const float *f; size_t n; } m[6] = {
-        {hdr, 4}, {e->Phi, NS * NS}, {e->Gamma, NS}, {e->L, NS * NO}, {e->C, NO * NS}, {e->K, NS}};
-    for (size_t k = 0; k < 6; k++)
-        for (size_t i = 0; i < m[k].n; i++)
+    for (size_t i = 0; i < 4; i++)
+        if (!isfinite(hdr[i])) return 0;
+    mat_view_t m[N_MATS];
+    entry_mats(e, m);
+    for (size_t k = 0; k < N_MATS; k++)
+        for (size_t i = 0; i < mat_len(&m[k]); i++)
             if (!isfinite(m[k].f[i])) return 0;
     return 1;
 }
@@ -168,23 +190,16 @@ int gains_entry_finalize(gains_entry_t *e)
      * gain entry and from flash: undefined behaviour, issue 17 item 8) */
     if (!entry_finite(e)) return GAINS_ERR_NONFINITE;
     if (!qfmt_ok(&e->q)) return GAINS_ERR_QFMT;
-    for (size_t i = 0; i < NS * NS; i++) e->Phi_q[i] = quantize(e->Phi[i], e->q.phi);
-    for (size_t i = 0; i < NS; i++) e->Gamma_q[i] = quantize(e->Gamma[i], e->q.gamma);
-    for (size_t i = 0; i < NS * NO; i++) e->L_q[i] = quantize(e->L[i], e->q.l);
-    for (size_t i = 0; i < NO * NS; i++) e->C_q[i] = quantize(e->C[i], e->q.c);
-    for (size_t i = 0; i < NS; i++) e->K_q[i] = quantize(e->K[i], e->q.k);
+    mat_view_t m[N_MATS];
+    entry_mats(e, m);
+    int32_t *const q[N_MATS] = {e->Phi_q, e->Gamma_q, e->L_q, e->C_q, e->K_q}; /* m[k].q, writable */
+    for (size_t k = 0; k < N_MATS; k++)
+        for (size_t i = 0; i < mat_len(&m[k]); i++) q[k][i] = quantize(m[k].f[i], m[k].frac);
     gains_entry_digest(e, e->digest);
     gains_entry_bound(e);
     return GAINS_OK;
 }
 
-typedef struct {
-    const float *f;
-    const int32_t *q;
-    int frac;
-    uint16_t rows, cols;     /* used block */
-    uint16_t stride_rows, stride_cols;
-} mat_view_t;
 
 static int check_matrix(const mat_view_t *m)
 {
@@ -214,14 +229,9 @@ int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p)
     if (!(e->tick_hz > 0.0f)) return GAINS_ERR_TICK;
     if (p->tick_hz > 0.0f && fabsf(e->tick_hz - p->tick_hz) > 1e-3f * p->tick_hz) return GAINS_ERR_TICK;
     if (!qfmt_ok(&e->q)) return GAINS_ERR_QFMT;
-    const mat_view_t mats[5] = {
-        {e->Phi, e->Phi_q, e->q.phi, n, n, NS, NS},
-        {e->Gamma, e->Gamma_q, e->q.gamma, n, 1, NS, 1},
-        {e->L, e->L_q, e->q.l, n, NO, NS, NO},
-        {e->C, e->C_q, e->q.c, NO, n, NO, NS},
-        {e->K, e->K_q, e->q.k, 1, n, 1, NS},
-    };
-    for (size_t i = 0; i < 5; i++) {
+    mat_view_t mats[N_MATS];
+    entry_mats(e, mats);
+    for (size_t i = 0; i < N_MATS; i++) {
         int rc = check_matrix(&mats[i]);
         if (rc) return rc;
     }
