@@ -66,7 +66,7 @@ $(CORE_SAN_FIXED): $(call core_objs,san/obj,$(CORE_FIXED) $(CORE_EXTRA) $(CORE_P
 
 # The protocol codec (protocol/c + generated LCM C; SHA-256 is in the core libs) as a host
 # library for programs that use the link layer: build/host/libproto.a, and an ASan/UBSan copy.
-LINK_PROTO_SRCS := $(addprefix protocol/c/,hmac_sha256.c proto_crc.c proto_cobs.c proto_frame.c proto_gain.c) \
+LINK_PROTO_SRCS := $(addprefix protocol/c/,hmac_sha256.c siphash.c proto_crc.c proto_cobs.c proto_frame.c proto_gain.c) \
   $(BUILD)/gen/proto/proto_channels.c \
   $(patsubst protocol/%.lcm,$(BUILD)/gen/lcm_c/aeroctl_msgs_%.c,$(sort $(wildcard protocol/*.lcm)))
 LINK_PROTO_HDRS := $(wildcard protocol/c/*.h)

@@ -1,5 +1,5 @@
 # Wire protocol: LCM code generation, the C frame codec (protocol/c/: COBS, CRC-32C, framing,
-# HMAC, SHA-256), its tests, the arm-none-eabi no-malloc link probe and the libFuzzer harness.
+# HMAC, SHA-256, SipHash), its tests, the arm-none-eabi no-malloc link probe and the libFuzzer harness.
 # Output under build/. The protocol depends on nothing else of the repository: the channel
 # table is rendered by protocol/gen_channels.py (standard library only).
 #
@@ -16,7 +16,7 @@ PROTO_TYPES := $(basename $(notdir $(PROTO_LCM)))
 PROTO_GEN_STAMP := $(PROTO_GEN_C)/.stamp $(PROTO_GEN_CH)/proto_channels.h
 LCM_GEN := .venv/bin/lcm-gen
 PROTO_C := protocol/c
-PROTO_CORE_SRCS := $(addprefix $(PROTO_C)/,sha256.c hmac_sha256.c proto_crc.c proto_cobs.c \
+PROTO_CORE_SRCS := $(addprefix $(PROTO_C)/,sha256.c hmac_sha256.c siphash.c proto_crc.c proto_cobs.c \
                    proto_frame.c proto_gain.c)
 PROTO_SRCS := $(PROTO_CORE_SRCS) $(PROTO_GEN_CH)/proto_channels.c \
               $(patsubst %,$(PROTO_GEN_C)/aeroctl_msgs_%.c,$(PROTO_TYPES))
@@ -56,7 +56,7 @@ PROTO_DEPS := $(PROTO_GEN_STAMP) $(PROTO_CORE_SRCS) $(PROTO_HDRS)
 
 $(PROTO_OUT)/test_proto_crypto: tests/protocol/test_proto_crypto.c $(PROTO_DEPS)
 	$(Q)mkdir -p $(@D)
-	$(Q)$(PROTO_HOST_CC) $(PROTO_CFLAGS) -o $@ $< $(PROTO_C)/sha256.c $(PROTO_C)/hmac_sha256.c -lcmocka
+	$(Q)$(PROTO_HOST_CC) $(PROTO_CFLAGS) -o $@ $< $(PROTO_C)/sha256.c $(PROTO_C)/hmac_sha256.c $(PROTO_C)/siphash.c -lcmocka
 
 $(PROTO_OUT)/test_proto_frame: tests/protocol/test_proto_frame.c $(PROTO_DEPS)
 	$(Q)mkdir -p $(@D)

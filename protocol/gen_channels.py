@@ -113,6 +113,7 @@ def render(path: Path = CHANNELS_FILE) -> tuple[str, str]:
     enum_rows = "\n".join(f"    PROTO_CH_{c.stem.upper()}, /* id {c.id}, {c.name} */" for c in chans)
     includes = "\n".join(f'#include "aeroctl_msgs_{c.type_name}.h"' for c in chans)
     union_rows = "\n".join(f"        aeroctl_msgs_{c.type_name} {c.stem};" for c in chans)
+    size_rows = "\n".join(f"#define PROTO_LCM_BYTES_{c.stem.upper()} {c.lcm_size}u" for c in chans)
     h = f"""{banner}#ifndef AEROCTL_PROTO_CHANNELS_H
 #define AEROCTL_PROTO_CHANNELS_H
 
@@ -130,6 +131,8 @@ def render(path: Path = CHANNELS_FILE) -> tuple[str, str]:
 #define PROTO_LCM_MAX_BYTES {max_lcm}u
 /* Largest frame before COBS: id + largest LCM message + auth block + CRC. */
 #define PROTO_FRAME_MAX {1 + max_lcm + auth + frame["crc_bytes"]}u
+/* Encoded LCM size of each channel's type (fingerprint included). */
+{size_rows}
 
 typedef enum {{
 {enum_rows}

@@ -12,6 +12,9 @@
 /* The ack reserve must hold one tick's acks. */
 static_assert(LINK_ACK_RESERVE < LINK_TX_BUF / 2, "ack reserve leaves room for telemetry");
 static_assert(LINK_RX_BUF >= PROTO_WIRE_MAX, "inbox holds the largest frame");
+static_assert(PROTO_LCM_BYTES_ACK <= PROTO_LCM_BYTES_STATUS, "a tag slot holds an ack");
+static_assert(LINK_TAG_SLOTS > APP_MAX_CMDS_PER_TICK && LINK_TAG_SLOTS < 256u, "a tick's acks and a status fit");
+static_assert(LINK_TAG_ROUNDS_PER_TICK >= LINK_TAG_FINAL_ROUNDS, "a tick can finish a tag");
 
 /* Every wire enum is an LCM constant (protocol/status_t.lcm, command_t.lcm, ack_t.lcm): the
  * core's enums that travel are checked against them here, where they are put on the wire. */
@@ -80,8 +83,9 @@ size_t link_rx_space(const link_state_t *s) { return LINK_RX_BUF - s->inbox_len;
 
 static bool rx_full(const link_state_t *s)
 {
+    /* each request may need a tag slot for its ack; one slot stays for the status */
     return s->n_req >= APP_MAX_CMDS_PER_TICK || s->n_cmds >= APP_MAX_CMDS_PER_TICK || s->upload_queued ||
-           s->hil_pending || s->test_end;
+           s->hil_pending || s->test_end || s->n_req + s->tag_count + 1u >= LINK_TAG_SLOTS;
 }
 
 static link_req_t *req_add(link_state_t *s, uint32_t seq, proto_channel_t ch, int8_t op)
@@ -361,6 +365,7 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
             continue;
         }
         if (got != 1) break;
+        uint16_t n_before = s->n_req;
         switch (m->channel) {
         case PROTO_CH_COMMAND:
             if (is_retry(s, PROTO_CH_COMMAND, (uint32_t)m->u.command.seq, m->u.command.op))
@@ -392,6 +397,8 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
             break;
         default: break; /* the dispatcher admits only up channels */
         }
+        /* a frame adds at most one request; signed ones: the counter the dispatcher accepted */
+        if (s->n_req > n_before) s->req[s->n_req - 1u].counter = s->rx.replay.last_counter;
     }
     memmove(s->inbox, s->inbox + pos, s->inbox_len - pos);
     s->inbox_len -= pos;
@@ -444,6 +451,74 @@ static int queue_frame(link_state_t *s, const link_params_t *p, size_t reserve)
     return 0;
 }
 
+/* Put the message in s->scratch (tag all zero) into the tag queue. Returns 0 or -1 (full). */
+static int stage_tagged(link_state_t *s, bool is_ack)
+{
+    if (s->tag_count >= LINK_TAG_SLOTS) return -1;
+    link_tag_slot_t *t = &s->tag_q[(s->tag_head + s->tag_count) % LINK_TAG_SLOTS];
+    const proto_channel_info_t *info = &proto_channel_table[s->scratch.channel];
+    t->raw[0] = info->id;
+    int n = proto_lcm_encode(&s->scratch, t->raw + 1, sizeof t->raw - 1u - PROTO_CRC_BYTES);
+    if (n != (int)info->lcm_bytes) return -1;
+    t->len = (uint16_t)(1 + n);
+    t->words_done = 0;
+    t->is_ack = is_ack ? 1u : 0u;
+    siphash_init(&t->mac, s->down_key);
+    s->tag_count++;
+    return 0;
+}
+
+uint32_t link_tx_tag(link_state_t *s, uint32_t max_rounds)
+{
+    uint32_t used = 0;
+    while (s->tag_count) {
+        link_tag_slot_t *t = &s->tag_q[s->tag_head];
+        size_t covered = (size_t)t->len - PROTO_DOWN_TAG_BYTES;
+        size_t words = covered / 8u;
+        if (t->words_done < words) {
+            uint32_t k = (max_rounds - used) / 2u;
+            if (k == 0u) break;
+            if (k > words - t->words_done) k = (uint32_t)(words - t->words_done);
+            siphash_words(&t->mac, t->raw + 8u * t->words_done, k);
+            t->words_done = (uint16_t)(t->words_done + k);
+            used += 2u * k;
+            continue;
+        }
+        if (max_rounds - used < LINK_TAG_FINAL_ROUNDS) break;
+        used += LINK_TAG_FINAL_ROUNDS;
+        uint64_t tag = siphash_final(&t->mac, t->raw + 8u * words, covered);
+        for (unsigned i = 0; i < PROTO_DOWN_TAG_BYTES; i++) t->raw[covered + i] = (uint8_t)(tag >> (8u * i));
+        size_t reserve = t->is_ack ? 0u : LINK_ACK_RESERVE;
+        size_t free_bytes = LINK_TX_BUF - s->out_len;
+        int n = free_bytes > reserve ? proto_frame_raw(t->raw, t->len, s->outbox + s->out_len, free_bytes - reserve)
+                                     : PROTO_RC_NOSPACE;
+        if (n > 0) {
+            s->out_len += (size_t)n;
+            if (t->is_ack) s->counters.acks_sent++;
+            else s->counters.status_sent++;
+        } else if (t->is_ack) {
+            s->counters.acks_dropped++;
+        } else {
+            s->counters.status_dropped++;
+            s->tx_dropped_since_tlm = true;
+        }
+        s->tag_head = (uint8_t)((s->tag_head + 1u) % LINK_TAG_SLOTS);
+        s->tag_count--;
+    }
+    return used;
+}
+
+unsigned link_tx_tags_pending(const link_state_t *s) { return s->tag_count; }
+
+/* An ack in s->scratch: into the tag queue (counted as sent when it reaches the outbox). */
+static void queue_ack(link_state_t *s)
+{
+    if (stage_tagged(s, true) != 0) {
+        s->counters.acks_dropped++;
+        s->counters.tag_queue_full++;
+    }
+}
+
 static int8_t state_code(safety_mode_t m)
 {
     return (int8_t)m; /* static-asserted above: safety modes are the wire states */
@@ -474,10 +549,10 @@ static void queue_status(link_state_t *s, const link_params_t *p, const app_stat
     memcpy(st->rig_model_hash, p->rig_model_hash, sizeof st->rig_model_hash);
     st->arm_on_release = (int8_t)app->release;
     st->release_refusal = (int8_t)app->release_refusal;
-    if (queue_frame(s, p, LINK_ACK_RESERVE) == 0) {
-        s->counters.status_sent++;
-    } else {
+    st->rx_counter = (int64_t)s->rx.replay.last_counter;
+    if (stage_tagged(s, false) != 0) {
         s->counters.status_dropped++;
+        s->counters.tag_queue_full++;
         s->tx_dropped_since_tlm = true;
     }
 }
@@ -492,6 +567,10 @@ static uint32_t sum_errors(const proto_counters_t *c)
 void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, const app_params_t *ap,
              const app_out_t *out, uint32_t tick, uint64_t time_us)
 {
+    if (!s->down_key_ready) { /* the boot tick (disarmed): the one HMAC of the downlink */
+        proto_down_key(p->proto.key, s->down_key);
+        s->down_key_ready = true;
+    }
     s->last_error_bits = (out->status_bits << LINK_STATUS_SHIFT) | (out->cond_mask << LINK_COND_SHIFT);
     /* never end the program armed: the mode this tick's commands left decides */
     if (s->test_end && app->safety.mode == SAFETY_ARMED) {
@@ -524,14 +603,14 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
                 a->request_op = r->op;
                 a->result = AEROCTL_MSGS_ACK_T_NACK_UNKNOWN_OP;
             }
-            if (queue_frame(s, p, 0) == 0) s->counters.acks_sent++;
-            else s->counters.acks_dropped++;
+            queue_ack(s);
             continue;
         }
         a->tick = tick;
         a->seq = (int32_t)r->seq;
         a->request_channel = (int8_t)r->channel_id;
         a->request_op = r->op;
+        a->request_counter = (int64_t)r->counter;
         a->result = r->result;
         if (r->app_index >= 0 && r->app_index < out->n_acks) {
             const app_ack_t *aa = &out->acks[r->app_index];
@@ -551,8 +630,7 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
             s->last[slot].valid = true;
             s->last[slot].ack = *a;
         }
-        if (queue_frame(s, p, 0) == 0) s->counters.acks_sent++;
-        else s->counters.acks_dropped++;
+        queue_ack(s);
     }
     s->n_req = 0;
     s->n_cmds = 0;
@@ -569,6 +647,7 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
     }
     if (due || s->status_requested) queue_status(s, p, app, ap, tick, time_us);
     s->status_requested = false;
+    (void)link_tx_tag(s, LINK_TAG_ROUNDS_PER_TICK);
 
     /* telemetry */
     if (out->telemetry_ready) {
@@ -643,7 +722,7 @@ bool link_take_hil_sensor(link_state_t *s, aeroctl_msgs_hil_sensor_t *out)
 
 bool link_test_end(const link_state_t *s, int *code)
 {
-    if (!s->test_end || s->n_req) return false;
+    if (!s->test_end || s->n_req || s->tag_count) return false;
     *code = s->test_end_code;
     return true;
 }

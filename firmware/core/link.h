@@ -8,6 +8,7 @@
 
 #include "app.h"
 #include "proto_frame.h"
+#include "siphash.h"
 
 /*
  * Tick protocol (board glue; the same on every board):
@@ -67,6 +68,20 @@
  * counted. An ack is dropped (and counted) only when the outbox is full of acks, i.e. the
  * link has been dead for several ticks.
  *
+ * Downlink tags (protocol/framing.md, "Downlink authentication"): every ack_t and status_t
+ * carries tag = SipHash-2-4(downlink key, channel id | LCM bytes before the tag). ack_t echoes
+ * the signing counter of the request frame it answers (request_counter; a retry answered with
+ * the remembered ack keeps the counter of the try that was executed), status_t the last signed
+ * counter accepted (rx_counter), so a tool accepts only an answer to a request it signed and a
+ * status sent after it. The downlink key (HMAC-SHA256 of the rig key) is derived in the first
+ * link_tx() after link_init(), the boot tick, disarmed. A tagged frame is first built in a
+ * tag queue (LINK_TAG_SLOTS) and its SipHash advanced by LINK_TAG_ROUNDS_PER_TICK rounds per
+ * link_tx() (2 per 8-byte word, 6 for the last word and the finalisation), so no tick pays for
+ * more than that whatever arrives: an ack reaches the outbox LINK_ACK_TAG_TICKS ticks after
+ * its request, a status LINK_STATUS_TAG_TICKS. Requests are decoded only while the tag queue
+ * has a slot for each of their acks (one slot stays free for the status); the rest waits in the
+ * inbox. link_test_end() waits for the TEST_END ack to leave the queue.
+ *
  * telemetry_t.error_bits / status_t.error_bits: bits 0..7 app_status_bit_t, bits 16..23
  * the safety conditions present (bit 16 + safety_trip_t), bit 30 LINK_BIT_TX_DROPPED
  * (telemetry or status frames were dropped since the last telemetry frame was queued).
@@ -76,7 +91,7 @@
 
 #define LINK_RX_BUF 4096u
 #define LINK_TX_BUF 4096u
-#define LINK_ACK_WIRE_MAX 96u /* an ack_t frame is 69 bytes on the wire (test_link checks) */
+#define LINK_ACK_WIRE_MAX 112u /* an ack_t frame is 98 bytes on the wire (test_link checks) */
 #define LINK_ACK_RESERVE (APP_MAX_CMDS_PER_TICK * LINK_ACK_WIRE_MAX)
 #define LINK_STATUS_SHIFT 0
 #define LINK_COND_SHIFT 16
@@ -90,6 +105,15 @@
  * cost no units). */
 #define LINK_RX_UNITS_ARMED 16u
 #define LINK_PRBS_SEED 0xACE1u /* EXCITE_PRBS: the LFSR seed (fixed: the input is repeatable) */
+#define LINK_TAG_SLOTS (APP_MAX_CMDS_PER_TICK + 2u) /* tagged frames waiting for their tag */
+#define LINK_TAG_ROUNDS_PER_TICK 8u /* SipRounds of downlink tagging per link_tx() */
+#define LINK_TAG_FINAL_ROUNDS 6u    /* the last word and the finalisation */
+/* SipRounds of one tagged frame of `lcm` bytes: the id and the LCM bytes before the tag. */
+#define LINK_TAG_ROUNDS(lcm) (2u * ((1u + (lcm) - PROTO_DOWN_TAG_BYTES) / 8u) + LINK_TAG_FINAL_ROUNDS)
+#define LINK_TAG_TICKS(lcm) ((LINK_TAG_ROUNDS(lcm) + LINK_TAG_ROUNDS_PER_TICK - 1u) / LINK_TAG_ROUNDS_PER_TICK)
+#define LINK_ACK_TAG_TICKS LINK_TAG_TICKS(PROTO_LCM_BYTES_ACK)
+#define LINK_STATUS_TAG_TICKS LINK_TAG_TICKS(PROTO_LCM_BYTES_STATUS)
+#define LINK_TAG_RAW_MAX (1u + PROTO_LCM_BYTES_STATUS + PROTO_CRC_BYTES)
 
 typedef struct {
     proto_params_t proto;            /* rx_direction PROTO_DIR_UP, the per-rig key */
@@ -118,6 +142,7 @@ typedef struct {
     uint32_t retries_answered;            /* retried requests answered with the remembered ack */
     uint32_t entries_cut_refused;         /* gain entries cut unverified while not disarmed, NACKed */
     uint32_t entries_cut_dropped;         /* cut frames of the gain-entry channel with no valid head */
+    uint32_t tag_queue_full;              /* acks or status frames dropped: the tag queue was full */
 } link_counters_t;
 
 /* Request channels whose last executed request is remembered (retries). */
@@ -137,9 +162,19 @@ typedef struct {
     int16_t app_index;        /* index into the tick's app_cmd_t / app_ack_t, -1 = link answers */
     int8_t result;            /* link answers: ack_t result */
     uint8_t acked;            /* 0 for heartbeats (never answered) */
+    uint64_t counter;         /* the request frame's signing counter (ack_t.request_counter) */
     uint8_t retry;            /* 1: a retry of the last request: re-send its remembered ack */
     uint8_t unverified;       /* 1: answered from an unauthenticated head: never remembered */
 } link_req_t;
+
+/* One tagged frame (ack_t or status_t) in the tag queue. */
+typedef struct {
+    uint8_t raw[LINK_TAG_RAW_MAX]; /* id | LCM bytes (tag last), room for the CRC */
+    uint16_t len;                  /* id + LCM bytes */
+    uint16_t words_done;           /* 8-byte words absorbed */
+    uint8_t is_ack;                /* 1: outbox reserve 0 (an ack), 0: LINK_ACK_RESERVE (status) */
+    siphash_state_t mac;
+} link_tag_slot_t;
 
 typedef struct {
     proto_rx_state_t rx;
@@ -167,6 +202,11 @@ typedef struct {
     bool tx_dropped_since_tlm;
     link_counters_t counters;
     link_last_req_t last[LINK_RETRY_COUNT]; /* per request channel, for retries */
+    /* downlink tags */
+    bool down_key_ready;
+    uint8_t down_key[PROTO_DOWN_KEY_BYTES];
+    link_tag_slot_t tag_q[LINK_TAG_SLOTS]; /* FIFO ring */
+    uint8_t tag_head, tag_count;
     proto_msg_t scratch;      /* decode/encode buffer (too big for an MCU stack) */
 } link_state_t;
 
@@ -192,6 +232,11 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
 /* Queue a hil_actuator_t (HIL mode, after app_step). Returns 0, or -1 when the outbox is full
  * (counted as a dropped telemetry frame: the plant server notices the missing reply). */
 int link_tx_hil_actuator(link_state_t *s, const link_params_t *p, int64_t tick, float pulse_us);
+/* Advance the downlink tags by up to max_rounds SipRounds (link_tx() calls it with
+ * LINK_TAG_ROUNDS_PER_TICK), moving each finished frame to the outbox. Returns the rounds used. */
+uint32_t link_tx_tag(link_state_t *s, uint32_t max_rounds);
+/* Tagged frames waiting for their tag. */
+unsigned link_tx_tags_pending(const link_state_t *s);
 /* Bytes waiting for the board: *bytes points into the outbox. */
 size_t link_tx_peek(const link_state_t *s, const uint8_t **bytes);
 /* The board took n bytes (what board_write_link_bytes() returned). */

@@ -10,6 +10,7 @@
 #include "hmac_sha256.h"
 #include "proto_cobs.h"
 #include "proto_crc.h"
+#include "siphash.h"
 
 static const char *const proto_err_names[] = {
     "cobs", "oversize", "runt", "crc", "unknown_channel", "direction",
@@ -130,6 +131,35 @@ static void frame_mac(const proto_params_t *p, const uint8_t *data, size_t n,
     } else {
         hmac_sha256(p->key, PROTO_KEY_BYTES, data, n, full);
     }
+}
+
+static_assert(PROTO_DOWN_KEY_BYTES == SIPHASH_KEY_BYTES && PROTO_DOWN_TAG_BYTES == SIPHASH_TAG_BYTES,
+              "the downlink tag is SipHash-2-4");
+
+void proto_down_key(const uint8_t key[PROTO_KEY_BYTES], uint8_t out[PROTO_DOWN_KEY_BYTES])
+{
+    uint8_t full[HMAC_SHA256_TAG_BYTES];
+    hmac_sha256(key, PROTO_KEY_BYTES, PROTO_DOWN_KEY_LABEL, sizeof PROTO_DOWN_KEY_LABEL - 1u, full);
+    memcpy(out, full, PROTO_DOWN_KEY_BYTES);
+    memset(full, 0, sizeof full);
+}
+
+void proto_down_tag(const uint8_t down_key[PROTO_DOWN_KEY_BYTES], const uint8_t *raw, size_t n,
+                    uint8_t tag[PROTO_DOWN_TAG_BYTES])
+{
+    uint64_t t = siphash24(down_key, raw, n);
+    for (unsigned i = 0; i < PROTO_DOWN_TAG_BYTES; ++i) tag[i] = (uint8_t)(t >> (8u * i));
+}
+
+int proto_frame_raw(uint8_t *raw, size_t len, uint8_t *out, size_t cap)
+{
+    store_le32(raw + len, proto_crc32c(0, raw, len));
+    size_t at = len + PROTO_CRC_BYTES;
+    if (cap < proto_cobs_overhead(at) + at + 1u) return PROTO_RC_NOSPACE;
+    int enc = proto_cobs_encode(raw, at, out, cap - 1u);
+    if (enc < 0) return PROTO_RC_NOSPACE;
+    out[enc] = 0;
+    return enc + 1;
 }
 
 /* Truncated tag over signed_part; equal-time comparison so timing leaks no tag bytes. */

@@ -142,6 +142,24 @@ int proto_rx_step(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *
 int proto_encode_frame(const proto_params_t *p, const proto_msg_t *msg, uint64_t counter,
                        uint8_t *out, size_t cap);
 
+/* Downlink authentication (protocol/framing.md): ack_t and status_t end in an 8-byte tag,
+ * SipHash-2-4 under a 128-bit downlink key over the frame's channel id and every LCM byte
+ * before the tag. The downlink key is derived from the rig key once, at boot (an HMAC: ~4
+ * SHA-256 compressions, too heavy for an armed tick); the per-message SipHash is cheap and the
+ * link spreads it over ticks (firmware/core/link.h, "Downlink tags"). */
+#define PROTO_DOWN_KEY_BYTES 16u
+#define PROTO_DOWN_TAG_BYTES 8u
+/* HMAC-SHA256(rig key, PROTO_DOWN_KEY_LABEL)[0:16]. */
+#define PROTO_DOWN_KEY_LABEL "aeroctl downlink tag key v1"
+void proto_down_key(const uint8_t key[PROTO_KEY_BYTES], uint8_t out[PROTO_DOWN_KEY_BYTES]);
+/* The tag of raw[0..n) = id | LCM bytes before the tag, as 8 bytes little endian. */
+void proto_down_tag(const uint8_t down_key[PROTO_DOWN_KEY_BYTES], const uint8_t *raw, size_t n,
+                    uint8_t tag[PROTO_DOWN_TAG_BYTES]);
+/* The wire frame of an already built raw frame `id | body` (len bytes): CRC appended in
+ * raw[len..len+4) (the caller leaves room), COBS, delimiter. Returns the bytes written to out or
+ * PROTO_RC_NOSPACE. */
+int proto_frame_raw(uint8_t *raw, size_t len, uint8_t *out, size_t cap);
+
 /* Worst-case wire bytes of one frame: COBS overhead and the delimiter included. */
 #define PROTO_WIRE_MAX (PROTO_FRAME_MAX + (PROTO_FRAME_MAX + 253u) / 254u + 1u)
 

@@ -1,4 +1,4 @@
-/* SHA-256 against FIPS 180-4 example vectors and HMAC-SHA256 against RFC 4231 test cases. */
+/* SHA-256 against FIPS 180-4 example vectors, HMAC-SHA256 against RFC 4231 test cases, SipHash-2-4 against the published vectors. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -9,6 +9,7 @@
 
 #include "hmac_sha256.h"
 #include "sha256.h"
+#include "siphash.h"
 
 static void hex(const uint8_t *p, size_t n, char *out)
 {
@@ -183,6 +184,51 @@ static void test_hmac_incremental_equals_one_shot(void **state)
     assert_memory_equal(got, want, 32);
 }
 
+/* The published SipHash-2-4 vectors (key 00..0f, message 00..n-1, tag as 8 bytes little endian);
+ * n = 15 is the paper's worked example, 0xa129ca6149be45e5. */
+static void test_siphash24_published_vectors(void **state)
+{
+    (void)state;
+    static const struct { size_t n; uint8_t tag[8]; } v[] = {
+        {0, {0x31, 0x0e, 0x0e, 0xdd, 0x47, 0xdb, 0x6f, 0x72}},
+        {1, {0xfd, 0x67, 0xdc, 0x93, 0xc5, 0x39, 0xf8, 0x74}},
+        {8, {0x62, 0x24, 0x93, 0x9a, 0x79, 0xf5, 0xf5, 0x93}},
+        {15, {0xe5, 0x45, 0xbe, 0x49, 0x61, 0xca, 0x29, 0xa1}},
+        {63, {0x72, 0x45, 0x06, 0xeb, 0x4c, 0x32, 0x8a, 0x95}},
+    };
+    uint8_t key[16], msg[64];
+    for (unsigned i = 0; i < 16; ++i) key[i] = (uint8_t)i;
+    for (unsigned i = 0; i < 64; ++i) msg[i] = (uint8_t)i;
+    assert_true(siphash24(key, msg, 15) == 0xa129ca6149be45e5ull);
+    for (size_t k = 0; k < sizeof v / sizeof v[0]; ++k) {
+        uint64_t t = siphash24(key, msg, v[k].n);
+        uint8_t got[8];
+        for (unsigned i = 0; i < 8; ++i) got[i] = (uint8_t)(t >> (8u * i));
+        assert_memory_equal(got, v[k].tag, 8);
+    }
+}
+
+/* Absorbing the words in several calls gives the one-call tag. */
+static void test_siphash_words_in_pieces_equal_one_shot(void **state)
+{
+    (void)state;
+    uint8_t key[16], msg[163];
+    for (unsigned i = 0; i < sizeof key; ++i) key[i] = (uint8_t)(0xa0 + i);
+    for (unsigned i = 0; i < sizeof msg; ++i) msg[i] = (uint8_t)(7 * i + 3);
+    uint64_t want = siphash24(key, msg, sizeof msg);
+    siphash_state_t st;
+    siphash_init(&st, key);
+    size_t words = sizeof msg / 8u, done = 0;
+    while (done < words) {
+        size_t k = words - done < 3u ? words - done : 3u;
+        siphash_words(&st, msg + 8u * done, k);
+        done += k;
+    }
+    assert_true(siphash_final(&st, msg + 8u * words, sizeof msg) == want);
+    msg[100] ^= 1u;
+    assert_true(siphash24(key, msg, sizeof msg) != want);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -193,6 +239,8 @@ int main(void)
         cmocka_unit_test(test_hmac_sha256_rfc4231_cases),
         cmocka_unit_test(test_hmac_incremental_equals_one_shot),
         cmocka_unit_test(test_hmac_precomputed_equals_plain_for_every_length),
+        cmocka_unit_test(test_siphash24_published_vectors),
+        cmocka_unit_test(test_siphash_words_in_pieces_equal_one_shot),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -96,11 +96,14 @@ static int sum_rx_errors_zero(const proto_rx_state_t *rx)
     return 1;
 }
 
-/* Decode everything in the outbox as the ground station; returns the message count. */
+/* Decode everything in the outbox as the ground station, after finishing the downlink tags
+ * still pending (the ticks a board would spend on them); returns the message count. */
 static int drain(fx_t *f, proto_msg_t *msgs, int max)
 {
     static proto_rx_state_t rx;
     proto_rx_init(&rx);
+    (void)link_tx_tag(&f->ls, UINT32_MAX);
+    assert_int_equal(link_tx_tags_pending(&f->ls), 0);
     const uint8_t *b;
     size_t n = link_tx_peek(&f->ls, &b);
     int k = 0;
@@ -113,6 +116,24 @@ static int drain(fx_t *f, proto_msg_t *msgs, int max)
     assert_int_equal(sum_rx_errors_zero(&rx), 1);
     link_tx_consume(&f->ls, link_tx_peek(&f->ls, &b));
     return k;
+}
+
+/* The first ack among what drain() returns (acks reach the outbox after the tick's telemetry). */
+static proto_msg_t drain_ack(fx_t *f)
+{
+    static proto_msg_t got[16];
+    int k = drain(f, got, 16);
+    for (int j = 0; j < k; j++)
+        if (got[j].channel == PROTO_CH_ACK) return got[j];
+    fail_msg("no ack among %d frames", k);
+    return got[0];
+}
+
+/* Finish the pending downlink tags (what the next ticks' link_tx would do). */
+static void finish_tags(fx_t *f)
+{
+    (void)link_tx_tag(&f->ls, UINT32_MAX);
+    assert_int_equal(link_tx_tags_pending(&f->ls), 0);
 }
 
 static void test_every_command_op_becomes_its_app_cmd(void **state)
@@ -228,10 +249,8 @@ static void test_arm_with_wrong_expected_hash_is_nacked_by_the_link(void **state
         link_fill_in(&f->ls, &in);
         assert_int_equal(in.n_cmds, 0);
         tick(f);
-        proto_msg_t got[4];
-        assert_true(drain(f, got, 4) >= 1);
-        assert_int_equal(got[0].channel, PROTO_CH_ACK);
-        assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH);
+        proto_msg_t a = drain_ack(f);
+        assert_int_equal(a.u.ack.result, AEROCTL_MSGS_ACK_T_NACK_HASH_MISMATCH);
         assert_int_equal(link_counters(&f->ls)->refused_by_link, i + 1);
     }
 }
@@ -303,6 +322,8 @@ static void test_status_request_test_end_and_select_entry(void **state)
     int code = -1;
     assert_false(link_test_end(&f->ls, &code)); /* not before its ack is queued */
     tick(f);
+    assert_false(link_test_end(&f->ls, &code)); /* nor while the ack waits for its tag */
+    finish_tags(f);
     assert_true(link_test_end(&f->ls, &code));
     assert_int_equal(code, 4);
     proto_msg_t got[8];
@@ -384,10 +405,7 @@ static void test_gain_entry_while_not_disarmed_is_refused_before_any_validation(
     assert_int_equal(in.n_cmds, 0);
     f->app.safety.mode = SAFETY_DISARMED;
     tick(f);
-    proto_msg_t got[4];
-    assert_true(drain(f, got, 4) >= 1);
-    assert_int_equal(got[0].channel, PROTO_CH_ACK);
-    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
+    assert_int_equal(drain_ack(f).u.ack.result, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
 }
 
 /* Armed: an entry signed with the wrong key, in 200-byte pieces as the 2 Mbaud link delivers
@@ -641,6 +659,7 @@ static void test_test_end_is_refused_on_a_rig_build_and_while_armed(void **state
     m.u.command.entry_index = 3;
     send_msg(f, &m);
     tick(f);
+    finish_tags(f);
     assert_true(link_test_end(&f->ls, &code));
     assert_int_equal(code, 3);
 }
@@ -666,21 +685,18 @@ static void test_gain_upload_and_commit_make_the_set_active(void **state)
         assert_int_equal(e->q.u, 26);
         assert_int_equal(e->Phi_q[17], (int32_t)(0.8f * 1073741824.0f + 0.5f));
         tick(f);
-        proto_msg_t got[4];
-        assert_true(drain(f, got, 4) >= 1);
-        assert_int_equal(got[0].channel, PROTO_CH_ACK);
-        assert_int_equal(got[0].u.ack.request_channel, 17);
-        assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_RESULT_OK);
+        proto_msg_t a = drain_ack(f);
+        assert_int_equal(a.u.ack.request_channel, 17);
+        assert_int_equal(a.u.ack.result, AEROCTL_MSGS_ACK_T_RESULT_OK);
     }
     m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS, 60);
     send_msg(f, &m);
     tick(f);
-    proto_msg_t got[4];
-    assert_true(drain(f, got, 4) >= 1);
-    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_RESULT_OK);
+    proto_msg_t a = drain_ack(f);
+    assert_int_equal(a.u.ack.result, AEROCTL_MSGS_ACK_T_RESULT_OK);
     uint8_t h[32];
     memset(h, 0x5A, sizeof h);
-    assert_memory_equal(got[0].u.ack.active_gain_hash, h, 32);
+    assert_memory_equal(a.u.ack.active_gain_hash, h, 32);
     assert_int_equal(gains_active(&f->app.gains)->n_entries, 2);
 }
 
@@ -691,17 +707,14 @@ static void test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted(void 
     m.u.gain_entry.K[0] = 0.75f; /* content changed after the digest */
     send_msg(f, &m);
     tick(f);
-    proto_msg_t got[4];
-    assert_true(drain(f, got, 4) >= 1);
-    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_DIGEST_MISMATCH);
+    assert_int_equal(drain_ack(f).u.ack.result, AEROCTL_MSGS_ACK_T_NACK_DIGEST_MISMATCH);
     wire_entry(&m.u.gain_entry, 0, 1, 10.0f, 20.0f);
     m.u.gain_entry.seq = 41; /* a new request (seq 40 again would be a retry of the first) */
     m.u.gain_entry.x_frac_bits = 40;
     proto_gain_entry_digest(&m.u.gain_entry, m.u.gain_entry.digest);
     send_msg(f, &m);
     tick(f);
-    assert_true(drain(f, got, 4) >= 1);
-    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_INVALID_GAINS);
+    assert_int_equal(drain_ack(f).u.ack.result, AEROCTL_MSGS_ACK_T_NACK_INVALID_GAINS);
     assert_int_equal(link_counters(&f->ls)->refused_by_link, 2);
 }
 
@@ -756,6 +769,7 @@ static void test_full_outbox_drops_telemetry_never_acks(void **state)
     }
     uint32_t tlm_dropped = c->tlm_dropped;
     tick(f);
+    finish_tags(f);
     assert_int_equal(c->acks_dropped, 0);
     assert_int_equal(c->acks_sent, APP_MAX_CMDS_PER_TICK);
     assert_int_equal(c->tlm_dropped, tlm_dropped + 1);
@@ -981,10 +995,29 @@ static void test_more_requests_than_a_tick_takes_wait_in_the_inbox(void **state)
     link_fill_in(&f->ls, &in);
     assert_int_equal(in.n_cmds, APP_MAX_CMDS_PER_TICK);
     tick(f);
+    /* the tick's acks wait for their tags: only as many requests are decoded as their acks
+     * find tag slots (one stays for a status); the rest waits in the inbox, nothing is lost */
+    unsigned pending = link_tx_tags_pending(&f->ls);
+    assert_true(pending > 0);
     link_rx(&f->ls, &f->lp, &f->app, NULL, 0);
     link_fill_in(&f->ls, &in);
-    assert_int_equal(in.n_cmds, 3);
+    assert_int_equal(in.n_cmds, LINK_TAG_SLOTS - 1u - pending);
     assert_int_equal(in.cmds[0].seq, 300 + APP_MAX_CMDS_PER_TICK);
+    int seen = APP_MAX_CMDS_PER_TICK + in.n_cmds;
+    for (int t = 0; t < 200 && seen < APP_MAX_CMDS_PER_TICK + 3; t++) {
+        tick(f);
+        link_rx(&f->ls, &f->lp, &f->app, NULL, 0);
+        link_fill_in(&f->ls, &in);
+        seen += in.n_cmds;
+    }
+    assert_int_equal(seen, APP_MAX_CMDS_PER_TICK + 3);
+    tick(f);
+    static proto_msg_t got[64];
+    int k = drain(f, got, 64), acks = 0;
+    for (int j = 0; j < k; j++)
+        if (got[j].channel == PROTO_CH_ACK) assert_int_equal(got[j].u.ack.seq, 300 + acks++);
+    assert_int_equal(acks, APP_MAX_CMDS_PER_TICK + 3);
+    assert_int_equal(link_counters(&f->ls)->acks_dropped, 0);
 }
 
 static void test_hil_sensor_frames_are_handed_out_one_per_take(void **state)
@@ -1094,10 +1127,129 @@ static void test_rig_text_parses_and_rejects_bad_input(void **state)
     assert_int_equal(app_params_from_rig(&a, &ref, 1000.0f, NULL), -1);
 }
 
+/* The tag a ground station computes for a received ack or status: re-encode it (LCM encodes
+ * deterministically) with the tag zeroed, SipHash over id | LCM bytes before the tag. */
+static int tag_is_valid(const proto_msg_t *got)
+{
+    uint8_t down_key[PROTO_DOWN_KEY_BYTES], raw[1 + PROTO_LCM_BYTES_STATUS], tag[PROTO_DOWN_TAG_BYTES];
+    proto_down_key(KEY, down_key);
+    proto_msg_t m = *got;
+    const uint8_t *sent = m.channel == PROTO_CH_ACK ? got->u.ack.tag : got->u.status.tag;
+    memset(m.channel == PROTO_CH_ACK ? m.u.ack.tag : m.u.status.tag, 0, PROTO_DOWN_TAG_BYTES);
+    const proto_channel_info_t *info = &proto_channel_table[m.channel];
+    raw[0] = info->id;
+    assert_int_equal(proto_lcm_encode(&m, raw + 1, sizeof raw - 1), info->lcm_bytes);
+    proto_down_tag(down_key, raw, info->lcm_bytes + 1u - PROTO_DOWN_TAG_BYTES, tag);
+    return memcmp(tag, sent, sizeof tag) == 0;
+}
+
+/* Every ack and status carries a valid tag; an ack names the counter of the frame it answers,
+ * a status the last accepted counter; a flipped byte or another key fails the tag. */
+static void test_acks_and_status_are_tagged_and_bound_to_the_request(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 5);
+    send_msg(f, &m);
+    uint64_t status_counter = f->counter;
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, 6);
+    send_msg(f, &m);
+    uint64_t disarm_counter = f->counter;
+    tick(f);
+    proto_msg_t got[8];
+    int k = drain(f, got, 8), acks = 0, status = 0;
+    for (int j = 0; j < k; j++) {
+        if (got[j].channel == PROTO_CH_ACK) {
+            acks++;
+            assert_true(tag_is_valid(&got[j]));
+            uint64_t want = got[j].u.ack.seq == 5 ? status_counter : disarm_counter;
+            assert_true((uint64_t)got[j].u.ack.request_counter == want);
+            proto_msg_t bad = got[j];
+            bad.u.ack.safety_state ^= 1; /* a forger's edit of a genuine ack */
+            assert_false(tag_is_valid(&bad));
+            bad = got[j];
+            bad.u.ack.request_counter += 1; /* replayed as the answer to another request */
+            assert_false(tag_is_valid(&bad));
+        } else if (got[j].channel == PROTO_CH_STATUS) {
+            status++;
+            assert_true(tag_is_valid(&got[j]));
+            assert_true((uint64_t)got[j].u.status.rx_counter == disarm_counter);
+        }
+    }
+    assert_int_equal(acks, 2);
+    assert_int_equal(status, 1);
+}
+
+/* The tags cost at most LINK_TAG_ROUNDS_PER_TICK SipRounds per link_tx: an ack leaves after
+ * LINK_ACK_TAG_TICKS ticks, a status after LINK_STATUS_TAG_TICKS, a full tick of requests
+ * one ack per few ticks, in order. */
+static void test_tags_are_spread_over_ticks_with_a_bounded_cost(void **state)
+{
+    fx_t *f = *state;
+    assert_true(LINK_ACK_TAG_TICKS >= 2u && LINK_STATUS_TAG_TICKS > LINK_ACK_TAG_TICKS);
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 9);
+    send_msg(f, &m);
+    for (unsigned t = 1; t <= LINK_ACK_TAG_TICKS; t++) {
+        tick(f);
+        assert_int_equal(link_tx_tags_pending(&f->ls), t < LINK_ACK_TAG_TICKS ? 1 : 0);
+        int acks = 0;
+        proto_msg_t got[8];
+        static proto_rx_state_t rx;
+        proto_rx_init(&rx);
+        const uint8_t *bytes;
+        size_t n = link_tx_peek(&f->ls, &bytes), used;
+        while (n && proto_rx_step(&rx, &f->gs, bytes, n, &used, &got[0]) == 1) {
+            bytes += used;
+            n -= used;
+            acks += got[0].channel == PROTO_CH_ACK;
+        }
+        link_tx_consume(&f->ls, link_tx_peek(&f->ls, &bytes));
+        assert_int_equal(acks, t < LINK_ACK_TAG_TICKS ? 0 : 1);
+    }
+    /* a full tick of requests and a status: every ack, in order, none dropped, no tick over budget */
+    for (int i = 0; i < APP_MAX_CMDS_PER_TICK; i++) {
+        m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 20 + i);
+        send_msg(f, &m);
+    }
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 40);
+    send_msg(f, &m);
+    unsigned ticks = 0;
+    int acks = 0, status = 0;
+    while (acks + status < APP_MAX_CMDS_PER_TICK + 2 && ticks < 500) {
+        link_rx(&f->ls, &f->lp, &f->app, NULL, 0);
+        tick(f);
+        ticks++;
+        assert_true(link_tx_tag(&f->ls, 0) == 0); /* nothing is done without budget */
+        const uint8_t *bytes;
+        size_t n = link_tx_peek(&f->ls, &bytes), used;
+        static proto_rx_state_t rx;
+        proto_rx_init(&rx);
+        proto_msg_t one;
+        while (n && proto_rx_step(&rx, &f->gs, bytes, n, &used, &one) == 1) {
+            bytes += used;
+            n -= used;
+            if (one.channel == PROTO_CH_ACK) {
+                if (one.u.ack.seq != 40) assert_int_equal(one.u.ack.seq, 20 + acks);
+                acks++;
+            }
+            status += one.channel == PROTO_CH_STATUS;
+        }
+        link_tx_consume(&f->ls, link_tx_peek(&f->ls, &bytes));
+    }
+    assert_int_equal(acks, APP_MAX_CMDS_PER_TICK + 1);
+    assert_int_equal(status, 1);
+    unsigned rounds = (APP_MAX_CMDS_PER_TICK + 1u) * LINK_TAG_ROUNDS(PROTO_LCM_BYTES_ACK) +
+                      LINK_TAG_ROUNDS(PROTO_LCM_BYTES_STATUS);
+    assert_true(ticks >= rounds / LINK_TAG_ROUNDS_PER_TICK);
+    assert_int_equal(link_counters(&f->ls)->acks_dropped, 0);
+    assert_int_equal(link_counters(&f->ls)->tag_queue_full, 0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test_setup(test_every_command_op_becomes_its_app_cmd, setup),
+        cmocka_unit_test_setup(test_acks_and_status_are_tagged_and_bound_to_the_request, setup),
+        cmocka_unit_test_setup(test_tags_are_spread_over_ticks_with_a_bounded_cost, setup),
         cmocka_unit_test_setup(test_prbs_excitation_from_the_wire, setup),
         cmocka_unit_test_setup(test_heartbeat_becomes_app_heartbeat_and_is_not_acked, setup),
         cmocka_unit_test_setup(test_arm_with_wrong_expected_hash_is_nacked_by_the_link, setup),
