@@ -7,36 +7,30 @@ static uint64_t rotl(uint64_t x, unsigned b) { return (x << b) | (x >> (64u - b)
 
 static uint64_t load_le64(const uint8_t *p)
 {
-    uint64_t v = 0;
-    for (unsigned i = 0; i < 8u; ++i) v |= (uint64_t)p[i] << (8u * i);
-    return v;
+    uint32_t lo = (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
+    uint32_t hi = (uint32_t)p[4] | ((uint32_t)p[5] << 8) | ((uint32_t)p[6] << 16) | ((uint32_t)p[7] << 24);
+    return (uint64_t)lo | ((uint64_t)hi << 32);
 }
 
-static void sipround(siphash_state_t *s)
-{
-    s->v0 += s->v1;
-    s->v2 += s->v3;
-    s->v1 = rotl(s->v1, 13);
-    s->v3 = rotl(s->v3, 16);
-    s->v1 ^= s->v0;
-    s->v3 ^= s->v2;
-    s->v0 = rotl(s->v0, 32);
-    s->v2 += s->v1;
-    s->v0 += s->v3;
-    s->v1 = rotl(s->v1, 17);
-    s->v3 = rotl(s->v3, 21);
-    s->v1 ^= s->v2;
-    s->v3 ^= s->v0;
-    s->v2 = rotl(s->v2, 32);
-}
-
-static void absorb(siphash_state_t *s, uint64_t m)
-{
-    s->v3 ^= m;
-    sipround(s);
-    sipround(s);
-    s->v0 ^= m;
-}
+/* One SipRound on the four words held in locals (a pointer per access costs the M4 a load and
+ * a store of each 64-bit word per step). */
+#define SIPROUND(v0, v1, v2, v3)   \
+    do {                           \
+        v0 += v1;                  \
+        v2 += v3;                  \
+        v1 = rotl(v1, 13);         \
+        v3 = rotl(v3, 16);         \
+        v1 ^= v0;                  \
+        v3 ^= v2;                  \
+        v0 = rotl(v0, 32);         \
+        v2 += v1;                  \
+        v0 += v3;                  \
+        v1 = rotl(v1, 17);         \
+        v3 = rotl(v3, 21);         \
+        v1 ^= v2;                  \
+        v3 ^= v0;                  \
+        v2 = rotl(v2, 32);         \
+    } while (0)
 
 void siphash_init(siphash_state_t *st, const uint8_t key[SIPHASH_KEY_BYTES])
 {
@@ -49,17 +43,29 @@ void siphash_init(siphash_state_t *st, const uint8_t key[SIPHASH_KEY_BYTES])
 
 void siphash_words(siphash_state_t *st, const uint8_t *data, size_t n_words)
 {
-    for (size_t i = 0; i < n_words; ++i) absorb(st, load_le64(data + 8u * i));
+    uint64_t v0 = st->v0, v1 = st->v1, v2 = st->v2, v3 = st->v3;
+    for (size_t i = 0; i < n_words; ++i) {
+        uint64_t m = load_le64(data + 8u * i);
+        v3 ^= m;
+        SIPROUND(v0, v1, v2, v3);
+        SIPROUND(v0, v1, v2, v3);
+        v0 ^= m;
+    }
+    st->v0 = v0;
+    st->v1 = v1;
+    st->v2 = v2;
+    st->v3 = v3;
 }
 
 uint64_t siphash_final(siphash_state_t *st, const uint8_t *tail, size_t len)
 {
-    uint64_t b = (uint64_t)(len & 0xffu) << 56;
-    for (size_t i = 0; i < (len & 7u); ++i) b |= (uint64_t)tail[i] << (8u * i);
-    absorb(st, b);
-    st->v2 ^= 0xffu;
-    for (unsigned i = 0; i < 4u; ++i) sipround(st);
-    return st->v0 ^ st->v1 ^ st->v2 ^ st->v3;
+    uint8_t last[8] = {0};
+    for (size_t i = 0; i < (len & 7u); ++i) last[i] = tail[i];
+    last[7] = (uint8_t)(len & 0xffu);
+    siphash_words(st, last, 1);
+    uint64_t v0 = st->v0, v1 = st->v1, v2 = st->v2 ^ 0xffu, v3 = st->v3;
+    for (unsigned i = 0; i < 4u; ++i) SIPROUND(v0, v1, v2, v3);
+    return v0 ^ v1 ^ v2 ^ v3;
 }
 
 uint64_t siphash24(const uint8_t key[SIPHASH_KEY_BYTES], const uint8_t *data, size_t len)

@@ -1,4 +1,5 @@
-"""The link to the firmware: LCM message types, serial framing, channel table, command auth.
+"""The link to the firmware: LCM message types, serial framing, channel table, command auth,
+downlink tags.
 
 Public API::
 
@@ -10,6 +11,7 @@ See protocol/README.md and protocol/framing.md.
 
 from .auth import KEY_ENV, Signer, generate_key_file, load_key
 from .channels import Channel, ChannelTable, load_channels
+from .downauth import down_key, down_tag, tag_ok, tagged_lcm
 from .framing import (ErrorKind, FrameDecoder, Received, build_raw_frame, cobs_decode,
                       cobs_encode, crc32c, encode_frame, frame_max, body_counter,
                       frame_from_body, signed_body)
@@ -19,6 +21,7 @@ from .messages import (gain_entry_digest, make_command, make_gain_entry, new_mes
 
 __all__ = [
     "KEY_ENV", "Signer", "generate_key_file", "load_key", "Channel", "ChannelTable",
+    "down_key", "down_tag", "tag_ok", "tagged_lcm",
     "load_channels", "ErrorKind", "FrameDecoder", "Received", "build_raw_frame",
     "cobs_decode", "cobs_encode", "crc32c", "encode_frame", "frame_max", "body_counter",
     "frame_from_body", "signed_body", "ensure_lcm_py",

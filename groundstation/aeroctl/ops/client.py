@@ -10,6 +10,16 @@ channel with the ack it remembered, without executing it again (firmware/core/li
 "Retries"), so a late ack never turns an executed COMMIT or ARM into a NACK. Acks whose seq,
 channel or op is not the request's (late answers to earlier tries or requests) are ignored.
 
+Downlink authentication (protocol/framing.md): any process on the bus can publish on
+AEROCTL_ACK and AEROCTL_STATUS, so an ack counts only when its tag is the firmware's
+(SipHash-2-4 under the downlink key derived from the rig key) and its ``request_counter`` is
+the signing counter of one of this request's tries; a status only with a valid tag and an
+``rx_counter`` at least the counter of this client's status request (or of its last
+acknowledged request, for the periodic one): an old genuine one replayed is refused too. Every
+other ack or status is ignored and counted (:attr:`Client.forged`), and the first one is named
+in one line. Without a key nothing can be verified: only ``aeroctl status`` runs then, and
+says that what it shows is unverified.
+
 Exit statuses of the errors raised here: 3 refused (:class:`Refused`), 4 no answer
 (:class:`NoAnswer`), 5 acknowledged but the firmware names another gain set than the one
 meant (:class:`WrongGainSet`).
@@ -23,8 +33,8 @@ import time
 from collections import deque
 
 from ..errors import UserError
-from ..link import (FrameDecoder, Signer, frame_from_body, load_channels, new_message,
-                    signed_body, unpack_name, wire_names)
+from ..link import (FrameDecoder, Signer, body_counter, down_key, frame_from_body, load_channels,
+                    new_message, signed_body, tag_ok, unpack_name, wire_names)
 
 ACK, STATUS, TELEMETRY = "AEROCTL_ACK", "AEROCTL_STATUS", "AEROCTL_TELEMETRY"
 COMMAND, GAIN_ENTRY, HEARTBEAT = "AEROCTL_COMMAND", "AEROCTL_GAIN_ENTRY", "AEROCTL_GS_HEARTBEAT"
@@ -142,7 +152,7 @@ class LcmEndpoint:
     def _on(self, channel: str, data: bytes) -> None:
         ch = self.table.by_name[channel]
         try:
-            self._in.append((ch, ch.msg_class.decode(data)))
+            self._in.append((ch, ch.msg_class.decode(data), bytes(data[:ch.lcm_size])))
         except (ValueError, KeyError):
             pass  # not ours
 
@@ -150,6 +160,7 @@ class LcmEndpoint:
         self.lc.publish(channel_name, body)
 
     def poll(self, timeout_s: float) -> list:
+        """(channel, message, LCM bytes) of what arrived, waiting up to ``timeout_s`` for one."""
         end = time.monotonic() + timeout_s
         while not self._in:
             left = end - time.monotonic()
@@ -216,7 +227,7 @@ class PortEndpoint:
                 data = self.ser.read(max(1, self.ser.in_waiting))
             except (serial.SerialException, OSError) as exc:
                 raise UserError(f"port {self.port}: read failed: {exc}") from None
-            out += [(r.channel, r.message) for r in self.dec.feed_bulk(data)]
+            out += [(r.channel, r.message, r.lcm_bytes) for r in self.dec.feed_bulk(data)]
             if out or time.monotonic() >= end:
                 return out
 
@@ -240,16 +251,51 @@ class Client:
         self.log = log or (lambda text: sys.stderr.write(text + "\n"))
         self.last_status = None
         self.last_telemetry = None
+        self.down_key = down_key(signer.key) if signer is not None else None
+        self.forged = {"ack": 0, "status": 0}  # ignored: no valid tag, or not an answer to us
+        self._said_forged = False
+        self.floor = 0  # request_counter of the newest ack accepted: older statuses are stale
+        self._backlog: list = []  # what arrived after an accepted ack in the same poll
+
+    def _poll(self, timeout_s: float) -> list:
+        if self._backlog:
+            out, self._backlog = self._backlog, []
+            return out
+        return self.ep.poll(timeout_s)
 
     def next_seq(self) -> int:
         self._seq = (self._seq + 1) & 0x7FFFFFFF
         return self._seq
 
-    def _note(self, ch, msg) -> None:
+    def _forged(self, kind: str, why: str) -> None:
+        self.forged[kind] += 1
+        if not self._said_forged:
+            self._said_forged = True
+            self.log(f"ignoring a{'n' if kind == 'ack' else ''} {kind} that {why}: forged by a process "
+                     "on the bus, replayed, or from a firmware with another rig key; such messages "
+                     "are ignored and counted")
+
+    def _authentic(self, ch, raw: bytes) -> bool:
+        """A tagged message (ack, status) whose tag is the firmware's; counted when not."""
+        if self.down_key is None:
+            return False
+        if tag_ok(self.down_key, ch.id, raw):
+            return True
+        self._forged("ack" if ch.name == ACK else "status", "does not carry the firmware's tag")
+        return False
+
+    def _note(self, ch, msg, raw: bytes) -> None:
+        """Keep the latest authentic status (unverified without a key) and telemetry frame."""
         if ch.name == STATUS:
-            self.last_status = msg
+            if self.down_key is None or self._authentic(ch, raw):
+                self.last_status = msg
         elif ch.name == TELEMETRY:
             self.last_telemetry = msg
+
+    def forged_text(self) -> str:
+        n = self.forged["ack"] + self.forged["status"]
+        return (f"; {self.forged['ack']} ack(s) and {self.forged['status']} status message(s) without the "
+                "firmware's tag or not answering this tool were ignored") if n else ""
 
     def request(self, channel_name: str, msg, what: str, op: int = 0):
         """Send ``msg`` (its ``seq`` is set here) signed, wait for its ack; return the ack.
@@ -263,21 +309,31 @@ class Client:
         msg.seq = self.next_seq()
         auth_before = self.last_telemetry.auth_failure_count if self.last_telemetry else None
         heard = 0  # frames from the firmware meanwhile (telemetry, status, other acks)
+        counters: set[int] = set()  # the signing counters of this request's tries
         for attempt in range(self.retries + 1):
             if attempt:
                 self.log(f"{what}: no acknowledgement within {self.timeout_s:g} s, retry {attempt}/{self.retries}")
             msg.utime = time.time_ns() // 1000
-            self.ep.send_body(ch.name, signed_body(ch, msg.encode(), self.signer))
+            body = signed_body(ch, msg.encode(), self.signer)
+            counters.add(body_counter(ch, body))
+            self.ep.send_body(ch.name, body)
             end = time.monotonic() + self.timeout_s
             while (left := end - time.monotonic()) > 0:
-                for rch, rmsg in self.ep.poll(min(left, 0.05)):
-                    self._note(rch, rmsg)
+                batch = self._poll(min(left, 0.05))
+                for i, (rch, rmsg, raw) in enumerate(batch):
+                    self._note(rch, rmsg, raw)
                     heard += 1
                     if auth_before is None and rch.name == TELEMETRY:
                         auth_before = rmsg.auth_failure_count
-                    if (rch.name == ACK and rmsg.seq == msg.seq and rmsg.request_channel == ch.id
-                            and rmsg.request_op == op):
+                    if rch.name != ACK or not self._authentic(rch, raw):
+                        continue
+                    mine = rmsg.seq == msg.seq and rmsg.request_channel == ch.id and rmsg.request_op == op
+                    if mine and rmsg.request_counter & 0xFFFFFFFFFFFFFFFF in counters:
+                        self.floor = max(self.floor, rmsg.request_counter & 0xFFFFFFFFFFFFFFFF)
+                        self._backlog = batch[i + 1:] + self._backlog
                         return rmsg
+                    if mine:  # a genuine ack of another request, replayed as the answer to this one
+                        self._forged("ack", "answers another request than the one it names")
         hint = "link down, bridge not running, or firmware not listening"
         t = self.last_telemetry
         if t is not None and auth_before is not None and t.auth_failure_count > auth_before:
@@ -287,7 +343,7 @@ class Client:
             hint = ("the firmware is sending but did not acknowledge in time: it may have "
                     "executed the request, check 'aeroctl status'")
         raise NoAnswer(f"{what}: no acknowledgement after {self.retries + 1} tries via "
-                       f"{self.ep.via} ({hint})")
+                       f"{self.ep.via} ({hint}){self.forged_text()}")
 
     def command(self, op: int, what: str, **fields):
         """A ``command_t`` request; returns its ack (check ``result`` with :func:`check`)."""
@@ -303,26 +359,45 @@ class Client:
             raise Refused(refusal_text(what, ack))
         return ack
 
+    def _fresh(self, status, floor: int) -> bool:
+        return self.down_key is None or status.rx_counter & 0xFFFFFFFFFFFFFFFF >= floor
+
     def wait_status(self, timeout_s: float, request: bool = True, want_telemetry: bool = True):
-        """The next ``status_t`` (requested with OP_STATUS when signing is possible, else the
-        periodic one) and, if one arrives meanwhile, the latest telemetry frame."""
+        """The next authentic ``status_t`` (requested with OP_STATUS when signing is possible,
+        else the periodic one) and, if one arrives meanwhile, the latest telemetry frame. With a
+        key, a status counts only when its tag is valid and it was sent after this client's
+        status request (its last acknowledged request, for the periodic one); without a key it
+        is unverified (:attr:`verified` False)."""
         cls = type(new_message("command_t"))
         self.last_status = None
         self.last_telemetry = None
+        floor = self.floor
         if request and self.signer is not None:
-            self.check(self.command(cls.OP_STATUS, "status"), "status")
-        status = self.last_status
+            ack = self.check(self.command(cls.OP_STATUS, "status"), "status")
+            floor = ack.request_counter & 0xFFFFFFFFFFFFFFFF
+        status = self.last_status if self.last_status is not None and self._fresh(self.last_status, floor) else None
+        stale_seen = False
         end = time.monotonic() + timeout_s
         while (left := end - time.monotonic()) > 0:
-            for rch, rmsg in self.ep.poll(min(left, 0.05)):
-                self._note(rch, rmsg)
-                if rch.name == STATUS and status is None:
-                    status = rmsg
+            for rch, rmsg, raw in self._poll(min(left, 0.05)):
+                self._note(rch, rmsg, raw)
+                if rch.name == STATUS and status is None and self.last_status is rmsg:
+                    if self._fresh(rmsg, floor):
+                        status = rmsg
+                    else:
+                        stale_seen = True
             if status is not None and (self.last_telemetry is not None or not want_telemetry):
                 break
         if status is None:
-            raise NoAnswer(f"status: no status_t within {timeout_s:g} s via {self.ep.via}")
+            why = " (only older ones, replayed?)" if stale_seen else ""
+            raise NoAnswer(f"status: no {'authentic ' if self.verified else ''}status_t within {timeout_s:g} s via {self.ep.via}"
+                           f"{why}{self.forged_text()}")
         return status, self.last_telemetry
+
+    @property
+    def verified(self) -> bool:
+        """Whether acks and status are verified (the client holds the rig key)."""
+        return self.down_key is not None
 
     def close(self) -> None:
         self.ep.close()

@@ -10,7 +10,10 @@ def register(sub) -> None:
     p = sub.add_parser("status", help="show the firmware status (state, gains, versions, counters)",
                        description="Request a status_t (signed, when a key is available; else "
                        "wait for the periodic one) and show it with the error counters of the "
-                       "latest telemetry frame.")
+                       "latest telemetry frame. With the key only a status carrying the "
+                       "firmware's tag and sent after the request is shown (forged or replayed "
+                       "ones are ignored and counted); without it the status cannot be verified "
+                       "and is shown marked unverified.")
     add_link_args(p, signs=False)
     p.set_defaults(func=run)
 
@@ -19,12 +22,20 @@ def run(args) -> int:
     from ..ops.client import status_dict
     from ..ops.common import open_client
 
+    import sys
+
     client = open_client(args, required_key=False)
     try:
         st, tlm = client.wait_status(max(args.timeout, 1.0) * (args.retries + 1))
     finally:
         client.close()
     d = status_dict(st, tlm)
+    d["verified"] = client.verified
+    d["ignored"] = dict(client.forged)
+    if not client.verified:
+        sys.stderr.write("status: unverified: without the rig key (--key-file or $AEROCTL_KEY_FILE) "
+                         "the firmware's tag cannot be checked, and any process on the bus could have "
+                         "sent this status\n")
     if args.json:
         print_json(d)
         return 0
@@ -60,6 +71,7 @@ def print_status(d: dict) -> None:
     t = d["tick"] / d["tick_rate_hz"] if d["tick_rate_hz"] else float("nan")
     print(f"time           t = {t:.2f} s (tick {d['tick']} at {d['tick_rate_hz']:g} Hz), up {d['uptime_s']:.1f} s")
     print(f"firmware       {d['fw_version']} protocol {d['protocol_version']}")
+    print(f"verified       {'yes (the firmware tag, sent after the request)' if d.get('verified') else 'NO (no rig key)'}")
     c = d.get("counters")
     if c:
         print("counters       " + ", ".join(f"{k} {v}" for k, v in c.items()))

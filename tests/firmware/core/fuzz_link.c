@@ -188,10 +188,11 @@ static void tick(h_t *h)
     h->ticks++;
 }
 
-/* Tick until the ring and the inbox are empty, then once more. */
+/* Tick until the ring, the inbox and the downlink tag queue are empty, then once more. */
 static void settle(h_t *h)
 {
-    for (int guard = 0; (h->pend_len || h->ls.inbox_len) && guard < 100000; guard++) tick(h);
+    for (int guard = 0; (h->pend_len || h->ls.inbox_len || link_tx_tags_pending(&h->ls)) && guard < 100000; guard++)
+        tick(h);
     tick(h);
 }
 

@@ -44,8 +44,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "groundstation"))
 
 from aeroctl.modelhash import model_sha256  # noqa: E402
 from aeroctl.paths import DEFAULT_MODEL  # noqa: E402
-from aeroctl.link import (ErrorKind, FrameDecoder, encode_frame, gain_entry_digest,  # noqa: E402
-                          load_channels, load_key, new_message, pack_name)
+from aeroctl.link import (ErrorKind, FrameDecoder, down_key, encode_frame, gain_entry_digest,  # noqa: E402
+                          load_channels, load_key, new_message, pack_name, tagged_lcm)
 
 TICK_HZ = 1000
 DECIMATION = 10
@@ -66,6 +66,8 @@ class FakeFw:
                  wrong_hash: bool = False, arm_wrong_hash: bool = False, late_first_only: bool = False):
         self.table = load_channels()
         self.dec = FrameDecoder(rx_direction="up", key=key, table=self.table)
+        self.down_key = down_key(key)  # acks and status are tagged as the firmware tags them
+        self.counter = 0  # the signing counter of the request being answered
         self.ack_cls = self.table.get("ack_t").msg_class
         self.cmd_cls = self.table.get("command_t").msg_class
         self.tick = 0
@@ -104,14 +106,19 @@ class FakeFw:
             self.out += self.held.pop(0)[1]
 
     def send(self, type_name, msg):
-        self.out += encode_frame(self.table.get(type_name), msg)
+        ch = self.table.get(type_name)
+        if type_name in ("ack_t", "status_t"):
+            msg = tagged_lcm(self.down_key, ch.id, msg)
+        self.out += encode_frame(ch, msg)
 
     def ack(self, seq, ch, op, result, hash_override=None):
         a = new_message("ack_t")
         a.tick, a.seq, a.request_channel, a.request_op, a.result = self.tick, seq, ch, op, result
         a.active_gain_hash = hash_override if hash_override is not None else self.reported_hash()
         a.active_entry_index, a.safety_state = self.entry, self.state
-        frame = encode_frame(self.table.get("ack_t"), a)
+        a.request_counter = self.counter
+        ch = self.table.get("ack_t")
+        frame = encode_frame(ch, tagged_lcm(self.down_key, ch.id, a))
         if not (ch == self.table.get("AEROCTL_COMMAND").id and op == self.cmd_cls.OP_STATUS):
             self.last[ch] = (seq, op, frame)
         self.queue_ack(frame)
@@ -125,6 +132,7 @@ class FakeFw:
         s.gain_entry_index, s.gain_entry_count = self.entry, self.n_entries
         s.tick_rate_hz, s.safety_state, s.trip_reason = TICK_HZ, self.state, self.trip
         s.rig_model_hash = self.rig_hash
+        s.rx_counter = max(self.dec.last_counter, 0)
         self.send("status_t", s)
 
     def pick_entry(self):
@@ -134,6 +142,7 @@ class FakeFw:
     def on_frame(self, r):
         A, C = self.ack_cls, self.cmd_cls
         m = r.message
+        self.counter = r.counter or 0
         if r.channel.name == "AEROCTL_GS_HEARTBEAT":
             self.last_hb = time.monotonic()
             return

@@ -46,21 +46,35 @@ class ScriptedEndpoint:
     via = "scripted endpoint"
 
     def __init__(self, answer):
-        from aeroctl.link import load_channels
+        from aeroctl.link import down_key, load_channels
 
         self.table = load_channels()
         self.answer = answer
         self.sends = 0
         self.seq = None
+        self.first_counter = {}  # seq -> signing counter of its first try (what the firmware echoes)
+        self.dk = down_key(bytes(range(32)))
 
     def send_body(self, channel_name, body):
+        from aeroctl.link import body_counter
+
         self.sends += 1
+        self.first_counter.setdefault(self.seq, body_counter(self.table.get(channel_name), body))
 
     def poll(self, timeout_s):
         import time
 
+        from aeroctl.link import tagged_lcm
+
         time.sleep(min(timeout_s, 0.005))
-        return [(self.table.by_name[c], m) for c, m in self.answer(self.sends, self.seq)]
+        out = []
+        for c, m in self.answer(self.sends, self.seq):
+            ch = self.table.by_name[c]
+            if not m.request_counter:  # answers to this tool's requests, tagged like the firmware's
+                m.request_counter = self.first_counter.get(m.seq, 0)
+            raw = tagged_lcm(self.dk, ch.id, m)
+            out.append((ch, m, raw))
+        return out
 
     def close(self):
         pass

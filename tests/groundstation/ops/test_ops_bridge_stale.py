@@ -31,7 +31,7 @@ for name, offset_us in (("old", -60_000_000), ("ahead", 600_000_000)):
     end = time.monotonic() + 2.0
     acked = False
     while time.monotonic() < end:
-        for rch, rmsg in ep.poll(0.05):
+        for rch, rmsg, _raw in ep.poll(0.05):
             if rch.name == "AEROCTL_ACK" and rmsg.seq == m.seq:
                 acked = True
     got[name] = acked
