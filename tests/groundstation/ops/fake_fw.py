@@ -117,8 +117,8 @@ class FakeFw:
         a.active_gain_hash = hash_override if hash_override is not None else self.reported_hash()
         a.active_entry_index, a.safety_state = self.entry, self.state
         a.request_counter = self.counter
-        ch = self.table.get("ack_t")
-        frame = encode_frame(ch, tagged_lcm(self.down_key, ch.id, a))
+        ack_ch = self.table.get("ack_t")
+        frame = encode_frame(ack_ch, tagged_lcm(self.down_key, ack_ch.id, a))
         if not (ch == self.table.get("AEROCTL_COMMAND").id and op == self.cmd_cls.OP_STATUS):
             self.last[ch] = (seq, op, frame)
         self.queue_ack(frame)
