@@ -22,7 +22,18 @@ _M64 = (1 << 64) - 1
 
 
 def down_key(key: bytes) -> bytes:
-    """The 16-byte downlink key of a rig key."""
+    """The downlink key of a rig key.
+
+    Parameters
+    ----------
+    key : bytes
+        The 32-byte rig key.
+
+    Returns
+    -------
+    bytes
+        ``HMAC-SHA256(key, DOWN_KEY_LABEL)[:16]``.
+    """
     return hmac.new(bytes(key), DOWN_KEY_LABEL, hashlib.sha256).digest()[:DOWN_KEY_BYTES]
 
 
@@ -31,8 +42,20 @@ def _rotl(x: int, b: int) -> int:
 
 
 def siphash24(key: bytes, data: bytes) -> int:
-    """SipHash-2-4 of ``data`` under a 16-byte key (Aumasson & Bernstein 2012), as an int; the
-    tag on the wire is its 8 bytes little endian."""
+    """SipHash-2-4 (Aumasson & Bernstein 2012) of ``data``.
+
+    Parameters
+    ----------
+    key : bytes
+        16 bytes.
+    data : bytes
+        The message.
+
+    Returns
+    -------
+    int
+        The 64-bit tag (on the wire: its 8 bytes little endian).
+    """
     if len(key) != DOWN_KEY_BYTES:
         raise ValueError("SipHash-2-4 needs a 16-byte key")
     k0, k1 = struct.unpack("<QQ", key)
@@ -67,20 +90,65 @@ def siphash24(key: bytes, data: bytes) -> int:
 
 
 def down_tag(dkey: bytes, channel_id: int, lcm_bytes: bytes) -> bytes:
-    """The tag of an encoded ``ack_t`` / ``status_t`` (its own last 8 bytes are not covered)."""
+    """The tag of an encoded ``ack_t`` or ``status_t``.
+
+    Parameters
+    ----------
+    dkey : bytes
+        The downlink key (:func:`down_key`).
+    channel_id : int
+        The frame channel id of the message's channel.
+    lcm_bytes : bytes
+        The LCM encoding; its last 8 bytes (the tag field) are not covered.
+
+    Returns
+    -------
+    bytes
+        8 bytes.
+    """
     signed = bytes([channel_id]) + bytes(lcm_bytes[:-DOWN_TAG_BYTES])
     return struct.pack("<Q", siphash24(dkey, signed))
 
 
 def tag_ok(dkey: bytes, channel_id: int, lcm_bytes: bytes) -> bool:
-    """True when the message's tag is the downlink key's (constant-time compare)."""
+    """Whether an encoded ``ack_t`` or ``status_t`` carries the tag of ``dkey``.
+
+    Parameters
+    ----------
+    dkey : bytes
+        The downlink key (:func:`down_key`).
+    channel_id : int
+        The frame channel id it came on.
+    lcm_bytes : bytes
+        Its LCM encoding, tag last.
+
+    Returns
+    -------
+    bool
+        True when the tag verifies (compared in constant time).
+    """
     if len(lcm_bytes) < 8 + DOWN_TAG_BYTES:
         return False
     return hmac.compare_digest(down_tag(dkey, channel_id, lcm_bytes), bytes(lcm_bytes[-DOWN_TAG_BYTES:]))
 
 
 def tagged_lcm(dkey: bytes, channel_id: int, msg) -> bytes:
-    """Encode ``msg`` (an ack_t or status_t) with its tag set, as the firmware sends it."""
+    """Encode a message with its tag set, as the firmware sends it.
+
+    Parameters
+    ----------
+    dkey : bytes
+        The downlink key (:func:`down_key`).
+    channel_id : int
+        The frame channel id of the message's channel.
+    msg : ack_t or status_t
+        The message; its ``tag`` field is set.
+
+    Returns
+    -------
+    bytes
+        The LCM encoding.
+    """
     msg.tag = bytes(DOWN_TAG_BYTES)
     raw = msg.encode()
     msg.tag = down_tag(dkey, channel_id, raw)
