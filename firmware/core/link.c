@@ -647,7 +647,9 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
     }
     if (due || s->status_requested) queue_status(s, p, app, ap, tick, time_us);
     s->status_requested = false;
-    (void)link_tx_tag(s, LINK_TAG_ROUNDS_PER_TICK);
+    /* an accepted TEST_END (never armed) ends the program after this tick: its tags finish now
+     * (a lockstep board gets no further tick to finish them in) */
+    (void)link_tx_tag(s, s->test_end ? UINT32_MAX : LINK_TAG_ROUNDS_PER_TICK);
 
     /* telemetry */
     if (out->telemetry_ready) {

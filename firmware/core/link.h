@@ -80,7 +80,8 @@
  * more than that whatever arrives: an ack reaches the outbox LINK_ACK_TAG_TICKS ticks after
  * its request, a status LINK_STATUS_TAG_TICKS. Requests are decoded only while the tag queue
  * has a slot for each of their acks (one slot stays free for the status); the rest waits in the
- * inbox. link_test_end() waits for the TEST_END ack to leave the queue.
+ * inbox. An accepted TEST_END (never while armed) ends the program: that tick finishes every
+ * pending tag at once, so its ack leaves before link_test_end() reports the exit.
  *
  * telemetry_t.error_bits / status_t.error_bits: bits 0..7 app_status_bit_t, bits 16..23
  * the safety conditions present (bit 16 + safety_trip_t), bit 30 LINK_BIT_TX_DROPPED

@@ -322,8 +322,8 @@ static void test_status_request_test_end_and_select_entry(void **state)
     int code = -1;
     assert_false(link_test_end(&f->ls, &code)); /* not before its ack is queued */
     tick(f);
-    assert_false(link_test_end(&f->ls, &code)); /* nor while the ack waits for its tag */
-    finish_tags(f);
+    /* the ending tick finishes its tags at once (a lockstep board gets no later tick) */
+    assert_int_equal(link_tx_tags_pending(&f->ls), 0);
     assert_true(link_test_end(&f->ls, &code));
     assert_int_equal(code, 4);
     proto_msg_t got[8];
@@ -659,7 +659,6 @@ static void test_test_end_is_refused_on_a_rig_build_and_while_armed(void **state
     m.u.command.entry_index = 3;
     send_msg(f, &m);
     tick(f);
-    finish_tags(f);
     assert_true(link_test_end(&f->ls, &code));
     assert_int_equal(code, 3);
 }
