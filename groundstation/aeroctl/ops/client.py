@@ -13,7 +13,8 @@ channel or op is not the request's (late answers to earlier tries or requests) a
 Downlink authentication (protocol/framing.md): any process on the bus can publish on
 AEROCTL_ACK and AEROCTL_STATUS, so an ack counts only when its tag is the firmware's
 (SipHash-2-4 under the downlink key derived from the rig key) and its ``request_counter`` is
-the signing counter of one of this request's tries; a status only with a valid tag and an
+the signing counter of one of this request's tries (or names none and refuses: the firmware's
+answer to a request it refused before authenticating it); a status only with a valid tag and an
 ``rx_counter`` at least the counter of this client's status request (or of its last
 acknowledged request, for the periodic one): an old genuine one replayed is refused too. Every
 other ack or status is ignored and counted (:attr:`Client.forged`), and the first one is named
@@ -328,7 +329,11 @@ class Client:
                     if rch.name != ACK or not self._authentic(rch, raw):
                         continue
                     mine = rmsg.seq == msg.seq and rmsg.request_channel == ch.id and rmsg.request_op == op
-                    if mine and rmsg.request_counter & 0xFFFFFFFFFFFFFFFF in counters:
+                    bound = rmsg.request_counter & 0xFFFFFFFFFFFFFFFF in counters
+                    # a refusal the firmware sent before authenticating the request (a gain
+                    # entry cut unread while armed) names no counter: taken, never as success
+                    unbound_refusal = rmsg.request_counter == 0 and rmsg.result != 0
+                    if mine and (bound or unbound_refusal):
                         self.floor = max(self.floor, rmsg.request_counter & 0xFFFFFFFFFFFFFFFF)
                         self._backlog = batch[i + 1:] + self._backlog
                         return rmsg

@@ -104,3 +104,14 @@ def test_no_authentic_status_is_no_answer():
     c = client(lambda req, n: [("ack_t", ack_for(req, n), True), ("status_t", status(n - 5), True)], [])
     with pytest.raises(NoAnswer, match="only older ones"):
         c.wait_status(0.2, want_telemetry=False)
+
+
+def test_an_unbound_tagged_ack_counts_only_as_a_refusal():
+    from aeroctl.ops.client import Refused
+
+    c = client(lambda req, n: [("ack_t", ack_for(req, 0, result=0), True)], [])
+    with pytest.raises(NoAnswer):
+        c.command(2, "disarm")  # an OK that names no request is not an answer
+    c = client(lambda req, n: [("ack_t", ack_for(req, 0, result=1), True)], [])
+    with pytest.raises(Refused):
+        c.check(c.command(2, "disarm"), "disarm")
