@@ -118,6 +118,8 @@ static int drain(fx_t *f, proto_msg_t *msgs, int max)
     return k;
 }
 
+static int tag_is_valid(const proto_msg_t *got);
+
 /* The first ack among what drain() returns (acks reach the outbox after the tick's telemetry). */
 static proto_msg_t drain_ack(fx_t *f)
 {
@@ -441,6 +443,9 @@ static void test_gain_entry_while_armed_is_cut_before_authentication(void **stat
             if (got[i].u.ack.request_channel == proto_channel_table[PROTO_CH_GAIN_ENTRY].id) {
                 assert_int_equal(got[i].u.ack.seq, 4242);
                 assert_int_equal(got[i].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
+                /* tagged, but bound to no request: the frame's counter was never read */
+                assert_true(tag_is_valid(&got[i]));
+                assert_true(got[i].u.ack.request_counter == 0);
                 nacks++;
             } else {
                 assert_int_equal(got[i].u.ack.seq, 77);
