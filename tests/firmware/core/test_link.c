@@ -489,9 +489,7 @@ static void test_gain_entry_cut_when_armed_mid_frame_or_behind_an_arm(void **sta
     f->app.safety.mode = SAFETY_DISARMED;
     tick(f);
     proto_msg_t got[4];
-    assert_true(drain(f, got, 4) >= 1); /* the ack, then telemetry */
-    assert_int_equal(got[0].channel, PROTO_CH_ACK);
-    assert_int_equal(got[0].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
+    assert_int_equal(drain_ack(f).u.ack.result, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
 
     /* ARM then an entry in one tick's bytes: the entry is cut (the ARM is refused by the app
      * here, no gain set: what matters is that the entry was never validated) */
