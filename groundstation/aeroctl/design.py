@@ -163,6 +163,19 @@ def load_weights(path: str | Path, base: DesignWeights) -> DesignWeights:
 
     Format: ``[largest]`` state-name (or ``beta_com``) = largest allowed value, SI units,
     ``inf`` for no weight; ``[process_psd]`` state-name = PSD. Keys not given keep ``base``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The weights file.
+    base : DesignWeights
+        The weights it changes (normally :func:`default_weights`).
+
+    Returns
+    -------
+    DesignWeights
+        A copy of ``base`` with the file's values; an unknown table, name or bad value is a
+        :class:`UserError` naming the file.
     """
     p = Path(path)
     from .fileio import load_toml_file

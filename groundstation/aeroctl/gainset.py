@@ -471,8 +471,24 @@ def write_gainset(doc: dict, path: str | Path, force: bool = False, verify: bool
     Refuses to replace an existing file unless ``force``: a gain set is never edited in place.
     The text is parsed back, and with ``verify`` checked like :func:`load_gainset` does
     (:func:`aeroctl.setcheck.verify_gainset`), before anything is written: a file the loader
-    would refuse is never written. ``verify=False`` is for a document still being analysed
-    (its intervals not yet clipped to where it holds).
+    would refuse is never written.
+
+    Parameters
+    ----------
+    doc : dict
+        The document without its ``[hash]`` table (:func:`aeroctl.design.design_gainset`).
+    path : str or Path
+        The file to write; its folder must exist.
+    force : bool
+        Replace an existing file.
+    verify : bool
+        Check stability from the matrices before writing; ``False`` is for a document still
+        being analysed (its intervals not yet clipped to where it holds).
+
+    Returns
+    -------
+    Path
+        The file written.
     """
     p = Path(path)
     if p.exists() and not force:
@@ -742,10 +758,21 @@ def load_gainset(path: str | Path, verify: bool = True) -> GainSet:
     Checks: TOML well-formed, every key present and no unknown key, the content hash, the state
     contract and dimensions, finite numbers, the C matrix and the stated conventions, quantised
     copies equal to ``round(X * 2^f)`` without saturation, and ordered non-overlapping
-    intervals. With ``verify`` (the default) it also recomputes stability from the matrices and
-    the rig model over every stated interval (:func:`aeroctl.setcheck.verify_gainset`: the
-    file's ``checks`` numbers are not trusted); that needs numpy, so ``aeroctl.codegen`` passes
-    ``verify=False``.
+    intervals.
+
+    Parameters
+    ----------
+    path : str or Path
+        The gain-set file (``gains/sets/NAME.toml``).
+    verify : bool
+        Also recompute stability from the matrices and the rig model over every stated interval
+        (:func:`aeroctl.setcheck.verify_gainset`: the file's ``checks`` numbers are not
+        trusted); that needs numpy, so ``aeroctl.codegen`` passes ``False``.
+
+    Returns
+    -------
+    GainSet
+        The set, with its content and file hashes and its source path.
     """
     gs = parse_gainset(read_user_text(path, "gain set"), str(Path(path)))
     if verify:

@@ -48,7 +48,22 @@ HASH_BYTES = 32
 
 
 def read_rig(path: str | Path) -> tuple[str, dict, str]:
-    """(model name, {field: float}, rig-model hash) from a rig model file."""
+    """The firmware's rig parameters from a rig model file (the whole file is validated).
+
+    Parameters
+    ----------
+    path : str or Path
+        The rig model file (``gains/models/NAME.toml``).
+
+    Returns
+    -------
+    name : str
+        The model's ``[meta] name``.
+    values : dict of str to float
+        Each ``app_rig_t`` field of :data:`FIELDS`, positive and finite.
+    rig_hash : str
+        The rig-model hash (hex) of the model's values: what the firmware reports and a gain set names.
+    """
     p = Path(path)
     from .fileio import parse_toml, read_bytes_file
 

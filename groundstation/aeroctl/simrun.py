@@ -191,7 +191,20 @@ _FIELDS = {f.name for f in dataclasses.fields(Scenario)}
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read a scenario TOML file; paths inside it are relative to the file or the repository."""
+    """Read a scenario TOML file; paths inside it are relative to the file or the repository.
+
+    Parameters
+    ----------
+    path : str or Path
+        The scenario file; its keys are :class:`Scenario`'s fields (``name`` defaults to the
+        file's stem).
+
+    Returns
+    -------
+    Scenario
+        The scenario, validated; a :class:`UserError` naming the file for an unknown key or a
+        bad value.
+    """
     p = Path(path)
     from .fileio import load_toml_file
 

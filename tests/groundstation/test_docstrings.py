@@ -25,10 +25,7 @@ def _public_modules() -> list[str]:
 # the verb modules' register(sub) and run(args) are the command line's plumbing, documented once
 # in aeroctl.verbs (their behaviour is each verb's --help)
 VERB_ENTRY_POINTS = ("register", "run")
-# modules whose docstrings do not follow yet (each one leaves this list once they do)
-NOT_YET = {"aeroctl.design", "aeroctl.gainset", "aeroctl.ops.logger",
-           "aeroctl.rigcodegen", "aeroctl.simrun"}
-PUBLIC_API = [m for m in _public_modules() if m not in NOT_YET]
+PUBLIC_API = _public_modules()
 SECTION = re.compile(r"^(\w[\w ]*)\n-{3,}\n", re.M)
 
 
@@ -105,8 +102,7 @@ def test_public_api_has_numpydoc(modname):
 
 
 def test_every_public_module_is_checked():
-    assert {"aeroctl.closedloop", "aeroctl.link.framing", "aeroctl.ops.common", "aeroctl.verbs.sim"} <= set(PUBLIC_API)
-    assert NOT_YET <= set(_public_modules())
+    assert {"aeroctl.design", "aeroctl.link.framing", "aeroctl.ops.client", "aeroctl.verbs.sim"} <= set(PUBLIC_API)
     assert not any(m.startswith("aeroctl._") or ".__" in m for m in PUBLIC_API)
 
 

@@ -418,6 +418,12 @@ class TickTracker:
 
 
 class TelemetryLogger:
+    """The recorder of ``aeroctl log`` (the module docstring says what it writes and how).
+
+    ``out_dir`` is the run folder (its files are replaced only with ``force``), ``url`` the LCM
+    bus, ``reserve_mb`` the free space [MiB] below which it stops; :meth:`run` records until the
+    duration is over or it is stopped and returns the summary.
+    """
     def __init__(self, out_dir: str | Path, url: str | None = None, progress: bool = True,
                  force: bool = False, reserve_mb: float = RESERVE_MB):
         self.out = Path(out_dir)
