@@ -42,8 +42,7 @@ CASES = {
     # an airspeed ramp, then constant: the transition only once the airspeed holds
     "ramp": dict(setup=lambda p: p.set_airspeed_profile([0.0, 0.8, 10.0], [15.0, 20.0, 20.0])),
     # an impulse and a hand: off the transition while they act
-    "impulse-hand": dict(setup=lambda p: (p.add_impulse(0.5, 0.01, 3.0, 0.05),
-                                          p.add_hand(1.0, 0.1, 0.2, 0.005, 0.0))),
+    "impulse-hand": dict(setup=lambda p: (p.add_impulse(0.5, 0.01, 3.0, 0.05), p.add_hand(1.0, 0.1, 0.2, 0.005, 0.0))),
     # a gust: its lag states are outside the transition, so none of it
     "gust": dict(setup=lambda p: p.add_gust(0.3, 0.2, 1.0)),
 }
