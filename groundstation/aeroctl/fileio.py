@@ -56,9 +56,9 @@ def read_text_file(path, what: str, max_bytes: int = MAX_TEXT_BYTES) -> str:
     Parameters
     ----------
     path : str or os.PathLike
-        The file.
+        The text file (a model, gain set, policy, weights or scenario file).
     what : str
-        What the file is, for the message.
+        Its kind as the error line names it, e.g. ``"model file"``.
     max_bytes : int
         Larger files are refused without being read.
 

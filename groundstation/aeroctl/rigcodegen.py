@@ -71,13 +71,10 @@ def read_rig(path: str | Path) -> tuple[str, dict, str]:
 
     raw = read_bytes_file(p, "rig model", 4 << 20)
     try:
-        parse_model(raw.decode("utf-8"), str(p))
-    except UnicodeDecodeError:
-        raise UserError(f"rig model {p}: not UTF-8 text (a binary file?)") from None
-    try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise UserError(f"rig model {p}: not UTF-8 text (a binary file?)") from None
+    parse_model(text, str(p))
     doc = parse_toml(text, f"rig model {p}")
     name = doc.get("meta", {}).get("name")
     if not isinstance(name, str) or not name or len(name.encode()) >= NAME_BYTES or "\n" in name:

@@ -1,23 +1,23 @@
-"""``aeroctl log``: record telemetry from the bus to a run folder (rrd, LCM log, summary)."""
+"""``aeroctl log``: record the bus: telemetry.rrd, lcm.log and summary.json
+
+Subscribe to every AEROCTL_* channel; write an LCM event log (lcm-logplayer replays it), a rerun
+recording of the telemetry in batched columns, and at the end a summary (duration, messages,
+tick gaps, firmware restarts, dropped frames). Stops on Ctrl-C, SIGTERM or --duration without
+losing what was received. A write error or a disk running full stops it with one line and exit
+code 6, the files written so far readable.
+"""
 
 from __future__ import annotations
 
 import json
 
 from ..ops.bus import add_lcm_arg
-from ..cliutil import number_type
+from ..cliutil import add_verb, number_type
 from .bridge import positive_seconds
 
 
 def register(sub) -> None:
-    p = sub.add_parser("log", help="record the bus: telemetry.rrd, lcm.log and summary.json",
-                       description="Subscribe to every AEROCTL_* channel; write an LCM event log "
-                       "(lcm-logplayer replays it), a rerun recording of the telemetry in "
-                       "batched columns, and at the end a summary (duration, messages, tick "
-                       "gaps, firmware restarts, dropped frames). Stops on Ctrl-C, SIGTERM or "
-                       "--duration without losing what was received. A write error or a disk "
-                       "running full stops it with one line and exit code 6, the files written so "
-                       "far readable.")
+    p = add_verb(sub, __doc__)
     p.add_argument("--out", metavar="RUN", required=True, help="run folder to write")
     p.add_argument("--duration", type=positive_seconds, default=None, metavar="S",
                    help="stop after S seconds (default: until Ctrl-C or SIGTERM)")

@@ -1,21 +1,20 @@
-"""``aeroctl status``: the firmware's heartbeat (state, gains, versions, error counters)."""
+"""``aeroctl status``: show the firmware status (state, gains, versions, counters)
+
+Request a status_t (signed, when a key is available; else wait for the periodic one) and show it
+with the error counters of the latest telemetry frame. With the key only a status carrying the
+firmware's tag and sent after the request is shown (forged or replayed ones are ignored and
+counted); without it the status cannot be verified and is shown marked unverified.
+"""
 
 from __future__ import annotations
 
 from ..cliutil import print_json
-from ..ops.common import add_link_args
+from ..ops.common import link_verb
 
 
 def register(sub) -> None:
-    p = sub.add_parser("status", help="show the firmware status (state, gains, versions, counters)",
-                       description="Request a status_t (signed, when a key is available; else "
-                       "wait for the periodic one) and show it with the error counters of the "
-                       "latest telemetry frame. With the key only a status carrying the "
-                       "firmware's tag and sent after the request is shown (forged or replayed "
-                       "ones are ignored and counted); without it the status cannot be verified "
-                       "and is shown marked unverified.")
-    add_link_args(p, signs=False)
-    p.set_defaults(func=run)
+    with link_verb(sub, __doc__, run, signs=False):
+        pass
 
 
 def run(args) -> int:
