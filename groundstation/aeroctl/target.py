@@ -98,7 +98,7 @@ def key_record(key: bytes) -> bytes:
     Parameters
     ----------
     key : bytes
-        The 32-byte rig key.
+        The rig key the record stores (32 bytes).
 
     Returns
     -------
