@@ -39,7 +39,7 @@ GAINS = REPO / "gains" / "sets" / "u19p06-h20.toml"
 TICK_ELFS = (BUILD / "stm32f4" / "tickcost.elf", BUILD / "stm32f4" / "tickcost-fixed.elf")
 PLUGIN = BUILD / "qemu-plugin" / "insn_window.so"
 PAPER = dict(speed=19.06, ic="0.01,0", cam="nonlinear", duration=10.0)
-# Issue 18's runner scenario: 60 s closed loop at 20 m/s, nonlinear cam, float build.
+# The runner's target scenario: 60 s closed loop at 20 m/s, nonlinear cam, float build.
 TARGET = dict(speed=20.0, ic="0.01,0", cam="nonlinear", duration=60.0)
 TARGETS = {"runner_rtf": 3000, "ratio_runner_over_numpy": 500, "arm_float_armed": 1500,
            "arm_fixed_armed": 2000, "arm_float_worst_with_link": 3000, "telemetry_hz": 1000,
@@ -162,7 +162,7 @@ PREROLL_S = 1.5
 def _target_argv(out, gains_bin, substeps=None, ic=TARGET["ic"], duration=TARGET["duration"], stages=False):
     """The target scenario; stages: every sub-step through the four RK4 stages (--rk4-stages,
     the runner before the transition matrices, bit for bit); with substeps=4 the runner before
-    issue 18."""
+    the single-step default."""
     return runner_argv(out, gains_bin, duration, speed=TARGET["speed"], ic=ic, cam=TARGET["cam"],
                        substeps=substeps, extra=["--rk4-stages"] if stages else [])
 
@@ -190,7 +190,7 @@ def _instructions_per_tick(make_argv):
 
 def _agreement(tmp, gains_bin):
     """The runner (transition matrices) against the runner before them (--rk4-stages, the four
-    stages of the same RK4 step) and before issue 18 (--rk4-stages --substeps 4), and the chaos
+    stages of the same RK4 step) and the older 4-sub-step runner (--rk4-stages --substeps 4), and the chaos
     floor: the four-stage runner against itself with the release moved by 1e-13 m. Max |dh| in
     encoder counts, over the transient (first 3 s, the wing above a few counts) and the 60 s."""
     from aeroctl.runfile import read_run
@@ -236,7 +236,7 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
     b1 = [run_child(_target_argv(one, gains_bin))[1] for _ in range(reps)]
     b10 = [run_child(_target_argv(ten, gains_bin))[1] / 10 for _ in range(max(3, reps // 2))]
     # before: the four RK4 stages per tick (the runner before the transition matrices), batch;
-    # and 4 sub-steps of them with a run file (the runner before issue 18); interleaved with
+    # and 4 sub-steps of them with a run file (the older runner); interleaved with
     # the batch runs above so that all see the same load
     stg, old = [], []
     for _ in range(reps):
@@ -262,7 +262,7 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
     i_old = _callgrind_instructions(_target_argv(tmp / "cg_old", gains_bin, substeps=4, duration=10.0, stages=True))
     ipt_old = i_old / ((10.0 + PREROLL_S) * 1000) if i_old else None
     return {
-        "scenario": "issue 18: 20 m/s, 0.01 m plunge release, nonlinear cam, Coulomb friction "
+        "scenario": "20 m/s, 0.01 m plunge release, nonlinear cam, Coulomb friction "
                     "(model magnitudes), servo limits and 50 Hz frames, quantised encoders, 1 kHz "
                     "tick, 60 s, closed loop with " + str(GAINS.relative_to(REPO)) + ", float build",
         "runner_cpu_s": runner_cpu, "runner_wall_s": runner_wall,
@@ -499,7 +499,7 @@ def bench_design(reps):
 
 
 def bench_cli_start(reps):
-    """Start-up of a verb as a person meets it (issue 16: every verb under 0.3 s): wall and CPU
+    """Start-up of a verb as a person meets it (every verb under 0.3 s): wall and CPU
     of `aeroctl status --help` and `aeroctl arm --help` against the bare interpreter start
     (`python -c pass`, the floor no verb can beat) and `aeroctl --help` (every verb loaded)."""
     exe = str(REPO / ".venv" / "bin" / "aeroctl")
@@ -549,7 +549,7 @@ def table(res):
          "<< 1 count", _met(ag["new_vs_stages"]["transient_max_dh_counts"], 0.01, False)),
         ("1 vs four stages, 60 s max |dh|", f"{ag['new_vs_stages']['run_max_dh_counts']:.2g} counts", "",
          f"chaos floor {ag['chaos_floor_stages_vs_perturbed_1e-13m']['run_max_dh_counts']:.2g} (1e-13 m)"),
-        ("1 vs before issue 18, transient |dh|", f"{ag['new_vs_old']['transient_max_dh_counts']:.2g} counts",
+        ("1 vs the older 4-sub-step runner, transient |dh|", f"{ag['new_vs_old']['transient_max_dh_counts']:.2g} counts",
          "", "4 sub-steps"),
         ("1 runner process start (CPU)", f"{s['runner_startup_cpu_s'] * 1e3:.2f} ms", "", ""),
     ]

@@ -1,4 +1,4 @@
-"""`aeroctl log` ingest rate (issue 18 item 5): publish telemetry straight on a private LCM bus
+"""`aeroctl log` ingest rate: publish telemetry straight on a private LCM bus
 at a paced rate while `aeroctl log` records it, then read the logger's summary.
 
 A run at rate R publishes N = R x seconds telemetry messages with ticks 1..N from a small C

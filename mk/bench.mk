@@ -22,7 +22,7 @@ $(BENCH_LCM_FLOOD): bench/lcm_flood.c | $(SETUP)
 	$(Q)gcc $(CSTD_FLAGS) -O2 -I$(LCM_INC) $< -L$(LCM_LIB) -Wl,-rpath,$(LCM_LIB) -llcm -o $@.tmp && mv -f $@.tmp $@
 
 .PHONY: bench bench-quick
-bench: $(SETUP) $(BENCH_RUNNER) $(BENCH_COST_HOST) $(BENCH_ARM) $(BENCH_LCM_FLOOD) ## benchmarks: every row measured in this run against issue 18's targets; build/bench/results.json
+bench: $(SETUP) $(BENCH_RUNNER) $(BENCH_COST_HOST) $(BENCH_ARM) $(BENCH_LCM_FLOOD) ## benchmarks: every row measured in this run against the performance targets; build/bench/results.json
 	$(Q)$(PY) bench/bench.py --out $(BENCH_DIR)/results.json
 
 bench-quick: $(SETUP) $(BENCH_RUNNER) $(BENCH_COST_HOST) $(BENCH_ARM) $(BENCH_LCM_FLOOD) ## the benchmarks with fewer repetitions and runs (smoke check)

@@ -1,11 +1,11 @@
-# Coverage-guided fuzzing of the whole rig firmware (issue 17 item 12): tests/firmware/fuzz/fuzz_rig.c
+# Coverage-guided fuzzing of the whole rig firmware: tests/firmware/fuzz/fuzz_rig.c
 # (link + app + gains + safety + replay store; signed inputs with a test key, gain
 # upload/commit/save/load, reboots, flash corruption, power cuts, moving encoders) under libFuzzer
 # with ASan, UBSan and float-cast-overflow, float and fixed builds. `make fuzz` runs each build
 # for FUZZ_SECONDS (one core, nice 19), then replays the corpus through a coverage build and
 # writes build/fuzz/report.json (executions, edges, crashes, line coverage per file; fails when a
 # build crashed or link.c, gains.c, app.c or safety.c are below FUZZ_MIN_LINES %).
-# The seeded bad-input campaign of issue 10 is `make fuzz-link`.
+# The seeded bad-input campaign is `make fuzz-link`.
 
 FUZZ_B := $(BUILD)/fuzz
 FUZZ_MIN_LINES ?= 90

@@ -17,7 +17,7 @@ $(FUZZ_LINK): tests/firmware/core/fuzz_link.c $(CORE_HDRS) $(BUILD)/gen/rig_conf
 TEST_DEPS += $(FUZZ_LINK)
 
 .PHONY: fuzz-link soak soak-runner
-fuzz-link: $(FUZZ_LINK) ## seeded link bad-input campaign (issue 10): FUZZ_INPUTS (100000) per seed in FUZZ_SEEDS, figures in build/reliability/fuzz-*.json
+fuzz-link: $(FUZZ_LINK) ## seeded link bad-input campaign: FUZZ_INPUTS (100000) per seed in FUZZ_SEEDS, figures in build/reliability/fuzz-*.json
 	$(Q)fail=0; for s in $(FUZZ_SEEDS); do \
 	  echo "== fuzz_link $(FUZZ_INPUTS) inputs, seed $$s"; \
 	  $(FUZZ_LINK) $(FUZZ_INPUTS) $$s $(REL_B)/fuzz-$$s.json | grep -v '^rx_err' || fail=1; done; \

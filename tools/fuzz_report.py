@@ -1,4 +1,4 @@
-"""`make fuzz`: run the rig libFuzzer targets, then measure what they reached (issue 17 item 12).
+"""`make fuzz`: run the rig libFuzzer targets, then measure what they reached.
 
 For each numeric build (float, fixed) it runs ``fuzz_rig_<build>`` for ``--seconds`` on one core
 (``nice -n 19``, ``-jobs`` not used) with a corpus folder under ``--build`` seeded from

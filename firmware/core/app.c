@@ -82,7 +82,7 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
     if (p->innov.filter_gain > 1.0f) p->innov.filter_gain = 1.0f;
     p->innov.persist_ticks = (uint32_t)(rig->innov_persist_s * tick_hz);
     if (p->innov.persist_ticks < 1) p->innov.persist_ticks = 1;
-    /* policy (issue 16): "moving" = 8 plunge / 4 pitch counts within 25 ms; a hand bringing
+    /* policy: "moving" = 8 plunge / 4 pitch counts within 25 ms; a hand bringing
      * the wing to rest creeps a few counts after the pitch stopped, and must not trip */
     p->innov.move_ticks = (uint32_t)(0.025f * tick_hz);
     if (p->innov.move_ticks < 1) p->innov.move_ticks = 1;
@@ -500,7 +500,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
 
     /* The point of arming: an ARM flies only the set it named. Checked here, after every command
      * of the tick (a COMMIT in the same tick, before or after the ARM, has swapped the set by
-     * now), not when the ARM was decoded (issue 17 item 4: ARM(A) + COMMIT(B) armed on B). */
+     * now), not when the ARM was decoded (ARM(A) + COMMIT(B) armed on B). */
     bool arm_hash_refused = false;
     if (sum.event == SAFETY_EV_ARM &&
         (!sum.arm_hash || memcmp(sum.arm_hash, gains_active(&s->gains)->hash, GAINS_HASH_LEN) != 0)) {
@@ -510,8 +510,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
 
     /* The estimate that flies this tick (x^[k|k-1]) and the feedback from it: a NaN or a
      * saturated estimate, or an innovation beyond the bound (a diverging observer), trips with
-     * its own reason while armed (it became a neutral flap, or +32 deg in the fixed build:
-     * issue 17 item 6); disarmed, the estimate is restarted so it never stays broken. */
+     * its own reason while armed (it became a neutral flap, or +32 deg in the fixed build); disarmed, the estimate is restarted so it never stays broken. */
     bool est_bad = false;
     float innov_m = 0.0f, innov_rad = 0.0f;
     if (s->obs_entry >= 0 && s->obs_entry < (int16_t)set->n_entries) {

@@ -187,7 +187,7 @@ static int entry_finite(const gains_entry_t *e)
 int gains_entry_finalize(gains_entry_t *e)
 {
     /* finiteness before any float-to-int conversion (a NaN reached quantize() from a signed
-     * gain entry and from flash: undefined behaviour, issue 17 item 8) */
+     * gain entry and from flash: undefined behaviour) */
     if (!entry_finite(e)) return GAINS_ERR_NONFINITE;
     if (!qfmt_ok(&e->q)) return GAINS_ERR_QFMT;
     mat_view_t m[N_MATS];
@@ -241,7 +241,7 @@ int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p)
     return GAINS_OK;
 }
 
-/* Robust Schur test (issue 17 item 6). The float test it replaces formed Phi - L C in float
+/* Robust Schur test. The float test it replaces formed Phi - L C in float
  * and squared in float: an entry whose L C products cancel Phi only after float rounding (true
  * spectral radius 25 in the unit test, 2047 in the review) passed as stable. Now:
  *  - M is formed in double from exact products (a product of two floats is exact in double),

@@ -169,7 +169,7 @@ int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p);
  * stability check) or point at 2*16*16 doubles. The stability check (gains.c, "Robust Schur
  * test") forms Phi - L C and Phi - Gamma K in double from exact products, for the float and
  * the Q-format matrices, refuses rows whose terms exceed 2^20 (so forming errs < 4e-10) and
- * needs ||M^(2^j)||_inf < 0.5 for some j <= 16: a cancelling L C product (issue 17 item 6)
+ * needs ||M^(2^j)||_inf < 0.5 for some j <= 16: a cancelling L C product
  * no longer passes. */
 int gains_set_validate(const gains_set_t *s, const gains_params_t *p, double (*scratch)[GAINS_MAX_STATES * GAINS_MAX_STATES]);
 

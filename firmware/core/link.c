@@ -235,7 +235,7 @@ static void on_command(link_state_t *s, const link_params_t *p, const app_state_
         break;
     case AEROCTL_MSGS_COMMAND_T_OP_STATUS: s->status_requested = true; break;
     case AEROCTL_MSGS_COMMAND_T_OP_TEST_END:
-        /* emulator-only: a rig board never ends its program on a command (issue 17 item 5);
+        /* emulator-only: a rig board never ends its program on a command;
          * and no board ends it armed: link_tx refuses it when the tick left the rig armed
          * (a DISARM in the same tick comes first) */
         if (!p->emulator_ops) {

@@ -30,7 +30,7 @@
  *   and a broken flash is not hammered every tick.
  * - Nothing is written while ARMED (or in fault: `armed` means "not disarmed"): on the STM32F4
  *   a record program stalls the flash, hence the CPU and the link's receive interrupt, for
- *   64-400 us, and a sector erase for ~0.25 s (issue 19). Each such spell is counted once in
+ *   64-400 us, and a sector erase for ~0.25 s. Each such spell is counted once in
  *   `deferrals`; the due record is written at the first note after the disarm. The boards call
  *   note() once after the link has decoded a tick's frames and before app_step runs them, with
  *   the mode the tick started in, so the frame that arms the rig is persisted in the tick that

@@ -69,7 +69,7 @@ typedef enum {
  * simulated and how finely. Get defaults from plant_config_default(). */
 typedef struct plant_config {
     double tick_hz;                 /* control tick rate [Hz]; default 1000 */
-    int32_t substeps;               /* fixed RK4 sub-steps per tick, 1..1000; default 1 (was 4 before issue 18) */
+    int32_t substeps;               /* fixed RK4 sub-steps per tick, 1..1000; default 1 (4 in runs before the transition matrices) */
     double pwm_frame_hz;            /* servo frame rate, 50..333 Hz; 0 (default): model file */
     int32_t servo_ideal;            /* 1: beta_com goes straight into the linear servo ODE of
                                        A, B (no frame hold, limits, quantisation); default 0 */

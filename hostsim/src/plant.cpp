@@ -88,7 +88,7 @@ struct Loads {
     // negated in the order of the lag states: {-p0,-p0}, {-p0,-p1}, {-p1,-p1}, {-p0,-p1}.
     v2d Kc[3], Cc[3], Gc[6], ev, Fv, np[4];
 };
-// One RK4 step of the plant's 12 contract states, written as matrices (issue 18): where the
+// One RK4 step of the plant's 12 contract states, written as matrices: where the
 // right-hand side is affine in the state over a step (airspeed constant over the step, no gust,
 // impulse or hand, both axes sliding, the servo inside its rate and travel limits at every
 // stage), the four stages of classic RK4 with step h reduce to
@@ -647,7 +647,7 @@ struct plant {
         return false;
     }
 
-    // Sub-steps of a tick that holds a friction event (issue 18): the default is one RK4 step
+    // Sub-steps of a tick that holds a friction event: the default is one RK4 step
     // per tick (4 before), accurate to ~1e-9 m on smooth motion, but the Coulomb force's sign
     // is frozen over a sub-step, so a reversal is only resolved to a sub-step. Such a tick is
     // redone from its start with `substeps * kFrictionRefine` sub-steps, the resolution the

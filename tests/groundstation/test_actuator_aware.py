@@ -1,4 +1,4 @@
-"""Issue 15 on the loop that flies (firmware host build, float and fixed, against hostsim): the
+"""Actuator-aware control on the loop that flies (firmware host build, float and fixed, against hostsim): the
 servo-aware schedule's done-criteria, the observer's start, the hand's release, and the verdicts
 near flutter built on purpose."""
 

@@ -1,4 +1,4 @@
-"""Bad input as a corpus (issue 17 item 11): every verb and module CLI that reads a file or a
+"""Bad input as a corpus: every verb and module CLI that reads a file or a
 number gets damaged, hostile or absurd input (deeply nested TOML, /dev/zero, a folder, binary
 junk, 1e300 and NaN in a rig model, untyped scenario values, a duration shorter than one tick,
 a binary key file, ...). Each case must end with a non-zero exit code and exactly one line on

@@ -1,4 +1,4 @@
-"""aeroctl sweep and aeroctl montecarlo (issue 18): grids and random draws over every core or a
+"""aeroctl sweep and aeroctl montecarlo: grids and random draws over every core or a
 Dask cluster, verdict map PNG, table and JSON; bad input gives one line and exit 2."""
 
 from __future__ import annotations

@@ -1,5 +1,4 @@
-"""The ground-station loader re-derives a gain set's stability instead of trusting the file
-(issue 17 item 7): an interval widened past what the loop holds, a sign-flipped K, edited
+"""The ground-station loader re-derives a gain set's stability instead of trusting the file: an interval widened past what the loop holds, a sign-flipped K, edited
 `checks` numbers, each with the content hash recomputed (it is no signature), and an unknown key
 inside [[entry]] are refused with one line naming the entry; the committed sets load."""
 from __future__ import annotations

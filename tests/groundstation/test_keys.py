@@ -1,4 +1,4 @@
-"""Keys on disk (issue 17 item 10): a key file others can read is refused with one line by the
+"""Keys on disk: a key file others can read is refused with one line by the
 tools and the host firmware; a binary or oversized key file is one line too; the key record
 `aeroctl flash` makes (the raw key) is owner-only while it exists and is gone afterwards,
 whether flashing worked or failed; `aeroctl keygen` writes 0600."""

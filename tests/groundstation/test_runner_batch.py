@@ -1,4 +1,4 @@
-"""The runner's batch mode (issue 18): many scenarios in one process, metrics without run files,
+"""The runner's batch mode: many scenarios in one process, metrics without run files,
 the same verdicts as a recorded run; and the 1-sub-step default against the 4 it replaced."""
 
 import json
@@ -96,7 +96,7 @@ def _states(tmp_path, name, substeps, **kw):
 
 
 def test_one_substep_agrees_with_four_far_below_a_count_while_the_motion_is_above_one(tmp_path):
-    """The default changed from 4 RK4 sub-steps per tick to 1 (issue 18). While the wing moves
+    """The default changed from 4 RK4 sub-steps per tick to 1. While the wing moves
     by more than an encoder count the two agree to a tiny fraction of a count; once the closed
     loop hunts inside one count the trajectory is chaotic (a 1e-13 m change of the release
     moves it by a count too, bench/README.md), so the comparison stops there."""

@@ -79,7 +79,7 @@ static void read_key(const char *path, uint8_t key[PROTO_KEY_BYTES])
         }
     }
     if (n != 2 * PROTO_KEY_BYTES) host_die("--key-file %s: need %u hex digits, got %zu", path, 2 * PROTO_KEY_BYTES, n);
-    /* a key others can read is a leaked key: refuse it, as the tools do (issue 17 item 10) */
+    /* a key others can read is a leaked key: refuse it, as the tools do */
     struct stat st;
     if (stat(path, &st) == 0 && (st.st_mode & 077))
         host_die("--key-file %s is readable or writable by others (mode %04o): run chmod 600 %s", path,

@@ -40,7 +40,7 @@
  * file, one column table), sim_metrics (batch figures), gainfile (the gain-set file); the tick
  * is every board's (firmware/board/board_tick.h), the hand's pre-roll is hostsim's.
  *
- * Batch mode (--batch FILE, issue 18): many scenarios in one process, one line of FILE each
+ * Batch mode (--batch FILE): many scenarios in one process, one line of FILE each
  * (the same options, after those on the command line), no run file: each scenario's verdict
  * and figures (sim_metrics.h, the keys of aeroctl.analysis.classify) as one JSON line on
  * stdout, in order. aeroctl.simrun.run_batch() is the Python side.

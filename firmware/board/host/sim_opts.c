@@ -86,7 +86,7 @@ static void usage(FILE *f)
             "  --ic H,ALPHA        initial plunge [m] and pitch [rad] at release (default 0,0)\n"
             "  --preroll S         time before release: boot, upload, hand displacement (1.5)\n"
             "  --tick-hz F         firmware tick and plant step rate (1000)\n"
-            "  --substeps N        RK4 sub-steps per tick (1; 4 with --rk4-stages reproduces runs before issue 18)\n"
+            "  --substeps N        RK4 sub-steps per tick (1; 4 with --rk4-stages reproduces the older runs)\n"
             "  --rk4-stages        every sub-step through the plant's four right-hand-side stages, not\n"
             "                      the same RK4 step as cached transition matrices (rounding apart)\n"
             "  --servo-hz F        PWM frame rate 50..333 (model file)\n"

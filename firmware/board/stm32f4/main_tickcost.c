@@ -21,7 +21,7 @@
  * `telemetry_decimation` ticks, LCM + COBS + HMAC, and the hand-over to the USART ring).
  * The "ground station" (this file, outside the measured function) signs SELECT_AIRSPEED
  * 20 m/s at tick 1, ARM at tick ARM_TICK, a gs_heartbeat every 50 ticks, and one valid gain
- * entry in each of the ticks GAIN_TICK..GAIN_TICK+2 while armed (issue 19: validated in the
+ * entry in each of the ticks GAIN_TICK..GAIN_TICK+2 while armed (validated in the
  * tick, three entries cost ~2 M instructions; authenticated, ~0.2 M each), which the link must
  * refuse without authenticating them. Its frames go out through a queue at the link's line
  * rate, LINE_BYTES_PER_TICK bytes per tick (2 Mbaud, 8N1), as a USART delivers them: a gain

@@ -83,7 +83,7 @@ def test_default_telemetry_fits_the_default_baud_rate():
 
 
 def test_full_rate_telemetry_fits_the_default_baud_rate():
-    """Issue 18: every tick's telemetry (decimation 1, 1 kHz) with the status and acks fits the
+    """Every tick's telemetry (decimation 1, 1 kHz) with the status and acks fits the
     board's default link with a quarter of it to spare; 921600 Bd (the previous default) did not."""
     baud = _c_default("firmware/board/board.h", r"\.link_baud\s*=\s*(\d+)u")
     tick_hz = _c_default("firmware/board/board.h", r"\.tick_hz\s*=\s*(\d+)u")

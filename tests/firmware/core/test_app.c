@@ -318,7 +318,7 @@ static void arm_fixture(void)
     assert_int_equal(O.tlm.mode, SAFETY_ARMED);
 }
 
-/* Issue 17 item 6: a NaN estimate became a neutral flap while the rig stayed armed. In the
+/* A NaN estimate became a neutral flap while the rig stayed armed. In the
  * fixed build the same test saturates the Q-format estimate (the +32 deg case). */
 static void test_nan_or_saturated_estimate_trips_estimate_invalid(void **st)
 {
@@ -339,7 +339,7 @@ static void test_nan_or_saturated_estimate_trips_estimate_invalid(void **st)
     assert_true(obs_estimate_valid(&A.obs, &gains_active(&A.gains)->entry[0]));
 }
 
-/* Issue 17 item 6: an observer whose innovation grows without bound flew open loop (float) or
+/* An observer whose innovation grows without bound flew open loop (float) or
  * drove the flap to the stop (fixed); an innovation of twice the travel trips it. */
 static void test_innovation_beyond_twice_the_travel_trips_observer_diverged(void **st)
 {
@@ -499,7 +499,7 @@ static void test_a_hand_pushing_and_holding_an_armed_wing_never_trips_a_dead_enc
     assert_int_equal(O.tlm.trip, SAFETY_TRIP_SENSOR_INCONSISTENT);
 }
 
-/* Issue 17 item 4 for the arm at a release: it flies only the set the ARM_ON_RELEASE named. A
+/* The arm at a release: it flies only the set the ARM_ON_RELEASE named. A
  * request naming another set is refused with hash_mismatch; a COMMIT while waiting swaps the set,
  * and the release then does not arm (cancelled_gains_changed). */
 static void test_arm_on_release_flies_only_the_set_it_named(void **st)

@@ -104,7 +104,7 @@ static void test_lasting_offset_keeps_glitching(void **st)
     assert_false(enc_healthy(&s, &P));
 }
 
-/* Issue 17 item 8: the int32 count accumulator saturated instead of overflowing (UB) after 2^31
+/* The int32 count accumulator saturated instead of overflowing (UB) after 2^31
  * counts of an encoder that keeps turning one way. */
 static void test_count_accumulator_saturates_instead_of_overflowing(void **st)
 {

@@ -87,7 +87,7 @@ static void test_unstable_observer_loop_is_rejected(void **st)
     assert_int_equal(gains_set_validate(&S, &P, G.scratch), GAINS_ERR_UNSTABLE);
 }
 
-/* Issue 17 item 8: a NaN reached the float-to-int quantisation before any finiteness check
+/* A NaN reached the float-to-int quantisation before any finiteness check
  * (undefined behaviour; -fsanitize=float-cast-overflow aborts on it). */
 static void test_nan_or_inf_in_an_entry_is_refused_before_quantisation(void **st)
 {
@@ -106,7 +106,7 @@ static void test_nan_or_inf_in_an_entry_is_refused_before_quantisation(void **st
     }
 }
 
-/* Issue 17 item 6: Phi - L C formed in float cancelled to 0 where the exact value is 25 (the
+/* Phi - L C formed in float cancelled to 0 where the exact value is 25 (the
  * L C product rounds by 25 at 2^30), so the float Schur test passed an observer with spectral
  * radius 25. The robust test forms it from exact products and refuses terms beyond 2^20, where
  * float rounding could hide a unit. */

@@ -34,7 +34,7 @@ def test_normal_operation_never_trips(name, tmp_path):
 
 # (gains, speed, channel, dropout time, latest trip after the dropout [s]); measured 0.10-0.36 s,
 # except the plunge counter dying with the wing at rest at 31.4 m/s: since the observer starts
-# from the held wing (issue 16) the residual motion at 1 s is ~0.3 mm, the frozen plunge reads
+# from the held wing the residual motion at 1 s is ~0.3 mm, the frozen plunge reads
 # about the truth, and the loop with it dead grows slowly (pitch +-0.4 deg at 2 s) until the
 # innovation fires the rule: measured 3.9 s after the dropout (float)
 DROPOUTS = {
@@ -59,8 +59,7 @@ def test_dropout_while_moving_trips_sensor_inconsistent(name, numeric, tmp_path)
 
 
 def test_dropout_of_a_wing_at_rest_is_not_detected_and_harmless(tmp_path):
-    """16 m/s: the wing has settled by 1.3 s (the observer starts at the measured positions since
-    issue 15); a frozen counter then reads the truth and stays so."""
+    """16 m/s: the wing has settled by 1.3 s (the observer starts at the measured positions); a frozen counter then reads the truth and stays so."""
     sc = Scenario(name="rest", gains=U19, speed_mps=16.0, ic_h_m=0.01, duration_s=5.0,
                   faults={"dropout": [{"channel": "h", "t_s": 2.0, "ticks": 5000}]})
     run, res = run_scenario(sc, tmp_path / "rest")

@@ -574,7 +574,7 @@ static int8_t ack_result_of(const proto_msg_t *got, int k, int32_t seq)
     return 0;
 }
 
-/* Issue 17 item 4: ARM(set A) and COMMIT(staged set B) in one tick were both acked and the rig
+/* ARM(set A) and COMMIT(staged set B) in one tick were both acked and the rig
  * armed on B (the link checked ARM's hash at decode, the app ran the COMMIT first). */
 static void test_arm_and_a_commit_of_another_set_in_one_tick_never_arm_on_the_other_set(void **state)
 {
@@ -616,7 +616,7 @@ static void test_arm_and_a_commit_of_another_set_in_one_tick_never_arm_on_the_ot
     }
 }
 
-/* Issue 17 item 5: OP_TEST_END ended the program while armed, and on a rig build. */
+/* OP_TEST_END ended the program while armed, and on a rig build. */
 static void test_test_end_is_refused_on_a_rig_build_and_while_armed(void **state)
 {
     fx_t *f = *state;

@@ -308,7 +308,7 @@ static void test_bounded_rows_are_bit_identical_to_saturating_sums(void **st)
 #endif
 
 #ifdef CORE_TEST_FIXED
-/* Issue 17 item 8: with q.c + q.x == q.y a saturated C x^ sum is INT64_MIN, which the
+/* With q.c + q.x == q.y a saturated C x^ sum is INT64_MIN, which the
  * innovation y - C x^ negated (undefined); it now saturates. */
 static void test_saturated_output_estimate_is_never_negated(void **st)
 {

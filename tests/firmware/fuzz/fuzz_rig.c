@@ -1,4 +1,4 @@
-/* libFuzzer target for the whole rig firmware (issue 17 item 12): link + app + gains + safety +
+/* libFuzzer target for the whole rig firmware: link + app + gains + safety +
  * replay store, driven by a small program decoded from the input. The harness holds the test
  * key, so the fuzzer's commands are correctly signed and reach the app, not just the decoder.
  *

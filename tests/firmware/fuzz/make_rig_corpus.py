@@ -1,4 +1,4 @@
-"""Seed programs for tests/firmware/fuzz/fuzz_rig.c (issue 17 item 12): upload, commit, arm, fly with
+"""Seed programs for tests/firmware/fuzz/fuzz_rig.c: upload, commit, arm, fly with
 moving encoders and heartbeats, HIL frames, a stalled UART, excite, disarm, save, reboot from flash, corrupt flash, cut the
 power during a save. libFuzzer mutates from these; the op encoding is fuzz_rig.c's.
 

@@ -1,4 +1,4 @@
-"""The rig libFuzzer target (tests/firmware/fuzz/fuzz_rig.c, issue 17 item 12), short: the seed programs
+"""The rig libFuzzer target (tests/firmware/fuzz/fuzz_rig.c), short: the seed programs
 reach what they are meant to (armed flight, save + reboot from flash, a power cut during a save)
 and a few hundred mutations of them break no invariant and trip no sanitizer, in the float and
 the fixed build. The long campaign is `make fuzz` (RELIABILITY.md)."""

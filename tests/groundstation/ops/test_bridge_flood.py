@@ -1,4 +1,4 @@
-"""A bridge that cannot be used against the rig (issue 17 item 2). The real host firmware armed
+"""A bridge that cannot be used against the rig. The real host firmware armed
 behind a cable throttled to the board's 921,600 Bd (tests/ops/pty_proxy.py --baud): a process
 without the key publishes three 60 kB messages on AEROCTL_GAIN_ENTRY and a burst of 400 junk
 commands. Before, the bridge framed them whole and the heartbeat waited behind 2 s of junk: the

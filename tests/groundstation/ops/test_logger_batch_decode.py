@@ -1,4 +1,4 @@
-"""The logger decodes telemetry a batch at a time with one np.frombuffer (issue 18): the values
+"""The logger decodes telemetry a batch at a time with one np.frombuffer: the values
 are those of the generated LCM decode, and a message of the wrong size or type is refused."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The ground station's serial rate follows the board's default (2 Mbaud since issue 18; 921600 Bd since RELIABILITY F6) and
+"""The ground station's serial rate follows the board's default (2 Mbaud; 921600 Bd before that, RELIABILITY F6) and
 --baud reaches the port; a bad --baud is a one-line usage error."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Authenticated downlink (issue 17 item 1). A process without the key answers every command
+"""Authenticated downlink. A process without the key answers every command
 it sees on the bus with a forged ack (same seq, channel and op, OK, disarmed) and every status
 request with a forged status. Before, the tools took the first ack echoing seq/channel/op:
 ``aeroctl disarm`` exited 0 "disarmed" while the firmware, which never got the DISARM, was

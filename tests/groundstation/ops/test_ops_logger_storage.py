@@ -1,4 +1,4 @@
-"""Storage that fails loud (issue 17 item 9): `aeroctl log` on a small file system that fills
+"""Storage that fails loud: `aeroctl log` on a small file system that fills
 up (a tmpfs in a private mount namespace), and with a file-size limit that makes a write fail
 (RLIMIT_FSIZE, SIGXFSZ ignored: the seam for EIO-like errors), stops with one line and exit code
 6 instead of reporting progress over a lost run; the LCM log and the rrd it leaves are readable

@@ -43,7 +43,7 @@ def test_tracker_state_does_not_grow_with_the_run():
 
 
 def test_add_many_in_batches_equals_adding_one_tick_at_a_time():
-    """The logger counts ticks a decoded batch at a time (issue 18): same summary, same
+    """The logger counts ticks a decoded batch at a time: same summary, same
     restarts, whatever the batch boundaries."""
     rng = np.random.default_rng(5)
     for _ in range(100):

@@ -208,7 +208,7 @@ def test_a_cpu_stall_is_counted_in_full_by_the_tick_count_missed_ticks_and_micro
     # A stall before the loop's first tick (the watchdog is not running yet: during the loop
     # only the flash driver stalls this long, and it puts the watchdog on its long timeout).
     tick0, us0, sys0 = sim.call("board_get_tick_count"), sim.call64("board_get_time_us"), sim.irq_count["systick"]
-    sim.advance(sim.cyc(1.66))  # the worst gain save of issue 19, as a stall with no interrupt taken
+    sim.advance(sim.cyc(1.66))  # the worst gain save measured (1.66 s), as a stall with no interrupt taken
     missed = sim.call("board_wait_tick")
     assert 1659 <= missed <= 1661
     assert sim.call("board_get_tick_count") - tick0 == missed
