@@ -1,6 +1,6 @@
 """Scenario verdicts from a recorded run: decayed, decaying, lco, diverged, stuck or tripped.
 
-Definitions (issue 15 for the verdicts near flutter), on the plant's true h and alpha:
+Definitions (including the verdicts near flutter), on the plant's true h and alpha:
 
 - ``settling_time_s``: the time after which |h| and |alpha| both stay below 5 % of their
   largest value in the run; ``None`` if they never do.

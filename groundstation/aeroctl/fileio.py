@@ -1,4 +1,4 @@
-"""Reading the files users give (issue 17 item 11): one place that refuses what is not a
+"""Reading the files users give: one place that refuses what is not a
 regular file of sane size (a folder, /dev/zero, a fifo: read_text() on /dev/zero never ends),
 is not UTF-8, or is TOML nested so deeply that the parser recurses out, each with one
 :class:`UserError` line naming the file. Standard library only (codegen imports it)."""

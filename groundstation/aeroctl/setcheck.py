@@ -1,4 +1,4 @@
-"""Re-derive what a gain-set file claims instead of trusting it (issue 17 item 7).
+"""Re-derive what a gain-set file claims instead of trusting it.
 
 A file's ``[[entry]] checks`` numbers and its airspeed intervals are text anyone can edit (and
 the content hash is no signature: it can be recomputed). So the ground station recomputes,

@@ -27,7 +27,7 @@ taken from the queue is written before a heartbeat that is due: a heartbeat neve
 a command whose counter it was computed from (it did: the firmware refused the command as a
 replay and the verb had to retry, about one status request in five in quick succession).
 
-A bridge that cannot be used against the rig (issue 17 item 2): any local process can publish
+A bridge that cannot be used against the rig: any local process can publish
 on the bus, and three 60 kB messages on a 921,600 Bd line kept the heartbeat off the wire long
 enough to trip an armed rig. So, per up channel: a message whose size is not its type's (the
 LCM types are fixed-size, signed ones plus the auth block) is never framed (``oversize``); a

@@ -9,14 +9,14 @@ batch, so the logger keeps up with the full tick rate; the event log is written 
 arrive. Stopping (Ctrl-C, SIGTERM, ``duration``) flushes both, so nothing received is lost; a
 SIGKILL loses at most the last ``FLUSH_S`` of the rrd (the event log has them).
 
-Rate (issue 18): per message only the event log, a count and a size/fingerprint check run;
+Rate: per message only the event log, a count and a size/fingerprint check run;
 telemetry is decoded a batch at a time (:class:`BatchDecoder`, one ``np.frombuffer``). The LCM
 queue holds 65,536 messages and the socket asks for an 8 MiB receive buffer, so a logger that
 is not scheduled for a moment finds its messages still there; on stop it handles what is
 already queued (at most ``DRAIN_S``). About 12 us of CPU per message: ~80,000 msg/s on a free
 core (``make bench``).
 
-Storage fails loud (issue 17 item 9): the event log is written by :class:`EventLogWriter` (the
+Storage fails loud: the event log is written by :class:`EventLogWriter` (the
 LCM log format, whole events written with ``os.write`` every 64 KiB and with every batch, so a
 write error is seen at once, not at close); the logger refuses to start with less than twice ``reserve_mb`` free on
 the run folder's file system, looks at the free space every quarter reserve written, and stops,
@@ -486,7 +486,7 @@ class TelemetryLogger:
 
     def _on(self, channel: str, data: bytes) -> None:
         # Per message only what must be: the event log, a count and the size/fingerprint check;
-        # telemetry is decoded a batch at a time in _flush (issue 18: 50k msg/s).
+        # telemetry is decoded a batch at a time in _flush (50k msg/s).
         if self.storage_error is not None:
             return
         try:

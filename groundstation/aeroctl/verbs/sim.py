@@ -121,7 +121,7 @@ def register(sub) -> None:
     p.add_argument("--servo-hz", type=finite_float, metavar="F", help="servo PWM frame rate 50..333 Hz (default: the model file's "
                    "[servo] pwm_frame_hz)")
     p.add_argument("--numeric", choices=("float", "fixed"), help="firmware numeric build (default float)")
-    p.add_argument("--substeps", type=int, metavar="N", help="RK4 sub-steps per tick (default 1; 4 was the default before issue 18)")
+    p.add_argument("--substeps", type=int, metavar="N", help="RK4 sub-steps per tick (default 1; 4 reproduces the older runs)")
     p.add_argument("--target", choices=("host", "qemu"), default="host",
                    help="host build (default) or the STM32F4 ELF in QEMU")
     p.add_argument("--out", metavar="DIR", default=str(BUILD_DIR / "sim"),
