@@ -41,9 +41,15 @@ PLUGIN = BUILD / "qemu-plugin" / "insn_window.so"
 PAPER = dict(speed=19.06, ic="0.01,0", cam="nonlinear", duration=10.0)
 # The runner's target scenario: 60 s closed loop at 20 m/s, nonlinear cam, float build.
 TARGET = dict(speed=20.0, ic="0.01,0", cam="nonlinear", duration=60.0)
-TARGETS = {"runner_rtf": 3000, "ratio_runner_over_numpy": 500, "arm_float_armed": 1500,
-           "arm_fixed_armed": 2000, "arm_float_worst_with_link": 3000, "telemetry_hz": 1000,
-           "log_ingest_hz": 50000}
+TARGETS = {
+    "runner_rtf": 3000,
+    "ratio_runner_over_numpy": 500,
+    "arm_float_armed": 1500,
+    "arm_fixed_armed": 2000,
+    "arm_float_worst_with_link": 3000,
+    "telemetry_hz": 1000,
+    "log_ingest_hz": 50000,
+}
 H_COUNT_M = 1e-5
 
 
@@ -76,12 +82,22 @@ def rig_file(tmp):
         _RIG["txt"] = None
         if "--rig" in helptext:
             from aeroctl.rigcodegen import write_rig_files
+
             _RIG["txt"] = str(write_rig_files(str(MODEL), Path(tmp) / "rig")[1])
     return _RIG["txt"]
 
 
-def runner_argv(out, gains_bin, duration, speed=PAPER["speed"], substeps=None, model=MODEL,
-                ic=PAPER["ic"], cam=PAPER["cam"], extra=()):
+def runner_argv(
+    out,
+    gains_bin,
+    duration,
+    speed=PAPER["speed"],
+    substeps=None,
+    model=MODEL,
+    ic=PAPER["ic"],
+    cam=PAPER["cam"],
+    extra=(),
+):
     # The rig text carries only firmware-side constants (servo calibration, encoder scales),
     # which the Monte-Carlo model edits leave alone, so one file serves every run.
     rig = _RIG.get("txt")
@@ -101,6 +117,7 @@ _GAINSET = {}
 def paper_gainset(tmp):
     """The benchmark's closed loop: the committed single-point gain set at 19.06 m/s."""
     from aeroctl.gainset import load_gainset
+
     gs = load_gainset(GAINS)
     _GAINSET["gs"] = gs
     return gs
@@ -108,6 +125,7 @@ def paper_gainset(tmp):
 
 def closed_loop_arrays():
     from aeroctl.closedloop import entry_arrays
+
     return entry_arrays(_GAINSET["gs"].entry_for(PAPER["speed"]))
 
 
@@ -116,12 +134,14 @@ def numpy_loop(seconds, ctl, rig):
     nonlinear plant (cam), servo clamp/rate/quantisation, encoder quantisation, observer and
     feedback. Returns the final state (so the work cannot be skipped)."""
     from aeroctl.model import state_space
+
     A, B, _, _ = state_space(rig, PAPER["speed"])
     dt, ns = 1e-3, 4
     h = dt / ns
     poly = np.array(rig.cam_poly) * rig.cam_k0
     col = -np.linalg.solve(  # how a pitch-moment perturbation enters the accelerations
-        np.array([[rig.m_T, rig.S_alpha], [rig.S_alpha, rig.I_alpha]]), np.array([0.0, 1.0]))
+        np.array([[rig.m_T, rig.S_alpha], [rig.S_alpha, rig.I_alpha]]), np.array([0.0, 1.0])
+    )
     Phi, Gam, L, C, K = ctl["Phi"], ctl["Gamma"][:, 0], ctl["L"], ctl["C"], ctl["K"][0]
 
     def f(x, u):
@@ -163,18 +183,28 @@ def _target_argv(out, gains_bin, substeps=None, ic=TARGET["ic"], duration=TARGET
     """The target scenario; stages: every sub-step through the four RK4 stages (--rk4-stages,
     the runner before the transition matrices, bit for bit); with substeps=4 the runner before
     the single-step default."""
-    return runner_argv(out, gains_bin, duration, speed=TARGET["speed"], ic=ic, cam=TARGET["cam"],
-                       substeps=substeps, extra=["--rk4-stages"] if stages else [])
+    return runner_argv(
+        out,
+        gains_bin,
+        duration,
+        speed=TARGET["speed"],
+        ic=ic,
+        cam=TARGET["cam"],
+        substeps=substeps,
+        extra=["--rk4-stages"] if stages else [],
+    )
 
 
 def _callgrind_instructions(argv):
     """x86 instructions of one runner process under callgrind (load-independent), or None."""
     import shutil
+
     if not shutil.which("valgrind"):
         return None
     with tempfile.TemporaryDirectory() as td:
-        r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={td}/cg"] + argv,
-                           capture_output=True, text=True)
+        r = subprocess.run(
+            ["valgrind", "--tool=callgrind", f"--callgrind-out-file={td}/cg"] + argv, capture_output=True, text=True
+        )
         m = re.search(r"Collected\s*:\s*(\d+)", r.stderr)
         return int(m.group(1)) if m else None
 
@@ -194,10 +224,14 @@ def _agreement(tmp, gains_bin):
     floor: the four-stage runner against itself with the release moved by 1e-13 m. Max |dh| in
     encoder counts, over the transient (first 3 s, the wing above a few counts) and the 60 s."""
     from aeroctl.runfile import read_run
+
     runs = {}
-    for name, sub, stages, ic in (("new", None, False, TARGET["ic"]), ("stages", None, True, TARGET["ic"]),
-                                  ("old", 4, True, TARGET["ic"]),
-                                  ("stages_perturbed", None, True, "0.0100000000001,0")):
+    for name, sub, stages, ic in (
+        ("new", None, False, TARGET["ic"]),
+        ("stages", None, True, TARGET["ic"]),
+        ("old", 4, True, TARGET["ic"]),
+        ("stages_perturbed", None, True, "0.0100000000001,0"),
+    ):
         run_child(_target_argv(tmp / f"agree_{name}", gains_bin, substeps=sub, ic=ic, stages=stages))
         r = read_run(tmp / f"agree_{name}" / "run.bin")
         runs[name] = (np.asarray(r["t_s"]), np.asarray(r["h_m"]), np.asarray(r["alpha_rad"]))
@@ -208,21 +242,27 @@ def _agreement(tmp, gains_bin):
     def diff(a, b):
         dh = np.abs(runs[a][1] - runs[b][1])
         da = np.abs(runs[a][2] - runs[b][2])
-        return {"transient_max_dh_counts": float(dh[early].max() / H_COUNT_M),
-                "transient_max_dalpha_counts": float(da[early].max() / a_count),
-                "run_max_dh_counts": float(dh.max() / H_COUNT_M),
-                "run_max_dalpha_counts": float(da.max() / a_count)}
+        return {
+            "transient_max_dh_counts": float(dh[early].max() / H_COUNT_M),
+            "transient_max_dalpha_counts": float(da[early].max() / a_count),
+            "run_max_dh_counts": float(dh.max() / H_COUNT_M),
+            "run_max_dalpha_counts": float(da.max() / a_count),
+        }
+
     hunting = t > 10.0
-    return {"new_vs_stages": diff("new", "stages"), "new_vs_old": diff("new", "old"),
-            "chaos_floor_stages_vs_perturbed_1e-13m": diff("stages", "stages_perturbed"),
-            "rms_h_counts_after_10s": {k: float(np.sqrt(np.mean(v[1][hunting] ** 2)) / H_COUNT_M)
-                                       for k, v in runs.items()},
-            "note": "after ~5 s the closed loop hunts inside one count and its trajectory is chaotic: "
-                    "a 1e-13 m change of the release moves it as much as the change of rounding"}
+    return {
+        "new_vs_stages": diff("new", "stages"),
+        "new_vs_old": diff("new", "old"),
+        "chaos_floor_stages_vs_perturbed_1e-13m": diff("stages", "stages_perturbed"),
+        "rms_h_counts_after_10s": {k: float(np.sqrt(np.mean(v[1][hunting] ** 2)) / H_COUNT_M) for k, v in runs.items()},
+        "note": "after ~5 s the closed loop hunts inside one count and its trajectory is chaotic: "
+        "a 1e-13 m change of the release moves it as much as the change of rounding",
+    }
 
 
 def bench_sim_speed(tmp, gains_bin, reps, quick):
     from aeroctl.model import load_model
+
     rig = load_model(MODEL)
     ctl = closed_loop_arrays()
     d = TARGET["duration"]
@@ -253,21 +293,26 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
         numpy_loop(np_s, ctl, rig)
         tn.append((time.process_time() - t0) / np_s)
     numpy_cpu_per_s = med(tn)
-    startup = med([run_child(runner_argv(tmp / "start", gains_bin, 0.001,
-                                         extra=["--preroll", "0.2"]))[1] for _ in range(reps)])
-    micro = json.loads(subprocess.run([str(COST_HOST), str(MODEL), str(reps)], check=True,
-                                      capture_output=True, text=True).stdout)
+    startup = med(
+        [run_child(runner_argv(tmp / "start", gains_bin, 0.001, extra=["--preroll", "0.2"]))[1] for _ in range(reps)]
+    )
+    micro = json.loads(
+        subprocess.run([str(COST_HOST), str(MODEL), str(reps)], check=True, capture_output=True, text=True).stdout
+    )
     ipt_new = _instructions_per_tick(lambda dur: _target_argv(one, gains_bin, duration=dur))
     ipt_stages = _instructions_per_tick(lambda dur: _target_argv(one, gains_bin, duration=dur, stages=True))
     i_old = _callgrind_instructions(_target_argv(tmp / "cg_old", gains_bin, substeps=4, duration=10.0, stages=True))
     ipt_old = i_old / ((10.0 + PREROLL_S) * 1000) if i_old else None
     return {
         "scenario": "20 m/s, 0.01 m plunge release, nonlinear cam, Coulomb friction "
-                    "(model magnitudes), servo limits and 50 Hz frames, quantised encoders, 1 kHz "
-                    "tick, 60 s, closed loop with " + str(GAINS.relative_to(REPO)) + ", float build",
-        "runner_cpu_s": runner_cpu, "runner_wall_s": runner_wall,
-        "runner_rtf_cpu": d / runner_cpu, "runner_rtf_wall": d / runner_wall,
-        "batch_rtf_cpu": d / batch_cpu, "batch10_rtf_cpu_per_scenario": d / batch10_cpu,
+        "(model magnitudes), servo limits and 50 Hz frames, quantised encoders, 1 kHz "
+        "tick, 60 s, closed loop with " + str(GAINS.relative_to(REPO)) + ", float build",
+        "runner_cpu_s": runner_cpu,
+        "runner_wall_s": runner_wall,
+        "runner_rtf_cpu": d / runner_cpu,
+        "runner_rtf_wall": d / runner_wall,
+        "batch_rtf_cpu": d / batch_cpu,
+        "batch10_rtf_cpu_per_scenario": d / batch10_cpu,
         "before_rtf_cpu_4_substeps_run_file": d / old_cpu,
         "speedup_batch_over_before": old_cpu / batch_cpu,
         "rk4_stages_batch_rtf_cpu": d / stages_cpu,
@@ -277,8 +322,11 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
         "ratio_run_file_runner_over_numpy": numpy_cpu_per_s * d / runner_cpu,
         "targets": {"runner_rtf": TARGETS["runner_rtf"], "ratio_runner_over_numpy": TARGETS["ratio_runner_over_numpy"]},
         "runner_startup_cpu_s": startup,
-        "x86_instructions_per_tick_callgrind": {"now_batch": ipt_new, "rk4_stages_batch": ipt_stages,
-                                                "before_4_substeps_run_file_whole_10s_run": ipt_old},
+        "x86_instructions_per_tick_callgrind": {
+            "now_batch": ipt_new,
+            "rk4_stages_batch": ipt_stages,
+            "before_4_substeps_run_file_whole_10s_run": ipt_old,
+        },
         "plant_step_ns_vs_substeps": micro["plant_step_ns"],
         "obs_feedback_ns_vs_states": micro["obs_feedback_ns"],
         "agreement": _agreement(tmp, gains_bin),
@@ -289,6 +337,7 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
 def _growth(run_dir):
     """Open-loop growth: log of the late/early peak |h| ratio (> 0 unstable)."""
     from aeroctl.runfile import read_run
+
     r = read_run(Path(run_dir) / "run.bin")
     h = np.asarray(r["h_m"])
     n = len(h) // 4
@@ -297,8 +346,9 @@ def _growth(run_dir):
 
 def _flutter_eval(args):
     u, out = args
-    run_child(runner_argv(out, None, 6.0, speed=u, cam="linear", ic="0.001,0",
-                          extra=["--friction", "none", "--no-stops"]))
+    run_child(
+        runner_argv(out, None, 6.0, speed=u, cam="linear", ic="0.001,0", extra=["--friction", "none", "--no-stops"])
+    )
     return _growth(out)
 
 
@@ -326,11 +376,20 @@ def monte_carlo(tmp, n_runs, workers, seed=9):
     Returns (wall s, CPU s of the runner processes, verdicts)."""
     from aeroctl.campaign import Spread, montecarlo_scenarios, run_campaign
     from aeroctl.simrun import Scenario
+
     base = Scenario(model=str(MODEL), gains=str(GAINS), cam="nonlinear", duration_s=5.0, speed_mps=0.0)
-    spreads = [Spread(k, 0.1) for k in ("pitch_inertia_kg_m2", "pitch_stiffness_nm_per_rad",
-                                        "plunge_damping_kg_per_s", "pitch_damping_kg_m2_per_s")]
-    draws = montecarlo_scenarios(base, n_runs, (19.06, 19.06), (0.01, 0.01), spreads, (0.0, 1.0), seed,
-                                 tmp / f"mc{workers}")
+    spreads = [
+        Spread(k, 0.1)
+        for k in (
+            "pitch_inertia_kg_m2",
+            "pitch_stiffness_nm_per_rad",
+            "plunge_damping_kg_per_s",
+            "pitch_damping_kg_m2_per_s",
+        )
+    ]
+    draws = montecarlo_scenarios(
+        base, n_runs, (19.06, 19.06), (0.01, 0.01), spreads, (0.0, 1.0), seed, tmp / f"mc{workers}"
+    )
     c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     res = run_campaign([sc for sc, _ in draws], workers=workers, progress=False)
@@ -343,25 +402,38 @@ def monte_carlo(tmp, n_runs, workers, seed=9):
 def bench_sweeps(tmp, gains_bin, quick):
     from aeroctl.flutter import sweep
     from aeroctl.model import load_model
+
     out = {}
     t0 = time.perf_counter()
     u_f, runs = flutter_search(tmp, 2)
     w2 = time.perf_counter() - t0
     lin = sweep(load_model(MODEL)).flutter_speed_mps
-    out["flutter_search"] = {"speed_mps": u_f, "linear_model_speed_mps": lin,
-                             "runs": runs, "wall_s": w2, "runs_per_s_wall": runs / w2,
-                             "run": "6 s open loop, linear cam, no friction/stops"}
+    out["flutter_search"] = {
+        "speed_mps": u_f,
+        "linear_model_speed_mps": lin,
+        "runs": runs,
+        "wall_s": w2,
+        "runs_per_s_wall": runs / w2,
+        "run": "6 s open loop, linear cam, no friction/stops",
+    }
     n = 40 if quick else 200
     w1, c1, _ = monte_carlo(tmp, n, 1)
     w2, c2, verdicts = monte_carlo(tmp, n, 2)
     rps1, rps2 = n / w1, n / w2
     counts = {v: verdicts.count(v) for v in sorted(set(verdicts))}
-    out["monte_carlo"] = {"runs": n, "wall_s": w2, "runs_per_s_wall_2_workers": rps2,
-                          "runs_per_s_wall_1_worker": rps1, "speedup_2_over_1": rps2 / rps1,
-                          "runner_cpu_s_per_run": c2 / n, "simulated_s_per_cpu_s": 5.0 * n / c2,
-                          "verdicts": counts, "engine": "aeroctl.campaign.run_campaign (aeroctl montecarlo)",
-                          "run": "5 s closed loop at 19.06 m/s, ±10 % on I_alpha, k_alpha, "
-                                 "c_h, c_alpha, encoder noise 0..1 count; the same runs on 1 and 2 workers"}
+    out["monte_carlo"] = {
+        "runs": n,
+        "wall_s": w2,
+        "runs_per_s_wall_2_workers": rps2,
+        "runs_per_s_wall_1_worker": rps1,
+        "speedup_2_over_1": rps2 / rps1,
+        "runner_cpu_s_per_run": c2 / n,
+        "simulated_s_per_cpu_s": 5.0 * n / c2,
+        "verdicts": counts,
+        "engine": "aeroctl.campaign.run_campaign (aeroctl montecarlo)",
+        "run": "5 s closed loop at 19.06 m/s, ±10 % on I_alpha, k_alpha, "
+        "c_h, c_alpha, encoder noise 0..1 count; the same runs on 1 and 2 workers",
+    }
     return out
 
 
@@ -373,13 +445,21 @@ def bench_tick_cost():
     macs = {"Phi_xhat": n * n, "Gamma_u": n, "C_xhat": m * n, "L_e": n * m, "K_xhat": n}
     total = sum(macs.values())
     floor = 2 * total  # one MAC and one coefficient load each (x^ and e stay in registers)
-    d = {"mac_count": macs, "mac_total": total, "floor_instructions": floor,
-         "floor_rule": "1 instruction per multiply-accumulate + 1 load per matrix coefficient",
-         "targets": {"float_armed": TARGETS["arm_float_armed"], "fixed_armed": TARGETS["arm_fixed_armed"],
-                     "float_worst_with_telemetry_and_link": TARGETS["arm_float_worst_with_link"]}}
+    d = {
+        "mac_count": macs,
+        "mac_total": total,
+        "floor_instructions": floor,
+        "floor_rule": "1 instruction per multiply-accumulate + 1 load per matrix coefficient",
+        "targets": {
+            "float_armed": TARGETS["arm_float_armed"],
+            "fixed_armed": TARGETS["arm_fixed_armed"],
+            "float_worst_with_telemetry_and_link": TARGETS["arm_float_worst_with_link"],
+        },
+    }
     sys.path.insert(0, str(REPO / "tools" / "qemu-plugin"))
     try:
         import tick_cost as tc
+
         for build, elf in (("float", TICK_ELFS[0]), ("fixed", TICK_ELFS[1])):
             if not elf.exists() or not PLUGIN.exists():
                 raise tc.TickCostError(f"{elf.relative_to(REPO)} or the plugin not built (make tick-cost)")
@@ -403,6 +483,7 @@ def bench_link(reps):
     from aeroctl.link.channels import load_channels
     from aeroctl.link.framing import FrameDecoder, encode_frame
     from aeroctl.link.messages import new_message
+
     table = load_channels()
     ch = table.by_type["telemetry_t"]
     msg = new_message("telemetry_t")
@@ -423,22 +504,33 @@ def bench_link(reps):
         got = d.feed(stream)
         dec.append(n / (time.process_time() - t0))
     max_rate = baud_bytes / wire
-    out = {"telemetry_payload_bytes": payload, "telemetry_wire_bytes": wire,
-           "overhead_ratio_wire_over_payload": wire / payload,
-           "max_telemetry_hz_921600": max_rate,
-           "baud_needed_for_1khz_8n1": wire * 10 * 1000,
-           "max_telemetry_hz_by_baud": {str(b): b / 10 / wire for b in (921600, 2000000, 3000000)},
-           "encode_frames_per_s": med(enc), "decode_frames_per_s": med(dec),
-           "decoded_ok": len(got) == n,
-           "ratio_decode_over_link_rate": med(dec) / max_rate}
+    out = {
+        "telemetry_payload_bytes": payload,
+        "telemetry_wire_bytes": wire,
+        "overhead_ratio_wire_over_payload": wire / payload,
+        "max_telemetry_hz_921600": max_rate,
+        "baud_needed_for_1khz_8n1": wire * 10 * 1000,
+        "max_telemetry_hz_by_baud": {str(b): b / 10 / wire for b in (921600, 2000000, 3000000)},
+        "encode_frames_per_s": med(enc),
+        "decode_frames_per_s": med(dec),
+        "decoded_ok": len(got) == n,
+        "ratio_decode_over_link_rate": med(dec) / max_rate,
+    }
     # rerun: batched columns vs one log call per sample.
     try:
         import rerun as rr
         from aeroctl.rrd import RrdWriter
+
         rows = 20000
         t = np.arange(rows) * 1e-3
-        cols = {"t_s": t, "tick": np.arange(rows), "h_m": 0.01 * np.sin(t), "alpha_rad": np.cos(t),
-                "flap_applied_rad": t * 0, "U_mps": t * 0 + 19.0}
+        cols = {
+            "t_s": t,
+            "tick": np.arange(rows),
+            "h_m": 0.01 * np.sin(t),
+            "alpha_rad": np.cos(t),
+            "flap_applied_rad": t * 0,
+            "U_mps": t * 0 + 19.0,
+        }
         with tempfile.TemporaryDirectory() as td:
             tb, ts = [], []
             for r in range(max(3, reps // 2)):
@@ -472,6 +564,7 @@ def bench_design(reps):
     from aeroctl.design import apply_weight_overrides, default_weights, design_gainset
     from aeroctl.flutter import sweep
     from aeroctl.model import load_model, state_space
+
     rig = load_model(MODEL)
     tf, tdz, teig = [], [], []
     for _ in range(reps):
@@ -492,10 +585,13 @@ def bench_design(reps):
         t0 = time.process_time()
         design_gainset(rig, speeds, "bench-20", str(MODEL), weights=w)
         tdz.append(time.process_time() - t0)
-    return {"flutter_sweep_cpu_s": med(tf), "flutter_speed_mps": res.flutter_speed_mps,
-            "flutter_sweep_over_bare_eig_grid": med(tf) / med(teig),
-            "schedule_20_points_cpu_s": med(tdz),
-            "schedule_per_point_over_flutter_sweep": med(tdz) / 20 / med(tf)}
+    return {
+        "flutter_sweep_cpu_s": med(tf),
+        "flutter_speed_mps": res.flutter_speed_mps,
+        "flutter_sweep_over_bare_eig_grid": med(tf) / med(teig),
+        "schedule_20_points_cpu_s": med(tdz),
+        "schedule_per_point_over_flutter_sweep": med(tdz) / 20 / med(tf),
+    }
 
 
 def bench_cli_start(reps):
@@ -504,8 +600,12 @@ def bench_cli_start(reps):
     (`python -c pass`, the floor no verb can beat) and `aeroctl --help` (every verb loaded)."""
     exe = str(REPO / ".venv" / "bin" / "aeroctl")
     py = str(REPO / ".venv" / "bin" / "python")
-    cases = {"status_help": [exe, "status", "--help"], "arm_help": [exe, "arm", "--help"],
-             "all_verbs_help": [exe, "--help"], "python_bare": [py, "-c", "pass"]}
+    cases = {
+        "status_help": [exe, "status", "--help"],
+        "arm_help": [exe, "arm", "--help"],
+        "all_verbs_help": [exe, "--help"],
+        "python_bare": [py, "-c", "pass"],
+    }
     out = {}
     for name, argv in cases.items():
         walls, cpus = zip(*(run_child(argv) for _ in range(reps)))
@@ -530,37 +630,78 @@ def table(res):
     rows = [
         ("1 runner RTF, batch (CPU)", f"{s['batch_rtf_cpu']:.0f}x", ">= 3000x", _met(s["batch_rtf_cpu"], 3000)),
         ("1 runner RTF, batch of 10, per run", f"{s['batch10_rtf_cpu_per_scenario']:.0f}x", "", ""),
-        ("1 runner RTF, run file (CPU, wall)", f"{s['runner_rtf_cpu']:.0f}x ({s['runner_rtf_wall']:.0f}x)",
-         "", "18 MB run file"),
-        ("1 runner RTF, four RK4 stages (batch)", f"{s['rk4_stages_batch_rtf_cpu']:.0f}x", "",
-         f"before the transition; batch is {s['speedup_batch_over_rk4_stages']:.2f}x it"),
-        ("1 runner RTF before (4 sub-steps, file)", f"{s['before_rtf_cpu_4_substeps_run_file']:.0f}x", "",
-         f"batch is {s['speedup_batch_over_before']:.1f}x it"),
-        ("1 x86 instructions per steady tick",
-         f"{ipt['now_batch']['steady']:.0f}" if ipt["now_batch"]["steady"] else "-",
-         f"stages {ipt['rk4_stages_batch']['steady']:.0f}" if ipt["rk4_stages_batch"]["steady"] else "",
-         "callgrind, load-independent"),
-        ("1 x86 instructions per tick, whole run",
-         f"{ipt['now_batch']['whole_run']:.0f}" if ipt["now_batch"]["whole_run"] else "-",
-         f"stages {ipt['rk4_stages_batch']['whole_run']:.0f}" if ipt["rk4_stages_batch"]["whole_run"] else "",
-         "start-up and pre-roll included"),
-        ("1 runner / numpy loop", f"{s['ratio_runner_over_numpy']:.0f}x", ">= 500x", _met(s["ratio_runner_over_numpy"], 500)),
-        ("1 vs four stages, transient max |dh|", f"{ag['new_vs_stages']['transient_max_dh_counts']:.2g} counts",
-         "<< 1 count", _met(ag["new_vs_stages"]["transient_max_dh_counts"], 0.01, False)),
-        ("1 vs four stages, 60 s max |dh|", f"{ag['new_vs_stages']['run_max_dh_counts']:.2g} counts", "",
-         f"chaos floor {ag['chaos_floor_stages_vs_perturbed_1e-13m']['run_max_dh_counts']:.2g} (1e-13 m)"),
-        ("1 vs the older 4-sub-step runner, transient |dh|", f"{ag['new_vs_old']['transient_max_dh_counts']:.2g} counts",
-         "", "4 sub-steps"),
+        (
+            "1 runner RTF, run file (CPU, wall)",
+            f"{s['runner_rtf_cpu']:.0f}x ({s['runner_rtf_wall']:.0f}x)",
+            "",
+            "18 MB run file",
+        ),
+        (
+            "1 runner RTF, four RK4 stages (batch)",
+            f"{s['rk4_stages_batch_rtf_cpu']:.0f}x",
+            "",
+            f"before the transition; batch is {s['speedup_batch_over_rk4_stages']:.2f}x it",
+        ),
+        (
+            "1 runner RTF before (4 sub-steps, file)",
+            f"{s['before_rtf_cpu_4_substeps_run_file']:.0f}x",
+            "",
+            f"batch is {s['speedup_batch_over_before']:.1f}x it",
+        ),
+        (
+            "1 x86 instructions per steady tick",
+            f"{ipt['now_batch']['steady']:.0f}" if ipt["now_batch"]["steady"] else "-",
+            f"stages {ipt['rk4_stages_batch']['steady']:.0f}" if ipt["rk4_stages_batch"]["steady"] else "",
+            "callgrind, load-independent",
+        ),
+        (
+            "1 x86 instructions per tick, whole run",
+            f"{ipt['now_batch']['whole_run']:.0f}" if ipt["now_batch"]["whole_run"] else "-",
+            f"stages {ipt['rk4_stages_batch']['whole_run']:.0f}" if ipt["rk4_stages_batch"]["whole_run"] else "",
+            "start-up and pre-roll included",
+        ),
+        (
+            "1 runner / numpy loop",
+            f"{s['ratio_runner_over_numpy']:.0f}x",
+            ">= 500x",
+            _met(s["ratio_runner_over_numpy"], 500),
+        ),
+        (
+            "1 vs four stages, transient max |dh|",
+            f"{ag['new_vs_stages']['transient_max_dh_counts']:.2g} counts",
+            "<< 1 count",
+            _met(ag["new_vs_stages"]["transient_max_dh_counts"], 0.01, False),
+        ),
+        (
+            "1 vs four stages, 60 s max |dh|",
+            f"{ag['new_vs_stages']['run_max_dh_counts']:.2g} counts",
+            "",
+            f"chaos floor {ag['chaos_floor_stages_vs_perturbed_1e-13m']['run_max_dh_counts']:.2g} (1e-13 m)",
+        ),
+        (
+            "1 vs the older 4-sub-step runner, transient |dh|",
+            f"{ag['new_vs_old']['transient_max_dh_counts']:.2g} counts",
+            "",
+            "4 sub-steps",
+        ),
         ("1 runner process start (CPU)", f"{s['runner_startup_cpu_s'] * 1e3:.2f} ms", "", ""),
     ]
     sw = res.get("sweeps")
     if sw:
         f, m = sw["flutter_search"], sw["monte_carlo"]
         rows += [
-            ("2 flutter search: speed (linear model)", f"{f['speed_mps']:.2f} ({f['linear_model_speed_mps']:.2f}) m/s",
-             "", f"{f['runs']} runs"),
-            ("2 Monte Carlo runs/s (2 workers, wall)", f"{m['runs_per_s_wall_2_workers']:.1f}", "",
-             f"{m['runs']} runs: " + ", ".join(f"{k} {v}" for k, v in m["verdicts"].items())),
+            (
+                "2 flutter search: speed (linear model)",
+                f"{f['speed_mps']:.2f} ({f['linear_model_speed_mps']:.2f}) m/s",
+                "",
+                f"{f['runs']} runs",
+            ),
+            (
+                "2 Monte Carlo runs/s (2 workers, wall)",
+                f"{m['runs_per_s_wall_2_workers']:.1f}",
+                "",
+                f"{m['runs']} runs: " + ", ".join(f"{k} {v}" for k, v in m["verdicts"].items()),
+            ),
             ("2 Monte Carlo speed-up 2 vs 1 worker", f"{m['speedup_2_over_1']:.2f}x", "bound 2.0", "same runs"),
             ("2 Monte Carlo simulated s per CPU s", f"{m['simulated_s_per_cpu_s']:.0f}", "", "incl. process starts"),
         ]
@@ -568,48 +709,116 @@ def table(res):
     ipt_arm = t.get("instructions_per_tick", {})
     for build, target in (("float", 1500), ("fixed", 2000)):
         v = ipt_arm.get(build, {}).get("armed_median")
-        rows.append((f"3 ARM armed tick, {build} (median)", f"{v}" if v else "-", f"<= {target}",
-                     _met(v, target, False) if v else t["status"][:40]))
+        rows.append(
+            (
+                f"3 ARM armed tick, {build} (median)",
+                f"{v}" if v else "-",
+                f"<= {target}",
+                _met(v, target, False) if v else t["status"][:40],
+            )
+        )
     w = t.get("worst_with_telemetry_and_link", {}).get("armed_max")
-    rows.append(("3 ARM worst tick + telemetry + link", f"{w}" if w else "-", "<= 3000",
-                 _met(w, 3000, False) if w else t["status"][:40]))
+    rows.append(
+        (
+            "3 ARM worst tick + telemetry + link",
+            f"{w}" if w else "-",
+            "<= 3000",
+            _met(w, 3000, False) if w else t["status"][:40],
+        )
+    )
     ln = res["link"]
     rows += [
-        ("4 telemetry frame wire / payload B", f"{ln['telemetry_wire_bytes']} / {ln['telemetry_payload_bytes']}", "", ""),
-        ("4 telemetry rate at 921600 Bd", f"{ln['max_telemetry_hz_921600']:.0f} Hz", ">= 1000 Hz",
-         _met(ln["max_telemetry_hz_921600"], 1000)),
-        ("4 telemetry rate at 2 Mbaud", f"{ln['max_telemetry_hz_by_baud']['2000000']:.0f} Hz", ">= 1000 Hz",
-         _met(ln["max_telemetry_hz_by_baud"]["2000000"], 1000)),
+        (
+            "4 telemetry frame wire / payload B",
+            f"{ln['telemetry_wire_bytes']} / {ln['telemetry_payload_bytes']}",
+            "",
+            "",
+        ),
+        (
+            "4 telemetry rate at 921600 Bd",
+            f"{ln['max_telemetry_hz_921600']:.0f} Hz",
+            ">= 1000 Hz",
+            _met(ln["max_telemetry_hz_921600"], 1000),
+        ),
+        (
+            "4 telemetry rate at 2 Mbaud",
+            f"{ln['max_telemetry_hz_by_baud']['2000000']:.0f} Hz",
+            ">= 1000 Hz",
+            _met(ln["max_telemetry_hz_by_baud"]["2000000"], 1000),
+        ),
         ("4 Python decode / link frame rate", f"{ln['ratio_decode_over_link_rate']:.1f}x", "", ""),
     ]
     bl = ln.get("bridge_logger", {})
     if "sustained_lossless_hz" in bl:
-        rows.append(("4 bridge + logger lossless msgs/s", f"{bl['sustained_lossless_hz']:.0f} Hz", ">= 1000",
-                     _met(bl["sustained_lossless_hz"], 1000)))
+        rows.append(
+            (
+                "4 bridge + logger lossless msgs/s",
+                f"{bl['sustained_lossless_hz']:.0f} Hz",
+                ">= 1000",
+                _met(bl["sustained_lossless_hz"], 1000),
+            )
+        )
     li = ln.get("log_ingest", {})
     if "sustained_lossless_hz" in li:
         growth = max((r.get("rss_anon_growth_kib", 0) for r in li["runs"]), default=0)
-        rows.append(("5 aeroctl log lossless msgs/s (offered)", f"{li['sustained_lossless_hz']:.0f}", ">= 50000",
-                     _met(li["sustained_lossless_hz"], 50000)))
+        rows.append(
+            (
+                "5 aeroctl log lossless msgs/s (offered)",
+                f"{li['sustained_lossless_hz']:.0f}",
+                ">= 50000",
+                _met(li["sustained_lossless_hz"], 50000),
+            )
+        )
         cap = li.get("logger_capacity_msgs_per_cpu_s")
-        rows.append(("5 aeroctl log msgs per CPU second", f"{cap:.0f}" if cap else "-", ">= 50000",
-                     _met(cap, 50000) + " (lossless floods; load-independent)" if cap else "not measured"))
+        rows.append(
+            (
+                "5 aeroctl log msgs per CPU second",
+                f"{cap:.0f}" if cap else "-",
+                ">= 50000",
+                _met(cap, 50000) + " (lossless floods; load-independent)" if cap else "not measured",
+            )
+        )
         last = li["runs"][-1] if li["runs"] else {}
-        rows.append(("5 last flood: got / sent", f"{last.get('received', 0)} / {last.get('sent', 0)}",
-                     "", f"offered {last.get('offered_hz', 0):.0f}/s, publisher kept {last.get('achieved_hz', 0):.0f}/s"))
+        rows.append(
+            (
+                "5 last flood: got / sent",
+                f"{last.get('received', 0)} / {last.get('sent', 0)}",
+                "",
+                f"offered {last.get('offered_hz', 0):.0f}/s, publisher kept {last.get('achieved_hz', 0):.0f}/s",
+            )
+        )
         rows.append(("5 logger RssAnon growth (max)", f"{growth / 1024:.1f} MiB", "flat", ""))
     d = res["design"]
-    rows += [("6 flutter sweep (CPU)", f"{d['flutter_sweep_cpu_s']:.2f} s", "",
-              f"{d['flutter_sweep_over_bare_eig_grid']:.2f}x bare eig grid"),
-             ("6 20-point schedule design (CPU)", f"{d['schedule_20_points_cpu_s']:.2f} s", "",
-              f"{d['schedule_per_point_over_flutter_sweep']:.2f}x sweep per point")]
+    rows += [
+        (
+            "6 flutter sweep (CPU)",
+            f"{d['flutter_sweep_cpu_s']:.2f} s",
+            "",
+            f"{d['flutter_sweep_over_bare_eig_grid']:.2f}x bare eig grid",
+        ),
+        (
+            "6 20-point schedule design (CPU)",
+            f"{d['schedule_20_points_cpu_s']:.2f} s",
+            "",
+            f"{d['schedule_per_point_over_flutter_sweep']:.2f}x sweep per point",
+        ),
+    ]
     c = res.get("cli_start")
     if c:
-        rows += [("6 `aeroctl status --help` start (wall, CPU)",
-                  f"{c['status_help_wall_s']:.3f} s, {c['status_help_cpu_s']:.3f} s", f"<= {c['bound_s']} s",
-                  f"{c['status_help_over_bare_python_wall']:.1f}x bare python"),
-                 ("6 `aeroctl arm --help` / `aeroctl --help` (wall)",
-                  f"{c['arm_help_wall_s']:.3f} / {c['all_verbs_help_wall_s']:.3f} s", "", "all verbs loaded: the second")]
+        rows += [
+            (
+                "6 `aeroctl status --help` start (wall, CPU)",
+                f"{c['status_help_wall_s']:.3f} s, {c['status_help_cpu_s']:.3f} s",
+                f"<= {c['bound_s']} s",
+                f"{c['status_help_over_bare_python_wall']:.1f}x bare python",
+            ),
+            (
+                "6 `aeroctl arm --help` / `aeroctl --help` (wall)",
+                f"{c['arm_help_wall_s']:.3f} / {c['all_verbs_help_wall_s']:.3f} s",
+                "",
+                "all verbs loaded: the second",
+            ),
+        ]
     w = max(len(r[0]) for r in rows)
     lines = [f"{'figure'.ljust(w)}  {'value':<22} {'target':<11} status / note", "-" * (w + 60)]
     lines += [f"{a.ljust(w)}  {b:<22} {c:<11} {e}" for a, b, c, e in rows]
@@ -625,6 +834,7 @@ def main():
     a = ap.parse_args()
     reps = 3 if a.quick else 7
     from aeroctl.simrun import write_runner_gains
+
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="aeroctl-bench-") as td:
@@ -632,10 +842,17 @@ def main():
         gains_bin = write_runner_gains(paper_gainset(tmp), tmp / "gains.bin")
         rig_file(tmp)
         t0 = time.perf_counter()
-        res = {"machine": {"host": platform.node(), "cpu": _cpu_name(), "cores": os.cpu_count(),
-                           "python": platform.python_version(), "load_avg_at_start": os.getloadavg()},
-               "command": "make bench" + (" (quick)" if a.quick else ""),
-               "repetitions": reps}
+        res = {
+            "machine": {
+                "host": platform.node(),
+                "cpu": _cpu_name(),
+                "cores": os.cpu_count(),
+                "python": platform.python_version(),
+                "load_avg_at_start": os.getloadavg(),
+            },
+            "command": "make bench" + (" (quick)" if a.quick else ""),
+            "repetitions": reps,
+        }
         res["sim_speed"] = bench_sim_speed(tmp, gains_bin, reps, a.quick)
         if not a.skip_sweeps:
             res["sweeps"] = bench_sweeps(tmp, gains_bin, a.quick)
@@ -643,14 +860,19 @@ def main():
         res["link"] = bench_link(reps)
         if not a.skip_bridge:
             from bridge_flood import sustained_rate
+
             res["link"]["bridge_logger"] = sustained_rate(
-                tmp, rates=(500, 1000) if a.quick else (1000, 2000, 4000, 8000),
-                seconds=2.0 if a.quick else 4.0)
+                tmp, rates=(500, 1000) if a.quick else (1000, 2000, 4000, 8000), seconds=2.0 if a.quick else 4.0
+            )
         if not a.skip_bridge:
             from log_flood import ingest_rate
+
             res["link"]["log_ingest"] = ingest_rate(
-                tmp, rates=(10_000, 50_000) if a.quick else (10_000, 25_000, 50_000, 75_000, 100_000),
-                seconds=2.0 if a.quick else 3.0, target_hz=TARGETS["log_ingest_hz"])
+                tmp,
+                rates=(10_000, 50_000) if a.quick else (10_000, 25_000, 50_000, 75_000, 100_000),
+                seconds=2.0 if a.quick else 3.0,
+                target_hz=TARGETS["log_ingest_hz"],
+            )
         res["design"] = bench_design(max(3, reps // 2))
         res["cli_start"] = bench_cli_start(reps)
         res["machine"]["load_avg_at_end"] = os.getloadavg()

@@ -33,6 +33,7 @@ URL = "udpm://239.255.76.67:7691?ttl=0"
 
 def _frames(n: int) -> list[bytes]:
     from aeroctl.link import encode_frame, load_channels, new_message
+
     table = load_channels()
     ch = table.get("telemetry_t")
     out = []
@@ -72,10 +73,18 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
     port = os.ttyname(slave)
     out = tmp / f"flood{int(rate_hz)}"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    log = subprocess.Popen(OPS + ["log", "--out", str(out), "--force", "--lcm-url", URL], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                           env=env)
-    br = subprocess.Popen(OPS + ["bridge", "--port", port, "--lcm-url", URL, "--no-heartbeat"], stdout=subprocess.DEVNULL,
-                          stderr=subprocess.PIPE, env=env)
+    log = subprocess.Popen(
+        OPS + ["log", "--out", str(out), "--force", "--lcm-url", URL],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
+    br = subprocess.Popen(
+        OPS + ["bridge", "--port", port, "--lcm-url", URL, "--no-heartbeat"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
     res = {"offered_hz": rate_hz, "sent": n}
     try:
         # Both tools up: the bridge says "connected", the logger prints its first progress
@@ -130,14 +139,12 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
     res["missing"] = n - res["received"]
     res["gaps"] = tel.get("gaps", 0)
     res["first_tick"], res["last_tick"] = s.get("first_tick"), s.get("last_tick")
-    res["lossless"] = (res["received"] == n and res["gaps"] == 0 and res["first_tick"] == 1
-                       and res["last_tick"] == n)
+    res["lossless"] = res["received"] == n and res["gaps"] == 0 and res["first_tick"] == 1 and res["last_tick"] == n
     res["kept_up"] = res["achieved_hz"] >= 0.98 * rate_hz
     return res
 
 
-def sustained_rate(tmp: Path, rates=(500, 1000, 2000, 4000), seconds: float = 4.0,
-                   tick_hz: float = 1000.0) -> dict:
+def sustained_rate(tmp: Path, rates=(500, 1000, 2000, 4000), seconds: float = 4.0, tick_hz: float = 1000.0) -> dict:
     """Runs the rates in increasing order, stops after the first failure."""
     if not PY.exists():
         return {"status": "pending: .venv missing"}
@@ -150,13 +157,21 @@ def sustained_rate(tmp: Path, rates=(500, 1000, 2000, 4000), seconds: float = 4.
             best = float(r)
         else:
             break
-    return {"runs": runs, "sustained_lossless_hz": best, "load_avg": os.getloadavg(), "firmware_tick_hz": tick_hz,
-            "ratio_over_full_tick_rate": best / tick_hz, "seconds_per_run": seconds,
-            "lcm_url": URL, "how": "telemetry frames through a pty into aeroctl bridge, "
-                                   "aeroctl log on the bus; loss from the logger's summary"}
+    return {
+        "runs": runs,
+        "sustained_lossless_hz": best,
+        "load_avg": os.getloadavg(),
+        "firmware_tick_hz": tick_hz,
+        "ratio_over_full_tick_rate": best / tick_hz,
+        "seconds_per_run": seconds,
+        "lcm_url": URL,
+        "how": "telemetry frames through a pty into aeroctl bridge, "
+        "aeroctl log on the bus; loss from the logger's summary",
+    }
 
 
 if __name__ == "__main__":
     import tempfile
+
     with tempfile.TemporaryDirectory() as td:
         print(json.dumps(sustained_rate(Path(td)), indent=2))

@@ -43,8 +43,7 @@ static double obs_cost_ns(int n, int reps)
     e.n_states = (uint16_t)n;
     e.tick_hz = 1000.0f;
     for (int i = 0; i < n; i++) {
-        for (int j = 0; j < n; j++)
-            e.Phi[i * GAINS_MAX_STATES + j] = (i == j) ? 0.5f : 0.01f / (float)(1 + i + j);
+        for (int j = 0; j < n; j++) e.Phi[i * GAINS_MAX_STATES + j] = (i == j) ? 0.5f : 0.01f / (float)(1 + i + j);
         e.Gamma[i] = 0.001f * (float)i;
         e.L[i * 2 + 0] = 0.01f;
         e.L[i * 2 + 1] = 0.02f;
@@ -67,8 +66,7 @@ static double obs_cost_ns(int n, int reps)
         }
         t[r] = (cpu_ns() - t0) / calls;
     }
-    if (sink != sink)
-        fprintf(stderr, "nan\n");
+    if (sink != sink) fprintf(stderr, "nan\n");
     return median(t, reps);
 }
 
@@ -108,16 +106,13 @@ int main(int argc, char **argv)
         return 2;
     }
     int reps = argc > 2 ? atoi(argv[2]) : 7;
-    if (reps < 1 || reps > 64)
-        reps = 7;
+    if (reps < 1 || reps > 64) reps = 7;
     printf("{\"obs_feedback_ns\": {");
     const int ns[] = {8, 12, 16};
-    for (int i = 0; i < 3; i++)
-        printf("%s\"%d\": %.2f", i ? ", " : "", ns[i], obs_cost_ns(ns[i], reps));
+    for (int i = 0; i < 3; i++) printf("%s\"%d\": %.2f", i ? ", " : "", ns[i], obs_cost_ns(ns[i], reps));
     printf("}, \"plant_step_ns\": {");
     const int ss[] = {1, 2, 4, 8, 16};
-    for (int i = 0; i < 5; i++)
-        printf("%s\"%d\": %.2f", i ? ", " : "", ss[i], plant_cost_ns(argv[1], ss[i], 1, reps));
+    for (int i = 0; i < 5; i++) printf("%s\"%d\": %.2f", i ? ", " : "", ss[i], plant_cost_ns(argv[1], ss[i], 1, reps));
     printf("}}\n");
     return 0;
 }

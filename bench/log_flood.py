@@ -29,6 +29,7 @@ PY = REPO / ".venv" / "bin" / "python"
 OPS = [str(PY), "-m", "aeroctl.ops.cli"]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bridge_flood import _wait_for as _wait_line  # noqa: E402  (one stderr wait for both floods)
+
 URL = "udpm://239.255.76.67:7692?ttl=0"
 
 
@@ -63,8 +64,12 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
     template = t.encode()  # lcm_flood sets tick and time_us of message k to k, 1000 k
     out = tmp / f"logflood{int(rate_hz)}"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    log = subprocess.Popen(OPS + ["log", "--out", str(out), "--force", "--lcm-url", URL],
-                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    log = subprocess.Popen(
+        OPS + ["log", "--out", str(out), "--force", "--lcm-url", URL],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
     res = {"offered_hz": rate_hz, "sent": n}
     rss = []
     try:
@@ -73,8 +78,12 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
             return res
         rss.append(_rss_anon_kib(log.pid))
         cpu0 = _cpu_s(log.pid)
-        pub = subprocess.Popen([str(FLOOD), URL, "AEROCTL_TELEMETRY", repr(rate_hz), str(n)],
-                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        pub = subprocess.Popen(
+            [str(FLOOD), URL, "AEROCTL_TELEMETRY", repr(rate_hz), str(n)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
         pub.stdin.write(template)
         pub.stdin.close()
         while pub.poll() is None:
@@ -109,8 +118,7 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
     res["received"] = tel.get("frames", 0)
     res["missing"] = n - res["received"]
     res["gaps"] = tel.get("gaps", 0)
-    res["lossless"] = (res["received"] == n and res["gaps"] == 0 and s.get("first_tick") == 1
-                       and s.get("last_tick") == n)
+    res["lossless"] = res["received"] == n and res["gaps"] == 0 and s.get("first_tick") == 1 and s.get("last_tick") == n
     res["kept_up"] = res["achieved_hz"] >= 0.98 * rate_hz
     if res.get("logger_cpu_s") and res["received"]:
         # CPU the logger spent per message received: its rate on one free core, whatever the load
@@ -123,8 +131,9 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
     return res
 
 
-def ingest_rate(tmp: Path, rates=(10_000, 25_000, 50_000, 75_000, 100_000), seconds: float = 3.0,
-                target_hz: float = 50_000) -> dict:
+def ingest_rate(
+    tmp: Path, rates=(10_000, 25_000, 50_000, 75_000, 100_000), seconds: float = 3.0, target_hz: float = 50_000
+) -> dict:
     """Run the rates in increasing order until one loses a message. ``sustained_lossless_hz``
     is the highest lossless rate the publisher really offered (kept up); on a loaded machine
     the publisher falls behind first, so the logger's CPU per message is reported too."""
@@ -136,16 +145,25 @@ def ingest_rate(tmp: Path, rates=(10_000, 25_000, 50_000, 75_000, 100_000), seco
             break
         if res.get("kept_up"):
             best = float(r)
-    caps = [r["logger_capacity_msgs_per_cpu_s"] for r in runs if r.get("lossless") and "logger_capacity_msgs_per_cpu_s" in r]
-    return {"runs": runs, "sustained_lossless_hz": best, "target_hz": target_hz,
-            "logger_capacity_msgs_per_cpu_s": max(caps) if caps else None,
-            "ratio_over_target": best / target_hz, "seconds_per_run": seconds, "lcm_url": URL,
-            "load_avg": os.getloadavg(),
-            "how": "telemetry_t published on a private LCM bus from one process, aeroctl log "
-                   "recording; loss from the logger's summary, memory from /proc RssAnon"}
+    caps = [
+        r["logger_capacity_msgs_per_cpu_s"] for r in runs if r.get("lossless") and "logger_capacity_msgs_per_cpu_s" in r
+    ]
+    return {
+        "runs": runs,
+        "sustained_lossless_hz": best,
+        "target_hz": target_hz,
+        "logger_capacity_msgs_per_cpu_s": max(caps) if caps else None,
+        "ratio_over_target": best / target_hz,
+        "seconds_per_run": seconds,
+        "lcm_url": URL,
+        "load_avg": os.getloadavg(),
+        "how": "telemetry_t published on a private LCM bus from one process, aeroctl log "
+        "recording; loss from the logger's summary, memory from /proc RssAnon",
+    }
 
 
 if __name__ == "__main__":
     import tempfile
+
     with tempfile.TemporaryDirectory() as td:
         print(json.dumps(ingest_rate(Path(td)), indent=2))

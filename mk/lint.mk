@@ -1,12 +1,11 @@
 # Lint and format: one .clang-format style for C/C++, ruff (ruff.toml) for Python.
 # `make lint` runs `ruff check` on every Python file of the tree (pyflakes, pycodestyle) and the
-# formatters' checks on FORMATTED: the paths already in the formatters' style. The rest of the
-# tree predates them; formatting it is one commit on a quiet moment: add its paths here and
-# run `make format`.
+# formatters' checks on FORMATTED, every source folder: a file out of style fails it, and
+# `make format` puts it back in style.
 
 RUFF := .venv/bin/ruff
 CLANG_FORMAT := clang-format
-FORMATTED := tests/conftest.py tests/hostsim tests/gains tests/tools
+FORMATTED := firmware hostsim groundstation protocol tests tools bench
 FORMATTED_PY = $(filter %.py,$(shell git ls-files -- $(FORMATTED)))
 FORMATTED_C = $(filter %.c %.h %.cpp %.hpp,$(shell git ls-files -- $(FORMATTED)))
 

@@ -26,12 +26,15 @@ def _headers(*folders: str) -> set[str]:
 GENERATED = re.compile(r"^(aeroctl_msgs_\w+\.h|proto_channels\.h|lcm_coretypes\.h|rig_config\.h|gains_\w+\.h)$")
 
 
-@pytest.mark.parametrize("folder,allowed", [
-    ("protocol/c", ("protocol/c",)),
-    ("firmware/core", ("firmware/core", "protocol/c")),
-    ("hostsim", ("hostsim",)),
-    ("hostsim/server", ("hostsim", "protocol/c")),
-])
+@pytest.mark.parametrize(
+    "folder,allowed",
+    [
+        ("protocol/c", ("protocol/c",)),
+        ("firmware/core", ("firmware/core", "protocol/c")),
+        ("hostsim", ("hostsim",)),
+        ("hostsim/server", ("hostsim", "protocol/c")),
+    ],
+)
 def test_c_includes_follow_the_arrows(folder, allowed):
     ok = _headers(*allowed)
     for path, incs in _includes(folder).items():
@@ -59,8 +62,9 @@ def test_ground_station_and_hostsim_read_no_file_under_firmware():
         for p in (ROOT / folder).rglob("*"):
             if p.suffix not in (".py", ".c", ".cpp", ".hpp", ".h"):
                 continue
-            code = "\n".join(ln for ln in p.read_text().splitlines()
-                             if not ln.lstrip().startswith(("#", "//", "*", "/*")))
+            code = "\n".join(
+                ln for ln in p.read_text().splitlines() if not ln.lstrip().startswith(("#", "//", "*", "/*"))
+            )
             code = re.sub(r'"""(.*?)"""', "", code, flags=re.S)
             # `make firmware` (a make target, not a path) is how tools build the board image
             code = code.replace('"firmware", "plant-server"', "")

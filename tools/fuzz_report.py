@@ -8,6 +8,7 @@ and reads line coverage per source file from ``llvm-cov report``. Prints a table
 ``report.json``; exits 1 when a build crashed or a required file (link.c, gains.c, app.c,
 safety.c) is below ``--min-lines`` percent of lines in either build.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,16 +35,30 @@ def run_fuzzer(binary: Path, corpus: Path, seeds: Path, seconds: int, work: Path
     work.mkdir(parents=True, exist_ok=True)
     for old in work.glob("crash-*"):
         old.unlink()
-    cmd = ["nice", "-n", "19", str(binary.resolve()), f"-max_total_time={seconds}", "-max_len=4096",
-           "-print_final_stats=1", "-timeout=20", "-rss_limit_mb=2048", str(corpus.resolve()), str(seeds.resolve())]
+    cmd = [
+        "nice",
+        "-n",
+        "19",
+        str(binary.resolve()),
+        f"-max_total_time={seconds}",
+        "-max_len=4096",
+        "-print_final_stats=1",
+        "-timeout=20",
+        "-rss_limit_mb=2048",
+        str(corpus.resolve()),
+        str(seeds.resolve()),
+    ]
     log = work / "fuzz.log"
     with open(log, "w") as fh:
         rc = subprocess.run(cmd, cwd=work, stdout=fh, stderr=subprocess.STDOUT).returncode
     text = log.read_text(errors="replace")
     stats = dict(re.findall(r"^stat::(\w+):\s+(\d+)", text, re.M))
     cov = re.findall(r"\bcov: (\d+) ft: (\d+)", text)
-    crashes = sorted(str(p) for p in work.glob("crash-*")) + sorted(str(p) for p in work.glob("leak-*")) \
+    crashes = (
+        sorted(str(p) for p in work.glob("crash-*"))
+        + sorted(str(p) for p in work.glob("leak-*"))
         + sorted(str(p) for p in work.glob("timeout-*"))
+    )
     return {
         "seconds": seconds,
         "exit_code": rc,
@@ -61,24 +76,40 @@ def line_coverage(cov_bin: Path, corpus: Path, seeds: Path, work: Path) -> dict:
     for old in work.glob("cov-*.profraw"):
         old.unlink()
     env = dict(os.environ, LLVM_PROFILE_FILE=str(work.resolve() / "cov-%p.profraw"))
-    r = subprocess.run(["nice", "-n", "19", str(cov_bin.resolve()), "-runs=0", str(corpus.resolve()), str(seeds.resolve())],
-                       cwd=work, env=env, capture_output=True, text=True, check=False)
+    r = subprocess.run(
+        ["nice", "-n", "19", str(cov_bin.resolve()), "-runs=0", str(corpus.resolve()), str(seeds.resolve())],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     raws = sorted(str(p) for p in work.glob("cov-*.profraw"))
     if r.returncode != 0 or not raws:
-        raise SystemExit(f"fuzz: the coverage replay of {corpus} failed (exit {r.returncode}): "
-                         f"{(r.stderr.strip().splitlines() or ['no output'])[-1]}")
+        raise SystemExit(
+            f"fuzz: the coverage replay of {corpus} failed (exit {r.returncode}): "
+            f"{(r.stderr.strip().splitlines() or ['no output'])[-1]}"
+        )
     data = work / "cov.profdata"
     subprocess.run([_tool("llvm-profdata"), "merge", "-sparse", *raws, "-o", str(data)], check=True)
-    out = subprocess.run([_tool("llvm-cov"), "report", str(cov_bin), f"-instr-profile={data}"],
-                         capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [_tool("llvm-cov"), "report", str(cov_bin), f"-instr-profile={data}"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     files = {}
     for line in out.splitlines():
         parts = line.split()
         # Filename Regions Missed Cover Functions Missed Executed Lines Missed Cover ...
         if len(parts) >= 10 and parts[0].endswith(".c") and parts[3].endswith("%"):
             name = parts[0]
-            files[name] = {"lines": int(parts[7]), "lines_missed": int(parts[8]),
-                           "line_cover_pct": float(parts[9].rstrip("%")), "region_cover_pct": float(parts[3].rstrip("%"))}
+            files[name] = {
+                "lines": int(parts[7]),
+                "lines_missed": int(parts[8]),
+                "line_cover_pct": float(parts[9].rstrip("%")),
+                "region_cover_pct": float(parts[3].rstrip("%")),
+            }
     return files
 
 
@@ -98,8 +129,10 @@ def main(argv=None) -> int:
         r = run_fuzzer(a.build / f"fuzz_rig_{b}", a.build / f"corpus-{b}", a.seeds, a.seconds, work)
         r["files"] = line_coverage(a.build / f"cov_rig_{b}", a.build / f"corpus-{b}", a.seeds, work)
         report["builds"][b] = r
-        print(f"   executions {r['executions']:,} ({r['exec_per_s']}/s), edges {r['edges']}, "
-              f"corpus {r['corpus_files']}, crashes {len(r['crashes'])}")
+        print(
+            f"   executions {r['executions']:,} ({r['exec_per_s']}/s), edges {r['edges']}, "
+            f"corpus {r['corpus_files']}, crashes {len(r['crashes'])}"
+        )
         for name in sorted(r["files"]):
             f = r["files"][name]
             if not name.startswith(("firmware/core/", "../")) and "/core/" not in name:
@@ -108,7 +141,9 @@ def main(argv=None) -> int:
             if Path(name).name in REQUIRED and f["line_cover_pct"] < a.min_lines:
                 mark = f"  below {a.min_lines:g} %"
                 ok = False
-            print(f"   {Path(name).name:16s} lines {f['line_cover_pct']:6.2f} % ({f['lines'] - f['lines_missed']}/{f['lines']}){mark}")
+            print(
+                f"   {Path(name).name:16s} lines {f['line_cover_pct']:6.2f} % ({f['lines'] - f['lines_missed']}/{f['lines']}){mark}"
+            )
         missing = [n for n in REQUIRED if not any(Path(k).name == n for k in r["files"])]
         if missing:
             print(f"   no coverage data for {', '.join(missing)}")

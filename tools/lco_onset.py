@@ -30,8 +30,18 @@ GROWS = ("lco", "diverged")
 
 
 def verdict(model: str, U: float, h: float, a: float, tmp: Path, duration: float) -> str:
-    sc = Scenario(name="onset", model=model, open_loop=True, gains=None, speed_mps=U, ic_h_m=h,
-                  ic_alpha_rad=a, duration_s=duration, cam="nonlinear", friction="coulomb")
+    sc = Scenario(
+        name="onset",
+        model=model,
+        open_loop=True,
+        gains=None,
+        speed_mps=U,
+        ic_h_m=h,
+        ic_alpha_rad=a,
+        duration_s=duration,
+        cam="nonlinear",
+        friction="coulomb",
+    )
     _, res = run_scenario(sc, tmp / f"{h}-{a}-{U}")
     return res["verdict"]
 

@@ -61,39 +61,83 @@ def rss_kib(pid: int, field: str = "VmRSS") -> int | None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="soak", description=__doc__.splitlines()[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n".join(__doc__.splitlines()[2:]))
-    ap.add_argument("--via", choices=("link", "runner"), default="runner",
-                    help="link: aeroctl-fw + bridge + logger in real time; runner: lockstep (default)")
-    ap.add_argument("--numeric", choices=("float", "fixed"), default="float",
-                    help="firmware build: float or fixed-point (float)")
-    ap.add_argument("--duration", type=float, default=3600.0, metavar="S",
-                    help="simulated seconds after the release (3600; on the link also wall seconds)")
+    ap = argparse.ArgumentParser(
+        prog="soak",
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="\n".join(__doc__.splitlines()[2:]),
+    )
+    ap.add_argument(
+        "--via",
+        choices=("link", "runner"),
+        default="runner",
+        help="link: aeroctl-fw + bridge + logger in real time; runner: lockstep (default)",
+    )
+    ap.add_argument(
+        "--numeric", choices=("float", "fixed"), default="float", help="firmware build: float or fixed-point (float)"
+    )
+    ap.add_argument(
+        "--duration",
+        type=float,
+        default=3600.0,
+        metavar="S",
+        help="simulated seconds after the release (3600; on the link also wall seconds)",
+    )
     ap.add_argument("--out", default=None, help="output folder (build/reliability/soak-link or soak)")
     ap.add_argument("--speed", type=float, default=20.0, metavar="U", help="tunnel airspeed [m/s] (20)")
-    ap.add_argument("--gains", default=str(SCHEDULE_GAINS), metavar="FILE",
-                    help="gain set (gains/sets/schedule-servo-1-37.toml)")
-    ap.add_argument("--decimation", type=int, default=None, metavar="N",
-                    help="telemetry every N ticks (runner: 100; link: the firmware's default, 10)")
+    ap.add_argument(
+        "--gains", default=str(SCHEDULE_GAINS), metavar="FILE", help="gain set (gains/sets/schedule-servo-1-37.toml)"
+    )
+    ap.add_argument(
+        "--decimation",
+        type=int,
+        default=None,
+        metavar="N",
+        help="telemetry every N ticks (runner: 100; link: the firmware's default, 10)",
+    )
     ap.add_argument("--gusts", type=int, default=16, metavar="N", help="gusts over the run (16, at most 16)")
     ap.add_argument("--gust-peak", type=float, default=2.0, metavar="MPS", help="gust peak [m/s] (2)")
-    ap.add_argument("--h-bound-m", type=float, default=1.0e-3, metavar="M",
-                    help="estimator bound on |C x^ - h| [m] (0.001)")
-    ap.add_argument("--alpha-bound-rad", type=float, default=math.radians(0.5), metavar="RAD",
-                    help="estimator bound on |C x^ - alpha| [rad] (0.5 deg)")
-    ap.add_argument("--settle-s", type=float, default=2.0, metavar="S",
-                    help="the estimator is judged from this long after the release/arming (2)")
-    ap.add_argument("--rss-growth-kib", type=int, default=None, metavar="KIB",
-                    help="allowed growth of each process's RSS after the first tenth (runner 1024, link 8192)")
-    ap.add_argument("--flow-control", action="store_true",
-                    help="link: the firmware waits for the bridge instead of dropping frames when it falls "
-                         "behind (aeroctl-fw --flow-control): the run then judges the ground station's chain "
-                         "alone, and firmware time may run slower than the wall clock")
-    ap.add_argument("--replot", action="store_true",
-                    help="link: only draw DIR/soak.png again from a finished soak in --out")
-    ap.add_argument("--release-at", type=float, default=20.0, metavar="S",
-                    help="link: firmware time of the release [s]; upload and airspeed must be done by then (20)")
+    ap.add_argument(
+        "--h-bound-m", type=float, default=1.0e-3, metavar="M", help="estimator bound on |C x^ - h| [m] (0.001)"
+    )
+    ap.add_argument(
+        "--alpha-bound-rad",
+        type=float,
+        default=math.radians(0.5),
+        metavar="RAD",
+        help="estimator bound on |C x^ - alpha| [rad] (0.5 deg)",
+    )
+    ap.add_argument(
+        "--settle-s",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="the estimator is judged from this long after the release/arming (2)",
+    )
+    ap.add_argument(
+        "--rss-growth-kib",
+        type=int,
+        default=None,
+        metavar="KIB",
+        help="allowed growth of each process's RSS after the first tenth (runner 1024, link 8192)",
+    )
+    ap.add_argument(
+        "--flow-control",
+        action="store_true",
+        help="link: the firmware waits for the bridge instead of dropping frames when it falls "
+        "behind (aeroctl-fw --flow-control): the run then judges the ground station's chain "
+        "alone, and firmware time may run slower than the wall clock",
+    )
+    ap.add_argument(
+        "--replot", action="store_true", help="link: only draw DIR/soak.png again from a finished soak in --out"
+    )
+    ap.add_argument(
+        "--release-at",
+        type=float,
+        default=20.0,
+        metavar="S",
+        help="link: firmware time of the release [s]; upload and airspeed must be done by then (20)",
+    )
     a = ap.parse_args(argv)
     if a.out is None:
         a.out = str(REPO / "build" / "reliability" / ("soak-link" if a.via == "link" else "soak"))
@@ -124,8 +168,10 @@ def main(argv=None) -> int:
 def gust_plan(a) -> list[dict]:
     """a.gusts gusts of 2 s, alternating +-a.gust_peak, evenly spread over the run (release = 0)."""
     every = a.duration / (a.gusts + 1)
-    return [{"t_s": every * (i + 1), "duration_s": 2.0, "peak_mps": a.gust_peak * (1 if i % 2 == 0 else -1)}
-            for i in range(a.gusts)]
+    return [
+        {"t_s": every * (i + 1), "duration_s": 2.0, "peak_mps": a.gust_peak * (1 if i % 2 == 0 else -1)}
+        for i in range(a.gusts)
+    ]
 
 
 def output_error(gs, entry, xhat, h, alpha) -> tuple[np.ndarray, np.ndarray]:
@@ -146,8 +192,10 @@ def estimator_check(a, err_h, err_a, fails) -> tuple[float, float]:
     max_h = float(np.max(err_h)) if len(err_h) else 0.0
     max_a = float(np.max(err_a)) if len(err_a) else 0.0
     if np.any(np.isnan(err_h)) or np.any(np.isnan(err_a)) or max_h > a.h_bound_m or max_a > a.alpha_bound_rad:
-        fails.append(f"estimator: max |h^-h| {max_h:.3g} m (bound {a.h_bound_m}), "
-                     f"max |a^-a| {max_a:.3g} rad (bound {a.alpha_bound_rad:.3g})")
+        fails.append(
+            f"estimator: max |h^-h| {max_h:.3g} m (bound {a.h_bound_m}), "
+            f"max |a^-a| {max_a:.3g} rad (bound {a.alpha_bound_rad:.3g})"
+        )
     return max_h, max_a
 
 
@@ -162,8 +210,17 @@ def soak(a) -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     gusts = gust_plan(a)
-    sc = Scenario(name="soak", gains=a.gains, speed_mps=a.speed, ic_h_m=0.005, duration_s=a.duration, numeric=a.numeric,
-                  noise_counts=(0.5, 0.5), seed=7, faults={"gust": gusts})
+    sc = Scenario(
+        name="soak",
+        gains=a.gains,
+        speed_mps=a.speed,
+        ic_h_m=0.005,
+        duration_s=a.duration,
+        numeric=a.numeric,
+        noise_counts=(0.5, 0.5),
+        seed=7,
+        faults={"gust": gusts},
+    )
     sc.validate()
     ensure_runner(sc.numeric)
     gs = load_gainset(sc.gains)
@@ -199,25 +256,43 @@ def soak(a) -> int:
     n = run.meta["n_xhat"]
     xhat = np.stack([np.asarray(run[f"xhat_{i}"]) for i in range(n)], axis=1)
     late = t >= a.settle_s
-    err_h, err_a = output_error(gs, np.asarray(run["entry"])[late], xhat[late], np.asarray(run["h_m"])[late],
-                                np.asarray(run["alpha_rad"])[late])
+    err_h, err_a = output_error(
+        gs, np.asarray(run["entry"])[late], xhat[late], np.asarray(run["h_m"])[late], np.asarray(run["alpha_rad"])[late]
+    )
     max_h, max_a = estimator_check(a, err_h, err_a, fails)
 
     growth = rss_growth(samples)
     if growth is not None and growth > a.rss_growth_kib:
         fails.append(f"memory: runner RSS grew {growth} KiB after the first tenth (bound {a.rss_growth_kib})")
 
-    fig = {"duration_s": a.duration, "speed_mps": a.speed, "numeric": a.numeric, "gains": gs.name, "decimation": a.decimation,
-           "gusts": len(gusts), "records": int(len(ticks)), "tick_gaps": gaps, "verdict": res["verdict"],
-           "max_abs_alpha_deg": res["max_abs_alpha_deg"], "max_abs_h_m": res["max_abs_h_m"],
-           "estimator_max_err_h_m": max_h, "estimator_max_err_alpha_rad": max_a,
-           "rss_samples": len(samples), "rss_max_kib": max(samples) if samples else None,
-           "rss_growth_kib": growth, "overruns_total": int(run["overruns_total"][-1]),
-           "glitches_total": int(run["glitches_total"][-1]), "wall_s": round(wall, 1), "failures": fails}
+    fig = {
+        "duration_s": a.duration,
+        "speed_mps": a.speed,
+        "numeric": a.numeric,
+        "gains": gs.name,
+        "decimation": a.decimation,
+        "gusts": len(gusts),
+        "records": int(len(ticks)),
+        "tick_gaps": gaps,
+        "verdict": res["verdict"],
+        "max_abs_alpha_deg": res["max_abs_alpha_deg"],
+        "max_abs_h_m": res["max_abs_h_m"],
+        "estimator_max_err_h_m": max_h,
+        "estimator_max_err_alpha_rad": max_a,
+        "rss_samples": len(samples),
+        "rss_max_kib": max(samples) if samples else None,
+        "rss_growth_kib": growth,
+        "overruns_total": int(run["overruns_total"][-1]),
+        "glitches_total": int(run["glitches_total"][-1]),
+        "wall_s": round(wall, 1),
+        "failures": fails,
+    }
     (out / "soak.json").write_text(json.dumps(fig, indent=1) + "\n")
-    print(f"soak: {a.duration:g} s simulated in {wall:.1f} s wall, {len(ticks)} records, {gaps} gaps, "
-          f"verdict {res['verdict']}, estimator max err h {max_h * 1e3:.3f} mm alpha {math.degrees(max_a):.3f} deg, "
-          f"RSS growth {growth} KiB; {'FAIL' if fails else 'ok'} ({out / 'soak.json'})")
+    print(
+        f"soak: {a.duration:g} s simulated in {wall:.1f} s wall, {len(ticks)} records, {gaps} gaps, "
+        f"verdict {res['verdict']}, estimator max err h {max_h * 1e3:.3f} mm alpha {math.degrees(max_a):.3f} deg, "
+        f"RSS growth {growth} KiB; {'FAIL' if fails else 'ok'} ({out / 'soak.json'})"
+    )
     for f in fails:
         print(f"soak: FAIL: {f}")
     return 1 if fails else 0

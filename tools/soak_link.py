@@ -108,9 +108,28 @@ def soak_link(a) -> int:
     _, rig_txt = write_rig_files(DEFAULT_MODEL, out)
     rel = a.release_at
     gusts = gust_plan(a)
-    argv = [fw_bin, "--model", DEFAULT_MODEL, "--rig", rig_txt, "--key-file", key, "--realtime",
-            "--speed", a.speed, "--ic", "0.005,0", "--release-at", rel, "--noise", "0.5,0.5", "--seed", 7,
-            "--truth", out / "truth.csv"] + (["--flow-control"] if a.flow_control else [])
+    argv = [
+        fw_bin,
+        "--model",
+        DEFAULT_MODEL,
+        "--rig",
+        rig_txt,
+        "--key-file",
+        key,
+        "--realtime",
+        "--speed",
+        a.speed,
+        "--ic",
+        "0.005,0",
+        "--release-at",
+        rel,
+        "--noise",
+        "0.5,0.5",
+        "--seed",
+        7,
+        "--truth",
+        out / "truth.csv",
+    ] + (["--flow-control"] if a.flow_control else [])
     for g in gusts:
         argv += ["--gust", f"{rel + g['t_s']:.3f}:{g['duration_s']}:{g['peak_mps']}"]
     net = Net()
@@ -138,8 +157,10 @@ def soak_link(a) -> int:
             _verb(op, "telemetry", "--every", a.decimation)
         st = _status(op)
         if _fw_time(st) >= rel:
-            raise UserError(f"upload took until firmware time {_fw_time(st):.1f} s, after the release at {rel} s: "
-                            "raise --release-at")
+            raise UserError(
+                f"upload took until firmware time {_fw_time(st):.1f} s, after the release at {rel} s: "
+                "raise --release-at"
+            )
         while _fw_time(st := _status(op)) < rel + 0.05:
             time.sleep(0.05)
         _verb(op, "arm", "--gains", a.gains)
@@ -151,8 +172,10 @@ def soak_link(a) -> int:
             rss_t.append(round(time.monotonic() - t_wall0, 1))
             for name, p in procs.items():
                 if p.p.poll() is not None:
-                    raise UserError(f"{name} exited {p.p.returncode} at wall {time.monotonic() - t_wall0:.0f} s: "
-                                    f"{p.text().strip()[-300:]}")
+                    raise UserError(
+                        f"{name} exited {p.p.returncode} at wall {time.monotonic() - t_wall0:.0f} s: "
+                        f"{p.text().strip()[-300:]}"
+                    )
                 r_k, a_k = rss_kib(p.p.pid), rss_kib(p.p.pid, "RssAnon")
                 if r_k is not None and a_k is not None:
                     rss[name].append(r_k)
@@ -163,8 +186,11 @@ def soak_link(a) -> int:
                 st = _status(op)
                 if time.monotonic() >= next_print:
                     next_print = time.monotonic() + 60
-                    print(f"soak: firmware time {_fw_time(st):7.1f} s, state {st['state']}, "
-                          f"RSS bridge {rss['bridge'][-1]} KiB logger {rss['logger'][-1]} KiB", flush=True)
+                    print(
+                        f"soak: firmware time {_fw_time(st):7.1f} s, state {st['state']}, "
+                        f"RSS bridge {rss['bridge'][-1]} KiB logger {rss['logger'][-1]} KiB",
+                        flush=True,
+                    )
                 if st["state"] != "armed" or _fw_time(st) >= end_at:
                     break
             time.sleep(1.0)
@@ -194,8 +220,10 @@ def soak_link(a) -> int:
     in_span = truth[(truth["tick"] >= ticks[0]) & (truth["tick"] <= ticks[-1])]
     missing = np.setdiff1d(in_span["tick"], ticks)
     if len(missing):
-        fails.append(f"telemetry: {len(missing)} frames the firmware produced are not in the LCM log "
-                     f"(first at tick {missing[0]})")
+        fails.append(
+            f"telemetry: {len(missing)} frames the firmware produced are not in the LCM log "
+            f"(first at tick {missing[0]})"
+        )
     sc = read_rrd_scalars(run_dir / "telemetry.rrd")
     rrd_ticks = np.sort(np.rint(sc["link/tick"][1]).astype(np.int64)) if "link/tick" in sc else np.zeros(0, np.int64)
     if not np.array_equal(rrd_ticks, np.sort(ticks)):
@@ -205,10 +233,14 @@ def soak_link(a) -> int:
     ss = np.asarray(rec["safety_state"])
     if final["state"] != "armed" or np.any(ss[armed] != 1):
         first = int(np.argmax(ss[armed] != 1)) if np.any(ss[armed] != 1) else None
-        fails.append(f"left the armed state (final {final['state']}, trip reason {final['trip_reason']}"
-                     + (f", first at tick {ticks[armed][first]}" if first is not None else "") + ")")
-    t_err, err_h, err_a = estimator_errors(rec, truth, gs, final["gain_entry_index"],
-                                           armed_at + a.settle_s, final["tick_rate_hz"])
+        fails.append(
+            f"left the armed state (final {final['state']}, trip reason {final['trip_reason']}"
+            + (f", first at tick {ticks[armed][first]}" if first is not None else "")
+            + ")"
+        )
+    t_err, err_h, err_a = estimator_errors(
+        rec, truth, gs, final["gain_entry_index"], armed_at + a.settle_s, final["tick_rate_hz"]
+    )
     max_h, max_a = estimator_check(a, err_h, err_a, fails)
     h_true = np.asarray(truth["h_m"])
     max_abs_h = float(np.max(np.abs(h_true))) if len(h_true) else math.nan
@@ -219,8 +251,10 @@ def soak_link(a) -> int:
     for k, v in anon_growth.items():  # the bound is on the heap; the resident set is reported
         if v is not None and v > growth_bound:
             fails.append(f"memory: {k} heap (RssAnon) grew {v} KiB after the first tenth (bound {growth_bound})")
-    last = {k: (int(np.asarray(rec[k])[-1]) if len(ticks) else None)
-            for k in ("frames_dropped_count", "crc_error_count", "tick_overrun_count", "auth_failure_count")}
+    last = {
+        k: (int(np.asarray(rec[k])[-1]) if len(ticks) else None)
+        for k in ("frames_dropped_count", "crc_error_count", "tick_overrun_count", "auth_failure_count")
+    }
     # nothing but the operator's valid commands went up: any rx error or auth failure is a fault,
     # and the host build reports no overruns in real time (F9), so any count is one too
     link_errors = {k: v for k, v in last.items() if v}
@@ -229,30 +263,65 @@ def soak_link(a) -> int:
     tx_dropped = int(np.count_nonzero(np.asarray(rec["error_bits"]).astype(np.int64) & LINK_BIT_TX_DROPPED))
     if tx_dropped:
         fails.append(f"link: {tx_dropped} frames carry the tx_dropped bit (the firmware's outbox overflowed)")
-    fig = {"via": "link", "numeric": a.numeric, "duration_s": a.duration, "h_bound_mm": a.h_bound_m * 1e3,
-           "alpha_bound_deg": math.degrees(a.alpha_bound_rad), "speed_mps": a.speed, "gains": gs.name, "gusts": len(gusts),
-           "armed_at_fw_s": round(armed_at, 3), "final_fw_s": round(_fw_time(final), 3), "final_state": final["state"],
-           "records": int(len(ticks)), "telemetry": g, "truth_frames_in_span": int(len(in_span)),
-           "frames_missing": int(len(missing)), "rrd_frames": int(len(rrd_ticks)),
-           "logger_summary": {k: summary.get(k) for k in ("duration_s", "telemetry", "decode_errors",
-                                                          "firmware_rx_frames_dropped", "firmware_auth_failures")},
-           "firmware_counters_last": last, "frames_tx_dropped_bit": tx_dropped, "max_abs_h_m": max_abs_h, "max_abs_alpha_deg": math.degrees(max_abs_a),
-           "estimator_max_err_h_m": max_h, "estimator_max_err_alpha_rad": max_a, "estimator_frames": int(len(t_err)), "gain_entry_index": final["gain_entry_index"],
-           "settle_from_fw_s": armed_at + a.settle_s, "tick_rate_hz": final["tick_rate_hz"],
-           "rss_max_kib": {k: (max(v) if v else None) for k, v in rss.items()}, "rss_samples": len(rss["bridge"]),
-           "rss_growth_kib": growth, "anon_growth_kib": anon_growth, "rss_growth_bound_kib": growth_bound,
-           "anon_max_kib": {k: (max(v) if v else None) for k, v in anon.items()},
-           "rss_series": {"t_s": rss_t[:len(rss["bridge"])], **rss},
-           "anon_series": {"t_s": rss_t[:len(anon["bridge"])], **anon},
-           "lcm_log_bytes": (run_dir / "lcm.log").stat().st_size,
-           "rrd_bytes": (run_dir / "telemetry.rrd").stat().st_size, "wall_s": round(wall, 1), "failures": fails}
+    fig = {
+        "via": "link",
+        "numeric": a.numeric,
+        "duration_s": a.duration,
+        "h_bound_mm": a.h_bound_m * 1e3,
+        "alpha_bound_deg": math.degrees(a.alpha_bound_rad),
+        "speed_mps": a.speed,
+        "gains": gs.name,
+        "gusts": len(gusts),
+        "armed_at_fw_s": round(armed_at, 3),
+        "final_fw_s": round(_fw_time(final), 3),
+        "final_state": final["state"],
+        "records": int(len(ticks)),
+        "telemetry": g,
+        "truth_frames_in_span": int(len(in_span)),
+        "frames_missing": int(len(missing)),
+        "rrd_frames": int(len(rrd_ticks)),
+        "logger_summary": {
+            k: summary.get(k)
+            for k in (
+                "duration_s",
+                "telemetry",
+                "decode_errors",
+                "firmware_rx_frames_dropped",
+                "firmware_auth_failures",
+            )
+        },
+        "firmware_counters_last": last,
+        "frames_tx_dropped_bit": tx_dropped,
+        "max_abs_h_m": max_abs_h,
+        "max_abs_alpha_deg": math.degrees(max_abs_a),
+        "estimator_max_err_h_m": max_h,
+        "estimator_max_err_alpha_rad": max_a,
+        "estimator_frames": int(len(t_err)),
+        "gain_entry_index": final["gain_entry_index"],
+        "settle_from_fw_s": armed_at + a.settle_s,
+        "tick_rate_hz": final["tick_rate_hz"],
+        "rss_max_kib": {k: (max(v) if v else None) for k, v in rss.items()},
+        "rss_samples": len(rss["bridge"]),
+        "rss_growth_kib": growth,
+        "anon_growth_kib": anon_growth,
+        "rss_growth_bound_kib": growth_bound,
+        "anon_max_kib": {k: (max(v) if v else None) for k, v in anon.items()},
+        "rss_series": {"t_s": rss_t[: len(rss["bridge"])], **rss},
+        "anon_series": {"t_s": rss_t[: len(anon["bridge"])], **anon},
+        "lcm_log_bytes": (run_dir / "lcm.log").stat().st_size,
+        "rrd_bytes": (run_dir / "telemetry.rrd").stat().st_size,
+        "wall_s": round(wall, 1),
+        "failures": fails,
+    }
     (out / "soak.json").write_text(json.dumps(fig, indent=1) + "\n")
     plot_soak(out, fig, t_err, err_h, err_a, truth)
-    print(f"soak (link): {a.duration:g} s simulated in {wall:.0f} s wall, {len(ticks)} frames logged, "
-          f"{g['gaps']} gaps, {len(missing)} missing, final {final['state']}, estimator max err h "
-          f"{max_h * 1e3:.3f} mm alpha {math.degrees(max_a):.3f} deg, heap growth bridge {anon_growth['bridge']} KiB "
-          f"logger {anon_growth['logger']} KiB firmware {anon_growth['firmware']} KiB (RSS {growth['logger']} KiB logger); {'FAIL' if fails else 'ok'} "
-          f"({out / 'soak.json'})")
+    print(
+        f"soak (link): {a.duration:g} s simulated in {wall:.0f} s wall, {len(ticks)} frames logged, "
+        f"{g['gaps']} gaps, {len(missing)} missing, final {final['state']}, estimator max err h "
+        f"{max_h * 1e3:.3f} mm alpha {math.degrees(max_a):.3f} deg, heap growth bridge {anon_growth['bridge']} KiB "
+        f"logger {anon_growth['logger']} KiB firmware {anon_growth['firmware']} KiB (RSS {growth['logger']} KiB logger); {'FAIL' if fails else 'ok'} "
+        f"({out / 'soak.json'})"
+    )
     for f in fails:
         print(f"soak: FAIL: {f}")
     return 1 if fails else 0
@@ -272,8 +341,11 @@ def plot_soak(out: Path, fig: dict, t_err, err_h, err_a, truth) -> Path:
     ax[0].set_ylabel("true motion")
     ax[0].set_xlabel("firmware time [s]")
     ax[0].legend(loc="upper right", fontsize=8)
-    ax[0].set_title(f"soak through the link: {fig['duration_s']:g} s at {fig['speed_mps']:g} m/s, {fig['gusts']} gust(s), "
-                    f"{fig['records']} frames, {fig['frames_missing']} missing, final {fig['final_state']}", fontsize=9)
+    ax[0].set_title(
+        f"soak through the link: {fig['duration_s']:g} s at {fig['speed_mps']:g} m/s, {fig['gusts']} gust(s), "
+        f"{fig['records']} frames, {fig['frames_missing']} missing, final {fig['final_state']}",
+        fontsize=9,
+    )
     s2 = max(1, len(t_err) // 20000)
     ax[1].plot(t_err[::s2], np.asarray(err_h)[::s2] * 1e3, lw=0.5, label="|C x^ - h| [mm]")
     ax[1].plot(t_err[::s2], np.degrees(np.asarray(err_a))[::s2], lw=0.5, label="|C x^ - alpha| [deg]")
@@ -286,16 +358,32 @@ def plot_soak(out: Path, fig: dict, t_err, err_h, err_a, truth) -> Path:
     for i, name in enumerate(("bridge", "logger", "firmware")):
         v, a = ser.get(name) or [], aser.get(name) or []
         if a:
-            ax[2].plot(np.asarray(aser["t_s"][:len(a)]) / 60, (np.asarray(a) - a[0]) / 1024, color=f"C{i}",
-                       label=f"{name} heap (from {a[0] / 1024:.0f} MiB)")
+            ax[2].plot(
+                np.asarray(aser["t_s"][: len(a)]) / 60,
+                (np.asarray(a) - a[0]) / 1024,
+                color=f"C{i}",
+                label=f"{name} heap (from {a[0] / 1024:.0f} MiB)",
+            )
         if v:
-            ax[2].plot(np.asarray(ser["t_s"][:len(v)]) / 60, (np.asarray(v) - v[0]) / 1024, color=f"C{i}", ls=":",
-                       label=f"{name} RSS (from {v[0] / 1024:.0f} MiB)")
+            ax[2].plot(
+                np.asarray(ser["t_s"][: len(v)]) / 60,
+                (np.asarray(v) - v[0]) / 1024,
+                color=f"C{i}",
+                ls=":",
+                label=f"{name} RSS (from {v[0] / 1024:.0f} MiB)",
+            )
     if not ser and not aser:
         g = fig.get("rss_growth_kib") or {}
-        ax[2].text(0.5, 0.5, "no memory series in this soak.json (a run before they were saved); RSS growth "
-                   + ", ".join(f"{k} {v} KiB" for k, v in g.items()), ha="center", va="center",
-                   transform=ax[2].transAxes, fontsize=8)
+        ax[2].text(
+            0.5,
+            0.5,
+            "no memory series in this soak.json (a run before they were saved); RSS growth "
+            + ", ".join(f"{k} {v} KiB" for k, v in g.items()),
+            ha="center",
+            va="center",
+            transform=ax[2].transAxes,
+            fontsize=8,
+        )
     ax[2].axhline(fig["rss_growth_bound_kib"] / 1024, color="k", ls="--", lw=0.8, label="heap growth bound")
     ax[2].set_ylabel("memory growth [MiB]")
     ax[2].set_xlabel("wall time [min]")

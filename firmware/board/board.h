@@ -25,10 +25,10 @@
 /* Negative error codes (returned as -BOARD_ERR_x). */
 typedef enum {
     BOARD_OK = 0,
-    BOARD_ERR_ARG,          /* argument out of range (slot, offset, length, rate) */
-    BOARD_ERR_NOT_ERASED,   /* flash write (gain slot, replay region) over bytes not erased (0xFF) */
-    BOARD_ERR_FLASH,        /* flash controller reported an error, or verify failed */
-    BOARD_ERR_UNSUPPORTED,  /* feature not available on this board or in this mode */
+    BOARD_ERR_ARG,         /* argument out of range (slot, offset, length, rate) */
+    BOARD_ERR_NOT_ERASED,  /* flash write (gain slot, replay region) over bytes not erased (0xFF) */
+    BOARD_ERR_FLASH,       /* flash controller reported an error, or verify failed */
+    BOARD_ERR_UNSUPPORTED, /* feature not available on this board or in this mode */
     BOARD_ERR_COUNT
 } board_err_t;
 
@@ -40,18 +40,10 @@ typedef enum {
 } board_input_mode_t;
 
 /* Encoder channels, the order of board_read_encoder_counts()'s array. */
-typedef enum {
-    BOARD_ENC_PLUNGE = 0,
-    BOARD_ENC_PITCH,
-    BOARD_ENC_COUNT
-} board_enc_t;
+typedef enum { BOARD_ENC_PLUNGE = 0, BOARD_ENC_PITCH, BOARD_ENC_COUNT } board_enc_t;
 
 /* Gain storage: two raw slots; the core owns the record format and the A/B policy. */
-typedef enum {
-    BOARD_GAIN_SLOT_A = 0,
-    BOARD_GAIN_SLOT_B,
-    BOARD_GAIN_SLOT_COUNT
-} board_gain_slot_t;
+typedef enum { BOARD_GAIN_SLOT_A = 0, BOARD_GAIN_SLOT_B, BOARD_GAIN_SLOT_COUNT } board_gain_slot_t;
 
 /* Codes passed to board_exit(); in emulation they become the emulator's exit status. */
 typedef enum {
@@ -70,7 +62,7 @@ typedef struct {
     uint32_t pulse_neutral_ns; /* flap neutral; held at init, on fault and on exit */
     uint32_t pulse_min_ns;     /* hard output limits: every pulse is clamped to them */
     uint32_t pulse_max_ns;
-    uint32_t link_baud;        /* USART baud rate of the link (ignored by emulators) */
+    uint32_t link_baud; /* USART baud rate of the link (ignored by emulators) */
 } board_config_t;
 
 #define BOARD_PWM_FRAME_MIN_HZ 50u
@@ -84,11 +76,10 @@ typedef struct {
  * (tests/firmware/board/test_link_budget.py). USART2/3 on the 42 MHz APB1 divide to it exactly
  * too (BRR 21). The crystal, pins and flash layout of the STM32F4 are its board profile's
  * (firmware/board/stm32f4/boards). */
-#define BOARD_CONFIG_DEFAULT                                                          \
-    {                                                                                 \
-        .input_mode = BOARD_INPUT_ENCODER, .tick_hz = 1000u, .pwm_frame_hz = 50u,     \
-        .pulse_neutral_ns = 1500000u, .pulse_min_ns = 1180000u,                       \
-        .pulse_max_ns = 1820000u, .link_baud = 2000000u                               \
+#define BOARD_CONFIG_DEFAULT                                                                                           \
+    {                                                                                                                  \
+        .input_mode = BOARD_INPUT_ENCODER, .tick_hz = 1000u, .pwm_frame_hz = 50u, .pulse_neutral_ns = 1500000u,        \
+        .pulse_min_ns = 1180000u, .pulse_max_ns = 1820000u, .link_baud = 2000000u                                      \
     }
 
 /* What board_init() found out; also readable later through board_get_info(). */
@@ -138,8 +129,7 @@ uint64_t board_get_time_us(void);
 uint32_t board_get_gain_slot_bytes(void);
 int board_read_gain_slot(board_gain_slot_t slot, uint32_t offset, uint8_t *buf, uint32_t len);
 int board_erase_gain_slot(board_gain_slot_t slot);
-int board_write_gain_slot(board_gain_slot_t slot, uint32_t offset, const uint8_t *buf,
-                          uint32_t len);
+int board_write_gain_slot(board_gain_slot_t slot, uint32_t offset, const uint8_t *buf, uint32_t len);
 
 /* Raw replay-floor region: one region of board_get_replay_region_bytes() (firmware/core/
  * replay_store.h owns the record format and the policy). Erased bytes read 0xFF; a write may
@@ -160,8 +150,7 @@ _Noreturn void board_fatal(const char *reason);
 /* Name tables (for messages and tests), shared by every board. */
 static inline const char *board_err_name(board_err_t err)
 {
-    static const char *const names[] = {"ok", "bad argument", "not erased", "flash error",
-                                        "unsupported"};
+    static const char *const names[] = {"ok", "bad argument", "not erased", "flash error", "unsupported"};
     static_assert(sizeof names / sizeof names[0] == BOARD_ERR_COUNT, "board_err_t names");
     return ((unsigned)err < BOARD_ERR_COUNT) ? names[err] : "unknown";
 }

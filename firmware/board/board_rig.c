@@ -3,8 +3,8 @@
 
 #include <math.h>
 
-void board_config_from_rig(board_config_t *bc, const board_config_t *base, const app_rig_t *rig,
-                           uint32_t tick_hz, float servo_hz)
+void board_config_from_rig(board_config_t *bc, const board_config_t *base, const app_rig_t *rig, uint32_t tick_hz,
+                           float servo_hz)
 {
     *bc = *base;
     bc->tick_hz = tick_hz;

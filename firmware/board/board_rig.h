@@ -10,7 +10,7 @@
  * neutral pulse, and hard output limits one degree beyond the servo's travel (the core's
  * clamp is the travel itself, so the limits catch only a core that misbehaves). Every board's
  * main calls this, so the STM32 and the host builds drive the same servo the same way. */
-void board_config_from_rig(board_config_t *bc, const board_config_t *base, const app_rig_t *rig,
-                           uint32_t tick_hz, float servo_hz);
+void board_config_from_rig(board_config_t *bc, const board_config_t *base, const app_rig_t *rig, uint32_t tick_hz,
+                           float servo_hz);
 
 #endif

@@ -41,14 +41,20 @@ static int replay_write(void *ctx, uint32_t offset, const void *buf, uint32_t le
 
 gains_storage_t board_gain_storage(void)
 {
-    gains_storage_t s = {.ctx = NULL, .slot_size = board_get_gain_slot_bytes(),
-                         .read = gain_read, .erase = gain_erase, .write = gain_write};
+    gains_storage_t s = {.ctx = NULL,
+                         .slot_size = board_get_gain_slot_bytes(),
+                         .read = gain_read,
+                         .erase = gain_erase,
+                         .write = gain_write};
     return s;
 }
 
 replay_storage_t board_replay_storage(void)
 {
-    replay_storage_t s = {.ctx = NULL, .region_bytes = board_get_replay_region_bytes(),
-                          .read = replay_read, .erase = replay_erase, .write = replay_write};
+    replay_storage_t s = {.ctx = NULL,
+                          .region_bytes = board_get_replay_region_bytes(),
+                          .read = replay_read,
+                          .erase = replay_erase,
+                          .write = replay_write};
     return s;
 }

@@ -28,27 +28,27 @@
 typedef struct {
     app_state_t *app;
     const app_params_t *ap;
-    link_state_t *ls;               /* NULL: no link (the runner) */
+    link_state_t *ls; /* NULL: no link (the runner) */
     const link_params_t *lp;
     replay_store_params_t replay_params;
     replay_storage_t replay_io;
     replay_store_state_t replay;
-    bool has_replay;                /* a replay region to persist the floor in */
-    app_out_t out;                  /* the last tick's output (telemetry, acks) */
+    bool has_replay; /* a replay region to persist the floor in */
+    app_out_t out;   /* the last tick's output (telemetry, acks) */
     uint8_t rxbuf[LINK_RX_BUF];
 } board_loop_t;
 
 /* What the tick runs on. */
 typedef struct {
-    uint32_t tick;                  /* monotonic tick count (the first tick after init is 1) */
-    uint32_t missed_ticks;          /* board_wait_tick()'s return */
+    uint32_t tick;         /* monotonic tick count (the first tick after init is 1) */
+    uint32_t missed_ticks; /* board_wait_tick()'s return */
     uint16_t enc_raw_counts[BOARD_ENC_COUNT];
-    bool time_given;                /* time_us is this tick's board time (HIL: from the tick count); */
-    uint64_t time_us;               /* else board_get_time_us() when link_tx runs */
-    bool link_fed;                  /* the caller already gave this tick's bytes to link_rx */
-    const app_cmd_t *cmds;          /* non-NULL: these commands instead of the link's */
+    bool time_given;       /* time_us is this tick's board time (HIL: from the tick count); */
+    uint64_t time_us;      /* else board_get_time_us() when link_tx runs */
+    bool link_fed;         /* the caller already gave this tick's bytes to link_rx */
+    const app_cmd_t *cmds; /* non-NULL: these commands instead of the link's */
     uint16_t n_cmds;
-    bool hil_reply;                 /* HIL mode: answer with a hil_actuator_t of hil_tick */
+    bool hil_reply; /* HIL mode: answer with a hil_actuator_t of hil_tick */
     int64_t hil_tick;
 } board_tick_in_t;
 

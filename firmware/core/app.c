@@ -6,44 +6,70 @@
 #include <string.h>
 
 #define COUNT_OF(a) (sizeof(a) / sizeof((a)[0]))
-#define DEG (3.14159265358979f / 180.0f)
+#define DEG         (3.14159265358979f / 180.0f)
 
 const char app_cmd_names[APP_CMD_COUNT][CORE_NAME_LEN] = {
-    "none", "arm", "disarm", "set_airspeed", "exc_start", "exc_stop", "set_decimation",
-    "upload_entry", "commit_gains", "save_gains", "heartbeat", "arm_on_release", "reset",
+    "none",         "arm",          "disarm",     "set_airspeed", "exc_start",      "exc_stop", "set_decimation",
+    "upload_entry", "commit_gains", "save_gains", "heartbeat",    "arm_on_release", "reset",
 };
 static_assert(COUNT_OF(app_cmd_names) == APP_CMD_COUNT, "cmd names");
 
 const char app_nack_names[APP_NACK_COUNT][CORE_NAME_LEN] = {
-    "none", "unknown_cmd", "bad_arg", "arm_refused", "not_disarmed", "not_armed", "gains", "no_storage", "busy",
-    "hash_mismatch",
+    "none",      "unknown_cmd", "bad_arg",    "arm_refused", "not_disarmed",
+    "not_armed", "gains",       "no_storage", "busy",        "hash_mismatch",
 };
 static_assert(COUNT_OF(app_nack_names) == APP_NACK_COUNT, "nack names");
 
 const char app_status_names[APP_STATUS_COUNT][CORE_NAME_LEN] = {
-    "enc_unhealthy", "no_gains", "airspeed_uncovered", "servo_clamped", "servo_rate_limited",
-    "servo_neutral", "exc_active", "blending", "wing_held", "arm_on_release",
+    "enc_unhealthy", "no_gains",   "airspeed_uncovered", "servo_clamped", "servo_rate_limited",
+    "servo_neutral", "exc_active", "blending",           "wing_held",     "arm_on_release",
 };
 static_assert(COUNT_OF(app_status_names) == APP_STATUS_COUNT, "status names");
 
 const char app_release_names[APP_RELEASE_COUNT][CORE_NAME_LEN] = {
-    "none", "waiting", "held", "armed", "cancelled_hold_timeout", "cancelled_refused",
-    "cancelled_disarm", "cancelled_heartbeat", "cancelled_fault", "cancelled_gains_changed",
+    "none",
+    "waiting",
+    "held",
+    "armed",
+    "cancelled_hold_timeout",
+    "cancelled_refused",
+    "cancelled_disarm",
+    "cancelled_heartbeat",
+    "cancelled_fault",
+    "cancelled_gains_changed",
 };
 static_assert(COUNT_OF(app_release_names) == APP_RELEASE_COUNT, "release names");
 
 int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, const gains_storage_t *storage)
 {
     memset(p, 0, sizeof *p);
-    const float pos[] = {rig->plunge_m_per_count, rig->pitch_counts_per_rev, rig->servo_travel_deg,
-                         rig->servo_rate_limit_rad_per_s, rig->servo_command_resolution_deg,
-                         rig->servo_pwm_frame_hz, rig->servo_pulse_neutral_us, rig->servo_pulse_us_per_deg,
-                         rig->plunge_travel_m, rig->pitch_travel_deg, rig->stall_positive_deg,
-                         rig->stall_negative_deg, tick_hz, rig->airspeed_max_m_s, rig->plunge_margin_fraction,
-                         rig->pitch_margin_deg, rig->overrun_limit_periods, rig->heartbeat_timeout_s,
-                         rig->glitch_plunge_speed_m_s, rig->glitch_pitch_rate_rad_s, rig->enc_healthy_after_s,
-                         rig->innov_plunge_counts, rig->innov_pitch_counts, rig->innov_filter_s,
-                         rig->innov_persist_s, rig->excite_max_amplitude_deg, rig->gain_blend_s,
+    const float pos[] = {rig->plunge_m_per_count,
+                         rig->pitch_counts_per_rev,
+                         rig->servo_travel_deg,
+                         rig->servo_rate_limit_rad_per_s,
+                         rig->servo_command_resolution_deg,
+                         rig->servo_pwm_frame_hz,
+                         rig->servo_pulse_neutral_us,
+                         rig->servo_pulse_us_per_deg,
+                         rig->plunge_travel_m,
+                         rig->pitch_travel_deg,
+                         rig->stall_positive_deg,
+                         rig->stall_negative_deg,
+                         tick_hz,
+                         rig->airspeed_max_m_s,
+                         rig->plunge_margin_fraction,
+                         rig->pitch_margin_deg,
+                         rig->overrun_limit_periods,
+                         rig->heartbeat_timeout_s,
+                         rig->glitch_plunge_speed_m_s,
+                         rig->glitch_pitch_rate_rad_s,
+                         rig->enc_healthy_after_s,
+                         rig->innov_plunge_counts,
+                         rig->innov_pitch_counts,
+                         rig->innov_filter_s,
+                         rig->innov_persist_s,
+                         rig->excite_max_amplitude_deg,
+                         rig->gain_blend_s,
                          rig->telemetry_decimation_ticks};
     for (size_t i = 0; i < COUNT_OF(pos); i++)
         if (!(isfinite(pos[i]) && pos[i] > 0.0f)) return -1;
@@ -147,19 +173,16 @@ int app_init(app_state_t *s, const app_params_t *p, const gains_set_t *builtin)
     return rc;
 }
 
-static bool gains_loaded(const app_state_t *s)
-{
-    return gains_active(&s->gains)->n_entries > 0;
-}
+static bool gains_loaded(const app_state_t *s) { return gains_active(&s->gains)->n_entries > 0; }
 
 typedef struct {
     safety_event_t event;
-    int event_ack;        /* index into out->acks of the arm/disarm/reset, -1 none */
+    int event_ack;           /* index into out->acks of the arm/disarm/reset, -1 none */
     const uint8_t *arm_hash; /* the set an ARM (or the arm at a release) named */
     bool invalid;
     bool heartbeat;
-    bool release_request; /* an accepted ARM_ON_RELEASE */
-    int release_ack;      /* its index into out->acks */
+    bool release_request;        /* an accepted ARM_ON_RELEASE */
+    int release_ack;             /* its index into out->acks */
     const uint8_t *release_hash; /* the set it named */
 } cmd_summary_t;
 
@@ -173,8 +196,8 @@ static void ack_fill(app_ack_t *a, const app_cmd_t *c, bool ok, app_nack_t reaso
     a->detail = detail;
 }
 
-static void handle_cmd(app_state_t *s, const app_params_t *p, const app_cmd_t *c, app_ack_t *a,
-                       int ack_index, cmd_summary_t *sum)
+static void handle_cmd(app_state_t *s, const app_params_t *p, const app_cmd_t *c, app_ack_t *a, int ack_index,
+                       cmd_summary_t *sum)
 {
     bool armed = s->safety.mode == SAFETY_ARMED;
     ack_fill(a, c, true, APP_NACK_NONE, 0);
@@ -186,7 +209,9 @@ static void handle_cmd(app_state_t *s, const app_params_t *p, const app_cmd_t *c
             ack_fill(a, c, false, APP_NACK_BUSY, 0);
             break;
         }
-        sum->event = c->kind == APP_CMD_ARM ? SAFETY_EV_ARM : c->kind == APP_CMD_DISARM ? SAFETY_EV_DISARM : SAFETY_EV_RESET;
+        sum->event = c->kind == APP_CMD_ARM ? SAFETY_EV_ARM
+            : c->kind == APP_CMD_DISARM     ? SAFETY_EV_DISARM
+                                            : SAFETY_EV_RESET;
         sum->event_ack = ack_index; /* completed after safety_step */
         sum->arm_hash = c->kind == APP_CMD_ARM ? c->arg.arm_hash : NULL;
         break;
@@ -230,9 +255,7 @@ static void handle_cmd(app_state_t *s, const app_params_t *p, const app_cmd_t *c
             sum->invalid = true;
         }
         break;
-    case APP_CMD_EXC_STOP:
-        exc_stop(&s->exc);
-        break;
+    case APP_CMD_EXC_STOP: exc_stop(&s->exc); break;
     case APP_CMD_SET_DECIMATION:
         if (c->arg.decimation < 1) {
             ack_fill(a, c, false, APP_NACK_BAD_ARG, 0);
@@ -285,8 +308,7 @@ static void handle_cmd(app_state_t *s, const app_params_t *p, const app_cmd_t *c
         }
         break;
     }
-    case APP_CMD_HEARTBEAT:
-        break;
+    case APP_CMD_HEARTBEAT: break;
     case APP_CMD_NONE:
     case APP_CMD_COUNT:
     default:
@@ -358,8 +380,8 @@ static void release_cancel(app_state_t *s, app_release_t why)
 
 /* Arm on release, before the safety step: a new request, the hold, the timeouts, and at the
  * first motion after a hold an ARM event for this tick. Returns true when it raised the event. */
-static bool release_before_safety(app_state_t *s, const app_params_t *p, cmd_summary_t *sum, app_out_t *out,
-                                  bool held, bool released)
+static bool release_before_safety(app_state_t *s, const app_params_t *p, cmd_summary_t *sum, app_out_t *out, bool held,
+                                  bool released)
 {
     if (sum->release_request) {
         /* the set it names must be the active one after this tick's commits (as for an ARM);
@@ -518,8 +540,8 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
         innov_m = s->obs.innov[0];
         innov_rad = s->obs.innov[1];
     }
-    if (s->safety.mode != SAFETY_ARMED && (est_bad || !(fabsf(innov_m) < p->safety.innov_max_m) ||
-                                           !(fabsf(innov_rad) < p->safety.innov_max_rad))) {
+    if (s->safety.mode != SAFETY_ARMED &&
+        (est_bad || !(fabsf(innov_m) < p->safety.innov_max_m) || !(fabsf(innov_rad) < p->safety.innov_max_rad))) {
         obs_init(&s->obs);
         s->obs_entry = -1;
         est_bad = false;
@@ -594,8 +616,10 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
         a->limit = first_limit(&p->safety, so.cond_mask, eo.alpha_rad);
         a->staged_count = s->gains.staged_count;
         memcpy(a->gains_hash, gains_active(&s->gains)->hash, GAINS_HASH_LEN);
-        if (a->ok) s->cmds_ok++;
-        else s->cmds_rejected++;
+        if (a->ok)
+            s->cmds_ok++;
+        else
+            s->cmds_rejected++;
     }
 
     uint32_t st = 0;

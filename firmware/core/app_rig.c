@@ -56,7 +56,9 @@ static int parse_hash(uint8_t out[32], const char *v)
         unsigned b = 0;
         for (size_t k = 0; k < 2; k++) {
             char c = v[2 * i + k];
-            unsigned d = (c >= '0' && c <= '9') ? (unsigned)(c - '0') : (c >= 'a' && c <= 'f') ? (unsigned)(c - 'a' + 10) : 16u;
+            unsigned d = (c >= '0' && c <= '9') ? (unsigned)(c - '0')
+                : (c >= 'a' && c <= 'f')        ? (unsigned)(c - 'a' + 10)
+                                                : 16u;
             if (d > 15u) return -1;
             b = b * 16u + d;
         }
@@ -67,7 +69,8 @@ static int parse_hash(uint8_t out[32], const char *v)
 
 static int fail(char *err, size_t errlen, int line, const char *what, const char *key)
 {
-    if (err && errlen) snprintf(err, errlen, "rig parameters line %d: %s%s%s", line, what, key ? ": " : "", key ? key : "");
+    if (err && errlen)
+        snprintf(err, errlen, "rig parameters line %d: %s%s%s", line, what, key ? ": " : "", key ? key : "");
     return -1;
 }
 
@@ -110,7 +113,8 @@ int app_rig_parse(app_rig_t *rig, const char *text, char *err, size_t errlen)
         }
         if (!strcmp(k, "model_sha256")) {
             if (have_hash) return fail(err, errlen, line, "duplicate key", k);
-            if (parse_hash(rig->model_sha256, v) != 0) return fail(err, errlen, line, "want 64 lower-case hex digits", k);
+            if (parse_hash(rig->model_sha256, v) != 0)
+                return fail(err, errlen, line, "want 64 lower-case hex digits", k);
             have_hash = 1;
             continue;
         }
@@ -120,7 +124,8 @@ int app_rig_parse(app_rig_t *rig, const char *text, char *err, size_t errlen)
         if (seen & (1u << i)) return fail(err, errlen, line, "duplicate key", k);
         char *e;
         float f = strtof(v, &e);
-        if (e == v || *e || !isfinite(f) || !(f > 0.0f)) return fail(err, errlen, line, "not a positive finite number", k);
+        if (e == v || *e || !isfinite(f) || !(f > 0.0f))
+            return fail(err, errlen, line, "not a positive finite number", k);
         memcpy((char *)rig + rig_keys[i].offset, &f, sizeof f);
         seen |= 1u << i;
     }

@@ -95,8 +95,10 @@ static inline int32_t q_from_float(float x, int frac)
     if (v <= -2147483648.0f) return INT32_MIN;
     int32_t t = (int32_t)v;
     float r = v - (float)t;
-    if (r >= 0.5f) t++;
-    else if (r <= -0.5f) t--;
+    if (r >= 0.5f)
+        t++;
+    else if (r <= -0.5f)
+        t--;
     return t;
 }
 

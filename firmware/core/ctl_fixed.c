@@ -15,14 +15,13 @@
  * exact: <= 2^-(q.u+1) plus the quantisation of K (|x^| * 2^-(q.k+1) per state). Called with
  * the rig's 12 states (compile-time n) the bounded sum is unrolled whole. */
 static inline __attribute__((always_inline)) float feedback_n(const gains_entry_t *e, const obs_state_t *obs,
-                                                             uint16_t n)
+                                                              uint16_t n)
 {
     int64_t acc = 0;
     int32_t kx;
     const int from = e->q.k + e->q.x, s = from - e->q.u;
     if (e->q_nosat_rows & GAINS_NOSAT_K) {
-        _Pragma("GCC unroll 16")
-        for (uint16_t j = 0; j < n; j++) acc += (int64_t)e->K_q[j] * obs->xhat_q[j];
+        _Pragma("GCC unroll 16") for (uint16_t j = 0; j < n; j++) acc += (int64_t)e->K_q[j] * obs->xhat_q[j];
         /* a bounded sum (|acc| <= 2^63 - 2^31): the same rounding in 32-bit operations */
         kx = s >= 1 && s <= 31 ? q_round_sat32(acc, s) : q_sat32(q_rescale(acc, from, e->q.u));
     } else {

@@ -21,7 +21,8 @@ int enc_step(enc_state_t *s, const enc_params_t *p, const enc_in_t *in, enc_out_
 {
     bool glitch = false;
     _Pragma("GCC unroll 2") /* both channels: no loop or index arithmetic */
-    for (int c = 0; c < ENC_COUNT; c++) {
+        for (int c = 0; c < ENC_COUNT; c++)
+    {
         /* modular difference, mapped to -32768..32767: the shortest way round the wrap */
         uint16_t d16 = (uint16_t)(in->raw_counts[c] - s->last_raw_counts[c]);
         int32_t d = d16 >= 0x8000u ? (int32_t)d16 - 0x10000 : (int32_t)d16;
@@ -50,4 +51,3 @@ int enc_step(enc_state_t *s, const enc_params_t *p, const enc_in_t *in, enc_out_
     out->glitch = glitch;
     return glitch ? 1 : 0;
 }
-

@@ -11,10 +11,10 @@ typedef enum { ENC_PLUNGE = 0, ENC_PITCH = 1, ENC_COUNT = 2 } enc_channel_t;
 extern const char enc_channel_names[ENC_COUNT][CORE_NAME_LEN];
 
 typedef struct {
-    float m_per_count;            /* plunge resolution, e.g. 1e-5 */
-    float rad_per_count;          /* pitch resolution, e.g. 2*pi/10000 */
+    float m_per_count;                /* plunge resolution, e.g. 1e-5 */
+    float rad_per_count;              /* pitch resolution, e.g. 2*pi/10000 */
     int32_t glitch_counts[ENC_COUNT]; /* a per-tick |delta| above this is physically impossible */
-    uint32_t healthy_after_ticks; /* ticks without a glitch before the encoders count as healthy */
+    uint32_t healthy_after_ticks;     /* ticks without a glitch before the encoders count as healthy */
 } enc_params_t;
 
 typedef struct {
@@ -30,10 +30,10 @@ typedef struct {
 } enc_in_t;
 
 typedef struct {
-    float h_m;        /* plunge, positive down */
-    float alpha_rad;  /* pitch, positive nose up */
+    float h_m;       /* plunge, positive down */
+    float alpha_rad; /* pitch, positive nose up */
     int32_t counts[ENC_COUNT];
-    bool glitch;      /* a channel jumped more than its threshold this tick (sample rejected) */
+    bool glitch; /* a channel jumped more than its threshold this tick (sample rejected) */
 } enc_out_t;
 
 /* Zero both channels at the current readings (power-up). */

@@ -22,8 +22,8 @@ int exc_start(exc_state_t *s, const exc_params_t *p, const exc_config_t *c)
     if (c->duration_ticks < 1) return -1;
     if (c->kind == EXC_CHIRP) {
         float nyq = 0.5f * p->tick_hz;
-        if (!isfinite(c->f0_hz) || !isfinite(c->f1_hz) || c->f0_hz < 0.0f || c->f1_hz < 0.0f ||
-            c->f0_hz >= nyq || c->f1_hz >= nyq)
+        if (!isfinite(c->f0_hz) || !isfinite(c->f1_hz) || c->f0_hz < 0.0f || c->f1_hz < 0.0f || c->f0_hz >= nyq ||
+            c->f1_hz >= nyq)
             return -1;
     }
     if (c->kind == EXC_PRBS && (c->prbs_seed == 0 || c->prbs_bit_ticks < 1)) return -1;
@@ -34,10 +34,7 @@ int exc_start(exc_state_t *s, const exc_params_t *p, const exc_config_t *c)
     return 0;
 }
 
-void exc_stop(exc_state_t *s)
-{
-    s->active = false;
-}
+void exc_stop(exc_state_t *s) { s->active = false; }
 
 float exc_step(exc_state_t *s, const exc_params_t *p)
 {
@@ -49,9 +46,7 @@ float exc_step(exc_state_t *s, const exc_params_t *p)
     const exc_config_t *c = &s->cfg;
     float v = 0.0f;
     switch (c->kind) {
-    case EXC_STEP:
-        v = c->amplitude_rad;
-        break;
+    case EXC_STEP: v = c->amplitude_rad; break;
     case EXC_CHIRP: {
         /* phase/(2 pi) = f0 t + (f1 - f0) t^2 / (2 T), t = k / tick_hz, T = duration / tick_hz;
          * only the fractional cycle is kept so sinf sees |arg| <= 2 pi. */
@@ -70,8 +65,7 @@ float exc_step(exc_state_t *s, const exc_params_t *p)
         }
         v = (s->lfsr & 1u) ? c->amplitude_rad : -c->amplitude_rad;
         break;
-    default:
-        break;
+    default: break;
     }
     s->k++;
     return v;

@@ -28,8 +28,8 @@ typedef struct {
 typedef struct {
     exc_config_t cfg;
     bool active;
-    uint32_t k;        /* ticks since start */
-    uint16_t lfsr;     /* 16-bit Fibonacci LFSR, taps 16,14,13,11 (maximal, period 65535) */
+    uint32_t k;    /* ticks since start */
+    uint16_t lfsr; /* 16-bit Fibonacci LFSR, taps 16,14,13,11 (maximal, period 65535) */
 } exc_state_t;
 
 void exc_init(exc_state_t *s);

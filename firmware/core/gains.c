@@ -9,8 +9,8 @@
 #include "sha256.h"
 
 const char gains_err_names[GAINS_ERR_COUNT][CORE_NAME_LEN] = {
-    "ok", "size", "nonfinite", "padding", "qfmt", "digest", "set_hash", "airspeed",
-    "mismatch", "unstable", "incomplete", "armed", "storage", "no_valid_slot", "empty", "tick",
+    "ok",       "size",     "nonfinite",  "padding", "qfmt",    "digest",        "set_hash", "airspeed",
+    "mismatch", "unstable", "incomplete", "armed",   "storage", "no_valid_slot", "empty",    "tick",
 };
 static_assert(GAINS_HASH_LEN == SHA256_DIGEST_BYTES, "digest size");
 static_assert(sizeof(gains_err_names) / sizeof(gains_err_names[0]) == GAINS_ERR_COUNT,
@@ -60,7 +60,7 @@ typedef struct {
     const float *f;
     const int32_t *q;
     int frac;
-    uint16_t rows, cols;     /* used block */
+    uint16_t rows, cols; /* used block */
     uint16_t stride_rows, stride_cols;
 } mat_view_t;
 #define N_MATS 5
@@ -75,10 +75,7 @@ static void entry_mats(const gains_entry_t *e, mat_view_t m[N_MATS])
     m[4] = (mat_view_t){e->K, e->K_q, e->q.k, 1, n, 1, NS};
 }
 
-static size_t mat_len(const mat_view_t *m)
-{
-    return (size_t)m->stride_rows * m->stride_cols;
-}
+static size_t mat_len(const mat_view_t *m) { return (size_t)m->stride_rows * m->stride_cols; }
 
 static void serialize(const gains_entry_t *e, sink_t *k)
 {
@@ -221,11 +218,10 @@ int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p)
 {
     uint16_t n = e->n_states;
     if (n < 1 || n > NS) return GAINS_ERR_SIZE;
-    if (!isfinite(e->airspeed_lo_m_s) || !isfinite(e->airspeed_hi_m_s) ||
-        !isfinite(e->design_airspeed_m_s) || !isfinite(e->tick_hz))
+    if (!isfinite(e->airspeed_lo_m_s) || !isfinite(e->airspeed_hi_m_s) || !isfinite(e->design_airspeed_m_s) ||
+        !isfinite(e->tick_hz))
         return GAINS_ERR_NONFINITE;
-    if (!(e->airspeed_lo_m_s < e->airspeed_hi_m_s) || e->airspeed_lo_m_s < 0.0f)
-        return GAINS_ERR_AIRSPEED;
+    if (!(e->airspeed_lo_m_s < e->airspeed_hi_m_s) || e->airspeed_lo_m_s < 0.0f) return GAINS_ERR_AIRSPEED;
     if (!(e->tick_hz > 0.0f)) return GAINS_ERR_TICK;
     if (p->tick_hz > 0.0f && fabsf(e->tick_hz - p->tick_hz) > 1e-3f * p->tick_hz) return GAINS_ERR_TICK;
     if (!qfmt_ok(&e->q)) return GAINS_ERR_QFMT;
@@ -365,15 +361,11 @@ int gains_set_find(const gains_set_t *s, float airspeed_m_s)
 {
     if (!isfinite(airspeed_m_s)) return -1;
     for (uint16_t i = 0; i < s->n_entries && i < GAINS_MAX_ENTRIES; i++)
-        if (airspeed_m_s >= s->entry[i].airspeed_lo_m_s && airspeed_m_s < s->entry[i].airspeed_hi_m_s)
-            return (int)i;
+        if (airspeed_m_s >= s->entry[i].airspeed_lo_m_s && airspeed_m_s < s->entry[i].airspeed_hi_m_s) return (int)i;
     return -1;
 }
 
-void gains_init(gains_state_t *st)
-{
-    memset(st, 0, sizeof *st);
-}
+void gains_init(gains_state_t *st) { memset(st, 0, sizeof *st); }
 
 
 int gains_install(gains_state_t *st, const gains_params_t *p, const gains_set_t *s)
@@ -389,8 +381,7 @@ int gains_install(gains_state_t *st, const gains_params_t *p, const gains_set_t 
 }
 
 int gains_stage_entry(gains_state_t *st, const gains_params_t *p, uint16_t index, uint16_t n_entries,
-                      const char name[GAINS_NAME_LEN], const uint8_t set_hash[GAINS_HASH_LEN],
-                      const gains_entry_t *e)
+                      const char name[GAINS_NAME_LEN], const uint8_t set_hash[GAINS_HASH_LEN], const gains_entry_t *e)
 {
     gains_set_t *stg = &st->set[1u - st->active];
     if (n_entries < 1 || n_entries > GAINS_MAX_ENTRIES || index >= n_entries) return GAINS_ERR_SIZE;
@@ -467,8 +458,8 @@ static int slot_check(const gains_storage_t *io, unsigned slot, uint32_t *seq)
     uint8_t hdr[GAINS_RECORD_HEADER_BYTES];
     if (io->read(io->ctx, slot, 0, hdr, sizeof hdr) != 0) return GAINS_ERR_STORAGE;
     uint32_t body = get_u32(hdr + 12);
-    if (get_u32(hdr) != GAINS_RECORD_MAGIC || get_u32(hdr + 4) != GAINS_RECORD_VERSION ||
-        body < record_body_bytes(1) || body > record_body_bytes(GAINS_MAX_ENTRIES) ||
+    if (get_u32(hdr) != GAINS_RECORD_MAGIC || get_u32(hdr + 4) != GAINS_RECORD_VERSION || body < record_body_bytes(1) ||
+        body > record_body_bytes(GAINS_MAX_ENTRIES) ||
         (body - GAINS_RECORD_SET_BYTES) % GAINS_RECORD_ENTRY_BYTES != 0 ||
         GAINS_RECORD_HEADER_BYTES + body + 4u > io->slot_size)
         return GAINS_ERR_NO_VALID_SLOT;
@@ -495,9 +486,12 @@ static int newest_slot(const gains_storage_t *io, uint32_t *seq_out)
     int ok0 = slot_check(io, 0, &seq[0]) == GAINS_OK;
     int ok1 = slot_check(io, 1, &seq[1]) == GAINS_OK;
     int best = -1;
-    if (ok0 && ok1) best = (int32_t)(seq[1] - seq[0]) > 0 ? 1 : 0;
-    else if (ok0) best = 0;
-    else if (ok1) best = 1;
+    if (ok0 && ok1)
+        best = (int32_t)(seq[1] - seq[0]) > 0 ? 1 : 0;
+    else if (ok0)
+        best = 0;
+    else if (ok1)
+        best = 1;
     if (best >= 0) *seq_out = seq[best];
     return best;
 }
@@ -541,8 +535,13 @@ int gains_load(gains_state_t *st, const gains_params_t *p, const gains_storage_t
     int ok[2] = {slot_check(io, 0, &seq[0]) == GAINS_OK, slot_check(io, 1, &seq[1]) == GAINS_OK};
     /* try the newest first, then the other one if the newest fails set validation */
     int order[2] = {0, 1};
-    if (ok[0] && ok[1] && (int32_t)(seq[1] - seq[0]) > 0) { order[0] = 1; order[1] = 0; }
-    else if (!ok[0]) { order[0] = 1; order[1] = 0; }
+    if (ok[0] && ok[1] && (int32_t)(seq[1] - seq[0]) > 0) {
+        order[0] = 1;
+        order[1] = 0;
+    } else if (!ok[0]) {
+        order[0] = 1;
+        order[1] = 0;
+    }
     uint8_t other = (uint8_t)(1u - st->active);
     for (int k = 0; k < 2; k++) {
         unsigned slot = (unsigned)order[k];
@@ -555,8 +554,9 @@ int gains_load(gains_state_t *st, const gains_params_t *p, const gains_storage_t
         uint32_t off = GAINS_RECORD_HEADER_BYTES;
         if (io->read(io->ctx, slot, off, dst, GAINS_RECORD_SET_BYTES) != 0) return GAINS_ERR_STORAGE;
         off += GAINS_RECORD_SET_BYTES;
-        int rc = dst->n_entries >= 1 && dst->n_entries <= GAINS_MAX_ENTRIES &&
-                         record_body_bytes(dst->n_entries) == body ? GAINS_OK : GAINS_ERR_SIZE;
+        int rc = dst->n_entries >= 1 && dst->n_entries <= GAINS_MAX_ENTRIES && record_body_bytes(dst->n_entries) == body
+            ? GAINS_OK
+            : GAINS_ERR_SIZE;
         for (uint16_t i = 0; rc == GAINS_OK && i < dst->n_entries; i++) {
             if (io->read(io->ctx, slot, off, &dst->entry[i], GAINS_RECORD_ENTRY_BYTES) != 0) return GAINS_ERR_STORAGE;
             off += GAINS_RECORD_ENTRY_BYTES;

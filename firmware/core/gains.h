@@ -58,11 +58,11 @@
  * carry the same one, and it is reported in telemetry and acks.
  */
 
-#define GAINS_MAX_STATES 16
-#define GAINS_N_OUT 2
-#define GAINS_MAX_ENTRIES 8
-#define GAINS_NAME_LEN 32
-#define GAINS_HASH_LEN 32
+#define GAINS_MAX_STATES       16
+#define GAINS_N_OUT            2
+#define GAINS_MAX_ENTRIES      8
+#define GAINS_NAME_LEN         32
+#define GAINS_HASH_LEN         32
 #define GAINS_ENTRY_WIRE_BYTES (2 + 4 * 4 + 2 * 4 * (256 + 16 + 32 + 32 + 16) + 8)
 
 typedef struct {
@@ -71,11 +71,11 @@ typedef struct {
 } gains_qfmt_t;
 
 typedef struct {
-    uint16_t n_states;          /* 1..GAINS_MAX_STATES */
-    float airspeed_lo_m_s;      /* valid for lo <= airspeed < hi */
+    uint16_t n_states;     /* 1..GAINS_MAX_STATES */
+    float airspeed_lo_m_s; /* valid for lo <= airspeed < hi */
     float airspeed_hi_m_s;
     float design_airspeed_m_s;
-    float tick_hz;              /* discretisation rate; must equal the board tick */
+    float tick_hz; /* discretisation rate; must equal the board tick */
     float Phi[GAINS_MAX_STATES * GAINS_MAX_STATES];
     float Gamma[GAINS_MAX_STATES];
     float L[GAINS_MAX_STATES * GAINS_N_OUT];
@@ -100,12 +100,12 @@ typedef struct {
  * sum: bounded together), row m of C, K. */
 #define GAINS_NOSAT_X(i) (1u << (i))
 #define GAINS_NOSAT_C(m) (1u << (GAINS_MAX_STATES + (m)))
-#define GAINS_NOSAT_K (1u << (GAINS_MAX_STATES + GAINS_N_OUT))
+#define GAINS_NOSAT_K    (1u << (GAINS_MAX_STATES + GAINS_N_OUT))
 
 typedef struct {
-    char name[GAINS_NAME_LEN];      /* NUL padded; not necessarily NUL terminated when full */
-    uint8_t hash[GAINS_HASH_LEN];   /* see above; reported in telemetry and acks */
-    uint16_t n_entries;             /* 0 = no set loaded */
+    char name[GAINS_NAME_LEN];              /* NUL padded; not necessarily NUL terminated when full */
+    uint8_t hash[GAINS_HASH_LEN];           /* see above; reported in telemetry and acks */
+    uint16_t n_entries;                     /* 0 = no set loaded */
     gains_entry_t entry[GAINS_MAX_ENTRIES]; /* ordered by airspeed, non-overlapping */
 } gains_set_t;
 
@@ -133,24 +133,24 @@ typedef enum {
     GAINS_ERR_ARMED = -11,      /* swap requested while armed */
     GAINS_ERR_STORAGE = -12,    /* storage callback failed or too small */
     GAINS_ERR_NO_VALID_SLOT = -13,
-    GAINS_ERR_EMPTY = -14,      /* save/commit of an empty set */
-    GAINS_ERR_TICK = -15,       /* tick_hz differs from the board tick */
-    GAINS_ERR_COUNT = 16        /* number of codes (error k is -k) */
+    GAINS_ERR_EMPTY = -14, /* save/commit of an empty set */
+    GAINS_ERR_TICK = -15,  /* tick_hz differs from the board tick */
+    GAINS_ERR_COUNT = 16   /* number of codes (error k is -k) */
 } gains_err_t;
 
 extern const char gains_err_names[GAINS_ERR_COUNT][CORE_NAME_LEN];
 
 typedef struct {
-    float tick_hz;          /* board tick; entries must match it (0 = do not check) */
+    float tick_hz; /* board tick; entries must match it (0 = do not check) */
 } gains_params_t;
 
 /* Staging, validation scratch and the double buffer: the active set is set[active]. */
 typedef struct {
     gains_set_t set[2];
-    uint8_t active;             /* index of the active set */
-    uint16_t staged_count;      /* entries staged so far (must arrive in order 0, 1, ...) */
-    uint16_t staged_total;      /* n_entries announced by the first upload */
-    uint32_t save_seq;          /* sequence number of the newest record in storage */
+    uint8_t active;                                         /* index of the active set */
+    uint16_t staged_count;                                  /* entries staged so far (must arrive in order 0, 1, ...) */
+    uint16_t staged_total;                                  /* n_entries announced by the first upload */
+    uint32_t save_seq;                                      /* sequence number of the newest record in storage */
     double scratch[2][GAINS_MAX_STATES * GAINS_MAX_STATES]; /* stability check (double: gains.c) */
 } gains_state_t;
 
@@ -171,7 +171,8 @@ int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p);
  * the Q-format matrices, refuses rows whose terms exceed 2^20 (so forming errs < 4e-10) and
  * needs ||M^(2^j)||_inf < 0.5 for some j <= 16: a cancelling L C product
  * no longer passes. */
-int gains_set_validate(const gains_set_t *s, const gains_params_t *p, double (*scratch)[GAINS_MAX_STATES * GAINS_MAX_STATES]);
+int gains_set_validate(const gains_set_t *s, const gains_params_t *p,
+                       double (*scratch)[GAINS_MAX_STATES * GAINS_MAX_STATES]);
 
 /* Index of the entry covering airspeed_m_s, or -1. */
 int gains_set_find(const gains_set_t *s, float airspeed_m_s);
@@ -179,17 +180,13 @@ int gains_set_find(const gains_set_t *s, float airspeed_m_s);
 /* The active set starts empty; call gains_load() and/or gains_install() afterwards. */
 void gains_init(gains_state_t *st);
 /* Inline: app_step asks for it several times a tick. */
-static inline const gains_set_t *gains_active(const gains_state_t *st)
-{
-    return &st->set[st->active];
-}
+static inline const gains_set_t *gains_active(const gains_state_t *st) { return &st->set[st->active]; }
 /* Validate a complete set (e.g. the built-in default) and make it active. */
 int gains_install(gains_state_t *st, const gains_params_t *p, const gains_set_t *s);
 /* Stage entry `index` of a set of n_entries called name/set_hash. index 0 restarts staging;
  * entries must come in order. The entry is validated on arrival. */
 int gains_stage_entry(gains_state_t *st, const gains_params_t *p, uint16_t index, uint16_t n_entries,
-                      const char name[GAINS_NAME_LEN], const uint8_t set_hash[GAINS_HASH_LEN],
-                      const gains_entry_t *e);
+                      const char name[GAINS_NAME_LEN], const uint8_t set_hash[GAINS_HASH_LEN], const gains_entry_t *e);
 /* Validate the staged set and swap it in (only when !armed; call at a tick boundary). */
 int gains_commit(gains_state_t *st, const gains_params_t *p, int armed);
 
@@ -202,13 +199,13 @@ int gains_commit(gains_state_t *st, const gains_params_t *p, int armed);
  * the set. Save writes the slot not holding the newest valid record: erase, header, body, then
  * the CRC last, so an interrupted save leaves the previous record intact. Load picks the newest
  * valid slot. Host-endian struct bytes: a record is read back by the same build that wrote it. */
-#define GAINS_RECORD_MAGIC 0x41475331u /* "AGS1" */
-#define GAINS_RECORD_VERSION 2u
+#define GAINS_RECORD_MAGIC        0x41475331u /* "AGS1" */
+#define GAINS_RECORD_VERSION      2u
 #define GAINS_RECORD_HEADER_BYTES 16u
-#define GAINS_RECORD_SET_BYTES ((uint32_t)offsetof(gains_set_t, entry))
-#define GAINS_RECORD_ENTRY_BYTES ((uint32_t)offsetof(gains_entry_t, Phi_q))
+#define GAINS_RECORD_SET_BYTES    ((uint32_t)offsetof(gains_set_t, entry))
+#define GAINS_RECORD_ENTRY_BYTES  ((uint32_t)offsetof(gains_entry_t, Phi_q))
 /* The largest record (GAINS_MAX_ENTRIES entries): what a storage slot must hold. */
-#define GAINS_RECORD_BYTES \
+#define GAINS_RECORD_BYTES                                                                                             \
     (GAINS_RECORD_HEADER_BYTES + GAINS_RECORD_SET_BYTES + GAINS_MAX_ENTRIES * GAINS_RECORD_ENTRY_BYTES + 4u)
 int gains_save(gains_state_t *st, const gains_storage_t *io);
 int gains_load(gains_state_t *st, const gains_params_t *p, const gains_storage_t *io);

@@ -24,10 +24,7 @@ void innov_init(innov_state_t *s)
     s->primed = false;
 }
 
-static uint32_t sat_inc(uint32_t v)
-{
-    return v == UINT32_MAX ? v : v + 1u;
-}
+static uint32_t sat_inc(uint32_t v) { return v == UINT32_MAX ? v : v + 1u; }
 
 int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, innov_out_t *out)
 {
@@ -94,8 +91,10 @@ int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, 
             }
         }
         /* an episode of swinging starts at a reversal after none for reverse_ticks */
-        if (reversed && s->swing_age[i] >= p->reverse_ticks) s->swing_since[i] = 0;
-        else s->swing_since[i] = sat_inc(s->swing_since[i]);
+        if (reversed && s->swing_age[i] >= p->reverse_ticks)
+            s->swing_since[i] = 0;
+        else
+            s->swing_since[i] = sat_inc(s->swing_since[i]);
         s->swing_age[i] = reversed ? 0u : sat_inc(s->swing_age[i]);
         swinging[i] = s->swing_age[i] < p->reverse_ticks && s->swing_since[i] >= p->swing_min_ticks;
     }
@@ -105,7 +104,7 @@ int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, 
      * the hand (plunge moves at once, the pitch count only some ticks later) the hold's
      * innovation is not counted */
     bool stopped = (idle[ENC_PLUNGE] && moving[ENC_PITCH] && swinging[ENC_PITCH]) ||
-                   (idle[ENC_PITCH] && moving[ENC_PLUNGE] && swinging[ENC_PLUNGE]);
+        (idle[ENC_PITCH] && moving[ENC_PLUNGE] && swinging[ENC_PLUNGE]);
     bool any_recent = false; /* some channel moved thresh_counts within persist_ticks */
     INNOV_UNROLL
     for (int i = 0; i < GAINS_N_OUT; i++) any_recent = any_recent || s->move_age[i] < p->persist_ticks;

@@ -93,24 +93,24 @@ typedef struct {
     uint32_t run_ticks;                 /* consecutive ticks with some filtered |e| over threshold */
     uint32_t idle_ticks[GAINS_N_OUT];   /* consecutive ticks with an unchanged count */
     int32_t last_counts[GAINS_N_OUT];
-    int32_t move_ref[GAINS_N_OUT];      /* reference count of the moving test */
-    uint32_t move_age[GAINS_N_OUT];     /* ticks since the count last went thresh away from it */
-    int32_t swing_ext[GAINS_N_OUT];     /* furthest count in the current direction */
-    int8_t swing_dir[GAINS_N_OUT];      /* +1 up, -1 down, 0 none yet */
-    uint32_t swing_age[GAINS_N_OUT];    /* ticks since the count last reversed */
+    int32_t move_ref[GAINS_N_OUT];        /* reference count of the moving test */
+    uint32_t move_age[GAINS_N_OUT];       /* ticks since the count last went thresh away from it */
+    int32_t swing_ext[GAINS_N_OUT];       /* furthest count in the current direction */
+    int8_t swing_dir[GAINS_N_OUT];        /* +1 up, -1 down, 0 none yet */
+    uint32_t swing_age[GAINS_N_OUT];      /* ticks since the count last reversed */
     uint32_t swing_turn_age[GAINS_N_OUT]; /* ticks since it reached swing_ext */
-    uint32_t swing_since[GAINS_N_OUT];  /* ticks since the episode's first reversal */
-    bool primed;                        /* last_counts valid */
+    uint32_t swing_since[GAINS_N_OUT];    /* ticks since the episode's first reversal */
+    bool primed;                          /* last_counts valid */
 } innov_state_t;
 
 typedef struct {
-    float innov_counts[GAINS_N_OUT];    /* observer innovation y - C x^, in counts */
-    int32_t counts[GAINS_N_OUT];        /* encoder counts this tick (plunge, pitch) */
+    float innov_counts[GAINS_N_OUT]; /* observer innovation y - C x^, in counts */
+    int32_t counts[GAINS_N_OUT];     /* encoder counts this tick (plunge, pitch) */
 } innov_in_t;
 
 typedef struct {
-    bool inconsistent;                  /* the condition (see above) holds this tick */
-    float ratio[GAINS_N_OUT];           /* filtered |e| / threshold */
+    bool inconsistent;        /* the condition (see above) holds this tick */
+    float ratio[GAINS_N_OUT]; /* filtered |e| / threshold */
 } innov_out_t;
 
 void innov_init(innov_state_t *s);

@@ -26,8 +26,7 @@ static_assert(SAFETY_TRIP_NONE == WIRE(TRIP_NONE) && SAFETY_TRIP_STALL == WIRE(T
                   SAFETY_TRIP_PLUNGE_TRAVEL == WIRE(TRIP_PLUNGE_TRAVEL) &&
                   SAFETY_TRIP_PITCH_TRAVEL == WIRE(TRIP_PITCH_TRAVEL) &&
                   SAFETY_TRIP_ENC_GLITCH == WIRE(TRIP_ENC_GLITCH) && SAFETY_TRIP_OVERRUN == WIRE(TRIP_OVERRUN) &&
-                  SAFETY_TRIP_HEARTBEAT == WIRE(TRIP_HEARTBEAT) &&
-                  SAFETY_TRIP_INVALID_CMD == WIRE(TRIP_INVALID_CMD) &&
+                  SAFETY_TRIP_HEARTBEAT == WIRE(TRIP_HEARTBEAT) && SAFETY_TRIP_INVALID_CMD == WIRE(TRIP_INVALID_CMD) &&
                   SAFETY_TRIP_SENSOR_INCONSISTENT == WIRE(TRIP_SENSOR_INCONSISTENT) &&
                   SAFETY_TRIP_ESTIMATE_INVALID == WIRE(TRIP_ESTIMATE_INVALID) &&
                   SAFETY_TRIP_OBSERVER_DIVERGED == WIRE(TRIP_OBSERVER_DIVERGED) &&
@@ -37,9 +36,11 @@ static_assert(APP_STATUS_ENC_UNHEALTHY == WIRE(ERRBIT_ENC_UNHEALTHY) && APP_STAT
                   APP_STATUS_AIRSPEED_UNCOVERED == WIRE(ERRBIT_AIRSPEED_UNCOVERED) &&
                   APP_STATUS_SERVO_CLAMPED == WIRE(ERRBIT_SERVO_CLAMPED) &&
                   APP_STATUS_SERVO_RATE_LIMITED == WIRE(ERRBIT_SERVO_RATE_LIMITED) &&
-                  APP_STATUS_SERVO_NEUTRAL == WIRE(ERRBIT_SERVO_NEUTRAL) && APP_STATUS_EXC_ACTIVE == WIRE(ERRBIT_EXC_ACTIVE) &&
-                  APP_STATUS_BLENDING == WIRE(ERRBIT_BLENDING) && APP_STATUS_WING_HELD == WIRE(ERRBIT_WING_HELD) &&
-                  APP_STATUS_ARM_ON_RELEASE == WIRE(ERRBIT_ARM_ON_RELEASE) && APP_STATUS_COUNT == WIRE(ERRBIT_STATUS_COUNT),
+                  APP_STATUS_SERVO_NEUTRAL == WIRE(ERRBIT_SERVO_NEUTRAL) &&
+                  APP_STATUS_EXC_ACTIVE == WIRE(ERRBIT_EXC_ACTIVE) && APP_STATUS_BLENDING == WIRE(ERRBIT_BLENDING) &&
+                  APP_STATUS_WING_HELD == WIRE(ERRBIT_WING_HELD) &&
+                  APP_STATUS_ARM_ON_RELEASE == WIRE(ERRBIT_ARM_ON_RELEASE) &&
+                  APP_STATUS_COUNT == WIRE(ERRBIT_STATUS_COUNT),
               "status bits are the wire's error bits");
 static_assert(LINK_STATUS_SHIFT == 0 && LINK_COND_SHIFT == WIRE(ERRBIT_COND_FIRST) &&
                   LINK_BIT_TX_DROPPED == (1u << WIRE(ERRBIT_TX_DROPPED)),
@@ -85,7 +86,7 @@ static bool rx_full(const link_state_t *s)
 {
     /* each request may need a tag slot for its ack; one slot stays for the status */
     return s->n_req >= APP_MAX_CMDS_PER_TICK || s->n_cmds >= APP_MAX_CMDS_PER_TICK || s->upload_queued ||
-           s->hil_pending || s->test_end || s->n_req + s->tag_count + 1u >= LINK_TAG_SLOTS;
+        s->hil_pending || s->test_end || s->n_req + s->tag_count + 1u >= LINK_TAG_SLOTS;
 }
 
 static link_req_t *req_add(link_state_t *s, uint32_t seq, proto_channel_t ch, int8_t op)
@@ -157,8 +158,7 @@ static bool all_zero(const uint8_t *b, size_t n)
     return acc == 0;
 }
 
-static void on_command(link_state_t *s, const link_params_t *p, const app_state_t *app,
-                       const aeroctl_msgs_command_t *m)
+static void on_command(link_state_t *s, const link_params_t *p, const app_state_t *app, const aeroctl_msgs_command_t *m)
 {
     uint32_t seq = (uint32_t)m->seq;
     link_req_t *r = req_add(s, seq, PROTO_CH_COMMAND, m->op);
@@ -198,11 +198,15 @@ static void on_command(link_state_t *s, const link_params_t *p, const app_state_
         switch (m->excite_kind) {
         case AEROCTL_MSGS_COMMAND_T_EXCITE_STEP: e.kind = EXC_STEP; break;
         case AEROCTL_MSGS_COMMAND_T_EXCITE_CHIRP: e.kind = EXC_CHIRP; break;
-        case AEROCTL_MSGS_COMMAND_T_EXCITE_SINE: e.kind = EXC_CHIRP; e.f1_hz = e.f0_hz; break;
+        case AEROCTL_MSGS_COMMAND_T_EXCITE_SINE:
+            e.kind = EXC_CHIRP;
+            e.f1_hz = e.f0_hz;
+            break;
         case AEROCTL_MSGS_COMMAND_T_EXCITE_PRBS: {
             /* bit rate f0 -> whole ticks per bit; <= 0, NaN or above the tick rate -> 0 ticks,
              * which exc_start refuses (BAD_ARG) */
-            float bit = (m->excite_f0_hz > 0.0f && m->excite_f0_hz <= p->tick_hz) ? p->tick_hz / m->excite_f0_hz + 0.5f : 0.0f;
+            float bit =
+                (m->excite_f0_hz > 0.0f && m->excite_f0_hz <= p->tick_hz) ? p->tick_hz / m->excite_f0_hz + 0.5f : 0.0f;
             e.kind = EXC_PRBS;
             e.prbs_bit_ticks = (bit >= 1.0f && bit < 65536.0f) ? (uint16_t)bit : 0u;
             e.prbs_seed = LINK_PRBS_SEED;
@@ -220,8 +224,8 @@ static void on_command(link_state_t *s, const link_params_t *p, const app_state_
     case AEROCTL_MSGS_COMMAND_T_OP_SET_DECIMATION:
         c = cmd_add(s, r, APP_CMD_SET_DECIMATION, seq);
         /* 0 and anything beyond uint16 become 0, which the app refuses */
-        c->arg.decimation = (m->telemetry_decimation >= 1 && m->telemetry_decimation <= 65535)
-                                ? (uint16_t)m->telemetry_decimation : 0;
+        c->arg.decimation =
+            (m->telemetry_decimation >= 1 && m->telemetry_decimation <= 65535) ? (uint16_t)m->telemetry_decimation : 0;
         break;
     case AEROCTL_MSGS_COMMAND_T_OP_SAVE_GAINS: cmd_add(s, r, APP_CMD_SAVE_GAINS, seq); break;
     case AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS:
@@ -253,11 +257,11 @@ static void on_command(link_state_t *s, const link_params_t *p, const app_state_
 
 static int entry_from_wire(gains_entry_t *e, const aeroctl_msgs_gain_entry_t *m)
 {
-    if (m->n_states < 1 || m->n_states > GAINS_MAX_STATES || m->entry_count < 1 ||
-        m->entry_count > GAINS_MAX_ENTRIES || m->entry_index < 0 || m->entry_index >= m->entry_count)
+    if (m->n_states < 1 || m->n_states > GAINS_MAX_STATES || m->entry_count < 1 || m->entry_count > GAINS_MAX_ENTRIES ||
+        m->entry_index < 0 || m->entry_index >= m->entry_count)
         return -1;
     const int8_t q[] = {m->phi_frac_bits, m->gamma_frac_bits, m->l_frac_bits, m->c_frac_bits,
-                        m->k_frac_bits, m->x_frac_bits, m->y_frac_bits, m->u_frac_bits};
+                        m->k_frac_bits,   m->x_frac_bits,     m->y_frac_bits, m->u_frac_bits};
     for (size_t i = 0; i < COUNT_OF(q); i++)
         if (q[i] < 0 || q[i] > 31) return -1;
     memset(e, 0, sizeof *e);
@@ -266,8 +270,8 @@ static int entry_from_wire(gains_entry_t *e, const aeroctl_msgs_gain_entry_t *m)
     e->airspeed_hi_m_s = m->airspeed_hi_m_s;
     e->design_airspeed_m_s = m->design_airspeed_m_s;
     e->tick_hz = m->tick_rate_hz;
-    static_assert(sizeof e->Phi == sizeof m->Phi && sizeof e->Gamma == sizeof m->Gamma &&
-                      sizeof e->L == sizeof m->L && sizeof e->C == sizeof m->C && sizeof e->K == sizeof m->K,
+    static_assert(sizeof e->Phi == sizeof m->Phi && sizeof e->Gamma == sizeof m->Gamma && sizeof e->L == sizeof m->L &&
+                      sizeof e->C == sizeof m->C && sizeof e->K == sizeof m->K,
                   "wire and store matrices have the same layout");
     memcpy(e->Phi, m->Phi, sizeof e->Phi);
     memcpy(e->Gamma, m->Gamma, sizeof e->Gamma);
@@ -418,7 +422,8 @@ int8_t link_ack_result(const app_ack_t *a)
     case APP_NACK_UNKNOWN_CMD: return AEROCTL_MSGS_ACK_T_NACK_UNKNOWN_OP;
     case APP_NACK_BAD_ARG: return AEROCTL_MSGS_ACK_T_NACK_OUT_OF_RANGE;
     case APP_NACK_ARM_REFUSED:
-        return a->detail == SAFETY_REFUSE_NO_GAINS ? AEROCTL_MSGS_ACK_T_NACK_NO_GAINS : AEROCTL_MSGS_ACK_T_NACK_BAD_STATE;
+        return a->detail == SAFETY_REFUSE_NO_GAINS ? AEROCTL_MSGS_ACK_T_NACK_NO_GAINS
+                                                   : AEROCTL_MSGS_ACK_T_NACK_BAD_STATE;
     case APP_NACK_NOT_DISARMED:
     case APP_NACK_NOT_ARMED:
     case APP_NACK_BUSY: return AEROCTL_MSGS_ACK_T_NACK_BAD_STATE;
@@ -494,8 +499,10 @@ uint32_t link_tx_tag(link_state_t *s, uint32_t max_rounds)
                                      : PROTO_RC_NOSPACE;
         if (n > 0) {
             s->out_len += (size_t)n;
-            if (t->is_ack) s->counters.acks_sent++;
-            else s->counters.status_sent++;
+            if (t->is_ack)
+                s->counters.acks_sent++;
+            else
+                s->counters.status_sent++;
         } else if (t->is_ack) {
             s->counters.acks_dropped++;
         } else {
@@ -577,8 +584,9 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
         s->test_end = false;
         for (uint16_t i = 0; i < s->n_req; i++) {
             link_req_t *r = &s->req[i];
-            if (r->channel_id == proto_channel_table[PROTO_CH_COMMAND].id && r->op == AEROCTL_MSGS_COMMAND_T_OP_TEST_END &&
-                r->app_index < 0 && r->result == AEROCTL_MSGS_ACK_T_RESULT_OK)
+            if (r->channel_id == proto_channel_table[PROTO_CH_COMMAND].id &&
+                r->op == AEROCTL_MSGS_COMMAND_T_OP_TEST_END && r->app_index < 0 &&
+                r->result == AEROCTL_MSGS_ACK_T_RESULT_OK)
                 link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_BAD_STATE);
         }
     }
@@ -625,8 +633,8 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
         a->safety_state = state_code(app->safety.mode);
         a->error_bits = (int32_t)s->last_error_bits;
         /* remembered even if the outbox drops it: a lost ack is what a retry is for */
-        if (slot >= 0 && !r->unverified && !(r->channel_id == proto_channel_table[PROTO_CH_COMMAND].id &&
-                           r->op == AEROCTL_MSGS_COMMAND_T_OP_STATUS)) {
+        if (slot >= 0 && !r->unverified &&
+            !(r->channel_id == proto_channel_table[PROTO_CH_COMMAND].id && r->op == AEROCTL_MSGS_COMMAND_T_OP_STATUS)) {
             s->last[slot].valid = true;
             s->last[slot].ack = *a;
         }

@@ -90,12 +90,12 @@
  * auth_failure_count = auth + replay errors; tick_overrun_count from the app.
  */
 
-#define LINK_RX_BUF 4096u
-#define LINK_TX_BUF 4096u
-#define LINK_ACK_WIRE_MAX 112u /* an ack_t frame is 98 bytes on the wire (test_link checks) */
-#define LINK_ACK_RESERVE (APP_MAX_CMDS_PER_TICK * LINK_ACK_WIRE_MAX)
-#define LINK_STATUS_SHIFT 0
-#define LINK_COND_SHIFT 16
+#define LINK_RX_BUF         4096u
+#define LINK_TX_BUF         4096u
+#define LINK_ACK_WIRE_MAX   112u /* an ack_t frame is 98 bytes on the wire (test_link checks) */
+#define LINK_ACK_RESERVE    (APP_MAX_CMDS_PER_TICK * LINK_ACK_WIRE_MAX)
+#define LINK_STATUS_SHIFT   0
+#define LINK_COND_SHIFT     16
 #define LINK_BIT_TX_DROPPED (1u << 30)
 /* Decoded bytes of a gain-entry frame the link reads when it refuses the entry unverified
  * (not disarmed): channel id, LCM fingerprint, utime, seq (gain_entry_t.lcm field order). */
@@ -104,46 +104,46 @@
  * tick (make tick-cost). A heartbeat is then checked in ~10 ticks, a 133-byte command in ~28,
  * and receiving keeps up with ~16 KB/s of frames (the bytes of a gain entry cut while armed
  * cost no units). */
-#define LINK_RX_UNITS_ARMED 16u
-#define LINK_PRBS_SEED 0xACE1u /* EXCITE_PRBS: the LFSR seed (fixed: the input is repeatable) */
-#define LINK_TAG_SLOTS (APP_MAX_CMDS_PER_TICK + 2u) /* tagged frames waiting for their tag */
-#define LINK_TAG_ROUNDS_PER_TICK 8u /* SipRounds of downlink tagging per link_tx() */
-#define LINK_TAG_FINAL_ROUNDS 6u    /* the last word and the finalisation */
+#define LINK_RX_UNITS_ARMED      16u
+#define LINK_PRBS_SEED           0xACE1u /* EXCITE_PRBS: the LFSR seed (fixed: the input is repeatable) */
+#define LINK_TAG_SLOTS           (APP_MAX_CMDS_PER_TICK + 2u) /* tagged frames waiting for their tag */
+#define LINK_TAG_ROUNDS_PER_TICK 8u                           /* SipRounds of downlink tagging per link_tx() */
+#define LINK_TAG_FINAL_ROUNDS    6u                           /* the last word and the finalisation */
 /* SipRounds of one tagged frame of `lcm` bytes: the id and the LCM bytes before the tag. */
-#define LINK_TAG_ROUNDS(lcm) (2u * ((1u + (lcm) - PROTO_DOWN_TAG_BYTES) / 8u) + LINK_TAG_FINAL_ROUNDS)
-#define LINK_TAG_TICKS(lcm) ((LINK_TAG_ROUNDS(lcm) + LINK_TAG_ROUNDS_PER_TICK - 1u) / LINK_TAG_ROUNDS_PER_TICK)
-#define LINK_ACK_TAG_TICKS LINK_TAG_TICKS(PROTO_LCM_BYTES_ACK)
+#define LINK_TAG_ROUNDS(lcm)  (2u * ((1u + (lcm)-PROTO_DOWN_TAG_BYTES) / 8u) + LINK_TAG_FINAL_ROUNDS)
+#define LINK_TAG_TICKS(lcm)   ((LINK_TAG_ROUNDS(lcm) + LINK_TAG_ROUNDS_PER_TICK - 1u) / LINK_TAG_ROUNDS_PER_TICK)
+#define LINK_ACK_TAG_TICKS    LINK_TAG_TICKS(PROTO_LCM_BYTES_ACK)
 #define LINK_STATUS_TAG_TICKS LINK_TAG_TICKS(PROTO_LCM_BYTES_STATUS)
-#define LINK_TAG_RAW_MAX (1u + PROTO_LCM_BYTES_STATUS + PROTO_CRC_BYTES)
+#define LINK_TAG_RAW_MAX      (1u + PROTO_LCM_BYTES_STATUS + PROTO_CRC_BYTES)
 
 typedef struct {
-    proto_params_t proto;            /* rx_direction PROTO_DIR_UP, the per-rig key */
-    float tick_hz;                   /* control tick (excitation duration s -> ticks) */
-    uint32_t status_period_ticks;    /* periodic status_t; 0 = only on OP_STATUS */
-    char fw_version[16];             /* status_t.fw_version, NUL padded */
-    bool hil_input;                  /* hand hil_sensor_t frames out (link_take_hil_sensor);
+    proto_params_t proto;         /* rx_direction PROTO_DIR_UP, the per-rig key */
+    float tick_hz;                /* control tick (excitation duration s -> ticks) */
+    uint32_t status_period_ticks; /* periodic status_t; 0 = only on OP_STATUS */
+    char fw_version[16];          /* status_t.fw_version, NUL padded */
+    bool hil_input;               /* hand hil_sensor_t frames out (link_take_hil_sensor);
                                         false: ignore and count them (hil_ignored) */
-    uint8_t rig_model_hash[32];      /* app_rig_t.model_sha256: reported in status_t; an
+    uint8_t rig_model_hash[32];   /* app_rig_t.model_sha256: reported in status_t; an
                                         OP_ARM naming another rig model is refused, and so is an
                                         OP_COMMIT_GAINS not naming this one */
-    uint32_t rx_units;               /* while not disarmed: link_rx's work per call, in
+    uint32_t rx_units;            /* while not disarmed: link_rx's work per call, in
                                         proto_rx_run units (~one SHA-256 round each); a frame's
                                         checks continue in the next calls. 0: unbounded */
-    bool emulator_ops;               /* accept emulator-only ops (OP_TEST_END): host build and
+    bool emulator_ops;            /* accept emulator-only ops (OP_TEST_END): host build and
                                         the STM32 image in QEMU only; false: NACK_UNKNOWN_OP */
 } link_params_t;
 
 /* Counters of the link (besides the proto_counters_t of the receiver). Wrap at 2^32. */
 typedef struct {
-    uint32_t tlm_sent, tlm_dropped;       /* telemetry frames queued / dropped (outbox full) */
+    uint32_t tlm_sent, tlm_dropped; /* telemetry frames queued / dropped (outbox full) */
     uint32_t status_sent, status_dropped;
     uint32_t acks_sent, acks_dropped;
-    uint32_t refused_by_link;             /* requests nacked before the app (hash, digest, op) */
-    uint32_t hil_ignored;                 /* hil_sensor_t frames on a board without HIL input */
-    uint32_t retries_answered;            /* retried requests answered with the remembered ack */
-    uint32_t entries_cut_refused;         /* gain entries cut unverified while not disarmed, NACKed */
-    uint32_t entries_cut_dropped;         /* cut frames of the gain-entry channel with no valid head */
-    uint32_t tag_queue_full;              /* acks or status frames dropped: the tag queue was full */
+    uint32_t refused_by_link;     /* requests nacked before the app (hash, digest, op) */
+    uint32_t hil_ignored;         /* hil_sensor_t frames on a board without HIL input */
+    uint32_t retries_answered;    /* retried requests answered with the remembered ack */
+    uint32_t entries_cut_refused; /* gain entries cut unverified while not disarmed, NACKed */
+    uint32_t entries_cut_dropped; /* cut frames of the gain-entry channel with no valid head */
+    uint32_t tag_queue_full;      /* acks or status frames dropped: the tag queue was full */
 } link_counters_t;
 
 /* Request channels whose last executed request is remembered (retries). */
@@ -151,21 +151,21 @@ typedef enum { LINK_RETRY_COMMAND, LINK_RETRY_GAIN_ENTRY, LINK_RETRY_COUNT } lin
 
 /* The last executed request of one channel and the ack it got. */
 typedef struct {
-    bool valid;               /* an ack has been sent on this channel since link_init */
-    aeroctl_msgs_ack_t ack;   /* as queued: seq, request_channel, request_op, result, ... */
+    bool valid;             /* an ack has been sent on this channel since link_init */
+    aeroctl_msgs_ack_t ack; /* as queued: seq, request_channel, request_op, result, ... */
 } link_last_req_t;
 
 /* What one queued request came as on the wire, to answer it. */
 typedef struct {
     uint32_t seq;
-    uint8_t channel_id;       /* request_channel of the ack */
-    int8_t op;                /* command_t.op, 0 for a gain entry */
-    int16_t app_index;        /* index into the tick's app_cmd_t / app_ack_t, -1 = link answers */
-    int8_t result;            /* link answers: ack_t result */
-    uint8_t acked;            /* 0 for heartbeats (never answered) */
-    uint64_t counter;         /* the request frame's signing counter (ack_t.request_counter) */
-    uint8_t retry;            /* 1: a retry of the last request: re-send its remembered ack */
-    uint8_t unverified;       /* 1: answered from an unauthenticated head: never remembered */
+    uint8_t channel_id; /* request_channel of the ack */
+    int8_t op;          /* command_t.op, 0 for a gain entry */
+    int16_t app_index;  /* index into the tick's app_cmd_t / app_ack_t, -1 = link answers */
+    int8_t result;      /* link answers: ack_t result */
+    uint8_t acked;      /* 0 for heartbeats (never answered) */
+    uint64_t counter;   /* the request frame's signing counter (ack_t.request_counter) */
+    uint8_t retry;      /* 1: a retry of the last request: re-send its remembered ack */
+    uint8_t unverified; /* 1: answered from an unauthenticated head: never remembered */
 } link_req_t;
 
 /* One tagged frame (ack_t or status_t) in the tag queue. */
@@ -187,7 +187,7 @@ typedef struct {
     link_req_t req[APP_MAX_CMDS_PER_TICK];
     uint16_t n_req;
     bool upload_queued;
-    gains_entry_t upload;     /* the entry an APP_CMD_UPLOAD_ENTRY points at */
+    gains_entry_t upload; /* the entry an APP_CMD_UPLOAD_ENTRY points at */
     bool status_requested;
     /* HIL */
     bool hil_pending;
@@ -208,7 +208,7 @@ typedef struct {
     uint8_t down_key[PROTO_DOWN_KEY_BYTES];
     link_tag_slot_t tag_q[LINK_TAG_SLOTS]; /* FIFO ring */
     uint8_t tag_head, tag_count;
-    proto_msg_t scratch;      /* decode/encode buffer (too big for an MCU stack) */
+    proto_msg_t scratch; /* decode/encode buffer (too big for an MCU stack) */
 } link_state_t;
 
 void link_init(link_state_t *s);

@@ -6,10 +6,7 @@
 
 #include "core_q.h"
 
-void obs_init(obs_state_t *s)
-{
-    memset(s, 0, sizeof *s);
-}
+void obs_init(obs_state_t *s) { memset(s, 0, sizeof *s); }
 
 int obs_start(obs_state_t *s, const gains_entry_t *e, const float y[GAINS_N_OUT])
 {

@@ -11,7 +11,7 @@
 typedef struct {
     float xhat[GAINS_MAX_STATES];
     int32_t xhat_q[GAINS_MAX_STATES];
-    float innov[GAINS_N_OUT];     /* y - C x^ of the latest step */
+    float innov[GAINS_N_OUT]; /* y - C x^ of the latest step */
 } obs_state_t;
 
 /* x^ = 0. */

@@ -14,8 +14,10 @@ int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[GAINS_N_OUT],
 {
     const uint16_t n = e->n_states;
     if (n < 1 || n > GAINS_MAX_STATES) return -1;
-    if (n == OBS_FAST_N) obs_step_n(s, e, y, u_rad, OBS_FAST_N);
-    else obs_step_n(s, e, y, u_rad, n);
+    if (n == OBS_FAST_N)
+        obs_step_n(s, e, y, u_rad, OBS_FAST_N);
+    else
+        obs_step_n(s, e, y, u_rad, n);
     return 0;
 }
 

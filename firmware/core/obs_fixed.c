@@ -8,10 +8,7 @@
 #define NS GAINS_MAX_STATES
 #define NO GAINS_N_OUT
 
-const char *obs_numeric_build(void)
-{
-    return "fixed";
-}
+const char *obs_numeric_build(void) { return "fixed"; }
 
 /* GCC and Clang both read this pragma; it unrolls the compile-time (fast-path) loops whole
  * even at -O2, which the firmware builds use (obs_float.c does the same). */
@@ -68,7 +65,7 @@ static inline __attribute__((always_inline)) int64_t round64(int64_t v, int s)
 /* Two rows' sums over the same x^ (each x^_j loaded once for both): a = a0 + sum_j ra[j] x[j],
  * b likewise, with plain adds (both rows bounded, see dot_plain). */
 static inline __attribute__((always_inline)) void dot2_plain(const int32_t *ra, const int32_t *rb, const int32_t *x,
-                                                            uint16_t n, int64_t *a, int64_t *b)
+                                                             uint16_t n, int64_t *a, int64_t *b)
 {
     int64_t sa = *a, sb = *b;
     OBS_UNROLL
@@ -106,7 +103,7 @@ static inline __attribute__((always_inline)) void dot2_plain(const int32_t *ra, 
  * the per-row choice. The arithmetic is the same on every path and for every n.
  */
 static inline __attribute__((always_inline)) int32_t row_sat(const gains_entry_t *e, const int32_t *x, int32_t u_a,
-                                                            const int32_t *e_a, uint16_t i, uint16_t n)
+                                                             const int32_t *e_a, uint16_t i, uint16_t n)
 {
     int64_t acc = dot_sat(&e->Phi_q[i * NS], x, n);
     acc = q_add_sat64(acc, (int64_t)e->Gamma_q[i] * u_a);
@@ -121,8 +118,8 @@ static inline __attribute__((always_inline)) int32_t rescale32(int32_t v, int fr
     return d >= 1 && d <= 31 ? q_round_sat32(v, d) : q_sat32(q_rescale(v, from, to));
 }
 
-static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, const gains_entry_t *e,
-                                                            const float y[NO], float u_rad, uint16_t n)
+static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, const gains_entry_t *e, const float y[NO],
+                                                             float u_rad, uint16_t n)
 {
     const int qx = e->q.x, qy = e->q.y;
     const uint32_t nosat = e->q_nosat_rows;
@@ -165,13 +162,15 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
             xn[i + 1u] = q_round_sat32(b, sx);
         }
         if (i < n) {
-            int64_t a = (int64_t)e->Gamma_q[i] * u_a + dot_plain(&e->L_q[i * NO], e_a, NO) + dot_plain(&e->Phi_q[i * NS], x, n);
+            int64_t a =
+                (int64_t)e->Gamma_q[i] * u_a + dot_plain(&e->L_q[i * NO], e_a, NO) + dot_plain(&e->Phi_q[i * NS], x, n);
             xn[i] = q_round_sat32(a, sx);
         }
     } else {
         for (uint16_t i = 0; i < n; i++) {
             if (x_ok && (nosat & GAINS_NOSAT_X(i))) {
-                int64_t a = (int64_t)e->Gamma_q[i] * u_a + dot_plain(&e->L_q[i * NO], e_a, NO) + dot_plain(&e->Phi_q[i * NS], x, n);
+                int64_t a = (int64_t)e->Gamma_q[i] * u_a + dot_plain(&e->L_q[i * NO], e_a, NO) +
+                    dot_plain(&e->Phi_q[i * NS], x, n);
                 xn[i] = q_round_sat32(a, sx);
             } else {
                 xn[i] = row_sat(e, x, u_a, e_a, i, n);

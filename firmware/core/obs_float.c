@@ -6,10 +6,7 @@
 #define NS GAINS_MAX_STATES
 #define NO GAINS_N_OUT
 
-const char *obs_numeric_build(void)
-{
-    return "float";
-}
+const char *obs_numeric_build(void) { return "float"; }
 
 /* x - x is +0 for every finite x and NaN for an infinity or a NaN (IEEE 754; never folded
  * without -ffinite-math-only), so one sum and one comparison tell whether all are finite. */
@@ -37,8 +34,8 @@ bool obs_estimate_valid(const obs_state_t *s, const gains_entry_t *e)
  * even at -O2, which the firmware builds use. */
 #define OBS_UNROLL _Pragma("GCC unroll 16")
 
-static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, const gains_entry_t *e,
-                                                            const float y[NO], float u_rad, uint16_t n)
+static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, const gains_entry_t *e, const float y[NO],
+                                                             float u_rad, uint16_t n)
 {
     /* x^ in a local copy: the compiler cannot know s->xhat is not one of e's floats, so it
      * would reload it for every row; and x^ can then be updated in place. */

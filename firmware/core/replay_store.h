@@ -53,18 +53,18 @@
  *   drops frames signed more than 60 s ahead: RELIABILITY F12).
  */
 
-#define REPLAY_STORE_MAGIC 0x31504C52u /* "RLP1" little-endian; no byte is 0xFF */
+#define REPLAY_STORE_MAGIC        0x31504C52u /* "RLP1" little-endian; no byte is 0xFF */
 #define REPLAY_STORE_RECORD_BYTES 16u
 #define REPLAY_STORE_STEP_DEFAULT 5000000u /* 5 s of the tools' microsecond counter */
 
 /* Error codes (returned negative; last_error holds the latest). */
 typedef enum {
     REPLAY_STORE_OK = 0,
-    REPLAY_STORE_ERR_ARG = -1,     /* NULL pointers, or a region smaller than one record */
-    REPLAY_STORE_ERR_READ = -2,    /* storage read callback failed */
-    REPLAY_STORE_ERR_WRITE = -3,   /* storage write failed, or the record read back differs */
-    REPLAY_STORE_ERR_ERASE = -4,   /* storage erase callback failed */
-    REPLAY_STORE_ERR_COUNT = 5     /* number of codes (error k is -k) */
+    REPLAY_STORE_ERR_ARG = -1,   /* NULL pointers, or a region smaller than one record */
+    REPLAY_STORE_ERR_READ = -2,  /* storage read callback failed */
+    REPLAY_STORE_ERR_WRITE = -3, /* storage write failed, or the record read back differs */
+    REPLAY_STORE_ERR_ERASE = -4, /* storage erase callback failed */
+    REPLAY_STORE_ERR_COUNT = 5   /* number of codes (error k is -k) */
 } replay_store_err_t;
 
 /* Raw storage: one region of region_bytes; erased bytes read 0xFF; a write may only go to
@@ -82,17 +82,17 @@ typedef struct {
 } replay_store_params_t;
 
 typedef struct {
-    uint64_t floor;          /* largest counter known to be on storage (loaded or written) */
-    uint64_t retry_after;    /* after a failure: no new attempt below this counter */
-    uint32_t next_offset;    /* first free record slot; >= slots * 16 when the region is full */
-    uint32_t valid_records;  /* valid records found by replay_store_init */
-    uint32_t skipped_records;/* torn or corrupt records found by replay_store_init */
-    uint32_t writes;         /* records written */
-    uint32_t erases;         /* region erases (wraps) */
-    uint32_t deferrals;      /* spells of "full while armed, not persisting" */
-    uint32_t errors;         /* failed storage calls (read, write, erase) */
-    int last_error;          /* the latest replay_store_err_t, 0 = none */
-    bool deferring;          /* inside a deferral spell */
+    uint64_t floor;           /* largest counter known to be on storage (loaded or written) */
+    uint64_t retry_after;     /* after a failure: no new attempt below this counter */
+    uint32_t next_offset;     /* first free record slot; >= slots * 16 when the region is full */
+    uint32_t valid_records;   /* valid records found by replay_store_init */
+    uint32_t skipped_records; /* torn or corrupt records found by replay_store_init */
+    uint32_t writes;          /* records written */
+    uint32_t erases;          /* region erases (wraps) */
+    uint32_t deferrals;       /* spells of "full while armed, not persisting" */
+    uint32_t errors;          /* failed storage calls (read, write, erase) */
+    int last_error;           /* the latest replay_store_err_t, 0 = none */
+    bool deferring;           /* inside a deferral spell */
 } replay_store_state_t;
 
 /* Scan the region: *floor_out = the largest counter of a valid record, 0 when none. Returns 0,

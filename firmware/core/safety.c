@@ -9,8 +9,8 @@ const char safety_mode_names[SAFETY_MODE_COUNT][CORE_NAME_LEN] = {"disarmed", "a
 static_assert(COUNT_OF(safety_mode_names) == SAFETY_MODE_COUNT, "mode names");
 
 const char safety_trip_names[SAFETY_TRIP_COUNT][CORE_NAME_LEN] = {
-    "none", "stall", "plunge_travel", "pitch_travel", "enc_glitch", "overrun", "heartbeat", "invalid_cmd",
-    "sensor_inconsistent", "estimate_invalid", "observer_diverged",
+    "none",      "stall",       "plunge_travel",       "pitch_travel",     "enc_glitch",        "overrun",
+    "heartbeat", "invalid_cmd", "sensor_inconsistent", "estimate_invalid", "observer_diverged",
 };
 static_assert(COUNT_OF(safety_trip_names) == SAFETY_TRIP_COUNT, "trip names");
 
@@ -48,24 +48,27 @@ typedef struct {
     guard_t guard;
 } transition_t;
 static const transition_t transitions[SAFETY_MODE_COUNT][SAFETY_EV_COUNT] = {
-    [SAFETY_DISARMED] = {
-        [SAFETY_EV_NONE] = {SAFETY_DISARMED, GUARD_NONE},
-        [SAFETY_EV_ARM] = {SAFETY_ARMED, GUARD_ARM},
-        [SAFETY_EV_DISARM] = {SAFETY_DISARMED, GUARD_NONE},
-        [SAFETY_EV_RESET] = {SAFETY_DISARMED, GUARD_NONE},
-    },
-    [SAFETY_ARMED] = {
-        [SAFETY_EV_NONE] = {SAFETY_ARMED, GUARD_NONE},
-        [SAFETY_EV_ARM] = {SAFETY_ARMED, GUARD_NONE},
-        [SAFETY_EV_DISARM] = {SAFETY_DISARMED, GUARD_NONE},
-        [SAFETY_EV_RESET] = {SAFETY_ARMED, GUARD_NONE},
-    },
-    [SAFETY_FAULT] = {
-        [SAFETY_EV_NONE] = {SAFETY_FAULT, GUARD_NONE},
-        [SAFETY_EV_ARM] = {SAFETY_FAULT, GUARD_REFUSE_FAULT},
-        [SAFETY_EV_DISARM] = {SAFETY_DISARMED, GUARD_CLEAR},
-        [SAFETY_EV_RESET] = {SAFETY_DISARMED, GUARD_CLEAR},
-    },
+    [SAFETY_DISARMED] =
+        {
+            [SAFETY_EV_NONE] = {SAFETY_DISARMED, GUARD_NONE},
+            [SAFETY_EV_ARM] = {SAFETY_ARMED, GUARD_ARM},
+            [SAFETY_EV_DISARM] = {SAFETY_DISARMED, GUARD_NONE},
+            [SAFETY_EV_RESET] = {SAFETY_DISARMED, GUARD_NONE},
+        },
+    [SAFETY_ARMED] =
+        {
+            [SAFETY_EV_NONE] = {SAFETY_ARMED, GUARD_NONE},
+            [SAFETY_EV_ARM] = {SAFETY_ARMED, GUARD_NONE},
+            [SAFETY_EV_DISARM] = {SAFETY_DISARMED, GUARD_NONE},
+            [SAFETY_EV_RESET] = {SAFETY_ARMED, GUARD_NONE},
+        },
+    [SAFETY_FAULT] =
+        {
+            [SAFETY_EV_NONE] = {SAFETY_FAULT, GUARD_NONE},
+            [SAFETY_EV_ARM] = {SAFETY_FAULT, GUARD_REFUSE_FAULT},
+            [SAFETY_EV_DISARM] = {SAFETY_DISARMED, GUARD_CLEAR},
+            [SAFETY_EV_RESET] = {SAFETY_DISARMED, GUARD_CLEAR},
+        },
 };
 static_assert(COUNT_OF(transitions) == SAFETY_MODE_COUNT, "transition rows");
 static_assert(COUNT_OF(transitions[0]) == SAFETY_EV_COUNT, "transition columns");
@@ -119,11 +122,9 @@ static safety_refusal_t guard_check(guard_t g, uint32_t cond, const safety_in_t 
         if (!in->enc_healthy || (cond & B(SAFETY_TRIP_ENC_GLITCH))) return SAFETY_REFUSE_ENC_UNHEALTHY;
         if (cond & limit_mask) return SAFETY_REFUSE_LIMIT_EXCEEDED;
         return SAFETY_REFUSE_NONE;
-    case GUARD_REFUSE_FAULT:
-        return SAFETY_REFUSE_IN_FAULT;
+    case GUARD_REFUSE_FAULT: return SAFETY_REFUSE_IN_FAULT;
     case GUARD_NONE:
-    default:
-        return SAFETY_REFUSE_NONE;
+    default: return SAFETY_REFUSE_NONE;
     }
 }
 
@@ -133,8 +134,10 @@ int safety_step(safety_state_t *s, const safety_params_t *p, const safety_in_t *
 {
     s->overruns_total = sat_add_u32(s->overruns_total, in->missed_ticks);
     s->overruns_since_arm = sat_add_u32(s->overruns_since_arm, in->missed_ticks);
-    if (in->heartbeat) s->ticks_since_heartbeat = 0;
-    else if (s->ticks_since_heartbeat != UINT32_MAX) s->ticks_since_heartbeat++;
+    if (in->heartbeat)
+        s->ticks_since_heartbeat = 0;
+    else if (s->ticks_since_heartbeat != UINT32_MAX)
+        s->ticks_since_heartbeat++;
 
     uint32_t cond = conditions(s, p, in);
     out->cond_mask = cond;

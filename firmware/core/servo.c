@@ -22,15 +22,14 @@ static float round_half_away(float v)
     if (!(fabsf(v) < 8388608.0f)) return roundf(v);
     int32_t t = (int32_t)v;
     const float r = v - (float)t;
-    if (r >= 0.5f) t++;
-    else if (r <= -0.5f) t--;
+    if (r >= 0.5f)
+        t++;
+    else if (r <= -0.5f)
+        t--;
     return (float)t;
 }
 
-void servo_init(servo_state_t *s)
-{
-    s->beta_quanta = 0;
-}
+void servo_init(servo_state_t *s) { s->beta_quanta = 0; }
 
 int servo_step(servo_state_t *s, const servo_params_t *p, const servo_in_t *in, servo_out_t *out)
 {
@@ -71,4 +70,3 @@ int servo_step(servo_state_t *s, const servo_params_t *p, const servo_in_t *in, 
     out->rate_limited = limited;
     return rc;
 }
-

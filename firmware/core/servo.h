@@ -6,11 +6,11 @@
 #include <stdint.h>
 
 typedef struct {
-    float travel_rad;        /* +/- clamp, 32 deg */
-    float rate_limit_rad_s;  /* 4.75 */
-    float quantum_rad;       /* command resolution, 0.016 deg */
-    float tick_hz;           /* step rate */
-    float pulse_neutral_us;  /* pulse_us = pulse_neutral_us + pulse_us_per_deg * beta_deg */
+    float travel_rad;       /* +/- clamp, 32 deg */
+    float rate_limit_rad_s; /* 4.75 */
+    float quantum_rad;      /* command resolution, 0.016 deg */
+    float tick_hz;          /* step rate */
+    float pulse_neutral_us; /* pulse_us = pulse_neutral_us + pulse_us_per_deg * beta_deg */
     float pulse_us_per_deg;
 } servo_params_t;
 
@@ -19,14 +19,14 @@ typedef struct {
 } servo_state_t;
 
 typedef struct {
-    float beta_cmd_rad;  /* requested command (from feedback + excitation, or 0 for neutral) */
+    float beta_cmd_rad; /* requested command (from feedback + excitation, or 0 for neutral) */
 } servo_in_t;
 
 typedef struct {
-    float beta_rad;      /* applied command after clamp, rate limit and quantisation */
+    float beta_rad; /* applied command after clamp, rate limit and quantisation */
     float pulse_us;
-    bool clamped;        /* the request exceeded travel */
-    bool rate_limited;   /* the request was further than one tick's step */
+    bool clamped;      /* the request exceeded travel */
+    bool rate_limited; /* the request was further than one tick's step */
 } servo_out_t;
 
 void servo_init(servo_state_t *s);
@@ -35,10 +35,7 @@ void servo_init(servo_state_t *s);
  * -1 if the request is not finite (treated as neutral). */
 int servo_step(servo_state_t *s, const servo_params_t *p, const servo_in_t *in, servo_out_t *out);
 /* Inline, as they are read several times a tick. */
-static inline bool servo_at_neutral(const servo_state_t *s)
-{
-    return s->beta_quanta == 0;
-}
+static inline bool servo_at_neutral(const servo_state_t *s) { return s->beta_quanta == 0; }
 static inline float servo_beta_rad(const servo_state_t *s, const servo_params_t *p)
 {
     return (float)s->beta_quanta * p->quantum_rad;

@@ -30,6 +30,7 @@ import numpy as np
 
 from .runfile import Run
 
+
 def settling_time(t: np.ndarray, h: np.ndarray, alpha: np.ndarray, frac: float = 0.05):
     """First time after which |h| < frac max|h| and |alpha| < frac max|alpha| for good.
 
@@ -83,7 +84,7 @@ def window_peaks(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
     k = len(x) // n
     if k == 0:
         return np.array([float(np.max(np.abs(x - np.mean(x))))])
-    seg = x[len(x) - k * n:].reshape(k, n)
+    seg = x[len(x) - k * n :].reshape(k, n)
     return np.max(np.abs(seg - seg.mean(axis=1, keepdims=True)), axis=1)
 
 
@@ -103,7 +104,7 @@ def dominant_frequency(t: np.ndarray, x: np.ndarray) -> float | None:
         The frequency of the peak [Hz], interpolated between bins; None for a run too short
         or a signal without motion.
     """
-    half = x[len(x) // 2:]
+    half = x[len(x) // 2 :]
     if len(half) < 16:
         return None
     dt = float(np.median(np.diff(t)))
@@ -116,15 +117,16 @@ def dominant_frequency(t: np.ndarray, x: np.ndarray) -> float | None:
     spec[0] = 0.0
     k = int(np.argmax(spec))
     if 0 < k < len(spec) - 1:  # parabolic interpolation of the peak bin
-        a, b, c = np.log(spec[k - 1:k + 2] + 1e-300)
+        a, b, c = np.log(spec[k - 1 : k + 2] + 1e-300)
         denom = a - 2 * b + c
         off = 0.5 * (a - c) / denom if denom != 0 else 0.0
         return float((k + off) * (f[1] - f[0]))
     return float(f[k])
 
 
-def classify(run: Run, h_res_m: float = 1e-5, alpha_res_rad: float = 2 * math.pi / 10000,
-             trip_names: dict | None = None) -> dict:
+def classify(
+    run: Run, h_res_m: float = 1e-5, alpha_res_rad: float = 2 * math.pi / 10000, trip_names: dict | None = None
+) -> dict:
     """Verdict and figures of a run, as the stable ``aeroctl sim --json`` keys.
 
     Parameters
@@ -169,8 +171,11 @@ def classify(run: Run, h_res_m: float = 1e-5, alpha_res_rad: float = 2 * math.pi
         if len(faults):
             code = int(run["trip_reason"][faults[0]])
             names = trip_names or run.meta.get("trip_reasons") or {}
-            tripped = {"reason_code": code, "reason": names.get(str(code), names.get(code, f"code {code}")),
-                       "time_s": float(t[faults[0]])}
+            tripped = {
+                "reason_code": code,
+                "reason": names.get(str(code), names.get(code, f"code {code}")),
+                "time_s": float(t[faults[0]]),
+            }
     # armed at some point of the run (safety.h: SAFETY_ARMED = 1, the fault state's code - 1)
     armed_code = run.meta.get("fault_state_code", 2) - 1
     out["armed"] = bool(run.has("safety_state") and np.any(run["safety_state"] == armed_code))
@@ -214,7 +219,7 @@ def classify(run: Run, h_res_m: float = 1e-5, alpha_res_rad: float = 2 * math.pi
     # any growth is divergence, except a steady envelope a nonlinearity can hold (an lco)
     growing = bool(rates) and (ratio > 1.05 or (ratio > 1.0 and not (steady and can_hold_lco)))
     settled = out["settling_time_s"] is not None and out["settling_time_s"] < t[-1]
-    motionless = (len(t) > 8 and np.ptp(h[q4]) <= 2 * h_res_m and np.ptp(al[q4]) <= 2 * alpha_res_rad)
+    motionless = len(t) > 8 and np.ptp(h[q4]) <= 2 * h_res_m and np.ptp(al[q4]) <= 2 * alpha_res_rad
 
     if tripped:
         verdict = "tripped"

@@ -161,13 +161,19 @@ def check_clock(path: Path, doc: dict) -> dict:
         The ``[clock]`` integers plus the derived ``bypass``, ``sysclk``, ``hclk``, ``apb1``,
         ``apb2``, ``apb1_tim``, ``hsi_m`` and ``vco_in``.
     """
-    c = {k: _int(path, doc, "clock", k) for k in ("hse_hz", "pll_m", "pll_n", "pll_p", "pll_q", "ahb_div", "apb1_div", "apb2_div")}
+    c = {
+        k: _int(path, doc, "clock", k)
+        for k in ("hse_hz", "pll_m", "pll_n", "pll_p", "pll_q", "ahb_div", "apb1_div", "apb2_div")
+    }
     bypass = doc.get("clock", {}).get("hse_bypass", False)
     if not isinstance(bypass, bool):
         raise _err(path, "[clock] hse_bypass must be true or false")
     lo, hi = (1 * MHZ, 50 * MHZ) if bypass else (4 * MHZ, 26 * MHZ)
     if not lo <= c["hse_hz"] <= hi:
-        raise _err(path, f"[clock] hse_hz = {c['hse_hz']} outside {lo // MHZ}-{hi // MHZ} MHz ({'bypass' if bypass else 'crystal'}, DS8626)")
+        raise _err(
+            path,
+            f"[clock] hse_hz = {c['hse_hz']} outside {lo // MHZ}-{hi // MHZ} MHz ({'bypass' if bypass else 'crystal'}, DS8626)",
+        )
     if not 2 <= c["pll_m"] <= 63:
         raise _err(path, f"[clock] pll_m = {c['pll_m']} outside 2-63")
     vco_in = c["hse_hz"] / c["pll_m"]
@@ -204,9 +210,20 @@ def check_clock(path: Path, doc: dict) -> dict:
             raise _err(path, f"[clock] {name} = {v / MHZ:g} MHz must be a whole number of MHz (µs clock, tick)")
     hsi_m = 16 * MHZ / vco_in
     if hsi_m != int(hsi_m) or not 2 <= hsi_m <= 63:
-        raise _err(path, f"[clock] VCO input {vco_in / MHZ:g} MHz does not divide the 16 MHz HSI (the fallback when the crystal does not start)")
-    c.update(bypass=bypass, sysclk=int(sysclk), hclk=int(hclk), apb1=int(apb1), apb2=int(apb2), apb1_tim=int(apb1_tim),
-             hsi_m=int(hsi_m), vco_in=int(vco_in))
+        raise _err(
+            path,
+            f"[clock] VCO input {vco_in / MHZ:g} MHz does not divide the 16 MHz HSI (the fallback when the crystal does not start)",
+        )
+    c.update(
+        bypass=bypass,
+        sysclk=int(sysclk),
+        hclk=int(hclk),
+        apb1=int(apb1),
+        apb2=int(apb2),
+        apb1_tim=int(apb1_tim),
+        hsi_m=int(hsi_m),
+        vco_in=int(vco_in),
+    )
     return c
 
 
@@ -247,7 +264,10 @@ def read_board(path: str | Path) -> tuple[dict, str]:
     ports = PACKAGE_PORTS[m.group(1)]
     vdd = _int(p, doc, "board", "vdd_mv")
     if not 2700 <= vdd <= 3600:
-        raise _err(p, f"[board] vdd_mv = {vdd} outside 2700-3600 (32-bit flash programming, 5 wait states at 168 MHz and brown-out level 3 need VDD >= 2.7 V)")
+        raise _err(
+            p,
+            f"[board] vdd_mv = {vdd} outside 2700-3600 (32-bit flash programming, 5 wait states at 168 MHz and brown-out level 3 need VDD >= 2.7 V)",
+        )
     clk = check_clock(p, doc)
     ws = next((i for i, lim in enumerate(WAIT_STATE_MHZ_27V) if clk["hclk"] <= lim * MHZ), None)
     usart = _int(p, doc, "link", "usart")
@@ -259,7 +279,9 @@ def read_board(path: str | Path) -> tuple[dict, str]:
         text = _str(p, doc, "pins", key)
         port, pin = parse_pin(p, key, text, ports)
         if text not in AF_TABLE[sig]:
-            raise _err(p, f"[pins] {key} = {text}: {sig} is on {'/'.join(AF_TABLE[sig])} only (ST alternate-function table)")
+            raise _err(
+                p, f"[pins] {key} = {text}: {sig} is on {'/'.join(AF_TABLE[sig])} only (ST alternate-function table)"
+            )
         if text in used:
             raise _err(p, f"[pins] {key} = {text} is already {used[text]}")
         used[text] = key
@@ -270,20 +292,37 @@ def read_board(path: str | Path) -> tuple[dict, str]:
         led_pin = parse_pin(p, "led", led, ports)
         if led in used:
             raise _err(p, f"[pins] led = {led} is already {used[led]}")
-    fl = {k: _int(p, doc, "flash", k) for k in ("size_kib", "gain_slot_a_sector", "gain_slot_b_sector", "replay_sector", "code_sector", "key_sector")}
+    fl = {
+        k: _int(p, doc, "flash", k)
+        for k in ("size_kib", "gain_slot_a_sector", "gain_slot_b_sector", "replay_sector", "code_sector", "key_sector")
+    }
     if fl["size_kib"] != {"E": 512, "G": 1024}[m.group(2)]:
         raise _err(p, f"[flash] size_kib = {fl['size_kib']}: {mcu} has {({'E': 512, 'G': 1024})[m.group(2)]} KiB")
     secs = sectors(fl["size_kib"])
     small = [fl["gain_slot_a_sector"], fl["gain_slot_b_sector"], fl["replay_sector"]]
     if len(set(small)) != 3 or any(s not in (1, 2, 3) for s in small):
-        raise _err(p, "[flash] gain_slot_a_sector, gain_slot_b_sector and replay_sector must be 1, 2 and 3 in some order (the 16 KiB sectors after the vector table)")
+        raise _err(
+            p,
+            "[flash] gain_slot_a_sector, gain_slot_b_sector and replay_sector must be 1, 2 and 3 in some order (the 16 KiB sectors after the vector table)",
+        )
     if fl["code_sector"] != 4:
         raise _err(p, "[flash] code_sector must be 4 (the first sector after the 16 KiB ones)")
     if fl["key_sector"] != len(secs) - 1:
         raise _err(p, f"[flash] key_sector must be the last sector, {len(secs) - 1}")
-    return {"name": name, "title": title, "mcu": mcu, "vdd_mv": vdd, "clock": clk, "wait_states": ws,
-            "usart": usart, "pins": pins, "led": led_pin, "led_name": led,
-            "flash": fl, "sectors": secs}, hashlib.sha256(raw).hexdigest()
+    return {
+        "name": name,
+        "title": title,
+        "mcu": mcu,
+        "vdd_mv": vdd,
+        "clock": clk,
+        "wait_states": ws,
+        "usart": usart,
+        "pins": pins,
+        "led": led_pin,
+        "led_name": led,
+        "flash": fl,
+        "sectors": secs,
+    }, hashlib.sha256(raw).hexdigest()
 
 
 def render_header(path: str | Path) -> str:
@@ -337,11 +376,19 @@ def render_header(path: str | Path) -> str:
     ]
     for key, (port, pin, af, text) in b["pins"].items():
         k = key.upper()
-        lines += [f"#define BOARD_PIN_{k}_PORT {port}u /* {text} */", f"#define BOARD_PIN_{k}_PIN {pin}u", f"#define BOARD_PIN_{k}_AF {af}u"]
+        lines += [
+            f"#define BOARD_PIN_{k}_PORT {port}u /* {text} */",
+            f"#define BOARD_PIN_{k}_PIN {pin}u",
+            f"#define BOARD_PIN_{k}_AF {af}u",
+        ]
     if b["led"] is None:
         lines += ["#define BOARD_LED_PRESENT 0", "#define BOARD_LED_PORT 0u", "#define BOARD_LED_PIN 0u"]
     else:
-        lines += ["#define BOARD_LED_PRESENT 1", f"#define BOARD_LED_PORT {b['led'][0]}u /* {b['led_name']} */", f"#define BOARD_LED_PIN {b['led'][1]}u"]
+        lines += [
+            "#define BOARD_LED_PRESENT 1",
+            f"#define BOARD_LED_PORT {b['led'][0]}u /* {b['led_name']} */",
+            f"#define BOARD_LED_PIN {b['led'][1]}u",
+        ]
     ports = {v[0] for v in b["pins"].values()} | ({b["led"][0]} if b["led"] else set())
     mask = sum(1 << x for x in ports)
     fl, secs = b["flash"], b["sectors"]
@@ -356,7 +403,10 @@ def render_header(path: str | Path) -> str:
     ]
     for key in ("gain_slot_a", "gain_slot_b", "replay"):
         s = fl[f"{key}_sector"]
-        lines += [f"#define BOARD_{key.upper()}_SECTOR {s}u", f"#define BOARD_{key.upper()}_ADDR 0x{0x08000000 + secs[s][0] * 1024:08X}u"]
+        lines += [
+            f"#define BOARD_{key.upper()}_SECTOR {s}u",
+            f"#define BOARD_{key.upper()}_ADDR 0x{0x08000000 + secs[s][0] * 1024:08X}u",
+        ]
     lines += [f"#define BOARD_KEY_SECTOR {fl['key_sector']}u", "", "#endif", ""]
     return "\n".join(lines)
 
@@ -379,20 +429,22 @@ def render_memory(path: str | Path) -> str:
     fl, secs = b["flash"], b["sectors"]
     addr = lambda s: 0x08000000 + secs[s][0] * 1024  # noqa: E731
     code_end = secs[fl["key_sector"]][0]
-    return "\n".join([
-        f"/* Generated by aeroctl.boardcodegen from {Path(path).name} (sha256 {sha}); do not edit. */",
-        "MEMORY",
-        "{",
-        "  FLASH_VEC (rx) : ORIGIN = 0x08000000, LENGTH = 16K",
-        f"  FLASH     (rx) : ORIGIN = 0x{addr(fl['code_sector']):08X}, LENGTH = {code_end - secs[fl['code_sector']][0]}K",
-        f"  KEYREC    (r)  : ORIGIN = 0x{addr(fl['key_sector']):08X}, LENGTH = {secs[fl['key_sector']][1]}K",
-        "  RAM       (rwx): ORIGIN = 0x20000000, LENGTH = 128K",
-        "}",
-        f"_gain_slot_a = 0x{addr(fl['gain_slot_a_sector']):08X};",
-        f"_gain_slot_b = 0x{addr(fl['gain_slot_b_sector']):08X};",
-        f"_replay_region = 0x{addr(fl['replay_sector']):08X};",
-        "",
-    ])
+    return "\n".join(
+        [
+            f"/* Generated by aeroctl.boardcodegen from {Path(path).name} (sha256 {sha}); do not edit. */",
+            "MEMORY",
+            "{",
+            "  FLASH_VEC (rx) : ORIGIN = 0x08000000, LENGTH = 16K",
+            f"  FLASH     (rx) : ORIGIN = 0x{addr(fl['code_sector']):08X}, LENGTH = {code_end - secs[fl['code_sector']][0]}K",
+            f"  KEYREC    (r)  : ORIGIN = 0x{addr(fl['key_sector']):08X}, LENGTH = {secs[fl['key_sector']][1]}K",
+            "  RAM       (rwx): ORIGIN = 0x20000000, LENGTH = 128K",
+            "}",
+            f"_gain_slot_a = 0x{addr(fl['gain_slot_a_sector']):08X};",
+            f"_gain_slot_b = 0x{addr(fl['gain_slot_b_sector']):08X};",
+            f"_replay_region = 0x{addr(fl['replay_sector']):08X};",
+            "",
+        ]
+    )
 
 
 def write_board_files(board: str | Path, out_dir: str | Path) -> tuple[Path, Path]:
@@ -435,8 +487,9 @@ def main(argv: list[str] | None = None) -> int:
     """
     from .cliutil import tool_main
 
-    return tool_main(argv, "python -m aeroctl.boardcodegen BOARD.toml OUT_DIR", (2,), write_board_files,
-                     "boardcodegen", error_exit=1)
+    return tool_main(
+        argv, "python -m aeroctl.boardcodegen BOARD.toml OUT_DIR", (2,), write_board_files, "boardcodegen", error_exit=1
+    )
 
 
 if __name__ == "__main__":

@@ -33,8 +33,13 @@ from .simrun import Scenario, run_batch
 
 VERDICTS = ("decayed", "decaying", "lco", "diverged", "tripped")
 # Colour-blind-safe, told apart in grey too (Okabe-Ito).
-VERDICT_COLOURS = {"decayed": "#009E73", "decaying": "#56B4E9", "lco": "#E69F00",
-                   "diverged": "#D55E00", "tripped": "#000000"}
+VERDICT_COLOURS = {
+    "decayed": "#009E73",
+    "decaying": "#56B4E9",
+    "lco": "#E69F00",
+    "diverged": "#D55E00",
+    "tripped": "#000000",
+}
 VERDICT_MARKERS = {"decayed": "o", "decaying": "s", "lco": "D", "diverged": "X", "tripped": "^"}
 
 
@@ -130,8 +135,9 @@ def model_value(text: str, key: str, model_path: str) -> float:
     """
     ms = list(re.finditer(_NUM_LINE.format(key=re.escape(key)), text, flags=re.M))
     if len(ms) != 1:
-        raise UserError(f"--spread {key}: the model file {model_path} has "
-                        f"{'no' if not ms else len(ms)} numeric line '{key} = ...'")
+        raise UserError(
+            f"--spread {key}: the model file {model_path} has {'no' if not ms else len(ms)} numeric line '{key} = ...'"
+        )
     try:
         return float(ms[0]["val"])
     except ValueError:
@@ -154,13 +160,19 @@ def perturbed_model(text: str, values: dict[str, float]) -> str:
         The new text (comments and layout kept, so the file still reads like the original).
     """
     for key, v in values.items():
-        text = re.sub(_NUM_LINE.format(key=re.escape(key)), lambda m: f"{m['key']}{m['eq']}{v!r}{m['rest']}",
-                      text, count=1, flags=re.M)
+        text = re.sub(
+            _NUM_LINE.format(key=re.escape(key)),
+            lambda m: f"{m['key']}{m['eq']}{v!r}{m['rest']}",
+            text,
+            count=1,
+            flags=re.M,
+        )
     return text
 
 
-def sweep_scenarios(base: Scenario, speeds: list[float], amplitudes_m: list[float],
-                    alphas_rad: list[float] = (0.0,)) -> list[Scenario]:
+def sweep_scenarios(
+    base: Scenario, speeds: list[float], amplitudes_m: list[float], alphas_rad: list[float] = (0.0,)
+) -> list[Scenario]:
     """The grid speed x plunge release (x pitch release), named ``U=.. h=.. a=..``.
 
     Parameters
@@ -183,14 +195,29 @@ def sweep_scenarios(base: Scenario, speeds: list[float], amplitudes_m: list[floa
     for u in speeds:
         for h in amplitudes_m:
             for a in alphas_rad:
-                out.append(replace(base, name=f"U={u:g} h={h:g} a={a:g}", speed_mps=float(u),
-                                   profile=[], ic_h_m=float(h), ic_alpha_rad=float(a)))
+                out.append(
+                    replace(
+                        base,
+                        name=f"U={u:g} h={h:g} a={a:g}",
+                        speed_mps=float(u),
+                        profile=[],
+                        ic_h_m=float(h),
+                        ic_alpha_rad=float(a),
+                    )
+                )
     return out
 
 
-def montecarlo_scenarios(base: Scenario, n: int, speed_range: tuple[float, float],
-                         h_range: tuple[float, float], spreads: list[Spread],
-                         noise_range: tuple[float, float], seed: int, work_dir: Path) -> list[tuple[Scenario, dict]]:
+def montecarlo_scenarios(
+    base: Scenario,
+    n: int,
+    speed_range: tuple[float, float],
+    h_range: tuple[float, float],
+    spreads: list[Spread],
+    noise_range: tuple[float, float],
+    seed: int,
+    work_dir: Path,
+) -> list[tuple[Scenario, dict]]:
     """``n`` random runs drawn around a base scenario.
 
     Speed and plunge release uniform in their ranges, every spread key uniform within its band
@@ -231,8 +258,16 @@ def montecarlo_scenarios(base: Scenario, n: int, speed_range: tuple[float, float
         if spreads:
             model = str(work_dir / f"model-{i:05d}.toml")
             Path(model).write_text(perturbed_model(text, vals))
-        sc = replace(base, name=f"mc{i:05d}", model=model, speed_mps=u, profile=[], ic_h_m=h,
-                     noise_counts=(noise, noise), seed=int(rng.integers(1, 2**31)))
+        sc = replace(
+            base,
+            name=f"mc{i:05d}",
+            model=model,
+            speed_mps=u,
+            profile=[],
+            ic_h_m=h,
+            noise_counts=(noise, noise),
+            seed=int(rng.integers(1, 2**31)),
+        )
         out.append((sc, vals))
     return out
 
@@ -255,8 +290,14 @@ class _Progress:
         if enabled:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, desc=desc, unit="run", file=sys.stderr,
-                            mininterval=0.2 if sys.stderr.isatty() else 5.0, dynamic_ncols=True)
+            self.bar = tqdm(
+                total=total,
+                desc=desc,
+                unit="run",
+                file=sys.stderr,
+                mininterval=0.2 if sys.stderr.isatty() else 5.0,
+                dynamic_ncols=True,
+            )
         self.lock = threading.Lock()
 
     def update(self, n: int = 1):
@@ -269,8 +310,14 @@ class _Progress:
             self.bar.close()
 
 
-def run_campaign(scenarios: list[Scenario], workers: int | None = None, dask: str | None = None,
-                 progress: bool = True, desc: str = "runs", chunk_runs: int = 8) -> list[dict]:
+def run_campaign(
+    scenarios: list[Scenario],
+    workers: int | None = None,
+    dask: str | None = None,
+    progress: bool = True,
+    desc: str = "runs",
+    chunk_runs: int = 8,
+) -> list[dict]:
     """Run every scenario; results in the order given.
 
     Parameters
@@ -331,8 +378,9 @@ def _run_on_dask(chunks, results, bar, address: str, workers: int) -> None:
     cluster = None
     try:
         if address == "local":
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, host="127.0.0.1")
+            cluster = LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1"
+            )
             client = Client(cluster)
         else:
             try:
@@ -370,9 +418,12 @@ def summary(results: list[dict]) -> dict:
         if r.get("tripped"):
             trips[r["tripped"]["reason"]] = trips.get(r["tripped"]["reason"], 0) + 1
     settle = [r["settling_time_s"] for r in results if r["verdict"] == "decayed" and r["settling_time_s"] is not None]
-    return {"runs": len(results), "verdicts": {k: v for k, v in counts.items() if v},
-            "trip_reasons": trips,
-            "settling_time_s": ({"median": float(np.median(settle)), "max": float(np.max(settle))} if settle else None)}
+    return {
+        "runs": len(results),
+        "verdicts": {k: v for k, v in counts.items() if v},
+        "trip_reasons": trips,
+        "settling_time_s": ({"median": float(np.median(settle)), "max": float(np.max(settle))} if settle else None),
+    }
 
 
 def verdict_table(rows: list[tuple[float, float, str]]) -> str:
@@ -436,19 +487,38 @@ def plot_verdict_map(points: list[tuple[float, float, str]], path: Path, title: 
         du = min(np.diff(speeds)) if len(speeds) > 1 else 1.0
         dh = min(np.diff(amps)) if len(amps) > 1 else max(amps[0], 1e-3) * 0.5
         for u, h, v in points:
-            ax.add_patch(plt.Rectangle((u - du / 2, (h - dh / 2) * 1e3), du, dh * 1e3,
-                                       facecolor=VERDICT_COLOURS[v], edgecolor="white", lw=0.5))
+            ax.add_patch(
+                plt.Rectangle(
+                    (u - du / 2, (h - dh / 2) * 1e3),
+                    du,
+                    dh * 1e3,
+                    facecolor=VERDICT_COLOURS[v],
+                    edgecolor="white",
+                    lw=0.5,
+                )
+            )
         ax.set_xlim(speeds[0] - du / 2, speeds[-1] + du / 2)
         ax.set_ylim((amps[0] - dh / 2) * 1e3, (amps[-1] + dh / 2) * 1e3)
-        handles = [Patch(facecolor=VERDICT_COLOURS[v], label=f"{v} ({sum(p[2] == v for p in points)})")
-                   for v in present]
+        handles = [
+            Patch(facecolor=VERDICT_COLOURS[v], label=f"{v} ({sum(p[2] == v for p in points)})") for v in present
+        ]
     else:
         handles = []
         for v in present:
             us = [p[0] for p in points if p[2] == v]
             hs = [p[1] * 1e3 for p in points if p[2] == v]
-            handles.append(ax.scatter(us, hs, c=VERDICT_COLOURS[v], marker=VERDICT_MARKERS[v], s=28,
-                                      label=f"{v} ({len(us)})", edgecolors="white", linewidths=0.4))
+            handles.append(
+                ax.scatter(
+                    us,
+                    hs,
+                    c=VERDICT_COLOURS[v],
+                    marker=VERDICT_MARKERS[v],
+                    s=28,
+                    label=f"{v} ({len(us)})",
+                    edgecolors="white",
+                    linewidths=0.4,
+                )
+            )
     ax.set_xlabel("airspeed U [m/s]")
     ax.set_ylabel("plunge release h0 [mm]")
     ax.set_title(title, fontsize=10)

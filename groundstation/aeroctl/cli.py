@@ -25,8 +25,7 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser(verb_names: tuple[str, ...] | None = None,
-                 description: str | None = None) -> argparse.ArgumentParser:
+def build_parser(verb_names: tuple[str, ...] | None = None, description: str | None = None) -> argparse.ArgumentParser:
     """Collect the verb modules' sub-parsers into one parser.
 
     Parameters
@@ -43,7 +42,8 @@ def build_parser(verb_names: tuple[str, ...] | None = None,
     """
     parser = _Parser(
         prog="aeroctl",
-        description=description or "Ground station of the aeroctl flutter-suppression rig: "
+        description=description
+        or "Ground station of the aeroctl flutter-suppression rig: "
         "analyse flutter, design gains, simulate, and talk to the firmware.",
     )
     parser.add_argument("--version", action="version", version=f"aeroctl {__version__}")
@@ -64,8 +64,9 @@ def all_verbs() -> tuple[str, ...]:
     tuple of str
         The module names of :mod:`aeroctl.verbs`, sorted, private ones left out.
     """
-    return tuple(m.name for m in sorted(pkgutil.iter_modules(verbs.__path__), key=lambda m: m.name)
-                 if not m.name.startswith("_"))
+    return tuple(
+        m.name for m in sorted(pkgutil.iter_modules(verbs.__path__), key=lambda m: m.name) if not m.name.startswith("_")
+    )
 
 
 def _requested_verb(argv: list[str], names: tuple[str, ...]) -> str | None:
@@ -85,8 +86,9 @@ def _quiet_broken_pipe() -> int:
     return 141
 
 
-def main(argv: list[str] | None = None, verb_names: tuple[str, ...] | None = None,
-         description: str | None = None) -> int:
+def main(
+    argv: list[str] | None = None, verb_names: tuple[str, ...] | None = None, description: str | None = None
+) -> int:
     """Entry point of the console script.
 
     Imports only the verb asked for (all of them for ``--help`` or an unknown verb), runs it

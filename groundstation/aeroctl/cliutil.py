@@ -41,8 +41,9 @@ def add_verb(sub, doc: str, **fields):
     if m is None:
         raise ValueError(f"a verb module's docstring starts with ``aeroctl NAME``: HELP, got {first!r}")
     description = " ".join(rest.split())
-    return sub.add_parser(m.group(1), help=m.group(2),
-                          description=description.format(**fields) if fields else description)
+    return sub.add_parser(
+        m.group(1), help=m.group(2), description=description.format(**fields) if fields else description
+    )
 
 
 def add_model_arg(parser, default: str | None = str(DEFAULT_MODEL), help_default: str = "") -> None:
@@ -57,8 +58,12 @@ def add_model_arg(parser, default: str | None = str(DEFAULT_MODEL), help_default
     help_default : str
         How ``--help`` names the default, when it is not the committed model.
     """
-    parser.add_argument("--model", metavar="FILE", default=default,
-                        help=f"rig model file (default: {help_default or 'gains/models/nata-1997.toml'})")
+    parser.add_argument(
+        "--model",
+        metavar="FILE",
+        default=default,
+        help=f"rig model file (default: {help_default or 'gains/models/nata-1997.toml'})",
+    )
 
 
 def add_sweep_range_args(parser, umax_default: float) -> None:
@@ -71,10 +76,16 @@ def add_sweep_range_args(parser, umax_default: float) -> None:
     umax_default : float
         The default upper end [m/s]; the lower end defaults to 0.5.
     """
-    parser.add_argument("--umin", type=finite_float, default=0.5, metavar="U",
-                        help="lowest airspeed of the sweep [m/s] (default 0.5)")
-    parser.add_argument("--umax", type=finite_float, default=umax_default, metavar="U",
-                        help=f"highest airspeed of the sweep [m/s] (default {umax_default:g})")
+    parser.add_argument(
+        "--umin", type=finite_float, default=0.5, metavar="U", help="lowest airspeed of the sweep [m/s] (default 0.5)"
+    )
+    parser.add_argument(
+        "--umax",
+        type=finite_float,
+        default=umax_default,
+        metavar="U",
+        help=f"highest airspeed of the sweep [m/s] (default {umax_default:g})",
+    )
 
 
 def add_json_arg(parser) -> None:
@@ -85,8 +96,7 @@ def add_json_arg(parser) -> None:
     parser : argparse.ArgumentParser
         The verb's parser.
     """
-    parser.add_argument("--json", action="store_true",
-                        help="print the result as JSON on stdout (stable keys)")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON on stdout (stable keys)")
 
 
 def print_json(obj) -> None:
@@ -97,6 +107,7 @@ def print_json(obj) -> None:
     obj : dict or list
         JSON-able values (floats, ints, strings, lists, tuples, dicts).
     """
+
     def clean(v):
         if isinstance(v, float) and not math.isfinite(v):
             return None
@@ -105,6 +116,7 @@ def print_json(obj) -> None:
         if isinstance(v, (list, tuple)):
             return [clean(x) for x in v]
         return v
+
     json.dump(clean(obj), sys.stdout, indent=2)
     sys.stdout.write("\n")
 
@@ -166,12 +178,17 @@ def number_type(cast=float, lo=None, hi=None, lo_open: bool = False, unit: str =
         try:
             v = cast(text)
         except (TypeError, ValueError):
-            raise argparse.ArgumentTypeError(f"want {word}{' [' + unit + ']' if unit else ''}, got {text!r}{hint}") from None
+            raise argparse.ArgumentTypeError(
+                f"want {word}{' [' + unit + ']' if unit else ''}, got {text!r}{hint}"
+            ) from None
         low_bad = lo is not None and (v <= lo if lo_open else v < lo)
         if not math.isfinite(v) or low_bad or (hi is not None and v > hi):
-            where = f"in {rng}" if rng else (f"> {fmt(lo)}" if lo_open else f">= {fmt(lo)}") if lo is not None else "finite"
+            where = (
+                f"in {rng}" if rng else (f"> {fmt(lo)}" if lo_open else f">= {fmt(lo)}") if lo is not None else "finite"
+            )
             raise argparse.ArgumentTypeError(f"must be {where}{' ' + unit if unit else ''}, got {text!r}")
         return v
+
     return parse
 
 
@@ -189,6 +206,7 @@ def finite_float(text: str) -> float:
         The value, finite.
     """
     import argparse
+
     try:
         v = float(text)
     except ValueError:
@@ -222,8 +240,9 @@ def parse_number(text: str, where: str) -> float:
     return v
 
 
-def parse_pair(text: str, where: str, sep: str, want: str, lo: float, hi: float,
-               ordered: bool = False) -> tuple[float, float]:
+def parse_pair(
+    text: str, where: str, sep: str, want: str, lo: float, hi: float, ordered: bool = False
+) -> tuple[float, float]:
     """Two numbers in [lo, hi] from an option's ``A<sep>B``, or a one-line :class:`UserError`.
 
     Parameters
@@ -259,8 +278,15 @@ def parse_pair(text: str, where: str, sep: str, want: str, lo: float, hi: float,
     return v
 
 
-def tool_main(argv: list[str] | None, usage: str, counts: tuple[int, ...], run, prog: str,
-              error_exit: int | None = None, no_options: bool = False) -> int:
+def tool_main(
+    argv: list[str] | None,
+    usage: str,
+    counts: tuple[int, ...],
+    run,
+    prog: str,
+    error_exit: int | None = None,
+    no_options: bool = False,
+) -> int:
     """The ``main`` of a ``python -m aeroctl.X`` build tool: check the argument count, run,
     and turn a :class:`UserError` into one line on stderr.
 

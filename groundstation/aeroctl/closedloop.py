@@ -24,7 +24,7 @@ from scipy.optimize import brentq
 from .errors import UserError
 from .model import RigModel, state_space
 
-SEARCH_FLOOR_MPS = 0.2      # the loop radius tends to 1 as U -> 0 (lag poles -> integrators)
+SEARCH_FLOOR_MPS = 0.2  # the loop radius tends to 1 as U -> 0 (lag poles -> integrators)
 SEARCH_CEIL_MPS = 60.0
 
 
@@ -154,9 +154,11 @@ def frame_ratio(rig: RigModel, tick_hz: float) -> int:
     r = tick_hz / rig.pwm_frame_hz
     k = int(round(r))
     if k < 1 or abs(r - k) > 1e-9 * max(1.0, r):
-        raise UserError(f"tick {tick_hz} Hz is not a whole multiple of the servo frame rate "
-                        f"{rig.pwm_frame_hz} Hz ([servo] pwm_frame_hz): the frame-hold analysis "
-                        "needs whole ticks per frame")
+        raise UserError(
+            f"tick {tick_hz} Hz is not a whole multiple of the servo frame rate "
+            f"{rig.pwm_frame_hz} Hz ([servo] pwm_frame_hz): the frame-hold analysis "
+            "needs whole ticks per frame"
+        )
     return k
 
 
@@ -189,13 +191,13 @@ def frame_hold_loop_matrix(Phi_p, Gamma_p, C_p, ctrl: dict, ratio: int) -> np.nd
     K = ctrl["K"].reshape(1, n)
     T = np.zeros((2 * n + 1, 2 * n + 1))
     T[:n, :n] = Phi_p
-    T[:n, 2 * n:] = Gamma_p
-    T[n:2 * n, :n] = ctrl["L"] @ C_p
-    T[n:2 * n, n:2 * n] = ctrl["Phi"] - ctrl["Gamma"].reshape(n, 1) @ K - ctrl["L"] @ ctrl["C"]
+    T[:n, 2 * n :] = Gamma_p
+    T[n : 2 * n, :n] = ctrl["L"] @ C_p
+    T[n : 2 * n, n : 2 * n] = ctrl["Phi"] - ctrl["Gamma"].reshape(n, 1) @ K - ctrl["L"] @ ctrl["C"]
     T[2 * n, 2 * n] = 1.0
     J = np.eye(2 * n + 1)
     J[2 * n, :] = 0.0
-    J[2 * n, n:2 * n] = -K
+    J[2 * n, n : 2 * n] = -K
     return np.linalg.matrix_power(T, ratio) @ J
 
 
@@ -259,16 +261,22 @@ def entry_arrays(entry, quantised: bool = False) -> dict:
     dict
         ``Phi`` (n x n), ``Gamma`` (n x 1), ``L`` (n x 2), ``C`` (2 x n) and ``K`` (1 x n).
     """
-    src = entry.dequantised() if quantised else {
-        "Phi": entry.Phi, "Gamma": entry.Gamma, "L": entry.L, "C": entry.C, "K": entry.K}
+    src = (
+        entry.dequantised()
+        if quantised
+        else {"Phi": entry.Phi, "Gamma": entry.Gamma, "L": entry.L, "C": entry.C, "K": entry.K}
+    )
     n = entry.n_states
-    return {"Phi": np.array(src["Phi"]), "Gamma": np.array(src["Gamma"]).reshape(n, 1),
-            "L": np.array(src["L"]), "C": np.array(src["C"]),
-            "K": np.array(src["K"]).reshape(1, n)}
+    return {
+        "Phi": np.array(src["Phi"]),
+        "Gamma": np.array(src["Gamma"]).reshape(n, 1),
+        "L": np.array(src["L"]),
+        "C": np.array(src["C"]),
+        "K": np.array(src["K"]).reshape(1, n),
+    }
 
 
-def stable_interval(radius, U0: float, lo: float = SEARCH_FLOOR_MPS, hi: float = SEARCH_CEIL_MPS,
-                    step: float = 0.5):
+def stable_interval(radius, U0: float, lo: float = SEARCH_FLOOR_MPS, hi: float = SEARCH_CEIL_MPS, step: float = 0.5):
     """The interval around U0 on which ``radius(U) < 1``, ends by Brent's method.
 
     Walks outward from U0 in ``step`` increments to bracket each end, then refines. An end
@@ -336,11 +344,11 @@ class ClosedLoopResult:
     speeds_mps: np.ndarray
     radius_observer: np.ndarray
     radius_full_state: np.ndarray
-    eig_observer: list               # per speed: continuous-equivalent poles s = ln(z) tick
+    eig_observer: list  # per speed: continuous-equivalent poles s = ln(z) tick
     eig_full_state: list
-    damping_observer: np.ndarray     # least damping ratio of the oscillatory poles per speed
-    stable_ranges_mps: list          # every stable interval in [umin, umax] (with observer)
-    stable_range_mps: list | None    # the one containing the design airspeed(s)
+    damping_observer: np.ndarray  # least damping ratio of the oscillatory poles per speed
+    stable_ranges_mps: list  # every stable interval in [umin, umax] (with observer)
+    stable_range_mps: list | None  # the one containing the design airspeed(s)
     stable_range_full_state_mps: list | None
     min_damping_ratio: float | None  # over the grid speeds inside stable_range_mps
     critical_speed_mps: float | None  # where that minimum occurs
@@ -352,9 +360,20 @@ class ClosedLoopResult:
 
     def to_json(self) -> dict:
         """The stable ``--json`` keys: the figures by their field names, the sweep and notes."""
-        d = {k: getattr(self, k) for k in ("gainset", "design_speeds_mps", "valid_range_mps", "stable_range_mps",
-                                           "stable_ranges_mps", "stable_range_full_state_mps",
-                                           "min_damping_ratio", "critical_speed_mps", "tick_hz")}
+        d = {
+            k: getattr(self, k)
+            for k in (
+                "gainset",
+                "design_speeds_mps",
+                "valid_range_mps",
+                "stable_range_mps",
+                "stable_ranges_mps",
+                "stable_range_full_state_mps",
+                "min_damping_ratio",
+                "critical_speed_mps",
+                "tick_hz",
+            )
+        }
         d["sweep_mps"] = [float(self.speeds_mps[0]), float(self.speeds_mps[-1]), len(self.speeds_mps)]
         d["notes"] = self.notes
         return d
@@ -386,9 +405,10 @@ class LoopEvaluator:
         if U >= entries[-1].airspeed_hi_mps:
             return len(entries) - 1
         # in a gap between entries (loader allows it): the nearer neighbour
-        return min(range(len(entries)),
-                   key=lambda k: min(abs(U - entries[k].airspeed_lo_mps),
-                                     abs(U - entries[k].airspeed_hi_mps)))
+        return min(
+            range(len(entries)),
+            key=lambda k: min(abs(U - entries[k].airspeed_lo_mps), abs(U - entries[k].airspeed_hi_mps)),
+        )
 
     @property
     def steps_per_matrix(self) -> int:
@@ -399,8 +419,10 @@ class LoopEvaluator:
         Phi, Gamma, C = plant_discrete(self.rig, U, self.gs.tick_hz, self.gs.n_states)
         c = self.ctrl[self.controller_index(U)]
         if self.ratio:
-            return (frame_hold_loop_matrix(Phi, Gamma, C, c, self.ratio),
-                    frame_hold_full_state_matrix(Phi, Gamma, c["K"], self.ratio))
+            return (
+                frame_hold_loop_matrix(Phi, Gamma, C, c, self.ratio),
+                frame_hold_full_state_matrix(Phi, Gamma, c["K"], self.ratio),
+            )
         return observer_loop_matrix(Phi, Gamma, C, c), full_state_matrix(Phi, Gamma, c["K"])
 
     def _per_tick(self, rho: float) -> float:
@@ -443,8 +465,16 @@ def _containing(ranges, speeds_design):
     return best
 
 
-def sweep_gainset(rig: RigModel, gs, umin: float = 0.5, umax: float = 40.0, n: int = 157,
-                  progress=None, frame_hold: bool = True, quantised: bool = True) -> ClosedLoopResult:
+def sweep_gainset(
+    rig: RigModel,
+    gs,
+    umin: float = 0.5,
+    umax: float = 40.0,
+    n: int = 157,
+    progress=None,
+    frame_hold: bool = True,
+    quantised: bool = True,
+) -> ClosedLoopResult:
     """Closed-loop eigenvalues of a gain set on n airspeeds in [umin, umax].
 
     Parameters
@@ -475,13 +505,14 @@ def sweep_gainset(rig: RigModel, gs, umin: float = 0.5, umax: float = 40.0, n: i
     if not 3 <= n <= 20000:
         raise UserError(f"number of sweep points must be in 3..20000, got {n}")
     ev = LoopEvaluator(rig, gs, quantised=quantised, frame_hold=frame_hold)
-    rate = gs.tick_hz / ev.steps_per_matrix   # how often one loop matrix is applied [Hz]
+    rate = gs.tick_hz / ev.steps_per_matrix  # how often one loop matrix is applied [Hz]
     speeds = np.linspace(umin, umax, n)
     r_obs, r_fs, e_obs, e_fs, damp = [], [], [], [], []
 
     def poles(z):
-        z = z[np.abs(z) > 1e-12]    # the frame latch's exact zeros have no continuous pole
+        z = z[np.abs(z) > 1e-12]  # the frame latch's exact zeros have no continuous pole
         return z, np.log(z.astype(complex)) * rate
+
     for i, U in enumerate(speeds):
         Mo, Mf = ev.matrices(float(U))
         zo, so_ = poles(np.linalg.eigvals(Mo))
@@ -512,20 +543,33 @@ def sweep_gainset(rig: RigModel, gs, umin: float = 0.5, umax: float = 40.0, n: i
     if rng is not None and rng[1] >= umax:
         notes.append(f"stable up to the sweep end {umax} m/s (upper end not reached)")
     if frame_hold:
-        notes.append(f"servo PWM frame hold: the command is latched every {ev.ratio} ticks "
-                     f"({rig.pwm_frame_hz:g} Hz frames); poles are per frame, aliased above "
-                     f"{rig.pwm_frame_hz / 2:g} Hz")
+        notes.append(
+            f"servo PWM frame hold: the command is latched every {ev.ratio} ticks "
+            f"({rig.pwm_frame_hz:g} Hz frames); poles are per frame, aliased above "
+            f"{rig.pwm_frame_hz / 2:g} Hz"
+        )
     lo, hi = gs.valid_range_mps
     return ClosedLoopResult(
-        speeds_mps=speeds, radius_observer=r_obs, radius_full_state=r_fs,
-        eig_observer=e_obs, eig_full_state=e_fs, damping_observer=damp,
-        stable_ranges_mps=ranges, stable_range_mps=rng, stable_range_full_state_mps=rng_fs,
-        min_damping_ratio=min_d, critical_speed_mps=crit, design_speeds_mps=list(design),
-        valid_range_mps=[lo, hi], gainset=gs.source, tick_hz=gs.tick_hz, notes=notes)
+        speeds_mps=speeds,
+        radius_observer=r_obs,
+        radius_full_state=r_fs,
+        eig_observer=e_obs,
+        eig_full_state=e_fs,
+        damping_observer=damp,
+        stable_ranges_mps=ranges,
+        stable_range_mps=rng,
+        stable_range_full_state_mps=rng_fs,
+        min_damping_ratio=min_d,
+        critical_speed_mps=crit,
+        design_speeds_mps=list(design),
+        valid_range_mps=[lo, hi],
+        gainset=gs.source,
+        tick_hz=gs.tick_hz,
+        notes=notes,
+    )
 
 
-def plot_closed_loop(res: ClosedLoopResult, path, title: str = "",
-                     held_range_mps=None) -> None:
+def plot_closed_loop(res: ClosedLoopResult, path, title: str = "", held_range_mps=None) -> None:
     """Closed-loop root locus over airspeed (like Fig. 4 of Block & Gilliatt) and radius/damping.
 
     Left: continuous-equivalent poles s = ln(z) * tick of the loop with observer, coloured by
@@ -553,8 +597,9 @@ def plot_closed_loop(res: ClosedLoopResult, path, title: str = "",
     keep = (ss.imag >= 0) & (np.abs(ss) < 160)
     keepf = (sf.imag >= 0) & (np.abs(sf) < 160)
     ax.scatter(sf.real[keepf], sf.imag[keepf], s=2, c="0.75", label="full-state feedback")
-    sc = ax.scatter(ss.real[keep], ss.imag[keep], c=uu[keep], cmap="viridis", s=6,
-                    vmin=U[0], vmax=U[-1], label="with observer")
+    sc = ax.scatter(
+        ss.real[keep], ss.imag[keep], c=uu[keep], cmap="viridis", s=6, vmin=U[0], vmax=U[-1], label="with observer"
+    )
     ax.axvline(0, color="k", lw=0.8)
     ax.set_xlim(max(-160, float(np.min(ss.real[keep])) - 5), 10)
     ax.set_xlabel("real part [1/s]")
@@ -583,15 +628,20 @@ def plot_closed_loop(res: ClosedLoopResult, path, title: str = "",
     for k, a in enumerate((axr, axd)):
         if res.stable_range_mps:
             lo, hi = res.stable_range_mps
-            a.axvspan(lo, hi, color="g", alpha=0.08,
-                      label=f"stable (linear) {lo:.1f}-{hi:.1f} m/s" if k == 0 else None)
+            a.axvspan(lo, hi, color="g", alpha=0.08, label=f"stable (linear) {lo:.1f}-{hi:.1f} m/s" if k == 0 else None)
         if held_range_mps:
             lo, hi = held_range_mps
-            a.axvspan(lo, hi, ymin=0.0, ymax=0.06, color="tab:orange", alpha=0.6,
-                      label=f"held (nonlinear SIL) {lo:.1f}-{hi:.1f} m/s" if k == 0 else None)
+            a.axvspan(
+                lo,
+                hi,
+                ymin=0.0,
+                ymax=0.06,
+                color="tab:orange",
+                alpha=0.6,
+                label=f"held (nonlinear SIL) {lo:.1f}-{hi:.1f} m/s" if k == 0 else None,
+            )
         for j, u in enumerate(res.design_speeds_mps):
-            a.axvline(u, color="r", ls=":", lw=0.8,
-                      label="design airspeeds" if k == 0 and j == 0 else None)
+            a.axvline(u, color="r", ls=":", lw=0.8, label="design airspeeds" if k == 0 and j == 0 else None)
     axr.legend(fontsize=8)
     fig.savefig(path, dpi=110)
     plt.close(fig)

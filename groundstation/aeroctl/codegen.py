@@ -17,8 +17,16 @@ import tempfile
 from pathlib import Path
 
 from .errors import UserError
-from .gainset import (FW_MAX_ENTRIES, FW_MAX_STATES, QKEYS, entry_digest, entry_f32_arrays,
-                      entry_q_arrays, f32_text, load_gainset)
+from .gainset import (
+    FW_MAX_ENTRIES,
+    FW_MAX_STATES,
+    QKEYS,
+    entry_digest,
+    entry_f32_arrays,
+    entry_q_arrays,
+    f32_text,
+    load_gainset,
+)
 
 SYMBOL = "gains_default"
 
@@ -36,7 +44,7 @@ def _array_init(values, fmt, per_line: int, indent: str) -> str:
         return "{ 0 }"
     lines = []
     for i in range(0, len(vals), per_line):
-        lines.append(indent + "    " + ", ".join(fmt(v) for v in vals[i:i + per_line]) + ",")
+        lines.append(indent + "    " + ", ".join(fmt(v) for v in vals[i : i + per_line]) + ",")
     return "{\n" + "\n".join(lines) + "\n" + indent + "}"
 
 
@@ -83,8 +91,10 @@ def render_header(path: str | Path, symbol: str = SYMBOL) -> str:
     """
     gs = load_gainset(path, verify=False)  # stdlib only (the firmware build); verbs verify
     if len(gs.entries) > FW_MAX_ENTRIES:
-        raise UserError(f"gain set {path}: {len(gs.entries)} entries, the firmware holds at most "
-                        f"{FW_MAX_ENTRIES} (GAINS_MAX_ENTRIES); design a coarser schedule")
+        raise UserError(
+            f"gain set {path}: {len(gs.entries)} entries, the firmware holds at most "
+            f"{FW_MAX_ENTRIES} (GAINS_MAX_ENTRIES); design a coarser schedule"
+        )
     if gs.n_states > FW_MAX_STATES:
         raise UserError(f"gain set {path}: {gs.n_states} states > GAINS_MAX_STATES")
     if not symbol.isidentifier():
@@ -181,8 +191,14 @@ def main(argv: list[str] | None = None) -> int:
     """
     from .cliutil import tool_main
 
-    return tool_main(argv, "python -m aeroctl.codegen IN.toml OUT.h [SYMBOL]", (2, 3), write_header,
-                     "aeroctl codegen", no_options=True)
+    return tool_main(
+        argv,
+        "python -m aeroctl.codegen IN.toml OUT.h [SYMBOL]",
+        (2, 3),
+        write_header,
+        "aeroctl codegen",
+        no_options=True,
+    )
 
 
 if __name__ == "__main__":

@@ -31,11 +31,17 @@ import numpy as np
 import scipy.linalg
 
 from . import __version__
-from .closedloop import (SEARCH_CEIL_MPS, SEARCH_FLOOR_MPS, discretize_zoh, observer_loop_matrix,
-                         plant_discrete, spectral_radius, stable_interval)
+from .closedloop import (
+    SEARCH_CEIL_MPS,
+    SEARCH_FLOOR_MPS,
+    discretize_zoh,
+    observer_loop_matrix,
+    plant_discrete,
+    spectral_radius,
+    stable_interval,
+)
 from .errors import UserError
-from .gainset import (CONVENTIONS, FORMAT, INPUT_NAMES, OUTPUT_NAMES, QKEYS, STATE_NAMES,
-                      dequantize, quantize)
+from .gainset import CONVENTIONS, FORMAT, INPUT_NAMES, OUTPUT_NAMES, QKEYS, STATE_NAMES, dequantize, quantize
 from .model import RigModel, lag_poles, state_space
 
 DEFAULT_TICK_HZ = 1000.0
@@ -46,6 +52,7 @@ SIGNAL_HEADROOM = 2.0
 
 # ---------------------------------------------------------------------------------------------
 # Weights
+
 
 @dataclass
 class DesignWeights:
@@ -61,11 +68,10 @@ class DesignWeights:
     process_psd: dict
 
     def Q(self, names) -> np.ndarray:
-        return np.diag([0.0 if math.isinf(self.largest[k]) else 1.0 / self.largest[k] ** 2
-                        for k in names])
+        return np.diag([0.0 if math.isinf(self.largest[k]) else 1.0 / self.largest[k] ** 2 for k in names])
 
     def R(self) -> np.ndarray:
-        return np.array([[1.0 / self.input_largest_rad ** 2]])
+        return np.array([[1.0 / self.input_largest_rad**2]])
 
     def W(self, names) -> np.ndarray:
         return np.diag([float(self.process_psd.get(k, 0.0)) for k in names])
@@ -116,8 +122,9 @@ def _positive_or_inf(where: str, v) -> float:
     return float(v)
 
 
-def apply_weight_overrides(w: DesignWeights, largest: dict | None = None,
-                           psd: dict | None = None, where: str = "") -> DesignWeights:
+def apply_weight_overrides(
+    w: DesignWeights, largest: dict | None = None, psd: dict | None = None, where: str = ""
+) -> DesignWeights:
     """A copy of ``w`` with some largest-allowed values and process-noise PSDs replaced.
 
     Parameters
@@ -146,12 +153,12 @@ def apply_weight_overrides(w: DesignWeights, largest: dict | None = None,
         elif k in out.largest:
             out.largest[k] = _positive_or_inf(f"{where}largest {k}", v)
         else:
-            raise UserError(f"{where}unknown weight name {k!r}; use one of "
-                            f"{', '.join(list(out.largest) + list(INPUT_NAMES))}")
+            raise UserError(
+                f"{where}unknown weight name {k!r}; use one of {', '.join(list(out.largest) + list(INPUT_NAMES))}"
+            )
     for k, v in (psd or {}).items():
         if k not in out.process_psd:
-            raise UserError(f"{where}unknown process-noise state {k!r}; use one of "
-                            f"{', '.join(out.process_psd)}")
+            raise UserError(f"{where}unknown process-noise state {k!r}; use one of {', '.join(out.process_psd)}")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
             raise UserError(f"{where}process noise {k} must be a finite number >= 0, got {v!r}")
         out.process_psd[k] = float(v)
@@ -187,8 +194,7 @@ def load_weights(path: str | Path, base: DesignWeights) -> DesignWeights:
     for k in ("largest", "process_psd"):
         if k in raw and not isinstance(raw[k], dict):
             raise UserError(f"weights file {p}: [{k}] must be a table")
-    return apply_weight_overrides(base, raw.get("largest"), raw.get("process_psd"),
-                                  where=f"weights file {p}: ")
+    return apply_weight_overrides(base, raw.get("largest"), raw.get("process_psd"), where=f"weights file {p}: ")
 
 
 def measurement_noise(rig: RigModel) -> np.ndarray:
@@ -204,7 +210,7 @@ def measurement_noise(rig: RigModel) -> np.ndarray:
     numpy.ndarray
         The 2 x 2 measurement noise covariance [m^2, rad^2].
     """
-    return np.diag([rig.plunge_m_per_count ** 2, rig.pitch_rad_per_count ** 2])
+    return np.diag([rig.plunge_m_per_count**2, rig.pitch_rad_per_count**2])
 
 
 def process_noise_discrete(A: np.ndarray, W: np.ndarray, dt: float) -> np.ndarray:
@@ -239,6 +245,7 @@ def process_noise_discrete(A: np.ndarray, W: np.ndarray, dt: float) -> np.ndarra
 # ---------------------------------------------------------------------------------------------
 # One design point
 
+
 @dataclass
 class PointDesign:
     """Discrete LQR + Kalman predictor at one airspeed. Matrices are numpy arrays."""
@@ -248,10 +255,10 @@ class PointDesign:
     Phi: np.ndarray
     Gamma: np.ndarray
     C: np.ndarray
-    K: np.ndarray          # 1 x n
-    L: np.ndarray          # n x 2
-    S: np.ndarray          # DARE solution of the LQR
-    P: np.ndarray          # prediction covariance of the Kalman filter
+    K: np.ndarray  # 1 x n
+    L: np.ndarray  # n x 2
+    S: np.ndarray  # DARE solution of the LQR
+    P: np.ndarray  # prediction covariance of the Kalman filter
     Q: np.ndarray
     R: np.ndarray
     QN: np.ndarray
@@ -270,8 +277,7 @@ def _moved_poles(z: np.ndarray, z_open: np.ndarray, tol: float = 1e-7) -> np.nda
     return np.array([x for x in z if np.min(np.abs(z_open - x)) > tol])
 
 
-def observer_speed_ratio(reg: np.ndarray, obs: np.ndarray, z_open: np.ndarray,
-                         tick_hz: float) -> float:
+def observer_speed_ratio(reg: np.ndarray, obs: np.ndarray, z_open: np.ndarray, tick_hz: float) -> float:
     """How much faster the observer is than the regulator.
 
     Ratio of the slowest decay rate -Re(s), s = ln(z) tick, among the *oscillatory* poles each
@@ -294,18 +300,25 @@ def observer_speed_ratio(reg: np.ndarray, obs: np.ndarray, z_open: np.ndarray,
     float
         slowest(observer) / slowest(regulator); NaN when either has no oscillatory pole.
     """
+
     def slowest(z):
         moved = _moved_poles(z, z_open)
         # a zero-feedback design moves no pole: compare the observer with the plant itself
         s = np.log((moved if moved.size else z).astype(complex)) * tick_hz
         s = s[np.abs(s.imag) > 1e-6]
         return float(np.min(-s.real)) if s.size else math.nan
+
     return slowest(obs) / slowest(reg)
 
 
-def design_point(rig: RigModel, airspeed_mps: float, tick_hz: float = DEFAULT_TICK_HZ,
-                 weights: DesignWeights | None = None, n_states: int = 12,
-                 feedback: bool = True) -> PointDesign:
+def design_point(
+    rig: RigModel,
+    airspeed_mps: float,
+    tick_hz: float = DEFAULT_TICK_HZ,
+    weights: DesignWeights | None = None,
+    n_states: int = 12,
+    feedback: bool = True,
+) -> PointDesign:
     """Discrete LQR and Kalman predictor for the rig at one airspeed.
 
     Parameters
@@ -340,8 +353,7 @@ def design_point(rig: RigModel, airspeed_mps: float, tick_hz: float = DEFAULT_TI
     if not (math.isfinite(tick_hz) and 10.0 <= tick_hz <= 100_000.0):
         raise UserError(f"--tick-hz must be in [10, 100000] Hz, got {tick_hz}")
     if not (math.isfinite(airspeed_mps) and 0.5 <= airspeed_mps <= SEARCH_CEIL_MPS):
-        raise UserError(f"design airspeed must be in [0.5, {SEARCH_CEIL_MPS}] m/s, "
-                        f"got {airspeed_mps}")
+        raise UserError(f"design airspeed must be in [0.5, {SEARCH_CEIL_MPS}] m/s, got {airspeed_mps}")
     weights = weights or default_weights(rig, n_states)
     names = STATE_NAMES[n_states]
     dt = 1.0 / tick_hz
@@ -359,14 +371,28 @@ def design_point(rig: RigModel, airspeed_mps: float, tick_hz: float = DEFAULT_TI
     reg = np.linalg.eigvals(Phi - Gamma @ K)
     obs = np.linalg.eigvals(Phi - L @ C)
     return PointDesign(
-        airspeed_mps=float(airspeed_mps), tick_hz=float(tick_hz), Phi=Phi, Gamma=Gamma, C=C,
-        K=K, L=L, S=np.asarray(S), P=np.asarray(P), Q=Q, R=R, QN=QN, RN=RN,
-        regulator_poles=reg, observer_poles=obs,
-        observer_speed_ratio=observer_speed_ratio(reg, obs, z_open, tick_hz))
+        airspeed_mps=float(airspeed_mps),
+        tick_hz=float(tick_hz),
+        Phi=Phi,
+        Gamma=Gamma,
+        C=C,
+        K=K,
+        L=L,
+        S=np.asarray(S),
+        P=np.asarray(P),
+        Q=Q,
+        R=R,
+        QN=QN,
+        RN=RN,
+        regulator_poles=reg,
+        observer_poles=obs,
+        observer_speed_ratio=observer_speed_ratio(reg, obs, z_open, tick_hz),
+    )
 
 
 # ---------------------------------------------------------------------------------------------
 # Fixed point
+
 
 def state_bounds(rig: RigModel, u_low_mps: float, n_states: int = 12) -> np.ndarray:
     """Largest magnitude each state estimate can reach in operation (for the Q format of x^).
@@ -401,9 +427,15 @@ def state_bounds(rig: RigModel, u_low_mps: float, n_states: int = 12) -> np.ndar
     else:
         U = SEARCH_CEIL_MPS
         from .model import t_functions
+
         T = t_functions(rig.c, rig.a)
-        Qmax = (U * qmax[1] + vmax[0] + rig.b * (0.5 - rig.a) * vmax[1]
-                + U * T["T10"] / math.pi * qmax[2] + rig.b * T["T11"] / (2 * math.pi) * vmax[2])
+        Qmax = (
+            U * qmax[1]
+            + vmax[0]
+            + rig.b * (0.5 - rig.a) * vmax[1]
+            + U * T["T10"] / math.pi * qmax[2]
+            + rig.b * T["T11"] / (2 * math.pi) * vmax[2]
+        )
         lag = Qmax / p
     return np.concatenate([qmax, vmax, lag])
 
@@ -413,7 +445,7 @@ def _frac_for(max_abs: float, cap: int = 31) -> int:
     if max_abs == 0:
         return cap
     f = cap
-    while f > 0 and math.floor(math.ldexp(max_abs, f) + 0.5) >= 2 ** 31 - 1:
+    while f > 0 and math.floor(math.ldexp(max_abs, f) + 0.5) >= 2**31 - 1:
         f -= 1
     return f
 
@@ -459,12 +491,11 @@ def choose_qformats(d: PointDesign, x_bound: np.ndarray, rig: RigModel) -> tuple
     for key, (M, vb, fv) in mats.items():
         f = _frac_for(float(np.max(np.abs(M))))
         row = float(np.max(np.abs(M) @ vb))
-        while f > 0 and row * 2.0 ** (f + fv) >= 2.0 ** 62:
+        while f > 0 and row * 2.0 ** (f + fv) >= 2.0**62:
             f -= 1
         q[key] = f
         acc[key] = math.log2(row * 2.0 ** (f + fv)) if row > 0 else 0.0
-    return {k: q[k] for k in QKEYS}, {"accumulator_log2_max": max(acc.values()),
-                                      "accumulator_log2": acc}
+    return {k: q[k] for k in QKEYS}, {"accumulator_log2_max": max(acc.values()), "accumulator_log2": acc}
 
 
 def quantised_controller(d: PointDesign, q: dict) -> dict:
@@ -482,10 +513,17 @@ def quantised_controller(d: PointDesign, q: dict) -> dict:
     dict
         ``Phi``, ``Gamma``, ``L``, ``C``, ``K`` as the fixed-point firmware sees them.
     """
+
     def qm(M, f):
         return np.vectorize(lambda v: dequantize(quantize(float(v), f), f))(M)
-    return {"Phi": qm(d.Phi, q["phi"]), "Gamma": qm(d.Gamma, q["gamma"]), "L": qm(d.L, q["l"]),
-            "C": qm(d.C, q["c"]), "K": qm(d.K, q["k"])}
+
+    return {
+        "Phi": qm(d.Phi, q["phi"]),
+        "Gamma": qm(d.Gamma, q["gamma"]),
+        "L": qm(d.L, q["l"]),
+        "C": qm(d.C, q["c"]),
+        "K": qm(d.K, q["k"]),
+    }
 
 
 def slowest_oscillatory_decay(M: np.ndarray, tick_hz: float) -> float:
@@ -548,25 +586,34 @@ def quantised_check(d: PointDesign, q: dict, max_margin_loss: float) -> dict:
     rho_reg_q = spectral_radius(cq["Phi"] - cq["Gamma"] @ cq["K"])
     where = f"design at {d.airspeed_mps} m/s, Q formats {q}"
     if not rho_q < 1.0 or not rho_obs_q < 1.0 or not rho_reg_q < 1.0:
-        raise UserError(f"{where}: the quantised closed loop is unstable (spectral radius "
-                        f"{rho_q:.9f}, observer {rho_obs_q:.9f}, regulator {rho_reg_q:.9f}); "
-                        "refusing to write the gain set")
+        raise UserError(
+            f"{where}: the quantised closed loop is unstable (spectral radius "
+            f"{rho_q:.9f}, observer {rho_obs_q:.9f}, regulator {rho_reg_q:.9f}); "
+            "refusing to write the gain set"
+        )
     m_f = slowest_oscillatory_decay(Mf, d.tick_hz)
     m_q = slowest_oscillatory_decay(Mq, d.tick_hz)
     loss = (m_f - m_q) / m_f
     if not loss <= max_margin_loss:
-        raise UserError(f"{where}: quantisation shrank the slowest oscillatory decay rate from "
-                        f"{m_f:.4g} to {m_q:.4g} 1/s ({100 * loss:.2f} % > "
-                        f"{100 * max_margin_loss:g} %); refusing to write the gain set")
-    return {"loop_spectral_radius_float": rho_f, "loop_spectral_radius_quantised": rho_q,
-            "observer_spectral_radius_quantised": rho_obs_q,
-            "regulator_spectral_radius_quantised": rho_reg_q,
-            "oscillatory_decay_float_per_s": m_f, "oscillatory_decay_quantised_per_s": m_q,
-            "margin_loss": loss}
+        raise UserError(
+            f"{where}: quantisation shrank the slowest oscillatory decay rate from "
+            f"{m_f:.4g} to {m_q:.4g} 1/s ({100 * loss:.2f} % > "
+            f"{100 * max_margin_loss:g} %); refusing to write the gain set"
+        )
+    return {
+        "loop_spectral_radius_float": rho_f,
+        "loop_spectral_radius_quantised": rho_q,
+        "observer_spectral_radius_quantised": rho_obs_q,
+        "regulator_spectral_radius_quantised": rho_reg_q,
+        "oscillatory_decay_float_per_s": m_f,
+        "oscillatory_decay_quantised_per_s": m_q,
+        "margin_loss": loss,
+    }
 
 
 # ---------------------------------------------------------------------------------------------
 # Schedule and the gain-set document
+
 
 def parse_speeds(text: str) -> list[float]:
     """``start:stop:step`` (stop included when on the grid) or a comma list, in m/s.
@@ -585,6 +632,7 @@ def parse_speeds(text: str) -> list[float]:
 
     def num(s):
         return parse_number(s, "--schedule")
+
     text = text.strip()
     if ":" in text:
         parts = text.split(":")
@@ -633,6 +681,7 @@ def entry_stable_interval(rig: RigModel, d: PointDesign, n_states: int = 12):
         design airspeed.
     """
     from .closedloop import frame_hold_loop_matrix, frame_ratio
+
     ctrl = d.controller()
     ratio = frame_ratio(rig, d.tick_hz)
 
@@ -640,10 +689,12 @@ def entry_stable_interval(rig: RigModel, d: PointDesign, n_states: int = 12):
         # the loop as flown: the servo latches the command at its PWM frame rate
         Phi, Gamma, C = plant_discrete(rig, U, d.tick_hz, n_states)
         return spectral_radius(frame_hold_loop_matrix(Phi, Gamma, C, ctrl, ratio)) ** (1.0 / ratio)
+
     iv = stable_interval(radius, d.airspeed_mps)
     if iv is None:
-        raise UserError(f"design at {d.airspeed_mps} m/s: the loop with observer is not stable "
-                        "at its own design airspeed")
+        raise UserError(
+            f"design at {d.airspeed_mps} m/s: the loop with observer is not stable at its own design airspeed"
+        )
     return iv
 
 
@@ -666,33 +717,45 @@ def schedule_intervals(speeds: list[float], stable: list[tuple]) -> list[tuple]:
     list of (float, float)
         Each entry's [lo, hi) [m/s], adjacent entries sharing their boundary.
     """
+
     def inward(a, b):
         return math.ceil(a * 1000) / 1000, math.floor(b * 1000) / 1000
+
     n = len(speeds)
     bounds = [inward(*stable[0])[0]]
     for i in range(n - 1):
         a_next, b_this = stable[i + 1][0], stable[i][1]
         lo_ok, hi_ok = inward(a_next, b_this)
         if lo_ok >= hi_ok:
-            raise UserError(f"schedule gap: the {speeds[i]} m/s design is stable up to "
-                            f"{b_this:.3f} m/s, the {speeds[i + 1]} m/s design only from "
-                            f"{a_next:.3f} m/s; add a design point in between")
+            raise UserError(
+                f"schedule gap: the {speeds[i]} m/s design is stable up to "
+                f"{b_this:.3f} m/s, the {speeds[i + 1]} m/s design only from "
+                f"{a_next:.3f} m/s; add a design point in between"
+            )
         mid = round(0.5 * (speeds[i] + speeds[i + 1]), 3)
         bounds.append(min(max(mid, lo_ok), hi_ok))
     bounds.append(inward(*stable[-1])[1])
     for i in range(n):
         if not bounds[i] <= speeds[i] <= bounds[i + 1]:
-            raise UserError(f"schedule: the {speeds[i]} m/s design would be used only on "
-                            f"[{bounds[i]}, {bounds[i + 1]}) m/s, which excludes its own design "
-                            "airspeed; space the design points differently")
+            raise UserError(
+                f"schedule: the {speeds[i]} m/s design would be used only on "
+                f"[{bounds[i]}, {bounds[i + 1]}) m/s, which excludes its own design "
+                "airspeed; space the design points differently"
+            )
     return [(bounds[i], bounds[i + 1]) for i in range(n)]
 
 
 def _tool_versions() -> dict:
     import control
     import scipy
-    return {"aeroctl": __version__, "python": platform.python_version(),
-            "numpy": np.__version__, "scipy": scipy.__version__, "control": control.__version__}
+
+    return {
+        "aeroctl": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "control": control.__version__,
+    }
 
 
 def _floats(M) -> list:
@@ -712,11 +775,20 @@ class DesignResult:
     stable_intervals: list = field(default_factory=list)
 
 
-def design_gainset(rig: RigModel, speeds: list[float], name: str, model_file: str,
-                   tick_hz: float = DEFAULT_TICK_HZ, weights: DesignWeights | None = None,
-                   n_states: int = 12, max_margin_loss: float = DEFAULT_MAX_MARGIN_LOSS,
-                   q_override: dict | None = None, description: str = "",
-                   command: str = "", feedback: bool = True) -> DesignResult:
+def design_gainset(
+    rig: RigModel,
+    speeds: list[float],
+    name: str,
+    model_file: str,
+    tick_hz: float = DEFAULT_TICK_HZ,
+    weights: DesignWeights | None = None,
+    n_states: int = 12,
+    max_margin_loss: float = DEFAULT_MAX_MARGIN_LOSS,
+    q_override: dict | None = None,
+    description: str = "",
+    command: str = "",
+    feedback: bool = True,
+) -> DesignResult:
     """Design every schedule point, assign intervals, quantise and check; build the document.
 
     Parameters
@@ -754,6 +826,7 @@ def design_gainset(rig: RigModel, speeds: list[float], name: str, model_file: st
         designs behind it.
     """
     from .gainset import NAME_RE
+
     if not NAME_RE.match(name):
         raise UserError(f"gain-set name must be 1-31 characters [A-Za-z0-9._-], got {name!r}")
     if not (math.isfinite(max_margin_loss) and 0 <= max_margin_loss < 1):
@@ -772,19 +845,22 @@ def design_gainset(rig: RigModel, speeds: list[float], name: str, model_file: st
         if q_override:
             for k, v in q_override.items():
                 if k not in QKEYS or not isinstance(v, int) or not 0 <= v <= 31:
-                    raise UserError(f"fractional-bits override {k}={v!r}: key must be one of "
-                                    f"{', '.join(QKEYS)} and value 0..31")
+                    raise UserError(
+                        f"fractional-bits override {k}={v!r}: key must be one of {', '.join(QKEYS)} and value 0..31"
+                    )
                 q[k] = v
         qx = q["x"] if qx is None else qx
         q["x"] = qx
         checks = quantised_check(d, q, max_margin_loss)
-        checks.update({
-            "observer_speed_ratio": d.observer_speed_ratio,
-            "regulator_spectral_radius": spectral_radius(d.Phi - d.Gamma @ d.K),
-            "observer_spectral_radius": spectral_radius(d.Phi - d.L @ d.C),
-            "stable_interval_mps": [float(st[0]), float(st[1])],
-            "accumulator_log2_max": analysis["accumulator_log2_max"],
-        })
+        checks.update(
+            {
+                "observer_speed_ratio": d.observer_speed_ratio,
+                "regulator_spectral_radius": spectral_radius(d.Phi - d.Gamma @ d.K),
+                "observer_spectral_radius": spectral_radius(d.Phi - d.L @ d.C),
+                "stable_interval_mps": [float(st[0]), float(st[1])],
+                "accumulator_log2_max": analysis["accumulator_log2_max"],
+            }
+        )
         Gamma = d.Gamma[:, 0]
         K = d.K[0]
         quant = {
@@ -794,26 +870,45 @@ def design_gainset(rig: RigModel, speeds: list[float], name: str, model_file: st
             "C": [[quantize(float(v), q["c"]) for v in r] for r in d.C],
             "K": [quantize(float(v), q["k"]) for v in K],
         }
-        entries.append({
-            "design_airspeed_mps": float(d.airspeed_mps),
-            "airspeed_lo_mps": float(lo), "airspeed_hi_mps": float(hi),
-            "Phi": _floats(d.Phi), "Gamma": _floats(Gamma), "L": _floats(d.L),
-            "C": _floats(d.C), "K": _floats(K),
-            "q": q, "quantised": quant, "checks": checks,
-        })
+        entries.append(
+            {
+                "design_airspeed_mps": float(d.airspeed_mps),
+                "airspeed_lo_mps": float(lo),
+                "airspeed_hi_mps": float(hi),
+                "Phi": _floats(d.Phi),
+                "Gamma": _floats(Gamma),
+                "L": _floats(d.L),
+                "C": _floats(d.C),
+                "K": _floats(K),
+                "q": q,
+                "quantised": quant,
+                "checks": checks,
+            }
+        )
     W = weights.W(names)
     meta = {
-        "format": FORMAT, "name": name, "description": description,
-        "model_file": model_file, "model_name": rig.name, "model_sha256": rig.content_sha256,
-        "tick_hz": float(tick_hz), "n_states": n_states,
-        "state_names": list(names), "output_names": list(OUTPUT_NAMES),
+        "format": FORMAT,
+        "name": name,
+        "description": description,
+        "model_file": model_file,
+        "model_name": rig.name,
+        "model_sha256": rig.content_sha256,
+        "tick_hz": float(tick_hz),
+        "n_states": n_states,
+        "state_names": list(names),
+        "output_names": list(OUTPUT_NAMES),
         "input_names": list(INPUT_NAMES),
         "design_speeds_mps": [float(u) for u in speeds],
-        "command": command, "tools": _tool_versions(), "conventions": dict(CONVENTIONS),
+        "command": command,
+        "tools": _tool_versions(),
+        "conventions": dict(CONVENTIONS),
     }
     design = {
-        "method": ("dlqr + dlqe (predictor) on the ZOH model at the tick" if feedback else
-                   "zero feedback (K = 0) + dlqe (predictor) on the ZOH model at the tick"),
+        "method": (
+            "dlqr + dlqe (predictor) on the ZOH model at the tick"
+            if feedback
+            else "zero feedback (K = 0) + dlqe (predictor) on the ZOH model at the tick"
+        ),
         "largest_allowed": {k: (v if math.isfinite(v) else 0.0) for k, v in weights.largest.items()},
         "largest_allowed_note": "Bryson: Q_ii = 1/largest^2; 0 here means not weighted",
         "input_largest_rad": weights.input_largest_rad,
@@ -882,15 +977,17 @@ def apply_analysis(rig: RigModel, doc: dict, model_file, held: bool = True, prog
         cl = sweep_gainset(rig, gs, *ANALYSIS_SWEEP_MPS)
         hr = None
         if held:
-            hr = held_range(tmp, gs.design_speeds_mps, lo=0.5, hi=RANGE_CEIL_MPS,
-                            model=model_file, progress=progress)
+            hr = held_range(tmp, gs.design_speeds_mps, lo=0.5, hi=RANGE_CEIL_MPS, model=model_file, progress=progress)
     des = doc["design"]
     des["stable_range_mps"] = cl.stable_range_mps
-    des["stable_range_note"] = ("linear loop with observer, the servo's PWM frame hold and "
-                                "the quantised controller (aeroctl closedloop)")
+    des["stable_range_note"] = (
+        "linear loop with observer, the servo's PWM frame hold and the quantised controller (aeroctl closedloop)"
+    )
     if cl.stable_range_mps is None:
-        raise UserError("the loop as flown (frame hold, quantised) is stable nowhere around the "
-                        "design airspeeds; refusing to write the gain set")
+        raise UserError(
+            "the loop as flown (frame hold, quantised) is stable nowhere around the "
+            "design airspeeds; refusing to write the gain set"
+        )
     valid = list(cl.stable_range_mps)
     if hr is not None:
         des["held_range_mps"] = hr.held_range_mps
@@ -899,22 +996,28 @@ def apply_analysis(rig: RigModel, doc: dict, model_file, held: bool = True, prog
         des["held_release_h_m"] = [r["h_m"] for r in rel]
         des["held_release_alpha_rad"] = [r["alpha_rad"] for r in rel]
         des["held_duration_s"] = HOLD_DURATION_S
-        des["held_note"] = ("nonlinear SIL: firmware float and fixed builds against hostsim, "
-                            "every release decays without a trip (aeroctl.heldrange)")
+        des["held_note"] = (
+            "nonlinear SIL: firmware float and fixed builds against hostsim, "
+            "every release decays without a trip (aeroctl.heldrange)"
+        )
         valid = valid_interval(cl.stable_range_mps, hr.held_range_mps)
         if valid is None:
-            raise UserError(f"the set holds the releases nowhere inside its linear stable range "
-                            f"(held {hr.held_range_mps}, stable {cl.stable_range_mps}); refusing "
-                            "to write the gain set")
+            raise UserError(
+                f"the set holds the releases nowhere inside its linear stable range "
+                f"(held {hr.held_range_mps}, stable {cl.stable_range_mps}); refusing "
+                "to write the gain set"
+            )
     des["valid_range_mps"] = valid
     entries = doc["entry"]
     lo_v, hi_v = math.ceil(valid[0] * 1000) / 1000, math.floor(valid[1] * 1000) / 1000
     for e in entries:
         if e["airspeed_hi_mps"] <= lo_v or e["airspeed_lo_mps"] >= hi_v:
-            raise UserError(f"the {e['design_airspeed_mps']} m/s entry (used on "
-                            f"[{e['airspeed_lo_mps']}, {e['airspeed_hi_mps']}) m/s) holds nowhere: "
-                            f"the set's valid interval is [{lo_v}, {hi_v}] m/s; drop that design "
-                            "point or change the weights")
+            raise UserError(
+                f"the {e['design_airspeed_mps']} m/s entry (used on "
+                f"[{e['airspeed_lo_mps']}, {e['airspeed_hi_mps']}) m/s) holds nowhere: "
+                f"the set's valid interval is [{lo_v}, {hi_v}] m/s; drop that design "
+                "point or change the weights"
+            )
     entries[0]["airspeed_lo_mps"] = max(entries[0]["airspeed_lo_mps"], lo_v)
     entries[-1]["airspeed_hi_mps"] = min(entries[-1]["airspeed_hi_mps"], hi_v)
     return cl, (hr.held_range_mps if hr is not None else None)

@@ -29,6 +29,8 @@ def read_user_text(path, what: str) -> str:
     from .fileio import read_text_file  # folders, devices, huge or binary files: one line
 
     return read_text_file(path, what)
+
+
 class StorageError(UserError):
     """The recording could not be written (disk full, write error): exit code 6. What was written
     before the error stays readable; the message says where and why."""

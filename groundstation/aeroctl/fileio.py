@@ -2,6 +2,7 @@
 regular file of sane size (a folder, /dev/zero, a fifo: read_text() on /dev/zero never ends),
 is not UTF-8, or is TOML nested so deeply that the parser recurses out, each with one
 :class:`UserError` line naming the file. Standard library only (codegen imports it)."""
+
 from __future__ import annotations
 
 import stat
@@ -10,8 +11,8 @@ from pathlib import Path
 
 from .errors import UserError
 
-MAX_TEXT_BYTES = 4 << 20      # every text input of the tools is far smaller
-MAX_BINARY_BYTES = 1 << 30    # run files
+MAX_TEXT_BYTES = 4 << 20  # every text input of the tools is far smaller
+MAX_BINARY_BYTES = 1 << 30  # run files
 
 
 def read_bytes_file(path, what: str, max_bytes: int = MAX_BINARY_BYTES) -> bytes:

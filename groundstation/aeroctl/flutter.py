@@ -26,8 +26,8 @@ class FlutterResult:
     """What a flutter sweep found. Frequencies in Hz, speeds in m/s, eigenvalues in 1/s."""
 
     speeds_mps: np.ndarray
-    branches: dict[str, np.ndarray]       # name -> complex eigenvalue per speed (upper half-plane)
-    branch_freq0_hz: dict[str, float]     # name -> |lambda|/2pi at the first speed
+    branches: dict[str, np.ndarray]  # name -> complex eigenvalue per speed (upper half-plane)
+    branch_freq0_hz: dict[str, float]  # name -> |lambda|/2pi at the first speed
     flutter_speed_mps: float | None
     flutter_freq_hz: float | None
     unstable_branch: str | None
@@ -42,11 +42,11 @@ class FlutterResult:
             "flutter_freq_hz": self.flutter_freq_hz,
             "zero_wind_freqs_hz": self.zero_wind_freqs_hz,
             "unstable_branch": self.unstable_branch,
-            "unstable_branch_freq0_hz": (self.branch_freq0_hz.get(self.unstable_branch)
-                                         if self.unstable_branch else None),
+            "unstable_branch_freq0_hz": (
+                self.branch_freq0_hz.get(self.unstable_branch) if self.unstable_branch else None
+            ),
             "stability_crossings_mps": self.crossings_mps,
-            "sweep_mps": [float(self.speeds_mps[0]), float(self.speeds_mps[-1]),
-                          len(self.speeds_mps)],
+            "sweep_mps": [float(self.speeds_mps[0]), float(self.speeds_mps[-1]), len(self.speeds_mps)],
             "n_states": self.n_states,
         }
 
@@ -114,8 +114,9 @@ def validate_sweep(umin: float, umax: float, step: float) -> None:
         raise UserError(f"--step {step} gives more than 200000 sweep points; use a larger step")
 
 
-def sweep(rig: RigModel, umin: float = 0.5, umax: float = 40.0, step: float = 0.1,
-          n_states: int = 12, progress=None) -> FlutterResult:
+def sweep(
+    rig: RigModel, umin: float = 0.5, umax: float = 40.0, step: float = 0.1, n_states: int = 12, progress=None
+) -> FlutterResult:
     """Eigenvalue sweep of A(U) over [umin, umax] and the first flutter crossing.
 
     Parameters
@@ -165,8 +166,7 @@ def sweep(rig: RigModel, umin: float = 0.5, umax: float = 40.0, step: float = 0.
     for i in range(1, len(speeds)):
         if growth[i - 1] < 0 <= growth[i] or growth[i - 1] >= 0 > growth[i]:
             lo, hi = float(speeds[i - 1]), float(speeds[i])
-            crossings.append(brentq(lambda u: max_real_part(rig, u, n_states), lo, hi,
-                                    xtol=1e-10, rtol=1e-12))
+            crossings.append(brentq(lambda u: max_real_part(rig, u, n_states), lo, hi, xtol=1e-10, rtol=1e-12))
     flutter_speed = flutter_freq = unstable = None
     first_up = next((u for u in crossings if max_real_part(rig, u + 1e-6, n_states) > 0), None)
     if first_up is not None:
@@ -242,15 +242,19 @@ def plot_root_locus(res: FlutterResult, path, title: str = "") -> None:
         f0 = res.branch_freq0_hz[name]
         if not name.startswith("servo"):
             sc = ax.scatter(lam.real, lam.imag, c=U, cmap="viridis", s=8, vmin=U[0], vmax=U[-1])
-            ax.annotate(f"{name} ({f0:.2f} Hz)", (lam.real[0], lam.imag[0]),
-                        textcoords="offset points", xytext=(6, 6), fontsize=9)
+            ax.annotate(
+                f"{name} ({f0:.2f} Hz)",
+                (lam.real[0], lam.imag[0]),
+                textcoords="offset points",
+                xytext=(6, 6),
+                fontsize=9,
+            )
         axf.plot(U, np.abs(lam.imag) / (2 * np.pi), label=name)
         axg.plot(U, lam.real, label=name)
     ax.axvline(0, color="k", lw=0.8)
     if res.flutter_speed_mps is not None:
         wf = 2 * np.pi * res.flutter_freq_hz
-        ax.plot([0], [wf], "r*", ms=14,
-                label=f"flutter {res.flutter_speed_mps:.2f} m/s, {res.flutter_freq_hz:.3f} Hz")
+        ax.plot([0], [wf], "r*", ms=14, label=f"flutter {res.flutter_speed_mps:.2f} m/s, {res.flutter_freq_hz:.3f} Hz")
         ax.legend(loc="lower left")
         for a in (axf, axg):
             a.axvline(res.flutter_speed_mps, color="r", ls="--", lw=0.8)

@@ -46,18 +46,22 @@ class Excitation:
 
     def validate(self, tick_hz: float = 1000.0) -> None:
         from .verbs.excite import check_excitation
+
         if self.kind not in ("prbs", "chirp"):
             raise UserError(f"--excite must be prbs or chirp, got {self.kind!r}")
-        check_excitation(self.kind, self.amplitude_deg, self.f0_hz, self.f1_hz, self.bit_hz,
-                         self.duration_s, tick_hz)
+        check_excitation(self.kind, self.amplitude_deg, self.f0_hz, self.f1_hz, self.bit_hz, self.duration_s, tick_hz)
         if self.amplitude_deg <= 0:
             raise UserError("--amplitude-deg must be > 0")
         if self.kind == "prbs" and round(tick_hz / self.bit_hz) > 65535:
             raise UserError("--bit-hz too low for the tick rate")
 
     def scenario_item(self, tick_hz: float = 1000.0) -> dict:
-        d = {"kind": self.kind, "t_s": 0.1, "duration_s": self.duration_s,
-             "amplitude_rad": math.radians(self.amplitude_deg)}
+        d = {
+            "kind": self.kind,
+            "t_s": 0.1,
+            "duration_s": self.duration_s,
+            "amplitude_rad": math.radians(self.amplitude_deg),
+        }
         if self.kind == "prbs":
             d.update(bit_ticks=max(1, int(round(tick_hz / self.bit_hz))), seed=self.seed)
         else:
@@ -80,6 +84,7 @@ def parse_speed_list(text: str) -> list[float]:
         ``--speeds``.
     """
     from .design import parse_speeds
+
     try:
         speeds = parse_speeds(text)
     except UserError as exc:
@@ -95,19 +100,30 @@ class SimStepper:
 
     target = "sim"
 
-    def __init__(self, gains: str, model: str, noise_counts=(1.0, 1.0), seed: int = 1,
-                 numeric: str = "float"):
+    def __init__(self, gains: str, model: str, noise_counts=(1.0, 1.0), seed: int = 1, numeric: str = "float"):
         self.gains, self.model, self.noise, self.seed, self.numeric = gains, model, noise_counts, seed, numeric
 
     def fly(self, U: float, exc: Excitation, out: Path) -> dict:
         from .simrun import Scenario, run_scenario
-        sc = Scenario(name=f"campaign-{U:g}", model=self.model, gains=self.gains, speed_mps=U,
-                      duration_s=exc.duration_s + 0.2, noise_counts=tuple(self.noise),
-                      seed=self.seed, numeric=self.numeric, excite=[exc.scenario_item()])
+
+        sc = Scenario(
+            name=f"campaign-{U:g}",
+            model=self.model,
+            gains=self.gains,
+            speed_mps=U,
+            duration_s=exc.duration_s + 0.2,
+            noise_counts=tuple(self.noise),
+            seed=self.seed,
+            numeric=self.numeric,
+            excite=[exc.scenario_item()],
+        )
         _, res = run_scenario(sc, out)
         tripped = res.get("tripped")
-        return {"run": str(out / "run.bin"), "tripped": tripped["reason"] if tripped else None,
-                "verdict": res["verdict"]}
+        return {
+            "run": str(out / "run.bin"),
+            "tripped": tripped["reason"] if tripped else None,
+            "verdict": res["verdict"],
+        }
 
 
 class RigStepper:
@@ -118,6 +134,7 @@ class RigStepper:
 
     def __init__(self, gains: str, link_args, ask=input, settle_s: float = 2.0):
         from .gainset import load_gainset
+
         self.gains = gains
         self.gs = load_gainset(gains)
         self.link = link_args
@@ -126,6 +143,7 @@ class RigStepper:
 
     def _client(self):
         from .ops.common import open_client
+
         return open_client(self.link)
 
     def fly(self, U: float, exc: Excitation, out: Path) -> dict:
@@ -134,8 +152,7 @@ class RigStepper:
         from .verbs.arm import arm_checked
 
         if self.gs.entry_for(U) is None:
-            raise UserError(f"gain set {self.gains} does not cover {U:g} m/s: the firmware "
-                            "would refuse to arm")
+            raise UserError(f"gain set {self.gains} does not cover {U:g} m/s: the firmware would refuse to arm")
         self.ask(f"campaign: set the tunnel to {U:g} m/s, wait for it to settle, press Enter ")
         cmd = command_t()
         out.mkdir(parents=True, exist_ok=True)
@@ -149,23 +166,30 @@ class RigStepper:
         try:
             status, _ = client.wait_status(client.timeout_s * (client.retries + 1), want_telemetry=False)
             exc.validate(float(status.tick_rate_hz))
-            client.check(client.command(cmd.OP_SELECT_AIRSPEED, f"airspeed {U:g} m/s",
-                                        airspeed_m_s=U), "airspeed")
+            client.check(client.command(cmd.OP_SELECT_AIRSPEED, f"airspeed {U:g} m/s", airspeed_m_s=U), "airspeed")
             logger = _start_logger(log_cmd, env, out)
             arm_checked(client, self.gs.set_hash())
             time.sleep(self.settle_s)
             kind = getattr(cmd, f"EXCITE_{exc.kind.upper()}")
             f0 = exc.bit_hz if exc.kind == "prbs" else exc.f0_hz
-            client.check(client.command(cmd.OP_EXCITE_START, f"excitation {exc.kind}", excite_kind=kind,
-                                        excite_amplitude_rad=math.radians(exc.amplitude_deg),
-                                        excite_f0_hz=f0, excite_f1_hz=exc.f1_hz,
-                                        excite_duration_s=exc.duration_s), "excitation")
+            client.check(
+                client.command(
+                    cmd.OP_EXCITE_START,
+                    f"excitation {exc.kind}",
+                    excite_kind=kind,
+                    excite_amplitude_rad=math.radians(exc.amplitude_deg),
+                    excite_f0_hz=f0,
+                    excite_f1_hz=exc.f1_hz,
+                    excite_duration_s=exc.duration_s,
+                ),
+                "excitation",
+            )
             # wait by the firmware's clock (a host build on a loaded PC runs behind the wall)
             status, _ = client.wait_status(client.timeout_s * (client.retries + 1), want_telemetry=False)
             t_end = status.uptime_us / 1e6 + exc.duration_s + 0.2
             wall_end = time.monotonic() + 10 * exc.duration_s + 30
             while time.monotonic() < wall_end:
-                try:   # the periodic status (2 Hz): nothing sent while the wing is excited
+                try:  # the periodic status (2 Hz): nothing sent while the wing is excited
                     status, _ = client.wait_status(1.5, request=False, want_telemetry=False)
                 except NoAnswer:
                     continue
@@ -189,9 +213,13 @@ class RigStepper:
                     logger.kill()
                     logger.wait()
         from .ident_aero import RUN_INFO
-        (out / RUN_INFO).write_text(json.dumps({
-            "airspeed_mps": U, "gains": str(Path(self.gains).resolve()),
-            "excitation": exc.__dict__}, indent=2) + "\n")
+
+        (out / RUN_INFO).write_text(
+            json.dumps(
+                {"airspeed_mps": U, "gains": str(Path(self.gains).resolve()), "excitation": exc.__dict__}, indent=2
+            )
+            + "\n"
+        )
         return {"run": str(out), "tripped": tripped, "verdict": "tripped" if tripped else "ran"}
 
 
@@ -209,8 +237,7 @@ def _start_logger(argv, env, out: Path, timeout_s: float = 60.0):
         time.sleep(0.1)
     p.kill()
     p.wait()
-    raise UserError(f"aeroctl log did not start recording into {out}: "
-                    f"{(out / 'log.txt').read_text().strip()[-300:]}")
+    raise UserError(f"aeroctl log did not start recording into {out}: {(out / 'log.txt').read_text().strip()[-300:]}")
 
 
 # --------------------------------------------------------------------------------- campaign
@@ -223,13 +250,27 @@ class CampaignResult:
     png: str = ""
 
     def to_json(self) -> dict:
-        return {"closed_loop": self.closed_loop, "steps": self.steps, "stopped": self.stopped,
-                "prediction": self.prediction, "png": self.png}
+        return {
+            "closed_loop": self.closed_loop,
+            "steps": self.steps,
+            "stopped": self.stopped,
+            "prediction": self.prediction,
+            "png": self.png,
+        }
 
 
-def run_campaign(stepper, speeds: list[float], exc: Excitation, out: Path, rho: float,
-                 min_margin: float | None = 0.1, order=None, segments: int = 4, say=print,
-                 gains_file: str | None = None) -> CampaignResult:
+def run_campaign(
+    stepper,
+    speeds: list[float],
+    exc: Excitation,
+    out: Path,
+    rho: float,
+    min_margin: float | None = 0.1,
+    order=None,
+    segments: int = 4,
+    say=print,
+    gains_file: str | None = None,
+) -> CampaignResult:
     """Fly the speeds in order; after each step identify, predict and print.
 
     It stops early when the next speed's predicted margin is below ``min_margin``, a run trips,
@@ -283,15 +324,15 @@ def run_campaign(stepper, speeds: list[float], exc: Excitation, out: Path, rho: 
         if res is not None and min_margin is not None:
             m = res.margin_at(U)
             if m is not None and m < min_margin:
-                result.stopped = (f"before {U:g} m/s: predicted margin {100 * m:.1f} % is below "
-                                  f"{100 * min_margin:g} %")
+                result.stopped = f"before {U:g} m/s: predicted margin {100 * m:.1f} % is below {100 * min_margin:g} %"
                 say(f"stop             {result.stopped}")
-                plot_margin(idents, res, rho, png, title=title + f"; stopped before {U:g} m/s",
-                            refused_mps=U)
+                plot_margin(idents, res, rho, png, title=title + f"; stopped before {U:g} m/s", refused_mps=U)
                 break
         run_dir = out / f"U{U:06.2f}"
-        say(f"step             {U:g} m/s: exciting ({exc.kind}, {exc.amplitude_deg:g} deg, "
-            f"{exc.duration_s:g} s) on the {stepper.target}")
+        say(
+            f"step             {U:g} m/s: exciting ({exc.kind}, {exc.amplitude_deg:g} deg, "
+            f"{exc.duration_s:g} s) on the {stepper.target}"
+        )
         flown = stepper.fly(U, exc, run_dir)
         step = {"airspeed_mps": U, **flown}
         result.steps.append(step)
@@ -301,8 +342,7 @@ def run_campaign(stepper, speeds: list[float], exc: Excitation, out: Path, rho: 
             save()
             break
         try:
-            ident = identify_aero(load_io_record(flown["run"], gains=gains_file), rho,
-                                  order=order, segments=segments)
+            ident = identify_aero(load_io_record(flown["run"], gains=gains_file), rho, order=order, segments=segments)
         except UserError as exc_:
             step["identification_error"] = str(exc_)
             say(f"identification   {U:g} m/s: {exc_}")
@@ -310,15 +350,16 @@ def run_campaign(stepper, speeds: list[float], exc: Excitation, out: Path, rho: 
             continue
         idents.append(ident)
         result.closed_loop = ident.closed_loop
-        step["modes"] = [{"freq_hz": m.freq_hz, "zeta": m.zeta, "zeta_ci": m.zeta_ci}
-                         for m in ident.modes]
+        step["modes"] = [{"freq_hz": m.freq_hz, "zeta": m.zeta, "zeta_ci": m.zeta_ci} for m in ident.modes]
         say("modes            " + ", ".join(f"{m.freq_hz:.3f} Hz ζ {m.zeta:.4f}" for m in ident.modes))
         res = predict(idents, rho)
         result.prediction = res.to_json()
         for ln in report_lines(res):
             say(f"                 {ln}")
-        title = (f"{'closed-loop' if res.closed_loop else 'open-loop'} campaign on the "
-                 f"{stepper.target}, {len(idents)} run(s) at {speeds[0]:g}..{U:g} m/s")
+        title = (
+            f"{'closed-loop' if res.closed_loop else 'open-loop'} campaign on the "
+            f"{stepper.target}, {len(idents)} run(s) at {speeds[0]:g}..{U:g} m/s"
+        )
         plot_margin(idents, res, rho, png, title=title)
         result.png = str(png)
         save()

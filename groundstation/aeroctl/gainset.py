@@ -46,8 +46,20 @@ FORMAT = "aeroctl-gainset-1"
 # The state contract (must equal aeroctl.model.STATE_NAMES_12/_8; a test holds them together,
 # they are repeated here so this module needs no numpy).
 STATE_NAMES = {
-    12: ("h", "alpha", "beta", "h_dot", "alpha_dot", "beta_dot",
-         "zeta_h1", "zeta_alpha1", "zeta_beta1", "zeta_h2", "zeta_alpha2", "zeta_beta2"),
+    12: (
+        "h",
+        "alpha",
+        "beta",
+        "h_dot",
+        "alpha_dot",
+        "beta_dot",
+        "zeta_h1",
+        "zeta_alpha1",
+        "zeta_beta1",
+        "zeta_h2",
+        "zeta_alpha2",
+        "zeta_beta2",
+    ),
     8: ("h", "alpha", "beta", "h_dot", "alpha_dot", "beta_dot", "w1", "w2"),
 }
 OUTPUT_NAMES = ("h", "alpha")
@@ -67,11 +79,12 @@ FW_MAX_ENTRIES = 8
 FW_NAME_LEN = 32
 MAX_FILE_ENTRIES = 64
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,30}$")
-INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
+INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
 
 
 # ---------------------------------------------------------------------------------------------
 # Quantisation and float32 (shared by design, loader, codegen, protocol)
+
 
 def quantize(x: float, frac_bits: int) -> int:
     """round(float32(x) * 2^frac_bits), half away from zero, saturated to int32.
@@ -158,6 +171,7 @@ def f32_text(x: float) -> str:
 
 # ---------------------------------------------------------------------------------------------
 # Data
+
 
 @dataclass(frozen=True)
 class GainEntry:
@@ -252,6 +266,7 @@ def _map(obj, fn):
 # ---------------------------------------------------------------------------------------------
 # Firmware wire form (gains.h: gains_entry_serialize, gains_entry_digest)
 
+
 def entry_f32_arrays(entry: GainEntry) -> dict[str, list[float]]:
     """An entry's numeric content as float32 row-major arrays padded to 16 states.
 
@@ -289,8 +304,11 @@ def entry_q_arrays(entry: GainEntry) -> dict[str, list[int]]:
 
 def _padded(entry: GainEntry, kind: str) -> dict:
     n, NS, NO = entry.n_states, FW_MAX_STATES, FW_N_OUT
-    src = entry.quantised if kind == "int" else {
-        "Phi": entry.Phi, "Gamma": entry.Gamma, "L": entry.L, "C": entry.C, "K": entry.K}
+    src = (
+        entry.quantised
+        if kind == "int"
+        else {"Phi": entry.Phi, "Gamma": entry.Gamma, "L": entry.L, "C": entry.C, "K": entry.K}
+    )
     conv = int if kind == "int" else f32
     zero = 0 if kind == "int" else 0.0
     Phi = [zero] * (NS * NS)
@@ -325,9 +343,10 @@ def entry_wire_bytes(entry: GainEntry) -> bytes:
     """
     f = entry_f32_arrays(entry)
     qv = entry_q_arrays(entry)
-    out = [struct.pack("<H", entry.n_states),
-           struct.pack("<4f", entry.airspeed_lo_mps, entry.airspeed_hi_mps,
-                       entry.design_airspeed_mps, entry.tick_hz)]
+    out = [
+        struct.pack("<H", entry.n_states),
+        struct.pack("<4f", entry.airspeed_lo_mps, entry.airspeed_hi_mps, entry.design_airspeed_mps, entry.tick_hz),
+    ]
     for key in ("Phi", "Gamma", "L", "C", "K"):
         out.append(struct.pack(f"<{len(f[key])}f", *f[key]))
     out.append(struct.pack("<8b", *(entry.q[k] for k in QKEYS)))
@@ -369,10 +388,9 @@ def name_bytes(name: str) -> bytes:
     return raw + b"\0" * (FW_NAME_LEN - len(raw))
 
 
-
-
 # ---------------------------------------------------------------------------------------------
 # Canonical form, writing
+
 
 def canonical_bytes(doc: dict) -> bytes:
     """Canonical form of a gain-set document without its ``[hash]`` table.
@@ -390,8 +408,7 @@ def canonical_bytes(doc: dict) -> bytes:
         The bytes the content hash is taken over.
     """
     body = {k: v for k, v in doc.items() if k != "hash"}
-    return json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True,
-                      allow_nan=False).encode()
+    return json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False).encode()
 
 
 def content_hash(doc: dict) -> str:
@@ -420,7 +437,7 @@ def _toml_value(v) -> str:
             raise UserError(f"gain set: refusing to write non-finite value {v!r}")
         return repr(v)
     if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=True)   # a valid TOML basic string
+        return json.dumps(v, ensure_ascii=True)  # a valid TOML basic string
     if isinstance(v, (list, tuple)):
         if v and isinstance(v[0], (list, tuple)):
             return "[\n" + "".join(f"  {_toml_value(r)},\n" for r in v) + "]"
@@ -454,9 +471,11 @@ def dumps_gainset(doc: dict) -> str:
     str
         The file's text, with the header comment saying it is never edited.
     """
-    lines = [f"# Gain set {doc['meta']['name']!s}: written by `aeroctl design`; never edit it "
-             "(the content hash",
-             "# below covers every value): a change is a new file. See gains/README.md.", ""]
+    lines = [
+        f"# Gain set {doc['meta']['name']!s}: written by `aeroctl design`; never edit it (the content hash",
+        "# below covers every value): a change is a new file. See gains/README.md.",
+        "",
+    ]
     for key in ("meta", "design"):
         _toml_table(key, doc[key], lines)
     for e in doc["entry"]:
@@ -492,16 +511,16 @@ def write_gainset(doc: dict, path: str | Path, force: bool = False, verify: bool
     """
     p = Path(path)
     if p.exists() and not force:
-        raise UserError(f"{p}: already exists; a gain set is never edited in place "
-                        "(choose a new name, or --force)")
+        raise UserError(f"{p}: already exists; a gain set is never edited in place (choose a new name, or --force)")
     if not p.parent.is_dir():
         raise UserError(f"{p}: folder {p.parent} does not exist")
     doc = dict(doc)
     doc["hash"] = {"content_sha256": content_hash(doc)}
     text = dumps_gainset(doc)
-    gs = parse_gainset(text, str(p))   # never write a file the loader would refuse
+    gs = parse_gainset(text, str(p))  # never write a file the loader would refuse
     if verify:
         from .setcheck import verify_gainset
+
         verify_gainset(gs)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
     try:
@@ -521,6 +540,7 @@ def write_gainset(doc: dict, path: str | Path, force: bool = False, verify: bool
 
 # ---------------------------------------------------------------------------------------------
 # Loading and validation
+
 
 def _fail(src: str, msg: str):
     raise UserError(f"gain set {src}: {msg}")
@@ -632,8 +652,11 @@ def parse_gainset(text: str, source: str = "<text>") -> GainSet:
     want = _get(src, htab, "content_sha256", "[hash]")
     got = content_hash(doc)
     if want != got:
-        _fail(src, f"content hash mismatch (file edited or damaged after design): "
-                   f"[hash] content_sha256 = {str(want)[:16]}..., content hashes to {got[:16]}...")
+        _fail(
+            src,
+            f"content hash mismatch (file edited or damaged after design): "
+            f"[hash] content_sha256 = {str(want)[:16]}..., content hashes to {got[:16]}...",
+        )
 
     name = _get(src, meta, "name", "[meta]")
     if not isinstance(name, str) or not NAME_RE.match(name):
@@ -651,8 +674,7 @@ def parse_gainset(text: str, source: str = "<text>") -> GainSet:
         _fail(src, f"[meta] n_states must be 12 or 8 (the state contract), got {n}")
     names = _get(src, meta, "state_names", "[meta]")
     if tuple(names) != STATE_NAMES[n]:
-        _fail(src, f"[meta] state_names must be the {n}-state contract {list(STATE_NAMES[n])}, "
-                   f"got {names}")
+        _fail(src, f"[meta] state_names must be the {n}-state contract {list(STATE_NAMES[n])}, got {names}")
     if tuple(_get(src, meta, "output_names", "[meta]")) != OUTPUT_NAMES:
         _fail(src, f"[meta] output_names must be {list(OUTPUT_NAMES)}")
     if tuple(_get(src, meta, "input_names", "[meta]")) != INPUT_NAMES:
@@ -676,16 +698,36 @@ def parse_gainset(text: str, source: str = "<text>") -> GainSet:
         entries.append(_parse_entry(src, f"[[entry]] {k}", e, n, tick))
     for k in range(1, len(entries)):
         if entries[k].airspeed_lo_mps < entries[k - 1].airspeed_hi_mps:
-            _fail(src, f"[[entry]] {k}: interval starts at {entries[k].airspeed_lo_mps} m/s, "
-                       f"before entry {k - 1} ends ({entries[k - 1].airspeed_hi_mps} m/s): "
-                       "entries must be ordered and non-overlapping")
-    return GainSet(name=name, meta=meta, design=design, entries=tuple(entries),
-                   content_sha256=got, file_sha256=hashlib.sha256(text.encode()).hexdigest(),
-                   source=source)
+            _fail(
+                src,
+                f"[[entry]] {k}: interval starts at {entries[k].airspeed_lo_mps} m/s, "
+                f"before entry {k - 1} ends ({entries[k - 1].airspeed_hi_mps} m/s): "
+                "entries must be ordered and non-overlapping",
+            )
+    return GainSet(
+        name=name,
+        meta=meta,
+        design=design,
+        entries=tuple(entries),
+        content_sha256=got,
+        file_sha256=hashlib.sha256(text.encode()).hexdigest(),
+        source=source,
+    )
 
 
-ENTRY_KEYS = ("design_airspeed_mps", "airspeed_lo_mps", "airspeed_hi_mps", "Phi", "Gamma", "L", "C", "K",
-              "q", "quantised", "checks")
+ENTRY_KEYS = (
+    "design_airspeed_mps",
+    "airspeed_lo_mps",
+    "airspeed_hi_mps",
+    "Phi",
+    "Gamma",
+    "L",
+    "C",
+    "K",
+    "q",
+    "quantised",
+    "checks",
+)
 
 
 def _parse_entry(src, where, e, n, tick) -> GainEntry:
@@ -720,14 +762,18 @@ def _parse_entry(src, where, e, n, tick) -> GainEntry:
     qt = _get(src, e, "quantised", where)
     if not isinstance(qt, dict):
         _fail(src, f"{where} quantised must be a table")
-    shapes = {"Phi": (Phi, "phi", (n, n)), "Gamma": (Gamma, "gamma", (n,)),
-              "L": (L, "l", (n, 2)), "C": (C, "c", (2, n)), "K": (K, "k", (n,))}
+    shapes = {
+        "Phi": (Phi, "phi", (n, n)),
+        "Gamma": (Gamma, "gamma", (n,)),
+        "L": (L, "l", (n, 2)),
+        "C": (C, "c", (2, n)),
+        "K": (K, "k", (n,)),
+    }
     quant = {}
     for key, (mat, fk, shape) in shapes.items():
         raw = _get(src, qt, key, f"{where} quantised")
         w = f"{where} quantised.{key}"
-        got = (_matrix(src, w, raw, *shape, kind=int) if len(shape) == 2
-               else _vector(src, w, raw, shape[0], kind=int))
+        got = _matrix(src, w, raw, *shape, kind=int) if len(shape) == 2 else _vector(src, w, raw, shape[0], kind=int)
         want = _map(mat, lambda v, f=q[fk]: quantize(v, f))
         if got != want:
             _fail(src, f"{w} is not round({key} * 2^{q[fk]}) of the float matrix")
@@ -738,15 +784,28 @@ def _parse_entry(src, where, e, n, tick) -> GainEntry:
     checks = _get(src, e, "checks", where)
     if not isinstance(checks, dict):
         _fail(src, f"{where} checks must be a table")
-    for key in ("loop_spectral_radius_float", "loop_spectral_radius_quantised",
-                "margin_loss", "observer_speed_ratio"):
+    for key in ("loop_spectral_radius_float", "loop_spectral_radius_quantised", "margin_loss", "observer_speed_ratio"):
         _num(src, f"{where} checks.{key}", _get(src, checks, key, f"{where} checks"))
     if not checks["loop_spectral_radius_quantised"] < 1.0:
-        _fail(src, f"{where}: the quantised closed loop is not stable "
-                   f"(spectral radius {checks['loop_spectral_radius_quantised']})")
-    return GainEntry(design_airspeed_mps=U, airspeed_lo_mps=lo, airspeed_hi_mps=hi,
-                     Phi=Phi, Gamma=Gamma, L=L, C=C, K=K, q=q, quantised=quant, checks=checks,
-                     tick_hz=tick)
+        _fail(
+            src,
+            f"{where}: the quantised closed loop is not stable "
+            f"(spectral radius {checks['loop_spectral_radius_quantised']})",
+        )
+    return GainEntry(
+        design_airspeed_mps=U,
+        airspeed_lo_mps=lo,
+        airspeed_hi_mps=hi,
+        Phi=Phi,
+        Gamma=Gamma,
+        L=L,
+        C=C,
+        K=K,
+        q=q,
+        quantised=quant,
+        checks=checks,
+        tick_hz=tick,
+    )
 
 
 MAX_FILE_BYTES = 4 << 20
@@ -777,5 +836,6 @@ def load_gainset(path: str | Path, verify: bool = True) -> GainSet:
     gs = parse_gainset(read_user_text(path, "gain set"), str(Path(path)))
     if verify:
         from .setcheck import verify_gainset
+
         verify_gainset(gs)
     return gs

@@ -77,12 +77,17 @@ class HeldRange:
     notes: list = field(default_factory=list)
 
     def to_json(self) -> dict:
-        return {"held_range_mps": self.held_range_mps, "held_ranges_mps": self.ranges_mps,
-                "held_failure_above": self.first_failure_above,
-                "held_failure_below": self.first_failure_below,
-                "held_runs": self.runs, "held_releases": releases_doc(),
-                "held_duration_s": HOLD_DURATION_S, "held_numeric": list(NUMERICS),
-                "held_notes": self.notes}
+        return {
+            "held_range_mps": self.held_range_mps,
+            "held_ranges_mps": self.ranges_mps,
+            "held_failure_above": self.first_failure_above,
+            "held_failure_below": self.first_failure_below,
+            "held_runs": self.runs,
+            "held_releases": releases_doc(),
+            "held_duration_s": HOLD_DURATION_S,
+            "held_numeric": list(NUMERICS),
+            "held_notes": self.notes,
+        }
 
 
 class _Checker:
@@ -90,6 +95,7 @@ class _Checker:
 
     def __init__(self, gains: str | Path, model: str | Path | None, numerics, workers: int):
         from .simrun import ensure_runner
+
         self.gains, self.model = str(gains), model
         self.numerics = tuple(numerics)
         for nm in self.numerics:
@@ -101,9 +107,17 @@ class _Checker:
 
     def _one(self, U: float, k: int, numeric: str) -> dict:
         from .simrun import Scenario, run_scenario
+
         name, h, a = RELEASES[k]
-        sc = Scenario(name=f"held-{k}", gains=self.gains, speed_mps=U, ic_h_m=h, ic_alpha_rad=a,
-                      duration_s=HOLD_DURATION_S, numeric=numeric)
+        sc = Scenario(
+            name=f"held-{k}",
+            gains=self.gains,
+            speed_mps=U,
+            ic_h_m=h,
+            ic_alpha_rad=a,
+            duration_s=HOLD_DURATION_S,
+            numeric=numeric,
+        )
         if self.model:
             sc.model = str(self.model)
         out = Path(self.tmp.name) / f"{numeric}-{k}-{U!r}"
@@ -114,11 +128,17 @@ class _Checker:
         # a run the firmware never armed in (airspeed not covered, above its ceiling) holds
         # nothing, even if the wing decays by itself
         verdict = res["verdict"] if res["armed"] else "never armed"
-        return {"release": name, "h_m": h, "alpha_rad": a, "numeric": numeric,
-                "verdict": verdict, "airspeed_mps": U,
-                "trip": res["tripped"]["reason"] if res["tripped"] else None,
-                "settling_time_s": res["settling_time_s"],
-                "max_abs_flap_deg": res["max_abs_flap_deg"]}
+        return {
+            "release": name,
+            "h_m": h,
+            "alpha_rad": a,
+            "numeric": numeric,
+            "verdict": verdict,
+            "airspeed_mps": U,
+            "trip": res["tripped"]["reason"] if res["tripped"] else None,
+            "settling_time_s": res["settling_time_s"],
+            "max_abs_flap_deg": res["max_abs_flap_deg"],
+        }
 
     def holds(self, U: float):
         """(True, None) if every release holds at U in every build, else (False, first failure)."""
@@ -134,9 +154,16 @@ class _Checker:
         return self.cache[U]
 
 
-def held_range(gains: str | Path, design_speeds_mps, lo: float = RANGE_FLOOR_MPS,
-               hi: float = RANGE_CEIL_MPS, model: str | Path | None = None,
-               numerics=NUMERICS, workers: int = 2, progress=None) -> HeldRange:
+def held_range(
+    gains: str | Path,
+    design_speeds_mps,
+    lo: float = RANGE_FLOOR_MPS,
+    hi: float = RANGE_CEIL_MPS,
+    model: str | Path | None = None,
+    numerics=NUMERICS,
+    workers: int = 2,
+    progress=None,
+) -> HeldRange:
     """The interval of airspeeds in [lo, hi] at which the set holds every release.
 
     Parameters
@@ -196,8 +223,7 @@ def held_range(gains: str | Path, design_speeds_mps, lo: float = RANGE_FLOOR_MPS
             s = (sum(1 for u in design_speeds_mps if r[0] <= u <= r[1]), r[1] - r[0])
             if s > score:
                 best, score = k, s
-        res = HeldRange(held_range_mps=ranges[best] if best is not None else None,
-                        ranges_mps=ranges, runs=0)
+        res = HeldRange(held_range_mps=ranges[best] if best is not None else None, ranges_mps=ranges, runs=0)
         if best is not None:
             res.first_failure_below, res.first_failure_above = fails[best]
             if ranges[best][0] <= lo:

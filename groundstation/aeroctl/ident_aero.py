@@ -34,14 +34,14 @@ from scipy import signal, stats
 from .errors import UserError
 
 DEFAULT_ORDER = 8
-CLOSED_LOOP_ORDER = 12      # the controlled loop has more states in the band (observer, servo)
+CLOSED_LOOP_ORDER = 12  # the controlled loop has more states in the band (observer, servo)
 CLOSED_LOOP_BAND_HZ = (0.3, 12.0)
 DEFAULT_BLOCK_ROWS = 20
 DEFAULT_SEGMENTS = 4
 DEFAULT_RATE_HZ = 100.0
 BAND_HZ = (0.3, 6.0)
-MAX_MODE_ZETA = 0.35        # oscillatory modes above this damping are not aeroelastic modes here
-MIN_AIRSPEED_MPS = 0.5      # below: "zero wind" (the structural fit applies)
+MAX_MODE_ZETA = 0.35  # oscillatory modes above this damping are not aeroelastic modes here
+MIN_AIRSPEED_MPS = 0.5  # below: "zero wind" (the structural fit applies)
 
 
 # ----------------------------------------------------------------------------------- the record
@@ -72,7 +72,7 @@ def _run_columns(run) -> dict:
     return {n: np.ascontiguousarray(run[n], dtype=float) for n in (run.records.dtype.names or ())}
 
 
-RUN_INFO = "campaign_run.json"   # written by `aeroctl campaign` beside a recorded rig run
+RUN_INFO = "campaign_run.json"  # written by `aeroctl campaign` beside a recorded rig run
 
 
 def run_info(path: Path) -> dict:
@@ -90,6 +90,7 @@ def run_info(path: Path) -> dict:
         none, a :class:`UserError` when it is not a JSON object.
     """
     import json
+
     f = path / RUN_INFO if path.is_dir() else path.parent / RUN_INFO
     if not f.exists():
         return {}
@@ -112,19 +113,22 @@ def _recorded_rig_run(p: Path, airspeed_mps: float | None, gains: str | None) ->
     info = run_info(p)
     U = airspeed_mps if airspeed_mps is not None else info.get("airspeed_mps")
     if not isinstance(U, (int, float)) or not math.isfinite(U):
-        raise UserError(f"{p}: a recorded run does not carry its airspeed: give --airspeed "
-                        f"(or record it with 'aeroctl campaign', which notes it in {RUN_INFO})")
+        raise UserError(
+            f"{p}: a recorded run does not carry its airspeed: give --airspeed "
+            f"(or record it with 'aeroctl campaign', which notes it in {RUN_INFO})"
+        )
     run = load_recorded_run(p)
     c = _run_columns(run)
     armed = c["safety_state"] == 1
     if not np.any(armed):
         raise UserError(f"{p}: never armed: the firmware excites only while armed")
     idx = np.nonzero(armed)[0]
-    c = {k: v[idx[0]:idx[-1] + 1] for k, v in c.items()}
+    c = {k: v[idx[0] : idx[-1] + 1] for k, v in c.items()}
     gfile = gains or info.get("gains")
     if not gfile:
-        raise UserError(f"{p}: give --gains (the set flown) to separate the excitation from the "
-                        "feedback in the flap command")
+        raise UserError(
+            f"{p}: give --gains (the set flown) to separate the excitation from the feedback in the flap command"
+        )
     gs = load_gainset(gfile)
     e = gs.entry_for(float(U))
     if e is None:
@@ -165,8 +169,7 @@ def record_airspeed(path: str | Path) -> float | None:
     return float(np.median(run["U_mps"])) if run.has("U_mps") else None
 
 
-def load_io_record(path: str | Path, airspeed_mps: float | None = None,
-                   gains: str | None = None) -> IORecord:
+def load_io_record(path: str | Path, airspeed_mps: float | None = None, gains: str | None = None) -> IORecord:
     """Read a runner run file (or its folder), or a run folder recorded on the rig by
     ``aeroctl log``, as an :class:`IORecord`.
 
@@ -208,8 +211,10 @@ def load_io_record(path: str | Path, airspeed_mps: float | None = None,
             raise UserError(f"run file {run.path}: no airspeed column U_mps (give --airspeed)")
         U = c["U_mps"]
         if np.ptp(U) > 0.2:
-            raise UserError(f"run file {run.path}: the airspeed varies ({U.min():.2f}..{U.max():.2f}"
-                            " m/s); identification needs one airspeed per run")
+            raise UserError(
+                f"run file {run.path}: the airspeed varies ({U.min():.2f}..{U.max():.2f}"
+                " m/s); identification needs one airspeed per run"
+            )
         airspeed_mps = float(np.median(U))
     u = c.get("flap_exc_rad", np.zeros_like(t))
     armed = bool(np.any(c["safety_state"] == 1)) if "safety_state" in c else not run.meta.get("open_loop", True)
@@ -242,6 +247,7 @@ def gains_zero_feedback(path: Path) -> bool:
         or any gain is non-zero.
     """
     from .gainset import load_gainset
+
     if not path.is_file():
         return False
     try:
@@ -257,7 +263,7 @@ def _hankel(x: np.ndarray, start: int, rows: int, cols: int) -> np.ndarray:
     d = x.shape[1]
     H = np.empty((rows * d, cols))
     for i in range(rows):
-        H[i * d:(i + 1) * d] = x[start + i:start + i + cols].T
+        H[i * d : (i + 1) * d] = x[start + i : start + i + cols].T
     return H
 
 
@@ -307,8 +313,10 @@ def po_moesp(u: np.ndarray | None, y: np.ndarray, order: int, block_rows: int):
     s = block_rows
     cols = N - 2 * s + 1
     if cols < 4 * s * (l + 1):
-        raise UserError(f"record too short for identification: {N} samples at the analysis "
-                        f"rate, need about {2 * s + 4 * s * (l + 1)}")
+        raise UserError(
+            f"record too short for identification: {N} samples at the analysis "
+            f"rate, need about {2 * s + 4 * s * (l + 1)}"
+        )
     if order > l * s:
         raise UserError(f"model order {order} exceeds the {l * s} that {s} block rows allow")
     Yp, Yf = _hankel(y, 0, s, cols), _hankel(y, s, s, cols)
@@ -323,7 +331,7 @@ def po_moesp(u: np.ndarray | None, y: np.ndarray, order: int, block_rows: int):
     L = _rq_lower(M)
     mu = Uf.shape[0]
     nz = M.shape[0] - mu - l * s
-    L32 = L[mu + nz:, mu:mu + nz]
+    L32 = L[mu + nz :, mu : mu + nz]
     Us, sv, _ = np.linalg.svd(L32, full_matrices=False)
     Gam = Us[:, :order] * np.sqrt(sv[:order])
     C = Gam[:l]
@@ -335,16 +343,16 @@ def po_moesp(u: np.ndarray | None, y: np.ndarray, order: int, block_rows: int):
 class Mode:
     """One identified mode; intervals are 95 % (None when too few segments agreed)."""
 
-    freq_hz: float                 # undamped natural frequency |s| / 2 pi
-    zeta: float                    # damping ratio -Re(s) / |s|
-    sigma_1_s: float               # decay rate -Re(s)
-    omega_d_rad_s: float           # damped frequency Im(s)
+    freq_hz: float  # undamped natural frequency |s| / 2 pi
+    zeta: float  # damping ratio -Re(s) / |s|
+    sigma_1_s: float  # decay rate -Re(s)
+    omega_d_rad_s: float  # damped frequency Im(s)
     freq_ci_hz: list | None = None
     zeta_ci: list | None = None
     sigma_se: float | None = None
     omega_d_se: float | None = None
     segments: int = 0
-    segment_values: list = field(default_factory=list)   # [[segment, sigma, omega_d]]
+    segment_values: list = field(default_factory=list)  # [[segment, sigma, omega_d]]
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -429,10 +437,16 @@ def _batch_ci(vals: np.ndarray, centre: float):
     return [centre - h, centre + h], se
 
 
-def identify_aero(rec: IORecord, rho_kg_m3: float, order: int | None = None,
-                  block_rows: int = DEFAULT_BLOCK_ROWS, segments: int = DEFAULT_SEGMENTS,
-                  rate_hz: float = DEFAULT_RATE_HZ, band_hz=None,
-                  n_modes: int | None = None) -> AeroIdentification:
+def identify_aero(
+    rec: IORecord,
+    rho_kg_m3: float,
+    order: int | None = None,
+    block_rows: int = DEFAULT_BLOCK_ROWS,
+    segments: int = DEFAULT_SEGMENTS,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    band_hz=None,
+    n_modes: int | None = None,
+) -> AeroIdentification:
     """Frequencies and damping of the aeroelastic modes of one run, with 95 % intervals.
 
     Parameters
@@ -463,8 +477,7 @@ def identify_aero(rec: IORecord, rho_kg_m3: float, order: int | None = None,
     closed = bool(rec.armed and not rec.zero_feedback)
     order = order if order is not None else (CLOSED_LOOP_ORDER if closed else DEFAULT_ORDER)
     band_hz = band_hz if band_hz is not None else (CLOSED_LOOP_BAND_HZ if closed else BAND_HZ)
-    for name, v, lo, hi in (("order", order, 2, 40), ("block rows", block_rows, 2, 200),
-                            ("segments", segments, 0, 20)):
+    for name, v, lo, hi in (("order", order, 2, 40), ("block rows", block_rows, 2, 200), ("segments", segments, 0, 20)):
         if not (isinstance(v, int) and lo <= v <= hi):
             raise UserError(f"{name} must be an integer in [{lo}, {hi}], got {v!r}")
     if not (math.isfinite(rate_hz) and 10 <= rate_hz <= 1000):
@@ -476,8 +489,10 @@ def identify_aero(rec: IORecord, rho_kg_m3: float, order: int | None = None,
     full = _modes_of(A, dt, band_hz)
     notes = []
     if not full:
-        raise UserError(f"{rec.source}: no lightly damped mode between {band_hz[0]:g} and "
-                        f"{band_hz[1]:g} Hz found (order {order}); is the wing excited?")
+        raise UserError(
+            f"{rec.source}: no lightly damped mode between {band_hz[0]:g} and "
+            f"{band_hz[1]:g} Hz found (order {order}); is the wing excited?"
+        )
     seg_modes = []
     if segments >= 3:
         n = len(y) // segments
@@ -498,9 +513,14 @@ def identify_aero(rec: IORecord, rho_kg_m3: float, order: int | None = None,
             if abs(best - x) / abs(x) < 0.15:
                 vals.append(best)
                 which.append(k)
-        m = Mode(freq_hz=abs(x) / (2 * math.pi), zeta=-x.real / abs(x), sigma_1_s=-x.real,
-                 omega_d_rad_s=x.imag, segments=len(vals),
-                 segment_values=[[k, -v.real, v.imag] for k, v in zip(which, vals)])
+        m = Mode(
+            freq_hz=abs(x) / (2 * math.pi),
+            zeta=-x.real / abs(x),
+            sigma_1_s=-x.real,
+            omega_d_rad_s=x.imag,
+            segments=len(vals),
+            segment_values=[[k, -v.real, v.imag] for k, v in zip(which, vals)],
+        )
         if len(vals) >= 3:
             v = np.array(vals)
             m.freq_ci_hz, _ = _batch_ci(np.abs(v) / (2 * math.pi), m.freq_hz)
@@ -510,25 +530,42 @@ def identify_aero(rec: IORecord, rho_kg_m3: float, order: int | None = None,
         if segments >= 3 and len(vals) < segments - 1 and rec.excited:
             # not a mode of the rig: a mode that half the data does not show (noise, the
             # friction's nonlinearity) is dropped, as a stabilisation diagram would
-            notes.append(f"dropped a mode at {m.freq_hz:.3f} Hz, zeta {m.zeta:.3f}: found in "
-                         f"only {len(vals)} of {segments} segments")
+            notes.append(
+                f"dropped a mode at {m.freq_hz:.3f} Hz, zeta {m.zeta:.3f}: found in "
+                f"only {len(vals)} of {segments} segments"
+            )
             continue
         if segments >= 3 and len(vals) < 3:
-            notes.append(f"mode at {m.freq_hz:.3f} Hz found in only {len(vals)} of {segments} "
-                         "segments (a free decay fades): no interval")
+            notes.append(
+                f"mode at {m.freq_hz:.3f} Hz found in only {len(vals)} of {segments} "
+                "segments (a free decay fades): no interval"
+            )
         modes.append(m)
     if not modes:
-        raise UserError(f"{rec.source}: no mode between {band_hz[0]:g} and {band_hz[1]:g} Hz is "
-                        f"consistent across the {segments} segments ({'; '.join(notes)}); excite "
-                        "longer or harder")
+        raise UserError(
+            f"{rec.source}: no mode between {band_hz[0]:g} and {band_hz[1]:g} Hz is "
+            f"consistent across the {segments} segments ({'; '.join(notes)}); excite "
+            "longer or harder"
+        )
     if n_modes is not None and len(modes) > n_modes:
         modes = sorted(sorted(modes, key=lambda m: m.zeta)[:n_modes], key=lambda m: m.freq_hz)
     what = "forced response to the flap excitation" if rec.excited else "free response (output only)"
     loop = "closed loop (controller armed)" if closed else "open loop"
-    method = (f"subspace identification PO-MOESP (N4SID family), {what}, {loop}; order {order}, "
-              f"{block_rows} block rows at {1 / dt:g} Hz; 95 % intervals from {segments} batch means")
+    method = (
+        f"subspace identification PO-MOESP (N4SID family), {what}, {loop}; order {order}, "
+        f"{block_rows} block rows at {1 / dt:g} Hz; 95 % intervals from {segments} batch means"
+    )
     return AeroIdentification(
-        airspeed_mps=rec.airspeed_mps, dynamic_pressure_pa=0.5 * rho_kg_m3 * rec.airspeed_mps ** 2,
-        closed_loop=closed, excited=rec.excited, method=method,
-        order=order, block_rows=block_rows, rate_hz=1 / dt, modes=modes, source=rec.source,
-        gains=rec.gains, notes=notes)
+        airspeed_mps=rec.airspeed_mps,
+        dynamic_pressure_pa=0.5 * rho_kg_m3 * rec.airspeed_mps**2,
+        closed_loop=closed,
+        excited=rec.excited,
+        method=method,
+        order=order,
+        block_rows=block_rows,
+        rate_hz=1 / dt,
+        modes=modes,
+        source=rec.source,
+        gains=rec.gains,
+        notes=notes,
+    )

@@ -105,14 +105,21 @@ def load_record(path: str | Path, use_truth: bool = False) -> Record:
     if p.is_dir() and not (p / "run.bin").exists() and ((p / "lcm.log").exists() or (p / "telemetry.rrd").exists()):
         # a run folder recorded on the rig by `aeroctl log`: the firmware's encoder values
         from .ops.runlog import load_recorded_run
+
         if use_truth:
             raise UserError(f"{p}: a recorded run has no true state (--truth is for simulated runs)")
         run = load_recorded_run(p)
-        rec = Record(np.asarray(run["t_s"], float), np.asarray(run["h_m"], float),
-                     np.asarray(run["alpha_rad"], float), str(run.meta.get("source") or p), "y_h_m,y_alpha_rad")
+        rec = Record(
+            np.asarray(run["t_s"], float),
+            np.asarray(run["h_m"], float),
+            np.asarray(run["alpha_rad"], float),
+            str(run.meta.get("source") or p),
+            "y_h_m,y_alpha_rad",
+        )
         return _check_record(rec)
     if p.is_dir() or p.suffix != ".csv":
         from .runfile import read_run
+
         run = read_run(p)
         names = ("h_m", "alpha_rad") if use_truth else ("y_h_m", "y_alpha_rad")
         if not all(run.has(n) for n in names):
@@ -120,8 +127,13 @@ def load_record(path: str | Path, use_truth: bool = False) -> Record:
         for n in ("t_s",) + names:
             if not run.has(n):
                 raise UserError(f"run file {run.path}: no column {n!r}")
-        rec = Record(np.asarray(run["t_s"], float), np.asarray(run[names[0]], float),
-                     np.asarray(run[names[1]], float), str(run.path), ",".join(names))
+        rec = Record(
+            np.asarray(run["t_s"], float),
+            np.asarray(run[names[0]], float),
+            np.asarray(run[names[1]], float),
+            str(run.path),
+            ",".join(names),
+        )
         return _check_record(rec)
     from .fileio import read_text_file
 
@@ -146,8 +158,7 @@ def load_record(path: str | Path, use_truth: bool = False) -> Record:
                 data[n].append(float(row[i]))
         except (ValueError, IndexError):
             raise UserError(f"{p}: line {line}: not a number in t_s,h_m,alpha_rad") from None
-    rec = Record(np.array(data["t_s"]), np.array(data["h_m"]), np.array(data["alpha_rad"]),
-                 str(p), "h_m,alpha_rad")
+    rec = Record(np.array(data["t_s"]), np.array(data["h_m"]), np.array(data["alpha_rad"]), str(p), "h_m,alpha_rad")
     return _check_record(rec)
 
 
@@ -156,11 +167,11 @@ def load_record(path: str | Path, use_truth: bool = False) -> Record:
 class EnvelopeFit:
     """One envelope model fitted to the amplitude sequence."""
 
-    model: str                 # "exponential", "linear" or "mixed"
-    a0: float                  # amplitude at the first extremum pair [m or rad]
-    sigma_1_s: float           # exponential decay rate σ [1/s] (0 for linear)
-    rate_per_s: float          # linear amplitude loss r [m/s or rad/s] (0 for exponential)
-    rms: float                 # RMS residual [m or rad]
+    model: str  # "exponential", "linear" or "mixed"
+    a0: float  # amplitude at the first extremum pair [m or rad]
+    sigma_1_s: float  # exponential decay rate σ [1/s] (0 for linear)
+    rate_per_s: float  # linear amplitude loss r [m/s or rad/s] (0 for exponential)
+    rms: float  # RMS residual [m or rad]
 
     def predict(self, t):
         t = np.asarray(t, float)
@@ -195,25 +206,26 @@ def fit_envelopes(t: np.ndarray, a: np.ndarray) -> dict[str, EnvelopeFit]:
     # Linear: ordinary least squares.
     X = np.column_stack([np.ones_like(t), -t])
     (a0, r), *_ = np.linalg.lstsq(X, a, rcond=None)
-    out["linear"] = EnvelopeFit("linear", float(a0), 0.0, float(r),
-                                float(np.sqrt(np.mean((a - (a0 - r * t)) ** 2))))
+    out["linear"] = EnvelopeFit("linear", float(a0), 0.0, float(r), float(np.sqrt(np.mean((a - (a0 - r * t)) ** 2))))
     # Exponential: start from the log-linear fit, then fit in amplitude units.
     pos = a > 0
     c1, c0 = np.polyfit(t[pos], np.log(a[pos]), 1)
-    res = optimize.least_squares(lambda p: p[0] * np.exp(-p[1] * t) - a,
-                                 [math.exp(c0), max(-c1, 0.0)], bounds=([0, 0], [np.inf, np.inf]))
+    res = optimize.least_squares(
+        lambda p: p[0] * np.exp(-p[1] * t) - a, [math.exp(c0), max(-c1, 0.0)], bounds=([0, 0], [np.inf, np.inf])
+    )
     a0e, se = res.x
-    out["exponential"] = EnvelopeFit("exponential", float(a0e), float(se), 0.0,
-                                     float(np.sqrt(np.mean(res.fun ** 2))))
+    out["exponential"] = EnvelopeFit("exponential", float(a0e), float(se), 0.0, float(np.sqrt(np.mean(res.fun**2))))
     # Mixed: both mechanisms; start from each pure fit and keep the better optimum.
     best = None
     for p0 in ([a0e, se, 0.0], [a0, 1e-6, max(r, 0.0)], [a0, 0.5 * se, 0.5 * max(r, 0.0)]):
-        rm = optimize.least_squares(lambda p: _envelope_mixed(t, *p) - a, p0,
-                                    bounds=([0, 0, 0], [np.inf, np.inf, np.inf]))
+        rm = optimize.least_squares(
+            lambda p: _envelope_mixed(t, *p) - a, p0, bounds=([0, 0, 0], [np.inf, np.inf, np.inf])
+        )
         if best is None or rm.cost < best.cost:
             best = rm
-    out["mixed"] = EnvelopeFit("mixed", float(best.x[0]), float(best.x[1]), float(best.x[2]),
-                               float(np.sqrt(np.mean(best.fun ** 2))))
+    out["mixed"] = EnvelopeFit(
+        "mixed", float(best.x[0]), float(best.x[1]), float(best.x[2]), float(np.sqrt(np.mean(best.fun**2)))
+    )
     return out
 
 
@@ -239,7 +251,7 @@ def dominant_frequency_hz(t: np.ndarray, x: np.ndarray) -> float:
     S[0] = 0.0
     k = int(np.argmax(S))
     if 0 < k < len(S) - 1:
-        y0, y1, y2 = np.log(S[k - 1:k + 2] + 1e-300)
+        y0, y1, y2 = np.log(S[k - 1 : k + 2] + 1e-300)
         den = y0 - 2 * y1 + y2
         k = k + (0.5 * (y0 - y2) / den if den != 0 else 0.0)
     return float(k / (nfft * dt))
@@ -270,7 +282,7 @@ def half_cycle_amplitudes(t, x, res, min_amp_counts):
     dt = float(np.median(np.diff(t)))
     # Only the part still moving: drop the tail once the signal stays within the threshold
     # of its final value (stuck by stiction, or decayed into quantisation/noise).
-    tail = np.median(x[-max(1, len(x) // 20):])
+    tail = np.median(x[-max(1, len(x) // 20) :])
     dev = np.abs(x - tail) >= min_amp_counts * res
     n_act = int(np.nonzero(dev)[0][-1]) + 1 if np.any(dev) else 0
     if n_act < 16:
@@ -303,7 +315,7 @@ def half_cycle_amplitudes(t, x, res, min_amp_counts):
     tm = 0.5 * (te[1:] + te[:-1])
     below = np.nonzero(amp < min_amp_counts * res)[0]
     n = int(below[0]) if len(below) else len(amp)
-    return te[:n + 1], xe[:n + 1], tm[:n], amp[:n]
+    return te[: n + 1], xe[: n + 1], tm[:n], amp[:n]
 
 
 @dataclass
@@ -311,19 +323,19 @@ class AxisResult:
     """Identification of one freely vibrating axis."""
 
     axis: str
-    stiffness: float           # from the model file [N/m or N m/rad]
-    resolution: float          # encoder resolution [m or rad]
-    freq_hz: float             # damped (= undamped for pure Coulomb) frequency from extrema
+    stiffness: float  # from the model file [N/m or N m/rad]
+    resolution: float  # encoder resolution [m or rad]
+    freq_hz: float  # damped (= undamped for pure Coulomb) frequency from extrema
     n_half_cycles: int
-    log_decrement: float       # δ per cycle, from the exponential fit
-    zeta: float                # viscous damping ratio from δ
-    viscous: float             # c [kg/s or kg m²/s] from the exponential fit
-    coulomb: float             # F [N or N m] from the linear fit
+    log_decrement: float  # δ per cycle, from the exponential fit
+    zeta: float  # viscous damping ratio from δ
+    viscous: float  # c [kg/s or kg m²/s] from the exponential fit
+    coulomb: float  # F [N or N m] from the linear fit
     amp_loss_per_cycle: float  # ΔA of the linear fit [m or rad]
-    mixed_viscous: float       # c and F of the mixed fit
+    mixed_viscous: float  # c and F of the mixed fit
     mixed_coulomb: float
     fits: dict
-    better: str                # "viscous" or "coulomb"
+    better: str  # "viscous" or "coulomb"
     t_amp: np.ndarray = field(repr=False, default=None)
     amp: np.ndarray = field(repr=False, default=None)
 
@@ -331,8 +343,8 @@ class AxisResult:
         d = {k: v for k, v in dataclasses.asdict(self).items() if k not in ("fits", "t_amp", "amp")}
         d["fits"] = {k: dataclasses.asdict(v) for k, v in self.fits.items()}
         d["residual_ratio_linear_over_exponential"] = (
-            self.fits["linear"].rms / self.fits["exponential"].rms
-            if self.fits["exponential"].rms > 0 else None)
+            self.fits["linear"].rms / self.fits["exponential"].rms if self.fits["exponential"].rms > 0 else None
+        )
         return d
 
 
@@ -362,8 +374,10 @@ def identify_axis(axis: str, t, x, k: float, res: float, min_amp_counts: float =
     """
     te, xe, tm, amp = half_cycle_amplitudes(t, x, res, min_amp_counts)
     if len(amp) < MIN_HALF_CYCLES:
-        raise UserError(f"{axis}: only {len(amp)} half cycles above {min_amp_counts:g} encoder "
-                        f"counts, need {MIN_HALF_CYCLES} (record too short or too small?)")
+        raise UserError(
+            f"{axis}: only {len(amp)} half cycles above {min_amp_counts:g} encoder "
+            f"counts, need {MIN_HALF_CYCLES} (record too short or too small?)"
+        )
     # Period from the extremum times: t_j = t0 + j T/2 (least squares).
     half_T = float(np.polyfit(np.arange(len(te)), te, 1)[0])
     T = 2 * half_T
@@ -372,17 +386,32 @@ def identify_axis(axis: str, t, x, k: float, res: float, min_amp_counts: float =
     ex, li, mx = fits["exponential"], fits["linear"], fits["mixed"]
     sigma = ex.sigma_1_s
     delta = sigma * T
-    zeta = delta / math.sqrt(4 * math.pi ** 2 + delta ** 2)
-    wn2 = sigma ** 2 + wd ** 2
+    zeta = delta / math.sqrt(4 * math.pi**2 + delta**2)
+    wn2 = sigma**2 + wd**2
     c = 2 * sigma * k / wn2
     dA = li.rate_per_s * T
     F = k * dA / 4
     # Mixed: a' = -σ a - r; the Coulomb part is r = 4 F / (k T_n), the viscous part c = 2 σ m.
-    wn2m = mx.sigma_1_s ** 2 + wd ** 2
+    wn2m = mx.sigma_1_s**2 + wd**2
     better = "viscous" if ex.rms <= li.rms else "coulomb"
-    return AxisResult(axis, k, res, 1.0 / T, len(amp), delta, zeta, c, max(F, 0.0), dA,
-                      2 * mx.sigma_1_s * k / wn2m, k * mx.rate_per_s * T / 4, fits, better,
-                      tm, amp)
+    return AxisResult(
+        axis,
+        k,
+        res,
+        1.0 / T,
+        len(amp),
+        delta,
+        zeta,
+        c,
+        max(F, 0.0),
+        dA,
+        2 * mx.sigma_1_s * k / wn2m,
+        k * mx.rate_per_s * T / 4,
+        fits,
+        better,
+        tm,
+        amp,
+    )
 
 
 # ------------------------------------------------------------------------------------ coupled
@@ -438,8 +467,8 @@ class CoupledResult:
     zetas: list
     c_h: float
     c_alpha: float
-    model_freqs_hz: list       # the model's zero-wind frequencies with the identified damping
-    rms_exponential: float     # RMS residual of the joint fit, in encoder counts
+    model_freqs_hz: list  # the model's zero-wind frequencies with the identified damping
+    rms_exponential: float  # RMS residual of the joint fit, in encoder counts
     rms_linear: float
     better: str
 
@@ -470,7 +499,7 @@ def identify_coupled(t, h, alpha, rig: RigModel, min_amp_counts: float = 10.0) -
     res = np.array([rig.plunge_m_per_count, rig.pitch_rad_per_count])
     Y = np.column_stack([h / res[0], alpha / res[1]])  # in counts: both channels comparable
     # Keep the part of the record that is still moving (envelope above the threshold).
-    mag = np.max(np.abs(Y - np.median(Y[-max(1, len(Y) // 10):], axis=0)), axis=1)
+    mag = np.max(np.abs(Y - np.median(Y[-max(1, len(Y) // 10) :], axis=0)), axis=1)
     f0 = min(modal_parameters(rig, rig.c_h, rig.c_alpha)[0])
     win = max(1, int(1.0 / f0 / np.median(np.diff(t))))
     env = np.maximum.accumulate(mag[::-1])[::-1]  # largest value from here to the end
@@ -480,8 +509,10 @@ def identify_coupled(t, h, alpha, rig: RigModel, min_amp_counts: float = 10.0) -
     step = max(1, int(round(0.004 / np.median(np.diff(t)))))  # ~250 Hz is plenty for 2.5 Hz
     tt, YY = t[:n:step] - t[0], Y[:n:step]
     if tt.size < 50 or tt[-1] < 3.0 / f0:
-        raise UserError(f"coupled record: only {tt[-1] if tt.size else 0:.2f} s of motion above "
-                        f"{min_amp_counts:g} counts, need at least 3 periods of the slow mode")
+        raise UserError(
+            f"coupled record: only {tt[-1] if tt.size else 0:.2f} s of motion above "
+            f"{min_amp_counts:g} counts, need at least 3 periods of the slow mode"
+        )
     # Initial frequencies: the model's, refined by the spectra of both channels.
     fm, zm = modal_parameters(rig, rig.c_h, rig.c_alpha)
     best = {}
@@ -492,15 +523,16 @@ def identify_coupled(t, h, alpha, rig: RigModel, min_amp_counts: float = 10.0) -
             if envname == "linear":
                 s0 = [1.0 / (tt[-1] * 1.5 / scale) for _ in range(2)]
             x0 = [2 * math.pi * fm[0], max(s0[0], 1e-4), 2 * math.pi * fm[1], max(s0[1], 1e-4)]
-            r = optimize.least_squares(lambda th: _varpro(th, tt, YY, envname)[0], x0,
-                                       bounds=([0.1, 0, 0.1, 0], [np.inf] * 4), x_scale="jac")
+            r = optimize.least_squares(
+                lambda th: _varpro(th, tt, YY, envname)[0], x0, bounds=([0.1, 0, 0.1, 0], [np.inf] * 4), x_scale="jac"
+            )
             fits.append(r)
         best[envname] = min(fits, key=lambda r: r.cost)
     bx = best["exponential"].x
     order = np.argsort([bx[0], bx[2]])
     w = np.array([bx[0], bx[2]])[order]
     s = np.array([bx[1], bx[3]])[order]
-    wn = np.sqrt(w ** 2 + s ** 2)
+    wn = np.sqrt(w**2 + s**2)
     zeta = s / wn
     fr = wn / (2 * math.pi)
 
@@ -508,14 +540,24 @@ def identify_coupled(t, h, alpha, rig: RigModel, min_amp_counts: float = 10.0) -
         _, zz = modal_parameters(rig, c[0], c[1])
         return zz - zeta
 
-    sol = optimize.least_squares(resid, [max(rig.c_h, 1e-3), max(rig.c_alpha, 1e-5)],
-                                 bounds=([0, 0], [np.inf, np.inf]),
-                                 x_scale=[max(rig.c_h, 1.0), max(rig.c_alpha, 0.01)])
+    sol = optimize.least_squares(
+        resid,
+        [max(rig.c_h, 1e-3), max(rig.c_alpha, 1e-5)],
+        bounds=([0, 0], [np.inf, np.inf]),
+        x_scale=[max(rig.c_h, 1.0), max(rig.c_alpha, 0.01)],
+    )
     mf, _ = modal_parameters(rig, *sol.x)
-    rms = {k: float(np.sqrt(np.mean(v.fun ** 2))) for k, v in best.items()}
-    return CoupledResult([float(x) for x in fr], [float(x) for x in zeta], float(sol.x[0]),
-                         float(sol.x[1]), [float(x) for x in mf], rms["exponential"],
-                         rms["linear"], "viscous" if rms["exponential"] <= rms["linear"] else "coulomb")
+    rms = {k: float(np.sqrt(np.mean(v.fun**2))) for k, v in best.items()}
+    return CoupledResult(
+        [float(x) for x in fr],
+        [float(x) for x in zeta],
+        float(sol.x[0]),
+        float(sol.x[1]),
+        [float(x) for x in mf],
+        rms["exponential"],
+        rms["linear"],
+        "viscous" if rms["exponential"] <= rms["linear"] else "coulomb",
+    )
 
 
 # --------------------------------------------------------------------------------------- driver
@@ -523,9 +565,9 @@ def identify_coupled(t, h, alpha, rig: RigModel, min_amp_counts: float = 10.0) -
 class Identification:
     """Result of :func:`identify`: which axes moved and what was found."""
 
-    kind: str                  # "plunge", "pitch" (one axis free) or "coupled"
-    damping_model: str         # the model written to the fragment
-    axes: dict                 # axis name -> AxisResult (one-axis records)
+    kind: str  # "plunge", "pitch" (one axis free) or "coupled"
+    damping_model: str  # the model written to the fragment
+    axes: dict  # axis name -> AxisResult (one-axis records)
     coupled: CoupledResult | None
     source: str = ""
     energy_ratio: float = 0.0  # restrained/free potential energy (one-axis records)
@@ -538,8 +580,7 @@ class Identification:
             out["structure.pitch_damping_kg_m2_per_s"] = self.coupled.c_alpha
             return out
         for name, r in self.axes.items():
-            dkey = ("structure.plunge_damping_kg_per_s" if name == "plunge"
-                    else "structure.pitch_damping_kg_m2_per_s")
+            dkey = "structure.plunge_damping_kg_per_s" if name == "plunge" else "structure.pitch_damping_kg_m2_per_s"
             fkey = "friction.plunge_coulomb_n" if name == "plunge" else "friction.pitch_coulomb_nm"
             if self.damping_model == "viscous":
                 out[dkey], out[fkey] = r.viscous, 0.0
@@ -550,10 +591,14 @@ class Identification:
         return out
 
     def to_json(self) -> dict:
-        d = {"source": self.source, "kind": self.kind, "damping_model": self.damping_model,
-             "estimates": self.estimates(),
-             "axes": {k: v.to_json() for k, v in self.axes.items()},
-             "coupled": self.coupled.to_json() if self.coupled else None}
+        d = {
+            "source": self.source,
+            "kind": self.kind,
+            "damping_model": self.damping_model,
+            "estimates": self.estimates(),
+            "axes": {k: v.to_json() for k, v in self.axes.items()},
+            "coupled": self.coupled.to_json() if self.coupled else None,
+        }
         if self.kind != "coupled":
             d["restrained_energy_ratio"] = self.energy_ratio
         return d
@@ -561,11 +606,12 @@ class Identification:
     def fragment(self) -> str:
         """The estimates as a TOML fragment in the rig model file's format."""
         est = self.estimates()
-        lines = [f"# aeroctl identify: free-decay estimates from {self.source or 'a record'}",
-                 f"# record: {self.kind}; damping model: {self.damping_model}"]
+        lines = [
+            f"# aeroctl identify: free-decay estimates from {self.source or 'a record'}",
+            f"# record: {self.kind}; damping model: {self.damping_model}",
+        ]
         if self.kind == "coupled":
-            lines.append("# friction is not separable per axis from a coupled record: "
-                         "restrain one axis to identify it")
+            lines.append("# friction is not separable per axis from a coupled record: restrain one axis to identify it")
         elif len(self.axes) == 1:
             other = "pitch" if self.kind == "plunge" else "plunge"
             lines.append(f"# the {other} axis was restrained: its keys are not determined here")
@@ -577,8 +623,9 @@ class Identification:
         return "\n".join(lines) + "\n"
 
 
-def identify(rec: Record, rig: RigModel, damping_model: str = "auto",
-             min_amp_counts: float = 10.0, start_s: float | None = None) -> Identification:
+def identify(
+    rec: Record, rig: RigModel, damping_model: str = "auto", min_amp_counts: float = 10.0, start_s: float | None = None
+) -> Identification:
     """Identify frequencies, damping and friction from a free-vibration record.
 
     Parameters
@@ -609,8 +656,9 @@ def identify(rec: Record, rig: RigModel, damping_model: str = "auto",
     res = {"plunge": rig.plunge_m_per_count, "pitch": rig.pitch_rad_per_count}
     x = {"plunge": h, "pitch": al}
     # Start at the release: the largest displacement (in potential energy) of the record.
-    energy = rig.k_h * (h - np.median(h[-len(h) // 10:])) ** 2 + \
-        rig.k_alpha * (al - np.median(al[-len(al) // 10:])) ** 2
+    energy = (
+        rig.k_h * (h - np.median(h[-len(h) // 10 :])) ** 2 + rig.k_alpha * (al - np.median(al[-len(al) // 10 :])) ** 2
+    )
     i0 = int(np.argmax(energy)) if start_s is None else int(np.searchsorted(t, start_s))
     if i0 >= len(t) - 16:
         raise UserError(f"{rec.source}: nothing left of the record after the release")
@@ -620,8 +668,7 @@ def identify(rec: Record, rig: RigModel, damping_model: str = "auto",
         if np.ptp(x[a]) < 2 * min_amp_counts * res[a]:
             pe[a] = 0.0
     if max(pe.values()) == 0.0:
-        raise UserError(f"{rec.source}: no motion above {min_amp_counts:g} encoder counts in "
-                        "either axis")
+        raise UserError(f"{rec.source}: no motion above {min_amp_counts:g} encoder counts in either axis")
     free = [a for a in AXES if pe[a] >= RESTRAINED_ENERGY_RATIO * max(pe.values())]
     if len(free) == 1:
         a = free[0]
@@ -630,8 +677,9 @@ def identify(rec: Record, rig: RigModel, damping_model: str = "auto",
         model = r.better if damping_model == "auto" else damping_model
         return Identification(a, model, {a: r}, None, rec.source, pe[other] / pe[a])
     if damping_model not in ("auto", "viscous"):
-        raise UserError(f"damping model {damping_model!r} needs a single-axis record "
-                        "(both axes move here; restrain one)")
+        raise UserError(
+            f"damping model {damping_model!r} needs a single-axis record (both axes move here; restrain one)"
+        )
     c = identify_coupled(t, x["plunge"], x["pitch"], rig, min_amp_counts)
     return Identification("coupled", "viscous", {}, c, rec.source)
 

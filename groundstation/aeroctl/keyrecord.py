@@ -22,8 +22,13 @@ def main(argv: list[str] | None = None) -> int:
     from .cliutil import tool_main
     from .target import write_key_record_file
 
-    return tool_main(argv, "python -m aeroctl.keyrecord KEY_FILE OUT.bin", (2,),
-                     lambda key_file, out: print(write_key_record_file(key_file, out)), "keyrecord")
+    return tool_main(
+        argv,
+        "python -m aeroctl.keyrecord KEY_FILE OUT.bin",
+        (2,),
+        lambda key_file, out: print(write_key_record_file(key_file, out)),
+        "keyrecord",
+    )
 
 
 if __name__ == "__main__":

@@ -40,9 +40,9 @@ import numpy as np
 from .errors import UserError
 
 N_DRAWS = 2000
-DAMPING_TREND_RUNS = 3       # the damping trend fits the runs at the highest q only
-MIN_RUNS_TO_STOP = 3         # a prediction from fewer runs is shown, never acted on
-Q_SEARCH_FACTOR = 6.0        # look for the crossing up to this many times the highest q flown
+DAMPING_TREND_RUNS = 3  # the damping trend fits the runs at the highest q only
+MIN_RUNS_TO_STOP = 3  # a prediction from fewer runs is shown, never acted on
+Q_SEARCH_FACTOR = 6.0  # look for the crossing up to this many times the highest q flown
 
 
 def zw_margin(b1: float, w1: float, b2: float, w2: float) -> float:
@@ -66,10 +66,12 @@ def zw_margin(b1: float, w1: float, b2: float, w2: float) -> float:
     bs = b1 + b2
     if bs <= 0:
         return -math.inf if bs < 0 else 0.0
-    a = (w2 ** 2 - w1 ** 2) / 2
-    return ((a + (b2 ** 2 - b1 ** 2) / 2) ** 2
-            + 4 * b1 * b2 * ((w2 ** 2 + w1 ** 2) / 2 + 2 * (bs / 2) ** 2)
-            - ((b2 - b1) / bs * a + 2 * (bs / 2) ** 2) ** 2)
+    a = (w2**2 - w1**2) / 2
+    return (
+        (a + (b2**2 - b1**2) / 2) ** 2
+        + 4 * b1 * b2 * ((w2**2 + w1**2) / 2 + 2 * (bs / 2) ** 2)
+        - ((b2 - b1) / bs * a + 2 * (bs / 2) ** 2) ** 2
+    )
 
 
 @dataclass
@@ -87,11 +89,11 @@ class Point:
 class Prediction:
     """The extrapolated crossing of one predictor."""
 
-    predictor: str               # "zimmerman-weissenburger" or "damping-trend"
+    predictor: str  # "zimmerman-weissenburger" or "damping-trend"
     quantity: str
     points: list
     degree: int | None = None
-    coefficients: list | None = None   # highest power first, in q [Pa]
+    coefficients: list | None = None  # highest power first, in q [Pa]
     q_crossing_pa: float | None = None
     speed_mps: float | None = None
     band_mps: list | None = None
@@ -124,8 +126,7 @@ def _crossing(coef, q_hi: float, q_max: float) -> float | None:
     return float(r[0]) if r.size else None
 
 
-def extrapolate(points: list[Point], rho: float, predictor: str, quantity: str,
-                seed: int = 1) -> Prediction:
+def extrapolate(points: list[Point], rho: float, predictor: str, quantity: str, seed: int = 1) -> Prediction:
     """Fit the points against q and predict the airspeed of the zero crossing, with a band.
 
     A weighted straight line in q (weights 1 / se) gives the crossing; 2000 redraws of the
@@ -181,7 +182,7 @@ def extrapolate(points: list[Point], rho: float, predictor: str, quantity: str,
             speeds.append(math.sqrt(2 * qd / rho))
     pred.draws_without_crossing = 1.0 - len(speeds) / N_DRAWS
     if qc is None:
-        pred.note = (f"the fitted trend does not reach zero below {math.sqrt(2 * q_max / rho):.1f} m/s")
+        pred.note = f"the fitted trend does not reach zero below {math.sqrt(2 * q_max / rho):.1f} m/s"
     else:
         pred.q_crossing_pa = qc
         pred.speed_mps = math.sqrt(2 * qc / rho)
@@ -202,8 +203,10 @@ def extrapolate(points: list[Point], rho: float, predictor: str, quantity: str,
                 lo, hi = min(lo, ua), max(hi, ua)
         pred.band_mps = [lo, hi]
     elif pred.speed_mps is not None:
-        pred.note = (f"{100 * pred.draws_without_crossing:.0f} % of the redraws do not cross zero: "
-                     "no band (fly closer, or longer runs)")
+        pred.note = (
+            f"{100 * pred.draws_without_crossing:.0f} % of the redraws do not cross zero: "
+            "no band (fly closer, or longer runs)"
+        )
     return pred
 
 
@@ -218,8 +221,7 @@ def _track(idents) -> list:
         modes = idents[i].modes
         if not modes:
             continue
-        m = min(modes, key=lambda m: m.zeta) if ref is None else \
-            min(modes, key=lambda m: abs(m.freq_hz - ref.freq_hz))
+        m = min(modes, key=lambda m: m.zeta) if ref is None else min(modes, key=lambda m: abs(m.freq_hz - ref.freq_hz))
         out[i] = m
         ref = m
     return out
@@ -245,6 +247,7 @@ def _zeta_se(m) -> float | None:
     if m.zeta_ci is None or m.segments < 3:
         return None
     from scipy import stats
+
     return (m.zeta_ci[1] - m.zeta_ci[0]) / (2 * float(stats.t.ppf(0.975, m.segments - 1)))
 
 
@@ -263,11 +266,17 @@ class MarginResult:
     notes: list = field(default_factory=list)
 
     def to_json(self) -> dict:
-        return {"closed_loop": self.closed_loop, "runs": self.runs,
-                "zimmerman_weissenburger": self.zw.to_json() if self.zw else None,
-                "damping_trend": self.damping.to_json(), "primary": self.primary,
-                "predicted_speed_mps": self.speed_mps, "predicted_band_mps": self.band_mps,
-                "critical_modes": self.critical_modes, "notes": self.notes}
+        return {
+            "closed_loop": self.closed_loop,
+            "runs": self.runs,
+            "zimmerman_weissenburger": self.zw.to_json() if self.zw else None,
+            "damping_trend": self.damping.to_json(),
+            "primary": self.primary,
+            "predicted_speed_mps": self.speed_mps,
+            "predicted_band_mps": self.band_mps,
+            "critical_modes": self.critical_modes,
+            "notes": self.notes,
+        }
 
     def margin_at(self, airspeed_mps: float) -> float | None:
         """Speed margin of the next step: 1 - U / (lower end of the band, else the prediction);
@@ -302,13 +311,17 @@ def predict(idents: list, rho: float) -> MarginResult:
         raise UserError("margin: no runs")
     loops = {i.closed_loop for i in idents}
     if len(loops) > 1:
-        raise UserError("margin: the runs mix open-loop and closed-loop identifications; "
-                        "predict each campaign on its own")
+        raise UserError(
+            "margin: the runs mix open-loop and closed-loop identifications; predict each campaign on its own"
+        )
     closed = loops.pop()
     notes = []
     crit = _track(idents)
-    dpts = [Point(i.airspeed_mps, i.dynamic_pressure_pa, m.zeta, _zeta_se(m), i.source)
-            for i, m in zip(idents, crit) if m is not None]
+    dpts = [
+        Point(i.airspeed_mps, i.dynamic_pressure_pa, m.zeta, _zeta_se(m), i.source)
+        for i, m in zip(idents, crit)
+        if m is not None
+    ]
     # the damping trend is local: the runs nearest the edge (far below it another mode may be
     # the least damped, and the damping of the critical one need not fall yet)
     dpts = sorted(dpts, key=lambda p: p.q_pa)[-DAMPING_TREND_RUNS:]
@@ -318,22 +331,33 @@ def predict(idents: list, rho: float) -> MarginResult:
         zpts = [p for p in (_zw_point(i) for i in idents) if p is not None]
         skipped = len(idents) - len(zpts)
         if skipped:
-            notes.append(f"{skipped} run(s) without exactly two modes left out of the "
-                         "Zimmerman-Weissenburger fit")
+            notes.append(f"{skipped} run(s) without exactly two modes left out of the Zimmerman-Weissenburger fit")
         zw = extrapolate(zpts, rho, "zimmerman-weissenburger", "flutter margin F [1/s^4]")
     primary = zw if (zw is not None and zw.speed_mps is not None) else damping
-    runs = [{"source": i.source, "airspeed_mps": i.airspeed_mps, "q_pa": i.dynamic_pressure_pa,
-             "modes": [{"freq_hz": m.freq_hz, "zeta": m.zeta, "freq_ci_hz": m.freq_ci_hz,
-                        "zeta_ci": m.zeta_ci} for m in i.modes]} for i in idents]
-    cm = [{"airspeed_mps": i.airspeed_mps, "freq_hz": m.freq_hz, "zeta": m.zeta}
-          for i, m in zip(idents, crit) if m is not None]
-    return MarginResult(closed, runs, zw, damping, primary.predictor, primary.speed_mps,
-                        primary.band_mps, cm, notes)
+    runs = [
+        {
+            "source": i.source,
+            "airspeed_mps": i.airspeed_mps,
+            "q_pa": i.dynamic_pressure_pa,
+            "modes": [
+                {"freq_hz": m.freq_hz, "zeta": m.zeta, "freq_ci_hz": m.freq_ci_hz, "zeta_ci": m.zeta_ci}
+                for m in i.modes
+            ],
+        }
+        for i in idents
+    ]
+    cm = [
+        {"airspeed_mps": i.airspeed_mps, "freq_hz": m.freq_hz, "zeta": m.zeta}
+        for i, m in zip(idents, crit)
+        if m is not None
+    ]
+    return MarginResult(closed, runs, zw, damping, primary.predictor, primary.speed_mps, primary.band_mps, cm, notes)
 
 
 # ------------------------------------------------------------------------------------- plot
-def plot_margin(idents: list, res: MarginResult, rho: float, path, title: str = "",
-                refused_mps: float | None = None) -> None:
+def plot_margin(
+    idents: list, res: MarginResult, rho: float, path, title: str = "", refused_mps: float | None = None
+) -> None:
     """Flutter-test plot of a campaign's runs and prediction.
 
     Damping and frequency against airspeed (each mode with its 95 % interval), the predictor
@@ -356,6 +380,7 @@ def plot_margin(idents: list, res: MarginResult, rho: float, path, title: str = 
         The airspeed the campaign refused to fly next, marked when given.
     """
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -384,20 +409,23 @@ def plot_margin(idents: list, res: MarginResult, rho: float, path, title: str = 
     if d.coefficients is not None:
         Umax = max(U_pred or 0, d.speed_mps or 0, max(i.airspeed_mps for i in idents)) * 1.05
         Us = np.linspace(min(i.airspeed_mps for i in idents), Umax, 200)
-        ax[0].plot(Us, np.polyval(d.coefficients, 0.5 * rho * Us ** 2), "k--", lw=1,
-                   label="damping trend (critical mode)")
+        ax[0].plot(
+            Us, np.polyval(d.coefficients, 0.5 * rho * Us**2), "k--", lw=1, label="damping trend (critical mode)"
+        )
     what = "top of held range" if res.closed_loop else "flutter"
     for a in ax[:2]:
         if d.speed_mps is not None and res.primary != d.predictor:
-            a.axvline(d.speed_mps, color="tab:gray", ls=":", lw=1.5,
-                      label=f"damping-trend prediction {d.speed_mps:.2f} m/s")
+            a.axvline(
+                d.speed_mps, color="tab:gray", ls=":", lw=1.5, label=f"damping-trend prediction {d.speed_mps:.2f} m/s"
+            )
         if U_pred is not None:
             a.axvline(U_pred, color="red", lw=1.5, label=f"predicted {what} {U_pred:.2f} m/s")
             if res.band_mps:
                 a.axvspan(*res.band_mps, color="red", alpha=0.12, label="band (scatter and fit form)")
         if refused_mps is not None:
-            a.axvline(refused_mps, color="tab:purple", ls="--", lw=1.2,
-                      label=f"next step {refused_mps:g} m/s: not flown")
+            a.axvline(
+                refused_mps, color="tab:purple", ls="--", lw=1.2, label=f"next step {refused_mps:g} m/s: not flown"
+            )
         a.set_xlabel("airspeed [m/s]")
         a.grid(alpha=0.3)
     ax[0].axhline(0, color="k", lw=0.8)
@@ -416,14 +444,15 @@ def plot_margin(idents: list, res: MarginResult, rho: float, path, title: str = 
     if p.coefficients is not None:
         qmax = max(float(q.max()), p.q_crossing_pa or 0) * 1.08
         qs = np.linspace(0, qmax, 200)
-        ax[2].plot(qs, np.polyval(p.coefficients, qs), "k--", lw=1,
-                   label=f"fit (degree {p.degree})")
+        ax[2].plot(qs, np.polyval(p.coefficients, qs), "k--", lw=1, label=f"fit (degree {p.degree})")
     if p.q_crossing_pa is not None:
-        ax[2].axvline(p.q_crossing_pa, color="red", lw=1.5,
-                      label=f"zero at q = {p.q_crossing_pa:.1f} Pa ({p.speed_mps:.2f} m/s)")
+        ax[2].axvline(
+            p.q_crossing_pa, color="red", lw=1.5, label=f"zero at q = {p.q_crossing_pa:.1f} Pa ({p.speed_mps:.2f} m/s)"
+        )
         if p.band_mps:
-            ax[2].axvspan(*(0.5 * rho * np.array(p.band_mps) ** 2), color="red", alpha=0.12,
-                          label="band (scatter and fit form)")
+            ax[2].axvspan(
+                *(0.5 * rho * np.array(p.band_mps) ** 2), color="red", alpha=0.12, label="band (scatter and fit form)"
+            )
     ax[2].axhline(0, color="k", lw=0.8)
     ax[2].set_xlabel("dynamic pressure q [Pa]")
     ax[2].set_ylabel("flutter margin F [1/s⁴]" if res.zw is not None else "damping ratio ζ (critical mode)")

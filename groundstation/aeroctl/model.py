@@ -31,8 +31,18 @@ from .errors import UserError, read_user_text
 from .modelhash import model_doc_sha256
 
 STATE_NAMES_12 = (
-    "h", "alpha", "beta", "h_dot", "alpha_dot", "beta_dot",
-    "zeta_h1", "zeta_alpha1", "zeta_beta1", "zeta_h2", "zeta_alpha2", "zeta_beta2",
+    "h",
+    "alpha",
+    "beta",
+    "h_dot",
+    "alpha_dot",
+    "beta_dot",
+    "zeta_h1",
+    "zeta_alpha1",
+    "zeta_beta1",
+    "zeta_h2",
+    "zeta_alpha2",
+    "zeta_beta2",
 )
 STATE_NAMES_8 = ("h", "alpha", "beta", "h_dot", "alpha_dot", "beta_dot", "w1", "w2")
 OUTPUT_NAMES = ("h", "alpha")
@@ -99,26 +109,26 @@ class RigModel:
     """
 
     name: str
-    b: float                  # semichord [m]
-    span: float               # [m]
-    a: float                  # elastic axis, semichords aft of mid-chord
-    c: float                  # flap hinge, semichords aft of mid-chord
-    rho: float                # [kg/m^3]
-    m_T: float                # total plunging mass [kg]
-    m_W: float                # pitching wing mass [kg]
-    x_cg: float               # wing c.g. aft of leading edge [m]
-    I_alpha: float            # [kg m^2]
-    k_h: float                # [N/m]
-    c_h: float                # [kg/s]
-    k_alpha: float            # [N m/rad]
-    c_alpha: float            # [kg m^2/s]
-    cam_k0: float             # [N m/rad]
-    cam_poly: tuple           # dimensionless coefficients of alpha^0..n
+    b: float  # semichord [m]
+    span: float  # [m]
+    a: float  # elastic axis, semichords aft of mid-chord
+    c: float  # flap hinge, semichords aft of mid-chord
+    rho: float  # [kg/m^3]
+    m_T: float  # total plunging mass [kg]
+    m_W: float  # pitching wing mass [kg]
+    x_cg: float  # wing c.g. aft of leading edge [m]
+    I_alpha: float  # [kg m^2]
+    k_h: float  # [N/m]
+    c_h: float  # [kg/s]
+    k_alpha: float  # [N m/rad]
+    c_alpha: float  # [kg m^2/s]
+    cam_k0: float  # [N m/rad]
+    cam_poly: tuple  # dimensionless coefficients of alpha^0..n
     plunge_coulomb_n: float
     pitch_coulomb_nm: float
     jones_A: tuple
     jones_b: tuple
-    servo_wn: float           # [rad/s]
+    servo_wn: float  # [rad/s]
     servo_zeta: float
     flap_travel_rad: float
     flap_rate_limit_rad_s: float
@@ -129,7 +139,7 @@ class RigModel:
     plunge_travel_m: float
     pitch_travel_rad: float
     stall_pos_rad: float
-    stall_neg_rad: float      # magnitude
+    stall_neg_rad: float  # magnitude
     pitch_rad_per_count: float
     plunge_m_per_count: float
     source: str = ""
@@ -160,7 +170,9 @@ def _check_value(path: str, section: str, key: str, value, typ, check):
         # no rig quantity in SI units comes near 1e6 or below 1e-9 (other than 0): anything
         # else is a typo or an attack on the analysis (1e300 overflowed it)
         if abs(value) > MAX_MAGNITUDE or (value != 0.0 and abs(value) < MIN_MAGNITUDE):
-            raise UserError(f"{where} must be 0 or of magnitude in [{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}], got {value!r}")
+            raise UserError(
+                f"{where} must be 0 or of magnitude in [{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}], got {value!r}"
+            )
     elif typ is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise UserError(f"{where} must be an integer, got {type(value).__name__} {value!r}")
@@ -170,8 +182,7 @@ def _check_value(path: str, section: str, key: str, value, typ, check):
         if len(value) > 64:
             raise UserError(f"{where} must have at most 64 numbers, got {len(value)}")
         for v in value:
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or abs(v) > MAX_MAGNITUDE:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or abs(v) > MAX_MAGNITUDE:
                 raise UserError(f"{where} must be a list of finite numbers below {MAX_MAGNITUDE:g}, got element {v!r}")
         value = tuple(float(v) for v in value)
     elif typ is str:
@@ -223,19 +234,23 @@ def parse_model(text: str, source: str = "<text>") -> RigModel:
     if not g["flap_hinge_c"] > g["elastic_axis_a"]:
         raise UserError(
             f"model file {source}: [geometry] flap_hinge_c must be aft of the elastic axis "
-            f"(c > a), got c={g['flap_hinge_c']} a={g['elastic_axis_a']}")
+            f"(c > a), got c={g['flap_hinge_c']} a={g['elastic_axis_a']}"
+        )
     if s["wing_mass_kg"] > s["plunge_mass_kg"]:
         raise UserError(
             f"model file {source}: [structure] wing_mass_kg must not exceed plunge_mass_kg "
-            f"(the wing plunges too), got {s['wing_mass_kg']} > {s['plunge_mass_kg']}")
+            f"(the wing plunges too), got {s['wing_mass_kg']} > {s['plunge_mass_kg']}"
+        )
     if s["cg_aft_of_leading_edge_m"] >= 2 * g["semichord_m"]:
         raise UserError(
             f"model file {source}: [structure] cg_aft_of_leading_edge_m must lie on the chord "
-            f"(< {2 * g['semichord_m']} m), got {s['cg_aft_of_leading_edge_m']}")
+            f"(< {2 * g['semichord_m']} m), got {s['cg_aft_of_leading_edge_m']}"
+        )
     if len(aero["jones_amplitudes"]) != len(aero["jones_poles"]) or len(aero["jones_poles"]) != 2:
         raise UserError(
             f"model file {source}: [aero] jones_amplitudes and jones_poles must both have 2 "
-            f"entries (the 12-state model has two lag poles)")
+            f"entries (the 12-state model has two lag poles)"
+        )
     if any(p <= 0 for p in aero["jones_poles"]):
         raise UserError(f"model file {source}: [aero] jones_poles must all be > 0")
     if not 0 < sum(aero["jones_amplitudes"]) < 1:
@@ -244,25 +259,37 @@ def parse_model(text: str, source: str = "<text>") -> RigModel:
     deg = math.pi / 180.0
     rig = RigModel(
         name=v["meta"]["name"],
-        b=g["semichord_m"], span=g["span_m"], a=g["elastic_axis_a"], c=g["flap_hinge_c"],
+        b=g["semichord_m"],
+        span=g["span_m"],
+        a=g["elastic_axis_a"],
+        c=g["flap_hinge_c"],
         rho=v["air"]["density_kg_m3"],
-        m_T=s["plunge_mass_kg"], m_W=s["wing_mass_kg"], x_cg=s["cg_aft_of_leading_edge_m"],
+        m_T=s["plunge_mass_kg"],
+        m_W=s["wing_mass_kg"],
+        x_cg=s["cg_aft_of_leading_edge_m"],
         I_alpha=s["pitch_inertia_kg_m2"],
-        k_h=s["plunge_stiffness_n_per_m"], c_h=s["plunge_damping_kg_per_s"],
-        k_alpha=s["pitch_stiffness_nm_per_rad"], c_alpha=s["pitch_damping_kg_m2_per_s"],
-        cam_k0=v["cam"]["nonlinear_k0_nm_per_rad"], cam_poly=v["cam"]["nonlinear_poly"],
+        k_h=s["plunge_stiffness_n_per_m"],
+        c_h=s["plunge_damping_kg_per_s"],
+        k_alpha=s["pitch_stiffness_nm_per_rad"],
+        c_alpha=s["pitch_damping_kg_m2_per_s"],
+        cam_k0=v["cam"]["nonlinear_k0_nm_per_rad"],
+        cam_poly=v["cam"]["nonlinear_poly"],
         plunge_coulomb_n=v["friction"]["plunge_coulomb_n"],
         pitch_coulomb_nm=v["friction"]["pitch_coulomb_nm"],
-        jones_A=aero["jones_amplitudes"], jones_b=aero["jones_poles"],
-        servo_wn=v["servo"]["natural_freq_rad_per_s"], servo_zeta=v["servo"]["damping_ratio"],
+        jones_A=aero["jones_amplitudes"],
+        jones_b=aero["jones_poles"],
+        servo_wn=v["servo"]["natural_freq_rad_per_s"],
+        servo_zeta=v["servo"]["damping_ratio"],
         flap_travel_rad=v["servo"]["travel_deg"] * deg,
         flap_rate_limit_rad_s=v["servo"]["rate_limit_rad_per_s"],
         flap_resolution_rad=v["servo"]["command_resolution_deg"] * deg,
         pwm_frame_hz=v["servo"]["pwm_frame_hz"],
         pulse_neutral_us=v["servo"]["pulse_neutral_us"],
         pulse_us_per_deg=v["servo"]["pulse_us_per_deg"],
-        plunge_travel_m=lim["plunge_travel_m"], pitch_travel_rad=lim["pitch_travel_deg"] * deg,
-        stall_pos_rad=lim["stall_positive_deg"] * deg, stall_neg_rad=lim["stall_negative_deg"] * deg,
+        plunge_travel_m=lim["plunge_travel_m"],
+        pitch_travel_rad=lim["pitch_travel_deg"] * deg,
+        stall_pos_rad=lim["stall_positive_deg"] * deg,
+        stall_neg_rad=lim["stall_negative_deg"] * deg,
         pitch_rad_per_count=2 * math.pi / v["encoders"]["pitch_counts_per_rev"],
         plunge_m_per_count=v["encoders"]["plunge_m_per_count"],
         source=source,
@@ -272,7 +299,8 @@ def parse_model(text: str, source: str = "<text>") -> RigModel:
         raise UserError(
             f"model file {source}: [structure] pitch_inertia_kg_m2 = {rig.I_alpha} is below "
             f"m_W (x_alpha b)^2 = {rig.m_W * (rig.x_alpha * rig.b) ** 2:.6g}, impossible for "
-            f"a wing of that mass and c.g.")
+            f"a wing of that mass and c.g."
+        )
     return rig
 
 
@@ -314,17 +342,16 @@ def t_functions(c: float, a: float) -> dict[str, float]:
     r = math.sqrt(1.0 - c * c)
     T = {
         "T1": -r * (2 + c * c) / 3 + c * mu,
-        "T3": -(1 / 8 + c * c) * mu ** 2 + c * r * mu * (7 + 2 * c * c) / 4
-        - (1 - c * c) * (5 * c * c + 4) / 8,
+        "T3": -(1 / 8 + c * c) * mu**2 + c * r * mu * (7 + 2 * c * c) / 4 - (1 - c * c) * (5 * c * c + 4) / 8,
         "T4": -mu + c * r,
-        "T5": -(1 - c * c) - mu ** 2 + 2 * c * r * mu,
+        "T5": -(1 - c * c) - mu**2 + 2 * c * r * mu,
         "T7": -(1 / 8 + c * c) * mu + c * r * (7 + 2 * c * c) / 8,
         "T8": -r * (2 * c * c + 1) / 3 + c * mu,
         "T10": r + mu,
         "T11": mu * (1 - 2 * c) + r * (2 - c),
         "T12": r * (2 + c) - mu * (2 * c + 1),
     }
-    T["T9"] = 0.5 * (r ** 3 / 3 + a * T["T4"])
+    T["T9"] = 0.5 * (r**3 / 3 + a * T["T4"])
     return dict(sorted(T.items(), key=lambda kv: int(kv[0][1:])))
 
 
@@ -340,17 +367,19 @@ def _second_order_terms(rig: RigModel, U: float):
     T = t_functions(c, a)
     T1, T4, T7, T8, T10, T11 = (T[k] for k in ("T1", "T4", "T7", "T8", "T10", "T11"))
     S = rig.S_alpha
-    wn2 = rig.servo_wn ** 2
+    wn2 = rig.servo_wn**2
     M = np.array([[rig.m_T, S, 0.0], [S, rig.I_alpha, 0.0], [0.0, 0.0, 1.0]])
     Cd = np.diag([rig.c_h, rig.c_alpha, 2 * rig.servo_zeta * rig.servo_wn])
     K = np.diag([rig.k_h, rig.k_alpha, wn2])
     # Non-circulatory lift (moved left: + span*L) and moment (moved left: - span*M_alpha).
     M[0] += sp * rho * b * b * np.array([math.pi, -math.pi * b * a, -T1 * b])
     Cd[0] += sp * rho * b * b * np.array([0.0, math.pi * U, -U * T4])
-    M[1] += sp * rho * b * b * np.array(
-        [-math.pi * a * b, math.pi * b * b * (1 / 8 + a * a), -(T7 + (c - a) * T1) * b * b])
-    Cd[1] += sp * rho * b * b * np.array(
-        [0.0, math.pi * (0.5 - a) * U * b, (T1 - T8 - (c - a) * T4 + 0.5 * T11) * U * b])
+    M[1] += (
+        sp * rho * b * b * np.array([-math.pi * a * b, math.pi * b * b * (1 / 8 + a * a), -(T7 + (c - a) * T1) * b * b])
+    )
+    Cd[1] += (
+        sp * rho * b * b * np.array([0.0, math.pi * (0.5 - a) * U * b, (T1 - T8 - (c - a) * T4 + 0.5 * T11) * U * b])
+    )
     K[1] += sp * rho * b * b * np.array([0.0, 0.0, (T4 + T10) * U * U])
     # Circulatory: + span*2 pi rho U b C{Q} in the plunge row, - span*2 pi rho U b^2 (a+1/2) C{Q}
     # in the pitch row; Q = qpos.q + qvel.q' (downwash at three-quarter chord).

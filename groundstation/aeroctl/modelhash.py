@@ -53,8 +53,7 @@ def canonical_model_bytes(doc: dict, source: str = "<model>") -> bytes:
         The domain line, then the document as sorted-key compact ASCII JSON.
     """
     try:
-        body = json.dumps(_check(doc, ""), sort_keys=True, separators=(",", ":"),
-                          ensure_ascii=True, allow_nan=False)
+        body = json.dumps(_check(doc, ""), sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
     except ValueError:
         raise UserError(f"model file {source}: a value is not finite") from None
     except UserError as exc:

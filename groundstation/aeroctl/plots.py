@@ -22,8 +22,10 @@ _STYLE = {"uncontrolled": dict(color="tab:red", lw=1.0), "controlled": dict(colo
 
 def _plt():
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     return plt
 
 
@@ -97,8 +99,12 @@ def plot_estimates(run: Run, path, title: str = "") -> None:
         Figure title.
     """
     plt = _plt()
-    rows = [("h_m", "xhat_0", 1e3, "h [mm]"), ("alpha_rad", "xhat_1", 180 / math.pi, "α [deg]"),
-            ("h_dot_m_s", "xhat_3", 1e3, "h' [mm/s]"), ("alpha_dot_rad_s", "xhat_4", 180 / math.pi, "α' [deg/s]")]
+    rows = [
+        ("h_m", "xhat_0", 1e3, "h [mm]"),
+        ("alpha_rad", "xhat_1", 180 / math.pi, "α [deg]"),
+        ("h_dot_m_s", "xhat_3", 1e3, "h' [mm/s]"),
+        ("alpha_dot_rad_s", "xhat_4", 180 / math.pi, "α' [deg/s]"),
+    ]
     fig, axes = plt.subplots(len(rows), 1, figsize=(10, 9), sharex=True, layout="constrained")
     t = run["t_s"]
     for ax, (true, est, k, label) in zip(axes, rows):
@@ -151,8 +157,10 @@ def plot_experiment(run: Run, path, title: str = "", disturbances=()) -> None:
     plt = _plt()
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True, layout="constrained")
     t = run["t_s"]
-    rows = [("y_h_m", "xhat_0", 1e3, "plunge h [mm]\n(positive down)"),
-            ("y_alpha_rad", "xhat_1", 180 / math.pi, "pitch α [deg]\n(nose up)")]
+    rows = [
+        ("y_h_m", "xhat_0", 1e3, "plunge h [mm]\n(positive down)"),
+        ("y_alpha_rad", "xhat_1", 180 / math.pi, "pitch α [deg]\n(nose up)"),
+    ]
     for ax, (meas, est, k, label) in zip(axes, rows):
         ax.plot(t, k * run[meas], color="k", lw=1.4, label="measured (encoder)")
         armed = np.asarray(run["safety_state"]) == 1
@@ -168,8 +176,7 @@ def plot_experiment(run: Run, path, title: str = "", disturbances=()) -> None:
         ax.grid(alpha=0.3)
         ax.axhline(0, color="k", lw=0.5)
         for i, (lab, t0, t1) in enumerate(disturbances):
-            ax.axvspan(t0, max(t1, t0 + 0.02), color="tab:purple", alpha=0.15,
-                       label=lab if ax is axes[0] else None)
+            ax.axvspan(t0, max(t1, t0 + 0.02), color="tab:purple", alpha=0.15, label=lab if ax is axes[0] else None)
         if t_on is not None:
             ax.axvline(t_on, color="tab:red", lw=1.5, label=f"control on ({t_on:.2f} s)" if ax is axes[0] else None)
     axes[0].legend(loc="upper right", fontsize=8)

@@ -37,8 +37,7 @@ def _replace_once(text: str, old: str, new: str, where: str) -> str:
     return text.replace(old, new)
 
 
-def rehash_gainset(path: str | Path, previous: str | Path | None = None,
-                   dry_run: bool = False) -> tuple[str, str]:
+def rehash_gainset(path: str | Path, previous: str | Path | None = None, dry_run: bool = False) -> tuple[str, str]:
     """Rewrite a set's recorded rig-model hash as the canonical one, after checking its values.
 
     Parameters
@@ -79,21 +78,26 @@ def rehash_gainset(path: str | Path, previous: str | Path | None = None,
         if recorded not in (legacy_bytes_sha256(t.encode()), canon):
             continue
         if canon != want:
-            raise UserError(f"gain set {src}: designed with the values of {name}, which differ from "
-                            f"{mp} now (rig-model hash {canon[:16]} vs {want[:16]}): design it again")
+            raise UserError(
+                f"gain set {src}: designed with the values of {name}, which differ from "
+                f"{mp} now (rig-model hash {canon[:16]} vs {want[:16]}): design it again"
+            )
         break
     else:
         given = " or --was" if previous is not None else "; give --was with the model file it was designed with"
-        raise UserError(f"gain set {src}: its model_sha256 {recorded[:16]} is the hash of neither "
-                        f"{mp}{given} (bytes or values): its values cannot be checked")
+        raise UserError(
+            f"gain set {src}: its model_sha256 {recorded[:16]} is the hash of neither "
+            f"{mp}{given} (bytes or values): its values cannot be checked"
+        )
     if dry_run:
         return recorded, want
     new = _replace_once(text, f'model_sha256 = "{recorded}"', f'model_sha256 = "{want}"', src)
     import tomllib
 
     old_content = gs.content_sha256
-    new = _replace_once(new, f'content_sha256 = "{old_content}"',
-                        f'content_sha256 = "{content_hash(tomllib.loads(new))}"', src)
+    new = _replace_once(
+        new, f'content_sha256 = "{old_content}"', f'content_sha256 = "{content_hash(tomllib.loads(new))}"', src
+    )
     parse_gainset(new, src)  # never write a file the loader would refuse
     p = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)

@@ -159,8 +159,11 @@ def render_text(path: str | Path, policy: str | Path = POLICY_FILE) -> str:
     """
     name, vals, sha = read_rig(path)
     pol = read_policy(policy)
-    lines = [f"# aeroctl rig parameters from {Path(path).name} and {Path(policy).name}",
-             f"model_name = {name}", f"model_sha256 = {sha}"]
+    lines = [
+        f"# aeroctl rig parameters from {Path(path).name} and {Path(policy).name}",
+        f"model_name = {name}",
+        f"model_sha256 = {sha}",
+    ]
     lines += [f"{f} = {vals[f]:.9g}" for f, _, _ in FIELDS]
     lines += [f"{f} = {pol[f]:.9g}" for f in POLICY_UNITS]
     return "\n".join(lines) + "\n"
@@ -172,8 +175,7 @@ def _write(path: Path, text: str) -> None:
     tmp.replace(path)
 
 
-def write_rig_files(model: str | Path, out_dir: str | Path,
-                    policy: str | Path = POLICY_FILE) -> tuple[Path, Path]:
+def write_rig_files(model: str | Path, out_dir: str | Path, policy: str | Path = POLICY_FILE) -> tuple[Path, Path]:
     """Write rig_config.h and rig_config.txt into out_dir.
 
     Parameters
@@ -213,8 +215,14 @@ def main(argv: list[str] | None = None) -> int:
     """
     from .cliutil import tool_main
 
-    return tool_main(argv, "python -m aeroctl.rigcodegen MODEL.toml OUT_DIR [POLICY.toml]", (2, 3), write_rig_files,
-                     "rigcodegen", error_exit=1)
+    return tool_main(
+        argv,
+        "python -m aeroctl.rigcodegen MODEL.toml OUT_DIR [POLICY.toml]",
+        (2, 3),
+        write_rig_files,
+        "rigcodegen",
+        error_exit=1,
+    )
 
 
 if __name__ == "__main__":

@@ -54,18 +54,20 @@ class RrdWriter:
         self.rec.save(str(self.path))
         if recording_name:
             self.rec.send_recording_name(recording_name)
-        self.rec.send_blueprint(rrb.Blueprint(
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin="plunge", name="plunge h [mm]"),
-                rrb.TimeSeriesView(origin="pitch", name="pitch α [deg]"),
-                rrb.TimeSeriesView(origin="flap", name="flap β [deg]"),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(origin="safety", name="safety"),
-                    rrb.TimeSeriesView(origin="airspeed", name="airspeed [m/s]"),
+        self.rec.send_blueprint(
+            rrb.Blueprint(
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin="plunge", name="plunge h [mm]"),
+                    rrb.TimeSeriesView(origin="pitch", name="pitch α [deg]"),
+                    rrb.TimeSeriesView(origin="flap", name="flap β [deg]"),
+                    rrb.Horizontal(
+                        rrb.TimeSeriesView(origin="safety", name="safety"),
+                        rrb.TimeSeriesView(origin="airspeed", name="airspeed [m/s]"),
+                    ),
                 ),
-            ),
-            collapse_panels=True,
-        ))
+                collapse_panels=True,
+            )
+        )
         self.rows = 0
 
     def write_columns(self, cols, time_col: str = "t_s", tick_col: str | None = "tick") -> None:
@@ -138,8 +140,10 @@ def read_rrd_scalars(path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
             continue
         tt = rb.column(names.index("time")).to_numpy()
         tt = tt.astype("timedelta64[ns]").astype(np.int64) / 1e9 if tt.dtype.kind == "m" else tt / 1e9
-        vals = np.array([v[0] if v is not None and len(v) else np.nan
-                         for v in rb.column(names.index(scol)).to_pylist()], dtype=float)
+        vals = np.array(
+            [v[0] if v is not None and len(v) else np.nan for v in rb.column(names.index(scol)).to_pylist()],
+            dtype=float,
+        )
         acc.setdefault(str(ch.entity_path).lstrip("/"), []).append((tt, vals))
     out = {}
     for ent, parts in acc.items():

@@ -77,7 +77,7 @@ def read_run(path: str | Path) -> Run:
     if 12 + hlen > len(data):
         raise UserError(f"run file {p}: truncated header")
     try:
-        header = json.loads(data[12:12 + hlen].decode())
+        header = json.loads(data[12 : 12 + hlen].decode())
         cols = [(str(n), str(t)) for n, t in header["columns"]]
     except (ValueError, KeyError, TypeError) as exc:
         raise UserError(f"run file {p}: bad header: {exc}") from None
@@ -85,7 +85,7 @@ def read_run(path: str | Path) -> Run:
         if t not in _DTYPES:
             raise UserError(f"run file {p}: column {n!r} has unknown dtype {t!r}")
     dt = np.dtype([(n, "<" + t) for n, t in cols])
-    body = memoryview(data)[12 + hlen:]
+    body = memoryview(data)[12 + hlen :]
     nrec = len(body) // dt.itemsize if dt.itemsize else 0
     rec = np.frombuffer(body[: nrec * dt.itemsize], dtype=dt)
     return Run(path=p, meta=header.get("meta", {}), records=rec)

@@ -14,6 +14,7 @@ within a process and on disk (``build/cache/setcheck/<content>-<model>.ok``, wri
 a set passed), so the ops verbs pay the recomputation (numpy, scipy, a few seconds) once per set;
 ``make test`` fills it for the committed sets (``python -m aeroctl.setcheck FILE...``).
 """
+
 from __future__ import annotations
 
 import math
@@ -21,9 +22,9 @@ from pathlib import Path
 
 from .errors import UserError
 
-STEP_MPS = 1.0          # sample spacing inside an interval (at least 4 points per entry)
-END_INSET_MPS = 1e-3    # the last point is hi - this (the interval is half-open)
-CHECK_TOL = 1e-7        # |stated - recomputed| spectral radius allowed
+STEP_MPS = 1.0  # sample spacing inside an interval (at least 4 points per entry)
+END_INSET_MPS = 1e-3  # the last point is hi - this (the interval is half-open)
+CHECK_TOL = 1e-7  # |stated - recomputed| spectral radius allowed
 
 
 def main(argv=None) -> int:
@@ -43,7 +44,7 @@ def main(argv=None) -> int:
 
     from .gainset import load_gainset
 
-    for f in (sys.argv[1:] if argv is None else argv):
+    for f in sys.argv[1:] if argv is None else argv:
         try:
             load_gainset(f)
         except UserError as exc:
@@ -132,23 +133,31 @@ def _verify(gs, rig) -> None:
         rho_obs = spectral_radius(c["Phi"] - c["L"] @ c["C"])
         rho_reg = spectral_radius(c["Phi"] - c["Gamma"] @ c["K"])
         if not (rho_obs < 1.0 and rho_reg < 1.0):
-            raise UserError(f"{where}: the quantised observer (radius {rho_obs:.6g}) or regulator "
-                            f"(radius {rho_reg:.6g}) is not stable")
+            raise UserError(
+                f"{where}: the quantised observer (radius {rho_obs:.6g}) or regulator "
+                f"(radius {rho_reg:.6g}) is not stable"
+            )
+
         def loop(u):
             Phi, Gamma, C = plant_discrete(rig, u, gs.tick_hz, gs.n_states)
             return spectral_radius(observer_loop_matrix(Phi, Gamma, C, c))
+
         rho_d = loop(e.design_airspeed_mps)
         stated = e.checks["loop_spectral_radius_quantised"]
         if not abs(stated - rho_d) <= CHECK_TOL:
-            raise UserError(f"{where}: checks.loop_spectral_radius_quantised = {stated!r}, but the "
-                            f"entry's matrices give {rho_d:.12g} at {e.design_airspeed_mps} m/s "
-                            "(the file's checks were edited)")
+            raise UserError(
+                f"{where}: checks.loop_spectral_radius_quantised = {stated!r}, but the "
+                f"entry's matrices give {rho_d:.12g} at {e.design_airspeed_mps} m/s "
+                "(the file's checks were edited)"
+            )
         for u in sample_speeds(e.airspeed_lo_mps, e.airspeed_hi_mps):
             r = loop(u)
             if not r < 1.0:
-                raise UserError(f"{where}: the closed loop is unstable at {u:.3f} m/s (spectral radius "
-                                f"{r:.6f}) inside the stated interval [{e.airspeed_lo_mps}, "
-                                f"{e.airspeed_hi_mps}) m/s")
+                raise UserError(
+                    f"{where}: the closed loop is unstable at {u:.3f} m/s (spectral radius "
+                    f"{r:.6f}) inside the stated interval [{e.airspeed_lo_mps}, "
+                    f"{e.airspeed_hi_mps}) m/s"
+                )
 
 
 if __name__ == "__main__":

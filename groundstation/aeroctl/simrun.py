@@ -37,7 +37,7 @@ from .runfile import Run, read_run
 
 RUNNERS = {"float": BUILD_DIR / "host" / "aeroctl-sim", "fixed": BUILD_DIR / "host" / "aeroctl-sim-fixed"}
 PAPER_GAINS = GAIN_SETS_DIR / "paper-19p06.toml"
-SCHEDULE_GAINS = GAIN_SETS_DIR / "schedule-servo-1-37.toml"   # the set the firmware flies
+SCHEDULE_GAINS = GAIN_SETS_DIR / "schedule-servo-1-37.toml"  # the set the firmware flies
 
 
 def write_runner_gains(gs: GainSet, path: str | Path) -> Path:
@@ -78,7 +78,7 @@ class Scenario:
     gains: str | None = str(PAPER_GAINS)
     open_loop: bool = False
     speed_mps: float | None = None
-    profile: list = field(default_factory=list)      # [[t_s, U_mps], ...]
+    profile: list = field(default_factory=list)  # [[t_s, U_mps], ...]
     profile_steps: bool = False
     ic_h_m: float = 0.0
     ic_alpha_rad: float = 0.0
@@ -93,7 +93,7 @@ class Scenario:
     noise_counts: tuple = (0.0, 0.0)
     seed: int = 1
     faults: dict = field(default_factory=dict)
-    excite: list = field(default_factory=list)       # [{kind, t_s, duration_s, amplitude_rad, ...}]
+    excite: list = field(default_factory=list)  # [{kind, t_s, duration_s, amplitude_rad, ...}]
     expect: dict = field(default_factory=dict)
     # arming (the paper's experiments): None = arm on release (B: the firmware arms itself on
     # the first tick the wing moves after the hold); a time [s] = a plain ARM then (A: > 0,
@@ -108,6 +108,7 @@ class Scenario:
             raise UserError(f"scenario {self.name}: give speed_mps or profile")
         speeds = [self.speed_mps] if self.speed_mps is not None else [u for _, u in self.profile]
         from .policy import load_policy
+
         cap = load_policy()["airspeed_max_m_s"]
         for u in speeds:
             if not (isinstance(u, (int, float)) and math.isfinite(u) and 0 <= u <= cap):
@@ -127,8 +128,10 @@ class Scenario:
         if not (0 < self.duration_s <= 86400):
             raise UserError(f"scenario {self.name}: duration_s must be in (0, 86400], got {self.duration_s}")
         if self.duration_s * self.tick_hz < 10:
-            raise UserError(f"scenario {self.name}: duration_s {self.duration_s} s is shorter than 10 ticks "
-                            f"({10 / self.tick_hz:g} s at {self.tick_hz:g} Hz)")
+            raise UserError(
+                f"scenario {self.name}: duration_s {self.duration_s} s is shorter than 10 ticks "
+                f"({10 / self.tick_hz:g} s at {self.tick_hz:g} Hz)"
+            )
         if self.cam not in ("linear", "nonlinear"):
             raise UserError(f"scenario {self.name}: cam must be linear or nonlinear, got {self.cam!r}")
         if self.friction not in ("none", "coulomb"):
@@ -148,20 +151,32 @@ class Scenario:
         for e in self.excite:
             _check_excite(self.name, e)
         if self.excite and self.open_loop:
-            raise UserError(f"scenario {self.name}: excitation needs an armed run (the firmware "
-                            "excites only while armed): give gains, e.g. a zero-feedback set")
+            raise UserError(
+                f"scenario {self.name}: excitation needs an armed run (the firmware "
+                "excites only while armed): give gains, e.g. a zero-feedback set"
+            )
         if self.arm_at_s is not None:
             if self.open_loop:
                 raise UserError(f"scenario {self.name}: arm_at_s and open_loop exclude each other")
             if not (isinstance(self.arm_at_s, (int, float)) and -1.3 <= self.arm_at_s <= self.duration_s):
-                raise UserError(f"scenario {self.name}: arm_at_s must be in [-1.3, duration_s] s, got {self.arm_at_s!r}")
+                raise UserError(
+                    f"scenario {self.name}: arm_at_s must be in [-1.3, duration_s] s, got {self.arm_at_s!r}"
+                )
         for p in self.push:
             bad = set(p) - {"h_m", "alpha_rad", "at_s", "for_s", "ramp_s"}
             if bad or "at_s" not in p or "for_s" not in p:
-                raise UserError(f"scenario {self.name}: push wants h_m, alpha_rad, at_s, for_s (ramp_s), got {sorted(p)}")
+                raise UserError(
+                    f"scenario {self.name}: push wants h_m, alpha_rad, at_s, for_s (ramp_s), got {sorted(p)}"
+                )
             vals = [float(p.get(k, 0.0)) for k in ("h_m", "alpha_rad", "at_s", "for_s", "ramp_s")]
-            if not all(math.isfinite(v) for v in vals) or abs(vals[0]) > 0.04 or abs(vals[1]) > 0.4 \
-                    or vals[2] < -1.5 or vals[3] < 0 or not 0 <= float(p.get("ramp_s", 0.3)) <= 60:
+            if (
+                not all(math.isfinite(v) for v in vals)
+                or abs(vals[0]) > 0.04
+                or abs(vals[1]) > 0.4
+                or vals[2] < -1.5
+                or vals[3] < 0
+                or not 0 <= float(p.get("ramp_s", 0.3)) <= 60
+            ):
                 raise UserError(f"scenario {self.name}: push out of range: {p}")
         unknown = set(self.faults) - {"glitch", "dropout", "gust", "impulse", "overrun", "gs_silent_at_s"}
         if unknown:
@@ -266,10 +281,26 @@ def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path) -> lis
     list of str
         The options, numbers written by ``repr`` (exact).
     """
-    a = ["--model", sc.model, "--rig", str(rig_txt), "--duration", repr(sc.duration_s),
-         "--tick-hz", repr(sc.tick_hz), "--substeps", str(sc.substeps), "--cam", sc.cam,
-         "--friction", sc.friction, "--ic", f"{sc.ic_h_m!r},{sc.ic_alpha_rad!r}",
-         "--seed", str(sc.seed)]
+    a = [
+        "--model",
+        sc.model,
+        "--rig",
+        str(rig_txt),
+        "--duration",
+        repr(sc.duration_s),
+        "--tick-hz",
+        repr(sc.tick_hz),
+        "--substeps",
+        str(sc.substeps),
+        "--cam",
+        sc.cam,
+        "--friction",
+        sc.friction,
+        "--ic",
+        f"{sc.ic_h_m!r},{sc.ic_alpha_rad!r}",
+        "--seed",
+        str(sc.seed),
+    ]
     if sc.speed_mps is not None:
         a += ["--speed", repr(float(sc.speed_mps))]
     else:
@@ -298,15 +329,27 @@ def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path) -> lis
     for o in f.get("overrun", []):
         a += ["--overrun", f"{o['t_s']!r}:{int(o['missed'])}"]
     for e in sc.excite:
-        extra = {"step": [], "chirp": [e.get("f0_hz"), e.get("f1_hz")],
-                 "prbs": [int(e.get("bit_ticks", 0)), int(e.get("seed", 0))]}[e["kind"]]
-        a += ["--excite", ":".join([e["kind"]] + [repr(float(e[k])) for k in ("t_s", "duration_s", "amplitude_rad")]
-                                   + [repr(x) for x in extra])]
+        extra = {
+            "step": [],
+            "chirp": [e.get("f0_hz"), e.get("f1_hz")],
+            "prbs": [int(e.get("bit_ticks", 0)), int(e.get("seed", 0))],
+        }[e["kind"]]
+        a += [
+            "--excite",
+            ":".join(
+                [e["kind"]]
+                + [repr(float(e[k])) for k in ("t_s", "duration_s", "amplitude_rad")]
+                + [repr(x) for x in extra]
+            ),
+        ]
     if sc.arm_at_s is not None:
         a += ["--arm-at", repr(float(sc.arm_at_s))]
     for p in sc.push:
-        a += ["--push", f"h={float(p.get('h_m', 0.0))!r},alpha={float(p.get('alpha_rad', 0.0))!r},"
-              f"at={float(p['at_s'])!r},for={float(p['for_s'])!r},ramp={float(p.get('ramp_s', 0.3))!r}"]
+        a += [
+            "--push",
+            f"h={float(p.get('h_m', 0.0))!r},alpha={float(p.get('alpha_rad', 0.0))!r},"
+            f"at={float(p['at_s'])!r},for={float(p['for_s'])!r},ramp={float(p.get('ramp_s', 0.3))!r}",
+        ]
     if "gs_silent_at_s" in f:
         a += ["--gs-silent-at", repr(float(f["gs_silent_at_s"]))]
     return a
@@ -413,8 +456,7 @@ def run_scenario(sc: Scenario, out_dir: str | Path) -> tuple[Run, dict]:
     return run, res
 
 
-def run_batch(scenarios: list[Scenario], work_dir: str | Path | None = None,
-              on_result=None) -> list[dict]:
+def run_batch(scenarios: list[Scenario], work_dir: str | Path | None = None, on_result=None) -> list[dict]:
     """Run many scenarios in one runner process per numeric build, without run files.
 
     Each scenario becomes one line of the runner's ``--batch`` file; the runner keeps the
@@ -473,23 +515,25 @@ def run_batch(scenarios: list[Scenario], work_dir: str | Path | None = None,
                 if sc.gains not in gains:
                     gs = load_gainset(sc.gains)
                     if abs(gs.tick_hz - sc.tick_hz) > 1e-9:
-                        raise UserError(f"gain set {sc.gains} was designed for {gs.tick_hz} Hz, "
-                                        f"scenario {sc.name} ticks at {sc.tick_hz} Hz")
+                        raise UserError(
+                            f"gain set {sc.gains} was designed for {gs.tick_hz} Hz, "
+                            f"scenario {sc.name} ticks at {sc.tick_hz} Hz"
+                        )
                     gains[sc.gains] = write_runner_gains(gs, wd / f"gains{len(gains)}.bin")
                 gbin = gains[sc.gains]
             opts = scenario_options(sc, gbin, rigs[sc.model])
             bad = [o for o in opts if not o or any(c.isspace() for c in o)]
             if bad:
-                raise UserError(f"scenario {sc.name}: {bad[0]!r}: batch lines take no whitespace in "
-                                "paths or values")
+                raise UserError(f"scenario {sc.name}: {bad[0]!r}: batch lines take no whitespace in paths or values")
             lines.setdefault(sc.numeric, []).append((i, " ".join(opts)))
         results: list[dict | None] = [None] * len(scenarios)
         for numeric, rows in lines.items():
             exe = ensure_runner(numeric)
             bfile = wd / f"batch-{numeric}.txt"
             bfile.write_text("".join(line + "\n" for _, line in rows))
-            proc = subprocess.Popen([str(exe), "--batch", str(bfile)], stdout=subprocess.PIPE,
-                                    stderr=subprocess.PIPE, text=True)
+            proc = subprocess.Popen(
+                [str(exe), "--batch", str(bfile)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+            )
             k = 0
             for out_line in proc.stdout:
                 if not out_line.strip():

@@ -44,23 +44,31 @@ from .simrun import Scenario, runner_columns
 
 ELFS = {"float": BUILD_DIR / "stm32f4" / "firmware.elf", "fixed": BUILD_DIR / "stm32f4" / "firmware-fixed.elf"}
 PLANT_SERVER = BUILD_DIR / "host" / "plant_server"
-KEY_RECORD_MAGIC = 0x3159454B         # "KEY1"
-HIL_DECIMATION = 10                   # main.c HIL_TELEMETRY_DECIMATION
-PREROLL_S = 1.5                       # the host runner's default pre-roll (main_sim.c)
-QEMU_EXIT = {0: "ok", 1: "self-test or test command failed", 2: "firmware fatal error",
-             3: "HardFault", 124: "timed out"}
+KEY_RECORD_MAGIC = 0x3159454B  # "KEY1"
+HIL_DECIMATION = 10  # main.c HIL_TELEMETRY_DECIMATION
+PREROLL_S = 1.5  # the host runner's default pre-roll (main_sim.c)
+QEMU_EXIT = {
+    0: "ok",
+    1: "self-test or test command failed",
+    2: "firmware fatal error",
+    3: "HardFault",
+    124: "timed out",
+}
 SERVER_EXIT = {1: "usage", 2: "setup", 3: "missing or late reply", 4: "tick mismatch", 5: "link I/O"}
 NOT_ON_WIRE = ["flap_fb_rad", "flap_exc_rad", "entry", "glitches_total"]
+
 
 def _names(prefix: str) -> dict:
     """``{"0": name, ...}`` of a wire enum of status_t (protocol/status_t.lcm), as the runner's meta."""
     from .link import wire_names
+
     return {str(k): v for k, v in sorted(wire_names("status_t", prefix).items())}
 
 
 def _op(name: str) -> int:
     """``command_t.OP_<name>`` (protocol/command_t.lcm)."""
     from .link import wire_const
+
     return wire_const("command_t", f"OP_{name}")
 
 
@@ -106,6 +114,7 @@ def key_record(key: bytes) -> bytes:
         The 44-byte record.
     """
     from .link import crc32c
+
     body = struct.pack("<II", KEY_RECORD_MAGIC, len(key)) + key
     return body + struct.pack("<I", crc32c(body))
 
@@ -164,8 +173,9 @@ def ensure_built(numeric: str) -> tuple[Path, Path]:
     """
     elf = ELFS[numeric]
     if not (elf.exists() and PLANT_SERVER.exists()):
-        r = subprocess.run(["make", "-s", "-C", str(REPO_ROOT), "firmware", "plant-server"],
-                           capture_output=True, text=True)
+        r = subprocess.run(
+            ["make", "-s", "-C", str(REPO_ROOT), "firmware", "plant-server"], capture_output=True, text=True
+        )
         if r.returncode != 0 or not elf.exists() or not PLANT_SERVER.exists():
             tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["(no output)"]
             raise UserError(f"could not build the firmware or the plant server: {tail[0]}")
@@ -177,6 +187,7 @@ class _Operator:
 
     def __init__(self, key: bytes):
         from .link import Signer, load_channels
+
         self.table = load_channels()
         self.signer = Signer(key, start=1)
         self.frames: dict[int, list[bytes]] = {}
@@ -191,12 +202,14 @@ class _Operator:
 
     def command(self, tick: int, op: int, signer=None, **fields) -> int:
         from .link import make_command
+
         return self.add(tick, "AEROCTL_COMMAND", make_command(op, 0, utime=0, **fields), signer)
 
     def write(self, path: Path) -> None:
         """Sign in sending order (the firmware refuses a counter that does not increase). A gain
         entry goes last in its tick: the link decodes nothing after it until the next tick."""
         from .link import encode_frame
+
         with open(path, "wb") as f:
             for tick in sorted(self.frames):
                 frames = sorted(self.frames[tick], key=lambda f: f[0] == "AEROCTL_GAIN_ENTRY")
@@ -227,8 +240,9 @@ def _kill_group(proc: subprocess.Popen) -> None:
         pass
 
 
-def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None = None,
-                      timeout_s: float | None = None) -> tuple[Run, dict]:
+def run_qemu_scenario(
+    sc: Scenario, out_dir: str | Path, *, forged: list | None = None, timeout_s: float | None = None
+) -> tuple[Run, dict]:
     """Run ``sc`` on the emulated STM32F4 into ``out_dir`` (run.bin, plant.csv, downlink.bin).
 
     Parameters
@@ -270,6 +284,7 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
             raise UserError(f"gain set {sc.gains} was designed for {gs.tick_hz} Hz, scenario ticks at {tick_hz} Hz")
 
     from .link import FrameDecoder, Signer, new_message
+
     tmp = Path(tempfile.mkdtemp(prefix="aq"))  # short: UNIX socket paths are limited
     qemu = srv = None
     try:
@@ -279,6 +294,7 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
         # the host runner's schedule (main_sim.c), tick k = its loop index k
         if gs is not None:
             from .ops.upload import gain_entry_messages, set_rig_hash
+
             entries = gain_entry_messages(gs)
             for i, m in enumerate(entries):
                 op.add(i, "AEROCTL_GAIN_ENTRY", m)
@@ -312,28 +328,74 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
 
         sock = tmp / "u0.sock"
         budget = timeout_s if timeout_s is not None else 30.0 + 0.02 * total
-        qcmd = ["timeout", "-k", "2", f"{budget:.0f}", "qemu-system-arm", "-M", "netduinoplus2",
-                "-display", "none", "-monitor", "none", "-nodefaults",
-                "-semihosting-config", "enable=on,target=native", "-icount", "shift=0,sleep=off",
-                "-chardev", f"socket,id=u0,path={sock},server=on,wait=on", "-serial", "chardev:u0",
-                "-device", f"loader,file={tmp / 'keyrec.bin'},addr={key_record_address(elf):#x},force-raw=on",
-                "-kernel", str(elf)]
-        scmd = [str(server), "--model", sc.model, "--connect", str(sock),
-                "--airspeed", repr(float(sc.speed_mps)), "--ticks", str(total),
-                "--ic", f"{sc.ic_h_m!r},{sc.ic_alpha_rad!r}", "--preroll-ticks", str(pre),
-                "--tick-hz", repr(tick_hz), "--substeps", str(sc.substeps), "--cam", sc.cam,
-                "--friction", sc.friction, "--log", str(out / "plant.csv"),
-                "--downlink", str(out / "downlink.bin"), "--inject", str(tmp / "inject.bin"),
-                "--reply-timeout-ms", "10000", "--connect-timeout-ms", "20000"]
+        qcmd = [
+            "timeout",
+            "-k",
+            "2",
+            f"{budget:.0f}",
+            "qemu-system-arm",
+            "-M",
+            "netduinoplus2",
+            "-display",
+            "none",
+            "-monitor",
+            "none",
+            "-nodefaults",
+            "-semihosting-config",
+            "enable=on,target=native",
+            "-icount",
+            "shift=0,sleep=off",
+            "-chardev",
+            f"socket,id=u0,path={sock},server=on,wait=on",
+            "-serial",
+            "chardev:u0",
+            "-device",
+            f"loader,file={tmp / 'keyrec.bin'},addr={key_record_address(elf):#x},force-raw=on",
+            "-kernel",
+            str(elf),
+        ]
+        scmd = [
+            str(server),
+            "--model",
+            sc.model,
+            "--connect",
+            str(sock),
+            "--airspeed",
+            repr(float(sc.speed_mps)),
+            "--ticks",
+            str(total),
+            "--ic",
+            f"{sc.ic_h_m!r},{sc.ic_alpha_rad!r}",
+            "--preroll-ticks",
+            str(pre),
+            "--tick-hz",
+            repr(tick_hz),
+            "--substeps",
+            str(sc.substeps),
+            "--cam",
+            sc.cam,
+            "--friction",
+            sc.friction,
+            "--log",
+            str(out / "plant.csv"),
+            "--downlink",
+            str(out / "downlink.bin"),
+            "--inject",
+            str(tmp / "inject.bin"),
+            "--reply-timeout-ms",
+            "10000",
+            "--connect-timeout-ms",
+            "20000",
+        ]
         if sc.servo_hz is not None:
             scmd += ["--servo-hz", repr(float(sc.servo_hz))]
         if not sc.hard_stops:
             scmd.append("--no-stops")
         t0 = time.monotonic()
-        qemu = subprocess.Popen(qcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                start_new_session=True)
-        srv = subprocess.Popen(scmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                               start_new_session=True, text=True)
+        qemu = subprocess.Popen(qcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+        srv = subprocess.Popen(
+            scmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True, text=True
+        )
         try:
             _, srv_err = srv.communicate(timeout=budget + 5)
         except subprocess.TimeoutExpired:
@@ -356,12 +418,16 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
     if q_rc != 0:
         text = raw.decode("latin-1")
         why = next((ln.strip() for ln in re.findall(r"(?:HARDFAULT|FATAL)[^\x00\n]*", text)), "")
-        raise UserError(f"emulated firmware exited {q_rc} ({QEMU_EXIT.get(q_rc, 'unknown')})"
-                        + (f": {why}" if why else "")
-                        + (f"; plant server: {srv_lines[-1]}" if s_rc else ""))
+        raise UserError(
+            f"emulated firmware exited {q_rc} ({QEMU_EXIT.get(q_rc, 'unknown')})"
+            + (f": {why}" if why else "")
+            + (f"; plant server: {srv_lines[-1]}" if s_rc else "")
+        )
     if s_rc != 0:
-        raise UserError(f"plant server exited {s_rc} ({SERVER_EXIT.get(s_rc, 'unknown')}): "
-                        + (srv_lines[-1] if srv_lines else "no message"))
+        raise UserError(
+            f"plant server exited {s_rc} ({SERVER_EXIT.get(s_rc, 'unknown')}): "
+            + (srv_lines[-1] if srv_lines else "no message")
+        )
 
     dec = FrameDecoder(rx_direction="down")
     tlm, acks = [], []
@@ -377,6 +443,7 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
     n_xhat = gs.entries[0].n_states if gs is not None else 12
     cols = runner_columns(n_xhat, sc.numeric)
     from .link import wire_const
+
     cond_first = wire_const("status_t", "ERRBIT_COND_FIRST")
     status_mask = (1 << cond_first) - 1
     cond_mask = (1 << (wire_const("status_t", "ERRBIT_TX_DROPPED") - cond_first)) - 1
@@ -387,36 +454,68 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
         p = plant[k]
         fl = int(p["plant_flags"])
         eb = m.error_bits & 0xFFFFFFFF
-        vals = {"t_s": (k - pre) / tick_hz, "tick": m.tick, "U_mps": p["U_mps"],
-                "enc_h_counts": m.enc_raw_counts[0], "enc_alpha_counts": m.enc_raw_counts[1],
-                "y_h_m": m.y_plunge_m, "y_alpha_rad": m.y_pitch_rad, "flap_fb_rad": math.nan,
-                "flap_exc_rad": math.nan, "flap_cmd_rad": m.flap_cmd_rad,
-                "flap_applied_rad": m.flap_applied_rad, "pulse_us": m.servo_pulse_us,
-                "servo_latched_rad": p["servo_latched_rad"], "safety_state": m.safety_state,
-                "trip_reason": m.trip_reason, "entry": -1, "status_bits": eb & status_mask,
-                "cond_mask": (eb >> cond_first) & cond_mask, "overruns_total": m.tick_overrun_count,
-                "glitches_total": 0, "plant_flags": fl, "stall": 1 if fl & 1 else 0,
-                "stop": 1 if fl & 6 else 0}
+        vals = {
+            "t_s": (k - pre) / tick_hz,
+            "tick": m.tick,
+            "U_mps": p["U_mps"],
+            "enc_h_counts": m.enc_raw_counts[0],
+            "enc_alpha_counts": m.enc_raw_counts[1],
+            "y_h_m": m.y_plunge_m,
+            "y_alpha_rad": m.y_pitch_rad,
+            "flap_fb_rad": math.nan,
+            "flap_exc_rad": math.nan,
+            "flap_cmd_rad": m.flap_cmd_rad,
+            "flap_applied_rad": m.flap_applied_rad,
+            "pulse_us": m.servo_pulse_us,
+            "servo_latched_rad": p["servo_latched_rad"],
+            "safety_state": m.safety_state,
+            "trip_reason": m.trip_reason,
+            "entry": -1,
+            "status_bits": eb & status_mask,
+            "cond_mask": (eb >> cond_first) & cond_mask,
+            "overruns_total": m.tick_overrun_count,
+            "glitches_total": 0,
+            "plant_flags": fl,
+            "stall": 1 if fl & 1 else 0,
+            "stop": 1 if fl & 6 else 0,
+        }
         for i in range(n_xhat):
             vals[f"xhat_{i}"] = m.xhat[i] if i < m.n_states else 0.0
         if m is rows[0]:
             unknown = [n for n, _ in cols if n not in vals and n not in plant.dtype.names]
             if unknown:
-                raise UserError(f"run-file column {unknown[0]!r} (the host runner's) has no source "
-                                "in the QEMU path (aeroctl.target)")
+                raise UserError(
+                    f"run-file column {unknown[0]!r} (the host runner's) has no source "
+                    "in the QEMU path (aeroctl.target)"
+                )
         for n, _ in cols:  # the rest is the plant's true state (h_m .. zeta_beta2) from its log
             data[n].append(vals[n] if n in vals else p[n])
     columns = {n: np.asarray(data[n], dtype=t) for n, t in cols}
     trip_names = _names("TRIP_")
     last = tlm[-1] if tlm else None
-    meta = {"runner": "qemu", "elf": str(elf), "model": sc.model, "gains": sc.gains or "",
-            "gain_set_name": gs.name if gs else "", "open_loop": sc.open_loop, "tick_hz": tick_hz,
-            "substeps": sc.substeps, "servo_hz": sc.servo_hz or 0.0, "duration_s": sc.duration_s,
-            "preroll_s": PREROLL_S, "ic": [sc.ic_h_m, sc.ic_alpha_rad], "cam": sc.cam,
-            "friction": sc.friction, "hard_stops": sc.hard_stops, "n_xhat": n_xhat,
-            "fault_state_code": wire_const("status_t", "STATE_FAULT"), "trip_reasons": trip_names,
-            "safety_modes": _names("STATE_"), "telemetry_decimation": HIL_DECIMATION,
-            "not_on_wire": NOT_ON_WIRE}
+    meta = {
+        "runner": "qemu",
+        "elf": str(elf),
+        "model": sc.model,
+        "gains": sc.gains or "",
+        "gain_set_name": gs.name if gs else "",
+        "open_loop": sc.open_loop,
+        "tick_hz": tick_hz,
+        "substeps": sc.substeps,
+        "servo_hz": sc.servo_hz or 0.0,
+        "duration_s": sc.duration_s,
+        "preroll_s": PREROLL_S,
+        "ic": [sc.ic_h_m, sc.ic_alpha_rad],
+        "cam": sc.cam,
+        "friction": sc.friction,
+        "hard_stops": sc.hard_stops,
+        "n_xhat": n_xhat,
+        "fault_state_code": wire_const("status_t", "STATE_FAULT"),
+        "trip_reasons": trip_names,
+        "safety_modes": _names("STATE_"),
+        "telemetry_decimation": HIL_DECIMATION,
+        "not_on_wire": NOT_ON_WIRE,
+    }
     write_run(out / "run.bin", columns, meta)
     run = read_run(out / "run.bin")
     if len(run) == 0:
@@ -430,11 +529,17 @@ def run_qemu_scenario(sc: Scenario, out_dir: str | Path, *, forged: list | None 
     res["gains"] = None if gs is None else {"file": sc.gains, "name": gs.name, "hash": gs.file_sha256}
     res["run_file"] = str(out / "run.bin")
     res["target"] = {
-        "qemu_exit": q_rc, "elf": str(elf), "ticks": total, "host_seconds": host_s,
-        "host_ms_per_tick": 1e3 * host_s / total, "telemetry_frames": len(tlm),
-        "acks": len(acks), "refused": refused,
+        "qemu_exit": q_rc,
+        "elf": str(elf),
+        "ticks": total,
+        "host_seconds": host_s,
+        "host_ms_per_tick": 1e3 * host_s / total,
+        "telemetry_frames": len(tlm),
+        "acks": len(acks),
+        "refused": refused,
         "test_end_acked": end_seq in ack_by_seq,
-        "forged_seqs": forged_seqs, "forged_acked": [s for s in forged_seqs if s in ack_by_seq],
+        "forged_seqs": forged_seqs,
+        "forged_acked": [s for s in forged_seqs if s in ack_by_seq],
         "auth_failure_count": last.auth_failure_count if last else None,
         "frames_dropped_count": last.frames_dropped_count if last else None,
         "crc_error_count": last.crc_error_count if last else None,

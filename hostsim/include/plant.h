@@ -41,11 +41,7 @@ enum {
 #define PLANT_N_STATES 12
 
 /* Encoder channels. */
-typedef enum {
-    PLANT_ENC_PLUNGE = 0,
-    PLANT_ENC_PITCH = 1,
-    PLANT_ENC_COUNT
-} plant_enc_t;
+typedef enum { PLANT_ENC_PLUNGE = 0, PLANT_ENC_PITCH = 1, PLANT_ENC_COUNT } plant_enc_t;
 
 /* Status flags (bit masks) from plant_get_flags() / plant_get_latched_flags(). */
 enum {
@@ -68,17 +64,17 @@ typedef enum {
 /* Simulation options. Physics values all come from the model file; these only choose what is
  * simulated and how finely. Get defaults from plant_config_default(). */
 typedef struct plant_config {
-    double tick_hz;                 /* control tick rate [Hz]; default 1000 */
-    int32_t substeps;               /* fixed RK4 sub-steps per tick, 1..1000; default 1 (4 in runs before the transition matrices) */
-    double pwm_frame_hz;            /* servo frame rate, 50..333 Hz; 0 (default): model file */
-    int32_t servo_ideal;            /* 1: beta_com goes straight into the linear servo ODE of
+    double tick_hz;   /* control tick rate [Hz]; default 1000 */
+    int32_t substeps; /* fixed RK4 sub-steps per tick, 1..1000; default 1 (4 in runs before the transition matrices) */
+    double pwm_frame_hz;                          /* servo frame rate, 50..333 Hz; 0 (default): model file */
+    int32_t servo_ideal;                          /* 1: beta_com goes straight into the linear servo ODE of
                                        A, B (no frame hold, limits, quantisation); default 0 */
-    int32_t nonlinear_cam;          /* 1: pitch restoring moment k_alpha(alpha)*alpha; default 0 */
-    int32_t friction;               /* 1: Coulomb friction + stiction (model file magnitudes); 1 */
-    int32_t hard_stops;             /* 1: inelastic plunge/pitch stops; default 1 */
+    int32_t nonlinear_cam;                        /* 1: pitch restoring moment k_alpha(alpha)*alpha; default 0 */
+    int32_t friction;                             /* 1: Coulomb friction + stiction (model file magnitudes); 1 */
+    int32_t hard_stops;                           /* 1: inelastic plunge/pitch stops; default 1 */
     double encoder_noise_counts[PLANT_ENC_COUNT]; /* Gaussian noise std dev [counts]; 0 */
-    uint64_t noise_seed;            /* seed of the encoder noise generator; default 1 */
-    int32_t rk4_stages;             /* 1: every sub-step through the four right-hand-side stages
+    uint64_t noise_seed;                          /* seed of the encoder noise generator; default 1 */
+    int32_t rk4_stages;                           /* 1: every sub-step through the four right-hand-side stages
                                        of RK4; 0 (default): the same RK4 step as precomputed
                                        transition matrices wherever the right-hand side is
                                        affine over it (plant.cpp Transition), rounding apart */
@@ -91,13 +87,11 @@ plant_config_t plant_config_default(void);
 
 /* Loads the rig model file (TOML; every key required), builds a plant at rest (x = 0) with
  * airspeed 0 and the servo at neutral. On failure *out is NULL and errbuf holds the reason. */
-int plant_create(const char *model_path, const plant_config_t *config, plant_t **out,
-                 char *errbuf, size_t errlen);
+int plant_create(const char *model_path, const plant_config_t *config, plant_t **out, char *errbuf, size_t errlen);
 void plant_destroy(plant_t *plant);
 
 /* Airspeed as a time profile (breakpoints t_s ascending, u_mps >= 0); n = 1 is constant. */
-int plant_set_airspeed_profile(plant_t *plant, const double *t_s, const double *u_mps, size_t n,
-                               plant_profile_t mode);
+int plant_set_airspeed_profile(plant_t *plant, const double *t_s, const double *u_mps, size_t n, plant_profile_t mode);
 /* Sets the 12 states now (lag states usually 0); gust lag states are cleared. */
 int plant_set_initial_state(plant_t *plant, const double x[PLANT_N_STATES]);
 /* The operator's hand before a release, for tick k of a pre-roll of preroll_ticks ticks (the
@@ -108,8 +102,7 @@ int plant_set_initial_state(plant_t *plant, const double x[PLANT_N_STATES]);
  * instant (t = 0: the wing is at rest there); after that it has let go and this does nothing (nor for a zero initial condition). The servo's states
  * are not the hand's and are kept. Call once per tick before plant_step(): every program that
  * releases the wing (host firmware, runner, plant server) moves it the same way. */
-int plant_hand_preroll(plant_t *plant, long k, long preroll_ticks, double tick_hz, double ic_h_m,
-                       double ic_alpha_rad);
+int plant_hand_preroll(plant_t *plant, long k, long preroll_ticks, double tick_hz, double ic_h_m, double ic_alpha_rad);
 
 /* Servo input: pulse width [us]; beta_deg = (pulse_us - pulse_neutral_us) / pulse_us_per_deg.
  * The newest value is latched at the next PWM frame edge (unless servo_ideal). */
@@ -130,8 +123,8 @@ double plant_airspeed_mps(const plant_t *plant);
 double plant_time_s(const plant_t *plant);
 uint64_t plant_tick(const plant_t *plant);
 /* Sub-steps taken so far by the transition matrices (not the four RK4 stages; rk4_stages). */
-uint64_t plant_transition_steps(const plant_t *plant);          /* completed steps */
-uint32_t plant_get_flags(const plant_t *plant);     /* flags seen during the last tick */
+uint64_t plant_transition_steps(const plant_t *plant);  /* completed steps */
+uint32_t plant_get_flags(const plant_t *plant);         /* flags seen during the last tick */
 uint32_t plant_get_latched_flags(const plant_t *plant); /* OR of all flags since creation */
 
 /* Disturbances (at most 16 of each kind).
@@ -142,8 +135,7 @@ uint32_t plant_get_latched_flags(const plant_t *plant); /* OR of all flags since
  * Impulse: rectangular generalised force pulse from t0 for duration: force_n on plunge
  * (positive down, like h) and moment_nm on pitch (positive nose up). */
 int plant_add_gust(plant_t *plant, double t0_s, double duration_s, double peak_mps);
-int plant_add_impulse(plant_t *plant, double t0_s, double duration_s, double force_n,
-                      double moment_nm);
+int plant_add_impulse(plant_t *plant, double t0_s, double duration_s, double force_n, double moment_nm);
 /* Hand (experiment C, a person pushing the wing): from t0 a spring-damper hand (20x the rig's
  * plunge and pitch springs, critically damped per axis) grips the wing where it is, pulls its
  * target to (h_m, alpha_rad) along a half cosine over ramp_s, holds it there for hold_s, then
@@ -154,10 +146,9 @@ int plant_add_hand(plant_t *plant, double t0_s, double ramp_s, double hold_s, do
  * glitch: jump_counts added to the channel for ticks [at_tick, at_tick + duration_ticks)
  *   (duration 0: a permanent offset, like lost counts);
  * dropout: the counter stays frozen at its tick at_tick - 1 value for the same window. */
-int plant_inject_encoder_glitch(plant_t *plant, plant_enc_t channel, uint64_t at_tick,
-                                int32_t jump_counts, uint64_t duration_ticks);
-int plant_inject_encoder_dropout(plant_t *plant, plant_enc_t channel, uint64_t at_tick,
-                                 uint64_t duration_ticks);
+int plant_inject_encoder_glitch(plant_t *plant, plant_enc_t channel, uint64_t at_tick, int32_t jump_counts,
+                                uint64_t duration_ticks);
+int plant_inject_encoder_dropout(plant_t *plant, plant_enc_t channel, uint64_t at_tick, uint64_t duration_ticks);
 
 /* The linear 12-state model at airspeed u_mps: A (12x12) and B (12x1), row-major.
  * C = [I2 0] (encoders) and D = 0 are implied. */

@@ -68,8 +68,10 @@ def library():
     P = ctypes.c_void_p
     sig = {
         "plant_config_default": (PlantConfig, []),
-        "plant_create": (ctypes.c_int, [ctypes.c_char_p, ctypes.POINTER(PlantConfig),
-                                        ctypes.POINTER(P), ctypes.c_char_p, ctypes.c_size_t]),
+        "plant_create": (
+            ctypes.c_int,
+            [ctypes.c_char_p, ctypes.POINTER(PlantConfig), ctypes.POINTER(P), ctypes.c_char_p, ctypes.c_size_t],
+        ),
         "plant_destroy": (None, [P]),
         "plant_set_airspeed_profile": (ctypes.c_int, [P, _D, _D, ctypes.c_size_t, ctypes.c_int]),
         "plant_set_initial_state": (ctypes.c_int, [P, _D]),
@@ -86,14 +88,16 @@ def library():
         "plant_get_flags": (ctypes.c_uint32, [P]),
         "plant_get_latched_flags": (ctypes.c_uint32, [P]),
         "plant_add_gust": (ctypes.c_int, [P, ctypes.c_double, ctypes.c_double, ctypes.c_double]),
-        "plant_add_impulse": (ctypes.c_int, [P, ctypes.c_double, ctypes.c_double,
-                                             ctypes.c_double, ctypes.c_double]),
-        "plant_add_hand": (ctypes.c_int, [P, ctypes.c_double, ctypes.c_double, ctypes.c_double,
-                                          ctypes.c_double, ctypes.c_double]),
-        "plant_inject_encoder_glitch": (ctypes.c_int, [P, ctypes.c_int, ctypes.c_uint64,
-                                                       ctypes.c_int32, ctypes.c_uint64]),
-        "plant_inject_encoder_dropout": (ctypes.c_int, [P, ctypes.c_int, ctypes.c_uint64,
-                                                        ctypes.c_uint64]),
+        "plant_add_impulse": (ctypes.c_int, [P, ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double]),
+        "plant_add_hand": (
+            ctypes.c_int,
+            [P, ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double],
+        ),
+        "plant_inject_encoder_glitch": (
+            ctypes.c_int,
+            [P, ctypes.c_int, ctypes.c_uint64, ctypes.c_int32, ctypes.c_uint64],
+        ),
+        "plant_inject_encoder_dropout": (ctypes.c_int, [P, ctypes.c_int, ctypes.c_uint64, ctypes.c_uint64]),
         "plant_linear_matrices": (ctypes.c_int, [P, ctypes.c_double, _D, _D]),
         "plant_encoder_resolution": (None, [P, _D]),
     }
@@ -116,8 +120,10 @@ def _check(rc, what):
 
 def _getter(name, doc=None):
     """A method returning ``name(plant)`` of the C API (one scalar of the plant)."""
+
     def get(self):
         return getattr(self._lib, name)(self._p)
+
     get.__doc__ = doc or f"``{name}()`` of the plant."
     return get
 
@@ -138,8 +144,7 @@ class Plant:
         self._lib = lib
         self._p = ctypes.c_void_p()
         err = ctypes.create_string_buffer(512)
-        rc = lib.plant_create(str(model_path).encode(), ctypes.byref(cfg), ctypes.byref(self._p),
-                              err, len(err))
+        rc = lib.plant_create(str(model_path).encode(), ctypes.byref(cfg), ctypes.byref(self._p), err, len(err))
         if rc < 0:
             raise HostsimError(err.value.decode())
         self.config = cfg
@@ -196,8 +201,9 @@ class Plant:
     airspeed = _getter("plant_airspeed_mps")
     time_s = _getter("plant_time_s")
     tick = _getter("plant_tick")
-    transition_steps = _getter("plant_transition_steps",
-                               "Sub-steps taken by the transition matrices rather than the four RK4 stages.")
+    transition_steps = _getter(
+        "plant_transition_steps", "Sub-steps taken by the transition matrices rather than the four RK4 stages."
+    )
     flags = _getter("plant_get_flags")
     latched_flags = _getter("plant_get_latched_flags")
 

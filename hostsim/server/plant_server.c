@@ -109,17 +109,15 @@ static int parse_long(const char *s, long *out)
     return (errno != 0 || end == s || *end != '\0') ? -1 : 0;
 }
 
-static const char usage[] =
-    "usage: plant_server --model FILE (--connect SOCK | --device TTY) [--airspeed M_S]\n"
-    "       [--plunge0 M] [--pitch0 RAD] [--ticks N] [--reply-timeout-ms MS]\n"
-    "       [--connect-timeout-ms MS] [--ideal-servo] [--log CSV] [--inject FILE]\n"
-    "       [--downlink FILE] [--ic H,ALPHA --preroll-ticks N] [--tick-hz F] [--substeps N]\n"
-    "       [--servo-hz F] [--cam linear|nonlinear] [--friction none|coulomb] [--no-stops]";
+static const char usage[] = "usage: plant_server --model FILE (--connect SOCK | --device TTY) [--airspeed M_S]\n"
+                            "       [--plunge0 M] [--pitch0 RAD] [--ticks N] [--reply-timeout-ms MS]\n"
+                            "       [--connect-timeout-ms MS] [--ideal-servo] [--log CSV] [--inject FILE]\n"
+                            "       [--downlink FILE] [--ic H,ALPHA --preroll-ticks N] [--tick-hz F] [--substeps N]\n"
+                            "       [--servo-hz F] [--cam linear|nonlinear] [--friction none|coulomb] [--no-stops]";
 
 static int parse_args(int argc, char **argv, server_opts_t *o)
 {
-    *o = (server_opts_t){.airspeed_m_s = 0.0, .ticks = 1000, .reply_timeout_ms = 5000,
-                         .connect_timeout_ms = 10000};
+    *o = (server_opts_t){.airspeed_m_s = 0.0, .ticks = 1000, .reply_timeout_ms = 5000, .connect_timeout_ms = 10000};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *v = (i + 1 < argc) ? argv[i + 1] : NULL;
@@ -136,11 +134,24 @@ static int parse_args(int argc, char **argv, server_opts_t *o)
             puts(usage);
             exit(0);
         }
-        static const char *const valued[] = {"--model", "--connect", "--device", "--log",
-                                             "--airspeed", "--plunge0", "--pitch0", "--ticks",
-                                             "--reply-timeout-ms", "--connect-timeout-ms",
-                                             "--inject", "--downlink", "--ic", "--preroll-ticks",
-                                             "--tick-hz", "--substeps", "--servo-hz", "--cam",
+        static const char *const valued[] = {"--model",
+                                             "--connect",
+                                             "--device",
+                                             "--log",
+                                             "--airspeed",
+                                             "--plunge0",
+                                             "--pitch0",
+                                             "--ticks",
+                                             "--reply-timeout-ms",
+                                             "--connect-timeout-ms",
+                                             "--inject",
+                                             "--downlink",
+                                             "--ic",
+                                             "--preroll-ticks",
+                                             "--tick-hz",
+                                             "--substeps",
+                                             "--servo-hz",
+                                             "--cam",
                                              "--friction"};
         bool known = false;
         for (size_t j = 0; j < sizeof valued / sizeof valued[0]; j++) known |= strcmp(a, valued[j]) == 0;
@@ -150,18 +161,30 @@ static int parse_args(int argc, char **argv, server_opts_t *o)
         if (v == NULL) {
             return fail(EXIT_USAGE, "%s needs a value%s", a, "");
         }
-        if (strcmp(a, "--model") == 0) o->model = v;
-        else if (strcmp(a, "--connect") == 0) o->connect = v;
-        else if (strcmp(a, "--device") == 0) o->device = v;
-        else if (strcmp(a, "--log") == 0) o->log = v;
-        else if (strcmp(a, "--airspeed") == 0) bad = parse_double(v, &o->airspeed_m_s) || o->airspeed_m_s < 0.0;
-        else if (strcmp(a, "--plunge0") == 0) bad = parse_double(v, &o->plunge0_m);
-        else if (strcmp(a, "--pitch0") == 0) bad = parse_double(v, &o->pitch0_rad);
-        else if (strcmp(a, "--ticks") == 0) bad = parse_long(v, &o->ticks) || o->ticks < 1;
-        else if (strcmp(a, "--reply-timeout-ms") == 0) bad = parse_long(v, &o->reply_timeout_ms) || o->reply_timeout_ms < 1;
-        else if (strcmp(a, "--connect-timeout-ms") == 0) bad = parse_long(v, &o->connect_timeout_ms) || o->connect_timeout_ms < 0;
-        else if (strcmp(a, "--inject") == 0) o->inject = v;
-        else if (strcmp(a, "--downlink") == 0) o->downlink = v;
+        if (strcmp(a, "--model") == 0)
+            o->model = v;
+        else if (strcmp(a, "--connect") == 0)
+            o->connect = v;
+        else if (strcmp(a, "--device") == 0)
+            o->device = v;
+        else if (strcmp(a, "--log") == 0)
+            o->log = v;
+        else if (strcmp(a, "--airspeed") == 0)
+            bad = parse_double(v, &o->airspeed_m_s) || o->airspeed_m_s < 0.0;
+        else if (strcmp(a, "--plunge0") == 0)
+            bad = parse_double(v, &o->plunge0_m);
+        else if (strcmp(a, "--pitch0") == 0)
+            bad = parse_double(v, &o->pitch0_rad);
+        else if (strcmp(a, "--ticks") == 0)
+            bad = parse_long(v, &o->ticks) || o->ticks < 1;
+        else if (strcmp(a, "--reply-timeout-ms") == 0)
+            bad = parse_long(v, &o->reply_timeout_ms) || o->reply_timeout_ms < 1;
+        else if (strcmp(a, "--connect-timeout-ms") == 0)
+            bad = parse_long(v, &o->connect_timeout_ms) || o->connect_timeout_ms < 0;
+        else if (strcmp(a, "--inject") == 0)
+            o->inject = v;
+        else if (strcmp(a, "--downlink") == 0)
+            o->downlink = v;
         else if (strcmp(a, "--ic") == 0) {
             char buf[128];
             char *comma = NULL;
@@ -174,22 +197,24 @@ static int parse_args(int argc, char **argv, server_opts_t *o)
             if (!bad) {
                 *comma = '\0';
                 bad = parse_double(buf, &o->ic_h_m) || parse_double(comma + 1, &o->ic_alpha_rad) ||
-                      fabs(o->ic_h_m) > 0.04 || fabs(o->ic_alpha_rad) > 0.4;
+                    fabs(o->ic_h_m) > 0.04 || fabs(o->ic_alpha_rad) > 0.4;
             }
-        }
-        else if (strcmp(a, "--preroll-ticks") == 0) bad = parse_long(v, &o->preroll_ticks) || o->preroll_ticks < 0;
-        else if (strcmp(a, "--tick-hz") == 0) bad = parse_double(v, &o->tick_hz) || !(o->tick_hz >= 50.0 && o->tick_hz <= 20000.0);
-        else if (strcmp(a, "--substeps") == 0) bad = parse_long(v, &o->substeps) || o->substeps < 1 || o->substeps > 1000;
-        else if (strcmp(a, "--servo-hz") == 0) bad = parse_double(v, &o->servo_hz) || !(o->servo_hz >= 50.0 && o->servo_hz <= 333.0);
+        } else if (strcmp(a, "--preroll-ticks") == 0)
+            bad = parse_long(v, &o->preroll_ticks) || o->preroll_ticks < 0;
+        else if (strcmp(a, "--tick-hz") == 0)
+            bad = parse_double(v, &o->tick_hz) || !(o->tick_hz >= 50.0 && o->tick_hz <= 20000.0);
+        else if (strcmp(a, "--substeps") == 0)
+            bad = parse_long(v, &o->substeps) || o->substeps < 1 || o->substeps > 1000;
+        else if (strcmp(a, "--servo-hz") == 0)
+            bad = parse_double(v, &o->servo_hz) || !(o->servo_hz >= 50.0 && o->servo_hz <= 333.0);
         else if (strcmp(a, "--cam") == 0) {
             bad = strcmp(v, "linear") != 0 && strcmp(v, "nonlinear") != 0;
             o->cam_nonlinear = strcmp(v, "nonlinear") == 0;
-        }
-        else if (strcmp(a, "--friction") == 0) {
+        } else if (strcmp(a, "--friction") == 0) {
             bad = strcmp(v, "none") != 0 && strcmp(v, "coulomb") != 0;
             o->no_friction = strcmp(v, "none") == 0;
-        }
-        else return fail(EXIT_USAGE, "unknown option %s (see --help)%s", a, "");
+        } else
+            return fail(EXIT_USAGE, "unknown option %s (see --help)%s", a, "");
         if (bad) {
             return fail(EXIT_USAGE, "bad value for %s: %s", a, v);
         }
@@ -248,7 +273,7 @@ static int open_link(const server_opts_t *o, int *fd_out)
 /* Bytes go out SEND_CHUNK at a time: each write is its own socket buffer, freed when the peer
  * has read all of it, so the unsent count (TIOCOUTQ) shrinks as the firmware takes a tick's
  * bytes and await_actuator sees its progress (see "Timeouts" above). */
-#define SEND_CHUNK 64u
+#define SEND_CHUNK       64u
 #define PROGRESS_POLL_MS 20
 
 static int write_all(int fd, const uint8_t *buf, size_t len)
@@ -278,9 +303,9 @@ typedef struct {
     uint8_t in[4096];
     size_t in_len, in_pos;
     uint64_t other_frames;
-    uint64_t bytes_in;  /* every byte received from the firmware */
-    long unsent;        /* unsent() at the last look, -1 unknown */
-    FILE *downlink; /* raw copy of every received byte, or NULL */
+    uint64_t bytes_in; /* every byte received from the firmware */
+    long unsent;       /* unsent() at the last look, -1 unknown */
+    FILE *downlink;    /* raw copy of every received byte, or NULL */
     int downlink_err;
 } link_t;
 
@@ -321,8 +346,7 @@ static int inject_load(const char *path, inject_t *in)
     fclose(f);
     uint32_t prev = 0, tick, len;
     for (size_t at = 0; at < in->len; at += 8u + len) {
-        if (read_u32le(in, at, &tick) || read_u32le(in, at + 4u, &len) || at + 8u + len > in->len ||
-            tick < prev) {
+        if (read_u32le(in, at, &tick) || read_u32le(in, at + 4u, &len) || at + 8u + len > in->len || tick < prev) {
             return fail(EXIT_USAGE, "%s: not an inject file (truncated record or ticks not ascending)%s", path, "");
         }
         prev = tick;
@@ -341,8 +365,7 @@ static int await_actuator(link_t *l, long timeout_ms, aeroctl_msgs_hil_actuator_
     for (;;) {
         while (l->in_pos < l->in_len) {
             size_t used = 0;
-            int got = proto_rx_step(&l->rx, &l->params, l->in + l->in_pos, l->in_len - l->in_pos,
-                                    &used, &msg);
+            int got = proto_rx_step(&l->rx, &l->params, l->in + l->in_pos, l->in_len - l->in_pos, &used, &msg);
             l->in_pos += used;
             if (got == 1) {
                 if (msg.channel == PROTO_CH_HIL_ACTUATOR) {
@@ -404,8 +427,7 @@ int main(int argc, char **argv)
     double x0[PLANT_N_STATES] = {0};
     x0[0] = o.plunge0_m;
     x0[1] = o.pitch0_rad;
-    if (plant_set_airspeed_profile(plant, (const double[]){0.0}, &o.airspeed_m_s, 1,
-                                   PLANT_PROFILE_STEPS) != 0 ||
+    if (plant_set_airspeed_profile(plant, (const double[]){0.0}, &o.airspeed_m_s, 1, PLANT_PROFILE_STEPS) != 0 ||
         plant_set_initial_state(plant, x0) != 0) {
         plant_destroy(plant);
         return fail(EXIT_USAGE, "initial state or airspeed refused by the plant%s%s", "", "");
@@ -418,7 +440,8 @@ int main(int argc, char **argv)
     if (log) {
         fputs("tick,t_s,h_m,alpha_rad,beta_rad,pulse_us,enc_plunge,enc_pitch,h_dot_m_s,"
               "alpha_dot_rad_s,beta_dot_rad_s,zeta_h1,zeta_alpha1,zeta_beta1,zeta_h2,zeta_alpha2,"
-              "zeta_beta2,U_mps,servo_latched_rad,plant_flags\n", log);
+              "zeta_beta2,U_mps,servo_latched_rad,plant_flags\n",
+              log);
     }
 
     static link_t link; /* the rx buffer is larger than a comfortable stack frame */
@@ -497,24 +520,23 @@ int main(int argc, char **argv)
         }
         if (w == EXIT_MISSING) {
             char why[200];
-            snprintf(why, sizeof why, "%s %ld ms; %" PRIu64 " bytes from the firmware since it was "
+            snprintf(why, sizeof why,
+                     "%s %ld ms; %" PRIu64 " bytes from the firmware since it was "
                      "sent; ready frame %ld ms after connecting, %ld ms after start",
-                     link.unsent > 0 ? "the firmware took none of its last bytes for" :
-                     "no hil_actuator_t within", o.reply_timeout_ms, link.bytes_in - bytes_before,
-                     t_ready - t_connected, t_ready - t_start);
+                     link.unsent > 0 ? "the firmware took none of its last bytes for" : "no hil_actuator_t within",
+                     o.reply_timeout_ms, link.bytes_in - bytes_before, t_ready - t_connected, t_ready - t_start);
             rc = fail(w, "missing or late reply to tick %s (%s)", a, why);
         } else if (w != 0) {
             rc = fail(w, "link closed while waiting for the reply to tick %s%s", a, "");
         } else if (act.tick != (int64_t)k) {
             snprintf(b, sizeof b, "%" PRId64, act.tick);
             rc = fail(EXIT_MISMATCH, "tick mismatch: sent tick %s, reply is for tick %s", a, b);
-        } else if (plant_write_servo_pulse_us(plant, (double)act.servo_pulse_us) != 0 ||
-                   plant_step(plant) != 0) {
+        } else if (plant_write_servo_pulse_us(plant, (double)act.servo_pulse_us) != 0 || plant_step(plant) != 0) {
             snprintf(b, sizeof b, "%g", (double)act.servo_pulse_us);
             rc = fail(EXIT_MISMATCH, "plant refused the pulse of tick %s: %s us", a, b);
         } else if (log) {
-            fprintf(log, "%ld,%.17g,%.17g,%.17g,%.17g,%.17g,%u,%u", k, t_k, x[0], x[1],
-                    x[2], (double)act.servo_pulse_us, counts[0], counts[1]);
+            fprintf(log, "%ld,%.17g,%.17g,%.17g,%.17g,%.17g,%u,%u", k, t_k, x[0], x[1], x[2],
+                    (double)act.servo_pulse_us, counts[0], counts[1]);
             for (int i = 3; i < PLANT_N_STATES; i++) fprintf(log, ",%.17g", x[i]);
             fprintf(log, ",%.17g,%.17g,%u\n", plant_airspeed_mps(plant), plant_servo_command_rad(plant),
                     (unsigned)plant_get_flags(plant));
@@ -534,10 +556,12 @@ int main(int argc, char **argv)
     if (rc == 0) {
         uint64_t dropped = 0;
         for (int e = 0; e < PROTO_ERR_COUNT; e++) dropped += link.rx.counters.err[e];
-        fprintf(stderr, "plant_server: %ld ticks in lockstep, %" PRIu64 " other frames, %" PRIu64
+        fprintf(stderr,
+                "plant_server: %ld ticks in lockstep, %" PRIu64 " other frames, %" PRIu64
                 " frames dropped; ready frame %ld ms after connecting (%ld ms after start), slowest "
-                "reply %ld ms (tick %ld)\n", o.ticks, link.other_frames, dropped, t_ready - t_connected,
-                t_ready - t_start, slowest_ms, slowest_tick);
+                "reply %ld ms (tick %ld)\n",
+                o.ticks, link.other_frames, dropped, t_ready - t_connected, t_ready - t_start, slowest_ms,
+                slowest_tick);
     }
     close(link.fd);
     if (link.downlink != NULL && (fclose(link.downlink) != 0 || link.downlink_err) && rc == 0) {

@@ -16,15 +16,17 @@
 
 #include <cmath>
 
-namespace hostsim {
+namespace hostsim
+{
 
-TFunctions theodorsen_t(double c, double a) {
+TFunctions theodorsen_t(double c, double a)
+{
     const double mu = std::acos(c);
     const double r = std::sqrt(1.0 - c * c);
     TFunctions t;
     t.T1 = -r * (2.0 + c * c) / 3.0 + c * mu;
     t.T3 = -(0.125 + c * c) * mu * mu + 0.25 * c * r * mu * (7.0 + 2.0 * c * c) -
-           0.125 * (1.0 - c * c) * (5.0 * c * c + 4.0);
+        0.125 * (1.0 - c * c) * (5.0 * c * c + 4.0);
     t.T4 = -mu + c * r;
     t.T5 = -(1.0 - c * c) - mu * mu + 2.0 * c * r * mu;
     t.T7 = -(0.125 + c * c) * mu + 0.125 * c * r * (7.0 + 2.0 * c * c);
@@ -36,8 +38,8 @@ TFunctions theodorsen_t(double c, double a) {
     return t;
 }
 
-Aeroelastic::Aeroelastic(const RigParams &rig)
-    : rig_(rig), t_(theodorsen_t(rig.flap_hinge_c, rig.elastic_axis_a)) {
+Aeroelastic::Aeroelastic(const RigParams &rig) : rig_(rig), t_(theodorsen_t(rig.flap_hinge_c, rig.elastic_axis_a))
+{
     const double b = rig.semichord_m, a = rig.elastic_axis_a, c = rig.flap_hinge_c;
     const double rho = rig.density_kg_m3, span = rig.span_m, pi = M_PI;
     const double x_alpha = (rig.cg_aft_of_leading_edge_m - b * (1.0 + a)) / b;
@@ -60,7 +62,8 @@ Aeroelastic::Aeroelastic(const RigParams &rig)
     Minv_ = M_.inverse();
 }
 
-SecondOrder Aeroelastic::at(double U) const {
+SecondOrder Aeroelastic::at(double U) const
+{
     const RigParams &g = rig_;
     const double b = g.semichord_m, a = g.elastic_axis_a, c = g.flap_hinge_c;
     const double rho = g.density_kg_m3, span = g.span_m, pi = M_PI;
@@ -117,8 +120,8 @@ SecondOrder Aeroelastic::at(double U) const {
     return s;
 }
 
-void Aeroelastic::state_space(double U, Eigen::Matrix<double, 12, 12> &A,
-                              Eigen::Matrix<double, 12, 1> &B) const {
+void Aeroelastic::state_space(double U, Eigen::Matrix<double, 12, 12> &A, Eigen::Matrix<double, 12, 1> &B) const
+{
     const SecondOrder s = at(U);
     A.setZero();
     B.setZero();

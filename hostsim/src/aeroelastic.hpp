@@ -5,7 +5,8 @@
 
 #include "rig_model.hpp"
 
-namespace hostsim {
+namespace hostsim
+{
 
 // Theodorsen's T-functions of the flap hinge c (and elastic axis a for T9), NACA 496.
 struct TFunctions {
@@ -22,23 +23,23 @@ struct SecondOrder {
     Eigen::Matrix3d M, C, K;
     Eigen::Matrix<double, 3, 6> G;
     Eigen::Vector3d F, e_gust;
-    double p[2];  // dimensional lag poles [1/s]
-    double A[2];  // Jones amplitudes
-    double c0;    // Jones constant term 1 - A[0] - A[1]
+    double p[2]; // dimensional lag poles [1/s]
+    double A[2]; // Jones amplitudes
+    double c0;   // Jones constant term 1 - A[0] - A[1]
 };
 
-class Aeroelastic {
-public:
+class Aeroelastic
+{
+  public:
     explicit Aeroelastic(const RigParams &rig);
     SecondOrder at(double u_mps) const;
     // 12-state A (12x12), B (12x1) in the state order of plant-model.md section 4.
-    void state_space(double u_mps, Eigen::Matrix<double, 12, 12> &A,
-                     Eigen::Matrix<double, 12, 1> &B) const;
+    void state_space(double u_mps, Eigen::Matrix<double, 12, 12> &A, Eigen::Matrix<double, 12, 1> &B) const;
     const Eigen::Matrix3d &mass() const { return M_; }
     const Eigen::Matrix3d &mass_inverse() const { return Minv_; }
     const TFunctions &t() const { return t_; }
 
-private:
+  private:
     RigParams rig_;
     TFunctions t_;
     Eigen::Matrix3d M_, Minv_; // mass matrix (structure + aerodynamic added mass) is U-free

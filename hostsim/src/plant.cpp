@@ -34,7 +34,8 @@
 #include "aeroelastic.hpp"
 #include "rig_model.hpp"
 
-namespace {
+namespace
+{
 
 using hostsim::Aeroelastic;
 using hostsim::RigParams;
@@ -81,9 +82,9 @@ struct Friction {
 struct Loads {
     double U;
     double K[2][3], C[2][3], G[2][6], e[2], F[2];
-    double p[2], Ap[2];    // lag poles, Jones amplitude times pole
-    double c0;             // Jones constant term 1 - sum A_i
-    double F2, C22, K22;   // servo row: beta'' = F2 cmd - C22 beta' - K22 beta
+    double p[2], Ap[2];  // lag poles, Jones amplitude times pole
+    double c0;           // Jones constant term 1 - sum A_i
+    double F2, C22, K22; // servo row: beta'' = F2 cmd - C22 beta' - K22 beta
     // The same rows as columns of pairs {row 0, row 1} for deriv(), and the lag poles
     // negated in the order of the lag states: {-p0,-p0}, {-p0,-p1}, {-p1,-p1}, {-p0,-p1}.
     v2d Kc[3], Cc[3], Gc[6], ev, Fv, np[4];
@@ -106,8 +107,8 @@ struct Transition {
     // ((A (A x + c))_4 without n), rows 14, 15 zero. D: the 12 state columns; Gc, G0, G1: the
     // flap command and the two Coulomb forces; W: the four cam stages (rows 0-11 only).
     v4d D[12][4], Gc[4], G0[4], G1[4], W[4][3];
-    double e4, aw4;  // how n enters rows 12 and 13
-    double servo_inv;  // 1 / (1 - h C22 - h^2 K22) (transition_step's servo bound), inf if not > 0
+    double e4, aw4;   // how n enters rows 12 and 13
+    double servo_inv; // 1 / (1 - h C22 - h^2 K22) (transition_step's servo bound), inf if not > 0
 };
 // The cam's moment beyond the linear spring, -(k0 sum_i c_i a^i - k) a as deriv() adds it to
 // the pitch row, by Horner's rule over q_i = k0 c_i (q_0 - k).
@@ -115,7 +116,8 @@ struct Cam {
     double q[16];
     int n = 0;
 };
-inline double cam_moment(const Cam &cm, double a) {
+inline double cam_moment(const Cam &cm, double a)
+{
     double v = cm.q[cm.n - 1];
     for (int i = cm.n - 2; i >= 0; --i) v = v * a + cm.q[i];
     return -(v * a);
@@ -124,9 +126,9 @@ inline double cam_moment(const Cam &cm, double a) {
 // x += the transition's step (Transition) from x, the inputs and, with a cam, its four stage
 // moments. Built for AVX2 and for the baseline; both do the same operations in the same order
 // (no FMA: -ffp-contract=off), so their results are identical bit for bit.
-__attribute__((target_clones("avx2", "default"))) void transition_apply(const Transition &T, double *xs,
-                                                                          double cmd, double f0, double f1,
-                                                                          const Cam *cam, double hh) {
+__attribute__((target_clones("avx2", "default"))) void transition_apply(const Transition &T, double *xs, double cmd,
+                                                                        double f0, double f1, const Cam *cam, double hh)
+{
     v4d a0[4], a1[4];
     for (int p = 0; p < 4; ++p) {
         a0[p] = (T.Gc[p] * cmd + T.G0[p] * f0) + T.G1[p] * f1;
@@ -149,36 +151,33 @@ __attribute__((target_clones("avx2", "default"))) void transition_apply(const Tr
         const double k2 = (l12 + h2 * (l13 + T.aw4 * n0)) + T.e4 * n1;
         const double n2 = cam_moment(*cam, xs[1] + h2 * (xs[4] + h2 * k1));
         const double n3 = cam_moment(*cam, xs[1] + hh * (xs[4] + h2 * k2));
-        for (int p = 0; p < 3; ++p)
-            acc[p] += ((T.W[0][p] * n0 + T.W[1][p] * n1) + T.W[2][p] * n2) + T.W[3][p] * n3;
+        for (int p = 0; p < 3; ++p) acc[p] += ((T.W[0][p] * n0 + T.W[1][p] * n1) + T.W[2][p] * n2) + T.W[3][p] * n3;
     }
     for (int i = 0; i < 12; ++i) xs[i] += acc[i / 4][i % 4];
 }
 
 double sgn(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }
 
-bool active(uint64_t tick, uint64_t at, uint64_t dur) {
-    return tick >= at && (dur == 0 || tick - at < dur);
-}
+bool active(uint64_t tick, uint64_t at, uint64_t dur) { return tick >= at && (dur == 0 || tick - at < dur); }
 
 } // namespace
 
 struct plant {
     RigParams rig;
     Aeroelastic aero;
-    mutable Loads loads{};          // load_matrices(loads.U); U = NaN: not built yet
-    Transition tr{};                // transition(); U = NaN: not built yet
-    uint64_t n_transition = 0;      // sub-steps taken by transition_step() (plant_transition_steps)
-    double ms[2][2], ms_inv[2][2];  // plunge/pitch block of M (U-free) and its inverse
-    double m_flap[2];               // how beta'' enters the plunge and pitch rows (M column 2)
-    double servo_rate, servo_lim;   // rate limit [rad/s], travel [rad]
-    double cam[16];                 // rig.cam_poly in a fixed array (deriv's inner loop)
-    Cam cam_h;                      // the same for the transition (Cam)
+    mutable Loads loads{};         // load_matrices(loads.U); U = NaN: not built yet
+    Transition tr{};               // transition(); U = NaN: not built yet
+    uint64_t n_transition = 0;     // sub-steps taken by transition_step() (plant_transition_steps)
+    double ms[2][2], ms_inv[2][2]; // plunge/pitch block of M (U-free) and its inverse
+    double m_flap[2];              // how beta'' enters the plunge and pitch rows (M column 2)
+    double servo_rate, servo_lim;  // rate limit [rad/s], travel [rad]
+    double cam[16];                // rig.cam_poly in a fixed array (deriv's inner loop)
+    Cam cam_h;                     // the same for the transition (Cam)
     int n_cam = 0;
     plant_config_t cfg;
-    double frame_hz = 0.0, h_sub = 0.0;  // h_sub: the sub-step in use (integrate())
-    double fc[2] = {0.0, 0.0};      // Coulomb magnitudes in use [N, N m]
-    double res[2] = {0.0, 0.0};     // encoder resolutions [m, rad]
+    double frame_hz = 0.0, h_sub = 0.0; // h_sub: the sub-step in use (integrate())
+    double fc[2] = {0.0, 0.0};          // Coulomb magnitudes in use [N, N m]
+    double res[2] = {0.0, 0.0};         // encoder resolutions [m, rad]
     Vec x = Vec::Zero();
     std::vector<double> prof_t{0.0}, prof_u{0.0};
     plant_profile_t prof_mode = PLANT_PROFILE_LINEAR;
@@ -196,12 +195,16 @@ struct plant {
     uint16_t enc[2] = {0, 0};
     uint64_t rng = 1;
 
-    plant(const RigParams &r, const plant_config_t &c) : rig(r), aero(r), cfg(c) {
+    plant(const RigParams &r, const plant_config_t &c) : rig(r), aero(r), cfg(c)
+    {
         loads.U = std::numeric_limits<double>::quiet_NaN();
         const Eigen::Matrix3d &M = aero.mass();
         const Eigen::Matrix2d Ms = M.topLeftCorner<2, 2>(), Mi = Ms.inverse();
         for (int i = 0; i < 2; ++i) {
-            for (int j = 0; j < 2; ++j) { ms[i][j] = Ms(i, j); ms_inv[i][j] = Mi(i, j); }
+            for (int j = 0; j < 2; ++j) {
+                ms[i][j] = Ms(i, j);
+                ms_inv[i][j] = Mi(i, j);
+            }
             m_flap[i] = M(i, 2);
         }
         n_cam = static_cast<int>(std::min<size_t>(rig.cam_poly.size(), 16));
@@ -220,17 +223,18 @@ struct plant {
         servo_lim = rig.servo_travel_deg * kDeg;
     }
 
-    double airspeed(double t) const {
+    double airspeed(double t) const
+    {
         const size_t n = prof_t.size();
         if (t <= prof_t[0] || n == 1) return prof_u[0];
         if (t >= prof_t[n - 1]) return prof_u[n - 1];
-        const size_t i = static_cast<size_t>(
-            std::upper_bound(prof_t.begin(), prof_t.end(), t) - prof_t.begin()) - 1;
+        const size_t i = static_cast<size_t>(std::upper_bound(prof_t.begin(), prof_t.end(), t) - prof_t.begin()) - 1;
         if (prof_mode == PLANT_PROFILE_STEPS) return prof_u[i];
         const double f = (t - prof_t[i]) / (prof_t[i + 1] - prof_t[i]);
         return prof_u[i] + f * (prof_u[i + 1] - prof_u[i]);
     }
-    double gust_mps(double t) const {
+    double gust_mps(double t) const
+    {
         double w = 0.0;
         for (int i = 0; i < n_gusts; ++i) {
             const Pulse &g = gusts[i];
@@ -239,19 +243,27 @@ struct plant {
         }
         return w;
     }
-    void impulse(double t, double &f, double &m) const {
+    void impulse(double t, double &f, double &m) const
+    {
         f = m = 0.0;
         for (int i = 0; i < n_impulses; ++i) {
             const Pulse &p = impulses[i];
-            if (t >= p.t0_s && t < p.t0_s + p.duration_s) { f += p.a; m += p.b; }
+            if (t >= p.t0_s && t < p.t0_s + p.duration_s) {
+                f += p.a;
+                m += p.b;
+            }
         }
     }
 
-    void load_matrices(double U) const {
+    void load_matrices(double U) const
+    {
         const SecondOrder so = aero.at(U);
         Loads &L = loads;
         for (int i = 0; i < 2; ++i) {
-            for (int j = 0; j < 3; ++j) { L.K[i][j] = so.K(i, j); L.C[i][j] = so.C(i, j); }
+            for (int j = 0; j < 3; ++j) {
+                L.K[i][j] = so.K(i, j);
+                L.C[i][j] = so.C(i, j);
+            }
             for (int j = 0; j < 6; ++j) L.G[i][j] = so.G(i, j);
             L.e[i] = so.e_gust(i);
             L.F[i] = so.F(i);
@@ -279,17 +291,17 @@ struct plant {
     // Right-hand side. `fhold` (optional) receives the friction force on each axis (the holding
     // force for a stuck axis). Plain scalar code over the 14 states: the Eigen 3x3/3x6 products
     // it replaces dominated the runner's profile (same sums, same order of terms).
-    void deriv(double t, const double *s, double cmd, const Friction &mode, double *dx,
-               double *fhold) const {
+    void deriv(double t, const double *s, double cmd, const Friction &mode, double *dx, double *fhold) const
+    {
         const double U = airspeed(t);
         if (!(U == loads.U)) load_matrices(U);
         const Loads &L = loads;
         const double *q = s, *qd = s + 3, *z = s + 6;
         const double w = n_gusts ? gust_mps(t) : 0.0;
-        double g = L.c0 * w;   // the gust downwash through C(s) = c0 + sum A_i p_i/(s+p_i)
+        double g = L.c0 * w; // the gust downwash through C(s) = c0 + sum A_i p_i/(s+p_i)
         for (int i = 0; i < 2; ++i) g += L.Ap[i] * s[12 + i];
         double r[2];
-        {   // both rows at once: r_i = (((F_i cmd - C_i qd) - K_i q) - G_i z) - e_i g
+        { // both rows at once: r_i = (((F_i cmd - C_i qd) - K_i q) - G_i z) - e_i g
             const v2d cq = (L.Cc[0] * qd[0] + L.Cc[1] * qd[1]) + L.Cc[2] * qd[2];
             const v2d kq = (L.Kc[0] * q[0] + L.Kc[1] * q[1]) + L.Kc[2] * q[2];
             v2d gz = L.Gc[0] * z[0];
@@ -317,15 +329,17 @@ struct plant {
         if (cfg.nonlinear_cam) {
             const double a = q[1];
             double poly = 0.0, ap = 1.0;
-            for (int i = 0; i < n_cam; ++i) { poly += cam[i] * ap; ap *= a; }
+            for (int i = 0; i < n_cam; ++i) {
+                poly += cam[i] * ap;
+                ap *= a;
+            }
             r[1] -= (rig.cam_k0_nm_per_rad * poly - rig.pitch_stiffness_nm_per_rad) * a;
         }
         // Servo row (M row 2 is the unit vector, so it is beta'').
         double bdd = ((L.F2 * cmd - L.C22 * qd[2]) - L.K22 * q[2]);
         if (!cfg.servo_ideal) {
             if ((qd[2] >= servo_rate && bdd > 0.0) || (qd[2] <= -servo_rate && bdd < 0.0)) bdd = 0.0;
-            if ((q[2] >= servo_lim && qd[2] >= 0.0 && bdd > 0.0) ||
-                (q[2] <= -servo_lim && qd[2] <= 0.0 && bdd < 0.0))
+            if ((q[2] >= servo_lim && qd[2] >= 0.0 && bdd > 0.0) || (q[2] <= -servo_lim && qd[2] <= 0.0 && bdd < 0.0))
                 bdd = 0.0;
         }
         r[0] -= m_flap[0] * bdd;
@@ -347,7 +361,10 @@ struct plant {
             acc[0] = ms_inv[0][0] * v0 + ms_inv[0][1] * v1;
             acc[1] = ms_inv[1][0] * v0 + ms_inv[1][1] * v1;
         }
-        if (fhold) { fhold[0] = f[0]; fhold[1] = f[1]; }
+        if (fhold) {
+            fhold[0] = f[0];
+            fhold[1] = f[1];
+        }
         dx[0] = mode.stuck[0] ? 0.0 : qd[0];
         dx[1] = mode.stuck[1] ? 0.0 : qd[1];
         dx[2] = qd[2];
@@ -359,12 +376,19 @@ struct plant {
         const v2d l1 = L.np[1] * v2d{z[2], z[3]} + v2d{q[2], q[0]};
         const v2d l2 = L.np[2] * v2d{z[4], z[5]} + v2d{q[1], q[2]};
         const v2d l3 = L.np[3] * v2d{s[12], s[13]} + w;
-        dx[6] = l0[0]; dx[7] = l0[1]; dx[8] = l1[0]; dx[9] = l1[1];
-        dx[10] = l2[0]; dx[11] = l2[1]; dx[12] = l3[0]; dx[13] = l3[1];
+        dx[6] = l0[0];
+        dx[7] = l0[1];
+        dx[8] = l1[0];
+        dx[9] = l1[1];
+        dx[10] = l2[0];
+        dx[11] = l2[1];
+        dx[12] = l3[0];
+        dx[13] = l3[1];
     }
 
     // Force needed to hold axis j still at state s (other axis in its current mode).
-    double holding_force(double t, const Vec &s, double cmd, int j) const {
+    double holding_force(double t, const Vec &s, double cmd, int j) const
+    {
         Friction m = fr;
         m.stuck[j] = true;
         Vec probe = s, dx;
@@ -374,7 +398,8 @@ struct plant {
         return f[j];
     }
 
-    double gauss() {
+    double gauss()
+    {
         auto next = [this]() {
             uint64_t z = (rng += 0x9E3779B97F4A7C15ull);
             z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
@@ -386,7 +411,8 @@ struct plant {
         return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
     }
 
-    void sample_encoders() {
+    void sample_encoders()
+    {
         for (int j = 0; j < 2; ++j) {
             double v = x(j) / res[j];
             if (cfg.encoder_noise_counts[j] > 0.0) v += cfg.encoder_noise_counts[j] * gauss();
@@ -395,18 +421,18 @@ struct plant {
             // sum rounds to the integer llround gives or to one below a .5 that truncates right)
             long long raw = static_cast<long long>(v + std::copysign(0.49999999999999994, v));
             for (int i = 0; i < n_glitches; ++i)
-                if (glitches[i].channel == j &&
-                    active(tick, glitches[i].at_tick, glitches[i].duration_ticks))
+                if (glitches[i].channel == j && active(tick, glitches[i].at_tick, glitches[i].duration_ticks))
                     raw += glitches[i].jump_counts;
             bool frozen = false;
             for (int i = 0; i < n_dropouts; ++i)
-                frozen = frozen || (dropouts[i].channel == j &&
-                                    active(tick, dropouts[i].at_tick, dropouts[i].duration_ticks));
+                frozen = frozen ||
+                    (dropouts[i].channel == j && active(tick, dropouts[i].at_tick, dropouts[i].duration_ticks));
             if (!frozen) enc[j] = static_cast<uint16_t>(static_cast<unsigned long long>(raw));
         }
     }
 
-    void latch_frames(double t) {
+    void latch_frames(double t)
+    {
         // Edge k at k / frame_hz; tolerance of a millionth of a sub-step against rounding.
         while (static_cast<double>(next_frame) / frame_hz <= t + 1e-6 * h_sub) {
             double deg = pending_cmd_rad / kDeg;
@@ -422,9 +448,14 @@ struct plant {
         }
     }
 
-    void decide_friction(double t, double cmd) {
+    void decide_friction(double t, double cmd)
+    {
         for (int j = 0; j < 2; ++j) {
-            if (fc[j] <= 0.0) { fr.stuck[j] = false; fr.dir[j] = sgn(x(3 + j)); continue; }
+            if (fc[j] <= 0.0) {
+                fr.stuck[j] = false;
+                fr.dir[j] = sgn(x(3 + j));
+                continue;
+            }
             const double v = x(3 + j);
             if (fr.stuck[j] || v == 0.0) {
                 const double fh = holding_force(t, x, cmd, j);
@@ -441,7 +472,8 @@ struct plant {
         }
     }
 
-    void after_substep(double t, double cmd) {
+    void after_substep(double t, double cmd)
+    {
         // Stick when the sliding velocity reached or crossed zero and friction can hold.
         for (int j = 0; j < 2; ++j) {
             if (fc[j] <= 0.0 || fr.stuck[j]) continue;
@@ -477,8 +509,7 @@ struct plant {
                 }
             }
         }
-        if (x(1) > rig.stall_positive_deg * kDeg || x(1) < -rig.stall_negative_deg * kDeg)
-            flags |= PLANT_FLAG_STALL;
+        if (x(1) > rig.stall_positive_deg * kDeg || x(1) < -rig.stall_negative_deg * kDeg) flags |= PLANT_FLAG_STALL;
         if (fr.stuck[0]) flags |= PLANT_FLAG_STICK_PLUNGE;
         if (fr.stuck[1]) flags |= PLANT_FLAG_STICK_PITCH;
     }
@@ -489,21 +520,24 @@ struct plant {
     // V = (|beta'| + h (|F2 cmd| + K22 |beta|)) / (1 - h C22 - h^2 K22) and its |beta| at most
     // |beta| + h V (a margin of 1e-9 covers the rounding of the stage values). Then deriv() cuts
     // nothing, without forming the four stages.
-    bool servo_inside(double b, double bd, double cmd, double hh) const {
+    bool servo_inside(double b, double bd, double cmd, double hh) const
+    {
         const Loads &L = loads;
         const double v = (std::fabs(bd) + hh * (std::fabs(L.F2 * cmd) + L.K22 * std::fabs(b))) * tr.servo_inv;
         return v * (1.0 + 1e-9) < servo_rate && (std::fabs(b) + hh * v) * (1.0 + 1e-9) < servo_lim;
     }
 
     // The servo's limits as deriv() applies them: true where beta'' would be cut at this stage.
-    bool servo_cut(double b, double bd, double bdd) const {
+    bool servo_cut(double b, double bd, double bdd) const
+    {
         return (bd >= servo_rate && bdd > 0.0) || (bd <= -servo_rate && bdd < 0.0) ||
-               (b >= servo_lim && bd >= 0.0 && bdd > 0.0) || (b <= -servo_lim && bd <= 0.0 && bdd < 0.0);
+            (b >= servo_lim && bd >= 0.0 && bdd > 0.0) || (b <= -servo_lim && bd <= 0.0 && bdd < 0.0);
     }
 
     // Transition for airspeed U and step hh (see Transition): A of the affine right-hand side of
     // deriv() with both axes sliding and the servo inside its limits, from the same load rows.
-    void build_transition(double U, double hh) {
+    void build_transition(double U, double hh)
+    {
         using M12 = Eigen::Matrix<double, 12, 12>;
         using V12 = Eigen::Matrix<double, 12, 1>;
         if (!(U == loads.U)) load_matrices(U);
@@ -518,7 +552,10 @@ struct plant {
         // rows 0, 1 of the loads, with beta'' substituted (r_j -= m_flap_j beta''), through M_s^-1
         double rq[2][12] = {}, rc[2];
         for (int j = 0; j < 2; ++j) {
-            for (int k = 0; k < 3; ++k) { rq[j][k] = -L.K[j][k]; rq[j][3 + k] = -L.C[j][k]; }
+            for (int k = 0; k < 3; ++k) {
+                rq[j][k] = -L.K[j][k];
+                rq[j][3 + k] = -L.C[j][k];
+            }
             for (int k = 0; k < 6; ++k) rq[j][6 + k] = -L.G[j][k];
             rq[j][2] += m_flap[j] * L.K22;
             rq[j][5] += m_flap[j] * L.C22;
@@ -569,7 +606,8 @@ struct plant {
 
     // One RK4 sub-step [t, t + hh] by the transition when it applies (see Transition); false
     // (nothing changed) where it does not, and the caller takes deriv()'s four stages.
-    bool transition_step(double t, double hh, double cmd) {
+    bool transition_step(double t, double hh, double cmd)
+    {
         if (cfg.rk4_stages || n_gusts || fr.stuck[0] || fr.stuck[1]) return false;
         const double te = t + hh;
         const double U = airspeed(t);
@@ -603,7 +641,8 @@ struct plant {
     }
 
     // One tick in `ns` RK4 sub-steps of h = 1 / (tick_hz ns).
-    void integrate(uint64_t ns) {
+    void integrate(uint64_t ns)
+    {
         const double hh = 1.0 / (cfg.tick_hz * static_cast<double>(ns));
         h_sub = hh;
         for (uint64_t n = 0; n < ns; ++n) {
@@ -632,18 +671,17 @@ struct plant {
             deriv(t + 0.5 * hh, xt, cmd, fr, k3, nullptr);
             for (int i = 0; i < 14; ++i) xt[i] = xs[i] + hh * k3[i];
             deriv(t + hh, xt, cmd, fr, k4, nullptr);
-            for (int i = 0; i < 14; ++i)
-                xs[i] = xs[i] + h6 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i]);
+            for (int i = 0; i < 14; ++i) xs[i] = xs[i] + h6 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i]);
             after_substep(t + hh, cmd);
         }
     }
 
     // A friction event in this tick: an axis with Coulomb friction reversed, stuck or broke
     // away (its sliding direction or stuck state differs from the tick's start).
-    bool friction_event(const Vec &x0, const Friction &f0) const {
+    bool friction_event(const Vec &x0, const Friction &f0) const
+    {
         for (int j = 0; j < 2; ++j)
-            if (fc[j] > 0.0 && (fr.stuck[j] != f0.stuck[j] || sgn(x(3 + j)) != sgn(x0(3 + j))))
-                return true;
+            if (fc[j] > 0.0 && (fr.stuck[j] != f0.stuck[j] || sgn(x(3 + j)) != sgn(x0(3 + j)))) return true;
         return false;
     }
 
@@ -654,7 +692,8 @@ struct plant {
     // friction tests were written for, at the cost of a few ticks per reversal.
     static constexpr uint64_t kFrictionRefine = 4;
 
-    void step() {
+    void step()
+    {
         flags = 0;
         const uint64_t ns = static_cast<uint64_t>(cfg.substeps);
         const double t_tick = static_cast<double>(tick) / cfg.tick_hz;
@@ -688,9 +727,11 @@ struct plant {
     }
 };
 
-namespace {
+namespace
+{
 
-void set_err(char *errbuf, size_t errlen, const std::string &msg) {
+void set_err(char *errbuf, size_t errlen, const std::string &msg)
+{
     if (errbuf != nullptr && errlen > 0) std::snprintf(errbuf, errlen, "%s", msg.c_str());
 }
 
@@ -700,7 +741,8 @@ bool is_finite(double v) { return std::isfinite(v); }
 
 extern "C" {
 
-plant_config_t plant_config_default(void) {
+plant_config_t plant_config_default(void)
+{
     plant_config_t c;
     std::memset(&c, 0, sizeof c);
     c.tick_hz = 1000.0;
@@ -716,9 +758,12 @@ plant_config_t plant_config_default(void) {
     return c;
 }
 
-int plant_create(const char *model_path, const plant_config_t *config, plant_t **out,
-                 char *errbuf, size_t errlen) {
-    if (out == nullptr) { set_err(errbuf, errlen, "plant_create: out is NULL"); return PLANT_ERR_ARG; }
+int plant_create(const char *model_path, const plant_config_t *config, plant_t **out, char *errbuf, size_t errlen)
+{
+    if (out == nullptr) {
+        set_err(errbuf, errlen, "plant_create: out is NULL");
+        return PLANT_ERR_ARG;
+    }
     *out = nullptr;
     if (model_path == nullptr || config == nullptr) {
         set_err(errbuf, errlen, "plant_create: model_path and config are required");
@@ -750,8 +795,7 @@ int plant_create(const char *model_path, const plant_config_t *config, plant_t *
         if (!is_finite(frame_hz) || frame_hz < 50.0 || frame_hz > 333.0) {
             set_err(errbuf, errlen,
                     c.pwm_frame_hz == 0.0
-                        ? "model file '" + std::string(model_path) +
-                              "': key [servo] pwm_frame_hz: must be in 50..333"
+                        ? "model file '" + std::string(model_path) + "': key [servo] pwm_frame_hz: must be in 50..333"
                         : std::string("config pwm_frame_hz: must be 0 (model file) or 50..333"));
             return c.pwm_frame_hz == 0.0 ? PLANT_ERR_MODEL : PLANT_ERR_CONFIG;
         }
@@ -777,8 +821,8 @@ int plant_create(const char *model_path, const plant_config_t *config, plant_t *
 
 void plant_destroy(plant_t *plant) { delete plant; }
 
-int plant_set_airspeed_profile(plant_t *p, const double *t_s, const double *u_mps, size_t n,
-                               plant_profile_t mode) {
+int plant_set_airspeed_profile(plant_t *p, const double *t_s, const double *u_mps, size_t n, plant_profile_t mode)
+{
     if (p == nullptr || t_s == nullptr || u_mps == nullptr || n == 0 ||
         (mode != PLANT_PROFILE_LINEAR && mode != PLANT_PROFILE_STEPS))
         return PLANT_ERR_ARG;
@@ -796,7 +840,8 @@ int plant_set_airspeed_profile(plant_t *p, const double *t_s, const double *u_mp
     return PLANT_OK;
 }
 
-int plant_set_initial_state(plant_t *p, const double x[PLANT_N_STATES]) {
+int plant_set_initial_state(plant_t *p, const double x[PLANT_N_STATES])
+{
     if (p == nullptr || x == nullptr) return PLANT_ERR_ARG;
     for (int i = 0; i < PLANT_N_STATES; ++i)
         if (!is_finite(x[i])) return PLANT_ERR_ARG;
@@ -807,8 +852,8 @@ int plant_set_initial_state(plant_t *p, const double x[PLANT_N_STATES]) {
     return PLANT_OK;
 }
 
-int plant_hand_preroll(plant_t *p, long k, long preroll_ticks, double tick_hz, double ic_h_m,
-                       double ic_alpha_rad) {
+int plant_hand_preroll(plant_t *p, long k, long preroll_ticks, double tick_hz, double ic_h_m, double ic_alpha_rad)
+{
     if (p == nullptr || !(tick_hz > 0.0)) return PLANT_ERR_ARG;
     // the hand holds through the release tick k = preroll_ticks (the wing is at rest there: t = 0)
     if (k > preroll_ticks || (ic_h_m == 0.0 && ic_alpha_rad == 0.0)) return PLANT_OK;
@@ -818,7 +863,7 @@ int plant_hand_preroll(plant_t *p, long k, long preroll_ticks, double tick_hz, d
     if (hold_ticks > 0 && k < hold_ticks) {
         w = 0.5 * (1.0 - std::cos(pi * static_cast<double>(k) / static_cast<double>(hold_ticks)));
         wd = 0.5 * pi / (static_cast<double>(hold_ticks) / tick_hz) *
-             std::sin(pi * static_cast<double>(k) / static_cast<double>(hold_ticks));
+            std::sin(pi * static_cast<double>(k) / static_cast<double>(hold_ticks));
     }
     double x[PLANT_N_STATES] = {0};
     x[0] = w * ic_h_m;
@@ -835,96 +880,102 @@ int plant_hand_preroll(plant_t *p, long k, long preroll_ticks, double tick_hz, d
     return plant_set_initial_state(p, x);
 }
 
-int plant_write_flap_command_rad(plant_t *p, double beta_com_rad) {
+int plant_write_flap_command_rad(plant_t *p, double beta_com_rad)
+{
     if (p == nullptr || !is_finite(beta_com_rad)) return PLANT_ERR_ARG;
     p->pending_cmd_rad = beta_com_rad;
     return PLANT_OK;
 }
 
-int plant_write_servo_pulse_us(plant_t *p, double pulse_us) {
+int plant_write_servo_pulse_us(plant_t *p, double pulse_us)
+{
     if (p == nullptr || !is_finite(pulse_us)) return PLANT_ERR_ARG;
     const double deg = (pulse_us - p->rig.pulse_neutral_us) / p->rig.pulse_us_per_deg;
     p->pending_cmd_rad = deg * kDeg;
     return PLANT_OK;
 }
 
-int plant_step(plant_t *p) {
+int plant_step(plant_t *p)
+{
     if (p == nullptr) return PLANT_ERR_ARG;
     p->step();
     return PLANT_OK;
 }
 
-void plant_read_encoders(const plant_t *p, uint16_t counts[PLANT_ENC_COUNT]) {
+void plant_read_encoders(const plant_t *p, uint16_t counts[PLANT_ENC_COUNT])
+{
     if (p == nullptr || counts == nullptr) return;
     counts[0] = p->enc[0];
     counts[1] = p->enc[1];
 }
 
-void plant_get_state(const plant_t *p, double x[PLANT_N_STATES]) {
+void plant_get_state(const plant_t *p, double x[PLANT_N_STATES])
+{
     if (p == nullptr || x == nullptr) return;
     for (int i = 0; i < PLANT_N_STATES; ++i) x[i] = p->x(i);
 }
 
 double plant_servo_command_rad(const plant_t *p) { return p ? p->latched_cmd_rad : 0.0; }
-double plant_airspeed_mps(const plant_t *p) {
+double plant_airspeed_mps(const plant_t *p)
+{
     return p ? p->airspeed(static_cast<double>(p->tick) / p->cfg.tick_hz) : 0.0;
 }
-double plant_time_s(const plant_t *p) {
-    return p ? static_cast<double>(p->tick) / p->cfg.tick_hz : 0.0;
-}
+double plant_time_s(const plant_t *p) { return p ? static_cast<double>(p->tick) / p->cfg.tick_hz : 0.0; }
 uint64_t plant_tick(const plant_t *p) { return p ? p->tick : 0; }
 uint64_t plant_transition_steps(const plant_t *p) { return p ? p->n_transition : 0; }
 uint32_t plant_get_flags(const plant_t *p) { return p ? p->flags : 0; }
 uint32_t plant_get_latched_flags(const plant_t *p) { return p ? p->latched_flags : 0; }
 
-int plant_add_gust(plant_t *p, double t0_s, double duration_s, double peak_mps) {
-    if (p == nullptr || !is_finite(t0_s) || !is_finite(duration_s) || duration_s <= 0.0 ||
-        !is_finite(peak_mps))
+int plant_add_gust(plant_t *p, double t0_s, double duration_s, double peak_mps)
+{
+    if (p == nullptr || !is_finite(t0_s) || !is_finite(duration_s) || duration_s <= 0.0 || !is_finite(peak_mps))
         return PLANT_ERR_ARG;
     if (p->n_gusts >= kMaxDisturbances) return PLANT_ERR_FULL;
     p->gusts[p->n_gusts++] = Pulse{t0_s, duration_s, peak_mps, 0.0};
     return PLANT_OK;
 }
 
-int plant_add_impulse(plant_t *p, double t0_s, double duration_s, double force_n,
-                      double moment_nm) {
-    if (p == nullptr || !is_finite(t0_s) || !is_finite(duration_s) || duration_s <= 0.0 ||
-        !is_finite(force_n) || !is_finite(moment_nm))
+int plant_add_impulse(plant_t *p, double t0_s, double duration_s, double force_n, double moment_nm)
+{
+    if (p == nullptr || !is_finite(t0_s) || !is_finite(duration_s) || duration_s <= 0.0 || !is_finite(force_n) ||
+        !is_finite(moment_nm))
         return PLANT_ERR_ARG;
     if (p->n_impulses >= kMaxDisturbances) return PLANT_ERR_FULL;
     p->impulses[p->n_impulses++] = Pulse{t0_s, duration_s, force_n, moment_nm};
     return PLANT_OK;
 }
 
-int plant_add_hand(plant_t *p, double t0_s, double ramp_s, double hold_s, double h_m, double alpha_rad) {
-    if (p == nullptr || !is_finite(t0_s) || !is_finite(ramp_s) || !is_finite(hold_s) || ramp_s < 0.0 ||
-        hold_s < 0.0 || !is_finite(h_m) || !is_finite(alpha_rad))
+int plant_add_hand(plant_t *p, double t0_s, double ramp_s, double hold_s, double h_m, double alpha_rad)
+{
+    if (p == nullptr || !is_finite(t0_s) || !is_finite(ramp_s) || !is_finite(hold_s) || ramp_s < 0.0 || hold_s < 0.0 ||
+        !is_finite(h_m) || !is_finite(alpha_rad))
         return PLANT_ERR_ARG;
     if (p->n_hands >= kMaxDisturbances) return PLANT_ERR_FULL;
     p->hands[p->n_hands++] = Hand{t0_s, ramp_s, hold_s, {h_m, alpha_rad}, false, {0.0, 0.0}};
     return PLANT_OK;
 }
 
-int plant_inject_encoder_glitch(plant_t *p, plant_enc_t channel, uint64_t at_tick,
-                                int32_t jump_counts, uint64_t duration_ticks) {
+int plant_inject_encoder_glitch(plant_t *p, plant_enc_t channel, uint64_t at_tick, int32_t jump_counts,
+                                uint64_t duration_ticks)
+{
     if (p == nullptr || channel < 0 || channel >= PLANT_ENC_COUNT) return PLANT_ERR_ARG;
     if (p->n_glitches >= kMaxFaults) return PLANT_ERR_FULL;
     p->glitches[p->n_glitches++] = Fault{channel, at_tick, duration_ticks, jump_counts};
     return PLANT_OK;
 }
 
-int plant_inject_encoder_dropout(plant_t *p, plant_enc_t channel, uint64_t at_tick,
-                                 uint64_t duration_ticks) {
+int plant_inject_encoder_dropout(plant_t *p, plant_enc_t channel, uint64_t at_tick, uint64_t duration_ticks)
+{
     if (p == nullptr || channel < 0 || channel >= PLANT_ENC_COUNT) return PLANT_ERR_ARG;
     if (p->n_dropouts >= kMaxFaults) return PLANT_ERR_FULL;
     p->dropouts[p->n_dropouts++] = Fault{channel, at_tick, duration_ticks, 0};
     return PLANT_OK;
 }
 
-int plant_linear_matrices(const plant_t *p, double u_mps,
-                          double A[PLANT_N_STATES * PLANT_N_STATES], double B[PLANT_N_STATES]) {
-    if (p == nullptr || A == nullptr || B == nullptr || !is_finite(u_mps) || u_mps < 0.0)
-        return PLANT_ERR_ARG;
+int plant_linear_matrices(const plant_t *p, double u_mps, double A[PLANT_N_STATES * PLANT_N_STATES],
+                          double B[PLANT_N_STATES])
+{
+    if (p == nullptr || A == nullptr || B == nullptr || !is_finite(u_mps) || u_mps < 0.0) return PLANT_ERR_ARG;
     Eigen::Matrix<double, 12, 12> Am;
     Eigen::Matrix<double, 12, 1> Bm;
     p->aero.state_space(u_mps, Am, Bm);
@@ -935,7 +986,8 @@ int plant_linear_matrices(const plant_t *p, double u_mps,
     return PLANT_OK;
 }
 
-void plant_encoder_resolution(const plant_t *p, double res[PLANT_ENC_COUNT]) {
+void plant_encoder_resolution(const plant_t *p, double res[PLANT_ENC_COUNT])
+{
     if (p == nullptr || res == nullptr) return;
     res[0] = p->res[0];
     res[1] = p->res[1];

@@ -9,14 +9,17 @@
 #define TOML_FLOAT_CHARCONV 1
 #include <toml++/toml.h>
 
-namespace hostsim {
-namespace {
+namespace hostsim
+{
+namespace
+{
 
 struct Reader {
     const toml::table &root;
     std::string err;
 
-    const toml::node *find(const char *table, const char *key) {
+    const toml::node *find(const char *table, const char *key)
+    {
         if (!err.empty()) return nullptr;
         const toml::node *t = root.get(table);
         if (t == nullptr || !t->is_table()) {
@@ -27,36 +30,60 @@ struct Reader {
         if (n == nullptr) err = std::string("missing key [") + table + "] " + key;
         return n;
     }
-    void wrong(const char *table, const char *key, const char *what) {
+    void wrong(const char *table, const char *key, const char *what)
+    {
         if (err.empty()) err = std::string("key [") + table + "] " + key + ": " + what;
     }
     // A number (integer or float); `ok(v)` is the range condition, `range` says it in words.
-    double num(const char *table, const char *key, bool (*ok)(double), const char *range) {
+    double num(const char *table, const char *key, bool (*ok)(double), const char *range)
+    {
         const toml::node *n = find(table, key);
         if (n == nullptr) return 0.0;
         double v;
-        if (n->is_floating_point()) v = n->as_floating_point()->get();
-        else if (n->is_integer()) v = static_cast<double>(n->as_integer()->get());
-        else { wrong(table, key, "must be a number"); return 0.0; }
-        if (!std::isfinite(v) || !ok(v)) { wrong(table, key, range); return 0.0; }
+        if (n->is_floating_point())
+            v = n->as_floating_point()->get();
+        else if (n->is_integer())
+            v = static_cast<double>(n->as_integer()->get());
+        else {
+            wrong(table, key, "must be a number");
+            return 0.0;
+        }
+        if (!std::isfinite(v) || !ok(v)) {
+            wrong(table, key, range);
+            return 0.0;
+        }
         return v;
     }
-    std::vector<double> arr(const char *table, const char *key, size_t min_len, size_t max_len) {
+    std::vector<double> arr(const char *table, const char *key, size_t min_len, size_t max_len)
+    {
         std::vector<double> v;
         const toml::node *n = find(table, key);
         if (n == nullptr) return v;
         const toml::array *a = n->as_array();
-        if (a == nullptr) { wrong(table, key, "must be an array of numbers"); return v; }
+        if (a == nullptr) {
+            wrong(table, key, "must be an array of numbers");
+            return v;
+        }
         for (const toml::node &e : *a) {
-            if (e.is_floating_point()) v.push_back(e.as_floating_point()->get());
-            else if (e.is_integer()) v.push_back(static_cast<double>(e.as_integer()->get()));
-            else { wrong(table, key, "must be an array of numbers"); return {}; }
-            if (!std::isfinite(v.back())) { wrong(table, key, "must be finite"); return {}; }
+            if (e.is_floating_point())
+                v.push_back(e.as_floating_point()->get());
+            else if (e.is_integer())
+                v.push_back(static_cast<double>(e.as_integer()->get()));
+            else {
+                wrong(table, key, "must be an array of numbers");
+                return {};
+            }
+            if (!std::isfinite(v.back())) {
+                wrong(table, key, "must be finite");
+                return {};
+            }
         }
         if (v.size() < min_len || v.size() > max_len) {
             std::ostringstream s;
-            if (min_len == max_len) s << "must have " << min_len << " entries";
-            else s << "must have " << min_len << ".." << max_len << " entries";
+            if (min_len == max_len)
+                s << "must have " << min_len << " entries";
+            else
+                s << "must have " << min_len << ".." << max_len << " entries";
             wrong(table, key, s.str().c_str());
             return {};
         }
@@ -71,7 +98,8 @@ bool unit_open(double v) { return v > -1.0 && v < 1.0; }
 
 } // namespace
 
-bool load_rig_model(const std::string &path, RigParams &p, std::string &err) {
+bool load_rig_model(const std::string &path, RigParams &p, std::string &err)
+{
     toml::table root;
     try {
         root = toml::parse_file(path);
@@ -113,8 +141,8 @@ bool load_rig_model(const std::string &path, RigParams &p, std::string &err) {
     p.servo_resolution_deg = r.num("servo", "command_resolution_deg", nonneg, "must be >= 0");
     p.servo_pwm_frame_hz = r.num("servo", "pwm_frame_hz", pos, "must be > 0");
     p.pulse_neutral_us = r.num("servo", "pulse_neutral_us", pos, "must be > 0");
-    p.pulse_us_per_deg = r.num("servo", "pulse_us_per_deg", [](double v) { return v != 0.0; },
-                               "must be non-zero");
+    p.pulse_us_per_deg = r.num(
+        "servo", "pulse_us_per_deg", [](double v) { return v != 0.0; }, "must be non-zero");
     p.plunge_travel_m = r.num("limits", "plunge_travel_m", pos, "must be > 0");
     p.pitch_travel_deg = r.num("limits", "pitch_travel_deg", pos, "must be > 0");
     p.stall_positive_deg = r.num("limits", "stall_positive_deg", pos, "must be > 0");

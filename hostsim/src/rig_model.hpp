@@ -4,7 +4,8 @@
 #include <string>
 #include <vector>
 
-namespace hostsim {
+namespace hostsim
+{
 
 // Everything from the model file; names follow its keys (units in the names). Angles that the
 // file gives in degrees are kept in degrees here and converted where used.

@@ -23,10 +23,7 @@ void hmac_sha256_init(hmac_sha256_state_t *st, const uint8_t *key, size_t key_le
     memset(ikey, 0, sizeof ikey);
 }
 
-void hmac_sha256_update(hmac_sha256_state_t *st, const void *data, size_t len)
-{
-    sha256_update(&st->inner, data, len);
-}
+void hmac_sha256_update(hmac_sha256_state_t *st, const void *data, size_t len) { sha256_update(&st->inner, data, len); }
 
 void hmac_sha256_final(hmac_sha256_state_t *st, uint8_t out[HMAC_SHA256_TAG_BYTES])
 {
@@ -41,8 +38,7 @@ void hmac_sha256_final(hmac_sha256_state_t *st, uint8_t out[HMAC_SHA256_TAG_BYTE
     memset(st, 0, sizeof *st);
 }
 
-void hmac_sha256(const uint8_t *key, size_t key_len, const void *data, size_t len,
-                 uint8_t out[HMAC_SHA256_TAG_BYTES])
+void hmac_sha256(const uint8_t *key, size_t key_len, const void *data, size_t len, uint8_t out[HMAC_SHA256_TAG_BYTES])
 {
     hmac_sha256_state_t st;
     hmac_sha256_init(&st, key, key_len);
@@ -71,8 +67,7 @@ static void resume_after_block(sha256_state_t *st, const uint32_t h[8])
     st->total_bytes = SHA256_BLOCK_BYTES;
 }
 
-void hmac_sha256_pre(const hmac_sha256_pre_t *pre, const void *data, size_t len,
-                     uint8_t out[HMAC_SHA256_TAG_BYTES])
+void hmac_sha256_pre(const hmac_sha256_pre_t *pre, const void *data, size_t len, uint8_t out[HMAC_SHA256_TAG_BYTES])
 {
     sha256_state_t st;
     uint8_t inner_digest[SHA256_DIGEST_BYTES];

@@ -2,10 +2,7 @@
  * zero after the block unless it is the last one. */
 #include "proto_cobs.h"
 
-size_t proto_cobs_overhead(size_t n)
-{
-    return n == 0 ? 1u : (n + 253u) / 254u;
-}
+size_t proto_cobs_overhead(size_t n) { return n == 0 ? 1u : (n + 253u) / 254u; }
 
 int proto_cobs_encode(const uint8_t *in, size_t n, uint8_t *out, size_t cap)
 {

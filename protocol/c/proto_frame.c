@@ -13,17 +13,12 @@
 #include "siphash.h"
 
 static const char *const proto_err_names[] = {
-    "cobs", "oversize", "runt", "crc", "unknown_channel", "direction",
-    "fingerprint", "decode", "auth", "replay",
+    "cobs", "oversize", "runt", "crc", "unknown_channel", "direction", "fingerprint", "decode", "auth", "replay",
 };
-static_assert(sizeof proto_err_names / sizeof proto_err_names[0] == PROTO_ERR_COUNT,
-              "one name per proto_err_t");
+static_assert(sizeof proto_err_names / sizeof proto_err_names[0] == PROTO_ERR_COUNT, "one name per proto_err_t");
 static_assert(PROTO_FRAME_MAX <= 0xffffu, "rx length is 16-bit");
 
-const char *proto_err_name(proto_err_t e)
-{
-    return ((unsigned)e < PROTO_ERR_COUNT) ? proto_err_names[e] : "?";
-}
+const char *proto_err_name(proto_err_t e) { return ((unsigned)e < PROTO_ERR_COUNT) ? proto_err_names[e] : "?"; }
 
 static int count_err(proto_counters_t *c, proto_err_t e)
 {
@@ -39,10 +34,7 @@ static void rx_reset_frame(proto_rx_state_t *st)
     st->in_frame = 0;
 }
 
-void proto_rx_init(proto_rx_state_t *st)
-{
-    memset(st, 0, sizeof *st);
-}
+void proto_rx_init(proto_rx_state_t *st) { memset(st, 0, sizeof *st); }
 
 /* Append one decoded byte; on overflow count OVERSIZE and drop up to the next delimiter. */
 static int rx_append(proto_rx_state_t *st, uint8_t b)
@@ -98,10 +90,7 @@ static uint32_t load_le32(const uint8_t *p)
     return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
 }
 
-static uint64_t load_le64(const uint8_t *p)
-{
-    return (uint64_t)load_le32(p) | ((uint64_t)load_le32(p + 4) << 32);
-}
+static uint64_t load_le64(const uint8_t *p) { return (uint64_t)load_le32(p) | ((uint64_t)load_le32(p + 4) << 32); }
 
 static void store_le32(uint8_t *p, uint32_t v)
 {
@@ -123,8 +112,7 @@ void proto_params_set_key(proto_params_t *p, const uint8_t key[PROTO_KEY_BYTES])
 }
 
 /* HMAC of a frame's signed part, from the precomputed blocks when they are the key's. */
-static void frame_mac(const proto_params_t *p, const uint8_t *data, size_t n,
-                      uint8_t full[HMAC_SHA256_TAG_BYTES])
+static void frame_mac(const proto_params_t *p, const uint8_t *data, size_t n, uint8_t full[HMAC_SHA256_TAG_BYTES])
 {
     if (p->mac_ready && memcmp(p->mac_key, p->key, PROTO_KEY_BYTES) == 0) {
         hmac_sha256_pre(&p->mac, data, n, full);
@@ -163,8 +151,7 @@ int proto_frame_raw(uint8_t *raw, size_t len, uint8_t *out, size_t cap)
 }
 
 /* Truncated tag over signed_part; equal-time comparison so timing leaks no tag bytes. */
-static int tag_matches(const proto_params_t *p, const uint8_t *signed_part, size_t n,
-                       const uint8_t *tag)
+static int tag_matches(const proto_params_t *p, const uint8_t *signed_part, size_t n, const uint8_t *tag)
 {
     uint8_t full[HMAC_SHA256_TAG_BYTES];
     frame_mac(p, signed_part, n, full);
@@ -175,8 +162,7 @@ static int tag_matches(const proto_params_t *p, const uint8_t *signed_part, size
 
 /* The checks after the CRC and before the tag: channel, direction, room for an auth block.
  * Returns the channel (>= 0) or PROTO_RC(kind), counted. */
-static int head_checks(const proto_params_t *p, proto_counters_t *counters, const uint8_t *frame,
-                       size_t len)
+static int head_checks(const proto_params_t *p, proto_counters_t *counters, const uint8_t *frame, size_t len)
 {
     int ch = proto_channel_from_id(frame[0]);
     if (ch < 0) return count_err(counters, PROTO_ERR_UNKNOWN_CHANNEL);
@@ -191,8 +177,8 @@ static int head_checks(const proto_params_t *p, proto_counters_t *counters, cons
 }
 
 /* After a good tag (signed channels): the replay check, then the LCM decode. */
-static int finish_frame(proto_replay_state_t *replay, proto_counters_t *counters, const uint8_t *frame,
-                        size_t len, int ch, proto_msg_t *out)
+static int finish_frame(proto_replay_state_t *replay, proto_counters_t *counters, const uint8_t *frame, size_t len,
+                        int ch, proto_msg_t *out)
 {
     const proto_channel_info_t *info = &proto_channel_table[ch];
     size_t body_len = len - PROTO_CRC_BYTES - 1u;
@@ -211,9 +197,8 @@ static int finish_frame(proto_replay_state_t *replay, proto_counters_t *counters
     return 0;
 }
 
-int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay,
-                   proto_counters_t *counters, const uint8_t *frame, size_t len,
-                   proto_msg_t *out)
+int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay, proto_counters_t *counters,
+                   const uint8_t *frame, size_t len, proto_msg_t *out)
 {
     if (len > PROTO_FRAME_MAX) return count_err(counters, PROTO_ERR_OVERSIZE);
     if (len < 1u + PROTO_CRC_BYTES) return count_err(counters, PROTO_ERR_RUNT);
@@ -348,8 +333,8 @@ static int job_start(proto_rx_state_t *st, size_t len)
     return 0;
 }
 
-int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
-                 size_t *consumed, proto_msg_t *out, uint32_t *units)
+int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n, size_t *consumed,
+                 proto_msg_t *out, uint32_t *units)
 {
     size_t i = 0;
     for (;;) {
@@ -391,21 +376,19 @@ int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *i
     return 0;
 }
 
-int proto_rx_step(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
-                  size_t *consumed, proto_msg_t *out)
+int proto_rx_step(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n, size_t *consumed,
+                  proto_msg_t *out)
 {
     uint32_t units = UINT32_MAX;
     return proto_rx_run(st, p, in, n, consumed, out, &units);
 }
 
-int proto_encode_frame(const proto_params_t *p, const proto_msg_t *msg, uint64_t counter,
-                       uint8_t *out, size_t cap)
+int proto_encode_frame(const proto_params_t *p, const proto_msg_t *msg, uint64_t counter, uint8_t *out, size_t cap)
 {
     if ((unsigned)msg->channel >= PROTO_CH_COUNT) return PROTO_RC_BADARG;
     const proto_channel_info_t *info = &proto_channel_table[msg->channel];
     if (info->is_signed && !p->key_valid) return PROTO_RC_NOKEY;
-    size_t raw_len = 1u + info->lcm_bytes + (info->is_signed ? PROTO_AUTH_BYTES : 0u) +
-                     PROTO_CRC_BYTES;
+    size_t raw_len = 1u + info->lcm_bytes + (info->is_signed ? PROTO_AUTH_BYTES : 0u) + PROTO_CRC_BYTES;
     /* The raw frame is built at out + off and COBS-encoded in place towards out[0]. */
     size_t off = proto_cobs_overhead(raw_len);
     if (cap < off + raw_len + 1u) return PROTO_RC_NOSPACE;

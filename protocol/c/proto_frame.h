@@ -32,8 +32,8 @@ const char *proto_err_name(proto_err_t e);
 #define PROTO_RC(e) (-1 - (int)(e))
 /* Encoder-side failures (not counted). */
 #define PROTO_RC_NOSPACE (-100) /* output buffer too small */
-#define PROTO_RC_NOKEY (-101)   /* signed channel but the params hold no key */
-#define PROTO_RC_BADARG (-102)  /* channel out of range */
+#define PROTO_RC_NOKEY   (-101) /* signed channel but the params hold no key */
+#define PROTO_RC_BADARG  (-102) /* channel out of range */
 
 /* Per-kind counters; the caller owns them (telemetry reports them). Wrap at 2^32. */
 typedef struct {
@@ -65,14 +65,14 @@ void proto_params_set_key(proto_params_t *p, const uint8_t key[PROTO_KEY_BYTES])
 /* The checks of one complete frame in slices (proto_rx_run): CRC, then (signed channels,
  * precomputed key blocks) the HMAC's inner blocks and its outer block, round by round. */
 typedef struct {
-    uint8_t active;            /* buf holds a complete frame whose checks are under way */
-    uint8_t stage;             /* CRC, inner blocks, outer block */
-    uint8_t ch;                /* the channel, once the head checks passed */
-    uint8_t in_block;          /* r holds a block whose rounds are under way */
-    uint16_t len;              /* frame length */
-    uint16_t pos;              /* CRC: bytes summed; inner: next block */
-    uint32_t crc;              /* running CRC-32C */
-    uint32_t h[8];             /* chaining value of the hash under way */
+    uint8_t active;   /* buf holds a complete frame whose checks are under way */
+    uint8_t stage;    /* CRC, inner blocks, outer block */
+    uint8_t ch;       /* the channel, once the head checks passed */
+    uint8_t in_block; /* r holds a block whose rounds are under way */
+    uint16_t len;     /* frame length */
+    uint16_t pos;     /* CRC: bytes summed; inner: next block */
+    uint32_t crc;     /* running CRC-32C */
+    uint32_t h[8];    /* chaining value of the hash under way */
     uint32_t inner_digest[8];
     sha256_rounds_t r;
 } proto_job_t;
@@ -104,9 +104,8 @@ int proto_deframe_byte(proto_rx_state_t *st, uint8_t byte);
  * and replay counter (signed channels), LCM fingerprint and length. On success fills out
  * and returns 0 (and advances replay->last_counter for signed channels); otherwise counts
  * the error kind in counters and returns PROTO_RC(kind). out is unspecified on error. */
-int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay,
-                   proto_counters_t *counters, const uint8_t *frame, size_t len,
-                   proto_msg_t *out);
+int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay, proto_counters_t *counters,
+                   const uint8_t *frame, size_t len, proto_msg_t *out);
 
 /* Consume bytes in[0..n) until one message is accepted. Returns 1 with *out filled and
  * *consumed = bytes used (call again with the rest), or 0 when all n bytes are used and no
@@ -130,17 +129,16 @@ int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay,
  * (< n, or n with a frame still being checked); call again with the rest, e.g. next tick. The
  * results are those of proto_rx_step for any budget. Without precomputed blocks a tag is
  * checked whole once its CRC passed. */
-int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
-                 size_t *consumed, proto_msg_t *out, uint32_t *units);
-int proto_rx_step(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
-                  size_t *consumed, proto_msg_t *out);
+int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n, size_t *consumed,
+                 proto_msg_t *out, uint32_t *units);
+int proto_rx_step(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n, size_t *consumed,
+                  proto_msg_t *out);
 
 /* Build the wire frame of msg into out: COBS(id | LCM | [counter | tag] | CRC) + 0x00.
  * `counter` is used only on signed channels and must be strictly increasing per key.
  * Returns the byte count written (delimiter included), or PROTO_RC_NOSPACE / _NOKEY /
  * _BADARG. cap >= PROTO_WIRE_MAX always suffices. */
-int proto_encode_frame(const proto_params_t *p, const proto_msg_t *msg, uint64_t counter,
-                       uint8_t *out, size_t cap);
+int proto_encode_frame(const proto_params_t *p, const proto_msg_t *msg, uint64_t counter, uint8_t *out, size_t cap);
 
 /* Downlink authentication (protocol/framing.md): ack_t and status_t end in an 8-byte tag,
  * SipHash-2-4 under a 128-bit downlink key over the frame's channel id and every LCM byte

@@ -39,8 +39,7 @@ static void put_f32s(sha256_state_t *h, const float *v, unsigned n)
     }
 }
 
-void proto_gain_entry_digest(const aeroctl_msgs_gain_entry_t *e,
-                             uint8_t out[PROTO_GAIN_DIGEST_BYTES])
+void proto_gain_entry_digest(const aeroctl_msgs_gain_entry_t *e, uint8_t out[PROTO_GAIN_DIGEST_BYTES])
 {
     sha256_state_t h;
     sha256_init(&h);
@@ -48,8 +47,7 @@ void proto_gain_entry_digest(const aeroctl_msgs_gain_entry_t *e,
     put_i16(&h, e->entry_index);
     put_i16(&h, e->entry_count);
     put_i8(&h, e->n_states);
-    const float head[4] = {e->airspeed_lo_m_s, e->airspeed_hi_m_s, e->design_airspeed_m_s,
-                           e->tick_rate_hz};
+    const float head[4] = {e->airspeed_lo_m_s, e->airspeed_hi_m_s, e->design_airspeed_m_s, e->tick_rate_hz};
     put_f32s(&h, head, 4);
     put_i8(&h, e->phi_frac_bits);
     put_i8(&h, e->gamma_frac_bits);

@@ -6,14 +6,14 @@
 #include <stdint.h>
 
 #define SHA256_DIGEST_BYTES 32u
-#define SHA256_BLOCK_BYTES 64u
+#define SHA256_BLOCK_BYTES  64u
 
 /* Running hash state; the caller owns it (stack or struct member). */
 typedef struct {
-    uint32_t h[8];                    /* chaining value H0..H7 */
-    uint64_t total_bytes;             /* message length so far */
-    uint8_t block[SHA256_BLOCK_BYTES];/* partial block */
-    uint32_t block_len;               /* bytes used in block */
+    uint32_t h[8];                     /* chaining value H0..H7 */
+    uint64_t total_bytes;              /* message length so far */
+    uint8_t block[SHA256_BLOCK_BYTES]; /* partial block */
+    uint32_t block_len;                /* bytes used in block */
 } sha256_state_t;
 
 void sha256_init(sha256_state_t *st);

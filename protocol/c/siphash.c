@@ -14,22 +14,22 @@ static uint64_t load_le64(const uint8_t *p)
 
 /* One SipRound on the four words held in locals (a pointer per access costs the M4 a load and
  * a store of each 64-bit word per step). */
-#define SIPROUND(v0, v1, v2, v3)   \
-    do {                           \
-        v0 += v1;                  \
-        v2 += v3;                  \
-        v1 = rotl(v1, 13);         \
-        v3 = rotl(v3, 16);         \
-        v1 ^= v0;                  \
-        v3 ^= v2;                  \
-        v0 = rotl(v0, 32);         \
-        v2 += v1;                  \
-        v0 += v3;                  \
-        v1 = rotl(v1, 17);         \
-        v3 = rotl(v3, 21);         \
-        v1 ^= v2;                  \
-        v3 ^= v0;                  \
-        v2 = rotl(v2, 32);         \
+#define SIPROUND(v0, v1, v2, v3)                                                                                       \
+    do {                                                                                                               \
+        v0 += v1;                                                                                                      \
+        v2 += v3;                                                                                                      \
+        v1 = rotl(v1, 13);                                                                                             \
+        v3 = rotl(v3, 16);                                                                                             \
+        v1 ^= v0;                                                                                                      \
+        v3 ^= v2;                                                                                                      \
+        v0 = rotl(v0, 32);                                                                                             \
+        v2 += v1;                                                                                                      \
+        v0 += v3;                                                                                                      \
+        v1 = rotl(v1, 17);                                                                                             \
+        v3 = rotl(v3, 21);                                                                                             \
+        v1 ^= v2;                                                                                                      \
+        v3 ^= v0;                                                                                                      \
+        v2 = rotl(v2, 32);                                                                                             \
     } while (0)
 
 void siphash_init(siphash_state_t *st, const uint8_t key[SIPHASH_KEY_BYTES])

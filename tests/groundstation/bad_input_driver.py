@@ -3,6 +3,7 @@ and the module CLIs on damaged, hostile or absurd input. The modules are importe
 case runs in a forked child (2 GiB address-space limit, an alarm) so a case that eats memory or
 hangs is a result, not the end of the run. For each case it records the exit code, stderr,
 whether an exception escaped (a traceback), a hang or a death by signal. Prints one JSON list."""
+
 from __future__ import annotations
 
 import contextlib
@@ -31,6 +32,7 @@ def run_case(argv: list[str], timeout_s: int) -> dict:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
             if argv[0] == "aeroctl":
                 from aeroctl.cli import main
+
                 res["rc"] = main(argv[1:])
             else:  # python -m MODULE ARGS
                 sys.argv = [argv[0], *argv[1:]]
@@ -65,8 +67,9 @@ def run_forked(argv: list[str], timeout_s: int) -> dict:
             res = run_case(argv, timeout_s)
             data = json.dumps(res).encode()
         except BaseException:  # noqa: BLE001
-            data = json.dumps({"argv": argv, "rc": None, "stderr": "", "hang": False,
-                               "traceback": traceback.format_exc()[-1500:]}).encode()
+            data = json.dumps(
+                {"argv": argv, "rc": None, "stderr": "", "hang": False, "traceback": traceback.format_exc()[-1500:]}
+            ).encode()
         with os.fdopen(w, "wb") as f:
             f.write(data)
         os._exit(0)
@@ -86,8 +89,13 @@ def run_forked(argv: list[str], timeout_s: int) -> dict:
         time.sleep(0.01)
     data = b"".join(chunks)
     if not data:
-        return {"argv": argv, "rc": None, "stderr": "", "hang": False,
-                "traceback": f"child died (wait status {status}): out of memory or a signal"}
+        return {
+            "argv": argv,
+            "rc": None,
+            "stderr": "",
+            "hang": False,
+            "traceback": f"child died (wait status {status}): out of memory or a signal",
+        }
     return json.loads(data)
 
 
@@ -96,9 +104,24 @@ def main() -> None:
     import os
 
     # warm: the children fork from here, so the heavy imports are paid once
-    for mod in ("numpy", "scipy.linalg", "scipy.optimize", "matplotlib", "matplotlib.pyplot", "control",
-                "lcm", "rerun", "aeroctl.cli", "aeroctl.closedloop", "aeroctl.design", "aeroctl.simrun",
-                "aeroctl.identify", "aeroctl.plots", "aeroctl.ops.logger", "aeroctl.ops.bridge"):
+    for mod in (
+        "numpy",
+        "scipy.linalg",
+        "scipy.optimize",
+        "matplotlib",
+        "matplotlib.pyplot",
+        "control",
+        "lcm",
+        "rerun",
+        "aeroctl.cli",
+        "aeroctl.closedloop",
+        "aeroctl.design",
+        "aeroctl.simrun",
+        "aeroctl.identify",
+        "aeroctl.plots",
+        "aeroctl.ops.logger",
+        "aeroctl.ops.bridge",
+    ):
         try:
             importlib.import_module(mod)
         except Exception:  # noqa: BLE001  (a missing optional module is imported by the case)

@@ -14,8 +14,12 @@ MODEL = REPO / "gains" / "models" / "nata-1997.toml"
 B_M, A_EA = 0.135, -0.8424
 # "No air" and the wing c.g. on the elastic axis: plunge and pitch are independent
 # single-degree-of-freedom oscillators (the Python model wants rho > 0, hence 1e-9).
-DECOUPLED = dict(density_kg_m3=1e-9, cg_aft_of_leading_edge_m=B_M * (1.0 + A_EA),
-                 plunge_damping_kg_per_s=0.0, pitch_damping_kg_m2_per_s=0.0)
+DECOUPLED = dict(
+    density_kg_m3=1e-9,
+    cg_aft_of_leading_edge_m=B_M * (1.0 + A_EA),
+    plunge_damping_kg_per_s=0.0,
+    pitch_damping_kg_m2_per_s=0.0,
+)
 
 
 def write_model(path, **values):
@@ -33,6 +37,7 @@ def simulate_decay(model_path, h0=0.0, alpha0=0.0, duration_s=20.0, **config):
     """Release the rig from (h0, alpha0) at zero wind, servo at neutral; return (t, h, alpha)
     as the encoders measure them (whole counts, unwrapped from the 16-bit counters)."""
     from hostsim import Plant
+
     p = Plant(model_path, **config)
     x = np.zeros(12)
     x[0], x[1] = h0, alpha0
@@ -52,4 +57,5 @@ def simulate_decay(model_path, h0=0.0, alpha0=0.0, duration_s=20.0, **config):
 def rig_file(tmp_path):
     def make(name="rig.toml", **values):
         return write_model(tmp_path / name, **values)
+
     return make

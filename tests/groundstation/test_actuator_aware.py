@@ -60,11 +60,10 @@ def test_release_instant_is_t0_in_steady_flow(tmp_path):
 @pytest.mark.parametrize("numeric", ["float", "fixed"])
 def test_control_switched_on_while_the_wing_already_oscillates(tmp_path, numeric):
     """Open loop above flutter the motion grows; arming 1.5 s after the release catches it."""
-    r, res = run(tmp_path, speed_mps=16.0, ic_h_m=0.005, arm_at_s=1.5, duration_s=6.0,
-                 numeric=numeric)
+    r, res = run(tmp_path, speed_mps=16.0, ic_h_m=0.005, arm_at_s=1.5, duration_s=6.0, numeric=numeric)
     t = r["t_s"]
     before = np.max(np.abs(r["alpha_rad"][(t > 0.5) & (t < 1.5)]))
-    assert before > math.radians(0.5)                 # it was oscillating when control started
+    assert before > math.radians(0.5)  # it was oscillating when control started
     assert res["tripped"] is None
     assert res["verdict"] == "decayed"
 
@@ -83,7 +82,6 @@ def test_slow_decay_just_below_flutter_is_decaying(tmp_path):
 
 
 def test_wing_held_off_centre_by_coulomb_friction_is_stuck(tmp_path):
-    r, res = run(tmp_path, model=COULOMB, speed_mps=2.0, ic_alpha_rad=0.02, open_loop=True,
-                 gains=None, duration_s=6.0)
+    r, res = run(tmp_path, model=COULOMB, speed_mps=2.0, ic_alpha_rad=0.02, open_loop=True, gains=None, duration_s=6.0)
     assert res["verdict"] == "stuck"
     assert abs(r["alpha_rad"][-1]) > 0.05 * 0.02

@@ -1,6 +1,5 @@
 """Run files, verdicts and rerun recordings on synthetic runs with known answers."""
 
-
 import numpy as np
 import pytest
 
@@ -12,21 +11,30 @@ from aeroctl.runfile import read_run, write_run
 
 def synth(kind, T=10.0, f=2.0):
     t = np.arange(int(T * 1000)) / 1000.0
-    env = {"decay": np.exp(-1.5 * t), "lco": np.ones_like(t), "grow": 0.01 * np.exp(0.8 * t),
-           "slow": np.exp(-0.15 * t)}[kind]
+    env = {
+        "decay": np.exp(-1.5 * t),
+        "lco": np.ones_like(t),
+        "grow": 0.01 * np.exp(0.8 * t),
+        "slow": np.exp(-0.15 * t),
+    }[kind]
     h = 0.01 * env * np.cos(2 * np.pi * f * t)
     a = 0.05 * env * np.sin(2 * np.pi * f * t)
-    return dict(t_s=t, tick=np.arange(len(t), dtype=np.uint32), h_m=h, alpha_rad=a,
-                flap_applied_rad=0.2 * a, safety_state=np.ones(len(t), dtype=np.uint8),
-                trip_reason=np.zeros(len(t), dtype=np.uint8))
+    return dict(
+        t_s=t,
+        tick=np.arange(len(t), dtype=np.uint32),
+        h_m=h,
+        alpha_rad=a,
+        flap_applied_rad=0.2 * a,
+        safety_state=np.ones(len(t), dtype=np.uint8),
+        trip_reason=np.zeros(len(t), dtype=np.uint8),
+    )
 
 
 def roundtrip(tmp_path, cols, meta=None):
     return read_run(write_run(tmp_path / "run.bin", cols, meta or {}))
 
 
-@pytest.mark.parametrize("kind,verdict", [("decay", "decayed"), ("grow", "diverged"),
-                                          ("slow", "decaying")])
+@pytest.mark.parametrize("kind,verdict", [("decay", "decayed"), ("grow", "diverged"), ("slow", "decaying")])
 def test_verdict_of_known_envelopes(tmp_path, kind, verdict):
     res = classify(roundtrip(tmp_path, synth(kind)))
     assert res["verdict"] == verdict
@@ -58,7 +66,7 @@ def test_slow_growth_near_flutter_is_diverged_not_lco(tmp_path, rate):
 def test_wing_held_off_centre_by_friction_is_stuck(tmp_path):
     cols = synth("decay")
     t = cols["t_s"]
-    off_h, off_a = 0.002, 0.01          # 20 % of the release, frozen from t = 3 s on
+    off_h, off_a = 0.002, 0.01  # 20 % of the release, frozen from t = 3 s on
     k = t >= 3.0
     cols["h_m"] = np.where(k, off_h, cols["h_m"] + off_h * (1 - np.exp(-t)))
     cols["alpha_rad"] = np.where(k, off_a, cols["alpha_rad"] + off_a * (1 - np.exp(-t)))
@@ -105,8 +113,10 @@ def test_truncated_run_file_keeps_whole_records(tmp_path):
     assert r["h_m"][-1] == pytest.approx(synth("decay")["h_m"][9998])
 
 
-@pytest.mark.parametrize("content,needle", [(b"", "bad magic"), (b"NOTARUN!xxxx", "bad magic"),
-                                            (b"AERORUN1\xff\x00\x00\x00{}", "truncated header")])
+@pytest.mark.parametrize(
+    "content,needle",
+    [(b"", "bad magic"), (b"NOTARUN!xxxx", "bad magic"), (b"AERORUN1\xff\x00\x00\x00{}", "truncated header")],
+)
 def test_foreign_run_file_is_refused(tmp_path, content, needle):
     p = tmp_path / "x.bin"
     p.write_bytes(content)

@@ -4,6 +4,7 @@ junk, 1e300 and NaN in a rig model, untyped scenario values, a duration shorter 
 a binary key file, ...). Each case must end with a non-zero exit code and exactly one line on
 stderr, no traceback and no hang. All cases run in one process (bad_input_driver.py) with a
 per-case alarm."""
+
 from __future__ import annotations
 
 import json
@@ -227,9 +228,15 @@ def results(tmp_path_factory):
     env["AEROCTL_RETRIES"] = "0"
     env["LCM_DEFAULT_URL"] = "udpm://239.255.76.67:7699?ttl=0"
     env["BAD_INPUT_PROGRESS"] = str(tmp / "progress.txt")
-    r = subprocess.run([sys.executable, str(Path(__file__).with_name("bad_input_driver.py"))],
-                       input=json.dumps(cases), capture_output=True, text=True, cwd=REPO, env=env,
-                       timeout=3600)
+    r = subprocess.run(
+        [sys.executable, str(Path(__file__).with_name("bad_input_driver.py"))],
+        input=json.dumps(cases),
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env=env,
+        timeout=3600,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
 

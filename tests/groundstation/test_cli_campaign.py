@@ -25,8 +25,19 @@ def aeroctl(*args):
 
 @pytest.mark.slow
 def test_sweep_json_maps_each_grid_point_to_its_verdict(tmp_path):
-    r = aeroctl("sweep", "--speeds", "12,27", "--amplitudes", "0.002,0.015", "--duration", "3",
-                "--out", str(tmp_path), "--json", "--no-progress")
+    r = aeroctl(
+        "sweep",
+        "--speeds",
+        "12,27",
+        "--amplitudes",
+        "0.002,0.015",
+        "--duration",
+        "3",
+        "--out",
+        str(tmp_path),
+        "--json",
+        "--no-progress",
+    )
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     runs = {(x["speed_mps"], x["ic_h_m"]): x["verdict"] for x in doc["runs"]}
@@ -41,17 +52,44 @@ def test_sweep_json_maps_each_grid_point_to_its_verdict(tmp_path):
 
 @pytest.mark.slow
 def test_sweep_table_names_every_verdict_letter(tmp_path):
-    r = aeroctl("sweep", "--speeds", "12:16:4", "--amplitudes", "0.004", "--duration", "2", "--open-loop",
-                "--out", str(tmp_path), "--no-progress")
+    r = aeroctl(
+        "sweep",
+        "--speeds",
+        "12:16:4",
+        "--amplitudes",
+        "0.004",
+        "--duration",
+        "2",
+        "--open-loop",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    )
     assert r.returncode == 0, r.stderr
     assert "h [mm] \\ U [m/s]" in r.stdout and "decayed" in r.stdout and "runs/s" in r.stdout
 
 
 @pytest.mark.slow
 def test_montecarlo_spreads_the_model_keys_it_is_given(tmp_path):
-    r = aeroctl("montecarlo", "--runs", "6", "--speed", "14:18", "--amplitude", "0.005:0.01",
-                "--spread", "pitch_stiffness_nm_per_rad=20%", "--duration", "2", "--out", str(tmp_path),
-                "--json", "--no-progress", "--workers", "2")
+    r = aeroctl(
+        "montecarlo",
+        "--runs",
+        "6",
+        "--speed",
+        "14:18",
+        "--amplitude",
+        "0.005:0.01",
+        "--spread",
+        "pitch_stiffness_nm_per_rad=20%",
+        "--duration",
+        "2",
+        "--out",
+        str(tmp_path),
+        "--json",
+        "--no-progress",
+        "--workers",
+        "2",
+    )
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     assert len(doc["runs"]) == 6 and doc["spreads"] == {"pitch_stiffness_nm_per_rad": 0.2}
@@ -61,18 +99,21 @@ def test_montecarlo_spreads_the_model_keys_it_is_given(tmp_path):
     assert len(list((tmp_path / "models").glob("*.toml"))) == 6
 
 
-@pytest.mark.parametrize("args, message", [
-    (["sweep", "--speeds", "10:5:1"], "--speeds: want A:B:STEP"),
-    (["sweep", "--speeds", "70"], "airspeeds must be in [0, 60]"),
-    (["sweep", "--amplitudes", "x"], "--amplitudes: want A:B:STEP"),
-    (["sweep", "--gains", "nope.toml"], "--gains nope.toml: no such file"),
-    (["montecarlo", "--spread", "no_such_key=10%"], "no numeric line 'no_such_key = ...'"),
-    (["montecarlo", "--spread", "pitch_stiffness_nm_per_rad=150%"], "spread must be in [0, 100)"),
-    (["montecarlo", "--speed", "20:10"], "--speed: want 0 <= A <= B <= 60"),
-    (["montecarlo", "--speed", "10:20:30"], "--speed: want 0 <= A <= B <= 60"),
-    (["montecarlo", "--amplitude", "a:b"], "--amplitude: want A:B (or one value)"),
-    (["montecarlo", "--noise", "nan"], "--noise: want 0 <= A <= B <= 1000"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["sweep", "--speeds", "10:5:1"], "--speeds: want A:B:STEP"),
+        (["sweep", "--speeds", "70"], "airspeeds must be in [0, 60]"),
+        (["sweep", "--amplitudes", "x"], "--amplitudes: want A:B:STEP"),
+        (["sweep", "--gains", "nope.toml"], "--gains nope.toml: no such file"),
+        (["montecarlo", "--spread", "no_such_key=10%"], "no numeric line 'no_such_key = ...'"),
+        (["montecarlo", "--spread", "pitch_stiffness_nm_per_rad=150%"], "spread must be in [0, 100)"),
+        (["montecarlo", "--speed", "20:10"], "--speed: want 0 <= A <= B <= 60"),
+        (["montecarlo", "--speed", "10:20:30"], "--speed: want 0 <= A <= B <= 60"),
+        (["montecarlo", "--amplitude", "a:b"], "--amplitude: want A:B (or one value)"),
+        (["montecarlo", "--noise", "nan"], "--noise: want 0 <= A <= B <= 1000"),
+    ],
+)
 def test_campaign_bad_input_is_one_line_and_exit_2(cli, tmp_path, args, message):
     r = cli(*args, "--out", str(tmp_path), "--no-progress")
     assert r.returncode == 2
@@ -109,7 +150,11 @@ def test_campaign_noise_is_two_counts_in_range():
     from aeroctl.verbs.campaign import _noise
 
     assert _noise("1,0.5") == (1.0, 0.5)
-    for bad, message in (("1", "two numbers in [0, 100]"), ("1,200", "two numbers in [0, 100]"),
-                         ("1,nan", "two numbers in [0, 100]"), ("1;1", "want NH,NA counts")):
+    for bad, message in (
+        ("1", "two numbers in [0, 100]"),
+        ("1,200", "two numbers in [0, 100]"),
+        ("1,nan", "two numbers in [0, 100]"),
+        ("1;1", "want NH,NA counts"),
+    ):
         with pytest.raises(UserError, match=re.escape(message)):
             _noise(bad)

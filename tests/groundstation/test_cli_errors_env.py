@@ -15,8 +15,14 @@ from aeroctl.paths import REPO_ROOT
 
 @pytest.mark.slow
 def test_python_dash_m_aeroctl_is_the_cli():
-    r = subprocess.run([sys.executable, "-m", "aeroctl", "--help"], capture_output=True, text=True,
-                       env=dict(os.environ), cwd=REPO_ROOT, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "aeroctl", "--help"],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ),
+        cwd=REPO_ROOT,
+        timeout=120,
+    )
     assert r.returncode == 0 and "VERB" in r.stdout and "flutter" in r.stdout
 
 

@@ -48,14 +48,17 @@ def test_duration_must_be_positive_and_finite(ops, tmp_path, verb, extra, durati
     assert not (tmp_path / "run").exists()  # log refused before creating its run folder
 
 
-@pytest.mark.parametrize("args,words", [
-    (["chirp", "--duration", "-1"], ["--duration"]),
-    (["sine", "--duration", "601"], ["--duration"]),
-    (["step", "--amplitude-deg", "11"], ["--amplitude-deg", "10"]),
-    (["chirp", "--f0", "-1"], ["--f0"]),
-    (["chirp", "--f1", "-2"], ["--f1"]),
-    (["prbs", "--bit-hz", "0"], ["--bit-hz"]),
-])
+@pytest.mark.parametrize(
+    "args,words",
+    [
+        (["chirp", "--duration", "-1"], ["--duration"]),
+        (["sine", "--duration", "601"], ["--duration"]),
+        (["step", "--amplitude-deg", "11"], ["--amplitude-deg", "10"]),
+        (["chirp", "--f0", "-1"], ["--f0"]),
+        (["chirp", "--f1", "-2"], ["--f1"]),
+        (["prbs", "--bit-hz", "0"], ["--bit-hz"]),
+    ],
+)
 def test_excite_refuses_bad_arguments_before_needing_a_key(ops, args, words):
     r = ops("excite", *args)
     assert_one_line_error(r, "excite", *words)

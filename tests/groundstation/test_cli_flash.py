@@ -32,8 +32,14 @@ def _run(tmp_path, *args, fake: bool):
         (bindir / "pyocd").write_text(FAKE_PYOCD)
         (bindir / "pyocd").chmod(0o755)
     env = dict(os.environ, PATH=f"{bindir}:/usr/bin:/bin", FAKE_PYOCD_LOG=str(tmp_path / "pyocd.log"))
-    return subprocess.run([sys.executable, "-m", "aeroctl", "flash", *args], capture_output=True, text=True,
-                          env=env, cwd=REPO_ROOT, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "aeroctl", "flash", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=REPO_ROOT,
+        timeout=600,
+    )
 
 
 def _elf(tmp_path):

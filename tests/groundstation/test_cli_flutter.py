@@ -29,13 +29,16 @@ def test_flutter_json_reports_the_flutter_point(tmp_path):
     assert png.stat().st_size > 20_000
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["--umin", "-3"], "--umin must be >= 0"),
-    (["--umin", "20", "--umax", "10"], "must be below --umax"),
-    (["--step", "0"], "--step must be > 0"),
-    (["--umax", "nan"], "must be finite"),
-    (["--model", "/nonexistent/rig.toml"], "no such file"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--umin", "-3"], "--umin must be >= 0"),
+        (["--umin", "20", "--umax", "10"], "must be below --umax"),
+        (["--step", "0"], "--step must be > 0"),
+        (["--umax", "nan"], "must be finite"),
+        (["--model", "/nonexistent/rig.toml"], "no such file"),
+    ],
+)
 def test_flutter_bad_arguments_give_one_line_error(cli, tmp_path, args, needle):
     r = cli("flutter", "--out", str(tmp_path), *args)
     assert r.returncode != 0

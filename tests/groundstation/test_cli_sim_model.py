@@ -14,8 +14,13 @@ pytestmark = pytest.mark.slow
 
 
 def _sim(tmp_path, *args):
-    return subprocess.run([sys.executable, "-m", "aeroctl", "sim", *args, "--no-rrd", "--out", str(tmp_path / "o")],
-                          capture_output=True, text=True, cwd=REPO_ROOT, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "aeroctl", "sim", *args, "--no-rrd", "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        cwd=REPO_ROOT,
+        timeout=300,
+    )
 
 
 def test_scenario_model_is_used_and_flag_overrides_it(tmp_path):

@@ -23,14 +23,28 @@ print(",".join(heavy) or "none", file=sys.stderr)
 
 
 def _heavy_modules(verb: str) -> str:
-    r = subprocess.run([sys.executable, "-c", PROBE.format(verb=verb)], capture_output=True, text=True,
-                       cwd=REPO_ROOT, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-c", PROBE.format(verb=verb)], capture_output=True, text=True, cwd=REPO_ROOT, timeout=120
+    )
     return r.stderr.strip().splitlines()[-1]
 
 
 def test_operation_verbs_start_without_numerical_libraries():
-    for verb in ("status", "arm", "disarm", "reset", "upload", "bridge", "log", "telemetry", "save",
-                 "airspeed", "excite", "flutter", "identify"):
+    for verb in (
+        "status",
+        "arm",
+        "disarm",
+        "reset",
+        "upload",
+        "bridge",
+        "log",
+        "telemetry",
+        "save",
+        "airspeed",
+        "excite",
+        "flutter",
+        "identify",
+    ):
         assert _heavy_modules(verb) == "none", verb
 
 
@@ -39,8 +53,14 @@ def test_output_into_a_closed_pipe_ends_without_a_traceback():
         rd, wr = os.pipe()
         os.close(rd)  # nobody reads: the first write fails with EPIPE
         try:
-            r = subprocess.run([sys.executable, "-m", "aeroctl", *argv], stdout=wr, stderr=subprocess.PIPE,
-                               text=True, cwd=REPO_ROOT, timeout=120)
+            r = subprocess.run(
+                [sys.executable, "-m", "aeroctl", *argv],
+                stdout=wr,
+                stderr=subprocess.PIPE,
+                text=True,
+                cwd=REPO_ROOT,
+                timeout=120,
+            )
         finally:
             os.close(wr)
         assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, (argv, r.stderr)

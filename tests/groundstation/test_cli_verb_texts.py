@@ -77,6 +77,7 @@ def test_tool_main_checks_the_count_and_turns_a_user_error_into_one_line(capsys)
 
     def fail(a, b):
         raise UserError("no such file")
+
     assert tool_main(["a", "b"], "u", (2,), fail, "x") == 2
     assert tool_main(["a", "b"], "u", (2,), fail, "x", error_exit=1) == 1
     assert capsys.readouterr().err == "x: error: no such file\nx: error: no such file\n"

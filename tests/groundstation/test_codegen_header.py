@@ -20,8 +20,9 @@ GAINS_H = REPO_ROOT / "firmware" / "core" / "gains.h"
 
 
 def codegen(*args):
-    return subprocess.run([sys.executable, "-m", "aeroctl.codegen", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "aeroctl.codegen", *map(str, args)], capture_output=True, text=True, timeout=120
+    )
 
 
 def test_codegen_is_byte_stable(tmp_path):
@@ -43,6 +44,7 @@ def test_banner_names_source_and_hash_and_has_no_timestamp():
 
 def test_floats_round_trip_as_float32():
     import struct
+
     text = render_header(PAPER)
     e = load_gainset(PAPER).entries[0]
     k0 = struct.unpack("<f", struct.pack("<f", e.K[0]))[0]
@@ -54,11 +56,25 @@ def test_floats_round_trip_as_float32():
 def test_header_compiles_against_gains_h(tmp_path):
     (tmp_path / "gains_default.h").write_text(render_header(SCHED))
     src = tmp_path / "t.c"
-    src.write_text('#include "gains_default.h"\n'
-                   "int main(void) { return gains_default.n_entries == 7 ? 0 : 1; }\n")
-    r = subprocess.run(["gcc", "-std=c11", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off",
-                        f"-I{GAINS_H.parent}", f"-I{tmp_path}", str(src), "-o", str(tmp_path / "t")],
-                       capture_output=True, text=True, timeout=120)
+    src.write_text('#include "gains_default.h"\nint main(void) { return gains_default.n_entries == 7 ? 0 : 1; }\n')
+    r = subprocess.run(
+        [
+            "gcc",
+            "-std=c11",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-ffp-contract=off",
+            f"-I{GAINS_H.parent}",
+            f"-I{tmp_path}",
+            str(src),
+            "-o",
+            str(tmp_path / "t"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     assert subprocess.run([str(tmp_path / "t")]).returncode == 0
 

@@ -5,8 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from aeroctl.design import (apply_weight_overrides, default_weights, design_point,
-                            load_weights, process_noise_discrete)
+from aeroctl.design import apply_weight_overrides, default_weights, design_point, load_weights, process_noise_discrete
 from aeroctl.errors import UserError
 from aeroctl.gainset import STATE_NAMES
 from aeroctl.model import STATE_NAMES_8, STATE_NAMES_12, load_model, state_space
@@ -52,11 +51,13 @@ def test_observer_gain_is_the_predictor_form(d19):
 def test_observer_poles_inside_unit_circle_and_faster_than_regulator(d19):
     assert np.all(np.abs(d19.observer_poles) < 1)
     assert 3.0 <= d19.observer_speed_ratio <= 4.5
+
     # the observer's slowest oscillatory pole decays faster than the regulator's
     def slowest(z):
         s = np.log(z.astype(complex)) * 1000.0
         s = s[np.abs(s.imag) > 1e-6]
         return np.min(-s.real)
+
     assert slowest(d19.observer_poles) > slowest(d19.regulator_poles)
 
 
@@ -75,8 +76,8 @@ def test_van_loan_process_noise_matches_first_order_for_small_dt(rig):
 def test_default_weights_follow_brysons_rule(rig):
     w = default_weights(rig)
     Q = w.Q(STATE_NAMES_12)
-    assert Q[0, 0] == pytest.approx(1 / 0.005 ** 2)
-    assert Q[1, 1] == pytest.approx(1 / rig.pitch_travel_rad ** 2)
+    assert Q[0, 0] == pytest.approx(1 / 0.005**2)
+    assert Q[1, 1] == pytest.approx(1 / rig.pitch_travel_rad**2)
     assert Q[2, 2] == pytest.approx(1 / math.radians(32) ** 2)
     assert w.R()[0, 0] == pytest.approx(1 / math.radians(32) ** 2)
     assert np.all(np.diag(Q)[3:] == 0)

@@ -14,12 +14,16 @@ import textwrap
 
 import pytest
 
+
 def _public_modules() -> list[str]:
     """Every module of the package whose name has no part starting with ``_``."""
     import aeroctl
 
-    return sorted(m.name for m in pkgutil.walk_packages(aeroctl.__path__, "aeroctl.")
-                  if not any(part.startswith("_") for part in m.name.split(".")))
+    return sorted(
+        m.name
+        for m in pkgutil.walk_packages(aeroctl.__path__, "aeroctl.")
+        if not any(part.startswith("_") for part in m.name.split("."))
+    )
 
 
 # the verb modules' register(sub) and run(args) are the command line's plumbing, documented once
@@ -43,8 +47,9 @@ def _public(mod):
 def _sections(doc: str) -> dict[str, str]:
     """numpydoc section title -> its body."""
     marks = list(SECTION.finditer(doc))
-    return {m.group(1): doc[m.end(): marks[i + 1].start() if i + 1 < len(marks) else len(doc)]
-            for i, m in enumerate(marks)}
+    return {
+        m.group(1): doc[m.end() : marks[i + 1].start() if i + 1 < len(marks) else len(doc)] for i, m in enumerate(marks)
+    }
 
 
 def _documented_names(body: str) -> set[str]:
@@ -66,8 +71,13 @@ def _returns_value(fn) -> bool:
         return not (isinstance(f.returns, ast.Constant) and f.returns.value is None)
     nested = {id(n) for n in ast.walk(f) if n is not f and isinstance(n, (ast.FunctionDef, ast.Lambda))}
     inner = {id(m) for n in ast.walk(f) if id(n) in nested for m in ast.walk(n)}
-    return any(isinstance(n, ast.Return) and n.value is not None and id(n) not in inner
-               and not (isinstance(n.value, ast.Constant) and n.value.value is None) for n in ast.walk(f))
+    return any(
+        isinstance(n, ast.Return)
+        and n.value is not None
+        and id(n) not in inner
+        and not (isinstance(n.value, ast.Constant) and n.value.value is None)
+        for n in ast.walk(f)
+    )
 
 
 def _problems(modname: str) -> list[str]:

@@ -8,8 +8,15 @@ import sys
 import pytest
 
 from aeroctl.errors import UserError
-from aeroctl.gainset import (content_hash, entry_f32_arrays, entry_wire_bytes, load_gainset,
-                             parse_gainset, quantize, write_gainset)
+from aeroctl.gainset import (
+    content_hash,
+    entry_f32_arrays,
+    entry_wire_bytes,
+    load_gainset,
+    parse_gainset,
+    quantize,
+    write_gainset,
+)
 from aeroctl.paths import REPO_ROOT
 
 PAPER = REPO_ROOT / "gains" / "sets" / "paper-19p06.toml"
@@ -29,6 +36,7 @@ def test_committed_sets_load():
 
 def test_rewrite_round_trips_floats_exactly(tmp_path):
     import tomllib
+
     doc = tomllib.loads(PAPER.read_text())
     out = write_gainset({k: v for k, v in doc.items() if k != "hash"}, tmp_path / "copy.toml")
     a, b = load_gainset(PAPER), load_gainset(out)
@@ -38,6 +46,7 @@ def test_rewrite_round_trips_floats_exactly(tmp_path):
 
 def test_write_refuses_to_overwrite(tmp_path):
     import tomllib
+
     doc = tomllib.loads(PAPER.read_text())
     p = tmp_path / "x.toml"
     write_gainset(doc, p)
@@ -54,7 +63,7 @@ def _first_float_line(text, key):
 def test_one_changed_digit_is_refused(tmp_path, text):
     i = text.index("K = [") + len("K = [")
     j = next(k for k in range(i, len(text)) if text[k].isdigit() and text[k] not in "09")
-    bad = text[:j] + str(int(text[j]) + 1) + text[j + 1:]
+    bad = text[:j] + str(int(text[j]) + 1) + text[j + 1 :]
     with pytest.raises(UserError, match="content hash mismatch"):
         parse_gainset(bad, "bad.toml")
 
@@ -68,6 +77,7 @@ def test_truncated_file_is_refused(text):
 def _rehashed(text, old, new):
     """Edit the text and fix the content hash, so the check under test is not the hash."""
     import tomllib
+
     assert old in text
     t = text.replace(old, new, 1)
     doc = tomllib.loads(t)
@@ -110,7 +120,7 @@ def test_wrong_convention_is_refused(text):
 
 def test_quantize_rounds_half_away_and_saturates():
     assert quantize(0.5, 0) == 1 and quantize(-0.5, 0) == -1 and quantize(0.49, 0) == 0
-    assert quantize(1.0, 31) == 2 ** 31 - 1 and quantize(-3.0, 31) == -(2 ** 31)
+    assert quantize(1.0, 31) == 2**31 - 1 and quantize(-3.0, 31) == -(2**31)
 
 
 def test_f32_arrays_are_padded_row_major_float32():
@@ -126,9 +136,11 @@ def test_f32_arrays_are_padded_row_major_float32():
 
 
 def test_loader_and_codegen_do_not_import_numpy():
-    code = ("import sys, aeroctl.codegen, aeroctl.gainset; "
-            f"aeroctl.codegen.render_header({str(SCHED)!r}); "
-            "bad = [m for m in ('numpy', 'control', 'scipy') if m in sys.modules]; "
-            "print(bad); sys.exit(1 if bad else 0)")
+    code = (
+        "import sys, aeroctl.codegen, aeroctl.gainset; "
+        f"aeroctl.codegen.render_header({str(SCHED)!r}); "
+        "bad = [m for m in ('numpy', 'control', 'scipy') if m in sys.modules]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr

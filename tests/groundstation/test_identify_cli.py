@@ -23,8 +23,9 @@ def coulomb_run(tmp_path, rig_file):
     """A plunge-only Coulomb decay (F = 1.5 N) as a run file with the runner's column names."""
     path = rig_file(**{**DECOUPLED, "plunge_coulomb_n": 1.5})
     t, h, al = simulate_decay(path, h0=0.01, duration_s=5.0)
-    run = write_run(tmp_path / "run.bin", {"t_s": t, "y_h_m": h, "y_alpha_rad": al,
-                                            "h_m": h, "alpha_rad": al}, {"runner": "test"})
+    run = write_run(
+        tmp_path / "run.bin", {"t_s": t, "y_h_m": h, "y_alpha_rad": al, "h_m": h, "alpha_rad": al}, {"runner": "test"}
+    )
     return path, run
 
 
@@ -39,8 +40,7 @@ def test_json_output_has_the_estimates_and_the_verdict(capsys, coulomb_run):
     assert d["axes"]["plunge"]["residual_ratio_linear_over_exponential"] < 0.1
 
 
-def test_fragment_is_model_file_toml_and_is_not_overwritten_without_force(capsys, coulomb_run,
-                                                                          tmp_path):
+def test_fragment_is_model_file_toml_and_is_not_overwritten_without_force(capsys, coulomb_run, tmp_path):
     model, run = coulomb_run
     frag = tmp_path / "id.toml"
     rc, out, _ = cli(capsys, "identify", str(run), "--model", str(model), "--out", str(frag))
@@ -54,19 +54,22 @@ def test_fragment_is_model_file_toml_and_is_not_overwritten_without_force(capsys
     for sec, kv in doc.items():
         for k in kv:
             assert k in base[sec]
-    text = MODEL.read_text().replace("plunge_coulomb_n = 0.0",
-                                     f"plunge_coulomb_n = {doc['friction']['plunge_coulomb_n']}")
+    text = MODEL.read_text().replace(
+        "plunge_coulomb_n = 0.0", f"plunge_coulomb_n = {doc['friction']['plunge_coulomb_n']}"
+    )
     merged = tmp_path / "merged.toml"
     merged.write_text(text)
     assert abs(load_model(merged).plunge_coulomb_n - 1.5) < 0.075
     # No overwrite without --force; the file is left as it was.
     before = frag.read_text()
-    rc, _, err = cli(capsys, "identify", str(run), "--model", str(model), "--out", str(frag),
-                     "--damping-model", "viscous")
+    rc, _, err = cli(
+        capsys, "identify", str(run), "--model", str(model), "--out", str(frag), "--damping-model", "viscous"
+    )
     assert rc != 0 and "exists" in err and err.count("\n") == 1
     assert frag.read_text() == before
-    rc, _, _ = cli(capsys, "identify", str(run), "--model", str(model), "--out", str(frag),
-                   "--damping-model", "viscous", "--force")
+    rc, _, _ = cli(
+        capsys, "identify", str(run), "--model", str(model), "--out", str(frag), "--damping-model", "viscous", "--force"
+    )
     assert rc == 0
     assert tomllib.loads(frag.read_text())["friction"]["plunge_coulomb_n"] == 0.0
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".id.toml")]
@@ -76,8 +79,7 @@ def test_fragment_is_model_file_toml_and_is_not_overwritten_without_force(capsys
 def test_csv_input_of_a_coupled_decay(capsys, tmp_path):
     t, h, al = simulate_decay(MODEL, 0.01, 0.05, 12.0)
     csv = tmp_path / "decay.csv"
-    np.savetxt(csv, np.column_stack([t, h, al]), delimiter=",", header="t_s,h_m,alpha_rad",
-               comments="")
+    np.savetxt(csv, np.column_stack([t, h, al]), delimiter=",", header="t_s,h_m,alpha_rad", comments="")
     rc, out, _ = cli(capsys, "identify", str(csv), "--json")
     assert rc == 0
     d = json.loads(out)
@@ -92,20 +94,32 @@ def _csv(tmp_path, text):
     return str(p)
 
 
-@pytest.mark.parametrize("make,msg", [
-    (lambda d: str(d / "missing.bin"), "no such file"),
-    (lambda d: _csv(d, "t_s,h_m\n0,0\n"), "no column 'alpha_rad'"),
-    (lambda d: _csv(d, "t_s,h_m,alpha_rad\n0,0,x\n"), "not a number"),
-    (lambda d: _csv(d, "t_s,h_m,alpha_rad\n" + "".join(f"{i*1e-3},0,0\n" for i in range(100))),
-     "no motion"),
-    (lambda d: _csv(d, "t_s,h_m,alpha_rad\n" + "".join(f"{(i % 50)*1e-3},0,0\n" for i in range(100))),
-     "not strictly increasing"),
-    (lambda d: _csv(d, "t_s,h_m,alpha_rad\n0,0,0\n"), "only 1 samples"),
-    (lambda d: str(write_run(d / "r.bin", {"t_s": np.arange(100.0)})), "no column"),
-    (lambda d: _csv(d, "t_s,h_m,alpha_rad\n" + "".join(
-        f"{i*1e-3},{0.01*np.cos(2*np.pi*2.4*i*1e-3)*np.exp(-i*1e-3)},0\n" for i in range(600))),
-     "half cycles above"),
-])
+@pytest.mark.parametrize(
+    "make,msg",
+    [
+        (lambda d: str(d / "missing.bin"), "no such file"),
+        (lambda d: _csv(d, "t_s,h_m\n0,0\n"), "no column 'alpha_rad'"),
+        (lambda d: _csv(d, "t_s,h_m,alpha_rad\n0,0,x\n"), "not a number"),
+        (lambda d: _csv(d, "t_s,h_m,alpha_rad\n" + "".join(f"{i * 1e-3},0,0\n" for i in range(100))), "no motion"),
+        (
+            lambda d: _csv(d, "t_s,h_m,alpha_rad\n" + "".join(f"{(i % 50) * 1e-3},0,0\n" for i in range(100))),
+            "not strictly increasing",
+        ),
+        (lambda d: _csv(d, "t_s,h_m,alpha_rad\n0,0,0\n"), "only 1 samples"),
+        (lambda d: str(write_run(d / "r.bin", {"t_s": np.arange(100.0)})), "no column"),
+        (
+            lambda d: _csv(
+                d,
+                "t_s,h_m,alpha_rad\n"
+                + "".join(
+                    f"{i * 1e-3},{0.01 * np.cos(2 * np.pi * 2.4 * i * 1e-3) * np.exp(-i * 1e-3)},0\n"
+                    for i in range(600)
+                ),
+            ),
+            "half cycles above",
+        ),
+    ],
+)
 def test_bad_input_gives_one_line_error(capsys, tmp_path, make, msg):
     rc, out, err = cli(capsys, "identify", make(tmp_path))
     assert rc != 0

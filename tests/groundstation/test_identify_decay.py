@@ -32,11 +32,10 @@ def test_viscous_pitch_decay_recovers_damping_ratio_and_says_viscous(rig_file, n
     zeta_true = c_a / (2 * math.sqrt(k_a * I_a))
     assert close(ax.zeta, zeta_true), (ax.zeta, zeta_true)
     assert close(ax.viscous, c_a)
-    fd = math.sqrt(k_a / I_a) * math.sqrt(1 - zeta_true ** 2) / (2 * math.pi)
+    fd = math.sqrt(k_a / I_a) * math.sqrt(1 - zeta_true**2) / (2 * math.pi)
     assert abs(ax.freq_hz - fd) < 0.01
     assert ax.fits["exponential"].rms < ax.fits["linear"].rms
-    assert r.estimates() == {"structure.pitch_damping_kg_m2_per_s": ax.viscous,
-                             "friction.pitch_coulomb_nm": 0.0}
+    assert r.estimates() == {"structure.pitch_damping_kg_m2_per_s": ax.viscous, "friction.pitch_coulomb_nm": 0.0}
 
 
 def test_viscous_plunge_decay_recovers_damping_ratio(rig_file):
@@ -57,15 +56,15 @@ def test_coulomb_plunge_decay_recovers_friction_and_says_coulomb(rig_file):
     assert close(ax.amp_loss_per_cycle, 4 * F / k_h)
     assert close(ax.coulomb, F)
     assert ax.fits["linear"].rms < ax.fits["exponential"].rms
-    assert r.estimates() == {"structure.plunge_damping_kg_per_s": 0.0,
-                             "friction.plunge_coulomb_n": ax.coulomb}
+    assert r.estimates() == {"structure.plunge_damping_kg_per_s": 0.0, "friction.plunge_coulomb_n": ax.coulomb}
 
 
 def test_coulomb_pitch_with_plunge_restrained_by_a_stiff_spring(rig_file):
     """Full rig with air, plunge made 350x stiffer: pitch is the one free axis."""
     Mc = 0.01
-    path = rig_file(plunge_stiffness_n_per_m=1.0e6, pitch_damping_kg_m2_per_s=0.0,
-                    plunge_damping_kg_per_s=0.0, pitch_coulomb_nm=Mc)
+    path = rig_file(
+        plunge_stiffness_n_per_m=1.0e6, pitch_damping_kg_m2_per_s=0.0, plunge_damping_kg_per_s=0.0, pitch_coulomb_nm=Mc
+    )
     r = run_identify(path, alpha0=0.0875, duration_s=10.0)
     assert r.kind == "pitch" and r.damping_model == "coulomb"
     assert r.energy_ratio < 0.01

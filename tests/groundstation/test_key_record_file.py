@@ -20,8 +20,9 @@ def test_key_record_image_layout(tmp_path):
     key_file = tmp_path / "rig.key"
     generate_key_file(key_file)
     out = tmp_path / "rec" / "key_record.bin"
-    r = subprocess.run([sys.executable, "-m", "aeroctl.keyrecord", str(key_file), str(out)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "aeroctl.keyrecord", str(key_file), str(out)], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr
     rec = out.read_bytes()
     magic, n = struct.unpack("<II", rec[:8])

@@ -2,6 +2,7 @@
 tools and the host firmware; a binary or oversized key file is one line too; the key record
 `aeroctl flash` makes (the raw key) is owner-only while it exists and is gone afterwards,
 whether flashing worked or failed; `aeroctl keygen` writes 0600."""
+
 from __future__ import annotations
 
 import os
@@ -26,18 +27,30 @@ def test_a_key_file_others_can_read_is_refused_by_the_tools_and_the_host_firmwar
     key = tmp_path / "rig.key"
     generate_key_file(key)
     key.chmod(0o644)
-    r = subprocess.run([sys.executable, "-m", "aeroctl.keyrecord", str(key), str(tmp_path / "rec.bin")],
-                       capture_output=True, text=True, cwd=REPO_ROOT)
+    r = subprocess.run(
+        [sys.executable, "-m", "aeroctl.keyrecord", str(key), str(tmp_path / "rec.bin")],
+        capture_output=True,
+        text=True,
+        cwd=REPO_ROOT,
+    )
     _one_line_refusal(r)
     assert "mode 0644" in r.stderr and "chmod 600" in r.stderr, r.stderr
     assert not (tmp_path / "rec.bin").exists()
-    rig = ["--model", str(REPO_ROOT / "gains" / "models" / "nata-1997.toml"),
-           "--rig", str(REPO_ROOT / "build" / "gen" / "rig_config.txt")]
+    rig = [
+        "--model",
+        str(REPO_ROOT / "gains" / "models" / "nata-1997.toml"),
+        "--rig",
+        str(REPO_ROOT / "build" / "gen" / "rig_config.txt"),
+    ]
     r = subprocess.run([str(FW), *rig, "--key-file", str(key), "--duration", "0.01"], capture_output=True, text=True)
     assert r.returncode != 0 and "chmod 600" in r.stderr and "Traceback" not in r.stderr, r.stderr
     key.chmod(0o600)
-    r = subprocess.run([sys.executable, "-m", "aeroctl.keyrecord", str(key), str(tmp_path / "rec.bin")],
-                       capture_output=True, text=True, cwd=REPO_ROOT)
+    r = subprocess.run(
+        [sys.executable, "-m", "aeroctl.keyrecord", str(key), str(tmp_path / "rec.bin")],
+        capture_output=True,
+        text=True,
+        cwd=REPO_ROOT,
+    )
     assert r.returncode == 0, r.stderr
 
 
@@ -46,8 +59,13 @@ def test_binary_and_device_key_files_are_one_line(tmp_path):
     binkey.write_bytes(bytes(range(256)))
     binkey.chmod(0o600)
     for path in (binkey, "/dev/zero", tmp_path):
-        r = subprocess.run([sys.executable, "-m", "aeroctl.keyrecord", str(path), str(tmp_path / "rec.bin")],
-                           capture_output=True, text=True, cwd=REPO_ROOT, timeout=60)
+        r = subprocess.run(
+            [sys.executable, "-m", "aeroctl.keyrecord", str(path), str(tmp_path / "rec.bin")],
+            capture_output=True,
+            text=True,
+            cwd=REPO_ROOT,
+            timeout=60,
+        )
         _one_line_refusal(r)
 
 
@@ -87,7 +105,11 @@ def test_the_key_record_is_owner_only_while_it_exists(tmp_path):
 
 
 def test_keygen_writes_an_owner_only_file(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "aeroctl", "keygen", "--out", str(tmp_path / "k")],
-                       capture_output=True, text=True, cwd=REPO_ROOT)
+    r = subprocess.run(
+        [sys.executable, "-m", "aeroctl", "keygen", "--out", str(tmp_path / "k")],
+        capture_output=True,
+        text=True,
+        cwd=REPO_ROOT,
+    )
     assert r.returncode == 0, r.stderr
     assert stat.S_IMODE((tmp_path / "k").stat().st_mode) == 0o600

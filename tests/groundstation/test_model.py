@@ -8,16 +8,33 @@ import pytest
 
 from aeroctl.errors import UserError
 from aeroctl.flutter import sweep
-from aeroctl.model import (STATE_NAMES_12, lag_poles, load_model, parse_model, state_space,
-                           t_functions, zero_wind_frequencies_hz)
+from aeroctl.model import (
+    STATE_NAMES_12,
+    lag_poles,
+    load_model,
+    parse_model,
+    state_space,
+    t_functions,
+    zero_wind_frequencies_hz,
+)
 from aeroctl.paths import DEFAULT_MODEL, REPO_ROOT
 
 REFERENCE = REPO_ROOT / "tests" / "data" / "ss_nata1997_u19p06.json"
 MODEL_TEXT = DEFAULT_MODEL.read_text()
 
 # plant-model.md §3, c = 0.6, a = -0.8424.
-T_TABLE = {"T1": -0.072956, "T3": -0.021994, "T4": -0.447295, "T5": -0.609673, "T7": 0.013462,
-           "T8": 0.097710, "T9": 0.273734, "T10": 1.727295, "T11": 0.934541, "T12": 0.039951}
+T_TABLE = {
+    "T1": -0.072956,
+    "T3": -0.021994,
+    "T4": -0.447295,
+    "T5": -0.609673,
+    "T7": 0.013462,
+    "T8": 0.097710,
+    "T9": 0.273734,
+    "T10": 1.727295,
+    "T11": 0.934541,
+    "T12": 0.039951,
+}
 
 
 @pytest.fixture(scope="module")
@@ -114,13 +131,33 @@ BAD_MODELS = [
     ("missing section", _edit("[air]\ndensity_kg_m3 = 1.225", ""), "missing section [air]"),
     ("wrong type", _edit("plunge_mass_kg = 12.387", 'plunge_mass_kg = "heavy"'), "plunge_mass_kg must be a number"),
     ("negative mass", _edit("plunge_mass_kg = 12.387", "plunge_mass_kg = -12.387"), "plunge_mass_kg must be > 0"),
-    ("elastic axis off chord", _edit("elastic_axis_a = -0.8424", "elastic_axis_a = -1.2"), "elastic_axis_a must satisfy |a| < 1"),
-    ("hinge forward of axis", _edit("flap_hinge_c = 0.6", "flap_hinge_c = -0.9"), "flap_hinge_c must be aft of the elastic axis"),
+    (
+        "elastic axis off chord",
+        _edit("elastic_axis_a = -0.8424", "elastic_axis_a = -1.2"),
+        "elastic_axis_a must satisfy |a| < 1",
+    ),
+    (
+        "hinge forward of axis",
+        _edit("flap_hinge_c = 0.6", "flap_hinge_c = -0.9"),
+        "flap_hinge_c must be aft of the elastic axis",
+    ),
     ("not finite", _edit("density_kg_m3 = 1.225", "density_kg_m3 = nan"), "density_kg_m3 must be finite"),
     ("unknown key", _edit("span_m = 0.6", "span_m = 0.6\nspam_m = 1.0"), "unknown key [geometry] spam_m"),
-    ("integer counts", _edit("pitch_counts_per_rev = 10000", "pitch_counts_per_rev = 10000.5"), "pitch_counts_per_rev must be an integer"),
-    ("inertia too small", _edit("pitch_inertia_kg_m2 = 0.065", "pitch_inertia_kg_m2 = 0.001"), "pitch_inertia_kg_m2 = 0.001 is below"),
-    ("negative damping", _edit("plunge_damping_kg_per_s = 27.43", "plunge_damping_kg_per_s = -1.0"), "plunge_damping_kg_per_s must be >= 0"),
+    (
+        "integer counts",
+        _edit("pitch_counts_per_rev = 10000", "pitch_counts_per_rev = 10000.5"),
+        "pitch_counts_per_rev must be an integer",
+    ),
+    (
+        "inertia too small",
+        _edit("pitch_inertia_kg_m2 = 0.065", "pitch_inertia_kg_m2 = 0.001"),
+        "pitch_inertia_kg_m2 = 0.001 is below",
+    ),
+    (
+        "negative damping",
+        _edit("plunge_damping_kg_per_s = 27.43", "plunge_damping_kg_per_s = -1.0"),
+        "plunge_damping_kg_per_s must be >= 0",
+    ),
     ("not toml", MODEL_TEXT + "\n[[[", "not valid TOML"),
 ]
 
@@ -148,6 +185,7 @@ def test_coulomb_model_is_energy_equivalent_to_the_viscous_damping_at_the_releas
     """gains/models/nata-1997-coulomb.toml: F_c = pi c w X / 4 per axis (X = 0.01 m, 0.0875 rad,
     w the zero-wind coupled frequency), viscous damping removed, everything else nata-1997's."""
     from aeroctl.model import zero_wind_frequencies_hz
+
     vis = load_model(DEFAULT_MODEL)
     cou = load_model(REPO_ROOT / "gains" / "models" / "nata-1997-coulomb.toml")
     f_h, f_a = zero_wind_frequencies_hz(vis)

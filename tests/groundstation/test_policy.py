@@ -18,7 +18,7 @@ def _edit(param: str, key: str, value: str) -> str:
     """The policy text with one key of one parameter replaced."""
     block = re.search(rf"\[param\.{param}\]\n(.*?)(?=\n\[|\Z)", TEXT, re.S)
     body = re.sub(rf"^{key} = .*$", f"{key} = {value}", block.group(1), flags=re.M)
-    return TEXT[:block.start(1)] + body + TEXT[block.end(1):]
+    return TEXT[: block.start(1)] + body + TEXT[block.end(1) :]
 
 
 def test_every_parameter_has_value_unit_range_and_doc():
@@ -27,13 +27,16 @@ def test_every_parameter_has_value_unit_range_and_doc():
     assert pol["airspeed_max_m_s"] == 60.0 and pol["excite_max_amplitude_deg"] == 10.0
 
 
-@pytest.mark.parametrize("param,key,value,msg", [
-    ("airspeed_max_m_s", "value", "90.0", r"airspeed_max_m_s\]: value 90.0 is outside \[1.0, 80.0\] m/s"),
-    ("heartbeat_timeout_s", "unit", '"ms"', r"heartbeat_timeout_s\]: unit must be 's'"),
-    ("overrun_limit_periods", "value", "2.5", "whole number of periods"),
-    ("pitch_margin_deg", "value", "nan", "finite number"),
-    ("gain_blend_s", "min", "0.0", "need 0 < min <= max"),
-])
+@pytest.mark.parametrize(
+    "param,key,value,msg",
+    [
+        ("airspeed_max_m_s", "value", "90.0", r"airspeed_max_m_s\]: value 90.0 is outside \[1.0, 80.0\] m/s"),
+        ("heartbeat_timeout_s", "unit", '"ms"', r"heartbeat_timeout_s\]: unit must be 's'"),
+        ("overrun_limit_periods", "value", "2.5", "whole number of periods"),
+        ("pitch_margin_deg", "value", "nan", "finite number"),
+        ("gain_blend_s", "min", "0.0", "need 0 < min <= max"),
+    ],
+)
 def test_bad_values_are_refused_naming_the_parameter(param, key, value, msg):
     with pytest.raises(UserError, match=msg):
         parse_policy(_edit(param, key, value), "p.toml")
@@ -65,20 +68,43 @@ def test_every_board_drives_the_rig_servo(tmp_path):
     output limits from the rig: 1500 us +- (32 + 1) deg at 10 us/deg for nata-1997."""
     (tmp_path / "rig_config.h").write_text(render_header(DEFAULT_MODEL))
     src = tmp_path / "t.c"
-    src.write_text('#include "board_rig.h"\n#include "rig_config.h"\n'
-                   "int main(void) {\n"
-                   "    const board_config_t base = BOARD_CONFIG_DEFAULT;\n"
-                   "    board_config_t c;\n"
-                   "    board_config_from_rig(&c, &base, &app_rig_config, 1000u, 0.0f);\n"
-                   "    return !(c.pulse_neutral_ns == 1500000u && c.pulse_min_ns == 1170000u &&\n"
-                   "             c.pulse_max_ns == 1830000u && c.pwm_frame_hz == 50u &&\n"
-                   "             c.link_baud == base.link_baud);\n}\n")
-    inc = [f"-I{p}" for p in (REPO_ROOT / "firmware" / "core", REPO_ROOT / "firmware" / "board",
-                              REPO_ROOT / "protocol" / "c", tmp_path)]
+    src.write_text(
+        '#include "board_rig.h"\n#include "rig_config.h"\n'
+        "int main(void) {\n"
+        "    const board_config_t base = BOARD_CONFIG_DEFAULT;\n"
+        "    board_config_t c;\n"
+        "    board_config_from_rig(&c, &base, &app_rig_config, 1000u, 0.0f);\n"
+        "    return !(c.pulse_neutral_ns == 1500000u && c.pulse_min_ns == 1170000u &&\n"
+        "             c.pulse_max_ns == 1830000u && c.pwm_frame_hz == 50u &&\n"
+        "             c.link_baud == base.link_baud);\n}\n"
+    )
+    inc = [
+        f"-I{p}"
+        for p in (
+            REPO_ROOT / "firmware" / "core",
+            REPO_ROOT / "firmware" / "board",
+            REPO_ROOT / "protocol" / "c",
+            tmp_path,
+        )
+    ]
     exe = tmp_path / "t"
-    r = subprocess.run(["gcc", "-std=c11", "-Wall", "-Wextra", "-Werror", *inc, str(src),
-                        str(REPO_ROOT / "firmware" / "board" / "board_rig.c"), "-lm", "-o", str(exe)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            "gcc",
+            "-std=c11",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            *inc,
+            str(src),
+            str(REPO_ROOT / "firmware" / "board" / "board_rig.c"),
+            "-lm",
+            "-o",
+            str(exe),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     assert subprocess.run([str(exe)]).returncode == 0
     for main in ("stm32f4/main.c", "host/main_fw.c", "host/main_sim.c"):

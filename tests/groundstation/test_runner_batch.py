@@ -21,8 +21,14 @@ CASES = [
     dict(name="lco15", speed_mps=15.0, ic_h_m=0.01, open_loop=True, cam="nonlinear", duration_s=8.0),
     dict(name="paper10", speed_mps=16.0, ic_h_m=0.01, gains=PAPER, duration_s=5.0),
     dict(name="h20", speed_mps=20.0, ic_h_m=0.01, gains=H20, cam="nonlinear", duration_s=6.0),
-    dict(name="glitch", speed_mps=16.0, ic_h_m=0.005, gains=H20, duration_s=4.0,
-         faults={"glitch": [{"channel": "alpha", "t_s": 1.0, "jump_counts": 400, "ticks": 0}]}),
+    dict(
+        name="glitch",
+        speed_mps=16.0,
+        ic_h_m=0.005,
+        gains=H20,
+        duration_s=4.0,
+        faults={"glitch": [{"channel": "alpha", "t_s": 1.0, "jump_counts": 400, "ticks": 0}]},
+    ),
     dict(name="fixed", speed_mps=18.0, ic_h_m=0.008, gains=H20, numeric="fixed", duration_s=4.0),
 ]
 
@@ -55,12 +61,27 @@ def test_batch_gives_the_verdicts_and_figures_of_recorded_runs(tmp_path):
 def test_batch_writes_no_run_file_and_runs_lines_in_order(tmp_path):
     exe = RUNNERS["float"]
     from aeroctl.rigcodegen import write_rig_files
+
     _, rig = write_rig_files(str(DEFAULT_MODEL), tmp_path)
     lines = "# two open-loop runs\n\n--name a --speed 12 --ic 0.01,0\n--name b --speed 16 --ic 0.01,0\n"
     (tmp_path / "b.txt").write_text(lines)
-    r = subprocess.run([str(exe), "--model", str(DEFAULT_MODEL), "--rig", str(rig), "--open-loop",
-                        "--duration", "2", "--batch", str(tmp_path / "b.txt")],
-                       capture_output=True, text=True, cwd=tmp_path)
+    r = subprocess.run(
+        [
+            str(exe),
+            "--model",
+            str(DEFAULT_MODEL),
+            "--rig",
+            str(rig),
+            "--open-loop",
+            "--duration",
+            "2",
+            "--batch",
+            str(tmp_path / "b.txt"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     recs = [json.loads(x) for x in r.stdout.splitlines()]
     assert [(x["line"], x["name"]) for x in recs] == [(3, "a"), (4, "b")]
@@ -68,17 +89,35 @@ def test_batch_writes_no_run_file_and_runs_lines_in_order(tmp_path):
     assert not list(tmp_path.rglob("run.bin"))
 
 
-@pytest.mark.parametrize("line, message", [
-    ("--speed abc", "line 2: error: --speed: not a finite number"),
-    ("--speed 12 --out somewhere", "line 2: error: --batch: no --out"),
-    ("--speed 12 --batch x", "line 2: error: --batch: give it once"),
-])
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        ("--speed abc", "line 2: error: --speed: not a finite number"),
+        ("--speed 12 --out somewhere", "line 2: error: --batch: no --out"),
+        ("--speed 12 --batch x", "line 2: error: --batch: give it once"),
+    ],
+)
 def test_a_bad_batch_line_stops_the_batch_before_anything_runs(tmp_path, line, message):
     from aeroctl.rigcodegen import write_rig_files
+
     _, rig = write_rig_files(str(DEFAULT_MODEL), tmp_path)
     (tmp_path / "b.txt").write_text("--speed 12 --ic 0.01,0\n" + line + "\n")
-    r = subprocess.run([str(RUNNERS["float"]), "--model", str(DEFAULT_MODEL), "--rig", str(rig), "--open-loop",
-                        "--duration", "1", "--batch", str(tmp_path / "b.txt")], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            str(RUNNERS["float"]),
+            "--model",
+            str(DEFAULT_MODEL),
+            "--rig",
+            str(rig),
+            "--open-loop",
+            "--duration",
+            "1",
+            "--batch",
+            str(tmp_path / "b.txt"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2
     assert r.stdout == ""  # line 1 did not run
     assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1
@@ -105,7 +144,7 @@ def test_one_substep_agrees_with_four_far_below_a_count_while_the_motion_is_abov
     h4, a4 = _states(tmp_path, "four", 4, **kw)
     # the release (10 mm) decays to a few counts within these 3 s: the whole transient
     assert np.max(np.abs(h4[-500:])) < 5e-5 < np.max(np.abs(h4[:500]))
-    assert np.max(np.abs(h1 - h4)) < 1e-3 * 1e-5                      # < 0.001 count
+    assert np.max(np.abs(h1 - h4)) < 1e-3 * 1e-5  # < 0.001 count
     assert np.max(np.abs(a1 - a4)) < 1e-3 * 2 * np.pi / 1e4
 
 
@@ -114,7 +153,8 @@ def test_friction_reversals_are_resolved_as_with_four_substeps(tmp_path):
     the free decay matches the 4-sub-step run (to well under a count)."""
     text = DEFAULT_MODEL.read_text()
     text = text.replace("plunge_coulomb_n = 0.0", "plunge_coulomb_n = 0.3").replace(
-        "pitch_coulomb_nm = 0.0", "pitch_coulomb_nm = 0.002")
+        "pitch_coulomb_nm = 0.0", "pitch_coulomb_nm = 0.002"
+    )
     assert "plunge_coulomb_n = 0.3" in text
     model = tmp_path / "friction.toml"
     model.write_text(text)

@@ -21,8 +21,25 @@ U19 = str(GAIN_SETS_DIR / "u19p06-h20.toml")
 
 
 def _sim(tmp_path, *args):
-    r = subprocess.run([sys.executable, "-m", "aeroctl", "sim", "--gains", U19, *map(str, args), "--no-rrd", "--json",
-                        "--out", str(tmp_path / "o")], capture_output=True, text=True, cwd=REPO_ROOT, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "aeroctl",
+            "sim",
+            "--gains",
+            U19,
+            *map(str, args),
+            "--no-rrd",
+            "--json",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO_ROOT,
+        timeout=300,
+    )
     return r, (json.loads(r.stdout) if r.returncode == 0 else None)
 
 
@@ -50,25 +67,48 @@ def test_a_arm_at_switches_control_on_into_the_growing_oscillation(tmp_path):
 
 
 def test_c_a_hand_and_a_kick_on_the_armed_wing_never_trip(tmp_path):
-    r, res = _sim(tmp_path, "--speed", 25, "--ic", "h=0", "--arm-at", -0.5, "--duration", 8,
-                  "--push", "h=0.01,alpha_deg=-2,at=0.5,for=1", "--impulse", "at=5,for=0.02,force=20,moment=0")
+    r, res = _sim(
+        tmp_path,
+        "--speed",
+        25,
+        "--ic",
+        "h=0",
+        "--arm-at",
+        -0.5,
+        "--duration",
+        8,
+        "--push",
+        "h=0.01,alpha_deg=-2,at=0.5,for=1",
+        "--impulse",
+        "at=5,for=0.02,force=20,moment=0",
+    )
     assert r.returncode == 0, r.stderr
     assert res["tripped"] is None and res["verdict"] == "decayed", res
     assert res["max_abs_h_m"] > 0.008  # the hand did move it
 
 
 def test_c_a_dead_encoder_trips_under_the_same_hand(tmp_path):
-    sc = Scenario(name="dead-pitch", gains=U19, speed_mps=16.0, duration_s=4.0, arm_at_s=-0.5,
-                  push=[{"h_m": 0.01, "alpha_rad": 0.0175, "at_s": 0.5, "for_s": 1.0}],
-                  faults={"dropout": [{"channel": "alpha", "t_s": 0.1, "ticks": 100000}]})
+    sc = Scenario(
+        name="dead-pitch",
+        gains=U19,
+        speed_mps=16.0,
+        duration_s=4.0,
+        arm_at_s=-0.5,
+        push=[{"h_m": 0.01, "alpha_rad": 0.0175, "at_s": 0.5, "for_s": 1.0}],
+        faults={"dropout": [{"channel": "alpha", "t_s": 0.1, "ticks": 100000}]},
+    )
     _, res = run_scenario(sc, tmp_path / "dead")
     assert res["tripped"] is not None and res["tripped"]["reason"] == "sensor_inconsistent", res
 
 
 def test_bad_experiment_options_are_one_line_errors(tmp_path):
-    for args, msg in ((["--push", "h=0.01,at=1"], "for="), (["--push", "h=x,at=1,for=1"], "not a number"),
-                      (["--push", "grip=1,at=1,for=1"], "--push"), (["--impulse", "at=1,for=0"], "for="),
-                      (["--arm-at", "-5"], "arm_at_s")):
+    for args, msg in (
+        (["--push", "h=0.01,at=1"], "for="),
+        (["--push", "h=x,at=1,for=1"], "not a number"),
+        (["--push", "grip=1,at=1,for=1"], "--push"),
+        (["--impulse", "at=1,for=0"], "for="),
+        (["--arm-at", "-5"], "arm_at_s"),
+    ):
         r, _ = _sim(tmp_path, "--speed", 16, *args)
         assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr

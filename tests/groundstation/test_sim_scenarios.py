@@ -14,8 +14,15 @@ from aeroctl.errors import UserError
 from aeroctl.gainset import load_gainset
 from aeroctl.paths import DEFAULT_MODEL, GAIN_SETS_DIR
 from aeroctl.rigcodegen import write_rig_files
-from aeroctl.simrun import (PAPER_GAINS, RUNNERS, SCHEDULE_GAINS, Scenario, run_scenario, runner_columns,
-                            write_runner_gains)
+from aeroctl.simrun import (
+    PAPER_GAINS,
+    RUNNERS,
+    SCHEDULE_GAINS,
+    Scenario,
+    run_scenario,
+    runner_columns,
+    write_runner_gains,
+)
 
 H20 = str(GAIN_SETS_DIR / "u19p06-h20.toml")
 
@@ -76,8 +83,7 @@ def test_schedule_holds_at_31p4_mps(tmp_path):
 
 
 def test_schedule_follows_an_airspeed_ramp(tmp_path):
-    r, res = run(tmp_path, profile=[[0.0, 10.0], [8.0, 30.0]], ic_h_m=0.01,
-                 gains=str(SCHEDULE_GAINS), duration_s=8.0)
+    r, res = run(tmp_path, profile=[[0.0, 10.0], [8.0, 30.0]], ic_h_m=0.01, gains=str(SCHEDULE_GAINS), duration_s=8.0)
     assert res["tripped"] is None
     assert res["verdict"] == "decayed"
     assert len(set(r["entry"].tolist())) >= 3  # switched entries on the way
@@ -106,11 +112,25 @@ def test_runner_refuses_gains_the_firmware_would_quantise_differently(tmp_path):
     at = text.index("[entry.quantised]")
     m = re.compile(r"Phi = \[\s*\[(-?\d+)").search(text, at)
     v = int(m.group(1))
-    p.write_text(text[:m.start(1)] + str(v + 1) + text[m.end(1):])
+    p.write_text(text[: m.start(1)] + str(v + 1) + text[m.end(1) :])
     _, rig = write_rig_files(DEFAULT_MODEL, tmp_path)
-    r = subprocess.run([str(RUNNERS["float"]), "--model", str(DEFAULT_MODEL), "--rig", str(rig),
-                        "--gains", str(p), "--out", str(tmp_path / "o"), "--speed", "16"],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            str(RUNNERS["float"]),
+            "--model",
+            str(DEFAULT_MODEL),
+            "--rig",
+            str(rig),
+            "--gains",
+            str(p),
+            "--out",
+            str(tmp_path / "o"),
+            "--speed",
+            "16",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2
     assert "quantised matrices differ" in r.stderr
 
@@ -137,31 +157,64 @@ def test_bad_scenario_is_refused():
 @pytest.mark.slow
 def test_aeroctl_sim_json_and_files(tmp_path):
     out = tmp_path / "sim"
-    r = subprocess.run([sys.executable, "-m", "aeroctl.cli", "sim", "--gains", H20, "--speed", "16",
-                        "--ic", "h=0.01,alpha=0", "--duration", "4", "--compare", "--out", str(out), "--json"],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "aeroctl.cli",
+            "sim",
+            "--gains",
+            H20,
+            "--speed",
+            "16",
+            "--ic",
+            "h=0.01,alpha=0",
+            "--duration",
+            "4",
+            "--compare",
+            "--out",
+            str(out),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)
-    for key in ("verdict", "settling_time_s", "max_abs_h_m", "max_abs_alpha_deg", "max_abs_flap_deg",
-                "dominant_freq_hz", "final_amplitude_h_m", "final_amplitude_alpha_deg", "files"):
+    for key in (
+        "verdict",
+        "settling_time_s",
+        "max_abs_h_m",
+        "max_abs_alpha_deg",
+        "max_abs_flap_deg",
+        "dominant_freq_hz",
+        "final_amplitude_h_m",
+        "final_amplitude_alpha_deg",
+        "files",
+    ):
         assert key in d
     assert d["verdict"] == "decayed"
     assert d["open_loop"]["verdict"] == "diverged"
     for key in ("rrd", "response_png", "estimate_png", "run"):
         assert Path(d["files"][key]).stat().st_size > 1000
     from aeroctl.rrd import read_rrd_scalars
+
     ent = read_rrd_scalars(d["files"]["rrd"])
     assert "plunge/true_mm" in ent and "plunge/estimated_mm" in ent and "safety/state" in ent
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["--speed", "-1"], "airspeed must be in"),
-    (["--ic", "h=0.2"], "within the 0.04 m travel"),
-    (["--ic", "x=1"], "unknown coordinate"),
-    (["--gains", "/nonexistent.toml"], "no such file"),
-    (["--model", "/nonexistent.toml"], "no such file"),
-    (["--profile", "0:a"], "T:U pairs"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--speed", "-1"], "airspeed must be in"),
+        (["--ic", "h=0.2"], "within the 0.04 m travel"),
+        (["--ic", "x=1"], "unknown coordinate"),
+        (["--gains", "/nonexistent.toml"], "no such file"),
+        (["--model", "/nonexistent.toml"], "no such file"),
+        (["--profile", "0:a"], "T:U pairs"),
+    ],
+)
 def test_aeroctl_sim_bad_arguments(cli, tmp_path, args, needle):
     r = cli("sim", "--out", str(tmp_path / "o"), *args)
     assert r.returncode == 2

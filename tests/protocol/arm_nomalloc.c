@@ -11,11 +11,11 @@
 void _init(void) {}
 void _fini(void) {}
 
-int proto_arm_probe(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
-                    uint8_t *out, size_t cap);
+int proto_arm_probe(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n, uint8_t *out,
+                    size_t cap);
 
-int proto_arm_probe(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n,
-                    uint8_t *out, size_t cap)
+int proto_arm_probe(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n, uint8_t *out,
+                    size_t cap)
 {
     proto_msg_t msg;
     size_t used = 0;
@@ -25,7 +25,7 @@ int proto_arm_probe(proto_rx_state_t *st, const proto_params_t *p, const uint8_t
         n -= used;
         if (msg.channel == PROTO_CH_GAIN_ENTRY) total += proto_gain_entry_check_digest(&msg.u.gain_entry);
         total += proto_dispatch(p, &st->replay, &st->counters, in, n, &msg); /* the whole-frame check */
-        for (int ch = 0; ch < PROTO_CH_COUNT; ++ch) { /* every encoder reachable */
+        for (int ch = 0; ch < PROTO_CH_COUNT; ++ch) {                        /* every encoder reachable */
             msg.channel = (proto_channel_t)ch;
             total += proto_encode_frame(p, &msg, 1, out, cap);
         }
@@ -46,6 +46,5 @@ void proto_arm_entry(void)
     static uint8_t in[64], out[PROTO_WIRE_MAX];
     proto_rx_init(&st);
     (void)proto_arm_probe(&st, &p, in, sizeof in, out, sizeof out);
-    for (;;) {
-    }
+    for (;;) {}
 }

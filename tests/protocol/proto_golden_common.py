@@ -68,18 +68,35 @@ def typical_messages():
     out["hil_actuator_t"] = m
     m = new_message("command_t")
     m.utime, m.seq, m.op = 1_700_000_000_000_000, 12, 5
-    m.excite_kind, m.excite_amplitude_rad, m.excite_f0_hz, m.excite_f1_hz, m.excite_duration_s = 2, f32(0.02), 0.5, 20.0, 30.0
+    m.excite_kind, m.excite_amplitude_rad, m.excite_f0_hz, m.excite_f1_hz, m.excite_duration_s = (
+        2,
+        f32(0.02),
+        0.5,
+        20.0,
+        30.0,
+    )
     out["command_t"] = m
     rng = random.Random(4)
     n = 12
     out["gain_entry_t"] = make_gain_entry(
-        set_hash=hashlib.sha256(b"gains/sets/demo.toml").digest(), set_name="demo", entry_index=0,
-        entry_count=1, n_states=n, airspeed_lo_m_s=0.0, airspeed_hi_m_s=25.0,
-        design_airspeed_m_s=19.06, tick_rate_hz=1000.0,
+        set_hash=hashlib.sha256(b"gains/sets/demo.toml").digest(),
+        set_name="demo",
+        entry_index=0,
+        entry_count=1,
+        n_states=n,
+        airspeed_lo_m_s=0.0,
+        airspeed_hi_m_s=25.0,
+        design_airspeed_m_s=19.06,
+        tick_rate_hz=1000.0,
         Phi=[[rng.uniform(-1, 1) for _ in range(n)] for _ in range(n)],
-        Gamma=[rng.uniform(-1, 1) for _ in range(n)], L=[[rng.uniform(-1, 1)] * 2 for _ in range(n)],
-        C=[[rng.uniform(-1, 1) for _ in range(n)] for _ in range(2)], K=[rng.uniform(-9, 9) for _ in range(n)],
-        frac_bits=(14, 12, 10, 16, 8), seq=3, utime=1_700_000_000_000_001)
+        Gamma=[rng.uniform(-1, 1) for _ in range(n)],
+        L=[[rng.uniform(-1, 1)] * 2 for _ in range(n)],
+        C=[[rng.uniform(-1, 1) for _ in range(n)] for _ in range(2)],
+        K=[rng.uniform(-9, 9) for _ in range(n)],
+        frac_bits=(14, 12, 10, 16, 8),
+        seq=3,
+        utime=1_700_000_000_000_001,
+    )
     m = new_message("gs_heartbeat_t")
     m.utime, m.seq = 1_700_000_000_000_002, 99
     out["gs_heartbeat_t"] = m

@@ -20,8 +20,15 @@ def symbols(elf):
 def test_arm_codec_links_without_malloc():
     syms = symbols(ARM / "proto_nomalloc.elf")
     # the probe really contains the decoder, dispatcher, encoder and LCM codecs
-    for s in ("proto_rx_step", "proto_dispatch", "proto_encode_frame", "proto_lcm_decode",
-              "aeroctl_msgs_gain_entry_t_decode", "aeroctl_msgs_telemetry_t_encode", "hmac_sha256"):
+    for s in (
+        "proto_rx_step",
+        "proto_dispatch",
+        "proto_encode_frame",
+        "proto_lcm_decode",
+        "aeroctl_msgs_gain_entry_t_decode",
+        "aeroctl_msgs_telemetry_t_encode",
+        "hmac_sha256",
+    ):
         assert s in syms, s
     assert not (syms & ALLOC), sorted(syms & ALLOC)
     assert "malloc" not in (ARM / "proto_nomalloc.map").read_text().split("Linker script")[-1].split()

@@ -21,7 +21,7 @@ def test_golden_covers_every_channel_and_edge_cases():
     frames = [bytes.fromhex(v["frame_hex"]) for v in VECTORS]
     lcm = {v["name"]: bytes.fromhex(v["lcm_hex"]) for v in VECTORS}
     assert all(f.endswith(b"\0") and 0 not in f[:-1] for f in frames)
-    assert lcm["zeros_telemetry_t"][8:].count(0) > 100          # zero bytes in payload
+    assert lcm["zeros_telemetry_t"][8:].count(0) > 100  # zero bytes in payload
     big = lcm["max_gain_entry_no_zero_bytes"]
     assert len(big) == load_channels().max_lcm_size and 0 not in big  # 0xFF COBS blocks
     assert any(v["counter"] == (1 << 64) - 1 for v in VECTORS)
@@ -42,7 +42,7 @@ def test_c_encoder_produces_the_golden_frame(proto_tool, v):
 def test_c_decoder_delivers_every_golden_frame(proto_tool, direction, chunk):
     mine = [v for v in VECTORS if v["direction"] == direction]
     # signed frames must arrive with increasing counters: the max-counter one goes last
-    mine.sort(key=lambda v: (v["counter"] or 0))
+    mine.sort(key=lambda v: v["counter"] or 0)
     stream = b"".join(bytes.fromhex(v["frame_hex"]) for v in mine)
     msgs, counts = proto_tool.decode(direction, GOLDEN_KEY, stream, chunk)
     assert msgs == [(v["channel_id"], bytes.fromhex(v["lcm_hex"])) for v in mine]
@@ -55,8 +55,7 @@ def test_python_decoder_delivers_every_golden_frame(direction):
     mine = sorted((v for v in VECTORS if v["direction"] == direction), key=lambda v: v["counter"] or 0)
     dec = FrameDecoder(rx_direction=direction, key=GOLDEN_KEY)
     got = dec.feed(b"".join(bytes.fromhex(v["frame_hex"]) for v in mine))
-    assert [(r.channel.id, r.lcm_bytes) for r in got] == [
-        (v["channel_id"], bytes.fromhex(v["lcm_hex"])) for v in mine]
+    assert [(r.channel.id, r.lcm_bytes) for r in got] == [(v["channel_id"], bytes.fromhex(v["lcm_hex"])) for v in mine]
     assert dec.dropped == 0
 
 

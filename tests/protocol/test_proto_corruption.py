@@ -9,8 +9,7 @@ import pytest
 
 from proto_golden_common import fill_random
 
-from aeroctl.link import (ErrorKind, FrameDecoder, Signer, cobs_encode, crc32c, encode_frame,
-                          load_channels, new_message)
+from aeroctl.link import ErrorKind, FrameDecoder, Signer, cobs_encode, crc32c, encode_frame, load_channels, new_message
 from aeroctl.link.auth import compute_tag
 
 pytestmark = pytest.mark.slow
@@ -39,7 +38,7 @@ def damage_randomly(frame: bytes, rng: random.Random) -> bytes:
     elif how == "insert":
         body.insert(i, rng.randrange(256))
     else:
-        del body[max(1, i):]
+        del body[max(1, i) :]
     return bytes(body) + b"\0"
 
 
@@ -52,9 +51,10 @@ def build_stream(seed: int, n_frames: int = 300):
         ch = rng.choice(UP)
         msg = fill_random(new_message(ch.type_name), rng)
         lcm = msg.encode()
-        kind = rng.choices(["ok", "random", "oversize", "fingerprint", "channel", "direction",
-                            "forged", "wrongkey", "replay"],
-                           [50, 20, 3, 4, 4, 4, 5, 5, 5])[0]
+        kind = rng.choices(
+            ["ok", "random", "oversize", "fingerprint", "channel", "direction", "forged", "wrongkey", "replay"],
+            [50, 20, 3, 4, 4, 4, 5, 5, 5],
+        )[0]
         if kind == "replay" and not delivered_signed:
             kind = "ok"
         if kind == "ok":
@@ -114,8 +114,13 @@ def test_c_decoder_under_random_corruption(proto_tool, seed, chunk):
     msgs, counts = proto_tool.decode("up", KEY, stream, chunk)
     assert msgs == intact
     assert counts["frames_ok"] == len(intact)
-    for kind in (ErrorKind.FINGERPRINT, ErrorKind.UNKNOWN_CHANNEL,
-                 ErrorKind.DIRECTION, ErrorKind.AUTH, ErrorKind.REPLAY):
+    for kind in (
+        ErrorKind.FINGERPRINT,
+        ErrorKind.UNKNOWN_CHANNEL,
+        ErrorKind.DIRECTION,
+        ErrorKind.AUTH,
+        ErrorKind.REPLAY,
+    ):
         assert counts[kind.name.lower()] == expect[kind], kind
     # random damage lands in the framing/CRC counters (a flip to 0x00 can split a frame in
     # two; an inserted byte in a maximum-size gain entry makes it oversize)
@@ -128,7 +133,8 @@ def test_c_decoder_under_random_corruption(proto_tool, seed, chunk):
     got = py.feed(stream)
     assert [(r.channel.id, r.lcm_bytes) for r in got] == intact
     assert {k.name.lower(): v for k, v in py.errors.items()} == {
-        k.name.lower(): counts[k.name.lower()] for k in ErrorKind}
+        k.name.lower(): counts[k.name.lower()] for k in ErrorKind
+    }
 
 
 def test_c_decoder_without_key_refuses_every_signed_frame(proto_tool):

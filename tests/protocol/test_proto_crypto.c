@@ -31,12 +31,10 @@ static void test_sha256_fips_180_4_vectors(void **state)
     check_sha("abc", 3, "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
     check_sha("", 0, "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
     const char *m448 = "abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq";
-    check_sha(m448, strlen(m448),
-              "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+    check_sha(m448, strlen(m448), "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
     const char *m896 = "abcdefghbcdefghicdefghijdefghijkefghijklfghijklmghijklmnhijklmno"
                        "ijklmnopjklmnopqklmnopqrlmnopqrsmnopqrstnopqrstu";
-    check_sha(m896, strlen(m896),
-              "cf5b16a778af8380036ce59e7b0492370b249b11e8f07a51afac45037afee9d1");
+    check_sha(m896, strlen(m896), "cf5b16a778af8380036ce59e7b0492370b249b11e8f07a51afac45037afee9d1");
 }
 
 static void test_sha256_million_a_in_odd_chunks(void **state)
@@ -108,8 +106,7 @@ static void test_sha256_rounds_in_slices_equal_the_compression(void **state)
     }
 }
 
-static void check_hmac(const uint8_t *key, size_t klen, const void *msg, size_t mlen,
-                       const char *want)
+static void check_hmac(const uint8_t *key, size_t klen, const void *msg, size_t mlen, const char *want)
 {
     uint8_t d[32];
     char s[65];
@@ -146,8 +143,7 @@ static void test_hmac_sha256_rfc4231_cases(void **state)
     (void)state;
     uint8_t k[131], m[50];
     memset(k, 0x0b, 20);
-    check_hmac(k, 20, "Hi There", 8,
-               "b0344c61d8db38535ca8afceaf0bf12b881dc200c9833da726e9376c2e32cff7");
+    check_hmac(k, 20, "Hi There", 8, "b0344c61d8db38535ca8afceaf0bf12b881dc200c9833da726e9376c2e32cff7");
     check_hmac((const uint8_t *)"Jefe", 4, "what do ya want for nothing?", 28,
                "5bdcc146bf60754e6a042426089575c75a003f089d2739839dec58b964ec3843");
     memset(k, 0xaa, 20);
@@ -160,13 +156,11 @@ static void test_hmac_sha256_rfc4231_cases(void **state)
     check_hmac(k, 20, "Test With Truncation", 20, "a3b6167473100ee06e0c796c2955552b");
     memset(k, 0xaa, 131);
     const char *m6 = "Test Using Larger Than Block-Size Key - Hash Key First";
-    check_hmac(k, 131, m6, strlen(m6),
-               "60e431591ee0b67f0d8a26aacbf5b77f8e0bc6213728c5140546040f0ee37f54");
+    check_hmac(k, 131, m6, strlen(m6), "60e431591ee0b67f0d8a26aacbf5b77f8e0bc6213728c5140546040f0ee37f54");
     const char *m7 = "This is a test using a larger than block-size key and a larger than "
                      "block-size data. The key needs to be hashed before being used by the "
                      "HMAC algorithm.";
-    check_hmac(k, 131, m7, strlen(m7),
-               "9b09ffa71b942fcb27635fbcd5b0e944bfdc63644f0713938a7f51535c3a35e2");
+    check_hmac(k, 131, m7, strlen(m7), "9b09ffa71b942fcb27635fbcd5b0e944bfdc63644f0713938a7f51535c3a35e2");
 }
 
 static void test_hmac_incremental_equals_one_shot(void **state)
@@ -189,11 +183,12 @@ static void test_hmac_incremental_equals_one_shot(void **state)
 static void test_siphash24_published_vectors(void **state)
 {
     (void)state;
-    static const struct { size_t n; uint8_t tag[8]; } v[] = {
-        {0, {0x31, 0x0e, 0x0e, 0xdd, 0x47, 0xdb, 0x6f, 0x72}},
-        {1, {0xfd, 0x67, 0xdc, 0x93, 0xc5, 0x39, 0xf8, 0x74}},
-        {8, {0x62, 0x24, 0x93, 0x9a, 0x79, 0xf5, 0xf5, 0x93}},
-        {15, {0xe5, 0x45, 0xbe, 0x49, 0x61, 0xca, 0x29, 0xa1}},
+    static const struct {
+        size_t n;
+        uint8_t tag[8];
+    } v[] = {
+        {0, {0x31, 0x0e, 0x0e, 0xdd, 0x47, 0xdb, 0x6f, 0x72}},  {1, {0xfd, 0x67, 0xdc, 0x93, 0xc5, 0x39, 0xf8, 0x74}},
+        {8, {0x62, 0x24, 0x93, 0x9a, 0x79, 0xf5, 0xf5, 0x93}},  {15, {0xe5, 0x45, 0xbe, 0x49, 0x61, 0xca, 0x29, 0xa1}},
         {63, {0x72, 0x45, 0x06, 0xeb, 0x4c, 0x32, 0x8a, 0x95}},
     };
     uint8_t key[16], msg[64];

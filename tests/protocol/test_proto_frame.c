@@ -102,15 +102,14 @@ static proto_msg_t sample_msg(proto_channel_t ch)
         m.u.telemetry.tick = 9;
         m.u.telemetry.xhat[3] = 1.5f;
         break;
-    default:
-        break;
+    default: break;
     }
     return m;
 }
 
 /* Encodes then feeds the wire bytes one at a time; returns 1 when exactly one message came. */
-static int roundtrip(const proto_params_t *tx, const proto_params_t *rx, proto_rx_state_t *st,
-                     const proto_msg_t *m, uint64_t counter, proto_msg_t *got)
+static int roundtrip(const proto_params_t *tx, const proto_params_t *rx, proto_rx_state_t *st, const proto_msg_t *m,
+                     uint64_t counter, proto_msg_t *got)
 {
     static uint8_t wire[PROTO_WIRE_MAX];
     int n = proto_encode_frame(tx, m, counter, wire, sizeof wire);
@@ -242,8 +241,8 @@ static void test_precomputed_key_blocks_match_and_follow_the_key(void **state)
 
 /* Feeds wire[0..n) through proto_rx_run with `budget` units per call (as a link does per
  * tick); collects the messages; returns the number of calls. */
-static int run_sliced(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *wire, size_t n,
-                      uint32_t budget, proto_msg_t *msgs, int max, int *got)
+static int run_sliced(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *wire, size_t n, uint32_t budget,
+                      proto_msg_t *msgs, int max, int *got)
 {
     size_t pos = 0;
     int calls = 0;
@@ -287,8 +286,8 @@ static void test_sliced_checks_equal_whole_checks_for_any_budget(void **state)
     hb.channel = PROTO_CH_GS_HEARTBEAT;
     hb.u.gs_heartbeat.seq = 3;
     n += (size_t)proto_encode_frame(&plain, &hb, 101, wire + n, PROTO_WIRE_MAX);
-    n += (size_t)proto_encode_frame(&forger, &m, 102, wire + n, PROTO_WIRE_MAX);   /* auth */
-    n += (size_t)proto_encode_frame(&plain, &hb, 90, wire + n, PROTO_WIRE_MAX);    /* replay */
+    n += (size_t)proto_encode_frame(&forger, &m, 102, wire + n, PROTO_WIRE_MAX); /* auth */
+    n += (size_t)proto_encode_frame(&plain, &hb, 90, wire + n, PROTO_WIRE_MAX);  /* replay */
     size_t bad = n;
     n += (size_t)proto_encode_frame(&plain, &m, 103, wire + n, PROTO_WIRE_MAX);
     wire[bad + 5] ^= 0x01u; /* crc (a COBS-safe change of a non-zero data byte) */
@@ -466,8 +465,10 @@ static void test_encoder_never_writes_past_cap(void **state)
         memset(wire, 0xee, sizeof wire);
         int k = proto_encode_frame(&fw, &m, 3, wire, (size_t)cap);
         for (size_t i = (size_t)cap; i < sizeof wire; ++i) assert_int_equal(wire[i], 0xee);
-        if (k < 0) assert_int_equal(k, PROTO_RC_NOSPACE);
-        else assert_int_equal(k, need);
+        if (k < 0)
+            assert_int_equal(k, PROTO_RC_NOSPACE);
+        else
+            assert_int_equal(k, need);
     }
 }
 

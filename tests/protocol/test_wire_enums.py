@@ -27,11 +27,14 @@ def core():
     return ctypes.CDLL(str(so))
 
 
-@pytest.mark.parametrize("symbol,prefix,count_const", [
-    ("safety_trip_names", "TRIP_", "TRIP_COUNT"),
-    ("safety_mode_names", "STATE_", None),
-    ("app_status_names", "ERRBIT_", "ERRBIT_STATUS_COUNT"),
-])
+@pytest.mark.parametrize(
+    "symbol,prefix,count_const",
+    [
+        ("safety_trip_names", "TRIP_", "TRIP_COUNT"),
+        ("safety_mode_names", "STATE_", None),
+        ("app_status_names", "ERRBIT_", "ERRBIT_STATUS_COUNT"),
+    ],
+)
 def test_core_name_tables_are_the_lcm_constants(core, symbol, prefix, count_const):
     wire = wire_names("status_t", prefix)
     if prefix == "ERRBIT_":  # the status bits: positions below the condition field
@@ -62,8 +65,9 @@ def test_c_channel_table_sizes_match_the_python_encoder():
     version, frame, rows = gen.load()
     table = load_channels()
     assert version == table.protocol_version
-    assert [(r.id, r.name, r.type_name, r.direction, r.signed) for r in rows] == \
-        [(c.id, c.name, c.type_name, c.direction, c.signed) for c in table]
+    assert [(r.id, r.name, r.type_name, r.direction, r.signed) for r in rows] == [
+        (c.id, c.name, c.type_name, c.direction, c.signed) for c in table
+    ]
     assert [r.lcm_size for r in rows] == [c.lcm_size for c in table]
 
 
@@ -72,6 +76,7 @@ def test_generated_header_is_the_rendering_of_the_protocol_folder():
     built = BUILD_DIR / "gen" / "proto" / "proto_channels.h"
     assert built.read_text() == h
     from aeroctl.link import frame_max
+
     assert f"#define PROTO_FRAME_MAX {frame_max(load_channels())}u" in h
 
 

@@ -29,7 +29,7 @@ QEMU_PLUGIN_EXPORT int qemu_plugin_version = AEROCTL_QEMU_PLUGIN_VERSION;
 #define MAX_STOPS 8
 
 static struct {
-    uint64_t insns;       /* executed instructions since start-up */
+    uint64_t insns; /* executed instructions since start-up */
     uint64_t start_addr;
     uint64_t stop_addr[MAX_STOPS];
     unsigned n_stops;
@@ -95,8 +95,7 @@ static void on_exit(qemu_plugin_id_t id, void *udata)
 {
     (void)id;
     (void)udata;
-    fprintf(g.out, "total %" PRIu64 " windows %" PRIu64 " reentries %" PRIu64 "\n", g.insns,
-            g.windows, g.reentries);
+    fprintf(g.out, "total %" PRIu64 " windows %" PRIu64 " reentries %" PRIu64 "\n", g.insns, g.windows, g.reentries);
     fclose(g.out);
     g.out = NULL;
 }
@@ -121,8 +120,7 @@ static int fail(const char *msg, const char *arg)
     return -1;
 }
 
-QEMU_PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_t *info, int argc,
-                                           char **argv)
+QEMU_PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_t *info, int argc, char **argv)
 {
     (void)info;
     const char *out_path = NULL;

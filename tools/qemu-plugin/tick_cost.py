@@ -77,14 +77,30 @@ def measure(elf, plugin, timeout_s=QEMU_TIMEOUT_S, symbol=SYMBOL):
     entry, stops = window_addrs(elf, symbol)
     with tempfile.TemporaryDirectory(prefix="tickcost") as tmp:
         out, serial = Path(tmp) / "counts.txt", Path(tmp) / "usart1.txt"
-        args = ",".join([f"{plugin.resolve()}", f"start={entry:#x}"] +
-                        [f"stop={s:#x}" for s in stops] + [f"out={out}"])
-        cmd = ["timeout", str(timeout_s), "qemu-system-arm", "-M", "netduinoplus2",
-               "-display", "none", "-monitor", "none",
-               "-semihosting-config", "enable=on,target=native",
-               "-icount", "shift=0,sleep=off",
-               "-chardev", f"file,id=u0,path={serial}", "-serial", "chardev:u0",
-               "-plugin", args, "-kernel", str(elf)]
+        args = ",".join([f"{plugin.resolve()}", f"start={entry:#x}"] + [f"stop={s:#x}" for s in stops] + [f"out={out}"])
+        cmd = [
+            "timeout",
+            str(timeout_s),
+            "qemu-system-arm",
+            "-M",
+            "netduinoplus2",
+            "-display",
+            "none",
+            "-monitor",
+            "none",
+            "-semihosting-config",
+            "enable=on,target=native",
+            "-icount",
+            "shift=0,sleep=off",
+            "-chardev",
+            f"file,id=u0,path={serial}",
+            "-serial",
+            "chardev:u0",
+            "-plugin",
+            args,
+            "-kernel",
+            str(elf),
+        ]
         try:
             p = subprocess.run(cmd, capture_output=True, text=True)
         except FileNotFoundError:
@@ -95,8 +111,9 @@ def measure(elf, plugin, timeout_s=QEMU_TIMEOUT_S, symbol=SYMBOL):
         raise TickCostError(f"{elf.name}: QEMU timed out after {timeout_s} s")
     m = re.search(r"tickcost (armed|NOT-ARMED) window=(\d+)\.\.(\d+) upload=(\d+)\.\.(\d+)", text)
     if p.returncode != 0 or not m or m.group(1) != "armed":
-        raise TickCostError(f"{elf.name}: exit {p.returncode}, link said {text.strip()!r}, "
-                            f"qemu said {p.stderr.strip()!r}")
+        raise TickCostError(
+            f"{elf.name}: exit {p.returncode}, link said {text.strip()!r}, qemu said {p.stderr.strip()!r}"
+        )
     counts = [int(x) for x in lines if x.isdigit()]
     a, b = int(m.group(2)), int(m.group(3))
     if len(counts) < b:
@@ -113,7 +130,7 @@ def summarize(run):
         "armed_median": int(statistics.median(w)),
         "armed_min": min(w),
         "armed_max": max(w),
-        "disarmed_median": int(statistics.median(run["counts"][10:a - 10])),
+        "disarmed_median": int(statistics.median(run["counts"][10 : a - 10])),
     }
 
 
@@ -121,8 +138,7 @@ def image_size(elf):
     """Flash (text + data) and static RAM (data + bss) of an ELF, from arm-none-eabi-size."""
     line = _run(["arm-none-eabi-size", "-B", str(elf)]).splitlines()[1].split()
     text, data, bss = (int(x) for x in line[:3])
-    return {"text": text, "data": data, "bss": bss, "flash_bytes": text + data,
-            "ram_bytes": data + bss}
+    return {"text": text, "data": data, "bss": bss, "flash_bytes": text + data, "ram_bytes": data + bss}
 
 
 def worst_stack(su_files, n=5):
@@ -179,8 +195,14 @@ def worst_stack_path(ci_files, root="main"):
 
 
 EXC_FRAME_BYTES = 104  # Cortex-M4F exception entry with FP context: 8 + 18 words
-HANDLERS = ("SysTick_Handler", "USART1_IRQHandler", "USART2_IRQHandler", "USART3_IRQHandler",
-            "HardFault_Handler", "NMI_Handler")
+HANDLERS = (
+    "SysTick_Handler",
+    "USART1_IRQHandler",
+    "USART2_IRQHandler",
+    "USART3_IRQHandler",
+    "HardFault_Handler",
+    "NMI_Handler",
+)
 
 
 def stack_bound(ci_files):
@@ -188,8 +210,11 @@ def stack_bound(ci_files):
     top of it once (as if all priorities differed), each with its exception frame."""
     main_path = worst_stack_path(ci_files, "main")
     handlers = {h: worst_stack_path(ci_files, h)["bytes"] + EXC_FRAME_BYTES for h in HANDLERS}
-    return {"main": main_path, "handlers_with_frame": handlers,
-            "bound_bytes": main_path["bytes"] + sum(handlers.values())}
+    return {
+        "main": main_path,
+        "handlers_with_frame": handlers,
+        "bound_bytes": main_path["bytes"] + sum(handlers.values()),
+    }
 
 
 def qemu_version():
@@ -205,10 +230,14 @@ def main(argv=None):
     ap.add_argument("--ci", nargs="*", default=[], help=".ci call graphs (deepest stack from main)")
     ap.add_argument("--record", metavar="JSON", help="write the figures to this file")
     args = ap.parse_args(argv)
-    result = {"how": "make tick-cost (prints) / make tick-cost-record (rewrites this file)",
-              "unit": "executed ARM instructions per app_step call, and per whole tick with the link "
-                      "(tick_with_link: tickcost_tick) (QEMU TCG plugin, -icount)",
-              "qemu": qemu_version(), "builds": {}, "size": {}}
+    result = {
+        "how": "make tick-cost (prints) / make tick-cost-record (rewrites this file)",
+        "unit": "executed ARM instructions per app_step call, and per whole tick with the link "
+        "(tick_with_link: tickcost_tick) (QEMU TCG plugin, -icount)",
+        "qemu": qemu_version(),
+        "builds": {},
+        "size": {},
+    }
     try:
         for spec in args.build:
             name, _, elf = spec.partition("=")
@@ -223,19 +252,25 @@ def main(argv=None):
             t["gain_upload_max"] = max(tick_run["counts"][u0:u1])
             s["tick_with_link"] = t
             result["builds"][name] = s
-            print(f"{name:6s} {Path(elf).name}: armed app_step mean {s['armed_mean']} insns "
-                  f"(median {s['armed_median']}, min {s['armed_min']}, max {s['armed_max']}; "
-                  f"disarmed {s['disarmed_median']}) over calls {s['window_calls'][0]}.."
-                  f"{s['window_calls'][1]}")
-            print(f"{name:6s} whole armed tick with link traffic: mean {t['armed_mean']}, median "
-                  f"{t['armed_median']}, worst {t['armed_max']} insns (~{t['armed_max'] / CORE_HZ * 1e6:.0f} us "
-                  f"at 168 MHz, 1 insn/cycle, of the 1000 us tick); worst tick of a gain upload attempt "
-                  f"(refused while armed, calls {u0}..{u1}): {t['gain_upload_max']} insns")
+            print(
+                f"{name:6s} {Path(elf).name}: armed app_step mean {s['armed_mean']} insns "
+                f"(median {s['armed_median']}, min {s['armed_min']}, max {s['armed_max']}; "
+                f"disarmed {s['disarmed_median']}) over calls {s['window_calls'][0]}.."
+                f"{s['window_calls'][1]}"
+            )
+            print(
+                f"{name:6s} whole armed tick with link traffic: mean {t['armed_mean']}, median "
+                f"{t['armed_median']}, worst {t['armed_max']} insns (~{t['armed_max'] / CORE_HZ * 1e6:.0f} us "
+                f"at 168 MHz, 1 insn/cycle, of the 1000 us tick); worst tick of a gain upload attempt "
+                f"(refused while armed, calls {u0}..{u1}): {t['gain_upload_max']} insns"
+            )
         for elf in args.size:
             sz = image_size(elf)
             result["size"][Path(elf).name] = sz
-            print(f"size   {Path(elf).name}: flash {sz['flash_bytes']} B, static RAM "
-                  f"{sz['ram_bytes']} B (text {sz['text']}, data {sz['data']}, bss {sz['bss']})")
+            print(
+                f"size   {Path(elf).name}: flash {sz['flash_bytes']} B, static RAM "
+                f"{sz['ram_bytes']} B (text {sz['text']}, data {sz['data']}, bss {sz['bss']})"
+            )
         if args.su:
             result["stack_largest_frames"] = worst_stack(args.su)
             for r in result["stack_largest_frames"]:

@@ -11,7 +11,7 @@
 #include <time.h>
 #include <unistd.h>
 
-#define SLOT_BYTES BOARD_HOST_GAIN_SLOT_BYTES
+#define SLOT_BYTES   BOARD_HOST_GAIN_SLOT_BYTES
 #define MAX_OVERRUNS 16
 
 /* The board is a singleton by nature (one machine); its state lives here, not in the core. */
@@ -24,15 +24,17 @@ static struct {
     uint8_t flash[BOARD_GAIN_SLOT_COUNT][SLOT_BYTES];
     uint8_t replay[BOARD_HOST_REPLAY_BYTES]; /* at BOARD_HOST_REPLAY_OFFSET in the file */
     int flash_fd;
-    int64_t power_budget;            /* < 0: no power loss */
-    struct timespec next;            /* realtime pacing deadline */
-    struct timespec boot;            /* board_init time: board_get_time_us() counts from it */
-    struct timespec wake;            /* thread CPU time when the current step started (realtime) */
-    uint32_t late_wakeups;           /* wake-ups later than a period (OS scheduling) */
-    uint32_t slow_steps;             /* steps whose thread CPU time exceeded the period */
-    uint32_t flow_waits;             /* link writes that waited for the reader (flow control) */
-    uint32_t flow_timeouts;          /* ... and gave up after link_flow_control_ms */
-    struct { uint32_t at, missed; } overrun[MAX_OVERRUNS];
+    int64_t power_budget;   /* < 0: no power loss */
+    struct timespec next;   /* realtime pacing deadline */
+    struct timespec boot;   /* board_init time: board_get_time_us() counts from it */
+    struct timespec wake;   /* thread CPU time when the current step started (realtime) */
+    uint32_t late_wakeups;  /* wake-ups later than a period (OS scheduling) */
+    uint32_t slow_steps;    /* steps whose thread CPU time exceeded the period */
+    uint32_t flow_waits;    /* link writes that waited for the reader (flow control) */
+    uint32_t flow_timeouts; /* ... and gave up after link_flow_control_ms */
+    struct {
+        uint32_t at, missed;
+    } overrun[MAX_OVERRUNS];
     int n_overrun;
     int configured;
 } g = {.flash_fd = -1, .power_budget = -1};
@@ -131,8 +133,14 @@ void board_read_encoder_counts(uint16_t counts[BOARD_ENC_COUNT])
 int board_write_servo_pulse_ns(uint32_t pulse_ns)
 {
     int clamped = 0;
-    if (pulse_ns < g.cfg.pulse_min_ns) { pulse_ns = g.cfg.pulse_min_ns; clamped = 1; }
-    if (pulse_ns > g.cfg.pulse_max_ns) { pulse_ns = g.cfg.pulse_max_ns; clamped = 1; }
+    if (pulse_ns < g.cfg.pulse_min_ns) {
+        pulse_ns = g.cfg.pulse_min_ns;
+        clamped = 1;
+    }
+    if (pulse_ns > g.cfg.pulse_max_ns) {
+        pulse_ns = g.cfg.pulse_max_ns;
+        clamped = 1;
+    }
     g.last_pulse_ns = pulse_ns;
     if (g.setup.io.write_servo_pulse_ns) g.setup.io.write_servo_pulse_ns(g.setup.io.ctx, pulse_ns);
     return clamped;
@@ -174,8 +182,10 @@ size_t board_write_link_bytes(const uint8_t *buf, size_t len)
         if (r < 0 || (r > 0 && (p.revents & (POLLERR | POLLNVAL)))) return done;
         if (r == 0) break;
         n = write(g.setup.link_tx_fd, buf + done, len - done);
-        if (n > 0) done += (size_t)n;
-        else if (n < 0 && errno != EAGAIN && errno != EINTR) return done;
+        if (n > 0)
+            done += (size_t)n;
+        else if (n < 0 && errno != EAGAIN && errno != EINTR)
+            return done;
     }
     if (done < len) g.flow_timeouts++;
     return done;
@@ -216,7 +226,10 @@ uint32_t board_wait_tick(void)
             if (busy > period_ns) g.slow_steps++;
         }
         g.next.tv_nsec += period_ns;
-        while (g.next.tv_nsec >= 1000000000L) { g.next.tv_nsec -= 1000000000L; g.next.tv_sec++; }
+        while (g.next.tv_nsec >= 1000000000L) {
+            g.next.tv_nsec -= 1000000000L;
+            g.next.tv_sec++;
+        }
         int64_t late = (int64_t)(now.tv_sec - g.next.tv_sec) * 1000000000LL + (now.tv_nsec - g.next.tv_nsec);
         if (late > period_ns) {
             g.late_wakeups++;
@@ -238,8 +251,7 @@ uint32_t board_get_tick_count(void) { return g.tick; }
 
 uint64_t board_get_time_us(void)
 {
-    if (g.setup.pacing == BOARD_HOST_LOCKSTEP)
-        return (uint64_t)g.tick * 1000000u / g.cfg.tick_hz;
+    if (g.setup.pacing == BOARD_HOST_LOCKSTEP) return (uint64_t)g.tick * 1000000u / g.cfg.tick_hz;
     struct timespec now;
     clock_gettime(CLOCK_MONOTONIC, &now);
     int64_t ns = (int64_t)(now.tv_sec - g.boot.tv_sec) * 1000000000LL + (now.tv_nsec - g.boot.tv_nsec);
@@ -281,7 +293,7 @@ int board_erase_gain_slot(board_gain_slot_t slot)
     if (g.power_budget == 0) power_lost();
     memset(g.flash[slot], 0xFF, SLOT_BYTES);
     int rc = flash_persist(slot, 0, SLOT_BYTES);
-    if (g.power_budget > 0) g.power_budget--;  /* an erase is one atomic step */
+    if (g.power_budget > 0) g.power_budget--; /* an erase is one atomic step */
     return rc;
 }
 

@@ -11,7 +11,7 @@
 /* The replay-floor region (firmware/core/replay_store.h): 256 records, after the gain slots.
  * Flash file layout: slot A at 0, slot B at 32768, replay region at 65536 (69632 bytes in all;
  * an older 64 KiB file gets an erased region appended). */
-#define BOARD_HOST_REPLAY_BYTES 4096u
+#define BOARD_HOST_REPLAY_BYTES  4096u
 #define BOARD_HOST_REPLAY_OFFSET (BOARD_GAIN_SLOT_COUNT * BOARD_HOST_GAIN_SLOT_BYTES)
 
 /* The plant side of the board: in the host-in-the-loop runner these call hostsim. */
@@ -30,9 +30,9 @@ typedef enum {
 typedef struct {
     board_host_io_t io;
     board_host_pacing_t pacing;
-    int link_rx_fd;          /* -1: no link */
+    int link_rx_fd; /* -1: no link */
     int link_tx_fd;
-    const char *flash_path;  /* file holding the two gain slots and the replay region; NULL: RAM only */
+    const char *flash_path; /* file holding the two gain slots and the replay region; NULL: RAM only */
     /* Link flow control (as RTS/CTS on a serial line): > 0, board_write_link_bytes() waits up to
      * this long for the reader to take the bytes, so the tick stops instead of the outbox
      * overflowing while the reader is behind; then it gives up (the core drops and flags it as

@@ -18,7 +18,8 @@ extern "C" {
 #include "sha256.h"
 }
 
-namespace {
+namespace
+{
 
 constexpr size_t kMaxFileBytes = 4u << 20;
 
@@ -26,27 +27,33 @@ struct Reader {
     std::string where; // "gain file PATH: [[entry]] 0"
     std::string err;
 
-    bool fail(const std::string &what) {
+    bool fail(const std::string &what)
+    {
         if (err.empty()) err = where + ": " + what;
         return false;
     }
-    bool number(const toml::table &t, const char *key, double &out) {
+    bool number(const toml::table &t, const char *key, double &out)
+    {
         const toml::node *n = t.get(key);
-        if (n != nullptr && n->is_floating_point()) out = n->as_floating_point()->get();
-        else if (n != nullptr && n->is_integer()) out = static_cast<double>(n->as_integer()->get());
-        else return fail(std::string(key) + " missing or not a number");
+        if (n != nullptr && n->is_floating_point())
+            out = n->as_floating_point()->get();
+        else if (n != nullptr && n->is_integer())
+            out = static_cast<double>(n->as_integer()->get());
+        else
+            return fail(std::string(key) + " missing or not a number");
         return std::isfinite(out) || fail(std::string(key) + " must be finite");
     }
-    bool integer(const toml::table &t, const char *key, long long lo, long long hi, long long &out) {
+    bool integer(const toml::table &t, const char *key, long long lo, long long hi, long long &out)
+    {
         const toml::node *n = t.get(key);
         if (n == nullptr || !n->is_integer()) return fail(std::string(key) + " missing or not an integer");
         out = n->as_integer()->get();
         return (out >= lo && out <= hi) ||
-               fail(std::string(key) + " must be in " + std::to_string(lo) + ".." + std::to_string(hi));
+            fail(std::string(key) + " must be in " + std::to_string(lo) + ".." + std::to_string(hi));
     }
     // A rows x cols matrix (rows == 0: a vector of cols) of numbers (ints: `as_int`) into v.
-    bool matrix(const toml::table &t, const char *key, size_t rows, size_t cols, bool as_int,
-                std::vector<double> &v) {
+    bool matrix(const toml::table &t, const char *key, size_t rows, size_t cols, bool as_int, std::vector<double> &v)
+    {
         v.clear();
         const toml::array *a = t.get_as<toml::array>(key);
         const size_t outer = rows ? rows : cols;
@@ -57,10 +64,14 @@ struct Reader {
             if (rows && (r == nullptr || r->size() != cols))
                 return fail(std::string(key) + " must have rows of " + std::to_string(cols));
             auto take = [&](const toml::node &e) {
-                if (as_int && e.is_integer()) v.push_back(static_cast<double>(e.as_integer()->get()));
-                else if (!as_int && e.is_floating_point()) v.push_back(e.as_floating_point()->get());
-                else if (!as_int && e.is_integer()) v.push_back(static_cast<double>(e.as_integer()->get()));
-                else return fail(std::string(key) + (as_int ? " must hold integers" : " must hold numbers"));
+                if (as_int && e.is_integer())
+                    v.push_back(static_cast<double>(e.as_integer()->get()));
+                else if (!as_int && e.is_floating_point())
+                    v.push_back(e.as_floating_point()->get());
+                else if (!as_int && e.is_integer())
+                    v.push_back(static_cast<double>(e.as_integer()->get()));
+                else
+                    return fail(std::string(key) + (as_int ? " must hold integers" : " must hold numbers"));
                 return std::isfinite(v.back()) || fail(std::string(key) + " must be finite");
             };
             if (rows) {
@@ -76,8 +87,8 @@ struct Reader {
 
 // The entry's matrices into the firmware's padded row-major layout (gains.h); `Q` = the int32
 // copies, else the float32 values.
-template <typename T>
-void place(const std::vector<double> *m, size_t n, T *Phi, T *Gamma, T *L, T *C, T *K) {
+template <typename T> void place(const std::vector<double> *m, size_t n, T *Phi, T *Gamma, T *L, T *C, T *K)
+{
     const size_t NS = GAINS_MAX_STATES, NO = GAINS_N_OUT;
     for (size_t i = 0; i < n; ++i) {
         for (size_t j = 0; j < n; ++j) Phi[i * NS + j] = static_cast<T>(m[0][i * n + j]);
@@ -90,7 +101,8 @@ void place(const std::vector<double> *m, size_t n, T *Phi, T *Gamma, T *L, T *C,
     }
 }
 
-bool read_entry(Reader &r, const toml::table &t, size_t n, double tick_hz, gains_entry_t *e) {
+bool read_entry(Reader &r, const toml::table &t, size_t n, double tick_hz, gains_entry_t *e)
+{
     static const char *const keys[5] = {"Phi", "Gamma", "L", "C", "K"};
     const size_t rows[5] = {n, 0, n, GAINS_N_OUT, 0}, cols[5] = {n, n, GAINS_N_OUT, n, n};
     double lo = 0, hi = 0, design = 0;
@@ -124,16 +136,17 @@ bool read_entry(Reader &r, const toml::table &t, size_t n, double tick_hz, gains
     place<int32_t>(mq, n, want.Phi_q, want.Gamma_q, want.L_q, want.C_q, want.K_q);
     int rc = gains_entry_finalize(e);
     if (rc != 0) return r.fail(gains_err_names[-rc]);
-    if (std::memcmp(e->Phi_q, want.Phi_q, sizeof e->Phi_q) || std::memcmp(e->Gamma_q, want.Gamma_q, sizeof e->Gamma_q) ||
-        std::memcmp(e->L_q, want.L_q, sizeof e->L_q) || std::memcmp(e->C_q, want.C_q, sizeof e->C_q) ||
-        std::memcmp(e->K_q, want.K_q, sizeof e->K_q))
+    if (std::memcmp(e->Phi_q, want.Phi_q, sizeof e->Phi_q) ||
+        std::memcmp(e->Gamma_q, want.Gamma_q, sizeof e->Gamma_q) || std::memcmp(e->L_q, want.L_q, sizeof e->L_q) ||
+        std::memcmp(e->C_q, want.C_q, sizeof e->C_q) || std::memcmp(e->K_q, want.K_q, sizeof e->K_q))
         return r.fail("the firmware's quantised matrices differ from the design tool's");
     return true;
 }
 
 } // namespace
 
-extern "C" int gainfile_read(const char *path, gains_set_t *out, char *err, size_t errlen) {
+extern "C" int gainfile_read(const char *path, gains_set_t *out, char *err, size_t errlen)
+{
     Reader r{std::string("gain file ") + path, {}};
     auto done = [&](bool ok) {
         if (!ok) std::snprintf(err, errlen, "%s", r.err.c_str());

@@ -84,15 +84,23 @@ void host_push_parse(const char *flag, const char *text, host_push_t *push)
         if (!eq) host_die("%s: want KEY=VALUE (h, alpha, alpha_deg, at, for, ramp), got '%s'", flag, tok);
         *eq = 0;
         double v = host_num(flag, eq + 1);
-        if (!strcmp(tok, "h")) push->h_m = v;
-        else if (!strcmp(tok, "alpha")) push->alpha_rad = v;
-        else if (!strcmp(tok, "alpha_deg")) push->alpha_rad = v * 3.14159265358979323846 / 180.0;
-        else if (!strcmp(tok, "at")) push->at_s = v;
-        else if (!strcmp(tok, "for")) push->for_s = v;
-        else if (!strcmp(tok, "ramp")) push->ramp_s = v;
-        else host_die("%s: unknown key '%s' (h, alpha, alpha_deg, at, for, ramp)", flag, tok);
+        if (!strcmp(tok, "h"))
+            push->h_m = v;
+        else if (!strcmp(tok, "alpha"))
+            push->alpha_rad = v;
+        else if (!strcmp(tok, "alpha_deg"))
+            push->alpha_rad = v * 3.14159265358979323846 / 180.0;
+        else if (!strcmp(tok, "at"))
+            push->at_s = v;
+        else if (!strcmp(tok, "for"))
+            push->for_s = v;
+        else if (!strcmp(tok, "ramp"))
+            push->ramp_s = v;
+        else
+            host_die("%s: unknown key '%s' (h, alpha, alpha_deg, at, for, ramp)", flag, tok);
     }
     if (push->at_s < 0.0 || push->for_s < 0.0) host_die("%s: at=S and for=S are required (S >= 0)", flag);
     if (!(push->ramp_s >= 0.0 && push->ramp_s <= 60.0)) host_die("%s: ramp must be in [0, 60] s", flag);
-    if (fabs(push->h_m) > 0.04 || fabs(push->alpha_rad) > 0.4) host_die("%s: |h| <= 0.04 m and |alpha| <= 0.4 rad", flag);
+    if (fabs(push->h_m) > 0.04 || fabs(push->alpha_rad) > 0.4)
+        host_die("%s: |h| <= 0.04 m and |alpha| <= 0.4 rad", flag);
 }

@@ -49,7 +49,6 @@ static void on_signal(int sig)
 }
 
 
-
 static char *slurp(const char *what, const char *path, size_t max)
 {
     FILE *f = fopen(path, "rb");
@@ -102,8 +101,9 @@ static void close_truth(FILE *f, const char *path)
 static void report_host_timing(int realtime)
 {
     if (realtime)
-        fprintf(stderr, "%s: host timing: %u late wake-ups, %u steps over a period of CPU time (not firmware overruns); "
-                        "link flow control: %u waits for the reader, %u gave up\n",
+        fprintf(stderr,
+                "%s: host timing: %u late wake-ups, %u steps over a period of CPU time (not firmware overruns); "
+                "link flow control: %u waits for the reader, %u gave up\n",
                 prog, (unsigned)board_host_late_wakeups(), (unsigned)board_host_slow_steps(),
                 (unsigned)board_host_flow_waits(), (unsigned)board_host_flow_timeouts());
 }
@@ -112,8 +112,9 @@ static void report_host_timing(int realtime)
 /* Boot and exit lines of the replay store (stderr). */
 static void report_replay(const char *when, const replay_store_state_t *rs)
 {
-    fprintf(stderr, "%s: replay store %s: floor %llu, %u valid / %u skipped records at boot, %u writes, %u erases, "
-                    "%u deferrals, %u errors (last %d)\n",
+    fprintf(stderr,
+            "%s: replay store %s: floor %llu, %u valid / %u skipped records at boot, %u writes, %u erases, "
+            "%u deferrals, %u errors (last %d)\n",
             prog, when, (unsigned long long)rs->floor, (unsigned)rs->valid_records, (unsigned)rs->skipped_records,
             (unsigned)rs->writes, (unsigned)rs->erases, (unsigned)rs->deferrals, (unsigned)rs->errors, rs->last_error);
 }
@@ -156,14 +157,40 @@ int main(int argc, char **argv)
     host_push_t push[MAX_PUSHES];
     int use_stdio = 0, realtime = 0, cam = 0, flow_control = 0;
     double tick_hz = 1000, speed = 0, ic_h = 0, ic_a = 0, release_at = 1.0, servo_hz = 0, duration = 0;
-    enum { O_MODEL = 256, O_RIG, O_KEY, O_STDIO, O_RT, O_FLASH, O_TICK, O_SPEED, O_IC, O_REL, O_CAM, O_SERVO, O_DUR, O_NOISE, O_SEED, O_GUST, O_TRUTH, O_FLOW, O_HELP, O_PUSH, O_IMPULSE };
-    static const struct option lo[] = {
-        {"model", 1, 0, O_MODEL}, {"rig", 1, 0, O_RIG}, {"key-file", 1, 0, O_KEY}, {"stdio", 0, 0, O_STDIO},
-        {"realtime", 0, 0, O_RT}, {"flash", 1, 0, O_FLASH}, {"tick-hz", 1, 0, O_TICK}, {"speed", 1, 0, O_SPEED},
-        {"ic", 1, 0, O_IC}, {"release-at", 1, 0, O_REL}, {"cam", 1, 0, O_CAM}, {"servo-hz", 1, 0, O_SERVO},
-        {"duration", 1, 0, O_DUR}, {"noise", 1, 0, O_NOISE}, {"seed", 1, 0, O_SEED}, {"gust", 1, 0, O_GUST},
-        {"truth", 1, 0, O_TRUTH}, {"flow-control", 0, 0, O_FLOW}, {"help", 0, 0, O_HELP}, {"push", 1, 0, O_PUSH},
-        {"impulse", 1, 0, O_IMPULSE}, {0, 0, 0, 0}};
+    enum {
+        O_MODEL = 256,
+        O_RIG,
+        O_KEY,
+        O_STDIO,
+        O_RT,
+        O_FLASH,
+        O_TICK,
+        O_SPEED,
+        O_IC,
+        O_REL,
+        O_CAM,
+        O_SERVO,
+        O_DUR,
+        O_NOISE,
+        O_SEED,
+        O_GUST,
+        O_TRUTH,
+        O_FLOW,
+        O_HELP,
+        O_PUSH,
+        O_IMPULSE
+    };
+    static const struct option lo[] = {{"model", 1, 0, O_MODEL},     {"rig", 1, 0, O_RIG},
+                                       {"key-file", 1, 0, O_KEY},    {"stdio", 0, 0, O_STDIO},
+                                       {"realtime", 0, 0, O_RT},     {"flash", 1, 0, O_FLASH},
+                                       {"tick-hz", 1, 0, O_TICK},    {"speed", 1, 0, O_SPEED},
+                                       {"ic", 1, 0, O_IC},           {"release-at", 1, 0, O_REL},
+                                       {"cam", 1, 0, O_CAM},         {"servo-hz", 1, 0, O_SERVO},
+                                       {"duration", 1, 0, O_DUR},    {"noise", 1, 0, O_NOISE},
+                                       {"seed", 1, 0, O_SEED},       {"gust", 1, 0, O_GUST},
+                                       {"truth", 1, 0, O_TRUTH},     {"flow-control", 0, 0, O_FLOW},
+                                       {"help", 0, 0, O_HELP},       {"push", 1, 0, O_PUSH},
+                                       {"impulse", 1, 0, O_IMPULSE}, {0, 0, 0, 0}};
     int c;
     opterr = 0;
     while ((c = getopt_long(argc, argv, "", lo, NULL)) != -1) {
@@ -179,9 +206,12 @@ int main(int argc, char **argv)
         case O_IC: host_pair("--ic", optarg, "H,ALPHA (m, rad)", &ic_h, &ic_a); break;
         case O_REL: release_at = host_num("--release-at", optarg); break;
         case O_CAM:
-            if (!strcmp(optarg, "linear")) cam = 0;
-            else if (!strcmp(optarg, "nonlinear")) cam = 1;
-            else host_die("--cam: want linear or nonlinear, got '%s'", optarg);
+            if (!strcmp(optarg, "linear"))
+                cam = 0;
+            else if (!strcmp(optarg, "nonlinear"))
+                cam = 1;
+            else
+                host_die("--cam: want linear or nonlinear, got '%s'", optarg);
             break;
         case O_SERVO: servo_hz = host_num("--servo-hz", optarg); break;
         case O_DUR: duration = host_num("--duration", optarg); break;
@@ -192,11 +222,13 @@ int main(int argc, char **argv)
             break;
         case O_SEED:
             seed = host_num("--seed", optarg);
-            if (!(seed >= 0 && seed <= 4294967295.0) || seed != floor(seed)) host_die("--seed: want an integer in [0, 2^32)");
+            if (!(seed >= 0 && seed <= 4294967295.0) || seed != floor(seed))
+                host_die("--seed: want an integer in [0, 2^32)");
             break;
         case O_GUST:
             if (n_gust == MAX_GUSTS) host_die("--gust: at most %d", MAX_GUSTS);
-            if (host_fields("--gust", optarg, gust[n_gust], 3) != 3) host_die("--gust: want T0:DUR:PEAK_MPS, got '%s'", optarg);
+            if (host_fields("--gust", optarg, gust[n_gust], 3) != 3)
+                host_die("--gust: want T0:DUR:PEAK_MPS, got '%s'", optarg);
             if (!(gust[n_gust][0] >= 0 && gust[n_gust][1] > 0 && fabs(gust[n_gust][2]) <= 20))
                 host_die("--gust: want T0 >= 0 s, DUR > 0 s, |PEAK| <= 20 m/s, got '%s'", optarg);
             n_gust++;
@@ -304,11 +336,12 @@ int main(int argc, char **argv)
         fflush(stdout);
     }
 
-    board_host_setup_t setup = {
-        .io = host_plant_io(plant),
-        .pacing = realtime ? BOARD_HOST_REALTIME : BOARD_HOST_LOCKSTEP,
-        .link_rx_fd = rx_fd, .link_tx_fd = tx_fd, .flash_path = flash,
-        .link_flow_control_ms = flow_control ? FLOW_CONTROL_MS : 0};
+    board_host_setup_t setup = {.io = host_plant_io(plant),
+                                .pacing = realtime ? BOARD_HOST_REALTIME : BOARD_HOST_LOCKSTEP,
+                                .link_rx_fd = rx_fd,
+                                .link_tx_fd = tx_fd,
+                                .flash_path = flash,
+                                .link_flow_control_ms = flow_control ? FLOW_CONTROL_MS : 0};
     board_host_configure(&setup);
     board_config_t bc;
     const board_config_t base = BOARD_CONFIG_DEFAULT;
@@ -363,8 +396,8 @@ int main(int argc, char **argv)
         if (truth && out->telemetry_ready) {
             double x[PLANT_N_STATES];
             plant_get_state(plant, x);
-            if (fprintf(truth, "%lu,%.6f,%.9e,%.9e,%.6f\n", (unsigned long)out->tlm.tick, plant_time_s(plant), x[0], x[1],
-                        plant_airspeed_mps(plant)) < 0)
+            if (fprintf(truth, "%lu,%.6f,%.9e,%.9e,%.6f\n", (unsigned long)out->tlm.tick, plant_time_s(plant), x[0],
+                        x[1], plant_airspeed_mps(plant)) < 0)
                 host_die("--truth %s: %s", truth_path, strerror(errno));
             if (k % (long)tick_hz == 0 && fflush(truth) != 0) host_die("--truth %s: %s", truth_path, strerror(errno));
         }

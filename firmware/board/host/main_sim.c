@@ -50,7 +50,6 @@
 static const char *prog = "aeroctl-sim";
 
 
-
 /* One scenario: the run file under o->out, or (batch) its figures into *mt. Returns the exit code. */
 static int run(const sim_opts_t *op, sim_metrics_t *mt)
 {
@@ -102,8 +101,9 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
             host_die("bad --push");
     for (int i = 0; i < o.n_glitch; i++) {
         long k = lround(o.glitch[i].t * o.tick_hz) + pre_ticks;
-        if (k < 0 || plant_inject_encoder_glitch(plant, o.glitch[i].ch, (uint64_t)k, o.glitch[i].jump,
-                                                 (uint64_t)o.glitch[i].dur))
+        if (k < 0 ||
+            plant_inject_encoder_glitch(plant, o.glitch[i].ch, (uint64_t)k, o.glitch[i].jump,
+                                        (uint64_t)o.glitch[i].dur))
             host_die("bad --glitch");
     }
     for (int i = 0; i < o.n_dropout; i++) {
@@ -112,9 +112,11 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
             host_die("bad --dropout");
     }
 
-    board_host_setup_t setup = {
-        .io = host_plant_io(plant),
-        .pacing = BOARD_HOST_LOCKSTEP, .link_rx_fd = -1, .link_tx_fd = -1, .flash_path = o.flash};
+    board_host_setup_t setup = {.io = host_plant_io(plant),
+                                .pacing = BOARD_HOST_LOCKSTEP,
+                                .link_rx_fd = -1,
+                                .link_tx_fd = -1,
+                                .flash_path = o.flash};
     board_host_configure(&setup);
     for (int i = 0; i < o.n_overrun; i++) {
         long k = lround(o.overrun[i].t * o.tick_hz) + pre_ticks + 1;
@@ -133,8 +135,8 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
     }
     for (size_t i = 0; i < o.n_prof; i++)
         if (o.prof_u[i] > rig.airspeed_max_m_s)
-            host_die("airspeed must be in [0, %g] m/s (the rig's airspeed_max_m_s), got %g", (double)rig.airspeed_max_m_s,
-                     o.prof_u[i]);
+            host_die("airspeed must be in [0, %g] m/s (the rig's airspeed_max_m_s), got %g",
+                     (double)rig.airspeed_max_m_s, o.prof_u[i]);
     board_config_t bc;
     const board_config_t base = BOARD_CONFIG_DEFAULT;
     board_config_from_rig(&bc, &base, &rig, (uint32_t)lround(o.tick_hz), (float)o.servo_hz);
@@ -172,9 +174,9 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
     if (o.power_loss_bytes >= 0 && !isfinite(o.save_at_s)) board_host_power_loss_after(o.power_loss_bytes);
 
     static sim_runfile_t rf;
-    const int n_xhat = o.gains ? gset.entry[0].n_states
-                       : gains_active(&as.gains)->n_entries ? gains_active(&as.gains)->entry[0].n_states
-                                                            : PLANT_N_STATES;
+    const int n_xhat = o.gains               ? gset.entry[0].n_states
+        : gains_active(&as.gains)->n_entries ? gains_active(&as.gains)->entry[0].n_states
+                                             : PLANT_N_STATES;
     const long total = pre_ticks + lround(o.duration_s * o.tick_hz);
     if (mt) {
         if (sim_metrics_init(mt, 1.0 / o.tick_hz, (size_t)(total - pre_ticks)) != 0) host_die("out of memory");
@@ -244,7 +246,10 @@ static int batch_argv(int argc, char **argv, char *line, char **out)
     int n = 0;
     out[n++] = argv[0];
     for (int i = 1; i < argc; i++) {
-        if (!strcmp(argv[i], "--batch")) { i++; continue; }
+        if (!strcmp(argv[i], "--batch")) {
+            i++;
+            continue;
+        }
         if (!strncmp(argv[i], "--batch=", 8)) continue;
         if (n == BATCH_MAX_ARGS - 1) host_die("too many options");
         out[n++] = argv[i];

@@ -5,10 +5,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define SIM_PI 3.14159265358979323846
-#define H_RES_M 1e-5                    /* classify()'s defaults: one count of each encoder */
+#define SIM_PI        3.14159265358979323846
+#define H_RES_M       1e-5 /* classify()'s defaults: one count of each encoder */
 #define ALPHA_RES_RAD (2.0 * SIM_PI / 10000.0)
-#define MAX_WINDOWS 4096
+#define MAX_WINDOWS   4096
 
 int sim_metrics_init(sim_metrics_t *m, double tick_s, size_t n_hint)
 {
@@ -119,8 +119,10 @@ static double crossing_freq(const double *x, size_t n, double dt)
 static void json_num(FILE *f, const char *key, double v, int first)
 {
     fprintf(f, "%s\"%s\": ", first ? "" : ", ", key);
-    if (isfinite(v)) fprintf(f, "%.17g", v);
-    else fputs("null", f);
+    if (isfinite(v))
+        fprintf(f, "%.17g", v);
+    else
+        fputs("null", f);
 }
 
 void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *trip_names, int n_trip_names)
@@ -140,8 +142,10 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
                 break;
             }
         }
-        if (last == n) settling = n ? 0.0 : NAN;
-        else if (last + 1 < n) settling = (double)(last + 1) * dt;
+        if (last == n)
+            settling = n ? 0.0 : NAN;
+        else if (last + 1 < n)
+            settling = (double)(last + 1) * dt;
     }
     const double t_end = n ? (double)(n - 1) * dt : 0.0;
     double fdom = crossing_freq(m->alpha_rad, n, dt);
@@ -180,10 +184,11 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
         }
     }
     int settled = isfinite(settling) && settling < t_end;
-    const char *verdict = m->tripped ? "tripped"
-                          : (m->stop || m->stall || growing) ? "diverged"
-                          : settled ? "decayed"
-                          : steady ? "lco" : "decaying";
+    const char *verdict = m->tripped       ? "tripped"
+        : (m->stop || m->stall || growing) ? "diverged"
+        : settled                          ? "decayed"
+        : steady                           ? "lco"
+                                           : "decaying";
 
     fprintf(f, "\"verdict\": \"%s\"", verdict);
     json_num(f, "duration_s", t_end, 0);
@@ -195,7 +200,7 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
     json_num(f, "dominant_freq_hz", fdom > 0 ? fdom : NAN, 0);
     json_num(f, "final_amplitude_h_m", nh ? env_h[nh - 1] : 0.0, 0);
     json_num(f, "final_amplitude_alpha_deg", na ? env_a[na - 1] * deg : 0.0, 0);
-    {   /* RMS over the last half: the size of what is left (sub-count hunting included) */
+    { /* RMS over the last half: the size of what is left (sub-count hunting included) */
         double sh = 0.0, sa = 0.0;
         for (size_t i = half; i < n; i++) {
             sh += m->h_m[i] * m->h_m[i];
@@ -207,8 +212,8 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
     }
     if (m->tripped) {
         const char *name = m->trip_code >= 0 && m->trip_code < n_trip_names ? trip_names[m->trip_code] : "?";
-        fprintf(f, ", \"tripped\": {\"reason_code\": %d, \"reason\": \"%s\", \"time_s\": %.17g}",
-                m->trip_code, name, m->trip_time_s);
+        fprintf(f, ", \"tripped\": {\"reason_code\": %d, \"reason\": \"%s\", \"time_s\": %.17g}", m->trip_code, name,
+                m->trip_time_s);
     } else {
         fputs(", \"tripped\": null", f);
     }

@@ -17,7 +17,7 @@ typedef struct {
     double tick_s;
     size_t n, cap;
     double *h_m, *alpha_rad, *flap_rad;
-    int tripped;            /* the safety machine latched a fault */
+    int tripped; /* the safety machine latched a fault */
     int trip_code;
     double trip_time_s;
     int stall, stop;

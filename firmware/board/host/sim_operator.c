@@ -70,7 +70,7 @@ uint16_t sim_operator_tick(sim_operator_t *op, long k, app_cmd_t cmds[APP_MAX_CM
     if (!op->armed_sent && !o->open_loop && !o->boot_from_flash && nc < APP_MAX_CMDS_PER_TICK) {
         const int on_release = isnan(o->arm_at_s) && (o->ic_h != 0.0 || o->ic_alpha != 0.0);
         const long arm_tick = on_release ? op->pre_ticks / 4
-                              : op->pre_ticks + (isnan(o->arm_at_s) ? 0 : lround(o->arm_at_s * o->tick_hz));
+                                         : op->pre_ticks + (isnan(o->arm_at_s) ? 0 : lround(o->arm_at_s * o->tick_hz));
         if (k >= arm_tick) {
             (void)cmd_add(op, cmds, &nc, on_release ? APP_CMD_ARM_ON_RELEASE : APP_CMD_ARM);
             op->armed_sent = 1;
@@ -88,8 +88,7 @@ int sim_operator_read_acks(const app_out_t *out, double t_rel)
             fprintf(stderr, "aeroctl-sim: t=%.3f s: firmware refused %s: %s (detail %d)\n", t_rel,
                     app_cmd_names[a->kind], app_nack_names[a->reason], (int)a->detail);
             if (a->kind == APP_CMD_UPLOAD_ENTRY || a->kind == APP_CMD_COMMIT_GAINS || a->kind == APP_CMD_ARM ||
-                a->kind == APP_CMD_ARM_ON_RELEASE ||
-                a->kind == APP_CMD_SAVE_GAINS || a->kind == APP_CMD_EXC_START)
+                a->kind == APP_CMD_ARM_ON_RELEASE || a->kind == APP_CMD_SAVE_GAINS || a->kind == APP_CMD_EXC_START)
                 code = 3;
         }
     }

@@ -19,12 +19,12 @@
  */
 typedef struct {
     const sim_opts_t *o;
-    const gains_set_t *gset;      /* NULL: nothing to upload */
+    const gains_set_t *gset; /* NULL: nothing to upload */
     long pre_ticks, hb_every;
     int upload_next, committed, armed_sent, save_sent, exc_sent;
     uint32_t seq;
     float cmd_airspeed;
-    gains_entry_t upl;            /* the entry an UPLOAD_ENTRY command points at */
+    gains_entry_t upl; /* the entry an UPLOAD_ENTRY command points at */
 } sim_operator_t;
 
 void sim_operator_init(sim_operator_t *op, const sim_opts_t *o, const gains_set_t *gset, long pre_ticks);

@@ -137,25 +137,83 @@ void sim_opts_parse(int argc, char **argv, sim_opts_t *o, int batch)
     o->seed = 1;
     o->save_at_s = INFINITY;
     o->power_loss_bytes = -1;
-    enum { O_MODEL = 256, O_RIG, O_GAINS, O_OUT, O_DUR, O_SPEED, O_PROFILE, O_PSTEPS, O_IC, O_PREROLL,
-           O_TICK, O_SUB, O_SERVO, O_CAM, O_FRIC, O_NOSTOP, O_NOISE, O_SEED, O_GLITCH, O_DROP,
-           O_GUST, O_IMP, O_OVR, O_SILENT, O_FLASH, O_DEC, O_OPEN, O_HELP,
-           O_SAVE, O_PLOSS, O_BOOTFLASH, O_BATCH, O_NAME, O_EXCITE, O_PUSH, O_ARMAT, O_RK4 };
-    static const struct option lo[] = {
-        {"model", 1, 0, O_MODEL}, {"rig", 1, 0, O_RIG}, {"gains", 1, 0, O_GAINS}, {"out", 1, 0, O_OUT},
-        {"duration", 1, 0, O_DUR}, {"speed", 1, 0, O_SPEED}, {"profile", 1, 0, O_PROFILE},
-        {"profile-steps", 0, 0, O_PSTEPS}, {"ic", 1, 0, O_IC}, {"preroll", 1, 0, O_PREROLL},
-        {"tick-hz", 1, 0, O_TICK}, {"substeps", 1, 0, O_SUB}, {"rk4-stages", 0, 0, O_RK4}, {"servo-hz", 1, 0, O_SERVO},
-        {"cam", 1, 0, O_CAM}, {"friction", 1, 0, O_FRIC}, {"no-stops", 0, 0, O_NOSTOP},
-        {"noise", 1, 0, O_NOISE}, {"seed", 1, 0, O_SEED}, {"glitch", 1, 0, O_GLITCH},
-        {"dropout", 1, 0, O_DROP}, {"gust", 1, 0, O_GUST}, {"impulse", 1, 0, O_IMP},
-        {"overrun", 1, 0, O_OVR}, {"gs-silent-at", 1, 0, O_SILENT}, {"flash", 1, 0, O_FLASH},
-        {"decimation", 1, 0, O_DEC}, {"open-loop", 0, 0, O_OPEN}, {"help", 0, 0, O_HELP},
-        {"save-at", 1, 0, O_SAVE}, {"power-loss-after", 1, 0, O_PLOSS},
-        {"boot-from-flash", 0, 0, O_BOOTFLASH}, {"batch", 1, 0, O_BATCH}, {"name", 1, 0, O_NAME},
-        {"push", 1, 0, O_PUSH}, {"arm-at", 1, 0, O_ARMAT},
-        {"excite", 1, 0, O_EXCITE},
-        {0, 0, 0, 0}};
+    enum {
+        O_MODEL = 256,
+        O_RIG,
+        O_GAINS,
+        O_OUT,
+        O_DUR,
+        O_SPEED,
+        O_PROFILE,
+        O_PSTEPS,
+        O_IC,
+        O_PREROLL,
+        O_TICK,
+        O_SUB,
+        O_SERVO,
+        O_CAM,
+        O_FRIC,
+        O_NOSTOP,
+        O_NOISE,
+        O_SEED,
+        O_GLITCH,
+        O_DROP,
+        O_GUST,
+        O_IMP,
+        O_OVR,
+        O_SILENT,
+        O_FLASH,
+        O_DEC,
+        O_OPEN,
+        O_HELP,
+        O_SAVE,
+        O_PLOSS,
+        O_BOOTFLASH,
+        O_BATCH,
+        O_NAME,
+        O_EXCITE,
+        O_PUSH,
+        O_ARMAT,
+        O_RK4
+    };
+    static const struct option lo[] = {{"model", 1, 0, O_MODEL},
+                                       {"rig", 1, 0, O_RIG},
+                                       {"gains", 1, 0, O_GAINS},
+                                       {"out", 1, 0, O_OUT},
+                                       {"duration", 1, 0, O_DUR},
+                                       {"speed", 1, 0, O_SPEED},
+                                       {"profile", 1, 0, O_PROFILE},
+                                       {"profile-steps", 0, 0, O_PSTEPS},
+                                       {"ic", 1, 0, O_IC},
+                                       {"preroll", 1, 0, O_PREROLL},
+                                       {"tick-hz", 1, 0, O_TICK},
+                                       {"substeps", 1, 0, O_SUB},
+                                       {"rk4-stages", 0, 0, O_RK4},
+                                       {"servo-hz", 1, 0, O_SERVO},
+                                       {"cam", 1, 0, O_CAM},
+                                       {"friction", 1, 0, O_FRIC},
+                                       {"no-stops", 0, 0, O_NOSTOP},
+                                       {"noise", 1, 0, O_NOISE},
+                                       {"seed", 1, 0, O_SEED},
+                                       {"glitch", 1, 0, O_GLITCH},
+                                       {"dropout", 1, 0, O_DROP},
+                                       {"gust", 1, 0, O_GUST},
+                                       {"impulse", 1, 0, O_IMP},
+                                       {"overrun", 1, 0, O_OVR},
+                                       {"gs-silent-at", 1, 0, O_SILENT},
+                                       {"flash", 1, 0, O_FLASH},
+                                       {"decimation", 1, 0, O_DEC},
+                                       {"open-loop", 0, 0, O_OPEN},
+                                       {"help", 0, 0, O_HELP},
+                                       {"save-at", 1, 0, O_SAVE},
+                                       {"power-loss-after", 1, 0, O_PLOSS},
+                                       {"boot-from-flash", 0, 0, O_BOOTFLASH},
+                                       {"batch", 1, 0, O_BATCH},
+                                       {"name", 1, 0, O_NAME},
+                                       {"push", 1, 0, O_PUSH},
+                                       {"arm-at", 1, 0, O_ARMAT},
+                                       {"excite", 1, 0, O_EXCITE},
+                                       {0, 0, 0, 0}};
     int c;
     double v[4];
     const char *rest;
@@ -196,14 +254,20 @@ void sim_opts_parse(int argc, char **argv, sim_opts_t *o, int batch)
         case O_RK4: o->rk4_stages = 1; break;
         case O_SERVO: o->servo_hz = host_num("--servo-hz", optarg); break;
         case O_CAM:
-            if (!strcmp(optarg, "linear")) o->cam_nonlinear = 0;
-            else if (!strcmp(optarg, "nonlinear")) o->cam_nonlinear = 1;
-            else host_die("--cam: want linear or nonlinear, got '%s'", optarg);
+            if (!strcmp(optarg, "linear"))
+                o->cam_nonlinear = 0;
+            else if (!strcmp(optarg, "nonlinear"))
+                o->cam_nonlinear = 1;
+            else
+                host_die("--cam: want linear or nonlinear, got '%s'", optarg);
             break;
         case O_FRIC:
-            if (!strcmp(optarg, "none")) o->friction = 0;
-            else if (!strcmp(optarg, "coulomb")) o->friction = 1;
-            else host_die("--friction: want none or coulomb, got '%s'", optarg);
+            if (!strcmp(optarg, "none"))
+                o->friction = 0;
+            else if (!strcmp(optarg, "coulomb"))
+                o->friction = 1;
+            else
+                host_die("--friction: want none or coulomb, got '%s'", optarg);
             break;
         case O_NOSTOP: o->stops = 0; break;
         case O_NOISE: host_pair("--noise", optarg, "NH,NA (counts)", &o->noise[0], &o->noise[1]); break;
@@ -242,7 +306,8 @@ void sim_opts_parse(int argc, char **argv, sim_opts_t *o, int batch)
         case O_SAVE: o->save_at_s = host_num("--save-at", optarg); break;
         case O_PLOSS: {
             double b = host_num("--power-loss-after", optarg);
-            if (b < 0 || b > 1e9 || b != floor(b)) host_die("--power-loss-after: want a byte count >= 0, got '%s'", optarg);
+            if (b < 0 || b > 1e9 || b != floor(b))
+                host_die("--power-loss-after: want a byte count >= 0, got '%s'", optarg);
             o->power_loss_bytes = (long long)b;
             break;
         }
@@ -289,7 +354,6 @@ void sim_opts_parse(int argc, char **argv, sim_opts_t *o, int batch)
         if (i && o->prof_t[i] <= o->prof_t[i - 1]) host_die("--profile: times must increase");
     }
 }
-
 
 
 double sim_opts_airspeed_at(const sim_opts_t *o, double t)

@@ -7,12 +7,12 @@
 #include "exc.h"
 #include "host_glue.h"
 
-#define SIM_MAX_FAULTS 16
+#define SIM_MAX_FAULTS  16
 #define SIM_MAX_PROFILE 64
 
 typedef struct {
     const char *model, *rig, *gains, *out, *flash, *name;
-    int batch;                /* a line of --batch: no --out, no run file, metrics on stdout */
+    int batch; /* a line of --batch: no --out, no run file, metrics on stdout */
     double duration_s, tick_hz, servo_hz, preroll_s;
     int substeps, rk4_stages, open_loop, cam_nonlinear, friction, stops, decimation;
     double ic_h, ic_alpha;
@@ -22,20 +22,39 @@ typedef struct {
     double noise[2];
     unsigned long long seed;
     double gs_silent_at_s;
-    double save_at_s;         /* --save-at: SAVE_GAINS at this time (INFINITY: never) */
+    double save_at_s;           /* --save-at: SAVE_GAINS at this time (INFINITY: never) */
     long long power_loss_bytes; /* --power-loss-after: armed at the save tick (-1: never) */
-    int boot_from_flash;      /* --boot-from-flash: no upload; report the gain set app_init loaded */
-    double arm_at_s;          /* --arm-at: plain ARM at this time (NAN: arm on release, or at 0 without an --ic) */
+    int boot_from_flash;        /* --boot-from-flash: no upload; report the gain set app_init loaded */
+    double arm_at_s;            /* --arm-at: plain ARM at this time (NAN: arm on release, or at 0 without an --ic) */
     int n_push;
     host_push_t push[16];
     int n_glitch, n_dropout, n_gust, n_impulse, n_overrun;
-    struct { int ch; double t; int jump; long dur; } glitch[SIM_MAX_FAULTS];
-    struct { int ch; double t; long dur; } dropout[SIM_MAX_FAULTS];
-    struct { double t0, dur, peak; } gust[SIM_MAX_FAULTS];
-    struct { double t0, dur, f, m; } impulse[SIM_MAX_FAULTS];
-    struct { double t; int missed; } overrun[SIM_MAX_FAULTS];
-    int n_excite;             /* --excite: EXC_START commands (armed runs only) */
-    struct { double t; exc_config_t cfg; } excite[SIM_MAX_FAULTS];
+    struct {
+        int ch;
+        double t;
+        int jump;
+        long dur;
+    } glitch[SIM_MAX_FAULTS];
+    struct {
+        int ch;
+        double t;
+        long dur;
+    } dropout[SIM_MAX_FAULTS];
+    struct {
+        double t0, dur, peak;
+    } gust[SIM_MAX_FAULTS];
+    struct {
+        double t0, dur, f, m;
+    } impulse[SIM_MAX_FAULTS];
+    struct {
+        double t;
+        int missed;
+    } overrun[SIM_MAX_FAULTS];
+    int n_excite; /* --excite: EXC_START commands (armed runs only) */
+    struct {
+        double t;
+        exc_config_t cfg;
+    } excite[SIM_MAX_FAULTS];
     double excite_dur_s[SIM_MAX_FAULTS];
 } sim_opts_t;
 

@@ -18,8 +18,8 @@ static const char *const col_type_names[] = {"f8", "u4", "i4", "u2", "u1"};
 static const size_t col_type_bytes[] = {8, 4, 4, 2, 1};
 
 static const char *const XNAMES[PLANT_N_STATES] = {
-    "h_m", "alpha_rad", "beta_rad", "h_dot_m_s", "alpha_dot_rad_s", "beta_dot_rad_s",
-    "zeta_h1", "zeta_alpha1", "zeta_beta1", "zeta_h2", "zeta_alpha2", "zeta_beta2"};
+    "h_m",     "alpha_rad",   "beta_rad",   "h_dot_m_s", "alpha_dot_rad_s", "beta_dot_rad_s",
+    "zeta_h1", "zeta_alpha1", "zeta_beta1", "zeta_h2",   "zeta_alpha2",     "zeta_beta2"};
 static const char *const ENC_NAMES[PLANT_ENC_COUNT] = {"enc_h_counts", "enc_alpha_counts"};
 static const char *const Y_NAMES[2] = {"y_h_m", "y_alpha_rad"};
 
@@ -37,13 +37,19 @@ typedef struct {
     const char *name;
     col_type_t type;
     col_from_t from;
-    size_t offset;             /* in sim_row_t (FROM_ROW) or app_telemetry_t */
+    size_t offset; /* in sim_row_t (FROM_ROW) or app_telemetry_t */
     int count;
     const char *const *names;
 } col_t;
 
-#define ROW(field, type) {#field, type, FROM_ROW, offsetof(sim_row_t, field), 1, NULL}
-#define TLM(name, field, type, from) {name, type, from, offsetof(app_telemetry_t, field), 1, NULL}
+#define ROW(field, type)                                                                                               \
+    {                                                                                                                  \
+#field, type, FROM_ROW, offsetof(sim_row_t, field), 1, NULL                                                    \
+    }
+#define TLM(name, field, type, from)                                                                                   \
+    {                                                                                                                  \
+        name, type, from, offsetof(app_telemetry_t, field), 1, NULL                                                    \
+    }
 static const col_t COLUMNS[] = {
     ROW(t_s, COL_F8),
     TLM("tick", tick, COL_U4, FROM_U4),
@@ -80,8 +86,10 @@ void sim_json_str(FILE *f, const char *s)
     fputc('"', f);
     for (; s && *s; s++) {
         if (*s == '"' || *s == '\\') fputc('\\', f);
-        if ((unsigned char)*s < 0x20) fprintf(f, "\\u%04x", *s);
-        else fputc(*s, f);
+        if ((unsigned char)*s < 0x20)
+            fprintf(f, "\\u%04x", *s);
+        else
+            fputc(*s, f);
     }
     fputc('"', f);
 }
@@ -93,9 +101,12 @@ void sim_runfile_columns(FILE *m, int n_xhat)
     for (size_t i = 0; i < N_COLUMNS; i++) {
         const col_t *c = &COLUMNS[i];
         for (int k = 0; k < col_count(c, n_xhat); k++) {
-            if (c->count == 1) fprintf(m, "%s[\"%s\",\"%s\"]", sep, c->name, col_type_names[c->type]);
-            else if (c->names) fprintf(m, "%s[\"%s\",\"%s\"]", sep, c->names[k], col_type_names[c->type]);
-            else fprintf(m, "%s[\"%s%d\",\"%s\"]", sep, c->name, k, col_type_names[c->type]);
+            if (c->count == 1)
+                fprintf(m, "%s[\"%s\",\"%s\"]", sep, c->name, col_type_names[c->type]);
+            else if (c->names)
+                fprintf(m, "%s[\"%s\",\"%s\"]", sep, c->names[k], col_type_names[c->type]);
+            else
+                fprintf(m, "%s[\"%s%d\",\"%s\"]", sep, c->name, k, col_type_names[c->type]);
             sep = ",";
         }
     }
@@ -116,23 +127,21 @@ static void write_meta(FILE *m, const sim_opts_t *o, int n_xhat, const char *gai
     sim_json_str(m, o->gains ? o->gains : "");
     fprintf(m, ", \"gain_set_name\": ");
     sim_json_str(m, gain_name);
-    fprintf(m, ", \"open_loop\": %s, \"tick_hz\": %.17g, \"substeps\": %d, \"rk4_stages\": %s, \"servo_hz\": %.17g,"
-               " \"duration_s\": %.17g, \"preroll_s\": %.17g, \"ic\": [%.17g, %.17g],"
-               " \"cam\": \"%s\", \"friction\": \"%s\", \"hard_stops\": %s, \"n_xhat\": %d,"
-               " \"fault_state_code\": %d, \"trip_reasons\": {",
-            o->open_loop ? "true" : "false", o->tick_hz, o->substeps, o->rk4_stages ? "true" : "false", o->servo_hz, o->duration_s,
-            o->preroll_s, o->ic_h, o->ic_alpha, o->cam_nonlinear ? "nonlinear" : "linear",
+    fprintf(m,
+            ", \"open_loop\": %s, \"tick_hz\": %.17g, \"substeps\": %d, \"rk4_stages\": %s, \"servo_hz\": %.17g,"
+            " \"duration_s\": %.17g, \"preroll_s\": %.17g, \"ic\": [%.17g, %.17g],"
+            " \"cam\": \"%s\", \"friction\": \"%s\", \"hard_stops\": %s, \"n_xhat\": %d,"
+            " \"fault_state_code\": %d, \"trip_reasons\": {",
+            o->open_loop ? "true" : "false", o->tick_hz, o->substeps, o->rk4_stages ? "true" : "false", o->servo_hz,
+            o->duration_s, o->preroll_s, o->ic_h, o->ic_alpha, o->cam_nonlinear ? "nonlinear" : "linear",
             o->friction ? "coulomb" : "none", o->stops ? "true" : "false", n_xhat, (int)SAFETY_FAULT);
-    for (int i = 0; i < SAFETY_TRIP_COUNT; i++)
-        fprintf(m, "%s\"%d\": \"%s\"", i ? ", " : "", i, safety_trip_names[i]);
+    for (int i = 0; i < SAFETY_TRIP_COUNT; i++) fprintf(m, "%s\"%d\": \"%s\"", i ? ", " : "", i, safety_trip_names[i]);
     fprintf(m, "}, \"safety_modes\": {");
-    for (int i = 0; i < SAFETY_MODE_COUNT; i++)
-        fprintf(m, "%s\"%d\": \"%s\"", i ? ", " : "", i, safety_mode_names[i]);
+    for (int i = 0; i < SAFETY_MODE_COUNT; i++) fprintf(m, "%s\"%d\": \"%s\"", i ? ", " : "", i, safety_mode_names[i]);
     fprintf(m, "}}}");
 }
 
-void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *o, int n_xhat,
-                      const char *gain_name)
+void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *o, int n_xhat, const char *gain_name)
 {
     memset(rf, 0, sizeof *rf);
     rf->n_xhat = n_xhat;

@@ -15,11 +15,11 @@
  * telemetry of the same tick (app_telemetry_t). The column table in sim_runfile.c names every
  * column once, with its file type and where it comes from. */
 typedef struct {
-    double t_s;                          /* since the release */
+    double t_s; /* since the release */
     double U_mps;
-    double x[PLANT_N_STATES];            /* the plant's true state, h_m .. zeta_beta2 */
+    double x[PLANT_N_STATES]; /* the plant's true state, h_m .. zeta_beta2 */
     double servo_latched_rad;
-    double xhat[GAINS_MAX_STATES];       /* the telemetry's x^, 0 past its n_states; the first
+    double xhat[GAINS_MAX_STATES]; /* the telemetry's x^, 0 past its n_states; the first
                                           * n_xhat are written */
     uint32_t plant_flags;
     uint8_t stall, stop;
@@ -27,15 +27,14 @@ typedef struct {
 
 typedef struct {
     FILE *f;
-    char path[4096], tmp[4096];   /* run.bin, written as run.bin.part and renamed on close */
+    char path[4096], tmp[4096]; /* run.bin, written as run.bin.part and renamed on close */
     int n_xhat;
     uint8_t rec[1024];
 } sim_runfile_t;
 
 /* Creates <out_dir>/run.bin.part and writes the header: magic "AERORUN1", u32 length, JSON
  * {"columns": [[name, type], ...], "meta": {...}}. host_die on an I/O error. */
-void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *o, int n_xhat,
-                      const char *gain_name);
+void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *o, int n_xhat, const char *gain_name);
 /* Appends one record (the columns in table order, little-endian, no padding). */
 void sim_runfile_write(sim_runfile_t *rf, const sim_row_t *row, const app_telemetry_t *tlm);
 /* The header's column list for n_xhat observer states: the JSON array [[name, type], ...]

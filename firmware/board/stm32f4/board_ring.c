@@ -20,10 +20,7 @@ uint32_t board_ring_used(board_ring_t *ring)
     return (uint32_t)(head - tail);
 }
 
-uint32_t board_ring_free(board_ring_t *ring)
-{
-    return ring->mask + 1u - board_ring_used(ring);
-}
+uint32_t board_ring_free(board_ring_t *ring) { return ring->mask + 1u - board_ring_used(ring); }
 
 size_t board_ring_put(board_ring_t *ring, const uint8_t *src, size_t len)
 {
@@ -38,10 +35,7 @@ size_t board_ring_put(board_ring_t *ring, const uint8_t *src, size_t len)
     return n;
 }
 
-bool board_ring_put_byte(board_ring_t *ring, uint8_t byte)
-{
-    return board_ring_put(ring, &byte, 1u) == 1u;
-}
+bool board_ring_put_byte(board_ring_t *ring, uint8_t byte) { return board_ring_put(ring, &byte, 1u) == 1u; }
 
 size_t board_ring_get(board_ring_t *ring, uint8_t *dst, size_t cap)
 {
@@ -56,7 +50,4 @@ size_t board_ring_get(board_ring_t *ring, uint8_t *dst, size_t cap)
     return n;
 }
 
-bool board_ring_get_byte(board_ring_t *ring, uint8_t *byte)
-{
-    return board_ring_get(ring, byte, 1u) == 1u;
-}
+bool board_ring_get_byte(board_ring_t *ring, uint8_t *byte) { return board_ring_get(ring, byte, 1u) == 1u; }

@@ -40,8 +40,7 @@ static_assert(BOARD_PLL_N >= 50u && BOARD_PLL_N <= 432u, "PLLN outside 50-432");
 #define BOARD_VCO_HZ ((BOARD_HSE_HZ / BOARD_PLL_M) * BOARD_PLL_N)
 static_assert(BOARD_VCO_HZ >= 100000000u && BOARD_VCO_HZ <= 432000000u, "VCO outside 100-432 MHz");
 static_assert(BOARD_PLL_P == 2u || BOARD_PLL_P == 4u || BOARD_PLL_P == 6u || BOARD_PLL_P == 8u, "PLLP");
-static_assert(BOARD_VCO_HZ / BOARD_PLL_P == BOARD_SYSCLK_HZ && BOARD_SYSCLK_HZ <= 168000000u,
-              "SYSCLK above 168 MHz");
+static_assert(BOARD_VCO_HZ / BOARD_PLL_P == BOARD_SYSCLK_HZ && BOARD_SYSCLK_HZ <= 168000000u, "SYSCLK above 168 MHz");
 static_assert(BOARD_PLL_Q >= 2u && BOARD_PLL_Q <= 15u && BOARD_VCO_HZ / BOARD_PLL_Q <= 48000000u,
               "48 MHz clock above 48 MHz");
 static_assert(BOARD_SYSCLK_HZ / BOARD_AHB_DIV == BOARD_HCLK_HZ && BOARD_HCLK_HZ % 1000000u == 0u, "HCLK");
@@ -55,40 +54,40 @@ static_assert(BOARD_VDD_MV >= 2700u && BOARD_FLASH_WAIT_STATES <= 7u &&
               "flash wait states too few for HCLK at VDD 2.7-3.6 V (RM0090 table 10)");
 
 #if BOARD_LINK_USART == 1
-#define LINK_USART_BASE USART1_BASE
-#define LINK_USART_IRQ IRQ_USART1
+#define LINK_USART_BASE       USART1_BASE
+#define LINK_USART_IRQ        IRQ_USART1
 #define LINK_USART_PCLK_HZ(b) ((b)->apb2_hz)
 #elif BOARD_LINK_USART == 2
-#define LINK_USART_BASE USART2_BASE
-#define LINK_USART_IRQ IRQ_USART2
+#define LINK_USART_BASE       USART2_BASE
+#define LINK_USART_IRQ        IRQ_USART2
 #define LINK_USART_PCLK_HZ(b) ((b)->apb1_hz)
 #elif BOARD_LINK_USART == 3
-#define LINK_USART_BASE USART3_BASE
-#define LINK_USART_IRQ IRQ_USART3
+#define LINK_USART_BASE       USART3_BASE
+#define LINK_USART_IRQ        IRQ_USART3
 #define LINK_USART_PCLK_HZ(b) ((b)->apb1_hz)
 #else
 #error "BOARD_LINK_USART must be 1, 2 or 3"
 #endif
 
-#define LINK_RX_BYTES 1024u
-#define LINK_TX_BYTES 2048u
-#define GAIN_SLOT_BYTES FLASH_SECTOR_16K_BYTES
+#define LINK_RX_BYTES      1024u
+#define LINK_TX_BYTES      2048u
+#define GAIN_SLOT_BYTES    FLASH_SECTOR_16K_BYTES
 #define REPLAY_FLASH_BYTES FLASH_SECTOR_16K_BYTES
-#define REPLAY_RAM_BYTES 512u
-#define NOMINAL_CORE_HZ 168000000u
-#define IRQ_PRIORITY 0x80u /* SysTick and the link USART share it, so neither preempts the other */
-#define SPIN_LIMIT 2000000u   /* bounded waits on hardware flags (clock start, TXE) */
+#define REPLAY_RAM_BYTES   512u
+#define NOMINAL_CORE_HZ    168000000u
+#define IRQ_PRIORITY       0x80u    /* SysTick and the link USART share it, so neither preempts the other */
+#define SPIN_LIMIT         2000000u /* bounded waits on hardware flags (clock start, TXE) */
 /* Watchdog. The LSI runs anywhere in 17..47 kHz (DS8626), so every timeout is computed for the
  * fastest LSI (it never fires earlier than stated) and lasts up to 47/17 = 2.8x longer on the
  * slowest. Flying: /32 and a reload of 74 = at least 51 ms (at most 141 ms) without a healthy
  * tick. Flash work (only while disarmed): /256, reload 184 = at least 1.0 s (at most 2.8 s),
  * more than a 16 KiB sector erase (500 ms max at x32, DS8626); the flash driver feeds it
  * between its steps. */
-#define WDG_FLY_PR 3u     /* /32 */
-#define WDG_FLY_RLR 74u
-#define WDG_FLASH_PR 6u   /* /256 */
-#define WDG_FLASH_RLR 184u
-#define WDG_MAX_MISSED 5u /* a tick that missed more boundaries is not healthy: no feed */
+#define WDG_FLY_PR      3u /* /32 */
+#define WDG_FLY_RLR     74u
+#define WDG_FLASH_PR    6u /* /256 */
+#define WDG_FLASH_RLR   184u
+#define WDG_MAX_MISSED  5u /* a tick that missed more boundaries is not healthy: no feed */
 #define WDG_UPDATE_SPIN 20000u
 
 typedef struct {
@@ -114,7 +113,7 @@ typedef struct {
     uint8_t link_rx_store[LINK_RX_BYTES];
     uint8_t link_tx_store[LINK_TX_BYTES];
     uint8_t gain_ram[BOARD_GAIN_SLOT_COUNT][GAIN_SLOT_BYTES]; /* emulation fallback */
-    uint8_t replay_ram[REPLAY_RAM_BYTES];                       /* emulation fallback */
+    uint8_t replay_ram[REPLAY_RAM_BYTES];                     /* emulation fallback */
     bool ready;
 } board_stm32f4_state_t;
 
@@ -127,10 +126,7 @@ static uint32_t irq_save(void)
     return primask;
 }
 
-static void irq_restore(uint32_t primask)
-{
-    __asm__ volatile("msr primask, %0" ::"r"(primask) : "memory");
-}
+static void irq_restore(uint32_t primask) { __asm__ volatile("msr primask, %0" ::"r"(primask) : "memory"); }
 
 static void nvic_enable_irq(uint32_t irq)
 {
@@ -142,10 +138,7 @@ static void nvic_enable_irq(uint32_t irq)
 
 /* Real silicon resets with HSI on and ready; an emulator whose RCC is unimplemented reads 0.
  * Deciding at run time keeps one ELF for both. */
-static bool detect_emulator(void)
-{
-    return (RCC_CR & RCC_CR_HSIRDY) == 0u;
-}
+static bool detect_emulator(void) { return (RCC_CR & RCC_CR_HSIRDY) == 0u; }
 
 static bool wait_set(volatile uint32_t *reg, uint32_t mask)
 {
@@ -195,7 +188,7 @@ static void clock_setup(board_stm32f4_state_t *b)
         return;
     }
     RCC_CFGR = (BOARD_HPRE_BITS << RCC_CFGR_HPRE_SHIFT) | (BOARD_PPRE1_BITS << RCC_CFGR_PPRE1_SHIFT) |
-               (BOARD_PPRE2_BITS << RCC_CFGR_PPRE2_SHIFT) | RCC_CFGR_SW_PLL;
+        (BOARD_PPRE2_BITS << RCC_CFGR_PPRE2_SHIFT) | RCC_CFGR_SW_PLL;
     for (uint32_t i = 0; i < SPIN_LIMIT; i++) {
         if (((RCC_CFGR >> RCC_CFGR_SWS_SHIFT) & 3u) == RCC_CFGR_SW_PLL) {
             b->info.core_clock_hz = BOARD_HCLK_HZ;
@@ -217,8 +210,7 @@ static void gpio_set_af(uint32_t port_index, uint32_t pin, uint32_t af, bool pul
     uint32_t port = GPIO_BASE(port_index);
     GPIO_MODER(port) = (GPIO_MODER(port) & ~(3u << (2u * pin))) | (GPIO_MODE_AF << (2u * pin));
     GPIO_OSPEEDR(port) |= 2u << (2u * pin);
-    GPIO_PUPDR(port) = (GPIO_PUPDR(port) & ~(3u << (2u * pin))) |
-                       ((pull_up ? GPIO_PULL_UP : 0u) << (2u * pin));
+    GPIO_PUPDR(port) = (GPIO_PUPDR(port) & ~(3u << (2u * pin))) | ((pull_up ? GPIO_PULL_UP : 0u) << (2u * pin));
     if (pin < 8u) {
         GPIO_AFRL(port) = (GPIO_AFRL(port) & ~(0xFu << (4u * pin))) | (af << (4u * pin));
     } else {
@@ -231,7 +223,8 @@ static void led_set(bool on)
 {
     if (BOARD_LED_PRESENT) {
         uint32_t port = GPIO_BASE(BOARD_LED_PORT);
-        GPIO_MODER(port) = (GPIO_MODER(port) & ~(3u << (2u * BOARD_LED_PIN))) | (GPIO_MODE_OUTPUT << (2u * BOARD_LED_PIN));
+        GPIO_MODER(port) =
+            (GPIO_MODER(port) & ~(3u << (2u * BOARD_LED_PIN))) | (GPIO_MODE_OUTPUT << (2u * BOARD_LED_PIN));
         GPIO_BSRR(port) = 1u << (BOARD_LED_PIN + (on ? 0u : 16u));
     }
 }
@@ -244,8 +237,8 @@ static void encoder_setup(uint32_t tim)
     TIM_SMCR(tim) = TIM_SMCR_SMS_ENCODER3;
     /* Both channels as inputs on their own pins, digital filter N=8 at the timer clock
      * (about 0.1 us) against edge ringing; non-inverted polarity. */
-    TIM_CCMR1(tim) = TIM_CCMR1_CC1S_TI1 | (3u << TIM_CCMR1_IC1F_SHIFT) | TIM_CCMR1_CC2S_TI2 |
-                     (3u << TIM_CCMR1_IC2F_SHIFT);
+    TIM_CCMR1(tim) =
+        TIM_CCMR1_CC1S_TI1 | (3u << TIM_CCMR1_IC1F_SHIFT) | TIM_CCMR1_CC2S_TI2 | (3u << TIM_CCMR1_IC2F_SHIFT);
     TIM_CCER(tim) = 0u;
     TIM_ARR(tim) = 0xFFFFu;
     TIM_CNT(tim) = 0u;
@@ -271,7 +264,7 @@ static uint32_t pulse_ns_to_ticks(const board_stm32f4_state_t *b, uint32_t pulse
 static bool frame_fits(const board_stm32f4_state_t *b, uint32_t frame_hz)
 {
     return frame_hz >= BOARD_PWM_FRAME_MIN_HZ && frame_hz <= BOARD_PWM_FRAME_MAX_HZ &&
-           (uint64_t)b->cfg.pulse_max_ns * frame_hz < 1000000000u;
+        (uint64_t)b->cfg.pulse_max_ns * frame_hz < 1000000000u;
 }
 
 static void pwm_setup(board_stm32f4_state_t *b)
@@ -364,20 +357,11 @@ static void usart_irq(uint32_t base)
     }
 }
 
-void USART1_IRQHandler(void)
-{
-    usart_irq(USART1_BASE);
-}
+void USART1_IRQHandler(void) { usart_irq(USART1_BASE); }
 
-void USART2_IRQHandler(void)
-{
-    usart_irq(USART2_BASE);
-}
+void USART2_IRQHandler(void) { usart_irq(USART2_BASE); }
 
-void USART3_IRQHandler(void)
-{
-    usart_irq(USART3_BASE);
-}
+void USART3_IRQHandler(void) { usart_irq(USART3_BASE); }
 
 static void link_setup(board_stm32f4_state_t *b)
 {
@@ -389,10 +373,7 @@ static void link_setup(board_stm32f4_state_t *b)
     nvic_enable_irq(LINK_USART_IRQ);
 }
 
-size_t board_read_link_bytes(uint8_t *buf, size_t cap)
-{
-    return board_ring_get(&board_state.link_rx, buf, cap);
-}
+size_t board_read_link_bytes(uint8_t *buf, size_t cap) { return board_ring_get(&board_state.link_rx, buf, cap); }
 
 size_t board_write_link_bytes(const uint8_t *buf, size_t len)
 {
@@ -416,10 +397,7 @@ void board_stm32f4_wait_link_rx(void)
     irq_restore(primask);
 }
 
-uint32_t board_get_link_rx_dropped(void)
-{
-    return board_state.link_rx_dropped;
-}
+uint32_t board_get_link_rx_dropped(void) { return board_state.link_rx_dropped; }
 
 /* Polled output for the exit and fault paths (IRQs off): flush the ring, then `text`. */
 static void link_flush_polled(board_stm32f4_state_t *b, const char *text)
@@ -470,8 +448,7 @@ static uint64_t read_ticks(uint32_t *cvr)
 
 static void wdg_wait_update(void)
 {
-    for (uint32_t i = 0; i < WDG_UPDATE_SPIN && (IWDG_SR & (IWDG_SR_PVU | IWDG_SR_RVU)) != 0u; i++) {
-    }
+    for (uint32_t i = 0; i < WDG_UPDATE_SPIN && (IWDG_SR & (IWDG_SR_PVU | IWDG_SR_RVU)) != 0u; i++) {}
 }
 
 /* New prescaler and reload, then a reload with them (RM0090 21.3: PR/RLR are write-protected
@@ -582,10 +559,7 @@ uint32_t board_wait_tick(void)
     return missed;
 }
 
-uint32_t board_get_tick_count(void)
-{
-    return (uint32_t)tick_index(&board_state);
-}
+uint32_t board_get_tick_count(void) { return (uint32_t)tick_index(&board_state); }
 
 /* Silicon: the TIM5 µs counter. Emulation: ticks * (reload+1) + elapsed cycles in the current
  * period, divided by cycles per µs (the core clock is a whole number of MHz). */
@@ -645,14 +619,10 @@ static uint8_t *gain_slot_base(board_stm32f4_state_t *b, board_gain_slot_t slot)
 
 static bool gain_range_ok(board_gain_slot_t slot, uint32_t offset, uint32_t len)
 {
-    return (unsigned)slot < BOARD_GAIN_SLOT_COUNT && offset <= GAIN_SLOT_BYTES &&
-           len <= GAIN_SLOT_BYTES - offset;
+    return (unsigned)slot < BOARD_GAIN_SLOT_COUNT && offset <= GAIN_SLOT_BYTES && len <= GAIN_SLOT_BYTES - offset;
 }
 
-uint32_t board_get_gain_slot_bytes(void)
-{
-    return GAIN_SLOT_BYTES;
-}
+uint32_t board_get_gain_slot_bytes(void) { return GAIN_SLOT_BYTES; }
 
 int board_read_gain_slot(board_gain_slot_t slot, uint32_t offset, uint8_t *buf, uint32_t len)
 {
@@ -676,8 +646,7 @@ static void flash_unlock(void)
 /* Waits for the controller, returns 0 or -BOARD_ERR_FLASH; clears the sticky error bits. */
 static int flash_wait(void)
 {
-    while ((FLASH_SR & FLASH_SR_BSY) != 0u) {
-    }
+    while ((FLASH_SR & FLASH_SR_BSY) != 0u) {}
     uint32_t sr = FLASH_SR;
     FLASH_SR = sr & (FLASH_SR_ERRORS | FLASH_SR_EOP);
     return (sr & FLASH_SR_ERRORS) != 0u ? -BOARD_ERR_FLASH : 0;
@@ -762,7 +731,7 @@ static int program_erased(board_stm32f4_state_t *b, uint8_t *dst, const uint8_t 
     for (uint32_t i = 0; rc == 0 && i < len; i += words ? 4u : 1u) {
         if (words) {
             *(volatile uint32_t *)(uintptr_t)&dst[i] = (uint32_t)buf[i] | (uint32_t)buf[i + 1u] << 8 |
-                                                       (uint32_t)buf[i + 2u] << 16 | (uint32_t)buf[i + 3u] << 24;
+                (uint32_t)buf[i + 2u] << 16 | (uint32_t)buf[i + 3u] << 24;
         } else {
             *(volatile uint8_t *)&dst[i] = buf[i];
         }
@@ -843,10 +812,9 @@ int board_write_replay_region(uint32_t offset, const uint8_t *buf, uint32_t len)
 
 static int config_check(const board_config_t *cfg)
 {
-    if ((unsigned)cfg->input_mode >= BOARD_INPUT_COUNT || cfg->tick_hz < 100u ||
-        cfg->tick_hz > 10000u || cfg->link_baud == 0u || cfg->pulse_min_ns > cfg->pulse_neutral_ns ||
-        cfg->pulse_neutral_ns > cfg->pulse_max_ns || cfg->pulse_min_ns == 0u ||
-        1000000u % cfg->tick_hz != 0u) {
+    if ((unsigned)cfg->input_mode >= BOARD_INPUT_COUNT || cfg->tick_hz < 100u || cfg->tick_hz > 10000u ||
+        cfg->link_baud == 0u || cfg->pulse_min_ns > cfg->pulse_neutral_ns ||
+        cfg->pulse_neutral_ns > cfg->pulse_max_ns || cfg->pulse_min_ns == 0u || 1000000u % cfg->tick_hz != 0u) {
         return -BOARD_ERR_ARG;
     }
     return 0;
@@ -912,8 +880,7 @@ int board_init(const board_config_t *cfg)
     }
     RCC_AHB1ENR |= BOARD_GPIO_PORT_MASK;
     RCC_APB1ENR |= RCC_APB1ENR_TIM2EN | RCC_APB1ENR_TIM3EN | RCC_APB1ENR_TIM4EN | RCC_APB1ENR_TIM5EN |
-                   (BOARD_LINK_USART == 2 ? RCC_APB1ENR_USART2EN : 0u) |
-                   (BOARD_LINK_USART == 3 ? RCC_APB1ENR_USART3EN : 0u);
+        (BOARD_LINK_USART == 2 ? RCC_APB1ENR_USART2EN : 0u) | (BOARD_LINK_USART == 3 ? RCC_APB1ENR_USART3EN : 0u);
     RCC_APB2ENR |= BOARD_LINK_USART == 1 ? RCC_APB2ENR_USART1EN : 0u;
     __asm__ volatile("dsb" ::: "memory"); /* clock enable takes effect before register access */
 
@@ -942,20 +909,11 @@ int board_init(const board_config_t *cfg)
     return 0;
 }
 
-void board_get_info(board_info_t *info)
-{
-    *info = board_state.info;
-}
+void board_get_info(board_info_t *info) { *info = board_state.info; }
 
-static void servo_neutral_now(const board_stm32f4_state_t *b)
-{
-    TIM_CCR1(TIM2_BASE) = b->neutral_compare;
-}
+static void servo_neutral_now(const board_stm32f4_state_t *b) { TIM_CCR1(TIM2_BASE) = b->neutral_compare; }
 
-bool board_stm32f4_detect_emulator(void)
-{
-    return detect_emulator();
-}
+bool board_stm32f4_detect_emulator(void) { return detect_emulator(); }
 
 static bool board_emulated_now(void)
 {

@@ -37,7 +37,7 @@
  */
 
 #define HIL_TELEMETRY_DECIMATION 10u
-#define KEY_RECORD_MAGIC 0x3159454Bu /* "KEY1" little-endian */
+#define KEY_RECORD_MAGIC         0x3159454Bu /* "KEY1" little-endian */
 
 /* The flash key record; little-endian, 44 bytes; crc32c = proto_crc32c(0, bytes 0..39). */
 typedef struct {
@@ -68,8 +68,7 @@ static uint8_t load_key(uint8_t key[PROTO_KEY_BYTES])
  * ring, polled). */
 _Noreturn static void test_end(board_loop_t *loop, int code)
 {
-    while (board_loop_drain(loop) != 0u) {
-    }
+    while (board_loop_drain(loop) != 0u) {}
     board_exit(code);
 }
 

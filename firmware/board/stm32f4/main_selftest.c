@@ -32,10 +32,10 @@ typedef struct {
     char line[LINE_MAX_BYTES];
     size_t line_len;
     bool line_overflow;
-    uint32_t echo_left;     /* raw bytes still to echo */
-    uint8_t pending[64];    /* echo bytes read but not yet accepted by the tx ring */
+    uint32_t echo_left;  /* raw bytes still to echo */
+    uint8_t pending[64]; /* echo bytes read but not yet accepted by the tx ring */
     size_t pending_len;
-    uint32_t tick_left;     /* "tick N" in progress */
+    uint32_t tick_left; /* "tick N" in progress */
     uint32_t tick_n;
     uint32_t tick_missed;
     uint64_t tick_start_us;
@@ -205,8 +205,7 @@ static void run_command(selftest_state_t *st, const char *cmd)
         uint8_t data[64];
         size_t n = 0;
         p = skip_spaces(p);
-        while (p[0] != '\0' && p[1] != '\0' && n < sizeof data && hex_nibble(p[0]) >= 0 &&
-               hex_nibble(p[1]) >= 0) {
+        while (p[0] != '\0' && p[1] != '\0' && n < sizeof data && hex_nibble(p[0]) >= 0 && hex_nibble(p[1]) >= 0) {
             data[n++] = (uint8_t)(hex_nibble(p[0]) << 4 | hex_nibble(p[1]));
             p += 2;
         }
@@ -223,8 +222,7 @@ static void run_command(selftest_state_t *st, const char *cmd)
         if (!parse_u32(&p, &len) || len > sizeof data) {
             len = sizeof data + 1u; /* too long: let the board not be asked at all */
         }
-        int rc = len <= sizeof data ? board_read_gain_slot((board_gain_slot_t)a, b, data, len)
-                                    : -BOARD_ERR_ARG;
+        int rc = len <= sizeof data ? board_read_gain_slot((board_gain_slot_t)a, b, data, len) : -BOARD_ERR_ARG;
         out_str(&o, "gread rc=");
         out_i32(&o, rc);
         out_str(&o, " ");

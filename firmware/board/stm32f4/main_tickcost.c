@@ -34,14 +34,14 @@
  * refused by the link unverified and none reached the core, else BOARD_EXIT_FAIL.
  */
 
-#define ARM_TICK 200u      /* encoders are healthy after 100 ticks */
-#define WINDOW_BEGIN 300u  /* after the 50-tick gain blend */
-#define WINDOW_END 800u    /* 500 ticks, a multiple of the telemetry decimation */
-#define N_STATES 12u
-#define GAIN_TICK 500u     /* armed: three gain entries, ticks 500..502 */
-#define N_GAIN_TICKS 3u
+#define ARM_TICK            200u /* encoders are healthy after 100 ticks */
+#define WINDOW_BEGIN        300u /* after the 50-tick gain blend */
+#define WINDOW_END          800u /* 500 ticks, a multiple of the telemetry decimation */
+#define N_STATES            12u
+#define GAIN_TICK           500u /* armed: three gain entries, ticks 500..502 */
+#define N_GAIN_TICKS        3u
 #define LINE_BYTES_PER_TICK 200u /* 2 Mbaud 8N1: 200 000 bytes/s */
-#define GS_QUEUE (N_GAIN_TICKS * PROTO_WIRE_MAX + 256u)
+#define GS_QUEUE            (N_GAIN_TICKS * PROTO_WIRE_MAX + 256u)
 
 /* The link, the tick loop and the ground station's side of the link (its encoder params,
  * counter, the queue of bytes not yet on the line). */
@@ -67,9 +67,8 @@ static void synth_entry(gains_entry_t *e)
     e->design_airspeed_m_s = 20.0f;
     e->tick_hz = 1000.0f;
     /* 2x2 blocks r*[c s; -s c], block b at angle 0.01*(b+1) rad per tick, r = 0.995. */
-    static const float cs[6][2] = {{0.99995000f, 0.00999983f}, {0.99980001f, 0.01999867f},
-                                   {0.99955003f, 0.02999550f}, {0.99920011f, 0.03998933f},
-                                   {0.99875026f, 0.04997917f}, {0.99820054f, 0.05996401f}};
+    static const float cs[6][2] = {{0.99995000f, 0.00999983f}, {0.99980001f, 0.01999867f}, {0.99955003f, 0.02999550f},
+                                   {0.99920011f, 0.03998933f}, {0.99875026f, 0.04997917f}, {0.99820054f, 0.05996401f}};
     for (unsigned b = 0; b < 6u; b++) {
         unsigned i = 2u * b;
         e->Phi[i * 16u + i] = 0.995f * cs[b][0];
@@ -121,8 +120,7 @@ static char *put_u32(char *p, uint32_t v)
 /* The measured unit: one whole tick as main.c runs it (board_loop_tick), with the bytes the
  * link delivered in this tick given to link_rx first (what board_loop_tick does itself when
  * it reads the USART ring). */
-__attribute__((noinline)) void tickcost_tick(tc_link_t *t, const board_tick_in_t *in, const uint8_t *bytes,
-                                             size_t n)
+__attribute__((noinline)) void tickcost_tick(tc_link_t *t, const board_tick_in_t *in, const uint8_t *bytes, size_t n)
 {
     (void)link_rx(&t->ls, &t->lp, t->loop.app, bytes, n);
     for (uint32_t i = 0; i < t->ls.n_cmds; i++) {
@@ -222,7 +220,7 @@ int main(void)
     t->lp.proto.rx_direction = PROTO_DIR_UP;
     proto_params_set_key(&t->lp.proto, key); /* as main.c */
     t->lp.tick_hz = (float)cfg.tick_hz;
-    t->lp.rx_units = LINK_RX_UNITS_ARMED; /* as main.c */
+    t->lp.rx_units = LINK_RX_UNITS_ARMED;         /* as main.c */
     t->lp.status_period_ticks = cfg.tick_hz / 2u; /* as main.c */
     memcpy(t->lp.fw_version, "tickcost", 8);
     t->gs = t->lp.proto;

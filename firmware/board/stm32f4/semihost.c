@@ -3,7 +3,7 @@
 
 #include <stdint.h>
 
-#define SEMIHOST_SYS_EXIT_EXTENDED 0x20u
+#define SEMIHOST_SYS_EXIT_EXTENDED            0x20u
 #define SEMIHOST_ADP_STOPPED_APPLICATION_EXIT 0x20026u
 
 _Noreturn void semihost_exit(int code)

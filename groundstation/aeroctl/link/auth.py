@@ -67,8 +67,7 @@ def load_key(path: str | os.PathLike | None = None) -> bytes:
     if path is None:
         path = os.environ.get(KEY_ENV)
         if not path:
-            raise UserError(f"no rig key: pass --key-file or set {KEY_ENV} "
-                            "(make one with: aeroctl keygen --out FILE)")
+            raise UserError(f"no rig key: pass --key-file or set {KEY_ENV} (make one with: aeroctl keygen --out FILE)")
     p = Path(path)
     try:
         if not p.is_file():  # a folder, /dev/zero, a fifo: never read it
@@ -85,8 +84,7 @@ def load_key(path: str | os.PathLike | None = None) -> bytes:
         raise UserError(f"key file {p}: binary data, not hex digits") from None
     key = parse_key(text, f"key file {p}")
     if mode & 0o077:
-        raise UserError(f"key file {p} is readable or writable by others (mode {mode & 0o777:04o}): "
-                        f"run chmod 600 {p}")
+        raise UserError(f"key file {p} is readable or writable by others (mode {mode & 0o777:04o}): run chmod 600 {p}")
     return key
 
 
@@ -146,9 +144,11 @@ def render_key_header(key: bytes) -> str:
         The header (``AEROCTL_RIG_KEY_INIT``); it holds the key, so it is never committed.
     """
     body = ", ".join(f"0x{b:02x}" for b in key)
-    return ("/* Generated rig key: a build input, never committed. */\n"
-            "#ifndef AEROCTL_RIG_KEY_H\n#define AEROCTL_RIG_KEY_H\n"
-            f"#define AEROCTL_RIG_KEY_INIT {{ {body} }}\n#endif\n")
+    return (
+        "/* Generated rig key: a build input, never committed. */\n"
+        "#ifndef AEROCTL_RIG_KEY_H\n#define AEROCTL_RIG_KEY_H\n"
+        f"#define AEROCTL_RIG_KEY_INIT {{ {body} }}\n#endif\n"
+    )
 
 
 class Signer:

@@ -116,8 +116,7 @@ def load_channels(path: Path = CHANNELS_FILE) -> ChannelTable:
     for i, row in enumerate(rows):
         where = f"channel table {path}: entry {i + 1}"
         try:
-            ch = Channel(int(row["id"]), str(row["name"]), str(row["type"]),
-                         str(row["direction"]), row["signed"])
+            ch = Channel(int(row["id"]), str(row["name"]), str(row["type"]), str(row["direction"]), row["signed"])
         except KeyError as exc:
             raise UserError(f"{where}: missing key {exc.args[0]!r}") from None
         if not 1 <= ch.id <= 255:

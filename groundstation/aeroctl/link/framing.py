@@ -20,16 +20,16 @@ DELIMITER = b"\x00"
 class ErrorKind(enum.IntEnum):
     """Why a received frame was dropped; same order as C ``proto_err_t``."""
 
-    COBS = 0             # bad COBS block (delimiter inside a block)
-    OVERSIZE = 1         # more than frame_max decoded bytes before a delimiter
-    RUNT = 2             # shorter than channel id + CRC
-    CRC = 3              # CRC-32C mismatch
+    COBS = 0  # bad COBS block (delimiter inside a block)
+    OVERSIZE = 1  # more than frame_max decoded bytes before a delimiter
+    RUNT = 2  # shorter than channel id + CRC
+    CRC = 3  # CRC-32C mismatch
     UNKNOWN_CHANNEL = 4  # id not in the channel table
-    DIRECTION = 5        # channel not meant for this receiver
-    FINGERPRINT = 6      # LCM type fingerprint does not match the channel's type
-    DECODE = 7           # LCM payload of the wrong length
-    AUTH = 8             # signed channel: missing auth block, no key, or bad tag
-    REPLAY = 9           # signed channel: counter not above the last accepted one
+    DIRECTION = 5  # channel not meant for this receiver
+    FINGERPRINT = 6  # LCM type fingerprint does not match the channel's type
+    DECODE = 7  # LCM payload of the wrong length
+    AUTH = 8  # signed channel: missing auth block, no key, or bad tag
+    REPLAY = 9  # signed channel: counter not above the last accepted one
 
 
 def _crc32c_table() -> list[int]:
@@ -123,7 +123,7 @@ def cobs_decode(data: bytes) -> bytes:
         end = i + code
         if end > n:
             raise ValueError("COBS block runs past the end")
-        block = data[i + 1:end]
+        block = data[i + 1 : end]
         if 0 in block:
             raise ValueError("zero byte inside COBS block")
         out += block
@@ -149,8 +149,9 @@ def frame_max(table: ChannelTable) -> int:
     return 1 + table.max_lcm_size + AUTH_BYTES + CRC_BYTES
 
 
-def build_raw_frame(channel: Channel, lcm_bytes: bytes, signer: Signer | None = None,
-                    counter: int | None = None) -> bytes:
+def build_raw_frame(
+    channel: Channel, lcm_bytes: bytes, signer: Signer | None = None, counter: int | None = None
+) -> bytes:
     """The frame before COBS: ``id | lcm | [counter | tag] | crc32c LE``.
 
     Parameters
@@ -179,8 +180,7 @@ def build_raw_frame(channel: Channel, lcm_bytes: bytes, signer: Signer | None = 
     return raw + struct.pack("<I", crc32c(raw))
 
 
-def encode_frame(channel: Channel, msg, signer: Signer | None = None,
-                 counter: int | None = None) -> bytes:
+def encode_frame(channel: Channel, msg, signer: Signer | None = None, counter: int | None = None) -> bytes:
     """A complete wire frame for ``msg``, delimiter included.
 
     Parameters
@@ -317,8 +317,8 @@ class FrameDecoder:
 
     def _reset(self):
         self._buf = bytearray()
-        self._left = 0          # data bytes left in the current COBS block
-        self._code = 0          # code byte of the current block, 0 = none yet
+        self._left = 0  # data bytes left in the current COBS block
+        self._code = 0  # code byte of the current block, 0 = none yet
         self._in_frame = False
 
     def feed(self, data: bytes) -> list[Received]:
@@ -421,8 +421,8 @@ class FrameDecoder:
         if ch.signed:
             if len(body) < AUTH_BYTES or self.key is None:
                 return self._count(ErrorKind.AUTH)
-            signed_part = raw[:-CRC_BYTES - TAG_BYTES]
-            tag = raw[-CRC_BYTES - TAG_BYTES:-CRC_BYTES]
+            signed_part = raw[: -CRC_BYTES - TAG_BYTES]
+            tag = raw[-CRC_BYTES - TAG_BYTES : -CRC_BYTES]
             if not _ct_equal(compute_tag(self.key, signed_part), tag):
                 return self._count(ErrorKind.AUTH)
             counter = struct.unpack("<Q", signed_part[-COUNTER_BYTES:])[0]

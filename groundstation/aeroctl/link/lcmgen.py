@@ -85,8 +85,9 @@ def ensure_lcm_py(out_dir: Path = LCM_PY_DIR) -> Path:
     """
     digest = sources_digest()
     stamp = out_dir / _STAMP
-    if not (stamp.exists() and stamp.read_text().strip() == digest
-            and (out_dir / LCM_PACKAGE / "__init__.py").exists()):
+    if not (
+        stamp.exists() and stamp.read_text().strip() == digest and (out_dir / LCM_PACKAGE / "__init__.py").exists()
+    ):
         out_dir.parent.mkdir(parents=True, exist_ok=True)
         # Generate beside the target and swap in, so a concurrent reader never sees half.
         tmp = Path(tempfile.mkdtemp(prefix="lcm_py.", dir=out_dir.parent))

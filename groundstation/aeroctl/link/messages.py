@@ -46,8 +46,11 @@ def wire_names(type_name: str, prefix: str) -> dict[int, str]:
     cls = getattr(import_msgs(), type_name, None)
     if cls is None:
         raise UserError(f"unknown LCM type {type_name!r}")
-    return {getattr(cls, k): k[len(prefix):].lower() for k in dir(cls)
-            if k.startswith(prefix) and not k.endswith("_COUNT") and isinstance(getattr(cls, k), int)}
+    return {
+        getattr(cls, k): k[len(prefix) :].lower()
+        for k in dir(cls)
+        if k.startswith(prefix) and not k.endswith("_COUNT") and isinstance(getattr(cls, k), int)
+    }
 
 
 def wire_const(type_name: str, name: str) -> int:
@@ -157,10 +160,20 @@ def gain_entry_digest(msg) -> bytes:
     if len(msg.set_hash) != HASH_BYTES:
         raise UserError("gain entry: set_hash must be 32 bytes")
     head = _DIGEST_HEAD.pack(
-        bytes(msg.set_hash), msg.entry_index, msg.entry_count, msg.n_states,
-        msg.airspeed_lo_m_s, msg.airspeed_hi_m_s, msg.design_airspeed_m_s, msg.tick_rate_hz,
-        msg.phi_frac_bits, msg.gamma_frac_bits, msg.l_frac_bits, msg.c_frac_bits,
-        msg.k_frac_bits)
+        bytes(msg.set_hash),
+        msg.entry_index,
+        msg.entry_count,
+        msg.n_states,
+        msg.airspeed_lo_m_s,
+        msg.airspeed_hi_m_s,
+        msg.design_airspeed_m_s,
+        msg.tick_rate_hz,
+        msg.phi_frac_bits,
+        msg.gamma_frac_bits,
+        msg.l_frac_bits,
+        msg.c_frac_bits,
+        msg.k_frac_bits,
+    )
     h = hashlib.sha256(head)
     for name, n in (("Phi", 256), ("Gamma", 16), ("L", 32), ("C", 32), ("K", 16)):
         values = getattr(msg, name)
@@ -170,10 +183,26 @@ def gain_entry_digest(msg) -> bytes:
     return h.digest()
 
 
-def make_gain_entry(*, set_hash: bytes, set_name: str, entry_index: int, entry_count: int,
-                    n_states: int, airspeed_lo_m_s: float, airspeed_hi_m_s: float,
-                    design_airspeed_m_s: float, tick_rate_hz: float, Phi, Gamma, L, C, K,
-                    frac_bits=(0, 0, 0, 0, 0), seq: int = 0, utime: int | None = None):
+def make_gain_entry(
+    *,
+    set_hash: bytes,
+    set_name: str,
+    entry_index: int,
+    entry_count: int,
+    n_states: int,
+    airspeed_lo_m_s: float,
+    airspeed_hi_m_s: float,
+    design_airspeed_m_s: float,
+    tick_rate_hz: float,
+    Phi,
+    Gamma,
+    L,
+    C,
+    K,
+    frac_bits=(0, 0, 0, 0, 0),
+    seq: int = 0,
+    utime: int | None = None,
+):
     """A ``gain_entry_t`` from matrices of the used size (n x n, n, n x 2, 2 x n, n).
 
     The matrices are zero-padded into the 16-state arrays row-major and the digest is set.
@@ -220,8 +249,7 @@ def make_gain_entry(*, set_hash: bytes, set_name: str, entry_index: int, entry_c
     msg.entry_index, msg.entry_count, msg.n_states = entry_index, entry_count, n_states
     msg.airspeed_lo_m_s, msg.airspeed_hi_m_s = airspeed_lo_m_s, airspeed_hi_m_s
     msg.design_airspeed_m_s, msg.tick_rate_hz = design_airspeed_m_s, tick_rate_hz
-    (msg.phi_frac_bits, msg.gamma_frac_bits, msg.l_frac_bits, msg.c_frac_bits,
-     msg.k_frac_bits) = frac_bits
+    (msg.phi_frac_bits, msg.gamma_frac_bits, msg.l_frac_bits, msg.c_frac_bits, msg.k_frac_bits) = frac_bits
 
     n = n_states
     msg.Phi = _embed(Phi, n, n, MAX_STATES, MAX_STATES, "Phi")

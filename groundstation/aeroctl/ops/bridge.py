@@ -54,8 +54,16 @@ import sys
 import threading
 import time
 
-from ..link import (ErrorKind, FrameDecoder, Signer, body_counter, frame_from_body,
-                    load_channels, new_message, signed_body)
+from ..link import (
+    ErrorKind,
+    FrameDecoder,
+    Signer,
+    body_counter,
+    frame_from_body,
+    load_channels,
+    new_message,
+    signed_body,
+)
 from ..link.auth import AUTH_BYTES
 from .bus import LcmPump, lcm_url, open_lcm
 from .client import DEFAULT_BAUD
@@ -63,21 +71,21 @@ from .client import DEFAULT_BAUD
 HEARTBEAT_PERIOD_S = 0.2
 HEARTBEAT_LAG_US = 2_000_000
 QUEUE_FRAMES = 64
-QUEUE_BYTES = 16384      # ~0.18 s of the line at 921,600 Bd: a heartbeat behind it stays in time
+QUEUE_BYTES = 16384  # ~0.18 s of the line at 921,600 Bd: a heartbeat behind it stays in time
 # per up channel: (frames per second, burst); the default for an unlisted up channel is DEFAULT_RATE
 RATE_LIMITS = {
     # a tool's back-to-back requests (each answered within a few ticks: 60 status requests in
     # a row, no retries) must pass; 200 signed commands/s are ~a quarter of the line at 921,600 Bd
     "AEROCTL_COMMAND": (200.0, 50),
-    "AEROCTL_GAIN_ENTRY": (25.0, 16),       # a whole 8-entry upload and its retries at once
-    "AEROCTL_GS_HEARTBEAT": (20.0, 10),     # another ground station's heartbeat
-    "AEROCTL_HIL_SENSOR": (2000.0, 200),    # one per control tick in HIL mode
+    "AEROCTL_GAIN_ENTRY": (25.0, 16),  # a whole 8-entry upload and its retries at once
+    "AEROCTL_GS_HEARTBEAT": (20.0, 10),  # another ground station's heartbeat
+    "AEROCTL_HIL_SENSOR": (2000.0, 200),  # one per control tick in HIL mode
 }
 DEFAULT_RATE = (20.0, 10)
-STALE_DRAIN_S = 0.2      # after opening the device, what arrives this long is a past moment
-MAX_AGE_S = 5.0          # a verified signed frame signed longer ago than this is not forwarded
+STALE_DRAIN_S = 0.2  # after opening the device, what arrives this long is a past moment
+MAX_AGE_S = 5.0  # a verified signed frame signed longer ago than this is not forwarded
 MAX_AHEAD_US = 60_000_000  # nor one signed more than 60 s in the future (it would lock the
-                           # firmware's replay counter ahead of every tool's clock)
+# firmware's replay counter ahead of every tool's clock)
 
 
 class Bridge:
@@ -88,9 +96,17 @@ class Bridge:
     the rig key for the heartbeat (None: no heartbeat), ``max_age_s`` how old a signed frame may
     be to be forwarded. :meth:`run` serves until the duration is over or it is stopped.
     """
-    def __init__(self, port: str, url: str | None = None, key: bytes | None = None,
-                 baudrate: int = DEFAULT_BAUD, reconnect_s: float = 0.5, log=None,
-                 max_age_s: float = MAX_AGE_S):
+
+    def __init__(
+        self,
+        port: str,
+        url: str | None = None,
+        key: bytes | None = None,
+        baudrate: int = DEFAULT_BAUD,
+        reconnect_s: float = 0.5,
+        log=None,
+        max_age_s: float = MAX_AGE_S,
+    ):
         self.port = port
         self.url = lcm_url(url)
         self.key = key
@@ -109,17 +125,29 @@ class Bridge:
         self._ser_lock = threading.Lock()
         self._counter_lock = threading.Lock()
         self._last_counter = 0
-        self.drops: dict[str, int] = {}   # "CHANNEL reason" -> frames not forwarded
+        self.drops: dict[str, int] = {}  # "CHANNEL reason" -> frames not forwarded
         self._bucket: dict[str, list[float]] = {}
         self._queued_bytes = 0
         self._drop_note_at = 0.0
-        self.stats = {"published": 0, "forwarded": 0, "heartbeats": 0, "dropped_queue_full": 0,
-                      "dropped_oversize": 0, "dropped_rate": 0,
-                      "dropped_disconnected": 0, "dropped_stale": 0, "dropped_future": 0, "write_errors": 0,
-                      "connects": 0, "disconnects": 0, "unverified": 0, "firmware_auth_failures": 0,
-                      "discarded_stale_bytes": 0}
-        self._said: set[str] = set()      # the wrong-key lines, said once each
-        self._auth_seen = None            # the firmware's auth-failure count last looked at
+        self.stats = {
+            "published": 0,
+            "forwarded": 0,
+            "heartbeats": 0,
+            "dropped_queue_full": 0,
+            "dropped_oversize": 0,
+            "dropped_rate": 0,
+            "dropped_disconnected": 0,
+            "dropped_stale": 0,
+            "dropped_future": 0,
+            "write_errors": 0,
+            "connects": 0,
+            "disconnects": 0,
+            "unverified": 0,
+            "firmware_auth_failures": 0,
+            "discarded_stale_bytes": 0,
+        }
+        self._said: set[str] = set()  # the wrong-key lines, said once each
+        self._auth_seen = None  # the firmware's auth-failure count last looked at
         self._auth_check_at = 0.0
         self._tlm_cls = self.table.get("AEROCTL_TELEMETRY").msg_class
         self._pub_lc = open_lcm(self.url)
@@ -143,9 +171,12 @@ class Bridge:
             return
         if ch.signed and self.key is not None and c is None:
             self.stats["unverified"] += 1
-            self._say_once("unverified", f"forwarding {channel} frames whose signature this bridge's key "
-                           "does not verify (signed with another key than --key-file/$AEROCTL_KEY_FILE?): "
-                           "the firmware refuses them if the bridge has the rig's key; counted in unverified")
+            self._say_once(
+                "unverified",
+                f"forwarding {channel} frames whose signature this bridge's key "
+                "does not verify (signed with another key than --key-file/$AEROCTL_KEY_FILE?): "
+                "the firmware refuses them if the bridge has the rig's key; counted in unverified",
+            )
         self._enqueue((frame_from_body(ch, data), c), channel)
 
     def _take_token(self, channel: str) -> bool:
@@ -211,10 +242,13 @@ class Bridge:
         if before is None or n <= before or self.signer is None:
             return
         self.stats["firmware_auth_failures"] += n - before
-        self._say_once("auth", f"the firmware refuses signed frames: its auth-failure count rose {before} -> {n} "
-                       "while this bridge sends heartbeats; the rig key differs from --key-file/"
-                       "$AEROCTL_KEY_FILE (an armed firmware trips on heartbeat); counted in "
-                       "firmware auth failures")
+        self._say_once(
+            "auth",
+            f"the firmware refuses signed frames: its auth-failure count rose {before} -> {n} "
+            "while this bridge sends heartbeats; the rig key differs from --key-file/"
+            "$AEROCTL_KEY_FILE (an armed firmware trips on heartbeat); counted in "
+            "firmware auth failures",
+        )
 
     def _enqueue(self, frame: tuple[bytes, int | None], channel: str = "?") -> None:
         if self._ser is None:
@@ -289,8 +323,7 @@ class Bridge:
         import serial
 
         try:
-            return serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.05,
-                                         write_timeout=0.5)
+            return serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.05, write_timeout=0.5)
         except (serial.SerialException, OSError, ValueError):
             return None
 
@@ -337,8 +370,10 @@ class Bridge:
                 self.log(f"connected to {self.port}")
             else:
                 n = self.stats["dropped_disconnected"] - dropped_before
-                self.log(f"reconnected to {self.port}: back after {time.monotonic() - lost_at:.1f} s; "
-                         f"{n} command frame{'s' if n != 1 else ''} dropped while it was gone")
+                self.log(
+                    f"reconnected to {self.port}: back after {time.monotonic() - lost_at:.1f} s; "
+                    f"{n} command frame{'s' if n != 1 else ''} dropped while it was gone"
+                )
                 lost_at = None
             try:
                 while not self.stop.is_set():
@@ -353,8 +388,9 @@ class Bridge:
                 self.stats["disconnects"] += 1
                 lost_at = time.monotonic()
                 dropped_before = self.stats["dropped_disconnected"]
-                self.log(f"lost {self.port} ({exc}): device gone; dropping commands until it is "
-                         "back, retrying to open it")
+                self.log(
+                    f"lost {self.port} ({exc}): device gone; dropping commands until it is back, retrying to open it"
+                )
             finally:
                 with self._ser_lock:
                     self._ser = None
@@ -378,22 +414,27 @@ class Bridge:
     def summary(self) -> str:
         err = ", ".join(f"{k} {v}" for k, v in self.errors().items() if v) or "none"
         s = self.stats
-        return (f"published {s['published']}, forwarded {s['forwarded']}, heartbeats "
-                f"{s['heartbeats']}, dropped (stale {s['dropped_stale']}, future {s['dropped_future']}, "
-                f"queue full {s['dropped_queue_full']}, disconnected "
-                f"{s['dropped_disconnected']}, oversize {s['dropped_oversize']}, rate {s['dropped_rate']}, "
-                f"write errors {s['write_errors']}), reconnects "
-                f"{max(0, s['connects'] - 1)}; drops by channel: {self.drops_text()}; unverified {s['unverified']}, "
-                f"firmware auth failures {s['firmware_auth_failures']}, discarded stale bytes "
-                f"{s['discarded_stale_bytes']}; link errors: {err}")
+        return (
+            f"published {s['published']}, forwarded {s['forwarded']}, heartbeats "
+            f"{s['heartbeats']}, dropped (stale {s['dropped_stale']}, future {s['dropped_future']}, "
+            f"queue full {s['dropped_queue_full']}, disconnected "
+            f"{s['dropped_disconnected']}, oversize {s['dropped_oversize']}, rate {s['dropped_rate']}, "
+            f"write errors {s['write_errors']}), reconnects "
+            f"{max(0, s['connects'] - 1)}; drops by channel: {self.drops_text()}; unverified {s['unverified']}, "
+            f"firmware auth failures {s['firmware_auth_failures']}, discarded stale bytes "
+            f"{s['discarded_stale_bytes']}; link errors: {err}"
+        )
 
     def run(self, duration_s: float | None = None, stats_period_s: float = 10.0) -> None:
-        threads = [threading.Thread(target=f, name=f"bridge-{f.__name__}", daemon=True)
-                   for f in (self._reader, self._writer)]
+        threads = [
+            threading.Thread(target=f, name=f"bridge-{f.__name__}", daemon=True) for f in (self._reader, self._writer)
+        ]
         for t in threads:
             t.start()
-        self.log(f"{self.port} <-> {self.url}" + ("" if self.signer else
-                 " (no key: not sending the ground-station heartbeat)"))
+        self.log(
+            f"{self.port} <-> {self.url}"
+            + ("" if self.signer else " (no key: not sending the ground-station heartbeat)")
+        )
         start = time.monotonic()
         next_stats = start + stats_period_s
         pump = LcmPump(self._sub_lc)

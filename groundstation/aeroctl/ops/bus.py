@@ -70,8 +70,9 @@ def open_lcm(url: str | None = None):
     try:
         return lcm.LCM(url)
     except (RuntimeError, OSError, ValueError) as exc:
-        raise UserError(f"cannot open LCM bus {url}: {exc} (multicast needs a route, e.g. "
-                        "'ip route add 224.0.0.0/4 dev lo')") from None
+        raise UserError(
+            f"cannot open LCM bus {url}: {exc} (multicast needs a route, e.g. 'ip route add 224.0.0.0/4 dev lo')"
+        ) from None
 
 
 def add_lcm_arg(parser) -> None:
@@ -83,8 +84,9 @@ def add_lcm_arg(parser) -> None:
     parser : argparse.ArgumentParser
         The verb's parser.
     """
-    parser.add_argument("--lcm-url", metavar="URL", default=None,
-                        help=f"LCM bus (default: ${URL_ENV}, else {DEFAULT_LCM_URL})")
+    parser.add_argument(
+        "--lcm-url", metavar="URL", default=None, help=f"LCM bus (default: ${URL_ENV}, else {DEFAULT_LCM_URL})"
+    )
 
 
 class LcmPump:

@@ -8,8 +8,21 @@ import sys
 
 from .. import cli
 
-VERBS = ("airspeed", "arm", "bridge", "disarm", "excite", "keygen", "log", "plot", "reset", "save",
-         "status", "telemetry", "upload")
+VERBS = (
+    "airspeed",
+    "arm",
+    "bridge",
+    "disarm",
+    "excite",
+    "keygen",
+    "log",
+    "plot",
+    "reset",
+    "save",
+    "status",
+    "telemetry",
+    "upload",
+)
 
 
 def main(argv: list[str] | None = None) -> int:

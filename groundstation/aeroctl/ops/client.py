@@ -34,8 +34,19 @@ import time
 from collections import deque
 
 from ..errors import UserError
-from ..link import (FrameDecoder, Signer, body_counter, down_key, frame_from_body, load_channels,
-                    new_message, signed_body, tag_ok, unpack_name, wire_names)
+from ..link import (
+    FrameDecoder,
+    Signer,
+    body_counter,
+    down_key,
+    frame_from_body,
+    load_channels,
+    new_message,
+    signed_body,
+    tag_ok,
+    unpack_name,
+    wire_names,
+)
 
 ACK, STATUS, TELEMETRY = "AEROCTL_ACK", "AEROCTL_STATUS", "AEROCTL_TELEMETRY"
 COMMAND, GAIN_ENTRY, HEARTBEAT = "AEROCTL_COMMAND", "AEROCTL_GAIN_ENTRY", "AEROCTL_GS_HEARTBEAT"
@@ -93,7 +104,7 @@ def ack_reason(result: int) -> str:
 _HINTS = {
     "bad_state": "not allowed in the firmware's current state (armed? fault?)",
     "invalid_gains": "the firmware's validation refused the gains (sizes, non-finite values, "
-                     "tick rate or an airspeed range it does not cover)",
+    "tick rate or an airspeed range it does not cover)",
     "digest_mismatch": "entry digest does not match its content (corrupted in transit?)",
     "out_of_range": "argument out of range",
     "unknown_op": "the firmware does not know this request",
@@ -102,7 +113,7 @@ _HINTS = {
     "flash_error": "gain storage failed",
     "incomplete_set": "schedule entries missing",
     "rig_mismatch": "the gain set was designed for another rig model than the firmware runs "
-                    "(its [meta] model_sha256 is not status_t.rig_model_hash)",
+    "(its [meta] model_sha256 is not status_t.rig_model_hash)",
 }
 
 
@@ -133,8 +144,9 @@ def refusal_text(what: str, ack) -> str:
         if r == "bad_state":
             hint = f"not allowed while {state}" + (" ('aeroctl reset' clears a fault)" if state == "fault" else "")
         cause = f"{r} ({hint})"
-    return (f"{what} refused by the firmware: {cause}; state {state}, active gains "
-            f"{bytes(ack.active_gain_hash).hex()[:16]}")
+    return (
+        f"{what} refused by the firmware: {cause}; state {state}, active gains {bytes(ack.active_gain_hash).hex()[:16]}"
+    )
 
 
 class LcmEndpoint:
@@ -153,7 +165,7 @@ class LcmEndpoint:
     def _on(self, channel: str, data: bytes) -> None:
         ch = self.table.by_name[channel]
         try:
-            self._in.append((ch, ch.msg_class.decode(data), bytes(data[:ch.lcm_size])))
+            self._in.append((ch, ch.msg_class.decode(data), bytes(data[: ch.lcm_size])))
         except (ValueError, KeyError):
             pass  # not ours
 
@@ -239,8 +251,7 @@ class PortEndpoint:
 class Client:
     """Signed requests with retries; ``endpoint`` is an :class:`LcmEndpoint` or :class:`PortEndpoint`."""
 
-    def __init__(self, endpoint, signer: Signer | None, timeout_s: float = 1.0, retries: int = 3,
-                 log=None):
+    def __init__(self, endpoint, signer: Signer | None, timeout_s: float = 1.0, retries: int = 3, log=None):
         if retries < 0 or not timeout_s > 0:
             raise UserError("--retries must be >= 0 and --timeout > 0")
         self.ep = endpoint
@@ -272,9 +283,11 @@ class Client:
         self.forged[kind] += 1
         if not self._said_forged:
             self._said_forged = True
-            self.log(f"ignoring a{'n' if kind == 'ack' else ''} {kind} that {why}: forged by a process "
-                     "on the bus, replayed, or from a firmware with another rig key; such messages "
-                     "are ignored and counted")
+            self.log(
+                f"ignoring a{'n' if kind == 'ack' else ''} {kind} that {why}: forged by a process "
+                "on the bus, replayed, or from a firmware with another rig key; such messages "
+                "are ignored and counted"
+            )
 
     def _authentic(self, ch, raw: bytes) -> bool:
         """A tagged message (ack, status) whose tag is the firmware's; counted when not."""
@@ -295,8 +308,14 @@ class Client:
 
     def forged_text(self) -> str:
         n = self.forged["ack"] + self.forged["status"]
-        return (f"; {self.forged['ack']} ack(s) and {self.forged['status']} status message(s) without the "
-                "firmware's tag or not answering this tool were ignored") if n else ""
+        return (
+            (
+                f"; {self.forged['ack']} ack(s) and {self.forged['status']} status message(s) without the "
+                "firmware's tag or not answering this tool were ignored"
+            )
+            if n
+            else ""
+        )
 
     def request(self, channel_name: str, msg, what: str, op: int = 0):
         """Send ``msg`` (its ``seq`` is set here) signed, wait for its ack; return the ack.
@@ -335,20 +354,25 @@ class Client:
                     unbound_refusal = rmsg.request_counter == 0 and rmsg.result != 0
                     if mine and (bound or unbound_refusal):
                         self.floor = max(self.floor, rmsg.request_counter & 0xFFFFFFFFFFFFFFFF)
-                        self._backlog = batch[i + 1:] + self._backlog
+                        self._backlog = batch[i + 1 :] + self._backlog
                         return rmsg
                     if mine:  # a genuine ack of another request, replayed as the answer to this one
                         self._forged("ack", "answers another request than the one it names")
         hint = "link down, bridge not running, or firmware not listening"
         t = self.last_telemetry
         if t is not None and auth_before is not None and t.auth_failure_count > auth_before:
-            hint = (f"the firmware refused the signature: auth failures {auth_before} -> "
-                    f"{t.auth_failure_count} (wrong rig key?)")
+            hint = (
+                f"the firmware refused the signature: auth failures {auth_before} -> "
+                f"{t.auth_failure_count} (wrong rig key?)"
+            )
         elif heard:
-            hint = ("the firmware is sending but did not acknowledge in time: it may have "
-                    "executed the request, check 'aeroctl status'")
-        raise NoAnswer(f"{what}: no acknowledgement after {self.retries + 1} tries via "
-                       f"{self.ep.via} ({hint}){self.forged_text()}")
+            hint = (
+                "the firmware is sending but did not acknowledge in time: it may have "
+                "executed the request, check 'aeroctl status'"
+            )
+        raise NoAnswer(
+            f"{what}: no acknowledgement after {self.retries + 1} tries via {self.ep.via} ({hint}){self.forged_text()}"
+        )
 
     def command(self, op: int, what: str, **fields):
         """A ``command_t`` request; returns its ack (check ``result`` with :func:`check`)."""
@@ -395,8 +419,10 @@ class Client:
                 break
         if status is None:
             why = " (only older ones, replayed?)" if stale_seen else ""
-            raise NoAnswer(f"status: no {'authentic ' if self.verified else ''}status_t within {timeout_s:g} s via {self.ep.via}"
-                           f"{why}{self.forged_text()}")
+            raise NoAnswer(
+                f"status: no {'authentic ' if self.verified else ''}status_t within {timeout_s:g} s via {self.ep.via}"
+                f"{why}{self.forged_text()}"
+            )
         return status, self.last_telemetry
 
     @property
@@ -445,15 +471,16 @@ def status_dict(status, tlm=None) -> dict:
         "conditions": conds,
         "trip_reason": trip_name(status.trip_reason),
         "arm_on_release": release_name(getattr(status, "arm_on_release", 0)),
-        "release_refusal": (refusal_name(status.release_refusal) if getattr(status, "release_refusal", 0)
-                            else None),
+        "release_refusal": (refusal_name(status.release_refusal) if getattr(status, "release_refusal", 0) else None),
         "rig_model_hash": bytes(status.rig_model_hash).hex(),
     }
     if tlm is not None:
         d["measured"] = {"h_m": tlm.y_plunge_m, "alpha_rad": tlm.y_pitch_rad}
     if tlm is not None:
         d["counters"] = {
-            "frames_dropped": tlm.frames_dropped_count, "crc_errors": tlm.crc_error_count,
-            "tick_overruns": tlm.tick_overrun_count, "auth_failures": tlm.auth_failure_count,
+            "frames_dropped": tlm.frames_dropped_count,
+            "crc_errors": tlm.crc_error_count,
+            "tick_overruns": tlm.tick_overrun_count,
+            "auth_failures": tlm.auth_failure_count,
         }
     return d

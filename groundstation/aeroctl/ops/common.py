@@ -28,8 +28,9 @@ def add_key_arg(parser, required_text: str = "needed to sign") -> None:
     required_text : str
         What ``--help`` says the key is for.
     """
-    parser.add_argument("--key-file", metavar="FILE", default=None,
-                        help=f"rig key file ({required_text}; default: ${KEY_ENV})")
+    parser.add_argument(
+        "--key-file", metavar="FILE", default=None, help=f"rig key file ({required_text}; default: ${KEY_ENV})"
+    )
 
 
 def add_link_args(parser, signs: bool = True) -> None:
@@ -43,21 +44,36 @@ def add_link_args(parser, signs: bool = True) -> None:
     signs : bool
         The verb sends signed commands (so the key is needed), rather than only reading status.
     """
-    parser.add_argument("--port", metavar="DEV", default=None,
-                        help="talk to the firmware directly on this serial device, pty or "
-                        "socket:// URL instead of through 'aeroctl bridge' on LCM")
+    parser.add_argument(
+        "--port",
+        metavar="DEV",
+        default=None,
+        help="talk to the firmware directly on this serial device, pty or "
+        "socket:// URL instead of through 'aeroctl bridge' on LCM",
+    )
     add_lcm_arg(parser)
-    add_key_arg(parser, "needed to sign" if signs else "optional: without it the periodic "
-                "status is shown instead of requesting one")
+    add_key_arg(
+        parser,
+        "needed to sign" if signs else "optional: without it the periodic status is shown instead of requesting one",
+    )
     # the default stays text so a bad $AEROCTL_TIMEOUT_S is a one-line usage error of the verb
     # that uses it (argparse converts string defaults with `type`), not a traceback of all
-    parser.add_argument("--timeout", type=timeout_seconds, default=os.environ.get("AEROCTL_TIMEOUT_S", "1"),
-                        metavar="S", help="seconds to wait for each acknowledgement (default "
-                        "$AEROCTL_TIMEOUT_S, else 1)")
-    parser.add_argument("--retries", type=retry_count, default=3, metavar="N",
-                        help="send again this many times on timeout (default 3)")
-    parser.add_argument("--baud", type=baud_rate, default=DEFAULT_BAUD,
-                        help=f"with --port on a real UART: its baud rate (default {DEFAULT_BAUD}, the board's)")
+    parser.add_argument(
+        "--timeout",
+        type=timeout_seconds,
+        default=os.environ.get("AEROCTL_TIMEOUT_S", "1"),
+        metavar="S",
+        help="seconds to wait for each acknowledgement (default $AEROCTL_TIMEOUT_S, else 1)",
+    )
+    parser.add_argument(
+        "--retries", type=retry_count, default=3, metavar="N", help="send again this many times on timeout (default 3)"
+    )
+    parser.add_argument(
+        "--baud",
+        type=baud_rate,
+        default=DEFAULT_BAUD,
+        help=f"with --port on a real UART: its baud rate (default {DEFAULT_BAUD}, the board's)",
+    )
     add_json_arg(parser)
 
 
@@ -137,9 +153,16 @@ def ack_dict(what: str, ack, **extra) -> dict:
     from .names import error_bit_names, state_name
 
     flags, conds = error_bit_names(ack.error_bits)
-    d = {"request": what, "ok": True, "tick": ack.tick, "state": state_name(ack.safety_state),
-         "entry": ack.active_entry_index, "active_gain_hash": bytes(ack.active_gain_hash).hex(),
-         "flags": flags, "conditions": conds}
+    d = {
+        "request": what,
+        "ok": True,
+        "tick": ack.tick,
+        "state": state_name(ack.safety_state),
+        "entry": ack.active_entry_index,
+        "active_gain_hash": bytes(ack.active_gain_hash).hex(),
+        "flags": flags,
+        "conditions": conds,
+    }
     d.update(extra)
     return d
 
@@ -165,8 +188,10 @@ def report_ack(args, what: str, ack, note: str = "", **extra) -> None:
     if getattr(args, "json", False):
         print_json(ack_dict(what, ack, **extra))
         return
-    print(f"{what}: ok; state {state_name(ack.safety_state)}, entry "
-          f"{ack.active_entry_index}, gains {bytes(ack.active_gain_hash).hex()[:16]}{note}")
+    print(
+        f"{what}: ok; state {state_name(ack.safety_state)}, entry "
+        f"{ack.active_entry_index}, gains {bytes(ack.active_gain_hash).hex()[:16]}{note}"
+    )
 
 
 def run_command(args, op_name: str, what: str, report: bool = True, **fields):

@@ -60,11 +60,24 @@ DRAIN_S = 5.0  # at most this long to handle what is queued when told to stop
 # Socket receive buffer the logger asks for (udpm): 8 MiB, ~0.2 s of a 50k msg/s flood while
 # the logger is not scheduled (the kernel grants at most net.core.rmem_max).
 RECV_BUFFER_BYTES = 8 << 20
-TLM_FIELDS = ("tick", "time_us", "y_plunge_m", "y_pitch_rad", "flap_cmd_rad", "flap_applied_rad",
-              "servo_pulse_us", "safety_state", "error_bits", "trip_reason", "frames_dropped_count",
-              "crc_error_count", "tick_overrun_count", "auth_failure_count")
+TLM_FIELDS = (
+    "tick",
+    "time_us",
+    "y_plunge_m",
+    "y_pitch_rad",
+    "flap_cmd_rad",
+    "flap_applied_rad",
+    "servo_pulse_us",
+    "safety_state",
+    "error_bits",
+    "trip_reason",
+    "frames_dropped_count",
+    "crc_error_count",
+    "tick_overrun_count",
+    "auth_failure_count",
+)
 N_XHAT = 16
-RESERVE_MB = 32          # stop below this much free space; refuse to start below twice it
+RESERVE_MB = 32  # stop below this much free space; refuse to start below twice it
 LCM_SYNC = 0xEDA1DA01
 
 
@@ -88,7 +101,7 @@ class EventLogWriter:
         self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o644)
         self.buf = bytearray()
         self.n = 0
-        self.good = 0       # bytes of whole events known to be on the file
+        self.good = 0  # bytes of whole events known to be on the file
         self.failed = False
 
     def write_event(self, utime: int, channel: str, data: bytes) -> None:
@@ -133,9 +146,18 @@ class EventLogWriter:
         finally:
             os.close(self.fd)
 
+
 # LCM primitive -> numpy type of its encoding (LCM is big-endian, packed).
-_LCM_NUMPY = {"int8_t": "i1", "int16_t": ">i2", "int32_t": ">i4", "int64_t": ">i8",
-              "float": ">f4", "double": ">f8", "byte": "u1", "boolean": "i1"}
+_LCM_NUMPY = {
+    "int8_t": "i1",
+    "int16_t": ">i2",
+    "int32_t": ">i4",
+    "int64_t": ">i8",
+    "float": ">f4",
+    "double": ">f8",
+    "byte": "u1",
+    "boolean": "i1",
+}
 
 
 def lcm_dtype(cls) -> np.dtype:
@@ -227,16 +249,23 @@ def telemetry_columns(rows, tick_hz: float | None = None) -> dict[str, np.ndarra
     else:
         a = np.array(rows, dtype=float).reshape(len(rows), len(TLM_FIELDS) + N_XHAT + 1)
         c = {f: a[:, i] for i, f in enumerate(TLM_FIELDS)}
-        xh = a[:, len(TLM_FIELDS):len(TLM_FIELDS) + N_XHAT]
+        xh = a[:, len(TLM_FIELDS) : len(TLM_FIELDS) + N_XHAT]
     cols = {
-        "tick": c["tick"].astype(np.int64), "t_s": c["tick"] / float(tick_hz or 1000.0),
+        "tick": c["tick"].astype(np.int64),
+        "t_s": c["tick"] / float(tick_hz or 1000.0),
         "fw_time_s": c["time_us"] / 1e6,
-        "y_h_m": c["y_plunge_m"], "y_alpha_rad": c["y_pitch_rad"],
-        "flap_cmd_rad": c["flap_cmd_rad"], "flap_applied_rad": c["flap_applied_rad"],
-        "servo_pulse_us": c["servo_pulse_us"], "safety_state": c["safety_state"],
-        "trip_reason": c["trip_reason"], "error_bits": c["error_bits"],
-        "frames_dropped_count": c["frames_dropped_count"], "crc_error_count": c["crc_error_count"],
-        "tick_overrun_count": c["tick_overrun_count"], "auth_failure_count": c["auth_failure_count"],
+        "y_h_m": c["y_plunge_m"],
+        "y_alpha_rad": c["y_pitch_rad"],
+        "flap_cmd_rad": c["flap_cmd_rad"],
+        "flap_applied_rad": c["flap_applied_rad"],
+        "servo_pulse_us": c["servo_pulse_us"],
+        "safety_state": c["safety_state"],
+        "trip_reason": c["trip_reason"],
+        "error_bits": c["error_bits"],
+        "frames_dropped_count": c["frames_dropped_count"],
+        "crc_error_count": c["crc_error_count"],
+        "tick_overrun_count": c["tick_overrun_count"],
+        "auth_failure_count": c["auth_failure_count"],
     }
     for i in range(N_XHAT):
         cols[f"xhat_{i}"] = xh[:, i]
@@ -250,7 +279,8 @@ def _gaps_from_steps(steps: Counter, n_frames: int, restarts: int, decimation: i
         decimation = min(pos, key=lambda d: (-pos[d], d)) if pos else 0
     gaps = {d: n for d, n in pos.items() if decimation and d > decimation}
     return {
-        "frames": int(n_frames), "decimation_ticks": int(decimation),
+        "frames": int(n_frames),
+        "decimation_ticks": int(decimation),
         "gaps": int(sum(gaps.values())),
         "missing_frames": int(sum((d // decimation - 1) * n for d, n in gaps.items())) if decimation else 0,
         "irregular_steps": int(sum(n for d, n in pos.items() if d % decimation)) if decimation else 0,
@@ -272,8 +302,8 @@ class _Rate:
     """
 
     def __init__(self):
-        self.rate = None            # the decimation in force [ticks]
-        self.pend = None            # a step unlike the rate, classified by the next one
+        self.rate = None  # the decimation in force [ticks]
+        self.pend = None  # a step unlike the rate, classified by the next one
         self.gaps = self.missing = self.irregular = 0
 
     def _resolve(self, p: int, nxt: int | None, acc: list) -> None:
@@ -282,7 +312,7 @@ class _Rate:
             acc[1] += p // self.rate - 1
             acc[2] += 1 if p % self.rate else 0
         elif nxt is None or nxt == self.rate:
-            acc[2] += 1             # an odd short step inside a steady rate
+            acc[2] += 1  # an odd short step inside a steady rate
 
     def step(self, d: int) -> None:
         if self.rate is None:
@@ -291,12 +321,15 @@ class _Rate:
         if self.pend is not None:
             p, self.pend = self.pend, None
             if d == p:
-                self.rate = d       # the new rate (a short transition step came before it)
+                self.rate = d  # the new rate (a short transition step came before it)
                 return
             acc = [0, 0, 0]
             self._resolve(p, d, acc)
-            self.gaps, self.missing, self.irregular = (self.gaps + acc[0], self.missing + acc[1],
-                                                       self.irregular + acc[2])
+            self.gaps, self.missing, self.irregular = (
+                self.gaps + acc[0],
+                self.missing + acc[1],
+                self.irregular + acc[2],
+            )
         if d != self.rate:
             self.pend = d
 
@@ -305,8 +338,11 @@ class _Rate:
         if self.pend is not None:
             acc = [0, 0, 0]
             self._resolve(self.pend, None, acc)
-            self.gaps, self.missing, self.irregular = (self.gaps + acc[0], self.missing + acc[1],
-                                                       self.irregular + acc[2])
+            self.gaps, self.missing, self.irregular = (
+                self.gaps + acc[0],
+                self.missing + acc[1],
+                self.irregular + acc[2],
+            )
             self.pend = None
 
     def figures(self) -> tuple[int, int, int, int]:
@@ -412,9 +448,14 @@ class TickTracker:
         if decimation is not None:
             return _gaps_from_steps(self.steps, self.frames, self.restarts, decimation)
         rate, gaps, missing, irregular = self.rate.figures()
-        return {"frames": int(self.frames), "decimation_ticks": int(rate), "gaps": int(gaps),
-                "missing_frames": int(missing), "irregular_steps": int(irregular),
-                "restarts": int(self.restarts)}
+        return {
+            "frames": int(self.frames),
+            "decimation_ticks": int(rate),
+            "gaps": int(gaps),
+            "missing_frames": int(missing),
+            "irregular_steps": int(irregular),
+            "restarts": int(self.restarts),
+        }
 
 
 class TelemetryLogger:
@@ -424,8 +465,15 @@ class TelemetryLogger:
     bus, ``reserve_mb`` the free space [MiB] below which it stops; :meth:`run` records until the
     duration is over or it is stopped and returns the summary.
     """
-    def __init__(self, out_dir: str | Path, url: str | None = None, progress: bool = True,
-                 force: bool = False, reserve_mb: float = RESERVE_MB):
+
+    def __init__(
+        self,
+        out_dir: str | Path,
+        url: str | None = None,
+        progress: bool = True,
+        force: bool = False,
+        reserve_mb: float = RESERVE_MB,
+    ):
         self.out = Path(out_dir)
         try:
             self.out.mkdir(parents=True, exist_ok=True)
@@ -437,8 +485,10 @@ class TelemetryLogger:
         self.reserve = int(reserve_mb * (1 << 20))
         free = self.free_bytes()
         if free < 2 * self.reserve:
-            raise StorageError(f"--out {self.out}: only {free / (1 << 20):.1f} MiB free, need at least "
-                               f"{2 * self.reserve / (1 << 20):.0f} MiB (twice --reserve-mb) to start recording")
+            raise StorageError(
+                f"--out {self.out}: only {free / (1 << 20):.1f} MiB free, need at least "
+                f"{2 * self.reserve / (1 << 20):.0f} MiB (twice --reserve-mb) to start recording"
+            )
         self.storage_error: str | None = None
         self._tlm_pending = 0  # telemetry frames in self.raw whose events are not yet on the file
         self._since_check = 0
@@ -456,7 +506,7 @@ class TelemetryLogger:
         self.rrd = RrdWriter(self.out / "telemetry.rrd", recording_name=self.out.name)
         self.progress = progress
         self.counts: Counter = Counter()
-        self.raw: list[bytes] = []      # telemetry not yet decoded (decoded per batch)
+        self.raw: list[bytes] = []  # telemetry not yet decoded (decoded per batch)
         self.ticks = TickTracker()
         self.dropped_first = self.dropped_last = None
         self.dropped_total = 0
@@ -481,8 +531,9 @@ class TelemetryLogger:
     def _check_space(self) -> None:
         free = self.free_bytes()
         if free < self.reserve:
-            self._storage_failed(f"{self.out}: only {free / (1 << 20):.1f} MiB free (reserve "
-                                 f"{self.reserve / (1 << 20):.0f} MiB)")
+            self._storage_failed(
+                f"{self.out}: only {free / (1 << 20):.1f} MiB free (reserve {self.reserve / (1 << 20):.0f} MiB)"
+            )
 
     def _on(self, channel: str, data: bytes) -> None:
         # Per message only what must be: the event log, a count and the size/fingerprint check;
@@ -523,7 +574,7 @@ class TelemetryLogger:
         the event log)."""
         self._storage_failed(f"{self.events.path}: write failed: {exc.strerror or exc}")
         if self._tlm_pending:
-            del self.raw[len(self.raw) - self._tlm_pending:]
+            del self.raw[len(self.raw) - self._tlm_pending :]
         self._tlm_pending = 0
 
     def _flush(self) -> None:
@@ -592,8 +643,10 @@ class TelemetryLogger:
                     next_flush = now + FLUSH_S
                 if self.progress and now >= next_progress:
                     next_progress = now + (1.0 if tty else 5.0)
-                    line = (f"log: {now - start:6.1f} s, {sum(self.counts.values())} messages, "
-                            f"{self.ticks.frames + len(self.raw)} telemetry, tick {'-' if self.ticks.last is None else self.ticks.last}")
+                    line = (
+                        f"log: {now - start:6.1f} s, {sum(self.counts.values())} messages, "
+                        f"{self.ticks.frames + len(self.raw)} telemetry, tick {'-' if self.ticks.last is None else self.ticks.last}"
+                    )
                     sys.stderr.write(("\r" + line) if tty else line + "\n")
                     sys.stderr.flush()
                 if duration_s is not None and now - start >= duration_s:
@@ -621,14 +674,17 @@ class TelemetryLogger:
             summary = None
         if self.storage_error is not None:
             last = "-" if self.ticks.last is None else self.ticks.last
-            raise StorageError(f"stopped recording: {self.storage_error}; {self.ticks.frames} telemetry "
-                               f"frames up to tick {last} are in {self.out} (lcm.log and telemetry.rrd readable)")
+            raise StorageError(
+                f"stopped recording: {self.storage_error}; {self.ticks.frames} telemetry "
+                f"frames up to tick {last} are in {self.out} (lcm.log and telemetry.rrd readable)"
+            )
         return summary
 
     def write_summary(self, duration_s: float) -> dict:
         gaps = self.ticks.summary()
-        dropped = self.dropped_total + ((self.dropped_last - self.dropped_first)
-                                        if self.dropped_first is not None else 0)
+        dropped = self.dropped_total + (
+            (self.dropped_last - self.dropped_first) if self.dropped_first is not None else 0
+        )
         s = {
             "duration_s": round(duration_s, 3),
             "messages": dict(sorted(self.counts.items())),

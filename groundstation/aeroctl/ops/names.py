@@ -27,6 +27,7 @@ def _name(table: dict[int, str], code: int, what: str) -> str:
 
 def _namer(type_name: str, prefix: str, what: str, field: str, example: str):
     """One of the code -> name functions below: the ``prefix*`` constants of ``type_name``."""
+
     def name(code: int) -> str:
         return _name(consts(type_name, prefix), code, what)
 
@@ -49,8 +50,12 @@ state_name = _namer("status_t", "STATE_", "state", "status_t.safety_state", "arm
 trip_name = _namer("status_t", "TRIP_", "trip reason", "status_t.trip_reason", "stall")
 release_name = _namer("status_t", "RELEASE_", "arm-on-release state", "status_t.arm_on_release", "waiting")
 refusal_name = _namer("ack_t", "REFUSE_", "refusal", "ack_t.refusal", "limit_exceeded")
-for _f, _n in ((state_name, "state_name"), (trip_name, "trip_name"), (release_name, "release_name"),
-               (refusal_name, "refusal_name")):
+for _f, _n in (
+    (state_name, "state_name"),
+    (trip_name, "trip_name"),
+    (release_name, "release_name"),
+    (refusal_name, "refusal_name"),
+):
     _f.__name__ = _f.__qualname__ = _n
 
 
@@ -120,11 +125,10 @@ def condition_text(cond: str, h_m: float, alpha_rad: float, limit: float) -> str
 _REFUSAL_TEXT = {
     "enc_unhealthy": "encoders unhealthy (a count jump in the last 0.1 s)",
     "no_gains": "no gain set loaded (aeroctl upload)",
-    "airspeed_uncovered": "the commanded airspeed is outside every entry of the active gain set "
-                          "(aeroctl airspeed U)",
+    "airspeed_uncovered": "the commanded airspeed is outside every entry of the active gain set (aeroctl airspeed U)",
     "servo_not_neutral": "the flap has not returned to neutral yet",
     "in_fault": "the firmware is in fault: clear it with 'aeroctl reset' once its condition is gone "
-                "(aeroctl status names the trip)",
+    "(aeroctl status names the trip)",
 }
 
 

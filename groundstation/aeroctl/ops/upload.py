@@ -56,8 +56,10 @@ def set_rig_hash(gs: GainSet) -> bytes:
 
 
 def _wrong_set(gs: GainSet, got: bytes, where: str) -> WrongGainSet:
-    return WrongGainSet(f"upload of {gs.name}: the firmware reports gain set {got.hex()[:16]} "
-                        f"active ({where}), not the uploaded {gs.set_hash().hex()[:16]}")
+    return WrongGainSet(
+        f"upload of {gs.name}: the firmware reports gain set {got.hex()[:16]} "
+        f"active ({where}), not the uploaded {gs.set_hash().hex()[:16]}"
+    )
 
 
 def check_rig(client: Client, gs: GainSet, status=None) -> None:
@@ -80,12 +82,16 @@ def check_rig(client: Client, gs: GainSet, status=None) -> None:
     fw = bytes(status.rig_model_hash)
     want = gs.meta["model_sha256"]
     if fw == bytes(len(fw)):
-        raise WrongRig(f"gain set {gs.name}: the firmware reports no rig-model hash (built before "
-                       f"status_t carried one?); refusing a set designed for rig {want[:16]}")
+        raise WrongRig(
+            f"gain set {gs.name}: the firmware reports no rig-model hash (built before "
+            f"status_t carried one?); refusing a set designed for rig {want[:16]}"
+        )
     if fw.hex() != want:
-        raise WrongRig(f"gain set {gs.name} was designed for rig model {gs.meta['model_name']} "
-                       f"({want[:16]}), the firmware runs rig model {fw.hex()[:16]}: refusing "
-                       f"(design a set from the firmware's model file)")
+        raise WrongRig(
+            f"gain set {gs.name} was designed for rig model {gs.meta['model_name']} "
+            f"({want[:16]}), the firmware runs rig model {fw.hex()[:16]}: refusing "
+            f"(design a set from the firmware's model file)"
+        )
 
 
 def upload_gainset(client: Client, gs: GainSet, log=None, verify_status: bool = True) -> object:

@@ -24,8 +24,11 @@ def register(sub) -> None:
         g = p.add_mutually_exclusive_group(required=True)
         g.add_argument("--gains", metavar="FILE", help="gain-set file the firmware must be running")
         g.add_argument("--hash", metavar="HEX", help="its set hash (64 hex digits, as 'aeroctl status' shows)")
-        p.add_argument("--on-release", action="store_true",
-                       help="wait disarmed but ready; the firmware arms on the first motion after a hold")
+        p.add_argument(
+            "--on-release",
+            action="store_true",
+            help="wait disarmed but ready; the firmware arms on the first motion after a hold",
+        )
 
 
 # the firmware trips on heartbeat after 0.5 s of silence; watch a little longer
@@ -68,8 +71,10 @@ def arm_checked(client, h: bytes, rig: bytes = bytes(32), on_release: bool = Fal
         disarm = "sent DISARM: disarmed"
     except (Refused, NoAnswer) as exc:
         disarm = f"sent DISARM, which failed ({exc}): disarm by hand"
-    raise WrongGainSet(f"{what}: the firmware acknowledged the arm but reports gain set "
-                       f"{got.hex()[:16]} active, not the expected {h.hex()[:16]}; {disarm}")
+    raise WrongGainSet(
+        f"{what}: the firmware acknowledged the arm but reports gain set "
+        f"{got.hex()[:16]} active, not the expected {h.hex()[:16]}; {disarm}"
+    )
 
 
 def check_heartbeats_accepted(client, what: str, on_release: bool) -> None:
@@ -99,10 +104,12 @@ def check_heartbeats_accepted(client, what: str, on_release: bool) -> None:
     st, _ = client.wait_status(client.timeout_s * (client.retries + 1), want_telemetry=False)
     trip, rel = trip_name(st.trip_reason), release_name(getattr(st, "arm_on_release", 0))
     if trip == "heartbeat" or rel == "cancelled_heartbeat":
-        raise Refused(f"{what}: accepted, then the firmware heard no valid heartbeat for 0.5 s and "
-                      f"{'cancelled the arm on release' if on_release else 'tripped'} (state "
-                      f"{state_name(st.safety_state)}): it refuses the heartbeats it gets; is "
-                      "'aeroctl bridge' running with this rig's key? (its log names refused frames)")
+        raise Refused(
+            f"{what}: accepted, then the firmware heard no valid heartbeat for 0.5 s and "
+            f"{'cancelled the arm on release' if on_release else 'tripped'} (state "
+            f"{state_name(st.safety_state)}): it refuses the heartbeats it gets; is "
+            "'aeroctl bridge' running with this rig's key? (its log names refused frames)"
+        )
 
 
 def run(args) -> int:
@@ -130,7 +137,6 @@ def run(args) -> int:
         client.close()
     from ..ops.common import report_ack
 
-    note = ("; waiting for the release: the firmware arms on the first motion after a hold"
-            if args.on_release else "")
+    note = "; waiting for the release: the firmware arms on the first motion after a hold" if args.on_release else ""
     report_ack(args, what, ack, note)
     return 0

@@ -24,18 +24,36 @@ positive_seconds = number_type(float, 0, None, lo_open=True, unit="s")
 def register(sub) -> None:
     p = add_verb(sub, __doc__)
     p.add_argument("--port", metavar="DEV", required=True, help="serial device, pty or socket:// URL")
-    p.add_argument("--baud", type=baud_rate, default=DEFAULT_BAUD,
-                   help=f"baud rate of a real UART (default {DEFAULT_BAUD}, the board's; ignored by ptys)")
+    p.add_argument(
+        "--baud",
+        type=baud_rate,
+        default=DEFAULT_BAUD,
+        help=f"baud rate of a real UART (default {DEFAULT_BAUD}, the board's; ignored by ptys)",
+    )
     add_lcm_arg(p)
-    p.add_argument("--key-file", metavar="FILE", default=None,
-                   help=f"rig key for the heartbeat (default: ${KEY_ENV}; without one no "
-                   "heartbeat is sent and arming trips on link loss)")
+    p.add_argument(
+        "--key-file",
+        metavar="FILE",
+        default=None,
+        help=f"rig key for the heartbeat (default: ${KEY_ENV}; without one no "
+        "heartbeat is sent and arming trips on link loss)",
+    )
     p.add_argument("--no-heartbeat", action="store_true", help="never send the heartbeat")
-    p.add_argument("--max-age", type=positive_seconds, default=5.0, metavar="S",
-                   help="with a key: do not forward a signed frame signed more than S s ago, e.g. "
-                   "from a replayed LCM log (default 5)")
-    p.add_argument("--duration", type=positive_seconds, default=None, metavar="S",
-                   help="stop after S seconds (default: until Ctrl-C or SIGTERM)")
+    p.add_argument(
+        "--max-age",
+        type=positive_seconds,
+        default=5.0,
+        metavar="S",
+        help="with a key: do not forward a signed frame signed more than S s ago, e.g. "
+        "from a replayed LCM log (default 5)",
+    )
+    p.add_argument(
+        "--duration",
+        type=positive_seconds,
+        default=None,
+        metavar="S",
+        help="stop after S seconds (default: until Ctrl-C or SIGTERM)",
+    )
     p.set_defaults(func=run)
 
 

@@ -12,7 +12,8 @@ from ..paths import BUILD_DIR, REPO_ROOT
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "closedloop", help="closed-loop eigenvalues of a gain set over airspeed",
+        "closedloop",
+        help="closed-loop eigenvalues of a gain set over airspeed",
         description="Analyse a gain set as it flies. Linear: the closed-loop eigenvalues over "
         "airspeed with full-state feedback and with the observer in the loop (plant at the sweep "
         "airspeed, discretised at the tick, the servo's PWM frame hold on the tick-rate "
@@ -20,27 +21,34 @@ def register(sub) -> None:
         "controller), the stable interval by root bracketing (stable_range_mps) and the least "
         "damping ratio. Nonlinear: held_range_mps, the airspeeds at which the firmware (float and "
         "fixed builds) against the simulated rig holds every release of a fixed set "
-        "(gains/README.md). Writes a root-locus PNG with both.")
+        "(gains/README.md). Writes a root-locus PNG with both.",
+    )
     p.add_argument("--gains", required=True, metavar="FILE", help="gain-set file")
-    p.add_argument("--model", metavar="FILE",
-                   help="plant model (default: the gain set's own model file)")
+    p.add_argument("--model", metavar="FILE", help="plant model (default: the gain set's own model file)")
     add_sweep_range_args(p, 50.0)
-    p.add_argument("--points", type=int, default=157, metavar="N",
-                   help="grid points (default 157); interval ends are refined by bracketing")
-    p.add_argument("--no-held", action="store_true",
-                   help="skip the nonlinear held range (the firmware float and fixed builds "
-                   "against the plant for the documented releases, about a minute)")
-    p.add_argument("--out", metavar="DIR", help="folder for closedloop.png "
-                   "(default build/closedloop/<name>)")
+    p.add_argument(
+        "--points",
+        type=int,
+        default=157,
+        metavar="N",
+        help="grid points (default 157); interval ends are refined by bracketing",
+    )
+    p.add_argument(
+        "--no-held",
+        action="store_true",
+        help="skip the nonlinear held range (the firmware float and fixed builds "
+        "against the plant for the documented releases, about a minute)",
+    )
+    p.add_argument("--out", metavar="DIR", help="folder for closedloop.png (default build/closedloop/<name>)")
     add_json_arg(p)
     p.set_defaults(func=run)
 
 
 def _progress(i, n, u):
     import sys
+
     if sys.stderr.isatty():
-        print(f"\rheld range: {i}/{n} airspeeds ({u:g} m/s)", end="" if i < n else "\n",
-              file=sys.stderr, flush=True)
+        print(f"\rheld range: {i}/{n} airspeeds ({u:g} m/s)", end="" if i < n else "\n", file=sys.stderr, flush=True)
 
 
 def run(args) -> int:
@@ -63,17 +71,25 @@ def run(args) -> int:
         mp = Path(gs.meta["model_file"])
         rig = load_model(mp if mp.is_absolute() else REPO_ROOT / mp)
         if rig.content_sha256 != gs.meta["model_sha256"]:
-            raise UserError(f"gain set {args.gains}: model file {mp} changed since the design "
-                            "(sha256 differs); pass --model to analyse against it anyway")
+            raise UserError(
+                f"gain set {args.gains}: model file {mp} changed since the design "
+                "(sha256 differs); pass --model to analyse against it anyway"
+            )
     out = output_dir(args.out or str(BUILD_DIR / "closedloop" / gs.name))
     res = sweep_gainset(rig, gs, args.umin, args.umax, args.points)
     held = None
     if not args.no_held:
         from ..heldrange import held_range
+
         mp = args.model or str(REPO_ROOT / gs.meta["model_file"])
-        held = held_range(args.gains, gs.design_speeds_mps, lo=max(0.5, args.umin),
-                          hi=min(50.0, args.umax), model=mp,
-                          progress=None if args.json else _progress)
+        held = held_range(
+            args.gains,
+            gs.design_speeds_mps,
+            lo=max(0.5, args.umin),
+            hi=min(50.0, args.umax),
+            model=mp,
+            progress=None if args.json else _progress,
+        )
     png = out / "closedloop.png"
     plot_closed_loop(res, png, title=gs.name, held_range_mps=held.held_range_mps if held else None)
     if args.json:
@@ -101,8 +117,10 @@ def run(args) -> int:
             print("held (nonlinear SIL) nowhere")
         for k, f in (("above", held.first_failure_above), ("below", held.first_failure_below)):
             if f:
-                print(f"  first failure {k}: {f['release']} at {f['airspeed_mps']:g} m/s, {f['numeric']} "
-                      f"build: {f['verdict']}{' (' + f['trip'] + ')' if f['trip'] else ''}")
+                print(
+                    f"  first failure {k}: {f['release']} at {f['airspeed_mps']:g} m/s, {f['numeric']} "
+                    f"build: {f['verdict']}{' (' + f['trip'] + ')' if f['trip'] else ''}"
+                )
         for n in held.notes:
             print(f"note             {n}")
     if res.stable_range_full_state_mps:

@@ -40,49 +40,92 @@ def _frac_bits(text: str):
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "design", help="LQR + Kalman gain set at one airspeed or a schedule",
+        "design",
+        help="LQR + Kalman gain set at one airspeed or a schedule",
         description="Design a discrete LQR (Bryson weights) and steady-state Kalman predictor "
         "for the rig at the firmware tick, at one airspeed (--speed) or a schedule of airspeeds "
         "(--schedule), quantise to the fixed-point formats, check the quantised closed loop, and "
-        "write an immutable gain-set file plus a closed-loop root-locus PNG.")
+        "write an immutable gain-set file plus a closed-loop root-locus PNG.",
+    )
     add_model_arg(p)
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--speed", type=finite_float, metavar="U",
-                   help="single design airspeed [m/s], e.g. 19.06")
-    g.add_argument("--schedule", metavar="LIST",
-                   help="design airspeeds: start:stop:step or a comma list [m/s], e.g. 1:37:6")
+    g.add_argument("--speed", type=finite_float, metavar="U", help="single design airspeed [m/s], e.g. 19.06")
+    g.add_argument(
+        "--schedule", metavar="LIST", help="design airspeeds: start:stop:step or a comma list [m/s], e.g. 1:37:6"
+    )
     p.add_argument("--out", required=True, metavar="FILE", help="gain-set file to write (.toml)")
     p.add_argument("--name", help="gain-set name (default: the file name without .toml)")
     p.add_argument("--description", default="", help="free text stored in [meta]")
-    p.add_argument("--tick-hz", type=finite_float, default=1000.0, metavar="HZ",
-                   help="firmware tick the design is discretised at (default 1000)")
-    p.add_argument("--weights", metavar="FILE",
-                   help="weights file overriding the defaults (see gains/weights/paper.toml)")
-    p.add_argument("--weight", type=_name_value, action="append", default=[], metavar="NAME=MAX",
-                   help="largest allowed value of a state or beta_com (Bryson), 'inf' = no "
-                   "weight; repeatable, applied after --weights")
-    p.add_argument("--max-flap-rate", type=finite_float, metavar="RAD_S",
-                   help="bound the flap rate: Bryson weight on the servo model's flap-rate state "
-                   "beta_dot with this largest allowed value (the committed schedule uses the "
-                   "servo's 4.75 rad/s limit; see gains/README.md); same as --weight beta_dot=RAD_S")
-    p.add_argument("--no-held", action="store_true",
-                   help="skip the nonlinear held-range runs (a study: the file then has no "
-                   "held_range_mps and its intervals are the linear ones)")
-    p.add_argument("--process-noise", type=_name_value, action="append", default=[],
-                   metavar="NAME=PSD", help="process-noise PSD on a state's derivative; repeatable")
-    p.add_argument("--states", type=int, choices=(12, 8), default=12,
-                   help="12-state Jones model (default, the state contract) or 8-state")
-    p.add_argument("--max-margin-loss", type=finite_float, default=0.05, metavar="FRAC",
-                   help="refuse if quantisation shrinks the slowest oscillatory decay rate by "
-                   "more than this fraction (default 0.05)")
-    p.add_argument("--frac-bits", type=_frac_bits, metavar="K=B,...",
-                   help="override chosen fractional bits (phi,gamma,l,c,k,x,y,u), for study")
-    p.add_argument("--zero-feedback", action="store_true",
-                   help="K = 0 (observer only): a set to arm without control, so the firmware "
-                   "excites the open-loop rig (identification below the flutter speed)")
+    p.add_argument(
+        "--tick-hz",
+        type=finite_float,
+        default=1000.0,
+        metavar="HZ",
+        help="firmware tick the design is discretised at (default 1000)",
+    )
+    p.add_argument(
+        "--weights", metavar="FILE", help="weights file overriding the defaults (see gains/weights/paper.toml)"
+    )
+    p.add_argument(
+        "--weight",
+        type=_name_value,
+        action="append",
+        default=[],
+        metavar="NAME=MAX",
+        help="largest allowed value of a state or beta_com (Bryson), 'inf' = no "
+        "weight; repeatable, applied after --weights",
+    )
+    p.add_argument(
+        "--max-flap-rate",
+        type=finite_float,
+        metavar="RAD_S",
+        help="bound the flap rate: Bryson weight on the servo model's flap-rate state "
+        "beta_dot with this largest allowed value (the committed schedule uses the "
+        "servo's 4.75 rad/s limit; see gains/README.md); same as --weight beta_dot=RAD_S",
+    )
+    p.add_argument(
+        "--no-held",
+        action="store_true",
+        help="skip the nonlinear held-range runs (a study: the file then has no "
+        "held_range_mps and its intervals are the linear ones)",
+    )
+    p.add_argument(
+        "--process-noise",
+        type=_name_value,
+        action="append",
+        default=[],
+        metavar="NAME=PSD",
+        help="process-noise PSD on a state's derivative; repeatable",
+    )
+    p.add_argument(
+        "--states",
+        type=int,
+        choices=(12, 8),
+        default=12,
+        help="12-state Jones model (default, the state contract) or 8-state",
+    )
+    p.add_argument(
+        "--max-margin-loss",
+        type=finite_float,
+        default=0.05,
+        metavar="FRAC",
+        help="refuse if quantisation shrinks the slowest oscillatory decay rate by "
+        "more than this fraction (default 0.05)",
+    )
+    p.add_argument(
+        "--frac-bits",
+        type=_frac_bits,
+        metavar="K=B,...",
+        help="override chosen fractional bits (phi,gamma,l,c,k,x,y,u), for study",
+    )
+    p.add_argument(
+        "--zero-feedback",
+        action="store_true",
+        help="K = 0 (observer only): a set to arm without control, so the firmware "
+        "excites the open-loop rig (identification below the flutter speed)",
+    )
     p.add_argument("--force", action="store_true", help="replace an existing gain-set file")
-    p.add_argument("--png-dir", metavar="DIR",
-                   help="folder for closedloop.png (default build/design/<name>)")
+    p.add_argument("--png-dir", metavar="DIR", help="folder for closedloop.png (default build/design/<name>)")
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -97,8 +140,7 @@ def _rel(path: str) -> str:
 
 def _progress(i, n, u):
     if sys.stderr.isatty():
-        print(f"\rheld range: {i}/{n} airspeeds ({u:g} m/s)", end="" if i < n else "\n",
-              file=sys.stderr, flush=True)
+        print(f"\rheld range: {i}/{n} airspeeds ({u:g} m/s)", end="" if i < n else "\n", file=sys.stderr, flush=True)
 
 
 def run(args) -> int:
@@ -112,13 +154,15 @@ def run(args) -> int:
     if out.suffix != ".toml":
         raise UserError(f"--out {args.out}: a gain-set file must end in .toml")
     if out.exists() and not args.force:
-        raise UserError(f"--out {args.out}: already exists; a gain set is never edited in place "
-                        "(choose a new name, or --force)")
+        raise UserError(
+            f"--out {args.out}: already exists; a gain set is never edited in place (choose a new name, or --force)"
+        )
     if not out.parent.is_dir():
         raise UserError(f"--out {args.out}: folder {out.parent} does not exist")
     name = args.name or out.stem
     speeds = [args.speed] if args.speed is not None else parse_speeds(args.schedule)
     from ..policy import load_policy
+
     cap = load_policy()["airspeed_max_m_s"]
     if args.speed is not None and not 0.5 <= args.speed <= cap:
         raise UserError(f"--speed must be in [0.5, {cap:g}] m/s, got {args.speed}")
@@ -133,46 +177,73 @@ def run(args) -> int:
         if not args.max_flap_rate > 0:
             raise UserError(f"--max-flap-rate must be > 0 rad/s, got {args.max_flap_rate}")
         over["beta_dot"] = args.max_flap_rate
-    w = apply_weight_overrides(w, over, dict(args.process_noise), where="--weight/"
-                               "--process-noise: ")
+    w = apply_weight_overrides(w, over, dict(args.process_noise), where="--weight/--process-noise: ")
     png_dir = Path(args.png_dir) if args.png_dir else BUILD_DIR / "design" / name
-    command = "aeroctl design " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \
-        if len(sys.argv) > 2 and sys.argv[1] == "design" else ""
-    res = design_gainset(rig, speeds, name=name, model_file=_rel(args.model),
-                         tick_hz=args.tick_hz, weights=w, n_states=args.states,
-                         max_margin_loss=args.max_margin_loss, q_override=args.frac_bits,
-                         description=args.description, command=command,
-                         feedback=not args.zero_feedback)
+    command = (
+        "aeroctl design " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+        if len(sys.argv) > 2 and sys.argv[1] == "design"
+        else ""
+    )
+    res = design_gainset(
+        rig,
+        speeds,
+        name=name,
+        model_file=_rel(args.model),
+        tick_hz=args.tick_hz,
+        weights=w,
+        n_states=args.states,
+        max_margin_loss=args.max_margin_loss,
+        q_override=args.frac_bits,
+        description=args.description,
+        command=command,
+        feedback=not args.zero_feedback,
+    )
     png_dir = output_dir(str(png_dir))
     from ..design import apply_analysis
-    cl, held = apply_analysis(rig, res.doc, args.model, held=not args.no_held,
-                              progress=None if args.json else _progress)
+
+    cl, held = apply_analysis(
+        rig, res.doc, args.model, held=not args.no_held, progress=None if args.json else _progress
+    )
     write_gainset(res.doc, out, force=args.force)
     gs = load_gainset(out)
     png = png_dir / "closedloop.png"
     plot_closed_loop(cl, png, title=name, held_range_mps=held)
     summary = {
-        "gainset": str(out), "name": name, "content_sha256": gs.content_sha256,
+        "gainset": str(out),
+        "name": name,
+        "content_sha256": gs.content_sha256,
         "file_sha256": gs.file_sha256,
         "design_speeds_mps": gs.design_speeds_mps,
-        "entries": [{"design_airspeed_mps": e.design_airspeed_mps,
-                     "valid_mps": [e.airspeed_lo_mps, e.airspeed_hi_mps],
-                     "observer_speed_ratio": e.checks["observer_speed_ratio"],
-                     "q": e.q, "margin_loss": e.checks["margin_loss"]} for e in gs.entries],
-        "stable_range_mps": cl.stable_range_mps, "held_range_mps": held,
-        "valid_range_mps": list(gs.valid_range_mps), "min_damping_ratio": cl.min_damping_ratio,
+        "entries": [
+            {
+                "design_airspeed_mps": e.design_airspeed_mps,
+                "valid_mps": [e.airspeed_lo_mps, e.airspeed_hi_mps],
+                "observer_speed_ratio": e.checks["observer_speed_ratio"],
+                "q": e.q,
+                "margin_loss": e.checks["margin_loss"],
+            }
+            for e in gs.entries
+        ],
+        "stable_range_mps": cl.stable_range_mps,
+        "held_range_mps": held,
+        "valid_range_mps": list(gs.valid_range_mps),
+        "min_damping_ratio": cl.min_damping_ratio,
         "png": str(png),
     }
     if args.json:
         print_json(summary)
         return 0
-    print(f"gain set         {out} ({name}), {len(gs.entries)} entr{'y' if len(gs.entries) == 1 else 'ies'}, "
-          f"tick {gs.tick_hz:g} Hz")
+    print(
+        f"gain set         {out} ({name}), {len(gs.entries)} entr{'y' if len(gs.entries) == 1 else 'ies'}, "
+        f"tick {gs.tick_hz:g} Hz"
+    )
     for e in summary["entries"]:
         lo, hi = e["valid_mps"]
-        print(f"  U = {e['design_airspeed_mps']:6.2f} m/s  valid [{lo:.3f}, {hi:.3f})  observer "
-              f"{e['observer_speed_ratio']:.2f}x faster  Q{e['q']}  margin loss "
-              f"{100 * e['margin_loss']:.2g} %")
+        print(
+            f"  U = {e['design_airspeed_mps']:6.2f} m/s  valid [{lo:.3f}, {hi:.3f})  observer "
+            f"{e['observer_speed_ratio']:.2f}x faster  Q{e['q']}  margin loss "
+            f"{100 * e['margin_loss']:.2g} %"
+        )
     if cl.stable_range_mps:
         lo, hi = cl.stable_range_mps
         print(f"stable (linear, frame hold)  {lo:.3f} .. {hi:.3f} m/s")

@@ -21,12 +21,22 @@ from ..policy import load_policy
 def register(sub) -> None:
     with link_verb(sub, __doc__, run, max_amplitude_deg=MAX_AMPLITUDE_DEG) as p:
         p.add_argument("kind", choices=("step", "chirp", "sine", "prbs", "stop"))
-        p.add_argument("--amplitude-deg", type=finite_float, default=1.0, metavar="DEG",
-                       help=f"flap amplitude [deg], at most {MAX_AMPLITUDE_DEG:g} (1)")
+        p.add_argument(
+            "--amplitude-deg",
+            type=finite_float,
+            default=1.0,
+            metavar="DEG",
+            help=f"flap amplitude [deg], at most {MAX_AMPLITUDE_DEG:g} (1)",
+        )
         p.add_argument("--f0", type=finite_float, default=1.0, metavar="HZ", help="start frequency [Hz] (1)")
         p.add_argument("--f1", type=finite_float, default=10.0, metavar="HZ", help="chirp end frequency [Hz] (10)")
-        p.add_argument("--bit-hz", type=finite_float, default=20.0, metavar="HZ",
-                       help="PRBS bit rate [Hz], rounded to whole ticks per bit (20)")
+        p.add_argument(
+            "--bit-hz",
+            type=finite_float,
+            default=20.0,
+            metavar="HZ",
+            help="PRBS bit rate [Hz], rounded to whole ticks per bit (20)",
+        )
         p.add_argument("--duration", type=finite_float, default=5.0, metavar="S", help="duration [s], up to 600 (5)")
 
 
@@ -34,8 +44,9 @@ def register(sub) -> None:
 MAX_AMPLITUDE_DEG = load_policy()["excite_max_amplitude_deg"]
 
 
-def check_excitation(kind: str, amplitude_deg: float, f0: float, f1: float, bit_hz: float, duration_s: float,
-                     tick_hz: float) -> None:
+def check_excitation(
+    kind: str, amplitude_deg: float, f0: float, f1: float, bit_hz: float, duration_s: float, tick_hz: float
+) -> None:
     """Refuse here what the firmware would refuse.
 
     A refused excitation while armed counts as an invalid command and trips the rig (servo to
@@ -79,19 +90,28 @@ def run(args) -> int:
         return 0
     # What does not depend on the firmware's tick rate is refused before any key or link is
     # needed, so a typo gets its own message, not "no rig key" or "no answer".
-    check_excitation(args.kind, args.amplitude_deg, args.f0, args.f1, args.bit_hz, args.duration,
-                     math.inf)
+    check_excitation(args.kind, args.amplitude_deg, args.f0, args.f1, args.bit_hz, args.duration, math.inf)
     cmd = command_t()
     what = f"excitation {args.kind}"
     client = open_client(args)
     try:
         status, _ = client.wait_status(client.timeout_s * (client.retries + 1), want_telemetry=False)
-        check_excitation(args.kind, args.amplitude_deg, args.f0, args.f1, args.bit_hz, args.duration,
-                         float(status.tick_rate_hz))
+        check_excitation(
+            args.kind, args.amplitude_deg, args.f0, args.f1, args.bit_hz, args.duration, float(status.tick_rate_hz)
+        )
         f0 = args.bit_hz if args.kind == "prbs" else args.f0  # EXCITE_PRBS: f0 is the bit rate
-        ack = client.check(client.command(cmd.OP_EXCITE_START, what, excite_kind=getattr(cmd, f"EXCITE_{args.kind.upper()}"),
-                                          excite_amplitude_rad=math.radians(args.amplitude_deg), excite_f0_hz=f0,
-                                          excite_f1_hz=args.f1, excite_duration_s=args.duration), what)
+        ack = client.check(
+            client.command(
+                cmd.OP_EXCITE_START,
+                what,
+                excite_kind=getattr(cmd, f"EXCITE_{args.kind.upper()}"),
+                excite_amplitude_rad=math.radians(args.amplitude_deg),
+                excite_f0_hz=f0,
+                excite_f1_hz=args.f1,
+                excite_duration_s=args.duration,
+            ),
+            what,
+        )
     finally:
         client.close()
     report_ack(args, what, ack)

@@ -19,13 +19,23 @@ from .bridge import positive_seconds
 def register(sub) -> None:
     p = add_verb(sub, __doc__)
     p.add_argument("--out", metavar="RUN", required=True, help="run folder to write")
-    p.add_argument("--duration", type=positive_seconds, default=None, metavar="S",
-                   help="stop after S seconds (default: until Ctrl-C or SIGTERM)")
+    p.add_argument(
+        "--duration",
+        type=positive_seconds,
+        default=None,
+        metavar="S",
+        help="stop after S seconds (default: until Ctrl-C or SIGTERM)",
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing recording in RUN")
     p.add_argument("--quiet", action="store_true", help="no progress line")
-    p.add_argument("--reserve-mb", type=number_type(float, 0.0, 1e6, lo_open=True, unit="MiB"), default=None, metavar="MB",
-                   help="stop (exit 6, files readable) when less than MB MiB are free on RUN's file system; "
-                        "refuse to start below twice that (default 32)")
+    p.add_argument(
+        "--reserve-mb",
+        type=number_type(float, 0.0, 1e6, lo_open=True, unit="MiB"),
+        default=None,
+        metavar="MB",
+        help="stop (exit 6, files readable) when less than MB MiB are free on RUN's file system; "
+        "refuse to start below twice that (default 32)",
+    )
     add_lcm_arg(p)
     p.set_defaults(func=run)
 
@@ -35,14 +45,21 @@ def run(args) -> int:
 
     from ..ops.logger import RESERVE_MB
 
-    lg = TelemetryLogger(args.out, args.lcm_url, progress=not args.quiet, force=args.force,
-                         reserve_mb=RESERVE_MB if args.reserve_mb is None else args.reserve_mb)
+    lg = TelemetryLogger(
+        args.out,
+        args.lcm_url,
+        progress=not args.quiet,
+        force=args.force,
+        reserve_mb=RESERVE_MB if args.reserve_mb is None else args.reserve_mb,
+    )
     s = lg.run(args.duration)
     t = s["telemetry"]
-    print(f"log {args.out}: {s['duration_s']:.1f} s, {sum(s['messages'].values())} messages, "
-          f"{t['frames']} telemetry (every {t['decimation_ticks']} ticks), {t['gaps']} gaps "
-          f"({t['missing_frames']} frames missing), {t['restarts']} firmware restarts, "
-          f"{s['firmware_rx_frames_dropped']} frames dropped by the firmware")
+    print(
+        f"log {args.out}: {s['duration_s']:.1f} s, {sum(s['messages'].values())} messages, "
+        f"{t['frames']} telemetry (every {t['decimation_ticks']} ticks), {t['gaps']} gaps "
+        f"({t['missing_frames']} frames missing), {t['restarts']} firmware restarts, "
+        f"{s['firmware_rx_frames_dropped']} frames dropped by the firmware"
+    )
     if args.quiet:
         return 0
     print(json.dumps(s["messages"]))

@@ -18,30 +18,51 @@ def add_ident_args(p) -> None:
     p : argparse.ArgumentParser
         The verb's parser.
     """
-    p.add_argument("--order", type=number_type(int, 2, 40), default=None, metavar="N",
-                   help="PO-MOESP model order (default 8 open loop, 12 closed loop)")
-    p.add_argument("--segments", type=number_type(int, 3, 20), default=4, metavar="M",
-                   help="batch-mean segments for the 95 %% intervals (default 4)")
+    p.add_argument(
+        "--order",
+        type=number_type(int, 2, 40),
+        default=None,
+        metavar="N",
+        help="PO-MOESP model order (default 8 open loop, 12 closed loop)",
+    )
+    p.add_argument(
+        "--segments",
+        type=number_type(int, 3, 20),
+        default=4,
+        metavar="M",
+        help="batch-mean segments for the 95 %% intervals (default 4)",
+    )
 
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "margin", help="predict the flutter speed from runs at subcritical airspeeds",
+        "margin",
+        help="predict the flutter speed from runs at subcritical airspeeds",
         description="Identify the aeroelastic modes of each run (subspace identification, "
         "PO-MOESP, with 95 % batch-mean intervals), compute the Zimmerman-Weissenburger flutter "
         "margin of the two modes (open loop) and the damping of the critical mode, fit both "
         "against dynamic pressure and extrapolate to zero: the flutter speed, or with the "
         "controller armed the airspeed where the controlled rig loses stability (the top of "
-        "its held range), with a band. Writes a flutter-test PNG.")
-    p.add_argument("runs", metavar="RUN", nargs="+",
-                   help="run files or folders at increasing subcritical airspeeds (aeroctl sim "
-                   "runs with --excite, or rig runs recorded by 'aeroctl campaign')")
+        "its held range), with a band. Writes a flutter-test PNG.",
+    )
+    p.add_argument(
+        "runs",
+        metavar="RUN",
+        nargs="+",
+        help="run files or folders at increasing subcritical airspeeds (aeroctl sim "
+        "runs with --excite, or rig runs recorded by 'aeroctl campaign')",
+    )
     add_model_arg(p)
     add_ident_args(p)
-    p.add_argument("--gains", metavar="FILE",
-                   help="rig runs: the gain set flown (default: noted by 'aeroctl campaign')")
-    p.add_argument("--png", metavar="FILE", default=str(BUILD_DIR / "margin" / "margin.png"),
-                   help="plot to write (default build/margin/margin.png)")
+    p.add_argument(
+        "--gains", metavar="FILE", help="rig runs: the gain set flown (default: noted by 'aeroctl campaign')"
+    )
+    p.add_argument(
+        "--png",
+        metavar="FILE",
+        default=str(BUILD_DIR / "margin" / "margin.png"),
+        help="plot to write (default build/margin/margin.png)",
+    )
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -75,8 +96,10 @@ def identify_runs(paths, rho: float, order=None, segments: int = 4, gains=None) 
         if not rec.excited and rec.armed:
             raise UserError(f"{r}: armed but never excited: nothing to identify (excite the flap)")
         if rec.airspeed_mps < 0.5:
-            raise UserError(f"{r}: at zero wind ({rec.airspeed_mps:.2f} m/s): no aeroelastic "
-                            "trend to extrapolate (use 'aeroctl identify' for the structure)")
+            raise UserError(
+                f"{r}: at zero wind ({rec.airspeed_mps:.2f} m/s): no aeroelastic "
+                "trend to extrapolate (use 'aeroctl identify' for the structure)"
+            )
         out.append(identify_aero(rec, rho, order=order, segments=segments))
     return out
 
@@ -104,8 +127,9 @@ def report_lines(res) -> list[str]:
             lines.append(f"{tag:24} no prediction: {p.note}")
             continue
         band = f", band {p.band_mps[0]:.2f}..{p.band_mps[1]:.2f}" if p.band_mps else ""
-        lines.append(f"{tag:24} {p.speed_mps:.2f} m/s{band} (fit degree {p.degree} in q)"
-                     + (f"; {p.note}" if p.note else ""))
+        lines.append(
+            f"{tag:24} {p.speed_mps:.2f} m/s{band} (fit degree {p.degree} in q)" + (f"; {p.note}" if p.note else "")
+        )
     if res.speed_mps is not None:
         band = f" ({res.band_mps[0]:.2f}..{res.band_mps[1]:.2f})" if res.band_mps else ""
         src = "Zimmerman-Weissenburger margin" if res.primary.startswith("zim") else "damping trend"
@@ -134,9 +158,10 @@ def run(args) -> int:
         print_json(d)
         return 0
     for i in idents:
-        modes = ", ".join(f"{m.freq_hz:.3f} Hz ζ {m.zeta:.4f}"
-                          + (f" [{m.zeta_ci[0]:.4f}, {m.zeta_ci[1]:.4f}]" if m.zeta_ci else "")
-                          for m in i.modes)
+        modes = ", ".join(
+            f"{m.freq_hz:.3f} Hz ζ {m.zeta:.4f}" + (f" [{m.zeta_ci[0]:.4f}, {m.zeta_ci[1]:.4f}]" if m.zeta_ci else "")
+            for m in i.modes
+        )
         print(f"U {i.airspeed_mps:6.2f} m/s  q {i.dynamic_pressure_pa:7.1f} Pa  {modes}")
     for ln in report_lines(res) + res.notes:
         print(ln)

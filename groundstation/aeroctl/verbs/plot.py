@@ -6,13 +6,20 @@ from pathlib import Path
 
 
 def register(sub) -> None:
-    p = sub.add_parser("plot", help="PNG figures of a recorded run (aeroctl log)",
-                       description="Read RUN/lcm.log (or RUN/telemetry.rrd) and draw the "
-                       "response (plunge, pitch, flap) and observer-estimate figures. The "
-                       "firmware's measured h and alpha stand in for the true state.")
+    p = sub.add_parser(
+        "plot",
+        help="PNG figures of a recorded run (aeroctl log)",
+        description="Read RUN/lcm.log (or RUN/telemetry.rrd) and draw the "
+        "response (plunge, pitch, flap) and observer-estimate figures. The "
+        "firmware's measured h and alpha stand in for the true state.",
+    )
     p.add_argument("run", metavar="RUN", help="run folder written by 'aeroctl log'")
-    p.add_argument("--source", choices=("auto", "lcm", "rrd"), default="auto",
-                   help="which recording to read (default: lcm.log if present)")
+    p.add_argument(
+        "--source",
+        choices=("auto", "lcm", "rrd"),
+        default="auto",
+        help="which recording to read (default: lcm.log if present)",
+    )
     p.add_argument("--out", metavar="DIR", default=None, help="folder for the PNGs (default RUN)")
     p.set_defaults(func=run)
 

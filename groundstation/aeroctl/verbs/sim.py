@@ -37,13 +37,18 @@ def _keyvals(flag: str, text: str, keys: dict[str, str], required: tuple[str, ..
 
 
 def _push(text: str) -> dict:
-    return _keyvals("--push", text, {"h": "h_m", "alpha": "alpha_rad", "alpha_deg": "alpha_rad", "at": "at_s",
-                                     "for": "for_s", "ramp": "ramp_s"}, ("at", "for"))
+    return _keyvals(
+        "--push",
+        text,
+        {"h": "h_m", "alpha": "alpha_rad", "alpha_deg": "alpha_rad", "at": "at_s", "for": "for_s", "ramp": "ramp_s"},
+        ("at", "for"),
+    )
 
 
 def _impulse(text: str) -> dict:
-    d = _keyvals("--impulse", text, {"at": "t_s", "for": "duration_s", "force": "force_n", "moment": "moment_nm"},
-                 ("at", "for"))
+    d = _keyvals(
+        "--impulse", text, {"at": "t_s", "for": "duration_s", "force": "force_n", "moment": "moment_nm"}, ("at", "for")
+    )
     if d["duration_s"] <= 0:
         raise UserError("--impulse: for= must be > 0 s")
     return d
@@ -65,6 +70,7 @@ def _profile(text: str) -> list:
 def _excite(text: str, sc: Scenario) -> dict:
     """--excite prbs:AMP_DEG[:BIT_HZ] | chirp:AMP_DEG:F0:F1, over the whole run."""
     from ..flutter_campaign import Excitation
+
     kind, *vals = text.split(":")
     try:
         nums = [float(v) for v in vals]
@@ -83,49 +89,84 @@ def _excite(text: str, sc: Scenario) -> dict:
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "sim", help="run a scenario: firmware host build against the simulated rig",
+        "sim",
+        help="run a scenario: firmware host build against the simulated rig",
         description="Run the firmware (host build) against hostsim in lockstep, as fast as the "
         "CPU allows, then write a rerun recording (.rrd), paper-style PNGs and a verdict. "
         "Times are seconds after the wing is released from its initial condition. With "
-        "--scenario, the file's values replace the defaults named below.")
+        "--scenario, the file's values replace the defaults named below.",
+    )
     add_model_arg(p, default=None, help_default="the scenario file's, else gains/models/nata-1997.toml")
     p.add_argument("--scenario", metavar="FILE", help="scenario TOML file (flags below override it)")
-    p.add_argument("--gains", metavar="FILE", help=f"gain-set file (default {PAPER_GAINS.relative_to(PAPER_GAINS.parents[2])})")
+    p.add_argument(
+        "--gains", metavar="FILE", help=f"gain-set file (default {PAPER_GAINS.relative_to(PAPER_GAINS.parents[2])})"
+    )
     p.add_argument("--speed", type=finite_float, metavar="U", help="constant airspeed [m/s] (default 16)")
     p.add_argument("--profile", metavar="T:U,...", help="airspeed profile, linear between breakpoints [s:m/s]")
-    p.add_argument("--ic", metavar="h=M,alpha=RAD", help="initial condition at release, h [m] and alpha [rad] (or alpha_deg) "
-                   "(default h=0.01)")
+    p.add_argument(
+        "--ic",
+        metavar="h=M,alpha=RAD",
+        help="initial condition at release, h [m] and alpha [rad] (or alpha_deg) (default h=0.01)",
+    )
     p.add_argument("--open-loop", action="store_true", help="never arm: the flap stays at neutral")
-    p.add_argument("--excite", metavar="SPEC",
-                   help="excite the flap from the release to the end: prbs:AMP_DEG[:BIT_HZ] or "
-                   "chirp:AMP_DEG:F0:F1 (armed runs only; for the uncontrolled wing arm the "
-                   "zero-feedback set, --gains gains/sets/openloop-1-13.toml)")
+    p.add_argument(
+        "--excite",
+        metavar="SPEC",
+        help="excite the flap from the release to the end: prbs:AMP_DEG[:BIT_HZ] or "
+        "chirp:AMP_DEG:F0:F1 (armed runs only; for the uncontrolled wing arm the "
+        "zero-feedback set, --gains gains/sets/openloop-1-13.toml)",
+    )
     p.add_argument("--noise", metavar="NH,NA", help="encoder noise std dev [counts] (default 0,0)")
-    p.add_argument("--arm-at", type=finite_float, metavar="T",
-                   help="experiment A/C: a plain ARM at time T [s] (T > 0: into the growing motion; T <= 0, "
-                   "down to -1.3: armed while the wing is still held, before a --push/--impulse). Default "
-                   "(experiment B): arm on release, the firmware arms itself on the first tick the wing "
-                   "moves after the hold")
-    p.add_argument("--push", action="append", default=[], metavar="h=M,alpha=RAD,at=S,for=S",
-                   help="experiment C: a hand pulls the wing to (h, alpha) from time at= over ramp= (0.3 s), "
-                   "holds it for= seconds, lets go (alpha_deg= also works; repeatable)")
-    p.add_argument("--impulse", action="append", default=[], metavar="at=S,for=S,force=N,moment=NM",
-                   help="experiment C: a rectangular force [N, plunge, + down] and moment [N m, + nose up] "
-                   "pulse (repeatable)")
-    p.add_argument("--compare", action="store_true",
-                   help="also run the same scenario open loop and plot both (the paper's figures)")
+    p.add_argument(
+        "--arm-at",
+        type=finite_float,
+        metavar="T",
+        help="experiment A/C: a plain ARM at time T [s] (T > 0: into the growing motion; T <= 0, "
+        "down to -1.3: armed while the wing is still held, before a --push/--impulse). Default "
+        "(experiment B): arm on release, the firmware arms itself on the first tick the wing "
+        "moves after the hold",
+    )
+    p.add_argument(
+        "--push",
+        action="append",
+        default=[],
+        metavar="h=M,alpha=RAD,at=S,for=S",
+        help="experiment C: a hand pulls the wing to (h, alpha) from time at= over ramp= (0.3 s), "
+        "holds it for= seconds, lets go (alpha_deg= also works; repeatable)",
+    )
+    p.add_argument(
+        "--impulse",
+        action="append",
+        default=[],
+        metavar="at=S,for=S,force=N,moment=NM",
+        help="experiment C: a rectangular force [N, plunge, + down] and moment [N m, + nose up] pulse (repeatable)",
+    )
+    p.add_argument(
+        "--compare",
+        action="store_true",
+        help="also run the same scenario open loop and plot both (the paper's figures)",
+    )
     p.add_argument("--cam", choices=("linear", "nonlinear"), help="pitch cam (default linear)")
-    p.add_argument("--friction", choices=("none", "coulomb"), help="friction model (default coulomb, "
-                   "with the model file's magnitudes)")
+    p.add_argument(
+        "--friction",
+        choices=("none", "coulomb"),
+        help="friction model (default coulomb, with the model file's magnitudes)",
+    )
     p.add_argument("--duration", type=finite_float, metavar="S", help="simulated seconds (default 10)")
-    p.add_argument("--servo-hz", type=finite_float, metavar="F", help="servo PWM frame rate 50..333 Hz (default: the model file's "
-                   "[servo] pwm_frame_hz)")
+    p.add_argument(
+        "--servo-hz",
+        type=finite_float,
+        metavar="F",
+        help="servo PWM frame rate 50..333 Hz (default: the model file's [servo] pwm_frame_hz)",
+    )
     p.add_argument("--numeric", choices=("float", "fixed"), help="firmware numeric build (default float)")
-    p.add_argument("--substeps", type=int, metavar="N", help="RK4 sub-steps per tick (default 1; 4 reproduces the older runs)")
-    p.add_argument("--target", choices=("host", "qemu"), default="host",
-                   help="host build (default) or the STM32F4 ELF in QEMU")
-    p.add_argument("--out", metavar="DIR", default=str(BUILD_DIR / "sim"),
-                   help="output folder (default build/sim)")
+    p.add_argument(
+        "--substeps", type=int, metavar="N", help="RK4 sub-steps per tick (default 1; 4 reproduces the older runs)"
+    )
+    p.add_argument(
+        "--target", choices=("host", "qemu"), default="host", help="host build (default) or the STM32F4 ELF in QEMU"
+    )
+    p.add_argument("--out", metavar="DIR", default=str(BUILD_DIR / "sim"), help="output folder (default build/sim)")
     p.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
     add_json_arg(p)
     p.set_defaults(func=run)
@@ -159,6 +200,7 @@ def scenario_from_args(args) -> Scenario:
         sc.open_loop = True
     if args.noise:
         from .campaign import _noise
+
         sc.noise_counts = _noise(args.noise)
     if args.excite:
         sc.excite = [_excite(args.excite, sc)]
@@ -169,8 +211,14 @@ def scenario_from_args(args) -> Scenario:
     if args.impulse:
         sc.faults = dict(sc.faults)
         sc.faults["impulse"] = list(sc.faults.get("impulse", [])) + [_impulse(t) for t in args.impulse]
-    for attr, val in (("cam", args.cam), ("friction", args.friction), ("duration_s", args.duration),
-                      ("servo_hz", args.servo_hz), ("numeric", args.numeric), ("substeps", args.substeps)):
+    for attr, val in (
+        ("cam", args.cam),
+        ("friction", args.friction),
+        ("duration_s", args.duration),
+        ("servo_hz", args.servo_hz),
+        ("numeric", args.numeric),
+        ("substeps", args.substeps),
+    ):
         if val is not None:
             setattr(sc, attr, val)
     sc.validate()
@@ -216,13 +264,15 @@ def simulate(sc: Scenario, out: Path, compare: bool = False, rrd: bool = True, t
     files = {"run": str(out / "run.bin")}
     if compare and not sc.open_loop:
         import copy
+
         twin = copy.copy(sc)
         twin.open_loop = True
         twin.arm_at_s = None
         twin.name = sc.name + "-open-loop"
         # the twin on the same target as the controlled run (the ARM build in QEMU, or the host)
-        ol_run, ol_res = (run_qemu_scenario(twin, out / "open-loop") if target == "qemu"
-                          else run_scenario(twin, out / "open-loop"))
+        ol_run, ol_res = (
+            run_qemu_scenario(twin, out / "open-loop") if target == "qemu" else run_scenario(twin, out / "open-loop")
+        )
         runs = {"uncontrolled": ol_run, "controlled": run}
         res["open_loop"] = {k: ol_res[k] for k in ("verdict", "max_abs_h_m", "max_abs_alpha_deg", "tripped")}
         files["open_loop_run"] = str(out / "open-loop" / "run.bin")
@@ -253,8 +303,10 @@ def run(args) -> int:
     print(f"scenario      {sc.name}")
     print(f"verdict       {verdict}")
     print(f"settling      {'-' if st is None else f'{st:.2f} s'}")
-    print(f"max |h|       {res['max_abs_h_m'] * 1e3:.2f} mm, max |alpha| {res['max_abs_alpha_deg']:.2f} deg, "
-          f"max |flap| {res['max_abs_flap_deg']:.2f} deg")
+    print(
+        f"max |h|       {res['max_abs_h_m'] * 1e3:.2f} mm, max |alpha| {res['max_abs_alpha_deg']:.2f} deg, "
+        f"max |flap| {res['max_abs_flap_deg']:.2f} deg"
+    )
     if res["dominant_freq_hz"]:
         print(f"dominant      {res['dominant_freq_hz']:.3f} Hz")
     for m in res["runner_messages"]:

@@ -32,9 +32,11 @@ def run(args) -> int:
     d["verified"] = client.verified
     d["ignored"] = dict(client.forged)
     if not client.verified:
-        sys.stderr.write("status: unverified: without the rig key (--key-file or $AEROCTL_KEY_FILE) "
-                         "the firmware's tag cannot be checked, and any process on the bus could have "
-                         "sent this status\n")
+        sys.stderr.write(
+            "status: unverified: without the rig key (--key-file or $AEROCTL_KEY_FILE) "
+            "the firmware's tag cannot be checked, and any process on the bus could have "
+            "sent this status\n"
+        )
     if args.json:
         print_json(d)
         return 0
@@ -70,7 +72,9 @@ def print_status(d: dict) -> None:
     t = d["tick"] / d["tick_rate_hz"] if d["tick_rate_hz"] else float("nan")
     print(f"time           t = {t:.2f} s (tick {d['tick']} at {d['tick_rate_hz']:g} Hz), up {d['uptime_s']:.1f} s")
     print(f"firmware       {d['fw_version']} protocol {d['protocol_version']}")
-    print(f"verified       {'yes (the firmware tag, sent after the request)' if d.get('verified') else 'NO (no rig key)'}")
+    print(
+        f"verified       {'yes (the firmware tag, sent after the request)' if d.get('verified') else 'NO (no rig key)'}"
+    )
     c = d.get("counters")
     if c:
         print("counters       " + ", ".join(f"{k} {v}" for k, v in c.items()))

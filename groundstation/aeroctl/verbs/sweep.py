@@ -11,17 +11,27 @@ from ._campaign_args import Timer, add_common, base_scenario, report
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "sweep", help="airspeed x initial condition grid on every core: verdict map, table, JSON",
+        "sweep",
+        help="airspeed x initial condition grid on every core: verdict map, table, JSON",
         description="Run the firmware host build against the simulated rig for every airspeed x "
         "plunge release (x pitch release) of a grid, many runs per runner process and one "
         "process per core (or on Dask), and report each run's verdict (decayed, decaying, lco, "
         "diverged, tripped) as a table, a verdict map PNG over speed and amplitude, and JSON. "
-        "Ranges are A:B:STEP (inclusive) or comma lists.")
+        "Ranges are A:B:STEP (inclusive) or comma lists.",
+    )
     p.add_argument("--speeds", metavar="RANGE", default="10:30:2", help="airspeeds [m/s] (default 10:30:2)")
-    p.add_argument("--amplitudes", metavar="RANGE", default="0.002:0.02:0.002",
-                   help="plunge release h0 [m] (default 0.002:0.02:0.002)")
-    p.add_argument("--alpha-deg", metavar="RANGE", default="0",
-                   help="pitch release [deg] (default 0; several values multiply the grid)")
+    p.add_argument(
+        "--amplitudes",
+        metavar="RANGE",
+        default="0.002:0.02:0.002",
+        help="plunge release h0 [m] (default 0.002:0.02:0.002)",
+    )
+    p.add_argument(
+        "--alpha-deg",
+        metavar="RANGE",
+        default="0",
+        help="pitch release [deg] (default 0; several values multiply the grid)",
+    )
     add_common(p, "sweep")
     p.set_defaults(func=run)
 
@@ -39,8 +49,7 @@ def run(args) -> int:
     base = base_scenario(args)
     scs = sweep_scenarios(base, speeds, amps, alphas)
     with Timer() as tm:
-        res = run_campaign(scs, workers=args.workers, dask=args.dask, progress=not args.no_progress,
-                           desc="sweep")
+        res = run_campaign(scs, workers=args.workers, dask=args.dask, progress=not args.no_progress, desc="sweep")
     points = [(sc.speed_mps, sc.ic_h_m, r["verdict"]) for sc, r in zip(scs, res)]
     for sc, r in zip(scs, res):
         r.update(speed_mps=sc.speed_mps, ic_h_m=sc.ic_h_m, ic_alpha_rad=sc.ic_alpha_rad)
@@ -52,8 +61,16 @@ def run(args) -> int:
                 worst[(u, h)] = v
         points = [(u, h, v) for (u, h), v in worst.items()]
     what = "open loop" if base.open_loop else base.gains.rsplit("/", 1)[-1]
-    title = (f"sweep: {what}, {args.duration:g} s runs, cam {args.cam}, {len(scs)} runs"
-             + (" (worst over pitch releases)" if len(alphas) > 1 else ""))
-    extra = {"speeds_mps": speeds, "amplitudes_m": amps, "alphas_rad": alphas,
-             "gains": base.gains, "model": base.model, "duration_s": args.duration, "cam": args.cam}
+    title = f"sweep: {what}, {args.duration:g} s runs, cam {args.cam}, {len(scs)} runs" + (
+        " (worst over pitch releases)" if len(alphas) > 1 else ""
+    )
+    extra = {
+        "speeds_mps": speeds,
+        "amplitudes_m": amps,
+        "alphas_rad": alphas,
+        "gains": base.gains,
+        "model": base.model,
+        "duration_s": args.duration,
+        "cam": args.cam,
+    }
     return report(args, "sweep", res, points, verdict_table(points), extra, tm.s, grid=True, title=title)

@@ -18,8 +18,9 @@ ticks_between_frames = number_type(int, 1, 65535)
 
 def register(sub) -> None:
     with link_verb(sub, __doc__, run) as p:
-        p.add_argument("--every", metavar="N", required=True, type=ticks_between_frames,
-                       help="ticks between frames (1..65535)")
+        p.add_argument(
+            "--every", metavar="N", required=True, type=ticks_between_frames, help="ticks between frames (1..65535)"
+        )
 
 
 def run(args) -> int:

@@ -62,14 +62,18 @@ def _fill_ack(m, rng):
 def _frames():
     """Worst-case wire bytes of a telemetry, a status and an ack frame."""
     table = load_channels()
-    return (_worst_frame(table, "telemetry_t", _fill_telemetry), _worst_frame(table, "status_t", _fill_status),
-            _worst_frame(table, "ack_t", _fill_ack))
+    return (
+        _worst_frame(table, "telemetry_t", _fill_telemetry),
+        _worst_frame(table, "status_t", _fill_status),
+        _worst_frame(table, "ack_t", _fill_ack),
+    )
 
 
 def test_default_telemetry_fits_the_default_baud_rate():
     baud = _c_default("firmware/board/board.h", r"\.link_baud\s*=\s*(\d+)u")
     tick_hz = _c_default("firmware/board/board.h", r"\.tick_hz\s*=\s*(\d+)u")
     from aeroctl.policy import load_policy
+
     decimation = int(load_policy()["telemetry_decimation_ticks"])  # gains/policy.toml
     tlm, status, ack = _frames()
     # telemetry, the periodic status (2 Hz) and, generously, 15 acks per second for the
@@ -79,7 +83,8 @@ def test_default_telemetry_fits_the_default_baud_rate():
     assert 140 <= tlm <= 160, tlm  # the frame this budget was written for
     assert utilisation <= MAX_UTILISATION, (
         f"{bytes_per_s:.0f} B/s down the link is {utilisation:.0%} of {baud} Bd: raise the board's "
-        f"default link_baud or the default telemetry decimation")
+        f"default link_baud or the default telemetry decimation"
+    )
 
 
 def test_full_rate_telemetry_fits_the_default_baud_rate():

@@ -1,4 +1,5 @@
 """ctypes mirror of firmware/core structs used by the firmware tests (gains.h, obs.h)."""
+
 import ctypes as C
 from pathlib import Path
 
@@ -13,13 +14,21 @@ class QFmt(C.Structure):
 class GainsEntry(C.Structure):
     _fields_ = [
         ("n_states", C.c_uint16),
-        ("airspeed_lo_m_s", C.c_float), ("airspeed_hi_m_s", C.c_float),
-        ("design_airspeed_m_s", C.c_float), ("tick_hz", C.c_float),
-        ("Phi", C.c_float * (NS * NS)), ("Gamma", C.c_float * NS), ("L", C.c_float * (NS * NO)),
-        ("C", C.c_float * (NO * NS)), ("K", C.c_float * NS),
+        ("airspeed_lo_m_s", C.c_float),
+        ("airspeed_hi_m_s", C.c_float),
+        ("design_airspeed_m_s", C.c_float),
+        ("tick_hz", C.c_float),
+        ("Phi", C.c_float * (NS * NS)),
+        ("Gamma", C.c_float * NS),
+        ("L", C.c_float * (NS * NO)),
+        ("C", C.c_float * (NO * NS)),
+        ("K", C.c_float * NS),
         ("q", QFmt),
-        ("Phi_q", C.c_int32 * (NS * NS)), ("Gamma_q", C.c_int32 * NS), ("L_q", C.c_int32 * (NS * NO)),
-        ("C_q", C.c_int32 * (NO * NS)), ("K_q", C.c_int32 * NS),
+        ("Phi_q", C.c_int32 * (NS * NS)),
+        ("Gamma_q", C.c_int32 * NS),
+        ("L_q", C.c_int32 * (NS * NO)),
+        ("C_q", C.c_int32 * (NO * NS)),
+        ("K_q", C.c_int32 * NS),
         ("digest", C.c_uint8 * 32),
         ("q_nosat_rows", C.c_uint32),
     ]

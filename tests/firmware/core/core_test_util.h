@@ -40,7 +40,8 @@ static inline void tu_set(gains_set_t *s, int n_entries)
     strcpy(s->name, "test-set");
     for (int i = 0; i < GAINS_HASH_LEN; i++) s->hash[i] = (uint8_t)(0xA0 + i);
     s->n_entries = (uint16_t)n_entries;
-    for (int i = 0; i < n_entries; i++) tu_entry(&s->entry[i], 10.0f + 5.0f * (float)i, 15.0f + 5.0f * (float)i, 1.0f + (float)i);
+    for (int i = 0; i < n_entries; i++)
+        tu_entry(&s->entry[i], 10.0f + 5.0f * (float)i, 15.0f + 5.0f * (float)i, 1.0f + (float)i);
 }
 
 /* RAM flash: erase sets 0xFF; a write budget (bytes) emulates a power cut at any byte. */

@@ -40,7 +40,7 @@
 
 #define PEND_MAX (1u << 20)
 #define MAX_ACKS 4096
-#define KEYB 0x5Cu
+#define KEYB     0x5Cu
 
 typedef struct {
     safety_mode_t mode;
@@ -66,11 +66,14 @@ typedef struct {
     size_t pend_len;
     /* acks decoded this input */
     int n_acks;
-    struct { int32_t seq; int8_t result; } acks[MAX_ACKS];
+    struct {
+        int32_t seq;
+        int8_t result;
+    } acks[MAX_ACKS];
     int64_t last_tlm_tick;
     /* results */
-    uint64_t inputs, bytes, ticks, frames_sent, violations, tick_faults, state_faults, count_faults,
-        live_faults, nacks, acks_ok, valid_pushed, retries;
+    uint64_t inputs, bytes, ticks, frames_sent, violations, tick_faults, state_faults, count_faults, live_faults, nacks,
+        acks_ok, valid_pushed, retries;
     int last_case;
     int32_t seq;
     uint8_t set_hash[GAINS_HASH_LEN];
@@ -394,13 +397,14 @@ static void bad_request(h_t *h, const proto_msg_t *m, int32_t seq)
     settle(h);
     int count;
     int8_t r = ack_of(h, seq, &count);
-    if (count != 1) violation(h, &h->count_faults, "signed bad request not acked exactly once");
+    if (count != 1)
+        violation(h, &h->count_faults, "signed bad request not acked exactly once");
     else if (r == AEROCTL_MSGS_ACK_T_RESULT_OK) {
         char msg[96];
         snprintf(msg, sizeof msg, "signed bad request (case %d) acked OK", h->last_case);
         violation(h, &h->state_faults, msg);
-    }
-    else h->nacks++;
+    } else
+        h->nacks++;
     /* one in four: the ground station retries it (fresh counter, same seq), as after a late
      * ack; the link answers with the remembered NACK, exactly once, without judging it again */
     if (count == 1 && rn(h, 4) == 0) {
@@ -410,11 +414,14 @@ static void bad_request(h_t *h, const proto_msg_t *m, int32_t seq)
         settle(h);
         int count2;
         int8_t r2 = ack_of(h, seq, &count2);
-        if (count2 != 1 || r2 != r) violation(h, &h->count_faults, "retried bad request not answered once with its NACK");
-        else h->retries++;
+        if (count2 != 1 || r2 != r)
+            violation(h, &h->count_faults, "retried bad request not answered once with its NACK");
+        else
+            h->retries++;
     }
     snap_t after = snap(h);
-    if (memcmp(&before, &after, sizeof before) != 0) violation(h, &h->state_faults, "state changed on a refused request");
+    if (memcmp(&before, &after, sizeof before) != 0)
+        violation(h, &h->state_faults, "state changed on a refused request");
     h->inputs++;
 }
 
@@ -469,9 +476,7 @@ static size_t mutated(h_t *h, uint8_t *b)
         b[i] = (uint8_t)(b[i] == 0xFF ? 1 : b[i] + 1 + rn(h, 0xFFu - b[i]));
         break;
     }
-    case 2: /* truncated */
-        n = n > 2 ? 1 + rn(h, (uint32_t)n - 1) : 1;
-        break;
+    case 2: /* truncated */ n = n > 2 ? 1 + rn(h, (uint32_t)n - 1) : 1; break;
     case 3: { /* bytes inserted */
         size_t i = rn(h, (uint32_t)n), k = 1 + rn(h, 8);
         memmove(b + i + k, b + i, n - i);
@@ -508,7 +513,8 @@ static void out_of_range(h_t *h)
     switch (h->last_case) {
     case 0: { /* unknown op */
         int8_t op;
-        do op = (int8_t)rnd(h); while (op >= 1 && op <= 11);
+        do op = (int8_t)rnd(h);
+        while (op >= 1 && op <= 11);
         m = cmd(h, op);
         break;
     }
@@ -533,9 +539,7 @@ static void out_of_range(h_t *h)
         m.u.command.excite_f1_hz = 1.0f;
         m.u.command.excite_duration_s = rn(h, 2) ? -1.0f : 1.0f;
         break;
-    case 6: /* commit with nothing staged */
-        m = cmd(h, AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS);
-        break;
+    case 6: /* commit with nothing staged */ m = cmd(h, AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS); break;
     case 7: { /* gain entry: NaN/Inf somewhere, digest made to match */
         memset(&m, 0, sizeof m);
         m.channel = PROTO_CH_GAIN_ENTRY;
@@ -559,8 +563,11 @@ static void out_of_range(h_t *h)
         aeroctl_msgs_gain_entry_t *e = &m.u.gain_entry;
         switch (rn(h, 5)) {
         case 0: e->n_states = (int8_t)(17 + rn(h, 111)); break;
-        case 1: e->n_states = (int8_t)-(int)(1 + rn(h, 128)); break;
-        case 2: e->entry_count = (int16_t)(9 + rn(h, 1000)); e->entry_index = 0; break;
+        case 1: e->n_states = (int8_t) - (int)(1 + rn(h, 128)); break;
+        case 2:
+            e->entry_count = (int16_t)(9 + rn(h, 1000));
+            e->entry_index = 0;
+            break;
         case 3: e->entry_index = (int16_t)(1 + rn(h, 100)); break;
         default: e->phi_frac_bits = (int8_t)(32 + rn(h, 90)); break;
         }
@@ -602,7 +609,8 @@ static void floods(h_t *h)
     settle(h);
     int okc = 0;
     for (int i = 0; i < h->n_acks; i++)
-        if (h->acks[i].seq >= first && h->acks[i].seq < first + 2000 && h->acks[i].result == AEROCTL_MSGS_ACK_T_RESULT_OK)
+        if (h->acks[i].seq >= first && h->acks[i].seq < first + 2000 &&
+            h->acks[i].result == AEROCTL_MSGS_ACK_T_RESULT_OK)
             okc++;
     if (okc != 2000) violation(h, &h->count_faults, "flood of valid requests: not every one acked OK once");
     h->acks_ok += (uint64_t)okc;
@@ -631,7 +639,8 @@ static void splits(h_t *h)
         int8_t r = ack_of(h, m.u.command.seq, &count);
         if (count != 1 || r != AEROCTL_MSGS_ACK_T_RESULT_OK || h->app.airspeed_m_s != want)
             violation(h, &h->count_faults, "split frame not accepted exactly once");
-        else h->acks_ok++;
+        else
+            h->acks_ok++;
         h->frames_sent++;
         h->inputs++;
     }
@@ -661,11 +670,13 @@ static int campaign(h_t *h, uint64_t n_inputs)
         }
         while (h->inputs < stop) {
             uint32_t c = rn(h, phase ? 2 : 3);
-            if (c == 0) bad_bytes(h, b, random_bytes(h, b, sizeof b));
+            if (c == 0)
+                bad_bytes(h, b, random_bytes(h, b, sizeof b));
             else if (c == 1) {
                 size_t n = mutated(h, b);
                 bad_bytes(h, b, n);
-            } else out_of_range(h);
+            } else
+                out_of_range(h);
             if (phase) armed_inputs++;
             if (h->inputs % 256 == 0) check_live(h);
         }
@@ -719,14 +730,14 @@ int main(int argc, char **argv)
     const link_counters_t *lc = link_counters(&h->ls);
     const proto_counters_t *pc = link_rx_counters(&h->ls);
     uint64_t errs = errors(h);
-    printf("inputs=%llu bytes=%llu ticks=%llu frames_sent=%llu rx_errors=%llu rx_ok=%u nacks=%llu acks_ok=%llu "
-           "refused_by_link=%u retries=%llu retries_answered=%u violations=%llu tick_faults=%llu state_faults=%llu count_faults=%llu live_faults=%llu\n",
-           (unsigned long long)h->inputs, (unsigned long long)h->bytes, (unsigned long long)h->ticks,
-           (unsigned long long)h->frames_sent, (unsigned long long)errs, pc->frames_ok,
-           (unsigned long long)h->nacks, (unsigned long long)h->acks_ok, lc->refused_by_link,
-           (unsigned long long)h->retries, lc->retries_answered, (unsigned long long)h->violations, (unsigned long long)h->tick_faults,
-           (unsigned long long)h->state_faults, (unsigned long long)h->count_faults,
-           (unsigned long long)h->live_faults);
+    printf(
+        "inputs=%llu bytes=%llu ticks=%llu frames_sent=%llu rx_errors=%llu rx_ok=%u nacks=%llu acks_ok=%llu "
+        "refused_by_link=%u retries=%llu retries_answered=%u violations=%llu tick_faults=%llu state_faults=%llu count_faults=%llu live_faults=%llu\n",
+        (unsigned long long)h->inputs, (unsigned long long)h->bytes, (unsigned long long)h->ticks,
+        (unsigned long long)h->frames_sent, (unsigned long long)errs, pc->frames_ok, (unsigned long long)h->nacks,
+        (unsigned long long)h->acks_ok, lc->refused_by_link, (unsigned long long)h->retries, lc->retries_answered,
+        (unsigned long long)h->violations, (unsigned long long)h->tick_faults, (unsigned long long)h->state_faults,
+        (unsigned long long)h->count_faults, (unsigned long long)h->live_faults);
     for (int k = 0; k < PROTO_ERR_COUNT; k++) printf("rx_err_%s=%u\n", proto_err_name((proto_err_t)k), pc->err[k]);
     printf("entries_cut_refused=%u\nentries_cut_dropped=%u\n", lc->entries_cut_refused, lc->entries_cut_dropped);
     if (argc > 3) {
@@ -735,9 +746,10 @@ int main(int argc, char **argv)
             fprintf(stderr, "fuzz_link: error: cannot write %s\n", argv[3]);
             return 2;
         }
-        fprintf(f, "{\"seed\": %llu, \"inputs\": %llu, \"bytes\": %llu, \"ticks\": %llu, \"frames_sent\": %llu, "
-                   "\"rx_errors\": %llu, \"nacks\": %llu, \"retries\": %llu, \"violations\": %llu, \"tick_faults\": %llu, "
-                   "\"state_faults\": %llu, \"count_faults\": %llu, \"live_faults\": %llu}\n",
+        fprintf(f,
+                "{\"seed\": %llu, \"inputs\": %llu, \"bytes\": %llu, \"ticks\": %llu, \"frames_sent\": %llu, "
+                "\"rx_errors\": %llu, \"nacks\": %llu, \"retries\": %llu, \"violations\": %llu, \"tick_faults\": %llu, "
+                "\"state_faults\": %llu, \"count_faults\": %llu, \"live_faults\": %llu}\n",
                 (unsigned long long)seed, (unsigned long long)h->inputs, (unsigned long long)h->bytes,
                 (unsigned long long)h->ticks, (unsigned long long)h->frames_sent, (unsigned long long)errs,
                 (unsigned long long)h->nacks, (unsigned long long)h->retries, (unsigned long long)h->violations,

@@ -42,7 +42,8 @@ static void step_cmds(const app_cmd_t *c, uint16_t n, uint16_t h, uint16_t a)
 static app_ack_t cmd(app_cmd_kind_t k)
 {
     app_cmd_t c = {.kind = k, .seq = 42};
-    if (k == APP_CMD_ARM || k == APP_CMD_ARM_ON_RELEASE) memcpy(c.arg.arm_hash, gains_active(&A.gains)->hash, GAINS_HASH_LEN);
+    if (k == APP_CMD_ARM || k == APP_CMD_ARM_ON_RELEASE)
+        memcpy(c.arg.arm_hash, gains_active(&A.gains)->hash, GAINS_HASH_LEN);
     step_cmds(&c, 1, last_h, last_a);
     assert_int_equal(O.n_acks, 1);
     assert_int_equal(O.acks[0].seq, 42);
@@ -108,7 +109,8 @@ static void test_link_timeout_from_armed_trips_to_fault_and_servo_returns_to_neu
     assert_true(fabsf(O.beta_rad) > 0.0f);
     /* the counts dither by one (encoder noise), like a live wing held still; one frozen count
      * against the model's motion would trip sensor_inconsistent first (see the next test) */
-    for (uint32_t k = 0; k <= P.safety.heartbeat_timeout_ticks; k++) step_cmds(NULL, 0, (uint16_t)(500 + (k & 1)), (uint16_t)(200 + (k & 1)));
+    for (uint32_t k = 0; k <= P.safety.heartbeat_timeout_ticks; k++)
+        step_cmds(NULL, 0, (uint16_t)(500 + (k & 1)), (uint16_t)(200 + (k & 1)));
     assert_int_equal(O.tlm.mode, SAFETY_FAULT);
     assert_int_equal(O.tlm.trip, SAFETY_TRIP_HEARTBEAT);
     for (int k = 0; k < 2000 && fabsf(O.beta_rad) > 0.0f; k++) step_cmds(NULL, 0, 500, 200);
@@ -293,8 +295,7 @@ static void move_to(uint16_t h, uint16_t a)
     const int h0 = last_h, a0 = last_a;
     const int dh = (int)h - h0, da = (int)a - a0;
     const int n = abs(dh) > abs(da) ? abs(dh) : abs(da);
-    for (int k = 1; k <= n; k++)
-        step_cmds(&hb, 1, (uint16_t)(h0 + dh * k / n), (uint16_t)(a0 + da * k / n));
+    for (int k = 1; k <= n; k++) step_cmds(&hb, 1, (uint16_t)(h0 + dh * k / n), (uint16_t)(a0 + da * k / n));
 }
 
 static void ready_to_fly(void)

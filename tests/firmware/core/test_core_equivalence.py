@@ -1,5 +1,6 @@
 """The core's observer + feedback (float and fixed builds, via ctypes) against a float64 numpy
 reference on a random stable 12-state system and a recorded measurement sequence."""
+
 import ctypes as C
 
 import numpy as np
@@ -171,15 +172,18 @@ def _fixed_bound(e, A, B, Cm, K, L, Y, Xr, Ur, n_ticks):
     innov = np.max(np.abs(Y - (Cm @ np.vstack([np.zeros(n), Xr[:-1]]).T).T))
     nL, nG, nC, nK, nA = (np.max(np.sum(np.abs(M), axis=1)) for M in (L, B[:, None], Cm, K[None, :], A))
     lsb = lambda b: 2.0 ** -(b + 1)  # noqa: E731
-    rel = 2.0 ** -24
+    rel = 2.0**-24
     qe, qg = q.phi + qx - q.l, q.phi + qx - q.gamma
-    d = (lsb(qx) + nL * (2 * lsb(qy) + (lsb(qe) if qe < qy else 0.0))
-         + nG * (lsb(qu) + (lsb(qg) if qg < qu else 0.0))
-         + n * (lsb(q.phi) + rel * np.max(np.abs(A))) * xmax
-         + nG * n * (lsb(q.k) + rel * np.max(np.abs(K))) * xmax
-         + n * (lsb(q.gamma) + rel * np.max(np.abs(B))) * umax
-         + NO * (lsb(q.l) + rel * np.max(np.abs(L))) * innov
-         + nL * n * (lsb(q.c) + rel * np.max(np.abs(Cm))) * xmax)
+    d = (
+        lsb(qx)
+        + nL * (2 * lsb(qy) + (lsb(qe) if qe < qy else 0.0))
+        + nG * (lsb(qu) + (lsb(qg) if qg < qu else 0.0))
+        + n * (lsb(q.phi) + rel * np.max(np.abs(A))) * xmax
+        + nG * n * (lsb(q.k) + rel * np.max(np.abs(K))) * xmax
+        + n * (lsb(q.gamma) + rel * np.max(np.abs(B))) * umax
+        + NO * (lsb(q.l) + rel * np.max(np.abs(L))) * innov
+        + nL * n * (lsb(q.c) + rel * np.max(np.abs(Cm))) * xmax
+    )
     bound = S * d
     return bound, nK * bound + 2 * lsb(qu) + n * lsb(q.k) * xmax
 

@@ -1,5 +1,6 @@
 """The firmware core holds no file-scope mutable state and never allocates: checked on the
 objects that go into the host libraries with nm."""
+
 import subprocess
 
 import pytest
@@ -32,6 +33,21 @@ def test_object_has_no_data_or_bss_and_no_allocator(obj):
 
 def test_all_core_modules_were_checked():
     names = {p.stem for p in _objects()}
-    for m in ("app", "ctl", "ctl_fixed", "ctl_float", "enc", "exc", "gains", "obs", "obs_fixed",
-              "obs_float", "safety", "servo", "link", "app_rig", "replay_store"):
+    for m in (
+        "app",
+        "ctl",
+        "ctl_fixed",
+        "ctl_float",
+        "enc",
+        "exc",
+        "gains",
+        "obs",
+        "obs_fixed",
+        "obs_float",
+        "safety",
+        "servo",
+        "link",
+        "app_rig",
+        "replay_store",
+    ):
         assert m in names

@@ -75,8 +75,8 @@ static void test_pitch_jump_above_threshold_glitches_and_below_does_not(void **s
     enc_state_t s;
     enc_in_t first = {{0, 0}};
     enc_init(&s, &first);
-    assert_false(step(&s, 0, 100).glitch);  /* exactly the threshold is possible */
-    assert_true(step(&s, 0, 201).glitch);   /* 101 from the last accepted */
+    assert_false(step(&s, 0, 100).glitch); /* exactly the threshold is possible */
+    assert_true(step(&s, 0, 201).glitch);  /* 101 from the last accepted */
 }
 
 static void test_health_needs_glitch_free_ticks(void **st)

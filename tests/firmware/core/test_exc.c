@@ -51,7 +51,8 @@ static void test_prbs_is_deterministic_and_two_level(void **st)
     exc_state_t a, b;
     exc_init(&a);
     exc_init(&b);
-    exc_config_t c = {.kind = EXC_PRBS, .amplitude_rad = 0.02f, .duration_ticks = 5000, .prbs_seed = 0xACE1u, .prbs_bit_ticks = 4};
+    exc_config_t c = {
+        .kind = EXC_PRBS, .amplitude_rad = 0.02f, .duration_ticks = 5000, .prbs_seed = 0xACE1u, .prbs_bit_ticks = 4};
     exc_start(&a, &P, &c);
     exc_start(&b, &P, &c);
     int pos = 0;
@@ -70,7 +71,8 @@ static void test_lfsr_is_maximal_length(void **st)
     (void)st;
     exc_state_t s;
     exc_init(&s);
-    exc_config_t c = {.kind = EXC_PRBS, .amplitude_rad = 0.01f, .duration_ticks = 200000, .prbs_seed = 1, .prbs_bit_ticks = 1};
+    exc_config_t c = {
+        .kind = EXC_PRBS, .amplitude_rad = 0.01f, .duration_ticks = 200000, .prbs_seed = 1, .prbs_bit_ticks = 1};
     exc_start(&s, &P, &c);
     exc_step(&s, &P);
     uint32_t period = 0;

@@ -118,12 +118,12 @@ static void test_observer_unstable_only_after_exact_arithmetic_is_rejected(void 
     memset(e->Phi, 0, sizeof e->Phi);
     memset(e->L, 0, sizeof e->L);
     memset(e->C, 0, sizeof e->C);
-    e->Phi[0] = 1073741824.0f;  /* 2^30 */
+    e->Phi[0] = 1073741824.0f; /* 2^30 */
     e->Phi[17] = 0.25f;
-    e->L[0] = 32773.0f;         /* L C = 2^30 - 25, which rounds to 2^30 in float */
+    e->L[0] = 32773.0f; /* L C = 2^30 - 25, which rounds to 2^30 in float */
     e->C[0] = 32763.0f;
     e->C[17] = 1.0f;
-    e->Gamma[0] = 32768.0f;     /* Gamma K = 2^30 exactly: the regulator loop is 0.25 I */
+    e->Gamma[0] = 32768.0f; /* Gamma K = 2^30 exactly: the regulator loop is 0.25 I */
     e->Gamma[1] = 0.0f;
     e->K[0] = 32768.0f;
     e->K[1] = 0.0f;
@@ -255,8 +255,10 @@ static void test_power_loss_at_any_byte_of_a_save_keeps_a_valid_set(void **st)
         gains_init(&G);
         assert_int_equal(gains_load(&G, &P, &io), GAINS_OK);
         const gains_set_t *got = gains_active(&G);
-        if (rc == GAINS_OK) assert_int_equal(got->n_entries, 2);
-        else assert_int_equal(got->n_entries, 1);
+        if (rc == GAINS_OK)
+            assert_int_equal(got->n_entries, 2);
+        else
+            assert_int_equal(got->n_entries, 1);
         cuts++;
     }
     assert_true(cuts > 1000);
@@ -272,7 +274,7 @@ static void test_corrupt_newest_slot_falls_back_to_older(void **st)
     gains_save(&G, &io); /* slot 0, seq 1 */
     tu_set(&S, 2);
     gains_install(&G, &P, &S);
-    gains_save(&G, &io); /* slot 1, seq 2 */
+    gains_save(&G, &io);                                /* slot 1, seq 2 */
     F.slot[1][GAINS_RECORD_HEADER_BYTES + 100] ^= 0x40; /* bit rot in the newest */
     gains_init(&G);
     assert_int_equal(gains_load(&G, &P, &io), GAINS_OK);

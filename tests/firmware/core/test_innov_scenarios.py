@@ -49,8 +49,15 @@ DROPOUTS = {
 @pytest.mark.parametrize("name", sorted(DROPOUTS))
 def test_dropout_while_moving_trips_sensor_inconsistent(name, numeric, tmp_path):
     gains, u, ch, t0, within = DROPOUTS[name]
-    sc = Scenario(name=name, gains=gains, speed_mps=u, ic_h_m=0.01, duration_s=t0 + within + 0.5, numeric=numeric,
-                  faults={"dropout": [{"channel": ch, "t_s": t0, "ticks": 100000}]})
+    sc = Scenario(
+        name=name,
+        gains=gains,
+        speed_mps=u,
+        ic_h_m=0.01,
+        duration_s=t0 + within + 0.5,
+        numeric=numeric,
+        faults={"dropout": [{"channel": ch, "t_s": t0, "ticks": 100000}]},
+    )
     run, res = run_scenario(sc, tmp_path / name)
     tr = res.get("tripped")
     assert tr is not None, f"{name}: no trip ({res['verdict']})"
@@ -60,8 +67,14 @@ def test_dropout_while_moving_trips_sensor_inconsistent(name, numeric, tmp_path)
 
 def test_dropout_of_a_wing_at_rest_is_not_detected_and_harmless(tmp_path):
     """16 m/s: the wing has settled by 1.3 s (the observer starts at the measured positions); a frozen counter then reads the truth and stays so."""
-    sc = Scenario(name="rest", gains=U19, speed_mps=16.0, ic_h_m=0.01, duration_s=5.0,
-                  faults={"dropout": [{"channel": "h", "t_s": 2.0, "ticks": 5000}]})
+    sc = Scenario(
+        name="rest",
+        gains=U19,
+        speed_mps=16.0,
+        ic_h_m=0.01,
+        duration_s=5.0,
+        faults={"dropout": [{"channel": "h", "t_s": 2.0, "ticks": 5000}]},
+    )
     run, res = run_scenario(sc, tmp_path / "rest")
     assert res.get("tripped") is None
     assert res["verdict"] == "decayed"
@@ -72,26 +85,41 @@ def test_dropout_of_a_wing_at_rest_is_not_detected_and_harmless(tmp_path):
 # to the observer (innov.h, "Why the swing"). These pushes tripped sensor_inconsistent before
 # the swing was required (times from the release; armed at 0 with the wing at rest):
 TRIPPED_BEFORE = [
-    (16.0, U19, 0.0, 0.05, 2.1587, 3.0, 0.1), (16.0, U19, 0.002, 0.1, 1.7298, 1.0, 0.05),
-    (16.0, U19, 0.005, 0.15, 1.7222, 3.0, 0.3), (16.0, U19, -0.005, 0.15, 1.2094, 3.0, 0.05),
-    (16.0, U19, 0.015, 0.02, 2.2123, 1.0, 1.0), (16.0, U19, 0.0, 0.05, 2.7769, 3.0, 0.05),
-    (16.0, U19, 0.02, 0.0175, 1.6057, 1.0, 0.3), (16.0, U19, 0.01, -0.15, 1.2841, 1.0, 0.1),
-    (25.0, SCH, 0.02, 0.02, 1.7967, 8.0, 0.3), (25.0, SCH, 0.005, 0.0175, 2.4448, 8.0, 1.0),
-    (25.0, U19, 0.02, 0.05, 1.8452, 8.0, 1.0), (25.0, SCH, -0.01, -0.05, 1.2157, 1.0, 0.3),
+    (16.0, U19, 0.0, 0.05, 2.1587, 3.0, 0.1),
+    (16.0, U19, 0.002, 0.1, 1.7298, 1.0, 0.05),
+    (16.0, U19, 0.005, 0.15, 1.7222, 3.0, 0.3),
+    (16.0, U19, -0.005, 0.15, 1.2094, 3.0, 0.05),
+    (16.0, U19, 0.015, 0.02, 2.2123, 1.0, 1.0),
+    (16.0, U19, 0.0, 0.05, 2.7769, 3.0, 0.05),
+    (16.0, U19, 0.02, 0.0175, 1.6057, 1.0, 0.3),
+    (16.0, U19, 0.01, -0.15, 1.2841, 1.0, 0.1),
+    (25.0, SCH, 0.02, 0.02, 1.7967, 8.0, 0.3),
+    (25.0, SCH, 0.005, 0.0175, 2.4448, 8.0, 1.0),
+    (25.0, U19, 0.02, 0.05, 1.8452, 8.0, 1.0),
+    (25.0, SCH, -0.01, -0.05, 1.2157, 1.0, 0.3),
     (16.0, U19, -0.005, -0.0175, 1.8742, 0.0, 1.0),
 ]
 
 
 def _push(name, u, gains, h, a, at, hold, ramp, numeric="float", noise=(0.0, 0.0), seed=1):
-    return Scenario(name=name, gains=gains, speed_mps=u, arm_at_s=0.0, numeric=numeric, noise_counts=noise,
-                    seed=seed, duration_s=at + ramp + hold + 1.5,
-                    push=[{"h_m": h, "alpha_rad": a, "at_s": at, "for_s": hold, "ramp_s": ramp}])
+    return Scenario(
+        name=name,
+        gains=gains,
+        speed_mps=u,
+        arm_at_s=0.0,
+        numeric=numeric,
+        noise_counts=noise,
+        seed=seed,
+        duration_s=at + ramp + hold + 1.5,
+        push=[{"h_m": h, "alpha_rad": a, "at_s": at, "for_s": hold, "ramp_s": ramp}],
+    )
 
 
 def _campaign(u, gains, n, seed, numeric):
     """n random armed pushes: in plunge, in pitch and both, fast and slow, short and long holds,
     with and without encoder noise, at start times spread over the wing's phase."""
     import random
+
     rng = random.Random(seed)
     out = []
     for i in range(n):
@@ -100,30 +128,52 @@ def _campaign(u, gains, n, seed, numeric):
         if h == 0.0 and a == 0.0:
             h = 0.01
         noise = rng.choice([(0.0, 0.0), (0.0, 0.0), (0.5, 0.5), (1.0, 1.0)])
-        out.append(_push(f"{u:g}-{seed}-{i}", u, gains, h, a, round(rng.uniform(0.5, 3.0), 4),
-                         rng.choice([0.0, 0.5, 1.0, 3.0]), rng.choice([0.05, 0.1, 0.3, 0.3, 1.0]),
-                         numeric, noise, rng.randrange(1, 100000)))
+        out.append(
+            _push(
+                f"{u:g}-{seed}-{i}",
+                u,
+                gains,
+                h,
+                a,
+                round(rng.uniform(0.5, 3.0), 4),
+                rng.choice([0.0, 0.5, 1.0, 3.0]),
+                rng.choice([0.05, 0.1, 0.3, 0.3, 1.0]),
+                numeric,
+                noise,
+                rng.randrange(1, 100000),
+            )
+        )
     return out
 
 
 def test_armed_pushes_that_tripped_before_do_not_trip():
     from aeroctl.simrun import run_batch
+
     scs = [_push(f"before-{i}", *c) for i, c in enumerate(TRIPPED_BEFORE)]
     scs += [_push(f"before-fixed-{i}", *c, numeric="fixed") for i, c in enumerate(TRIPPED_BEFORE)]
-    bad = [(sc.name, sc.push, r["tripped"]) for sc, r in zip(scs, run_batch(scs))
-           if r["tripped"] and r["tripped"]["reason"] == "sensor_inconsistent"]
+    bad = [
+        (sc.name, sc.push, r["tripped"])
+        for sc, r in zip(scs, run_batch(scs))
+        if r["tripped"] and r["tripped"]["reason"] == "sensor_inconsistent"
+    ]
     assert not bad, bad
 
 
-@pytest.mark.parametrize("u,gains,numeric", [(16.0, U19, "float"), (25.0, SCH, "float"), (25.0, U19, "float"),
-                                             (16.0, U19, "fixed"), (25.0, SCH, "fixed")])
+@pytest.mark.parametrize(
+    "u,gains,numeric",
+    [(16.0, U19, "float"), (25.0, SCH, "float"), (25.0, U19, "float"), (16.0, U19, "fixed"), (25.0, SCH, "fixed")],
+)
 def test_armed_pushes_over_many_seeds_never_trip_sensor_inconsistent(u, gains, numeric):
     from aeroctl.simrun import run_batch
+
     scs = _campaign(u, gains, 150, int(u) * 7 + (numeric == "fixed"), numeric)
     res = run_batch(scs)
     assert all(r["runner_exit"] == 0 for r in res)
-    bad = [(sc.name, sc.push, sc.noise_counts, sc.seed, r["tripped"]) for sc, r in zip(scs, res)
-           if r["tripped"] and r["tripped"]["reason"] == "sensor_inconsistent"]
+    bad = [
+        (sc.name, sc.push, sc.noise_counts, sc.seed, r["tripped"])
+        for sc, r in zip(scs, res)
+        if r["tripped"] and r["tripped"]["reason"] == "sensor_inconsistent"
+    ]
     assert not bad, bad
     # the hand really moved the wing, and some releases were large (a stall trip after a large
     # pitch push at 25 m/s is the wing's, not the monitor's)

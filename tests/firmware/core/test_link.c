@@ -13,7 +13,7 @@
 #include "proto_gain.h"
 #include "rig_fixture.h"
 
-static const uint8_t KEY[32] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16,
+static const uint8_t KEY[32] = {1,  2,  3,  4,  5,  6,  7,  8,  9,  10, 11, 12, 13, 14, 15, 16,
                                 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32};
 
 typedef struct {
@@ -22,7 +22,7 @@ typedef struct {
     app_params_t ap;
     app_state_t app;
     app_out_t out;
-    proto_params_t gs;       /* the ground station's encoder params (same key) */
+    proto_params_t gs; /* the ground station's encoder params (same key) */
     uint64_t counter;
     uint32_t tick;
 } fx_t;
@@ -141,7 +141,10 @@ static void finish_tags(fx_t *f)
 static void test_every_command_op_becomes_its_app_cmd(void **state)
 {
     fx_t *f = *state;
-    struct { int8_t op; app_cmd_kind_t kind; } map[] = {
+    struct {
+        int8_t op;
+        app_cmd_kind_t kind;
+    } map[] = {
         {AEROCTL_MSGS_COMMAND_T_OP_ARM, APP_CMD_ARM},
         {AEROCTL_MSGS_COMMAND_T_OP_DISARM, APP_CMD_DISARM},
         {AEROCTL_MSGS_COMMAND_T_OP_SELECT_AIRSPEED, APP_CMD_SET_AIRSPEED},
@@ -334,8 +337,10 @@ static void test_status_request_test_end_and_select_entry(void **state)
     for (int j = 0; j < k; j++) {
         if (got[j].channel == PROTO_CH_ACK) {
             acks++;
-            if (got[j].u.ack.seq == 2) assert_int_equal(got[j].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_UNKNOWN_OP);
-            else assert_int_equal(got[j].u.ack.result, AEROCTL_MSGS_ACK_T_RESULT_OK);
+            if (got[j].u.ack.seq == 2)
+                assert_int_equal(got[j].u.ack.result, AEROCTL_MSGS_ACK_T_NACK_UNKNOWN_OP);
+            else
+                assert_int_equal(got[j].u.ack.result, AEROCTL_MSGS_ACK_T_RESULT_OK);
         }
         if (got[j].channel == PROTO_CH_STATUS) {
             status++;
@@ -399,7 +404,7 @@ static void test_gain_entry_while_not_disarmed_is_refused_before_any_validation(
 {
     fx_t *f = *state;
     proto_msg_t m = entry_msg(0, 2);
-    m.u.gain_entry.K[0] = 99.0f; /* digest no longer matches: a validating path would say so */
+    m.u.gain_entry.K[0] = 99.0f;       /* digest no longer matches: a validating path would say so */
     f->app.safety.mode = SAFETY_ARMED; /* the link reads only the mode */
     send_msg(f, &m);
     app_in_t in = {0};
@@ -508,7 +513,8 @@ static void test_gain_entry_cut_when_armed_mid_frame_or_behind_an_arm(void **sta
 
     /* a gain-entry id with another type's bytes behind it: dropped, no ack */
     f->app.safety.mode = SAFETY_ARMED;
-    const uint8_t junk[] = {0x17, 0x11, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 0x00};
+    const uint8_t junk[] = {0x17, 0x11, 1,  2,  3,  4,  5,  6,  7,  8,  9,  10,
+                            11,   12,   13, 14, 15, 16, 17, 18, 19, 20, 21, 0x00};
     assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, junk, sizeof junk), sizeof junk);
     assert_int_equal(link_counters(&f->ls)->entries_cut_dropped, 1);
     tick(f);
@@ -592,7 +598,7 @@ static void test_arm_and_a_commit_of_another_set_in_one_tick_never_arm_on_the_ot
         drain(f, got, 8);
         for (int k = 0; k < 200; k++) tick(f); /* encoders healthy */
         drain(f, got, 8);
-        stage_set(f, 0x5B, 73);                 /* set B staged, A active */
+        stage_set(f, 0x5B, 73); /* set B staged, A active */
         proto_msg_t arm = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_ARM, 74);
         memset(arm.u.command.expect_gain_set_hash, 0x5A, 32);
         proto_msg_t commit = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS, 75);
@@ -838,8 +844,10 @@ static void test_commit_for_another_rig_model_or_none_is_nacked_and_leaves_the_s
     memcpy(active_before, gains_active(&f->app.gains)->hash, sizeof active_before);
     for (int32_t seq = 61; seq <= 62; seq++) {
         proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_COMMIT_GAINS, seq);
-        if (seq == 61) m.u.command.expect_rig_model_hash[0] ^= 0x80u;
-        else memset(m.u.command.expect_rig_model_hash, 0, sizeof m.u.command.expect_rig_model_hash);
+        if (seq == 61)
+            m.u.command.expect_rig_model_hash[0] ^= 0x80u;
+        else
+            memset(m.u.command.expect_rig_model_hash, 0, sizeof m.u.command.expect_rig_model_hash);
         uint16_t n;
         aeroctl_msgs_ack_t a = exchange(f, &m, seq, &n);
         assert_int_equal(n, 0); /* never reaches the app */
@@ -1239,8 +1247,8 @@ static void test_tags_are_spread_over_ticks_with_a_bounded_cost(void **state)
     }
     assert_int_equal(acks, APP_MAX_CMDS_PER_TICK + 1);
     assert_int_equal(status, 1);
-    unsigned rounds = (APP_MAX_CMDS_PER_TICK + 1u) * LINK_TAG_ROUNDS(PROTO_LCM_BYTES_ACK) +
-                      LINK_TAG_ROUNDS(PROTO_LCM_BYTES_STATUS);
+    unsigned rounds =
+        (APP_MAX_CMDS_PER_TICK + 1u) * LINK_TAG_ROUNDS(PROTO_LCM_BYTES_ACK) + LINK_TAG_ROUNDS(PROTO_LCM_BYTES_STATUS);
     assert_true(ticks >= rounds / LINK_TAG_ROUNDS_PER_TICK);
     assert_int_equal(link_counters(&f->ls)->acks_dropped, 0);
     assert_int_equal(link_counters(&f->ls)->tag_queue_full, 0);

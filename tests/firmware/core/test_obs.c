@@ -12,10 +12,10 @@
 #include "obs.h"
 
 #ifdef CORE_TEST_FIXED
-#define TOL 1e-5f
+#define TOL   1e-5f
 #define BUILD "fixed"
 #else
-#define TOL 1e-6f
+#define TOL   1e-6f
 #define BUILD "float"
 #endif
 
@@ -125,25 +125,25 @@ static void test_bound_marks_rows_whose_sum_cannot_overflow(void **st)
     memset(&e, 0, sizeof e);
     e.n_states = 4;
     e.Phi_q[3 * GAINS_MAX_STATES + 0] = INT32_MAX;
-    e.Phi_q[3 * GAINS_MAX_STATES + 1] = INT32_MAX;     /* 2^32 - 2: bounded */
+    e.Phi_q[3 * GAINS_MAX_STATES + 1] = INT32_MAX; /* 2^32 - 2: bounded */
     e.Phi_q[2 * GAINS_MAX_STATES + 0] = INT32_MAX;
     e.Phi_q[2 * GAINS_MAX_STATES + 1] = INT32_MAX;
-    e.Phi_q[2 * GAINS_MAX_STATES + 15] = 2;          /* 2^32: not, even in a padding column */
+    e.Phi_q[2 * GAINS_MAX_STATES + 15] = 2; /* 2^32: not, even in a padding column */
     e.L_q[1 * GAINS_N_OUT + 0] = INT32_MIN;
-    e.L_q[1 * GAINS_N_OUT + 1] = INT32_MIN;          /* 2^32: row 1 not bounded through L */
+    e.L_q[1 * GAINS_N_OUT + 1] = INT32_MIN; /* 2^32: row 1 not bounded through L */
     e.C_q[1 * GAINS_MAX_STATES + 0] = INT32_MIN;
     e.C_q[1 * GAINS_MAX_STATES + 1] = INT32_MIN;
     e.Phi_q[4 * GAINS_MAX_STATES + 0] = INT32_MIN;
-    e.L_q[4 * GAINS_N_OUT + 0] = INT32_MIN;          /* 2^31 + 2^31: row 4 bounded only in parts */
+    e.L_q[4 * GAINS_N_OUT + 0] = INT32_MIN; /* 2^31 + 2^31: row 4 bounded only in parts */
     e.Phi_q[5 * GAINS_MAX_STATES + 0] = INT32_MAX;
     e.Phi_q[5 * GAINS_MAX_STATES + 1] = INT32_MAX;
-    e.Gamma_q[5] = 2;                                /* 2^32: Gamma_i is in the row's one sum */
+    e.Gamma_q[5] = 2; /* 2^32: Gamma_i is in the row's one sum */
     e.Gamma_q[6] = INT32_MAX;
     e.L_q[6 * GAINS_N_OUT + 1] = INT32_MAX;
-    e.Phi_q[6 * GAINS_MAX_STATES + 2] = 1;           /* 2^32 - 1: bounded */
+    e.Phi_q[6 * GAINS_MAX_STATES + 2] = 1; /* 2^32 - 1: bounded */
     e.K_q[0] = INT32_MIN;
-    e.K_q[5] = INT32_MAX;                            /* 2^32 - 1: bounded */
-    e.q_nosat_rows = 0xFFFFFFFFu;                    /* stale bits are overwritten */
+    e.K_q[5] = INT32_MAX;         /* 2^32 - 1: bounded */
+    e.q_nosat_rows = 0xFFFFFFFFu; /* stale bits are overwritten */
     gains_entry_bound(&e);
     uint32_t want = 0;
     for (int i = 0; i < GAINS_MAX_STATES; i++)
@@ -265,7 +265,8 @@ static void test_bounded_rows_are_bit_identical_to_saturating_sums(void **st)
         assert_memory_equal(fast_u, sat_u, sizeof fast_u);
         if (c == 2) {
             int saturated = 0;
-            for (int k = 0; k < STEPS; k++) saturated |= sat_s[k].xhat_q[0] == INT32_MAX || sat_s[k].xhat_q[0] == INT32_MIN;
+            for (int k = 0; k < STEPS; k++)
+                saturated |= sat_s[k].xhat_q[0] == INT32_MAX || sat_s[k].xhat_q[0] == INT32_MIN;
             assert_true(saturated);
         }
     }
@@ -294,7 +295,8 @@ static void test_bounded_rows_are_bit_identical_to_saturating_sums(void **st)
     e.Phi_q[2 * GAINS_MAX_STATES + 2] = 1 << 30;
     gains_entry_bound(&e);
     assert_int_equal(e.q_nosat_rows & 7u, 7u);
-    const int32_t xs[] = {INT32_MAX, INT32_MIN, 1 << 29, -(1 << 29), (1 << 29) + 1, -(1 << 29) - 1, 1073741823, -1073741824, 7};
+    const int32_t xs[] = {INT32_MAX,      INT32_MIN,  1 << 29,     -(1 << 29), (1 << 29) + 1,
+                          -(1 << 29) - 1, 1073741823, -1073741824, 7};
     int saturated = 0;
     for (size_t k = 0; k < sizeof xs / sizeof xs[0]; k++) {
         obs_state_t a, after;

@@ -10,15 +10,15 @@
 #include "replay_store.h"
 
 #define REGION 64u /* four records: small, so the tests reach a full region quickly */
-#define STEP 5000000u
-#define T0 1765600000000000ull /* a tool counter: microseconds since 1970 */
+#define STEP   5000000u
+#define T0     1765600000000000ull /* a tool counter: microseconds since 1970 */
 
 /* A fake flash region: erased = 0xFF, writes only over erased bytes, a power cut after
  * `budget` written bytes, and injectable failures. */
 typedef struct {
     uint8_t mem[REGION];
-    uint32_t bytes;          /* region_bytes reported */
-    long budget;             /* < 0: unlimited; else bytes until the "power cut" */
+    uint32_t bytes;                        /* region_bytes reported */
+    long budget;                           /* < 0: unlimited; else bytes until the "power cut" */
     int fail_read, fail_write, fail_erase; /* > 0: the next n calls fail */
     uint32_t n_write, n_erase, not_erased;
 } fake_t;
@@ -28,7 +28,10 @@ static fake_t F;
 static int f_read(void *ctx, uint32_t off, void *buf, uint32_t len)
 {
     fake_t *f = ctx;
-    if (f->fail_read > 0) { f->fail_read--; return -1; }
+    if (f->fail_read > 0) {
+        f->fail_read--;
+        return -1;
+    }
     if (off > f->bytes || len > f->bytes - off) return -1;
     memcpy(buf, f->mem + off, len);
     return 0;
@@ -37,7 +40,10 @@ static int f_read(void *ctx, uint32_t off, void *buf, uint32_t len)
 static int f_erase(void *ctx)
 {
     fake_t *f = ctx;
-    if (f->fail_erase > 0) { f->fail_erase--; return -1; }
+    if (f->fail_erase > 0) {
+        f->fail_erase--;
+        return -1;
+    }
     memset(f->mem, 0xFF, sizeof f->mem);
     f->n_erase++;
     return 0;
@@ -46,10 +52,16 @@ static int f_erase(void *ctx)
 static int f_write(void *ctx, uint32_t off, const void *buf, uint32_t len)
 {
     fake_t *f = ctx;
-    if (f->fail_write > 0) { f->fail_write--; return -1; }
+    if (f->fail_write > 0) {
+        f->fail_write--;
+        return -1;
+    }
     if (off > f->bytes || len > f->bytes - off) return -1;
     for (uint32_t i = 0; i < len; i++)
-        if (f->mem[off + i] != 0xFF) { f->not_erased++; return -2; }
+        if (f->mem[off + i] != 0xFF) {
+            f->not_erased++;
+            return -2;
+        }
     uint32_t n = len;
     if (f->budget >= 0 && (long)n > f->budget) n = (uint32_t)f->budget;
     memcpy(f->mem + off, buf, n);
@@ -227,8 +239,7 @@ static void test_full_region_while_armed_defers_without_erasing(void **state)
     replay_store_state_t st;
     fill_region(&st);
     uint64_t last = T0 + 3 * STEP;
-    for (unsigned k = 4; k < 40; k++)
-        assert_int_equal(replay_store_note(&st, &P, &IO, T0 + k * STEP, true), 0);
+    for (unsigned k = 4; k < 40; k++) assert_int_equal(replay_store_note(&st, &P, &IO, T0 + k * STEP, true), 0);
     assert_int_equal(F.n_erase, 0);
     assert_int_equal(st.erases, 0);
     assert_int_equal(st.deferrals, 1); /* one spell */
@@ -327,7 +338,7 @@ static void test_record_layout_is_magic_counter_crc32c(void **state)
 
 /* The boot hook: a frame recorded before a "reboot" is refused after it once the stored floor
  * is the link's, and is accepted when the link starts from 0 (the RAM-only behaviour). */
-static const uint8_t KEY[32] = {9, 8, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6,
+static const uint8_t KEY[32] = {9, 8, 7, 6,  5,  4,  3,  2,  1,  0,  1,  2,  3,  4,  5,  6,
                                 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22};
 static link_state_t LS;
 static app_state_t APP;

@@ -10,14 +10,20 @@
 #include "safety.h"
 
 #define DEG (3.14159265358979f / 180.0f)
-static const safety_params_t P = {13.0f * DEG, 15.0f * DEG, 0.04f, 0.005f, 28.0f * DEG, 2.0f * DEG, 3, 100, 0.08f, 56.0f * DEG};
+static const safety_params_t P = {13.0f * DEG, 15.0f * DEG, 0.04f, 0.005f, 28.0f * DEG,
+                                  2.0f * DEG,  3,           100,   0.08f,  56.0f * DEG};
 
 enum { G_OK, G_NO_GAINS, G_UNCOVERED, G_SERVO, G_ENC, G_COUNT };
 
 static safety_in_t quiet_in(void)
 {
-    return (safety_in_t){.h_m = 0.0f, .alpha_rad = 0.0f, .enc_healthy = true, .heartbeat = true,
-                         .gains_valid = true, .airspeed_covered = true, .servo_neutral = true};
+    return (safety_in_t){.h_m = 0.0f,
+                         .alpha_rad = 0.0f,
+                         .enc_healthy = true,
+                         .heartbeat = true,
+                         .gains_valid = true,
+                         .airspeed_covered = true,
+                         .servo_neutral = true};
 }
 
 /* Puts state and input into the given condition; returns the condition bits it creates. */
@@ -26,15 +32,23 @@ static uint32_t make_condition(int reason, safety_state_t *s, safety_in_t *in)
     switch (reason) {
     case SAFETY_TRIP_STALL: in->alpha_rad = -15.5f * DEG; return 1u << SAFETY_TRIP_STALL;
     case SAFETY_TRIP_PLUNGE_TRAVEL: in->h_m = -0.036f; return 1u << SAFETY_TRIP_PLUNGE_TRAVEL;
-    case SAFETY_TRIP_PITCH_TRAVEL: in->alpha_rad = 26.5f * DEG; /* also beyond stall */
+    case SAFETY_TRIP_PITCH_TRAVEL:
+        in->alpha_rad = 26.5f * DEG; /* also beyond stall */
         return (1u << SAFETY_TRIP_PITCH_TRAVEL) | (1u << SAFETY_TRIP_STALL);
-    case SAFETY_TRIP_ENC_GLITCH: in->enc_glitch = true; in->enc_healthy = false; return 1u << SAFETY_TRIP_ENC_GLITCH;
-    case SAFETY_TRIP_OVERRUN: s->overruns_since_arm = P.overrun_limit; in->missed_ticks = 1; return 1u << SAFETY_TRIP_OVERRUN;
-    case SAFETY_TRIP_HEARTBEAT: s->ticks_since_heartbeat = P.heartbeat_timeout_ticks; in->heartbeat = false;
+    case SAFETY_TRIP_ENC_GLITCH:
+        in->enc_glitch = true;
+        in->enc_healthy = false;
+        return 1u << SAFETY_TRIP_ENC_GLITCH;
+    case SAFETY_TRIP_OVERRUN:
+        s->overruns_since_arm = P.overrun_limit;
+        in->missed_ticks = 1;
+        return 1u << SAFETY_TRIP_OVERRUN;
+    case SAFETY_TRIP_HEARTBEAT:
+        s->ticks_since_heartbeat = P.heartbeat_timeout_ticks;
+        in->heartbeat = false;
         return 1u << SAFETY_TRIP_HEARTBEAT;
     case SAFETY_TRIP_INVALID_CMD: in->invalid_cmd = true; return 1u << SAFETY_TRIP_INVALID_CMD;
-    case SAFETY_TRIP_SENSOR_INCONSISTENT: in->sensor_inconsistent = true;
-        return 1u << SAFETY_TRIP_SENSOR_INCONSISTENT;
+    case SAFETY_TRIP_SENSOR_INCONSISTENT: in->sensor_inconsistent = true; return 1u << SAFETY_TRIP_SENSOR_INCONSISTENT;
     case SAFETY_TRIP_ESTIMATE_INVALID: in->estimate_invalid = true; return 1u << SAFETY_TRIP_ESTIMATE_INVALID;
     case SAFETY_TRIP_OBSERVER_DIVERGED: in->innov_rad = -60.0f * DEG; return 1u << SAFETY_TRIP_OBSERVER_DIVERGED;
     default: return 0;
@@ -44,7 +58,10 @@ static uint32_t make_condition(int reason, safety_state_t *s, safety_in_t *in)
 static void make_guard(int g, safety_in_t *in)
 {
     switch (g) {
-    case G_NO_GAINS: in->gains_valid = false; in->airspeed_covered = false; break;
+    case G_NO_GAINS:
+        in->gains_valid = false;
+        in->airspeed_covered = false;
+        break;
     case G_UNCOVERED: in->airspeed_covered = false; break;
     case G_SERVO: in->servo_neutral = false; break;
     case G_ENC: in->enc_healthy = false; break;
@@ -56,13 +73,17 @@ static void make_guard(int g, safety_in_t *in)
 static void expected(safety_mode_t mode, uint32_t cond, bool enc_healthy, int guard, safety_event_t ev,
                      safety_mode_t *next, safety_trip_t *trip)
 {
-    const uint32_t limits = (1u << SAFETY_TRIP_STALL) | (1u << SAFETY_TRIP_PLUNGE_TRAVEL) | (1u << SAFETY_TRIP_PITCH_TRAVEL);
+    const uint32_t limits =
+        (1u << SAFETY_TRIP_STALL) | (1u << SAFETY_TRIP_PLUNGE_TRAVEL) | (1u << SAFETY_TRIP_PITCH_TRAVEL);
     const uint32_t glitch = 1u << SAFETY_TRIP_ENC_GLITCH;
     uint32_t tripping = mode == SAFETY_ARMED ? cond : (mode == SAFETY_DISARMED ? (cond & glitch) : 0);
     *trip = SAFETY_TRIP_NONE;
     if (tripping) {
         for (int r = 1; r < SAFETY_TRIP_COUNT; r++)
-            if (tripping & (1u << r)) { *trip = (safety_trip_t)r; break; }
+            if (tripping & (1u << r)) {
+                *trip = (safety_trip_t)r;
+                break;
+            }
         *next = SAFETY_FAULT;
         return;
     }
@@ -253,9 +274,14 @@ static void test_fault_is_latched_until_disarm_after_condition_is_gone(void **st
 static void test_arm_refusals_name_the_reason(void **st)
 {
     (void)st;
-    const struct { int g; safety_refusal_t r; } cases[] = {
-        {G_NO_GAINS, SAFETY_REFUSE_NO_GAINS}, {G_UNCOVERED, SAFETY_REFUSE_AIRSPEED_UNCOVERED},
-        {G_SERVO, SAFETY_REFUSE_SERVO_NOT_NEUTRAL}, {G_ENC, SAFETY_REFUSE_ENC_UNHEALTHY},
+    const struct {
+        int g;
+        safety_refusal_t r;
+    } cases[] = {
+        {G_NO_GAINS, SAFETY_REFUSE_NO_GAINS},
+        {G_UNCOVERED, SAFETY_REFUSE_AIRSPEED_UNCOVERED},
+        {G_SERVO, SAFETY_REFUSE_SERVO_NOT_NEUTRAL},
+        {G_ENC, SAFETY_REFUSE_ENC_UNHEALTHY},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
         safety_state_t s;

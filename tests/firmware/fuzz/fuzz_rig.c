@@ -31,14 +31,14 @@
 #include "replay_store.h"
 #include "rig_fixture.h" /* app_params_default(): the repository's rig model and policy */
 
-#define KEYB 0x3Bu
-#define TICK_HZ 1000.0f
-#define SLOT_BYTES (GAINS_RECORD_BYTES + 64u)
+#define KEYB         0x3Bu
+#define TICK_HZ      1000.0f
+#define SLOT_BYTES   (GAINS_RECORD_BYTES + 64u)
 #define REPLAY_BYTES 1024u
 
 typedef struct {
     uint8_t slot[2][SLOT_BYTES];
-    long budget;       /* bytes left before the power cut; < 0 unlimited */
+    long budget; /* bytes left before the power cut; < 0 unlimited */
     int fail_read;
     uint8_t replay[REPLAY_BYTES];
 } flash_t;
@@ -61,15 +61,15 @@ typedef struct {
     uint32_t tick;
     uint16_t raw[ENC_COUNT];
     int32_t seq;
-    uint8_t named[32][GAINS_HASH_LEN];   /* hashes named by the ARM frames sent (ring) */
+    uint8_t named[32][GAINS_HASH_LEN]; /* hashes named by the ARM frames sent (ring) */
     unsigned n_named;
-    uint8_t armed_on[GAINS_HASH_LEN];    /* the active hash when the rig armed */
+    uint8_t armed_on[GAINS_HASH_LEN]; /* the active hash when the rig armed */
     uint8_t last_frame[PROTO_WIRE_MAX];
     size_t last_frame_len;
     uint8_t wire[PROTO_WIRE_MAX];
-    uint8_t config;     /* first input byte: bit 0 HIL input, bit 1 emulator ops */
+    uint8_t config;       /* first input byte: bit 0 HIL input, bit 1 emulator ops */
     unsigned tick_budget; /* ticks left for this input (keeps an input under ~50 ms) */
-    unsigned stall;     /* ticks the board does not drain the outbox (a stalled UART) */
+    unsigned stall;       /* ticks the board does not drain the outbox (a stalled UART) */
 } rig_t;
 
 static rig_t R;
@@ -237,9 +237,18 @@ static void run_ticks(rig_t *r, in_t *in, unsigned n)
         int d0 = 0, d1 = 0;
         switch (motion & 3) {
         case 0: break;
-        case 1: d0 = (k & 7) < 4 ? 2 : -2; d1 = (k & 15) < 8 ? 1 : -1; break; /* zero-mean sweep */
-        case 2: d0 = (int8_t)u8(in); d1 = (int8_t)u8(in); break;
-        default: d0 = (int16_t)u16(in); d1 = (int16_t)u16(in); break;
+        case 1:
+            d0 = (k & 7) < 4 ? 2 : -2;
+            d1 = (k & 15) < 8 ? 1 : -1;
+            break; /* zero-mean sweep */
+        case 2:
+            d0 = (int8_t)u8(in);
+            d1 = (int8_t)u8(in);
+            break;
+        default:
+            d0 = (int16_t)u16(in);
+            d1 = (int16_t)u16(in);
+            break;
         }
         r->raw[0] = (uint16_t)(r->raw[0] + d0);
         r->raw[1] = (uint16_t)(r->raw[1] + d1);
@@ -265,15 +274,17 @@ static void run_ticks(rig_t *r, in_t *in, unsigned n)
             aeroctl_msgs_hil_sensor_t hs;
             if (link_take_hil_sensor(&r->ls, &hs)) (void)link_tx_hil_actuator(&r->ls, &r->lp, hs.tick, r->out.pulse_us);
         }
-        if (r->stall) r->stall--;
-        else check_downlink(r);
+        if (r->stall)
+            r->stall--;
+        else
+            check_downlink(r);
         (void)link_counters(&r->ls);
         (void)link_rx_counters(&r->ls);
         (void)replay_store_note(&r->rs, &r->rsp, &r->rio, link_replay_counter(&r->ls),
                                 r->app.safety.mode != SAFETY_DISARMED);
         /* invariants */
         const float lim_us = r->ap.servo.pulse_neutral_us +
-                             r->ap.servo.travel_rad * (180.0f / 3.14159265f) * r->ap.servo.pulse_us_per_deg + 1.0f;
+            r->ap.servo.travel_rad * (180.0f / 3.14159265f) * r->ap.servo.pulse_us_per_deg + 1.0f;
         const float low_us = 2.0f * r->ap.servo.pulse_neutral_us - lim_us;
         if (!(r->out.pulse_us <= lim_us && r->out.pulse_us >= low_us)) abort();
         if (r->app.safety.mode == SAFETY_ARMED) {
@@ -352,8 +363,14 @@ static void op_gain_entry(rig_t *r, in_t *in)
         case 2: e->K[u8(in) % 16] = f32(in); break;
         case 3: e->n_states = (int8_t)u8(in); break;
         case 4: e->airspeed_hi_m_s = f32(in); break;
-        case 5: e->x_frac_bits = (int8_t)(u8(in) % 40); e->y_frac_bits = (int8_t)(u8(in) % 40); break;
-        case 6: e->entry_count = (int16_t)(int8_t)u8(in); e->entry_index = (int16_t)(int8_t)u8(in); break;
+        case 5:
+            e->x_frac_bits = (int8_t)(u8(in) % 40);
+            e->y_frac_bits = (int8_t)(u8(in) % 40);
+            break;
+        case 6:
+            e->entry_count = (int16_t)(int8_t)u8(in);
+            e->entry_index = (int16_t)(int8_t)u8(in);
+            break;
         default: e->C[u8(in) % 32] = f32(in); break;
         }
     }
@@ -381,16 +398,30 @@ static void op_command(rig_t *r, in_t *in)
     c->telemetry_decimation = (int32_t)(int16_t)u16(in);
     c->entry_index = (int16_t)(int8_t)u8(in);
     const uint8_t *active = gains_active(&r->app.gains)->hash;
-    if (u8(in) < 200) memcpy(c->expect_gain_set_hash, active, GAINS_HASH_LEN);
-    else memset(c->expect_gain_set_hash, 0x50 + (u8(in) & 3), GAINS_HASH_LEN);
+    if (u8(in) < 200)
+        memcpy(c->expect_gain_set_hash, active, GAINS_HASH_LEN);
+    else
+        memset(c->expect_gain_set_hash, 0x50 + (u8(in) & 3), GAINS_HASH_LEN);
     if (c->op == AEROCTL_MSGS_COMMAND_T_OP_ARM || c->op == AEROCTL_MSGS_COMMAND_T_OP_ARM_ON_RELEASE)
         memcpy(r->named[r->n_named++ % 32], c->expect_gain_set_hash, GAINS_HASH_LEN);
     send_signed(r, m);
 }
 
 enum {
-    OP_RAW, OP_CMD, OP_ENTRY, OP_TICKS, OP_HEARTBEAT, OP_REPLAY, OP_REBOOT, OP_CORRUPT,
-    OP_POWER_CUT, OP_READ_FAIL, OP_STATUS_FLOOD, OP_HIL, OP_STALL, OP_COUNT
+    OP_RAW,
+    OP_CMD,
+    OP_ENTRY,
+    OP_TICKS,
+    OP_HEARTBEAT,
+    OP_REPLAY,
+    OP_REBOOT,
+    OP_CORRUPT,
+    OP_POWER_CUT,
+    OP_READ_FAIL,
+    OP_STATUS_FLOOD,
+    OP_HIL,
+    OP_STALL,
+    OP_COUNT
 };
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
@@ -412,9 +443,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         }
         case OP_CMD: op_command(r, &in); break;
         case OP_ENTRY: op_gain_entry(r, &in); break;
-        case OP_TICKS:
-            run_ticks(r, &in, 1u + u8(&in));
-            break;
+        case OP_TICKS: run_ticks(r, &in, 1u + u8(&in)); break;
         case OP_HEARTBEAT: {
             proto_msg_t *m = &r->msg;
             memset(m, 0, sizeof *m);
@@ -435,8 +464,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             uint8_t where = u8(&in);
             uint16_t off = u16(&in);
             uint8_t x = u8(&in);
-            if (where & 1) r->flash.replay[off % REPLAY_BYTES] ^= x;
-            else r->flash.slot[(where >> 1) & 1][off % SLOT_BYTES] ^= x;
+            if (where & 1)
+                r->flash.replay[off % REPLAY_BYTES] ^= x;
+            else
+                r->flash.slot[(where >> 1) & 1][off % SLOT_BYTES] ^= x;
             break;
         }
         case OP_POWER_CUT: r->flash.budget = (long)u16(&in) * 4; break;

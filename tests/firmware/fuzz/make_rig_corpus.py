@@ -4,6 +4,7 @@ power during a save. libFuzzer mutates from these; the op encoding is fuzz_rig.c
 
 Run: python tests/fuzz/make_rig_corpus.py tests/firmware/fuzz/rig_corpus
 """
+
 import struct
 import sys
 from pathlib import Path
@@ -47,12 +48,54 @@ def seeds():
     up = entry(0, 2) + ticks(1) + entry(1, 2) + ticks(1) + cmd(COMMIT) + ticks(1)
     armed = up + cmd(AIRSPEED, airspeed=15.0) + ticks(200) + ticks(50) + cmd(ARM) + fly(3)
     yield "armed_fly", armed
-    yield "armed_excite_disarm", armed + cmd(EXC_START, kind=1, amp=0.25, f0=2.0, f1=8.0, dur=2.0) + fly(4) + cmd(DISARM) + ticks(100)
-    yield "save_reboot", armed + cmd(DISARM) + ticks(10) + cmd(SAVE) + ticks(2) + bytes([REBOOT]) + ticks(200) + cmd(AIRSPEED, airspeed=15.0) + ticks(5) + cmd(ARM) + fly(2)
-    yield "power_cut_save", up + bytes([POWER_CUT]) + struct.pack("<H", 700) + cmd(SAVE) + ticks(3) + bytes([REBOOT]) + ticks(3)
-    yield "corrupt_flash", up + cmd(SAVE) + ticks(2) + bytes([CORRUPT, 0]) + struct.pack("<H", 100) + bytes([0x10, REBOOT]) + ticks(3)
-    yield "replay_floor", armed + bytes([REPLAY]) + ticks(2) + bytes([CORRUPT, 1]) + struct.pack("<H", 4) + bytes([0x01, REBOOT, REPLAY]) + ticks(2)
-    yield "arm_commit_same_tick", up + cmd(AIRSPEED, airspeed=15.0) + ticks(200) + ticks(50) + entry(0, 1, 1) + ticks(1) + cmd(ARM) + cmd(COMMIT) + ticks(3)
+    yield (
+        "armed_excite_disarm",
+        armed + cmd(EXC_START, kind=1, amp=0.25, f0=2.0, f1=8.0, dur=2.0) + fly(4) + cmd(DISARM) + ticks(100),
+    )
+    yield (
+        "save_reboot",
+        armed
+        + cmd(DISARM)
+        + ticks(10)
+        + cmd(SAVE)
+        + ticks(2)
+        + bytes([REBOOT])
+        + ticks(200)
+        + cmd(AIRSPEED, airspeed=15.0)
+        + ticks(5)
+        + cmd(ARM)
+        + fly(2),
+    )
+    yield (
+        "power_cut_save",
+        up + bytes([POWER_CUT]) + struct.pack("<H", 700) + cmd(SAVE) + ticks(3) + bytes([REBOOT]) + ticks(3),
+    )
+    yield (
+        "corrupt_flash",
+        up + cmd(SAVE) + ticks(2) + bytes([CORRUPT, 0]) + struct.pack("<H", 100) + bytes([0x10, REBOOT]) + ticks(3),
+    )
+    yield (
+        "replay_floor",
+        armed
+        + bytes([REPLAY])
+        + ticks(2)
+        + bytes([CORRUPT, 1])
+        + struct.pack("<H", 4)
+        + bytes([0x01, REBOOT, REPLAY])
+        + ticks(2),
+    )
+    yield (
+        "arm_commit_same_tick",
+        up
+        + cmd(AIRSPEED, airspeed=15.0)
+        + ticks(200)
+        + ticks(50)
+        + entry(0, 1, 1)
+        + ticks(1)
+        + cmd(ARM)
+        + cmd(COMMIT)
+        + ticks(3),
+    )
     yield "test_end_armed", armed + cmd(TEST_END) + ticks(2) + cmd(DISARM) + cmd(TEST_END) + ticks(2)
     yield "glitch_armed", armed + ticks(5, 3) + struct.pack("<hh", 3000, -2000) * 5 + ticks(100)
     yield "status_flood", bytes([STATUS, 15, RAW, 8]) + b"\x00\x01\x02\x00\xff\xfe\x00\x11" + ticks(3)

@@ -2,6 +2,7 @@
 reach what they are meant to (armed flight, save + reboot from flash, a power cut during a save)
 and a few hundred mutations of them break no invariant and trip no sanitizer, in the float and
 the fixed build. The long campaign is `make fuzz` (RELIABILITY.md)."""
+
 import subprocess
 from pathlib import Path
 
@@ -19,8 +20,13 @@ def test_seed_mutations_break_no_invariant_and_no_sanitizer(numeric, tmp_path):
     assert binary.exists(), f"{binary} missing: make fuzz-build"
     corpus = tmp_path / "corpus"
     corpus.mkdir()
-    res = subprocess.run([str(binary), "-runs=400", "-seed=17", "-max_len=4096", "-timeout=60",
-                          str(corpus), str(SEEDS)], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    res = subprocess.run(
+        [str(binary), "-runs=400", "-seed=17", "-max_len=4096", "-timeout=60", str(corpus), str(SEEDS)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     assert "Done 4" in res.stderr or "DONE" in res.stderr, res.stderr[-2000:]
     assert not list(tmp_path.glob("crash-*"))
@@ -28,6 +34,13 @@ def test_seed_mutations_break_no_invariant_and_no_sanitizer(numeric, tmp_path):
 
 def test_seeds_cover_the_corpus_programs():
     names = {p.name for p in SEEDS.iterdir()}
-    for want in ("armed_fly", "save_reboot", "power_cut_save", "corrupt_flash", "arm_commit_same_tick",
-                 "test_end_armed", "hil_stall"):
+    for want in (
+        "armed_fly",
+        "save_reboot",
+        "power_cut_save",
+        "corrupt_flash",
+        "arm_commit_same_tick",
+        "test_end_armed",
+        "hil_stall",
+    ):
         assert want in names

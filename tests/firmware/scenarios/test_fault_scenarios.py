@@ -35,10 +35,22 @@ from aeroctl.simrun import load_scenario, run_scenario
 
 HERE = Path(__file__).resolve().parent
 SCENARIOS = sorted(HERE.glob("*.toml"))
-STATUS_SERVO_RATE_LIMITED = 4   # app_status_bit_t
+STATUS_SERVO_RATE_LIMITED = 4  # app_status_bit_t
 STATUS_SERVO_NEUTRAL = 5
-KNOWN_EXPECT = {"description", "verdict", "verdict_in", "trip_reason", "trip_reason_in", "trip_window_s",
-                "trip_alpha_min_deg", "servo_neutral", "rate_limited", "overruns_total", "glitches_min", "xfail"}
+KNOWN_EXPECT = {
+    "description",
+    "verdict",
+    "verdict_in",
+    "trip_reason",
+    "trip_reason_in",
+    "trip_window_s",
+    "trip_alpha_min_deg",
+    "servo_neutral",
+    "rate_limited",
+    "overruns_total",
+    "glitches_min",
+    "xfail",
+}
 
 
 def servo_model(model_path: str) -> dict:
@@ -53,15 +65,16 @@ def check_servo_neutral(run, i_trip: int, tick_hz: float, servo: dict) -> None:
     prev = fl[i_trip - 1] if i_trip > 0 else 0.0
     seg = np.concatenate([[prev], fl[i_trip:]])
     d = np.diff(seg)
-    assert np.all(np.abs(d) <= step_max * (1 + 1e-5) + 1e-9), \
+    assert np.all(np.abs(d) <= step_max * (1 + 1e-5) + 1e-9), (
         f"flap moved {np.max(np.abs(d)):.5f} rad in a tick after the trip (rate limit {step_max:.5f})"
+    )
     mag = np.abs(seg)
     assert np.all(np.diff(mag) <= 1e-9), "flap moved away from neutral after the trip"
     need = int(math.ceil(abs(prev) / step_max)) + 1
     zero = np.flatnonzero(fl[i_trip:] == 0.0)
     assert len(zero), "flap never reached neutral after the trip"
     assert zero[0] <= need, f"flap reached neutral {zero[0]} ticks after the trip, rate limit allows {need}"
-    assert np.all(fl[i_trip + zero[0]:] == 0.0), "flap left neutral after reaching it"
+    assert np.all(fl[i_trip + zero[0] :] == 0.0), "flap left neutral after reaching it"
     k = i_trip + zero[0]
     assert np.allclose(run["pulse_us"][k:], servo["pulse_neutral_us"]), "servo pulse is not neutral after the trip"
     bits = np.asarray(run["status_bits"][k:], dtype=np.uint32)
@@ -130,6 +143,13 @@ def test_fault_scenario(path: Path, tmp_path: Path) -> None:
 def test_scenario_set_is_complete() -> None:
     """The issue's fault list is covered by a scenario file each."""
     names = {p.stem for p in SCENARIOS}
-    for need in ("glitch_alpha", "dropout_alpha", "stall_paper_10mm", "rate_sat_37mps", "gs_silent",
-                 "overrun_one", "overrun_limit"):
+    for need in (
+        "glitch_alpha",
+        "dropout_alpha",
+        "stall_paper_10mm",
+        "rate_sat_37mps",
+        "gs_silent",
+        "overrun_one",
+        "overrun_limit",
+    ):
         assert need in names

@@ -1,5 +1,6 @@
 """Downlink tags in Python (aeroctl.link.downauth): SipHash-2-4 against the published vectors,
 the tag of an ack/status, and what breaks it."""
+
 from __future__ import annotations
 
 import pytest
@@ -8,8 +9,13 @@ from aeroctl.link import down_key, load_channels, new_message, tag_ok, tagged_lc
 from aeroctl.link.downauth import siphash24
 
 # key 00..0f, message 00..n-1, the tag as 8 bytes little endian (the paper's example is n = 15)
-VECTORS = {0: "310e0edd47db6f72", 1: "fd67dc93c539f874", 8: "6224939a79f5f593",
-           15: "e545be4961ca29a1", 63: "724506eb4c328a95"}
+VECTORS = {
+    0: "310e0edd47db6f72",
+    1: "fd67dc93c539f874",
+    8: "6224939a79f5f593",
+    15: "e545be4961ca29a1",
+    63: "724506eb4c328a95",
+}
 
 
 @pytest.mark.parametrize("n", sorted(VECTORS))
@@ -28,10 +34,10 @@ def test_tags_verify_only_unchanged_messages_under_the_rig_key():
         m.tick, m.safety_state = 1234, 1
         raw = tagged_lcm(dk, ch.id, m)
         assert len(raw) == ch.lcm_size and tag_ok(dk, ch.id, raw)
-        assert not tag_ok(down_key(bytes(32)), ch.id, raw)       # another rig's key
-        assert not tag_ok(dk, ch.id ^ 1, raw)                     # another channel
-        for at in (8, 20, len(raw) - 9, len(raw) - 1):           # any byte changed
+        assert not tag_ok(down_key(bytes(32)), ch.id, raw)  # another rig's key
+        assert not tag_ok(dk, ch.id ^ 1, raw)  # another channel
+        for at in (8, 20, len(raw) - 9, len(raw) - 1):  # any byte changed
             bad = bytearray(raw)
             bad[at] ^= 0x01
             assert not tag_ok(dk, ch.id, bytes(bad))
-        assert not tag_ok(dk, ch.id, raw[:-8] + bytes(8))        # no tag
+        assert not tag_ok(dk, ch.id, raw[:-8] + bytes(8))  # no tag

@@ -6,9 +6,20 @@ import random
 import pytest
 
 from aeroctl.errors import UserError
-from aeroctl.link import (KEY_ENV, ErrorKind, FrameDecoder, Signer, cobs_decode, cobs_encode,
-                          crc32c, encode_frame, generate_key_file, load_channels, load_key,
-                          make_command)
+from aeroctl.link import (
+    KEY_ENV,
+    ErrorKind,
+    FrameDecoder,
+    Signer,
+    cobs_decode,
+    cobs_encode,
+    crc32c,
+    encode_frame,
+    generate_key_file,
+    load_channels,
+    load_key,
+    make_command,
+)
 from aeroctl.link.channels import load_channels as load_table
 from aeroctl.link.lcmgen import ensure_lcm_py
 
@@ -21,8 +32,7 @@ def test_crc32c_check_value():
 @pytest.mark.parametrize("n", [0, 1, 253, 254, 255, 508, 509, 1571])
 def test_cobs_roundtrip_has_no_zero_and_bounded_overhead(n):
     rng = random.Random(n)
-    for data in (bytes(n), bytes(rng.randrange(1, 256) for _ in range(n)),
-                 bytes(rng.randrange(256) for _ in range(n))):
+    for data in (bytes(n), bytes(rng.randrange(1, 256) for _ in range(n)), bytes(rng.randrange(256) for _ in range(n))):
         enc = cobs_encode(data)
         assert 0 not in enc
         assert len(enc) <= n + max(1, -(-n // 254))
@@ -76,12 +86,17 @@ def test_signed_channel_needs_a_key_and_python_refuses_forgery():
 
 def test_channel_table_mistakes_are_one_line_errors(tmp_path):
     base = 'protocol_version = 1\n[[channel]]\nid = {id}\nname = "A"\ntype = "{t}"\ndirection = "{d}"\nsigned = false\n'
-    cases = [(base.format(id=0, t="ack_t", d="down"), "id must be"),
-             (base.format(id=3, t="nope_t", d="down"), "has no protocol"),
-             (base.format(id=3, t="ack_t", d="sideways"), "direction"),
-             (base.format(id=3, t="ack_t", d="down") * 1 + base.format(id=3, t="ack_t", d="down").split("\n", 1)[1], "duplicate"),
-             ("protocol_version = 1\n", "no \\[\\[channel\\]\\]"),
-             ("x = [", "channel table")]
+    cases = [
+        (base.format(id=0, t="ack_t", d="down"), "id must be"),
+        (base.format(id=3, t="nope_t", d="down"), "has no protocol"),
+        (base.format(id=3, t="ack_t", d="sideways"), "direction"),
+        (
+            base.format(id=3, t="ack_t", d="down") * 1 + base.format(id=3, t="ack_t", d="down").split("\n", 1)[1],
+            "duplicate",
+        ),
+        ("protocol_version = 1\n", "no \\[\\[channel\\]\\]"),
+        ("x = [", "channel table"),
+    ]
     for text, pattern in cases:
         p = tmp_path / "c.toml"
         p.write_text(text)

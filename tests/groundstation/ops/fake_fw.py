@@ -44,8 +44,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "groundstation"))
 
 from aeroctl.modelhash import model_sha256  # noqa: E402
 from aeroctl.paths import DEFAULT_MODEL  # noqa: E402
-from aeroctl.link import (ErrorKind, FrameDecoder, down_key, encode_frame, gain_entry_digest,  # noqa: E402
-                          load_channels, load_key, new_message, pack_name, tagged_lcm)
+from aeroctl.link import (
+    ErrorKind,
+    FrameDecoder,
+    down_key,
+    encode_frame,
+    gain_entry_digest,  # noqa: E402
+    load_channels,
+    load_key,
+    new_message,
+    pack_name,
+    tagged_lcm,
+)
 
 TICK_HZ = 1000
 DECIMATION = 10
@@ -62,8 +72,15 @@ def say(text: str) -> None:
 
 
 class FakeFw:
-    def __init__(self, key: bytes, ack_delay_s: float = 0.0, ack_delay_count: int | None = None,
-                 wrong_hash: bool = False, arm_wrong_hash: bool = False, late_first_only: bool = False):
+    def __init__(
+        self,
+        key: bytes,
+        ack_delay_s: float = 0.0,
+        ack_delay_count: int | None = None,
+        wrong_hash: bool = False,
+        arm_wrong_hash: bool = False,
+        late_first_only: bool = False,
+    ):
         self.table = load_channels()
         self.dec = FrameDecoder(rx_direction="up", key=key, table=self.table)
         self.down_key = down_key(key)  # acks and status are tagged as the firmware tags them
@@ -93,8 +110,11 @@ class FakeFw:
         return other_hash(self.active_hash) if self.wrong_hash and self.n_entries else self.active_hash
 
     def queue_ack(self, frame: bytes, retry: bool = False) -> None:
-        if (self.ack_delay_s > 0 and (self.ack_delay_left is None or self.ack_delay_left > 0)
-                and not (retry and self.late_first_only)):
+        if (
+            self.ack_delay_s > 0
+            and (self.ack_delay_left is None or self.ack_delay_left > 0)
+            and not (retry and self.late_first_only)
+        ):
             if self.ack_delay_left is not None:
                 self.ack_delay_left -= 1
             self.held.append((time.monotonic() + self.ack_delay_s, frame))
@@ -136,8 +156,7 @@ class FakeFw:
         self.send("status_t", s)
 
     def pick_entry(self):
-        self.entry = next((i for i, (lo, hi) in enumerate(self.active_intervals)
-                           if lo <= self.airspeed < hi), -1)
+        self.entry = next((i for i, (lo, hi) in enumerate(self.active_intervals) if lo <= self.airspeed < hi), -1)
 
     def on_frame(self, r):
         A, C = self.ack_cls, self.cmd_cls
@@ -148,8 +167,7 @@ class FakeFw:
             return
         op = 0 if r.channel.name == "AEROCTL_GAIN_ENTRY" else m.op
         last = self.last.get(r.channel.id)
-        if (last and last[:2] == (m.seq, op)
-                and not (r.channel.name == "AEROCTL_COMMAND" and op == C.OP_STATUS)):
+        if last and last[:2] == (m.seq, op) and not (r.channel.name == "AEROCTL_COMMAND" and op == C.OP_STATUS):
             say(f"retry seq {m.seq} answered")
             return self.queue_ack(last[2], retry=True)
         if r.channel.name == "AEROCTL_GAIN_ENTRY":
@@ -196,8 +214,9 @@ class FakeFw:
                 self.active_hash = bytes(e0.set_hash)
                 self.active_name = bytes(e0.set_name).split(b"\0")[0].decode()
                 self.n_entries = e0.entry_count
-                self.active_intervals = [(self.staged[i].airspeed_lo_m_s, self.staged[i].airspeed_hi_m_s)
-                                         for i in range(self.n_entries)]
+                self.active_intervals = [
+                    (self.staged[i].airspeed_lo_m_s, self.staged[i].airspeed_hi_m_s) for i in range(self.n_entries)
+                ]
                 self.pick_entry()
                 say(f"commit {self.active_hash.hex()[:16]}")
         elif op == C.OP_STATUS:
@@ -251,8 +270,14 @@ def main() -> int:
     args = ap.parse_args()
     if args.ack_delay < 0 or (args.ack_delay_count is not None and args.ack_delay_count < 0):
         ap.error("--ack-delay and --ack-delay-count must be >= 0")
-    fw = FakeFw(load_key(args.key_file), args.ack_delay, args.ack_delay_count, args.wrong_hash,
-                args.arm_wrong_hash, args.late_first_only)
+    fw = FakeFw(
+        load_key(args.key_file),
+        args.ack_delay,
+        args.ack_delay_count,
+        args.wrong_hash,
+        args.arm_wrong_hash,
+        args.late_first_only,
+    )
     if args.rig_hash is not None:
         fw.rig_hash = bytes.fromhex(args.rig_hash)
     master, slave = os.openpty()

@@ -41,7 +41,11 @@ def main() -> int:
         a.seq, a.request_channel, a.request_op = c.seq, cmd_ch.id, c.op
         a.result, a.safety_state = 0, 0
         a.active_gain_hash = bytes(c.expect_gain_set_hash)
-        counter = struct.unpack("<Q", data[cmd_ch.lcm_size:cmd_ch.lcm_size + 8])[0] if len(data) >= cmd_ch.lcm_size + 8 else 0
+        counter = (
+            struct.unpack("<Q", data[cmd_ch.lcm_size : cmd_ch.lcm_size + 8])[0]
+            if len(data) >= cmd_ch.lcm_size + 8
+            else 0
+        )
         if hasattr(a, "request_counter"):
             a.request_counter = counter & 0x7FFFFFFFFFFFFFFF
             a.tag = os.urandom(8)

@@ -33,9 +33,18 @@ class Net:
         self.private = False
         if os.geteuid() == 0 and shutil.which("unshare") and shutil.which("ip"):
             h = subprocess.Popen(
-                ["unshare", "-n", "--", "sh", "-c",
-                 "ip link set lo up && ip route add 224.0.0.0/4 dev lo && echo ready && exec sleep 100000"],
-                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                [
+                    "unshare",
+                    "-n",
+                    "--",
+                    "sh",
+                    "-c",
+                    "ip link set lo up && ip route add 224.0.0.0/4 dev lo && echo ready && exec sleep 100000",
+                ],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
+                text=True,
+            )
             if h.stdout.readline().strip() == "ready":
                 self.holder, self.private = h, True
             else:
@@ -52,6 +61,7 @@ class Net:
             if ctypes.CDLL(None, use_errno=True).setns(fd, CLONE_NEWNET) != 0:
                 os._exit(97)
             os.close(fd)
+
         return join
 
     def env(self, key_file=None) -> dict:
@@ -67,8 +77,11 @@ class Net:
         the host's counter mixes in every other program."""
         if self.holder is None:
             return None
-        lines = [ln.split() for ln in Path(f"/proc/{self.holder.pid}/net/snmp").read_text().splitlines()
-                 if ln.startswith("Udp:")]
+        lines = [
+            ln.split()
+            for ln in Path(f"/proc/{self.holder.pid}/net/snmp").read_text().splitlines()
+            if ln.startswith("Udp:")
+        ]
         return int(lines[1][lines[0].index("RcvbufErrors")])
 
     def close(self):
@@ -83,8 +96,15 @@ class Proc:
     def __init__(self, net: Net, argv, log: Path, key_file=None):
         self.log = log
         self.f = open(log, "w")
-        self.p = subprocess.Popen([str(a) for a in argv], stdout=self.f, stderr=subprocess.STDOUT, env=net.env(key_file),
-                                  preexec_fn=net.preexec(), cwd=REPO, start_new_session=True)
+        self.p = subprocess.Popen(
+            [str(a) for a in argv],
+            stdout=self.f,
+            stderr=subprocess.STDOUT,
+            env=net.env(key_file),
+            preexec_fn=net.preexec(),
+            cwd=REPO,
+            start_new_session=True,
+        )
 
     def text(self) -> str:
         return self.log.read_text()
@@ -114,8 +134,15 @@ class Proc:
 
 def aeroctl(net: Net, *args, key_file=None, timeout_s: float = 180.0) -> subprocess.CompletedProcess:
     """Run one verb in the test's network; returns the completed process (never raises)."""
-    return subprocess.run([PY, "-m", "aeroctl.ops.cli", *map(str, args)], capture_output=True, text=True,
-                          env=net.env(key_file), preexec_fn=net.preexec(), cwd=REPO, timeout=timeout_s)
+    return subprocess.run(
+        [PY, "-m", "aeroctl.ops.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=net.env(key_file),
+        preexec_fn=net.preexec(),
+        cwd=REPO,
+        timeout=timeout_s,
+    )
 
 
 _OPERATOR = r"""
@@ -142,9 +169,16 @@ class Operator:
     release, needs)."""
 
     def __init__(self, net: Net, key_file=None, timeout_s: float = 180.0):
-        self.p = subprocess.Popen([PY, "-c", _OPERATOR], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                  stderr=subprocess.DEVNULL, text=True, env=net.env(key_file),
-                                  preexec_fn=net.preexec(), cwd=REPO)
+        self.p = subprocess.Popen(
+            [PY, "-c", _OPERATOR],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+            env=net.env(key_file),
+            preexec_fn=net.preexec(),
+            cwd=REPO,
+        )
         if self._line(timeout_s) != "ready":
             self.close()
             raise AssertionError("the operator process did not start")
@@ -180,12 +214,20 @@ class Operator:
 
 
 def run_py(net: Net, code: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess:
-    return subprocess.run([PY, "-c", code], capture_output=True, text=True, env=net.env(),
-                          preexec_fn=net.preexec(), cwd=REPO, timeout=timeout_s)
+    return subprocess.run(
+        [PY, "-c", code],
+        capture_output=True,
+        text=True,
+        env=net.env(),
+        preexec_fn=net.preexec(),
+        cwd=REPO,
+        timeout=timeout_s,
+    )
 
 
-def start_fake_fw(net: Net, key_file: Path, log: Path, symlink: Path | None = None,
-                  extra: tuple[str, ...] = ()) -> tuple[Proc, str]:
+def start_fake_fw(
+    net: Net, key_file: Path, log: Path, symlink: Path | None = None, extra: tuple[str, ...] = ()
+) -> tuple[Proc, str]:
     argv = [PY, str(FAKE_FW), "--key-file", str(key_file), *extra]
     if symlink:
         argv += ["--symlink", str(symlink)]
@@ -196,8 +238,10 @@ def start_fake_fw(net: Net, key_file: Path, log: Path, symlink: Path | None = No
 def require_fw() -> Path:
     """The firmware host build; a clear failure (never a skip) when it is not built."""
     if not FW_BIN.exists():
-        raise AssertionError(f"{FW_BIN.relative_to(REPO)} is missing: build the firmware host "
-                             "program (make fw-host) before running the end-to-end ops tests")
+        raise AssertionError(
+            f"{FW_BIN.relative_to(REPO)} is missing: build the firmware host "
+            "program (make fw-host) before running the end-to-end ops tests"
+        )
     return FW_BIN
 
 
@@ -208,8 +252,12 @@ def start_real_fw(net: Net, key_file: Path, log: Path, extra=()) -> tuple[Proc, 
 
 
 # The rig the host firmware simulates in these tests (model file and its generated rig file).
-HOST_RIG_ARGS = ("--model", REPO / "gains" / "models" / "nata-1997.toml",
-                 "--rig", REPO / "build" / "gen" / "rig_config.txt")
+HOST_RIG_ARGS = (
+    "--model",
+    REPO / "gains" / "models" / "nata-1997.toml",
+    "--rig",
+    REPO / "build" / "gen" / "rig_config.txt",
+)
 
 
 def start_bridge(net: Net, pty: str, key_file: Path, log: Path) -> Proc:

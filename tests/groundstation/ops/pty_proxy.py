@@ -42,13 +42,12 @@ def say(text: str) -> None:
 
 
 class Proxy:
-    def __init__(self, fw_pty: str, symlink: str, delay_s: float, lose_first_ack: bool = False,
-                 baud: int = 0):
+    def __init__(self, fw_pty: str, symlink: str, delay_s: float, lose_first_ack: bool = False, baud: int = 0):
         self.symlink, self.delay_s = symlink, delay_s
-        self.up_rate = baud / 10.0          # bytes per second, 0 = no limit
+        self.up_rate = baud / 10.0  # bytes per second, 0 = no limit
         self.up_tokens, self.up_t = 0.0, time.monotonic()
         self.lose_first_ack = lose_first_ack
-        self.partial = b""      # firmware bytes after the last delimiter (--lose-first-ack)
+        self.partial = b""  # firmware bytes after the last delimiter (--lose-first-ack)
         self.acks_seen: set = set()
         if lose_first_ack:
             from aeroctl.link import FrameDecoder, load_channels
@@ -60,13 +59,13 @@ class Proxy:
         except OSError as exc:
             sys.exit(f"pty_proxy: error: cannot open {fw_pty}: {exc.strerror}")
         tty.setraw(self.fw, termios.TCSANOW)
-        self.gs = None          # master of the bridge-side pty, None while unplugged
+        self.gs = None  # master of the bridge-side pty, None while unplugged
         self.gs_slave = None
-        self.held: list = []    # (due, bytes) firmware -> ground
+        self.held: list = []  # (due, bytes) firmware -> ground
         self.to_fw = bytearray()
         self.to_gs = bytearray()
         self.stats = {"up": 0, "down": 0, "down_discarded": 0, "plugs": 0, "acks_lost": 0}
-        self.want = None        # "unplug" / "replug", set by the signal handlers
+        self.want = None  # "unplug" / "replug", set by the signal handlers
         self.stop = False
 
     def plug(self) -> str:
@@ -181,12 +180,21 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--fw-pty", required=True, help="the firmware's pty (its 'link:' line)")
     ap.add_argument("--symlink", required=True, help="stable path the bridge opens")
-    ap.add_argument("--delay", type=float, default=0.0, metavar="S",
-                    help="hold firmware -> ground bytes back S seconds (default 0)")
-    ap.add_argument("--baud", type=int, default=0, metavar="B",
-                    help="ground -> firmware at most B/10 bytes per second (default: no limit)")
-    ap.add_argument("--lose-first-ack", action="store_true",
-                    help="drop the first ack_t of every request (only retries get answered)")
+    ap.add_argument(
+        "--delay", type=float, default=0.0, metavar="S", help="hold firmware -> ground bytes back S seconds (default 0)"
+    )
+    ap.add_argument(
+        "--baud",
+        type=int,
+        default=0,
+        metavar="B",
+        help="ground -> firmware at most B/10 bytes per second (default: no limit)",
+    )
+    ap.add_argument(
+        "--lose-first-ack",
+        action="store_true",
+        help="drop the first ack_t of every request (only retries get answered)",
+    )
     args = ap.parse_args()
     if args.delay < 0:
         ap.error("--delay must be >= 0")
@@ -197,6 +205,7 @@ def main() -> int:
     def want(what):
         def handler(*_):
             px.want = what
+
         return handler
 
     signal.signal(signal.SIGUSR1, want("unplug"))
@@ -213,8 +222,10 @@ def main() -> int:
     if px.gs is not None:
         px.unplug()
     s = px.stats
-    say(f"proxy: up {s['up']} B, down {s['down']} B, discarded {s['down_discarded']} B, "
-        f"acks lost {s['acks_lost']}, plugs {s['plugs']}")
+    say(
+        f"proxy: up {s['up']} B, down {s['down']} B, discarded {s['down_discarded']} B, "
+        f"acks lost {s['acks_lost']}, plugs {s['plugs']}"
+    )
     return 0
 
 

@@ -4,6 +4,7 @@ without the key publishes three 60 kB messages on AEROCTL_GAIN_ENTRY and a burst
 commands. Before, the bridge framed them whole and the heartbeat waited behind 2 s of junk: the
 rig tripped (heartbeat). Now they are dropped by size, each drop counted and named, and the
 rig stays armed with no trip."""
+
 from __future__ import annotations
 
 import json
@@ -47,14 +48,14 @@ def test_junk_floods_on_a_throttled_line_do_not_trip_an_armed_rig(tmp_path):
     tty = tmp_path / "ttyAEROCTL"
     procs = []
     try:
-        fw, pty = start_real_fw(net, key, tmp_path / "fw.log",
-                                ["--model", MODEL, "--rig", RIG, "--speed", "16", "--release-at", "0.5"])
+        fw, pty = start_real_fw(
+            net, key, tmp_path / "fw.log", ["--model", MODEL, "--rig", RIG, "--speed", "16", "--release-at", "0.5"]
+        )
         procs.append(fw)
         px = Proc(net, [PY, PROXY, "--fw-pty", pty, "--symlink", tty, "--baud", "921600"], tmp_path / "proxy.log")
         procs.append(px)
         px.wait_for("link: ")
-        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tty], tmp_path / "bridge.log",
-                  key_file=key)
+        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tty], tmp_path / "bridge.log", key_file=key)
         procs.append(br)
         br.wait_for("connected to")
         for verb in (["upload", "--gains", HOLDS], ["airspeed", "16"], ["arm", "--gains", HOLDS]):

@@ -1,6 +1,7 @@
 """The client's side of the authenticated downlink, against a scripted endpoint: an ack counts
 only with the firmware's tag and the counter of one of the request's tries; a status only with
 the tag and sent after the request; every other one is ignored, counted and named once."""
+
 from __future__ import annotations
 
 import pytest
@@ -75,8 +76,13 @@ def test_a_genuine_ack_of_another_request_is_not_an_answer():
 
 def test_the_tagged_ack_of_the_request_is_taken_after_a_forged_one():
     logs = []
-    c = client(lambda req, n: [("ack_t", ack_for(req, n, safety_state=0), False),
-                               ("ack_t", ack_for(req, n, safety_state=1), True)], logs)
+    c = client(
+        lambda req, n: [
+            ("ack_t", ack_for(req, n, safety_state=0), False),
+            ("ack_t", ack_for(req, n, safety_state=1), True),
+        ],
+        logs,
+    )
     a = c.command(2, "disarm")
     assert a.safety_state == 1 and c.forged["ack"] == 1
 
@@ -87,14 +93,20 @@ def test_a_retry_is_answered_with_the_first_tries_ack():
     def script(req, n):
         tries.append(n)
         return [] if len(tries) == 1 else [("ack_t", ack_for(req, tries[0]), True)]
+
     c = client(script, [])
     assert c.command(10, "commit").request_counter == tries[0]
 
 
 def test_status_needs_the_tag_and_must_be_sent_after_the_request():
     def script(req, n):
-        return [("ack_t", ack_for(req, n), True), ("status_t", status(n, state=0), False),
-                ("status_t", status(n - 1, state=0), True), ("status_t", status(n, state=1), True)]
+        return [
+            ("ack_t", ack_for(req, n), True),
+            ("status_t", status(n, state=0), False),
+            ("status_t", status(n - 1, state=0), True),
+            ("status_t", status(n, state=1), True),
+        ]
+
     c = client(script, [])
     st, _ = c.wait_status(0.2, want_telemetry=False)
     assert st.safety_state == 1 and c.forged["status"] == 1

@@ -101,6 +101,7 @@ def _client(answer, retries=3, timeout_s=0.2):
     def next_seq():
         ep.seq = orig()
         return ep.seq
+
     c.next_seq = next_seq
     return c, ep, log
 
@@ -118,10 +119,13 @@ def test_client_ignores_stale_and_foreign_acks():
     cmd = type(new_message("command_t"))
 
     def answer(sends, seq):
-        return [_ack(seq - 1, tick=1),                                  # an earlier request's
-                _ack(seq, channel="AEROCTL_GAIN_ENTRY", op=0, tick=2),  # another channel
-                _ack(seq, op=cmd.OP_DISARM, tick=3),                    # another op
-                _ack(seq, tick=42)]
+        return [
+            _ack(seq - 1, tick=1),  # an earlier request's
+            _ack(seq, channel="AEROCTL_GAIN_ENTRY", op=0, tick=2),  # another channel
+            _ack(seq, op=cmd.OP_DISARM, tick=3),  # another op
+            _ack(seq, tick=42),
+        ]
+
     c, ep, log = _client(answer)
     assert _arm(c).tick == 42
     assert ep.sends == 1 and log == []
@@ -131,6 +135,7 @@ def test_client_takes_the_late_ack_of_its_first_try_during_a_retry():
     # nothing until the second try was sent, then only acks of older seqs and the right one
     def answer(sends, seq):
         return [_ack(seq - 3), _ack(seq, tick=7)] if sends >= 2 else [_ack(seq - 1)]
+
     c, ep, log = _client(answer)
     assert _arm(c).tick == 7
     assert ep.sends == 2 and len(log) == 1 and "retry 1/3" in log[0]
@@ -154,12 +159,17 @@ def late_fake(tmp_path, request):
     key = make_key(tmp_path / "rig.key")
     procs = []
     try:
-        fw = Proc(net, [PY, FAKE_FW, "--key-file", key, "--symlink", tmp_path / "link", *request.param],
-                  tmp_path / "fw.log")
+        fw = Proc(
+            net, [PY, FAKE_FW, "--key-file", key, "--symlink", tmp_path / "link", *request.param], tmp_path / "fw.log"
+        )
         procs.append(fw)
         fw.wait_for(r"link: (\S+)")
-        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tmp_path / "link"],
-                  tmp_path / "bridge.log", key_file=key)
+        br = Proc(
+            net,
+            [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tmp_path / "link"],
+            tmp_path / "bridge.log",
+            key_file=key,
+        )
         procs.append(br)
         br.wait_for("connected to")
         yield dict(net=net, key=key, fw=fw, br=br)
@@ -179,8 +189,12 @@ def _one_error_line(r) -> str:
 
 # every ack 1.2 s late (the first try's ack wins, the retries' acks come stale), or only the
 # first copy's (the retry's remembered ack wins: the case a re-executed retry would NACK)
-@pytest.mark.parametrize("late_fake", [["--ack-delay", "1.2"], ["--ack-delay", "1.2", "--late-first-only"]],
-                         indirect=True, ids=["all-late", "first-late"])
+@pytest.mark.parametrize(
+    "late_fake",
+    [["--ack-delay", "1.2"], ["--ack-delay", "1.2", "--late-first-only"]],
+    indirect=True,
+    ids=["all-late", "first-late"],
+)
 def test_upload_and_arm_succeed_once_when_acks_are_later_than_the_timeout(late_fake):
     from aeroctl.gainset import load_gainset
 
@@ -224,17 +238,25 @@ def test_real_firmware_behind_a_slow_link_uploads_and_arms_once(tmp_path):
     key = make_key(tmp_path / "rig.key")
     procs = []
     try:
-        fw, pty = start_real_fw(net, key, tmp_path / "fw.log",
-                                ["--model", MODEL, "--rig", RIG, "--speed", "16", "--release-at", "0.5"])
+        fw, pty = start_real_fw(
+            net, key, tmp_path / "fw.log", ["--model", MODEL, "--rig", RIG, "--speed", "16", "--release-at", "0.5"]
+        )
         procs.append(fw)
         # every firmware byte 1 s late and the first ack of each request lost: each request
         # is answered only through its retry
-        px = Proc(net, [PY, PROXY, "--fw-pty", pty, "--symlink", tmp_path / "tty", "--delay", "1.0",
-                        "--lose-first-ack"], tmp_path / "proxy.log")
+        px = Proc(
+            net,
+            [PY, PROXY, "--fw-pty", pty, "--symlink", tmp_path / "tty", "--delay", "1.0", "--lose-first-ack"],
+            tmp_path / "proxy.log",
+        )
         procs.append(px)
         px.wait_for("link: ")
-        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tmp_path / "tty"],
-                  tmp_path / "bridge.log", key_file=key)
+        br = Proc(
+            net,
+            [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tmp_path / "tty"],
+            tmp_path / "bridge.log",
+            key_file=key,
+        )
         procs.append(br)
         br.wait_for("connected to")
         want = load_gainset(HOLDS).set_hash().hex()

@@ -51,5 +51,5 @@ def test_verbs_give_up_on_a_silent_firmware(silent_rig, verb):
     err = r.stderr.strip()
     assert err and "Traceback" not in err, err
     errors = [ln for ln in err.splitlines() if "error:" in ln]
-    assert len(errors) == 1 and err.splitlines()[-1] == errors[0], err   # retries, then one error line
+    assert len(errors) == 1 and err.splitlines()[-1] == errors[0], err  # retries, then one error line
     assert silent_rig["br"].p.poll() is None, "the bridge died"

@@ -55,14 +55,14 @@ def test_unplug_replug_under_bridge_and_logger(tmp_path):
     tty = tmp_path / "ttyAEROCTL"
     procs = []
     try:
-        fw, pty = start_real_fw(net, key, tmp_path / "fw.log",
-                                ["--model", MODEL, "--rig", RIG, "--speed", "16", "--release-at", "0.5"])
+        fw, pty = start_real_fw(
+            net, key, tmp_path / "fw.log", ["--model", MODEL, "--rig", RIG, "--speed", "16", "--release-at", "0.5"]
+        )
         procs.append(fw)
         px = Proc(net, [PY, PROXY, "--fw-pty", pty, "--symlink", tty], tmp_path / "proxy.log")
         procs.append(px)
         px.wait_for("link: ")
-        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tty], tmp_path / "bridge.log",
-                  key_file=key)
+        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tty], tmp_path / "bridge.log", key_file=key)
         procs.append(br)
         br.wait_for("connected to")
         run = tmp_path / "run"

@@ -29,12 +29,17 @@ def fake(tmp_path, request):
     key = make_key(tmp_path / "rig.key")
     procs = []
     try:
-        fw = Proc(net, [PY, FAKE_FW, "--key-file", key, "--symlink", tmp_path / "link", *request.param],
-                  tmp_path / "fw.log")
+        fw = Proc(
+            net, [PY, FAKE_FW, "--key-file", key, "--symlink", tmp_path / "link", *request.param], tmp_path / "fw.log"
+        )
         procs.append(fw)
         fw.wait_for(r"link: (\S+)")
-        br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tmp_path / "link"],
-                  tmp_path / "bridge.log", key_file=key)
+        br = Proc(
+            net,
+            [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tmp_path / "link"],
+            tmp_path / "bridge.log",
+            key_file=key,
+        )
         procs.append(br)
         br.wait_for("connected to")
         yield dict(net=net, key=key, fw=fw)

@@ -49,6 +49,6 @@ def test_batch_decoder_refuses_a_short_or_foreign_message():
     assert dec.accept(good)
     assert not dec.accept(good[:-1])
     assert not dec.accept(good + b"\0")
-    assert not dec.accept(bytes([good[0] ^ 1]) + good[1:])       # another fingerprint
+    assert not dec.accept(bytes([good[0] ^ 1]) + good[1:])  # another fingerprint
     status = new_message("status_t").encode()
     assert not dec.accept(status)

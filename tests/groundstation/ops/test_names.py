@@ -41,8 +41,11 @@ def test_status_names_every_bit_and_code():
     s.arm_on_release = wire_const("status_t", "RELEASE_CANCELLED_HOLD_TIMEOUT")
     s.error_bits = _bit("ERRBIT_WING_HELD") | _bit("ERRBIT_SERVO_NEUTRAL") | _cond("TRIP_PLUNGE_TRAVEL")
     d = status_dict(s)
-    assert (d["state"], d["trip_reason"], d["arm_on_release"]) == ("fault", "sensor_inconsistent",
-                                                                    "cancelled_hold_timeout")
+    assert (d["state"], d["trip_reason"], d["arm_on_release"]) == (
+        "fault",
+        "sensor_inconsistent",
+        "cancelled_hold_timeout",
+    )
     assert d["conditions"] == ["plunge_travel"] and set(d["flags"]) == {"wing_held", "servo_neutral"}
     flags, conds = error_bit_names(_bit("ERRBIT_TX_DROPPED") | _cond("TRIP_HEARTBEAT"))
     assert flags == ["tx_dropped"] and conds == ["heartbeat"]

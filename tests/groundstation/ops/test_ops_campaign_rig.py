@@ -28,10 +28,30 @@ def test_one_campaign_step_on_the_host_rig_through_the_bridge(tmp_path):
         r = aeroctl(net, "upload", "--gains", SET, key_file=key)
         assert r.returncode == 0, r.stderr
         out = tmp_path / "camp"
-        r = subprocess.run([PY, "-m", "aeroctl", "campaign", "--target", "rig", "--yes",
-                            "--speeds", "10", "--duration", "12", "--out", str(out), "--json"],
-                           capture_output=True, text=True, env=net.env(key), preexec_fn=net.preexec(),
-                           cwd=REPO, timeout=300)
+        r = subprocess.run(
+            [
+                PY,
+                "-m",
+                "aeroctl",
+                "campaign",
+                "--target",
+                "rig",
+                "--yes",
+                "--speeds",
+                "10",
+                "--duration",
+                "12",
+                "--out",
+                str(out),
+                "--json",
+            ],
+            capture_output=True,
+            text=True,
+            env=net.env(key),
+            preexec_fn=net.preexec(),
+            cwd=REPO,
+            timeout=300,
+        )
         assert r.returncode == 0, r.stderr
     finally:
         for p in reversed(procs):
@@ -47,6 +67,7 @@ def test_one_campaign_step_on_the_host_rig_through_the_bridge(tmp_path):
     # the two aeroelastic modes of the model at 10 m/s (1.53 Hz, 2.39 Hz), from the rig's telemetry
     assert "modes" in step, step
     freqs = sorted(m["freq_hz"] for m in step["modes"])
-    assert len(freqs) == 2 and math.isclose(freqs[0], 1.531, rel_tol=0.03) and \
-        math.isclose(freqs[1], 2.392, rel_tol=0.03), freqs
+    assert (
+        len(freqs) == 2 and math.isclose(freqs[0], 1.531, rel_tol=0.03) and math.isclose(freqs[1], 2.392, rel_tol=0.03)
+    ), freqs
     assert "all speeds flown" in d["stopped"]

@@ -75,8 +75,27 @@ def test_e2e_upload_arm_log_decay(tmp_path):
         br = start_bridge_waiting(net, link, key, tmp_path / "bridge.log")
         procs.append(br)
         op = Operator(net, key)
-        fw = Proc(net, [fw_bin, "--model", MODEL, "--rig", RIG, "--key-file", key, "--realtime",
-                        "--speed", "16", "--ic", "0.01,0", "--release-at", str(RELEASE_S), "--flow-control"], tmp_path / "fw.log")
+        fw = Proc(
+            net,
+            [
+                fw_bin,
+                "--model",
+                MODEL,
+                "--rig",
+                RIG,
+                "--key-file",
+                key,
+                "--realtime",
+                "--speed",
+                "16",
+                "--ic",
+                "0.01,0",
+                "--release-at",
+                str(RELEASE_S),
+                "--flow-control",
+            ],
+            tmp_path / "fw.log",
+        )
         procs.append(fw)
         plug(link, fw.wait_for(r"link: (\S+)").group(1), br)
 

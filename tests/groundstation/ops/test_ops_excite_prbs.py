@@ -45,8 +45,12 @@ def test_prbs_excitation_through_the_link(tmp_path):
         procs.append(fw)
         br = start_bridge(net, pty, key, tmp_path / "bridge.log")
         procs.append(br)
-        for verb in (["upload", "--gains", SET], ["airspeed", "16"], ["telemetry", "--every", "1"],
-                     ["arm", "--gains", SET]):
+        for verb in (
+            ["upload", "--gains", SET],
+            ["airspeed", "16"],
+            ["telemetry", "--every", "1"],
+            ["arm", "--gains", SET],
+        ):
             r = aeroctl(net, *verb, key_file=key)
             assert r.returncode == 0, r.stderr
         for bad in ("0", "5000"):
@@ -57,8 +61,9 @@ def test_prbs_excitation_through_the_link(tmp_path):
         lg = Proc(net, [PY, "-m", "aeroctl.ops.cli", "log", "--out", tmp_path / "run"], tmp_path / "log.log")
         procs.append(lg)
         lg.wait_for(r"log: +\d", 120)
-        r = aeroctl(net, "excite", "prbs", "--amplitude-deg", AMP_DEG, "--bit-hz", BIT_HZ, "--duration", DUR_S,
-                    key_file=key)
+        r = aeroctl(
+            net, "excite", "prbs", "--amplitude-deg", AMP_DEG, "--bit-hz", BIT_HZ, "--duration", DUR_S, key_file=key
+        )
         assert r.returncode == 0, r.stderr
         # the sequence started before the ack: wait until the firmware ran past its end
         end_tick = _tick(net, key) + (DUR_S + 0.5) * 1000
@@ -80,9 +85,11 @@ def test_prbs_excitation_through_the_link(tmp_path):
     assert np.all(np.asarray(rec["safety_state"]) == 1), "left the armed state"
     tx_bit = 1 << wire_const("status_t", "ERRBIT_TX_DROPPED")
     flagged = int(np.count_nonzero(np.asarray(rec["error_bits"]).astype(np.int64) & tx_bit))
-    assert np.all(np.diff(tick) == 1), (f"telemetry every tick expected: gaps at {tick[:-1][np.diff(tick) != 1][:10]}; "
-                                        f"{flagged} frames flagged tx_dropped (the firmware's outbox), "
-                                        f"{udp_drops} datagrams dropped by the kernel (LCM receivers)")
+    assert np.all(np.diff(tick) == 1), (
+        f"telemetry every tick expected: gaps at {tick[:-1][np.diff(tick) != 1][:10]}; "
+        f"{flagged} frames flagged tx_dropped (the firmware's outbox), "
+        f"{udp_drops} datagrams dropped by the kernel (LCM receivers)"
+    )
     # The flap command is excitation + feedback; the feedback moves continuously (it reacts to
     # the estimate, which the flap moves), the PRBS jumps: by +-amplitude when it starts and
     # ends, by +-2 amplitude when a bit flips. Jumps happen only on bit boundaries.
@@ -91,9 +98,9 @@ def test_prbs_excitation_through_the_link(tmp_path):
     size = np.abs(jump[np.abs(jump) > 0.5 * AMP_DEG])
     bit = round(1000 / BIT_HZ)
     assert len(at) >= 6, f"only {len(at)} jumps: {at}"
-    assert np.all((at[:-1] - at[0]) % bit == 0), (at - at[0])
+    assert np.all((at[:-1] - at[0]) % bit == 0), at - at[0]
     assert np.allclose(size[1:-1], 2 * AMP_DEG, rtol=0.05), size
     assert math.isclose(size[0], AMP_DEG, rel_tol=0.05) and math.isclose(size[-1], AMP_DEG, rel_tol=0.1), size
-    assert abs((at[-1] - at[0]) / 1000 - DUR_S) < 0.01, (at[-1] - at[0])
+    assert abs((at[-1] - at[0]) / 1000 - DUR_S) < 0.01, at[-1] - at[0]
     # both signs of the sequence: flips up and down
     assert (jump[np.abs(jump) > 1.5 * AMP_DEG] > 0).any() and (jump[np.abs(jump) > 1.5 * AMP_DEG] < 0).any()

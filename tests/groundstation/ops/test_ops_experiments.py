@@ -67,8 +67,15 @@ class Terminal(Proc):
     def __init__(self, net: Net, cmd: str, log: Path, env: dict, cwd: Path):
         self.log = log
         self.f = open(log, "w")
-        self.p = subprocess.Popen(["bash", "-c", f"exec {cmd}"], stdout=self.f, stderr=subprocess.STDOUT,
-                                  env=env, preexec_fn=net.preexec(), cwd=cwd, start_new_session=True)
+        self.p = subprocess.Popen(
+            ["bash", "-c", f"exec {cmd}"],
+            stdout=self.f,
+            stderr=subprocess.STDOUT,
+            env=env,
+            preexec_fn=net.preexec(),
+            cwd=cwd,
+            start_new_session=True,
+        )
 
 
 def _now_s(clock: Proc) -> float:
@@ -128,23 +135,37 @@ def run_recipe(tmp: Path, speed: str) -> dict:
                 background_next = None
                 continue
             t0 = _now_s(clock) if clock else 0.0
-            r = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, env=env,
-                               preexec_fn=net.preexec(), cwd=work, timeout=180)
+            r = subprocess.run(
+                ["bash", "-c", cmd],
+                capture_output=True,
+                text=True,
+                env=env,
+                preexec_fn=net.preexec(),
+                cwd=work,
+                timeout=180,
+            )
             outputs.append((cmd, t0, r))
             assert r.returncode == 0, f"'{cmd}' at t = {t0:.1f} s exited {r.returncode}:\n{r.stdout}\n{r.stderr}"
         # "then Ctrl-C in terminals 3 and 1": the firmware must still be the one started
         fw_alive = procs["1"].p.poll() is None
-        status = json.loads(subprocess.run(
-            [str(REPO / ".venv" / "bin" / "aeroctl"), "status", "--json"], capture_output=True, text=True,
-            env=env, preexec_fn=net.preexec(), cwd=work, timeout=60).stdout)
+        status = json.loads(
+            subprocess.run(
+                [str(REPO / ".venv" / "bin" / "aeroctl"), "status", "--json"],
+                capture_output=True,
+                text=True,
+                env=env,
+                preexec_fn=net.preexec(),
+                cwd=work,
+                timeout=60,
+            ).stdout
+        )
         for name in ("3", "1"):
             procs[name].stop(signal.SIGINT, timeout_s=20)
     finally:
         for p in list(procs.values()) + ([clock] if clock else []):
             p.stop()
         net.close()
-    return {"work": work, "outputs": outputs, "fw_alive": fw_alive, "status": status,
-            "fw_log": procs["1"].text()}
+    return {"work": work, "outputs": outputs, "fw_alive": fw_alive, "status": status, "fw_log": procs["1"].text()}
 
 
 def _window(run, t0: float, t1: float):
@@ -183,20 +204,26 @@ def test_readme_experiments_recipe_runs_as_written(speed, tmp_path):
     on = t_s[(t_s > 10.0) & (state == ARMED)].min()
     assert on < 16.0, f"A: armed only at {on:.2f} s"
     # each experiment ends decayed (the second before the next one starts), armed
-    for name, (t0, t1) in {"A": (17.0, 18.0), "C kick": (25.0, 26.0), "C push": (32.0, 33.0),
-                           "B": (49.0, 50.0)}.items():
+    for name, (t0, t1) in {
+        "A": (17.0, 18.0),
+        "C kick": (25.0, 26.0),
+        "C push": (32.0, 33.0),
+        "B": (49.0, 50.0),
+    }.items():
         w = _window(run, t0, t1)
         assert w.sum() > 50, f"{name}: no telemetry in {t0}-{t1} s"
         assert (state[w] == ARMED).all(), f"{name}: not armed at {t0}-{t1} s"
-        assert h[w].max() < 3e-4 and a[w].max() < 0.15, \
+        assert h[w].max() < 3e-4 and a[w].max() < 0.15, (
             f"{name}: not decayed at {t0}-{t1} s: |h| {h[w].max() * 1e3:.2f} mm, |alpha| {a[w].max():.2f} deg"
+        )
     # C: the kick really moved the armed wing, and the hand pushed and held it armed (10 mm,
     # -2 deg from 26.3 s to its release at 28.3 s)
     assert h[_window(run, 20.0, 21.0)].max() > 5e-4
     hand = _window(run, 26.5, 28.2)
     assert (state[hand] == ARMED).all(), "C: not armed while the hand held the wing"
-    assert h[hand].min() > 8e-3 and a[hand].min() > 1.5, \
+    assert h[hand].min() > 8e-3 and a[hand].min() > 1.5, (
         f"C: the hand did not hold the wing: |h| {h[hand].min() * 1e3:.2f} mm, |alpha| {a[hand].min():.2f} deg"
+    )
     # B: disarmed while held, armed by the release (42.3 s), not before
     t = np.asarray(run["tick"], dtype=float) / 1000.0
     off = t[(t > 33.0) & (state == 0)].min()  # the disarm (the verb's own latency after 33 s)

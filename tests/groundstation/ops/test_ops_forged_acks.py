@@ -10,6 +10,7 @@ The real host firmware is armed through a bridge on the test's bus; the tools th
 second bus where only the forger listens (the DISARM never reaches the firmware, as when a
 lagging bridge dropped it), then on the firmware's bus with the forger answering there too.
 """
+
 from __future__ import annotations
 
 import json

@@ -3,6 +3,7 @@ up (a tmpfs in a private mount namespace), and with a file-size limit that makes
 (RLIMIT_FSIZE, SIGXFSZ ignored: the seam for EIO-like errors), stops with one line and exit code
 6 instead of reporting progress over a lost run; the LCM log and the rrd it leaves are readable
 and hold an intact run of what arrived; with too little free space it does not start."""
+
 from __future__ import annotations
 
 import json
@@ -68,11 +69,20 @@ def _in_tmpfs(net, tmp_path, size_mb: int, log_args: str, timeout_s: float = 180
     """Run the logger on a tmpfs of size_mb in a private mount namespace, then the checker there."""
     mnt = tmp_path / "mnt"
     mnt.mkdir()
-    script = (f"mount -t tmpfs -o size={size_mb}m tmpfs {mnt} || exit 99; "
-              f"{PY} -m aeroctl.ops.cli log --out {mnt}/run --quiet {log_args} 2>{tmp_path}/log.err; "
-              f"echo rc=$?; {PY} -c '{CHECK}' {mnt}/run")
-    return subprocess.run(["unshare", "-m", "--", "sh", "-c", script], capture_output=True, text=True,
-                          env=net.env(), preexec_fn=net.preexec(), cwd=REPO, timeout=timeout_s)
+    script = (
+        f"mount -t tmpfs -o size={size_mb}m tmpfs {mnt} || exit 99; "
+        f"{PY} -m aeroctl.ops.cli log --out {mnt}/run --quiet {log_args} 2>{tmp_path}/log.err; "
+        f"echo rc=$?; {PY} -c '{CHECK}' {mnt}/run"
+    )
+    return subprocess.run(
+        ["unshare", "-m", "--", "sh", "-c", script],
+        capture_output=True,
+        text=True,
+        env=net.env(),
+        preexec_fn=net.preexec(),
+        cwd=REPO,
+        timeout=timeout_s,
+    )
 
 
 def test_a_disk_running_full_stops_the_logger_with_one_line_and_readable_files(net, tmp_path):
@@ -114,11 +124,30 @@ def test_a_failing_write_stops_the_logger_and_keeps_whole_events(net, tmp_path):
         net.preexec()()
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20))
+
     pub = _start_publisher(net, tmp_path)
     try:
-        r = subprocess.run([PY, "-m", "aeroctl.ops.cli", "log", "--out", str(tmp_path / "run"), "--quiet",
-                            "--reserve-mb", "1", "--duration", "120"],
-                           capture_output=True, text=True, env=net.env(), preexec_fn=limit, cwd=REPO, timeout=180)
+        r = subprocess.run(
+            [
+                PY,
+                "-m",
+                "aeroctl.ops.cli",
+                "log",
+                "--out",
+                str(tmp_path / "run"),
+                "--quiet",
+                "--reserve-mb",
+                "1",
+                "--duration",
+                "120",
+            ],
+            capture_output=True,
+            text=True,
+            env=net.env(),
+            preexec_fn=limit,
+            cwd=REPO,
+            timeout=180,
+        )
     finally:
         pub.stop()
     assert r.returncode == 6, (r.returncode, r.stderr)

@@ -158,8 +158,7 @@ def test_upload_and_arm_refuse_a_set_designed_for_another_rig(tmp_path):
     key = make_key(tmp_path / "rig.key")
     procs = []
     try:
-        fw, _ = start_fake_fw(net, key, tmp_path / "fw.log", symlink=tmp_path / "link",
-                              extra=("--rig-hash", other))
+        fw, _ = start_fake_fw(net, key, tmp_path / "fw.log", symlink=tmp_path / "link", extra=("--rig-hash", other))
         procs.append(fw)
         procs.append(bridge(net, tmp_path / "link", tmp_path, key))
         r = aeroctl(net, "status", "--json", key_file=key)
@@ -176,6 +175,7 @@ def test_upload_and_arm_refuse_a_set_designed_for_another_rig(tmp_path):
         r = run_py(net, _stage_without_rig_check(key, PAPER))
         assert r.returncode == 0, r.stderr
         from aeroctl.link import new_message
+
         rig_mismatch = type(new_message("ack_t")).NACK_RIG_MISMATCH
         assert r.stdout.split("\n")[:2] == [f"the set's rig {rig_mismatch}", f"no rig {rig_mismatch}"], r.stdout
         assert "fake_fw: commit" not in fw.text()
@@ -231,9 +231,9 @@ def test_logger_and_bridge_survive_firmware_restart(rig):
     run = d / "run"
     lg = Proc(net, [PY, "-m", "aeroctl.ops.cli", "log", "--out", run], d / "log.log")
     rig["procs"].append(lg)
-    lg.wait_for(r"log: +\d")           # first progress line: recording
-    (d / "link").unlink()              # as a USB device node disappears (a pty number is recycled)
-    rig["fw"].stop()                   # firmware killed mid-log
+    lg.wait_for(r"log: +\d")  # first progress line: recording
+    (d / "link").unlink()  # as a USB device node disappears (a pty number is recycled)
+    rig["fw"].stop()  # firmware killed mid-log
     time.sleep(1.0)
     fw2, _ = start_fake_fw(net, rig["key"], d / "fw2.log", symlink=d / "link")
     rig["procs"].append(fw2)
@@ -256,8 +256,14 @@ def test_logger_and_bridge_survive_firmware_restart(rig):
 def test_tick_gaps():
     from aeroctl.ops.logger import tick_gaps
 
-    assert tick_gaps(range(0, 1000, 10)) == {"frames": 100, "decimation_ticks": 10, "gaps": 0,
-                                             "missing_frames": 0, "irregular_steps": 0, "restarts": 0}
+    assert tick_gaps(range(0, 1000, 10)) == {
+        "frames": 100,
+        "decimation_ticks": 10,
+        "gaps": 0,
+        "missing_frames": 0,
+        "irregular_steps": 0,
+        "restarts": 0,
+    }
     t = [*range(0, 500, 10), *range(530, 1000, 10), *range(5, 100, 10)]
     g = tick_gaps(t)
     assert g["gaps"] == 1 and g["missing_frames"] == 3 and g["restarts"] == 1
@@ -285,7 +291,7 @@ def test_bulk_decoder_agrees_with_bytewise():
     pos = 0
     while pos < len(stream):
         n = rng.randint(1, 300)
-        rb += b.feed_bulk(bytes(stream[pos:pos + n]))
+        rb += b.feed_bulk(bytes(stream[pos : pos + n]))
         pos += n
     assert [r.message.tick for r in ra] == [r.message.tick for r in rb]
     assert a.errors == b.errors and sum(a.errors.values()) > 0

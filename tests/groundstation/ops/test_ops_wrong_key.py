@@ -46,7 +46,9 @@ def test_wrong_bridge_key_is_reported_once_and_arm_fails_on_refused_heartbeats(t
         assert text.count("the firmware refuses signed frames") == 1, text
         assert text.count("does not verify") == 1, text
         assert "firmware auth failures" in text and "unverified" in text
-        br2 = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], tmp_path / "bridge2.log", key_file=rig_key)
+        br2 = Proc(
+            net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], tmp_path / "bridge2.log", key_file=rig_key
+        )
         procs.append(br2)
         br2.wait_for("connected to")
         r = aeroctl(net, "reset", key_file=rig_key)

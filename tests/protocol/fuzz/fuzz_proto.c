@@ -68,8 +68,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     memcpy(raw, data + 1, n);
     if (n >= 1) {
         int ch = proto_channel_from_id(raw[0]);
-        if (ch >= 0 && proto_channel_table[ch].is_signed && (data[0] & 2u) &&
-            n + PROTO_AUTH_BYTES <= PROTO_FRAME_MAX) {
+        if (ch >= 0 && proto_channel_table[ch].is_signed && (data[0] & 2u) && n + PROTO_AUTH_BYTES <= PROTO_FRAME_MAX) {
             memset(raw + n, 0, PROTO_COUNTER_BYTES);
             raw[n] = 1;
             n += PROTO_COUNTER_BYTES;

@@ -42,21 +42,44 @@ class Rig:
         self.n += 1
         exe = RUNNERS["float"]
         assert exe.exists(), f"{exe} missing (make sim-runner)"
-        a = [str(exe), "--model", str(DEFAULT_MODEL), "--rig", str(self.rig), "--out", str(self.tmp / f"o{self.n}"),
-             "--speed", "0", "--duration", "0.05", "--preroll", "0.2", *extra]
+        a = [
+            str(exe),
+            "--model",
+            str(DEFAULT_MODEL),
+            "--rig",
+            str(self.rig),
+            "--out",
+            str(self.tmp / f"o{self.n}"),
+            "--speed",
+            "0",
+            "--duration",
+            "0.05",
+            "--preroll",
+            "0.2",
+            *extra,
+        ]
         return subprocess.run(a, capture_output=True, text=True, timeout=120)
 
     def save(self, flash: Path, gains: Path, cut: int | None = None) -> subprocess.CompletedProcess:
         extra = ["--power-loss-after", str(cut)] if cut is not None else []
-        return self.sim("--gains", str(self.bins[gains]), "--open-loop", "--flash", str(flash), "--save-at", "0.01", *extra)
+        return self.sim(
+            "--gains", str(self.bins[gains]), "--open-loop", "--flash", str(flash), "--save-at", "0.01", *extra
+        )
 
     def boot(self, flash: Path) -> dict:
         r = self.sim("--boot-from-flash", "--flash", str(flash))
         assert r.returncode == 0, r.stderr
         m = BOOT_RE.search(r.stdout)
         assert m, f"no boot line in {r.stdout!r}"
-        return {"rc": int(m[1]), "reason": m[2], "set": m[3], "entries": int(m[4]), "hash": m[5], "crc": m[6],
-                "run": self.tmp / f"o{self.n}" / "run.bin"}
+        return {
+            "rc": int(m[1]),
+            "reason": m[2],
+            "set": m[3],
+            "entries": int(m[4]),
+            "hash": m[5],
+            "crc": m[6],
+            "run": self.tmp / f"o{self.n}" / "run.bin",
+        }
 
 
 @pytest.fixture
@@ -114,7 +137,7 @@ def test_corrupted_newest_slot_falls_back_to_the_other(rig, tmp_path):
     f.write_bytes(bytes(data))
     b = rig.boot(f)
     assert b["rc"] == 0 and b["set"].startswith(load_gainset(OLD).name[:8]), b
-    data[100] ^= 0x40                  # now slot A too
+    data[100] ^= 0x40  # now slot A too
     f.write_bytes(bytes(data))
     b = rig.boot(f)
     assert b["rc"] < 0 and b["entries"] == 0 and b["reason"] != "ok"

@@ -28,9 +28,22 @@ class Fw:
         self.key = generate_key_file(tmp_path / "rig.key")
         write_rig_files(MODEL, tmp_path)
         self.proc = subprocess.Popen(
-            [str(exe), "--model", str(MODEL), "--rig", str(tmp_path / "rig_config.txt"),
-             "--key-file", str(tmp_path / "rig.key"), "--realtime", "--duration", "60"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            [
+                str(exe),
+                "--model",
+                str(MODEL),
+                "--rig",
+                str(tmp_path / "rig_config.txt"),
+                "--key-file",
+                str(tmp_path / "rig.key"),
+                "--realtime",
+                "--duration",
+                "60",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         line = self.proc.stdout.readline()
         assert line.startswith("link: "), (line, self.proc.stderr.read() if self.proc.poll() is not None else "")
         self.fd = os.open(line.split(": ", 1)[1].strip(), os.O_RDWR | os.O_NOCTTY)
@@ -126,8 +139,22 @@ def test_bad_rig_file_is_a_one_line_error(tmp_path):
     generate_key_file(tmp_path / "k")
     bad = tmp_path / "bad.txt"
     bad.write_text((tmp_path / "rig_config.txt").read_text().replace("servo_travel_deg = 32", "servo_travel_deg = -1"))
-    r = subprocess.run([str(FW["float"]), "--model", str(MODEL), "--rig", str(bad), "--key-file",
-                        str(tmp_path / "k"), "--stdio", "--duration", "0.01"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            str(FW["float"]),
+            "--model",
+            str(MODEL),
+            "--rig",
+            str(bad),
+            "--key-file",
+            str(tmp_path / "k"),
+            "--stdio",
+            "--duration",
+            "0.01",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "servo_travel_deg" in r.stderr
 
 

@@ -29,7 +29,9 @@ pytestmark = pytest.mark.realtime
 MODEL = REPO_ROOT / "gains" / "models" / "nata-1997.toml"
 FW = BUILD_DIR / "host" / "aeroctl-fw"
 PERSIST_STEP = 5_000_000  # REPLAY_STORE_STEP_DEFAULT: counter units (us of the tools' clock)
-REPLAY_RE = re.compile(r"replay store (boot|exit): floor (\d+), (\d+) valid / (\d+) skipped records at boot, (\d+) writes")
+REPLAY_RE = re.compile(
+    r"replay store (boot|exit): floor (\d+), (\d+) valid / (\d+) skipped records at boot, (\d+) writes"
+)
 
 
 class Fw:
@@ -37,13 +39,26 @@ class Fw:
 
     def __init__(self, tmp: Path, flash: Path | None):
         write_rig_files(MODEL, tmp)
-        args = [str(FW), "--model", str(MODEL), "--rig", str(tmp / "rig_config.txt"), "--key-file", str(tmp / "rig.key"),
-                "--realtime", "--duration", "120"]
+        args = [
+            str(FW),
+            "--model",
+            str(MODEL),
+            "--rig",
+            str(tmp / "rig_config.txt"),
+            "--key-file",
+            str(tmp / "rig.key"),
+            "--realtime",
+            "--duration",
+            "120",
+        ]
         if flash is not None:
             args += ["--flash", str(flash)]
         self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         line = self.proc.stdout.readline().decode()
-        assert line.startswith("link: "), (line, self.proc.stderr.read().decode() if self.proc.poll() is not None else "")
+        assert line.startswith("link: "), (
+            line,
+            self.proc.stderr.read().decode() if self.proc.poll() is not None else "",
+        )
         self.fd = os.open(line.split(": ", 1)[1].strip(), os.O_RDWR | os.O_NOCTTY)
         tty.setraw(self.fd)
         self.dec = FrameDecoder(rx_direction="down")
@@ -129,8 +144,12 @@ def _record_command(fw, signer, table, seq):
     """Send a signed SET_DECIMATION, return (its exact wire bytes, its counter) once acked OK."""
     M = import_msgs()
     counter = signer.next_counter()
-    wire = encode_frame(table.get("AEROCTL_COMMAND"), make_command(M.command_t.OP_SET_DECIMATION, seq=seq,
-                                                                    telemetry_decimation=20), signer, counter)
+    wire = encode_frame(
+        table.get("AEROCTL_COMMAND"),
+        make_command(M.command_t.OP_SET_DECIMATION, seq=seq, telemetry_decimation=20),
+        signer,
+        counter,
+    )
     fw.write(wire)
     got = fw.collect(10.0, until=lambda m: m.channel.name == "AEROCTL_ACK" and m.message.seq == seq)
     acks = _acks(got, seq)
@@ -141,7 +160,9 @@ def _record_command(fw, signer, table, seq):
 def _status_frame(signer, table, seq):
     M = import_msgs()
     counter = signer.next_counter()
-    return encode_frame(table.get("AEROCTL_COMMAND"), make_command(M.command_t.OP_STATUS, seq=seq), signer, counter), counter
+    return encode_frame(
+        table.get("AEROCTL_COMMAND"), make_command(M.command_t.OP_STATUS, seq=seq), signer, counter
+    ), counter
 
 
 def _is_refused(fw, wire, seq):
@@ -171,7 +192,9 @@ def test_recorded_command_is_refused_after_restart_with_persisted_floor(rig, tmp
         seq += 1
         wire, c = _status_frame(signer, table, seq)
         fw.write(wire)
-        assert _acks(fw.collect(5.0, until=lambda m, s=seq: m.channel.name == "AEROCTL_ACK" and m.message.seq == s), seq)
+        assert _acks(
+            fw.collect(5.0, until=lambda m, s=seq: m.channel.name == "AEROCTL_ACK" and m.message.seq == s), seq
+        )
         sent.append((seq, c, wire))
     info = fw.stop()
     assert info["writes"] >= 2, info  # the first accepted counter at once, then one persist_step later

@@ -99,13 +99,15 @@ def elf_segments(elf: Path) -> list[tuple[int, bytes, int]]:
     data = elf.read_bytes()
     if data[:4] != b"\x7fELF" or data[4] != 1:
         raise ValueError(f"{elf}: not a 32-bit ELF")
-    e_phoff, = struct.unpack_from("<I", data, 28)
+    (e_phoff,) = struct.unpack_from("<I", data, 28)
     e_phentsize, e_phnum = struct.unpack_from("<HH", data, 42)
     segs = []
     for i in range(e_phnum):
-        p_type, p_offset, p_vaddr, p_paddr, p_filesz, p_memsz = struct.unpack_from("<6I", data, e_phoff + i * e_phentsize)
+        p_type, p_offset, p_vaddr, p_paddr, p_filesz, p_memsz = struct.unpack_from(
+            "<6I", data, e_phoff + i * e_phentsize
+        )
         if p_type == 1 and p_memsz:
-            segs.append((p_vaddr, data[p_offset:p_offset + p_filesz], p_memsz, p_paddr))
+            segs.append((p_vaddr, data[p_offset : p_offset + p_filesz], p_memsz, p_paddr))
     return segs
 
 
@@ -123,9 +125,19 @@ class Uart:
 class F4Sim:
     """One STM32F4 with the given firmware image, powered on (or reset) with `flash_cells`."""
 
-    def __init__(self, elf: Path, *, hse_hz: int, hse_starts: bool = True, lsi_hz: float = 32000.0,
-                 flash_cells: bytes | None = None, reset_flags: int = 0x0C000000, bor_bits: int = 3,
-                 power_cut_at: int | None = None, seed: int = 1):
+    def __init__(
+        self,
+        elf: Path,
+        *,
+        hse_hz: int,
+        hse_starts: bool = True,
+        lsi_hz: float = 32000.0,
+        flash_cells: bytes | None = None,
+        reset_flags: int = 0x0C000000,
+        bor_bits: int = 3,
+        power_cut_at: int | None = None,
+        seed: int = 1,
+    ):
         self.elf = Path(elf)
         self.sym = elf_symbols(self.elf)
         self.hse_hz, self.hse_starts, self.lsi_hz = hse_hz, hse_starts, lsi_hz
@@ -251,7 +263,7 @@ class F4Sim:
 
     # ------------------------------------------------------------------ flash cells
     def _cell_read(self, uc, offset, size, _ud):
-        return int.from_bytes(self.cells[offset:offset + size], "little")
+        return int.from_bytes(self.cells[offset : offset + size], "little")
 
     def _cell_write(self, uc, offset, size, value, _ud):
         if self._flash_step(f"program {size}B @0x{CELLS_BASE + offset:08X}"):
@@ -259,8 +271,8 @@ class F4Sim:
                 # cut mid-program: some of the bits that were to be cleared are
                 mask = self.rng.getrandbits(8 * size)
                 data = (value | mask).to_bytes(size, "little")
-                old = self.cells[offset:offset + size]
-                self.cells[offset:offset + size] = bytes(a & b for a, b in zip(old, data))
+                old = self.cells[offset : offset + size]
+                self.cells[offset : offset + size] = bytes(a & b for a, b in zip(old, data))
             return
         cr = self.flash_cr
         psize = {0: 1, 1: 2, 2: 4, 3: 8}[(cr >> 8) & 3]
@@ -271,8 +283,8 @@ class F4Sim:
             self.flash_sr |= 1 << 6  # PGPERR: parallelism mismatch
             return
         data = value.to_bytes(size, "little")
-        old = self.cells[offset:offset + size]
-        self.cells[offset:offset + size] = bytes(a & b for a, b in zip(old, data))
+        old = self.cells[offset : offset + size]
+        self.cells[offset : offset + size] = bytes(a & b for a, b in zip(old, data))
         self.program_count += 1
         self.advance(self.cyc(PROGRAM_S))
 
@@ -410,7 +422,7 @@ class F4Sim:
                 if v & (1 << 16) and v & 2 and 1 <= (v >> 3) & 0xF <= 3:
                     off = (((v >> 3) & 0xF) - 1) * SECTOR_16K  # cut mid-erase: part of the sector erased
                     k = self.rng.randrange(SECTOR_16K)
-                    self.cells[off:off + k] = b"\xff" * k
+                    self.cells[off : off + k] = b"\xff" * k
                 return
             if v & 0x80000000:
                 self.flash_locked = True
@@ -459,7 +471,7 @@ class F4Sim:
     def _erase(self, sector: int) -> None:
         off = (sector - 1) * SECTOR_16K
         self.erase_count += 1
-        self.cells[off:off + SECTOR_16K] = b"\xff" * SECTOR_16K
+        self.cells[off : off + SECTOR_16K] = b"\xff" * SECTOR_16K
         self.flash_sr |= 1  # EOP
         self.advance(self.cyc(ERASE_16K_S))
 
@@ -792,8 +804,17 @@ class F4Sim:
     def read(self, addr: int, n: int) -> bytes:
         return bytes(self.uc.mem_read(addr, n))
 
-    def board_init(self, *, tick_hz=1000, frame_hz=50, neutral_ns=1_500_000, min_ns=1_180_000, max_ns=1_820_000,
-                   baud=2_000_000, mode=0) -> int:
+    def board_init(
+        self,
+        *,
+        tick_hz=1000,
+        frame_hz=50,
+        neutral_ns=1_500_000,
+        min_ns=1_180_000,
+        max_ns=1_820_000,
+        baud=2_000_000,
+        mode=0,
+    ) -> int:
         cfg = struct.pack("<7I", mode, tick_hz, frame_hz, neutral_ns, min_ns, max_ns, baud)
         rc = self.call("board_init", self.scratch(0, cfg))
         return rc - (1 << 32) if rc & 0x80000000 else rc

@@ -56,8 +56,14 @@ def info(sim: F4Sim) -> dict:
     addr = sim.scratch(0x800, b"\0" * 24)
     sim.call("board_get_info", addr)
     emulated, gain_flash, core_hz, slot, flags, xtal, bor = struct.unpack("<??2xIII??2x", sim.read(addr, 20))
-    return {"emulated": emulated, "gain_flash": gain_flash, "core_hz": core_hz, "reset_flags": flags,
-            "crystal": xtal, "bor_level3": bor}
+    return {
+        "emulated": emulated,
+        "gain_flash": gain_flash,
+        "core_hz": core_hz,
+        "reset_flags": flags,
+        "crystal": xtal,
+        "bor_level3": bor,
+    }
 
 
 def ticks(sim: F4Sim, n: int) -> list[int]:
@@ -346,10 +352,10 @@ def test_erase_program_verify_runs_the_unlock_sequence_and_locks_again():
     assert sim.call("board_erase_gain_slot", 1) == 0
     assert sim.flash_log[:2] == ["KEYR", "KEYR"]
     assert "CR=0x00000212" in sim.flash_log and "CR=0x80000000" in sim.flash_log  # SER SNB=2 x32; LOCK
-    assert sim.flash_locked and sim.cells[SECTOR_16K:2 * SECTOR_16K] == b"\xff" * SECTOR_16K
+    assert sim.flash_locked and sim.cells[SECTOR_16K : 2 * SECTOR_16K] == b"\xff" * SECTOR_16K
     data = bytes(range(64))
     assert sim.call("board_write_gain_slot", 1, 16, sim.scratch(0x600, data), 64) == 0
-    assert sim.cells[SECTOR_16K + 16:SECTOR_16K + 80] == data
+    assert sim.cells[SECTOR_16K + 16 : SECTOR_16K + 80] == data
     assert sum(1 for x in sim.flash_log if x.startswith("program 4B")) == 16, "word programming"
     assert sim.flash_locked
     before = bytes(sim.cells)
@@ -369,8 +375,8 @@ def test_a_power_cut_at_every_flash_step_leaves_the_other_slot_and_the_replay_re
     new = bytes((5 * i + 2) & 0xFF for i in range(32))
     cells = bytearray(b"\xff" * 3 * SECTOR_16K)
     cells[0:32] = old  # slot A holds the last good record
-    cells[SECTOR_16K:SECTOR_16K + 32] = old  # slot B the one before
-    cells[2 * SECTOR_16K:2 * SECTOR_16K + 16] = b"R" * 16  # a replay record
+    cells[SECTOR_16K : SECTOR_16K + 32] = old  # slot B the one before
+    cells[2 * SECTOR_16K : 2 * SECTOR_16K + 16] = b"R" * 16  # a replay record
     ref = boot(board, flash_cells=bytes(cells))
     ref.flash_steps = 0
     _save(ref, 1, new)
@@ -383,8 +389,8 @@ def test_a_power_cut_at_every_flash_step_leaves_the_other_slot_and_the_replay_re
             _save(sim, 1, new)
         torn = bytes(sim.cells)
         assert torn[0:SECTOR_16K] == bytes(cells[0:SECTOR_16K]), f"cut at step {k} touched slot A"
-        assert torn[2 * SECTOR_16K:] == bytes(cells[2 * SECTOR_16K:]), f"cut at step {k} touched the replay region"
+        assert torn[2 * SECTOR_16K :] == bytes(cells[2 * SECTOR_16K :]), f"cut at step {k} touched the replay region"
         again = boot(board, flash_cells=torn)  # power back: the controller is locked, the save is redone
         assert again.flash_locked
         _save(again, 1, new)
-        assert bytes(again.cells[SECTOR_16K:SECTOR_16K + 32]) == new and bytes(again.cells[0:32]) == old
+        assert bytes(again.cells[SECTOR_16K : SECTOR_16K + 32]) == new and bytes(again.cells[0:32]) == old

@@ -15,13 +15,21 @@ pytestmark = pytest.mark.qemu
 
 
 DURATION_S = 3.0
-TLM = ["enc_h_counts", "enc_alpha_counts", "y_h_m", "y_alpha_rad", "flap_cmd_rad",
-       "flap_applied_rad", "pulse_us", "safety_state", "trip_reason"]
+TLM = [
+    "enc_h_counts",
+    "enc_alpha_counts",
+    "y_h_m",
+    "y_alpha_rad",
+    "flap_cmd_rad",
+    "flap_applied_rad",
+    "pulse_us",
+    "safety_state",
+    "trip_reason",
+]
 
 
 def scenario(**kw):
-    base = dict(name="qemu-paper-16", gains=str(PAPER_GAINS), speed_mps=16.0, ic_h_m=0.005,
-                duration_s=DURATION_S)
+    base = dict(name="qemu-paper-16", gains=str(PAPER_GAINS), speed_mps=16.0, ic_h_m=0.005, duration_s=DURATION_S)
     base.update(kw)
     return Scenario(**base)
 
@@ -43,7 +51,7 @@ def test_closed_loop_on_the_arm_elf_decays_and_ends_cleanly(closed):
     assert armed[first:].all() and run["t_s"][first] < 0.02, run["t_s"][first]
     h = np.abs(run["h_m"])
     n = len(h)
-    assert h[-n // 5:].max() < 0.3 * h[: n // 5].max()
+    assert h[-n // 5 :].max() < 0.3 * h[: n // 5].max()
 
 
 def test_forged_commands_are_refused_and_counted(closed):
@@ -66,6 +74,7 @@ def host_run(sc, out):
     exe = ensure_runner(sc.numeric)
     gains = write_runner_gains(load_gainset(sc.gains), out / "gains.bin")
     from aeroctl.rigcodegen import write_rig_files
+
     _, rig_txt = write_rig_files(sc.model, out)
     args = runner_args(sc, gains, out, rig_txt) + ["--decimation", str(HIL_DECIMATION)]
     r = subprocess.run(args, capture_output=True, text=True)
@@ -103,7 +112,8 @@ def test_float_target_and_host_telemetry_agree(tmp_path, closed):
     for c in ("enc_h_counts", "enc_alpha_counts", "safety_state"):
         assert np.array_equal(qrun[c][iq], hrun[c][ih]), c
     for c in ["y_h_m", "y_alpha_rad", "flap_cmd_rad", "flap_applied_rad"] + [
-            c for c in qrun.records.dtype.names if c.startswith("xhat_")]:
+        c for c in qrun.records.dtype.names if c.startswith("xhat_")
+    ]:
         np.testing.assert_allclose(qrun[c][iq], hrun[c][ih], rtol=0, atol=1e-6, err_msg=c)
     np.testing.assert_allclose(qrun["pulse_us"][iq], hrun["pulse_us"][ih], rtol=0, atol=1e-3)
 

@@ -40,13 +40,31 @@ class Target:
         self.dir = tempfile.mkdtemp(prefix="f4q")  # short path: UNIX socket names are limited
         path = os.path.join(self.dir, "u0.sock")
         self.proc = subprocess.Popen(
-            ["timeout", str(timeout_s), "qemu-system-arm", "-M", "netduinoplus2",
-             "-display", "none", "-monitor", "none",
-             "-semihosting-config", "enable=on,target=native",
-             "-icount", "shift=0,sleep=off",
-             "-chardev", f"socket,id=u0,path={path},server=on,wait=on",
-             "-serial", "chardev:u0", "-kernel", str(elf)],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+            [
+                "timeout",
+                str(timeout_s),
+                "qemu-system-arm",
+                "-M",
+                "netduinoplus2",
+                "-display",
+                "none",
+                "-monitor",
+                "none",
+                "-semihosting-config",
+                "enable=on,target=native",
+                "-icount",
+                "shift=0,sleep=off",
+                "-chardev",
+                f"socket,id=u0,path={path},server=on,wait=on",
+                "-serial",
+                "chardev:u0",
+                "-kernel",
+                str(elf),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            start_new_session=True,
+        )
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         deadline = time.monotonic() + 20
         while True:
@@ -129,8 +147,7 @@ def kv(line):
 
 def test_boot_reports_emulation_and_ram_gain_slots_then_test_end_exits_zero(target):
     info = kv(target.boot())
-    assert info == {"emulated": "1", "gain": "ram", "clock_hz": "168000000",
-                    "slot_bytes": "16384"}
+    assert info == {"emulated": "1", "gain": "ram", "clock_hz": "168000000", "slot_bytes": "16384"}
     assert target.cmd("ping") == "pong"
     assert target.cmd("bogus").startswith("err unknown command")
     rc, rest = target.finish("exit 0")
@@ -205,8 +222,11 @@ def test_hardfault_leaves_servo_neutral_and_exits_nonzero(target):
     assert kv(target.cmd("servo 1700000"))["ccr"] == str(ticks_of(1_700_000))
     rc, rest = target.finish("fault")
     assert rc == 3, rest  # BOARD_EXIT_HARDFAULT
-    m = re.search(r"HARDFAULT pc=([0-9a-f]{8}) cfsr=([0-9a-f]{8}) hfsr=([0-9a-f]{8}) "
-                  r"ccr1=([0-9a-f]{8})", rest)
+    m = re.search(
+        r"HARDFAULT pc=([0-9a-f]{8}) cfsr=([0-9a-f]{8}) hfsr=([0-9a-f]{8}) "
+        r"ccr1=([0-9a-f]{8})",
+        rest,
+    )
     assert m, rest
     assert int(m.group(4), 16) == ticks_of(NEUTRAL_NS)
     assert int(m.group(2), 16) & (1 << 16)  # UFSR.UNDEFINSTR: the UDF we executed
@@ -246,16 +266,15 @@ def test_product_image_runs_app_ticks_without_fault_or_exit(elf):
     assert b"HARDFAULT" not in out and b"FATAL" not in out
 
 
-@pytest.mark.parametrize("elf", [FIRMWARE_ELF, FIRMWARE_ELF_FIXED, SELFTEST_ELF],
-                         ids=["firmware", "firmware-fixed", "selftest"])
+@pytest.mark.parametrize(
+    "elf", [FIRMWARE_ELF, FIRMWARE_ELF_FIXED, SELFTEST_ELF], ids=["firmware", "firmware-fixed", "selftest"]
+)
 def test_image_links_no_heap_and_keeps_gain_sectors_free(elf):
     assert elf.is_file(), f"{elf} missing"
-    syms = subprocess.run(["arm-none-eabi-nm", str(elf)], check=True, capture_output=True,
-                          text=True).stdout
+    syms = subprocess.run(["arm-none-eabi-nm", str(elf)], check=True, capture_output=True, text=True).stdout
     names = {line.split()[-1] for line in syms.splitlines() if line.strip()}
     assert not names & {"malloc", "free", "_malloc_r", "_free_r", "_sbrk", "_sbrk_r"}
-    heads = subprocess.run(["arm-none-eabi-objdump", "-h", str(elf)], check=True,
-                           capture_output=True, text=True).stdout
+    heads = subprocess.run(["arm-none-eabi-objdump", "-h", str(elf)], check=True, capture_output=True, text=True).stdout
     for m in re.finditer(r"^\s*\d+\s+(\S+)\s+([0-9a-f]+)\s+[0-9a-f]+\s+([0-9a-f]+)", heads, re.M):
         name, size, lma = m.group(1), int(m.group(2), 16), int(m.group(3), 16)
         if size and 0x08000000 <= lma < 0x08100000:

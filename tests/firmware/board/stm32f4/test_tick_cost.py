@@ -32,11 +32,13 @@ def test_armed_tick_cost_within_limit(build):
     for key in ("armed_mean", "armed_max"):
         assert now[key] <= rec[key] * GROWTH_LIMIT, (
             f"{name}: {key} {now[key]} insns grew > 20 % over the recorded {rec[key]}; "
-            "if intended, re-record with `make tick-cost-record` and say why in the commit")
+            "if intended, re-record with `make tick-cost-record` and say why in the commit"
+        )
     # A large drop means the measured tick no longer does the work (e.g. observer skipped).
     assert now["armed_median"] >= 0.5 * rec["armed_median"], (
         f"{name}: armed tick {now['armed_median']} insns is under half the recorded "
-        f"{rec['armed_median']}: check the image still runs observer and feedback")
+        f"{rec['armed_median']}: check the image still runs observer and feedback"
+    )
 
 
 @pytest.fixture(scope="module", params=sorted(RECORD["builds"]))
@@ -56,7 +58,8 @@ def test_whole_armed_tick_with_link_and_gain_upload_attempt_within_limit(tick_wi
     for key, value in (("armed_mean", now["armed_mean"]), ("armed_max", now["armed_max"]), ("gain_upload_max", upload)):
         assert value <= rec[key] * GROWTH_LIMIT, (
             f"{name}: whole tick {key} {value} insns grew > 20 % over the recorded {rec[key]}; "
-            "if intended, re-record with `make tick-cost-record` and say why in the commit")
+            "if intended, re-record with `make tick-cost-record` and say why in the commit"
+        )
     # F16: an entry sent while armed is refused before any MAC work. Authenticating its 1.6 KB
     # frame alone is >= 25 SHA-256 compressions (~0.2 M instructions on the M4F); the worst
     # tick carrying its bytes stays below a quarter of that.
