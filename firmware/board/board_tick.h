@@ -34,6 +34,7 @@ typedef struct {
     replay_storage_t replay_io;
     replay_store_state_t replay;
     bool has_replay;                /* a replay region to persist the floor in */
+    uint32_t replay_pending;        /* senders whose window is still to be noted (bit per sender) */
     app_out_t out;                  /* the last tick's output (telemetry, acks) */
     uint8_t rxbuf[LINK_RX_BUF];
 } board_loop_t;

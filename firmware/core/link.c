@@ -71,10 +71,63 @@ void link_init(link_state_t *s)
 
 void link_set_replay_floor(link_state_t *s, uint64_t floor)
 {
+    const uint32_t sender = proto_counter_sender(floor);
+    if (sender >= PROTO_SENDERS) return;
+    if (floor > s->rx.replay.window[sender]) s->rx.replay.window[sender] = floor;
     if (floor > s->rx.replay.last_counter) s->rx.replay.last_counter = floor;
 }
 
 uint64_t link_replay_counter(const link_state_t *s) { return s->rx.replay.last_counter; }
+
+const uint64_t *link_replay_windows(const link_state_t *s) { return s->rx.replay.window; }
+
+uint32_t link_take_replay_advanced(link_state_t *s)
+{
+    uint32_t m = s->replay_advanced;
+    s->replay_advanced = 0;
+    return m;
+}
+
+/* The firmware's time [us, the signing clocks' scale]: LINK_CLOCK_AHEAD_US. */
+static uint64_t fw_time(const link_state_t *s)
+{
+    return s->time_ref + (s->now_us >= s->time_ref_at_us ? s->now_us - s->time_ref_at_us : 0u);
+}
+
+/* A signed frame was accepted: its sender's window moved, and the firmware's time follows the
+ * newest signing time. */
+static void on_signed_accepted(link_state_t *s)
+{
+    const uint64_t c = s->rx.replay.last_counter;
+    const uint64_t t = proto_counter_time(c);
+    s->replay_advanced |= 1u << proto_counter_sender(c);
+    if (!s->time_known || t > fw_time(s)) {
+        s->time_ref = t;
+        s->time_ref_at_us = s->now_us;
+        s->time_known = true;
+    }
+}
+
+static link_req_t *req_add(link_state_t *s, uint32_t seq, proto_channel_t ch, int8_t op);
+static void link_refuse(link_state_t *s, link_req_t *r, int8_t result);
+
+/* A command or gain entry, correctly signed, refused as signed too far ahead of the firmware's
+ * time: NACK_CLOCK_AHEAD with how far, never executed, never remembered. */
+static void on_clock_ahead(link_state_t *s, const proto_msg_t *m)
+{
+    link_req_t *r;
+    if (m->channel == PROTO_CH_COMMAND) {
+        r = req_add(s, (uint32_t)m->u.command.seq, PROTO_CH_COMMAND, m->u.command.op);
+    } else if (m->channel == PROTO_CH_GAIN_ENTRY) {
+        r = req_add(s, (uint32_t)m->u.gain_entry.seq, PROTO_CH_GAIN_ENTRY, 0);
+    } else {
+        return; /* a heartbeat: counted only */
+    }
+    r->unverified = 1;
+    const uint64_t t = proto_counter_time(s->rx.ahead_counter), now = fw_time(s);
+    r->limit = t > now ? (float)(t - now) * 1e-6f : 0.0f;
+    link_refuse(s, r, AEROCTL_MSGS_ACK_T_NACK_CLOCK_AHEAD);
+}
 
 size_t link_rx_space(const link_state_t *s) { return LINK_RX_BUF - s->inbox_len; }
 
@@ -114,7 +167,7 @@ static bool is_retry(const link_state_t *s, proto_channel_t ch, uint32_t seq, in
     for (uint16_t i = s->n_req; i-- > 0;) {
         const link_req_t *r = &s->req[i];
         bool status = ch == PROTO_CH_COMMAND && r->op == AEROCTL_MSGS_COMMAND_T_OP_STATUS;
-        if (r->acked && r->channel_id == id && !status) return r->seq == seq && r->op == op;
+        if (r->acked && r->channel_id == id && !status && !r->unverified) return r->seq == seq && r->op == op;
     }
     int slot = retry_slot(id);
     if (slot < 0 || !s->last[slot].valid) return false;
@@ -354,13 +407,20 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
         proto_msg_t *m = &s->scratch;
         s->rx.skip_id = entries_cut(s, app) ? proto_channel_table[PROTO_CH_GAIN_ENTRY].id : 0u;
         s->rx.skip_head = LINK_ENTRY_HEAD;
+        s->rx.report_ahead = 1;
+        s->rx.replay.time_limit = s->time_known ? fw_time(s) + LINK_CLOCK_AHEAD_US : 0u;
         int got = proto_rx_run(&s->rx, &p->proto, s->inbox + pos, s->inbox_len - pos, &used, m, &units);
         pos += used;
         if (got == PROTO_RX_CUT) {
             on_gain_entry_head(s, s->rx.buf, s->rx.len);
             continue;
         }
+        if (got == PROTO_RX_AHEAD) {
+            on_clock_ahead(s, m);
+            continue;
+        }
         if (got != 1) break;
+        if (proto_channel_table[m->channel].is_signed) on_signed_accepted(s);
         switch (m->channel) {
         case PROTO_CH_COMMAND:
             if (is_retry(s, PROTO_CH_COMMAND, (uint32_t)m->u.command.seq, m->u.command.op))
@@ -492,6 +552,7 @@ static uint32_t sum_errors(const proto_counters_t *c)
 void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, const app_params_t *ap,
              const app_out_t *out, uint32_t tick, uint64_t time_us)
 {
+    s->now_us = time_us;
     s->last_error_bits = (out->status_bits << LINK_STATUS_SHIFT) | (out->cond_mask << LINK_COND_SHIFT);
     /* never end the program armed: the mode this tick's commands left decides */
     if (s->test_end && app->safety.mode == SAFETY_ARMED) {
@@ -533,6 +594,7 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
         a->request_channel = (int8_t)r->channel_id;
         a->request_op = r->op;
         a->result = r->result;
+        a->limit_value = r->limit;
         if (r->app_index >= 0 && r->app_index < out->n_acks) {
             const app_ack_t *aa = &out->acks[r->app_index];
             a->result = link_ack_result(aa);

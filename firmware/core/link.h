@@ -90,6 +90,15 @@
  * cost no units). */
 #define LINK_RX_UNITS_ARMED 16u
 #define LINK_PRBS_SEED 0xACE1u /* EXCITE_PRBS: the LFSR seed (fixed: the input is repeatable) */
+/* Replay windows and the firmware's time (protocol/c/proto_frame.h: a window per sender, the
+ * counter's top byte). The firmware's time is the signing time of the newest signed frame it
+ * accepted plus the board time since then; a frame signed more than LINK_CLOCK_AHEAD_US ahead
+ * of it is refused (PROTO_ERR_CLOCK_AHEAD: never accepted, never persisted) and a command or
+ * gain entry so refused is answered NACK_CLOCK_AHEAD, limit_value = how far ahead [s] (the
+ * tag proved the key: the tool can say its clock is wrong). Until a signed frame is accepted
+ * after boot the firmware has no time of its own and the first one sets it (the bridge's
+ * heartbeats, 5 Hz, normally). */
+#define LINK_CLOCK_AHEAD_US 5000000u
 
 typedef struct {
     proto_params_t proto;            /* rx_direction PROTO_DIR_UP, the per-rig key */
@@ -138,7 +147,9 @@ typedef struct {
     int8_t result;            /* link answers: ack_t result */
     uint8_t acked;            /* 0 for heartbeats (never answered) */
     uint8_t retry;            /* 1: a retry of the last request: re-send its remembered ack */
-    uint8_t unverified;       /* 1: answered from an unauthenticated head: never remembered */
+    uint8_t unverified;       /* 1: answered from an unauthenticated head, or not executed
+                                 (clock ahead): never remembered, never a retry's original */
+    float limit;              /* link answers: ack_t.limit_value (NACK_CLOCK_AHEAD: seconds ahead) */
 } link_req_t;
 
 typedef struct {
@@ -168,15 +179,26 @@ typedef struct {
     link_counters_t counters;
     link_last_req_t last[LINK_RETRY_COUNT]; /* per request channel, for retries */
     proto_msg_t scratch;      /* decode/encode buffer (too big for an MCU stack) */
+    /* the firmware's time (LINK_CLOCK_AHEAD_US) */
+    uint64_t now_us;          /* board time of the last link_tx */
+    bool time_known;
+    uint64_t time_ref;        /* signing time [us] of the newest accepted signed frame ... */
+    uint64_t time_ref_at_us;  /* ... and the board time it was accepted at */
+    uint32_t replay_advanced; /* bit per sender whose window moved since link_take_replay_advanced */
 } link_state_t;
 
 void link_init(link_state_t *s);
-/* Boot: raise the replay floor (the receiver's last accepted signed counter) to `floor`, the
- * value replay_store_init() found in storage; call after link_init() and before the first
- * link_rx(), so a frame recorded before the reboot is refused as a replay. Never lowers it. */
+/* Boot: raise the replay window of `floor`'s sender (its top byte) to `floor`, a value
+ * replay_store_init() found in storage (once per sender: replay_store_state_t.floors); call
+ * after link_init() and before the first link_rx(), so a frame recorded before the reboot is
+ * refused as a replay. Never lowers it. */
 void link_set_replay_floor(link_state_t *s, uint64_t floor);
-/* The last accepted signed counter (0 until one is accepted): what replay_store_note() persists. */
+/* The newest accepted signed counter, any sender (0 until one is accepted). */
 uint64_t link_replay_counter(const link_state_t *s);
+/* The replay window of each sender (PROTO_SENDERS counters): what replay_store_note() persists. */
+const uint64_t *link_replay_windows(const link_state_t *s);
+/* The senders whose window moved since the last call (bit i = sender i), cleared. */
+uint32_t link_take_replay_advanced(link_state_t *s);
 /* Free bytes in the inbox: read at most this many from the board. */
 size_t link_rx_space(const link_state_t *s);
 /* Append up to link_rx_space() bytes, decode queued bytes into this tick's requests. Returns

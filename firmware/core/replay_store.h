@@ -49,13 +49,20 @@
  *   (the board boots with 0, as before this store). That happens only at a wrap, once per
  *   (region bytes / 16) records (1024 records, >= 85 min of continuous signed traffic at 5 s
  *   per record, on the STM32F4's 16 KiB sector).
- * - A frame signed far in the future by a key holder raises the floor for good (the bridge
- *   drops frames signed more than 60 s ahead: RELIABILITY F12).
+ * - A frame signed far in the future is refused by the link (PROTO_ERR_CLOCK_AHEAD: more than
+ *   LINK_CLOCK_AHEAD_US ahead of the firmware's time) and never reaches this store, except
+ *   the very first signed frame after a boot, which sets that time; then it raises only its
+ *   own sender's floor (the other senders' windows are their own).
  */
 
 #define REPLAY_STORE_MAGIC 0x31504C52u /* "RLP1" little-endian; no byte is 0xFF */
 #define REPLAY_STORE_RECORD_BYTES 16u
 #define REPLAY_STORE_STEP_DEFAULT 5000000u /* 5 s of the tools' microsecond counter */
+/* One floor per sender (the counter's top byte, protocol/c/proto_frame.h PROTO_SENDERS): the
+ * record format is unchanged, a record's counter names its sender. Records of a sender id at
+ * or above this are skipped (counted). */
+#define REPLAY_STORE_SENDERS 16u
+#define REPLAY_STORE_SENDER_SHIFT 56u
 
 /* Error codes (returned negative; last_error holds the latest). */
 typedef enum {
@@ -82,8 +89,9 @@ typedef struct {
 } replay_store_params_t;
 
 typedef struct {
-    uint64_t floor;          /* largest counter known to be on storage (loaded or written) */
-    uint64_t retry_after;    /* after a failure: no new attempt below this counter */
+    uint64_t floor;          /* largest counter known to be on storage (loaded or written), any sender */
+    uint64_t floors[REPLAY_STORE_SENDERS];      /* per sender: its largest counter on storage */
+    uint64_t retry_after[REPLAY_STORE_SENDERS]; /* per sender, after a failure: no new attempt below this counter */
     uint32_t next_offset;    /* first free record slot; >= slots * 16 when the region is full */
     uint32_t valid_records;  /* valid records found by replay_store_init */
     uint32_t skipped_records;/* torn or corrupt records found by replay_store_init */
@@ -95,14 +103,18 @@ typedef struct {
     bool deferring;          /* inside a deferral spell */
 } replay_store_state_t;
 
-/* Scan the region: *floor_out = the largest counter of a valid record, 0 when none. Returns 0,
+/* Scan the region: st->floors[] = each sender's largest counter of a valid record (what the
+ * link's windows start at: link_set_replay_floor for each), *floor_out = the largest of all,
+ * 0 when none. Returns 0,
  * or REPLAY_STORE_ERR_ARG / _READ (then *floor_out holds the largest counter read before the
  * failure, st is usable and note() appends after the last slot read). Not fatal either way: a
  * board boots with whatever floor came back. */
 int replay_store_init(replay_store_state_t *st, const replay_store_params_t *p, const replay_storage_t *io,
                       uint64_t *floor_out);
 
-/* Once per tick with the link's last accepted counter and whether the rig is not disarmed.
+/* With a sender's last accepted counter (its window; the sender is the counter's top byte) and
+ * whether the rig is not disarmed: each tick for every sender whose window moved, and while
+ * `deferring`, again.
  * Returns 0 (nothing due, written, or deferred) or the negative error of a failed storage call
  * (counted; the tick goes on). */
 int replay_store_note(replay_store_state_t *st, const replay_store_params_t *p, const replay_storage_t *io,

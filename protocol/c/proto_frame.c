@@ -13,7 +13,7 @@
 
 static const char *const proto_err_names[] = {
     "cobs", "oversize", "runt", "crc", "unknown_channel", "direction",
-    "fingerprint", "decode", "auth", "replay",
+    "fingerprint", "decode", "auth", "replay", "clock_ahead",
 };
 static_assert(sizeof proto_err_names / sizeof proto_err_names[0] == PROTO_ERR_COUNT,
               "one name per proto_err_t");
@@ -170,13 +170,25 @@ static int finish_frame(proto_replay_state_t *replay, proto_counters_t *counters
     if (info->is_signed) {
         size_t tag_at = len - PROTO_CRC_BYTES - PROTO_TAG_BYTES;
         counter = load_le64(frame + tag_at - PROTO_COUNTER_BYTES);
-        if (counter <= replay->last_counter) return count_err(counters, PROTO_ERR_REPLAY);
+        const uint32_t sender = proto_counter_sender(counter);
+        if (sender >= PROTO_SENDERS || counter <= replay->window[sender])
+            return count_err(counters, PROTO_ERR_REPLAY);
+        for (unsigned i = 0; i < PROTO_AHEAD_MEMORY; ++i)
+            if (replay->ahead[i] == counter) return count_err(counters, PROTO_ERR_REPLAY);
         body_len -= PROTO_AUTH_BYTES;
     }
     int rc = proto_lcm_decode((proto_channel_t)ch, frame + 1, body_len, out);
     if (rc == -1) return count_err(counters, PROTO_ERR_FINGERPRINT);
     if (rc != 0) return count_err(counters, PROTO_ERR_DECODE);
-    if (info->is_signed) replay->last_counter = counter;
+    if (info->is_signed) {
+        if (replay->time_limit != 0u && proto_counter_time(counter) > replay->time_limit) {
+            replay->ahead[replay->ahead_next] = counter;
+            replay->ahead_next = (uint8_t)((replay->ahead_next + 1u) % PROTO_AHEAD_MEMORY);
+            return count_err(counters, PROTO_ERR_CLOCK_AHEAD);
+        }
+        replay->window[proto_counter_sender(counter)] = counter;
+        replay->last_counter = counter;
+    }
     counters->frames_ok++;
     return 0;
 }
@@ -330,6 +342,12 @@ int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *i
             if (rc == 1) {
                 *consumed = i;
                 return 1;
+            }
+            if (rc == PROTO_RC(PROTO_ERR_CLOCK_AHEAD) && st->report_ahead) {
+                st->ahead_counter = load_le64(st->buf + st->job.len - PROTO_CRC_BYTES - PROTO_TAG_BYTES -
+                                              PROTO_COUNTER_BYTES);
+                *consumed = i;
+                return PROTO_RX_AHEAD;
             }
         }
         if (i >= n) break;

@@ -16,16 +16,12 @@ never reaches the firmware after a replug; the tools see no ack and retry or fai
 No heartbeat is sent while the device is gone, so an armed firmware trips (heartbeat), as it
 must.
 
-Heartbeat counters: with ``key`` the bridge signs ``gs_heartbeat_t`` at 5 Hz. Its counter is
-``max(last + 1, now_us - HEARTBEAT_LAG_US, newest forwarded valid counter + 1)``: it lags
-the wall clock the tools sign with, so a command signed just before a heartbeat is not
-refused as a replay when it reaches the firmware just after it (the firmware keeps one replay
-counter for all signed channels). Forwarded frames whose tag the bridge cannot verify are
-forwarded unchanged (the firmware judges and counts them) but do not move this counter.
-The counter moves when the writer has written a frame, in the writer's thread, and a frame
-taken from the queue is written before a heartbeat that is due: a heartbeat never overtakes
-a command whose counter it was computed from (it did: the firmware refused the command as a
-replay and the verb had to retry, about one status request in five in quick succession).
+Heartbeat counters: with ``key`` the bridge signs ``gs_heartbeat_t`` at 5 Hz as sender
+:data:`aeroctl.link.auth.BRIDGE_SENDER` (the counter's top byte), with the wall clock in
+microseconds: the firmware keeps a replay window per sender, so a heartbeat never makes a
+tool's command (sender 0, signed just before it) a replay, and no tool's clock can refuse the
+heartbeats. (With one window for every sender the heartbeat had to lag the tools' clock and
+follow the counters it forwarded; a tool whose clock was ahead then locked out everyone.)
 
 A bridge that cannot be used against the rig (issue 17 item 2): any local process can publish
 on the bus, and three 60 kB messages on a 921,600 Bd line kept the heartbeat off the wire long
@@ -56,12 +52,11 @@ import time
 
 from ..link import (ErrorKind, FrameDecoder, Signer, body_counter, frame_from_body,
                     load_channels, new_message, signed_body)
-from ..link.auth import AUTH_BYTES
+from ..link.auth import AUTH_BYTES, BRIDGE_SENDER, SENDER_SHIFT, counter_time
 from .bus import LcmPump, lcm_url, open_lcm
 from .client import DEFAULT_BAUD
 
 HEARTBEAT_PERIOD_S = 0.2
-HEARTBEAT_LAG_US = 2_000_000
 QUEUE_FRAMES = 64
 QUEUE_BYTES = 16384      # ~0.18 s of the line at 921,600 Bd: a heartbeat behind it stays in time
 # per up channel: (frames per second, burst); the default for an unlisted up channel is DEFAULT_RATE
@@ -177,6 +172,7 @@ class Bridge:
         reboot: its replay counter is RAM-only), one from the future would lock the firmware's
         replay counter ahead of every tool's clock. Neither is forwarded; both are counted."""
         now = time.time_ns() // 1000
+        counter = counter_time(counter)  # the sender's signing time
         if counter < now - self.max_age_us:
             kind, what = "dropped_stale", f"signed {(now - counter) / 1e6:.1f} s ago (a replayed log?)"
         elif counter > now + MAX_AHEAD_US:
@@ -237,8 +233,9 @@ class Bridge:
         msg = new_message("gs_heartbeat_t")
         msg.utime, msg.seq = time.time_ns() // 1000, seq & 0x7FFFFFFF
         with self._counter_lock:
-            c = max(self._last_counter + 1, time.time_ns() // 1000 - HEARTBEAT_LAG_US)
+            c = max(self._last_counter + 1, time.time_ns() // 1000)
             self._last_counter = c
+        c |= BRIDGE_SENDER << SENDER_SHIFT
         return frame_from_body(ch, signed_body(ch, msg.encode(), self.signer, counter=c))
 
     def _writer(self) -> None:
@@ -246,8 +243,8 @@ class Bridge:
 
         hb_next, hb_seq = time.monotonic(), 0
         while not self.stop.is_set():
-            # a due heartbeat goes first, ahead of any queued frame (its counter lags the tools'
-            # clock by HEARTBEAT_LAG_US, more than anything queued can be old: QUEUE_BYTES)
+            # a due heartbeat goes first, ahead of any queued frame (its replay window is its
+            # own: it never makes a queued command a replay)
             now = time.monotonic()
             if self.signer is not None and now >= hb_next and self._ser is not None:
                 hb_next = now + HEARTBEAT_PERIOD_S
@@ -268,9 +265,6 @@ class Bridge:
                 data, counter = frame
                 if self._write(data, serial):
                     self.stats["forwarded"] += 1
-                if counter is not None:
-                    with self._counter_lock:
-                        self._last_counter = max(self._last_counter, counter)
 
     def _write(self, frame: bytes, serial) -> bool:
         ser = self._ser

@@ -92,6 +92,7 @@ _HINTS = {
     "incomplete_set": "schedule entries missing",
     "rig_mismatch": "the gain set was designed for another rig model than the firmware runs "
                     "(its [meta] model_sha256 is not status_t.rig_model_hash)",
+    "clock_ahead": "signed ahead of the rig's time",
 }
 
 
@@ -117,6 +118,14 @@ def refusal_text(what: str, ack) -> str:
     r = ack_reason(ack.result)
     state = state_name(ack.safety_state)
     cause = refusal_cause(ack)
+    if cause is None and r == "clock_ahead":
+        from ..link.auth import SENDER_ENV, sender_from_env
+
+        cause = (f"this PC's clock is {ack.limit_value:.1f} s ahead of the rig's time (the newest "
+                 f"signed frame it accepted, from the bridge's heartbeat or another tool, plus its "
+                 f"uptime since; this tool signs as sender {sender_from_env()}): set this PC's "
+                 f"clock right (NTP), or give a tool with a clock of its own an id of its own "
+                 f"({SENDER_ENV}); nothing was executed, the key is fine")
     if cause is None:
         hint = _HINTS.get(r, "?")
         if r == "bad_state":
@@ -282,7 +291,8 @@ class Client:
         t = self.last_telemetry
         if t is not None and auth_before is not None and t.auth_failure_count > auth_before:
             hint = (f"the firmware refused the signature: auth failures {auth_before} -> "
-                    f"{t.auth_failure_count} (wrong rig key?)")
+                    f"{t.auth_failure_count} (wrong rig key, or this sender's clock went back "
+                    "behind a request the rig already accepted from it?)")
         elif heard:
             hint = ("the firmware is sending but did not acknowledge in time: it may have "
                     "executed the request, check 'aeroctl status'")

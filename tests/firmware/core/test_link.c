@@ -1094,6 +1094,107 @@ static void test_rig_text_parses_and_rejects_bad_input(void **state)
     assert_int_equal(app_params_from_rig(&a, &ref, 1000.0f, NULL), -1);
 }
 
+/* Issue 17 item 3: one replay counter for every tool. A tool whose clock was fast (its own
+ * sender id) locked every other tool out until their clocks passed it, DISARM included; and
+ * a far-future counter of a tool sharing the id was accepted (then persisted). Counters are
+ * sender << 56 | time [us]. */
+#define T_NOW UINT64_C(1766500000000000) /* 2025-12-23, microseconds since 1970 */
+static uint64_t sender_counter(uint64_t sender, uint64_t t_us) { return (sender << 56) | t_us; }
+
+static int8_t send_at(fx_t *f, proto_msg_t *m, uint64_t counter, aeroctl_msgs_ack_t *ack)
+{
+    static uint8_t buf[PROTO_WIRE_MAX];
+    size_t n = frame(f, m, counter, buf, sizeof buf);
+    link_rx(&f->ls, &f->lp, &f->app, buf, n);
+    tick(f);
+    proto_msg_t got[8];
+    int k = drain(f, got, 8);
+    for (int j = 0; j < k; j++)
+        if (got[j].channel == PROTO_CH_ACK && got[j].u.ack.seq == m->u.command.seq) {
+            if (ack) *ack = got[j].u.ack;
+            return got[j].u.ack.result;
+        }
+    return -1; /* no answer */
+}
+
+static void test_each_sender_has_its_own_replay_window(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 1);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    /* a tool on another PC, its clock 3 s fast, with its own id */
+    m.u.command.seq = 2;
+    assert_int_equal(send_at(f, &m, sender_counter(2, T_NOW + 3000000u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    /* the tools of this PC go on signing with their own clock: accepted (one shared counter
+     * refused these as replays for 3 s) */
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, 3);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 1000u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 4);
+    assert_int_equal(send_at(f, &m, sender_counter(2, T_NOW + 3000001u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    /* within one sender, an older counter is still a replay (no answer) */
+    m.u.command.seq = 5;
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 500u), NULL), -1);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_REPLAY], 1);
+    /* each window is what the replay store persists */
+    assert_true(link_replay_windows(&f->ls)[0] == sender_counter(0, T_NOW + 1000u));
+    assert_true(link_replay_windows(&f->ls)[2] == sender_counter(2, T_NOW + 3000001u));
+    assert_int_equal(link_take_replay_advanced(&f->ls), (1u << 0) | (1u << 2));
+    assert_int_equal(link_take_replay_advanced(&f->ls), 0);
+    /* a sender id without a window (>= 16): refused */
+    m.u.command.seq = 6;
+    assert_int_equal(send_at(f, &m, sender_counter(16, T_NOW + 2000u), NULL), -1);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_REPLAY], 2);
+}
+
+static void test_a_counter_far_ahead_of_the_firmware_time_is_refused_naming_the_clock(void **state)
+{
+    fx_t *f = *state;
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 1);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    /* a tool of the same id whose clock is 50 s fast: refused with how far ahead, not executed,
+     * its sender's window untouched */
+    aeroctl_msgs_ack_t ack;
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, 2);
+    uint64_t fast = sender_counter(0, T_NOW + 50000000u);
+    assert_int_equal(send_at(f, &m, fast, &ack), AEROCTL_MSGS_ACK_T_NACK_CLOCK_AHEAD);
+    assert_true(ack.limit_value > 49.0f && ack.limit_value < 50.1f);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_CLOCK_AHEAD], 1);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_AUTH] + link_rx_counters(&f->ls)->err[PROTO_ERR_REPLAY], 0);
+    assert_true(link_replay_windows(&f->ls)[0] == sender_counter(0, T_NOW));
+    assert_int_equal(link_counters(&f->ls)->retries_answered, 0);
+    /* the correct tools are not locked out: the same seq with a right clock executes (the
+     * refusal is not remembered as that seq's answer) */
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 2000u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    assert_int_equal(link_counters(&f->ls)->retries_answered, 0);
+    /* within the tolerance (a clock 4 s fast): accepted */
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 3);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 4000000u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    /* a heartbeat signed ahead is counted, never answered, never a heartbeat */
+    proto_msg_t hb;
+    memset(&hb, 0, sizeof hb);
+    hb.channel = PROTO_CH_GS_HEARTBEAT;
+    static uint8_t buf[PROTO_WIRE_MAX];
+    size_t n = frame(f, &hb, sender_counter(1, T_NOW + 90000000u), buf, sizeof buf);
+    link_rx(&f->ls, &f->lp, &f->app, buf, n);
+    assert_int_equal(f->ls.n_cmds, 0);
+    tick(f);
+    proto_msg_t got[8];
+    (void)drain(f, got, 8);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_CLOCK_AHEAD], 2);
+    /* once the firmware's time has passed the refused frame, a recorded copy of it is still
+     * refused (a replay), not executed late */
+    app_in_t in;
+    memset(&in, 0, sizeof in);
+    in.tick = ++f->tick;
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(app_step(&f->app, &f->ap, &in, &f->out), 0);
+    link_tx(&f->ls, &f->lp, &f->app, &f->ap, &f->out, in.tick, (uint64_t)in.tick * 1000u + 60000000u);
+    (void)drain(f, got, 8);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, 2);
+    assert_int_equal(send_at(f, &m, fast, NULL), -1);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_REPLAY], 1);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -1109,6 +1210,8 @@ int main(void)
         cmocka_unit_test_setup(test_armed_rx_work_per_call_is_bounded_and_the_command_still_arrives, setup),
         cmocka_unit_test_setup(test_arm_and_a_commit_of_another_set_in_one_tick_never_arm_on_the_other_set, setup),
         cmocka_unit_test_setup(test_test_end_is_refused_on_a_rig_build_and_while_armed, setup),
+        cmocka_unit_test_setup(test_each_sender_has_its_own_replay_window, setup),
+        cmocka_unit_test_setup(test_a_counter_far_ahead_of_the_firmware_time_is_refused_naming_the_clock, setup),
         cmocka_unit_test_setup(test_gain_upload_and_commit_make_the_set_active, setup),
         cmocka_unit_test_setup(test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted, setup),
         cmocka_unit_test_setup(test_forged_and_replayed_frames_are_refused_and_counted, setup),

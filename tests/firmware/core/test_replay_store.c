@@ -175,18 +175,20 @@ static void test_corrupt_crc_is_ignored(void **state)
     assert_int_equal(boot(&st), T0);
     assert_int_equal(st.skipped_records, 1);
     assert_int_equal(st.valid_records, 1);
-    /* a forged record with a huge counter but a wrong CRC is not trusted either */
+    /* a forged record with a huge counter (the largest of the last sender id: a counter's top
+     * byte names its sender, and ids above 15 have no window) but a wrong CRC is not trusted */
+    const uint64_t HUGE = (UINT64_C(15) << 56) | ((UINT64_C(1) << 56) - 2u);
     uint8_t rec[REPLAY_STORE_RECORD_BYTES];
-    replay_store_encode(UINT64_MAX - 1, rec);
+    replay_store_encode(HUGE, rec);
     rec[15] ^= 1;
     memcpy(F.mem + 32, rec, sizeof rec);
     assert_int_equal(boot(&st), T0);
     assert_int_equal(st.skipped_records, 2);
     /* and a wrong magic with a right CRC of its bytes */
-    replay_store_encode(UINT64_MAX - 1, rec);
+    replay_store_encode(HUGE, rec);
     memset(F.mem + 48, 0xFF, 16);
     memcpy(F.mem + 48, rec, sizeof rec);
-    assert_int_equal(boot(&st), UINT64_MAX - 1); /* the control: a valid record does count */
+    assert_int_equal(boot(&st), HUGE); /* the control: a valid record does count */
     F.mem[48] ^= 0x10;
     assert_int_equal(boot(&st), T0);
 }
@@ -398,6 +400,32 @@ static void test_stored_floor_makes_the_link_refuse_a_recorded_frame_after_reboo
     assert_int_equal(link_replay_counter(&LS), T0 + 1);
 }
 
+/* Issue 17 item 3: a floor per sender (the counter's top byte). With one floor, a reboot
+ * restored only the largest counter's sender: every other sender's recorded frames were
+ * accepted again. A wrap keeps every sender's floor. */
+static void test_each_sender_keeps_its_own_floor_across_reboots_and_wraps(void **state)
+{
+    (void)state;
+    const uint64_t A = T0, B = (UINT64_C(2) << 56) | (T0 + 3 * STEP);
+    replay_store_state_t st;
+    (void)boot(&st);
+    assert_int_equal(replay_store_note(&st, &P, &IO, A, false), 0);
+    assert_int_equal(replay_store_note(&st, &P, &IO, B, false), 0);
+    (void)boot(&st);
+    assert_true(st.floors[0] == A && st.floors[2] == B);
+    /* four records fill the region: sender 0 advances until it wraps */
+    for (uint64_t k = 1; k <= 4; k++) assert_int_equal(replay_store_note(&st, &P, &IO, A + k * STEP, false), 0);
+    assert_int_equal(st.erases, 1);
+    (void)boot(&st);
+    assert_true(st.floors[0] == A + 4 * STEP);
+    assert_true(st.floors[2] == B); /* rewritten by the wrap */
+    /* the link's windows start at them: an old frame of either sender is a replay */
+    static link_state_t ls;
+    link_init(&ls);
+    for (unsigned i = 0; i < REPLAY_STORE_SENDERS; i++) link_set_replay_floor(&ls, st.floors[i]);
+    assert_true(link_replay_windows(&ls)[0] == A + 4 * STEP && link_replay_windows(&ls)[2] == B);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -405,6 +433,7 @@ int main(void)
         cmocka_unit_test_setup(test_first_accepted_counter_is_written_at_once_and_floors_increase, setup),
         cmocka_unit_test_setup(test_persist_step_is_respected, setup),
         cmocka_unit_test_setup(test_write_cut_at_every_byte_keeps_the_previous_floor, setup),
+        cmocka_unit_test_setup(test_each_sender_keeps_its_own_floor_across_reboots_and_wraps, setup),
         cmocka_unit_test_setup(test_corrupt_crc_is_ignored, setup),
         cmocka_unit_test_setup(test_full_region_while_disarmed_is_erased_and_the_floor_rewritten, setup),
         cmocka_unit_test_setup(test_full_region_while_armed_defers_without_erasing, setup),
