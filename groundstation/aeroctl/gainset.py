@@ -43,8 +43,8 @@ from pathlib import Path
 from .errors import UserError, read_user_text
 
 FORMAT = "aeroctl-gainset-1"
-# The state contract (must equal aeroctl.model.STATE_NAMES_12/_8; a test holds them together,
-# they are repeated here so this module needs no numpy).
+# The state contract, by state count (aeroctl.model takes its STATE_NAMES_12/_8 from here; this
+# module needs no numpy).
 STATE_NAMES = {
     12: (
         "h",

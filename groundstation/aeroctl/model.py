@@ -28,23 +28,11 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UserError, read_user_text
+from .gainset import STATE_NAMES as _CONTRACT_NAMES
 from .modelhash import model_doc_sha256
 
-STATE_NAMES_12 = (
-    "h",
-    "alpha",
-    "beta",
-    "h_dot",
-    "alpha_dot",
-    "beta_dot",
-    "zeta_h1",
-    "zeta_alpha1",
-    "zeta_beta1",
-    "zeta_h2",
-    "zeta_alpha2",
-    "zeta_beta2",
-)
-STATE_NAMES_8 = ("h", "alpha", "beta", "h_dot", "alpha_dot", "beta_dot", "w1", "w2")
+STATE_NAMES_12 = _CONTRACT_NAMES[12]
+STATE_NAMES_8 = _CONTRACT_NAMES[8]
 OUTPUT_NAMES = ("h", "alpha")
 INPUT_NAMES = ("beta_com",)
 

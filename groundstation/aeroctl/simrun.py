@@ -264,6 +264,29 @@ def runner_args(sc: Scenario, gains_bin: Path | None, out: Path, rig_txt: Path) 
     return [str(RUNNERS[sc.numeric]), "--out", str(out)] + scenario_options(sc, gains_bin, rig_txt)
 
 
+def plant_options(sc: Scenario) -> list[str]:
+    """The plant's options of a scenario, common to the host runner and the QEMU plant server.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+
+    Returns
+    -------
+    list of str
+        ``--tick-hz``, ``--substeps``, ``--cam``, ``--friction``, ``--ic`` and, where the
+        scenario sets them, ``--servo-hz`` and ``--no-stops``; numbers written by ``repr``.
+    """
+    a = ["--tick-hz", repr(sc.tick_hz), "--substeps", str(sc.substeps), "--cam", sc.cam, "--friction", sc.friction]
+    a += ["--ic", f"{sc.ic_h_m!r},{sc.ic_alpha_rad!r}"]
+    if sc.servo_hz is not None:
+        a += ["--servo-hz", repr(float(sc.servo_hz))]
+    if not sc.hard_stops:
+        a.append("--no-stops")
+    return a
+
+
 def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path) -> list[str]:
     """The runner options of a scenario, without the executable and --out (a --batch line).
 
@@ -281,36 +304,14 @@ def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path) -> lis
     list of str
         The options, numbers written by ``repr`` (exact).
     """
-    a = [
-        "--model",
-        sc.model,
-        "--rig",
-        str(rig_txt),
-        "--duration",
-        repr(sc.duration_s),
-        "--tick-hz",
-        repr(sc.tick_hz),
-        "--substeps",
-        str(sc.substeps),
-        "--cam",
-        sc.cam,
-        "--friction",
-        sc.friction,
-        "--ic",
-        f"{sc.ic_h_m!r},{sc.ic_alpha_rad!r}",
-        "--seed",
-        str(sc.seed),
-    ]
+    a = ["--model", sc.model, "--rig", str(rig_txt), "--duration", repr(sc.duration_s), "--seed", str(sc.seed)]
+    a += plant_options(sc)
     if sc.speed_mps is not None:
         a += ["--speed", repr(float(sc.speed_mps))]
     else:
         a += ["--profile", ",".join(f"{t!r}:{u!r}" for t, u in sc.profile)]
         if sc.profile_steps:
             a.append("--profile-steps")
-    if sc.servo_hz is not None:
-        a += ["--servo-hz", repr(float(sc.servo_hz))]
-    if not sc.hard_stops:
-        a.append("--no-stops")
     if any(sc.noise_counts):
         a += ["--noise", f"{sc.noise_counts[0]!r},{sc.noise_counts[1]!r}"]
     if sc.open_loop:

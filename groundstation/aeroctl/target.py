@@ -40,7 +40,7 @@ from .errors import UserError
 from .gainset import load_gainset
 from .paths import BUILD_DIR, REPO_ROOT
 from .runfile import Run, read_run, write_run
-from .simrun import Scenario, runner_columns
+from .simrun import Scenario, plant_options, runner_columns
 
 ELFS = {"float": BUILD_DIR / "stm32f4" / "firmware.elf", "fixed": BUILD_DIR / "stm32f4" / "firmware-fixed.elf"}
 PLANT_SERVER = BUILD_DIR / "host" / "plant_server"
@@ -364,18 +364,9 @@ def run_qemu_scenario(
             repr(float(sc.speed_mps)),
             "--ticks",
             str(total),
-            "--ic",
-            f"{sc.ic_h_m!r},{sc.ic_alpha_rad!r}",
             "--preroll-ticks",
             str(pre),
-            "--tick-hz",
-            repr(tick_hz),
-            "--substeps",
-            str(sc.substeps),
-            "--cam",
-            sc.cam,
-            "--friction",
-            sc.friction,
+            *plant_options(sc),
             "--log",
             str(out / "plant.csv"),
             "--downlink",
@@ -387,10 +378,6 @@ def run_qemu_scenario(
             "--connect-timeout-ms",
             "20000",
         ]
-        if sc.servo_hz is not None:
-            scmd += ["--servo-hz", repr(float(sc.servo_hz))]
-        if not sc.hard_stops:
-            scmd.append("--no-stops")
         t0 = time.monotonic()
         qemu = subprocess.Popen(qcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
         srv = subprocess.Popen(
