@@ -12,6 +12,7 @@
 #include "link.h"
 #include "proto_gain.h"
 #include "rig_fixture.h"
+#include "wire_entry.h"
 
 static const uint8_t KEY[32] = {1,  2,  3,  4,  5,  6,  7,  8,  9,  10, 11, 12, 13, 14, 15, 16,
                                 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32};
@@ -356,37 +357,8 @@ static void test_status_request_test_end_and_select_entry(void **state)
 /* A 2-state stable entry (Phi - L C and Phi - Gamma K Schur) on the wire. */
 static void wire_entry(aeroctl_msgs_gain_entry_t *e, int16_t index, int16_t count, float lo, float hi)
 {
-    memset(e, 0, sizeof *e);
+    wire_entry_fill(e, "unit", 0x5A, index, count, lo, hi, 1000.0f);
     e->seq = 40 + index;
-    memset(e->set_hash, 0x5A, sizeof e->set_hash);
-    memcpy(e->set_name, "unit", 4);
-    e->entry_index = index;
-    e->entry_count = count;
-    e->n_states = 2;
-    e->airspeed_lo_m_s = lo;
-    e->airspeed_hi_m_s = hi;
-    e->design_airspeed_m_s = 0.5f * (lo + hi);
-    e->tick_rate_hz = 1000.0f;
-    e->Phi[0] = 0.9f;
-    e->Phi[1] = 0.01f;
-    e->Phi[16] = 0.0f;
-    e->Phi[17] = 0.8f;
-    e->Gamma[0] = 0.01f;
-    e->Gamma[1] = 0.02f;
-    e->L[0] = 0.1f;
-    e->L[3] = 0.1f;
-    e->C[0] = 1.0f;
-    e->C[17] = 1.0f;
-    e->K[0] = 0.5f;
-    e->K[1] = 0.25f;
-    e->phi_frac_bits = 30;
-    e->gamma_frac_bits = 30;
-    e->l_frac_bits = 30;
-    e->c_frac_bits = 30;
-    e->k_frac_bits = 30;
-    e->x_frac_bits = 24;
-    e->y_frac_bits = 26;
-    e->u_frac_bits = 26;
     proto_gain_entry_digest(e, e->digest);
 }
 

@@ -29,6 +29,7 @@
 #include "link.h"
 #include "proto_gain.h"
 #include "replay_store.h"
+#include "wire_entry.h"
 #include "rig_fixture.h" /* app_params_default(): the repository's rig model and policy */
 
 #define KEYB         0x3Bu
@@ -315,35 +316,8 @@ static void run_ticks(rig_t *r, in_t *in, unsigned n)
 
 static void base_entry(aeroctl_msgs_gain_entry_t *e, int16_t index, int16_t count, uint8_t hash_byte)
 {
-    memset(e, 0, sizeof *e);
-    memset(e->set_hash, hash_byte, sizeof e->set_hash);
-    memcpy(e->set_name, "fuzz", 4);
-    e->entry_index = index;
-    e->entry_count = count;
-    e->n_states = 2;
-    e->airspeed_lo_m_s = 10.0f * (float)index;
-    e->airspeed_hi_m_s = 10.0f * (float)index + 10.0f;
-    e->design_airspeed_m_s = e->airspeed_lo_m_s + 5.0f;
-    e->tick_rate_hz = TICK_HZ;
-    e->Phi[0] = 0.9f;
-    e->Phi[1] = 0.01f;
-    e->Phi[17] = 0.8f;
-    e->Gamma[0] = 0.01f;
-    e->Gamma[1] = 0.02f;
-    e->L[0] = 0.1f;
-    e->L[3] = 0.1f;
-    e->C[0] = 1.0f;
-    e->C[17] = 1.0f;
-    e->K[0] = 0.5f;
-    e->K[1] = 0.25f;
-    e->phi_frac_bits = 30;
-    e->gamma_frac_bits = 30;
-    e->l_frac_bits = 30;
-    e->c_frac_bits = 30;
-    e->k_frac_bits = 30;
-    e->x_frac_bits = 24;
-    e->y_frac_bits = 26;
-    e->u_frac_bits = 26;
+    /* design speed lo + 5, as the midpoint of the 10 m/s interval */
+    wire_entry_fill(e, "fuzz", hash_byte, index, count, 10.0f * (float)index, 10.0f * (float)index + 10.0f, TICK_HZ);
 }
 
 static void op_gain_entry(rig_t *r, in_t *in)
