@@ -14,7 +14,7 @@ FUZZ_CORE_SRCS = $(patsubst %,firmware/core/%.c,$(FUZZ_CORE_MODS))
 FUZZ_CFLAGS = $(CSTD_FLAGS) -g -O1 -Ifirmware/core -Itests/firmware/core -I$(BUILD)/gen $(PROTO_CFLAGS)
 FUZZ_SAN := -fsanitize=fuzzer,address,undefined,float-cast-overflow -fno-sanitize-recover=all
 FUZZ_COV := -fsanitize=fuzzer -fprofile-instr-generate -fcoverage-mapping
-FUZZ_DEPS = tests/firmware/fuzz/fuzz_rig.c $(FUZZ_CORE_SRCS) $(wildcard firmware/core/*.h) $(PROTO_SRCS) $(PROTO_GEN_STAMP) $(BUILD)/gen/rig_config.h
+FUZZ_DEPS = tests/firmware/fuzz/fuzz_rig.c tests/firmware/core/wire_entry.h $(FUZZ_CORE_SRCS) $(wildcard firmware/core/*.h) $(PROTO_SRCS) $(PROTO_GEN_STAMP) $(BUILD)/gen/rig_config.h
 
 $(FUZZ_B)/fuzz_rig_float $(FUZZ_B)/cov_rig_float: NUM_SRCS = firmware/core/obs_float.c firmware/core/ctl_float.c
 $(FUZZ_B)/fuzz_rig_fixed $(FUZZ_B)/cov_rig_fixed: NUM_SRCS = firmware/core/obs_fixed.c firmware/core/ctl_fixed.c

@@ -10,7 +10,7 @@ FUZZ_SEEDS ?= 1 2 3 4 5
 SOAK_S ?= 3600
 
 # ASan/UBSan build against the core's and the codec's sanitizer libs (firmware.mk).
-$(FUZZ_LINK): tests/firmware/core/fuzz_link.c $(CORE_HDRS) $(BUILD)/gen/rig_config.h $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) | $(SETUP)
+$(FUZZ_LINK): tests/firmware/core/fuzz_link.c tests/firmware/core/wire_entry.h $(CORE_HDRS) $(BUILD)/gen/rig_config.h $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_CFLAGS) -Itests/firmware/core -I$(BUILD)/gen -O1 -g $(SAN_FLAGS) $< $(CORE_SAN_FLOAT) $(PROTO_SAN_LIB) -lm -o $@.tmp && mv $@.tmp $@
 

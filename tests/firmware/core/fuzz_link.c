@@ -8,6 +8,7 @@
 #include "link.h"
 #include "proto_gain.h"
 #include "rig_fixture.h"
+#include "wire_entry.h"
 
 /*
  * The "firmware" here is link_rx -> link_fill_in -> app_step -> link_tx, once per tick, with
@@ -266,36 +267,9 @@ static int8_t request(h_t *h, const proto_msg_t *m, int32_t seq)
 static void entry(aeroctl_msgs_gain_entry_t *e, int32_t seq, const uint8_t hash[32], int16_t index, int16_t count,
                   float lo, float hi)
 {
-    memset(e, 0, sizeof *e);
+    wire_entry_fill(e, "fuzz", 0, index, count, lo, hi, 1000.0f);
     e->seq = seq;
     memcpy(e->set_hash, hash, 32);
-    memcpy(e->set_name, "fuzz", 4);
-    e->entry_index = index;
-    e->entry_count = count;
-    e->n_states = 2;
-    e->airspeed_lo_m_s = lo;
-    e->airspeed_hi_m_s = hi;
-    e->design_airspeed_m_s = 0.5f * (lo + hi);
-    e->tick_rate_hz = 1000.0f;
-    e->Phi[0] = 0.95f;
-    e->Phi[1] = 0.001f;
-    e->Phi[17] = 0.9f;
-    e->Gamma[0] = 0.001f;
-    e->Gamma[1] = 0.002f;
-    e->L[0] = 0.05f;
-    e->L[3] = 0.05f;
-    e->C[0] = 1.0f;
-    e->C[17] = 1.0f;
-    e->K[0] = 0.1f;
-    e->K[1] = 0.05f;
-    e->phi_frac_bits = 30;
-    e->gamma_frac_bits = 30;
-    e->l_frac_bits = 30;
-    e->c_frac_bits = 30;
-    e->k_frac_bits = 30;
-    e->x_frac_bits = 24;
-    e->y_frac_bits = 26;
-    e->u_frac_bits = 26;
     proto_gain_entry_digest(e, e->digest);
 }
 
@@ -511,10 +485,10 @@ static void out_of_range(h_t *h)
     static const float bad_f[] = {NAN, INFINITY, -INFINITY, -1.0f, 1e9f, -0.0001f};
     h->last_case = (int)rn(h, 10);
     switch (h->last_case) {
-    case 0: { /* unknown op */
+    case 0: { /* unknown op: none of OP_ARM (1) .. OP_RESET, the highest */
         int8_t op;
         do op = (int8_t)rnd(h);
-        while (op >= 1 && op <= 11);
+        while (op >= 1 && op <= AEROCTL_MSGS_COMMAND_T_OP_RESET);
         m = cmd(h, op);
         break;
     }
