@@ -6,14 +6,19 @@
 * generates a throwaway link key for the run and writes it as the firmware's flash key record
   (sector 11, ``firmware/board/stm32f4/README.md`` "Link key"), which QEMU's generic loader
   places into the emulated flash; the key never leaves the run's temporary folder;
-* boots the ELF in ``qemu-system-arm -M netduinoplus2 -icount shift=0,sleep=off`` under
-  ``timeout`` (and kills the process group on every exit path), USART1 on a UNIX socket;
+* boots the ELF with :func:`qemu_command` (``qemu-system-arm -M netduinoplus2 -icount
+  shift=0,sleep=off`` under ``timeout``; the process group is killed on every exit path), USART1
+  on a UNIX socket;
 * runs ``build/host/plant_server`` on that socket in lockstep. The link is multiplexed by
   channel: the plant server also carries the operator's frames, signed here and injected
   before the sensor frame of the tick they belong to, so every command lands on an exact
   tick. The schedule is the host runner's (``firmware/board/host/main_sim.c``): gain entries
   one per tick from tick 0, commit, airspeed, a heartbeat every 0.1 s, the hand pre-roll of
   0.5 s, ARM at the release; then ``OP_TEST_END`` on the last tick (semihosting exit 0);
+* bounds the run by its progress, not by its length: the plant server names a firmware that
+  stops answering (it waits at most ``--reply-timeout-ms`` from the firmware's last progress),
+  and a run whose plant log and downlink capture both stop growing for :data:`STALL_S` is
+  killed (a wedged plant server or emulator);
 * writes ``run.bin`` with the host runner's columns: the plant's true state from the plant
   server's log, the rest from the firmware's telemetry frames (decimation 10 in HIL mode).
   ``flap_fb_rad``/``flap_exc_rad`` are not in ``telemetry_t`` (NaN), ``entry`` is -1 and
@@ -56,6 +61,16 @@ QEMU_EXIT = {
 }
 SERVER_EXIT = {1: "usage", 2: "setup", 3: "missing or late reply", 4: "tick mismatch", 5: "link I/O"}
 NOT_ON_WIRE = ["flap_fb_rad", "flap_exc_rad", "entry", "glitches_total"]
+QEMU_MACHINE = "netduinoplus2"  # an STM32F405 board model of QEMU's
+REPLY_TIMEOUT_MS = 10_000  # the plant server's limit from the firmware's last progress to its reply
+CONNECT_TIMEOUT_MS = 20_000  # ... and for the emulated firmware's ready frame
+# A HIL run whose plant log and downlink capture both stand still this long is killed. Far above
+# the plant server's own limits, so a firmware that stops answering is named by the server (the
+# tick it missed); this catches a wedged server or emulator.
+STALL_S = 120.0
+# The emulator's own limit, only for an emulator left behind by a killed caller: 20 times the
+# host time per tick measured at load 11 on 2 cores (8-9.4 ms).
+ORPHAN_S_PER_TICK = 0.2
 
 
 def _names(prefix: str) -> dict:
@@ -156,6 +171,62 @@ def write_key_record_file(key_file: str | Path, out: str | Path) -> Path:
     return out
 
 
+def qemu_command(
+    elf: str | Path,
+    *,
+    timeout_s: float,
+    serial_socket: str | Path | None = None,
+    serial_file: str | Path | None = None,
+    key_record_file: str | Path | None = None,
+    plugin: str | None = None,
+) -> list[str]:
+    """The command line that boots an STM32F4 image on QEMU's emulated board.
+
+    ``qemu-system-arm -M netduinoplus2`` with exact emulated time (``-icount shift=0,sleep=off``:
+    one instruction a nanosecond, idle time skipped), semihosting (the firmware's exit status
+    is QEMU's), no default devices, USART1 on a chardev, under ``timeout`` (TERM at
+    ``timeout_s``, KILL 2 s later: exit 124 or 137).
+
+    Parameters
+    ----------
+    elf : str or Path
+        The image (``-kernel``).
+    timeout_s : float
+        Host seconds before ``timeout`` ends the emulator.
+    serial_socket : str or Path or None
+        USART1 on this UNIX socket; QEMU listens and waits for one peer before it starts.
+    serial_file : str or Path or None
+        USART1's output into this file instead (exactly one of the two).
+    key_record_file : str or Path or None
+        A key record (:func:`key_record`) that QEMU's generic loader places at the image's
+        key-record address (:func:`key_record_address`).
+    plugin : str or None
+        A TCG plugin argument (``path,arg=value,...``).
+
+    Returns
+    -------
+    list of str
+        The argument vector.
+    """
+    if (serial_socket is None) == (serial_file is None):
+        raise ValueError("qemu_command: give exactly one of serial_socket and serial_file")
+    chardev = (
+        f"socket,id=u0,path={serial_socket},server=on,wait=on"
+        if serial_socket is not None
+        else f"file,id=u0,path={serial_file}"
+    )
+    cmd = ["timeout", "-k", "2", f"{timeout_s:g}", "qemu-system-arm", "-M", QEMU_MACHINE]
+    cmd += ["-display", "none", "-monitor", "none", "-nodefaults"]
+    cmd += ["-semihosting-config", "enable=on,target=native", "-icount", "shift=0,sleep=off"]
+    cmd += ["-chardev", chardev, "-serial", "chardev:u0"]
+    if key_record_file is not None:
+        addr = key_record_address(elf)
+        cmd += ["-device", f"loader,file={key_record_file},addr={addr:#x},force-raw=on"]
+    if plugin is not None:
+        cmd += ["-plugin", plugin]
+    return cmd + ["-kernel", str(elf)]
+
+
 def ensure_built(numeric: str) -> tuple[Path, Path]:
     """Build the STM32 firmware and the plant server with make if either is missing.
 
@@ -240,6 +311,56 @@ def _kill_group(proc: subprocess.Popen) -> None:
         pass
 
 
+def _sizes(paths: list[Path]) -> list[int]:
+    return [p.stat().st_size if p.exists() else -1 for p in paths]
+
+
+def _ticks_logged(csv: Path) -> int:
+    try:
+        with open(csv, "rb") as f:
+            return max(0, sum(1 for _ in f) - 1)
+    except OSError:
+        return 0
+
+
+def wait_with_progress(
+    proc: subprocess.Popen, watch: list[Path], stall_s: float, poll_s: float = 0.5
+) -> tuple[str | None, float | None]:
+    """Wait for ``proc`` as long as it makes progress: one of the files ``watch`` grows.
+
+    Parameters
+    ----------
+    proc : subprocess.Popen
+        The process (its stdout/stderr pipes, if any, are read meanwhile).
+    watch : list of Path
+        Files the process writes as it goes; a file that does not exist yet counts as size -1.
+    stall_s : float
+        Host seconds without any of them changing size after which ``proc``'s process group
+        is killed.
+    poll_s : float
+        How often the sizes are looked at.
+
+    Returns
+    -------
+    stderr : str or None
+        What the process wrote to its stderr pipe.
+    stalled_s : float or None
+        None when the process ended by itself, else how long it had stood still when killed.
+    """
+    sizes, last = _sizes(watch), time.monotonic()
+    while True:
+        try:
+            return proc.communicate(timeout=poll_s)[1], None
+        except subprocess.TimeoutExpired:
+            pass
+        now, cur = time.monotonic(), _sizes(watch)
+        if cur != sizes:
+            sizes, last = cur, now
+        elif now - last >= stall_s:
+            _kill_group(proc)
+            return proc.communicate()[1], now - last
+
+
 def run_qemu_scenario(
     sc: Scenario, out_dir: str | Path, *, forged: list | None = None, timeout_s: float | None = None
 ) -> tuple[Run, dict]:
@@ -255,7 +376,9 @@ def run_qemu_scenario(
         ``[(t_s, op_name), ...]`` commands signed with a wrong key, injected at those times
         after the release; the firmware must refuse them (counted as auth failures).
     timeout_s : float or None
-        Host seconds the emulation may take (default 30 s plus 20 ms per tick).
+        Host seconds the whole emulation may take. Default: no fixed limit; the run ends when
+        the plant server and the firmware stop making progress (see the module's notes), and
+        an emulator left behind by a killed caller ends after :data:`ORPHAN_S_PER_TICK` a tick.
 
     Returns
     -------
@@ -327,33 +450,13 @@ def run_qemu_scenario(
         op.write(tmp / "inject.bin")
 
         sock = tmp / "u0.sock"
-        budget = timeout_s if timeout_s is not None else 30.0 + 0.02 * total
-        qcmd = [
-            "timeout",
-            "-k",
-            "2",
-            f"{budget:.0f}",
-            "qemu-system-arm",
-            "-M",
-            "netduinoplus2",
-            "-display",
-            "none",
-            "-monitor",
-            "none",
-            "-nodefaults",
-            "-semihosting-config",
-            "enable=on,target=native",
-            "-icount",
-            "shift=0,sleep=off",
-            "-chardev",
-            f"socket,id=u0,path={sock},server=on,wait=on",
-            "-serial",
-            "chardev:u0",
-            "-device",
-            f"loader,file={tmp / 'keyrec.bin'},addr={key_record_address(elf):#x},force-raw=on",
-            "-kernel",
-            str(elf),
-        ]
+        orphan_s = 60.0 + ORPHAN_S_PER_TICK * total
+        qcmd = qemu_command(
+            elf,
+            timeout_s=timeout_s if timeout_s is not None else orphan_s,
+            serial_socket=sock,
+            key_record_file=tmp / "keyrec.bin",
+        )
         scmd = [
             str(server),
             "--model",
@@ -374,20 +477,20 @@ def run_qemu_scenario(
             "--inject",
             str(tmp / "inject.bin"),
             "--reply-timeout-ms",
-            "10000",
+            str(REPLY_TIMEOUT_MS),
             "--connect-timeout-ms",
-            "20000",
+            str(CONNECT_TIMEOUT_MS),
         ]
         t0 = time.monotonic()
         qemu = subprocess.Popen(qcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
         srv = subprocess.Popen(
             scmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True, text=True
         )
-        try:
-            _, srv_err = srv.communicate(timeout=budget + 5)
-        except subprocess.TimeoutExpired:
-            _kill_group(srv)
-            srv_err = "plant server timed out"
+        if timeout_s is not None:
+            stall = max(0.0, timeout_s + 5 - (time.monotonic() - t0))
+            srv_err, stalled = wait_with_progress(srv, [], stall)
+        else:
+            srv_err, stalled = wait_with_progress(srv, [out / "plant.csv", out / "downlink.bin"], STALL_S)
         try:
             qemu.communicate(timeout=10)
         except subprocess.TimeoutExpired:
@@ -401,6 +504,16 @@ def run_qemu_scenario(
         shutil.rmtree(tmp, ignore_errors=True)
 
     srv_lines = [ln for ln in (srv_err or "").splitlines() if ln.strip()]
+    if stalled is not None:
+        logged = _ticks_logged(out / "plant.csv")
+        raise UserError(
+            (
+                f"the HIL run took longer than {timeout_s:g} s"
+                if timeout_s is not None
+                else f"the HIL run stood still for {stalled:.0f} s (neither the plant log nor the downlink grew)"
+            )
+            + f"; the plant server had logged {logged} of {total} ticks"
+        )
     raw = (out / "downlink.bin").read_bytes() if (out / "downlink.bin").exists() else b""
     if q_rc != 0:
         text = raw.decode("latin-1")

@@ -25,6 +25,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from aeroctl.target import qemu_command
+
 QEMU_TIMEOUT_S = 60
 SYMBOL = "app_step"
 TICK_SYMBOL = "tickcost_tick"
@@ -78,29 +80,7 @@ def measure(elf, plugin, timeout_s=QEMU_TIMEOUT_S, symbol=SYMBOL):
     with tempfile.TemporaryDirectory(prefix="tickcost") as tmp:
         out, serial = Path(tmp) / "counts.txt", Path(tmp) / "usart1.txt"
         args = ",".join([f"{plugin.resolve()}", f"start={entry:#x}"] + [f"stop={s:#x}" for s in stops] + [f"out={out}"])
-        cmd = [
-            "timeout",
-            str(timeout_s),
-            "qemu-system-arm",
-            "-M",
-            "netduinoplus2",
-            "-display",
-            "none",
-            "-monitor",
-            "none",
-            "-semihosting-config",
-            "enable=on,target=native",
-            "-icount",
-            "shift=0,sleep=off",
-            "-chardev",
-            f"file,id=u0,path={serial}",
-            "-serial",
-            "chardev:u0",
-            "-plugin",
-            args,
-            "-kernel",
-            str(elf),
-        ]
+        cmd = qemu_command(elf, timeout_s=timeout_s, serial_file=serial, plugin=args)
         try:
             p = subprocess.run(cmd, capture_output=True, text=True)
         except FileNotFoundError:

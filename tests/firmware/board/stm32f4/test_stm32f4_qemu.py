@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from aeroctl.target import qemu_command
+
 pytestmark = pytest.mark.qemu
 
 
@@ -40,27 +42,7 @@ class Target:
         self.dir = tempfile.mkdtemp(prefix="f4q")  # short path: UNIX socket names are limited
         path = os.path.join(self.dir, "u0.sock")
         self.proc = subprocess.Popen(
-            [
-                "timeout",
-                str(timeout_s),
-                "qemu-system-arm",
-                "-M",
-                "netduinoplus2",
-                "-display",
-                "none",
-                "-monitor",
-                "none",
-                "-semihosting-config",
-                "enable=on,target=native",
-                "-icount",
-                "shift=0,sleep=off",
-                "-chardev",
-                f"socket,id=u0,path={path},server=on,wait=on",
-                "-serial",
-                "chardev:u0",
-                "-kernel",
-                str(elf),
-            ],
+            qemu_command(elf, timeout_s=timeout_s, serial_socket=path),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             start_new_session=True,
