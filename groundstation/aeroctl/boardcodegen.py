@@ -32,7 +32,8 @@ import sys
 import tomllib
 from pathlib import Path
 
-from .errors import UserError, read_user_text
+from .errors import UserError
+from .fileio import read_text_file
 from .rigcodegen import _write
 
 MHZ = 1_000_000
@@ -245,7 +246,7 @@ def read_board(path: str | Path) -> tuple[dict, str]:
         Hex digest of the file's bytes (written into the generated files).
     """
     p = Path(path)
-    text = read_user_text(p, "board file")
+    text = read_text_file(p, "board file")
     raw = text.encode("utf-8")
     try:
         doc = tomllib.loads(text)

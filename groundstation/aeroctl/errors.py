@@ -11,26 +11,6 @@ class UserError(Exception):
     exit_code = 2
 
 
-def read_user_text(path, what: str) -> str:
-    """The text of a file the user named, or a one-line :class:`UserError` naming it.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        The file.
-    what : str
-        What the file is, the start of the message (``"model file"``, ``"gain set"``).
-
-    Returns
-    -------
-    str
-        The file's text.
-    """
-    from .fileio import read_text_file  # folders, devices, huge or binary files: one line
-
-    return read_text_file(path, what)
-
-
 class StorageError(UserError):
     """The recording could not be written (disk full, write error): exit code 6. What was written
     before the error stays readable; the message says where and why."""

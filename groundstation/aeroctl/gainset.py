@@ -40,7 +40,8 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import UserError, read_user_text
+from .errors import UserError
+from .fileio import read_text_file
 
 FORMAT = "aeroctl-gainset-1"
 # The state contract, by state count (aeroctl.model takes its STATE_NAMES_12/_8 from here; this
@@ -833,7 +834,7 @@ def load_gainset(path: str | Path, verify: bool = True) -> GainSet:
     GainSet
         The set, with its content and file hashes and its source path.
     """
-    gs = parse_gainset(read_user_text(path, "gain set"), str(Path(path)))
+    gs = parse_gainset(read_text_file(path, "gain set"), str(Path(path)))
     if verify:
         from .setcheck import verify_gainset
 

@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UserError, read_user_text
+from .errors import UserError
+from .fileio import read_text_file
 from .gainset import STATE_NAMES as _CONTRACT_NAMES
 from .modelhash import model_doc_sha256
 
@@ -305,7 +306,7 @@ def load_model(path: str | Path) -> RigModel:
     RigModel
         As :func:`parse_model` returns it, with ``source`` the path.
     """
-    return parse_model(read_user_text(path, "model file"), str(Path(path)))
+    return parse_model(read_text_file(path, "model file"), str(Path(path)))
 
 
 def t_functions(c: float, a: float) -> dict[str, float]:

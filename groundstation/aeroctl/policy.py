@@ -18,7 +18,8 @@ import tomllib
 from functools import lru_cache
 from pathlib import Path
 
-from .errors import UserError, read_user_text
+from .errors import UserError
+from .fileio import read_text_file
 from .paths import REPO_ROOT
 
 POLICY_FILE = REPO_ROOT / "gains" / "policy.toml"
@@ -119,7 +120,7 @@ def read_policy(path: str | Path = POLICY_FILE) -> dict[str, float]:
     dict of str to float
         Each parameter's value.
     """
-    return parse_policy(read_user_text(path, "policy"), str(Path(path)))
+    return parse_policy(read_text_file(path, "policy"), str(Path(path)))
 
 
 @lru_cache(maxsize=1)

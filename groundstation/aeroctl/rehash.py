@@ -20,7 +20,8 @@ import os
 import tempfile
 from pathlib import Path
 
-from .errors import UserError, read_user_text
+from .errors import UserError
+from .fileio import read_text_file
 from .modelhash import legacy_bytes_sha256, model_doc_sha256, parse_model_doc
 
 
@@ -60,10 +61,10 @@ def rehash_gainset(path: str | Path, previous: str | Path | None = None, dry_run
     from .gainset import content_hash, parse_gainset
 
     src = str(path)
-    text = read_user_text(path, "gain set")
+    text = read_text_file(path, "gain set")
     gs = parse_gainset(text, src)
     mp = _model_path(gs)
-    cur_text = read_user_text(mp, "model file")
+    cur_text = read_text_file(mp, "model file")
     cur_doc = parse_model_doc(cur_text, str(mp))
     want = model_doc_sha256(cur_doc, str(mp))
     recorded = gs.meta["model_sha256"]
@@ -71,7 +72,7 @@ def rehash_gainset(path: str | Path, previous: str | Path | None = None, dry_run
         return recorded, want
     candidates = [(str(mp), cur_text, cur_doc)]
     if previous is not None:
-        prev_text = read_user_text(previous, "model file")
+        prev_text = read_text_file(previous, "model file")
         candidates.append((str(previous), prev_text, parse_model_doc(prev_text, str(previous))))
     for name, t, doc in candidates:
         canon = model_doc_sha256(doc, name)
