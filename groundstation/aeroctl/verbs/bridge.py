@@ -17,8 +17,25 @@ from ..ops.client import DEFAULT_BAUD
 from ..ops.common import baud_rate
 
 
-# --duration, --max-age (also aeroctl log's --duration)
+# --duration, --max-age
 positive_seconds = number_type(float, 0, None, lo_open=True, unit="s")
+
+
+def add_duration_arg(parser) -> None:
+    """``--duration S``: stop after S seconds, else run until Ctrl-C or SIGTERM.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The verb's parser (``aeroctl bridge``, ``aeroctl log``).
+    """
+    parser.add_argument(
+        "--duration",
+        type=positive_seconds,
+        default=None,
+        metavar="S",
+        help="stop after S seconds (default: until Ctrl-C or SIGTERM)",
+    )
 
 
 def register(sub) -> None:
@@ -47,13 +64,7 @@ def register(sub) -> None:
         help="with a key: do not forward a signed frame signed more than S s ago, e.g. "
         "from a replayed LCM log (default 5)",
     )
-    p.add_argument(
-        "--duration",
-        type=positive_seconds,
-        default=None,
-        metavar="S",
-        help="stop after S seconds (default: until Ctrl-C or SIGTERM)",
-    )
+    add_duration_arg(p)
     p.set_defaults(func=run)
 
 

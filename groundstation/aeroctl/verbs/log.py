@@ -13,19 +13,13 @@ import json
 
 from ..ops.bus import add_lcm_arg
 from ..cliutil import add_verb, number_type
-from .bridge import positive_seconds
+from .bridge import add_duration_arg
 
 
 def register(sub) -> None:
     p = add_verb(sub, __doc__)
     p.add_argument("--out", metavar="RUN", required=True, help="run folder to write")
-    p.add_argument(
-        "--duration",
-        type=positive_seconds,
-        default=None,
-        metavar="S",
-        help="stop after S seconds (default: until Ctrl-C or SIGTERM)",
-    )
+    add_duration_arg(p)
     p.add_argument("--force", action="store_true", help="overwrite an existing recording in RUN")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument(
