@@ -5,6 +5,7 @@ host build or the scripted fake) with its ``link: /dev/pts/N`` line, the bridge,
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import random
@@ -289,3 +290,30 @@ def make_key(path: Path) -> Path:
 
     generate_key_file(path)
     return path
+
+
+@contextlib.contextmanager
+def fake_fw_and_bridge(tmp_path: Path, extra=()):
+    """fake_fw.py with ``extra`` arguments and ``aeroctl bridge`` on its link (``tmp_path/link``)
+    in a private LCM network: yields ``dict(net, key, fw, br)``; stops both, the bridge first,
+    and closes the network."""
+    net = Net()
+    key = make_key(tmp_path / "rig.key")
+    procs = []
+    try:
+        fw = Proc(net, [PY, FAKE_FW, "--key-file", key, "--symlink", tmp_path / "link", *extra], tmp_path / "fw.log")
+        procs.append(fw)
+        fw.wait_for(r"link: (\S+)")
+        br = Proc(
+            net,
+            [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tmp_path / "link"],
+            tmp_path / "bridge.log",
+            key_file=key,
+        )
+        procs.append(br)
+        br.wait_for("connected to")
+        yield dict(net=net, key=key, fw=fw, br=br)
+    finally:
+        for p in reversed(procs):
+            p.stop()
+        net.close()

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ops_harness import FAKE_FW, PY, REPO, Net, Proc, aeroctl, make_key, require_fw, start_real_fw  # noqa: E402
+from ops_harness import PY, REPO, Net, Proc, aeroctl, fake_fw_and_bridge, make_key, require_fw, start_real_fw  # noqa: E402
 
 pytestmark = pytest.mark.realtime
 
@@ -155,28 +155,8 @@ def test_client_gives_up_with_one_error_when_only_stale_acks_come():
 @pytest.fixture
 def late_fake(tmp_path, request):
     """fake_fw.py with the marker's extra arguments + bridge, in a private LCM network."""
-    net = Net()
-    key = make_key(tmp_path / "rig.key")
-    procs = []
-    try:
-        fw = Proc(
-            net, [PY, FAKE_FW, "--key-file", key, "--symlink", tmp_path / "link", *request.param], tmp_path / "fw.log"
-        )
-        procs.append(fw)
-        fw.wait_for(r"link: (\S+)")
-        br = Proc(
-            net,
-            [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tmp_path / "link"],
-            tmp_path / "bridge.log",
-            key_file=key,
-        )
-        procs.append(br)
-        br.wait_for("connected to")
-        yield dict(net=net, key=key, fw=fw, br=br)
-    finally:
-        for p in reversed(procs):
-            p.stop()
-        net.close()
+    with fake_fw_and_bridge(tmp_path, request.param) as rig:
+        yield rig
 
 
 def _one_error_line(r) -> str:

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ops_harness import FAKE_FW, PY, REPO, Net, Proc, aeroctl, make_key  # noqa: E402
+from ops_harness import REPO, aeroctl, fake_fw_and_bridge  # noqa: E402
 
 pytestmark = pytest.mark.realtime
 
@@ -25,28 +25,8 @@ FAST = ["--timeout", "1", "--retries", "2"]
 
 @pytest.fixture
 def fake(tmp_path, request):
-    net = Net()
-    key = make_key(tmp_path / "rig.key")
-    procs = []
-    try:
-        fw = Proc(
-            net, [PY, FAKE_FW, "--key-file", key, "--symlink", tmp_path / "link", *request.param], tmp_path / "fw.log"
-        )
-        procs.append(fw)
-        fw.wait_for(r"link: (\S+)")
-        br = Proc(
-            net,
-            [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", tmp_path / "link"],
-            tmp_path / "bridge.log",
-            key_file=key,
-        )
-        procs.append(br)
-        br.wait_for("connected to")
-        yield dict(net=net, key=key, fw=fw)
-    finally:
-        for p in reversed(procs):
-            p.stop()
-        net.close()
+    with fake_fw_and_bridge(tmp_path, request.param) as rig:
+        yield rig
 
 
 def _error_line(r) -> str:
