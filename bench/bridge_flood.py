@@ -64,6 +64,16 @@ def _wait_for(proc, text: str, timeout_s: float) -> bool:
     return False
 
 
+def start_logger(out: Path, url: str = URL) -> subprocess.Popen:
+    """``aeroctl log`` into ``out`` on the LCM network ``url``, its stderr (progress lines) piped."""
+    return subprocess.Popen(
+        OPS + ["log", "--out", str(out), "--force", "--lcm-url", url],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
+    )
+
+
 def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
     """One run at rate_hz for `seconds`: returns sent/received counts and the verdict."""
     n = int(rate_hz * seconds)
@@ -73,12 +83,7 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
     port = os.ttyname(slave)
     out = tmp / f"flood{int(rate_hz)}"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    log = subprocess.Popen(
-        OPS + ["log", "--out", str(out), "--force", "--lcm-url", URL],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        env=env,
-    )
+    log = start_logger(out)
     br = subprocess.Popen(
         OPS + ["bridge", "--port", port, "--lcm-url", URL, "--no-heartbeat"],
         stdout=subprocess.DEVNULL,
@@ -129,11 +134,20 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
             p.stderr.close()
         os.close(master)
         os.close(slave)
+    judge_logger_summary(out, n, rate_hz, res)
+    return res
+
+
+def judge_logger_summary(out: Path, n: int, rate_hz: float, res: dict) -> bool:
+    """Fill ``res`` from the logger's ``out/summary.json`` after a flood of ticks 1..n offered at
+    ``rate_hz`` (``res["achieved_hz"]`` set): received, missing, gaps, first/last tick, lossless
+    (every tick, in order, none twice), kept_up (98 % of the offered rate). False, with
+    ``res["error"]``, when there is no readable summary."""
     try:
         s = json.loads((out / "summary.json").read_text())
     except (OSError, ValueError) as exc:
         res["error"] = f"no logger summary: {exc}"
-        return res
+        return False
     tel = s.get("telemetry", {})
     res["received"] = tel.get("frames", 0)
     res["missing"] = n - res["received"]
@@ -141,7 +155,7 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
     res["first_tick"], res["last_tick"] = s.get("first_tick"), s.get("last_tick")
     res["lossless"] = res["received"] == n and res["gaps"] == 0 and res["first_tick"] == 1 and res["last_tick"] == n
     res["kept_up"] = res["achieved_hz"] >= 0.98 * rate_hz
-    return res
+    return True
 
 
 def sustained_rate(tmp: Path, rates=(500, 1000, 2000, 4000), seconds: float = 4.0, tick_hz: float = 1000.0) -> dict:

@@ -28,7 +28,7 @@ sys.path.insert(0, str(REPO / "groundstation"))
 PY = REPO / ".venv" / "bin" / "python"
 OPS = [str(PY), "-m", "aeroctl.ops.cli"]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bridge_flood import _wait_for as _wait_line  # noqa: E402  (one stderr wait for both floods)
+from bridge_flood import _wait_for as _wait_line, judge_logger_summary, start_logger  # noqa: E402  (shared by both floods)
 
 URL = "udpm://239.255.76.67:7692?ttl=0"
 
@@ -63,13 +63,7 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
     t.n_states, t.y_plunge_m = 12, 1e-3
     template = t.encode()  # lcm_flood sets tick and time_us of message k to k, 1000 k
     out = tmp / f"logflood{int(rate_hz)}"
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    log = subprocess.Popen(
-        OPS + ["log", "--out", str(out), "--force", "--lcm-url", URL],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        env=env,
-    )
+    log = start_logger(out, URL)
     res = {"offered_hz": rate_hz, "sent": n}
     rss = []
     try:
@@ -109,17 +103,8 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
             log.kill()
             log.wait()
         log.stderr.close()
-    try:
-        s = json.loads((out / "summary.json").read_text())
-    except (OSError, ValueError) as exc:
-        res["error"] = f"no logger summary: {exc}"
+    if not judge_logger_summary(out, n, rate_hz, res):
         return res
-    tel = s.get("telemetry", {})
-    res["received"] = tel.get("frames", 0)
-    res["missing"] = n - res["received"]
-    res["gaps"] = tel.get("gaps", 0)
-    res["lossless"] = res["received"] == n and res["gaps"] == 0 and s.get("first_tick") == 1 and s.get("last_tick") == n
-    res["kept_up"] = res["achieved_hz"] >= 0.98 * rate_hz
     if res.get("logger_cpu_s") and res["received"]:
         # CPU the logger spent per message received: its rate on one free core, whatever the load
         res["logger_cpu_us_per_msg"] = 1e6 * res["logger_cpu_s"] / res["received"]
