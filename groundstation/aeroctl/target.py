@@ -58,6 +58,7 @@ QEMU_EXIT = {
     2: "firmware fatal error",
     3: "HardFault",
     124: "timed out",
+    -9: "killed: the plant server had given up on it",
 }
 SERVER_EXIT = {1: "usage", 2: "setup", 3: "missing or late reply", 4: "tick mismatch", 5: "link I/O"}
 NOT_ON_WIRE = ["flap_fb_rad", "flap_exc_rad", "entry", "glitches_total"]
@@ -71,6 +72,13 @@ STALL_S = 120.0
 # The emulator's own limit, only for an emulator left behind by a killed caller: 20 times the
 # host time per tick measured at load 11 on 2 cores (8-9.4 ms).
 ORPHAN_S_PER_TICK = 0.2
+# The plant server's words for a guest that took all of a tick's bytes and sent nothing back.
+SILENT_HANG = "0 bytes from the firmware since it was sent"
+HANG_RERUNS = 1  # reruns of the same inputs after such a hang (each one recorded in "hangs")
+# Registers read after a hang: USART1 SR/DR/BRR/CR1, NVIC ISPR0-2 and IABR0-2 (pending and
+# active IRQs), SCB ICSR (VECTPENDING, ISRPENDING, VECTACTIVE).
+_HANG_WORDS = [(0x40011000, 4), (0xE000E200, 3), (0xE000E300, 3), (0xE000ED04, 1)]
+_HANG_SYMBOLS = ["board_state", "r.0"]  # the board (rings, drop counter) and main.c's HIL router
 
 
 def _names(prefix: str) -> dict:
@@ -85,6 +93,92 @@ def _op(name: str) -> int:
     from .link import wire_const
 
     return wire_const("command_t", f"OP_{name}")
+
+
+def _torn_inject(src: Path, dst: Path, tick: int) -> Path:
+    """``src`` (inject records ``{u32 tick, u32 len, bytes}``, ticks ascending) with a torn frame
+    (a COBS code byte and two data bytes, no delimiter) as the last record of ``tick``."""
+    data = src.read_bytes()
+    out, at, placed = bytearray(), 0, False
+    torn = struct.pack("<II", tick, 3) + bytes([5, 1, 2])
+    while at < len(data):
+        t, n = struct.unpack_from("<II", data, at)
+        if t > tick and not placed:
+            out += torn
+            placed = True
+        out += data[at : at + 8 + n]
+        at += 8 + n
+    if not placed:
+        out += torn
+    dst.write_bytes(bytes(out))
+    return dst
+
+
+def guest_state(sock: str | Path, elf: str | Path) -> str:
+    """What a hung emulated firmware is doing, read over QEMU's monitor socket.
+
+    Parameters
+    ----------
+    sock : str or Path
+        The monitor's UNIX socket (:func:`qemu_command` ``monitor_socket``).
+    elf : str or Path
+        The image QEMU runs (its symbols name the program counter's function and locate the
+        board's state and the HIL router).
+
+    Returns
+    -------
+    str
+        A summary line (the program counter and its function, USART1's status and control
+        registers, the pending IRQs, ICSR), then the monitor's answers, raw (registers, those
+        registers, the board's and the HIL router's memory). A monitor that does not answer
+        gives one line that says so; this never raises.
+    """
+    import socket as _socket
+
+    syms = []
+    try:
+        r = subprocess.run(["arm-none-eabi-nm", "-n", "-S", str(elf)], capture_output=True, text=True, timeout=30)
+        for line in r.stdout.splitlines():
+            parts = line.split()
+            if len(parts) == 4 and parts[2] in "tTbBdD":
+                syms.append((int(parts[0], 16), int(parts[1], 16), parts[3]))
+    except (OSError, subprocess.SubprocessError, ValueError):
+        pass
+    cmds = ["info registers"] + [f"xp /{n}wx {a:#x}" for a, n in _HANG_WORDS]
+    cmds += [f"xp /{min(max(size // 4, 1), 512)}wx {a:#x}" for a, size, name in syms if name in _HANG_SYMBOLS]
+    answers = b""
+    try:
+        with _socket.socket(_socket.AF_UNIX) as m:
+            m.settimeout(2.0)
+            m.connect(str(sock))
+            for c in cmds:
+                m.sendall(c.encode() + b"\n")
+                end = time.monotonic() + 5.0
+                while time.monotonic() < end and not answers.endswith(b"(qemu) "):
+                    try:
+                        d = m.recv(65536)
+                    except _socket.timeout:
+                        break
+                    if not d:
+                        break
+                    answers += d
+                answers += b"\n"
+    except OSError as e:
+        return f"the QEMU monitor did not answer ({e})"
+    text = re.sub(r"\x1b\[[0-9;]*[A-Za-z]|\r", "", answers.decode("latin-1"))
+    m_pc = re.search(r"R15=([0-9a-f]{8})", text)
+    pc = int(m_pc.group(1), 16) if m_pc else None
+    where = next((name for a, size, name in syms if pc is not None and a <= pc < a + size), "?")
+    words = {}
+    for m_l in re.finditer(r"^([0-9a-f]{16}): ((?:0x[0-9a-f]{8} ?)+)$", text, re.M):
+        for i, w in enumerate(m_l.group(2).split()):
+            words[int(m_l.group(1), 16) + 4 * i] = w[2:]
+    head = f"pc={pc:#010x} in {where}" if pc is not None else "pc unknown"
+    summary = (
+        f"{head}, USART1 SR={words.get(0x40011000, '?')} CR1={words.get(0x4001100C, '?')}, "
+        f"ISPR1={words.get(0xE000E204, '?')}, ICSR={words.get(0xE000ED04, '?')}"
+    )
+    return summary + "\n" + text
 
 
 def key_record_address(elf: str | Path) -> int:
@@ -179,6 +273,7 @@ def qemu_command(
     serial_file: str | Path | None = None,
     key_record_file: str | Path | None = None,
     plugin: str | None = None,
+    monitor_socket: str | Path | None = None,
 ) -> list[str]:
     """The command line that boots an STM32F4 image on QEMU's emulated board.
 
@@ -202,6 +297,9 @@ def qemu_command(
         key-record address (:func:`key_record_address`).
     plugin : str or None
         A TCG plugin argument (``path,arg=value,...``).
+    monitor_socket : str or Path or None
+        QEMU's monitor on this UNIX socket (QEMU listens, does not wait): read after a hang
+        (:func:`guest_state`). None: no monitor.
 
     Returns
     -------
@@ -216,7 +314,8 @@ def qemu_command(
         else f"file,id=u0,path={serial_file}"
     )
     cmd = ["timeout", "-k", "2", f"{timeout_s:g}", "qemu-system-arm", "-M", QEMU_MACHINE]
-    cmd += ["-display", "none", "-monitor", "none", "-nodefaults"]
+    monitor = f"unix:{monitor_socket},server=on,wait=off" if monitor_socket is not None else "none"
+    cmd += ["-display", "none", "-monitor", monitor, "-nodefaults"]
     cmd += ["-semihosting-config", "enable=on,target=native", "-icount", "shift=0,sleep=off"]
     cmd += ["-chardev", chardev, "-serial", "chardev:u0"]
     if key_record_file is not None:
@@ -362,7 +461,13 @@ def wait_with_progress(
 
 
 def run_qemu_scenario(
-    sc: Scenario, out_dir: str | Path, *, forged: list | None = None, timeout_s: float | None = None
+    sc: Scenario,
+    out_dir: str | Path,
+    *,
+    forged: list | None = None,
+    timeout_s: float | None = None,
+    reply_timeout_ms: int = REPLY_TIMEOUT_MS,
+    tear_first_run_at: int | None = None,
 ) -> tuple[Run, dict]:
     """Run ``sc`` on the emulated STM32F4 into ``out_dir`` (run.bin, plant.csv, downlink.bin).
 
@@ -379,6 +484,20 @@ def run_qemu_scenario(
         Host seconds the whole emulation may take. Default: no fixed limit; the run ends when
         the plant server and the firmware stop making progress (see the module's notes), and
         an emulator left behind by a killed caller ends after :data:`ORPHAN_S_PER_TICK` a tick.
+    reply_timeout_ms : int
+        Host milliseconds the plant server waits for a tick's reply once the guest has taken
+        the tick's bytes (``--reply-timeout-ms``).
+    tear_first_run_at : int or None
+        For the tests of the hang handling: the first emulation gets a torn frame (a frame
+        start without its delimiter) just before the sensor frame of this tick, so the guest
+        never sees that tick and stays silent; the rerun gets the clean inputs.
+
+    A guest that takes every byte of a tick and answers nothing (the plant server's "0 bytes
+    from the firmware") is read over QEMU's monitor before it is killed (``qemu-hang-N.txt``
+    in ``out_dir``: program counter, USART1, NVIC, the board's rings and the HIL router, see
+    :func:`guest_state`) and the same inputs are run once more (:data:`HANG_RERUNS`);
+    ``result["target"]["hangs"]`` lists each such hang. A hang on the last run is an error
+    naming the files.
 
     Returns
     -------
@@ -448,6 +567,9 @@ def run_qemu_scenario(
         op.command(total - 1, _op("DISARM"))
         end_seq = op.command(total - 1, _op("TEST_END"), entry_index=0)
         op.write(tmp / "inject.bin")
+        injects = [tmp / "inject.bin"]
+        if tear_first_run_at is not None:
+            injects.insert(0, _torn_inject(tmp / "inject.bin", tmp / "inject-torn.bin", tear_first_run_at))
 
         sock = tmp / "u0.sock"
         orphan_s = 60.0 + ORPHAN_S_PER_TICK * total
@@ -456,6 +578,7 @@ def run_qemu_scenario(
             timeout_s=timeout_s if timeout_s is not None else orphan_s,
             serial_socket=sock,
             key_record_file=tmp / "keyrec.bin",
+            monitor_socket=tmp / "mon.sock",
         )
         scmd = [
             str(server),
@@ -477,26 +600,43 @@ def run_qemu_scenario(
             "--inject",
             str(tmp / "inject.bin"),
             "--reply-timeout-ms",
-            str(REPLY_TIMEOUT_MS),
+            str(int(reply_timeout_ms)),
             "--connect-timeout-ms",
             str(CONNECT_TIMEOUT_MS),
         ]
-        t0 = time.monotonic()
-        qemu = subprocess.Popen(qcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
-        srv = subprocess.Popen(
-            scmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True, text=True
-        )
-        if timeout_s is not None:
-            stall = max(0.0, timeout_s + 5 - (time.monotonic() - t0))
-            srv_err, stalled = wait_with_progress(srv, [], stall)
-        else:
-            srv_err, stalled = wait_with_progress(srv, [out / "plant.csv", out / "downlink.bin"], STALL_S)
-        try:
-            qemu.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            _kill_group(qemu)
-        host_s = time.monotonic() - t0
-        q_rc, s_rc = qemu.returncode, srv.returncode
+        hangs = []
+        for attempt in range(1 + HANG_RERUNS):
+            scmd[scmd.index("--inject") + 1] = str(injects[min(attempt, len(injects) - 1)])
+            t0 = time.monotonic()
+            qemu = subprocess.Popen(qcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+            srv = subprocess.Popen(
+                scmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True, text=True
+            )
+            if timeout_s is not None:
+                stall = max(0.0, timeout_s + 5 - (time.monotonic() - t0))
+                srv_err, stalled = wait_with_progress(srv, [], stall)
+            else:
+                srv_err, stalled = wait_with_progress(srv, [out / "plant.csv", out / "downlink.bin"], STALL_S)
+            last_line = ([ln for ln in (srv_err or "").splitlines() if ln.strip()] or [""])[-1]
+            silent = stalled is None and srv.returncode == 3 and qemu.poll() is None and SILENT_HANG in last_line
+            if silent:
+                # the guest took every byte of the tick and answered nothing: record where it
+                # stands before it is killed, then run the same inputs once more (the emulation
+                # is deterministic, so a rerun that completes gives the run's one result)
+                state = guest_state(tmp / "mon.sock", elf)
+                (out / f"qemu-hang-{attempt + 1}.txt").write_text(last_line + "\n" + state)
+                hangs.append(f"{last_line.split(': ', 1)[-1]}; guest: {state.splitlines()[0]}")
+                _kill_group(qemu)
+            try:
+                qemu.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                _kill_group(qemu)
+            host_s = time.monotonic() - t0
+            q_rc, s_rc = qemu.returncode, srv.returncode
+            if not silent:
+                break
+            (tmp / "mon.sock").unlink(missing_ok=True)
+            sock.unlink(missing_ok=True)
     finally:
         for p in (srv, qemu):
             if p is not None:
@@ -522,6 +662,7 @@ def run_qemu_scenario(
             f"emulated firmware exited {q_rc} ({QEMU_EXIT.get(q_rc, 'unknown')})"
             + (f": {why}" if why else "")
             + (f"; plant server: {srv_lines[-1]}" if s_rc else "")
+            + (f"; guest state in {out}/qemu-hang-*.txt" if hangs else "")
         )
     if s_rc != 0:
         raise UserError(
@@ -644,5 +785,6 @@ def run_qemu_scenario(
         "frames_dropped_count": last.frames_dropped_count if last else None,
         "crc_error_count": last.crc_error_count if last else None,
         "downlink_errors": {k.name: v for k, v in dec.errors.items() if v},
+        "hangs": hangs,
     }
     return run, res

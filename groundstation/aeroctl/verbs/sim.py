@@ -258,6 +258,11 @@ def simulate(sc: Scenario, out: Path, compare: bool = False, rrd: bool = True, t
         except ImportError:
             raise UserError("--target qemu is not available yet in this build") from None
         run, res = run_qemu_scenario(sc, out)
+        for h in res["target"]["hangs"]:
+            print(
+                f"aeroctl sim: warning: the emulation hung and was run again ({h}; see {out}/qemu-hang-*.txt)",
+                file=sys.stderr,
+            )
     else:
         run, res = run_scenario(sc, out)
     runs = {("uncontrolled" if sc.open_loop else "controlled"): run}

@@ -118,6 +118,28 @@ def test_float_target_and_host_telemetry_agree(tmp_path, closed):
     np.testing.assert_allclose(qrun["pulse_us"][iq], hrun["pulse_us"][ih], rtol=0, atol=1e-3)
 
 
+def test_a_guest_that_goes_silent_is_read_over_the_monitor_and_run_again(tmp_path):
+    # a torn frame just before tick 3's sensor frame: the first emulation never sees tick 3 and
+    # waits for it; its state is read before it is killed, and the rerun gets the clean inputs
+    run, res = run_qemu_scenario(scenario(duration_s=0.2), tmp_path, reply_timeout_ms=1500, tear_first_run_at=3)
+    t = res["target"]
+    assert t["qemu_exit"] == 0 and t["test_end_acked"] and len(run) > 0
+    assert len(t["hangs"]) == 1 and "reply to tick 3" in t["hangs"][0], t["hangs"]
+    # a guest waiting for bytes: in the board's wait, no byte in USART1 (SR: TXE and TC only)
+    assert "in board_stm32f4_wait_link_rx, USART1 SR=000000c0" in t["hangs"][0], t["hangs"]
+    text = (tmp_path / "qemu-hang-1.txt").read_text()
+    assert "R15=" in text and "0000000040011000:" in text
+
+
+def test_a_guest_silent_on_its_last_run_is_an_error_naming_its_state(tmp_path, monkeypatch):
+    import aeroctl.target
+
+    monkeypatch.setattr(aeroctl.target, "HANG_RERUNS", 0)
+    with pytest.raises(UserError, match=r"killed.*reply to tick 3.*guest state in"):
+        run_qemu_scenario(scenario(duration_s=0.2), tmp_path, reply_timeout_ms=1500, tear_first_run_at=3)
+    assert "board_stm32f4_wait_link_rx" in (tmp_path / "qemu-hang-1.txt").read_text()
+
+
 def test_unsupported_scenario_is_a_clear_error(tmp_path):
     with pytest.raises(UserError, match="fault injection"):
         run_qemu_scenario(scenario(faults={"gust": [{"t_s": 1, "duration_s": 1, "peak_mps": 1}]}), tmp_path)
