@@ -29,10 +29,12 @@ $(HOSTB_SHARED): $(HOSTB_B)/%.o: firmware/board/%.c firmware/board/%.h $(HOSTB_H
 	@mkdir -p $(@D)
 	$(Q)gcc $(HOSTB_CFLAGS) -c $< -o $@
 
+# Linked statically: a scenario per process pays its start-up each time, and the dynamic
+# loader's work (mapping and relocating libc and libm) was ~0.37 ms of a 2 ms start.
 $(SIM_RUNNER): $(HOSTB_B)/main_sim.o $(patsubst %,$(HOSTB_B)/%.o,$(HOSTB_SRCS) $(SIM_SRCS)) $(HOSTB_SHARED) $(CORE_LIB_FLOAT) $(PROTO_LIB) $(HOSTSIM_A)
-	$(Q)g++ -static-libstdc++ -static-libgcc -o $@.tmp $^ -lm && mv $@.tmp $@
+	$(Q)g++ -static -o $@.tmp $^ -lm && mv $@.tmp $@
 $(SIM_RUNNER_FIXED): $(HOSTB_B)/main_sim.o $(patsubst %,$(HOSTB_B)/%.o,$(HOSTB_SRCS) $(SIM_SRCS)) $(HOSTB_SHARED) $(CORE_LIB_FIXED) $(PROTO_LIB) $(HOSTSIM_A)
-	$(Q)g++ -static-libstdc++ -static-libgcc -o $@.tmp $^ -lm && mv $@.tmp $@
+	$(Q)g++ -static -o $@.tmp $^ -lm && mv $@.tmp $@
 
 .PHONY: sim-runner
 sim-runner: $(SIM_RUNNER) $(SIM_RUNNER_FIXED) ## build the host-in-the-loop runner (firmware host build + hostsim)

@@ -116,10 +116,30 @@ struct Cam {
     double q[16];
     int n = 0;
 };
+// Horner's rule over q[0..N-1] with N known at compile time (no loop bookkeeping): the same
+// operations in the same order as the loop over a run-time N.
+template <int N> inline double horner(const double *q, double a)
+{
+    double v = q[N - 1];
+    for (int i = N - 2; i >= 0; --i) v = v * a + q[i];
+    return v;
+}
 inline double cam_moment(const Cam &cm, double a)
 {
-    double v = cm.q[cm.n - 1];
-    for (int i = cm.n - 2; i >= 0; --i) v = v * a + cm.q[i];
+    double v;
+    switch (cm.n) {
+    case 1: v = horner<1>(cm.q, a); break;
+    case 2: v = horner<2>(cm.q, a); break;
+    case 3: v = horner<3>(cm.q, a); break;
+    case 4: v = horner<4>(cm.q, a); break;
+    case 5: v = horner<5>(cm.q, a); break;
+    case 6: v = horner<6>(cm.q, a); break;
+    case 7: v = horner<7>(cm.q, a); break;
+    case 8: v = horner<8>(cm.q, a); break;
+    default:
+        v = cm.q[cm.n - 1];
+        for (int i = cm.n - 2; i >= 0; --i) v = v * a + cm.q[i];
+    }
     return -(v * a);
 }
 
@@ -156,6 +176,13 @@ __attribute__((target_clones("avx2", "default"))) void transition_apply(const Tr
     for (int i = 0; i < 12; ++i) xs[i] += acc[i / 4][i % 4];
 }
 
+// uint64 to double as static_cast does, through the signed conversion (one instruction on
+// x86-64) below 2^63: every tick and sub-step count here.
+inline double u64_to_double(uint64_t v)
+{
+    return v < (uint64_t{1} << 63) ? static_cast<double>(static_cast<int64_t>(v)) : static_cast<double>(v);
+}
+
 double sgn(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }
 
 bool active(uint64_t tick, uint64_t at, uint64_t dur) { return tick >= at && (dur == 0 || tick - at < dur); }
@@ -171,18 +198,27 @@ struct plant {
     double ms[2][2], ms_inv[2][2]; // plunge/pitch block of M (U-free) and its inverse
     double m_flap[2];              // how beta'' enters the plunge and pitch rows (M column 2)
     double servo_rate, servo_lim;  // rate limit [rad/s], travel [rad]
+    double stop_lim[2];            // hard stops [m, rad]
+    double stall_pos, stall_neg;   // stall angles [rad]
     double cam[16];                // rig.cam_poly in a fixed array (deriv's inner loop)
     Cam cam_h;                     // the same for the transition (Cam)
     int n_cam = 0;
     plant_config_t cfg;
     double frame_hz = 0.0, h_sub = 0.0; // h_sub: the sub-step in use (integrate())
+    uint64_t h_ns = 0;                  // integrate()'s sub-steps per tick, h_ns_step its sub-step
+    double h_ns_step = 0.0;
     double fc[2] = {0.0, 0.0};          // Coulomb magnitudes in use [N, N m]
     double res[2] = {0.0, 0.0};         // encoder resolutions [m, rad]
     Vec x = Vec::Zero();
     std::vector<double> prof_t{0.0}, prof_u{0.0};
     plant_profile_t prof_mode = PLANT_PROFILE_LINEAR;
-    double pending_cmd_rad = 0.0, latched_cmd_rad = 0.0;
+    // The command written since the last latch: a flap angle (plant_write_flap_command_rad) or
+    // a pulse width (plant_write_servo_pulse_us), converted only where it is latched
+    // (pending_rad()), with the arithmetic the conversion had when it ran at every write.
+    double pending_cmd_rad = 0.0, pending_pulse_us = 0.0, latched_cmd_rad = 0.0;
+    bool pending_is_pulse = false;
     uint64_t tick = 0, next_frame = 0;
+    double next_frame_t = 0.0; // next_frame / frame_hz (set_next_frame())
     Friction fr{{false, false}, {0.0, 0.0}};
     uint32_t flags = 0, latched_flags = 0;
     Pulse gusts[kMaxDisturbances]{}, impulses[kMaxDisturbances]{};
@@ -221,6 +257,10 @@ struct plant {
         for (int i = 0; i < 2; ++i) hand_c[i] = 2.0 * std::sqrt(hand_k[i] * ms[i][i]);
         servo_rate = rig.servo_rate_limit_rad_s;
         servo_lim = rig.servo_travel_deg * kDeg;
+        stop_lim[0] = rig.plunge_travel_m;
+        stop_lim[1] = rig.pitch_travel_deg * kDeg;
+        stall_pos = rig.stall_positive_deg * kDeg;
+        stall_neg = -rig.stall_negative_deg * kDeg;
     }
 
     double airspeed(double t) const
@@ -431,11 +471,24 @@ struct plant {
         }
     }
 
+    double pending_rad() const
+    {
+        if (!pending_is_pulse) return pending_cmd_rad;
+        const double deg = (pending_pulse_us - rig.pulse_neutral_us) / rig.pulse_us_per_deg;
+        return deg * kDeg;
+    }
+
+    void set_next_frame(uint64_t k)
+    {
+        next_frame = k;
+        next_frame_t = static_cast<double>(k) / frame_hz;
+    }
+
     void latch_frames(double t)
     {
         // Edge k at k / frame_hz; tolerance of a millionth of a sub-step against rounding.
-        while (static_cast<double>(next_frame) / frame_hz <= t + 1e-6 * h_sub) {
-            double deg = pending_cmd_rad / kDeg;
+        while (next_frame_t <= t + 1e-6 * h_sub) {
+            double deg = pending_rad() / kDeg;
             const double lim = rig.servo_travel_deg;
             if (deg > lim || deg < -lim) {
                 deg = std::clamp(deg, -lim, lim);
@@ -444,7 +497,7 @@ struct plant {
             if (rig.servo_resolution_deg > 0.0)
                 deg = std::round(deg / rig.servo_resolution_deg) * rig.servo_resolution_deg;
             latched_cmd_rad = deg * kDeg;
-            ++next_frame;
+            set_next_frame(next_frame + 1);
         }
     }
 
@@ -487,7 +540,7 @@ struct plant {
             }
         }
         if (!cfg.servo_ideal) {
-            const double R = rig.servo_rate_limit_rad_s, lim = rig.servo_travel_deg * kDeg;
+            const double R = servo_rate, lim = servo_lim;
             if (std::fabs(x(5)) >= R) {
                 x(5) = std::clamp(x(5), -R, R);
                 flags |= PLANT_FLAG_SERVO_RATE;
@@ -499,7 +552,7 @@ struct plant {
             }
         }
         if (cfg.hard_stops) {
-            const double lim[2] = {rig.plunge_travel_m, rig.pitch_travel_deg * kDeg};
+            const double *lim = stop_lim;
             const uint32_t bit[2] = {PLANT_FLAG_STOP_PLUNGE, PLANT_FLAG_STOP_PITCH};
             for (int j = 0; j < 2; ++j) {
                 if (std::fabs(x(j)) >= lim[j]) {
@@ -509,7 +562,7 @@ struct plant {
                 }
             }
         }
-        if (x(1) > rig.stall_positive_deg * kDeg || x(1) < -rig.stall_negative_deg * kDeg) flags |= PLANT_FLAG_STALL;
+        if (x(1) > stall_pos || x(1) < stall_neg) flags |= PLANT_FLAG_STALL;
         if (fr.stuck[0]) flags |= PLANT_FLAG_STICK_PLUNGE;
         if (fr.stuck[1]) flags |= PLANT_FLAG_STICK_PITCH;
     }
@@ -643,13 +696,17 @@ struct plant {
     // One tick in `ns` RK4 sub-steps of h = 1 / (tick_hz ns).
     void integrate(uint64_t ns)
     {
-        const double hh = 1.0 / (cfg.tick_hz * static_cast<double>(ns));
+        if (ns != h_ns) {
+            h_ns = ns;
+            h_ns_step = 1.0 / (cfg.tick_hz * static_cast<double>(ns));
+        }
+        const double hh = h_ns_step;
         h_sub = hh;
         for (uint64_t n = 0; n < ns; ++n) {
-            const double t = static_cast<double>(tick * ns + n) * hh;
+            const double t = u64_to_double(tick * ns + n) * hh;
             double cmd;
             if (cfg.servo_ideal) {
-                cmd = latched_cmd_rad = pending_cmd_rad;
+                cmd = latched_cmd_rad = pending_rad();
             } else {
                 latch_frames(t);
                 cmd = latched_cmd_rad;
@@ -696,8 +753,8 @@ struct plant {
     {
         flags = 0;
         const uint64_t ns = static_cast<uint64_t>(cfg.substeps);
-        const double t_tick = static_cast<double>(tick) / cfg.tick_hz;
         for (int i = 0; i < n_hands; ++i) {
+            const double t_tick = u64_to_double(tick) / cfg.tick_hz;
             if (!hands[i].gripped && t_tick >= hands[i].t0_s) {
                 hands[i].gripped = true;
                 hands[i].grip[0] = x(0);
@@ -714,7 +771,7 @@ struct plant {
                 x = x0;
                 fr = f0;
                 latched_cmd_rad = latched0;
-                next_frame = frame0;
+                set_next_frame(frame0);
                 flags = 0;
                 integrate(ns * kFrictionRefine);
             }
@@ -874,9 +931,11 @@ int plant_hand_preroll(plant_t *p, long k, long preroll_ticks, double tick_hz, d
     x[5] = p->x(5);
     // steady flow around the held wing: each lag state at its equilibrium q_j / p_i (they were
     // zeroed every tick), at the plant's airspeed now
-    const hostsim::SecondOrder so = p->aero.at(p->airspeed(static_cast<double>(p->tick) / p->cfg.tick_hz));
+    // (the lag poles of aero.at(U), from the plant's cache of them)
+    const double U = p->airspeed(static_cast<double>(p->tick) / p->cfg.tick_hz);
+    if (!(U == p->loads.U)) p->load_matrices(U);
     for (int i = 0; i < 2; ++i)
-        for (int j = 0; j < 3; ++j) x[6 + 3 * i + j] = so.p[i] > 0.0 ? x[j] / so.p[i] : 0.0;
+        for (int j = 0; j < 3; ++j) x[6 + 3 * i + j] = p->loads.p[i] > 0.0 ? x[j] / p->loads.p[i] : 0.0;
     return plant_set_initial_state(p, x);
 }
 
@@ -884,14 +943,15 @@ int plant_write_flap_command_rad(plant_t *p, double beta_com_rad)
 {
     if (p == nullptr || !is_finite(beta_com_rad)) return PLANT_ERR_ARG;
     p->pending_cmd_rad = beta_com_rad;
+    p->pending_is_pulse = false;
     return PLANT_OK;
 }
 
 int plant_write_servo_pulse_us(plant_t *p, double pulse_us)
 {
     if (p == nullptr || !is_finite(pulse_us)) return PLANT_ERR_ARG;
-    const double deg = (pulse_us - p->rig.pulse_neutral_us) / p->rig.pulse_us_per_deg;
-    p->pending_cmd_rad = deg * kDeg;
+    p->pending_pulse_us = pulse_us;
+    p->pending_is_pulse = true;
     return PLANT_OK;
 }
 
@@ -912,7 +972,7 @@ void plant_read_encoders(const plant_t *p, uint16_t counts[PLANT_ENC_COUNT])
 void plant_get_state(const plant_t *p, double x[PLANT_N_STATES])
 {
     if (p == nullptr || x == nullptr) return;
-    for (int i = 0; i < PLANT_N_STATES; ++i) x[i] = p->x(i);
+    std::memcpy(x, p->x.data(), sizeof(double) * PLANT_N_STATES);
 }
 
 double plant_servo_command_rad(const plant_t *p) { return p ? p->latched_cmd_rad : 0.0; }

@@ -24,12 +24,29 @@ void sim_operator_init(sim_operator_t *op, const sim_opts_t *o, const gains_set_
     op->pre_ticks = pre_ticks;
     op->hb_every = lround(0.1 * o->tick_hz);
     op->cmd_airspeed = -1.0f;
+    op->next_hb = -1;
 }
 
-uint16_t sim_operator_tick(sim_operator_t *op, long k, app_cmd_t cmds[APP_MAX_CMDS_PER_TICK])
+/* Nothing but heartbeats can come any more: the upload, commit, arm, save and excitations are
+ * sent (or never will be) and the airspeed is constant and commanded. */
+static int only_heartbeats_left(const sim_operator_t *op)
+{
+    const sim_opts_t *o = op->o;
+    return (!op->gset || (op->upload_next >= op->gset->n_entries && op->committed)) && o->n_prof == 1 &&
+        op->cmd_airspeed == (float)o->prof_u[0] && (op->save_sent || isinf(o->save_at_s)) &&
+        op->exc_sent >= o->n_excite && (op->armed_sent || o->open_loop || o->boot_from_flash) && op->hb_every > 0;
+}
+
+uint16_t sim_operator_tick_due(sim_operator_t *op, long k, app_cmd_t cmds[APP_MAX_CMDS_PER_TICK])
 {
     const sim_opts_t *o = op->o;
     uint16_t nc = 0;
+    if (op->next_hb >= 0) { /* the quiet part of a run: the schedule below, at a fraction of its cost */
+        op->next_hb = (k / op->hb_every + 1) * op->hb_every;
+        if (k % op->hb_every == 0 && (k - op->pre_ticks) / o->tick_hz < o->gs_silent_at_s)
+            (void)cmd_add(op, cmds, &nc, APP_CMD_HEARTBEAT);
+        return nc;
+    }
     const double t_rel = (k - op->pre_ticks) / o->tick_hz;
     if (op->gset && op->upload_next < op->gset->n_entries) {
         op->upl = op->gset->entry[op->upload_next];
@@ -76,10 +93,11 @@ uint16_t sim_operator_tick(sim_operator_t *op, long k, app_cmd_t cmds[APP_MAX_CM
             op->armed_sent = 1;
         }
     }
+    if (only_heartbeats_left(op)) op->next_hb = (k / op->hb_every + 1) * op->hb_every;
     return nc;
 }
 
-int sim_operator_read_acks(const app_out_t *out, double t_rel)
+int sim_operator_read_acks_any(const app_out_t *out, double t_rel)
 {
     int code = 0;
     for (uint16_t i = 0; i < out->n_acks; i++) {

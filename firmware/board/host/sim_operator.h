@@ -24,15 +24,25 @@ typedef struct {
     int upload_next, committed, armed_sent, save_sent, exc_sent;
     uint32_t seq;
     float cmd_airspeed;
+    long next_hb; /* >= 0: only heartbeats are left, the next at this tick (sim_operator_tick) */
     gains_entry_t upl; /* the entry an UPLOAD_ENTRY command points at */
 } sim_operator_t;
 
 void sim_operator_init(sim_operator_t *op, const sim_opts_t *o, const gains_set_t *gset, long pre_ticks);
-/* This tick's commands into cmds; returns how many (<= APP_MAX_CMDS_PER_TICK). */
-uint16_t sim_operator_tick(sim_operator_t *op, long k, app_cmd_t cmds[APP_MAX_CMDS_PER_TICK]);
+/* This tick's commands into cmds; returns how many (<= APP_MAX_CMDS_PER_TICK). The ticks
+ * between heartbeats once only heartbeats are left return 0 inline (most of a long run). */
+uint16_t sim_operator_tick_due(sim_operator_t *op, long k, app_cmd_t cmds[APP_MAX_CMDS_PER_TICK]);
+static inline uint16_t sim_operator_tick(sim_operator_t *op, long k, app_cmd_t cmds[APP_MAX_CMDS_PER_TICK])
+{
+    return op->next_hb >= 0 && k < op->next_hb ? 0 : sim_operator_tick_due(op, k, cmds);
+}
 /* What the operator sees in the tick's acks: a refusal is one stderr line; 3 when an upload,
  * commit, arm, save or excitation was refused (the runner's exit status), else 0. A save's OK prints
  * "save: ok" on stdout. */
-int sim_operator_read_acks(const app_out_t *out, double t_rel);
+int sim_operator_read_acks_any(const app_out_t *out, double t_rel);
+static inline int sim_operator_read_acks(const app_out_t *out, double t_rel)
+{
+    return out->n_acks ? sim_operator_read_acks_any(out, t_rel) : 0;
+}
 
 #endif
