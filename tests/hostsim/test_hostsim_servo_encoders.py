@@ -80,6 +80,28 @@ def test_travel_limit_and_quantisation_and_pulse_calibration(model_path):
     assert q.servo_command_rad() == 0.0
 
 
+@pytest.mark.parametrize("servo_ideal", [0, 1])
+def test_the_last_write_before_an_edge_wins_whether_pulse_or_angle(model_path, servo_ideal):
+    """A pulse width and a flap angle written between two frame edges: the edge latches the
+    later one (the pulse is converted only where it is latched), and a pulse latches the
+    angle its calibration gives (10 us per degree about 1500 us)."""
+    deg = np.deg2rad
+    for writes, expect in (
+        ([("pulse", 1500.0 + 10.0 * 2.0), ("rad", deg(-1.1))], deg(-1.1)),
+        ([("rad", deg(-1.1)), ("pulse", 1500.0 + 10.0 * 2.0)], deg(2.0)),
+        ([("pulse", 1500.0 - 10.0 * 3.0), ("pulse", 1500.0 + 10.0 * 0.5)], deg(0.5)),
+    ):
+        p = Plant(model_path, servo_ideal=servo_ideal)
+        p.step(1)  # past the edge at t = 0: the next latches at 20 ms (50 Hz frames)
+        for kind, v in writes:
+            (p.write_pulse_us if kind == "pulse" else p.write_flap_rad)(v)
+        p.step(20 if not servo_ideal else 1)
+        # (quantised to the servo's 0.016 deg steps, half away from zero, unless ideal)
+        steps = np.rad2deg(expect) / 0.016
+        want = expect if servo_ideal else deg(np.copysign(np.floor(abs(steps) + 0.5), steps) * 0.016)
+        assert p.servo_command_rad() == pytest.approx(want, abs=1e-12)
+
+
 def test_encoders_are_rounded_counts_wrapping_at_16_bits(model_path):
     p = Plant(model_path, hard_stops=0)
     res_h, res_a = p.encoder_resolution()
