@@ -296,6 +296,9 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
     startup = med(
         [run_child(runner_argv(tmp / "start", gains_bin, 0.001, extra=["--preroll", "0.2"]))[1] for _ in range(reps)]
     )
+    # the same start as x86 instructions (callgrind: the gain-set and model parse, the upload's
+    # hashing, 200 pre-roll ticks; the kernel's exec and page faults are not counted)
+    startup_insns = _callgrind_instructions(runner_argv(tmp / "start", gains_bin, 0.001, extra=["--preroll", "0.2"]))
     micro = json.loads(
         subprocess.run([str(COST_HOST), str(MODEL), str(reps)], check=True, capture_output=True, text=True).stdout
     )
@@ -322,6 +325,7 @@ def bench_sim_speed(tmp, gains_bin, reps, quick):
         "ratio_run_file_runner_over_numpy": numpy_cpu_per_s * d / runner_cpu,
         "targets": {"runner_rtf": TARGETS["runner_rtf"], "ratio_runner_over_numpy": TARGETS["ratio_runner_over_numpy"]},
         "runner_startup_cpu_s": startup,
+        "runner_startup_x86_instructions_callgrind": startup_insns,
         "x86_instructions_per_tick_callgrind": {
             "now_batch": ipt_new,
             "rk4_stages_batch": ipt_stages,
@@ -684,7 +688,15 @@ def table(res):
             "",
             "4 sub-steps",
         ),
-        ("1 runner process start (CPU)", f"{s['runner_startup_cpu_s'] * 1e3:.2f} ms", "", ""),
+        ("1 runner process start (CPU)", f"{s['runner_startup_cpu_s'] * 1e3:.2f} ms", "", "0.2 s pre-roll"),
+        (
+            "1 runner process start, x86 instructions",
+            f"{s['runner_startup_x86_instructions_callgrind'] / 1e6:.2f} M"
+            if s.get("runner_startup_x86_instructions_callgrind")
+            else "-",
+            "",
+            "callgrind, user space only",
+        ),
     ]
     sw = res.get("sweeps")
     if sw:

@@ -207,8 +207,12 @@ struct plant {
     double frame_hz = 0.0, h_sub = 0.0; // h_sub: the sub-step in use (integrate())
     uint64_t h_ns = 0;                  // integrate()'s sub-steps per tick, h_ns_step its sub-step
     double h_ns_step = 0.0;
-    double fc[2] = {0.0, 0.0};          // Coulomb magnitudes in use [N, N m]
-    double res[2] = {0.0, 0.0};         // encoder resolutions [m, rad]
+    double fc[2] = {0.0, 0.0}; // Coulomb magnitudes in use [N, N m]
+    bool has_fc = false;       // fc[0] > 0 or fc[1] > 0
+    // No airspeed profile, gust, impulse or hand, and not --rk4-stages: what transition_step()
+    // checks per sub-step, known once (update_plain() where one of them is added)
+    bool plain = false;
+    double res[2] = {0.0, 0.0}; // encoder resolutions [m, rad]
     Vec x = Vec::Zero();
     std::vector<double> prof_t{0.0}, prof_u{0.0};
     plant_profile_t prof_mode = PLANT_PROFILE_LINEAR;
@@ -528,7 +532,7 @@ struct plant {
     void after_substep(double t, double cmd)
     {
         // Stick when the sliding velocity reached or crossed zero and friction can hold.
-        for (int j = 0; j < 2; ++j) {
+        for (int j = 0; j < (has_fc ? 2 : 0); ++j) {
             if (fc[j] <= 0.0 || fr.stuck[j]) continue;
             const double v = x(3 + j);
             if (sgn(v) != fr.dir[j]) {
@@ -659,16 +663,24 @@ struct plant {
 
     // One RK4 sub-step [t, t + hh] by the transition when it applies (see Transition); false
     // (nothing changed) where it does not, and the caller takes deriv()'s four stages.
+    void update_plain()
+    {
+        plain = !cfg.rk4_stages && n_gusts == 0 && prof_t.size() == 1 && n_impulses == 0 && n_hands == 0;
+    }
+
     bool transition_step(double t, double hh, double cmd)
     {
-        if (cfg.rk4_stages || n_gusts || fr.stuck[0] || fr.stuck[1]) return false;
-        const double te = t + hh;
-        const double U = airspeed(t);
-        if (prof_t.size() > 1 && !(airspeed(t + 0.5 * hh) == U && airspeed(te) == U)) return false;
-        for (int i = 0; i < n_impulses; ++i)
-            if (!(te < impulses[i].t0_s || t >= impulses[i].t0_s + impulses[i].duration_s)) return false;
-        for (int i = 0; i < n_hands; ++i)
-            if (hands[i].gripped && t < hands[i].t0_s + hands[i].ramp_s + hands[i].hold_s) return false;
+        if (fr.stuck[0] || fr.stuck[1]) return false;
+        const double U = plain ? prof_u[0] : airspeed(t); // (airspeed() of a one-point profile)
+        if (!plain) {
+            if (cfg.rk4_stages || n_gusts) return false;
+            const double te = t + hh;
+            if (prof_t.size() > 1 && !(airspeed(t + 0.5 * hh) == U && airspeed(te) == U)) return false;
+            for (int i = 0; i < n_impulses; ++i)
+                if (!(te < impulses[i].t0_s || t >= impulses[i].t0_s + impulses[i].duration_s)) return false;
+            for (int i = 0; i < n_hands; ++i)
+                if (hands[i].gripped && t < hands[i].t0_s + hands[i].ramp_s + hands[i].hold_s) return false;
+        }
         double *xs = x.data();
         if (!(U == tr.U && hh == tr.h)) build_transition(U, hh);
         if (!(U == loads.U)) load_matrices(U);
@@ -761,7 +773,7 @@ struct plant {
                 hands[i].grip[1] = x(1);
             }
         }
-        if (fc[0] > 0.0 || fc[1] > 0.0) {
+        if (has_fc) {
             const Vec x0 = x;
             const Friction f0 = fr;
             const double latched0 = latched_cmd_rad;
@@ -861,6 +873,8 @@ int plant_create(const char *model_path, const plant_config_t *config, plant_t *
         p->h_sub = 1.0 / (c.tick_hz * c.substeps);
         p->fc[0] = c.friction ? rig.plunge_coulomb_n : 0.0;
         p->fc[1] = c.friction ? rig.pitch_coulomb_nm : 0.0;
+        p->has_fc = p->fc[0] > 0.0 || p->fc[1] > 0.0;
+        p->update_plain();
         p->res[0] = rig.plunge_m_per_count;
         p->res[1] = 2.0 * M_PI / rig.pitch_counts_per_rev;
         p->rng = c.noise_seed;
@@ -891,9 +905,11 @@ int plant_set_airspeed_profile(plant_t *p, const double *t_s, const double *u_mp
         p->prof_t.assign(t_s, t_s + n);
         p->prof_u.assign(u_mps, u_mps + n);
     } catch (const std::bad_alloc &) {
+        p->update_plain(); // (prof_t may have changed)
         return PLANT_ERR_NOMEM;
     }
     p->prof_mode = mode;
+    p->update_plain();
     return PLANT_OK;
 }
 
@@ -992,6 +1008,7 @@ int plant_add_gust(plant_t *p, double t0_s, double duration_s, double peak_mps)
         return PLANT_ERR_ARG;
     if (p->n_gusts >= kMaxDisturbances) return PLANT_ERR_FULL;
     p->gusts[p->n_gusts++] = Pulse{t0_s, duration_s, peak_mps, 0.0};
+    p->update_plain();
     return PLANT_OK;
 }
 
@@ -1002,6 +1019,7 @@ int plant_add_impulse(plant_t *p, double t0_s, double duration_s, double force_n
         return PLANT_ERR_ARG;
     if (p->n_impulses >= kMaxDisturbances) return PLANT_ERR_FULL;
     p->impulses[p->n_impulses++] = Pulse{t0_s, duration_s, force_n, moment_nm};
+    p->update_plain();
     return PLANT_OK;
 }
 
@@ -1012,6 +1030,7 @@ int plant_add_hand(plant_t *p, double t0_s, double ramp_s, double hold_s, double
         return PLANT_ERR_ARG;
     if (p->n_hands >= kMaxDisturbances) return PLANT_ERR_FULL;
     p->hands[p->n_hands++] = Hand{t0_s, ramp_s, hold_s, {h_m, alpha_rad}, false, {0.0, 0.0}};
+    p->update_plain();
     return PLANT_OK;
 }
 

@@ -24,7 +24,7 @@ typedef struct {
     int upload_next, committed, armed_sent, save_sent, exc_sent;
     uint32_t seq;
     float cmd_airspeed;
-    long next_hb; /* >= 0: only heartbeats are left, the next at this tick (sim_operator_tick) */
+    long next_hb;      /* >= 0: only heartbeats are left, the next at this tick (sim_operator_tick) */
     gains_entry_t upl; /* the entry an UPLOAD_ENTRY command points at */
 } sim_operator_t;
 
