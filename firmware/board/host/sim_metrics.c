@@ -58,12 +58,40 @@ static inline double max_abs_acc(double v, double a)
     return a > v ? a : v;
 }
 
-static double max_abs(const double *x, size_t n)
+/* max_abs_acc() over |x[i] - mu|, i < n, from 0. The result is the largest non-NaN |x[i] - mu|
+ * (or 0) whatever order the elements are taken in, so the loop keeps four running maxima in
+ * two-double vectors (the same subtraction per element) and combines them at the end: the same
+ * double as the one-at-a-time loop in fewer instructions. */
+typedef double v2d __attribute__((vector_size(16)));
+typedef long long v2l __attribute__((vector_size(16)));
+static inline v2d vmax_abs_acc(v2d v, v2d a)
 {
+    const v2l bits = (v2l)a & (v2l){0x7fffffffffffffffLL, 0x7fffffffffffffffLL}; /* fabs */
+    const v2l gt = (v2l)((v2d)bits > v); /* all ones where |a| > v: false for a NaN, as above */
+    return (v2d)((bits & gt) | ((v2l)v & ~gt));
+}
+static double max_abs_dev(const double *x, size_t n, double mu)
+{
+    v2d m0 = {0.0, 0.0}, m1 = m0;
+    const v2d mv = {mu, mu};
+    size_t i = 0;
+    for (; i + 4 <= n; i += 4) {
+        v2d a, b;
+        memcpy(&a, x + i, sizeof a);
+        memcpy(&b, x + i + 2, sizeof b);
+        m0 = vmax_abs_acc(m0, a - mv);
+        m1 = vmax_abs_acc(m1, b - mv);
+    }
     double v = 0.0;
-    for (size_t i = 0; i < n; i++) v = max_abs_acc(v, x[i]);
+    v = max_abs_acc(v, m0[0]);
+    v = max_abs_acc(v, m0[1]);
+    v = max_abs_acc(v, m1[0]);
+    v = max_abs_acc(v, m1[1]);
+    for (; i < n; i++) v = max_abs_acc(v, x[i] - mu);
     return v;
 }
+
+static double max_abs(const double *x, size_t n) { return max_abs_dev(x, n, 0.0); }
 
 static double mean(const double *x, size_t n)
 {
@@ -74,26 +102,41 @@ static double mean(const double *x, size_t n)
 
 /* analysis.window_peaks: peak |x - mean| (times scale) in consecutive windows ending at the last
  * sample; returns how many were written to env. */
+static size_t window_len(double dt, double window_s)
+{
+    long w = lrint(nearbyint(window_s / dt));
+    return (size_t)(w < 2 ? 2 : w);
+}
+
 static size_t window_peaks(const double *x, size_t n, double dt, double window_s, double scale, double *env)
 {
     if (n < 2) return 0;
-    long w = lrint(nearbyint(window_s / dt));
-    size_t len = (size_t)(w < 2 ? 2 : w);
+    size_t len = window_len(dt, window_s);
     size_t k = n / len;
     if (k == 0) {
-        double mu = mean(x, n), v = 0.0;
-        for (size_t i = 0; i < n; i++) v = max_abs_acc(v, x[i] - mu);
-        env[0] = v * scale;
+        env[0] = max_abs_dev(x, n, mean(x, n)) * scale;
         return 1;
     }
     if (k > MAX_WINDOWS) k = MAX_WINDOWS; /* the newest windows: every use looks at the end */
     const double *seg = x + (n - k * len);
     for (size_t i = 0; i < k; i++) {
         const double *s = seg + i * len;
-        double mu = mean(s, len), v = 0.0;
-        for (size_t j = 0; j < len; j++) v = max_abs_acc(v, s[j] - mu);
-        env[i] = v * scale;
+        env[i] = max_abs_dev(s, len, mean(s, len)) * scale;
     }
+    return k;
+}
+
+/* window_peaks(x + n - n_tail, n_tail, dt, window_s, 1.0, env) from the peaks `raw` (scale 1.0)
+ * of a longer stretch ending at the same sample: the windows end at the last sample, so the
+ * tail's windows are the last of the longer stretch's (the same samples, the same sums). */
+static size_t tail_window_peaks(const double *raw, size_t n_raw, const double *x, size_t n, size_t n_tail, double dt,
+                                double window_s, double *env)
+{
+    if (n_tail < 2) return 0;
+    size_t k = n_tail / window_len(dt, window_s);
+    if (k == 0) return window_peaks(x + n - n_tail, n_tail, dt, window_s, 1.0, env);
+    if (k > MAX_WINDOWS) k = MAX_WINDOWS;
+    memcpy(env, raw + (n_raw - k), k * sizeof *env);
     return k;
 }
 
@@ -152,10 +195,13 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
     const double f_env = fdom > 0 ? fdom : 2.0;
     const double win = fmax(0.25, 1.0 / fmax(f_env, 0.1));
     size_t quarter = n - n / 4, half = n / 2;
-    size_t na = window_peaks(m->alpha_rad + quarter, n - quarter, dt, win, 1.0, env_a);
-    size_t nh = window_peaks(m->h_m + quarter, n - quarter, dt, win, 1.0, env_h);
-    size_t nall = window_peaks(m->alpha_rad + half, n - half, dt, win, 1.0 / ALPHA_RES_RAD, env_all);
-    size_t nallh = window_peaks(m->h_m + half, n - half, dt, win, 1.0 / H_RES_M, env_allh);
+    /* the last half's windows (then in counts), and the last quarter's as the tail of them */
+    size_t nall = window_peaks(m->alpha_rad + half, n - half, dt, win, 1.0, env_all);
+    size_t nallh = window_peaks(m->h_m + half, n - half, dt, win, 1.0, env_allh);
+    size_t na = tail_window_peaks(env_all, nall, m->alpha_rad, n, n - quarter, dt, win, env_a);
+    size_t nh = tail_window_peaks(env_allh, nallh, m->h_m, n, n - quarter, dt, win, env_h);
+    for (size_t i = 0; i < nall; i++) env_all[i] *= 1.0 / ALPHA_RES_RAD;
+    for (size_t i = 0; i < nallh; i++) env_allh[i] *= 1.0 / H_RES_M;
 
     int growing = 0;
     {
