@@ -4,6 +4,9 @@
 #include <assert.h>
 #include <string.h>
 
+static_assert(REPLAY_STORE_SENDERS == PROTO_SENDERS + 1u && REPLAY_STORE_BOOT_SENDER == PROTO_SENDERS &&
+                  REPLAY_STORE_SENDER_SHIFT == PROTO_SENDER_SHIFT,
+              "the replay store keeps the link's windows and, under the one id no frame uses, the boot counter");
 static_assert((int)ENC_PLUNGE == (int)BOARD_ENC_PLUNGE && (int)ENC_PITCH == (int)BOARD_ENC_PITCH &&
                   (int)ENC_COUNT == (int)BOARD_ENC_COUNT,
               "core and board encoder orders agree");
@@ -24,8 +27,9 @@ int board_loop_init(board_loop_t *l, app_state_t *app, const app_params_t *ap, l
     l->replay_io = *replay_io;
     uint64_t floor = 0u;
     int rc = replay_store_init(&l->replay, &l->replay_params, &l->replay_io, &floor); /* counted, never fatal */
-    link_set_replay_floor(ls, floor);
-    return rc;
+    for (uint32_t i = 0; i < PROTO_SENDERS; i++) link_set_replay_floor(ls, l->replay.floors[i]);
+    link_set_boot_id(ls, replay_store_boot(&l->replay, &l->replay_io)); /* a failed write is counted */
+    return rc != 0 ? rc : l->replay.last_error;
 }
 
 void board_tick_sample(board_tick_in_t *in)
@@ -70,8 +74,15 @@ int board_loop_tick(board_loop_t *l, const board_tick_in_t *in, int *exit_code)
          * the tick started in, so the frame that arms is persisted while still disarmed, and
          * nothing is erased or programmed while armed (replay_store.h) */
         if (l->has_replay) {
-            (void)replay_store_note(&l->replay, &l->replay_params, &l->replay_io, link_replay_counter(l->ls),
-                                    l->app->safety.mode != SAFETY_DISARMED);
+            /* the senders whose window moved, and those whose record waits for a disarm */
+            l->replay_pending |= link_take_replay_advanced(l->ls);
+            const uint64_t *w = link_replay_windows(l->ls);
+            for (uint32_t m = l->replay_pending, i = 0; m != 0u; m >>= 1, i++) {
+                if (!(m & 1u)) continue;
+                (void)replay_store_note(&l->replay, &l->replay_params, &l->replay_io, w[i],
+                                        l->app->safety.mode != SAFETY_DISARMED);
+                if (!l->replay.deferring) l->replay_pending &= ~(1u << i);
+            }
         }
     }
     if (in->cmds != NULL) {

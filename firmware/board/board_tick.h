@@ -33,8 +33,9 @@ typedef struct {
     replay_store_params_t replay_params;
     replay_storage_t replay_io;
     replay_store_state_t replay;
-    bool has_replay; /* a replay region to persist the floor in */
-    app_out_t out;   /* the last tick's output (telemetry, acks) */
+    bool has_replay;         /* a replay region to persist the floor in */
+    uint32_t replay_pending; /* senders whose window is still to be noted (bit per sender) */
+    app_out_t out;           /* the last tick's output (telemetry, acks) */
     uint8_t rxbuf[LINK_RX_BUF];
 } board_loop_t;
 
@@ -52,9 +53,11 @@ typedef struct {
     int64_t hil_tick;
 } board_tick_in_t;
 
-/* Boot: link_init, then (with a replay region) the stored floor becomes the link's last
- * accepted counter before the first frame is decoded. `ls`/`lp` may be NULL (no link), then
- * `replay_io` is ignored. Returns replay_store_init()'s result (0 without a region). */
+/* Boot: link_init, then (with a replay region) each sender's stored floor becomes its window
+ * before the first frame is decoded, and the boot counter is advanced and written
+ * (replay_store_boot) and becomes the link's boot id. `ls`/`lp` may be NULL (no link), then
+ * `replay_io` is ignored. Returns replay_store_init()'s result, else the boot record's
+ * storage error (0 without a region: boot id 1). */
 int board_loop_init(board_loop_t *l, app_state_t *app, const app_params_t *ap, link_state_t *ls,
                     const link_params_t *lp, const replay_storage_t *replay_io);
 

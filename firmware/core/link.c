@@ -71,14 +71,84 @@ void link_init(link_state_t *s)
 {
     memset(s, 0, sizeof *s);
     proto_rx_init(&s->rx);
+    s->boot_id = 1u;
 }
 
-void link_set_replay_floor(link_state_t *s, uint64_t floor)
-{
-    if (floor > s->rx.replay.last_counter) s->rx.replay.last_counter = floor;
-}
+void link_set_replay_floor(link_state_t *s, uint64_t floor) { proto_replay_advance(&s->rx.replay, floor); }
+
+void link_set_boot_id(link_state_t *s, uint32_t boot_id) { s->boot_id = boot_id != 0u ? boot_id : 1u; }
+
+uint32_t link_boot_id(const link_state_t *s) { return s->boot_id; }
+
+bool link_time_known(const link_state_t *s) { return s->time_known; }
 
 uint64_t link_replay_counter(const link_state_t *s) { return s->rx.replay.last_counter; }
+
+const uint64_t *link_replay_windows(const link_state_t *s) { return s->rx.replay.window; }
+
+uint32_t link_take_replay_advanced(link_state_t *s)
+{
+    uint32_t m = s->replay_advanced;
+    s->replay_advanced = 0;
+    return m;
+}
+
+/* The firmware's time [us, the signing clocks' scale]: link.h, "The firmware's time". */
+static uint64_t fw_time(const link_state_t *s)
+{
+    return s->time_ref + (s->now_us >= s->time_ref_at_us ? s->now_us - s->time_ref_at_us : 0u);
+}
+
+static link_req_t *req_add(link_state_t *s, uint32_t seq, proto_channel_t ch, int8_t op);
+static void link_refuse(link_state_t *s, link_req_t *r, int8_t result);
+
+/* A correctly signed command or gain entry the link refuses for its signing time (never
+ * executed, never remembered for retries): answered with `result`, bound to its counter (the
+ * tag proved the key: the tool learns it is its clock); a heartbeat is counted only. */
+static void refuse_signed(link_state_t *s, const proto_msg_t *m, int8_t result, float limit)
+{
+    link_req_t *r;
+    if (m->channel == PROTO_CH_COMMAND) {
+        r = req_add(s, (uint32_t)m->u.command.seq, PROTO_CH_COMMAND, m->u.command.op);
+    } else if (m->channel == PROTO_CH_GAIN_ENTRY) {
+        r = req_add(s, (uint32_t)m->u.gain_entry.seq, PROTO_CH_GAIN_ENTRY, 0);
+    } else {
+        return;
+    }
+    r->unverified = 1;
+    r->counter = s->rx.held_counter;
+    r->limit = limit;
+    link_refuse(s, r, result);
+}
+
+/* A signed frame passed the receiver's checks (tag, window, decode) and is held: accept it or
+ * refuse it by its signing time (link.h, "The firmware's time"). Returns whether accepted. */
+static bool admit_signed(link_state_t *s, const proto_msg_t *m)
+{
+    const uint64_t c = s->rx.held_counter, t = proto_counter_time(c);
+    const bool echo = m->channel == PROTO_CH_GS_HEARTBEAT && (uint32_t)m->u.gs_heartbeat.boot_id == s->boot_id;
+    if (!s->time_known && !echo) {
+        s->counters.refused_no_time++;
+        refuse_signed(s, m, AEROCTL_MSGS_ACK_T_NACK_NO_TIME, 0.0f);
+        return false;
+    }
+    if (s->time_known && !echo) {
+        const uint64_t now = fw_time(s);
+        if (t > now && t - now > LINK_CLOCK_AHEAD_US) {
+            proto_rx_refuse_held(&s->rx, PROTO_ERR_CLOCK_AHEAD);
+            refuse_signed(s, m, AEROCTL_MSGS_ACK_T_NACK_CLOCK_AHEAD, (float)(t - now) * 1e-6f);
+            return false;
+        }
+    }
+    proto_rx_accept_held(&s->rx);
+    s->replay_advanced |= 1u << proto_counter_sender(c);
+    if (echo && (!s->time_known || t > fw_time(s))) {
+        s->time_ref = t;
+        s->time_ref_at_us = s->now_us;
+        s->time_known = true;
+    }
+    return true;
+}
 
 size_t link_rx_space(const link_state_t *s) { return LINK_RX_BUF - s->inbox_len; }
 
@@ -119,7 +189,7 @@ static bool is_retry(const link_state_t *s, proto_channel_t ch, uint32_t seq, in
     for (uint16_t i = s->n_req; i-- > 0;) {
         const link_req_t *r = &s->req[i];
         bool status = ch == PROTO_CH_COMMAND && r->op == AEROCTL_MSGS_COMMAND_T_OP_STATUS;
-        if (r->acked && r->channel_id == id && !status) return r->seq == seq && r->op == op;
+        if (r->acked && r->channel_id == id && !status && !r->unverified) return r->seq == seq && r->op == op;
     }
     int slot = retry_slot(id);
     if (slot < 0 || !s->last[slot].valid) return false;
@@ -362,13 +432,15 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
         proto_msg_t *m = &s->scratch;
         s->rx.skip_id = entries_cut(s, app) ? proto_channel_table[PROTO_CH_GAIN_ENTRY].id : 0u;
         s->rx.skip_head = LINK_ENTRY_HEAD;
+        s->rx.hold_signed = 1;
         int got = proto_rx_run(&s->rx, &p->proto, s->inbox + pos, s->inbox_len - pos, &used, m, &units);
         pos += used;
         if (got == PROTO_RX_CUT) {
             on_gain_entry_head(s, s->rx.buf, s->rx.len);
             continue;
         }
-        if (got != 1) break;
+        if (got == PROTO_RX_HELD && !admit_signed(s, m)) continue;
+        if (got != 1 && got != PROTO_RX_HELD) break;
         uint16_t n_before = s->n_req;
         switch (m->channel) {
         case PROTO_CH_COMMAND:
@@ -401,8 +473,9 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
             break;
         default: break; /* the dispatcher admits only up channels */
         }
-        /* a frame adds at most one request; signed ones: the counter the dispatcher accepted */
-        if (s->n_req > n_before) s->req[s->n_req - 1u].counter = s->rx.replay.last_counter;
+        /* a frame adds at most one request; signed ones: the counter the link accepted */
+        if (s->n_req > n_before && proto_channel_table[m->channel].is_signed)
+            s->req[s->n_req - 1u].counter = s->rx.held_counter;
     }
     memmove(s->inbox, s->inbox + pos, s->inbox_len - pos);
     s->inbox_len -= pos;
@@ -557,6 +630,7 @@ static void queue_status(link_state_t *s, const link_params_t *p, const app_stat
     st->arm_on_release = (int8_t)app->release;
     st->release_refusal = (int8_t)app->release_refusal;
     st->rx_counter = (int64_t)s->rx.replay.last_counter;
+    st->boot_id = (int32_t)s->boot_id;
     if (stage_tagged(s, false) != 0) {
         s->counters.status_dropped++;
         s->counters.tag_queue_full++;
@@ -578,6 +652,7 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
         proto_down_key(p->proto.key, s->down_key);
         s->down_key_ready = true;
     }
+    s->now_us = time_us;
     s->last_error_bits = (out->status_bits << LINK_STATUS_SHIFT) | (out->cond_mask << LINK_COND_SHIFT);
     /* never end the program armed: the mode this tick's commands left decides */
     if (s->test_end && app->safety.mode == SAFETY_ARMED) {
@@ -620,6 +695,7 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
         a->request_op = r->op;
         a->request_counter = (int64_t)r->counter;
         a->result = r->result;
+        a->limit_value = r->limit;
         if (r->app_index >= 0 && r->app_index < out->n_acks) {
             const app_ack_t *aa = &out->acks[r->app_index];
             a->result = link_ack_result(aa);

@@ -115,6 +115,27 @@
 #define LINK_ACK_TAG_TICKS    LINK_TAG_TICKS(PROTO_LCM_BYTES_ACK)
 #define LINK_STATUS_TAG_TICKS LINK_TAG_TICKS(PROTO_LCM_BYTES_STATUS)
 #define LINK_TAG_RAW_MAX      (1u + PROTO_LCM_BYTES_STATUS + PROTO_CRC_BYTES)
+/* Replay windows, the boot id and the firmware's time.
+ * Windows (protocol/c/proto_frame.h): one per sender (the counter's top byte), so one sender's
+ * clock never makes another's frames replays.
+ * Boot id: a number no earlier boot had (replay_store_boot: the stored boot counter + 1; 1 on
+ * a board without a replay store), published in every status_t (boot_id, under the downlink
+ * tag) before any frame is taken.
+ * The firmware's time: the board has no clock across a reboot, so after boot it has no time
+ * and accepts no signed frame but a gs_heartbeat_t echoing this boot's id (boot_id): a frame
+ * recorded in an earlier boot cannot carry it, so no replayed frame sets the time. That
+ * heartbeat sets the time to its signing time; later ones echoing the id move it forward only
+ * (by any amount: they are the time source, so a PC clock stepped forward moves the time
+ * instead of locking the heartbeats out, and a replayed one is below its window). In between
+ * the time is that signing time plus the board time since (link_tx's time_us). Before the
+ * time is known a command or gain entry is refused NACK_NO_TIME (a heartbeat is counted:
+ * refused_no_time); after, any other signed frame more than LINK_CLOCK_AHEAD_US ahead of the
+ * time is refused (PROTO_ERR_CLOCK_AHEAD, its counter remembered against a late replay), a
+ * command or entry answered NACK_CLOCK_AHEAD with limit_value = how far ahead [s]. Either way
+ * it moves no window, so it is never persisted, and the refusal is never remembered for
+ * retries (the same seq signed again executes). A frame behind the time is accepted (only its
+ * own window limits it). */
+#define LINK_CLOCK_AHEAD_US 5000000u
 
 typedef struct {
     proto_params_t proto;         /* rx_direction PROTO_DIR_UP, the per-rig key */
@@ -144,6 +165,7 @@ typedef struct {
     uint32_t entries_cut_refused; /* gain entries cut unverified while not disarmed, NACKed */
     uint32_t entries_cut_dropped; /* cut frames of the gain-entry channel with no valid head */
     uint32_t tag_queue_full;      /* acks or status frames dropped: the tag queue was full */
+    uint32_t refused_no_time;     /* signed frames refused before the firmware had a time */
 } link_counters_t;
 
 /* Request channels whose last executed request is remembered (retries). */
@@ -165,7 +187,9 @@ typedef struct {
     uint8_t acked;      /* 0 for heartbeats (never answered) */
     uint64_t counter;   /* the request frame's signing counter (ack_t.request_counter) */
     uint8_t retry;      /* 1: a retry of the last request: re-send its remembered ack */
-    uint8_t unverified; /* 1: answered from an unauthenticated head: never remembered */
+    uint8_t unverified; /* 1: answered from an unauthenticated head, or not executed (clock
+                           ahead): never remembered, never a retry's original */
+    float limit;        /* link answers: ack_t.limit_value (NACK_CLOCK_AHEAD: seconds ahead) */
 } link_req_t;
 
 /* One tagged frame (ack_t or status_t) in the tag queue. */
@@ -209,15 +233,34 @@ typedef struct {
     link_tag_slot_t tag_q[LINK_TAG_SLOTS]; /* FIFO ring */
     uint8_t tag_head, tag_count;
     proto_msg_t scratch; /* decode/encode buffer (too big for an MCU stack) */
+    /* the firmware's time (LINK_CLOCK_AHEAD_US) */
+    uint64_t now_us; /* board time of the last link_tx */
+    bool time_known;
+    uint64_t time_ref;        /* signing time [us] of the heartbeat that last set the time ... */
+    uint64_t time_ref_at_us;  /* ... and the board time it was accepted at */
+    uint32_t replay_advanced; /* bit per sender whose window moved since link_take_replay_advanced */
+    uint32_t boot_id;         /* status_t.boot_id; a heartbeat echoing it sets the time */
 } link_state_t;
 
 void link_init(link_state_t *s);
-/* Boot: raise the replay floor (the receiver's last accepted signed counter) to `floor`, the
- * value replay_store_init() found in storage; call after link_init() and before the first
- * link_rx(), so a frame recorded before the reboot is refused as a replay. Never lowers it. */
+/* Boot: raise the replay window of `floor`'s sender (its top byte) to `floor`, a value
+ * replay_store_init() found in storage (once per sender: replay_store_state_t.floors); call
+ * after link_init() and before the first link_rx(), so a frame recorded before the reboot is
+ * refused as a replay. Never lowers it. */
 void link_set_replay_floor(link_state_t *s, uint64_t floor);
-/* The last accepted signed counter (0 until one is accepted): what replay_store_note() persists. */
+/* Boot: this boot's id (replay_store_boot(); 0 is taken as 1, link_init() sets 1). Call
+ * before the first link_rx(). */
+void link_set_boot_id(link_state_t *s, uint32_t boot_id);
+uint32_t link_boot_id(const link_state_t *s);
+/* Whether the firmware has a time (a heartbeat echoing the boot id was accepted). */
+bool link_time_known(const link_state_t *s);
+/* The accepted signed counter with the latest signing time, any sender (0 until one is
+ * accepted): status_t.rx_counter. */
 uint64_t link_replay_counter(const link_state_t *s);
+/* The replay window of each sender (PROTO_SENDERS counters): what replay_store_note() persists. */
+const uint64_t *link_replay_windows(const link_state_t *s);
+/* The senders whose window moved since the last call (bit i = sender i), cleared. */
+uint32_t link_take_replay_advanced(link_state_t *s);
 /* Free bytes in the inbox: read at most this many from the board. */
 size_t link_rx_space(const link_state_t *s);
 /* Append up to link_rx_space() bytes, decode queued bytes into this tick's requests. Returns

@@ -49,13 +49,22 @@
  *   (the board boots with 0, as before this store). That happens only at a wrap, once per
  *   (region bytes / 16) records (1024 records, >= 85 min of continuous signed traffic at 5 s
  *   per record, on the STM32F4's 16 KiB sector).
- * - A frame signed far in the future by a key holder raises the floor for good (the bridge
- *   drops frames signed more than 60 s ahead: RELIABILITY F12).
+ * - A frame signed far in the future is refused by the link (PROTO_ERR_CLOCK_AHEAD: more than
+ *   LINK_CLOCK_AHEAD_US ahead of the firmware's time) and never reaches this store; until the
+ *   firmware has a time (a heartbeat echoing this boot's id) it accepts no signed frame but
+ *   that heartbeat, so nothing persisted can come from a clock it could not check.
  */
 
 #define REPLAY_STORE_MAGIC        0x31504C52u /* "RLP1" little-endian; no byte is 0xFF */
 #define REPLAY_STORE_RECORD_BYTES 16u
 #define REPLAY_STORE_STEP_DEFAULT 5000000u /* 5 s of the tools' microsecond counter */
+/* One floor per sender (the counter's top byte, protocol/c/proto_frame.h PROTO_SENDERS): the
+ * record format is unchanged, a record's counter names its sender. Records of a sender id at
+ * or above this are skipped (counted). */
+#define REPLAY_STORE_SENDERS      16u
+#define REPLAY_STORE_SENDER_SHIFT 56u
+/* The boot counter's records (no frame sender uses this id): replay_store_boot(). */
+#define REPLAY_STORE_BOOT_SENDER 15u
 
 /* Error codes (returned negative; last_error holds the latest). */
 typedef enum {
@@ -82,31 +91,46 @@ typedef struct {
 } replay_store_params_t;
 
 typedef struct {
-    uint64_t floor;           /* largest counter known to be on storage (loaded or written) */
-    uint64_t retry_after;     /* after a failure: no new attempt below this counter */
-    uint32_t next_offset;     /* first free record slot; >= slots * 16 when the region is full */
-    uint32_t valid_records;   /* valid records found by replay_store_init */
-    uint32_t skipped_records; /* torn or corrupt records found by replay_store_init */
-    uint32_t writes;          /* records written */
-    uint32_t erases;          /* region erases (wraps) */
-    uint32_t deferrals;       /* spells of "full while armed, not persisting" */
-    uint32_t errors;          /* failed storage calls (read, write, erase) */
-    int last_error;           /* the latest replay_store_err_t, 0 = none */
-    bool deferring;           /* inside a deferral spell */
+    uint64_t floor;                        /* largest counter known to be on storage (loaded or written), any sender */
+    uint64_t floors[REPLAY_STORE_SENDERS]; /* per sender: its largest counter on storage */
+    uint64_t retry_after[REPLAY_STORE_SENDERS]; /* per sender, after a failure: no new attempt below this counter */
+    uint32_t next_offset;                       /* first free record slot; >= slots * 16 when the region is full */
+    uint32_t valid_records;                     /* valid records found by replay_store_init */
+    uint32_t skipped_records;                   /* torn or corrupt records found by replay_store_init */
+    uint32_t writes;                            /* records written */
+    uint32_t erases;                            /* region erases (wraps) */
+    uint32_t deferrals;                         /* spells of "full while armed, not persisting" */
+    uint32_t errors;                            /* failed storage calls (read, write, erase) */
+    int last_error;                             /* the latest replay_store_err_t, 0 = none */
+    bool deferring;                             /* inside a deferral spell */
+    uint32_t boot_id;                           /* this boot's id (replay_store_boot), 0 before it */
 } replay_store_state_t;
 
-/* Scan the region: *floor_out = the largest counter of a valid record, 0 when none. Returns 0,
+/* Scan the region: st->floors[] = each sender's largest counter of a valid record (what the
+ * link's windows start at: link_set_replay_floor for each), *floor_out = the largest of all,
+ * 0 when none. Returns 0,
  * or REPLAY_STORE_ERR_ARG / _READ (then *floor_out holds the largest counter read before the
  * failure, st is usable and note() appends after the last slot read). Not fatal either way: a
  * board boots with whatever floor came back. */
 int replay_store_init(replay_store_state_t *st, const replay_store_params_t *p, const replay_storage_t *io,
                       uint64_t *floor_out);
 
-/* Once per tick with the link's last accepted counter and whether the rig is not disarmed.
+/* With a sender's last accepted counter (its window; the sender is the counter's top byte) and
+ * whether the rig is not disarmed: each tick for every sender whose window moved, and while
+ * `deferring`, again.
  * Returns 0 (nothing due, written, or deferred) or the negative error of a failed storage call
  * (counted; the tick goes on). */
 int replay_store_note(replay_store_state_t *st, const replay_store_params_t *p, const replay_storage_t *io,
                       uint64_t accepted_counter, bool armed);
+
+/* Boot, after replay_store_init: this boot's id, the stored boot counter + 1 (1 on an empty
+ * region), written back at once as a record of sender REPLAY_STORE_BOOT_SENDER (the board is
+ * disarmed at boot; a full region wraps first, keeping every sender's floor). The link
+ * publishes it in status_t.boot_id and takes its time only from a heartbeat echoing it
+ * (link.h, "The firmware's time"), so a frame recorded in an earlier boot cannot set the time
+ * of this one. A failed write is counted (errors, last_error): the next boot may then get the
+ * same id again. Also in st->boot_id. */
+uint32_t replay_store_boot(replay_store_state_t *st, const replay_storage_t *io);
 
 /* Encode one record (for tests and tools): 16 bytes into rec. */
 void replay_store_encode(uint64_t counter, uint8_t rec[REPLAY_STORE_RECORD_BYTES]);

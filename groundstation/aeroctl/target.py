@@ -352,6 +352,11 @@ def ensure_built(numeric: str) -> tuple[Path, Path]:
     return elf, PLANT_SERVER
 
 
+# The emulated board's replay region is RAM, erased at every start: its first boot is boot 1
+# (firmware/core/replay_store.h, replay_store_boot), which the pre-signed heartbeats echo.
+EMULATED_BOOT_ID = 1
+
+
 class _Operator:
     """Signed frames for the inject file, keyed by tick (the host runner's order in a tick)."""
 
@@ -382,7 +387,12 @@ class _Operator:
 
         with open(path, "wb") as f:
             for tick in sorted(self.frames):
-                frames = sorted(self.frames[tick], key=lambda f: f[0] == "AEROCTL_GAIN_ENTRY")
+                # a heartbeat first (the firmware takes its time from it and no other signed
+                # frame before), a gain entry last
+                frames = sorted(
+                    self.frames[tick],
+                    key=lambda f: (f[0] != "AEROCTL_GS_HEARTBEAT", f[0] == "AEROCTL_GAIN_ENTRY"),
+                )
                 data = b"".join(encode_frame(self.table.get(ch), m, sg) for ch, m, sg in frames)
                 f.write(struct.pack("<II", tick, len(data)) + data)
 
@@ -545,6 +555,7 @@ def run_qemu_scenario(
         hb_every = int(round(0.1 * tick_hz))
         for k in range(0, total, hb_every):
             hb = new_message("gs_heartbeat_t")
+            hb.boot_id = EMULATED_BOOT_ID
             op.add(k, "AEROCTL_GS_HEARTBEAT", hb)
         if gs is not None:
             # as the host runner (main_sim.c): ARM_ON_RELEASE a quarter into the pre-roll (the

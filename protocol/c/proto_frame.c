@@ -13,7 +13,8 @@
 #include "siphash.h"
 
 static const char *const proto_err_names[] = {
-    "cobs", "oversize", "runt", "crc", "unknown_channel", "direction", "fingerprint", "decode", "auth", "replay",
+    "cobs",        "oversize", "runt", "crc",    "unknown_channel", "direction",
+    "fingerprint", "decode",   "auth", "replay", "clock_ahead",
 };
 static_assert(sizeof proto_err_names / sizeof proto_err_names[0] == PROTO_ERR_COUNT, "one name per proto_err_t");
 static_assert(PROTO_FRAME_MAX <= 0xffffu, "rx length is 16-bit");
@@ -176,9 +177,12 @@ static int head_checks(const proto_params_t *p, proto_counters_t *counters, cons
     return ch;
 }
 
-/* After a good tag (signed channels): the replay check, then the LCM decode. */
+/* After a good tag (signed channels): the replay check, then the LCM decode. With `held`
+ * (a receiver that decides on a signed frame itself, proto_rx_state_t.hold_signed) an
+ * authentic, fresh signed frame moves no window: its counter goes to *held and PROTO_RX_HELD
+ * is returned. */
 static int finish_frame(proto_replay_state_t *replay, proto_counters_t *counters, const uint8_t *frame, size_t len,
-                        int ch, proto_msg_t *out)
+                        int ch, proto_msg_t *out, uint64_t *held)
 {
     const proto_channel_info_t *info = &proto_channel_table[ch];
     size_t body_len = len - PROTO_CRC_BYTES - 1u;
@@ -186,15 +190,46 @@ static int finish_frame(proto_replay_state_t *replay, proto_counters_t *counters
     if (info->is_signed) {
         size_t tag_at = len - PROTO_CRC_BYTES - PROTO_TAG_BYTES;
         counter = load_le64(frame + tag_at - PROTO_COUNTER_BYTES);
-        if (counter <= replay->last_counter) return count_err(counters, PROTO_ERR_REPLAY);
+        const uint32_t sender = proto_counter_sender(counter);
+        if (sender >= PROTO_SENDERS || counter <= replay->window[sender]) return count_err(counters, PROTO_ERR_REPLAY);
+        for (unsigned i = 0; i < PROTO_AHEAD_MEMORY; ++i)
+            if (replay->ahead[i] == counter) return count_err(counters, PROTO_ERR_REPLAY);
         body_len -= PROTO_AUTH_BYTES;
     }
     int rc = proto_lcm_decode((proto_channel_t)ch, frame + 1, body_len, out);
     if (rc == -1) return count_err(counters, PROTO_ERR_FINGERPRINT);
     if (rc != 0) return count_err(counters, PROTO_ERR_DECODE);
-    if (info->is_signed) replay->last_counter = counter;
+    if (info->is_signed) {
+        if (held != NULL) {
+            *held = counter;
+            return PROTO_RX_HELD;
+        }
+        proto_replay_advance(replay, counter);
+    }
     counters->frames_ok++;
     return 0;
+}
+
+void proto_replay_advance(proto_replay_state_t *replay, uint64_t counter)
+{
+    const uint32_t sender = proto_counter_sender(counter);
+    if (sender >= PROTO_SENDERS) return;
+    if (counter > replay->window[sender]) replay->window[sender] = counter;
+    if (proto_counter_time(counter) >= proto_counter_time(replay->last_counter)) replay->last_counter = counter;
+}
+
+void proto_rx_accept_held(proto_rx_state_t *st)
+{
+    proto_replay_advance(&st->replay, st->held_counter);
+    st->counters.frames_ok++;
+}
+
+void proto_rx_refuse_held(proto_rx_state_t *st, proto_err_t why)
+{
+    (void)count_err(&st->counters, why);
+    if (why != PROTO_ERR_CLOCK_AHEAD) return;
+    st->replay.ahead[st->replay.ahead_next] = st->held_counter;
+    st->replay.ahead_next = (uint8_t)((st->replay.ahead_next + 1u) % PROTO_AHEAD_MEMORY);
 }
 
 int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay, proto_counters_t *counters,
@@ -214,7 +249,7 @@ int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay, proto_
             return count_err(counters, PROTO_ERR_AUTH);
         }
     }
-    return finish_frame(replay, counters, frame, len, ch, out);
+    return finish_frame(replay, counters, frame, len, ch, out, NULL);
 }
 
 /* The sliced checks of the frame in st->buf (proto_rx_run). */
@@ -245,6 +280,8 @@ static void inner_block(const uint8_t *m, size_t mlen, size_t j, uint8_t blk[SHA
 
 static int finished(int rc) { return rc == 0 ? 1 : rc; }
 
+static uint64_t *held_at(proto_rx_state_t *st) { return st->hold_signed ? &st->held_counter : NULL; }
+
 /* Runs the job as far as *units allow. Returns 1 (out filled), PROTO_RC(kind) (counted), or
  * 0 when the budget ran out first. */
 static int job_run(proto_rx_state_t *st, const proto_params_t *p, proto_msg_t *out, uint32_t *units)
@@ -268,11 +305,11 @@ static int job_run(proto_rx_state_t *st, const proto_params_t *p, proto_msg_t *o
         if (ch < 0) return ch;
         j->ch = (uint8_t)ch;
         if (!proto_channel_table[ch].is_signed) {
-            return finished(finish_frame(&st->replay, &st->counters, frame, len, ch, out));
+            return finished(finish_frame(&st->replay, &st->counters, frame, len, ch, out, held_at(st)));
         }
         if (!mac_precomputed(p)) { /* no precomputed key blocks: the tag check runs whole */
             if (!tag_matches(p, frame, tag_at, frame + tag_at)) return count_err(&st->counters, PROTO_ERR_AUTH);
-            return finished(finish_frame(&st->replay, &st->counters, frame, len, ch, out));
+            return finished(finish_frame(&st->replay, &st->counters, frame, len, ch, out, held_at(st)));
         }
         j->stage = JOB_INNER;
         j->pos = 0;
@@ -316,7 +353,7 @@ static int job_run(proto_rx_state_t *st, const proto_params_t *p, proto_msg_t *o
         for (unsigned i = 0; i < PROTO_TAG_BYTES; ++i) diff |= (uint8_t)(tag[i] ^ frame[tag_at + i]);
         j->stage = 0;
         if (diff != 0) return count_err(&st->counters, PROTO_ERR_AUTH);
-        return finished(finish_frame(&st->replay, &st->counters, frame, len, j->ch, out));
+        return finished(finish_frame(&st->replay, &st->counters, frame, len, j->ch, out, held_at(st)));
     }
     return -1; /* unreachable: every stage returns above */
 }
@@ -345,6 +382,10 @@ int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *i
             if (rc == 1) {
                 *consumed = i;
                 return 1;
+            }
+            if (rc == PROTO_RX_HELD) {
+                *consumed = i;
+                return PROTO_RX_HELD;
             }
         }
         if (i >= n) break;

@@ -21,7 +21,8 @@ typedef enum {
     PROTO_ERR_FINGERPRINT,     /* LCM fingerprint is not the channel's type */
     PROTO_ERR_DECODE,          /* LCM payload of the wrong length */
     PROTO_ERR_AUTH,            /* signed channel: no auth block, no key, or bad tag */
-    PROTO_ERR_REPLAY,          /* signed channel: counter not above the last accepted */
+    PROTO_ERR_REPLAY,          /* signed channel: counter not above its sender's last accepted */
+    PROTO_ERR_CLOCK_AHEAD,     /* signed channel: signed later than the receiver's time allows */
     PROTO_ERR_COUNT
 } proto_err_t;
 
@@ -41,11 +42,35 @@ typedef struct {
     uint32_t err[PROTO_ERR_COUNT];
 } proto_counters_t;
 
-/* Replay protection of signed channels: the last accepted counter. Zero after boot, so
- * counter 0 is never accepted. Persist it with the key if reboot replays matter. */
+/* Replay protection of signed channels, one window per sender (as MAVLink 2 signing keeps a
+ * timestamp per link id). A counter is `sender << PROTO_SENDER_SHIFT | time`: the top byte
+ * names the sender (a clock: the tools of one PC, the bridge's heartbeat), the low 56 bits are
+ * its signing time in microseconds. A frame is accepted only above its sender's window, so
+ * one sender's clock never refuses another's frames; a sender id >= PROTO_SENDERS has no
+ * window (PROTO_ERR_REPLAY). Windows are zero after boot, so counter 0 is never accepted;
+ * persist them (firmware/core/replay_store.h) if reboot replays matter. The top byte 15 is
+ * no sender's (the replay store keeps the boot counter under it).
+ *
+ * The receiver's own time (how far ahead of it a counter may be) is the receiver's policy: with
+ * proto_rx_state_t.hold_signed an authentic fresh signed frame is returned as PROTO_RX_HELD
+ * and moves no window until the receiver accepts it (proto_rx_accept_held) or refuses it
+ * (proto_rx_refuse_held). A counter refused as PROTO_ERR_CLOCK_AHEAD is remembered in `ahead`,
+ * and a frame with a remembered counter is refused as a replay for good: once the receiver's
+ * time has passed it, a recorded copy of the refused frame is not accepted late. */
+#define PROTO_SENDERS           15u
+#define PROTO_SENDER_SHIFT      56u
+#define PROTO_COUNTER_TIME_MASK ((UINT64_C(1) << PROTO_SENDER_SHIFT) - 1u)
+#define PROTO_AHEAD_MEMORY      8u
 typedef struct {
-    uint64_t last_counter;
+    uint64_t last_counter;              /* the accepted counter of the latest signing time, any sender */
+    uint64_t window[PROTO_SENDERS];     /* per sender: its last accepted counter */
+    uint64_t ahead[PROTO_AHEAD_MEMORY]; /* counters refused as PROTO_ERR_CLOCK_AHEAD */
+    uint8_t ahead_next;
 } proto_replay_state_t;
+
+/* The sender id and the time part of a counter. */
+static inline uint32_t proto_counter_sender(uint64_t counter) { return (uint32_t)(counter >> PROTO_SENDER_SHIFT); }
+static inline uint64_t proto_counter_time(uint64_t counter) { return counter & PROTO_COUNTER_TIME_MASK; }
 
 /* Link configuration (const, from the board config / key record). */
 typedef struct {
@@ -87,6 +112,8 @@ typedef struct {
     uint8_t discarding;           /* after an error: drop bytes up to the next delimiter */
     uint8_t skip_id;              /* frames of this channel id are cut short unverified (0: none) */
     uint16_t skip_head;           /* decoded bytes kept of such a frame, id included (1..PROTO_FRAME_MAX) */
+    uint8_t hold_signed;          /* 1: an accepted signed frame is returned as PROTO_RX_HELD */
+    uint64_t held_counter;        /* the counter of the frame PROTO_RX_HELD returned */
     proto_replay_state_t replay;
     proto_counters_t counters;
     proto_job_t job;
@@ -101,9 +128,10 @@ void proto_rx_init(proto_rx_state_t *st);
 int proto_deframe_byte(proto_rx_state_t *st, uint8_t byte);
 
 /* Check and decode one complete de-COBSed frame: length, CRC, channel, direction, auth tag
- * and replay counter (signed channels), LCM fingerprint and length. On success fills out
- * and returns 0 (and advances replay->last_counter for signed channels); otherwise counts
- * the error kind in counters and returns PROTO_RC(kind). out is unspecified on error. */
+ * and replay counter (signed channels: above its sender's window, not a remembered clock-ahead
+ * one), LCM fingerprint and length. On success fills out and returns 0 (and advances the
+ * sender's window and replay->last_counter for signed channels); otherwise counts the error
+ * kind in counters and returns PROTO_RC(kind). out is unspecified on error. */
 int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay, proto_counters_t *counters,
                    const uint8_t *frame, size_t len, proto_msg_t *out);
 
@@ -119,6 +147,18 @@ int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay, proto_
  * skipped with memchr, not decoded one by one. Nothing of the receiver's state but the
  * deframer position changes (no counter, no replay state). */
 #define PROTO_RX_CUT 2
+/* With st->hold_signed: a signed frame that passed every check (tag, window, decode) is
+ * returned as PROTO_RX_HELD with *out decoded and st->held_counter its counter; nothing is
+ * counted and no window moves until the caller, before the next call, either accepts it
+ * (proto_rx_accept_held: the window moves, frames_ok counts it) or refuses it
+ * (proto_rx_refuse_held: counted under `why`; PROTO_ERR_CLOCK_AHEAD also remembers the
+ * counter in replay.ahead). */
+#define PROTO_RX_HELD 3
+void proto_rx_accept_held(proto_rx_state_t *st);
+void proto_rx_refuse_held(proto_rx_state_t *st, proto_err_t why);
+/* Raise `counter`'s sender window to it (never lowers; no sender: ignored), and last_counter
+ * when its time part is not below last_counter's. */
+void proto_replay_advance(proto_replay_state_t *replay, uint64_t counter);
 
 /* proto_rx_step with a work budget: *units is what this call may spend, decremented by what
  * it spent. A unit is about one SHA-256 round (~40 Cortex-M4 instructions): one byte through

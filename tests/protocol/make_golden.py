@@ -54,7 +54,8 @@ def vectors():
         if 0 not in m.encode():
             break
     add("max_gain_entry_no_zero_bytes", "gain_entry_t", m)
-    add("max_counter_command", "command_t", typical_messages()["command_t"], counter=(1 << 64) - 1)
+    # the largest counter there is: the last sender id (the top byte; ids 0..14) at the largest time
+    add("max_counter_command", "command_t", typical_messages()["command_t"], counter=(14 << 56) | ((1 << 56) - 1))
     return out
 
 

@@ -24,7 +24,7 @@ def test_golden_covers_every_channel_and_edge_cases():
     assert lcm["zeros_telemetry_t"][8:].count(0) > 100  # zero bytes in payload
     big = lcm["max_gain_entry_no_zero_bytes"]
     assert len(big) == load_channels().max_lcm_size and 0 not in big  # 0xFF COBS blocks
-    assert any(v["counter"] == (1 << 64) - 1 for v in VECTORS)
+    assert any(v["counter"] == (14 << 56) | ((1 << 56) - 1) for v in VECTORS)  # the largest counter: sender 14
 
 
 def test_python_reproduces_committed_golden_frames():

@@ -109,14 +109,16 @@ static void report_host_timing(int realtime)
 }
 
 
-/* Boot and exit lines of the replay store (stderr). */
+/* Boot and exit lines of the replay store (stderr): the floor of the tools' sender (0), the
+ * bridge's (1) and this boot's id. */
 static void report_replay(const char *when, const replay_store_state_t *rs)
 {
     fprintf(stderr,
             "%s: replay store %s: floor %llu, %u valid / %u skipped records at boot, %u writes, %u erases, "
-            "%u deferrals, %u errors (last %d)\n",
-            prog, when, (unsigned long long)rs->floor, (unsigned)rs->valid_records, (unsigned)rs->skipped_records,
-            (unsigned)rs->writes, (unsigned)rs->erases, (unsigned)rs->deferrals, (unsigned)rs->errors, rs->last_error);
+            "%u deferrals, %u errors (last %d); bridge floor %llu, boot %u\n",
+            prog, when, (unsigned long long)rs->floors[0], (unsigned)rs->valid_records, (unsigned)rs->skipped_records,
+            (unsigned)rs->writes, (unsigned)rs->erases, (unsigned)rs->deferrals, (unsigned)rs->errors, rs->last_error,
+            (unsigned long long)rs->floors[1], (unsigned)rs->boot_id);
 }
 
 static void usage(FILE *f)

@@ -30,10 +30,12 @@
  * Link key: a record in flash sector 11 (key_record_t below, linker symbol _key_record). An
  * erased or corrupt record leaves the key invalid: every signed frame is refused.
  *
- * Replay floor: flash sector 3 holds an append-only log of the link's last accepted counter
+ * Replay floor: flash sector 3 holds an append-only log of each sender's last accepted counter
  * (firmware/core/replay_store.h, a record every 5 s of signing counter; the sector is erased
  * only while disarmed). It is loaded into the link before the first frame is decoded, so a
- * signed frame recorded before a reset is refused after it. In emulation the region is RAM.
+ * signed frame recorded before a reset is refused after it. The same log keeps the boot
+ * counter, advanced at every boot: the boot id a heartbeat must echo before the link takes its
+ * time (firmware/core/link.h). In emulation the region is RAM (every boot is boot 1).
  */
 
 #define HIL_TELEMETRY_DECIMATION 10u
@@ -231,7 +233,7 @@ int main(void)
     lp.emulator_ops = cfg.input_mode == BOARD_INPUT_HIL;
     memcpy(lp.fw_version, "aeroctl-f4", 10);
     memcpy(lp.rig_model_hash, app_rig_config.model_sha256, sizeof lp.rig_model_hash);
-    /* The stored floor becomes the link's last accepted counter before the first frame. */
+    /* The stored floors become the link's windows before the first frame; the boot id too. */
     static board_loop_t loop;
     const replay_storage_t rio = board_replay_storage();
     (void)board_loop_init(&loop, &state, &params, &ls, &lp, &rio); /* an error leaves what was read */

@@ -174,6 +174,7 @@ static size_t gs_frame(tc_link_t *t, const gains_set_t *set, uint32_t k)
     } else if (k % 50u == 0u) {
         m->channel = PROTO_CH_GS_HEARTBEAT;
         m->u.gs_heartbeat.seq = (int32_t)k;
+        m->u.gs_heartbeat.boot_id = (int32_t)link_boot_id(&t->ls); /* its time: link.h */
     } else {
         return 0u;
     }

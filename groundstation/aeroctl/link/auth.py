@@ -23,6 +23,73 @@ COUNTER_BYTES = FRAME["counter_bytes"]
 TAG_BYTES = FRAME["tag_bytes"]
 AUTH_BYTES = COUNTER_BYTES + TAG_BYTES
 KEY_ENV = "AEROCTL_KEY_FILE"
+# A counter is ``sender << SENDER_SHIFT | time``: the top byte names the sender (a clock), the
+# low 56 bits are its signing time in microseconds; the firmware keeps one replay window per
+# sender (protocol/c/proto_frame.h), so one clock never refuses another's frames. Ids 0..14
+# (the firmware's replay store keeps its boot counter under 15).
+SENDERS = 15
+SENDER_SHIFT = 56
+TIME_MASK = (1 << SENDER_SHIFT) - 1
+SENDER_ENV = "AEROCTL_SENDER_ID"
+TOOLS_SENDER = 0  # the tools of the ground-station PC (its clock)
+BRIDGE_SENDER = 1  # the bridge's heartbeats
+
+
+def counter_sender(counter: int) -> int:
+    """The sender id of a signing counter (its top byte).
+
+    Parameters
+    ----------
+    counter : int
+        A signed frame's counter.
+
+    Returns
+    -------
+    int
+        The sender id.
+    """
+    return counter >> SENDER_SHIFT
+
+
+def counter_time(counter: int) -> int:
+    """The signing time [us] of a counter (its low 56 bits).
+
+    Parameters
+    ----------
+    counter : int
+        A signed frame's counter.
+
+    Returns
+    -------
+    int
+        Microseconds on the sender's clock.
+    """
+    return counter & TIME_MASK
+
+
+def sender_from_env() -> int:
+    """The tools' sender id: ``$AEROCTL_SENDER_ID`` (0 and 2..14), else 0.
+
+    A tool on another PC, or with a clock of its own, takes an id of its own so that its clock
+    never refuses (or is refused because of) the other tools' requests.
+
+    Returns
+    -------
+    int
+        The sender id; a :class:`UserError` when the variable is not such a number.
+    """
+    text = os.environ.get(SENDER_ENV, "").strip()
+    if not text:
+        return TOOLS_SENDER
+    try:
+        v = int(text)
+    except ValueError:
+        v = -1
+    if not 0 <= v < SENDERS or v == BRIDGE_SENDER:
+        raise UserError(
+            f"{SENDER_ENV}={text!r}: a sender id is 0 or 2..{SENDERS - 1} ({BRIDGE_SENDER} is the bridge's)"
+        )
+    return v
 
 
 def parse_key(text: str, where: str = "key") -> bytes:
@@ -154,23 +221,37 @@ def render_key_header(key: bytes) -> str:
 class Signer:
     """Signs frames with a key and a strictly increasing counter.
 
-    The counter is the larger of (last + 1) and the wall-clock time in microseconds since the
-    Unix epoch, so it keeps increasing across ground-station restarts without a stored state
-    (the idea of MAVLink 2's signing timestamp). ``start`` fixes the first counter (tests).
+    The counter is ``sender << SENDER_SHIFT | t`` where t is the larger of (last t + 1) and
+    the wall-clock time in microseconds since the Unix epoch, so it keeps increasing across
+    ground-station restarts without a stored state (the idea of MAVLink 2's signing timestamp,
+    with its link id as the sender). ``sender`` defaults to :func:`sender_from_env` (0 when
+    ``start`` is given); ``start`` fixes the first counter (tests).
     """
 
-    def __init__(self, key: bytes, start: int | None = None):
+    def __init__(self, key: bytes, start: int | None = None, sender: int | None = None):
         if len(key) != KEY_BYTES:
             raise UserError(f"rig key must be {KEY_BYTES} bytes")
         self.key = bytes(key)
+        if sender is None:
+            sender = TOOLS_SENDER if start is not None else sender_from_env()
+        if not 0 <= sender < SENDERS:
+            raise UserError(f"sender id must be in 0..{SENDERS - 1}, got {sender}")
+        self.sender = sender
         self._last = -1 if start is None else start - 1
         self._clock = start is None
 
     def next_counter(self) -> int:
+        """The next counter (strictly larger than the previous one).
+
+        Returns
+        -------
+        int
+            ``sender << SENDER_SHIFT | time``.
+        """
         c = self._last + 1
         if self._clock:
             c = max(c, time.time_ns() // 1000)
-        if c >= 1 << 64:
+        if c >= 1 << 64 or (self.sender and c > TIME_MASK):
             raise UserError("signing counter exhausted")
         self._last = c
-        return c
+        return (self.sender << SENDER_SHIFT) | c

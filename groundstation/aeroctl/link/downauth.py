@@ -153,3 +153,34 @@ def tagged_lcm(dkey: bytes, channel_id: int, msg) -> bytes:
     raw = msg.encode()
     msg.tag = down_tag(dkey, channel_id, raw)
     return msg.encode()
+
+
+def verified_boot_id(dkey: bytes, channel_id: int, lcm_bytes: bytes, status_class) -> int | None:
+    """The ``boot_id`` of an encoded ``status_t`` whose tag is the firmware's, else None.
+
+    A heartbeat echoes it (``gs_heartbeat_t.boot_id``): the firmware takes its time only from a
+    heartbeat naming its current boot (firmware/core/link.h, "The firmware's time"), which no
+    frame recorded in an earlier boot can.
+
+    Parameters
+    ----------
+    dkey : bytes
+        The downlink key (:func:`down_key`).
+    channel_id : int
+        The status channel's frame id.
+    lcm_bytes : bytes
+        The encoded status, tag last.
+    status_class : type
+        The ``status_t`` class (to decode it).
+
+    Returns
+    -------
+    int or None
+        The boot id, or None for a status without the firmware's tag or that does not decode.
+    """
+    if not tag_ok(dkey, channel_id, lcm_bytes):
+        return None
+    try:
+        return int(status_class.decode(bytes(lcm_bytes)).boot_id)
+    except (ValueError, KeyError, AttributeError):
+        return None

@@ -10,7 +10,7 @@ import struct
 from dataclasses import dataclass, field
 
 from ..errors import UserError
-from .auth import AUTH_BYTES, COUNTER_BYTES, TAG_BYTES, Signer, compute_tag
+from .auth import AUTH_BYTES, COUNTER_BYTES, SENDER_SHIFT, SENDERS, TAG_BYTES, Signer, compute_tag
 from .channels import DIRECTIONS, FRAME, Channel, ChannelTable, load_channels
 
 CRC_BYTES = FRAME["crc_bytes"]
@@ -29,7 +29,8 @@ class ErrorKind(enum.IntEnum):
     FINGERPRINT = 6  # LCM type fingerprint does not match the channel's type
     DECODE = 7  # LCM payload of the wrong length
     AUTH = 8  # signed channel: missing auth block, no key, or bad tag
-    REPLAY = 9  # signed channel: counter not above the last accepted one
+    REPLAY = 9  # signed channel: counter not above its sender's last accepted one
+    CLOCK_AHEAD = 10  # signed channel: refused by the receiver for its signing time (the firmware's link)
 
 
 def _crc32c_table() -> list[int]:
@@ -304,6 +305,7 @@ class FrameDecoder:
     key: bytes | None = None
     table: ChannelTable = field(default_factory=load_channels)
     last_counter: int = -1
+    windows: dict = field(default_factory=dict)  # sender id -> its last accepted counter
     frames_ok: int = 0
     errors: dict = field(default_factory=lambda: {k: 0 for k in ErrorKind})
     decode_messages: bool = True
@@ -426,7 +428,8 @@ class FrameDecoder:
             if not _ct_equal(compute_tag(self.key, signed_part), tag):
                 return self._count(ErrorKind.AUTH)
             counter = struct.unpack("<Q", signed_part[-COUNTER_BYTES:])[0]
-            if counter <= self.last_counter:
+            sender = counter >> SENDER_SHIFT
+            if sender >= SENDERS or counter <= self.windows.get(sender, -1):
                 return self._count(ErrorKind.REPLAY)
             body = body[:-AUTH_BYTES]
         cls = ch.msg_class
@@ -436,6 +439,7 @@ class FrameDecoder:
             return self._count(ErrorKind.DECODE)
         msg = cls.decode(body) if self.decode_messages else None
         if counter is not None:
+            self.windows[counter >> SENDER_SHIFT] = counter
             self.last_counter = counter
         self.frames_ok += 1
         return Received(ch, msg, body, counter)

@@ -16,16 +16,18 @@ never reaches the firmware after a replug; the tools see no ack and retry or fai
 No heartbeat is sent while the device is gone, so an armed firmware trips (heartbeat), as it
 must.
 
-Heartbeat counters: with ``key`` the bridge signs ``gs_heartbeat_t`` at 5 Hz. Its counter is
-``max(last + 1, now_us - HEARTBEAT_LAG_US, newest forwarded valid counter + 1)``: it lags
-the wall clock the tools sign with, so a command signed just before a heartbeat is not
-refused as a replay when it reaches the firmware just after it (the firmware keeps one replay
-counter for all signed channels). Forwarded frames whose tag the bridge cannot verify are
-forwarded unchanged (the firmware judges and counts them) but do not move this counter.
-The counter moves when the writer has written a frame, in the writer's thread, and a frame
-taken from the queue is written before a heartbeat that is due: a heartbeat never overtakes
-a command whose counter it was computed from (it did: the firmware refused the command as a
-replay and the verb had to retry, about one status request in five in quick succession).
+Heartbeat counters: with ``key`` the bridge signs ``gs_heartbeat_t`` at 5 Hz as sender
+:data:`aeroctl.link.auth.BRIDGE_SENDER` (the counter's top byte), with the wall clock in
+microseconds: the firmware keeps a replay window per sender, so a heartbeat never makes a
+tool's command (sender 0, signed just before it) a replay, and no tool's clock can refuse the
+heartbeats. (With one window for every sender the heartbeat had to lag the tools' clock and
+follow the counters it forwarded; a tool whose clock was ahead then locked out everyone.)
+Each heartbeat echoes the ``boot_id`` of the newest status whose tag the bridge verified: the
+firmware takes its time (what "signed too far ahead" is measured against) only from a
+heartbeat naming its current boot, so a frame recorded in an earlier boot cannot set it
+(firmware/core/link.h, "The firmware's time"). Until the bridge has seen one (within the
+firmware's 2 Hz status after a boot) its heartbeats name boot 0 and the firmware, still
+without a time, takes no signed frame; a new boot id is said once in the log.
 
 A bridge that cannot be used against the rig: any local process can publish
 on the bus, and three 60 kB messages on a 921,600 Bd line kept the heartbeat off the wire long
@@ -64,12 +66,12 @@ from ..link import (
     new_message,
     signed_body,
 )
-from ..link.auth import AUTH_BYTES
+from ..link.auth import AUTH_BYTES, BRIDGE_SENDER, SENDER_SHIFT, counter_time
+from ..link.downauth import down_key, verified_boot_id
 from .bus import LcmPump, lcm_url, open_lcm
 from .client import DEFAULT_BAUD
 
 HEARTBEAT_PERIOD_S = 0.2
-HEARTBEAT_LAG_US = 2_000_000
 QUEUE_FRAMES = 64
 QUEUE_BYTES = 16384  # ~0.18 s of the line at 921,600 Bd: a heartbeat behind it stays in time
 # per up channel: (frames per second, burst); the default for an unlisted up channel is DEFAULT_RATE
@@ -84,8 +86,8 @@ RATE_LIMITS = {
 DEFAULT_RATE = (20.0, 10)
 STALE_DRAIN_S = 0.2  # after opening the device, what arrives this long is a past moment
 MAX_AGE_S = 5.0  # a verified signed frame signed longer ago than this is not forwarded
-MAX_AHEAD_US = 60_000_000  # nor one signed more than 60 s in the future (it would lock the
-# firmware's replay counter ahead of every tool's clock)
+MAX_AHEAD_US = 60_000_000  # nor one signed more than 60 s in the future (the firmware refuses
+# one more than 5 s ahead of its time itself, answering NACK_CLOCK_AHEAD, which names the clock)
 
 
 class Bridge:
@@ -145,11 +147,15 @@ class Bridge:
             "unverified": 0,
             "firmware_auth_failures": 0,
             "discarded_stale_bytes": 0,
+            "boots_seen": 0,
         }
         self._said: set[str] = set()  # the wrong-key lines, said once each
         self._auth_seen = None  # the firmware's auth-failure count last looked at
         self._auth_check_at = 0.0
         self._tlm_cls = self.table.get("AEROCTL_TELEMETRY").msg_class
+        self._status_ch = self.table.get("AEROCTL_STATUS")
+        self._down_key = down_key(key) if key is not None else None
+        self.boot_id = 0  # the firmware's boot, from the newest verified status (0: none yet)
         self._pub_lc = open_lcm(self.url)
         self._sub_lc = open_lcm(self.url)
         for ch in self.table:
@@ -208,6 +214,7 @@ class Bridge:
         reboot: its replay counter is RAM-only), one from the future would lock the firmware's
         replay counter ahead of every tool's clock. Neither is forwarded; both are counted."""
         now = time.time_ns() // 1000
+        counter = counter_time(counter)  # the sender's signing time
         if counter < now - self.max_age_us:
             kind, what = "dropped_stale", f"signed {(now - counter) / 1e6:.1f} s ago (a replayed log?)"
         elif counter > now + MAX_AHEAD_US:
@@ -250,6 +257,17 @@ class Bridge:
             "firmware auth failures",
         )
 
+    def _note_boot(self, lcm_bytes: bytes) -> None:
+        """The boot id of a status with the firmware's tag: what the heartbeats echo."""
+        if self._down_key is None:
+            return
+        b = verified_boot_id(self._down_key, self._status_ch.id, lcm_bytes, self._status_ch.msg_class)
+        if b is None or b == self.boot_id:
+            return
+        self.log(f"firmware boot {b}" + (f" (was {self.boot_id}: it restarted)" if self.boot_id else ""))
+        self.boot_id = b
+        self.stats["boots_seen"] += 1
+
     def _enqueue(self, frame: tuple[bytes, int | None], channel: str = "?") -> None:
         if self._ser is None:
             self.stats["dropped_disconnected"] += 1
@@ -270,9 +288,11 @@ class Bridge:
         ch = self.table.get("AEROCTL_GS_HEARTBEAT")
         msg = new_message("gs_heartbeat_t")
         msg.utime, msg.seq = time.time_ns() // 1000, seq & 0x7FFFFFFF
+        msg.boot_id = self.boot_id
         with self._counter_lock:
-            c = max(self._last_counter + 1, time.time_ns() // 1000 - HEARTBEAT_LAG_US)
+            c = max(self._last_counter + 1, time.time_ns() // 1000)
             self._last_counter = c
+        c |= BRIDGE_SENDER << SENDER_SHIFT
         return frame_from_body(ch, signed_body(ch, msg.encode(), self.signer, counter=c))
 
     def _writer(self) -> None:
@@ -280,8 +300,8 @@ class Bridge:
 
         hb_next, hb_seq = time.monotonic(), 0
         while not self.stop.is_set():
-            # a due heartbeat goes first, ahead of any queued frame (its counter lags the tools'
-            # clock by HEARTBEAT_LAG_US, more than anything queued can be old: QUEUE_BYTES)
+            # a due heartbeat goes first, ahead of any queued frame (its replay window is its
+            # own: it never makes a queued command a replay)
             now = time.monotonic()
             if self.signer is not None and now >= hb_next and self._ser is not None:
                 hb_next = now + HEARTBEAT_PERIOD_S
@@ -302,9 +322,6 @@ class Bridge:
                 data, counter = frame
                 if self._write(data, serial):
                     self.stats["forwarded"] += 1
-                if counter is not None:
-                    with self._counter_lock:
-                        self._last_counter = max(self._last_counter, counter)
 
     def _write(self, frame: bytes, serial) -> bool:
         ser = self._ser
@@ -384,6 +401,8 @@ class Bridge:
                             self.stats["published"] += 1
                             if r.channel.name == "AEROCTL_TELEMETRY":
                                 self._watch_auth(r.lcm_bytes)
+                            elif r.channel.name == "AEROCTL_STATUS":
+                                self._note_boot(r.lcm_bytes)
             except (serial.SerialException, OSError) as exc:
                 self.stats["disconnects"] += 1
                 lost_at = time.monotonic()

@@ -8,7 +8,10 @@ client frames it itself. Each request gets one ack echoing ``seq``, the request 
 ``retries`` times. The firmware answers such a retry of the request it last executed on that
 channel with the ack it remembered, without executing it again (firmware/core/link.h,
 "Retries"), so a late ack never turns an executed COMMIT or ARM into a NACK. Acks whose seq,
-channel or op is not the request's (late answers to earlier tries or requests) are ignored.
+channel or op is not the request's (late answers to earlier tries or requests) are ignored. A
+request answered NACK_NO_TIME (the firmware just booted and no heartbeat echoing its boot id
+has given it its time yet: firmware/core/link.h) was not executed: it is signed again every
+0.2 s for up to 5 s before the refusal is reported.
 
 Downlink authentication (protocol/framing.md): any process on the bus can publish on
 AEROCTL_ACK and AEROCTL_STATUS, so an ack counts only when its tag is the firmware's
@@ -47,11 +50,16 @@ from ..link import (
     unpack_name,
     wire_names,
 )
+from ..link.auth import counter_time
+from ..link.downauth import verified_boot_id
 
 ACK, STATUS, TELEMETRY = "AEROCTL_ACK", "AEROCTL_STATUS", "AEROCTL_TELEMETRY"
 COMMAND, GAIN_ENTRY, HEARTBEAT = "AEROCTL_COMMAND", "AEROCTL_GAIN_ENTRY", "AEROCTL_GS_HEARTBEAT"
 STATE_NAMES = wire_names("status_t", "STATE_")  # {0: "disarmed", 1: "armed", 2: "fault"}
 HEARTBEAT_PERIOD_S = 0.2
+NACK_NO_TIME = {v: k for k, v in wire_names("ack_t", "NACK_").items()}["no_time"]
+NO_TIME_RESENDS = 25  # a request refused as "no time yet" is signed again, up to this often ...
+NO_TIME_WAIT_S = 0.2  # ... this far apart (5 s: the bridge sees a status and echoes it in < 1 s)
 # The board's default link rate (firmware/board/board.h BOARD_CONFIG_DEFAULT.link_baud; the
 # default telemetry needs ~146 kBd, tests/firmware/board/test_link_budget.py).
 DEFAULT_BAUD = 2_000_000  # the board's default link rate (firmware/board/board.h): 1 kHz telemetry fits
@@ -114,6 +122,10 @@ _HINTS = {
     "incomplete_set": "schedule entries missing",
     "rig_mismatch": "the gain set was designed for another rig model than the firmware runs "
     "(its [meta] model_sha256 is not status_t.rig_model_hash)",
+    "clock_ahead": "signed ahead of the rig's time",
+    "no_time": "the firmware has no time yet this boot: it takes it from a heartbeat echoing "
+    "its boot id (status_t.boot_id), normally the bridge's within a second of boot; is the "
+    "bridge running with the rig key?",
 }
 
 
@@ -139,6 +151,16 @@ def refusal_text(what: str, ack) -> str:
     r = ack_reason(ack.result)
     state = state_name(ack.safety_state)
     cause = refusal_cause(ack)
+    if cause is None and r == "clock_ahead":
+        from ..link.auth import SENDER_ENV, sender_from_env
+
+        cause = (
+            f"this PC's clock is {ack.limit_value:.1f} s ahead of the rig's time (the newest "
+            f"signed frame it accepted, from the bridge's heartbeat or another tool, plus its "
+            f"uptime since; this tool signs as sender {sender_from_env()}): set this PC's "
+            f"clock right (NTP), or give a tool with a clock of its own an id of its own "
+            f"({SENDER_ENV}); nothing was executed, the key is fine"
+        )
     if cause is None:
         hint = _HINTS.get(r, "?")
         if r == "bad_state":
@@ -209,6 +231,8 @@ class PortEndpoint:
         self._hb_seq = 0
         self._hb_next = 0.0
         self.via = f"port {port}"
+        self._down_key = down_key(signer.key) if signer is not None else None
+        self.boot_id = 0  # echoed in the heartbeats: the boot of the newest verified status
 
     def send_body(self, channel_name: str, body: bytes) -> None:
         import serial
@@ -226,6 +250,7 @@ class PortEndpoint:
         ch = self.table.get(HEARTBEAT)
         msg = new_message("gs_heartbeat_t")
         msg.utime, msg.seq = time.time_ns() // 1000, self._hb_seq
+        msg.boot_id = self.boot_id
         self._hb_seq = (self._hb_seq + 1) & 0x7FFFFFFF
         self.send_body(HEARTBEAT, signed_body(ch, msg.encode(), self.signer))
 
@@ -240,7 +265,13 @@ class PortEndpoint:
                 data = self.ser.read(max(1, self.ser.in_waiting))
             except (serial.SerialException, OSError) as exc:
                 raise UserError(f"port {self.port}: read failed: {exc}") from None
-            out += [(r.channel, r.message, r.lcm_bytes) for r in self.dec.feed_bulk(data)]
+            for r in self.dec.feed_bulk(data):
+                out.append((r.channel, r.message, r.lcm_bytes))
+                if r.channel.name == STATUS and self._down_key is not None:
+                    b = verified_boot_id(self._down_key, r.channel.id, r.lcm_bytes, r.channel.msg_class)
+                    if b is not None and b != self.boot_id:
+                        self.boot_id = b
+                        self._hb_next = 0.0  # echo it now: the firmware takes its time from it
             if out or time.monotonic() >= end:
                 return out
 
@@ -266,7 +297,7 @@ class Client:
         self.down_key = down_key(signer.key) if signer is not None else None
         self.forged = {"ack": 0, "status": 0}  # ignored: no valid tag, or not an answer to us
         self._said_forged = False
-        self.floor = 0  # request_counter of the newest ack accepted: older statuses are stale
+        self.floor = 0  # signing time of the newest ack accepted: older statuses are stale
         self._backlog: list = []  # what arrived after an accepted ack in the same poll
 
     def _poll(self, timeout_s: float) -> list:
@@ -330,15 +361,15 @@ class Client:
         auth_before = self.last_telemetry.auth_failure_count if self.last_telemetry else None
         heard = 0  # frames from the firmware meanwhile (telemetry, status, other acks)
         counters: set[int] = set()  # the signing counters of this request's tries
-        for attempt in range(self.retries + 1):
-            if attempt:
-                self.log(f"{what}: no acknowledgement within {self.timeout_s:g} s, retry {attempt}/{self.retries}")
+        attempt, no_time_left = 0, NO_TIME_RESENDS
+        while attempt <= self.retries:
             msg.utime = time.time_ns() // 1000
             body = signed_body(ch, msg.encode(), self.signer)
             counters.add(body_counter(ch, body))
             self.ep.send_body(ch.name, body)
             end = time.monotonic() + self.timeout_s
-            while (left := end - time.monotonic()) > 0:
+            resend = False
+            while not resend and (left := end - time.monotonic()) > 0:
                 batch = self._poll(min(left, 0.05))
                 for i, (rch, rmsg, raw) in enumerate(batch):
                     self._note(rch, rmsg, raw)
@@ -352,18 +383,32 @@ class Client:
                     # a refusal the firmware sent before authenticating the request (a gain
                     # entry cut unread while armed) names no counter: taken, never as success
                     unbound_refusal = rmsg.request_counter == 0 and rmsg.result != 0
+                    if mine and bound and rmsg.result == NACK_NO_TIME and no_time_left > 0:
+                        # just booted, its time not yet given by a heartbeat: not executed,
+                        # not remembered; the same request signed again once it has one
+                        no_time_left -= 1
+                        self._backlog = batch[i + 1 :] + self._backlog
+                        time.sleep(NO_TIME_WAIT_S)
+                        resend = True
+                        break
                     if mine and (bound or unbound_refusal):
-                        self.floor = max(self.floor, rmsg.request_counter & 0xFFFFFFFFFFFFFFFF)
+                        self.floor = max(self.floor, counter_time(rmsg.request_counter & 0xFFFFFFFFFFFFFFFF))
                         self._backlog = batch[i + 1 :] + self._backlog
                         return rmsg
                     if mine:  # a genuine ack of another request, replayed as the answer to this one
                         self._forged("ack", "answers another request than the one it names")
+            if resend:
+                continue
+            attempt += 1
+            if attempt <= self.retries:
+                self.log(f"{what}: no acknowledgement within {self.timeout_s:g} s, retry {attempt}/{self.retries}")
         hint = "link down, bridge not running, or firmware not listening"
         t = self.last_telemetry
         if t is not None and auth_before is not None and t.auth_failure_count > auth_before:
             hint = (
                 f"the firmware refused the signature: auth failures {auth_before} -> "
-                f"{t.auth_failure_count} (wrong rig key?)"
+                f"{t.auth_failure_count} (wrong rig key, or this sender's clock went back "
+                "behind a request the rig already accepted from it?)"
             )
         elif heard:
             hint = (
@@ -389,7 +434,9 @@ class Client:
         return ack
 
     def _fresh(self, status, floor: int) -> bool:
-        return self.down_key is None or status.rx_counter & 0xFFFFFFFFFFFFFFFF >= floor
+        """Sent after the firmware accepted a frame signed at ``floor`` [us] or later (a window
+        per sender: the signing times compare, not the counters' sender bytes)."""
+        return self.down_key is None or counter_time(status.rx_counter & 0xFFFFFFFFFFFFFFFF) >= floor
 
     def wait_status(self, timeout_s: float, request: bool = True, want_telemetry: bool = True):
         """The next authentic ``status_t`` (requested with OP_STATUS when signing is possible,
@@ -402,8 +449,18 @@ class Client:
         self.last_telemetry = None
         floor = self.floor
         if request and self.signer is not None:
-            ack = self.check(self.command(cls.OP_STATUS, "status"), "status")
-            floor = ack.request_counter & 0xFFFFFFFFFFFFFFFF
+            ack = self.command(cls.OP_STATUS, "status")
+            if ack.result == NACK_NO_TIME:
+                # just booted and no heartbeat has given the firmware its time (no bridge, or
+                # one with another key): it takes no request; its periodic status, tagged, is
+                # all there is (not bound to a request of this tool)
+                self.log(
+                    "status: the firmware has no time yet this boot (no heartbeat echoing its "
+                    "boot id: is the bridge running with the rig key?); showing its periodic status"
+                )
+            else:
+                self.check(ack, "status")
+                floor = counter_time(ack.request_counter & 0xFFFFFFFFFFFFFFFF)
         status = self.last_status if self.last_status is not None and self._fresh(self.last_status, floor) else None
         stale_seen = False
         end = time.monotonic() + timeout_s

@@ -169,6 +169,7 @@ static void tick(h_t *h)
         memset(&m, 0, sizeof m);
         m.channel = PROTO_CH_GS_HEARTBEAT;
         m.u.gs_heartbeat.seq = ++h->seq;
+        m.u.gs_heartbeat.boot_id = (int32_t)link_boot_id(&h->ls);
         int k = proto_encode_frame(&h->gs, &m, ++h->counter, buf, sizeof buf);
         if (k > 0) {
             push(h, buf, (size_t)k);
@@ -293,6 +294,18 @@ static void setup(h_t *h, uint64_t seed)
     app_init(&h->app, &h->ap, NULL);
     link_init(&h->ls);
     for (int i = 0; i < 32; i++) h->set_hash[i] = (uint8_t)(0xA0 + i);
+    /* the bridge's first heartbeat, echoing the boot id: the firmware's time (link.h); before
+     * it the link takes no other signed frame */
+    static proto_msg_t hb;
+    static uint8_t buf[PROTO_WIRE_MAX];
+    memset(&hb, 0, sizeof hb);
+    hb.channel = PROTO_CH_GS_HEARTBEAT;
+    hb.u.gs_heartbeat.boot_id = (int32_t)link_boot_id(&h->ls);
+    int k = proto_encode_frame(&h->gs, &hb, ++h->counter, buf, sizeof buf);
+    if (k > 0) {
+        push(h, buf, (size_t)k);
+        h->valid_pushed++;
+    }
 }
 
 /* Upload + commit a one-entry set valid on [5, 30) m/s; airspeed 20. Returns 0 on success. */

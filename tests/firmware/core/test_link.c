@@ -30,7 +30,7 @@ typedef struct {
 
 static fx_t fx_storage; /* too big for the stack under ASan; reset by setup */
 
-static int setup(void **state)
+static int setup_no_time(void **state)
 {
     fx_t *f = &fx_storage;
     memset(f, 0, sizeof *f);
@@ -49,6 +49,44 @@ static int setup(void **state)
     app_init(&f->app, &f->ap, NULL);
     link_init(&f->ls);
     *state = f;
+    return 0;
+}
+
+static size_t frame(fx_t *f, const proto_msg_t *msg, uint64_t counter, uint8_t *buf, size_t cap);
+static int drain(fx_t *f, proto_msg_t *msgs, int max);
+static void tick(fx_t *f);
+
+static proto_msg_t heartbeat_msg(int32_t seq, uint32_t boot_id)
+{
+    proto_msg_t hb;
+    memset(&hb, 0, sizeof hb);
+    hb.channel = PROTO_CH_GS_HEARTBEAT;
+    hb.u.gs_heartbeat.seq = seq;
+    hb.u.gs_heartbeat.boot_id = (int32_t)boot_id;
+    return hb;
+}
+
+/* A heartbeat echoing the boot id, signed at `counter`: what gives the firmware its time. */
+static void send_heartbeat_at(fx_t *f, uint64_t counter, uint32_t boot_id)
+{
+    static uint8_t buf[PROTO_WIRE_MAX];
+    proto_msg_t hb = heartbeat_msg(1, boot_id);
+    size_t n = frame(f, &hb, counter, buf, sizeof buf);
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, buf, n), n);
+}
+
+/* The fixture as a board after boot: the bridge's first heartbeat has given it its time
+ * (signing counter 100 + 1, the tools' counters follow). */
+static int setup(void **state)
+{
+    setup_no_time(state);
+    fx_t *f = *state;
+    send_heartbeat_at(f, ++f->counter, link_boot_id(&f->ls));
+    assert_true(link_time_known(&f->ls));
+    tick(f);
+    proto_msg_t got[8];
+    (void)drain(f, got, 8);
+    (void)link_take_replay_advanced(&f->ls);
     return 0;
 }
 
@@ -1226,6 +1264,195 @@ static void test_tags_are_spread_over_ticks_with_a_bounded_cost(void **state)
     assert_int_equal(link_counters(&f->ls)->tag_queue_full, 0);
 }
 
+/* One replay counter for every tool: a tool whose clock was fast (its own sender id) locked
+ * every other tool out until their clocks passed it, DISARM included; and a far-future
+ * counter of a tool sharing the id was accepted (then persisted). Counters are
+ * sender << 56 | time [us]. These tests start without a time (setup_no_time) and give the
+ * firmware its time with the bridge's heartbeat (sender 1) at T_NOW. */
+#define T_NOW UINT64_C(1766500000000000) /* 2025-12-23, microseconds since 1970 */
+static uint64_t sender_counter(uint64_t sender, uint64_t t_us) { return (sender << 56) | t_us; }
+
+static int8_t send_at(fx_t *f, proto_msg_t *m, uint64_t counter, aeroctl_msgs_ack_t *ack)
+{
+    static uint8_t buf[PROTO_WIRE_MAX];
+    size_t n = frame(f, m, counter, buf, sizeof buf);
+    link_rx(&f->ls, &f->lp, &f->app, buf, n);
+    tick(f);
+    proto_msg_t got[8];
+    int k = drain(f, got, 8);
+    for (int j = 0; j < k; j++)
+        if (got[j].channel == PROTO_CH_ACK && got[j].u.ack.seq == m->u.command.seq) {
+            assert_true(tag_is_valid(&got[j]));
+            if (ack) *ack = got[j].u.ack;
+            return got[j].u.ack.result;
+        }
+    return -1; /* no answer */
+}
+
+static void test_each_sender_has_its_own_replay_window(void **state)
+{
+    fx_t *f = *state;
+    send_heartbeat_at(f, sender_counter(1, T_NOW), link_boot_id(&f->ls));
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 1);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    /* a tool on another PC, its clock 3 s fast, with its own id */
+    m.u.command.seq = 2;
+    assert_int_equal(send_at(f, &m, sender_counter(2, T_NOW + 3000000u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    /* the tools of this PC go on signing with their own clock: accepted (one shared counter
+     * refused these as replays for 3 s) */
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, 3);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 1000u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 4);
+    assert_int_equal(send_at(f, &m, sender_counter(2, T_NOW + 3000001u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    /* within one sender, an older counter is still a replay (no answer) */
+    m.u.command.seq = 5;
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 500u), NULL), -1);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_REPLAY], 1);
+    /* each window is what the replay store persists */
+    assert_true(link_replay_windows(&f->ls)[0] == sender_counter(0, T_NOW + 1000u));
+    assert_true(link_replay_windows(&f->ls)[1] == sender_counter(1, T_NOW));
+    assert_true(link_replay_windows(&f->ls)[2] == sender_counter(2, T_NOW + 3000001u));
+    assert_int_equal(link_take_replay_advanced(&f->ls), (1u << 0) | (1u << 1) | (1u << 2));
+    assert_int_equal(link_take_replay_advanced(&f->ls), 0);
+    /* a sender id without a window (15: the replay store's boot counter; 16): refused */
+    m.u.command.seq = 6;
+    assert_int_equal(send_at(f, &m, sender_counter(15, T_NOW + 2000u), NULL), -1);
+    assert_int_equal(send_at(f, &m, sender_counter(16, T_NOW + 2000u), NULL), -1);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_REPLAY], 3);
+}
+
+static void test_a_counter_far_ahead_of_the_firmware_time_is_refused_naming_the_clock(void **state)
+{
+    fx_t *f = *state;
+    send_heartbeat_at(f, sender_counter(1, T_NOW), link_boot_id(&f->ls));
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 1);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    (void)link_take_replay_advanced(&f->ls);
+    /* a tool of the same id whose clock is 50 s fast: refused with how far ahead (a tagged
+     * ack bound to its counter), not executed, its sender's window untouched */
+    aeroctl_msgs_ack_t ack;
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, 2);
+    uint64_t fast = sender_counter(0, T_NOW + 50000000u);
+    assert_int_equal(send_at(f, &m, fast, &ack), AEROCTL_MSGS_ACK_T_NACK_CLOCK_AHEAD);
+    assert_true((uint64_t)ack.request_counter == fast);
+    assert_true(ack.limit_value > 49.0f && ack.limit_value < 50.1f);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_CLOCK_AHEAD], 1);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_AUTH] + link_rx_counters(&f->ls)->err[PROTO_ERR_REPLAY],
+                     0);
+    assert_true(link_replay_windows(&f->ls)[0] == sender_counter(0, T_NOW));
+    assert_int_equal(link_take_replay_advanced(&f->ls), 0); /* nothing for the replay store */
+    assert_int_equal(link_counters(&f->ls)->retries_answered, 0);
+    /* the correct tools are not locked out: the same seq with a right clock executes (the
+     * refusal is not remembered as that seq's answer) */
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 2000u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    assert_int_equal(link_counters(&f->ls)->retries_answered, 0);
+    /* within the tolerance (a clock 4 s fast): accepted */
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 3);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 4000000u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    /* a heartbeat signed ahead, not echoing the boot id (another ground station's), is
+     * counted, never answered, never a heartbeat, never the time */
+    static uint8_t buf[PROTO_WIRE_MAX];
+    proto_msg_t hb = heartbeat_msg(2, 0);
+    size_t n = frame(f, &hb, sender_counter(1, T_NOW + 90000000u), buf, sizeof buf);
+    link_rx(&f->ls, &f->lp, &f->app, buf, n);
+    assert_int_equal(f->ls.n_cmds, 0);
+    tick(f);
+    proto_msg_t got[8];
+    (void)drain(f, got, 8);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_CLOCK_AHEAD], 2);
+    /* once the firmware's time has passed the refused frame, a recorded copy of it is still
+     * refused (a replay), not executed late */
+    app_in_t in;
+    memset(&in, 0, sizeof in);
+    in.tick = ++f->tick;
+    link_fill_in(&f->ls, &in);
+    assert_int_equal(app_step(&f->app, &f->ap, &in, &f->out), 0);
+    link_tx(&f->ls, &f->lp, &f->app, &f->ap, &f->out, in.tick, (uint64_t)in.tick * 1000u + 60000000u);
+    (void)drain(f, got, 8);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, 2);
+    assert_int_equal(send_at(f, &m, fast, NULL), -1);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_REPLAY], 1);
+}
+
+/* Before the firmware has a time it accepts no signed frame but a heartbeat echoing this
+ * boot's id: a command is refused NACK_NO_TIME (tagged, bound to its counter, not executed,
+ * not remembered), a heartbeat naming no boot or another boot is counted; none of them moves a
+ * window. The echoing heartbeat gives the time; the same request signed again executes. */
+static void test_nothing_signed_is_taken_before_a_heartbeat_echoing_the_boot_id(void **state)
+{
+    fx_t *f = *state;
+    link_set_boot_id(&f->ls, 7);
+    assert_false(link_time_known(&f->ls));
+    aeroctl_msgs_ack_t ack;
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, 1);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW), &ack), AEROCTL_MSGS_ACK_T_NACK_NO_TIME);
+    assert_true((uint64_t)ack.request_counter == sender_counter(0, T_NOW));
+    send_heartbeat_at(f, sender_counter(1, T_NOW), 0);      /* a sender that has seen no status */
+    send_heartbeat_at(f, sender_counter(1, T_NOW + 1u), 6); /* an earlier boot's */
+    assert_int_equal(f->ls.n_cmds, 0);
+    assert_false(link_time_known(&f->ls));
+    assert_int_equal(link_counters(&f->ls)->refused_no_time, 3);
+    for (unsigned i = 0; i < PROTO_SENDERS; i++) assert_true(link_replay_windows(&f->ls)[i] == 0u);
+    assert_int_equal(link_take_replay_advanced(&f->ls), 0);
+    /* the status the firmware publishes names the boot, under its tag */
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 2);
+    (void)send_at(f, &m, sender_counter(0, T_NOW + 2u), NULL);
+    link_rx(&f->ls, &f->lp, &f->app, NULL, 0);
+    f->ls.status_requested = true;
+    tick(f);
+    proto_msg_t got[8];
+    int k = drain(f, got, 8), status = 0;
+    for (int j = 0; j < k; j++)
+        if (got[j].channel == PROTO_CH_STATUS) {
+            status++;
+            assert_true(tag_is_valid(&got[j]));
+            assert_int_equal(got[j].u.status.boot_id, 7);
+        }
+    assert_int_equal(status, 1);
+    send_heartbeat_at(f, sender_counter(1, T_NOW + 3u), 7);
+    assert_int_equal(f->ls.n_cmds, 1); /* the heartbeat */
+    assert_true(link_time_known(&f->ls));
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, 1);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 4u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    assert_int_equal(link_counters(&f->ls)->retries_answered, 0);
+}
+
+/* After a reboot (boot id 2, floors from storage) an authentic frame recorded in the boot
+ * before, above the persisted floor (the residual window), arrives first. It cannot set the
+ * firmware's time (a heartbeat of boot 1, or a command), so the bridge's heartbeat of this boot
+ * does, and a correctly clocked tool is accepted. (Anchored on the first signed frame, the
+ * replayed one put the time 60 s in the past and refused every correct tool as clock-ahead for
+ * the whole boot.) */
+static void test_a_replayed_frame_after_a_reboot_does_not_set_the_time(void **state)
+{
+    fx_t *f = *state;
+    const uint64_t t_old = T_NOW - 60000000u;
+    link_set_replay_floor(&f->ls, sender_counter(1, t_old - 1000000u));
+    link_set_replay_floor(&f->ls, sender_counter(0, t_old - 1000000u));
+    link_set_boot_id(&f->ls, 2);
+    /* recorded in boot 1: a heartbeat and a command, above the floors */
+    send_heartbeat_at(f, sender_counter(1, t_old), 1);
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 1);
+    assert_int_equal(send_at(f, &m, sender_counter(0, t_old), NULL), AEROCTL_MSGS_ACK_T_NACK_NO_TIME);
+    assert_false(link_time_known(&f->ls));
+    /* this boot's bridge, then a correct tool */
+    send_heartbeat_at(f, sender_counter(1, T_NOW), 2);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, 2);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 1000u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_CLOCK_AHEAD], 0);
+    /* the firmware's time follows this boot's heartbeats forward (a PC clock stepped 30 s
+     * forward), not one that does not echo the boot */
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 3);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 9000000u), NULL), AEROCTL_MSGS_ACK_T_NACK_CLOCK_AHEAD);
+    send_heartbeat_at(f, sender_counter(2, T_NOW + 30000000u), 0); /* refused: 30 s ahead */
+    assert_int_equal(link_rx_counters(&f->ls)->err[PROTO_ERR_CLOCK_AHEAD], 2);
+    send_heartbeat_at(f, sender_counter(1, T_NOW + 30000000u), 2); /* the time moves */
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 4);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 34000000u), NULL), AEROCTL_MSGS_ACK_T_RESULT_OK);
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 5);
+    assert_int_equal(send_at(f, &m, sender_counter(0, T_NOW + 40000000u), NULL), AEROCTL_MSGS_ACK_T_NACK_CLOCK_AHEAD);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -1243,6 +1470,11 @@ int main(void)
         cmocka_unit_test_setup(test_armed_rx_work_per_call_is_bounded_and_the_command_still_arrives, setup),
         cmocka_unit_test_setup(test_arm_and_a_commit_of_another_set_in_one_tick_never_arm_on_the_other_set, setup),
         cmocka_unit_test_setup(test_test_end_is_refused_on_a_rig_build_and_while_armed, setup),
+        cmocka_unit_test_setup(test_each_sender_has_its_own_replay_window, setup_no_time),
+        cmocka_unit_test_setup(test_a_counter_far_ahead_of_the_firmware_time_is_refused_naming_the_clock,
+                               setup_no_time),
+        cmocka_unit_test_setup(test_nothing_signed_is_taken_before_a_heartbeat_echoing_the_boot_id, setup_no_time),
+        cmocka_unit_test_setup(test_a_replayed_frame_after_a_reboot_does_not_set_the_time, setup_no_time),
         cmocka_unit_test_setup(test_gain_upload_and_commit_make_the_set_active, setup),
         cmocka_unit_test_setup(test_gain_entry_with_bad_digest_or_sizes_is_nacked_and_counted, setup),
         cmocka_unit_test_setup(test_forged_and_replayed_frames_are_refused_and_counted, setup),

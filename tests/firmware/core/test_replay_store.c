@@ -187,18 +187,21 @@ static void test_corrupt_crc_is_ignored(void **state)
     assert_int_equal(boot(&st), T0);
     assert_int_equal(st.skipped_records, 1);
     assert_int_equal(st.valid_records, 1);
-    /* a forged record with a huge counter but a wrong CRC is not trusted either */
+    /* a forged record with a huge counter (the largest of the last sender id: a counter's top
+     * byte names its sender, ids above 14 have no window, 15 is the boot counter's) but a
+     * wrong CRC is not trusted */
+    const uint64_t HUGE = (UINT64_C(14) << 56) | ((UINT64_C(1) << 56) - 2u);
     uint8_t rec[REPLAY_STORE_RECORD_BYTES];
-    replay_store_encode(UINT64_MAX - 1, rec);
+    replay_store_encode(HUGE, rec);
     rec[15] ^= 1;
     memcpy(F.mem + 32, rec, sizeof rec);
     assert_int_equal(boot(&st), T0);
     assert_int_equal(st.skipped_records, 2);
     /* and a wrong magic with a right CRC of its bytes */
-    replay_store_encode(UINT64_MAX - 1, rec);
+    replay_store_encode(HUGE, rec);
     memset(F.mem + 48, 0xFF, 16);
     memcpy(F.mem + 48, rec, sizeof rec);
-    assert_int_equal(boot(&st), UINT64_MAX - 1); /* the control: a valid record does count */
+    assert_int_equal(boot(&st), HUGE); /* the control: a valid record does count */
     F.mem[48] ^= 0x10;
     assert_int_equal(boot(&st), T0);
 }
@@ -361,12 +364,35 @@ static size_t signed_status(uint64_t counter, int32_t seq)
     return (size_t)n;
 }
 
+/* The bridge's first heartbeat of a boot (sender 1, echoing boot id 1): the link's time, so
+ * it takes the tools' frames (link.h, "The firmware's time"). Counted in frames_ok. */
+static void give_time(link_params_t *lp, uint64_t t_us)
+{
+    static uint8_t hb_wire[PROTO_WIRE_MAX];
+    proto_params_t gs;
+    memset(&gs, 0, sizeof gs);
+    gs.rx_direction = PROTO_DIR_DOWN;
+    gs.key_valid = 1;
+    memcpy(gs.key, KEY, sizeof KEY);
+    proto_msg_t m;
+    memset(&m, 0, sizeof m);
+    m.channel = PROTO_CH_GS_HEARTBEAT;
+    m.u.gs_heartbeat.boot_id = (int32_t)link_boot_id(&LS);
+    int n = proto_encode_frame(&gs, &m, (UINT64_C(1) << 56) | t_us, hb_wire, sizeof hb_wire);
+    assert_true(n > 0);
+    assert_int_equal(link_rx(&LS, lp, &APP, hb_wire, (size_t)n), (size_t)n);
+    assert_true(link_time_known(&LS));
+    LS.n_cmds = 0;
+    LS.n_req = 0;
+}
+
 /* Boot a link with `floor`, feed the recorded frame; returns the replay errors counted. */
 static uint32_t replay_after_boot(uint64_t floor, size_t n, link_params_t *lp)
 {
     link_init(&LS);
     link_set_replay_floor(&LS, floor);
     assert_int_equal(link_replay_counter(&LS), floor);
+    give_time(lp, T0 + 2u * STEP);
     assert_int_equal(link_rx(&LS, lp, &APP, WIRE, n), n);
     return link_rx_counters(&LS)->err[PROTO_ERR_REPLAY];
 }
@@ -387,26 +413,91 @@ static void test_stored_floor_makes_the_link_refuse_a_recorded_frame_after_reboo
     boot(&st);
     size_t n = signed_status(T0, 1);
     link_init(&LS);
+    give_time(&lp, T0);
     assert_int_equal(link_rx(&LS, &lp, &APP, WIRE, n), n);
-    assert_int_equal(link_rx_counters(&LS)->frames_ok, 1);
-    assert_int_equal(link_replay_counter(&LS), T0);
-    assert_int_equal(replay_store_note(&st, &P, &IO, link_replay_counter(&LS), false), 0);
+    assert_int_equal(link_rx_counters(&LS)->frames_ok, 2);
+    assert_int_equal(link_replay_windows(&LS)[0], T0);
+    assert_int_equal(replay_store_note(&st, &P, &IO, link_replay_windows(&LS)[0], false), 0);
 
     /* reboot with the store: refused as a replay */
     assert_int_equal(replay_after_boot(boot(&st), n, &lp), 1);
-    assert_int_equal(link_rx_counters(&LS)->frames_ok, 0);
+    assert_int_equal(link_rx_counters(&LS)->frames_ok, 1); /* the heartbeat */
     /* reboot without it (RAM-only floor 0): accepted again, the hole this store closes */
     assert_int_equal(replay_after_boot(0, n, &lp), 0);
-    assert_int_equal(link_rx_counters(&LS)->frames_ok, 1);
+    assert_int_equal(link_rx_counters(&LS)->frames_ok, 2);
     /* a freshly signed frame is accepted after the reboot with the store */
     size_t m = signed_status(T0 + 1, 2);
     link_init(&LS);
     link_set_replay_floor(&LS, boot(&st));
+    give_time(&lp, T0 + 1u);
     assert_int_equal(link_rx(&LS, &lp, &APP, WIRE, m), m);
-    assert_int_equal(link_rx_counters(&LS)->frames_ok, 1);
+    assert_int_equal(link_rx_counters(&LS)->frames_ok, 2);
     /* the floor never goes down */
     link_set_replay_floor(&LS, 5);
-    assert_int_equal(link_replay_counter(&LS), T0 + 1);
+    assert_int_equal(link_replay_windows(&LS)[0], T0 + 1);
+}
+
+/* A floor per sender (the counter's top byte). With one floor, a reboot
+ * restored only the largest counter's sender: every other sender's recorded frames were
+ * accepted again. A wrap keeps every sender's floor. */
+static void test_each_sender_keeps_its_own_floor_across_reboots_and_wraps(void **state)
+{
+    (void)state;
+    const uint64_t A = T0, B = (UINT64_C(2) << 56) | (T0 + 3 * STEP);
+    replay_store_state_t st;
+    (void)boot(&st);
+    assert_int_equal(replay_store_note(&st, &P, &IO, A, false), 0);
+    assert_int_equal(replay_store_note(&st, &P, &IO, B, false), 0);
+    (void)boot(&st);
+    assert_true(st.floors[0] == A && st.floors[2] == B);
+    /* four records fill the region: sender 0 advances until it wraps */
+    for (uint64_t k = 1; k <= 4; k++) assert_int_equal(replay_store_note(&st, &P, &IO, A + k * STEP, false), 0);
+    assert_int_equal(st.erases, 1);
+    (void)boot(&st);
+    assert_true(st.floors[0] == A + 4 * STEP);
+    assert_true(st.floors[2] == B); /* rewritten by the wrap */
+    /* the link's windows start at them: an old frame of either sender is a replay */
+    static link_state_t ls;
+    link_init(&ls);
+    for (unsigned i = 0; i < REPLAY_STORE_SENDERS; i++) link_set_replay_floor(&ls, st.floors[i]);
+    assert_true(link_replay_windows(&ls)[0] == A + 4 * STEP && link_replay_windows(&ls)[2] == B);
+}
+
+/* Each boot gets an id no earlier boot had: the stored boot counter + 1, written at once. It
+ * is no sender's floor, survives a wrap (and the wrap keeps the senders' floors), and a failed
+ * write is counted (the next boot may repeat the id). Without it the firmware had no number an
+ * old frame cannot carry, and took its time from a replayed one. */
+static void test_each_boot_gets_a_new_id_kept_across_wraps(void **state)
+{
+    (void)state;
+    replay_store_state_t st;
+    for (uint32_t want = 1; want <= 2; want++) {
+        assert_int_equal(boot(&st), 0);
+        assert_int_equal(replay_store_boot(&st, &IO), want);
+        assert_int_equal(st.boot_id, want);
+        assert_int_equal(st.writes, 1);
+    }
+    /* a failed write: counted, the id still new this boot, repeated by the next */
+    assert_int_equal(boot(&st), 0);
+    F.fail_write = 1;
+    assert_int_equal(replay_store_boot(&st, &IO), 3);
+    assert_int_equal(st.errors, 1);
+    assert_int_equal(st.last_error, REPLAY_STORE_ERR_WRITE);
+    assert_int_equal(boot(&st), 0);
+    assert_int_equal(replay_store_boot(&st, &IO), 3);
+    assert_int_equal(replay_store_note(&st, &P, &IO, T0, false), 0);
+    /* the boot records are not a floor; the region (4 records) is full: this boot wraps,
+     * keeping sender 0's floor and the boot counter */
+    assert_int_equal(boot(&st), T0);
+    assert_int_equal(st.erases, 0);
+    assert_int_equal(replay_store_boot(&st, &IO), 4);
+    assert_int_equal(st.erases, 1);
+    assert_int_equal(boot(&st), T0);
+    assert_int_equal(replay_store_boot(&st, &IO), 5);
+    assert_int_equal(boot(&st), T0);
+    assert_int_equal(replay_store_boot(&st, &IO), 6);
+    /* no storage: id 1 */
+    assert_int_equal(replay_store_boot(NULL, &IO), 1);
 }
 
 int main(void)
@@ -416,7 +507,9 @@ int main(void)
         cmocka_unit_test_setup(test_first_accepted_counter_is_written_at_once_and_floors_increase, setup),
         cmocka_unit_test_setup(test_persist_step_is_respected, setup),
         cmocka_unit_test_setup(test_write_cut_at_every_byte_keeps_the_previous_floor, setup),
+        cmocka_unit_test_setup(test_each_sender_keeps_its_own_floor_across_reboots_and_wraps, setup),
         cmocka_unit_test_setup(test_corrupt_crc_is_ignored, setup),
+        cmocka_unit_test_setup(test_each_boot_gets_a_new_id_kept_across_wraps, setup),
         cmocka_unit_test_setup(test_full_region_while_disarmed_is_erased_and_the_floor_rewritten, setup),
         cmocka_unit_test_setup(test_full_region_while_armed_defers_without_erasing, setup),
         cmocka_unit_test_setup(test_storage_errors_are_counted_and_never_fatal, setup),

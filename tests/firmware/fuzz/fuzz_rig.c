@@ -59,6 +59,7 @@ typedef struct {
     gains_storage_t gio;
     flash_t flash;
     uint64_t counter;
+    uint32_t replay_pending; /* senders whose window is still to be noted (board_tick.c) */
     uint32_t tick;
     uint16_t raw[ENC_COUNT];
     int32_t seq;
@@ -165,7 +166,9 @@ static void boot(rig_t *r)
     (void)app_init(&r->app, &r->ap, NULL);
     uint64_t floor = 0;
     (void)replay_store_init(&r->rs, &r->rsp, &r->rio, &floor);
-    link_set_replay_floor(&r->ls, floor);
+    for (uint32_t i = 0; i < PROTO_SENDERS; i++) link_set_replay_floor(&r->ls, r->rs.floors[i]);
+    link_set_boot_id(&r->ls, replay_store_boot(&r->rs, &r->rio));
+    r->replay_pending = 0;
 }
 
 static void reset(rig_t *r, uint8_t config)
@@ -281,8 +284,13 @@ static void run_ticks(rig_t *r, in_t *in, unsigned n)
             check_downlink(r);
         (void)link_counters(&r->ls);
         (void)link_rx_counters(&r->ls);
-        (void)replay_store_note(&r->rs, &r->rsp, &r->rio, link_replay_counter(&r->ls),
-                                r->app.safety.mode != SAFETY_DISARMED);
+        r->replay_pending |= link_take_replay_advanced(&r->ls);
+        for (uint32_t m = r->replay_pending, i = 0; m != 0u; m >>= 1, i++) {
+            if (!(m & 1u)) continue;
+            (void)replay_store_note(&r->rs, &r->rsp, &r->rio, link_replay_windows(&r->ls)[i],
+                                    r->app.safety.mode != SAFETY_DISARMED);
+            if (!r->rs.deferring) r->replay_pending &= ~(1u << i);
+        }
         /* invariants */
         const float lim_us = r->ap.servo.pulse_neutral_us +
             r->ap.servo.travel_rad * (180.0f / 3.14159265f) * r->ap.servo.pulse_us_per_deg + 1.0f;
@@ -423,6 +431,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             memset(m, 0, sizeof *m);
             m->channel = PROTO_CH_GS_HEARTBEAT;
             m->u.gs_heartbeat.seq = ++r->seq;
+            /* echoing this boot's id (the firmware's time), or naming another boot */
+            uint8_t b = u8(&in);
+            m->u.gs_heartbeat.boot_id = (int32_t)(b & 0x80u ? b & 0x7Fu : link_boot_id(&r->ls));
             send_signed(r, m);
             break;
         }

@@ -37,15 +37,21 @@ def ticks(n, motion=1):
     return bytes([TICKS, n - 1, motion])
 
 
+def heartbeat():
+    """A heartbeat echoing the boot id (its byte < 0x80): the firmware's time, without which it
+    takes no other signed frame (firmware/core/link.h)."""
+    return bytes([HEARTBEAT, 0])
+
+
 def fly(n_blocks):
     out = b""
     for _ in range(n_blocks):
-        out += bytes([HEARTBEAT]) + ticks(200, 1)
+        out += heartbeat() + ticks(200, 1)
     return out
 
 
 def seeds():
-    up = entry(0, 2) + ticks(1) + entry(1, 2) + ticks(1) + cmd(COMMIT) + ticks(1)
+    up = heartbeat() + entry(0, 2) + ticks(1) + entry(1, 2) + ticks(1) + cmd(COMMIT) + ticks(1)
     armed = up + cmd(AIRSPEED, airspeed=15.0) + ticks(200) + ticks(50) + cmd(ARM) + fly(3)
     yield "armed_fly", armed
     yield (
@@ -60,6 +66,7 @@ def seeds():
         + cmd(SAVE)
         + ticks(2)
         + bytes([REBOOT])
+        + heartbeat()
         + ticks(200)
         + cmd(AIRSPEED, airspeed=15.0)
         + ticks(5)
@@ -82,6 +89,8 @@ def seeds():
         + bytes([CORRUPT, 1])
         + struct.pack("<H", 4)
         + bytes([0x01, REBOOT, REPLAY])
+        + heartbeat()
+        + bytes([REPLAY])
         + ticks(2),
     )
     yield (
@@ -98,6 +107,16 @@ def seeds():
     )
     yield "test_end_armed", armed + cmd(TEST_END) + ticks(2) + cmd(DISARM) + cmd(TEST_END) + ticks(2)
     yield "glitch_armed", armed + ticks(5, 3) + struct.pack("<hh", 3000, -2000) * 5 + ticks(100)
+    yield (
+        "old_boot_heartbeat",
+        heartbeat()
+        + ticks(2)
+        + bytes([REBOOT, HEARTBEAT, 0x81])
+        + cmd(STATUS_OP)
+        + heartbeat()
+        + cmd(STATUS_OP)
+        + ticks(3),
+    )
     yield "status_flood", bytes([STATUS, 15, RAW, 8]) + b"\x00\x01\x02\x00\xff\xfe\x00\x11" + ticks(3)
 
 

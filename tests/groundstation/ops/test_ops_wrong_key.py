@@ -1,7 +1,9 @@
 """A bridge started with another key than the rig's: it says so once, loudly, with counts, and
-`aeroctl arm` (signed with the right key) fails because the firmware refuses the bridge's
-heartbeats, instead of reporting an arm that trips half a second later. The status and the
-refusal name the cause; `aeroctl reset` clears the trip once the key is right."""
+the tools (signed with the right key) are refused because the firmware refuses the bridge's
+heartbeats: none of them echoes its boot id with a valid tag, so it has no time and takes no
+request (NACK_NO_TIME, whose one line names the bridge's key), instead of reporting an arm
+that trips half a second later. `aeroctl status` shows the periodic status and says why. With
+the right key the same verbs arm."""
 
 from __future__ import annotations
 
@@ -27,16 +29,18 @@ def test_wrong_bridge_key_is_reported_once_and_arm_fails_on_refused_heartbeats(t
         br = Proc(net, [PY, "-m", "aeroctl.ops.cli", "bridge", "--port", pty], tmp_path / "bridge.log", key_file=other)
         procs.append(br)
         br.wait_for("connected to")
-        for verb in (["upload", "--gains", SET], ["airspeed", "16"]):
-            r = aeroctl(net, *verb, key_file=rig_key)
-            assert r.returncode == 0, r.stderr
+        # the firmware refuses the bridge's heartbeats, so none gives it its time: it takes no
+        # request, and says so in an authenticated answer that names the bridge's key
+        r = aeroctl(net, "airspeed", "16", key_file=rig_key)
+        assert r.returncode == 3, (r.stdout, r.stderr)
+        assert "no time yet this boot" in r.stderr and "bridge running with the rig key" in r.stderr, r.stderr
         br.wait_for("the firmware refuses signed frames: its auth-failure count rose", 20)
         r = aeroctl(net, "arm", "--gains", SET, key_file=rig_key)
         assert r.returncode == 3, (r.stdout, r.stderr)
-        assert "refuses the heartbeats" in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr, r.stderr
         r = aeroctl(net, "status", "--json", key_file=rig_key)
-        st = json.loads(r.stdout)
-        assert (st["state"], st["trip_reason"]) == ("fault", "heartbeat"), st
+        assert r.returncode == 0 and "no time yet this boot" in r.stderr, (r.stdout, r.stderr)
+        assert json.loads(r.stdout)["state"] == "disarmed"
         # the tools' frames the bridge cannot verify with its key are named too, once
         br.wait_for("signature this bridge's key does not verify", 10)
         # with the rig's key the heartbeats are accepted again and reset clears the trip
@@ -51,8 +55,9 @@ def test_wrong_bridge_key_is_reported_once_and_arm_fails_on_refused_heartbeats(t
         )
         procs.append(br2)
         br2.wait_for("connected to")
-        r = aeroctl(net, "reset", key_file=rig_key)
-        assert r.returncode == 0 and "state disarmed" in r.stdout, (r.stdout, r.stderr)
+        for verb in (["upload", "--gains", SET], ["airspeed", "16"]):
+            r = aeroctl(net, *verb, key_file=rig_key)
+            assert r.returncode == 0, r.stderr
         r = aeroctl(net, "arm", "--gains", SET, "--json", key_file=rig_key)
         assert r.returncode == 0, r.stderr
         assert json.loads(r.stdout)["state"] == "armed"

@@ -10,7 +10,15 @@ import tty
 
 import pytest
 from aeroctl.errors import UserError
-from aeroctl.link import FrameDecoder, Signer, encode_frame, generate_key_file, load_channels, make_command
+from aeroctl.link import (
+    FrameDecoder,
+    Signer,
+    encode_frame,
+    generate_key_file,
+    load_channels,
+    make_command,
+    new_message,
+)
 from aeroctl.link.lcmgen import import_msgs
 from aeroctl.paths import BUILD_DIR
 from aeroctl.paths import REPO_ROOT as ROOT
@@ -51,6 +59,12 @@ class Fw:
         self.dec = FrameDecoder(rx_direction="down")
         self.signer = Signer(self.key)
         self.table = load_channels()
+        # as the bridge after a boot: a heartbeat echoing the status's boot id gives the
+        # firmware its time (before it, it takes no other signed frame)
+        st, _ = self.read_until(lambda m: m.channel.name == "AEROCTL_STATUS")
+        hb = new_message("gs_heartbeat_t")
+        hb.boot_id = st.message.boot_id
+        self.send("AEROCTL_GS_HEARTBEAT", hb, Signer(self.key, sender=1))
 
     def send(self, channel, msg, signer=None):
         os.write(self.fd, encode_frame(self.table.get(channel), msg, signer or self.signer))

@@ -18,7 +18,17 @@ import tty
 from pathlib import Path
 
 import pytest
-from aeroctl.link import FrameDecoder, Signer, encode_frame, generate_key_file, load_channels, make_command
+from aeroctl.link import (
+    FrameDecoder,
+    Signer,
+    down_key,
+    encode_frame,
+    generate_key_file,
+    load_channels,
+    make_command,
+    new_message,
+    tag_ok,
+)
 from aeroctl.link.lcmgen import import_msgs
 from aeroctl.paths import BUILD_DIR, REPO_ROOT
 from aeroctl.rigcodegen import write_rig_files
@@ -31,6 +41,7 @@ FW = BUILD_DIR / "host" / "aeroctl-fw"
 PERSIST_STEP = 5_000_000  # REPLAY_STORE_STEP_DEFAULT: counter units (us of the tools' clock)
 REPLAY_RE = re.compile(
     r"replay store (boot|exit): floor (\d+), (\d+) valid / (\d+) skipped records at boot, (\d+) writes"
+    r".*; bridge floor (\d+), boot (\d+)"
 )
 
 
@@ -71,7 +82,14 @@ class Fw:
             for line in self.err.decode(errors="replace").splitlines():
                 m = REPLAY_RE.search(line)
                 if m and m[1] == when:
-                    return {"floor": int(m[2]), "valid": int(m[3]), "skipped": int(m[4]), "writes": int(m[5])}
+                    return {
+                        "floor": int(m[2]),
+                        "valid": int(m[3]),
+                        "skipped": int(m[4]),
+                        "writes": int(m[5]),
+                        "bridge_floor": int(m[6]),
+                        "boot": int(m[7]),
+                    }
             r, _, _ = select.select([self.proc.stderr], [], [], 0.2)
             if r:
                 chunk = os.read(self.proc.stderr.fileno(), 4096)
@@ -82,6 +100,24 @@ class Fw:
 
     def write(self, wire: bytes):
         os.write(self.fd, wire)
+
+    def boot_id(self, key: bytes) -> int:
+        """The boot id of the next status whose tag is the firmware's (2 Hz)."""
+        table = load_channels()
+        ch = table.get("AEROCTL_STATUS")
+        got = self.collect(5.0, until=lambda m: m.channel.name == "AEROCTL_STATUS")
+        st = [m for m in got if m.channel.name == "AEROCTL_STATUS"]
+        assert st and tag_ok(down_key(key), ch.id, st[-1].lcm_bytes), "no authentic status"
+        return st[-1].message.boot_id
+
+    def give_time(self, key: bytes) -> int:
+        """What the bridge does after a boot: a heartbeat (sender 1, the wall clock) echoing the
+        boot id of an authentic status; the firmware takes its time from it. Returns the id."""
+        boot = self.boot_id(key)
+        hb = new_message("gs_heartbeat_t")
+        hb.boot_id = boot
+        self.write(encode_frame(load_channels().get("AEROCTL_GS_HEARTBEAT"), hb, Signer(key, sender=1)))
+        return boot
 
     def collect(self, seconds: float, until=None) -> list:
         got = []
@@ -183,6 +219,7 @@ def test_recorded_command_is_refused_after_restart_with_persisted_floor(rig, tmp
     flash = tmp_path / "flash.bin"
     fw = start(flash)
     assert fw.boot["floor"] == 0 and fw.boot["valid"] == 0
+    fw.give_time(signer.key)
     recorded, c0 = _record_command(fw, signer, table, seq=5001)
     # signed traffic for more than persist_step: a second floor record is written meanwhile
     sent = []
@@ -204,6 +241,7 @@ def test_recorded_command_is_refused_after_restart_with_persisted_floor(rig, tmp
 
     fw = start(flash)
     assert fw.boot["floor"] == floor and fw.boot["skipped"] == 0
+    fw.give_time(signer.key)
     # the recorded command, written straight onto the line: refused as a replay
     assert _is_refused(fw, recorded, 5001)
     # a recorded status request below the floor: refused too
@@ -230,12 +268,102 @@ def test_without_persisted_floor_a_recorded_command_is_accepted_after_restart(ri
     table = load_channels()
     M = import_msgs()
     fw = start(None)
+    fw.give_time(signer.key)
     recorded, _ = _record_command(fw, signer, table, seq=5002)
-    assert fw.stop()["writes"] == 1  # persisted, but to RAM: gone with the process
+    # the boot id, the heartbeat's and the command's floors: persisted, but to RAM, gone with
+    # the process
+    assert fw.stop()["writes"] == 3
     fw = start(None)
     assert fw.boot["floor"] == 0
+    assert fw.give_time(signer.key) == 1  # RAM: every boot is boot 1
     fw.write(recorded)
     got = fw.collect(5.0, until=lambda m: m.channel.name == "AEROCTL_ACK" and m.message.seq == 5002)
     acks = _acks(got, 5002)
     assert acks and acks[0].result == M.ack_t.RESULT_OK, "the replay was refused without a stored floor?"
+    fw.stop()
+
+
+def _command_ack(fw, signer, table, seq, op_name="OP_STATUS"):
+    """Sign and send one command now; its ack (None: no answer within 5 s)."""
+    M = import_msgs()
+    wire = encode_frame(
+        table.get("AEROCTL_COMMAND"),
+        make_command(getattr(M.command_t, op_name), seq=seq),
+        signer,
+        signer.next_counter(),
+    )
+    fw.write(wire)
+    acks = _acks(fw.collect(5.0, until=lambda m: m.channel.name == "AEROCTL_ACK" and m.message.seq == seq), seq)
+    return acks[0] if acks else None
+
+
+def test_a_replayed_frame_after_a_reboot_does_not_lock_anyone_out(rig, tmp_path):
+    """Frames accepted in the last seconds before a restart (above the persisted floors) are
+    written onto the line first after it, 8 s later. None of them sets the firmware's time (an
+    old heartbeat names the old boot; a command before the time is refused NACK_NO_TIME, not
+    executed), so the bridge's heartbeat of the new boot does and a correctly clocked tool is
+    served. Anchored on the first signed frame, the replayed heartbeat put the firmware's time
+    8 s in the past and every correct tool was refused as clock-ahead for the whole boot."""
+    signer, start = rig
+    table = load_channels()
+    M = import_msgs()
+    flash = tmp_path / "flash.bin"
+    fw = start(flash)
+    boot1 = fw.give_time(signer.key)  # persisted at once (the first of its sender)
+    assert _command_ack(fw, signer, table, 100).result == M.ack_t.RESULT_OK  # persisted at once
+    hb = new_message("gs_heartbeat_t")
+    hb.boot_id = boot1
+    old_hb = encode_frame(table.get("AEROCTL_GS_HEARTBEAT"), hb, Signer(signer.key, sender=1))
+    fw.write(old_hb)  # accepted, within persist_step: not persisted
+    c2 = signer.next_counter()
+    old_cmd = encode_frame(
+        table.get("AEROCTL_COMMAND"),
+        make_command(M.command_t.OP_SET_DECIMATION, seq=101, telemetry_decimation=20),
+        signer,
+        c2,
+    )
+    fw.write(old_cmd)
+    acks = _acks(fw.collect(5.0, until=lambda m: m.channel.name == "AEROCTL_ACK" and m.message.seq == 101), 101)
+    assert acks and acks[0].result == M.ack_t.RESULT_OK
+    recorded_at = time.monotonic()
+    info = fw.stop()
+    assert info["floor"] < c2, info  # both in the residual window
+
+    fw = start(flash)
+    assert fw.boot["boot"] == boot1 + 1, fw.boot
+    time.sleep(max(0.0, 8.0 - (time.monotonic() - recorded_at)))
+    fw.write(old_hb)
+    fw.write(old_cmd)
+    acks = _acks(fw.collect(5.0, until=lambda m: m.channel.name == "AEROCTL_ACK" and m.message.seq == 101), 101)
+    assert acks and acks[0].result == M.ack_t.NACK_NO_TIME, acks
+    assert fw.give_time(signer.key) == boot1 + 1
+    ack = _command_ack(fw, signer, table, 200, "OP_DISARM")
+    assert ack is not None and ack.result == M.ack_t.RESULT_OK, ack
+    fw.stop()
+
+
+def test_a_far_future_counter_is_refused_and_never_persisted(rig, tmp_path):
+    """A command signed an hour ahead (a tool with a wrong clock, straight on the line as
+    through --port): refused NACK_CLOCK_AHEAD with how far, never executed, and its counter never
+    reaches storage, so after a restart a correctly clocked tool is served. Accepted and
+    persisted, it locked every tool of its sender out across reboots for that hour."""
+    signer, start = rig
+    table = load_channels()
+    M = import_msgs()
+    flash = tmp_path / "flash.bin"
+    fw = start(flash)
+    fw.give_time(signer.key)
+    future = Signer(signer.key, start=time.time_ns() // 1000 + 3_600_000_000)
+    ack = _command_ack(fw, future, table, 300, "OP_DISARM")
+    assert ack is not None and ack.result == M.ack_t.NACK_CLOCK_AHEAD, ack
+    assert 3590 < ack.limit_value < 3610, ack.limit_value
+    assert _command_ack(fw, signer, table, 301).result == M.ack_t.RESULT_OK
+    info = fw.stop()
+    assert 0 < info["floor"] < time.time_ns() // 1000 + 60_000_000, info
+
+    fw = start(flash)
+    assert fw.boot["floor"] == info["floor"]
+    fw.give_time(signer.key)
+    ack = _command_ack(fw, signer, table, 302, "OP_DISARM")
+    assert ack is not None and ack.result == M.ack_t.RESULT_OK, ack
     fw.stop()
