@@ -608,9 +608,9 @@ static void queue_status(link_state_t *s, const link_params_t *p, const app_stat
                          uint32_t tick, uint64_t time_us)
 {
     proto_msg_t *m = &s->scratch;
-    memset(m, 0, sizeof *m);
     m->channel = PROTO_CH_STATUS;
     aeroctl_msgs_status_t *st = &m->u.status;
+    memset(st, 0, sizeof *st);
     const gains_set_t *set = gains_active(&app->gains);
     st->tick = tick;
     st->uptime_us = (int64_t)time_us;
@@ -670,9 +670,9 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
         const link_req_t *r = &s->req[i];
         if (!r->acked) continue;
         proto_msg_t *m = &s->scratch;
-        memset(m, 0, sizeof *m);
         m->channel = PROTO_CH_ACK;
         aeroctl_msgs_ack_t *a = &m->u.ack;
+        memset(a, 0, sizeof *a); /* the member, not the whole union (a gain entry's size) */
         int slot = retry_slot(r->channel_id);
         if (r->retry) {
             /* is_retry() matched the last request of this channel: its ack was queued
@@ -739,9 +739,9 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
     if (out->telemetry_ready) {
         const app_telemetry_t *t = &out->tlm;
         proto_msg_t *m = &s->scratch;
-        memset(m, 0, sizeof *m);
         m->channel = PROTO_CH_TELEMETRY;
         aeroctl_msgs_telemetry_t *w = &m->u.telemetry;
+        memset(w, 0, sizeof *w);
         const proto_counters_t *c = &s->rx.counters;
         w->tick = t->tick;
         w->time_us = (int64_t)time_us;
@@ -775,8 +775,8 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
 int link_tx_hil_actuator(link_state_t *s, const link_params_t *p, int64_t tick, float pulse_us)
 {
     proto_msg_t *m = &s->scratch;
-    memset(m, 0, sizeof *m);
     m->channel = PROTO_CH_HIL_ACTUATOR;
+    memset(&m->u.hil_actuator, 0, sizeof m->u.hil_actuator);
     m->u.hil_actuator.tick = tick;
     m->u.hil_actuator.servo_pulse_us = pulse_us;
     if (queue_frame(s, p, LINK_ACK_RESERVE) == 0) return 0;

@@ -4,29 +4,35 @@
 
 size_t proto_cobs_overhead(size_t n) { return n == 0 ? 1u : (n + 253u) / 254u; }
 
+/* One pass with pointers: a non-zero byte is copied and counted in the open block's code, a
+ * zero closes the block (its code byte written in front of it) and opens the next; a block of
+ * 254 non-zero bytes closes with code 0xFF, which implies no zero. Each input byte is read
+ * before anything is written at its address (writes trail reads by the code bytes so far):
+ * in-place safe with out + overhead = in. */
 int proto_cobs_encode(const uint8_t *in, size_t n, uint8_t *out, size_t cap)
 {
     size_t total = n + proto_cobs_overhead(n);
     if (total > cap || total > (size_t)0x7fffffff) return -1;
-    size_t code_at = 0; /* where the open block's code byte goes */
-    size_t w = 1;
-    uint8_t code = 1;
-    for (size_t r = 0; r < n; ++r) {
-        uint8_t b = in[r]; /* read before any write at w: in-place safe */
-        if (b == 0) {
-            out[code_at] = code;
-            code_at = w++;
-            code = 1;
-        } else {
-            out[w++] = b;
-            ++code;
-            if (code == 0xffu && r + 1 < n) {
-                out[code_at] = code;
+    const uint8_t *p = in;
+    const uint8_t *const end = in + n;
+    uint8_t *code_at = out; /* the open block's code byte */
+    uint8_t *w = out + 1;
+    unsigned code = 1;
+    while (p != end) {
+        unsigned b = *p++;
+        if (b != 0u) {
+            *w++ = (uint8_t)b;
+            if (++code == 0xffu && p != end) {
+                *code_at = 0xffu;
                 code_at = w++;
                 code = 1;
             }
+        } else {
+            *code_at = (uint8_t)code;
+            code_at = w++;
+            code = 1;
         }
     }
-    out[code_at] = code;
-    return (int)w;
+    *code_at = (uint8_t)code;
+    return (int)(w - out);
 }

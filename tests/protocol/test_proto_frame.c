@@ -31,6 +31,38 @@ static void test_crc32c_check_value(void **state)
     assert_int_equal(proto_crc32c(c, (const uint8_t *)"56789", 5), 0xE3069283u);
 }
 
+/* The bitwise definition, one bit at a time. */
+static uint32_t crc32c_bitwise(uint32_t crc, const uint8_t *data, size_t len)
+{
+    crc = ~crc;
+    for (size_t i = 0; i < len; ++i) {
+        crc ^= data[i];
+        for (int k = 0; k < 8; ++k) crc = (crc >> 1) ^ (0x82F63B78u & (0u - (crc & 1u)));
+    }
+    return ~crc;
+}
+
+/* Every table entry (each byte value after every CRC state bit pattern that reaches it) and
+ * long pseudo-random runs agree with the bitwise definition. */
+static void test_crc32c_table_matches_bitwise(void **state)
+{
+    (void)state;
+    uint8_t buf[1024];
+    uint32_t x = 0x12345678u;
+    for (size_t i = 0; i < sizeof buf; ++i) {
+        x = x * 1664525u + 1013904223u;
+        buf[i] = (uint8_t)(x >> 24);
+    }
+    for (unsigned v = 0; v < 256u; ++v) {
+        uint8_t b = (uint8_t)v;
+        assert_int_equal(proto_crc32c(0, &b, 1), crc32c_bitwise(0, &b, 1));
+        assert_int_equal(proto_crc32c(x ^ v, &b, 1), crc32c_bitwise(x ^ v, &b, 1));
+    }
+    for (size_t n = 0; n <= sizeof buf; n += 61u) {
+        assert_int_equal(proto_crc32c(0, buf, n), crc32c_bitwise(0, buf, n));
+    }
+}
+
 static void check_cobs(const uint8_t *in, size_t n, const uint8_t *want, size_t wn)
 {
     uint8_t out[600];
@@ -57,6 +89,53 @@ static void test_cobs_encode_known_vectors(void **state)
     want[255] = 0x02;
     want[256] = 0x42;
     check_cobs(in, 255, want, 257);
+    in[254] = 0x00; /* a full block, then a zero: the zero needs a block of its own */
+    want[255] = 0x01;
+    want[256] = 0x01;
+    check_cobs(in, 255, want, 257);
+}
+
+/* COBS as the spec states it, byte by byte (the encoder is block by block). */
+static size_t cobs_reference(const uint8_t *in, size_t n, uint8_t *out)
+{
+    size_t code_at = 0, w = 1;
+    uint8_t code = 1;
+    for (size_t r = 0; r < n; ++r) {
+        if (in[r] == 0) {
+            out[code_at] = code;
+            code_at = w++;
+            code = 1;
+        } else {
+            out[w++] = in[r];
+            if (++code == 0xffu && r + 1 < n) {
+                out[code_at] = code;
+                code_at = w++;
+                code = 1;
+            }
+        }
+    }
+    out[code_at] = code;
+    return w;
+}
+
+static void test_cobs_matches_the_bytewise_reference(void **state)
+{
+    (void)state;
+    static uint8_t src[1200], a[1300], b[1300];
+    uint32_t x = 777;
+    for (unsigned trial = 0; trial < 400; ++trial) {
+        x = x * 1103515245u + 12345u;
+        size_t n = (x >> 8) % sizeof src;
+        unsigned zero_one_in = 1u + trial % 300u; /* from all zeros to runs longer than 254 */
+        for (size_t i = 0; i < n; ++i) {
+            x = x * 1103515245u + 12345u;
+            src[i] = (x >> 16) % zero_one_in == 0 ? 0 : (uint8_t)((x >> 8) | 1u);
+        }
+        size_t want = cobs_reference(src, n, b);
+        int got = proto_cobs_encode(src, n, a, sizeof a);
+        assert_int_equal(got, (int)want);
+        assert_memory_equal(a, b, want);
+    }
 }
 
 static void test_cobs_in_place_equals_separate_buffers(void **state)
@@ -497,7 +576,9 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_crc32c_check_value),
+        cmocka_unit_test(test_crc32c_table_matches_bitwise),
         cmocka_unit_test(test_cobs_encode_known_vectors),
+        cmocka_unit_test(test_cobs_matches_the_bytewise_reference),
         cmocka_unit_test(test_cobs_in_place_equals_separate_buffers),
         cmocka_unit_test(test_every_channel_roundtrips_both_directions),
         cmocka_unit_test(test_wrong_direction_is_counted),

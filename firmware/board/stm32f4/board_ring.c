@@ -51,3 +51,20 @@ size_t board_ring_get(board_ring_t *ring, uint8_t *dst, size_t cap)
 }
 
 bool board_ring_get_byte(board_ring_t *ring, uint8_t *byte) { return board_ring_get(ring, byte, 1u) == 1u; }
+
+size_t board_ring_peek(board_ring_t *ring, const uint8_t **data)
+{
+    unsigned tail = atomic_load_explicit(&ring->tail, memory_order_relaxed);
+    unsigned head = atomic_load_explicit(&ring->head, memory_order_acquire);
+    uint32_t at = (uint32_t)tail & ring->mask;
+    uint32_t avail = (uint32_t)(head - tail);
+    uint32_t run = ring->mask + 1u - at;
+    *data = ring->buf + at;
+    return avail < run ? avail : run;
+}
+
+void board_ring_skip(board_ring_t *ring, size_t n)
+{
+    unsigned tail = atomic_load_explicit(&ring->tail, memory_order_relaxed);
+    atomic_store_explicit(&ring->tail, tail + (unsigned)n, memory_order_release);
+}

@@ -29,5 +29,10 @@ bool board_ring_put_byte(board_ring_t *ring, uint8_t byte);
 /* Consumer side: copies up to cap bytes, returns how many were taken. */
 size_t board_ring_get(board_ring_t *ring, uint8_t *dst, size_t cap);
 bool board_ring_get_byte(board_ring_t *ring, uint8_t *byte);
+/* Consumer side without a copy: *data points at the oldest bytes, the returned count is the
+ * contiguous run of them (up to the end of the storage; the rest, if any, follows from the
+ * start on the next call). board_ring_skip(n <= that count) then frees n of them. */
+size_t board_ring_peek(board_ring_t *ring, const uint8_t **data);
+void board_ring_skip(board_ring_t *ring, size_t n);
 
 #endif /* AEROCTL_BOARD_RING_H */

@@ -319,15 +319,25 @@ void board_stm32f4_read_pwm(board_stm32f4_pwm_t *pwm)
 
 /* Moves bytes from the tx ring into the data register while it is empty. Runs in the
  * USART1 and SysTick handlers (same priority) and in thread mode with IRQs masked, so the
- * ring always has one consumer at a time. The SysTick call covers emulators that raise no
+ * ring always has one consumer at a time. Each contiguous run of the ring goes out in one
+ * loop (the indices read once, the tail published once), not one ring call per byte. The SysTick call covers emulators that raise no
  * TXE interrupt; on silicon it sends at most one byte per tick there. */
 static void link_tx_pump(board_stm32f4_state_t *b)
 {
-    uint8_t byte;
-    while ((USART_SR(LINK_USART_BASE) & USART_SR_TXE) != 0u && board_ring_get_byte(&b->link_tx, &byte)) {
-        USART_DR(LINK_USART_BASE) = byte;
+    const uint8_t *p;
+    size_t n;
+    /* at most twice: the run up to the end of the storage, then the wrapped rest */
+    while ((n = board_ring_peek(&b->link_tx, &p)) != 0u) {
+        size_t i = 0;
+        while (i < n && (USART_SR(LINK_USART_BASE) & USART_SR_TXE) != 0u) {
+            USART_DR(LINK_USART_BASE) = p[i++];
+        }
+        board_ring_skip(&b->link_tx, i);
+        if (i < n) {
+            break;
+        }
     }
-    if (board_ring_used(&b->link_tx) != 0u) {
+    if (n != 0u) {
         USART_CR1(LINK_USART_BASE) |= USART_CR1_TXEIE;
     } else {
         USART_CR1(LINK_USART_BASE) &= ~USART_CR1_TXEIE;
@@ -375,14 +385,53 @@ static void link_setup(board_stm32f4_state_t *b)
 
 size_t board_read_link_bytes(uint8_t *buf, size_t cap) { return board_ring_get(&board_state.link_rx, buf, cap); }
 
+/* One byte into the data register if it is empty. */
+static inline bool link_tx_if_empty(uint8_t byte)
+{
+    if ((USART_SR(LINK_USART_BASE) & USART_SR_TXE) == 0u) {
+        return false;
+    }
+    USART_DR(LINK_USART_BASE) = byte;
+    return true;
+}
+
+/* With IRQs masked (the pump is the ring's only consumer): while the ring is empty, bytes go
+ * straight into the data register as long as it is empty (on silicon one or two, the shift
+ * register takes the first at once; in QEMU, whose UART sends each byte as it is written, all
+ * of them), then the rest into the ring for the TXE interrupt. Four bytes a round (each still
+ * waits for TXE): ~5 instructions a byte instead of ~8. */
 size_t board_write_link_bytes(const uint8_t *buf, size_t len)
 {
     board_stm32f4_state_t *b = &board_state;
-    size_t n = board_ring_put(&b->link_tx, buf, len);
     uint32_t primask = irq_save();
+    const uint8_t *p = buf;
+    const uint8_t *const end = buf + len;
+    if (board_ring_used(&b->link_tx) == 0u) {
+        while (end - p >= 4) {
+            if (!link_tx_if_empty(p[0])) break;
+            if (!link_tx_if_empty(p[1])) {
+                p += 1;
+                break;
+            }
+            if (!link_tx_if_empty(p[2])) {
+                p += 2;
+                break;
+            }
+            if (!link_tx_if_empty(p[3])) {
+                p += 3;
+                break;
+            }
+            p += 4;
+        }
+        while (p != end && link_tx_if_empty(*p)) {
+            p++;
+        }
+    }
+    size_t done = (size_t)(p - buf);
+    done += board_ring_put(&b->link_tx, p, len - done);
     link_tx_pump(b);
     irq_restore(primask);
-    return n;
+    return done;
 }
 
 void board_stm32f4_wait_link_rx(void)

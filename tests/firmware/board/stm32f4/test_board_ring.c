@@ -70,6 +70,44 @@ static void test_ring_keeps_order_across_index_wrap(void **unused)
     }
 }
 
+/* peek gives the contiguous run from the tail (never past the end of the storage), skip frees
+ * part of it; order holds across the storage and the 2^32 index wrap. */
+static void test_ring_peek_gives_contiguous_runs_in_order(void **unused)
+{
+    (void)unused;
+    board_ring_t r;
+    uint8_t store[8];
+    assert_int_equal(board_ring_init(&r, store, 8), 0);
+    atomic_store(&r.head, 0xFFFFFFFBu);
+    atomic_store(&r.tail, 0xFFFFFFFBu);
+    const uint8_t *p = NULL;
+    assert_int_equal(board_ring_peek(&r, &p), 0);
+    uint8_t src[6] = {1, 2, 3, 4, 5, 6};
+    assert_int_equal(board_ring_put(&r, src, 6), 6);
+    /* tail at storage index 3: a run of 5 to the end, then 1 from the start */
+    assert_int_equal(board_ring_peek(&r, &p), 5);
+    assert_ptr_equal(p, store + 3);
+    assert_memory_equal(p, src, 5);
+    board_ring_skip(&r, 2);
+    assert_int_equal(board_ring_used(&r), 4);
+    assert_int_equal(board_ring_peek(&r, &p), 3);
+    assert_memory_equal(p, src + 2, 3);
+    board_ring_skip(&r, 3);
+    assert_int_equal(board_ring_peek(&r, &p), 1);
+    assert_ptr_equal(p, store);
+    assert_int_equal(p[0], 6);
+    board_ring_skip(&r, 1);
+    assert_int_equal(board_ring_peek(&r, &p), 0);
+    assert_int_equal(board_ring_free(&r), 8);
+    uint8_t out[8];
+    uint8_t src2[8] = {9, 8, 7, 6, 5, 4, 3, 2};
+    assert_int_equal(board_ring_put(&r, src2, 8), 8);
+    assert_int_equal(board_ring_peek(&r, &p), 7); /* tail at storage index 1 */
+    board_ring_skip(&r, 1);
+    assert_int_equal(board_ring_get(&r, out, 8), 7);
+    assert_memory_equal(out, src2 + 1, 7);
+}
+
 #define STREAM_BYTES 200000u
 
 static void *producer(void *arg)
@@ -107,6 +145,32 @@ static void test_ring_concurrent_stream_arrives_intact(void **unused)
     assert_int_equal(board_ring_used(&r), 0);
 }
 
+/* The same stream taken by peek/skip (what the board's tx pump does), in uneven pieces. */
+static void test_ring_concurrent_stream_by_peek_arrives_intact(void **unused)
+{
+    (void)unused;
+    board_ring_t r;
+    uint8_t store[64];
+    assert_int_equal(board_ring_init(&r, store, 64), 0);
+    pthread_t t;
+    assert_int_equal(pthread_create(&t, NULL, producer, &r), 0);
+    uint32_t i = 0;
+    uint32_t bad = 0;
+    uint32_t piece = 0;
+    while (i < STREAM_BYTES) {
+        const uint8_t *p;
+        size_t n = board_ring_peek(&r, &p);
+        size_t take = n < (size_t)(1u + piece++ % 13u) ? n : (size_t)(1u + (piece - 1u) % 13u);
+        for (size_t k = 0; k < take; k++, i++) {
+            bad += p[k] != (uint8_t)(i * 7u + (i >> 8));
+        }
+        board_ring_skip(&r, take);
+    }
+    pthread_join(t, NULL);
+    assert_int_equal(bad, 0);
+    assert_int_equal(board_ring_used(&r), 0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -114,6 +178,8 @@ int main(void)
         cmocka_unit_test(test_ring_put_stops_when_full_and_get_when_empty),
         cmocka_unit_test(test_ring_keeps_order_across_index_wrap),
         cmocka_unit_test(test_ring_concurrent_stream_arrives_intact),
+        cmocka_unit_test(test_ring_peek_gives_contiguous_runs_in_order),
+        cmocka_unit_test(test_ring_concurrent_stream_by_peek_arrives_intact),
     };
     return cmocka_run_group_tests_name("board_ring", tests, NULL, NULL);
 }
