@@ -16,4 +16,11 @@ size_t proto_cobs_overhead(size_t n);
  * never passes the read position); any other overlap is undefined. */
 int proto_cobs_encode(const uint8_t *in, size_t n, uint8_t *out, size_t cap);
 
+/* The same encoding of in[0..n) followed by the 4 bytes of its CRC-32C (little endian), the CRC
+ * computed in the same pass (one load a byte for both); *crc (if not NULL) gets the CRC.
+ * Equals proto_cobs_encode over in | le32(proto_crc32c(0, in, n)). Returns the encoded length,
+ * or -1 when cap < n + 4 + proto_cobs_overhead(n + 4). In-place use is allowed when in == out +
+ * proto_cobs_overhead(n + 4) (the CRC is not read from memory). */
+int proto_cobs_encode_crc32c(const uint8_t *in, size_t n, uint8_t *out, size_t cap, uint32_t *crc);
+
 #endif

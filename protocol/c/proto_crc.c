@@ -4,7 +4,7 @@
 
 /* The reflected CRC of each byte value, poly 0x82F63B78 (tests/protocol checks it against the
  * bitwise definition). */
-static const uint32_t crc32c_table[256] = {
+const uint32_t proto_crc32c_table[256] = {
     0x00000000u, 0xf26b8303u, 0xe13b70f7u, 0x1350f3f4u, 0xc79a971fu, 0x35f1141cu, 0x26a1e7e8u, 0xd4ca64ebu, 0x8ad958cfu,
     0x78b2dbccu, 0x6be22838u, 0x9989ab3bu, 0x4d43cfd0u, 0xbf284cd3u, 0xac78bf27u, 0x5e133c24u, 0x105ec76fu, 0xe235446cu,
     0xf165b798u, 0x030e349bu, 0xd7c45070u, 0x25afd373u, 0x36ff2087u, 0xc494a384u, 0x9a879fa0u, 0x68ec1ca3u, 0x7bbcef57u,
@@ -39,6 +39,6 @@ static const uint32_t crc32c_table[256] = {
 uint32_t proto_crc32c(uint32_t crc, const uint8_t *data, size_t len)
 {
     crc = ~crc;
-    for (size_t i = 0; i < len; ++i) crc = (crc >> 8) ^ crc32c_table[(crc ^ data[i]) & 0xffu];
+    for (size_t i = 0; i < len; ++i) crc = (crc >> 8) ^ proto_crc32c_table[(crc ^ data[i]) & 0xffu];
     return ~crc;
 }

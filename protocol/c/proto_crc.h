@@ -10,4 +10,9 @@
  * result to continue over more bytes. */
 uint32_t proto_crc32c(uint32_t crc, const uint8_t *data, size_t len);
 
+/* The reflected CRC of each byte value (const, in flash on the target): one step is
+ * crc = (crc >> 8) ^ proto_crc32c_table[(crc ^ byte) & 0xff] on the inverted CRC. The frame
+ * encoder (proto_cobs_encode_crc32c) runs it in its COBS pass. */
+extern const uint32_t proto_crc32c_table[256];
+
 #endif

@@ -142,11 +142,12 @@ void proto_down_tag(const uint8_t down_key[PROTO_DOWN_KEY_BYTES], const uint8_t 
 
 int proto_frame_raw(uint8_t *raw, size_t len, uint8_t *out, size_t cap)
 {
-    store_le32(raw + len, proto_crc32c(0, raw, len));
     size_t at = len + PROTO_CRC_BYTES;
     if (cap < proto_cobs_overhead(at) + at + 1u) return PROTO_RC_NOSPACE;
-    int enc = proto_cobs_encode(raw, at, out, cap - 1u);
+    uint32_t crc;
+    int enc = proto_cobs_encode_crc32c(raw, len, out, cap - 1u, &crc);
     if (enc < 0) return PROTO_RC_NOSPACE;
+    store_le32(raw + len, crc);
     out[enc] = 0;
     return enc + 1;
 }
@@ -445,9 +446,9 @@ int proto_encode_frame(const proto_params_t *p, const proto_msg_t *msg, uint64_t
         memcpy(raw + at, full, PROTO_TAG_BYTES);
         at += PROTO_TAG_BYTES;
     }
-    store_le32(raw + at, proto_crc32c(0, raw, at));
-    at += PROTO_CRC_BYTES;
-    int enc = proto_cobs_encode(raw, at, out, cap - 1u);
+    /* CRC and COBS in one pass; the CRC's bytes go from a register into the encoding (raw's
+     * CRC slot is never written: the encoding overwrites it) */
+    int enc = proto_cobs_encode_crc32c(raw, at, out, cap - 1u, NULL);
     if (enc < 0) return PROTO_RC_NOSPACE;
     out[enc] = 0;
     return enc + 1;

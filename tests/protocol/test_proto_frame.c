@@ -138,6 +138,40 @@ static void test_cobs_matches_the_bytewise_reference(void **state)
     }
 }
 
+/* CRC and COBS in one pass equal COBS over the input and its CRC, separately and in place,
+ * across lengths where a full 254-byte block ends inside or right after the CRC's bytes. */
+static void test_cobs_with_crc_equals_cobs_of_input_and_crc(void **state)
+{
+    (void)state;
+    static uint8_t src[800], cat[810], a[830], b[830], c[830];
+    uint32_t x = 4242;
+    for (unsigned trial = 0; trial < 600; ++trial) {
+        size_t n = trial < 300 ? 240u + trial % 30u : (size_t)((x >> 8) % 790u);
+        if (trial >= 300 && trial < 330) n = 494u + trial % 30u; /* two full blocks */
+        unsigned zero_one_in = trial % 3u == 0 ? 1000000u : 1u + trial % 97u;
+        for (size_t i = 0; i < n; ++i) {
+            x = x * 1103515245u + 12345u;
+            src[i] = (x >> 16) % zero_one_in == 0 ? 0 : (uint8_t)((x >> 8) | 1u);
+        }
+        uint32_t crc = proto_crc32c(0, src, n);
+        memcpy(cat, src, n);
+        for (unsigned k = 0; k < 4; ++k) cat[n + k] = (uint8_t)(crc >> (8u * k));
+        int want = proto_cobs_encode(cat, n + 4u, a, sizeof a);
+        uint32_t got_crc = 0;
+        int got = proto_cobs_encode_crc32c(src, n, b, sizeof b, &got_crc);
+        assert_true(want > 0);
+        assert_int_equal(got, want);
+        assert_memory_equal(b, a, (size_t)want);
+        assert_int_equal(got_crc, crc);
+        size_t off = proto_cobs_overhead(n + 4u);
+        memcpy(c + off, src, n);
+        assert_int_equal(proto_cobs_encode_crc32c(c + off, n, c, sizeof c, NULL), want);
+        assert_memory_equal(c, a, (size_t)want);
+        /* one byte short of the worst case is refused */
+        assert_int_equal(proto_cobs_encode_crc32c(src, n, b, n + 3u + off, NULL), -1);
+    }
+}
+
 static void test_cobs_in_place_equals_separate_buffers(void **state)
 {
     (void)state;
@@ -579,6 +613,7 @@ int main(void)
         cmocka_unit_test(test_crc32c_table_matches_bitwise),
         cmocka_unit_test(test_cobs_encode_known_vectors),
         cmocka_unit_test(test_cobs_matches_the_bytewise_reference),
+        cmocka_unit_test(test_cobs_with_crc_equals_cobs_of_input_and_crc),
         cmocka_unit_test(test_cobs_in_place_equals_separate_buffers),
         cmocka_unit_test(test_every_channel_roundtrips_both_directions),
         cmocka_unit_test(test_wrong_direction_is_counted),
