@@ -50,7 +50,11 @@ $(SETUP): tools/setup.sh groundstation/pyproject.toml
 flutter: $(SETUP) ## open-loop flutter analysis of the default rig model (PNG under build/flutter/)
 	$(Q)$(AEROCTL) flutter --out $(BUILD)/flutter
 
-include $(sort $(wildcard mk/*.mk))
+# protocol.mk first: the others name its PROTO_* files as prerequisites, which make expands
+# when it reads a rule (fuzz.mk, read before it alphabetically, had an empty PROTO_GEN_STAMP, so
+# `make fuzz` in a fresh clone compiled before the LCM C was generated).
+include mk/protocol.mk
+include $(filter-out mk/protocol.mk,$(sort $(wildcard mk/*.mk)))
 
 # Tiers (pytest markers in pytest.ini): `test` runs everything; `test-unit` the C unit tests and
 # the Python tests marked neither realtime, qemu nor slow (under a minute once built).
