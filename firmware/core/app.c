@@ -87,6 +87,7 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
     p->servo.tick_hz = tick_hz;
     p->servo.pulse_neutral_us = rig->servo_pulse_neutral_us;
     p->servo.pulse_us_per_deg = rig->servo_pulse_us_per_deg;
+    servo_params_derive(&p->servo);
     p->safety.stall_pos_rad = rig->stall_positive_deg * DEG;
     p->safety.stall_neg_rad = rig->stall_negative_deg * DEG;
     p->safety.plunge_travel_m = rig->plunge_travel_m;
@@ -657,7 +658,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
         t->beta_applied_rad = vo.beta_rad;
         t->pulse_us = vo.pulse_us;
         t->n_states = entry >= 0 ? set->entry[entry].n_states : 0;
-        for (uint16_t i = 0; i < t->n_states; i++) t->xhat[i] = s->obs.xhat[i];
+        if (entry >= 0) obs_xhat(&s->obs, &set->entry[entry], t->xhat);
         t->innov[0] = s->obs.innov[0];
         t->innov[1] = s->obs.innov[1];
         t->airspeed_m_s = s->airspeed_m_s;

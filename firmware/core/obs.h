@@ -6,8 +6,9 @@
 
 #include "gains.h"
 
-/* x^ in both representations: the float build uses xhat, the fixed build keeps xhat_q in
- * Q(q.x) and refreshes xhat from it after every step (for telemetry and the shared code). */
+/* x^ in both representations: each build steps only its own, the float build xhat and the
+ * fixed build xhat_q in Q(q.x); the other one keeps what obs_init / obs_start set. Read x^ as
+ * floats with obs_xhat in either build (telemetry, tests). */
 typedef struct {
     float xhat[GAINS_MAX_STATES];
     int32_t xhat_q[GAINS_MAX_STATES];
@@ -30,6 +31,9 @@ int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[GAINS_N_OUT],
  * saturated x^ or innovation (fixed build: the Q-format range is exhausted). The app trips
  * `estimate_invalid` on it while armed and restarts the estimate while disarmed. */
 bool obs_estimate_valid(const obs_state_t *s, const gains_entry_t *e);
+/* x^ as floats, e->n_states of them (at most GAINS_MAX_STATES): the float build's xhat, the
+ * fixed build's xhat_q * 2^-q.x (a multiply by an exact power of two, the same bits as ldexpf). */
+void obs_xhat(const obs_state_t *s, const gains_entry_t *e, float x[GAINS_MAX_STATES]);
 /* "float" or "fixed": which numeric build this library is. */
 const char *obs_numeric_build(void);
 

@@ -21,4 +21,10 @@ int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[GAINS_N_OUT],
     return 0;
 }
 
+bool obs_estimate_valid(const obs_state_t *s, const gains_entry_t *e)
+{
+    const uint16_t n = e->n_states < GAINS_MAX_STATES ? e->n_states : GAINS_MAX_STATES;
+    return n == OBS_FAST_N ? obs_valid_n(s, e, OBS_FAST_N) : obs_valid_n(s, e, n);
+}
+
 #endif

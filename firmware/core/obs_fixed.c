@@ -96,8 +96,8 @@ static inline __attribute__((always_inline)) void dot2_plain(const int32_t *ra, 
  * |Gamma_i| 2^-(A-q.gamma+1) from u_a, plus sum_m |L_im| (2^-(q.y+1) + 2^-(A-q.l+1)) from the
  * innovation (the second term only when Q(A - q.l) is coarser than Q(q.y)), plus the input
  * quantisation of y (2^-(q.y+1)); test_core_equivalence.py propagates these through the loop to
- * its tolerance. The float copies x^ = x^_q * 2^-q.x are a multiply by an exact power of two
- * (normal for q.x <= 31), the same bits as ldexpf.
+ * its tolerance. Only x^_q is kept: obs_xhat forms the float copies x^_q * 2^-q.x when they are
+ * read (telemetry), a multiply by an exact power of two (normal for q.x <= 31), as ldexpf.
  * Called with a compile-time n (the 12-state fast path) the compiler unrolls the bounded sums
  * whole, two rows at a time; when every row is bounded (the rig's designs) one loop runs without
  * the per-row choice. The arithmetic is the same on every path and for every n.
@@ -177,26 +177,34 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
             }
         }
     }
-    const float x_scale = q_pow2f(-qx);
     OBS_UNROLL
-    for (uint16_t i = 0; i < n; i++) {
-        s->xhat_q[i] = xn[i];
-        s->xhat[i] = (float)xn[i] * x_scale;
-    }
+    for (uint16_t i = 0; i < n; i++) s->xhat_q[i] = xn[i];
     const float y_scale = q_pow2f(-qy);
     OBS_UNROLL
     for (int m = 0; m < NO; m++) s->innov[m] = (float)innov_q[m] * y_scale;
 }
 
-bool obs_estimate_valid(const obs_state_t *s, const gains_entry_t *e)
+/* Saturated: x^_q at INT32_MAX or INT32_MIN. m = v ^ (all ones when v < 0) is |v| for v >= 0
+ * and |v| - 1 below, so 2^31 - 1 exactly at those two values and less elsewhere; m + 1 then has
+ * bit 31 set at them only, and one OR over the states and one test tell. */
+static inline __attribute__((always_inline)) bool obs_valid_n(const obs_state_t *s, const gains_entry_t *e, uint16_t n)
 {
-    for (uint16_t i = 0; i < e->n_states && i < NS; i++)
-        if (s->xhat_q[i] == INT32_MAX || s->xhat_q[i] == INT32_MIN) return false;
+    uint32_t any = 0;
+    OBS_UNROLL
+    for (uint16_t i = 0; i < n; i++) {
+        const uint32_t v = (uint32_t)s->xhat_q[i];
+        any |= (v ^ (0u - (v >> 31))) + 1u;
+    }
     /* the innovation is kept as float: saturated means exactly +-2^31 LSB of Q(q.y) */
     const float sc = q_pow2f(-e->q.y), hi = 2147483648.0f * sc, lo = -2147483648.0f * sc;
-    for (int m = 0; m < NO; m++)
-        if (!(s->innov[m] < hi && s->innov[m] > lo)) return false;
-    return true;
+    return (any >> 31) == 0u && s->innov[0] < hi && s->innov[0] > lo && s->innov[1] < hi && s->innov[1] > lo;
+}
+
+void obs_xhat(const obs_state_t *s, const gains_entry_t *e, float x[GAINS_MAX_STATES])
+{
+    const float sc = q_pow2f(-e->q.x);
+    const uint16_t n = e->n_states < NS ? e->n_states : NS;
+    for (uint16_t i = 0; i < n; i++) x[i] = (float)s->xhat_q[i] * sc;
 }
 
 #include "obs_dispatch.h"

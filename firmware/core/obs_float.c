@@ -8,14 +8,22 @@
 
 const char *obs_numeric_build(void) { return "float"; }
 
-/* x - x is +0 for every finite x and NaN for an infinity or a NaN (IEEE 754; never folded
- * without -ffinite-math-only), so one sum and one comparison tell whether all are finite. */
-bool obs_estimate_valid(const obs_state_t *s, const gains_entry_t *e)
+/* x * 0 is +-0 for every finite x and NaN for an infinity or a NaN (IEEE 754; never folded
+ * without -ffinite-math-only), so one fused sum fmaf(x, 0, z) per value (z stays +-0 while all
+ * are finite, NaN after any that is not) and one comparison tell whether all are finite. */
+static inline __attribute__((always_inline)) bool obs_valid_n(const obs_state_t *s, const gains_entry_t *e, uint16_t n)
 {
-    float z = (s->innov[0] - s->innov[0]) + (s->innov[1] - s->innov[1]);
-    const uint16_t n = e->n_states < NS ? e->n_states : NS;
-    for (uint16_t i = 0; i < n; i++) z += s->xhat[i] - s->xhat[i];
+    (void)e;
+    float z = fmaf(s->innov[0], 0.0f, 0.0f);
+    z = fmaf(s->innov[1], 0.0f, z);
+    _Pragma("GCC unroll 16") for (uint16_t i = 0; i < n; i++) z = fmaf(s->xhat[i], 0.0f, z);
     return z == 0.0f;
+}
+
+void obs_xhat(const obs_state_t *s, const gains_entry_t *e, float x[GAINS_MAX_STATES])
+{
+    const uint16_t n = e->n_states < NS ? e->n_states : NS;
+    for (uint16_t i = 0; i < n; i++) x[i] = s->xhat[i];
 }
 
 /*

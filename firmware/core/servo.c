@@ -31,6 +31,15 @@ static float round_half_away(float v)
 
 void servo_init(servo_state_t *s) { s->beta_quanta = 0; }
 
+static void quanta(const servo_params_t *p, int32_t *max_q, int32_t *step_q)
+{
+    *max_q = floor_i32(p->travel_rad / p->quantum_rad + 1e-4f);
+    *step_q = floor_i32(p->rate_limit_rad_s / p->tick_hz / p->quantum_rad + 1e-4f);
+    if (*step_q < 1) *step_q = 1;
+}
+
+void servo_params_derive(servo_params_t *p) { quanta(p, &p->max_quanta, &p->step_quanta); }
+
 int servo_step(servo_state_t *s, const servo_params_t *p, const servo_in_t *in, servo_out_t *out)
 {
     int rc = 0;
@@ -39,9 +48,8 @@ int servo_step(servo_state_t *s, const servo_params_t *p, const servo_in_t *in, 
         req = 0.0f;
         rc = -1;
     }
-    int32_t max_q = floor_i32(p->travel_rad / p->quantum_rad + 1e-4f);
-    int32_t step_q = floor_i32(p->rate_limit_rad_s / p->tick_hz / p->quantum_rad + 1e-4f);
-    if (step_q < 1) step_q = 1;
+    int32_t max_q = p->max_quanta, step_q = p->step_quanta;
+    if (step_q < 1) quanta(p, &max_q, &step_q); /* not derived */
     float tq = round_half_away(req / p->quantum_rad);
     bool clamped = false;
     int32_t target;

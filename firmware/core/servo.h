@@ -12,6 +12,12 @@ typedef struct {
     float tick_hz;          /* step rate */
     float pulse_neutral_us; /* pulse_us = pulse_neutral_us + pulse_us_per_deg * beta_deg */
     float pulse_us_per_deg;
+    /* From the values above (servo_params_derive; app_params_from_rig calls it), so the tick does
+     * not divide them again: the travel and the most a tick moves, in quanta. step_quanta 0 (not
+     * derived, e.g. a params struct filled by hand) makes servo_step derive both in every step
+     * instead, the same values. */
+    int32_t max_quanta;  /* floor(travel_rad / quantum_rad + 1e-4) */
+    int32_t step_quanta; /* floor(rate_limit_rad_s / tick_hz / quantum_rad + 1e-4), at least 1 */
 } servo_params_t;
 
 typedef struct {
@@ -30,6 +36,8 @@ typedef struct {
 } servo_out_t;
 
 void servo_init(servo_state_t *s);
+/* Fill p->max_quanta and p->step_quanta from the other fields (call again after changing them). */
+void servo_params_derive(servo_params_t *p);
 /* Quantise the clamped request to quanta, then move at most floor(rate/tick/quantum) quanta
  * (at least 1) toward it, so the applied value never exceeds the rate limit. Returns 0, or
  * -1 if the request is not finite (treated as neutral). */

@@ -48,6 +48,7 @@ def load(build):
     lib.obs_init.argtypes = [C.POINTER(ObsState)]
     lib.obs_step.argtypes = [C.POINTER(ObsState), C.POINTER(GainsEntry), C.POINTER(C.c_float), C.c_float]
     lib.obs_step.restype = C.c_int
+    lib.obs_xhat.argtypes = [C.POINTER(ObsState), C.POINTER(GainsEntry), C.POINTER(C.c_float)]
     lib.ctl_feedback_rad.argtypes = [C.POINTER(GainsEntry), C.POINTER(ObsState)]
     lib.ctl_feedback_rad.restype = C.c_float
     lib.gains_entry_finalize.argtypes = [C.POINTER(GainsEntry)]

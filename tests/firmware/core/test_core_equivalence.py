@@ -73,12 +73,14 @@ def _run_core(lib, e, Y):
     X = np.empty((len(Y), N_STATES))
     U = np.empty(len(Y))
     y = (C.c_float * NO)()
+    x = (C.c_float * NS)()
     for k, yk in enumerate(Y):
         u = lib.ctl_feedback_rad(C.byref(e), C.byref(s))
         y[0], y[1] = float(yk[0]), float(yk[1])
         assert lib.obs_step(C.byref(s), C.byref(e), y, C.c_float(u)) == 0
         U[k] = u
-        X[k] = np.array(s.xhat[:N_STATES])
+        lib.obs_xhat(C.byref(s), C.byref(e), x)
+        X[k] = np.array(x[:N_STATES])
     return X, U
 
 

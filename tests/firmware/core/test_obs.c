@@ -19,6 +19,14 @@
 #define BUILD "float"
 #endif
 
+/* x^_i as floats, in either build (obs_xhat) */
+static float xh(const obs_state_t *s, const gains_entry_t *e, int i)
+{
+    float x[GAINS_MAX_STATES] = {0};
+    obs_xhat(s, e, x);
+    return x[i];
+}
+
 static void test_library_is_the_expected_numeric_build(void **st)
 {
     (void)st;
@@ -34,8 +42,8 @@ static void test_zero_input_keeps_zero_estimate(void **st)
     obs_init(&s);
     const float y[2] = {0.0f, 0.0f};
     for (int k = 0; k < 100; k++) obs_step(&s, &e, y, 0.0f);
-    assert_float_equal(s.xhat[0], 0.0f, 0.0f);
-    assert_float_equal(s.xhat[1], 0.0f, 0.0f);
+    assert_float_equal(xh(&s, &e, 0), 0.0f, 0.0f);
+    assert_float_equal(xh(&s, &e, 1), 0.0f, 0.0f);
 }
 
 static void test_start_state_is_the_measured_positions_with_zero_rates(void **st)
@@ -50,17 +58,17 @@ static void test_start_state_is_the_measured_positions_with_zero_rates(void **st
     assert_int_equal(obs_start(&s, &e, y), 0);
     /* the positions as the Q-format estimate holds them (one LSB of the x format); the flap, rates and lags zero */
     const float lsb = ldexpf(1.0f, -e.q.x);
-    assert_float_equal(s.xhat[0], -0.007f, lsb);
-    assert_float_equal(s.xhat[1], -0.0875f, lsb);
+    assert_float_equal(xh(&s, &e, 0), -0.007f, lsb);
+    assert_float_equal(xh(&s, &e, 1), -0.0875f, lsb);
     for (int i = 2; i < GAINS_MAX_STATES; i++) {
-        assert_float_equal(s.xhat[i], 0.0f, 0.0f);
+        assert_float_equal(xh(&s, &e, i), 0.0f, 0.0f);
         assert_int_equal(s.xhat_q[i], 0);
     }
     assert_int_equal(s.xhat_q[0], (int32_t)lroundf(ldexpf(-0.007f, e.q.x)));
     assert_int_equal(s.xhat_q[1], (int32_t)lroundf(ldexpf(-0.0875f, e.q.x)));
     assert_float_equal(s.innov[0], 0.0f, 0.0f);
     /* the first command after the start: -K [h, alpha, ...] */
-    assert_float_equal(ctl_feedback_rad(&e, &s), -(0.5f * s.xhat[0] + 0.2f * s.xhat[1]), 1e-6f);
+    assert_float_equal(ctl_feedback_rad(&e, &s), -(0.5f * xh(&s, &e, 0) + 0.2f * xh(&s, &e, 1)), 1e-6f);
 }
 
 static void test_one_step_matches_hand_computed_predictor(void **st)
@@ -73,17 +81,17 @@ static void test_one_step_matches_hand_computed_predictor(void **st)
     const float y[2] = {0.01f, -0.02f};
     obs_step(&s, &e, y, 0.1f);
     /* x^ = 0: x^+ = Gamma u + L y */
-    assert_float_equal(s.xhat[0], 0.001f * 0.1f + 0.3f * 0.01f, TOL);
-    assert_float_equal(s.xhat[1], 0.05f * 0.1f + 0.3f * -0.02f, TOL);
+    assert_float_equal(xh(&s, &e, 0), 0.001f * 0.1f + 0.3f * 0.01f, TOL);
+    assert_float_equal(xh(&s, &e, 1), 0.05f * 0.1f + 0.3f * -0.02f, TOL);
     assert_float_equal(s.innov[0], 0.01f, TOL);
     obs_step(&s, &e, y, 0.0f);
     float x0 = 0.001f * 0.1f + 0.003f, x1 = 0.005f - 0.006f;
     float e0 = 0.01f - x0, e1 = -0.02f - x1;
-    assert_float_equal(s.xhat[0], 0.99f * x0 + 0.01f * x1 + 0.3f * e0, TOL);
-    assert_float_equal(s.xhat[1], -0.02f * x0 + 0.98f * x1 + 0.3f * e1, TOL);
+    assert_float_equal(xh(&s, &e, 0), 0.99f * x0 + 0.01f * x1 + 0.3f * e0, TOL);
+    assert_float_equal(xh(&s, &e, 1), -0.02f * x0 + 0.98f * x1 + 0.3f * e1, TOL);
     /* u = -K x^ */
     float u = ctl_feedback_rad(&e, &s);
-    assert_float_equal(u, -(0.5f * s.xhat[0] + 0.2f * s.xhat[1]), 2e-6f);
+    assert_float_equal(u, -(0.5f * xh(&s, &e, 0) + 0.2f * xh(&s, &e, 1)), 2e-6f);
 }
 
 static void test_estimate_converges_to_constant_measurement_fixed_point(void **st)
@@ -100,8 +108,8 @@ static void test_estimate_converges_to_constant_measurement_fixed_point(void **s
     float det = a * d - b * c;
     float x0 = (d * 0.3f * y[0] - b * 0.3f * y[1]) / det;
     float x1 = (-c * 0.3f * y[0] + a * 0.3f * y[1]) / det;
-    assert_float_equal(s.xhat[0], x0, 1e-5f);
-    assert_float_equal(s.xhat[1], x1, 1e-5f);
+    assert_float_equal(xh(&s, &e, 0), x0, 1e-5f);
+    assert_float_equal(xh(&s, &e, 1), x1, 1e-5f);
 }
 
 static void test_bad_size_is_refused(void **st)
@@ -335,6 +343,79 @@ static void test_saturated_output_estimate_is_never_negated(void **st)
 }
 #endif
 
+/* The estimate check in one comparison over all states (the 12-state path and any other n):
+ * a non-finite value (float) or a saturated one (fixed) at any index, or in either innovation,
+ * makes it false; values next to those (the largest finite, +-(2^31 - 2), -0, -1) do not. */
+static void test_estimate_check_sees_a_bad_value_at_every_index(void **st)
+{
+    (void)st;
+    const uint16_t sizes[] = {12, 5, GAINS_MAX_STATES};
+    for (size_t k = 0; k < sizeof sizes / sizeof sizes[0]; k++) {
+        gains_entry_t e;
+        tu_entry(&e, 0.0f, 40.0f, 1.0f);
+        e.n_states = sizes[k];
+        obs_state_t s;
+        obs_init(&s);
+        for (uint16_t i = 0; i < e.n_states; i++) {
+            s.xhat[i] = (i & 1u) ? -3.0e38f : -0.0f;
+            s.xhat_q[i] = (i & 1u) ? INT32_MAX - 1 : (i & 2u) ? INT32_MIN + 1 : -1;
+        }
+        s.innov[0] = 1.0f;
+        s.innov[1] = -0.0f;
+        assert_true(obs_estimate_valid(&s, &e));
+        for (uint16_t i = 0; i < e.n_states; i++) {
+            obs_state_t b = s;
+#ifdef CORE_TEST_FIXED
+            b.xhat_q[i] = (i & 1u) ? INT32_MIN : INT32_MAX;
+#else
+            b.xhat[i] = (i & 1u) ? NAN : -INFINITY;
+#endif
+            assert_false(obs_estimate_valid(&b, &e));
+        }
+        /* a state past n_states is not part of the estimate */
+        if (e.n_states < GAINS_MAX_STATES) {
+            obs_state_t b = s;
+            b.xhat[e.n_states] = NAN;
+            b.xhat_q[e.n_states] = INT32_MIN;
+            assert_true(obs_estimate_valid(&b, &e));
+        }
+        for (int m = 0; m < 2; m++) {
+            obs_state_t b = s;
+#ifdef CORE_TEST_FIXED
+            b.innov[m] = (m ? -1.0f : 1.0f) * ldexpf(1.0f, 31 - e.q.y); /* +-2^31 LSB of Q(q.y) */
+#else
+            b.innov[m] = m ? NAN : INFINITY;
+#endif
+            assert_false(obs_estimate_valid(&b, &e));
+        }
+    }
+}
+
+/* obs_xhat gives x^ as floats: the float build's own, the fixed build's Q(q.x) value scaled. */
+static void test_xhat_as_floats(void **st)
+{
+    (void)st;
+    gains_entry_t e;
+    tu_entry(&e, 0.0f, 40.0f, 1.0f);
+    e.n_states = 12;
+    obs_state_t s;
+    obs_init(&s);
+    const float y[2] = {0.01f, -0.02f};
+    for (int k = 0; k < 5; k++) obs_step(&s, &e, y, 0.1f);
+    float x[GAINS_MAX_STATES];
+    for (int i = 0; i < GAINS_MAX_STATES; i++) x[i] = 42.0f;
+    obs_xhat(&s, &e, x);
+    for (int i = 0; i < 12; i++) {
+#ifdef CORE_TEST_FIXED
+        assert_true(x[i] == ldexpf((float)s.xhat_q[i], -e.q.x));
+#else
+        assert_true(x[i] == s.xhat[i]);
+#endif
+    }
+    assert_true(x[0] != 0.0f);
+    for (int i = 12; i < GAINS_MAX_STATES; i++) assert_true(x[i] == 42.0f); /* only n_states written */
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -347,6 +428,8 @@ int main(void)
         cmocka_unit_test(test_start_state_is_the_measured_positions_with_zero_rates),
         cmocka_unit_test(test_estimate_converges_to_constant_measurement_fixed_point),
         cmocka_unit_test(test_bad_size_is_refused),
+        cmocka_unit_test(test_estimate_check_sees_a_bad_value_at_every_index),
+        cmocka_unit_test(test_xhat_as_floats),
         cmocka_unit_test(test_bound_marks_rows_whose_sum_cannot_overflow),
 #ifdef CORE_TEST_FIXED
         cmocka_unit_test(test_row_sum_is_rounded_once),

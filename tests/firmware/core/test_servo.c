@@ -9,7 +9,8 @@
 #include "servo.h"
 
 #define DEG (3.14159265358979f / 180.0f)
-static const servo_params_t P = {32.0f * DEG, 4.75f, 0.016f * DEG, 1000.0f, 1500.0f, 10.0f};
+/* quanta not derived (0, 0): servo_step derives them per step; servo_params_derive tested below */
+static const servo_params_t P = {32.0f * DEG, 4.75f, 0.016f * DEG, 1000.0f, 1500.0f, 10.0f, 0, 0};
 
 static servo_out_t run(servo_state_t *s, float req, int ticks)
 {
@@ -80,9 +81,42 @@ static void test_nonfinite_request_goes_to_neutral(void **st)
     assert_true(servo_at_neutral(&s));
 }
 
+/* The quanta derived at load time are the ones servo_step derives per step without them, and
+ * the two give the same output sequence. */
+static void test_derived_quanta_match_the_per_step_ones(void **st)
+{
+    (void)st;
+    servo_params_t d = P;
+    servo_params_derive(&d);
+    assert_int_equal(d.max_quanta, 2000);
+    assert_int_equal(d.step_quanta, 17);
+    servo_params_t slow = P; /* 1 deg/s at 1 kHz: less than a quantum per tick, so 1 */
+    slow.rate_limit_rad_s = 1.0f * DEG;
+    servo_params_derive(&slow);
+    assert_int_equal(slow.step_quanta, 1);
+    servo_state_t a, b;
+    servo_init(&a);
+    servo_init(&b);
+    const float reqs[] = {10.0f * DEG, 40.0f * DEG, -40.0f * DEG, 0.3f * DEG, NAN, -0.008f * DEG, 0.0f};
+    for (size_t k = 0; k < sizeof reqs / sizeof reqs[0]; k++) {
+        for (int t = 0; t < 150; t++) {
+            servo_in_t in = {reqs[k]};
+            servo_out_t oa, ob;
+            int ra = servo_step(&a, &P, &in, &oa), rb = servo_step(&b, &d, &in, &ob);
+            assert_int_equal(ra, rb);
+            assert_int_equal(a.beta_quanta, b.beta_quanta);
+            assert_true(oa.beta_rad == ob.beta_rad && oa.pulse_us == ob.pulse_us);
+            assert_int_equal(oa.clamped, ob.clamped);
+            assert_int_equal(oa.rate_limited, ob.rate_limited);
+        }
+    }
+    assert_int_equal(a.beta_quanta, 0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_derived_quanta_match_the_per_step_ones),
         cmocka_unit_test(test_neutral_pulse_is_calibration_neutral),
         cmocka_unit_test(test_rate_limit_moves_17_quanta_per_tick_at_1khz),
         cmocka_unit_test(test_clamp_at_travel_after_slewing),
