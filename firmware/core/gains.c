@@ -165,6 +165,15 @@ void gains_entry_bound(gains_entry_t *e)
         if (row_bounded(&e->C_q[m * NS], NS)) rows |= GAINS_NOSAT_C(m);
     if (row_bounded(e->K_q, NS)) rows |= GAINS_NOSAT_K;
     e->q_nosat_rows = rows;
+    for (size_t m = 0; m < NO; m++) {
+        int col = -1;
+        for (size_t j = 0; j < NS; j++) {
+            const int nz = e->C[m * NS + j] != 0.0f, nz_q = e->C_q[m * NS + j] != 0;
+            if (nz != nz_q || (nz && col >= 0)) col = -2; /* not the same single column */
+            if (nz && nz_q && col == -1) col = (int)j;
+        }
+        e->c_col1[m] = (uint8_t)(col >= 0 ? col + 1 : 0);
+    }
 }
 
 /* Every float of the entry (header and matrices, padding included) is finite. */

@@ -94,6 +94,10 @@ typedef struct {
      * add). A row is marked when sum_j |X_q[j]| <= 2^32 - 1: with |x| <= 2^31 for any int32
      * operand, every partial sum stays within 2^63 - 2^31. 0 (zero-initialised) = saturate all. */
     uint32_t q_nosat_rows;
+    /* Also by gains_entry_bound: 1 + j when row m of C has its only nonzero element at column j,
+     * in the floats and in C_q alike (the rig's designs: C picks h and alpha), so that C x^ is one
+     * product per row (obs_float.c, obs_fixed.c); 0 (zero-initialised) = use the whole row. */
+    uint8_t c_col1[GAINS_N_OUT];
 } gains_entry_t;
 
 /* Bits of gains_entry_t.q_nosat_rows: predictor row i (row i of Phi, Gamma_i and row i of L, one
@@ -160,8 +164,9 @@ size_t gains_entry_serialize(const gains_entry_t *e, uint8_t *buf);
 void gains_entry_digest(const gains_entry_t *e, uint8_t out[GAINS_HASH_LEN]);
 /* Fill the *_q copies from the floats and formats, then the digest and q_nosat_rows. Returns 0 or < 0. */
 int gains_entry_finalize(gains_entry_t *e);
-/* Recompute e->q_nosat_rows from the quantised copies (gains_install, gains_stage_entry and
- * gains_entry_finalize call it, so every entry the store holds carries a true bound). */
+/* Recompute e->q_nosat_rows from the quantised copies and e->c_col1 from C and C_q
+ * (gains_install, gains_stage_entry and gains_entry_finalize call it, so every entry the store
+ * holds carries a true bound). */
 void gains_entry_bound(gains_entry_t *e);
 
 int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p);

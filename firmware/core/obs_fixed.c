@@ -131,7 +131,15 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
     const int c_ok = s_c >= 1 && s_c <= 32, x_ok = sx >= 1 && sx <= 31;
     int64_t cx[NO] = {0, 0};
     const int c_fast = c_ok && (nosat & (GAINS_NOSAT_C(0) | GAINS_NOSAT_C(1))) == (GAINS_NOSAT_C(0) | GAINS_NOSAT_C(1));
-    if (c_fast) dot2_plain(&e->C_q[0], &e->C_q[NS], x, n, &cx[0], &cx[1]);
+    /* a C row with one nonzero element (gains_entry_t.c_col1, the rig's designs) is that one
+     * product: the other terms are exact zeros, so the same sum */
+    const unsigned j0 = e->c_col1[0], j1 = e->c_col1[1];
+    if (c_fast && j0 && j1 && j0 <= n && j1 <= n) {
+        cx[0] = (int64_t)e->C_q[j0 - 1u] * x[j0 - 1u];
+        cx[1] = (int64_t)e->C_q[NS + j1 - 1u] * x[j1 - 1u];
+    } else if (c_fast) {
+        dot2_plain(&e->C_q[0], &e->C_q[NS], x, n, &cx[0], &cx[1]);
+    }
     int32_t innov_q[NO], e_a[NO];
     OBS_UNROLL
     for (int m = 0; m < NO; m++) {

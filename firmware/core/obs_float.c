@@ -51,7 +51,23 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
     OBS_UNROLL
     for (uint16_t j = 0; j < NS; j++) x[j] = s->xhat[j];
     float innov[NO];
-    for (int m = 0; m < NO; m++) {
+    /* A C row with one nonzero element c at column j (gains_entry_t.c_col1, the rig's designs):
+     * while every x^_j is finite (the sum z of x^_j * 0 is then 0, else NaN) each zero term adds
+     * +-0 to the sum, which changes neither a nonzero sum nor the +0 it starts from, so the whole
+     * row is fmaf(c, x^_j, +0); a non-finite x^ takes the whole rows, as before. */
+    const unsigned j0 = e->c_col1[0], j1 = e->c_col1[1];
+    int c_done = 0;
+    if (j0 && j1 && j0 <= n && j1 <= n) {
+        float z = 0.0f;
+        OBS_UNROLL
+        for (uint16_t j = 0; j < n; j++) z = fmaf(x[j], 0.0f, z);
+        if (z == 0.0f) {
+            innov[0] = y[0] - fmaf(e->C[j0 - 1u], s->xhat[j0 - 1u], 0.0f);
+            innov[1] = y[1] - fmaf(e->C[NS + j1 - 1u], s->xhat[j1 - 1u], 0.0f);
+            c_done = 1;
+        }
+    }
+    for (int m = 0; m < NO && !c_done; m++) {
         float cx = 0.0f;
         OBS_UNROLL
         for (uint16_t j = 0; j < n; j++) cx = fmaf(e->C[m * NS + j], x[j], cx);

@@ -31,6 +31,7 @@ class GainsEntry(C.Structure):
         ("K_q", C.c_int32 * NS),
         ("digest", C.c_uint8 * 32),
         ("q_nosat_rows", C.c_uint32),
+        ("c_col1", C.c_uint8 * NO),
     ]
 
 

@@ -416,6 +416,48 @@ static void test_xhat_as_floats(void **st)
     for (int i = 12; i < GAINS_MAX_STATES; i++) assert_true(x[i] == 42.0f); /* only n_states written */
 }
 
+/* C rows with one nonzero element (the rig's designs) are marked at load time and stepped as
+ * one product per row: the same bits as the whole rows, in either build, also when an estimate
+ * state C does not read is non-finite (the innovation is then NaN, as the whole row gives). */
+static void test_single_column_c_rows_step_like_whole_rows(void **st)
+{
+    (void)st;
+    gains_entry_t e;
+    tu_entry(&e, 0.0f, 40.0f, 1.0f);
+    e.n_states = 12;
+    gains_entry_bound(&e);
+    assert_int_equal(e.c_col1[0], 1); /* C = [I 0]: h and alpha */
+    assert_int_equal(e.c_col1[1], 2);
+    gains_entry_t whole = e;
+    whole.c_col1[0] = whole.c_col1[1] = 0;
+    obs_state_t a, b;
+    obs_init(&a);
+    obs_init(&b);
+    for (int k = 0; k < 400; k++) {
+        const float y[2] = {0.004f * sinf(0.03f * (float)k), -0.01f * cosf(0.05f * (float)k)};
+        const float u = 0.02f * sinf(0.07f * (float)k);
+        obs_step(&a, &e, y, u);
+        obs_step(&b, &whole, y, u);
+        assert_memory_equal(&a, &b, sizeof a);
+    }
+#ifndef CORE_TEST_FIXED
+    a.xhat[5] = INFINITY; /* a state C does not read */
+    b.xhat[5] = INFINITY;
+    const float y[2] = {0.001f, 0.002f};
+    obs_step(&a, &e, y, 0.0f);
+    obs_step(&b, &whole, y, 0.0f);
+    assert_true(isnan(a.innov[0]) && isnan(b.innov[0]) && isnan(a.innov[1]) && isnan(b.innov[1]));
+#endif
+    /* a second nonzero in a row, or a nonzero only in the floats, is not a single column */
+    gains_entry_t two = e;
+    two.C[5] = 0.5f;
+    two.C_q[5] = 1 << 29;
+    two.C[GAINS_MAX_STATES + 7] = 1e-12f; /* quantises to 0 */
+    gains_entry_bound(&two);
+    assert_int_equal(two.c_col1[0], 0);
+    assert_int_equal(two.c_col1[1], 0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -430,6 +472,7 @@ int main(void)
         cmocka_unit_test(test_bad_size_is_refused),
         cmocka_unit_test(test_estimate_check_sees_a_bad_value_at_every_index),
         cmocka_unit_test(test_xhat_as_floats),
+        cmocka_unit_test(test_single_column_c_rows_step_like_whole_rows),
         cmocka_unit_test(test_bound_marks_rows_whose_sum_cannot_overflow),
 #ifdef CORE_TEST_FIXED
         cmocka_unit_test(test_row_sum_is_rounded_once),
