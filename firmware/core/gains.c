@@ -366,14 +366,6 @@ int gains_set_validate(const gains_set_t *s, const gains_params_t *p, double (*s
     return GAINS_OK;
 }
 
-int gains_set_find(const gains_set_t *s, float airspeed_m_s)
-{
-    if (!isfinite(airspeed_m_s)) return -1;
-    for (uint16_t i = 0; i < s->n_entries && i < GAINS_MAX_ENTRIES; i++)
-        if (airspeed_m_s >= s->entry[i].airspeed_lo_m_s && airspeed_m_s < s->entry[i].airspeed_hi_m_s) return (int)i;
-    return -1;
-}
-
 void gains_init(gains_state_t *st) { memset(st, 0, sizeof *st); }
 
 

@@ -2,6 +2,7 @@
 #ifndef AEROCTL_GAINS_H
 #define AEROCTL_GAINS_H
 
+#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -179,8 +180,14 @@ int gains_entry_validate(const gains_entry_t *e, const gains_params_t *p);
 int gains_set_validate(const gains_set_t *s, const gains_params_t *p,
                        double (*scratch)[GAINS_MAX_STATES * GAINS_MAX_STATES]);
 
-/* Index of the entry covering airspeed_m_s, or -1. */
-int gains_set_find(const gains_set_t *s, float airspeed_m_s);
+/* Index of the entry covering airspeed_m_s, or -1. Inline: the tick's schedule lookup. */
+static inline int gains_set_find(const gains_set_t *s, float airspeed_m_s)
+{
+    if (!isfinite(airspeed_m_s)) return -1;
+    for (uint16_t i = 0; i < s->n_entries && i < GAINS_MAX_ENTRIES; i++)
+        if (airspeed_m_s >= s->entry[i].airspeed_lo_m_s && airspeed_m_s < s->entry[i].airspeed_hi_m_s) return (int)i;
+    return -1;
+}
 
 /* The active set starts empty; call gains_load() and/or gains_install() afterwards. */
 void gains_init(gains_state_t *st);
