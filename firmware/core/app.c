@@ -592,7 +592,7 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
     float exc = 0.0f;
     float req = 0.0f;
     if (so.mode == SAFETY_ARMED) {
-        exc = exc_step(&s->exc, &p->exc);
+        exc = s->exc.active ? exc_step(&s->exc, &p->exc) : 0.0f; /* exc_step's own answer when inactive */
         req = co.u_rad + exc;
     } else {
         exc_stop(&s->exc);
