@@ -446,7 +446,8 @@ def bench_tick_cost():
     """ARM instructions per armed control tick, measured now: the tick-cost images in QEMU with
     the counting plugin (tools/qemu-plugin/tick_cost.py, what `make tick-cost` runs)."""
     n, m = 12, 2
-    macs = {"Phi_xhat": n * n, "Gamma_u": n, "C_xhat": m * n, "L_e": n * m, "K_xhat": n}
+    # C x^ is one product per row: the rig's C picks single states (gains_entry_t.c_col1)
+    macs = {"Phi_xhat": n * n, "Gamma_u": n, "C_xhat": m, "L_e": n * m, "K_xhat": n}
     total = sum(macs.values())
     floor = 2 * total  # one MAC and one coefficient load each (x^ and e stay in registers)
     d = {
