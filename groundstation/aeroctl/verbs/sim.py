@@ -258,7 +258,7 @@ def simulate(sc: Scenario, out: Path, compare: bool = False, rrd: bool = True, t
         except ImportError:
             raise UserError("--target qemu is not available yet in this build") from None
         run, res = run_qemu_scenario(sc, out)
-        for h in res["target"]["hangs"]:
+        for h in res.get("target", {}).get("hangs", []):
             print(
                 f"aeroctl sim: warning: the emulation hung and was run again ({h}; see {out}/qemu-hang-*.txt)",
                 file=sys.stderr,
