@@ -106,6 +106,8 @@ typedef struct {
     bool wdg_running;
     bool wdg_flash_mode;
     volatile uint32_t link_rx_dropped;
+    volatile bool link_rx_paused; /* the rx ring was full: the link's IRQ is off until the loop reads */
+    uint32_t link_rx_pauses;      /* how often (read by tests over the emulator's monitor) */
     uint32_t pulse_ns;
     uint32_t neutral_compare; /* precomputed for the fault handler */
     board_ring_t link_rx;
@@ -344,10 +346,28 @@ static void link_tx_pump(board_stm32f4_state_t *b)
     }
 }
 
+/* A full rx ring: the received byte stays in the data register and the link's interrupt is
+ * switched off in the NVIC until the loop has read from the ring (board_read_link_bytes). In
+ * QEMU that is flow control: its USART takes no byte while one waits, so none is lost when the
+ * loop falls behind (a first tick whose code QEMU translates while the ISR, already translated,
+ * takes a 1.8 KB gain-entry burst at full speed overflowed the 1 KiB ring on a quiet host and
+ * lost the tick's sensor frame: the emulated firmware went silent). HIL mode only (chosen only
+ * in an emulator): on silicon the bytes after it would overrun uncounted, so there a full ring
+ * drops and counts each byte. */
+static void link_rx_pause(board_stm32f4_state_t *b)
+{
+    NVIC_ICER(LINK_USART_IRQ / 32u) = 1u << (LINK_USART_IRQ % 32u);
+    __asm__ volatile("dsb\n\tisb" ::: "memory");
+    b->link_rx_pauses++;
+    b->link_rx_paused = true;
+}
+
 static void link_irq(board_stm32f4_state_t *b)
 {
     uint32_t sr = USART_SR(LINK_USART_BASE);
-    if ((sr & (USART_SR_RXNE | USART_SR_ORE)) != 0u) {
+    if ((sr & USART_SR_RXNE) != 0u && b->cfg.input_mode == BOARD_INPUT_HIL && board_ring_free(&b->link_rx) == 0u) {
+        link_rx_pause(b);
+    } else if ((sr & (USART_SR_RXNE | USART_SR_ORE)) != 0u) {
         uint8_t byte = (uint8_t)USART_DR(LINK_USART_BASE); /* SR then DR read also clears ORE */
         if ((sr & USART_SR_ORE) != 0u || !board_ring_put_byte(&b->link_rx, byte)) {
             b->link_rx_dropped++;
@@ -383,7 +403,17 @@ static void link_setup(board_stm32f4_state_t *b)
     nvic_enable_irq(LINK_USART_IRQ);
 }
 
-size_t board_read_link_bytes(uint8_t *buf, size_t cap) { return board_ring_get(&board_state.link_rx, buf, cap); }
+size_t board_read_link_bytes(uint8_t *buf, size_t cap)
+{
+    board_stm32f4_state_t *b = &board_state;
+    size_t n = board_ring_get(&b->link_rx, buf, cap);
+    /* paused only by the ISR, whose IRQ is then off: no other writer until it is on again */
+    if (b->link_rx_paused && board_ring_free(&b->link_rx) != 0u) {
+        b->link_rx_paused = false;
+        NVIC_ISER(LINK_USART_IRQ / 32u) = 1u << (LINK_USART_IRQ % 32u);
+    }
+    return n;
+}
 
 /* One byte into the data register if it is empty. */
 static inline bool link_tx_if_empty(uint8_t byte)
@@ -440,7 +470,7 @@ void board_stm32f4_wait_link_rx(void)
      * the WFI leaves its interrupt pending, and WFI wakes on a pending interrupt. */
     board_stm32f4_state_t *b = &board_state;
     uint32_t primask = irq_save();
-    if (board_ring_used(&b->link_rx) == 0u) {
+    if (board_ring_used(&b->link_rx) == 0u && !b->link_rx_paused) {
         __asm__ volatile("wfi");
     }
     irq_restore(primask);
