@@ -317,3 +317,23 @@ def fake_fw_and_bridge(tmp_path: Path, extra=()):
         for p in reversed(procs):
             p.stop()
         net.close()
+
+
+@contextlib.contextmanager
+def real_fw_and_bridge(tmp_path: Path, extra=HOST_RIG_ARGS):
+    """The host firmware (``aeroctl-fw``, ``extra`` arguments) and ``aeroctl bridge`` on its pty
+    in a private LCM network: yields ``dict(net, key, fw, br)``; stops both, the bridge first,
+    and closes the network."""
+    net = Net()
+    key = make_key(tmp_path / "rig.key")
+    procs = []
+    try:
+        fw, pty = start_real_fw(net, key, tmp_path / "fw.log", extra)
+        procs.append(fw)
+        br = start_bridge(net, pty, key, tmp_path / "bridge.log")
+        procs.append(br)
+        yield dict(net=net, key=key, fw=fw, br=br)
+    finally:
+        for p in reversed(procs):
+            p.stop()
+        net.close()

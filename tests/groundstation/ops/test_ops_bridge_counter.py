@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from ops_harness import HOST_RIG_ARGS, Net, aeroctl, make_key, run_py, start_bridge, start_real_fw
+from ops_harness import aeroctl, real_fw_and_bridge, run_py
 
 pytestmark = pytest.mark.realtime
 
@@ -28,14 +28,8 @@ print("answered 60")
 
 
 def test_heartbeats_never_overtake_forwarded_commands(tmp_path):
-    net = Net()
-    key = make_key(tmp_path / "rig.key")
-    procs = []
-    try:
-        fw, pty = start_real_fw(net, key, tmp_path / "fw.log", HOST_RIG_ARGS)
-        procs.append(fw)
-        br = start_bridge(net, pty, key, tmp_path / "bridge.log")
-        procs.append(br)
+    with real_fw_and_bridge(tmp_path) as h:
+        net, key = h["net"], h["key"]
         r = run_py(net, _REQUESTS.format(key=str(key)), timeout_s=240)
         assert r.returncode == 0 and "answered 60" in r.stdout, r.stdout + r.stderr
         r = aeroctl(net, "status", "--json", key_file=key)
@@ -43,7 +37,3 @@ def test_heartbeats_never_overtake_forwarded_commands(tmp_path):
         st = json.loads(r.stdout)
         assert st["counters"]["auth_failures"] == 0, st["counters"]
         assert "status: no acknowledgement" not in r.stderr
-    finally:
-        for p in reversed(procs):
-            p.stop()
-        net.close()

@@ -11,7 +11,7 @@ import json
 import re
 
 import pytest
-from ops_harness import HOST_RIG_ARGS, Net, aeroctl, make_key, run_py, start_bridge, start_real_fw
+from ops_harness import aeroctl, real_fw_and_bridge, run_py
 
 pytestmark = pytest.mark.realtime
 
@@ -42,14 +42,8 @@ print("acked", got["old"], got["ahead"], "fresh ok")
 
 
 def test_bridge_drops_stale_and_future_signed_frames(tmp_path):
-    net = Net()
-    key = make_key(tmp_path / "rig.key")
-    procs = []
-    try:
-        fw, pty = start_real_fw(net, key, tmp_path / "fw.log", HOST_RIG_ARGS)
-        procs.append(fw)
-        br = start_bridge(net, pty, key, tmp_path / "bridge.log")
-        procs.append(br)
+    with real_fw_and_bridge(tmp_path) as h:
+        net, key, br = h["net"], h["key"], h["br"]
         r = run_py(net, _SEND.format(key=str(key)), timeout_s=60)
         assert r.returncode == 0 and "acked False False fresh ok" in r.stdout, r.stdout + r.stderr
         r = aeroctl(net, "status", "--json", key_file=key)
@@ -59,7 +53,3 @@ def test_bridge_drops_stale_and_future_signed_frames(tmp_path):
         assert br.stop() == 0
         m = re.search(r"stopped: .*dropped \(stale (\d+), future (\d+)", br.text())
         assert m and m.groups() == ("1", "1"), br.text()[-600:]
-    finally:
-        for p in reversed(procs):
-            p.stop()
-        net.close()

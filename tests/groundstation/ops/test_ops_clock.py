@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from ops_harness import HOST_RIG_ARGS, Net, aeroctl, make_key, run_py, start_bridge, start_real_fw
+from ops_harness import aeroctl, real_fw_and_bridge, run_py
 
 pytestmark = pytest.mark.realtime
 
@@ -39,13 +39,8 @@ def _fast(net, key, ahead, *argv, sender=None):
 
 
 def test_a_tool_50_s_fast_is_refused_naming_its_clock_and_locks_no_one_out(tmp_path):
-    net = Net()
-    key = make_key(tmp_path / "rig.key")
-    procs = []
-    try:
-        fw, pty = start_real_fw(net, key, tmp_path / "fw.log", HOST_RIG_ARGS)
-        procs.append(fw)
-        procs.append(start_bridge(net, pty, key, tmp_path / "bridge.log"))
+    with real_fw_and_bridge(tmp_path) as h:
+        net, key = h["net"], h["key"]
         r = aeroctl(net, "disarm", key_file=key)
         assert r.returncode == 0, r.stderr
         r = _fast(net, key, 50, "disarm")
@@ -64,7 +59,3 @@ def test_a_tool_50_s_fast_is_refused_naming_its_clock_and_locks_no_one_out(tmp_p
         assert r.returncode == 0, r.stderr
         r = aeroctl(net, "disarm", key_file=key)
         assert r.returncode == 0 and "retry" not in r.stderr, (r.stdout, r.stderr)
-    finally:
-        for p in reversed(procs):
-            p.stop()
-        net.close()
