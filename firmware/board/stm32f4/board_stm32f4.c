@@ -107,7 +107,7 @@ typedef struct {
     bool wdg_flash_mode;
     volatile uint32_t link_rx_dropped;
     volatile bool link_rx_paused; /* the rx ring was full: the link's IRQ is off until the loop reads */
-    uint32_t link_rx_pauses;      /* how often (read by tests over the emulator's monitor) */
+    uint32_t link_rx_pauses;      /* how often (in the board state a hang read-out dumps) */
     uint32_t pulse_ns;
     uint32_t neutral_compare; /* precomputed for the fault handler */
     board_ring_t link_rx;
