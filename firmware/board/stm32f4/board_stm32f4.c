@@ -351,9 +351,9 @@ static void link_tx_pump(board_stm32f4_state_t *b)
  * QEMU that is flow control: its USART takes no byte while one waits, so none is lost when the
  * loop falls behind (a first tick whose code QEMU translates while the ISR, already translated,
  * takes a 1.8 KB gain-entry burst at full speed overflowed the 1 KiB ring on a quiet host and
- * lost the tick's sensor frame: the emulated firmware went silent). HIL mode only (chosen only
- * in an emulator): on silicon the bytes after it would overrun uncounted, so there a full ring
- * drops and counts each byte. */
+ * lost the tick's sensor frame: the emulated firmware went silent; the self-test's 5 KB echo
+ * lost bytes the same way). In an emulator only, in every input mode: on silicon the bytes after
+ * it would overrun uncounted, so there a full ring drops and counts each byte. */
 static void link_rx_pause(board_stm32f4_state_t *b)
 {
     NVIC_ICER(LINK_USART_IRQ / 32u) = 1u << (LINK_USART_IRQ % 32u);
@@ -365,7 +365,7 @@ static void link_rx_pause(board_stm32f4_state_t *b)
 static void link_irq(board_stm32f4_state_t *b)
 {
     uint32_t sr = USART_SR(LINK_USART_BASE);
-    if ((sr & USART_SR_RXNE) != 0u && b->cfg.input_mode == BOARD_INPUT_HIL && board_ring_free(&b->link_rx) == 0u) {
+    if ((sr & USART_SR_RXNE) != 0u && b->info.emulated && board_ring_free(&b->link_rx) == 0u) {
         link_rx_pause(b);
     } else if ((sr & (USART_SR_RXNE | USART_SR_ORE)) != 0u) {
         uint8_t byte = (uint8_t)USART_DR(LINK_USART_BASE); /* SR then DR read also clears ORE */

@@ -22,7 +22,11 @@ What is modelled (register behaviour from RM0090, only what the board layer uses
   time base: counts at the APB1 timer clock / (PSC+1)).
 * USART1/2/3: BRR gives the byte time; bytes queued with ``send_to_board`` arrive at their time
   (RXNE, overrun when the previous byte was not read); DR writes leave at the byte time (TXE).
-* SysTick, NVIC enable bits, PRIMASK: interrupts are taken between instructions when enabled and
+* ``emulator=True`` models QEMU instead of silicon where the board tells them apart: HSIRDY stays
+  clear (the board's emulator test), the core runs at 168 MHz with no clock tree, and a USART
+  has no baud rate (a byte every ``EMU_BYTE_CYCLES``) and holds the next byte while RXNE is set
+  instead of overrunning (QEMU's USART accepts nothing while DR is full).
+* SysTick, NVIC enable (ISER) and disable (ICER) bits, PRIMASK: interrupts are taken between instructions when enabled and
   not masked, by running the handler on the interrupted context's stack and restoring it.
 * IWDG: PR/RLR behind the 0x5555 key with PVU/RVU busy for a few LSI cycles, 0xCCCC starts,
   0xAAAA reloads; the counter runs at ``lsi_hz`` / prescaler and at zero resets the MCU (the run
@@ -58,6 +62,8 @@ PERIPH_BYTES = 0x80000
 SCS_BASE = 0xE000E000
 DBG_BASE = 0xE0042000
 HSI_HZ = 16_000_000
+EMU_HZ = 168_000_000
+EMU_BYTE_CYCLES = 40  # QEMU's chardev feeds a byte as soon as the USART takes it: far faster than any baud
 
 RCC = 0x40023800
 FLASH_R = 0x40023C00
@@ -137,8 +143,10 @@ class F4Sim:
         bor_bits: int = 3,
         power_cut_at: int | None = None,
         seed: int = 1,
+        emulator: bool = False,
     ):
         self.elf = Path(elf)
+        self.emulator = emulator
         self.sym = elf_symbols(self.elf)
         self.hse_hz, self.hse_starts, self.lsi_hz = hse_hz, hse_starts, lsi_hz
         self.rng = random.Random(seed)
@@ -163,7 +171,7 @@ class F4Sim:
             uc.mem_write(addr, blob + b"\0" * (memsz - len(blob)))
         # peripheral state
         self.periph: dict[int, int] = {}
-        self.periph[RCC + 0x00] = 0x83  # HSION | HSIRDY, HSITRIM
+        self.periph[RCC + 0x00] = 0x81 if emulator else 0x83  # HSION | HSIRDY (not in QEMU), HSITRIM
         self.periph[RCC + 0x04] = 0x24003010
         self.periph[RCC + 0x74] = reset_flags | 0x0E000000 * 0  # CSR
         self.hse_ready_at = None
@@ -216,6 +224,8 @@ class F4Sim:
 
     # ------------------------------------------------------------------ clock tree (as configured)
     def sysclk_hz(self) -> int:
+        if self.emulator:
+            return EMU_HZ
         sws = self.sws
         if sws == 2:
             return self.pll_out_hz()
@@ -242,6 +252,8 @@ class F4Sim:
         return self.sysclk_hz() // ({8: 2, 9: 4, 10: 8, 11: 16, 12: 64, 13: 128, 14: 256, 15: 512}.get(hpre, 1))
 
     def apb_hz(self, n: int) -> int:
+        if self.emulator:
+            return EMU_HZ // (4 if n == 1 else 2)
         bits = (self.periph.get(RCC + 0x08, 0) >> (10 if n == 1 else 13)) & 7
         return self.hclk_hz() // {4: 2, 5: 4, 6: 8, 7: 16}.get(bits, 1)
 
@@ -544,6 +556,8 @@ class F4Sim:
 
     # ------------------------------------------------------------------ USART
     def _uart_byte_cycles(self, u: Uart) -> int:
+        if self.emulator:
+            return EMU_BYTE_CYCLES
         brr = u.regs.get(0x08, 0) or 1
         # oversampling 16: baud = f_pclk / USARTDIV = f_pclk * 16 / (16 * USARTDIV) = f_pclk / BRR
         baud = self.apb_hz(2 if u.n == 1 else 1) / brr
@@ -563,6 +577,8 @@ class F4Sim:
 
     def _uart_rx_due(self, u: Uart) -> None:
         while u.rx_queue and u.rx_queue[0][0] <= self.cycles and u.regs.get(0x0C, 0) & (1 << 2):
+            if self.emulator and u.regs[0x00] & (1 << 5):
+                break  # QEMU: the chardev waits until DR is read
             _, byte = u.rx_queue.pop(0)
             if u.regs[0x00] & (1 << 5):
                 u.regs[0x00] |= 1 << 3  # ORE: the previous byte was not read in time
@@ -638,6 +654,11 @@ class F4Sim:
             for bit in range(32):
                 if value >> bit & 1:
                     self.nvic_enabled.add((addr - 0xE000E100) * 8 + bit)
+            return
+        if 0xE000E180 <= addr < 0xE000E1A0:
+            for bit in range(32):
+                if value >> bit & 1:
+                    self.nvic_enabled.discard((addr - 0xE000E180) * 8 + bit)
             return
         if size == 4:
             self.scs[addr] = value

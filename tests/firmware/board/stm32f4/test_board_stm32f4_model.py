@@ -193,6 +193,28 @@ def test_link_rx_ring_full_counts_every_dropped_byte_and_keeps_the_first_ones():
     assert sim.read(buf, n) == data[:1024]
 
 
+def test_link_rx_ring_full_in_an_emulator_holds_the_bytes_in_the_usart_and_loses_none():
+    # QEMU has no baud rate: its USART refills DR as fast as the ISR reads it, and a loop that
+    # falls behind (QEMU translating new code) let a burst overflow the ring. In an emulator the
+    # full ring stops the link's interrupt instead, and QEMU holds the rest (flow control).
+    sim = F4Sim(image("netduinoplus2"), hse_hz=8 * MHZ, emulator=True)
+    assert sim.board_init() == 0 and info(sim)["emulated"]
+    data = bytes(range(256)) * 20  # 5120 bytes into a 1024-byte ring, nobody reading
+    sim.send_to_board(1, data)
+    ticks(sim, 5)
+    assert 37 not in sim.nvic_enabled  # USART1's IRQ is off while the ring is full
+    assert sim.call("board_get_link_rx_dropped") == 0 and sim.uarts[1].overruns == 0
+    buf = sim.scratch(0x1000, b"\0" * 700)
+    got = bytearray()
+    for _ in range(40):
+        n = sim.call("board_read_link_bytes", buf, 700)
+        got += sim.read(buf, n)
+        ticks(sim, 1)
+    assert bytes(got) == data
+    assert sim.call("board_get_link_rx_dropped") == 0 and sim.uarts[1].overruns == 0
+    assert 37 in sim.nvic_enabled
+
+
 def test_link_tx_leaves_whole_at_the_baud_rate_driven_by_the_tx_interrupt():
     sim = boot("feather-f405")
     data = bytes((7 * i) & 0xFF for i in range(2000))
