@@ -114,66 +114,80 @@ struct Transition {
 // the pitch row, by Horner's rule over q_i = k0 c_i (q_0 - k).
 struct Cam {
     double q[16];
+    v2d q2[16]; // each q_i in both lanes (cam_moment2)
     int n = 0;
 };
-// Horner's rule over q[0..N-1] with N known at compile time (no loop bookkeeping): the same
-// operations in the same order as the loop over a run-time N.
-template <int N> inline double horner(const double *q, double a)
+// Horner's rule over q[0..N-1] with N known at compile time (no loop bookkeeping), for two
+// pitch angles at once (the two lanes of a v2d): the operations of the loop over a run-time N
+// in the same order, lane by lane.
+template <int N> inline v2d horner2(const v2d *q, v2d a)
 {
-    double v = q[N - 1];
+    v2d v = q[N - 1];
     for (int i = N - 2; i >= 0; --i) v = v * a + q[i];
     return v;
 }
-inline double cam_moment(const Cam &cm, double a)
+inline v2d cam_moment2(const Cam &cm, v2d a)
 {
-    double v;
+    v2d v;
     switch (cm.n) {
-    case 1: v = horner<1>(cm.q, a); break;
-    case 2: v = horner<2>(cm.q, a); break;
-    case 3: v = horner<3>(cm.q, a); break;
-    case 4: v = horner<4>(cm.q, a); break;
-    case 5: v = horner<5>(cm.q, a); break;
-    case 6: v = horner<6>(cm.q, a); break;
-    case 7: v = horner<7>(cm.q, a); break;
-    case 8: v = horner<8>(cm.q, a); break;
+    case 1: v = horner2<1>(cm.q2, a); break;
+    case 2: v = horner2<2>(cm.q2, a); break;
+    case 3: v = horner2<3>(cm.q2, a); break;
+    case 4: v = horner2<4>(cm.q2, a); break;
+    case 5: v = horner2<5>(cm.q2, a); break;
+    case 6: v = horner2<6>(cm.q2, a); break;
+    case 7: v = horner2<7>(cm.q2, a); break;
+    case 8: v = horner2<8>(cm.q2, a); break;
     default:
-        v = cm.q[cm.n - 1];
-        for (int i = cm.n - 2; i >= 0; --i) v = v * a + cm.q[i];
+        v = cm.q2[cm.n - 1];
+        for (int i = cm.n - 2; i >= 0; --i) v = v * a + cm.q2[i];
     }
     return -(v * a);
 }
 
 // x += the transition's step (Transition) from x, the inputs and, with a cam, its four stage
 // moments. Built for AVX2 and for the baseline; both do the same operations in the same order
-// (no FMA: -ffp-contract=off), so their results are identical bit for bit.
+// (no FMA: -ffp-contract=off), so their results are identical bit for bit. The stage moments
+// are taken two at a time (n0 and n1 depend on x alone, n2 and n3 on k1 and k2), each lane
+// the scalar Horner sum.
 __attribute__((target_clones("avx2", "default"))) void transition_apply(const Transition &T, double *xs, double cmd,
                                                                         double f0, double f1, const Cam *cam, double hh)
 {
+    const double h2 = 0.5 * hh;
+    v2d n01 = {0.0, 0.0};
+    if (cam) n01 = cam_moment2(*cam, v2d{xs[1], xs[1] + h2 * xs[4]});
     v4d a0[4], a1[4];
     for (int p = 0; p < 4; ++p) {
-        a0[p] = (T.Gc[p] * cmd + T.G0[p] * f0) + T.G1[p] * f1;
+        a0[p] = ((T.Gc[p] * cmd + T.G0[p] * f0) + T.G1[p] * f1) + T.D[0][p] * xs[0];
         a1[p] = T.D[1][p] * xs[1];
     }
-    for (int j = 0; j < 12; j += 2) {
-        for (int p = 0; p < 4; ++p) a0[p] += T.D[j][p] * xs[j];
-        if (j > 0)
-            for (int p = 0; p < 4; ++p) a1[p] += T.D[j + 1][p] * xs[j + 1];
+    // Column pairs in a loop GCC keeps rolled: unrolled, it computes one group of four rows
+    // over all 12 columns at a time and spills the columns' broadcasts (~25 instructions more).
+#pragma GCC unroll 1
+    for (int j = 2; j < 12; j += 2) {
+        const double xj = xs[j], xj1 = xs[j + 1];
+        for (int p = 0; p < 4; ++p) a0[p] += T.D[j][p] * xj;
+        for (int p = 0; p < 4; ++p) a1[p] += T.D[j + 1][p] * xj1;
     }
-    v4d acc[4];
-    for (int p = 0; p < 4; ++p) acc[p] = a0[p] + a1[p];
+    v4d acc[3];
+    for (int p = 0; p < 3; ++p) acc[p] = a0[p] + a1[p];
     if (cam) {
         // stage pitch angles as RK4 forms them: alpha_1 = x1, alpha_2 = x1 + h/2 x4,
         // alpha_3 = x1 + h/2 (x4 + h/2 k1_4), alpha_4 = x1 + h (x4 + h/2 k2_4)
-        const double h2 = 0.5 * hh, l12 = acc[3][0], l13 = acc[3][1];
-        const double n0 = cam_moment(*cam, xs[1]);
-        const double n1 = cam_moment(*cam, xs[1] + h2 * xs[4]);
+        const v4d r3 = a0[3] + a1[3];
+        const double l12 = r3[0], l13 = r3[1], n0 = n01[0], n1 = n01[1];
         const double k1 = l12 + T.e4 * n0;
         const double k2 = (l12 + h2 * (l13 + T.aw4 * n0)) + T.e4 * n1;
-        const double n2 = cam_moment(*cam, xs[1] + h2 * (xs[4] + h2 * k1));
-        const double n3 = cam_moment(*cam, xs[1] + hh * (xs[4] + h2 * k2));
+        const v2d n23 = cam_moment2(*cam, v2d{xs[1] + h2 * (xs[4] + h2 * k1), xs[1] + hh * (xs[4] + h2 * k2)});
+        const double n2 = n23[0], n3 = n23[1];
         for (int p = 0; p < 3; ++p) acc[p] += ((T.W[0][p] * n0 + T.W[1][p] * n1) + T.W[2][p] * n2) + T.W[3][p] * n3;
     }
-    for (int i = 0; i < 12; ++i) xs[i] += acc[i / 4][i % 4];
+    for (int p = 0; p < 3; ++p) {
+        v4d v;
+        std::memcpy(&v, xs + 4 * p, sizeof v);
+        v += acc[p];
+        std::memcpy(xs + 4 * p, &v, sizeof v);
+    }
 }
 
 // uint64 to double as static_cast does, through the signed conversion (one instruction on
@@ -213,6 +227,7 @@ struct plant {
     // checks per sub-step, known once (update_plain() where one of them is added)
     bool plain = false;
     double res[2] = {0.0, 0.0}; // encoder resolutions [m, rad]
+    bool enc_plain = false;     // no encoder noise, glitch or dropout (update_enc_plain())
     Vec x = Vec::Zero();
     std::vector<double> prof_t{0.0}, prof_u{0.0};
     plant_profile_t prof_mode = PLANT_PROFILE_LINEAR;
@@ -253,6 +268,7 @@ struct plant {
         if (n_cam == 0) cam_h.q[0] = 0.0;
         cam_h.q[0] -= rig.pitch_stiffness_nm_per_rad;
         cam_h.n = n_cam > 0 ? n_cam : 1;
+        for (int i = 0; i < cam_h.n; ++i) cam_h.q2[i] = v2d{cam_h.q[i], cam_h.q[i]};
         // The hand: 20x the rig's own springs, critically damped on each axis alone (a firm
         // grip, not a kinematic clamp: both axes still answer the aerodynamic and inertial
         // coupling, as under a real hand).
@@ -457,6 +473,17 @@ struct plant {
 
     void sample_encoders()
     {
+        if (enc_plain) {
+            // the loop below without noise, glitches or dropouts: both divisions in one vector
+            // (each lane the scalar quotient), |v| <= 9e15 is the finite-and-in-range test
+            const v2d v = v2d{x(0), x(1)} / v2d{res[0], res[1]};
+            for (int j = 0; j < 2; ++j) {
+                if (!(std::fabs(v[j]) <= 9.0e15)) continue;
+                const long long raw = static_cast<long long>(v[j] + std::copysign(0.49999999999999994, v[j]));
+                enc[j] = static_cast<uint16_t>(static_cast<unsigned long long>(raw));
+            }
+            return;
+        }
         for (int j = 0; j < 2; ++j) {
             double v = x(j) / res[j];
             if (cfg.encoder_noise_counts[j] > 0.0) v += cfg.encoder_noise_counts[j] * gauss();
@@ -663,6 +690,12 @@ struct plant {
 
     // One RK4 sub-step [t, t + hh] by the transition when it applies (see Transition); false
     // (nothing changed) where it does not, and the caller takes deriv()'s four stages.
+    void update_enc_plain()
+    {
+        enc_plain = !(cfg.encoder_noise_counts[0] > 0.0) && !(cfg.encoder_noise_counts[1] > 0.0) && n_glitches == 0 &&
+            n_dropouts == 0;
+    }
+
     void update_plain()
     {
         plain = !cfg.rk4_stages && n_gusts == 0 && prof_t.size() == 1 && n_impulses == 0 && n_hands == 0;
@@ -878,6 +911,7 @@ int plant_create(const char *model_path, const plant_config_t *config, plant_t *
         p->res[0] = rig.plunge_m_per_count;
         p->res[1] = 2.0 * M_PI / rig.pitch_counts_per_rev;
         p->rng = c.noise_seed;
+        p->update_enc_plain();
         p->sample_encoders();
         *out = p;
         return PLANT_OK;
@@ -1040,6 +1074,7 @@ int plant_inject_encoder_glitch(plant_t *p, plant_enc_t channel, uint64_t at_tic
     if (p == nullptr || channel < 0 || channel >= PLANT_ENC_COUNT) return PLANT_ERR_ARG;
     if (p->n_glitches >= kMaxFaults) return PLANT_ERR_FULL;
     p->glitches[p->n_glitches++] = Fault{channel, at_tick, duration_ticks, jump_counts};
+    p->update_enc_plain();
     return PLANT_OK;
 }
 
@@ -1048,6 +1083,7 @@ int plant_inject_encoder_dropout(plant_t *p, plant_enc_t channel, uint64_t at_ti
     if (p == nullptr || channel < 0 || channel >= PLANT_ENC_COUNT) return PLANT_ERR_ARG;
     if (p->n_dropouts >= kMaxFaults) return PLANT_ERR_FULL;
     p->dropouts[p->n_dropouts++] = Fault{channel, at_tick, duration_ticks, 0};
+    p->update_enc_plain();
     return PLANT_OK;
 }
 
