@@ -29,12 +29,49 @@ $(HOSTB_SHARED): $(HOSTB_B)/%.o: firmware/board/%.c firmware/board/%.h $(HOSTB_H
 	@mkdir -p $(@D)
 	$(Q)gcc $(HOSTB_CFLAGS) -c $< -o $@
 
+# The runner's own objects of the host board, the core and hostsim, compiled for link-time
+# optimisation: the runner's link then optimises across them (app_step's parts, the plant's C
+# API and the board's plant I/O inline into one tick: ~100 x86 instructions fewer per tick).
+# The arithmetic is the same IEEE operations in the same order (-ffp-contract=off, SSE has no
+# excess precision), so every result is the same bits. Separate objects (RUNNER_B), so no
+# other program's link changes; the ARM builds do not use them.
+RUNNER_LTO := -flto=auto
+RUNNER_B := $(BUILD)/host/runner
+RUNNER_BOARD := main_sim $(HOSTB_SRCS) $(filter-out gainfile,$(SIM_SRCS))
+RUNNER_BOARD_OBJS := $(patsubst %,$(RUNNER_B)/board/%.o,$(RUNNER_BOARD)) \
+  $(patsubst %,$(RUNNER_B)/board/%.o,board_storage board_rig board_tick) $(HOSTB_B)/gainfile.o
+RUNNER_HOSTSIM_OBJS := $(patsubst hostsim/src/%.cpp,$(RUNNER_B)/hostsim/%.o,$(HOSTSIM_SRCS))
+RUNNER_CORE_FLOAT := $(patsubst %,$(RUNNER_B)/core/%.o,$(CORE_FLOAT) $(CORE_EXTRA) $(CORE_PROTO))
+RUNNER_CORE_FIXED := $(patsubst %,$(RUNNER_B)/core/%.o,$(CORE_FIXED) $(CORE_EXTRA) $(CORE_PROTO))
+
+$(RUNNER_B)/board/%.o: $(HOSTB_DIR)/%.c $(HOSTB_HDRS) $(PROTO_GEN_STAMP) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(HOSTB_CFLAGS) $(RUNNER_LTO) -c $< -o $@
+$(RUNNER_B)/board/%.o: firmware/board/%.c firmware/board/%.h $(HOSTB_HDRS) $(PROTO_GEN_STAMP) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(HOSTB_CFLAGS) $(RUNNER_LTO) -c $< -o $@
+$(RUNNER_B)/core/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CORE_HOST_CFLAGS) $(RUNNER_LTO) -O3 -g -c $< -o $@
+$(RUNNER_B)/core/%.o: protocol/c/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)gcc $(CORE_HOST_CFLAGS) $(RUNNER_LTO) -O3 -g -c $< -o $@
+$(RUNNER_B)/hostsim/%.o: hostsim/src/%.cpp | $(SETUP)
+	@mkdir -p $(@D)
+	$(Q)g++ $(HOSTSIM_CXXFLAGS) $(RUNNER_LTO) -O3 -g -c $< -o $@
+-include $(RUNNER_HOSTSIM_OBJS:.o=.d)
+# (archives, so the link takes only the members it needs, as from the core's libraries)
+$(RUNNER_B)/libcore_float.a: $(RUNNER_CORE_FLOAT)
+	$(Q)rm -f $@.tmp && gcc-ar rcs $@.tmp $^ && mv $@.tmp $@
+$(RUNNER_B)/libcore_fixed.a: $(RUNNER_CORE_FIXED)
+	$(Q)rm -f $@.tmp && gcc-ar rcs $@.tmp $^ && mv $@.tmp $@
+
 # Linked statically: a scenario per process pays its start-up each time, and the dynamic
 # loader's work (mapping and relocating libc and libm) was ~0.37 ms of a 2 ms start.
-$(SIM_RUNNER): $(HOSTB_B)/main_sim.o $(patsubst %,$(HOSTB_B)/%.o,$(HOSTB_SRCS) $(SIM_SRCS)) $(HOSTB_SHARED) $(CORE_LIB_FLOAT) $(PROTO_LIB) $(HOSTSIM_A)
-	$(Q)g++ -static -o $@.tmp $^ -lm && mv $@.tmp $@
-$(SIM_RUNNER_FIXED): $(HOSTB_B)/main_sim.o $(patsubst %,$(HOSTB_B)/%.o,$(HOSTB_SRCS) $(SIM_SRCS)) $(HOSTB_SHARED) $(CORE_LIB_FIXED) $(PROTO_LIB) $(HOSTSIM_A)
-	$(Q)g++ -static -o $@.tmp $^ -lm && mv $@.tmp $@
+$(SIM_RUNNER): $(RUNNER_BOARD_OBJS) $(RUNNER_B)/libcore_float.a $(PROTO_LIB) $(RUNNER_HOSTSIM_OBJS)
+	$(Q)g++ -static $(RUNNER_LTO) -o $@.tmp $^ -lm && mv $@.tmp $@
+$(SIM_RUNNER_FIXED): $(RUNNER_BOARD_OBJS) $(RUNNER_B)/libcore_fixed.a $(PROTO_LIB) $(RUNNER_HOSTSIM_OBJS)
+	$(Q)g++ -static $(RUNNER_LTO) -o $@.tmp $^ -lm && mv $@.tmp $@
 
 .PHONY: sim-runner
 sim-runner: $(SIM_RUNNER) $(SIM_RUNNER_FIXED) ## build the host-in-the-loop runner (firmware host build + hostsim)
