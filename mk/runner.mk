@@ -36,6 +36,9 @@ $(HOSTB_SHARED): $(HOSTB_B)/%.o: firmware/board/%.c firmware/board/%.h $(HOSTB_H
 # excess precision), so every result is the same bits. Separate objects (RUNNER_B), so no
 # other program's link changes; the ARM builds do not use them.
 RUNNER_LTO := -flto=auto
+# except the observers: inlined into app_step, the float one's unrolled 12-state step loses its
+# registers (x^ and the rows' sums spill: ~100 instructions more per tick)
+RUNNER_NO_LTO := obs_float obs_fixed
 RUNNER_B := $(BUILD)/host/runner
 RUNNER_BOARD := main_sim $(HOSTB_SRCS) $(filter-out gainfile,$(SIM_SRCS))
 RUNNER_BOARD_OBJS := $(patsubst %,$(RUNNER_B)/board/%.o,$(RUNNER_BOARD)) \
@@ -52,7 +55,7 @@ $(RUNNER_B)/board/%.o: firmware/board/%.c firmware/board/%.h $(HOSTB_HDRS) $(PRO
 	$(Q)gcc $(HOSTB_CFLAGS) $(RUNNER_LTO) -c $< -o $@
 $(RUNNER_B)/core/%.o: $(CORE_DIR)/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
-	$(Q)gcc $(CORE_HOST_CFLAGS) $(RUNNER_LTO) -O3 -g -c $< -o $@
+	$(Q)gcc $(CORE_HOST_CFLAGS) $(if $(filter $(RUNNER_NO_LTO),$*),,$(RUNNER_LTO)) -O3 -g -c $< -o $@
 $(RUNNER_B)/core/%.o: protocol/c/%.c $(CORE_HDRS) $(CORE_GEN_STAMP) | $(SETUP)
 	@mkdir -p $(@D)
 	$(Q)gcc $(CORE_HOST_CFLAGS) $(RUNNER_LTO) -O3 -g -c $< -o $@
