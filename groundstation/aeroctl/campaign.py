@@ -378,8 +378,11 @@ def _run_on_dask(chunks, results, bar, address: str, workers: int) -> None:
     cluster = None
     try:
         if address == "local":
+            # The scheduler's HTTP server (health routes; no dashboard without bokeh) on a free
+            # loopback port: with None it takes Dask's default 8787 and warns when another
+            # cluster holds it.
             cluster = LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1"
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0", host="127.0.0.1"
             )
             client = Client(cluster)
         else:

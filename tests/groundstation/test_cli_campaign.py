@@ -4,8 +4,10 @@ Dask cluster, verdict map PNG, table and JSON; bad input gives one line and exit
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 import sys
+import warnings
 
 import re
 
@@ -138,7 +140,21 @@ def test_the_same_campaign_on_a_local_dask_cluster_gives_the_same_results():
     base = Scenario(gains=H20, cam="nonlinear", duration_s=2.0, speed_mps=0.0)
     scs = sweep_scenarios(base, [14.0, 22.0, 27.0], [0.004, 0.016])
     local = run_campaign(scs, workers=2, progress=False, chunk_runs=2)
-    dask = run_campaign(scs, workers=2, dask="local", progress=False, chunk_runs=2)
+    # Another cluster (a second `make test`, a user's notebook) holds Dask's default HTTP port:
+    # ours must not reach for it (it warned "Port 8787 is already in use" and moved).
+    held = socket.socket()
+    try:
+        held.bind(("127.0.0.1", 8787))
+        held.listen()
+    except OSError:
+        pass  # someone else holds it: the same situation
+    try:
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            dask = run_campaign(scs, workers=2, dask="local", progress=False, chunk_runs=2)
+    finally:
+        held.close()
+    assert not [w for w in seen if "8787" in str(w.message)]
     assert [r["verdict"] for r in dask] == [r["verdict"] for r in local]
     assert [r["max_abs_h_m"] for r in dask] == [r["max_abs_h_m"] for r in local]
     assert [r["scenario"] for r in dask] == [sc.name for sc in scs]
