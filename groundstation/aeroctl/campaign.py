@@ -382,7 +382,11 @@ def _run_on_dask(chunks, results, bar, address: str, workers: int) -> None:
             # loopback port: with None it takes Dask's default 8787 and warns when another
             # cluster holds it.
             cluster = LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0", host="127.0.0.1"
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address="127.0.0.1:0",
+                host="127.0.0.1",
             )
             client = Client(cluster)
         else:
