@@ -10,6 +10,9 @@ from test_ops_tools import rig  # noqa: F401  (fixture: fake firmware + bridge i
 pytestmark = pytest.mark.realtime
 
 
+# A logger killed mid-write never writes the rrd's footer; rerun says so and reads the file by a
+# whole-file scan, which is the behaviour this test relies on.
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
 def test_logger_killed_with_sigkill_leaves_readable_recordings(rig):  # noqa: F811
     from aeroctl.ops.runlog import load_recorded_run
 
