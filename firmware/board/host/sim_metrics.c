@@ -17,8 +17,7 @@ int sim_metrics_init(sim_metrics_t *m, double tick_s, size_t n_hint)
     m->cap = n_hint ? n_hint : 1024;
     m->h_m = malloc(m->cap * sizeof *m->h_m);
     m->alpha_rad = malloc(m->cap * sizeof *m->alpha_rad);
-    m->flap_rad = malloc(m->cap * sizeof *m->flap_rad);
-    if (!m->h_m || !m->alpha_rad || !m->flap_rad) {
+    if (!m->h_m || !m->alpha_rad) {
         sim_metrics_free(m);
         return -1;
     }
@@ -29,8 +28,7 @@ void sim_metrics_free(sim_metrics_t *m)
 {
     free(m->h_m);
     free(m->alpha_rad);
-    free(m->flap_rad);
-    m->h_m = m->alpha_rad = m->flap_rad = NULL;
+    m->h_m = m->alpha_rad = NULL;
     m->n = m->cap = 0;
 }
 
@@ -45,20 +43,13 @@ static int grow(double **p, size_t cap)
 int sim_metrics_grow(sim_metrics_t *m)
 {
     size_t cap = 2 * m->cap;
-    if (grow(&m->h_m, cap) || grow(&m->alpha_rad, cap) || grow(&m->flap_rad, cap)) return -1;
+    if (grow(&m->h_m, cap) || grow(&m->alpha_rad, cap)) return -1;
     m->cap = cap;
     return 0;
 }
 
-/* max(v, |a|) as fmax(v, fabs(a)) for v not NaN (a NaN a leaves v), without the libm call
- * fmax is at -O3: the figures' loops over every tick were 5 % of a batch run's CPU time */
-static inline double max_abs_acc(double v, double a)
-{
-    a = fabs(a);
-    return a > v ? a : v;
-}
 
-/* max_abs_acc() over |x[i] - mu|, i < n, from 0. The result is the largest non-NaN |x[i] - mu|
+/* sim_max_abs_acc() over |x[i] - mu|, i < n, from 0. The result is the largest non-NaN |x[i] - mu|
  * (or 0) whatever order the elements are taken in, so the loop keeps four running maxima in
  * two-double vectors (the same subtraction per element) and combines them at the end: the same
  * double as the one-at-a-time loop in fewer instructions. */
@@ -83,15 +74,13 @@ static double max_abs_dev(const double *x, size_t n, double mu)
         m1 = vmax_abs_acc(m1, b - mv);
     }
     double v = 0.0;
-    v = max_abs_acc(v, m0[0]);
-    v = max_abs_acc(v, m0[1]);
-    v = max_abs_acc(v, m1[0]);
-    v = max_abs_acc(v, m1[1]);
-    for (; i < n; i++) v = max_abs_acc(v, x[i] - mu);
+    v = sim_max_abs_acc(v, m0[0]);
+    v = sim_max_abs_acc(v, m0[1]);
+    v = sim_max_abs_acc(v, m1[0]);
+    v = sim_max_abs_acc(v, m1[1]);
+    for (; i < n; i++) v = sim_max_abs_acc(v, x[i] - mu);
     return v;
 }
-
-static double max_abs(const double *x, size_t n) { return max_abs_dev(x, n, 0.0); }
 
 static double mean(const double *x, size_t n)
 {
@@ -173,13 +162,30 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
     static double env_a[MAX_WINDOWS], env_h[MAX_WINDOWS], env_all[MAX_WINDOWS], env_allh[MAX_WINDOWS];
     const size_t n = m->n;
     const double dt = m->tick_s, deg = 180.0 / SIM_PI;
-    const double mh = max_abs(m->h_m, n), ma = max_abs(m->alpha_rad, n);
+    /* max_abs_dev(x, n, 0.0) of the ticks, kept while they were added (sim_metrics_add) */
+    const double mh = m->max_h, ma = m->max_alpha;
 
     /* settling: first time after which |h| < 5 % max|h| and |alpha| < 5 % max|alpha| for good */
     double settling = NAN;
     {
-        size_t last = n;
-        for (size_t i = n; i-- > 0;) {
+        size_t last = n, i = n;
+        /* four ticks at a time from the end while none is at or above a threshold (|x| >= inf
+         * holds for no x when that axis's max is 0, as the scalar test's max > 0), then the
+         * scalar test from the block that has one */
+        const double th = mh > 0 ? 0.05 * mh : INFINITY, ta = ma > 0 ? 0.05 * ma : INFINITY;
+        const v2d thv = {th, th}, tav = {ta, ta};
+        const v2l absm = {0x7fffffffffffffffLL, 0x7fffffffffffffffLL};
+        for (; i >= 4; i -= 4) {
+            v2d h0, h1, a0, a1;
+            memcpy(&h0, m->h_m + i - 4, sizeof h0);
+            memcpy(&h1, m->h_m + i - 2, sizeof h1);
+            memcpy(&a0, m->alpha_rad + i - 4, sizeof a0);
+            memcpy(&a1, m->alpha_rad + i - 2, sizeof a1);
+            const v2l hit = ((v2l)((v2d)((v2l)h0 & absm) >= thv) | (v2l)((v2d)((v2l)h1 & absm) >= thv)) |
+                ((v2l)((v2d)((v2l)a0 & absm) >= tav) | (v2l)((v2d)((v2l)a1 & absm) >= tav));
+            if (hit[0] | hit[1]) break;
+        }
+        while (i-- > 0) {
             if ((mh > 0 && fabs(m->h_m[i]) >= 0.05 * mh) || (ma > 0 && fabs(m->alpha_rad[i]) >= 0.05 * ma)) {
                 last = i;
                 break;
@@ -242,7 +248,7 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
     json_num(f, "settling_time_s", settling, 0);
     json_num(f, "max_abs_h_m", mh, 0);
     json_num(f, "max_abs_alpha_deg", ma * deg, 0);
-    json_num(f, "max_abs_flap_deg", max_abs(m->flap_rad, n) * deg, 0);
+    json_num(f, "max_abs_flap_deg", m->max_flap * deg, 0);
     json_num(f, "dominant_freq_hz", fdom > 0 ? fdom : NAN, 0);
     json_num(f, "final_amplitude_h_m", nh ? env_h[nh - 1] : 0.0, 0);
     json_num(f, "final_amplitude_alpha_deg", na ? env_a[na - 1] * deg : 0.0, 0);

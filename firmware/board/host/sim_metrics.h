@@ -2,6 +2,7 @@
 #ifndef AEROCTL_SIM_METRICS_H
 #define AEROCTL_SIM_METRICS_H
 
+#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -16,8 +17,9 @@
 typedef struct {
     double tick_s;
     size_t n, cap;
-    double *h_m, *alpha_rad, *flap_rad;
-    int tripped; /* the safety machine latched a fault */
+    double *h_m, *alpha_rad;
+    double max_h, max_alpha, max_flap; /* max |x| over the ticks so far (NaN ignored; from 0) */
+    int tripped;                       /* the safety machine latched a fault */
     int trip_code;
     double trip_time_s;
     int stall, stop;
@@ -27,6 +29,15 @@ typedef struct {
 int sim_metrics_init(sim_metrics_t *m, double tick_s, size_t n_hint);
 /* Room for twice as many ticks (sim_metrics_add when full). 0 or -1 (memory). */
 int sim_metrics_grow(sim_metrics_t *m);
+/* max(v, |a|) as fmax(v, fabs(a)) for v not NaN (a NaN a leaves v), without the libm call. The
+ * largest non-NaN |x| whatever the order, so the running maxima below are the same doubles as
+ * a pass over the kept ticks at the end. */
+static inline double sim_max_abs_acc(double v, double a)
+{
+    a = fabs(a);
+    return a > v ? a : v;
+}
+
 /* One recorded tick. fault: the safety state is the fault state (trip_code its reason). Inline:
  * it runs every tick of a batch scenario. 0 or -1 (memory). */
 static inline int sim_metrics_add(sim_metrics_t *m, double t_s, double h_m, double alpha_rad, double flap_rad,
@@ -35,8 +46,10 @@ static inline int sim_metrics_add(sim_metrics_t *m, double t_s, double h_m, doub
     if (m->n == m->cap && sim_metrics_grow(m) != 0) return -1;
     m->h_m[m->n] = h_m;
     m->alpha_rad[m->n] = alpha_rad;
-    m->flap_rad[m->n] = flap_rad;
     m->n++;
+    m->max_h = sim_max_abs_acc(m->max_h, h_m);
+    m->max_alpha = sim_max_abs_acc(m->max_alpha, alpha_rad);
+    m->max_flap = sim_max_abs_acc(m->max_flap, flap_rad);
     if (fault && !m->tripped) {
         m->tripped = 1;
         m->trip_code = trip_code;
