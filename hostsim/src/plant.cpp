@@ -47,6 +47,8 @@ using Vec = Eigen::Matrix<double, 14, 1>; // 12 contract states + 2 gust lag sta
 typedef double v2d __attribute__((vector_size(16)));
 // Four at a time where the CPU has AVX (transition_apply() is built for both).
 typedef double v4d __attribute__((vector_size(32)));
+typedef long long v2l __attribute__((vector_size(16)));
+constexpr v2l kAbsMask = {0x7fffffffffffffffLL, 0x7fffffffffffffffLL}; // fabs of both lanes
 
 constexpr int kMaxDisturbances = 16;
 constexpr int kMaxFaults = 8;
@@ -197,7 +199,9 @@ inline double u64_to_double(uint64_t v)
     return v < (uint64_t{1} << 63) ? static_cast<double>(static_cast<int64_t>(v)) : static_cast<double>(v);
 }
 
-double sgn(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }
+// 1, -1 or 0 (0 and NaN), without branches; sgn() is it as a double (+0 for 0)
+inline int sgn_class(double v) { return static_cast<int>(v > 0.0) - static_cast<int>(v < 0.0); }
+inline double sgn(double v) { return sgn_class(v); }
 
 bool active(uint64_t tick, uint64_t at, uint64_t dur) { return tick >= at && (dur == 0 || tick - at < dur); }
 
@@ -226,8 +230,13 @@ struct plant {
     // No airspeed profile, gust, impulse or hand, and not --rk4-stages: what transition_step()
     // checks per sub-step, known once (update_plain() where one of them is added)
     bool plain = false;
-    double res[2] = {0.0, 0.0}; // encoder resolutions [m, rad]
-    bool enc_plain = false;     // no encoder noise, glitch or dropout (update_enc_plain())
+    // plain with one sub-step per tick and a real servo: fast_tick() takes the common tick
+    bool fast = false;
+    double h_tick = 0.0;            // integrate(1)'s sub-step, 1 / tick_hz
+    bool fc_on[2] = {false, false}; // fc[j] > 0
+    v2d servo_hit{}, stop_hit{};    // {rate, travel}, {plunge, pitch stop} (+inf without stops)
+    double res[2] = {0.0, 0.0};     // encoder resolutions [m, rad]
+    bool enc_plain = false;         // no encoder noise, glitch or dropout (update_enc_plain())
     Vec x = Vec::Zero();
     std::vector<double> prof_t{0.0}, prof_u{0.0};
     plant_profile_t prof_mode = PLANT_PROFILE_LINEAR;
@@ -471,19 +480,30 @@ struct plant {
         return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
     }
 
-    void sample_encoders()
+    __attribute__((always_inline)) void sample_encoders()
     {
         if (enc_plain) {
-            // the loop below without noise, glitches or dropouts: both divisions in one vector
-            // (each lane the scalar quotient), |v| <= 9e15 is the finite-and-in-range test
-            const v2d v = v2d{x(0), x(1)} / v2d{res[0], res[1]};
-            for (int j = 0; j < 2; ++j) {
-                if (!(std::fabs(v[j]) <= 9.0e15)) continue;
-                const long long raw = static_cast<long long>(v[j] + std::copysign(0.49999999999999994, v[j]));
-                enc[j] = static_cast<uint16_t>(static_cast<unsigned long long>(raw));
-            }
+            sample_encoders_plain();
             return;
         }
+        sample_encoders_faults();
+    }
+
+    // sample_encoders() without noise, glitches or dropouts
+    // (sample_encoders_faults() without its noise, glitch and dropout terms: both divisions in
+    // one vector, each lane the scalar quotient; |v| <= 9e15 is its finite-and-in-range test)
+    void sample_encoders_plain()
+    {
+        const v2d v = v2d{x(0), x(1)} / v2d{res[0], res[1]};
+        for (int j = 0; j < 2; ++j) {
+            if (!(std::fabs(v[j]) <= 9.0e15)) continue;
+            const long long raw = static_cast<long long>(v[j] + std::copysign(0.49999999999999994, v[j]));
+            enc[j] = static_cast<uint16_t>(static_cast<unsigned long long>(raw));
+        }
+    }
+
+    __attribute__((noinline)) void sample_encoders_faults()
+    {
         for (int j = 0; j < 2; ++j) {
             double v = x(j) / res[j];
             if (cfg.encoder_noise_counts[j] > 0.0) v += cfg.encoder_noise_counts[j] * gauss();
@@ -570,6 +590,12 @@ struct plant {
                 }
             }
         }
+        limits_and_flags();
+    }
+
+    // after_substep() past the friction: the servo's rate and travel, the stops, the flags.
+    void limits_and_flags()
+    {
         if (!cfg.servo_ideal) {
             const double R = servo_rate, lim = servo_lim;
             if (std::fabs(x(5)) >= R) {
@@ -699,6 +725,7 @@ struct plant {
     void update_plain()
     {
         plain = !cfg.rk4_stages && n_gusts == 0 && prof_t.size() == 1 && n_impulses == 0 && n_hands == 0;
+        fast = plain && cfg.substeps == 1 && !cfg.servo_ideal;
     }
 
     bool transition_step(double t, double hh, double cmd)
@@ -717,23 +744,85 @@ struct plant {
         double *xs = x.data();
         if (!(U == tr.U && hh == tr.h)) build_transition(U, hh);
         if (!(U == loads.U)) load_matrices(U);
-        if (!cfg.servo_ideal && !servo_inside(xs[2], xs[5], cmd, hh)) {
-            // the servo's four stages as RK4 forms them; deriv() cuts beta'' only at or beyond
-            // the rate or travel limit, so inside both at every stage nothing is cut
-            const Loads &L = loads;
-            const double h2 = 0.5 * hh, fc2 = L.F2 * cmd;
-            const double b = xs[2], bd = xs[5];
-            const double d1 = (fc2 - L.C22 * bd) - L.K22 * b;
-            const double b2 = b + h2 * bd, bd2 = bd + h2 * d1;
-            const double d2 = (fc2 - L.C22 * bd2) - L.K22 * b2;
-            const double b3 = b + h2 * bd2, bd3 = bd + h2 * d2;
-            const double d3 = (fc2 - L.C22 * bd3) - L.K22 * b3;
-            const double b4 = b + hh * bd3, bd4 = bd + hh * d3;
-            const double d4 = (fc2 - L.C22 * bd4) - L.K22 * b4;
-            if (servo_cut(b, bd, d1) || servo_cut(b2, bd2, d2) || servo_cut(b3, bd3, d3) || servo_cut(b4, bd4, d4))
-                return false;
-        }
+        if (!servo_uncut(xs[2], xs[5], cmd, hh)) return false;
         transition_apply(tr, xs, cmd, -fc[0] * fr.dir[0], -fc[1] * fr.dir[1], cfg.nonlinear_cam ? &cam_h : nullptr, hh);
+        ++n_transition;
+        return true;
+    }
+
+    // True where deriv() cuts the servo's beta'' at no RK4 stage of [t, t + hh] (always with an
+    // ideal servo): the bound servo_inside(), else the four stages as RK4 forms them (deriv()
+    // cuts beta'' only at or beyond the rate or travel limit).
+    bool servo_uncut(double b, double bd, double cmd, double hh) const
+    {
+        if (cfg.servo_ideal || servo_inside(b, bd, cmd, hh)) return true;
+        const Loads &L = loads;
+        const double h2 = 0.5 * hh, fc2 = L.F2 * cmd;
+        const double d1 = (fc2 - L.C22 * bd) - L.K22 * b;
+        const double b2 = b + h2 * bd, bd2 = bd + h2 * d1;
+        const double d2 = (fc2 - L.C22 * bd2) - L.K22 * b2;
+        const double b3 = b + h2 * bd2, bd3 = bd + h2 * d2;
+        const double d3 = (fc2 - L.C22 * bd3) - L.K22 * b3;
+        const double b4 = b + hh * bd3, bd4 = bd + hh * d3;
+        const double d4 = (fc2 - L.C22 * bd4) - L.K22 * b4;
+        return !(servo_cut(b, bd, d1) || servo_cut(b2, bd2, d2) || servo_cut(b3, bd3, d3) || servo_cut(b4, bd4, d4));
+    }
+
+    // step()'s tick in its common case, the same operations in the same order without the
+    // general path's bookkeeping: one sub-step (`fast`: plain, substeps 1, a real servo), no
+    // axis stuck, each axis with Coulomb friction sliding with a nonzero velocity (then
+    // decide_friction() keeps it sliding in its direction), the transition built, the servo
+    // uncut, and no friction axis whose velocity changes sign or reaches zero over the tick
+    // (after_substep()'s stick test and friction_event() then find nothing). Where one of
+    // these fails it restores what it changed and returns false, and step() takes the tick its
+    // general way from the start (a friction event there redoes it in finer sub-steps).
+    bool fast_tick()
+    {
+        const double hh = h_tick, U = prof_u[0];
+        if (fr.stuck[0] || fr.stuck[1] || !(U == tr.U && hh == tr.h && U == loads.U)) return false;
+        const double v0 = x(3), v1 = x(4);
+        if ((fc_on[0] && v0 == 0.0) || (fc_on[1] && v1 == 0.0)) return false;
+        const double latched0 = latched_cmd_rad;
+        const uint64_t frame0 = next_frame;
+        flags = 0;
+        h_sub = hh;
+        latch_frames(u64_to_double(tick) * hh);
+        const double cmd = latched_cmd_rad;
+        double *xs = x.data();
+        if (!servo_uncut(xs[2], xs[5], cmd, hh)) {
+            latched_cmd_rad = latched0;
+            set_next_frame(frame0);
+            return false;
+        }
+        const Friction f0 = fr;
+        const int c0 = sgn_class(v0), c1 = sgn_class(v1); // (sgn(v) is c as a double)
+        const double d0 = c0, d1 = c1;
+        fr.dir[0] = d0;
+        fr.dir[1] = d1;
+        v4d x0[3];
+        std::memcpy(x0, xs, sizeof x0);
+        transition_apply(tr, xs, cmd, -fc[0] * d0, -fc[1] * d1, cfg.nonlinear_cam ? &cam_h : nullptr, hh);
+        // a friction axis whose sign changed: after_substep() may stick it; an event either way
+        bool event = (fc_on[0] && sgn_class(xs[3]) != c0) || (fc_on[1] && sgn_class(xs[4]) != c1);
+        if (!event) {
+            // limits_and_flags() changes something only where one of these is at its limit
+            // (stop_hit: the stops, +inf without them); else only the stall flag can be set
+            const v2d a = {xs[5], xs[2]}, b = {xs[0], xs[1]};
+            const v2l hit = (v2l)((v2d)((v2l)a & kAbsMask) >= servo_hit) | (v2l)((v2d)((v2l)b & kAbsMask) >= stop_hit);
+            if (hit[0] | hit[1]) {
+                limits_and_flags();
+                event = (fc_on[0] && sgn_class(xs[3]) != c0) || (fc_on[1] && sgn_class(xs[4]) != c1);
+            } else if (xs[1] > stall_pos || xs[1] < stall_neg) {
+                flags |= PLANT_FLAG_STALL;
+            }
+        }
+        if (event) {
+            std::memcpy(xs, x0, sizeof x0);
+            fr = f0;
+            latched_cmd_rad = latched0;
+            set_next_frame(frame0);
+            return false;
+        }
         ++n_transition;
         return true;
     }
@@ -796,6 +885,12 @@ struct plant {
 
     void step()
     {
+        if (fast && fast_tick()) {
+            ++tick;
+            latched_flags |= flags;
+            sample_encoders();
+            return;
+        }
         flags = 0;
         const uint64_t ns = static_cast<uint64_t>(cfg.substeps);
         for (int i = 0; i < n_hands; ++i) {
@@ -904,9 +999,14 @@ int plant_create(const char *model_path, const plant_config_t *config, plant_t *
         plant *p = new plant(rig, c);
         p->frame_hz = frame_hz;
         p->h_sub = 1.0 / (c.tick_hz * c.substeps);
+        p->h_tick = 1.0 / (c.tick_hz * static_cast<double>(uint64_t{1}));
         p->fc[0] = c.friction ? rig.plunge_coulomb_n : 0.0;
         p->fc[1] = c.friction ? rig.pitch_coulomb_nm : 0.0;
         p->has_fc = p->fc[0] > 0.0 || p->fc[1] > 0.0;
+        p->fc_on[0] = p->fc[0] > 0.0;
+        p->fc_on[1] = p->fc[1] > 0.0;
+        p->servo_hit = v2d{p->servo_rate, p->servo_lim};
+        p->stop_hit = c.hard_stops ? v2d{p->stop_lim[0], p->stop_lim[1]} : v2d{INFINITY, INFINITY};
         p->update_plain();
         p->res[0] = rig.plunge_m_per_count;
         p->res[1] = 2.0 * M_PI / rig.pitch_counts_per_rev;

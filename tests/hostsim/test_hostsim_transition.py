@@ -83,3 +83,44 @@ def test_transition_off_in_steps_that_need_the_stages(model_path):
     _, big, _ = fly(model_path, 600, pulse=square(400.0, 300))
     assert small == 600
     assert big < 600 - 20
+
+
+def fly_ticks(model, n, pulse, general, **config):
+    """fly() with the encoder counts and step flags of every tick. general: a zero impulse long
+    after the run, which never acts but takes every tick off the plant's common-tick path
+    (fast_tick) onto the general sub-step loop, with the same arithmetic."""
+    p = Plant(model, nonlinear_cam=1, **config)
+    p.set_airspeed(20.0)
+    x = np.zeros(12)
+    x[0] = 0.01
+    p.set_state(x)
+    if general:
+        p.add_impulse(1e6, 1.0, 0.0, 0.0)
+    X, E, F = np.zeros((n, 12)), np.zeros((n, 2), dtype=int), np.zeros(n, dtype=np.uint32)
+    for k in range(n):
+        p.write_pulse_us(pulse(k))
+        p.step()
+        X[k], E[k], F[k] = p.state(), p.encoders(), p.flags()
+    return X, E, F, p.transition_steps(), p.latched_flags()
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        dict(pulse=square(20.0, 70)),
+        dict(pulse=square(400.0, 300)),  # the servo at its rate limit: ticks off the transition
+        # friction that reverses and sticks: ticks redone in finer sub-steps
+        dict(pulse=square(5.0, 90), model=dict(plunge_coulomb_n=4.0, pitch_coulomb_nm=0.04)),
+        dict(pulse=square(5.0, 90), model=dict(pitch_coulomb_nm=0.04)),
+        dict(pulse=square(400.0, 300), model=dict(plunge_travel_m=0.006)),  # the plunge stop
+    ],
+    ids=["free", "servo-limits", "friction", "pitch-friction", "stops"],
+)
+def test_common_tick_path_is_the_general_step_bit_for_bit(tmp_path, model_path, case):
+    c = dict(case)
+    model = write_model(tmp_path, **c.pop("model")) if "model" in c else model_path
+    fast = fly_ticks(model, 2500, general=False, **c)
+    ref = fly_ticks(model, 2500, general=True, **c)
+    for a, b in zip(fast, ref):
+        assert np.array_equal(a, b)
+    assert np.abs(ref[0][:, :2]).max() > 1e-3  # the wing moved
