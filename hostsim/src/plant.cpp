@@ -151,9 +151,10 @@ inline v2d cam_moment2(const Cam &cm, v2d a)
 // moments. Built for AVX2 and for the baseline; both do the same operations in the same order
 // (no FMA: -ffp-contract=off), so their results are identical bit for bit. The stage moments
 // are taken two at a time (n0 and n1 depend on x alone, n2 and n3 on k1 and k2), each lane
-// the scalar Horner sum.
+// the scalar Horner sum. x_prev (optional) receives the 12 states before the step.
 __attribute__((target_clones("avx2", "default"))) void transition_apply(const Transition &T, double *xs, double cmd,
-                                                                        double f0, double f1, const Cam *cam, double hh)
+                                                                        double f0, double f1, const Cam *cam, double hh,
+                                                                        double *x_prev)
 {
     const double h2 = 0.5 * hh;
     v2d n01 = {0.0, 0.0};
@@ -187,6 +188,7 @@ __attribute__((target_clones("avx2", "default"))) void transition_apply(const Tr
     for (int p = 0; p < 3; ++p) {
         v4d v;
         std::memcpy(&v, xs + 4 * p, sizeof v);
+        if (x_prev) std::memcpy(x_prev + 4 * p, &v, sizeof v);
         v += acc[p];
         std::memcpy(xs + 4 * p, &v, sizeof v);
     }
@@ -745,7 +747,8 @@ struct plant {
         if (!(U == tr.U && hh == tr.h)) build_transition(U, hh);
         if (!(U == loads.U)) load_matrices(U);
         if (!servo_uncut(xs[2], xs[5], cmd, hh)) return false;
-        transition_apply(tr, xs, cmd, -fc[0] * fr.dir[0], -fc[1] * fr.dir[1], cfg.nonlinear_cam ? &cam_h : nullptr, hh);
+        transition_apply(tr, xs, cmd, -fc[0] * fr.dir[0], -fc[1] * fr.dir[1], cfg.nonlinear_cam ? &cam_h : nullptr, hh,
+                         nullptr);
         ++n_transition;
         return true;
     }
@@ -799,11 +802,11 @@ struct plant {
         const double d0 = c0, d1 = c1;
         fr.dir[0] = d0;
         fr.dir[1] = d1;
-        v4d x0[3];
-        std::memcpy(x0, xs, sizeof x0);
-        transition_apply(tr, xs, cmd, -fc[0] * d0, -fc[1] * d1, cfg.nonlinear_cam ? &cam_h : nullptr, hh);
+        double x0[12];
+        transition_apply(tr, xs, cmd, -fc[0] * d0, -fc[1] * d1, cfg.nonlinear_cam ? &cam_h : nullptr, hh, x0);
         // a friction axis whose sign changed: after_substep() may stick it; an event either way
-        bool event = (fc_on[0] && sgn_class(xs[3]) != c0) || (fc_on[1] && sgn_class(xs[4]) != c1);
+        // (its velocity was nonzero, d = +-1: v d > 0 exactly where sgn(v) is still d)
+        bool event = (fc_on[0] && !(xs[3] * d0 > 0.0)) || (fc_on[1] && !(xs[4] * d1 > 0.0));
         if (!event) {
             // limits_and_flags() changes something only where one of these is at its limit
             // (stop_hit: the stops, +inf without them); else only the stall flag can be set
@@ -811,7 +814,7 @@ struct plant {
             const v2l hit = (v2l)((v2d)((v2l)a & kAbsMask) >= servo_hit) | (v2l)((v2d)((v2l)b & kAbsMask) >= stop_hit);
             if (hit[0] | hit[1]) {
                 limits_and_flags();
-                event = (fc_on[0] && sgn_class(xs[3]) != c0) || (fc_on[1] && sgn_class(xs[4]) != c1);
+                event = (fc_on[0] && !(xs[3] * d0 > 0.0)) || (fc_on[1] && !(xs[4] * d1 > 0.0));
             } else if (xs[1] > stall_pos || xs[1] < stall_neg) {
                 flags |= PLANT_FLAG_STALL;
             }
