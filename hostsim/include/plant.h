@@ -117,6 +117,9 @@ int plant_step(plant_t *plant);
  * the rest position, with noise/glitch/dropout applied, as sampled at the end of the last tick. */
 void plant_read_encoders(const plant_t *plant, uint16_t counts[PLANT_ENC_COUNT]);
 void plant_get_state(const plant_t *plant, double x[PLANT_N_STATES]);
+/* The first n states only (n clamped to 0..PLANT_N_STATES; x[n..] untouched): the runner's
+ * batch mode reads h and alpha every tick. */
+void plant_get_state_head(const plant_t *plant, double *x, int n);
 /* The flap command the servo currently acts on [rad] (after latch, clamp, quantisation). */
 double plant_servo_command_rad(const plant_t *plant);
 double plant_airspeed_mps(const plant_t *plant);

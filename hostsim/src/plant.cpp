@@ -1128,6 +1128,12 @@ void plant_get_state(const plant_t *p, double x[PLANT_N_STATES])
     std::memcpy(x, p->x.data(), sizeof(double) * PLANT_N_STATES);
 }
 
+void plant_get_state_head(const plant_t *p, double *x, int n)
+{
+    if (p == nullptr || x == nullptr || n <= 0) return;
+    std::memcpy(x, p->x.data(), sizeof(double) * static_cast<size_t>(n < PLANT_N_STATES ? n : PLANT_N_STATES));
+}
+
 double plant_servo_command_rad(const plant_t *p) { return p ? p->latched_cmd_rad : 0.0; }
 double plant_airspeed_mps(const plant_t *p)
 {

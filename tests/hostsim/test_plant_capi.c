@@ -64,6 +64,20 @@ static void test_hand_preroll_moves_holds_then_lets_go(void **st)
     assert_true(x[0] == 0.01 && x[1] == 0.02 && x[3] == 0.0 && x[4] == 0.0);
     for (int i = 0; i < 5; ++i) assert_int_equal(plant_step(p), PLANT_OK);
     plant_get_state(p, x);
+    { /* the first n states: the same values, nothing past n (n clamped) */
+        double y[PLANT_N_STATES + 1];
+        for (int i = 0; i <= PLANT_N_STATES; ++i) y[i] = -7.0;
+        plant_get_state_head(p, y, 2);
+        assert_true(y[0] == x[0] && y[1] == x[1] && y[2] == -7.0);
+        plant_get_state_head(p, y, 0);
+        plant_get_state_head(p, y, -3);
+        assert_true(y[2] == -7.0);
+        plant_get_state_head(p, y, PLANT_N_STATES + 1);
+        for (int i = 0; i < PLANT_N_STATES; ++i) assert_true(y[i] == x[i]);
+        assert_true(y[PLANT_N_STATES] == -7.0);
+        plant_get_state_head(NULL, y, 2);
+        plant_get_state_head(p, NULL, 2);
+    }
     const double h_free = x[0];
     assert_true(h_free != 0.01);
     assert_int_equal(plant_hand_preroll(p, pre + 1, pre, 1000.0, 0.01, 0.02), PLANT_OK); /* let go */

@@ -208,7 +208,10 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
         /* records pair the plant state of tick k (what the encoders read) with the firmware's
          * telemetry of tick k, so t_s is exact for both; the flags are the step's */
         double x[PLANT_N_STATES];
-        plant_get_state(plant, x);
+        if (mt) /* the batch figures read h and alpha alone */
+            plant_get_state_head(plant, x, 2);
+        else
+            plant_get_state(plant, x);
         if (plant_step(plant) != 0) host_die("plant_step failed");
 
         if (mt && k >= pre_ticks) {
