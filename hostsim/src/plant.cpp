@@ -128,37 +128,28 @@ template <int N> inline v2d horner2(const v2d *q, v2d a)
     for (int i = N - 2; i >= 0; --i) v = v * a + q[i];
     return v;
 }
-inline v2d cam_moment2(const Cam &cm, v2d a)
+// The cam's moment at two pitch angles, degree N known (1..8), or any degree (N = -1).
+template <int N> __attribute__((always_inline)) inline v2d cam_moment2(const Cam &cm, v2d a)
 {
     v2d v;
-    switch (cm.n) {
-    case 1: v = horner2<1>(cm.q2, a); break;
-    case 2: v = horner2<2>(cm.q2, a); break;
-    case 3: v = horner2<3>(cm.q2, a); break;
-    case 4: v = horner2<4>(cm.q2, a); break;
-    case 5: v = horner2<5>(cm.q2, a); break;
-    case 6: v = horner2<6>(cm.q2, a); break;
-    case 7: v = horner2<7>(cm.q2, a); break;
-    case 8: v = horner2<8>(cm.q2, a); break;
-    default:
+    if constexpr (N > 0) {
+        v = horner2<N>(cm.q2, a);
+    } else {
         v = cm.q2[cm.n - 1];
         for (int i = cm.n - 2; i >= 0; --i) v = v * a + cm.q2[i];
     }
     return -(v * a);
 }
 
-// x += the transition's step (Transition) from x, the inputs and, with a cam, its four stage
-// moments. Built for AVX2 and for the baseline; both do the same operations in the same order
-// (no FMA: -ffp-contract=off), so their results are identical bit for bit. The stage moments
-// are taken two at a time (n0 and n1 depend on x alone, n2 and n3 on k1 and k2), each lane
-// the scalar Horner sum. x_prev (optional) receives the 12 states before the step.
-__attribute__((target_clones("avx2", "default"))) void transition_apply(const Transition &T, double *xs, double cmd,
-                                                                        double f0, double f1, const Cam *cam, double hh,
-                                                                        double *x_prev)
+// transition_apply() for a cam of degree N (N as in cam_moment2; 0: no cam), inlined into it
+// once per degree, so its cam is dispatched once per step.
+template <int N>
+__attribute__((always_inline)) inline void transition_body(const Transition &T, double *xs, double cmd, double f0,
+                                                           double f1, const Cam *cam, double hh, double *x_prev)
 {
     const double h2 = 0.5 * hh;
     v2d n01 = {0.0, 0.0};
-    if (cam) n01 = cam_moment2(*cam, v2d{xs[1], xs[1] + h2 * xs[4]});
+    if constexpr (N != 0) n01 = cam_moment2<N>(*cam, v2d{xs[1], xs[1] + h2 * xs[4]});
     v4d a0[4], a1[4];
     for (int p = 0; p < 4; ++p) {
         a0[p] = ((T.Gc[p] * cmd + T.G0[p] * f0) + T.G1[p] * f1) + T.D[0][p] * xs[0];
@@ -174,14 +165,14 @@ __attribute__((target_clones("avx2", "default"))) void transition_apply(const Tr
     }
     v4d acc[3];
     for (int p = 0; p < 3; ++p) acc[p] = a0[p] + a1[p];
-    if (cam) {
+    if constexpr (N != 0) {
         // stage pitch angles as RK4 forms them: alpha_1 = x1, alpha_2 = x1 + h/2 x4,
         // alpha_3 = x1 + h/2 (x4 + h/2 k1_4), alpha_4 = x1 + h (x4 + h/2 k2_4)
         const v4d r3 = a0[3] + a1[3];
         const double l12 = r3[0], l13 = r3[1], n0 = n01[0], n1 = n01[1];
         const double k1 = l12 + T.e4 * n0;
         const double k2 = (l12 + h2 * (l13 + T.aw4 * n0)) + T.e4 * n1;
-        const v2d n23 = cam_moment2(*cam, v2d{xs[1] + h2 * (xs[4] + h2 * k1), xs[1] + hh * (xs[4] + h2 * k2)});
+        const v2d n23 = cam_moment2<N>(*cam, v2d{xs[1] + h2 * (xs[4] + h2 * k1), xs[1] + hh * (xs[4] + h2 * k2)});
         const double n2 = n23[0], n3 = n23[1];
         for (int p = 0; p < 3; ++p) acc[p] += ((T.W[0][p] * n0 + T.W[1][p] * n1) + T.W[2][p] * n2) + T.W[3][p] * n3;
     }
@@ -191,6 +182,29 @@ __attribute__((target_clones("avx2", "default"))) void transition_apply(const Tr
         if (x_prev) std::memcpy(x_prev + 4 * p, &v, sizeof v);
         v += acc[p];
         std::memcpy(xs + 4 * p, &v, sizeof v);
+    }
+}
+
+// x += the transition's step (Transition) from x, the inputs and, with a cam, its four stage
+// moments. Built for AVX2 and for the baseline; both do the same operations in the same order
+// (no FMA: -ffp-contract=off), so their results are identical bit for bit. The stage moments
+// are taken two at a time (n0 and n1 depend on x alone, n2 and n3 on k1 and k2), each lane
+// the scalar Horner sum. x_prev (optional) receives the 12 states before the step.
+__attribute__((target_clones("avx2", "default"))) void transition_apply(const Transition &T, double *xs, double cmd,
+                                                                        double f0, double f1, const Cam *cam, double hh,
+                                                                        double *x_prev)
+{
+    switch (cam ? cam->n : 0) {
+    case 0: transition_body<0>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
+    case 1: transition_body<1>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
+    case 2: transition_body<2>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
+    case 3: transition_body<3>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
+    case 4: transition_body<4>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
+    case 5: transition_body<5>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
+    case 6: transition_body<6>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
+    case 7: transition_body<7>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
+    case 8: transition_body<8>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
+    default: transition_body<-1>(T, xs, cmd, f0, f1, cam, hh, x_prev);
     }
 }
 
