@@ -730,8 +730,7 @@ struct plant {
         tr.h = hh;
     }
 
-    // One RK4 sub-step [t, t + hh] by the transition when it applies (see Transition); false
-    // (nothing changed) where it does not, and the caller takes deriv()'s four stages.
+    // sample_encoders() may take its plain path: no noise, glitch or dropout configured
     void update_enc_plain()
     {
         enc_plain = !(cfg.encoder_noise_counts[0] > 0.0) && !(cfg.encoder_noise_counts[1] > 0.0) && n_glitches == 0 &&
@@ -744,6 +743,8 @@ struct plant {
         fast = plain && cfg.substeps == 1 && !cfg.servo_ideal;
     }
 
+    // One RK4 sub-step [t, t + hh] by the transition when it applies (see Transition); false
+    // (nothing changed) where it does not, and the caller takes deriv()'s four stages.
     bool transition_step(double t, double hh, double cmd)
     {
         if (fr.stuck[0] || fr.stuck[1]) return false;
