@@ -10,13 +10,19 @@ from hostsim_util import write_model
 from hostsim import FLAG_STICK_PITCH, FLAG_STICK_PLUNGE, Plant
 
 
-def fly(model, n, setup=None, pulse=None, **config):
-    """n ticks from a 10 mm release at 20 m/s; the servo pulse of tick k is pulse(k)."""
+def released(model, **config):
+    """A plant at 20 m/s, nonlinear cam, released from 10 mm of plunge."""
     p = Plant(model, nonlinear_cam=1, **config)
     p.set_airspeed(20.0)
     x = np.zeros(12)
     x[0] = 0.01
     p.set_state(x)
+    return p
+
+
+def fly(model, n, setup=None, pulse=None, **config):
+    """n ticks from a 10 mm release at 20 m/s; the servo pulse of tick k is pulse(k)."""
+    p = released(model, **config)
     if setup:
         setup(p)
     X = np.zeros((n, 12))
@@ -89,11 +95,7 @@ def fly_ticks(model, n, pulse, general, **config):
     """fly() with the encoder counts and step flags of every tick. general: a zero impulse long
     after the run, which never acts but takes every tick off the plant's common-tick path
     (fast_tick) onto the general sub-step loop, with the same arithmetic."""
-    p = Plant(model, nonlinear_cam=1, **config)
-    p.set_airspeed(20.0)
-    x = np.zeros(12)
-    x[0] = 0.01
-    p.set_state(x)
+    p = released(model, **config)
     if general:
         p.add_impulse(1e6, 1.0, 0.0, 0.0)
     X, E, F = np.zeros((n, 12)), np.zeros((n, 2), dtype=int), np.zeros(n, dtype=np.uint32)
