@@ -293,14 +293,26 @@ def make_key(path: Path) -> Path:
 
 
 @contextlib.contextmanager
+def private_rig_net(tmp_path: Path):
+    """A private LCM network and a rig key (``tmp_path/rig.key``): yields ``(net, key, procs)``;
+    the processes appended to ``procs`` are stopped last-started first, then the network closed."""
+    net = Net()
+    key = make_key(tmp_path / "rig.key")
+    procs: list[Proc] = []
+    try:
+        yield net, key, procs
+    finally:
+        for p in reversed(procs):
+            p.stop()
+        net.close()
+
+
+@contextlib.contextmanager
 def fake_fw_and_bridge(tmp_path: Path, extra=()):
     """fake_fw.py with ``extra`` arguments and ``aeroctl bridge`` on its link (``tmp_path/link``)
     in a private LCM network: yields ``dict(net, key, fw, br)``; stops both, the bridge first,
     and closes the network."""
-    net = Net()
-    key = make_key(tmp_path / "rig.key")
-    procs = []
-    try:
+    with private_rig_net(tmp_path) as (net, key, procs):
         fw = Proc(net, [PY, FAKE_FW, "--key-file", key, "--symlink", tmp_path / "link", *extra], tmp_path / "fw.log")
         procs.append(fw)
         fw.wait_for(r"link: (\S+)")
@@ -313,10 +325,6 @@ def fake_fw_and_bridge(tmp_path: Path, extra=()):
         procs.append(br)
         br.wait_for("connected to")
         yield dict(net=net, key=key, fw=fw, br=br)
-    finally:
-        for p in reversed(procs):
-            p.stop()
-        net.close()
 
 
 @contextlib.contextmanager
@@ -324,16 +332,9 @@ def real_fw_and_bridge(tmp_path: Path, extra=HOST_RIG_ARGS):
     """The host firmware (``aeroctl-fw``, ``extra`` arguments) and ``aeroctl bridge`` on its pty
     in a private LCM network: yields ``dict(net, key, fw, br)``; stops both, the bridge first,
     and closes the network."""
-    net = Net()
-    key = make_key(tmp_path / "rig.key")
-    procs = []
-    try:
+    with private_rig_net(tmp_path) as (net, key, procs):
         fw, pty = start_real_fw(net, key, tmp_path / "fw.log", extra)
         procs.append(fw)
         br = start_bridge(net, pty, key, tmp_path / "bridge.log")
         procs.append(br)
         yield dict(net=net, key=key, fw=fw, br=br)
-    finally:
-        for p in reversed(procs):
-            p.stop()
-        net.close()

@@ -9,16 +9,13 @@ import numpy as np
 
 import pytest
 
-from ops_harness import HOST_RIG_ARGS, PY, Net, Proc, make_key, start_bridge, start_real_fw
+from ops_harness import HOST_RIG_ARGS, PY, Proc, private_rig_net, start_bridge, start_real_fw
 
 pytestmark = pytest.mark.realtime
 
 
 def test_bridge_does_not_publish_frames_buffered_before_it_connected(tmp_path):
-    net = Net()
-    key = make_key(tmp_path / "rig.key")
-    procs = []
-    try:
+    with private_rig_net(tmp_path) as (net, key, procs):
         fw, pty = start_real_fw(net, key, tmp_path / "fw.log", HOST_RIG_ARGS)
         procs.append(fw)
         lg = Proc(net, [PY, "-m", "aeroctl.ops.cli", "log", "--out", tmp_path / "run"], tmp_path / "log.log")
@@ -32,10 +29,6 @@ def test_bridge_does_not_publish_frames_buffered_before_it_connected(tmp_path):
         lg.wait_for(r"\d+ telemetry, tick \d+", 30)
         time.sleep(1.0)
         assert lg.stop(timeout_s=60) == 0, lg.text()
-    finally:
-        for p in reversed(procs):
-            p.stop()
-        net.close()
     from aeroctl.ops.runlog import load_recorded_run
 
     tick = np.asarray(load_recorded_run(tmp_path / "run", "lcm")["tick"])
