@@ -56,6 +56,24 @@ flutter: $(SETUP) ## open-loop flutter analysis of the default rig model (PNG un
 include mk/protocol.mk
 include $(filter-out mk/protocol.mk,$(sort $(wildcard mk/*.mk)))
 
+# A change of how things are compiled rebuilds what it compiled. Make compares only file times,
+# so an object built with other flags (a flag edited in a fragment, a variable given on the
+# command line, another compiler) was kept and linked as if current. BUILD_FLAGS_STAMP holds
+# the compilers' versions, the shared flag variables and a digest of the make files' lines
+# (comments left out); it is rewritten, when make reads this file, only if that text changed.
+# Every target has it as an extra prerequisite (.EXTRA_PREREQS: not in $^, so no command line
+# changes; GNU make 4.3 honours it globally or per target, not per pattern), but the venv set-up.
+BUILD_FLAGS_STAMP := $(BUILD)/.build-flags
+BUILD_FLAGS := $(shell gcc -dumpfullversion 2>/dev/null; arm-none-eabi-gcc -dumpfullversion 2>/dev/null; \
+  clang -dumpversion 2>/dev/null; cat Makefile $(sort $(wildcard mk/*.mk)) | grep -v '^[[:space:]]*\#' | sha256sum) \
+  | $(CSTD_FLAGS) | $(SAN_FLAGS) | $(HOST_FMA_FLAGS) | $(CFLAGS) | $(CXXFLAGS) | $(LDFLAGS)
+ifneq ($(file <$(BUILD_FLAGS_STAMP)),$(BUILD_FLAGS))
+$(shell mkdir -p $(BUILD))
+$(file >$(BUILD_FLAGS_STAMP),$(BUILD_FLAGS))
+endif
+.EXTRA_PREREQS := $(BUILD_FLAGS_STAMP)
+$(SETUP): .EXTRA_PREREQS :=
+
 # Tiers (pytest markers in pytest.ini): `test` runs everything; `test-unit` the C unit tests and
 # the Python tests marked neither realtime, qemu nor slow (under a minute once built).
 UNIT_MARKERS := not realtime and not qemu and not slow
