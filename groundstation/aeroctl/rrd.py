@@ -86,6 +86,12 @@ class RrdWriter:
                 self.rec.send_columns(entity, indexes=idx, columns=rr.Scalars.columns(scalars=v))
         self.rows += len(t)
 
+    def wait_written(self) -> None:
+        """Block until everything sent so far is on the file. rerun's file sink writes on its own
+        thread from an unbounded queue, so a producer faster than it piles the chunks up in
+        memory; waiting before each new batch keeps at most one batch in that queue."""
+        self.rec.flush()
+
     def close(self) -> None:
         self.rec.flush()
         self.rec.disconnect()

@@ -107,3 +107,22 @@ class LcmPump:
             return False
         self.errors = 0
         return True
+
+    def handle_many(self, timeout_ms: int = 50, most: int = 1024) -> int:
+        """Wait up to ``timeout_ms`` for a message, then handle up to ``most`` in all without
+        waiting again (what is queued, without the caller's per-message bookkeeping); the number
+        handled, or -1 when a call was interrupted."""
+        try:
+            if self.lc.handle_timeout(timeout_ms) <= 0:
+                self.errors = 0
+                return 0
+            n, h = 1, self.lc.handle_timeout
+            while n < most and h(0) > 0:
+                n += 1
+        except OSError:
+            self.errors += 1
+            if self.errors > self.max_errors:
+                raise UserError("LCM bus: handle() keeps failing") from None
+            return -1
+        self.errors = 0
+        return n

@@ -10,11 +10,14 @@ arrive. Stopping (Ctrl-C, SIGTERM, ``duration``) flushes both, so nothing receiv
 SIGKILL loses at most the last ``FLUSH_S`` of the rrd (the event log has them).
 
 Rate: per message only the event log, a count and a size/fingerprint check run;
-telemetry is decoded a batch at a time (:class:`BatchDecoder`, one ``np.frombuffer``). The LCM
-queue holds 65,536 messages and the socket asks for an 8 MiB receive buffer, so a logger that
-is not scheduled for a moment finds its messages still there; on stop it handles what is
-already queued (at most ``DRAIN_S``). About 12 us of CPU per message: ~80,000 msg/s on a free
-core (``make bench``).
+telemetry is decoded a batch at a time (:class:`BatchDecoder`, one ``np.frombuffer``). The
+receive loop handles what is queued in bursts (``HANDLE_BURST``) and, when a burst empties the
+queue, sleeps ``IDLE_S`` instead of waking for every message (that halved the CPU per
+message). The LCM queue holds ``QUEUE_CAPACITY`` messages and the socket asks for an 8 MiB
+receive buffer, so a logger that is not scheduled for a moment finds its messages still there;
+on stop it handles what is already queued (at most ``DRAIN_S``). About 12 us of CPU per
+message in all threads (LCM's receive thread ~4, the loop ~7, rerun's file writer ~1):
+``make bench``.
 
 Storage fails loud: the event log is written by :class:`EventLogWriter` (the
 LCM log format, whole events written with ``os.write`` every 64 KiB and with every batch, so a
@@ -25,10 +28,14 @@ after closing both files, when it falls below ``reserve_mb`` or a write fails: o
 everything recorded until then readable (the rrd is closed while there is still room for it;
 the event log is cut back to its last whole event).
 
-Memory: rerun keeps a few hundred bytes per chunk written (one chunk per entity per batch)
-until the recording is closed, so the logger's memory grows with the number of batches, not
-with the rows: 2 s batches keep it to a few MB per hour of logging (measured by ``make soak``,
-RELIABILITY.md); 0.25 s batches grew it by ~60 MB per hour.
+Memory is bounded by the configuration, not by the length of the recording
+(:func:`memory_bound_bytes`, 63 MiB: a full LCM queue, two batches of ``FLUSH_ROWS`` rows, the
+allocator's arenas): a batch is at most ``FLUSH_ROWS`` rows (+ one burst), and each batch waits
+until rerun's file sink has written the one before it (the sink writes on its own thread from
+an unbounded queue: without the wait a 50k msg/s flood piled batches up in it). rerun's footer
+keeps a few hundred bytes per chunk written (one chunk per entity per batch) until the
+recording is closed: 2 s batches at 1 kHz keep that to a few MB per hour of logging (``make
+soak``, RELIABILITY.md).
 """
 
 from __future__ import annotations
@@ -50,16 +57,53 @@ from ..link import load_channels, unpack_name
 from .bus import LcmPump, lcm_url, open_lcm, with_recv_buffer
 
 FLUSH_S = 2.0
-# A batch is at most this many rows (2 s at 50k msg/s): the rrd gets few chunks (rerun keeps a
-# few hundred bytes per chunk) and the raw batch stays bounded (~15 MB).
-FLUSH_ROWS = 100_000
+# A batch is at most this many rows (0.4 s at 50k msg/s; 2 s of a 1 kHz stream stay one batch of
+# 2,000): one batch peaks at ~1-1.4 KiB a row (raw, decoded, rerun's copy), 100,000-row batches
+# took the logger's memory up by ~90 MiB in a flood; rerun keeps a few hundred bytes per chunk.
+FLUSH_ROWS = 20_000
 # Messages LCM may queue for the logger between two handle() calls (its default is 30, which
-# lost frames at 2 kHz). At ~200 B a telemetry message this bounds the queue to ~13 MB.
-QUEUE_CAPACITY = 65536
+# lost frames at 2 kHz): 0.65 s of a 50k msg/s flood, ~13 MiB when full (~400 B a message).
+QUEUE_CAPACITY = 32768
+# Messages handled per turn of the receive loop before its bookkeeping (flush, progress, stop);
+# when a turn empties the queue the loop sleeps IDLE_S (1 ms holds 50 messages at 50k msg/s).
+HANDLE_BURST = 1024
+IDLE_S = 0.001
 DRAIN_S = 5.0  # at most this long to handle what is queued when told to stop
 # Socket receive buffer the logger asks for (udpm): 8 MiB, ~0.2 s of a 50k msg/s flood while
 # the logger is not scheduled (the kernel grants at most net.core.rmem_max).
 RECV_BUFFER_BYTES = 8 << 20
+# What the logger's memory may grow by while it records (RssAnon, `make bench`'s flood and
+# tests/groundstation/ops/test_logger_memory.py): a full LCM queue (measured 392-415 B per
+# queued telemetry message: LCM's ring-buffer slot, its buffer record, the ring's 1.5x growth)
+# plus two batches (one collected and decoded, ~1.0-1.4 KiB a row at its peak, while rerun's
+# file sink writes the one before) plus the allocator's arenas. Nothing in it grows with the
+# number of messages; rerun's footer keeps ~0.5 KiB per chunk (15 per batch) until close.
+QUEUE_BYTES_PER_MSG = 512
+BATCH_BYTES_PER_ROW = 2048
+BASE_BYTES = 8 << 20
+
+
+def memory_bound_bytes(queue: int | None = None, rows: int | None = None) -> int:
+    """The bound on the logger's memory growth while it records (the comment above its
+    constants says what each term holds).
+
+    Parameters
+    ----------
+    queue : int or None
+        The LCM queue's capacity [messages] (None: ``QUEUE_CAPACITY``).
+    rows : int or None
+        The most rows of a batch (None: ``FLUSH_ROWS``).
+
+    Returns
+    -------
+    int
+        The bound [bytes] on the growth of the logger's anonymous resident set.
+    """
+    q = QUEUE_CAPACITY if queue is None else queue
+    r = FLUSH_ROWS if rows is None else rows
+    return q * QUEUE_BYTES_PER_MSG + r * BATCH_BYTES_PER_ROW + BASE_BYTES
+
+
 TLM_FIELDS = (
     "tick",
     "time_us",
@@ -514,6 +558,9 @@ class TelemetryLogger:
         self.last_status = None
         self.decode_errors = 0
         self._stop = False
+        self._start = time.monotonic()
+        self._next_flush = self._start + FLUSH_S
+        self._next_progress = self._start + 1.0
         sub = self.lc.subscribe("AEROCTL_.*", self._on)
         sub.set_queue_capacity(QUEUE_CAPACITY)
 
@@ -608,6 +655,7 @@ class TelemetryLogger:
         # the batch goes to the rrd even when stopping for the reserve: that room is for it
         hz = self.last_status.tick_rate_hz if self.last_status is not None else None
         try:
+            self.rrd.wait_written()  # the previous batch: at most one in rerun's queue
             self.rrd.write_columns(telemetry_columns(rec, hz if hz and hz > 0 else None))
         except Exception as exc:  # rerun's errors are not OSError  # noqa: BLE001
             self._storage_failed(f"{self.rrd.path}: write failed: {exc}")
@@ -615,40 +663,56 @@ class TelemetryLogger:
     def request_stop(self, *_):
         self._stop = True
 
-    def _drain(self, max_s: float = DRAIN_S) -> None:
+    def _drain(self, max_s: float | None = None) -> None:
         """On stop, handle what already reached this machine (LCM's queue, the socket buffer)
-        before closing, for at most ``max_s``: a flood's tail is logged, not dropped."""
-        t_end = time.monotonic() + max_s
-        while time.monotonic() < t_end:
+        before closing, for at most ``max_s`` (default ``DRAIN_S``): a flood's tail is logged,
+        not dropped, in batches of at most ``FLUSH_ROWS`` as while running."""
+        t_end = time.monotonic() + (DRAIN_S if max_s is None else max_s)
+        pump = LcmPump(self.lc)
+        while time.monotonic() < t_end and self.storage_error is None:
             try:
-                if self.lc.handle_timeout(20) <= 0:
-                    break
-            except OSError:
-                continue
+                n = pump.handle_many(20, HANDLE_BURST)
+            except UserError:  # the bus keeps failing: close with what was handled
+                break
+            if n == 0:
+                break
+            if len(self.raw) >= FLUSH_ROWS:
+                self._flush()
+
+    def _service(self, now: float) -> None:
+        """The receive loop's bookkeeping between bursts of messages: a batch to the rrd when
+        ``FLUSH_S`` have passed or ``FLUSH_ROWS`` rows are buffered, the progress line."""
+        if now >= self._next_flush or len(self.raw) >= FLUSH_ROWS:
+            self._flush()
+            self._next_flush = now + FLUSH_S
+        if self.progress and now >= self._next_progress:
+            tty = sys.stderr.isatty()
+            self._next_progress = now + (1.0 if tty else 5.0)
+            line = (
+                f"log: {now - self._start:6.1f} s, {sum(self.counts.values())} messages, "
+                f"{self.ticks.frames + len(self.raw)} telemetry, tick {'-' if self.ticks.last is None else self.ticks.last}"
+            )
+            sys.stderr.write(("\r" + line) if tty else line + "\n")
+            sys.stderr.flush()
 
     def run(self, duration_s: float | None = None) -> dict:
         old = {s: signal.signal(s, self.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-        start = time.monotonic()
-        next_flush = start + FLUSH_S
-        next_progress = start + 1.0
+        start = self._start = time.monotonic()
+        self._next_flush = start + FLUSH_S
+        self._next_progress = start + 1.0
         tty = sys.stderr.isatty()
         pump = LcmPump(self.lc)
         try:
             while not self._stop:
-                if not pump.handle(50):  # EINTR: the signal handler runs right after this
+                n = pump.handle_many(50, HANDLE_BURST)
+                if n < 0:  # EINTR: the signal handler runs right after this
                     continue
+                if 0 < n < HANDLE_BURST:
+                    # the queue is empty: let messages collect for a moment instead of waking
+                    # up (two context switches) for every one of them
+                    time.sleep(IDLE_S)
                 now = time.monotonic()
-                if now >= next_flush or len(self.raw) >= FLUSH_ROWS:
-                    self._flush()
-                    next_flush = now + FLUSH_S
-                if self.progress and now >= next_progress:
-                    next_progress = now + (1.0 if tty else 5.0)
-                    line = (
-                        f"log: {now - start:6.1f} s, {sum(self.counts.values())} messages, "
-                        f"{self.ticks.frames + len(self.raw)} telemetry, tick {'-' if self.ticks.last is None else self.ticks.last}"
-                    )
-                    sys.stderr.write(("\r" + line) if tty else line + "\n")
-                    sys.stderr.flush()
+                self._service(now)
                 if duration_s is not None and now - start >= duration_s:
                     break
             if self.storage_error is None:
