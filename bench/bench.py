@@ -773,34 +773,64 @@ def table(res):
         )
     li = ln.get("log_ingest", {})
     if "sustained_lossless_hz" in li:
-        growth = max((r.get("rss_anon_growth_kib", 0) for r in li["runs"]), default=0)
+        lf = li.get("long_flood", {})
+        lossless_long = li.get("long_flood_lossless", False)
         rows.append(
             (
                 "5 aeroctl log lossless msgs/s (offered)",
                 f"{li['sustained_lossless_hz']:.0f}",
-                ">= 50000",
-                _met(li["sustained_lossless_hz"], 50000),
+                f">= {li['target_hz']:.0f}",
+                (
+                    _met(li["sustained_lossless_hz"], li["target_hz"])
+                    if lossless_long or li["sustained_lossless_hz"] < li["target_hz"]
+                    else "MISSED (not sustained: the long flood below lost messages)"
+                )
+                + f" ({li['seconds_per_run']:.0f} s floods)",
             )
         )
-        cap = li.get("logger_capacity_msgs_per_cpu_s")
         rows.append(
             (
-                "5 aeroctl log msgs per CPU second",
-                f"{cap:.0f}" if cap else "-",
-                ">= 50000",
-                _met(cap, 50000) + " (lossless floods; load-independent)" if cap else "not measured",
+                f"5 aeroctl log at {li['target_hz'] / 1000:.0f}k msg/s for {lf.get('sent', 0) / li['target_hz']:.0f} s: got / sent",
+                f"{lf.get('received', 0)} / {lf.get('sent', 0)}",
+                "lossless",
+                ("met" if lossless_long else "MISSED")
+                + f" (publisher kept {lf.get('achieved_hz', 0):.0f}/s; queue {li['logger_config']['queue_capacity']})",
             )
         )
         last = li["runs"][-1] if li["runs"] else {}
         rows.append(
             (
-                "5 last flood: got / sent",
+                "5 last flood of the ladder: got / sent",
                 f"{last.get('received', 0)} / {last.get('sent', 0)}",
                 "",
                 f"offered {last.get('offered_hz', 0):.0f}/s, publisher kept {last.get('achieved_hz', 0):.0f}/s",
             )
         )
-        rows.append(("5 logger RssAnon growth (max)", f"{growth / 1024:.1f} MiB", "flat", ""))
+        m = li.get("memory", {})
+        if m.get("flat") is None:
+            rows.append(("5 logger RssAnon growth in the long flood", "-", "flat", "not measured"))
+        else:
+            rows.append(
+                (
+                    "5 logger RssAnon growth in the long flood",
+                    f"{m['growth_kib'] / 1024:.1f} MiB ({m['second_half_minus_first_kib'] / 1024:+.1f})",
+                    f"<= {m['bound_kib'] / 1024:.0f} MiB",
+                    ("met" if m["flat"] else "MISSED")
+                    + f" (bound: queue + 2 batches of {li['logger_config']['flush_rows']} rows;"
+                    + f" (+x): the flood's 2nd half over its 1st, <= +{m['second_half_allowed_kib'] / 1024:.0f})",
+                )
+            )
+        us = li.get("logger_cpu_us_per_msg_median")
+        rows.append(
+            (
+                "5 aeroctl log CPU per message, all threads",
+                f"{us:.1f} us" if us else "-",
+                "",
+                f"median of the lossless floods, {li['logger_msgs_per_cpu_s_median']:.0f} msgs per CPU s; CPU time, moves with the VM"
+                if us
+                else "not measured",
+            )
+        )
     d = res["design"]
     rows += [
         (
@@ -885,6 +915,7 @@ def main():
                 rates=(10_000, 50_000) if a.quick else (10_000, 25_000, 50_000, 75_000, 100_000),
                 seconds=2.0 if a.quick else 3.0,
                 target_hz=TARGETS["log_ingest_hz"],
+                long_factor=2.0 if a.quick else 4.0,
             )
         res["design"] = bench_design(max(3, reps // 2))
         res["cli_start"] = bench_cli_start(reps)

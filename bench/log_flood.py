@@ -5,9 +5,20 @@ A run at rate R publishes N = R x seconds telemetry messages with ticks 1..N fro
 publisher (bench/lcm_flood.c, ~2 us of CPU per message where Python spends ~10), paced on the
 wall clock; it is lossless when the logger's summary has exactly N
 frames, ticks 1..N, no gap. The rates go up until one is lost or the publisher cannot keep up
-(achieved < 98 % of offered), so the flood can go past the target. The logger's memory is its
-anonymous resident set (RssAnon) sampled every 0.2 s: "flat" means its growth during the
-flood is bounded by the LCM queue and one batch, not by the number of messages.
+(achieved < 98 % of offered), so the flood can go past the target. Then one long flood at the
+target rate (``long_factor`` times as long: 600,000 messages in `make bench`, 18x the logger's
+LCM queue, so its queue and socket buffer cannot hide a logger slower than the rate) is the
+judged one.
+
+The logger's memory is its anonymous resident set (RssAnon) sampled every 0.2 s. "Flat" is
+measured two ways in the long flood: its growth stays under the bound that follows from the
+logger's configuration (``aeroctl.ops.logger.memory_bound_bytes``: a full LCM queue and two
+batches) and the second half of the flood adds at most ``FLAT_SLACK_KIB`` to the most the first
+half took (memory that grows with the number of messages would show there; a flood that loses
+messages may also fill the LCM queue in its second half, which the bound holds).
+
+The logger's CPU per message (all its threads, /proc utime + stime) is reported, not judged: it
+is CPU time, which this shared VM moves by 1.7x between runs a minute apart.
 
 The bus is a private multicast port (7692, ttl=0): nothing leaves this machine and nobody
 else's tools see the flood.
@@ -31,6 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bridge_flood import _wait_for as _wait_line, judge_logger_summary, start_logger  # noqa: E402  (shared by both floods)
 
 URL = "udpm://239.255.76.67:7692?ttl=0"
+FLAT_SLACK_KIB = 8 * 1024  # what the second half of a flood may add to the first half's most
 
 
 def _rss_anon_kib(pid: int) -> int | None:
@@ -65,12 +77,17 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
     out = tmp / f"logflood{int(rate_hz)}"
     log = start_logger(out, URL)
     res = {"offered_hz": rate_hz, "sent": n}
-    rss = []
+    rss = []  # (seconds since the flood started, RssAnon KiB)
+
+    def sample(t0: float) -> None:
+        rss.append((time.monotonic() - t0, _rss_anon_kib(log.pid)))
+
     try:
         if not _wait_line(log, "log:", 180.0):
             res["error"] = "logger did not start"
             return res
-        rss.append(_rss_anon_kib(log.pid))
+        t_start = time.monotonic()
+        sample(t_start)
         cpu0 = _cpu_s(log.pid)
         pub = subprocess.Popen(
             [str(FLOOD), URL, "AEROCTL_TELEMETRY", repr(rate_hz), str(n)],
@@ -81,7 +98,7 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
         pub.stdin.write(template)
         pub.stdin.close()
         while pub.poll() is None:
-            rss.append(_rss_anon_kib(log.pid))
+            sample(t_start)
             time.sleep(0.2)
         outp = pub.stdout.read().decode()
         pub.stdout.close()
@@ -90,7 +107,7 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
         res["achieved_hz"] = n / took
         t_end = time.monotonic() + 2.0
         while time.monotonic() < t_end:  # the logger catches up; memory still sampled
-            rss.append(_rss_anon_kib(log.pid))
+            sample(t_start)
             time.sleep(0.2)
         cpu1 = _cpu_s(log.pid)
         if cpu0 is not None and cpu1 is not None:
@@ -109,19 +126,56 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
         # CPU the logger spent per message received: its rate on one free core, whatever the load
         res["logger_cpu_us_per_msg"] = 1e6 * res["logger_cpu_s"] / res["received"]
         res["logger_capacity_msgs_per_cpu_s"] = res["received"] / res["logger_cpu_s"]
-    r = [x for x in rss if x is not None]
+    r = [(t, x) for t, x in rss if x is not None]
     if r:
-        res["rss_anon_kib_start"], res["rss_anon_kib_max"] = r[0], max(r)
-        res["rss_anon_growth_kib"] = max(r) - r[0]
+        base = r[0][1]
+        res["rss_anon_kib_start"], res["rss_anon_kib_max"] = base, max(x for _, x in r)
+        res["rss_anon_growth_kib"] = res["rss_anon_kib_max"] - base
+        half = 0.5 * n / rate_hz  # the first half of the flood, by its offered duration
+        first = [x - base for t, x in r if t <= half]
+        later = [x - base for t, x in r if t > half]
+        if first and later:
+            res["rss_anon_growth_first_half_kib"] = max(first)
+            res["rss_anon_growth_second_half_kib"] = max(later)
     return res
 
 
+def _median(xs):
+    xs = sorted(xs)
+    return None if not xs else (xs[len(xs) // 2] if len(xs) % 2 else 0.5 * (xs[len(xs) // 2 - 1] + xs[len(xs) // 2]))
+
+
+def judge_memory(run: dict, bound_kib: float, queue_kib: float, slack_kib: float = FLAT_SLACK_KIB) -> dict:
+    """Flat memory in one flood: its RssAnon growth under ``bound_kib``, and its second half
+    adding at most ``slack_kib`` to the most its first half took (plus ``queue_kib``, a full
+    LCM queue, when the flood lost messages: a logger slower than the flood fills its queue,
+    which the bound holds)."""
+    g = run.get("rss_anon_growth_kib")
+    a, b = run.get("rss_anon_growth_first_half_kib"), run.get("rss_anon_growth_second_half_kib")
+    allowed = slack_kib + (0 if run.get("lossless") else queue_kib)
+    out = {"bound_kib": bound_kib, "second_half_allowed_kib": allowed, "growth_kib": g}
+    if g is None or a is None or b is None:
+        out["flat"] = None
+        return out
+    out["second_half_minus_first_kib"] = b - a
+    out["under_bound"] = g <= bound_kib
+    out["flat"] = bool(g <= bound_kib and b - a <= allowed)
+    return out
+
+
 def ingest_rate(
-    tmp: Path, rates=(10_000, 25_000, 50_000, 75_000, 100_000), seconds: float = 3.0, target_hz: float = 50_000
+    tmp: Path,
+    rates=(10_000, 25_000, 50_000, 75_000, 100_000),
+    seconds: float = 3.0,
+    target_hz: float = 50_000,
+    long_factor: float = 4.0,
 ) -> dict:
     """Run the rates in increasing order until one loses a message. ``sustained_lossless_hz``
-    is the highest lossless rate the publisher really offered (kept up); on a loaded machine
-    the publisher falls behind first, so the logger's CPU per message is reported too."""
+    is the highest lossless rate the publisher really offered (kept up). Then a flood at
+    ``target_hz`` ``long_factor`` times as long: lossless in it and flat memory (module
+    docstring) are the judged figures."""
+    from aeroctl.ops import logger as lg
+
     runs, best = [], 0.0
     for r in rates:
         res = flood_once(tmp, float(r), seconds)
@@ -130,20 +184,30 @@ def ingest_rate(
             break
         if res.get("kept_up"):
             best = float(r)
-    caps = [
-        r["logger_capacity_msgs_per_cpu_s"] for r in runs if r.get("lossless") and "logger_capacity_msgs_per_cpu_s" in r
-    ]
+    long_run = flood_once(tmp, float(target_hz), seconds * long_factor)
+    bound_kib = lg.memory_bound_bytes() / 1024
+    lossless_runs = [r for r in runs + [long_run] if r.get("lossless") and "logger_cpu_us_per_msg" in r]
+    us = _median([r["logger_cpu_us_per_msg"] for r in lossless_runs])
     return {
         "runs": runs,
         "sustained_lossless_hz": best,
         "target_hz": target_hz,
-        "logger_capacity_msgs_per_cpu_s": max(caps) if caps else None,
+        "long_flood": long_run,
+        "long_flood_lossless": bool(long_run.get("lossless") and long_run.get("kept_up")),
+        "memory": judge_memory(long_run, bound_kib, lg.QUEUE_CAPACITY * lg.QUEUE_BYTES_PER_MSG / 1024),
+        "logger_config": {
+            "queue_capacity": lg.QUEUE_CAPACITY,
+            "flush_rows": lg.FLUSH_ROWS,
+            "memory_bound_mib": lg.memory_bound_bytes() / 2**20,
+        },
+        "logger_cpu_us_per_msg_median": us,
+        "logger_msgs_per_cpu_s_median": 1e6 / us if us else None,
         "ratio_over_target": best / target_hz,
         "seconds_per_run": seconds,
         "lcm_url": URL,
         "load_avg": os.getloadavg(),
         "how": "telemetry_t published on a private LCM bus from one process, aeroctl log "
-        "recording; loss from the logger's summary, memory from /proc RssAnon",
+        "recording; loss from the logger's summary, memory from /proc RssAnon, CPU from /proc stat",
     }
 
 
