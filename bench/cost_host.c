@@ -43,10 +43,10 @@ static double obs_cost_ns(int n, int reps)
     e.n_states = (uint16_t)n;
     e.tick_hz = 1000.0f;
     for (int i = 0; i < n; i++) {
-        for (int j = 0; j < n; j++) e.Phi[i * GAINS_MAX_STATES + j] = (i == j) ? 0.5f : 0.01f / (float)(1 + i + j);
+        for (int j = 0; j < n; j++) e.PhiT[j * GAINS_MAX_STATES + i] = (i == j) ? 0.5f : 0.01f / (float)(1 + i + j);
         e.Gamma[i] = 0.001f * (float)i;
-        e.L[i * 2 + 0] = 0.01f;
-        e.L[i * 2 + 1] = 0.02f;
+        e.LT[0 * GAINS_MAX_STATES + i] = 0.01f;
+        e.LT[1 * GAINS_MAX_STATES + i] = 0.02f;
         e.K[i] = 0.1f;
     }
     e.C[0 * GAINS_MAX_STATES + 0] = 1.0f;

@@ -55,27 +55,53 @@ static void put_i32s(sink_t *k, const int32_t *v, size_t n)
 }
 
 /* The five matrices of an entry, in the order of the canonical bytes: the floats, the quantised
- * copy, the format, the used block (n_states) and the storage shape. */
+ * copy, the format, the used block (n_states), the storage shape (of the row-major canonical
+ * form and the quantised copy) and whether the floats are held by columns (Phi, L: gains.h). */
 typedef struct {
     const float *f;
     const int32_t *q;
     int frac;
     uint16_t rows, cols; /* used block */
     uint16_t stride_rows, stride_cols;
+    int by_cols;
 } mat_view_t;
 #define N_MATS 5
 
 static void entry_mats(const gains_entry_t *e, mat_view_t m[N_MATS])
 {
     const uint16_t n = e->n_states;
-    m[0] = (mat_view_t){e->Phi, e->Phi_q, e->q.phi, n, n, NS, NS};
-    m[1] = (mat_view_t){e->Gamma, e->Gamma_q, e->q.gamma, n, 1, NS, 1};
-    m[2] = (mat_view_t){e->L, e->L_q, e->q.l, n, NO, NS, NO};
-    m[3] = (mat_view_t){e->C, e->C_q, e->q.c, NO, n, NO, NS};
-    m[4] = (mat_view_t){e->K, e->K_q, e->q.k, 1, n, 1, NS};
+    m[0] = (mat_view_t){e->PhiT, e->Phi_q, e->q.phi, n, n, NS, NS, 1};
+    m[1] = (mat_view_t){e->Gamma, e->Gamma_q, e->q.gamma, n, 1, NS, 1, 0};
+    m[2] = (mat_view_t){e->LT, e->L_q, e->q.l, n, NO, NS, NO, 1};
+    m[3] = (mat_view_t){e->C, e->C_q, e->q.c, NO, n, NO, NS, 0};
+    m[4] = (mat_view_t){e->K, e->K_q, e->q.k, 1, n, 1, NS, 0};
 }
 
 static size_t mat_len(const mat_view_t *m) { return (size_t)m->stride_rows * m->stride_cols; }
+
+/* The float at row-major index k (row k / stride_cols, column k % stride_cols). */
+static float mat_f(const mat_view_t *m, size_t k)
+{
+    if (!m->by_cols) return m->f[k];
+    const size_t r = k / m->stride_cols, c = k % m->stride_cols;
+    return m->f[c * m->stride_rows + r];
+}
+
+void gains_entry_set_rows(gains_entry_t *e, const float Phi[NS * NS], const float L[NS * NO])
+{
+    for (size_t i = 0; i < NS; i++) {
+        for (size_t j = 0; j < NS; j++) e->PhiT[j * NS + i] = Phi[i * NS + j];
+        for (size_t m = 0; m < NO; m++) e->LT[m * NS + i] = L[i * NO + m];
+    }
+}
+
+void gains_entry_get_rows(const gains_entry_t *e, float Phi[NS * NS], float L[NS * NO])
+{
+    for (size_t i = 0; i < NS; i++) {
+        for (size_t j = 0; j < NS; j++) Phi[i * NS + j] = e->PhiT[j * NS + i];
+        for (size_t m = 0; m < NO; m++) L[i * NO + m] = e->LT[m * NS + i];
+    }
+}
 
 static void serialize(const gains_entry_t *e, sink_t *k)
 {
@@ -85,7 +111,11 @@ static void serialize(const gains_entry_t *e, sink_t *k)
     put_f32s(k, hdr, 4);
     mat_view_t m[N_MATS];
     entry_mats(e, m);
-    for (size_t i = 0; i < N_MATS; i++) put_f32s(k, m[i].f, mat_len(&m[i]));
+    for (size_t i = 0; i < N_MATS; i++)
+        for (size_t j = 0; j < mat_len(&m[i]); j++) {
+            const float f = mat_f(&m[i], j);
+            put_f32s(k, &f, 1);
+        }
     const int8_t q[8] = {e->q.phi, e->q.gamma, e->q.l, e->q.c, e->q.k, e->q.x, e->q.y, e->q.u};
     uint8_t qb[8];
     memcpy(qb, q, sizeof qb);
@@ -200,7 +230,7 @@ int gains_entry_finalize(gains_entry_t *e)
     entry_mats(e, m);
     int32_t *const q[N_MATS] = {e->Phi_q, e->Gamma_q, e->L_q, e->C_q, e->K_q}; /* m[k].q, writable */
     for (size_t k = 0; k < N_MATS; k++)
-        for (size_t i = 0; i < mat_len(&m[k]); i++) q[k][i] = quantize(m[k].f[i], m[k].frac);
+        for (size_t i = 0; i < mat_len(&m[k]); i++) q[k][i] = quantize(mat_f(&m[k], i), m[k].frac);
     gains_entry_digest(e, e->digest);
     gains_entry_bound(e);
     return GAINS_OK;
@@ -212,10 +242,11 @@ static int check_matrix(const mat_view_t *m)
     for (uint16_t r = 0; r < m->stride_rows; r++) {
         for (uint16_t c = 0; c < m->stride_cols; c++) {
             size_t i = (size_t)r * m->stride_cols + c;
-            if (!isfinite(m->f[i])) return GAINS_ERR_NONFINITE;
+            const float f = mat_f(m, i);
+            if (!isfinite(f)) return GAINS_ERR_NONFINITE;
             if (r >= m->rows || c >= m->cols) {
-                if (m->f[i] != 0.0f || m->q[i] != 0) return GAINS_ERR_PADDING;
-            } else if (!q_matches(m->f[i], m->q[i], m->frac)) {
+                if (f != 0.0f || m->q[i] != 0) return GAINS_ERR_PADDING;
+            } else if (!q_matches(f, m->q[i], m->frac)) {
                 return GAINS_ERR_QFMT;
             }
         }
@@ -299,8 +330,8 @@ static double mat_at(const loop_src_t *s, char which, uint16_t i, uint16_t j)
 {
     const gains_entry_t *e = s->e;
     switch (which) {
-    case 'P': return s->quantised ? ldexp((double)e->Phi_q[i * NS + j], -e->q.phi) : (double)e->Phi[i * NS + j];
-    case 'L': return s->quantised ? ldexp((double)e->L_q[i * NO + j], -e->q.l) : (double)e->L[i * NO + j];
+    case 'P': return s->quantised ? ldexp((double)e->Phi_q[i * NS + j], -e->q.phi) : (double)e->PhiT[j * NS + i];
+    case 'L': return s->quantised ? ldexp((double)e->L_q[i * NO + j], -e->q.l) : (double)e->LT[j * NS + i];
     case 'C': return s->quantised ? ldexp((double)e->C_q[i * NS + j], -e->q.c) : (double)e->C[i * NS + j];
     case 'G': return s->quantised ? ldexp((double)e->Gamma_q[i], -e->q.gamma) : (double)e->Gamma[i];
     default: return s->quantised ? ldexp((double)e->K_q[j], -e->q.k) : (double)e->K[j];

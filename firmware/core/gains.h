@@ -16,11 +16,15 @@
  * with y = [h_m, alpha_rad], u = flap command beta_com_rad as actually applied after servo shaping.
  *
  * Matrix storage (only the leading n_states rows/columns are used, the rest must be 0):
- *   Phi[GAINS_MAX_STATES * GAINS_MAX_STATES]  n x n, row-major: Phi[i*16 + j]
+ *   PhiT[GAINS_MAX_STATES * GAINS_MAX_STATES] n x n, column-major: Phi_ij = PhiT[j*16 + i]
  *   Gamma[GAINS_MAX_STATES]                   n x 1
- *   L[GAINS_MAX_STATES * GAINS_N_OUT]         n x 2, row-major: L[i*2 + m]
+ *   LT[GAINS_N_OUT * GAINS_MAX_STATES]        n x 2, column-major: L_im = LT[m*16 + i]
  *   C[GAINS_N_OUT * GAINS_MAX_STATES]         2 x n, row-major: C[m*16 + j]
  *   K[GAINS_MAX_STATES]                       1 x n
+ * Phi and L are held by columns (the float observer sums every row at once, column by column:
+ * obs_float.c), everywhere else they are row-major: the quantised copies Phi_q[i*16 + j] and
+ * L_q[i*2 + m] (the fixed build sums row by row), the canonical bytes (digest), the wire
+ * message and the gain-set file. gains_entry_set_rows() / gains_entry_get_rows() convert.
  *
  * Fixed-point copies (used by the fixed build only, checked by validation in both builds):
  * X_q[i] = round(X[i] * 2^q.X) saturated to int32, e.g. Phi_q[i] = round(Phi[i] * 2^q.phi).
@@ -37,7 +41,7 @@
  *           [0] = {
  *               .n_states = 12, .airspeed_lo_m_s = 15.0f, .airspeed_hi_m_s = 25.0f,
  *               .design_airspeed_m_s = 19.06f, .tick_hz = 1000.0f,
- *               .Phi = { 0.999..., ... },  .Gamma = { ... }, .L = { ... }, .C = { ... }, .K = { ... },
+ *               .PhiT = { 0.999..., ... },  .Gamma = { ... }, .LT = { ... }, .C = { ... }, .K = { ... },
  *               .q = { .phi = 30, .gamma = 28, .l = 24, .c = 30, .k = 24, .x = 24, .y = 26, .u = 26 },
  *               .Phi_q = { ... }, .Gamma_q = { ... }, .L_q = { ... }, .C_q = { ... }, .K_q = { ... },
  *               .digest = { ... 32 bytes, see gains_entry_serialize ... },
@@ -49,7 +53,7 @@
  *
  * Digests. entry.digest = SHA-256(gains_entry_serialize(entry)); the canonical bytes are, all
  * little-endian, in this order: n_states u16, airspeed_lo_m_s f32, airspeed_hi_m_s f32,
- * design_airspeed_m_s f32, tick_hz f32, Phi[256] f32, Gamma[16] f32, L[32] f32, C[32] f32,
+ * design_airspeed_m_s f32, tick_hz f32, Phi[256] f32 (row-major), Gamma[16] f32, L[32] f32 (row-major), C[32] f32,
  * K[16] f32, q.{phi,gamma,l,c,k,x,y,u} 8 x i8, Phi_q[256] i32, Gamma_q[16] i32, L_q[32] i32,
  * C_q[32] i32, K_q[16] i32  (GAINS_ENTRY_WIRE_BYTES bytes in all). This guards the in-memory
  * and stored copy (including the quantised matrices); it is not the protocol's wire digest.
@@ -76,10 +80,10 @@ typedef struct {
     float airspeed_lo_m_s; /* valid for lo <= airspeed < hi */
     float airspeed_hi_m_s;
     float design_airspeed_m_s;
-    float tick_hz; /* discretisation rate; must equal the board tick */
-    float Phi[GAINS_MAX_STATES * GAINS_MAX_STATES];
+    float tick_hz;                                   /* discretisation rate; must equal the board tick */
+    float PhiT[GAINS_MAX_STATES * GAINS_MAX_STATES]; /* column-major (above) */
     float Gamma[GAINS_MAX_STATES];
-    float L[GAINS_MAX_STATES * GAINS_N_OUT];
+    float LT[GAINS_N_OUT * GAINS_MAX_STATES]; /* column-major (above) */
     float C[GAINS_N_OUT * GAINS_MAX_STATES];
     float K[GAINS_MAX_STATES];
     gains_qfmt_t q;
@@ -159,6 +163,13 @@ typedef struct {
     double scratch[2][GAINS_MAX_STATES * GAINS_MAX_STATES]; /* stability check (double: gains.c) */
 } gains_state_t;
 
+/* Phi and L from / to their row-major form (Phi[i*16 + j], L[i*2 + m], as on the wire and in the
+ * canonical bytes), all GAINS_MAX_STATES rows, padding included. */
+void gains_entry_set_rows(gains_entry_t *e, const float Phi[GAINS_MAX_STATES * GAINS_MAX_STATES],
+                          const float L[GAINS_MAX_STATES * GAINS_N_OUT]);
+void gains_entry_get_rows(const gains_entry_t *e, float Phi[GAINS_MAX_STATES * GAINS_MAX_STATES],
+                          float L[GAINS_MAX_STATES * GAINS_N_OUT]);
+
 /* Canonical byte form of an entry (digest input); buf must hold GAINS_ENTRY_WIRE_BYTES. */
 size_t gains_entry_serialize(const gains_entry_t *e, uint8_t *buf);
 /* SHA-256 of the canonical bytes (the entry digest; streamed, no big buffer). */
@@ -210,9 +221,10 @@ int gains_commit(gains_state_t *st, const gains_params_t *p, int armed);
  * with gains_entry_finalize (the one quantisation rule, round(float32 * 2^f)), then validates
  * the set. Save writes the slot not holding the newest valid record: erase, header, body, then
  * the CRC last, so an interrupted save leaves the previous record intact. Load picks the newest
- * valid slot. Host-endian struct bytes: a record is read back by the same build that wrote it. */
+ * valid slot. Host-endian struct bytes: a record is read back by the same build that wrote it.
+ * Version 3: Phi and L by columns (version 2 records, by rows, are not read). */
 #define GAINS_RECORD_MAGIC        0x41475331u /* "AGS1" */
-#define GAINS_RECORD_VERSION      2u
+#define GAINS_RECORD_VERSION      3u
 #define GAINS_RECORD_HEADER_BYTES 16u
 #define GAINS_RECORD_SET_BYTES    ((uint32_t)offsetof(gains_set_t, entry))
 #define GAINS_RECORD_ENTRY_BYTES  ((uint32_t)offsetof(gains_entry_t, Phi_q))

@@ -340,12 +340,11 @@ static int entry_from_wire(gains_entry_t *e, const aeroctl_msgs_gain_entry_t *m)
     e->airspeed_hi_m_s = m->airspeed_hi_m_s;
     e->design_airspeed_m_s = m->design_airspeed_m_s;
     e->tick_hz = m->tick_rate_hz;
-    static_assert(sizeof e->Phi == sizeof m->Phi && sizeof e->Gamma == sizeof m->Gamma && sizeof e->L == sizeof m->L &&
-                      sizeof e->C == sizeof m->C && sizeof e->K == sizeof m->K,
-                  "wire and store matrices have the same layout");
-    memcpy(e->Phi, m->Phi, sizeof e->Phi);
+    static_assert(sizeof e->PhiT == sizeof m->Phi && sizeof e->Gamma == sizeof m->Gamma &&
+                      sizeof e->LT == sizeof m->L && sizeof e->C == sizeof m->C && sizeof e->K == sizeof m->K,
+                  "wire and store matrices have the same sizes");
+    gains_entry_set_rows(e, m->Phi, m->L); /* the wire's rows into the store's columns */
     memcpy(e->Gamma, m->Gamma, sizeof e->Gamma);
-    memcpy(e->L, m->L, sizeof e->L);
     memcpy(e->C, m->C, sizeof e->C);
     memcpy(e->K, m->K, sizeof e->K);
     e->q = (gains_qfmt_t){.phi = q[0], .gamma = q[1], .l = q[2], .c = q[3], .k = q[4], .x = q[5], .y = q[6], .u = q[7]};

@@ -30,26 +30,32 @@ void obs_xhat(const obs_state_t *s, const gains_entry_t *e, float x[GAINS_MAX_ST
  * The step for n states. Every multiply-accumulate is an explicit fused one, fmaf(a, b, acc):
  * one rounding per term, the same on every build (a Cortex-M4F VFMA, an x86-64 FMA instruction
  * where the host build enables it, else libm's correctly rounded fmaf), while -ffp-contract=off
- * keeps the compiler from fusing anything else. Called with a compile-time n (the 12-state fast
- * path below) the compiler unrolls every loop and keeps x^ in registers: on the Cortex-M4F that
- * is 2 instructions per multiply-accumulate (load, VFMA) instead of ~6 with the run-time trip
- * counts. The arithmetic is the same expression in the same order for every n, so the fast path
- * is bit-identical to the general one. Against a separate multiply and add the result differs
- * by float rounding only (one rounding per term fewer); test_core_equivalence.py bounds the
- * float build against a float64 reference.
+ * keeps the compiler from fusing anything else. Against a separate multiply and add the result
+ * differs by float rounding only (one rounding per term fewer); test_core_equivalence.py bounds
+ * the float build against a float64 reference.
+ *
+ * Row i of x^+ is one sum, in this order: Phi_i0 x^_0, ..., Phi_i,n-1 x^_n-1, Gamma_i u,
+ * L_i0 e_0, L_i1 e_1. It is formed for all rows at once, column by column (acc_i += Phi_ij x^_j
+ * for every i, then the next j): each row's terms are the same operations in the same order as a
+ * row-by-row sum, so the result is bit for bit the same, while the rows are independent
+ * operations on consecutive floats of a column (gains_entry_t holds Phi and L by columns): an
+ * x86-64 host does 8 rows in one vector FMA, the Cortex-M4F keeps the 12 sums in registers (a
+ * load and a VFMA per term). Called with a compile-time n (the 12-state fast path,
+ * obs_dispatch.h) the loops over rows unroll whole; the arithmetic is the same for every n, so
+ * the fast path is bit-identical to the general one.
  */
 /* GCC and Clang both read this pragma; it unrolls the compile-time (fast-path) loops whole
  * even at -O2, which the firmware builds use. */
 #define OBS_UNROLL _Pragma("GCC unroll 16")
+/* the loop over columns: unrolled by 6 (two passes for 12 states), so that the x86-64 build
+ * vectorises each column's rows; unrolled whole, it builds every column's x^_j vectors up front
+ * and spills them */
+#define OBS_UNROLL_COLS _Pragma("GCC unroll 6")
 
 static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, const gains_entry_t *e, const float y[NO],
                                                              float u_rad, uint16_t n)
 {
-    /* x^ in a local copy: the compiler cannot know s->xhat is not one of e's floats, so it
-     * would reload it for every row; and x^ can then be updated in place. */
-    float x[NS];
-    OBS_UNROLL
-    for (uint16_t j = 0; j < NS; j++) x[j] = s->xhat[j];
+    const float *const x = s->xhat; /* only read: x^ is written after its last read */
     float innov[NO];
     /* A C row with one nonzero element c at column j (gains_entry_t.c_col1, the rig's designs):
      * while every x^_j is finite (the sum z of x^_j * 0 is then 0, else NaN) each zero term adds
@@ -62,8 +68,8 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
         OBS_UNROLL
         for (uint16_t j = 0; j < n; j++) z = fmaf(x[j], 0.0f, z);
         if (z == 0.0f) {
-            innov[0] = y[0] - fmaf(e->C[j0 - 1u], s->xhat[j0 - 1u], 0.0f);
-            innov[1] = y[1] - fmaf(e->C[NS + j1 - 1u], s->xhat[j1 - 1u], 0.0f);
+            innov[0] = y[0] - fmaf(e->C[j0 - 1u], x[j0 - 1u], 0.0f);
+            innov[1] = y[1] - fmaf(e->C[NS + j1 - 1u], x[j1 - 1u], 0.0f);
             c_done = 1;
         }
     }
@@ -73,16 +79,24 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
         for (uint16_t j = 0; j < n; j++) cx = fmaf(e->C[m * NS + j], x[j], cx);
         innov[m] = y[m] - cx;
     }
-    /* x^ is written in place: the rows read the copy x */
+    float acc[NS];
     OBS_UNROLL
-    for (uint16_t i = 0; i < n; i++) {
-        float acc = 0.0f;
+    for (uint16_t i = 0; i < n; i++) acc[i] = 0.0f;
+    OBS_UNROLL_COLS
+    for (uint16_t j = 0; j < n; j++) {
+        const float xj = x[j];
         OBS_UNROLL
-        for (uint16_t j = 0; j < n; j++) acc = fmaf(e->Phi[i * NS + j], x[j], acc);
-        acc = fmaf(e->Gamma[i], u_rad, acc);
-        for (int m = 0; m < NO; m++) acc = fmaf(e->L[i * NO + m], innov[m], acc);
-        s->xhat[i] = acc;
+        for (uint16_t i = 0; i < n; i++) acc[i] = fmaf(e->PhiT[j * NS + i], xj, acc[i]);
     }
+    OBS_UNROLL
+    for (uint16_t i = 0; i < n; i++) acc[i] = fmaf(e->Gamma[i], u_rad, acc[i]);
+    for (int m = 0; m < NO; m++) {
+        const float em = innov[m];
+        OBS_UNROLL
+        for (uint16_t i = 0; i < n; i++) acc[i] = fmaf(e->LT[m * NS + i], em, acc[i]);
+    }
+    OBS_UNROLL
+    for (uint16_t i = 0; i < n; i++) s->xhat[i] = acc[i];
     for (int m = 0; m < NO; m++) s->innov[m] = innov[m];
 }
 

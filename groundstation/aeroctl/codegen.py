@@ -35,6 +35,11 @@ def _bytes_init(b: bytes) -> str:
     return "{ " + ", ".join(f"0x{x:02x}" for x in b) + " }"
 
 
+def _by_columns(vals: list, rows: int, cols: int) -> list:
+    """A row-major rows x cols array in column-major order (element [c * rows + r] is row r, column c)."""
+    return [vals[r * cols + c] for c in range(cols) for r in range(rows)]
+
+
 def _array_init(values, fmt, per_line: int, indent: str) -> str:
     """C initialiser of a flat array, trailing zeros left out (C zero-fills them)."""
     vals = list(values)
@@ -135,7 +140,9 @@ def render_header(path: str | Path, symbol: str = SYMBOL) -> str:
             f"{ind}.design_airspeed_m_s = {f32_text(e.design_airspeed_mps)},",
             f"{ind}.tick_hz = {f32_text(e.tick_hz)},",
         ]
-        for key in ("Phi", "Gamma", "L", "C", "K"):
+        # the store holds Phi and L by columns (firmware/core/gains.h: PhiT, LT)
+        fa["PhiT"], fa["LT"] = _by_columns(fa["Phi"], 16, 16), _by_columns(fa["L"], 16, 2)
+        for key in ("PhiT", "Gamma", "LT", "C", "K"):
             out.append(f"{ind}.{key} = {_array_init(fa[key], f32_text, 4, ind)},")
         out.append(f"{ind}.q = {{ " + ", ".join(f".{q} = {e.q[q]}" for q in QKEYS) + " },")
         for key in ("Phi", "Gamma", "L", "C", "K"):

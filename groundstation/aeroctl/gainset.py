@@ -271,7 +271,8 @@ def _map(obj, fn):
 def entry_f32_arrays(entry: GainEntry) -> dict[str, list[float]]:
     """An entry's numeric content as float32 row-major arrays padded to 16 states.
 
-    This is what the protocol's ``gain_entry_t`` and the firmware's ``gains_entry_t`` carry.
+    This is what the protocol's ``gain_entry_t`` carries and the canonical bytes hold; the
+    firmware's ``gains_entry_t`` holds Phi and L transposed (by columns: ``PhiT``, ``LT``).
 
     Parameters
     ----------

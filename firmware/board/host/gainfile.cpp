@@ -85,8 +85,9 @@ struct Reader {
     }
 };
 
-// The entry's matrices into the firmware's padded row-major layout (gains.h); `Q` = the int32
-// copies, else the float32 values.
+// The entry's matrices into padded row-major arrays (gains.h: the quantised copies' layout; the
+// floats' Phi and L go to the store's columns through gains_entry_set_rows); T = int32_t for the
+// quantised copies, else the float32 values.
 template <typename T> void place(const std::vector<double> *m, size_t n, T *Phi, T *Gamma, T *L, T *C, T *K)
 {
     const size_t NS = GAINS_MAX_STATES, NO = GAINS_N_OUT;
@@ -130,7 +131,9 @@ bool read_entry(Reader &r, const toml::table &t, size_t n, double tick_hz, gains
         if (!r.integer(*q, qkeys[k], 0, 31, v)) return false;
         *fmt[k] = static_cast<int8_t>(v);
     }
-    place<float>(m, n, e->Phi, e->Gamma, e->L, e->C, e->K);
+    float Phi[GAINS_MAX_STATES * GAINS_MAX_STATES] = {}, L[GAINS_MAX_STATES * GAINS_N_OUT] = {};
+    place<float>(m, n, Phi, e->Gamma, L, e->C, e->K);
+    gains_entry_set_rows(e, Phi, L); // the store holds Phi and L by columns (gains.h)
     static gains_entry_t want;
     want = *e;
     place<int32_t>(mq, n, want.Phi_q, want.Gamma_q, want.L_q, want.C_q, want.K_q);

@@ -71,19 +71,20 @@ static void synth_entry(gains_entry_t *e)
                                    {0.99920011f, 0.03998933f}, {0.99875026f, 0.04997917f}, {0.99820054f, 0.05996401f}};
     for (unsigned b = 0; b < 6u; b++) {
         unsigned i = 2u * b;
-        e->Phi[i * 16u + i] = 0.995f * cs[b][0];
-        e->Phi[i * 16u + i + 1u] = 0.995f * cs[b][1];
-        e->Phi[(i + 1u) * 16u + i] = -0.995f * cs[b][1];
-        e->Phi[(i + 1u) * 16u + i + 1u] = 0.995f * cs[b][0];
+        /* Phi_rc = PhiT[c * 16 + r] (the store holds Phi by columns) */
+        e->PhiT[i * 16u + i] = 0.995f * cs[b][0];
+        e->PhiT[(i + 1u) * 16u + i] = 0.995f * cs[b][1];
+        e->PhiT[i * 16u + i + 1u] = -0.995f * cs[b][1];
+        e->PhiT[(i + 1u) * 16u + i + 1u] = 0.995f * cs[b][0];
         if (b > 0u) {
-            e->Phi[i * 16u + i - 1u] = 0.002f; /* weak chain coupling: a full matrix product */
+            e->PhiT[(i - 1u) * 16u + i] = 0.002f; /* weak chain coupling: a full matrix product */
         }
     }
     for (unsigned i = 0; i < N_STATES; i++) {
         e->Gamma[i] = 0.001f * (float)(i + 1u);
         e->K[i] = 0.05f - 0.005f * (float)i;
-        e->L[i * 2u + 0u] = (i == 0u) ? 0.2f : 0.01f;
-        e->L[i * 2u + 1u] = (i == 1u) ? 0.2f : 0.01f;
+        e->LT[0u * 16u + i] = (i == 0u) ? 0.2f : 0.01f;
+        e->LT[1u * 16u + i] = (i == 1u) ? 0.2f : 0.01f;
     }
     e->C[0 * 16 + 0] = 1.0f;
     e->C[1 * 16 + 1] = 1.0f;
@@ -157,9 +158,8 @@ static size_t gs_frame(tc_link_t *t, const gains_set_t *set, uint32_t k)
         g->airspeed_hi_m_s = e->airspeed_hi_m_s;
         g->design_airspeed_m_s = e->design_airspeed_m_s;
         g->tick_rate_hz = e->tick_hz;
-        memcpy(g->Phi, e->Phi, sizeof g->Phi);
+        gains_entry_get_rows(e, g->Phi, g->L); /* the wire's rows */
         memcpy(g->Gamma, e->Gamma, sizeof g->Gamma);
-        memcpy(g->L, e->L, sizeof g->L);
         memcpy(g->C, e->C, sizeof g->C);
         memcpy(g->K, e->K, sizeof g->K);
         g->phi_frac_bits = e->q.phi;

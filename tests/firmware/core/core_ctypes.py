@@ -18,9 +18,9 @@ class GainsEntry(C.Structure):
         ("airspeed_hi_m_s", C.c_float),
         ("design_airspeed_m_s", C.c_float),
         ("tick_hz", C.c_float),
-        ("Phi", C.c_float * (NS * NS)),
+        ("PhiT", C.c_float * (NS * NS)),  # Phi by columns: Phi[i, j] = PhiT[j * NS + i]
         ("Gamma", C.c_float * NS),
-        ("L", C.c_float * (NS * NO)),
+        ("LT", C.c_float * (NO * NS)),  # L by columns: L[i, m] = LT[m * NS + i]
         ("C", C.c_float * (NO * NS)),
         ("K", C.c_float * NS),
         ("q", QFmt),

@@ -18,16 +18,17 @@ static inline void tu_entry(gains_entry_t *e, float lo, float hi, float k_scale)
     e->airspeed_hi_m_s = hi;
     e->design_airspeed_m_s = 0.5f * (lo + hi);
     e->tick_hz = 1000.0f;
-    e->Phi[0 * 16 + 0] = 0.99f;
-    e->Phi[0 * 16 + 1] = 0.01f;
-    e->Phi[1 * 16 + 0] = -0.02f;
-    e->Phi[1 * 16 + 1] = 0.98f;
+    /* Phi_ij = PhiT[j * 16 + i], L_im = LT[m * 16 + i] (gains.h: by columns) */
+    e->PhiT[0 * 16 + 0] = 0.99f;
+    e->PhiT[1 * 16 + 0] = 0.01f;
+    e->PhiT[0 * 16 + 1] = -0.02f;
+    e->PhiT[1 * 16 + 1] = 0.98f;
     e->Gamma[0] = 0.001f;
     e->Gamma[1] = 0.05f;
     e->C[0 * 16 + 0] = 1.0f;
     e->C[1 * 16 + 1] = 1.0f;
-    e->L[0 * 2 + 0] = 0.3f;
-    e->L[1 * 2 + 1] = 0.3f;
+    e->LT[0 * 16 + 0] = 0.3f;
+    e->LT[1 * 16 + 1] = 0.3f;
     e->K[0] = 0.5f * k_scale;
     e->K[1] = 0.2f * k_scale;
     e->q = (gains_qfmt_t){.phi = 30, .gamma = 30, .l = 30, .c = 30, .k = 28, .x = 24, .y = 26, .u = 26};

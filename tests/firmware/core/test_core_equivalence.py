@@ -51,11 +51,11 @@ def _entry(A, B, Cm, K, L, qx, qy, qu):
     n = N_STATES
     for i in range(n):
         for j in range(n):
-            e.Phi[i * NS + j] = A[i, j]
+            e.PhiT[j * NS + i] = A[i, j]
         e.Gamma[i] = B[i]
         e.K[i] = K[i]
         for m in range(NO):
-            e.L[i * NO + m] = L[i, m]
+            e.LT[m * NS + i] = L[i, m]
             e.C[m * NS + i] = Cm[m, i]
     q = e.q
     q.phi, q.gamma, q.l, q.c, q.k = _qbits(A), _qbits(B), _qbits(L), _qbits(Cm), _qbits(K)
@@ -115,7 +115,7 @@ def test_gain_entry_layout_matches_c(case):
     assert lib.gains_entry_finalize(C.byref(e)) == 0
     p = GainsParams(1000.0)
     assert lib.gains_entry_validate(C.byref(e), C.byref(p)) == 0
-    e.Phi[5 * NS + 3] += 1.0  # any content change is caught by the digest/quantisation checks
+    e.PhiT[3 * NS + 5] += 1.0  # any content change is caught by the digest/quantisation checks
     assert lib.gains_entry_validate(C.byref(e), C.byref(p)) != 0
 
 
@@ -126,8 +126,8 @@ def test_float_build_matches_float64_reference(case):
     e = _entry(A, B, Cm, K, L, qx, qy, qu)
     lib.gains_entry_finalize(C.byref(e))
     # reference on the float32-rounded matrices: the build under test sees exactly these
-    Af, Bf, Cf = _f32(e, "Phi", (NS, NS))[:12, :12], _f32(e, "Gamma", NS)[:12], _f32(e, "C", (NO, NS))[:, :12]
-    Kf, Lf = _f32(e, "K", NS)[:12], _f32(e, "L", (NS, NO))[:12]
+    Af, Bf, Cf = _f32(e, "PhiT", (NS, NS)).T[:12, :12], _f32(e, "Gamma", NS)[:12], _f32(e, "C", (NO, NS))[:, :12]
+    Kf, Lf = _f32(e, "K", NS)[:12], _f32(e, "LT", (NO, NS)).T[:12]
     Xr, Ur = _run_ref(Af, Bf, Cf, Kf, Lf, Y.astype(np.float32).astype(np.float64))
     Xc, Uc = _run_core(lib, e, Y)
     scale = np.max(np.abs(Xr))

@@ -5,6 +5,7 @@
 #include <stdint.h>
 #include <math.h>
 #include <stdlib.h>
+#include <string.h>
 #include <cmocka.h>
 
 #include "core_test_util.h"
@@ -31,10 +32,10 @@ static void test_entry_faults_are_each_detected(void **st)
     (void)st;
     gains_entry_t e;
     tu_entry(&e, 10.0f, 20.0f, 1.0f);
-    e.Phi[1] = NAN;
+    e.PhiT[1] = NAN;
     assert_int_equal(gains_entry_validate(&e, &P), GAINS_ERR_NONFINITE);
     tu_entry(&e, 10.0f, 20.0f, 1.0f);
-    e.Phi[5] = 0.1f; /* outside the 2x2 block */
+    e.PhiT[5] = 0.1f; /* outside the 2x2 block */
     gains_entry_finalize(&e);
     assert_int_equal(gains_entry_validate(&e, &P), GAINS_ERR_PADDING);
     tu_entry(&e, 10.0f, 20.0f, 1.0f);
@@ -76,7 +77,7 @@ static void test_unstable_observer_loop_is_rejected(void **st)
 {
     (void)st;
     tu_set(&S, 1);
-    S.entry[0].L[0] = 2.5f; /* 0.99 - 2.5: |eigenvalue| > 1 */
+    S.entry[0].LT[0] = 2.5f; /* 0.99 - 2.5: |eigenvalue| > 1 */
     S.entry[0].q.l = 28;
     gains_entry_finalize(&S.entry[0]);
     assert_int_equal(gains_entry_validate(&S.entry[0], &P), GAINS_OK); /* per-entry checks pass */
@@ -95,7 +96,7 @@ static void test_nan_or_inf_in_an_entry_is_refused_before_quantisation(void **st
     const float bad[] = {NAN, INFINITY, -INFINITY};
     for (size_t i = 0; i < 3; i++) {
         tu_set(&S, 1);
-        S.entry[0].Phi[1] = bad[i];
+        S.entry[0].PhiT[1] = bad[i];
         assert_int_equal(gains_entry_finalize(&S.entry[0]), GAINS_ERR_NONFINITE);
         tu_set(&S, 1);
         S.entry[0].K[15] = bad[i]; /* padding too */
@@ -115,12 +116,12 @@ static void test_observer_unstable_only_after_exact_arithmetic_is_rejected(void 
     (void)st;
     tu_set(&S, 1);
     gains_entry_t *e = &S.entry[0];
-    memset(e->Phi, 0, sizeof e->Phi);
-    memset(e->L, 0, sizeof e->L);
+    memset(e->PhiT, 0, sizeof e->PhiT);
+    memset(e->LT, 0, sizeof e->LT);
     memset(e->C, 0, sizeof e->C);
-    e->Phi[0] = 1073741824.0f; /* 2^30 */
-    e->Phi[17] = 0.25f;
-    e->L[0] = 32773.0f; /* L C = 2^30 - 25, which rounds to 2^30 in float */
+    e->PhiT[0] = 1073741824.0f; /* 2^30 */
+    e->PhiT[17] = 0.25f;
+    e->LT[0] = 32773.0f; /* L C = 2^30 - 25, which rounds to 2^30 in float */
     e->C[0] = 32763.0f;
     e->C[17] = 1.0f;
     e->Gamma[0] = 32768.0f; /* Gamma K = 2^30 exactly: the regulator loop is 0.25 I */
@@ -130,8 +131,8 @@ static void test_observer_unstable_only_after_exact_arithmetic_is_rejected(void 
     e->q = (gains_qfmt_t){.phi = 0, .gamma = 15, .l = 15, .c = 15, .k = 15, .x = 4, .y = 10, .u = 10};
     assert_int_equal(gains_entry_finalize(e), GAINS_OK);
     assert_int_equal(gains_entry_validate(e, &P), GAINS_OK); /* per-entry checks pass */
-    float lc = e->L[0] * e->C[0];
-    assert_true(e->Phi[0] - lc == 0.0f); /* what float arithmetic sees */
+    float lc = e->LT[0] * e->C[0];
+    assert_true(e->PhiT[0] - lc == 0.0f); /* what float arithmetic sees */
     assert_int_equal(gains_set_validate(&S, &P, G.scratch), GAINS_ERR_UNSTABLE);
     /* the designed sets of the fixture still pass the certified test */
     tu_set(&S, 3);
@@ -299,10 +300,36 @@ static void test_crc32_matches_the_standard_check_value(void **st)
     assert_int_equal(gains_crc32(0, "123456789", 9), 0xCBF43926u);
 }
 
+/* The store holds Phi and L by columns; the canonical bytes (digest) hold them by rows, as the
+ * wire and the gain-set file do: Phi_ij at Phi[i*16 + j], L_im at L[i*2 + m]. */
+static void test_phi_and_l_are_held_by_columns_and_serialised_by_rows(void **st)
+{
+    (void)st;
+    static gains_entry_t e;
+    memset(&e, 0, sizeof e);
+    float Phi[GAINS_MAX_STATES * GAINS_MAX_STATES], L[GAINS_MAX_STATES * GAINS_N_OUT];
+    for (int k = 0; k < GAINS_MAX_STATES * GAINS_MAX_STATES; k++) Phi[k] = (float)k + 0.5f;
+    for (int k = 0; k < GAINS_MAX_STATES * GAINS_N_OUT; k++) L[k] = -(float)k - 0.25f;
+    gains_entry_set_rows(&e, Phi, L);
+    assert_true(e.PhiT[4 * GAINS_MAX_STATES + 1] == Phi[1 * GAINS_MAX_STATES + 4]); /* Phi_14 */
+    assert_true(e.PhiT[1 * GAINS_MAX_STATES + 4] == Phi[4 * GAINS_MAX_STATES + 1]);
+    assert_true(e.LT[1 * GAINS_MAX_STATES + 3] == L[3 * GAINS_N_OUT + 1]); /* L_31 */
+    float P2[GAINS_MAX_STATES * GAINS_MAX_STATES], L2[GAINS_MAX_STATES * GAINS_N_OUT];
+    gains_entry_get_rows(&e, P2, L2);
+    assert_memory_equal(P2, Phi, sizeof Phi);
+    assert_memory_equal(L2, L, sizeof L);
+    static uint8_t buf[GAINS_ENTRY_WIRE_BYTES];
+    assert_int_equal(gains_entry_serialize(&e, buf), GAINS_ENTRY_WIRE_BYTES);
+    const size_t phi_at = 2 + 4 * 4, l_at = phi_at + 4 * (256 + 16);
+    assert_memory_equal(buf + phi_at, Phi, sizeof Phi); /* little-endian host */
+    assert_memory_equal(buf + l_at, L, sizeof L);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_finalized_entry_validates),
+        cmocka_unit_test(test_phi_and_l_are_held_by_columns_and_serialised_by_rows),
         cmocka_unit_test(test_entry_faults_are_each_detected),
         cmocka_unit_test(test_schedule_must_be_ordered_and_non_overlapping),
         cmocka_unit_test(test_unstable_observer_loop_is_rejected),

@@ -458,6 +458,82 @@ static void test_single_column_c_rows_step_like_whole_rows(void **st)
     assert_int_equal(two.c_col1[1], 0);
 }
 
+#ifndef CORE_TEST_FIXED
+/* A dense entry of n states, every element distinct and nonzero (so that reading Phi or L by
+ * rows where they are held by columns changes the result), rows from a fixed pseudo-random
+ * sequence. Not validated: obs_step does not need it. */
+static void dense_entry(gains_entry_t *e, uint16_t n, uint32_t seed)
+{
+    memset(e, 0, sizeof *e);
+    e->n_states = n;
+    float Phi[GAINS_MAX_STATES * GAINS_MAX_STATES] = {0}, L[GAINS_MAX_STATES * GAINS_N_OUT] = {0};
+    uint32_t r = seed;
+    for (uint16_t i = 0; i < n; i++) {
+        for (uint16_t j = 0; j < n; j++) {
+            r = r * 1664525u + 1013904223u;
+            Phi[i * GAINS_MAX_STATES + j] = (i == j ? 0.6f : 0.0f) + (float)(r >> 8) * (0.08f / 16777216.0f) - 0.04f;
+        }
+        r = r * 1664525u + 1013904223u;
+        e->Gamma[i] = (float)(r >> 8) * (0.02f / 16777216.0f);
+        for (int m = 0; m < GAINS_N_OUT; m++) {
+            r = r * 1664525u + 1013904223u;
+            L[i * GAINS_N_OUT + m] = (float)(r >> 8) * (0.3f / 16777216.0f) - 0.1f;
+        }
+        e->C[0 * GAINS_MAX_STATES + i] = i == 0 ? 1.0f : 0.001f * (float)(i + 1);
+        e->C[1 * GAINS_MAX_STATES + i] = i == 1 ? 1.0f : -0.002f * (float)(i + 1);
+    }
+    gains_entry_set_rows(e, Phi, L);
+}
+
+/* The predictor as its definition reads, row by row from the row-major matrices: row i is one
+ * fused sum Phi_i0 x_0, ..., Phi_i,n-1 x_n-1, Gamma_i u, L_i0 e_0, L_i1 e_1 (obs_float.c). */
+static void ref_step(float x[GAINS_MAX_STATES], float innov[GAINS_N_OUT], const gains_entry_t *e, const float y[2],
+                     float u)
+{
+    float Phi[GAINS_MAX_STATES * GAINS_MAX_STATES], L[GAINS_MAX_STATES * GAINS_N_OUT];
+    gains_entry_get_rows(e, Phi, L);
+    const uint16_t n = e->n_states;
+    for (int m = 0; m < GAINS_N_OUT; m++) {
+        float cx = 0.0f;
+        for (uint16_t j = 0; j < n; j++) cx = fmaf(e->C[m * GAINS_MAX_STATES + j], x[j], cx);
+        innov[m] = y[m] - cx;
+    }
+    float next[GAINS_MAX_STATES];
+    for (uint16_t i = 0; i < n; i++) {
+        float acc = 0.0f;
+        for (uint16_t j = 0; j < n; j++) acc = fmaf(Phi[i * GAINS_MAX_STATES + j], x[j], acc);
+        acc = fmaf(e->Gamma[i], u, acc);
+        for (int m = 0; m < GAINS_N_OUT; m++) acc = fmaf(L[i * GAINS_N_OUT + m], innov[m], acc);
+        next[i] = acc;
+    }
+    for (uint16_t i = 0; i < n; i++) x[i] = next[i];
+}
+
+/* The float build sums every row at once, column by column, from Phi and L held by columns:
+ * bit for bit the row-by-row sums, on the 12-state fast path and the general one. */
+static void test_column_sums_are_the_row_sums_bit_for_bit(void **st)
+{
+    (void)st;
+    static const uint16_t ns[] = {12, 1, 5, 11, 13, 16};
+    for (size_t c = 0; c < sizeof ns / sizeof ns[0]; c++) {
+        gains_entry_t e;
+        dense_entry(&e, ns[c], 12345u + (uint32_t)c);
+        obs_state_t s;
+        obs_init(&s);
+        float x[GAINS_MAX_STATES] = {0}, innov[GAINS_N_OUT];
+        for (int k = 0; k < 300; k++) {
+            const float y[2] = {0.004f * sinf(0.03f * (float)k), -0.01f * cosf(0.05f * (float)k)};
+            const float u = 0.02f * sinf(0.07f * (float)k);
+            assert_int_equal(obs_step(&s, &e, y, u), 0);
+            ref_step(x, innov, &e, y, u);
+            assert_memory_equal(s.xhat, x, ns[c] * sizeof x[0]);
+            assert_memory_equal(s.innov, innov, sizeof innov);
+        }
+        assert_true(fabsf(x[0]) > 1e-6f); /* the estimate moved */
+    }
+}
+#endif
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -473,6 +549,9 @@ int main(void)
         cmocka_unit_test(test_estimate_check_sees_a_bad_value_at_every_index),
         cmocka_unit_test(test_xhat_as_floats),
         cmocka_unit_test(test_single_column_c_rows_step_like_whole_rows),
+#ifndef CORE_TEST_FIXED
+        cmocka_unit_test(test_column_sums_are_the_row_sums_bit_for_bit),
+#endif
         cmocka_unit_test(test_bound_marks_rows_whose_sum_cannot_overflow),
 #ifdef CORE_TEST_FIXED
         cmocka_unit_test(test_row_sum_is_rounded_once),
