@@ -56,29 +56,6 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
                                                              float u_rad, uint16_t n)
 {
     const float *const x = s->xhat; /* only read: x^ is written after its last read */
-    float innov[NO];
-    /* A C row with one nonzero element c at column j (gains_entry_t.c_col1, the rig's designs):
-     * while every x^_j is finite (the sum z of x^_j * 0 is then 0, else NaN) each zero term adds
-     * +-0 to the sum, which changes neither a nonzero sum nor the +0 it starts from, so the whole
-     * row is fmaf(c, x^_j, +0); a non-finite x^ takes the whole rows, as before. */
-    const unsigned j0 = e->c_col1[0], j1 = e->c_col1[1];
-    int c_done = 0;
-    if (j0 && j1 && j0 <= n && j1 <= n) {
-        float z = 0.0f;
-        OBS_UNROLL
-        for (uint16_t j = 0; j < n; j++) z = fmaf(x[j], 0.0f, z);
-        if (z == 0.0f) {
-            innov[0] = y[0] - fmaf(e->C[j0 - 1u], x[j0 - 1u], 0.0f);
-            innov[1] = y[1] - fmaf(e->C[NS + j1 - 1u], x[j1 - 1u], 0.0f);
-            c_done = 1;
-        }
-    }
-    for (int m = 0; m < NO && !c_done; m++) {
-        float cx = 0.0f;
-        OBS_UNROLL
-        for (uint16_t j = 0; j < n; j++) cx = fmaf(e->C[m * NS + j], x[j], cx);
-        innov[m] = y[m] - cx;
-    }
     float acc[NS];
     OBS_UNROLL
     for (uint16_t i = 0; i < n; i++) acc[i] = 0.0f;
@@ -90,6 +67,26 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
     }
     OBS_UNROLL
     for (uint16_t i = 0; i < n; i++) acc[i] = fmaf(e->Gamma[i], u_rad, acc[i]);
+    /* The innovation y - C x^. A C row with one nonzero element c at column j
+     * (gains_entry_t.c_col1, the rig's designs): while every x^_j is finite each zero term adds
+     * +-0 to the sum, which changes neither a nonzero sum nor the +0 it starts from, so the whole
+     * row is fmaf(c, x^_j, +0). And every x^_j is finite when row 0's sum so far is: a
+     * non-finite x^_j makes Phi_0j x^_j an infinity or a NaN (0 * inf is NaN), and no later term
+     * makes a non-finite sum finite again. A non-finite sum (also one that overflowed from a
+     * finite x^) takes the whole rows, as does any other C. */
+    float innov[NO];
+    const unsigned j0 = e->c_col1[0], j1 = e->c_col1[1];
+    if (j0 && j1 && j0 <= n && j1 <= n && fmaf(acc[0], 0.0f, 0.0f) == 0.0f) {
+        innov[0] = y[0] - fmaf(e->C[j0 - 1u], x[j0 - 1u], 0.0f);
+        innov[1] = y[1] - fmaf(e->C[NS + j1 - 1u], x[j1 - 1u], 0.0f);
+    } else {
+        for (int m = 0; m < NO; m++) {
+            float cx = 0.0f;
+            OBS_UNROLL
+            for (uint16_t j = 0; j < n; j++) cx = fmaf(e->C[m * NS + j], x[j], cx);
+            innov[m] = y[m] - cx;
+        }
+    }
     for (int m = 0; m < NO; m++) {
         const float em = innov[m];
         OBS_UNROLL

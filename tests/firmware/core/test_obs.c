@@ -3,6 +3,7 @@
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <float.h>
 #include <math.h>
 #include <string.h>
 #include <cmocka.h>
@@ -447,6 +448,25 @@ static void test_single_column_c_rows_step_like_whole_rows(void **st)
     obs_step(&a, &e, y, 0.0f);
     obs_step(&b, &whole, y, 0.0f);
     assert_true(isnan(a.innov[0]) && isnan(b.innov[0]) && isnan(a.innov[1]) && isnan(b.innov[1]));
+    /* a non-finite x^ at any index (the single-column rows are taken only when row 0's sum is
+     * finite, which every non-finite x^_j prevents), and a finite x^ whose sums overflow */
+    const float bad[] = {INFINITY, -INFINITY, NAN};
+    for (int j = 0; j < 12; j++)
+        for (size_t k = 0; k < sizeof bad / sizeof bad[0]; k++) {
+            obs_init(&a);
+            a.xhat[j] = bad[k];
+            b = a;
+            obs_step(&a, &e, y, 0.0f);
+            obs_step(&b, &whole, y, 0.0f);
+            assert_memory_equal(&a, &b, sizeof a);
+            assert_true(isnan(a.innov[0]) || isnan(a.innov[1]) || !isfinite(a.xhat[0]));
+        }
+    obs_init(&a);
+    for (int j = 0; j < 12; j++) a.xhat[j] = FLT_MAX;
+    b = a;
+    obs_step(&a, &e, y, 0.0f);
+    obs_step(&b, &whole, y, 0.0f);
+    assert_memory_equal(&a, &b, sizeof a);
 #endif
     /* a second nonzero in a row, or a nonzero only in the floats, is not a single column */
     gains_entry_t two = e;
