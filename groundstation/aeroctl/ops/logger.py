@@ -29,7 +29,7 @@ everything recorded until then readable (the rrd is closed while there is still 
 the event log is cut back to its last whole event).
 
 Memory is bounded by the configuration, not by the length of the recording
-(:func:`memory_bound_bytes`, 63 MiB: a full LCM queue, two batches of ``FLUSH_ROWS`` rows, the
+(:func:`memory_bound_bytes`, 59.5 MiB: a full LCM queue, two batches of ``FLUSH_ROWS`` rows, the
 allocator's arenas): a batch is at most ``FLUSH_ROWS`` rows (+ one burst), and each batch waits
 until rerun's file sink has written the one before it (the sink writes on its own thread from
 an unbounded queue: without the wait a 50k msg/s flood piled batches up in it). rerun's footer
@@ -57,13 +57,16 @@ from ..link import load_channels, unpack_name
 from .bus import LcmPump, lcm_url, open_lcm, with_recv_buffer
 
 FLUSH_S = 2.0
-# A batch is at most this many rows (0.4 s at 50k msg/s; 2 s of a 1 kHz stream stay one batch of
-# 2,000): one batch peaks at ~1-1.4 KiB a row (raw, decoded, rerun's copy), 100,000-row batches
-# took the logger's memory up by ~90 MiB in a flood; rerun keeps a few hundred bytes per chunk.
-FLUSH_ROWS = 20_000
+# A batch is at most this many rows (0.2 s at 50k msg/s; 2 s of a 1 kHz stream stay one batch of
+# 2,000): one batch peaks at ~1-1.4 KiB a row (raw, decoded, rerun's copy); 100,000-row batches
+# took the logger's memory up by ~90-120 MiB in a flood. rerun keeps a few hundred bytes per
+# chunk (11 per batch) until close: ~30 KB/s at a sustained 50k msg/s, nothing at 1 kHz.
+FLUSH_ROWS = 10_000
 # Messages LCM may queue for the logger between two handle() calls (its default is 30, which
-# lost frames at 2 kHz): 0.65 s of a 50k msg/s flood, ~13 MiB when full (~400 B a message).
-QUEUE_CAPACITY = 32768
+# lost frames at 2 kHz): 1.3 s of a 50k msg/s flood, ~26 MiB when full (~400 B a message). On a
+# loaded machine the logger falls behind a 50k msg/s flood by up to ~1.3 s at times and catches
+# up (32,768 lost 7-9 % of a 12 s flood there).
+QUEUE_CAPACITY = 65536
 # Messages handled per turn of the receive loop before its bookkeeping (flush, progress, stop);
 # when a turn empties the queue the loop sleeps IDLE_S (1 ms holds 50 messages at 50k msg/s).
 HANDLE_BURST = 1024

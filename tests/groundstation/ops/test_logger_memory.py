@@ -59,10 +59,10 @@ def test_batches_are_bounded_and_rerun_holds_one_at_a_time(tmp_path, monkeypatch
 @pytest.mark.slow
 def test_memory_does_not_grow_with_the_recording(tmp_path):
     """RssAnon growth of the recorder over 200,000 messages (10 batches): under the bound
-    (``lg.memory_bound_bytes`` without the LCM queue, which memq does not use, and 64 MiB
+    (``lg.memory_bound_bytes`` without the LCM queue, which memq does not use, and 60 MiB
     less a full queue), and the second
     100,000 messages add no more than 8 MiB to the most the first took (the allocator's slack
-    and rerun's footer entries, ~0.5 KiB per chunk, 15 chunks per batch)."""
+    and rerun's footer entries, ~0.5 KiB per chunk, 11 chunks per batch)."""
     n = 200_000
     out = tmp_path / "run"
     p = subprocess.run(
@@ -75,9 +75,9 @@ def test_memory_does_not_grow_with_the_recording(tmp_path):
     r = json.loads(p.stdout.strip().splitlines()[-1])
     growth = np.array([g for _, g in r["samples"]], dtype=float) * 1024  # bytes
     ks = np.array([k for k, _ in r["samples"]])
-    # the bound of this configuration, within the 64 MiB `make bench` judges a flood against
+    # the bound of this configuration, within 60 MiB for the whole logger
     # (of which a full LCM queue may take its share)
-    bound = min(lg.memory_bound_bytes(queue=0), 64 * 2**20 - lg.QUEUE_CAPACITY * lg.QUEUE_BYTES_PER_MSG)
+    bound = min(lg.memory_bound_bytes(queue=0), 60 * 2**20 - lg.QUEUE_CAPACITY * lg.QUEUE_BYTES_PER_MSG)
     assert growth.max() <= bound, f"grew {growth.max() / 2**20:.1f} MiB, bound {bound / 2**20:.1f} MiB"
     first, second = growth[ks <= n // 2].max(), growth[ks > n // 2].max()
     assert second - first <= 8 * 2**20, f"first half {first / 2**20:.1f} MiB, second {second / 2**20:.1f} MiB"
