@@ -813,11 +813,11 @@ def table(res):
             rows.append(
                 (
                     "5 logger RssAnon growth in the long flood",
-                    f"{m['growth_kib'] / 1024:.1f} MiB ({m['second_half_minus_first_kib'] / 1024:+.1f})",
-                    f"<= {m['bound_kib'] / 1024:.0f} MiB",
+                    f"{m['growth_kib'] / 1024:.1f} MiB ({m.get('second_half_minus_first_kib', 0) / 1024:+.1f})",
+                    f"<= {m['bound_kib'] / 1024:.1f} MiB",
                     ("met" if m["flat"] else "MISSED")
-                    + f" (bound: queue + 2 batches of {li['logger_config']['flush_rows']} rows;"
-                    + f" (+x): the flood's 2nd half over its 1st, <= +{m['second_half_allowed_kib'] / 1024:.0f})",
+                    + f" (bound: full queue + 2 batches of {li['logger_config']['flush_rows']} rows, any flood length;"
+                    + " (+x): 2nd half over 1st, with the queue's backlog)",
                 )
             )
         us = li.get("logger_cpu_us_per_msg_median")

@@ -11,11 +11,12 @@ LCM queue, so its queue and socket buffer cannot hide a logger slower than the r
 judged one.
 
 The logger's memory is its anonymous resident set (RssAnon) sampled every 0.2 s. "Flat" is
-measured two ways in the long flood: its growth stays under the bound that follows from the
-logger's configuration (``aeroctl.ops.logger.memory_bound_bytes``: a full LCM queue and two
-batches) and the second half of the flood adds at most ``FLAT_SLACK_KIB`` to the most the first
-half took (memory that grows with the number of messages would show there; a flood that loses
-messages may also fill the LCM queue in its second half, which the bound holds).
+judged on the long flood: its growth stays under the bound that follows from the logger's
+configuration (``aeroctl.ops.logger.memory_bound_bytes``: a full LCM queue and two batches),
+which does not change with the flood's length; memory that grew by more than ~100 B a message
+would break it in 600,000 messages. The second half's growth over the first is reported too;
+it includes the LCM queue's backlog when the logger is behind, so it is not judged alone (the
+test without a queue, tests/groundstation/ops/test_logger_memory.py, judges it).
 
 The logger's CPU per message (all its threads, /proc utime + stime) is reported, not judged: it
 is CPU time, which this shared VM moves by 1.7x between runs a minute apart.
@@ -42,7 +43,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bridge_flood import _wait_for as _wait_line, judge_logger_summary, start_logger  # noqa: E402  (shared by both floods)
 
 URL = "udpm://239.255.76.67:7692?ttl=0"
-FLAT_SLACK_KIB = 8 * 1024  # what the second half of a flood may add to the first half's most
 
 
 def _rss_anon_kib(pid: int) -> int | None:
@@ -145,21 +145,21 @@ def _median(xs):
     return None if not xs else (xs[len(xs) // 2] if len(xs) % 2 else 0.5 * (xs[len(xs) // 2 - 1] + xs[len(xs) // 2]))
 
 
-def judge_memory(run: dict, bound_kib: float, queue_kib: float, slack_kib: float = FLAT_SLACK_KIB) -> dict:
-    """Flat memory in one flood: its RssAnon growth under ``bound_kib``, and its second half
-    adding at most ``slack_kib`` to the most its first half took (plus ``queue_kib``, a full
-    LCM queue, when the flood lost messages: a logger slower than the flood fills its queue,
-    which the bound holds)."""
+def judge_memory(run: dict, bound_kib: float) -> dict:
+    """Flat memory in one flood: its RssAnon growth under ``bound_kib``, the logger's own bound,
+    which no flood length changes. The growth of its second half over the most its first half
+    took is reported: it holds the LCM queue's backlog (a logger behind the flood, lossless or
+    not, fills its queue: ~400 B a message), so it is not judged alone."""
     g = run.get("rss_anon_growth_kib")
     a, b = run.get("rss_anon_growth_first_half_kib"), run.get("rss_anon_growth_second_half_kib")
-    allowed = slack_kib + (0 if run.get("lossless") else queue_kib)
-    out = {"bound_kib": bound_kib, "second_half_allowed_kib": allowed, "growth_kib": g}
-    if g is None or a is None or b is None:
+    out = {"bound_kib": bound_kib, "growth_kib": g}
+    if g is None:
         out["flat"] = None
         return out
-    out["second_half_minus_first_kib"] = b - a
-    out["under_bound"] = g <= bound_kib
-    out["flat"] = bool(g <= bound_kib and b - a <= allowed)
+    if a is not None and b is not None:
+        out["second_half_minus_first_kib"] = b - a
+    out["flat"] = bool(g <= bound_kib)
+    out["per_message_leak_to_break_bound_b"] = 1024 * bound_kib / max(1, run.get("sent", 1))
     return out
 
 
@@ -194,7 +194,7 @@ def ingest_rate(
         "target_hz": target_hz,
         "long_flood": long_run,
         "long_flood_lossless": bool(long_run.get("lossless") and long_run.get("kept_up")),
-        "memory": judge_memory(long_run, bound_kib, lg.QUEUE_CAPACITY * lg.QUEUE_BYTES_PER_MSG / 1024),
+        "memory": judge_memory(long_run, bound_kib),
         "logger_config": {
             "queue_capacity": lg.QUEUE_CAPACITY,
             "flush_rows": lg.FLUSH_ROWS,

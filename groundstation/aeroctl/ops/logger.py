@@ -60,7 +60,8 @@ FLUSH_S = 2.0
 # A batch is at most this many rows (0.2 s at 50k msg/s; 2 s of a 1 kHz stream stay one batch of
 # 2,000): one batch peaks at ~1-1.4 KiB a row (raw, decoded, rerun's copy); 100,000-row batches
 # took the logger's memory up by ~90-120 MiB in a flood. rerun keeps a few hundred bytes per
-# chunk (11 per batch) until close: ~30 KB/s at a sustained 50k msg/s, nothing at 1 kHz.
+# chunk (~0.3 KiB, 11 per batch) until close: ~16 KB/s at a sustained 50k msg/s, a few MB an
+# hour at 1 kHz (2 s batches; make soak).
 FLUSH_ROWS = 10_000
 # Messages LCM may queue for the logger between two handle() calls (its default is 30, which
 # lost frames at 2 kHz): 1.3 s of a 50k msg/s flood, ~26 MiB when full (~400 B a message). On a
@@ -80,7 +81,7 @@ RECV_BUFFER_BYTES = 8 << 20
 # queued telemetry message: LCM's ring-buffer slot, its buffer record, the ring's 1.5x growth)
 # plus two batches (one collected and decoded, ~1.0-1.4 KiB a row at its peak, while rerun's
 # file sink writes the one before) plus the allocator's arenas. Nothing in it grows with the
-# number of messages; rerun's footer keeps ~0.5 KiB per chunk (15 per batch) until close.
+# number of messages; rerun's footer keeps ~0.3 KiB per chunk (11 per batch) until close.
 QUEUE_BYTES_PER_MSG = 512
 BATCH_BYTES_PER_ROW = 2048
 BASE_BYTES = 8 << 20

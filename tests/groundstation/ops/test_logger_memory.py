@@ -62,7 +62,7 @@ def test_memory_does_not_grow_with_the_recording(tmp_path):
     (``lg.memory_bound_bytes`` without the LCM queue, which memq does not use, and 60 MiB
     less a full queue), and the second
     100,000 messages add no more than 8 MiB to the most the first took (the allocator's slack
-    and rerun's footer entries, ~0.5 KiB per chunk, 11 chunks per batch)."""
+    and rerun's footer entries, ~0.3 KiB per chunk, 11 chunks per batch)."""
     n = 200_000
     out = tmp_path / "run"
     p = subprocess.run(
