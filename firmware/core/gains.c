@@ -60,10 +60,10 @@ static void put_i32s(sink_t *k, const int32_t *v, size_t n)
 typedef struct {
     const float *f;
     const int32_t *q;
-    int frac;
+    int8_t frac;
     uint16_t rows, cols; /* used block */
     uint16_t stride_rows, stride_cols;
-    int by_cols;
+    uint8_t by_cols; /* (small fields: the views live on the stack of the validation) */
 } mat_view_t;
 #define N_MATS 5
 
