@@ -48,7 +48,10 @@ def test_short_link_soak_loses_nothing_and_tracks(tmp_path):
     assert fig["telemetry"]["gaps"] == 0 and fig["frames_missing"] == 0
     # every frame the firmware produced while the logger ran is in the LCM log and the rrd
     assert fig["records"] == fig["truth_frames_in_span"] == fig["rrd_frames"] >= 15 * 1000 / 5
-    assert fig["final_fw_s"] >= fig["armed_at_fw_s"] + 15 - 1
+    # --duration counts from the release (--release-at 8): the run went on that long on the
+    # firmware's clock. (Not from armed_at_fw_s: that is read by a status request after the arm
+    # verb returned, which on a loaded machine is a second or more after the release.)
+    assert fig["final_fw_s"] >= 8 + 15 and fig["armed_at_fw_s"] < 8 + 15
     assert 0 < fig["estimator_max_err_h_m"] <= 1e-3 and fig["estimator_frames"] > 2000
     assert all(v == 0 for v in fig["firmware_counters_last"].values()), fig["firmware_counters_last"]
     # the truth file carries the plant's motion (the 5 mm release: the hand pre-roll reached it)
