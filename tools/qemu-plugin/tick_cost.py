@@ -12,8 +12,10 @@ each whole tickcost_tick call the same way: the tick as main.c runs it, with the
 decoding and HMAC checks of the tick's signed frames, acks, status and telemetry framing, the
 USART ring and its interrupts, and the gain entries the image sends while armed (refused by
 the link before authentication), its bytes delivered at the link's line rate. The image prints
-"tickcost armed window=A..B upload=C..D" when its loop stayed armed from call A to call B, the
-link refused every gain entry and none reached the core; calls C..D carried the entries' bytes.
+"tickcost armed window=A..B upload=C..D dropped=0 inbox_max=N" when its loop stayed armed from
+call A to call B, the link refused every gain entry, none reached the core and the link took
+every byte the line delivered (the line does not wait: a byte the inbox has no room for is
+lost, and the image fails); calls C..D carried the entries' bytes, N is the inbox's peak [bytes].
 """
 
 import argparse
@@ -89,7 +91,9 @@ def measure(elf, plugin, timeout_s=QEMU_TIMEOUT_S, symbol=SYMBOL):
         lines = out.read_text().splitlines() if out.exists() else []
     if p.returncode == 124:
         raise TickCostError(f"{elf.name}: QEMU timed out after {timeout_s} s")
-    m = re.search(r"tickcost (armed|NOT-ARMED) window=(\d+)\.\.(\d+) upload=(\d+)\.\.(\d+)", text)
+    m = re.search(
+        r"tickcost (armed|NOT-ARMED) window=(\d+)\.\.(\d+) upload=(\d+)\.\.(\d+) dropped=(\d+) inbox_max=(\d+)", text
+    )
     if p.returncode != 0 or not m or m.group(1) != "armed":
         raise TickCostError(
             f"{elf.name}: exit {p.returncode}, link said {text.strip()!r}, qemu said {p.stderr.strip()!r}"
@@ -98,7 +102,14 @@ def measure(elf, plugin, timeout_s=QEMU_TIMEOUT_S, symbol=SYMBOL):
     a, b = int(m.group(2)), int(m.group(3))
     if len(counts) < b:
         raise TickCostError(f"{elf.name}: {len(counts)} {symbol} calls counted, need {b}")
-    return {"counts": counts, "window": (a, b), "upload": (int(m.group(4)), int(m.group(5))), "armed": True}
+    return {
+        "counts": counts,
+        "window": (a, b),
+        "upload": (int(m.group(4)), int(m.group(5))),
+        "dropped": int(m.group(6)),
+        "inbox_max": int(m.group(7)),
+        "armed": True,
+    }
 
 
 def summarize(run):
@@ -230,6 +241,8 @@ def main(argv=None):
             u0, u1 = tick_run["upload"]
             t["gain_upload_calls"] = [u0, u1]
             t["gain_upload_max"] = max(tick_run["counts"][u0:u1])
+            t["rx_bytes_dropped"] = tick_run["dropped"]
+            t["inbox_peak_bytes"] = tick_run["inbox_max"]
             s["tick_with_link"] = t
             result["builds"][name] = s
             print(
@@ -242,7 +255,8 @@ def main(argv=None):
                 f"{name:6s} whole armed tick with link traffic: mean {t['armed_mean']}, median "
                 f"{t['armed_median']}, worst {t['armed_max']} insns (~{t['armed_max'] / CORE_HZ * 1e6:.0f} us "
                 f"at 168 MHz, 1 insn/cycle, of the 1000 us tick); worst tick of a gain upload attempt "
-                f"(refused while armed, calls {u0}..{u1}): {t['gain_upload_max']} insns"
+                f"(refused while armed, calls {u0}..{u1}): {t['gain_upload_max']} insns; bytes lost "
+                f"{t['rx_bytes_dropped']}, inbox peak {t['inbox_peak_bytes']} B"
             )
         for elf in args.size:
             sz = image_size(elf)

@@ -30,8 +30,12 @@
  * instructions of every app_step call and of every tickcost_tick call (one run each); the
  * line printed on the link at the end says which calls were armed and settled and which ticks
  * carried the gain entries' bytes.
+ * The line does not wait for the link: a byte link_rx has no room for in the inbox is lost
+ * (counted, `dropped`), as on a USART without flow control.
  * Exit: BOARD_EXIT_OK when the loop stayed armed over the whole window, every gain entry was
- * refused by the link unverified and none reached the core, else BOARD_EXIT_FAIL.
+ * refused by the link unverified, none reached the core and no byte was lost, else
+ * BOARD_EXIT_FAIL. The line printed says which calls were armed, which ticks carried the gain
+ * entries' bytes, the bytes lost and the inbox's peak.
  */
 
 #define ARM_TICK            200u /* encoders are healthy after 100 ticks */
@@ -120,10 +124,10 @@ static char *put_u32(char *p, uint32_t v)
 
 /* The measured unit: one whole tick as main.c runs it (board_loop_tick), with the bytes the
  * link delivered in this tick given to link_rx first (what board_loop_tick does itself when
- * it reads the USART ring). */
-__attribute__((noinline)) void tickcost_tick(tc_link_t *t, const board_tick_in_t *in, const uint8_t *bytes, size_t n)
+ * it reads the USART ring). Returns the bytes link_rx took. */
+__attribute__((noinline)) size_t tickcost_tick(tc_link_t *t, const board_tick_in_t *in, const uint8_t *bytes, size_t n)
 {
-    (void)link_rx(&t->ls, &t->lp, t->loop.app, bytes, n);
+    size_t taken = link_rx(&t->ls, &t->lp, t->loop.app, bytes, n);
     for (uint32_t i = 0; i < t->ls.n_cmds; i++) {
         t->gain_cmds += t->ls.cmds[i].kind == APP_CMD_UPLOAD_ENTRY ? 1u : 0u;
     }
@@ -131,6 +135,7 @@ __attribute__((noinline)) void tickcost_tick(tc_link_t *t, const board_tick_in_t
     fed.link_fed = true;
     int code = 0;
     (void)board_loop_tick(&t->loop, &fed, &code);
+    return taken;
 }
 
 /* The ground station's frame for tick k (signed like the tools sign), or 0 bytes. */
@@ -234,6 +239,8 @@ int main(void)
     bool ok = true;
     uint32_t upload_first = 0u, upload_last = 0u; /* ticks that carried gain-entry bytes */
     size_t upload_left = 0u;                      /* gain-entry bytes still in the queue */
+    uint32_t dropped = 0u;                        /* bytes on the line the link did not take */
+    uint32_t inbox_max = 0u;                      /* the inbox's high-water mark [bytes] */
     for (uint32_t k = 0; k < WINDOW_END; k++) {
         board_tick_in_t in;
         memset(&in, 0, sizeof in);
@@ -260,7 +267,9 @@ int main(void)
             upload_last = k;
             upload_left -= line < upload_left ? line : upload_left;
         }
-        tickcost_tick(t, &in, t->queue, line);
+        /* the line does not wait: what the inbox has no room for is lost */
+        dropped += (uint32_t)(line - tickcost_tick(t, &in, t->queue, line));
+        inbox_max = t->ls.inbox_len > inbox_max ? (uint32_t)t->ls.inbox_len : inbox_max;
         memmove(t->queue, t->queue + line, t->queued - line);
         t->queued -= line;
         if (k >= ARM_TICK + 1u && state.safety.mode != SAFETY_ARMED) {
@@ -268,7 +277,7 @@ int main(void)
         }
     }
     ok = ok && upload_last < WINDOW_END - 1u && link_counters(&t->ls)->entries_cut_refused == N_GAIN_TICKS;
-    ok = ok && t->gain_cmds == 0u;
+    ok = ok && t->gain_cmds == 0u && dropped == 0u;
     char line[128];
     char *p = line;
     const char *head = ok ? "tickcost armed window=" : "tickcost NOT-ARMED window=";
@@ -284,6 +293,12 @@ int main(void)
     *p++ = '.';
     *p++ = '.';
     p = put_u32(p, upload_last + 1u);
+    memcpy(p, " dropped=", 9);
+    p += 9;
+    p = put_u32(p, dropped);
+    memcpy(p, " inbox_max=", 11);
+    p += 11;
+    p = put_u32(p, inbox_max);
     *p++ = '\n';
     *p = '\0';
     link_print(line);

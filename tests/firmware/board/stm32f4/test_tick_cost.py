@@ -66,6 +66,9 @@ def test_whole_armed_tick_with_link_and_gain_upload_attempt_within_limit(tick_wi
     assert upload < 50_000, f"{name}: a gain-entry tick costs {upload} insns: was it authenticated?"
     # the link's work is inside the window: the whole tick costs more than app_step alone
     assert now["armed_median"] > RECORD["builds"][name]["armed_median"]
+    # the line delivers 200 B a tick and does not wait: the link took every byte (the image
+    # fails otherwise), with room to spare in its inbox
+    assert run["dropped"] == 0 and 0 < run["inbox_max"] < 4096, run["inbox_max"]
 
 
 def test_armed_tick_does_more_than_disarmed(build):
