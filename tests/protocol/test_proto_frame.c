@@ -565,6 +565,60 @@ static void test_cut_frame_is_handed_out_after_its_head_unverified(void **state)
     assert_int_equal(st.counters.err[PROTO_ERR_CRC], 1);
 }
 
+/* After an error (or a cut) the receiver skips to the next delimiter: found wherever it lies,
+ * at any alignment, after any number of non-zero bytes (0x01, 0x80, 0xff, 0x7f and 0x81 among
+ * them, the bytes next to a zero in value or in bits), whole or in any chunking; the frame
+ * behind it is decoded and the skipped bytes cost no units. */
+static void test_discard_finds_the_delimiter_at_any_offset(void **state)
+{
+    (void)state;
+    proto_params_t fw = params_with_key(PROTO_DIR_UP);
+    proto_msg_t c = sample_msg(PROTO_CH_COMMAND), got;
+    static uint8_t frame[PROTO_WIRE_MAX];
+    const int nf = proto_encode_frame(&fw, &c, 700, frame, sizeof frame);
+    assert_true(nf > 0);
+    static const uint8_t fill[] = {0x01, 0x80, 0xff, 0x7f, 0x81, 0x02, 0xfe, 0x10};
+    static uint8_t buf[8 + 64 + 1 + PROTO_WIRE_MAX];
+    uint64_t counter = 700;
+    for (size_t align = 0; align < 8; ++align) {
+        for (size_t skip = 0; skip <= 40; ++skip) {
+            uint8_t *in = buf + align;
+            for (size_t i = 0; i < skip; ++i) in[i] = fill[(i + align) % sizeof fill];
+            in[skip] = 0x00;
+            const int n2 = proto_encode_frame(&fw, &c, ++counter, in + skip + 1, PROTO_WIRE_MAX);
+            assert_true(n2 > 0);
+            const size_t total = skip + 1 + (size_t)n2;
+            static const size_t chunks[] = {1, 3, 8, 9, 1000};
+            for (size_t k = 0; k < sizeof chunks / sizeof chunks[0]; ++k) {
+                static proto_rx_state_t st;
+                proto_rx_init(&st);
+                st.replay.last_counter = counter - 1u;
+                st.discarding = 1;
+                int msgs = 0;
+                size_t pos = 0;
+                while (pos < total) {
+                    size_t take = total - pos < chunks[k] ? total - pos : chunks[k];
+                    size_t used = 0;
+                    uint32_t units = UINT32_MAX;
+                    int rc = proto_rx_run(&st, &fw, in + pos, take, &used, &got, &units);
+                    if (pos + used <= skip) {
+                        assert_int_equal(units, UINT32_MAX); /* skipping costs no units */
+                        assert_int_equal(st.discarding, pos + used < skip + 1u ? 1 : 0);
+                    }
+                    if (rc == 1) {
+                        msgs++;
+                        assert_int_equal(got.channel, PROTO_CH_COMMAND);
+                    }
+                    assert_true(used > 0 || rc == 1);
+                    pos += used;
+                }
+                assert_int_equal(msgs, 1);
+                for (int kind = 0; kind < PROTO_ERR_COUNT; ++kind) assert_int_equal(st.counters.err[kind], 0);
+            }
+        }
+    }
+}
+
 static void test_encoder_never_writes_past_cap(void **state)
 {
     (void)state;
@@ -623,6 +677,7 @@ int main(void)
         cmocka_unit_test(test_sliced_checks_equal_whole_checks_for_any_budget),
         cmocka_unit_test(test_deframer_counts_cobs_runt_oversize_and_resyncs),
         cmocka_unit_test(test_cut_frame_is_handed_out_after_its_head_unverified),
+        cmocka_unit_test(test_discard_finds_the_delimiter_at_any_offset),
         cmocka_unit_test(test_encoder_never_writes_past_cap),
         cmocka_unit_test(test_gain_digest_detects_any_matrix_change),
         cmocka_unit_test(test_err_names_cover_every_kind),
