@@ -275,5 +275,8 @@ int app_init(app_state_t *s, const app_params_t *p, const gains_set_t *builtin);
 /* One tick. Returns 0, or -1 if more than APP_MAX_CMDS_PER_TICK commands were passed (only
  * the first APP_MAX_CMDS_PER_TICK are handled and acked; the board must queue the rest). */
 int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_t *out);
+/* Whether the next app_step assembles a telemetry frame (out.telemetry_ready), unless a
+ * command of that tick changes the decimation. */
+static inline bool app_telemetry_due(const app_state_t *s) { return s->tlm_countdown == 0u; }
 
 #endif

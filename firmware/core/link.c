@@ -152,6 +152,31 @@ static bool admit_signed(link_state_t *s, const proto_msg_t *m)
 
 size_t link_rx_space(const link_state_t *s) { return LINK_RX_BUF - s->inbox_len; }
 
+/* Whether this tick's downlink tag rounds (link_tx_tag, LINK_TAG_ROUNDS_PER_TICK) finish the
+ * oldest tag, i.e. frame and hand over its ack or status. */
+static bool tag_finishes(const link_state_t *s)
+{
+    if (s->tag_count == 0u) return false;
+    const link_tag_slot_t *t = &s->tag_q[s->tag_head];
+    const uint32_t words = ((uint32_t)t->len - PROTO_DOWN_TAG_BYTES) / 8u;
+    return 2u * (words - t->words_done) + LINK_TAG_FINAL_ROUNDS <= LINK_TAG_ROUNDS_PER_TICK;
+}
+
+/* link.h, "Sending ticks alone": whether this tick's link work is the frame it sends: a
+ * telemetry tick not right after another telemetry tick alone, a tick finishing a tag not right
+ * after any tick alone (so at most two in a row, and at telemetry decimation 1 receiving gets
+ * every other tick). Sets alone_tlm for link_tx. */
+static bool send_tick_alone(link_state_t *s, const link_params_t *p, const app_state_t *app)
+{
+    const bool armed = p->send_tick_alone && app != NULL && app->safety.mode != SAFETY_DISARMED;
+    const bool tlm = armed && app_telemetry_due(app) && !s->alone_tlm_last;
+    const bool alone = tlm || (armed && !s->alone_last && tag_finishes(s));
+    s->alone_tlm_last = tlm;
+    s->alone_tlm = tlm;
+    s->alone_last = alone;
+    return alone;
+}
+
 static bool rx_full(const link_state_t *s)
 {
     /* each request may need a tag slot for its ack; one slot stays for the status */
@@ -422,6 +447,7 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
     size_t take = n < link_rx_space(s) ? n : link_rx_space(s);
     if (take) memcpy(s->inbox + s->inbox_len, bytes, take);
     s->inbox_len += take;
+    if (send_tick_alone(s, p, app)) return take; /* decoded from the next tick on */
     size_t pos = 0;
     /* bounded work per call while not disarmed: a frame's checks go on in the next call */
     bool armed = app == NULL || app->safety.mode != SAFETY_DISARMED;
@@ -719,9 +745,12 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
     s->n_cmds = 0;
     s->upload_queued = false;
 
-    /* status: on request, and every status_period_ticks */
+    /* status: on request, and every status_period_ticks; a telemetry tick alone (link.h,
+     * "Sending ticks alone") leaves a periodic one to the next tick */
+    const bool alone = s->alone_tlm;
+    s->alone_tlm = false;
     bool due = false;
-    if (p->status_period_ticks) {
+    if (p->status_period_ticks && !(alone && s->status_countdown == 0)) {
         if (s->status_countdown == 0) {
             due = true;
             s->status_countdown = p->status_period_ticks;
@@ -732,7 +761,7 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
     s->status_requested = false;
     /* an accepted TEST_END (never armed) ends the program after this tick: its tags finish now
      * (a lockstep board gets no further tick to finish them in) */
-    (void)link_tx_tag(s, s->test_end ? UINT32_MAX : LINK_TAG_ROUNDS_PER_TICK);
+    if (s->test_end || !alone) (void)link_tx_tag(s, s->test_end ? UINT32_MAX : LINK_TAG_ROUNDS_PER_TICK);
 
     /* telemetry */
     if (out->telemetry_ready) {

@@ -83,6 +83,20 @@
  * inbox. An accepted TEST_END (never while armed) ends the program: that tick finishes every
  * pending tag at once, so its ack leaves before link_test_end() reports the exit.
  *
+ * Sending ticks alone (link_params_t.send_tick_alone, the STM32 image in encoder mode): while
+ * the rig is not disarmed, a tick that frames and hands over a frame does nothing else of the
+ * link: the tick whose app_step assembles telemetry (app_telemetry_due at its link_rx) and the
+ * tick whose tag rounds finish an ack or a status. There link_rx only copies the bytes it is
+ * given into the inbox (decoded from the next tick on); a telemetry tick also gives the tags no
+ * rounds, and a periodic status due in it falls due one tick later. Never two telemetry ticks
+ * alone in a row, and a tick finishing a tag only after a tick that was not alone: at most two
+ * in a row, and at decimation 1, where every tick sends telemetry, receiving gets every other. Framing a frame (LCM,
+ * CRC-32C and COBS) and handing it to the USART is the largest piece of link work a tick does
+ * (a telemetry frame ~4,000 Cortex-M4 instructions in QEMU, a status ~4,400), so that tick no
+ * longer also pays for a frame's check or the bytes of a refused gain entry. Receiving loses
+ * those ticks: one in every telemetry decimation (10 % at the default 10), one per ack or
+ * status, half of them at decimation 1.
+ *
  * telemetry_t.error_bits / status_t.error_bits: bits 0..7 app_status_bit_t, bits 16..23
  * the safety conditions present (bit 16 + safety_trip_t), bit 30 LINK_BIT_TX_DROPPED
  * (telemetry or status frames were dropped since the last telemetry frame was queued).
@@ -152,6 +166,9 @@ typedef struct {
                                         checks continue in the next calls. 0: unbounded */
     bool emulator_ops;            /* accept emulator-only ops (OP_TEST_END): host build and
                                         the STM32 image in QEMU only; false: NACK_UNKNOWN_OP */
+    bool send_tick_alone;         /* while not disarmed, a tick that sends a frame does no
+                                        other link work ("Sending ticks alone"); false: host and
+                                        HIL, whose bytes and timing stay as they were */
 } link_params_t;
 
 /* Counters of the link (besides the proto_counters_t of the receiver). Wrap at 2^32. */
@@ -240,6 +257,10 @@ typedef struct {
     uint64_t time_ref_at_us;  /* ... and the board time it was accepted at */
     uint32_t replay_advanced; /* bit per sender whose window moved since link_take_replay_advanced */
     uint32_t boot_id;         /* status_t.boot_id; a heartbeat echoing it sets the time */
+    /* "Sending ticks alone" */
+    bool alone_last;     /* the last link_rx's tick was one */
+    bool alone_tlm_last; /* ... for its telemetry frame */
+    bool alone_tlm;      /* this tick is one for its telemetry frame (link_rx -> link_tx) */
 } link_state_t;
 
 void link_init(link_state_t *s);

@@ -1264,6 +1264,176 @@ static void test_tags_are_spread_over_ticks_with_a_bounded_cost(void **state)
     assert_int_equal(link_counters(&f->ls)->tag_queue_full, 0);
 }
 
+/* Sending ticks alone (link.h): with send_tick_alone, a tick that is not disarmed and whose
+ * app_step assembles telemetry does nothing else of the link. The bytes given to its link_rx
+ * wait in the inbox and are decoded in the next tick; a pending tag gets no rounds; a periodic
+ * status due in it is staged one tick later. Disarmed, or without the parameter, nothing
+ * changes. At decimation 1 (acks finishing meanwhile) exactly every other tick is alone. */
+static int rx_cmds_now(fx_t *f)
+{
+    app_in_t in = {0};
+    link_fill_in(&f->ls, &in);
+    return in.n_cmds;
+}
+
+static void test_an_armed_telemetry_tick_does_no_other_link_work(void **state)
+{
+    fx_t *f = *state;
+    static uint8_t buf[PROTO_WIRE_MAX];
+    f->lp.send_tick_alone = true;
+    f->app.decimation = 4;
+    f->app.tlm_countdown = 0;
+    /* disarmed: a telemetry tick decodes as before */
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 50);
+    assert_true(app_telemetry_due(&f->app));
+    send_msg(f, &m);
+    assert_int_equal(rx_cmds_now(f), 1);
+    tick(f);
+    assert_true(f->out.telemetry_ready);
+    (void)drain(f, (proto_msg_t[8]){0}, 8);
+    /* not disarmed (a FAULT without gains counts too): the telemetry tick only copies */
+    f->app.safety.mode = SAFETY_ARMED;
+    for (int k = 0; k < 3; k++) { /* up to the next telemetry tick */
+        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
+        tick(f);
+    }
+    (void)drain(f, (proto_msg_t[8]){0}, 8);
+    assert_true(app_telemetry_due(&f->app));
+    f->lp.status_period_ticks = 1000;
+    f->ls.status_countdown = 0; /* a periodic status due in the telemetry tick */
+    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 51);
+    size_t n = frame(f, &m, ++f->counter, buf, sizeof buf);
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, buf, n), n); /* taken ... */
+    assert_int_equal(rx_cmds_now(f), 0);                           /* ... not decoded */
+    assert_int_equal(link_rx_space(&f->ls), LINK_RX_BUF - n);
+    const uint32_t tlm_before = link_counters(&f->ls)->tlm_sent;
+    tick(f);
+    assert_true(f->out.telemetry_ready);
+    assert_int_equal(link_tx_tags_pending(&f->ls), 0); /* the status waits a tick */
+    assert_int_equal(link_counters(&f->ls)->tlm_sent, tlm_before + 1u);
+    /* the next tick decodes the command and stages the status, then its ack */
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
+    assert_int_equal(rx_cmds_now(f), 1);
+    tick(f);
+    assert_int_equal(link_tx_tags_pending(&f->ls), 2);
+    /* a pending tag gets no rounds in an alone tick */
+    for (int k = 0; k < 2; k++) {
+        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
+        tick(f);
+    }
+    assert_true(app_telemetry_due(&f->app));
+    const link_tag_slot_t *t = &f->ls.tag_q[f->ls.tag_head];
+    const uint16_t words = t->words_done;
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
+    tick(f);
+    assert_true(f->out.telemetry_ready);
+    assert_int_equal(f->ls.tag_q[f->ls.tag_head].words_done, words);
+    /* decimation 1: every tick sends telemetry, every other one is alone */
+    f->app.decimation = 1;
+    f->app.tlm_countdown = 0;
+    int decoded_at[6] = {0};
+    for (int k = 0; k < 6; k++) {
+        m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 60 + k);
+        n = frame(f, &m, ++f->counter, buf, sizeof buf);
+        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, buf, n), n);
+        decoded_at[k] = rx_cmds_now(f);
+        tick(f);
+        assert_true(f->out.telemetry_ready);
+    }
+    for (int k = 1; k < 6; k++) assert_true(decoded_at[k] != 0 || decoded_at[k - 1] != 0);
+    for (int k = 2; k < 6; k++) assert_int_equal(decoded_at[k] == 0, decoded_at[k - 2] == 0);
+    int any_alone = 0;
+    for (int k = 0; k < 6; k++) any_alone |= decoded_at[k] == 0;
+    assert_true(any_alone);
+    assert_int_equal(sum_rx_errors_zero(&f->ls.rx), 1);
+}
+
+/* Ticks from a command's arrival (armed, rx_units as the STM32's) to its decoding. */
+static unsigned ticks_to_decode(fx_t *f, int32_t seq)
+{
+    static uint8_t buf[PROTO_WIRE_MAX];
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_DISARM, seq);
+    f->app.safety.mode = SAFETY_ARMED;
+    size_t n = frame(f, &m, ++f->counter, buf, sizeof buf);
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, buf, n), n);
+    unsigned ticks = 1;
+    while (rx_cmds_now(f) == 0) {
+        f->app.safety.mode = SAFETY_ARMED; /* no gains: app_step faults; keep it armed */
+        tick(f);
+        assert_true(ticks < 1000);
+        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
+        ticks++;
+    }
+    tick(f);
+    (void)drain(f, (proto_msg_t[8]){0}, 8);
+    return ticks;
+}
+
+/* Receiving armed loses the ticks alone: a DISARM checked in rx_units slices (29 ticks) takes
+ * a tenth longer at decimation 10 (33: the telemetry ticks alone and an ack's), never stalls. */
+static void test_sending_ticks_alone_delay_an_armed_command_by_a_tenth(void **state)
+{
+    fx_t *f = *state;
+    f->lp.rx_units = LINK_RX_UNITS_ARMED;
+    proto_params_set_key(&f->lp.proto, KEY);
+    f->app.decimation = 10;
+    f->app.safety.mode = SAFETY_ARMED;
+    const unsigned plain = ticks_to_decode(f, 90);
+    f->lp.send_tick_alone = true;
+    const unsigned alone = ticks_to_decode(f, 91);
+    assert_true(plain > 20u);
+    assert_true(alone > plain);
+    assert_true(alone <= plain + plain / 9u + 2u);
+}
+
+/* Without send_tick_alone (host, HIL) an armed telemetry tick decodes what it gets, as always. */
+static void test_without_send_tick_alone_telemetry_ticks_decode(void **state)
+{
+    fx_t *f = *state;
+    f->app.safety.mode = SAFETY_ARMED;
+    f->app.tlm_countdown = 0;
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 70);
+    send_msg(f, &m);
+    assert_int_equal(rx_cmds_now(f), 1);
+}
+
+/* The tick whose tag rounds finish an ack is alone too: what arrives in it is decoded next tick. */
+static void test_an_armed_tick_that_finishes_a_tag_does_no_receiving(void **state)
+{
+    fx_t *f = *state;
+    static uint8_t buf[PROTO_WIRE_MAX];
+    f->lp.send_tick_alone = true;
+    f->app.decimation = 1000; /* no telemetry tick in the way */
+    f->app.tlm_countdown = 500;
+    f->app.safety.mode = SAFETY_ARMED;
+    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 80);
+    send_msg(f, &m);
+    assert_int_equal(rx_cmds_now(f), 1);
+    tick(f);
+    assert_int_equal(link_tx_tags_pending(&f->ls), 1);
+    int alone_ticks = 0;
+    for (unsigned k = 1; k < 3u * LINK_ACK_TAG_TICKS && link_tx_tags_pending(&f->ls) != 0u; k++) {
+        m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 80 + (int)k);
+        size_t n = frame(f, &m, ++f->counter, buf, sizeof buf);
+        const unsigned before = link_counters(&f->ls)->acks_sent;
+        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, buf, n), n);
+        const int got = rx_cmds_now(f);
+        tick(f);
+        const int finished = link_counters(&f->ls)->acks_sent != before;
+        /* decoded in every tick but the one that sent the ack */
+        assert_int_equal(got, finished ? 0 : 1);
+        alone_ticks += finished;
+        if (finished) {
+            assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
+            assert_int_equal(rx_cmds_now(f), 1);
+            tick(f);
+            break;
+        }
+    }
+    assert_int_equal(alone_ticks, 1);
+    assert_int_equal(sum_rx_errors_zero(&f->ls.rx), 1);
+}
+
 /* One replay counter for every tool: a tool whose clock was fast (its own sender id) locked
  * every other tool out until their clocks passed it, DISARM included; and a far-future
  * counter of a tool sharing the id was accepted (then persisted). Counters are
@@ -1459,6 +1629,10 @@ int main(void)
         cmocka_unit_test_setup(test_every_command_op_becomes_its_app_cmd, setup),
         cmocka_unit_test_setup(test_acks_and_status_are_tagged_and_bound_to_the_request, setup),
         cmocka_unit_test_setup(test_tags_are_spread_over_ticks_with_a_bounded_cost, setup),
+        cmocka_unit_test_setup(test_an_armed_telemetry_tick_does_no_other_link_work, setup),
+        cmocka_unit_test_setup(test_without_send_tick_alone_telemetry_ticks_decode, setup),
+        cmocka_unit_test_setup(test_sending_ticks_alone_delay_an_armed_command_by_a_tenth, setup),
+        cmocka_unit_test_setup(test_an_armed_tick_that_finishes_a_tag_does_no_receiving, setup),
         cmocka_unit_test_setup(test_prbs_excitation_from_the_wire, setup),
         cmocka_unit_test_setup(test_heartbeat_becomes_app_heartbeat_and_is_not_acked, setup),
         cmocka_unit_test_setup(test_arm_with_wrong_expected_hash_is_nacked_by_the_link, setup),
