@@ -174,6 +174,9 @@ static bool send_tick_alone(link_state_t *s, const link_params_t *p, const app_s
     s->alone_tlm_last = tlm;
     s->alone_tlm = tlm;
     s->alone_last = alone;
+    /* what ticks alone framed goes to the board in the next tick that is not one */
+    if (!alone) s->out_held = 0u;
+    s->out_mark = s->out_len - s->out_held;
     return alone;
 }
 
@@ -798,6 +801,8 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
             s->tx_dropped_since_tlm = true;
         }
     }
+    /* a tick alone hands its frame to the board in the next tick (link.h) */
+    if (p->send_tick_alone && s->alone_last) s->out_held = s->out_len - s->out_mark;
 }
 
 int link_tx_hil_actuator(link_state_t *s, const link_params_t *p, int64_t tick, float pulse_us)
@@ -816,12 +821,12 @@ int link_tx_hil_actuator(link_state_t *s, const link_params_t *p, int64_t tick, 
 size_t link_tx_peek(const link_state_t *s, const uint8_t **bytes)
 {
     *bytes = s->outbox;
-    return s->out_len;
+    return s->out_len - s->out_held;
 }
 
 void link_tx_consume(link_state_t *s, size_t n)
 {
-    if (n > s->out_len) n = s->out_len;
+    if (n > s->out_len - s->out_held) n = s->out_len - s->out_held;
     memmove(s->outbox, s->outbox + n, s->out_len - n);
     s->out_len -= n;
 }

@@ -84,18 +84,19 @@
  * pending tag at once, so its ack leaves before link_test_end() reports the exit.
  *
  * Sending ticks alone (link_params_t.send_tick_alone, the STM32 image in encoder mode): while
- * the rig is not disarmed, a tick that frames and hands over a frame does nothing else of the
- * link: the tick whose app_step assembles telemetry (app_telemetry_due at its link_rx) and the
- * tick whose tag rounds finish an ack or a status. There link_rx only copies the bytes it is
- * given into the inbox (decoded from the next tick on); a telemetry tick also gives the tags no
- * rounds, and a periodic status due in it falls due one tick later. Never two telemetry ticks
- * alone in a row, and a tick finishing a tag only after a tick that was not alone: at most two
- * in a row, and at decimation 1, where every tick sends telemetry, receiving gets every other. Framing a frame (LCM,
- * CRC-32C and COBS) and handing it to the USART is the largest piece of link work a tick does
- * (a telemetry frame ~4,000 Cortex-M4 instructions in QEMU, a status ~4,400), so that tick no
- * longer also pays for a frame's check or the bytes of a refused gain entry. Receiving loses
- * those ticks: one in every telemetry decimation (10 % at the default 10), one per ack or
- * status, half of them at decimation 1.
+ * the rig is not disarmed, a tick that frames a frame does nothing else of the link: the tick
+ * whose app_step assembles telemetry (app_telemetry_due at its link_rx) and the tick whose tag
+ * rounds finish an ack or a status. Its link_rx only copies the bytes it is given into the
+ * inbox (decoded from the next tick on); the frame goes to the board (link_tx_peek) from the
+ * next tick that is not one; a telemetry tick also gives the tags no rounds, and a periodic
+ * status due in it falls due one tick later. Never two telemetry ticks alone in a row, and a
+ * tag's tick only after a tick that was not alone: at most two in a row, and at decimation 1,
+ * where every tick sends telemetry, receiving gets every other tick. Framing (LCM, CRC-32C and
+ * COBS) and the hand-over to the USART are the largest pieces of link work a tick does (a
+ * telemetry frame ~3,000 + ~1,000 Cortex-M4 instructions in QEMU, a status ~3,000 + ~1,200), so
+ * neither shares a tick with the other or with a frame's checks or a refused gain entry's
+ * bytes. Receiving loses those ticks: one in every telemetry decimation (10 % at the default
+ * 10), one per ack or status, half of them at decimation 1.
  *
  * telemetry_t.error_bits / status_t.error_bits: bits 0..7 app_status_bit_t, bits 16..23
  * the safety conditions present (bit 16 + safety_trip_t), bit 30 LINK_BIT_TX_DROPPED
@@ -261,6 +262,8 @@ typedef struct {
     bool alone_last;     /* the last link_rx's tick was one */
     bool alone_tlm_last; /* ... for its telemetry frame */
     bool alone_tlm;      /* this tick is one for its telemetry frame (link_rx -> link_tx) */
+    size_t out_mark;     /* outbox bytes before this tick alone framed its frame */
+    size_t out_held;     /* bytes at the outbox's end a tick alone framed: offered from the next tick */
 } link_state_t;
 
 void link_init(link_state_t *s);
@@ -302,7 +305,8 @@ int link_tx_hil_actuator(link_state_t *s, const link_params_t *p, int64_t tick, 
 uint32_t link_tx_tag(link_state_t *s, uint32_t max_rounds);
 /* Tagged frames waiting for their tag. */
 unsigned link_tx_tags_pending(const link_state_t *s);
-/* Bytes waiting for the board: *bytes points into the outbox. */
+/* Bytes waiting for the board: *bytes points into the outbox. What a tick alone framed is
+ * offered from the next tick that is not one ("Sending ticks alone"). */
 size_t link_tx_peek(const link_state_t *s, const uint8_t **bytes);
 /* The board took n bytes (what board_write_link_bytes() returned). */
 void link_tx_consume(link_state_t *s, size_t n);

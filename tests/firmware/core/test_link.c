@@ -1266,8 +1266,8 @@ static void test_tags_are_spread_over_ticks_with_a_bounded_cost(void **state)
 
 /* Sending ticks alone (link.h): with send_tick_alone, a tick that is not disarmed and whose
  * app_step assembles telemetry does nothing else of the link. The bytes given to its link_rx
- * wait in the inbox and are decoded in the next tick; a pending tag gets no rounds; a periodic
- * status due in it is staged one tick later. Disarmed, or without the parameter, nothing
+ * wait in the inbox and are decoded in the next tick; its frame is handed to the board in the
+ * next tick; a pending tag gets no rounds; a periodic status due in it is staged one tick later. Disarmed, or without the parameter, nothing
  * changes. At decimation 1 (acks finishing meanwhile) exactly every other tick is alone. */
 static int rx_cmds_now(fx_t *f)
 {
@@ -1311,9 +1311,24 @@ static void test_an_armed_telemetry_tick_does_no_other_link_work(void **state)
     assert_true(f->out.telemetry_ready);
     assert_int_equal(link_tx_tags_pending(&f->ls), 0); /* the status waits a tick */
     assert_int_equal(link_counters(&f->ls)->tlm_sent, tlm_before + 1u);
-    /* the next tick decodes the command and stages the status, then its ack */
+    /* its frame is framed but goes to the board in the next tick: nothing offered yet */
+    const uint8_t *out;
+    assert_int_equal(link_tx_peek(&f->ls, &out), 0);
+    link_tx_consume(&f->ls, 100); /* takes nothing held */
+    assert_int_equal(f->ls.out_len, f->ls.out_held);
+    /* the next tick offers it, decodes the command and stages the status, then its ack */
     assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
     assert_int_equal(rx_cmds_now(f), 1);
+    {
+        static proto_rx_state_t gs_rx;
+        proto_rx_init(&gs_rx);
+        proto_msg_t got;
+        size_t used = 0, held = link_tx_peek(&f->ls, &out);
+        assert_true(held > 0);
+        assert_int_equal(proto_rx_step(&gs_rx, &f->gs, out, held, &used, &got), 1);
+        assert_int_equal(got.channel, PROTO_CH_TELEMETRY);
+        assert_int_equal(used, held); /* the telemetry frame, whole and alone */
+    }
     tick(f);
     assert_int_equal(link_tx_tags_pending(&f->ls), 2);
     /* a pending tag gets no rounds in an alone tick */
@@ -1397,7 +1412,8 @@ static void test_without_send_tick_alone_telemetry_ticks_decode(void **state)
     assert_int_equal(rx_cmds_now(f), 1);
 }
 
-/* The tick whose tag rounds finish an ack is alone too: what arrives in it is decoded next tick. */
+/* The tick whose tag rounds finish an ack is alone too: what arrives in it is decoded next tick,
+ * and the ack goes to the board next tick. */
 static void test_an_armed_tick_that_finishes_a_tag_does_no_receiving(void **state)
 {
     fx_t *f = *state;
@@ -1416,16 +1432,26 @@ static void test_an_armed_tick_that_finishes_a_tag_does_no_receiving(void **stat
         m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 80 + (int)k);
         size_t n = frame(f, &m, ++f->counter, buf, sizeof buf);
         const unsigned before = link_counters(&f->ls)->acks_sent;
+        const uint8_t *out;
+        link_tx_consume(&f->ls, link_tx_peek(&f->ls, &out)); /* the board takes what is offered */
         assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, buf, n), n);
         const int got = rx_cmds_now(f);
         tick(f);
         const int finished = link_counters(&f->ls)->acks_sent != before;
-        /* decoded in every tick but the one that sent the ack */
+        /* decoded in every tick but the one that framed the ack */
         assert_int_equal(got, finished ? 0 : 1);
         alone_ticks += finished;
         if (finished) {
+            assert_int_equal(link_tx_peek(&f->ls, &out), 0); /* handed over next tick */
             assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
             assert_int_equal(rx_cmds_now(f), 1);
+            static proto_rx_state_t gs_rx;
+            proto_rx_init(&gs_rx);
+            proto_msg_t ack;
+            size_t used = 0, held = link_tx_peek(&f->ls, &out);
+            assert_int_equal(proto_rx_step(&gs_rx, &f->gs, out, held, &used, &ack), 1);
+            assert_int_equal(ack.channel, PROTO_CH_ACK);
+            assert_int_equal(ack.u.ack.seq, 80);
             tick(f);
             break;
         }
