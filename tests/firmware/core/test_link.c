@@ -157,6 +157,20 @@ static int drain(fx_t *f, proto_msg_t *msgs, int max)
     return k;
 }
 
+/* The ground station's view of what the board is offered now (peeked, nothing consumed, no tag
+ * rounds run): the first frame decoded into *got; returns whether it is all that is offered. */
+static int peek_offered_frame(fx_t *f, proto_msg_t *got)
+{
+    static proto_rx_state_t gs_rx;
+    proto_rx_init(&gs_rx);
+    const uint8_t *out;
+    size_t used = 0;
+    const size_t held = link_tx_peek(&f->ls, &out);
+    assert_true(held > 0);
+    assert_int_equal(proto_rx_step(&gs_rx, &f->gs, out, held, &used, got), 1);
+    return used == held;
+}
+
 static int tag_is_valid(const proto_msg_t *got);
 
 /* The first ack among what drain() returns (acks reach the outbox after the tick's telemetry). */
@@ -1320,14 +1334,9 @@ static void test_an_armed_telemetry_tick_does_no_other_link_work(void **state)
     assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
     assert_int_equal(rx_cmds_now(f), 1);
     {
-        static proto_rx_state_t gs_rx;
-        proto_rx_init(&gs_rx);
         proto_msg_t got;
-        size_t used = 0, held = link_tx_peek(&f->ls, &out);
-        assert_true(held > 0);
-        assert_int_equal(proto_rx_step(&gs_rx, &f->gs, out, held, &used, &got), 1);
+        assert_true(peek_offered_frame(f, &got)); /* the telemetry frame, whole and alone */
         assert_int_equal(got.channel, PROTO_CH_TELEMETRY);
-        assert_int_equal(used, held); /* the telemetry frame, whole and alone */
     }
     tick(f);
     assert_int_equal(link_tx_tags_pending(&f->ls), 2);
@@ -1445,11 +1454,8 @@ static void test_an_armed_tick_that_finishes_a_tag_does_no_receiving(void **stat
             assert_int_equal(link_tx_peek(&f->ls, &out), 0); /* handed over next tick */
             assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
             assert_int_equal(rx_cmds_now(f), 1);
-            static proto_rx_state_t gs_rx;
-            proto_rx_init(&gs_rx);
             proto_msg_t ack;
-            size_t used = 0, held = link_tx_peek(&f->ls, &out);
-            assert_int_equal(proto_rx_step(&gs_rx, &f->gs, out, held, &used, &ack), 1);
+            (void)peek_offered_frame(f, &ack);
             assert_int_equal(ack.channel, PROTO_CH_ACK);
             assert_int_equal(ack.u.ack.seq, 80);
             tick(f);
