@@ -34,8 +34,8 @@
  * (counted, `dropped`), as on a USART without flow control.
  * Exit: BOARD_EXIT_OK when the loop stayed armed over the whole window, every gain entry was
  * refused by the link unverified, none reached the core and no byte was lost, else
- * BOARD_EXIT_FAIL. The line printed says which calls were armed, which ticks carried the gain
- * entries' bytes, the bytes lost and the inbox's peak.
+ * BOARD_EXIT_FAIL. The line also gives the bytes lost and the inbox's peak (what it held right
+ * after a tick's bytes were copied in, before that tick decoded any).
  */
 
 #define ARM_TICK            200u /* encoders are healthy after 100 ticks */
@@ -241,7 +241,7 @@ int main(void)
     uint32_t upload_first = 0u, upload_last = 0u; /* ticks that carried gain-entry bytes */
     size_t upload_left = 0u;                      /* gain-entry bytes still in the queue */
     uint32_t dropped = 0u;                        /* bytes on the line the link did not take */
-    uint32_t inbox_max = 0u;                      /* the inbox's high-water mark [bytes] */
+    uint32_t inbox_max = 0u;                      /* the inbox's peak [bytes], see above */
     for (uint32_t k = 0; k < WINDOW_END; k++) {
         board_tick_in_t in;
         memset(&in, 0, sizeof in);
@@ -269,8 +269,10 @@ int main(void)
             upload_left -= line < upload_left ? line : upload_left;
         }
         /* the line does not wait: what the inbox has no room for is lost */
-        dropped += (uint32_t)(line - tickcost_tick(t, &in, t->queue, line));
-        inbox_max = t->ls.inbox_len > inbox_max ? (uint32_t)t->ls.inbox_len : inbox_max;
+        const size_t held = t->ls.inbox_len;
+        const size_t taken = tickcost_tick(t, &in, t->queue, line);
+        dropped += (uint32_t)(line - taken);
+        inbox_max = held + taken > inbox_max ? (uint32_t)(held + taken) : inbox_max;
         memmove(t->queue, t->queue + line, t->queued - line);
         t->queued -= line;
         if (k >= ARM_TICK + 1u && state.safety.mode != SAFETY_ARMED) {
