@@ -6,7 +6,7 @@ publisher (bench/lcm_flood.c, ~2 us of CPU per message where Python spends ~10),
 wall clock; it is lossless when the logger's summary has exactly N
 frames, ticks 1..N, no gap. The rates go up until one is lost or the publisher cannot keep up
 (achieved < 98 % of offered), so the flood can go past the target. Then one long flood at the
-target rate (``long_factor`` times as long: 600,000 messages in `make bench`, 18x the logger's
+target rate (``long_factor`` times as long: 600,000 messages in `make bench`, 9x the logger's
 LCM queue, so its queue and socket buffer cannot hide a logger slower than the rate) is the
 judged one.
 
@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import time
@@ -140,11 +141,6 @@ def flood_once(tmp: Path, rate_hz: float, seconds: float) -> dict:
     return res
 
 
-def _median(xs):
-    xs = sorted(xs)
-    return None if not xs else (xs[len(xs) // 2] if len(xs) % 2 else 0.5 * (xs[len(xs) // 2 - 1] + xs[len(xs) // 2]))
-
-
 def judge_memory(run: dict, bound_kib: float) -> dict:
     """Flat memory in one flood: its RssAnon growth under ``bound_kib``, the logger's own bound,
     which no flood length changes. The growth of its second half over the most its first half
@@ -187,7 +183,7 @@ def ingest_rate(
     long_run = flood_once(tmp, float(target_hz), seconds * long_factor)
     bound_kib = lg.memory_bound_bytes() / 1024
     lossless_runs = [r for r in runs + [long_run] if r.get("lossless") and "logger_cpu_us_per_msg" in r]
-    us = _median([r["logger_cpu_us_per_msg"] for r in lossless_runs])
+    us = statistics.median(r["logger_cpu_us_per_msg"] for r in lossless_runs) if lossless_runs else None
     return {
         "runs": runs,
         "sustained_lossless_hz": best,
