@@ -51,6 +51,10 @@ static const char *prog = "aeroctl-sim";
 
 
 /* One scenario: the run file under o->out, or (batch) its figures into *mt. Returns the exit code. */
+/* The time [s] since the release at tick k, formed where it is used (a division, which the
+ * pre-roll's ticks and a run file's ticks without telemetry do not need). */
+static inline double since_release(long k, long pre_ticks, double tick_hz) { return (k - pre_ticks) / tick_hz; }
+
 static int run(const sim_opts_t *op, sim_metrics_t *mt)
 {
     sim_opts_t o = *op;
@@ -189,8 +193,6 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
     int exit_code = 0;
     for (long k = 0; k < total; k++) {
         app_cmd_t cmds[APP_MAX_CMDS_PER_TICK];
-        /* the time since the release, formed only where it is used (a division per tick) */
-#define T_REL ((k - pre_ticks) / o.tick_hz)
         const uint16_t nc = sim_operator_tick(&oper, k, cmds);
         for (uint16_t i = 0; i < nc; i++) /* the operator arms the set it finds active */
             if (cmds[i].kind == APP_CMD_ARM || cmds[i].kind == APP_CMD_ARM_ON_RELEASE)
@@ -204,7 +206,7 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
         in.n_cmds = nc;
         int end_code;
         (void)board_loop_tick(&loop, &in, &end_code); /* no link: no OP_TEST_END */
-        if (out->n_acks && sim_operator_read_acks(out, T_REL)) exit_code = 3;
+        if (out->n_acks && sim_operator_read_acks(out, since_release(k, pre_ticks, o.tick_hz))) exit_code = 3;
         /* records pair the plant state of tick k (what the encoders read) with the firmware's
          * telemetry of tick k, so t_s is exact for both; the flags are the step's */
         double x[PLANT_N_STATES];
@@ -216,14 +218,14 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
 
         if (mt && k >= pre_ticks) {
             const uint32_t fl = plant_get_flags(plant);
-            if (sim_metrics_add(mt, T_REL, x[0], x[1], out->beta_rad, as.safety.mode == SAFETY_FAULT,
-                                (int)as.safety.trip, (fl & PLANT_FLAG_STALL) != 0,
+            if (sim_metrics_add(mt, since_release(k, pre_ticks, o.tick_hz), x[0], x[1], out->beta_rad,
+                                as.safety.mode == SAFETY_FAULT, (int)as.safety.trip, (fl & PLANT_FLAG_STALL) != 0,
                                 (fl & (PLANT_FLAG_STOP_PLUNGE | PLANT_FLAG_STOP_PITCH)) != 0))
                 host_die("out of memory");
         } else if (k >= pre_ticks && out->telemetry_ready) {
             const app_telemetry_t *t = &out->tlm;
             static sim_row_t row;
-            row.t_s = T_REL;
+            row.t_s = since_release(k, pre_ticks, o.tick_hz);
             row.U_mps = plant_airspeed_mps(plant);
             memcpy(row.x, x, sizeof row.x);
             row.servo_latched_rad = plant_servo_command_rad(plant);
@@ -233,7 +235,6 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
             row.stop = (row.plant_flags & (PLANT_FLAG_STOP_PLUNGE | PLANT_FLAG_STOP_PITCH)) ? 1 : 0;
             sim_runfile_write(&rf, &row, t);
         }
-#undef T_REL
     }
     plant_destroy(plant);
     if (!mt) printf("%s\n", sim_runfile_close(&rf));
