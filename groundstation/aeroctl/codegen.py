@@ -20,6 +20,7 @@ from .errors import UserError
 from .gainset import (
     FW_MAX_ENTRIES,
     FW_MAX_STATES,
+    FW_N_OUT,
     QKEYS,
     entry_digest,
     entry_f32_arrays,
@@ -141,7 +142,8 @@ def render_header(path: str | Path, symbol: str = SYMBOL) -> str:
             f"{ind}.tick_hz = {f32_text(e.tick_hz)},",
         ]
         # the store holds Phi and L by columns (firmware/core/gains.h: PhiT, LT)
-        fa["PhiT"], fa["LT"] = _by_columns(fa["Phi"], 16, 16), _by_columns(fa["L"], 16, 2)
+        ns = FW_MAX_STATES
+        fa["PhiT"], fa["LT"] = _by_columns(fa["Phi"], ns, ns), _by_columns(fa["L"], ns, FW_N_OUT)
         for key in ("PhiT", "Gamma", "LT", "C", "K"):
             out.append(f"{ind}.{key} = {_array_init(fa[key], f32_text, 4, ind)},")
         out.append(f"{ind}.q = {{ " + ", ".join(f".{q} = {e.q[q]}" for q in QKEYS) + " },")
