@@ -15,9 +15,9 @@ receive loop handles what is queued in bursts (``HANDLE_BURST``) and, when a bur
 queue, sleeps ``IDLE_S`` instead of waking for every message (that halved the CPU per
 message). The LCM queue holds ``QUEUE_CAPACITY`` messages and the socket asks for an 8 MiB
 receive buffer, so a logger that is not scheduled for a moment finds its messages still there;
-on stop it handles what is already queued (at most ``DRAIN_S``). About 12 us of CPU per
-message in all threads (LCM's receive thread ~4, the loop ~7, rerun's file writer ~1):
-``make bench``.
+on stop it handles what is already queued (at most ``DRAIN_S``). 13-22 us of CPU per
+message in all threads (at 30k msg/s: LCM's receive thread ~5, the loop ~8, rerun's file
+writer ~1); ``make bench`` reports it, as CPU time, which moves with the machine's load.
 
 Storage fails loud: the event log is written by :class:`EventLogWriter` (the
 LCM log format, whole events written with ``os.write`` every 64 KiB and with every batch, so a
