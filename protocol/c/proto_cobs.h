@@ -17,10 +17,26 @@ size_t proto_cobs_overhead(size_t n);
 int proto_cobs_encode(const uint8_t *in, size_t n, uint8_t *out, size_t cap);
 
 /* The same encoding of in[0..n) followed by the 4 bytes of its CRC-32C (little endian), the CRC
- * computed in the same pass (one load a byte for both); *crc (if not NULL) gets the CRC.
- * Equals proto_cobs_encode over in | le32(proto_crc32c(0, in, n)). Returns the encoded length,
- * or -1 when cap < n + 4 + proto_cobs_overhead(n + 4). In-place use is allowed when in == out +
- * proto_cobs_overhead(n + 4) (the CRC is not read from memory). */
+ * computed in the same pass, both by 32-bit words (proto_cobs_crc_feed); *crc (if not NULL) gets
+ * the CRC. Equals proto_cobs_encode over in | le32(proto_crc32c(0, in, n)). Returns the encoded
+ * length, or -1 when cap < n + 4 + proto_cobs_overhead(n + 4). In-place use is allowed when
+ * in == out + proto_cobs_overhead(n + 4) (the CRC is not read from memory). */
 int proto_cobs_encode_crc32c(const uint8_t *in, size_t n, uint8_t *out, size_t cap, uint32_t *crc);
+
+/* proto_cobs_encode_crc32c in pieces: begin, feed the input in any number of pieces (in order,
+ * any lengths; pieces of a multiple of 4 bytes keep to the word path), end. The output is the
+ * same as one proto_cobs_encode_crc32c call over the concatenated input, in-place use
+ * included (the pieces read from out + proto_cobs_overhead(n + 4) onwards, n the whole input).
+ * No bounds check: out must hold n + 4 + proto_cobs_overhead(n + 4) bytes. */
+typedef struct {
+    uint8_t *code_at; /* the open block's code byte */
+    uint8_t *w;       /* where the next encoded byte goes */
+    uint8_t *out;     /* the encoding's first byte */
+    uint32_t crc;     /* the CRC-32C so far, inverted */
+} proto_cobs_crc_t;
+void proto_cobs_crc_begin(proto_cobs_crc_t *e, uint8_t *out);
+void proto_cobs_crc_feed(proto_cobs_crc_t *e, const uint8_t *in, size_t n);
+/* Appends the CRC, closes the last block; returns the encoded length, *crc (if not NULL) the CRC. */
+size_t proto_cobs_crc_end(proto_cobs_crc_t *e, uint32_t *crc);
 
 #endif

@@ -63,6 +63,42 @@ static void test_crc32c_table_matches_bitwise(void **state)
     }
 }
 
+/* The slicing tables: tablek[b] is the CRC register after byte b and k zero bytes, started
+ * from 0 without the final inversion (the bitwise definition one bit at a time). */
+static void test_crc32c_slicing_tables_match_bitwise(void **state)
+{
+    (void)state;
+    const uint32_t *tables[4] = {proto_crc32c_table0, proto_crc32c_table1, proto_crc32c_table2, proto_crc32c_table3};
+    for (unsigned k = 0; k < 4u; ++k) {
+        for (unsigned b = 0; b < 256u; ++b) {
+            uint32_t reg = b;
+            for (unsigned bit = 0; bit < 8u * (1u + k); ++bit) reg = (reg >> 1) ^ (0x82F63B78u & (0u - (reg & 1u)));
+            assert_int_equal(tables[k][b], reg);
+        }
+    }
+}
+
+/* By words: every length 0..64 at every alignment, chained at every split point. */
+static void test_crc32c_any_length_alignment_and_split(void **state)
+{
+    (void)state;
+    uint8_t buf[80];
+    uint32_t x = 99u;
+    for (size_t i = 0; i < sizeof buf; ++i) {
+        x = x * 1664525u + 1013904223u;
+        buf[i] = i % 7u == 3u ? 0u : (uint8_t)(x >> 24);
+    }
+    for (size_t off = 0; off < 4u; ++off) {
+        for (size_t n = 0; n <= 64u; ++n) {
+            const uint32_t want = crc32c_bitwise(0, buf + off, n);
+            assert_int_equal(proto_crc32c(0, buf + off, n), want);
+            for (size_t cut = 0; cut <= n; cut += 3u) {
+                assert_int_equal(proto_crc32c(proto_crc32c(0, buf + off, cut), buf + off + cut, n - cut), want);
+            }
+        }
+    }
+}
+
 static void check_cobs(const uint8_t *in, size_t n, const uint8_t *want, size_t wn)
 {
     uint8_t out[600];
@@ -169,6 +205,73 @@ static void test_cobs_with_crc_equals_cobs_of_input_and_crc(void **state)
         assert_memory_equal(c, a, (size_t)want);
         /* one byte short of the worst case is refused */
         assert_int_equal(proto_cobs_encode_crc32c(src, n, b, n + 3u + off, NULL), -1);
+    }
+}
+
+/* The frame encoder (by words) against the spec byte by byte: COBS(in | le32(CRC-32C(in))) with
+ * the CRC bit by bit, for every length 0..PROTO_FRAME_MAX, data without zeros (blocks at 254
+ * boundaries, where the word path hands over to bytes), with many zeros, all zeros, and random;
+ * at every input and output alignment, in place, and fed in pieces of random lengths. */
+static size_t frame_reference(const uint8_t *in, size_t n, uint8_t *out)
+{
+    static uint8_t cat[PROTO_FRAME_MAX + 4u];
+    memcpy(cat, in, n);
+    const uint32_t crc = crc32c_bitwise(0, in, n);
+    for (unsigned k = 0; k < 4u; ++k) cat[n + k] = (uint8_t)(crc >> (8u * k));
+    return cobs_reference(cat, n + 4u, out);
+}
+
+static void fill_pattern(uint8_t *b, size_t n, unsigned pattern, uint32_t *x)
+{
+    for (size_t i = 0; i < n; ++i) {
+        *x = *x * 1103515245u + 12345u;
+        const uint8_t r = (uint8_t)(*x >> 16);
+        switch (pattern) {
+        case 0: b[i] = (uint8_t)(r | 1u); break;                   /* no zero: full blocks */
+        case 1: b[i] = (*x >> 24) % 3u == 0u ? 0u : r | 1u; break; /* a zero in three */
+        case 2: b[i] = 0u; break;                                  /* all zeros */
+        default: b[i] = r; break;                                  /* random (a zero in 256) */
+        }
+    }
+}
+
+static void test_frame_encoder_by_words_equals_the_bytewise_spec(void **state)
+{
+    (void)state;
+    enum { CAP = PROTO_FRAME_MAX + 4 + (PROTO_FRAME_MAX + 4 + 253) / 254 + 8 };
+    static uint8_t src[PROTO_FRAME_MAX + 8u], want[CAP], got[CAP], inplace[CAP];
+    uint32_t x = 2024u;
+    for (unsigned pattern = 0; pattern < 4u; ++pattern) {
+        for (size_t n = 0; n <= PROTO_FRAME_MAX; ++n) {
+            const size_t align = n % 4u; /* input at every alignment; output at the next one */
+            fill_pattern(src + align, n, pattern, &x);
+            const size_t wn = frame_reference(src + align, n, want);
+            uint32_t crc = 0;
+            const int k = proto_cobs_encode_crc32c(src + align, n, got + (n + 1u) % 4u, CAP - 4u, &crc);
+            assert_int_equal(k, (int)wn);
+            assert_memory_equal(got + (n + 1u) % 4u, want, wn);
+            assert_int_equal(crc, crc32c_bitwise(0, src + align, n));
+            /* in place: the input at out + overhead */
+            const size_t off = proto_cobs_overhead(n + 4u);
+            memcpy(inplace + align + off, src + align, n);
+            assert_int_equal(proto_cobs_encode_crc32c(inplace + align + off, n, inplace + align, CAP - 4u, NULL),
+                             (int)wn);
+            assert_memory_equal(inplace + align, want, wn);
+            /* in pieces (some not a multiple of 4), in place */
+            memcpy(inplace + off, src + align, n);
+            proto_cobs_crc_t e;
+            proto_cobs_crc_begin(&e, inplace);
+            for (size_t at = 0; at < n;) {
+                x = x * 1103515245u + 12345u;
+                size_t piece = (x >> 16) % 5u == 0u ? (x >> 8) % 7u : 4u * (1u + (x >> 8) % 40u);
+                if (piece > n - at) piece = n - at;
+                proto_cobs_crc_feed(&e, inplace + off + at, piece);
+                at += piece;
+            }
+            assert_int_equal(proto_cobs_crc_end(&e, &crc), wn);
+            assert_memory_equal(inplace, want, wn);
+            assert_int_equal(crc, crc32c_bitwise(0, src + align, n));
+        }
     }
 }
 
@@ -665,10 +768,13 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_crc32c_check_value),
         cmocka_unit_test(test_crc32c_table_matches_bitwise),
+        cmocka_unit_test(test_crc32c_slicing_tables_match_bitwise),
+        cmocka_unit_test(test_crc32c_any_length_alignment_and_split),
         cmocka_unit_test(test_cobs_encode_known_vectors),
         cmocka_unit_test(test_cobs_matches_the_bytewise_reference),
         cmocka_unit_test(test_cobs_with_crc_equals_cobs_of_input_and_crc),
         cmocka_unit_test(test_cobs_in_place_equals_separate_buffers),
+        cmocka_unit_test(test_frame_encoder_by_words_equals_the_bytewise_spec),
         cmocka_unit_test(test_every_channel_roundtrips_both_directions),
         cmocka_unit_test(test_wrong_direction_is_counted),
         cmocka_unit_test(test_forged_replayed_and_wrong_key_commands_are_refused),
