@@ -9,15 +9,25 @@ batch, so the logger keeps up with the full tick rate; the event log is written 
 arrive. Stopping (Ctrl-C, SIGTERM, ``duration``) flushes both, so nothing received is lost; a
 SIGKILL loses at most the last ``FLUSH_S`` of the rrd (the event log has them).
 
-Rate: per message only the event log, a count and a size/fingerprint check run;
-telemetry is decoded a batch at a time (:class:`BatchDecoder`, one ``np.frombuffer``). The
-receive loop handles what is queued in bursts (``HANDLE_BURST``) and, when a burst empties the
-queue, sleeps ``IDLE_S`` instead of waking for every message (that halved the CPU per
-message). The LCM queue holds ``QUEUE_CAPACITY`` messages and the socket asks for an 8 MiB
-receive buffer, so a logger that is not scheduled for a moment finds its messages still there;
-on stop it handles what is already queued (at most ``DRAIN_S``). 13-22 us of CPU per
-message in all threads (at 30k msg/s: LCM's receive thread ~5, the loop ~8, rerun's file
-writer ~1); ``make bench`` reports it, as CPU time, which moves with the machine's load.
+Rate: on a udpm:// bus (every real one) the C receiver (:mod:`aeroctl.ops.logrx`) reads the
+socket on its own thread in batches and hands over whole buffers of events already in the
+event-log format: Python does nothing per message. Each take goes to the event log as it is,
+its telemetry is decoded with one ``np.frombuffer`` (the fingerprint checked per message) and
+its other events (status, anything else on AEROCTL_*) are counted one by one. ~4 us of CPU
+per message in all threads at 50k msg/s (the receive thread ~1.2, the Python loop ~2, most of
+it rerun's encoding of the batches, rerun's file writer ~1), against 12-13 us through
+lcm-python (LCM's own receive thread ~4 and its notify pipe and dispatch ~4 of syscalls per
+message, the Python callback ~3): ``make bench`` measures both. What the C receiver loses is
+counted in the summary (``receiver``): its buffer full, the kernel's drops on its socket.
+
+Elsewhere (memq://, another transport, or the C library not built: one line says so on a udpm
+URL) lcm-python's subscription receives: per message only the event log, a count and a
+size/fingerprint check run; telemetry is decoded a batch at a time (:class:`BatchDecoder`).
+The receive loop handles what is queued in bursts (``HANDLE_BURST``) and, when a burst empties
+the queue, sleeps ``IDLE_S`` instead of waking for every message. The LCM queue holds
+``QUEUE_CAPACITY`` messages and the socket asks for an 8 MiB receive buffer (both receivers),
+so a logger that is not scheduled for a moment finds its messages still there; on stop it
+handles what has arrived (at most ``DRAIN_S``).
 
 Storage fails loud: the event log is written by :class:`EventLogWriter` (the
 LCM log format, whole events written with ``os.write`` every 64 KiB and with every batch, so a
@@ -29,8 +39,10 @@ everything recorded until then readable (the rrd is closed while there is still 
 the event log is cut back to its last whole event).
 
 Memory is bounded by the configuration, not by the length of the recording
-(:func:`memory_bound_bytes`, 59.5 MiB: a full LCM queue, two batches of ``FLUSH_ROWS`` rows, the
-allocator's arenas): a batch is at most ``FLUSH_ROWS`` rows (+ one burst), and each batch waits
+(:func:`memory_bound_bytes`: with the C receiver 68.9 MiB, its two buffers and one take's
+records; with lcm-python's 59.5 MiB, a full LCM queue; and in both two batches of
+``FLUSH_ROWS`` rows and the allocator's arenas): a batch is at most ``FLUSH_ROWS`` rows (+ one
+burst with lcm-python's receiver), and each batch waits
 until rerun's file sink has written the one before it (the sink writes on its own thread from
 an unbounded queue: without the wait a 50k msg/s flood piled batches up in it). rerun's footer
 keeps a few hundred bytes per chunk written (one chunk per entity per batch) until the
@@ -85,18 +97,59 @@ RECV_BUFFER_BYTES = 8 << 20
 QUEUE_BYTES_PER_MSG = 512
 BATCH_BYTES_PER_ROW = 2048
 BASE_BYTES = 8 << 20
+# The C receiver (aeroctl.ops.logrx; the default on udpm:// URLs): the event-log room of each of
+# its two buffers (a telemetry event is 184 B: 8 MiB hold ~45,000 of them, 0.9 s of a 50k msg/s
+# flood while Python does not take), its sleep after it read the socket empty (1 ms: ~50
+# datagrams a read at 50k msg/s instead of a wake-up each), how long a take waits for a first
+# event, and the loop's sleep after a take that had some (a batch of ~250 at 50k msg/s, ~5 at
+# 1 kHz: Python's work per take, not per message). Its memory: the two buffers with their
+# telemetry areas and indexes, 64 datagram buffers of 64 KiB, 1 MiB for fragmented messages.
+RX_BUFFER_BYTES = 8 << 20
+RX_IDLE_US = 1000
+TAKE_WAIT_MS = 50
+TAKE_IDLE_S = 0.005
+RX_FIXED_BYTES = 64 * 65536 + (1 << 20)
+RECEIVERS = ("auto", "c", "lcm")
 
 
-def memory_bound_bytes(queue: int | None = None, rows: int | None = None) -> int:
-    """The bound on the logger's memory growth while it records (the comment above its
-    constants says what each term holds).
+def rx_buffers_bytes(buf_bytes: int | None = None, tlm_size: int = 139, channel: str = "AEROCTL_TELEMETRY") -> int:
+    """What the C receiver holds at most: logrx.c's allocations (two buffers, each with the
+    telemetry payloads of as many events as fit in it and an index of 4 B per smallest event,
+    plus ``RX_FIXED_BYTES``) and the logger's copy of the records of one whole take.
+
+    Parameters
+    ----------
+    buf_bytes : int or None
+        The event-log room of each buffer [bytes] (None: ``RX_BUFFER_BYTES``).
+    tlm_size : int
+        The encoded telemetry message's size [bytes].
+    channel : str
+        The telemetry channel.
+
+    Returns
+    -------
+    int
+        The bound [bytes].
+    """
+    b = RX_BUFFER_BYTES if buf_bytes is None else buf_bytes
+    tlm = (b // (28 + len(channel) + tlm_size) + 1) * tlm_size + 1
+    return 2 * (b + tlm + 4 * (b // 29 + 1)) + RX_FIXED_BYTES + tlm
+
+
+def memory_bound_bytes(queue: int | None = None, rows: int | None = None, receiver: str = "lcm") -> int:
+    """The bound on the logger's memory growth while it records (the comments above its
+    constants say what each term holds).
 
     Parameters
     ----------
     queue : int or None
-        The LCM queue's capacity [messages] (None: ``QUEUE_CAPACITY``).
+        The LCM queue's capacity [messages] (None: ``QUEUE_CAPACITY``), with lcm-python's
+        receiver.
     rows : int or None
         The most rows of a batch (None: ``FLUSH_ROWS``).
+    receiver : str
+        ``"lcm"`` (lcm-python's receiver: its queue) or ``"c"`` (the C receiver: its buffers,
+        :func:`rx_buffers_bytes`; no LCM queue).
 
     Returns
     -------
@@ -105,7 +158,8 @@ def memory_bound_bytes(queue: int | None = None, rows: int | None = None) -> int
     """
     q = QUEUE_CAPACITY if queue is None else queue
     r = FLUSH_ROWS if rows is None else rows
-    return q * QUEUE_BYTES_PER_MSG + r * BATCH_BYTES_PER_ROW + BASE_BYTES
+    held = rx_buffers_bytes() if receiver == "c" else q * QUEUE_BYTES_PER_MSG
+    return held + r * BATCH_BYTES_PER_ROW + BASE_BYTES
 
 
 TLM_FIELDS = (
@@ -163,10 +217,23 @@ class EventLogWriter:
         if len(self.buf) >= self.BUFFER_BYTES:
             self.flush()
 
-    def flush(self) -> None:
-        if self.failed or not self.buf:
+    def write_events(self, chunk, n: int) -> None:
+        """``n`` whole events already in the format (numbered from ``self.n``: the C receiver's
+        buffers), collected as :meth:`write_event` does; a chunk of ``BUFFER_BYTES`` or more
+        is written at once from where it is (no copy)."""
+        if self.failed:
+            raise OSError(f"{self.path}: an earlier write failed")
+        self.n += n
+        if len(chunk) < self.BUFFER_BYTES:
+            self.buf += chunk
+            if len(self.buf) >= self.BUFFER_BYTES:
+                self.flush()
             return
-        view = memoryview(self.buf)
+        self.flush()
+        self._write_all(memoryview(chunk))
+
+    def _write_all(self, view: memoryview) -> None:
+        """Write ``view`` whole, or cut the file back to its whole events and raise."""
         off = 0
         try:
             while off < len(view):
@@ -181,9 +248,16 @@ class EventLogWriter:
             except OSError:
                 pass
             raise
+        self.good += off
+
+    def flush(self) -> None:
+        if self.failed or not self.buf:
+            return
+        view = memoryview(self.buf)
+        try:
+            self._write_all(view)
         finally:
             view.release()
-        self.good += off
         self.buf.clear()
 
     def close(self) -> None:
@@ -512,6 +586,13 @@ class TelemetryLogger:
     ``out_dir`` is the run folder (its files are replaced only with ``force``), ``url`` the LCM
     bus, ``reserve_mb`` the free space [MiB] below which it stops; :meth:`run` records until the
     duration is over or it is stopped and returns the summary.
+
+    ``receiver``: ``"c"`` the C receiver (:mod:`aeroctl.ops.logrx`: no Python call per
+    message; udpm:// only, else a one-line :class:`UserError`), ``"lcm"`` lcm-python's
+    subscription (every transport), ``"auto"`` (default) the C one when it can be used, else
+    lcm-python's with a one-line notice on stderr saying why. Both write the same files (the
+    event log's receive times are the kernel's with the C receiver, the dispatch time with
+    lcm-python's).
     """
 
     def __init__(
@@ -521,7 +602,10 @@ class TelemetryLogger:
         progress: bool = True,
         force: bool = False,
         reserve_mb: float = RESERVE_MB,
+        receiver: str = "auto",
     ):
+        if receiver not in RECEIVERS:
+            raise UserError(f"--receiver {receiver}: want one of {', '.join(RECEIVERS)}")
         self.out = Path(out_dir)
         try:
             self.out.mkdir(parents=True, exist_ok=True)
@@ -544,7 +628,32 @@ class TelemetryLogger:
         self.table = load_channels()
         self.tlm = BatchDecoder(self.table.get("AEROCTL_TELEMETRY").msg_class)
         self.status_cls = self.table.get("AEROCTL_STATUS").msg_class
-        self.lc = open_lcm(with_recv_buffer(self.url, RECV_BUFFER_BYTES))
+        self.rx = None
+        self.lc = None
+        self.receiver_notice = None
+        why = ""
+        if receiver != "lcm":
+            from .logrx import open_receiver
+
+            self.rx, why = open_receiver(
+                with_recv_buffer(self.url, RECV_BUFFER_BYTES),
+                "AEROCTL_",
+                "AEROCTL_TELEMETRY",
+                self.tlm.size,
+                RX_BUFFER_BYTES,
+                RX_IDLE_US,
+            )
+            if self.rx is None and receiver == "c":
+                raise UserError(f"--receiver c: {why}")
+        if self.rx is None:
+            self.lc = open_lcm(with_recv_buffer(self.url, RECV_BUFFER_BYTES))
+            if receiver == "auto":
+                self.receiver_notice = f"log: receiving through lcm-python, not the C receiver: {why}"
+                if self.url.startswith("udpm://"):  # where the C receiver would have run
+                    sys.stderr.write(self.receiver_notice + "\n")
+        self.rx_totals: dict = {}
+        self.largest_take = 0  # the most events one take of the C receiver handed over
+        self._fp_be = int.from_bytes(self.tlm.fingerprint, "big")
         try:
             self.events = EventLogWriter(self.out / "lcm.log")
         except OSError as exc:
@@ -554,7 +663,10 @@ class TelemetryLogger:
         self.rrd = RrdWriter(self.out / "telemetry.rrd", recording_name=self.out.name)
         self.progress = progress
         self.counts: Counter = Counter()
-        self.raw: list[bytes] = []  # telemetry not yet decoded (decoded per batch)
+        # telemetry not yet logged: encoded messages (lcm-python's receiver) or decoded records
+        # (the C receiver's takes); _n_raw rows in all
+        self.raw: list = []
+        self._n_raw = 0
         self.ticks = TickTracker()
         self.dropped_first = self.dropped_last = None
         self.dropped_total = 0
@@ -565,8 +677,9 @@ class TelemetryLogger:
         self._start = time.monotonic()
         self._next_flush = self._start + FLUSH_S
         self._next_progress = self._start + 1.0
-        sub = self.lc.subscribe("AEROCTL_.*", self._on)
-        sub.set_queue_capacity(QUEUE_CAPACITY)
+        if self.lc is not None:
+            sub = self.lc.subscribe("AEROCTL_.*", self._on)
+            sub.set_queue_capacity(QUEUE_CAPACITY)
 
     def free_bytes(self) -> int:
         try:
@@ -609,6 +722,7 @@ class TelemetryLogger:
         if channel == "AEROCTL_TELEMETRY":
             if self.tlm.accept(data):
                 self.raw.append(data)
+                self._n_raw += 1
                 if self.events.buf:
                     self._tlm_pending += 1
             else:
@@ -625,8 +739,68 @@ class TelemetryLogger:
         the event log)."""
         self._storage_failed(f"{self.events.path}: write failed: {exc.strerror or exc}")
         if self._tlm_pending:
-            del self.raw[len(self.raw) - self._tlm_pending :]
+            self._drop_last_rows(self._tlm_pending)
         self._tlm_pending = 0
+
+    def _drop_last_rows(self, k: int) -> None:
+        """Forget the last ``k`` telemetry rows not yet logged."""
+        self._n_raw -= k
+        while k > 0:
+            last = self.raw[-1]
+            if isinstance(last, np.ndarray) and len(last) > k:
+                self.raw[-1] = last[: len(last) - k]
+                break
+            self.raw.pop()
+            k -= 1 if not isinstance(last, np.ndarray) else len(last)
+
+    def _absorb(self, t) -> None:
+        """One take of the C receiver (:class:`aeroctl.ops.logrx.Take`): its events to the event
+        log as they are, its telemetry records (fingerprint checked, one frombuffer) to the
+        pending batch, its other events counted one by one (status decoded)."""
+        self.rx_totals = t.totals
+        if self.storage_error is not None or t.n_events == 0:
+            return
+        try:
+            self.events.write_events(t.log, t.n_events)
+        except OSError as exc:
+            self._events_failed(exc)
+            return
+        if not self.events.buf:
+            self._tlm_pending = 0
+        self._since_check += len(t.log)
+        if self._since_check > self.reserve // 4:
+            self._since_check = 0
+            self._check_space()
+        if t.tlm_events:
+            self.counts["AEROCTL_TELEMETRY"] += t.tlm_events
+            self.decode_errors += t.tlm_events - t.n_tlm  # of another size
+        self.largest_take = max(self.largest_take, t.n_events)
+        if t.n_tlm:
+            size = self.tlm.size
+            fp = np.ndarray((t.n_tlm,), dtype=">u8", buffer=t.tlm, strides=(size,))
+            rec = np.frombuffer(t.tlm, dtype=self.tlm.dtype, count=t.n_tlm)
+            ok = fp == self._fp_be
+            if ok.all():
+                rec = rec.copy()  # the take's buffer is the receiver's again at the next take
+            else:
+                self.decode_errors += int(t.n_tlm - ok.sum())
+                rec = rec[ok]
+            if len(rec):
+                self.raw.append(rec)
+                self._n_raw += len(rec)
+                if self.events.buf:
+                    self._tlm_pending += len(rec)
+        log = t.log
+        for off in t.other.tolist():
+            chlen = int.from_bytes(log[off + 20 : off + 24], "big")
+            dlen = int.from_bytes(log[off + 24 : off + 28], "big")
+            channel = bytes(log[off + 28 : off + 28 + chlen]).decode("utf-8", "replace")
+            self.counts[channel] += 1
+            if channel == "AEROCTL_STATUS":
+                try:
+                    self.last_status = self.status_cls.decode(bytes(log[off + 28 + chlen : off + 28 + chlen + dlen]))
+                except (ValueError, KeyError):
+                    self.decode_errors += 1
 
     def _flush(self) -> None:
         # also after a reserve stop: the reserve is the room for these last events
@@ -640,8 +814,27 @@ class TelemetryLogger:
             self._check_space()
         if not self.raw:
             return
-        rec = self.tlm.decode(self.raw)
-        self.raw = []
+        if not isinstance(self.raw[0], np.ndarray):
+            rec = self.tlm.decode(self.raw)
+            self.raw, self._n_raw = [], 0
+            self._log_batch(rec)
+            return
+        # the C receiver's records: batches of at most FLUSH_ROWS (a take can hold more), each
+        # put together from the pending takes only when it is logged
+        pending, self.raw, self._n_raw = self.raw, [], 0
+        part, rows = [], 0
+        while pending:
+            a = pending.pop(0)
+            while len(a):
+                k = min(len(a), FLUSH_ROWS - rows)
+                part.append(a[:k])
+                rows += k
+                a = a[k:]
+                if rows == FLUSH_ROWS or (not pending and not len(a)):
+                    self._log_batch(part[0] if len(part) == 1 else np.concatenate(part))
+                    part, rows = [], 0
+
+    def _log_batch(self, rec: np.ndarray) -> None:
         restarts = self.ticks.add_many(rec["tick"])
         dropped = rec["frames_dropped_count"].astype(np.int64)
         auth = rec["auth_failure_count"].astype(np.int64)
@@ -672,6 +865,16 @@ class TelemetryLogger:
         before closing, for at most ``max_s`` (default ``DRAIN_S``): a flood's tail is logged,
         not dropped, in batches of at most ``FLUSH_ROWS`` as while running."""
         t_end = time.monotonic() + (DRAIN_S if max_s is None else max_s)
+        if self.rx is not None:
+            self.rx.stop()  # it reads the socket empty, then says done
+            while time.monotonic() < t_end and self.storage_error is None:
+                t = self.rx.take(20)
+                self._absorb(t)
+                if self._n_raw >= FLUSH_ROWS:
+                    self._flush()
+                if t.done and t.n_events == 0:
+                    break
+            return
         pump = LcmPump(self.lc)
         while time.monotonic() < t_end and self.storage_error is None:
             try:
@@ -680,13 +883,13 @@ class TelemetryLogger:
                 break
             if n == 0:
                 break
-            if len(self.raw) >= FLUSH_ROWS:
+            if self._n_raw >= FLUSH_ROWS:
                 self._flush()
 
     def _service(self, now: float) -> None:
         """The receive loop's bookkeeping between bursts of messages: a batch to the rrd when
         ``FLUSH_S`` have passed or ``FLUSH_ROWS`` rows are buffered, the progress line."""
-        if now >= self._next_flush or len(self.raw) >= FLUSH_ROWS:
+        if now >= self._next_flush or self._n_raw >= FLUSH_ROWS:
             self._flush()
             self._next_flush = now + FLUSH_S
         if self.progress and now >= self._next_progress:
@@ -694,7 +897,7 @@ class TelemetryLogger:
             self._next_progress = now + (1.0 if tty else 5.0)
             line = (
                 f"log: {now - self._start:6.1f} s, {sum(self.counts.values())} messages, "
-                f"{self.ticks.frames + len(self.raw)} telemetry, tick {'-' if self.ticks.last is None else self.ticks.last}"
+                f"{self.ticks.frames + self._n_raw} telemetry, tick {'-' if self.ticks.last is None else self.ticks.last}"
             )
             sys.stderr.write(("\r" + line) if tty else line + "\n")
             sys.stderr.flush()
@@ -705,9 +908,21 @@ class TelemetryLogger:
         self._next_flush = start + FLUSH_S
         self._next_progress = start + 1.0
         tty = sys.stderr.isatty()
-        pump = LcmPump(self.lc)
+        pump = LcmPump(self.lc) if self.lc is not None else None
         try:
-            while not self._stop:
+            while not self._stop and self.rx is not None:
+                t = self.rx.take(TAKE_WAIT_MS)
+                self._absorb(t)
+                if t.done:  # the receive thread failed (a socket error)
+                    self._storage_failed(f"LCM bus {self.url}: receive failed: {os.strerror(t.error)}")
+                    break
+                if t.n_events:
+                    time.sleep(TAKE_IDLE_S)  # let a batch collect: Python's work is per take
+                now = time.monotonic()
+                self._service(now)
+                if duration_s is not None and now - start >= duration_s:
+                    break
+            while not self._stop and pump is not None:
                 n = pump.handle_many(50, HANDLE_BURST)
                 if n < 0:  # EINTR: the signal handler runs right after this
                     continue
@@ -725,6 +940,8 @@ class TelemetryLogger:
             for s, h in old.items():
                 signal.signal(s, h)
             self._flush()
+            if self.rx is not None:
+                self.rx.close()
             try:
                 self.rrd.close()
             except Exception as exc:  # noqa: BLE001
@@ -748,6 +965,24 @@ class TelemetryLogger:
             )
         return summary
 
+    def receiver_summary(self) -> dict:
+        """Which receiver recorded and, for the C one, what it lost: messages dropped because
+        its buffer was full, datagrams the kernel dropped on its socket (its receive buffer
+        full), datagrams that were no LCM message (or a fragment that did not fit), fragmented
+        messages too big to reassemble. lcm-python's receiver does not say what it drops."""
+        if self.rx is None:
+            return {"path": "lcm-python", "notice": self.receiver_notice}
+        t = self.rx_totals
+        return {
+            "path": "c",
+            "datagrams": t.get("datagrams", 0),
+            "dropped_buffer_full": t.get("dropped_full", 0),
+            "dropped_by_socket": t.get("dropped_socket", 0),
+            "malformed_datagrams": t.get("malformed", 0),
+            "too_big": t.get("too_big", 0),
+            "largest_take": self.largest_take,
+        }
+
     def write_summary(self, duration_s: float) -> dict:
         gaps = self.ticks.summary()
         dropped = self.dropped_total + (
@@ -764,6 +999,7 @@ class TelemetryLogger:
             "decode_errors": self.decode_errors,
             "storage_error": self.storage_error,
             "files": {"lcm_log": "lcm.log", "rrd": "telemetry.rrd"},
+            "receiver": self.receiver_summary(),
         }
         if self.last_status is not None:
             s["gain_set_name"] = unpack_name(self.last_status.gain_set_name)

@@ -30,6 +30,13 @@ def register(sub) -> None:
         help="stop (exit 6, files readable) when less than MB MiB are free on RUN's file system; "
         "refuse to start below twice that (default 32)",
     )
+    p.add_argument(
+        "--receiver",
+        choices=("auto", "c", "lcm"),
+        default="auto",
+        help="c: the C receiver of udpm:// (no Python call per message); lcm: lcm-python's (any "
+        "transport); auto (default): the C one where it can run, else lcm-python's with a notice",
+    )
     add_lcm_arg(p)
     p.set_defaults(func=run)
 
@@ -45,6 +52,7 @@ def run(args) -> int:
         progress=not args.quiet,
         force=args.force,
         reserve_mb=RESERVE_MB if args.reserve_mb is None else args.reserve_mb,
+        receiver=args.receiver,
     )
     s = lg.run(args.duration)
     t = s["telemetry"]
