@@ -28,6 +28,7 @@
 #include <netinet/in.h>
 #include <poll.h>
 #include <pthread.h>
+#include <signal.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -370,6 +371,9 @@ static int read_socket(logrx_t *r)
 static void *rx_thread(void *arg)
 {
     logrx_t *r = arg;
+    sigset_t all; /* signals go to the process's other threads (Python's handlers), as LCM's */
+    sigfillset(&all);
+    pthread_sigmask(SIG_SETMASK, &all, NULL);
     struct pollfd pf[2] = {{.fd = r->fd, .events = POLLIN}, {.fd = r->wake[0], .events = POLLIN}};
     int err = 0;
     for (;;) {

@@ -183,6 +183,23 @@ RESERVE_MB = 32  # stop below this much free space; refuse to start below twice 
 LCM_SYNC = 0xEDA1DA01
 
 
+def _whole_events(view, n: int) -> int:
+    """The bytes of the whole events at the start of the first ``n`` bytes of ``view`` (events
+    in the LCM log format, walked by their lengths)."""
+    pos = 0
+    while pos + 28 <= n:
+        end = (
+            pos
+            + 28
+            + int.from_bytes(view[pos + 20 : pos + 24], "big")
+            + int.from_bytes(view[pos + 24 : pos + 28], "big")
+        )
+        if end > n:
+            break
+        pos = end
+    return pos
+
+
 class EventLogWriter:
     """The LCM event log format (what ``lcm.EventLog`` and ``lcm-logplayer`` read), written with
     ``os.write`` of whole events, so every error surfaces as an ``OSError`` at the write that
@@ -191,9 +208,9 @@ class EventLogWriter:
     Each event: sync word, event number, timestamp (us), channel length, data length (big
     endian), channel, data. Events are collected in memory up to ``BUFFER_BYTES`` and then
     written in one call; ``good`` is the size of the whole events on the file, advanced only
-    when a write completed. A write that fails (or stays short) cuts the file back to
-    ``good``, so a reader never meets a torn event, and everything written before the error
-    stays readable; after it the writer takes no more events.
+    when a write completed. A write that fails (or stays short) cuts the file back to the last
+    whole event that reached it, so a reader never meets a torn event, and everything written
+    before the error stays readable; after it the writer takes no more events.
     """
 
     BUFFER_BYTES = 1 << 16
@@ -243,8 +260,10 @@ class EventLogWriter:
                 off += k
         except OSError:
             self.failed = True
+            keep = self.good + _whole_events(view, off)  # what reached the file, to its last whole event
             try:
-                os.ftruncate(self.fd, self.good)
+                os.ftruncate(self.fd, keep)
+                self.good = keep
             except OSError:
                 pass
             raise
@@ -632,8 +651,12 @@ class TelemetryLogger:
         self.lc = None
         self.receiver_notice = None
         why = ""
+        from ..rrd import RrdWriter
+
         if receiver != "lcm":
             from .logrx import open_receiver
+
+            import rerun  # noqa: F401  (its import takes a while: before the receiver collects)
 
             self.rx, why = open_receiver(
                 with_recv_buffer(self.url, RECV_BUFFER_BYTES),
@@ -658,7 +681,6 @@ class TelemetryLogger:
             self.events = EventLogWriter(self.out / "lcm.log")
         except OSError as exc:
             raise StorageError(f"{self.out / 'lcm.log'}: cannot create: {exc.strerror}") from None
-        from ..rrd import RrdWriter
 
         self.rrd = RrdWriter(self.out / "telemetry.rrd", recording_name=self.out.name)
         self.progress = progress

@@ -119,7 +119,11 @@ def test_too_little_free_space_refuses_to_start(net, tmp_path):
     assert "rc=6" in r.stdout and err.count("\n") == 1 and "need at least" in err, (r.stdout, err)
 
 
-def test_a_failing_write_stops_the_logger_and_keeps_whole_events(net, tmp_path):
+@pytest.mark.parametrize("receiver", ["c", "lcm"])
+def test_a_failing_write_stops_the_logger_and_keeps_whole_events(net, tmp_path, receiver):
+    """Both receivers; the C one's first take holds several 60 kB events (a write of one chunk
+    crossing the limit), which are cut back to the last whole event that reached the file."""
+
     def limit():
         net.preexec()()
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
@@ -140,6 +144,8 @@ def test_a_failing_write_stops_the_logger_and_keeps_whole_events(net, tmp_path):
                 "1",
                 "--duration",
                 "120",
+                "--receiver",
+                receiver,
             ],
             capture_output=True,
             text=True,
