@@ -794,7 +794,12 @@ def table(res):
                 f"{lf.get('received', 0)} / {lf.get('sent', 0)}",
                 "lossless",
                 ("met" if lossless_long else "MISSED")
-                + f" (publisher kept {lf.get('achieved_hz', 0):.0f}/s; queue {li['logger_config']['queue_capacity']})",
+                + f" (publisher kept {lf.get('achieved_hz', 0):.0f}/s; "
+                + (
+                    f"C receiver, 2 buffers of {li['logger_config']['rx_buffer_bytes'] >> 20} MiB)"
+                    if li.get("receiver") == "c"
+                    else f"lcm-python receiver, queue {li['logger_config']['queue_capacity']})"
+                ),
             )
         )
         last = li["runs"][-1] if li["runs"] else {}
@@ -816,18 +821,51 @@ def table(res):
                     f"{m['growth_kib'] / 1024:.1f} MiB ({m.get('second_half_minus_first_kib', 0) / 1024:+.1f})",
                     f"<= {m['bound_kib'] / 1024:.1f} MiB",
                     ("met" if m["flat"] else "MISSED")
-                    + f" (bound: full queue + 2 batches of {li['logger_config']['flush_rows']} rows, any flood length;"
-                    + " (+x): 2nd half over 1st, with the queue's backlog)",
+                    + f" (bound: {'the C receiver' if li.get('receiver') == 'c' else 'a full LCM queue'}"
+                    + f" + 2 batches of {li['logger_config']['flush_rows']} rows, any flood length;"
+                    + " (+x): 2nd half over 1st, with the receiver's backlog)",
+                )
+            )
+        lo = li.get("loaded_flood", {})
+        if lo:
+            rows.append(
+                (
+                    f"5 aeroctl log at {li['target_hz'] / 1000:.0f}k msg/s for {lo.get('sent', 0) / li['target_hz']:.0f} s"
+                    f" beside {lo.get('competitors', 0)} CPU-bound processes: got / sent",
+                    f"{lo.get('received', 0)} / {lo.get('sent', 0)}",
+                    "lossless",
+                    ("met" if li.get("loaded_flood_lossless") else "MISSED")
+                    + f" (runnable tasks {lo.get('runnable_tasks_mean', float('nan')):.1f} on {os.cpu_count()} cores,"
+                    + f" load {lo.get('load_avg_1min_at_end', float('nan')):.1f};"
+                    + f" publisher kept {lo.get('achieved_hz', 0):.0f}/s)",
                 )
             )
         us = li.get("logger_cpu_us_per_msg_median")
+        ref = li.get("lcm_python_cpu_us_per_msg")
+        target_us = li.get("cpu_target_us_per_msg", 5.0)
         rows.append(
             (
-                "5 aeroctl log CPU per message, all threads",
+                f"5 aeroctl log CPU per message, all threads ({li.get('receiver', 'c')} receiver)",
                 f"{us:.1f} us" if us else "-",
-                "",
-                f"median of the lossless floods, {li['logger_msgs_per_cpu_s_median']:.0f} msgs per CPU s; CPU time, moves with the VM"
+                f"<= {target_us:.0f} us",
+                (
+                    _met(us, target_us, higher_is_better=False)
+                    + f" (median of the {li.get('logger_cpu_us_per_msg_floods_at_target', 0)} lossless floods at"
+                    + f" {li['target_hz'] / 1000:.0f}k msg/s, {li['logger_msgs_per_cpu_s_median']:.0f} msgs per CPU s;"
+                    + " CPU time: moves with the VM)"
+                )
                 if us
+                else "not measured",
+            )
+        )
+        rows.append(
+            (
+                "5 the same through lcm-python's receiver (--receiver lcm), same run",
+                f"{ref:.1f} us" if ref else "-",
+                "",
+                f"{li['lcm_python_over_logger_cpu']:.1f}x the C receiver's"
+                + (" (that flood lost messages)" if not li.get("lcm_python_flood", {}).get("lossless") else "")
+                if ref and li.get("lcm_python_over_logger_cpu")
                 else "not measured",
             )
         )

@@ -64,10 +64,11 @@ def _wait_for(proc, text: str, timeout_s: float) -> bool:
     return False
 
 
-def start_logger(out: Path, url: str = URL) -> subprocess.Popen:
-    """``aeroctl log`` into ``out`` on the LCM network ``url``, its stderr (progress lines) piped."""
+def start_logger(out: Path, url: str = URL, extra: tuple = ()) -> subprocess.Popen:
+    """``aeroctl log`` into ``out`` on the LCM network ``url`` (``extra``: more of its
+    arguments), its stderr (progress lines) piped."""
     return subprocess.Popen(
-        OPS + ["log", "--out", str(out), "--force", "--lcm-url", url],
+        OPS + ["log", "--out", str(out), "--force", "--lcm-url", url, *extra],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         env=dict(os.environ, PYTHONUNBUFFERED="1"),
