@@ -119,13 +119,24 @@ struct Cam {
     v2d q2[16]; // each q_i in both lanes (cam_moment2)
     int n = 0;
 };
+// Fused multiply-adds a b + c lane by lane, each rounded once (std::fma: exact in hardware and
+// in libm, so every build and machine gets the same bits; built for FMA, GCC issues one vfmadd
+// per vector). The transition's sums are explicit fused multiply-adds; the four-stage path
+// (deriv()) keeps separate multiplies and adds (-ffp-contract=off).
+inline v2d fma2(v2d a, v2d b, v2d c) { return v2d{std::fma(a[0], b[0], c[0]), std::fma(a[1], b[1], c[1])}; }
+// c = a b + c in four lanes (by reference: a 32-byte vector argument changes the ABI without AVX)
+__attribute__((always_inline)) inline void fmadd4(v4d &c, const v4d &a, double b)
+{
+    const v4d r = {std::fma(a[0], b, c[0]), std::fma(a[1], b, c[1]), std::fma(a[2], b, c[2]), std::fma(a[3], b, c[3])};
+    c = r;
+}
 // Horner's rule over q[0..N-1] with N known at compile time (no loop bookkeeping), for two
 // pitch angles at once (the two lanes of a v2d): the operations of the loop over a run-time N
-// in the same order, lane by lane.
+// in the same order, lane by lane, each step one fused multiply-add.
 template <int N> inline v2d horner2(const v2d *q, v2d a)
 {
     v2d v = q[N - 1];
-    for (int i = N - 2; i >= 0; --i) v = v * a + q[i];
+    for (int i = N - 2; i >= 0; --i) v = fma2(v, a, q[i]);
     return v;
 }
 // The cam's moment at two pitch angles, degree N known (1..8), or any degree (N = -1).
@@ -136,7 +147,7 @@ template <int N> __attribute__((always_inline)) inline v2d cam_moment2(const Cam
         v = horner2<N>(cm.q2, a);
     } else {
         v = cm.q2[cm.n - 1];
-        for (int i = cm.n - 2; i >= 0; --i) v = v * a + cm.q2[i];
+        for (int i = cm.n - 2; i >= 0; --i) v = fma2(v, a, cm.q2[i]);
     }
     return -(v * a);
 }
@@ -149,10 +160,14 @@ __attribute__((always_inline)) inline void transition_body(const Transition &T, 
 {
     const double h2 = 0.5 * hh;
     v2d n01 = {0.0, 0.0};
-    if constexpr (N != 0) n01 = cam_moment2<N>(*cam, v2d{xs[1], xs[1] + h2 * xs[4]});
+    if constexpr (N != 0) n01 = cam_moment2<N>(*cam, v2d{xs[1], std::fma(h2, xs[4], xs[1])});
     v4d a0[4], a1[4];
+#pragma GCC unroll 4
     for (int p = 0; p < 4; ++p) {
-        a0[p] = ((T.Gc[p] * cmd + T.G0[p] * f0) + T.G1[p] * f1) + T.D[0][p] * xs[0];
+        a0[p] = T.Gc[p] * cmd;
+        fmadd4(a0[p], T.G0[p], f0);
+        fmadd4(a0[p], T.G1[p], f1);
+        fmadd4(a0[p], T.D[0][p], xs[0]);
         a1[p] = T.D[1][p] * xs[1];
     }
     // Column pairs in a loop GCC keeps rolled: unrolled, it computes one group of four rows
@@ -160,8 +175,8 @@ __attribute__((always_inline)) inline void transition_body(const Transition &T, 
 #pragma GCC unroll 1
     for (int j = 2; j < 12; j += 2) {
         const double xj = xs[j], xj1 = xs[j + 1];
-        for (int p = 0; p < 4; ++p) a0[p] += T.D[j][p] * xj;
-        for (int p = 0; p < 4; ++p) a1[p] += T.D[j + 1][p] * xj1;
+        for (int p = 0; p < 4; ++p) fmadd4(a0[p], T.D[j][p], xj);
+        for (int p = 0; p < 4; ++p) fmadd4(a1[p], T.D[j + 1][p], xj1);
     }
     v4d acc[3];
     for (int p = 0; p < 3; ++p) acc[p] = a0[p] + a1[p];
@@ -170,11 +185,18 @@ __attribute__((always_inline)) inline void transition_body(const Transition &T, 
         // alpha_3 = x1 + h/2 (x4 + h/2 k1_4), alpha_4 = x1 + h (x4 + h/2 k2_4)
         const v4d r3 = a0[3] + a1[3];
         const double l12 = r3[0], l13 = r3[1], n0 = n01[0], n1 = n01[1];
-        const double k1 = l12 + T.e4 * n0;
-        const double k2 = (l12 + h2 * (l13 + T.aw4 * n0)) + T.e4 * n1;
-        const v2d n23 = cam_moment2<N>(*cam, v2d{xs[1] + h2 * (xs[4] + h2 * k1), xs[1] + hh * (xs[4] + h2 * k2)});
+        const double k1 = std::fma(T.e4, n0, l12);
+        const double k2 = std::fma(T.e4, n1, std::fma(h2, std::fma(T.aw4, n0, l13), l12));
+        const v2d n23 = cam_moment2<N>(
+            *cam, v2d{std::fma(h2, std::fma(h2, k1, xs[4]), xs[1]), std::fma(hh, std::fma(h2, k2, xs[4]), xs[1])});
         const double n2 = n23[0], n3 = n23[1];
-        for (int p = 0; p < 3; ++p) acc[p] += ((T.W[0][p] * n0 + T.W[1][p] * n1) + T.W[2][p] * n2) + T.W[3][p] * n3;
+#pragma GCC unroll 3
+        for (int p = 0; p < 3; ++p) {
+            fmadd4(acc[p], T.W[0][p], n0);
+            fmadd4(acc[p], T.W[1][p], n1);
+            fmadd4(acc[p], T.W[2][p], n2);
+            fmadd4(acc[p], T.W[3][p], n3);
+        }
     }
     for (int p = 0; p < 3; ++p) {
         v4d v;
@@ -186,13 +208,20 @@ __attribute__((always_inline)) inline void transition_body(const Transition &T, 
 }
 
 // x += the transition's step (Transition) from x, the inputs and, with a cam, its four stage
-// moments. Built for AVX2 and for the baseline; both do the same operations in the same order
-// (no FMA: -ffp-contract=off), so their results are identical bit for bit. The stage moments
-// are taken two at a time (n0 and n1 depend on x alone, n2 and n3 on k1 and k2), each lane
-// the scalar Horner sum. x_prev (optional) receives the 12 states before the step.
-__attribute__((target_clones("avx2", "default"))) void transition_apply(const Transition &T, double *xs, double cmd,
-                                                                        double f0, double f1, const Cam *cam, double hh,
-                                                                        double *x_prev)
+// moments. The stage moments are taken two at a time (n0 and n1 depend on x alone, n2 and n3 on
+// k1 and k2), each lane the scalar Horner sum. x_prev (optional) receives the 12 states before
+// the step. Built twice: for x86-64-v3 CPUs (AVX2 and FMA: one vfmadd per fused multiply-add) and
+// for the baseline (libm's fma); the operations are the same explicit fused multiply-adds in
+// the same order, nothing contracted (-ffp-contract=off), so both give the same bits. Only
+// this function is built for FMA: compiling hostsim with -mfma would also switch Eigen's
+// products (the loads, the transition's matrices) to FMA and AVX packets and change their
+// rounding between machines. HOSTSIM_TRANSITION_TARGET empty: the baseline alone (the test
+// that the two builds agree).
+#ifndef HOSTSIM_TRANSITION_TARGET
+#define HOSTSIM_TRANSITION_TARGET __attribute__((target_clones("arch=x86-64-v3", "default")))
+#endif
+HOSTSIM_TRANSITION_TARGET void transition_apply(const Transition &T, double *xs, double cmd, double f0, double f1,
+                                                const Cam *cam, double hh, double *x_prev)
 {
     switch (cam ? cam->n : 0) {
     case 0: transition_body<0>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;

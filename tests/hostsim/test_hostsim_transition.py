@@ -126,3 +126,53 @@ def test_common_tick_path_is_the_general_step_bit_for_bit(tmp_path, model_path, 
     for a, b in zip(fast, ref):
         assert np.array_equal(a, b)
     assert np.abs(ref[0][:, :2]).max() > 1e-3  # the wing moved
+
+
+FLY_SCRIPT = """
+import sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from test_hostsim_transition import CASES, fly
+from hostsim_util import write_model
+from pathlib import Path
+out = Path(sys.argv[2])
+for case in ("free", "servo-limits", "friction"):
+    c = dict(CASES[case])
+    model = write_model(out, name=case + ".toml", **c.pop("model")) if "model" in c else sys.argv[3]
+    X, n, _ = fly(model, 2000, **c)
+    np.save(out / (case + ".npy"), X)
+    (out / (case + ".n")).write_text(str(n))
+"""
+
+
+@pytest.mark.slow
+def test_transition_has_the_same_bits_without_the_fma_instruction(tmp_path, model_path):
+    """The transition's fused multiply-adds are explicit fma calls: hostsim with its transition
+    built for the baseline alone (libm's fma, exactly rounded like the instruction) flies the
+    same bits as the library the build uses (whose FMA clone runs where the CPU has FMA), with
+    the transition running, also through friction's refined sub-steps and the servo limits."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from hostsim_util import REPO
+
+    lib = tmp_path / "libhostsim-nofma.so"
+    srcs = sorted(str(p) for p in (REPO / "hostsim" / "src").glob("*.cpp"))
+    flags = ["-std=c++17", "-ffp-contract=off", "-mno-fma", "-DHOSTSIM_TRANSITION_TARGET=", "-fPIC", "-O3", "-shared"]
+    inc = ["-I" + str(REPO / "hostsim" / "include"), "-isystem", "/usr/include/eigen3"]
+    subprocess.run(["g++", *flags, *inc, *srcs, "-o", str(lib)], check=True, cwd=REPO)
+    runs = {}
+    for name, env_lib in (("nofma", str(lib)), ("build", str(REPO / "build" / "host" / "libhostsim.so"))):
+        d = tmp_path / name
+        d.mkdir()
+        env = dict(os.environ, HOSTSIM_LIB=env_lib)
+        here = str(Path(__file__).resolve().parent)
+        subprocess.run([sys.executable, "-c", FLY_SCRIPT, here, str(d), str(model_path)], check=True, env=env)
+        runs[name] = d
+    for case in ("free", "servo-limits", "friction"):
+        a, b = (np.load(runs[k] / (case + ".npy")) for k in ("nofma", "build"))
+        assert np.array_equal(a, b), (case, np.abs(a - b).max())
+        assert int((runs["build"] / (case + ".n")).read_text()) > 200, case  # the transition ran
+        assert np.abs(b[:, :2]).max() > 1e-3
