@@ -101,13 +101,13 @@ BASE_BYTES = 8 << 20
 # its two buffers (a telemetry event is 184 B: 8 MiB hold ~45,000 of them, 0.9 s of a 50k msg/s
 # flood while Python does not take), its sleep after it read the socket empty (1 ms: ~50
 # datagrams a read at 50k msg/s instead of a wake-up each), how long a take waits for a first
-# event, and the loop's sleep after a take that had some (a batch of ~250 at 50k msg/s, ~5 at
+# event, and the loop's sleep after a take that had some (a take of ~500 at 50k msg/s, ~10 at
 # 1 kHz: Python's work per take, not per message). Its memory: the two buffers with their
 # telemetry areas and indexes, 64 datagram buffers of 64 KiB, 1 MiB for fragmented messages.
 RX_BUFFER_BYTES = 8 << 20
 RX_IDLE_US = 1000
 TAKE_WAIT_MS = 50
-TAKE_IDLE_S = 0.005
+TAKE_IDLE_S = 0.01
 RX_FIXED_BYTES = 64 * 65536 + (1 << 20)
 RECEIVERS = ("auto", "c", "lcm")
 
@@ -685,10 +685,12 @@ class TelemetryLogger:
         self.rrd = RrdWriter(self.out / "telemetry.rrd", recording_name=self.out.name)
         self.progress = progress
         self.counts: Counter = Counter()
-        # telemetry not yet logged: encoded messages (lcm-python's receiver) or decoded records
-        # (the C receiver's takes); _n_raw rows in all
+        # telemetry not yet logged, _n_raw rows: encoded messages (lcm-python's receiver), or
+        # with the C receiver decoded records in the first _n_raw rows of one batch of
+        # FLUSH_ROWS, logged as soon as it is full
         self.raw: list = []
         self._n_raw = 0
+        self._batch = np.empty(FLUSH_ROWS if self.rx is not None else 0, dtype=self.tlm.dtype)
         self.ticks = TickTracker()
         self.dropped_first = self.dropped_last = None
         self.dropped_total = 0
@@ -767,7 +769,7 @@ class TelemetryLogger:
     def _drop_last_rows(self, k: int) -> None:
         """Forget the last ``k`` telemetry rows not yet logged."""
         self._n_raw -= k
-        while k > 0:
+        while k > 0 and self.rx is None:
             last = self.raw[-1]
             if isinstance(last, np.ndarray) and len(last) > k:
                 self.raw[-1] = last[: len(last) - k]
@@ -802,16 +804,21 @@ class TelemetryLogger:
             fp = np.ndarray((t.n_tlm,), dtype=">u8", buffer=t.tlm, strides=(size,))
             rec = np.frombuffer(t.tlm, dtype=self.tlm.dtype, count=t.n_tlm)
             ok = fp == self._fp_be
-            if ok.all():
-                rec = rec.copy()  # the take's buffer is the receiver's again at the next take
-            else:
+            if not ok.all():
                 self.decode_errors += int(t.n_tlm - ok.sum())
                 rec = rec[ok]
-            if len(rec):
-                self.raw.append(rec)
-                self._n_raw += len(rec)
+            # into the batch (the take's buffer is the receiver's again at the next take); a
+            # full batch is logged at once
+            i = 0
+            while i < len(rec):
+                k = min(len(rec) - i, FLUSH_ROWS - self._n_raw)
+                self._batch[self._n_raw : self._n_raw + k] = rec[i : i + k]
+                self._n_raw += k
+                i += k
                 if self.events.buf:
-                    self._tlm_pending += len(rec)
+                    self._tlm_pending += k
+                if self._n_raw == FLUSH_ROWS:
+                    self._flush()
         log = t.log
         for off in t.other.tolist():
             chlen = int.from_bytes(log[off + 20 : off + 24], "big")
@@ -834,27 +841,16 @@ class TelemetryLogger:
                 self._events_failed(exc)
         if self.storage_error is None:
             self._check_space()
+        if self.rx is not None:
+            if self._n_raw:
+                n, self._n_raw = self._n_raw, 0
+                self._log_batch(self._batch[:n])  # its columns are copies: the batch is free again
+            return
         if not self.raw:
             return
-        if not isinstance(self.raw[0], np.ndarray):
-            rec = self.tlm.decode(self.raw)
-            self.raw, self._n_raw = [], 0
-            self._log_batch(rec)
-            return
-        # the C receiver's records: batches of at most FLUSH_ROWS (a take can hold more), each
-        # put together from the pending takes only when it is logged
-        pending, self.raw, self._n_raw = self.raw, [], 0
-        part, rows = [], 0
-        while pending:
-            a = pending.pop(0)
-            while len(a):
-                k = min(len(a), FLUSH_ROWS - rows)
-                part.append(a[:k])
-                rows += k
-                a = a[k:]
-                if rows == FLUSH_ROWS or (not pending and not len(a)):
-                    self._log_batch(part[0] if len(part) == 1 else np.concatenate(part))
-                    part, rows = [], 0
+        rec = self.tlm.decode(self.raw)
+        self.raw, self._n_raw = [], 0
+        self._log_batch(rec)
 
     def _log_batch(self, rec: np.ndarray) -> None:
         restarts = self.ticks.add_many(rec["tick"])
