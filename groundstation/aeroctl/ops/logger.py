@@ -13,9 +13,10 @@ Rate: on a udpm:// bus (every real one) the C receiver (:mod:`aeroctl.ops.logrx`
 socket on its own thread in batches and hands over whole buffers of events already in the
 event-log format: Python does nothing per message. Each take goes to the event log as it is,
 its telemetry is decoded with one ``np.frombuffer`` (the fingerprint checked per message) and
-its other events (status, anything else on AEROCTL_*) are counted one by one. ~4 us of CPU
-per message in all threads at 50k msg/s (the receive thread ~1.2, the Python loop ~2, most of
-it rerun's encoding of the batches, rerun's file writer ~1), against 12-13 us through
+its other events (status, anything else on AEROCTL_*) are counted one by one; the records go
+straight into one batch of ``FLUSH_ROWS``, logged when full. 3.5-4.7 us of CPU per message in
+all threads at 50k msg/s (the receive thread ~1.2, the Python loop ~1.4-1.7, most of it
+rerun's encoding of the batches, rerun's file writer ~1), against 12.5-16 us through
 lcm-python (LCM's own receive thread ~4 and its notify pipe and dispatch ~4 of syscalls per
 message, the Python callback ~3): ``make bench`` measures both. What the C receiver loses is
 counted in the summary (``receiver``): its buffer full, the kernel's drops on its socket.
