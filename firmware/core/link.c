@@ -5,6 +5,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "proto_cobs.h"
 #include "proto_gain.h"
 
 #define COUNT_OF(a) (sizeof(a) / sizeof((a)[0]))
@@ -15,6 +16,8 @@ static_assert(LINK_RX_BUF >= PROTO_WIRE_MAX, "inbox holds the largest frame");
 static_assert(PROTO_LCM_BYTES_ACK <= PROTO_LCM_BYTES_STATUS, "a tag slot holds an ack");
 static_assert(LINK_TAG_SLOTS > APP_MAX_CMDS_PER_TICK && LINK_TAG_SLOTS < 256u, "a tick's acks and a status fit");
 static_assert(LINK_TAG_ROUNDS_PER_TICK >= LINK_TAG_FINAL_ROUNDS, "a tick can finish a tag");
+static_assert(LINK_JOB_FRAME_BYTES % 4u == 0u && LINK_JOB_FRAME_BYTES > 0u, "framing chunks of whole words");
+static_assert(LINK_JOB_SEND_BYTES > 0u && LINK_TLM_SLOTS >= 2u, "jobs make progress");
 
 /* Every wire enum is an LCM constant (protocol/status_t.lcm, command_t.lcm, ack_t.lcm): the
  * core's enums that travel are checked against them here, where they are put on the wire. */
@@ -72,6 +75,7 @@ void link_init(link_state_t *s)
     memset(s, 0, sizeof *s);
     proto_rx_init(&s->rx);
     s->boot_id = 1u;
+    s->offer = SIZE_MAX;
 }
 
 void link_set_replay_floor(link_state_t *s, uint64_t floor) { proto_replay_advance(&s->rx.replay, floor); }
@@ -152,39 +156,51 @@ static bool admit_signed(link_state_t *s, const proto_msg_t *m)
 
 size_t link_rx_space(const link_state_t *s) { return LINK_RX_BUF - s->inbox_len; }
 
-/* Whether this tick's downlink tag rounds (link_tx_tag, LINK_TAG_ROUNDS_PER_TICK) finish the
- * oldest tag, i.e. frame and hand over its ack or status. */
-static bool tag_finishes(const link_state_t *s)
-{
-    if (s->tag_count == 0u) return false;
-    const link_tag_slot_t *t = &s->tag_q[s->tag_head];
-    const uint32_t words = ((uint32_t)t->len - PROTO_DOWN_TAG_BYTES) / 8u;
-    return 2u * (words - t->words_done) + LINK_TAG_FINAL_ROUNDS <= LINK_TAG_ROUNDS_PER_TICK;
-}
-
-/* link.h, "Sending ticks alone": whether this tick's link work is the frame it sends: a
- * telemetry tick not right after another telemetry tick alone, a tick finishing a tag not right
- * after any tick alone (so at most two in a row, and at telemetry decimation 1 receiving gets
- * every other tick). Sets alone_tlm for link_tx. */
-static bool send_tick_alone(link_state_t *s, const link_params_t *p, const app_state_t *app)
-{
-    const bool armed = p->send_tick_alone && app != NULL && app->safety.mode != SAFETY_DISARMED;
-    const bool tlm = armed && app_telemetry_due(app) && !s->alone_tlm_last;
-    const bool alone = tlm || (armed && !s->alone_last && tag_finishes(s));
-    s->alone_tlm_last = tlm;
-    s->alone_tlm = tlm;
-    s->alone_last = alone;
-    /* what ticks alone framed goes to the board in the next tick that is not one */
-    if (!alone) s->out_held = 0u;
-    s->out_mark = s->out_len - s->out_held;
-    return alone;
-}
-
 static bool rx_full(const link_state_t *s)
 {
     /* each request may need a tag slot for its ack; one slot stays for the status */
     return s->n_req >= APP_MAX_CMDS_PER_TICK || s->n_cmds >= APP_MAX_CMDS_PER_TICK || s->upload_queued ||
         s->hil_pending || s->test_end || s->n_req + s->tag_count + 1u >= LINK_TAG_SLOTS;
+}
+
+/* link.h, "One link job per armed tick": whether this tick runs one job, and which. */
+static bool jobs_on(const link_params_t *p, const app_state_t *app)
+{
+    return p->tick_jobs && app != NULL && app->safety.mode != SAFETY_DISARMED;
+}
+
+/* The fixed rule: a telemetry tick (not right after another) does nothing but its frame's
+ * fields and LCM encoding; otherwise receiving and sending take turns while both have work
+ * (receiving first while a command is under way and sending is not behind), and sending hands
+ * over first when more than LINK_JOB_URGENT_BACKLOG bytes wait, else frames what waits (a
+ * telemetry slot frees), then runs tags, then hands over. */
+static void pick_job(link_state_t *s, const app_state_t *app)
+{
+    const bool tlm = app_telemetry_due(app) && !s->tlm_tick_last;
+    s->tlm_tick_last = tlm;
+    if (tlm) {
+        s->job = LINK_JOB_NONE;
+        return;
+    }
+    const bool rx = (s->inbox_len != 0u || s->rx.job.active) && !rx_full(s);
+    const bool send = s->out_len > s->out_start;
+    const bool frame = s->fj != LINK_FJ_NONE || s->tag_done != 0u || s->tlm_count != 0u;
+    const bool tag = s->tag_count > s->tag_done || s->status_due != 0u;
+    const bool tx = send || frame || tag;
+    /* a command's bytes or checks under way (a DISARM among them): receiving first, while the
+     * telemetry slots keep one free and little waits to be handed over */
+    const bool command = s->rx.len != 0u && s->rx.buf[0] == proto_channel_table[PROTO_CH_COMMAND].id &&
+        (s->rx.in_frame || s->rx.job.active);
+    const bool behind = s->out_len - s->out_start > LINK_JOB_URGENT_BACKLOG;
+    const bool urgent = command && s->tlm_count + 1u < LINK_TLM_SLOTS && !behind;
+    const bool do_rx = rx && (!tx || s->rx_turn || urgent);
+    if (rx && tx && !urgent) s->rx_turn = !s->rx_turn;
+    s->job = do_rx       ? LINK_JOB_RX
+        : send && behind ? LINK_JOB_SEND
+        : frame          ? LINK_JOB_FRAME
+        : tag            ? LINK_JOB_TAG
+        : send           ? LINK_JOB_SEND
+                         : LINK_JOB_NONE;
 }
 
 static link_req_t *req_add(link_state_t *s, uint32_t seq, proto_channel_t ch, int8_t op)
@@ -448,27 +464,54 @@ static void on_gain_entry_head(link_state_t *s, const uint8_t *head, size_t len)
 size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, const uint8_t *bytes, size_t n)
 {
     size_t take = n < link_rx_space(s) ? n : link_rx_space(s);
-    if (take) memcpy(s->inbox + s->inbox_len, bytes, take);
+    if (take) { /* into the ring after its last byte */
+        size_t at = s->inbox_head + s->inbox_len;
+        if (at >= LINK_RX_BUF) at -= LINK_RX_BUF;
+        const size_t first = take < LINK_RX_BUF - at ? take : LINK_RX_BUF - at;
+        memcpy(s->inbox + at, bytes, first);
+        if (take > first) memcpy(s->inbox, bytes + first, take - first);
+    }
     s->inbox_len += take;
-    if (send_tick_alone(s, p, app)) return take; /* decoded from the next tick on */
+    const bool jobs = jobs_on(p, app);
+    s->jobs_tick = jobs;
+    if (jobs) {
+        pick_job(s, app);
+        if (s->job != LINK_JOB_RX) return take; /* decoded from a later tick on */
+    } else {
+        s->tlm_tick_last = false;
+    }
     size_t pos = 0;
     /* bounded work per call while not disarmed: a frame's checks go on in the next call */
     bool armed = app == NULL || app->safety.mode != SAFETY_DISARMED;
     uint32_t units = armed && p->rx_units != 0u ? p->rx_units : UINT32_MAX;
-    while ((pos < s->inbox_len || s->rx.job.active) && !rx_full(s)) {
+    const size_t limit = s->inbox_len;
+    while ((pos < limit || s->rx.job.active) && !rx_full(s)) {
         size_t used = 0;
         proto_msg_t *m = &s->scratch;
         s->rx.skip_id = entries_cut(s, app) ? proto_channel_table[PROTO_CH_GAIN_ENTRY].id : 0u;
         s->rx.skip_head = LINK_ENTRY_HEAD;
         s->rx.hold_signed = 1;
-        int got = proto_rx_run(&s->rx, &p->proto, s->inbox + pos, s->inbox_len - pos, &used, m, &units);
+        size_t at = s->inbox_head + pos;
+        if (at >= LINK_RX_BUF) at -= LINK_RX_BUF;
+        size_t run = limit - pos; /* up to the ring's end; its start follows */
+        if (run > LINK_RX_BUF - at) run = LINK_RX_BUF - at;
+        int got = proto_rx_run(&s->rx, &p->proto, s->inbox + at, run, &used, m, &units);
         pos += used;
         if (got == PROTO_RX_CUT) {
             on_gain_entry_head(s, s->rx.buf, s->rx.len);
+            if (jobs) break; /* one frame's end a tick: its answer is this tick's too */
             continue;
         }
-        if (got == PROTO_RX_HELD && !admit_signed(s, m)) continue;
-        if (got != 1 && got != PROTO_RX_HELD) break;
+        if (got == PROTO_RX_HELD && !admit_signed(s, m)) {
+            if (jobs) break;
+            continue;
+        }
+        if (got != 1 && got != PROTO_RX_HELD) {
+            /* the ring wrapped: on with its start (not when a frame's checks wait for the budget) */
+            if (used == run && run != 0u && pos < limit && units != 0u && !s->rx.job.active && !s->rx.cut_held)
+                continue;
+            break;
+        }
         uint16_t n_before = s->n_req;
         switch (m->channel) {
         case PROTO_CH_COMMAND:
@@ -504,9 +547,12 @@ size_t link_rx(link_state_t *s, const link_params_t *p, const app_state_t *app, 
         /* a frame adds at most one request; signed ones: the counter the link accepted */
         if (s->n_req > n_before && proto_channel_table[m->channel].is_signed)
             s->req[s->n_req - 1u].counter = s->rx.held_counter;
+        if (jobs) break;
     }
-    memmove(s->inbox, s->inbox + pos, s->inbox_len - pos);
+    s->inbox_head += pos;
+    if (s->inbox_head >= LINK_RX_BUF) s->inbox_head -= LINK_RX_BUF;
     s->inbox_len -= pos;
+    if (s->inbox_len == 0u) s->inbox_head = 0u;
     return take;
 }
 
@@ -546,10 +592,25 @@ int8_t link_ack_result(const app_ack_t *a)
     }
 }
 
+/* Free bytes at the outbox's end; when fewer than `want`, what is still to be handed over is
+ * moved to its start first (never while a frame is being framed there). */
+static size_t out_room(link_state_t *s, size_t want)
+{
+    if (LINK_TX_BUF - s->out_len < want && s->out_start != 0u && s->fj == LINK_FJ_NONE) {
+        memmove(s->outbox, s->outbox + s->out_start, s->out_len - s->out_start);
+        s->out_len -= s->out_start;
+        s->out_start = 0u;
+    }
+    return LINK_TX_BUF - s->out_len;
+}
+
+static void flush_frames(link_state_t *s);
+
 /* Append one frame if it fits with `reserve` bytes to spare. Returns 0 or -1. */
 static int queue_frame(link_state_t *s, const link_params_t *p, size_t reserve)
 {
-    size_t free_bytes = LINK_TX_BUF - s->out_len;
+    flush_frames(s); /* after the frames a job was framing */
+    size_t free_bytes = out_room(s, SIZE_MAX);
     if (free_bytes <= reserve) return -1;
     int n = proto_encode_frame(&p->proto, &s->scratch, 0, s->outbox + s->out_len, free_bytes - reserve);
     if (n <= 0) return -1;
@@ -557,28 +618,147 @@ static int queue_frame(link_state_t *s, const link_params_t *p, size_t reserve)
     return 0;
 }
 
-/* Put the message in s->scratch (tag all zero) into the tag queue. Returns 0 or -1 (full). */
+/* Put the message in s->scratch (tag all zero) into the tag queue, its LCM encoding left to
+ * the slot's first tag rounds (slot_encode). Returns 0 or -1 (full). */
 static int stage_tagged(link_state_t *s, bool is_ack)
 {
     if (s->tag_count >= LINK_TAG_SLOTS) return -1;
     link_tag_slot_t *t = &s->tag_q[(s->tag_head + s->tag_count) % LINK_TAG_SLOTS];
-    const proto_channel_info_t *info = &proto_channel_table[s->scratch.channel];
-    t->raw[0] = info->id;
-    int n = proto_lcm_encode(&s->scratch, t->raw + 1, sizeof t->raw - 1u - PROTO_CRC_BYTES);
-    if (n != (int)info->lcm_bytes) return -1;
-    t->len = (uint16_t)(1 + n);
+    if (is_ack)
+        t->msg.ack = s->scratch.u.ack;
+    else
+        t->msg.status = s->scratch.u.status;
+    t->len = (uint16_t)(1u + (is_ack ? PROTO_LCM_BYTES_ACK : PROTO_LCM_BYTES_STATUS));
     t->words_done = 0;
     t->is_ack = is_ack ? 1u : 0u;
-    siphash_init(&t->mac, s->down_key);
+    t->encoded = 0;
     s->tag_count++;
     return 0;
 }
 
-uint32_t link_tx_tag(link_state_t *s, uint32_t max_rounds)
+/* A slot's LCM bytes (through s->scratch) and its tag's start. */
+static void slot_encode(link_state_t *s, link_tag_slot_t *t)
+{
+    proto_msg_t *m = &s->scratch;
+    if (t->is_ack) {
+        m->channel = PROTO_CH_ACK;
+        m->u.ack = t->msg.ack;
+    } else {
+        m->channel = PROTO_CH_STATUS;
+        m->u.status = t->msg.status;
+    }
+    t->raw[0] = proto_channel_table[m->channel].id;
+    (void)proto_lcm_encode(m, t->raw + 1, sizeof t->raw - 1u - PROTO_CRC_BYTES); /* t->len bytes: fixed sizes */
+    siphash_init(&t->mac, s->down_key);
+    t->encoded = 1;
+}
+
+/* A tagged frame left the tag queue: framed into the outbox (ok) or dropped for room. */
+static void tag_pop(link_state_t *s, bool ok)
+{
+    const link_tag_slot_t *t = &s->tag_q[s->tag_head];
+    if (ok && t->is_ack) {
+        s->counters.acks_sent++;
+    } else if (ok) {
+        s->counters.status_sent++;
+    } else if (t->is_ack) {
+        s->counters.acks_dropped++;
+    } else {
+        s->counters.status_dropped++;
+        s->tx_dropped_since_tlm = true;
+    }
+    s->tag_head = (uint8_t)((s->tag_head + 1u) % LINK_TAG_SLOTS);
+    s->tag_count--;
+}
+
+/* link.h, "One link job per armed tick": the frame job. Its source is the oldest tagged frame
+ * waiting (acks and status first), else the oldest telemetry frame; it is CRC'd and COBS'd into
+ * the outbox's end LINK_JOB_FRAME_BYTES raw bytes a call (proto_cobs_crc_feed) and becomes part
+ * of what is handed over once whole. A frame without room (reserve as for whole frames) is
+ * dropped and counted as it would have been. */
+static void frame_start(link_state_t *s)
+{
+    size_t len, reserve;
+    const size_t room = out_room(s, LINK_TAG_RAW_MAX + 8u + LINK_ACK_RESERVE); /* before a job holds the end */
+    if (s->tag_done != 0u) {
+        const link_tag_slot_t *t = &s->tag_q[s->tag_head];
+        len = t->len;
+        reserve = t->is_ack ? 0u : LINK_ACK_RESERVE;
+        s->fj = LINK_FJ_TAG;
+    } else if (s->tlm_count != 0u) {
+        len = LINK_TLM_RAW;
+        reserve = LINK_ACK_RESERVE;
+        s->fj = LINK_FJ_TLM;
+    } else {
+        return;
+    }
+    const size_t need = len + PROTO_CRC_BYTES + proto_cobs_overhead(len + PROTO_CRC_BYTES) + 1u;
+    if (room <= reserve || room - reserve < need) {
+        if (s->fj == LINK_FJ_TAG) {
+            s->tag_done--;
+            tag_pop(s, false);
+        } else {
+            s->tlm_head = (uint8_t)((s->tlm_head + 1u) % LINK_TLM_SLOTS);
+            s->tlm_count--;
+            s->counters.tlm_dropped++;
+            s->tx_dropped_since_tlm = true;
+        }
+        s->fj = LINK_FJ_NONE;
+        return;
+    }
+    proto_cobs_crc_begin(&s->fj_enc, s->outbox + s->out_len);
+    s->fj_len = (uint16_t)len;
+    s->fj_done = 0u;
+}
+
+/* Up to max raw bytes of the frame job; the frame goes into the outbox when whole. */
+static void frame_step(link_state_t *s, size_t max)
+{
+    const uint8_t *src = s->fj == LINK_FJ_TAG ? s->tag_q[s->tag_head].raw : s->tlm_q[s->tlm_head];
+    size_t k = (size_t)s->fj_len - s->fj_done;
+    if (k > max) k = max;
+    proto_cobs_crc_feed(&s->fj_enc, src + s->fj_done, k);
+    s->fj_done = (uint16_t)(s->fj_done + k);
+    if (s->fj_done < s->fj_len) return;
+    const size_t enc = proto_cobs_crc_end(&s->fj_enc, NULL);
+    s->outbox[s->out_len + enc] = 0u;
+    s->out_len += enc + 1u;
+    if (s->fj == LINK_FJ_TAG) {
+        s->tag_done--;
+        tag_pop(s, true);
+    } else {
+        s->tlm_head = (uint8_t)((s->tlm_head + 1u) % LINK_TLM_SLOTS);
+        s->tlm_count--;
+        s->counters.tlm_sent++;
+    }
+    s->fj = LINK_FJ_NONE;
+}
+
+/* Every frame a job was framing or had waiting, framed now (a tick without jobs, or one whose
+ * new frame has no slot: counted in jobs_over then). */
+static void flush_frames(link_state_t *s)
+{
+    while (s->fj != LINK_FJ_NONE || s->tag_done != 0u || s->tlm_count != 0u) {
+        if (s->fj == LINK_FJ_NONE) frame_start(s);
+        if (s->fj != LINK_FJ_NONE) frame_step(s, SIZE_MAX);
+    }
+}
+
+/* SipRounds of the tags after the tagged frames waiting (defer: a finished tag waits for its
+ * frame job; else it is framed now). */
+static uint32_t tag_rounds(link_state_t *s, uint32_t max_rounds, bool defer)
 {
     uint32_t used = 0;
-    while (s->tag_count) {
-        link_tag_slot_t *t = &s->tag_q[s->tag_head];
+    if (!defer) flush_frames(s);
+    while (s->tag_count > s->tag_done) {
+        link_tag_slot_t *t = &s->tag_q[(s->tag_head + s->tag_done) % LINK_TAG_SLOTS];
+        if (!t->encoded) {
+            slot_encode(s, t);
+            if (defer) { /* with jobs, the encoding takes LINK_TAG_ENCODE_ROUNDS of the tick's */
+                if (max_rounds - used <= LINK_TAG_ENCODE_ROUNDS) break;
+                used += LINK_TAG_ENCODE_ROUNDS;
+            }
+        }
         size_t covered = (size_t)t->len - PROTO_DOWN_TAG_BYTES;
         size_t words = covered / 8u;
         if (t->words_done < words) {
@@ -594,27 +774,21 @@ uint32_t link_tx_tag(link_state_t *s, uint32_t max_rounds)
         used += LINK_TAG_FINAL_ROUNDS;
         uint64_t tag = siphash_final(&t->mac, t->raw + 8u * words, covered);
         for (unsigned i = 0; i < PROTO_DOWN_TAG_BYTES; i++) t->raw[covered + i] = (uint8_t)(tag >> (8u * i));
+        if (defer) {
+            s->tag_done++;
+            continue;
+        }
         size_t reserve = t->is_ack ? 0u : LINK_ACK_RESERVE;
-        size_t free_bytes = LINK_TX_BUF - s->out_len;
+        size_t free_bytes = out_room(s, SIZE_MAX);
         int n = free_bytes > reserve ? proto_frame_raw(t->raw, t->len, s->outbox + s->out_len, free_bytes - reserve)
                                      : PROTO_RC_NOSPACE;
-        if (n > 0) {
-            s->out_len += (size_t)n;
-            if (t->is_ack)
-                s->counters.acks_sent++;
-            else
-                s->counters.status_sent++;
-        } else if (t->is_ack) {
-            s->counters.acks_dropped++;
-        } else {
-            s->counters.status_dropped++;
-            s->tx_dropped_since_tlm = true;
-        }
-        s->tag_head = (uint8_t)((s->tag_head + 1u) % LINK_TAG_SLOTS);
-        s->tag_count--;
+        if (n > 0) s->out_len += (size_t)n;
+        tag_pop(s, n > 0);
     }
     return used;
 }
+
+uint32_t link_tx_tag(link_state_t *s, uint32_t max_rounds) { return tag_rounds(s, max_rounds, false); }
 
 unsigned link_tx_tags_pending(const link_state_t *s) { return s->tag_count; }
 
@@ -748,23 +922,45 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
     s->n_cmds = 0;
     s->upload_queued = false;
 
-    /* status: on request, and every status_period_ticks; a telemetry tick alone (link.h,
-     * "Sending ticks alone") leaves a periodic one to the next tick */
-    const bool alone = s->alone_tlm;
-    s->alone_tlm = false;
-    bool due = false;
-    if (p->status_period_ticks && !(alone && s->status_countdown == 0)) {
+    /* One link job per armed tick (link.h): this tick's job, from its link_rx */
+    const bool jobs = s->jobs_tick;
+    const uint8_t job = jobs ? s->job : LINK_JOB_NONE;
+    s->jobs_tick = false;
+    if (!jobs) flush_frames(s);
+    /* status: on request, and every status_period_ticks; with jobs, staged by a tag job */
+    if (p->status_period_ticks) {
         if (s->status_countdown == 0) {
-            due = true;
+            s->status_due = s->status_due < LINK_TAG_SLOTS ? s->status_due + 1u : s->status_due;
             s->status_countdown = p->status_period_ticks;
         }
         s->status_countdown--;
     }
-    if (due || s->status_requested) queue_status(s, p, app, ap, tick, time_us);
+    if (s->status_requested) s->status_due = s->status_due < LINK_TAG_SLOTS ? s->status_due + 1u : s->status_due;
     s->status_requested = false;
+    bool staged = false;
+    if (!jobs && s->status_due != 0u) { /* a periodic and a requested one due in a tick: one status */
+        queue_status(s, p, app, ap, tick, time_us);
+        s->status_due = 0u;
+    } else if (s->status_due != 0u && job == LINK_JOB_TAG) {
+        queue_status(s, p, app, ap, tick, time_us);
+        s->status_due--;
+        staged = true;
+    }
     /* an accepted TEST_END (never armed) ends the program after this tick: its tags finish now
      * (a lockstep board gets no further tick to finish them in) */
-    if (s->test_end || !alone) (void)link_tx_tag(s, s->test_end ? UINT32_MAX : LINK_TAG_ROUNDS_PER_TICK);
+    if (!jobs)
+        (void)tag_rounds(s, s->test_end ? UINT32_MAX : LINK_TAG_ROUNDS_PER_TICK, false);
+    else if (job == LINK_JOB_TAG && !staged)
+        (void)tag_rounds(s, LINK_JOB_TAG_ROUNDS, true);
+    else if (job == LINK_JOB_FRAME) {
+        if (s->fj == LINK_FJ_NONE) frame_start(s);
+        if (s->fj != LINK_FJ_NONE) frame_step(s, LINK_JOB_FRAME_BYTES);
+    }
+    s->offer = !jobs ? SIZE_MAX : job == LINK_JOB_SEND ? LINK_JOB_SEND_BYTES : 0u;
+    if (jobs && s->out_len - s->out_start > LINK_TX_BUF / 2u) { /* sending behind: all of it now */
+        s->offer = SIZE_MAX;
+        s->counters.jobs_over++;
+    }
 
     /* telemetry */
     if (out->telemetry_ready) {
@@ -793,7 +989,22 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
         w->crc_error_count = (int32_t)(c->err[PROTO_ERR_CRC] & 0x7FFFFFFFu);
         w->tick_overrun_count = (int32_t)(t->overruns_total & 0x7FFFFFFFu);
         w->auth_failure_count = (int32_t)((c->err[PROTO_ERR_AUTH] + c->err[PROTO_ERR_REPLAY]) & 0x7FFFFFFFu);
-        if (queue_frame(s, p, LINK_ACK_RESERVE) == 0) {
+        if (jobs) {
+            /* its LCM bytes wait in a slot for the frame job; a job queue behind by a whole
+             * slot frames the oldest now (over the tick's budget: counted) */
+            if (s->tlm_count == LINK_TLM_SLOTS) {
+                s->counters.jobs_over++;
+                while (s->tlm_count == LINK_TLM_SLOTS) {
+                    if (s->fj == LINK_FJ_NONE) frame_start(s);
+                    if (s->fj != LINK_FJ_NONE) frame_step(s, SIZE_MAX);
+                }
+            }
+            uint8_t *raw = s->tlm_q[(s->tlm_head + s->tlm_count) % LINK_TLM_SLOTS];
+            raw[0] = proto_channel_table[PROTO_CH_TELEMETRY].id;
+            (void)proto_lcm_encode(m, raw + 1, LINK_TLM_RAW - 1u);
+            s->tlm_count++;
+            s->tx_dropped_since_tlm = false;
+        } else if (queue_frame(s, p, LINK_ACK_RESERVE) == 0) {
             s->counters.tlm_sent++;
             s->tx_dropped_since_tlm = false;
         } else {
@@ -801,8 +1012,6 @@ void link_tx(link_state_t *s, const link_params_t *p, const app_state_t *app, co
             s->tx_dropped_since_tlm = true;
         }
     }
-    /* a tick alone hands its frame to the board in the next tick (link.h) */
-    if (p->send_tick_alone && s->alone_last) s->out_held = s->out_len - s->out_mark;
 }
 
 int link_tx_hil_actuator(link_state_t *s, const link_params_t *p, int64_t tick, float pulse_us)
@@ -820,15 +1029,17 @@ int link_tx_hil_actuator(link_state_t *s, const link_params_t *p, int64_t tick, 
 
 size_t link_tx_peek(const link_state_t *s, const uint8_t **bytes)
 {
-    *bytes = s->outbox;
-    return s->out_len - s->out_held;
+    *bytes = s->outbox + s->out_start;
+    const size_t n = s->out_len - s->out_start;
+    return n < s->offer ? n : s->offer;
 }
 
 void link_tx_consume(link_state_t *s, size_t n)
 {
-    if (n > s->out_len - s->out_held) n = s->out_len - s->out_held;
-    memmove(s->outbox, s->outbox + n, s->out_len - n);
-    s->out_len -= n;
+    if (n > s->out_len - s->out_start) n = s->out_len - s->out_start;
+    s->out_start += n;
+    if (s->offer != SIZE_MAX) s->offer = s->offer > n ? s->offer - n : 0u;
+    if (s->out_start == s->out_len && s->fj == LINK_FJ_NONE) s->out_start = s->out_len = 0u;
 }
 
 bool link_take_hil_sensor(link_state_t *s, aeroctl_msgs_hil_sensor_t *out)

@@ -7,6 +7,7 @@
 #include <stdint.h>
 
 #include "app.h"
+#include "proto_cobs.h"
 #include "proto_frame.h"
 #include "siphash.h"
 
@@ -83,20 +84,30 @@
  * inbox. An accepted TEST_END (never while armed) ends the program: that tick finishes every
  * pending tag at once, so its ack leaves before link_test_end() reports the exit.
  *
- * Sending ticks alone (link_params_t.send_tick_alone, the STM32 image in encoder mode): while
- * the rig is not disarmed, a tick that frames a frame does nothing else of the link: the tick
- * whose app_step assembles telemetry (app_telemetry_due at its link_rx) and the tick whose tag
- * rounds finish an ack or a status. Its link_rx only copies the bytes it is given into the
- * inbox (decoded from the next tick on); the frame goes to the board (link_tx_peek) from the
- * next tick that is not one; a telemetry tick also gives the tags no rounds, and a periodic
- * status due in it falls due one tick later. Never two telemetry ticks alone in a row, and a
- * tag's tick only after a tick that was not alone: at most two in a row, and at decimation 1,
- * where every tick sends telemetry, receiving gets every other tick. Framing (LCM, CRC-32C and
- * COBS) and the hand-over to the USART are the largest pieces of link work a tick does (a
- * telemetry frame ~3,000 + ~1,000 Cortex-M4 instructions in QEMU, a status ~3,000 + ~1,200), so
- * neither shares a tick with the other or with a frame's checks or a refused gain entry's
- * bytes. Receiving loses those ticks: one in every telemetry decimation (10 % at the default
- * 10), one per ack or status, half of them at decimation 1.
+ * One link job per armed tick (link_params_t.tick_jobs, the STM32 image in encoder mode): while
+ * the rig is not disarmed at a tick's link_rx, the tick does at most one piece of link work,
+ * each bounded by a fixed count of units, bytes or rounds, chosen there by a fixed rule:
+ *   - a telemetry tick (app_telemetry_due at its link_rx, not right after another) does only
+ *     its frame's fields and LCM encoding, into one of LINK_TLM_SLOTS slots;
+ *   - otherwise receiving (RX) and sending take turns while both have work, else the one that
+ *     has it; receiving goes first while a command's bytes or checks are under way (a DISARM
+ *     among them), as long as a telemetry slot stays free and at most LINK_JOB_URGENT_BACKLOG
+ *     bytes wait to be handed over. RX: link_rx decodes rx_units units (proto_rx_run, which
+ *     never overspends a budget of 16 or more) and ends with the first frame it completes or
+ *     cuts (16 units of their own: its answer is built in that tick). Sending hands over first
+ *     when more than LINK_JOB_URGENT_BACKLOG bytes wait, else: FRAME, CRC-32C and COBS of
+ *     LINK_JOB_FRAME_BYTES raw bytes of the oldest frame waiting (tagged acks and status
+ *     first, then telemetry) into the outbox; TAG, LINK_JOB_TAG_ROUNDS SipRounds (a slot's LCM
+ *     encoding counts LINK_TAG_ENCODE_ROUNDS), or the staging of one status that fell due
+ *     (periodic or requested, it waits for a TAG tick); SEND, link_tx_peek offers at most
+ *     LINK_JOB_SEND_BYTES of whole frames.
+ * In any other tick link_rx only copies its bytes into the inbox and link_tx_peek offers
+ * nothing. A frame goes out whole and in order after its job is done; its wire bytes are those
+ * of a frame framed at once. No telemetry frame is lost to the jobs: one whose slot is not free
+ * (the queue behind by LINK_TLM_SLOTS frames, every few ticks at decimation 1) frames the oldest
+ * at once, and more than half the outbox waiting is offered at once, both over the tick's share
+ * (counted: jobs_over). A tick that is disarmed, or without tick_jobs (host, HIL), does
+ * everything at once as before, first what jobs left waiting.
  *
  * telemetry_t.error_bits / status_t.error_bits: bits 0..7 app_status_bit_t, bits 16..23
  * the safety conditions present (bit 16 + safety_trip_t), bit 30 LINK_BIT_TX_DROPPED
@@ -115,11 +126,26 @@
 /* Decoded bytes of a gain-entry frame the link reads when it refuses the entry unverified
  * (not disarmed): channel id, LCM fingerprint, utime, seq (gain_entry_t.lcm field order). */
 #define LINK_ENTRY_HEAD (1u + 8u + 8u + 4u)
-/* The STM32 firmware's rx_units: at most ~1,300 Cortex-M4 instructions of receiving per armed
- * tick (make tick-cost). A heartbeat is then checked in ~10 ticks, a 133-byte command in ~28,
- * and receiving keeps up with ~16 KB/s of frames (the bytes of a gain entry cut while armed
- * cost no units). */
-#define LINK_RX_UNITS_ARMED      16u
+/* The STM32 firmware's rx_units: at most ~900 Cortex-M4 instructions of receiving per armed
+ * tick (make tick-cost: 16 SHA-256 rounds ~704 and the call). A 133-byte command is checked in
+ * ~30 ticks of receiving (a DISARM armed acts 42 ticks after its last byte with the link's
+ * jobs at telemetry decimation 10, test_link.c), a heartbeat in ~10; the bytes of a gain entry
+ * cut while armed cost a unit per PROTO_SKIP_BYTES_PER_UNIT. */
+#define LINK_RX_UNITS_ARMED 16u
+/* One link job per armed tick (link.h): the bytes of each job, from the measured costs
+ * (make tick-cost, float, QEMU: framing ~8.6 Cortex-M4 instructions a raw byte of telemetry,
+ * the hand-over ~6.6 a byte, receiving's inbox bytes cost a unit each or ~2.8 when skipped). */
+#define LINK_JOB_FRAME_BYTES   88u  /* raw bytes framed (CRC-32C + COBS) per FRAME tick */
+#define LINK_JOB_TAG_ROUNDS    12u  /* SipRounds per TAG tick ... */
+#define LINK_TAG_ENCODE_ROUNDS 8u   /* ... of which a slot's LCM encoding takes this many */
+#define LINK_JOB_SEND_BYTES    112u /* wire bytes offered to the board per SEND tick */
+#define LINK_TLM_SLOTS         3u   /* telemetry frames (id | LCM) waiting for their frame job */
+/* unsent bytes from which handing over goes first (and a command's receiving no longer does) */
+#define LINK_JOB_URGENT_BACKLOG (3u * LINK_JOB_SEND_BYTES)
+#define LINK_TLM_RAW            (1u + PROTO_LCM_BYTES_TELEMETRY)
+/* link_state_t.job and .fj */
+enum { LINK_JOB_NONE, LINK_JOB_RX, LINK_JOB_SEND, LINK_JOB_FRAME, LINK_JOB_TAG };
+enum { LINK_FJ_NONE, LINK_FJ_TAG, LINK_FJ_TLM };
 #define LINK_PRBS_SEED           0xACE1u /* EXCITE_PRBS: the LFSR seed (fixed: the input is repeatable) */
 #define LINK_TAG_SLOTS           (APP_MAX_CMDS_PER_TICK + 2u) /* tagged frames waiting for their tag */
 #define LINK_TAG_ROUNDS_PER_TICK 8u                           /* SipRounds of downlink tagging per link_tx() */
@@ -167,9 +193,9 @@ typedef struct {
                                         checks continue in the next calls. 0: unbounded */
     bool emulator_ops;            /* accept emulator-only ops (OP_TEST_END): host build and
                                         the STM32 image in QEMU only; false: NACK_UNKNOWN_OP */
-    bool send_tick_alone;         /* while not disarmed, a tick that sends a frame does no
-                                        other link work ("Sending ticks alone"); false: host and
-                                        HIL, whose bytes and timing stay as they were */
+    bool tick_jobs;               /* while not disarmed, one link job per tick ("One link job
+                                        per armed tick"); false: host and HIL, whose bytes and
+                                        timing stay as they were */
 } link_params_t;
 
 /* Counters of the link (besides the proto_counters_t of the receiver). Wrap at 2^32. */
@@ -184,6 +210,7 @@ typedef struct {
     uint32_t entries_cut_dropped; /* cut frames of the gain-entry channel with no valid head */
     uint32_t tag_queue_full;      /* acks or status frames dropped: the tag queue was full */
     uint32_t refused_no_time;     /* signed frames refused before the firmware had a time */
+    uint32_t jobs_over;           /* armed ticks with jobs that framed a telemetry frame at once */
 } link_counters_t;
 
 /* Request channels whose last executed request is remembered (retries). */
@@ -216,13 +243,18 @@ typedef struct {
     uint16_t len;                  /* id + LCM bytes */
     uint16_t words_done;           /* 8-byte words absorbed */
     uint8_t is_ack;                /* 1: outbox reserve 0 (an ack), 0: LINK_ACK_RESERVE (status) */
+    uint8_t encoded;               /* raw holds the LCM bytes and mac is started; else msg waits */
+    union {
+        aeroctl_msgs_ack_t ack;
+        aeroctl_msgs_status_t status;
+    } msg;
     siphash_state_t mac;
 } link_tag_slot_t;
 
 typedef struct {
     proto_rx_state_t rx;
-    uint8_t inbox[LINK_RX_BUF];
-    size_t inbox_len;
+    uint8_t inbox[LINK_RX_BUF]; /* a ring: inbox_len bytes from inbox_head */
+    size_t inbox_head, inbox_len;
     /* this tick's requests */
     app_cmd_t cmds[APP_MAX_CMDS_PER_TICK];
     uint16_t n_cmds;
@@ -239,7 +271,8 @@ typedef struct {
     int test_end_code;
     /* tx */
     uint8_t outbox[LINK_TX_BUF];
-    size_t out_len;
+    size_t out_start, out_len; /* outbox[out_start, out_len): whole frames to hand over */
+    size_t offer;              /* the most link_tx_peek offers until the next link_tx */
     uint32_t status_countdown;
     uint32_t last_error_bits;
     bool tx_dropped_since_tlm;
@@ -258,12 +291,18 @@ typedef struct {
     uint64_t time_ref_at_us;  /* ... and the board time it was accepted at */
     uint32_t replay_advanced; /* bit per sender whose window moved since link_take_replay_advanced */
     uint32_t boot_id;         /* status_t.boot_id; a heartbeat echoing it sets the time */
-    /* "Sending ticks alone" */
-    bool alone_last;     /* the last link_rx's tick was one */
-    bool alone_tlm_last; /* ... for its telemetry frame */
-    bool alone_tlm;      /* this tick is one for its telemetry frame (link_rx -> link_tx) */
-    size_t out_mark;     /* outbox bytes before this tick alone framed its frame */
-    size_t out_held;     /* bytes at the outbox's end a tick alone framed: offered from the next tick */
+    /* "One link job per armed tick" */
+    bool jobs_tick;                              /* this tick runs one job (link_rx -> link_tx) ... */
+    uint8_t job;                                 /* ... this one (LINK_JOB_*) */
+    bool tlm_tick_last;                          /* the last tick with jobs was a telemetry tick */
+    bool rx_turn;                                /* receiving's turn, while sending has work too */
+    uint8_t status_due;                          /* status frames waiting for a tag job to stage them */
+    uint8_t tag_done;                            /* tagged frames at the tag queue's head waiting for their frame job */
+    uint8_t tlm_q[LINK_TLM_SLOTS][LINK_TLM_RAW]; /* telemetry frames waiting (id | LCM), a ring */
+    uint8_t tlm_head, tlm_count;
+    uint8_t fj; /* the frame being framed (LINK_FJ_*): the tag queue's or tlm_q's head */
+    uint16_t fj_len, fj_done;
+    proto_cobs_crc_t fj_enc; /* its encoder, writing at outbox + out_len */
 } link_state_t;
 
 void link_init(link_state_t *s);
@@ -305,8 +344,8 @@ int link_tx_hil_actuator(link_state_t *s, const link_params_t *p, int64_t tick, 
 uint32_t link_tx_tag(link_state_t *s, uint32_t max_rounds);
 /* Tagged frames waiting for their tag. */
 unsigned link_tx_tags_pending(const link_state_t *s);
-/* Bytes waiting for the board: *bytes points into the outbox. What a tick alone framed is
- * offered from the next tick that is not one ("Sending ticks alone"). */
+/* Bytes waiting for the board: *bytes points into the outbox. With jobs, only in a SEND tick
+ * and at most LINK_JOB_SEND_BYTES ("One link job per armed tick"). */
 size_t link_tx_peek(const link_state_t *s, const uint8_t **bytes);
 /* The board took n bytes (what board_write_link_bytes() returned). */
 void link_tx_consume(link_state_t *s, size_t n);

@@ -254,8 +254,9 @@ int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay, proto_
 }
 
 /* The sliced checks of the frame in st->buf (proto_rx_run). */
-enum { JOB_CRC = 1, JOB_INNER, JOB_OUTER };
-#define JOB_BLOCK_UNITS 8u /* building and loading a block: ~8 rounds' worth */
+enum { JOB_CRC = 1, JOB_INNER, JOB_OUTER, JOB_FINISH };
+#define JOB_BLOCK_UNITS  8u  /* building and loading a block: ~8 rounds' worth */
+#define JOB_FINISH_UNITS 16u /* the tag compared, the LCM decoded, the window checked: a call of its own */
 
 static bool mac_precomputed(const proto_params_t *p)
 {
@@ -282,6 +283,25 @@ static void inner_block(const uint8_t *m, size_t mlen, size_t j, uint8_t blk[SHA
 static int finished(int rc) { return rc == 0 ? 1 : rc; }
 
 static uint64_t *held_at(proto_rx_state_t *st) { return st->hold_signed ? &st->held_counter : NULL; }
+
+/* Whether the job may take a step of `need` units now: with that much left (spent), or, once
+ * a call could not, in the next call whatever its budget (so any budget makes progress, and a
+ * budget of at least `need` is never overspent). */
+static int job_afford(proto_job_t *j, uint32_t *units, uint32_t need)
+{
+    if (*units >= need) {
+        *units -= need;
+        j->wait = 0;
+        return 1;
+    }
+    if (!j->wait) {
+        j->wait = 1;
+        return 0;
+    }
+    *units = 0;
+    j->wait = 0;
+    return 1;
+}
 
 /* Runs the job as far as *units allow. Returns 1 (out filled), PROTO_RC(kind) (counted), or
  * 0 when the budget ran out first. */
@@ -330,14 +350,14 @@ static int job_run(proto_rx_state_t *st, const proto_params_t *p, proto_msg_t *o
                 blk[SHA256_DIGEST_BYTES] = 0x80u;
                 blk[62] = 0x03u;
             }
+            if (!job_afford(j, units, JOB_BLOCK_UNITS)) return 0;
             sha256_rounds_begin(&j->r, j->h, blk);
             j->in_block = 1;
-            *units -= *units < JOB_BLOCK_UNITS ? *units : JOB_BLOCK_UNITS;
             continue;
         }
-        unsigned ran = sha256_rounds_run(&j->r, *units); /* in steps of 8: up to 7 over */
-        *units -= ran < *units ? ran : *units;
-        if (j->r.t < 64u) return 0;
+        if (!job_afford(j, units, 8u)) return 0;
+        (void)sha256_rounds_run(&j->r, 8u); /* eight rounds */
+        if (j->r.t < 64u) continue;
         sha256_rounds_end(&j->r, j->h);
         j->in_block = 0;
         if (j->stage == JOB_INNER) {
@@ -347,6 +367,10 @@ static int job_run(proto_rx_state_t *st, const proto_params_t *p, proto_msg_t *o
             j->stage = JOB_OUTER;
             continue;
         }
+        j->stage = JOB_FINISH;
+    }
+    if (j->stage == JOB_FINISH) {
+        if (!job_afford(j, units, JOB_FINISH_UNITS)) return 0;
         uint8_t tag[8];
         store_be32(tag, j->h[0]);
         store_be32(tag + 4, j->h[1]);
@@ -371,10 +395,29 @@ static int job_start(proto_rx_state_t *st, size_t len)
     return 0;
 }
 
+/* A cut frame's head is handed out for PROTO_CUT_UNITS: now if that much is left, else at the
+ * start of the next call (st->buf keeps it: no byte is taken meanwhile). */
+static int cut_out(proto_rx_state_t *st, uint32_t *units, size_t *consumed, size_t i)
+{
+    *consumed = i;
+    if (*units >= PROTO_CUT_UNITS) {
+        *units -= PROTO_CUT_UNITS;
+        return PROTO_RX_CUT;
+    }
+    st->cut_held = 1;
+    return 0;
+}
+
 int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n, size_t *consumed,
                  proto_msg_t *out, uint32_t *units)
 {
     size_t i = 0;
+    if (st->cut_held) {
+        st->cut_held = 0;
+        *units -= *units < PROTO_CUT_UNITS ? *units : PROTO_CUT_UNITS;
+        *consumed = 0;
+        return PROTO_RX_CUT;
+    }
     for (;;) {
         if (st->job.active) {
             int rc = job_run(st, p, out, units);
@@ -391,15 +434,47 @@ int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *i
         }
         if (i >= n) break;
         if (st->discarding) {
-            /* nothing to decode up to the delimiter, which ends the discard */
-            const uint8_t *z = memchr(in + i, 0, n - i);
+            /* nothing to decode up to the delimiter, which ends the discard: a unit per
+             * PROTO_SKIP_BYTES_PER_UNIT bytes scanned */
+            size_t span = n - i;
+            if ((span + PROTO_SKIP_BYTES_PER_UNIT - 1u) / PROTO_SKIP_BYTES_PER_UNIT > *units)
+                span = (size_t)*units * PROTO_SKIP_BYTES_PER_UNIT;
+            const uint8_t *z = memchr(in + i, 0, span);
+            const size_t scanned = z != NULL ? (size_t)(z - in) + 1u - i : span;
+            const uint32_t cost = (uint32_t)((scanned + PROTO_SKIP_BYTES_PER_UNIT - 1u) / PROTO_SKIP_BYTES_PER_UNIT);
+            *units -= cost < *units ? cost : *units;
             if (z == NULL) {
-                i = n;
+                i += span; /* all of it, or the budget is spent */
                 break;
             }
             i = (size_t)(z - in);
         } else if (*units == 0u) {
             break;
+        } else if (st->block_left != 0u && in[i] != 0u && st->len < PROTO_FRAME_MAX) {
+            /* inside a block: its data bytes as a run (what proto_deframe_byte does one by one),
+             * a unit each, up to a zero, the block's end, the frame's room, the budget, and for
+             * a frame that may be cut, its head */
+            size_t k = n - i;
+            if (k > st->block_left) k = st->block_left;
+            if (k > *units) k = *units;
+            if (k > (size_t)(PROTO_FRAME_MAX - st->len)) k = (size_t)(PROTO_FRAME_MAX - st->len);
+            const int may_cut = st->skip_id != 0u && (st->len == 0u || st->buf[0] == st->skip_id);
+            if (may_cut && st->len < st->skip_head && k > (size_t)(st->skip_head - st->len))
+                k = (size_t)(st->skip_head - st->len);
+            size_t c = 0;
+            while (c < k && in[i + c] != 0u) {
+                st->buf[st->len + c] = in[i + c];
+                c++;
+            }
+            st->len = (uint16_t)(st->len + c);
+            st->block_left = (uint8_t)(st->block_left - c);
+            *units -= (uint32_t)c;
+            i += c;
+            if (st->skip_id != 0u && st->buf[0] == st->skip_id && st->len >= st->skip_head) {
+                st->discarding = 1;
+                return cut_out(st, units, consumed, i);
+            }
+            continue;
         } else {
             (*units)--; /* one byte through the deframer */
         }
@@ -407,8 +482,7 @@ int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *i
         if (st->skip_id != 0u && st->len > 0u && st->buf[0] == st->skip_id) {
             if (len > 0 || (st->in_frame && !st->discarding && st->len >= st->skip_head)) {
                 if (len <= 0) st->discarding = 1; /* else the frame ended before its head did */
-                *consumed = i;
-                return PROTO_RX_CUT;
+                return cut_out(st, units, consumed, i);
             }
             continue;
         }

@@ -94,6 +94,7 @@ typedef struct {
     uint8_t stage;    /* CRC, inner blocks, outer block */
     uint8_t ch;       /* the channel, once the head checks passed */
     uint8_t in_block; /* r holds a block whose rounds are under way */
+    uint8_t wait;     /* the next step did not fit the last call's budget: the next call takes it */
     uint16_t len;     /* frame length */
     uint16_t pos;     /* CRC: bytes summed; inner: next block */
     uint32_t crc;     /* running CRC-32C */
@@ -113,6 +114,7 @@ typedef struct {
     uint8_t skip_id;              /* frames of this channel id are cut short unverified (0: none) */
     uint16_t skip_head;           /* decoded bytes kept of such a frame, id included (1..PROTO_FRAME_MAX) */
     uint8_t hold_signed;          /* 1: an accepted signed frame is returned as PROTO_RX_HELD */
+    uint8_t cut_held;             /* a cut head waits in buf for the next call (PROTO_CUT_UNITS) */
     uint64_t held_counter;        /* the counter of the frame PROTO_RX_HELD returned */
     proto_replay_state_t replay;
     proto_counters_t counters;
@@ -162,13 +164,18 @@ void proto_replay_advance(proto_replay_state_t *replay, uint64_t counter);
 
 /* proto_rx_step with a work budget: *units is what this call may spend, decremented by what
  * it spent. A unit is about one SHA-256 round (~40 Cortex-M4 instructions): one byte through
- * the deframer, 4 bytes of CRC, one round (rounds run 8 at a time, so a call may overspend by
- * up to 7), or 8 to set up a block; bytes skipped after an error or a cut cost none (memchr). A complete frame's checks (CRC, then for a signed
+ * the deframer, 4 bytes of CRC, one round (8 rounds a step), 8 to set up a block, 16 to finish
+ * a signed frame (tag compare, decode, window); bytes skipped after an error or a cut (memchr)
+ * cost one per PROTO_SKIP_BYTES_PER_UNIT; a cut head PROTO_CUT_UNITS. A step that does not fit what is left waits for the
+ * next call, which takes it whatever its budget: a budget of 16 or more is never overspent,
+ * and any budget makes progress. A complete frame's checks (CRC, then for a signed
  * channel the HMAC from the key's precomputed blocks, proto_params_set_key) run in slices
  * across calls: when the budget runs out, it returns 0 with *consumed = the bytes used so far
  * (< n, or n with a frame still being checked); call again with the rest, e.g. next tick. The
  * results are those of proto_rx_step for any budget. Without precomputed blocks a tag is
  * checked whole once its CRC passed. */
+#define PROTO_SKIP_BYTES_PER_UNIT 32u
+#define PROTO_CUT_UNITS           16u /* a cut frame's head handed out (the caller's answer to it) */
 int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n, size_t *consumed,
                  proto_msg_t *out, uint32_t *units);
 int proto_rx_step(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n, size_t *consumed,

@@ -645,6 +645,37 @@ static void test_cut_frame_is_handed_out_after_its_head_unverified(void **state)
         assert_int_equal(st.counters.frames_ok, 1);
         assert_int_equal(st.replay.last_counter, 501); /* the command's, not the cut frame's 500 */
     }
+    /* with a budget: a head reached with fewer than PROTO_CUT_UNITS units left is held and
+     * handed out at the start of the next call (nothing consumed, the units charged), its bytes
+     * and the frame behind it as without a budget */
+    {
+        static proto_rx_state_t sb;
+        proto_rx_init(&sb);
+        sb.skip_id = entry_id;
+        sb.skip_head = 21;
+        size_t pos = 0;
+        int cuts = 0, msgs = 0, held = 0;
+        for (int call = 0; call < 100000 && (pos < total || sb.job.active || sb.cut_held); ++call) {
+            uint32_t units = 30u; /* a head costs 21 units of bytes and 16 to hand out: never both */
+            size_t used = 0;
+            const int was_held = sb.cut_held;
+            int rc = proto_rx_run(&sb, &fw, wire + pos, total - pos, &used, &got, &units);
+            pos += used;
+            held += sb.cut_held;
+            if (rc == PROTO_RX_CUT) {
+                cuts++;
+                assert_true(was_held);
+                assert_int_equal(used, 0);
+                assert_int_equal(units, 30u - PROTO_CUT_UNITS);
+                assert_int_equal(sb.len, 21);
+                assert_memory_equal(sb.buf + 17, "\x01\x02\x03\x04", 4);
+            }
+            msgs += rc == 1;
+        }
+        assert_int_equal(cuts, 1);
+        assert_true(held > 0);
+        assert_int_equal(msgs, 1);
+    }
     /* a frame of skip_id shorter than its head is handed out at its delimiter, once */
     static proto_rx_state_t st;
     proto_rx_init(&st);
@@ -671,7 +702,8 @@ static void test_cut_frame_is_handed_out_after_its_head_unverified(void **state)
 /* After an error (or a cut) the receiver skips to the next delimiter: found wherever it lies,
  * at any alignment, after any number of non-zero bytes (0x01, 0x80, 0xff, 0x7f and 0x81 among
  * them, the bytes next to a zero in value or in bits), whole or in any chunking; the frame
- * behind it is decoded and the skipped bytes cost no units. */
+ * behind it is decoded and the skipped bytes cost a unit per PROTO_SKIP_BYTES_PER_UNIT (a
+ * budget of a few units skips only that many bytes). */
 static void test_discard_finds_the_delimiter_at_any_offset(void **state)
 {
     (void)state;
@@ -705,7 +737,8 @@ static void test_discard_finds_the_delimiter_at_any_offset(void **state)
                     uint32_t units = UINT32_MAX;
                     int rc = proto_rx_run(&st, &fw, in + pos, take, &used, &got, &units);
                     if (pos + used <= skip) {
-                        assert_int_equal(units, UINT32_MAX); /* skipping costs no units */
+                        const uint32_t spent = UINT32_MAX - units; /* skipping: a unit per 16 bytes */
+                        assert_int_equal(spent, (used + PROTO_SKIP_BYTES_PER_UNIT - 1u) / PROTO_SKIP_BYTES_PER_UNIT);
                         assert_int_equal(st.discarding, pos + used < skip + 1u ? 1 : 0);
                     }
                     if (rc == 1) {
@@ -718,6 +751,15 @@ static void test_discard_finds_the_delimiter_at_any_offset(void **state)
                 assert_int_equal(msgs, 1);
                 for (int kind = 0; kind < PROTO_ERR_COUNT; ++kind) assert_int_equal(st.counters.err[kind], 0);
             }
+            /* a budget of 1 unit skips at most PROTO_SKIP_BYTES_PER_UNIT bytes a call */
+            static proto_rx_state_t st;
+            proto_rx_init(&st);
+            st.discarding = 1;
+            uint32_t one = 1u;
+            size_t used = 0;
+            assert_int_equal(proto_rx_run(&st, &fw, in, skip + 1u, &used, &got, &one), 0);
+            assert_int_equal(one, 0);
+            assert_int_equal(used, skip + 1u <= PROTO_SKIP_BYTES_PER_UNIT ? skip + 1u : PROTO_SKIP_BYTES_PER_UNIT);
         }
     }
 }

@@ -228,8 +228,8 @@ int main(void)
      * by the plant server, not a clock, and its lockstep gives a tick the requests sent before
      * its sensor frame: frames are checked whole there. */
     lp.rx_units = cfg.input_mode == BOARD_INPUT_HIL ? 0u : LINK_RX_UNITS_ARMED;
-    /* encoder mode: an armed tick that sends a frame does nothing else of the link (link.h) */
-    lp.send_tick_alone = cfg.input_mode != BOARD_INPUT_HIL;
+    /* encoder mode: one bounded piece of link work per armed tick (link.h) */
+    lp.tick_jobs = cfg.input_mode != BOARD_INPUT_HIL;
     lp.status_period_ticks = cfg.input_mode == BOARD_INPUT_HIL ? 0u : cfg.tick_hz / 2u;
     /* OP_TEST_END only in the emulator (HIL mode is chosen only there), never on a rig */
     lp.emulator_ops = cfg.input_mode == BOARD_INPUT_HIL;

@@ -227,7 +227,7 @@ int main(void)
     proto_params_set_key(&t->lp.proto, key); /* as main.c */
     t->lp.tick_hz = (float)cfg.tick_hz;
     t->lp.rx_units = LINK_RX_UNITS_ARMED;         /* as main.c */
-    t->lp.send_tick_alone = true;                 /* as main.c */
+    t->lp.tick_jobs = true;                       /* as main.c */
     t->lp.status_period_ticks = cfg.tick_hz / 2u; /* as main.c */
     memcpy(t->lp.fw_version, "tickcost", 8);
     t->gs = t->lp.proto;

@@ -157,20 +157,6 @@ static int drain(fx_t *f, proto_msg_t *msgs, int max)
     return k;
 }
 
-/* The ground station's view of what the board is offered now (peeked, nothing consumed, no tag
- * rounds run): the first frame decoded into *got; returns whether it is all that is offered. */
-static int peek_offered_frame(fx_t *f, proto_msg_t *got)
-{
-    static proto_rx_state_t gs_rx;
-    proto_rx_init(&gs_rx);
-    const uint8_t *out;
-    size_t used = 0;
-    const size_t held = link_tx_peek(&f->ls, &out);
-    assert_true(held > 0);
-    assert_int_equal(proto_rx_step(&gs_rx, &f->gs, out, held, &used, got), 1);
-    return used == held;
-}
-
 static int tag_is_valid(const proto_msg_t *got);
 
 /* The first ack among what drain() returns (acks reach the outbox after the tick's telemetry). */
@@ -1278,98 +1264,11 @@ static void test_tags_are_spread_over_ticks_with_a_bounded_cost(void **state)
     assert_int_equal(link_counters(&f->ls)->tag_queue_full, 0);
 }
 
-/* Sending ticks alone (link.h): with send_tick_alone, a tick that is not disarmed and whose
- * app_step assembles telemetry does nothing else of the link. The bytes given to its link_rx
- * wait in the inbox and are decoded in the next tick; its frame is handed to the board in the
- * next tick; a pending tag gets no rounds; a periodic status due in it is staged one tick later. Disarmed, or without the parameter, nothing
- * changes. At decimation 1 (acks finishing meanwhile) exactly every other tick is alone. */
 static int rx_cmds_now(fx_t *f)
 {
     app_in_t in = {0};
     link_fill_in(&f->ls, &in);
     return in.n_cmds;
-}
-
-static void test_an_armed_telemetry_tick_does_no_other_link_work(void **state)
-{
-    fx_t *f = *state;
-    static uint8_t buf[PROTO_WIRE_MAX];
-    f->lp.send_tick_alone = true;
-    f->app.decimation = 4;
-    f->app.tlm_countdown = 0;
-    /* disarmed: a telemetry tick decodes as before */
-    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 50);
-    assert_true(app_telemetry_due(&f->app));
-    send_msg(f, &m);
-    assert_int_equal(rx_cmds_now(f), 1);
-    tick(f);
-    assert_true(f->out.telemetry_ready);
-    (void)drain(f, (proto_msg_t[8]){0}, 8);
-    /* not disarmed (a FAULT without gains counts too): the telemetry tick only copies */
-    f->app.safety.mode = SAFETY_ARMED;
-    for (int k = 0; k < 3; k++) { /* up to the next telemetry tick */
-        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
-        tick(f);
-    }
-    (void)drain(f, (proto_msg_t[8]){0}, 8);
-    assert_true(app_telemetry_due(&f->app));
-    f->lp.status_period_ticks = 1000;
-    f->ls.status_countdown = 0; /* a periodic status due in the telemetry tick */
-    m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 51);
-    size_t n = frame(f, &m, ++f->counter, buf, sizeof buf);
-    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, buf, n), n); /* taken ... */
-    assert_int_equal(rx_cmds_now(f), 0);                           /* ... not decoded */
-    assert_int_equal(link_rx_space(&f->ls), LINK_RX_BUF - n);
-    const uint32_t tlm_before = link_counters(&f->ls)->tlm_sent;
-    tick(f);
-    assert_true(f->out.telemetry_ready);
-    assert_int_equal(link_tx_tags_pending(&f->ls), 0); /* the status waits a tick */
-    assert_int_equal(link_counters(&f->ls)->tlm_sent, tlm_before + 1u);
-    /* its frame is framed but goes to the board in the next tick: nothing offered yet */
-    const uint8_t *out;
-    assert_int_equal(link_tx_peek(&f->ls, &out), 0);
-    link_tx_consume(&f->ls, 100); /* takes nothing held */
-    assert_int_equal(f->ls.out_len, f->ls.out_held);
-    /* the next tick offers it, decodes the command and stages the status, then its ack */
-    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
-    assert_int_equal(rx_cmds_now(f), 1);
-    {
-        proto_msg_t got;
-        assert_true(peek_offered_frame(f, &got)); /* the telemetry frame, whole and alone */
-        assert_int_equal(got.channel, PROTO_CH_TELEMETRY);
-    }
-    tick(f);
-    assert_int_equal(link_tx_tags_pending(&f->ls), 2);
-    /* a pending tag gets no rounds in an alone tick */
-    for (int k = 0; k < 2; k++) {
-        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
-        tick(f);
-    }
-    assert_true(app_telemetry_due(&f->app));
-    const link_tag_slot_t *t = &f->ls.tag_q[f->ls.tag_head];
-    const uint16_t words = t->words_done;
-    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
-    tick(f);
-    assert_true(f->out.telemetry_ready);
-    assert_int_equal(f->ls.tag_q[f->ls.tag_head].words_done, words);
-    /* decimation 1: every tick sends telemetry, every other one is alone */
-    f->app.decimation = 1;
-    f->app.tlm_countdown = 0;
-    int decoded_at[6] = {0};
-    for (int k = 0; k < 6; k++) {
-        m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 60 + k);
-        n = frame(f, &m, ++f->counter, buf, sizeof buf);
-        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, buf, n), n);
-        decoded_at[k] = rx_cmds_now(f);
-        tick(f);
-        assert_true(f->out.telemetry_ready);
-    }
-    for (int k = 1; k < 6; k++) assert_true(decoded_at[k] != 0 || decoded_at[k - 1] != 0);
-    for (int k = 2; k < 6; k++) assert_int_equal(decoded_at[k] == 0, decoded_at[k - 2] == 0);
-    int any_alone = 0;
-    for (int k = 0; k < 6; k++) any_alone |= decoded_at[k] == 0;
-    assert_true(any_alone);
-    assert_int_equal(sum_rx_errors_zero(&f->ls.rx), 1);
 }
 
 /* Ticks from a command's arrival (armed, rx_units as the STM32's) to its decoding. */
@@ -1384,18 +1283,276 @@ static unsigned ticks_to_decode(fx_t *f, int32_t seq)
     while (rx_cmds_now(f) == 0) {
         f->app.safety.mode = SAFETY_ARMED; /* no gains: app_step faults; keep it armed */
         tick(f);
+        const uint8_t *out;
+        link_tx_consume(&f->ls, link_tx_peek(&f->ls, &out)); /* the board takes what is offered */
         assert_true(ticks < 1000);
         assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
         ticks++;
     }
     tick(f);
-    (void)drain(f, (proto_msg_t[8]){0}, 8);
+    (void)link_tx_tag(&f->ls, UINT32_MAX); /* the rest out, unread (the board took part of it) */
+    f->ls.offer = SIZE_MAX;
+    const uint8_t *out;
+    link_tx_consume(&f->ls, link_tx_peek(&f->ls, &out));
     return ticks;
 }
 
-/* Receiving armed loses the ticks alone: a DISARM checked in rx_units slices (29 ticks) takes
- * a tenth longer at decimation 10 (33: the telemetry ticks alone and an ack's), never stalls. */
-static void test_sending_ticks_alone_delay_an_armed_command_by_a_tenth(void **state)
+/* One link job per armed tick (link.h): a board's ticks as main.c runs them, the line
+ * delivering at most 200 bytes a tick of a ground station's frames (heartbeats, commands, a
+ * status request, a gain entry refused while armed), the board taking what is offered. The
+ * wire (every byte handed over, in order) is kept for the ground station's look. */
+#define JOB_WIRE_MAX 65536u
+typedef struct {
+    uint8_t wire[JOB_WIRE_MAX];
+    size_t wire_len;
+    uint8_t line[8192];
+    size_t line_len;
+    unsigned max_offered, ticks_with_two_jobs, rx_ticks, send_ticks, frame_ticks, tag_ticks;
+} job_run_t;
+
+static job_run_t job_runs[2];
+
+static void line_queue(job_run_t *r, fx_t *f, const proto_msg_t *m)
+{
+    size_t n = frame(f, m, ++f->counter, r->line + r->line_len, sizeof r->line - r->line_len);
+    r->line_len += n;
+}
+
+/* One board tick; returns the bytes the board took. */
+static size_t job_tick(job_run_t *r, fx_t *f)
+{
+    const size_t line = r->line_len < 200u ? r->line_len : 200u;
+    const size_t inbox_before = f->ls.inbox_len + line;
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, r->line, line), line);
+    memmove(r->line, r->line + line, r->line_len - line);
+    r->line_len -= line;
+    const int decoding = f->ls.inbox_len != inbox_before || rx_cmds_now(f) != 0;
+    const size_t out_before = f->ls.out_len - f->ls.out_start;
+    const uint16_t fj_before = f->ls.fj_done;
+    const unsigned tags_before = link_tx_tags_pending(&f->ls) - f->ls.tag_done;
+    tick(f);
+    const uint8_t *b;
+    const size_t n = link_tx_peek(&f->ls, &b);
+    assert_true(r->wire_len + n <= JOB_WIRE_MAX);
+    memcpy(r->wire + r->wire_len, b, n);
+    r->wire_len += n;
+    link_tx_consume(&f->ls, n);
+    if (f->lp.tick_jobs && f->app.safety.mode != SAFETY_DISARMED) {
+        const int framing = f->ls.fj_done != fj_before || (f->ls.out_len - f->ls.out_start) + n > out_before;
+        const int tagging = link_tx_tags_pending(&f->ls) - f->ls.tag_done < tags_before;
+        r->max_offered = n > r->max_offered ? (unsigned)n : r->max_offered;
+        r->ticks_with_two_jobs += (decoding + (n != 0u) + framing + tagging) > 1;
+        r->rx_ticks += decoding != 0;
+        r->send_ticks += n != 0u;
+        r->frame_ticks += framing != 0;
+        r->tag_ticks += tagging != 0;
+    }
+    return n;
+}
+
+/* The scenario (the tick-cost image's kind of traffic): armed (no gains: the fixture keeps the
+ * mode), telemetry at decimation `dec`, a status every 250 ticks, a heartbeat every 50, a
+ * command every 150 ticks, a status request at tick 120, a gain entry (cut, NACKed) at 200. */
+static void job_scenario(job_run_t *r, fx_t *f, bool jobs, uint16_t dec, unsigned ticks)
+{
+    memset(r, 0, sizeof *r);
+    f->lp.tick_jobs = jobs;
+    f->lp.rx_units = LINK_RX_UNITS_ARMED;
+    f->lp.status_period_ticks = 250;
+    proto_params_set_key(&f->lp.proto, KEY);
+    f->app.decimation = dec;
+    f->app.tlm_countdown = 0;
+    for (unsigned k = 0; k < ticks; k++) {
+        f->app.safety.mode = SAFETY_ARMED;
+        if (k % 50u == 10u) {
+            proto_msg_t hb = heartbeat_msg((int32_t)k, link_boot_id(&f->ls));
+            line_queue(r, f, &hb);
+        }
+        if (k % 150u == 5u) {
+            proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, (int32_t)(1000 + k));
+            line_queue(r, f, &m);
+        }
+        if (k == 120u) {
+            proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_STATUS, 7);
+            line_queue(r, f, &m);
+        }
+        if (k == 200u) {
+            proto_msg_t m = entry_msg(0, 1);
+            line_queue(r, f, &m);
+        }
+        (void)job_tick(r, f);
+    }
+}
+
+/* Nothing left on the line, in the inbox, in the tag queue or to send (telemetry aside). */
+static bool job_quiet(const job_run_t *r, const fx_t *f)
+{
+    return r->line_len == 0u && f->ls.inbox_len == 0u && !f->ls.rx.job.active && f->ls.tag_count == 0u &&
+        !f->ls.status_due && f->ls.out_len == f->ls.out_start && f->ls.fj == LINK_FJ_NONE && f->ls.tlm_count == 0u;
+}
+
+/* The frames on a wire, as the ground station decodes them; each frame's wire bytes at
+ * wire + at[k], len[k]. */
+static int wire_frames(const job_run_t *r, fx_t *f, proto_msg_t *msgs, size_t *at, size_t *len, int max)
+{
+    static proto_rx_state_t rx;
+    proto_rx_init(&rx);
+    size_t pos = 0;
+    int k = 0;
+    while (pos < r->wire_len && k < max) {
+        size_t used = 0;
+        if (proto_rx_step(&rx, &f->gs, r->wire + pos, r->wire_len - pos, &used, &msgs[k]) != 1) break;
+        at[k] = pos;
+        len[k] = used;
+        pos += used;
+        k++;
+    }
+    assert_int_equal(pos, r->wire_len); /* every byte is part of a frame */
+    assert_int_equal(sum_rx_errors_zero(&rx), 1);
+    return k;
+}
+
+/* With jobs no tick does two of receive, hand-over, framing and tags; a hand-over is at most
+ * LINK_JOB_SEND_BYTES; every frame goes out whole, none lost, in order: the telemetry frames
+ * byte for byte those of the link without jobs, the acks of every request in request order,
+ * every status. */
+static void test_armed_ticks_do_one_link_job_and_lose_no_frame(void **state)
+{
+    fx_t *f = *state;
+    static fx_t plain_fx;
+    plain_fx = *f;
+    job_scenario(&job_runs[0], &plain_fx, false, 10, 600);
+    job_scenario(&job_runs[1], f, true, 10, 600);
+    /* what is still on the line, in the inbox or being sent goes out in the ticks after (no
+     * more telemetry) */
+    f->lp.status_period_ticks = plain_fx.lp.status_period_ticks = 0;
+    f->app.decimation = plain_fx.app.decimation = 60000;
+    f->app.tlm_countdown = plain_fx.app.tlm_countdown = 60000;
+    for (unsigned k = 0; k < 2000u && !job_quiet(&job_runs[1], f); k++) {
+        f->app.safety.mode = SAFETY_ARMED;
+        (void)job_tick(&job_runs[1], f);
+    }
+    for (unsigned k = 0; k < 2000u && !job_quiet(&job_runs[0], &plain_fx); k++) {
+        plain_fx.app.safety.mode = SAFETY_ARMED;
+        (void)job_tick(&job_runs[0], &plain_fx);
+    }
+    assert_true(job_quiet(&job_runs[0], &plain_fx) && job_quiet(&job_runs[1], f));
+    const job_run_t *r = &job_runs[1];
+    assert_int_equal(r->ticks_with_two_jobs, 0);
+    assert_true(r->max_offered <= LINK_JOB_SEND_BYTES);
+    assert_true(r->rx_ticks > 0 && r->send_ticks > 0 && r->frame_ticks > 0 && r->tag_ticks > 0);
+    assert_int_equal(link_counters(&f->ls)->jobs_over, 0);
+    assert_int_equal(link_counters(&f->ls)->tlm_dropped, 0);
+    assert_int_equal(link_counters(&f->ls)->acks_dropped, 0);
+    assert_int_equal(link_counters(&f->ls)->status_dropped, 0);
+    static proto_msg_t msgs[2][256];
+    static size_t at[2][256], len[2][256];
+    int n[2];
+    for (int j = 0; j < 2; j++) n[j] = wire_frames(&job_runs[j], j ? f : &plain_fx, msgs[j], at[j], len[j], 256);
+    int tlm[2] = {0, 0}, acks[2] = {0, 0}, status[2] = {0, 0};
+    int32_t ack_seq[2][32];
+    static size_t tlm_idx[2][128];
+    for (int j = 0; j < 2; j++) {
+        for (int k = 0; k < n[j]; k++) {
+            if (msgs[j][k].channel == PROTO_CH_TELEMETRY) tlm_idx[j][tlm[j]++] = (size_t)k;
+            if (msgs[j][k].channel == PROTO_CH_ACK) {
+                assert_true(tag_is_valid(&msgs[j][k]));
+                ack_seq[j][acks[j]++] = msgs[j][k].u.ack.seq;
+            }
+            if (msgs[j][k].channel == PROTO_CH_STATUS) {
+                assert_true(tag_is_valid(&msgs[j][k]));
+                status[j]++;
+            }
+        }
+    }
+    assert_int_equal(tlm[0], 60); /* 600 ticks at decimation 10 */
+    assert_int_equal(tlm[1], tlm[0]);
+    for (int i = 0; i < tlm[0]; i++) {
+        const size_t a = tlm_idx[0][i], b = tlm_idx[1][i];
+        assert_int_equal(len[1][b], len[0][a]);
+        assert_memory_equal(job_runs[1].wire + at[1][b], job_runs[0].wire + at[0][a], len[0][a]);
+    }
+    assert_int_equal(acks[0], 6); /* 4 commands, the status request, the cut entry's NACK */
+    assert_int_equal(acks[1], acks[0]);
+    assert_memory_equal(ack_seq[1], ack_seq[0], sizeof ack_seq[0][0] * (size_t)acks[0]);
+    assert_int_equal(status[1], status[0]);
+    assert_int_equal(status[0], 4); /* periodic at ticks 0, 250 and 500, the one requested */
+}
+
+/* The telemetry tick does its frame's fields and LCM encoding only: what arrives waits in the
+ * inbox, nothing is offered, the frame waits in a slot; the next ticks frame it in
+ * LINK_JOB_FRAME_BYTES pieces and hand it over in LINK_JOB_SEND_BYTES pieces. Disarmed, a
+ * tick does everything at once again, starting with what the jobs left. */
+static void test_telemetry_tick_stages_its_frame_and_later_ticks_send_it(void **state)
+{
+    fx_t *f = *state;
+    static uint8_t buf[PROTO_WIRE_MAX];
+    f->lp.tick_jobs = true;
+    f->app.decimation = 20;
+    f->app.tlm_countdown = 0;
+    f->app.safety.mode = SAFETY_ARMED;
+    assert_true(app_telemetry_due(&f->app));
+    proto_msg_t m = heartbeat_msg(50, link_boot_id(&f->ls)); /* no answer to frame */
+    size_t n = frame(f, &m, ++f->counter, buf, sizeof buf);
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, buf, n), n);
+    assert_int_equal(rx_cmds_now(f), 0);
+    assert_int_equal(f->ls.inbox_len, n);
+    tick(f);
+    assert_true(f->out.telemetry_ready);
+    assert_int_equal(f->ls.tlm_count, 1);
+    const uint8_t *out;
+    assert_int_equal(link_tx_peek(&f->ls, &out), 0);
+    /* then: receiving and the frame job take turns (receiving first) */
+    unsigned frame_ticks = 0, send_ticks = 0;
+    size_t sent = 0;
+    for (int k = 0; k < 12 && sent == 0; k++) {
+        f->app.safety.mode = SAFETY_ARMED;
+        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
+        const uint16_t done = f->ls.fj_done;
+        const uint8_t job = f->ls.job;
+        tick(f);
+        if (job == LINK_JOB_FRAME) {
+            frame_ticks++;
+            assert_true(f->ls.fj == LINK_FJ_NONE || f->ls.fj_done == (uint16_t)(done + LINK_JOB_FRAME_BYTES) ||
+                        f->ls.fj_done == LINK_JOB_FRAME_BYTES);
+        }
+        size_t k2 = link_tx_peek(&f->ls, &out);
+        if (job == LINK_JOB_SEND) {
+            send_ticks++;
+            assert_int_equal(k2, LINK_JOB_SEND_BYTES < PROTO_WIRE_MAX ? LINK_JOB_SEND_BYTES : k2);
+            memcpy(buf, out, k2);
+            link_tx_consume(&f->ls, k2);
+            sent = k2;
+        } else {
+            assert_int_equal(k2, 0);
+        }
+    }
+    const size_t raw = LINK_TLM_RAW + PROTO_CRC_BYTES;
+    assert_int_equal(frame_ticks, (LINK_TLM_RAW + LINK_JOB_FRAME_BYTES - 1u) / LINK_JOB_FRAME_BYTES);
+    assert_int_equal(send_ticks, 1);
+    assert_int_equal(f->ls.out_len - f->ls.out_start, raw + 2u - sent); /* the rest next SEND */
+    /* disarmed: the rest at once */
+    f->app.safety.mode = SAFETY_DISARMED;
+    assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
+    tick(f);
+    n = link_tx_peek(&f->ls, &out);
+    assert_true(n >= raw + 2u - sent);
+    memcpy(buf + sent, out, raw + 2u - sent);
+    proto_rx_state_t rx;
+    proto_rx_init(&rx);
+    proto_msg_t got;
+    size_t used = 0;
+    assert_int_equal(proto_rx_step(&rx, &f->gs, buf, raw + 2u, &used, &got), 1);
+    assert_int_equal(got.channel, PROTO_CH_TELEMETRY);
+    assert_int_equal(used, raw + 2u);
+}
+
+/* A DISARM sent while armed: checked in rx_units slices over the ticks receiving gets (a
+ * command's receiving goes first while a telemetry slot stays free). At decimation 10 it takes
+ * JOBS_DISARM_TICKS ticks with jobs against 30 without (33 with the sending ticks alone of
+ * before), and never stalls while frames are sent. */
+#define JOBS_DISARM_TICKS 42u
+static void test_jobs_delay_an_armed_command_by_a_bounded_number_of_ticks(void **state)
 {
     fx_t *f = *state;
     f->lp.rx_units = LINK_RX_UNITS_ARMED;
@@ -1403,15 +1560,47 @@ static void test_sending_ticks_alone_delay_an_armed_command_by_a_tenth(void **st
     f->app.decimation = 10;
     f->app.safety.mode = SAFETY_ARMED;
     const unsigned plain = ticks_to_decode(f, 90);
-    f->lp.send_tick_alone = true;
-    const unsigned alone = ticks_to_decode(f, 91);
-    assert_true(plain > 20u);
-    assert_true(alone > plain);
-    assert_true(alone <= plain + plain / 9u + 2u);
+    f->lp.tick_jobs = true;
+    const unsigned jobs = ticks_to_decode(f, 91);
+    print_message("DISARM armed: %u ticks without jobs, %u with\n", plain, jobs);
+    assert_int_equal(plain, 30);
+    assert_int_equal(jobs, JOBS_DISARM_TICKS);
 }
 
-/* Without send_tick_alone (host, HIL) an armed telemetry tick decodes what it gets, as always. */
-static void test_without_send_tick_alone_telemetry_ticks_decode(void **state)
+/* Decimation 1 (every tick a telemetry frame): the jobs cannot keep up; no frame is lost (the
+ * oldest is framed at once when its slot is needed, counted) and receiving still gets ticks. */
+static void test_jobs_at_decimation_1_lose_nothing_and_still_receive(void **state)
+{
+    fx_t *f = *state;
+    job_scenario(&job_runs[1], f, true, 1, 300);
+    f->app.decimation = 60000; /* then what is left goes out */
+    f->app.tlm_countdown = 60000;
+    for (unsigned k = 0; k < 2000u && !job_quiet(&job_runs[1], f); k++) {
+        f->app.safety.mode = SAFETY_ARMED;
+        (void)job_tick(&job_runs[1], f);
+    }
+    assert_true(job_quiet(&job_runs[1], f));
+    assert_true(link_counters(&f->ls)->jobs_over > 0);
+    assert_int_equal(link_counters(&f->ls)->tlm_dropped, 0);
+    static proto_msg_t msgs[512];
+    static size_t at[512], len[512];
+    int n = wire_frames(&job_runs[1], f, msgs, at, len, 512);
+    int tlm = 0, acks = 0;
+    int64_t last = -1;
+    for (int k = 0; k < n; k++) {
+        if (msgs[k].channel == PROTO_CH_TELEMETRY) {
+            assert_true(msgs[k].u.telemetry.tick > last); /* in order */
+            last = msgs[k].u.telemetry.tick;
+            tlm++;
+        }
+        acks += msgs[k].channel == PROTO_CH_ACK;
+    }
+    assert_true(tlm >= 300);
+    assert_int_equal(acks, 4); /* 2 commands, the status request, the cut entry's NACK: all decoded */
+}
+
+/* Without tick_jobs (host, HIL) an armed telemetry tick decodes what it gets, as always. */
+static void test_without_jobs_telemetry_ticks_decode(void **state)
 {
     fx_t *f = *state;
     f->app.safety.mode = SAFETY_ARMED;
@@ -1419,51 +1608,6 @@ static void test_without_send_tick_alone_telemetry_ticks_decode(void **state)
     proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 70);
     send_msg(f, &m);
     assert_int_equal(rx_cmds_now(f), 1);
-}
-
-/* The tick whose tag rounds finish an ack is alone too: what arrives in it is decoded next tick,
- * and the ack goes to the board next tick. */
-static void test_an_armed_tick_that_finishes_a_tag_does_no_receiving(void **state)
-{
-    fx_t *f = *state;
-    static uint8_t buf[PROTO_WIRE_MAX];
-    f->lp.send_tick_alone = true;
-    f->app.decimation = 1000; /* no telemetry tick in the way */
-    f->app.tlm_countdown = 500;
-    f->app.safety.mode = SAFETY_ARMED;
-    proto_msg_t m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 80);
-    send_msg(f, &m);
-    assert_int_equal(rx_cmds_now(f), 1);
-    tick(f);
-    assert_int_equal(link_tx_tags_pending(&f->ls), 1);
-    int alone_ticks = 0;
-    for (unsigned k = 1; k < 3u * LINK_ACK_TAG_TICKS && link_tx_tags_pending(&f->ls) != 0u; k++) {
-        m = cmd_msg(AEROCTL_MSGS_COMMAND_T_OP_EXCITE_STOP, 80 + (int)k);
-        size_t n = frame(f, &m, ++f->counter, buf, sizeof buf);
-        const unsigned before = link_counters(&f->ls)->acks_sent;
-        const uint8_t *out;
-        link_tx_consume(&f->ls, link_tx_peek(&f->ls, &out)); /* the board takes what is offered */
-        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, buf, n), n);
-        const int got = rx_cmds_now(f);
-        tick(f);
-        const int finished = link_counters(&f->ls)->acks_sent != before;
-        /* decoded in every tick but the one that framed the ack */
-        assert_int_equal(got, finished ? 0 : 1);
-        alone_ticks += finished;
-        if (finished) {
-            assert_int_equal(link_tx_peek(&f->ls, &out), 0); /* handed over next tick */
-            assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
-            assert_int_equal(rx_cmds_now(f), 1);
-            proto_msg_t ack;
-            (void)peek_offered_frame(f, &ack);
-            assert_int_equal(ack.channel, PROTO_CH_ACK);
-            assert_int_equal(ack.u.ack.seq, 80);
-            tick(f);
-            break;
-        }
-    }
-    assert_int_equal(alone_ticks, 1);
-    assert_int_equal(sum_rx_errors_zero(&f->ls.rx), 1);
 }
 
 /* One replay counter for every tool: a tool whose clock was fast (its own sender id) locked
@@ -1661,10 +1805,11 @@ int main(void)
         cmocka_unit_test_setup(test_every_command_op_becomes_its_app_cmd, setup),
         cmocka_unit_test_setup(test_acks_and_status_are_tagged_and_bound_to_the_request, setup),
         cmocka_unit_test_setup(test_tags_are_spread_over_ticks_with_a_bounded_cost, setup),
-        cmocka_unit_test_setup(test_an_armed_telemetry_tick_does_no_other_link_work, setup),
-        cmocka_unit_test_setup(test_without_send_tick_alone_telemetry_ticks_decode, setup),
-        cmocka_unit_test_setup(test_sending_ticks_alone_delay_an_armed_command_by_a_tenth, setup),
-        cmocka_unit_test_setup(test_an_armed_tick_that_finishes_a_tag_does_no_receiving, setup),
+        cmocka_unit_test_setup(test_armed_ticks_do_one_link_job_and_lose_no_frame, setup),
+        cmocka_unit_test_setup(test_telemetry_tick_stages_its_frame_and_later_ticks_send_it, setup),
+        cmocka_unit_test_setup(test_without_jobs_telemetry_ticks_decode, setup),
+        cmocka_unit_test_setup(test_jobs_delay_an_armed_command_by_a_bounded_number_of_ticks, setup),
+        cmocka_unit_test_setup(test_jobs_at_decimation_1_lose_nothing_and_still_receive, setup),
         cmocka_unit_test_setup(test_prbs_excitation_from_the_wire, setup),
         cmocka_unit_test_setup(test_heartbeat_becomes_app_heartbeat_and_is_not_acked, setup),
         cmocka_unit_test_setup(test_arm_with_wrong_expected_hash_is_nacked_by_the_link, setup),

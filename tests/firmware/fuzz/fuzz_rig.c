@@ -161,7 +161,7 @@ static void boot(rig_t *r)
     r->lp.status_period_ticks = 500;
     r->lp.emulator_ops = (r->config & 2) != 0;
     r->lp.hil_input = (r->config & 1) != 0;
-    r->lp.send_tick_alone = (r->config & 4) != 0;
+    r->lp.tick_jobs = (r->config & 4) != 0;
     memcpy(r->lp.fw_version, "fuzz-rig", 8);
     app_params_default(&r->ap, TICK_HZ, &r->gio);
     (void)app_init(&r->app, &r->ap, NULL);
