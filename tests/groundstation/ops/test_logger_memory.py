@@ -15,6 +15,7 @@ import pytest
 
 from aeroctl.link import new_message
 from aeroctl.ops import logger as lg
+from aeroctl.ops import logrx
 from aeroctl.rrd import read_rrd_scalars
 
 HERE = Path(__file__).resolve().parent
@@ -83,4 +84,32 @@ def test_memory_does_not_grow_with_the_recording(tmp_path):
     assert second - first <= 8 * 2**20, f"first half {first / 2**20:.1f} MiB, second {second / 2**20:.1f} MiB"
     s = json.loads((out / "summary.json").read_text())
     assert s["telemetry"]["frames"] == n and s["first_tick"] == 1 and s["last_tick"] == n
+    assert _lcm_log_count(out / "lcm.log") == n
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not logrx.LIB_PATH.exists(), reason="build/host/liblogrx.so not built (make logrx)")
+def test_memory_does_not_grow_with_the_recording_through_the_c_receiver(tmp_path):
+    """The same 200,000 messages through the C receiver (a loopback udpm bus, each burst taken
+    before the next): growth under ``lg.memory_bound_bytes(receiver="c")`` and the second half
+    no more than 8 MiB over the first."""
+    n = 200_000
+    out = tmp_path / "run"
+    p = subprocess.run(
+        [sys.executable, str(HERE / "logger_memory_driver.py"), str(out), str(n), "c"],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    growth = np.array([g for _, g in r["samples"]], dtype=float) * 1024
+    ks = np.array([k for k, _ in r["samples"]])
+    bound = lg.memory_bound_bytes(receiver="c")
+    assert growth.max() <= bound, f"grew {growth.max() / 2**20:.1f} MiB, bound {bound / 2**20:.1f} MiB"
+    first, second = growth[ks <= n // 2].max(), growth[ks > n // 2].max()
+    assert second - first <= 8 * 2**20, f"first half {first / 2**20:.1f} MiB, second {second / 2**20:.1f} MiB"
+    s = json.loads((out / "summary.json").read_text())
+    assert s["telemetry"]["frames"] == n and s["first_tick"] == 1 and s["last_tick"] == n
+    assert s["receiver"]["path"] == "c" and s["receiver"]["dropped_by_socket"] == 0
     assert _lcm_log_count(out / "lcm.log") == n
