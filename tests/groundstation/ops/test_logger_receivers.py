@@ -278,3 +278,61 @@ def test_c_receiver_batches_are_bounded_and_rerun_holds_one_at_a_time(tmp_path, 
             assert i > 0 and calls[i - 1] == "wait"
     assert s["telemetry"]["frames"] == n - lost
     assert len(_events(tmp_path / "run" / "lcm.log")) == n - lost
+
+
+@needs_c
+def test_the_c_receiver_survives_a_hostile_bus():
+    """3,000 random datagrams (junk, short messages with bad or long channels, fragments of
+    every bad size, offset and count): every one is read and counted, and a good message sent
+    after them is still received whole."""
+    port = random.randint(20000, 60000)
+    url = f"{_url(port)}&recv_buf_size=8388608"
+    rx, why = logrx.open_receiver(url, "AEROCTL_", "AEROCTL_TELEMETRY", 139, 1 << 20, 0)
+    assert rx is not None, why
+    rng = random.Random(3)
+    raw = _raw_sender()
+    dest = (GROUP, port)
+    try:
+        for i in range(3000):
+            kind = rng.randrange(4)
+            junk = bytes(rng.randrange(256) for _ in range(rng.randrange(0, 300)))
+            if kind == 0:
+                d = junk[:40]
+            elif kind == 1:
+                ch = rng.choice([b"AEROCTL_TELEMETRY", b"AEROCTL_X", b"A" * 70, b"AEROCTL_\n", b""])
+                d = struct.pack(">II", 0x4C433032, i) + ch + (b"\0" if rng.random() < 0.9 else b"") + junk
+            else:
+                size = rng.choice([0, 10, 1000, 5000, 2_000_000])
+                off = rng.choice([0, 5, size, size + 10, 2**32 - 1]) % 2**32
+                fno = rng.randrange(0, 3)
+                head = (
+                    rng.choice([b"AEROCTL_BIG", b"X" * 80]) + (b"\0" if rng.random() < 0.8 else b"")
+                    if fno == 0
+                    else b""
+                )
+                d = (
+                    struct.pack(">IIIIHH", 0x4C433033, rng.randrange(4), size, off, fno, rng.randrange(0, 4))
+                    + head
+                    + junk
+                )
+            raw.sendto(d, dest)
+            if i % 500 == 0:
+                rx.take(0)
+        good = new_message("telemetry_t")
+        good.tick = 42
+        import lcm
+
+        lcm.LCM(_url(port)).publish("AEROCTL_TELEMETRY", good.encode())
+        rx.stop()
+        tlm = b""
+        while True:
+            t = rx.take(1000)
+            tlm += bytes(t.tlm)
+            if t.done and t.n_events == 0:
+                break
+        assert t.totals["datagrams"] == 3001 and t.totals["dropped_socket"] == 0 and t.totals["dropped_full"] == 0
+        assert t.totals["malformed"] > 0 and t.totals["too_big"] > 0 and t.totals["ignored"] > 0
+        assert good.encode() in tlm
+    finally:
+        raw.close()
+        rx.close()
