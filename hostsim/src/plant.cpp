@@ -48,7 +48,26 @@ typedef double v2d __attribute__((vector_size(16)));
 // Four at a time where the CPU has AVX (transition_apply() is built for both).
 typedef double v4d __attribute__((vector_size(32)));
 typedef long long v2l __attribute__((vector_size(16)));
+typedef int v2i __attribute__((vector_size(8)));
 constexpr v2l kAbsMask = {0x7fffffffffffffffLL, 0x7fffffffffffffffLL}; // fabs of both lanes
+// Either lane of a comparison's mask set (one movmskpd on x86-64)
+inline bool any_lane(v2l m)
+{
+#if defined(__SSE2__)
+    return __builtin_ia32_movmskpd(reinterpret_cast<v2d>(m)) != 0;
+#else
+    return (m[0] | m[1]) != 0;
+#endif
+}
+// Both lanes of a comparison's mask set
+inline bool all_lanes(v2l m)
+{
+#if defined(__SSE2__)
+    return __builtin_ia32_movmskpd(reinterpret_cast<v2d>(m)) == 3;
+#else
+    return (m[0] & m[1]) != 0;
+#endif
+}
 
 constexpr int kMaxDisturbances = 16;
 constexpr int kMaxFaults = 8;
@@ -75,6 +94,7 @@ struct Friction {
     bool stuck[2];
     double dir[2]; // sliding direction (sign of velocity), 0 if none
 };
+static_assert(sizeof(Friction::stuck) == sizeof(uint16_t), "fast_tick() reads both stuck flags as one uint16_t");
 
 // The loads at one airspeed in the form deriv() consumes: rows 0 (plunge) and 1 (pitch) of
 // K, C, G and e_gust, the lag poles, and the servo row. Built from aero.at(U) when U changes
@@ -255,8 +275,11 @@ bool active(uint64_t tick, uint64_t at, uint64_t dur) { return tick >= at && (du
 struct plant {
     RigParams rig;
     Aeroelastic aero;
-    mutable Loads loads{};         // load_matrices(loads.U); U = NaN: not built yet
-    Transition tr{};               // transition(); U = NaN: not built yet
+    mutable Loads loads{}; // load_matrices(loads.U); U = NaN: not built yet
+    Transition tr{};       // transition(); U = NaN: not built yet
+    // fast_tick()'s test that the transition and the loads are built for the one airspeed
+    // prof_u[0] and the tick h_tick, kept by every writer of tr.U, tr.h, loads.U and prof_u
+    mutable bool tr_current = false;
     uint64_t n_transition = 0;     // sub-steps taken by transition_step() (plant_transition_steps)
     double ms[2][2], ms_inv[2][2]; // plunge/pitch block of M (U-free) and its inverse
     double m_flap[2];              // how beta'' enters the plunge and pitch rows (M column 2)
@@ -400,6 +423,13 @@ struct plant {
         L.C22 = so.C(2, 2);
         L.K22 = so.K(2, 2);
         L.U = U;
+        note_tr();
+    }
+
+    // tr_current from the values it stands for (load_matrices, build_transition, update_plain)
+    void note_tr() const
+    {
+        tr_current = !prof_u.empty() && prof_u[0] == tr.U && h_tick == tr.h && prof_u[0] == loads.U;
     }
 
     // Right-hand side. `fhold` (optional) receives the friction force on each axis (the holding
@@ -537,9 +567,21 @@ struct plant {
     // sample_encoders() without noise, glitches or dropouts
     // (sample_encoders_faults() without its noise, glitch and dropout terms: both divisions in
     // one vector, each lane the scalar quotient; |v| <= 9e15 is its finite-and-in-range test)
+    // Where both |v| < 2^31 - 1 (every count a rig reads), the two roundings and conversions in
+    // one vector each: the same sum per lane, and the int32 conversion truncates it to the value
+    // the int64 one gives.
     void sample_encoders_plain()
     {
         const v2d v = v2d{x(0), x(1)} / v2d{res[0], res[1]};
+        const v2d av = reinterpret_cast<v2d>(reinterpret_cast<v2l>(v) & kAbsMask);
+        if (all_lanes(reinterpret_cast<v2l>(av < v2d{2147483647.0, 2147483647.0}))) {
+            const v2l half = reinterpret_cast<v2l>(v2d{0.49999999999999994, 0.49999999999999994});
+            const v2d r = v + reinterpret_cast<v2d>(half | (reinterpret_cast<v2l>(v) & ~kAbsMask)); // v + copysign
+            const v2i raw = __builtin_convertvector(r, v2i);
+            enc[0] = static_cast<uint16_t>(static_cast<uint32_t>(raw[0]));
+            enc[1] = static_cast<uint16_t>(static_cast<uint32_t>(raw[1]));
+            return;
+        }
         for (int j = 0; j < 2; ++j) {
             if (!(std::fabs(v[j]) <= 9.0e15)) continue;
             const long long raw = static_cast<long long>(v[j] + std::copysign(0.49999999999999994, v[j]));
@@ -757,6 +799,7 @@ struct plant {
         tr.servo_inv = den > 0.0 ? 1.0 / den : std::numeric_limits<double>::infinity();
         tr.U = U;
         tr.h = hh;
+        note_tr();
     }
 
     // sample_encoders() may take its plain path: no noise, glitch or dropout configured
@@ -770,6 +813,7 @@ struct plant {
     {
         plain = !cfg.rk4_stages && n_gusts == 0 && prof_t.size() == 1 && n_impulses == 0 && n_hands == 0;
         fast = plain && cfg.substeps == 1 && !cfg.servo_ideal;
+        note_tr();
     }
 
     // One RK4 sub-step [t, t + hh] by the transition when it applies (see Transition); false
@@ -825,8 +869,10 @@ struct plant {
     // general way from the start (a friction event there redoes it in finer sub-steps).
     bool fast_tick()
     {
-        const double hh = h_tick, U = prof_u[0];
-        if (fr.stuck[0] || fr.stuck[1] || !(U == tr.U && hh == tr.h && U == loads.U)) return false;
+        const double hh = h_tick;
+        uint16_t stuck; // both stuck flags in one test
+        std::memcpy(&stuck, fr.stuck, sizeof stuck);
+        if (stuck || !tr_current) return false; // (U == tr.U && hh == tr.h && U == loads.U)
         const double v0 = x(3), v1 = x(4);
         if ((fc_on[0] && v0 == 0.0) || (fc_on[1] && v1 == 0.0)) return false;
         const double latched0 = latched_cmd_rad;
@@ -842,12 +888,15 @@ struct plant {
             return false;
         }
         const Friction f0 = fr;
-        const int c0 = sgn_class(v0), c1 = sgn_class(v1); // (sgn(v) is c as a double)
-        const double d0 = c0, d1 = c1;
+        // sgn(v) of both axes at once: 1.0 where v > 0, -1.0 where v < 0, +0.0 for 0 and NaN
+        const v2d v = {v0, v1}, one = {1.0, 1.0};
+        const v2d d = (v2d)((v2l)(v > 0.0) & (v2l)one) - (v2d)((v2l)(v < 0.0) & (v2l)one);
+        const double d0 = d[0], d1 = d[1];
         fr.dir[0] = d0;
         fr.dir[1] = d1;
+        const v2d f = -v2d{fc[0], fc[1]} * d;
         double x0[12];
-        transition_apply(tr, xs, cmd, -fc[0] * d0, -fc[1] * d1, cfg.nonlinear_cam ? &cam_h : nullptr, hh, x0);
+        transition_apply(tr, xs, cmd, f[0], f[1], cfg.nonlinear_cam ? &cam_h : nullptr, hh, x0);
         // a friction axis whose sign changed: after_substep() may stick it; an event either way
         // (its velocity was nonzero, d = +-1: v d > 0 exactly where sgn(v) is still d)
         bool event = (fc_on[0] && !(xs[3] * d0 > 0.0)) || (fc_on[1] && !(xs[4] * d1 > 0.0));
@@ -856,7 +905,7 @@ struct plant {
             // (stop_hit: the stops, +inf without them); else only the stall flag can be set
             const v2d a = {xs[5], xs[2]}, b = {xs[0], xs[1]};
             const v2l hit = (v2l)((v2d)((v2l)a & kAbsMask) >= servo_hit) | (v2l)((v2d)((v2l)b & kAbsMask) >= stop_hit);
-            if (hit[0] | hit[1]) {
+            if (any_lane(hit)) {
                 limits_and_flags();
                 event = (fc_on[0] && !(xs[3] * d0 > 0.0)) || (fc_on[1] && !(xs[4] * d1 > 0.0));
             } else if (xs[1] > stall_pos || xs[1] < stall_neg) {

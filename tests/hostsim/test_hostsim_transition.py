@@ -91,15 +91,18 @@ def test_transition_off_in_steps_that_need_the_stages(model_path):
     assert big < 600 - 20
 
 
-def fly_ticks(model, n, pulse, general, **config):
+def fly_ticks(model, n, pulse, general, speeds=None, **config):
     """fly() with the encoder counts and step flags of every tick. general: a zero impulse long
     after the run, which never acts but takes every tick off the plant's common-tick path
-    (fast_tick) onto the general sub-step loop, with the same arithmetic."""
+    (fast_tick) onto the general sub-step loop, with the same arithmetic. speeds: {tick:
+    airspeed} set before those ticks (the transition is then rebuilt)."""
     p = released(model, **config)
     if general:
         p.add_impulse(1e6, 1.0, 0.0, 0.0)
     X, E, F = np.zeros((n, 12)), np.zeros((n, 2), dtype=int), np.zeros(n, dtype=np.uint32)
     for k in range(n):
+        if speeds and k in speeds:
+            p.set_airspeed(speeds[k])
         p.write_pulse_us(pulse(k))
         p.step()
         X[k], E[k], F[k] = p.state(), p.encoders(), p.flags()
@@ -115,8 +118,11 @@ def fly_ticks(model, n, pulse, general, **config):
         dict(pulse=square(5.0, 90), model=dict(plunge_coulomb_n=4.0, pitch_coulomb_nm=0.04)),
         dict(pulse=square(5.0, 90), model=dict(pitch_coulomb_nm=0.04)),
         dict(pulse=square(400.0, 300), model=dict(plunge_travel_m=0.006)),  # the plunge stop
+        # the airspeed set anew while the wing moves: the common tick only once the transition
+        # and the loads are built for it again
+        dict(pulse=square(20.0, 70), speeds={600: 18.0, 1200: 18.0, 1500: 21.0}),
     ],
-    ids=["free", "servo-limits", "friction", "pitch-friction", "stops"],
+    ids=["free", "servo-limits", "friction", "pitch-friction", "stops", "speed-change"],
 )
 def test_common_tick_path_is_the_general_step_bit_for_bit(tmp_path, model_path, case):
     c = dict(case)
