@@ -187,10 +187,12 @@ static void pick_job(link_state_t *s, const app_state_t *app)
     const bool frame = s->fj != LINK_FJ_NONE || s->tag_done != 0u || s->tlm_count != 0u;
     const bool tag = s->tag_count > s->tag_done || s->status_due != 0u;
     const bool tx = send || frame || tag;
-    /* a command's bytes or checks under way (a DISARM among them): receiving first, while the
-     * telemetry slots keep one free and little waits to be handed over */
-    const bool command = s->rx.len != 0u && s->rx.buf[0] == proto_channel_table[PROTO_CH_COMMAND].id &&
-        (s->rx.in_frame || s->rx.job.active);
+    /* a command's bytes or checks under way (a DISARM among them), or a cut entry's bytes being
+     * skipped: receiving first, while the telemetry slots keep one free and little waits to be
+     * handed over */
+    const bool command = (s->rx.len != 0u && s->rx.buf[0] == proto_channel_table[PROTO_CH_COMMAND].id &&
+                          (s->rx.in_frame || s->rx.job.active)) ||
+        s->rx.discarding;
     const bool behind = s->out_len - s->out_start > LINK_JOB_URGENT_BACKLOG;
     const bool urgent = command && s->tlm_count + 1u < LINK_TLM_SLOTS && !behind;
     const bool do_rx = rx && (!tx || s->rx_turn || urgent);

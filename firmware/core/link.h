@@ -91,8 +91,8 @@
  *     its frame's fields and LCM encoding, into one of LINK_TLM_SLOTS slots;
  *   - otherwise receiving (RX) and sending take turns while both have work, else the one that
  *     has it; receiving goes first while a command's bytes or checks are under way (a DISARM
- *     among them), as long as a telemetry slot stays free and at most LINK_JOB_URGENT_BACKLOG
- *     bytes wait to be handed over. RX: link_rx decodes rx_units units (proto_rx_run, which
+ *     among them) or a cut entry's bytes are skipped, as long as a telemetry slot stays free
+ *     and at most LINK_JOB_URGENT_BACKLOG bytes wait to be handed over. RX: link_rx decodes rx_units units (proto_rx_run, which
  *     never overspends a budget of 16 or more) and ends with the first frame it completes or
  *     cuts (16 units of their own: its answer is built in that tick). Sending hands over first
  *     when more than LINK_JOB_URGENT_BACKLOG bytes wait, else: FRAME, CRC-32C and COBS of
@@ -130,7 +130,7 @@
  * tick (make tick-cost: 16 SHA-256 rounds ~704 and the call). A 133-byte command is checked in
  * ~30 ticks of receiving (a DISARM armed acts 42 ticks after its last byte with the link's
  * jobs at telemetry decimation 10, test_link.c), a heartbeat in ~10; the bytes of a gain entry
- * cut while armed cost a unit per PROTO_SKIP_BYTES_PER_UNIT. */
+ * cut while armed cost a unit per PROTO_SKIP_BYTES_PER_UNIT (24: ~550 a tick of skipping). */
 #define LINK_RX_UNITS_ARMED 16u
 /* One link job per armed tick (link.h): the bytes of each job, from the measured costs
  * (make tick-cost, float, QEMU: framing ~8.6 Cortex-M4 instructions a raw byte of telemetry,

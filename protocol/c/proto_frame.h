@@ -174,7 +174,7 @@ void proto_replay_advance(proto_replay_state_t *replay, uint64_t counter);
  * (< n, or n with a frame still being checked); call again with the rest, e.g. next tick. The
  * results are those of proto_rx_step for any budget. Without precomputed blocks a tag is
  * checked whole once its CRC passed. */
-#define PROTO_SKIP_BYTES_PER_UNIT 32u
+#define PROTO_SKIP_BYTES_PER_UNIT 24u
 #define PROTO_CUT_UNITS           16u /* a cut frame's head handed out (the caller's answer to it) */
 int proto_rx_run(proto_rx_state_t *st, const proto_params_t *p, const uint8_t *in, size_t n, size_t *consumed,
                  proto_msg_t *out, uint32_t *units);

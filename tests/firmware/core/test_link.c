@@ -1308,6 +1308,7 @@ typedef struct {
     uint8_t line[8192];
     size_t line_len;
     unsigned max_offered, ticks_with_two_jobs, rx_ticks, send_ticks, frame_ticks, tag_ticks;
+    size_t inbox_max; /* the inbox's peak, right after a tick's bytes are copied in */
 } job_run_t;
 
 static job_run_t job_runs[2];
@@ -1324,6 +1325,7 @@ static size_t job_tick(job_run_t *r, fx_t *f)
     const size_t line = r->line_len < 200u ? r->line_len : 200u;
     const size_t inbox_before = f->ls.inbox_len + line;
     assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, r->line, line), line);
+    if (inbox_before > r->inbox_max) r->inbox_max = inbox_before;
     memmove(r->line, r->line + line, r->line_len - line);
     r->line_len -= line;
     const int decoding = f->ls.inbox_len != inbox_before || rx_cmds_now(f) != 0;
@@ -1599,6 +1601,33 @@ static void test_jobs_at_decimation_1_lose_nothing_and_still_receive(void **stat
     assert_int_equal(acks, 4); /* 2 commands, the status request, the cut entry's NACK: all decoded */
 }
 
+/* Three gain entries sent back to back while armed (the tick-cost image's upload attempt, 200 B
+ * a tick at line rate): the bytes of the cut entries are skipped first like a command's (while
+ * a telemetry slot stays free and little waits to be handed over); every entry is refused,
+ * nothing is framed at once. */
+static void test_jobs_skip_cut_entries_before_sending(void **state)
+{
+    fx_t *f = *state;
+    job_run_t *r = &job_runs[1];
+    memset(r, 0, sizeof *r);
+    f->lp.tick_jobs = true;
+    f->lp.rx_units = LINK_RX_UNITS_ARMED;
+    proto_params_set_key(&f->lp.proto, KEY);
+    f->app.decimation = 10;
+    f->app.tlm_countdown = 0;
+    for (int16_t i = 0; i < 3; i++) {
+        proto_msg_t m = entry_msg(i, 3);
+        line_queue(r, f, &m);
+    }
+    for (unsigned k = 0; k < 80u; k++) {
+        f->app.safety.mode = SAFETY_ARMED;
+        (void)job_tick(r, f);
+    }
+    assert_int_equal(link_counters(&f->ls)->entries_cut_refused, 3);
+    assert_int_equal(link_counters(&f->ls)->jobs_over, 0);
+    assert_true(r->inbox_max <= 2000u); /* 1,602 B; 3,002 when the skipping took turns with sending */
+}
+
 /* Without tick_jobs (host, HIL) an armed telemetry tick decodes what it gets, as always. */
 static void test_without_jobs_telemetry_ticks_decode(void **state)
 {
@@ -1808,6 +1837,7 @@ int main(void)
         cmocka_unit_test_setup(test_armed_ticks_do_one_link_job_and_lose_no_frame, setup),
         cmocka_unit_test_setup(test_telemetry_tick_stages_its_frame_and_later_ticks_send_it, setup),
         cmocka_unit_test_setup(test_without_jobs_telemetry_ticks_decode, setup),
+        cmocka_unit_test_setup(test_jobs_skip_cut_entries_before_sending, setup),
         cmocka_unit_test_setup(test_jobs_delay_an_armed_command_by_a_bounded_number_of_ticks, setup),
         cmocka_unit_test_setup(test_jobs_at_decimation_1_lose_nothing_and_still_receive, setup),
         cmocka_unit_test_setup(test_prbs_excitation_from_the_wire, setup),
