@@ -100,15 +100,16 @@ BATCH_BYTES_PER_ROW = 2048
 BASE_BYTES = 8 << 20
 # The C receiver (aeroctl.ops.logrx; the default on udpm:// URLs): the event-log room of each of
 # its two buffers (a telemetry event is 184 B: 8 MiB hold ~45,000 of them, 0.9 s of a 50k msg/s
-# flood while Python does not take), its sleep after it read the socket empty (1 ms: ~50
+# flood while Python does not take), its sleep after it read the socket empty (2 ms: ~100
 # datagrams a read at 50k msg/s instead of a wake-up each), how long a take waits for a first
-# event, and the loop's sleep after a take that had some (a take of ~500 at 50k msg/s, ~10 at
-# 1 kHz: Python's work per take, not per message). Its memory: the two buffers with their
+# event, and the loop's sleep after a take that had some (a take of ~1,000 at 50k msg/s, ~20 at
+# 1 kHz: Python's work per take, not per message). The wake-ups are most of the logger's fixed
+# cost (~50 ms of CPU a second at 10k msg/s with 1 ms and 10 ms). Its memory: the two buffers with their
 # telemetry areas and indexes, 64 datagram buffers of 64 KiB, 1 MiB for fragmented messages.
 RX_BUFFER_BYTES = 8 << 20
-RX_IDLE_US = 1000
+RX_IDLE_US = 2000
 TAKE_WAIT_MS = 50
-TAKE_IDLE_S = 0.01
+TAKE_IDLE_S = 0.02
 RX_FIXED_BYTES = 64 * 65536 + (1 << 20)
 RECEIVERS = ("auto", "c", "lcm")
 
