@@ -166,7 +166,8 @@ static bool rx_full(const link_state_t *s)
 /* link.h, "One link job per armed tick": whether this tick runs one job, and which. */
 static bool jobs_on(const link_params_t *p, const app_state_t *app)
 {
-    return p->tick_jobs && app != NULL && app->safety.mode != SAFETY_DISARMED;
+    return p->tick_jobs && app != NULL && app->safety.mode != SAFETY_DISARMED &&
+        app->decimation >= LINK_JOB_MIN_DECIMATION;
 }
 
 /* The fixed rule: a telemetry tick (not right after another) does nothing but its frame's

@@ -85,7 +85,8 @@
  * pending tag at once, so its ack leaves before link_test_end() reports the exit.
  *
  * One link job per armed tick (link_params_t.tick_jobs, the STM32 image in encoder mode): while
- * the rig is not disarmed at a tick's link_rx, the tick does at most one piece of link work,
+ * the rig is not disarmed at a tick's link_rx and the telemetry decimation is at least
+ * LINK_JOB_MIN_DECIMATION, the tick does at most one piece of link work,
  * each bounded by a fixed count of units, bytes or rounds, chosen there by a fixed rule:
  *   - a telemetry tick (app_telemetry_due at its link_rx, not right after another) does only
  *     its frame's fields and LCM encoding, into one of LINK_TLM_SLOTS slots;
@@ -104,10 +105,10 @@
  * In any other tick link_rx only copies its bytes into the inbox and link_tx_peek offers
  * nothing. A frame goes out whole and in order after its job is done; its wire bytes are those
  * of a frame framed at once. No telemetry frame is lost to the jobs: one whose slot is not free
- * (the queue behind by LINK_TLM_SLOTS frames, every few ticks at decimation 1) frames the oldest
- * at once, and more than half the outbox waiting is offered at once, both over the tick's share
- * (counted: jobs_over). A tick that is disarmed, or without tick_jobs (host, HIL), does
- * everything at once as before, first what jobs left waiting.
+ * (the queue behind by LINK_TLM_SLOTS frames: a board that takes nothing) frames the oldest at
+ * once, and more than half the outbox waiting is offered at once, both over the tick's share
+ * (counted: jobs_over). A tick that is disarmed, below LINK_JOB_MIN_DECIMATION, or without
+ * tick_jobs (host, HIL), does everything at once as before, first what jobs left waiting.
  *
  * telemetry_t.error_bits / status_t.error_bits: bits 0..7 app_status_bit_t, bits 16..23
  * the safety conditions present (bit 16 + safety_trip_t), bit 30 LINK_BIT_TX_DROPPED
@@ -140,6 +141,10 @@
 #define LINK_TAG_ENCODE_ROUNDS 8u   /* ... of which a slot's LCM encoding takes this many */
 #define LINK_JOB_SEND_BYTES    112u /* wire bytes offered to the board per SEND tick */
 #define LINK_TLM_SLOTS         3u   /* telemetry frames (id | LCM) waiting for their frame job */
+/* The least telemetry decimation the jobs keep up with: a telemetry frame takes ~5 ticks of
+ * jobs (its own, two framing, two hand-overs) and receiving needs about as many. Below it the
+ * link does everything at once, as without jobs (over the budget: board README). */
+#define LINK_JOB_MIN_DECIMATION 8u
 /* unsent bytes from which handing over goes first (and a command's receiving no longer does) */
 #define LINK_JOB_URGENT_BACKLOG (3u * LINK_JOB_SEND_BYTES)
 #define LINK_TLM_RAW            (1u + PROTO_LCM_BYTES_TELEMETRY)

@@ -1569,12 +1569,16 @@ static void test_jobs_delay_an_armed_command_by_a_bounded_number_of_ticks(void *
     assert_int_equal(jobs, JOBS_DISARM_TICKS);
 }
 
-/* Decimation 1 (every tick a telemetry frame): the jobs cannot keep up; no frame is lost (the
- * oldest is framed at once when its slot is needed, counted) and receiving still gets ticks. */
-static void test_jobs_at_decimation_1_lose_nothing_and_still_receive(void **state)
+/* Below LINK_JOB_MIN_DECIMATION (decimation 1: a frame every tick) the jobs cannot keep up, and
+ * the link does everything at once in every tick, as without them: a telemetry tick decodes what
+ * it gets, everything is offered, every frame goes out in order and nothing is lost. */
+static void test_jobs_below_their_decimation_do_everything_at_once(void **state)
 {
     fx_t *f = *state;
+    job_scenario(&job_runs[1], f, true, LINK_JOB_MIN_DECIMATION - 1u, 300);
+    assert_int_equal(job_runs[1].max_offered > LINK_JOB_SEND_BYTES, 1); /* whole frames at once */
     job_scenario(&job_runs[1], f, true, 1, 300);
+    assert_int_equal(job_runs[1].max_offered > LINK_JOB_SEND_BYTES, 1);
     f->app.decimation = 60000; /* then what is left goes out */
     f->app.tlm_countdown = 60000;
     for (unsigned k = 0; k < 2000u && !job_quiet(&job_runs[1], f); k++) {
@@ -1582,7 +1586,7 @@ static void test_jobs_at_decimation_1_lose_nothing_and_still_receive(void **stat
         (void)job_tick(&job_runs[1], f);
     }
     assert_true(job_quiet(&job_runs[1], f));
-    assert_true(link_counters(&f->ls)->jobs_over > 0);
+    assert_int_equal(link_counters(&f->ls)->jobs_over, 0);
     assert_int_equal(link_counters(&f->ls)->tlm_dropped, 0);
     static proto_msg_t msgs[512];
     static size_t at[512], len[512];
@@ -1599,6 +1603,49 @@ static void test_jobs_at_decimation_1_lose_nothing_and_still_receive(void **stat
     }
     assert_true(tlm >= 300);
     assert_int_equal(acks, 4); /* 2 commands, the status request, the cut entry's NACK: all decoded */
+}
+
+/* A board that takes nothing for a while (the link dead): the jobs hand over first, telemetry
+ * waits in its slots, then a frame without a slot is framed at once and more than half the
+ * outbox waiting is offered at once (jobs_over), a frame without room is dropped and counted as
+ * without jobs; once the board takes bytes again the wire carries whole frames only. */
+static void test_jobs_behind_a_dead_link_fall_back_and_recover(void **state)
+{
+    fx_t *f = *state;
+    static uint8_t wire[JOB_WIRE_MAX];
+    f->lp.tick_jobs = true;
+    f->app.decimation = 10;
+    f->app.tlm_countdown = 0;
+    for (unsigned k = 0; k < 400u; k++) {
+        f->app.safety.mode = SAFETY_ARMED;
+        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
+        tick(f); /* the board takes nothing */
+    }
+    assert_true(link_counters(&f->ls)->jobs_over > 0);
+    assert_true(link_counters(&f->ls)->tlm_dropped > 0);
+    size_t got = 0;
+    for (unsigned k = 0; k < 200u; k++) {
+        f->app.safety.mode = SAFETY_ARMED;
+        assert_int_equal(link_rx(&f->ls, &f->lp, &f->app, NULL, 0), 0);
+        tick(f);
+        const uint8_t *b;
+        const size_t n = link_tx_peek(&f->ls, &b);
+        assert_true(got + n <= sizeof wire);
+        memcpy(wire + got, b, n);
+        got += n;
+        link_tx_consume(&f->ls, n);
+    }
+    static proto_rx_state_t rx;
+    proto_rx_init(&rx);
+    size_t pos = 0, used = 0;
+    proto_msg_t m;
+    int frames = 0;
+    while (pos < got && proto_rx_step(&rx, &f->gs, wire + pos, got - pos, &used, &m) == 1) {
+        pos += used;
+        frames++;
+    }
+    assert_true(frames > 20);
+    assert_int_equal(sum_rx_errors_zero(&rx), 1);
 }
 
 /* Three gain entries sent back to back while armed (the tick-cost image's upload attempt, 200 B
@@ -1839,7 +1886,8 @@ int main(void)
         cmocka_unit_test_setup(test_without_jobs_telemetry_ticks_decode, setup),
         cmocka_unit_test_setup(test_jobs_skip_cut_entries_before_sending, setup),
         cmocka_unit_test_setup(test_jobs_delay_an_armed_command_by_a_bounded_number_of_ticks, setup),
-        cmocka_unit_test_setup(test_jobs_at_decimation_1_lose_nothing_and_still_receive, setup),
+        cmocka_unit_test_setup(test_jobs_below_their_decimation_do_everything_at_once, setup),
+        cmocka_unit_test_setup(test_jobs_behind_a_dead_link_fall_back_and_recover, setup),
         cmocka_unit_test_setup(test_prbs_excitation_from_the_wire, setup),
         cmocka_unit_test_setup(test_heartbeat_becomes_app_heartbeat_and_is_not_acked, setup),
         cmocka_unit_test_setup(test_arm_with_wrong_expected_hash_is_nacked_by_the_link, setup),
