@@ -264,7 +264,9 @@ static void on_fragment(logrx_t *r, const uint8_t *d, size_t n, const struct soc
             frag_drop(r, oldest);
         }
         memset(f, 0, sizeof *f);
-        f->data = malloc(size ? size : 1);
+        /* zeroed: a duplicated fragment standing in for a lost one completes the count, and
+         * the hole must then hold zeros (the message fails its checks), not old heap bytes */
+        f->data = calloc(size ? size : 1, 1);
         if (f->data == NULL) {
             r->too_big++;
             return;
