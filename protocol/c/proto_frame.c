@@ -178,6 +178,24 @@ static int head_checks(const proto_params_t *p, proto_counters_t *counters, cons
     return ch;
 }
 
+static uint32_t load_be32(const uint8_t *b)
+{
+    return (uint32_t)b[0] << 24 | (uint32_t)b[1] << 16 | (uint32_t)b[2] << 8 | b[3];
+}
+
+static uint64_t load_be64(const uint8_t *b) { return (uint64_t)load_be32(b) << 32 | load_be32(b + 4); }
+
+int proto_heartbeat_decode(const uint8_t *buf, size_t len, proto_msg_t *out)
+{
+    if (len < 8u || load_be64(buf) != proto_channel_fingerprint(PROTO_CH_GS_HEARTBEAT)) return -1;
+    if (len != proto_channel_table[PROTO_CH_GS_HEARTBEAT].lcm_bytes) return -2;
+    out->channel = PROTO_CH_GS_HEARTBEAT;
+    out->u.gs_heartbeat.utime = (int64_t)load_be64(buf + 8);
+    out->u.gs_heartbeat.seq = (int32_t)load_be32(buf + 16);
+    out->u.gs_heartbeat.boot_id = (int32_t)load_be32(buf + 20);
+    return 0;
+}
+
 /* After a good tag (signed channels): the replay check, then the LCM decode. With `held`
  * (a receiver that decides on a signed frame itself, proto_rx_state_t.hold_signed) an
  * authentic, fresh signed frame moves no window: its counter goes to *held and PROTO_RX_HELD
@@ -197,7 +215,8 @@ static int finish_frame(proto_replay_state_t *replay, proto_counters_t *counters
             if (replay->ahead[i] == counter) return count_err(counters, PROTO_ERR_REPLAY);
         body_len -= PROTO_AUTH_BYTES;
     }
-    int rc = proto_lcm_decode((proto_channel_t)ch, frame + 1, body_len, out);
+    int rc = ch == PROTO_CH_GS_HEARTBEAT ? proto_heartbeat_decode(frame + 1, body_len, out)
+                                         : proto_lcm_decode((proto_channel_t)ch, frame + 1, body_len, out);
     if (rc == -1) return count_err(counters, PROTO_ERR_FINGERPRINT);
     if (rc != 0) return count_err(counters, PROTO_ERR_DECODE);
     if (info->is_signed) {

@@ -137,6 +137,13 @@ int proto_deframe_byte(proto_rx_state_t *st, uint8_t byte);
 int proto_dispatch(const proto_params_t *p, proto_replay_state_t *replay, proto_counters_t *counters,
                    const uint8_t *frame, size_t len, proto_msg_t *out);
 
+/* proto_lcm_decode(PROTO_CH_GS_HEARTBEAT, ...) by the type's fixed layout (fingerprint, then
+ * utime, seq, boot_id big-endian): the same return codes and the same *out, without the
+ * generated decoder's per-field calls and second fingerprint check (~200 ARM instructions a
+ * heartbeat, the largest piece of a heartbeat's finishing tick). The frame checks use it;
+ * test_proto_frame.c compares it with the generated decoder over random bytes and lengths. */
+int proto_heartbeat_decode(const uint8_t *buf, size_t len, proto_msg_t *out);
+
 /* Consume bytes in[0..n) until one message is accepted. Returns 1 with *out filled and
  * *consumed = bytes used (call again with the rest), or 0 when all n bytes are used and no
  * message completed. This is what the app calls each tick with the received bytes.

@@ -797,6 +797,52 @@ static void test_gain_digest_detects_any_matrix_change(void **state)
     assert_int_equal(proto_gain_entry_check_digest(e), -1);
 }
 
+/* The frame checks decode a heartbeat by its fixed layout (proto_heartbeat_decode): over random
+ * bytes at every length up to past the type's size, with its fingerprint, with one bit of it
+ * flipped and random, the return code and the whole decoded message equal the generated
+ * decoder's (the message filled alike before each call, so untouched bytes compare too). */
+static void test_heartbeat_decode_equals_the_generated_decoder(void **state)
+{
+    (void)state;
+    uint8_t buf[64];
+    const uint64_t fp = proto_channel_fingerprint(PROTO_CH_GS_HEARTBEAT);
+    const size_t size = proto_channel_table[PROTO_CH_GS_HEARTBEAT].lcm_bytes;
+    assert_int_equal(size, 24);
+    uint32_t x = 2026u;
+    unsigned ok = 0;
+    for (unsigned trial = 0; trial < 20000u; ++trial) {
+        const size_t len = trial % 4u == 0u ? (size_t)(trial / 4u % 41u) : size;
+        fill_pattern(buf, sizeof buf, 3u, &x);
+        const unsigned kind = trial / 2u % 3u; /* fingerprint right, one bit wrong, random */
+        if (kind < 2u) {
+            for (unsigned k = 0; k < 8u; ++k) buf[k] = (uint8_t)(fp >> (56u - 8u * k));
+            if (kind == 1u) buf[(x >> 8) % 8u] ^= (uint8_t)(1u << ((x >> 4) % 8u));
+        }
+        proto_msg_t a, b;
+        memset(&a, (int)(trial & 0xffu), sizeof a);
+        memcpy(&b, &a, sizeof b);
+        const int ra = proto_lcm_decode(PROTO_CH_GS_HEARTBEAT, buf, len, &a);
+        const int rb = proto_heartbeat_decode(buf, len, &b);
+        assert_int_equal(rb, ra);
+        assert_memory_equal(&b, &a, sizeof a);
+        ok += ra == 0 ? 1u : 0u;
+    }
+    assert_true(ok > 3000u); /* the decoding path itself was compared, not only the refusals */
+    /* a heartbeat as the generated encoder writes it, negative and extreme fields */
+    proto_msg_t m, d;
+    memset(&m, 0, sizeof m);
+    m.channel = PROTO_CH_GS_HEARTBEAT;
+    m.u.gs_heartbeat.utime = INT64_MIN + 12345;
+    m.u.gs_heartbeat.seq = -7;
+    m.u.gs_heartbeat.boot_id = INT32_MAX;
+    assert_int_equal(proto_lcm_encode(&m, buf, sizeof buf), 24);
+    assert_int_equal(proto_heartbeat_decode(buf, 24, &d), 0);
+    assert_int_equal(d.channel, PROTO_CH_GS_HEARTBEAT);
+    assert_true(d.u.gs_heartbeat.utime == INT64_MIN + 12345);
+    assert_int_equal(d.u.gs_heartbeat.seq, -7);
+    assert_int_equal(d.u.gs_heartbeat.boot_id, INT32_MAX);
+}
+
 static void test_err_names_cover_every_kind(void **state)
 {
     (void)state;
@@ -828,6 +874,7 @@ int main(void)
         cmocka_unit_test(test_discard_finds_the_delimiter_at_any_offset),
         cmocka_unit_test(test_encoder_never_writes_past_cap),
         cmocka_unit_test(test_gain_digest_detects_any_matrix_change),
+        cmocka_unit_test(test_heartbeat_decode_equals_the_generated_decoder),
         cmocka_unit_test(test_err_names_cover_every_kind),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
