@@ -3,7 +3,7 @@
  * key, so the fuzzer's commands are correctly signed and reach the app, not just the decoder.
  *
  * The first input byte configures the board (bit 0: HIL input, bit 1: emulator ops such as
- * OP_TEST_END, bit 2: the STM32's sending ticks alone, link.h); the rest is a sequence of ops (first byte of each, mod OP_COUNT; the bytes that follow are
+ * OP_TEST_END, bit 2: the STM32's one link job per armed tick, link.h tick_jobs); the rest is a sequence of ops (first byte of each, mod OP_COUNT; the bytes that follow are
  * the op's arguments; a short input ends the program):
  *   raw bytes into the link (unsigned garbage, a delimiter inside), a signed command with
  *   fuzzer-chosen fields (any op, airspeed, excitation, decimation, ARM hash: the active one or
@@ -69,7 +69,7 @@ typedef struct {
     uint8_t last_frame[PROTO_WIRE_MAX];
     size_t last_frame_len;
     uint8_t wire[PROTO_WIRE_MAX];
-    uint8_t config;       /* first input byte: bit 0 HIL input, bit 1 emulator ops, bit 2 sending ticks alone */
+    uint8_t config;       /* first input byte: bit 0 HIL input, bit 1 emulator ops, bit 2 link jobs (tick_jobs) */
     unsigned tick_budget; /* ticks left for this input (keeps an input under ~50 ms) */
     unsigned stall;       /* ticks the board does not drain the outbox (a stalled UART) */
 } rig_t;
