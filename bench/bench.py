@@ -748,10 +748,10 @@ def table(res):
             "",
         ),
         (
-            "4 telemetry rate at 921600 Bd",
+            "4 telemetry rate at the old 921600 Bd",
             f"{ln['max_telemetry_hz_921600']:.0f} Hz",
-            ">= 1000 Hz",
-            _met(ln["max_telemetry_hz_921600"], 1000),
+            "",
+            "bound: the line (8N1) over the frame's wire bytes; the board runs 2 Mbaud (next row)",
         ),
         (
             "4 telemetry rate at 2 Mbaud",
