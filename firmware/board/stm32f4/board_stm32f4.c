@@ -5,6 +5,7 @@
 
 #include "board_profile.h" /* build/gen/board/<BOARD>: the board file's pins, clocks, flash layout */
 #include "board_ring.h"
+#include "pwm_ticks.h"
 #include "semihost.h"
 #include "stm32f405_regs.h"
 
@@ -94,6 +95,7 @@ typedef struct {
     board_config_t cfg;
     board_info_t info;
     uint32_t apb1_timer_hz;
+    pwm_ticks_t pwm_ticks; /* pulse_ns_to_ticks's fraction of apb1_timer_hz */
     uint32_t apb1_hz;
     uint32_t apb2_hz;
     uint32_t systick_reload;
@@ -257,10 +259,9 @@ void board_read_encoder_counts(uint16_t counts[BOARD_ENC_COUNT])
 
 /* Pulse in ns to TIM2 ticks, rounded to nearest: ticks = pulse_ns * f_tim / 1e9.
  * pulse_ns < 2^32 and f_tim <= 84e6 < 2^27, so the product fits in 64 bits. */
-static uint32_t pulse_ns_to_ticks(const board_stm32f4_state_t *b, uint32_t pulse_ns)
+static uint32_t pulse_ns_to_ticks(board_stm32f4_state_t *b, uint32_t pulse_ns)
 {
-    uint64_t num = (uint64_t)pulse_ns * b->apb1_timer_hz + 500000000u;
-    return (uint32_t)(num / 1000000000u);
+    return pwm_ticks(&b->pwm_ticks, b->apb1_timer_hz, pulse_ns); /* pwm_ticks.h: the same integer */
 }
 
 static bool frame_fits(const board_stm32f4_state_t *b, uint32_t frame_hz)

@@ -1,4 +1,5 @@
-/* test_board_ring.c: host tests of the STM32F4 board's SPSC byte ring (wrap-around, full/empty, concurrent producer/consumer). */
+/* test_board_ring.c: host tests of the STM32F4 board's SPSC byte ring (wrap-around, full/empty, concurrent producer/consumer)
+ * and of its servo pulse to timer ticks conversion (pwm_ticks.h). */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -8,6 +9,7 @@
 #include <cmocka.h>
 
 #include "board_ring.h"
+#include "pwm_ticks.h"
 
 static void test_ring_init_rejects_sizes_that_are_not_powers_of_two(void **unused)
 {
@@ -171,6 +173,40 @@ static void test_ring_concurrent_stream_by_peek_arrives_intact(void **unused)
     assert_int_equal(board_ring_used(&r), 0);
 }
 
+static uint32_t ticks_by_64_bits(uint32_t pulse_ns, uint32_t f_hz)
+{
+    return (uint32_t)(((uint64_t)pulse_ns * f_hz + 500000000u) / 1000000000u);
+}
+
+/* pwm_ticks gives the 64-bit formula's integer: every pulse up to 4 ms and at the rounding
+ * edges, at the boards' timer clocks (84 MHz, the 16 MHz before the PLL) and clocks whose
+ * fraction of 1e9 does not reduce (a prime, 1e9 - 1), at 0 and 1 Hz; pulses past p32_max and up
+ * to UINT32_MAX; a clock change remakes the fraction. */
+static void test_pwm_ticks_equal_the_64_bit_formula(void **unused)
+{
+    (void)unused;
+    static const uint32_t clocks[] = {84000000u,  16000000u,   42000000u, 168000000u, 1000003u,
+                                      999999999u, 4000000000u, 0u,        1u,         84000001u};
+    pwm_ticks_t t = {0};
+    uint32_t x = 12345u;
+    for (unsigned c = 0; c < sizeof clocks / sizeof clocks[0]; ++c) {
+        const uint32_t f = clocks[c];
+        for (uint32_t p = 0; p <= 4000000u; ++p) {
+            if (pwm_ticks(&t, f, p) != ticks_by_64_bits(p, f)) fail_msg("f %u pulse %u", f, p);
+        }
+        assert_int_equal(t.f_hz, f);
+        for (unsigned i = 0; i < 200000u; ++i) {
+            x = x * 1103515245u + 12345u;
+            const uint32_t p = i < 64u ? UINT32_MAX - i : i % 2u ? x : t.p32_max + (x >> (i % 32u));
+            if (pwm_ticks(&t, f, p) != ticks_by_64_bits(p, f)) fail_msg("f %u pulse %u", f, p);
+        }
+    }
+    pwm_ticks_init(&t, 84000000u);
+    assert_int_equal(t.num, 21);
+    assert_int_equal(t.den, 250);
+    assert_true(t.p32_max >= 204000000u); /* every servo pulse in 32 bits */
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -180,6 +216,7 @@ int main(void)
         cmocka_unit_test(test_ring_concurrent_stream_arrives_intact),
         cmocka_unit_test(test_ring_peek_gives_contiguous_runs_in_order),
         cmocka_unit_test(test_ring_concurrent_stream_by_peek_arrives_intact),
+        cmocka_unit_test(test_pwm_ticks_equal_the_64_bit_formula),
     };
     return cmocka_run_group_tests_name("board_ring", tests, NULL, NULL);
 }
