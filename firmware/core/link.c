@@ -674,6 +674,26 @@ static void tag_pop(link_state_t *s, bool ok)
     s->tag_count--;
 }
 
+/* The frame job's frame leaves its queue: framed into the outbox (sent) or dropped for want
+ * of room (counted as without jobs). */
+static void frame_job_pop(link_state_t *s, bool sent)
+{
+    if (s->fj == LINK_FJ_TAG) {
+        s->tag_done--;
+        tag_pop(s, sent);
+    } else {
+        s->tlm_head = (uint8_t)((s->tlm_head + 1u) % LINK_TLM_SLOTS);
+        s->tlm_count--;
+        if (sent) {
+            s->counters.tlm_sent++;
+        } else {
+            s->counters.tlm_dropped++;
+            s->tx_dropped_since_tlm = true;
+        }
+    }
+    s->fj = LINK_FJ_NONE;
+}
+
 /* link.h, "One link job per armed tick": the frame job. Its source is the oldest tagged frame
  * waiting (acks and status first), else the oldest telemetry frame; it is CRC'd and COBS'd into
  * the outbox's end LINK_JOB_FRAME_BYTES raw bytes a call (proto_cobs_crc_feed) and becomes part
@@ -697,16 +717,7 @@ static void frame_start(link_state_t *s)
     }
     const size_t need = len + PROTO_CRC_BYTES + proto_cobs_overhead(len + PROTO_CRC_BYTES) + 1u;
     if (room <= reserve || room - reserve < need) {
-        if (s->fj == LINK_FJ_TAG) {
-            s->tag_done--;
-            tag_pop(s, false);
-        } else {
-            s->tlm_head = (uint8_t)((s->tlm_head + 1u) % LINK_TLM_SLOTS);
-            s->tlm_count--;
-            s->counters.tlm_dropped++;
-            s->tx_dropped_since_tlm = true;
-        }
-        s->fj = LINK_FJ_NONE;
+        frame_job_pop(s, false);
         return;
     }
     proto_cobs_crc_begin(&s->fj_enc, s->outbox + s->out_len);
@@ -726,15 +737,7 @@ static void frame_step(link_state_t *s, size_t max)
     const size_t enc = proto_cobs_crc_end(&s->fj_enc, NULL);
     s->outbox[s->out_len + enc] = 0u;
     s->out_len += enc + 1u;
-    if (s->fj == LINK_FJ_TAG) {
-        s->tag_done--;
-        tag_pop(s, true);
-    } else {
-        s->tlm_head = (uint8_t)((s->tlm_head + 1u) % LINK_TLM_SLOTS);
-        s->tlm_count--;
-        s->counters.tlm_sent++;
-    }
-    s->fj = LINK_FJ_NONE;
+    frame_job_pop(s, true);
 }
 
 /* Every frame a job was framing or had waiting, framed now (a tick without jobs, or one whose
