@@ -506,6 +506,7 @@ logrx_t *logrx_open(const char *group, int port, int rcvbuf, const char *prefix,
         goto fail;
     }
     r->thread_started = 1;
+    (void)pthread_setname_np(r->thread, "aeroctl-logrx"); /* seen in top -H, ps -L and /proc */
     return r;
 fail:
     snprintf(err, (size_t)errlen, "%s: %s", what, strerror(errno));

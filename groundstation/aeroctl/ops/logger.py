@@ -679,12 +679,17 @@ class TelemetryLogger:
         self.rx_totals: dict = {}
         self.largest_take = 0  # the most events one take of the C receiver handed over
         self._fp_be = int.from_bytes(self.tlm.fingerprint, "big")
+        self.events = self.rrd = None
         try:
-            self.events = EventLogWriter(self.out / "lcm.log")
-        except OSError as exc:
-            raise StorageError(f"{self.out / 'lcm.log'}: cannot create: {exc.strerror}") from None
-
-        self.rrd = RrdWriter(self.out / "telemetry.rrd", recording_name=self.out.name)
+            try:
+                self.events = EventLogWriter(self.out / "lcm.log")
+            except OSError as exc:
+                raise StorageError(f"{self.out / 'lcm.log'}: cannot create: {exc.strerror}") from None
+            self.rrd = RrdWriter(self.out / "telemetry.rrd", recording_name=self.out.name)
+        except BaseException:
+            self.close()  # the C receiver's thread and socket, the event log if it was opened
+            raise
+        self._closed = False
         self.progress = progress
         self.counts: Counter = Counter()
         # telemetry not yet logged, _n_raw rows: encoded messages (lcm-python's receiver), or
@@ -706,6 +711,29 @@ class TelemetryLogger:
         if self.lc is not None:
             sub = self.lc.subscribe("AEROCTL_.*", self._on)
             sub.set_queue_capacity(QUEUE_CAPACITY)
+
+    def close(self) -> None:
+        """Let go of what a logger that will not run holds: the C receiver (its thread and
+        socket), the event log and the rrd file (both stay readable, with what they hold).
+        :meth:`run` does this itself; closing twice, or after :meth:`run`, does nothing."""
+        if getattr(self, "_closed", False):
+            return
+        self._closed = True
+        if self.rx is not None:
+            self.rx.close()
+        for w in (self.rrd, self.events):
+            if w is not None:
+                try:
+                    w.close()
+                except Exception:  # noqa: BLE001  (closing after a failure: nothing more to keep)
+                    pass
+        self.rrd = self.events = None
+
+    def __enter__(self) -> "TelemetryLogger":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def free_bytes(self) -> int:
         try:
@@ -923,6 +951,8 @@ class TelemetryLogger:
             sys.stderr.flush()
 
     def run(self, duration_s: float | None = None) -> dict:
+        if self._closed:
+            raise RuntimeError("TelemetryLogger.run: the logger was closed (or has run); make a new one")
         old = {s: signal.signal(s, self.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
         start = self._start = time.monotonic()
         self._next_flush = start + FLUSH_S
@@ -972,6 +1002,7 @@ class TelemetryLogger:
                 self._storage_failed(f"{self.events.path}: write failed: {exc.strerror or exc}")
             if self.progress and tty:
                 sys.stderr.write("\n")
+            self._closed = True
         try:
             summary = self.write_summary(time.monotonic() - start)
         except OSError as exc:

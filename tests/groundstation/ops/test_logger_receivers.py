@@ -336,3 +336,38 @@ def test_the_c_receiver_survives_a_hostile_bus():
     finally:
         raw.close()
         rx.close()
+
+
+def _threads() -> int:
+    """The C receiver's threads in this process (logrx.c names them)."""
+    import os
+
+    n = 0
+    for t in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{t}/comm") as f:
+                n += f.read().strip() == "aeroctl-logrx"
+        except OSError:  # a thread that ended while we looked
+            pass
+    return n
+
+
+@needs_c
+def test_a_logger_that_does_not_run_lets_go_of_its_receive_thread(tmp_path):
+    """close() (or a with block) ends the C receiver's thread of a logger that never ran, and a
+    logger whose set-up fails after the receiver opened ends it itself; a closed one refuses
+    to run."""
+    before = _threads()
+    with lg.TelemetryLogger(tmp_path / "run", _url(random.randint(20000, 60000)), progress=False, receiver="c") as L:
+        assert L.rx is not None and _threads() == before + 1
+    assert _threads() == before
+    with pytest.raises(RuntimeError, match="closed"):
+        L.run()
+    L.close()  # twice: nothing
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "lcm.log").mkdir()  # the event log cannot be opened: a StorageError
+    with pytest.raises(lg.StorageError, match="lcm.log: cannot create"):
+        lg.TelemetryLogger(
+            tmp_path / "bad", _url(random.randint(20000, 60000)), progress=False, force=True, receiver="c"
+        )
+    assert _threads() == before
