@@ -144,7 +144,9 @@ def soak_link(a) -> int:
         # Everything in Python starts before the firmware, whose clock runs from its start:
         # the release comes at a fixed firmware time, and the imports of a bridge, a logger and
         # a verb each take seconds on a loaded machine. The verbs run in one operator process.
-        procs["logger"] = lg = Proc(net, [PY, "-m", "aeroctl.ops.cli", "log", "--out", run_dir], out / "logger.log")
+        procs["logger"] = lg = Proc(
+            net, [PY, "-m", "aeroctl.ops.cli", "log", "--receiver", "c", "--out", run_dir], out / "logger.log"
+        )
         lg.wait_for(r"log: +\d", 180)
         link = out / "link"
         procs["bridge"] = br = start_bridge_waiting(net, link, key, out / "bridge.log")

@@ -68,7 +68,7 @@ from ..link import (
 )
 from ..link.auth import AUTH_BYTES, BRIDGE_SENDER, SENDER_SHIFT, counter_time
 from ..link.downauth import down_key, verified_boot_id
-from .bus import LcmPump, lcm_url, open_lcm
+from .bus import close_lcm, LcmPump, lcm_url, open_lcm
 from .client import DEFAULT_BAUD
 
 HEARTBEAT_PERIOD_S = 0.2
@@ -158,9 +158,7 @@ class Bridge:
         self.boot_id = 0  # the firmware's boot, from the newest verified status (0: none yet)
         self._pub_lc = open_lcm(self.url)
         self._sub_lc = open_lcm(self.url)
-        for ch in self.table:
-            if ch.direction == "up":
-                self._sub_lc.subscribe(ch.name, self._on_up)
+        self._subs = [self._sub_lc.subscribe(ch.name, self._on_up) for ch in self.table if ch.direction == "up"]
 
     # -- LCM -> link ------------------------------------------------------------------------
     def _on_up(self, channel: str, data: bytes) -> None:
@@ -471,6 +469,8 @@ class Bridge:
             self.stop.set()
             for t in threads:
                 t.join(timeout=2.0)
+            close_lcm(self._sub_lc, self._subs)  # the subscription's sockets (bus.close_lcm)
+            self._subs = []
             self.log("stopped: " + self.summary())
 
 

@@ -126,3 +126,29 @@ class LcmPump:
             return -1
         self.errors = 0
         return n
+
+
+def close_lcm(lc, subscriptions) -> None:
+    """Let go of an ``lcm.LCM`` whose handlers are bound methods of its owner.
+
+    lcm-python has no ``close`` and its subscriptions are not seen by Python's cycle collector,
+    so an object that holds an LCM subscribed to its own methods is never freed: each such LCM
+    keeps its sockets, pipes and receive thread (six descriptors) until the process exits.
+    A process that opens one per request (an operator's script, a long soak) then passes
+    descriptor 1024, where LCM's ``select()`` overruns and the process crashes. Unsubscribing
+    breaks the cycle; the caller then drops its last reference, which closes them.
+
+    Parameters
+    ----------
+    lc : lcm.LCM or None
+        The bus (None: nothing to do).
+    subscriptions : iterable
+        What ``lc.subscribe`` returned.
+    """
+    if lc is None:
+        return
+    for sub in subscriptions:
+        try:
+            lc.unsubscribe(sub)
+        except (ValueError, RuntimeError):  # already gone
+            pass

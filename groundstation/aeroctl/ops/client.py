@@ -180,8 +180,7 @@ class LcmEndpoint:
         self.table = load_channels()
         self.lc = open_lcm(url)
         self._in: deque = deque()
-        for name in (ACK, STATUS, TELEMETRY):
-            self.lc.subscribe(name, self._on)
+        self._subs = [self.lc.subscribe(name, self._on) for name in (ACK, STATUS, TELEMETRY)]
         self.via = "bridge (LCM)"
 
     def _on(self, channel: str, data: bytes) -> None:
@@ -210,7 +209,12 @@ class LcmEndpoint:
         pass
 
     def close(self) -> None:
-        pass
+        """Unsubscribe and let go of the bus (its sockets and thread; see
+        :func:`aeroctl.ops.bus.close_lcm`)."""
+        from .bus import close_lcm
+
+        close_lcm(self.lc, self._subs)
+        self._subs, self.lc = [], None
 
 
 class PortEndpoint:

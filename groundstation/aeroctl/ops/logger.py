@@ -67,7 +67,7 @@ import numpy as np
 
 from ..errors import StorageError, UserError
 from ..link import load_channels, unpack_name
-from .bus import LcmPump, lcm_url, open_lcm, with_recv_buffer
+from .bus import LcmPump, close_lcm, lcm_url, open_lcm, with_recv_buffer
 
 FLUSH_S = 2.0
 # A batch is at most this many rows (0.2 s at 50k msg/s; 2 s of a 1 kHz stream stay one batch of
@@ -708,9 +708,11 @@ class TelemetryLogger:
         self._start = time.monotonic()
         self._next_flush = self._start + FLUSH_S
         self._next_progress = self._start + 1.0
+        self._subs = []
         if self.lc is not None:
             sub = self.lc.subscribe("AEROCTL_.*", self._on)
             sub.set_queue_capacity(QUEUE_CAPACITY)
+            self._subs.append(sub)
 
     def close(self) -> None:
         """Let go of what a logger that will not run holds: the C receiver (its thread and
@@ -721,6 +723,8 @@ class TelemetryLogger:
         self._closed = True
         if self.rx is not None:
             self.rx.close()
+        close_lcm(self.lc, getattr(self, "_subs", ()))
+        self.lc, self._subs = None, []
         for w in (self.rrd, self.events):
             if w is not None:
                 try:
@@ -992,6 +996,8 @@ class TelemetryLogger:
             self._flush()
             if self.rx is not None:
                 self.rx.close()
+            close_lcm(self.lc, self._subs)
+            self.lc, self._subs = None, []
             try:
                 self.rrd.close()
             except Exception as exc:  # noqa: BLE001
