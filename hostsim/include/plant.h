@@ -107,6 +107,10 @@ int plant_hand_preroll(plant_t *plant, long k, long preroll_ticks, double tick_h
 /* Servo input: pulse width [us]; beta_deg = (pulse_us - pulse_neutral_us) / pulse_us_per_deg.
  * The newest value is latched at the next PWM frame edge (unless servo_ideal). */
 int plant_write_servo_pulse_us(plant_t *plant, double pulse_us);
+/* The same input as a board's integer pulse [ns]: what plant_write_servo_pulse_us(plant,
+ * pulse_ns / 1000.0) does, bit for bit, with the division done only where a frame latches it
+ * (a board writes a pulse every tick, the servo takes one per PWM frame). */
+int plant_write_servo_pulse_ns(plant_t *plant, uint32_t pulse_ns);
 /* Same input as an angle [rad] (bypasses only the pulse calibration). */
 int plant_write_flap_command_rad(plant_t *plant, double beta_com_rad);
 

@@ -30,6 +30,9 @@
 #include <new>
 #include <string>
 #include <vector>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "aeroelastic.hpp"
 #include "rig_model.hpp"
@@ -45,20 +48,11 @@ using Vec = Eigen::Matrix<double, 14, 1>; // 12 contract states + 2 gust lag sta
 // rows of the right-hand side are the same operations in the same order, so computing them
 // side by side gives the scalar code's results bit for bit at about half the instructions.
 typedef double v2d __attribute__((vector_size(16)));
-// Four at a time where the CPU has AVX (transition_apply() is built for both).
+// Four at a time where the CPU has AVX (the transition step is built for both: transition_fn()).
 typedef double v4d __attribute__((vector_size(32)));
 typedef long long v2l __attribute__((vector_size(16)));
 typedef int v2i __attribute__((vector_size(8)));
 constexpr v2l kAbsMask = {0x7fffffffffffffffLL, 0x7fffffffffffffffLL}; // fabs of both lanes
-// Either lane of a comparison's mask set (one movmskpd on x86-64)
-inline bool any_lane(v2l m)
-{
-#if defined(__SSE2__)
-    return __builtin_ia32_movmskpd(reinterpret_cast<v2d>(m)) != 0;
-#else
-    return (m[0] | m[1]) != 0;
-#endif
-}
 // Both lanes of a comparison's mask set
 inline bool all_lanes(v2l m)
 {
@@ -66,6 +60,19 @@ inline bool all_lanes(v2l m)
     return __builtin_ia32_movmskpd(reinterpret_cast<v2d>(m)) == 3;
 #else
     return (m[0] & m[1]) != 0;
+#endif
+}
+
+// |a| >= la or |b| >= lb in either lane (NaN: false, as the comparison), in one mask: written
+// with the SSE2 intrinsics, as GCC's vector extension turns the OR of two comparisons into
+// scalar code
+inline bool any_abs_ge(v2d a, v2d la, v2d b, v2d lb)
+{
+#if defined(__SSE2__)
+    const __m128d abs = _mm_castsi128_pd(_mm_set1_epi64x(0x7fffffffffffffffLL));
+    return _mm_movemask_pd(_mm_or_pd(_mm_cmpge_pd(_mm_and_pd(a, abs), la), _mm_cmpge_pd(_mm_and_pd(b, abs), lb))) != 0;
+#else
+    return std::fabs(a[0]) >= la[0] || std::fabs(a[1]) >= la[1] || std::fabs(b[0]) >= lb[0] || std::fabs(b[1]) >= lb[1];
 #endif
 }
 
@@ -172,8 +179,8 @@ template <int N> __attribute__((always_inline)) inline v2d cam_moment2(const Cam
     return -(v * a);
 }
 
-// transition_apply() for a cam of degree N (N as in cam_moment2; 0: no cam), inlined into it
-// once per degree, so its cam is dispatched once per step.
+// The transition step for a cam of degree N (N as in cam_moment2; 0: no cam): the body of
+// transition_apply_base<N> and transition_apply_v3<N> (transition_fn()).
 template <int N>
 __attribute__((always_inline)) inline void transition_body(const Transition &T, double *xs, double cmd, double f0,
                                                            double f1, const Cam *cam, double hh, double *x_prev)
@@ -230,31 +237,50 @@ __attribute__((always_inline)) inline void transition_body(const Transition &T, 
 // x += the transition's step (Transition) from x, the inputs and, with a cam, its four stage
 // moments. The stage moments are taken two at a time (n0 and n1 depend on x alone, n2 and n3 on
 // k1 and k2), each lane the scalar Horner sum. x_prev (optional) receives the 12 states before
-// the step. Built twice: for x86-64-v3 CPUs (AVX2 and FMA: one vfmadd per fused multiply-add) and
-// for the baseline (libm's fma); the operations are the same explicit fused multiply-adds in
-// the same order, nothing contracted (-ffp-contract=off), so both give the same bits. Only
-// this function is built for FMA: compiling hostsim with -mfma would also switch Eigen's
-// products (the loads, the transition's matrices) to FMA and AVX packets and change their
-// rounding between machines. HOSTSIM_TRANSITION_TARGET empty: the baseline alone (the test
+// the step. One function per cam degree (transition_body<N>), picked once per plant
+// (transition_fn()), so a step is one indirect call with no dispatch on the degree. Each is
+// built twice: for x86-64-v3 CPUs (AVX2 and FMA: one vfmadd per fused multiply-add) and for the
+// baseline (libm's fma); the operations are the same explicit fused multiply-adds in the same
+// order, nothing contracted (-ffp-contract=off), so both give the same bits. Only these
+// functions are built for FMA: compiling hostsim with -mfma would also switch Eigen's products
+// (the loads, the transition's matrices) to FMA and AVX packets and change their rounding
+// between machines. HOSTSIM_TRANSITION_TARGET defined (empty): the baseline alone (the test
 // that the two builds agree).
-#ifndef HOSTSIM_TRANSITION_TARGET
-#define HOSTSIM_TRANSITION_TARGET __attribute__((target_clones("arch=x86-64-v3", "default")))
-#endif
-HOSTSIM_TRANSITION_TARGET void transition_apply(const Transition &T, double *xs, double cmd, double f0, double f1,
-                                                const Cam *cam, double hh, double *x_prev)
+using TransitionFn = void (*)(const Transition &, double *, double, double, double, const Cam *, double, double *);
+template <int N>
+void transition_apply_base(const Transition &T, double *xs, double cmd, double f0, double f1, const Cam *cam, double hh,
+                           double *x_prev)
 {
-    switch (cam ? cam->n : 0) {
-    case 0: transition_body<0>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
-    case 1: transition_body<1>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
-    case 2: transition_body<2>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
-    case 3: transition_body<3>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
-    case 4: transition_body<4>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
-    case 5: transition_body<5>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
-    case 6: transition_body<6>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
-    case 7: transition_body<7>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
-    case 8: transition_body<8>(T, xs, cmd, f0, f1, cam, hh, x_prev); break;
-    default: transition_body<-1>(T, xs, cmd, f0, f1, cam, hh, x_prev);
+    transition_body<N>(T, xs, cmd, f0, f1, cam, hh, x_prev);
+}
+#if !defined(HOSTSIM_TRANSITION_TARGET) && defined(__x86_64__)
+#define HOSTSIM_TRANSITION_V3 1
+template <int N>
+__attribute__((target("arch=x86-64-v3"))) void transition_apply_v3(const Transition &T, double *xs, double cmd,
+                                                                   double f0, double f1, const Cam *cam, double hh,
+                                                                   double *x_prev)
+{
+    transition_body<N>(T, xs, cmd, f0, f1, cam, hh, x_prev);
+}
+#endif
+
+// The transition step for a cam of n coefficients (0: no cam; as Cam::n) on this CPU: the
+// x86-64-v3 build where the CPU has it (the test target_clones("arch=x86-64-v3") makes).
+TransitionFn transition_fn(int n)
+{
+#define HOSTSIM_TRANSITION_TABLE(F)                                                                                    \
+    {                                                                                                                  \
+        F<0>, F<1>, F<2>, F<3>, F<4>, F<5>, F<6>, F<7>, F<8>, F<-1>                                                    \
     }
+    static constexpr TransitionFn base[] = HOSTSIM_TRANSITION_TABLE(transition_apply_base);
+    const int i = n >= 0 && n <= 8 ? n : 9;
+#ifdef HOSTSIM_TRANSITION_V3
+    static constexpr TransitionFn v3[] = HOSTSIM_TRANSITION_TABLE(transition_apply_v3);
+    __builtin_cpu_init();
+    if (__builtin_cpu_supports("x86-64-v3")) return v3[i];
+#endif
+#undef HOSTSIM_TRANSITION_TABLE
+    return base[i];
 }
 
 // uint64 to double as static_cast does, through the signed conversion (one instruction on
@@ -275,8 +301,9 @@ bool active(uint64_t tick, uint64_t at, uint64_t dur) { return tick >= at && (du
 struct plant {
     RigParams rig;
     Aeroelastic aero;
-    mutable Loads loads{}; // load_matrices(loads.U); U = NaN: not built yet
-    Transition tr{};       // transition(); U = NaN: not built yet
+    mutable Loads loads{};           // load_matrices(loads.U); U = NaN: not built yet
+    Transition tr{};                 // transition(); U = NaN: not built yet
+    TransitionFn tr_apply = nullptr; // transition_fn() of the cam in use (plant_create)
     // fast_tick()'s test that the transition and the loads are built for the one airspeed
     // prof_u[0] and the tick h_tick, kept by every writer of tr.U, tr.h, loads.U and prof_u
     mutable bool tr_current = false;
@@ -309,12 +336,15 @@ struct plant {
     std::vector<double> prof_t{0.0}, prof_u{0.0};
     plant_profile_t prof_mode = PLANT_PROFILE_LINEAR;
     // The command written since the last latch: a flap angle (plant_write_flap_command_rad) or
-    // a pulse width (plant_write_servo_pulse_us), converted only where it is latched
-    // (pending_rad()), with the arithmetic the conversion had when it ran at every write.
+    // a pulse width (plant_write_servo_pulse_us, or _ns: pending_pulse_ns), converted only where
+    // it is latched (pending_rad()), with the arithmetic the conversion had when it ran at every
+    // write.
     double pending_cmd_rad = 0.0, pending_pulse_us = 0.0, latched_cmd_rad = 0.0;
-    bool pending_is_pulse = false;
+    uint32_t pending_pulse_ns = 0;
+    enum Pending : uint8_t { kPendingRad, kPendingUs, kPendingNs } pending = kPendingRad;
     uint64_t tick = 0, next_frame = 0;
     double next_frame_t = 0.0; // next_frame / frame_hz (set_next_frame())
+    uint64_t latch_tick = 0;   // first_latch_tick(next_frame_t) (set_next_frame())
     Friction fr{{false, false}, {0.0, 0.0}};
     uint32_t flags = 0, latched_flags = 0;
     Pulse gusts[kMaxDisturbances]{}, impulses[kMaxDisturbances]{};
@@ -611,8 +641,9 @@ struct plant {
 
     double pending_rad() const
     {
-        if (!pending_is_pulse) return pending_cmd_rad;
-        const double deg = (pending_pulse_us - rig.pulse_neutral_us) / rig.pulse_us_per_deg;
+        if (pending == kPendingRad) return pending_cmd_rad;
+        const double us = pending == kPendingNs ? pending_pulse_ns / 1000.0 : pending_pulse_us;
+        const double deg = (us - rig.pulse_neutral_us) / rig.pulse_us_per_deg;
         return deg * kDeg;
     }
 
@@ -620,6 +651,23 @@ struct plant {
     {
         next_frame = k;
         next_frame_t = static_cast<double>(k) / frame_hz;
+        latch_tick = first_latch_tick(next_frame_t);
+    }
+
+    // The first tick n at which fast_tick()'s latch_frames() latches edge time tf: its test
+    // tf <= n h_tick + 1e-6 h_tick (with t and h_sub as fast_tick() sets them) is monotone in n,
+    // so it fails at every earlier tick and fast_tick() calls latch_frames() from n on only.
+    uint64_t first_latch_tick(double tf) const
+    {
+        const double hh = h_tick;
+        auto latches = [&](uint64_t n) { return tf <= u64_to_double(n) * hh + 1e-6 * hh; };
+        const double est = tf / hh;
+        if (!(est > 0.0)) return 0; // (tf <= 0: every tick)
+        if (!(est < 4.0e18)) return UINT64_MAX;
+        uint64_t n = static_cast<uint64_t>(est); // (a start near the answer)
+        while (n > 0 && latches(n - 1)) --n;
+        while (!latches(n)) ++n;
+        return n;
     }
 
     void latch_frames(double t)
@@ -835,8 +883,7 @@ struct plant {
         if (!(U == tr.U && hh == tr.h)) build_transition(U, hh);
         if (!(U == loads.U)) load_matrices(U);
         if (!servo_uncut(xs[2], xs[5], cmd, hh)) return false;
-        transition_apply(tr, xs, cmd, -fc[0] * fr.dir[0], -fc[1] * fr.dir[1], cfg.nonlinear_cam ? &cam_h : nullptr, hh,
-                         nullptr);
+        tr_apply(tr, xs, cmd, -fc[0] * fr.dir[0], -fc[1] * fr.dir[1], &cam_h, hh, nullptr);
         ++n_transition;
         return true;
     }
@@ -878,8 +925,10 @@ struct plant {
         const double latched0 = latched_cmd_rad;
         const uint64_t frame0 = next_frame;
         flags = 0;
-        h_sub = hh;
-        latch_frames(u64_to_double(tick) * hh);
+        if (tick >= latch_tick) { // (latch_frames() latches nothing before)
+            h_sub = hh;
+            latch_frames(u64_to_double(tick) * hh);
+        }
         const double cmd = latched_cmd_rad;
         double *xs = x.data();
         if (!servo_uncut(xs[2], xs[5], cmd, hh)) {
@@ -896,16 +945,14 @@ struct plant {
         fr.dir[1] = d1;
         const v2d f = -v2d{fc[0], fc[1]} * d;
         double x0[12];
-        transition_apply(tr, xs, cmd, f[0], f[1], cfg.nonlinear_cam ? &cam_h : nullptr, hh, x0);
+        tr_apply(tr, xs, cmd, f[0], f[1], &cam_h, hh, x0);
         // a friction axis whose sign changed: after_substep() may stick it; an event either way
         // (its velocity was nonzero, d = +-1: v d > 0 exactly where sgn(v) is still d)
         bool event = (fc_on[0] && !(xs[3] * d0 > 0.0)) || (fc_on[1] && !(xs[4] * d1 > 0.0));
         if (!event) {
             // limits_and_flags() changes something only where one of these is at its limit
             // (stop_hit: the stops, +inf without them); else only the stall flag can be set
-            const v2d a = {xs[5], xs[2]}, b = {xs[0], xs[1]};
-            const v2l hit = (v2l)((v2d)((v2l)a & kAbsMask) >= servo_hit) | (v2l)((v2d)((v2l)b & kAbsMask) >= stop_hit);
-            if (any_lane(hit)) {
+            if (any_abs_ge(v2d{xs[5], xs[2]}, servo_hit, v2d{xs[0], xs[1]}, stop_hit)) {
                 limits_and_flags();
                 event = (fc_on[0] && !(xs[3] * d0 > 0.0)) || (fc_on[1] && !(xs[4] * d1 > 0.0));
             } else if (xs[1] > stall_pos || xs[1] < stall_neg) {
@@ -1104,6 +1151,7 @@ int plant_create(const char *model_path, const plant_config_t *config, plant_t *
         p->servo_hit = v2d{p->servo_rate, p->servo_lim};
         p->stop_hit = c.hard_stops ? v2d{p->stop_lim[0], p->stop_lim[1]} : v2d{INFINITY, INFINITY};
         p->update_plain();
+        p->tr_apply = transition_fn(c.nonlinear_cam ? p->cam_h.n : 0);
         p->res[0] = rig.plunge_m_per_count;
         p->res[1] = 2.0 * M_PI / rig.pitch_counts_per_rev;
         p->rng = c.noise_seed;
@@ -1189,7 +1237,7 @@ int plant_write_flap_command_rad(plant_t *p, double beta_com_rad)
 {
     if (p == nullptr || !is_finite(beta_com_rad)) return PLANT_ERR_ARG;
     p->pending_cmd_rad = beta_com_rad;
-    p->pending_is_pulse = false;
+    p->pending = plant::kPendingRad;
     return PLANT_OK;
 }
 
@@ -1197,7 +1245,15 @@ int plant_write_servo_pulse_us(plant_t *p, double pulse_us)
 {
     if (p == nullptr || !is_finite(pulse_us)) return PLANT_ERR_ARG;
     p->pending_pulse_us = pulse_us;
-    p->pending_is_pulse = true;
+    p->pending = plant::kPendingUs;
+    return PLANT_OK;
+}
+
+int plant_write_servo_pulse_ns(plant_t *p, uint32_t pulse_ns)
+{
+    if (p == nullptr) return PLANT_ERR_ARG;
+    p->pending_pulse_ns = pulse_ns;
+    p->pending = plant::kPendingNs;
     return PLANT_OK;
 }
 

@@ -102,6 +102,37 @@ static void test_missing_model_file_is_an_error_with_message(void **st)
     assert_int_equal(strlen(tiny), sizeof tiny - 1);
 }
 
+/* A pulse in ns is the pulse in us it stands for (ns / 1000.0): the same bits over a run whose
+ * pulse changes every tick (the frames latch one in 20), through the servo's limits. */
+static void test_pulse_ns_flies_as_the_same_pulse_in_us(void **st)
+{
+    (void)st;
+    plant_config_t cfg = plant_config_default();
+    cfg.nonlinear_cam = 1;
+    plant_t *a = make(&cfg), *b = make(&cfg);
+    const double t0 = 0.0, u0 = 18.0;
+    assert_int_equal(plant_set_airspeed_profile(a, &t0, &u0, 1, PLANT_PROFILE_LINEAR), PLANT_OK);
+    assert_int_equal(plant_set_airspeed_profile(b, &t0, &u0, 1, PLANT_PROFILE_LINEAR), PLANT_OK);
+    assert_int_equal(plant_write_servo_pulse_ns(NULL, 1500000u), PLANT_ERR_ARG);
+    double xa[PLANT_N_STATES], xb[PLANT_N_STATES];
+    int moved = 0;
+    for (int k = 0; k < 3000; ++k) {
+        const uint32_t ns = (uint32_t)(1500000 + 400000 * sin(0.011 * k) + (k % 7) * 333);
+        assert_int_equal(plant_write_servo_pulse_us(a, ns / 1000.0), PLANT_OK);
+        assert_int_equal(plant_write_servo_pulse_ns(b, ns), PLANT_OK);
+        assert_int_equal(plant_step(a), PLANT_OK);
+        assert_int_equal(plant_step(b), PLANT_OK);
+        plant_get_state(a, xa);
+        plant_get_state(b, xb);
+        assert_memory_equal(xa, xb, sizeof xa);
+        assert_true(plant_servo_command_rad(a) == plant_servo_command_rad(b));
+        moved |= fabs(xa[2]) > 0.1;
+    }
+    assert_true(moved);
+    plant_destroy(a);
+    plant_destroy(b);
+}
+
 static void test_bad_arguments_are_rejected(void **st)
 {
     (void)st;
@@ -174,6 +205,7 @@ int main(void)
         cmocka_unit_test(test_create_at_rest_reads_zero_counts),
         cmocka_unit_test(test_missing_model_file_is_an_error_with_message),
         cmocka_unit_test(test_hand_preroll_moves_holds_then_lets_go),
+        cmocka_unit_test(test_pulse_ns_flies_as_the_same_pulse_in_us),
         cmocka_unit_test(test_bad_arguments_are_rejected),
         cmocka_unit_test(test_full_feature_run_stays_finite_and_inside_stops),
     };

@@ -123,8 +123,8 @@ void board_get_info(board_info_t *info)
 
 void board_read_encoder_counts(uint16_t counts[BOARD_ENC_COUNT])
 {
-    if (g.setup.io.read_encoders) {
-        g.setup.io.read_encoders(g.setup.io.ctx, counts);
+    if (g.setup.plant) {
+        plant_read_encoders(g.setup.plant, counts);
     } else {
         counts[0] = counts[1] = 0;
     }
@@ -142,7 +142,7 @@ int board_write_servo_pulse_ns(uint32_t pulse_ns)
         clamped = 1;
     }
     g.last_pulse_ns = pulse_ns;
-    if (g.setup.io.write_servo_pulse_ns) g.setup.io.write_servo_pulse_ns(g.setup.io.ctx, pulse_ns);
+    if (g.setup.plant) (void)plant_write_servo_pulse_ns(g.setup.plant, pulse_ns);
     return clamped;
 }
 

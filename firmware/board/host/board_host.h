@@ -5,6 +5,7 @@
 #include <stdint.h>
 
 #include "board.h"
+#include "plant.h"
 
 /* Each of the two gain slots (a file or RAM): room for one gains record. */
 #define BOARD_HOST_GAIN_SLOT_BYTES 32768u
@@ -14,12 +15,6 @@
 #define BOARD_HOST_REPLAY_BYTES  4096u
 #define BOARD_HOST_REPLAY_OFFSET (BOARD_GAIN_SLOT_COUNT * BOARD_HOST_GAIN_SLOT_BYTES)
 
-/* The plant side of the board: in the host-in-the-loop runner these call hostsim. */
-typedef struct {
-    void *ctx;
-    void (*read_encoders)(void *ctx, uint16_t counts[BOARD_ENC_COUNT]);
-    void (*write_servo_pulse_ns)(void *ctx, uint32_t pulse_ns);
-} board_host_io_t;
 
 typedef enum {
     BOARD_HOST_LOCKSTEP = 0, /* board_wait_tick() returns at once: as fast as the CPU allows */
@@ -28,7 +23,10 @@ typedef enum {
 } board_host_pacing_t;
 
 typedef struct {
-    board_host_io_t io;
+    /* the plant side of the board: hostsim's encoders and servo input, called directly (the
+     * runner's link-time optimisation inlines them into its tick); NULL: the encoders read 0
+     * and pulses go nowhere */
+    plant_t *plant;
     board_host_pacing_t pacing;
     int link_rx_fd; /* -1: no link */
     int link_tx_fd;

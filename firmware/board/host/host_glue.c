@@ -1,4 +1,4 @@
-/* host_glue.c: plant I/O, gain and replay-region storage, board config and the hand pre-roll shared by the host programs. */
+/* host_glue.c: what the host programs share: one-line user errors, option numbers, the hand push. */
 #define _POSIX_C_SOURCE 200809L
 #include "host_glue.h"
 
@@ -57,15 +57,6 @@ void host_pair(const char *flag, const char *text, const char *what, double *a, 
     buf[comma - text] = 0;
     *a = host_num(flag, buf);
     *b = host_num(flag, comma + 1);
-}
-
-static void io_read(void *ctx, uint16_t counts[BOARD_ENC_COUNT]) { plant_read_encoders(ctx, counts); }
-static void io_write(void *ctx, uint32_t ns) { (void)plant_write_servo_pulse_us(ctx, ns / 1000.0); }
-
-board_host_io_t host_plant_io(plant_t *plant)
-{
-    board_host_io_t io = {.ctx = plant, .read_encoders = io_read, .write_servo_pulse_ns = io_write};
-    return io;
 }
 
 _Static_assert(GAINS_RECORD_BYTES <= BOARD_HOST_GAIN_SLOT_BYTES, "a gains record fits one host gain slot");

@@ -1,4 +1,4 @@
-/* host_glue.h: what the host programs (sim runner, pty firmware) share around the core: plant I/O, gain and replay storage, board config, the hand pre-roll. */
+/* host_glue.h: what the host programs (sim runner, pty firmware) share around the core: gain and replay storage, board config, the hand pre-roll. */
 #ifndef AEROCTL_HOST_GLUE_H
 #define AEROCTL_HOST_GLUE_H
 
@@ -16,9 +16,6 @@ double host_num(const char *flag, const char *text);
 int host_fields(const char *flag, const char *text, double *v, int n);
 /* Two finite numbers "A,B" into *a, *b, or host_die("<flag>: want <what>, got '<text>'"). */
 void host_pair(const char *flag, const char *text, const char *what, double *a, double *b);
-
-/* The host board's plant callbacks: encoders from hostsim, servo pulse to it. */
-board_host_io_t host_plant_io(plant_t *plant);
 
 /* The storage tables of the core: firmware/board/board_storage.h; the servo side of the
  * board configuration from the rig: firmware/board/board_rig.h (every board). */

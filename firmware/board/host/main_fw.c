@@ -338,7 +338,7 @@ int main(int argc, char **argv)
         fflush(stdout);
     }
 
-    board_host_setup_t setup = {.io = host_plant_io(plant),
+    board_host_setup_t setup = {.plant = plant,
                                 .pacing = realtime ? BOARD_HOST_REALTIME : BOARD_HOST_LOCKSTEP,
                                 .link_rx_fd = rx_fd,
                                 .link_tx_fd = tx_fd,

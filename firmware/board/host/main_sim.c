@@ -116,11 +116,8 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
             host_die("bad --dropout");
     }
 
-    board_host_setup_t setup = {.io = host_plant_io(plant),
-                                .pacing = BOARD_HOST_LOCKSTEP,
-                                .link_rx_fd = -1,
-                                .link_tx_fd = -1,
-                                .flash_path = o.flash};
+    board_host_setup_t setup = {
+        .plant = plant, .pacing = BOARD_HOST_LOCKSTEP, .link_rx_fd = -1, .link_tx_fd = -1, .flash_path = o.flash};
     board_host_configure(&setup);
     for (int i = 0; i < o.n_overrun; i++) {
         long k = lround(o.overrun[i].t * o.tick_hz) + pre_ticks + 1;
