@@ -20,18 +20,40 @@ static_assert(sizeof(gains_err_names) / sizeof(gains_err_names[0]) == GAINS_ERR_
 #define NO GAINS_N_OUT
 
 /* Canonical bytes go to a buffer, a running SHA-256, or both, so digesting needs no
- * GAINS_ENTRY_WIRE_BYTES buffer on the stack. */
+ * GAINS_ENTRY_WIRE_BYTES buffer on the stack: the hash takes them a whole block at a time
+ * from `chunk` (one sha256_update per 64 bytes instead of one per 4-byte value). */
 typedef struct {
     uint8_t *buf;
     sha256_state_t *sh;
     size_t n;
+    uint8_t chunk[SHA256_BLOCK_BYTES];
+    size_t chunk_len;
 } sink_t;
 
 static void put(sink_t *k, const uint8_t *b, size_t len)
 {
     if (k->buf) memcpy(k->buf + k->n, b, len);
-    if (k->sh) sha256_update(k->sh, b, len);
     k->n += len;
+    if (!k->sh) return;
+    while (len > 0) {
+        size_t take = SHA256_BLOCK_BYTES - k->chunk_len;
+        if (take > len) take = len;
+        memcpy(k->chunk + k->chunk_len, b, take);
+        k->chunk_len += take;
+        b += take;
+        len -= take;
+        if (k->chunk_len == SHA256_BLOCK_BYTES) {
+            sha256_update(k->sh, k->chunk, SHA256_BLOCK_BYTES);
+            k->chunk_len = 0;
+        }
+    }
+}
+
+/* The bytes still in the chunk into the hash. */
+static void sink_flush(sink_t *k)
+{
+    if (k->sh && k->chunk_len) sha256_update(k->sh, k->chunk, k->chunk_len);
+    k->chunk_len = 0;
 }
 
 static void put_u32(sink_t *k, uint32_t v)
@@ -125,7 +147,7 @@ static void serialize(const gains_entry_t *e, sink_t *k)
 
 size_t gains_entry_serialize(const gains_entry_t *e, uint8_t *buf)
 {
-    sink_t k = {buf, NULL, 0};
+    sink_t k = {.buf = buf};
     serialize(e, &k);
     return k.n;
 }
@@ -134,8 +156,9 @@ void gains_entry_digest(const gains_entry_t *e, uint8_t out[GAINS_HASH_LEN])
 {
     sha256_state_t sh;
     sha256_init(&sh);
-    sink_t k = {NULL, &sh, 0};
+    sink_t k = {.sh = &sh};
     serialize(e, &k);
+    sink_flush(&k);
     sha256_final(&sh, out);
 }
 
@@ -303,18 +326,23 @@ static double norm_inf(const double *M, uint16_t n)
     return worst;
 }
 
-static int schur_stable(double *M, double *T, uint16_t n)
+static int schur_stable(double *restrict M, double *restrict T, uint16_t n)
 {
     for (int j = 0; j <= 16; j++) {
         double a = norm_inf(M, n);
         if (!(a < 1e150)) return 0; /* NaN, Inf or diverging */
         if (a < 0.5) return 1;
-        for (uint16_t r = 0; r < n; r++)
-            for (uint16_t c = 0; c < n; c++) {
-                double s = 0.0;
-                for (uint16_t k = 0; k < n; k++) s += M[r * NS + k] * M[k * NS + c];
-                T[r * NS + c] = s;
+        /* T = M M, each element summed over k = 0..n-1 in that order from 0.0 (row by row:
+         * the inner loop runs along a row of M and of T, the same sums as a dot product per
+         * element) */
+        for (uint16_t r = 0; r < n; r++) {
+            double *t = &T[r * NS];
+            for (uint16_t c = 0; c < n; c++) t[c] = 0.0;
+            for (uint16_t k = 0; k < n; k++) {
+                const double m = M[r * NS + k], *mk = &M[k * NS];
+                for (uint16_t c = 0; c < n; c++) t[c] += m * mk[c];
             }
+        }
         memcpy(M, T, sizeof(double) * NS * NS);
     }
     return 0;
