@@ -40,23 +40,105 @@ PAPER_GAINS = GAIN_SETS_DIR / "paper-19p06.toml"
 SCHEDULE_GAINS = GAIN_SETS_DIR / "schedule-servo-1-37.toml"  # the set the firmware flies
 
 
-def write_runner_gains(gs: GainSet, path: str | Path) -> Path:
-    """The gain set for the runner, which reads the ordinary gain-set file.
+# The runner form of a gain set (firmware/board/host/gainfile.h): the runner reads it without a
+# TOML parse; the same numbers, checked there as the TOML's are.
+RUNNER_GAINS_MAGIC = b"\x89AGSRUN\n"
+RUNNER_GAINS_VERSION = 1
 
-    A copy of ``gs``'s file in the run folder, byte for byte what was hashed (its SHA-256 is
-    the set hash the runner's firmware reports, as after an upload).
+
+def runner_gains_bytes(data: bytes, where: str = "gain set") -> bytes:
+    """The runner form of a gain-set file's bytes ``data`` (gainfile.h's layout).
+
+    The set hash it carries is the SHA-256 of ``data``; the numbers are ``data``'s, parsed
+    as TOML (doubles, the quantised copies and formats as int32).
+
+    Parameters
+    ----------
+    data : bytes
+        The gain-set file, byte for byte.
+    where : str
+        The file's name for messages.
+
+    Returns
+    -------
+    bytes
+        The runner form; a :class:`UserError` when ``data`` is not a gain set it can hold.
+    """
+    import struct
+    import tomllib
+    import zlib
+
+    try:
+        doc = tomllib.loads(data.decode())
+        meta = doc["meta"]
+        name = meta["name"].encode()
+        n = meta["n_states"]
+        entries = doc["entry"]
+        if not (isinstance(n, int) and 1 <= n <= 16) or not 1 <= len(name) <= 31 or b"\0" in name:
+            raise ValueError("n_states or name out of range")
+
+        def num(v):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"{v!r} is not a number")
+            return float(v)
+
+        def flat(m):
+            return [x for row in m for x in row] if m and isinstance(m[0], list) else list(m)
+
+        body = [struct.pack("<IId", n, len(entries), num(meta["tick_hz"]))]
+        for e in entries:
+            body.append(struct.pack("<3d", *(num(e[k]) for k in ("airspeed_lo_mps", "airspeed_hi_mps", "design_airspeed_mps"))))
+            body.append(struct.pack("<8i", *(e["q"][k] for k in ("phi", "gamma", "l", "c", "k", "x", "y", "u"))))
+            mats = [flat(e[k]) for k in ("Phi", "Gamma", "L", "C", "K")]
+            quant = [flat(e["quantised"][k]) for k in ("Phi", "Gamma", "L", "C", "K")]
+            body.append(struct.pack(f"<{sum(map(len, mats))}d", *(num(x) for m in mats for x in m)))
+            body.append(struct.pack(f"<{sum(map(len, quant))}i", *(x for m in quant for x in m)))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError, IndexError, struct.error) as exc:
+        raise UserError(f"{where}: cannot write the runner form: {exc}") from None
+    head = RUNNER_GAINS_MAGIC + struct.pack("<I", RUNNER_GAINS_VERSION)
+    rest = hashlib.sha256(data).digest() + name.ljust(32, b"\0") + b"".join(body)
+    total = len(head) + 4 + len(rest) + 4
+    out = head + struct.pack("<I", total) + rest
+    return out + struct.pack("<I", zlib.crc32(out))
+
+
+def write_runner_gains(gs: GainSet, path: str | Path) -> Path:
+    """The gain set for the runner, in its runner form (:func:`runner_gains_bytes`).
+
+    Written from ``gs``'s file, byte for byte what was hashed (its SHA-256 is the set hash
+    the runner's firmware reports, as after an upload); the runner reads it without a TOML
+    parse (the ordinary file works too, at the cost of the parse).
 
     Parameters
     ----------
     gs : GainSet
-        The loaded set (its ``source`` file is copied).
+        The loaded set (its ``source`` file is read).
     path : str or Path
-        Where to write the copy.
+        Where to write it.
 
     Returns
     -------
     Path
         ``path``; a :class:`UserError` when the file changed since it was loaded.
+    """
+    p = Path(path)
+    p.write_bytes(runner_gains_bytes(gainset_bytes(gs), f"gain set {gs.source}"))
+    return p
+
+
+def gainset_bytes(gs: GainSet) -> bytes:
+    """``gs``'s file as it was hashed.
+
+    Parameters
+    ----------
+    gs : GainSet
+        The loaded set.
+
+    Returns
+    -------
+    bytes
+        The bytes whose SHA-256 is ``gs.file_sha256``; a :class:`UserError` when the file
+        changed since it was loaded.
     """
     try:
         data = Path(gs.source).read_text().encode()
@@ -64,9 +146,7 @@ def write_runner_gains(gs: GainSet, path: str | Path) -> Path:
         raise UserError(f"gain set {gs.source}: {exc.strerror}") from None
     if hashlib.sha256(data).hexdigest() != gs.file_sha256:
         raise UserError(f"gain set {gs.source} changed since it was loaded")
-    p = Path(path)
-    p.write_bytes(data)
-    return p
+    return data
 
 
 @dataclass
@@ -407,7 +487,7 @@ def runner_columns(n_xhat: int, numeric: str = "float") -> list[tuple[str, str]]
 
 
 def run_scenario(sc: Scenario, out_dir: str | Path) -> tuple[Run, dict]:
-    """Run one scenario into ``out_dir`` (run.bin, gains.toml); return the run and its verdict.
+    """Run one scenario into ``out_dir`` (run.bin, gains.toml, gains.bin); return the run and its verdict.
 
     Parameters
     ----------
@@ -434,7 +514,8 @@ def run_scenario(sc: Scenario, out_dir: str | Path) -> tuple[Run, dict]:
         gs = load_gainset(sc.gains)
         if abs(gs.tick_hz - sc.tick_hz) > 1e-9:
             raise UserError(f"gain set {sc.gains} was designed for {gs.tick_hz} Hz, scenario ticks at {sc.tick_hz} Hz")
-        gains_bin = write_runner_gains(gs, out / "gains.toml")
+        gains_bin = write_runner_gains(gs, out / "gains.bin")
+        (out / "gains.toml").write_bytes(gainset_bytes(gs))  # the run's record of the set it flew
     # The firmware's rig parameters come from the same model file as the plant's physics.
     from .model import load_model
     from .rigcodegen import write_rig_files

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from aeroctl.errors import UserError
-from aeroctl.gainset import load_gainset
 from aeroctl.paths import DEFAULT_MODEL, GAIN_SETS_DIR
 from aeroctl.rigcodegen import write_rig_files
 from aeroctl.simrun import (
@@ -21,7 +20,6 @@ from aeroctl.simrun import (
     Scenario,
     run_scenario,
     runner_columns,
-    write_runner_gains,
 )
 
 H20 = str(GAIN_SETS_DIR / "u19p06-h20.toml")
@@ -105,8 +103,8 @@ def test_float_and_fixed_builds_agree(tmp_path):
 
 
 def test_runner_refuses_gains_the_firmware_would_quantise_differently(tmp_path):
-    gs = load_gainset(PAPER_GAINS)
-    p = write_runner_gains(gs, tmp_path / "g.toml")
+    p = tmp_path / "g.toml"  # the TOML the runner also reads (the runner form: test_runner_gains_form.py)
+    p.write_bytes(Path(PAPER_GAINS).read_bytes())
     text = p.read_text()
     # the first Phi_q int32 of entry 0: the first number after [entry.quantised] Phi = [ [
     at = text.index("[entry.quantised]")
