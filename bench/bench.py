@@ -82,8 +82,11 @@ def rig_file(tmp):
         _RIG["txt"] = None
         if "--rig" in helptext:
             from aeroctl.rigcodegen import write_rig_files
+            from aeroctl.simrun import write_runner_model
 
             _RIG["txt"] = str(write_rig_files(str(MODEL), Path(tmp) / "rig")[1])
+            # the model as aeroctl.simrun hands it to the runner (its runner form)
+            _RIG["model"] = str(write_runner_model(MODEL, Path(tmp) / "rig" / "model.bin"))
     return _RIG["txt"]
 
 
@@ -93,7 +96,7 @@ def runner_argv(
     duration,
     speed=PAPER["speed"],
     substeps=None,
-    model=MODEL,
+    model=None,
     ic=PAPER["ic"],
     cam=PAPER["cam"],
     extra=(),
@@ -101,6 +104,7 @@ def runner_argv(
     # The rig text carries only firmware-side constants (servo calibration, encoder scales),
     # which the Monte-Carlo model edits leave alone, so one file serves every run.
     rig = _RIG.get("txt")
+    model = model or _RIG.get("model") or MODEL
     a = [str(RUNNER), "--model", str(model)] + (["--rig", rig] if rig else [])
     a += ["--duration", repr(duration), "--speed", repr(speed), "--ic", ic, "--cam", cam]
     a += ["--batch", str(out)] if str(out).endswith(".batch") else ["--out", str(out)]

@@ -87,13 +87,23 @@ def runner_gains_bytes(data: bytes, where: str = "gain set") -> bytes:
 
         body = [struct.pack("<IId", n, len(entries), num(meta["tick_hz"]))]
         for e in entries:
-            body.append(struct.pack("<3d", *(num(e[k]) for k in ("airspeed_lo_mps", "airspeed_hi_mps", "design_airspeed_mps"))))
+            body.append(
+                struct.pack("<3d", *(num(e[k]) for k in ("airspeed_lo_mps", "airspeed_hi_mps", "design_airspeed_mps")))
+            )
             body.append(struct.pack("<8i", *(e["q"][k] for k in ("phi", "gamma", "l", "c", "k", "x", "y", "u"))))
             mats = [flat(e[k]) for k in ("Phi", "Gamma", "L", "C", "K")]
             quant = [flat(e["quantised"][k]) for k in ("Phi", "Gamma", "L", "C", "K")]
             body.append(struct.pack(f"<{sum(map(len, mats))}d", *(num(x) for m in mats for x in m)))
             body.append(struct.pack(f"<{sum(map(len, quant))}i", *(x for m in quant for x in m)))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError, IndexError, struct.error) as exc:
+    except (
+        UnicodeDecodeError,
+        tomllib.TOMLDecodeError,
+        KeyError,
+        TypeError,
+        ValueError,
+        IndexError,
+        struct.error,
+    ) as exc:
         raise UserError(f"{where}: cannot write the runner form: {exc}") from None
     head = RUNNER_GAINS_MAGIC + struct.pack("<I", RUNNER_GAINS_VERSION)
     rest = hashlib.sha256(data).digest() + name.ljust(32, b"\0") + b"".join(body)
@@ -147,6 +157,85 @@ def gainset_bytes(gs: GainSet) -> bytes:
     if hashlib.sha256(data).hexdigest() != gs.file_sha256:
         raise UserError(f"gain set {gs.source} changed since it was loaded")
     return data
+
+
+# The runner form of a rig model (hostsim/src/rig_model.hpp): its numbers by "table.key".
+RUNNER_MODEL_MAGIC = b"\x89AGMRUN\n"
+RUNNER_MODEL_VERSION = 1
+
+
+def runner_model_bytes(data: bytes, where: str = "model file") -> bytes:
+    """The runner form of a model file's bytes ``data`` (rig_model.hpp's layout).
+
+    Every key of every top-level table: a number (kind 0), an array of numbers (kind 1) or
+    anything else (kind 2, no values), named ``table.key``; the numbers as doubles.
+
+    Parameters
+    ----------
+    data : bytes
+        The model file (TOML).
+    where : str
+        The file's name for messages.
+
+    Returns
+    -------
+    bytes
+        The runner form; a :class:`UserError` when ``data`` is not TOML.
+    """
+    import struct
+    import tomllib
+    import zlib
+
+    def is_num(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    try:
+        doc = tomllib.loads(data.decode())
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise UserError(f"{where}: {exc}") from None
+    items = []
+    for table, keys in doc.items():
+        if not isinstance(keys, dict):
+            continue
+        for key, v in keys.items():
+            name = f"{table}.{key}".encode()
+            if len(name) > 255:
+                raise UserError(f"{where}: key [{table}] {key}: name longer than 255 bytes")
+            if is_num(v):
+                kind, vals = 0, [float(v)]
+            elif isinstance(v, list) and all(is_num(x) for x in v):
+                kind, vals = 1, [float(x) for x in v]
+            else:
+                kind, vals = 2, []
+            items.append(struct.pack("<BB", kind, len(name)) + name + struct.pack(f"<I{len(vals)}d", len(vals), *vals))
+    body = struct.pack("<I", len(items)) + b"".join(items)
+    head = RUNNER_MODEL_MAGIC + struct.pack("<I", RUNNER_MODEL_VERSION)
+    out = head + struct.pack("<I", len(head) + 4 + len(body) + 4) + body
+    return out + struct.pack("<I", zlib.crc32(out))
+
+
+def write_runner_model(model: str | Path, path: str | Path) -> Path:
+    """The model file for the runner, in its runner form (:func:`runner_model_bytes`).
+
+    Parameters
+    ----------
+    model : str or Path
+        The model file (TOML), validated by :func:`aeroctl.model.load_model` first.
+    path : str or Path
+        Where to write it.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    try:
+        data = Path(model).read_bytes()
+    except OSError as exc:
+        raise UserError(f"model file {model}: {exc.strerror}") from None
+    p = Path(path)
+    p.write_bytes(runner_model_bytes(data, f"model file {model}"))
+    return p
 
 
 @dataclass
@@ -322,7 +411,9 @@ def load_scenario(path: str | Path) -> Scenario:
     return sc
 
 
-def runner_args(sc: Scenario, gains_bin: Path | None, out: Path, rig_txt: Path) -> list[str]:
+def runner_args(
+    sc: Scenario, gains_bin: Path | None, out: Path, rig_txt: Path, model_file: Path | None = None
+) -> list[str]:
     """The runner's command line for a scenario.
 
     Parameters
@@ -335,13 +426,15 @@ def runner_args(sc: Scenario, gains_bin: Path | None, out: Path, rig_txt: Path) 
         The run folder.
     rig_txt : Path
         The firmware's rig parameters (``rig_config.txt`` of :mod:`aeroctl.rigcodegen`).
+    model_file : Path, optional
+        The model as the runner reads it (:func:`write_runner_model`); ``sc.model`` by default.
 
     Returns
     -------
     list of str
         The executable, ``--out`` and :func:`scenario_options`.
     """
-    return [str(RUNNERS[sc.numeric]), "--out", str(out)] + scenario_options(sc, gains_bin, rig_txt)
+    return [str(RUNNERS[sc.numeric]), "--out", str(out)] + scenario_options(sc, gains_bin, rig_txt, model_file)
 
 
 def plant_options(sc: Scenario) -> list[str]:
@@ -367,7 +460,7 @@ def plant_options(sc: Scenario) -> list[str]:
     return a
 
 
-def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path) -> list[str]:
+def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path, model_file: Path | None = None) -> list[str]:
     """The runner options of a scenario, without the executable and --out (a --batch line).
 
     Parameters
@@ -378,13 +471,24 @@ def scenario_options(sc: Scenario, gains_bin: Path | None, rig_txt: Path) -> lis
         The runner's copy of the gain set; None open loop.
     rig_txt : Path
         The firmware's rig parameters file.
+    model_file : Path, optional
+        The model as the runner reads it (:func:`write_runner_model`); ``sc.model`` by default.
 
     Returns
     -------
     list of str
         The options, numbers written by ``repr`` (exact).
     """
-    a = ["--model", sc.model, "--rig", str(rig_txt), "--duration", repr(sc.duration_s), "--seed", str(sc.seed)]
+    a = [
+        "--model",
+        str(model_file or sc.model),
+        "--rig",
+        str(rig_txt),
+        "--duration",
+        repr(sc.duration_s),
+        "--seed",
+        str(sc.seed),
+    ]
     a += plant_options(sc)
     if sc.speed_mps is not None:
         a += ["--speed", repr(float(sc.speed_mps))]
@@ -487,7 +591,7 @@ def runner_columns(n_xhat: int, numeric: str = "float") -> list[tuple[str, str]]
 
 
 def run_scenario(sc: Scenario, out_dir: str | Path) -> tuple[Run, dict]:
-    """Run one scenario into ``out_dir`` (run.bin, gains.toml, gains.bin); return the run and its verdict.
+    """Run one scenario into ``out_dir`` (run.bin, gains.toml; the runner's gains.bin, model.bin); return the run and its verdict.
 
     Parameters
     ----------
@@ -522,7 +626,7 @@ def run_scenario(sc: Scenario, out_dir: str | Path) -> tuple[Run, dict]:
 
     load_model(sc.model)  # one-line error for a bad model file before anything runs
     _, rig_txt = write_rig_files(sc.model, out)
-    args = runner_args(sc, gains_bin, out, rig_txt)
+    args = runner_args(sc, gains_bin, out, rig_txt, write_runner_model(sc.model, out / "model.bin"))
     r = subprocess.run(args, capture_output=True, text=True)
     if r.returncode == 2:
         raise UserError((r.stderr.strip().splitlines() or ["runner failed"])[-1])
@@ -584,6 +688,7 @@ def run_batch(scenarios: list[Scenario], work_dir: str | Path | None = None, on_
     wd.mkdir(parents=True, exist_ok=True)
     try:
         rigs: dict[str, Path] = {}
+        models: dict[str, Path] = {}
         gains: dict[str, Path] = {}
         lines: dict[str, list[tuple[int, str]]] = {}
         for i, sc in enumerate(scenarios):
@@ -592,6 +697,7 @@ def run_batch(scenarios: list[Scenario], work_dir: str | Path | None = None, on_
                 d = wd / f"rig{len(rigs)}"
                 d.mkdir(exist_ok=True)
                 rigs[sc.model] = write_rig_files(sc.model, d)[1]
+                models[sc.model] = write_runner_model(sc.model, d / "model.bin")
             gbin = None
             if not sc.open_loop:
                 if sc.gains not in gains:
@@ -603,7 +709,7 @@ def run_batch(scenarios: list[Scenario], work_dir: str | Path | None = None, on_
                         )
                     gains[sc.gains] = write_runner_gains(gs, wd / f"gains{len(gains)}.bin")
                 gbin = gains[sc.gains]
-            opts = scenario_options(sc, gbin, rigs[sc.model])
+            opts = scenario_options(sc, gbin, rigs[sc.model], models[sc.model])
             bad = [o for o in opts if not o or any(c.isspace() for c in o)]
             if bad:
                 raise UserError(f"scenario {sc.name}: {bad[0]!r}: batch lines take no whitespace in paths or values")

@@ -26,6 +26,14 @@ struct RigParams {
 };
 
 // Parses and validates the file. Returns false with a one-line reason in `err` naming the key.
+// The file is the TOML, or its runner form (aeroctl.simrun.write_runner_model), recognised by
+// its first byte 0x89 (no UTF-8 text starts so): the model's numbers without the TOML parse,
+// all little-endian: magic "\x89AGMRUN\n", u32 version (1), u32 file length, u32 item count,
+// then per key of every top-level table u8 kind (0 a number, 1 an array of numbers, 2
+// anything else), u8 name length, the name "table.key", u32 value count, the values as f64;
+// last, the CRC-32 (IEEE) of every byte before it. A wrong version, length or CRC, a repeated
+// or malformed item is refused; the values then take every check the TOML's take, with the
+// same messages (a hand-edited file is refused or simulates what it says).
 bool load_rig_model(const std::string &path, RigParams &out, std::string &err);
 
 } // namespace hostsim

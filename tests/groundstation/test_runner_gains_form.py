@@ -2,10 +2,10 @@
 the runner flies the same bits from it as from the TOML file, and refuses a corrupted, truncated,
 wrong-version or hand-edited copy in one line, as it refuses a bad TOML."""
 
+import re
 import struct
 import subprocess
 import zlib
-from pathlib import Path
 
 import pytest
 
@@ -13,7 +13,7 @@ from aeroctl.errors import UserError
 from aeroctl.gainset import load_gainset
 from aeroctl.paths import DEFAULT_MODEL, GAIN_SETS_DIR
 from aeroctl.rigcodegen import write_rig_files
-from aeroctl.simrun import RUNNERS, runner_gains_bytes, write_runner_gains
+from aeroctl.simrun import RUNNERS, runner_gains_bytes, runner_model_bytes, write_runner_gains, write_runner_model
 
 SETS = sorted(GAIN_SETS_DIR.glob("*.toml"))
 H20 = GAIN_SETS_DIR / "u19p06-h20.toml"
@@ -117,3 +117,76 @@ def test_the_runner_form_carries_the_set_hash_of_the_toml(tmp_path):
     b = write_runner_gains(gs, tmp_path / "g.bin").read_bytes()
     assert b[16:48] == gs.set_hash()
     assert struct.unpack_from("<I", b, 12)[0] == len(b)
+
+
+# ---- the runner form of the model (hostsim/src/rig_model.hpp, aeroctl.simrun.write_runner_model)
+
+
+def _model_run(tmp, model, *extra):
+    rig = write_rig_files(DEFAULT_MODEL, tmp / "rig")[1]
+    args = [str(RUNNERS["float"]), "--model", str(model), "--rig", str(rig), "--open-loop"]
+    args += ["--speed", "15", "--ic", "0.01,0", "--duration", "0.5", *extra]
+    return subprocess.run(args, capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [["--cam", "nonlinear"], ["--cam", "linear", "--friction", "none", "--no-stops"], ["--gust", "0.1:0.2:2"]],
+    ids=["nonlinear", "linear", "gust"],
+)
+def test_the_runner_form_of_the_model_simulates_the_same_bits(tmp_path, extra):
+    m = tmp_path / "model"  # one path for both, so the run files' headers match too
+    runs = []
+    for form in ("toml", "runner"):
+        if form == "toml":
+            m.write_bytes(DEFAULT_MODEL.read_bytes())
+        else:
+            write_runner_model(DEFAULT_MODEL, m)
+            assert m.read_bytes()[:1] == b"\x89"
+        r = _model_run(tmp_path, m, "--out", str(tmp_path / form), *extra)
+        assert r.returncode == 0, r.stderr
+        runs.append((tmp_path / form / "run.bin").read_bytes())
+    assert runs[0] == runs[1]
+
+
+def _model_refused(tmp_path, data: bytes) -> str:
+    p = tmp_path / "m.bin"
+    p.write_bytes(data)
+    r = _model_run(tmp_path, p, "--out", str(tmp_path / "o"))
+    assert r.returncode == 2, r
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert f"model file '{p}' (runner form): " in lines[0], lines[0]
+    return lines[0]
+
+
+def _model_with(pattern: str, repl: str) -> bytes:
+    text = DEFAULT_MODEL.read_text()
+    edited = re.sub(pattern, repl, text, count=1, flags=re.M | re.S)
+    assert edited != text, pattern
+    return runner_model_bytes(edited.encode())
+
+
+def test_a_bad_runner_form_of_the_model_is_refused_in_one_line(tmp_path):
+    good = runner_model_bytes(DEFAULT_MODEL.read_bytes())
+    flipped = bytearray(good)
+    flipped[40] ^= 0x01
+    assert "corrupted (CRC-32 mismatch)" in _model_refused(tmp_path, bytes(flipped))
+    assert "truncated or extended" in _model_refused(tmp_path, good[:-9])
+    v9 = good[:8] + struct.pack("<I", 9) + good[12:]
+    assert "version 9, this build reads version 1" in _model_refused(tmp_path, _fix_crc(v9))
+    # well-formed but edited: the TOML's checks and messages
+    m = _model_refused(tmp_path, _model_with(r"^semichord_m = \S+", "semichord_m = -0.1"))
+    assert m.endswith("key [geometry] semichord_m: must be > 0")
+    m = _model_refused(tmp_path, _model_with(r"^damping_ratio = \S+", 'damping_ratio = "high"'))
+    assert m.endswith("key [servo] damping_ratio: must be a number")
+    m = _model_refused(
+        tmp_path, _model_with(r"^nonlinear_poly = [^\n]*", "nonlinear_poly = [" + ", ".join(["1.0"] * 17) + "]")
+    )
+    assert m.endswith("key [cam] nonlinear_poly: must have 1..16 entries")
+    m = _model_refused(tmp_path, _model_with(r"^\[aero\].*?(?=^\[servo\])", ""))
+    assert m.endswith("missing table [aero] (needed for key jones_amplitudes)")
+    m = _model_refused(tmp_path, _model_with(r"^plunge_m_per_count = [^\n]*\n", ""))
+    assert m.endswith("missing key [encoders] plunge_m_per_count")
+    with pytest.raises(UserError):
+        runner_model_bytes(b"not = [toml")

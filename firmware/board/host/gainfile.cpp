@@ -108,7 +108,7 @@ template <typename T> void place(const std::vector<double> *m, size_t n, T *Phi,
 struct EntryValues {
     double lo = 0, hi = 0, design = 0;
     std::vector<double> m[5], mq[5]; // Phi, Gamma, L, C, K: the floats and the quantised copies
-    long long q[8] = {};              // phi, gamma, l, c, k, x, y, u
+    long long q[8] = {};             // phi, gamma, l, c, k, x, y, u
 };
 
 constexpr const char *kMatKeys[5] = {"Phi", "Gamma", "L", "C", "K"};
