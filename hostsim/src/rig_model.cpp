@@ -288,6 +288,9 @@ template <typename R> void fill(R &r, RigParams &p)
     }
 }
 
+// The parameters from the file's bytes (either form); false with the reason in err.
+bool parse_text(const std::string &path, const std::string &text, RigParams &p, std::string &err);
+
 } // namespace
 
 bool load_rig_model(const std::string &path, RigParams &p, std::string &err)
@@ -313,6 +316,32 @@ bool load_rig_model(const std::string &path, RigParams &p, std::string &err)
             return false;
         }
     }
+    // A runner's batch reads the same few model files for many scenarios: the parameters of
+    // the last few distinct files this thread read, by their bytes (a parse is a function of
+    // the bytes alone; the path only names the file in messages).
+    struct Parsed {
+        std::string text;
+        RigParams p;
+    };
+    thread_local Parsed cache[4];
+    thread_local size_t cache_n = 0, cache_next = 0;
+    for (size_t i = 0; i < cache_n; ++i)
+        if (cache[i].text == text) {
+            p = cache[i].p;
+            return true;
+        }
+    if (!parse_text(path, text, p, err)) return false;
+    cache[cache_next] = Parsed{std::move(text), p};
+    cache_next = (cache_next + 1) % 4;
+    if (cache_n < 4) ++cache_n;
+    return true;
+}
+
+namespace
+{
+
+bool parse_text(const std::string &path, const std::string &text, RigParams &p, std::string &err)
+{
     if (text.size() >= sizeof kRunMagic && std::memcmp(text.data(), kRunMagic, sizeof kRunMagic) == 0) {
         std::vector<Item> items;
         std::string why;
@@ -350,5 +379,7 @@ bool load_rig_model(const std::string &path, RigParams &p, std::string &err)
     }
     return true;
 }
+
+} // namespace
 
 } // namespace hostsim

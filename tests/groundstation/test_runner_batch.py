@@ -163,3 +163,51 @@ def test_friction_reversals_are_resolved_as_with_four_substeps(tmp_path):
     h4, a4 = _states(tmp_path, "f4", 4, **kw)
     assert np.max(np.abs(h1 - h4)) < 0.1 * 1e-5
     assert np.max(np.abs(a1 - a4)) < 0.1 * 2 * np.pi / 1e4
+
+
+@pytest.mark.parametrize("form", ["toml", "runner"])
+def test_a_batch_line_flies_as_it_would_alone_whatever_files_came_before(tmp_path, form):
+    # The runner parses a file once per process (gainfile.cpp, rig_model.cpp: by its bytes):
+    # lines alternating between two sets, a third path holding the first set's bytes and a
+    # second model file each give, bit for bit, what the line gives in a process of its own.
+    from aeroctl.gainset import load_gainset
+    from aeroctl.rigcodegen import write_rig_files
+    from aeroctl.simrun import write_runner_gains, write_runner_model
+
+    rig = write_rig_files(DEFAULT_MODEL, tmp_path)[1]
+    files = {}
+    for key, src in (("a", H20), ("b", PAPER), ("a2", H20)):
+        files[key] = tmp_path / f"{key}.{form}"
+        if form == "toml":
+            files[key].write_bytes(open(src, "rb").read())
+        else:
+            write_runner_gains(load_gainset(src), files[key])
+    models = {}
+    for key, text in (
+        ("m", DEFAULT_MODEL.read_text()),
+        ("m2", DEFAULT_MODEL.read_text().replace("= 0.065 ", "= 0.066 ")),
+    ):
+        p = tmp_path / f"{key}.toml"
+        p.write_text(text)
+        models[key] = p if form == "toml" else write_runner_model(p, tmp_path / f"{key}.bin")
+    order = [("a", "m"), ("b", "m"), ("a", "m2"), ("a2", "m"), ("b", "m2"), ("a", "m")]
+    lines = [
+        f"--name l{i} --model {models[m]} --rig {rig} --gains {files[g]} --speed 17 --ic 0.01,0 --duration 1.5"
+        for i, (g, m) in enumerate(order)
+    ]
+
+    def batch(text):
+        bf = tmp_path / "b.txt"
+        bf.write_text(text)
+        r = subprocess.run([str(RUNNERS["float"]), "--batch", str(bf)], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        return [json.loads(x) for x in r.stdout.splitlines() if x.strip()]
+
+    together = batch("".join(ln + "\n" for ln in lines))
+    alone = [batch(ln + "\n")[0] for ln in lines]
+    for t, a in zip(together, alone):
+        t.pop("line"), a.pop("line")
+        assert t == a
+    # and the lines really differ where their files do (the names apart)
+    figs = [{k: v for k, v in t.items() if k != "name"} for t in together]
+    assert figs[0] != figs[1] and figs[0] != figs[2] and figs[0] == figs[3] == figs[5]

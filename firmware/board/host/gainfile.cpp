@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <memory>
 #include <sstream>
 #include <string>
 // Floats through std::from_chars, not an istringstream per value (the same correctly rounded
@@ -284,6 +285,61 @@ bool read_runner_form(Reader &r, const std::string &text, gains_set_t *out)
     return true;
 }
 
+// The set from the file's bytes (either form); the path names the file in messages only.
+bool parse_text(Reader &r, const std::string &text, gains_set_t *out, const char *path)
+{
+    std::memset(out, 0, sizeof *out);
+    if (text.size() >= sizeof kRunMagic && std::memcmp(text.data(), kRunMagic, sizeof kRunMagic) == 0)
+        return (read_runner_form(r, text, out));
+    sha256(text.data(), text.size(), out->hash); // the set hash: SHA-256 of the file's bytes
+    toml::table root;
+    try {
+        root = toml::parse(text, std::string_view(path));
+    } catch (const toml::parse_error &e) {
+        std::ostringstream s;
+        s << "not valid TOML: " << e.description() << " (line " << e.source().begin.line << ")";
+        return (r.fail(s.str()));
+    }
+    const toml::table *meta = root.get_as<toml::table>("meta");
+    if (meta == nullptr) return (r.fail("missing [meta]"));
+    const std::string format = meta->get_as<std::string>("format") ? **meta->get_as<std::string>("format") : "";
+    if (format != "aeroctl-gainset-1") return (r.fail("[meta] format must be aeroctl-gainset-1"));
+    const toml::value<std::string> *name = meta->get_as<std::string>("name");
+    if (name == nullptr || name->get().empty() || name->get().size() >= GAINS_NAME_LEN)
+        return (r.fail("[meta] name must be 1.." + std::to_string(GAINS_NAME_LEN - 1) + " bytes"));
+    std::memcpy(out->name, name->get().data(), name->get().size());
+    long long n = 0;
+    double tick_hz = 0;
+    r.where += ": [meta]";
+    if (!r.integer(*meta, "n_states", 1, GAINS_MAX_STATES, n) || !r.number(*meta, "tick_hz", tick_hz)) return (false);
+    const toml::array *entries = root.get_as<toml::array>("entry");
+    r.where = std::string("gain file ") + path;
+    if (entries == nullptr || entries->empty() || entries->size() > GAINS_MAX_ENTRIES)
+        return (r.fail("needs 1.." + std::to_string(GAINS_MAX_ENTRIES) + " [[entry]] tables"));
+    out->n_entries = static_cast<uint16_t>(entries->size());
+    for (size_t i = 0; i < entries->size(); ++i) {
+        const toml::table *t = (*entries)[i].as_table();
+        r.where = std::string("gain file ") + path + ": [[entry]] " + std::to_string(i);
+        if (t == nullptr) return (r.fail("must be a table"));
+        EntryValues v;
+        if (!toml_entry(r, *t, static_cast<size_t>(n), v) ||
+            !build_entry(r, v, static_cast<size_t>(n), tick_hz, &out->entry[i]))
+            return (false);
+    }
+    return true;
+}
+
+// Batch mode reads the same few files for many scenarios: the sets parsed from the last few
+// distinct files, by their bytes (a parse is a function of the bytes alone), so a repeated
+// file costs a read and a compare. A file that changed between scenarios is parsed again.
+struct Parsed {
+    std::string text;
+    gains_set_t set;
+};
+constexpr size_t kCacheSets = 4;
+std::unique_ptr<Parsed> cache[kCacheSets];
+size_t cache_next = 0;
+
 } // namespace
 
 extern "C" int gainfile_read(const char *path, gains_set_t *out, char *err, size_t errlen)
@@ -305,44 +361,14 @@ extern "C" int gainfile_read(const char *path, gains_set_t *out, char *err, size
         if (read_errno) return done(r.fail(std::strerror(read_errno)));
     }
     if (text.size() > kMaxFileBytes) return done(r.fail("larger than 4 MiB"));
-    std::memset(out, 0, sizeof *out);
-    if (text.size() >= sizeof kRunMagic && std::memcmp(text.data(), kRunMagic, sizeof kRunMagic) == 0)
-        return done(read_runner_form(r, text, out));
-    sha256(text.data(), text.size(), out->hash); // the set hash: SHA-256 of the file's bytes
-    toml::table root;
-    try {
-        root = toml::parse(text, std::string_view(path));
-    } catch (const toml::parse_error &e) {
-        std::ostringstream s;
-        s << "not valid TOML: " << e.description() << " (line " << e.source().begin.line << ")";
-        return done(r.fail(s.str()));
-    }
-    const toml::table *meta = root.get_as<toml::table>("meta");
-    if (meta == nullptr) return done(r.fail("missing [meta]"));
-    const std::string format = meta->get_as<std::string>("format") ? **meta->get_as<std::string>("format") : "";
-    if (format != "aeroctl-gainset-1") return done(r.fail("[meta] format must be aeroctl-gainset-1"));
-    const toml::value<std::string> *name = meta->get_as<std::string>("name");
-    if (name == nullptr || name->get().empty() || name->get().size() >= GAINS_NAME_LEN)
-        return done(r.fail("[meta] name must be 1.." + std::to_string(GAINS_NAME_LEN - 1) + " bytes"));
-    std::memcpy(out->name, name->get().data(), name->get().size());
-    long long n = 0;
-    double tick_hz = 0;
-    r.where += ": [meta]";
-    if (!r.integer(*meta, "n_states", 1, GAINS_MAX_STATES, n) || !r.number(*meta, "tick_hz", tick_hz))
-        return done(false);
-    const toml::array *entries = root.get_as<toml::array>("entry");
-    r.where = std::string("gain file ") + path;
-    if (entries == nullptr || entries->empty() || entries->size() > GAINS_MAX_ENTRIES)
-        return done(r.fail("needs 1.." + std::to_string(GAINS_MAX_ENTRIES) + " [[entry]] tables"));
-    out->n_entries = static_cast<uint16_t>(entries->size());
-    for (size_t i = 0; i < entries->size(); ++i) {
-        const toml::table *t = (*entries)[i].as_table();
-        r.where = std::string("gain file ") + path + ": [[entry]] " + std::to_string(i);
-        if (t == nullptr) return done(r.fail("must be a table"));
-        EntryValues v;
-        if (!toml_entry(r, *t, static_cast<size_t>(n), v) ||
-            !build_entry(r, v, static_cast<size_t>(n), tick_hz, &out->entry[i]))
-            return done(false);
-    }
-    return done(true);
+    for (const std::unique_ptr<Parsed> &c : cache)
+        if (c && c->text == text) {
+            *out = c->set;
+            return 0;
+        }
+    if (!parse_text(r, text, out, path)) return done(false);
+    std::unique_ptr<Parsed> c(new Parsed{std::move(text), *out});
+    cache[cache_next] = std::move(c);
+    cache_next = (cache_next + 1) % kCacheSets;
+    return 0;
 }
