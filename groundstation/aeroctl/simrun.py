@@ -100,6 +100,7 @@ def runner_gains_bytes(data: bytes, where: str = "gain set") -> bytes:
         tomllib.TOMLDecodeError,
         KeyError,
         TypeError,
+        AttributeError,
         ValueError,
         IndexError,
         struct.error,

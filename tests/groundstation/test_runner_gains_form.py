@@ -110,6 +110,8 @@ def test_runner_gains_bytes_refuses_what_is_not_a_gain_set():
         runner_gains_bytes(b"[meta]\nname = 'x'\n")
     with pytest.raises(UserError, match="cannot write the runner form"):
         runner_gains_bytes(b"\x89\x00not toml")
+    with pytest.raises(UserError, match="cannot write the runner form"):
+        runner_gains_bytes(b"[meta]\nname = 5\nn_states = 12\ntick_hz = 1000.0\n[[entry]]\n")
 
 
 def test_the_runner_form_carries_the_set_hash_of_the_toml(tmp_path):
