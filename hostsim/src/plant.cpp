@@ -769,7 +769,10 @@ struct plant {
     {
         const Loads &L = loads;
         const double v = (std::fabs(bd) + hh * (std::fabs(L.F2 * cmd) + L.K22 * std::fabs(b))) * tr.servo_inv;
-        return v * (1.0 + 1e-9) < servo_rate && (std::fabs(b) + hh * v) * (1.0 + 1e-9) < servo_lim;
+        // V (1 + 1e-9) < rate and (|beta| + h V) (1 + 1e-9) < travel in one comparison
+        // (servo_hit = {rate, travel})
+        const v2d w = v2d{v, std::fabs(b) + hh * v} * (1.0 + 1e-9);
+        return all_lanes(reinterpret_cast<v2l>(w < servo_hit));
     }
 
     // The servo's limits as deriv() applies them: true where beta'' would be cut at this stage.

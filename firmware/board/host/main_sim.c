@@ -180,7 +180,9 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
                                              : PLANT_N_STATES;
     const long total = pre_ticks + lround(o.duration_s * o.tick_hz);
     if (mt) {
-        if (sim_metrics_init(mt, 1.0 / o.tick_hz, (size_t)(total - pre_ticks)) != 0) host_die("out of memory");
+        if (sim_metrics_init(mt, 1.0 / o.tick_hz, (size_t)(total - pre_ticks), PLANT_FLAG_STALL,
+                             PLANT_FLAG_STOP_PLUNGE | PLANT_FLAG_STOP_PITCH) != 0)
+            host_die("out of memory");
     } else {
         sim_runfile_open(&rf, o.out, &o, n_xhat, gname);
     }
@@ -214,10 +216,8 @@ static int run(const sim_opts_t *op, sim_metrics_t *mt)
         if (plant_step(plant) != 0) host_die("plant_step failed");
 
         if (mt && k >= pre_ticks) {
-            const uint32_t fl = plant_get_flags(plant);
             if (sim_metrics_add(mt, since_release(k, pre_ticks, o.tick_hz), x[0], x[1], out->beta_rad,
-                                as.safety.mode == SAFETY_FAULT, (int)as.safety.trip, (fl & PLANT_FLAG_STALL) != 0,
-                                (fl & (PLANT_FLAG_STOP_PLUNGE | PLANT_FLAG_STOP_PITCH)) != 0))
+                                as.safety.mode == SAFETY_FAULT, (int)as.safety.trip, plant_get_flags(plant)))
                 host_die("out of memory");
         } else if (k >= pre_ticks && out->telemetry_ready) {
             const app_telemetry_t *t = &out->tlm;

@@ -4,16 +4,21 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #define SIM_PI        3.14159265358979323846
 #define H_RES_M       1e-5 /* classify()'s defaults: one count of each encoder */
 #define ALPHA_RES_RAD (2.0 * SIM_PI / 10000.0)
 #define MAX_WINDOWS   4096
 
-int sim_metrics_init(sim_metrics_t *m, double tick_s, size_t n_hint)
+int sim_metrics_init(sim_metrics_t *m, double tick_s, size_t n_hint, uint32_t stall_mask, uint32_t stop_mask)
 {
     memset(m, 0, sizeof *m);
     m->tick_s = tick_s;
+    m->stall_mask = stall_mask;
+    m->stop_mask = stop_mask;
     m->cap = n_hint ? n_hint : 1024;
     m->h_m = malloc(m->cap * sizeof *m->h_m);
     m->alpha_rad = malloc(m->cap * sizeof *m->alpha_rad);
@@ -58,8 +63,14 @@ typedef long long v2l __attribute__((vector_size(16)));
 static inline v2d vmax_abs_acc(v2d v, v2d a)
 {
     const v2l bits = (v2l)a & (v2l){0x7fffffffffffffffLL, 0x7fffffffffffffffLL}; /* fabs */
+#if defined(__SSE2__)
+    /* MAXPD is its first operand where that is greater, else its second: |a| > v ? |a| : v per
+     * lane, a NaN |a| included (as sim_max_abs_acc, which GCC compiles to MAXSD) */
+    return (v2d)_mm_max_pd((__m128d)bits, (__m128d)v);
+#else
     const v2l gt = (v2l)((v2d)bits > v); /* all ones where |a| > v: false for a NaN, as above */
     return (v2d)((bits & gt) | ((v2l)v & ~gt));
+#endif
 }
 static double max_abs_dev(const double *x, size_t n, double mu)
 {
@@ -80,6 +91,40 @@ static double max_abs_dev(const double *x, size_t n, double mu)
     v = sim_max_abs_acc(v, m1[1]);
     for (; i < n; i++) v = sim_max_abs_acc(v, x[i] - mu);
     return v;
+}
+
+/* max |x| of x[0..n) and of y[0..n) (max_abs_dev(x, n, 0.0) without the subtraction, which
+ * leaves x as it is, -0.0 and NaN included), both in one pass */
+static void max_abs2(const double *x, const double *y, size_t n, double *mx, double *my)
+{
+    v2d m0 = {0.0, 0.0}, m1 = m0, m2 = m0, m3 = m0;
+    size_t i = 0;
+    for (; i + 4 <= n; i += 4) {
+        v2d a, b, c, d;
+        memcpy(&a, x + i, sizeof a);
+        memcpy(&b, x + i + 2, sizeof b);
+        memcpy(&c, y + i, sizeof c);
+        memcpy(&d, y + i + 2, sizeof d);
+        m0 = vmax_abs_acc(m0, a);
+        m1 = vmax_abs_acc(m1, b);
+        m2 = vmax_abs_acc(m2, c);
+        m3 = vmax_abs_acc(m3, d);
+    }
+    double v = 0.0, w = 0.0;
+    v = sim_max_abs_acc(v, m0[0]);
+    v = sim_max_abs_acc(v, m0[1]);
+    v = sim_max_abs_acc(v, m1[0]);
+    v = sim_max_abs_acc(v, m1[1]);
+    w = sim_max_abs_acc(w, m2[0]);
+    w = sim_max_abs_acc(w, m2[1]);
+    w = sim_max_abs_acc(w, m3[0]);
+    w = sim_max_abs_acc(w, m3[1]);
+    for (; i < n; i++) {
+        v = sim_max_abs_acc(v, x[i]);
+        w = sim_max_abs_acc(w, y[i]);
+    }
+    *mx = v;
+    *my = w;
 }
 
 static double mean(const double *x, size_t n)
@@ -162,8 +207,10 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
     static double env_a[MAX_WINDOWS], env_h[MAX_WINDOWS], env_all[MAX_WINDOWS], env_allh[MAX_WINDOWS];
     const size_t n = m->n;
     const double dt = m->tick_s, deg = 180.0 / SIM_PI;
-    /* max_abs_dev(x, n, 0.0) of the ticks, kept while they were added (sim_metrics_add) */
-    const double mh = m->max_h, ma = m->max_alpha;
+    /* max |x| of the ticks: the largest non-NaN |x|, or 0 */
+    double mh, ma;
+    max_abs2(m->h_m, m->alpha_rad, n, &mh, &ma);
+    const int stall = (m->events & m->stall_mask) != 0, stop = (m->events & m->stop_mask) != 0;
 
     /* settling: first time after which |h| < 5 % max|h| and |alpha| < 5 % max|alpha| for good */
     double settling = NAN;
@@ -236,11 +283,11 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
         }
     }
     int settled = isfinite(settling) && settling < t_end;
-    const char *verdict = m->tripped       ? "tripped"
-        : (m->stop || m->stall || growing) ? "diverged"
-        : settled                          ? "decayed"
-        : steady                           ? "lco"
-                                           : "decaying";
+    const char *verdict = m->tripped ? "tripped"
+        : (stop || stall || growing) ? "diverged"
+        : settled                    ? "decayed"
+        : steady                     ? "lco"
+                                     : "decaying";
 
     fprintf(f, "\"verdict\": \"%s\"", verdict);
     json_num(f, "duration_s", t_end, 0);
@@ -269,6 +316,5 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
     } else {
         fputs(", \"tripped\": null", f);
     }
-    fprintf(f, ", \"stall_reached\": %s, \"stop_reached\": %s", m->stall ? "true" : "false",
-            m->stop ? "true" : "false");
+    fprintf(f, ", \"stall_reached\": %s, \"stop_reached\": %s", stall ? "true" : "false", stop ? "true" : "false");
 }
