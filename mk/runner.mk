@@ -36,9 +36,10 @@ $(HOSTB_SHARED): $(HOSTB_B)/%.o: firmware/board/%.c firmware/board/%.h $(HOSTB_H
 # excess precision), so every result is the same bits. Separate objects (RUNNER_B), so no
 # other program's link changes; the ARM builds do not use them.
 RUNNER_LTO := -flto=auto
-# except the observers: inlined into app_step, the float one's unrolled 12-state step loses its
-# registers (x^ and the rows' sums spill: ~100 instructions more per tick)
-RUNNER_NO_LTO := obs_float obs_fixed
+# The observers too: their estimate check inlines into app_step (no call, no spills around it);
+# their step is noinline (obs_dispatch.h): inlined into app_step, the float one's unrolled
+# 12-state step lost its registers (x^ and the rows' sums spilled: ~100 instructions more per tick).
+RUNNER_NO_LTO :=
 RUNNER_B := $(BUILD)/host/runner
 RUNNER_BOARD := main_sim $(HOSTB_SRCS) $(filter-out gainfile,$(SIM_SRCS))
 RUNNER_BOARD_OBJS := $(patsubst %,$(RUNNER_B)/board/%.o,$(RUNNER_BOARD)) \

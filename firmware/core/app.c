@@ -148,6 +148,9 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
      * later; a hand easing the wing (0.1 counts/ms in the unit test) never reaches it */
     p->release_watch_ticks = (uint32_t)(0.1f * tick_hz);
     p->storage = storage;
+    /* the tick runs the monitor unchecked (innov_update): a rig whose values overflow the
+     * filter gain to 0 (innov_filter_s * tick_hz beyond the float range) is refused here */
+    if (!innov_params_valid(&p->innov)) return -1;
     return 0;
 }
 
@@ -337,11 +340,15 @@ static bool hold_step(app_state_t *s, const app_params_t *p, const int32_t count
         float d = (float)counts[i] - s->hold_mean[i];
         if (!(fabsf(d) <= (float)p->hold_band_counts)) in_band = false;
     }
+    /* the release's speed is only asked for when a hold's band is left or being watched: most
+     * ticks (held in the band, or a free wing) skip it */
     bool fast = false;
-    const int32_t *old = s->hold_hist[s->hold_hist_i]; /* APP_HOLD_HISTORY ticks ago */
-    for (int i = 0; i < ENC_COUNT; i++) {
-        int32_t d = counts[i] - old[i];
-        if (d >= p->release_counts || -d >= p->release_counts) fast = true;
+    if ((was_held && !in_band) || s->release_watch > 0) {
+        const int32_t *old = s->hold_hist[s->hold_hist_i]; /* APP_HOLD_HISTORY ticks ago */
+        for (int i = 0; i < ENC_COUNT; i++) {
+            int32_t d = counts[i] - old[i];
+            if (d >= p->release_counts || -d >= p->release_counts) fast = true;
+        }
     }
     for (int i = 0; i < ENC_COUNT; i++) s->hold_hist[s->hold_hist_i][i] = counts[i];
     s->hold_hist_i = (uint16_t)((s->hold_hist_i + 1u) % APP_HOLD_HISTORY);
@@ -516,7 +523,8 @@ int app_step(app_state_t *s, const app_params_t *p, const app_in_t *in, app_out_
         innov_in_t ii = {{s->obs.innov[0] / p->enc.m_per_count, s->obs.innov[1] / p->enc.rad_per_count},
                          {eo.counts[ENC_PLUNGE], eo.counts[ENC_PITCH]}};
         innov_out_t io;
-        if (innov_step(&s->innov, &p->innov, &ii, &io) == 0) sensor_bad = io.inconsistent;
+        innov_update(&s->innov, &p->innov, &ii, &io); /* params checked in app_params_from_rig */
+        sensor_bad = io.inconsistent;
     } else {
         innov_init(&s->innov);
     }

@@ -264,7 +264,8 @@ typedef struct {
 } app_rig_t;
 
 /* Fills p from the rig's physical and policy values. Returns 0, or -1 when a value is not
- * finite/positive (p is then unusable). */
+ * finite/positive or the params made from them are unusable (innov_params_valid: app_step runs
+ * the innovation monitor without checking them again; p is then unusable). */
 int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, const gains_storage_t *storage);
 /* Parses the `key = value` text form (one per line, `#` comments, every field required,
  * unknown keys refused). Returns 0, or -1 with a one-line message in err. */

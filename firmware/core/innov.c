@@ -26,18 +26,31 @@ void innov_init(innov_state_t *s)
 
 static uint32_t sat_inc(uint32_t v) { return v == UINT32_MAX ? v : v + 1u; }
 
-int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, innov_out_t *out)
+bool innov_params_valid(const innov_params_t *p)
 {
-    out->inconsistent = false;
-    INNOV_UNROLL
-    for (int i = 0; i < GAINS_N_OUT; i++) out->ratio[i] = 0.0f;
     if (!(p->filter_gain > 0.0f && p->filter_gain <= 1.0f) || p->persist_ticks < 1 || p->move_ticks < 1 ||
         p->reverse_ticks < 1)
-        return -1;
+        return false;
     INNOV_UNROLL
     for (int i = 0; i < GAINS_N_OUT; i++)
-        if (!(p->thresh_counts[i] > 0.0f)) return -1;
+        if (!(p->thresh_counts[i] > 0.0f)) return false;
+    return true;
+}
 
+int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, innov_out_t *out)
+{
+    if (!innov_params_valid(p)) {
+        out->inconsistent = false;
+        INNOV_UNROLL
+        for (int i = 0; i < GAINS_N_OUT; i++) out->ratio[i] = 0.0f;
+        return -1;
+    }
+    innov_update(s, p, in, out);
+    return 0;
+}
+
+void innov_update(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, innov_out_t *out)
+{
     bool over = false;
     INNOV_UNROLL
     for (int i = 0; i < GAINS_N_OUT; i++) {
@@ -110,5 +123,4 @@ int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, 
     for (int i = 0; i < GAINS_N_OUT; i++) any_recent = any_recent || s->move_age[i] < p->persist_ticks;
     if (!any_recent) s->run_ticks = 0;
     out->inconsistent = s->run_ticks >= p->persist_ticks && stopped;
-    return 0;
 }

@@ -114,8 +114,16 @@ typedef struct {
 } innov_out_t;
 
 void innov_init(innov_state_t *s);
+/* Whether p is usable: 0 < filter_gain <= 1, thresholds > 0, persist/move/reverse ticks >= 1.
+ * Checked where the params are made (app_params_from_rig refuses a rig that gives others). */
+bool innov_params_valid(const innov_params_t *p);
 /* Returns 0, or -1 for unusable params (out->inconsistent false, state unchanged). A
  * non-finite innovation counts as over the threshold (until innov_init). */
 int innov_step(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, innov_out_t *out);
+/* innov_step without the params check, for params innov_params_valid() accepted once where they
+ * were made (the app's, app_params_from_rig): the same result for those. For any other params it
+ * reads and writes only *s and *out as well (nothing is indexed or divided by a param as an
+ * integer), so a hostile value can make the monitor wrong but not unsafe. */
+void innov_update(innov_state_t *s, const innov_params_t *p, const innov_in_t *in, innov_out_t *out);
 
 #endif

@@ -10,14 +10,26 @@
  * unroll the kernel's loops whole; the arithmetic is the same for every n. */
 #define OBS_FAST_N 12
 
-int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[GAINS_N_OUT], float u_rad)
+/* The step for any other n, a function of its own: the 12-state path does not then share its
+ * frame with the general loops (their registers and stack alignment). */
+static __attribute__((noinline)) void obs_step_any(obs_state_t *s, const gains_entry_t *e, const float y[GAINS_N_OUT],
+                                                   float u_rad, uint16_t n)
+{
+    obs_step_n(s, e, y, u_rad, n);
+}
+
+/* noinline: a link-time-optimised program (the lockstep runner) inlines the estimate check into
+ * app_step but keeps the step a function of its own, whose unrolled kernel has the registers to
+ * itself (inlined into app_step, the float step's x^ and row sums spill). */
+__attribute__((noinline)) int obs_step(obs_state_t *s, const gains_entry_t *e, const float y[GAINS_N_OUT], float u_rad)
 {
     const uint16_t n = e->n_states;
-    if (n < 1 || n > GAINS_MAX_STATES) return -1;
     if (n == OBS_FAST_N)
         obs_step_n(s, e, y, u_rad, OBS_FAST_N);
+    else if (n < 1 || n > GAINS_MAX_STATES)
+        return -1;
     else
-        obs_step_n(s, e, y, u_rad, n);
+        obs_step_any(s, e, y, u_rad, n);
     return 0;
 }
 

@@ -52,10 +52,33 @@ void obs_xhat(const obs_state_t *s, const gains_entry_t *e, float x[GAINS_MAX_ST
  * and spills them */
 #define OBS_UNROLL_COLS _Pragma("GCC unroll 6")
 
-static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, const gains_entry_t *e, const float y[NO],
-                                                             float u_rad, uint16_t n)
+/* The innovation y - C x^. A C row with one nonzero element c at column j (gains_entry_t.c_col1,
+ * the rig's designs): while every x^_j is finite each zero term adds +-0 to the sum, which
+ * changes neither a nonzero sum nor the +0 it starts from, so the whole row is
+ * fmaf(c, x^_j, +0) (one_col). And every x^_j is finite when row 0 of x^+ is: a non-finite x^_j
+ * makes Phi_0j x^_j an infinity or a NaN (0 * inf is NaN), and no later term makes a non-finite
+ * sum finite again. So the step forms x^+ with the one-column innovation and checks row 0 at the
+ * end (a lane the x86-64 build has in hand, not a second scalar sum of row 0 beside the vectors):
+ * finite, that innovation was the whole rows' and x^+ is stored; otherwise (a non-finite x^, or a
+ * sum that overflowed) it returns false with *s untouched, and the caller steps again with the
+ * whole rows, as for any other C. Either way x^+ and the innovation are those of the whole rows. */
+static inline __attribute__((always_inline)) bool obs_kernel(obs_state_t *s, const gains_entry_t *e, const float y[NO],
+                                                             float u_rad, uint16_t n, bool one_col)
 {
     const float *const x = s->xhat; /* only read: x^ is written after its last read */
+    float innov[NO];
+    if (one_col) {
+        const unsigned j0 = e->c_col1[0], j1 = e->c_col1[1];
+        innov[0] = y[0] - fmaf(e->C[j0 - 1u], x[j0 - 1u], 0.0f);
+        innov[1] = y[1] - fmaf(e->C[NS + j1 - 1u], x[j1 - 1u], 0.0f);
+    } else {
+        for (int m = 0; m < NO; m++) {
+            float cx = 0.0f;
+            OBS_UNROLL
+            for (uint16_t j = 0; j < n; j++) cx = fmaf(e->C[m * NS + j], x[j], cx);
+            innov[m] = y[m] - cx;
+        }
+    }
     float acc[NS];
     OBS_UNROLL
     for (uint16_t i = 0; i < n; i++) acc[i] = 0.0f;
@@ -67,34 +90,31 @@ static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, con
     }
     OBS_UNROLL
     for (uint16_t i = 0; i < n; i++) acc[i] = fmaf(e->Gamma[i], u_rad, acc[i]);
-    /* The innovation y - C x^. A C row with one nonzero element c at column j
-     * (gains_entry_t.c_col1, the rig's designs): while every x^_j is finite each zero term adds
-     * +-0 to the sum, which changes neither a nonzero sum nor the +0 it starts from, so the whole
-     * row is fmaf(c, x^_j, +0). And every x^_j is finite when row 0's sum so far is: a
-     * non-finite x^_j makes Phi_0j x^_j an infinity or a NaN (0 * inf is NaN), and no later term
-     * makes a non-finite sum finite again. A non-finite sum (also one that overflowed from a
-     * finite x^) takes the whole rows, as does any other C. */
-    float innov[NO];
-    const unsigned j0 = e->c_col1[0], j1 = e->c_col1[1];
-    if (j0 && j1 && j0 <= n && j1 <= n && fmaf(acc[0], 0.0f, 0.0f) == 0.0f) {
-        innov[0] = y[0] - fmaf(e->C[j0 - 1u], x[j0 - 1u], 0.0f);
-        innov[1] = y[1] - fmaf(e->C[NS + j1 - 1u], x[j1 - 1u], 0.0f);
-    } else {
-        for (int m = 0; m < NO; m++) {
-            float cx = 0.0f;
-            OBS_UNROLL
-            for (uint16_t j = 0; j < n; j++) cx = fmaf(e->C[m * NS + j], x[j], cx);
-            innov[m] = y[m] - cx;
-        }
-    }
     for (int m = 0; m < NO; m++) {
         const float em = innov[m];
         OBS_UNROLL
         for (uint16_t i = 0; i < n; i++) acc[i] = fmaf(e->LT[m * NS + i], em, acc[i]);
     }
+    if (one_col && !(fmaf(acc[0], 0.0f, 0.0f) == 0.0f)) return false;
     OBS_UNROLL
     for (uint16_t i = 0; i < n; i++) s->xhat[i] = acc[i];
     for (int m = 0; m < NO; m++) s->innov[m] = innov[m];
+    return true;
+}
+
+/* The whole rows of C: any C, and the step again after a one-column step that found x^+ not
+ * finite (rare: a function of its own, off the fast path's frame). */
+static __attribute__((noinline)) void obs_step_rows(obs_state_t *s, const gains_entry_t *e, const float y[NO],
+                                                    float u_rad, uint16_t n)
+{
+    (void)obs_kernel(s, e, y, u_rad, n, false);
+}
+
+static inline __attribute__((always_inline)) void obs_step_n(obs_state_t *s, const gains_entry_t *e, const float y[NO],
+                                                             float u_rad, uint16_t n)
+{
+    const unsigned j0 = e->c_col1[0], j1 = e->c_col1[1];
+    if (!(j0 && j1 && j0 <= n && j1 <= n && obs_kernel(s, e, y, u_rad, n, true))) obs_step_rows(s, e, y, u_rad, n);
 }
 
 #include "obs_dispatch.h"

@@ -2,6 +2,7 @@
 #include "safety.h"
 
 #include <assert.h>
+#include <math.h>
 
 #define COUNT_OF(a) (sizeof(a) / sizeof((a)[0]))
 
@@ -92,8 +93,9 @@ static uint32_t conditions(const safety_state_t *s, const safety_params_t *p, co
     uint32_t c = 0;
     /* negated comparisons: NaN counts as exceeding */
     if (!(in->alpha_rad < p->stall_pos_rad) || !(in->alpha_rad > -p->stall_neg_rad)) c |= B(SAFETY_TRIP_STALL);
-    float h = in->h_m < 0.0f ? -in->h_m : in->h_m;
-    float a = in->alpha_rad < 0.0f ? -in->alpha_rad : in->alpha_rad;
+    /* fabsf: one instruction (the sign of a zero, which it drops, changes no comparison) */
+    float h = fabsf(in->h_m);
+    float a = fabsf(in->alpha_rad);
     if (!(h < p->plunge_travel_m - p->plunge_margin_m)) c |= B(SAFETY_TRIP_PLUNGE_TRAVEL);
     if (!(a < p->pitch_travel_rad - p->pitch_margin_rad)) c |= B(SAFETY_TRIP_PITCH_TRAVEL);
     if (in->enc_glitch) c |= B(SAFETY_TRIP_ENC_GLITCH);
@@ -102,8 +104,8 @@ static uint32_t conditions(const safety_state_t *s, const safety_params_t *p, co
     if (in->invalid_cmd) c |= B(SAFETY_TRIP_INVALID_CMD);
     if (in->sensor_inconsistent) c |= B(SAFETY_TRIP_SENSOR_INCONSISTENT);
     if (in->estimate_invalid) c |= B(SAFETY_TRIP_ESTIMATE_INVALID);
-    float im = in->innov_m < 0.0f ? -in->innov_m : in->innov_m;
-    float ia = in->innov_rad < 0.0f ? -in->innov_rad : in->innov_rad;
+    float im = fabsf(in->innov_m);
+    float ia = fabsf(in->innov_rad);
     if (!(im < p->innov_max_m) || !(ia < p->innov_max_rad)) c |= B(SAFETY_TRIP_OBSERVER_DIVERGED);
     return c;
 }

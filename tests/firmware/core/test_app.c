@@ -156,6 +156,22 @@ static void test_counts_frozen_against_the_model_trip_sensor_inconsistent_only_w
     assert_true(O.tlm.cond_mask & (1u << SAFETY_TRIP_SENSOR_INCONSISTENT));
 }
 
+/* The tick runs the innovation monitor without checking its params (innov_update): they are
+ * checked where they are made. A rig whose filter time overflows the filter gain to 0 (every
+ * value finite and positive) is refused there; before, the monitor refused every tick and
+ * never ran. */
+static void test_params_from_a_rig_whose_innovation_filter_gain_is_unusable_are_refused(void **st)
+{
+    (void)st;
+    app_params_t p;
+    app_rig_t r = app_rig_config;
+    assert_int_equal(app_params_from_rig(&p, &r, 1000.0f, NULL), 0);
+    assert_true(innov_params_valid(&p.innov));
+    r.innov_filter_s = 1e36f; /* x 1000 ticks/s: +inf, gain 1 / inf = 0 */
+    assert_int_equal(app_params_from_rig(&p, &r, 1000.0f, NULL), -1);
+    assert_false(innov_params_valid(&p.innov));
+}
+
 static void test_invalid_command_while_armed_trips_but_only_nacks_when_disarmed(void **st)
 {
     (void)st;
@@ -543,6 +559,7 @@ int main(void)
         cmocka_unit_test(test_arm_with_builtin_gains_and_covered_airspeed),
         cmocka_unit_test(test_link_timeout_from_armed_trips_to_fault_and_servo_returns_to_neutral),
         cmocka_unit_test(test_counts_frozen_against_the_model_trip_sensor_inconsistent_only_when_armed),
+        cmocka_unit_test(test_params_from_a_rig_whose_innovation_filter_gain_is_unusable_are_refused),
         cmocka_unit_test(test_invalid_command_while_armed_trips_but_only_nacks_when_disarmed),
         cmocka_unit_test(test_upload_commit_swaps_only_while_disarmed),
         cmocka_unit_test(test_telemetry_decimation_and_content),

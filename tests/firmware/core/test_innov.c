@@ -4,6 +4,7 @@
 #include <stddef.h>
 #include <stdint.h>
 #include <math.h>
+#include <string.h>
 #include <cmocka.h>
 
 #include "innov.h"
@@ -237,20 +238,57 @@ static void test_bad_params_are_refused(void **st)
     innov_params_t p = P;
     p.filter_gain = 0.0f;
     assert_int_equal(innov_step(&s, &p, &in, &o), -1);
+    assert_false(innov_params_valid(&p));
     p = P;
     p.filter_gain = NAN;
     assert_int_equal(innov_step(&s, &p, &in, &o), -1);
+    assert_false(innov_params_valid(&p));
+    p = P;
+    p.move_ticks = 0;
+    assert_false(innov_params_valid(&p));
+    p = P;
+    p.filter_gain = 1.5f;
+    assert_false(innov_params_valid(&p));
+    assert_true(innov_params_valid(&P));
     p = P;
     p.persist_ticks = 0;
     assert_int_equal(innov_step(&s, &p, &in, &o), -1);
+    assert_false(innov_params_valid(&p));
     p = P;
     p.reverse_ticks = 0;
     assert_int_equal(innov_step(&s, &p, &in, &o), -1);
+    assert_false(innov_params_valid(&p));
     p = P;
     p.thresh_counts[1] = -1.0f;
     assert_int_equal(innov_step(&s, &p, &in, &o), -1);
+    assert_false(innov_params_valid(&p));
     assert_false(o.inconsistent);
     assert_int_equal(s.run_ticks, 0);
+}
+
+/* innov_update (the app's tick: params checked where they were made) is innov_step without the
+ * check: the same state and output every tick of a swing with a dead pitch counter. */
+static void test_update_is_the_step_without_the_params_check(void **st)
+{
+    (void)st;
+    innov_state_t a, b;
+    memset(&a, 0, sizeof a); /* the padding too: the states are compared as bytes */
+    memset(&b, 0, sizeof b);
+    innov_init(&a);
+    innov_init(&b);
+    innov_in_t in = {{40.0f, 2.0f}, {1000, -50}};
+    int flagged = 0;
+    for (uint32_t k = 1; k <= 600; k++) {
+        innov_out_t oa, ob;
+        in.counts[0] += ((k - 1) / 20) % 2 ? -1 : 1;
+        assert_int_equal(innov_step(&a, &P, &in, &oa), 0);
+        innov_update(&b, &P, &in, &ob);
+        assert_memory_equal(&a, &b, sizeof a);
+        assert_int_equal(oa.inconsistent, ob.inconsistent);
+        assert_memory_equal(oa.ratio, ob.ratio, sizeof oa.ratio);
+        flagged += oa.inconsistent;
+    }
+    assert_true(flagged > 0);
 }
 
 int main(void)
@@ -269,6 +307,7 @@ int main(void)
         cmocka_unit_test(test_a_hand_sliding_one_axis_while_the_other_stays_still_never_flags),
         cmocka_unit_test(test_the_same_slide_flags_once_the_moving_count_swings_back),
         cmocka_unit_test(test_bad_params_are_refused),
+        cmocka_unit_test(test_update_is_the_step_without_the_params_check),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

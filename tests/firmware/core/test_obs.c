@@ -467,6 +467,18 @@ static void test_single_column_c_rows_step_like_whole_rows(void **st)
     obs_step(&a, &e, y, 0.0f);
     obs_step(&b, &whole, y, 0.0f);
     assert_memory_equal(&a, &b, sizeof a);
+    /* x^ finite and row 0's Phi x^ + Gamma u too, the innovation term overflows it: the step
+     * checks row 0 after that term, so it steps again by whole rows (the same result) */
+    gains_entry_t e2 = e, whole2 = whole;
+    e2.LT[0] = whole2.LT[0] = 4.0f;
+    const float ybig[2] = {FLT_MAX, -FLT_MAX};
+    obs_init(&a);
+    b = a;
+    obs_step(&a, &e2, ybig, 0.0f);
+    obs_step(&b, &whole2, ybig, 0.0f);
+    assert_memory_equal(&a, &b, sizeof a);
+    assert_false(isfinite(a.xhat[0]));
+    assert_true(isfinite(a.innov[0]) && isfinite(a.innov[1]));
 #endif
     /* a second nonzero in a row, or a nonzero only in the floats, is not a single column */
     gains_entry_t two = e;
