@@ -322,6 +322,7 @@ struct plant {
     double h_ns_step = 0.0;
     double fc[2] = {0.0, 0.0}; // Coulomb magnitudes in use [N, N m]
     bool has_fc = false;       // fc[0] > 0 or fc[1] > 0
+    bool fc_zero = false;      // fc[0] and fc[1] both +0.0 (no friction: fast_tick()'s own case)
     // No airspeed profile, gust, impulse or hand, and not --rk4-stages: what transition_step()
     // checks per sub-step, known once (update_plain() where one of them is added)
     bool plain = false;
@@ -771,7 +772,7 @@ struct plant {
         const double v = (std::fabs(bd) + hh * (std::fabs(L.F2 * cmd) + L.K22 * std::fabs(b))) * tr.servo_inv;
         // V (1 + 1e-9) < rate and (|beta| + h V) (1 + 1e-9) < travel in one comparison
         // (servo_hit = {rate, travel})
-        const v2d w = v2d{v, std::fabs(b) + hh * v} * (1.0 + 1e-9);
+        const v2d w = v2d{v, std::fabs(b) + hh * v} * v2d{1.0 + 1e-9, 1.0 + 1e-9};
         return all_lanes(reinterpret_cast<v2l>(w < servo_hit));
     }
 
@@ -924,49 +925,69 @@ struct plant {
         std::memcpy(&stuck, fr.stuck, sizeof stuck);
         if (stuck || !tr_current) return false; // (U == tr.U && hh == tr.h && U == loads.U)
         const double v0 = x(3), v1 = x(4);
-        if ((fc_on[0] && v0 == 0.0) || (fc_on[1] && v1 == 0.0)) return false;
-        const double latched0 = latched_cmd_rad;
-        const uint64_t frame0 = next_frame;
+        if (has_fc && ((fc_on[0] && v0 == 0.0) || (fc_on[1] && v1 == 0.0))) return false;
         flags = 0;
-        if (tick >= latch_tick) { // (latch_frames() latches nothing before)
+        // the latch's state before it, kept where this tick latches (latch_frames() latches
+        // nothing before latch_tick), for a tick that falls back to step()'s general path
+        const bool latching = tick >= latch_tick;
+        double latched0 = 0.0;
+        uint64_t frame0 = 0;
+        if (latching) {
+            latched0 = latched_cmd_rad;
+            frame0 = next_frame;
             h_sub = hh;
             latch_frames(u64_to_double(tick) * hh);
         }
         const double cmd = latched_cmd_rad;
         double *xs = x.data();
         if (!servo_uncut(xs[2], xs[5], cmd, hh)) {
-            latched_cmd_rad = latched0;
-            set_next_frame(frame0);
+            if (latching) {
+                latched_cmd_rad = latched0;
+                set_next_frame(frame0);
+            }
             return false;
         }
-        const Friction f0 = fr;
-        // sgn(v) of both axes at once: 1.0 where v > 0, -1.0 where v < 0, +0.0 for 0 and NaN
-        const v2d v = {v0, v1}, one = {1.0, 1.0};
-        const v2d d = (v2d)((v2l)(v > 0.0) & (v2l)one) - (v2d)((v2l)(v < 0.0) & (v2l)one);
+        const v2d v = {v0, v1};
+        v2d dir0 = {0.0, 0.0}, d = {0.0, 0.0}, f;
+        if (!fc_zero) {
+            dir0 = v2d{fr.dir[0], fr.dir[1]}; // (the stuck flags: both false, left as they are)
+            // sgn(v) of both axes at once: 1.0 where v > 0, -1.0 where v < 0, +0.0 for 0 and NaN
+            const v2d one = {1.0, 1.0};
+            d = (v2d)((v2l)(v > 0.0) & (v2l)one) - (v2d)((v2l)(v < 0.0) & (v2l)one);
+            fr.dir[0] = d[0];
+            fr.dir[1] = d[1];
+            f = -v2d{fc[0], fc[1]} * d;
+        } else {
+            // fc = +0: f = -0.0 sgn(v) is -0.0 where sgn(v) is 1 or +0 (v = 0, NaN) and +0.0
+            // where v < 0: the sign bit where v < 0 fails. fr.dir is left as it is: without
+            // friction it is read only after decide_friction() sets it (holding_force() and
+            // friction_event() run only with friction, and no event below restores it).
+            f = reinterpret_cast<v2d>(~reinterpret_cast<v2l>(v < 0.0) & v2l{INT64_MIN, INT64_MIN});
+        }
         const double d0 = d[0], d1 = d[1];
-        fr.dir[0] = d0;
-        fr.dir[1] = d1;
-        const v2d f = -v2d{fc[0], fc[1]} * d;
         double x0[12];
         tr_apply(tr, xs, cmd, f[0], f[1], &cam_h, hh, x0);
         // a friction axis whose sign changed: after_substep() may stick it; an event either way
         // (its velocity was nonzero, d = +-1: v d > 0 exactly where sgn(v) is still d)
-        bool event = (fc_on[0] && !(xs[3] * d0 > 0.0)) || (fc_on[1] && !(xs[4] * d1 > 0.0));
+        bool event = has_fc && ((fc_on[0] && !(xs[3] * d0 > 0.0)) || (fc_on[1] && !(xs[4] * d1 > 0.0)));
         if (!event) {
             // limits_and_flags() changes something only where one of these is at its limit
             // (stop_hit: the stops, +inf without them); else only the stall flag can be set
             if (any_abs_ge(v2d{xs[5], xs[2]}, servo_hit, v2d{xs[0], xs[1]}, stop_hit)) {
                 limits_and_flags();
-                event = (fc_on[0] && !(xs[3] * d0 > 0.0)) || (fc_on[1] && !(xs[4] * d1 > 0.0));
+                event = has_fc && ((fc_on[0] && !(xs[3] * d0 > 0.0)) || (fc_on[1] && !(xs[4] * d1 > 0.0)));
             } else if (xs[1] > stall_pos || xs[1] < stall_neg) {
                 flags |= PLANT_FLAG_STALL;
             }
         }
         if (event) {
             std::memcpy(xs, x0, sizeof x0);
-            fr = f0;
-            latched_cmd_rad = latched0;
-            set_next_frame(frame0);
+            fr.dir[0] = dir0[0];
+            fr.dir[1] = dir0[1];
+            if (latching) {
+                latched_cmd_rad = latched0;
+                set_next_frame(frame0);
+            }
             return false;
         }
         ++n_transition;
@@ -1149,6 +1170,7 @@ int plant_create(const char *model_path, const plant_config_t *config, plant_t *
         p->fc[0] = c.friction ? rig.plunge_coulomb_n : 0.0;
         p->fc[1] = c.friction ? rig.pitch_coulomb_nm : 0.0;
         p->has_fc = p->fc[0] > 0.0 || p->fc[1] > 0.0;
+        p->fc_zero = p->fc[0] == 0.0 && p->fc[1] == 0.0 && !std::signbit(p->fc[0]) && !std::signbit(p->fc[1]);
         p->fc_on[0] = p->fc[0] > 0.0;
         p->fc_on[1] = p->fc[1] > 0.0;
         p->servo_hit = v2d{p->servo_rate, p->servo_lim};

@@ -174,21 +174,36 @@ static size_t tail_window_peaks(const double *raw, size_t n_raw, const double *x
     return k;
 }
 
-/* Mean-crossing rate of x over its last half [Hz]; < 0 when undefined (as classify's None). */
-static double crossing_freq(const double *x, size_t n, double dt)
+/* Mean-crossing rate of x over its last half [Hz]; < 0 when undefined (as classify's None).
+ * In the same pass, the sums of squares over that half (i from n / 2 on, in order) of x into
+ * *sx and of y into *sy (the RMS figures'). */
+static double crossing_freq_sq(const double *x, const double *y, size_t n, double dt, double *sx, double *sy)
 {
-    const double *half = x + n / 2;
+    const double *half = x + n / 2, *yh = y + n / 2;
     size_t m = n - n / 2;
-    if (m < 16) return -1.0;
+    double s2x = 0.0, s2y = 0.0;
+    if (m < 16) {
+        for (size_t i = 0; i < m; i++) {
+            s2y += yh[i] * yh[i];
+            s2x += half[i] * half[i];
+        }
+        *sx = s2x;
+        *sy = s2y;
+        return -1.0;
+    }
     double mu = mean(half, m);
     int prev = 0;
     size_t crossings = 0;
     for (size_t i = 0; i < m; i++) {
-        double y = half[i] - mu;
-        int s = y > 0.0 ? 1 : (y < 0.0 ? -1 : 0);
+        double v = half[i] - mu;
+        int s = v > 0.0 ? 1 : (v < 0.0 ? -1 : 0);
         if (s && prev && s != prev) crossings++;
         if (s) prev = s;
+        s2y += yh[i] * yh[i];
+        s2x += half[i] * half[i];
     }
+    *sx = s2x;
+    *sy = s2y;
     if (crossings == 0) return -1.0;
     return 0.5 * (double)crossings / ((double)m * dt);
 }
@@ -228,9 +243,20 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
             memcpy(&h1, m->h_m + i - 2, sizeof h1);
             memcpy(&a0, m->alpha_rad + i - 4, sizeof a0);
             memcpy(&a1, m->alpha_rad + i - 2, sizeof a1);
+#if defined(__SSE2__)
+            /* the same comparisons, OR-ed and tested in SSE2 intrinsics (the vector extension's
+             * OR of comparisons compiles to scalar code) */
+            const __m128d am = (__m128d)absm, tv = (__m128d)thv, av = (__m128d)tav;
+            const __m128d hh =
+                _mm_or_pd(_mm_cmpge_pd(_mm_and_pd((__m128d)h0, am), tv), _mm_cmpge_pd(_mm_and_pd((__m128d)h1, am), tv));
+            const __m128d ha =
+                _mm_or_pd(_mm_cmpge_pd(_mm_and_pd((__m128d)a0, am), av), _mm_cmpge_pd(_mm_and_pd((__m128d)a1, am), av));
+            if (_mm_movemask_pd(_mm_or_pd(hh, ha))) break;
+#else
             const v2l hit = ((v2l)((v2d)((v2l)h0 & absm) >= thv) | (v2l)((v2d)((v2l)h1 & absm) >= thv)) |
                 ((v2l)((v2d)((v2l)a0 & absm) >= tav) | (v2l)((v2d)((v2l)a1 & absm) >= tav));
             if (hit[0] | hit[1]) break;
+#endif
         }
         while (i-- > 0) {
             if ((mh > 0 && fabs(m->h_m[i]) >= 0.05 * mh) || (ma > 0 && fabs(m->alpha_rad[i]) >= 0.05 * ma)) {
@@ -244,7 +270,8 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
             settling = (double)(last + 1) * dt;
     }
     const double t_end = n ? (double)(n - 1) * dt : 0.0;
-    double fdom = crossing_freq(m->alpha_rad, n, dt);
+    double sa, sh; /* the RMS figures' sums of squares over the last half */
+    double fdom = crossing_freq_sq(m->alpha_rad, m->h_m, n, dt, &sa, &sh);
     const double f_env = fdom > 0 ? fdom : 2.0;
     const double win = fmax(0.25, 1.0 / fmax(f_env, 0.1));
     size_t quarter = n - n / 4, half = n / 2;
@@ -300,11 +327,6 @@ void sim_metrics_print_json(FILE *f, const sim_metrics_t *m, const char *const *
     json_num(f, "final_amplitude_h_m", nh ? env_h[nh - 1] : 0.0, 0);
     json_num(f, "final_amplitude_alpha_deg", na ? env_a[na - 1] * deg : 0.0, 0);
     { /* RMS over the last half: the size of what is left (sub-count hunting included) */
-        double sh = 0.0, sa = 0.0;
-        for (size_t i = half; i < n; i++) {
-            sh += m->h_m[i] * m->h_m[i];
-            sa += m->alpha_rad[i] * m->alpha_rad[i];
-        }
         size_t k = n - half;
         json_num(f, "rms_h_m_last_half", k ? sqrt(sh / (double)k) : 0.0, 0);
         json_num(f, "rms_alpha_deg_last_half", k ? sqrt(sa / (double)k) * deg : 0.0, 0);
