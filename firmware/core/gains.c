@@ -6,6 +6,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "core_q.h"
 #include "sha256.h"
 
 const char gains_err_names[GAINS_ERR_COUNT][CORE_NAME_LEN] = {
@@ -163,12 +164,12 @@ void gains_entry_digest(const gains_entry_t *e, uint8_t out[GAINS_HASH_LEN])
 }
 
 /* Quantise x to Q(frac): round half away from zero of x * 2^frac, saturated to int32.
- * Scaling: ldexpf is exact (power of two), so the only error is the final rounding (<= 0.5 LSB);
- * |x| * 2^frac >= 2^31 saturates to INT32_MAX/INT32_MIN. */
+ * Scaling: the multiply by 2^frac is exact (ldexpf's bits), so the only error is the final
+ * rounding (<= 0.5 LSB); |x| * 2^frac >= 2^31 saturates to INT32_MAX/INT32_MIN. */
 static int32_t quantize(float x, int frac)
 {
-    if (!isfinite(x)) return 0; /* never converted: float-to-int of NaN/Inf is undefined */
-    float v = roundf(ldexpf(x, frac));
+    if (!isfinite(x)) return 0;          /* never converted: float-to-int of NaN/Inf is undefined */
+    float v = roundf(x * q_pow2f(frac)); /* the bits of ldexpf(x, frac) */
     if (v >= 2147483648.0f) return INT32_MAX;
     if (v <= -2147483648.0f) return INT32_MIN;
     return (int32_t)v;
@@ -177,8 +178,9 @@ static int32_t quantize(float x, int frac)
 /* The quantised copy may come from the double design value: accept one LSB plus one float ulp. */
 static int q_matches(float x, int32_t xq, int frac)
 {
-    float back = ldexpf((float)xq, -frac);
-    float tol = ldexpf(1.0f, -frac) + fabsf(x) * 2.4e-7f;
+    const float lsb = q_pow2f(-frac); /* (float)xq * lsb: the bits of ldexpf((float)xq, -frac) */
+    float back = (float)xq * lsb;
+    float tol = lsb + fabsf(x) * 2.4e-7f;
     if (xq == INT32_MAX || xq == INT32_MIN) return 0; /* saturated: the format is too small */
     return fabsf(back - x) <= tol;
 }
@@ -354,15 +356,19 @@ typedef struct {
     int quantised;
 } loop_src_t;
 
+/* 2^-frac as a double, exact (frac validated 0..31: a normal float power of two): a Q-format
+ * integer times it is exact, the bits of ldexp((double)q, -frac) */
+static double lsb_of(int8_t frac) { return (double)q_pow2f(-frac); }
+
 static double mat_at(const loop_src_t *s, char which, uint16_t i, uint16_t j)
 {
     const gains_entry_t *e = s->e;
     switch (which) {
-    case 'P': return s->quantised ? ldexp((double)e->Phi_q[i * NS + j], -e->q.phi) : (double)e->PhiT[j * NS + i];
-    case 'L': return s->quantised ? ldexp((double)e->L_q[i * NO + j], -e->q.l) : (double)e->LT[j * NS + i];
-    case 'C': return s->quantised ? ldexp((double)e->C_q[i * NS + j], -e->q.c) : (double)e->C[i * NS + j];
-    case 'G': return s->quantised ? ldexp((double)e->Gamma_q[i], -e->q.gamma) : (double)e->Gamma[i];
-    default: return s->quantised ? ldexp((double)e->K_q[j], -e->q.k) : (double)e->K[j];
+    case 'P': return s->quantised ? (double)e->Phi_q[i * NS + j] * lsb_of(e->q.phi) : (double)e->PhiT[j * NS + i];
+    case 'L': return s->quantised ? (double)e->L_q[i * NO + j] * lsb_of(e->q.l) : (double)e->LT[j * NS + i];
+    case 'C': return s->quantised ? (double)e->C_q[i * NS + j] * lsb_of(e->q.c) : (double)e->C[i * NS + j];
+    case 'G': return s->quantised ? (double)e->Gamma_q[i] * lsb_of(e->q.gamma) : (double)e->Gamma[i];
+    default: return s->quantised ? (double)e->K_q[j] * lsb_of(e->q.k) : (double)e->K[j];
     }
 }
 
