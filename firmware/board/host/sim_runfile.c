@@ -141,10 +141,56 @@ static void write_meta(FILE *m, const sim_opts_t *o, int n_xhat, const char *gai
     fprintf(m, "}}}");
 }
 
+/* The record's steps: each column element's copy or conversion, in column order, planned once
+ * per file so a record is a few copies and the conversions; a copy that continues the previous
+ * one in both the source and the record is merged into it. */
+enum { STEP_COPY_ROW, STEP_COPY_TLM, STEP_F4_F8, STEP_I2_I4, STEP_ENUM_U1 };
+
+static void plan_step(sim_runfile_t *rf, uint8_t op, size_t src, size_t dst, size_t len)
+{
+    if (rf->n_steps > 0) {
+        sim_runfile_step_t *p = &rf->steps[rf->n_steps - 1];
+        if ((op == STEP_COPY_ROW || op == STEP_COPY_TLM) && p->op == op && p->src + p->len == src &&
+            p->dst + p->len == dst) {
+            p->len = (uint16_t)(p->len + len);
+            return;
+        }
+    }
+    if (rf->n_steps == (int)(sizeof rf->steps / sizeof rf->steps[0]) || dst + len > sizeof rf->rec)
+        host_die("run file: record plan too long");
+    rf->steps[rf->n_steps++] = (sim_runfile_step_t){(uint16_t)src, (uint16_t)dst, (uint16_t)len, op};
+}
+
+static void plan_record(sim_runfile_t *rf)
+{
+    size_t len = 0;
+    rf->n_steps = 0;
+    for (size_t i = 0; i < N_COLUMNS; i++) {
+        const col_t *c = &COLUMNS[i];
+        for (int k = 0; k < col_count(c, rf->n_xhat); k++) {
+            const size_t to = col_type_bytes[c->type];
+            if (c->from == FROM_ROW) {
+                plan_step(rf, STEP_COPY_ROW, c->offset + to * (size_t)k, len, to);
+            } else {
+                const size_t src = c->offset + col_from_bytes[c->from] * (size_t)k;
+                switch (c->from) {
+                case FROM_F4: plan_step(rf, STEP_F4_F8, src, len, to); break;
+                case FROM_I2: plan_step(rf, STEP_I2_I4, src, len, to); break;
+                case FROM_ENUM: plan_step(rf, STEP_ENUM_U1, src, len, to); break;
+                default: plan_step(rf, STEP_COPY_TLM, src, len, col_from_bytes[c->from]); break; /* U2, U4 */
+                }
+            }
+            len += to;
+        }
+    }
+    rf->rec_len = len;
+}
+
 void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *o, int n_xhat, const char *gain_name)
 {
     memset(rf, 0, sizeof *rf);
     rf->n_xhat = n_xhat;
+    plan_record(rf);
     if (mkdir(out_dir, 0755) != 0 && errno != EEXIST) host_die("--out %s: %s", out_dir, strerror(errno));
     snprintf(rf->path, sizeof rf->path, "%s/run.bin", out_dir);
     snprintf(rf->tmp, sizeof rf->tmp, "%s/run.bin.part", out_dir);
@@ -166,51 +212,40 @@ void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *
     free(hdr);
 }
 
-/* Element k of column c, converted to the file type, at dst (col_type_bytes[c->type] bytes). */
-static void put_value(uint8_t *dst, const col_t *c, int k, const sim_row_t *row, const app_telemetry_t *tlm)
-{
-    if (c->from == FROM_ROW) {
-        memcpy(dst, (const char *)row + c->offset + col_type_bytes[c->type] * (size_t)k, col_type_bytes[c->type]);
-        return;
-    }
-    const char *src = (const char *)tlm + c->offset + col_from_bytes[c->from] * (size_t)k;
-    float f;
-    int16_t i2;
-    int e;
-    double d;
-    int32_t i4;
-    uint8_t u1;
-    switch (c->from) {
-    case FROM_F4:
-        memcpy(&f, src, sizeof f);
-        d = f;
-        memcpy(dst, &d, sizeof d);
-        break;
-    case FROM_I2:
-        memcpy(&i2, src, sizeof i2);
-        i4 = i2;
-        memcpy(dst, &i4, sizeof i4);
-        break;
-    case FROM_ENUM:
-        memcpy(&e, src, sizeof e);
-        u1 = (uint8_t)e;
-        memcpy(dst, &u1, sizeof u1);
-        break;
-    default: memcpy(dst, src, col_from_bytes[c->from]); break; /* U2, U4: the file type */
-    }
-}
-
+/* Each column element converted to the file type: float -> f8, int16 -> i4, an enum (an int)
+ * -> u1, the rest as they are. */
 void sim_runfile_write(sim_runfile_t *rf, const sim_row_t *row, const app_telemetry_t *tlm)
 {
-    size_t len = 0;
-    for (size_t i = 0; i < N_COLUMNS; i++) {
-        const col_t *c = &COLUMNS[i];
-        for (int k = 0; k < col_count(c, rf->n_xhat); k++) {
-            put_value(rf->rec + len, c, k, row, tlm);
-            len += col_type_bytes[c->type];
+    const char *r = (const char *)row, *t = (const char *)tlm;
+    for (int i = 0; i < rf->n_steps; i++) {
+        const sim_runfile_step_t *st = &rf->steps[i];
+        uint8_t *dst = rf->rec + st->dst;
+        switch (st->op) {
+        case STEP_COPY_ROW: memcpy(dst, r + st->src, st->len); break;
+        case STEP_COPY_TLM: memcpy(dst, t + st->src, st->len); break;
+        case STEP_F4_F8: {
+            float f;
+            memcpy(&f, t + st->src, sizeof f);
+            const double d = f;
+            memcpy(dst, &d, sizeof d);
+            break;
+        }
+        case STEP_I2_I4: {
+            int16_t i2;
+            memcpy(&i2, t + st->src, sizeof i2);
+            const int32_t i4 = i2;
+            memcpy(dst, &i4, sizeof i4);
+            break;
+        }
+        default: { /* STEP_ENUM_U1 */
+            int e;
+            memcpy(&e, t + st->src, sizeof e);
+            *dst = (uint8_t)e;
+            break;
+        }
         }
     }
-    if (fwrite(rf->rec, 1, len, rf->f) != len) host_die("write %s: %s", rf->tmp, strerror(errno));
+    if (fwrite(rf->rec, 1, rf->rec_len, rf->f) != rf->rec_len) host_die("write %s: %s", rf->tmp, strerror(errno));
 }
 
 const char *sim_runfile_close(sim_runfile_t *rf)

@@ -25,11 +25,21 @@ typedef struct {
     uint8_t stall, stop;
 } sim_row_t;
 
+/* One step of a record (sim_runfile_open() plans them from the column table): copy len bytes
+ * of the row or the telemetry at src to the record at dst, or convert one value. */
+typedef struct {
+    uint16_t src, dst, len;
+    uint8_t op;
+} sim_runfile_step_t;
+
 typedef struct {
     FILE *f;
     char path[4096], tmp[4096]; /* run.bin, written as run.bin.part and renamed on close */
     int n_xhat;
     uint8_t rec[1024];
+    size_t rec_len;
+    int n_steps;
+    sim_runfile_step_t steps[64 + GAINS_MAX_STATES]; /* (adjacent copies merged) */
 } sim_runfile_t;
 
 /* Creates <out_dir>/run.bin.part and writes the header: magic "AERORUN1", u32 length, JSON
