@@ -74,6 +74,18 @@ int app_params_from_rig(app_params_t *p, const app_rig_t *rig, float tick_hz, co
     for (size_t i = 0; i < COUNT_OF(pos); i++)
         if (!(isfinite(pos[i]) && pos[i] > 0.0f)) return -1;
     const float rad_per_count = 6.28318530717959f / rig->pitch_counts_per_rev;
+    /* every value below that becomes an integer must fit it: a float beyond an integer type's
+     * range converts to it undefined (C11 6.3.1.4), and the rig text can be hand-edited. Tick
+     * counts are kept under 1e9 (11 days at 1 kHz), the 16-bit ones under 65,536, the tick
+     * rate in 1 Hz..1 MHz (release_counts divides by it, the policy times multiply it). */
+    const float ticks_max = 1e9f;
+    if (!(tick_hz >= 1.0f && tick_hz <= 1e6f) || !(rig->overrun_limit_periods < ticks_max) ||
+        !(rig->enc_healthy_after_s * tick_hz < ticks_max) || !(rig->heartbeat_timeout_s * tick_hz < ticks_max) ||
+        !(rig->innov_persist_s * tick_hz < ticks_max) || !(rig->gain_blend_s * tick_hz < 65536.0f) ||
+        !(rig->telemetry_decimation_ticks < 65536.0f) ||
+        !(rig->glitch_plunge_speed_m_s / tick_hz / rig->plunge_m_per_count < ticks_max) ||
+        !(rig->glitch_pitch_rate_rad_s / tick_hz / rad_per_count < ticks_max))
+        return -1;
     p->tick_hz = tick_hz;
     p->enc.m_per_count = rig->plunge_m_per_count;
     p->enc.rad_per_count = rad_per_count;
@@ -346,6 +358,8 @@ static bool hold_step(app_state_t *s, const app_params_t *p, const int32_t count
     if ((was_held && !in_band) || s->release_watch > 0) {
         const int32_t *old = s->hold_hist[s->hold_hist_i]; /* APP_HOLD_HISTORY ticks ago */
         for (int i = 0; i < ENC_COUNT; i++) {
+            /* no overflow: a count moves at most 2^15 a tick (enc.h, a 16-bit delta), so two
+             * APP_HOLD_HISTORY ticks apart they differ by under 2^19, saturated or not */
             int32_t d = counts[i] - old[i];
             if (d >= p->release_counts || -d >= p->release_counts) fast = true;
         }

@@ -172,6 +172,38 @@ static void test_params_from_a_rig_whose_innovation_filter_gain_is_unusable_are_
     assert_false(innov_params_valid(&p.innov));
 }
 
+/* A rig value that would become an integer out of its type's range (a float converts to it
+ * undefined) is refused where the params are made; values just inside are taken. */
+static void test_params_whose_integer_conversions_would_overflow_are_refused(void **st)
+{
+    (void)st;
+    app_params_t p;
+    struct {
+        size_t off;
+        float bad, good;
+    } c[] = {
+        {offsetof(app_rig_t, innov_persist_s), 1e30f, 1e5f},
+        {offsetof(app_rig_t, heartbeat_timeout_s), 5e6f, 9e5f},
+        {offsetof(app_rig_t, enc_healthy_after_s), 1e30f, 1e5f},
+        {offsetof(app_rig_t, overrun_limit_periods), 3e9f, 1e8f},
+        {offsetof(app_rig_t, gain_blend_s), 70.0f, 65.0f},
+        {offsetof(app_rig_t, telemetry_decimation_ticks), 65536.0f, 65535.0f},
+        {offsetof(app_rig_t, glitch_plunge_speed_m_s), 1e30f, 1e3f},
+        {offsetof(app_rig_t, glitch_pitch_rate_rad_s), 1e30f, 1e3f},
+    };
+    for (size_t i = 0; i < sizeof c / sizeof c[0]; i++) {
+        app_rig_t r = app_rig_config;
+        memcpy((char *)&r + c[i].off, &c[i].bad, sizeof(float));
+        assert_int_equal(app_params_from_rig(&p, &r, 1000.0f, NULL), -1);
+        memcpy((char *)&r + c[i].off, &c[i].good, sizeof(float));
+        assert_int_equal(app_params_from_rig(&p, &r, 1000.0f, NULL), 0);
+    }
+    app_rig_t r = app_rig_config;
+    assert_int_equal(app_params_from_rig(&p, &r, 0.5f, NULL), -1);
+    assert_int_equal(app_params_from_rig(&p, &r, 2e6f, NULL), -1);
+    assert_int_equal(app_params_from_rig(&p, &r, 20000.0f, NULL), 0);
+}
+
 static void test_invalid_command_while_armed_trips_but_only_nacks_when_disarmed(void **st)
 {
     (void)st;
@@ -560,6 +592,7 @@ int main(void)
         cmocka_unit_test(test_link_timeout_from_armed_trips_to_fault_and_servo_returns_to_neutral),
         cmocka_unit_test(test_counts_frozen_against_the_model_trip_sensor_inconsistent_only_when_armed),
         cmocka_unit_test(test_params_from_a_rig_whose_innovation_filter_gain_is_unusable_are_refused),
+        cmocka_unit_test(test_params_whose_integer_conversions_would_overflow_are_refused),
         cmocka_unit_test(test_invalid_command_while_armed_trips_but_only_nacks_when_disarmed),
         cmocka_unit_test(test_upload_commit_swaps_only_while_disarmed),
         cmocka_unit_test(test_telemetry_decimation_and_content),
