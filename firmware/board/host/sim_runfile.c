@@ -156,7 +156,7 @@ static void plan_step(sim_runfile_t *rf, uint8_t op, size_t src, size_t dst, siz
             return;
         }
     }
-    if (rf->n_steps == (int)(sizeof rf->steps / sizeof rf->steps[0]) || dst + len > sizeof rf->rec)
+    if (rf->n_steps == (int)(sizeof rf->steps / sizeof rf->steps[0]) || dst + len > 1024) /* (a record: <= 1 KiB) */
         host_die("run file: record plan too long");
     rf->steps[rf->n_steps++] = (sim_runfile_step_t){(uint16_t)src, (uint16_t)dst, (uint16_t)len, op};
 }
@@ -188,7 +188,7 @@ static void plan_record(sim_runfile_t *rf)
 
 void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *o, int n_xhat, const char *gain_name)
 {
-    memset(rf, 0, sizeof *rf);
+    memset(rf, 0, offsetof(sim_runfile_t, rec));
     rf->n_xhat = n_xhat;
     plan_record(rf);
     if (mkdir(out_dir, 0755) != 0 && errno != EEXIST) host_die("--out %s: %s", out_dir, strerror(errno));
@@ -196,9 +196,9 @@ void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *
     snprintf(rf->tmp, sizeof rf->tmp, "%s/run.bin.part", out_dir);
     rf->f = fopen(rf->tmp, "wb");
     if (!rf->f) host_die("cannot write %s: %s", rf->tmp, strerror(errno));
-    /* One record is ~300 B per tick: a 1 MiB buffer turns 750 write calls per 10 s into 3. */
-    static char buf[1 << 20];
-    setvbuf(rf->f, buf, _IOFBF, sizeof buf);
+    /* One record is ~300 B per tick: the records gather in rf->rec (1 MiB) and go out in one
+     * write each (the stream unbuffered, so they are not copied again into its buffer). */
+    setvbuf(rf->f, NULL, _IONBF, 0);
     char *hdr = NULL;
     size_t hlen = 0;
     FILE *m = open_memstream(&hdr, &hlen);
@@ -212,14 +212,23 @@ void sim_runfile_open(sim_runfile_t *rf, const char *out_dir, const sim_opts_t *
     free(hdr);
 }
 
+/* The records gathered in rf->rec to the file. */
+static void flush(sim_runfile_t *rf)
+{
+    if (rf->used && fwrite(rf->rec, 1, rf->used, rf->f) != rf->used) host_die("write %s: %s", rf->tmp, strerror(errno));
+    rf->used = 0;
+}
+
 /* Each column element converted to the file type: float -> f8, int16 -> i4, an enum (an int)
  * -> u1, the rest as they are. */
 void sim_runfile_write(sim_runfile_t *rf, const sim_row_t *row, const app_telemetry_t *tlm)
 {
+    if (rf->used + rf->rec_len > sizeof rf->rec) flush(rf);
+    uint8_t *rec = rf->rec + rf->used;
     const char *r = (const char *)row, *t = (const char *)tlm;
     for (int i = 0; i < rf->n_steps; i++) {
         const sim_runfile_step_t *st = &rf->steps[i];
-        uint8_t *dst = rf->rec + st->dst;
+        uint8_t *dst = rec + st->dst;
         switch (st->op) {
         case STEP_COPY_ROW: memcpy(dst, r + st->src, st->len); break;
         case STEP_COPY_TLM: memcpy(dst, t + st->src, st->len); break;
@@ -245,11 +254,12 @@ void sim_runfile_write(sim_runfile_t *rf, const sim_row_t *row, const app_teleme
         }
         }
     }
-    if (fwrite(rf->rec, 1, rf->rec_len, rf->f) != rf->rec_len) host_die("write %s: %s", rf->tmp, strerror(errno));
+    rf->used += rf->rec_len;
 }
 
 const char *sim_runfile_close(sim_runfile_t *rf)
 {
+    flush(rf);
     if (fclose(rf->f) != 0) host_die("write %s: %s", rf->tmp, strerror(errno));
     rf->f = NULL;
     if (rename(rf->tmp, rf->path) != 0) host_die("rename %s: %s", rf->tmp, strerror(errno));

@@ -36,10 +36,11 @@ typedef struct {
     FILE *f;
     char path[4096], tmp[4096]; /* run.bin, written as run.bin.part and renamed on close */
     int n_xhat;
-    uint8_t rec[1024];
-    size_t rec_len;
+    size_t rec_len, used;
     int n_steps;
     sim_runfile_step_t steps[64 + GAINS_MAX_STATES]; /* (adjacent copies merged) */
+    uint8_t rec[1 << 20]; /* records not yet written: one write per MiB (~3,400 records); last,
+                           * so sim_runfile_open() clears only what is before it */
 } sim_runfile_t;
 
 /* Creates <out_dir>/run.bin.part and writes the header: magic "AERORUN1", u32 length, JSON
