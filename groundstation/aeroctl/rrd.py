@@ -41,17 +41,40 @@ ENTITIES = {
 }
 
 
+# rerun warns on stderr when a file sink writes no footer; a recorder that says what is wrong
+# in one line (aeroctl log) does not want it. Its Rust log filter is read once, when rerun is
+# first imported, from RUST_LOG; a filter the user set is left alone.
+_FOOTER_NOTICE_OFF = "warn,re_log_encoding::rrd::file_sink=error"
+
+
+def quiet_footer_notice() -> None:
+    """Before rerun is first imported: keep its "no footer" warning off stderr (see
+    :class:`RrdWriter`'s ``footer``)."""
+    import os
+    import sys
+
+    if "rerun_bindings" not in sys.modules and "RUST_LOG" not in os.environ:
+        os.environ["RUST_LOG"] = _FOOTER_NOTICE_OFF
+
+
 class RrdWriter:
     """Write a rerun recording to a file in column batches."""
 
-    def __init__(self, path: str | Path, app_id: str = "aeroctl", recording_name: str = ""):
+    def __init__(self, path: str | Path, app_id: str = "aeroctl", recording_name: str = "", footer: bool = True):
+        """``footer``: end the file with rerun's chunk manifest (random access for the viewer).
+        rerun's file sink keeps a manifest entry of each chunk in memory until the file is
+        closed (~300 B per entity and batch: 7 MiB an hour of 100 Hz telemetry in 2 s batches),
+        so a recorder that runs for hours passes False: its memory stays flat, the file is a
+        valid recording without the manifest (``rerun rrd optimize`` compacts it and adds one)."""
+        if not footer:
+            quiet_footer_notice()
         import rerun as rr
         import rerun.blueprint as rrb
 
         self._rr = rr
         self.path = Path(path)
         self.rec = rr.RecordingStream(app_id)
-        self.rec.save(str(self.path))
+        self.rec.save(str(self.path), write_footer=footer)
         if recording_name:
             self.rec.send_recording_name(recording_name)
         self.rec.send_blueprint(
@@ -133,10 +156,16 @@ def read_rrd_scalars(path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     dict of str to (numpy.ndarray, numpy.ndarray)
         Entity path to its times [s] and values.
     """
+    import warnings
+
     import rerun.chunk as rc
 
     acc: dict[str, list] = {}
-    for ch in rc.RrdReader(str(path)).stream():
+    with warnings.catch_warnings():
+        # the logger's recordings have no manifest (RrdWriter's footer); stream() scans the file
+        warnings.filterwarnings("ignore", message="RRD file has no footer")
+        reader = rc.RrdReader(str(path))
+    for ch in reader.stream():
         if "time" not in ch.timeline_names:
             continue
         rb = ch.to_record_batch()

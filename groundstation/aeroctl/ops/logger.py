@@ -45,10 +45,12 @@ records; with lcm-python's 59.5 MiB, a full LCM queue; and in both two batches o
 ``FLUSH_ROWS`` rows and the allocator's arenas): a batch is at most ``FLUSH_ROWS`` rows (+ one
 burst with lcm-python's receiver), and each batch waits
 until rerun's file sink has written the one before it (the sink writes on its own thread from
-an unbounded queue: without the wait a 50k msg/s flood piled batches up in it). rerun's footer
-keeps a few hundred bytes per chunk written (one chunk per entity per batch) until the
-recording is closed: 2 s batches at 1 kHz keep that to a few MB per hour of logging (``make
-soak``, RELIABILITY.md).
+an unbounded queue: without the wait a 50k msg/s flood piled batches up in it). The rrd ends
+without rerun's chunk manifest (footer): to write one, rerun's file sink keeps a few hundred
+bytes per chunk (one per entity per batch) until the file is closed, 7 MiB an hour of 100 Hz
+telemetry in the one-hour ``make soak`` (RELIABILITY.md, F8). The file is a whole recording
+without it (read by a scan; ``rerun rrd optimize telemetry.rrd -o out.rrd`` compacts the
+chunks and adds one).
 """
 
 from __future__ import annotations
@@ -94,7 +96,7 @@ RECV_BUFFER_BYTES = 8 << 20
 # queued telemetry message: LCM's ring-buffer slot, its buffer record, the ring's 1.5x growth)
 # plus two batches (one collected and decoded, ~1.0-1.4 KiB a row at its peak, while rerun's
 # file sink writes the one before) plus the allocator's arenas. Nothing in it grows with the
-# number of messages; rerun's footer keeps ~0.3 KiB per chunk (11 per batch) until close.
+# number of messages (the rrd has no footer, whose manifest would keep ~0.3 KiB a chunk).
 QUEUE_BYTES_PER_MSG = 512
 BATCH_BYTES_PER_ROW = 2048
 BASE_BYTES = 8 << 20
@@ -653,7 +655,9 @@ class TelemetryLogger:
         self.lc = None
         self.receiver_notice = None
         why = ""
-        from ..rrd import RrdWriter
+        from ..rrd import RrdWriter, quiet_footer_notice
+
+        quiet_footer_notice()  # before rerun's first import (the rrd has no footer)
 
         if receiver != "lcm":
             from .logrx import open_receiver
@@ -685,7 +689,8 @@ class TelemetryLogger:
                 self.events = EventLogWriter(self.out / "lcm.log")
             except OSError as exc:
                 raise StorageError(f"{self.out / 'lcm.log'}: cannot create: {exc.strerror}") from None
-            self.rrd = RrdWriter(self.out / "telemetry.rrd", recording_name=self.out.name)
+            # no chunk manifest at the end: rerun keeps it in memory for the whole recording (rrd.py)
+            self.rrd = RrdWriter(self.out / "telemetry.rrd", recording_name=self.out.name, footer=False)
         except BaseException:
             self.close()  # the C receiver's thread and socket, the event log if it was opened
             raise

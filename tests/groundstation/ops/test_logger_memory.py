@@ -62,8 +62,8 @@ def test_memory_does_not_grow_with_the_recording(tmp_path):
     """RssAnon growth of the recorder over 200,000 messages (10 batches): under the bound
     (``lg.memory_bound_bytes`` without the LCM queue, which memq does not use, and 60 MiB
     less a full queue), and the second
-    100,000 messages add no more than 8 MiB to the most the first took (the allocator's slack
-    and rerun's footer entries, ~0.3 KiB per chunk, 11 chunks per batch)."""
+    100,000 messages add no more than 8 MiB to the most the first took (the allocator's
+    slack)."""
     n = 200_000
     out = tmp_path / "run"
     p = subprocess.run(
@@ -113,3 +113,35 @@ def test_memory_does_not_grow_with_the_recording_through_the_c_receiver(tmp_path
     assert s["telemetry"]["frames"] == n and s["first_tick"] == 1 and s["last_tick"] == n
     assert s["receiver"]["path"] == "c" and s["receiver"]["dropped_by_socket"] == 0
     assert _lcm_log_count(out / "lcm.log") == n
+
+
+def _rss_anon_kib() -> int:
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("RssAnon:"))
+
+
+def test_the_recording_does_not_grow_with_the_number_of_batches(tmp_path):
+    """An hour of 100 Hz telemetry is 1,800 rrd batches of ~11 entities. rerun's file sink keeps
+    a manifest entry per chunk in memory until the file is closed when it ends the file with a
+    footer (~0.3 KiB each: 7 MiB in the one-hour link soak), so the logger writes none: 700
+    batches after 100 to warm up add under 1 MiB to the heap (2.7 MiB with a footer). The file
+    is a whole recording without the manifest, every row readable."""
+    import rerun_bindings
+
+    L = lg.TelemetryLogger(tmp_path / "run", "memq://", progress=False)
+    rows = 20
+    rec = np.zeros(rows, dtype=L.tlm.dtype)
+    before = None
+    for b in range(800):
+        if b == 100:
+            before = _rss_anon_kib()
+        rec["tick"] = np.arange(b * rows, (b + 1) * rows) + 1
+        L.rrd.wait_written()
+        L.rrd.write_columns(lg.telemetry_columns(rec))
+    growth = _rss_anon_kib() - before
+    L.close()
+    assert growth < 1024, f"the heap grew {growth} KiB over 700 batches"
+    path = tmp_path / "run" / "telemetry.rrd"
+    assert not rerun_bindings.check_for_rrd_footer(str(path))
+    _, v = read_rrd_scalars(path)["link/tick"]
+    np.testing.assert_array_equal(v, np.arange(1, 800 * rows + 1))
