@@ -8,5 +8,5 @@ $(LOGRX_SO): groundstation/csrc/logrx.c
 
 .PHONY: logrx
 logrx: $(LOGRX_SO) ## build the logger's C receiver (build/host/liblogrx.so)
-setup bench bench-quick: $(LOGRX_SO)
+setup bench bench-quick soak: $(LOGRX_SO)
 TEST_DEPS += $(LOGRX_SO)

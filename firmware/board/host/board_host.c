@@ -41,6 +41,14 @@ static struct {
 
 void board_host_configure(const board_host_setup_t *setup)
 {
+    /* a new board for each scenario (a batch runs many in one process): nothing injected into
+     * or counted by the one before carries over; board_init erases the flash images */
+    if (g.flash_fd >= 0) close(g.flash_fd);
+    g.flash_fd = -1;
+    g.power_budget = -1;
+    g.n_overrun = 0;
+    g.tick = g.last_pulse_ns = g.rx_dropped = 0;
+    g.late_wakeups = g.slow_steps = g.flow_waits = g.flow_timeouts = 0;
     g.setup = *setup;
     g.configured = 1;
 }
