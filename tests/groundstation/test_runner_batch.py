@@ -165,6 +165,25 @@ def test_friction_reversals_are_resolved_as_with_four_substeps(tmp_path):
     assert np.max(np.abs(a1 - a4)) < 0.1 * 2 * np.pi / 1e4
 
 
+def _together_and_alone(tmp_path, lines) -> list[dict]:
+    """The figures of ``lines`` run as one batch, each checked equal (but its line number) to
+    the line run in a process of its own."""
+
+    def batch(text):
+        bf = tmp_path / "b.txt"
+        bf.write_text(text)
+        r = subprocess.run([str(RUNNERS["float"]), "--batch", str(bf)], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        return [json.loads(x) for x in r.stdout.splitlines() if x.strip()]
+
+    together = batch("".join(ln + "\n" for ln in lines))
+    alone = [batch(ln + "\n")[0] for ln in lines]
+    for t, a in zip(together, alone):
+        t.pop("line"), a.pop("line")
+        assert t == a
+    return together
+
+
 @pytest.mark.parametrize("form", ["toml", "runner"])
 def test_a_batch_line_flies_as_it_would_alone_whatever_files_came_before(tmp_path, form):
     # The runner parses a file once per process (gainfile.cpp, rig_model.cpp: by its bytes):
@@ -196,18 +215,7 @@ def test_a_batch_line_flies_as_it_would_alone_whatever_files_came_before(tmp_pat
         for i, (g, m) in enumerate(order)
     ]
 
-    def batch(text):
-        bf = tmp_path / "b.txt"
-        bf.write_text(text)
-        r = subprocess.run([str(RUNNERS["float"]), "--batch", str(bf)], capture_output=True, text=True, timeout=120)
-        assert r.returncode == 0, r.stderr
-        return [json.loads(x) for x in r.stdout.splitlines() if x.strip()]
-
-    together = batch("".join(ln + "\n" for ln in lines))
-    alone = [batch(ln + "\n")[0] for ln in lines]
-    for t, a in zip(together, alone):
-        t.pop("line"), a.pop("line")
-        assert t == a
+    together = _together_and_alone(tmp_path, lines)
     # and the lines really differ where their files do (the names apart)
     figs = [{k: v for k, v in t.items() if k != "name"} for t in together]
     assert figs[0] != figs[1] and figs[0] != figs[2] and figs[0] == figs[3] == figs[5]
@@ -222,16 +230,5 @@ def test_an_injected_overrun_stays_in_its_own_batch_line(tmp_path):
     common = f"--model {DEFAULT_MODEL} --rig {rig} --gains {H20} --speed 17 --ic 0.01,0 --duration 3"
     lines = [f"--name a {common} --overrun 1:50", f"--name b {common}", f"--name c {common} --overrun 2:50"]
 
-    def batch(text):
-        bf = tmp_path / "b.txt"
-        bf.write_text(text)
-        r = subprocess.run([str(RUNNERS["float"]), "--batch", str(bf)], capture_output=True, text=True, timeout=120)
-        assert r.returncode == 0, r.stderr
-        return [json.loads(x) for x in r.stdout.splitlines() if x.strip()]
-
-    together = batch("".join(ln + "\n" for ln in lines))
-    alone = [batch(ln + "\n")[0] for ln in lines]
-    for t, a in zip(together, alone):
-        t.pop("line"), a.pop("line")
-        assert t == a
+    together = _together_and_alone(tmp_path, lines)
     assert together[0]["tripped"] and together[2]["tripped"] and not together[1]["tripped"]

@@ -290,7 +290,7 @@ bool parse_text(Reader &r, const std::string &text, gains_set_t *out, const char
 {
     std::memset(out, 0, sizeof *out);
     if (text.size() >= sizeof kRunMagic && std::memcmp(text.data(), kRunMagic, sizeof kRunMagic) == 0)
-        return (read_runner_form(r, text, out));
+        return read_runner_form(r, text, out);
     sha256(text.data(), text.size(), out->hash); // the set hash: SHA-256 of the file's bytes
     toml::table root;
     try {
@@ -298,33 +298,33 @@ bool parse_text(Reader &r, const std::string &text, gains_set_t *out, const char
     } catch (const toml::parse_error &e) {
         std::ostringstream s;
         s << "not valid TOML: " << e.description() << " (line " << e.source().begin.line << ")";
-        return (r.fail(s.str()));
+        return r.fail(s.str());
     }
     const toml::table *meta = root.get_as<toml::table>("meta");
-    if (meta == nullptr) return (r.fail("missing [meta]"));
+    if (meta == nullptr) return r.fail("missing [meta]");
     const std::string format = meta->get_as<std::string>("format") ? **meta->get_as<std::string>("format") : "";
-    if (format != "aeroctl-gainset-1") return (r.fail("[meta] format must be aeroctl-gainset-1"));
+    if (format != "aeroctl-gainset-1") return r.fail("[meta] format must be aeroctl-gainset-1");
     const toml::value<std::string> *name = meta->get_as<std::string>("name");
     if (name == nullptr || name->get().empty() || name->get().size() >= GAINS_NAME_LEN)
-        return (r.fail("[meta] name must be 1.." + std::to_string(GAINS_NAME_LEN - 1) + " bytes"));
+        return r.fail("[meta] name must be 1.." + std::to_string(GAINS_NAME_LEN - 1) + " bytes");
     std::memcpy(out->name, name->get().data(), name->get().size());
     long long n = 0;
     double tick_hz = 0;
     r.where += ": [meta]";
-    if (!r.integer(*meta, "n_states", 1, GAINS_MAX_STATES, n) || !r.number(*meta, "tick_hz", tick_hz)) return (false);
+    if (!r.integer(*meta, "n_states", 1, GAINS_MAX_STATES, n) || !r.number(*meta, "tick_hz", tick_hz)) return false;
     const toml::array *entries = root.get_as<toml::array>("entry");
     r.where = std::string("gain file ") + path;
     if (entries == nullptr || entries->empty() || entries->size() > GAINS_MAX_ENTRIES)
-        return (r.fail("needs 1.." + std::to_string(GAINS_MAX_ENTRIES) + " [[entry]] tables"));
+        return r.fail("needs 1.." + std::to_string(GAINS_MAX_ENTRIES) + " [[entry]] tables");
     out->n_entries = static_cast<uint16_t>(entries->size());
     for (size_t i = 0; i < entries->size(); ++i) {
         const toml::table *t = (*entries)[i].as_table();
         r.where = std::string("gain file ") + path + ": [[entry]] " + std::to_string(i);
-        if (t == nullptr) return (r.fail("must be a table"));
+        if (t == nullptr) return r.fail("must be a table");
         EntryValues v;
         if (!toml_entry(r, *t, static_cast<size_t>(n), v) ||
             !build_entry(r, v, static_cast<size_t>(n), tick_hz, &out->entry[i]))
-            return (false);
+            return false;
     }
     return true;
 }
