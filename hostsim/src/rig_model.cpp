@@ -340,6 +340,15 @@ bool load_rig_model(const std::string &path, RigParams &p, std::string &err)
 namespace
 {
 
+// fill() through either reader; false with the reader's reason after `where` in err.
+template <typename R> bool filled(R &r, RigParams &p, const std::string &where, std::string &err)
+{
+    fill(r, p);
+    if (r.err.empty()) return true;
+    err = where + r.err;
+    return false;
+}
+
 bool parse_text(const std::string &path, const std::string &text, RigParams &p, std::string &err)
 {
     if (text.size() >= sizeof kRunMagic && std::memcmp(text.data(), kRunMagic, sizeof kRunMagic) == 0) {
@@ -350,12 +359,7 @@ bool parse_text(const std::string &path, const std::string &text, RigParams &p, 
             return false;
         }
         RunReader r{items, {}};
-        fill(r, p);
-        if (!r.err.empty()) {
-            err = "model file '" + path + "' (runner form): " + r.err;
-            return false;
-        }
-        return true;
+        return filled(r, p, "model file '" + path + "' (runner form): ", err);
     }
     toml::table root;
     try {
@@ -372,12 +376,7 @@ bool parse_text(const std::string &path, const std::string &text, RigParams &p, 
         return false;
     }
     Reader r{root, {}};
-    fill(r, p);
-    if (!r.err.empty()) {
-        err = "model file '" + path + "': " + r.err;
-        return false;
-    }
-    return true;
+    return filled(r, p, "model file '" + path + "': ", err);
 }
 
 } // namespace
